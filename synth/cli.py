@@ -1,0 +1,105 @@
+"""The ``natsynth`` command: synthesize, export, validate, run, regress."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from .errors import SpecError
+
+
+class CLIError(Exception):
+    """A user-facing failure: one line, exit status ``code``."""
+
+    def __init__(self, message: str, code: int = 2) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def print_summary(model, result, out=sys.stdout) -> None:
+    r = result
+    print(f"natsynth synthesize: {model.name}  (method {r.method})", file=out)
+    rk = r.rank
+    rank = "not computed" if rk.rank is None else f"{rk.rank}"
+    print(f"  equations {rk.n_equations}, unknowns {rk.n_unknowns}, rank of J {rank}"
+          + ("" if rk.rank is None else f", redundant equations {rk.redundant_equations}"
+             f", undetermined directions {rk.undetermined_directions}"), file=out)
+    if rk.undetermined_design:
+        print(f"  design variables not fixed by the equations: {', '.join(rk.undetermined_design)}",
+              file=out)
+    w = max([len(k) for k in r.design] + [6])
+    print(f"  {'design':<{w}}  {'initial':>12}  {'final':>12}", file=out)
+    for k, v in r.design.items():
+        mark = "" if k in r.design_initial and model.design[k].fixed is False else "  (held)"
+        print(f"  {k:<{w}}  {_fmt(r.design_initial[k]):>12}  {_fmt(v):>12}{mark}", file=out)
+    print(f"  objective ΦᵀΦ: {r.objective_initial:.6g} -> {r.objective_final:.6g}", file=out)
+    print(f"  iterations: {r.iterations}", file=out)
+    for c in r.checks:
+        print(f"  target check {c['label']}: max |residual| {c['max_abs']:.3g}", file=out)
+    state = "CONVERGED" if r.converged else "NOT CONVERGED"
+    print(f"  status: {state} ({r.status_name}: {r.message})", file=out)
+
+
+def cmd_synthesize(args) -> int:
+    from .io import write_json
+    from .solve import synthesize
+    from .spec import load_spec, solver_options
+
+    model = load_spec(args.spec)
+    opts = solver_options(model)
+    if args.method:
+        opts["method"] = args.method
+    result = synthesize(model, **opts)
+    print_summary(model, result)
+    if args.output:
+        d = result.to_dict()
+        d["spec"] = str(Path(args.spec).resolve())
+        write_json(args.output, d)
+        print(f"  wrote {args.output}")
+    return 0 if result.converged else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="natsynth", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("synthesize", help="solve a spec and print/write the design")
+    s.add_argument("spec")
+    s.add_argument("-o", "--output", help="result JSON")
+    s.add_argument("--method", choices=["gn", "lm", "trf"])
+    s.set_defaults(func=cmd_synthesize)
+    _register_more(sub)
+    return p
+
+
+def _register_more(sub) -> None:
+    """Commands that compose synth with mjcf_export / validate (see synth/pipeline.py)."""
+    try:
+        from . import pipeline
+    except ImportError:  # pragma: no cover - pipeline ships with the package
+        return
+    pipeline.register(sub)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SpecError as e:
+        print(f"natsynth: error: {e}", file=sys.stderr)
+        return 2
+    except CLIError as e:
+        print(f"natsynth: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("natsynth: interrupted; no output file was left half-written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,24 @@
+"""Constraint kinds: one module per kind, registered in :data:`KINDS` by name."""
+
+from .anchor import Anchor
+from .angle import Angle
+from .angle2d import Angle2D
+from .base import ConstraintKind, Instance
+from .collinear import Collinear
+from .coordinate import Coordinate
+from .cross2d import Cross2D
+from .distance import Distance
+from .dot import Dot
+from .lincomb import LinComb
+from .local2d import Local2D
+from .position import Position
+from .triple import Triple
+from .unit import Unit
+
+KINDS: dict[str, type[ConstraintKind]] = {
+    k.name: k
+    for k in (Distance, Dot, Angle, Unit, Cross2D, Collinear, LinComb, Local2D, Coordinate,
+              Triple, Position, Angle2D, Anchor)
+}
+
+__all__ = ["KINDS", "ConstraintKind", "Instance"] + [k.__name__ for k in KINDS.values()]

@@ -1,0 +1,46 @@
+"""Constant angle (paper eq 5): a·b − La·Lb·cos θ = 0.
+
+La, Lb are the operand lengths (design variables, or 1 for unit vectors); θ in rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ConstraintKind
+
+
+class Angle(ConstraintKind):
+    name = "angle"
+    fields = ("a", "b", "la", "lb", "angle", "angle_deg")
+    required = ("a", "b")
+
+    def arg_sizes(self) -> list[int]:
+        d = self.dim
+        return [d, d, d, d, 1, 1, 1]
+
+    def n_eq(self) -> int:
+        return 1
+
+    def compute_error(self, args):
+        a1, a0, b1, b0, la, lb, th = args
+        dot = np.einsum("ri,ri->r", a1 - a0, b1 - b0)
+        return (dot - la[:, 0] * lb[:, 0] * np.cos(th[:, 0]))[:, None]
+
+    def compute_jacobian(self, args):
+        a1, a0, b1, b0, la, lb, th = args
+        a = (a1 - a0)[:, None, :]
+        b = (b1 - b0)[:, None, :]
+        c = np.cos(th)[:, None, :]
+        s = np.sin(th)[:, None, :]
+        return [b, -b, a, -a, -lb[:, None, :] * c, -la[:, None, :] * c,
+                la[:, None, :] * lb[:, None, :] * s]
+
+    @classmethod
+    def build(cls, fields, ctx):
+        a1, a0 = ctx.operand("a")
+        b1, b0 = ctx.operand("b")
+        la = ctx.scalar("la", default=1.0)
+        lb = ctx.scalar("lb", default=1.0)
+        th = ctx.angle("angle", "angle_deg")
+        return cls(ctx.dim), [a1, a0, b1, b0, la, lb, th]

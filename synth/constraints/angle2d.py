@@ -1,0 +1,46 @@
+"""Planar angle in sin/cos-over-length form (paper eq 37):
+
+    (x − x_o)/L − cos ψ = 0,   (y − y_o)/L − sin ψ = 0.
+
+Dividing by L keeps a vanishing bar from satisfying the equations (eq 36's flaw). Used for
+function generation (ψ given per precision point) and as the crank driver in kinematic analysis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ConstraintKind
+
+
+class Angle2D(ConstraintKind):
+    name = "angle2d"
+    functional = True
+    fields = ("point", "origin", "length", "angle_deg", "angle")
+    required = ("point", "origin", "length")
+
+    def arg_sizes(self) -> list[int]:
+        return [2, 2, 1, 1]
+
+    def n_eq(self) -> int:
+        return 2
+
+    def compute_error(self, args):
+        p, o, L, psi = args
+        d = (p - o) / L
+        return d - np.concatenate([np.cos(psi), np.sin(psi)], axis=1)
+
+    def compute_jacobian(self, args):
+        p, o, L, psi = args
+        R = p.shape[0]
+        eye = np.broadcast_to(np.eye(2), (R, 2, 2)) / L[:, :, None]
+        dL = (-(p - o) / L**2)[:, :, None]
+        dpsi = np.concatenate([np.sin(psi), -np.cos(psi)], axis=1)[:, :, None]
+        return [eye, -eye, dL, dpsi]
+
+    @classmethod
+    def build(cls, fields, ctx):
+        if ctx.dim != 2:
+            ctx.fail("kind", "angle2d needs a planar mechanism")
+        return cls(2), [ctx.entity("point"), ctx.entity("origin"), ctx.scalar("length"),
+                        ctx.angle("angle", "angle_deg", per_row=True)]

@@ -1,0 +1,38 @@
+"""Fixed coordinate: r[axis] − value = 0 (also the driver of a translational input)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ConstraintKind
+
+
+class Coordinate(ConstraintKind):
+    name = "coordinate"
+    fields = ("point", "axis", "value")
+    required = ("point", "axis", "value")
+
+    def __init__(self, dim: int, axis: int) -> None:
+        super().__init__(dim, axis=axis)
+        self.axis = axis
+
+    def arg_sizes(self) -> list[int]:
+        return [self.dim, 1]
+
+    def n_eq(self) -> int:
+        return 1
+
+    def compute_error(self, args):
+        p, v = args
+        return p[:, self.axis, None] - v
+
+    def compute_jacobian(self, args):
+        p, v = args
+        jp = np.zeros((p.shape[0], 1, self.dim))
+        jp[:, 0, self.axis] = 1.0
+        return [jp, -np.ones_like(v)[:, None, :]]
+
+    @classmethod
+    def build(cls, fields, ctx):
+        axis = ctx.axis("axis")
+        return cls(ctx.dim, axis), [ctx.entity("point"), ctx.scalar("value", per_row=True)]

@@ -1,0 +1,68 @@
+"""Linear combination (paper eqs 6-7 in 3D form): r − r₀ − Σⱼ cⱼ eⱼ = 0.
+
+Fixes a point (with ``origin``) or a vector (no origin) in a body frame spanned by the basis
+operands eⱼ; the coefficients cⱼ are design variables (local coordinates of the point).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ConstraintKind
+
+
+class LinComb(ConstraintKind):
+    name = "lincomb"
+    fields = ("point", "origin", "basis", "coefficients")
+    required = ("point", "basis", "coefficients")
+
+    def __init__(self, dim: int, n_basis: int) -> None:
+        super().__init__(dim, n_basis=n_basis)
+        self.n_basis = n_basis
+
+    def arg_sizes(self) -> list[int]:
+        d = self.dim
+        return [d, d] + [d, d] * self.n_basis + [1] * self.n_basis
+
+    def n_eq(self) -> int:
+        return self.dim
+
+    def _split(self, args):
+        nb = self.n_basis
+        heads = args[2:2 + 2 * nb:2]
+        tails = args[3:3 + 2 * nb:2]
+        coefs = args[2 + 2 * nb:]
+        return args[0], args[1], heads, tails, coefs
+
+    def compute_error(self, args):
+        r, r0, heads, tails, coefs = self._split(args)
+        e = r - r0
+        for h, t, c in zip(heads, tails, coefs):
+            e = e - c * (h - t)
+        return e
+
+    def compute_jacobian(self, args):
+        r, r0, heads, tails, coefs = self._split(args)
+        R = r.shape[0]
+        eye = np.broadcast_to(np.eye(self.dim), (R, self.dim, self.dim))
+        jac = [eye, -eye]
+        for c in coefs:
+            jc = -c[:, 0, None, None] * eye
+            jac += [jc, -jc]
+        jac += [-(h - t)[:, :, None] for h, t in zip(heads, tails)]
+        return jac
+
+    @classmethod
+    def build(cls, fields, ctx):
+        basis = ctx.list_field("basis")
+        coefs = ctx.list_field("coefficients")
+        if len(basis) != len(coefs) or not basis:
+            ctx.fail("coefficients", f"needs one coefficient per basis operand "
+                     f"({len(basis)} basis, {len(coefs)} coefficients)")
+        r = ctx.entity("point")
+        r0 = ctx.entity("origin") if "origin" in fields else ctx.zero()
+        idx = [r, r0]
+        for j in range(len(basis)):
+            idx += list(ctx.operand("basis", j))
+        idx += [ctx.scalar("coefficients", index=j) for j in range(len(coefs))]
+        return cls(ctx.dim, len(basis)), idx

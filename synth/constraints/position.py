@@ -1,0 +1,41 @@
+"""Position of a point or vector at targets (paper eqs 20-21): path generation and rigid-body
+guidance. ``components`` picks a subset of axes (e.g. only the lateral one)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ConstraintKind
+
+
+class Position(ConstraintKind):
+    name = "position"
+    functional = True
+    fields = ("point", "target", "components")
+    required = ("point", "target")
+
+    def __init__(self, dim: int, components: tuple[int, ...]) -> None:
+        super().__init__(dim, components=components)
+        self.components = components
+
+    def arg_sizes(self) -> list[int]:
+        return [self.dim, len(self.components)]
+
+    def n_eq(self) -> int:
+        return len(self.components)
+
+    def compute_error(self, args):
+        p, t = args
+        return p[:, list(self.components)] - t
+
+    def compute_jacobian(self, args):
+        p, t = args
+        m = len(self.components)
+        jp = np.zeros((p.shape[0], m, self.dim))
+        jp[:, np.arange(m), list(self.components)] = 1.0
+        return [jp, -np.broadcast_to(np.eye(m), (p.shape[0], m, m))]
+
+    @classmethod
+    def build(cls, fields, ctx):
+        comps = ctx.components("components")
+        return cls(ctx.dim, comps), [ctx.entity("point"), ctx.per_row("target", len(comps))]

@@ -1,0 +1,183 @@
+"""Kinematic analysis: solve Φ(q; b, drive) = 0 for a frozen design, and sweeps with continuation.
+
+The analysis model keeps the geometric constraints of the synthesis model, turns prescribed
+entities into unknowns, freezes every design variable and adds one driver equation. Sweeps use
+a tangent predictor and a Newton corrector; a corrector that lands far from the prediction has
+jumped branch and the step is halved instead of accepted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .constraints import KINDS
+from .model import Model, _has_at
+
+DRIVE = "__drive__"
+
+
+@dataclass
+class Drive:
+    """The driven input: ``crank`` (angle of point−pivot from +x, rad) or ``coordinate``."""
+
+    kind: str
+    point: str
+    pivot: str | None = None
+    axis: str = "z"
+
+    @classmethod
+    def from_meta(cls, meta: dict[str, Any]) -> Drive:
+        return cls(meta["kind"], meta["point"], meta.get("pivot"), meta.get("axis", "z"))
+
+    def value(self, coords: dict[str, list[float]]) -> float:
+        """Drive value of a configuration ``{entity: coordinates}``."""
+        p = np.asarray(coords[self.point])
+        if self.kind == "crank":
+            d = p - np.asarray(coords[self.pivot])
+            return math.atan2(d[1], d[0])
+        return float(p["xyz".index(self.axis)])
+
+
+@dataclass
+class SweepResult:
+    """A continuous sweep. ``q[k]`` is valid where ``ok[k]``; it stops at the first failure."""
+
+    values: np.ndarray
+    q: np.ndarray
+    ok: np.ndarray
+    residual: np.ndarray
+    message: str
+    coordinates: list[dict[str, list[float]]] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        return bool(self.ok.all())
+
+
+class Analysis:
+    """Kinematic analysis of ``model`` at design ``design``, seeded from configuration ``pose``."""
+
+    def __init__(self, model: Model, design: dict[str, float], pose: dict[str, list[float]],
+                 drive: Drive) -> None:
+        self.drive = drive
+        m = Model(model.dim, ["0"], name=f"{model.name}:analysis")
+        for e in model.entities.values():
+            if e.kind == "fixed":
+                m._entity(e.name, e.vector, list(e.value), None, None, f"points.{e.name}")
+            else:
+                m._entity(e.name, e.vector, None, list(pose[e.name]), None, f"points.{e.name}")
+        for v in model.design.values():
+            m.design_variable(v.name, design.get(v.name, v.value), fixed=True)
+        for c in model.constraints:
+            if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None:
+                continue
+            m.add(c.kind, label=c.label, **c.fields)
+        v0 = drive.value(pose)
+        m.design_variable(DRIVE, v0, fixed=True)
+        if drive.kind == "crank":
+            length = float(np.linalg.norm(np.subtract(pose[drive.point], pose[drive.pivot])))
+            m.add("angle2d", label="drive", point=drive.point, origin=drive.pivot,
+                  length=length, angle=DRIVE)
+        else:
+            m.add("coordinate", label="drive", point=drive.point, axis=drive.axis, value=DRIVE)
+        self.model = m
+        self.problem = m.compile()
+        self._slot = self.problem.layout.design_index[DRIVE] - self.problem.nx
+        self.q0 = self.problem.x0.copy()
+        self.scale = max(float(np.abs(self.problem.z(self.q0)).max()), 1e-12)
+
+    # -- single configuration ----------------------------------------------------------------
+    def set_drive(self, value: float) -> None:
+        self.problem.consts[self._slot] = value
+
+    def residual_norm(self, q: np.ndarray) -> float:
+        r = self.problem.residual(q)
+        return float(np.abs(r).max()) if r.size else 0.0
+
+    def solve(self, value: float, q0: np.ndarray, tol: float = 1e-12,
+              max_iter: int = 30) -> tuple[np.ndarray, bool]:
+        """Newton-Raphson (least-squares steps) for drive ``value`` from ``q0``."""
+        self.set_drive(value)
+        q = q0.copy()
+        tol_abs = tol * self.scale**2
+        for _ in range(max_iter):
+            r = self.problem.residual(q)
+            if np.abs(r).max() <= tol_abs:
+                return q, True
+            J = self.problem.jacobian(q).toarray()
+            dq = np.linalg.lstsq(J, -r, rcond=1e-12)[0]
+            q = q + dq
+            if not np.all(np.isfinite(q)):
+                return q0, False
+        return q, bool(np.abs(self.problem.residual(q)).max() <= tol_abs)
+
+    def tangent(self, q: np.ndarray, value: float) -> np.ndarray:
+        """dq/d(drive) from J_q dq = −∂Φ/∂drive."""
+        h = 1e-7 * max(1.0, abs(value))
+        self.set_drive(value + h)
+        rp = self.problem.residual(q)
+        self.set_drive(value - h)
+        rm = self.problem.residual(q)
+        self.set_drive(value)
+        J = self.problem.jacobian(q).toarray()
+        return np.linalg.lstsq(J, -(rp - rm) / (2 * h), rcond=1e-10)[0]
+
+    def jacobian_singularity(self, q: np.ndarray) -> float:
+        """Smallest singular value of J_q relative to the largest: → 0 at a limit position."""
+        s = np.linalg.svd(self.problem.jacobian(q).toarray(), compute_uv=False)
+        n = self.problem.nx
+        return float(s[n - 1] / s[0]) if s.size >= n and s[0] > 0 else 0.0
+
+    # -- sweeps --------------------------------------------------------------------------------
+    def sweep(self, values: np.ndarray, q_start: np.ndarray | None = None,
+              value_start: float | None = None, jump_ratio: float = 0.3,
+              min_step: float = 1e-9) -> SweepResult:
+        """Follow the configuration continuously through ``values`` from ``q_start``.
+
+        A step is refused (and halved) when the Newton corrector moves further than
+        ``jump_ratio`` × the predicted step from the tangent prediction: that is a branch jump.
+        """
+        values = np.asarray(values, float)
+        q = self.q0.copy() if q_start is None else np.asarray(q_start, float).copy()
+        v = self.drive.value(self.problem.coordinates(q)["0"]) if value_start is None \
+            else value_start
+        q, ok0 = self.solve(v, q)
+        K = len(values)
+        qs = np.full((K, self.problem.nx), np.nan)
+        ok = np.zeros(K, bool)
+        res = np.full(K, np.nan)
+        message = "complete"
+        if not ok0:
+            return SweepResult(values, qs, ok, res, f"start configuration does not assemble at "
+                               f"drive {v:.6g}")
+        for k, target in enumerate(values):
+            step = target - v
+            while abs(target - v) > 0:
+                dv = math.copysign(min(abs(step), abs(target - v)), target - v)
+                t = self.tangent(q, v)
+                q_pred = q + t * dv
+                q_new, conv = self.solve(v + dv, q_pred)
+                moved = np.linalg.norm(q_pred - q)
+                if conv and np.linalg.norm(q_new - q_pred) <= jump_ratio * moved + 1e-9 * self.scale:
+                    q, v = q_new, v + dv
+                    step = dv * 2.0
+                else:
+                    step = dv / 2.0
+                    if abs(step) < min_step * max(1.0, abs(v)):
+                        message = (f"stopped at drive {v:.9g}: no continuous configuration "
+                                   f"beyond (limit position or branch point)")
+                        break
+            else:
+                qs[k], ok[k], res[k] = q, True, self.residual_norm(q)
+                continue
+            break
+        self.set_drive(v)
+        coords = [self.problem.coordinates(qs[k])["0"] for k in range(K) if ok[k]]
+        return SweepResult(values, qs, ok, res, message, coords)
+
+    def coordinates(self, q: np.ndarray) -> dict[str, list[float]]:
+        return self.problem.coordinates(q)["0"]

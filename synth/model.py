@@ -1,0 +1,441 @@
+"""Mechanism model in natural coordinates: entities, design variables and constraints.
+
+A :class:`Model` is a description; :meth:`Model.compile` lays out the unknowns and returns a
+:class:`synth.problem.Problem` whose residual and Jacobian the solvers use.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .constraints import KINDS
+from .constraints.base import Instance
+from .errors import SpecError
+
+AXES = {"x": 0, "y": 1, "z": 2}
+ENTITY_KINDS = ("moving", "fixed", "prescribed")
+
+
+@dataclass
+class Entity:
+    """A point or a unit vector.
+
+    ``kind`` is ``moving`` (unknown at each precision point; ``initial`` per precision point),
+    ``fixed`` (``value``: one coordinate list, entries float or design-variable name) or
+    ``prescribed`` (``initial``: known coordinates per precision point).
+    """
+
+    name: str
+    vector: bool
+    kind: str
+    value: list[float | str] | None = None
+    initial: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class DesignVariable:
+    """A design variable b_k (length m, angle rad, dot-product constant m², coefficient −)."""
+
+    name: str
+    value: float
+    lower: float = -math.inf
+    upper: float = math.inf
+    fixed: bool = False
+
+
+@dataclass
+class ConstraintDecl:
+    kind: str
+    fields: dict[str, Any]
+    weight: float = 1.0
+    label: str = ""
+    at: list[str] | None = None
+
+
+def _finite(value: Any, fieldname: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SpecError(fieldname, f"expected a number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise SpecError(fieldname, f"must be finite, got {value!r}")
+    if abs(v) > 1e12:
+        raise SpecError(fieldname, f"{value!r} is out of range (|value| > 1e12)")
+    return v
+
+
+def _coords(value: Any, dim: int, fieldname: str) -> np.ndarray:
+    if not isinstance(value, (list, tuple, np.ndarray)):
+        raise SpecError(fieldname, f"expected a list of {dim} numbers, got {value!r}")
+    if len(value) != dim:
+        raise SpecError(fieldname, f"expected {dim} coordinates, got {len(value)}")
+    return np.array([_finite(v, f"{fieldname}[{i}]") for i, v in enumerate(value)])
+
+
+class Model:
+    """A mechanism to synthesise: ``dim`` 2 or 3, named precision points."""
+
+    def __init__(self, dim: int, precision_points: list[str], name: str = "mechanism") -> None:
+        if dim not in (2, 3):
+            raise SpecError("mechanism.dim", f"must be 2 or 3, got {dim!r}")
+        pps = [str(p) for p in precision_points]
+        if not pps:
+            raise SpecError("mechanism.precision_points", "needs at least one precision point")
+        if len(set(pps)) != len(pps):
+            raise SpecError("mechanism.precision_points", "precision point names repeat")
+        for p in pps:
+            if not p or "@" in p:
+                raise SpecError("mechanism.precision_points", f"bad name {p!r}")
+        self.dim = dim
+        self.name = name
+        self.precision_points = pps
+        self.entities: dict[str, Entity] = {}
+        self.design: dict[str, DesignVariable] = {}
+        self.constraints: list[ConstraintDecl] = []
+        #: Export / validation metadata (bodies, drive, outputs, wheel); synth does not read it.
+        self.meta: dict[str, Any] = {}
+
+    # -- building -------------------------------------------------------------------------
+    def _check_new(self, name: str, where: str) -> None:
+        if not isinstance(name, str) or not name or "@" in name:
+            raise SpecError(where, f"bad name {name!r} (non-empty, no '@')")
+        if name in self.entities or name in self.design:
+            raise SpecError(where, f"name {name!r} is already used")
+
+    def _entity(self, name, vector, fixed, initial, prescribed, where) -> Entity:
+        self._check_new(name, where)
+        given = [k for k, v in (("fixed", fixed), ("initial", initial),
+                                ("prescribed", prescribed)) if v is not None]
+        if len(given) != 1:
+            raise SpecError(where, "give exactly one of 'fixed', 'initial' (moving) or "
+                            f"'prescribed'; got {given or 'none'}")
+        if fixed is not None:
+            if not isinstance(fixed, (list, tuple)) or len(fixed) != self.dim:
+                raise SpecError(f"{where}.fixed", f"expected {self.dim} coordinates, got {fixed!r}")
+            vals: list[float | str] = []
+            for i, v in enumerate(fixed):
+                if isinstance(v, str):
+                    vals.append(v)  # a design variable, resolved at compile time
+                else:
+                    vals.append(_finite(v, f"{where}.fixed[{i}]"))
+            e = Entity(name, vector, "fixed", value=vals)
+        else:
+            kind = "moving" if initial is not None else "prescribed"
+            data = initial if initial is not None else prescribed
+            fname = f"{where}.{'initial' if initial is not None else 'prescribed'}"
+            per_pp: dict[str, np.ndarray] = {}
+            if isinstance(data, dict):
+                for k in data:
+                    if str(k) not in self.precision_points:
+                        raise SpecError(f"{fname}.{k}", f"unknown precision point {k!r}")
+                for p in self.precision_points:
+                    if p not in data and str(p) not in data:
+                        raise SpecError(fname, f"missing precision point {p!r}")
+                    per_pp[p] = _coords(data[p], self.dim, f"{fname}.{p}")
+            else:
+                c = _coords(data, self.dim, fname)
+                per_pp = {p: c.copy() for p in self.precision_points}
+            e = Entity(name, vector, kind, initial=per_pp)
+        self.entities[name] = e
+        return e
+
+    def point(self, name: str, *, fixed=None, initial=None, prescribed=None,
+              where: str | None = None) -> Entity:
+        """Add a point: ``fixed=[x, y(, z)]`` (entries may name design variables),
+        ``initial=`` coordinates (moving; one list or ``{pp: list}``) or ``prescribed={pp: list}``."""
+        return self._entity(name, False, fixed, initial, prescribed, where or f"points.{name}")
+
+    def vector(self, name: str, *, fixed=None, initial=None, prescribed=None,
+               where: str | None = None) -> Entity:
+        """Add a unit vector (same forms as :meth:`point`; add a ``unit`` constraint for moving ones)."""
+        return self._entity(name, True, fixed, initial, prescribed, where or f"vectors.{name}")
+
+    def design_variable(self, name: str, value: float, *, lower: float | None = None,
+                        upper: float | None = None, fixed: bool = False,
+                        where: str | None = None) -> DesignVariable:
+        """Add a design variable with its initial value, optional bounds and hold flag."""
+        where = where or f"design.{name}"
+        self._check_new(name, where)
+        v = _finite(value, f"{where}.value")
+        lo = -math.inf if lower is None else _finite(lower, f"{where}.lower")
+        hi = math.inf if upper is None else _finite(upper, f"{where}.upper")
+        if lo > hi:
+            raise SpecError(f"{where}.lower", f"lower bound {lo} exceeds upper bound {hi}")
+        if not isinstance(fixed, bool):
+            raise SpecError(f"{where}.fixed", f"expected true or false, got {fixed!r}")
+        if not fixed and not (lo <= v <= hi):
+            raise SpecError(f"{where}.value", f"initial value {v} lies outside [{lo}, {hi}]")
+        dv = DesignVariable(name, v, lo, hi, fixed)
+        self.design[name] = dv
+        return dv
+
+    def add(self, kind: str, *, weight: float = 1.0, label: str = "",
+            at: list[str] | None = None, **fields: Any) -> ConstraintDecl:
+        """Add a constraint of a registered kind (see :data:`synth.constraints.KINDS`)."""
+        where = f"constraint[{len(self.constraints)}]"
+        if kind not in KINDS:
+            raise SpecError(f"{where}.kind", f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
+        cls = KINDS[kind]
+        for f in fields:
+            if f not in cls.fields:
+                raise SpecError(f"{where}.{f}", f"unknown field for kind {kind!r}; "
+                                f"allowed: {', '.join(cls.fields) or 'none'}")
+        for f in cls.required:
+            if f not in fields:
+                raise SpecError(f"{where}.{f}", f"missing (kind {kind!r} needs "
+                                f"{', '.join(cls.required)})")
+        w = _finite(weight, f"{where}.weight")
+        if w <= 0:
+            raise SpecError(f"{where}.weight", f"must be positive, got {weight!r}")
+        if at is not None:
+            if not isinstance(at, list) or not at:
+                raise SpecError(f"{where}.at", "expected a non-empty list of precision points")
+            at = [str(a) for a in at]
+            for a in at:
+                if a not in self.precision_points:
+                    raise SpecError(f"{where}.at", f"unknown precision point {a!r}")
+        decl = ConstraintDecl(kind, dict(fields), w, label or f"{kind}[{len(self.constraints)}]", at)
+        self.constraints.append(decl)
+        return decl
+
+    # -- derived models ---------------------------------------------------------------------
+    def with_design(self, values: dict[str, float]) -> Model:
+        """A copy with design variables set to ``values`` (others unchanged)."""
+        m = self.copy()
+        for k, v in values.items():
+            if k in m.design:
+                m.design[k].value = float(v)
+        return m
+
+    def copy(self) -> Model:
+        import copy
+
+        return copy.deepcopy(self)
+
+    def compile(self, include_functional: bool = True):
+        """Lay out unknowns and constants and bind every constraint: a :class:`Problem`."""
+        from .problem import Problem
+
+        return Problem.from_model(self, include_functional=include_functional)
+
+
+class BuildContext:
+    """What a constraint kind sees while it binds its fields to indices into ``z``."""
+
+    def __init__(self, layout: Any, decl: ConstraintDecl, where: str) -> None:
+        self.layout = layout
+        self.decl = decl
+        self.fields = decl.fields
+        self.where = where
+        self.dim = layout.model.dim
+        pps = layout.model.precision_points
+        self.tied = _has_at(decl.fields)
+        if self.tied:
+            if decl.at is not None:
+                self.fail("at", "a constraint with name@pp references already says its "
+                          "precision points; drop 'at'")
+            self.rows: list[int | None] = [None]
+            self.row_labels = ["&".join(sorted(_at_pps(decl.fields), key=pps.index))]
+        else:
+            names = decl.at if decl.at is not None else pps
+            self.rows = [pps.index(p) for p in names]
+            self.row_labels = list(names)
+        self.R = len(self.rows)
+
+    def fail(self, fieldname: str, problem: str):
+        raise SpecError(f"{self.where}.{fieldname}", problem)
+
+    def _get(self, fieldname: str, index: int | None = None):
+        if fieldname not in self.fields:
+            self.fail(fieldname, "missing")
+        v = self.fields[fieldname]
+        if index is not None:
+            if not isinstance(v, list) or index >= len(v):
+                self.fail(fieldname, f"expected a list, got {v!r}")
+            v = v[index]
+        return v
+
+    def list_field(self, fieldname: str) -> list:
+        v = self._get(fieldname)
+        if not isinstance(v, list):
+            self.fail(fieldname, f"expected a list, got {v!r}")
+        return v
+
+    # -- entity references -----------------------------------------------------------------
+    def ref(self, ref: Any, fieldname: str, vector: bool | None = None) -> np.ndarray:
+        """Index array ``(R, dim)`` of an entity reference ``name`` or ``name@pp``."""
+        if not isinstance(ref, str):
+            self.fail(fieldname, f"expected a point or vector name, got {ref!r}")
+        name, _, pp = ref.partition("@")
+        ents = self.layout.model.entities
+        if name not in ents:
+            self.fail(fieldname, f"unknown point or vector {name!r}")
+        ent = ents[name]
+        if vector is not None and ent.vector != vector:
+            self.fail(fieldname, f"{name!r} is a {'vector' if ent.vector else 'point'}; "
+                      f"expected a {'vector' if vector else 'point'}")
+        table = self.layout.entity_index[name]  # (N, dim)
+        pps = self.layout.model.precision_points
+        if pp:
+            if pp not in pps:
+                self.fail(fieldname, f"unknown precision point {pp!r} in {ref!r}")
+            return np.repeat(table[pps.index(pp)][None, :], self.R, axis=0)
+        if self.tied:
+            if ent.kind != "fixed":
+                self.fail(fieldname, f"{name!r} moves: in a constraint that ties precision "
+                          f"points name it as {name}@<precision point>")
+            return table[:1].copy()
+        return table[self.rows].copy()
+
+    def entity(self, fieldname: str) -> np.ndarray:
+        return self.ref(self._get(fieldname), fieldname)
+
+    def points(self, fieldname: str, n: int) -> list[np.ndarray]:
+        v = self._get(fieldname)
+        if not isinstance(v, list) or len(v) != n:
+            self.fail(fieldname, f"expected a list of {n} point names, got {v!r}")
+        idx = [self.ref(r, f"{fieldname}[{i}]") for i, r in enumerate(v)]
+        if len(set(v)) != n:
+            self.fail(fieldname, f"names the same point twice ({v!r}): the constraint is degenerate")
+        return idx
+
+    def operand(self, fieldname: str, index: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(head, tail)`` of an operand: a vector name, or a segment ``[i, j]`` = r_j − r_i."""
+        v = self._get(fieldname, index)
+        fname = fieldname if index is None else f"{fieldname}[{index}]"
+        if isinstance(v, str):
+            return self.ref(v, fname, vector=True), self.zero()
+        if isinstance(v, list) and len(v) == 2:
+            tail = self.ref(v[0], f"{fname}[0]", vector=False)
+            head = self.ref(v[1], f"{fname}[1]", vector=False)
+            if v[0] == v[1]:
+                self.fail(fname, f"segment {v!r} has zero length (same point twice)")
+            return head, tail
+        self.fail(fname, f"expected a vector name or a segment [from, to], got {v!r}")
+        raise AssertionError  # unreachable
+
+    def zero(self) -> np.ndarray:
+        return np.full((self.R, self.dim), self.layout.const_slot(0.0), dtype=np.int64)
+
+    # -- scalars -----------------------------------------------------------------------------
+    def _scalar_value(self, v: Any, fname: str) -> int:
+        if isinstance(v, str):
+            if v not in self.layout.model.design:
+                self.fail(fname.split(".")[-1], f"unknown design variable {v!r}")
+            return self.layout.design_index[v]
+        return self.layout.const_slot(_finite_ctx(self, v, fname))
+
+    def scalar(self, fieldname: str, default: float | None = None, index: int | None = None,
+               per_row: bool = False) -> np.ndarray:
+        """``(R, 1)``: a design variable name, a number, or (``per_row``) ``{pp: number}``."""
+        if fieldname not in self.fields:
+            if default is None:
+                self.fail(fieldname, "missing")
+            return np.full((self.R, 1), self.layout.const_slot(default), dtype=np.int64)
+        v = self._get(fieldname, index)
+        fname = fieldname if index is None else f"{fieldname}[{index}]"
+        if per_row and isinstance(v, dict):
+            vals = self._row_dict(v, fname)
+            return np.array([[self._scalar_value(x, fname)] for x in vals], dtype=np.int64)
+        return np.full((self.R, 1), self._scalar_value(v, fname), dtype=np.int64)
+
+    def angle(self, rad_field: str, deg_field: str, per_row: bool = False) -> np.ndarray:
+        """An angle in rad: ``angle`` (design variable or number, rad) or ``angle_deg``."""
+        has_r, has_d = rad_field in self.fields, deg_field in self.fields
+        if has_r == has_d:
+            self.fail(deg_field, f"give exactly one of '{rad_field}' (rad or a design "
+                      f"variable) or '{deg_field}' (degrees)")
+        if has_r:
+            return self.scalar(rad_field, per_row=per_row)
+        v = self.fields[deg_field]
+        vals = self._row_dict(v, deg_field) if isinstance(v, dict) else [v] * self.R
+        if not per_row and isinstance(v, dict):
+            self.fail(deg_field, "expected one number")
+        slots = [self.layout.const_slot(math.radians(_finite_ctx(self, x, deg_field)))
+                 for x in vals]
+        return np.array(slots, dtype=np.int64)[:, None]
+
+    def _row_dict(self, v: dict, fname: str) -> list:
+        out = []
+        for k in v:
+            if str(k) not in self.layout.model.precision_points:
+                self.fail(f"{fname}.{k}", f"unknown precision point {k!r}")
+        for label in self.row_labels:
+            if label not in v:
+                self.fail(fname, f"missing a value for precision point {label!r}")
+            out.append(v[label])
+        return out
+
+    def per_row(self, fieldname: str, size: int) -> np.ndarray:
+        """Constant targets ``(R, size)``: one list for all rows, or ``{pp: list}``."""
+        v = self._get(fieldname)
+        vals = self._row_dict(v, fieldname) if isinstance(v, dict) else [v] * self.R
+        out = np.empty((self.R, size), dtype=np.int64)
+        for r, row in enumerate(vals):
+            if isinstance(row, (int, float)) and size == 1:
+                row = [row]
+            if not isinstance(row, list) or len(row) != size:
+                self.fail(fieldname, f"expected {size} numbers per precision point, got {row!r}")
+            out[r] = [self.layout.const_slot(_finite_ctx(self, x, fieldname)) for x in row]
+        return out
+
+    def components(self, fieldname: str) -> tuple[int, ...]:
+        if fieldname not in self.fields:
+            return tuple(range(self.dim))
+        v = self.fields[fieldname]
+        if not isinstance(v, list) or not v:
+            self.fail(fieldname, f"expected a list of axes like [\"x\", \"z\"], got {v!r}")
+        comps = tuple(self._axis_value(a, fieldname) for a in v)
+        if len(set(comps)) != len(comps):
+            self.fail(fieldname, "repeats an axis")
+        return comps
+
+    def axis(self, fieldname: str) -> int:
+        return self._axis_value(self._get(fieldname), fieldname)
+
+    def _axis_value(self, a: Any, fieldname: str) -> int:
+        if isinstance(a, str) and a in AXES and AXES[a] < self.dim:
+            return AXES[a]
+        self.fail(fieldname, f"expected an axis among {list(AXES)[:self.dim]}, got {a!r}")
+        raise AssertionError
+
+    def reference_of(self, idx: np.ndarray, fieldname: str) -> np.ndarray:
+        """Constants holding a reference for ``idx``: given values, else the initial values."""
+        if fieldname in self.fields:
+            return self.per_row(fieldname, idx.shape[1])
+        z0 = self.layout.z_initial()
+        out = np.empty_like(idx)
+        for r in range(idx.shape[0]):
+            for j in range(idx.shape[1]):
+                out[r, j] = self.layout.const_slot(float(z0[idx[r, j]]))
+        return out
+
+
+def _finite_ctx(ctx: BuildContext, v: Any, fname: str) -> float:
+    try:
+        return _finite(v, fname)
+    except SpecError as e:
+        ctx.fail(fname, e.problem)
+        raise
+
+
+def _walk_strings(v: Any):
+    if isinstance(v, str):
+        yield v
+    elif isinstance(v, list):
+        for x in v:
+            yield from _walk_strings(x)
+
+
+def _has_at(fields: dict[str, Any]) -> bool:
+    return any("@" in s for v in fields.values() for s in _walk_strings(v))
+
+
+def _at_pps(fields: dict[str, Any]) -> set[str]:
+    return {s.partition("@")[2] for v in fields.values() for s in _walk_strings(v) if "@" in s}
+
+
+__all__ = ["Model", "Entity", "DesignVariable", "ConstraintDecl", "BuildContext", "Instance"]

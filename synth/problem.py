@@ -1,0 +1,231 @@
+"""The compiled least-squares problem: x = [q¹ … qᴺ, b_free], residual Φ(x), sparse Jacobian.
+
+The unknowns are ordered precision point by precision point, then the free design variables, so
+the Jacobian is block-diagonal in the qⁱ with dense columns for b (paper eq 31). Every constant
+(fixed coordinates, prescribed coordinates, held design variables, literals, targets) sits after
+x in the extended vector ``z = [x, c]``; constraint instances hold only indices into ``z``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .constraints import KINDS
+from .constraints.base import Instance
+from .errors import SpecError
+from .model import AXES, BuildContext, Model
+
+AXIS_NAMES = list(AXES)
+
+
+class Layout:
+    """Where every coordinate and design variable lives in ``z``."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        d, pps = model.dim, model.precision_points
+        N = len(pps)
+        self.x_names: list[str] = []
+        x0: list[float] = []
+        moving = [e for e in model.entities.values() if e.kind == "moving"]
+        self.entity_index: dict[str, np.ndarray] = {}
+        for e in moving:
+            self.entity_index[e.name] = np.empty((N, d), dtype=np.int64)
+        for i, p in enumerate(pps):
+            for e in moving:
+                for k in range(d):
+                    self.entity_index[e.name][i, k] = len(x0)
+                    self.x_names.append(f"{e.name}.{AXIS_NAMES[k]}@{p}")
+                    x0.append(float(e.initial[p][k]))
+        self.n_q = len(x0)
+        self.design_index: dict[str, int] = {}
+        free = [v for v in model.design.values() if not v.fixed]
+        for v in free:
+            self.design_index[v.name] = len(x0)
+            self.x_names.append(v.name)
+            x0.append(v.value)
+        self.nx = len(x0)
+        self.x0 = np.array(x0)
+        self.lower = np.full(self.nx, -math.inf)
+        self.upper = np.full(self.nx, math.inf)
+        for v in free:
+            self.lower[self.design_index[v.name]] = v.lower
+            self.upper[self.design_index[v.name]] = v.upper
+        self.consts: list[float] = []
+        self._slot_of: dict[float, int] = {}
+        for v in model.design.values():
+            if v.fixed:
+                self.design_index[v.name] = self.const_slot(v.value, shared=False)
+        for e in model.entities.values():
+            if e.kind == "fixed":
+                row = []
+                for k, c in enumerate(e.value or []):
+                    if isinstance(c, str):
+                        if c not in model.design:
+                            raise SpecError(f"{'vectors' if e.vector else 'points'}.{e.name}"
+                                            f".fixed[{k}]", f"unknown design variable {c!r}")
+                        row.append(self.design_index[c])
+                    else:
+                        row.append(self.const_slot(c, shared=False))
+                self.entity_index[e.name] = np.repeat(np.array(row)[None, :], N, axis=0)
+            elif e.kind == "prescribed":
+                t = np.empty((N, d), dtype=np.int64)
+                for i, p in enumerate(pps):
+                    for k in range(d):
+                        t[i, k] = self.const_slot(float(e.initial[p][k]), shared=False)
+                self.entity_index[e.name] = t
+
+    def const_slot(self, value: float, shared: bool = True) -> int:
+        """Index in z of a constant; literals share slots, named constants get their own."""
+        value = float(value)
+        if shared and value in self._slot_of:
+            return self._slot_of[value]
+        self.consts.append(value)
+        slot = self.nx + len(self.consts) - 1
+        if shared:
+            self._slot_of[value] = slot
+        return slot
+
+    def z_initial(self) -> np.ndarray:
+        return np.concatenate([self.x0, np.array(self.consts)])
+
+
+@dataclass
+class ConstraintReport:
+    label: str
+    kind: str
+    rows: list[str]
+    n_eq: int
+    max_abs: float
+    sum_sq: float
+
+
+class Problem:
+    """Residual Φ(x) and sparse Jacobian J(x) of a compiled model (weights applied)."""
+
+    def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance]) -> None:
+        self.layout = layout
+        self.model = layout.model
+        self.instances = instances
+        self.checks = checks
+        self.nx = layout.nx
+        self.x0 = layout.x0.copy()
+        self.lower = layout.lower
+        self.upper = layout.upper
+        self.x_names = layout.x_names
+        self.consts = np.array(layout.consts)
+        self._build_pattern()
+
+    @classmethod
+    def from_model(cls, model: Model, include_functional: bool = True) -> Problem:
+        layout = Layout(model)
+        instances: list[Instance] = []
+        checks: list[Instance] = []
+        for i, decl in enumerate(model.constraints):
+            kind_cls = KINDS[decl.kind]
+            if kind_cls.functional and not include_functional:
+                continue
+            ctx = BuildContext(layout, decl, f"constraint[{i}]")
+            kind, index = kind_cls.build(decl.fields, ctx)
+            sizes = kind.arg_sizes()
+            assert len(index) == len(sizes), decl.kind
+            index = [np.asarray(ix, dtype=np.int64).reshape(ctx.R, s)
+                     for ix, s in zip(index, sizes)]
+            inst = Instance(kind, index, decl.weight, decl.label, ctx.row_labels, decl.fields)
+            if all((ix >= layout.nx).all() for ix in index):
+                checks.append(inst)
+            else:
+                instances.append(inst)
+        return cls(layout, instances, checks)
+
+    # -- structure ----------------------------------------------------------------------------
+    def _build_pattern(self) -> None:
+        rows, cols, self.slices = [], [], []
+        offset = 0
+        for inst in self.instances:
+            R, m = inst.n_rows, inst.kind.n_eq()
+            base = offset + (np.arange(R)[:, None] * m + np.arange(m)[None, :])  # (R, m)
+            for ix in inst.index:
+                k = ix.shape[1]
+                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).ravel())
+                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).ravel())
+            self.slices.append(slice(offset, offset + R * m))
+            offset += R * m
+        self.m = offset
+        rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+        cols_a = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+        self._keep = cols_a < self.nx
+        self._rows, self._cols = rows_a[self._keep], cols_a[self._keep]
+        self._weights = np.concatenate(
+            [np.full(inst.size, inst.weight) for inst in self.instances]) if self.instances \
+            else np.zeros(0)
+
+    def z(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x, self.consts])
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def _errors(self, z: np.ndarray, instances: list[Instance]) -> list[np.ndarray]:
+        return [inst.kind.compute_error([z[ix] for ix in inst.index]) for inst in instances]
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        """Weighted Φ(x), shape ``(m,)``."""
+        z = self.z(x)
+        if not self.instances:
+            return np.zeros(0)
+        e = np.concatenate([err.ravel() for err in self._errors(z, self.instances)])
+        return e * self._weights
+
+    def jacobian(self, x: np.ndarray) -> sp.csr_matrix:
+        """Weighted ∂Φ/∂x as CSR, shape ``(m, nx)``."""
+        z = self.z(x)
+        vals = []
+        for inst in self.instances:
+            blocks = inst.kind.compute_jacobian([z[ix] for ix in inst.index])
+            for blk, ix in zip(blocks, inst.index):
+                R, m, k = inst.n_rows, inst.kind.n_eq(), ix.shape[1]
+                vals.append((np.broadcast_to(blk, (R, m, k)) * inst.weight).ravel())
+        v = np.concatenate(vals)[self._keep] if vals else np.zeros(0)
+        return sp.csr_matrix((v, (self._rows, self._cols)), shape=(self.m, self.nx))
+
+    def cost(self, x: np.ndarray) -> float:
+        """ΦᵀΦ (plain sum of squares, the paper's printed figure)."""
+        r = self.residual(x)
+        return float(r @ r)
+
+    def report(self, x: np.ndarray) -> list[ConstraintReport]:
+        """Residual of every constraint instance (unweighted) and of the target checks."""
+        z = self.z(x)
+        out = []
+        for inst, err in zip(self.instances + self.checks,
+                             self._errors(z, self.instances + self.checks)):
+            out.append(ConstraintReport(inst.label, inst.kind.name, inst.rows, inst.kind.n_eq(),
+                                        float(np.abs(err).max()) if err.size else 0.0,
+                                        float((err**2).sum())))
+        return out
+
+    # -- unpacking ----------------------------------------------------------------------------
+    def design_values(self, x: np.ndarray) -> dict[str, float]:
+        z = self.z(x)
+        return {name: float(z[i]) for name, i in self.layout.design_index.items()}
+
+    def coordinates(self, x: np.ndarray) -> dict[str, dict[str, list[float]]]:
+        """``{precision point: {entity: coordinates}}`` for every entity."""
+        z = self.z(x)
+        out: dict[str, dict[str, list[float]]] = {}
+        for i, p in enumerate(self.model.precision_points):
+            out[p] = {name: [float(v) for v in z[ix[i]]]
+                      for name, ix in self.layout.entity_index.items()}
+        return out
+
+    def with_x(self, x: np.ndarray) -> Model:
+        """The model with its design variables and moving initial values set from ``x``."""
+        m = self.model.with_design(self.design_values(x))
+        coords = self.coordinates(x)
+        for e in m.entities.values():
+            if e.kind == "moving":
+                e.initial = {p: np.array(coords[p][e.name]) for p in m.precision_points}
+        return m

@@ -1,0 +1,46 @@
+"""The one public front for synthesis: :func:`synthesize` (model) and :func:`solve` (problem)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from .model import Model
+from .problem import Problem
+from .result import SynthesisResult, rank_report
+from .solvers import METHODS
+
+
+def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
+          **options: Any) -> SynthesisResult:
+    """Minimise ΦᵀΦ over all precision-point coordinates and free design variables at once.
+
+    method
+        ``"gn"`` (paper: Gauss-Newton, step limit, line search), ``"lm"``
+        (Levenberg-Marquardt) or ``"trf"`` (scipy trust-region reflective, true bounds).
+    options
+        Passed to the method (e.g. ``step_fraction``, ``line_search_points``, ``max_iter``).
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    x0 = problem.x0 if x0 is None else np.asarray(x0, float)
+    f0 = problem.cost(x0)
+    raw = METHODS[method](problem, x0, **options)
+    x = raw.x
+    report = problem.report(x)
+    n_inst = len(problem.instances)
+    return SynthesisResult(
+        x=x, status=raw.status, message=raw.message, method=raw.method,
+        iterations=raw.iterations, objective_initial=f0, objective_final=problem.cost(x),
+        design_initial=problem.design_values(x0), design=problem.design_values(x),
+        coordinates=problem.coordinates(x),
+        constraints=[asdict(c) for c in report[:n_inst]],
+        checks=[asdict(c) for c in report[n_inst:]],
+        rank=rank_report(problem, x), history=raw.trace.x, cost_history=raw.trace.cost)
+
+
+def synthesize(model: Model, method: str = "gn", **options: Any) -> SynthesisResult:
+    """Compile ``model`` and :func:`solve` it from its initial values."""
+    return solve(model.compile(), method=method, **options)

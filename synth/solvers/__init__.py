@@ -1,0 +1,10 @@
+"""Least-squares methods, one module each; all return a :class:`synth.result.SynthesisResult`
+through the single front :func:`synth.solve.solve`."""
+
+from .gauss_newton import gauss_newton
+from .levenberg_marquardt import levenberg_marquardt
+from .trf import trf
+
+METHODS = {"gn": gauss_newton, "lm": levenberg_marquardt, "trf": trf}
+
+__all__ = ["METHODS", "gauss_newton", "levenberg_marquardt", "trf"]

@@ -1,0 +1,53 @@
+"""Pieces shared by the hand-written methods: normal-equation steps and stopping tests."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+
+@dataclass
+class Trace:
+    """What a method did: iterate history (for Fig. 9 style plots) and ΦᵀΦ per iteration."""
+
+    x: list[np.ndarray] = field(default_factory=list)
+    cost: list[float] = field(default_factory=list)
+
+    def add(self, x: np.ndarray, cost: float) -> None:
+        self.x.append(x.copy())
+        self.cost.append(cost)
+
+
+def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
+                floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+    """Solve (JᵀJ + μ D) Δx = −Jᵀr; returns (Δx, Jᵀr).
+
+    ``D = diag(JᵀJ)`` (Marquardt scaling). A relative Tikhonov ``floor`` keeps the system
+    solvable when constraints are redundant (they often are: sin/cos pairs, three-row cross
+    products) or an unknown appears in no equation; it does not move a well-posed step.
+    """
+    Jt = J.T.tocsr()
+    A = (Jt @ J).tocsc()
+    g = Jt @ r
+    d = A.diagonal()
+    scale = d.max() if d.size and d.max() > 0 else 1.0
+    reg = damping * np.maximum(d, floor * scale) + floor * scale
+    A = A + sp.diags(reg, format="csc")
+    dx = spla.spsolve(A, -g)
+    dx = np.asarray(dx).ravel()
+    if not np.all(np.isfinite(dx)):
+        raise np.linalg.LinAlgError("normal equations are singular")
+    return dx, g
+
+
+def project(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    return np.minimum(np.maximum(x, lower), upper)
+
+
+def predicted_reduction(J: sp.csr_matrix, g: np.ndarray, dx: np.ndarray) -> float:
+    """ΦᵀΦ decrease the linear model predicts for step Δx: −(2 gᵀΔx + ‖JΔx‖²)."""
+    Jd = J @ dx
+    return float(-(2.0 * g @ dx + Jd @ Jd))

@@ -1,0 +1,84 @@
+"""Gauss-Newton as in the paper (eqs 30-33, §3.4).
+
+Each increment solves the normal equations; its norm is limited to a fraction of the norm of the
+initial solution vector (the paper's 10 %), and Fig. 7's line search evaluates ΦᵀΦ at equally spaced
+points along the increment and keeps the best. Bounds are kept by projection.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..result import RawResult
+from .common import Trace, normal_step, predicted_reduction, project
+
+
+def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction: float = 0.1,
+                 line_search_points: int = 10, cost_tol: float = 1e-24, ftol: float = 1e-12,
+                 xtol: float = 1e-12) -> RawResult:
+    """Minimise ΦᵀΦ of ``problem`` from ``x0``.
+
+    step_fraction
+        Cap on ‖Δx‖ as a fraction of ‖x₀‖ (0 or None: no cap).
+    line_search_points
+        Trial points t = k/n, k = 1..n along the increment (1: plain Gauss-Newton).
+    cost_tol
+        ΦᵀΦ at or below this ends the iteration as solved.
+    ftol
+        Converged when the full Gauss-Newton step predicts a relative decrease below ftol
+        (a least-squares minimum that is not zero).
+    xtol
+        Converged when the step taken is below xtol·(xtol + ‖x‖).
+    """
+    lo, hi = problem.lower, problem.upper
+    x = project(np.asarray(x0, float).copy(), lo, hi)
+    r = problem.residual(x)
+    f = float(r @ r)
+    trace = Trace()
+    trace.add(x, f)
+    cap = step_fraction * max(np.linalg.norm(x), 1e-300) if step_fraction else np.inf
+    n = max(int(line_search_points), 1)
+    status, message = 0, f"not converged in {max_iter} iterations"
+    it = 0
+    for it in range(1, max_iter + 1):
+        if f <= cost_tol:
+            status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
+            break
+        J = problem.jacobian(x)
+        try:
+            dx, g = normal_step(J, r)
+        except np.linalg.LinAlgError as e:
+            status, message = -1, f"iteration {it}: {e}"
+            break
+        pred = predicted_reduction(J, g, dx)
+        if pred <= ftol * f:
+            status, message, it = 2, (f"stationary: Gauss-Newton step predicts a relative "
+                                      f"decrease of {pred / f:.2g}"), it - 1
+            break
+        norm = np.linalg.norm(dx)
+        if norm > cap:
+            dx *= cap / norm
+        best_f, best_x, best_r = f, None, None
+        span = 1.0
+        for _ in range(4):  # shrink the span if no trial point decreased ΦᵀΦ
+            for k in range(1, n + 1):
+                xt = project(x + (k / n) * span * dx, lo, hi)
+                rt = problem.residual(xt)
+                ft = float(rt @ rt)
+                if np.isfinite(ft) and ft < best_f:
+                    best_f, best_x, best_r = ft, xt, rt
+            if best_x is not None:
+                break
+            span /= n
+        if best_x is None:
+            status, message = -1, (f"iteration {it}: no trial point along the increment "
+                                   f"decreased ΦᵀΦ = {f:.6g}")
+            break
+        step = np.linalg.norm(best_x - x)
+        x, r, f = best_x, best_r, best_f
+        trace.add(x, f)
+        if step <= xtol * (xtol + np.linalg.norm(x)):
+            status, message = 3, f"step {step:.2g} below xtol"
+            break
+    return RawResult(x=x, status=status, message=message, iterations=it, trace=trace,
+                     method="gn")

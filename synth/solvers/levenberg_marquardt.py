@@ -1,0 +1,60 @@
+"""Levenberg-Marquardt with Marquardt scaling and Nielsen's damping update; bounds by projection."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..result import RawResult
+from .common import Trace, normal_step, predicted_reduction, project
+
+
+def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: float = 1e-3,
+                        cost_tol: float = 1e-24, ftol: float = 1e-12,
+                        xtol: float = 1e-12) -> RawResult:
+    """Minimise ΦᵀΦ; ``tau`` sets the initial damping relative to diag(JᵀJ)."""
+    lo, hi = problem.lower, problem.upper
+    x = project(np.asarray(x0, float).copy(), lo, hi)
+    r = problem.residual(x)
+    f = float(r @ r)
+    trace = Trace()
+    trace.add(x, f)
+    mu, nu = tau, 2.0
+    status, message = 0, f"not converged in {max_iter} iterations"
+    it = 0
+    J = problem.jacobian(x)
+    for it in range(1, max_iter + 1):
+        if f <= cost_tol:
+            status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
+            break
+        try:
+            dx_gn, g = normal_step(J, r)
+        except np.linalg.LinAlgError as e:
+            status, message = -1, f"iteration {it}: {e}"
+            break
+        if predicted_reduction(J, g, dx_gn) <= ftol * f:
+            status, message, it = 2, "stationary: Gauss-Newton step predicts no decrease", it - 1
+            break
+        dx, _ = normal_step(J, r, damping=mu)
+        xt = project(x + dx, lo, hi)
+        rt = problem.residual(xt)
+        ft = float(rt @ rt)
+        pred = predicted_reduction(J, g, xt - x)
+        rho = (f - ft) / pred if pred > 0 else -1.0
+        if np.isfinite(ft) and rho > 0:
+            step = np.linalg.norm(xt - x)
+            x, r, f = xt, rt, ft
+            trace.add(x, f)
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
+            nu = 2.0
+            if step <= xtol * (xtol + np.linalg.norm(x)):
+                status, message = 3, f"step {step:.2g} below xtol"
+                break
+            J = problem.jacobian(x)
+        else:
+            mu *= nu
+            nu *= 2.0
+            if mu > 1e16:
+                status, message = -1, f"iteration {it}: damping grew past 1e16 without a decrease"
+                break
+    return RawResult(x=x, status=status, message=message, iterations=it, trace=trace,
+                     method="lm")

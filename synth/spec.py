@@ -1,0 +1,291 @@
+"""Declarative spec files (TOML, read with the standard library's ``tomllib``).
+
+Every problem is raised as :class:`synth.errors.SpecError` naming the file, the field and what is
+wrong; see ``README.md`` for a commented example and ``docs/spec.md`` for every field.
+"""
+
+from __future__ import annotations
+
+import math
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+from pathlib import Path
+from typing import Any
+
+from .errors import SpecError
+from .model import Model
+
+SECTIONS = {"mechanism", "points", "vectors", "design", "constraint", "body", "drive",
+            "output", "wheel", "solver", "validate", "analysis"}
+MECHANISM_KEYS = {"name", "dim", "precision_points", "description", "units"}
+ENTITY_KEYS = {"fixed", "initial", "prescribed", "description"}
+DESIGN_KEYS = {"value", "lower", "upper", "fixed", "from", "description"}
+SOLVER_KEYS = {"method", "max_iter", "step_fraction", "line_search_points", "cost_tol", "ftol",
+               "xtol", "gtol", "tau", "continuation"}
+META_SECTIONS = ("body", "drive", "output", "wheel", "validate", "analysis")
+
+
+def _table(doc: dict, key: str, where: str) -> dict:
+    v = doc.get(key, {})
+    if not isinstance(v, dict):
+        raise SpecError(where, f"expected a table, got {type(v).__name__}")
+    return v
+
+
+def _keys(d: dict, allowed: set[str], where: str) -> None:
+    for k in d:
+        if k not in allowed:
+            raise SpecError(f"{where}.{k}", f"unknown field; allowed: {', '.join(sorted(allowed))}")
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; a missing, unreadable, non-UTF-8 or malformed file is a SpecError."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise SpecError("file", f"cannot read: {e.strerror}", str(path)) from None
+    if not raw.strip():
+        raise SpecError("file", "is empty", str(path))
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SpecError("file", f"is not UTF-8 (byte {e.start})", str(path)) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SpecError("toml", f"syntax error: {e}", str(path)) from None
+
+
+def load_spec(path: str | Path, _stack: tuple[str, ...] = ()) -> Model:
+    """Build a :class:`Model` from a spec file."""
+    path = Path(path)
+    doc = read_toml(path)
+    try:
+        return model_from_dict(doc, base=path.parent, stack=_stack + (str(path.resolve()),))
+    except SpecError as e:
+        raise e.in_file(str(path)) from None
+
+
+def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
+                    stack: tuple[str, ...] = ()) -> Model:
+    """Build a :class:`Model` from a parsed spec (raises SpecError without a file name)."""
+    for k in doc:
+        if k not in SECTIONS:
+            raise SpecError(k, f"unknown section; known: {', '.join(sorted(SECTIONS))}")
+    if "mechanism" not in doc:
+        raise SpecError("mechanism", "missing section")
+    mech = _table(doc, "mechanism", "mechanism")
+    _keys(mech, MECHANISM_KEYS, "mechanism")
+    for k in ("dim", "precision_points"):
+        if k not in mech:
+            raise SpecError(f"mechanism.{k}", "missing")
+    dim = mech["dim"]
+    if isinstance(dim, bool) or not isinstance(dim, int):
+        raise SpecError("mechanism.dim", f"expected 2 or 3, got {dim!r}")
+    pps = mech["precision_points"]
+    if not isinstance(pps, list) or not all(isinstance(p, (str, int)) and not isinstance(p, bool)
+                                            for p in pps):
+        raise SpecError("mechanism.precision_points", f"expected a list of names, got {pps!r}")
+    name = mech.get("name", "mechanism")
+    if not isinstance(name, str):
+        raise SpecError("mechanism.name", f"expected a string, got {name!r}")
+    model = Model(dim, [str(p) for p in pps], name=name)
+
+    for section, vector in (("points", False), ("vectors", True)):
+        for ename, body in _table(doc, section, section).items():
+            where = f"{section}.{ename}"
+            if not isinstance(body, dict):
+                raise SpecError(where, f"expected a table, got {body!r}")
+            _keys(body, ENTITY_KEYS, where)
+            add = model.vector if vector else model.point
+            add(str(ename), fixed=body.get("fixed"), initial=body.get("initial"),
+                prescribed=body.get("prescribed"), where=where)
+    if not model.entities:
+        raise SpecError("points", "the mechanism has no points")
+
+    for dname, body in _table(doc, "design", "design").items():
+        where = f"design.{dname}"
+        if not isinstance(body, dict):
+            body = {"value": body}
+        _keys(body, DESIGN_KEYS, where)
+        if "from" in body:
+            value = _value_from(body["from"], str(dname), base, stack, f"{where}.from")
+            if "value" in body:
+                raise SpecError(where, "give 'value' or 'from', not both")
+        elif "value" in body:
+            value = body["value"]
+        else:
+            raise SpecError(f"{where}.value", "missing")
+        model.design_variable(str(dname), value, lower=body.get("lower"),
+                              upper=body.get("upper"), fixed=body.get("fixed", False),
+                              where=where)
+
+    cons = doc.get("constraint", [])
+    if not isinstance(cons, list):
+        raise SpecError("constraint", "expected [[constraint]] entries")
+    if not cons:
+        raise SpecError("constraint", "the mechanism has no constraints")
+    for i, c in enumerate(cons):
+        where = f"constraint[{i}]"
+        if not isinstance(c, dict):
+            raise SpecError(where, "expected a table")
+        c = dict(c)
+        if "kind" not in c:
+            raise SpecError(f"{where}.kind", "missing")
+        kind = c.pop("kind")
+        if not isinstance(kind, str):
+            raise SpecError(f"{where}.kind", f"expected a string, got {kind!r}")
+        weight = c.pop("weight", 1.0)
+        label = c.pop("label", "")
+        if not isinstance(label, str):
+            raise SpecError(f"{where}.label", f"expected a string, got {label!r}")
+        at = c.pop("at", None)
+        model.add(kind, weight=weight, label=label, at=at, **c)
+    labels = [d.label for d in model.constraints]
+    for lbl in labels:
+        if labels.count(lbl) > 1:
+            raise SpecError("constraint", f"label {lbl!r} is used twice")
+
+    solver = _table(doc, "solver", "solver")
+    _keys(solver, SOLVER_KEYS, "solver")
+    model.meta["solver"] = dict(solver)
+    for s in META_SECTIONS:
+        if s in doc:
+            model.meta[s] = doc[s]
+    _check_meta(model)
+    # bind every constraint now, so a bad reference fails at load time with its field name
+    model.compile()
+    return model
+
+
+def _value_from(ref: Any, name: str, base: Path, stack: tuple[str, ...], where: str) -> float:
+    """``from = "other.toml"`` takes the synthesised value of the same-named design variable."""
+    if isinstance(ref, str):
+        ref = {"spec": ref, "variable": name}
+    if not isinstance(ref, dict) or "spec" not in ref:
+        raise SpecError(where, "expected a spec path or {spec = ..., variable = ...}")
+    path = (base / str(ref["spec"])).resolve()
+    if str(path) in stack:
+        raise SpecError(where, f"circular reference to {path.name}")
+    if not path.exists():
+        raise SpecError(where, f"spec {ref['spec']!r} not found")
+    from .solve import synthesize  # deferred: spec loading must not depend on solvers otherwise
+
+    other = load_spec(path, stack)
+    var = str(ref.get("variable", name))
+    if var not in other.design:
+        raise SpecError(where, f"{ref['spec']} has no design variable {var!r}")
+    res = synthesize(other, **solver_options(other))
+    if not res.converged:
+        raise SpecError(where, f"synthesis of {ref['spec']} did not converge: {res.message}")
+    return res.design[var]
+
+
+def solver_options(model: Model) -> dict[str, Any]:
+    """The ``[solver]`` section as keyword arguments of :func:`synth.solve.solve`."""
+    opts = dict(model.meta.get("solver", {}))
+    opts.pop("continuation", None)
+    for k, v in opts.items():
+        if k == "method":
+            if v not in ("gn", "lm", "trf"):
+                raise SpecError("solver.method", f"expected gn, lm or trf, got {v!r}")
+        elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v < 0:
+            raise SpecError(f"solver.{k}", f"expected a non-negative number, got {v!r}")
+    return opts
+
+
+def _names(v: Any, where: str, model: Model, points_only: bool = True) -> list[str]:
+    if isinstance(v, str):
+        v = [v]
+    if not isinstance(v, list) or not v:
+        raise SpecError(where, f"expected point names, got {v!r}")
+    for n in v:
+        if not isinstance(n, str) or n not in model.entities:
+            raise SpecError(where, f"unknown point {n!r}")
+        if points_only and model.entities[n].vector:
+            raise SpecError(where, f"{n!r} is a vector, expected a point")
+    return v
+
+
+def _check_meta(model: Model) -> None:
+    meta = model.meta
+    bodies = meta.get("body", [])
+    if not isinstance(bodies, list):
+        raise SpecError("body", "expected [[body]] entries")
+    seen = set()
+    for i, b in enumerate(bodies):
+        where = f"body[{i}]"
+        if not isinstance(b, dict) or "name" not in b or "points" not in b:
+            raise SpecError(where, "needs 'name' and 'points'")
+        _keys(b, {"name", "points", "vectors", "description"}, where)
+        if b["name"] in seen:
+            raise SpecError(f"{where}.name", f"body {b['name']!r} is declared twice")
+        seen.add(b["name"])
+        pts = _names(b["points"], f"{where}.points", model)
+        if len(pts) < 2:
+            raise SpecError(f"{where}.points", "a body needs at least two points")
+        if len(set(pts)) != len(pts):
+            raise SpecError(f"{where}.points", "names a point twice")
+    drive = meta.get("drive")
+    if drive is not None:
+        if not isinstance(drive, dict):
+            raise SpecError("drive", "expected a table")
+        kind = drive.get("kind")
+        if kind == "crank":
+            _keys(drive, {"kind", "pivot", "point", "range_deg", "steps"}, "drive")
+            for k in ("pivot", "point"):
+                if k not in drive:
+                    raise SpecError(f"drive.{k}", "missing")
+                _names(drive[k], f"drive.{k}", model)
+            if model.dim != 2:
+                raise SpecError("drive.kind", "a crank drive needs a planar mechanism")
+            if model.entities[drive["pivot"]].kind != "fixed":
+                raise SpecError("drive.pivot", f"{drive['pivot']!r} must be a fixed point")
+        elif kind == "coordinate":
+            _keys(drive, {"kind", "point", "axis", "range", "steps"}, "drive")
+            if "point" not in drive:
+                raise SpecError("drive.point", "missing")
+            _names(drive["point"], "drive.point", model)
+            if drive.get("axis") not in ("x", "y", "z")[:model.dim]:
+                raise SpecError("drive.axis", f"expected an axis, got {drive.get('axis')!r}")
+        else:
+            raise SpecError("drive.kind", f"expected 'crank' or 'coordinate', got {kind!r}")
+        for k in ("range_deg", "range"):
+            if k in drive:
+                r = drive[k]
+                if (not isinstance(r, list) or len(r) != 2
+                        or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                   and math.isfinite(x) for x in r) or r[0] >= r[1]):
+                    raise SpecError(f"drive.{k}", f"expected [low, high] with low < high, got {r!r}")
+    outputs = meta.get("output", [])
+    if not isinstance(outputs, list):
+        raise SpecError("output", "expected [[output]] entries")
+    for i, o in enumerate(outputs):
+        where = f"output[{i}]"
+        if not isinstance(o, dict) or "name" not in o or "kind" not in o:
+            raise SpecError(where, "needs 'name' and 'kind'")
+        if o["kind"] == "point":
+            _keys(o, {"name", "kind", "point"}, where)
+            _names(o.get("point"), f"{where}.point", model)
+        elif o["kind"] == "angle":
+            _keys(o, {"name", "kind", "segment", "target_deg", "tolerance_deg"}, where)
+            seg = _names(o.get("segment"), f"{where}.segment", model)
+            if len(seg) != 2:
+                raise SpecError(f"{where}.segment", "expected [from, to]")
+        else:
+            raise SpecError(f"{where}.kind", f"expected 'point' or 'angle', got {o['kind']!r}")
+    wheel = meta.get("wheel")
+    if wheel is not None:
+        if not isinstance(wheel, dict):
+            raise SpecError("wheel", "expected a table")
+        _keys(wheel, {"centre", "axis_point", "side", "radius", "width", "targets"}, "wheel")
+        for k in ("centre", "axis_point"):
+            if k not in wheel:
+                raise SpecError(f"wheel.{k}", "missing")
+            _names(wheel[k], f"wheel.{k}", model)
+        if wheel.get("side", "left") not in ("left", "right"):
+            raise SpecError("wheel.side", f"expected 'left' or 'right', got {wheel['side']!r}")
