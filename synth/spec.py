@@ -7,6 +7,7 @@ wrong; see ``README.md`` for a commented example and ``docs/spec.md`` for every 
 from __future__ import annotations
 
 import math
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10

@@ -5,8 +5,6 @@ Three scalar rows of which two are independent; the solvers accept the redundant
 
 from __future__ import annotations
 
-import numpy as np
-
 from .base import ConstraintKind, cross3, skew
 
 
