@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import asdict
 from typing import Any
 
@@ -27,7 +28,7 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     x0 = problem.x0 if x0 is None else np.asarray(x0, float)
     f0 = problem.cost(x0)
-    raw = METHODS[method](problem, x0, **options)
+    raw = METHODS[method](problem, x0, **_options_for(method, options))
     x = raw.x
     report = problem.report(x)
     n_inst = len(problem.instances)
@@ -39,6 +40,17 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
         constraints=[asdict(c) for c in report[:n_inst]],
         checks=[asdict(c) for c in report[n_inst:]],
         rank=rank_report(problem, x), history=raw.trace.x, cost_history=raw.trace.cost)
+
+
+def _options_for(method: str, options: dict[str, Any]) -> dict[str, Any]:
+    """Options of ``method``; options that only another method knows (e.g. the Gauss-Newton step
+    limit of a spec run with ``--method trf``) are dropped, unknown ones are an error."""
+    accepted = set(inspect.signature(METHODS[method]).parameters)
+    known = set().union(*(inspect.signature(f).parameters for f in METHODS.values()))
+    unknown = set(options) - known
+    if unknown:
+        raise ValueError(f"unknown solver option(s): {', '.join(sorted(unknown))}")
+    return {k: v for k, v in options.items() if k in accepted}
 
 
 def synthesize(model: Model, method: str = "gn", **options: Any) -> SynthesisResult:

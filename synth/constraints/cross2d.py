@@ -2,7 +2,8 @@
 
 W is twice the signed area of triangle 1-2-3: its sign is the triangle's orientation, so holding
 W's sign fixes a dyad's assembly mode. With W = 0 it aligns three points (eq 4, and across
-precision points eq 35).
+precision points eq 35). A per-precision-point value, each a design variable bounded away from
+zero, is a branch guard: the dyad cannot pass a limit position between precision points.
 """
 
 from __future__ import annotations
@@ -43,4 +44,5 @@ class Cross2D(ConstraintKind):
         if ctx.dim != 2:
             ctx.fail("kind", "cross2d needs a planar mechanism (dim = 2)")
         p1, p2, p3 = ctx.points("points", 3)
-        return cls(2), [p1, p2, p3, ctx.scalar("value", default=0.0)]
+        # per precision point values allow a sign guard: value = {pp = "g_pp"} with g_pp bounded
+        return cls(2), [p1, p2, p3, ctx.scalar("value", default=0.0, per_row=True)]
