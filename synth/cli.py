@@ -1,4 +1,4 @@
-"""The ``natsynth`` command: synthesize, export, validate, run, regress."""
+"""``natsynth synthesize``: the synthesis-only part of the CLI (``natsynth.cli`` adds the rest)."""
 
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ def cmd_synthesize(args) -> int:
     return 0 if result.converged else 1
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(extra=None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="natsynth", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("synthesize", help="solve a spec and print/write the design")
@@ -72,21 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-o", "--output", help="result JSON")
     s.add_argument("--method", choices=["gn", "lm", "trf"])
     s.set_defaults(func=cmd_synthesize)
-    _register_more(sub)
+    if extra is not None:
+        extra(sub)
     return p
 
 
-def _register_more(sub) -> None:
-    """Commands that compose synth with mjcf_export / validate (see synth/pipeline.py)."""
-    try:
-        from . import pipeline
-    except ImportError:  # pragma: no cover - pipeline ships with the package
-        return
-    pipeline.register(sub)
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+def main(argv: list[str] | None = None, extra=None) -> int:
+    """Run the CLI; ``extra(subparsers)`` adds commands (natsynth.cli adds export/validate/run)."""
+    parser = build_parser(extra)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
