@@ -1,0 +1,47 @@
+"""Export a synthesised mechanism to MuJoCo MJCF: :func:`export_mjcf` and :func:`write_mjcf`.
+
+The contract with ``validate`` (which reads these files without ``synth``) is
+``docs/mjcf_conventions.md``; in short:
+
+Structure
+    Planar mechanisms lie in z = 0 and every joint turns about +z. Fixed points are sites of the
+    world body. Each ``[[body]]`` is a MuJoCo body of a spanning tree grown from the world over
+    shared points (one shared point: hinge z / ball; two, spatial: hinge about their line; more:
+    welded); a body with no path to ground floats (slides + hinge z / ball). Each shared point the
+    tree does not hold closes a loop: site ``P:B`` on body ``B`` plus a ``connect`` equality
+    ``loop:P:B`` to the canonical site ``P``. Spatial two-point bodies between carried points are
+    two-site spatial tendons ``B`` held by tendon equalities ``rod:B`` (no spurious spin).
+    Body frames are world-aligned; the file is written assembled (sites at the pose), so every
+    equality holds at ``qpos0``.
+
+Names
+    The canonical site of point ``P`` is named ``P`` (whitespace and ``%`` percent-encoded; MuJoCo
+    tuples split names on whitespace). Derived names join escaped parts with ``:``.
+
+Drive
+    Joint ``drive``: a hinge about +z at the pivot (crank; the crank body hangs from the world by
+    it) or a slide along the world axis of the body carrying the driven point, whose frame origin
+    is that point (coordinate). Its ``ref`` is the pose's drive value, so ``qpos`` of ``drive`` is
+    the absolute drive value: the angle of point − pivot from +x (rad, unwrapped) or the point's
+    world coordinate (length unit). Joint equality ``drive`` holds ``qpos = qpos0 + eq_data[e, 0]``;
+    to set an absolute value ``v``: ``m.eq_data[e, 0] = v - m.qpos0[m.jnt_qposadr[j]]``.
+
+Metadata (``<custom>``; a text, tuple and/or numeric under one name)
+    ``natsynth:format`` (text ``natsynth-mjcf 1``), ``natsynth:mechanism`` (text),
+    ``natsynth:dim`` (numeric), ``natsynth:points`` (tuple of the canonical sites; prm 1 = fixed),
+    ``natsynth:drive`` (text ``crank`` / ``coordinate z``; tuple: joint, equality, driven-point
+    site, pivot site), ``natsynth:drive_range`` (numeric, absolute low/high),
+    ``natsynth:pose_correction`` (numeric: largest Newton correction of the given pose, length),
+    ``natsynth:wheel`` (text side; tuple centre and axis-point sites; numeric radius, width),
+    ``natsynth:output:NAME`` (text ``point``/``angle``; tuple of its sites).
+
+Solver
+    ``discrete`` integrator, Newton, tolerance 1e-12, gravity 0, contacts off, equality
+    ``solref 0.0001 1`` / ``solimp 0.99 0.9999 0.001 0.5 2`` (``integrator="implicitfast"``: 1 ms,
+    ``solref 0.002 1``), joint damping 50/s × mass scale. Unit masses with explicit inertias:
+    the sweep is quasi-static, so masses only set how fast it settles.
+"""
+
+from .export import ExportError, export_mjcf, write_mjcf
+
+__all__ = ["ExportError", "export_mjcf", "write_mjcf"]

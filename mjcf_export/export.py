@@ -1,0 +1,412 @@
+"""Write a synthesised mechanism as MJCF text (see the package docstring for the conventions)."""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from synth.io import atomic_write_text
+from synth.model import Model
+
+from .names import Registry, derived, escape
+from .topology import Node, Plan, plan
+
+FORMAT = "natsynth-mjcf 1"
+
+# Quasi-static settings measured in shared/docs/mujoco-notes.md (mujoco 4.0.1): stiff equalities
+# (timeconst 1e-4 with refsafe off) and a Newton solver to 1e-12 settle a closed loop in a few steps.
+INTEGRATORS: dict[str, dict[str, str]] = {
+    "discrete": {"timestep": "0.01", "solref": "0.0001 1"},
+    "implicitfast": {"timestep": "0.001", "solref": "0.002 1"},
+}
+SOLIMP = "0.99 0.9999 0.001 0.5 2"
+DAMPING_RATE = 50.0   # 1/s: joint damping = rate × (body mass or mass·L²); ~50 in the notes
+ARMATURE_RATIO = 1e-3  # armature as a fraction of the body inertia scale: keeps M well conditioned
+
+RGBA = {
+    "link": "0.30 0.50 0.80 1",
+    "pin": "0.85 0.85 0.85 1",
+    "ground": "0.45 0.45 0.45 1",
+    "rod": "0.85 0.45 0.20 1",
+    "wheel": "0.15 0.15 0.15 0.6",
+    "point": "0.90 0.20 0.20 1",
+}
+
+
+class ExportError(ValueError):
+    """The model, design and pose cannot be written as a consistent MJCF file."""
+
+
+def _f(x: float) -> str:
+    """Shortest text that reads back as the same double (repr), without a trailing ``.0``."""
+    x = float(x)
+    if x == 0.0:
+        return "0"  # also turns -0.0 into 0
+    s = repr(x)
+    return s[:-2] if s.endswith(".0") else s
+
+
+def _v(xs: Sequence[float] | np.ndarray) -> str:
+    return " ".join(_f(x) for x in xs)
+
+
+def _sub(parent: ET.Element, tag: str, **attrs: Any) -> ET.Element:
+    """A child element; ``None`` attributes are left out, the rest turned into text."""
+    el = ET.SubElement(parent, tag)
+    for k, v in attrs.items():
+        if v is None:
+            continue
+        k = k.rstrip("_")  # class_ → class
+        el.set(k, v if isinstance(v, str) else (_v(v) if np.ndim(v) else _f(v)))
+    return el
+
+
+def _bodies(model: Model) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """The rigid groups: ``[[body]]`` entries, plus rods from distance constraints for any moving
+    point no body holds (so a spec without ``[[body]]`` still exports)."""
+    notes: list[str] = []
+    points = [n for n, e in model.entities.items() if not e.vector]
+    out = [(str(b["name"]), [p for p in b["points"] if p in points]) for b in model.meta.get("body", [])]
+    covered = {p for _, ps in out for p in ps}
+    moving = [p for p in points if model.entities[p].kind != "fixed"]
+    if all(p in covered for p in moving):
+        return out, notes
+    names = {n for n, _ in out}
+    for c in model.constraints:
+        if c.kind != "distance" or c.at is not None:
+            continue
+        pair = c.fields.get("points")
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+            continue
+        if any("@" in p for p in pair) or not any(p in moving and p not in covered for p in pair):
+            continue
+        name = c.label if c.label not in names else f"{c.label}:{pair[0]}-{pair[1]}"
+        out.append((name, list(pair)))
+        names.add(name)
+        covered.update(pair)
+        notes.append(f"rod {name!r} from distance constraint {c.label!r} (no [[body]] holds "
+                     f"{' or '.join(p for p in pair if p in moving)})")
+    missing = [p for p in moving if p not in covered]
+    if missing:
+        raise ExportError(f"moving points {missing} belong to no [[body]] and no distance constraint: "
+                          "declare the rigid bodies that carry them")
+    return out, notes
+
+
+def _pose_coords(model: Model, design: dict[str, float],
+                 pose: dict[str, list[float]]) -> dict[str, np.ndarray]:
+    """World coordinates (3,) of every point; fixed points from the pose, else from their values."""
+    out: dict[str, np.ndarray] = {}
+    for name, e in model.entities.items():
+        if e.vector:
+            continue
+        if name in pose:
+            c = np.asarray(pose[name], float)
+        elif e.kind == "fixed":
+            c = np.array([design[v] if isinstance(v, str) else v for v in e.value], float)
+        else:
+            raise ExportError(f"the pose has no coordinates for point {name!r}")
+        if c.shape != (model.dim,) or not np.all(np.isfinite(c)):
+            raise ExportError(f"point {name!r}: expected {model.dim} finite coordinates, "
+                              f"got {pose.get(name)!r}")
+        out[name] = np.concatenate([c, np.zeros(3 - model.dim)])
+    return out
+
+
+def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float]],
+              drive: dict[str, Any]) -> dict[str, list[float]]:
+    """Newton-polish the pose on the frozen design's geometric constraints at its own drive value.
+
+    Why: a synthesis result satisfies its constraints only to the solver tolerance (or, for an
+    over-determined problem, not at all); MuJoCo would hold whatever geometry the file states.
+    Solving the analysis model makes every body, rod and loop in the file the design's own.
+    """
+    from synth.kinematics import Analysis, Drive
+
+    drv = Drive.from_meta(drive)
+    full = {n: list(v) for n, v in pose.items()}
+    an = Analysis(model, design, full, drv)
+    q, ok = an.solve(drv.value(full), an.q0, tol=1e-14)
+    if not ok:
+        q, ok = an.solve(drv.value(full), an.q0, tol=1e-12)
+    if not ok:
+        raise ExportError("the pose does not assemble at the given design (Newton did not converge); "
+                          "pass a configuration of this design or assemble=False")
+    return an.coordinates(q)
+
+
+def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
+                drive_range: tuple[float, float] | None = None, assemble: bool = True,
+                integrator: str = "discrete", rods: str = "auto") -> str:
+    """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
+
+    Parameters
+    ----------
+    model
+        The mechanism; ``model.meta`` gives ``body``, ``drive``, ``output`` and ``wheel``.
+    design
+        Design-variable values (length unit, rad, ...); missing ones take the model's values.
+    pose
+        ``{entity name: coordinates}`` of one assembled configuration (length unit), e.g.
+        ``SynthesisResult.coordinates["1"]`` or ``Analysis.coordinates(q)``.
+    drive_range
+        ``(low, high)`` absolute drive values written as ``natsynth:drive_range`` (rad for a
+        crank, length unit for a coordinate drive). Default: the spec's ``range_deg`` / ``range``.
+    assemble
+        Newton-polish ``pose`` on the design's geometric constraints first (needs a drive); the
+        largest point correction is written as ``natsynth:pose_correction`` (length unit).
+    integrator
+        ``"discrete"`` (default, see the MuJoCo notes) or ``"implicitfast"`` (the fallback).
+    rods
+        ``"auto"``: spatial two-point bodies between carried points become tendons; ``"body"``:
+        always bodies with a ball joint.
+
+    Returns
+    -------
+    str
+        The MJCF document (UTF-8 text).
+    """
+    if integrator not in INTEGRATORS:
+        raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    if rods not in ("auto", "body"):
+        raise ExportError(f"rods must be 'auto' or 'body', got {rods!r}")
+    meta = model.meta
+    drive = meta.get("drive")
+    full_design = {k: float(v.value) for k, v in model.design.items()}
+    full_design.update({k: float(v) for k, v in design.items()})
+    correction = None
+    if assemble and drive is not None:
+        polished = _assemble(model, full_design, pose, drive)
+        given = _pose_coords(model, full_design, pose)
+        coords = _pose_coords(model, full_design, {**pose, **polished})
+        correction = max(float(np.abs(coords[p] - given[p]).max()) for p in coords)
+    else:
+        coords = _pose_coords(model, full_design, pose)
+    fixed = {n for n, e in model.entities.items() if e.kind == "fixed" and not e.vector}
+    bodies, notes = _bodies(model)
+    try:
+        pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods)
+    except ValueError as e:
+        raise ExportError(str(e)) from None
+    pl.notes[:0] = notes
+    if drive is not None and drive_range is None:
+        if "range_deg" in drive:
+            drive_range = tuple(math.radians(x) for x in drive["range_deg"])
+        elif "range" in drive:
+            drive_range = tuple(float(x) for x in drive["range"])
+    return _Writer(model, coords, fixed, pl, integrator, drive_range, correction).xml()
+
+
+def write_mjcf(path: str | os.PathLike, xml: str) -> None:
+    """Write ``xml`` to ``path`` atomically (never a half-written file)."""
+    atomic_write_text(path, xml)
+
+
+class _Writer:
+    """Turns a :class:`Plan` into an element tree; one method per MJCF section."""
+
+    def __init__(self, model: Model, coords: dict[str, np.ndarray], fixed: set[str], pl: Plan,
+                 integrator: str, drive_range: tuple[float, float] | None,
+                 correction: float | None) -> None:
+        self.model, self.coords, self.fixed, self.plan = model, coords, fixed, pl
+        self.integrator, self.drive_range, self.correction = integrator, drive_range, correction
+        self.points = [n for n, e in model.entities.items() if not e.vector]
+        allc = np.array(list(coords.values()))
+        lo, hi = allc.min(axis=0), allc.max(axis=0)
+        self.center = (lo + hi) / 2
+        # the length scale sizes the visuals and the inertias: mechanisms come in m, mm or
+        # the paper's unitless numbers
+        self.L = float(np.linalg.norm(hi - lo)) or 1.0
+        self.r = 0.012 * self.L
+        self.names = Registry()
+        self.names.claim("body", "world", exact=True)
+        self.names.claim("joint", "drive", exact=True)
+        self.names.claim("equality", "drive", exact=True)
+        try:
+            self.site = {p: self.names.claim("site", escape(p), exact=True) for p in self.points}
+        except ValueError as e:
+            raise ExportError(f"{e}: two point names differ only in escaped characters") from None
+        self.body_name = {n.name: self.names.claim("body", escape(n.name)) for n in pl.nodes}
+        self.loop_site = {(p, n.name): self.names.claim("site", derived(p, n.name)) for p, n in pl.loops}
+        self.tendon_name = {r[0]: self.names.claim("tendon", escape(r[0])) for r in pl.rods}
+
+    # -- document ------------------------------------------------------------------------------
+    def xml(self) -> str:
+        m = self.model
+        root = ET.Element("mujoco", model=escape(m.name))
+        root.append(ET.Comment(f" {m.name}: written by natsynth mjcf_export ({FORMAT}); names and "
+                               f"<custom> entries: docs/mjcf_conventions.md "))
+        _sub(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+        opt = INTEGRATORS[self.integrator]
+        o = _sub(root, "option", timestep=opt["timestep"], integrator=self.integrator, solver="Newton",
+                 iterations="50", tolerance="1e-12", gravity="0 0 0")
+        _sub(o, "flag", contact="disable", refsafe="disable")
+        _sub(root, "statistic", center=self.center, extent=self.L / 2)
+        self._defaults(root)
+        self._custom(root)
+        wb = _sub(root, "worldbody")
+        self._world(wb)
+        for node in self.plan.roots:
+            self._body(wb, node)
+        if self.plan.rods:
+            t = _sub(root, "tendon")
+            for name, a, b in self.plan.rods:
+                sp = _sub(t, "spatial", name=self.tendon_name[name], class_="rod")
+                _sub(sp, "site", site=self.site[a])
+                _sub(sp, "site", site=self.site[b])
+        self._equality(root)
+        ET.indent(root, space="  ")
+        return ET.tostring(root, encoding="unicode", xml_declaration=False) + "\n"
+
+    def _defaults(self, root: ET.Element) -> None:
+        r, L = self.r, self.L
+        inertia = L * L  # unit mass: rotational damping/armature scale with mass·L²
+        d = _sub(root, "default")
+        _sub(d, "geom", contype="0", conaffinity="0", group="1")
+        _sub(d, "site", type="sphere", size=0.6 * r, rgba=RGBA["point"], group="2")
+        _sub(d, "equality", solref=INTEGRATORS[self.integrator]["solref"], solimp=SOLIMP)
+        for kind, scale in (("hinge", inertia), ("ball", inertia), ("slide", 1.0)):
+            _sub(_sub(d, "default", class_=kind), "joint", type=kind, damping=DAMPING_RATE * scale,
+                 armature=ARMATURE_RATIO * scale)
+        _sub(_sub(d, "default", class_="link"), "geom", type="capsule", size=r, rgba=RGBA["link"])
+        _sub(_sub(d, "default", class_="pin"), "geom", type="sphere", size=1.6 * r, rgba=RGBA["pin"])
+        _sub(_sub(d, "default", class_="ground"), "geom", type="sphere", size=2.2 * r, rgba=RGBA["ground"])
+        _sub(_sub(d, "default", class_="wheel"), "geom", type="cylinder", rgba=RGBA["wheel"])
+        _sub(_sub(d, "default", class_="rod"), "tendon", width=0.8 * r, rgba=RGBA["rod"])
+
+    # -- metadata ------------------------------------------------------------------------------
+    def _custom(self, root: ET.Element) -> None:
+        meta = self.model.meta
+        c = _sub(root, "custom")
+        _sub(c, "text", name="natsynth:format", data=FORMAT)
+        _sub(c, "text", name="natsynth:mechanism", data=self.model.name)
+        _sub(c, "numeric", name="natsynth:dim", data=str(self.model.dim))
+        tup = _sub(c, "tuple", name="natsynth:points")
+        for p in self.points:
+            _sub(tup, "element", objtype="site", objname=self.site[p], prm="1" if p in self.fixed else "0")
+        drive = meta.get("drive")
+        if drive is not None:
+            words = "crank" if drive["kind"] == "crank" else f"coordinate {drive['axis']}"
+            _sub(c, "text", name="natsynth:drive", data=words)
+            tup = _sub(c, "tuple", name="natsynth:drive")
+            _sub(tup, "element", objtype="joint", objname="drive")
+            _sub(tup, "element", objtype="equality", objname="drive")
+            _sub(tup, "element", objtype="site", objname=self.site[drive["point"]])
+            if drive["kind"] == "crank":
+                _sub(tup, "element", objtype="site", objname=self.site[drive["pivot"]])
+            if self.drive_range is not None:
+                _sub(c, "numeric", name="natsynth:drive_range", data=_v(self.drive_range))
+        if self.correction is not None:
+            _sub(c, "numeric", name="natsynth:pose_correction", data=_f(self.correction))
+        wheel = meta.get("wheel")
+        if wheel is not None:
+            radius, width = self._wheel_size(wheel)
+            _sub(c, "text", name="natsynth:wheel", data=str(wheel.get("side", "left")))
+            tup = _sub(c, "tuple", name="natsynth:wheel")
+            _sub(tup, "element", objtype="site", objname=self.site[wheel["centre"]])
+            _sub(tup, "element", objtype="site", objname=self.site[wheel["axis_point"]])
+            _sub(c, "numeric", name="natsynth:wheel", data=_v([radius, width]))
+        for out in meta.get("output", []):
+            name = f"natsynth:output:{out['name']}"
+            _sub(c, "text", name=name, data=out["kind"])
+            tup = _sub(c, "tuple", name=name)
+            for p in ([out["point"]] if out["kind"] == "point" else out["segment"]):
+                _sub(tup, "element", objtype="site", objname=self.site[p])
+
+    def _wheel_size(self, wheel: dict[str, Any]) -> tuple[float, float]:
+        radius = float(wheel.get("radius", 0.25 * self.L))
+        return radius, float(wheel.get("width", 0.3 * radius))
+
+    # -- bodies --------------------------------------------------------------------------------
+    def _links(self, parent: ET.Element, pts: list[str], origin: np.ndarray) -> None:
+        """Capsules: every edge of a body of up to three points, else a minimum spanning tree
+        (readable for the seven-point knuckle, and n−1 geoms instead of n(n−1)/2)."""
+        xyz = [self.coords[p] - origin for p in pts]
+        n = len(pts)
+        if n <= 3:
+            edges = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        else:
+            edges, inside = [], {0}
+            while len(inside) < n:
+                i, j = min(((i, j) for i in inside for j in range(n) if j not in inside),
+                           key=lambda e: np.linalg.norm(xyz[e[0]] - xyz[e[1]]))
+                edges.append((i, j))
+                inside.add(j)
+        for i, j in edges:
+            if np.linalg.norm(xyz[i] - xyz[j]) > 1e-9 * self.L:  # a zero-length capsule is an error
+                _sub(parent, "geom", class_="link", fromto=np.concatenate([xyz[i], xyz[j]]))
+
+    def _world(self, wb: ET.Element) -> None:
+        c, L = self.center, self.L
+        _sub(wb, "light", name="key", directional="true", pos=c + np.array([0.5, -0.5, 2.0]) * L,
+             dir=[-0.25, 0.25, -1.0])
+        if self.model.dim == 2:
+            _sub(wb, "camera", name="overview", pos=c + np.array([0, 0, 1.6 * L]), xyaxes="1 0 0 0 1 0")
+        else:
+            d = np.array([1.0, -1.0, 0.8]) / np.linalg.norm([1.0, -1.0, 0.8])
+            x = np.cross([0, 0, 1.0], d)
+            x /= np.linalg.norm(x)
+            _sub(wb, "camera", name="overview", pos=c + 1.5 * L * d,
+                 xyaxes=np.concatenate([x, np.cross(d, x)]))
+        for _, pts in self.plan.ground_bodies:
+            self._links(wb, pts, np.zeros(3))
+        for p in self.points:
+            if p in self.fixed:
+                _sub(wb, "geom", class_="ground", pos=self.coords[p])
+                _sub(wb, "site", name=self.site[p], pos=self.coords[p])
+        wheel = self.model.meta.get("wheel")
+        if wheel is not None and self.plan.canonical.get(wheel["centre"]) is None:
+            self._wheel(wb, np.zeros(3))
+
+    def _wheel(self, parent: ET.Element, origin: np.ndarray) -> None:
+        wheel = self.model.meta["wheel"]
+        radius, width = self._wheel_size(wheel)
+        ctr, ax = self.coords[wheel["centre"]], self.coords[wheel["axis_point"]]
+        a = (ctr - ax) / np.linalg.norm(ctr - ax)  # spin axis, outboard
+        _sub(parent, "geom", name=self.names.claim("geom", "wheel"), class_="wheel", size=[radius],
+             fromto=np.concatenate([ctr - origin - a * width / 2, ctr - origin + a * width / 2]))
+
+    def _body(self, parent_el: ET.Element, node: Node) -> None:
+        parent_origin = node.parent.origin if node.parent is not None else np.zeros(3)
+        bname = self.body_name[node.name]
+        el = _sub(parent_el, "body", name=bname, pos=node.origin - parent_origin)
+        el.append(ET.Comment(f" attached: {node.attached} "))
+        xyz = np.array([self.coords[p] for p in node.points])
+        ext = float(np.linalg.norm(xyz.max(axis=0) - xyz.min(axis=0)))
+        rg = max(0.5 * ext, 0.05 * self.L)  # radius of gyration; a floor keeps tiny links compiling
+        _sub(el, "inertial", pos=xyz.mean(axis=0) - node.origin, mass="1", diaginertia=[rg * rg] * 3)
+        for j in node.joints:
+            name = "drive" if j.role == "drive" else self.names.claim("joint", derived(node.name, j.role))
+            _sub(el, "joint", name=name, class_=j.kind, axis=None if j.axis is None else j.axis,
+                 ref=_f(j.ref) if j.ref != 0.0 and j.kind != "ball" else None)
+        self._links(el, node.points, node.origin)
+        for p in node.points:
+            _sub(el, "geom", class_="pin", pos=self.coords[p] - node.origin)
+        for p in node.points:
+            if self.plan.canonical[p] is node:
+                _sub(el, "site", name=self.site[p], pos=self.coords[p] - node.origin)
+            elif (p, node.name) in self.loop_site:
+                _sub(el, "site", name=self.loop_site[(p, node.name)], pos=self.coords[p] - node.origin)
+        wheel = self.model.meta.get("wheel")
+        if wheel is not None and self.plan.canonical.get(wheel["centre"]) is node:
+            self._wheel(el, node.origin)
+        for child in node.children:
+            self._body(el, child)
+
+    # -- equalities ----------------------------------------------------------------------------
+    def _equality(self, root: ET.Element) -> None:
+        eq = _sub(root, "equality")
+        if self.model.meta.get("drive") is not None:
+            _sub(eq, "joint", name="drive", joint1="drive", polycoef="0 0 0 0 0")
+        for p, node in self.plan.loops:
+            _sub(eq, "connect", name=self.names.claim("equality", derived("loop", p, node.name)),
+                 site1=self.loop_site[(p, node.name)], site2=self.site[p])
+        for name, _, _ in self.plan.rods:
+            # polycoef 0: hold the tendon at its length in this (assembled) file, i.e. the design length
+            _sub(eq, "tendon", name=self.names.claim("equality", derived("rod", name)),
+                 tendon1=self.tendon_name[name], polycoef="0 0 0 0 0")

@@ -1,0 +1,56 @@
+"""MJCF names: escaping of spec names and a registry that keeps names unique per object type.
+
+MuJoCo 4.0.1 accepts any character in a name except that ``<tuple>`` splits object names on
+whitespace (measured: a site named ``"p q"`` cannot be referenced from a tuple). We therefore
+percent-encode whitespace and ``%`` only, so the canonical site of point ``P`` is named exactly
+``P`` for every ordinary spec name. Derived names join encoded parts with ``:``; inside a part a
+``:`` is encoded too, so a derived name splits back into its parts unambiguously.
+"""
+
+from __future__ import annotations
+
+
+def escape(name: str) -> str:
+    """A spec name as an MJCF name: whitespace and ``%`` percent-encoded, else verbatim."""
+    out = []
+    for ch in name:
+        if ch == "%" or ch.isspace():
+            out.append("".join(f"%{b:02X}" for b in ch.encode("utf-8")))
+        else:
+            out.append(ch)
+    return "".join(out) or "%00"  # an empty name would mean "unnamed" in MJCF
+
+
+def escape_part(name: str) -> str:
+    """A component of a derived name: as :func:`escape`, and ``:`` encoded as ``%3A``."""
+    return escape(name).replace(":", "%3A")
+
+
+def derived(*parts: str) -> str:
+    """``derived("P", "B")`` → ``"P:B"`` with each part escaped by :func:`escape_part`."""
+    return ":".join(escape_part(p) for p in parts)
+
+
+class Registry:
+    """Names handed out per MJCF object type (MJCF names are unique per type, not globally)."""
+
+    def __init__(self) -> None:
+        self._used: dict[str, set[str]] = {}
+
+    def claim(self, objtype: str, name: str, *, exact: bool = False) -> str:
+        """Reserve ``name`` for ``objtype``; a clash gets ``#2``, ``#3``, ... appended.
+
+        ``exact`` names (the canonical point sites, ``drive``) must not change: a clash is an
+        error, because other tools look these names up verbatim.
+        """
+        used = self._used.setdefault(objtype, set())
+        if name not in used:
+            used.add(name)
+            return name
+        if exact:
+            raise ValueError(f"MJCF {objtype} name {name!r} is needed twice")
+        k = 2
+        while f"{name}#{k}" in used:
+            k += 1
+        used.add(f"{name}#{k}")
+        return f"{name}#{k}"

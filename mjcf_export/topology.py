@@ -1,0 +1,221 @@
+"""From rigid groups of points to a MuJoCo kinematic tree plus loop-closing equalities.
+
+Pure geometry and graph work, no XML: :func:`plan` returns a :class:`Plan` that
+:mod:`mjcf_export.export` writes out.
+
+* Ground is the set of fixed points. A body is a spec ``[[body]]`` (its fixed points are ground
+  attachments). A body whose points are all fixed is part of ground.
+* Spatial two-point bodies whose two points are both carried by ground or by a bigger body are
+  **rods**: a two-site spatial tendon with a tendon equality (a distance constraint without extra
+  degrees of freedom, see ``shared/docs/mujoco-notes.md``).
+* The other bodies form a spanning tree, breadth first from the world over shared points. The
+  joint to the parent depends on the shared points: one point → hinge about z (planar) or ball
+  (spatial); two points (spatial) → hinge about their line; more (or two, planar) → no joint
+  (welded). A body with no path to the world floats: slides x, y(, z) + hinge z / ball.
+* The drive forces two choices: a crank body hangs from the world by the ``drive`` hinge at the
+  pivot; the body carrying a coordinate-driven point floats with its origin at that point and its
+  slide along the drive axis is the ``drive`` joint.
+* Every shared point not already held by a tree joint closes a loop: a site ``P:B`` on body B and
+  a ``connect`` equality to the canonical site ``P``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+AXIS_NAMES = ("x", "y", "z")
+
+
+@dataclass
+class Joint:
+    """A joint of a body, at the body origin. ``axis`` is a world (= local) unit vector."""
+
+    kind: str                      # "hinge", "ball" or "slide"
+    role: str                      # name suffix ("hinge", "ball", "slide_x", ...) or "drive"
+    axis: np.ndarray | None = None
+    ref: float = 0.0               # joint value of the written pose (rad or length)
+
+
+@dataclass
+class Node:
+    """One MuJoCo body (world-aligned frame with origin ``origin`` in world coordinates)."""
+
+    name: str                      # spec body name
+    points: list[str]
+    origin: np.ndarray
+    parent: Node | None = None     # None: child of the world
+    joints: list[Joint] = field(default_factory=list)
+    held: set[str] = field(default_factory=set)  # points made coincident by the joint to the parent
+    children: list[Node] = field(default_factory=list)
+    attached: str = ""             # how it was attached (for the plan's description)
+
+
+@dataclass
+class Plan:
+    nodes: list[Node]              # breadth-first order (parents before children)
+    roots: list[Node]              # children of the world
+    rods: list[tuple[str, str, str]]              # (spec body name, point a, point b)
+    ground_bodies: list[tuple[str, list[str]]]    # bodies with only fixed points (drawn on world)
+    canonical: dict[str, Node | None]             # point → body of its canonical site (None: world)
+    loops: list[tuple[str, Node]]                 # (point, body): site P:B connected to site P
+    notes: list[str] = field(default_factory=list)
+
+
+def _collinear(pts: list[np.ndarray], tol: float) -> bool:
+    if len(pts) < 3:
+        return True
+    a = pts[0]
+    d = pts[1] - a
+    nd = np.linalg.norm(d)
+    if nd <= tol:
+        return True
+    return all(np.linalg.norm(np.cross(d / nd, p - a)) <= tol for p in pts[2:])
+
+
+def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[tuple[str, list[str]]],
+         drive: dict | None, rods: str = "auto") -> Plan:
+    """Lay out the tree. ``coords``: point → world coordinates (3,), already assembled.
+
+    Parameters
+    ----------
+    dim
+        2 (planar, every joint rotates about z) or 3.
+    coords
+        World coordinates of every point, length unit.
+    fixed
+        Names of the ground points.
+    bodies
+        ``(name, points)`` rigid groups, spec order.
+    drive
+        The spec's ``[drive]`` table or None.
+    rods
+        ``"auto"``: spatial two-point bodies between carried points become tendons; ``"body"``:
+        never.
+    """
+    scale = max((float(np.abs(c).max()) for c in coords.values()), default=1.0) or 1.0
+    tol = 1e-9 * scale
+    notes: list[str] = []
+    ground_bodies = [(n, p) for n, p in bodies if all(q in fixed for q in p)]
+    moving_bodies = [(n, p) for n, p in bodies if not all(q in fixed for q in p)]
+
+    crank = None
+    if drive is not None and drive.get("kind") == "crank":
+        crank = next((n for n, p in moving_bodies if drive["pivot"] in p and drive["point"] in p), None)
+        if crank is None:
+            raise ValueError(f"no [[body]] holds both the crank pivot {drive['pivot']!r} and point "
+                             f"{drive['point']!r}; add one (the crank must be a body)")
+
+    # rods: spatial two-point bodies whose points are carried by ground or by a bigger body
+    big = [set(p) for n, p in moving_bodies if len(p) > 2]
+    carried = set(fixed).union(*big) if big else set(fixed)
+    rod_list: list[tuple[str, str, str]] = []
+    tree_bodies: list[tuple[str, list[str]]] = []
+    for n, p in moving_bodies:
+        if rods == "auto" and dim == 3 and len(p) == 2 and n != crank and all(q in carried for q in p):
+            rod_list.append((n, p[0], p[1]))
+        else:
+            tree_bodies.append((n, p))
+
+    driven = None
+    if drive is not None and drive.get("kind") == "coordinate":
+        cands = [(len(p), -i, n) for i, (n, p) in enumerate(tree_bodies) if drive["point"] in p]
+        if not cands:
+            raise ValueError(f"the driven point {drive['point']!r} is on no moving body")
+        driven = max(cands)[2]
+
+    nodes: list[Node] = []
+    roots: list[Node] = []
+    placed: dict[str, Node] = {}
+    pending = [n for n, _ in tree_bodies]
+    pts_of = dict(tree_bodies)
+
+    def add(node: Node, parent: Node | None) -> None:
+        node.parent = parent
+        (parent.children if parent else roots).append(node)
+        nodes.append(node)
+        placed[node.name] = node
+        pending.remove(node.name)
+
+    def floating(name: str, origin_point: str, drive_axis: str | None) -> Node:
+        node = Node(name, pts_of[name], coords[origin_point].copy(), attached="floating")
+        for i in range(dim):
+            ax = np.eye(3)[i]
+            if drive_axis == AXIS_NAMES[i]:
+                node.joints.append(Joint("slide", "drive", ax, float(coords[origin_point][i])))
+            else:
+                node.joints.append(Joint("slide", f"slide_{AXIS_NAMES[i]}", ax))
+        node.joints.append(Joint("hinge", "hinge", np.array([0.0, 0.0, 1.0])) if dim == 2
+                           else Joint("ball", "ball"))
+        return node
+
+    def attach(name: str, parent: Node | None, shared: list[str]) -> Node:
+        pts = [coords[s] for s in shared]
+        node = Node(name, pts_of[name], pts[0].copy())
+        if dim == 2 and len(shared) == 1:
+            node.joints.append(Joint("hinge", "hinge", np.array([0.0, 0.0, 1.0])))
+            node.held = {shared[0]}
+        elif dim == 3 and len(shared) == 1:
+            node.joints.append(Joint("ball", "ball"))
+            node.held = {shared[0]}
+        elif dim == 3 and _collinear(pts, tol):
+            # revolute about the line through the shared points: keeps the body's one rotation
+            far = max(range(len(pts)), key=lambda k: np.linalg.norm(pts[k] - pts[0]))
+            axis = pts[far] - pts[0]
+            node.joints.append(Joint("hinge", "hinge", axis / np.linalg.norm(axis)))
+            node.held = set(shared)
+        else:
+            node.held = set(shared)  # welded: no joint
+        node.attached = f"{'world' if parent is None else parent.name} at {', '.join(shared)}"
+        return node
+
+    if crank is not None:
+        pv = drive["pivot"]
+        d = coords[drive["point"]] - coords[pv]
+        node = Node(crank, pts_of[crank], coords[pv].copy(), held={pv}, attached=f"world at {pv} (drive)")
+        node.joints.append(Joint("hinge", "drive", np.array([0.0, 0.0, 1.0]), math.atan2(d[1], d[0])))
+        add(node, None)
+    # breadth-first over shared points: the world's tree first, then the driven body's, then any
+    # body left without a path to ground floats (biggest first)
+    queue: deque[Node] = deque()
+
+    def drain() -> None:
+        while queue:
+            cur = queue.popleft()
+            for n in list(pending):
+                shared = [p for p in pts_of[n] if p in cur.points]
+                if shared and n != driven:
+                    child = attach(n, cur, shared)
+                    add(child, cur)
+                    queue.append(child)
+
+    for n in list(pending):
+        shared = [p for p in pts_of[n] if p in fixed]
+        if shared and n != driven:
+            add(attach(n, None, shared), None)
+    queue.extend(roots)
+    drain()
+    if driven is not None:
+        node = floating(driven, drive["point"], drive["axis"])
+        add(node, None)
+        driven = None  # placed: later bodies may hang from it
+        queue.append(node)
+        drain()
+    while pending:
+        name = max(pending, key=lambda n: (len(pts_of[n]), -pending.index(n)))
+        node = floating(name, pts_of[name][0], None)
+        add(node, None)
+        notes.append(f"body {name!r} has no path to ground: it floats")
+        queue.append(node)
+        drain()
+
+    canonical: dict[str, Node | None] = {p: None for p in fixed}
+    for node in nodes:
+        for p in node.points:
+            canonical.setdefault(p, node)
+    loops = [(p, node) for node in nodes for p in node.points
+             if canonical[p] is not node and p not in node.held]
+    return Plan(nodes, roots, rod_list, ground_bodies, canonical, loops, notes)
