@@ -128,6 +128,9 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     """
     from synth.kinematics import Analysis, Drive
 
+    if drive["kind"] == "crank" and model.dim != 2:
+        raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
+                          "polished: pass assemble=False with an exactly assembled pose")
     drv = Drive.from_meta(drive)
     full = {n: list(v) for n, v in pose.items()}
     an = Analysis(model, design, full, drv)
@@ -271,8 +274,9 @@ class _Writer:
         _sub(d, "site", type="sphere", size=0.6 * r, rgba=RGBA["point"], group="2")
         _sub(d, "equality", solref=INTEGRATORS[self.integrator]["solref"], solimp=SOLIMP)
         for kind, scale in (("hinge", inertia), ("ball", inertia), ("slide", 1.0)):
-            _sub(_sub(d, "default", class_=kind), "joint", type=kind, damping=DAMPING_RATE * scale,
-                 armature=ARMATURE_RATIO * scale)
+            _sub(_sub(d, "default", class_=kind), "joint", type=kind,
+                 axis="0 0 1" if kind == "hinge" else None,
+                 damping=DAMPING_RATE * scale, armature=ARMATURE_RATIO * scale)
         _sub(_sub(d, "default", class_="link"), "geom", type="capsule", size=r, rgba=RGBA["link"])
         _sub(_sub(d, "default", class_="pin"), "geom", type="sphere", size=1.6 * r, rgba=RGBA["pin"])
         _sub(_sub(d, "default", class_="ground"), "geom", type="sphere", size=2.2 * r, rgba=RGBA["ground"])
@@ -382,11 +386,14 @@ class _Writer:
         _sub(el, "inertial", pos=xyz.mean(axis=0) - node.origin, mass="1", diaginertia=[rg * rg] * 3)
         for j in node.joints:
             name = "drive" if j.role == "drive" else self.names.claim("joint", derived(node.name, j.role))
-            _sub(el, "joint", name=name, class_=j.kind, axis=None if j.axis is None else j.axis,
+            # hinges about z (every planar joint) take the class axis
+            z = j.axis is None or (j.kind == "hinge" and np.array_equal(j.axis, [0.0, 0.0, 1.0]))
+            _sub(el, "joint", name=name, class_=j.kind, axis=None if z else j.axis,
                  ref=_f(j.ref) if j.ref != 0.0 and j.kind != "ball" else None)
         self._links(el, node.points, node.origin)
         for p in node.points:
-            _sub(el, "geom", class_="pin", pos=self.coords[p] - node.origin)
+            off = self.coords[p] - node.origin
+            _sub(el, "geom", class_="pin", pos=off if np.any(off) else None)
         for p in node.points:
             if self.plan.canonical[p] is node:
                 _sub(el, "site", name=self.site[p], pos=self.coords[p] - node.origin)

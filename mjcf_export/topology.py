@@ -15,8 +15,9 @@ Pure geometry and graph work, no XML: :func:`plan` returns a :class:`Plan` that
 * The drive forces two choices: a crank body hangs from the world by the ``drive`` hinge at the
   pivot; the body carrying a coordinate-driven point floats with its origin at that point and its
   slide along the drive axis is the ``drive`` joint.
-* Every shared point not already held by a tree joint closes a loop: a site ``P:B`` on body B and
-  a ``connect`` equality to the canonical site ``P``.
+* The canonical site of a moving point is on the biggest body holding it. Each other copy of the
+  point that no chain of joints ties to the canonical one closes a loop: a site ``P:B`` on body
+  B and a ``connect`` equality to the canonical site ``P``.
 """
 
 from __future__ import annotations
@@ -109,9 +110,9 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
             raise ValueError(f"no [[body]] holds both the crank pivot {drive['pivot']!r} and point "
                              f"{drive['point']!r}; add one (the crank must be a body)")
 
-    # rods: spatial two-point bodies whose points are carried by ground or by a bigger body
-    big = [set(p) for n, p in moving_bodies if len(p) > 2]
-    carried = set(fixed).union(*big) if big else set(fixed)
+    # rods: spatial two-point bodies whose points are carried by ground, a bigger body or the crank
+    big = [set(p) for n, p in moving_bodies if len(p) > 2 or n == crank]
+    carried = set(fixed).union(*big)
     rod_list: list[tuple[str, str, str]] = []
     tree_bodies: list[tuple[str, list[str]]] = []
     for n, p in moving_bodies:
@@ -212,10 +213,33 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
         queue.append(node)
         drain()
 
+    # Canonical site: ground for a fixed point, else the body with the most points that holds it
+    # (the knuckle rather than a rod, the coupler rather than a crank); ties in tree order.
     canonical: dict[str, Node | None] = {p: None for p in fixed}
-    for node in nodes:
+    for node in sorted(nodes, key=lambda n: -len(n.points)):  # stable: tree order within a size
         for p in node.points:
             canonical.setdefault(p, node)
-    loops = [(p, node) for node in nodes for p in node.points
-             if canonical[p] is not node and p not in node.held]
+    # Copies of a point on different bodies that a joint already makes coincide form one class
+    # (union-find); every class but the canonical one needs exactly one connect, so no
+    # equality is redundant with a joint or with another equality.
+    root: dict[tuple[str, str | None], tuple[str, str | None]] = {}
+
+    def find(k: tuple[str, str | None]) -> tuple[str, str | None]:
+        while root.setdefault(k, k) != k:
+            k = root[k]
+        return k
+
+    for node in nodes:
+        for p in node.held:
+            root[find((p, node.name))] = find((p, node.parent.name if node.parent else None))
+    loops: list[tuple[str, Node]] = []
+    for p in coords:
+        holders = [n for n in nodes if p in n.points]
+        canon = canonical.get(p)
+        done = {find((p, canon.name if canon else None))} if (holders or p in fixed) else set()
+        for n in holders:
+            cls = find((p, n.name))
+            if cls not in done:
+                done.add(cls)
+                loops.append((p, n))
     return Plan(nodes, roots, rod_list, ground_bodies, canonical, loops, notes)
