@@ -233,6 +233,11 @@ class BuildContext:
         self.dim = layout.model.dim
         pps = layout.model.precision_points
         self.tied = _has_at(decl.fields)
+        for fname, v in decl.fields.items():
+            for s in _walk_strings(v):
+                _, at, pp = s.partition("@")
+                if at and pp not in pps:
+                    self.fail(fname, f"unknown precision point {pp!r} in {s!r}")
         if self.tied:
             if decl.at is not None:
                 self.fail("at", "a constraint with name@pp references already says its "

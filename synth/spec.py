@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
@@ -15,6 +17,7 @@ except ModuleNotFoundError:  # Python 3.10
 from pathlib import Path
 from typing import Any
 
+from .constraints import KINDS
 from .errors import SpecError
 from .model import Model
 
@@ -26,6 +29,9 @@ DESIGN_KEYS = {"value", "lower", "upper", "fixed", "from", "description"}
 SOLVER_KEYS = {"method", "max_iter", "step_fraction", "line_search_points", "cost_tol", "ftol",
                "xtol", "gtol", "tau", "continuation"}
 META_SECTIONS = ("body", "drive", "output", "wheel", "validate", "analysis")
+CONSTRAINT_COMMON = ("kind", "weight", "label", "at")
+INT_SOLVER_KEYS = {"max_iter", "line_search_points"}
+MIN_LENGTH = 1e-12
 
 
 def _table(doc: dict, key: str, where: str) -> dict:
@@ -113,9 +119,9 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
             body = {"value": body}
         _keys(body, DESIGN_KEYS, where)
         if "from" in body:
-            value = _value_from(body["from"], str(dname), base, stack, f"{where}.from")
             if "value" in body:
                 raise SpecError(where, "give 'value' or 'from', not both")
+            value = _value_from(body["from"], str(dname), base, stack, f"{where}.from")
         elif "value" in body:
             value = body["value"]
         else:
@@ -139,34 +145,90 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
         kind = c.pop("kind")
         if not isinstance(kind, str):
             raise SpecError(f"{where}.kind", f"expected a string, got {kind!r}")
+        # Model.add checks these too, but a field named like one of its parameters would clash
+        if kind not in KINDS:
+            raise SpecError(f"{where}.kind", f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
+        for f in c:
+            if f not in KINDS[kind].fields and f not in CONSTRAINT_COMMON:
+                raise SpecError(f"{where}.{f}", f"unknown field for kind {kind!r}; allowed: "
+                                f"{', '.join(KINDS[kind].fields + CONSTRAINT_COMMON[1:])}")
         weight = c.pop("weight", 1.0)
         label = c.pop("label", "")
         if not isinstance(label, str):
             raise SpecError(f"{where}.label", f"expected a string, got {label!r}")
         at = c.pop("at", None)
         model.add(kind, weight=weight, label=label, at=at, **c)
-    labels = [d.label for d in model.constraints]
-    for lbl in labels:
-        if labels.count(lbl) > 1:
-            raise SpecError("constraint", f"label {lbl!r} is used twice")
+    first: dict[str, int] = {}
+    for i, d in enumerate(model.constraints):
+        if d.label in first:
+            raise SpecError(f"constraint[{i}].label", f"label {d.label!r} is already used by "
+                            f"constraint[{first[d.label]}]")
+        first[d.label] = i
+    _check_lengths(model)
 
     solver = _table(doc, "solver", "solver")
     _keys(solver, SOLVER_KEYS, "solver")
     model.meta["solver"] = dict(solver)
+    solver_options(model)  # a bad option fails at load time, not after the model is solved
     for s in META_SECTIONS:
         if s in doc:
             model.meta[s] = doc[s]
     _check_meta(model)
     # bind every constraint now, so a bad reference fails at load time with its field name
-    model.compile()
+    _check_contradictions(model, model.compile())
     return model
+
+
+def _check_lengths(model: Model) -> None:
+    """A length field (``KINDS[kind].lengths``) must be positive: a literal, or a design variable
+    whose initial value is positive and whose bounds admit positive values."""
+    for i, d in enumerate(model.constraints):
+        for f in getattr(KINDS[d.kind], "lengths", ()):
+            if f not in d.fields:
+                continue
+            v, where = d.fields[f], f"constraint[{i}].{f}"
+            if isinstance(v, str) and v in model.design:
+                dv = model.design[v]
+                if dv.upper <= 0:
+                    raise SpecError(where, f"design variable {v!r} has upper bound {dv.upper:g}: "
+                                    "a length must be positive")
+                if dv.value < MIN_LENGTH:
+                    raise SpecError(where, f"design variable {v!r} starts at {dv.value:g} "
+                                    f"(design.{v}.value): a length must be positive")
+            elif isinstance(v, (int, float)) and not isinstance(v, bool) and v < MIN_LENGTH:
+                raise SpecError(where, f"a length must be positive (at least {MIN_LENGTH:g}), "
+                                f"got {v!r}")
+
+
+def _check_contradictions(model: Model, problem: Any) -> None:
+    """A constraint with only constant arguments is not an equation of the synthesis. With a
+    prescribed entity among them it is a target consistency check (reported, not fatal); with
+    only fixed points, literals and held design variables a violated one can never hold."""
+    layout = problem.layout
+    targets = {int(i) for name, e in model.entities.items() if e.kind == "prescribed"
+               for i in layout.entity_index[name].ravel()}
+    index_of = {d.label: i for i, d in enumerate(model.constraints)}
+    z = problem.z(problem.x0)
+    for inst in problem.checks:
+        if any(targets.intersection(ix.ravel().tolist()) for ix in inst.index):
+            continue
+        args = [z[ix] for ix in inst.index]
+        err = np.abs(inst.kind.compute_error(args))
+        scale = 1.0 + max((float(np.abs(a).max()) for a in args if a.size), default=0.0)
+        if err.size and not float(err.max()) <= 1e-9 * scale**2:
+            i = index_of.get(inst.label)
+            raise SpecError(f"constraint[{i}]" if i is not None else inst.label,
+                            f"contradictory fixed values in {inst.label!r}: every argument of this "
+                            f"{inst.kind.name} is a constant (fixed point, literal or held design "
+                            f"variable) and its residual is {float(err.max()):.6g}, not 0")
 
 
 def _value_from(ref: Any, name: str, base: Path, stack: tuple[str, ...], where: str) -> float:
     """``from = "other.toml"`` takes the synthesised value of the same-named design variable."""
     if isinstance(ref, str):
         ref = {"spec": ref, "variable": name}
-    if not isinstance(ref, dict) or "spec" not in ref:
+    if not isinstance(ref, dict) or not isinstance(ref.get("spec"), str) or not ref["spec"] \
+            or not isinstance(ref.get("variable", name), str) or set(ref) - {"spec", "variable"}:
         raise SpecError(where, "expected a spec path or {spec = ..., variable = ...}")
     path = (base / str(ref["spec"])).resolve()
     if str(path) in stack:
@@ -175,7 +237,10 @@ def _value_from(ref: Any, name: str, base: Path, stack: tuple[str, ...], where: 
         raise SpecError(where, f"spec {ref['spec']!r} not found")
     from .solve import synthesize  # deferred: spec loading must not depend on solvers otherwise
 
-    other = load_spec(path, stack)
+    try:
+        other = load_spec(path, stack)
+    except SpecError as e:  # keep this file's field, say where inside the other spec it failed
+        raise SpecError(where, f"in {ref['spec']}: {e.field}: {e.problem}") from None
     var = str(ref.get("variable", name))
     if var not in other.design:
         raise SpecError(where, f"{ref['spec']} has no design variable {var!r}")
@@ -193,6 +258,9 @@ def solver_options(model: Model) -> dict[str, Any]:
         if k == "method":
             if v not in ("gn", "lm", "trf"):
                 raise SpecError("solver.method", f"expected gn, lm or trf, got {v!r}")
+        elif k in INT_SOLVER_KEYS:
+            if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10**9:
+                raise SpecError(f"solver.{k}", f"expected a positive whole number, got {v!r}")
         elif isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                 or v < 0:
             raise SpecError(f"solver.{k}", f"expected a non-negative number, got {v!r}")
@@ -212,6 +280,23 @@ def _names(v: Any, where: str, model: Model, points_only: bool = True) -> list[s
     return v
 
 
+def _name(v: Any, where: str, model: Model) -> str:
+    """One point name (not a list)."""
+    if not isinstance(v, str):
+        raise SpecError(where, f"expected one point name, got {v!r}")
+    return _names(v, where, model)[0]
+
+
+def _number(d: dict, key: str, where: str, positive: bool = False) -> None:
+    if key not in d:
+        return
+    v = d[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+            or abs(v) > 1e12 or (positive and v <= 0):
+        raise SpecError(where, f"expected a finite{' positive' if positive else ''} number, "
+                        f"got {v!r}")
+
+
 def _check_meta(model: Model) -> None:
     meta = model.meta
     bodies = meta.get("body", [])
@@ -223,6 +308,8 @@ def _check_meta(model: Model) -> None:
         if not isinstance(b, dict) or "name" not in b or "points" not in b:
             raise SpecError(where, "needs 'name' and 'points'")
         _keys(b, {"name", "points", "vectors", "description"}, where)
+        if not isinstance(b["name"], str) or not b["name"]:
+            raise SpecError(f"{where}.name", f"expected a name, got {b['name']!r}")
         if b["name"] in seen:
             raise SpecError(f"{where}.name", f"body {b['name']!r} is declared twice")
         seen.add(b["name"])
@@ -231,6 +318,10 @@ def _check_meta(model: Model) -> None:
             raise SpecError(f"{where}.points", "a body needs at least two points")
         if len(set(pts)) != len(pts):
             raise SpecError(f"{where}.points", "names a point twice")
+        if "vectors" in b:
+            for n in _names(b["vectors"], f"{where}.vectors", model, points_only=False):
+                if not model.entities[n].vector:
+                    raise SpecError(f"{where}.vectors", f"{n!r} is a point, expected a vector")
     drive = meta.get("drive")
     if drive is not None:
         if not isinstance(drive, dict):
@@ -241,16 +332,22 @@ def _check_meta(model: Model) -> None:
             for k in ("pivot", "point"):
                 if k not in drive:
                     raise SpecError(f"drive.{k}", "missing")
-                _names(drive[k], f"drive.{k}", model)
+                _name(drive[k], f"drive.{k}", model)
             if model.dim != 2:
                 raise SpecError("drive.kind", "a crank drive needs a planar mechanism")
             if model.entities[drive["pivot"]].kind != "fixed":
                 raise SpecError("drive.pivot", f"{drive['pivot']!r} must be a fixed point")
+            if model.entities[drive["point"]].kind == "fixed":
+                raise SpecError("drive.point", f"{drive['point']!r} is a fixed point: it cannot "
+                                "be driven")
         elif kind == "coordinate":
             _keys(drive, {"kind", "point", "axis", "range", "steps"}, "drive")
             if "point" not in drive:
                 raise SpecError("drive.point", "missing")
-            _names(drive["point"], "drive.point", model)
+            _name(drive["point"], "drive.point", model)
+            if model.entities[drive["point"]].kind == "fixed":
+                raise SpecError("drive.point", f"{drive['point']!r} is a fixed point: it cannot "
+                                "be driven")
             if drive.get("axis") not in ("x", "y", "z")[:model.dim]:
                 raise SpecError("drive.axis", f"expected an axis, got {drive.get('axis')!r}")
         else:
@@ -262,21 +359,33 @@ def _check_meta(model: Model) -> None:
                         or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                                    and math.isfinite(x) for x in r) or r[0] >= r[1]):
                     raise SpecError(f"drive.{k}", f"expected [low, high] with low < high, got {r!r}")
+        steps = drive.get("steps", 1)
+        if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= 10**6:
+            raise SpecError("drive.steps", f"expected a positive whole number, got {steps!r}")
     outputs = meta.get("output", [])
     if not isinstance(outputs, list):
         raise SpecError("output", "expected [[output]] entries")
+    names: set[str] = set()
     for i, o in enumerate(outputs):
         where = f"output[{i}]"
         if not isinstance(o, dict) or "name" not in o or "kind" not in o:
             raise SpecError(where, "needs 'name' and 'kind'")
+        if not isinstance(o["name"], str) or not o["name"]:
+            raise SpecError(f"{where}.name", f"expected a name, got {o['name']!r}")
+        if o["name"] in names:
+            raise SpecError(f"{where}.name", f"output {o['name']!r} is declared twice")
+        names.add(o["name"])
         if o["kind"] == "point":
             _keys(o, {"name", "kind", "point"}, where)
-            _names(o.get("point"), f"{where}.point", model)
+            _name(o.get("point"), f"{where}.point", model)
         elif o["kind"] == "angle":
             _keys(o, {"name", "kind", "segment", "target_deg", "tolerance_deg"}, where)
             seg = _names(o.get("segment"), f"{where}.segment", model)
             if len(seg) != 2:
                 raise SpecError(f"{where}.segment", "expected [from, to]")
+            if seg[0] == seg[1]:
+                raise SpecError(f"{where}.segment", f"segment {seg!r} has zero length")
+            _number(o, "tolerance_deg", f"{where}.tolerance_deg", positive=True)
         else:
             raise SpecError(f"{where}.kind", f"expected 'point' or 'angle', got {o['kind']!r}")
     wheel = meta.get("wheel")
@@ -287,6 +396,10 @@ def _check_meta(model: Model) -> None:
         for k in ("centre", "axis_point"):
             if k not in wheel:
                 raise SpecError(f"wheel.{k}", "missing")
-            _names(wheel[k], f"wheel.{k}", model)
+            _name(wheel[k], f"wheel.{k}", model)
+        if wheel["centre"] == wheel["axis_point"]:
+            raise SpecError("wheel.axis_point", "is the wheel centre: the axis has zero length")
         if wheel.get("side", "left") not in ("left", "right"):
             raise SpecError("wheel.side", f"expected 'left' or 'right', got {wheel['side']!r}")
+        for k in ("radius", "width"):
+            _number(wheel, k, f"wheel.{k}", positive=True)

@@ -14,6 +14,7 @@ class Angle(ConstraintKind):
     name = "angle"
     fields = ("a", "b", "la", "lb", "angle", "angle_deg")
     required = ("a", "b")
+    lengths = ("la", "lb")
 
     def arg_sizes(self) -> list[int]:
         d = self.dim

@@ -18,6 +18,7 @@ class Angle2D(ConstraintKind):
     functional = True
     fields = ("point", "origin", "length", "angle_deg", "angle")
     required = ("point", "origin", "length")
+    lengths = ("length",)
 
     def arg_sizes(self) -> list[int]:
         return [2, 2, 1, 1]

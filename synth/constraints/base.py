@@ -37,6 +37,8 @@ class ConstraintKind:
     #: Fields the spec may give for this kind (besides kind/name/weight/at).
     fields: ClassVar[tuple[str, ...]] = ()
     required: ClassVar[tuple[str, ...]] = ()
+    #: Fields that are lengths: the spec loader requires them positive (literal or initial value).
+    lengths: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, dim: int, **params: Any) -> None:
         self.dim = dim

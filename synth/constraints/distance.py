@@ -11,6 +11,7 @@ class Distance(ConstraintKind):
     name = "distance"
     fields = ("points", "length")
     required = ("points", "length")
+    lengths = ("length",)
 
     def arg_sizes(self) -> list[int]:
         return [self.dim, self.dim, 1]

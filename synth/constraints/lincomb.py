@@ -56,7 +56,12 @@ class LinComb(ConstraintKind):
     def build(cls, fields, ctx):
         basis = ctx.list_field("basis")
         coefs = ctx.list_field("coefficients")
-        if len(basis) != len(coefs) or not basis:
+        if not basis:
+            ctx.fail("basis", "is empty: give at least one basis operand")
+        for j in range(len(basis)):
+            if basis[j] in basis[:j]:
+                ctx.fail(f"basis[{j}]", f"repeats basis operand {basis[j]!r}: the basis is degenerate")
+        if len(basis) != len(coefs):
             ctx.fail("coefficients", f"needs one coefficient per basis operand "
                      f"({len(basis)} basis, {len(coefs)} coefficients)")
         r = ctx.entity("point")
