@@ -45,7 +45,17 @@ def print_summary(model, result, out=sys.stdout) -> None:
     print(f"  status: {state} ({r.status_name}: {r.message})", file=out)
 
 
+def failed_path(output: str | Path) -> Path:
+    """Where a run that did not converge writes its result: ``result.json`` → ``result.failed.json``."""
+    out = Path(output)
+    return out.with_name(f"{out.stem}.failed{out.suffix or '.json'}")
+
+
 def cmd_synthesize(args) -> int:
+    """Exit 0 converged, 1 not converged (figures printed; ``-o`` goes to ``<name>.failed.json``
+    so an existing good result is never replaced by a failed one), 2 bad spec (nothing written)."""
+    import numpy as np
+
     from .io import write_json
     from .solve import synthesize
     from .spec import load_spec, solver_options
@@ -54,13 +64,24 @@ def cmd_synthesize(args) -> int:
     opts = solver_options(model)
     if args.method:
         opts["method"] = args.method
-    result = synthesize(model, **opts)
-    print_summary(model, result)
+    try:
+        result = synthesize(model, **opts)
+    except (np.linalg.LinAlgError, FloatingPointError) as e:
+        raise CLIError(f"{args.spec}: solver: NOT CONVERGED: {e}", code=1) from None
+    print_summary(model, result, out=sys.stdout)  # the current stdout, not the one at import
+    rk = result.rank
+    if rk.rank is not None and rk.rank < rk.n_unknowns:
+        print(f"  Jacobian singular at the result: rank {rk.rank} < {rk.n_unknowns} unknowns "
+              f"({rk.n_unknowns - rk.rank} direction(s) not determined by the equations)")
     if args.output:
         d = result.to_dict()
         d["spec"] = str(Path(args.spec).resolve())
-        write_json(args.output, d)
-        print(f"  wrote {args.output}")
+        out = Path(args.output) if result.converged else failed_path(args.output)
+        write_json(out, d)
+        if result.converged:
+            print(f"  wrote {out}")
+        else:
+            print(f"  NOT CONVERGED: {args.output} left as it was; this run's result is in {out}")
     return 0 if result.converged else 1
 
 
