@@ -1,0 +1,164 @@
+"""Property: whatever a spec says, the loader builds a model or raises SpecError — nothing else.
+
+Random mutations of the paper examples (keys deleted or renamed, values replaced by other types,
+NaN, inf, huge numbers, strings, lists, tables, references renamed to other or unknown names) go
+through ``synth.spec.model_from_dict``; byte-level mutations of the files go through
+``load_spec``. A model that does build must compile and evaluate to finite residuals and Jacobian
+at its initial values.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import tomllib
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from synth.constraints import KINDS
+from synth.errors import SpecError
+from synth.spec import load_spec, model_from_dict, solver_options
+
+EXAMPLES = Path(__file__).parent.parent / "examples"
+BASE_NAMES = ("fourbar_path", "wiper_linkage1")
+BASES = {n: tomllib.loads((EXAMPLES / f"{n}.toml").read_text(encoding="utf-8")) for n in BASE_NAMES}
+TEXTS = {n: (EXAMPLES / f"{n}.toml").read_bytes() for n in BASE_NAMES}
+NOWHERE = Path(__file__).parent / "no_such_folder"  # `from` references resolve to nothing
+
+
+def _names() -> list[str]:
+    names = set()
+    for doc in BASES.values():
+        pps = [str(p) for p in doc["mechanism"]["precision_points"]]
+        names.update(pps)
+        for sec in ("points", "design"):
+            for n in doc.get(sec, {}):
+                names.add(n)
+                names.update(f"{n}@{p}" for p in pps)
+    return sorted(names) + ["Z", "Z@1", "1@9", "@", "", "a@b@c", "self", "kind"]
+
+
+NAMES = _names()
+KEYS = sorted({f for k in KINDS.values() for f in k.fields}
+              | {"kind", "weight", "label", "at", "value", "lower", "upper", "fixed", "from",
+                 "initial", "prescribed", "dim", "precision_points", "name", "points", "pivot",
+                 "point", "range_deg", "steps", "method", "max_iter", "step_fraction",
+                 "line_search_points", "segment", "centre", "axis_point", "mechanism", "solver",
+                 "constraint", "body", "drive", "output", "wheel", "vectors", "design"})
+SPECIAL = [math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, -0.0, -1.0, 1e-300, 1e12, 2**63, -1]
+
+scalars = st.one_of(
+    st.none(), st.booleans(), st.integers(-10, 10), st.integers(),
+    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from(SPECIAL),
+    st.text(max_size=6), st.sampled_from(NAMES),
+    st.sampled_from(sorted(KINDS) + ["gn", "lm", "trf", "crank", "coordinate", "point", "angle", "x"]))
+values = st.recursive(
+    scalars,
+    lambda kids: st.lists(kids, max_size=4)
+    | st.dictionaries(st.sampled_from(NAMES + KEYS) | st.text(max_size=4), kids, max_size=3),
+    max_leaves=6)
+
+
+def _paths(node, prefix=()):
+    out = []
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) \
+        else ()
+    for k, v in items:
+        out.append(prefix + (k,))
+        out += _paths(v, prefix + (k,))
+    return out
+
+
+def _at(doc, path):
+    for k in path:
+        doc = doc[k]
+    return doc
+
+
+@st.composite
+def mutated_specs(draw):
+    doc = copy.deepcopy(BASES[draw(st.sampled_from(BASE_NAMES))])
+    for _ in range(draw(st.integers(1, 4))):
+        paths = _paths(doc)
+        if not paths:
+            break
+        path = draw(st.sampled_from(paths))
+        parent, key = _at(doc, path[:-1]), path[-1]
+        op = draw(st.sampled_from(["delete", "replace", "replace", "rename_ref", "rename_key",
+                                   "insert"]))
+        if op == "delete":
+            del parent[key]
+        elif op == "replace":
+            parent[key] = draw(values)
+        elif op == "rename_ref":
+            v = parent[key]
+            if isinstance(v, list) and v:
+                v[draw(st.integers(0, len(v) - 1))] = draw(st.sampled_from(NAMES))
+            else:
+                parent[key] = draw(st.sampled_from(NAMES))
+        elif op == "rename_key" and isinstance(parent, dict):
+            parent[draw(st.sampled_from(KEYS + NAMES))] = parent.pop(key)
+        else:  # insert a sibling
+            if isinstance(parent, dict):
+                parent[draw(st.sampled_from(KEYS + NAMES))] = draw(values)
+            else:
+                parent.append(draw(values))
+    return doc
+
+
+def _check_built(model) -> None:
+    solver_options(model)
+    problem = model.compile()
+    with np.errstate(divide="raise", over="raise", invalid="raise"):
+        r = problem.residual(problem.x0)
+        J = problem.jacobian(problem.x0)
+    assert np.isfinite(r).all() and np.isfinite(J.data).all()
+
+
+def _check_error(e: SpecError) -> None:
+    assert isinstance(e.field, str) and e.field
+    assert isinstance(e.problem, str) and e.problem
+    assert "\n" not in str(e)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_specs())
+def test_mutated_spec_builds_or_raises_spec_error(doc):
+    try:
+        model = model_from_dict(doc, base=NOWHERE)
+    except SpecError as e:
+        _check_error(e)
+        return
+    _check_built(model)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.sampled_from(BASE_NAMES), st.lists(
+    st.tuples(st.sampled_from(["delete", "insert", "flip"]), st.integers(0, 10**6),
+              st.sampled_from([b"-", b"nan", b"inf", b"1e300", b'"', b"[", b"]", b"{", b"=",
+                               b"\n", b"@1", b"\xff\xfe", b"0", b"x", b"[[constraint]]\n"])),
+    min_size=1, max_size=4))
+def test_mutated_file_loads_or_raises_spec_error(base, edits):
+    data = bytearray(TEXTS[base])
+    for op, pos, chunk in edits:
+        i = pos % (len(data) + 1)
+        if op == "delete":
+            del data[i:i + 1 + pos % 16]
+        elif op == "insert":
+            data[i:i] = chunk
+        elif data:
+            data[i % len(data)] ^= 0xFF
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "spec.toml"
+        path.write_bytes(bytes(data))
+        try:
+            model = load_spec(path)
+        except SpecError as e:
+            _check_error(e)
+            assert e.file == str(path)
+            return
+    _check_built(model)
