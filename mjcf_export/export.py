@@ -42,10 +42,18 @@ class ExportError(ValueError):
     """The model, design and pose cannot be written as a consistent MJCF file."""
 
 
+TINY = 1e-14  # |x| below this is written as 0 (see _f)
+
+
 def _f(x: float) -> str:
-    """Shortest text that reads back as the same double (repr), without a trailing ``.0``."""
+    """Shortest text that reads back as the same double (repr), without a trailing ``.0``.
+
+    Magnitudes below :data:`TINY` become ``0``: MuJoCo 4.0.1's XML writer drops values within
+    ~1e-15 of their default (measured for site ``pos`` and joint ``ref``), so a re-saved file would
+    otherwise differ from ours (e.g. a crank ``ref`` of 1e-26 rad written back as 0).
+    """
     x = float(x)
-    if x == 0.0:
+    if abs(x) < TINY:
         return "0"  # also turns -0.0 into 0
     s = repr(x)
     return s[:-2] if s.endswith(".0") else s
@@ -131,6 +139,9 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     if drive["kind"] == "crank" and model.dim != 2:
         raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
                           "polished: pass assemble=False with an exactly assembled pose")
+    missing = [n for n, e in model.entities.items() if e.kind != "fixed" and n not in pose]
+    if missing:
+        raise ExportError(f"the pose has no coordinates for {missing}")
     drv = Drive.from_meta(drive)
     full = {n: list(v) for n, v in pose.items()}
     an = Analysis(model, design, full, drv)
@@ -145,7 +156,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
 
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
                 drive_range: tuple[float, float] | None = None, assemble: bool = True,
-                integrator: str = "discrete", rods: str = "auto") -> str:
+                max_correction: float = 1e-6, integrator: str = "discrete", rods: str = "auto") -> str:
     """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
 
     Parameters
@@ -163,6 +174,10 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     assemble
         Newton-polish ``pose`` on the design's geometric constraints first (needs a drive); the
         largest point correction is written as ``natsynth:pose_correction`` (length unit).
+    max_correction
+        Largest accepted correction relative to the mechanism size (bounding-box diagonal): a
+        bigger one means ``pose`` is not a configuration of ``design`` (or Newton found another
+        one), which is an :class:`ExportError`.
     integrator
         ``"discrete"`` (default, see the MuJoCo notes) or ``"implicitfast"`` (the fallback).
     rods
@@ -183,13 +198,21 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     full_design = {k: float(v.value) for k, v in model.design.items()}
     full_design.update({k: float(v) for k, v in design.items()})
     correction = None
+    given = _pose_coords(model, full_design, pose)  # checks the pose before anything uses it
     if assemble and drive is not None:
         polished = _assemble(model, full_design, pose, drive)
-        given = _pose_coords(model, full_design, pose)
         coords = _pose_coords(model, full_design, {**pose, **polished})
-        correction = max(float(np.abs(coords[p] - given[p]).max()) for p in coords)
+        worst = max(coords, key=lambda p: float(np.abs(coords[p] - given[p]).max()))
+        correction = float(np.abs(coords[worst] - given[worst]).max())
+        allc = np.array(list(given.values()))
+        size = float(np.linalg.norm(allc.max(axis=0) - allc.min(axis=0))) or 1.0
+        if correction > max_correction * size:
+            raise ExportError(f"the pose does not assemble at the given design: assembling it moves point "
+                              f"{worst!r} by {correction:.3g} (more than {max_correction:g} x the "
+                              f"mechanism size {size:.3g}); pass a configuration of this design, or "
+                              f"assemble=False to write the pose as it is")
     else:
-        coords = _pose_coords(model, full_design, pose)
+        coords = given
     fixed = {n for n, e in model.entities.items() if e.kind == "fixed" and not e.vector}
     bodies, notes = _bodies(model)
     try:
@@ -389,7 +412,7 @@ class _Writer:
             # hinges about z (every planar joint) take the class axis
             z = j.axis is None or (j.kind == "hinge" and np.array_equal(j.axis, [0.0, 0.0, 1.0]))
             _sub(el, "joint", name=name, class_=j.kind, axis=None if z else j.axis,
-                 ref=_f(j.ref) if j.ref != 0.0 and j.kind != "ball" else None)
+                 ref=_f(j.ref) if _f(j.ref) != "0" else None)
         self._links(el, node.points, node.origin)
         for p in node.points:
             off = self.coords[p] - node.origin
