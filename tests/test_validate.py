@@ -139,8 +139,13 @@ def test_fourbar_default_range_and_outputs_from_metadata(tmp_path):
     assert r.values[0] == 0.0 and r.values[-1] == pytest.approx(math.pi)
     assert len(r.values) == 91                      # 2° per point for a crank
     assert "rocker" in r.angles and r.angle_segments["rocker"] == ("B", "2")
-    # the sweep starts at 0 although the design pose is at 60°: reached by continuation
-    assert r.approach_steps > 0
+    # the design pose (60°) is inside the range: the sweep runs outward from it, no approach
+    assert r.approach_steps == 0
+    # a range that does not contain the design pose is reached by continuation from it
+    r2 = sweep(p, values=np.linspace(math.pi, 1.5 * math.pi, 10))
+    assert r2.ok and r2.approach_steps > 0
+    _, p2b, _ = fourbar_closed_form(r2.values)
+    assert np.max(np.abs(r2.path("2")[:, :2] - p2b)) < 1e-9
     _, p2, _ = fourbar_closed_form(r.values)
     assert np.max(np.abs(r.path("2")[:, :2] - p2)) < 1e-9
     # every named site is measured when no list is given and there is no natsynth:points
@@ -376,9 +381,12 @@ def test_branch_jump_is_detected(tmp_path):
     vals = np.linspace(0.0, 0.285, 31)
     with pytest.warns(SweepWarning, match="branch jump"):
         r = sweep(p, values=vals, sites=["P"])
-    assert r.branch_jumps == [22]
+    # the jump lands on point 22 (0.209) or, when MuJoCo is still sliding across there and 22 is
+    # reported unsettled, is reported between the settled points 21 and 23
+    (j,) = r.branch_jumps
+    assert j in (22, 23) and r.settled[21] and r.settled[j:].all()
     x = r.path("P")[:, 0]
-    assert x[21] < -0.05 and x[22] > 0.19
+    assert x[21] < -0.05 and x[j] > 0.19
     # before the end of the branch the same model is a clean sweep
     r2 = sweep(p, values=np.linspace(0.0, 0.19, 31), sites=["P"])
     assert r2.ok and not r2.branch_jumps
@@ -468,3 +476,118 @@ def test_throughput_is_reported(susp_path):
     r = sweep(susp_path, values=0.3 + np.linspace(-0.1, 0.1, 401))
     assert r.ok and r.points_per_s > 1000          # loose: CI machines vary; see the report for numbers
     assert "points/s" in r.summary()
+
+
+# ---- robustness of the API -----------------------------------------------------------------------
+
+def test_non_monotonic_sweep_and_reused_sweeper(susp_path):
+    vals = np.concatenate([np.linspace(0.3, 0.35, 11), np.linspace(0.35, 0.25, 21)[1:]])
+    r = sweep(susp_path, values=vals)
+    assert r.ok, r.summary()
+    c, _ = knuckle_independent(vals)
+    assert np.max(np.abs(r.path("C") - c)) < 1e-9
+    sw = validate.Sweeper(susp_path)
+    a, b = sw.run(vals), sw.run(vals)
+    assert np.array_equal(a.paths, b.paths) and np.array_equal(a.steps, b.steps)   # runs are independent
+
+
+def test_validate_never_imports_synth_or_the_exporter():
+    import subprocess
+    import sys
+    from pathlib import Path
+    code = ("import sys, validate; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('synth', 'mjcf_export')]; "
+            "sys.exit(str(bad) if bad else 0)")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parent.parent)
+
+
+# ---- our exported files (mjcf_export + synth used only to make the files and reference sweeps) -----
+
+def _exporter():
+    mjcf = pytest.importorskip("mjcf_export")
+    kin = pytest.importorskip("synth.kinematics")
+    model_mod = pytest.importorskip("synth.model")
+    return mjcf, kin, model_mod
+
+
+# Five-link suspension of Jiménez et al. 1997 §4.3 at the equilibrium precision point (Tables 7, 8).
+SUSP_CHASSIS = {"1": [-0.064, 0.413, 0.327], "2": [-0.303, 0.432, 0.295], "3": [-0.093, 0.366, -0.004],
+                "4": [-0.236, 0.388, -0.109], "5": [0.2115, 0.3845, -0.1]}
+SUSP_KNUCKLE = {"6": [-0.064, 0.636, 0.345], "7": [-0.117, 0.636, 0.338], "8": [-0.188, 0.647, -0.023],
+                "9": [-0.005, 0.737, -0.13], "10": [0.0025, 0.737, -0.134], "11": [0.0, 0.768, 0.0],
+                "12": [0.0, 0.686, 0.0]}
+SUSP_RODS = [("1", "6"), ("2", "7"), ("3", "8"), ("4", "9"), ("5", "10")]
+
+
+def paper_suspension(Model):
+    m = Model(3, ["0"], name="five_link_pp2")
+    for n, c in SUSP_CHASSIS.items():
+        m.point(n, fixed=c)
+    for n, c in SUSP_KNUCKLE.items():
+        m.point(n, initial=c)
+    pose = {**SUSP_CHASSIS, **SUSP_KNUCKLE}
+    design = {}
+    for a, b in SUSP_RODS:
+        design[f"L{a}_{b}"] = float(np.linalg.norm(np.subtract(pose[a], pose[b])))
+        m.design_variable(f"L{a}_{b}", design[f"L{a}_{b}"], fixed=True)
+        m.add("distance", label=f"rod_{a}_{b}", points=[a, b], length=f"L{a}_{b}")
+    names = list(SUSP_KNUCKLE)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            m.add("distance", label=f"knuckle_{a}_{b}", points=[a, b],
+                  length=float(np.linalg.norm(np.subtract(pose[a], pose[b]))))
+    m.meta = {"body": [{"name": f"rod_{a}_{b}", "points": [a, b]} for a, b in SUSP_RODS]
+              + [{"name": "knuckle", "points": names}],
+              "drive": {"kind": "coordinate", "point": "11", "axis": "z", "range": [-0.1, 0.1]},
+              "wheel": {"centre": "11", "axis_point": "12", "side": "left", "radius": 0.3},
+              "output": [{"name": "toe_arm", "kind": "angle", "segment": ["12", "11"]}]}
+    return m, design, pose
+
+
+@pytest.mark.parametrize("rods", ["auto", "body"])
+def test_exported_suspension_against_synth_analysis(rods, tmp_path):
+    mjcf, kin, model_mod = _exporter()
+    model, design, pose = paper_suspension(model_mod.Model)
+    path = tmp_path / "five_link.xml"
+    mjcf.write_mjcf(path, mjcf.export_mjcf(model, design, pose, rods=rods))
+    r = sweep(path)                                   # everything from the file's metadata
+    assert r.ok, r.summary()
+    assert r.wheel.side == "left" and len(r.values) == 41
+    assert r.values[0] == pytest.approx(-0.1) and r.values[-1] == pytest.approx(0.1)
+    assert "toe_arm" in r.angles
+    ref = kin.Analysis(model, design, pose, kin.Drive.from_meta(model.meta["drive"])).sweep(r.values)
+    assert ref.complete, ref.message
+    for p in SUSP_KNUCKLE:
+        want = np.array([c[p] for c in ref.coordinates])
+        assert np.max(np.abs(r.path(p) - want)) < 1e-10, p
+    c11 = np.array([c["11"] for c in ref.coordinates])
+    c12 = np.array([c["12"] for c in ref.coordinates])
+    cam, toe = camber_toe_deg(c11, c12, "left")
+    assert np.max(np.abs(r.wheel.camber_deg - cam)) < 1e-7
+    assert np.max(np.abs(r.wheel.toe_deg - toe)) < 1e-7
+    assert np.max(np.abs(r.wheel.vertical - r.values)) < 1e-10     # drive = wheel-centre height, design 0
+    assert r.eq_violation.max() < 1e-10 and r.steps.max() <= 10
+
+
+def test_exported_planar_crank_against_synth_analysis(tmp_path):
+    mjcf, kin, _ = _exporter()
+    spec = pytest.importorskip("synth.spec")
+    solve = pytest.importorskip("synth.solve")
+    from pathlib import Path
+    model = spec.load_spec(Path(__file__).parent.parent / "examples" / "wiper_linkage1.toml")
+    res = solve.synthesize(model, **spec.solver_options(model))
+    assert res.converged
+    pose = res.coordinates["1"]
+    path = tmp_path / "wiper1.xml"
+    mjcf.write_mjcf(path, mjcf.export_mjcf(model, res.design, pose))
+    r = sweep(path)                                   # range_deg [0, 360] from the metadata
+    assert r.ok, r.summary()
+    assert r.values[0] == 0.0 and r.values[-1] == pytest.approx(2 * math.pi)
+    drive = kin.Drive.from_meta(model.meta["drive"])
+    ref = kin.Analysis(model, res.design, pose, drive).sweep(r.values)
+    assert ref.complete, ref.message
+    moving = [p for p in pose if model.entities[p].kind != "fixed"]
+    for p in moving:
+        want = np.array([np.pad(np.asarray(c[p], float), (0, 1)) for c in ref.coordinates])
+        assert np.max(np.abs(r.path(p) - want)) < 1e-9 * max(1.0, float(np.abs(want).max())), p
+    assert "rocker_B" in r.angles

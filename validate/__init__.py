@@ -24,6 +24,7 @@ from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
 from .model import Drive, QuasiStatic, read_metadata
 from .sweep import (
     SettleOptions,
+    Sweeper,
     SweepFailure,
     SweepMeasurement,
     SweepWarning,
@@ -34,7 +35,7 @@ from .sweep import (
 
 __all__ = [
     "Curves", "Drive", "QuantityDiff", "QuasiStatic", "RegressionReport", "SettleOptions", "SweepFailure",
-    "SweepMeasurement", "SweepWarning", "WheelMeasurement", "WheelSpec", "assert_matches_golden",
+    "SweepMeasurement", "Sweeper", "SweepWarning", "WheelMeasurement", "WheelSpec", "assert_matches_golden",
     "camber_toe_deg", "compare_to_golden", "detect_branch_jumps", "planar_angle_deg", "read_curves",
     "read_metadata", "sweep", "write_curves",
 ]

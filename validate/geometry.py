@@ -126,20 +126,25 @@ def detect_branch_jumps(values: np.ndarray, paths: np.ndarray, ratio: float = 5.
     """
     disp, rate = step_rates(values, paths)
     n = len(disp)
+    if n < 3:
+        return []
     ok = np.ones(n, bool) if valid is None else np.asarray(valid, bool)
-    jumps = []
-    for k in range(1, n):
-        if not (ok[k] and ok[k - 1]) or disp[k] <= floor:
-            continue
-        lo, hi = max(1, k - window), min(n, k + window + 1)
-        nb = [j for j in range(lo, hi) if j != k and ok[j] and ok[j - 1] and np.isfinite(rate[j])]
-        if np.isfinite(rate[k]):
-            if not nb:
-                continue
-            ref = float(np.median(rate[nb]))
-            if rate[k] > ratio * ref:
-                jumps.append(k)
-        elif disp[k] > 1e3 * floor:
-            # the drive did not move but the configuration did
-            jumps.append(k)
-    return jumps
+    # a step is judged only between two trusted points
+    step_ok = np.zeros(n, bool)
+    step_ok[1:] = ok[1:] & ok[:-1]
+    r = np.where(step_ok & np.isfinite(rate), rate, np.nan)
+    # neighbour rates: the window steps on either side (step 0 does not exist), NaN-padded
+    pad = np.full(n + 2 * window, np.nan)
+    pad[window:window + n] = r
+    pad[window] = np.nan
+    offs = [o for o in range(-window, window + 1) if o != 0]
+    nb = np.stack([pad[window + o:window + o + n] for o in offs], axis=1)
+    have = np.isfinite(nb).any(axis=1)
+    ref = np.full(n, np.nan)
+    with np.errstate(all="ignore"):
+        ref[have] = np.nanmedian(nb[have], axis=1)
+    jump = step_ok & (disp > floor) & np.isfinite(r) & have & (r > ratio * ref)
+    # the drive did not move but the configuration did
+    jump |= step_ok & ~np.isfinite(rate) & (disp > 1e3 * floor)
+    jump[0] = False
+    return [int(k) for k in np.flatnonzero(jump)]

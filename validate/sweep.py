@@ -321,7 +321,7 @@ class SweepMeasurement:
 # ---- the sweep ---------------------------------------------------------------------------------
 
 class _Settler:
-    """Holds the model, data and preallocated views; ``settle`` is the only per-point hot path."""
+    """Holds the model, data and cached views; ``settle`` is the per-point hot path."""
 
     def __init__(self, m: mujoco.MjModel, drv: Drive, opt: SettleOptions):
         self.m, self.drv, self.opt = m, drv, opt
@@ -334,39 +334,69 @@ class _Settler:
         self.vtol2 = (opt.tol / m.opt.timestep) ** 2
         # plain vector arithmetic is exact for the predictor unless a ball/free joint has a quaternion
         self.linear_q = m.nq == m.nv
-        self.dq = np.zeros(m.nv)
+        self.dq1 = np.zeros(m.nv)
+        self.dq2 = np.zeros(m.nv)
+        # fixed-size MjData buffers: the views stay valid for the life of d (efc_* do not: per step)
+        self.qpos, self.qvel = self.d.qpos, self.d.qvel
+        self.eq_data = m.eq_data
+        self.last_n = 1
 
     def settle(self, value: float) -> tuple[int, bool]:
         m, d = self.m, self.d
-        m.eq_data[self.drv.eq_id, 0] = value - self.drv.qpos0
-        qvel, vtol2, tol, ne = d.qvel, self.vtol2, self.opt.tol, self.ne
+        self.eq_data[self.drv.eq_id, 0] = value - self.drv.qpos0
+        qvel, vtol2, tol, ne = self.qvel, self.vtol2, self.opt.tol, self.ne
         step = mujoco.mj_step
-        for n in range(1, self.opt.max_steps + 1):
-            step(m, d)
+        # the previous point needed last_n steps: take all but the last one in one C call (no
+        # per-step Python check), then check after every step
+        n = max(1, min(self.last_n - 1, self.opt.max_steps))
+        step(m, d, n)
+        while True:
             if qvel @ qvel < vtol2:
-                # efc_pos is from the forward pass of this step (the pre-step state): a step that
-                # moved nothing means it also holds for the final state (rechecked after fwdPosition)
+                # efc_pos is from this step's forward pass (the pre-step state): a step that moved
+                # nothing means it holds for the final state too (rechecked after fwdPosition)
                 if ne == 0 or np.abs(d.efc_pos[:ne]).max() < tol:
+                    self.last_n = n
                     return n, True
-        return self.opt.max_steps, False
+            if n >= self.opt.max_steps:
+                self.last_n = 1
+                return n, False
+            step(m, d)
+            n += 1
 
-    def predict(self, q1: np.ndarray, q2: np.ndarray, scale: float) -> None:
-        """Seed the state at ``q2 + scale * (q2 - q1)`` with zero velocity."""
-        d = self.d
+    def predict(self, q0: np.ndarray | None, q1: np.ndarray, q2: np.ndarray, u: tuple) -> None:
+        """Seed the state by extrapolating the settled states ``q0, q1, q2`` (at drive values
+        ``u[0..2]``) to ``u[3]``: quadratic with three states, secant with two (``q0 = None``).
+        In the tangent space at ``q2`` (``mj_differentiatePos``) so quaternions stay unit."""
+        m = self.m
+        u0, u1, u2, u3 = u
         if self.linear_q:
-            d.qpos[:] = q2 + scale * (q2 - q1)
+            x1 = q1 - q2
+            x0 = None if q0 is None else q0 - q2
         else:
-            mujoco.mj_differentiatePos(self.m, self.dq, 1.0, q1, q2)
-            d.qpos[:] = q2
-            mujoco.mj_integratePos(self.m, d.qpos, self.dq, scale)
-        d.qvel[:] = 0.0
+            mujoco.mj_differentiatePos(m, self.dq1, 1.0, q2, q1)
+            x1 = self.dq1
+            x0 = None
+            if q0 is not None:
+                mujoco.mj_differentiatePos(m, self.dq2, 1.0, q2, q0)
+                x0 = self.dq2
+        if x0 is None:
+            dx = x1 * ((u3 - u2) / (u1 - u2))
+        else:
+            # Lagrange through (u0, x0), (u1, x1), (u2, 0) evaluated at u3
+            l0 = (u3 - u1) * (u3 - u2) / ((u0 - u1) * (u0 - u2))
+            l1 = (u3 - u0) * (u3 - u2) / ((u1 - u0) * (u1 - u2))
+            dx = l0 * x0 + l1 * x1
+        if self.linear_q:
+            self.qpos[:] = q2 + dx
+        else:
+            self.qpos[:] = q2
+            mujoco.mj_integratePos(m, self.qpos, dx, 1.0)
+        self.qvel[:] = 0.0
 
-    def residuals(self) -> tuple[float, float]:
-        """(loop violation, drive error) of the current state after ``mj_fwdPosition``."""
-        d = self.d
-        e = d.efc_pos[:self.ne]
-        loop = float(np.abs(e[self.loop_rows]).max()) if self.loop_rows.size else 0.0
-        return loop, float(d.qpos[self.drv.qpos_adr])
+    def loop_violation(self) -> float:
+        """Largest loop-closure ``|efc_pos|`` of the current state (after ``mj_fwdPosition``)."""
+        e = self.d.efc_pos[:self.ne]
+        return float(np.abs(e[self.loop_rows]).max()) if self.loop_rows.size else 0.0
 
 
 def _default_values(m: mujoco.MjModel, drv: Drive, md, wheel: WheelSpec | None, points: int | None):
@@ -383,6 +413,237 @@ def _default_values(m: mujoco.MjModel, drv: Drive, md, wheel: WheelSpec | None, 
         # about 2° per point for a crank (continuation), 41 points for a slide
         points = max(2, math.ceil(abs(hi - lo) / math.radians(2.0)) + 1) if drv.kind == "hinge" else 41
     return np.linspace(lo, hi, points)
+
+
+class Sweeper:
+    """A model prepared for repeated sweeps: parsed, drive resolved, reference pose settled once.
+
+    ``sweep(...)`` is ``Sweeper(...).run(values)``; keep a ``Sweeper`` to sweep the same model many
+    times without re-parsing the XML or reallocating ``MjData`` (benchmarks, optimisation loops).
+
+    Parameters
+    ----------
+    model, drive, sites, wheel, angles, reference, settle
+        As for ``sweep``.
+    """
+
+    def __init__(self, model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str | None = None,
+                 sites: list[str] | None = None, wheel: WheelSpec | None = None,
+                 angles: dict[str, tuple[str, str]] | list | None = None, *, reference: float | None = None,
+                 settle: SettleOptions | None = None):
+        self.opt = opt = settle or SettleOptions()
+        self.model, self.drive, self.source = load(model, drive, opt.quasi_static)
+        m, drv = self.model, self.drive
+        self.metadata = md = read_metadata(m)
+        if wheel is None and md.wheel is not None:
+            side = md.wheel[2] if md.wheel[2] in ("left", "right") else "auto"
+            wheel = WheelSpec(md.wheel[0], md.wheel[1], side)
+        self.wheel = wheel
+        if angles is None:
+            segs = {nm: (s[0], s[1]) for nm, (kind, s) in md.outputs.items()
+                    if kind == "angle" and len(s) == 2}
+        elif isinstance(angles, dict):
+            segs = {k: (v[0], v[1]) for k, v in angles.items()}
+        else:
+            segs = {f"{a}-{b}": (a, b) for a, b in angles}
+        self.segments = segs
+        names = list(sites) if sites is not None else (list(md.points) or all_site_names(m))
+        extras = ([wheel.centre, wheel.axis_point] if wheel else []) + [s for ab in segs.values() for s in ab]
+        for extra in extras:
+            if extra not in names:
+                names.append(extra)
+        self.sites = names
+        self.sid = site_ids(m, names)
+        self.reference = drv.qpos0 if reference is None else float(reference)
+        self.st = st = _Settler(m, drv, opt)
+        d = st.d
+        # reference (design) pose: settle from qpos0 at the reference value, once
+        self.reference_steps, ok = st.settle(self.reference)
+        mujoco.mj_fwdPosition(m, d)
+        self.reference_positions = np.array(d.site_xpos[self.sid])
+        self.reference_violation = st.loop_violation()
+        self.reference_qpos = d.qpos.copy()
+        self.reference_problem = ""
+        if not ok or self.reference_violation > opt.tol * 1e3:
+            self.reference_problem = (f"reference pose (drive {self.reference:.6g}) not settled: "
+                                      f"{self.reference_steps} steps, equality violation "
+                                      f"{self.reference_violation:.2e}")
+
+    def default_values(self, points: int | None = None) -> np.ndarray:
+        """Drive values used when none are given (see ``sweep``)."""
+        return _default_values(self.model, self.drive, self.metadata, self.wheel, points)
+
+    def _plan(self, vals: np.ndarray) -> tuple[list[tuple[float, int, int | None]], int]:
+        """Order of the continuation: ``(value, index, restart)`` items.
+
+        ``index`` >= 0 is a sweep point, < 0 an approach point (not reported). ``restart`` is None
+        (continue from the current state), -1 (start from the reference pose) or a sweep index whose
+        settled state seeds a new chain. A monotonic sweep that brackets the reference is run
+        outward from the point nearest the reference, both ways, so no approach is needed; any other
+        sweep walks from the reference to ``values[0]`` first, in steps no larger than the sweep's
+        own (but at most ~40 of them: a fine sweep need not approach finely).
+        """
+        ref, n = self.reference, vals.size
+        span = float(np.ptp(vals)) if n > 1 else 0.0
+        dv = np.diff(vals)
+        dmax = max(float(np.max(np.abs(dv))) if n > 1 else 0.0, span / 40.0)
+        if dmax <= 0:
+            dmax = math.radians(2.0) if self.drive.kind == "hinge" else 0.005
+        monotonic = n > 1 and (bool(np.all(dv > 0)) or bool(np.all(dv < 0)))
+        outward = monotonic and float(vals.min()) <= ref <= float(vals.max())
+        j0 = int(np.argmin(np.abs(vals - ref))) if outward else 0
+        k = int(math.ceil(abs(vals[j0] - ref) / dmax - 1e-9))
+        app = np.linspace(ref, vals[j0], k + 1)[1:-1] if k > 1 else np.empty(0)
+        plan: list[tuple[float, int, int | None]] = [(float(v), -1 - a, None) for a, v in enumerate(app)]
+        if outward:
+            plan += [(float(vals[j]), j, None) for j in range(j0, -1, -1)]
+            plan += [(float(vals[j]), j, j0 if j == j0 + 1 else None) for j in range(j0 + 1, n)]
+        else:
+            plan += [(float(vals[j]), j, None) for j in range(n)]
+        v0, i0, _ = plan[0]
+        plan[0] = (v0, i0, -1)
+        return plan, app.size
+
+    def run(self, values: np.ndarray | list[float] | None = None, *, points: int | None = None,
+            strict: bool = False, warn: bool = True) -> SweepMeasurement:
+        """Sweep from the reference pose through ``values``; see ``sweep``."""
+        m, drv, opt, st, sid = self.model, self.drive, self.opt, self.st, self.sid
+        d = st.d
+        vals = (self.default_values(points) if values is None
+                else np.atleast_1d(np.asarray(values, dtype=float)))
+        if vals.ndim != 1 or vals.size == 0 or not np.all(np.isfinite(vals)):
+            raise ValueError("values must be a non-empty 1-D array of finite drive values")
+        msgs: list[str] = [self.reference_problem] if self.reference_problem else []
+        n = vals.size
+        plan, n_app = self._plan(vals)
+        allsites = sid.size == m.nsite and np.array_equal(sid, np.arange(m.nsite))
+        xpos = np.empty((n, m.nsite, 3))
+        efc = np.zeros((n, st.ne))
+        qpos = np.empty((n, m.nq))
+        steps = np.zeros(n, int)
+        settled = np.zeros(n, bool)
+        app_q = np.empty((max(n_app, 1), m.nq))
+        fwd, settle, predict = mujoco.mj_fwdPosition, st.settle, st.predict
+        site_xpos, dqpos, dqvel, ne = d.site_xpos, st.qpos, st.qvel, st.ne
+        use_pred = opt.predictor
+        app_steps = 0
+        app_fail = None
+        hist: list[tuple[float, np.ndarray]] = []      # last settled states of this chain (u, qpos)
+        t0 = time.perf_counter()
+        for v, i, restart in plan:
+            if restart is not None:
+                # a new chain of continuation: from the reference pose or from a settled sweep point
+                if restart < 0:
+                    dqpos[:] = self.reference_qpos
+                    hist = [(self.reference, self.reference_qpos)]
+                else:
+                    dqpos[:] = qpos[restart]
+                    hist = [(float(vals[j]), qpos[j]) for j in (restart - 1, restart)
+                            if 0 <= j < n and settled[j]]
+                dqvel[:] = 0.0
+                st.last_n = 1
+            if use_pred and len(hist) >= 2:
+                # seed from the settled neighbours (continuation with a predictor)
+                if len(hist) == 3:
+                    predict(hist[0][1], hist[1][1], hist[2][1], (hist[0][0], hist[1][0], hist[2][0], v))
+                else:
+                    predict(None, hist[0][1], hist[1][1], (0.0, hist[0][0], hist[1][0], v))
+            k, ok = settle(v)
+            fwd(m, d)
+            if i >= 0:
+                steps[i], settled[i] = k, ok
+                xpos[i] = site_xpos            # contiguous copy; the site subset is taken after the loop
+                qpos[i] = dqpos
+                efc[i] = d.efc_pos[:ne]
+                q = qpos[i]
+            else:
+                app_steps += k
+                q = app_q[-i - 1]
+                q[:] = dqpos
+                if not ok and app_fail is None:
+                    app_fail = v
+            if ok:
+                # keep the history strictly monotonic in u, so every predictor divisor is nonzero
+                if hist and hist[-1][0] == v:
+                    hist[-1] = (v, q)
+                else:
+                    if len(hist) >= 2 and (v - hist[-1][0]) * (hist[-1][0] - hist[-2][0]) <= 0:
+                        hist = hist[-1:]        # the sweep turned back
+                    hist.append((v, q))
+                    if len(hist) > 3:
+                        del hist[0]
+            else:
+                hist = []
+        elapsed = time.perf_counter() - t0
+        if app_fail is not None:
+            msgs.append(f"approach from the reference to the sweep not settled at drive {app_fail:.6g}")
+        paths = xpos if allsites else xpos[:, sid]
+        viol = np.abs(efc[:, st.loop_rows]).max(axis=1) if st.loop_rows.size else np.zeros(n)
+        actual = qpos[:, drv.qpos_adr].copy()
+        return self._measure(vals, paths, qpos, actual, viol, steps, settled, elapsed, msgs, app_steps,
+                             strict, warn)
+
+    def _measure(self, vals, paths, qpos, actual, viol, steps, settled, elapsed, msgs, app_steps,
+                 strict, warn) -> SweepMeasurement:
+        opt, names, drv, ref_pos = self.opt, self.sites, self.drive, self.reference_positions
+        derr = actual - vals
+        # settling tolerance is per step; the final state may sit a little above it, so judge at 1e3 tol
+        bad_tol = opt.tol * 1e3
+        for a, b in _runs(np.flatnonzero(~settled)):
+            msgs.append(f"{_pts(a, b, vals)}: not settled after {opt.max_steps} mj_step each (worst equality "
+                        f"violation {viol[a:b + 1].max():.2e}, "
+                        f"worst drive error {np.abs(derr[a:b + 1]).max():.2e})")
+        big = np.flatnonzero(settled & ((viol > bad_tol) | (np.abs(derr) > bad_tol)))
+        for a, b in _runs(big):
+            msgs.append(f"{_pts(a, b, vals)}: residual too large after settling (equality violation "
+                        f"{viol[a:b + 1].max():.2e}, drive error {np.abs(derr[a:b + 1]).max():.2e})")
+        # judge the settled points in order, skipping unsettled ones, so that a jump hidden behind an
+        # unsettled point (typically at a limit position) is still reported
+        good = np.flatnonzero(settled)
+        sub = detect_branch_jumps(vals[good], paths[good], opt.jump_ratio, opt.jump_window, opt.jump_floor)
+        jumps = [int(good[k]) for k in sub]
+        if sub:
+            disp, rate = step_rates(vals[good], paths[good])
+            for k in sub:
+                a, b = int(good[k - 1]), int(good[k])
+                msgs.append(f"branch jump between point {a} (drive {vals[a]:.6g}) and {b} "
+                            f"(drive {vals[b]:.6g}): sites moved {disp[k]:.3g} in one step, "
+                            f"{rate[k]:.3g} per unit drive vs "
+                            f"~{_neighbour_rate(rate, k, opt.jump_window):.3g} nearby")
+        wm = None
+        wheel = self.wheel
+        if wheel is not None:
+            ic, ia = names.index(wheel.centre), names.index(wheel.axis_point)
+            side = wheel.side
+            if side == "auto":
+                side = "left" if ref_pos[ic, 1] >= 0 else "right"
+            cam, toe = camber_toe_deg(paths[:, ic], paths[:, ia], side)
+            cam0, toe0 = camber_toe_deg(ref_pos[ic], ref_pos[ia], side)
+            dc = paths[:, ic] - ref_pos[ic]
+            wm = WheelMeasurement(side=side, camber_deg=cam, toe_deg=toe, longitudinal=dc[:, 0],
+                                  lateral=dc[:, 1], vertical=dc[:, 2], reference_centre=ref_pos[ic].copy(),
+                                  reference_camber_deg=float(cam0), reference_toe_deg=float(toe0))
+        ang = {nm: planar_angle_deg(paths[:, names.index(a)], paths[:, names.index(b)])
+               for nm, (a, b) in self.segments.items()}
+        m = self.model
+        res = SweepMeasurement(
+            source=self.source, drive=drv, values=vals, drive_actual=actual, reference=self.reference,
+            sites=list(names), paths=paths, reference_positions=ref_pos.copy(), angles=ang,
+            angle_segments=dict(self.segments), wheel=wm, settled=settled, steps=steps, eq_violation=viol,
+            drive_error=derr, branch_jumps=jumps, messages=msgs, qpos=qpos, elapsed_s=elapsed,
+            reference_steps=self.reference_steps, approach_steps=app_steps,
+            options={"max_steps": opt.max_steps, "tol": opt.tol, "predictor": opt.predictor,
+                     "quasi_static": None if opt.quasi_static is None else vars(opt.quasi_static).copy(),
+                     "timestep": float(m.opt.timestep), "integrator": int(m.opt.integrator)})
+        if msgs:
+            if strict:
+                res.raise_if_failed()
+            if warn:
+                more = f"\n  ... {len(msgs) - 5} more" if len(msgs) > 5 else ""
+                head = "\n  ".join(msgs[:5])
+                warnings.warn(f"MuJoCo sweep of {self.source}: {len(msgs)} problem(s):\n  {head}{more}",
+                              SweepWarning, stacklevel=3)
+        return res
 
 
 def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str | None = None,
@@ -415,8 +676,9 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
         Number of points of the default range.
     reference : float, optional
         Drive value of the reference pose for wheel displacements (default ``qpos0``, the written
-        design pose). The sweep starts there and walks to ``values[0]`` in steps no larger than the
-        sweep's own, so the first point is reached by continuation too.
+        design pose). The sweep starts there and walks to ``values[0]`` by continuation, in steps
+        no larger than the sweep's own (at most about 40), so the first point is reached
+        continuously too.
     settle : SettleOptions, optional
         Settling, predictor, solver overrides and jump detection.
     strict : bool
@@ -428,131 +690,8 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
     -------
     SweepMeasurement
     """
-    opt = settle or SettleOptions()
-    m, drv, label = load(model, drive, opt.quasi_static)
-    md = read_metadata(m)
-    if wheel is None and md.wheel is not None:
-        side = md.wheel[2] if md.wheel[2] in ("left", "right") else "auto"
-        wheel = WheelSpec(md.wheel[0], md.wheel[1], side)
-    vals = (_default_values(m, drv, md, wheel, points) if values is None
-            else np.atleast_1d(np.asarray(values, dtype=float)))
-    if vals.ndim != 1 or vals.size == 0 or not np.all(np.isfinite(vals)):
-        raise ValueError("values must be a non-empty 1-D array of finite drive values")
-    if angles is None:
-        segs = {nm: (s[0], s[1]) for nm, (kind, s) in md.outputs.items() if kind == "angle" and len(s) == 2}
-    elif isinstance(angles, dict):
-        segs = {k: (v[0], v[1]) for k, v in angles.items()}
-    else:
-        segs = {f"{a}-{b}": (a, b) for a, b in angles}
-    names = list(sites) if sites is not None else (list(md.points) or all_site_names(m))
-    extras = ([wheel.centre, wheel.axis_point] if wheel else []) + [s for ab in segs.values() for s in ab]
-    for extra in extras:
-        if extra not in names:
-            names.append(extra)
-    sid = site_ids(m, names)
-    ref = drv.qpos0 if reference is None else float(reference)
-
-    st = _Settler(m, drv, opt)
-    d = st.d
-    msgs: list[str] = []
-    # reference (design) pose: settle from qpos0 at the reference value
-    ref_steps, ok_ref = st.settle(ref)
-    mujoco.mj_fwdPosition(m, d)
-    ref_pos = np.array(d.site_xpos[sid])
-    loop0, _ = st.residuals()
-    if not ok_ref or loop0 > opt.tol * 1e3:
-        msgs.append(f"reference pose (drive {ref:.6g}) not settled: {ref_steps} steps, "
-                    f"equality violation {loop0:.2e}")
-    # walk from the reference to the first value by continuation
-    dmax = float(np.max(np.abs(np.diff(vals)))) if vals.size > 1 else 0.0
-    dmax = dmax if dmax > 0 else (math.radians(2.0) if drv.kind == "hinge" else 0.005)
-    n_app = int(math.ceil(abs(vals[0] - ref) / dmax))
-    app_steps = 0
-    for v in np.linspace(ref, vals[0], n_app + 1)[1:-1]:
-        k, okk = st.settle(float(v))
-        app_steps += k
-        if not okk:
-            msgs.append(f"approach from the reference to the first value failed at drive {v:.6g}")
-            break
-
-    n = vals.size
-    paths = np.empty((n, sid.size, 3))
-    qpos = np.empty((n, m.nq))
-    steps = np.zeros(n, int)
-    settled = np.zeros(n, bool)
-    viol = np.zeros(n)
-    actual = np.zeros(n)
-    fwd = mujoco.mj_fwdPosition
-    prev_ok = [False, False]
-    t0 = time.perf_counter()
-    for i in range(n):
-        v = float(vals[i])
-        if opt.predictor and i >= 2 and prev_ok[0] and prev_ok[1] and vals[i - 1] != vals[i - 2]:
-            st.predict(qpos[i - 2], qpos[i - 1], (v - vals[i - 1]) / (vals[i - 1] - vals[i - 2]))
-        steps[i], settled[i] = st.settle(v)
-        fwd(m, d)
-        paths[i] = d.site_xpos[sid]
-        qpos[i] = d.qpos
-        viol[i], actual[i] = st.residuals()
-        prev_ok = [prev_ok[1], bool(settled[i])]
-    elapsed = time.perf_counter() - t0
-
-    derr = actual - vals
-    # settling tolerance is per step; the final state may sit a little above it, so judge at 1e3 tol
-    bad_tol = opt.tol * 1e3
-    for a, b in _runs(np.flatnonzero(~settled)):
-        msgs.append(f"{_pts(a, b, vals)}: not settled after {opt.max_steps} mj_step each (worst equality "
-                    f"violation {viol[a:b + 1].max():.2e}, "
-                    f"worst drive error {np.abs(derr[a:b + 1]).max():.2e})")
-    big = np.flatnonzero(settled & ((viol > bad_tol) | (np.abs(derr) > bad_tol)))
-    for a, b in _runs(big):
-        msgs.append(f"{_pts(a, b, vals)}: residual too large after settling (equality violation "
-                    f"{viol[a:b + 1].max():.2e}, drive error {np.abs(derr[a:b + 1]).max():.2e})")
-    # judge the settled points in order, skipping unsettled ones, so that a jump hidden behind an
-    # unsettled point (typically at a limit position) is still reported
-    good = np.flatnonzero(settled)
-    sub = detect_branch_jumps(vals[good], paths[good], opt.jump_ratio, opt.jump_window, opt.jump_floor)
-    jumps = [int(good[k]) for k in sub]
-    if sub:
-        disp, rate = step_rates(vals[good], paths[good])
-        for k in sub:
-            a, b = int(good[k - 1]), int(good[k])
-            msgs.append(f"branch jump between point {a} (drive {vals[a]:.6g}) and {b} (drive {vals[b]:.6g}): "
-                        f"sites moved {disp[k]:.3g} in one step, {rate[k]:.3g} per unit drive vs "
-                        f"~{_neighbour_rate(rate, k, opt.jump_window):.3g} nearby")
-
-    wm = None
-    if wheel is not None:
-        ic, ia = names.index(wheel.centre), names.index(wheel.axis_point)
-        side = wheel.side
-        if side == "auto":
-            side = "left" if ref_pos[ic, 1] >= 0 else "right"
-        cam, toe = camber_toe_deg(paths[:, ic], paths[:, ia], side)
-        cam0, toe0 = camber_toe_deg(ref_pos[ic], ref_pos[ia], side)
-        dc = paths[:, ic] - ref_pos[ic]
-        wm = WheelMeasurement(side=side, camber_deg=cam, toe_deg=toe, longitudinal=dc[:, 0], lateral=dc[:, 1],
-                              vertical=dc[:, 2], reference_centre=ref_pos[ic].copy(),
-                              reference_camber_deg=float(cam0), reference_toe_deg=float(toe0))
-    ang = {nm: planar_angle_deg(paths[:, names.index(a)], paths[:, names.index(b)])
-           for nm, (a, b) in segs.items()}
-
-    res = SweepMeasurement(
-        source=label, drive=drv, values=vals, drive_actual=actual, reference=ref, sites=names, paths=paths,
-        reference_positions=ref_pos, angles=ang, angle_segments=segs, wheel=wm, settled=settled, steps=steps,
-        eq_violation=viol, drive_error=derr, branch_jumps=jumps, messages=msgs, qpos=qpos, elapsed_s=elapsed,
-        reference_steps=ref_steps, approach_steps=app_steps,
-        options={"max_steps": opt.max_steps, "tol": opt.tol, "predictor": opt.predictor,
-                 "quasi_static": None if opt.quasi_static is None else vars(opt.quasi_static).copy(),
-                 "timestep": float(m.opt.timestep), "integrator": int(m.opt.integrator)})
-    if msgs:
-        if strict:
-            res.raise_if_failed()
-        if warn:
-            more = f"\n  ... {len(msgs) - 5} more" if len(msgs) > 5 else ""
-            head = "\n  ".join(msgs[:5])
-            warnings.warn(f"MuJoCo sweep of {label}: {len(msgs)} problem(s):\n  {head}{more}",
-                          SweepWarning, stacklevel=2)
-    return res
+    sw = Sweeper(model, drive, sites, wheel, angles, reference=reference, settle=settle)
+    return sw.run(values, points=points, strict=strict, warn=warn)
 
 
 def _runs(idx: np.ndarray) -> list[tuple[int, int]]:
@@ -577,5 +716,5 @@ def _neighbour_rate(rate: np.ndarray, k: int, w: int) -> float:
     return float(np.median(nb)) if nb else float("nan")
 
 
-__all__ = ["SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "WheelMeasurement",
+__all__ = ["SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "Sweeper", "WheelMeasurement",
            "WheelSpec", "sweep"]
