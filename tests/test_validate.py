@@ -356,6 +356,10 @@ def test_impossible_equality_is_reported_not_settled(tmp_path):
         sweep(p, values=[0.3, 0.29], settle=opt, strict=True)
     with pytest.raises(SweepFailure):
         r.raise_if_failed()
+    import json
+    d = r.to_dict()
+    json.dumps(d, allow_nan=False)
+    assert d["ok"] is False and d["messages"] and d["settled"] == [False, False]
 
 
 def test_past_the_limit_of_the_rods_is_not_settled(susp_path):

@@ -4,11 +4,31 @@
 measure; it never imports ``synth`` or ``mjcf_export``. Main entry points:
 
 * ``sweep(model, drive=None, values=None, sites=None, wheel=None, angles=None) -> SweepMeasurement``
+  (``Sweeper(model, ...).run(values)`` to sweep one model many times);
 * ``compare_to_golden(measurement, golden_csv, tolerances) -> RegressionReport`` and
   ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files.
 
-Conventions (ISO 8855 vehicle axes, x forward, y left, z up): camber > 0 = wheel top leans
-outboard, toe > 0 = toe-in; see ``geometry.camber_toe_deg``.
+Example::
+
+    m = validate.sweep("out/five_link.xml")          # drive, range, wheel from natsynth metadata
+    m.raise_if_failed()                               # unsettled point / branch jump -> SweepFailure
+    m.to_csv("out/curves.csv", columns=["travel_mm", "camber_deg", "toe_deg", "lateral_mm"])
+    validate.assert_matches_golden(m, "tests/golden/five_link.csv", {"camber_deg": 1e-4})
+
+Units: drive values are absolute ``qpos`` of the drive joint (rad for a hinge, the model's length
+unit for a slide); positions are the model's length unit; ``curves()`` / CSV report lengths in mm
+(model in m) and angles in degrees.
+
+Conventions (ISO 8855 vehicle axes: x forward, y left, z up; spin axis ``a = centre - axis_point``
+pointing outboard):
+
+* camber > 0 when the top of the wheel leans outboard: ``atan2(-a_z, hypot(a_x, a_y))``, the same
+  formula for a left and a right wheel (leaning the top outboard tilts the outboard axis down);
+* toe > 0 for toe-in (front of the wheel towards the vehicle centre): ``atan2(a_x, a_y)`` on the
+  left, ``atan2(a_x, -a_y)`` on the right (toe-in turns the outboard axis forward on both sides);
+* wheel-centre ``longitudinal`` / ``lateral`` / ``vertical`` are plain x / y / z changes from the
+  reference pose (the written design pose unless ``reference=`` is given), for either side;
+* planar angles are of the segment from -> to, from +x towards +y, unwrapped along the sweep.
 """
 
 from .curves import (

@@ -139,10 +139,13 @@ def detect_branch_jumps(values: np.ndarray, paths: np.ndarray, ratio: float = 5.
     pad[window] = np.nan
     offs = [o for o in range(-window, window + 1) if o != 0]
     nb = np.stack([pad[window + o:window + o + n] for o in offs], axis=1)
-    have = np.isfinite(nb).any(axis=1)
-    ref = np.full(n, np.nan)
-    with np.errstate(all="ignore"):
-        ref[have] = np.nanmedian(nb[have], axis=1)
+    # NaN-aware median of each row without np.nanmedian (slow masked-array path): NaNs sort last
+    cnt = np.isfinite(nb).sum(axis=1)
+    have = cnt > 0
+    srt = np.sort(nb, axis=1)
+    lo = np.take_along_axis(srt, np.maximum(cnt - 1, 0)[:, None] // 2, axis=1)[:, 0]
+    hi = np.take_along_axis(srt, (cnt // 2)[:, None].clip(max=nb.shape[1] - 1), axis=1)[:, 0]
+    ref = np.where(have, 0.5 * (lo + hi), np.nan)
     jump = step_ok & (disp > floor) & np.isfinite(r) & have & (r > ratio * ref)
     # the drive did not move but the configuration did
     jump |= step_ok & ~np.isfinite(rate) & (disp > 1e3 * floor)

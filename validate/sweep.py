@@ -13,7 +13,6 @@ sets ``ok = False``, adds a line to ``messages`` and emits a ``SweepWarning`` (o
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -300,8 +299,7 @@ class SweepMeasurement:
                           "vertical": w.vertical.tolist(), "reference_centre": w.reference_centre.tolist(),
                           "reference_camber_deg": w.reference_camber_deg,
                           "reference_toe_deg": w.reference_toe_deg}
-        # NaN/inf are not JSON: a non-finite number becomes None
-        return json.loads(json.dumps(d, default=float).replace("NaN", "null").replace("Infinity", "null"))
+        return _jsonable(d)
 
     def summary(self) -> str:
         """A few readable lines: status, steps, residuals, throughput."""
@@ -329,6 +327,9 @@ class _Settler:
         self.d.eq_active[drv.eq_id] = 1
         mujoco.mj_fwdPosition(m, self.d)
         self.ne = int(self.d.ne)
+        # MuJoCo puts the equality rows first in efc_*; every residual read relies on it
+        if not np.all(self.d.efc_type[:self.ne] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)):
+            raise RuntimeError("unexpected efc row order: equality rows are not first")
         ids = np.asarray(self.d.efc_id[:self.ne])
         self.loop_rows = np.flatnonzero(ids != drv.eq_id)
         self.vtol2 = (opt.tol / m.opt.timestep) ** 2
@@ -692,6 +693,23 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
     """
     sw = Sweeper(model, drive, sites, wheel, angles, reference=reference, settle=settle)
     return sw.run(values, points=points, strict=strict, warn=warn)
+
+
+def _jsonable(x):
+    """Plain JSON types; NaN/inf (not JSON) become None."""
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    return x
 
 
 def _runs(idx: np.ndarray) -> list[tuple[int, int]]:
