@@ -75,35 +75,89 @@ def _sub(parent: ET.Element, tag: str, **attrs: Any) -> ET.Element:
 
 
 def _bodies(model: Model) -> tuple[list[tuple[str, list[str]]], list[str]]:
-    """The rigid groups: ``[[body]]`` entries, plus rods from distance constraints for any moving
-    point no body holds (so a spec without ``[[body]]`` still exports)."""
+    """The rigid groups: the ``[[body]]`` entries, plus a rod for every distance constraint whose
+    two points no body holds together (a distance between two bodies is physically a rod; a spec
+    without ``[[body]]`` is then a pin-jointed rod mechanism)."""
     notes: list[str] = []
     points = [n for n, e in model.entities.items() if not e.vector]
+    fixed = {p for p in points if model.entities[p].kind == "fixed"}
     out = [(str(b["name"]), [p for p in b["points"] if p in points]) for b in model.meta.get("body", [])]
-    covered = {p for _, ps in out for p in ps}
-    moving = [p for p in points if model.entities[p].kind != "fixed"]
-    if all(p in covered for p in moving):
-        return out, notes
     names = {n for n, _ in out}
     for c in model.constraints:
-        if c.kind != "distance" or c.at is not None:
-            continue
         pair = c.fields.get("points")
-        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(p, str) for p in pair)):
+        if c.kind != "distance" or c.at is not None or not isinstance(pair, list) or len(pair) != 2:
             continue
-        if any("@" in p for p in pair) or not any(p in moving and p not in covered for p in pair):
+        if any(not isinstance(p, str) or "@" in p for p in pair) or set(pair) <= fixed:
+            continue
+        if any(set(pair) <= set(pts) for _, pts in out):
             continue
         name = c.label if c.label not in names else f"{c.label}:{pair[0]}-{pair[1]}"
         out.append((name, list(pair)))
         names.add(name)
-        covered.update(pair)
         notes.append(f"rod {name!r} from distance constraint {c.label!r} (no [[body]] holds "
-                     f"{' or '.join(p for p in pair if p in moving)})")
-    missing = [p for p in moving if p not in covered]
+                     f"{pair[0]} and {pair[1]})")
+    covered = {p for _, ps in out for p in ps}
+    missing = [p for p in points if p not in fixed and p not in covered]
     if missing:
         raise ExportError(f"moving points {missing} belong to no [[body]] and no distance constraint: "
                           "declare the rigid bodies that carry them")
     return out, notes
+
+
+def _entity_refs(value: Any, model: Model) -> set[str]:
+    """Entity names a constraint field mentions (``name@pp`` counts as ``name``)."""
+    if isinstance(value, str):
+        name = value.partition("@")[0]
+        return {name} if name in model.entities else set()
+    if isinstance(value, (list, tuple)):
+        return set().union(*(_entity_refs(v, model) for v in value)) if value else set()
+    if isinstance(value, dict):
+        return set().union(*(_entity_refs(v, model) for v in value.values())) if value else set()
+    return set()
+
+
+def _representation(model: Model,
+                    bodies: list[tuple[str, list[str]]]) -> tuple[dict[str, set[int]], list[str]]:
+    """How each geometric constraint of the analysis model appears in MuJoCo.
+
+    A constraint among entities of one rigid group (a body's points and ``vectors``) or among
+    fixed entities only holds by rigidity; ``unit`` is intrinsic; a ``coordinate`` constraint on a
+    moving point becomes a slider. Anything else (e.g. a distance between points of two different
+    bodies that no ``[[body]]`` joins) would be silently lost: returned as unrepresented labels.
+    """
+    from synth.constraints import KINDS
+
+    groups = [set(pts) for _, pts in bodies]
+    for i, b in enumerate(model.meta.get("body", [])):
+        if i < len(groups):
+            groups[i] |= set(b.get("vectors", []))
+    fixed = {n for n, e in model.entities.items() if e.kind == "fixed"}
+    sliders: dict[str, set[int]] = {}
+    lost: list[str] = []
+    for c in model.constraints:
+        if KINDS[c.kind].functional or c.at is not None or any(
+                "@" in s for s in _strings(c.fields)):
+            continue  # not part of the kinematic analysis either
+        refs = set().union(*(_entity_refs(v, model) for v in c.fields.values()))
+        if c.kind == "coordinate":  # a coordinate is relative to ground, whatever body holds it
+            if not refs <= fixed:
+                sliders.setdefault(next(iter(refs)), set()).add("xyz".index(c.fields["axis"]))
+            continue
+        if c.kind == "unit" or refs <= fixed or any(refs <= g for g in groups):
+            continue
+        lost.append(c.label)
+    return sliders, lost
+
+
+def _strings(v: Any):
+    if isinstance(v, str):
+        yield v
+    elif isinstance(v, (list, tuple)):
+        for x in v:
+            yield from _strings(x)
+    elif isinstance(v, dict):
+        for x in v.values():
+            yield from _strings(x)
 
 
 def _pose_coords(model: Model, design: dict[str, float],
@@ -156,7 +210,8 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
 
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
                 drive_range: tuple[float, float] | None = None, assemble: bool = True,
-                max_correction: float = 1e-6, integrator: str = "discrete", rods: str = "auto") -> str:
+                max_correction: float = 1e-6, integrator: str = "discrete", rods: str = "auto",
+                strict: bool = True) -> str:
     """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
 
     Parameters
@@ -183,6 +238,10 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     rods
         ``"auto"``: spatial two-point bodies between carried points become tendons; ``"body"``:
         always bodies with a ball joint.
+    strict
+        A geometric constraint that MuJoCo would not enforce (its entities are on no single body,
+        and it is not a ``coordinate`` slider) is an :class:`ExportError`; with False it is
+        listed in ``natsynth:unrepresented`` instead.
 
     Returns
     -------
@@ -215,8 +274,13 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         coords = given
     fixed = {n for n, e in model.entities.items() if e.kind == "fixed" and not e.vector}
     bodies, notes = _bodies(model)
+    sliders, lost = _representation(model, bodies)
+    if lost and strict:
+        raise ExportError(f"constraints {lost} relate entities that no single [[body]] holds, so MuJoCo "
+                          "would not enforce them: add the rigid bodies that carry them, or "
+                          "strict=False to export without them (listed in natsynth:unrepresented)")
     try:
-        pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods)
+        pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders)
     except ValueError as e:
         raise ExportError(str(e)) from None
     pl.notes[:0] = notes
@@ -225,7 +289,7 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
             drive_range = tuple(math.radians(x) for x in drive["range_deg"])
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
-    return _Writer(model, coords, fixed, pl, integrator, drive_range, correction).xml()
+    return _Writer(model, coords, fixed, pl, integrator, drive_range, correction, lost).xml()
 
 
 def write_mjcf(path: str | os.PathLike, xml: str) -> None:
@@ -238,8 +302,9 @@ class _Writer:
 
     def __init__(self, model: Model, coords: dict[str, np.ndarray], fixed: set[str], pl: Plan,
                  integrator: str, drive_range: tuple[float, float] | None,
-                 correction: float | None) -> None:
+                 correction: float | None, lost: list[str]) -> None:
         self.model, self.coords, self.fixed, self.plan = model, coords, fixed, pl
+        self.lost = lost
         self.integrator, self.drive_range, self.correction = integrator, drive_range, correction
         self.points = [n for n, e in model.entities.items() if not e.vector]
         allc = np.array(list(coords.values()))
@@ -257,8 +322,8 @@ class _Writer:
             self.site = {p: self.names.claim("site", escape(p), exact=True) for p in self.points}
         except ValueError as e:
             raise ExportError(f"{e}: two point names differ only in escaped characters") from None
-        self.body_name = {n.name: self.names.claim("body", escape(n.name)) for n in pl.nodes}
-        self.loop_site = {(p, n.name): self.names.claim("site", derived(p, n.name)) for p, n in pl.loops}
+        self.body_name = {n: self.names.claim("body", escape(n.name)) for n in pl.nodes}
+        self.loop_site = {(p, n): self.names.claim("site", derived(p, n.name)) for p, n in pl.loops}
         self.tendon_name = {r[0]: self.names.claim("tendon", escape(r[0])) for r in pl.rods}
 
     # -- document ------------------------------------------------------------------------------
@@ -328,6 +393,8 @@ class _Writer:
                 _sub(tup, "element", objtype="site", objname=self.site[drive["pivot"]])
             if self.drive_range is not None:
                 _sub(c, "numeric", name="natsynth:drive_range", data=_v(self.drive_range))
+        if self.lost:
+            _sub(c, "text", name="natsynth:unrepresented", data=" ".join(escape(x) for x in self.lost))
         if self.correction is not None:
             _sub(c, "numeric", name="natsynth:pose_correction", data=_f(self.correction))
         wheel = meta.get("wheel")
@@ -400,7 +467,7 @@ class _Writer:
 
     def _body(self, parent_el: ET.Element, node: Node) -> None:
         parent_origin = node.parent.origin if node.parent is not None else np.zeros(3)
-        bname = self.body_name[node.name]
+        bname = self.body_name[node]
         el = _sub(parent_el, "body", name=bname, pos=node.origin - parent_origin)
         el.append(ET.Comment(f" attached: {node.attached} "))
         xyz = np.array([self.coords[p] for p in node.points])
@@ -420,8 +487,8 @@ class _Writer:
         for p in node.points:
             if self.plan.canonical[p] is node:
                 _sub(el, "site", name=self.site[p], pos=self.coords[p] - node.origin)
-            elif (p, node.name) in self.loop_site:
-                _sub(el, "site", name=self.loop_site[(p, node.name)], pos=self.coords[p] - node.origin)
+            elif (p, node) in self.loop_site:
+                _sub(el, "site", name=self.loop_site[(p, node)], pos=self.coords[p] - node.origin)
         wheel = self.model.meta.get("wheel")
         if wheel is not None and self.plan.canonical.get(wheel["centre"]) is node:
             self._wheel(el, node.origin)
@@ -435,7 +502,7 @@ class _Writer:
             _sub(eq, "joint", name="drive", joint1="drive", polycoef="0 0 0 0 0")
         for p, node in self.plan.loops:
             _sub(eq, "connect", name=self.names.claim("equality", derived("loop", p, node.name)),
-                 site1=self.loop_site[(p, node.name)], site2=self.site[p])
+                 site1=self.loop_site[(p, node)], site2=self.site[p])
         for name, _, _ in self.plan.rods:
             # polycoef 0: hold the tendon at its length in this (assembled) file, i.e. the design length
             _sub(eq, "tendon", name=self.names.claim("equality", derived("rod", name)),

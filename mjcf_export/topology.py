@@ -41,11 +41,11 @@ class Joint:
     ref: float = 0.0               # joint value of the written pose (rad or length)
 
 
-@dataclass
+@dataclass(eq=False)  # identity semantics: nodes are dict keys
 class Node:
     """One MuJoCo body (world-aligned frame with origin ``origin`` in world coordinates)."""
 
-    name: str                      # spec body name
+    name: str                      # spec body name (``slider@P`` for a slider of point P)
     points: list[str]
     origin: np.ndarray
     parent: Node | None = None     # None: child of the world
@@ -78,7 +78,7 @@ def _collinear(pts: list[np.ndarray], tol: float) -> bool:
 
 
 def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[tuple[str, list[str]]],
-         drive: dict | None, rods: str = "auto") -> Plan:
+         drive: dict | None, rods: str = "auto", sliders: dict[str, set[int]] | None = None) -> Plan:
     """Lay out the tree. ``coords``: point → world coordinates (3,), already assembled.
 
     Parameters
@@ -96,6 +96,10 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     rods
         ``"auto"``: spatial two-point bodies between carried points become tendons; ``"body"``:
         never.
+    sliders
+        Moving point → world axes (0, 1, 2) whose coordinate a constraint holds constant: the
+        point gets a one-point body ``slider@P`` on the world, sliding along the other axes, and
+        is connected to it like any loop.
     """
     scale = max((float(np.abs(c).max()) for c in coords.values()), default=1.0) or 1.0
     tol = 1e-9 * scale
@@ -179,6 +183,12 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
         node = Node(crank, pts_of[crank], coords[pv].copy(), held={pv}, attached=f"world at {pv} (drive)")
         node.joints.append(Joint("hinge", "drive", np.array([0.0, 0.0, 1.0]), math.atan2(d[1], d[0])))
         add(node, None)
+    for p, held_axes in (sliders or {}).items():
+        node = Node(f"slider@{p}", [p], coords[p].copy(), attached=f"world, sliding point {p}")
+        node.joints = [Joint("slide", f"slide_{AXIS_NAMES[i]}", np.eye(3)[i]) for i in range(dim)
+                       if i not in held_axes]
+        roots.append(node)
+        nodes.append(node)
     # breadth-first over shared points: the world's tree first, then the driven body's, then any
     # body left without a path to ground floats (biggest first)
     queue: deque[Node] = deque()
@@ -222,23 +232,23 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     # Copies of a point on different bodies that a joint already makes coincide form one class
     # (union-find); every class but the canonical one needs exactly one connect, so no
     # equality is redundant with a joint or with another equality.
-    root: dict[tuple[str, str | None], tuple[str, str | None]] = {}
+    root: dict[tuple[str, int | None], tuple[str, int | None]] = {}
 
-    def find(k: tuple[str, str | None]) -> tuple[str, str | None]:
+    def find(k: tuple[str, int | None]) -> tuple[str, int | None]:
         while root.setdefault(k, k) != k:
             k = root[k]
         return k
 
     for node in nodes:
         for p in node.held:
-            root[find((p, node.name))] = find((p, node.parent.name if node.parent else None))
+            root[find((p, id(node)))] = find((p, id(node.parent) if node.parent else None))
     loops: list[tuple[str, Node]] = []
     for p in coords:
         holders = [n for n in nodes if p in n.points]
         canon = canonical.get(p)
-        done = {find((p, canon.name if canon else None))} if (holders or p in fixed) else set()
+        done = {find((p, id(canon) if canon else None))} if (holders or p in fixed) else set()
         for n in holders:
-            cls = find((p, n.name))
+            cls = find((p, id(n)))
             if cls not in done:
                 done.add(cls)
                 loops.append((p, n))

@@ -406,3 +406,48 @@ def test_renders_offscreen_if_a_gl_backend_works(tmp_path):
             assert shape.strip() == "(120, 160, 3" and float(std) > 1.0  # not a blank image
             return
     pytest.skip("no offscreen OpenGL backend (egl, osmesa) works here")
+
+
+def slider_crank() -> tuple[Model, dict[str, float], dict[str, list[float]]]:
+    """Offset slider-crank: crank A-1 (1), conrod 1-2 (3), slider point 2 on the line y = 0.5."""
+    m = Model(2, ["0"], name="slider_crank")
+    c = math.cos(0.4), math.sin(0.4)
+    p1 = [c[0], c[1]]
+    p2 = [p1[0] + math.sqrt(9.0 - (0.5 - p1[1]) ** 2), 0.5]
+    m.point("A", fixed=[0.0, 0.0])
+    m.point("1", initial=p1)
+    m.point("2", initial=p2)
+    m.design_variable("LA", 1.0, fixed=True)
+    m.design_variable("L12", 3.0, fixed=True)
+    m.add("distance", label="crank", points=["A", "1"], length="LA")
+    m.add("distance", label="conrod", points=["1", "2"], length="L12")
+    m.add("coordinate", label="slider", point="2", axis="y", value=0.5)
+    m.meta = {"body": [{"name": "crank", "points": ["A", "1"]}, {"name": "conrod", "points": ["1", "2"]}],
+              "drive": {"kind": "crank", "pivot": "A", "point": "1"}}
+    return m, {"LA": 1.0, "L12": 3.0}, {"A": [0.0, 0.0], "1": p1, "2": p2}
+
+
+def test_coordinate_constraint_becomes_a_slider(tmp_path):
+    model, design, pose = slider_crank()
+    m = load(export_mjcf(model, design, pose), tmp_path)
+    assert equality_residual(m) < 1e-12
+    slide = m.joint("slider@2:slide_x")
+    assert slide.type[0] == mujoco.mjtJoint.mjJNT_SLIDE and m.body_parentid[slide.bodyid[0]] == 0
+    values = 0.4 + np.linspace(0.0, 2 * math.pi, 41)
+    drive = Drive.from_meta(model.meta["drive"])
+    ref = Analysis(model, design, pose, drive).sweep(values)
+    assert ref.complete, ref.message
+    got = sweep(m, values, ["1", "2"])
+    want = np.array([[pad(c[p], 2) for p in ("1", "2")] for c in ref.coordinates])
+    assert np.abs(got - want).max() < 1e-10
+    assert np.ptp(got[:, 1, 0]) > 1.9  # the slider strokes twice the crank length
+
+
+def test_constraint_mujoco_would_not_enforce_is_refused():
+    model, design, pose = slider_crank()
+    model.add("cross2d", label="between_bodies", points=["A", "1", "2"], value=0.1)
+    with pytest.raises(ExportError, match="between_bodies"):
+        export_mjcf(model, design, pose, assemble=False)
+    xml = export_mjcf(model, design, pose, assemble=False, strict=False)
+    m = mujoco.MjModel.from_xml_string(xml)
+    assert text(m, "natsynth:unrepresented") == "between_bodies"
