@@ -11,12 +11,16 @@ Structure
     tree does not hold closes a loop: site ``P:B`` on body ``B`` plus a ``connect`` equality
     ``loop:P:B`` to the canonical site ``P``. Spatial two-point bodies between carried points are
     two-site spatial tendons ``B`` held by tendon equalities ``rod:B`` (no spurious spin).
-    Body frames are world-aligned; the file is written assembled (sites at the pose), so every
-    equality holds at ``qpos0``.
+    A distance between two bodies no ``[[body]]`` joins becomes such a rod; a ``coordinate``
+    constraint on a moving point becomes a one-point body ``slider@P`` on world slides; any other
+    constraint MuJoCo could not enforce is refused (``strict=False``: listed in
+    ``natsynth:unrepresented``). Body frames are world-aligned; the pose is Newton-polished on the
+    design (``assemble``) and written assembled, so every equality holds at ``qpos0``.
 
 Names
     The canonical site of point ``P`` is named ``P`` (whitespace and ``%`` percent-encoded; MuJoCo
-    tuples split names on whitespace). Derived names join escaped parts with ``:``.
+    tuples split names on whitespace); it is on the world for a fixed point, else on the biggest
+    body holding ``P``. Derived names join escaped parts with ``:``.
 
 Drive
     Joint ``drive``: a hinge about +z at the pivot (crank; the crank body hangs from the world by
@@ -33,7 +37,13 @@ Metadata (``<custom>``; a text, tuple and/or numeric under one name)
     site, pivot site), ``natsynth:drive_range`` (numeric, absolute low/high),
     ``natsynth:pose_correction`` (numeric: largest Newton correction of the given pose, length),
     ``natsynth:wheel`` (text side; tuple centre and axis-point sites; numeric radius, width),
-    ``natsynth:output:NAME`` (text ``point``/``angle``; tuple of its sites).
+    ``natsynth:output:NAME`` (text ``point``/``angle``; tuple of its sites),
+    ``natsynth:unrepresented`` (text, only with ``strict=False``).
+
+Precision
+    Numbers are written at full double precision (|x| < 1e-14 as 0). ``mj_saveLastXML`` of
+    mujoco 4.0.1 writes 6 significant digits unless its private XML precision is raised, so a
+    re-saved file is no longer exactly assembled (see the conventions page).
 
 Solver
     ``discrete`` integrator, Newton, tolerance 1e-12, gravity 0, contacts off, equality

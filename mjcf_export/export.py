@@ -35,6 +35,7 @@ RGBA = {
     "rod": "0.85 0.45 0.20 1",
     "wheel": "0.15 0.15 0.15 0.6",
     "point": "0.90 0.20 0.20 1",
+    "slider": "0.35 0.65 0.35 1",
 }
 
 
@@ -369,6 +370,8 @@ class _Writer:
         _sub(_sub(d, "default", class_="pin"), "geom", type="sphere", size=1.6 * r, rgba=RGBA["pin"])
         _sub(_sub(d, "default", class_="ground"), "geom", type="sphere", size=2.2 * r, rgba=RGBA["ground"])
         _sub(_sub(d, "default", class_="wheel"), "geom", type="cylinder", rgba=RGBA["wheel"])
+        _sub(_sub(d, "default", class_="slider"), "geom", type="box", size=[2.5 * r, 1.5 * r, 1.5 * r],
+             rgba=RGBA["slider"])
         _sub(_sub(d, "default", class_="rod"), "tendon", width=0.8 * r, rgba=RGBA["rod"])
 
     # -- metadata ------------------------------------------------------------------------------
@@ -481,14 +484,17 @@ class _Writer:
             _sub(el, "joint", name=name, class_=j.kind, axis=None if z else j.axis,
                  ref=_f(j.ref) if _f(j.ref) != "0" else None)
         self._links(el, node.points, node.origin)
+        offset = {p: self.coords[p] - node.origin for p in node.points}
+        offset = {p: (o if np.any(o) else None) for p, o in offset.items()}  # no pos: the origin
         for p in node.points:
-            off = self.coords[p] - node.origin
-            _sub(el, "geom", class_="pin", pos=off if np.any(off) else None)
+            _sub(el, "geom", class_="pin", pos=offset[p])
+        if node.slider:
+            _sub(el, "geom", class_="slider")
         for p in node.points:
             if self.plan.canonical[p] is node:
-                _sub(el, "site", name=self.site[p], pos=self.coords[p] - node.origin)
+                _sub(el, "site", name=self.site[p], pos=offset[p])
             elif (p, node) in self.loop_site:
-                _sub(el, "site", name=self.loop_site[(p, node)], pos=self.coords[p] - node.origin)
+                _sub(el, "site", name=self.loop_site[(p, node)], pos=offset[p])
         wheel = self.model.meta.get("wheel")
         if wheel is not None and self.plan.canonical.get(wheel["centre"]) is node:
             self._wheel(el, node.origin)

@@ -53,6 +53,7 @@ class Node:
     held: set[str] = field(default_factory=set)  # points made coincident by the joint to the parent
     children: list[Node] = field(default_factory=list)
     attached: str = ""             # how it was attached (for the plan's description)
+    slider: bool = False           # a one-point slider body made from coordinate constraints
 
 
 @dataclass
@@ -184,7 +185,8 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
         node.joints.append(Joint("hinge", "drive", np.array([0.0, 0.0, 1.0]), math.atan2(d[1], d[0])))
         add(node, None)
     for p, held_axes in (sliders or {}).items():
-        node = Node(f"slider@{p}", [p], coords[p].copy(), attached=f"world, sliding point {p}")
+        node = Node(f"slider@{p}", [p], coords[p].copy(), attached=f"world, sliding point {p}",
+                    slider=True)
         node.joints = [Joint("slide", f"slide_{AXIS_NAMES[i]}", np.eye(3)[i]) for i in range(dim)
                        if i not in held_axes]
         roots.append(node)
