@@ -38,6 +38,45 @@ class Circuit:
         return int(sum(1 for L in self.limits if L < k))
 
 
+class _Augmented:
+    """Φ(q, θ) = 0 in y = (q, L·θ): residual, Jacobian, tangent and pseudo-arclength corrector."""
+
+    def __init__(self, an: Analysis, L: float) -> None:
+        self.an, self.L = an, L
+
+    def F(self, y: np.ndarray) -> np.ndarray:
+        self.an.set_drive(y[-1] / self.L)
+        return self.an.problem.residual(y[:-1])
+
+    def J(self, y: np.ndarray) -> np.ndarray:
+        an, L = self.an, self.L
+        an.set_drive(y[-1] / L)
+        Jq = an.problem.jacobian(y[:-1]).toarray()
+        ht = 1e-7 * max(1.0, abs(y[-1]))
+        an.set_drive((y[-1] + ht) / L)
+        rp = an.problem.residual(y[:-1])
+        an.set_drive((y[-1] - ht) / L)
+        rm = an.problem.residual(y[:-1])
+        an.set_drive(y[-1] / L)
+        return np.hstack([Jq, ((rp - rm) / (2 * ht))[:, None]])
+
+    def tangent(self, y: np.ndarray, prev: np.ndarray | None = None) -> np.ndarray:
+        t = np.linalg.svd(self.J(y))[2][-1]
+        return -t if prev is not None and t @ prev < 0 else t
+
+    def correct(self, yp: np.ndarray, t: np.ndarray, tol: float) -> tuple[np.ndarray, bool]:
+        """Newton on [Φ(y); t·(y − yp)] = 0: regular even at a limit position."""
+        yc = yp.copy()
+        for _ in range(12):
+            r = self.F(yc)
+            if np.abs(r).max() <= tol:
+                return yc, True
+            g = np.concatenate([r, [t @ (yc - yp)]])
+            Jb = np.vstack([self.J(yc), t[None, :]])
+            yc = yc + np.linalg.lstsq(Jb, -g, rcond=1e-12)[0]
+        return yc, bool(np.abs(self.F(yc)).max() <= tol)
+
+
 def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: float,
                   h: float | None = None, max_steps: int = 20000,
                   max_turns: float = 2.0) -> Circuit:
@@ -49,36 +88,12 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
     """
     L = length_scale
     h = h or 0.01 * L
-    nq = an.problem.nx
-
-    def F(y):
-        an.set_drive(y[-1] / L)
-        return an.problem.residual(y[:-1])
-
-    def Jaug(y):
-        an.set_drive(y[-1] / L)
-        Jq = an.problem.jacobian(y[:-1]).toarray()
-        ht = 1e-7 * max(1.0, abs(y[-1]))
-        an.set_drive((y[-1] + ht) / L)
-        rp = an.problem.residual(y[:-1])
-        an.set_drive((y[-1] - ht) / L)
-        rm = an.problem.residual(y[:-1])
-        an.set_drive(y[-1] / L)
-        return np.hstack([Jq, ((rp - rm) / (2 * ht))[:, None]])
-
-    def tangent(y, prev=None):
-        J = Jaug(y)
-        _, _, vt = np.linalg.svd(J)
-        t = vt[-1]
-        if prev is not None and t @ prev < 0:
-            t = -t
-        return t
-
+    aug = _Augmented(an, L)
     y = np.concatenate([q0, [theta0 * L]])
-    t = tangent(y)
+    t = aug.tangent(y)
     if t[-1] < 0:  # start in the direction of increasing input
         t = -t
-    ys, ss = [y.copy()], [0.0]
+    ys, ss, ts = [y.copy()], [0.0], [t.copy()]
     limits: list[int] = []
     s = 0.0
     closed = False
@@ -89,16 +104,7 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
         accepted = False
         while h > 1e-9 * L:
             yp = y + h * t
-            yc = yp.copy()
-            ok = False
-            for _ in range(12):
-                r = F(yc)
-                g = np.concatenate([r, [t @ (yc - yp)]])
-                if np.abs(r).max() <= tol:
-                    ok = True
-                    break
-                J = np.vstack([Jaug(yc), t[None, :]])
-                yc = yc + np.linalg.lstsq(J, -g, rcond=1e-12)[0]
+            yc, ok = aug.correct(yp, t, tol)
             if ok and np.linalg.norm(yc - yp) < 0.2 * h:
                 accepted = True
                 break
@@ -106,7 +112,7 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
         if not accepted:
             message = f"continuation failed at drive {y[-1] / L:.9g} (singular circuit point)"
             break
-        t_new = tangent(yc, t)
+        t_new = aug.tangent(yc, t)
         if np.sign(t_new[-1]) != np.sign(t[-1]) and abs(t[-1]) > 0:
             limits.append(len(ys))  # the limit lies between the previous sample and this one
         travel += abs(yc[-1] - y[-1]) / L
@@ -114,9 +120,10 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
         y, t = yc, t_new
         ys.append(y.copy())
         ss.append(s)
+        ts.append(t.copy())
         h = min(h * 1.5, 0.02 * L)
         # closed: back at the start (drive modulo 2π for a crank), after leaving it
-        d0 = ys[0].copy()
+        d0 = ys[0]
         dq = np.linalg.norm(y[:-1] - d0[:-1])
         dth = (y[-1] - d0[-1]) / L
         dth = (dth + math.pi) % (2 * math.pi) - math.pi if an.drive.kind == "crank" else dth
@@ -128,14 +135,44 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
             message = "drive travel limit reached without closing"
             break
     Y = np.array(ys)
-    return Circuit(Y[:, :-1], Y[:, -1] / L, np.array(ss), closed, limits, message)
+    circ = Circuit(Y[:, :-1], Y[:, -1] / L, np.array(ss), closed, limits, message)
+    circ._tangents = np.array(ts)  # for limit refinement
+    circ._scale = L
+    return circ
 
 
-def _limit_value(circ: Circuit, k: int) -> float:
-    """Drive value at the limit between samples k−1 and k (extremum of a parabola fit)."""
-    i = np.clip([k - 2, k - 1, k, k + 1], 0, len(circ.drive) - 1)
-    th = circ.drive[i]
-    return float(th.max() if np.diff(th[:2])[0] > 0 else th.min())
+def _limit_value(an: Analysis, circ: Circuit, k: int) -> float:
+    """Drive value of the limit position between samples k−1 and k, to ~1e-12.
+
+    θ is extremal there along the circuit; the pseudo-arclength corrector stays regular through
+    a limit, so a golden-section search on the arclength offset from sample k−1 finds it.
+    """
+    L = circ._scale
+    aug = _Augmented(an, L)
+    y0 = np.concatenate([circ.q[k - 1], [circ.drive[k - 1] * L]])
+    t0 = circ._tangents[k - 1]
+    span = float(np.linalg.norm(np.concatenate([circ.q[k], [circ.drive[k] * L]]) - y0)) * 1.2
+    sign = math.copysign(1.0, t0[-1])  # maximise θ if it was increasing
+    tol = 1e-12 * max(1.0, float(np.abs(y0).max())) ** 2
+
+    def theta(sig: float) -> float:
+        y, _ = aug.correct(y0 + sig * t0, t0, tol)
+        return float(y[-1] / L)
+
+    g = (math.sqrt(5) - 1) / 2
+    a, c = 0.0, span
+    x1, x2 = c - g * (c - a), a + g * (c - a)
+    f1, f2 = -sign * theta(x1), -sign * theta(x2)
+    while c - a > 1e-9 * max(span, 1e-12):
+        if f1 < f2:
+            c, x2, f2 = x2, x1, f1
+            x1 = c - g * (c - a)
+            f1 = -sign * theta(x1)
+        else:
+            a, x1, f1 = x1, x2, f2
+            x2 = a + g * (c - a)
+            f2 = -sign * theta(x2)
+    return theta(0.5 * (a + c))
 
 
 def branch_report(model: Model, design: dict[str, float],
@@ -165,9 +202,10 @@ def branch_report(model: Model, design: dict[str, float],
             q[ix[m]] = np.asarray(coordinates[pp][n])[m]
         return q
 
-    limits = [{"sample": k, "drive": _limit_value(circ, k),
-               "drive_deg": math.degrees(_limit_value(circ, k)) if drive.kind == "crank" else None}
-              for k in circ.limits]
+    limits = []
+    for k in circ.limits:
+        v = _limit_value(an, circ, k)
+        limits.append({"sample": k, "drive": v, "drive_deg": math.degrees(v) if drive.kind == "crank" else None})
     points = []
     for pp in pps:
         qt = q_of(pp)

@@ -55,7 +55,12 @@ def test_example1_crank_sweep_passes_through_every_precision_point(fourbar):
     assert [p["reached"] for p in rep["precision_points"]] == [True] * 5
     assert rep["sequence"] == ["1", "2", "3", "4", "5"]
     assert rep["defects"] == ["branch"]
-    assert [round(lm["drive_deg"], 2) for lm in rep["limit_positions"]] == [72.2, 38.26]
+    # limit positions of the crank: coupler and rocker collinear, |r1 − B| = L12 ± L2B
+    d = r.design
+    exact = [math.degrees(math.acos((d["L1A"] ** 2 + 100 - s**2) / (20 * d["L1A"])))
+             for s in (d["L12"] + d["L2B"], abs(d["L12"] - d["L2B"]))]
+    got = [lm["drive_deg"] for lm in rep["limit_positions"]]
+    np.testing.assert_allclose(got, exact, atol=1e-8)
     # and a plain crank sweep from P1 meets P2..P4 on its way to the limit
     an = Analysis(m, r.design, r.coordinates["1"], drive)
     angles = [drive.value(r.coordinates[p]) for p in m.precision_points[:4]]

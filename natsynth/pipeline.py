@@ -1,0 +1,457 @@
+"""synthesize → export → MuJoCo sweep → compare: the ``natsynth run`` job and its parts.
+
+Everything MuJoCo measures comes from ``validate`` (which never imports ``synth``); the solver's
+own reference curves come from ``synth.kinematics``; this module only lines them up.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from synth.branches import branch_report
+from synth.cli import CLIError, print_summary
+from synth.io import atomic_write_text, write_json
+from synth.kinematics import Analysis, Drive
+from synth.model import Model
+from synth.solve import synthesize
+from synth.spec import load_spec, solver_options
+
+from . import measure
+
+
+@dataclass
+class Check:
+    """One pass/fail line of a run."""
+
+    group: str
+    name: str
+    value: float
+    tolerance: float
+    unit: str = ""
+    detail: str = ""
+
+    @property
+    def ok(self) -> bool:
+        return bool(np.isfinite(self.value) and self.value <= self.tolerance)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"group": self.group, "name": self.name, "value": self.value,
+                "tolerance": self.tolerance, "unit": self.unit, "ok": self.ok, "detail": self.detail}
+
+
+@dataclass
+class RunReport:
+    checks: list[Check] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def add(self, *a, **k) -> Check:
+        c = Check(*a, **k)
+        self.checks.append(c)
+        return c
+
+    @property
+    def ok(self) -> bool:
+        return all(c.ok for c in self.checks)
+
+
+# -- helpers ---------------------------------------------------------------------------------------
+def _size(coords: dict[str, list[float]]) -> float:
+    p = np.array(list(coords.values()), float)
+    return max(float(np.ptp(p, axis=0).max()), 1e-12)
+
+
+def reference_pp(model: Model) -> str:
+    return str(model.meta.get("analysis", {}).get("reference", model.precision_points[0]))
+
+
+def validate_options(model: Model) -> dict[str, Any]:
+    v = dict(model.meta.get("validate", {}))
+    return {
+        "position_tol_rel": float(v.get("position_tol_rel", 1e-6)),
+        "angle_tol_deg": float(v.get("angle_tol_deg", 1e-6)),
+        "agreement_tol_rel": float(v.get("agreement_tol_rel", 1e-6)),
+        "agreement_tol_deg": float(v.get("agreement_tol_deg", 1e-6)),
+        "agreement_tol_mm": float(v.get("agreement_tol_mm", 1e-6)),
+        "steps": int(v.get("steps", 0)),
+        "margin_deg": float(v.get("margin_deg", 10.0)),
+        "targets": v.get("targets", {}),
+    }
+
+
+def sweep_values(model: Model, drive: Drive, result, branches: dict | None,
+                 steps: int = 0) -> np.ndarray:
+    """Default drive values: the spec's range; else a full turn for a crank that turns fully, the
+    reference branch between its limit positions otherwise; else the precision-point range with
+    margin. Values run from the reference configuration outwards, ordered along the sweep."""
+    meta = model.meta.get("drive", {})
+    ref = drive.value(result.coordinates[reference_pp(model)])
+    if drive.kind == "crank":
+        if "range_deg" in meta:
+            lo, hi = (math.radians(v) for v in meta["range_deg"])
+        elif branches and branches["full_rotation"]:
+            lo, hi = ref, ref + 2 * math.pi
+        elif branches and branches["limit_positions"]:
+            lims = sorted(lm["drive"] for lm in branches["limit_positions"][:2])
+            lo, hi = lims[0] + 1e-3, lims[-1] - 1e-3
+        else:
+            vals = [drive.value(result.coordinates[p]) for p in model.precision_points]
+            lo, hi = min(vals) - math.radians(10), max(vals) + math.radians(10)
+        n = steps or 361
+    else:
+        if "range" in meta:
+            lo, hi = meta["range"]
+        else:
+            vals = [drive.value(result.coordinates[p]) for p in model.precision_points]
+            span = max(vals) - min(vals) or 1.0
+            lo, hi = min(vals) - 0.1 * span, max(vals) + 0.1 * span
+        n = steps or 201
+    return np.linspace(lo, hi, n)
+
+
+def _two_way(values: np.ndarray, ref: float) -> tuple[np.ndarray, np.ndarray]:
+    """Split sorted ``values`` into the part above ``ref`` (ascending) and below (descending)."""
+    up = values[values >= ref]
+    down = values[values < ref][::-1]
+    return up, down
+
+
+def solver_sweep(model: Model, design: dict[str, float], pose: dict[str, list[float]],
+                 drive: Drive, values: np.ndarray) -> tuple[list[dict], np.ndarray, str]:
+    """Continuous kinematic analysis from ``pose`` through ``values`` (both ways from it)."""
+    an = Analysis(model, design, pose, drive)
+    ref = drive.value(pose)
+    up, down = _two_way(values, ref)
+    out_up = an.sweep(up) if len(up) else None
+    out_dn = an.sweep(down) if len(down) else None
+    coords, vals, msgs = [], [], []
+    if out_dn is not None:
+        coords += out_dn.coordinates[::-1]
+        vals += list(down[out_dn.ok][::-1])
+        msgs.append(out_dn.message)
+    if out_up is not None:
+        coords += out_up.coordinates
+        vals += list(up[out_up.ok])
+        msgs.append(out_up.message)
+    complete = all(m == "complete" for m in msgs)
+    return coords, np.array(vals), "complete" if complete else "; ".join(msgs)
+
+
+# -- MuJoCo side (validate) ---------------------------------------------------------------------
+def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str], ref: float,
+                 wheel: dict | None) -> dict[str, Any]:
+    """Sweep the MJCF in MuJoCo from its written pose both ways; returns measured arrays."""
+    import validate
+
+    up, down = _two_way(values, ref)
+    parts = []
+    for vals in (down, up):
+        if len(vals):
+            parts.append(validate.sweep(str(xml), values=vals, sites=sites))
+    drive_v, paths, settled, viol, jumps, msgs, points, secs = [], {s: [] for s in sites}, [], 0.0, [], [], 0, 0.0
+    for i, (vals, meas) in enumerate(zip([v for v in (down, up) if len(v)], parts)):
+        order = slice(None, None, -1) if (len(down) and i == 0) else slice(None)
+        drive_v.append(np.asarray(meas.drive_actual)[order])
+        for s in sites:
+            paths[s].append(np.asarray(meas.path(s))[order])
+        settled.append(np.asarray(meas.settled)[order])
+        viol = max(viol, float(np.max(meas.eq_violation)))
+        jumps += [float(vals[j]) for j in meas.branch_jumps]
+        points += len(vals)
+        secs += meas.elapsed_s
+        if not meas.ok:
+            msgs += list(meas.messages)
+    return {
+        "drive": np.concatenate(drive_v), "sites": {s: np.vstack(p) for s, p in paths.items()},
+        "settled": np.concatenate(settled), "max_violation": viol, "branch_jumps": jumps,
+        "ok": not msgs, "message": "; ".join(msgs) or "settled at every point",
+        "points_per_s": points / secs if secs > 0 else math.nan,
+    }
+
+
+# -- the run ---------------------------------------------------------------------------------------
+def run(spec: str, out: str, method: str | None = None, steps: int = 0) -> int:
+    from mjcf_export import export_mjcf
+
+    outdir = Path(out)
+    model = load_spec(spec)
+    opts = solver_options(model)
+    if method:
+        opts["method"] = method
+    result = synthesize(model, **opts)
+    print_summary(model, result)
+    res_d = result.to_dict()
+    res_d["spec"] = str(Path(spec).resolve())
+    if not result.converged:
+        write_json(outdir / "result.failed.json", res_d)
+        print(f"natsynth run: synthesis did not converge; wrote {outdir / 'result.failed.json'}, "
+              "nothing else (an earlier result.json is kept)")
+        return 1
+    report = RunReport()
+    vopt = validate_options(model)
+    ref = reference_pp(model)
+    pose = result.coordinates[ref]
+    size = _size(pose)
+    if "drive" not in model.meta:
+        raise CLIError(f"{spec}: drive: missing: a run sweeps the declared input")
+    drive = Drive.from_meta(model.meta["drive"])
+
+    # 1. solver-side branch analysis (circuit trace through every precision point)
+    branches = branch_report(model, result.design, result.coordinates, drive,
+                             tol=vopt["position_tol_rel"])
+    circ = branches.pop("_circuit", None)
+    if circ is not None:
+        an = Analysis(model, result.design, result.coordinates[model.precision_points[0]], drive)
+        report.data["_solver_circuit"] = [an.coordinates(q) for q in circ.q]
+    report.data["branches_solver"] = branches
+
+    # 2. export
+    values = sweep_values(model, drive, result, branches, steps or vopt["steps"])
+    xml_text = export_mjcf(model, result.design, pose, drive_range=(float(values[0]), float(values[-1])))
+    write_json(outdir / "result.json", res_d)
+    xml = outdir / "model.xml"
+    atomic_write_text(xml, xml_text)
+
+    # 3. sweeps: MuJoCo and solver
+    points = [n for n, e in model.entities.items() if not e.vector]
+    ref_drive = drive.value(pose)
+    mj = mujoco_sweep(xml, values, points, ref_drive, model.meta.get("wheel"))
+    s_coords, s_vals, s_msg = solver_sweep(model, result.design, pose, drive, values)
+    report.add("mujoco", "settled at every sweep point", 0.0 if mj["ok"] else 1.0, 0.0,
+               detail=mj["message"])
+    report.add("mujoco", "largest loop-closure violation", mj["max_violation"] / size,
+               vopt["position_tol_rel"], "rel")
+    report.add("mujoco", "branch jumps in the sweep", float(len(mj["branch_jumps"])), 0.0,
+               detail=json.dumps(mj["branch_jumps"])[:200])
+    report.add("solver", "continuous kinematic sweep", 0.0 if s_msg == "complete" else 1.0, 0.0,
+               detail=s_msg)
+
+    curves: dict[str, dict[str, np.ndarray]] = {"solver": {}, "mujoco": {}}
+    n_common = min(len(s_coords), len(mj["drive"]))
+    unit = "deg" if drive.kind == "crank" else model.meta.get("units", "")
+    x_mj = np.degrees(mj["drive"]) if drive.kind == "crank" else mj["drive"]
+    curves["mujoco"]["drive"] = x_mj
+    curves["solver"]["drive"] = np.degrees(s_vals) if drive.kind == "crank" else s_vals
+    for p in points:
+        curves["mujoco"][f"{p}"] = mj["sites"][p]
+        if s_coords:
+            curves["solver"][f"{p}"] = measure.xyz(s_coords, p)
+    if n_common == len(values):
+        dmax = max(float(np.abs(curves["mujoco"][p] - curves["solver"][p]).max()) for p in points)
+        report.add("agreement", "point paths, solver vs MuJoCo (max |Δ| / size)", dmax / size,
+                   vopt["agreement_tol_rel"], "rel")
+    else:
+        report.add("agreement", "point paths, solver vs MuJoCo", math.inf, vopt["agreement_tol_rel"],
+                   detail=f"sweeps cover {len(s_coords)} (solver) and {len(mj['drive'])} (MuJoCo) "
+                          f"of {len(values)} points")
+    for o in model.meta.get("output", []):
+        if o["kind"] != "angle":
+            continue
+        frm, to = o["segment"]
+        a_mj = np.degrees(np.unwrap(np.arctan2(*(mj["sites"][to] - mj["sites"][frm])[:, [1, 0]].T)))
+        curves["mujoco"][o["name"]] = a_mj
+        if n_common == len(values):
+            a_s = measure.segment_angle_deg(s_coords, frm, to)
+            curves["solver"][o["name"]] = a_s
+            report.add("agreement", f"{o['name']} angle, solver vs MuJoCo", float(np.abs(a_s - a_mj).max()),
+                       vopt["agreement_tol_deg"], "deg")
+        report.data.setdefault("swing", {})[o["name"]] = {
+            "min_deg": float(a_mj.min()), "max_deg": float(a_mj.max()),
+            "swing_deg": float(a_mj.max() - a_mj.min())}
+    report.data["mujoco_sweep"] = {"points": int(len(mj["drive"])), "range": [float(values[0]), float(values[-1])],
+                                   "unit": "rad" if drive.kind == "crank" else unit}
+
+    # 4. precision points in MuJoCo: circuit trace through limit positions, pp located on it
+    _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size)
+
+    # 5. files
+    _write_curves(outdir, curves)
+    _plots(outdir, model, result, drive, curves, report)
+    write_json(outdir / "validation.json", {
+        "ok": report.ok, "checks": [c.to_dict() for c in report.checks], "notes": report.notes,
+        **{k: v for k, v in report.data.items() if not k.startswith("_")}})
+    _print_table(model, report)
+    return 0 if report.ok else 1
+
+
+def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -> None:
+    import validate.circuit as vc
+
+    points = [n for n, e in model.entities.items() if not e.vector]
+    moving = [n for n in points if model.entities[n].kind != "fixed"]
+    tol = vopt["position_tol_rel"]
+    rows = []
+    if drive.kind == "crank":
+        trace = vc.trace_circuit(str(xml), moving)
+        report.data["_trace"] = trace  # for the plots; not written to JSON
+        limits_deg = [math.degrees(lm["drive"]) for lm in trace.limits]
+        report.data["branches_mujoco"] = {"closed": trace.closed, "message": trace.message,
+                                          "limit_positions_deg": limits_deg,
+                                          "samples": int(len(trace.drive))}
+        # the point that carries the design requirement: a prescribed point, else every moving one
+        probe = next((n for n in moving if model.entities[n].kind == "prescribed"), moving[-1])
+        for pp in model.precision_points:
+            target = np.asarray(result.coordinates[pp][probe], float)
+            target = np.pad(target, (0, 3 - target.size))
+            hit = vc.locate(str(xml), trace, probe, target, tol=tol)
+            hit["precision_point"] = pp
+            hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
+            hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
+            rows.append(hit)
+            report.add("targets", f"P{pp}: MuJoCo puts {probe} on its target (|Δ| / size)",
+                       hit["distance_rel"], tol, "rel",
+                       detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
+        report.data["branches_mujoco"]["precision_points"] = rows
+        sb = report.data["branches_solver"]
+        seq = [r["precision_point"] for r in sorted((r for r in rows if r["reached"]),
+                                                   key=lambda r: (r["branch"], r["sample"]))]
+        report.data["branches_mujoco"]["sequence"] = seq
+        same = ([r.get("branch") for r in rows] == [p["branch"] for p in sb["precision_points"]]
+                and len(limits_deg) >= len(sb["limit_positions"])
+                and all(any(abs(a - b["drive_deg"]) < 1e-6 for a in limits_deg) for b in sb["limit_positions"]))
+        report.add("branches", "solver and MuJoCo branch analyses agree (limits to 1e-6 deg)",
+                   0.0 if same else 1.0, 0.0,
+                   detail=f"solver limits {[round(b['drive_deg'], 6) for b in sb['limit_positions']]}, "
+                          f"MuJoCo {[round(a, 6) for a in limits_deg]} deg; branches solver "
+                          f"{[p['branch'] for p in sb['precision_points']]}, MuJoCo {[r.get('branch') for r in rows]}")
+        if sb["defects"]:
+            report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
+                       1.0, 0.0, detail=_defect_text(sb))
+    report.data["precision_points_mujoco"] = rows
+
+
+def _defect_text(sb: dict) -> str:
+    parts = [f"{', '.join(sb['defects'])} defect"]
+    for b in sb["between"]:
+        key = "limit_positions_deg" if "limit_positions_deg" in b else "limit_positions"
+        if b[key]:
+            parts.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
+                         f"{', '.join(f'{v:.4f}' for v in b[key])}")
+    missing = [p["precision_point"] for p in sb["precision_points"] if not p["reached"]]
+    if missing:
+        parts.append(f"not on the circuit of P1: {', '.join(missing)}")
+    return "; ".join(parts)
+
+
+def _write_curves(outdir: Path, curves: dict[str, dict[str, np.ndarray]]) -> None:
+    for side, c in curves.items():
+        if not c:
+            continue
+        cols, data = [], []
+        for k, v in c.items():
+            v = np.asarray(v)
+            if v.ndim == 1:
+                cols.append(k)
+                data.append(v)
+            else:
+                for j, ax in enumerate("xyz"[: v.shape[1]]):
+                    cols.append(f"{k}.{ax}")
+                    data.append(v[:, j])
+        n = min(len(d) for d in data)
+        buf = io.StringIO()
+        w = csv.writer(buf)
+        w.writerow(cols)
+        for i in range(n):
+            w.writerow([f"{d[i]:.12g}" for d in data])
+        atomic_write_text(outdir / f"curves_{side}.csv", buf.getvalue())
+
+
+def _plots(outdir, model, result, drive, curves, report) -> None:
+    from . import plots
+
+    prescribed = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
+    fixed = {n: np.pad(np.asarray(e.value, float), (0, 3 - model.dim))
+             for n, e in model.entities.items() if e.kind == "fixed" and not e.vector
+             and all(not isinstance(v, str) for v in e.value)}
+    if drive.kind == "crank" and prescribed:
+        p = prescribed[0]
+        targets = np.array([result.coordinates[pp][p] for pp in model.precision_points])
+        trace = report.data.get("_trace")
+        circ = report.data.get("_solver_circuit")
+        s_path = measure.xyz(circ, p) if circ else curves["solver"].get(p, np.zeros((0, 3)))
+        m_path = trace.sites[p] if trace is not None else curves["mujoco"][p]
+        plots.coupler_path(outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
+                           s_path, m_path, targets, fixed, _evolution(model, result, drive, p))
+    angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
+    if drive.kind == "crank" and angles:
+        x = curves["mujoco"]["drive"]
+        cs = {o["name"]: (curves["solver"].get(o["name"], np.full_like(x, np.nan)), curves["mujoco"][o["name"]])
+              for o in angles}
+        targets = []
+        for pp in model.precision_points:
+            c = result.coordinates[pp]
+            xin = math.degrees(drive.value(c))
+            for o in angles:
+                frm, to = o["segment"]
+                d = np.subtract(c[to], c[frm])
+                targets.append((xin % 360, math.degrees(math.atan2(d[1], d[0])), f"P{pp} {o['name']}"))
+        plots.function_curves(outdir / "output_angles.png", f"{model.name}: output vs input", x % 360
+                              if np.ptp(x) >= 359 else x, cs, targets)
+
+
+def _evolution(model, result, drive, point) -> list[tuple[str, np.ndarray]]:
+    """Coupler path of the mechanism at a few iterations (paper Fig. 9)."""
+    from synth.branches import trace_circuit
+
+    problem = model.compile()
+    hist = result.history
+    picks = sorted({0, len(hist) // 4, len(hist) // 2, len(hist) - 1})
+    out = []
+    for i in picks:
+        x = hist[i]
+        design = problem.design_values(x)
+        pose = problem.coordinates(x)[model.precision_points[0]]
+        try:
+            an = Analysis(model, design, pose, drive)
+            th = drive.value(pose)
+            q, ok = an.solve(th, an.q0)
+            if not ok:
+                continue
+            circ = trace_circuit(an, q, th, _size(pose), max_steps=3000)
+            coords = [an.problem.coordinates(qq)["0"] for qq in circ.q]
+            out.append((f"iteration {i}", measure.xyz(coords, point)))
+        except Exception as e:  # an early iterate may not assemble: skip it, say so
+            out.append((f"iteration {i} (does not assemble: {type(e).__name__})", np.zeros((0, 3))))
+    return out
+
+
+def _print_table(model, report: RunReport) -> None:
+    print(f"\nnatsynth run: {model.name} — checks")
+    w = max(len(c.name) for c in report.checks) if report.checks else 10
+    for c in report.checks:
+        mark = "ok  " if c.ok else "FAIL"
+        print(f"  [{mark}] {c.group:<9} {c.name:<{w}}  {c.value:.3g} (tol {c.tolerance:.3g} {c.unit})"
+              + (f"  — {c.detail}" if c.detail and (not c.ok or c.group in ('targets', 'branches')) else ""))
+    for k, v in report.data.get("swing", {}).items():
+        print(f"  {k}: MuJoCo swing {v['swing_deg']:.6f} deg ({v['min_deg']:.6f} .. {v['max_deg']:.6f})")
+    bm = report.data.get("branches_mujoco")
+    if bm:
+        print(f"  MuJoCo circuit: {bm['message']}; limit positions at "
+              f"{', '.join(f'{v:.4f}' for v in bm['limit_positions_deg']) or 'none'} deg; "
+              f"precision points met in order: {' → '.join('P' + p for p in bm.get('sequence', []))}")
+    print(f"  RESULT: {'PASS' if report.ok else 'FAIL'}")
+    for c in report.checks:
+        if not c.ok:
+            print(f"  failed: {c.group}: {c.name}: {c.value:.6g} > {c.tolerance:.3g} {c.unit} {c.detail}")
+
+
+# -- CLI registration ------------------------------------------------------------------------------
+def cmd_run(args) -> int:
+    return run(args.spec, args.out, method=args.method, steps=args.steps)
+
+
+def register(sub) -> None:
+    r = sub.add_parser("run", help="synthesize, export, sweep in MuJoCo, compare, report")
+    r.add_argument("spec")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--method", choices=["gn", "lm", "trf"])
+    r.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
+    r.set_defaults(func=cmd_run)

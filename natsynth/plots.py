@@ -1,0 +1,108 @@
+"""Matplotlib figures of a run: solver vs MuJoCo, in the style of the paper's Figs 9, 17-18."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from synth.io import atomic_write_bytes  # noqa: E402
+
+
+def _save(fig, path: Path) -> None:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarray,
+                 targets: np.ndarray, fixed: dict[str, np.ndarray],
+                 evolution: list[tuple[str, np.ndarray]] | None = None) -> None:
+    """Coupler path (solver line, MuJoCo dots) through the precision points, and optionally the
+    path's evolution over the iterations (paper Fig. 9)."""
+    n = 2 if evolution else 1
+    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 5.5), squeeze=False)
+    ax = axes[0, 0]
+    ax.plot(solver[:, 0], solver[:, 1], "-", color="tab:blue", lw=2, label="solver (kinematic analysis)")
+    step = max(len(mujoco_xy) // 60, 1)
+    ax.plot(mujoco_xy[::step, 0], mujoco_xy[::step, 1], "o", ms=3.5, mfc="none", color="tab:red",
+            label="MuJoCo")
+    ax.plot(targets[:, 0], targets[:, 1], "k*", ms=11, label="precision points")
+    for i, t in enumerate(targets):
+        ax.annotate(f"P{i + 1}", t, textcoords="offset points", xytext=(6, 4))
+    for name, p in fixed.items():
+        ax.plot(p[0], p[1], "ks", ms=6)
+        ax.annotate(name, p[:2], textcoords="offset points", xytext=(5, -12))
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title)
+    if evolution:
+        ax = axes[0, 1]
+        for label, p in evolution:
+            ax.plot(p[:, 0], p[:, 1], "-", lw=1.5, label=label)
+        ax.plot(targets[:, 0], targets[:, 1], "k*", ms=11)
+        for p in fixed.values():
+            ax.plot(p[0], p[1], "ks", ms=6)
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title("coupler path over the iterations (paper Fig. 9)")
+    _save(fig, path)
+
+
+def function_curves(path: Path, title: str, x_deg: np.ndarray, curves: dict[str, tuple],
+                    targets: list[tuple[float, float, str]]) -> None:
+    """Output angles vs input angle: ``curves[name] = (solver_deg, mujoco_deg)``."""
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    for i, (name, (s, m)) in enumerate(curves.items()):
+        c = f"C{i}"
+        ax.plot(x_deg, s, "-", color=c, lw=2, label=f"{name}: solver")
+        step = max(len(x_deg) // 60, 1)
+        ax.plot(x_deg[::step], m[::step], "o", ms=3.5, mfc="none", color=c, label=f"{name}: MuJoCo")
+    for x, y, lbl in targets:
+        ax.plot(x, y, "k*", ms=10)
+        ax.annotate(lbl, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    ax.set_xlabel("input (crank) angle [deg]")
+    ax.set_ylabel("output angle from +x [deg]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    _save(fig, path)
+
+
+def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
+                      series: dict[str, dict[str, np.ndarray]],
+                      targets: dict[str, list[tuple[float, float]]] | None = None) -> None:
+    """Camber and lateral wheel-centre displacement vs travel (paper Figs 17-18).
+
+    ``series[label] = {"travel_mm", "camber_deg", "lateral_mm"}``; labels with "MuJoCo" are drawn
+    as markers, others as lines (dotted when "original" is in the label).
+    """
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    for qi, (q, ylabel) in enumerate((("lateral_mm", "lateral displacement [mm]"),
+                                      ("camber_deg", "camber [deg]"))):
+        ax = axes[qi]
+        for label, s in series.items():
+            x = s.get("travel_mm", travel_mm)
+            if "MuJoCo" in label:
+                step = max(len(x) // 40, 1)
+                ax.plot(x[::step], s[q][::step], "o", ms=4, mfc="none", label=label,
+                        color="tab:red" if "synth" in label else "tab:gray")
+            else:
+                ax.plot(x, s[q], ":" if "original" in label else "-", lw=2, label=label,
+                        color="tab:gray" if "original" in label else "tab:blue")
+        for x, y in (targets or {}).get(q, []):
+            ax.plot(x, y, "k*", ms=10)
+        ax.set_xlabel("wheel travel [mm]")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    _save(fig, path)
