@@ -595,3 +595,28 @@ def test_exported_planar_crank_against_synth_analysis(tmp_path):
         want = np.array([np.pad(np.asarray(c[p], float), (0, 1)) for c in ref.coordinates])
         assert np.max(np.abs(r.path(p) - want)) < 1e-9 * max(1.0, float(np.abs(want).max())), p
     assert "rocker_B" in r.angles
+
+
+def test_regress_resweeps_at_the_golden_abscissa(tmp_path, susp_path, fourbar_path):
+    r = sweep(susp_path)
+    g = tmp_path / "g.csv"
+    c = r.curves()
+    write_curves(g, {k: c[k][::2] for k in GOLD_COLS})           # 21 of the 41 travel values
+    rep = validate.regress(susp_path, g)                          # default tolerances, by unit
+    assert rep.ok, rep.text()
+    assert len(rep.measurement.values) == 21 and not rep.interpolated
+    assert {q.name: q.tolerance for q in rep.quantities}["camber_deg"] == validate.DEFAULT_TOLERANCES["deg"]
+    moved = {k: c[k][::2].copy() for k in GOLD_COLS}
+    moved["lateral_mm"] += 0.01
+    write_curves(g, moved)
+    rep = validate.regress(susp_path, g)
+    assert not rep.ok and [q.name for q in rep.failed()] == ["lateral_mm"]
+    # a crank golden (absolute drive_deg abscissa)
+    rf = sweep(fourbar_path, values=np.radians(np.arange(60.0, 181.0, 10.0)), angles={"rocker": ("B", "2")})
+    gf = tmp_path / "f.csv"
+    rf.to_csv(gf, columns=["drive_deg", "rocker_deg"])
+    assert validate.regress(fourbar_path, gf, angles={"rocker": ("B", "2")}).ok
+    bad = tmp_path / "bad.csv"
+    write_curves(bad, {"speed_kmh": [1.0, 2.0], "camber_deg": [0.0, 0.0]})
+    with pytest.raises(ValueError, match="abscissa"):
+        validate.regress(susp_path, bad)

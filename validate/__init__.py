@@ -6,7 +6,8 @@ measure; it never imports ``synth`` or ``mjcf_export``. Main entry points:
 * ``sweep(model, drive=None, values=None, sites=None, wheel=None, angles=None) -> SweepMeasurement``
   (``Sweeper(model, ...).run(values)`` to sweep one model many times);
 * ``compare_to_golden(measurement, golden_csv, tolerances) -> RegressionReport`` and
-  ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files.
+  ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files;
+  ``regress(model, golden_csv, tolerances=None)`` re-sweeps at the golden abscissa and compares.
 
 Example::
 
@@ -32,12 +33,14 @@ pointing outboard):
 """
 
 from .curves import (
+    DEFAULT_TOLERANCES,
     Curves,
     QuantityDiff,
     RegressionReport,
     assert_matches_golden,
     compare_to_golden,
     read_curves,
+    regress,
     write_curves,
 )
 from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
@@ -54,8 +57,8 @@ from .sweep import (
 )
 
 __all__ = [
-    "Curves", "Drive", "QuantityDiff", "QuasiStatic", "RegressionReport", "SettleOptions", "SweepFailure",
-    "SweepMeasurement", "Sweeper", "SweepWarning", "WheelMeasurement", "WheelSpec", "assert_matches_golden",
-    "camber_toe_deg", "compare_to_golden", "detect_branch_jumps", "planar_angle_deg", "read_curves",
-    "read_metadata", "sweep", "write_curves",
+    "DEFAULT_TOLERANCES", "Curves", "Drive", "QuantityDiff", "QuasiStatic", "RegressionReport",
+    "SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "Sweeper", "WheelMeasurement",
+    "WheelSpec", "assert_matches_golden", "camber_toe_deg", "compare_to_golden", "detect_branch_jumps",
+    "planar_angle_deg", "read_curves", "read_metadata", "regress", "sweep", "write_curves",
 ]

@@ -167,11 +167,17 @@ class RegressionReport:
     problems: list[str] = field(default_factory=list)
     interpolated: bool = False
     n_points: int = 0
+    measurement: object | None = field(default=None, repr=False)
 
     @property
     def passed(self) -> bool:
         """True when every compared quantity is within tolerance and there is no problem."""
         return not self.problems and all(q.passed for q in self.quantities)
+
+    @property
+    def ok(self) -> bool:
+        """Alias of ``passed``."""
+        return self.passed
 
     def __bool__(self) -> bool:
         return self.passed
@@ -332,4 +338,64 @@ def assert_matches_golden(measurement, golden_csv: str | os.PathLike, tolerances
     rep = compare_to_golden(measurement, golden_csv, tolerances, length_scale, length_unit)
     if not rep.passed:
         raise AssertionError("\n" + rep.text())
+    return rep
+
+
+#: Default tolerance per unit suffix of a column name (used when ``regress`` gets no tolerances):
+#: far above MuJoCo's settling residual (~1e-13) and far below anything a design review notices.
+DEFAULT_TOLERANCES: dict[str, float] = {"deg": 1e-6, "mm": 1e-6, "m": 1e-9, "rad": 1e-8}
+DEFAULT_TOLERANCE = 1e-9
+
+
+def default_tolerances(columns: list[str]) -> dict[str, float]:
+    """Tolerance for each column from its unit suffix (``camber_deg`` -> ``DEFAULT_TOLERANCES['deg']``)."""
+    return {c: DEFAULT_TOLERANCES.get(c.rsplit("_", 1)[-1], DEFAULT_TOLERANCE) for c in columns}
+
+
+def regress(model, golden_csv: str | os.PathLike, tolerances: dict[str, float] | None = None, *,
+            drive: str | None = None, sites: list[str] | None = None, wheel=None, angles=None,
+            settle=None, length_scale: float = 1000.0, length_unit: str = "mm") -> RegressionReport:
+    """Re-measure ``model`` in MuJoCo at the golden file's abscissa and compare.
+
+    Parameters
+    ----------
+    model : path or MjModel
+        The MJCF to sweep (see ``validate.sweep``).
+    golden_csv : path
+        Golden curves; the abscissa (first column) sets the drive values: ``drive_deg`` (absolute
+        hinge angle), ``drive_<unit>`` (absolute slide value) or ``travel_<unit>`` (slide value
+        relative to the reference/design pose).
+    tolerances : dict, optional
+        As for ``compare_to_golden``; default: every golden column, by unit
+        (``DEFAULT_TOLERANCES``).
+    drive, sites, wheel, angles, settle
+        Passed to ``validate.Sweeper``.
+    length_scale, length_unit : float, str
+        Length unit of the golden columns (default mm for a model in m).
+
+    Returns
+    -------
+    RegressionReport
+        With ``measurement`` set to the new ``SweepMeasurement``.
+    """
+    from .sweep import Sweeper  # curves stays importable on its own
+
+    gold = read_curves(golden_csv)
+    xa = gold.abscissa
+    x = gold[xa]
+    sw = Sweeper(model, drive, sites, wheel, angles, settle=settle)
+    if xa == "drive_deg":
+        values = np.radians(x)
+    elif xa == f"drive_{length_unit}":
+        values = x / length_scale
+    elif xa == f"travel_{length_unit}":
+        values = sw.reference + x / length_scale
+    else:
+        raise ValueError(f"{golden_csv}: abscissa {xa!r} is not drive_deg, drive_{length_unit} "
+                         f"or travel_{length_unit}")
+    meas = sw.run(values, warn=False)
+    if tolerances is None:
+        tolerances = default_tolerances([c for c in gold.columns if c != xa])
+    rep = compare_to_golden(meas, golden_csv, tolerances, length_scale, length_unit)
+    rep.measurement = meas
     return rep
