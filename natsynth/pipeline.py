@@ -392,9 +392,9 @@ def _plots(outdir, model, result, drive, curves, report) -> None:
             for o in angles:
                 frm, to = o["segment"]
                 d = np.subtract(c[to], c[frm])
-                targets.append((xin % 360, math.degrees(math.atan2(d[1], d[0])), f"P{pp} {o['name']}"))
-        plots.function_curves(outdir / "output_angles.png", f"{model.name}: output vs input", x % 360
-                              if np.ptp(x) >= 359 else x, cs, targets)
+                xin = x.min() + (xin - x.min()) % 360  # into the swept interval
+                targets.append((xin, math.degrees(math.atan2(d[1], d[0])), f"P{pp} {o['name']}"))
+        plots.function_curves(outdir / "output_angles.png", f"{model.name}: output vs input", x, cs, targets)
 
 
 def _evolution(model, result, drive, point) -> list[tuple[str, np.ndarray]]:
