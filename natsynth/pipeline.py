@@ -270,7 +270,12 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0) -> int:
                                    "unit": "rad" if drive.kind == "crank" else unit}
 
     # 4. precision points in MuJoCo: circuit trace through limit positions, pp located on it
-    _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size)
+    if drive.kind == "crank":
+        _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size)
+    else:
+        _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size)
+    if "wheel" in model.meta:
+        _wheel(model, result, drive, xml, values, s_coords, pose, report, vopt, outdir)
 
     # 5. files
     _write_curves(outdir, curves)
@@ -326,6 +331,119 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
             report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
                        1.0, 0.0, detail=_defect_text(sb))
     report.data["precision_points_mujoco"] = rows
+
+
+def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size) -> None:
+    """Coordinate drive: MuJoCo's continuous sweep must pass through every precision pose."""
+    names = [n for n, e in model.entities.items() if not e.vector and e.kind != "fixed"]
+    rows = []
+    for pp in model.precision_points:
+        c = result.coordinates[pp]
+        v = drive.value(c)
+        lo, hi = float(mj["drive"].min()), float(mj["drive"].max())
+        if not lo - 1e-12 <= v <= hi + 1e-12:
+            report.add("targets", f"P{pp}: on the MuJoCo sweep", math.inf, 0.0,
+                       detail=f"drive {v:.6g} outside the swept range [{lo:.6g}, {hi:.6g}]")
+            continue
+        k = int(np.argmin(np.abs(mj["drive"] - v)))
+        err = max(float(np.linalg.norm(mj["sites"][n][k] - np.pad(c[n], (0, 3 - len(c[n]))))) for n in names)
+        exact = abs(mj["drive"][k] - v) <= 1e-9 * max(1.0, abs(v))
+        rows.append({"precision_point": pp, "drive": v, "pose_error": err, "exact_drive": bool(exact)})
+        if exact:
+            report.add("targets", f"P{pp}: MuJoCo sweep passes through the precision pose (max |Δ| / size)",
+                       err / size, vopt["position_tol_rel"], "rel", detail=f"drive {v:.6g}")
+        else:
+            report.notes.append(f"P{pp} drive {v:.6g} is not a sweep value; pose not compared")
+    report.data["precision_points_mujoco"] = rows
+
+
+def _wheel(model, result, drive, xml, values, s_coords, pose, report, vopt, outdir) -> None:
+    """Camber / toe / wheel-centre curves: MuJoCo (validate) vs solver, targets, clearances, golden."""
+    import validate
+    from mjcf_export import export_mjcf
+
+    from . import plots
+
+    w = model.meta["wheel"]
+    side = w.get("side", "left")
+    meas = validate.sweep(str(xml), values=values, warn=False)
+    mc = meas.curves()
+    ref_centre = np.asarray(pose[w["centre"]], float)
+    travel = (values - drive.value(pose)) * 1000.0
+    report.data["wheel_mujoco"] = {k: mc[k].tolist() for k in ("camber_deg", "toe_deg", "lateral_mm",
+                                                               "longitudinal_mm", "vertical_mm")}
+    series = {}
+    if len(s_coords) == len(values):
+        sc = measure.wheel_curves(s_coords, w["centre"], w["axis_point"], side, ref_centre)
+        for q, tol, unit in (("camber_deg", vopt["agreement_tol_deg"], "deg"),
+                             ("toe_deg", vopt["agreement_tol_deg"], "deg"),
+                             ("lateral_mm", vopt["agreement_tol_mm"], "mm"),
+                             ("longitudinal_mm", vopt["agreement_tol_mm"], "mm")):
+            report.add("agreement", f"{q}, solver vs MuJoCo", float(np.abs(sc[q] - mc[q]).max()), tol, unit)
+        series["synthesised: solver"] = {"travel_mm": travel, **sc}
+    series["synthesised: MuJoCo"] = {"travel_mm": travel, **mc}
+    # design targets on MuJoCo's curves
+    for t in vopt["targets"].get("point", []) if isinstance(vopt["targets"], dict) else []:
+        q = t["quantity"]
+        at_mm = float(t["travel_mm"])
+        val = float(np.interp(at_mm, travel, mc[q]))
+        report.add("targets", f"{q} at {at_mm:+.0f} mm travel = {t['value']:g} (MuJoCo {val:.6g})",
+                   abs(val - float(t["value"])), float(t["tolerance"]), q.rsplit("_", 1)[-1])
+    for t in vopt["targets"].get("bound", []) if isinstance(vopt["targets"], dict) else []:
+        q = t["quantity"]
+        lo, hi = t.get("travel_mm", [travel.min(), travel.max()])
+        sel = (travel >= lo - 1e-9) & (travel <= hi + 1e-9)
+        dev = float(np.abs(mc[q][sel] - float(t.get("value", 0.0))).max())
+        report.add("targets", f"worst |{q} − {t.get('value', 0.0):g}| over {lo:+.0f}..{hi:+.0f} mm (MuJoCo)",
+                   dev, float(t["tolerance"]), q.rsplit("_", 1)[-1])
+    # rod clearance along MuJoCo's sweep
+    rods = [b["points"] for b in model.meta.get("body", []) if len(b["points"]) == 2]
+    if len(rods) > 1 and "min_rod_clearance" in model.meta.get("validate", {}):
+        paths = {n: meas.path(n) for r in rods for n in r}
+        worst, pair = math.inf, None
+        for i in range(len(rods)):
+            for j in range(i + 1, len(rods)):
+                a, b = rods[i], rods[j]
+                if set(a) & set(b):
+                    continue
+                dmin = float(measure.segment_distance(paths[a[0]], paths[a[1]], paths[b[0]], paths[b[1]]).min())
+                if dmin < worst:
+                    worst, pair = dmin, (a, b)
+        need = float(model.meta["validate"]["min_rod_clearance"])
+        report.add("targets", f"closest approach of two rods over the sweep ≥ {need * 1000:g} mm (MuJoCo)",
+                   need - worst, 0.0, "m", detail=f"{worst * 1000:.2f} mm between rods {pair}")
+        report.data["min_rod_clearance_mm"] = worst * 1000
+    # the original design, for comparison (solver and MuJoCo)
+    try:
+        base = model.copy()
+        ref = reference_pp(model)
+        pose0 = {n: (list(e.initial[ref]) if e.kind != "fixed" else result.coordinates[ref][n])
+                 for n, e in base.entities.items()}
+        design0 = result.design_initial
+        c0, v0, msg0 = solver_sweep(base, design0, pose0, drive, values)
+        if len(c0) == len(values):
+            series["original: solver"] = {"travel_mm": travel, **measure.wheel_curves(
+                c0, w["centre"], w["axis_point"], side, np.asarray(pose0[w["centre"]], float))}
+        xml0 = outdir / "model_original.xml"
+        atomic_write_text(xml0, export_mjcf(base, design0, pose0, drive_range=(float(values[0]), float(values[-1]))))
+        m0 = validate.sweep(str(xml0), values=values, warn=False)
+        series["original: MuJoCo"] = {"travel_mm": travel, **m0.curves()}
+        m0.to_csv(outdir / "golden_original.csv", columns=GOLDEN_COLUMNS)
+    except Exception as e:  # the original is context, not a check: say why it is missing
+        report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
+    meas.to_csv(outdir / "golden_synthesised.csv", columns=GOLDEN_COLUMNS)
+    plots.suspension_curves(outdir / "suspension_curves.png", f"{model.name}: wheel travel ±100 mm",
+                            travel, series, _target_marks(vopt))
+
+
+GOLDEN_COLUMNS = ["travel_mm", "camber_deg", "toe_deg", "lateral_mm", "longitudinal_mm", "vertical_mm"]
+
+
+def _target_marks(vopt) -> dict[str, list[tuple[float, float]]]:
+    marks: dict[str, list[tuple[float, float]]] = {}
+    for t in vopt["targets"].get("point", []) if isinstance(vopt["targets"], dict) else []:
+        marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
+    return marks
 
 
 def _defect_text(sb: dict) -> str:
