@@ -70,7 +70,25 @@ def _size(coords: dict[str, list[float]]) -> float:
 
 
 def reference_pp(model: Model) -> str:
-    return str(model.meta.get("analysis", {}).get("reference", model.precision_points[0]))
+    """The configuration the export writes and sweeps start from: ``[analysis] reference``;
+    else, for a coordinate drive with a range (wheel travel), the precision point nearest the
+    middle of the range (equilibrium); else the first precision point."""
+    a = model.meta.get("analysis", {})
+    if "reference" in a:
+        return str(a["reference"])
+    d = model.meta.get("drive", {})
+    if d.get("kind") == "coordinate" and "range" in d:
+        mid = 0.5 * sum(d["range"])
+        drv = Drive.from_meta(d)
+        vals = {}
+        for p in model.precision_points:
+            e = model.entities[drv.point]
+            c = e.initial.get(p) if e.kind != "fixed" else None
+            if c is not None:
+                vals[p] = abs(float(c["xyz".index(drv.axis)]) - mid)
+        if vals:
+            return min(vals, key=vals.get)
+    return model.precision_points[0]
 
 
 def validate_options(model: Model) -> dict[str, Any]:
