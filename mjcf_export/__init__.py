@@ -36,6 +36,7 @@ Metadata (``<custom>``; a text, tuple and/or numeric under one name)
     ``natsynth:drive`` (text ``crank`` / ``coordinate z``; tuple: joint, equality, driven-point
     site, pivot site), ``natsynth:drive_range`` (numeric, absolute low/high),
     ``natsynth:pose_correction`` (numeric: largest Newton correction of the given pose, length),
+    ``natsynth:pose_residual`` (numeric: design equations' residual left at the written pose),
     ``natsynth:wheel`` (text side; tuple centre and axis-point sites; numeric radius, width),
     ``natsynth:output:NAME`` (text ``point``/``angle``; tuple of its sites),
     ``natsynth:unrepresented`` (text, only with ``strict=False``).

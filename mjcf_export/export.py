@@ -136,9 +136,9 @@ def _representation(model: Model,
     sliders: dict[str, set[int]] = {}
     lost: list[str] = []
     for c in model.constraints:
-        if KINDS[c.kind].functional or c.at is not None or any(
+        if KINDS[c.kind].functional or c.at is not None or _per_configuration(c) or any(
                 "@" in s for s in _strings(c.fields)):
-            continue  # not part of the kinematic analysis either
+            continue  # not a fact about the geometry of one configuration
         refs = set().union(*(_entity_refs(v, model) for v in c.fields.values()))
         if c.kind == "coordinate":  # a coordinate is relative to ground, whatever body holds it
             if not refs <= fixed:
@@ -181,13 +181,26 @@ def _pose_coords(model: Model, design: dict[str, float],
     return out
 
 
+ASSEMBLY_RESIDUAL = 1e-6  # accepted |Φ| / scale² of a least-squares assembly (inconsistent design)
+
+
+def _per_configuration(c: Any) -> bool:
+    """A constraint whose value differs per precision point (e.g. a branch guard) states nothing
+    about the mechanism's geometry, so it takes no part in assembling one configuration."""
+    return any(isinstance(v, dict) for v in c.fields.values())
+
+
 def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float]],
-              drive: dict[str, Any]) -> dict[str, list[float]]:
+              drive: dict[str, Any]) -> tuple[dict[str, list[float]], float]:
     """Newton-polish the pose on the frozen design's geometric constraints at its own drive value.
 
     Why: a synthesis result satisfies its constraints only to the solver tolerance (or, for an
     over-determined problem, not at all); MuJoCo would hold whatever geometry the file states.
     Solving the analysis model makes every body, rod and loop in the file the design's own.
+    A design whose redundant equations disagree slightly (e.g. a synthesised triple-product value
+    a little off 1) has no exact assembly: its least-squares one is accepted when the residual is
+    below ``ASSEMBLY_RESIDUAL`` × scale². Returns the coordinates and the largest residual left
+    (synth's residual units: length² for distances, ...).
     """
     from synth.kinematics import Analysis, Drive
 
@@ -197,21 +210,22 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     missing = [n for n, e in model.entities.items() if e.kind != "fixed" and n not in pose]
     if missing:
         raise ExportError(f"the pose has no coordinates for {missing}")
+    geometric = model.copy()
+    geometric.constraints = [c for c in geometric.constraints if not _per_configuration(c)]
     drv = Drive.from_meta(drive)
     full = {n: list(v) for n, v in pose.items()}
-    an = Analysis(model, design, full, drv)
-    q, ok = an.solve(drv.value(full), an.q0, tol=1e-14)
-    if not ok:
-        q, ok = an.solve(drv.value(full), an.q0, tol=1e-12)
-    if not ok:
-        raise ExportError("the pose does not assemble at the given design (Newton did not converge); "
-                          "pass a configuration of this design or assemble=False")
-    return an.coordinates(q)
+    an = Analysis(geometric, design, full, drv)
+    q, _ = an.solve(drv.value(full), an.q0, tol=1e-14, max_iter=50)
+    residual = an.residual_norm(q)
+    if not np.all(np.isfinite(q)) or residual > ASSEMBLY_RESIDUAL * an.scale ** 2:
+        raise ExportError(f"the pose does not assemble at the given design (Newton stops at residual "
+                          f"{residual:.3g}); pass a configuration of this design or assemble=False")
+    return an.coordinates(q), residual
 
 
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
                 drive_range: tuple[float, float] | None = None, assemble: bool = True,
-                max_correction: float = 1e-6, integrator: str = "discrete", rods: str = "auto",
+                max_correction: float = 1e-2, integrator: str = "discrete", rods: str = "auto",
                 strict: bool = True) -> str:
     """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
 
@@ -232,8 +246,9 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         largest point correction is written as ``natsynth:pose_correction`` (length unit).
     max_correction
         Largest accepted correction relative to the mechanism size (bounding-box diagonal): a
-        bigger one means ``pose`` is not a configuration of ``design`` (or Newton found another
-        one), which is an :class:`ExportError`.
+        bigger one means ``pose`` is far from any configuration of ``design`` (or Newton went to
+        another branch), which is an :class:`ExportError`. The default 1 % admits the mm-sized
+        corrections of a least-squares (not exact) synthesis such as the motion-valid five-link.
     integrator
         ``"discrete"`` (default, see the MuJoCo notes) or ``"implicitfast"`` (the fallback).
     rods
@@ -257,10 +272,10 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     drive = meta.get("drive")
     full_design = {k: float(v.value) for k, v in model.design.items()}
     full_design.update({k: float(v) for k, v in design.items()})
-    correction = None
+    correction = residual = None
     given = _pose_coords(model, full_design, pose)  # checks the pose before anything uses it
     if assemble and drive is not None:
-        polished = _assemble(model, full_design, pose, drive)
+        polished, residual = _assemble(model, full_design, pose, drive)
         coords = _pose_coords(model, full_design, {**pose, **polished})
         worst = max(coords, key=lambda p: float(np.abs(coords[p] - given[p]).max()))
         correction = float(np.abs(coords[worst] - given[worst]).max())
@@ -290,7 +305,7 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
             drive_range = tuple(math.radians(x) for x in drive["range_deg"])
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
-    return _Writer(model, coords, fixed, pl, integrator, drive_range, correction, lost).xml()
+    return _Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost).xml()
 
 
 def write_mjcf(path: str | os.PathLike, xml: str) -> None:
@@ -303,10 +318,11 @@ class _Writer:
 
     def __init__(self, model: Model, coords: dict[str, np.ndarray], fixed: set[str], pl: Plan,
                  integrator: str, drive_range: tuple[float, float] | None,
-                 correction: float | None, lost: list[str]) -> None:
+                 assembly: tuple[float | None, float | None], lost: list[str]) -> None:
         self.model, self.coords, self.fixed, self.plan = model, coords, fixed, pl
         self.lost = lost
-        self.integrator, self.drive_range, self.correction = integrator, drive_range, correction
+        self.integrator, self.drive_range = integrator, drive_range
+        self.correction, self.residual = assembly
         self.points = [n for n, e in model.entities.items() if not e.vector]
         allc = np.array(list(coords.values()))
         lo, hi = allc.min(axis=0), allc.max(axis=0)
@@ -400,6 +416,7 @@ class _Writer:
             _sub(c, "text", name="natsynth:unrepresented", data=" ".join(escape(x) for x in self.lost))
         if self.correction is not None:
             _sub(c, "numeric", name="natsynth:pose_correction", data=_f(self.correction))
+            _sub(c, "numeric", name="natsynth:pose_residual", data=repr(float(self.residual)))
         wheel = meta.get("wheel")
         if wheel is not None:
             radius, width = self._wheel_size(wheel)

@@ -451,3 +451,30 @@ def test_constraint_mujoco_would_not_enforce_is_refused():
     xml = export_mjcf(model, design, pose, assemble=False, strict=False)
     m = mujoco.MjModel.from_xml_string(xml)
     assert text(m, "natsynth:unrepresented") == "between_bodies"
+
+
+def test_pose_is_polished_onto_the_design(tmp_path):
+    """A pose 1e-6 off its design (a synthesis tolerance) is written as the design's own assembly."""
+    model, design, pose = suspension()
+    rng = np.random.default_rng(7)
+    noisy = {p: (list(np.add(c, 1e-6 * rng.standard_normal(3))) if p in KNUCKLE else c)
+             for p, c in pose.items()}
+    m = load(export_mjcf(model, design, noisy), tmp_path)
+    assert equality_residual(m) < 1e-12
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    for a, b in RODS:
+        assert d.ten_length[m.tendon(f"rod_{a}_{b}").id] == pytest.approx(design[f"L{a}_{b}"], abs=1e-12)
+    assert 1e-7 < m.numeric("natsynth:pose_correction").data[0] < 1e-5
+    assert m.numeric("natsynth:pose_residual").data[0] < 1e-14
+    with pytest.raises(ExportError, match="moves point"):
+        export_mjcf(model, design, noisy, max_correction=1e-8)
+
+
+def test_per_precision_point_constraints_are_not_geometry():
+    """A branch guard (value per precision point) neither assembles nor needs MuJoCo."""
+    model, design, pose = slider_crank()
+    model.add("cross2d", label="guard", points=["A", "1", "2"], value={"0": 0.25})
+    m = mujoco.MjModel.from_xml_string(export_mjcf(model, design, pose))
+    assert text(m, "natsynth:unrepresented") is None
+    assert equality_residual(m) < 1e-12
