@@ -196,7 +196,8 @@ def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str], ref: float,
 
 
 # -- the run ---------------------------------------------------------------------------------------
-def run(spec: str, out: str, method: str | None = None, steps: int = 0) -> int:
+def run(spec: str, out: str, method: str | None = None, steps: int = 0,
+        perturb: dict[str, float] | None = None) -> int:
     from mjcf_export import export_mjcf
 
     outdir = Path(out)
@@ -221,6 +222,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0) -> int:
     if "drive" not in model.meta:
         raise CLIError(f"{spec}: drive: missing: a run sweeps the declared input")
     drive = Drive.from_meta(model.meta["drive"])
+    if perturb:
+        pose = _perturb(model, result, drive, pose, perturb, report)
 
     # 1. solver-side branch analysis (circuit trace through every precision point)
     branches = branch_report(model, result.design, result.coordinates, drive,
@@ -319,7 +322,7 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
         report.data["branches_mujoco"] = {"closed": trace.closed, "message": trace.message,
                                           "limit_positions_deg": limits_deg,
                                           "samples": int(len(trace.drive))}
-        # the point that carries the design requirement: a prescribed point, else every moving one
+        # the point that carries the design requirement: a prescribed point, else the last moving one
         probe = next((n for n in moving if model.entities[n].kind == "prescribed"), moving[-1])
         for pp in model.precision_points:
             target = np.asarray(result.coordinates[pp][probe], float)
@@ -329,9 +332,27 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
             hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
             hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
             rows.append(hit)
-            report.add("targets", f"P{pp}: MuJoCo puts {probe} on its target (|Δ| / size)",
-                       hit["distance_rel"], tol, "rel",
-                       detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
+            # the design requirements themselves, measured on MuJoCo's sites at this precision point
+            targets = functional_targets(model, pp, drive)
+            v_in = targets.pop("input", None)
+            if v_in is None or "branch" not in hit:
+                report.add("targets", f"P{pp}: MuJoCo puts {probe} on its target (|Δ| / size)",
+                           hit["distance_rel"], tol, "rel",
+                           detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
+                continue
+            got = vc.drive_on_branch(str(xml), trace, hit["branch"], v_in, points)
+            hit["input_deg"] = math.degrees(v_in)
+            for t in targets["angles"]:
+                d = got["sites"][t["point"]] - got["sites"][t["origin"]]
+                meas_deg = math.degrees(math.atan2(d[1], d[0]))
+                err = abs(math.remainder(meas_deg - t["deg"], 360.0))
+                report.add("targets", f"P{pp}: {t['label']} at input {math.degrees(v_in):.4f} deg = "
+                           f"{t['deg']:g} deg (MuJoCo {meas_deg:.6f})", err, vopt["angle_tol_deg"], "deg",
+                           detail=f"branch {hit['branch']}")
+            for t in targets["positions"]:
+                err = float(np.linalg.norm(got["sites"][t["point"]][: model.dim] - t["xyz"])) / size
+                report.add("targets", f"P{pp}: {t['point']} at its target at input {math.degrees(v_in):.4f} deg",
+                           err, tol, "rel", detail=f"branch {hit['branch']}")
         report.data["branches_mujoco"]["precision_points"] = rows
         sb = report.data["branches_solver"]
         seq = [r["precision_point"] for r in sorted((r for r in rows if r["reached"]),
@@ -349,6 +370,22 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
             report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
                        1.0, 0.0, detail=_defect_text(sb))
     report.data["precision_points_mujoco"] = rows
+
+
+def _perturb(model, result, drive, pose, perturb, report):
+    """What-if: change design variables after synthesis (to prove the checks catch it), and
+    re-assemble the reference pose for the changed design."""
+    for k, dv in perturb.items():
+        if k not in result.design:
+            raise CLIError(f"--perturb: unknown design variable {k!r}")
+        result.design[k] += dv
+        report.notes.append(f"design variable {k} perturbed by {dv:+g} after synthesis")
+        print(f"natsynth run: --perturb {k} {dv:+g} -> {result.design[k]:.6g} (after synthesis)")
+    an = Analysis(model, result.design, pose, drive)
+    q, ok = an.solve(drive.value(pose), an.q0)
+    if not ok:
+        raise CLIError("--perturb: the perturbed design does not assemble at the reference input", 1)
+    return an.coordinates(q)
 
 
 def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size) -> None:
@@ -462,6 +499,30 @@ def _target_marks(vopt) -> dict[str, list[tuple[float, float]]]:
     for t in vopt["targets"].get("point", []) if isinstance(vopt["targets"], dict) else []:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
     return marks
+
+
+def functional_targets(model: Model, pp: str, drive: Drive) -> dict[str, Any]:
+    """The design requirements at precision point ``pp`` as measurable quantities.
+
+    ``input``: the input value the spec prescribes there (an ``angle2d`` on the driven point about
+    the pivot), if any; ``angles``: other prescribed planar angles; ``positions``: prescribed
+    points. All come from the spec, none from the solver's answer.
+    """
+    out: dict[str, Any] = {"angles": [], "positions": []}
+    for c in model.constraints:
+        if c.at is not None and pp not in c.at:
+            continue
+        if c.kind == "angle2d" and isinstance(c.fields.get("angle_deg"), dict) and pp in c.fields["angle_deg"]:
+            deg = float(c.fields["angle_deg"][pp])
+            if drive.kind == "crank" and c.fields["point"] == drive.point and c.fields["origin"] == drive.pivot:
+                out["input"] = math.radians(deg)
+            else:
+                out["angles"].append({"label": c.label, "point": c.fields["point"],
+                                      "origin": c.fields["origin"], "deg": deg})
+    for n, e in model.entities.items():
+        if e.kind == "prescribed" and not e.vector:
+            out["positions"].append({"point": n, "xyz": np.asarray(e.initial[pp], float)})
+    return out
 
 
 def _defect_text(sb: dict) -> str:
@@ -581,7 +642,14 @@ def _print_table(model, report: RunReport) -> None:
 
 # -- CLI registration ------------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    return run(args.spec, args.out, method=args.method, steps=args.steps)
+    perturb = {}
+    for item in args.perturb or []:
+        k, _, v = item.partition("=")
+        try:
+            perturb[k] = float(v)
+        except ValueError:
+            raise CLIError(f"--perturb {item!r}: expected NAME=DELTA") from None
+    return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb)
 
 
 def register(sub) -> None:
@@ -590,4 +658,6 @@ def register(sub) -> None:
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--method", choices=["gn", "lm", "trf"])
     r.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
+    r.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",
+                   help="change design variables after synthesis (a what-if that the checks must catch)")
     r.set_defaults(func=cmd_run)

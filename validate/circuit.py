@@ -287,3 +287,25 @@ def locate(path: str, trace: CircuitTrace, site: str, target: np.ndarray,
                     "distance_rel": dv / size, "distance": dv, "loop_violation": viol,
                     "sample": int(k)}
     return best
+
+
+def drive_on_branch(path: str, trace: CircuitTrace, branch: int, value: float,
+                    sites: list[str]) -> dict[str, Any]:
+    """Drive MuJoCo to ``value`` on ``branch`` of a trace and read ``sites``.
+
+    Seeded from the nearest sample of that branch (never a limit configuration), so MuJoCo
+    continues along the branch. Returns positions (length unit), the drive actually held and the
+    loop violation.
+    """
+    model = with_hold_equalities(path)
+    qs = Quasistatic(model)
+    sid = _site_ids(model, sites)
+    limit_samples = {int(lm["sample"]) for lm in trace.limits}
+    ks = [k for k in np.flatnonzero(trace.branch == branch) if k not in limit_samples]
+    if not ks:
+        raise ValueError(f"branch {branch} has no samples")
+    k = ks[int(np.argmin(np.abs(trace.drive[ks] - value)))]
+    qs.restore(trace.qpos[k])
+    ok, viol = qs.go(value)
+    return {"held": ok, "drive": qs.value, "loop_violation": viol,
+            "sites": {n: qs.d.site_xpos[i].copy() for n, i in zip(sites, sid)}}
