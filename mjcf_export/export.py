@@ -349,6 +349,8 @@ class _Writer:
         root = ET.Element("mujoco", model=escape(m.name))
         root.append(ET.Comment(f" {m.name}: written by natsynth mjcf_export ({FORMAT}); names and "
                                f"<custom> entries: docs/mjcf_conventions.md "))
+        for note in self.plan.notes:  # how the export read the spec, where it was not literal
+            root.append(ET.Comment(f" {note} "))
         _sub(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
         opt = INTEGRATORS[self.integrator]
         o = _sub(root, "option", timestep=opt["timestep"], integrator=self.integrator, solver="Newton",
