@@ -1,0 +1,74 @@
+"""The synthesize → export → MuJoCo → compare job, end to end, on the paper's planar examples."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from natsynth.cli import main
+
+EX = Path(__file__).resolve().parent.parent / "examples"
+
+
+def _run(spec, out, *extra):
+    return main(["run", str(EX / spec), "--out", str(out), "--steps", "121", *extra])
+
+
+def _checks(out):
+    return {c["name"]: c for c in json.loads((out / "validation.json").read_text())["checks"]}
+
+
+def test_wiper_runs_green_and_swings_as_specified(tmp_path, capsys):
+    out = tmp_path / "w2"
+    assert _run("wiper_linkage2.toml", out) == 0
+    v = json.loads((out / "validation.json").read_text())
+    assert v["ok"]
+    # output angles measured by MuJoCo over a full crank turn: 100° (50/50) and 80° (20/60)
+    assert v["swing"]["rocker_B"]["swing_deg"] == pytest.approx(100.0, abs=1e-6)
+    assert v["swing"]["rocker_C"]["swing_deg"] == pytest.approx(80.0, abs=1e-6)
+    assert v["swing"]["rocker_B"]["max_deg"] == pytest.approx(-40.0, abs=1e-6)
+    assert v["swing"]["rocker_C"]["min_deg"] == pytest.approx(-150.0, abs=1e-6)
+    checks = _checks(out)
+    for name in ("rocker_B angle, solver vs MuJoCo", "rocker_C angle, solver vs MuJoCo"):
+        assert checks[name]["value"] < 1e-6
+    for f in ("result.json", "model.xml", "validation.json", "curves_mujoco.csv", "output_angles.png"):
+        assert (out / f).stat().st_size > 0
+    assert "RESULT: PASS" in capsys.readouterr().out
+
+
+def test_fourbar_branch_defect_reported_by_mujoco_and_solver(tmp_path, capsys):
+    out = tmp_path / "fb"
+    assert _run("fourbar_path.toml", out) == 1  # the defect is a failed requirement
+    v = json.loads((out / "validation.json").read_text())
+    mj, sv = v["branches_mujoco"], v["branches_solver"]
+    assert mj["sequence"] == ["1", "2", "3", "4", "5"]
+    assert [p["branch"] for p in mj["precision_points"]] == [0, 0, 0, 0, 1]
+    assert [p["branch"] for p in sv["precision_points"]] == [0, 0, 0, 0, 1]
+    np.testing.assert_allclose(mj["limit_positions_deg"], [lm["drive_deg"] for lm in sv["limit_positions"]],
+                               atol=1e-6)
+    for p in mj["precision_points"]:  # MuJoCo driven on the branch puts the coupler point there
+        assert p["reached"] and p["distance_rel"] < 1e-6
+        assert p["drive_deg"] == pytest.approx(p["solver_drive_deg"], abs=1e-6)
+    text = capsys.readouterr().out
+    assert "branch defect; P4→P5 passes limit position(s) at 72.2107" in text
+
+
+def test_perturbed_design_fails_naming_the_target(tmp_path, capsys):
+    out = tmp_path / "w1"
+    assert _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05") == 1
+    text = capsys.readouterr().out
+    assert "failed: targets: P1: rocker_angle at input 0.0000 deg = -40 deg" in text
+    assert "RESULT: FAIL" in text
+
+
+def test_failed_synthesis_keeps_an_existing_result(tmp_path):
+    out = tmp_path / "x"
+    out.mkdir()
+    (out / "result.json").write_text("{\"keep\": true}")
+    spec = tmp_path / "s.toml"
+    spec.write_text((EX / "fourbar_path.toml").read_text().replace("line_search_points = 10",
+                                                                 "line_search_points = 10\nmax_iter = 2"))
+    assert main(["run", str(spec), "--out", str(out)]) == 1
+    assert json.loads((out / "result.json").read_text()) == {"keep": True}
+    assert json.loads((out / "result.failed.json").read_text())["converged"] is False
