@@ -73,7 +73,10 @@ class Analysis:
         for v in model.design.values():
             m.design_variable(v.name, design.get(v.name, v.value), fixed=True)
         for c in model.constraints:
-            if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None:
+            # requirements, constraints that tie precision points, or with values per precision
+            # point (e.g. a branch guard) do not describe one configuration of the mechanism
+            if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None \
+                    or any(isinstance(v, dict) for v in c.fields.values()):
                 continue
             m.add(c.kind, label=c.label, **c.fields)
         v0 = drive.value(pose)

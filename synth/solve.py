@@ -29,7 +29,7 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
     x0 = problem.x0 if x0 is None else np.asarray(x0, float)
     f0 = problem.cost(x0)
     raw = METHODS[method](problem, x0, **_options_for(method, options))
-    x = raw.x
+    x = _canonical_signs(problem, raw.x)
     report = problem.report(x)
     n_inst = len(problem.instances)
     return SynthesisResult(
@@ -40,6 +40,25 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
         constraints=[asdict(c) for c in report[:n_inst]],
         checks=[asdict(c) for c in report[n_inst:]],
         rank=rank_report(problem, x), history=raw.trace.x, cost_history=raw.trace.cost)
+
+
+def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:
+    """Squared-distance constraints define a length only up to its sign: report |L| for design
+    variables that appear nowhere else (the objective is unchanged)."""
+    from .constraints import Distance
+
+    uses: dict[int, bool] = {}
+    for inst in problem.instances + problem.checks:
+        for a, ix in enumerate(inst.index):
+            for i in np.unique(ix[ix < problem.nx]):
+                if i >= problem.layout.n_q:
+                    ok = isinstance(inst.kind, Distance) and a == 2
+                    uses[int(i)] = uses.get(int(i), True) and ok
+    x = x.copy()
+    for i, only_sq in uses.items():
+        if only_sq and x[i] < 0 and problem.lower[i] <= -x[i] <= problem.upper[i]:
+            x[i] = -x[i]
+    return x
 
 
 def _options_for(method: str, options: dict[str, Any]) -> dict[str, Any]:
