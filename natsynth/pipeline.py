@@ -205,8 +205,21 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     opts = solver_options(model)
     if method:
         opts["method"] = method
-    result = synthesize(model, **opts)
-    print_summary(model, result)
+    motion = None
+    if _uses_suspension_strategy(model):
+        from synth.suspension import synthesize_suspension
+
+        sres = synthesize_suspension(model, **({"method": method} if method else {}))
+        result, motion = sres.result, sres.motion
+        model = sres.model
+        print_summary(model, result)
+        for st in sres.stages:
+            print(f"  stage {'+'.join(st['precision_points'])}: ΦᵀΦ {st['objective_initial']:.4g} -> "
+                  f"{st['objective_final']:.4g} in {st['iterations']} iterations ({st['status']})")
+        print(f"  synthesis {sres.time_synthesis:.3f} s, motion check {sres.time_check:.3f} s")
+    else:
+        result = synthesize(model, **opts)
+        print_summary(model, result)
     res_d = result.to_dict()
     res_d["spec"] = str(Path(spec).resolve())
     if not result.converged:
@@ -215,6 +228,12 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
               "nothing else (an earlier result.json is kept)")
         return 1
     report = RunReport()
+    if motion is not None:
+        md = motion.to_dict()
+        report.data["motion_check_solver"] = md
+        report.add("solver", "motion check: the continuous sweep from equilibrium passes through every "
+                   "precision pose and meets the targets", 0.0 if motion.ok else 1.0, 0.0,
+                   detail="; ".join(md.get("problems", [])) or "ok")
     vopt = validate_options(model)
     ref = reference_pp(model)
     pose = result.coordinates[ref]
@@ -370,6 +389,14 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
             report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
                        1.0, 0.0, detail=_defect_text(sb))
     report.data["precision_points_mujoco"] = rows
+
+
+def _uses_suspension_strategy(model: Model) -> bool:
+    """A spec that switches on the suspension strategy (kinematic starts, continuation, motion
+    check) is solved by :func:`synth.suspension.synthesize_suspension`."""
+    a = model.meta.get("analysis", {})
+    return bool(a.get("start") == "kinematic" or a.get("motion_check")
+                or model.meta.get("solver", {}).get("continuation"))
 
 
 def _perturb(model, result, drive, pose, perturb, report):
@@ -629,6 +656,19 @@ def _print_table(model, report: RunReport) -> None:
               + (f"  — {c.detail}" if c.detail and (not c.ok or c.group in ('targets', 'branches')) else ""))
     for k, v in report.data.get("swing", {}).items():
         print(f"  {k}: MuJoCo swing {v['swing_deg']:.6f} deg ({v['min_deg']:.6f} .. {v['max_deg']:.6f})")
+    mc = report.data.get("motion_check_solver")
+    if mc:
+        rl = mc.get("rod_length_ratio", {})
+        km = mc.get("knuckle_moves", {})
+        print("  rod length / original: " + ", ".join(f"{k} {v:.3f}" for k, v in rl.items()))
+        print("  knuckle point moves [mm]: " + ", ".join(f"{k} {1000 * v:.1f}" for k, v in km.items()))
+        if "rod_clearance" in mc:
+            print(f"  closest rod approach (solver sweep): {1000 * mc['rod_clearance']:.2f} mm "
+                  f"({' / '.join(mc.get('rod_clearance_pair') or [])})")
+        if "worst_camber_error_deg" in mc:
+            print(f"  worst |camber error| over the travel (solver): {mc['worst_camber_error_deg']:.4f} deg")
+    if "min_rod_clearance_mm" in report.data:
+        print(f"  closest rod approach (MuJoCo sweep): {report.data['min_rod_clearance_mm']:.2f} mm")
     bm = report.data.get("branches_mujoco")
     if bm:
         print(f"  MuJoCo circuit: {bm['message']}; limit positions at "
