@@ -633,17 +633,18 @@ def _evolution(model, result, drive, point) -> list[tuple[str, np.ndarray]]:
         x = hist[i]
         design = problem.design_values(x)
         pose = problem.coordinates(x)[model.precision_points[0]]
-        try:
-            an = Analysis(model, design, pose, drive)
-            th = drive.value(pose)
-            q, ok = an.solve(th, an.q0)
-            if not ok:
-                continue
-            circ = trace_circuit(an, q, th, _size(pose), max_steps=3000)
-            coords = [an.problem.coordinates(qq)["0"] for qq in circ.q]
-            out.append((f"iteration {i}", measure.xyz(coords, point)))
-        except Exception as e:  # an early iterate may not assemble: skip it, say so
-            out.append((f"iteration {i} (does not assemble: {type(e).__name__})", np.zeros((0, 3))))
+        # an iterate's design variables need not agree exactly (the paper's start is rounded to
+        # two decimals): draw its least-squares assembly, and say so in the label
+        an = Analysis(model, design, pose, drive, tol=1e-3)
+        th = drive.value(pose)
+        q, ok = an.solve(th, an.q0, max_iter=100)
+        if not ok:
+            out.append((f"iteration {i} (does not assemble)", np.zeros((0, 3))))
+            continue
+        exact = an.residual_norm(q) <= 1e-12 * an.scale**2
+        circ = trace_circuit(an, q, th, _size(pose), max_steps=3000)
+        coords = [an.problem.coordinates(qq)["0"] for qq in circ.q]
+        out.append((f"iteration {i}" + ("" if exact else " (least-squares assembly)"), measure.xyz(coords, point)))
     return out
 
 

@@ -98,7 +98,7 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
     s = 0.0
     closed = False
     message = f"stopped after {max_steps} steps"
-    tol = 1e-12 * max(1.0, float(np.abs(y).max())) ** 2
+    tol = an.tol * max(1.0, float(np.abs(y).max())) ** 2
     travel = 0.0
     for _ in range(max_steps):
         accepted = False
@@ -153,7 +153,7 @@ def _limit_value(an: Analysis, circ: Circuit, k: int) -> float:
     t0 = circ._tangents[k - 1]
     span = float(np.linalg.norm(np.concatenate([circ.q[k], [circ.drive[k] * L]]) - y0)) * 1.2
     sign = math.copysign(1.0, t0[-1])  # maximise θ if it was increasing
-    tol = 1e-12 * max(1.0, float(np.abs(y0).max())) ** 2
+    tol = an.tol * max(1.0, float(np.abs(y0).max())) ** 2
 
     def theta(sig: float) -> float:
         y, _ = aug.correct(y0 + sig * t0, t0, tol)

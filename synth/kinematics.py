@@ -62,7 +62,10 @@ class Analysis:
     """Kinematic analysis of ``model`` at design ``design``, seeded from configuration ``pose``."""
 
     def __init__(self, model: Model, design: dict[str, float], pose: dict[str, list[float]],
-                 drive: Drive) -> None:
+                 drive: Drive, tol: float = 1e-12) -> None:
+        #: residual tolerance relative to (mechanism scale)²; relax it only to look at designs whose
+        #: redundant constraints disagree slightly (e.g. rounded printed values)
+        self.tol = tol
         self.drive = drive
         m = Model(model.dim, ["0"], name=f"{model.name}:analysis")
         for e in model.entities.values():
@@ -101,9 +104,10 @@ class Analysis:
         r = self.problem.residual(q)
         return float(np.abs(r).max()) if r.size else 0.0
 
-    def solve(self, value: float, q0: np.ndarray, tol: float = 1e-12,
+    def solve(self, value: float, q0: np.ndarray, tol: float | None = None,
               max_iter: int = 30) -> tuple[np.ndarray, bool]:
         """Newton-Raphson (least-squares steps) for drive ``value`` from ``q0``."""
+        tol = self.tol if tol is None else tol
         self.set_drive(value)
         q = q0.copy()
         tol_abs = tol * self.scale**2
