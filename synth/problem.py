@@ -18,8 +18,11 @@ from .constraints import KINDS
 from .constraints.base import Instance
 from .errors import SpecError
 from .model import AXES, BuildContext, Model
+from .solvers.blockarrow import BlockArrow
 
 AXIS_NAMES = list(AXES)
+#: :meth:`Problem.residuals` stacks at most about this many residual rows per evaluation
+BATCH_ROWS = 20_000
 
 
 class Layout:
@@ -163,6 +166,34 @@ class Problem:
         self._weights = np.concatenate(
             [np.full(inst.size, inst.weight) for inst in self.instances]) if self.instances \
             else np.zeros(0)
+        self._build_csr()
+
+    def _build_csr(self) -> None:
+        """CSR structure of J, computed once: each call of :meth:`jacobian` only fills data.
+
+        Entries that land on the same (row, column) (an unknown named twice in one equation) are
+        summed, as the COO → CSR conversion would; ``_gather`` picks the kept Jacobian values in
+        CSR order when there are no such duplicates.
+        """
+        key = self._rows * max(self.nx, 1) + self._cols
+        uniq, slot = np.unique(key, return_inverse=True)
+        idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
+        self._csr_indices = (uniq % max(self.nx, 1)).astype(idx_dtype)
+        self._csr_indptr = np.searchsorted(uniq // max(self.nx, 1),
+                                           np.arange(self.m + 1)).astype(idx_dtype)
+        self._slot = slot.ravel()
+        kept = np.flatnonzero(self._keep)
+        self._duplicates = uniq.size != kept.size
+        self._gather = kept if self._duplicates else kept[np.argsort(self._slot, kind="stable")]
+        self._block_structure: BlockArrow | None | bool = False  # not built yet
+
+    @property
+    def block_structure(self) -> BlockArrow | None:
+        """The block-arrow layout of J (see :class:`BlockArrow`), or None when some equation
+        ties precision points together (then the solvers use general sparse factorisation)."""
+        if self._block_structure is False:
+            self._block_structure = BlockArrow.of(self)
+        return self._block_structure  # type: ignore[return-value]
 
     def z(self, x: np.ndarray) -> np.ndarray:
         return np.concatenate([x, self.consts])
@@ -179,8 +210,55 @@ class Problem:
         e = np.concatenate([err.ravel() for err in self._errors(z, self.instances)])
         return e * self._weights
 
+    def residuals(self, X: np.ndarray) -> np.ndarray:
+        """Weighted Φ at several points at once: ``X`` ``(T, nx)`` → ``(T, m)``.
+
+        Row t equals ``residual(X[t])``: every kind is vectorised over rows, so the T points are
+        stacked as T × R rows of one call per constraint instance (the line search uses this).
+        """
+        X = np.atleast_2d(np.asarray(X, float))
+        T = X.shape[0]
+        if not self.instances:
+            return np.zeros((T, 0))
+        chunk = max(1, BATCH_ROWS // max(self.m, 1))
+        if T > chunk:  # large problems: stacking many points only thrashes the cache
+            return np.concatenate([self.residuals(X[i:i + chunk]) for i in range(0, T, chunk)])
+        Z = np.concatenate([X, np.broadcast_to(self.consts, (T, self.consts.size))], axis=1)
+        out = []
+        for inst in self.instances:
+            R = inst.n_rows
+            args = [Z[:, ix].reshape(T * R, ix.shape[1]) for ix in inst.index]
+            out.append(inst.kind.compute_error(args).reshape(T, R * inst.kind.n_eq()))
+        return np.concatenate(out, axis=1) * self._weights
+
+    def jacobian_values(self, x: np.ndarray) -> np.ndarray:
+        """The nonzeros of J(x) in the CSR order of :meth:`jacobian` (weights applied)."""
+        z = self.z(x)
+        vals = []
+        for inst in self.instances:
+            blocks = inst.kind.compute_jacobian([z[ix] for ix in inst.index])
+            R, m, w = inst.n_rows, inst.kind.n_eq(), inst.weight
+            for blk, ix in zip(blocks, inst.index):
+                shape = (R, m, ix.shape[1])
+                vals.append((blk * w).ravel() if blk.shape == shape
+                            else (np.broadcast_to(blk, shape) * w).ravel())
+        if not vals:
+            return np.zeros(0)
+        v = np.concatenate(vals)
+        if self._duplicates:
+            return np.bincount(self._slot, weights=v[self._gather], minlength=self._csr_indices.size)
+        return v[self._gather]
+
     def jacobian(self, x: np.ndarray) -> sp.csr_matrix:
-        """Weighted ∂Φ/∂x as CSR, shape ``(m, nx)``."""
+        """Weighted ∂Φ/∂x as CSR, shape ``(m, nx)`` (canonical: sorted, no duplicates)."""
+        J = sp.csr_matrix((self.jacobian_values(x), self._csr_indices.copy(),
+                           self._csr_indptr.copy()), shape=(self.m, self.nx))
+        J.has_sorted_indices = True
+        J.has_canonical_format = True
+        return J
+
+    def jacobian_coo(self, x: np.ndarray) -> sp.csr_matrix:
+        """Reference assembly through COO → CSR (what :meth:`jacobian` reproduces; for tests)."""
         z = self.z(x)
         vals = []
         for inst in self.instances:
@@ -215,11 +293,9 @@ class Problem:
     def coordinates(self, x: np.ndarray) -> dict[str, dict[str, list[float]]]:
         """``{precision point: {entity: coordinates}}`` for every entity."""
         z = self.z(x)
-        out: dict[str, dict[str, list[float]]] = {}
-        for i, p in enumerate(self.model.precision_points):
-            out[p] = {name: [float(v) for v in z[ix[i]]]
-                      for name, ix in self.layout.entity_index.items()}
-        return out
+        vals = {name: z[ix].tolist() for name, ix in self.layout.entity_index.items()}
+        return {p: {name: v[i] for name, v in vals.items()}
+                for i, p in enumerate(self.model.precision_points)}
 
     def with_x(self, x: np.ndarray) -> Model:
         """The model with its design variables and moving initial values set from ``x``."""

@@ -94,17 +94,33 @@ class SynthesisResult:
         }
 
 
-def rank_report(problem, x: np.ndarray, max_dense: int = 2500) -> RankReport:
-    """Rank of J(x) by SVD (dense; skipped above ``max_dense`` unknowns)."""
+def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int = 300,
+                max_block: int = 5000) -> RankReport:
+    """Rank of J(x) by SVD; skipped (``rank`` None, with a note) for very large problems.
+
+    Up to ``dense_limit`` unknowns (or, when J has no block-arrow structure, up to ``max_dense``):
+    dense SVD of J. Block-arrow problems up to ``max_block`` unknowns: per precision point the
+    SVD of its own block and one SVD of the design columns projected off their ranges
+    (:meth:`synth.solvers.blockarrow.BlockArrow.rank`), linear in the number of precision points,
+    with the same tolerance (1e-9 × the largest singular value of J).
+    """
     m, n = problem.m, problem.nx
     if n == 0 or m == 0:
         return RankReport(m, n, 0, m, n, note="empty problem")
+    structure = getattr(problem, "block_structure", None) if n > dense_limit else None
+    if structure is not None:
+        if n > max_block:
+            return RankReport(m, n, None, None, None,
+                              note=f"rank not computed: {n} unknowns exceed the block SVD limit "
+                                   f"{max_block}")
+        return _rank_block(problem, x, structure)
     if n > max_dense or m > 4 * max_dense:
         return RankReport(m, n, None, None, None,
                           note=f"rank not computed: {n} unknowns exceed the dense SVD limit "
                                f"{max_dense}")
     J = problem.jacobian(x).toarray()
-    _, s, vt = np.linalg.svd(J, full_matrices=True)
+    # the right singular vectors span R^n already when m >= n: no need for the m x m U
+    _, s, vt = np.linalg.svd(J, full_matrices=m < n)
     tol = max(s.max(), 1e-300) * 1e-9
     rank = int((s > tol).sum())
     null = vt[rank:]
@@ -115,3 +131,24 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500) -> RankReport:
                 und.append(name)
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
+
+
+def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
+    import scipy.sparse.linalg as spla
+
+    m, n = problem.m, problem.nx
+    J = problem.jacobian(x)
+    try:
+        smax = float(spla.svds(J, k=1, tol=1e-6, return_singular_vectors=False)[0])
+    except Exception:  # ARPACK did not converge: the Frobenius norm bounds it from above
+        smax = float(np.sqrt(J.multiply(J).sum()))
+    rank, design_null = structure.rank(J.data, smax)
+    und = []
+    if design_null.size:
+        n_q = structure.n_q
+        for name, i in problem.layout.design_index.items():
+            if n_q <= i < n and np.abs(design_null[i - n_q]).max() > 1e-3:
+                und.append(name)
+    return RankReport(m, n, rank, m - rank, n - rank, und,
+                      note="singular values below 1e-9 × largest count as zero (block SVD "
+                           "per precision point + design Schur part)")

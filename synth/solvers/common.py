@@ -8,6 +8,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+#: up to this many unknowns the normal equations are factorised dense (faster than SuperLU)
+DENSE_LIMIT = 200
+
 
 @dataclass
 class Trace:
@@ -22,13 +25,20 @@ class Trace:
 
 
 def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
-                floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+                floor: float = 1e-12, structure=None) -> tuple[np.ndarray, np.ndarray]:
     """Solve (JᵀJ + μ D) Δx = −Jᵀr; returns (Δx, Jᵀr).
 
     ``D = diag(JᵀJ)`` (Marquardt scaling). A relative Tikhonov ``floor`` keeps the system
     solvable when constraints are redundant (they often are: sin/cos pairs, three-row cross
     products) or an unknown appears in no equation; it does not move a well-posed step.
+
+    ``structure``: the problem's :class:`synth.solvers.blockarrow.BlockArrow` (``J`` must come
+    from that problem's ``jacobian``): block elimination, linear in the number of precision
+    points. Without it: dense LU for small systems, else sparse LU (SuperLU) with a symmetric
+    minimum-degree ordering and diagonal pivots (JᵀJ + εI is symmetric positive definite).
     """
+    if structure is not None and structure.matches(J):
+        return structure.normal_step(J.data, r, damping, floor)
     Jt = J.T.tocsr()
     A = (Jt @ J).tocsc()
     g = Jt @ r
@@ -36,7 +46,16 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     scale = d.max() if d.size and d.max() > 0 else 1.0
     reg = damping * np.maximum(d, floor * scale) + floor * scale
     A = A + sp.diags(reg, format="csc")
-    dx = spla.spsolve(A, -g)
+    n = A.shape[0]
+    if n <= DENSE_LIMIT:
+        dx = np.linalg.solve(A.toarray(), -g) if n else np.zeros(0)
+    else:
+        try:
+            lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options={"SymmetricMode": True})
+        except RuntimeError as e:  # "Factor is exactly singular"
+            raise np.linalg.LinAlgError(f"normal equations are singular ({e})") from None
+        dx = lu.solve(-g)
     dx = np.asarray(dx).ravel()
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")

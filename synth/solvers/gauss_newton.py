@@ -40,13 +40,16 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     n = max(int(line_search_points), 1)
     status, message = 0, f"not converged in {max_iter} iterations"
     it = 0
+    structure = getattr(problem, "block_structure", None)
+    batched = hasattr(problem, "residuals")
+    ts = np.arange(1, n + 1)[:, None] / n
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
             status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
             break
         J = problem.jacobian(x)
         try:
-            dx, g = normal_step(J, r)
+            dx, g = normal_step(J, r, structure=structure)
         except np.linalg.LinAlgError as e:
             status, message = -1, f"iteration {it}: {e}"
             break
@@ -61,12 +64,21 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         best_f, best_x, best_r = f, None, None
         span = 1.0
         for _ in range(4):  # shrink the span if no trial point decreased ΦᵀΦ
-            for k in range(1, n + 1):
-                xt = project(x + (k / n) * span * dx, lo, hi)
-                rt = problem.residual(xt)
-                ft = float(rt @ rt)
-                if np.isfinite(ft) and ft < best_f:
-                    best_f, best_x, best_r = ft, xt, rt
+            if batched:  # all n trial points in one vectorised evaluation
+                XT = project(x + (ts * span) * dx, lo, hi)
+                RT = problem.residuals(XT)
+                FT = np.array([rt @ rt for rt in RT])
+                FT[~np.isfinite(FT)] = np.inf
+                k = int(np.argmin(FT))  # first of the smallest, as the loop below keeps
+                if FT[k] < best_f:
+                    best_f, best_x, best_r = float(FT[k]), XT[k], RT[k]
+            else:
+                for k in range(1, n + 1):
+                    xt = project(x + (k / n) * span * dx, lo, hi)
+                    rt = problem.residual(xt)
+                    ft = float(rt @ rt)
+                    if np.isfinite(ft) and ft < best_f:
+                        best_f, best_x, best_r = ft, xt, rt
             if best_x is not None:
                 break
             span /= n

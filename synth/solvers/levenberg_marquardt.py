@@ -22,19 +22,20 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
     status, message = 0, f"not converged in {max_iter} iterations"
     it = 0
     J = problem.jacobian(x)
+    structure = getattr(problem, "block_structure", None)
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
             status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
             break
         try:
-            dx_gn, g = normal_step(J, r)
+            dx_gn, g = normal_step(J, r, structure=structure)
         except np.linalg.LinAlgError as e:
             status, message = -1, f"iteration {it}: {e}"
             break
         if predicted_reduction(J, g, dx_gn) <= ftol * f:
             status, message, it = 2, "stationary: Gauss-Newton step predicts no decrease", it - 1
             break
-        dx, _ = normal_step(J, r, damping=mu)
+        dx, _ = normal_step(J, r, damping=mu, structure=structure)
         xt = project(x + dx, lo, hi)
         rt = problem.residual(xt)
         ft = float(rt @ rt)

@@ -1,0 +1,160 @@
+"""Block-arrow structure of a synthesis Jacobian, and the normal equations solved on it.
+
+The unknowns are ``x = [q¹ … qᴺ, b]`` (precision point by precision point, then the free design
+variables). An equation of one precision point touches only that point's ``qⁱ`` and ``b``; an
+equation without any ``q`` (e.g. a minimum-change row on a design variable) touches only ``b``::
+
+        ⎡ Q₁          B₁ ⎤                      ⎡ H₁          G₁ ⎤
+    J = ⎢    ⋱        ⋮  ⎥        JᵀJ + μD =    ⎢    ⋱        ⋮  ⎥      (paper eq 31)
+        ⎢       Q_N   B_N⎥                      ⎢       H_N   G_N⎥
+        ⎣             B₀ ⎦                      ⎣ G₁ᵀ … G_Nᵀ  C  ⎦
+
+so the normal equations are solved by eliminating each ``qⁱ`` block (N small dense solves, batched)
+and one dense Schur complement in ``b``: linear in N, where a general sparse factorisation of
+JᵀJ spends most of its time ordering. A problem with an equation that ties precision points
+together (``2@1``) has no such structure; :func:`BlockArrow.of` then returns None and the solvers
+use sparse LU.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class BlockArrow:
+    """Where each nonzero of the CSR Jacobian goes in the dense blocks ``Q (N, mb, nb)``,
+    ``B (N, mb, nd)`` and ``B₀ (m₀, nd)`` (``mb``: most equations of one precision point; shorter
+    blocks are padded with zero rows)."""
+
+    def __init__(self, N: int, nb: int, nd: int, mb: int, m0: int, nnz: int, parts: dict) -> None:
+        self.N, self.nb, self.nd, self.mb, self.m0, self.nnz = N, nb, nd, mb, m0, nnz
+        self.n_q = N * nb
+        self.nx = self.n_q + nd
+        self.__dict__.update(parts)
+
+    @classmethod
+    def of(cls, problem) -> BlockArrow | None:
+        """The structure of ``problem.jacobian`` (a :class:`synth.problem.Problem`), or None."""
+        N = len(problem.model.precision_points)
+        n_q, nx, m = problem.layout.n_q, problem.nx, problem.m
+        if N == 0 or n_q == 0 or n_q % N or m == 0:
+            return None
+        nb, nd = n_q // N, nx - n_q
+        indptr = problem._csr_indptr.astype(np.int64)
+        cols = problem._csr_indices.astype(np.int64)
+        row = np.repeat(np.arange(m), np.diff(indptr))
+        isq = cols < n_q
+        blk = cols // nb
+        hi = np.full(m, -1)
+        np.maximum.at(hi, row[isq], blk[isq])
+        lo = np.full(m, N)
+        np.minimum.at(lo, row[isq], blk[isq])
+        hasq = hi >= 0
+        if np.any(hasq & (lo != hi)):
+            return None  # an equation ties precision points together
+        rb = np.where(hasq, hi, -1)
+        rows_q, rows_0 = np.flatnonzero(hasq), np.flatnonzero(~hasq)
+        order = rows_q[np.argsort(rb[rows_q], kind="stable")]
+        counts = np.bincount(rb[rows_q], minlength=N)
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        local = np.zeros(m, np.int64)
+        local[order] = np.arange(order.size) - starts[rb[order]]
+        local[rows_0] = np.arange(rows_0.size)
+        mb = int(counts.max())
+        eQ = np.flatnonzero(isq)
+        eB = np.flatnonzero(~isq & hasq[row])
+        e0 = np.flatnonzero(~isq & ~hasq[row])
+        # one buffer [Q | B | B0]: every nonzero of J has one destination in it
+        dest = np.empty(cols.size, np.int64)
+        dest[eQ] = (rb[row[eQ]] * mb + local[row[eQ]]) * nb + cols[eQ] - blk[eQ] * nb
+        dest[eB] = N * mb * nb + (rb[row[eB]] * mb + local[row[eB]]) * nd + cols[eB] - n_q
+        dest[e0] = N * mb * (nb + nd) + local[row[e0]] * nd + cols[e0] - n_q
+        parts = {"dest": dest, "rows_q": rows_q, "dr": rb[rows_q] * mb + local[rows_q],
+                 "rows_0": rows_0}
+        return cls(N, nb, nd, mb, rows_0.size, cols.size, parts)
+
+    # -- blocks ---------------------------------------------------------------------------------
+    def blocks(self, data: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Q, B, B₀)`` from the CSR data of J."""
+        N, mb, nb, nd = self.N, self.mb, self.nb, self.nd
+        buf = np.zeros(N * mb * (nb + nd) + self.m0 * nd)
+        buf[self.dest] = data
+        a, b = N * mb * nb, N * mb * (nb + nd)
+        return buf[:a].reshape(N, mb, nb), buf[a:b].reshape(N, mb, nd), buf[b:].reshape(self.m0, nd)
+
+    def split_residual(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        rq = np.zeros(self.N * self.mb)
+        rq[self.dr] = r[self.rows_q]
+        return rq.reshape(self.N, self.mb), r[self.rows_0]
+
+    def matches(self, J) -> bool:
+        """Whether ``J`` has the shape and nonzero count this structure was built for."""
+        return J.shape[1] == self.nx and J.nnz == self.nnz
+
+    # -- normal equations -------------------------------------------------------------------------
+    def normal_step(self, data: np.ndarray, r: np.ndarray, damping: float = 0.0,
+                    floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+        """Solve (JᵀJ + μD + εI) Δx = −Jᵀr exactly as :func:`synth.solvers.common.normal_step`
+        does (same D, same floor), by block elimination; returns (Δx, Jᵀr)."""
+        N, nb, nd = self.N, self.nb, self.nd
+        Q, B, B0 = self.blocks(data)
+        rq, r0 = self.split_residual(r)
+        Qt = Q.transpose(0, 2, 1)
+        H = Qt @ Q                                   # (N, nb, nb)
+        G = Qt @ B                                   # (N, nb, nd)
+        gq = (Qt @ rq[:, :, None])[:, :, 0]          # (N, nb)
+        Bf = B.reshape(-1, nd)
+        C = Bf.T @ Bf + B0.T @ B0                    # (nd, nd)
+        gb = Bf.T @ rq.ravel() + B0.T @ r0
+        d = np.concatenate([np.diagonal(H, axis1=1, axis2=2).ravel(), np.diag(C)])
+        scale = d.max() if d.size and d.max() > 0 else 1.0
+        reg = damping * np.maximum(d, floor * scale) + floor * scale
+        ii = np.arange(nb)
+        H[:, ii, ii] += reg[:self.n_q].reshape(N, nb)
+        jj = np.arange(nd)
+        C[jj, jj] += reg[self.n_q:]
+        X = np.linalg.solve(H, np.concatenate([G, gq[:, :, None]], axis=2))  # H⁻¹ [G | g_q]
+        XG, Xg = X[:, :, :nd], X[:, :, nd]
+        if nd:
+            S = C - G.reshape(-1, nd).T @ XG.reshape(-1, nd)
+            t = -gb + G.reshape(-1, nd).T @ Xg.ravel()
+            db = np.linalg.solve(S, t)
+            dq = -Xg - XG @ db
+        else:
+            db = np.zeros(0)
+            dq = -Xg
+        dx = np.concatenate([dq.ravel(), db])
+        if not np.all(np.isfinite(dx)):
+            raise np.linalg.LinAlgError("normal equations are singular")
+        return dx, np.concatenate([gq.ravel(), gb])
+
+    # -- rank -------------------------------------------------------------------------------------
+    def rank(self, data: np.ndarray, smax: float, rtol: float = 1e-9):
+        """Numerical rank of J and an orthonormal basis of its null space restricted to ``b``.
+
+        rank [Q B] = Σ rank Qᵢ + rank((I − Pᵢ) Bᵢ; B₀) with Pᵢ the projector on range(Qᵢ);
+        singular values below ``rtol × smax`` count as zero (``smax``: largest of J).
+        Returns ``(rank, design_null)`` where ``design_null`` (nd, k) are the design components
+        of an orthonormal basis of the null-space directions that move ``b``.
+        """
+        nd = self.nd
+        Q, B, B0 = self.blocks(data)
+        U, s, Vt = np.linalg.svd(Q, full_matrices=False)    # (N, mb, k), (N, k), (N, k, nb)
+        tol = max(smax, 1e-300) * rtol
+        keep = s > tol
+        rank_q = int(keep.sum())
+        Uk = U * keep[:, None, :]
+        Bp = B - Uk @ (Uk.transpose(0, 2, 1) @ B)          # B off the range of each Qᵢ
+        M = np.concatenate([Bp.reshape(-1, nd), B0])
+        if nd == 0:
+            return rank_q, np.zeros((0, 0))
+        _, sb, Vbt = np.linalg.svd(M, full_matrices=M.shape[0] < nd)
+        rank_b = int((sb > tol).sum())
+        W = Vbt[rank_b:].T                                   # (nd, k) design null directions
+        if W.shape[1] == 0:
+            return rank_q + rank_b, np.zeros((nd, 0))
+        inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+        BW = B @ W                                           # (N, mb, k)
+        DQ = -(Vt.transpose(0, 2, 1) * inv[:, None, :]) @ (U.transpose(0, 2, 1) @ BW)
+        basis, _ = np.linalg.qr(np.concatenate([DQ.reshape(self.n_q, -1), W]))
+        return rank_q + rank_b, basis[self.n_q:]
