@@ -72,3 +72,18 @@ def test_failed_synthesis_keeps_an_existing_result(tmp_path):
     assert main(["run", str(spec), "--out", str(out)]) == 1
     assert json.loads((out / "result.json").read_text()) == {"keep": True}
     assert json.loads((out / "result.failed.json").read_text())["converged"] is False
+
+
+def test_export_validate_regress_commands(tmp_path, capsys):
+    res = tmp_path / "r.json"
+    assert main(["synthesize", str(EX / "wiper_linkage1.toml"), "-o", str(res)]) == 0
+    xml = tmp_path / "m.xml"
+    assert main(["export", str(res), "-o", str(xml)]) == 0
+    csv_ = tmp_path / "c.csv"
+    assert main(["validate", str(xml), "-o", str(tmp_path / "v.json"), "--csv", str(csv_)]) == 0
+    assert json.loads((tmp_path / "v.json").read_text())["ok"] is True
+    assert main(["regress", str(xml), str(csv_)]) == 0
+    capsys.readouterr()
+    assert main(["validate", str(tmp_path / "missing.xml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "missing.xml: file not found" in err[0]
