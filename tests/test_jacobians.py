@@ -25,6 +25,7 @@ def _cases():
         ("position", {"components": (0, 1)}, (2, 3)),
         ("angle2d", {}, (2,)),
         ("anchor", {"size": 3}, (2, 3)),
+        ("linedet", {}, (3,)),
     ]
 
 

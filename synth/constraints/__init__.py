@@ -10,6 +10,7 @@ from .cross2d import Cross2D
 from .distance import Distance
 from .dot import Dot
 from .lincomb import LinComb
+from .linedet import LineDet
 from .local2d import Local2D
 from .position import Position
 from .triple import Triple
@@ -18,7 +19,7 @@ from .unit import Unit
 KINDS: dict[str, type[ConstraintKind]] = {
     k.name: k
     for k in (Distance, Dot, Angle, Unit, Cross2D, Collinear, LinComb, Local2D, Coordinate,
-              Triple, Position, Angle2D, Anchor)
+              Triple, Position, Angle2D, Anchor, LineDet)
 }
 
 __all__ = ["KINDS", "ConstraintKind", "Instance"] + [k.__name__ for k in KINDS.values()]

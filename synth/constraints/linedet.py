@@ -1,0 +1,102 @@
+"""Determinant of six lines in Plücker coordinates: det[uᵢ, pᵢ × uᵢ]ᵢ₌₁..₆ − V = 0.
+
+Line i passes through point pᵢ along uᵢ: a segment ``[p, q]`` (uᵢ = q − p) or ``[p, "vector"]``
+(uᵢ = the vector). The six rows are the constraint wrenches of a rigid body held by five rods and
+driven along a sixth line (e.g. the five rods of a multi-link suspension and the vertical line
+through the wheel centre): the determinant is the Jacobian determinant of the knuckle's kinematic
+analysis, zero at a singular configuration (limit position, change of assembly mode). Its sign is
+the assembly mode and changes only through a singularity; holding V per precision point away from
+zero (a design variable with a bound) keeps every precision pose on the assembly mode and on the
+side of the limit positions it started on — the spatial counterpart of a ``cross2d`` branch guard.
+The value does not depend on the origin (moving it multiplies the line matrix by a unimodular
+block matrix). Units: length⁹ for segment lines (length³ for each unit-vector line less); scale
+the row with its weight.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import ConstraintKind
+
+
+def _cofactors(M: np.ndarray) -> np.ndarray:
+    """Cofactor matrices C = ∂det/∂M of ``(R, n, n)`` matrices: det·M⁻ᵀ where M is well
+    conditioned (a guarded pose is), the n² minors where it is (nearly) singular."""
+    R, n, _ = M.shape
+    C = np.empty_like(M)
+    s = np.linalg.svd(M, compute_uv=False)
+    good = s[:, -1] > 1e-8 * s[:, 0]
+    if good.any():
+        Mg = M[good]
+        C[good] = np.linalg.det(Mg)[:, None, None] * np.swapaxes(np.linalg.inv(Mg), 1, 2)
+    if not good.all():
+        Mb = M[~good]
+        idx = np.arange(n)
+        for i in range(n):
+            rows = idx[idx != i]
+            for j in range(n):
+                cols = idx[idx != j]
+                C[~good, i, j] = (-1.0) ** (i + j) * np.linalg.det(Mb[:, rows][:, :, cols])
+    return C
+
+
+class LineDet(ConstraintKind):
+    name = "linedet"
+    # a requirement on the design (keep away from singularities), not a joint: kinematic
+    # analysis drops it
+    functional = True
+    fields = ("lines", "value")
+    required = ("lines", "value")
+
+    def arg_sizes(self) -> list[int]:
+        # per line: head, tail (uᵢ = head − tail) and the point pᵢ it passes through; then V
+        return [3] * 18 + [1]
+
+    def n_eq(self) -> int:
+        return 1
+
+    @staticmethod
+    def _lines(args):
+        u = np.stack([args[3 * i] - args[3 * i + 1] for i in range(6)], axis=1)       # (R, 6, 3)
+        p = np.stack([args[3 * i + 2] for i in range(6)], axis=1)
+        return u, p, np.concatenate([u, np.cross(p, u)], axis=2)                       # M (R, 6, 6)
+
+    def compute_error(self, args):
+        _, _, M = self._lines(args)
+        return (np.linalg.det(M) - args[18][:, 0])[:, None]
+
+    def compute_jacobian(self, args):
+        u, p, M = self._lines(args)
+        cof = _cofactors(M)
+        cu, cm = cof[:, :, :3], cof[:, :, 3:]
+        # d det = Σᵢ cuᵢ·duᵢ + cmᵢ·(dpᵢ × uᵢ + pᵢ × duᵢ)
+        d_u = cu + np.cross(cm, p)          # cm·(p × du) = du·(cm × p)
+        d_p = np.cross(u, cm)               # cm·(dp × u) = dp·(u × cm)
+        jac = []
+        for i in range(6):
+            jac += [d_u[:, i, None, :], -d_u[:, i, None, :], d_p[:, i, None, :]]
+        return jac + [-np.ones((u.shape[0], 1, 1))]
+
+    @classmethod
+    def build(cls, fields, ctx):
+        if ctx.dim != 3:
+            ctx.fail("kind", "linedet needs a spatial mechanism (dim = 3)")
+        lines = ctx.list_field("lines")
+        if len(lines) != 6:
+            ctx.fail("lines", f"expected six lines, got {len(lines)}")
+        ents = ctx.layout.model.entities
+        idx: list[np.ndarray] = []
+        for i, ln in enumerate(lines):
+            fname = f"lines[{i}]"
+            if not isinstance(ln, list) or len(ln) != 2 or not all(isinstance(s, str) for s in ln):
+                ctx.fail(fname, f"expected [point, point] or [point, vector], got {ln!r}")
+            p = ctx.ref(ln[0], f"{fname}[0]", vector=False)
+            second = ents.get(ln[1].partition("@")[0])
+            if second is not None and second.vector:
+                idx += [ctx.ref(ln[1], f"{fname}[1]", vector=True), ctx.zero(), p]
+            else:
+                if ln[0] == ln[1]:
+                    ctx.fail(fname, f"segment {ln!r} has zero length (same point twice)")
+                idx += [ctx.ref(ln[1], f"{fname}[1]", vector=False), p, p]
+        return cls(3), idx + [ctx.scalar("value", per_row=True)]
