@@ -166,7 +166,49 @@ class Problem:
         self._weights = np.concatenate(
             [np.full(inst.size, inst.weight) for inst in self.instances]) if self.instances \
             else np.zeros(0)
+        self._build_groups()
         self._build_csr()
+
+    def _build_groups(self) -> None:
+        """Instances of one kind with identical parameters are evaluated as one stacked call.
+
+        Every kind is vectorised over rows, so the rows of all such instances can go through one
+        ``compute_error`` / ``compute_jacobian`` call (the five-link's seven distances are one
+        call of 21 rows, not seven of 3): far fewer Python calls for the same floating-point
+        operations. ``_gpos`` is the residual position of each stacked entry, ``_ginv`` the
+        gather back to instance order.
+        """
+        groups: dict[str, list[int]] = {}
+        for i, inst in enumerate(self.instances):
+            kind = inst.kind
+            key = f"{type(kind).__module__}.{type(kind).__qualname__}:" \
+                  f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}"
+            groups.setdefault(key, []).append(i)
+        self._groups = []
+        rows, cols, pos = [], [], []
+        for members in groups.values():
+            insts = [self.instances[i] for i in members]
+            kind = insts[0].kind
+            index = [np.concatenate([inst.index[a] for inst in insts])
+                     for a in range(len(insts[0].index))]
+            m = kind.n_eq()
+            rowpos = np.concatenate([np.arange(self.slices[i].start, self.slices[i].stop)
+                                     for i in members])
+            w = np.concatenate([np.full(inst.n_rows, inst.weight) for inst in insts])
+            self._groups.append((kind, index, w[:, None, None]))
+            R = index[0].shape[0]
+            base = rowpos.reshape(R, m)
+            for ix in index:
+                k = ix.shape[1]
+                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).ravel())
+                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).ravel())
+            pos.append(rowpos)
+        self._gpos = np.concatenate(pos) if pos else np.zeros(0, np.int64)
+        self._ginv = np.argsort(self._gpos)
+        rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+        cols_a = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+        self._gkeep = cols_a < self.nx
+        self._grows, self._gcols = rows_a[self._gkeep], cols_a[self._gkeep]
 
     def _build_csr(self) -> None:
         """CSR structure of J, computed once: each call of :meth:`jacobian` only fills data.
@@ -175,14 +217,14 @@ class Problem:
         summed, as the COO → CSR conversion would; ``_gather`` picks the kept Jacobian values in
         CSR order when there are no such duplicates.
         """
-        key = self._rows * max(self.nx, 1) + self._cols
+        key = self._grows * max(self.nx, 1) + self._gcols
         uniq, slot = np.unique(key, return_inverse=True)
         idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
         self._csr_indices = (uniq % max(self.nx, 1)).astype(idx_dtype)
         self._csr_indptr = np.searchsorted(uniq // max(self.nx, 1),
                                            np.arange(self.m + 1)).astype(idx_dtype)
         self._slot = slot.ravel()
-        kept = np.flatnonzero(self._keep)
+        kept = np.flatnonzero(self._gkeep)
         self._duplicates = uniq.size != kept.size
         self._gather = kept if self._duplicates else kept[np.argsort(self._slot, kind="stable")]
         self._block_structure: BlockArrow | None | bool = False  # not built yet
@@ -207,8 +249,9 @@ class Problem:
         z = self.z(x)
         if not self.instances:
             return np.zeros(0)
-        e = np.concatenate([err.ravel() for err in self._errors(z, self.instances)])
-        return e * self._weights
+        e = np.concatenate([kind.compute_error([z[ix] for ix in index]).ravel()
+                            for kind, index, _ in self._groups])
+        return e[self._ginv] * self._weights
 
     def residuals(self, X: np.ndarray) -> np.ndarray:
         """Weighted Φ at several points at once: ``X`` ``(T, nx)`` → ``(T, m)``.
@@ -225,20 +268,20 @@ class Problem:
             return np.concatenate([self.residuals(X[i:i + chunk]) for i in range(0, T, chunk)])
         Z = np.concatenate([X, np.broadcast_to(self.consts, (T, self.consts.size))], axis=1)
         out = []
-        for inst in self.instances:
-            R = inst.n_rows
-            args = [Z[:, ix].reshape(T * R, ix.shape[1]) for ix in inst.index]
-            out.append(inst.kind.compute_error(args).reshape(T, R * inst.kind.n_eq()))
-        return np.concatenate(out, axis=1) * self._weights
+        for kind, index, _ in self._groups:
+            R = index[0].shape[0]
+            args = [Z[:, ix].reshape(T * R, ix.shape[1]) for ix in index]
+            out.append(kind.compute_error(args).reshape(T, R * kind.n_eq()))
+        return np.concatenate(out, axis=1)[:, self._ginv] * self._weights
 
     def jacobian_values(self, x: np.ndarray) -> np.ndarray:
         """The nonzeros of J(x) in the CSR order of :meth:`jacobian` (weights applied)."""
         z = self.z(x)
         vals = []
-        for inst in self.instances:
-            blocks = inst.kind.compute_jacobian([z[ix] for ix in inst.index])
-            R, m, w = inst.n_rows, inst.kind.n_eq(), inst.weight
-            for blk, ix in zip(blocks, inst.index):
+        for kind, index, w in self._groups:
+            blocks = kind.compute_jacobian([z[ix] for ix in index])
+            R, m = index[0].shape[0], kind.n_eq()
+            for blk, ix in zip(blocks, index):
                 shape = (R, m, ix.shape[1])
                 vals.append((blk * w).ravel() if blk.shape == shape
                             else (np.broadcast_to(blk, shape) * w).ravel())

@@ -120,11 +120,14 @@ def test_block_structure_detection():
 @pytest.mark.parametrize("name,p", [(n, p) for n, p in PROBLEMS if p.block_structure is not None],
                          ids=[n for n, p in PROBLEMS if p.block_structure is not None])
 def test_block_normal_step_equals_sparse(name, p, damping):
+    import synth.solvers.common as common
+
     bs = p.block_structure
     assert isinstance(bs, BlockArrow)
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
     J, r = p.jacobian(x), p.residual(x)
-    dx, g = normal_step(J, r, damping=damping, structure=bs)
+    dx, g = bs.normal_step(J.data, r, damping=damping)
+    assert common.DENSE_LIMIT >= 0
     # reference: the assembled normal equations, dense
     A = (J.T @ J).toarray()
     d = np.diag(A)
@@ -196,3 +199,12 @@ def test_solvers_agree_with_and_without_structure(method):
     assert abs(fast.objective_final - plain.objective_final) <= 1e-10 + 1e-6 * plain.objective_final
     for k in plain.design:
         assert fast.design[k] == pytest.approx(plain.design[k], rel=1e-6, abs=1e-9)
+
+
+@pytest.mark.parametrize("name,p", PROBLEMS, ids=IDS)
+def test_grouped_evaluation_equals_per_instance(name, p):
+    """Instances of one kind are stacked into one call; the residual is unchanged."""
+    assert len(p._groups) <= len(p.instances)
+    x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
+    per_instance = np.concatenate([e.ravel() for e in p._errors(p.z(x), p.instances)])
+    np.testing.assert_array_equal(p.residual(x), per_instance * p._weights)

@@ -37,6 +37,18 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     points. Without it: dense LU for small systems, else sparse LU (SuperLU) with a symmetric
     minimum-degree ordering and diagonal pivots (JᵀJ + εI is symmetric positive definite).
     """
+    n = J.shape[1]
+    if n <= DENSE_LIMIT:  # a few dense BLAS calls beat any sparse bookkeeping here
+        Jd = J.toarray() if sp.issparse(J) else np.asarray(J)
+        A = Jd.T @ Jd
+        g = Jd.T @ r
+        d = np.diag(A).copy()
+        scale = d.max() if d.size and d.max() > 0 else 1.0
+        A[np.diag_indices_from(A)] += damping * np.maximum(d, floor * scale) + floor * scale
+        dx = np.linalg.solve(A, -g) if n else np.zeros(0)
+        if not np.all(np.isfinite(dx)):
+            raise np.linalg.LinAlgError("normal equations are singular")
+        return dx, g
     if structure is not None and structure.matches(J):
         return structure.normal_step(J.data, r, damping, floor)
     Jt = J.T.tocsr()
@@ -46,16 +58,12 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     scale = d.max() if d.size and d.max() > 0 else 1.0
     reg = damping * np.maximum(d, floor * scale) + floor * scale
     A = A + sp.diags(reg, format="csc")
-    n = A.shape[0]
-    if n <= DENSE_LIMIT:
-        dx = np.linalg.solve(A.toarray(), -g) if n else np.zeros(0)
-    else:
-        try:
-            lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                           options={"SymmetricMode": True})
-        except RuntimeError as e:  # "Factor is exactly singular"
-            raise np.linalg.LinAlgError(f"normal equations are singular ({e})") from None
-        dx = lu.solve(-g)
+    try:
+        lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except RuntimeError as e:  # "Factor is exactly singular"
+        raise np.linalg.LinAlgError(f"normal equations are singular ({e})") from None
+    dx = lu.solve(-g)
     dx = np.asarray(dx).ravel()
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")
