@@ -1,0 +1,1 @@
+"""natsynth benchmarks (run: python3 benchmarks/run.py)."""

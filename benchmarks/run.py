@@ -1,0 +1,529 @@
+# ruff: noqa: B023  (the timed closures are called at once inside measure(), in the loop body)
+"""natsynth benchmarks: one command, a table on stdout and a JSON file.
+
+    python3 benchmarks/run.py [--quick] [--json out.json] [--repeats K] [--only GROUP ...]
+
+Every speed figure is a ratio against a baseline measured in the same run, from the median of
+several repeats after a warm-up run (``time.perf_counter``); the spread printed is
+(max − min) / median over the repeats. Nothing here asserts on time: targets are printed as
+PASS/MISS next to the measurements. See benchmarks/README.md for what each row means.
+
+``--src DIR`` measures the ``synth`` found in DIR instead of this checkout's (e.g. an export of an
+older commit, to get before/after figures); groups that need code DIR lacks say so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+SRC = ROOT  # where synth is imported from (--src)
+
+
+# --- timing ----------------------------------------------------------------------------------------
+def measure(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> tuple[dict[str, float], Any]:
+    """Median, min, max and relative spread of ``repeats`` timed calls after ``warmup`` calls."""
+    out = None
+    for _ in range(warmup):
+        out = fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    ts.sort()
+    med = ts[len(ts) // 2] if len(ts) % 2 else 0.5 * (ts[len(ts) // 2 - 1] + ts[len(ts) // 2])
+    return {"median_s": med, "min_s": ts[0], "max_s": ts[-1], "repeats": len(ts),
+            "spread": (ts[-1] - ts[0]) / med if med > 0 else 0.0}, out
+
+
+def peak_memory(fn: Callable[[], Any]) -> int:
+    """Peak bytes traced by tracemalloc during one call (a separate, untimed run)."""
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+class Table:
+    def __init__(self) -> None:
+        self.rows: list[dict[str, Any]] = []
+        self.targets: list[dict[str, Any]] = []
+
+    def row(self, group: str, case: str, **kw: Any) -> dict[str, Any]:
+        r = {"group": group, "case": case, **kw}
+        self.rows.append(r)
+        print(_fmt_row(r), flush=True)
+        return r
+
+    def target(self, name: str, measured: float | None, limit: float, unit: str,
+               better: str = "lower", note: str = "") -> None:
+        if measured is None or not math.isfinite(measured):
+            verdict = "N/A"
+        elif better == "lower":
+            verdict = "PASS" if measured <= limit else "MISS"
+        else:
+            verdict = "PASS" if measured >= limit else "MISS"
+        self.targets.append({"target": name, "measured": measured, "limit": limit, "unit": unit,
+                             "better": better, "verdict": verdict, "note": note})
+
+
+def _t(s: float | None) -> str:
+    if s is None or not math.isfinite(s):
+        return "-"
+    if s < 1e-3:
+        return f"{s * 1e6:.0f} µs"
+    if s < 1.0:
+        return f"{s * 1e3:.2f} ms"
+    return f"{s:.3f} s"
+
+
+def _fmt_row(r: dict[str, Any]) -> str:
+    t = r.get("time")
+    b = r.get("baseline_time")
+    s = f"  {r['group']:<10} {r['case']:<44}"
+    if r.get("status") == "not available":
+        return s + f" not available yet ({r.get('note', '')})"
+    if r.get("status") == "error":
+        return s + f" ERROR: {r.get('note', '')}"
+    s += f" {_t(t['median_s']) if t else '-':>10}"
+    s += f" ±{t['spread'] * 100:3.0f}%" if t else "      "
+    if b:
+        s += f"  base {_t(b['median_s']):>10}  ×{b['median_s'] / t['median_s']:.1f}"
+    if "extra" in r:
+        s += f"  {r['extra']}"
+    return s
+
+
+# --- hand-written models (plain Python over a flat vector; no natsynth objects) ---------------------
+def fourbar_flat():
+    """Example 1 as a user would write it for scipy: x = [x1 y1 x2 y2 at P1..P5, L1A, L12, L2B,
+    L13, L23, W], 30 residuals (paper eqs 1-3, 34)."""
+    import numpy as np
+
+    P = np.array([[4.0, 8.0], [4.5, 10.0], [5.0, 11.5], [5.5, 11.0], [6.0, 10.0]])
+    A, B = np.array([0.0, 0.0]), np.array([10.0, 0.0])
+    x0 = np.concatenate([np.tile([3.0, 10.0, 8.0, 12.0], 5),
+                         [10.44, 5.39, 12.17, 2.24, 5.66, -12.0]])
+
+    def residual(x):
+        L1A, L12, L2B, L13, L23, W = x[20:]
+        out = []
+        for i in range(5):
+            r1, r2, r3 = x[4 * i:4 * i + 2], x[4 * i + 2:4 * i + 4], P[i]
+            out += [(r1 - A) @ (r1 - A) - L1A ** 2, (r2 - r1) @ (r2 - r1) - L12 ** 2,
+                    (B - r2) @ (B - r2) - L2B ** 2, (r3 - r1) @ (r3 - r1) - L13 ** 2,
+                    (r3 - r2) @ (r3 - r2) - L23 ** 2,
+                    (r2[0] - r1[0]) * (r3[1] - r1[1]) - (r2[1] - r1[1]) * (r3[0] - r1[0]) - W]
+        return np.array(out)
+
+    return x0, residual, ["L1A", "L12", "L2B", "L13", "L23", "W"]
+
+
+def fd_baseline(residual, x0, method: str):
+    """scipy least_squares with a dense 2-point finite-difference Jacobian."""
+    from scipy.optimize import least_squares
+
+    tol = 1e-12
+    return least_squares(residual, x0, jac="2-point", method=method, ftol=tol, xtol=tol,
+                         gtol=tol, max_nfev=20000)
+
+
+# --- groups ------------------------------------------------------------------------------------------
+def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
+    import numpy as np
+
+    from synth import load_spec, synthesize
+    from synth.spec import solver_options
+
+    cases: list[tuple[str, Any]] = []
+    x0, res, names = fourbar_flat()
+    cases.append(("Example 1 four-bar (30 eq, 26 unk)", EXAMPLES / "fourbar_path.toml",
+                  (x0, res, names, "hand-written")))
+    cases.append(("Example 2 wiper stage 1 (15 eq, 11 unk)", EXAMPLES / "wiper_linkage1.toml",
+                  None))
+    cases.append(("Example 2 wiper stage 2 (14 eq, 10 unk)", EXAMPLES / "wiper_linkage2.toml",
+                  None))
+    five = EXAMPLES / "five_link.toml"
+    if str(ROOT) not in sys.path:
+        sys.path.append(str(ROOT))
+    from benchmarks import fivelink
+
+    if five.exists():
+        fx0, fres = fivelink.paper_flat()
+        cases.append(("five-link, paper formulation (57 eq, 64 unk)", five,
+                      (fx0, fres, None, "hand-written")))
+    else:
+        tab.row("synthesis", "five-link paper formulation", status="not available",
+                note="examples/five_link.toml missing")
+    for label, spec, flat in cases:
+        model = load_spec(spec)
+        opts = solver_options(model)
+        t, r = measure(lambda: synthesize(model, **opts), reps)
+        problem = model.compile()
+        if flat is None:  # wrap natsynth's residual: same equations, FD Jacobian
+            fx, fr, fnames, how = problem.x0.copy(), problem.residual, None, "problem.residual"
+        else:
+            fx, fr, fnames, how = flat
+        for method in ("trf", "lm"):
+            if quick and method == "lm":
+                continue
+            tb, sol = measure(lambda: fd_baseline(fr, fx, method), reps)
+            f_base = float(sol.fun @ sol.fun)
+            # same design? lengths only appear squared: compare |L|
+            if fnames is not None:
+                dn = np.array([abs(r.design[k]) for k in fnames])
+                db = np.abs(sol.x[-len(fnames):])
+            elif flat is None:  # same layout as natsynth's x
+                dn = np.abs(r.x[problem.layout.n_q:])
+                db = np.abs(sol.x[problem.layout.n_q:])
+            else:  # five-link flat vector: design after the 45 coordinates, same order as spec
+                keys = list(fivelink.paper_design())
+                dn = np.array([abs(r.design[k]) for k in keys])
+                db = np.abs(sol.x[45:])
+            ddiff = float(np.max(np.abs(dn - db))) if dn.size else 0.0
+            tab.row("synthesis", f"{label} vs FD {method}", time=t, baseline_time=tb,
+                    iterations=r.iterations, objective=r.objective_final,
+                    status_natsynth=r.status_name, baseline_objective=f_base,
+                    baseline_nfev=int(sol.nfev), baseline_method=f"least_squares {method} "
+                    f"2-point dense ({how})", design_max_abs_diff=ddiff,
+                    extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e} vs {f_base:.1e}, "
+                          f"|Δdesign| {ddiff:.1e}")
+            if "paper formulation" in label and method == "trf":
+                tab.target("five-link paper formulation ≥ 10× faster than FD baseline (trf)",
+                           tb["median_s"] / t["median_s"], 10.0, "×", "higher")
+                tab.target("five-link paper formulation median time", t["median_s"] * 1e3, 10.0,
+                           "ms")
+
+
+def group_motion(tab: Table, reps: int, quick: bool) -> None:
+    try:
+        from synth.suspension import synthesize_suspension
+    except ImportError as e:
+        tab.row("motion", "five-link motion-valid", status="not available", note=str(e))
+        tab.target("motion-valid five-link ≤ 0.5 s", None, 0.5, "s")
+        return
+    from synth import load_spec
+
+    first = True
+    for name in ("five_link_motion.toml", "five_link_curve.toml"):
+        spec = EXAMPLES / name
+        if not spec.exists():
+            tab.row("motion", name, status="not available", note="spec missing")
+            continue
+        model = load_spec(spec)
+        n = max(2, reps // 2) if name.endswith("curve.toml") else reps
+        try:
+            t, r = measure(lambda: synthesize_suspension(model), n)
+        except Exception as e:  # a colleague's module in progress
+            tab.row("motion", name, status="error", note=f"{type(e).__name__}: {e}")
+            continue
+        # baseline: the plain synthesis of the same spec (one solve, spec poses, no check)
+        from synth import synthesize
+        from synth.spec import solver_options
+
+        opts = solver_options(model)
+        tb, rb = measure(lambda: synthesize(model, **opts), n)
+        ok = getattr(r, "ok", None)
+        tab.row("motion", f"{name} synthesize_suspension", time=t, baseline_time=tb,
+                converged=bool(r.converged), motion_ok=ok,
+                time_synthesis=r.time_synthesis, time_check=r.time_check,
+                stages=len(r.stages), iterations=r.result.iterations,
+                extra=f"stages {len(r.stages)}, converged {r.converged}, motion ok {ok}; "
+                      f"base = one plain solve (×<1: the extra work)")
+        if first:
+            tab.target("motion-valid five-link (five_link_motion.toml) ≤ 0.5 s", t["median_s"],
+                       0.5, "s")
+            first = False
+
+
+def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
+
+    if str(ROOT) not in sys.path:
+        sys.path.append(str(ROOT))
+    from benchmarks import fivelink
+    from synth import solve
+
+    per_n: dict[int, float] = {}
+    for N in sizes:
+        model = fivelink.scaled_model(N)
+        for k in list(model.design):  # minimum change: the paper notes the objective is flat
+            model.add("anchor", design=k, weight=1e-3)
+        problem = model.compile()
+        n_rep = reps if N <= 300 else max(3, reps // 2)
+        t, r = measure(lambda: solve(problem, method="gn"), n_rep)
+        mem = peak_memory(lambda: solve(problem, method="gn"))
+        base = None
+        if N <= (30 if quick else 100):  # scipy trf, FD with the known sparsity (best scipy can)
+            from scipy.optimize import least_squares
+
+            sparsity = problem.jacobian(problem.x0) != 0
+
+            def run_base():
+                return least_squares(problem.residual, problem.x0, jac="2-point",
+                                     jac_sparsity=sparsity, method="trf", x_scale="jac",
+                                     ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=2000)
+
+            base, sol = measure(run_base, max(3, n_rep // 2))
+            bobj = float(sol.fun @ sol.fun)
+        per_n[N] = t["median_s"] / N
+        tab.row("scaling", f"five-link N={N} ({problem.m} eq, {problem.nx} unk)", time=t,
+                baseline_time=base, N=N, m=problem.m, nx=problem.nx, iterations=r.iterations,
+                status_natsynth=r.status_name, objective=r.objective_final,
+                peak_memory_bytes=mem, time_per_N_s=t["median_s"] / N,
+                rank=r.rank.rank,
+                extra=f"it {r.iterations}, {mem / 2**20:.1f} MiB, {t['median_s'] / N * 1e3:.3f} "
+                      f"ms/N" + (f", base ΦᵀΦ {bobj:.2e} vs {r.objective_final:.2e}"
+                                 if base else ""))
+    if 1000 in per_n:
+        tab.target("scaling N=1000 ≤ 1 s", per_n[1000] * 1000, 1.0, "s")
+    flat = [per_n[N] for N in per_n if 30 <= N <= 1000]
+    if len(flat) >= 2:
+        tab.target("scaling time/N flat within 2× (N=30..1000)", max(flat) / min(flat), 2.0,
+                   "× (max/min of time/N)")
+
+
+def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
+    import numpy as np
+    from scipy.optimize import least_squares
+
+    if str(ROOT) not in sys.path:
+        sys.path.append(str(ROOT))
+    from benchmarks import fivelink
+    from synth import Analysis, Drive, load_spec, synthesize
+    from synth.spec import solver_options
+
+    cases = []
+    an5 = fivelink.original_analysis()
+    q5, _ = an5.solve(0.0, an5.q0)
+    cases.append(("five-link original, travel ±0.1 m", an5, q5, 0.0, (-0.1, 0.1)))
+    m1 = load_spec(EXAMPLES / "fourbar_path.toml")
+    r1 = synthesize(m1, **solver_options(m1))
+    pose = r1.coordinates["1"]
+    an4 = Analysis(m1, r1.design, pose, Drive.from_meta(m1.meta["drive"]))
+    v4 = an4.drive.value(pose)
+    cases.append(("four-bar Example 1 crank, ±20°", an4, an4.q0.copy(), v4,
+                  (v4 - math.radians(20), v4 + math.radians(20))))
+    for label, an, q0, v0, (lo, hi) in cases:
+        for K in (41, 1001):
+            if quick and K == 1001 and "four-bar" in label:
+                continue
+            vals = np.linspace(lo, hi, K)
+            up, down = vals[vals >= v0], vals[vals < v0][::-1]
+
+            def run():
+                a = an.sweep(up, q_start=q0, value_start=v0)
+                b = an.sweep(down, q_start=q0, value_start=v0) if down.size else None
+                return a, b
+
+            t, (a, b) = measure(run, reps if K == 41 else max(3, reps // 2))
+            complete = a.complete and (b is None or b.complete)
+            p = an.problem
+
+            def run_base():  # warm-started scipy least_squares per point, FD Jacobian
+                qs = []
+                for seq in (up, down):
+                    q = q0.copy()
+                    for v in seq:
+                        an.set_drive(v)
+                        q = least_squares(p.residual, q, jac="2-point", method="lm",
+                                          xtol=1e-12, ftol=1e-12, gtol=1e-12).x
+                        qs.append(q)
+                an.set_drive(v0)
+                return qs
+
+            tb, qb = measure(run_base, max(1, (reps if K == 41 else 1)))
+            qn = np.concatenate([a.q[a.ok]] + ([b.q[b.ok]] if b is not None else []))
+            diff = float(np.max(np.abs(qn - np.array(qb)))) if len(qn) == len(qb) else math.nan
+            tab.row("sweep", f"{label}, {K} values", time=t, baseline_time=tb, points=K,
+                    complete=complete, max_abs_diff_vs_baseline=diff,
+                    points_per_s=K / t["median_s"],
+                    extra=f"{K / t['median_s']:.0f} pts/s, complete {complete}, "
+                          f"|Δq| vs base {diff:.1e}")
+
+
+def group_mujoco(tab: Table, reps: int, quick: bool) -> None:
+    try:
+        import mujoco  # noqa: F401
+
+        from mjcf_export import export_mjcf
+        from validate import Sweeper
+    except ImportError as e:
+        tab.row("mujoco", "validation throughput", status="not available", note=str(e))
+        tab.target("MuJoCo validation ≥ 20,000 points/s", None, 20000, "points/s", "higher")
+        return
+    import numpy as np
+
+    from synth import load_spec
+
+    spec = EXAMPLES / "five_link.toml"
+    model = load_spec(spec)
+    problem = model.compile()
+    design = problem.design_values(problem.x0)
+    if str(ROOT) not in sys.path:
+        sys.path.append(str(ROOT))
+    from benchmarks import fivelink
+
+    # the original suspension (a sound mechanism over the whole travel) at equilibrium
+    an = fivelink.original_analysis()
+    q, _ = an.solve(0.0, an.q0)
+    pose = an.coordinates(q)
+    design = {k: v for k, v in fivelink.original_design().items() if k in model.design}
+    with tempfile.TemporaryDirectory() as d:
+        xml = export_mjcf(model, design, pose, drive_range=(-0.1, 0.1))
+        path = Path(d) / "five_link.xml"
+        path.write_text(xml)
+        sw = Sweeper(str(path))
+        best = None
+        for K in (41, 1001):
+            vals = np.linspace(-0.1, 0.1, K)
+            t, meas = measure(lambda: sw.run(vals, warn=False), reps if K == 41 else max(3, reps // 2))
+            # baseline: the solver's own kinematic sweep of the same points
+            up, down = vals[vals >= 0], vals[vals < 0][::-1]
+            tb, _ = measure(lambda: (an.sweep(up, q_start=q, value_start=0.0),
+                                     an.sweep(down, q_start=q, value_start=0.0)),
+                            max(1, reps // 2))
+            pps = K / t["median_s"]
+            best = pps if best is None else max(best, pps)
+            tab.row("mujoco", f"five-link MuJoCo sweep, {K} values", time=t, baseline_time=tb,
+                    points=K, points_per_s=pps, ok=bool(meas.ok),
+                    extra=f"{pps:,.0f} pts/s, ok {meas.ok}; base = synth.kinematics sweep")
+        tab.target("MuJoCo validation ≥ 20,000 points/s (1001-point sweep)", pps, 20000,
+                   "points/s", "higher")
+
+
+def group_end_to_end(tab: Table, reps: int, quick: bool) -> None:
+    spec = EXAMPLES / "five_link.toml"
+    has_run = (ROOT / "natsynth" / "pipeline.py").exists()
+    if not has_run or not spec.exists():
+        tab.row("e2e", "natsynth run examples/five_link.toml", status="not available",
+                note="natsynth run or the spec is missing")
+        tab.target("end-to-end natsynth run ≤ 2 s", None, 2.0, "s")
+        return
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys([str(SRC), str(ROOT)])) + os.pathsep \
+        + env.get("PYTHONPATH", "")
+    env["MPLBACKEND"] = "Agg"
+    codes = []
+
+    with tempfile.TemporaryDirectory() as d:
+        def run():
+            p = subprocess.run([sys.executable, "-m", "natsynth.cli", "run", str(spec), "--out",
+                                str(Path(d) / "out")], cwd=ROOT, env=env,
+                               capture_output=True, text=True)
+            codes.append(p.returncode)
+            return p
+
+        n = max(3, reps // 2)
+        t, p = measure(run, n)
+        tb, _ = measure(lambda: subprocess.run(
+            [sys.executable, "-c", "import numpy, scipy.optimize, scipy.sparse, mujoco, "
+             "matplotlib.pyplot, synth, natsynth.pipeline"], cwd=ROOT, env=env,
+            capture_output=True), n)
+    tab.row("e2e", "natsynth run examples/five_link.toml", time=t, baseline_time=tb,
+            exit_codes=sorted(set(codes)),
+            extra=f"exit {sorted(set(codes))} (1 = a check failed: the paper's design; timed "
+                  f"anyway); base = imports only (×<1)")
+    tab.target("end-to-end natsynth run five_link.toml ≤ 2 s", t["median_s"], 2.0, "s")
+
+
+GROUPS = ["synthesis", "motion", "scaling", "sweep", "mujoco", "e2e"]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, N up to 300")
+    ap.add_argument("--json", help="write results here")
+    ap.add_argument("--repeats", type=int, help="timed repeats per row (default 7, quick 3)")
+    ap.add_argument("--only", nargs="+", choices=GROUPS)
+    ap.add_argument("--sizes", nargs="+", type=int, help="N for the scaling group")
+    ap.add_argument("--src", help="import synth from this folder instead (before/after runs)")
+    a = ap.parse_args(argv)
+    global SRC
+    if a.src:
+        SRC = Path(a.src).resolve()
+        sys.path.insert(0, str(SRC))
+    else:
+        sys.path.insert(0, str(ROOT))
+    import numpy as np
+    import scipy
+
+    import synth
+
+    reps = a.repeats or (3 if a.quick else 7)
+    sizes = a.sizes or ([3, 10, 30, 100, 300] if a.quick else [3, 10, 30, 100, 300, 1000])
+    tab = Table()
+    machine = {"python": platform.python_version(), "numpy": np.__version__,
+               "scipy": scipy.__version__, "platform": platform.platform(),
+               "cpus": os.cpu_count(), "synth": str(Path(synth.__file__).parent),
+               "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
+               "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}
+    print(f"natsynth benchmarks — {machine['platform']}, {machine['cpus']} CPUs, Python "
+          f"{machine['python']}, numpy {machine['numpy']}, scipy {machine['scipy']}; "
+          f"{reps} repeats (median, ±spread = (max−min)/median); synth from {machine['synth']}")
+    print("  group      case                                              time   spread   "
+          "baseline   ratio(base/natsynth)")
+    t0 = time.perf_counter()
+    for g in a.only or GROUPS:
+        try:
+            if g == "synthesis":
+                group_synthesis(tab, reps, a.quick)
+            elif g == "motion":
+                group_motion(tab, reps, a.quick)
+            elif g == "scaling":
+                group_scaling(tab, reps, a.quick, sizes)
+            elif g == "sweep":
+                group_sweeps(tab, reps, a.quick)
+            elif g == "mujoco":
+                group_mujoco(tab, reps, a.quick)
+            elif g == "e2e":
+                group_end_to_end(tab, reps, a.quick)
+        except Exception as e:  # report and go on: one broken group must not hide the others
+            tab.row(g, "(group failed)", status="error", note=f"{type(e).__name__}: {e}")
+    print("\ntargets")
+    for t in tab.targets:
+        m = "-" if t["measured"] is None else f"{t['measured']:.4g}"
+        op = "≤" if t["better"] == "lower" else "≥"
+        print(f"  [{t['verdict']:<4}] {t['target']:<68} {m} {t['unit']} (target {op} "
+              f"{t['limit']:g})")
+    total = time.perf_counter() - t0
+    print(f"\nbenchmark wall time {total:.1f} s")
+    if a.json:
+        doc = {"machine": machine, "repeats": reps, "quick": a.quick, "rows": tab.rows,
+               "targets": tab.targets, "wall_time_s": total}
+        Path(a.json).write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
+        print(f"wrote {a.json}")
+    return 0
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (set, tuple)):
+        return list(o)
+    return str(o)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
