@@ -115,7 +115,7 @@ class Analysis:
             r = self.problem.residual(q)
             if np.abs(r).max() <= tol_abs:
                 return q, True
-            J = self.problem.jacobian(q).toarray()
+            J = self.problem.jacobian_dense(q)
             dq = np.linalg.lstsq(J, -r, rcond=1e-12)[0]
             q = q + dq
             if not np.all(np.isfinite(q)):
@@ -130,12 +130,12 @@ class Analysis:
         self.set_drive(value - h)
         rm = self.problem.residual(q)
         self.set_drive(value)
-        J = self.problem.jacobian(q).toarray()
+        J = self.problem.jacobian_dense(q)
         return np.linalg.lstsq(J, -(rp - rm) / (2 * h), rcond=1e-10)[0]
 
     def jacobian_singularity(self, q: np.ndarray) -> float:
         """Smallest singular value of J_q relative to the largest: → 0 at a limit position."""
-        s = np.linalg.svd(self.problem.jacobian(q).toarray(), compute_uv=False)
+        s = np.linalg.svd(self.problem.jacobian_dense(q), compute_uv=False)
         n = self.problem.nx
         return float(s[n - 1] / s[0]) if s.size >= n and s[0] > 0 else 0.0
 

@@ -300,6 +300,16 @@ class Problem:
         J.has_canonical_format = True
         return J
 
+    def jacobian_dense(self, x: np.ndarray) -> np.ndarray:
+        """J(x) as a dense ``(m, nx)`` array (equal to ``jacobian(x).toarray()``, without the
+        sparse matrix: kinematic analysis of one configuration works on small dense systems)."""
+        if getattr(self, "_dense_pos", None) is None:
+            rows = np.repeat(np.arange(self.m), np.diff(self._csr_indptr))
+            self._dense_pos = rows * self.nx + self._csr_indices
+        J = np.zeros(self.m * self.nx)
+        J[self._dense_pos] = self.jacobian_values(x)
+        return J.reshape(self.m, self.nx)
+
     def jacobian_coo(self, x: np.ndarray) -> sp.csr_matrix:
         """Reference assembly through COO → CSR (what :meth:`jacobian` reproduces; for tests)."""
         z = self.z(x)

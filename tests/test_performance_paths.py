@@ -208,3 +208,9 @@ def test_grouped_evaluation_equals_per_instance(name, p):
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
     per_instance = np.concatenate([e.ravel() for e in p._errors(p.z(x), p.instances)])
     np.testing.assert_array_equal(p.residual(x), per_instance * p._weights)
+
+
+@pytest.mark.parametrize("name,p", PROBLEMS, ids=IDS)
+def test_dense_jacobian_equals_sparse(name, p):
+    x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
+    np.testing.assert_array_equal(p.jacobian_dense(x), p.jacobian(x).toarray())
