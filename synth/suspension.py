@@ -40,7 +40,7 @@ from .errors import SpecError
 from .kinematics import Analysis, Drive
 from .model import Entity, Model, _has_at
 from .problem import Problem
-from .result import SynthesisResult
+from .result import RankReport, SynthesisResult
 from .solve import solve
 from .solvers.common import normal_step
 from .spec import solver_options
@@ -475,7 +475,8 @@ def motion_check(model: Model, result: SynthesisResult, baseline: Model | None =
         if not same[i]:
             problems.append(f"precision point {p}: " + (
                 f"the synthesised pose is {dist[i] * 1e3:.3g} mm from the motion's pose at travel "
-                f"{tv[i]:.4g} (another branch or assembly mode)" if inside[i]
+                f"{tv[i]:.4g} (another branch or assembly mode, or not a configuration of the "
+                f"design)" if inside[i]
                 else f"the motion does not reach travel {tv[i]:.4g}"))
     branch_ok = bool(same.all())
     targets_ok = all(r["camber_ok"] and r["lateral_ok"] for r in rows)
@@ -674,7 +675,6 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
     the simultaneous solvers)."""
     from dataclasses import asdict
 
-    from .result import rank_report
     from .solvers.common import Trace
 
     mp = MotionProblem(model, travel)
@@ -709,8 +709,25 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
         objective_initial=f_initial, objective_final=orig.cost(x),
         design_initial=orig.design_values(orig.x0), design=orig.design_values(x),
         coordinates=orig.coordinates(x), constraints=[asdict(c) for c in report[:n_inst]],
-        checks=[asdict(c) for c in report[n_inst:]], rank=rank_report(orig, x),
+        checks=[asdict(c) for c in report[n_inst:]], rank=_design_rank(mp, q, b),
         history=trace.x, cost_history=trace.cost)
+
+
+def _design_rank(mp: MotionProblem, q: np.ndarray, b: np.ndarray) -> RankReport:
+    """Rank of the reduced Jacobian G = dF/db (the pose equations hold exactly, so the question
+    is only which design directions the residual rows fix)."""
+    _, G, _, _ = mp.linearise(q, b)
+    m, n = G.shape
+    if n == 0 or m == 0:
+        return RankReport(m, n, 0, m, n, note="empty problem")
+    _, s, vt = np.linalg.svd(G, full_matrices=True)
+    rank = int((s > max(s.max(), 1e-300) * 1e-9).sum())
+    names = mp.problem.x_names[mp.nq:]
+    und = [names[i] for i in range(n) if rank < n and np.abs(vt[rank:, i]).max() > 1e-3]
+    return RankReport(m, n, rank, m - rank, n - rank, und,
+                      note="reduced problem (poses by kinematic analysis): rows are the functional "
+                           "rows, unknowns the free design variables; singular values below 1e-9 × "
+                           "largest count as zero")
 
 
 def restrict(model: Model, keep: list[str]) -> Model:

@@ -26,6 +26,8 @@ def _cases():
         ("angle2d", {}, (2,)),
         ("anchor", {"size": 3}, (2, 3)),
         ("linedet", {}, (3,)),
+        ("linedet", {"side": "max"}, (3,)),
+        ("linedet", {"side": "min"}, (3,)),
     ]
 
 

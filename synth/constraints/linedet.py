@@ -11,6 +11,11 @@ side of the limit positions it started on — the spatial counterpart of a ``cro
 The value does not depend on the origin (moving it multiplies the line matrix by a unimodular
 block matrix). Units: length⁹ for segment lines (length³ for each unit-vector line less); scale
 the row with its weight.
+
+Give ``value`` (an equation; a number or a design variable, per precision point allowed) or a
+one-sided bound, ``max`` or ``min`` (a number): the residual is then max(det − max, 0) or
+min(det − min, 0), zero while the bound holds — a guard without one slack variable per
+precision point, so it costs nothing when the precision points are many.
 """
 
 from __future__ import annotations
@@ -46,8 +51,12 @@ class LineDet(ConstraintKind):
     # a requirement on the design (keep away from singularities), not a joint: kinematic
     # analysis drops it
     functional = True
-    fields = ("lines", "value")
-    required = ("lines", "value")
+    fields = ("lines", "value", "max", "min")
+    required = ("lines",)
+
+    def __init__(self, dim: int, side: str = "eq") -> None:
+        super().__init__(dim, side=side)
+        self.side = side
 
     def arg_sizes(self) -> list[int]:
         # per line: head, tail (uᵢ = head − tail) and the point pᵢ it passes through; then V
@@ -64,7 +73,12 @@ class LineDet(ConstraintKind):
 
     def compute_error(self, args):
         _, _, M = self._lines(args)
-        return (np.linalg.det(M) - args[18][:, 0])[:, None]
+        e = (np.linalg.det(M) - args[18][:, 0])[:, None]
+        if self.side == "max":
+            return np.maximum(e, 0.0)
+        if self.side == "min":
+            return np.minimum(e, 0.0)
+        return e
 
     def compute_jacobian(self, args):
         u, p, M = self._lines(args)
@@ -73,10 +87,16 @@ class LineDet(ConstraintKind):
         # d det = Σᵢ cuᵢ·duᵢ + cmᵢ·(dpᵢ × uᵢ + pᵢ × duᵢ)
         d_u = cu + np.cross(cm, p)          # cm·(p × du) = du·(cm × p)
         d_p = np.cross(u, cm)               # cm·(dp × u) = dp·(u × cm)
+        if self.side != "eq":   # one-sided: the derivative vanishes where the bound holds
+            e = np.linalg.det(M) - args[18][:, 0]
+            active = (e > 0) if self.side == "max" else (e < 0)
+            d_u, d_p = d_u * active[:, None, None], d_p * active[:, None, None]
+        else:
+            active = np.ones(u.shape[0], bool)
         jac = []
         for i in range(6):
             jac += [d_u[:, i, None, :], -d_u[:, i, None, :], d_p[:, i, None, :]]
-        return jac + [-np.ones((u.shape[0], 1, 1))]
+        return jac + [-active.astype(float)[:, None, None]]
 
     @classmethod
     def build(cls, fields, ctx):
@@ -99,4 +119,10 @@ class LineDet(ConstraintKind):
                 if ln[0] == ln[1]:
                     ctx.fail(fname, f"segment {ln!r} has zero length (same point twice)")
                 idx += [ctx.ref(ln[1], f"{fname}[1]", vector=False), p, p]
-        return cls(3), idx + [ctx.scalar("value", per_row=True)]
+        given = [k for k in ("value", "max", "min") if k in fields]
+        if len(given) != 1:
+            ctx.fail("value", f"give exactly one of 'value', 'max' or 'min'; got {given or 'none'}")
+        side = given[0] if given[0] != "value" else "eq"
+        if side != "eq" and not isinstance(fields[given[0]], (int, float)):
+            ctx.fail(given[0], f"expected a number, got {fields[given[0]]!r}")
+        return cls(3, side), idx + [ctx.scalar(given[0], per_row=True)]
