@@ -15,11 +15,16 @@ formulation lacks, all driven by the spec:
   from the previous design with the new poses from a sweep of it;
 * **motion check** — after solving, a continuous sweep from the reference pose must pass through
   every synthesised precision pose (same branch), and the wheel measures along it are compared
-  with the targets.
+  with the targets;
+* **poses by analysis** (``[analysis] poses = "analysis"``) — every design step solves the
+  precision poses by kinematic analysis and differentiates through it (:class:`MotionProblem`),
+  so the geometric equations hold exactly and the poses stay on the design's motion; the
+  least squares is then over the design variables only (:func:`solve_on_motion`).
 
-Handedness (``triple``), bounds and minimum change (``anchor``) are ordinary spec rows; the
-switches read here live in ``[analysis]`` (``reference``, ``start``, ``motion_check``, tolerances)
-and ``[solver] continuation``. :func:`synthesize_suspension` composes them.
+Handedness (``triple``), the assembly-mode guard (``linedet``), bounds and minimum change
+(``anchor``) are ordinary spec rows; the switches read here live in ``[analysis]`` (``reference``,
+``start``, ``poses``, ``motion_check``, tolerances) and ``[solver] continuation``.
+:func:`synthesize_suspension` composes them. ``docs/five_link.md`` has the measured story.
 
 Lengths are in the model's unit (m for the suspension examples), angles in rad unless a name
 ends in ``_deg``. The drive is a ``coordinate`` drive: the wheel-centre height.

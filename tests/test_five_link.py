@@ -139,6 +139,19 @@ def test_paper_formulation_from_kinematic_starts_collides():
     assert rep.rod_length_ratio["rod_3_8"] > 2.0
 
 
+def test_paper_formulation_with_handedness():
+    """The switch in five_link_paper.toml: a bounded knuckle triple product removes the mirror
+    image (every pose on the motion), but the motion check still fails the rod lengths."""
+    m = load_spec(EXAMPLES / "five_link_paper.toml")
+    m.design_variable("V_knuckle", 7.955126534e-4, lower=2e-4)
+    m.add("triple", label="knuckle_handedness", a=["11", "6"], b=["11", "9"], c=["11", "12"],
+          value="V_knuckle")
+    sr = synthesize_suspension(m, check=True)
+    assert sr.result.objective_final < 1e-20 and sr.result.design["V_knuckle"] >= 2e-4
+    assert sr.motion.branch_ok and not sr.motion.ok
+    assert max(sr.motion.rod_length_ratio.values()) > 2.0
+
+
 def test_poses_by_analysis_needs_a_square_pose_system():
     m = load_spec(EXAMPLES / "five_link.toml")   # rigid-body guidance: 19 equations, 15 unknowns
     with pytest.raises(SpecError, match="analysis.poses"):
