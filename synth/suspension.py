@@ -32,6 +32,7 @@ ends in ``_deg``. The drive is a ``coordinate`` drive: the wheel-centre height.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -43,7 +44,7 @@ import scipy.sparse.linalg as spla
 from .constraints import KINDS
 from .errors import SpecError
 from .kinematics import Analysis, Drive
-from .model import Entity, Model, _has_at
+from .model import Entity, Model, _at_pps, _has_at
 from .problem import Problem
 from .result import RankReport, SynthesisResult
 from .solve import solve
@@ -354,7 +355,7 @@ def design_from_pose(model: Model, pose: Coords, pp: str | None = None) -> dict[
         else:
             m.entities[e.name] = Entity(e.name, e.vector, "prescribed",
                                         initial={pp: np.asarray(pose[e.name], float)})
-    m.design = {k: v for k, v in model.copy().design.items()}
+    m.design = copy.deepcopy(model.design)
     m.constraints = _analysis_constraints(model)
     p = m.compile()
     res = solve(p, method="gn", step_fraction=0.0, line_search_points=1, max_iter=50)
@@ -607,8 +608,8 @@ class MotionProblem:
     def residual(self, q: np.ndarray, b: np.ndarray) -> np.ndarray:
         return self.pf.residual(np.concatenate([q, b]))
 
-    def linearise(self, q: np.ndarray, b: np.ndarray):
-        """F, G = dF/db, dq/db and the factorised pose Jacobian at exact poses ``q``."""
+    def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        """F, G = dF/db, dq/db and the factorised pose Jacobian (SuperLU) at exact poses ``q``."""
         x = np.concatenate([q, b])
         F = self.pf.residual(x)
         A = self.pa.jacobian(x).tocsc()
@@ -740,7 +741,7 @@ def restrict(model: Model, keep: list[str]) -> Model:
     (``{pp: ...}`` tables, ``at`` lists) are cut to match, rows left without a point dropped."""
     keep = [p for p in model.precision_points if p in set(keep)]
     m = Model(model.dim, keep, name=model.name)
-    m.design = {k: v for k, v in model.copy().design.items()}
+    m.design = copy.deepcopy(model.design)
     m.meta = model.meta
     for e in model.entities.values():
         m.entities[e.name] = Entity(e.name, e.vector, e.kind, value=e.value,
@@ -752,10 +753,8 @@ def restrict(model: Model, keep: list[str]) -> Model:
             at = [p for p in at if p in keep]
             if not at:
                 continue
-        if _has_at(c.fields):
-            from .model import _at_pps
-            if not _at_pps(c.fields) <= set(keep):
-                continue
+        if _has_at(c.fields) and not _at_pps(c.fields) <= set(keep):
+            continue
         fields = {k: ({p: x for p, x in v.items() if p in keep}
                       if isinstance(v, dict) and v and set(map(str, v)) <= allp else v)
                   for k, v in c.fields.items()}
