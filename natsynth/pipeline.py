@@ -202,6 +202,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
 
     outdir = Path(out)
     model = load_spec(spec)
+    original = model.copy()  # the baseline design and its poses, before any solver touched them
     opts = solver_options(model)
     if method:
         opts["method"] = method
@@ -315,7 +316,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     else:
         _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size)
     if "wheel" in model.meta:
-        _wheel(model, result, drive, xml, values, s_coords, pose, report, vopt, outdir)
+        _wheel(model, original, result, drive, xml, values, s_coords, pose, report, vopt, outdir)
 
     # 5. files
     _write_curves(outdir, curves)
@@ -439,7 +440,7 @@ def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size) -> N
     report.data["precision_points_mujoco"] = rows
 
 
-def _wheel(model, result, drive, xml, values, s_coords, pose, report, vopt, outdir) -> None:
+def _wheel(model, original, result, drive, xml, values, s_coords, pose, report, vopt, outdir) -> None:
     """Camber / toe / wheel-centre curves: MuJoCo (validate) vs solver, targets, clearances, golden."""
     import validate
     from mjcf_export import export_mjcf
@@ -492,16 +493,17 @@ def _wheel(model, result, drive, xml, values, s_coords, pose, report, vopt, outd
                 if dmin < worst:
                     worst, pair = dmin, (a, b)
         need = float(model.meta["validate"]["min_rod_clearance"])
-        report.add("targets", f"closest approach of two rods over the sweep ≥ {need * 1000:g} mm (MuJoCo)",
-                   need - worst, 0.0, "m", detail=f"{worst * 1000:.2f} mm between rods {pair}")
+        report.add("targets", f"closest approach of two rods over the sweep ≥ {need * 1000:g} mm "
+                   "(MuJoCo; value = shortfall)", max(0.0, need - worst) * 1000, 0.0, "mm",
+                   detail=f"{worst * 1000:.2f} mm between rods {pair}")
         report.data["min_rod_clearance_mm"] = worst * 1000
     # the original design, for comparison (solver and MuJoCo)
     try:
-        base = model.copy()
-        ref = reference_pp(model)
-        pose0 = {n: (list(e.initial[ref]) if e.kind != "fixed" else result.coordinates[ref][n])
-                 for n, e in base.entities.items()}
-        design0 = result.design_initial
+        base = original
+        ref = reference_pp(base)
+        p0 = base.compile()
+        pose0 = p0.coordinates(p0.x0)[ref]
+        design0 = p0.design_values(p0.x0)
         c0, v0, msg0 = solver_sweep(base, design0, pose0, drive, values)
         if len(c0) == len(values):
             series["original: solver"] = {"travel_mm": travel, **measure.wheel_curves(
