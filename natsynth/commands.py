@@ -80,16 +80,22 @@ def cmd_validate(args) -> int:
     return 0 if meas.ok else 1
 
 
+def parse_assignments(items: list[str] | None, option: str) -> dict[str, float]:
+    """``["a=1", "b=-2e-3"]`` → ``{"a": 1.0, "b": -0.002}``; anything else is a CLIError."""
+    out = {}
+    for item in items or []:
+        k, _, v = item.partition("=")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise CLIError(f"{option} {item!r}: expected NAME=NUMBER") from None
+    return out
+
+
 def cmd_regress(args) -> int:
     import validate
 
-    tol = {}
-    for t in args.tol or []:
-        k, _, v = t.partition("=")
-        try:
-            tol[k] = float(v)
-        except ValueError:
-            raise CLIError(f"--tol {t!r}: expected QUANTITY=NUMBER") from None
+    tol = parse_assignments(args.tol, "--tol")
     rep = validate.regress(args.model, args.golden, tolerances=tol or None)
     print(rep.text())
     return 0 if rep.ok else 1

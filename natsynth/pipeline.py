@@ -685,13 +685,9 @@ def _print_table(model, report: RunReport) -> None:
 
 # -- CLI registration ------------------------------------------------------------------------------
 def cmd_run(args) -> int:
-    perturb = {}
-    for item in args.perturb or []:
-        k, _, v = item.partition("=")
-        try:
-            perturb[k] = float(v)
-        except ValueError:
-            raise CLIError(f"--perturb {item!r}: expected NAME=DELTA") from None
+    from .commands import parse_assignments
+
+    perturb = parse_assignments(args.perturb, "--perturb")
     return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb)
 
 
