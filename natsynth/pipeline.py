@@ -10,6 +10,9 @@ import csv
 import io
 import json
 import math
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -198,8 +201,6 @@ def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str], ref: float,
 # -- the run ---------------------------------------------------------------------------------------
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         perturb: dict[str, float] | None = None) -> int:
-    from mjcf_export import export_mjcf
-
     outdir = Path(out)
     model = load_spec(spec)
     original = model.copy()  # the baseline design and its poses, before any solver touched them
@@ -228,6 +229,24 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         print(f"natsynth run: synthesis did not converge; wrote {outdir / 'result.failed.json'}, "
               "nothing else (an earlier result.json is kept)")
         return 1
+    # everything below is written into a staging folder and moved into place at the end, so a run
+    # that crashes half-way leaves the previous outputs as they were (each move is atomic)
+    outdir.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=".natsynth-run-", dir=outdir))
+    try:
+        code = _verify(spec, model, original, result, res_d, motion, stage, steps, perturb)
+        for f in sorted(stage.iterdir()):
+            os.replace(f, outdir / f.name)
+        return code
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
+            perturb: dict[str, float] | None) -> int:
+    """Export, sweep in MuJoCo and the solver, compare, write the files into ``outdir``."""
+    from mjcf_export import export_mjcf
+
     report = RunReport()
     if motion is not None:
         md = motion.to_dict()

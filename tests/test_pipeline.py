@@ -87,3 +87,20 @@ def test_export_validate_regress_commands(tmp_path, capsys):
     assert main(["validate", str(tmp_path / "missing.xml")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing.xml: file not found" in err[0]
+
+
+def test_a_run_that_crashes_half_way_leaves_the_previous_outputs(tmp_path, monkeypatch):
+    import natsynth.pipeline as pl
+
+    out = tmp_path / "w1"
+    assert _run("wiper_linkage1.toml", out) == 0
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+
+    def boom(*a, **k):
+        raise RuntimeError("interrupted while plotting")
+
+    monkeypatch.setattr(pl, "_plots", boom)
+    with pytest.raises(RuntimeError):
+        _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05")
+    after = {f.name: f.read_bytes() for f in out.iterdir()}
+    assert after == before  # nothing replaced, no staging folder left behind
