@@ -21,8 +21,9 @@ from .model import AXES, BuildContext, Model
 from .solvers.blockarrow import BlockArrow
 
 AXIS_NAMES = list(AXES)
-#: :meth:`Problem.residuals` stacks at most about this many residual rows per evaluation
-BATCH_ROWS = 20_000
+#: :meth:`Problem.residuals` stacks the points into one call up to this many residual rows in
+#: all; beyond, per-point calls win (the stacked gathers fall out of cache)
+BATCH_ROWS = 6_000
 
 
 class Layout:
@@ -263,9 +264,8 @@ class Problem:
         T = X.shape[0]
         if not self.instances:
             return np.zeros((T, 0))
-        chunk = max(1, BATCH_ROWS // max(self.m, 1))
-        if T > chunk:  # large problems: stacking many points only thrashes the cache
-            return np.concatenate([self.residuals(X[i:i + chunk]) for i in range(0, T, chunk)])
+        if T * self.m > BATCH_ROWS:  # larger problems: one point at a time is faster (measured)
+            return np.stack([self.residual(x) for x in X])
         Z = np.concatenate([X, np.broadcast_to(self.consts, (T, self.consts.size))], axis=1)
         out = []
         for kind, index, _ in self._groups:
