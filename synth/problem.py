@@ -148,22 +148,13 @@ class Problem:
 
     # -- structure ----------------------------------------------------------------------------
     def _build_pattern(self) -> None:
-        rows, cols, self.slices = [], [], []
+        self.slices = []
         offset = 0
         for inst in self.instances:
-            R, m = inst.n_rows, inst.kind.n_eq()
-            base = offset + (np.arange(R)[:, None] * m + np.arange(m)[None, :])  # (R, m)
-            for ix in inst.index:
-                k = ix.shape[1]
-                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).ravel())
-                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).ravel())
-            self.slices.append(slice(offset, offset + R * m))
-            offset += R * m
+            size = inst.n_rows * inst.kind.n_eq()
+            self.slices.append(slice(offset, offset + size))
+            offset += size
         self.m = offset
-        rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
-        cols_a = np.concatenate(cols) if cols else np.zeros(0, np.int64)
-        self._keep = cols_a < self.nx
-        self._rows, self._cols = rows_a[self._keep], cols_a[self._keep]
         self._weights = np.concatenate(
             [np.full(inst.size, inst.weight) for inst in self.instances]) if self.instances \
             else np.zeros(0)
@@ -282,9 +273,9 @@ class Problem:
             blocks = kind.compute_jacobian([z[ix] for ix in index])
             R, m = index[0].shape[0], kind.n_eq()
             for blk, ix in zip(blocks, index):
+                v = blk * w  # w (R, 1, 1): broadcasts blk's rows too
                 shape = (R, m, ix.shape[1])
-                vals.append((blk * w).ravel() if blk.shape == shape
-                            else (np.broadcast_to(blk, shape) * w).ravel())
+                vals.append(v.ravel() if v.shape == shape else np.broadcast_to(v, shape).ravel())
         if not vals:
             return np.zeros(0)
         v = np.concatenate(vals)
@@ -310,8 +301,24 @@ class Problem:
         J[self._dense_pos] = self.jacobian_values(x)
         return J.reshape(self.m, self.nx)
 
+    def _coo_pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(kept, rows, cols) of every Jacobian value in instance order (reference assembly)."""
+        rows, cols = [], []
+        for inst, sl in zip(self.instances, self.slices):
+            R, m = inst.n_rows, inst.kind.n_eq()
+            base = sl.start + (np.arange(R)[:, None] * m + np.arange(m)[None, :])  # (R, m)
+            for ix in inst.index:
+                k = ix.shape[1]
+                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).ravel())
+                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).ravel())
+        rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+        cols_a = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+        keep = cols_a < self.nx
+        return keep, rows_a[keep], cols_a[keep]
+
     def jacobian_coo(self, x: np.ndarray) -> sp.csr_matrix:
         """Reference assembly through COO → CSR (what :meth:`jacobian` reproduces; for tests)."""
+        keep, rows, cols = self._coo_pattern()
         z = self.z(x)
         vals = []
         for inst in self.instances:
@@ -319,8 +326,8 @@ class Problem:
             for blk, ix in zip(blocks, inst.index):
                 R, m, k = inst.n_rows, inst.kind.n_eq(), ix.shape[1]
                 vals.append((np.broadcast_to(blk, (R, m, k)) * inst.weight).ravel())
-        v = np.concatenate(vals)[self._keep] if vals else np.zeros(0)
-        return sp.csr_matrix((v, (self._rows, self._cols)), shape=(self.m, self.nx))
+        v = np.concatenate(vals)[keep] if vals else np.zeros(0)
+        return sp.csr_matrix((v, (rows, cols)), shape=(self.m, self.nx))
 
     def cost(self, x: np.ndarray) -> float:
         """ΦᵀΦ (plain sum of squares, the paper's printed figure)."""

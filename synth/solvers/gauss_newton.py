@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..result import RawResult
-from .common import Trace, normal_step, predicted_reduction, project
+from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
 
 
 def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction: float = 0.1,
@@ -43,11 +43,14 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     structure = getattr(problem, "block_structure", None)
     batched = hasattr(problem, "residuals")
     ts = np.arange(1, n + 1)[:, None] / n
+    # small systems are solved dense (normal_step): skip building a sparse matrix for them
+    jac = problem.jacobian_dense if hasattr(problem, "jacobian_dense") \
+        and problem.nx <= DENSE_LIMIT else problem.jacobian
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
             status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
             break
-        J = problem.jacobian(x)
+        J = jac(x)
         try:
             dx, g = normal_step(J, r, structure=structure)
         except np.linalg.LinAlgError as e:

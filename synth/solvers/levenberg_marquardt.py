@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..result import RawResult
-from .common import Trace, normal_step, predicted_reduction, project
+from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
 
 
 def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: float = 1e-3,
@@ -21,7 +21,10 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
     mu, nu = tau, 2.0
     status, message = 0, f"not converged in {max_iter} iterations"
     it = 0
-    J = problem.jacobian(x)
+    # small systems are solved dense (normal_step): skip building a sparse matrix for them
+    jac = problem.jacobian_dense if hasattr(problem, "jacobian_dense") \
+        and problem.nx <= DENSE_LIMIT else problem.jacobian
+    J = jac(x)
     structure = getattr(problem, "block_structure", None)
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
@@ -50,7 +53,7 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
             if step <= xtol * (xtol + np.linalg.norm(x)):
                 status, message = 3, f"step {step:.2g} below xtol"
                 break
-            J = problem.jacobian(x)
+            J = jac(x)
         else:
             mu *= nu
             nu *= 2.0
