@@ -64,28 +64,38 @@ class BlockArrow:
         eQ = np.flatnonzero(isq)
         eB = np.flatnonzero(~isq & hasq[row])
         e0 = np.flatnonzero(~isq & ~hasq[row])
-        # one buffer [Q | B | B0]: every nonzero of J has one destination in it
+        # one buffer: rows of [Q | B | r] per precision point, then rows of [B0 | r0]; every
+        # nonzero of J and every residual has one destination in it
+        w = nb + nd + 1
+        pr = rb * mb + local                                   # padded row of each q-row
         dest = np.empty(cols.size, np.int64)
-        dest[eQ] = (rb[row[eQ]] * mb + local[row[eQ]]) * nb + cols[eQ] - blk[eQ] * nb
-        dest[eB] = N * mb * nb + (rb[row[eB]] * mb + local[row[eB]]) * nd + cols[eB] - n_q
-        dest[e0] = N * mb * (nb + nd) + local[row[e0]] * nd + cols[e0] - n_q
-        parts = {"dest": dest, "rows_q": rows_q, "dr": rb[rows_q] * mb + local[rows_q],
-                 "rows_0": rows_0}
+        dest[eQ] = pr[row[eQ]] * w + cols[eQ] - blk[eQ] * nb
+        dest[eB] = pr[row[eB]] * w + nb + cols[eB] - n_q
+        dest[e0] = N * mb * w + local[row[e0]] * (nd + 1) + cols[e0] - n_q
+        rdest = np.empty(m, np.int64)
+        rdest[rows_q] = pr[rows_q] * w + nb + nd
+        rdest[rows_0] = N * mb * w + local[rows_0] * (nd + 1) + nd
+        parts = {"dest": dest, "rdest": rdest}
         return cls(N, nb, nd, mb, rows_0.size, cols.size, parts)
 
     # -- blocks ---------------------------------------------------------------------------------
-    def blocks(self, data: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(Q, B, B₀)`` from the CSR data of J."""
+    def fill(self, data: np.ndarray, r: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``K (N, mb, nb+nd+1) = [Q | B | r]`` per precision point and ``K₀ (m₀, nd+1) =
+        [B₀ | r₀]`` from the CSR data of J (and the residual, else zeros)."""
         N, mb, nb, nd = self.N, self.mb, self.nb, self.nd
-        buf = np.zeros(N * mb * (nb + nd) + self.m0 * nd)
+        w = nb + nd + 1
+        buf = np.zeros(N * mb * w + self.m0 * (nd + 1))
         buf[self.dest] = data
-        a, b = N * mb * nb, N * mb * (nb + nd)
-        return buf[:a].reshape(N, mb, nb), buf[a:b].reshape(N, mb, nd), buf[b:].reshape(self.m0, nd)
+        if r is not None:
+            buf[self.rdest] = r
+        a = N * mb * w
+        return buf[:a].reshape(N, mb, w), buf[a:].reshape(self.m0, nd + 1)
 
-    def split_residual(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        rq = np.zeros(self.N * self.mb)
-        rq[self.dr] = r[self.rows_q]
-        return rq.reshape(self.N, self.mb), r[self.rows_0]
+    def blocks(self, data: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(Q, B, B₀)`` from the CSR data of J (views into :meth:`fill`'s buffer)."""
+        K, K0 = self.fill(data)
+        nb, nd = self.nb, self.nd
+        return K[:, :, :nb], K[:, :, nb:nb + nd], K0[:, :nd]
 
     def matches(self, J) -> bool:
         """Whether ``J`` has the shape and nonzero count this structure was built for."""
@@ -97,15 +107,15 @@ class BlockArrow:
         """Solve (JᵀJ + μD + εI) Δx = −Jᵀr exactly as :func:`synth.solvers.common.normal_step`
         does (same D, same floor), by block elimination; returns (Δx, Jᵀr)."""
         N, nb, nd = self.N, self.nb, self.nd
-        Q, B, B0 = self.blocks(data)
-        rq, r0 = self.split_residual(r)
-        Qt = Q.transpose(0, 2, 1)
-        H = Qt @ Q                                   # (N, nb, nb)
-        G = Qt @ B                                   # (N, nb, nd)
-        gq = (Qt @ rq[:, :, None])[:, :, 0]          # (N, nb)
-        Bf = B.reshape(-1, nd)
-        C = Bf.T @ Bf + B0.T @ B0                    # (nd, nd)
-        gb = Bf.T @ rq.ravel() + B0.T @ r0
+        K, K0 = self.fill(data, r)
+        P = K[:, :, :nb].transpose(0, 2, 1) @ K                # Qᵀ[Q | B | r] = [H | G | g_q]
+        H = P[:, :, :nb]
+        G = P[:, :, nb:nb + nd]
+        gq = P[:, :, nb + nd]
+        Kb = K[:, :, nb:].reshape(-1, nd + 1)
+        M = Kb.T @ Kb + K0.T @ K0                             # [Bᵀ B, Bᵀ r] summed: [C | g_b]
+        C = M[:nd, :nd]
+        gb = M[:nd, nd]
         d = np.concatenate([np.diagonal(H, axis1=1, axis2=2).ravel(), np.diag(C)])
         scale = d.max() if d.size and d.max() > 0 else 1.0
         reg = damping * np.maximum(d, floor * scale) + floor * scale
@@ -113,7 +123,7 @@ class BlockArrow:
         H[:, ii, ii] += reg[:self.n_q].reshape(N, nb)
         jj = np.arange(nd)
         C[jj, jj] += reg[self.n_q:]
-        X = np.linalg.solve(H, np.concatenate([G, gq[:, :, None]], axis=2))  # H⁻¹ [G | g_q]
+        X = np.linalg.solve(H, P[:, :, nb:])                   # H⁻¹ [G | g_q]
         XG, Xg = X[:, :, :nd], X[:, :, nd]
         if nd:
             S = C - G.reshape(-1, nd).T @ XG.reshape(-1, nd)
