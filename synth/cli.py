@@ -42,7 +42,8 @@ def print_summary(model, result, out=sys.stdout) -> None:
     for c in r.checks:
         print(f"  target check {c['label']}: max |residual| {c['max_abs']:.3g}", file=out)
     state = "CONVERGED" if r.converged else "NOT CONVERGED"
-    print(f"  status: {state} ({r.status_name}: {r.message})", file=out)
+    why = r.message if r.message.startswith(r.status_name) else f"{r.status_name}: {r.message}"
+    print(f"  status: {state} ({why})", file=out)
 
 
 def failed_path(output: str | Path) -> Path:
