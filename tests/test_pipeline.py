@@ -104,3 +104,30 @@ def test_a_run_that_crashes_half_way_leaves_the_previous_outputs(tmp_path, monke
         _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05")
     after = {f.name: f.read_bytes() for f in out.iterdir()}
     assert after == before  # nothing replaced, no staging folder left behind
+
+
+def test_paper_suspension_formulation_low_objective_but_mujoco_misses_the_targets(tmp_path, capsys):
+    """The paper's trap: ΦᵀΦ → 1e-28, yet the top precision pose is a mirror image that the real
+    motion never reaches; MuJoCo's continuous sweep measures the miss and the run fails."""
+    out = tmp_path / "paper"
+    assert main(["run", str(EX / "five_link_paper.toml"), "--out", str(out)]) == 1
+    res = json.loads((out / "result.json").read_text())
+    assert res["converged"] and res["objective"]["final"] < 1e-20
+    checks = _checks(out)
+    assert not checks["P3: MuJoCo sweep passes through the precision pose (max |Δ| / size)"]["ok"]
+    camber = next(c for n, c in checks.items() if n.startswith("camber_deg at +100 mm"))
+    assert not camber["ok"] and camber["value"] > 4.0  # −4.70° instead of 0
+    assert "RESULT: FAIL" in capsys.readouterr().out
+
+
+def test_motion_valid_suspension_runs_green(tmp_path):
+    out = tmp_path / "motion"
+    assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out)]) == 0
+    checks = _checks(out)
+    for name, c in checks.items():
+        assert c["ok"], name
+    wm = json.loads((out / "validation.json").read_text())["wheel_mujoco"]
+    assert abs(wm["camber_deg"][0]) < 0.05 and abs(wm["camber_deg"][-1]) < 0.05
+    assert abs(wm["lateral_mm"][0] + 10) < 0.5 and abs(wm["lateral_mm"][-1] + 10) < 0.5
+    for f in ("golden_original.csv", "golden_synthesised.csv", "model_original.xml", "suspension_curves.png"):
+        assert (out / f).stat().st_size > 0
