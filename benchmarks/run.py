@@ -96,7 +96,7 @@ def _t(s: float | None) -> str:
 def _fmt_row(r: dict[str, Any]) -> str:
     t = r.get("time")
     b = r.get("baseline_time")
-    s = f"  {r['group']:<10} {r['case']:<44}"
+    s = f"  {r['group']:<9} {r['case']:<52}"
     if r.get("status") == "not available":
         return s + f" not available yet ({r.get('note', '')})"
     if r.get("status") == "error":
@@ -183,6 +183,10 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
         for method in ("trf", "lm"):
             if quick and method == "lm":
                 continue
+            if method == "lm" and len(fr(fx)) < len(fx):
+                tab.row("synthesis", f"{label} vs FD lm", status="not available",
+                        note="scipy's lm needs at least as many residuals as unknowns")
+                continue
             tb, sol = measure(lambda: fd_baseline(fr, fx, method), reps)
             f_base = float(sol.fun @ sol.fun)
             # same design? lengths only appear squared: compare |L|
@@ -262,14 +266,19 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
     per_n: dict[int, float] = {}
     for N in sizes:
         model = fivelink.scaled_model(N)
-        for k in list(model.design):  # minimum change: the paper notes the objective is flat
-            model.add("anchor", design=k, weight=1e-3)
+        # minimum change (the paper notes the objective is flat): one row per design variable
+        # (``at`` one precision point; without it a design-only row repeats at every point),
+        # weight 1e-3·√N so the balance between the N target poses and the design change is the
+        # same at every N (= weight 1e-3 repeated at each precision point)
+        for k in list(model.design):
+            model.add("anchor", design=k, weight=1e-3 * math.sqrt(N),
+                      at=[model.precision_points[0]])
         problem = model.compile()
         n_rep = reps if N <= 300 else max(3, reps // 2)
         t, r = measure(lambda: solve(problem, method="gn"), n_rep)
         mem = peak_memory(lambda: solve(problem, method="gn"))
         base = None
-        if N <= (30 if quick else 100):  # scipy trf, FD with the known sparsity (best scipy can)
+        if N <= (10 if quick else 30):  # scipy trf, FD with the known sparsity (best scipy can)
             from scipy.optimize import least_squares
 
             sparsity = problem.jacobian(problem.x0) != 0
@@ -279,16 +288,18 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
                                      jac_sparsity=sparsity, method="trf", x_scale="jac",
                                      ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=2000)
 
-            base, sol = measure(run_base, max(3, n_rep // 2))
+            base, sol = measure(run_base, 3, warmup=0)
             bobj = float(sol.fun @ sol.fun)
         per_n[N] = t["median_s"] / N
         tab.row("scaling", f"five-link N={N} ({problem.m} eq, {problem.nx} unk)", time=t,
                 baseline_time=base, N=N, m=problem.m, nx=problem.nx, iterations=r.iterations,
                 status_natsynth=r.status_name, objective=r.objective_final,
                 peak_memory_bytes=mem, time_per_N_s=t["median_s"] / N,
+                time_per_iteration_per_N_s=t["median_s"] / max(r.iterations, 1) / N,
                 rank=r.rank.rank,
                 extra=f"it {r.iterations}, {mem / 2**20:.1f} MiB, {t['median_s'] / N * 1e3:.3f} "
-                      f"ms/N" + (f", base ΦᵀΦ {bobj:.2e} vs {r.objective_final:.2e}"
+                      f"ms/N, {t['median_s'] / max(r.iterations, 1) / N * 1e6:.1f} µs/it/N"
+                      + (f", base ΦᵀΦ {bobj:.2e} vs {r.objective_final:.2e}"
                                  if base else ""))
     if 1000 in per_n:
         tab.target("scaling N=1000 ≤ 1 s", per_n[1000] * 1000, 1.0, "s")
@@ -317,8 +328,9 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
     pose = r1.coordinates["1"]
     an4 = Analysis(m1, r1.design, pose, Drive.from_meta(m1.meta["drive"]))
     v4 = an4.drive.value(pose)
-    cases.append(("four-bar Example 1 crank, ±20°", an4, an4.q0.copy(), v4,
-                  (v4 - math.radians(20), v4 + math.radians(20))))
+    # Example 1's design meets a limit position just below precision point 1's crank angle
+    cases.append(("four-bar Example 1 crank, P1 + 0..15°", an4, an4.q0.copy(), v4,
+                  (v4, v4 + math.radians(15))))
     for label, an, q0, v0, (lo, hi) in cases:
         for K in (41, 1001):
             if quick and K == 1001 and "four-bar" in label:
@@ -453,7 +465,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only", nargs="+", choices=GROUPS)
     ap.add_argument("--sizes", nargs="+", type=int, help="N for the scaling group")
     ap.add_argument("--src", help="import synth from this folder instead (before/after runs)")
+    ap.add_argument("--blas-threads", type=int, default=1,
+                    help="OPENBLAS_NUM_THREADS for this run and its subprocesses unless already "
+                         "set (default 1; 0 = leave OpenBLAS's default)")
     a = ap.parse_args(argv)
+    if a.blas_threads > 0 and "OPENBLAS_NUM_THREADS" not in os.environ:
+        if "numpy" in sys.modules:
+            print("warning: numpy already imported; --blas-threads has no effect", file=sys.stderr)
+        os.environ["OPENBLAS_NUM_THREADS"] = str(a.blas_threads)
     global SRC
     if a.src:
         SRC = Path(a.src).resolve()
@@ -475,7 +494,8 @@ def main(argv: list[str] | None = None) -> int:
                "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}
     print(f"natsynth benchmarks — {machine['platform']}, {machine['cpus']} CPUs, Python "
           f"{machine['python']}, numpy {machine['numpy']}, scipy {machine['scipy']}; "
-          f"{reps} repeats (median, ±spread = (max−min)/median); synth from {machine['synth']}")
+          f"{reps} repeats (median, ±spread = (max−min)/median); OPENBLAS_NUM_THREADS="
+          f"{machine['OPENBLAS_NUM_THREADS']}; synth from {machine['synth']}")
     print("  group      case                                              time   spread   "
           "baseline   ratio(base/natsynth)")
     t0 = time.perf_counter()
