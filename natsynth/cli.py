@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
-from synth import cli as synth_cli
+# Our linear algebra is many small products; on a shared 2-core machine OpenBLAS's threads fight
+# over them (N = 1000 precision points: 0.7 s on one thread, 1.3-1.7 s on two with a busy core).
+# Must be set before numpy loads; a user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from synth import cli as synth_cli  # noqa: E402
 
 
 def _extra(sub) -> None:

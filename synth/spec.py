@@ -81,7 +81,7 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
     """Build a :class:`Model` from a parsed spec (raises SpecError without a file name)."""
     for k in doc:
         if k not in SECTIONS:
-            raise SpecError(k, f"unknown section; known: {', '.join(sorted(SECTIONS))}")
+            raise SpecError(k or "\"\"", f"unknown section; known: {', '.join(sorted(SECTIONS))}")
     if "mechanism" not in doc:
         raise SpecError("mechanism", "missing section")
     mech = _table(doc, "mechanism", "mechanism")
