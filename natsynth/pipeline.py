@@ -264,14 +264,17 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     if perturb:
         pose = _perturb(model, result, drive, pose, perturb, report)
 
-    # 1. solver-side branch analysis (circuit trace through every precision point)
-    branches = branch_report(model, result.design, result.coordinates, drive,
-                             tol=vopt["position_tol_rel"])
-    circ = branches.pop("_circuit", None)
-    if circ is not None:
-        an = Analysis(model, result.design, result.coordinates[model.precision_points[0]], drive)
-        report.data["_solver_circuit"] = [an.coordinates(q) for q in circ.q]
-    report.data["branches_solver"] = branches
+    # 1. solver-side branch analysis: a crank's whole circuit through every precision point (a
+    #    coordinate drive is checked on the continuous sweep below, in the solver and in MuJoCo)
+    branches = None
+    if drive.kind == "crank":
+        branches = branch_report(model, result.design, result.coordinates, drive,
+                                 tol=vopt["position_tol_rel"])
+        circ = branches.pop("_circuit", None)
+        if circ is not None:
+            an = Analysis(model, result.design, result.coordinates[model.precision_points[0]], drive)
+            report.data["_solver_circuit"] = [an.coordinates(q) for q in circ.q]
+        report.data["branches_solver"] = branches
 
     # 2. export
     values = sweep_values(model, drive, result, branches, steps or vopt["steps"])
@@ -334,6 +337,9 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size)
     else:
         _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size)
+        if s_coords:
+            solver_side = {"drive": s_vals, "sites": {p: measure.xyz(s_coords, p) for p in points}}
+            _precision_poses_on_sweep(model, result, drive, solver_side, report, vopt, size, "solver")
     if "wheel" in model.meta:
         _wheel(model, original, result, drive, xml, values, s_coords, pose, report, vopt, outdir)
 
@@ -435,8 +441,9 @@ def _perturb(model, result, drive, pose, perturb, report):
     return an.coordinates(q)
 
 
-def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size) -> None:
-    """Coordinate drive: MuJoCo's continuous sweep must pass through every precision pose."""
+def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who: str = "MuJoCo") -> None:
+    """Coordinate drive: the continuous sweep (MuJoCo's, or the solver's) must pass through every
+    precision pose."""
     names = [n for n, e in model.entities.items() if not e.vector and e.kind != "fixed"]
     rows = []
     for pp in model.precision_points:
@@ -444,7 +451,7 @@ def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size) -> N
         v = drive.value(c)
         lo, hi = float(mj["drive"].min()), float(mj["drive"].max())
         if not lo - 1e-12 <= v <= hi + 1e-12:
-            report.add("targets", f"P{pp}: on the MuJoCo sweep", math.inf, 0.0,
+            report.add("targets", f"P{pp}: on the {who} sweep", math.inf, 0.0,
                        detail=f"drive {v:.6g} outside the swept range [{lo:.6g}, {hi:.6g}]")
             continue
         k = int(np.argmin(np.abs(mj["drive"] - v)))
@@ -452,11 +459,12 @@ def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size) -> N
         exact = abs(mj["drive"][k] - v) <= 1e-9 * max(1.0, abs(v))
         rows.append({"precision_point": pp, "drive": v, "pose_error": err, "exact_drive": bool(exact)})
         if exact:
-            report.add("targets", f"P{pp}: MuJoCo sweep passes through the precision pose (max |Δ| / size)",
+            report.add("targets" if who == "MuJoCo" else "solver",
+                       f"P{pp}: {who} sweep passes through the precision pose (max |Δ| / size)",
                        err / size, vopt["position_tol_rel"], "rel", detail=f"drive {v:.6g}")
         else:
             report.notes.append(f"P{pp} drive {v:.6g} is not a sweep value; pose not compared")
-    report.data["precision_points_mujoco"] = rows
+    report.data[f"precision_points_{who.lower()}"] = rows
 
 
 def _wheel(model, original, result, drive, xml, values, s_coords, pose, report, vopt, outdir) -> None:

@@ -161,18 +161,26 @@ class Analysis:
         if not ok0:
             return SweepResult(values, qs, ok, res, f"start configuration does not assemble at "
                                f"drive {v:.6g}")
+        prev: tuple[float, np.ndarray] | None = None  # last accepted (drive, q), for a secant
         for k, target in enumerate(values):
             step = target - v
             while abs(target - v) > 0:
                 dv = math.copysign(min(abs(step), abs(target - v)), target - v)
-                t = self.tangent(q, v)
+                # the secant through the last two configurations predicts as well as the tangent
+                # on a smooth stretch and costs nothing; after a refused step use the tangent
+                if prev is not None and (v - prev[0]) * dv > 0:
+                    t = (q - prev[1]) / (v - prev[0])
+                else:
+                    t = self.tangent(q, v)
                 q_pred = q + t * dv
                 q_new, conv = self.solve(v + dv, q_pred)
                 moved = np.linalg.norm(q_pred - q)
                 if conv and np.linalg.norm(q_new - q_pred) <= jump_ratio * moved + 1e-9 * self.scale:
+                    prev = (v, q)
                     q, v = q_new, v + dv
                     step = dv * 2.0
                 else:
+                    prev = None
                     step = dv / 2.0
                     if abs(step) < min_step * max(1.0, abs(v)):
                         message = (f"stopped at drive {v:.9g}: no continuous configuration "

@@ -7,7 +7,6 @@ so it never differences, and translate its status into ours.
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..result import RawResult
 from .common import Trace
@@ -15,6 +14,8 @@ from .common import Trace
 
 def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
         xtol: float = 1e-14, gtol: float = 1e-14, cost_tol: float = 1e-24) -> RawResult:
+    from scipy.optimize import least_squares  # deferred: importing scipy.optimize costs ~0.3 s
+
     lo, hi = problem.lower, problem.upper
     x0 = np.minimum(np.maximum(np.asarray(x0, float), lo), hi)
     trace = Trace()
