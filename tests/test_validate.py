@@ -515,43 +515,14 @@ def _exporter():
 
 
 # Five-link suspension of Jiménez et al. 1997 §4.3 at the equilibrium precision point (Tables 7, 8).
-SUSP_CHASSIS = {"1": [-0.064, 0.413, 0.327], "2": [-0.303, 0.432, 0.295], "3": [-0.093, 0.366, -0.004],
-                "4": [-0.236, 0.388, -0.109], "5": [0.2115, 0.3845, -0.1]}
-SUSP_KNUCKLE = {"6": [-0.064, 0.636, 0.345], "7": [-0.117, 0.636, 0.338], "8": [-0.188, 0.647, -0.023],
-                "9": [-0.005, 0.737, -0.13], "10": [0.0025, 0.737, -0.134], "11": [0.0, 0.768, 0.0],
-                "12": [0.0, 0.686, 0.0]}
-SUSP_RODS = [("1", "6"), ("2", "7"), ("3", "8"), ("4", "9"), ("5", "10")]
-
-
-def paper_suspension(Model):
-    m = Model(3, ["0"], name="five_link_pp2")
-    for n, c in SUSP_CHASSIS.items():
-        m.point(n, fixed=c)
-    for n, c in SUSP_KNUCKLE.items():
-        m.point(n, initial=c)
-    pose = {**SUSP_CHASSIS, **SUSP_KNUCKLE}
-    design = {}
-    for a, b in SUSP_RODS:
-        design[f"L{a}_{b}"] = float(np.linalg.norm(np.subtract(pose[a], pose[b])))
-        m.design_variable(f"L{a}_{b}", design[f"L{a}_{b}"], fixed=True)
-        m.add("distance", label=f"rod_{a}_{b}", points=[a, b], length=f"L{a}_{b}")
-    names = list(SUSP_KNUCKLE)
-    for i, a in enumerate(names):
-        for b in names[i + 1:]:
-            m.add("distance", label=f"knuckle_{a}_{b}", points=[a, b],
-                  length=float(np.linalg.norm(np.subtract(pose[a], pose[b]))))
-    m.meta = {"body": [{"name": f"rod_{a}_{b}", "points": [a, b]} for a, b in SUSP_RODS]
-              + [{"name": "knuckle", "points": names}],
-              "drive": {"kind": "coordinate", "point": "11", "axis": "z", "range": [-0.1, 0.1]},
-              "wheel": {"centre": "11", "axis_point": "12", "side": "left", "radius": 0.3},
-              "output": [{"name": "toe_arm", "kind": "angle", "segment": ["12", "11"]}]}
-    return m, design, pose
+from suspension_pp2 import KNUCKLE as SUSP_KNUCKLE  # noqa: E402
+from suspension_pp2 import build as paper_suspension  # noqa: E402
 
 
 @pytest.mark.parametrize("rods", ["auto", "body"])
 def test_exported_suspension_against_synth_analysis(rods, tmp_path):
     mjcf, kin, model_mod = _exporter()
-    model, design, pose = paper_suspension(model_mod.Model)
+    model, design, pose = paper_suspension(travel=0.1)
     path = tmp_path / "five_link.xml"
     mjcf.write_mjcf(path, mjcf.export_mjcf(model, design, pose, rods=rods))
     r = sweep(path)                                   # everything from the file's metadata
