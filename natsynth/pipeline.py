@@ -167,34 +167,18 @@ def solver_sweep(model: Model, design: dict[str, float], pose: dict[str, list[fl
 
 
 # -- MuJoCo side (validate) ---------------------------------------------------------------------
-def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str], ref: float,
-                 wheel: dict | None) -> dict[str, Any]:
-    """Sweep the MJCF in MuJoCo from its written pose both ways; returns measured arrays."""
+def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str]) -> dict[str, Any]:
+    """One MuJoCo sweep of the MJCF through ``values`` (validate walks outward from the written
+    pose, both ways); the measured arrays plus the measurement itself (``"measurement"``)."""
     import validate
 
-    up, down = _two_way(values, ref)
-    parts = []
-    for vals in (down, up):
-        if len(vals):
-            parts.append(validate.sweep(str(xml), values=vals, sites=sites))
-    drive_v, paths, settled, viol, jumps, msgs, points, secs = [], {s: [] for s in sites}, [], 0.0, [], [], 0, 0.0
-    for i, (vals, meas) in enumerate(zip([v for v in (down, up) if len(v)], parts)):
-        order = slice(None, None, -1) if (len(down) and i == 0) else slice(None)
-        drive_v.append(np.asarray(meas.drive_actual)[order])
-        for s in sites:
-            paths[s].append(np.asarray(meas.path(s))[order])
-        settled.append(np.asarray(meas.settled)[order])
-        viol = max(viol, float(np.max(meas.eq_violation)))
-        jumps += [float(vals[j]) for j in meas.branch_jumps]
-        points += len(vals)
-        secs += meas.elapsed_s
-        if not meas.ok:
-            msgs += list(meas.messages)
+    meas = validate.sweep(str(xml), values=values, sites=sites, warn=False)
     return {
-        "drive": np.concatenate(drive_v), "sites": {s: np.vstack(p) for s, p in paths.items()},
-        "settled": np.concatenate(settled), "max_violation": viol, "branch_jumps": jumps,
-        "ok": not msgs, "message": "; ".join(msgs) or "settled at every point",
-        "points_per_s": points / secs if secs > 0 else math.nan,
+        "drive": np.asarray(meas.drive_actual), "sites": {s: np.asarray(meas.path(s)) for s in sites},
+        "settled": np.asarray(meas.settled), "max_violation": float(np.max(meas.eq_violation)),
+        "branch_jumps": [float(values[j]) for j in meas.branch_jumps],
+        "ok": meas.ok, "message": "; ".join(meas.messages) or "settled at every point",
+        "points_per_s": meas.points_per_s, "measurement": meas,
     }
 
 
@@ -285,8 +269,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
 
     # 3. sweeps: MuJoCo and solver
     points = [n for n, e in model.entities.items() if not e.vector]
-    ref_drive = drive.value(pose)
-    mj = mujoco_sweep(xml, values, points, ref_drive, model.meta.get("wheel"))
+    mj = mujoco_sweep(xml, values, points)
     s_coords, s_vals, s_msg = solver_sweep(model, result.design, pose, drive, values)
     report.add("mujoco", "settled at every sweep point", 0.0 if mj["ok"] else 1.0, 0.0,
                detail=mj["message"])
@@ -341,7 +324,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
             solver_side = {"drive": s_vals, "sites": {p: measure.xyz(s_coords, p) for p in points}}
             _precision_poses_on_sweep(model, result, drive, solver_side, report, vopt, size, "solver")
     if "wheel" in model.meta:
-        _wheel(model, original, result, drive, xml, values, s_coords, pose, report, vopt, outdir)
+        _wheel(model, original, result, drive, mj["measurement"], values, s_coords, pose, report, vopt, outdir)
 
     # 5. files
     _write_curves(outdir, curves)
@@ -467,7 +450,7 @@ def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who:
     report.data[f"precision_points_{who.lower()}"] = rows
 
 
-def _wheel(model, original, result, drive, xml, values, s_coords, pose, report, vopt, outdir) -> None:
+def _wheel(model, original, result, drive, meas, values, s_coords, pose, report, vopt, outdir) -> None:
     """Camber / toe / wheel-centre curves: MuJoCo (validate) vs solver, targets, clearances, golden."""
     import validate
     from mjcf_export import export_mjcf
@@ -476,7 +459,6 @@ def _wheel(model, original, result, drive, xml, values, s_coords, pose, report, 
 
     w = model.meta["wheel"]
     side = w.get("side", "left")
-    meas = validate.sweep(str(xml), values=values, warn=False)
     mc = meas.curves()
     ref_centre = np.asarray(pose[w["centre"]], float)
     travel = (values - drive.value(pose)) * 1000.0
