@@ -355,7 +355,7 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
         for pp in model.precision_points:
             target = np.asarray(result.coordinates[pp][probe], float)
             target = np.pad(target, (0, 3 - target.size))
-            hit = vc.locate(str(xml), trace, probe, target, tol=tol)
+            hit = vc.locate(trace, probe, target, tol=tol)
             hit["precision_point"] = pp
             hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
             hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
@@ -368,7 +368,7 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
                            hit["distance_rel"], tol, "rel",
                            detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
                 continue
-            got = vc.drive_on_branch(str(xml), trace, hit["branch"], v_in, points)
+            got = vc.drive_on_branch(trace, hit["branch"], v_in, points)
             hit["input_deg"] = math.degrees(v_in)
             for t in targets["angles"]:
                 d = got["sites"][t["point"]] - got["sites"][t["origin"]]

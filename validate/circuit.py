@@ -20,6 +20,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from .model import site_ids
+
 
 @dataclass
 class CircuitTrace:
@@ -33,6 +35,7 @@ class CircuitTrace:
     closed: bool = False
     message: str = ""
     max_violation: float = 0.0
+    model: mujoco.MjModel | None = None  # the compiled copy (with hold equalities) it was traced on
 
 
 HOLD = "validate:hold:"  # prefix of the joint equalities we add to hold other joints
@@ -127,14 +130,6 @@ class Quasistatic:
         mujoco.mj_forward(self.m, self.d)
 
 
-def _site_ids(m: mujoco.MjModel, names: list[str]) -> np.ndarray:
-    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in names]
-    for n, i in zip(names, ids):
-        if i < 0:
-            raise KeyError(f"model has no site {n!r}")
-    return np.array(ids, dtype=int)
-
-
 def _golden(f, a: float, c: float, tol: float) -> float:
     """Minimiser of a unimodal ``f`` on [a, c]."""
     g = (math.sqrt(5) - 1) / 2
@@ -168,7 +163,7 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     """
     model = with_hold_equalities(path)
     qs = Quasistatic(model)
-    sid = _site_ids(model, sites)
+    sid = site_ids(model, sites)
     d = qs.d
     start_sites = d.site_xpos[sid].copy()
     size = max(float(np.ptp(d.site_xpos, axis=0).max()), 1e-12)
@@ -244,10 +239,10 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
         record(branch)
     return CircuitTrace(np.array(samples_v), np.array(samples_b), {
         n: np.array([x[i] for x in samples_x]) for i, n in enumerate(sites)},
-        np.array(samples_q), limits, closed, message, worst)
+        np.array(samples_q), limits, closed, message, worst, model)
 
 
-def locate(path: str, trace: CircuitTrace, site: str, target: np.ndarray,
+def locate(trace: CircuitTrace, site: str, target: np.ndarray,
            tol: float = 1e-6) -> dict[str, Any]:
     """Where on the traced circuit MuJoCo's ``site`` passes ``target`` (same length unit).
 
@@ -255,9 +250,8 @@ def locate(path: str, trace: CircuitTrace, site: str, target: np.ndarray,
     sample and driven (golden-section search on the drive value, bracketed by the neighbours on
     that branch) to the drive value that minimises the distance. Returns the best hit.
     """
-    model = with_hold_equalities(path)
-    qs = Quasistatic(model)
-    sid = _site_ids(model, [site])[0]
+    qs = Quasistatic(trace.model)
+    sid = site_ids(trace.model, [site])[0]
     track = trace.sites[site]
     size = max(float(np.ptp(np.vstack([track, target[None, :]]), axis=0).max()), 1e-12)
     dist = np.linalg.norm(track - target[None, :], axis=1)
@@ -289,7 +283,7 @@ def locate(path: str, trace: CircuitTrace, site: str, target: np.ndarray,
     return best
 
 
-def drive_on_branch(path: str, trace: CircuitTrace, branch: int, value: float,
+def drive_on_branch(trace: CircuitTrace, branch: int, value: float,
                     sites: list[str]) -> dict[str, Any]:
     """Drive MuJoCo to ``value`` on ``branch`` of a trace and read ``sites``.
 
@@ -297,9 +291,8 @@ def drive_on_branch(path: str, trace: CircuitTrace, branch: int, value: float,
     continues along the branch. Returns positions (length unit), the drive actually held and the
     loop violation.
     """
-    model = with_hold_equalities(path)
-    qs = Quasistatic(model)
-    sid = _site_ids(model, sites)
+    qs = Quasistatic(trace.model)
+    sid = site_ids(trace.model, sites)
     limit_samples = {int(lm["sample"]) for lm in trace.limits}
     ks = [k for k in np.flatnonzero(trace.branch == branch) if k not in limit_samples]
     if not ks:
