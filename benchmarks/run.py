@@ -217,7 +217,7 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
 
 def group_motion(tab: Table, reps: int, quick: bool) -> None:
     try:
-        from synth.suspension import synthesize_suspension
+        from synth.motion import synthesize_on_motion
     except ImportError as e:
         tab.row("motion", "five-link motion-valid", status="not available", note=str(e))
         tab.target("motion-valid five-link ≤ 0.5 s", None, 0.5, "s")
@@ -233,22 +233,21 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
         model = load_spec(spec)
         n = max(2, reps // 2) if name.endswith("curve.toml") else reps
         try:
-            t, r = measure(lambda: synthesize_suspension(model), n)
+            t, r = measure(lambda: synthesize_on_motion(model), n)
         except Exception as e:  # a colleague's module in progress
             tab.row("motion", name, status="error", note=f"{type(e).__name__}: {e}")
             continue
         # baseline: the plain synthesis of the same spec (one solve, spec poses, no check)
-        from synth import synthesize
-        from synth.spec import solver_options
+        from synth.solve import solve
 
-        opts = solver_options(model)
-        tb, rb = measure(lambda: synthesize(model, **opts), n)
-        ok = getattr(r, "ok", None)
-        tab.row("motion", f"{name} synthesize_suspension", time=t, baseline_time=tb,
+        tb, rb = measure(lambda: solve(model.compile(), method="gn"), n)
+        st = r.strategy
+        ok = st.ok
+        tab.row("motion", f"{name} motion strategy", time=t, baseline_time=tb,
                 converged=bool(r.converged), motion_ok=ok,
-                time_synthesis=r.time_synthesis, time_check=r.time_check,
-                stages=len(r.stages), iterations=r.result.iterations,
-                extra=f"stages {len(r.stages)}, converged {r.converged}, motion ok {ok}; "
+                time_synthesis=st.time_synthesis, time_check=st.time_check,
+                stages=len(st.stages), iterations=r.iterations,
+                extra=f"stages {len(st.stages)}, converged {r.converged}, motion ok {ok}; "
                       f"base = one plain solve (×<1: the extra work)")
         if first:
             tab.target("motion-valid five-link (five_link_motion.toml) ≤ 0.5 s", t["median_s"],

@@ -13,7 +13,7 @@ from synth.io import atomic_write_text, write_json
 def _load_result(path: str):
     """A result JSON (with its ``spec``) or a spec, synthesised now: (model, design, coordinates)."""
     from synth.solve import synthesize
-    from synth.spec import load_spec, solver_options
+    from synth.spec import load_spec
 
     p = Path(path)
     if p.suffix == ".json":
@@ -29,7 +29,7 @@ def _load_result(path: str):
         model = load_spec(d["spec"])
         return model, d["design"], d["coordinates"]
     model = load_spec(p)
-    r = synthesize(model, **solver_options(model))
+    r = synthesize(model)
     if not r.converged:
         raise CLIError(f"{path}: synthesis did not converge ({r.message}); nothing exported", 1)
     return model, r.design, r.coordinates

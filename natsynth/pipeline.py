@@ -25,7 +25,7 @@ from synth.io import atomic_write_text, write_json
 from synth.kinematics import Analysis, Drive
 from synth.model import Model
 from synth.solve import synthesize
-from synth.spec import load_spec, solver_options
+from synth.spec import load_spec
 
 from . import measure
 
@@ -40,14 +40,17 @@ class Check:
     tolerance: float
     unit: str = ""
     detail: str = ""
+    #: a reported residual, not a requirement: a least-squares target without a tolerance of its own
+    info: bool = False
 
     @property
     def ok(self) -> bool:
-        return bool(np.isfinite(self.value) and self.value <= self.tolerance)
+        return self.info or bool(np.isfinite(self.value) and self.value <= self.tolerance)
 
     def to_dict(self) -> dict[str, Any]:
         return {"group": self.group, "name": self.name, "value": self.value,
-                "tolerance": self.tolerance, "unit": self.unit, "ok": self.ok, "detail": self.detail}
+                "tolerance": None if self.info else self.tolerance, "unit": self.unit, "ok": self.ok,
+                "requirement": not self.info, "detail": self.detail}
 
 
 @dataclass
@@ -135,7 +138,32 @@ def sweep_values(model: Model, drive: Drive, result, branches: dict | None,
             span = max(vals) - min(vals) or 1.0
             lo, hi = min(vals) - 0.1 * span, max(vals) + 0.1 * span
         n = steps or 201
-    return np.linspace(lo, hi, n)
+    return with_precision_points(np.linspace(lo, hi, n), model, drive, result)
+
+
+def with_precision_points(values: np.ndarray, model: Model, drive: Drive, result) -> np.ndarray:
+    """``values`` (ascending) with every precision point's own drive value inserted, so each
+    precision point is a sweep station and can be compared exactly, for every drive kind. A crank
+    angle is first brought into the swept interval (mod 360°); a value outside the range is left
+    out here and reported by the precision-point checks."""
+    lo, hi = float(values[0]), float(values[-1])
+    extra = []
+    for p in model.precision_points:
+        v = drive.value(result.coordinates[p])
+        if drive.kind == "crank":
+            v = lo + (v - lo) % (2 * math.pi)
+        if lo - 1e-12 <= v <= hi + 1e-12:
+            extra.append(min(max(v, lo), hi))
+    out = np.unique(np.concatenate([values, extra]))
+    # two stations closer than 1e-9 of the range would be one station twice: keep the inserted one
+    keep = np.ones(out.size, bool)
+    gap = 1e-9 * max(hi - lo, 1e-300)
+    ex = np.asarray(extra)
+    for i in range(1, out.size):
+        if out[i] - out[i - 1] < gap:
+            drop = i - 1 if ex.size and np.min(np.abs(ex - out[i])) < gap else i
+            keep[drop] = False
+    return out[keep]
 
 
 def _two_way(values: np.ndarray, ref: float) -> tuple[np.ndarray, np.ndarray]:
@@ -182,31 +210,29 @@ def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str]) -> dict[str, A
     }
 
 
+def _plain(o: Any) -> Any:
+    """JSON for numpy values (the result dict holds a few)."""
+    return o.tolist() if hasattr(o, "tolist") else str(o)
+
+
 # -- the run ---------------------------------------------------------------------------------------
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         perturb: dict[str, float] | None = None) -> int:
     outdir = Path(out)
     model = load_spec(spec)
     original = model.copy()  # the baseline design and its poses, before any solver touched them
-    opts = solver_options(model)
-    if method:
-        opts["method"] = method
+    result = synthesize(model, method=method)
+    print_summary(model, result)
     motion = None
-    if _uses_suspension_strategy(model):
-        from synth.suspension import synthesize_suspension
-
-        sres = synthesize_suspension(model, **({"method": method} if method else {}))
-        result, motion = sres.result, sres.motion
-        model = sres.model
-        print_summary(model, result)
-        for st in sres.stages:
-            print(f"  stage {'+'.join(st['precision_points'])}: ΦᵀΦ {st['objective_initial']:.4g} -> "
-                  f"{st['objective_final']:.4g} in {st['iterations']} iterations ({st['status']})")
-        print(f"  synthesis {sres.time_synthesis:.3f} s, motion check {sres.time_check:.3f} s")
-    else:
-        result = synthesize(model, **opts)
-        print_summary(model, result)
-    res_d = result.to_dict()
+    if result.strategy is not None:
+        st = result.strategy
+        model, motion = st.model, st.motion
+        for s in st.stages:
+            print(f"  stage {'+'.join(s['precision_points'])}: ΦᵀΦ {s['objective_initial']:.4g} -> "
+                  f"{s['objective_final']:.4g} in {s['iterations']} iterations ({s['status']})")
+        print(f"  synthesis {st.time_synthesis:.3f} s, motion check {st.time_check:.3f} s")
+    # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
+    res_d = json.loads(json.dumps(result.to_dict(), default=_plain))
     res_d["spec"] = str(Path(spec).resolve())
     if not result.converged:
         write_json(outdir / "result.failed.json", res_d)
@@ -246,7 +272,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         raise CLIError(f"{spec}: drive: missing: a run sweeps the declared input")
     drive = Drive.from_meta(model.meta["drive"])
     if perturb:
-        pose = _perturb(model, result, drive, pose, perturb, report)
+        pose = _perturb(model, result, drive, pose, perturb, report, outdir, spec)
 
     # 1. solver-side branch analysis: a crank's whole circuit through every precision point (a
     #    coordinate drive is checked on the continuous sweep below, in the solver and in MuJoCo)
@@ -319,10 +345,12 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     if drive.kind == "crank":
         _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size)
     else:
-        _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size)
+        aligned = s_coords if len(s_coords) == len(mj["drive"]) else None
+        _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, solver_coords=aligned)
         if s_coords:
             solver_side = {"drive": s_vals, "sites": {p: measure.xyz(s_coords, p) for p in points}}
-            _precision_poses_on_sweep(model, result, drive, solver_side, report, vopt, size, "solver")
+            _precision_poses_on_sweep(model, result, drive, solver_side, report, vopt, size, "solver",
+                                      solver_coords=s_coords)
     if "wheel" in model.meta:
         _wheel(model, original, result, drive, mj["measurement"], values, s_coords, pose, report, vopt, outdir)
 
@@ -400,53 +428,89 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
     report.data["precision_points_mujoco"] = rows
 
 
-def _uses_suspension_strategy(model: Model) -> bool:
-    """A spec that switches on the suspension strategy (kinematic starts, continuation, motion
-    check) is solved by :func:`synth.suspension.synthesize_suspension`."""
-    a = model.meta.get("analysis", {})
-    return bool(a.get("start") == "kinematic" or a.get("motion_check")
-                or model.meta.get("solver", {}).get("continuation"))
-
-
-def _perturb(model, result, drive, pose, perturb, report):
-    """What-if: change design variables after synthesis (to prove the checks catch it), and
-    re-assemble the reference pose for the changed design."""
+def _perturb(model, result, drive, pose, perturb, report, outdir: Path, spec: str):
+    """What-if: change design variables after synthesis (to prove the checks catch it). The
+    synthesised result (``result.json``) is kept as it was; ``result.perturbed.json`` records the
+    perturbation, the changed design and its poses re-assembled at every precision point's input
+    (None where the changed design does not assemble there). Returns the re-assembled reference
+    pose; ``result.design`` is the changed design from here on (export and sweeps use it)."""
+    design = dict(result.design)
     for k, dv in perturb.items():
-        if k not in result.design:
-            raise CLIError(f"--perturb: unknown design variable {k!r}")
-        result.design[k] += dv
+        if k not in design:
+            raise CLIError(f"--perturb: unknown design variable {k!r}; known: {', '.join(design)}")
+        if not math.isfinite(dv):
+            raise CLIError(f"--perturb: {k}={dv}: the change must be a finite number")
+        design[k] += dv
         report.notes.append(f"design variable {k} perturbed by {dv:+g} after synthesis")
-        print(f"natsynth run: --perturb {k} {dv:+g} -> {result.design[k]:.6g} (after synthesis)")
-    an = Analysis(model, result.design, pose, drive)
+        print(f"natsynth run: --perturb {k} {dv:+g} -> {design[k]:.6g} (after synthesis)")
+    coords: dict[str, Any] = {}
+    for pp in model.precision_points:
+        an = Analysis(model, design, result.coordinates[pp], drive)
+        q, ok = an.solve(drive.value(result.coordinates[pp]), an.q0)
+        coords[pp] = an.coordinates(q) if ok else None
+    an = Analysis(model, design, pose, drive)
     q, ok = an.solve(drive.value(pose), an.q0)
     if not ok:
         raise CLIError("--perturb: the perturbed design does not assemble at the reference input", 1)
+    write_json(outdir / "result.perturbed.json", {
+        "outcome": "perturbed", "solved": False,
+        "note": "a what-if: the synthesised design changed by --perturb after synthesis; not a synthesis "
+                "result (result.json holds the synthesised design)",
+        "perturbation": dict(perturb), "design_synthesised": dict(result.design), "design": design,
+        "coordinates": coords, "spec": str(Path(spec).resolve()), "method": result.method})
+    result.design.update(design)
     return an.coordinates(q)
 
 
-def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who: str = "MuJoCo") -> None:
+def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who: str = "MuJoCo",
+                              solver_coords: list | None = None) -> None:
     """Coordinate drive: the continuous sweep (MuJoCo's, or the solver's) must pass through every
-    precision pose."""
+    precision pose, and every functional target of every precision point is measured there, each
+    on its own check line. Every precision point's drive value is a sweep station
+    (:func:`with_precision_points`); one that is not (outside the range) fails its line."""
+    from .targets import precision_targets
+
     names = [n for n, e in model.entities.items() if not e.vector and e.kind != "fixed"]
+    targets = precision_targets(model, result.design, drive)
+    least_squares = model.meta.get("solver", {}).get("goal") == "least_squares"
+    group = "targets" if who == "MuJoCo" else "solver"
+    unit = model.meta.get("units", "")
     rows = []
     for pp in model.precision_points:
         c = result.coordinates[pp]
         v = drive.value(c)
         lo, hi = float(mj["drive"].min()), float(mj["drive"].max())
-        if not lo - 1e-12 <= v <= hi + 1e-12:
-            report.add("targets", f"P{pp}: on the {who} sweep", math.inf, 0.0,
-                       detail=f"drive {v:.6g} outside the swept range [{lo:.6g}, {hi:.6g}]")
-            continue
         k = int(np.argmin(np.abs(mj["drive"] - v)))
+        exact = bool(lo - 1e-12 <= v <= hi + 1e-12 and abs(mj["drive"][k] - v) <= 1e-9 * max(1.0, abs(v)))
+        if not exact:
+            report.add(group, f"P{pp}: on the {who} sweep", math.inf, 0.0,
+                       detail=f"drive {v:.6g} is not a station of the sweep [{lo:.6g}, {hi:.6g}]: "
+                              "its pose and targets are not checked")
+            rows.append({"precision_point": pp, "drive": v, "checked": False})
+            continue
         err = max(float(np.linalg.norm(mj["sites"][n][k] - np.pad(c[n], (0, 3 - len(c[n]))))) for n in names)
-        exact = abs(mj["drive"][k] - v) <= 1e-9 * max(1.0, abs(v))
-        rows.append({"precision_point": pp, "drive": v, "pose_error": err, "exact_drive": bool(exact)})
-        if exact:
-            report.add("targets" if who == "MuJoCo" else "solver",
-                       f"P{pp}: {who} sweep passes through the precision pose (max |Δ| / size)",
-                       err / size, vopt["position_tol_rel"], "rel", detail=f"drive {v:.6g}")
-        else:
-            report.notes.append(f"P{pp} drive {v:.6g} is not a sweep value; pose not compared")
+        row = {"precision_point": pp, "drive": v, "pose_error": err, "checked": True, "targets": []}
+        report.add(group, f"P{pp}: {who} sweep passes through the precision pose (max |Δ| / size)",
+                   err / size, vopt["position_tol_rel"], "rel", detail=f"drive {v:.6g}")
+        sites = {n: mj["sites"][n][k][: model.dim] for n in mj["sites"]}
+        for t in targets[pp]:
+            src, coords = who, sites
+            if t.vector or t.point not in sites:
+                if solver_coords is None:
+                    continue  # measured on the solver's sweep, where vectors exist
+                src, coords = "solver", {n: np.asarray(x, float) for n, x in solver_coords[k].items()}
+            e = t.error(coords)
+            if t.kind == "angle":
+                tol, u = (t.tolerance if t.tolerance is not None else vopt["angle_tol_deg"]), "deg"
+            else:
+                tol = t.tolerance if t.tolerance is not None else vopt["position_tol_rel"] * size
+                u = unit or "length"
+            note = "" if src == who else " (solver sweep: MuJoCo has no site for a vector)"
+            # a least-squares compromise without a tolerance of its own is reported, not required
+            info = least_squares and t.tolerance is None
+            report.add(group, f"P{pp}: {t.describe()}{note}", e, tol, u, detail=f"drive {v:.6g}", info=info)
+            row["targets"].append({"label": t.label, "error": e, "tolerance": tol, "unit": u, "source": src})
+        rows.append(row)
     report.data[f"precision_points_{who.lower()}"] = rows
 
 
@@ -659,13 +723,34 @@ def _evolution(model, result, drive, point) -> list[tuple[str, np.ndarray]]:
     return out
 
 
+#: more precision-point lines than this are summarised on screen (all are in validation.json)
+SUMMARY_LINES = 24
+
+
+def _line(c: Check, w: int) -> str:
+    mark = "info" if c.info else ("ok  " if c.ok else "FAIL")
+    tol = "residual, no tolerance" if c.info else f"tol {c.tolerance:.3g}"
+    return (f"[{mark}] {c.group:<9} {c.name:<{w}}  {c.value:.3g} ({tol} {c.unit})"
+            + (f"  — {c.detail}" if c.detail and (not c.ok or c.group in ('targets', 'branches')) else ""))
+
+
 def _print_table(model, report: RunReport) -> None:
     print(f"\nnatsynth run: {model.name} — checks")
-    w = max(len(c.name) for c in report.checks) if report.checks else 10
-    for c in report.checks:
-        mark = "ok  " if c.ok else "FAIL"
-        print(f"  [{mark}] {c.group:<9} {c.name:<{w}}  {c.value:.3g} (tol {c.tolerance:.3g} {c.unit})"
-              + (f"  — {c.detail}" if c.detail and (not c.ok or c.group in ('targets', 'branches')) else ""))
+    per_pp = [c for c in report.checks if c.name.startswith("P")]
+    long = len(per_pp) > SUMMARY_LINES
+    shown = [c for c in report.checks if not (long and c in per_pp and c.ok)]
+    w = max(len(c.name) for c in shown) if shown else 10
+    for c in shown:
+        print("  " + _line(c, w))
+    if long:
+        for g in dict.fromkeys(c.group for c in per_pp):
+            lines = [c for c in per_pp if c.group == g]
+            req = [c for c in lines if not c.info]
+            worst = max(req, key=lambda c: c.value / c.tolerance if c.tolerance > 0 else math.inf, default=None)
+            print(f"  {g}: {len(lines)} precision-point lines — {sum(c.ok for c in req)} of {len(req)} "
+                  f"requirements met, {len(lines) - len(req)} residuals reported"
+                  + (f"; worst: {worst.name} {worst.value:.3g} (tol {worst.tolerance:.3g} {worst.unit})"
+                     if worst else "") + "; every line is in validation.json")
     for k, v in report.data.get("swing", {}).items():
         print(f"  {k}: MuJoCo swing {v['swing_deg']:.6f} deg ({v['min_deg']:.6f} .. {v['max_deg']:.6f})")
     mc = report.data.get("motion_check_solver")
@@ -704,7 +789,7 @@ def register(sub) -> None:
     r = sub.add_parser("run", help="synthesize, export, sweep in MuJoCo, compare, report")
     r.add_argument("spec")
     r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--method", choices=["gn", "lm", "trf"])
+    r.add_argument("--method", choices=["gn", "lm", "trf", "motion"])
     r.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
     r.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",
                    help="change design variables after synthesis (a what-if that the checks must catch)")

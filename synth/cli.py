@@ -59,14 +59,11 @@ def cmd_synthesize(args) -> int:
 
     from .io import write_json
     from .solve import synthesize
-    from .spec import load_spec, solver_options
+    from .spec import load_spec
 
     model = load_spec(args.spec)
-    opts = solver_options(model)
-    if args.method:
-        opts["method"] = args.method
     try:
-        result = synthesize(model, **opts)
+        result = synthesize(model, method=args.method)
     except (np.linalg.LinAlgError, FloatingPointError) as e:
         raise CLIError(f"{args.spec}: solver: NOT CONVERGED: {e}", code=1) from None
     print_summary(model, result, out=sys.stdout)  # the current stdout, not the one at import
@@ -92,7 +89,7 @@ def build_parser(extra=None) -> argparse.ArgumentParser:
     s = sub.add_parser("synthesize", help="solve a spec and print/write the design")
     s.add_argument("spec")
     s.add_argument("-o", "--output", help="result JSON")
-    s.add_argument("--method", choices=["gn", "lm", "trf"])
+    s.add_argument("--method", choices=["gn", "lm", "trf", "motion"])
     s.set_defaults(func=cmd_synthesize)
     if extra is not None:
         extra(sub)

@@ -60,6 +60,8 @@ class SynthesisResult:
     rank: RankReport
     history: list[np.ndarray]
     cost_history: list[float]
+    #: what a strategy did besides the final solve (the motion strategy: stages, motion check)
+    strategy: Any = None
 
     @property
     def converged(self) -> bool:
@@ -91,6 +93,7 @@ class SynthesisResult:
                 "undetermined_design": r.undetermined_design, "note": r.note,
             },
             "objective_history": self.cost_history,
+            "strategy": None if self.strategy is None else self.strategy.to_dict(),
         }
 
 

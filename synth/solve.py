@@ -72,6 +72,35 @@ def _options_for(method: str, options: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in options.items() if k in accepted}
 
 
-def synthesize(model: Model, method: str = "gn", **options: Any) -> SynthesisResult:
-    """Compile ``model`` and :func:`solve` it from its initial values."""
-    return solve(model.compile(), method=method, **options)
+def synthesize(model: Model, method: str | None = None, **options: Any) -> SynthesisResult:
+    """The one entry point: compile ``model`` and solve it with the strategy its spec chooses.
+
+    ``method``: ``None`` takes ``[solver] method`` from the spec, else ``"motion"`` when the spec
+    switches the motion strategy on (``[analysis] start = "kinematic"``, ``poses = "analysis"``,
+    ``motion_check``, ``[solver] continuation``; see :mod:`synth.motion`), else ``"gn"``. A
+    simultaneous method (gn, lm, trf) on a spec with motion switches, or ``"motion"`` on one
+    without, is refused (it would silently drop sections of the spec). ``options`` override the
+    spec's ``[solver]`` options.
+    """
+    from .errors import SpecError
+    from .motion import METHOD, switches, synthesize_on_motion
+
+    spec_opts = dict(model.meta.get("solver", {}))
+    spec_opts.pop("continuation", None)
+    where = "--method" if method is not None else "solver.method"
+    chosen = method or spec_opts.pop("method", None)
+    spec_opts.pop("method", None)
+    on = switches(model)
+    chosen = chosen or (METHOD if on else "gn")
+    if chosen == METHOD:
+        if not on:
+            raise SpecError(where, "'motion' needs a motion-strategy switch ([analysis] start = "
+                            "\"kinematic\", poses = \"analysis\", motion_check, or [solver] "
+                            "continuation) and a coordinate drive")
+        return synthesize_on_motion(model, **{**spec_opts, **options})
+    if chosen not in METHODS:
+        raise SpecError(where, f"unknown method {chosen!r}; known: {', '.join([*METHODS, METHOD])}")
+    if on:
+        raise SpecError(where, f"{chosen!r} would ignore {', '.join(on)}: this spec is solved by the "
+                        f"motion strategy (method \"motion\")")
+    return solve(model.compile(), method=chosen, **{**spec_opts, **options})

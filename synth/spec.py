@@ -27,7 +27,7 @@ MECHANISM_KEYS = {"name", "dim", "precision_points", "description", "units"}
 ENTITY_KEYS = {"fixed", "initial", "prescribed", "description"}
 DESIGN_KEYS = {"value", "lower", "upper", "fixed", "from", "description"}
 SOLVER_KEYS = {"method", "max_iter", "step_fraction", "line_search_points", "cost_tol", "ftol",
-               "xtol", "gtol", "tau", "continuation"}
+               "xtol", "gtol", "tau", "continuation", "goal"}
 META_SECTIONS = ("body", "drive", "output", "wheel", "validate", "analysis")
 CONSTRAINT_COMMON = ("kind", "weight", "label", "at")
 INT_SOLVER_KEYS = {"max_iter", "line_search_points"}
@@ -254,10 +254,13 @@ def solver_options(model: Model) -> dict[str, Any]:
     """The ``[solver]`` section as keyword arguments of :func:`synth.solve.solve`."""
     opts = dict(model.meta.get("solver", {}))
     opts.pop("continuation", None)
+    goal = opts.pop("goal", "exact")
+    if goal not in ("exact", "least_squares"):
+        raise SpecError("solver.goal", f"expected 'exact' or 'least_squares', got {goal!r}")
     for k, v in opts.items():
         if k == "method":
-            if v not in ("gn", "lm", "trf"):
-                raise SpecError("solver.method", f"expected gn, lm or trf, got {v!r}")
+            if v not in ("gn", "lm", "trf", "motion"):
+                raise SpecError("solver.method", f"expected gn, lm, trf or motion, got {v!r}")
         elif k in INT_SOLVER_KEYS:
             if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= 10**9:
                 raise SpecError(f"solver.{k}", f"expected a positive whole number, got {v!r}")

@@ -7,16 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from synth.assembly import design_from_pose, sweep_travel
 from synth.errors import SpecError
+from synth.motion import synthesize_on_motion
 from synth.spec import load_spec
-from synth.suspension import (
-    design_from_pose,
-    motion_check,
-    segment_distance,
-    sweep_travel,
-    synthesize_suspension,
-    wheel_angles,
-)
+from synth.suspension import motion_check
+from synth.wheel import segment_distance, wheel_angles
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -110,15 +106,15 @@ def test_paper_formulation_fails_on_the_motion():
     """ΦᵀΦ 1.8072 → ~1e-28, yet the top precision pose is a mirror image of the knuckle: the
     motion from equilibrium misses it (camber at +100 mm is -4.7°, not 0)."""
     m = load_spec(EXAMPLES / "five_link_paper.toml")
-    sr = synthesize_suspension(m)
-    assert sr.motion is None                      # motion_check = false: the paper did not look
-    assert sr.converged and sr.result.objective_final < 1e-20
-    rep = motion_check(sr.model, sr.result, baseline=m)
+    sr = synthesize_on_motion(m)
+    assert sr.strategy.motion is None    # motion_check = false: the paper did not look
+    assert sr.converged and sr.objective_final < 1e-20
+    rep = motion_check(sr.strategy.model, sr, baseline=m)
     assert not rep.ok and not rep.branch_ok and not rep.targets_ok
     row = {r["precision_point"]: r for r in rep.precision_points}
     assert row["1"]["on_motion"] and row["2"]["on_motion"] and not row["3"]["on_motion"]
     assert row["3"]["camber_deg"] == pytest.approx(-4.7, abs=0.1)
-    c = sr.result.coordinates
+    c = sr.coordinates
 
     def hand(pp):
         e6, e9, e12 = (np.subtract(c[pp][k], c[pp]["11"]) for k in ("6", "9", "12"))
@@ -131,9 +127,9 @@ def test_paper_formulation_from_kinematic_starts_collides():
     """Started as the paper says (poses from a kinematic sweep) the motion does pass through the
     three poses, but rods 1-6 and 2-7 collide and rod 3-8 more than doubles."""
     m = load_spec(EXAMPLES / "five_link_paper.toml")
-    sr = synthesize_suspension(m, start="kinematic", check=True)
-    rep = sr.motion
-    assert sr.result.objective_final < 1e-20
+    sr = synthesize_on_motion(m, start="kinematic", check=True)
+    rep = sr.strategy.motion
+    assert sr.objective_final < 1e-20
     assert rep.branch_ok and rep.targets_ok and not rep.ok
     assert rep.rod_clearance < 0.005 and set(rep.rod_clearance_pair) == {"rod_1_6", "rod_2_7"}
     assert rep.rod_length_ratio["rod_3_8"] > 2.0
@@ -146,16 +142,16 @@ def test_paper_formulation_with_handedness():
     m.design_variable("V_knuckle", 7.955126534e-4, lower=2e-4)
     m.add("triple", label="knuckle_handedness", a=["11", "6"], b=["11", "9"], c=["11", "12"],
           value="V_knuckle")
-    sr = synthesize_suspension(m, check=True)
-    assert sr.result.objective_final < 1e-20 and sr.result.design["V_knuckle"] >= 2e-4
-    assert sr.motion.branch_ok and not sr.motion.ok
-    assert max(sr.motion.rod_length_ratio.values()) > 2.0
+    sr = synthesize_on_motion(m, check=True)
+    assert sr.objective_final < 1e-20 and sr.design["V_knuckle"] >= 2e-4
+    assert sr.strategy.motion.branch_ok and not sr.strategy.motion.ok
+    assert max(sr.strategy.motion.rod_length_ratio.values()) > 2.0
 
 
 def test_poses_by_analysis_needs_a_square_pose_system():
     m = load_spec(EXAMPLES / "five_link.toml")   # rigid-body guidance: 19 equations, 15 unknowns
     with pytest.raises(SpecError, match="analysis.poses"):
-        synthesize_suspension(m, poses="analysis")
+        synthesize_on_motion(m, poses="analysis")
 
 
 # --- a design valid on the motion -------------------------------------------------------------------
@@ -177,19 +173,19 @@ def test_motion_valid_design():
     """Handedness, assembly-mode guard, rod bounds, minimum change, kinematic starts,
     continuation, poses by analysis: the continuous sweep meets the targets at ±100 mm."""
     m = load_spec(EXAMPLES / "five_link_motion.toml")
-    sr = synthesize_suspension(m)
-    assert sr.converged, sr.result.message
-    _acceptance(sr.motion)
-    assert len(sr.stages) == 2 and sr.stages[0]["precision_points"] == ["2"]
+    sr = synthesize_on_motion(m)
+    assert sr.converged, sr.message
+    _acceptance(sr.strategy.motion)
+    assert len(sr.strategy.stages) == 2 and sr.strategy.stages[0]["precision_points"] == ["2"]
     # between the precision points the camber wanders (three points fix it only there)
-    assert 0.05 < sr.motion.worst_camber_error_deg < 0.2
-    assert max(sr.motion.knuckle_moves.values()) < 0.15
+    assert 0.05 < sr.strategy.motion.worst_camber_error_deg < 0.2
+    assert max(sr.strategy.motion.knuckle_moves.values()) < 0.15
 
 
 def test_curve_design():
     """Camber and lateral prescribed at 21 travel values: |camber| ≤ 0.05° on the whole sweep."""
     m = load_spec(EXAMPLES / "five_link_curve.toml")
-    sr = synthesize_suspension(m)
-    assert sr.converged, sr.result.message
-    _acceptance(sr.motion, worst_camber=0.05)
-    assert sr.motion.worst_lateral_error < 0.0005
+    sr = synthesize_on_motion(m)
+    assert sr.converged, sr.message
+    _acceptance(sr.strategy.motion, worst_camber=0.05)
+    assert sr.strategy.motion.worst_lateral_error < 0.0005

@@ -1,0 +1,251 @@
+"""The reduced-space method on the motion: poses by kinematic analysis, least squares over the
+design variables only (``[analysis] poses = "analysis"``).
+
+For every design b the precision poses q(b) solve the geometric equations plus one driver row per
+precision point (Newton, all precision points at once), so the geometric equations hold exactly and
+the poses follow the design continuously on their branch; Gauss-Newton then minimises the
+functional rows F(q(b), b) with the implicit derivative G = F_b − F_q A_q⁻¹ A_b.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from ..constraints import KINDS
+from ..errors import SpecError
+from ..model import Model
+from ..problem import Problem
+from ..result import RankReport, SynthesisResult
+from .common import Trace
+
+
+def _drive_rows(model: Model, travel: dict[str, float]) -> Model:
+    """The model with one driver row per precision point (wheel-centre height = its travel)."""
+    m = model.copy()
+    drive = m.meta["drive"]
+    m.add("coordinate", label="__drive__", point=drive["point"], axis=drive.get("axis", "z"),
+          value={p: float(travel[p]) for p in m.precision_points})
+    return m
+
+
+class MotionProblem:
+    """Synthesis with the precision poses eliminated by kinematic analysis (``poses = "analysis"``).
+
+    The unknowns are the free design variables b only. For every b the poses q(b) solve the
+    geometric equations plus one driver row per precision point (Newton, all precision points at
+    once, from the previous poses: the poses follow the design continuously and stay on their
+    branch). The residual is the functional rows F(q(b), b) — targets, guards, minimum change —
+    and its Jacobian G = F_b − F_q A_q⁻¹ A_b (implicit function theorem, one sparse LU of the
+    block-diagonal A_q). ``triple`` rows are redundant for exact poses and only reported.
+    """
+
+    def __init__(self, model: Model, travel: dict[str, float]) -> None:
+        self.model = model
+        self.problem = _drive_rows(model, travel).compile()
+        p = self.problem
+        self.nq = p.layout.n_q
+        a_inst, f_inst = [], []
+        for inst in p.instances:
+            functional = KINDS[inst.kind.name].functional or inst.kind.name == "triple"
+            (f_inst if functional else a_inst).append(inst)
+        # two problems on the same layout: the pose equations (Newton) and the residual rows
+        self.pa = Problem(p.layout, a_inst, [])
+        self.pf = Problem(p.layout, f_inst, [])
+        if self.pa.m != self.nq:
+            raise SpecError("analysis.poses", f"poses = 'analysis' needs as many geometric equations "
+                            f"as pose unknowns (one driver row added per precision point): "
+                            f"{self.pa.m} equations, {self.nq} unknowns")
+        self.lower = p.lower[self.nq:]
+        self.upper = p.upper[self.nq:]
+        self.scale = max(float(np.abs(p.z(p.x0)).max()), 1.0)
+
+    def assemble(self, q: np.ndarray, b: np.ndarray, lu: Any = None, tol: float = 1e-12,
+                 max_iter: int = 12) -> tuple[np.ndarray, bool]:
+        """Poses for design ``b`` from ``q``: chord iterations with the factorised pose Jacobian
+        ``lu`` of a nearby point if given (cheap: the step from there is small), Newton else."""
+        x = np.concatenate([q, b])
+        r = self.pa.residual(x)
+        tol_abs = tol * self.scale**2
+        if lu is not None:
+            for _ in range(3 * max_iter):
+                if np.abs(r).max() <= tol_abs:
+                    return x[:self.nq], True
+                x[:self.nq] -= lu.solve(r)
+                r_new = self.pa.residual(x)
+                if not np.all(np.isfinite(r_new)) or np.abs(r_new).max() > 0.5 * np.abs(r).max():
+                    r = r_new
+                    break                       # chord too slow or diverging: Newton
+                r = r_new
+        for _ in range(max_iter):
+            if not np.all(np.isfinite(r)):
+                break
+            if np.abs(r).max() <= tol_abs:
+                return x[:self.nq], True
+            dq = spla.spsolve(self.pa.jacobian(x)[:, :self.nq].tocsc(), -r)
+            if not np.all(np.isfinite(dq)):
+                break
+            x[:self.nq] += dq
+            r = self.pa.residual(x)
+        return x[:self.nq], False
+
+    def residual(self, q: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.pf.residual(np.concatenate([q, b]))
+
+    def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        """F, G = dF/db, dq/db and the factorised pose Jacobian (SuperLU) at exact poses ``q``."""
+        x = np.concatenate([q, b])
+        F = self.pf.residual(x)
+        A = self.pa.jacobian(x).tocsc()
+        Fj = self.pf.jacobian(x).tocsc()
+        lu = spla.splu(A[:, :self.nq])
+        dq_db = -lu.solve(A[:, self.nq:].toarray())
+        G = Fj[:, self.nq:].toarray() + Fj[:, :self.nq] @ dq_db
+        return F, G, dq_db, lu
+
+
+def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, trace: Any, *,
+                            max_iter: int, cost_tol: float, ftol: float, xtol: float,
+                            rtol: float, jump_ratio: float) -> tuple:
+    """Gauss-Newton on the design of ``mp`` from exact poses ``q``; bounds kept by a bounded
+    least-squares step, Armijo backtracking. A step is refused when the poses do not follow the
+    first-order prediction (``jump_ratio`` × the predicted pose change): the assembly would have
+    jumped to another branch. Returns q, b, status, message, iterations."""
+    F, G, dq_db, lu = mp.linearise(q, b)
+    f = float(F @ F)
+    trace.add(np.concatenate([q, b]), f)
+    status, message, it = 0, f"not converged in {max_iter} iterations", 0
+    for it in range(1, max_iter + 1):
+        if f <= cost_tol:
+            return q, b, 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
+        g = G.T @ F
+        step, pred = _newton_step(G.T @ G, g, mp.lower - b, mp.upper - b)
+        if step is None or pred <= ftol * f:
+            return q, b, 2, "stationary: the Gauss-Newton step predicts no decrease", it - 1
+        t, accepted = 1.0, False
+        for _ in range(30):
+            s_t = t * step
+            q_pred = q + dq_db @ s_t
+            q_new, ok = mp.assemble(q_pred, b + s_t, lu)
+            if ok and np.abs(q_new - q_pred).max() <= jump_ratio * np.abs(q_pred - q).max() + 1e-9:
+                F_new = mp.residual(q_new, b + s_t)
+                f_new = float(F_new @ F_new)
+                if f_new <= f - 1e-4 * t * pred:
+                    accepted = True
+                    break
+            t *= 0.5
+        if not accepted:
+            return q, b, -1, (f"iteration {it}: no step along the Gauss-Newton direction keeps the "
+                              f"poses on their branch and decreases ΦᵀΦ = {f:.6g}"), it
+        rel = (f - f_new) / max(f, 1e-300)
+        small = np.abs(s_t).max() <= xtol * (xtol + np.abs(b).max())
+        q, b = q_new, b + s_t
+        F, G, dq_db, lu = mp.linearise(q, b)
+        f = float(F @ F)
+        trace.add(np.concatenate([q, b]), f)
+        if small:
+            return q, b, 3, "step below xtol", it
+        if rel <= rtol:
+            return q, b, 2, f"stationary: ΦᵀΦ decreased by a relative {rel:.2g}", it
+    return q, b, status, message, it
+
+
+def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | None = None, *,
+                    max_iter: int = 100, cost_tol: float = 1e-20, ftol: float = 1e-10,
+                    xtol: float = 1e-12, rtol: float = 1e-3, jump_ratio: float = 0.3,
+                    polish: float = 0.1, polish_iter: int = 20,
+                    **_ignored: Any) -> SynthesisResult:
+    """Synthesis with the precision poses solved by kinematic analysis (:class:`MotionProblem`).
+
+    Gauss-Newton on the design variables until ΦᵀΦ decreases by less than ``rtol`` (relative) in
+    an iteration — minimum-change terms make the last stretch of a least-squares optimum on a
+    curved target manifold converge only linearly, and nothing there is worth waiting for — then,
+    if ``polish`` > 0, the ``anchor`` rows are scaled by ``polish`` and Gauss-Newton continues:
+    the design moves (little) onto the targets. Other keyword options are ignored (they belong to
+    the simultaneous solvers)."""
+
+    mp = MotionProblem(model, travel)
+    orig = model.compile()
+    x = orig.x0.copy() if x0 is None else np.asarray(x0, float).copy()
+    nq = mp.nq
+    q, b = x[:nq], np.clip(x[nq:], mp.lower, mp.upper)
+    f_initial = orig.cost(np.concatenate([q, b]))
+    q, ok = mp.assemble(q, b)
+    trace = Trace()
+    opts = dict(cost_tol=cost_tol, ftol=ftol, xtol=xtol, jump_ratio=jump_ratio)
+    if not ok:
+        status, message, it = -1, "the start poses do not assemble for the start design", 0
+    else:
+        q, b, status, message, it = _gauss_newton_on_motion(mp, q, b, trace, max_iter=max_iter,
+                                                            rtol=rtol, **opts)
+        if polish and status >= 0 and any(c.kind == "anchor" for c in model.constraints):
+            pm = model.copy()
+            for c in pm.constraints:
+                if c.kind == "anchor":
+                    c.weight *= polish
+            q, b, st2, msg2, it2 = _gauss_newton_on_motion(MotionProblem(pm, travel), q, b, trace,
+                                                           max_iter=polish_iter, rtol=rtol, **opts)
+            # the polish only refines a converged design: its own status does not replace that one
+            message = f"{message}; polish (anchors x {polish:g}): {msg2}"
+            it += it2
+    x = np.concatenate([q, b])
+    report = orig.report(x)
+    n_inst = len(orig.instances)
+    return SynthesisResult(
+        x=x, status=status, message=message, method="motion-gn", iterations=it,
+        objective_initial=f_initial, objective_final=orig.cost(x),
+        design_initial=orig.design_values(orig.x0), design=orig.design_values(x),
+        coordinates=orig.coordinates(x), constraints=[asdict(c) for c in report[:n_inst]],
+        checks=[asdict(c) for c in report[n_inst:]], rank=_design_rank(mp, q, b),
+        history=trace.x, cost_history=trace.cost)
+
+
+def _design_rank(mp: MotionProblem, q: np.ndarray, b: np.ndarray) -> RankReport:
+    """Rank of the reduced Jacobian G = dF/db (the pose equations hold exactly, so the question
+    is only which design directions the residual rows fix)."""
+    _, G, _, _ = mp.linearise(q, b)
+    m, n = G.shape
+    if n == 0 or m == 0:
+        return RankReport(m, n, 0, m, n, note="empty problem")
+    _, s, vt = np.linalg.svd(G, full_matrices=True)
+    rank = int((s > max(s.max(), 1e-300) * 1e-9).sum())
+    names = mp.problem.x_names[mp.nq:]
+    und = [names[i] for i in range(n) if rank < n and np.abs(vt[rank:, i]).max() > 1e-3]
+    return RankReport(m, n, rank, m - rank, n - rank, und,
+                      note="reduced problem (poses by kinematic analysis): rows are the functional "
+                           "rows, unknowns the free design variables; singular values below 1e-9 × "
+                           "largest count as zero")
+
+
+def _newton_step(H: np.ndarray, g: np.ndarray, lo: np.ndarray,
+                 hi: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Minimise 2gᵀΔ + ΔᵀHΔ within lo ≤ Δ ≤ hi (H = GᵀG): a bounded linear least-squares problem
+    through the Cholesky factor of H, in variables scaled by √diag H (the design mixes lengths,
+    coefficients and m⁹ guard values) with a tiny Tikhonov floor in those units. Returns the step
+    and the decrease of ΦᵀΦ the model predicts."""
+    from scipy.linalg import cho_factor, solve_triangular
+    from scipy.optimize import lsq_linear
+
+    step = np.zeros(g.size)
+    act = np.diag(H) > 0.0          # a variable no residual row depends on does not move
+    H_a, g_a = H[np.ix_(act, act)], g[act]
+    d = np.sqrt(np.diag(H_a))
+    Hs = H_a / np.outer(d, d)
+    floor = 1e-12
+    for _ in range(12):
+        try:
+            c, _ = cho_factor(Hs + floor * np.eye(Hs.shape[0]), lower=True)
+            break
+        except np.linalg.LinAlgError:
+            floor *= 100.0
+    else:
+        return None, 0.0
+    L = np.tril(c)
+    # in u = dΔ: uᵀLLᵀu + 2(g/d)ᵀu = ‖Lᵀu + L⁻¹(g/d)‖² − const
+    u = lsq_linear(L.T, -solve_triangular(L, g_a / d, lower=True),
+                   bounds=(lo[act] * d, hi[act] * d), method="bvls").x
+    step[act] = u / d
+    return step, float(-(2.0 * g @ step + step @ H @ step))
