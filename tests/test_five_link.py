@@ -155,14 +155,18 @@ def test_poses_by_analysis_needs_a_square_pose_system():
 
 
 # --- a design valid on the motion -------------------------------------------------------------------
-def _acceptance(rep, worst_camber=None):
+def _acceptance(rep, worst_camber=None, result=None):
     assert rep.ok, rep.problems
     assert rep.branch_ok and all(r["pose_distance"] < 1e-6 for r in rep.precision_points)
     by_travel = {round(r["travel"], 4): r for r in rep.precision_points}
     for z in (-0.1, 0.1):
         assert abs(by_travel[z]["camber_deg"]) <= 0.05
         assert by_travel[z]["lateral"] == pytest.approx(-0.010, abs=0.0005)
-    assert by_travel[0.0]["lateral"] == 0.0
+    # lateral is measured from the equilibrium pose, so it is 0 there by construction; what the
+    # requirement says is that the equilibrium wheel centre stays where the benchmark has it, to
+    # the lateral tolerance (a least-squares compromise: measured 0.09 mm off for five_link_motion)
+    if result is not None:
+        assert np.allclose(result.coordinates[rep.reference]["11"], [0.0, 0.768, 0.0], atol=0.0005)
     assert all(0.5 <= r <= 2.0 for r in rep.rod_length_ratio.values())
     assert rep.rod_clearance >= 0.005
     if worst_camber is not None:
@@ -175,7 +179,7 @@ def test_motion_valid_design():
     m = load_spec(EXAMPLES / "five_link_motion.toml")
     sr = synthesize_on_motion(m)
     assert sr.converged, sr.message
-    _acceptance(sr.strategy.motion)
+    _acceptance(sr.strategy.motion, result=sr)
     assert len(sr.strategy.stages) == 2 and sr.strategy.stages[0]["precision_points"] == ["2"]
     # between the precision points the camber wanders (three points fix it only there)
     assert 0.05 < sr.strategy.motion.worst_camber_error_deg < 0.2
@@ -187,5 +191,5 @@ def test_curve_design():
     m = load_spec(EXAMPLES / "five_link_curve.toml")
     sr = synthesize_on_motion(m)
     assert sr.converged, sr.message
-    _acceptance(sr.strategy.motion, worst_camber=0.05)
+    _acceptance(sr.strategy.motion, worst_camber=0.05, result=sr)
     assert sr.strategy.motion.worst_lateral_error < 0.0005
