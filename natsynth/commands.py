@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from synth.cli import CLIError
-from synth.io import atomic_write_text, write_json
+from synth.io import atomic_write_text, check_distinct_outputs, check_output_path, write_json
 
 
 def _load_result(path: str):
@@ -38,6 +38,7 @@ def _load_result(path: str):
 def cmd_export(args) -> int:
     from mjcf_export import export_mjcf
 
+    check_output_path(args.output, inputs=[args.source], option="-o")
     model, design, coords = _load_result(args.source)
     pp = args.precision_point or str(model.meta.get("analysis", {}).get("reference",
                                                                      model.precision_points[0]))
@@ -54,6 +55,10 @@ def cmd_validate(args) -> int:
 
     import validate
 
+    for opt, out in (("-o", args.output), ("--csv", args.csv)):
+        if out:
+            check_output_path(out, inputs=[args.model], option=opt)
+    check_distinct_outputs({"-o": args.output, "--csv": args.csv})
     wheel = None
     if args.wheel:
         wheel = validate.WheelSpec(*args.wheel)

@@ -10,9 +10,7 @@ import csv
 import io
 import json
 import math
-import os
-import shutil
-import tempfile
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -185,7 +183,13 @@ def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str]) -> dict[str, A
 # -- the run ---------------------------------------------------------------------------------------
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         perturb: dict[str, float] | None = None) -> int:
-    outdir = Path(out)
+    from synth.io import check_output_path
+
+    from .outputset import OutputSet
+
+    # an unusable --out fails now, not after a minute of synthesis and sweeps
+    outdir = check_output_path(out, kind="dir", inputs=[spec], option="--out")
+    OutputSet(outdir).check()
     model = load_spec(spec)
     original = model.copy()  # the baseline design and its poses, before any solver touched them
     opts = solver_options(model)
@@ -198,32 +202,33 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         sres = synthesize_suspension(model, **({"method": method} if method else {}))
         result, motion = sres.result, sres.motion
         model = sres.model
-        print_summary(model, result)
+        print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
         for st in sres.stages:
             print(f"  stage {'+'.join(st['precision_points'])}: ΦᵀΦ {st['objective_initial']:.4g} -> "
                   f"{st['objective_final']:.4g} in {st['iterations']} iterations ({st['status']})")
         print(f"  synthesis {sres.time_synthesis:.3f} s, motion check {sres.time_check:.3f} s")
     else:
         result = synthesize(model, **opts)
-        print_summary(model, result)
+        print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
     res_d = result.to_dict()
     res_d["spec"] = str(Path(spec).resolve())
     if not result.converged:
-        write_json(outdir / "result.failed.json", res_d)
+        # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
+        # earlier good result.json stays beside this run's result.failed.json
+        with OutputSet(outdir, carry_previous=True,
+                       info={"spec": res_d["spec"], "verdict": "synthesis did not converge"}) as s:
+            write_json(s.path / "result.failed.json", res_d)
         print(f"natsynth run: synthesis did not converge; wrote {outdir / 'result.failed.json'}, "
               "nothing else (an earlier result.json is kept)")
         return 1
-    # everything below is written into a staging folder and moved into place at the end, so a run
-    # that crashes half-way leaves the previous outputs as they were (each move is atomic)
-    outdir.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=".natsynth-run-", dir=outdir))
-    try:
-        code = _verify(spec, model, original, result, res_d, motion, stage, steps, perturb)
-        for f in sorted(stage.iterdir()):
-            os.replace(f, outdir / f.name)
-        return code
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    # everything is written into a staging folder that becomes the set --out shows in one swap at
+    # the end (natsynth.outputset): a run that fails or is killed half-way changes nothing
+    with OutputSet(outdir, info={"spec": res_d["spec"]}) as s:
+        code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb)
+        s.info["verdict"] = "PASS" if code == 0 else "FAIL"
+    return code
+
+
 
 
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,

@@ -6,8 +6,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import SpecError
-
 
 class CLIError(Exception):
     """A user-facing failure: one line, exit status ``code``."""
@@ -57,10 +55,13 @@ def cmd_synthesize(args) -> int:
     so an existing good result is never replaced by a failed one), 2 bad spec (nothing written)."""
     import numpy as np
 
-    from .io import write_json
+    from .io import check_output_path, write_json
     from .solve import synthesize
     from .spec import load_spec, solver_options
 
+    if args.output:
+        check_output_path(args.output, inputs=[args.spec], option="-o")
+        check_output_path(failed_path(args.output), inputs=[args.spec], option="-o (its .failed.json)")
     model = load_spec(args.spec)
     opts = solver_options(model)
     if args.method:
@@ -86,8 +87,17 @@ def cmd_synthesize(args) -> int:
     return 0 if result.converged else 1
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line like every other error (a CLIError, exit 2)."""
+
+    def error(self, message: str):
+        raise CLIError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
 def build_parser(extra=None) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="natsynth", description=__doc__)
+    p = _Parser(prog="natsynth", description=__doc__)
+    p.add_argument("--debug", action="store_true",
+                   help="print the traceback of any error (also accepted after the command)")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("synthesize", help="solve a spec and print/write the design")
     s.add_argument("spec")
@@ -100,21 +110,32 @@ def build_parser(extra=None) -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None, extra=None) -> int:
-    """Run the CLI; ``extra(subparsers)`` adds commands (natsynth.cli adds export/validate/run)."""
-    parser = build_parser(extra)
-    args = parser.parse_args(argv)
+    """Run the CLI; ``extra(subparsers)`` adds commands (natsynth.cli adds export/validate/run).
+
+    The one error path of every command: an expected failure is one line on stderr and exit 2 (bad
+    input), 1 (a verdict), 130 / 143 (SIGINT / SIGTERM); a closed stdout ends quietly with 141; a bug
+    is one ``internal error`` line and exit 3. ``--debug`` adds the traceback.
+    """
+    from . import errorpath
+
+    in_process = argv is not None
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
+    old_handlers = errorpath.install_signal_handlers()
+    args = None
     try:
-        return args.func(args)
-    except SpecError as e:
-        print(f"natsynth: error: {e}", file=sys.stderr)
-        return 2
-    except CLIError as e:
-        print(f"natsynth: error: {e}", file=sys.stderr)
-        return e.code
-    except KeyboardInterrupt:
-        print("natsynth: interrupted; no output file was left half-written", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+        try:
+            parser = build_parser(extra)
+            args = parser.parse_args(argv)
+            args.debug = debug
+            code = args.func(args)
+        except SystemExit as e:  # --help: argparse's own exit
+            code = e.code if isinstance(e.code, int) else 0
+        errorpath.flush_stdout()  # a closed pipe shows up here, not at interpreter exit
+        return code
+    except BaseException as e:  # noqa: BLE001 — this IS the one place that turns errors into lines
+        return errorpath.report(e, debug=debug, primary=errorpath.primary_input(args))
+    finally:
+        if in_process:  # main([...]) from Python (tests) leaves the caller's handlers as they were
+            errorpath.restore_signal_handlers(old_handlers)

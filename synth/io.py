@@ -1,6 +1,8 @@
 """Atomic output: write to a temp file in the same folder, then rename over the target.
 
 An interrupted or failed run never leaves a half-written file and never destroys an existing one.
+:func:`check_output_path` refuses an unusable output before any work starts (so a long run does not
+fail at its last step, and ``synthesize spec.toml -o spec.toml`` cannot overwrite its own input).
 """
 
 from __future__ import annotations
@@ -8,14 +10,18 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise _naming(e, path) from None
     try:
         umask = os.umask(0)
         os.umask(umask)
@@ -25,9 +31,18 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):  # ENOSPC from write() names no file: name the target
+            raise _naming(e, path) from None
         raise
+
+
+def _naming(e: OSError, path: Path) -> OSError:
+    """The same error, naming the output the user asked for (not our temp file)."""
+    if e.filename is not None and Path(e.filename) == path:
+        return e
+    return type(e)(e.errno, e.strerror or str(e), str(path)) if e.errno else e
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -49,3 +64,84 @@ def _finite(obj: Any) -> Any:
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     atomic_write_text(path, json.dumps(_finite(obj), indent=2, allow_nan=False) + "\n")
+
+
+# -- output paths, checked before work starts -----------------------------------------------------------
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist (yet): compare where they would be
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    p, f = os.path.realpath(path), os.path.realpath(folder)
+    return p == f or p.startswith(f.rstrip(os.sep) + os.sep)
+
+
+def check_output_path(path: str | os.PathLike, *, kind: str = "file", inputs: Iterable[str | os.PathLike] = (),
+                      option: str = "-o") -> Path:
+    """Refuse an output that cannot be written, before any work starts; return it as a Path.
+
+    ``kind="file"``: not an existing folder; the first existing ancestor a writable folder (missing
+    folders are made by the writer). ``kind="dir"``: not an existing non-folder; its parent (where the
+    run's output sets and the swapped link live) a writable folder. Either way the output must not
+    be, or (for a folder) contain, one of ``inputs``: writing it would destroy its own input.
+    Raises :class:`synth.cli.CLIError` (exit 2) naming the path, ``option`` and the problem.
+    """
+    from .cli import CLIError  # synth.cli imports this module's neighbours only lazily: no cycle
+
+    p = Path(path)
+
+    def bad(problem: str) -> CLIError:
+        return CLIError(f"{p}: {option}: {problem}")
+
+    if kind not in ("file", "dir"):
+        raise ValueError(f"kind must be 'file' or 'dir', got {kind!r}")
+    if str(path) == "" or "\0" in str(path):
+        raise bad("not a usable path")
+    if kind == "file":
+        if p.is_dir():
+            raise bad("is an existing folder; give a file name")
+        if p.exists() and not p.is_file():
+            raise bad("exists and is not a regular file (a device, FIFO or socket); give a file name")
+    else:
+        if p.exists() and not p.is_dir():
+            raise bad("exists and is not a folder")
+    # the nearest existing ancestor must be a folder we may create entries in
+    # (for a folder too: its set store and the swapped link are made beside it)
+    anc = Path(os.path.abspath(p)).parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    if not anc.is_dir():
+        raise bad(f"{anc} is not a folder, so nothing can be written below it")
+    if not os.access(anc, os.W_OK | os.X_OK) or _read_only_mount(anc):
+        raise bad(f"folder {anc} is not writable")
+    for inp in inputs:
+        if inp is None:
+            continue
+        q = Path(inp)
+        if kind == "file" and _same_file(p, q):
+            raise bad(f"is the input {q}; writing it would destroy the input")
+        if kind == "dir" and _inside(q, p):
+            raise bad(f"holds the input {q}; the new output set would replace it")
+    return p
+
+
+def _read_only_mount(folder: Path) -> bool:
+    """True on a read-only mount (``os.access`` says writable there for root)."""
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        return False
+
+
+def check_distinct_outputs(paths: dict[str, str | os.PathLike | None]) -> None:
+    """Two options naming the same output file (``validate -o x --csv x``) would overwrite each other."""
+    from .cli import CLIError
+
+    given = [(opt, Path(v)) for opt, v in paths.items() if v is not None]
+    for i, (oa, a) in enumerate(given):
+        for ob, b in given[i + 1:]:
+            if _same_file(a, b):
+                raise CLIError(f"{b}: {ob}: is also the {oa} output; give two different files")

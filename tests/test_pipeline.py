@@ -100,8 +100,7 @@ def test_a_run_that_crashes_half_way_leaves_the_previous_outputs(tmp_path, monke
         raise RuntimeError("interrupted while plotting")
 
     monkeypatch.setattr(pl, "_plots", boom)
-    with pytest.raises(RuntimeError):
-        _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05")
+    assert _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05") == 3  # an internal error: one line, exit 3
     after = {f.name: f.read_bytes() for f in out.iterdir()}
     assert after == before  # nothing replaced, no staging folder left behind
 

@@ -1,0 +1,253 @@
+"""Output sets of ``natsynth run``: readers see the previous complete set or the new one, never a mix.
+
+Design: ``DIR`` (``--out``) is a symbolic link to ``DIR.sets/<id>``, one folder per complete set. A
+run writes its files into a staging folder ``DIR.sets/.stage-<pid>-<random>``, adds ``manifest.json``
+(every file with its size and SHA-256) last, renames the staging folder to ``DIR.sets/<id>`` and
+then replaces the link ``DIR`` by a new one with a single ``os.replace`` — rename(2) of a link is
+atomic, so at every instant ``DIR`` names exactly one complete set. The previous set is removed
+after the swap, so files a previous run wrote and this one did not (``coupler_path.png`` of another
+spec, ``result.failed.json``) are gone with it.
+
+Why a link and not a manifest in a real folder: with a manifest, the folder itself would hold a mix
+after a kill (only readers that check the manifest see a consistent set), and stale files would
+still have to be deleted one by one. Why not exchanging two real folders: ``renameat2
+(RENAME_EXCHANGE)`` is Linux-only and not reachable from the standard library. The cost of the
+link: ``DIR`` is a symlink (``ls DIR/``, ``open("DIR/model.xml")`` and relative paths work as
+before; ``cd DIR`` keeps a shell in the set it entered).
+
+Other guarantees:
+
+* Every exit path cleans up: an exception, Ctrl-C or SIGTERM (raised as an exception by
+  :mod:`synth.errorpath`) removes the staging folder; the commit and the cleanup run with SIGINT
+  and SIGTERM held, so a signal cannot cut them in half. kill -9 cannot be caught: the next run
+  over ``DIR`` sweeps staging folders whose owning pid is gone, sets the link does not point to
+  (a kill between the rename and the swap, or before the old set was removed) and stray links.
+* Concurrent runs over one ``DIR``: the commit and the sweep hold an ``flock`` on
+  ``DIR.sets/.lock``; the last commit wins, each set stays complete.
+* A folder ``DIR`` that already exists as a real folder (outputs of an older natsynth) is adopted
+  as the previous set if it holds only files natsynth writes; a folder holding anything else is
+  refused (``--out ~`` must never delete a home folder).
+* ``carry_previous=True`` (a failed synthesis: only ``result.failed.json`` is new) starts the new
+  set with hard links (or copies) of the previous set's files, so the previous good result stays.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import re
+import secrets
+import shutil
+import time
+from pathlib import Path
+from typing import Any
+
+from synth.cli import CLIError
+from synth.errorpath import signals_deferred
+from synth.io import atomic_write_text
+
+MANIFEST = "manifest.json"
+MARKER = ".natsynth-output-sets"
+# what an older natsynth's ``run`` left in a real output folder (and may be adopted as a set)
+_OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv|"
+                   r"golden_\w+\.csv|(coupler_path|output_angles|suspension_curves)\.png|"
+                   r"\.natsynth-run-\w+|\..+\.tmp)$")
+
+
+def store_of(out: str | os.PathLike) -> Path:
+    """The folder that holds the sets of ``out``: ``<out>.sets`` beside it."""
+    p = Path(os.path.abspath(out))
+    return p.with_name(p.name + ".sets")
+
+
+def current_set(out: str | os.PathLike) -> Path | None:
+    """The set ``out`` shows now (a folder of ``store_of(out)``), or None if ``out`` is no set link."""
+    p = Path(os.path.abspath(out))
+    if not p.is_symlink():
+        return None
+    target = os.readlink(p)
+    head, name = os.path.split(target.rstrip("/"))
+    if os.path.basename(head) != store_of(p).name or not name or name.startswith("."):
+        return None
+    return store_of(p) / name
+
+
+def read_manifest(folder: str | os.PathLike) -> dict[str, Any] | None:
+    """The manifest of a set (``DIR`` or a set folder), or None if it has none."""
+    try:
+        return json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _fsync_dir(folder: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+class OutputSet:
+    """``with OutputSet(DIR) as s:`` write files into ``s.path``; on a normal exit they become the
+    set ``DIR`` shows, in one swap; on any exception (a signal included) nothing changes.
+
+    ``info`` goes into the manifest (e.g. the spec and the run's verdict). ``commit()`` may be
+    called early; after it the ``with`` only cleans up.
+    """
+
+    def __init__(self, out: str | os.PathLike, *, carry_previous: bool = False,
+                 info: dict[str, Any] | None = None) -> None:
+        self.out = Path(os.path.abspath(out))
+        self.store = store_of(self.out)
+        self.carry_previous = carry_previous
+        self.info = dict(info or {})
+        self.path: Path | None = None  # the staging folder, while open
+        self.committed: Path | None = None
+
+    # -- checks and housekeeping ------------------------------------------------------------------
+    def _adoptable(self) -> bool:
+        """A real folder at ``out``: True if it holds only what an older ``run`` wrote (adopt it as
+        the previous set); raises if it holds anything else (deleting it would lose user files)."""
+        if not self.out.is_dir() or self.out.is_symlink():
+            return False
+        foreign = sorted(n for n in os.listdir(self.out) if not _OURS.match(n))
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+            raise CLIError(f"{self.out}: --out: a folder holding files natsynth did not write ({shown}); "
+                           "give a new or empty folder (a run replaces the whole folder)")
+        return True
+
+    def check(self) -> None:
+        """Refuse an ``out`` whose set cannot be swapped in, before any work starts."""
+        if self.out.is_symlink() and current_set(self.out) is None:
+            raise CLIError(f"{self.out}: --out: a symbolic link natsynth did not make; give its target "
+                           "or a new folder")
+        if self.out.exists() and not self.out.is_dir():
+            raise CLIError(f"{self.out}: --out: exists and is not a folder")
+        self._adoptable()
+        if self.store.exists() and not (self.store / MARKER).exists():
+            raise CLIError(f"{self.store}: --out: exists but does not hold natsynth output sets; "
+                           "move it away or choose another --out")
+
+    @contextlib.contextmanager
+    def _locked(self):
+        self.store.mkdir(parents=True, exist_ok=True)
+        marker = self.store / MARKER
+        if not marker.exists():
+            atomic_write_text(marker, f"Output sets of {self.out.name} (natsynth run): {self.out.name} links "
+                                      "to the current one; the others are removed by the next run.\n")
+        with open(self.store / ".lock", "a+") as fh:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+    def sweep(self) -> list[str]:
+        """Remove what killed runs left: staging folders of dead pids, sets ``out`` does not show,
+        stray links. Call with the lock held. Returns the names removed."""
+        keep = current_set(self.out)
+        removed = []
+        for entry in os.scandir(self.store):
+            name = entry.name
+            if name in (MARKER, ".lock") or (self.path is not None and name == self.path.name):
+                continue
+            m = re.match(r"^\.stage-(\d+)-", name)
+            if m and _pid_alive(int(m.group(1))):
+                continue  # another run, still writing
+            if not name.startswith(".") and keep is not None and name == keep.name:
+                continue
+            if not m and name.startswith(".") and not name.startswith(".link-"):
+                continue  # a temp file of a write in progress (atomic_write_text's own)
+            if entry.is_dir(follow_symlinks=False):
+                shutil.rmtree(entry.path, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    os.unlink(entry.path)
+            removed.append(name)
+        return removed
+
+    # -- the set ------------------------------------------------------------------------------------
+    def __enter__(self) -> OutputSet:
+        self.check()
+        with signals_deferred():
+            with self._locked():
+                self.sweep()
+                self.path = self.store / f".stage-{os.getpid()}-{secrets.token_hex(4)}"
+                self.path.mkdir()
+        if self.carry_previous:
+            prev = self.out if self.out.is_dir() else None
+            for f in sorted(prev.iterdir()) if prev is not None else []:
+                if f.is_file() and f.name != MANIFEST and not f.name.startswith("."):
+                    try:
+                        os.link(f, self.path / f.name)  # sets are never changed in place: links are safe
+                    except OSError:
+                        shutil.copy2(f, self.path / f.name)
+            self.info.setdefault("carried_over_from", (read_manifest(self.out) or {}).get("id"))
+        return self
+
+    def commit(self) -> Path:
+        """Manifest last, rename the staging folder to a set, swap the link, remove the previous set."""
+        if self.path is None:
+            raise RuntimeError("OutputSet.commit outside its with-block")
+        set_id = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime()) + f"-{os.getpid()}-{secrets.token_hex(3)}"
+        files = {}
+        for f in sorted(self.path.rglob("*")):
+            if f.is_file():
+                files[str(f.relative_to(self.path))] = {"bytes": f.stat().st_size, "sha256": _sha256(f)}
+        atomic_write_text(self.path / MANIFEST, json.dumps(
+            {"natsynth_output_set": 1, "id": set_id, "created_utc": set_id[:16], "pid": os.getpid(),
+             **self.info, "files": files}, indent=2) + "\n")
+        _fsync_dir(self.path)
+        final = self.store / set_id
+        with signals_deferred(), self._locked():
+            legacy = self._adoptable()
+            os.rename(self.path, final)
+            self.path = None
+            if legacy:  # a real folder from an older natsynth: becomes an ordinary old set first
+                os.rename(self.out, self.store / f"{set_id}-adopted")
+            elif self.out.is_dir() and not self.out.is_symlink():
+                os.rmdir(self.out)  # empty
+            link = self.store / f".link-{secrets.token_hex(4)}"
+            os.symlink(os.path.join(self.store.name, set_id), link)
+            os.replace(link, self.out)  # the swap: one atomic rename
+            _fsync_dir(self.out.parent)
+            self.committed = final
+            self.sweep()  # the previous set, and anything a killed run left
+        return final
+
+    def discard(self) -> None:
+        if self.path is not None:
+            with signals_deferred():
+                shutil.rmtree(self.path, ignore_errors=True)
+                self.path = None
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        try:
+            if exc_type is None and self.committed is None:
+                self.commit()
+        finally:
+            self.discard()
