@@ -169,6 +169,8 @@ class OutputSet:
     def sweep(self) -> list[str]:
         """Remove what killed runs left: staging folders of dead pids, sets ``out`` does not show,
         stray links. Call with the lock held. Returns the names removed."""
+        if not os.path.lexists(self.out):
+            self._recover()
         keep = current_set(self.out)
         removed = []
         for entry in os.scandir(self.store):
@@ -189,6 +191,20 @@ class OutputSet:
                     os.unlink(entry.path)
             removed.append(name)
         return removed
+
+    def _recover(self) -> None:
+        """A kill between moving an adopted real folder away and swapping the link in leaves no
+        ``out`` at all: show the newest complete set again (the new one, which was committed), else
+        the adopted one. Without an adopted folder a missing ``out`` was removed by the user, and its
+        sets go with it."""
+        names = sorted(n for n in os.listdir(self.store) if not n.startswith(".") and (self.store / n).is_dir())
+        if not any(n.endswith("-adopted") for n in names):
+            return
+        complete = [n for n in names if read_manifest(self.store / n) is not None]
+        pick = (complete or names)[-1]
+        link = self.store / f".link-{secrets.token_hex(4)}"
+        os.symlink(os.path.join(self.store.name, pick), link)
+        os.replace(link, self.out)
 
     # -- the set ------------------------------------------------------------------------------------
     def __enter__(self) -> OutputSet:
