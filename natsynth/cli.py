@@ -8,6 +8,7 @@ The error path itself (every command, every exit status) is :mod:`synth.errorpat
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -18,16 +19,14 @@ import sys
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-class _EarlyInterrupt(KeyboardInterrupt):
-    """A signal before synth.errorpath is loaded (it carries ``signum`` like errorpath.Interrupted)."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.signum = signum
-
-
 def _early(signum, frame) -> None:
-    raise _EarlyInterrupt(signum)
+    """SIGINT/SIGTERM before synth.errorpath takes over: nothing is written yet, so end at once with
+    the line and the status (raising could itself surface as a traceback from module-level code)."""
+    name = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}.get(signum, str(signum))
+    try:
+        os.write(2, f"natsynth: error: interrupted by {name} while starting: nothing was written\n".encode())
+    finally:
+        os._exit(128 + signum)
 
 
 if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on, not only once main() runs
@@ -53,13 +52,9 @@ def main(argv: list[str] | None = None) -> int:
         from synth import cli as synth_cli  # numpy, scipy: the slow part
 
         return synth_cli.main(argv, extra=_extra)  # installs the full error path itself
-    except KeyboardInterrupt as e:  # only before synth.cli.main took over (it catches everything)
-        name = signal.Signals(getattr(e, "signum", signal.SIGINT)).name
-        try:
-            print(f"natsynth: error: interrupted by {name} while starting: nothing was written", file=sys.stderr)
-        except Exception:  # noqa: BLE001 — stderr gone: the exit status still says it
-            pass
-        return 128 + int(getattr(e, "signum", signal.SIGINT))
+    except KeyboardInterrupt:  # a handler other than ours was active (main() called from Python)
+        print("natsynth: error: interrupted by SIGINT while starting: nothing was written", file=sys.stderr)
+        return 130
     except Exception as e:  # noqa: BLE001 — a broken install (ImportError...): still one line
         if "--debug" in (sys.argv if argv is None else argv):
             raise
@@ -67,9 +62,11 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 3
     finally:
-        if argv is not None:  # called in-process (tests): leave the caller's handlers as they were; as
-            for s, h in old.items():  # a program, keep ours until exit (a late Ctrl-C: no traceback)
-                signal.signal(s, h)
+        with contextlib.suppress(ValueError):
+            for s, h in old.items():
+                # called from Python (tests): the caller's handlers back; as a program, a signal while
+                # the interpreter shuts down ends quietly too (stdout is flushed by now)
+                signal.signal(s, h if argv is not None else _early)
 
 
 if __name__ == "__main__":  # pragma: no cover
