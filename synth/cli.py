@@ -139,3 +139,11 @@ def main(argv: list[str] | None = None, extra=None) -> int:
     finally:
         if in_process:  # main([...]) from Python (tests) leaves the caller's handlers as they were
             errorpath.restore_signal_handlers(old_handlers)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    # ``python -m synth.cli``: run the imported module's main, so there is one CLIError class (this
+    # file as __main__ would define a second one that the error path does not know)
+    from synth.cli import main as _main
+
+    sys.exit(_main())
