@@ -51,6 +51,7 @@ from synth.io import atomic_write_text
 
 MANIFEST = "manifest.json"
 MARKER = ".natsynth-output-sets"
+LOCK_WAIT_S = 30.0
 # what an older natsynth's ``run`` left in a real output folder (and may be adopted as a set)
 _OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv|"
                    r"golden_\w+\.csv|(coupler_path|output_angles|suspension_curves)\.png|"
@@ -160,7 +161,18 @@ class OutputSet:
             atomic_write_text(marker, f"Output sets of {self.out.name} (natsynth run): {self.out.name} links "
                                       "to the current one; the others are removed by the next run.\n")
         with open(self.store / ".lock", "a+") as fh:
-            fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+            # polled, not blocking, and taken before signals are held: a run stopped while holding
+            # the lock (kill -STOP) must not make this one deaf to Ctrl-C or wait forever
+            deadline = time.monotonic() + LOCK_WAIT_S
+            while True:
+                try:
+                    fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if time.monotonic() > deadline:
+                        raise CLIError(f"{self.store}: --out: another natsynth run has held its lock for "
+                                       f"{LOCK_WAIT_S:g} s; is it stopped?") from None
+                    time.sleep(0.05)
             try:
                 yield
             finally:
@@ -209,21 +221,29 @@ class OutputSet:
     # -- the set ------------------------------------------------------------------------------------
     def __enter__(self) -> OutputSet:
         self.check()
-        with signals_deferred():
-            with self._locked():
+        try:  # no __exit__ runs if __enter__ raises (a signal arriving here too): clean up ourselves
+            with self._locked(), signals_deferred():
                 self.sweep()
                 self.path = self.store / f".stage-{os.getpid()}-{secrets.token_hex(4)}"
                 self.path.mkdir()
-        if self.carry_previous:
-            prev = self.out if self.out.is_dir() else None
-            for f in sorted(prev.iterdir()) if prev is not None else []:
-                if f.is_file() and f.name != MANIFEST and not f.name.startswith("."):
-                    try:
-                        os.link(f, self.path / f.name)  # sets are never changed in place: links are safe
-                    except OSError:
-                        shutil.copy2(f, self.path / f.name)
-            self.info.setdefault("carried_over_from", (read_manifest(self.out) or {}).get("id"))
+            if self.carry_previous:
+                self._carry()
+        except BaseException:
+            self.discard()
+            raise
         return self
+
+    def _carry(self) -> None:
+        """Start from the previous set's files: hard links (sets are never changed in place, so a
+        link is as good as a copy), copies where links are impossible."""
+        prev = self.out if self.out.is_dir() else None
+        for f in sorted(prev.iterdir()) if prev is not None else []:
+            if f.is_file() and f.name != MANIFEST and not f.name.startswith("."):
+                try:
+                    os.link(f, self.path / f.name)
+                except OSError:
+                    shutil.copy2(f, self.path / f.name)
+        self.info.setdefault("carried_over_from", (read_manifest(self.out) or {}).get("id"))
 
     def commit(self) -> Path:
         """Manifest last, rename the staging folder to a set, swap the link, remove the previous set."""
@@ -239,7 +259,7 @@ class OutputSet:
              **self.info, "files": files}, indent=2) + "\n")
         _fsync_dir(self.path)
         final = self.store / set_id
-        with signals_deferred(), self._locked():
+        with self._locked(), signals_deferred():
             legacy = self._adoptable()
             os.rename(self.path, final)
             self.path = None
