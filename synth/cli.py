@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .errors import SpecError  # noqa: F401 — re-exported: callers import it from here
+
 
 class CLIError(Exception):
     """A user-facing failure: one line, exit status ``code``."""
