@@ -24,13 +24,14 @@ def _load_result(path: str):
         for k in ("spec", "design", "coordinates"):
             if k not in d:
                 raise CLIError(f"{path}: {k}: missing (not a natsynth result file)")
-        if not d.get("converged", False):
-            raise CLIError(f"{path}: converged: false — refusing to export a design that did not converge")
+        if not d.get("accepted", False):
+            raise CLIError(f"{path}: outcome {d.get('outcome', 'unknown')}: refusing to export a design "
+                           "that was not solved")
         model = load_spec(d["spec"])
         return model, d["design"], d["coordinates"]
     model = load_spec(p)
     r = synthesize(model, **solver_options(model))
-    if not r.converged:
+    if not r.accepted:
         raise CLIError(f"{path}: synthesis did not converge ({r.message}); nothing exported", 1)
     return model, r.design, r.coordinates
 

@@ -208,7 +208,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         print_summary(model, result)
     res_d = result.to_dict()
     res_d["spec"] = str(Path(spec).resolve())
-    if not result.converged:
+    if not result.accepted:
         write_json(outdir / "result.failed.json", res_d)
         print(f"natsynth run: synthesis did not converge; wrote {outdir / 'result.failed.json'}, "
               "nothing else (an earlier result.json is kept)")

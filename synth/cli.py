@@ -22,8 +22,11 @@ def _fmt(v: float) -> str:
 
 
 def print_summary(model, result, out=sys.stdout) -> None:
+    """The design table, the per-target misses (least-squares or unsolved), warnings and the
+    verdict line ``status: SOLVED | LEAST-SQUARES MINIMUM | NOT SOLVED (...)``."""
     r = result
-    print(f"natsynth synthesize: {model.name}  (method {r.method})", file=out)
+    a = r.assessment
+    print(f"natsynth synthesize: {model.name}  (method {r.method}, goal {r.goal})", file=out)
     rk = r.rank
     rank = "not computed" if rk.rank is None else f"{rk.rank}"
     print(f"  equations {rk.n_equations}, unknowns {rk.n_unknowns}, rank of J {rank}"
@@ -41,19 +44,64 @@ def print_summary(model, result, out=sys.stdout) -> None:
     print(f"  iterations: {r.iterations}", file=out)
     for c in r.checks:
         print(f"  target check {c['label']}: max |residual| {c['max_abs']:.3g}", file=out)
-    state = "CONVERGED" if r.converged else "NOT CONVERGED"
-    why = r.message if r.message.startswith(r.status_name) else f"{r.status_name}: {r.message}"
-    print(f"  status: {state} ({why})", file=out)
+    for s in a.soft:
+        print(f"  soft row {s['label']} ({s['kind']}, not required): max |residual| {s['max_abs']:.3g}",
+              file=out)
+    unit = f" {a.unit}" if a.unit else ""
+    if a.targets and r.outcome != "solved":
+        # a compromise or a failure: every target row in its own unit, misses first
+        rows = sorted(a.targets, key=lambda t: t["met"])
+        for t in rows[:40]:
+            print("  " + _target_line(t, unit), file=out)
+        if len(rows) > 40:
+            print(f"  ... {len(rows) - 40} more target rows in the result JSON", file=out)
+    elif a.targets:
+        print(f"  targets: {len(a.targets)} rows, all met", file=out)
+    if a.worst_hard is not None and not a.hard_ok:
+        h = a.worst_hard
+        print(f"  geometric row {h['label']} ({h['kind']}) at {h['row']}: |residual| "
+              f"{abs(h['residual']):.3g} > tolerance {h['limit']:.3g}", file=out)
+    for msg in a.warnings:
+        print(f"  warning: {msg}", file=out)
+    why = r.message if r.message.startswith(r.stop_reason) else f"{r.stop_reason}: {r.message}"
+    tol = f"tol {a.tol:g} × size {a.size:.4g}{unit} (to the row's length power)"
+    if r.outcome == "solved":
+        state = f"SOLVED (every hard equation within {tol}; stop reason {why})"
+    elif r.outcome == "least_squares_minimum":
+        state = (f"LEAST-SQUARES MINIMUM ({len(a.missed())} of {len(a.targets)} target rows outside "
+                 f"their tolerance; stop reason {why})")
+    else:
+        missed = a.missed()
+        what = f"{len(missed)} of {len(a.targets)} target rows missed" if missed else \
+            "a geometric equation does not hold" if not a.hard_ok else "targets met"
+        state = f"NOT SOLVED (stop reason {why}; {what})"
+    print(f"  status: {state}", file=out)
+
+
+def _target_line(t: dict, unit: str) -> str:
+    """``P3: path point 3 off by 0.0123 m (0.12 % of size) — missed``."""
+    off = t["off"]
+    if t["unit"] == "length":
+        amount = f"{abs(off):.4g}{unit} ({100 * t['relative_to_size']:.3g} % of size)"
+    elif t["unit"] == "deg":
+        amount = f"{off:+.4g} deg"
+        if "radius_off" in t:
+            amount += f" (radius off {t['radius_off']:+.3g}{unit})"
+    else:
+        amount = f"{off:.4g} ({'dimensionless' if t['unit'] == '1' else t['unit']})"
+    tol = "" if t["tolerance"] is None else f", tolerance {t['tolerance']:g}"
+    return f"{t['row']}: {t['label']} off by {amount}{tol} — {'met' if t['met'] else 'MISSED'}"
 
 
 def failed_path(output: str | Path) -> Path:
-    """Where a run that did not converge writes its result: ``result.json`` → ``result.failed.json``."""
+    """Where a run that was not accepted writes its result: ``result.json`` → ``result.failed.json``."""
     out = Path(output)
     return out.with_name(f"{out.stem}.failed{out.suffix or '.json'}")
 
 
 def cmd_synthesize(args) -> int:
-    """Exit 0 converged, 1 not converged (figures printed; ``-o`` goes to ``<name>.failed.json``
+    """Exit 0 when the result is accepted (solved, or a least-squares minimum the spec asked
+    for), 1 otherwise (figures and missed targets printed; ``-o`` goes to ``<name>.failed.json``
     so an existing good result is never replaced by a failed one), 2 bad spec (nothing written)."""
     import numpy as np
 
@@ -68,22 +116,18 @@ def cmd_synthesize(args) -> int:
     try:
         result = synthesize(model, **opts)
     except (np.linalg.LinAlgError, FloatingPointError) as e:
-        raise CLIError(f"{args.spec}: solver: NOT CONVERGED: {e}", code=1) from None
+        raise CLIError(f"{args.spec}: solver: NOT SOLVED: {e}", code=1) from None
     print_summary(model, result, out=sys.stdout)  # the current stdout, not the one at import
-    rk = result.rank
-    if rk.rank is not None and rk.rank < rk.n_unknowns:
-        print(f"  Jacobian singular at the result: rank {rk.rank} < {rk.n_unknowns} unknowns "
-              f"({rk.n_unknowns - rk.rank} direction(s) not determined by the equations)")
     if args.output:
         d = result.to_dict()
         d["spec"] = str(Path(args.spec).resolve())
-        out = Path(args.output) if result.converged else failed_path(args.output)
+        out = Path(args.output) if result.accepted else failed_path(args.output)
         write_json(out, d)
-        if result.converged:
+        if result.accepted:
             print(f"  wrote {out}")
         else:
-            print(f"  NOT CONVERGED: {args.output} left as it was; this run's result is in {out}")
-    return 0 if result.converged else 1
+            print(f"  NOT SOLVED: {args.output} left as it was; this run's result is in {out}")
+    return 0 if result.accepted else 1
 
 
 def build_parser(extra=None) -> argparse.ArgumentParser:

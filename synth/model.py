@@ -54,6 +54,8 @@ class ConstraintDecl:
     weight: float = 1.0
     label: str = ""
     at: list[str] | None = None
+    #: a functional target is met within this (deg for angles, the length unit otherwise)
+    tolerance: float | None = None
 
 
 def _finite(value: Any, fieldname: str) -> float:
@@ -173,8 +175,14 @@ class Model:
         return dv
 
     def add(self, kind: str, *, weight: float = 1.0, label: str = "",
-            at: list[str] | None = None, **fields: Any) -> ConstraintDecl:
-        """Add a constraint of a registered kind (see :data:`synth.constraints.KINDS`)."""
+            at: list[str] | None = None, tolerance: float | None = None,
+            **fields: Any) -> ConstraintDecl:
+        """Add a constraint of a registered kind (see :data:`synth.constraints.KINDS`).
+
+        ``tolerance``: how far a target may miss and still be met, in the target's own unit
+        (degrees for angle / angle2d, the length unit for position and distance; see
+        :mod:`synth.outcome`). Without it a target must hold to the hard tolerance.
+        """
         where = f"constraint[{len(self.constraints)}]"
         if kind not in KINDS:
             raise SpecError(f"{where}.kind", f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
@@ -197,7 +205,12 @@ class Model:
             for a in at:
                 if a not in self.precision_points:
                     raise SpecError(f"{where}.at", f"unknown precision point {a!r}")
-        decl = ConstraintDecl(kind, dict(fields), w, label or f"{kind}[{len(self.constraints)}]", at)
+        if tolerance is not None:
+            tolerance = _finite(tolerance, f"{where}.tolerance")
+            if tolerance <= 0:
+                raise SpecError(f"{where}.tolerance", f"must be positive, got {tolerance!r}")
+        decl = ConstraintDecl(kind, dict(fields), w, label or f"{kind}[{len(self.constraints)}]", at,
+                              tolerance)
         self.constraints.append(decl)
         return decl
 

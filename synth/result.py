@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from .outcome import Assessment, assess_from_report
+
 STATUS = {
     -1: "failed",
     0: "max_iterations",
@@ -14,6 +16,8 @@ STATUS = {
     2: "stationary",  # a least-squares minimum (ΦᵀΦ may be > 0)
     3: "small_step",
 }
+#: the stop reason a bare status stands for (methods report a finer one, e.g. "singular")
+STOP_OF_STATUS = {-1: "failed", 0: "max_iter", 1: "solved", 2: "stationary", 3: "small_step"}
 
 
 @dataclass
@@ -26,6 +30,9 @@ class RawResult:
     iterations: int
     trace: Any
     method: str
+    #: what the method saw when it stopped: solved, stationary, small_step, max_iter, singular,
+    #: line_search_failed, damping_limit, diverged, failed
+    stop_reason: str = ""
 
 
 @dataclass
@@ -43,7 +50,13 @@ class RankReport:
 
 @dataclass
 class SynthesisResult:
-    """Outcome of a synthesis. ``converged`` is True only for status 1-3."""
+    """Outcome of a synthesis.
+
+    ``status`` / ``stop_reason`` say why the method stopped; ``solved`` / ``outcome`` say what
+    was reached, judged by :func:`synth.outcome.assess` on the equations (``assessment``). A
+    result made without an assessment (e.g. by another strategy) is judged from its
+    per-constraint report (:func:`synth.outcome.assess_from_report`, coarser).
+    """
 
     x: np.ndarray
     status: int
@@ -60,10 +73,35 @@ class SynthesisResult:
     rank: RankReport
     history: list[np.ndarray]
     cost_history: list[float]
+    stop_reason: str = ""
+    goal: str = "exact"
+    assessment: Assessment | None = None
+
+    def __post_init__(self) -> None:
+        if not self.stop_reason:
+            self.stop_reason = STOP_OF_STATUS.get(self.status, "failed")
+        if self.assessment is None:
+            self.assessment = assess_from_report(self.constraints, self.coordinates, self.status,
+                                                 self.stop_reason, self.goal)
 
     @property
-    def converged(self) -> bool:
-        return self.status in (1, 2, 3)
+    def solved(self) -> bool:
+        """Every hard equation holds to the stated tolerance and every target is met."""
+        return self.assessment.solved
+
+    @property
+    def outcome(self) -> str:
+        """``"solved"``, ``"least_squares_minimum"`` or ``"not_solved"``."""
+        return self.assessment.outcome
+
+    @property
+    def accepted(self) -> bool:
+        """Solved, or a least-squares minimum that the spec asked for."""
+        return self.outcome in ("solved", "least_squares_minimum")
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.assessment.warnings
 
     @property
     def status_name(self) -> str:
@@ -71,10 +109,20 @@ class SynthesisResult:
 
     def to_dict(self) -> dict[str, Any]:
         r = self.rank
+        a = self.assessment.to_dict()
         return {
-            "converged": self.converged,
-            "status": self.status_name,
+            "solved": self.solved,
+            "goal": self.goal,
+            "outcome": self.outcome,
+            "accepted": self.accepted,
+            "stop_reason": self.stop_reason,
             "message": self.message,
+            "tolerance": a["tolerance"],
+            "hard": {"ok": a["hard_ok"], "worst": a["worst_hard"], "basis": a["basis"]},
+            "targets": a["targets"],
+            "targets_met": a["targets_met"],
+            "soft": a["soft"],
+            "warnings": a["warnings"],
             "method": self.method,
             "iterations": self.iterations,
             "objective": {"initial": self.objective_initial, "final": self.objective_final,

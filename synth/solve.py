@@ -9,29 +9,39 @@ from typing import Any
 import numpy as np
 
 from .model import Model
+from .outcome import DEFAULT_TOL, GOALS, assess
 from .problem import Problem
-from .result import SynthesisResult, rank_report
+from .result import STOP_OF_STATUS, SynthesisResult, rank_report
 from .solvers import METHODS
 
 
 def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
-          **options: Any) -> SynthesisResult:
+          goal: str = "exact", tol: float = DEFAULT_TOL, **options: Any) -> SynthesisResult:
     """Minimise ΦᵀΦ over all precision-point coordinates and free design variables at once.
 
     method
         ``"gn"`` (paper: Gauss-Newton, step limit, line search), ``"lm"``
         (Levenberg-Marquardt) or ``"trf"`` (scipy trust-region reflective, true bounds).
+    goal
+        ``"exact"`` (every hard equation must hold) or ``"least_squares"`` (a stationary
+        compromise of more equations than unknowns is accepted, reported per target).
+    tol
+        Relative tolerance of a hard row (see :mod:`synth.outcome`).
     options
         Passed to the method (e.g. ``step_fraction``, ``line_search_points``, ``max_iter``).
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    if goal not in GOALS:
+        raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
     x0 = problem.x0 if x0 is None else np.asarray(x0, float)
     f0 = problem.cost(x0)
     raw = METHODS[method](problem, x0, **_options_for(method, options))
     x = _canonical_signs(problem, raw.x)
     report = problem.report(x)
     n_inst = len(problem.instances)
+    rank = rank_report(problem, x)
+    stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
     return SynthesisResult(
         x=x, status=raw.status, message=raw.message, method=raw.method,
         iterations=raw.iterations, objective_initial=f0, objective_final=problem.cost(x),
@@ -39,7 +49,8 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
         coordinates=problem.coordinates(x),
         constraints=[asdict(c) for c in report[:n_inst]],
         checks=[asdict(c) for c in report[n_inst:]],
-        rank=rank_report(problem, x), history=raw.trace.x, cost_history=raw.trace.cost)
+        rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
+        stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank))
 
 
 def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:

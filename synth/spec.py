@@ -27,9 +27,9 @@ MECHANISM_KEYS = {"name", "dim", "precision_points", "description", "units"}
 ENTITY_KEYS = {"fixed", "initial", "prescribed", "description"}
 DESIGN_KEYS = {"value", "lower", "upper", "fixed", "from", "description"}
 SOLVER_KEYS = {"method", "max_iter", "step_fraction", "line_search_points", "cost_tol", "ftol",
-               "xtol", "gtol", "tau", "continuation"}
+               "xtol", "gtol", "tau", "continuation", "goal"}
 META_SECTIONS = ("body", "drive", "output", "wheel", "validate", "analysis")
-CONSTRAINT_COMMON = ("kind", "weight", "label", "at")
+CONSTRAINT_COMMON = ("kind", "weight", "label", "at", "tolerance")
 INT_SOLVER_KEYS = {"max_iter", "line_search_points"}
 MIN_LENGTH = 1e-12
 
@@ -157,7 +157,7 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
         if not isinstance(label, str):
             raise SpecError(f"{where}.label", f"expected a string, got {label!r}")
         at = c.pop("at", None)
-        model.add(kind, weight=weight, label=label, at=at, **c)
+        model.add(kind, weight=weight, label=label, at=at, tolerance=c.pop("tolerance", None), **c)
     first: dict[str, int] = {}
     for i, d in enumerate(model.constraints):
         if d.label in first:
@@ -245,7 +245,7 @@ def _value_from(ref: Any, name: str, base: Path, stack: tuple[str, ...], where: 
     if var not in other.design:
         raise SpecError(where, f"{ref['spec']} has no design variable {var!r}")
     res = synthesize(other, **solver_options(other))
-    if not res.converged:
+    if not res.accepted:
         raise SpecError(where, f"synthesis of {ref['spec']} did not converge: {res.message}")
     return res.design[var]
 
@@ -255,7 +255,10 @@ def solver_options(model: Model) -> dict[str, Any]:
     opts = dict(model.meta.get("solver", {}))
     opts.pop("continuation", None)
     for k, v in opts.items():
-        if k == "method":
+        if k == "goal":
+            if v not in ("exact", "least_squares"):
+                raise SpecError("solver.goal", f"expected \"exact\" or \"least_squares\", got {v!r}")
+        elif k == "method":
             if v not in ("gn", "lm", "trf"):
                 raise SpecError("solver.method", f"expected gn, lm or trf, got {v!r}")
         elif k in INT_SOLVER_KEYS:

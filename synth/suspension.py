@@ -45,8 +45,9 @@ from .constraints import KINDS
 from .errors import SpecError
 from .kinematics import Analysis, Drive
 from .model import Entity, Model, _at_pps, _has_at
+from .outcome import assess
 from .problem import Problem
-from .result import RankReport, SynthesisResult
+from .result import STOP_OF_STATUS, RankReport, SynthesisResult
 from .solve import solve
 from .solvers.common import normal_step
 from .spec import solver_options
@@ -359,7 +360,7 @@ def design_from_pose(model: Model, pose: Coords, pp: str | None = None) -> dict[
     m.constraints = _analysis_constraints(model)
     p = m.compile()
     res = solve(p, method="gn", step_fraction=0.0, line_search_points=1, max_iter=50)
-    if not res.converged or res.objective_final > 1e-20:
+    if not res.solved or res.objective_final > 1e-20:
         raise ValueError(f"the pose does not determine a consistent design: {res.message}, "
                          f"ΦᵀΦ = {res.objective_final:.3g}")
     return res.design
@@ -716,7 +717,10 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
         design_initial=orig.design_values(orig.x0), design=orig.design_values(x),
         coordinates=orig.coordinates(x), constraints=[asdict(c) for c in report[:n_inst]],
         checks=[asdict(c) for c in report[n_inst:]], rank=_design_rank(mp, q, b),
-        history=trace.x, cost_history=trace.cost)
+        history=trace.x, cost_history=trace.cost,
+        # least squares on the targets by construction: judged per target (synth.outcome)
+        goal="least_squares", assessment=assess(orig, x, STOP_OF_STATUS.get(status, "failed"),
+                                                "least_squares"))
 
 
 def _design_rank(mp: MotionProblem, q: np.ndarray, b: np.ndarray) -> RankReport:
@@ -805,7 +809,7 @@ class SuspensionResult:
 
     @property
     def converged(self) -> bool:
-        return self.result.converged
+        return self.result.accepted
 
     @property
     def ok(self) -> bool:

@@ -103,12 +103,12 @@ def test_not_converged_exits_1_and_keeps_existing_output(tmp_path, capsys):
     rc = main(["synthesize", str(spec), "-o", str(out)])
     stdout, stderr = capsys.readouterr()
     assert rc == 1
-    assert "NOT CONVERGED" in stdout
+    assert "status: NOT SOLVED (stop reason max_iter" in stdout
     assert "objective ΦᵀΦ" in stdout and "L1A" in stdout  # the figures are still printed
     assert stderr == ""
     assert out.read_text() == '{"previous": true}\n'  # a failed run does not replace a result
     failed = json.loads((tmp_path / "result.failed.json").read_text())
-    assert failed["converged"] is False and failed["status"] == "max_iterations"
+    assert failed["solved"] is False and failed["stop_reason"] == "max_iter"
     assert failed["iterations"] == 1
 
 
@@ -117,9 +117,9 @@ def test_converged_run_replaces_output(tmp_path, capsys):
     out = tmp_path / "result.json"
     out.write_text('{"previous": true}\n')
     assert main(["synthesize", str(spec), "-o", str(out)]) == 0
-    assert json.loads(out.read_text())["converged"] is True
+    assert json.loads(out.read_text())["solved"] is True
     assert not (tmp_path / "result.failed.json").exists()
-    assert "CONVERGED" in capsys.readouterr().out
+    assert "status: SOLVED (" in capsys.readouterr().out
 
 
 def test_singular_jacobian_is_reported(tmp_path, capsys):
@@ -127,7 +127,7 @@ def test_singular_jacobian_is_reported(tmp_path, capsys):
     spec = _spec_with(tmp_path, extra_design="UNUSED = { value = 1.0 }\n")
     main(["synthesize", str(spec)])
     out = capsys.readouterr().out
-    assert "Jacobian singular at the result: rank 26 < 27 unknowns" in out
+    assert "rank deficient: rank of J 26 < 27 unknowns" in out
     assert "not fixed by the equations: UNUSED" in out
 
 
@@ -135,4 +135,4 @@ def test_method_override_drops_other_methods_options(tmp_path, capsys):
     # the spec's Gauss-Newton options (step_fraction, line_search_points) must not crash lm
     spec = _spec_with(tmp_path)
     assert main(["synthesize", str(spec), "--method", "lm"]) == 0
-    assert "(method lm)" in capsys.readouterr().out
+    assert "(method lm," in capsys.readouterr().out

@@ -33,7 +33,7 @@ EQ = mujoco.mjtConstraint.mjCNSTR_EQUALITY
 def synthesized(name: str):
     model = load_spec(EXAMPLES / f"{name}.toml")
     res = synthesize(model, **solver_options(model))
-    assert res.converged, res.message
+    assert res.solved, res.message
     return model, res
 
 

@@ -28,7 +28,7 @@ def test_example1_reproduces_table3(fourbar):
     m, r = fourbar
     p = m.compile()
     assert (p.m, p.nx) == (30, 26)  # paper: 30 equations, 26 unknowns
-    assert r.converged and r.objective_final < 1e-10
+    assert r.solved and r.outcome == "solved" and r.objective_final < 1e-10
     d = r.design
     expected = {"L1A": 9.225, "L12": 2.502, "L2B": 8.844, "L13": 3.397, "L23": 3.712}
     for k, v in expected.items():
@@ -74,8 +74,9 @@ def test_example2_stage1_reproduces_table5():
     m, r = _solve("wiper_linkage1.toml")
     p = m.compile()
     assert (p.m, p.nx) == (15, 11)
-    assert r.objective_initial == pytest.approx(41666.113, abs=1e-3)  # paper: 41666.0
-    assert r.converged and r.objective_final < 1e-20
+    # regression pin: 41666.113 was copied from this code's output (the paper prints 41666.0)
+    assert r.objective_initial == pytest.approx(41666.113, abs=1e-3)
+    assert r.solved and r.objective_final < 1e-20
     assert r.rank.redundant_equations == 4  # the paper's four sin/cos redundancies
     assert [round(r.design[k], 2) for k in ("LA", "L12", "L2B")] == [3.58, 36.00, 4.67]
     assert r.design["L2B"] == pytest.approx(3 / math.cos(math.radians(50)), rel=1e-9)
@@ -83,7 +84,7 @@ def test_example2_stage1_reproduces_table5():
 
 def test_example2_stage2_reproduces_table6():
     m, r = _solve("wiper_linkage2.toml")
-    assert r.converged and r.objective_final < 1e-20
+    assert r.solved and r.objective_final < 1e-20
     assert r.design["L2B"] == pytest.approx(4.6672, abs=1e-4)  # taken from stage 1, held
     assert round(r.design["L23"], 2) == 57.29 and round(r.design["LC"], 2) == 5.87
 
@@ -93,7 +94,7 @@ def test_methods_agree_on_example1(fourbar):
     m = load_spec(EX / "fourbar_path.toml")
     for method in ("lm", "trf"):
         r = synthesize(m, method=method)
-        assert r.converged, method
+        assert r.solved, method
         for k in ("L1A", "L12", "L2B", "L13", "L23"):
             # squared-distance form: a length is defined up to its sign
             assert abs(r.design[k]) == pytest.approx(ref.design[k], rel=1e-6), (method, k)
@@ -102,5 +103,8 @@ def test_methods_agree_on_example1(fourbar):
 def test_not_converged_is_reported_honestly():
     m = load_spec(EX / "fourbar_path.toml")
     r = synthesize(m, max_iter=2)
-    assert not r.converged and r.status_name == "max_iterations"
+    assert not r.solved and r.outcome == "not_solved" and not r.accepted
+    assert r.stop_reason == "max_iter" and r.status_name == "max_iterations"
     assert "not converged" in r.message
+    # the same spec asked for a least-squares compromise is still not accepted at max_iter
+    assert synthesize(m, max_iter=2, goal="least_squares").outcome == "not_solved"

@@ -71,7 +71,7 @@ def test_failed_synthesis_keeps_an_existing_result(tmp_path):
                                                                  "line_search_points = 10\nmax_iter = 2"))
     assert main(["run", str(spec), "--out", str(out)]) == 1
     assert json.loads((out / "result.json").read_text()) == {"keep": True}
-    assert json.loads((out / "result.failed.json").read_text())["converged"] is False
+    assert json.loads((out / "result.failed.json").read_text())["solved"] is False
 
 
 def test_export_validate_regress_commands(tmp_path, capsys):
@@ -112,7 +112,7 @@ def test_paper_suspension_formulation_low_objective_but_mujoco_misses_the_target
     out = tmp_path / "paper"
     assert main(["run", str(EX / "five_link_paper.toml"), "--out", str(out)]) == 1
     res = json.loads((out / "result.json").read_text())
-    assert res["converged"] and res["objective"]["final"] < 1e-20
+    assert res["solved"] and res["objective"]["final"] < 1e-20
     checks = _checks(out)
     assert not checks["P3: MuJoCo sweep passes through the precision pose (max |Δ| / size)"]["ok"]
     camber = next(c for n, c in checks.items() if n.startswith("camber_deg at +100 mm"))

@@ -551,7 +551,7 @@ def test_exported_planar_crank_against_synth_analysis(tmp_path):
     from pathlib import Path
     model = spec.load_spec(Path(__file__).parent.parent / "examples" / "wiper_linkage1.toml")
     res = solve.synthesize(model, **spec.solver_options(model))
-    assert res.converged
+    assert res.solved
     pose = res.coordinates["1"]
     path = tmp_path / "wiper1.xml"
     mjcf.write_mjcf(path, mjcf.export_mjcf(model, res.design, pose))

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, is_vector
 
 
 class Anchor(ConstraintKind):
     name = "anchor"
-    functional = True
+    # minimum change: a preference, never required to vanish
+    role = "soft"
     fields = ("design", "point", "reference")
     required = ()
 
@@ -45,4 +46,6 @@ class Anchor(ConstraintKind):
             v = ctx.scalar("design")
             return cls(ctx.dim, 1), [v, ctx.reference_of(v, "reference")]
         v = ctx.entity("point")
-        return cls(ctx.dim, v.shape[1]), [v, ctx.reference_of(v, "reference")]
+        kind = cls(ctx.dim, v.shape[1])
+        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        return kind, [v, ctx.reference_of(v, "reference")]

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, segments
 
 
 class Angle(ConstraintKind):
     name = "angle"
+    length_power = 2  # default; build sets it from the operands
     fields = ("a", "b", "la", "lb", "angle", "angle_deg")
     required = ("a", "b")
     lengths = ("la", "lb")
@@ -27,6 +28,14 @@ class Angle(ConstraintKind):
         a1, a0, b1, b0, la, lb, th = args
         dot = np.einsum("ri,ri->r", a1 - a0, b1 - b0)
         return (dot - la[:, 0] * lb[:, 0] * np.cos(th[:, 0]))[:, None]
+
+    def measure(self, args):
+        """Angle between the operands minus θ, in degrees."""
+        a1, a0, b1, b0, la, lb, th = args
+        a, b = a1 - a0, b1 - b0
+        c = np.einsum("ri,ri->r", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1),
+                                                     1e-300)
+        return {"off": np.degrees(np.arccos(np.clip(c, -1.0, 1.0)) - th[:, 0]), "unit": "deg"}
 
     def compute_jacobian(self, args):
         a1, a0, b1, b0, la, lb, th = args
@@ -44,4 +53,6 @@ class Angle(ConstraintKind):
         la = ctx.scalar("la", default=1.0)
         lb = ctx.scalar("lb", default=1.0)
         th = ctx.angle("angle", "angle_deg")
-        return cls(ctx.dim), [a1, a0, b1, b0, la, lb, th]
+        kind = cls(ctx.dim)
+        kind.length_power = segments(fields, ("a", "b"))
+        return kind, [a1, a0, b1, b0, la, lb, th]

@@ -15,7 +15,7 @@ from .base import ConstraintKind
 
 class Angle2D(ConstraintKind):
     name = "angle2d"
-    functional = True
+    role = "functional"
     fields = ("point", "origin", "length", "angle_deg", "angle")
     required = ("point", "origin", "length")
     lengths = ("length",)
@@ -30,6 +30,15 @@ class Angle2D(ConstraintKind):
         p, o, L, psi = args
         d = (p - o) / L
         return d - np.concatenate([np.cos(psi), np.sin(psi)], axis=1)
+
+    def measure(self, args):
+        """Angle off in degrees (wrapped to ±180) and radius off |p − o| − L (length)."""
+        p, o, L, psi = args
+        d = p - o
+        off = np.arctan2(d[:, 1], d[:, 0]) - psi[:, 0]
+        off = (off + np.pi) % (2 * np.pi) - np.pi
+        return {"off": np.degrees(off), "unit": "deg",
+                "radius_off": np.linalg.norm(d, axis=1) - np.abs(L[:, 0]), "radius": np.abs(L[:, 0])}
 
     def compute_jacobian(self, args):
         p, o, L, psi = args

@@ -22,27 +22,81 @@ class ArgSpec:
     size: int | str
 
 
+ROLES = ("geometric", "functional", "guard", "soft")
+
+
 class ConstraintKind:
     """A family of equations Φ(args) = 0, vectorised over rows.
 
-    Subclasses set ``name``, ``functional`` and implement :meth:`args_of` (how many entries each
+    Subclasses set ``name`` and ``role`` and implement :meth:`arg_sizes` (how many entries each
     argument has), :meth:`n_eq`, :meth:`compute_error` and :meth:`compute_jacobian`, and
     :meth:`build`, which turns spec fields into argument references through a
     :class:`synth.model.BuildContext`.
+
+    A kind declares what its rows are, so no caller keeps lists of kind names:
+
+    ``role``
+        ``"geometric"`` — a fact about the mechanism (rigid lengths, joints): a hard equation of
+        synthesis and of kinematic analysis. ``"functional"`` — a design requirement stated per
+        precision point (path, guidance, function generation): a hard equation of synthesis, a
+        *target* with its own unit and optional tolerance, dropped by kinematic analysis.
+        ``"guard"`` — a requirement that keeps the design away from singular configurations
+        (``linedet``): hard in synthesis, not a target, dropped by kinematic analysis. ``"soft"``
+        — a regularisation row (``anchor``, minimum change): never required to vanish.
+    ``functional``
+        Derived: True for every role but geometric (what :meth:`synth.model.Model.compile`'s
+        ``include_functional`` and the analysis filters have always read).
+    ``per_configuration``
+        The kind describes one configuration of the mechanism, so kinematic analysis keeps it
+        (True for geometric kinds; an instance may still not, see :func:`describes_configuration`).
+    ``invariant_along_motion``
+        The row holds by continuity along any motion once it holds at the start (handedness,
+        ``triple``): a redundant equation in kinematic analysis, which may drop it.
+    ``length_power``
+        Length dimension k of each row's residual (distance rows length², angle2d rows
+        dimensionless, positions length): a row is judged against ``tol · size**k``.
+        ``build`` sets it per instance where it depends on the operands (unit vector or segment).
     """
 
     name: ClassVar[str] = ""
-    #: Functional constraints state design requirements; kinematic analysis drops them.
+    role: ClassVar[str] = "geometric"
+    #: Derived from ``role`` in ``__init_subclass__``: True unless the kind is geometric.
     functional: ClassVar[bool] = False
+    per_configuration: ClassVar[bool] = True
+    invariant_along_motion: ClassVar[bool] = False
+    length_power: int = 0
     #: Fields the spec may give for this kind (besides kind/name/weight/at).
     fields: ClassVar[tuple[str, ...]] = ()
     required: ClassVar[tuple[str, ...]] = ()
     #: Fields that are lengths: the spec loader requires them positive (literal or initial value).
     lengths: ClassVar[tuple[str, ...]] = ()
 
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if cls.role not in ROLES:
+            raise TypeError(f"{cls.__name__}.role must be one of {ROLES}, got {cls.role!r}")
+        cls.functional = cls.role != "geometric"
+        if "per_configuration" not in cls.__dict__:
+            cls.per_configuration = cls.role == "geometric"
+
     def __init__(self, dim: int, **params: Any) -> None:
         self.dim = dim
         self.params = params
+
+    @property
+    def hard(self) -> bool:
+        """Rows that must vanish for a synthesis to be solved (every role but soft)."""
+        return self.role != "soft"
+
+    def row_powers(self) -> np.ndarray:
+        """Length dimension of each of the :meth:`n_eq` rows (see ``length_power``)."""
+        return np.full(self.n_eq(), self.length_power, dtype=int)
+
+    def measure(self, args: list[np.ndarray]) -> dict[str, Any] | None:
+        """How far each row (precision point) is from its target in the target's own unit:
+        ``{"off": (R,), "unit": "length" | "deg" | "1", ...}``; None when the kind has no unit
+        of its own beyond its residual (then the residual, in length**k, is reported)."""
+        return None
 
     def arg_sizes(self) -> list[int]:
         """Entries of each argument (its width in ``z``)."""
@@ -109,3 +163,34 @@ def skew(a: np.ndarray) -> np.ndarray:
         ],
         axis=1,
     )
+
+
+def _strings(v: Any):
+    if isinstance(v, str):
+        yield v
+    elif isinstance(v, (list, tuple)):
+        for x in v:
+            yield from _strings(x)
+
+
+def describes_configuration(kind: type[ConstraintKind] | ConstraintKind, fields: dict[str, Any],
+                            at: list[str] | None = None) -> bool:
+    """Whether one declared constraint is a fact about a single configuration of the mechanism
+    (kinematic analysis keeps it): its kind is ``per_configuration``, it is not restricted to
+    some precision points (``at``), it ties no precision points together (``name@pp``) and no
+    field has a value per precision point (``{pp: value}``, e.g. a branch guard)."""
+    return (kind.per_configuration and at is None
+            and not any("@" in s for v in fields.values() for s in _strings(v))
+            and not any(isinstance(v, dict) for v in fields.values()))
+
+
+def segments(fields: dict[str, Any], names: tuple[str, ...]) -> int:
+    """How many of the operands ``names`` are segments ``[p, q]`` (a length each) rather than
+    unit vectors (dimensionless): the length power of a product of operands."""
+    return sum(1 for n in names if n in fields and not isinstance(fields[n], str))
+
+
+def is_vector(ctx: Any, ref: Any) -> bool:
+    """Whether the entity reference ``name`` / ``name@pp`` names a unit vector."""
+    ent = ctx.layout.model.entities.get(str(ref).partition("@")[0])
+    return bool(ent is not None and ent.vector)

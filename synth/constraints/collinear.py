@@ -5,11 +5,12 @@ Three scalar rows of which two are independent; the solvers accept the redundant
 
 from __future__ import annotations
 
-from .base import ConstraintKind, cross3, skew
+from .base import ConstraintKind, cross3, segments, skew
 
 
 class Collinear(ConstraintKind):
     name = "collinear"
+    length_power = 2  # default; build sets it from the operands
     fields = ("a", "b")
     required = ("a", "b")
 
@@ -36,4 +37,6 @@ class Collinear(ConstraintKind):
             ctx.fail("kind", "collinear needs a spatial mechanism (dim = 3); use cross2d in 2D")
         a1, a0 = ctx.operand("a")
         b1, b0 = ctx.operand("b")
-        return cls(3), [a1, a0, b1, b0]
+        kind = cls(3)
+        kind.length_power = segments(fields, ("a", "b"))
+        return kind, [a1, a0, b1, b0]

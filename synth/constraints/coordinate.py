@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, is_vector
 
 
 class Coordinate(ConstraintKind):
     name = "coordinate"
+    length_power = 1  # default; build sets it from the operands
     fields = ("point", "axis", "value")
     required = ("point", "axis", "value")
 
@@ -35,4 +36,7 @@ class Coordinate(ConstraintKind):
     @classmethod
     def build(cls, fields, ctx):
         axis = ctx.axis("axis")
-        return cls(ctx.dim, axis), [ctx.entity("point"), ctx.scalar("value", per_row=True)]
+        kind = cls(ctx.dim, axis)
+        idx = [ctx.entity("point"), ctx.scalar("value", per_row=True)]
+        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        return kind, idx

@@ -17,6 +17,7 @@ class Cross2D(ConstraintKind):
     name = "cross2d"
     fields = ("points", "value")
     required = ("points",)
+    length_power = 2
 
     def arg_sizes(self) -> list[int]:
         return [2, 2, 2, 1]

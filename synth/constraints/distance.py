@@ -12,6 +12,7 @@ class Distance(ConstraintKind):
     fields = ("points", "length")
     required = ("points", "length")
     lengths = ("length",)
+    length_power = 2
 
     def arg_sizes(self) -> list[int]:
         return [self.dim, self.dim, 1]
@@ -23,6 +24,11 @@ class Distance(ConstraintKind):
         p, q, L = args
         d = p - q
         return (np.einsum("ri,ri->r", d, d) - L[:, 0] ** 2)[:, None]
+
+    def measure(self, args):
+        """|p − q| − |L| (length)."""
+        p, q, L = args
+        return {"off": np.linalg.norm(p - q, axis=1) - np.abs(L[:, 0]), "unit": "length"}
 
     def compute_jacobian(self, args):
         p, q, L = args

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, segments
 
 
 class Dot(ConstraintKind):
     name = "dot"
+    length_power = 2  # default; build sets it from the operands
     fields = ("a", "b", "value")
     required = ("a", "b", "value")
 
@@ -36,4 +37,6 @@ class Dot(ConstraintKind):
     def build(cls, fields, ctx):
         a1, a0 = ctx.operand("a")
         b1, b0 = ctx.operand("b")
-        return cls(ctx.dim), [a1, a0, b1, b0, ctx.scalar("value")]
+        kind = cls(ctx.dim)
+        kind.length_power = segments(fields, ("a", "b"))
+        return kind, [a1, a0, b1, b0, ctx.scalar("value")]

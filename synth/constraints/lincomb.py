@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, is_vector
 
 
 class LinComb(ConstraintKind):
     name = "lincomb"
+    length_power = 1  # default; build sets it from the operands
     fields = ("point", "origin", "basis", "coefficients")
     required = ("point", "basis", "coefficients")
 
@@ -70,4 +71,6 @@ class LinComb(ConstraintKind):
         for j in range(len(basis)):
             idx += list(ctx.operand("basis", j))
         idx += [ctx.scalar("coefficients", index=j) for j in range(len(coefs))]
-        return cls(ctx.dim, len(basis)), idx
+        kind = cls(ctx.dim, len(basis))
+        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        return kind, idx

@@ -9,7 +9,8 @@ the assembly mode and changes only through a singularity; holding V per precisio
 zero (a design variable with a bound) keeps every precision pose on the assembly mode and on the
 side of the limit positions it started on — the spatial counterpart of a ``cross2d`` branch guard.
 The value does not depend on the origin (moving it multiplies the line matrix by a unimodular
-block matrix). Units: length⁹ for segment lines (length³ for each unit-vector line less); scale
+block matrix). Units: length⁹ when all six lines are segments, one power less for each unit-vector
+line (scaling every length by s scales each segment row by s and the three moment columns by s); scale
 the row with its weight.
 
 Give ``value`` (an equation; a number or a design variable, per precision point allowed) or a
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, is_vector
 
 
 def _cofactors(M: np.ndarray) -> np.ndarray:
@@ -48,9 +49,10 @@ def _cofactors(M: np.ndarray) -> np.ndarray:
 
 class LineDet(ConstraintKind):
     name = "linedet"
-    # a requirement on the design (keep away from singularities), not a joint: kinematic
-    # analysis drops it
-    functional = True
+    length_power = 9  # default; build sets it from the operands
+    # a requirement on the design (keep away from singularities), not a joint: hard in synthesis,
+    # not a target, and kinematic analysis drops it
+    role = "guard"
     fields = ("lines", "value", "max", "min")
     required = ("lines",)
 
@@ -125,4 +127,7 @@ class LineDet(ConstraintKind):
         side = given[0] if given[0] != "value" else "eq"
         if side != "eq" and not isinstance(fields[given[0]], (int, float)):
             ctx.fail(given[0], f"expected a number, got {fields[given[0]]!r}")
-        return cls(3, side), idx + [ctx.scalar(given[0], per_row=True)]
+        kind = cls(3, side)
+        # scaling every length by s scales a segment line's row by s and every moment column by s
+        kind.length_power = 3 + sum(1 for ln in lines if not is_vector(ctx, ln[1]))
+        return kind, idx + [ctx.scalar(given[0], per_row=True)]

@@ -15,6 +15,7 @@ class Local2D(ConstraintKind):
     name = "local2d"
     fields = ("point", "origin", "axis", "xi", "eta")
     required = ("point", "origin", "axis", "xi", "eta")
+    length_power = 1
 
     def arg_sizes(self) -> list[int]:
         return [2, 2, 2, 1, 1]

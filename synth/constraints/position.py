@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, is_vector
 
 
 class Position(ConstraintKind):
     name = "position"
-    functional = True
+    role = "functional"
+    length_power = 1  # default; build sets it from the operands
     fields = ("point", "target", "components")
     required = ("point", "target")
 
@@ -28,6 +29,12 @@ class Position(ConstraintKind):
         p, t = args
         return p[:, list(self.components)] - t
 
+    def measure(self, args):
+        """Distance from the target (length; dimensionless for a unit vector)."""
+        p, t = args
+        off = np.linalg.norm(p[:, list(self.components)] - t, axis=1)
+        return {"off": off, "unit": "length" if self.length_power == 1 else "1"}
+
     def compute_jacobian(self, args):
         p, t = args
         m = len(self.components)
@@ -38,4 +45,7 @@ class Position(ConstraintKind):
     @classmethod
     def build(cls, fields, ctx):
         comps = ctx.components("components")
-        return cls(ctx.dim, comps), [ctx.entity("point"), ctx.per_row("target", len(comps))]
+        kind = cls(ctx.dim, comps)
+        idx = [ctx.entity("point"), ctx.per_row("target", len(comps))]
+        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        return kind, idx

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, cross3
+from .base import ConstraintKind, cross3, segments
 
 
 class Triple(ConstraintKind):
     name = "triple"
+    length_power = 3  # default; build sets it from the operands
     fields = ("a", "b", "c", "value")
     required = ("a", "b", "c", "value")
+    # a body cannot turn into its mirror image along a continuous motion
+    invariant_along_motion = True
 
     def arg_sizes(self) -> list[int]:
         return [3] * 6 + [1]
@@ -43,4 +46,6 @@ class Triple(ConstraintKind):
         a1, a0 = ctx.operand("a")
         b1, b0 = ctx.operand("b")
         c1, c0 = ctx.operand("c")
-        return cls(3), [a1, a0, b1, b0, c1, c0, ctx.scalar("value")]
+        kind = cls(3)
+        kind.length_power = segments(fields, ("a", "b", "c"))
+        return kind, [a1, a0, b1, b0, c1, c0, ctx.scalar("value")]

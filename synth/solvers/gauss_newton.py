@@ -36,9 +36,12 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     f = float(r @ r)
     trace = Trace()
     trace.add(x, f)
+    if not np.isfinite(f):
+        return RawResult(x=x, status=-1, message=f"ΦᵀΦ = {f} at the start", iterations=0,
+                         trace=trace, method="gn", stop_reason="diverged")
     cap = step_fraction * max(np.linalg.norm(x), 1e-300) if step_fraction else np.inf
     n = max(int(line_search_points), 1)
-    status, message = 0, f"not converged in {max_iter} iterations"
+    status, message, stop = 0, f"not converged in {max_iter} iterations", "max_iter"
     it = 0
     structure = getattr(problem, "block_structure", None)
     batched = hasattr(problem, "residuals")
@@ -48,18 +51,18 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         and problem.nx <= DENSE_LIMIT else problem.jacobian
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
-            status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
+            status, message, stop, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", "solved", it - 1
             break
         J = jac(x)
         try:
             dx, g = normal_step(J, r, structure=structure)
         except np.linalg.LinAlgError as e:
-            status, message = -1, f"iteration {it}: {e}"
+            status, message, stop = -1, f"iteration {it}: {e}", "singular"
             break
         pred = predicted_reduction(J, g, dx)
         if pred <= ftol * f:
-            status, message, it = 2, (f"stationary: Gauss-Newton step predicts a relative "
-                                      f"decrease of {pred / f:.2g}"), it - 1
+            status, message, stop, it = 2, (f"stationary: Gauss-Newton step predicts a relative "
+                                            f"decrease of {pred / f:.2g}"), "stationary", it - 1
             break
         norm = np.linalg.norm(dx)
         if norm > cap:
@@ -86,14 +89,14 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
                 break
             span /= n
         if best_x is None:
-            status, message = -1, (f"iteration {it}: no trial point along the increment "
-                                   f"decreased ΦᵀΦ = {f:.6g}")
+            status, message, stop = -1, (f"iteration {it}: no trial point along the increment "
+                                         f"decreased ΦᵀΦ = {f:.6g}"), "line_search_failed"
             break
         step = np.linalg.norm(best_x - x)
         x, r, f = best_x, best_r, best_f
         trace.add(x, f)
         if step <= xtol * (xtol + np.linalg.norm(x)):
-            status, message = 3, f"step {step:.2g} below xtol"
+            status, message, stop = 3, f"step {step:.2g} below xtol", "small_step"
             break
     return RawResult(x=x, status=status, message=message, iterations=it, trace=trace,
-                     method="gn")
+                     method="gn", stop_reason=stop)

@@ -18,8 +18,11 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
     f = float(r @ r)
     trace = Trace()
     trace.add(x, f)
+    if not np.isfinite(f):
+        return RawResult(x=x, status=-1, message=f"ΦᵀΦ = {f} at the start", iterations=0,
+                         trace=trace, method="lm", stop_reason="diverged")
     mu, nu = tau, 2.0
-    status, message = 0, f"not converged in {max_iter} iterations"
+    status, message, stop = 0, f"not converged in {max_iter} iterations", "max_iter"
     it = 0
     # small systems are solved dense (normal_step): skip building a sparse matrix for them
     jac = problem.jacobian_dense if hasattr(problem, "jacobian_dense") \
@@ -28,15 +31,16 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
     structure = getattr(problem, "block_structure", None)
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
-            status, message, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
+            status, message, stop, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", "solved", it - 1
             break
         try:
             dx_gn, g = normal_step(J, r, structure=structure)
         except np.linalg.LinAlgError as e:
-            status, message = -1, f"iteration {it}: {e}"
+            status, message, stop = -1, f"iteration {it}: {e}", "singular"
             break
         if predicted_reduction(J, g, dx_gn) <= ftol * f:
-            status, message, it = 2, "stationary: Gauss-Newton step predicts no decrease", it - 1
+            status, message, stop, it = (2, "stationary: Gauss-Newton step predicts no decrease",
+                                         "stationary", it - 1)
             break
         dx, _ = normal_step(J, r, damping=mu, structure=structure)
         xt = project(x + dx, lo, hi)
@@ -51,14 +55,15 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
             nu = 2.0
             if step <= xtol * (xtol + np.linalg.norm(x)):
-                status, message = 3, f"step {step:.2g} below xtol"
+                status, message, stop = 3, f"step {step:.2g} below xtol", "small_step"
                 break
             J = jac(x)
         else:
             mu *= nu
             nu *= 2.0
             if mu > 1e16:
-                status, message = -1, f"iteration {it}: damping grew past 1e16 without a decrease"
+                status, message, stop = (-1, f"iteration {it}: damping grew past 1e16 without a decrease",
+                                         "damping_limit")
                 break
     return RawResult(x=x, status=status, message=message, iterations=it, trace=trace,
-                     method="lm")
+                     method="lm", stop_reason=stop)

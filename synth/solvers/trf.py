@@ -11,6 +11,11 @@ import numpy as np
 from ..result import RawResult
 from .common import Trace
 
+#: scipy's status → (ours, stop reason): 1 gtol (gradient vanished), 2 ftol (no cost decrease),
+#: 3 xtol (step too small), 4 ftol and xtol; 0 max_nfev; -1 improper input
+_SCIPY = {1: (2, "stationary"), 2: (2, "stationary"), 3: (3, "small_step"), 4: (3, "small_step"),
+          0: (0, "max_iter"), -1: (-1, "failed")}
+
 
 def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
         xtol: float = 1e-14, gtol: float = 1e-14, cost_tol: float = 1e-24) -> RawResult:
@@ -19,7 +24,11 @@ def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
     lo, hi = problem.lower, problem.upper
     x0 = np.minimum(np.maximum(np.asarray(x0, float), lo), hi)
     trace = Trace()
-    trace.add(x0, problem.cost(x0))
+    f0 = problem.cost(x0)
+    trace.add(x0, f0)
+    if not np.isfinite(f0):  # scipy would raise; a residual that is not finite is a failed start
+        return RawResult(x=x0, status=-1, message=f"ΦᵀΦ = {f0} at the start", iterations=0,
+                         trace=trace, method="trf", stop_reason="diverged")
     # keep strictly inside the bounds: trf requires it
     inside = x0.copy()
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
@@ -31,12 +40,9 @@ def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
     f = problem.cost(sol.x)
     trace.add(sol.x, f)
     if f <= cost_tol:
-        status, message = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol"
-    elif sol.status > 0:
-        status, message = 2, f"scipy least_squares: {sol.message}"
-    elif sol.status == 0:
-        status, message = 0, f"scipy least_squares: {sol.message}"
+        status, stop, message = 1, "solved", f"ΦᵀΦ = {f:.3g} ≤ cost_tol"
     else:
-        status, message = -1, f"scipy least_squares: {sol.message}"
+        status, stop = _SCIPY.get(int(sol.status), (-1, "failed"))
+        message = f"scipy least_squares: {sol.message}"
     return RawResult(x=sol.x, status=status, message=message, iterations=int(sol.nfev),
-                     trace=trace, method="trf")
+                     trace=trace, method="trf", stop_reason=stop)
