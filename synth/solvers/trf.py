@@ -34,9 +34,16 @@ def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     inside = np.where(inside <= lo, lo + 1e-10 * span, inside)
     inside = np.where(inside >= hi, hi - 1e-10 * span, inside)
-    sol = least_squares(problem.residual, inside, jac=problem.jacobian, bounds=(lo, hi),
-                        method="trf", x_scale="jac", ftol=ftol, xtol=xtol, gtol=gtol,
-                        max_nfev=max_iter, tr_solver="lsmr")
+    # scipy's lsmr trust region works in a 2-D subspace and fails on one unknown: solve it exactly
+    one = problem.nx < 2
+    jac = (lambda x: np.atleast_2d(problem.jacobian(x).toarray())) if one else problem.jacobian
+    try:
+        sol = least_squares(problem.residual, inside, jac=jac, bounds=(lo, hi),
+                            method="trf", x_scale="jac", ftol=ftol, xtol=xtol, gtol=gtol,
+                            max_nfev=max_iter, tr_solver="exact" if one else "lsmr")
+    except ValueError as e:  # scipy refuses a Jacobian or residual that is not finite
+        return RawResult(x=x0, status=-1, message=f"scipy least_squares: {e}", iterations=0,
+                         trace=trace, method="trf", stop_reason="failed")
     f = problem.cost(sol.x)
     trace.add(sol.x, f)
     if f <= cost_tol:
