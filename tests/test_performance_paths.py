@@ -120,14 +120,11 @@ def test_block_structure_detection():
 @pytest.mark.parametrize("name,p", [(n, p) for n, p in PROBLEMS if p.block_structure is not None],
                          ids=[n for n, p in PROBLEMS if p.block_structure is not None])
 def test_block_normal_step_equals_sparse(name, p, damping):
-    import synth.solvers.common as common
-
     bs = p.block_structure
     assert isinstance(bs, BlockArrow)
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
     J, r = p.jacobian(x), p.residual(x)
     dx, g = bs.normal_step(J.data, r, damping=damping)
-    assert common.DENSE_LIMIT >= 0
     # reference: the assembled normal equations, dense
     A = (J.T @ J).toarray()
     d = np.diag(A)
@@ -156,10 +153,23 @@ def test_sparse_fallback_normal_step_large(monkeypatch):
     np.testing.assert_allclose(sparse, dense, rtol=1e-8, atol=1e-10 * np.abs(dense).max())
 
 
-def test_singular_normal_equations_raise():
+def test_all_zero_normal_equations_give_a_zero_step():
     J = sp.csr_matrix(np.zeros((3, 2)))
     dx, _ = normal_step(J, np.ones(3))  # the floor keeps an all-zero system solvable
     assert np.all(dx == 0)
+
+
+@pytest.mark.parametrize("dense", [True, False])
+def test_singular_normal_equations_raise(monkeypatch, dense):
+    """A Jacobian that is not finite makes the step non-finite: LinAlgError, which the methods
+    turn into stop reason "singular"."""
+    import synth.solvers.common as common
+
+    if not dense:
+        monkeypatch.setattr(common, "DENSE_LIMIT", 0)
+    J = sp.csr_matrix(np.array([[np.nan, 0.0], [0.0, 1.0], [1.0, 1.0]]))
+    with pytest.raises(np.linalg.LinAlgError):
+        normal_step(J, np.ones(3))
 
 
 @pytest.mark.parametrize("name,p", [(n, p) for n, p in PROBLEMS if p.block_structure is not None],
@@ -189,12 +199,31 @@ def test_rank_deficient_block_rank():
 
 
 @pytest.mark.parametrize("method", ["gn", "lm"])
-def test_solvers_agree_with_and_without_structure(method):
-    """The same solve with the block path disabled reaches the same design."""
+def test_solvers_agree_with_and_without_structure(method, monkeypatch):
+    """The same solve with the block path disabled reaches the same design. The toy has 42
+    unknowns, below DENSE_LIMIT: the limit is lowered to 0 so that the block path is really
+    taken (counted), and then the general sparse (SuperLU) path."""
+    import importlib
+
+    # the package re-exports the functions under the modules' names: fetch the modules themselves
+    for name in ("common", "gauss_newton", "levenberg_marquardt"):
+        monkeypatch.setattr(importlib.import_module(f"synth.solvers.{name}"), "DENSE_LIMIT", 0)
     p = _spatial_model().compile()
+    assert p.block_structure is not None
+    calls = []
+    real = BlockArrow.normal_step
+
+    def counted(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(BlockArrow, "normal_step", counted)
     fast = solve(p, method=method)
-    p._block_structure = None  # force the general sparse/dense path
+    assert len(calls) >= fast.iterations > 0  # every step went through the block elimination
+    p._block_structure = None  # force the general sparse path
+    calls.clear()
     plain = solve(p, method=method)
+    assert calls == []
     assert fast.status == plain.status
     assert abs(fast.objective_final - plain.objective_final) <= 1e-10 + 1e-6 * plain.objective_final
     for k in plain.design:
