@@ -205,15 +205,21 @@ def test_angle2d_measures_degrees_and_radius():
 
 
 def test_length_power_of_operands():
-    m = load_spec(EX / "five_link.toml")
+    """A product's length power counts its segment operands (a unit vector is dimensionless)."""
+    m = Model(3, ["1"])
+    m.point("A", fixed=[0.0, 0.0, 0.0])
+    m.point("B", fixed=[1.0, 0.0, 0.0])
+    m.point("C", fixed=[0.0, 1.0, 0.0])
+    m.vector("u", fixed=[0.0, 0.0, 1.0])
+    m.add("dot", a="u", b="u", value=1.0, label="uu")
+    m.add("dot", a="u", b=["A", "B"], value=0.0, label="u-seg")
+    m.add("dot", a=["A", "C"], b=["A", "B"], value=0.0, label="seg-seg")
+    m.add("triple", a=["A", "B"], b=["A", "C"], c="u", value=1.0, label="triple")
+    m.add("position", point="u", target=[0.0, 0.0, 1.0], label="pos-u")
+    m.add("position", point="B", target=[1.0, 0.0, 0.0], label="pos-B")
     p = m.compile()
-    powers = {(i.kind.name, i.kind.length_power) for i in p.instances}
-    assert ("distance", 2) in powers and ("lincomb", 1) in powers
-    dots = {i.label: i.kind.length_power for i in p.instances if i.kind.name == "dot"}
-    for d in m.constraints:
-        if d.label in dots:
-            segs = sum(not isinstance(d.fields[f], str) for f in ("a", "b"))
-            assert dots[d.label] == segs, d.label
+    powers = {i.label: i.kind.length_power for i in p.instances + p.checks}
+    assert powers == {"uu": 0, "u-seg": 1, "seg-seg": 2, "triple": 2, "pos-u": 0, "pos-B": 1}
 
 
 # -- roles and per_configuration --------------------------------------------------------------------
