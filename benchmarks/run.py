@@ -244,10 +244,10 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
         st = r.strategy
         ok = st.ok
         tab.row("motion", f"{name} motion strategy", time=t, baseline_time=tb,
-                converged=bool(r.converged), motion_ok=ok,
+                accepted=bool(r.accepted), motion_ok=ok,
                 time_synthesis=st.time_synthesis, time_check=st.time_check,
                 stages=len(st.stages), iterations=r.iterations,
-                extra=f"stages {len(st.stages)}, converged {r.converged}, motion ok {ok}; "
+                extra=f"stages {len(st.stages)}, accepted {r.accepted}, motion ok {ok}; "
                       f"base = one plain solve (×<1: the extra work)")
         if first:
             tab.target("motion-valid five-link (five_link_motion.toml) ≤ 0.5 s", t["median_s"],

@@ -238,7 +238,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
     res_d = json.loads(json.dumps(result.to_dict(), default=_plain))
     res_d["spec"] = str(Path(spec).resolve())
-    if not result.converged:
+    if not result.accepted:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
         # earlier good result.json stays beside this run's result.failed.json
         with OutputSet(outdir, carry_previous=True,

@@ -264,7 +264,7 @@ def design_from_pose(model: Model, pose: Coords, pp: str | None = None) -> dict[
     m.constraints = configuration_constraints(model)
     p = m.compile()
     res = solve(p, method="gn", step_fraction=0.0, line_search_points=1, max_iter=50)
-    if not res.converged or res.objective_final > 1e-20:
+    if not res.solved or res.objective_final > 1e-20:
         raise ValueError(f"the pose does not determine a consistent design: {res.message}, "
                          f"ΦᵀΦ = {res.objective_final:.3g}")
     return res.design

@@ -89,7 +89,7 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
     opts = solver_options(model)
     opts.update(solver)
     opts.pop("method", None)  # the stages use the paper's Gauss-Newton (or the reduced method)
-    opts.pop("goal", None)
+    goal = opts.pop("goal", None) or model.meta.get("solver", {}).get("goal", "exact")
     start = cfg.get("start", "spec") if start is None else start
     cont = model.meta.get("solver", {}).get("continuation", False) if continuation is None \
         else continuation
@@ -130,9 +130,9 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
             else restrict(work, pps)
         ts = time.perf_counter()
         if pose_mode == "analysis":
-            res = solve_on_motion(sub, {p: travel[p] for p in pps}, **opts)
+            res = solve_on_motion(sub, {p: travel[p] for p in pps}, goal=goal, **opts)
         else:
-            res = solve(sub.compile(), method="gn", **opts)
+            res = solve(sub.compile(), method="gn", goal=goal, **opts)
         log.append({"precision_points": list(pps), "iterations": res.iterations,
                     "objective_initial": res.objective_initial,
                     "objective_final": res.objective_final, "status": res.status_name,

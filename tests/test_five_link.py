@@ -108,7 +108,7 @@ def test_paper_formulation_fails_on_the_motion():
     m = load_spec(EXAMPLES / "five_link_paper.toml")
     sr = synthesize_on_motion(m)
     assert sr.strategy.motion is None    # motion_check = false: the paper did not look
-    assert sr.converged and sr.objective_final < 1e-20
+    assert sr.solved and sr.objective_final < 1e-20
     rep = motion_check(sr.strategy.model, sr, baseline=m)
     assert not rep.ok and not rep.branch_ok and not rep.targets_ok
     row = {r["precision_point"]: r for r in rep.precision_points}
@@ -178,7 +178,7 @@ def test_motion_valid_design():
     continuation, poses by analysis: the continuous sweep meets the targets at ±100 mm."""
     m = load_spec(EXAMPLES / "five_link_motion.toml")
     sr = synthesize_on_motion(m)
-    assert sr.converged, sr.message
+    assert sr.accepted, sr.message
     _acceptance(sr.strategy.motion, result=sr)
     assert len(sr.strategy.stages) == 2 and sr.strategy.stages[0]["precision_points"] == ["2"]
     # between the precision points the camber wanders (three points fix it only there)
@@ -190,6 +190,6 @@ def test_curve_design():
     """Camber and lateral prescribed at 21 travel values: |camber| ≤ 0.05° on the whole sweep."""
     m = load_spec(EXAMPLES / "five_link_curve.toml")
     sr = synthesize_on_motion(m)
-    assert sr.converged, sr.message
+    assert sr.accepted, sr.message
     _acceptance(sr.strategy.motion, worst_camber=0.05, result=sr)
     assert sr.strategy.motion.worst_lateral_error < 0.0005

@@ -89,7 +89,7 @@ def old_set(tmp_path_factory):
     m = _assert_one_complete_set(out)
     assert m["carried_over_from"] == first["id"] and m["verdict"] == "synthesis did not converge"
     assert (out / "result.failed.json").exists() and (out / "coupler_path.png").exists()
-    assert json.loads((out / "result.json").read_text())["converged"] is True  # the good result kept
+    assert json.loads((out / "result.json").read_text())["accepted"] is True  # the good result kept
     assert _staging(out) == [] and len([n for n in os.listdir(store_of(out)) if not n.startswith(".")]) == 1
     return base
 

@@ -18,8 +18,9 @@ import scipy.sparse.linalg as spla
 from ..constraints import KINDS
 from ..errors import SpecError
 from ..model import Model
+from ..outcome import assess
 from ..problem import Problem
-from ..result import RankReport, SynthesisResult
+from ..result import STOP_OF_STATUS, RankReport, SynthesisResult
 from .common import Trace
 
 
@@ -156,7 +157,7 @@ def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, tra
 def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | None = None, *,
                     max_iter: int = 100, cost_tol: float = 1e-20, ftol: float = 1e-10,
                     xtol: float = 1e-12, rtol: float = 1e-3, jump_ratio: float = 0.3,
-                    polish: float = 0.1, polish_iter: int = 20,
+                    polish: float = 0.1, polish_iter: int = 20, goal: str = "exact",
                     **_ignored: Any) -> SynthesisResult:
     """Synthesis with the precision poses solved by kinematic analysis (:class:`MotionProblem`).
 
@@ -200,7 +201,8 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
         design_initial=orig.design_values(orig.x0), design=orig.design_values(x),
         coordinates=orig.coordinates(x), constraints=[asdict(c) for c in report[:n_inst]],
         checks=[asdict(c) for c in report[n_inst:]], rank=_design_rank(mp, q, b),
-        history=trace.x, cost_history=trace.cost)
+        history=trace.x, cost_history=trace.cost, goal=goal,
+        assessment=assess(orig, x, STOP_OF_STATUS.get(status, "failed"), goal))
 
 
 def _design_rank(mp: MotionProblem, q: np.ndarray, b: np.ndarray) -> RankReport:
