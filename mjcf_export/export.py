@@ -1,11 +1,14 @@
-"""Write a synthesised mechanism as MJCF text (see the package docstring for the conventions)."""
+"""Write a synthesised mechanism as MJCF text (see the package docstring for the conventions).
+
+This module reads the mechanism (which rigid groups exist, how each constraint appears in MuJoCo,
+the assembled pose); :mod:`mjcf_export.topology` lays out the tree and :mod:`mjcf_export.writer`
+writes the XML. Inputs are checked first by :mod:`mjcf_export.inputs`.
+"""
 
 from __future__ import annotations
 
 import math
 import os
-import xml.etree.ElementTree as ET
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -13,66 +16,13 @@ import numpy as np
 from synth.io import atomic_write_text
 from synth.model import Model
 
-from .names import Registry, derived, escape
-from .topology import Node, Plan, plan
+from .errors import ExportError
+from .inputs import check_meta, check_pose_entities, full_design, point_coords
+from .text import quote
+from .topology import MAX_DEPTH, plan
+from .writer import FORMAT, INTEGRATORS, Writer
 
-FORMAT = "natsynth-mjcf 1"
-
-# Quasi-static settings measured in shared/docs/mujoco-notes.md (mujoco 4.0.1): stiff equalities
-# (timeconst 1e-4 with refsafe off) and a Newton solver to 1e-12 settle a closed loop in a few steps.
-INTEGRATORS: dict[str, dict[str, str]] = {
-    "discrete": {"timestep": "0.01", "solref": "0.0001 1"},
-    "implicitfast": {"timestep": "0.001", "solref": "0.002 1"},
-}
-SOLIMP = "0.99 0.9999 0.001 0.5 2"
-DAMPING_RATE = 50.0   # 1/s: joint damping = rate × (body mass or mass·L²); ~50 in the notes
-ARMATURE_RATIO = 1e-3  # armature as a fraction of the body inertia scale: keeps M well conditioned
-
-RGBA = {
-    "link": "0.30 0.50 0.80 1",
-    "pin": "0.85 0.85 0.85 1",
-    "ground": "0.45 0.45 0.45 1",
-    "rod": "0.85 0.45 0.20 1",
-    "wheel": "0.15 0.15 0.15 0.6",
-    "point": "0.90 0.20 0.20 1",
-    "slider": "0.35 0.65 0.35 1",
-}
-
-
-class ExportError(ValueError):
-    """The model, design and pose cannot be written as a consistent MJCF file."""
-
-
-TINY = 1e-14  # |x| below this is written as 0 (see _f)
-
-
-def _f(x: float) -> str:
-    """Shortest text that reads back as the same double (repr), without a trailing ``.0``.
-
-    Magnitudes below :data:`TINY` become ``0``: MuJoCo 4.0.1's XML writer drops values within
-    ~1e-15 of their default (measured for site ``pos`` and joint ``ref``), so a re-saved file would
-    otherwise differ from ours (e.g. a crank ``ref`` of 1e-26 rad written back as 0).
-    """
-    x = float(x)
-    if abs(x) < TINY:
-        return "0"  # also turns -0.0 into 0
-    s = repr(x)
-    return s[:-2] if s.endswith(".0") else s
-
-
-def _v(xs: Sequence[float] | np.ndarray) -> str:
-    return " ".join(_f(x) for x in xs)
-
-
-def _sub(parent: ET.Element, tag: str, **attrs: Any) -> ET.Element:
-    """A child element; ``None`` attributes are left out, the rest turned into text."""
-    el = ET.SubElement(parent, tag)
-    for k, v in attrs.items():
-        if v is None:
-            continue
-        k = k.rstrip("_")  # class_ → class
-        el.set(k, v if isinstance(v, str) else (_v(v) if np.ndim(v) else _f(v)))
-    return el
+__all__ = ["ExportError", "FORMAT", "INTEGRATORS", "export_mjcf", "write_mjcf"]
 
 
 def _bodies(model: Model) -> tuple[list[tuple[str, list[str]]], list[str]]:
@@ -80,28 +30,35 @@ def _bodies(model: Model) -> tuple[list[tuple[str, list[str]]], list[str]]:
     two points no body holds together (a distance between two bodies is physically a rod; a spec
     without ``[[body]]`` is then a pin-jointed rod mechanism)."""
     notes: list[str] = []
-    points = [n for n, e in model.entities.items() if not e.vector]
+    points = {n for n, e in model.entities.items() if not e.vector}
     fixed = {p for p in points if model.entities[p].kind == "fixed"}
     out = [(str(b["name"]), [p for p in b["points"] if p in points]) for b in model.meta.get("body", [])]
     names = {n for n, _ in out}
+    holders: dict[str, set[int]] = {}  # point -> indices into out: "held together" without a scan of out
+    for i, (_, pts) in enumerate(out):
+        for p in pts:
+            holders.setdefault(p, set()).add(i)
     for c in model.constraints:
         pair = c.fields.get("points")
         if c.kind != "distance" or c.at is not None or not isinstance(pair, list) or len(pair) != 2:
             continue
-        if any(not isinstance(p, str) or "@" in p for p in pair) or set(pair) <= fixed:
+        if any(not isinstance(p, str) or "@" in p or p not in points for p in pair) or set(pair) <= fixed:
             continue
-        if any(set(pair) <= set(pts) for _, pts in out):
+        if holders.get(pair[0], set()) & holders.get(pair[1], set()):
             continue
         name = c.label if c.label not in names else f"{c.label}:{pair[0]}-{pair[1]}"
+        for p in pair:
+            holders.setdefault(p, set()).add(len(out))
         out.append((name, list(pair)))
         names.add(name)
-        notes.append(f"rod {name!r} from distance constraint {c.label!r} (no [[body]] holds "
+        notes.append(f"rod {quote(name)} from distance constraint {quote(c.label)} (no [[body]] holds "
                      f"{pair[0]} and {pair[1]})")
-    covered = {p for _, ps in out for p in ps}
-    missing = [p for p in points if p not in fixed and p not in covered]
+    covered = set(holders)
+    missing = [p for p in model.entities if p in points and p not in fixed and p not in covered]
     if missing:
-        raise ExportError(f"moving points {missing} belong to no [[body]] and no distance constraint: "
-                          "declare the rigid bodies that carry them")
+        more = f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""
+        raise ExportError(f"moving point {quote(missing[0])}{more} belongs to no [[body]] and no distance "
+                          "constraint: declare the rigid bodies that carry them")
     return out, notes
 
 
@@ -132,19 +89,33 @@ def _representation(model: Model,
     for i, b in enumerate(model.meta.get("body", [])):
         if i < len(groups):
             groups[i] |= set(b.get("vectors", []))
+    member: dict[str, list[int]] = {}  # entity -> groups holding it (no scan of every group per constraint)
+    for i, g in enumerate(groups):
+        for n in g:
+            member.setdefault(n, []).append(i)
     fixed = {n for n, e in model.entities.items() if e.kind == "fixed"}
     sliders: dict[str, set[int]] = {}
     lost: list[str] = []
     for c in model.constraints:
+        if c.kind not in KINDS:
+            raise ExportError(f"constraint {quote(c.label)}: unknown kind {quote(c.kind)}")
         if KINDS[c.kind].functional or c.at is not None or _per_configuration(c) or any(
                 "@" in s for s in _strings(c.fields)):
             continue  # not a fact about the geometry of one configuration
         refs = set().union(*(_entity_refs(v, model) for v in c.fields.values()))
         if c.kind == "coordinate":  # a coordinate is relative to ground, whatever body holds it
-            if not refs <= fixed:
-                sliders.setdefault(next(iter(refs)), set()).add("xyz".index(c.fields["axis"]))
+            moving = refs - fixed
+            if moving:
+                p = next(iter(moving))
+                if model.entities[p].vector or c.fields.get("axis") not in ("x", "y", "z")[:model.dim]:
+                    lost.append(c.label)  # a vector's component has no slider: MuJoCo would not hold it
+                else:
+                    sliders.setdefault(p, set()).add("xyz".index(c.fields["axis"]))
             continue
-        if c.kind == "unit" or refs <= fixed or any(refs <= g for g in groups):
+        if c.kind == "unit" or refs <= fixed:
+            continue
+        anchor = next(iter(refs))
+        if any(refs <= groups[i] for i in member.get(anchor, ())):
             continue
         lost.append(c.label)
     return sliders, lost
@@ -159,26 +130,6 @@ def _strings(v: Any):
     elif isinstance(v, dict):
         for x in v.values():
             yield from _strings(x)
-
-
-def _pose_coords(model: Model, design: dict[str, float],
-                 pose: dict[str, list[float]]) -> dict[str, np.ndarray]:
-    """World coordinates (3,) of every point; fixed points from the pose, else from their values."""
-    out: dict[str, np.ndarray] = {}
-    for name, e in model.entities.items():
-        if e.vector:
-            continue
-        if name in pose:
-            c = np.asarray(pose[name], float)
-        elif e.kind == "fixed":
-            c = np.array([design[v] if isinstance(v, str) else v for v in e.value], float)
-        else:
-            raise ExportError(f"the pose has no coordinates for point {name!r}")
-        if c.shape != (model.dim,) or not np.all(np.isfinite(c)):
-            raise ExportError(f"point {name!r}: expected {model.dim} finite coordinates, "
-                              f"got {pose.get(name)!r}")
-        out[name] = np.concatenate([c, np.zeros(3 - model.dim)])
-    return out
 
 
 ASSEMBLY_RESIDUAL = 1e-6  # accepted |Φ| / scale² of a least-squares assembly (inconsistent design)
@@ -202,22 +153,26 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     below ``ASSEMBLY_RESIDUAL`` × scale². Returns the coordinates and the largest residual left
     (synth's residual units: length² for distances, ...).
     """
+    from synth.errors import SpecError
     from synth.kinematics import Analysis, Drive
 
     if drive["kind"] == "crank" and model.dim != 2:
         raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
                           "polished: pass assemble=False with an exactly assembled pose")
-    missing = [n for n, e in model.entities.items() if e.kind != "fixed" and n not in pose]
-    if missing:
-        raise ExportError(f"the pose has no coordinates for {missing}")
+    check_pose_entities(model, pose)
     geometric = model.copy()
     geometric.constraints = [c for c in geometric.constraints if not _per_configuration(c)]
     drv = Drive.from_meta(drive)
     full = {n: list(v) for n, v in pose.items()}
-    an = Analysis(geometric, design, full, drv)
-    q, _ = an.solve(drv.value(full), an.q0, tol=1e-14, max_iter=50)
-    residual = an.residual_norm(q)
-    if not np.all(np.isfinite(q)) or residual > ASSEMBLY_RESIDUAL * an.scale ** 2:
+    try:
+        an = Analysis(geometric, design, full, drv)
+        q, _ = an.solve(drv.value(full), an.q0, tol=1e-14, max_iter=50)
+        residual = an.residual_norm(q)
+    except SpecError as e:  # the analysis model rebuilt from this model and pose is refused
+        raise ExportError(f"the pose cannot be assembled: {' '.join(str(e).split())}") from e
+    except np.linalg.LinAlgError as e:
+        raise ExportError(f"the pose cannot be assembled: the assembly equations are singular ({e})") from e
+    if not np.all(np.isfinite(q)) or not residual <= ASSEMBLY_RESIDUAL * an.scale ** 2:
         raise ExportError(f"the pose does not assemble at the given design (Newton stops at residual "
                           f"{residual:.3g}); pass a configuration of this design or assemble=False")
     return an.coordinates(q), residual
@@ -234,7 +189,8 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     model
         The mechanism; ``model.meta`` gives ``body``, ``drive``, ``output`` and ``wheel``.
     design
-        Design-variable values (length unit, rad, ...); missing ones take the model's values.
+        Design-variable values (length unit, rad, ...): every free variable, each a finite
+        number; a held (``fixed``) variable left out takes the model's value.
     pose
         ``{entity name: coordinates}`` of one assembled configuration (length unit), e.g.
         ``SynthesisResult.coordinates["1"]`` or ``Analysis.coordinates(q)``.
@@ -262,273 +218,85 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     Returns
     -------
     str
-        The MJCF document (UTF-8 text).
+        The MJCF document (UTF-8 text), well-formed XML whatever the names contain (see
+        :mod:`mjcf_export.writer`).
+
+    Raises
+    ------
+    ExportError
+        For every input that cannot be exported (one line naming the entity or field and why).
     """
+    try:
+        return _export(model, design, pose, drive_range, assemble, max_correction, integrator, rods, strict)
+    except ExportError:
+        raise
+    except (ValueError, KeyError, IndexError, TypeError, ArithmeticError, AssertionError, RecursionError) as e:
+        # the checks in inputs.py should leave nothing for this: still one line, never a traceback
+        # (the cause stays chained for --debug)
+        detail = " ".join(str(e).split())[:200]
+        raise ExportError(f"cannot export mechanism {quote(model.name)}: unexpected "
+                          f"{type(e).__name__}: {detail}") from e
+
+
+def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]],
+            drive_range: tuple[float, float] | None, assemble: bool, max_correction: float, integrator: str,
+            rods: str, strict: bool) -> str:
     if integrator not in INTEGRATORS:
-        raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {quote(integrator)}")
     if rods not in ("auto", "body"):
-        raise ExportError(f"rods must be 'auto' or 'body', got {rods!r}")
+        raise ExportError(f"rods must be 'auto' or 'body', got {quote(rods)}")
+    check_meta(model)
     meta = model.meta
     drive = meta.get("drive")
-    full_design = {k: float(v.value) for k, v in model.design.items()}
-    full_design.update({k: float(v) for k, v in design.items()})
+    values = full_design(model, design)
     correction = residual = None
-    given = _pose_coords(model, full_design, pose)  # checks the pose before anything uses it
+    given = point_coords(model, values, pose)  # checks the pose before anything uses it
     if assemble and drive is not None:
-        polished, residual = _assemble(model, full_design, pose, drive)
-        coords = _pose_coords(model, full_design, {**pose, **polished})
+        polished, residual = _assemble(model, values, pose, drive)
+        coords = point_coords(model, values, {**pose, **polished})
         worst = max(coords, key=lambda p: float(np.abs(coords[p] - given[p]).max()))
         correction = float(np.abs(coords[worst] - given[worst]).max())
         allc = np.array(list(given.values()))
         size = float(np.linalg.norm(allc.max(axis=0) - allc.min(axis=0))) or 1.0
         if correction > max_correction * size:
             raise ExportError(f"the pose does not assemble at the given design: assembling it moves point "
-                              f"{worst!r} by {correction:.3g} (more than {max_correction:g} x the "
+                              f"{quote(worst)} by {correction:.3g} (more than {max_correction:g} x the "
                               f"mechanism size {size:.3g}); pass a configuration of this design, or "
                               f"assemble=False to write the pose as it is")
     else:
         coords = given
+    wheel = meta.get("wheel")
+    if wheel is not None and not np.any(coords[wheel["centre"]] != coords[wheel["axis_point"]]):
+        raise ExportError(f"wheel: centre {quote(wheel['centre'])} and axis point {quote(wheel['axis_point'])} "
+                          "coincide in the pose, so the wheel has no spin axis")
     fixed = {n for n, e in model.entities.items() if e.kind == "fixed" and not e.vector}
     bodies, notes = _bodies(model)
     sliders, lost = _representation(model, bodies)
     if lost and strict:
-        raise ExportError(f"constraints {lost} relate entities that no single [[body]] holds, so MuJoCo "
-                          "would not enforce them: add the rigid bodies that carry them, or "
+        more = f" (and {len(lost) - 1} more)" if len(lost) > 1 else ""
+        raise ExportError(f"constraint {quote(lost[0])}{more} relates entities that no single [[body]] holds, "
+                          "so MuJoCo would not enforce it: add the rigid bodies that carry them, or "
                           "strict=False to export without them (listed in natsynth:unrepresented)")
     try:
         pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders)
     except ValueError as e:
         raise ExportError(str(e)) from None
+    depth = max((n.depth for n in pl.nodes), default=0)
+    if depth > MAX_DEPTH:
+        raise ExportError(f"the kinematic tree is {depth} bodies deep (MuJoCo's XML parser stops near 500 "
+                          f"nested elements; at most {MAX_DEPTH}): join bodies or close loops nearer ground")
     pl.notes[:0] = notes
     if drive is not None and drive_range is None:
         if "range_deg" in drive:
             drive_range = tuple(math.radians(x) for x in drive["range_deg"])
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
-    return _Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost).xml()
+    if drive_range is not None:
+        if len(drive_range) != 2 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in drive_range):
+            raise ExportError(f"drive_range: expected two finite numbers, got {quote(drive_range, 60)}")
+    return Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost).xml()
 
 
 def write_mjcf(path: str | os.PathLike, xml: str) -> None:
     """Write ``xml`` to ``path`` atomically (never a half-written file)."""
     atomic_write_text(path, xml)
-
-
-class _Writer:
-    """Turns a :class:`Plan` into an element tree; one method per MJCF section."""
-
-    def __init__(self, model: Model, coords: dict[str, np.ndarray], fixed: set[str], pl: Plan,
-                 integrator: str, drive_range: tuple[float, float] | None,
-                 assembly: tuple[float | None, float | None], lost: list[str]) -> None:
-        self.model, self.coords, self.fixed, self.plan = model, coords, fixed, pl
-        self.lost = lost
-        self.integrator, self.drive_range = integrator, drive_range
-        self.correction, self.residual = assembly
-        self.points = [n for n, e in model.entities.items() if not e.vector]
-        allc = np.array(list(coords.values()))
-        lo, hi = allc.min(axis=0), allc.max(axis=0)
-        self.center = (lo + hi) / 2
-        # the length scale sizes the visuals and the inertias: mechanisms come in m, mm or
-        # the paper's unitless numbers
-        self.L = float(np.linalg.norm(hi - lo)) or 1.0
-        self.r = 0.012 * self.L
-        self.names = Registry()
-        self.names.claim("body", "world", exact=True)
-        self.names.claim("joint", "drive", exact=True)
-        self.names.claim("equality", "drive", exact=True)
-        try:
-            self.site = {p: self.names.claim("site", escape(p), exact=True) for p in self.points}
-        except ValueError as e:
-            raise ExportError(f"{e}: two point names differ only in escaped characters") from None
-        self.body_name = {n: self.names.claim("body", escape(n.name)) for n in pl.nodes}
-        self.loop_site = {(p, n): self.names.claim("site", derived(p, n.name)) for p, n in pl.loops}
-        self.tendon_name = {r[0]: self.names.claim("tendon", escape(r[0])) for r in pl.rods}
-
-    # -- document ------------------------------------------------------------------------------
-    def xml(self) -> str:
-        m = self.model
-        root = ET.Element("mujoco", model=escape(m.name))
-        root.append(ET.Comment(f" {m.name}: written by natsynth mjcf_export ({FORMAT}); names and "
-                               f"<custom> entries: docs/mjcf_conventions.md "))
-        for note in self.plan.notes:  # how the export read the spec, where it was not literal
-            root.append(ET.Comment(f" {note} "))
-        _sub(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-        opt = INTEGRATORS[self.integrator]
-        o = _sub(root, "option", timestep=opt["timestep"], integrator=self.integrator, solver="Newton",
-                 iterations="50", tolerance="1e-12", gravity="0 0 0")
-        _sub(o, "flag", contact="disable", refsafe="disable")
-        _sub(root, "statistic", center=self.center, extent=self.L / 2)
-        self._defaults(root)
-        self._custom(root)
-        wb = _sub(root, "worldbody")
-        self._world(wb)
-        for node in self.plan.roots:
-            self._body(wb, node)
-        if self.plan.rods:
-            t = _sub(root, "tendon")
-            for name, a, b in self.plan.rods:
-                sp = _sub(t, "spatial", name=self.tendon_name[name], class_="rod")
-                _sub(sp, "site", site=self.site[a])
-                _sub(sp, "site", site=self.site[b])
-        self._equality(root)
-        ET.indent(root, space="  ")
-        return ET.tostring(root, encoding="unicode", xml_declaration=False) + "\n"
-
-    def _defaults(self, root: ET.Element) -> None:
-        r, L = self.r, self.L
-        inertia = L * L  # unit mass: rotational damping/armature scale with mass·L²
-        d = _sub(root, "default")
-        _sub(d, "geom", contype="0", conaffinity="0", group="1")
-        _sub(d, "site", type="sphere", size=0.6 * r, rgba=RGBA["point"], group="2")
-        _sub(d, "equality", solref=INTEGRATORS[self.integrator]["solref"], solimp=SOLIMP)
-        for kind, scale in (("hinge", inertia), ("ball", inertia), ("slide", 1.0)):
-            _sub(_sub(d, "default", class_=kind), "joint", type=kind,
-                 axis="0 0 1" if kind == "hinge" else None,
-                 damping=DAMPING_RATE * scale, armature=ARMATURE_RATIO * scale)
-        _sub(_sub(d, "default", class_="link"), "geom", type="capsule", size=r, rgba=RGBA["link"])
-        _sub(_sub(d, "default", class_="pin"), "geom", type="sphere", size=1.6 * r, rgba=RGBA["pin"])
-        _sub(_sub(d, "default", class_="ground"), "geom", type="sphere", size=2.2 * r, rgba=RGBA["ground"])
-        _sub(_sub(d, "default", class_="wheel"), "geom", type="cylinder", rgba=RGBA["wheel"])
-        _sub(_sub(d, "default", class_="slider"), "geom", type="box", size=[2.5 * r, 1.5 * r, 1.5 * r],
-             rgba=RGBA["slider"])
-        _sub(_sub(d, "default", class_="rod"), "tendon", width=0.8 * r, rgba=RGBA["rod"])
-
-    # -- metadata ------------------------------------------------------------------------------
-    def _custom(self, root: ET.Element) -> None:
-        meta = self.model.meta
-        c = _sub(root, "custom")
-        _sub(c, "text", name="natsynth:format", data=FORMAT)
-        _sub(c, "text", name="natsynth:mechanism", data=self.model.name)
-        _sub(c, "numeric", name="natsynth:dim", data=str(self.model.dim))
-        tup = _sub(c, "tuple", name="natsynth:points")
-        for p in self.points:
-            _sub(tup, "element", objtype="site", objname=self.site[p], prm="1" if p in self.fixed else "0")
-        drive = meta.get("drive")
-        if drive is not None:
-            words = "crank" if drive["kind"] == "crank" else f"coordinate {drive['axis']}"
-            _sub(c, "text", name="natsynth:drive", data=words)
-            tup = _sub(c, "tuple", name="natsynth:drive")
-            _sub(tup, "element", objtype="joint", objname="drive")
-            _sub(tup, "element", objtype="equality", objname="drive")
-            _sub(tup, "element", objtype="site", objname=self.site[drive["point"]])
-            if drive["kind"] == "crank":
-                _sub(tup, "element", objtype="site", objname=self.site[drive["pivot"]])
-            if self.drive_range is not None:
-                _sub(c, "numeric", name="natsynth:drive_range", data=_v(self.drive_range))
-        if self.lost:
-            _sub(c, "text", name="natsynth:unrepresented", data=" ".join(escape(x) for x in self.lost))
-        if self.correction is not None:
-            _sub(c, "numeric", name="natsynth:pose_correction", data=_f(self.correction))
-            _sub(c, "numeric", name="natsynth:pose_residual", data=repr(float(self.residual)))
-        wheel = meta.get("wheel")
-        if wheel is not None:
-            radius, width = self._wheel_size(wheel)
-            _sub(c, "text", name="natsynth:wheel", data=str(wheel.get("side", "left")))
-            tup = _sub(c, "tuple", name="natsynth:wheel")
-            _sub(tup, "element", objtype="site", objname=self.site[wheel["centre"]])
-            _sub(tup, "element", objtype="site", objname=self.site[wheel["axis_point"]])
-            _sub(c, "numeric", name="natsynth:wheel", data=_v([radius, width]))
-        for out in meta.get("output", []):
-            name = f"natsynth:output:{out['name']}"
-            _sub(c, "text", name=name, data=out["kind"])
-            tup = _sub(c, "tuple", name=name)
-            for p in ([out["point"]] if out["kind"] == "point" else out["segment"]):
-                _sub(tup, "element", objtype="site", objname=self.site[p])
-
-    def _wheel_size(self, wheel: dict[str, Any]) -> tuple[float, float]:
-        radius = float(wheel.get("radius", 0.25 * self.L))
-        return radius, float(wheel.get("width", 0.3 * radius))
-
-    # -- bodies --------------------------------------------------------------------------------
-    def _links(self, parent: ET.Element, pts: list[str], origin: np.ndarray) -> None:
-        """Capsules: every edge of a body of up to three points, else a minimum spanning tree
-        (readable for the seven-point knuckle, and n−1 geoms instead of n(n−1)/2)."""
-        xyz = [self.coords[p] - origin for p in pts]
-        n = len(pts)
-        if n <= 3:
-            edges = [(i, j) for i in range(n) for j in range(i + 1, n)]
-        else:
-            edges, inside = [], {0}
-            while len(inside) < n:
-                i, j = min(((i, j) for i in inside for j in range(n) if j not in inside),
-                           key=lambda e: np.linalg.norm(xyz[e[0]] - xyz[e[1]]))
-                edges.append((i, j))
-                inside.add(j)
-        for i, j in edges:
-            if np.linalg.norm(xyz[i] - xyz[j]) > 1e-9 * self.L:  # a zero-length capsule is an error
-                _sub(parent, "geom", class_="link", fromto=np.concatenate([xyz[i], xyz[j]]))
-
-    def _world(self, wb: ET.Element) -> None:
-        c, L = self.center, self.L
-        _sub(wb, "light", name="key", directional="true", pos=c + np.array([0.5, -0.5, 2.0]) * L,
-             dir=[-0.25, 0.25, -1.0])
-        if self.model.dim == 2:
-            _sub(wb, "camera", name="overview", pos=c + np.array([0, 0, 1.6 * L]), xyaxes="1 0 0 0 1 0")
-        else:
-            d = np.array([1.0, -1.0, 0.8]) / np.linalg.norm([1.0, -1.0, 0.8])
-            x = np.cross([0, 0, 1.0], d)
-            x /= np.linalg.norm(x)
-            _sub(wb, "camera", name="overview", pos=c + 1.5 * L * d,
-                 xyaxes=np.concatenate([x, np.cross(d, x)]))
-        for _, pts in self.plan.ground_bodies:
-            self._links(wb, pts, np.zeros(3))
-        for p in self.points:
-            if p in self.fixed:
-                _sub(wb, "geom", class_="ground", pos=self.coords[p])
-                _sub(wb, "site", name=self.site[p], pos=self.coords[p])
-        wheel = self.model.meta.get("wheel")
-        if wheel is not None and self.plan.canonical.get(wheel["centre"]) is None:
-            self._wheel(wb, np.zeros(3))
-
-    def _wheel(self, parent: ET.Element, origin: np.ndarray) -> None:
-        wheel = self.model.meta["wheel"]
-        radius, width = self._wheel_size(wheel)
-        ctr, ax = self.coords[wheel["centre"]], self.coords[wheel["axis_point"]]
-        a = (ctr - ax) / np.linalg.norm(ctr - ax)  # spin axis, outboard
-        _sub(parent, "geom", name=self.names.claim("geom", "wheel"), class_="wheel", size=[radius],
-             fromto=np.concatenate([ctr - origin - a * width / 2, ctr - origin + a * width / 2]))
-
-    def _body(self, parent_el: ET.Element, node: Node) -> None:
-        parent_origin = node.parent.origin if node.parent is not None else np.zeros(3)
-        bname = self.body_name[node]
-        el = _sub(parent_el, "body", name=bname, pos=node.origin - parent_origin)
-        el.append(ET.Comment(f" attached: {node.attached} "))
-        xyz = np.array([self.coords[p] for p in node.points])
-        ext = float(np.linalg.norm(xyz.max(axis=0) - xyz.min(axis=0)))
-        rg = max(0.5 * ext, 0.05 * self.L)  # radius of gyration; a floor keeps tiny links compiling
-        _sub(el, "inertial", pos=xyz.mean(axis=0) - node.origin, mass="1", diaginertia=[rg * rg] * 3)
-        for j in node.joints:
-            name = "drive" if j.role == "drive" else self.names.claim("joint", derived(node.name, j.role))
-            # hinges about z (every planar joint) take the class axis
-            z = j.axis is None or (j.kind == "hinge" and np.array_equal(j.axis, [0.0, 0.0, 1.0]))
-            _sub(el, "joint", name=name, class_=j.kind, axis=None if z else j.axis,
-                 ref=_f(j.ref) if _f(j.ref) != "0" else None)
-        self._links(el, node.points, node.origin)
-        offset = {p: self.coords[p] - node.origin for p in node.points}
-        offset = {p: (o if np.any(o) else None) for p, o in offset.items()}  # no pos: the origin
-        for p in node.points:
-            _sub(el, "geom", class_="pin", pos=offset[p])
-        if node.slider:
-            _sub(el, "geom", class_="slider")
-        for p in node.points:
-            if self.plan.canonical[p] is node:
-                _sub(el, "site", name=self.site[p], pos=offset[p])
-            elif (p, node) in self.loop_site:
-                _sub(el, "site", name=self.loop_site[(p, node)], pos=offset[p])
-        wheel = self.model.meta.get("wheel")
-        if wheel is not None and self.plan.canonical.get(wheel["centre"]) is node:
-            self._wheel(el, node.origin)
-        for child in node.children:
-            self._body(el, child)
-
-    # -- equalities ----------------------------------------------------------------------------
-    def _equality(self, root: ET.Element) -> None:
-        eq = _sub(root, "equality")
-        if self.model.meta.get("drive") is not None:
-            _sub(eq, "joint", name="drive", joint1="drive", polycoef="0 0 0 0 0")
-        for p, node in self.plan.loops:
-            _sub(eq, "connect", name=self.names.claim("equality", derived("loop", p, node.name)),
-                 site1=self.loop_site[(p, node)], site2=self.site[p])
-        for name, _, _ in self.plan.rods:
-            # polycoef 0: hold the tendon at its length in this (assembled) file, i.e. the design length
-            _sub(eq, "tendon", name=self.names.claim("equality", derived("rod", name)),
-                 tendon1=self.tendon_name[name], polycoef="0 0 0 0 0")

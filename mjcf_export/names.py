@@ -2,23 +2,27 @@
 
 MuJoCo 4.0.1 accepts any character in a name except that ``<tuple>`` splits object names on
 whitespace (measured: a site named ``"p q"`` cannot be referenced from a tuple). We therefore
-percent-encode whitespace and ``%`` only, so the canonical site of point ``P`` is named exactly
+percent-encode whitespace, ``%`` and control characters only (NUL, BEL, ... cannot appear in
+XML at all), so the canonical site of point ``P`` is named exactly
 ``P`` for every ordinary spec name. Derived names join encoded parts with ``:``; inside a part a
 ``:`` is encoded too, so a derived name splits back into its parts unambiguously.
 """
 
 from __future__ import annotations
 
+import re
+from collections import defaultdict
+
+from .text import CONTROL, percent, quote
+
+_ESCAPED = re.compile(f"[%\\s{CONTROL}]")
+
 
 def escape(name: str) -> str:
-    """A spec name as an MJCF name: whitespace and ``%`` percent-encoded, else verbatim."""
-    out = []
-    for ch in name:
-        if ch == "%" or ch.isspace():
-            out.append("".join(f"%{b:02X}" for b in ch.encode("utf-8")))
-        else:
-            out.append(ch)
-    return "".join(out) or "%00"  # an empty name would mean "unnamed" in MJCF
+    """A spec name as an MJCF name: whitespace, ``%`` and the characters XML cannot carry or that are
+    invisible (controls, lone surrogates, U+FFFE/U+FFFF; see :mod:`mjcf_export.text`) percent-encoded
+    per UTF-8 byte, everything else verbatim. Injective: ``%`` itself is encoded."""
+    return _ESCAPED.sub(lambda m: percent(m.group()), name) or "%00"  # an empty name means "unnamed"
 
 
 def escape_part(name: str) -> str:
@@ -36,6 +40,9 @@ class Registry:
 
     def __init__(self) -> None:
         self._used: dict[str, set[str]] = {}
+        # next suffix to try per (type, name): a thousand clashes of one name cost a thousand
+        # look-ups, not half a million
+        self._next: dict[tuple[str, str], int] = defaultdict(lambda: 2)
 
     def claim(self, objtype: str, name: str, *, exact: bool = False) -> str:
         """Reserve ``name`` for ``objtype``; a clash gets ``#2``, ``#3``, ... appended.
@@ -48,9 +55,10 @@ class Registry:
             used.add(name)
             return name
         if exact:
-            raise ValueError(f"MJCF {objtype} name {name!r} is needed twice")
-        k = 2
+            raise ValueError(f"MJCF {objtype} name {quote(name)} is needed twice")
+        k = self._next[(objtype, name)]
         while f"{name}#{k}" in used:
             k += 1
+        self._next[(objtype, name)] = k + 1
         used.add(f"{name}#{k}")
         return f"{name}#{k}"

@@ -28,7 +28,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .text import quote
+
 AXIS_NAMES = ("x", "y", "z")
+# deepest body nesting written: MuJoCo 4.0.1's XML parser (tinyxml2) refuses ~500 nested elements
+# (measured: a chain of 499 bodies fails, 400 loads), and the writer recurses once per level
+MAX_DEPTH = 400
 
 
 @dataclass
@@ -54,6 +59,7 @@ class Node:
     children: list[Node] = field(default_factory=list)
     attached: str = ""             # how it was attached (for the plan's description)
     slider: bool = False           # a one-point slider body made from coordinate constraints
+    depth: int = 1                 # nesting level below the world (children of the world: 1)
 
 
 @dataclass
@@ -112,8 +118,8 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     if drive is not None and drive.get("kind") == "crank":
         crank = next((n for n, p in moving_bodies if drive["pivot"] in p and drive["point"] in p), None)
         if crank is None:
-            raise ValueError(f"no [[body]] holds both the crank pivot {drive['pivot']!r} and point "
-                             f"{drive['point']!r}; add one (the crank must be a body)")
+            raise ValueError(f"no [[body]] holds both the crank pivot {quote(drive['pivot'])} and point "
+                             f"{quote(drive['point'])}; add one (the crank must be a body)")
 
     # rods: spatial two-point bodies whose points are carried by ground, a bigger body or the crank
     big = [set(p) for n, p in moving_bodies if len(p) > 2 or n == crank]
@@ -130,21 +136,27 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     if drive is not None and drive.get("kind") == "coordinate":
         cands = [(len(p), -i, n) for i, (n, p) in enumerate(tree_bodies) if drive["point"] in p]
         if not cands:
-            raise ValueError(f"the driven point {drive['point']!r} is on no moving body")
+            raise ValueError(f"the driven point {quote(drive['point'])} is on no moving body")
         driven = max(cands)[2]
 
     nodes: list[Node] = []
     roots: list[Node] = []
-    placed: dict[str, Node] = {}
-    pending = [n for n, _ in tree_bodies]
+    # bodies not yet in the tree, in spec order (a dict: O(1) removal), and point -> bodies holding
+    # it: growing the tree looks only at the bodies sharing a point, so it is linear in the spec size
+    order = {n: i for i, (n, _) in enumerate(tree_bodies)}
+    pending = dict.fromkeys(order)
     pts_of = dict(tree_bodies)
+    holding: dict[str, list[str]] = {}
+    for n, p in tree_bodies:
+        for q in dict.fromkeys(p):
+            holding.setdefault(q, []).append(n)
 
     def add(node: Node, parent: Node | None) -> None:
         node.parent = parent
+        node.depth = parent.depth + 1 if parent else 1
         (parent.children if parent else roots).append(node)
         nodes.append(node)
-        placed[node.name] = node
-        pending.remove(node.name)
+        del pending[node.name]
 
     def floating(name: str, origin_point: str, drive_axis: str | None) -> Node:
         node = Node(name, pts_of[name], coords[origin_point].copy(), attached="floating")
@@ -198,10 +210,12 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     def drain() -> None:
         while queue:
             cur = queue.popleft()
-            for n in list(pending):
-                shared = [p for p in pts_of[n] if p in cur.points]
-                if shared and n != driven:
-                    child = attach(n, cur, shared)
+            mine = set(cur.points)
+            # the pending bodies sharing a point with cur, in spec order (as a scan of all would)
+            near = sorted({n for p in mine for n in holding.get(p, ()) if n in pending}, key=order.__getitem__)
+            for n in near:
+                if n != driven:
+                    child = attach(n, cur, [p for p in pts_of[n] if p in mine])
                     add(child, cur)
                     queue.append(child)
 
@@ -217,11 +231,12 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
         driven = None  # placed: later bodies may hang from it
         queue.append(node)
         drain()
+    by_size = iter(sorted(order, key=lambda n: (-len(pts_of[n]), order[n])))  # biggest first, then spec order
     while pending:
-        name = max(pending, key=lambda n: (len(pts_of[n]), -pending.index(n)))
+        name = next(n for n in by_size if n in pending)
         node = floating(name, pts_of[name][0], None)
         add(node, None)
-        notes.append(f"body {name!r} has no path to ground: it floats")
+        notes.append(f"body {quote(name)} has no path to ground: it floats")
         queue.append(node)
         drain()
 
@@ -238,15 +253,20 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
 
     def find(k: tuple[str, int | None]) -> tuple[str, int | None]:
         while root.setdefault(k, k) != k:
+            root[k] = root[root[k]]  # path halving: long chains of held points stay cheap
             k = root[k]
         return k
 
     for node in nodes:
         for p in node.held:
             root[find((p, id(node)))] = find((p, id(node.parent) if node.parent else None))
+    on: dict[str, list[Node]] = {}  # point -> nodes holding it, in tree order
+    for node in nodes:
+        for p in dict.fromkeys(node.points):
+            on.setdefault(p, []).append(node)
     loops: list[tuple[str, Node]] = []
     for p in coords:
-        holders = [n for n in nodes if p in n.points]
+        holders = on.get(p, [])
         canon = canonical.get(p)
         done = {find((p, id(canon) if canon else None))} if (holders or p in fixed) else set()
         for n in holders:
