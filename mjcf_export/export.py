@@ -121,6 +121,16 @@ def _representation(model: Model,
     return sliders, lost
 
 
+def _on_line(model: Model, label: str, fixed: set[str]) -> str | None:
+    """The moving point of a point-on-line constraint (a ``cross2d`` / ``collinear`` whose other
+    points are fixed: the slider of a slider-crank written in natural coordinates), else None."""
+    c = next(c for c in model.constraints if c.label == label)
+    if c.kind not in ("cross2d", "collinear") or (c.kind == "cross2d" and c.fields.get("value", 0) != 0):
+        return None
+    moving = set().union(*(_entity_refs(v, model) for v in c.fields.values())) - fixed
+    return next(iter(moving)) if len(moving) == 1 else None
+
+
 def _strings(v: Any):
     if isinstance(v, str):
         yield v
@@ -274,9 +284,13 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
     sliders, lost = _representation(model, bodies)
     if lost and strict:
         more = f" (and {len(lost) - 1} more)" if len(lost) > 1 else ""
-        raise ExportError(f"constraint {quote(lost[0])}{more} relates entities that no single [[body]] holds, "
-                          "so MuJoCo would not enforce it: add the rigid bodies that carry them, or "
-                          "strict=False to export without them (listed in natsynth:unrepresented)")
+        guide = _on_line(model, lost[0], fixed)
+        why = (f"keeps point {quote(guide)} on a line through fixed points, and the export has sliders only "
+               "along world axes (a 'coordinate' constraint)" if guide else
+               "relates entities that no single [[body]] holds")
+        raise ExportError(f"constraint {quote(lost[0])}{more} {why}, so MuJoCo would not enforce it: add the "
+                          "rigid bodies that carry them, or strict=False to export without them (listed in "
+                          "natsynth:unrepresented)")
     try:
         pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders)
     except ValueError as e:

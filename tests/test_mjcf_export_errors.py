@@ -1,0 +1,152 @@
+"""Every input export_mjcf cannot export is one ExportError line naming the entity or field.
+
+Never a KeyError, IndexError, numpy error or a MuJoCo parse error later: a hand-built Model, a
+hand-edited result file (a missing variable, a string, a NaN) or a mechanism MuJoCo cannot hold.
+"""
+
+from __future__ import annotations
+
+import copy
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from mjcf_export import ExportError, export_mjcf
+from mjcf_export.topology import MAX_DEPTH
+from synth.model import Model
+
+POSE = {"A": [0.0, 0.0], "1": [1.0, 2.0], "2": [4.0, 3.0], "B": [5.0, 0.0]}
+
+
+def fourbar(drive: bool = True) -> Model:
+    """Crank A-1, coupler 1-2 (length a design variable), rocker 2-B; exactly assembled at POSE."""
+    m = Model(2, ["1"], name="fourbar")
+    m.point("A", fixed=POSE["A"])
+    m.point("B", fixed=POSE["B"])
+    m.point("1", initial=POSE["1"])
+    m.point("2", initial=POSE["2"])
+    m.design_variable("L12", float(np.linalg.norm(np.subtract(POSE["1"], POSE["2"]))))
+    m.add("distance", points=["A", "1"], length=float(np.hypot(1.0, 2.0)), label="crank")
+    m.add("distance", points=["1", "2"], length="L12", label="coupler")
+    m.add("distance", points=["2", "B"], length=float(np.hypot(1.0, 3.0)), label="rocker")
+    m.meta = {"body": [{"name": "crank", "points": ["A", "1"]}, {"name": "coupler", "points": ["1", "2"]},
+                       {"name": "rocker", "points": ["2", "B"]}]}
+    if drive:
+        m.meta["drive"] = {"kind": "crank", "pivot": "A", "point": "1"}
+    return m
+
+
+DESIGN = {"L12": float(np.hypot(3.0, 1.0))}
+
+
+def refused(model: Model, design: dict, pose: dict, *names: str, **kw) -> str:
+    """The ExportError message; it must be one line, not absurdly long, and name every ``names``."""
+    with pytest.raises(ExportError) as err:
+        export_mjcf(model, design, pose, **kw)
+    msg = str(err.value)
+    assert "\n" not in msg and len(msg) < 400, msg
+    for n in names:
+        assert n in msg, msg
+    return msg
+
+
+def test_the_reference_exports() -> None:
+    """The base case of every test below exports: each refusal is caused by its one change."""
+    ET.fromstring(export_mjcf(fourbar(), DESIGN, POSE))
+
+
+def test_constraint_between_bodies_is_refused() -> None:
+    m = fourbar()
+    m.add("cross2d", points=["A", "1", "B"], value=-10.0, label="between_bodies")  # holds at POSE
+    msg = refused(m, DESIGN, POSE, "'between_bodies'", "no single [[body]]")
+    assert "strict=False" in msg
+
+
+def test_point_on_line_other_than_a_coordinate_slider_is_refused() -> None:
+    m = fourbar(drive=False)
+    m.point("C", fixed=[3.0, 6.0])  # on the line B-2 of the pose: 2 may slide along it
+    m.add("cross2d", points=["B", "C", "2"], value=0.0, label="slide")
+    refused(m, DESIGN, POSE, "'slide'", "point '2' on a line", "coordinate")
+
+
+@pytest.mark.parametrize("where", ["pose", "design", "fixed"])
+def test_non_finite_values_are_refused(where: str) -> None:
+    m, design, pose = fourbar(), dict(DESIGN), copy.deepcopy(POSE)
+    if where == "pose":
+        pose["2"] = [float("nan"), 3.0]
+        refused(m, design, pose, "point '2'", "finite")
+    elif where == "design":
+        design["L12"] = float("inf")
+        refused(m, design, pose, "design variable 'L12'", "finite")
+    else:
+        del pose["B"]
+        m.entities["B"].value = [5.0, float("inf")]
+        refused(m, design, pose, "fixed point 'B'", "finite")
+
+
+def test_pose_missing_an_entity_is_refused() -> None:
+    refused(fourbar(), DESIGN, {k: v for k, v in POSE.items() if k != "2"}, "point '2'", "no coordinates")
+    m = fourbar()
+    m.vector("u", initial=[1.0, 0.0])
+    m.add("unit", vector="u", label="u_unit")
+    refused(m, DESIGN, POSE, "vector 'u'", "no coordinates")
+
+
+def test_design_missing_wrong_or_unknown_variable_is_refused() -> None:
+    refused(fourbar(), {}, POSE, "design variable 'L12'", "no value")
+    refused(fourbar(), {"L12": "3.16"}, POSE, "design variable 'L12'", "expected a number")
+    refused(fourbar(), {**DESIGN, "L99": 1.0}, POSE, "design variable 'L99'", "not in mechanism")
+    held = fourbar()
+    held.design["L12"].fixed = True  # a held variable may be left out: it has its value
+    ET.fromstring(export_mjcf(held, {}, POSE))
+
+
+def test_empty_model_is_refused() -> None:
+    refused(Model(2, ["1"], name="nothing"), {}, {}, "'nothing'", "no points")
+
+
+def test_bad_export_metadata_is_refused() -> None:
+    m = fourbar()
+    m.meta["drive"]["point"] = "Q"
+    refused(m, DESIGN, POSE, "drive.point", "'Q'")
+    m = fourbar()
+    m.meta["output"] = [{"name": "path", "kind": "point", "point": "nowhere"}]
+    refused(m, DESIGN, POSE, "output 'path'", "'nowhere'")
+    m = fourbar()
+    m.meta["wheel"] = {"centre": "1", "axis_point": "1"}
+    refused(m, DESIGN, POSE, "wheel", "coincide")
+
+
+def test_bad_pose_shapes_are_refused() -> None:
+    refused(fourbar(), DESIGN, {**POSE, "1": [1.0, 2.0, 3.0]}, "point '1'", "2 finite coordinates")
+    refused(fourbar(), DESIGN, {**POSE, "1": "1 2"}, "point '1'")
+    refused(fourbar(), DESIGN, {**POSE, "1": [1.0, "2"]}, "point '1'", "expected a number")
+
+
+def test_too_deep_a_tree_is_refused() -> None:
+    """A serial chain deeper than MuJoCo's XML parser nests: refused before writing, not a parse error."""
+    n = MAX_DEPTH + 1
+    m = Model(2, ["1"], name="chain")
+    m.point("p0", fixed=[0.0, 0.0])
+    pose = {"p0": [0.0, 0.0]}
+    for i in range(1, n + 1):
+        pose[f"p{i}"] = [float(i), 0.0]
+        m.point(f"p{i}", initial=pose[f"p{i}"])
+    m.meta = {"body": [{"name": f"b{i}", "points": [f"p{i}", f"p{i + 1}"]} for i in range(n)]}
+    refused(m, {}, pose, f"{n} bodies deep", str(MAX_DEPTH))
+    m.meta["body"] = m.meta["body"][:MAX_DEPTH]
+    m.meta["body"].append({"name": "tip", "points": ["p0", f"p{n}"]})  # the last point hangs from ground
+    ET.fromstring(export_mjcf(m, {}, pose))
+
+
+def test_long_names_stay_short_in_messages_and_whole_in_the_file() -> None:
+    """A 100,000-character name: the message quotes a prefix; the file holds it whole (linear work)."""
+    long = "x" * 100_000
+    m = fourbar()
+    m.name = long
+    m.meta["body"][1]["name"] = long
+    xml = export_mjcf(m, DESIGN, POSE)
+    assert f'<body name="{long}"' in xml
+    refused(m, {}, POSE, "'L12'")  # the mechanism name is not in this message at all
+    refused(Model(2, ["1"], name=long), {}, {}, "100000 characters")
