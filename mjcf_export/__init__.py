@@ -18,9 +18,19 @@ Structure
     design (``assemble``) and written assembled, so every equality holds at ``qpos0``.
 
 Names
-    The canonical site of point ``P`` is named ``P`` (whitespace and ``%`` percent-encoded; MuJoCo
-    tuples split names on whitespace); it is on the world for a fixed point, else on the biggest
-    body holding ``P``. Derived names join escaped parts with ``:``.
+    The canonical site of point ``P`` is named ``P`` (whitespace, ``%`` and control characters
+    percent-encoded per UTF-8 byte: MuJoCo tuples split names on whitespace, and XML cannot hold
+    NUL, BEL, ...); it is on the world for a fixed point, else on the biggest body holding ``P``.
+    Derived names join escaped parts with ``:``. ``<custom>`` text fields (the mechanism name, output
+    names) percent-encode only ``%`` and control characters; comments show controls as ``\\xNN`` and
+    never contain ``--``. So the file is well-formed XML and holds exactly the spec's bodies whatever
+    the names say (:mod:`mjcf_export.text`, :mod:`mjcf_export.writer`).
+
+Errors
+    Every input that cannot be exported raises :class:`ExportError` (a ``ValueError``) with one line
+    naming the entity or field and why (:mod:`mjcf_export.inputs` checks design, pose and metadata
+    first); a body tree deeper than :data:`mjcf_export.topology.MAX_DEPTH` (MuJoCo's XML parser
+    stops near 500 nested elements) is refused.
 
 Drive
     Joint ``drive``: a hinge about +z at the pivot (crank; the crank body hangs from the world by

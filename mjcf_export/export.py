@@ -17,7 +17,7 @@ from synth.io import atomic_write_text
 from synth.model import Model
 
 from .errors import ExportError
-from .inputs import check_meta, check_pose_entities, full_design, point_coords
+from .inputs import check_meta, check_options, check_pose_entities, full_design, point_coords
 from .text import quote
 from .topology import MAX_DEPTH, plan
 from .writer import FORMAT, INTEGRATORS, Writer
@@ -255,6 +255,7 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
         raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {quote(integrator)}")
     if rods not in ("auto", "body"):
         raise ExportError(f"rods must be 'auto' or 'body', got {quote(rods)}")
+    drive_range = check_options(drive_range, max_correction)
     check_meta(model)
     meta = model.meta
     drive = meta.get("drive")
@@ -305,9 +306,6 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
             drive_range = tuple(math.radians(x) for x in drive["range_deg"])
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
-    if drive_range is not None:
-        if len(drive_range) != 2 or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in drive_range):
-            raise ExportError(f"drive_range: expected two finite numbers, got {quote(drive_range, 60)}")
     return Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost).xml()
 
 

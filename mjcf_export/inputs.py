@@ -70,12 +70,29 @@ def point_coords(model: Model, design: dict[str, float], pose: dict[str, Any]) -
     return out
 
 
+COORD_LIMIT = 1e12  # |coordinate| accepted (the spec loader's bound): beyond it L² of the inertias overflows
+
+
 def _coords(value: Any, dim: int, what: str) -> np.ndarray:
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != dim:
         raise ExportError(f"{what}: expected {dim} finite coordinates, got {quote(value, 60)}")
-    return np.array([_number(v, f"{what} coordinate {i}") for i, v in enumerate(value)])
+    c = np.array([_number(v, f"{what} coordinate {i}") for i, v in enumerate(value)])
+    if np.abs(c).max(initial=0.0) > COORD_LIMIT:
+        raise ExportError(f"{what}: coordinates {c.tolist()} are out of range (|x| > {COORD_LIMIT:g})")
+    return c
+
+
+def check_options(drive_range: Any, max_correction: Any) -> tuple[float, float] | None:
+    """The numeric keyword arguments of ``export_mjcf``: finite, and a positive correction bound."""
+    if _number(max_correction, "max_correction") <= 0:
+        raise ExportError(f"max_correction: must be positive, got {max_correction!r}")
+    if drive_range is None:
+        return None
+    if not isinstance(drive_range, (list, tuple, np.ndarray)) or len(drive_range) != 2:
+        raise ExportError(f"drive_range: expected (low, high), got {quote(drive_range, 60)}")
+    return (_number(drive_range[0], "drive_range low"), _number(drive_range[1], "drive_range high"))
 
 
 def check_pose_entities(model: Model, pose: dict[str, Any]) -> None:

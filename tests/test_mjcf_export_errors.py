@@ -150,3 +150,10 @@ def test_long_names_stay_short_in_messages_and_whole_in_the_file() -> None:
     assert f'<body name="{long}"' in xml
     refused(m, {}, POSE, "'L12'")  # the mechanism name is not in this message at all
     refused(Model(2, ["1"], name=long), {}, {}, "100000 characters")
+
+
+def test_bad_options_and_huge_coordinates_are_refused() -> None:
+    refused(fourbar(), DESIGN, POSE, "max_correction", max_correction=float("nan"))
+    refused(fourbar(), DESIGN, POSE, "drive_range", drive_range=(0.0, float("inf")))
+    refused(fourbar(), DESIGN, POSE, "rods", rods="tendon")
+    refused(fourbar(), DESIGN, {**POSE, "2": [4.0, 1e300]}, "point '2'", "out of range")
