@@ -64,5 +64,6 @@ Solver
 """
 
 from .export import ExportError, export_mjcf, write_mjcf
+from .names import site_name
 
-__all__ = ["ExportError", "export_mjcf", "write_mjcf"]
+__all__ = ["ExportError", "export_mjcf", "site_name", "write_mjcf"]

@@ -25,6 +25,11 @@ def escape(name: str) -> str:
     return _ESCAPED.sub(lambda m: percent(m.group()), name) or "%00"  # an empty name means "unnamed"
 
 
+def site_name(point: str) -> str:
+    """The MJCF name of the canonical site of spec point ``point`` (what ``validate`` looks up)."""
+    return escape(point)
+
+
 def escape_part(name: str) -> str:
     """A component of a derived name: as :func:`escape`, and ``:`` encoded as ``%3A``."""
     return escape(name).replace(":", "%3A")
