@@ -18,7 +18,7 @@ from synth.model import Model
 
 from .errors import ExportError
 from .inputs import check_meta, check_options, check_pose_entities, full_design, point_coords
-from .text import quote
+from .text import one_line, quote
 from .topology import MAX_DEPTH, plan
 from .writer import FORMAT, INTEGRATORS, Writer
 
@@ -179,7 +179,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
         q, _ = an.solve(drv.value(full), an.q0, tol=1e-14, max_iter=50)
         residual = an.residual_norm(q)
     except SpecError as e:  # the analysis model rebuilt from this model and pose is refused
-        raise ExportError(f"the pose cannot be assembled: {' '.join(str(e).split())}") from e
+        raise ExportError(f"the pose cannot be assembled: {one_line(str(e))}") from e
     except np.linalg.LinAlgError as e:
         raise ExportError(f"the pose cannot be assembled: the assembly equations are singular ({e})") from e
     if not np.all(np.isfinite(q)) or not residual <= ASSEMBLY_RESIDUAL * an.scale ** 2:
@@ -243,9 +243,8 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     except (ValueError, KeyError, IndexError, TypeError, ArithmeticError, AssertionError, RecursionError) as e:
         # the checks in inputs.py should leave nothing for this: still one line, never a traceback
         # (the cause stays chained for --debug)
-        detail = " ".join(str(e).split())[:200]
         raise ExportError(f"cannot export mechanism {quote(model.name)}: unexpected "
-                          f"{type(e).__name__}: {detail}") from e
+                          f"{type(e).__name__}: {one_line(str(e))}") from e
 
 
 def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]],

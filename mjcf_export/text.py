@@ -47,6 +47,13 @@ def comment(text: str) -> str:
     return text + " " if text.endswith("-") else text
 
 
+def one_line(text: str, limit: int = 200) -> str:
+    """Another component's message made fit for an ExportError line: whitespace runs become one space,
+    controls are shown as ``\\xNN``, and it is cut to ``limit`` characters."""
+    text = ILLEGAL.sub(_visible, " ".join(str(text).split()))
+    return text if len(text) <= limit else text[:limit] + "…"
+
+
 def quote(name: object, limit: int = 80) -> str:
     """``repr`` of a name for a one-line error message, cut to about ``limit`` characters: a
     100,000-character name must not become a 100,000-character message."""

@@ -157,3 +157,15 @@ def test_bad_options_and_huge_coordinates_are_refused() -> None:
     refused(fourbar(), DESIGN, POSE, "drive_range", drive_range=(0.0, float("inf")))
     refused(fourbar(), DESIGN, POSE, "rods", rods="tendon")
     refused(fourbar(), DESIGN, {**POSE, "2": [4.0, 1e300]}, "point '2'", "out of range")
+
+
+def test_an_unforeseen_failure_inside_is_still_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The safety net: a bug below the checks surfaces as one ExportError line, the cause kept for --debug."""
+    def broken(*args, **kwargs):
+        raise IndexError("list index out of range\nsecond line \x07")
+
+    monkeypatch.setattr("mjcf_export.export.plan", broken)
+    with pytest.raises(ExportError) as err:
+        export_mjcf(fourbar(), DESIGN, POSE)
+    assert "\n" not in str(err.value) and "\x07" not in str(err.value)
+    assert "unexpected IndexError" in str(err.value) and isinstance(err.value.__cause__, IndexError)
