@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import xml.etree.ElementTree as ET
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -137,7 +138,7 @@ def test_too_deep_a_tree_is_refused() -> None:
     refused(m, {}, pose, f"{n} bodies deep", str(MAX_DEPTH))
     m.meta["body"] = m.meta["body"][:MAX_DEPTH]
     m.meta["body"].append({"name": "tip", "points": ["p0", f"p{n}"]})  # the last point hangs from ground
-    ET.fromstring(export_mjcf(m, {}, pose))
+    assert mujoco.MjModel.from_xml_string(export_mjcf(m, {}, pose)).nbody == MAX_DEPTH + 2  # the limit loads
 
 
 def test_long_names_stay_short_in_messages_and_whole_in_the_file() -> None:
