@@ -8,6 +8,7 @@ comment and MuJoCo loaded the extra body; a BEL or NUL in a name made the file i
 from __future__ import annotations
 
 import json
+import unicodedata
 import urllib.parse
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -192,7 +193,18 @@ def control_model(point: str, body: str, label: str, mech: str) -> tuple[Model, 
     return m, {}, pose
 
 
-@pytest.mark.parametrize("ch", ["\x07", "\x00", "\x1b", "\x7f", "\x85", "\ufffe", "\ud800", "\n", "\t"])
+def mjcf_form(text: str) -> str:
+    """The expected MJCF name, written out independently of mjcf_export.names: whitespace, % and
+    characters XML cannot hold or that are invisible become %XX per UTF-8 byte."""
+    def enc(c: str) -> bool:
+        return c.isspace() or c == "%" or unicodedata.category(c) in ("Cc", "Cs") or c in "\ufffe\uffff"
+    return "".join("".join(f"%{b:02X}" for b in c.encode("utf-8", "surrogatepass")) if enc(c) else c
+                   for c in text)
+
+
+# the loader may refuse some of these: the exporter is tested directly on a Model built in Python
+@pytest.mark.parametrize("ch", ["\x07", "\x00", "\x1b", "\x7f", "\x85", "\ufffe", "\ud800", "\n", "\t",
+                                INJECT, "-->", "]]>", "&amp;\"'", "%41"])
 def test_control_characters_give_a_well_formed_file(tmp_path: Path, ch: str) -> None:
     model, design, pose = control_model(f"P{ch}1", f"crank{ch}", f"drive arm{ch}-->", f"mech{ch}--")
     try:
@@ -204,7 +216,7 @@ def test_control_characters_give_a_well_formed_file(tmp_path: Path, ch: str) -> 
     path = tmp_path / "m.xml"
     path.write_bytes(xml.encode("utf-8"))  # no lone surrogate reached the text
     m = mujoco.MjModel.from_xml_path(str(path))
-    code = "".join(f"%{b:02X}" for b in ch.encode("utf-8", "surrogatepass"))
+    code = mjcf_form(ch)
     assert m.site(f"P{code}1").id >= 0 and m.body(f"crank{code}").id > 0
     assert m.nbody == 4
     t = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXT, "natsynth:unrepresented")
