@@ -7,6 +7,7 @@ A :class:`Model` is a description; :meth:`Model.compile` lays out the unknowns a
 from __future__ import annotations
 
 import math
+import unicodedata
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,6 +19,34 @@ from .errors import SpecError
 
 AXES = {"x": 0, "y": 1, "z": 2}
 ENTITY_KINDS = ("moving", "fixed", "prescribed")
+#: Longest name (point, vector, design variable, precision point, label, body, mechanism): names
+#: go into MJCF attributes, CSV headers, plot titles and error lines.
+MAX_NAME = 200
+#: Most precision points in one model (each is a full copy of the moving coordinates).
+MAX_PRECISION_POINTS = 100_000
+#: What an entity field of a kind must name: "point" or "vector" (absent: either). ``points``
+#: fields (``BuildContext.points``) and segment ends are always points. ``lincomb.point`` is a
+#: point with an ``origin`` and a vector without one (see :meth:`BuildContext.entity`).
+ENTITY_ROLES = {
+    ("unit", "vector"): "vector",
+    ("lincomb", "origin"): "point",
+    ("local2d", "point"): "point", ("local2d", "origin"): "point", ("local2d", "axis"): "point",
+    ("angle2d", "point"): "point", ("angle2d", "origin"): "point",
+}
+
+
+def check_name(name: Any, where: str, what: str = "name") -> str:
+    """A name is non-empty printable text of at most :data:`MAX_NAME` characters: no control
+    characters (NUL, BEL, newline, ...), which would break the MJCF, CSV headers and error lines.
+    Other text (``-->``, ``<``, spaces, any script) is allowed; writers escape it."""
+    if not isinstance(name, str) or not name:
+        raise SpecError(where, f"expected a non-empty {what}, got {name!r}")
+    if len(name) > MAX_NAME:
+        raise SpecError(where, f"{what} is {len(name)} characters long; at most {MAX_NAME}")
+    for c in name:
+        if unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp"):
+            raise SpecError(where, f"{what} {name!r} contains the control character U+{ord(c):04X}")
+    return name
 
 
 @dataclass
@@ -59,7 +88,10 @@ class ConstraintDecl:
 def _finite(value: Any, fieldname: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SpecError(fieldname, f"expected a number, got {type(value).__name__} {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range
+        raise SpecError(fieldname, "is out of range (|value| > 1e12)") from None
     if not math.isfinite(v):
         raise SpecError(fieldname, f"must be finite, got {value!r}")
     if abs(v) > 1e12:
@@ -79,16 +111,21 @@ class Model:
     """A mechanism to synthesise: ``dim`` 2 or 3, named precision points."""
 
     def __init__(self, dim: int, precision_points: list[str], name: str = "mechanism") -> None:
-        if dim not in (2, 3):
+        if isinstance(dim, bool) or dim not in (2, 3):
             raise SpecError("mechanism.dim", f"must be 2 or 3, got {dim!r}")
+        check_name(name, "mechanism.name", "mechanism name")
+        if len(precision_points) > MAX_PRECISION_POINTS:
+            raise SpecError("mechanism.precision_points", f"{len(precision_points)} precision points; "
+                            f"at most {MAX_PRECISION_POINTS}")
         pps = [str(p) for p in precision_points]
         if not pps:
             raise SpecError("mechanism.precision_points", "needs at least one precision point")
+        for p in pps:
+            check_name(p, "mechanism.precision_points", "precision point name")
+            if "@" in p:
+                raise SpecError("mechanism.precision_points", f"bad name {p!r} (no '@')")
         if len(set(pps)) != len(pps):
             raise SpecError("mechanism.precision_points", "precision point names repeat")
-        for p in pps:
-            if not p or "@" in p:
-                raise SpecError("mechanism.precision_points", f"bad name {p!r}")
         self.dim = dim
         self.name = name
         self.precision_points = pps
@@ -100,8 +137,9 @@ class Model:
 
     # -- building -------------------------------------------------------------------------
     def _check_new(self, name: str, where: str) -> None:
-        if not isinstance(name, str) or not name or "@" in name:
-            raise SpecError(where, f"bad name {name!r} (non-empty, no '@')")
+        check_name(name, where)
+        if "@" in name:
+            raise SpecError(where, f"bad name {name!r} (no '@': it is reserved for name@pp)")
         if name in self.entities or name in self.design:
             raise SpecError(where, f"name {name!r} is already used")
 
@@ -166,8 +204,9 @@ class Model:
             raise SpecError(f"{where}.lower", f"lower bound {lo} exceeds upper bound {hi}")
         if not isinstance(fixed, bool):
             raise SpecError(f"{where}.fixed", f"expected true or false, got {fixed!r}")
-        if not fixed and not (lo <= v <= hi):
-            raise SpecError(f"{where}.value", f"initial value {v} lies outside [{lo}, {hi}]")
+        if not (lo <= v <= hi):  # a held value outside its bounds is as wrong as a start there
+            raise SpecError(f"{where}.value", f"{'held' if fixed else 'initial'} value {v} lies "
+                            f"outside [{lo}, {hi}]")
         dv = DesignVariable(name, v, lo, hi, fixed)
         self.design[name] = dv
         return dv
@@ -232,6 +271,14 @@ class BuildContext:
         self.where = where
         self.dim = layout.model.dim
         pps = layout.model.precision_points
+        if decl.label:
+            try:
+                check_name(decl.label, f"{where}.label", "label")
+            except SpecError as e:
+                self.fail("label", e.problem)
+        if decl.at is not None and len(set(decl.at)) != len(decl.at):
+            dup = next(a for i, a in enumerate(decl.at) if a in decl.at[:i])
+            self.fail("at", f"names precision point {dup!r} twice: its rows would count twice")
         self.tied = _has_at(decl.fields)
         for fname, v in decl.fields.items():
             for s in _walk_strings(v):
@@ -296,13 +343,27 @@ class BuildContext:
         return table[self.rows].copy()
 
     def entity(self, fieldname: str) -> np.ndarray:
-        return self.ref(self._get(fieldname), fieldname)
+        """An entity field; a field that only makes sense for a point (or only for a vector,
+        :data:`ENTITY_ROLES`) refuses the other kind of entity."""
+        role = ENTITY_ROLES.get((self.decl.kind, fieldname))
+        if self.decl.kind == "lincomb" and fieldname == "point":
+            # r − r₀ = Σ cⱼ eⱼ: a point relative to its origin, or a vector (no origin)
+            role = "point" if "origin" in self.fields else "vector"
+            ref = self._get(fieldname)
+            name = ref.partition("@")[0] if isinstance(ref, str) else None
+            ent = self.layout.model.entities.get(name)
+            if ent is not None and ent.vector != (role == "vector"):
+                self.fail(fieldname, f"{name!r} is a {'vector' if ent.vector else 'point'}: a lincomb "
+                          + ("with an 'origin' places a point" if role == "point"
+                             else "without an 'origin' combines a vector; give 'origin' for a point"))
+        return self.ref(self._get(fieldname), fieldname,
+                        vector=None if role is None else role == "vector")
 
     def points(self, fieldname: str, n: int) -> list[np.ndarray]:
         v = self._get(fieldname)
         if not isinstance(v, list) or len(v) != n:
             self.fail(fieldname, f"expected a list of {n} point names, got {v!r}")
-        idx = [self.ref(r, f"{fieldname}[{i}]") for i, r in enumerate(v)]
+        idx = [self.ref(r, f"{fieldname}[{i}]", vector=False) for i, r in enumerate(v)]
         if len(set(v)) != n:
             self.fail(fieldname, f"names the same point twice ({v!r}): the constraint is degenerate")
         return idx

@@ -1,0 +1,149 @@
+"""Reading spec files safely: regular files only, a size cap, bounded nesting and numbers.
+
+A spec comes from a user who may point natsynth at anything: ``/dev/zero`` (endless), a FIFO (a
+read that never returns), a directory, a symlink loop, a multi-gigabyte file, 5,000-deep TOML
+arrays or a 400-digit integer. Each of these is one :class:`synth.errors.SpecError` naming the
+file, raised before anything is parsed or built.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+from .errors import SpecError
+
+#: Largest spec (or result) file read, bytes. The biggest example is ~20 kB; 4 MiB holds
+#: 100,000 precision points of a small mechanism.
+MAX_FILE_BYTES = 4 * 2**20
+#: Deepest nesting of tables / arrays in a parsed spec (the examples nest 4 deep).
+MAX_DEPTH = 32
+#: Largest magnitude of an integer in a spec; every count and coordinate is far below it, and a
+#: larger one cannot be converted to a float without losing what it says (or overflowing).
+MAX_INT = 2**53
+
+
+def safe_resolve(path: str | os.PathLike) -> Path:
+    """``Path.resolve`` that never raises: a symlink loop or a path that cannot be resolved
+    falls back to the absolute path (reading it then fails with a clean error)."""
+    p = Path(path)
+    try:
+        return p.resolve()
+    except (OSError, RuntimeError):  # RuntimeError: symlink loop (Python < 3.13)
+        return Path(os.path.abspath(p))
+
+
+def read_regular_file(path: str | os.PathLike, limit: int = MAX_FILE_BYTES,
+                      field: str = "file") -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes; anything else is a SpecError
+    (without a file name: the caller adds it with :meth:`SpecError.in_file`).
+
+    The file is opened non-blocking and checked with ``fstat`` on the open descriptor, so a FIFO
+    (or a file swapped for one after a check) never blocks and a device is never read.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except OSError as e:
+        raise SpecError(field, f"cannot read: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise SpecError(field, "is a directory, not a file")
+        if not stat.S_ISREG(st.st_mode):
+            raise SpecError(field, "is not a regular file (a device, FIFO or socket); give a file")
+        if st.st_size > limit:
+            raise SpecError(field, f"is {st.st_size} bytes: larger than the limit of {limit} bytes")
+        chunks, total = [], 0
+        while True:  # read to the end, but never more than the limit (the file may grow)
+            b = os.read(fd, min(1 << 20, limit + 1 - total))
+            if not b:
+                break
+            chunks.append(b)
+            total += len(b)
+            if total > limit:
+                raise SpecError(field, f"is larger than the limit of {limit} bytes")
+        return b"".join(chunks)
+    except OSError as e:
+        raise SpecError(field, f"cannot read: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+
+
+def parse_toml(raw: bytes) -> dict[str, Any]:
+    """Decode and parse TOML bytes; raises SpecError without a file name."""
+    if not raw.strip():
+        raise SpecError("file", "is empty")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SpecError("file", f"is not UTF-8 (byte {e.start})") from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SpecError("toml", f"syntax error: {e}") from None
+    except ValueError as e:  # an integer beyond Python's int/str digit limit
+        raise SpecError("toml", f"cannot be parsed: {e}") from None
+    except RecursionError:  # tomllib recurses once per nesting level
+        raise SpecError("toml", f"nesting too deep (more than {MAX_DEPTH} levels)") from None
+    check_tree(doc)
+    return doc
+
+
+def read_toml(path: str | os.PathLike) -> dict[str, Any]:
+    """Parse a TOML spec file (regular, at most :data:`MAX_FILE_BYTES`); every problem is a
+    SpecError naming the file."""
+    try:
+        return parse_toml(read_regular_file(path))
+    except SpecError as e:
+        raise e.in_file(str(path)) from None
+    except (RecursionError, OverflowError, MemoryError) as e:
+        raise SpecError("file", f"cannot be loaded: {_limit_text(e)}", str(path)) from None
+
+
+def _limit_text(e: BaseException) -> str:
+    if isinstance(e, RecursionError):
+        return "nested too deeply"
+    if isinstance(e, OverflowError):
+        return "a number is too large"
+    return "out of memory"
+
+
+def field_name(path: tuple[Any, ...]) -> str:
+    """The spec's field notation for a path in the parsed document: ``constraint[0].points[1]``."""
+    out = ""
+    for k in path:
+        if isinstance(k, int):
+            out += f"[{k}]"
+        else:
+            out += f".{k}" if out else str(k)
+    return out or "toml"
+
+
+def check_tree(doc: Any) -> None:
+    """Refuse, anywhere in the parsed document, nesting deeper than :data:`MAX_DEPTH`, integers
+    beyond ±:data:`MAX_INT` and non-finite floats (TOML ``nan``, ``inf``, ``1e400``). Iterative,
+    so the check itself cannot overflow the stack."""
+    todo: list[tuple[Any, tuple[Any, ...]]] = [(doc, ())]
+    while todo:
+        node, path = todo.pop()
+        if len(path) > MAX_DEPTH:
+            raise SpecError(field_name(path[:MAX_DEPTH]), f"nested more than {MAX_DEPTH} levels deep")
+        if isinstance(node, dict):
+            todo.extend((v, path + (k,)) for k, v in node.items())
+        elif isinstance(node, list):
+            todo.extend((v, path + (i,)) for i, v in enumerate(node))
+        elif isinstance(node, bool):
+            continue
+        elif isinstance(node, int) and abs(node) > MAX_INT:
+            raise SpecError(field_name(path), f"integer of about {int(node.bit_length() * 0.30103) + 1} "
+                            "digits is out of range (|value| ≤ 2^53)")
+        elif isinstance(node, float) and not math.isfinite(node):
+            raise SpecError(field_name(path), f"must be finite, got {node!r}")
