@@ -20,14 +20,14 @@ from .constraints import KINDS
 from .errors import SpecError
 from .model import Model, check_name
 from .spec_io import check_tree, read_toml, safe_resolve
-from .spec_sections import (
+from .spec_options import (
     analysis_options,
-    check_sections,
     solver_continuation,
     solver_goal,
     solver_options,
     validate_options,
 )
+from .spec_sections import check_sections
 
 SECTIONS = {"mechanism", "points", "vectors", "design", "constraint", "body", "drive",
             "output", "wheel", "solver", "validate", "analysis"}

@@ -45,7 +45,7 @@ def _check(name: str, rc: int, stdout: str, stderr: str, spec: str) -> None:
 def test_corpus_and_manifest_agree():
     files = {p.name for p in BAD.glob("*.toml")} - {"EXPECTED.toml"}
     assert files == set(EXPECTED), "every bad spec needs an EXPECTED.toml entry and vice versa"
-    assert len(files) >= 35
+    assert len(files) >= 190
     for name, want in EXPECTED.items():
         assert set(want) <= {"field", "problem"} and want["field"], name
         head = (BAD / name).read_bytes()[:400]
@@ -136,3 +136,153 @@ def test_method_override_drops_other_methods_options(tmp_path, capsys):
     spec = _spec_with(tmp_path)
     assert main(["synthesize", str(spec), "--method", "lm"]) == 0
     assert "(method lm)" in capsys.readouterr().out
+
+
+# --- special inputs, generated here (not committed): devices, FIFOs, loops, deep and wide `from` ---
+
+def _one_line(rc: int, stdout: str, stderr: str, spec: str, field: str, problem: str) -> None:
+    assert rc == 2, f"exit status {rc}\n{stdout}\n{stderr}"
+    assert "Traceback" not in stderr + stdout
+    lines = stderr.splitlines()
+    assert len(lines) == 1, f"stderr is not one line: {stderr[:2000]!r}"
+    assert lines[0].startswith(f"{PREFIX}{spec}: {field}: "), lines[0]
+    assert problem in lines[0], f"{lines[0]!r} lacks {problem!r}"
+
+
+def _subprocess(spec: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # a timeout, so a regression (reading /dev/zero, blocking on a FIFO) fails instead of hanging
+    return subprocess.run([sys.executable, "-m", "synth.cli", "synthesize", spec], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=60)
+
+
+def _small_spec(values: dict[str, str]) -> str:
+    """Three points at known positions and three rod lengths to find (each exactly 1, √2, 2)."""
+    design = "\n".join(f"{k} = {v}" for k, v in values.items())
+    return f"""[mechanism]
+dim = 2
+precision_points = ["1"]
+[points.O]
+fixed = [0.0, 0.0]
+[points.P]
+initial = [1.1, 0.1]
+[points.Q]
+initial = [0.9, 1.1]
+[points.R]
+initial = [0.1, 2.1]
+[design]
+{design}
+""" + "".join(f"""[[constraint]]
+kind = "distance"
+points = ["O", "{p}"]
+length = "{v}"
+[[constraint]]
+kind = "position"
+point = "{p}"
+target = {t}
+""" for p, v, t in (("P", "a", "[1.0, 0.0]"), ("Q", "b", "[1.0, 1.0]"), ("R", "c", "[0.0, 2.0]")))
+
+
+@pytest.mark.parametrize("special", ["dev_zero", "fifo"])
+def test_unreadable_special_file_subprocess(tmp_path, special):
+    if special == "dev_zero":
+        spec = "/dev/zero"
+    else:
+        spec = str(tmp_path / "spec.toml")
+        os.mkfifo(spec)
+    p = _subprocess(spec)
+    _one_line(p.returncode, p.stdout, p.stderr, spec, "file", "not a regular file")
+
+
+@pytest.mark.parametrize("special, problem", [
+    ("symlink_loop", "cannot read"), ("directory", "is a directory"), ("missing", "cannot read"),
+    ("too_big", "larger than the limit"), ("dev_null", "not a regular file")])
+def test_unreadable_input_in_process(tmp_path, capsys, special, problem):
+    spec = tmp_path / "spec.toml"
+    if special == "symlink_loop":
+        os.symlink(tmp_path / "other.toml", spec)
+        os.symlink(spec, tmp_path / "other.toml")
+    elif special == "directory":
+        spec.mkdir()
+    elif special == "too_big":
+        with open(spec, "wb") as fh:  # sparse: 5 MiB of nothing, never read in full
+            fh.truncate(5 * 2**20)
+    elif special == "dev_null":
+        spec = Path("/dev/null")
+    rc = main(["synthesize", str(spec)])
+    out, err = capsys.readouterr()
+    _one_line(rc, out, err, str(spec), "file", problem)
+
+
+@pytest.mark.parametrize("target, problem", [("fifo", "not a regular file"), ("loop", "cannot read"),
+                                             ("dir", "directory")])
+def test_from_special_file(tmp_path, capsys, target, problem):
+    if target == "fifo":
+        os.mkfifo(tmp_path / "fifo")
+    elif target == "loop":
+        os.symlink(tmp_path / "loop2", tmp_path / "loop")
+        os.symlink(tmp_path / "loop", tmp_path / "loop2")
+    else:
+        (tmp_path / "dir").mkdir()
+    spec = tmp_path / "spec.toml"
+    spec.write_text(_small_spec({"a": f'{{ from = {{ spec = "{target}", variable = "a" }} }}',
+                                 "b": "1.4", "c": "2.1"}))
+    rc = main(["synthesize", str(spec)])
+    out, err = capsys.readouterr()
+    _one_line(rc, out, err, str(spec), "design.a.from", problem)
+
+
+def test_deep_from_chain_is_refused_in_one_line(tmp_path, capsys):
+    n = 40  # deeper than MAX_FROM_DEPTH (a 400-deep chain was a RecursionError traceback)
+    for k in range(n):
+        a = f'{{ from = "f{k + 1}.toml" }}' if k < n - 1 else "0.9"
+        (tmp_path / f"f{k}.toml").write_text(_small_spec({"a": a, "b": "1.4", "c": "2.1"}))
+    spec = str(tmp_path / "f0.toml")
+    rc = main(["synthesize", spec])
+    out, err = capsys.readouterr()
+    _one_line(rc, out, err, spec, "design.a.from", "deeper than 32 specs")
+    assert "f1.toml → f2.toml" in err  # the chain, compressed into the one line
+
+
+def test_from_fan_out_is_synthesised_once_per_file(tmp_path, capsys, monkeypatch):
+    """12 files, each taking three values from the next: 3^11 syntheses without the memo."""
+    import importlib
+
+    solve_module = importlib.import_module("synth.solve")  # `synth.solve` is also a function
+    n, calls = 12, []
+    real = solve_module.synthesize
+
+    def counting(model, **kw):
+        calls.append(model.name)
+        assert len(calls) <= 2 * n, "the from graph is synthesised again and again"  # fail fast
+        return real(model, **kw)
+
+    monkeypatch.setattr(solve_module, "synthesize", counting)
+    for k in range(n):
+        ref = f'{{ from = "f{k + 1}.toml" }}'
+        vals = {v: ref for v in "abc"} if k < n - 1 else {"a": "0.9", "b": "1.3", "c": "2.2"}
+        (tmp_path / f"f{k}.toml").write_text(_small_spec(vals).replace(
+            "dim = 2", f'name = "f{k}"\ndim = 2'))
+    assert main(["synthesize", str(tmp_path / "f0.toml")]) == 0
+    out = capsys.readouterr().out
+    assert sorted(calls[:-1]) == sorted(f"f{k}" for k in range(1, n))  # each referenced spec once
+    assert calls[-1] == "f0"
+    assert "CONVERGED" in out and "NOT CONVERGED" not in out
+
+
+def test_too_many_precision_points(tmp_path, capsys):
+    pps = ", ".join(f'"{i}"' for i in range(100_001))
+    spec = tmp_path / "spec.toml"
+    spec.write_text(_small_spec({"a": "0.9", "b": "1.4", "c": "2.1"}).replace(
+        'precision_points = ["1"]', f"precision_points = [{pps}]"))
+    rc = main(["synthesize", str(spec)])
+    out, err = capsys.readouterr()
+    _one_line(rc, out, err, str(spec), "mechanism.precision_points", "at most 100000")
+
+
+@pytest.mark.parametrize("name", ["nesting_5000_deep.toml", "int_5000_digits.toml", "mechanism_name_100k.toml",
+                                  "from_dev_zero.toml", "solver_line_search_huge.toml"])
+def test_new_bad_spec_subprocess(name):
+    spec = str(BAD / name)
+    p = _subprocess(spec)
+    _check(name, p.returncode, p.stdout, p.stderr, spec)

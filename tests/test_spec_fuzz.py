@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 from synth.constraints import KINDS
 from synth.errors import SpecError
 from synth.spec import load_spec, model_from_dict, solver_options
+from synth.spec_options import ANALYSIS_KEYS, SOLVER_KEYS, VALIDATE_KEYS
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 BASE_NAMES = ("fourbar_path", "wiper_linkage1")
@@ -162,3 +163,75 @@ def test_mutated_file_loads_or_raises_spec_error(base, edits):
             assert e.file == str(path)
             return
     _check_built(model)
+
+
+# --- the sections that are not solved: whatever loads, the option readers accept -----------------
+SECTION_BASES = {n: tomllib.loads((EXAMPLES / f"{n}.toml").read_text(encoding="utf-8"))
+                 for n in ("five_link", "five_link_motion", "wiper_linkage1")}
+SECTION_NAMES = ("validate", "analysis", "wheel", "drive", "solver", "output", "body")
+SECTION_KEYS = sorted(set(NAMES) | {"steps", "targets", "point", "bound", "quantity", "travel_mm",
+                                    "value", "tolerance", "reference", "start", "poses",
+                                    "motion_check", "sweep_step", "rod_length_ratio", "goal",
+                                    "continuation", "range", "range_deg", "target_deg",
+                                    "tolerance_deg", "radius", "side", "camber_deg", "x"})
+SECTION_FIELDS = {"validate": VALIDATE_KEYS, "analysis": ANALYSIS_KEYS, "solver": SOLVER_KEYS,
+                  "drive": {"kind", "pivot", "point", "axis", "range", "range_deg"},
+                  "wheel": {"centre", "axis_point", "side", "radius", "width"}}
+section_values = st.recursive(
+    scalars | st.sampled_from(["camber_deg", "toe_deg", "kinematic", "analysis", "least_squares",
+                               "exact", "left", "right", "z", 2, 5, 1, 200000, 10**9, 1e-9, 1e11, -5, [0, 1e11],
+                               [1.0, -1.0]]),
+    lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.sampled_from(SECTION_KEYS), kids, max_size=3),
+    max_leaves=6)
+
+
+@st.composite
+def mutated_sections(draw):
+    doc = copy.deepcopy(SECTION_BASES[draw(st.sampled_from(sorted(SECTION_BASES)))])
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [p for p in _paths(doc) if p[0] in SECTION_NAMES]
+        path = draw(st.sampled_from(paths)) if paths else (draw(st.sampled_from(SECTION_NAMES)),)
+        parent = _at(doc, path[:-1]) if len(path) > 1 else doc
+        key = path[-1]
+        op = draw(st.sampled_from(["delete", "replace", "insert"]))
+        if op == "delete" and (isinstance(parent, list) or key in parent):
+            del parent[key]
+        elif op == "replace" or isinstance(parent, list):
+            parent[key] = draw(section_values)
+        else:  # mostly a key the section knows, so bounds and types are what gets exercised
+            known = sorted(SECTION_FIELDS.get(path[0], ())) if isinstance(parent, dict) else []
+            parent[draw(st.sampled_from(known or SECTION_KEYS) | st.sampled_from(SECTION_KEYS))] = \
+                draw(section_values)
+    return doc
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_sections())
+def test_mutated_sections_load_or_raise_and_options_are_typed(doc):
+    from synth.spec import analysis_options, solver_goal, validate_options
+
+    try:
+        model = model_from_dict(doc, base=NOWHERE)
+    except SpecError as e:
+        _check_error(e)
+        return
+    v = validate_options(model)  # must not raise for a model that loaded
+    for k in ("position_tol_rel", "angle_tol_deg", "agreement_tol_rel", "agreement_tol_deg", "agreement_tol_mm"):
+        assert isinstance(v[k], float) and 0 < v[k] < math.inf
+    assert isinstance(v["steps"], int) and (v["steps"] == 0 or 2 <= v["steps"] <= 100_000)
+    for t in v["targets"]["point"] + v["targets"]["bound"]:
+        assert t["quantity"] in ("camber_deg", "toe_deg", "lateral_mm", "longitudinal_mm", "vertical_mm")
+        assert isinstance(t["tolerance"], float) and t["tolerance"] > 0 and math.isfinite(t["value"])
+    a = analysis_options(model)
+    assert a["reference"] is None or a["reference"] in model.precision_points
+    assert a["start"] in ("spec", "kinematic") and a["poses"] in ("unknowns", "analysis")
+    assert solver_goal(model) in ("exact", "least_squares")
+    opts = solver_options(model)
+    assert opts.get("max_iter", 1) <= 100_000 and opts.get("line_search_points", 1) <= 1000
+    drive = model.meta.get("drive")
+    for k in ("range", "range_deg"):
+        if drive and k in drive:
+            lo, hi = drive[k]
+            assert math.isfinite(lo) and math.isfinite(hi) and lo < hi
+    for o in model.meta.get("output", []):
+        assert ("target_deg" in o) == ("tolerance_deg" in o)
