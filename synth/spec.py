@@ -68,6 +68,8 @@ def _keys(d: dict, allowed: set[str], where: str) -> None:
 def load_spec(path: str | Path, _stack: tuple[str, ...] = (), _load: _Load | None = None) -> Model:
     """Build a :class:`Model` from a spec file (every section checked; nothing is solved except
     the specs that ``from`` references name)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise SpecError("file", f"expected a spec file path, got {path!r}")
     path = Path(path)
     try:
         doc = read_toml(path)
@@ -262,8 +264,8 @@ def _value_from(ref: Any, name: str, base: Path, stack: tuple[str, ...], where: 
             os.stat(path)
         except FileNotFoundError:
             raise SpecError(where, f"spec {spec!r} not found") from None
-        except OSError:
-            pass  # a loop, a permission problem, ...: the reader says which, in one line
+        except (OSError, ValueError):
+            pass  # a loop, a permission problem, a NUL, ...: the reader says which, in one line
         if len(stack) >= MAX_FROM_DEPTH:
             raise SpecError(where, f"'from' references nest deeper than {MAX_FROM_DEPTH} specs")
         from .solve import synthesize  # deferred: spec loading must not depend on solvers otherwise

@@ -37,8 +37,11 @@ def safe_resolve(path: str | os.PathLike) -> Path:
     p = Path(path)
     try:
         return p.resolve()
-    except (OSError, RuntimeError):  # RuntimeError: symlink loop (Python < 3.13)
-        return Path(os.path.abspath(p))
+    except (OSError, RuntimeError, ValueError):  # RuntimeError: symlink loop (Python < 3.13)
+        try:
+            return Path(os.path.abspath(p))
+        except ValueError:  # a NUL in the path: reading it fails with a clean error
+            return p
 
 
 def read_regular_file(path: str | os.PathLike, limit: int = MAX_FILE_BYTES,
@@ -53,6 +56,8 @@ def read_regular_file(path: str | os.PathLike, limit: int = MAX_FILE_BYTES,
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
     except OSError as e:
         raise SpecError(field, f"cannot read: {e.strerror or e}") from None
+    except (ValueError, TypeError):  # a NUL in the path, or not a path at all
+        raise SpecError(field, f"cannot read: not a usable file path: {str(path)[:200]!r}") from None
     try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):

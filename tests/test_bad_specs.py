@@ -286,3 +286,56 @@ def test_new_bad_spec_subprocess(name):
     spec = str(BAD / name)
     p = _subprocess(spec)
     _check(name, p.returncode, p.stdout, p.stderr, spec)
+
+
+# --- the same checks for a model built in Python ------------------------------------------------
+
+def _api_model():
+    from synth import Model
+
+    m = Model(2, ["1", "2"], name="api")
+    m.point("A", fixed=[0.0, 0.0])
+    m.point("B", initial=[1.0, 0.0])
+    m.vector("u", fixed=[1.0, 0.0])
+    m.design_variable("L", 1.0, lower=0.5, upper=2.0)
+    return m
+
+
+@pytest.mark.parametrize("build, field, problem", [
+    (lambda m: m.add("distance", points=["A", "u"], length="L"), "constraint[0].points[1]", "is a vector"),
+    (lambda m: m.add("distance", points=["A", "B"], length="L", at=["1", "1"]), "constraint[0].at", "twice"),
+    (lambda m: m.add("distance", points=["A", "B"], length="L", label="a\nb"), "constraint[0].label", "control"),
+    (lambda m: m.add("unit", vector="B"), "constraint[0].vector", "is a point"),
+])
+def test_model_api_refuses_at_compile(build, field, problem):
+    from synth import SpecError
+
+    m = _api_model()
+    build(m)
+    with pytest.raises(SpecError) as e:
+        m.compile()
+    assert e.value.field == field and problem in e.value.problem
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("build, field, problem", [
+    (lambda m: m.design_variable("H", 3.0, lower=0.0, upper=1.0, fixed=True), "design.H.value", "held value"),
+    (lambda m: m.point("P\x00", fixed=[0.0, 1.0]), "points.P\x00", "control character"),
+    (lambda m: m.point("p" * 201, fixed=[0.0, 1.0]), "points." + "p" * 201, "at most 200"),
+])
+def test_model_api_refuses_at_once(build, field, problem):
+    from synth import SpecError
+
+    with pytest.raises(SpecError) as e:
+        build(_api_model())
+    assert e.value.field == field and problem in e.value.problem
+    assert "\x00" not in str(e.value) and len(str(e.value)) < 1000
+
+
+def test_model_api_refuses_bad_mechanism_name():
+    from synth import Model, SpecError
+
+    with pytest.raises(SpecError, match="control character"):
+        Model(2, ["1"], name="four\x07bar")
+    with pytest.raises(SpecError, match="at most 100000"):
+        Model(2, [str(i) for i in range(100_001)])
