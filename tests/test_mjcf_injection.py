@@ -149,7 +149,7 @@ def test_hostile_names_do_not_change_the_model(tmp_path: Path, bodies: bool) -> 
     spec.write_text(hostile_spec(bodies), encoding="utf-8")
     model = load_spec(spec)
     res = synthesize(model, **solver_options(model))
-    assert res.converged, res.message
+    assert res.accepted, res.message
     xml = export_mjcf(model, res.design, res.coordinates["1"])
     root = parse(xml)  # well-formed
     assert [el.tag for el in root.iter() if el.tag == "worldbody"] == ["worldbody"]
@@ -205,7 +205,10 @@ def mjcf_form(text: str) -> str:
 # the loader may refuse some of these: the exporter is tested directly on a Model built in Python
 @pytest.mark.parametrize("ch", ["\x07", "\x00", "\x1b", "\x7f", "\x85", "\ufffe", "\ud800", "\n", "\t",
                                 INJECT, "-->", "]]>", "&amp;\"'", "%41"])
-def test_control_characters_give_a_well_formed_file(tmp_path: Path, ch: str) -> None:
+def test_control_characters_give_a_well_formed_file(tmp_path: Path, ch: str,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # synth.model refuses such names; the exporter must stay safe if a caller gets past that check
+    monkeypatch.setattr("synth.model.check_name", lambda name, *a, **k: name)
     model, design, pose = control_model(f"P{ch}1", f"crank{ch}", f"drive arm{ch}-->", f"mech{ch}--")
     try:
         xml = export_mjcf(model, design, pose, assemble=False, strict=False)

@@ -1,0 +1,171 @@
+"""Schemas of the spec sections that synthesis itself does not solve: ``[drive]``, ``[[body]]``,
+``[[output]]``, ``[wheel]``, and (through :mod:`synth.spec_options`) ``[solver]``, ``[validate]``,
+``[analysis]``.
+
+Each is checked when the spec loads (:func:`check_sections`), before anything is solved, so a typo
+or an out-of-range count is one line and exit status 2 instead of a traceback after minutes of
+work. Every key, type, default and bound is listed in ``docs/spec.md``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .errors import SpecError
+from .model import Model, check_name
+from .spec_checks import as_table, check_keys, model_size, number, pair, point_name, point_names
+from .spec_options import analysis_options, check_solver, solver_continuation, validate_options
+
+#: Crank drive range ends, degrees (ten turns each way).
+MAX_CRANK_DEG = 3600.0
+#: Coordinate drive range ends: at most this many times the mechanism's size.
+MAX_RANGE_SIZES = 1000.0
+
+
+# -- [drive], [[body]], [[output]], [wheel] -------------------------------------------------------
+def _check_bodies(model: Model) -> None:
+    bodies = model.meta.get("body", [])
+    if not isinstance(bodies, list):
+        raise SpecError("body", "expected [[body]] entries")
+    seen = set()
+    for i, b in enumerate(bodies):
+        where = f"body[{i}]"
+        if not isinstance(b, dict) or "name" not in b or "points" not in b:
+            raise SpecError(where, "needs 'name' and 'points'")
+        check_keys(b, {"name", "points", "vectors", "description"}, where)
+        check_name(b["name"], f"{where}.name", "body name")
+        if b["name"] in seen:
+            raise SpecError(f"{where}.name", f"body {b['name']!r} is declared twice")
+        seen.add(b["name"])
+        pts = point_names(b["points"], f"{where}.points", model)
+        if len(pts) < 2:
+            raise SpecError(f"{where}.points", "a body needs at least two points")
+        if len(set(pts)) != len(pts):
+            raise SpecError(f"{where}.points", "names a point twice")
+        if "vectors" in b:
+            for n in point_names(b["vectors"], f"{where}.vectors", model, points_only=False):
+                if not model.entities[n].vector:
+                    raise SpecError(f"{where}.vectors", f"{n!r} is a point, expected a vector")
+
+
+def _check_drive(model: Model) -> None:
+    drive = model.meta.get("drive")
+    if drive is None:
+        return
+    as_table(drive, "drive")
+    kind = drive.get("kind")
+    if kind == "crank":
+        check_keys(drive, {"kind", "pivot", "point", "range_deg"}, "drive")
+        for k in ("pivot", "point"):
+            if k not in drive:
+                raise SpecError(f"drive.{k}", "missing")
+            point_name(drive[k], f"drive.{k}", model)
+        if model.dim != 2:
+            raise SpecError("drive.kind", "a crank drive needs a planar mechanism")
+        if model.entities[drive["pivot"]].kind != "fixed":
+            raise SpecError("drive.pivot", f"{drive['pivot']!r} must be a fixed point")
+        if drive["pivot"] == drive["point"]:
+            raise SpecError("drive.point", "is the pivot: the crank has zero length")
+        if "range_deg" in drive:
+            pair(drive["range_deg"], "drive.range_deg", -MAX_CRANK_DEG, MAX_CRANK_DEG)
+    elif kind == "coordinate":
+        check_keys(drive, {"kind", "point", "axis", "range"}, "drive")
+        if "point" not in drive:
+            raise SpecError("drive.point", "missing")
+        point_name(drive["point"], "drive.point", model)
+        if drive.get("axis") not in ("x", "y", "z")[:model.dim]:
+            raise SpecError("drive.axis", f"expected an axis, got {drive.get('axis')!r}")
+        if "range" in drive:
+            lim = MAX_RANGE_SIZES * model_size(model)
+            try:
+                pair(drive["range"], "drive.range", -lim, lim)
+            except SpecError as e:
+                raise SpecError(e.field, f"{e.problem} (the bound is {MAX_RANGE_SIZES:g} × the "
+                                f"mechanism size {lim / MAX_RANGE_SIZES:g})") from None
+    else:
+        raise SpecError("drive.kind", f"expected 'crank' or 'coordinate', got {kind!r}")
+    if model.entities[drive["point"]].kind == "fixed":
+        raise SpecError("drive.point", f"{drive['point']!r} is a fixed point: it cannot be driven")
+
+
+def _check_outputs(model: Model) -> None:
+    outputs = model.meta.get("output", [])
+    if not isinstance(outputs, list):
+        raise SpecError("output", "expected [[output]] entries")
+    names: set[str] = set()
+    for i, o in enumerate(outputs):
+        where = f"output[{i}]"
+        if not isinstance(o, dict) or "name" not in o or "kind" not in o:
+            raise SpecError(where, "needs 'name' and 'kind'")
+        check_name(o["name"], f"{where}.name", "output name")
+        if o["name"] in names:
+            raise SpecError(f"{where}.name", f"output {o['name']!r} is declared twice")
+        names.add(o["name"])
+        if o["kind"] == "point":
+            check_keys(o, {"name", "kind", "point"}, where)
+            point_name(o.get("point"), f"{where}.point", model)
+        elif o["kind"] == "angle":
+            check_keys(o, {"name", "kind", "segment", "target_deg", "tolerance_deg"}, where)
+            seg = point_names(o.get("segment"), f"{where}.segment", model)
+            if len(seg) != 2:
+                raise SpecError(f"{where}.segment", "expected [from, to]")
+            if seg[0] == seg[1]:
+                raise SpecError(f"{where}.segment", f"segment {seg!r} has zero length")
+            # a target without a tolerance can never be checked, a tolerance without a target is
+            # about nothing: both or neither
+            for k, other in (("target_deg", "tolerance_deg"), ("tolerance_deg", "target_deg")):
+                if k in o and other not in o:
+                    raise SpecError(f"{where}.{other}", f"missing: '{k}' needs '{other}'")
+            if "target_deg" in o:
+                number(o["target_deg"], f"{where}.target_deg", lo=-MAX_CRANK_DEG, hi=MAX_CRANK_DEG)
+                number(o["tolerance_deg"], f"{where}.tolerance_deg", lo=0.0, hi=180.0, lo_open=True)
+        else:
+            raise SpecError(f"{where}.kind", f"expected 'point' or 'angle', got {o['kind']!r}")
+
+
+def _check_wheel(model: Model) -> None:
+    wheel = model.meta.get("wheel")
+    if wheel is None:
+        return
+    as_table(wheel, "wheel")
+    check_keys(wheel, {"centre", "axis_point", "side", "radius", "width"}, "wheel")
+    if model.dim != 3:
+        raise SpecError("wheel", "a wheel needs a spatial mechanism (dim = 3)")
+    for k in ("centre", "axis_point"):
+        if k not in wheel:
+            raise SpecError(f"wheel.{k}", "missing")
+        point_name(wheel[k], f"wheel.{k}", model)
+    if wheel["centre"] == wheel["axis_point"]:
+        raise SpecError("wheel.axis_point", "is the wheel centre: the axis has zero length")
+    if wheel.get("side", "left") not in ("left", "right"):
+        raise SpecError("wheel.side", f"expected 'left' or 'right', got {wheel['side']!r}")
+    for k in ("radius", "width"):
+        if k in wheel:
+            number(wheel[k], f"wheel.{k}", lo=0.0, lo_open=True)
+
+
+def _check_motion_strategy(model: Model, analysis: dict[str, Any]) -> None:
+    """The motion strategy sweeps the wheel travel: its switches need a coordinate drive and a wheel."""
+    switches = [("analysis.start", analysis["start"] == "kinematic"),
+                ("analysis.motion_check", analysis["motion_check"]),
+                ("analysis.poses", analysis["poses"] == "analysis"),
+                ("solver.continuation", solver_continuation(model))]
+    for where, on in switches:
+        if on:
+            if (model.meta.get("drive") or {}).get("kind") != "coordinate":
+                raise SpecError(where, "switches on the motion strategy, which needs a 'coordinate' "
+                                "[drive] (the wheel-centre height)")
+            if "wheel" not in model.meta:
+                raise SpecError(where, "switches on the motion strategy, which needs a [wheel] "
+                                "(centre, axis_point)")
+
+
+def check_sections(model: Model) -> None:
+    """Check every non-solving section of ``model.meta``; raises SpecError (no file name)."""
+    check_solver(model)
+    _check_bodies(model)
+    _check_drive(model)
+    _check_outputs(model)
+    _check_wheel(model)
+    validate_options(model)
+    _check_motion_strategy(model, analysis_options(model))
