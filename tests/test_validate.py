@@ -460,8 +460,12 @@ def test_golden_on_other_grid_missing_columns_and_failed_sweep(tmp_path, susp_pa
     write_curves(g, {k: c[k][::4] for k in GOLD_COLS})
     rep = compare_to_golden(r, g, {"*": 1e-9})
     assert rep.passed and rep.interpolated and {q.name for q in rep.quantities} == set(GOLD_COLS[1:])
-    rep = compare_to_golden(r, g, {"camber_deg": 1e-6, "bump_steer_deg": 1.0})
-    assert not rep.passed and "not in the golden file" in rep.text()
+    # a tolerance for a quantity the golden lacks is a mistake in the call, not a pass or a FAIL
+    with pytest.raises(validate.ToleranceError, match="bump_steer_deg.*not a column of the golden"):
+        compare_to_golden(r, g, {"camber_deg": 1e-6, "bump_steer_deg": 1.0})
+    # a quantity the measurement lacks fails
+    rep = compare_to_golden({k: c[k] for k in GOLD_COLS if k != "toe_deg"}, g, {"toe_deg": 1.0})
+    assert not rep.passed and "not measured" in rep.text()
     # a sweep that failed fails the comparison whatever its numbers
     r.messages.append("point 3: not settled (test)")
     rep = compare_to_golden(r, g, {"camber_deg": 1.0})
@@ -588,6 +592,9 @@ def test_regress_resweeps_at_the_golden_abscissa(tmp_path, susp_path, fourbar_pa
     rf.to_csv(gf, columns=["drive_deg", "rocker_deg"])
     assert validate.regress(fourbar_path, gf, angles={"rocker": ("B", "2")}).ok
     bad = tmp_path / "bad.csv"
+    write_curves(bad, {"speed_m": [1.0, 2.0], "camber_deg": [0.0, 0.0]})
+    with pytest.raises(validate.CurveFileError, match="abscissa 'speed_m'"):
+        validate.regress(susp_path, bad)
     write_curves(bad, {"speed_kmh": [1.0, 2.0], "camber_deg": [0.0, 0.0]})
-    with pytest.raises(ValueError, match="abscissa"):
+    with pytest.raises(validate.CurveFileError, match="unknown unit 'kmh'"):
         validate.regress(susp_path, bad)

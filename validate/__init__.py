@@ -9,6 +9,12 @@ measure; it never imports ``synth`` or ``mjcf_export``. Main entry points:
   ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files;
   ``regress(model, golden_csv, tolerances=None)`` re-sweeps at the golden abscissa and compares.
 
+Verdicts are honest: a model whose ``natsynth:unrepresented`` lists constraints MuJoCo does not
+enforce, or whose state goes non-finite, is never ``ok`` (``allow_unrepresented=True`` downgrades
+the first to a warning); a regression that compares no quantity fails. Bad input (a file that is
+not a regular MJCF / curve file, an unknown drive or site, a NaN tolerance) raises a ``ValueError``
+subclass (``ModelError``, ``CurveFileError``, ``ToleranceError``) whose text is one line.
+
 Example::
 
     m = validate.sweep("out/five_link.xml")          # drive, range, wheel from natsynth metadata
@@ -32,19 +38,18 @@ pointing outboard):
 * planar angles are of the segment from -> to, from +x towards +y, unwrapped along the sweep.
 """
 
-from .curves import (
+from .curves import CurveFileError, Curves, curves_text, read_curves, write_curves
+from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
+from .model import Drive, ModelError, QuasiStatic, read_metadata
+from .regression import (
     DEFAULT_TOLERANCES,
-    Curves,
     QuantityDiff,
     RegressionReport,
+    ToleranceError,
     assert_matches_golden,
     compare_to_golden,
-    read_curves,
     regress,
-    write_curves,
 )
-from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
-from .model import Drive, QuasiStatic, read_metadata
 from .sweep import (
     SettleOptions,
     Sweeper,
@@ -57,7 +62,8 @@ from .sweep import (
 )
 
 __all__ = [
-    "DEFAULT_TOLERANCES", "Curves", "Drive", "QuantityDiff", "QuasiStatic", "RegressionReport",
+    "DEFAULT_TOLERANCES", "CurveFileError", "Curves", "Drive", "ModelError", "QuantityDiff", "ToleranceError",
+    "curves_text", "QuasiStatic", "RegressionReport",
     "SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "Sweeper", "WheelMeasurement",
     "WheelSpec", "assert_matches_golden", "camber_toe_deg", "compare_to_golden", "detect_branch_jumps",
     "planar_angle_deg", "read_curves", "read_metadata", "regress", "sweep", "write_curves",

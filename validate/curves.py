@@ -1,4 +1,4 @@
-"""Golden curve files and regression comparison.
+"""Curve (golden) files: strict reading, atomic writing.
 
 A curve file is CSV: optional ``#`` comment lines (provenance), one header row of quantity names
 with the unit as the last ``_`` part (``travel_mm,camber_deg,toe_deg,lateral_mm``), then one row
@@ -8,10 +8,14 @@ written with 15 significant digits so that a round trip is exact to ~1e-15 relat
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import io
+import math
 import os
+import stat
+import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -47,9 +51,70 @@ class Curves:
         return len(self.columns[self.abscissa]) if self.columns else 0
 
 
+#: Largest curve file read (a golden of 100,000 rows of 10 columns is ~20 MB less than this).
+MAX_CURVE_BYTES = 16 * 2**20
+#: Unit suffixes a curve column may carry (``camber_deg``); ``u`` is the unitless planar length.
+KNOWN_UNITS = frozenset({"deg", "rad", "mm", "cm", "m", "u", "in"})
+
+
+class CurveFileError(ValueError):
+    """A curve (golden) file is malformed; the message is one line naming the file (and row/column)."""
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to a temp file beside ``path`` and rename it over ``path``.
+
+    ``validate`` must not import ``synth`` (whose ``synth.io`` does the same for the CLI), so it
+    keeps this small copy: a kill during the write leaves the old file whole, never a 0-byte one.
+    """
+    path = os.fspath(path)
+    parent = os.path.dirname(os.path.abspath(path))
+    os.makedirs(parent, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a CSV is an ordinary file
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def curves_text(curves: dict[str, np.ndarray] | Curves, provenance: str | None = None,
+                comments: list[str] | None = None) -> str:
+    """The CSV text ``write_curves`` writes (see there)."""
+    cols = curves.columns if isinstance(curves, Curves) else curves
+    if not cols:
+        raise ValueError("no columns to write")
+    arrs = {k: np.asarray(v, float).ravel() for k, v in cols.items()}
+    n = {a.size for a in arrs.values()}
+    if len(n) != 1:
+        raise ValueError(f"columns of different lengths: { {k: a.size for k, a in arrs.items()} }")
+    for k in arrs:
+        if not k or any(ch in k for ch in ',;"\r\n') or k.startswith("#") or not k.isprintable():
+            raise ValueError(f"bad column name {k!r}")
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    head = [f"natsynth validate curves; {provenance or 'no provenance'}; written {stamp}"]
+    head += list(comments or [])
+    buf = io.StringIO()
+    for c in head:
+        buf.write("# " + " ".join(str(c).split()) + "\n")  # a newline in a comment would end it
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(list(arrs))
+    for row in np.column_stack(list(arrs.values())):
+        w.writerow([f"{x:.15g}" for x in row])
+    return buf.getvalue()
+
+
 def write_curves(path: str | os.PathLike, curves: dict[str, np.ndarray] | Curves,
                  provenance: str | None = None, comments: list[str] | None = None) -> None:
-    """Write curves as CSV with a provenance comment header.
+    """Write curves as CSV with a provenance comment header, atomically.
 
     Parameters
     ----------
@@ -62,340 +127,117 @@ def write_curves(path: str | os.PathLike, curves: dict[str, np.ndarray] | Curves
     comments : list[str], optional
         More ``#`` lines.
     """
-    cols = curves.columns if isinstance(curves, Curves) else curves
-    if not cols:
-        raise ValueError("no columns to write")
-    arrs = {k: np.asarray(v, float).ravel() for k, v in cols.items()}
-    n = {a.size for a in arrs.values()}
-    if len(n) != 1:
-        raise ValueError(f"columns of different lengths: { {k: a.size for k, a in arrs.items()} }")
-    for k in arrs:
-        if "," in k or k.startswith("#"):
-            raise ValueError(f"bad column name {k!r}")
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-    head = [f"natsynth validate curves; {provenance or 'no provenance'}; written {stamp}"]
-    head += list(comments or [])
-    with open(path, "w", newline="") as f:
-        for c in head:
-            f.write(f"# {c}\n")
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(list(arrs))
-        for row in np.column_stack(list(arrs.values())):
-            w.writerow([f"{x:.15g}" for x in row])
+    atomic_write_text(path, curves_text(curves, provenance, comments))
 
 
-def read_curves(path: str | os.PathLike) -> Curves:
-    """Read a curve CSV written by ``write_curves`` (or any CSV with one header row).
+def _read_text(path: str | os.PathLike) -> str:
+    where = os.fspath(path)
+    try:
+        st = os.stat(where)
+    except FileNotFoundError:
+        raise CurveFileError(f"{where}: file not found") from None
+    except OSError as e:
+        raise CurveFileError(f"{where}: cannot open: {e.strerror or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise CurveFileError(f"{where}: not a regular file (a directory, FIFO or device is not read)")
+    if st.st_size > MAX_CURVE_BYTES:
+        raise CurveFileError(f"{where}: {st.st_size} bytes, more than the {MAX_CURVE_BYTES // 2**20} MiB "
+                             "accepted for a curve file")
+    try:
+        with open(where, "rb") as f:
+            raw = f.read(MAX_CURVE_BYTES + 1)
+    except OSError as e:
+        raise CurveFileError(f"{where}: cannot read: {e.strerror or e}") from None
+    try:
+        # utf-8-sig: a spreadsheet's byte-order mark is stripped rather than glued to the first name
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise CurveFileError(f"{where}: not UTF-8 text (byte {e.start})") from None
+
+
+def _column_problem(name: str, units: frozenset[str]) -> str:
+    if not name:
+        return "empty column name"
+    if not name.isprintable() or any(ch.isspace() for ch in name):
+        return f"column name {name!r} has blanks or control characters"
+    unit = name.rsplit("_", 1)[-1] if "_" in name else ""
+    if unit not in units:
+        return (f"column {name!r}: unknown unit {unit!r} (the last _ part must be one of "
+                f"{', '.join(sorted(units))})")
+    return ""
+
+
+def read_curves(path: str | os.PathLike, units: frozenset[str] | set[str] = KNOWN_UNITS) -> Curves:
+    """Read a curve CSV written by ``write_curves`` (or any comma-separated file with one header row).
+
+    Strict on purpose: a golden file is a reference, so every defect is an error rather than a
+    guess. A UTF-8 byte-order mark is accepted (stripped).
+
+    Parameters
+    ----------
+    path : path
+        A regular file of at most ``MAX_CURVE_BYTES``.
+    units : set of str
+        Accepted unit suffixes of the column names.
 
     Returns
     -------
     Curves
-        Empty cells and ``nan`` read as NaN.
+
+    Raises
+    ------
+    CurveFileError (a ValueError)
+        One line naming the file and, where it applies, the line and column: no header, no data
+        row, a ragged row, a cell that is not a finite number, a duplicate or unit-less column, a
+        semicolon- or tab-separated file, an abscissa that is not strictly monotonic.
     """
-    with open(path, newline="") as f:
-        text = f.read()
-    comments, body = [], []
-    for line in text.splitlines():
+    where = os.fspath(path)
+    text = _read_text(path)
+    comments: list[str] = []
+    body: list[tuple[int, str]] = []
+    for no, line in enumerate(text.splitlines(), start=1):
         if line.startswith("#"):
             comments.append(line[1:].strip())
         elif line.strip():
-            body.append(line)
-    rows = list(csv.reader(io.StringIO("\n".join(body))))
-    if not rows:
-        raise ValueError(f"{path}: no header row")
-    head = [h.strip() for h in rows[0]]
-    data = np.array([[float(x) if x.strip() else np.nan for x in r] for r in rows[1:]], float)
-    data = data.reshape(len(rows) - 1, len(head))
-    return Curves({h: data[:, j] for j, h in enumerate(head)}, comments)
-
-
-@dataclass
-class QuantityDiff:
-    """Comparison of one quantity against its golden curve.
-
-    Attributes
-    ----------
-    name : str
-        Column name (unit included).
-    tolerance : float
-        Allowed ``|measured - golden|`` in the column's unit.
-    max_abs_diff : float
-        Largest ``|Δ|`` (NaN counts as infinite).
-    at : float
-        Abscissa value where it occurs.
-    golden, measured : float
-        Values there.
-    n_over : int
-        Points over tolerance.
-    passed : bool
-    problem : str
-        Set when the quantity could not be compared (missing column, ...).
-    """
-
-    name: str
-    tolerance: float
-    max_abs_diff: float = float("nan")
-    at: float = float("nan")
-    golden: float = float("nan")
-    measured: float = float("nan")
-    n_over: int = 0
-    passed: bool = False
-    problem: str = ""
-    rows: list[tuple[float, float, float]] = field(default_factory=list)
-
-
-@dataclass
-class RegressionReport:
-    """Result of ``compare_to_golden``.
-
-    Attributes
-    ----------
-    golden_path : str
-    abscissa : str
-        Name of the abscissa column.
-    quantities : list[QuantityDiff]
-    problems : list[str]
-        Problems that fail the report by themselves (unsettled sweep, abscissa mismatch, ...).
-    interpolated : bool
-        True when the measured curves were interpolated onto the golden abscissa.
-    """
-
-    golden_path: str
-    abscissa: str
-    quantities: list[QuantityDiff]
-    problems: list[str] = field(default_factory=list)
-    interpolated: bool = False
-    n_points: int = 0
-    measurement: object | None = field(default=None, repr=False)
-
-    @property
-    def passed(self) -> bool:
-        """True when every compared quantity is within tolerance and there is no problem."""
-        return not self.problems and all(q.passed for q in self.quantities)
-
-    @property
-    def ok(self) -> bool:
-        """Alias of ``passed``."""
-        return self.passed
-
-    def __bool__(self) -> bool:
-        return self.passed
-
-    def failed(self) -> list[QuantityDiff]:
-        """The quantities that did not pass."""
-        return [q for q in self.quantities if not q.passed]
-
-    def to_dict(self) -> dict:
-        """JSON-able form (NaN as None)."""
-        def f(x: float) -> float | None:
-            return None if not np.isfinite(x) else float(x)
-        return {"golden": self.golden_path, "abscissa": self.abscissa, "passed": self.passed,
-                "problems": list(self.problems), "interpolated": self.interpolated, "n_points": self.n_points,
-                "quantities": [{"name": q.name, "tolerance": q.tolerance, "max_abs_diff": f(q.max_abs_diff),
-                                "at": f(q.at), "golden": f(q.golden), "measured": f(q.measured),
-                                "n_over": q.n_over, "passed": q.passed, "problem": q.problem}
-                               for q in self.quantities]}
-
-    def text(self, max_rows: int = 8) -> str:
-        """A readable report: one line per quantity, then the worst rows of each failing one."""
-        nf = len(self.failed())
-        status = "PASS" if self.passed else f"FAIL ({nf} of {len(self.quantities)} quantities"
-        if not self.passed:
-            status += f", {len(self.problems)} problem(s))" if self.problems else ")"
-        out = [f"golden regression {status} against {self.golden_path}",
-               f"  abscissa {self.abscissa}: {self.n_points} golden points"
-               + (" (measured curves interpolated onto them)" if self.interpolated else "")]
-        out += [f"  problem: {p}" for p in self.problems]
-        w = max([len(q.name) for q in self.quantities] + [8])
-        out.append(f"  {'quantity':<{w}}  {'tol':>9}  {'max|Δ|':>11}  {'at ' + self.abscissa:>16}  "
-                   f"{'golden':>13}  {'measured':>13}  result")
-        for q in self.quantities:
-            if q.problem:
-                out.append(f"  {q.name:<{w}}  {q.tolerance:>9.3g}  {'':>11}  {'':>16}  {'':>13}  {'':>13}  "
-                           f"FAIL: {q.problem}")
-                continue
-            res = "pass" if q.passed else f"FAIL ({q.n_over} point{'s' if q.n_over != 1 else ''} over)"
-            out.append(f"  {q.name:<{w}}  {q.tolerance:>9.3g}  {q.max_abs_diff:>11.4g}  {q.at:>16.6g}  "
-                       f"{q.golden:>13.6g}  {q.measured:>13.6g}  {res}")
-        for q in self.failed():
-            if not q.rows:
-                continue
-            out.append(f"  --- {q.name}: worst points over tolerance {q.tolerance:g} ---")
-            out.append(f"    {self.abscissa:>14}  {'golden':>14}  {'measured':>14}  {'Δ':>12}")
-            for x, g, mv in q.rows[:max_rows]:
-                out.append(f"    {x:>14.6g}  {g:>14.8g}  {mv:>14.8g}  {mv - g:>+12.4g}")
-            if len(q.rows) > max_rows:
-                out.append(f"    ... {len(q.rows) - max_rows} more")
-        return "\n".join(out)
-
-    def __str__(self) -> str:
-        return self.text()
-
-
-def _measured_columns(measurement, length_scale: float, length_unit: str) -> tuple[dict, list[str]]:
-    """Curves and status problems of whatever was passed as the measurement."""
-    problems: list[str] = []
-    if isinstance(measurement, Curves):
-        return measurement.columns, problems
-    if isinstance(measurement, dict):
-        return measurement, problems
-    if isinstance(measurement, (str, os.PathLike)):
-        return read_curves(measurement).columns, problems
-    # a SweepMeasurement (duck-typed: curves() and messages)
-    cols = measurement.curves(length_scale, length_unit)
-    problems += [f"sweep: {m}" for m in getattr(measurement, "messages", [])]
-    return cols, problems
-
-
-def compare_to_golden(measurement, golden_csv: str | os.PathLike, tolerances: dict[str, float],
-                      length_scale: float = 1000.0, length_unit: str = "mm") -> RegressionReport:
-    """Compare measured curves with a golden CSV, quantity by quantity.
-
-    Parameters
-    ----------
-    measurement : SweepMeasurement, Curves, dict or path
-        The new curves. A ``SweepMeasurement`` that did not settle, or jumped branch, fails the
-        report whatever the numbers say.
-    golden_csv : path
-        Golden file; its first column is the abscissa and must also be a measured column.
-    tolerances : dict[str, float]
-        Column name -> allowed ``|Δ|`` in that column's unit (e.g. ``{"camber_deg": 1e-3}``).
-        Key ``"*"`` gives a default for every other common column. Columns without a tolerance
-        are not compared.
-    length_scale, length_unit : float, str
-        Passed to ``SweepMeasurement.curves`` (default: m reported in mm).
-
-    Returns
-    -------
-    RegressionReport
-        Per quantity: max ``|Δ|``, the abscissa value where it occurs, golden and measured values,
-        points over tolerance, pass/fail. Measured curves are interpolated onto the golden
-        abscissa when the grids differ.
-    """
-    gold = read_curves(golden_csv)
-    meas, problems = _measured_columns(measurement, length_scale, length_unit)
-    xa = gold.abscissa
-    xg = gold[xa]
-    rep = RegressionReport(golden_path=os.fspath(golden_csv), abscissa=xa, quantities=[], problems=problems,
-                           n_points=len(xg))
-    names = [k for k in tolerances if k != "*"]
-    if "*" in tolerances:
-        names += [k for k in gold.columns if k != xa and k in meas and k not in names]
-    if xa not in meas:
-        rep.problems.append(f"the measurement has no abscissa column {xa!r} (has {list(meas)[:6]}...)")
-        rep.quantities = [QuantityDiff(k, float(tolerances.get(k, tolerances.get("*", 0.0))),
-                                       problem="not compared (no abscissa)") for k in names]
-        return rep
-    xm = np.asarray(meas[xa], float)
-    atol = 1e-9 * max(1.0, float(np.max(np.abs(xg)))) if xg.size else 0.0
-    same = xm.shape == xg.shape and np.allclose(xm, xg, rtol=0, atol=atol)
-    order = np.argsort(xm)
-    if not same:
-        rep.interpolated = True
-        lo, hi = float(xm.min()), float(xm.max())
-        outside = (xg < lo - 1e-12) | (xg > hi + 1e-12)
-        if outside.any():
-            rep.problems.append(f"{int(outside.sum())} golden points lie outside the measured range "
-                                f"{xa} ∈ [{lo:g}, {hi:g}]")
-    for k in names:
-        tol = float(tolerances.get(k, tolerances.get("*", 0.0)))
-        q = QuantityDiff(k, tol)
-        rep.quantities.append(q)
-        if k not in gold:
-            q.problem = "not in the golden file"
-            continue
-        if k not in meas:
-            q.problem = "not measured"
-            continue
-        ym = np.asarray(meas[k], float)
-        if not same:
-            ym = np.interp(xg, xm[order], ym[order], left=np.nan, right=np.nan)
-        yg = gold[k]
-        diff = np.abs(ym - yg)
-        # a NaN on either side is an infinite difference, never a silent pass
-        diff = np.where(np.isnan(diff) & ~(np.isnan(ym) & np.isnan(yg)), np.inf, diff)
-        diff = np.nan_to_num(diff, nan=0.0)
-        j = int(np.argmax(diff))
-        q.max_abs_diff, q.at, q.golden, q.measured = float(diff[j]), float(xg[j]), float(yg[j]), float(ym[j])
-        over = np.flatnonzero(diff > tol)
-        q.n_over = int(over.size)
-        q.passed = q.n_over == 0
-        worst = over[np.argsort(-diff[over])]
-        q.rows = [(float(xg[i]), float(yg[i]), float(ym[i])) for i in worst]
-    return rep
-
-
-def assert_matches_golden(measurement, golden_csv: str | os.PathLike, tolerances: dict[str, float],
-                          length_scale: float = 1000.0, length_unit: str = "mm") -> RegressionReport:
-    """pytest helper: ``compare_to_golden`` and raise ``AssertionError(report.text())`` on failure.
-
-    Returns
-    -------
-    RegressionReport
-        The passing report.
-    """
-    rep = compare_to_golden(measurement, golden_csv, tolerances, length_scale, length_unit)
-    if not rep.passed:
-        raise AssertionError("\n" + rep.text())
-    return rep
-
-
-#: Default tolerance per unit suffix of a column name (used when ``regress`` gets no tolerances):
-#: far above MuJoCo's settling residual (~1e-13) and far below anything a design review notices.
-DEFAULT_TOLERANCES: dict[str, float] = {"deg": 1e-6, "mm": 1e-6, "m": 1e-9, "rad": 1e-8}
-DEFAULT_TOLERANCE = 1e-9
-
-
-def default_tolerances(columns: list[str]) -> dict[str, float]:
-    """Tolerance for each column from its unit suffix (``camber_deg`` -> ``DEFAULT_TOLERANCES['deg']``)."""
-    return {c: DEFAULT_TOLERANCES.get(c.rsplit("_", 1)[-1], DEFAULT_TOLERANCE) for c in columns}
-
-
-def regress(model, golden_csv: str | os.PathLike, tolerances: dict[str, float] | None = None, *,
-            drive: str | None = None, sites: list[str] | None = None, wheel=None, angles=None,
-            settle=None, length_scale: float = 1000.0, length_unit: str = "mm") -> RegressionReport:
-    """Re-measure ``model`` in MuJoCo at the golden file's abscissa and compare.
-
-    Parameters
-    ----------
-    model : path or MjModel
-        The MJCF to sweep (see ``validate.sweep``).
-    golden_csv : path
-        Golden curves; the abscissa (first column) sets the drive values: ``drive_deg`` (absolute
-        hinge angle), ``drive_<unit>`` (absolute slide value) or ``travel_<unit>`` (slide value
-        relative to the reference/design pose).
-    tolerances : dict, optional
-        As for ``compare_to_golden``; default: every golden column, by unit
-        (``DEFAULT_TOLERANCES``).
-    drive, sites, wheel, angles, settle
-        Passed to ``validate.Sweeper``.
-    length_scale, length_unit : float, str
-        Length unit of the golden columns (default mm for a model in m).
-
-    Returns
-    -------
-    RegressionReport
-        With ``measurement`` set to the new ``SweepMeasurement``.
-    """
-    from .sweep import Sweeper  # curves stays importable on its own
-
-    gold = read_curves(golden_csv)
-    xa = gold.abscissa
-    x = gold[xa]
-    sw = Sweeper(model, drive, sites, wheel, angles, settle=settle)
-    if xa == "drive_deg":
-        values = np.radians(x)
-    elif xa == f"drive_{length_unit}":
-        values = x / length_scale
-    elif xa == f"travel_{length_unit}":
-        values = sw.reference + x / length_scale
-    else:
-        raise ValueError(f"{golden_csv}: abscissa {xa!r} is not drive_deg, drive_{length_unit} "
-                         f"or travel_{length_unit}")
-    meas = sw.run(values, warn=False)
-    if tolerances is None:
-        tolerances = default_tolerances([c for c in gold.columns if c != xa])
-    rep = compare_to_golden(meas, golden_csv, tolerances, length_scale, length_unit)
-    rep.measurement = meas
-    return rep
+            body.append((no, line))
+    if not body:
+        raise CurveFileError(f"{where}: empty: no header row")
+    hno, hline = body[0]
+    if "," not in hline and (";" in hline or "\t" in hline):
+        sep = "semicolons" if ";" in hline else "tabs"
+        raise CurveFileError(f"{where}: line {hno}: columns separated by {sep}; a curve file is "
+                             "comma-separated")
+    head = [h.strip() for h in next(csv.reader([hline]))]
+    for h in head:
+        why = _column_problem(h, frozenset(units))
+        if why:
+            raise CurveFileError(f"{where}: line {hno}: {why}")
+    dup = sorted({h for h in head if head.count(h) > 1})
+    if dup:
+        raise CurveFileError(f"{where}: line {hno}: duplicate column {dup[0]!r}")
+    if len(body) == 1:
+        raise CurveFileError(f"{where}: header only: no data rows")
+    data = np.empty((len(body) - 1, len(head)))
+    for i, (no, line) in enumerate(body[1:]):
+        cells = next(csv.reader([line]))
+        if len(cells) != len(head):
+            raise CurveFileError(f"{where}: line {no}: {len(cells)} cells, the header has {len(head)}")
+        for j, cell in enumerate(cells):
+            try:
+                x = float(cell)
+            except ValueError:
+                raise CurveFileError(f"{where}: line {no}: column {head[j]}: {cell.strip()[:40]!r} "
+                                     "is not a number") from None
+            if not math.isfinite(x):
+                raise CurveFileError(f"{where}: line {no}: column {head[j]}: {cell.strip()!r} is not finite")
+            data[i, j] = x
+    x = data[:, 0]
+    if x.size > 1:
+        # the abscissa is what a regression re-sweeps and interpolates on: it must be a function
+        sign = np.sign(np.diff(x))
+        bad = np.flatnonzero(sign != sign[0]) if sign[0] != 0 else np.array([0])
+        if bad.size:
+            k = int(bad[0]) + 1          # data row k repeats or reverses the direction
+            raise CurveFileError(f"{where}: line {body[k + 1][0]}: column {head[0]}: the abscissa is not "
+                                 f"strictly monotonic ({x[k - 1]:g} then {x[k]:g})")
+    return Curves({h: data[:, j].copy() for j, h in enumerate(head)}, comments)

@@ -8,8 +8,11 @@ works as long as the caller names the drive and the sites.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import os
+import stat
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import mujoco
@@ -17,6 +20,56 @@ import numpy as np
 
 _OBJ = mujoco.mjtObj
 DRIVE_EQ_ADDED = "validate:drive"   # name of the joint equality we add when the drive is a bare joint
+#: Largest MJCF file ``validate`` parses: far above any mechanism (ours are a few kB), far below
+#: what would exhaust memory when a device or a runaway generator is passed as the model.
+MAX_MODEL_BYTES = 64 * 2**20
+
+
+class ModelError(ValueError):
+    """The model cannot be loaded or used (one line, no file prefix: callers add the file name)."""
+
+
+def one_line(text: object) -> str:
+    """MuJoCo's multi-line error texts as one line (``a; b; c``)."""
+    return "; ".join(ln.strip() for ln in str(text).splitlines() if ln.strip())
+
+
+def check_input_file(path: str | os.PathLike, max_bytes: int, what: str) -> None:
+    """Refuse anything but an existing regular file of at most ``max_bytes``.
+
+    A FIFO would block the reader forever and ``/dev/zero`` would be read until memory runs out,
+    so the file type and size are checked before any byte is read. Raises ``ModelError``.
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise ModelError(f"{what}: file not found") from None
+    except OSError as e:
+        raise ModelError(f"{what}: cannot open: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ModelError(f"{what}: is a directory, not a file")
+    if not stat.S_ISREG(st.st_mode):
+        raise ModelError(f"{what}: not a regular file (a FIFO, device or socket is not read)")
+    if st.st_size > max_bytes:
+        raise ModelError(f"{what}: {st.st_size} bytes, more than the {max_bytes // 2**20} MiB accepted")
+    if not os.access(path, os.R_OK):
+        raise ModelError(f"{what}: not readable (permission denied)")
+
+
+@contextlib.contextmanager
+def mujoco_warnings() -> Iterator[list[str]]:
+    """Collect MuJoCo's own warnings instead of letting it print them on stderr.
+
+    MuJoCo writes e.g. "XML contains a 'NaN'" straight to stderr, which would break the one-line
+    error convention; the collected texts are reported by the caller where they matter.
+    """
+    got: list[str] = []
+    old = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(got.append)
+    try:
+        yield got
+    finally:
+        mujoco.set_mju_user_warning(old)
 
 
 @dataclass(frozen=True)
@@ -109,6 +162,12 @@ class Metadata:
         (centre site, axis-point site, side) from ``natsynth:wheel``.
     outputs : dict[str, tuple[str, list[str]]]
         Output name -> (kind, sites) from ``natsynth:output:NAME``.
+    drive_tuple : list[str]
+        Names in the ``natsynth:drive`` tuple.
+    unrepresented : list[str]
+        Constraint labels of ``natsynth:unrepresented``: constraints of the design that the file
+        does not make MuJoCo enforce (an export with ``strict=False``). Non-empty means a sweep
+        measures a different mechanism, so it is never OK unless explicitly allowed.
     """
 
     texts: dict[str, str] = field(default_factory=dict)
@@ -117,6 +176,7 @@ class Metadata:
     wheel: tuple[str, str, str] | None = None
     outputs: dict[str, tuple[str, list[str]]] = field(default_factory=dict)
     drive_tuple: list[str] = field(default_factory=list)
+    unrepresented: list[str] = field(default_factory=list)
 
 
 def _name(m: mujoco.MjModel, obj: int, i: int) -> str:
@@ -126,7 +186,7 @@ def _name(m: mujoco.MjModel, obj: int, i: int) -> str:
 def _text(m: mujoco.MjModel, i: int) -> str:
     # text_size counts the final NUL (see docs/mjcf_conventions.md)
     a, n = int(m.text_adr[i]), int(m.text_size[i])
-    return bytes(m.text_data[a:a + max(n - 1, 0)]).decode()
+    return bytes(m.text_data[a:a + max(n - 1, 0)]).decode("utf-8", "replace")
 
 
 def _tuple_names(m: mujoco.MjModel, name: str) -> list[str] | None:
@@ -165,6 +225,7 @@ def read_metadata(m: mujoco.MjModel) -> Metadata:
     r = _numeric(m, "natsynth:drive_range")
     if r is not None and r.size >= 2:
         md.drive_range = (float(r[0]), float(r[1]))
+    md.unrepresented = md.texts.get("natsynth:unrepresented", "").split()
     md.points = _tuple_names(m, "natsynth:points") or []
     md.drive_tuple = _tuple_names(m, "natsynth:drive") or []
     w = _tuple_names(m, "natsynth:wheel")
@@ -177,7 +238,8 @@ def read_metadata(m: mujoco.MjModel) -> Metadata:
 
 
 def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str | None,
-         quasi_static: QuasiStatic | None) -> tuple[mujoco.MjModel, Drive, str]:
+         quasi_static: QuasiStatic | None,
+         warnings_out: list[str] | None = None) -> tuple[mujoco.MjModel, Drive, str]:
     """Load ``source`` into a private model and resolve the drive.
 
     Parameters
@@ -189,6 +251,8 @@ def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
         the natsynth convention, equality ``drive`` (else a joint ``drive``).
     quasi_static : QuasiStatic or None
         Options applied to the private copy; ``None`` keeps the model's own options.
+    warnings_out : list, optional
+        Receives MuJoCo's warnings while parsing (e.g. "XML contains a 'NaN'"), one line each.
 
     Returns
     -------
@@ -197,8 +261,9 @@ def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
 
     Raises
     ------
-    ValueError
-        If the drive cannot be found, is not a hinge/slide, or is a bare joint of an ``MjModel``
+    ModelError (a ValueError)
+        If the file is not a regular readable file of at most ``MAX_MODEL_BYTES``, MuJoCo cannot
+        load it, or the drive cannot be found, is not a hinge/slide, or is a bare joint of an ``MjModel``
         (an equality can only be added when the XML or spec is available).
     """
     spec: mujoco.MjSpec | None = None
@@ -209,22 +274,34 @@ def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
         m = spec.compile()
     else:
         label = os.fspath(source)
-        m = mujoco.MjModel.from_xml_path(label)
+        check_input_file(label, MAX_MODEL_BYTES, "model")
+        with mujoco_warnings() as said:
+            try:
+                m = mujoco.MjModel.from_xml_path(label)
+            except ValueError as e:  # MuJoCo's parse / compile errors
+                raise ModelError(f"not a loadable MJCF: {one_line(e)}") from None
+        if warnings_out is not None:
+            warnings_out += [one_line(w) for w in said]
     d = _resolve_drive(m, drive)
     if d is None:
         # a bare joint: add a joint equality on it, which needs the spec
         jname = drive or "drive"
         if mujoco.mj_name2id(m, _OBJ.mjOBJ_JOINT, jname) < 0:
-            raise ValueError(f"drive {jname!r}: no joint equality and no joint of that name in {label}")
+            raise ModelError(f"drive {jname!r}: no joint equality and no joint of that name "
+                             "(name the input with --drive)")
         if spec is None:
             if isinstance(source, mujoco.MjModel):
                 raise ValueError(f"drive joint {jname!r} has no joint equality holding it; pass the XML path "
                                  "(validate then adds one) or add <equality><joint joint1=...>")
-            spec = mujoco.MjSpec.from_file(label)
+            with mujoco_warnings():
+                spec = mujoco.MjSpec.from_file(label)
         else:
             spec = spec.copy() if hasattr(spec, "copy") else spec
         spec.add_equality(name=DRIVE_EQ_ADDED, type=mujoco.mjtEq.mjEQ_JOINT, name1=jname)
-        m = spec.compile()
+        try:
+            m = spec.compile()
+        except ValueError as e:
+            raise ModelError(f"cannot add a joint equality on drive {jname!r}: {one_line(e)}") from None
         d = _resolve_drive(m, DRIVE_EQ_ADDED)
         assert d is not None
         d.added = True
@@ -242,12 +319,12 @@ def _resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
             break
     if eq >= 0:
         if m.eq_type[eq] != mujoco.mjtEq.mjEQ_JOINT or m.eq_obj2id[eq] >= 0:
-            raise ValueError(f"equality {names[0]!r} is not a one-joint joint equality")
+            raise ModelError(f"equality {names[0]!r} is not a one-joint joint equality (name the input with --drive)")
         jid = int(m.eq_obj1id[eq])
     else:
         jid = mujoco.mj_name2id(m, _OBJ.mjOBJ_JOINT, names[0])
         if jid < 0:
-            raise ValueError(f"drive {names[0]!r}: no equality or joint of that name")
+            raise ModelError(f"drive {names[0]!r}: no equality or joint of that name (name the input with --drive)")
         cands = [i for i in range(m.neq) if m.eq_type[i] == mujoco.mjtEq.mjEQ_JOINT
                  and m.eq_obj1id[i] == jid and m.eq_obj2id[i] < 0]
         if not cands:
@@ -256,7 +333,7 @@ def _resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
     jt = int(m.jnt_type[jid])
     kinds = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
     if jt not in kinds:
-        raise ValueError(f"drive joint {_name(m, _OBJ.mjOBJ_JOINT, jid)!r} must be a hinge or a slide")
+        raise ModelError(f"drive joint {_name(m, _OBJ.mjOBJ_JOINT, jid)!r} must be a hinge or a slide")
     qadr = int(m.jnt_qposadr[jid])
     return Drive(joint=_name(m, _OBJ.mjOBJ_JOINT, jid), equality=_name(m, _OBJ.mjOBJ_EQUALITY, eq),
                  joint_id=jid, eq_id=int(eq), qpos_adr=qadr, dof_adr=int(m.jnt_dofadr[jid]),
@@ -268,7 +345,7 @@ def site_ids(m: mujoco.MjModel, names: list[str]) -> np.ndarray:
     ids = [mujoco.mj_name2id(m, _OBJ.mjOBJ_SITE, n) for n in names]
     bad = [n for n, i in zip(names, ids) if i < 0]
     if bad:
-        raise ValueError(f"unknown site(s) {bad}; the model has {m.nsite} sites")
+        raise ModelError(f"unknown site(s) {bad}; the model has {m.nsite} sites (choose them with --sites)")
     return np.array(ids, dtype=int)
 
 

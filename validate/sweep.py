@@ -23,35 +23,19 @@ import mujoco
 import numpy as np
 
 from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg, step_rates
-from .model import Drive, QuasiStatic, all_site_names, load, read_metadata, site_ids
+from .measurement import (
+    SweepFailure,
+    SweepMeasurement,
+    SweepWarning,
+    WheelMeasurement,
+    WheelSpec,
+    unrepresented_line,
+)
+from .model import Drive, ModelError, QuasiStatic, all_site_names, load, mujoco_warnings, read_metadata, site_ids
 
-
-class SweepWarning(UserWarning):
-    """A sweep did not fully succeed (see ``SweepMeasurement.messages``)."""
-
-
-class SweepFailure(RuntimeError):
-    """Raised by ``sweep(..., strict=True)`` or ``SweepMeasurement.raise_if_failed()``."""
-
-
-@dataclass(frozen=True)
-class WheelSpec:
-    """A wheel to measure: two sites on its spin axis.
-
-    Attributes
-    ----------
-    centre : str
-        Site at the wheel centre.
-    axis_point : str
-        Site on the spin axis, inboard of the centre; spin axis ``a = centre - axis_point``.
-    side : {"left", "right", "auto"}
-        Vehicle side (ISO 8855: left is y > 0). ``"auto"``: from the sign of the centre's y in
-        the reference pose.
-    """
-
-    centre: str
-    axis_point: str
-    side: str = "auto"
+#: Most points one sweep takes (each is a MuJoCo settle of up to ``max_steps`` steps): a range such
+#: as [0, 1e11] rad at the default 2° per point would otherwise allocate and step for hours.
+MAX_SWEEP_POINTS = 100_000
 
 
 @dataclass(frozen=True)
@@ -83,237 +67,6 @@ class SettleOptions:
     jump_window: int = 3
     jump_floor: float = 1e-9
 
-
-@dataclass
-class WheelMeasurement:
-    """Wheel quantities along a sweep (ISO 8855: x forward, y left, z up).
-
-    Attributes
-    ----------
-    side : str
-        ``"left"`` or ``"right"``.
-    camber_deg, toe_deg : (N,) arrays
-        Absolute camber (+ = top outboard) and toe (+ = toe-in), deg.
-    longitudinal, lateral, vertical : (N,) arrays
-        Wheel-centre displacement from the reference pose along x, y, z (length unit). ``lateral`` is
-        the plain y change (+ = towards the vehicle's left), for either side.
-    reference_centre : (3,) array
-        Wheel centre in the reference pose.
-    reference_camber_deg, reference_toe_deg : float
-        Camber and toe in the reference pose.
-    """
-
-    side: str
-    camber_deg: np.ndarray
-    toe_deg: np.ndarray
-    longitudinal: np.ndarray
-    lateral: np.ndarray
-    vertical: np.ndarray
-    reference_centre: np.ndarray
-    reference_camber_deg: float
-    reference_toe_deg: float
-
-
-@dataclass
-class SweepMeasurement:
-    """The result of ``sweep``. Array axes: N sweep points, S sites.
-
-    Attributes
-    ----------
-    source : str
-        File path (or ``"<MjModel>"``) the model came from.
-    drive : Drive
-        The resolved drive (joint, equality, kind, qpos0).
-    values : (N,) array
-        Commanded absolute drive values (rad for a hinge, length for a slide).
-    drive_actual : (N,) array
-        ``qpos`` of the drive joint after settling (absolute, same unit).
-    reference : float
-        Drive value of the reference pose (default the written pose, ``qpos0``).
-    sites : list[str]
-        Measured sites; ``paths[:, j]`` belongs to ``sites[j]``.
-    paths : (N, S, 3) array
-        Site positions ``site_xpos`` (length unit).
-    reference_positions : (S, 3) array
-        Site positions in the reference pose.
-    angles : dict[str, np.ndarray]
-        Planar angle of each requested segment (deg, from +x, unwrapped).
-    angle_segments : dict[str, tuple[str, str]]
-        The (from, to) sites of each angle.
-    wheel : WheelMeasurement or None
-    settled : (N,) bool array
-    steps : (N,) int array
-        ``mj_step`` calls used per point.
-    eq_violation : (N,) array
-        Largest ``|efc_pos|`` over the equality rows other than the drive's (loop closures, rods),
-        at the final state (length or rad).
-    drive_error : (N,) array
-        ``drive_actual - values``.
-    branch_jumps : list[int]
-        Point indices reached by a discontinuous step.
-    messages : list[str]
-        One line per problem; empty when ``ok``.
-    qpos : (N, nq) array
-        Full settled configuration per point.
-    elapsed_s : float
-        Wall time of the sweep loop (excluding load and reference), s.
-    """
-
-    source: str
-    drive: Drive
-    values: np.ndarray
-    drive_actual: np.ndarray
-    reference: float
-    sites: list[str]
-    paths: np.ndarray
-    reference_positions: np.ndarray
-    angles: dict[str, np.ndarray]
-    angle_segments: dict[str, tuple[str, str]]
-    wheel: WheelMeasurement | None
-    settled: np.ndarray
-    steps: np.ndarray
-    eq_violation: np.ndarray
-    drive_error: np.ndarray
-    branch_jumps: list[int]
-    messages: list[str]
-    qpos: np.ndarray
-    elapsed_s: float
-    reference_steps: int = 0
-    approach_steps: int = 0
-    options: dict = field(default_factory=dict)
-    mujoco_version: str = mujoco.__version__
-
-    # ---- status ------------------------------------------------------------------------------
-    @property
-    def ok(self) -> bool:
-        """True when every point settled, the drive followed and no branch jump was seen."""
-        return not self.messages
-
-    @property
-    def points_per_s(self) -> float:
-        """Sweep throughput, points per second of ``elapsed_s``."""
-        return len(self.values) / self.elapsed_s if self.elapsed_s > 0 else math.inf
-
-    def raise_if_failed(self) -> None:
-        """Raise ``SweepFailure`` listing every problem, if there is any."""
-        if self.messages:
-            raise SweepFailure(f"MuJoCo sweep of {self.source} failed:\n  " + "\n  ".join(self.messages))
-
-    def path(self, site: str) -> np.ndarray:
-        """(N, 3) positions of ``site`` (length unit)."""
-        return self.paths[:, self.sites.index(site)]
-
-    # ---- tables --------------------------------------------------------------------------------
-    def curves(self, length_scale: float = 1000.0, length_unit: str = "mm") -> dict[str, np.ndarray]:
-        """Named curves, abscissa first, with the unit in each name (``camber_deg``).
-
-        Parameters
-        ----------
-        length_scale, length_unit : float, str
-            Lengths are multiplied by ``length_scale`` and suffixed ``_<length_unit>`` (default: a
-            model in m reported in mm). Use ``1.0, "u"`` for unitless planar examples.
-
-        Returns
-        -------
-        dict[str, (N,) array]
-            With a wheel: ``travel_<u>`` (commanded drive minus reference), ``camber_deg``,
-            ``toe_deg``, ``lateral_<u>``, ``longitudinal_<u>``, ``vertical_<u>``; otherwise
-            ``drive_deg`` / ``drive_<u>`` (absolute command). Then angles ``<name>_deg``, the
-            measured drive ``drive_actual_*`` and every site's ``<site>_x_<u>``, ``_y_``, ``_z_``.
-        """
-        s, u = length_scale, length_unit
-        hinge = self.drive.kind == "hinge"
-        out: dict[str, np.ndarray] = {}
-        if self.wheel is not None and not hinge:
-            out[f"travel_{u}"] = (self.values - self.reference) * s
-        elif hinge:
-            out["drive_deg"] = np.degrees(self.values)
-        else:
-            out[f"drive_{u}"] = self.values * s
-        if self.wheel is not None:
-            w = self.wheel
-            if hinge:
-                out[f"vertical_{u}"] = w.vertical * s
-            out["camber_deg"] = w.camber_deg
-            out["toe_deg"] = w.toe_deg
-            out[f"lateral_{u}"] = w.lateral * s
-            out[f"longitudinal_{u}"] = w.longitudinal * s
-            if not hinge:
-                out[f"vertical_{u}"] = w.vertical * s
-        for name, a in self.angles.items():
-            out[f"{name}_deg"] = a
-        out["drive_actual_deg" if hinge else f"drive_actual_{u}"] = (
-            np.degrees(self.drive_actual) if hinge else self.drive_actual * s)
-        for j, nm in enumerate(self.sites):
-            for k, ax in enumerate("xyz"):
-                out[f"{nm}_{ax}_{u}"] = self.paths[:, j, k] * s
-        return out
-
-    def to_csv(self, path: str | os.PathLike, length_scale: float = 1000.0, length_unit: str = "mm",
-               columns: list[str] | None = None) -> None:
-        """Write ``curves()`` (or the chosen ``columns``) as a golden-style CSV with provenance."""
-        from .curves import write_curves
-        c = self.curves(length_scale, length_unit)
-        if columns is not None:
-            c = {k: c[k] for k in columns}
-        write_curves(path, c, provenance=self.provenance())
-
-    def provenance(self) -> str:
-        """One line: source, drive, MuJoCo version, status."""
-        return (f"source={self.source}; drive={self.drive.equality}/{self.drive.joint} ({self.drive.kind}); "
-                f"points={len(self.values)}; mujoco={self.mujoco_version}; ok={self.ok}; "
-                f"max_eq_violation={float(np.max(self.eq_violation, initial=0.0)):.3g}")
-
-    def to_dict(self) -> dict:
-        """JSON-able summary and arrays (model units: rad, length)."""
-        d = {
-            "source": self.source,
-            "mujoco_version": self.mujoco_version,
-            "ok": self.ok,
-            "messages": list(self.messages),
-            "drive": {"joint": self.drive.joint, "equality": self.drive.equality, "kind": self.drive.kind,
-                      "qpos0": self.drive.qpos0, "equality_added": self.drive.added},
-            "reference": self.reference,
-            "values": self.values.tolist(),
-            "drive_actual": self.drive_actual.tolist(),
-            "drive_error": self.drive_error.tolist(),
-            "settled": self.settled.tolist(),
-            "steps": self.steps.tolist(),
-            "eq_violation": self.eq_violation.tolist(),
-            "max_eq_violation": float(np.max(self.eq_violation, initial=0.0)),
-            "branch_jumps": list(self.branch_jumps),
-            "sites": list(self.sites),
-            "paths": {nm: self.paths[:, j].tolist() for j, nm in enumerate(self.sites)},
-            "angles_deg": {k: v.tolist() for k, v in self.angles.items()},
-            "angle_segments": {k: list(v) for k, v in self.angle_segments.items()},
-            "elapsed_s": self.elapsed_s,
-            "points_per_s": self.points_per_s,
-            "reference_steps": self.reference_steps,
-            "approach_steps": self.approach_steps,
-            "options": self.options,
-        }
-        if self.wheel is not None:
-            w = self.wheel
-            d["wheel"] = {"side": w.side, "camber_deg": w.camber_deg.tolist(), "toe_deg": w.toe_deg.tolist(),
-                          "longitudinal": w.longitudinal.tolist(), "lateral": w.lateral.tolist(),
-                          "vertical": w.vertical.tolist(), "reference_centre": w.reference_centre.tolist(),
-                          "reference_camber_deg": w.reference_camber_deg,
-                          "reference_toe_deg": w.reference_toe_deg}
-        return _jsonable(d)
-
-    def summary(self) -> str:
-        """A few readable lines: status, steps, residuals, throughput."""
-        n = len(self.values)
-        lines = [f"{'OK' if self.ok else 'FAILED'}: {n} points of {self.drive.joint} ({self.drive.kind}) "
-                 f"in {self.elapsed_s * 1e3:.2f} ms ({self.points_per_s:,.0f} points/s)",
-                 f"  steps/point min {self.steps.min() if n else 0} median "
-                 f"{float(np.median(self.steps)) if n else 0:g} max {self.steps.max() if n else 0}; "
-                 f"max equality violation {float(np.max(self.eq_violation, initial=0)):.2e}; "
-                 f"max |drive error| {float(np.max(np.abs(self.drive_error), initial=0)):.2e}"]
-        lines += [f"  {m}" for m in self.messages[:20]]
-        if len(self.messages) > 20:
-            lines.append(f"  ... {len(self.messages) - 20} more")
-        return "\n".join(lines)
 
 
 # ---- the sweep ---------------------------------------------------------------------------------
@@ -409,11 +162,24 @@ def _default_values(m: mujoco.MjModel, drv: Drive, md, wheel: WheelSpec | None, 
     elif drv.kind == "hinge" and m.jnt_limited[drv.joint_id]:
         lo, hi = (float(x) for x in m.jnt_range[drv.joint_id])
     else:
-        raise ValueError("no drive values given and none in the model (natsynth:drive_range); pass values=")
+        raise ModelError("no drive values given and none in the model (natsynth:drive_range): "
+                         "give the range with --range LOW HIGH")
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ModelError(f"natsynth:drive_range [{lo:g}, {hi:g}] is not finite: give the range with --range LOW HIGH")
     if points is None:
         # about 2° per point for a crank (continuation), 41 points for a slide
-        points = max(2, math.ceil(abs(hi - lo) / math.radians(2.0)) + 1) if drv.kind == "hinge" else 41
-    return np.linspace(lo, hi, points)
+        span = abs(hi - lo) / math.radians(2.0)
+        points = max(2, math.ceil(span) + 1) if drv.kind == "hinge" and span < MAX_SWEEP_POINTS else 41
+        if drv.kind == "hinge" and span >= MAX_SWEEP_POINTS:
+            raise ModelError(f"drive range [{lo:g}, {hi:g}] rad is {span * 2:.3g}° wide; at 2° per point that is "
+                             f"more than {MAX_SWEEP_POINTS} points: give --range LOW HIGH and --points")
+    return np.linspace(lo, hi, _check_points(points))
+
+
+def _check_points(points: int) -> int:
+    if isinstance(points, bool) or not isinstance(points, (int, np.integer)) or not 1 <= points <= MAX_SWEEP_POINTS:
+        raise ModelError(f"points {points!r}: expected a whole number from 1 to {MAX_SWEEP_POINTS} (--points)")
+    return int(points)
 
 
 class Sweeper:
@@ -424,21 +190,26 @@ class Sweeper:
 
     Parameters
     ----------
-    model, drive, sites, wheel, angles, reference, settle
+    model, drive, sites, wheel, angles, reference, settle, allow_unrepresented
         As for ``sweep``.
     """
 
     def __init__(self, model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str | None = None,
                  sites: list[str] | None = None, wheel: WheelSpec | None = None,
                  angles: dict[str, tuple[str, str]] | list | None = None, *, reference: float | None = None,
-                 settle: SettleOptions | None = None):
+                 settle: SettleOptions | None = None, allow_unrepresented: bool = False):
         self.opt = opt = settle or SettleOptions()
-        self.model, self.drive, self.source = load(model, drive, opt.quasi_static)
+        self.load_warnings: list[str] = []
+        self.model, self.drive, self.source = load(model, drive, opt.quasi_static, self.load_warnings)
         m, drv = self.model, self.drive
         self.metadata = md = read_metadata(m)
+        self.allow_unrepresented = bool(allow_unrepresented)
         if wheel is None and md.wheel is not None:
             side = md.wheel[2] if md.wheel[2] in ("left", "right") else "auto"
             wheel = WheelSpec(md.wheel[0], md.wheel[1], side)
+        if wheel is not None and wheel.side not in ("left", "right", "auto"):
+            raise ModelError(f"wheel side {wheel.side!r}: expected left, right or auto "
+                             "(--wheel CENTRE AXIS_POINT SIDE)")
         self.wheel = wheel
         if angles is None:
             segs = {nm: (s[0], s[1]) for nm, (kind, s) in md.outputs.items()
@@ -456,11 +227,15 @@ class Sweeper:
         self.sites = names
         self.sid = site_ids(m, names)
         self.reference = drv.qpos0 if reference is None else float(reference)
+        if not math.isfinite(self.reference):
+            raise ModelError(f"reference drive value {self.reference!r} is not finite (the drive joint's qpos0?)")
         self.st = st = _Settler(m, drv, opt)
         d = st.d
         # reference (design) pose: settle from qpos0 at the reference value, once
-        self.reference_steps, ok = st.settle(self.reference)
-        mujoco.mj_fwdPosition(m, d)
+        with mujoco_warnings() as said:
+            self.reference_steps, ok = st.settle(self.reference)
+            mujoco.mj_fwdPosition(m, d)
+        self.load_warnings += [w for w in said if w not in self.load_warnings]
         self.reference_positions = np.array(d.site_xpos[self.sid])
         self.reference_violation = st.loop_violation()
         self.reference_qpos = d.qpos.copy()
@@ -469,6 +244,11 @@ class Sweeper:
             self.reference_problem = (f"reference pose (drive {self.reference:.6g}) not settled: "
                                       f"{self.reference_steps} steps, equality violation "
                                       f"{self.reference_violation:.2e}")
+        bad = [nm for nm, x in zip(self.sites, self.reference_positions) if not np.all(np.isfinite(x))]
+        if bad or not np.all(np.isfinite(self.reference_qpos)):
+            what = f"site(s) {', '.join(bad[:5])}" if bad else "qpos"
+            self.reference_problem = (f"reference pose (drive {self.reference:.6g}): non-finite MuJoCo state "
+                                      f"({what} nan/inf; a non-finite number in the model?)")
 
     def default_values(self, points: int | None = None) -> np.ndarray:
         """Drive values used when none are given (see ``sweep``)."""
@@ -513,8 +293,11 @@ class Sweeper:
         vals = (self.default_values(points) if values is None
                 else np.atleast_1d(np.asarray(values, dtype=float)))
         if vals.ndim != 1 or vals.size == 0 or not np.all(np.isfinite(vals)):
-            raise ValueError("values must be a non-empty 1-D array of finite drive values")
-        msgs: list[str] = [self.reference_problem] if self.reference_problem else []
+            raise ModelError("drive values must be a non-empty list of finite numbers (--range LOW HIGH)")
+        if vals.size > MAX_SWEEP_POINTS:
+            raise ModelError(f"{vals.size} drive values, more than the {MAX_SWEEP_POINTS} a sweep takes (--points)")
+        msgs: list[str] = [f"MuJoCo warned while loading: {w}" for w in self.load_warnings]
+        msgs += [self.reference_problem] if self.reference_problem else []
         n = vals.size
         plan, n_app = self._plan(vals)
         allsites = sid.size == m.nsite and np.array_equal(sid, np.arange(m.nsite))
@@ -531,51 +314,54 @@ class Sweeper:
         app_fail = None
         hist: list[tuple[float, np.ndarray]] = []      # last settled states of this chain (u, qpos)
         t0 = time.perf_counter()
-        for v, i, restart in plan:
-            if restart is not None:
-                # a new chain of continuation: from the reference pose or from a settled sweep point
-                if restart < 0:
-                    dqpos[:] = self.reference_qpos
-                    hist = [(self.reference, self.reference_qpos)]
+        # MuJoCo's own warnings (e.g. unstable simulation) become messages, not stderr noise
+        with mujoco_warnings() as said:
+            for v, i, restart in plan:
+                if restart is not None:
+                    # a new chain of continuation: from the reference pose or from a settled sweep point
+                    if restart < 0:
+                        dqpos[:] = self.reference_qpos
+                        hist = [(self.reference, self.reference_qpos)]
+                    else:
+                        dqpos[:] = qpos[restart]
+                        hist = [(float(vals[j]), qpos[j]) for j in (restart - 1, restart)
+                                if 0 <= j < n and settled[j]]
+                    dqvel[:] = 0.0
+                    st.last_n = 1
+                if use_pred and len(hist) >= 2:
+                    # seed from the settled neighbours (continuation with a predictor)
+                    if len(hist) == 3:
+                        predict(hist[0][1], hist[1][1], hist[2][1], (hist[0][0], hist[1][0], hist[2][0], v))
+                    else:
+                        predict(None, hist[0][1], hist[1][1], (0.0, hist[0][0], hist[1][0], v))
+                k, ok = settle(v)
+                fwd(m, d)
+                if i >= 0:
+                    steps[i], settled[i] = k, ok
+                    xpos[i] = site_xpos            # contiguous copy; the site subset is taken after the loop
+                    qpos[i] = dqpos
+                    efc[i] = d.efc_pos[:ne]
+                    q = qpos[i]
                 else:
-                    dqpos[:] = qpos[restart]
-                    hist = [(float(vals[j]), qpos[j]) for j in (restart - 1, restart)
-                            if 0 <= j < n and settled[j]]
-                dqvel[:] = 0.0
-                st.last_n = 1
-            if use_pred and len(hist) >= 2:
-                # seed from the settled neighbours (continuation with a predictor)
-                if len(hist) == 3:
-                    predict(hist[0][1], hist[1][1], hist[2][1], (hist[0][0], hist[1][0], hist[2][0], v))
+                    app_steps += k
+                    q = app_q[-i - 1]
+                    q[:] = dqpos
+                    if not ok and app_fail is None:
+                        app_fail = v
+                if ok:
+                    # keep the history strictly monotonic in u, so every predictor divisor is nonzero
+                    if hist and hist[-1][0] == v:
+                        hist[-1] = (v, q)
+                    else:
+                        if len(hist) >= 2 and (v - hist[-1][0]) * (hist[-1][0] - hist[-2][0]) <= 0:
+                            hist = hist[-1:]        # the sweep turned back
+                        hist.append((v, q))
+                        if len(hist) > 3:
+                            del hist[0]
                 else:
-                    predict(None, hist[0][1], hist[1][1], (0.0, hist[0][0], hist[1][0], v))
-            k, ok = settle(v)
-            fwd(m, d)
-            if i >= 0:
-                steps[i], settled[i] = k, ok
-                xpos[i] = site_xpos            # contiguous copy; the site subset is taken after the loop
-                qpos[i] = dqpos
-                efc[i] = d.efc_pos[:ne]
-                q = qpos[i]
-            else:
-                app_steps += k
-                q = app_q[-i - 1]
-                q[:] = dqpos
-                if not ok and app_fail is None:
-                    app_fail = v
-            if ok:
-                # keep the history strictly monotonic in u, so every predictor divisor is nonzero
-                if hist and hist[-1][0] == v:
-                    hist[-1] = (v, q)
-                else:
-                    if len(hist) >= 2 and (v - hist[-1][0]) * (hist[-1][0] - hist[-2][0]) <= 0:
-                        hist = hist[-1:]        # the sweep turned back
-                    hist.append((v, q))
-                    if len(hist) > 3:
-                        del hist[0]
-            else:
-                hist = []
+                    hist = []
         elapsed = time.perf_counter() - t0
+        msgs += [f"MuJoCo warned during the sweep: {w}" for w in dict.fromkeys(said)]
         if app_fail is not None:
             msgs.append(f"approach from the reference to the sweep not settled at drive {app_fail:.6g}")
         paths = xpos if allsites else xpos[:, sid]
@@ -598,9 +384,17 @@ class Sweeper:
         for a, b in _runs(big):
             msgs.append(f"{_pts(a, b, vals)}: residual too large after settling (equality violation "
                         f"{viol[a:b + 1].max():.2e}, drive error {np.abs(derr[a:b + 1]).max():.2e})")
+        # a nan in a site position or in qpos (a NaN in the model, an exploded state) is never a
+        # measurement, settled or not: without this check the CSV would be nan and the verdict OK
+        finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(paths).reshape(len(vals), -1).all(axis=1)
+                  & np.isfinite(viol) & np.isfinite(actual))
+        for a, b in _runs(np.flatnonzero(~finite)):
+            bad = [nm for j, nm in enumerate(names) if not np.all(np.isfinite(paths[a:b + 1, j]))]
+            what = f"site(s) {', '.join(bad[:5])}" if bad else "qpos"
+            msgs.append(f"{_pts(a, b, vals)}: non-finite MuJoCo state ({what} nan/inf)")
         # judge the settled points in order, skipping unsettled ones, so that a jump hidden behind an
         # unsettled point (typically at a limit position) is still reported
-        good = np.flatnonzero(settled)
+        good = np.flatnonzero(settled & finite)
         sub = detect_branch_jumps(vals[good], paths[good], opt.jump_ratio, opt.jump_window, opt.jump_floor)
         jumps = [int(good[k]) for k in sub]
         if sub:
@@ -627,12 +421,21 @@ class Sweeper:
         ang = {nm: planar_angle_deg(paths[:, names.index(a)], paths[:, names.index(b)])
                for nm, (a, b) in self.segments.items()}
         m = self.model
+        unrep = list(self.metadata.unrepresented)
+        notices: list[str] = []
+        if unrep:
+            line = unrepresented_line(unrep)
+            if self.allow_unrepresented:
+                notices.append(f"WARNING: {line}; accepted (--allow-unrepresented), this is not a proof")
+            else:
+                msgs.insert(0, line)
         res = SweepMeasurement(
             source=self.source, drive=drv, values=vals, drive_actual=actual, reference=self.reference,
             sites=list(names), paths=paths, reference_positions=ref_pos.copy(), angles=ang,
             angle_segments=dict(self.segments), wheel=wm, settled=settled, steps=steps, eq_violation=viol,
             drive_error=derr, branch_jumps=jumps, messages=msgs, qpos=qpos, elapsed_s=elapsed,
             reference_steps=self.reference_steps, approach_steps=app_steps,
+            unrepresented=unrep, allow_unrepresented=self.allow_unrepresented, notices=notices,
             options={"max_steps": opt.max_steps, "tol": opt.tol, "predictor": opt.predictor,
                      "quasi_static": None if opt.quasi_static is None else vars(opt.quasi_static).copy(),
                      "timestep": float(m.opt.timestep), "integrator": int(m.opt.integrator)})
@@ -651,7 +454,8 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
           values: np.ndarray | list[float] | None = None, sites: list[str] | None = None,
           wheel: WheelSpec | None = None, angles: dict[str, tuple[str, str]] | list | None = None,
           *, points: int | None = None, reference: float | None = None,
-          settle: SettleOptions | None = None, strict: bool = False, warn: bool = True) -> SweepMeasurement:
+          settle: SettleOptions | None = None, strict: bool = False, warn: bool = True,
+          allow_unrepresented: bool = False) -> SweepMeasurement:
     """Sweep the drive of an MJCF mechanism and measure it from MuJoCo's state.
 
     Parameters
@@ -686,30 +490,25 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
         Raise ``SweepFailure`` instead of returning a failed measurement.
     warn : bool
         Emit a ``SweepWarning`` for a failed measurement (when not strict).
+    allow_unrepresented : bool
+        A model whose ``natsynth:unrepresented`` lists constraints MuJoCo does not enforce is never
+        ``ok`` (the sweep measures another mechanism); True downgrades that to a ``WARNING`` line
+        in ``notices``.
+
+    Raises
+    ------
+    ModelError (a ValueError)
+        One line: the file is not a regular readable MJCF of at most 64 MiB, the drive or a site is
+        unknown, the drive values are not finite or too many.
 
     Returns
     -------
     SweepMeasurement
     """
-    sw = Sweeper(model, drive, sites, wheel, angles, reference=reference, settle=settle)
+    sw = Sweeper(model, drive, sites, wheel, angles, reference=reference, settle=settle,
+                 allow_unrepresented=allow_unrepresented)
     return sw.run(values, points=points, strict=strict, warn=warn)
 
-
-def _jsonable(x):
-    """Plain JSON types; NaN/inf (not JSON) become None."""
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    return x
 
 
 def _runs(idx: np.ndarray) -> list[tuple[int, int]]:
