@@ -1,90 +1,197 @@
-"""``natsynth export``, ``natsynth validate`` and ``natsynth regress``."""
+"""``natsynth export``, ``natsynth validate`` and ``natsynth regress``.
+
+Every expected failure is a ``CLIError``: one line naming the file and the field, exit 2 for bad
+input, 1 for a verdict (not solved, sweep not OK, regression FAIL). Output paths are checked
+before any work (not an input, not a directory, a writable folder) and written atomically.
+"""
 
 from __future__ import annotations
 
-import json
 import math
+import os
+import sys
 from pathlib import Path
 
 from synth.cli import CLIError
 from synth.io import atomic_write_text, write_json
 
+from .result_file import MAX_RESULT_BYTES, check_regular_file, load_result_file
 
-def _load_result(path: str):
-    """A result JSON (with its ``spec``) or a spec, synthesised now: (model, design, coordinates)."""
+MAX_POINTS = 100_000   # the same bound as validate.sweep.MAX_SWEEP_POINTS (kept literal: no import at parse time)
+
+
+def _one_line(e: object) -> str:
+    return "; ".join(ln.strip() for ln in str(e).splitlines() if ln.strip()) or type(e).__name__
+
+
+def _same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    try:
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.realpath(a) == os.path.realpath(b)
+
+
+def check_output_path(path: str, option: str, inputs: list[str]) -> None:
+    """CLIError (exit 2) when ``path`` (given as ``option``) is an input, a directory, below a
+    regular file or in a folder that cannot be written; checked before any work is done."""
+    for src in inputs:
+        if _same_file(path, src):
+            raise CLIError(f"{path}: {option}: is the input {src}; refusing to overwrite it")
+    p = Path(path)
+    if p.is_dir():
+        raise CLIError(f"{path}: {option}: is a directory; give a file name")
+    if p.exists() and not p.is_file():
+        raise CLIError(f"{path}: {option}: exists and is not a regular file")
+    parent = p.absolute().parent
+    while not parent.exists():             # the writer creates missing folders: check the first that exists
+        parent = parent.parent
+    if not parent.is_dir():
+        raise CLIError(f"{path}: {option}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CLIError(f"{path}: {option}: folder {parent} is not writable")
+
+
+def write_output(path: str, text: str, option: str) -> None:
+    """``atomic_write_text`` with any OS failure as one line (exit 2); the old file stays whole."""
+    try:
+        atomic_write_text(path, text)
+    except OSError as e:
+        raise CLIError(f"{path}: {option}: cannot write: {e.strerror or _one_line(e)}") from None
+
+
+# ---- export ------------------------------------------------------------------------------------
+
+def _from_spec(path: str, allow_unsolved: bool):
+    """Synthesise a spec now: (model, design, coordinates, notes)."""
     from synth.solve import synthesize
     from synth.spec import load_spec, solver_options
 
-    p = Path(path)
-    if p.suffix == ".json":
-        try:
-            d = json.loads(p.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise CLIError(f"{path}: cannot read result JSON: {e}") from None
-        for k in ("spec", "design", "coordinates"):
-            if k not in d:
-                raise CLIError(f"{path}: {k}: missing (not a natsynth result file)")
-        if not d.get("converged", False):
-            raise CLIError(f"{path}: converged: false — refusing to export a design that did not converge")
-        model = load_spec(d["spec"])
-        return model, d["design"], d["coordinates"]
-    model = load_spec(p)
+    check_regular_file(path, MAX_RESULT_BYTES, path)
+    model = load_spec(path)
     r = synthesize(model, **solver_options(model))
-    if not r.converged:
-        raise CLIError(f"{path}: synthesis did not converge ({r.message}); nothing exported", 1)
-    return model, r.design, r.coordinates
+    outcome = getattr(r, "outcome", None)
+    solved = outcome in ("solved", "least_squares_minimum") if outcome is not None else bool(
+        getattr(r, "solved", r.converged))
+    notes = []
+    if not solved:
+        if not allow_unsolved:
+            raise CLIError(f"{path}: synthesis not solved ({r.message}); nothing exported "
+                           "(--allow-unsolved exports it anyway)", 1)
+        notes.append(f"WARNING: exporting an UNSOLVED design ({r.message}) (--allow-unsolved)")
+    return model, r.design, r.coordinates, notes
 
 
 def cmd_export(args) -> int:
-    from mjcf_export import export_mjcf
+    from mjcf_export import ExportError, export_mjcf
 
-    model, design, coords = _load_result(args.source)
+    check_output_path(args.output, "-o", [args.source])
+    perturbation = None
+    if Path(args.source).suffix == ".json":
+        res = load_result_file(args.source, allow_unsolved=args.allow_unsolved)
+        model, design, coords, notes, perturbation = (res.model, res.design, res.coordinates, res.notes,
+                                                      res.perturbation)
+        check_output_path(args.output, "-o", [str(res.spec)])
+    else:
+        model, design, coords, notes = _from_spec(args.source, args.allow_unsolved)
     pp = args.precision_point or str(model.meta.get("analysis", {}).get("reference",
                                                                      model.precision_points[0]))
     if pp not in coords:
-        raise CLIError(f"{args.source}: --precision-point: unknown precision point {pp!r}")
-    xml = export_mjcf(model, design, coords[pp])
-    atomic_write_text(args.output, xml)
-    print(f"natsynth export: wrote {args.output} (pose of precision point {pp})")
+        raise CLIError(f"{args.source}: --precision-point: unknown precision point {pp!r} "
+                       f"(the result has {', '.join(coords)})")
+    try:
+        xml = export_mjcf(model, design, coords[pp])
+    except ExportError as e:
+        raise CLIError(f"{args.source}: export: {_one_line(e)}") from None
+    for n in notes:
+        print(f"natsynth export: {n}", file=sys.stderr if n.startswith("WARNING") else sys.stdout)
+    write_output(args.output, xml, "-o")
+    what = ""
+    if perturbation is not None:
+        shown = ", ".join(f"{k}{v:+.6g}" for k, v in perturbation.items())
+        what = f" of a PERTURBED design ({shown}), not the synthesised one"
+    print(f"natsynth export: wrote {args.output}{what} (pose of precision point {pp})")
     return 0
 
 
-def cmd_validate(args) -> int:
+# ---- validate ----------------------------------------------------------------------------------
+
+def _drive_values(args):
     import numpy as np
 
+    if args.points is not None and not 1 <= args.points <= MAX_POINTS:
+        raise CLIError(f"{args.model}: --points {args.points}: expected 1 to {MAX_POINTS}")
+    if not args.range:
+        if args.degrees:
+            raise CLIError(f"{args.model}: --degrees: only applies to --range LOW HIGH")
+        return None
+    lo, hi = args.range
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise CLIError(f"{args.model}: --range {lo:g} {hi:g}: the bounds must be finite numbers")
+    if args.degrees:
+        lo, hi = math.radians(lo), math.radians(hi)
+    if abs(hi - lo) > 1e4:
+        # rad or m: far beyond any mechanism (1e4 rad is 1,600 turns); MuJoCo would flood with warnings
+        raise CLIError(f"{args.model}: --range {args.range[0]:g} {args.range[1]:g}: wider than 1e4 drive units")
+    return np.linspace(lo, hi, args.points or 41)
+
+
+def _warn_notices(notices: list[str], model: str) -> None:
+    for n in notices:
+        print(f"natsynth: {model}: {n}", file=sys.stderr)
+
+
+def cmd_validate(args) -> int:
     import validate
 
-    wheel = None
-    if args.wheel:
-        wheel = validate.WheelSpec(*args.wheel)
-    values = None
-    if args.range:
-        lo, hi = args.range
-        if args.degrees:
-            lo, hi = math.radians(lo), math.radians(hi)
-        values = np.linspace(lo, hi, args.points or 41)
-    if not Path(args.model).exists():
-        raise CLIError(f"{args.model}: file not found")
+    outs = [(p, o) for p, o in ((args.output, "-o"), (args.csv, "--csv")) if p]
+    for p, o in outs:
+        check_output_path(p, o, [args.model])
+    if len(outs) == 2 and _same_file(outs[0][0], outs[1][0]):
+        raise CLIError(f"{args.csv}: --csv: the same file as -o")
+    values = _drive_values(args)
+    wheel = validate.WheelSpec(*args.wheel) if args.wheel else None
     try:
         meas = validate.sweep(args.model, drive=args.drive, values=values, sites=args.sites,
-                              wheel=wheel, points=args.points, warn=False)
-    except (KeyError, ValueError) as e:
-        raise CLIError(f"{args.model}: {e}") from None
+                              wheel=wheel, points=args.points, warn=False,
+                              allow_unrepresented=args.allow_unrepresented)
+    except (KeyError, ValueError, RuntimeError) as e:
+        raise CLIError(f"{args.model}: {_one_line(e)}") from None
     print(meas.summary())
+    _warn_notices(meas.notices, args.model)
     if args.output:
-        write_json(args.output, meas.to_dict())
+        try:
+            write_json(args.output, meas.to_dict())
+        except OSError as e:
+            raise CLIError(f"{args.output}: -o: cannot write: {e.strerror or _one_line(e)}") from None
         print(f"  wrote {args.output}")
-    if args.csv:
-        meas.to_csv(args.csv)
+    if args.csv and meas.ok:
+        write_output(args.csv, meas.csv_text(), "--csv")
         print(f"  wrote {args.csv}")
-    return 0 if meas.ok else 1
+    elif args.csv:
+        # a curve file of a failed sweep would read like a golden one: leave any old file as it was
+        print(f"  {args.csv} not written: the sweep is not OK")
+    if not meas.ok:
+        first = meas.messages[0] if meas.messages else "not ok"
+        more = f" (+{len(meas.messages) - 1} more, see above)" if len(meas.messages) > 1 else ""
+        print(f"natsynth: {args.model}: validate FAILED: {first}{more}", file=sys.stderr)
+        return 1
+    return 0
 
+
+# ---- regress -----------------------------------------------------------------------------------
 
 def parse_assignments(items: list[str] | None, option: str) -> dict[str, float]:
     """``["a=1", "b=-2e-3"]`` → ``{"a": 1.0, "b": -0.002}``; anything else is a CLIError."""
     out = {}
     for item in items or []:
-        k, _, v = item.partition("=")
+        k, eq, v = item.partition("=")
+        k = k.strip()
+        if not eq or not k:
+            raise CLIError(f"{option} {item!r}: expected NAME=NUMBER")
+        if k in out:
+            raise CLIError(f"{option} {item!r}: {k} given twice")
         try:
             out[k] = float(v)
         except ValueError:
@@ -92,13 +199,37 @@ def parse_assignments(items: list[str] | None, option: str) -> dict[str, float]:
     return out
 
 
+def parse_tolerances(items: list[str] | None) -> dict[str, float]:
+    """``--tol`` values: finite and >= 0 (a NaN tolerance would pass any curve)."""
+    tol = parse_assignments(items, "--tol")
+    for k, v in tol.items():
+        if not math.isfinite(v) or v < 0:
+            raise CLIError(f"--tol {k}={v:g}: a tolerance must be a finite number >= 0")
+    return tol
+
+
 def cmd_regress(args) -> int:
     import validate
 
-    tol = parse_assignments(args.tol, "--tol")
-    rep = validate.regress(args.model, args.golden, tolerances=tol or None)
+    tol = parse_tolerances(args.tol)
+    if _same_file(args.model, args.golden):
+        raise CLIError(f"{args.golden}: the golden file is the model file")
+    try:
+        rep = validate.regress(args.model, args.golden, tolerances=tol or None,
+                               allow_unrepresented=args.allow_unrepresented)
+    except validate.ModelError as e:
+        raise CLIError(f"{args.model}: {_one_line(e)}") from None
+    except validate.ToleranceError as e:
+        raise CLIError(f"--tol: {_one_line(e)}") from None
+    except (KeyError, ValueError, RuntimeError) as e:      # CurveFileError names the golden file itself
+        raise CLIError(_one_line(e)) from None
     print(rep.text())
-    return 0 if rep.ok else 1
+    _warn_notices(rep.notices, args.model)
+    if not rep.ok:
+        first = rep.problems[0] if rep.problems else f"{len(rep.failed())} quantity(ies) over tolerance"
+        print(f"natsynth: {args.golden}: regression FAILED: {first}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def register(sub) -> None:
@@ -106,6 +237,8 @@ def register(sub) -> None:
     e.add_argument("source", help="result.json (from synthesize/run) or a spec .toml")
     e.add_argument("-o", "--output", required=True)
     e.add_argument("--precision-point", help="pose to write (default: the reference one)")
+    e.add_argument("--allow-unsolved", action="store_true",
+                   help="export a design that is not solved (outcome not_solved), with a warning")
     e.set_defaults(func=cmd_export)
 
     v = sub.add_parser("validate", help="sweep an MJCF in MuJoCo and measure it")
@@ -118,10 +251,15 @@ def register(sub) -> None:
     v.add_argument("--wheel", nargs=3, metavar=("CENTRE", "AXIS_POINT", "SIDE"))
     v.add_argument("-o", "--output", help="report JSON")
     v.add_argument("--csv", help="curves CSV")
+    v.add_argument("--allow-unrepresented", action="store_true",
+                   help="measure a model whose natsynth:unrepresented constraints MuJoCo does not enforce "
+                        "(a loud warning instead of a failure)")
     v.set_defaults(func=cmd_validate)
 
     g = sub.add_parser("regress", help="re-measure an MJCF and compare with a golden curve file")
     g.add_argument("model")
     g.add_argument("golden")
     g.add_argument("--tol", nargs="+", metavar="QUANTITY=VALUE")
+    g.add_argument("--allow-unrepresented", action="store_true",
+                   help="as for validate: unrepresented constraints warn instead of failing")
     g.set_defaults(func=cmd_regress)

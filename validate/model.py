@@ -34,26 +34,27 @@ def one_line(text: object) -> str:
     return "; ".join(ln.strip() for ln in str(text).splitlines() if ln.strip())
 
 
-def check_input_file(path: str | os.PathLike, max_bytes: int, what: str) -> None:
+def check_input_file(path: str | os.PathLike, max_bytes: int, what: str = "") -> None:
     """Refuse anything but an existing regular file of at most ``max_bytes``.
 
     A FIFO would block the reader forever and ``/dev/zero`` would be read until memory runs out,
     so the file type and size are checked before any byte is read. Raises ``ModelError``.
     """
+    pre = f"{what}: " if what else ""
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise ModelError(f"{what}: file not found") from None
+        raise ModelError(f"{pre}file not found") from None
     except OSError as e:
-        raise ModelError(f"{what}: cannot open: {e.strerror or e}") from None
+        raise ModelError(f"{pre}cannot open: {e.strerror or e}") from None
     if stat.S_ISDIR(st.st_mode):
-        raise ModelError(f"{what}: is a directory, not a file")
+        raise ModelError(f"{pre}is a directory, not a file")
     if not stat.S_ISREG(st.st_mode):
-        raise ModelError(f"{what}: not a regular file (a FIFO, device or socket is not read)")
+        raise ModelError(f"{pre}not a regular file (a FIFO, device or socket is not read)")
     if st.st_size > max_bytes:
-        raise ModelError(f"{what}: {st.st_size} bytes, more than the {max_bytes // 2**20} MiB accepted")
+        raise ModelError(f"{pre}{st.st_size} bytes, more than the {max_bytes // 2**20} MiB accepted")
     if not os.access(path, os.R_OK):
-        raise ModelError(f"{what}: not readable (permission denied)")
+        raise ModelError(f"{pre}not readable (permission denied)")
 
 
 @contextlib.contextmanager
@@ -274,7 +275,7 @@ def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
         m = spec.compile()
     else:
         label = os.fspath(source)
-        check_input_file(label, MAX_MODEL_BYTES, "model")
+        check_input_file(label, MAX_MODEL_BYTES)
         with mujoco_warnings() as said:
             try:
                 m = mujoco.MjModel.from_xml_path(label)

@@ -235,7 +235,7 @@ class Sweeper:
         with mujoco_warnings() as said:
             self.reference_steps, ok = st.settle(self.reference)
             mujoco.mj_fwdPosition(m, d)
-        self.load_warnings += [w for w in said if w not in self.load_warnings]
+        self.load_warnings = _distinct(self.load_warnings + said)
         self.reference_positions = np.array(d.site_xpos[self.sid])
         self.reference_violation = st.loop_violation()
         self.reference_qpos = d.qpos.copy()
@@ -245,7 +245,8 @@ class Sweeper:
                                       f"{self.reference_steps} steps, equality violation "
                                       f"{self.reference_violation:.2e}")
         bad = [nm for nm, x in zip(self.sites, self.reference_positions) if not np.all(np.isfinite(x))]
-        if bad or not np.all(np.isfinite(self.reference_qpos)):
+        self.state_finite = not bad and bool(np.all(np.isfinite(self.reference_qpos)))
+        if not self.state_finite:
             what = f"site(s) {', '.join(bad[:5])}" if bad else "qpos"
             self.reference_problem = (f"reference pose (drive {self.reference:.6g}): non-finite MuJoCo state "
                                       f"({what} nan/inf; a non-finite number in the model?)")
@@ -296,7 +297,7 @@ class Sweeper:
             raise ModelError("drive values must be a non-empty list of finite numbers (--range LOW HIGH)")
         if vals.size > MAX_SWEEP_POINTS:
             raise ModelError(f"{vals.size} drive values, more than the {MAX_SWEEP_POINTS} a sweep takes (--points)")
-        msgs: list[str] = [f"MuJoCo warned while loading: {w}" for w in self.load_warnings]
+        msgs: list[str] = [f"MuJoCo warned while loading: {w}" for w in self.load_warnings[:5]]
         msgs += [self.reference_problem] if self.reference_problem else []
         n = vals.size
         plan, n_app = self._plan(vals)
@@ -334,8 +335,18 @@ class Sweeper:
                         predict(hist[0][1], hist[1][1], hist[2][1], (hist[0][0], hist[1][0], hist[2][0], v))
                     else:
                         predict(None, hist[0][1], hist[1][1], (0.0, hist[0][0], hist[1][0], v))
-                k, ok = settle(v)
+                if self.state_finite:
+                    k, ok = settle(v)
+                else:
+                    k, ok = 0, False          # a non-finite reference pose: stepping nan teaches nothing
+                    dqpos[:] = np.nan
                 fwd(m, d)
+                if not ok and self.state_finite and not np.all(np.isfinite(dqpos)):
+                    # the state blew up: the next point starts again from the reference pose
+                    dqpos[:] = self.reference_qpos
+                    dqvel[:] = 0.0
+                    st.last_n = 1
+                    hist = []
                 if i >= 0:
                     steps[i], settled[i] = k, ok
                     xpos[i] = site_xpos            # contiguous copy; the site subset is taken after the loop
@@ -361,7 +372,7 @@ class Sweeper:
                 else:
                     hist = []
         elapsed = time.perf_counter() - t0
-        msgs += [f"MuJoCo warned during the sweep: {w}" for w in dict.fromkeys(said)]
+        msgs += [f"MuJoCo warned during the sweep: {w}" for w in _distinct(said)[:5]]
         if app_fail is not None:
             msgs.append(f"approach from the reference to the sweep not settled at drive {app_fail:.6g}")
         paths = xpos if allsites else xpos[:, sid]
@@ -376,7 +387,11 @@ class Sweeper:
         derr = actual - vals
         # settling tolerance is per step; the final state may sit a little above it, so judge at 1e3 tol
         bad_tol = opt.tol * 1e3
-        for a, b in _runs(np.flatnonzero(~settled)):
+        # a nan in a site position or in qpos (a NaN in the model, an exploded state) is never a
+        # measurement, settled or not: without this check the CSV would be nan and the verdict OK
+        finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(paths).reshape(len(vals), -1).all(axis=1)
+                  & np.isfinite(viol) & np.isfinite(actual))
+        for a, b in _runs(np.flatnonzero(~settled & finite)):
             msgs.append(f"{_pts(a, b, vals)}: not settled after {opt.max_steps} mj_step each (worst equality "
                         f"violation {viol[a:b + 1].max():.2e}, "
                         f"worst drive error {np.abs(derr[a:b + 1]).max():.2e})")
@@ -384,10 +399,6 @@ class Sweeper:
         for a, b in _runs(big):
             msgs.append(f"{_pts(a, b, vals)}: residual too large after settling (equality violation "
                         f"{viol[a:b + 1].max():.2e}, drive error {np.abs(derr[a:b + 1]).max():.2e})")
-        # a nan in a site position or in qpos (a NaN in the model, an exploded state) is never a
-        # measurement, settled or not: without this check the CSV would be nan and the verdict OK
-        finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(paths).reshape(len(vals), -1).all(axis=1)
-                  & np.isfinite(viol) & np.isfinite(actual))
         for a, b in _runs(np.flatnonzero(~finite)):
             bad = [nm for j, nm in enumerate(names) if not np.all(np.isfinite(paths[a:b + 1, j]))]
             what = f"site(s) {', '.join(bad[:5])}" if bad else "qpos"
@@ -509,6 +520,11 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
                  allow_unrepresented=allow_unrepresented)
     return sw.run(values, points=points, strict=strict, warn=warn)
 
+
+
+def _distinct(texts: list[str]) -> list[str]:
+    """MuJoCo warnings without repeats (they differ only by their trailing ``Time = ...``)."""
+    return list(dict.fromkeys(t.split(" Time = ")[0].strip() for t in texts))
 
 
 def _runs(idx: np.ndarray) -> list[tuple[int, int]]:
