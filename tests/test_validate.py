@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -499,14 +500,86 @@ def test_non_monotonic_sweep_and_reused_sweeper(susp_path):
     assert np.array_equal(a.paths, b.paths) and np.array_equal(a.steps, b.steps)   # runs are independent
 
 
-def test_validate_never_imports_synth_or_the_exporter():
-    import subprocess
-    import sys
-    from pathlib import Path
-    code = ("import sys, validate; "
-            "bad = [m for m in sys.modules if m.split('.')[0] in ('synth', 'mjcf_export')]; "
-            "sys.exit(str(bad) if bad else 0)")
-    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).parent.parent)
+FORBIDDEN = ("synth", "mjcf_export", "natsynth")
+
+
+def _imports(path: Path, package: list[str]) -> list[tuple[int, str]]:
+    """Every module ``path`` imports, as absolute dotted names: ``import x``, ``from x import y``,
+    relative ``from ..x import y`` (resolved against ``package``) and literal
+    ``importlib.import_module("x")`` / ``__import__("x")`` calls."""
+    import ast
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = package[:len(package) - node.level + 1] if node.level else []
+            mod = ".".join(base + ([node.module] if node.module else []))
+            if node.module:
+                out.append((node.lineno, mod))
+            # "from .. import synth" imports the module synth itself
+            out += [(node.lineno, f"{mod}.{a.name}" if mod else a.name) for a in node.names]
+        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) \
+                and isinstance(node.args[0].value, str):
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+            if name in ("import_module", "__import__"):
+                out.append((node.lineno, node.args[0].value))
+    return out
+
+
+def _forbidden(path: Path, package: list[str]) -> list[str]:
+    return [f"{path.name}:{ln}: {mod}" for ln, mod in _imports(path, package)
+            if mod.split(".")[0] in FORBIDDEN]
+
+
+def test_validate_never_imports_synth_the_exporter_or_the_cli():
+    """Static scan of every .py under validate/ (a lazy import inside a function counts too)."""
+    root = Path(__file__).resolve().parent.parent / "validate"
+    files = sorted(root.rglob("*.py"))
+    assert len(files) >= 8
+    bad = []
+    for f in files:
+        pkg = ["validate", *f.relative_to(root).parent.parts]
+        bad += _forbidden(f, pkg)
+    assert not bad, f"validate must not import synth / mjcf_export / natsynth: {bad}"
+
+
+def test_the_import_scan_catches_every_form(tmp_path):
+    cases = {"import synth.spec": True, "from mjcf_export.export import export_mjcf": True,
+             "from .. import natsynth": True, "from ..synth import model": True,
+             "def f():\n    import synth": True, "import importlib\nimportlib.import_module('synth.io')": True,
+             "__import__('mjcf_export')": True, "from . import curves\nimport numpy": False,
+             "from .synthesis_notes import x": False}
+    for i, (src, bad) in enumerate(cases.items()):
+        f = tmp_path / f"m{i}.py"
+        f.write_text(src + "\n")
+        assert bool(_forbidden(f, ["validate"])) is bad, src
+
+
+def test_validate_modules_import_no_cycle():
+    """curves <-> sweep used to import each other (regress sat in curves.py): the graph is acyclic."""
+    root = Path(__file__).resolve().parent.parent / "validate"
+    mods = {f.stem: f for f in root.glob("*.py") if f.stem != "__init__"}
+    graph = {m: {mod.split(".")[1] for _, mod in _imports(f, ["validate"])
+                 if mod.startswith("validate.") and mod.split(".")[1] in mods and mod.split(".")[1] != m}
+             for m, f in mods.items()}
+    seen: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        if seen.get(m) == 1:
+            raise AssertionError(f"import cycle: {' -> '.join(stack + [m])}")
+        if seen.get(m) == 2:
+            return
+        seen[m] = 1
+        for n in sorted(graph[m]):
+            visit(n, stack + [m])
+        seen[m] = 2
+
+    for m in sorted(graph):
+        visit(m, [])
+    assert "sweep" in graph["regression"] and "curves" in graph["regression"]
 
 
 # ---- our exported files (mjcf_export + synth used only to make the files and reference sweeps) -----
@@ -598,3 +671,76 @@ def test_regress_resweeps_at_the_golden_abscissa(tmp_path, susp_path, fourbar_pa
     write_curves(bad, {"speed_kmh": [1.0, 2.0], "camber_deg": [0.0, 0.0]})
     with pytest.raises(validate.CurveFileError, match="unknown unit 'kmh'"):
         validate.regress(susp_path, bad)
+
+
+# ---- honest verdicts (issue 8 item 6, issue 9 validate) ------------------------------------------
+
+GOLDEN_XML = Path(__file__).resolve().parent / "golden" / "five_link_original.xml"
+
+
+def _golden_variant(tmp_path, old: str, new: str) -> Path:
+    text = GOLDEN_XML.read_text()
+    assert old in text
+    out = tmp_path / "variant.xml"
+    out.write_text(text.replace(old, new, 1))
+    return out
+
+
+def test_unrepresented_constraints_are_never_ok_unless_allowed(tmp_path):
+    xml = _golden_variant(tmp_path, "  <custom>\n",
+                          '  <custom>\n    <text name="natsynth:unrepresented" data="toe_link" />\n')
+    r = sweep(xml, warn=False)
+    assert r.unrepresented == ["toe_link"] and not r.ok
+    assert "does not enforce constraint(s) toe_link" in r.messages[0]
+    with pytest.raises(validate.SweepFailure, match="toe_link"):
+        r.raise_if_failed()
+    a = sweep(xml, warn=False, allow_unrepresented=True)
+    assert a.ok and a.notices and a.notices[0].startswith("WARNING:") and "toe_link" in a.summary()
+    # the same curves either way: only the verdict changes
+    assert np.array_equal(a.paths, r.paths)
+    # and a regression against the model's own curves fails for it too
+    g = tmp_path / "g.csv"
+    a.to_csv(g, columns=GOLD_COLS)
+    assert not validate.regress(xml, g).ok
+    assert validate.regress(xml, g, allow_unrepresented=True).ok
+
+
+def test_non_finite_site_is_not_ok_and_fast(tmp_path):
+    xml = _golden_variant(tmp_path, '<site name="1" pos="-0.064 0.413 0.327" />', '<site name="1" pos="nan 0 0" />')
+    r = sweep(xml, warn=False)
+    assert not r.ok
+    assert any("non-finite MuJoCo state" in m for m in r.messages)
+    assert all("\n" not in m for m in r.messages)
+    assert int(r.steps.max()) == 0            # nothing stepped from a nan reference pose
+
+
+def test_to_csv_is_atomic(tmp_path, monkeypatch, susp_path):
+    r = sweep(susp_path)
+    (tmp_path / "out").mkdir()
+    out = tmp_path / "out" / "c.csv"
+    out.write_text("old\n")
+
+    def killed(src, dst):
+        raise KeyboardInterrupt  # a kill between the write and the rename
+
+    monkeypatch.setattr(validate.curves.os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        r.to_csv(out, columns=GOLD_COLS)
+    assert out.read_text() == "old\n" and [f.name for f in out.parent.iterdir()] == ["c.csv"]
+    monkeypatch.undo()
+    r.to_csv(out, columns=GOLD_COLS)
+    assert read_curves(out).columns.keys() == set(GOLD_COLS)
+
+
+def test_golden_with_a_bom_reads_and_one_with_only_its_abscissa_fails(tmp_path, susp_path):
+    r = sweep(susp_path)
+    g = tmp_path / "bom.csv"
+    g.write_bytes(b"\xef\xbb\xbf" + r.csv_text(columns=GOLD_COLS).encode())
+    assert list(read_curves(g).columns) == GOLD_COLS
+    only = tmp_path / "only.csv"
+    write_curves(only, {"travel_mm": r.curves()["travel_mm"]})
+    rep = validate.regress(susp_path, only)
+    assert not rep.ok and not rep.quantities and "no quantity compared" in rep.text()
+    for bad in ({"camber_deg": float("nan")}, {"camber_deg": -1.0}, {"travel_mm": 1.0}):
+        with pytest.raises(validate.ToleranceError):
+            compare_to_golden(r, g, bad)
