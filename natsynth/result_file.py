@@ -191,7 +191,8 @@ def _coordinates(path: str, d: dict, model) -> dict[str, dict[str, list[float]]]
                 raise CLIError(f"{path}: {where}: missing")
             v = ents[name]
             if not isinstance(v, list) or len(v) != model.dim:
-                raise CLIError(f"{path}: {where}: expected {model.dim} coordinates, got {_show(v)}")
+                got = f"{len(v)} values" if isinstance(v, list) else _show(v)
+                raise CLIError(f"{path}: {where}: expected {model.dim} coordinates, got {got}")
             pose[name] = [_number(path, f"{where}[{i}]", x) for i, x in enumerate(v)]
         out[pp] = pose
     return out
@@ -229,8 +230,11 @@ def load_result_file(path: str, allow_unsolved: bool = False) -> LoadedResult:
     design = _design(path, d, model)
     coords = _coordinates(path, d, model)
     pert = _perturbation(path, d, model)
+    if outcome == "least_squares_minimum":
+        notes.append("a least-squares compromise (outcome least_squares_minimum, goal least_squares): "
+                     "the equations hold only in the least-squares sense")
     if outcome not in EXPORTABLE:
-        why = d.get("stop_reason") or d.get("status") or "no reason recorded"
+        why = d.get("stop_reason") or ("converged: false" if "outcome" not in d else "no stop_reason recorded")
         if not allow_unsolved:
             raise CLIError(f"{path}: outcome: {outcome} ({why}): refusing to export a design whose equations "
                            "do not hold (--allow-unsolved exports it anyway)", 1)

@@ -138,8 +138,10 @@ def _read_text(path: str | os.PathLike) -> str:
         raise CurveFileError(f"{where}: file not found") from None
     except OSError as e:
         raise CurveFileError(f"{where}: cannot open: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise CurveFileError(f"{where}: is a directory, not a file")
     if not stat.S_ISREG(st.st_mode):
-        raise CurveFileError(f"{where}: not a regular file (a directory, FIFO or device is not read)")
+        raise CurveFileError(f"{where}: not a regular file (a FIFO, device or socket is not read)")
     if st.st_size > MAX_CURVE_BYTES:
         raise CurveFileError(f"{where}: {st.st_size} bytes, more than the {MAX_CURVE_BYTES // 2**20} MiB "
                              "accepted for a curve file")

@@ -1,0 +1,1 @@
+this is a text file, not an MJCF model

@@ -1,0 +1,1 @@
+<html><body>not mujoco</body></html>
