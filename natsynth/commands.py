@@ -138,8 +138,11 @@ def _drive_values(args):
 
 
 def _warn_notices(notices: list[str], model: str) -> None:
+    """The loud ones (``WARNING: ...``) also go to stderr, where a script or CI log shows them;
+    plain notes stay in the report on stdout."""
     for n in notices:
-        print(f"natsynth: {model}: {n}", file=sys.stderr)
+        if n.startswith("WARNING"):
+            print(f"natsynth: {model}: {n}", file=sys.stderr)
 
 
 def cmd_validate(args) -> int:

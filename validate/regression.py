@@ -370,4 +370,13 @@ def regress(model, golden_csv: str | os.PathLike, tolerances: dict[str, float] |
     meas = sw.run(values, warn=False)
     rep = _compare(meas, gold, where, tolerances, length_scale, length_unit)
     rep.measurement = meas
+    dr = sw.metadata.drive_range
+    if dr is not None and np.all(np.isfinite(dr)):
+        lo, hi = min(dr), max(dr)
+        out = int(np.sum((values < lo - 1e-12) | (values > hi + 1e-12)))
+        if out:
+            # not a failure by itself (the range is the exporter's sweep, not a joint limit), but a
+            # point that does not settle there is most likely why
+            rep.notices.append(f"note: {out} of {len(values)} golden points lie outside the model's "
+                               f"natsynth:drive_range [{lo:g}, {hi:g}] (drive values, model units)")
     return rep
