@@ -8,6 +8,10 @@ unless the caller allows it.
 
 Outcome schema (``synth`` writes it): ``"solved": bool``, ``"goal": "exact" | "least_squares"``,
 ``"outcome": "solved" | "least_squares_minimum" | "not_solved"``, ``"stop_reason": str``.
+A perturbed result (``result.perturbed.json``: a ``"perturbation": {variable: change}`` object)
+is exported whatever its outcome, since a perturbed design is off the synthesis on purpose, and
+the export says it is perturbed.
+
 Backward compatibility: a file of the older schema (a boolean ``"converged"`` and no
 ``"outcome"``) is accepted as solved only when ``converged`` is true *and* ``objective.final`` is
 a finite number, and the export says it is a legacy file; ``converged: false`` is not solved.
@@ -233,7 +237,11 @@ def load_result_file(path: str, allow_unsolved: bool = False) -> LoadedResult:
     if outcome == "least_squares_minimum":
         notes.append("a least-squares compromise (outcome least_squares_minimum, goal least_squares): "
                      "the equations hold only in the least-squares sense")
-    if outcome not in EXPORTABLE:
+    if outcome not in EXPORTABLE and pert is not None:
+        # a perturbed design is off the synthesis on purpose (a sensitivity study): its equations are
+        # not expected to hold, so "not solved" is no reason to refuse; the export says what it is
+        notes.append(f"outcome {outcome}: expected of a perturbed design")
+    elif outcome not in EXPORTABLE:
         why = d.get("stop_reason") or ("converged: false" if "outcome" not in d else "no stop_reason recorded")
         if not allow_unsolved:
             raise CLIError(f"{path}: outcome: {outcome} ({why}): refusing to export a design whose equations "

@@ -3,11 +3,14 @@
 ``validate`` reads only an MJCF (ours or a user's) plus the names of the drive and of the sites to
 measure; it never imports ``synth`` or ``mjcf_export``. Main entry points:
 
-* ``sweep(model, drive=None, values=None, sites=None, wheel=None, angles=None) -> SweepMeasurement``
+* ``sweep(model, drive=None, values=None, sites=None, wheel=None, angles=None, *, ...,
+  allow_unrepresented=False) -> SweepMeasurement``
   (``Sweeper(model, ...).run(values)`` to sweep one model many times);
 * ``compare_to_golden(measurement, golden_csv, tolerances) -> RegressionReport`` and
   ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files;
-  ``regress(model, golden_csv, tolerances=None)`` re-sweeps at the golden abscissa and compares.
+  ``regress(model, golden_csv, tolerances=None, allow_unrepresented=False)`` re-sweeps at the golden
+  abscissa and compares; ``curves_text`` / ``SweepMeasurement.csv_text()`` give the CSV text for a
+  caller's own atomic writer.
 
 Verdicts are honest: a model whose ``natsynth:unrepresented`` lists constraints MuJoCo does not
 enforce, or whose state goes non-finite, is never ``ok`` (``allow_unrepresented=True`` downgrades
