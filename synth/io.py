@@ -67,7 +67,7 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
 
 
 # -- output paths, checked before work starts -----------------------------------------------------------
-def _same_file(a: Path, b: Path) -> bool:
+def same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
     except OSError:  # one of them does not exist (yet): compare where they would be
@@ -121,7 +121,7 @@ def check_output_path(path: str | os.PathLike, *, kind: str = "file", inputs: It
         if inp is None:
             continue
         q = Path(inp)
-        if kind == "file" and _same_file(p, q):
+        if kind == "file" and same_file(p, q):
             raise bad(f"is the input {q}; writing it would destroy the input")
         if kind == "dir" and _inside(q, p):
             raise bad(f"holds the input {q}; the new output set would replace it")
@@ -143,5 +143,5 @@ def check_distinct_outputs(paths: dict[str, str | os.PathLike | None]) -> None:
     given = [(opt, Path(v)) for opt, v in paths.items() if v is not None]
     for i, (oa, a) in enumerate(given):
         for ob, b in given[i + 1:]:
-            if _same_file(a, b):
+            if same_file(a, b):
                 raise CLIError(f"{b}: {ob}: is also the {oa} output; give two different files")

@@ -3,11 +3,20 @@
 ``validate`` reads only an MJCF (ours or a user's) plus the names of the drive and of the sites to
 measure; it never imports ``synth`` or ``mjcf_export``. Main entry points:
 
-* ``sweep(model, drive=None, values=None, sites=None, wheel=None, angles=None) -> SweepMeasurement``
+* ``sweep(model, drive=None, values=None, sites=None, wheel=None, angles=None, *, ...,
+  allow_unrepresented=False) -> SweepMeasurement``
   (``Sweeper(model, ...).run(values)`` to sweep one model many times);
 * ``compare_to_golden(measurement, golden_csv, tolerances) -> RegressionReport`` and
   ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files;
-  ``regress(model, golden_csv, tolerances=None)`` re-sweeps at the golden abscissa and compares.
+  ``regress(model, golden_csv, tolerances=None, allow_unrepresented=False)`` re-sweeps at the golden
+  abscissa and compares; ``curves_text`` / ``SweepMeasurement.csv_text()`` give the CSV text for a
+  caller's own atomic writer.
+
+Verdicts are honest: a model whose ``natsynth:unrepresented`` lists constraints MuJoCo does not
+enforce, or whose state goes non-finite, is never ``ok`` (``allow_unrepresented=True`` downgrades
+the first to a warning); a regression that compares no quantity fails. Bad input (a file that is
+not a regular MJCF / curve file, an unknown drive or site, a NaN tolerance) raises a ``ValueError``
+subclass (``ModelError``, ``CurveFileError``, ``ToleranceError``) whose text is one line.
 
 Example::
 
@@ -32,19 +41,18 @@ pointing outboard):
 * planar angles are of the segment from -> to, from +x towards +y, unwrapped along the sweep.
 """
 
-from .curves import (
+from .curves import CurveFileError, Curves, curves_text, read_curves, write_curves
+from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
+from .model import Drive, ModelError, QuasiStatic, read_metadata
+from .regression import (
     DEFAULT_TOLERANCES,
-    Curves,
     QuantityDiff,
     RegressionReport,
+    ToleranceError,
     assert_matches_golden,
     compare_to_golden,
-    read_curves,
     regress,
-    write_curves,
 )
-from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
-from .model import Drive, QuasiStatic, read_metadata
 from .sweep import (
     SettleOptions,
     Sweeper,
@@ -57,7 +65,8 @@ from .sweep import (
 )
 
 __all__ = [
-    "DEFAULT_TOLERANCES", "Curves", "Drive", "QuantityDiff", "QuasiStatic", "RegressionReport",
+    "DEFAULT_TOLERANCES", "CurveFileError", "Curves", "Drive", "ModelError", "QuantityDiff", "ToleranceError",
+    "curves_text", "QuasiStatic", "RegressionReport",
     "SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "Sweeper", "WheelMeasurement",
     "WheelSpec", "assert_matches_golden", "camber_toe_deg", "compare_to_golden", "detect_branch_jumps",
     "planar_angle_deg", "read_curves", "read_metadata", "regress", "sweep", "write_curves",
