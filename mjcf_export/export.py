@@ -84,6 +84,7 @@ def _representation(model: Model,
     bodies that no ``[[body]]`` joins) would be silently lost: returned as unrepresented labels.
     """
     from synth.constraints import KINDS
+    from synth.constraints.base import describes_configuration
 
     groups = [set(pts) for _, pts in bodies]
     for i, b in enumerate(model.meta.get("body", [])):
@@ -99,8 +100,7 @@ def _representation(model: Model,
     for c in model.constraints:
         if c.kind not in KINDS:
             raise ExportError(f"constraint {quote(c.label)}: unknown kind {quote(c.kind)}")
-        if KINDS[c.kind].functional or c.at is not None or _per_configuration(c) or any(
-                "@" in s for s in _strings(c.fields)):
+        if not describes_configuration(KINDS[c.kind], c.fields, c.at):
             continue  # not a fact about the geometry of one configuration
         refs = set().union(*(_entity_refs(v, model) for v in c.fields.values()))
         if c.kind == "coordinate":  # a coordinate is relative to ground, whatever body holds it
@@ -145,12 +145,6 @@ def _strings(v: Any):
 ASSEMBLY_RESIDUAL = 1e-6  # accepted |Φ| / scale² of a least-squares assembly (inconsistent design)
 
 
-def _per_configuration(c: Any) -> bool:
-    """A constraint whose value differs per precision point (e.g. a branch guard) states nothing
-    about the mechanism's geometry, so it takes no part in assembling one configuration."""
-    return any(isinstance(v, dict) for v in c.fields.values())
-
-
 def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float]],
               drive: dict[str, Any]) -> tuple[dict[str, list[float]], float]:
     """Newton-polish the pose on the frozen design's geometric constraints at its own drive value.
@@ -163,6 +157,8 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     below ``ASSEMBLY_RESIDUAL`` × scale². Returns the coordinates and the largest residual left
     (synth's residual units: length² for distances, ...).
     """
+    from synth.constraints import KINDS
+    from synth.constraints.base import describes_configuration
     from synth.errors import SpecError
     from synth.kinematics import Analysis, Drive
 
@@ -171,7 +167,8 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
                           "polished: pass assemble=False with an exactly assembled pose")
     check_pose_entities(model, pose)
     geometric = model.copy()
-    geometric.constraints = [c for c in geometric.constraints if not _per_configuration(c)]
+    geometric.constraints = [c for c in geometric.constraints
+                             if describes_configuration(KINDS[c.kind], c.fields, c.at)]
     drv = Drive.from_meta(drive)
     full = {n: list(v) for n, v in pose.items()}
     try:

@@ -23,9 +23,10 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from .constraints import KINDS
+from .constraints.base import describes_configuration
 from .errors import SpecError
 from .kinematics import Analysis, Drive
-from .model import Entity, Model, _has_at
+from .model import Entity, Model
 from .problem import Problem
 from .solve import solve
 from .solvers.common import normal_step
@@ -105,8 +106,8 @@ def configuration_constraints(model: Model) -> list:
     whose design value is only as consistent with the body's other constants as the synthesis
     tolerance (and would then refuse to assemble)."""
     return [c for c in model.constraints
-            if not (KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None
-                    or c.kind == "triple")]
+            if describes_configuration(KINDS[c.kind], c.fields, c.at)
+            and not KINDS[c.kind].invariant_along_motion]
 
 
 def analysis(model: Model, design: dict[str, float], pose: Coords) -> Analysis:

@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from ..constraints import KINDS
 from ..errors import SpecError
 from ..model import Model
 from ..outcome import assess
@@ -51,7 +50,7 @@ class MotionProblem:
         self.nq = p.layout.n_q
         a_inst, f_inst = [], []
         for inst in p.instances:
-            functional = KINDS[inst.kind.name].functional or inst.kind.name == "triple"
+            functional = not inst.kind.per_configuration or inst.kind.invariant_along_motion
             (f_inst if functional else a_inst).append(inst)
         # two problems on the same layout: the pose equations (Newton) and the residual rows
         self.pa = Problem(p.layout, a_inst, [])
