@@ -23,7 +23,7 @@ from synth.io import atomic_write_text, write_json
 from synth.kinematics import Analysis, Drive
 from synth.model import Model
 from synth.solve import synthesize
-from synth.spec import load_spec
+from synth.spec import analysis_options, load_spec, validate_options
 
 from . import measure
 
@@ -77,9 +77,9 @@ def reference_pp(model: Model) -> str:
     """The configuration the export writes and sweeps start from: ``[analysis] reference``;
     else, for a coordinate drive with a range (wheel travel), the precision point nearest the
     middle of the range (equilibrium); else the first precision point."""
-    a = model.meta.get("analysis", {})
-    if "reference" in a:
-        return str(a["reference"])
+    ref = analysis_options(model)["reference"]
+    if ref is not None:
+        return ref
     d = model.meta.get("drive", {})
     if d.get("kind") == "coordinate" and "range" in d:
         mid = 0.5 * sum(d["range"])
@@ -93,20 +93,6 @@ def reference_pp(model: Model) -> str:
         if vals:
             return min(vals, key=vals.get)
     return model.precision_points[0]
-
-
-def validate_options(model: Model) -> dict[str, Any]:
-    v = dict(model.meta.get("validate", {}))
-    return {
-        "position_tol_rel": float(v.get("position_tol_rel", 1e-6)),
-        "angle_tol_deg": float(v.get("angle_tol_deg", 1e-6)),
-        "agreement_tol_rel": float(v.get("agreement_tol_rel", 1e-6)),
-        "agreement_tol_deg": float(v.get("agreement_tol_deg", 1e-6)),
-        "agreement_tol_mm": float(v.get("agreement_tol_mm", 1e-6)),
-        "steps": int(v.get("steps", 0)),
-        "margin_deg": float(v.get("margin_deg", 10.0)),
-        "targets": v.get("targets", {}),
-    }
 
 
 def sweep_values(model: Model, drive: Drive, result, branches: dict | None,
@@ -193,14 +179,17 @@ def solver_sweep(model: Model, design: dict[str, float], pose: dict[str, list[fl
 
 
 # -- MuJoCo side (validate) ---------------------------------------------------------------------
-def mujoco_sweep(xml: Path, values: np.ndarray, sites: list[str]) -> dict[str, Any]:
+def mujoco_sweep(xml: Path, values: np.ndarray, points: list[str]) -> dict[str, Any]:
     """One MuJoCo sweep of the MJCF through ``values`` (validate walks outward from the written
-    pose, both ways); the measured arrays plus the measurement itself (``"measurement"``)."""
+    pose, both ways); the measured arrays, keyed by the spec's point names (the MJCF's site names
+    are their escaped forms, :func:`mjcf_export.site_name`), plus the measurement itself."""
     import validate
+    from mjcf_export import site_name
 
-    meas = validate.sweep(str(xml), values=values, sites=sites, warn=False)
+    sites = {p: site_name(p) for p in points}
+    meas = validate.sweep(str(xml), values=values, sites=list(sites.values()), warn=False)
     return {
-        "drive": np.asarray(meas.drive_actual), "sites": {s: np.asarray(meas.path(s)) for s in sites},
+        "drive": np.asarray(meas.drive_actual), "sites": {p: np.asarray(meas.path(s)) for p, s in sites.items()},
         "settled": np.asarray(meas.settled), "max_violation": float(np.max(meas.eq_violation)),
         "branch_jumps": [float(values[j]) for j in meas.branch_jumps],
         "ok": meas.ok, "message": "; ".join(meas.messages) or "settled at every point",
@@ -224,6 +213,9 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     outdir = check_output_path(out, kind="dir", inputs=[spec], option="--out")
     OutputSet(outdir).check()
     model = load_spec(spec)
+    unknown = sorted(set(perturb or {}) - set(model.design))
+    if unknown:  # before the synthesis, not after it
+        raise CLIError(f"--perturb: unknown design variable(s) {', '.join(unknown)}; known: {', '.join(model.design)}")
     original = model.copy()  # the baseline design and its poses, before any solver touched them
     result = synthesize(model, method=method)
     print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
@@ -522,7 +514,7 @@ def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who:
 def _wheel(model, original, result, drive, meas, values, s_coords, pose, report, vopt, outdir) -> None:
     """Camber / toe / wheel-centre curves: MuJoCo (validate) vs solver, targets, clearances, golden."""
     import validate
-    from mjcf_export import export_mjcf
+    from mjcf_export import export_mjcf, site_name
 
     from . import plots
 
@@ -544,13 +536,13 @@ def _wheel(model, original, result, drive, meas, values, s_coords, pose, report,
         series["synthesised: solver"] = {"travel_mm": travel, **sc}
     series["synthesised: MuJoCo"] = {"travel_mm": travel, **mc}
     # design targets on MuJoCo's curves
-    for t in vopt["targets"].get("point", []) if isinstance(vopt["targets"], dict) else []:
+    for t in vopt["targets"]["point"]:
         q = t["quantity"]
         at_mm = float(t["travel_mm"])
         val = float(np.interp(at_mm, travel, mc[q]))
         report.add("targets", f"{q} at {at_mm:+.0f} mm travel = {t['value']:g} (MuJoCo {val:.6g})",
                    abs(val - float(t["value"])), float(t["tolerance"]), q.rsplit("_", 1)[-1])
-    for t in vopt["targets"].get("bound", []) if isinstance(vopt["targets"], dict) else []:
+    for t in vopt["targets"]["bound"]:
         q = t["quantity"]
         lo, hi = t.get("travel_mm", [travel.min(), travel.max()])
         sel = (travel >= lo - 1e-9) & (travel <= hi + 1e-9)
@@ -559,8 +551,8 @@ def _wheel(model, original, result, drive, meas, values, s_coords, pose, report,
                    dev, float(t["tolerance"]), q.rsplit("_", 1)[-1])
     # rod clearance along MuJoCo's sweep
     rods = [b["points"] for b in model.meta.get("body", []) if len(b["points"]) == 2]
-    if len(rods) > 1 and "min_rod_clearance" in model.meta.get("validate", {}):
-        paths = {n: meas.path(n) for r in rods for n in r}
+    if len(rods) > 1 and vopt["min_rod_clearance"] is not None:
+        paths = {n: meas.path(site_name(n)) for r in rods for n in r}
         worst, pair = math.inf, None
         for i in range(len(rods)):
             for j in range(i + 1, len(rods)):
@@ -570,7 +562,7 @@ def _wheel(model, original, result, drive, meas, values, s_coords, pose, report,
                 dmin = float(measure.segment_distance(paths[a[0]], paths[a[1]], paths[b[0]], paths[b[1]]).min())
                 if dmin < worst:
                     worst, pair = dmin, (a, b)
-        need = float(model.meta["validate"]["min_rod_clearance"])
+        need = float(vopt["min_rod_clearance"])
         report.add("targets", f"closest approach of two rods over the sweep ≥ {need * 1000:g} mm "
                    "(MuJoCo; value = shortfall)", max(0.0, need - worst) * 1000, 0.0, "mm",
                    detail=f"{worst * 1000:.2f} mm between rods {pair}")
@@ -603,7 +595,7 @@ GOLDEN_COLUMNS = ["travel_mm", "camber_deg", "toe_deg", "lateral_mm", "longitudi
 
 def _target_marks(vopt) -> dict[str, list[tuple[float, float]]]:
     marks: dict[str, list[tuple[float, float]]] = {}
-    for t in vopt["targets"].get("point", []) if isinstance(vopt["targets"], dict) else []:
+    for t in vopt["targets"]["point"]:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
     return marks
 
@@ -784,9 +776,16 @@ def _print_table(model, report: RunReport) -> None:
 
 # -- CLI registration ------------------------------------------------------------------------------
 def cmd_run(args) -> int:
+    from synth.spec_options import MAX_STEPS
+
     from .commands import parse_assignments
 
     perturb = parse_assignments(args.perturb, "--perturb")
+    for k, v in perturb.items():
+        if not math.isfinite(v):
+            raise CLIError(f"--perturb {k}={v}: the change must be a finite number")
+    if args.steps and not 2 <= args.steps <= MAX_STEPS:
+        raise CLIError(f"--steps {args.steps}: expected a whole number from 2 to {MAX_STEPS} (0: the default)")
     return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb)
 
 

@@ -105,20 +105,19 @@ def _check_outputs(model: Model) -> None:
             check_keys(o, {"name", "kind", "point"}, where)
             point_name(o.get("point"), f"{where}.point", model)
         elif o["kind"] == "angle":
-            check_keys(o, {"name", "kind", "segment", "target_deg", "tolerance_deg"}, where)
+            for k in ("target_deg", "tolerance_deg"):
+                # an output curve has no input value at which a target could be measured: the
+                # requirement per precision point is an angle2d row, which the run checks
+                if k in o:
+                    raise SpecError(f"{where}.{k}", "an [[output]] is a curve with no input value to be "
+                                    "checked at: prescribe the output per precision point with an angle2d "
+                                    "constraint (angle_deg = {pp = ...}, tolerance = ...)")
+            check_keys(o, {"name", "kind", "segment"}, where)
             seg = point_names(o.get("segment"), f"{where}.segment", model)
             if len(seg) != 2:
                 raise SpecError(f"{where}.segment", "expected [from, to]")
             if seg[0] == seg[1]:
                 raise SpecError(f"{where}.segment", f"segment {seg!r} has zero length")
-            # a target without a tolerance can never be checked, a tolerance without a target is
-            # about nothing: both or neither
-            for k, other in (("target_deg", "tolerance_deg"), ("tolerance_deg", "target_deg")):
-                if k in o and other not in o:
-                    raise SpecError(f"{where}.{other}", f"missing: '{k}' needs '{other}'")
-            if "target_deg" in o:
-                number(o["target_deg"], f"{where}.target_deg", lo=-MAX_CRANK_DEG, hi=MAX_CRANK_DEG)
-                number(o["tolerance_deg"], f"{where}.tolerance_deg", lo=0.0, hi=180.0, lo_open=True)
         else:
             raise SpecError(f"{where}.kind", f"expected 'point' or 'angle', got {o['kind']!r}")
 

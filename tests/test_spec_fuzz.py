@@ -234,4 +234,4 @@ def test_mutated_sections_load_or_raise_and_options_are_typed(doc):
             lo, hi = drive[k]
             assert math.isfinite(lo) and math.isfinite(hi) and lo < hi
     for o in model.meta.get("output", []):
-        assert ("target_deg" in o) == ("tolerance_deg" in o)
+        assert "target_deg" not in o and "tolerance_deg" not in o  # an output curve carries no target
