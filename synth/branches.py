@@ -32,10 +32,38 @@ class Circuit:
     closed: bool
     limits: list[int] = field(default_factory=list)  # sample indices where dθ/ds changes sign
     message: str = ""
+    perimeter: float = 0.0  # arclength of the whole closed circuit (0 when open)
+    limit_s: list[float] = field(default_factory=list)  # arclength of each limit position
+
+    def _limit_s(self) -> list[float]:
+        # refined arclengths when known, else the sample where the sign change was seen
+        return self.limit_s if len(self.limit_s) == len(self.limits) else [float(self.s[k]) for k in self.limits]
+
+    def branch_at(self, s: float) -> int:
+        """Branch of the circuit point at arclength ``s`` (0 = the branch through the trace start).
+
+        The n limit positions cut a closed circuit into n arcs: the arc after the last limit is
+        the one the trace started on, so it is branch 0 again (an open trace has n + 1 arcs).
+        """
+        ls = self._limit_s()
+        if self.closed:
+            s = s % self.perimeter if self.perimeter > 0 else s
+        b = int(sum(1 for v in ls if v < s))
+        return b % len(ls) if self.closed and ls else b
 
     def branch_of(self, k: int) -> int:
-        """Branch index of sample ``k`` (0 = the branch the trace started on)."""
-        return int(sum(1 for L in self.limits if L < k))
+        """Branch of sample ``k`` (see :meth:`branch_at`)."""
+        return self.branch_at(float(self.s[k]))
+
+    def unwrapped(self, s: float) -> float:
+        """Arclength made monotonic along branch 0 of a closed circuit with limits: the part of
+        branch 0 after the last limit is counted back from the start (negative)."""
+        ls = self._limit_s()
+        if self.closed and self.perimeter > 0:
+            s = s % self.perimeter
+            if ls and s > ls[-1]:
+                return s - self.perimeter
+        return s
 
 
 class _Augmented:
@@ -135,14 +163,20 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
             message = "drive travel limit reached without closing"
             break
     Y = np.array(ys)
-    circ = Circuit(Y[:, :-1], Y[:, -1] / L, np.array(ss), closed, limits, message)
+    perimeter = 0.0
+    if closed:  # the last sample is within 1.5 h of the start: close the gap (drive modulo 2π)
+        gap = Y[0] - Y[-1]
+        if an.drive.kind == "crank":
+            gap[-1] = math.remainder(gap[-1] / L, 2 * math.pi) * L
+        perimeter = float(s) + float(np.linalg.norm(gap))
+    circ = Circuit(Y[:, :-1], Y[:, -1] / L, np.array(ss), closed, limits, message, perimeter)
     circ._tangents = np.array(ts)  # for limit refinement
     circ._scale = L
     return circ
 
 
-def _limit_value(an: Analysis, circ: Circuit, k: int) -> float:
-    """Drive value of the limit position between samples k−1 and k, to ~1e-12.
+def _limit_value(an: Analysis, circ: Circuit, k: int) -> tuple[float, float]:
+    """Drive value and arclength of the limit position between samples k−1 and k (drive to ~1e-12).
 
     θ is extremal there along the circuit; the pseudo-arclength corrector stays regular through
     a limit, so a golden-section search on the arclength offset from sample k−1 finds it.
@@ -172,66 +206,45 @@ def _limit_value(an: Analysis, circ: Circuit, k: int) -> float:
             a, x1, f1 = x1, x2, f2
             x2 = a + g * (c - a)
             f2 = -sign * theta(x2)
-    return theta(0.5 * (a + c))
+    sig = 0.5 * (a + c)
+    return theta(sig), float(circ.s[k - 1]) + sig
 
 
 def branch_report(model: Model, design: dict[str, float],
                   coordinates: dict[str, dict[str, list[float]]], drive: Drive,
-                  tol: float = 1e-6) -> dict[str, Any]:
+                  tol: float = 1e-6, reference: str | None = None) -> dict[str, Any]:
     """Which precision points a continuous motion reaches, in which order, on which branch.
 
     ``coordinates`` are the synthesised configurations per precision point (result JSON form).
-    ``tol`` is relative to the linkage size. Returns a JSON-able report.
+    ``tol`` is relative to the linkage size; the circuit is traced from precision point
+    ``reference`` (default the first). Returns a JSON-able report. Branch labels are
+    canonical (the branch of the first reached precision point is 0, then in precision-point
+    order), so two traces of one circuit started from different configurations report the same.
     """
     pps = model.precision_points
-    an = Analysis(model, design, coordinates[pps[0]], drive)
-    size = max(float(np.ptp(np.array([c for c in coordinates[pps[0]].values()]), axis=0).max()), 1e-12)
+    ref = pps[0] if reference is None else reference
+    an = Analysis(model, design, coordinates[ref], drive)
+    size = max(float(np.ptp(np.array([c for c in coordinates[ref].values()]), axis=0).max()), 1e-12)
     L = size if drive.kind == "crank" else 1.0
     q0 = an.q0.copy()
-    th0 = drive.value(coordinates[pps[0]])
+    th0 = drive.value(coordinates[ref])
     q0, ok = an.solve(th0, q0)
     circ = trace_circuit(an, q0, th0, L)
-    names = list(an.problem.layout.entity_index)
-    lay = an.problem.layout
-
-    def q_of(pp):
-        q = np.empty(an.problem.nx)
-        for n in names:
-            ix = lay.entity_index[n][0]
-            m = ix < an.problem.nx
-            q[ix[m]] = np.asarray(coordinates[pp][n])[m]
-        return q
-
     limits = []
+    s_lim = []
     for k in circ.limits:
-        v = _limit_value(an, circ, k)
-        limits.append({"sample": k, "drive": v, "drive_deg": math.degrees(v) if drive.kind == "crank" else None})
-    points = []
-    for pp in pps:
-        qt = q_of(pp)
-        th = drive.value(coordinates[pp])
-        d = np.linalg.norm(circ.q - qt[None, :], axis=1)
-        k = int(np.argmin(d))
-        # refine: solve at the precision point's drive value from the nearest sample
-        qr, conv = an.solve(th, circ.q[k])
-        err = float(np.linalg.norm(qr - qt)) / size if conv else math.inf
-        reached = bool(conv and err <= tol)
-        points.append({"precision_point": pp, "reached": reached, "sample": k,
-                       "s": float(circ.s[k]), "branch": circ.branch_of(k) if reached else None,
-                       "drive": th, "drive_deg": math.degrees(th) if drive.kind == "crank" else None,
-                       "config_error_rel": err})
+        v, sl = _limit_value(an, circ, k)
+        s_lim.append(sl)
+        limits.append({"sample": k, "s": sl, "drive": v,
+                       "drive_deg": math.degrees(v) if drive.kind == "crank" else None})
+    circ.limit_s = s_lim
+    points = [_locate(an, circ, pp, coordinates[pp], size, L, tol) for pp in pps]
     reached = [p for p in points if p["reached"]]
-    # order along the circuit from the first precision point (either direction)
-    seq = [p["precision_point"] for p in sorted(reached, key=lambda p: p["s"])]
-    idx = [pps.index(p) for p in seq]
-    in_order = idx == sorted(idx) or (circ.closed and _cyclic_reverse_sorted(idx))
+    canon: dict[int, int] = {}
+    for p in reached:
+        p["branch"] = canon.setdefault(p["arc"], len(canon))
+    seq, in_order, between = _sequence(circ, reached, pps, limits, drive)
     branches = {p["branch"] for p in reached}
-    between = []
-    for a, b in zip(sorted(reached, key=lambda p: p["s"]), sorted(reached, key=lambda p: p["s"])[1:]):
-        lims = [lm for lm in limits if a["sample"] < lm["sample"] <= b["sample"]]
-        between.append({"from": a["precision_point"], "to": b["precision_point"],
-                        "limit_positions_deg" if drive.kind == "crank" else "limit_positions":
-                        [lm["drive_deg"] if drive.kind == "crank" else lm["drive"] for lm in lims]})
     all_reached = len(reached) == len(pps)
     defect = []
     if not all_reached:
@@ -258,13 +271,95 @@ def branch_report(model: Model, design: dict[str, float],
     }
 
 
-def _cyclic_reverse_sorted(idx: list[int]) -> bool:
-    """True when ``idx`` is a rotation of the sorted or reverse-sorted sequence."""
-    n = len(idx)
-    if n <= 2:
-        return True
-    for seq in (sorted(idx), sorted(idx, reverse=True)):
-        for r in range(n):
-            if idx == seq[r:] + seq[:r]:
-                return True
-    return False
+def _locate(an: Analysis, circ: Circuit, pp: str, coords: dict[str, list[float]], size: float,
+            L: float, tol: float) -> dict[str, Any]:
+    """One precision point on the traced circuit: reached?, arclength, branch (trace arc)."""
+    lay = an.problem.layout
+    qt = np.empty(an.problem.nx)
+    for n, table in lay.entity_index.items():
+        ix = table[0]  # the analysis model has one configuration
+        m = ix < an.problem.nx
+        qt[ix[m]] = np.asarray(coords[n])[m]
+    th = an.drive.value(coords)
+    d = np.linalg.norm(circ.q - qt[None, :], axis=1)
+    k = int(np.argmin(d))
+    if an.drive.kind == "crank":  # the trace's drive is continuous (may pass 2π): same turn as sample k
+        th = circ.drive[k] + math.remainder(th - circ.drive[k], 2 * math.pi)
+    # refine: solve at the precision point's drive value from the nearest sample
+    qr, conv = an.solve(th, circ.q[k])
+    err = float(np.linalg.norm(qr - qt)) / size if conv else math.inf
+    reached = bool(conv and err <= tol)
+    row: dict[str, Any] = {"precision_point": pp, "reached": reached, "sample": k, "s": float(circ.s[k]),
+                           "arc": None, "branch": None, "drive": float(th),
+                           "drive_deg": math.degrees(th) if an.drive.kind == "crank" else None,
+                           "config_error_rel": err}
+    if not reached:
+        return row
+    # arclength of the point: the nearest sample's, moved along its tangent (first order)
+    tk = circ._tangents[k]
+    y = np.concatenate([qt, [th * L]])
+    yk = np.concatenate([circ.q[k], [circ.drive[k] * L]])
+    s = float(circ.s[k] + tk @ (y - yk))
+    ls = circ._limit_s()
+    # near a limit the nearest sample can sit across it: the direction of the input along the
+    # circuit at the point itself (θ rises on arcs 0, 2, … of the trace) says which side it is on
+    t = _Augmented(an, L).tangent(y, tk)
+    if ls and abs(t[-1]) > 1e-6:
+        j = sum(1 for v in ls if v < (s % circ.perimeter if circ.closed and circ.perimeter > 0 else s))
+        if (t[-1] > 0) != (j % 2 == 0):
+            # the point is on the neighbouring arc: just across the nearest limit
+            i = int(np.argmin([abs(v - s) for v in ls]))
+            eps = 1e-9 * L
+            s = ls[i] + eps if s < ls[i] else ls[i] - eps
+    if circ.closed and circ.perimeter > 0:
+        s %= circ.perimeter
+    row["s"], row["arc"] = s, circ.branch_at(s)
+    return row
+
+
+def _sequence(circ: Circuit, reached: list[dict], pps: list[str], limits: list[dict],
+              drive: Drive) -> tuple[list[str], bool, list[dict]]:
+    """Order of the reached precision points along the circuit, whether it is the prescribed one,
+    and the limit positions between consecutive ones.
+
+    On one branch of a circuit with limits the order is linear along the branch (the part of
+    branch 0 past the last limit counts from the start backwards); on a closed circuit without
+    limits (a full turn) or across branches of a closed circuit it is cyclic: 359.9° is not
+    "before" 0.3°. Either direction of travel counts; the sequence is shown from the first
+    precision point (cyclic) or from its lower end (linear).
+    """
+    if not reached:
+        return [], True, []
+    one_branch = len({p["branch"] for p in reached}) == 1
+    cyclic = circ.closed and not (one_branch and circ.limits)
+    key = (lambda p: p["s"]) if cyclic or not circ.closed else (lambda p: circ.unwrapped(p["s"]))
+    order = sorted(reached, key=key)
+    idx = [pps.index(p["precision_point"]) for p in order]
+    forward = True
+    if cyclic:
+        r = idx.index(min(idx))
+        order, idx = order[r:] + order[:r], idx[r:] + idx[:r]
+        if len(idx) > 2 and idx[1] > idx[-1]:
+            order, idx, forward = [order[0]] + order[:0:-1], [idx[0]] + idx[:0:-1], False
+        in_order = idx == sorted(idx)
+    else:
+        if idx[0] > idx[-1]:
+            order, idx, forward = order[::-1], idx[::-1], False
+        in_order = idx == sorted(idx)
+    S = circ.perimeter if circ.closed and circ.perimeter > 0 else None
+    between = []
+    for a, b in zip(order, order[1:]):
+        lims = [lm for lm in limits if _passes(a["s"], b["s"], lm["s"], forward, S)]
+        between.append({"from": a["precision_point"], "to": b["precision_point"],
+                        "limit_positions_deg" if drive.kind == "crank" else "limit_positions":
+                        [lm["drive_deg"] if drive.kind == "crank" else lm["drive"] for lm in lims]})
+    return [p["precision_point"] for p in order], in_order, between
+
+
+def _passes(sa: float, sb: float, sl: float, forward: bool, S: float | None) -> bool:
+    """Does travel from arclength ``sa`` to ``sb`` (forward: increasing s) pass ``sl``?"""
+    if not forward:
+        sa, sb = sb, sa
+    if S is None:
+        return sa < sl < sb
+    return 0 < (sl - sa) % S < (sb - sa) % S
