@@ -352,23 +352,27 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
                                           "samples": int(len(trace.drive))}
         # the point that carries the design requirement: a prescribed point, else the last moving one
         probe = next((n for n in moving if model.entities[n].kind == "prescribed"), moving[-1])
-        for pp in model.precision_points:
-            target = np.asarray(result.coordinates[pp][probe], float)
-            target = np.pad(target, (0, 3 - target.size))
-            hit = vc.locate(trace, probe, target, tol=tol)
+        targets_xyz = np.array([np.pad(np.asarray(result.coordinates[pp][probe], float),
+                                       (0, 3 - model.dim)) for pp in model.precision_points])
+        hits = vc.locate_many(trace, probe, targets_xyz, tol=tol)  # all at once: O(N) settles
+        canon: dict[int, int] = {}  # branch labels in precision-point order, as the solver's
+        for pp, hit in zip(model.precision_points, hits):
             hit["precision_point"] = pp
+            if hit["reached"]:
+                hit["trace_branch"] = hit["branch"]
+                hit["branch"] = canon.setdefault(hit["trace_branch"], len(canon))
             hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
             hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
             rows.append(hit)
             # the design requirements themselves, measured on MuJoCo's sites at this precision point
             targets = functional_targets(model, pp, drive)
             v_in = targets.pop("input", None)
-            if v_in is None or "branch" not in hit:
+            if v_in is None or "trace_branch" not in hit:
                 report.add("targets", f"P{pp}: MuJoCo puts {probe} on its target (|Δ| / size)",
                            hit["distance_rel"], tol, "rel",
                            detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
                 continue
-            got = vc.drive_on_branch(trace, hit["branch"], v_in, points)
+            got = vc.drive_on_branch(trace, hit["trace_branch"], v_in, points)
             hit["input_deg"] = math.degrees(v_in)
             for t in targets["angles"]:
                 d = got["sites"][t["point"]] - got["sites"][t["origin"]]
@@ -383,17 +387,22 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
                            err, tol, "rel", detail=f"branch {hit['branch']}")
         report.data["branches_mujoco"]["precision_points"] = rows
         sb = report.data["branches_solver"]
-        seq = [r["precision_point"] for r in sorted((r for r in rows if r["reached"]),
-                                                   key=lambda r: (r["branch"], r["sample"]))]
+        order, in_order = vc.sequence(trace, rows)
+        seq = [rows[i]["precision_point"] for i in order]
         report.data["branches_mujoco"]["sequence"] = seq
-        same = ([r.get("branch") for r in rows] == [p["branch"] for p in sb["precision_points"]]
-                and len(limits_deg) >= len(sb["limit_positions"])
-                and all(any(abs(a - b["drive_deg"]) < 1e-6 for a in limits_deg) for b in sb["limit_positions"]))
+        report.data["branches_mujoco"]["in_order"] = in_order
+        # the same branches (labels are canonical on both sides), the same limits and the same order
+        same = ([r.get("branch") if r["reached"] else None for r in rows]
+                == [p["branch"] for p in sb["precision_points"]]
+                and len(limits_deg) == len(sb["limit_positions"])
+                and all(any(abs(a - b["drive_deg"]) < 1e-6 for a in limits_deg) for b in sb["limit_positions"])
+                and seq == sb["sequence"])
         report.add("branches", "solver and MuJoCo branch analyses agree (limits to 1e-6 deg)",
                    0.0 if same else 1.0, 0.0,
                    detail=f"solver limits {[round(b['drive_deg'], 6) for b in sb['limit_positions']]}, "
                           f"MuJoCo {[round(a, 6) for a in limits_deg]} deg; branches solver "
-                          f"{[p['branch'] for p in sb['precision_points']]}, MuJoCo {[r.get('branch') for r in rows]}")
+                          f"{_runs([p['branch'] for p in sb['precision_points']])}, MuJoCo "
+                          f"{_runs([r.get('branch') for r in rows])}")
         if sb["defects"]:
             report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
                        1.0, 0.0, detail=_defect_text(sb))
@@ -563,16 +572,38 @@ def functional_targets(model: Model, pp: str, drive: Drive) -> dict[str, Any]:
     return out
 
 
+def _runs(labels: list) -> str:
+    """``[0, 0, 0, 1]`` for a few labels; ``0×4998, 1×2`` (runs) for thousands of precision points."""
+    if len(labels) <= 12:
+        return str(labels)
+    out, prev, n = [], object(), 0
+    for b in [*labels, object()]:
+        if b == prev:
+            n += 1
+            continue
+        if n:
+            out.append(f"{prev}×{n}")
+        prev, n = b, 1
+    return "[" + ", ".join(out) + "]"
+
+
 def _defect_text(sb: dict) -> str:
     parts = [f"{', '.join(sb['defects'])} defect"]
+    passes = []
     for b in sb["between"]:
         key = "limit_positions_deg" if "limit_positions_deg" in b else "limit_positions"
         if b[key]:
-            parts.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
-                         f"{', '.join(f'{v:.4f}' for v in b[key])}")
+            passes.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
+                          f"{', '.join(f'{v:.4f}' for v in b[key])}")
+    parts += passes[:5] + ([f"and {len(passes) - 5} more"] if len(passes) > 5 else [])
     missing = [p["precision_point"] for p in sb["precision_points"] if not p["reached"]]
     if missing:
-        parts.append(f"not on the circuit of P1: {', '.join(missing)}")
+        ref = sb.get("reference", "1")
+        parts.append(f"not on the circuit of P{ref}: {', '.join(missing[:10])}"
+                     + (f" and {len(missing) - 10} more" if len(missing) > 10 else ""))
+    if "order" in sb["defects"]:
+        seq = sb["sequence"]
+        parts.append("met in the order " + " → ".join(f"P{p}" for p in seq[:12]) + (" …" if len(seq) > 12 else ""))
     return "; ".join(parts)
 
 

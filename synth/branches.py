@@ -254,7 +254,7 @@ def branch_report(model: Model, design: dict[str, float],
     if not in_order:
         defect.append("order")
     return {
-        "drive": {"kind": drive.kind, "point": drive.point, "pivot": drive.pivot},
+        "drive": {"kind": drive.kind, "point": drive.point, "pivot": drive.pivot}, "reference": ref,
         "circuit_closed": circ.closed, "trace": circ.message, "samples": len(circ.drive),
         "drive_range_deg": ([math.degrees(circ.drive.min()), math.degrees(circ.drive.max())]
                             if drive.kind == "crank" else None),

@@ -5,7 +5,7 @@ on). MuJoCo finds the limit itself: the drive equality stops being satisfiable. 
 the drive, push the mechanism through with a generalized force on the joint that was moving
 fastest relative to the input, re-engage the drive at its new value and sweep back. A *branch*
 is one such monotonic arc; the trace ends when the mechanism returns to its start (a closed
-circuit) or after ``max_limits`` limit positions.
+circuit: the arc through the start is then one branch) or after ``max_limits`` limit positions.
 
 Only MuJoCo state is read (``qpos`` of the drive joint, ``site_xpos``); nothing here knows how
 the mechanism was designed.
@@ -36,6 +36,8 @@ class CircuitTrace:
     message: str = ""
     max_violation: float = 0.0
     model: mujoco.MjModel | None = None  # the compiled copy (with hold equalities) it was traced on
+    arc: np.ndarray | None = None     # (K,) arc index in trace order (the start arc counted again)
+    period: float = 0.0               # closed: fractional sample index at which the start recurs
 
 
 HOLD = "validate:hold:"  # prefix of the joint equalities we add to hold other joints
@@ -148,7 +150,7 @@ def _golden(f, a: float, c: float, tol: float) -> float:
 
 
 def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
-                  max_limits: int = 4, max_travel: float = 4 * math.pi, loop_tol: float = 1e-8,
+                  max_limits: int = 16, max_travel: float = 8 * math.pi, loop_tol: float = 1e-8,
                   crank: bool = True) -> CircuitTrace:
     """Trace the circuit through the written pose (qpos0) of the MJCF at ``path`` with MuJoCo.
 
@@ -156,10 +158,17 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
         Drive increment between samples (rad for a crank).
     loop_tol
         Loop-closure violation above which a configuration does not count (length unit).
+    max_limits, max_travel
+        Safety stops for a trace that never closes (a real circuit of a planar linkage has few
+        limit positions; these do not depend on how many precision points the design has).
 
     At a limit position the joint that was moving fastest relative to the input is held instead
     and stepped on; the limit is where the input is extremal along that joint (golden-section
-    search), and the input is re-engaged on the other side.
+    search), and the input is re-engaged on the other side. The trace is closed when, moving the
+    way it started (input increasing, after an even number of limits), it passes the start drive
+    value with the sites back where they started: within the last step's own motion, so a start
+    next to a limit position (where the sites move fast) closes as well as one far from it.
+    On a closed circuit the arc after the last limit is the start arc again: it is labelled 0.
     """
     model = with_hold_equalities(path)
     qs = Quasistatic(model)
@@ -179,9 +188,29 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
 
     ok, viol = qs.go(qs.value)
     record(0)
+    v0 = samples_v[0]
     direction, branch, travel = 1.0, 0, 0.0
     closed, message = False, "max travel reached"
     others = [j for j in qs.holds if j != qs.jid]
+    crossing = [0.0]  # fractional sample index where a closed trace is back at its start
+
+    def closes() -> bool:
+        """Did the last recorded segment (on one arc) pass the start configuration?"""
+        if direction < 0 or len(limits) % 2 or travel <= 2 * step:
+            return False
+        va, vb = samples_v[-2], samples_v[-1]
+        a = math.remainder(va - v0, 2 * math.pi) if crank else va - v0
+        b = math.remainder(vb - v0, 2 * math.pi) if crank else vb - v0
+        if not (a < 0 <= b) or b - a > math.pi:
+            return False
+        xa, xb = samples_x[-2], samples_x[-1]
+        f = -a / (b - a) if b > a else 0.0
+        x = xa + (xb - xa) * f
+        if float(np.abs(x - start_sites).max()) > 0.5 * float(np.abs(xb - xa).max()) + 1e-9 * size:
+            return False
+        crossing[0] = len(samples_v) - 2 + f
+        return True
+
     while travel < max_travel:
         v_prev, q_prev = qs.value, d.qpos.copy()
         ok, viol = qs.go(v_prev + direction * step)
@@ -189,8 +218,7 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
             worst = max(worst, viol)
             travel += step
             record(branch)
-            if travel > 4 * step and np.abs(d.site_xpos[sid] - start_sites).max() < 0.5 * step * size \
-                    and (not crank or abs(math.remainder(qs.value - samples_v[0], 2 * math.pi)) < step / 2):
+            if closes():
                 closed, message = True, "circuit closed"
                 break
             continue
@@ -218,10 +246,13 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
         qs.hold(j, u_lim)
         v_lim = qs.value
         record(branch)  # the limit configuration closes this branch
+        if closes():  # the start lay between the last step and the limit
+            closed, message = True, "circuit closed"
+            break
         limits.append({"drive": v_lim, "sample": len(samples_v) - 1, "branch_before": branch,
                        "held_joint": mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)})
         if len(limits) > max_limits:
-            message = f"stopped after {max_limits} limit positions"
+            message = f"stopped after {max_limits} limit positions without closing"
             break
         # step the held joint on until the input has come back by half a step, then re-engage
         u = u_lim
@@ -237,50 +268,155 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
         branch += 1
         ok, viol = qs.go(qs.value)
         record(branch)
-    return CircuitTrace(np.array(samples_v), np.array(samples_b), {
+    arcs = np.array(samples_b)
+    labels = arcs.copy()
+    if closed and limits:
+        labels[arcs == len(limits)] = 0  # the last arc is the start arc
+    trace = CircuitTrace(np.array(samples_v), labels, {
         n: np.array([x[i] for x in samples_x]) for i, n in enumerate(sites)},
         np.array(samples_q), limits, closed, message, worst, model)
+    trace.arc = arcs
+    trace.period = crossing[0] if closed else 0.0
+    return trace
 
 
 def locate(trace: CircuitTrace, site: str, target: np.ndarray,
            tol: float = 1e-6) -> dict[str, Any]:
-    """Where on the traced circuit MuJoCo's ``site`` passes ``target`` (same length unit).
+    """Where on the traced circuit MuJoCo's ``site`` passes ``target`` (same length unit)."""
+    return locate_many(trace, site, np.asarray(target, float)[None, :], tol)[0]
 
-    For each branch whose samples come near the target, MuJoCo is restarted from the nearest
-    sample and driven (golden-section search on the drive value, bracketed by the neighbours on
-    that branch) to the drive value that minimises the distance. Returns the best hit.
+
+def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
+                tol: float = 1e-6) -> list[dict[str, Any]]:
+    """Where on the traced circuit MuJoCo's ``site`` passes each of ``targets`` (N, 3).
+
+    Each target is projected on the polyline of the traced site path (all targets against all
+    segments at once); on the nearest segment of each branch that comes near, MuJoCo is driven
+    to the interpolated drive value and a secant Newton iteration on the drive (a few MuJoCo
+    settles) brings the site onto the target. The cost is O(N·K) array work plus O(N) settles,
+    so thousands of precision points take seconds. Returns one best hit per target: reached,
+    branch, drive, distance (absolute and relative to the size), loop violation, the seed
+    sample and ``position`` (fractional sample index along the trace, for ordering).
     """
     qs = Quasistatic(trace.model)
     sid = site_ids(trace.model, [site])[0]
-    track = trace.sites[site]
-    size = max(float(np.ptp(np.vstack([track, target[None, :]]), axis=0).max()), 1e-12)
-    dist = np.linalg.norm(track - target[None, :], axis=1)
-    best: dict[str, Any] = {"reached": False, "distance_rel": math.inf}
+    X = trace.sites[site]
+    targets = np.atleast_2d(np.asarray(targets, float))
+    size = max(float(np.ptp(np.vstack([X, targets]), axis=0).max()), 1e-12)
+    if len(X) < 2:
+        return [{"reached": False, "distance_rel": math.inf} for _ in targets]
+    arc = trace.arc if trace.arc is not None else trace.branch
+    seg_label = trace.branch[1:]            # segment k → k+1 lies on the arc of sample k+1
+    A, AB = X[:-1], X[1:] - X[:-1]
+    ab2 = np.maximum((AB * AB).sum(1), 1e-300)
+    labels = np.unique(seg_label)
     limit_samples = {int(lm["sample"]) for lm in trace.limits}
-    for b in np.unique(trace.branch):
-        ks = np.flatnonzero(trace.branch == b)
-        # never seed from a limit configuration: from there MuJoCo may settle on either branch
-        seeds = [k for k in ks if k not in limit_samples] or list(ks)
-        k = seeds[int(np.argmin(dist[seeds]))]
-        # the bracket may reach the limit configuration that opens this branch (one sample before)
-        first = max(ks[0] - 1, 0)
-        lo_k, hi_k = max(k - 1, first), min(k + 1, ks[-1])
-        a, c = sorted((trace.drive[lo_k], trace.drive[hi_k]))
-        q_seed = trace.qpos[k]
+    out = []
+    for c0 in range(0, len(targets), 256):  # blocks bound the (targets × segments) arrays
+        T = targets[c0:c0 + 256]
+        f = np.clip(np.einsum("nkd,kd->nk", T[:, None, :] - A[None], AB) / ab2, 0.0, 1.0)
+        dist = np.linalg.norm(A[None] + f[..., None] * AB[None] - T[:, None, :], axis=2)
+        for i, t in enumerate(T):
+            cands = []
+            for b in labels:
+                ks = np.flatnonzero(seg_label == b)
+                k = int(ks[np.argmin(dist[i, ks])])
+                cands.append((float(dist[i, k]), k, float(f[i, k])))
+            cands.sort()
+            best: dict[str, Any] = {"reached": False, "distance_rel": math.inf}
+            for dc, k, fk in cands:
+                if best["reached"] or dc > 4 * cands[0][0] + float(np.sqrt(ab2[k])):
+                    break
+                hit = _refine(qs, sid, trace, X, k, fk, t, limit_samples)
+                hit["distance_rel"] = hit["distance"] / size
+                hit["reached"] = bool(hit["distance_rel"] <= tol)
+                hit["branch"], hit["arc"] = int(trace.branch[k + 1]), int(arc[k + 1])
+                if hit["distance_rel"] < best["distance_rel"]:
+                    best = hit
+            out.append(best)
+    return out
 
-        def f(v: float, q_seed=q_seed) -> float:
-            qs.restore(q_seed)
-            qs.go(v)
-            return float(np.linalg.norm(qs.d.site_xpos[sid] - target))
 
-        v = _golden(f, a, c, 1e-12 * max(1.0, abs(c)))
-        dv = f(v)
-        viol = qs.equality_violation()
-        if dv / size < best["distance_rel"]:
-            best = {"reached": bool(dv / size <= tol), "branch": int(b), "drive": float(v),
-                    "distance_rel": dv / size, "distance": dv, "loop_violation": viol,
-                    "sample": int(k)}
-    return best
+def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
+            target: np.ndarray, limit_samples: set[int]) -> dict[str, Any]:
+    """Drive MuJoCo so that site ``sid`` (traced as ``X``) meets ``target`` near segment k → k+1."""
+    v_a, v_b = float(trace.drive[k]), float(trace.drive[k + 1])
+    lo, hi = min(v_a, v_b), max(v_a, v_b)
+    # never seed from a limit configuration: from there MuJoCo may settle on either branch
+    seed = k + 1 if (k in limit_samples or (f >= 0.5 and k + 1 not in limit_samples)) else k
+    qs.restore(trace.qpos[seed])
+
+    def at(v: float) -> np.ndarray:
+        qs.go(v)
+        return qs.d.site_xpos[sid].copy()
+
+    v = v_a + f * (v_b - v_a)
+    x = at(v)
+    dxdv = (X[k + 1] - X[k]) / (v_b - v_a) if v_b != v_a else None
+    for _ in range(12):
+        r = target - x
+        if dxdv is None or not np.isfinite(dxdv).all() or float(dxdv @ dxdv) == 0.0:
+            break
+        v_new = min(max(v + float(dxdv @ r) / float(dxdv @ dxdv), lo), hi)
+        if abs(v_new - v) <= 1e-14 * max(1.0, abs(v)):
+            break
+        x_new = at(v_new)
+        if np.linalg.norm(target - x_new) > np.linalg.norm(r):  # not converging: bracket instead
+            v, x = _bracketed(qs, sid, trace.qpos[seed], target, lo, hi)
+            break
+        dxdv = (x_new - x) / (v_new - v)
+        v, x = v_new, x_new
+    return {"drive": float(v), "distance": float(np.linalg.norm(x - target)),
+            "loop_violation": qs.equality_violation(), "sample": int(seed),
+            "position": k + (v - v_a) / (v_b - v_a) if v_b != v_a else float(k)}
+
+
+def _bracketed(qs: Quasistatic, sid: int, q_seed: np.ndarray, target: np.ndarray, lo: float,
+               hi: float) -> tuple[float, np.ndarray]:
+    """Golden-section search of the drive on [lo, hi] (the slow, sure fallback)."""
+    def f(v: float) -> float:
+        qs.restore(q_seed)
+        qs.go(v)
+        return float(np.linalg.norm(qs.d.site_xpos[sid] - target))
+
+    v = _golden(f, lo, hi, 1e-12 * max(1.0, abs(hi)))
+    f(v)
+    return v, qs.d.site_xpos[sid].copy()
+
+
+def sequence(trace: CircuitTrace, hits: list[dict[str, Any]]) -> tuple[list[int], bool]:
+    """Order in which a continuous motion along the trace meets the reached ``hits`` (indices
+    into ``hits``, which are in prescribed order), and whether that is the prescribed order.
+
+    On one branch of a circuit with limits the order is linear along the branch (the part of the
+    start branch after the last limit counts before the start); on a closed circuit without limits,
+    or across branches, it is cyclic, so a point just before the start is not "first". Either
+    direction of travel counts; the sequence is shown from the first hit (cyclic) or its low end.
+    """
+    idx = [i for i, h in enumerate(hits) if h.get("reached")]
+    if not idx:
+        return [], True
+    P = trace.period if trace.closed and trace.period > 0 else None
+    one_branch = len({hits[i]["branch"] for i in idx}) == 1
+    last_limit = max((int(lm["sample"]) for lm in trace.limits), default=None)
+
+    def pos(i: int) -> float:
+        p = float(hits[i]["position"])
+        if P is not None:
+            p %= P
+            if one_branch and last_limit is not None and p > last_limit:
+                p -= P
+        return p
+
+    order = sorted(idx, key=pos)
+    if P is not None and not (one_branch and trace.limits):
+        r = order.index(min(order))
+        order = order[r:] + order[:r]
+        if len(order) > 2 and order[1] > order[-1]:
+            order = [order[0]] + order[:0:-1]
+    elif order[0] > order[-1]:
+        order = order[::-1]
+    return order, order == sorted(order)
 
 
 def drive_on_branch(trace: CircuitTrace, branch: int, value: float,
