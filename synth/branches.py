@@ -238,7 +238,7 @@ def branch_report(model: Model, design: dict[str, float],
         limits.append({"sample": k, "s": sl, "drive": v,
                        "drive_deg": math.degrees(v) if drive.kind == "crank" else None})
     circ.limit_s = s_lim
-    points = [_locate(an, circ, pp, coordinates[pp], size, L, tol) for pp in pps]
+    points = _locate_all(an, circ, pps, coordinates, size, L, tol)
     reached = [p for p in points if p["reached"]]
     canon: dict[int, int] = {}
     for p in reached:
@@ -271,50 +271,110 @@ def branch_report(model: Model, design: dict[str, float],
     }
 
 
-def _locate(an: Analysis, circ: Circuit, pp: str, coords: dict[str, list[float]], size: float,
-            L: float, tol: float) -> dict[str, Any]:
-    """One precision point on the traced circuit: reached?, arclength, branch (trace arc)."""
-    lay = an.problem.layout
-    qt = np.empty(an.problem.nx)
-    for n, table in lay.entity_index.items():
-        ix = table[0]  # the analysis model has one configuration
-        m = ix < an.problem.nx
-        qt[ix[m]] = np.asarray(coords[n])[m]
-    th = an.drive.value(coords)
-    d = np.linalg.norm(circ.q - qt[None, :], axis=1)
-    k = int(np.argmin(d))
-    if an.drive.kind == "crank":  # the trace's drive is continuous (may pass 2π): same turn as sample k
-        th = circ.drive[k] + math.remainder(th - circ.drive[k], 2 * math.pi)
-    # refine: solve at the precision point's drive value from the nearest sample
-    qr, conv = an.solve(th, circ.q[k])
-    err = float(np.linalg.norm(qr - qt)) / size if conv else math.inf
-    reached = bool(conv and err <= tol)
-    row: dict[str, Any] = {"precision_point": pp, "reached": reached, "sample": k, "s": float(circ.s[k]),
-                           "arc": None, "branch": None, "drive": float(th),
-                           "drive_deg": math.degrees(th) if an.drive.kind == "crank" else None,
-                           "config_error_rel": err}
-    if not reached:
-        return row
-    # arclength of the point: the nearest sample's, moved along its tangent (first order)
-    tk = circ._tangents[k]
-    y = np.concatenate([qt, [th * L]])
-    yk = np.concatenate([circ.q[k], [circ.drive[k] * L]])
-    s = float(circ.s[k] + tk @ (y - yk))
+def _residuals_at(an: Analysis, X: np.ndarray, drive: np.ndarray) -> np.ndarray:
+    """Φ at configurations ``X`` (T, nx), each at its own drive value: one vectorised call per
+    constraint kind (the Problem's batch residual with the drive slot set row by row)."""
+    p = an.problem
+    out = np.empty((X.shape[0], p.m))
+    for c0 in range(0, X.shape[0], 512):
+        Xc = X[c0:c0 + 512]
+        T = Xc.shape[0]
+        Z = np.concatenate([Xc, np.broadcast_to(p.consts, (T, p.consts.size))], axis=1)
+        Z[:, p.nx + an._slot] = drive[c0:c0 + 512]
+        parts = []
+        for kind, index, _ in p._groups:
+            R = index[0].shape[0]
+            parts.append(kind.compute_error([Z[:, ix].reshape(T * R, ix.shape[1]) for ix in index])
+                         .reshape(T, R * kind.n_eq()))
+        out[c0:c0 + T] = np.concatenate(parts, axis=1)[:, p._ginv] * p._weights
+    return out
+
+
+def _locate_all(an: Analysis, circ: Circuit, pps: list[str], coordinates: dict[str, dict[str, list[float]]],
+                size: float, L: float, tol: float) -> list[dict[str, Any]]:
+    """Every precision point on the traced circuit: reached?, arclength, branch (trace arc).
+
+    Each configuration is projected on the polyline of the trace (all at once), then Newton at
+    the point's own drive value from the projection, with the Jacobian of the segment's sample
+    (a chord method, vectorised over the points: thousands of precision points cost a few
+    batched residual evaluations, not a dense Newton each). A point is reached when that
+    converges onto its synthesised configuration. Points where it does not converge get the
+    full Newton from the nearest sample.
+    """
+    lay, nx = an.problem.layout, an.problem.nx
+    Qt = np.empty((len(pps), nx))
+    for i, pp in enumerate(pps):
+        for n, table in lay.entity_index.items():
+            ix = table[0]  # the analysis model has one configuration
+            m = ix < nx
+            Qt[i, ix[m]] = np.asarray(coordinates[pp][n])[m]
+    th = np.array([an.drive.value(coordinates[pp]) for pp in pps])
+    Qs = circ.q
+    if len(Qs) < 2:  # a trace that did not move: segments of zero length at its one sample
+        Qs = np.vstack([Qs, Qs])
+    A, AB = Qs[:-1], Qs[1:] - Qs[:-1]
+    ab2 = np.maximum((AB * AB).sum(1), 1e-300)
+    ks, fs = np.empty(len(pps), int), np.empty(len(pps))
+    for c0 in range(0, len(pps), 256):
+        T = Qt[c0:c0 + 256]
+        f = np.clip(np.einsum("nkd,kd->nk", T[:, None, :] - A[None], AB) / ab2, 0.0, 1.0)
+        d = np.linalg.norm(A[None] + f[..., None] * AB[None] - T[:, None, :], axis=2)
+        k = np.argmin(d, axis=1)
+        ks[c0:c0 + 256], fs[c0:c0 + 256] = k, f[np.arange(len(k)), k]
+    kk = np.minimum(ks, len(circ.q) - 1)
+    if an.drive.kind == "crank":  # the trace's drive is continuous (may pass 2π): same turn as the segment
+        th = circ.drive[kk] + np.remainder(th - circ.drive[kk] + math.pi, 2 * math.pi) - math.pi
+    Q = A[ks] + fs[:, None] * AB[ks]
+    P = {}
+    for k in np.unique(ks):
+        an.set_drive(float(circ.drive[min(k, len(circ.q) - 1)]))
+        P[k] = np.linalg.pinv(an.problem.jacobian_dense(Qs[k]), rcond=1e-12)
+    Pk = np.stack([P[k] for k in ks])
+    tol_abs = an.tol * an.scale**2
+    conv = np.zeros(len(pps), bool)
+    for _ in range(40):
+        r = _residuals_at(an, Q, th)
+        conv = np.abs(r).max(axis=1) <= tol_abs if r.size else np.ones(len(pps), bool)
+        if conv.all():
+            break
+        live = ~conv
+        Q[live] -= np.einsum("nij,nj->ni", Pk[live], r[live])
+        Q[~np.isfinite(Q).all(axis=1)] = Qs[0]
+    for i in np.flatnonzero(~conv):  # the sure way for the few the chord method did not settle
+        Q[i], conv[i] = an.solve(float(th[i]), circ.q[kk[i]])
+    err = np.where(conv, np.linalg.norm(Q - Qt, axis=1) / size, math.inf)
+    S = circ.s
+    s_all = S[kk] + fs * (S[np.minimum(ks + 1, len(S) - 1)] - S[kk])
     ls = circ._limit_s()
-    # near a limit the nearest sample can sit across it: the direction of the input along the
-    # circuit at the point itself (θ rises on arcs 0, 2, … of the trace) says which side it is on
-    t = _Augmented(an, L).tangent(y, tk)
-    if ls and abs(t[-1]) > 1e-6:
-        j = sum(1 for v in ls if v < (s % circ.perimeter if circ.closed and circ.perimeter > 0 else s))
-        if (t[-1] > 0) != (j % 2 == 0):
-            # the point is on the neighbouring arc: just across the nearest limit
-            i = int(np.argmin([abs(v - s) for v in ls]))
-            eps = 1e-9 * L
-            s = ls[i] + eps if s < ls[i] else ls[i] - eps
-    if circ.closed and circ.perimeter > 0:
-        s %= circ.perimeter
-    row["s"], row["arc"] = s, circ.branch_at(s)
-    return row
+    near_limit = set()
+    for lk in circ.limits:  # the sample where θ was seen to turn, and its neighbours
+        near_limit.update(range(lk - 2, lk + 2))
+    aug = _Augmented(an, L)
+    rows = []
+    for i, pp in enumerate(pps):
+        reached = bool(conv[i] and err[i] <= tol)
+        row: dict[str, Any] = {"precision_point": pp, "reached": reached, "sample": int(kk[i]),
+                               "s": float(s_all[i]), "arc": None, "branch": None, "drive": float(th[i]),
+                               "drive_deg": math.degrees(th[i]) if an.drive.kind == "crank" else None,
+                               "config_error_rel": float(err[i])}
+        rows.append(row)
+        if not reached:
+            continue
+        s = float(s_all[i])
+        # next to a limit the projection can land across it: the direction of the input along
+        # the circuit at the point itself (θ rises on arcs 0, 2, … of the trace) says which side
+        if ls and int(ks[i]) in near_limit:
+            y = np.concatenate([Qt[i], [th[i] * L]])
+            t = aug.tangent(y, circ._tangents[kk[i]])
+            if abs(t[-1]) > 1e-6:
+                j = sum(1 for v in ls if v < (s % circ.perimeter if circ.closed and circ.perimeter > 0 else s))
+                if (t[-1] > 0) != (j % 2 == 0):
+                    li = int(np.argmin([abs(v - s) for v in ls]))
+                    s = ls[li] + 1e-9 * L if s < ls[li] else ls[li] - 1e-9 * L
+        if circ.closed and circ.perimeter > 0:
+            s %= circ.perimeter
+        row["s"], row["arc"] = s, circ.branch_at(s)
+    return rows
 
 
 def _sequence(circ: Circuit, reached: list[dict], pps: list[str], limits: list[dict],
@@ -334,7 +394,8 @@ def _sequence(circ: Circuit, reached: list[dict], pps: list[str], limits: list[d
     cyclic = circ.closed and not (one_branch and circ.limits)
     key = (lambda p: p["s"]) if cyclic or not circ.closed else (lambda p: circ.unwrapped(p["s"]))
     order = sorted(reached, key=key)
-    idx = [pps.index(p["precision_point"]) for p in order]
+    rank = {p: i for i, p in enumerate(pps)}
+    idx = [rank[p["precision_point"]] for p in order]
     forward = True
     if cyclic:
         r = idx.index(min(idx))

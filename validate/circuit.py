@@ -112,19 +112,21 @@ class Quasistatic:
         mujoco.mj_forward(m, d)
         return bool(np.abs(d.qvel).max() < 1e3 * self.tol)
 
-    def hold(self, j: int, value: float) -> tuple[bool, float]:
-        """Hold joint ``j`` at ``value`` (absolute qpos); returns (held within 1e-9, loop violation)."""
+    def hold(self, j: int, value: float, violation: bool = True) -> tuple[bool, float]:
+        """Hold joint ``j`` at ``value`` (absolute qpos); returns (held within 1e-9, loop violation;
+        0.0 unless ``violation``: skipping it saves time when only positions are wanted)."""
         for jj, e in self.holds.items():
             self.d.eq_active[e] = 1 if jj == j else 0
         self.active = j
         adr = self.m.jnt_qposadr[j]
         self.m.eq_data[self.holds[j], 0] = value - self.m.qpos0[adr]
         self.settle()
-        return abs(self.d.qpos[adr] - value) < 1e-9 * max(1.0, abs(value)), self.equality_violation()
+        return (abs(self.d.qpos[adr] - value) < 1e-9 * max(1.0, abs(value)),
+                self.equality_violation() if violation else 0.0)
 
-    def go(self, value: float) -> tuple[bool, float]:
+    def go(self, value: float, violation: bool = True) -> tuple[bool, float]:
         """Drive the input to ``value``."""
-        return self.hold(self.jid, value)
+        return self.hold(self.jid, value, violation)
 
     def restore(self, qpos: np.ndarray) -> None:
         self.d.qpos[:] = qpos
@@ -311,6 +313,7 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
     ab2 = np.maximum((AB * AB).sum(1), 1e-300)
     labels = np.unique(seg_label)
     limit_samples = {int(lm["sample"]) for lm in trace.limits}
+    warm: dict[int, np.ndarray] = {}  # segment -> last settled state on it (neighbouring targets)
     out = []
     for c0 in range(0, len(targets), 256):  # blocks bound the (targets × segments) arrays
         T = targets[c0:c0 + 256]
@@ -327,7 +330,7 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
             for dc, k, fk in cands:
                 if best["reached"] or dc > 4 * cands[0][0] + float(np.sqrt(ab2[k])):
                     break
-                hit = _refine(qs, sid, trace, X, k, fk, t, limit_samples)
+                hit = _refine(qs, sid, trace, X, k, fk, t, limit_samples, warm, tol * size)
                 hit["distance_rel"] = hit["distance"] / size
                 hit["reached"] = bool(hit["distance_rel"] <= tol)
                 hit["branch"], hit["arc"] = int(trace.branch[k + 1]), int(arc[k + 1])
@@ -338,16 +341,22 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
 
 
 def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
-            target: np.ndarray, limit_samples: set[int]) -> dict[str, Any]:
-    """Drive MuJoCo so that site ``sid`` (traced as ``X``) meets ``target`` near segment k → k+1."""
+            target: np.ndarray, limit_samples: set[int], warm: dict[int, np.ndarray],
+            tol_abs: float) -> dict[str, Any]:
+    """Drive MuJoCo so that site ``sid`` (traced as ``X``) meets ``target`` near segment k → k+1.
+
+    Starts from the last state settled on this segment when there is one (consecutive precision
+    points are close: MuJoCo then settles in a step or two), else from the segment's sample.
+    Stops once the site is within 1e-3 of the tolerance ``tol_abs`` or the drive stops moving.
+    """
     v_a, v_b = float(trace.drive[k]), float(trace.drive[k + 1])
     lo, hi = min(v_a, v_b), max(v_a, v_b)
     # never seed from a limit configuration: from there MuJoCo may settle on either branch
     seed = k + 1 if (k in limit_samples or (f >= 0.5 and k + 1 not in limit_samples)) else k
-    qs.restore(trace.qpos[seed])
+    qs.restore(warm.get(k, trace.qpos[seed]))
 
     def at(v: float) -> np.ndarray:
-        qs.go(v)
+        qs.go(v, violation=False)
         return qs.d.site_xpos[sid].copy()
 
     v = v_a + f * (v_b - v_a)
@@ -355,6 +364,8 @@ def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: in
     dxdv = (X[k + 1] - X[k]) / (v_b - v_a) if v_b != v_a else None
     for _ in range(12):
         r = target - x
+        if float(np.linalg.norm(r)) <= 1e-3 * tol_abs:
+            break
         if dxdv is None or not np.isfinite(dxdv).all() or float(dxdv @ dxdv) == 0.0:
             break
         v_new = min(max(v + float(dxdv @ r) / float(dxdv @ dxdv), lo), hi)
@@ -366,6 +377,7 @@ def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: in
             break
         dxdv = (x_new - x) / (v_new - v)
         v, x = v_new, x_new
+    warm[k] = qs.d.qpos.copy()
     return {"drive": float(v), "distance": float(np.linalg.norm(x - target)),
             "loop_violation": qs.equality_violation(), "sample": int(seed),
             "position": k + (v - v_a) / (v_b - v_a) if v_b != v_a else float(k)}
