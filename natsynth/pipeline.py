@@ -22,7 +22,7 @@ import numpy as np
 from synth.branches import branch_report
 from synth.cli import CLIError, print_summary
 from synth.io import atomic_write_text, write_json
-from synth.kinematics import Analysis, Drive
+from synth.kinematics import Analysis, Drive, mobility
 from synth.model import Model
 from synth.solve import synthesize
 from synth.spec import load_spec, solver_options
@@ -247,6 +247,12 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     drive = Drive.from_meta(model.meta["drive"])
     if perturb:
         pose = _perturb(model, result, drive, pose, perturb, report)
+    # 0. with the drive held the analysis model must be rigid: a missing constraint would make
+    #    every sweep below wander in its free directions (bogus limits, a false circuit defect)
+    mob = mobility(Analysis(model, result.design, pose, drive),
+                   [result.coordinates[p] for p in model.precision_points])
+    if mob.dof:
+        raise CLIError(f"{spec}: constraint: {mob.message}", 2)
 
     # 1. solver-side branch analysis: a crank's whole circuit through every precision point (a
     #    coordinate drive is checked on the continuous sweep below, in the solver and in MuJoCo)
@@ -358,9 +364,9 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
         canon: dict[int, int] = {}  # branch labels in precision-point order, as the solver's
         for pp, hit in zip(model.precision_points, hits):
             hit["precision_point"] = pp
-            if hit["reached"]:
+            if "branch" in hit:  # the nearest branch even when missed: the input targets are read there
                 hit["trace_branch"] = hit["branch"]
-                hit["branch"] = canon.setdefault(hit["trace_branch"], len(canon))
+                hit["branch"] = canon.setdefault(hit["trace_branch"], len(canon)) if hit["reached"] else None
             hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
             hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
             rows.append(hit)
