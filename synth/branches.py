@@ -309,9 +309,12 @@ def _locate_all(an: Analysis, circ: Circuit, pps: list[str], coordinates: dict[s
             m = ix < nx
             Qt[i, ix[m]] = np.asarray(coordinates[pp][n])[m]
     th = np.array([an.drive.value(coordinates[pp]) for pp in pps])
-    Qs = circ.q
+    Qs, Ds, S = circ.q, circ.drive, circ.s
+    if circ.closed:  # the closing segment, last sample → start, is part of the circuit too
+        turn = 2 * math.pi * round((Ds[-1] - Ds[0]) / (2 * math.pi)) if an.drive.kind == "crank" else 0.0
+        Qs, Ds, S = np.vstack([Qs, Qs[:1]]), np.append(Ds, Ds[0] + turn), np.append(S, circ.perimeter)
     if len(Qs) < 2:  # a trace that did not move: segments of zero length at its one sample
-        Qs = np.vstack([Qs, Qs])
+        Qs, Ds, S = np.vstack([Qs, Qs]), np.append(Ds, Ds), np.append(S, S)
     A, AB = Qs[:-1], Qs[1:] - Qs[:-1]
     ab2 = np.maximum((AB * AB).sum(1), 1e-300)
     ks, fs = np.empty(len(pps), int), np.empty(len(pps))
@@ -321,13 +324,13 @@ def _locate_all(an: Analysis, circ: Circuit, pps: list[str], coordinates: dict[s
         d = np.linalg.norm(A[None] + f[..., None] * AB[None] - T[:, None, :], axis=2)
         k = np.argmin(d, axis=1)
         ks[c0:c0 + 256], fs[c0:c0 + 256] = k, f[np.arange(len(k)), k]
-    kk = np.minimum(ks, len(circ.q) - 1)
+    kk = np.minimum(ks, len(circ.q) - 1)  # a sample of the segment (tangent, fallback seed)
     if an.drive.kind == "crank":  # the trace's drive is continuous (may pass 2π): same turn as the segment
-        th = circ.drive[kk] + np.remainder(th - circ.drive[kk] + math.pi, 2 * math.pi) - math.pi
+        th = Ds[ks] + np.remainder(th - Ds[ks] + math.pi, 2 * math.pi) - math.pi
     Q = A[ks] + fs[:, None] * AB[ks]
     P = {}
     for k in np.unique(ks):
-        an.set_drive(float(circ.drive[min(k, len(circ.q) - 1)]))
+        an.set_drive(float(Ds[k]))
         P[k] = np.linalg.pinv(an.problem.jacobian_dense(Qs[k]), rcond=1e-12)
     Pk = np.stack([P[k] for k in ks])
     tol_abs = an.tol * an.scale**2
@@ -343,8 +346,7 @@ def _locate_all(an: Analysis, circ: Circuit, pps: list[str], coordinates: dict[s
     for i in np.flatnonzero(~conv):  # the sure way for the few the chord method did not settle
         Q[i], conv[i] = an.solve(float(th[i]), circ.q[kk[i]])
     err = np.where(conv, np.linalg.norm(Q - Qt, axis=1) / size, math.inf)
-    S = circ.s
-    s_all = S[kk] + fs * (S[np.minimum(ks + 1, len(S) - 1)] - S[kk])
+    s_all = S[ks] + fs * (S[ks + 1] - S[ks])
     ls = circ._limit_s()
     near_limit = set()
     for lk in circ.limits:  # the sample where θ was seen to turn, and its neighbours

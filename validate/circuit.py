@@ -167,9 +167,10 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     At a limit position the joint that was moving fastest relative to the input is held instead
     and stepped on; the limit is where the input is extremal along that joint (golden-section
     search), and the input is re-engaged on the other side. The trace is closed when, moving the
-    way it started (input increasing, after an even number of limits), it passes the start drive
+    way it started (after an even number of limits), it passes the start drive
     value with the sites back where they started: within the last step's own motion, so a start
-    next to a limit position (where the sites move fast) closes as well as one far from it.
+    next to a limit position (where the sites move fast) closes as well as one far from it. A
+    start less than a step below a limit position starts with the input decreasing instead.
     On a closed circuit the arc after the last limit is the start arc again: it is labelled 0.
     """
     model = with_hold_equalities(path)
@@ -192,17 +193,24 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     record(0)
     v0 = samples_v[0]
     direction, branch, travel = 1.0, 0, 0.0
+    # a start within one step of a limit position cannot go up: start down instead (the limit
+    # is then met at the end of the circuit, with samples before it to find it from)
+    ok, viol = qs.go(v0 + step)
+    if not (ok and viol <= loop_tol):
+        direction = -1.0
+    qs.restore(samples_q[0])
+    start_direction = direction
     closed, message = False, "max travel reached"
     others = [j for j in qs.holds if j != qs.jid]
     crossing = [0.0]  # fractional sample index where a closed trace is back at its start
 
     def closes() -> bool:
         """Did the last recorded segment (on one arc) pass the start configuration?"""
-        if direction < 0 or len(limits) % 2 or travel <= 2 * step:
+        if direction != start_direction or len(limits) % 2 or travel <= 2 * step:
             return False
         va, vb = samples_v[-2], samples_v[-1]
-        a = math.remainder(va - v0, 2 * math.pi) if crank else va - v0
-        b = math.remainder(vb - v0, 2 * math.pi) if crank else vb - v0
+        a = direction * (math.remainder(va - v0, 2 * math.pi) if crank else va - v0)
+        b = direction * (math.remainder(vb - v0, 2 * math.pi) if crank else vb - v0)
         if not (a < 0 <= b) or b - a > math.pi:
             return False
         xa, xb = samples_x[-2], samples_x[-1]
@@ -270,6 +278,9 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
         branch += 1
         ok, viol = qs.go(qs.value)
         record(branch)
+        if closes():  # the start lay between the limit and the re-engaged input
+            closed, message = True, "circuit closed"
+            break
     arcs = np.array(samples_b)
     labels = arcs.copy()
     if closed and limits:
