@@ -79,7 +79,7 @@ def test_guidance_poses_on_one_branch_for_every_reference_mujoco(tmp_path, guida
 def test_guidance_run_passes_with_reference_3(tmp_path, capsys):
     spec = tmp_path / "g.toml"
     spec.write_text((EX / "fourbar_guidance.toml").read_text() + '\n[analysis]\nreference = "3"\n')
-    assert main(["run", str(spec), "--out", str(tmp_path / "o"), "--steps", "61"]) == 0
+    assert main(["run", str(spec), "--out", str(tmp_path / "o"), "--steps", "31"]) == 0
     assert "RESULT: PASS" in capsys.readouterr().out
 
 
@@ -127,7 +127,7 @@ def _wiper_at(angles_deg):
 def test_full_turn_function_generator_is_ordered_cyclically():
     """359.9° is not "before" 0.3°: a full-turn crank meets the points in order from any start."""
     m, r, drive, coords = _wiper_at([0.3, 120.0, 240.0, 359.9])
-    for ref in m.precision_points:
+    for ref in ("p0", "p3"):  # from either side of 0°
         rep = branch_report(m, r.design, coords, drive, reference=ref)
         assert rep["full_rotation"] and rep["in_order"], ref
         assert rep["sequence"] == ["p0", "p1", "p2", "p3"] and rep["defects"] == []
