@@ -324,7 +324,7 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
     ab2 = np.maximum((AB * AB).sum(1), 1e-300)
     labels = np.unique(seg_label)
     limit_samples = {int(lm["sample"]) for lm in trace.limits}
-    warm: dict[int, np.ndarray] = {}  # segment -> last settled state on it (neighbouring targets)
+    warm: dict[int, tuple] = {}  # segment -> (last settled state, dx/dv) on it (neighbouring targets)
     out = []
     for c0 in range(0, len(targets), 256):  # blocks bound the (targets × segments) arrays
         T = targets[c0:c0 + 256]
@@ -352,7 +352,7 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
 
 
 def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
-            target: np.ndarray, limit_samples: set[int], warm: dict[int, np.ndarray],
+            target: np.ndarray, limit_samples: set[int], warm: dict[int, tuple],
             tol_abs: float) -> dict[str, Any]:
     """Drive MuJoCo so that site ``sid`` (traced as ``X``) meets ``target`` near segment k → k+1.
 
@@ -364,15 +364,19 @@ def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: in
     lo, hi = min(v_a, v_b), max(v_a, v_b)
     # never seed from a limit configuration: from there MuJoCo may settle on either branch
     seed = k + 1 if (k in limit_samples or (f >= 0.5 and k + 1 not in limit_samples)) else k
-    qs.restore(warm.get(k, trace.qpos[seed]))
+    q_warm, d_warm, v_warm, x_warm = warm.get(k, (trace.qpos[seed], None, None, None))
+    qs.restore(q_warm)
 
     def at(v: float) -> np.ndarray:
         qs.go(v, violation=False)
         return qs.d.site_xpos[sid].copy()
 
     v = v_a + f * (v_b - v_a)
+    if d_warm is not None and float(d_warm @ d_warm) > 0:  # Newton from the previous target's point
+        v = min(max(v_warm + float(d_warm @ (target - x_warm)) / float(d_warm @ d_warm), lo), hi)
     x = at(v)
-    dxdv = (X[k + 1] - X[k]) / (v_b - v_a) if v_b != v_a else None
+    # the derivative met at the previous target on this segment beats the chord's
+    dxdv = d_warm if d_warm is not None else ((X[k + 1] - X[k]) / (v_b - v_a) if v_b != v_a else None)
     for _ in range(12):
         r = target - x
         if float(np.linalg.norm(r)) <= 1e-3 * tol_abs:
@@ -388,7 +392,7 @@ def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: in
             break
         dxdv = (x_new - x) / (v_new - v)
         v, x = v_new, x_new
-    warm[k] = qs.d.qpos.copy()
+    warm[k] = (qs.d.qpos.copy(), dxdv, v, x)
     return {"drive": float(v), "distance": float(np.linalg.norm(x - target)),
             "loop_violation": qs.equality_violation(), "sample": int(seed),
             "position": k + (v - v_a) / (v_b - v_a) if v_b != v_a else float(k)}
