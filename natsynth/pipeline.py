@@ -357,10 +357,13 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
                                           "limit_positions_deg": limits_deg,
                                           "samples": int(len(trace.drive))}
         # the point that carries the design requirement: a prescribed point, else the last moving one
-        probe = next((n for n in moving if model.entities[n].kind == "prescribed"), moving[-1])
-        targets_xyz = np.array([np.pad(np.asarray(result.coordinates[pp][probe], float),
-                                       (0, 3 - model.dim)) for pp in model.precision_points])
-        hits = vc.locate_many(trace, probe, targets_xyz, tol=tol)  # all at once: O(N) settles
+        # the whole configuration (every moving point) is matched: one point alone can pass its
+        # target twice per turn (a rocker tip), a configuration occurs once on a circuit
+        probe = ", ".join(moving)
+        targets_xyz = np.array([np.concatenate([np.pad(np.asarray(result.coordinates[pp][n], float),
+                                                       (0, 3 - model.dim)) for n in moving])
+                                for pp in model.precision_points])
+        hits = vc.locate_many(trace, moving, targets_xyz, tol=tol)  # all at once: O(N) settles
         canon: dict[int, int] = {}  # branch labels in precision-point order, as the solver's
         for pp, hit in zip(model.precision_points, hits):
             hit["precision_point"] = pp
@@ -374,7 +377,7 @@ def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -
             targets = functional_targets(model, pp, drive)
             v_in = targets.pop("input", None)
             if v_in is None or "trace_branch" not in hit:
-                report.add("targets", f"P{pp}: MuJoCo puts {probe} on its target (|Δ| / size)",
+                report.add("targets", f"P{pp}: MuJoCo puts {probe} on their targets (|Δ| / size)",
                            hit["distance_rel"], tol, "rel",
                            detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
                 continue

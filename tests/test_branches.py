@@ -136,6 +136,22 @@ def test_full_turn_function_generator_is_ordered_cyclically():
     assert rep["defects"] == ["order"]
 
 
+@pytest.mark.parametrize("ref", ["p0", "p3"])
+def test_full_turn_order_is_cyclic_in_mujoco(tmp_path, ref):
+    m, r, drive, coords = _wiper_at([0.3, 120.0, 240.0, 359.9])
+    xml = tmp_path / "w.xml"
+    xml.write_text(export_mjcf(m, r.design, coords[ref]))
+    trace = vc.trace_circuit(str(xml), ["1", "2"])
+    assert trace.closed and not trace.limits
+    # a rocker tip alone is ambiguous (it passes each position twice a turn): match both tips
+    hits = vc.locate_many(trace, ["1", "2"], np.array([np.concatenate([np.pad(coords[p][n], (0, 1)) for n in "12"])
+                                                       for p in m.precision_points]))
+    assert all(h["reached"] for h in hits)
+    assert vc.sequence(trace, hits) == ([0, 1, 2, 3], True)
+    shuffled = [hits[0], hits[2], hits[1], hits[3]]  # prescribed 0.3°, 240°, 120°, 359.9°: out of order
+    assert vc.sequence(trace, shuffled)[1] is False
+
+
 def test_many_precision_points_on_one_branch(tmp_path, example1):
     """Example 1's mechanism at 300 crank angles of its first branch: all located, one branch, in
     order, by the solver and by MuJoCo (the located drive is the one the points were made at)."""

@@ -293,15 +293,19 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     return trace
 
 
-def locate(trace: CircuitTrace, site: str, target: np.ndarray,
+def locate(trace: CircuitTrace, site: str | list[str], target: np.ndarray,
            tol: float = 1e-6) -> dict[str, Any]:
     """Where on the traced circuit MuJoCo's ``site`` passes ``target`` (same length unit)."""
-    return locate_many(trace, site, np.asarray(target, float)[None, :], tol)[0]
+    return locate_many(trace, site, np.asarray(target, float).ravel()[None, :], tol)[0]
 
 
-def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
+def locate_many(trace: CircuitTrace, site: str | list[str], targets: np.ndarray,
                 tol: float = 1e-6) -> list[dict[str, Any]]:
     """Where on the traced circuit MuJoCo's ``site`` passes each of ``targets`` (N, 3).
+
+    ``site`` may be a list of S sites, with targets (N, 3·S) (their positions side by side):
+    matching several sites at once is unambiguous where one site alone is not (a rocker tip
+    passes each of its positions twice per crank turn; a whole configuration occurs once).
 
     Each target is projected on the polyline of the traced site path (all targets against all
     segments at once); on the nearest segment of each branch that comes near, MuJoCo is driven
@@ -312,10 +316,11 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
     sample and ``position`` (fractional sample index along the trace, for ordering).
     """
     qs = Quasistatic(trace.model)
-    sid = site_ids(trace.model, [site])[0]
-    X = trace.sites[site]
+    names = [site] if isinstance(site, str) else list(site)
+    sid = np.array(site_ids(trace.model, names))
+    X = np.hstack([trace.sites[n] for n in names])
     targets = np.atleast_2d(np.asarray(targets, float))
-    size = max(float(np.ptp(np.vstack([X, targets]), axis=0).max()), 1e-12)
+    size = max(float(np.ptp(np.vstack([X, targets]).reshape(-1, 3), axis=0).max()), 1e-12)
     if len(X) < 2:
         return [{"reached": False, "distance_rel": math.inf} for _ in targets]
     arc = trace.arc if trace.arc is not None else trace.branch
@@ -351,7 +356,7 @@ def locate_many(trace: CircuitTrace, site: str, targets: np.ndarray,
     return out
 
 
-def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
+def _refine(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
             target: np.ndarray, limit_samples: set[int], warm: dict[int, tuple],
             tol_abs: float) -> dict[str, Any]:
     """Drive MuJoCo so that site ``sid`` (traced as ``X``) meets ``target`` near segment k → k+1.
@@ -369,7 +374,7 @@ def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: in
 
     def at(v: float) -> np.ndarray:
         qs.go(v, violation=False)
-        return qs.d.site_xpos[sid].copy()
+        return qs.d.site_xpos[sid].ravel()
 
     v = v_a + f * (v_b - v_a)
     if d_warm is not None and float(d_warm @ d_warm) > 0:  # Newton from the previous target's point
@@ -398,17 +403,17 @@ def _refine(qs: Quasistatic, sid: int, trace: CircuitTrace, X: np.ndarray, k: in
             "position": k + (v - v_a) / (v_b - v_a) if v_b != v_a else float(k)}
 
 
-def _bracketed(qs: Quasistatic, sid: int, q_seed: np.ndarray, target: np.ndarray, lo: float,
+def _bracketed(qs: Quasistatic, sid: np.ndarray, q_seed: np.ndarray, target: np.ndarray, lo: float,
                hi: float) -> tuple[float, np.ndarray]:
     """Golden-section search of the drive on [lo, hi] (the slow, sure fallback)."""
     def f(v: float) -> float:
         qs.restore(q_seed)
         qs.go(v)
-        return float(np.linalg.norm(qs.d.site_xpos[sid] - target))
+        return float(np.linalg.norm(qs.d.site_xpos[sid].ravel() - target))
 
     v = _golden(f, lo, hi, 1e-12 * max(1.0, abs(hi)))
     f(v)
-    return v, qs.d.site_xpos[sid].copy()
+    return v, qs.d.site_xpos[sid].ravel()
 
 
 def sequence(trace: CircuitTrace, hits: list[dict[str, Any]]) -> tuple[list[int], bool]:
