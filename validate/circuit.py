@@ -336,12 +336,13 @@ def locate_many(trace: CircuitTrace, site: str | list[str], targets: np.ndarray,
         f = np.clip(np.einsum("nkd,kd->nk", T[:, None, :] - A[None], AB) / ab2, 0.0, 1.0)
         dist = np.linalg.norm(A[None] + f[..., None] * AB[None] - T[:, None, :], axis=2)
         for i, t in enumerate(T):
-            cands = []
+            # the nearest segment of each branch, and the three nearest overall: where the end of
+            # a closed trace overlaps its start, a point just past the last sample lies on the first
+            ks_near = set(np.argsort(dist[i])[:3].tolist())
             for b in labels:
                 ks = np.flatnonzero(seg_label == b)
-                k = int(ks[np.argmin(dist[i, ks])])
-                cands.append((float(dist[i, k]), k, float(f[i, k])))
-            cands.sort()
+                ks_near.add(int(ks[np.argmin(dist[i, ks])]))
+            cands = sorted((float(dist[i, k]), int(k), float(f[i, k])) for k in ks_near)
             best: dict[str, Any] = {"reached": False, "distance_rel": math.inf}
             for dc, k, fk in cands:
                 if best["reached"] or dc > 4 * cands[0][0] + float(np.sqrt(ab2[k])):
