@@ -20,7 +20,7 @@ import numpy as np
 from synth.branches import branch_report
 from synth.cli import CLIError, print_summary
 from synth.io import atomic_write_text, write_json
-from synth.kinematics import Analysis, Drive
+from synth.kinematics import Analysis, Drive, mobility
 from synth.model import Model
 from synth.solve import synthesize
 from synth.spec import analysis_options, load_spec, validate_options
@@ -270,6 +270,12 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     drive = Drive.from_meta(model.meta["drive"])
     if perturb:
         pose = _perturb(model, result, drive, pose, perturb, report, outdir, spec)
+    # 0. with the drive held the analysis model must be rigid: a missing constraint would make
+    #    every sweep below wander in its free directions (bogus limits, a false circuit defect)
+    mob = mobility(Analysis(model, result.design, pose, drive),
+                   [result.coordinates[p] for p in model.precision_points])
+    if mob.dof:
+        raise CLIError(f"{spec}: constraint: {mob.message}", 2)
 
     # 1. solver-side branch analysis: a crank's whole circuit through every precision point (a
     #    coordinate drive is checked on the continuous sweep below, in the solver and in MuJoCo)
@@ -363,62 +369,81 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
 
 def _precision_points_in_mujoco(model, result, drive, xml, report, vopt, size) -> None:
     import validate.circuit as vc
+    from mjcf_export import site_name
+
+    from .targets import crank_input, precision_targets
 
     points = [n for n, e in model.entities.items() if not e.vector]
     moving = [n for n in points if model.entities[n].kind != "fixed"]
     tol = vopt["position_tol_rel"]
     rows = []
     if drive.kind == "crank":
-        trace = vc.trace_circuit(str(xml), moving)
+        trace = vc.trace_circuit(str(xml), [site_name(n) for n in moving])
         report.data["_trace"] = trace  # for the plots; not written to JSON
+        ptargets = precision_targets(model, result.design, drive)
+        inputs = crank_input(model, result.design, drive)
+        least_squares = model.meta.get("solver", {}).get("goal") == "least_squares"
+        unit = model.meta.get("units", "")
         limits_deg = [math.degrees(lm["drive"]) for lm in trace.limits]
         report.data["branches_mujoco"] = {"closed": trace.closed, "message": trace.message,
                                           "limit_positions_deg": limits_deg,
                                           "samples": int(len(trace.drive))}
         # the point that carries the design requirement: a prescribed point, else the last moving one
-        probe = next((n for n in moving if model.entities[n].kind == "prescribed"), moving[-1])
-        for pp in model.precision_points:
-            target = np.asarray(result.coordinates[pp][probe], float)
-            target = np.pad(target, (0, 3 - target.size))
-            hit = vc.locate(trace, probe, target, tol=tol)
+        # the whole configuration (every moving point) is matched: one point alone can pass its
+        # target twice per turn (a rocker tip), a configuration occurs once on a circuit
+        probe = ", ".join(moving)
+        targets_xyz = np.array([np.concatenate([np.pad(np.asarray(result.coordinates[pp][n], float),
+                                                       (0, 3 - model.dim)) for n in moving])
+                                for pp in model.precision_points])
+        hits = vc.locate_many(trace, [site_name(n) for n in moving], targets_xyz, tol=tol)  # all at once: O(N) settles
+        canon: dict[int, int] = {}  # branch labels in precision-point order, as the solver's
+        for pp, hit in zip(model.precision_points, hits):
             hit["precision_point"] = pp
+            if "branch" in hit:  # the nearest branch even when missed: the input targets are read there
+                hit["trace_branch"] = hit["branch"]
+                hit["branch"] = canon.setdefault(hit["trace_branch"], len(canon)) if hit["reached"] else None
             hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
             hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
             rows.append(hit)
             # the design requirements themselves, measured on MuJoCo's sites at this precision point
-            targets = functional_targets(model, pp, drive)
-            v_in = targets.pop("input", None)
-            if v_in is None or "branch" not in hit:
-                report.add("targets", f"P{pp}: MuJoCo puts {probe} on its target (|Δ| / size)",
+            v_in = inputs.get(pp)
+            if v_in is None or "trace_branch" not in hit:
+                report.add("targets", f"P{pp}: MuJoCo puts {probe} on their targets (|Δ| / size)",
                            hit["distance_rel"], tol, "rel",
                            detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
+                if v_in is None:
+                    continue
+            if "trace_branch" not in hit:
                 continue
-            got = vc.drive_on_branch(trace, hit["branch"], v_in, points)
+            got = vc.drive_on_branch(trace, hit["trace_branch"], v_in, [site_name(n) for n in points])
             hit["input_deg"] = math.degrees(v_in)
-            for t in targets["angles"]:
-                d = got["sites"][t["point"]] - got["sites"][t["origin"]]
-                meas_deg = math.degrees(math.atan2(d[1], d[0]))
-                err = abs(math.remainder(meas_deg - t["deg"], 360.0))
-                report.add("targets", f"P{pp}: {t['label']} at input {math.degrees(v_in):.4f} deg = "
-                           f"{t['deg']:g} deg (MuJoCo {meas_deg:.6f})", err, vopt["angle_tol_deg"], "deg",
-                           detail=f"branch {hit['branch']}")
-            for t in targets["positions"]:
-                err = float(np.linalg.norm(got["sites"][t["point"]][: model.dim] - t["xyz"])) / size
-                report.add("targets", f"P{pp}: {t['point']} at its target at input {math.degrees(v_in):.4f} deg",
-                           err, tol, "rel", detail=f"branch {hit['branch']}")
+            coords = {n: np.asarray(got["sites"][site_name(n)], float)[: model.dim] for n in points}
+            at = f"at input {math.degrees(v_in):.4f} deg"
+            for t in ptargets[pp]:
+                if t.vector:  # nothing to measure it on in MuJoCo: an unchecked target fails the run
+                    report.add("targets", f"P{pp}: {t.describe()} {at}", math.inf, 0.0,
+                               detail="a target on a unit vector: MuJoCo has no site to measure it on")
+                    continue
+                _target_line(report, "targets", pp, t, coords, vopt, size, unit, least_squares,
+                             f" {at}", detail=f"branch {hit['branch']}")
         report.data["branches_mujoco"]["precision_points"] = rows
         sb = report.data["branches_solver"]
-        seq = [r["precision_point"] for r in sorted((r for r in rows if r["reached"]),
-                                                   key=lambda r: (r["branch"], r["sample"]))]
+        order, in_order = vc.sequence(trace, rows)
+        seq = [rows[i]["precision_point"] for i in order]
         report.data["branches_mujoco"]["sequence"] = seq
-        same = ([r.get("branch") for r in rows] == [p["branch"] for p in sb["precision_points"]]
-                and len(limits_deg) >= len(sb["limit_positions"])
-                and all(any(abs(a - b["drive_deg"]) < 1e-6 for a in limits_deg) for b in sb["limit_positions"]))
+        report.data["branches_mujoco"]["in_order"] = in_order
+        # the same branches (labels are canonical on both sides), the same limits and the same order
+        same = ([r.get("branch") if r["reached"] else None for r in rows]
+                == [p["branch"] for p in sb["precision_points"]]
+                and len(limits_deg) == len(sb["limit_positions"])
+                and all(any(abs(a - b["drive_deg"]) < 1e-6 for a in limits_deg) for b in sb["limit_positions"])
+                and seq == sb["sequence"])
         report.add("branches", "solver and MuJoCo branch analyses agree (limits to 1e-6 deg)",
                    0.0 if same else 1.0, 0.0,
                    detail=f"solver limits {[round(b['drive_deg'], 6) for b in sb['limit_positions']]}, "
                           f"MuJoCo {[round(a, 6) for a in limits_deg]} deg; branches solver "
-                          f"{[p['branch'] for p in sb['precision_points']]}, MuJoCo {[r.get('branch') for r in rows]}")
+                          f"{_runs([p['branch'] for p in sb['precision_points']])}, MuJoCo "
+                          f"{_runs([r.get('branch') for r in rows])}")
         if sb["defects"]:
             report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
                        1.0, 0.0, detail=_defect_text(sb))
@@ -459,6 +484,24 @@ def _perturb(model, result, drive, pose, perturb, report, outdir: Path, spec: st
     return an.coordinates(q)
 
 
+def _target_line(report, group: str, pp: str, t, coords: dict[str, np.ndarray], vopt, size: float,
+                 unit: str, least_squares: bool, note: str = "", detail: str = "",
+                 source: str = "MuJoCo") -> dict[str, Any]:
+    """One functional target measured on ``coords`` as one check line, in the target's own unit
+    (its own tolerance, else the run's default). A least-squares goal's target without a tolerance
+    of its own is a compromise: reported (info), not required."""
+    e = t.error(coords)
+    if t.kind == "angle":
+        tol, u = (t.tolerance if t.tolerance is not None else vopt["angle_tol_deg"]), "deg"
+    else:
+        tol = t.tolerance if t.tolerance is not None else vopt["position_tol_rel"] * size
+        u = unit or "length"
+    got = ", ".join(f"{v:.6f}" for v in t.measured(coords))
+    report.add(group, f"P{pp}: {t.describe()}{note} ({source} {got})", e, tol, u, detail=detail,
+               info=least_squares and t.tolerance is None)
+    return {"label": t.label, "error": e, "tolerance": tol, "unit": u}
+
+
 def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who: str = "MuJoCo",
                               solver_coords: list | None = None) -> None:
     """Coordinate drive: the continuous sweep (MuJoCo's, or the solver's) must pass through every
@@ -496,17 +539,10 @@ def _precision_poses_on_sweep(model, result, drive, mj, report, vopt, size, who:
                 if solver_coords is None:
                     continue  # measured on the solver's sweep, where vectors exist
                 src, coords = "solver", {n: np.asarray(x, float) for n, x in solver_coords[k].items()}
-            e = t.error(coords)
-            if t.kind == "angle":
-                tol, u = (t.tolerance if t.tolerance is not None else vopt["angle_tol_deg"]), "deg"
-            else:
-                tol = t.tolerance if t.tolerance is not None else vopt["position_tol_rel"] * size
-                u = unit or "length"
             note = "" if src == who else " (solver sweep: MuJoCo has no site for a vector)"
-            # a least-squares compromise without a tolerance of its own is reported, not required
-            info = least_squares and t.tolerance is None
-            report.add(group, f"P{pp}: {t.describe()}{note}", e, tol, u, detail=f"drive {v:.6g}", info=info)
-            row["targets"].append({"label": t.label, "error": e, "tolerance": tol, "unit": u, "source": src})
+            line = _target_line(report, group, pp, t, coords, vopt, size, unit, least_squares, note,
+                                detail=f"drive {v:.6g}", source=src)
+            row["targets"].append({**line, "source": src})
         rows.append(row)
     report.data[f"precision_points_{who.lower()}"] = rows
 
@@ -600,40 +636,38 @@ def _target_marks(vopt) -> dict[str, list[tuple[float, float]]]:
     return marks
 
 
-def functional_targets(model: Model, pp: str, drive: Drive) -> dict[str, Any]:
-    """The design requirements at precision point ``pp`` as measurable quantities.
-
-    ``input``: the input value the spec prescribes there (an ``angle2d`` on the driven point about
-    the pivot), if any; ``angles``: other prescribed planar angles; ``positions``: prescribed
-    points. All come from the spec, none from the solver's answer.
-    """
-    out: dict[str, Any] = {"angles": [], "positions": []}
-    for c in model.constraints:
-        if c.at is not None and pp not in c.at:
+def _runs(labels: list) -> str:
+    """``[0, 0, 0, 1]`` for a few labels; ``0×4998, 1×2`` (runs) for thousands of precision points."""
+    if len(labels) <= 12:
+        return str(labels)
+    out, prev, n = [], object(), 0
+    for b in [*labels, object()]:
+        if b == prev:
+            n += 1
             continue
-        if c.kind == "angle2d" and isinstance(c.fields.get("angle_deg"), dict) and pp in c.fields["angle_deg"]:
-            deg = float(c.fields["angle_deg"][pp])
-            if drive.kind == "crank" and c.fields["point"] == drive.point and c.fields["origin"] == drive.pivot:
-                out["input"] = math.radians(deg)
-            else:
-                out["angles"].append({"label": c.label, "point": c.fields["point"],
-                                      "origin": c.fields["origin"], "deg": deg})
-    for n, e in model.entities.items():
-        if e.kind == "prescribed" and not e.vector:
-            out["positions"].append({"point": n, "xyz": np.asarray(e.initial[pp], float)})
-    return out
+        if n:
+            out.append(f"{prev}×{n}")
+        prev, n = b, 1
+    return "[" + ", ".join(out) + "]"
 
 
 def _defect_text(sb: dict) -> str:
     parts = [f"{', '.join(sb['defects'])} defect"]
+    passes = []
     for b in sb["between"]:
         key = "limit_positions_deg" if "limit_positions_deg" in b else "limit_positions"
         if b[key]:
-            parts.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
-                         f"{', '.join(f'{v:.4f}' for v in b[key])}")
+            passes.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
+                          f"{', '.join(f'{v:.4f}' for v in b[key])}")
+    parts += passes[:5] + ([f"and {len(passes) - 5} more"] if len(passes) > 5 else [])
     missing = [p["precision_point"] for p in sb["precision_points"] if not p["reached"]]
     if missing:
-        parts.append(f"not on the circuit of P1: {', '.join(missing)}")
+        ref = sb.get("reference", "1")
+        parts.append(f"not on the circuit of P{ref}: {', '.join(missing[:10])}"
+                     + (f" and {len(missing) - 10} more" if len(missing) > 10 else ""))
+    if "order" in sb["defects"]:
+        seq = sb["sequence"]
+        parts.append("met in the order " + " → ".join(f"P{p}" for p in seq[:12]) + (" …" if len(seq) > 12 else ""))
     return "; ".join(parts)
 
 
@@ -661,6 +695,8 @@ def _write_curves(outdir: Path, curves: dict[str, dict[str, np.ndarray]]) -> Non
 
 
 def _plots(outdir, model, result, drive, curves, report) -> None:
+    from mjcf_export import site_name
+
     from . import plots
 
     prescribed = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
@@ -673,7 +709,7 @@ def _plots(outdir, model, result, drive, curves, report) -> None:
         trace = report.data.get("_trace")
         circ = report.data.get("_solver_circuit")
         s_path = measure.xyz(circ, p) if circ else curves["solver"].get(p, np.zeros((0, 3)))
-        m_path = trace.sites[p] if trace is not None else curves["mujoco"][p]
+        m_path = trace.sites[site_name(p)] if trace is not None else curves["mujoco"][p]
         plots.coupler_path(outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
                            s_path, m_path, targets, fixed, _evolution(model, result, drive, p))
     angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]

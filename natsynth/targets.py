@@ -46,14 +46,20 @@ class Target:
         vals = ", ".join(f"{v:.6g}" for v in self.value)
         return f"{self.label}: {self.point}.{axes} = ({vals})"
 
-    def error(self, coords: dict[str, np.ndarray]) -> float:
-        """|measured − target| in the target's unit (length, or degrees for an angle)."""
+    def measured(self, coords: dict[str, np.ndarray]) -> np.ndarray:
+        """The quantity itself on ``coords``: the angle (deg) or the coordinates ``components``."""
         p = np.asarray(coords[self.point], float)
         if self.kind == "angle":
             d = p - np.asarray(coords[self.origin], float)
-            got = math.degrees(math.atan2(d[1], d[0]))
-            return abs(math.remainder(got - float(self.value[0]), 360.0))
-        return float(np.linalg.norm(p[list(self.components)] - self.value))
+            return np.array([math.degrees(math.atan2(d[1], d[0]))])
+        return p[list(self.components)]
+
+    def error(self, coords: dict[str, np.ndarray]) -> float:
+        """|measured − target| in the target's unit (length, or degrees for an angle)."""
+        got = self.measured(coords)
+        if self.kind == "angle":
+            return abs(math.remainder(float(got[0]) - float(self.value[0]), 360.0))
+        return float(np.linalg.norm(got - self.value))
 
 
 def precision_targets(model: Model, design: dict[str, float], drive: Drive | None = None

@@ -58,7 +58,7 @@ def test_perturbed_design_fails_naming_the_target(tmp_path, capsys):
     out = tmp_path / "w1"
     assert _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05") == 1
     text = capsys.readouterr().out
-    assert "failed: targets: P1: rocker_angle at input 0.0000 deg = -40 deg" in text
+    assert "failed: targets: P1: rocker_angle: angle B→2 = -40 deg at input 0.0000 deg (MuJoCo -40.719961)" in text
     assert "RESULT: FAIL" in text
 
 
