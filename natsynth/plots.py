@@ -13,6 +13,22 @@ import numpy as np  # noqa: E402
 
 from synth.io import atomic_write_bytes  # noqa: E402
 
+#: precision points labelled in a figure at most (thousands of labels take minutes to place)
+MAX_LABELS = 12
+
+
+def title_text(title: str, limit: int = 100) -> str:
+    """A title as a figure shows it: control characters as \\xNN, ``$`` not read as mathtext,
+    cut to ``limit`` characters (a 100,000-character mechanism name must not cost minutes)."""
+    t = "".join(c if c.isprintable() else f"\\x{ord(c):02x}" for c in str(title))
+    t = t.replace("$", r"\$")
+    return t if len(t) <= limit else t[: limit - 1] + "…"
+
+
+def _labelled(n: int) -> range:
+    """Which of ``n`` precision points get a label: all of a few, else evenly spread ones."""
+    return range(0, n, max(1, -(-n // MAX_LABELS)))
+
 
 def _save(fig, path: Path) -> None:
     buf = io.BytesIO()
@@ -33,16 +49,16 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
     step = max(len(mujoco_xy) // 60, 1)
     ax.plot(mujoco_xy[::step, 0], mujoco_xy[::step, 1], "o", ms=3.5, mfc="none", color="tab:red",
             label="MuJoCo")
-    ax.plot(targets[:, 0], targets[:, 1], "k*", ms=11, label="precision points")
-    for i, t in enumerate(targets):
-        ax.annotate(f"P{i + 1}", t, textcoords="offset points", xytext=(6, 4))
+    ax.plot(targets[:, 0], targets[:, 1], "k*", ms=11 if len(targets) <= 50 else 3, label="precision points")
+    for i in _labelled(len(targets)):
+        ax.annotate(f"P{i + 1}", targets[i], textcoords="offset points", xytext=(6, 4))
     for name, p in fixed.items():
         ax.plot(p[0], p[1], "ks", ms=6)
         ax.annotate(name, p[:2], textcoords="offset points", xytext=(5, -12))
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)  # a fixed place: "best" scans every point drawn
+    ax.set_title(title_text(title))
     if evolution:
         ax = axes[0, 1]
         for label, p in evolution:
@@ -52,7 +68,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
             ax.plot(p[0], p[1], "ks", ms=6)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
+        ax.legend(loc="upper right", fontsize=8)
         ax.set_title("coupler path over the iterations (paper Fig. 9)")
     _save(fig, path)
 
@@ -66,14 +82,15 @@ def function_curves(path: Path, title: str, x_deg: np.ndarray, curves: dict[str,
         ax.plot(x_deg, s, "-", color=c, lw=2, label=f"{name}: solver")
         step = max(len(x_deg) // 60, 1)
         ax.plot(x_deg[::step], m[::step], "o", ms=3.5, mfc="none", color=c, label=f"{name}: MuJoCo")
-    for x, y, lbl in targets:
-        ax.plot(x, y, "k*", ms=10)
-        ax.annotate(lbl, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    for i, (x, y, lbl) in enumerate(targets):
+        ax.plot(x, y, "k*", ms=10 if len(targets) <= 50 else 3)
+        if i in _labelled(len(targets)):
+            ax.annotate(lbl, (x, y), textcoords="offset points", xytext=(5, 5), fontsize=8)
     ax.set_xlabel("input (crank) angle [deg]")
     ax.set_ylabel("output angle from +x [deg]")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(title_text(title))
     _save(fig, path)
 
 
@@ -103,6 +120,6 @@ def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
         ax.set_xlabel("wheel travel [mm]")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(title)
+        ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(title_text(title))
     _save(fig, path)

@@ -75,6 +75,17 @@ def print_summary(model, result, out=sys.stdout) -> None:
         what = f"{len(missed)} of {len(a.targets)} target rows missed" if missed else \
             "a geometric equation does not hold" if not a.hard_ok else "targets met"
         state = f"NOT SOLVED (stop reason {why}; {what})"
+    st = r.strategy
+    if st is not None:  # the motion strategy: its stages, and its motion check (part of the verdict)
+        for s in st.stages:
+            print(f"  stage {'+'.join(s['precision_points'])}: ΦᵀΦ {s['objective_initial']:.4g} -> "
+                  f"{s['objective_final']:.4g} in {s['iterations']} iterations ({s['status']})", file=out)
+        print(f"  synthesis {st.time_synthesis:.3f} s, motion check {st.time_check:.3f} s", file=out)
+        if st.motion is not None:
+            verdict = "passed" if st.motion.ok else "FAILED: " + "; ".join(st.motion.problems)
+            print(f"  motion check (a continuous sweep from the reference pose): {verdict}", file=out)
+            if not st.motion.ok and r.outcome != "not_solved":
+                state = f"NOT ACCEPTED (the equations: {state.split(' (')[0]}; the motion check failed)"
     print(f"  status: {state}", file=out)
 
 

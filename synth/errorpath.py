@@ -129,8 +129,11 @@ def describe(e: BaseException, primary: str | None = None) -> tuple[str, int]:
         name = signal.Signals(signum).name
         return (f"natsynth: error: interrupted by {name}: every output is as it was or complete",
                 128 + int(signum))
-    if isinstance(e, (SpecError, CLIError)):
-        return f"natsynth: error: {e}", getattr(e, "code", 2)
+    if isinstance(e, SpecError):
+        # a spec problem found after loading (inside a strategy, say) knows its field, not its file
+        return f"natsynth: error: {e if e.file or not primary else e.in_file(primary)}", 2
+    if isinstance(e, CLIError):
+        return f"natsynth: error: {e}", e.code
     export = sys.modules.get("mjcf_export.export")  # loaded only if an export ran
     if export is not None and isinstance(e, export.ExportError):
         return f"natsynth: error: {where}export: {e}", 2

@@ -122,6 +122,14 @@ def test_paper_suspension_formulation_low_objective_but_mujoco_misses_the_target
 def test_motion_valid_suspension_runs_green(tmp_path):
     out = tmp_path / "motion"
     assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out)]) == 0
+    # one front for every command: synthesize gives the design run verified, to 1e-12
+    assert main(["synthesize", str(EX / "five_link_motion.toml"), "-o", str(tmp_path / "r.json")]) == 0
+    alone = json.loads((tmp_path / "r.json").read_text())
+    in_run = json.loads((out / "result.json").read_text())
+    assert alone["strategy"]["method"] == in_run["strategy"]["method"] == "motion"
+    assert alone["design"].keys() == in_run["design"].keys()
+    for k, v in alone["design"].items():
+        assert abs(v - in_run["design"][k]) <= 1e-12 * max(1.0, abs(v)), k
     checks = _checks(out)
     for name, c in checks.items():
         assert c["ok"], name

@@ -1,0 +1,147 @@
+"""A crank's precision points on its whole circuit: the solver traces it by pseudo-arclength
+continuation (:func:`prepare`, before the export: its limits set the sweep range), MuJoCo traces it
+itself (:func:`check`); branch, circuit and order defects fail the run."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from synth.branches import branch_report
+from synth.kinematics import Analysis
+
+from ..context import RunContext
+from ..targets import crank_input, precision_targets
+from .precision import target_line
+
+
+def prepare(ctx: RunContext) -> None:
+    """The solver's branch analysis of a crank: the whole circuit through every precision point."""
+    if ctx.drive.kind != "crank":
+        return
+    m, r = ctx.model, ctx.result
+    ctx.branches = branch_report(m, r.design, r.coordinates, ctx.drive, tol=ctx.vopt["position_tol_rel"])
+    circ = ctx.branches.pop("_circuit", None)
+    if circ is not None:
+        an = Analysis(m, r.design, r.coordinates[m.precision_points[0]], ctx.drive)
+        ctx.solver_circuit = [an.coordinates(q) for q in circ.q]
+    ctx.report.data["branches_solver"] = ctx.branches
+
+
+def check(ctx: RunContext) -> None:
+    """A crank: MuJoCo traces the whole circuit itself (through limit positions), every precision
+    point is located on it and its targets measured at its input; the branch analyses of solver
+    and MuJoCo must agree, and a branch / circuit / order defect fails the run."""
+    if ctx.drive.kind != "crank":
+        return
+    import validate.circuit as vc
+    from mjcf_export import site_name
+
+    model, result, drive, report, vopt, xml = ctx.model, ctx.result, ctx.drive, ctx.report, ctx.vopt, ctx.xml
+
+    points = [n for n, e in model.entities.items() if not e.vector]
+    moving = [n for n in points if model.entities[n].kind != "fixed"]
+    tol = vopt["position_tol_rel"]
+    rows = []
+    trace = ctx.trace = vc.trace_circuit(str(xml), [site_name(n) for n in moving])
+    ptargets = precision_targets(model, result.design, drive)
+    inputs = crank_input(model, result.design, drive)
+    limits_deg = [math.degrees(lm["drive"]) for lm in trace.limits]
+    report.data["branches_mujoco"] = {"closed": trace.closed, "message": trace.message,
+                                      "limit_positions_deg": limits_deg,
+                                      "samples": int(len(trace.drive))}
+    # the point that carries the design requirement: a prescribed point, else the last moving one
+    # the whole configuration (every moving point) is matched: one point alone can pass its
+    # target twice per turn (a rocker tip), a configuration occurs once on a circuit
+    probe = ", ".join(moving)
+    targets_xyz = np.array([np.concatenate([np.pad(np.asarray(result.coordinates[pp][n], float),
+                                                   (0, 3 - model.dim)) for n in moving])
+                            for pp in model.precision_points])
+    hits = vc.locate_many(trace, [site_name(n) for n in moving], targets_xyz, tol=tol)  # all at once: O(N) settles
+    canon: dict[int, int] = {}  # branch labels in precision-point order, as the solver's
+    for pp, hit in zip(model.precision_points, hits):
+        hit["precision_point"] = pp
+        if "branch" in hit:  # the nearest branch even when missed: the input targets are read there
+            hit["trace_branch"] = hit["branch"]
+            hit["branch"] = canon.setdefault(hit["trace_branch"], len(canon)) if hit["reached"] else None
+        hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
+        hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
+        rows.append(hit)
+        # the design requirements themselves, measured on MuJoCo's sites at this precision point
+        v_in = inputs.get(pp)
+        if v_in is None or "trace_branch" not in hit:
+            report.add("targets", f"P{pp}: MuJoCo puts {probe} on their targets (|Δ| / size)",
+                       hit["distance_rel"], tol, "rel",
+                       detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
+            if v_in is None:
+                continue
+        if "trace_branch" not in hit:
+            continue
+        got = vc.drive_on_branch(trace, hit["trace_branch"], v_in, [site_name(n) for n in points])
+        hit["input_deg"] = math.degrees(v_in)
+        coords = {n: np.asarray(got["sites"][site_name(n)], float)[: model.dim] for n in points}
+        at = f"at input {math.degrees(v_in):.4f} deg"
+        for t in ptargets[pp]:
+            if t.vector:  # nothing to measure it on in MuJoCo: an unchecked target fails the run
+                report.add("targets", f"P{pp}: {t.describe()} {at}", math.inf, 0.0,
+                           detail="a target on a unit vector: MuJoCo has no site to measure it on")
+                continue
+            target_line(ctx, "targets", pp, t, coords, f" {at}", detail=f"branch {hit['branch']}")
+    report.data["branches_mujoco"]["precision_points"] = rows
+    sb = ctx.branches
+    order, in_order = vc.sequence(trace, rows)
+    seq = [rows[i]["precision_point"] for i in order]
+    report.data["branches_mujoco"]["sequence"] = seq
+    report.data["branches_mujoco"]["in_order"] = in_order
+    # the same branches (labels are canonical on both sides), the same limits and the same order
+    same = ([r.get("branch") if r["reached"] else None for r in rows]
+            == [p["branch"] for p in sb["precision_points"]]
+            and len(limits_deg) == len(sb["limit_positions"])
+            and all(any(abs(a - b["drive_deg"]) < 1e-6 for a in limits_deg) for b in sb["limit_positions"])
+            and seq == sb["sequence"])
+    report.add("branches", "solver and MuJoCo branch analyses agree (limits to 1e-6 deg)",
+               0.0 if same else 1.0, 0.0,
+               detail=f"solver limits {[round(b['drive_deg'], 6) for b in sb['limit_positions']]}, "
+                      f"MuJoCo {[round(a, 6) for a in limits_deg]} deg; branches solver "
+                      f"{_runs([p['branch'] for p in sb['precision_points']])}, MuJoCo "
+                      f"{_runs([r.get('branch') for r in rows])}")
+    if sb["defects"]:
+        report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
+                   1.0, 0.0, detail=_defect_text(sb))
+    report.data["precision_points_mujoco"] = rows
+
+
+def _runs(labels: list) -> str:
+    """``[0, 0, 0, 1]`` for a few labels; ``0×4998, 1×2`` (runs) for thousands of precision points."""
+    if len(labels) <= 12:
+        return str(labels)
+    out, prev, n = [], object(), 0
+    for b in [*labels, object()]:
+        if b == prev:
+            n += 1
+            continue
+        if n:
+            out.append(f"{prev}×{n}")
+        prev, n = b, 1
+    return "[" + ", ".join(out) + "]"
+
+
+def _defect_text(sb: dict) -> str:
+    parts = [f"{', '.join(sb['defects'])} defect"]
+    passes = []
+    for b in sb["between"]:
+        key = "limit_positions_deg" if "limit_positions_deg" in b else "limit_positions"
+        if b[key]:
+            passes.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
+                          f"{', '.join(f'{v:.4f}' for v in b[key])}")
+    parts += passes[:5] + ([f"and {len(passes) - 5} more"] if len(passes) > 5 else [])
+    missing = [p["precision_point"] for p in sb["precision_points"] if not p["reached"]]
+    if missing:
+        ref = sb.get("reference", "1")
+        parts.append(f"not on the circuit of P{ref}: {', '.join(missing[:10])}"
+                     + (f" and {len(missing) - 10} more" if len(missing) > 10 else ""))
+    if "order" in sb["defects"]:
+        seq = sb["sequence"]
+        parts.append("met in the order " + " → ".join(f"P{p}" for p in seq[:12]) + (" …" if len(seq) > 12 else ""))
+    return "; ".join(parts)

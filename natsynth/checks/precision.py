@@ -1,0 +1,80 @@
+"""Every precision point of a coordinate drive (a slider, a wheel's travel) on both continuous
+sweeps: the sweep passes through its pose, and each functional target is its own line."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .. import measure
+from ..context import RunContext
+from ..targets import Target, precision_targets
+
+
+def target_line(ctx: RunContext, group: str, pp: str, t: Target, coords: dict[str, np.ndarray],
+                note: str = "", detail: str = "", source: str = "MuJoCo") -> dict[str, Any]:
+    """One functional target measured on ``coords`` as one check line, in the target's own unit
+    (its own tolerance, else the run's default). A least-squares goal's target without a tolerance
+    of its own is a compromise: reported (info), not required."""
+    e = t.error(coords)
+    if t.kind == "angle":
+        tol, u = (t.tolerance if t.tolerance is not None else ctx.vopt["angle_tol_deg"]), "deg"
+    else:
+        tol = t.tolerance if t.tolerance is not None else ctx.vopt["position_tol_rel"] * ctx.size
+        u = ctx.unit or "length"
+    got = ", ".join(f"{v:.6f}" for v in t.measured(coords))
+    ctx.report.add(group, f"P{pp}: {t.describe()}{note} ({source} {got})", e, tol, u, detail=detail,
+                   info=ctx.least_squares and t.tolerance is None)
+    return {"label": t.label, "error": e, "tolerance": tol, "unit": u}
+
+
+def check(ctx: RunContext) -> None:
+    if ctx.drive.kind == "crank":
+        return  # a crank's precision points are located on its whole circuit (checks.circuit)
+    aligned = ctx.s_coords if len(ctx.s_coords) == len(ctx.mj["drive"]) else None
+    _on_sweep(ctx, ctx.mj, "MuJoCo", aligned)
+    if ctx.s_coords:
+        solver_side = {"drive": ctx.s_vals, "sites": {p: measure.xyz(ctx.s_coords, p) for p in ctx.points}}
+        _on_sweep(ctx, solver_side, "solver", ctx.s_coords)
+
+
+def _on_sweep(ctx: RunContext, sweep: dict, who: str, solver_coords: list | None) -> None:
+    """The continuous sweep (MuJoCo's or the solver's) at every precision point's own drive value
+    (a station of the sweep: natsynth.sweeps.with_precision_points); one that is not (outside the
+    range) fails its line."""
+    model, result, drive = ctx.model, ctx.result, ctx.drive
+    names = [n for n, e in model.entities.items() if not e.vector and e.kind != "fixed"]
+    targets = precision_targets(model, result.design, drive)
+    group = "targets" if who == "MuJoCo" else "solver"
+    rows = []
+    for pp in model.precision_points:
+        c = result.coordinates[pp]
+        v = drive.value(c)
+        lo, hi = float(sweep["drive"].min()), float(sweep["drive"].max())
+        k = int(np.argmin(np.abs(sweep["drive"] - v)))
+        exact = bool(lo - 1e-12 <= v <= hi + 1e-12 and abs(sweep["drive"][k] - v) <= 1e-9 * max(1.0, abs(v)))
+        if not exact:
+            ctx.report.add(group, f"P{pp}: on the {who} sweep", math.inf, 0.0,
+                           detail=f"drive {v:.6g} is not a station of the sweep [{lo:.6g}, {hi:.6g}]: "
+                                  "its pose and targets are not checked")
+            rows.append({"precision_point": pp, "drive": v, "checked": False})
+            continue
+        err = max(float(np.linalg.norm(sweep["sites"][n][k] - np.pad(c[n], (0, 3 - len(c[n])))))
+                  for n in names)
+        row = {"precision_point": pp, "drive": v, "pose_error": err, "checked": True, "targets": []}
+        ctx.report.add(group, f"P{pp}: {who} sweep passes through the precision pose (max |Δ| / size)",
+                       err / ctx.size, ctx.vopt["position_tol_rel"], "rel", detail=f"drive {v:.6g}")
+        sites = {n: sweep["sites"][n][k][: model.dim] for n in sweep["sites"]}
+        for t in targets[pp]:
+            src, coords = who, sites
+            if t.vector or t.point not in sites:
+                if solver_coords is None:
+                    continue  # measured on the solver's sweep, where vectors exist
+                src, coords = "solver", {n: np.asarray(x, float) for n, x in solver_coords[k].items()}
+            note = "" if src == who else " (solver sweep: MuJoCo has no site for a vector)"
+            line = target_line(ctx, group, pp, t, coords, note, detail=f"drive {v:.6g}", source=src)
+            row["targets"].append({**line, "source": src})
+        rows.append(row)
+    ctx.report.data[f"precision_points_{who.lower()}"] = rows

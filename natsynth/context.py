@@ -1,0 +1,58 @@
+"""What a run knows as it goes: one typed object handed to every check (no string-keyed state)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from synth.kinematics import Drive
+from synth.model import Model
+from synth.result import SynthesisResult
+
+from .report import RunReport
+
+
+@dataclass
+class RunContext:
+    """The spec's model and its result, the drive and reference pose, the run's options, and the
+    sweeps once they are made. ``report`` collects the check lines; everything else is state."""
+
+    spec: str
+    model: Model
+    original: Model                      # the model as loaded: the baseline design and its poses
+    result: SynthesisResult
+    outdir: Path                         # the staging folder of this run's output set
+    drive: Drive
+    pose: dict[str, list[float]]         # the reference configuration (exported, swept from)
+    size: float
+    vopt: dict[str, Any]                 # [validate], typed (synth.spec.validate_options)
+    report: RunReport = field(default_factory=RunReport)
+    motion: Any = None                   # the motion strategy's motion check, if it ran
+    values: np.ndarray | None = None     # drive values of the sweeps
+    xml: Path | None = None
+    points: list[str] = field(default_factory=list)
+    branches: dict | None = None         # the solver's branch report (crank drives)
+    solver_circuit: list | None = None   # the solver's whole-circuit trace (coordinates)
+    trace: Any = None                    # MuJoCo's circuit trace (validate.circuit)
+    mj: dict[str, Any] = field(default_factory=dict)   # MuJoCo's sweep (natsynth.sweeps.mujoco_sweep)
+    s_coords: list = field(default_factory=list)       # the solver's sweep: coordinates per station
+    s_vals: np.ndarray | None = None
+    s_msg: str = ""
+    curves: dict[str, dict[str, np.ndarray]] = field(default_factory=lambda: {"solver": {}, "mujoco": {}})
+
+    @property
+    def least_squares(self) -> bool:
+        return self.model.meta.get("solver", {}).get("goal") == "least_squares"
+
+    @property
+    def unit(self) -> str:
+        """The model's length unit as the spec states it ("" for the paper's unitless examples)."""
+        return str(self.model.meta.get("units", ""))
+
+    @property
+    def aligned(self) -> bool:
+        """Solver and MuJoCo sweeps cover the same stations."""
+        return self.values is not None and len(self.s_coords) == len(self.values) == len(self.mj.get("drive", []))

@@ -1,0 +1,127 @@
+"""A run's curves (one table per side, written as CSV) and figures: the coupler path over the whole
+circuit with the paper's Fig. 9 evolution, output vs input angles."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from synth.kinematics import Analysis
+
+from . import measure
+from .context import RunContext
+from .sweeps import size_of
+
+
+def collect_curves(ctx: RunContext) -> None:
+    """Every point's path and every output angle, solver and MuJoCo, into ``ctx.curves``."""
+    mj, crank = ctx.mj, ctx.drive.kind == "crank"
+    cm, cs = ctx.curves["mujoco"], ctx.curves["solver"]
+    cm["drive"] = np.degrees(mj["drive"]) if crank else mj["drive"]
+    cs["drive"] = np.degrees(ctx.s_vals) if crank else ctx.s_vals
+    for p in ctx.points:
+        cm[p] = mj["sites"][p]
+        if ctx.s_coords:
+            cs[p] = measure.xyz(ctx.s_coords, p)
+    for o in ctx.model.meta.get("output", []):
+        if o["kind"] != "angle":
+            continue
+        frm, to = o["segment"]
+        cm[o["name"]] = np.degrees(np.unwrap(np.arctan2(*(mj["sites"][to] - mj["sites"][frm])[:, [1, 0]].T)))
+        if ctx.aligned:
+            cs[o["name"]] = measure.segment_angle_deg(ctx.s_coords, frm, to)
+
+
+def write_curves(ctx: RunContext) -> None:
+    """``curves_solver.csv`` and ``curves_mujoco.csv`` through validate's one curve-file writer:
+    one column per quantity with its unit in the name (``drive_deg``, a point's path as
+    ``name.x_m``, an output angle ``name_deg``); names are the MJCF's escaped site names, so a
+    comma or quote in a spec name cannot break the CSV."""
+    from mjcf_export import site_name
+    from validate.curves import write_curves as write
+
+    crank = ctx.drive.kind == "crank"
+    length = ctx.unit or "length"
+    angles = {o["name"] for o in ctx.model.meta.get("output", []) if o["kind"] == "angle"}
+    for side, c in ctx.curves.items():
+        cols: dict[str, np.ndarray] = {}
+        for k, v in c.items():
+            v = np.asarray(v)
+            if k == "drive":
+                cols[f"drive_{'deg' if crank else length}"] = v
+            elif v.ndim == 1:
+                cols[f"{site_name(k)}_{'deg' if k in angles else length}"] = v
+            else:
+                for j, ax in enumerate("xyz"[: v.shape[1]]):
+                    cols[f"{site_name(k)}.{ax}_{length}"] = v[:, j]
+        if len(cols) > 1:
+            n = min(len(v) for v in cols.values())
+            write(ctx.outdir / f"curves_{side}.csv", {k: v[:n] for k, v in cols.items()},
+                  provenance=f"natsynth run of {site_name(ctx.model.name)[:100]}, {side} sweep")
+
+
+def draw(ctx: RunContext) -> None:
+    """The run's figures (crank drives; a wheel's are in natsynth.wheel_outputs)."""
+    from mjcf_export import site_name
+
+    from . import plots
+
+    model, result, drive, curves = ctx.model, ctx.result, ctx.drive, ctx.curves
+    if drive.kind != "crank":
+        return
+    prescribed = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
+    fixed = {n: np.pad(np.asarray(e.value, float), (0, 3 - model.dim))
+             for n, e in model.entities.items() if e.kind == "fixed" and not e.vector
+             and all(not isinstance(v, str) for v in e.value)}
+    if prescribed:
+        p = prescribed[0]
+        targets = np.array([result.coordinates[pp][p] for pp in model.precision_points])
+        s_path = measure.xyz(ctx.solver_circuit, p) if ctx.solver_circuit else curves["solver"].get(p, np.zeros((0, 3)))
+        m_path = ctx.trace.sites[site_name(p)] if ctx.trace is not None else curves["mujoco"][p]
+        plots.coupler_path(ctx.outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
+                           s_path, m_path, targets, fixed, _evolution(model, result, drive, p))
+    angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
+    if angles:
+        x = curves["mujoco"]["drive"]
+        cs = {o["name"]: (curves["solver"].get(o["name"], np.full_like(x, np.nan)), curves["mujoco"][o["name"]])
+              for o in angles}
+        marks = []
+        for pp in model.precision_points:
+            c = result.coordinates[pp]
+            xin = math.degrees(drive.value(c))
+            for o in angles:
+                frm, to = o["segment"]
+                d = np.subtract(c[to], c[frm])
+                xin = x.min() + (xin - x.min()) % 360  # into the swept interval
+                marks.append((xin, math.degrees(math.atan2(d[1], d[0])), f"P{pp} {o['name']}"))
+        plots.function_curves(ctx.outdir / "output_angles.png", f"{model.name}: output vs input", x, cs, marks)
+
+
+def _evolution(model, result, drive, point) -> list[tuple[str, np.ndarray]]:
+    """Coupler path of the mechanism at a few iterations (paper Fig. 9)."""
+    from synth.branches import trace_circuit
+
+    problem = model.compile()
+    hist = result.history
+    if not hist or len(hist[0]) != problem.nx:
+        return []  # another strategy's iterates (another layout): no Fig. 9 to draw
+    picks = sorted({0, len(hist) // 4, len(hist) // 2, len(hist) - 1})
+    out = []
+    for i in picks:
+        x = hist[i]
+        design = problem.design_values(x)
+        pose = problem.coordinates(x)[model.precision_points[0]]
+        # an iterate's design variables need not agree exactly (the paper's start is rounded to
+        # two decimals): draw its least-squares assembly, and say so in the label
+        an = Analysis(model, design, pose, drive, tol=1e-3)
+        th = drive.value(pose)
+        q, ok = an.solve(th, an.q0, max_iter=100)
+        if not ok:
+            out.append((f"iteration {i} (does not assemble)", np.zeros((0, 3))))
+            continue
+        exact = an.residual_norm(q) <= 1e-12 * an.scale**2
+        circ = trace_circuit(an, q, th, size_of(pose), max_steps=3000)
+        coords = [an.problem.coordinates(qq)["0"] for qq in circ.q]
+        out.append((f"iteration {i}" + ("" if exact else " (least-squares assembly)"), measure.xyz(coords, point)))
+    return out

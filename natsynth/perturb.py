@@ -1,0 +1,50 @@
+"""``natsynth run --perturb NAME=DELTA``: a what-if that the checks must catch."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from synth.cli import CLIError
+from synth.io import write_json
+from synth.kinematics import Analysis, Drive
+from synth.model import Model
+from synth.result import SynthesisResult
+
+from .report import RunReport
+
+
+def apply(model: Model, result: SynthesisResult, drive: Drive, pose: dict[str, list[float]],
+          perturb: dict[str, float], report: RunReport, outdir: Path, spec: str) -> dict[str, list[float]]:
+    """What-if: change design variables after synthesis (to prove the checks catch it). The
+    synthesised result (``result.json``) is kept as it was; ``result.perturbed.json`` records the
+    perturbation, the changed design and its poses re-assembled at every precision point's input
+    (None where the changed design does not assemble there). Returns the re-assembled reference
+    pose; ``result.design`` is the changed design from here on (export and sweeps use it)."""
+    design = dict(result.design)
+    for k, dv in perturb.items():
+        if k not in design:
+            raise CLIError(f"--perturb: unknown design variable {k!r}; known: {', '.join(design)}")
+        if not math.isfinite(dv):
+            raise CLIError(f"--perturb: {k}={dv}: the change must be a finite number")
+        design[k] += dv
+        report.notes.append(f"design variable {k} perturbed by {dv:+g} after synthesis")
+        print(f"natsynth run: --perturb {k} {dv:+g} -> {design[k]:.6g} (after synthesis)")
+    coords: dict[str, Any] = {}
+    for pp in model.precision_points:
+        an = Analysis(model, design, result.coordinates[pp], drive)
+        q, ok = an.solve(drive.value(result.coordinates[pp]), an.q0)
+        coords[pp] = an.coordinates(q) if ok else None
+    an = Analysis(model, design, pose, drive)
+    q, ok = an.solve(drive.value(pose), an.q0)
+    if not ok:
+        raise CLIError("--perturb: the perturbed design does not assemble at the reference input", 1)
+    write_json(outdir / "result.perturbed.json", {
+        "outcome": "perturbed", "solved": False,
+        "note": "a what-if: the synthesised design changed by --perturb after synthesis; not a synthesis "
+                "result (result.json holds the synthesised design)",
+        "perturbation": dict(perturb), "design_synthesised": dict(result.design), "design": design,
+        "coordinates": coords, "spec": str(Path(spec).resolve()), "method": result.method})
+    result.design.update(design)
+    return an.coordinates(q)

@@ -1,0 +1,59 @@
+"""A wheel run's artefacts besides its checks: the original design swept for comparison (solver
+and MuJoCo), golden curve files of both designs, and the suspension-curves figure."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from synth.io import atomic_write_text
+
+from . import measure
+from .checks.wheel import solver_curves, travel_mm
+from .context import RunContext
+from .sweeps import reference_pp, solver_sweep
+from .units import length_to_mm
+
+GOLDEN_COLUMNS = ["travel_mm", "camber_deg", "toe_deg", "lateral_mm", "longitudinal_mm", "vertical_mm"]
+
+
+def write(ctx: RunContext) -> None:
+    if "wheel" not in ctx.model.meta:
+        return
+    import validate
+    from mjcf_export import export_mjcf
+
+    from . import plots
+
+    w = ctx.model.meta["wheel"]
+    side, to_mm = w.get("side", "left"), length_to_mm(ctx.model)
+    travel = travel_mm(ctx)
+    meas = ctx.mj["measurement"]
+    series = {}
+    sc = solver_curves(ctx)
+    if sc is not None:
+        series["synthesised: solver"] = {"travel_mm": travel, **sc}
+    series["synthesised: MuJoCo"] = {"travel_mm": travel, **meas.curves(to_mm)}
+    values = ctx.values
+    try:  # the original design, for comparison: context, not a check — say why it is missing
+        base = ctx.original
+        p0 = base.compile()
+        pose0 = p0.coordinates(p0.x0)[reference_pp(base)]
+        design0 = p0.design_values(p0.x0)
+        c0, _, _ = solver_sweep(base, design0, pose0, ctx.drive, values)
+        if len(c0) == len(values):
+            series["original: solver"] = {"travel_mm": travel, **measure.wheel_curves(
+                c0, w["centre"], w["axis_point"], side, np.asarray(pose0[w["centre"]], float), to_mm)}
+        xml0 = ctx.outdir / "model_original.xml"
+        atomic_write_text(xml0, export_mjcf(base, design0, pose0, drive_range=(float(values[0]), float(values[-1]))))
+        m0 = validate.sweep(str(xml0), values=values, warn=False)
+        series["original: MuJoCo"] = {"travel_mm": travel, **m0.curves(to_mm)}
+        m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS)
+    except Exception as e:  # noqa: BLE001 - any failure of the comparison is reported, never fatal
+        ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
+    meas.to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS)
+    marks: dict[str, list[tuple[float, float]]] = {}
+    for t in ctx.vopt["targets"]["point"]:
+        marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
+    plots.suspension_curves(ctx.outdir / "suspension_curves.png",
+                            f"{ctx.model.name}: wheel travel {travel.min():+.0f}..{travel.max():+.0f} mm",
+                            travel, series, marks)
