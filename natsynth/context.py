@@ -43,6 +43,15 @@ class RunContext:
     s_msg: str = ""
     curves: dict[str, dict[str, np.ndarray]] = field(default_factory=lambda: {"solver": {}, "mujoco": {}})
 
+    _problem: Any = None
+
+    @property
+    def problem(self) -> Any:
+        """``model`` compiled, once for every check that needs its layout."""
+        if self._problem is None:
+            self._problem = self.model.compile()
+        return self._problem
+
     @property
     def least_squares(self) -> bool:
         return self.model.meta.get("solver", {}).get("goal") == "least_squares"

@@ -80,7 +80,7 @@ def draw(ctx: RunContext) -> None:
         s_path = measure.xyz(ctx.solver_circuit, p) if ctx.solver_circuit else curves["solver"].get(p, np.zeros((0, 3)))
         m_path = ctx.trace.sites[site_name(p)] if ctx.trace is not None else curves["mujoco"][p]
         plots.coupler_path(ctx.outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
-                           s_path, m_path, targets, fixed, _evolution(model, result, drive, p))
+                           s_path, m_path, targets, fixed, _evolution(model, result, drive, p, ctx.problem))
     angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
     if angles:
         x = curves["mujoco"]["drive"]
@@ -98,11 +98,11 @@ def draw(ctx: RunContext) -> None:
         plots.function_curves(ctx.outdir / "output_angles.png", f"{model.name}: output vs input", x, cs, marks)
 
 
-def _evolution(model, result, drive, point) -> list[tuple[str, np.ndarray]]:
-    """Coupler path of the mechanism at a few iterations (paper Fig. 9)."""
+def _evolution(model, result, drive, point, problem) -> list[tuple[str, np.ndarray]]:
+    """Coupler path of the mechanism at a few iterations (paper Fig. 9); ``problem``: ``model``
+    compiled (the layout of the iterates)."""
     from synth.branches import trace_circuit
 
-    problem = model.compile()
     hist = result.history
     if not hist or len(hist[0]) != problem.nx:
         return []  # another strategy's iterates (another layout): no Fig. 9 to draw

@@ -9,11 +9,10 @@ artefacts (``natsynth.figures``, ``natsynth.wheel_outputs``). Everything MuJoCo 
 
 from __future__ import annotations
 
-import json
+import copy
 import math
 import sys
 from pathlib import Path
-from typing import Any
 
 from synth.cli import CLIError, print_summary
 from synth.io import atomic_write_text, write_json
@@ -29,11 +28,6 @@ from .context import RunContext
 from .sweeps import mujoco_sweep, reference_pp, size_of, solver_sweep, sweep_values, with_precision_points
 
 __all__ = ["register", "run", "with_precision_points"]
-
-
-def _plain(o: Any) -> Any:
-    """JSON for numpy values (the result dict holds a few)."""
-    return o.tolist() if hasattr(o, "tolist") else str(o)
 
 
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
@@ -56,7 +50,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     if result.strategy is not None:  # the motion strategy: its working model and motion check
         model, motion = result.strategy.model, result.strategy.motion
     # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
-    res_d = json.loads(json.dumps(result.to_dict(), default=_plain))
+    res_d = copy.deepcopy(result.to_dict())
     res_d["spec"] = str(Path(spec).resolve())
     if not result.accepted:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the

@@ -72,7 +72,8 @@ class RunReport:
         print(f"\nnatsynth run: {name} — checks")
         per_pp = [c for c in self.checks if c.name.startswith("P")]
         long = len(per_pp) > SUMMARY_LINES
-        shown = [c for c in self.checks if not (long and c in per_pp and c.ok)]
+        summarised = {id(c) for c in per_pp if c.ok} if long else set()  # by identity: linear in lines
+        shown = [c for c in self.checks if id(c) not in summarised]
         w = max(len(c.name) for c in shown) if shown else 10
         for c in shown:
             print("  " + _line(c, w))

@@ -18,6 +18,7 @@ import numpy as np
 
 from synth.kinematics import Drive
 from synth.model import Model
+from synth.problem import Problem
 
 
 @dataclass
@@ -62,16 +63,23 @@ class Target:
         return float(np.linalg.norm(got - self.value))
 
 
-def precision_targets(model: Model, design: dict[str, float], drive: Drive | None = None
-                      ) -> dict[str, list[Target]]:
-    """Every functional target of ``model`` per precision point (the input's own ``angle2d`` row
-    of a crank drive is the drive value, not a target)."""
-    problem = model.compile()
+def _z(problem: Problem, design: dict[str, float]) -> np.ndarray:
+    """The extended vector of ``problem`` with the design's values (targets that are design
+    variables take the synthesised value)."""
     x = problem.x0.copy()
     for name, i in problem.layout.design_index.items():
         if i < problem.nx and name in design:
             x[i] = design[name]
-    z = problem.z(x)
+    return problem.z(x)
+
+
+def precision_targets(model: Model, design: dict[str, float], drive: Drive | None = None,
+                      problem: Problem | None = None) -> dict[str, list[Target]]:
+    """Every functional target of ``model`` per precision point (the input's own ``angle2d`` row
+    of a crank drive is the drive value, not a target). ``problem``: ``model`` compiled, if the
+    caller has it (compiling thousands of precision points is not free)."""
+    problem = problem or model.compile()
+    z = _z(problem, design)
     out: dict[str, list[Target]] = {p: [] for p in model.precision_points}
     tols = {c.label: getattr(c, "tolerance", None) for c in model.constraints}
     for inst in problem.instances + problem.checks:
@@ -104,15 +112,12 @@ def precision_targets(model: Model, design: dict[str, float], drive: Drive | Non
     return out
 
 
-def crank_input(model: Model, design: dict[str, float], drive: Drive) -> dict[str, float]:
+def crank_input(model: Model, design: dict[str, float], drive: Drive,
+                problem: Problem | None = None) -> dict[str, float]:
     """The crank angle (rad) each precision point prescribes (its ``angle2d`` row on the driven
     point about the pivot), where the spec prescribes one."""
-    problem = model.compile()
-    x = problem.x0.copy()
-    for name, i in problem.layout.design_index.items():
-        if i < problem.nx and name in design:
-            x[i] = design[name]
-    z = problem.z(x)
+    problem = problem or model.compile()
+    z = _z(problem, design)
     out: dict[str, float] = {}
     for inst in problem.instances + problem.checks:
         if inst.kind.name == "angle2d" and inst.fields.get("point") == drive.point \

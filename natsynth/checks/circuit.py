@@ -45,8 +45,8 @@ def check(ctx: RunContext) -> None:
     tol = vopt["position_tol_rel"]
     rows = []
     trace = ctx.trace = vc.trace_circuit(str(xml), [site_name(n) for n in moving])
-    ptargets = precision_targets(model, result.design, drive)
-    inputs = crank_input(model, result.design, drive)
+    ptargets = precision_targets(model, result.design, drive, ctx.problem)
+    inputs = crank_input(model, result.design, drive, ctx.problem)
     limits_deg = [math.degrees(lm["drive"]) for lm in trace.limits]
     report.data["branches_mujoco"] = {"closed": trace.closed, "message": trace.message,
                                       "limit_positions_deg": limits_deg,

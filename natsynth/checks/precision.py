@@ -46,7 +46,7 @@ def _on_sweep(ctx: RunContext, sweep: dict, who: str, solver_coords: list | None
     range) fails its line."""
     model, result, drive = ctx.model, ctx.result, ctx.drive
     names = [n for n, e in model.entities.items() if not e.vector and e.kind != "fixed"]
-    targets = precision_targets(model, result.design, drive)
+    targets = precision_targets(model, result.design, drive, ctx.problem)
     group = "targets" if who == "MuJoCo" else "solver"
     rows = []
     for pp in model.precision_points:
