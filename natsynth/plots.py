@@ -30,6 +30,12 @@ def _labelled(n: int) -> range:
     return range(0, n, max(1, -(-n // MAX_LABELS)))
 
 
+def _legend(ax, n_points: int) -> None:
+    """A legend where it hides least ("best") for ordinary figures; a fixed corner for thousands
+    of points, where matplotlib's search over every drawn point takes minutes."""
+    ax.legend(loc="best" if n_points <= 2000 else "upper right", fontsize=8)
+
+
 def _save(fig, path: Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
@@ -57,7 +63,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
         ax.annotate(name, p[:2], textcoords="offset points", xytext=(5, -12))
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)  # a fixed place: "best" scans every point drawn
+    _legend(ax, len(solver) + len(mujoco_xy) + len(targets))
     ax.set_title(title_text(title))
     if evolution:
         ax = axes[0, 1]
@@ -68,7 +74,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
             ax.plot(p[0], p[1], "ks", ms=6)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        _legend(ax, sum(len(p) for _, p in evolution) + len(targets))
         ax.set_title("coupler path over the iterations (paper Fig. 9)")
     _save(fig, path)
 
@@ -89,7 +95,7 @@ def function_curves(path: Path, title: str, x_deg: np.ndarray, curves: dict[str,
     ax.set_xlabel("input (crank) angle [deg]")
     ax.set_ylabel("output angle from +x [deg]")
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
+    _legend(ax, len(x_deg) * max(len(curves), 1) + len(targets))
     ax.set_title(title_text(title))
     _save(fig, path)
 
@@ -120,6 +126,6 @@ def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
         ax.set_xlabel("wheel travel [mm]")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-        ax.legend(loc="upper right", fontsize=8)
+        _legend(ax, len(travel_mm) * max(len(series), 1))
     fig.suptitle(title_text(title))
     _save(fig, path)

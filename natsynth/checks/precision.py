@@ -21,6 +21,8 @@ def target_line(ctx: RunContext, group: str, pp: str, t: Target, coords: dict[st
     e = t.error(coords)
     if t.kind == "angle":
         tol, u = (t.tolerance if t.tolerance is not None else ctx.vopt["angle_tol_deg"]), "deg"
+    elif t.vector:  # a unit vector's components are dimensionless (their default tolerance too)
+        tol, u = (t.tolerance if t.tolerance is not None else ctx.vopt["position_tol_rel"]), "unit vector"
     else:
         tol = t.tolerance if t.tolerance is not None else ctx.vopt["position_tol_rel"] * ctx.size
         u = ctx.unit or "length"
