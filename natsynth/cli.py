@@ -18,6 +18,7 @@ def _extra(sub) -> None:
 
     commands.register(sub)
     pipeline.register(sub)
+    __import__("natsynth.explore").explore.register(sub)  # explore, sensitivity, montecarlo
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,131 @@
+"""``natsynth explore | sensitivity | montecarlo``: argument checks (one line, exit 2) and calls."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from synth.cli import CLIError
+
+from .starts import MAX_STARTS
+
+
+def _spec(path: str):
+    from synth.spec import load_spec
+
+    if not Path(path).is_file():
+        raise CLIError(f"{path}: file not found")
+    return load_spec(path)
+
+
+def _count(v: int, option: str, hi: int) -> int:
+    if not 1 <= v <= hi:
+        raise CLIError(f"{option} {v}: expected a whole number from 1 to {hi}")
+    return v
+
+
+def writable_out(out: str) -> Path:
+    """``--out`` must be a folder we can create and replace: checked before any work starts."""
+    p = Path(out).resolve()
+    if p.exists() and not p.is_dir():
+        raise CLIError(f"--out {out}: exists and is not a folder")
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise CLIError(f"--out {out}: cannot write in {parent}")
+    p.parent.mkdir(parents=True, exist_ok=True)
+    if not os.access(p.parent, os.W_OK):
+        raise CLIError(f"--out {out}: cannot write in {p.parent}")
+    return p
+
+
+def _cluster_args(args) -> None:
+    if args.workers is not None and args.scheduler is not None:
+        raise CLIError("--workers and --scheduler: give one (workers start a local cluster)")
+    if args.workers is not None:
+        _count(args.workers, "--workers", 256)
+
+
+def cmd_explore(args) -> int:
+    from .explore import explore
+
+    model = _spec(args.spec)
+    _count(args.starts, "--starts", MAX_STARTS)
+    _cluster_args(args)
+    if args.batch is not None:
+        _count(args.batch, "--batch", 100_000)
+    if not 0 <= args.prove <= 100:
+        raise CLIError(f"--prove {args.prove}: expected 0 to 100")
+    if not 0 < args.spread <= 100:
+        raise CLIError(f"--spread {args.spread}: expected a positive factor up to 100")
+    if not 0 < args.merge_tol < 1:
+        raise CLIError(f"--merge-tol {args.merge_tol}: expected a relative tolerance in (0, 1)")
+    if not 0 <= args.seed < 2**63:
+        raise CLIError(f"--seed {args.seed}: expected a non-negative whole number")
+    writable_out(args.out)
+    explore(model, args.spec, args.out, args.starts, seed=args.seed, workers=args.workers,
+            scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
+            merge_tol=args.merge_tol)
+    return 0
+
+
+def cmd_sensitivity(args) -> int:
+    from .sensitivity import run_sensitivity
+
+    model = _spec(args.spec)
+    if args.out:
+        writable_out(args.out)
+    return run_sensitivity(model, args.spec, args.out, travel_mm=args.travel, points=args.points)
+
+
+def cmd_montecarlo(args) -> int:
+    from .montecarlo import parse_tolerances, run_montecarlo
+
+    model = _spec(args.spec)
+    _count(args.samples, "--samples", 1_000_000)
+    _cluster_args(args)
+    tol = parse_tolerances(model, args.tolerance, args.tolerance_file)
+    if args.out:
+        writable_out(args.out)
+    return run_montecarlo(model, args.spec, args.out, tol, args.dist, args.samples, seed=args.seed,
+                          workers=args.workers, scheduler=args.scheduler, points=args.points)
+
+
+def _cluster_opts(p) -> None:
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, help="local Dask worker processes (default: the cores)")
+    p.add_argument("--scheduler", help="a running Dask scheduler, e.g. tcp://host:8786")
+
+
+def register(sub) -> None:
+    e = sub.add_parser("explore", help="multi-start atlas of a spec's exact solutions (Dask)")
+    e.add_argument("spec")
+    e.add_argument("--starts", type=int, required=True, help=f"number of Sobol starts (1..{MAX_STARTS})")
+    _cluster_opts(e)
+    e.add_argument("--batch", type=int, help="starts per Dask task (default: ~8 tasks per worker, ≤ 64)")
+    e.add_argument("--prove", type=int, default=3, help="MJCF + MuJoCo proof for the best K (default 3)")
+    e.add_argument("--spread", type=float, default=1.0,
+                   help="sample box beyond unbounded variables and the known points (default 1)")
+    e.add_argument("--merge-tol", type=float, default=1e-6, help="duplicate tolerance, relative to size")
+    e.add_argument("--out", required=True, help="output folder (replaced as a whole)")
+    e.set_defaults(func=cmd_explore)
+
+    s = sub.add_parser("sensitivity", help="d(camber, toe)/d(hardpoint coordinate) by the implicit function theorem")
+    s.add_argument("spec")
+    s.add_argument("--travel", type=float, default=100.0, help="full bump / rebound travel, mm (default 100)")
+    s.add_argument("--points", type=int, default=21, help="sweep stations over ±travel (default 21)")
+    s.add_argument("--out", help="folder for sensitivity.csv and sensitivity.png")
+    s.set_defaults(func=cmd_sensitivity)
+
+    m = sub.add_parser("montecarlo", help="hardpoint tolerances -> camber/toe/track band (Dask)")
+    m.add_argument("spec")
+    m.add_argument("--tolerance", nargs="+", metavar="POINT[.AXIS]=MM", help="± tolerance per point or coordinate")
+    m.add_argument("--tolerance-file", help="TOML with a [tolerance] table of POINT[.AXIS] = MM")
+    m.add_argument("--dist", choices=["uniform", "normal"], default="uniform",
+                   help="uniform in ±tol, or normal with σ = tol / 3 (default uniform)")
+    m.add_argument("--samples", type=int, required=True)
+    m.add_argument("--points", type=int, default=21, help="sweep stations over the travel (default 21)")
+    _cluster_opts(m)
+    m.add_argument("--out", help="folder for montecarlo.csv and montecarlo.png")
+    m.set_defaults(func=cmd_montecarlo)

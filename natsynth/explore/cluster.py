@@ -1,0 +1,112 @@
+"""The Dask side: a LocalCluster by default (one single-threaded process per core), any running
+scheduler by address; batches submitted as tasks, progress on stderr, results in task order.
+
+Worker death is the scheduler's business: distributed re-runs the lost tasks on the remaining
+workers (up to ``distributed.scheduler.allowed-failures`` times), so every batch comes back or
+the run fails loudly. A task that raises is retried ``retries`` times, then the error surfaces.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from synth.cli import CLIError
+
+#: seconds to wait for a scheduler given by address before saying it cannot be reached
+CONNECT_TIMEOUT_S = 5.0
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+@contextmanager
+def client(workers: int | None = None, scheduler: str | None = None) -> Iterator[Any]:
+    """A ``distributed.Client``: connected to ``scheduler`` (``tcp://host:8786``), else to a new
+    LocalCluster of ``workers`` processes with one thread each (our solves hold the GIL; BLAS is
+    held to one thread, see natsynth.cli)."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    for name in ("distributed", "distributed.worker", "distributed.nanny", "distributed.scheduler"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+    if scheduler is not None:
+        if "://" not in scheduler or not scheduler.split("://", 1)[1]:
+            raise CLIError(f"--scheduler {scheduler!r}: expected an address like tcp://host:8786")
+        try:
+            c = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except Exception as e:  # OSError, TimeoutError, ValueError for a bad protocol: all one line
+            raise CLIError(f"--scheduler {scheduler}: cannot reach the scheduler within "
+                           f"{CONNECT_TIMEOUT_S:g} s ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
+        try:
+            yield c
+        finally:
+            c.close()
+        return
+    n = workers or default_workers()
+    env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=50, env=env)
+    c = Client(cluster)
+    try:
+        yield c
+    finally:
+        c.close()
+        cluster.close()
+
+
+class Progress:
+    """A one-line progress bar on stderr (only when stderr is a terminal, else a line per 10 %)."""
+
+    def __init__(self, total: int, label: str, stream=None) -> None:
+        self.total, self.label, self.done = total, label, 0
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty()
+        self.t0 = time.perf_counter()
+        self._last_decile = -1
+
+    def update(self, n: int) -> None:
+        self.done += n
+        frac = self.done / max(self.total, 1)
+        rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            print(f"\r{self.label} [{bar:<30}] {self.done}/{self.total} ({rate:.1f}/s)", end="",
+                  file=self.stream, flush=True)
+        elif int(10 * frac) != self._last_decile:
+            self._last_decile = int(10 * frac)
+            print(f"{self.label}: {self.done}/{self.total} ({rate:.1f}/s)", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.tty:
+            print(file=self.stream, flush=True)
+
+
+def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: Sequence[int] | None = None,
+              shared: dict[str, Any] | None = None, retries: int = 2) -> list[Any]:
+    """``[fn(*shared_values, *a) for a in args]`` on the cluster, in the order of ``args``.
+
+    ``shared`` values (e.g. the model) are scattered once and passed first to every call.
+    ``weights[i]`` is what task ``i`` counts for on the progress bar (its number of starts).
+    """
+    from distributed import as_completed
+
+    sh = [c.scatter(v, broadcast=True) for v in (shared or {}).values()]
+    futs = [c.submit(fn, *sh, *a, retries=retries, pure=False) for a in args]
+    index = {f.key: i for i, f in enumerate(futs)}
+    out: list[Any] = [None] * len(futs)
+    bar = Progress(sum(weights) if weights else len(futs), label)
+    try:
+        for f in as_completed(futs):
+            i = index[f.key]
+            out[i] = f.result()
+            bar.update(weights[i] if weights else 1)
+    finally:
+        bar.close()
+    return out

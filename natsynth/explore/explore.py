@@ -1,0 +1,160 @@
+"""``natsynth explore``: a multi-start atlas of a spec's exact solutions, on Dask.
+
+Starts (scrambled Sobol, :mod:`.starts`) are cut into batches, one Dask task each; every start is
+solved by the spec's own strategy (:func:`synth.solve.synthesize`); exact solutions are merged
+(:mod:`.atlas`), each distinct one classified on a worker (:func:`.work.classify`), the best
+``prove`` of them exported and traced in MuJoCo (:func:`.work.prove`). Every output file is
+written into a staging folder next to ``--out`` which then replaces ``--out`` in one rename.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from synth.io import write_json
+from synth.model import Model
+
+from . import atlas, cluster, plots, work
+from .starts import sobol_starts, start_box
+
+
+def default_batch(n: int, workers: int) -> int:
+    """Starts per task: ~8 tasks per worker (load balance, retries cheap), at most 64 starts."""
+    return max(1, min(64, math.ceil(n / (8 * max(workers, 1)))))
+
+
+def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, workers: int | None = None,
+            scheduler: str | None = None, batch: int | None = None, prove: int = 3, spread: float = 1.0,
+            merge_tol: float = 1e-6, log=print) -> dict[str, Any]:
+    """Run the atlas and write ``out`` (see the module docstring). Returns the summary dict."""
+    box = start_box(model, spread)
+    rows = sobol_starts(box, starts, seed)
+    out_p = Path(out).resolve()
+    t0 = time.perf_counter()
+    with cluster.client(workers, scheduler) as c:
+        n_workers = len(c.scheduler_info()["workers"])
+        b = batch or default_batch(starts, n_workers)
+        chunks = [(rows[i:i + b], i) for i in range(0, starts, b)]
+        # the baseline: the spec solved from its own start, alongside the multi-start tasks
+        base_fut = c.submit(work.solve_batch, model, _identity_box(), np.zeros((1, 0)), -1, pure=False)
+        res = cluster.run_tasks(c, work.solve_batch, chunks, "explore: starts", [len(ch[0]) for ch in chunks],
+                                shared={"model": model, "box": box})
+        records = [r for part in res for r in part]
+        base = base_fut.result()[0]
+        t_solve = time.perf_counter() - t0
+        sols, which = atlas.merge(records, merge_tol)
+        flags = cluster.run_tasks(c, work.classify, [(s.design, s.coordinates) for s in sols],
+                                  "explore: classify", shared={"model": model}) if sols else []
+        for s, f in zip(sols, flags):
+            s.flags = f
+        in_start_order = list(sols)
+        sols = atlas.order(sols, model)
+        atlas.name_mirrors(sols, model, merge_tol)
+        best = [s for s in sols if _provable(model)][:prove]
+        stage = Path(tempfile.mkdtemp(prefix=f".{out_p.name}.explore-", dir=out_p.parent))
+        try:
+            proofs = cluster.run_tasks(c, work.prove, [(s.design, s.coordinates, str(stage)) for s in best],
+                                       "explore: MuJoCo proofs", shared={"model": model}) if best else []
+            for s, p in zip(best, proofs):
+                s.proof = p["proof"]
+                d = stage / "proofs" / f"solution_{s.id}"
+                d.mkdir(parents=True)
+                (d / "model.xml").write_text(p["xml"], encoding="utf-8")
+                write_json(d / "proof.json", {"solution": s.id, "design": s.design, **p["proof"]})
+            summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
+                             n_workers, time.perf_counter() - t0, t_solve)
+            _replace(stage, out_p)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+    _print(summary, sols, log)
+    return summary
+
+
+def _identity_box():
+    from .starts import StartBox
+
+    return StartBox(np.zeros(0), np.zeros(0), [], 1.0)
+
+
+def _provable(model: Model) -> bool:
+    return model.meta.get("drive", {}).get("kind") == "crank" and bool(model.meta.get("body"))
+
+
+def _replace(stage: Path, out: Path) -> None:
+    """``stage`` becomes ``out``: an earlier ``out`` is moved aside first and removed after, so
+    at every instant ``out`` is either the old complete set or the new complete set."""
+    old = None
+    if out.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
+        os.replace(out, old / "set")
+    os.replace(stage, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    stage.mkdir()  # the caller's cleanup expects it
+
+
+def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,
+           n_workers, elapsed, t_solve) -> dict[str, Any]:
+    baseline = base["design"] if base.get("accepted") else None
+    (stage / "solutions.csv").write_text(atlas.solutions_csv(sols, model, baseline), encoding="utf-8")
+    disc = atlas.discovery(which, in_start_order)
+    (stage / "discovery.csv").write_text(atlas.discovery_csv(disc), encoding="utf-8")
+    plots.atlas_png(sols, model, str(stage / "atlas.png"))
+    n_acc = sum(r["accepted"] for r in records)
+    errors = [r for r in records if r["status"] == "error"]
+    base_row = next((s.id for s in sols if baseline and atlas.baseline_distance(s, baseline) <= 1e-6), None)
+    summary = {
+        "spec": str(Path(spec).resolve()), "seed": seed, "starts": starts, "batch": batch,
+        "accepted": n_acc, "exact": sum(r["exact"] for r in records),
+        "least_squares_minima": n_acc - sum(r["exact"] for r in records),
+        "errors": len(errors), "error_messages": sorted({r["message"] for r in errors})[:10],
+        "distinct_solutions": len(sols), "defect_free": sum(s.defect_free for s in sols),
+        "baseline": {"solution": base_row, "accepted": bool(base.get("accepted")),
+                     "exact": bool(base.get("exact")), "design": baseline},
+        "discovery": [list(r) for r in disc if r[0] in _checkpoints(starts)],
+        "proofs": {s.id: s.proof["ok"] for s in sols if s.proof is not None},
+    }
+    # run facts that legitimately differ between runs go to run.json, not into the atlas itself
+    (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_json(stage / "run.json", {"workers": n_workers, "elapsed_s": elapsed, "solve_s": t_solve,
+                                    "starts_per_s": starts / max(t_solve, 1e-9)})
+    summary["_elapsed"], summary["_workers"] = elapsed, n_workers
+    return summary
+
+
+def _checkpoints(n: int) -> set[int]:
+    pts = {n}
+    k = 1
+    while k < n:
+        pts.add(k)
+        k *= 2
+    return pts
+
+
+def _print(summary: dict[str, Any], sols, log) -> None:
+    log(f"natsynth explore: {summary['starts']} starts (seed {summary['seed']}, {summary['_workers']} workers, "
+        f"{summary['_elapsed']:.1f} s): {summary['accepted']} converged, {summary['exact']} exact, "
+        f"{summary['errors']} raised")
+    log(f"  distinct exact solutions: {summary['distinct_solutions']}; defect-free for the declared input: "
+        f"{summary['defect_free']}")
+    b = summary["baseline"]
+    log("  baseline (the spec's own start): " + (f"solution #{b['solution']}" if b["solution"] else
+        "not among the exact solutions" if b["accepted"] else "did not converge"))
+    log("  discovery (starts: distinct): " + ", ".join(f"{a}: {d}" for a, d, _ in summary["discovery"]))
+    for s in sols:
+        d0 = (s.flags.get("drives") or [{}])[0]
+        other = "; ".join(f"{d['drive']} {'+'.join(d['defects']) or 'ok'}" for d in s.flags.get("drives", [])[1:])
+        proof = "" if s.proof is None else f"  MuJoCo {'PASS' if s.proof['ok'] else 'FAIL'}"
+        log(f"  #{s.id:<3} ×{s.count:<5} {'+'.join(d0.get('defects', [])) or 'defect-free':<22} "
+            f"{s.flags.get('grashof', 'n/a'):<28} μmin {s.flags.get('min_transmission_deg', math.nan):6.2f}°  "
+            f"other input: {other or 'n/a'}{proof}" + (f"  (mirror of #{s.mirror_of})" if s.mirror_of else ""))
+    log(f"DEFECT-FREE: {summary['defect_free']} of {summary['distinct_solutions']} distinct exact solutions")

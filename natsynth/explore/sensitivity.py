@@ -1,0 +1,124 @@
+"""``natsynth sensitivity``: which hardpoint coordinate (or design variable) moves camber, toe and
+the wheel-centre track most, per mm, at full bump and rebound — by the implicit function theorem
+(:mod:`synth.sensitivity`) on the synthesised design of a spec with a ``[wheel]`` section."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from synth.cli import CLIError
+from synth.kinematics import Drive
+from synth.model import Model
+from synth.sensitivity import WheelSensitivity, wheel_sensitivity
+
+from .work import _accepted
+
+TO_MM = {"m": 1000.0, "mm": 1.0, "cm": 10.0}
+
+
+def length_to_mm(model: Model) -> float:
+    return TO_MM.get(str(model.meta.get("units", "m")), 1000.0)
+
+
+def nominal(model: Model, spec: str) -> tuple[Model, dict[str, float], dict[str, dict[str, list[float]]]]:
+    """The spec's design, synthesised by its own strategy (the motion strategy may replace the model)."""
+    from synth.solve import synthesize
+
+    r = synthesize(model)
+    if not _accepted(r):
+        raise CLIError(f"{spec}: synthesis did not converge ({r.message}); no sensitivities of an unsolved design", 1)
+    if r.strategy is not None and getattr(r.strategy, "model", None) is not None:
+        model = r.strategy.model
+    return model, r.design, r.coordinates
+
+
+def stations(model: Model, pose: dict[str, list[float]], drive: Drive, travel_mm: float, points: int) -> np.ndarray:
+    """Wheel-centre heights from −travel to +travel around the reference pose (model units)."""
+    ref = drive.value(pose)
+    return ref + np.linspace(-travel_mm, travel_mm, points) / length_to_mm(model)
+
+
+def wheel_setup(model: Model, spec: str) -> tuple[str, str, str, Drive]:
+    w = model.meta.get("wheel")
+    if not w:
+        raise CLIError(f"{spec}: wheel: missing (camber and toe need [wheel] centre, axis_point, side)")
+    d = model.meta.get("drive", {})
+    if d.get("kind") != "coordinate":
+        raise CLIError(f"{spec}: drive.kind: a wheel sweep needs a coordinate drive (wheel-centre height)")
+    return w["centre"], w["axis_point"], w.get("side", "left"), Drive.from_meta(d)
+
+
+def compute(model: Model, spec: str, travel_mm: float = 100.0, points: int = 21) -> tuple[WheelSensitivity, float]:
+    """Nominal design and its wheel sensitivities; returns (sensitivities, length unit → mm)."""
+    from ..pipeline import reference_pp
+
+    if not (0 < travel_mm <= 1e4) or not math.isfinite(travel_mm):
+        raise CLIError(f"--travel {travel_mm}: expected a positive travel in mm")
+    if not 2 <= points <= 10_000:
+        raise CLIError(f"--points {points}: expected 2 to 10000")
+    centre, axis_point, side, drive = wheel_setup(model, spec)
+    model, design, coords = nominal(model, spec)
+    pose = coords[reference_pp(model)]
+    values = stations(model, pose, drive, travel_mm, points)
+    try:
+        ws = wheel_sensitivity(model, design, pose, drive, values, centre, axis_point, side)
+    except ValueError as e:
+        raise CLIError(f"{spec}: {e}", 1) from None
+    return ws, length_to_mm(model)
+
+
+def ranking(ws: WheelSensitivity, to_mm: float) -> list[dict[str, Any]]:
+    """Per parameter: d camber, d toe (deg per mm of the parameter) and d track (mm per mm) at full
+    rebound (first station) and full bump (last station). Parameters that are not lengths (knuckle
+    coefficients, dot products) are per unit of the parameter."""
+    rows = []
+    for j, p in enumerate(ws.parameters):
+        per = 1.0 / to_mm if _is_length(p) else 1.0
+        rows.append({"parameter": p, "unit": "per mm" if _is_length(p) else "per unit",
+                     "camber_deg_bump": math.degrees(ws.d_camber[-1, j]) * per,
+                     "toe_deg_bump": math.degrees(ws.d_toe[-1, j]) * per,
+                     "track_mm_bump": ws.d_lateral[-1, j] * to_mm * per,
+                     "camber_deg_rebound": math.degrees(ws.d_camber[0, j]) * per,
+                     "toe_deg_rebound": math.degrees(ws.d_toe[0, j]) * per,
+                     "track_mm_rebound": ws.d_lateral[0, j] * to_mm * per})
+    return rows
+
+
+def _is_length(p: str) -> bool:
+    return "." in p or p.startswith("L")
+
+
+def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float = 100.0, points: int = 21) -> int:
+    from .plots import bars_png
+
+    ws, to_mm = compute(model, spec, travel_mm, points)
+    rows = ranking(ws, to_mm)
+    hard = [r for r in rows if r["unit"] == "per mm"]
+    print(f"natsynth sensitivity: {model.name}, {len(ws.parameters)} parameters, {points} stations over "
+          f"±{travel_mm:g} mm (implicit function theorem at the synthesised design)")
+    for metric, label in (("camber_deg_bump", "camber at full bump, deg per mm"),
+                          ("toe_deg_bump", "toe at full bump, deg per mm")):
+        print(f"  {label} (largest first):")
+        for r in sorted(hard, key=lambda r: -abs(r[metric]))[:8]:
+            print(f"    {r['parameter']:<10} {r[metric]:+.6f}")
+    if out:
+        d = Path(out)
+        d.mkdir(parents=True, exist_ok=True)
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        w.writeheader()
+        for r in sorted(rows, key=lambda r: -abs(r["camber_deg_bump"])):
+            w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
+        from synth.io import atomic_write_text
+
+        atomic_write_text(d / "sensitivity.csv", buf.getvalue())
+        bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
+        bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
+        print(f"  wrote {d / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")
+    return 0

@@ -1,0 +1,112 @@
+"""Multi-start sample space: scrambled Sobol points in a box of design variables and start positions.
+
+The box has one dimension per free design variable and one per coordinate of every moving entity
+(one start position shared by all precision points, as the paper starts Example 1):
+
+* a design variable's box is its bounds; an unbounded side reaches ``spread`` × max(|v₀|, 0.1 ×
+  size) beyond the start value v₀ (size = the extent of the known points), so a length of 10
+  explores [0, 20] with the default spread 1;
+* a moving point's box is the box of the known points (fixed points, prescribed targets, the
+  start positions) enlarged by ``spread`` / 2 × its extent on every side: where a linkage that
+  reaches those points can have its joints.
+
+Moving unit vectors start at a random direction (normalised box sample).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from synth.model import Model
+
+#: starts beyond this are refused (a typo like --starts 2e9 must not queue a day of work)
+MAX_STARTS = 1_000_000
+
+
+@dataclass
+class StartBox:
+    """Lower/upper corner of the sample box and what each dimension sets."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    names: list[str]  # "design:NAME" or "entity:NAME:k"
+    size: float       # extent of the known points (length unit)
+
+    @property
+    def dim(self) -> int:
+        return len(self.names)
+
+
+def known_points(model: Model) -> np.ndarray:
+    """Every point the spec states: fixed points (design-variable coordinates at their start
+    values), prescribed targets at every precision point, and the moving points' start values."""
+    rows = []
+    for e in model.entities.values():
+        if e.vector:
+            continue
+        if e.kind == "fixed":
+            rows.append([model.design[c].value if isinstance(c, str) else float(c) for c in e.value])
+        else:
+            rows.extend(np.asarray(v, float) for v in e.initial.values())
+    return np.array(rows, float)
+
+
+def start_box(model: Model, spread: float = 1.0) -> StartBox:
+    """The sample box of ``model`` (see the module docstring)."""
+    pts = known_points(model)
+    lo_p, hi_p = pts.min(axis=0), pts.max(axis=0)
+    size = max(float((hi_p - lo_p).max()), 1e-12)
+    ext = np.maximum(hi_p - lo_p, 0.1 * size)
+    lower, upper, names = [], [], []
+    for v in model.design.values():
+        if v.fixed:
+            continue
+        reach = spread * max(abs(v.value), 0.1 * size)
+        lower.append(v.lower if math.isfinite(v.lower) else v.value - reach)
+        upper.append(v.upper if math.isfinite(v.upper) else v.value + reach)
+        names.append(f"design:{v.name}")
+    for e in model.entities.values():
+        if e.kind != "moving":
+            continue
+        for k in range(model.dim):
+            if e.vector:
+                lower.append(-1.0)
+                upper.append(1.0)
+            else:
+                lower.append(lo_p[k] - 0.5 * spread * ext[k])
+                upper.append(hi_p[k] + 0.5 * spread * ext[k])
+            names.append(f"entity:{e.name}:{k}")
+    return StartBox(np.array(lower), np.array(upper), names, size)
+
+
+def sobol_starts(box: StartBox, n: int, seed: int) -> np.ndarray:
+    """``n`` scrambled Sobol points in ``box`` (rows); the same (n, seed) always gives the same rows."""
+    from scipy.stats import qmc
+
+    if box.dim == 0:
+        return np.zeros((n, 0))
+    u = qmc.Sobol(d=box.dim, scramble=True, seed=seed).random(n)
+    return box.lower + u * (box.upper - box.lower)
+
+
+def start_model(model: Model, box: StartBox, row: np.ndarray) -> Model:
+    """A copy of ``model`` whose start values are the sample ``row``."""
+    m = model.copy()
+    by_entity: dict[str, np.ndarray] = {}
+    for name, v in zip(box.names, row):
+        tag, _, rest = name.partition(":")
+        if tag == "design":
+            m.design[rest].value = float(v)
+        else:
+            ent, _, k = rest.rpartition(":")
+            by_entity.setdefault(ent, np.zeros(model.dim))[int(k)] = v
+    for ent, c in by_entity.items():
+        e = m.entities[ent]
+        if e.vector:
+            c = c / max(float(np.linalg.norm(c)), 1e-12)
+        for pp in m.precision_points:
+            e.initial[pp] = c.copy()
+    return m

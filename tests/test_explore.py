@@ -1,0 +1,199 @@
+"""natsynth explore: Sobol starts, merging, classification, the Dask run (two-process LocalCluster),
+determinism across worker counts, a worker killed mid-run, bad input."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from natsynth.cli import main
+from natsynth.explore import atlas, work
+from natsynth.explore.starts import sobol_starts, start_box, start_model
+from natsynth.explore.topology import four_bar, grashof, ground_drives
+from synth.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = ROOT / "examples" / "fourbar_path.toml"
+STARTS = 12
+
+
+@pytest.fixture(scope="module")
+def model():
+    return load_spec(SPEC)
+
+
+def test_start_box_covers_bounds_and_known_points(model):
+    box = start_box(model)
+    assert box.names[:6] == [f"design:{n}" for n in model.design]
+    i = box.names.index("design:L1A")
+    assert box.lower[i] == pytest.approx(0.0) and box.upper[i] == pytest.approx(2 * 10.44)
+    j = box.names.index("entity:1:0")
+    assert box.lower[j] < 0.0 and box.upper[j] > 10.0  # around A, B and the targets
+    rows = sobol_starts(box, 8, 3)
+    assert np.array_equal(rows, sobol_starts(box, 8, 3))
+    assert not np.array_equal(rows, sobol_starts(box, 8, 4))
+    assert np.all(rows >= box.lower) and np.all(rows <= box.upper)
+    m = start_model(model, box, rows[0])
+    assert m.design["L12"].value == rows[0][box.names.index("design:L12")]
+    assert np.allclose(m.entities["2"].initial["5"], rows[0][[box.names.index("entity:2:0"),
+                                                              box.names.index("entity:2:1")]])
+    assert model.design["L12"].value == 5.39  # the spec's model is not touched
+
+
+def test_topology_of_the_four_bar(model):
+    d = ground_drives(model)
+    assert [(g.pivot, g.point) for g in d] == [("A", "1"), ("B", "2")]
+    fb = four_bar(model)
+    assert (fb.A, fb.p1, fb.p2, fb.B) == ("A", "1", "2", "B")
+    assert grashof({"ground": 10, "input": 2, "coupler": 9, "output": 8}) == "Grashof crank-rocker"
+    assert grashof({"ground": 2, "input": 10, "coupler": 9, "output": 8}) == "Grashof double crank"
+    assert grashof({"ground": 10, "input": 9, "coupler": 2.5, "output": 8.8}) == "Grashof double rocker"
+    assert grashof({"ground": 10, "input": 6, "coupler": 5, "output": 7}).startswith("non-Grashof")
+
+
+def test_merge_is_order_and_tolerance_aware():
+    def rec(i, key, exact=True):
+        return {"start": i, "exact": exact, "key": key, "design": {"a": key[0]}, "coordinates": {}, "size": 10.0}
+    recs = [rec(3, [1.0, 2.0]), rec(0, [1.0 + 1e-9, 2.0]), rec(1, [5.0, 2.0]), rec(2, [9.0, 9.0], exact=False)]
+    sols, which = atlas.merge(recs, tol=1e-6)
+    assert len(sols) == 2
+    assert sols[0].first_start == 0 and sols[0].starts == [0, 3]
+    assert which == [0, 1, None, 0]
+    assert atlas.discovery(which, sols) == [(1, 1, 0), (2, 2, 0), (3, 2, 0), (4, 2, 0)]
+    sols2, _ = atlas.merge(recs, tol=1e-12)
+    assert len(sols2) == 3
+
+
+def test_paper_design_is_classified_with_its_branch_defect(model):
+    from synth.solve import synthesize
+
+    r = synthesize(model)
+    f = work.classify(model, r.design, r.coordinates)
+    d0, d1 = f["drives"]
+    assert d0["drive"] == "A-1" and d0["defects"] == ["branch"]
+    assert d0["branches"] == [0, 0, 0, 0, 1] and len(d0["limits_deg"]) == 2
+    assert d1["drive"] == "B-2" and not d1["ok"]
+    assert f["grashof"] == "Grashof double rocker"
+    assert 0 < f["min_transmission_deg"] < 90
+    assert f["link_ratio"] == pytest.approx(10.0 / 2.5017144870988592, rel=1e-6)
+    assert len(f["curve"]) > 50
+
+
+def test_a_start_that_raises_is_recorded(model, monkeypatch):
+    import synth.solve
+
+    def boom(*a, **k):
+        raise np.linalg.LinAlgError("singular")
+    monkeypatch.setattr(synth.solve, "synthesize", boom)
+    box = start_box(model)
+    recs = work.solve_batch(model, box, sobol_starts(box, 2, 0), 10)
+    assert [r["start"] for r in recs] == [10, 11]
+    assert all(r["status"] == "error" and "singular" in r["message"] for r in recs)
+
+
+# -- the Dask runs ------------------------------------------------------------------------------
+def _explore(model, out, **kw):
+    from natsynth.explore.explore import explore
+
+    lines: list[str] = []
+    s = explore(model, str(SPEC), str(out), STARTS, seed=7, log=lines.append, **kw)
+    return s, lines
+
+
+@pytest.fixture(scope="module")
+def two_workers(model, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ex") / "two"
+    s, lines = _explore(model, out, workers=2, batch=2, prove=1)
+    return out, s, lines
+
+
+def test_two_worker_run_writes_a_complete_atlas(two_workers):
+    out, s, lines = two_workers
+    assert sorted(p.name for p in out.iterdir()) == ["atlas.png", "discovery.csv", "proofs", "run.json",
+                                                      "solutions.csv", "summary.json"]
+    rows = (out / "solutions.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    assert head[:4] == ["id", "starts_found", "first_start", "defect_free"]
+    assert {"L1A", "L12", "L2B", "L13", "L23", "W", "grashof", "mirror_of"} <= set(head)
+    assert len(rows) - 1 == s["distinct_solutions"] >= 1
+    assert sum(int(r.split(",")[1]) for r in rows[1:]) == s["exact"]
+    assert (out / "discovery.csv").read_text().splitlines()[-1].startswith(f"{STARTS},{s['distinct_solutions']},")
+    assert any(line.startswith("DEFECT-FREE:") for line in lines)
+    proof = next((out / "proofs").iterdir())
+    assert (proof / "model.xml").read_text().startswith("<mujoco")
+    assert (out / "atlas.png").stat().st_size > 5000
+    # nothing left behind next to --out
+    assert [p.name for p in out.parent.iterdir()] == ["two"]
+
+
+def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):
+    out2, s2, _ = two_workers
+    out1 = tmp_path / "one"
+    s1, _ = _explore(model, out1, workers=1, batch=5, prove=1)
+    for f in ("solutions.csv", "discovery.csv", "summary.json"):
+        assert (out1 / f).read_text() == (out2 / f).read_text(), f
+
+
+def test_a_killed_worker_is_replaced_and_the_atlas_is_complete(model, two_workers, tmp_path):
+    """A worker process killed mid-run: distributed re-runs its tasks, the atlas is the same."""
+    from distributed import Client, LocalCluster
+
+    out2, _, _ = two_workers
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=50)
+    try:
+        with Client(cluster) as c:
+            pids = list(c.run(os.getpid).values())
+            result: dict = {}
+            t = threading.Thread(target=lambda: result.update(s=_explore(
+                model, tmp_path / "killed", scheduler=cluster.scheduler_address, batch=1, prove=1)))
+            t.start()
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:  # kill once tasks are running on the workers
+                if any(c.processing().values()):
+                    break
+                time.sleep(0.05)
+            time.sleep(0.5)
+            os.kill(pids[0], signal.SIGKILL)
+            t.join(300)
+            assert not t.is_alive()
+            assert pids[0] not in c.run(os.getpid).values()
+    finally:
+        cluster.close()
+    for f in ("solutions.csv", "discovery.csv"):
+        assert (tmp_path / "killed" / f).read_text() == (out2 / f).read_text(), f
+
+
+# -- bad input: one line, exit 2 ----------------------------------------------------------------
+@pytest.mark.parametrize("args, word", [
+    (["explore", "nope.toml", "--starts", "5", "--out", "X"], "file not found"),
+    (["explore", str(SPEC), "--starts", "0", "--out", "X"], "--starts 0"),
+    (["explore", str(SPEC), "--starts", "-4", "--out", "X"], "--starts -4"),
+    (["explore", str(SPEC), "--starts", "2000000000", "--out", "X"], "--starts 2000000000"),
+    (["explore", str(SPEC), "--starts", "5", "--workers", "0", "--out", "X"], "--workers 0"),
+    (["explore", str(SPEC), "--starts", "5", "--scheduler", "nonsense", "--out", "X"], "--scheduler"),
+    (["explore", str(SPEC), "--starts", "5", "--out", "/proc/natsynth/out"], "--out"),
+])
+def test_bad_input_is_one_line_exit_2(args, word, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0], err
+    assert not (tmp_path / "X").exists()
+
+
+def test_unreachable_scheduler_is_one_line_exit_2(capsys, tmp_path):
+    t0 = time.monotonic()
+    code = main(["explore", str(SPEC), "--starts", "5", "--scheduler", "tcp://127.0.0.1:9", "--out",
+                 str(tmp_path / "o")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot reach the scheduler" in err[0]
+    assert time.monotonic() - t0 < 60
+    assert not (tmp_path / "o").exists()

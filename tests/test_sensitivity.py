@@ -1,0 +1,103 @@
+"""Implicit-function-theorem sensitivities against central finite differences of re-solved
+kinematic analyses (five-link, camber / toe / wheel-centre y at ±100 mm travel)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synth.kinematics import Analysis, Drive
+from synth.sensitivity import parameter_slots, wheel_sensitivity
+from synth.spec import load_spec
+from synth.wheel import wheel_angles
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = ROOT / "examples" / "five_link.toml"
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    from synth.solve import synthesize
+
+    model = load_spec(SPEC)
+    r = synthesize(model)
+    drive = Drive.from_meta(model.meta["drive"])
+    pose = r.coordinates["2"]
+    values = drive.value(pose) + np.array([-0.1, 0.0, 0.1])
+    ws = wheel_sensitivity(model, r.design, pose, drive, values, "11", "12", "left")
+    return model, r.design, pose, drive, values, ws
+
+
+def _solve_tight(an: Analysis, v: float, q: np.ndarray) -> np.ndarray:
+    q, _ = an.solve(v, q)
+    q, _ = an.solve(v, q, tol=1e-30, max_iter=4)  # Newton to round-off: FD needs every digit
+    return q
+
+
+def _metrics(model, design, pose, drive, values, qs, change: tuple[str, float]) -> np.ndarray:
+    """Camber, toe, y11 at ``values`` of the model with one parameter changed, re-solved from the
+    nominal configurations."""
+    name, dv = change
+    m = model.copy()
+    d = dict(design)
+    if "." in name:
+        p, ax = name.split(".")
+        m.entities[p].value["xyz".index(ax)] += dv
+    else:
+        d[name] += dv
+    an = Analysis(m, d, pose, drive)
+    out = []
+    for v, q in zip(values, qs):
+        z = an.problem.z(_solve_tight(an, v, q))
+        c = z[an.problem.layout.entity_index["11"][0]]
+        a = z[an.problem.layout.entity_index["12"][0]]
+        cam, toe = wheel_angles(c, a, "left")
+        out.append([float(cam), float(toe), c[1]])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("param", ["1.x", "3.z", "5.y", "L3_8", "c7_2", "D6_9"])
+def test_ift_matches_central_differences(nominal, param):
+    model, design, pose, drive, values, ws = nominal
+    j = ws.parameters.index(param)
+    # lengths: 10 µm; dot products (m²) and coefficients: 1e-6 of their value
+    # (FD truncation ~ h²: the knuckle dot products curve hard)
+    h = 1e-5 if "." in param or param.startswith("L") else 1e-6 * abs(design[param])
+    fd = (_metrics(model, design, pose, drive, values, ws.q, (param, h))
+          - _metrics(model, design, pose, drive, values, ws.q, (param, -h))) / (2 * h)
+    ift = np.stack([ws.d_camber[:, j], ws.d_toe[:, j], ws.d_lateral[:, j]], axis=1)
+    scale = np.abs(ift).max(axis=0)
+    # 1e-6 relative to the largest derivative of that metric over the travel
+    assert np.all(np.abs(fd - ift) <= 1e-6 * scale), (param, fd, ift)
+
+
+def test_nominal_curves_match_the_wheel_module(nominal):
+    model, design, pose, drive, values, ws = nominal
+    an = Analysis(model, design, pose, drive)
+    z = an.problem.z(ws.q[-1])
+    cam, toe = wheel_angles(z[an.problem.layout.entity_index["11"][0]], z[an.problem.layout.entity_index["12"][0]])
+    assert abs(cam - ws.camber[-1]) < 1e-12 and abs(toe - ws.toe[-1]) < 1e-12
+
+
+def test_every_hardpoint_coordinate_is_a_parameter(nominal):
+    model, design, pose, drive, values, ws = nominal
+    an = Analysis(model, design, pose, drive)
+    slots = parameter_slots(an)
+    assert {f"{p}.{a}" for p in "12345" for a in "xyz"} <= set(slots)
+    with pytest.raises(KeyError):
+        parameter_slots(an, ["nope.x"])
+
+
+def test_cli_ranks_and_writes(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "natsynth.cli", "sensitivity", str(SPEC), "--points", "5",
+                        "--out", str(tmp_path / "s")], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "camber at full bump" in r.stdout
+    lines = (tmp_path / "s" / "sensitivity.csv").read_text().splitlines()
+    assert lines[0].startswith("parameter,")
+    assert len(lines) > 15
+    assert (tmp_path / "s" / "sensitivity_camber.png").stat().st_size > 1000
