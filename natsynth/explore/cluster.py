@@ -97,7 +97,9 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
     """
     from distributed import as_completed
 
-    sh = [c.scatter(v, broadcast=True) for v in (shared or {}).values()]
+    # hash=False: a content-hashed key would be shared with an earlier call's scatter of the same
+    # value, whose release can then cancel this call's tasks ("lost dependencies")
+    sh = [c.scatter(v, broadcast=True, hash=False) for v in (shared or {}).values()]
     futs = [c.submit(fn, *sh, *a, retries=retries, pure=False) for a in args]
     index = {f.key: i for i, f in enumerate(futs)}
     out: list[Any] = [None] * len(futs)
@@ -105,8 +107,14 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
     try:
         for f in as_completed(futs):
             i = index[f.key]
-            out[i] = f.result()
+            try:
+                out[i] = f.result()
+            except Exception as e:  # after the retries: one line, not a traceback from the cluster
+                raise CLIError(f"{label}: task {i} failed on the cluster after {retries} retries: "
+                               f"{type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}", 1) from None
             bar.update(weights[i] if weights else 1)
     finally:
         bar.close()
+        for f in futs + sh:
+            f.release()
     return out

@@ -88,7 +88,11 @@ def sobol_starts(box: StartBox, n: int, seed: int) -> np.ndarray:
 
     if box.dim == 0:
         return np.zeros((n, 0))
-    u = qmc.Sobol(d=box.dim, scramble=True, seed=seed).random(n)
+    import warnings
+
+    with warnings.catch_warnings():  # n need not be a power of 2: the balance warning is noise here
+        warnings.simplefilter("ignore", UserWarning)
+        u = qmc.Sobol(d=box.dim, scramble=True, seed=seed).random(n)
     return box.lower + u * (box.upper - box.lower)
 
 
