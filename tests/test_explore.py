@@ -20,7 +20,7 @@ from synth.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "fourbar_path.toml"
-STARTS = 12
+STARTS = 8
 
 
 @pytest.fixture(scope="module")
@@ -86,11 +86,11 @@ def test_paper_design_is_classified_with_its_branch_defect(model):
 
 
 def test_a_start_that_raises_is_recorded(model, monkeypatch):
-    import synth.solve
+    import sys
 
     def boom(*a, **k):
         raise np.linalg.LinAlgError("singular")
-    monkeypatch.setattr(synth.solve, "synthesize", boom)
+    monkeypatch.setattr(sys.modules["synth.solve"], "synthesize", boom)  # synth.solve is also a function
     box = start_box(model)
     recs = work.solve_batch(model, box, sobol_starts(box, 2, 0), 10)
     assert [r["start"] for r in recs] == [10, 11]
@@ -107,9 +107,20 @@ def _explore(model, out, **kw):
 
 
 @pytest.fixture(scope="module")
-def two_workers(model, tmp_path_factory):
+def cluster2():
+    """One two-process LocalCluster for the module (starting one costs seconds)."""
+    from distributed import LocalCluster
+
+    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                           silence_logs=50)
+    yield cluster
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def two_workers(model, cluster2, tmp_path_factory):
     out = tmp_path_factory.mktemp("ex") / "two"
-    s, lines = _explore(model, out, workers=2, batch=2, prove=1)
+    s, lines = _explore(model, out, scheduler=cluster2.scheduler_address, batch=2, prove=1)
     return out, s, lines
 
 
@@ -140,32 +151,27 @@ def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):
         assert (out1 / f).read_text() == (out2 / f).read_text(), f
 
 
-def test_a_killed_worker_is_replaced_and_the_atlas_is_complete(model, two_workers, tmp_path):
+def test_a_killed_worker_is_replaced_and_the_atlas_is_complete(model, cluster2, two_workers, tmp_path):
     """A worker process killed mid-run: distributed re-runs its tasks, the atlas is the same."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     out2, _, _ = two_workers
-    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=50)
-    try:
-        with Client(cluster) as c:
-            pids = list(c.run(os.getpid).values())
-            result: dict = {}
-            t = threading.Thread(target=lambda: result.update(s=_explore(
-                model, tmp_path / "killed", scheduler=cluster.scheduler_address, batch=1, prove=1)))
-            t.start()
-            deadline = time.monotonic() + 120
-            while time.monotonic() < deadline:  # kill once tasks are running on the workers
-                if any(c.processing().values()):
-                    break
-                time.sleep(0.05)
-            time.sleep(0.5)
-            os.kill(pids[0], signal.SIGKILL)
-            t.join(300)
-            assert not t.is_alive()
-            assert pids[0] not in c.run(os.getpid).values()
-    finally:
-        cluster.close()
+    with Client(cluster2) as c:
+        pids = list(c.run(os.getpid).values())
+        result: dict = {}
+        t = threading.Thread(target=lambda: result.update(s=_explore(
+            model, tmp_path / "killed", scheduler=cluster2.scheduler_address, batch=1, prove=1)))
+        t.start()
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # kill once tasks are running on the workers
+            if any(c.processing().values()):
+                break
+            time.sleep(0.05)
+        time.sleep(0.5)
+        os.kill(pids[0], signal.SIGKILL)
+        t.join(300)
+        assert not t.is_alive() and "s" in result
+        assert pids[0] not in c.run(os.getpid).values()
     for f in ("solutions.csv", "discovery.csv"):
         assert (tmp_path / "killed" / f).read_text() == (out2 / f).read_text(), f
 

@@ -25,18 +25,20 @@ def _count(v: int, option: str, hi: int) -> int:
 
 
 def writable_out(out: str) -> Path:
-    """``--out`` must be a folder we can create and replace: checked before any work starts."""
+    """``--out`` must be a folder we can create and replace: tried (a temporary file in its
+    parent) before any work starts, since permission bits say little when running as root."""
+    import tempfile
+
     p = Path(out).resolve()
     if p.exists() and not p.is_dir():
         raise CLIError(f"--out {out}: exists and is not a folder")
-    parent = p.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise CLIError(f"--out {out}: cannot write in {parent}")
-    p.parent.mkdir(parents=True, exist_ok=True)
-    if not os.access(p.parent, os.W_OK):
-        raise CLIError(f"--out {out}: cannot write in {p.parent}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.probe-", dir=p.parent)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise CLIError(f"--out {out}: cannot write in {p.parent} ({e.strerror or e})") from None
     return p
 
 

@@ -51,7 +51,7 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
         return
     n = workers or default_workers()
     env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=50, env=env)
     c = Client(cluster)
     try:
@@ -97,9 +97,10 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
     """
     from distributed import as_completed
 
-    # hash=False: a content-hashed key would be shared with an earlier call's scatter of the same
-    # value, whose release can then cancel this call's tasks ("lost dependencies")
-    sh = [c.scatter(v, broadcast=True, hash=False) for v in (shared or {}).values()]
+    # shared values travel inside every task rather than scattered once: a scattered value lives on
+    # workers only, so a worker killed mid-run could take the only copy with it (and a broadcast
+    # scatter to a dying worker fails); the model is a few kB against batches of many starts
+    sh = list((shared or {}).values())
     futs = [c.submit(fn, *sh, *a, retries=retries, pure=False) for a in args]
     index = {f.key: i for i, f in enumerate(futs)}
     out: list[Any] = [None] * len(futs)
@@ -115,6 +116,6 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
             bar.update(weights[i] if weights else 1)
     finally:
         bar.close()
-        for f in futs + sh:
+        for f in futs:
             f.release()
     return out

@@ -113,7 +113,7 @@ def _write(stage: Path, model, spec, records, sols, in_start_order, which, base,
     errors = [r for r in records if r["status"] == "error"]
     base_row = next((s.id for s in sols if baseline and atlas.baseline_distance(s, baseline) <= 1e-6), None)
     summary = {
-        "spec": str(Path(spec).resolve()), "seed": seed, "starts": starts, "batch": batch,
+        "spec": str(Path(spec).resolve()), "seed": seed, "starts": starts,
         "accepted": n_acc, "exact": sum(r["exact"] for r in records),
         "least_squares_minima": n_acc - sum(r["exact"] for r in records),
         "errors": len(errors), "error_messages": sorted({r["message"] for r in errors})[:10],
@@ -125,7 +125,7 @@ def _write(stage: Path, model, spec, records, sols, in_start_order, which, base,
     }
     # run facts that legitimately differ between runs go to run.json, not into the atlas itself
     (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    write_json(stage / "run.json", {"workers": n_workers, "elapsed_s": elapsed, "solve_s": t_solve,
+    write_json(stage / "run.json", {"workers": n_workers, "batch": batch, "elapsed_s": elapsed, "solve_s": t_solve,
                                     "starts_per_s": starts / max(t_solve, 1e-9)})
     summary["_elapsed"], summary["_workers"] = elapsed, n_workers
     return summary
