@@ -101,3 +101,56 @@ def test_cli_ranks_and_writes(tmp_path):
     assert lines[0].startswith("parameter,")
     assert len(lines) > 15
     assert (tmp_path / "s" / "sensitivity_camber.png").stat().st_size > 1000
+
+
+# -- tolerance Monte Carlo --------------------------------------------------------------------
+def test_small_perturbations_follow_the_linearisation(nominal):
+    """A 0.01 mm hardpoint move changes camber / toe / y11 as the IFT derivatives say (to 1e-3 of
+    the change itself: the remainder is second order)."""
+    from natsynth.explore.montecarlo import draw, evaluate
+
+    model, design, pose, drive, values, ws = nominal
+    names = ["1.x", "3.z", "5.y"]
+    tol = {n: 1e-5 for n in names}
+    deltas = draw(tol, "uniform", 3, seed=1)
+    recs = evaluate(model, design, pose, drive, values, ("11", "12", "left"), names, deltas, 0)
+    jj = [ws.parameters.index(n) for n in names]
+    for r, d in zip(recs, deltas):
+        assert r["ok"], r
+        for key, nom, der in (("camber", ws.camber, ws.d_camber), ("toe", ws.toe, ws.d_toe),
+                              ("y", ws.lateral, ws.d_lateral)):
+            change = der[:, jj] @ d
+            assert np.all(np.abs(np.array(r[key]) - nom - change) <= 1e-3 * np.abs(change).max()), key
+
+
+def test_a_sample_that_does_not_assemble_is_counted(nominal):
+    from natsynth.explore.montecarlo import evaluate
+
+    model, design, pose, drive, values, ws = nominal
+    recs = evaluate(model, design, pose, drive, values, ("11", "12", "left"), ["3.y"],
+                    np.array([[0.0], [0.5]]), 10)  # 0.5 m: rod 3-8 cannot reach the knuckle
+    assert recs[0]["ok"] and not recs[1]["ok"]
+    assert recs[1]["sample"] == 11 and recs[1]["reason"]
+
+
+@pytest.mark.parametrize("items, word", [
+    (["9=1"], "not a fixed point"), (["1.q=1"], "axis"), (["1=-2"], "positive"), (["1=abc"], "number"),
+    (["1=nan"], "positive"), ([], "at least one"),
+])
+def test_bad_tolerances_are_one_line(items, word):
+    from natsynth.explore.montecarlo import parse_tolerances
+    from synth.cli import CLIError
+
+    with pytest.raises(CLIError) as e:
+        parse_tolerances(load_spec(SPEC), items, None)
+    assert word in str(e.value) and "\n" not in str(e.value)
+
+
+def test_tolerances_per_point_and_per_coordinate(tmp_path):
+    from natsynth.explore.montecarlo import parse_tolerances
+
+    t = parse_tolerances(load_spec(SPEC), ["1=0.5", "3.z=2"], None)
+    assert t == {"1.x": 0.0005, "1.y": 0.0005, "1.z": 0.0005, "3.z": 0.002}
+    f = tmp_path / "tol.toml"
+    f.write_text('[tolerance]\n"2" = 1.0\n')
+    assert parse_tolerances(load_spec(SPEC), None, str(f)) == {"2.x": 0.001, "2.y": 0.001, "2.z": 0.001}
