@@ -203,3 +203,29 @@ def test_unreachable_scheduler_is_one_line_exit_2(capsys, tmp_path):
     assert len(err) == 1 and "cannot reach the scheduler" in err[0]
     assert time.monotonic() - t0 < 60
     assert not (tmp_path / "o").exists()
+
+
+def test_montecarlo_on_the_cluster_counts_every_sample(cluster2, tmp_path):
+    from natsynth.explore.montecarlo import run_montecarlo
+
+    five = ROOT / "examples" / "five_link.toml"
+    lines: list[str] = []
+    tol = {"3.y": 0.5, "1.z": 0.001}  # 500 mm on 3.y: some samples cannot assemble
+    code = run_montecarlo(load_spec(five), str(five), str(tmp_path / "mc"), tol, "uniform", 6, seed=2,
+                          scheduler=cluster2.scheduler_address, points=3, log=lines.append)
+    assert code == 0
+    text = "\n".join(lines)
+    ok = int(text.split("assembled and swept: ")[1].split(";")[0])
+    failed = int(text.split("FAILED: ")[1].split()[0])
+    assert ok + failed == 6 and failed >= 1
+    rows = (tmp_path / "mc" / "failed_samples.csv").read_text().splitlines()
+    assert len(rows) == 1 + failed
+    assert (tmp_path / "mc" / "montecarlo.csv").read_text().startswith("travel_mm,camber_deg_nominal")
+
+
+def test_montecarlo_bad_tolerance_is_one_line_exit_2(capsys):
+    five = ROOT / "examples" / "five_link.toml"
+    assert main(["montecarlo", str(five), "--tolerance", "6=1", "--samples", "4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a fixed point" in err[0]
+    assert main(["montecarlo", str(five), "--tolerance", "1=1", "--samples", "0"]) == 2

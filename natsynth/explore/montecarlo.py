@@ -169,7 +169,9 @@ def run_montecarlo(model: Model, spec: str, out: str | None, tol: dict[str, floa
                     "mc_std": S.std(axis=0, ddof=1) if len(S) > 1 else np.full(values.size, np.nan),
                     "mc_min": S.min(axis=0) if len(S) else np.full(values.size, np.nan),
                     "mc_max": S.max(axis=0) if len(S) else np.full(values.size, np.nan)}
-    tol_txt = ", ".join(f"{n}=±{v * to_mm:g} mm" for n, v in tol.items())
+    mm = sorted({round(v * to_mm, 9) for v in tol.values()})
+    tol_txt = (f"{len(tol)} hardpoint coordinates ±{mm[0]:g} mm" if len(mm) == 1 and len(tol) > 3
+               else ", ".join(f"{n}=±{v * to_mm:g} mm" for n, v in tol.items()))
     log(f"natsynth montecarlo: {model.name}, {samples} samples ({dist}; {tol_txt}), {n_workers} workers")
     log(f"  assembled and swept: {len(good)}; FAILED: {len(failed)}"
         + (f" (first: sample {failed[0]['sample']}: {failed[0]['reason']})" if failed else ""))
