@@ -44,6 +44,13 @@ def test_start_box_covers_bounds_and_known_points(model):
     assert np.allclose(m.entities["2"].initial["5"], rows[0][[box.names.index("entity:2:0"),
                                                               box.names.index("entity:2:1")]])
     assert model.design["L12"].value == 5.39  # the spec's model is not touched
+    ind = start_box(model, poses="independent")
+    assert ind.dim == 6 + 2 * 2 * 5 and "entity:2@4:1" in ind.names
+    r = sobol_starts(ind, 2, 0)[1]
+    m = start_model(model, ind, r)
+    cols = [ind.names.index("entity:2@4:0"), ind.names.index("entity:2@4:1")]
+    assert np.allclose(m.entities["2"].initial["4"], r[cols])
+    assert not np.allclose(m.entities["2"].initial["4"], m.entities["2"].initial["5"])
 
 
 def test_topology_of_the_four_bar(model):

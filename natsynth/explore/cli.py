@@ -68,7 +68,7 @@ def cmd_explore(args) -> int:
     writable_out(args.out)
     explore(model, args.spec, args.out, args.starts, seed=args.seed, workers=args.workers,
             scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
-            merge_tol=args.merge_tol)
+            merge_tol=args.merge_tol, poses=args.poses)
     return 0
 
 
@@ -109,6 +109,8 @@ def register(sub) -> None:
     e.add_argument("--prove", type=int, default=3, help="MJCF + MuJoCo proof for the best K (default 3)")
     e.add_argument("--spread", type=float, default=1.0,
                    help="sample box beyond unbounded variables and the known points (default 1)")
+    e.add_argument("--poses", choices=["shared", "independent"], default="shared",
+                   help="moving points' starts: one for all precision points (default) or one per precision point")
     e.add_argument("--merge-tol", type=float, default=1e-6, help="duplicate tolerance, relative to size")
     e.add_argument("--out", required=True, help="output folder (replaced as a whole)")
     e.set_defaults(func=cmd_explore)

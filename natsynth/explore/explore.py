@@ -34,9 +34,9 @@ def default_batch(n: int, workers: int) -> int:
 
 def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, workers: int | None = None,
             scheduler: str | None = None, batch: int | None = None, prove: int = 3, spread: float = 1.0,
-            merge_tol: float = 1e-6, log=print) -> dict[str, Any]:
+            merge_tol: float = 1e-6, poses: str = "shared", log=print) -> dict[str, Any]:
     """Run the atlas and write ``out`` (see the module docstring). Returns the summary dict."""
-    box = start_box(model, spread)
+    box = start_box(model, spread, poses)
     rows = sobol_starts(box, starts, seed)
     out_p = Path(out).resolve()
     t0 = time.perf_counter()
@@ -71,7 +71,7 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
                 (d / "model.xml").write_text(p["xml"], encoding="utf-8")
                 write_json(d / "proof.json", {"solution": s.id, "design": s.design, **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
-                             n_workers, time.perf_counter() - t0, t_solve)
+                             n_workers, time.perf_counter() - t0, t_solve, poses)
             _replace(stage, out_p)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
@@ -103,7 +103,7 @@ def _replace(stage: Path, out: Path) -> None:
 
 
 def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,
-           n_workers, elapsed, t_solve) -> dict[str, Any]:
+           n_workers, elapsed, t_solve, poses) -> dict[str, Any]:
     baseline = base["design"] if base.get("accepted") else None
     (stage / "solutions.csv").write_text(atlas.solutions_csv(sols, model, baseline), encoding="utf-8")
     disc = atlas.discovery(which, in_start_order)
@@ -113,7 +113,7 @@ def _write(stage: Path, model, spec, records, sols, in_start_order, which, base,
     errors = [r for r in records if r["status"] == "error"]
     base_row = next((s.id for s in sols if baseline and atlas.baseline_distance(s, baseline) <= 1e-6), None)
     summary = {
-        "spec": str(Path(spec).resolve()), "seed": seed, "starts": starts,
+        "spec": str(Path(spec).resolve()), "seed": seed, "starts": starts, "poses": poses,
         "accepted": n_acc, "exact": sum(r["exact"] for r in records),
         "least_squares_minima": n_acc - sum(r["exact"] for r in records),
         "errors": len(errors), "error_messages": sorted({r["message"] for r in errors})[:10],

@@ -1,14 +1,16 @@
 """Multi-start sample space: scrambled Sobol points in a box of design variables and start positions.
 
 The box has one dimension per free design variable and one per coordinate of every moving entity
-(one start position shared by all precision points, as the paper starts Example 1):
+(by default one start position shared by all precision points, as the paper starts Example 1):
 
 * a design variable's box is its bounds; an unbounded side reaches ``spread`` × max(|v₀|, 0.1 ×
   size) beyond the start value v₀ (size = the extent of the known points), so a length of 10
   explores [0, 20] with the default spread 1;
 * a moving point's box is the box of the known points (fixed points, prescribed targets, the
   start positions) enlarged by ``spread`` / 2 × its extent on every side: where a linkage that
-  reaches those points can have its joints.
+  reaches those points can have its joints. ``poses = "shared"`` (default) samples one start
+  position per moving entity for all precision points (the paper's way); ``"independent"`` one
+  per precision point (more dimensions; on Example 1 it reaches solutions the shared starts miss).
 
 Moving unit vectors start at a random direction (normalised box sample).
 """
@@ -54,7 +56,10 @@ def known_points(model: Model) -> np.ndarray:
     return np.array(rows, float)
 
 
-def start_box(model: Model, spread: float = 1.0) -> StartBox:
+POSES = ("shared", "independent")
+
+
+def start_box(model: Model, spread: float = 1.0, poses: str = "shared") -> StartBox:
     """The sample box of ``model`` (see the module docstring)."""
     pts = known_points(model)
     lo_p, hi_p = pts.min(axis=0), pts.max(axis=0)
@@ -68,17 +73,21 @@ def start_box(model: Model, spread: float = 1.0) -> StartBox:
         lower.append(v.lower if math.isfinite(v.lower) else v.value - reach)
         upper.append(v.upper if math.isfinite(v.upper) else v.value + reach)
         names.append(f"design:{v.name}")
+    if poses not in POSES:
+        raise ValueError(f"poses must be one of {', '.join(POSES)}, got {poses!r}")
+    tags = [""] if poses == "shared" else [f"@{pp}" for pp in model.precision_points]
     for e in model.entities.values():
         if e.kind != "moving":
             continue
-        for k in range(model.dim):
-            if e.vector:
-                lower.append(-1.0)
-                upper.append(1.0)
-            else:
-                lower.append(lo_p[k] - 0.5 * spread * ext[k])
-                upper.append(hi_p[k] + 0.5 * spread * ext[k])
-            names.append(f"entity:{e.name}:{k}")
+        for tag in tags:
+            for k in range(model.dim):
+                if e.vector:
+                    lower.append(-1.0)
+                    upper.append(1.0)
+                else:
+                    lower.append(lo_p[k] - 0.5 * spread * ext[k])
+                    upper.append(hi_p[k] + 0.5 * spread * ext[k])
+                names.append(f"entity:{e.name}{tag}:{k}")
     return StartBox(np.array(lower), np.array(upper), names, size)
 
 
@@ -107,10 +116,11 @@ def start_model(model: Model, box: StartBox, row: np.ndarray) -> Model:
         else:
             ent, _, k = rest.rpartition(":")
             by_entity.setdefault(ent, np.zeros(model.dim))[int(k)] = v
-    for ent, c in by_entity.items():
+    for key, c in by_entity.items():
+        ent, _, pp_only = key.partition("@")
         e = m.entities[ent]
         if e.vector:
             c = c / max(float(np.linalg.norm(c)), 1e-12)
-        for pp in m.precision_points:
+        for pp in [pp_only] if pp_only else m.precision_points:
             e.initial[pp] = c.copy()
     return m
