@@ -74,13 +74,14 @@ def compute(model: Model, spec: str, travel_mm: float = 100.0, points: int = 21)
 
 
 def ranking(ws: WheelSensitivity, to_mm: float) -> list[dict[str, Any]]:
-    """Per parameter: d camber, d toe (deg per mm of the parameter) and d track (mm per mm) at full
-    rebound (first station) and full bump (last station). Parameters that are not lengths (knuckle
-    coefficients, dot products) are per unit of the parameter."""
+    """Per parameter: d camber, d toe (deg) and d track (mm) at full rebound (first station) and
+    full bump (last station), per mm of a hardpoint coordinate (``P.x``), per model unit of a
+    design variable (m, m² or 1 as the variable: a knuckle coefficient is not a length)."""
     rows = []
     for j, p in enumerate(ws.parameters):
-        per = 1.0 / to_mm if _is_length(p) else 1.0
-        rows.append({"parameter": p, "unit": "per mm" if _is_length(p) else "per unit",
+        hard = _is_hardpoint(p)
+        per = 1.0 / to_mm if hard else 1.0
+        rows.append({"parameter": p, "unit": "per mm" if hard else "per model unit",
                      "camber_deg_bump": math.degrees(ws.d_camber[-1, j]) * per,
                      "toe_deg_bump": math.degrees(ws.d_toe[-1, j]) * per,
                      "track_mm_bump": ws.d_lateral[-1, j] * to_mm * per,
@@ -90,8 +91,8 @@ def ranking(ws: WheelSensitivity, to_mm: float) -> list[dict[str, Any]]:
     return rows
 
 
-def _is_length(p: str) -> bool:
-    return "." in p or p.startswith("L")
+def _is_hardpoint(p: str) -> bool:
+    return "." in p
 
 
 def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float = 100.0, points: int = 21) -> int:
@@ -103,10 +104,16 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
     print(f"natsynth sensitivity: {model.name}, {len(ws.parameters)} parameters, {points} stations over "
           f"±{travel_mm:g} mm (implicit function theorem at the synthesised design)")
     for metric, label in (("camber_deg_bump", "camber at full bump, deg per mm"),
-                          ("toe_deg_bump", "toe at full bump, deg per mm")):
-        print(f"  {label} (largest first):")
-        for r in sorted(hard, key=lambda r: -abs(r[metric]))[:8]:
-            print(f"    {r['parameter']:<10} {r[metric]:+.6f}")
+                          ("toe_deg_bump", "toe at full bump, deg per mm"),
+                          ("track_mm_bump", "track at full bump, mm per mm")):
+        print(f"  {label} of a hardpoint coordinate (largest first):")
+        for r in sorted(hard, key=lambda r: -abs(r[metric]))[:6]:
+            print(f"    {r['parameter']:<8} {r[metric]:+.6f}")
+    soft = [r for r in rows if r["unit"] != "per mm"]
+    if soft:
+        top = sorted(soft, key=lambda r: -abs(r["camber_deg_bump"]))[:3]
+        print("  design variables, camber at full bump per model unit: "
+              + ", ".join(f"{r['parameter']} {r['camber_deg_bump']:+.4g}" for r in top) + " (see the CSV)")
     if out:
         d = Path(out)
         d.mkdir(parents=True, exist_ok=True)
