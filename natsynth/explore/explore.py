@@ -147,8 +147,10 @@ def _print(summary: dict[str, Any], sols, log) -> None:
     log(f"  distinct exact solutions: {summary['distinct_solutions']}; defect-free for the declared input: "
         f"{summary['defect_free']}")
     b = summary["baseline"]
-    log("  baseline (the spec's own start): " + (f"solution #{b['solution']}" if b["solution"] else
-        "not among the exact solutions" if b["accepted"] else "did not converge"))
+    log("  baseline (the spec's own start): " + (
+        f"solution #{b['solution']}" if b["solution"] else
+        "exact, but no start found it" if b["exact"] else
+        "converged, not exact" if b["accepted"] else "did not converge"))
     log("  discovery (starts: distinct): " + ", ".join(f"{a}: {d}" for a, d, _ in summary["discovery"]))
     for s in sols:
         d0 = (s.flags.get("drives") or [{}])[0]
