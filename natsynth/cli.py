@@ -39,6 +39,9 @@ def _extra(sub) -> None:
 
     commands.register(sub)
     pipeline.register(sub)
+    from . import analyze
+
+    analyze.register(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

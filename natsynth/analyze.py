@@ -1,0 +1,157 @@
+"""``natsynth analyze HARDPOINTS --travel LO HI --steps N [--rack LO HI] --out DIR`` (mm).
+
+Hardpoint file → natural-coordinate model (synth.hardpoints) → solver sweep and every metric
+(synth.metrics) → MJCF (mjcf_export) → MuJoCo sweep measured on MuJoCo's own sites
+(validate.metrics) → agreement per column. Writes, as one output set (natsynth.outputset):
+curves_solver.csv, curves_mujoco.csv, model.xml, agreement.json, curves.png.
+Exit 0: both sweeps complete and agree on every column within --tol; 1: a verdict failed (or the
+MuJoCo part could not be run: said so); 2: bad input (one line: file, field, what is wrong) or a
+travel the suspension cannot reach (at which travel and why).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from synth.cli import CLIError
+
+MAX_STEPS = 10_001
+
+
+def _csv(cols: dict) -> str:
+    names = list(cols)
+    rows = [",".join(names)]
+    n = len(next(iter(cols.values())))
+    for k in range(n):
+        rows.append(",".join(repr(float(cols[c][k])) for c in names))
+    return "\n".join(rows) + "\n"
+
+
+def corner_spec(h):
+    """validate.metrics.CornerSpec of a Hardpoints (plain names and numbers: validate stays synth-free)."""
+    from mjcf_export import site_name
+    from synth.metrics import layout_of
+    from validate.metrics import CornerSpec
+
+    lay = layout_of(h)
+    up = [site_name(p) for p in h.upright_points]
+    bottom = None
+    if h.damper is not None:
+        bottom = (lay.damper_on_rod and (site_name(lay.damper_on_rod[0]), site_name(lay.damper_on_rod[1]),
+                                         lay.damper_on_rod[2])) or site_name(h.damper[1])
+    top = None
+    if h.damper is not None:
+        top = site_name(h.damper[0]) if h.damper[0] in h.chassis_points + h.upright_points else h.points[h.damper[0]]
+    return CornerSpec(h.side, h.tyre_radius, up, tuple(site_name(p) for p in lay.steer_axis) if lay.steer_axis
+                      else None, site_name("trackrod_inboard"), top, bottom, dict(h.vehicle))
+
+
+def check_assembles(h, model) -> None:
+    """The design pose must satisfy the architecture's constraints (e.g. the strut top on the strut axis)."""
+    import numpy as np
+
+    p = model.compile()
+    r = p.residual(p.x0) if hasattr(p, "residual") else None
+    if r is None:
+        return
+    r = np.asarray(r)
+    if r.size and float(np.abs(r).max()) > 1e-9:
+        raise CLIError(f"{h.file}: hardpoints: the points do not assemble as a {h.architecture} "
+                       f"(largest constraint residual {float(np.abs(r).max()):.3g} m²/m at design)")
+
+
+def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
+            mirror: bool = False) -> int:
+    import numpy as np
+
+    from mjcf_export import ExportError, export_mjcf
+    from synth.errors import SpecError
+    from synth.hardpoints import CENTRE, build_model, design_pose, load_hardpoints
+    from synth.io import check_output_path
+    from synth.metrics import TravelNotReached, solver_curves
+
+    from .outputset import OutputSet
+
+    lo, hi = travel_mm
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < 0 < hi):
+        raise CLIError(f"--travel: expected LO < 0 < HI (mm from design), got {lo} {hi}")
+    if not (2 <= steps <= MAX_STEPS):
+        raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {steps}")
+    check_output_path(out, kind="dir", inputs=[path], option="--out")
+    OutputSet(out).check()
+    try:
+        h = load_hardpoints(path)
+    except SpecError as e:
+        raise CLIError(str(e)) from None
+    if mirror:
+        h = h.mirrored()
+    model = build_model(h)
+    check_assembles(h, model)
+    travel = np.linspace(lo, hi, steps) * 1e-3
+    try:
+        sol = solver_curves(h, travel)
+    except TravelNotReached as e:
+        raise CLIError(f"{path}: --travel: {e}") from None
+    z0 = float(h.points[CENTRE][2])
+    pose = design_pose(model)
+    design = {k: v.value for k, v in model.design.items()}
+    report = {"file": path, "architecture": h.architecture, "side": h.side, "steps": steps,
+              "travel_mm": [lo, hi], "tolerance": tol}
+    code = 0
+    with OutputSet(out, info={"hardpoints": path}) as s:
+        (s.path / "curves_solver.csv").write_text(_csv(sol))
+        try:
+            xml_text = export_mjcf(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3))
+        except ExportError as e:
+            xml_text = None
+            report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e})"
+            code = 1
+        mj = None
+        if xml_text is not None:
+            xml = s.path / "model.xml"
+            xml.write_text(xml_text)
+            from validate.metrics import mujoco_curves
+
+            mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
+                                         chassis_sites=None)
+            (s.path / "curves_mujoco.csv").write_text(_csv(mj))
+            diff = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
+            worst = {c: d for c, d in diff.items() if not d <= tol}
+            report["agreement_max_abs"] = diff
+            report["mujoco_problems"] = problems
+            report["agree"] = not worst and not problems
+            report["mujoco"] = "ran"
+            if worst or problems:
+                code = 1
+        from .plots_suspension import plot_curves
+
+        plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
+        (s.path / "agreement.json").write_text(json.dumps(report, indent=2) + "\n")
+    if mj is None:
+        print(f"solver: {steps} stations, every metric written; MuJoCo: {report['mujoco']}")
+    else:
+        bad = [f"{c} {d:.3g}" for c, d in report["agreement_max_abs"].items() if not d <= tol]
+        print(f"solver vs MuJoCo on {len(sol)} columns x {steps} stations: "
+              + ("AGREE within " + f"{tol:g} (deg, mm)" if not bad else "DIFFER: " + ", ".join(bad))
+              + (f"; MuJoCo: {report['mujoco_problems']}" if report.get("mujoco_problems") else ""))
+    print(f"wrote {Path(out)}/ (curves_solver.csv" + (", curves_mujoco.csv, model.xml" if mj is not None else "")
+          + ", curves.png, agreement.json)")
+    return code
+
+
+def cmd_analyze(args) -> int:
+    return analyze(args.hardpoints, (args.travel[0], args.travel[1]), args.steps, args.out, args.tol,
+                   args.mirror)
+
+
+def register(sub) -> None:
+    a = sub.add_parser("analyze", help="suspension hardpoints: every kinematic metric vs travel, solver and MuJoCo")
+    a.add_argument("hardpoints")
+    a.add_argument("--travel", nargs=2, type=float, required=True, metavar=("LO", "HI"), help="wheel travel, mm")
+    a.add_argument("--steps", type=int, required=True)
+    a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"), help="rack travel sweep, mm (pending)")
+    a.add_argument("--out", required=True)
+    a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
+    a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")
+    a.set_defaults(func=cmd_analyze)

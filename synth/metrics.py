@@ -1,0 +1,218 @@
+"""Suspension kinematic metric catalogue, solver side (definitions: docs/suspension_metrics.md).
+
+Built on :mod:`synth.wheel` (camber, toe). Input: the natural coordinates of every station of a
+wheel-travel sweep (entity -> ``(K, 3)`` in m) and the same at travel ± ``delta`` (the velocity
+metrics: instant centres, roll centre, gradients, motion ratio are central differences over
+± delta, whose error is O(delta²)) and, for a screw-axis steering axis, at rack ± ``rack_delta``.
+The upright's orientation is the natural-coordinate frame kx, ky, kz it carries.
+Output: columns with the unit in every name (mm, deg), ISO 8855 axes, travel relative to design.
+``validate.metrics`` computes the same catalogue from MuJoCo's sites with its own code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .wheel import wheel_angles
+
+MM = 1000.0
+Coords = dict[str, np.ndarray]
+
+
+@dataclass
+class MetricLayout:
+    """What the metrics need to know about the suspension (point names; lengths in m)."""
+
+    side: str
+    tyre_radius: float
+    centre: str = "wheel_centre"
+    axis_point: str = "axle_inboard"
+    steer_axis: tuple[str, str] | None = None      # ball-joint line (lower, upper); None: screw axis
+    damper: tuple[str, str] | None = None          # (top, bottom) point names
+    damper_on_rod: tuple[str, str, float] | None = None   # bottom = a + t (b - a) on a rod a-b
+    vehicle: dict = field(default_factory=dict)
+
+    @property
+    def s(self) -> float:
+        return 1.0 if self.side == "left" else -1.0
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def contact_point(centre: np.ndarray, axis_point: np.ndarray, radius: float) -> np.ndarray:
+    """Lowest point of a rigid disc tyre (radius, in the wheel plane) on flat ground."""
+    a = _unit(centre - axis_point)
+    ez = np.array([0.0, 0.0, 1.0])
+    down = -(ez - a[..., 2:3] * a)          # vertical, minus its component along the spin axis
+    return centre + radius * _unit(down)
+
+
+def _frame(c: Coords) -> np.ndarray:
+    """Upright orientation ``(K, 3, 3)``: columns kx, ky, kz."""
+    return np.stack([c["kx"], c["ky"], c["kz"]], axis=-1)
+
+
+def screw_axis(c_minus: Coords, c_plus: Coords, centre: str) -> tuple[np.ndarray, np.ndarray]:
+    """Axis (unit, pointing up) and a point of the rigid motion of the upright from ``c_minus``
+    to ``c_plus`` (the instantaneous screw axis when the two are close)."""
+    R = _frame(c_plus) @ np.swapaxes(_frame(c_minus), -1, -2)
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    u = _unit(w) * np.sign(w[:, 2:3])
+    t = c_plus[centre] - c_minus[centre]     # displacement of the centre (origin at c_minus centre)
+    pts = np.empty_like(t)
+    for k in range(len(t)):                  # (I - R) p = t⊥ ; min-norm p about the wheel centre
+        tp = t[k] - u[k] * (u[k] @ t[k])
+        pts[k] = np.linalg.lstsq(np.eye(3) - R[k], tp, rcond=None)[0] + c_minus[centre][k]
+    return u, pts
+
+
+def _velocity(cm: Coords, cp: Coords, centre: str, delta: float) -> tuple[np.ndarray, np.ndarray]:
+    """Angular velocity of the upright and velocity of the wheel centre per unit travel."""
+    R = _frame(cp) @ np.swapaxes(_frame(cm), -1, -2)
+    w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    sn = np.linalg.norm(w, axis=-1, keepdims=True)
+    ang = np.arcsin(np.clip(sn, 0, 1))
+    omega = np.where(sn > 0, w / np.where(sn > 0, sn, 1) * ang, 0.0) / (2 * delta)
+    return omega, (cp[centre] - cm[centre]) / (2 * delta)
+
+
+def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_deg: float,
+              design_contact_y: float, cm: Coords, cp: Coords, delta: float,
+              rack: tuple[Coords, Coords] | None = None) -> dict[str, np.ndarray]:
+    """Every metric column at the stations ``c`` (see the module docstring)."""
+    s = lay.s
+    wc, ap = c[lay.centre], c[lay.axis_point]
+    out: dict[str, np.ndarray] = {"travel_mm": (wc[:, 2] - design_centre_z) * MM}
+    camber, toe = wheel_angles(wc, ap, lay.side)
+    a = wc - ap
+    out["camber_deg"] = np.degrees(camber)
+    out["camber_yz_deg"] = np.degrees(np.arctan2(-a[:, 2], s * a[:, 1]))
+    out["toe_deg"] = np.degrees(toe)
+    out["steer_deg"] = -s * (out["toe_deg"] - design_toe_deg)
+    cpnt = contact_point(wc, ap, lay.tyre_radius)
+    if lay.steer_axis is not None:
+        lo, up = c[lay.steer_axis[0]], c[lay.steer_axis[1]]
+        u, p0 = _unit(up - lo), lo
+    else:
+        if rack is None:
+            raise ValueError("a screw-axis steering axis needs the rack-perturbed stations")
+        u, p0 = screw_axis(rack[0], rack[1], lay.centre)
+    out["caster_deg"] = np.degrees(np.arctan2(-u[:, 0], u[:, 2]))
+    out["kpi_deg"] = np.degrees(np.arctan2(-s * u[:, 1], u[:, 2]))
+    g = p0 + u * ((cpnt[:, 2] - p0[:, 2]) / u[:, 2])[:, None]     # axis meets the ground plane
+    out["scrub_radius_mm"] = s * (cpnt[:, 1] - g[:, 1]) * MM
+    out["trail_mm"] = (g[:, 0] - cpnt[:, 0]) * MM
+    for i, ax in enumerate("xyz"):
+        out[f"wheel_centre_{ax}_mm"] = wc[:, i] * MM
+    out["contact_x_mm"], out["contact_y_mm"] = cpnt[:, 0] * MM, cpnt[:, 1] * MM
+    out["half_track_change_mm"] = s * (cpnt[:, 1] - design_contact_y) * MM
+    om, v = _velocity(cm, cp, lay.centre, delta)
+    fy, fz = wc[:, 1] - v[:, 2] / om[:, 0], wc[:, 2] + v[:, 1] / om[:, 0]
+    sx, sz = wc[:, 0] + v[:, 2] / om[:, 1], wc[:, 2] - v[:, 0] / om[:, 1]
+    out["fvic_y_mm"], out["fvic_z_mm"] = fy * MM, fz * MM
+    out["svic_x_mm"], out["svic_z_mm"] = sx * MM, sz * MM
+    out["roll_centre_z_mm"] = ((fz - cpnt[:, 2]) * (0.0 - cpnt[:, 1]) / (fy - cpnt[:, 1])) * MM
+    veh = lay.vehicle
+    if {"wheelbase", "cg_height", "brake_front_fraction"} <= set(veh) and veh.get("axle", "front") == "front":
+        tan = (sz - cpnt[:, 2]) / (cpnt[:, 0] - sx)
+        out["anti_dive_pct"] = 100 * veh["brake_front_fraction"] * tan * veh["wheelbase"] / veh["cg_height"]
+    if {"wheelbase", "cg_height", "drive_rear_fraction"} <= set(veh) and veh.get("axle") == "rear":
+        tan = (sz - wc[:, 2]) / (sx - wc[:, 0])     # inboard drive: the wheel-centre line
+        out["anti_squat_pct"] = 100 * veh["drive_rear_fraction"] * tan * veh["wheelbase"] / veh["cg_height"]
+    if lay.damper is not None:
+        def length(cc: Coords) -> np.ndarray:
+            top = cc[lay.damper[0]]
+            if lay.damper_on_rod is not None:
+                ra, rb, t = lay.damper_on_rod
+                bot = cc[ra] + t * (cc[rb] - cc[ra])
+            else:
+                bot = cc[lay.damper[1]]
+            return np.linalg.norm(top - bot, axis=-1)
+        out["damper_length_mm"] = length(c) * MM
+        out["motion_ratio"] = np.abs(length(cp) - length(cm)) / np.abs(cp[lay.centre][:, 2] - cm[lay.centre][:, 2])
+    cam_m, toe_m = wheel_angles(cm[lay.centre], cm[lay.axis_point], lay.side)
+    cam_p, toe_p = wheel_angles(cp[lay.centre], cp[lay.axis_point], lay.side)
+    dz = cp[lay.centre][:, 2] - cm[lay.centre][:, 2]
+    out["bump_steer_deg_per_m"] = np.degrees(toe_p - toe_m) / dz
+    out["camber_gain_deg_per_m"] = np.degrees(cam_p - cam_m) / dz
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the solver-side sweep of a hardpoint set
+# ---------------------------------------------------------------------------------------------
+class TravelNotReached(RuntimeError):
+    """The sweep stopped before the requested travel (message: where and why)."""
+
+
+def layout_of(h) -> MetricLayout:
+    """:class:`MetricLayout` of a :class:`synth.hardpoints.Hardpoints`."""
+    from .hardpoints import STEER_AXIS
+
+    on_rod = None
+    if h.damper is not None and h.damper[1] not in h.upright_points:
+        # a damper on a link: its bottom point on the link's centreline, at the design fraction
+        bot = h.points[h.damper[1]]
+        for _, ca, ub in h.rods:
+            A, B = h.points[ca], h.points[ub]
+            t = float((bot - A) @ (B - A) / ((B - A) @ (B - A)))
+            if np.linalg.norm(A + t * (B - A) - bot) < 1e-3:
+                on_rod = (ca, ub, t)
+                break
+        else:
+            raise ValueError(f"damper.bottom: {h.damper[1]} is neither on the upright nor on a link")
+    return MetricLayout(h.side, h.tyre_radius, steer_axis=STEER_AXIS.get(h.architecture), damper=h.damper,
+                        damper_on_rod=on_rod, vehicle=dict(h.vehicle))
+
+
+def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0) -> Coords:
+    from .assembly import sweep_travel
+    from .hardpoints import CENTRE, build_model, design_pose
+
+    m = build_model(h, rack_offset)
+    pose = design_pose(m)
+    z0 = float(h.points[CENTRE][2])
+    values = z0 + np.asarray(travel, float)
+    tr = sweep_travel(m, {k: v.value for k, v in m.design.items()}, pose, values, reference_value=z0)
+    want = np.isin(tr.values, values)
+    if not tr.ok[want].all():
+        bad = tr.values[want & ~tr.ok]
+        worst = bad[np.argmax(np.abs(bad - z0))] if bad.size else z0
+        reached = tr.values[tr.ok]
+        raise TravelNotReached(f"the sweep cannot reach travel {(worst - z0) * MM:.6g} mm "
+                               f"(reached {(reached.min() - z0) * MM:.6g} .. {(reached.max() - z0) * MM:.6g} mm): "
+                               f"{tr.message}")
+    coords = {n: a[want] for n, a in tr.coords.items()}
+    K = len(values)
+    for n, p in h.points.items():    # chassis-fixed points the model does not carry (damper top)
+        coords.setdefault(n, np.broadcast_to(p, (K, 3)).copy())
+    return coords
+
+
+def solver_curves(h, travel: np.ndarray, delta: float = 1e-4, rack_delta: float = 1e-4) -> dict[str, np.ndarray]:
+    """Every metric at wheel travels ``travel`` (m, relative to design, ascending) on the solver's
+    continuous sweep (raises :class:`TravelNotReached`)."""
+    from .hardpoints import CENTRE
+
+    lay = layout_of(h)
+    travel = np.asarray(travel, float)
+    allt = np.unique(np.concatenate([travel, travel - delta, travel + delta, [0.0]]))
+    c = _sweep(h, allt)
+    idx = {round(float(t) * 1e9): i for i, t in enumerate(allt)}
+
+    def pick(tt: np.ndarray, cc: Coords) -> Coords:
+        ii = [idx[round(float(t) * 1e9)] for t in tt]
+        return {n: a[ii] for n, a in cc.items()}
+
+    rack = None
+    if lay.steer_axis is None:
+        rack = (pick(travel, _sweep(h, allt, -rack_delta)), pick(travel, _sweep(h, allt, rack_delta)))
+    d0 = pick(np.array([0.0]), c)
+    _, toe0 = wheel_angles(d0[CENTRE], d0[lay.axis_point], lay.side)
+    cy0 = contact_point(d0[CENTRE], d0[lay.axis_point], lay.tyre_radius)[0, 1]
+    return catalogue(lay, pick(travel, c), float(h.points[CENTRE][2]), float(np.degrees(toe0[0])), float(cy0),
+                     pick(travel - delta, c), pick(travel + delta, c), delta, rack)

@@ -1,0 +1,194 @@
+"""Suspension kinematic metrics measured on MuJoCo's own sites (never imports synth).
+
+The same catalogue as the solver side (definitions: docs/suspension_metrics.md), computed with its
+own code from site positions of a MuJoCo sweep of the exported model: the upright's orientation is
+a least-squares rotation (Kabsch) of its sites, not the solver's frame vectors. Velocity metrics
+(instant centres, roll centre, gradients, motion ratio) are central differences of MuJoCo sweeps at
+travel ± delta; a screw-axis steering axis comes from two more sweeps with the rack pickup site
+moved ± rack_delta along y. Lengths in the model's unit (m) in, mm / deg out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from .sweep import sweep as mj_sweep
+
+MM = 1000.0
+
+
+@dataclass
+class CornerSpec:
+    """Site names and data of one corner (all lengths m)."""
+
+    side: str
+    tyre_radius: float
+    upright_sites: list[str]                   # rigid on the upright; first = wheel centre, second = axis point
+    steer_axis: tuple[str, str] | None = None  # (lower, upper) sites; None: screw axis about the rack
+    rack_site: str = "trackrod_inboard"
+    damper_top: np.ndarray | str | None = None  # a site name or a chassis-fixed point
+    damper_bottom: str | tuple[str, str, float] | None = None   # site, or (site a, site b, t) on a link
+    vehicle: dict = field(default_factory=dict)
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _rotation(P0: np.ndarray, P1: np.ndarray) -> np.ndarray:
+    """Rotations R_k with P1 - mean ≈ R (P0 - mean), sites ``(K, n, 3)`` (Kabsch)."""
+    A = P0 - P0.mean(axis=1, keepdims=True)
+    B = P1 - P1.mean(axis=1, keepdims=True)
+    H = np.einsum("kni,knj->kij", A, B)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(np.einsum("kji,kjl->kil", Vt, np.swapaxes(U, 1, 2))))
+    D = np.zeros_like(H)
+    D[:, 0, 0] = D[:, 1, 1] = 1.0
+    D[:, 2, 2] = d
+    return np.einsum("kji,kjl,klm->kim", Vt, D, np.swapaxes(U, 1, 2))
+
+
+def _axis_angle(R: np.ndarray) -> np.ndarray:
+    """Rotation vectors (axis × angle) of rotations ``(K, 3, 3)``."""
+    w = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1) / 2
+    s = np.linalg.norm(w, axis=-1, keepdims=True)
+    c = (np.trace(R, axis1=1, axis2=2)[:, None] - 1) / 2
+    ang = np.arctan2(s, c)
+    return np.where(s > 0, w / np.where(s > 0, s, 1) * ang, 0.0)
+
+
+def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.ndarray],
+                   Sp: dict[str, np.ndarray], delta: float, design: dict[str, float],
+                   rack: tuple[dict, dict] | None = None) -> dict[str, np.ndarray]:
+    """Metric columns from site positions ``S`` (site -> (K, 3)) at the stations and ``Sm`` / ``Sp``
+    at travel ∓ delta; ``design``: centre_z, toe_deg, contact_y of the design position."""
+    sg = 1.0 if spec.side == "left" else -1.0
+    cen, axp = spec.upright_sites[0], spec.upright_sites[1]
+    c, a = S[cen], S[cen] - S[axp]
+    r: dict[str, np.ndarray] = {"travel_mm": (c[:, 2] - design["centre_z"]) * MM}
+    horiz = np.sqrt(a[:, 0] ** 2 + a[:, 1] ** 2)
+    r["camber_deg"] = np.degrees(np.arctan2(-a[:, 2], horiz))
+    r["camber_yz_deg"] = np.degrees(np.arctan2(-a[:, 2], sg * a[:, 1]))
+    r["toe_deg"] = np.degrees(np.arctan2(a[:, 0], sg * a[:, 1]))
+    r["steer_deg"] = sg * (design["toe_deg"] - r["toe_deg"])
+    n = _norm(a)
+    down = np.stack([n[:, 0] * n[:, 2], n[:, 1] * n[:, 2], n[:, 2] ** 2 - 1.0], -1)
+    cp = c + spec.tyre_radius * _norm(down)
+    if spec.steer_axis is not None:
+        base = S[spec.steer_axis[0]]
+        ax = _norm(S[spec.steer_axis[1]] - base)
+    else:
+        if rack is None:
+            raise ValueError("a screw-axis steering axis needs the rack sweeps")
+        names = spec.upright_sites
+        P0 = np.stack([rack[0][s] for s in names], 1)
+        P1 = np.stack([rack[1][s] for s in names], 1)
+        R = _rotation(P0, P1)
+        w = _axis_angle(R)
+        ax = _norm(w) * np.sign(w[:, 2:3])
+        m0, m1 = P0.mean(1), P1.mean(1)
+        base = np.empty_like(m0)
+        for k in range(len(m0)):
+            t = m1[k] - R[k] @ m0[k]            # x' = R x + t
+            t_perp = t - ax[k] * (ax[k] @ t)
+            # point on the axis nearest the wheel centre: (I - R) p = t_perp, p = c0 + least-norm q
+            q = np.linalg.lstsq(np.eye(3) - R[k], t_perp - (np.eye(3) - R[k]) @ rack[0][cen][k], rcond=None)[0]
+            base[k] = rack[0][cen][k] + q
+    r["caster_deg"] = np.degrees(np.arctan2(-ax[:, 0], ax[:, 2]))
+    r["kpi_deg"] = np.degrees(np.arctan2(-sg * ax[:, 1], ax[:, 2]))
+    lam = (cp[:, 2] - base[:, 2]) / ax[:, 2]
+    gx, gy = base[:, 0] + lam * ax[:, 0], base[:, 1] + lam * ax[:, 1]
+    r["scrub_radius_mm"] = sg * (cp[:, 1] - gy) * MM
+    r["trail_mm"] = (gx - cp[:, 0]) * MM
+    r["wheel_centre_x_mm"], r["wheel_centre_y_mm"], r["wheel_centre_z_mm"] = (c[:, i] * MM for i in range(3))
+    r["contact_x_mm"], r["contact_y_mm"] = cp[:, 0] * MM, cp[:, 1] * MM
+    r["half_track_change_mm"] = sg * (cp[:, 1] - design["contact_y"]) * MM
+    names = spec.upright_sites
+    R = _rotation(np.stack([Sm[s] for s in names], 1), np.stack([Sp[s] for s in names], 1))
+    om = _axis_angle(R) / (2 * delta)
+    v = (Sp[cen] - Sm[cen]) / (2 * delta)
+    # projected instant centres: in the front view v_y = -w_x (z - Cz), v_z = w_x (y - Cy); side view alike
+    fy, fz = c[:, 1] - v[:, 2] / om[:, 0], c[:, 2] + v[:, 1] / om[:, 0]
+    sx, sz = c[:, 0] + v[:, 2] / om[:, 1], c[:, 2] - v[:, 0] / om[:, 1]
+    r["fvic_y_mm"], r["fvic_z_mm"], r["svic_x_mm"], r["svic_z_mm"] = fy * MM, fz * MM, sx * MM, sz * MM
+    slope = (fz - cp[:, 2]) / (fy - cp[:, 1])
+    r["roll_centre_z_mm"] = slope * (0.0 - cp[:, 1]) * MM
+    vh = spec.vehicle
+    if {"wheelbase", "cg_height", "brake_front_fraction"} <= set(vh) and vh.get("axle", "front") == "front":
+        r["anti_dive_pct"] = (100 * vh["brake_front_fraction"] * vh["wheelbase"] / vh["cg_height"]
+                              * (sz - cp[:, 2]) / (cp[:, 0] - sx))
+    if {"wheelbase", "cg_height", "drive_rear_fraction"} <= set(vh) and vh.get("axle") == "rear":
+        r["anti_squat_pct"] = (100 * vh["drive_rear_fraction"] * vh["wheelbase"] / vh["cg_height"]
+                               * (sz - c[:, 2]) / (sx - c[:, 0]))
+    if spec.damper_top is not None and spec.damper_bottom is not None:
+        def dl(T: dict) -> np.ndarray:
+            top = T[spec.damper_top] if isinstance(spec.damper_top, str) else np.asarray(spec.damper_top)
+            b = spec.damper_bottom
+            bot = T[b] if isinstance(b, str) else (1 - b[2]) * T[b[0]] + b[2] * T[b[1]]
+            return np.linalg.norm(bot - top, axis=-1)
+        r["damper_length_mm"] = dl(S) * MM
+        r["motion_ratio"] = np.abs((dl(Sp) - dl(Sm)) / (Sp[cen][:, 2] - Sm[cen][:, 2]))
+    def cam_toe(T):
+        b = T[cen] - T[axp]
+        return (np.degrees(np.arctan2(-b[:, 2], np.hypot(b[:, 0], b[:, 1]))),
+                np.degrees(np.arctan2(b[:, 0], sg * b[:, 1])))
+    (cm, tm), (cpl, tp) = cam_toe(Sm), cam_toe(Sp)
+    dz = Sp[cen][:, 2] - Sm[cen][:, 2]
+    r["bump_steer_deg_per_m"] = (tp - tm) / dz
+    r["camber_gain_deg_per_m"] = (cpl - cm) / dz
+    return r
+
+
+def _site_sweep(model, values: np.ndarray, sites: list[str]) -> tuple[dict[str, np.ndarray], str]:
+    meas = mj_sweep(model, values=values, sites=sites, warn=False)
+    msg = "; ".join(meas.messages) if not meas.ok else ""
+    return {s: np.asarray(meas.path(s)) for s in sites}, msg
+
+
+def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np.ndarray,
+                  delta: float = 1e-4, rack_delta: float = 1e-4,
+                  chassis_sites: list[str] | None = None) -> tuple[dict[str, np.ndarray], str]:
+    """Sweep the exported model in MuJoCo at wheel travels ``travel`` (m from design, ascending)
+    and ± delta and measure every metric on its sites; returns (columns, problems or '')."""
+    travel = np.asarray(travel, float)
+    allt = np.unique(np.concatenate([travel, travel - delta, travel + delta, [0.0]]))
+    sites = list(dict.fromkeys(spec.upright_sites + list(spec.steer_axis or []) + (chassis_sites or [])
+                               + ([spec.damper_top] if isinstance(spec.damper_top, str) else [])
+                               + ([spec.damper_bottom] if isinstance(spec.damper_bottom, str) else
+                                  list(spec.damper_bottom[:2]) if spec.damper_bottom else [])))
+    S, msg = _site_sweep(xml, design_centre_z + allt, sites)
+    key = {round(float(t) * 1e9): i for i, t in enumerate(allt)}
+
+    def pick(tt, T):
+        ii = [key[round(float(t) * 1e9)] for t in tt]
+        return {s: a[ii] for s, a in T.items()}
+
+    rack = None
+    problems = [msg] if msg else []
+    if spec.steer_axis is None:
+        pair = []
+        for sgn in (-1.0, 1.0):
+            m = mujoco.MjModel.from_xml_path(xml)
+            sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, spec.rack_site)
+            if sid < 0 or m.site_bodyid[sid] != 0:
+                raise ValueError(f"{xml}: site {spec.rack_site!r} is not a chassis (world) site")
+            m.site_pos[sid, 1] += sgn * rack_delta
+            T, msg = _site_sweep(m, design_centre_z + allt, sites)
+            if msg:
+                problems.append(msg)
+            pair.append(pick(travel, T))
+        rack = (pair[0], pair[1])
+    d0 = pick(np.array([0.0]), S)
+    b = d0[spec.upright_sites[0]] - d0[spec.upright_sites[1]]
+    sg = 1.0 if spec.side == "left" else -1.0
+    toe0 = float(np.degrees(np.arctan2(b[0, 0], sg * b[0, 1])))
+    n = _norm(b)
+    down = np.stack([n[:, 0] * n[:, 2], n[:, 1] * n[:, 2], n[:, 2] ** 2 - 1.0], -1)
+    cy0 = float((d0[spec.upright_sites[0]] + spec.tyre_radius * _norm(down))[0, 1])
+    design = {"centre_z": design_centre_z, "toe_deg": toe0, "contact_y": cy0}
+    cols = corner_metrics(spec, pick(travel, S), pick(travel - delta, S), pick(travel + delta, S), delta,
+                          design, rack)
+    return cols, "; ".join(problems)
