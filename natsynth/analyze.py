@@ -61,6 +61,30 @@ def check_assembles(h, model) -> None:
                        f"(largest constraint residual {float(np.abs(r).max()):.3g} m²/m at design)")
 
 
+IC_NOTE = ("instant-centre columns (fvic_*, svic_*) are compared at a 1 m lever: the difference divided "
+           "by max(1, d/1 m)^2, d = the centre's distance from the wheel centre in that view (an IC d away "
+           "moves by d^2 x the angular-velocity difference; a near-parallel arm pair puts it km away)")
+IC_COLS = {"fvic_y_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
+           "fvic_z_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
+           "svic_x_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm"),
+           "svic_z_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm")}
+
+
+def agreement(sol: dict, mj: dict) -> dict[str, float]:
+    """Largest solver - MuJoCo difference per column (deg, mm; instant centres: see IC_NOTE)."""
+    import numpy as np
+
+    out = {}
+    for c in sol:
+        d = np.abs(np.asarray(mj[c]) - np.asarray(sol[c]))
+        if c in IC_COLS:
+            a, b, w = IC_COLS[c]
+            lever = np.hypot(np.asarray(sol[a]) - np.asarray(sol[w]), np.asarray(sol[b]) - np.asarray(sol["wheel_centre_z_mm"]))
+            d = d / np.maximum(1.0, lever / 1000.0) ** 2
+        out[c] = float(np.max(d))
+    return out
+
+
 def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
             mirror: bool = False) -> int:
     import numpy as np
@@ -116,9 +140,12 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
             mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
                                          chassis_sites=None)
             (s.path / "curves_mujoco.csv").write_text(_csv(mj))
-            diff = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
+            raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
+            diff = agreement(sol, mj)
             worst = {c: d for c, d in diff.items() if not d <= tol}
-            report["agreement_max_abs"] = diff
+            report["agreement_max_abs"] = raw
+            report["agreement_compared"] = diff
+            report["agreement_note"] = IC_NOTE
             report["mujoco_problems"] = problems
             report["agree"] = not worst and not problems
             report["mujoco"] = "ran"
@@ -131,7 +158,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     if mj is None:
         print(f"solver: {steps} stations, every metric written; MuJoCo: {report['mujoco']}")
     else:
-        bad = [f"{c} {d:.3g}" for c, d in report["agreement_max_abs"].items() if not d <= tol]
+        bad = [f"{c} {d:.3g}" for c, d in report["agreement_compared"].items() if not d <= tol]
         print(f"solver vs MuJoCo on {len(sol)} columns x {steps} stations: "
               + ("AGREE within " + f"{tol:g} (deg, mm)" if not bad else "DIFFER: " + ", ".join(bad))
               + (f"; MuJoCo: {report['mujoco_problems']}" if report.get("mujoco_problems") else ""))

@@ -193,19 +193,18 @@ def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0) -> Coords:
     return coords
 
 
-def solver_curves(h, travel: np.ndarray, delta: float = 1e-4, rack_delta: float = 1e-4) -> dict[str, np.ndarray]:
+def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float = 1e-3) -> dict[str, np.ndarray]:
     """Every metric at wheel travels ``travel`` (m, relative to design, ascending) on the solver's
     continuous sweep (raises :class:`TravelNotReached`)."""
     from .hardpoints import CENTRE
 
     lay = layout_of(h)
     travel = np.asarray(travel, float)
-    allt = np.unique(np.concatenate([travel, travel - delta, travel + delta, [0.0]]))
+    allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
     c = _sweep(h, allt)
-    idx = {round(float(t) * 1e9): i for i, t in enumerate(allt)}
 
     def pick(tt: np.ndarray, cc: Coords) -> Coords:
-        ii = [idx[round(float(t) * 1e9)] for t in tt]
+        ii = np.abs(allt[:, None] - np.asarray(tt)[None, :]).argmin(axis=0)
         return {n: a[ii] for n, a in cc.items()}
 
     rack = None

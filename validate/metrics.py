@@ -149,21 +149,20 @@ def _site_sweep(model, values: np.ndarray, sites: list[str]) -> tuple[dict[str, 
 
 
 def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np.ndarray,
-                  delta: float = 1e-4, rack_delta: float = 1e-4,
+                  delta: float = 1e-3, rack_delta: float = 1e-3,
                   chassis_sites: list[str] | None = None) -> tuple[dict[str, np.ndarray], str]:
     """Sweep the exported model in MuJoCo at wheel travels ``travel`` (m from design, ascending)
     and ± delta and measure every metric on its sites; returns (columns, problems or '')."""
     travel = np.asarray(travel, float)
-    allt = np.unique(np.concatenate([travel, travel - delta, travel + delta, [0.0]]))
+    allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
     sites = list(dict.fromkeys(spec.upright_sites + list(spec.steer_axis or []) + (chassis_sites or [])
                                + ([spec.damper_top] if isinstance(spec.damper_top, str) else [])
                                + ([spec.damper_bottom] if isinstance(spec.damper_bottom, str) else
                                   list(spec.damper_bottom[:2]) if spec.damper_bottom else [])))
     S, msg = _site_sweep(xml, design_centre_z + allt, sites)
-    key = {round(float(t) * 1e9): i for i, t in enumerate(allt)}
 
     def pick(tt, T):
-        ii = [key[round(float(t) * 1e9)] for t in tt]
+        ii = np.abs(allt[:, None] - np.asarray(tt)[None, :]).argmin(axis=0)
         return {s: a[ii] for s, a in T.items()}
 
     rack = None
