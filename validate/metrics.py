@@ -15,9 +15,11 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from .settle import SettleOptions
 from .sweep import sweep as mj_sweep
 
 MM = 1000.0
+SETTLE_TOL = 1e-13
 
 
 @dataclass
@@ -143,7 +145,8 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
 
 
 def _site_sweep(model, values: np.ndarray, sites: list[str]) -> tuple[dict[str, np.ndarray], str]:
-    meas = mj_sweep(model, values=values, sites=sites, warn=False)
+    # velocity metrics divide site differences by 2 delta: settle 1000x tighter than the default
+    meas = mj_sweep(model, values=values, sites=sites, warn=False, settle=SettleOptions(tol=SETTLE_TOL))
     msg = "; ".join(meas.messages) if not meas.ok else ""
     return {s: np.asarray(meas.path(s)) for s in sites}, msg
 
