@@ -193,12 +193,16 @@ def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0) -> Coords:
     return coords
 
 
-def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float = 1e-3) -> dict[str, np.ndarray]:
+def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float = 1e-3,
+                  screw_axis_steering: bool = False) -> dict[str, np.ndarray]:
     """Every metric at wheel travels ``travel`` (m, relative to design, ascending) on the solver's
-    continuous sweep (raises :class:`TravelNotReached`)."""
+    continuous sweep (raises :class:`TravelNotReached`). ``screw_axis_steering``: take the steering
+    axis as the upright's screw axis about the rack input even where ball joints define it."""
     from .hardpoints import CENTRE
 
     lay = layout_of(h)
+    if screw_axis_steering:
+        lay.steer_axis = None
     travel = np.asarray(travel, float)
     allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
     c = _sweep(h, allt)

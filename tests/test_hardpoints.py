@@ -1,0 +1,121 @@
+"""Hardpoint files: reading, models that assemble, malformed files (one line, exit 2), the CLI."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from natsynth.cli import main
+from synth.errors import SpecError
+from synth.hardpoints import build_model, hardpoints_from_dict, load_hardpoints, tyre_radius_from_size
+
+EX = Path(__file__).resolve().parent.parent / "examples" / "suspensions"
+ARCHS = ["double_wishbone", "macpherson", "multilink"]
+
+
+def doc(arch: str) -> dict:
+    with open(EX / f"{arch}.toml", "rb") as f:
+        return tomllib.load(f)
+
+
+def test_tyre_size_gives_the_fixture_radius():
+    # the fixtures' nominal radii (suspension-explorer-core): 313.6 and 315.95 mm
+    assert tyre_radius_from_size("270/55 R13") == pytest.approx(313.6)
+    assert tyre_radius_from_size("205/55 R16") == pytest.approx(315.95)
+
+
+@pytest.mark.parametrize("arch", ARCHS)
+def test_bundled_sets_assemble_in_metres(arch):
+    h = load_hardpoints(EX / f"{arch}.toml")
+    assert h.points["wheel_centre"][1] > 0.8          # mm converted to m at the boundary
+    p = build_model(h).compile()
+    assert np.abs(p.residual(p.x0)).max() < 1e-12
+
+
+def test_units_m_equal_units_mm():
+    d = doc("double_wishbone")
+    dm = json.loads(json.dumps(d))
+    dm["units"] = "m"
+    dm["hardpoints"] = {k: [x / 1000 for x in v] for k, v in d["hardpoints"].items()}
+    dm["spin_axis"] = {k: [x / 1000 for x in v] for k, v in d["spin_axis"].items()}
+    a, b = hardpoints_from_dict(d), hardpoints_from_dict(dm)
+    for k in a.points:
+        np.testing.assert_allclose(a.points[k], b.points[k], atol=1e-15)
+
+
+def test_mirror_flips_y():
+    d = doc("multilink")
+    d["mirror"] = True
+    h = hardpoints_from_dict(d)
+    assert h.side == "right" and h.points["wheel_centre"][1] == pytest.approx(-0.875)
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d["hardpoints"].pop("upper_wishbone_outboard"), "hardpoints.upper_wishbone_outboard"),
+    (lambda d: d.__setitem__("architecture", "twist_beam"), "architecture"),
+    (lambda d: d.__setitem__("units", "inch"), "units"),
+    (lambda d: d.pop("tyre"), "tyre"),
+    (lambda d: d["tyre"].__setitem__("size", "wide"), "tyre.size"),
+    (lambda d: d["hardpoints"].__setitem__("trackrod_inboard", [1, 2]), "hardpoints.trackrod_inboard"),
+])
+def test_malformed_documents_name_the_field(edit, field):
+    d = doc("double_wishbone")
+    edit(d)
+    with pytest.raises(SpecError) as e:
+        hardpoints_from_dict(d)
+    assert e.value.field == field
+
+
+def _cli(tmp_path, capsys, text: str, *extra: str) -> tuple[int, str]:
+    f = tmp_path / "hp.toml"
+    f.write_text(text)
+    rc = main(["analyze", str(f), "--travel", "-80", "80", "--steps", "5", "--out", str(tmp_path / "out"), *extra])
+    err = capsys.readouterr().err.strip()
+    return rc, err
+
+
+def test_cli_missing_point_one_line(tmp_path, capsys):
+    text = (EX / "double_wishbone.toml").read_text().replace("lower_wishbone_outboard", "lower_ball_joint")
+    rc, err = _cli(tmp_path, capsys, text)
+    assert rc == 2 and len(err.splitlines()) == 1 and "hardpoints.lower_wishbone_outboard" in err
+    assert "hp.toml" in err and "Traceback" not in err
+
+
+def test_cli_unknown_architecture(tmp_path, capsys):
+    text = (EX / "multilink.toml").read_text().replace('"multilink"', '"de_dion"', 1)
+    rc, err = _cli(tmp_path, capsys, text)
+    assert rc == 2 and len(err.splitlines()) == 1 and "architecture" in err
+
+
+def test_cli_points_that_do_not_assemble(tmp_path, capsys):
+    # the MacPherson top mount moved 20 mm off the strut axis (lower ball joint -> clamp)
+    text = (EX / "macpherson.toml").read_text().replace("[-40, 700, 850]", "[-40, 720, 850]")
+    rc, err = _cli(tmp_path, capsys, text)
+    assert rc == 2 and len(err.splitlines()) == 1 and "do not assemble" in err
+
+
+def test_cli_travel_that_folds_a_link(tmp_path, capsys):
+    f = tmp_path / "hp.toml"
+    f.write_text((EX / "double_wishbone.toml").read_text())
+    rc = main(["analyze", str(f), "--travel", "-600", "600", "--steps", "7", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1
+    assert "cannot reach travel" in err and "mm" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
+    out = tmp_path / "dw"
+    rc = main(["analyze", str(EX / "double_wishbone.toml"), "--travel", "-80", "80", "--steps", "9",
+               "--out", str(out)])
+    assert rc == 0, capsys.readouterr()
+    for f in ("curves_solver.csv", "curves_mujoco.csv", "model.xml", "curves.png", "agreement.json"):
+        assert (out / f).is_file()
+    head = (out / "curves_solver.csv").read_text().splitlines()[0].split(",")
+    assert head[:4] == ["travel_mm", "camber_deg", "camber_yz_deg", "toe_deg"]
+    rep = json.loads((out / "agreement.json").read_text())
+    assert rep["agree"] and max(rep["agreement_compared"].values()) <= 1e-6
