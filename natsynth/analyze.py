@@ -43,8 +43,11 @@ def corner_spec(h):
     top = None
     if h.damper is not None:
         top = site_name(h.damper[0]) if h.damper[0] in h.chassis_points + h.upright_points else h.points[h.damper[0]]
+    from synth.hardpoints import STEER_HELD
+
     return CornerSpec(h.side, h.tyre_radius, up, tuple(site_name(p) for p in lay.steer_axis) if lay.steer_axis
-                      else None, site_name("trackrod_inboard"), top, bottom, dict(h.vehicle))
+                      else None, site_name("trackrod_inboard"), site_name(STEER_HELD[h.architecture]), top,
+                      bottom, dict(h.vehicle))
 
 
 def check_assembles(h, model) -> None:
@@ -79,7 +82,8 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
         d = np.abs(np.asarray(mj[c]) - np.asarray(sol[c]))
         if c in IC_COLS:
             a, b, w = IC_COLS[c]
-            lever = np.hypot(np.asarray(sol[a]) - np.asarray(sol[w]), np.asarray(sol[b]) - np.asarray(sol["wheel_centre_z_mm"]))
+            lever = np.hypot(np.asarray(sol[a]) - np.asarray(sol[w]),
+                             np.asarray(sol[b]) - np.asarray(sol["wheel_centre_z_mm"]))
             d = d / np.maximum(1.0, lever / 1000.0) ** 2
         out[c] = float(np.max(d))
     return out
@@ -91,9 +95,9 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
 
     from mjcf_export import ExportError, export_mjcf
     from synth.errors import SpecError
-    from synth.hardpoints import CENTRE, build_model, design_pose, load_hardpoints
+    from synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
     from synth.io import check_output_path
-    from synth.metrics import TravelNotReached, solver_curves
+    from synth.metrics import TravelNotReached, layout_of, solver_curves
 
     from .outputset import OutputSet
 
@@ -137,8 +141,16 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
             xml.write_text(xml_text)
             from validate.metrics import mujoco_curves
 
+            steer_xml = None
+            if layout_of(h).steer_axis is None:
+                # the steering screw axis: the same corner driven by the held point's height (rack moved in MuJoCo)
+                sm = build_model(h, drive_point=STEER_HELD[h.architecture])
+                zh = float(h.points[STEER_HELD[h.architecture]][2])
+                steer_xml = s.path / "model_steer.xml"
+                steer_xml.write_text(export_mjcf(sm, design, design_pose(sm),
+                                                 drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3)))
             mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
-                                         chassis_sites=None)
+                                         steer_xml=str(steer_xml) if steer_xml else None)
             (s.path / "curves_mujoco.csv").write_text(_csv(mj))
             raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
             diff = agreement(sol, mj)

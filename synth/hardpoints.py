@@ -79,6 +79,10 @@ EXTRA = {"macpherson": ["strut_top", "strut_bottom"]}
 STEER_AXIS = {"double_wishbone": ("lower_wishbone_outboard", "upper_wishbone_outboard"),
               "macpherson": ("lower_wishbone_outboard", "strut_top")}
 RACK = "trackrod_inboard"
+#: the point whose height is held while the rack moves (the steering screw axis): the lower link's
+#: outboard joint (on a double wishbone its A-arm is then held, so the axis is the ball-joint line)
+STEER_HELD = {"double_wishbone": "lower_wishbone_outboard", "macpherson": "lower_wishbone_outboard",
+              "multilink": "lower_rear_link_outboard"}
 CENTRE, AXIS_POINT = "wheel_centre", "axle_inboard"
 
 _TYRE_SIZE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*/\s*(\d+(?:\.\d+)?)\s*Z?R\s*(\d+(?:\.\d+)?)\s*$", re.I)
@@ -272,9 +276,9 @@ def _m(v: np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
 
-def model_dict(h: Hardpoints, rack_offset: float = 0.0) -> dict[str, Any]:
+def model_dict(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENTRE) -> dict[str, Any]:
     """The spec document of the natural-coordinate model (metres). ``rack_offset`` moves the rack
-    pickup along vehicle y (m): a steer input."""
+    pickup along vehicle y (m): a steer input; ``drive_point``: the point whose height drives it."""
     P = h.points
     wc = P[CENTRE]
     doc: dict[str, Any] = {
@@ -310,15 +314,15 @@ def model_dict(h: Hardpoints, rack_offset: float = 0.0) -> dict[str, Any]:
                      "a": ["lower_wishbone_outboard", "strut_bottom"],
                      "b": ["lower_wishbone_outboard", "strut_top"]})
     doc["body"].append({"name": "upright", "points": h.upright_points, "vectors": ["kx", "ky", "kz"]})
-    doc["drive"] = {"kind": "coordinate", "point": CENTRE, "axis": "z",
-                    "range": [float(wc[2] - 0.1), float(wc[2] + 0.1)]}
+    zd = float(P[drive_point][2])
+    doc["drive"] = {"kind": "coordinate", "point": drive_point, "axis": "z", "range": [zd - 0.1, zd + 0.1]}
     doc["wheel"] = {"centre": CENTRE, "axis_point": AXIS_POINT, "side": h.side, "radius": h.tyre_radius}
     return doc
 
 
-def build_model(h: Hardpoints, rack_offset: float = 0.0) -> Model:
+def build_model(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENTRE) -> Model:
     """The natural-coordinate :class:`Model` of the hardpoints (metres)."""
-    return model_from_dict(model_dict(h, rack_offset))
+    return model_from_dict(model_dict(h, rack_offset, drive_point))
 
 
 def design_pose(model: Model) -> dict[str, list[float]]:

@@ -169,7 +169,7 @@ def layout_of(h) -> MetricLayout:
                         damper_on_rod=on_rod, vehicle=dict(h.vehicle))
 
 
-def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0) -> Coords:
+def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0, requested: np.ndarray | None = None) -> Coords:
     from .assembly import sweep_travel
     from .hardpoints import CENTRE, build_model, design_pose
 
@@ -180,17 +180,46 @@ def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0) -> Coords:
     tr = sweep_travel(m, {k: v.value for k, v in m.design.items()}, pose, values, reference_value=z0)
     want = np.isin(tr.values, values)
     if not tr.ok[want].all():
-        bad = tr.values[want & ~tr.ok]
-        worst = bad[np.argmax(np.abs(bad - z0))] if bad.size else z0
-        reached = tr.values[tr.ok]
-        raise TravelNotReached(f"the sweep cannot reach travel {(worst - z0) * MM:.6g} mm "
-                               f"(reached {(reached.min() - z0) * MM:.6g} .. {(reached.max() - z0) * MM:.6g} mm): "
-                               f"{tr.message}")
+        import re
+
+        req = np.asarray(travel if requested is None else requested, float)
+        ok_t = tr.values[tr.ok] - z0
+        lost = req[(req < ok_t.min() - 1e-12) | (req > ok_t.max() + 1e-12)]
+        lost = lost if lost.size else tr.values[want & ~tr.ok] - z0
+        worst = lost[np.argmin(np.abs(lost))]       # the first station lost, on its side of the design
+        held = req[(req >= ok_t.min()) & (req <= ok_t.max())]
+        lo_ok, hi_ok = (held.min(), held.max()) if held.size else (0.0, 0.0)
+        why = re.sub(r"drive (-?[0-9.eE+-]+)", lambda g: f"travel {(float(g.group(1)) - z0) * MM:.4g} mm",
+                     tr.message)
+        raise TravelNotReached(f"the sweep cannot reach travel {worst * MM:.4g} mm (requested stations reached: "
+                               f"{lo_ok * MM:.4g} to {hi_ok * MM:.4g} mm): {why}")
     coords = {n: a[want] for n, a in tr.coords.items()}
     K = len(values)
     for n, p in h.points.items():    # chassis-fixed points the model does not carry (damper top)
         coords.setdefault(n, np.broadcast_to(p, (K, 3)).copy())
     return coords
+
+
+def steer_stations(h, stations: Coords, rack_offset: float) -> Coords:
+    """The stations with the rack pickup moved ``rack_offset`` (m, along y) and the height of the
+    held point (:data:`synth.hardpoints.STEER_HELD`) kept: one Newton solve per station from it."""
+    from .assembly import analysis
+    from .hardpoints import STEER_HELD, build_model, design_pose
+    from .kinematics import _q_of
+
+    held = STEER_HELD[h.architecture]
+    m = build_model(h, rack_offset, drive_point=held)
+    an = analysis(m, {k: v.value for k, v in m.design.items()}, design_pose(m))
+    K = len(stations[held])
+    out = {n: np.array(a, float) for n, a in stations.items()}
+    for k in range(K):
+        q0 = _q_of(an, {n: a[k] for n, a in stations.items() if n in an.problem.layout.entity_index})
+        q, ok = an.solve(float(stations[held][k, 2]), q0)
+        if not ok:
+            raise TravelNotReached(f"steer input {rack_offset * MM:.3g} mm does not assemble at station {k}")
+        for n, a in an.coordinates(q).items():
+            out[n][k] = a
+    return out
 
 
 def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float = 1e-3,
@@ -205,7 +234,7 @@ def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float 
         lay.steer_axis = None
     travel = np.asarray(travel, float)
     allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
-    c = _sweep(h, allt)
+    c = _sweep(h, allt, requested=travel)
 
     def pick(tt: np.ndarray, cc: Coords) -> Coords:
         ii = np.abs(allt[:, None] - np.asarray(tt)[None, :]).argmin(axis=0)
@@ -213,7 +242,8 @@ def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float 
 
     rack = None
     if lay.steer_axis is None:
-        rack = (pick(travel, _sweep(h, allt, -rack_delta)), pick(travel, _sweep(h, allt, rack_delta)))
+        st = pick(travel, c)
+        rack = (steer_stations(h, st, -rack_delta), steer_stations(h, st, rack_delta))
     d0 = pick(np.array([0.0]), c)
     _, toe0 = wheel_angles(d0[CENTRE], d0[lay.axis_point], lay.side)
     cy0 = contact_point(d0[CENTRE], d0[lay.axis_point], lay.tyre_radius)[0, 1]

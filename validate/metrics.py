@@ -4,8 +4,9 @@ The same catalogue as the solver side (definitions: docs/suspension_metrics.md),
 own code from site positions of a MuJoCo sweep of the exported model: the upright's orientation is
 a least-squares rotation (Kabsch) of its sites, not the solver's frame vectors. Velocity metrics
 (instant centres, roll centre, gradients, motion ratio) are central differences of MuJoCo sweeps at
-travel ± delta; a screw-axis steering axis comes from two more sweeps with the rack pickup site
-moved ± rack_delta along y. Lengths in the model's unit (m) in, mm / deg out.
+travel ± delta; a screw-axis steering axis comes from two sweeps of the steer model (its drive holds
+the height of the held site) with the rack pickup site moved ± rack_delta along y. Lengths in the
+model's unit (m) in, mm / deg out.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ class CornerSpec:
     upright_sites: list[str]                   # rigid on the upright; first = wheel centre, second = axis point
     steer_axis: tuple[str, str] | None = None  # (lower, upper) sites; None: screw axis about the rack
     rack_site: str = "trackrod_inboard"
+    held_site: str | None = None                # held (drive) site of the steer model
     damper_top: np.ndarray | str | None = None  # a site name or a chassis-fixed point
     damper_bottom: str | tuple[str, str, float] | None = None   # site, or (site a, site b, t) on a link
     vehicle: dict = field(default_factory=dict)
@@ -153,12 +155,14 @@ def _site_sweep(model, values: np.ndarray, sites: list[str]) -> tuple[dict[str, 
 
 def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np.ndarray,
                   delta: float = 1e-3, rack_delta: float = 1e-3,
-                  chassis_sites: list[str] | None = None) -> tuple[dict[str, np.ndarray], str]:
+                  chassis_sites: list[str] | None = None,
+                  steer_xml: str | None = None) -> tuple[dict[str, np.ndarray], str]:
     """Sweep the exported model in MuJoCo at wheel travels ``travel`` (m from design, ascending)
     and ± delta and measure every metric on its sites; returns (columns, problems or '')."""
     travel = np.asarray(travel, float)
     allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
     sites = list(dict.fromkeys(spec.upright_sites + list(spec.steer_axis or []) + (chassis_sites or [])
+                               + ([spec.held_site] if spec.held_site else [])
                                + ([spec.damper_top] if isinstance(spec.damper_top, str) else [])
                                + ([spec.damper_bottom] if isinstance(spec.damper_bottom, str) else
                                   list(spec.damper_bottom[:2]) if spec.damper_bottom else [])))
@@ -171,17 +175,24 @@ def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np
     rack = None
     problems = [msg] if msg else []
     if spec.steer_axis is None:
+        if steer_xml is None or spec.held_site is None:
+            raise ValueError("a screw-axis steering axis needs the steer model (drive on the held point)")
+        St = pick(travel, S)
+        zh = St[spec.held_site][:, 2]
+        order = np.argsort(zh)
         pair = []
         for sgn in (-1.0, 1.0):
-            m = mujoco.MjModel.from_xml_path(xml)
+            m = mujoco.MjModel.from_xml_path(steer_xml)
             sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, spec.rack_site)
             if sid < 0 or m.site_bodyid[sid] != 0:
-                raise ValueError(f"{xml}: site {spec.rack_site!r} is not a chassis (world) site")
+                raise ValueError(f"{steer_xml}: site {spec.rack_site!r} is not a chassis (world) site")
             m.site_pos[sid, 1] += sgn * rack_delta
-            T, msg = _site_sweep(m, design_centre_z + allt, sites)
+            T, msg = _site_sweep(m, zh[order], sites)
             if msg:
                 problems.append(msg)
-            pair.append(pick(travel, T))
+            inv = np.empty_like(order)
+            inv[order] = np.arange(len(order))
+            pair.append({k: a[inv] for k, a in T.items()})
         rack = (pair[0], pair[1])
     d0 = pick(np.array([0.0]), S)
     b = d0[spec.upright_sites[0]] - d0[spec.upright_sites[1]]

@@ -1,0 +1,126 @@
+"""Metric catalogue against closed forms (not the code's own output), mirror symmetry, screw axis."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomllib
+
+from synth.hardpoints import hardpoints_from_dict, load_hardpoints
+from synth.metrics import solver_curves
+
+EX = Path(__file__).resolve().parent.parent / "examples" / "suspensions"
+T = np.array([-0.05, 0.0, 0.05])
+
+
+@pytest.fixture(scope="module")
+def dw():
+    return load_hardpoints(EX / "double_wishbone.toml")
+
+
+@pytest.fixture(scope="module")
+def dw_curves(dw):
+    return solver_curves(dw, T)
+
+
+def test_caster_kpi_at_design_from_the_ball_joints(dw_curves):
+    # lower ball joint (0, 900, 200), upper (-25, 750, 500) mm: axis (-25, -150, 300)
+    assert dw_curves["caster_deg"][1] == pytest.approx(math.degrees(math.atan2(25, 300)), abs=1e-9)
+    assert dw_curves["kpi_deg"][1] == pytest.approx(math.degrees(math.atan2(150, 300)), abs=1e-9)
+
+
+def test_scrub_and_trail_from_the_axis_and_the_contact_point(dw_curves):
+    # the fixture's own design contact centre (-20, 960.4475307609554, 7.7e-5) mm; the axis meets that
+    # ground plane at lbj + (200 - zc)/300 * (25, 150, -300)
+    zc = 7.717133718188052e-05
+    f = (200 - zc) / 300
+    gx, gy = 0 + 25 * f, 900 + 150 * f
+    assert dw_curves["contact_y_mm"][1] == pytest.approx(960.4475307609554, abs=1e-6)
+    assert dw_curves["scrub_radius_mm"][1] == pytest.approx(960.4475307609554 - gy, abs=1e-6)
+    assert dw_curves["trail_mm"][1] == pytest.approx(gx - (-20.0), abs=1e-6)
+
+
+def test_design_camber_is_the_fixtures(dw_curves):
+    assert dw_curves["camber_deg"][1] == pytest.approx(-1.909, abs=1e-3)
+    assert dw_curves["travel_mm"].tolist() == pytest.approx([-50, 0, 50], abs=1e-9)
+
+
+def _parallel_axis_dw() -> dict:
+    # inboard axes parallel to x: the front-view instant centre is where the arm lines meet in y-z
+    return {"architecture": "double_wishbone", "units": "mm", "side": "left",
+            "hardpoints": {"upper_wishbone_inboard_front": [200, 400, 520],
+                           "upper_wishbone_inboard_rear": [-200, 400, 520],
+                           "upper_wishbone_outboard": [0, 700, 470], "lower_wishbone_inboard_front": [220, 300, 180],
+                           "lower_wishbone_inboard_rear": [-220, 300, 180], "lower_wishbone_outboard": [0, 760, 160],
+                           "trackrod_inboard": [120, 300, 250], "trackrod_outboard": [130, 730, 250]},
+            "spin_axis": {"inboard": [0, 720, 300], "outboard": [0, 820, 300]},
+            "tyre": {"radius": 300.0}}
+
+
+def test_roll_centre_of_a_symmetric_axle_by_the_front_view_construction():
+    h = hardpoints_from_dict(_parallel_axis_dw())
+    c = solver_curves(h, T)
+    # arm lines in the front view: (400, 520) -> (700, 470) and (300, 180) -> (760, 160)
+    (y1, z1), (y2, z2) = (400, 520), (700, 470)
+    (y3, z3), (y4, z4) = (300, 180), (760, 160)
+    A = np.array([[y2 - y1, -(y4 - y3)], [z2 - z1, -(z4 - z3)]])
+    s, _ = np.linalg.solve(A, [y3 - y1, z3 - z1])
+    icy, icz = y1 + s * (y2 - y1), z1 + s * (z2 - z1)
+    # central differences over +-1 mm: O(delta^2) error, 1.2e-5 relative on this IC 3.2 m away
+    assert c["fvic_y_mm"][1] == pytest.approx(icy, rel=5e-5)
+    assert c["fvic_z_mm"][1] == pytest.approx(icz, rel=5e-5)
+    # contact point straight below the centre (no camber), ground z = 0: line to the IC meets y = 0
+    yc = 820.0
+    rc = 0 + (icz - 0) * (0 - yc) / (icy - yc)
+    assert c["roll_centre_z_mm"][1] == pytest.approx(rc, abs=1e-3)
+    # the other side of the axle (mirrored) puts its roll centre at the same height: a symmetric axle's
+    d = _parallel_axis_dw()
+    d["mirror"] = True
+    cr = solver_curves(hardpoints_from_dict(d), T)
+    assert cr["roll_centre_z_mm"][1] == pytest.approx(rc, abs=1e-3)
+
+
+def test_screw_axis_equals_the_ball_joint_line_on_a_five_rod_double_wishbone(dw, dw_curves):
+    s = solver_curves(dw, T, screw_axis_steering=True)
+    for k in ("caster_deg", "kpi_deg"):
+        np.testing.assert_allclose(s[k], dw_curves[k], atol=1e-5)
+    for k in ("scrub_radius_mm", "trail_mm"):
+        np.testing.assert_allclose(s[k], dw_curves[k], atol=1e-3)
+
+
+@pytest.mark.parametrize("arch", ["double_wishbone", "multilink", "macpherson"])
+def test_mirrored_side_gives_mirrored_curves(arch):
+    with open(EX / f"{arch}.toml", "rb") as f:
+        d = tomllib.load(f)
+    left = solver_curves(hardpoints_from_dict(d), T)
+    d["mirror"] = True
+    right = solver_curves(hardpoints_from_dict(d), T)
+    same = ["camber_deg", "toe_deg", "caster_deg", "kpi_deg", "scrub_radius_mm", "trail_mm", "half_track_change_mm",
+            "roll_centre_z_mm", "fvic_z_mm", "bump_steer_deg_per_m", "camber_gain_deg_per_m", "wheel_centre_x_mm"]
+    for k in same:
+        np.testing.assert_allclose(right[k], left[k], atol=1e-6, rtol=1e-9, err_msg=k)
+    for k in ("wheel_centre_y_mm", "contact_y_mm", "fvic_y_mm", "steer_deg"):
+        np.testing.assert_allclose(right[k], -left[k], atol=1e-6, rtol=1e-9, err_msg=k)
+
+
+def test_mujoco_side_measures_the_same_closed_forms(tmp_path, dw):
+    """validate.metrics on MuJoCo's sites of the exported double wishbone: the same closed forms."""
+    from mjcf_export import export_mjcf
+    from natsynth.analyze import corner_spec
+    from synth.hardpoints import build_model, design_pose
+    from validate.metrics import mujoco_curves
+
+    m = build_model(dw)
+    z0 = float(dw.points["wheel_centre"][2])
+    xml = tmp_path / "m.xml"
+    xml.write_text(export_mjcf(m, {k: v.value for k, v in m.design.items()}, design_pose(m),
+                               drive_range=(z0 - 0.06, z0 + 0.06)))
+    c, problems = mujoco_curves(str(xml), corner_spec(dw), z0, T)
+    assert problems == ""
+    assert c["caster_deg"][1] == pytest.approx(math.degrees(math.atan2(25, 300)), abs=1e-9)
+    assert c["kpi_deg"][1] == pytest.approx(math.degrees(math.atan2(150, 300)), abs=1e-9)
+    gx = 25 * (200 - 7.717133718188052e-05) / 300
+    assert c["trail_mm"][1] == pytest.approx(gx + 20.0, abs=1e-6)
