@@ -184,6 +184,51 @@ def cmd_analyze(args) -> int:
                    args.mirror)
 
 
+def cmd_tune(args) -> int:
+    """Hardpoint synthesis, then the MuJoCo analysis of the result over the first target's travel."""
+    import numpy as np
+
+    from synth.errors import SpecError
+    from synth.hardpoint_synthesis import load_task, solve
+    from synth.hardpoints import to_toml
+    from synth.io import atomic_write_text, check_output_path
+    from synth.metrics import solver_curves
+
+    out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
+    try:
+        task = load_task(args.task)
+    except SpecError as e:
+        raise CLIError(str(e)) from None
+    res = solve(task)
+    h = res["hardpoints"]
+    t0 = task.targets[0]
+    lo, hi = float(t0["travel"][0] * 1000), float(t0["travel"][-1] * 1000)
+    out.mkdir(parents=True, exist_ok=True)
+    hp = out / "hardpoints.toml"
+    moves = ", ".join(f"{k} {v:+.3f} mm" for k, v in res["moves_mm"].items())
+    atomic_write_text(hp, to_toml(h, f"synthesised from {args.task}: {moves}"))
+    code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"))
+    import csv
+
+    with open(out / "analysis" / "curves_mujoco.csv") as f:
+        mj = list(csv.DictReader(f))
+    travel = np.array([t0["travel"][0], t0["travel"][-1]])
+    base = solver_curves(task.base, np.linspace(travel[0], travel[1], args.steps))
+    new = {k: np.array([float(r[k]) for r in mj]) for k in mj[0]}
+    dev = float(np.max(np.abs(new[t0["metric"]] - t0["value"])))
+    dcam = float(np.max(np.abs(new["camber_deg"] - base["camber_deg"])))
+    ok = dev <= t0["tolerance"] and code == 0
+    rep = {"moves_mm": res["moves_mm"], "solver_evaluations": res["nfev"], "status": res["status"],
+           f"mujoco_max_abs_{t0['metric']}_error": dev, "tolerance": t0["tolerance"],
+           "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
+    atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")
+    print(f"moves: {moves}")
+    print(f"MuJoCo sweep ({args.steps} stations, {lo:g}..{hi:g} mm): {t0['metric']} within "
+          f"{dev:.4g} of {t0['value']:g} (tolerance {t0['tolerance']:g}): {'MET' if ok else 'NOT MET'}; "
+          f"camber curve changed by at most {dcam:.4g} deg")
+    return 0 if ok else 1
+
+
 def register(sub) -> None:
     a = sub.add_parser("analyze", help="suspension hardpoints: every kinematic metric vs travel, solver and MuJoCo")
     a.add_argument("hardpoints")
@@ -194,3 +239,8 @@ def register(sub) -> None:
     a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
     a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")
     a.set_defaults(func=cmd_analyze)
+    t = sub.add_parser("tune", help="suspension hardpoint synthesis for metric targets, verified in MuJoCo")
+    t.add_argument("task")
+    t.add_argument("--out", required=True)
+    t.add_argument("--steps", type=int, default=81)
+    t.set_defaults(func=cmd_tune)

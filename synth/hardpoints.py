@@ -328,3 +328,24 @@ def build_model(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENT
 def design_pose(model: Model) -> dict[str, list[float]]:
     """The design configuration (every entity at its hardpoint / initial value)."""
     return model.compile().coordinates(model.compile().x0)["design"]
+
+
+def to_toml(h: Hardpoints, header: str = "") -> str:
+    """A hardpoint file (mm) of ``h``: the inverse of :func:`load_hardpoints` for the kinematic data."""
+    def v(p: np.ndarray) -> str:
+        return "[" + ", ".join(repr(round(float(x) * 1000, 9)) for x in p) + "]"
+
+    lines = [f"# {ln}" for ln in header.splitlines()] + [
+        f'architecture = "{h.architecture}"', 'units = "mm"', f'side = "{h.side}"', f'name = "{h.name}"', "",
+        "[hardpoints]"]
+    for n, p in h.points.items():
+        if n not in (CENTRE, AXIS_POINT):
+            lines.append(f"{n} = {v(p)}")
+    lines += ["", "[spin_axis]", f"inboard = {v(h.points[AXIS_POINT])}", f"outboard = {v(h.points[CENTRE])}", "",
+              "[tyre]", f"radius = {h.tyre_radius * 1000!r}", "", "[steering]", 'rack = "held"']
+    if h.damper:
+        lines += ["", "[damper]", f'top = "{h.damper[0]}"', f'bottom = "{h.damper[1]}"']
+    if h.vehicle:
+        lines += ["", "[vehicle]"] + [f"{k} = {(val * 1000 if k in ('wheelbase', 'cg_height') else val)!r}"
+                                      if not isinstance(val, str) else f'{k} = "{val}"' for k, val in h.vehicle.items()]
+    return "\n".join(lines) + "\n"
