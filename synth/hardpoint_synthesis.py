@@ -57,7 +57,7 @@ def load_task(path: str | Path) -> HardpointTask:
         if not var:
             raise SpecError("variable", "no design variables")
         tg = []
-        for i, t in enumerate(doc.get("target", [])):
+        for t in doc.get("target", []):
             lo, hi = t.get("travel_mm", [-80, 80])
             tg.append({"metric": str(t["metric"]), "travel": np.linspace(lo, hi, int(t.get("steps", 17))) / MM,
                        "value": float(t.get("value", 0.0)), "tolerance": float(t.get("tolerance", 0.0)),
