@@ -145,8 +145,12 @@ class Hardpoints:
                           self.damper, dict(self.vehicle), self.file)
 
     def moved(self, moves: dict[str, np.ndarray]) -> Hardpoints:
-        """A copy with points displaced by ``moves`` (m)."""
+        """A copy with points displaced by ``moves`` (m). A MacPherson's strut clamp follows its axis
+        (projected onto the moved line lower ball joint -> top mount), so the strut still assembles."""
         pts = {k: v + np.asarray(moves.get(k, 0.0), float) for k, v in self.points.items()}
+        if self.architecture == "macpherson":
+            a, t, b = pts["lower_wishbone_outboard"], pts["strut_top"], pts["strut_bottom"]
+            pts["strut_bottom"] = a + (b - a) @ (t - a) / ((t - a) @ (t - a)) * (t - a)
         return Hardpoints(self.architecture, self.side, pts, self.tyre_radius, self.name, self.damper,
                           dict(self.vehicle), self.file)
 
@@ -249,6 +253,12 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
         else:
             raise SpecError(f"vehicle.{k}", "unknown key; allowed: axle, wheelbase, cg_height, "
                             "brake_front_fraction, drive_rear_fraction")
+    if arch == "macpherson":
+        a, t, b = pts["lower_wishbone_outboard"], pts["strut_top"], pts["strut_bottom"]
+        off = np.linalg.norm(np.cross(b - a, t - a)) / np.linalg.norm(t - a)
+        if off > 1e-4:
+            raise SpecError("hardpoints.strut_top", f"the points do not assemble as a macpherson: strut_bottom is "
+                            f"{off * 1000:.3g} mm off the strut axis lower_wishbone_outboard -> strut_top")
     h = Hardpoints(arch, side, pts, radius, str(doc.get("name", arch)), damper, vehicle, file)
     return h.mirrored() if doc.get("mirror", False) is True else h
 

@@ -119,3 +119,27 @@ def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
     assert head[:4] == ["travel_mm", "camber_deg", "camber_yz_deg", "toe_deg"]
     rep = json.loads((out / "agreement.json").read_text())
     assert rep["agree"] and max(rep["agreement_compared"].values()) <= 1e-6
+
+
+@pytest.mark.parametrize("arch", ARCHS)
+def test_written_hardpoint_file_reads_back(tmp_path, arch):
+    from synth.hardpoints import to_toml
+
+    h = load_hardpoints(EX / f"{arch}.toml")
+    f = tmp_path / "w.toml"
+    f.write_text(to_toml(h.moved({"trackrod_inboard": np.array([0.001, 0.0, 0.0])}), "moved 1 mm"))
+    g = load_hardpoints(f)
+    assert g.architecture == h.architecture and g.tyre_radius == pytest.approx(h.tyre_radius)
+    for k, p in h.points.items():
+        np.testing.assert_allclose(g.points[k], p + (k == "trackrod_inboard") * np.array([0.001, 0, 0]), atol=1e-12)
+
+
+def test_tune_task_reads_the_bump_steer_example():
+    from synth.hardpoint_synthesis import load_task, residuals
+
+    t = load_task(EX / "double_wishbone_bump_steer.toml")
+    assert [(p, i) for p, i, _ in t.variables] == [("trackrod_inboard", i) for i in range(3)] + [
+        ("trackrod_outboard", i) for i in range(3)]
+    r = residuals(t, np.zeros(6))
+    # the baseline's bump steer: toe -1.871 deg at -80 mm (17 stations; the 6 move rows are zero)
+    assert r[0] == pytest.approx(-1.871, abs=1e-3) and np.all(r[17:] == 0)
