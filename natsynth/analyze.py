@@ -210,21 +210,24 @@ def cmd_tune(args) -> int:
     code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"))
     import csv
 
-    with open(out / "analysis" / "curves_mujoco.csv") as f:
+    mj_file = out / "analysis" / "curves_mujoco.csv"
+    who = "MuJoCo" if mj_file.is_file() else "solver (MuJoCo not run: the model does not export yet)"
+    with open(mj_file if mj_file.is_file() else out / "analysis" / "curves_solver.csv") as f:
         mj = list(csv.DictReader(f))
     travel = np.array([t0["travel"][0], t0["travel"][-1]])
     base = solver_curves(task.base, np.linspace(travel[0], travel[1], args.steps))
     new = {k: np.array([float(r[k]) for r in mj]) for k in mj[0]}
     dev = float(np.max(np.abs(new[t0["metric"]] - t0["value"])))
     dcam = float(np.max(np.abs(new["camber_deg"] - base["camber_deg"])))
-    ok = dev <= t0["tolerance"] and code == 0
+    ok = dev <= t0["tolerance"] and code == 0 and mj_file.is_file()
     rep = {"moves_mm": res["moves_mm"], "solver_evaluations": res["nfev"], "status": res["status"],
-           f"mujoco_max_abs_{t0['metric']}_error": dev, "tolerance": t0["tolerance"],
+           "measured_on": who, f"max_abs_{t0['metric']}_error": dev, "tolerance": t0["tolerance"],
            "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
     atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")
     print(f"moves: {moves}")
-    print(f"MuJoCo sweep ({args.steps} stations, {lo:g}..{hi:g} mm): {t0['metric']} within "
-          f"{dev:.4g} of {t0['value']:g} (tolerance {t0['tolerance']:g}): {'MET' if ok else 'NOT MET'}; "
+    print(f"{who} sweep ({args.steps} stations, {lo:g}..{hi:g} mm): {t0['metric']} within "
+          f"{dev:.4g} of {t0['value']:g} (tolerance {t0['tolerance']:g}): "
+          f"{'MET' if ok else 'NOT VERIFIED in MuJoCo' if not mj_file.is_file() else 'NOT MET'}; "
           f"camber curve changed by at most {dcam:.4g} deg")
     return 0 if ok else 1
 
