@@ -90,7 +90,7 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
 
 
 def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
-            mirror: bool = False) -> int:
+            mirror: bool = False, rack_mm: tuple[float, float] | None = None) -> int:
     import numpy as np
 
     from mjcf_export import ExportError, export_mjcf
@@ -163,6 +163,28 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
             report["mujoco"] = "ran"
             if worst or problems:
                 code = 1
+        if rack_mm is not None:
+            from synth.metrics import steer_curves
+
+            rk = np.linspace(rack_mm[0], rack_mm[1], steps) * 1e-3
+            try:
+                st = steer_curves(h, rk)
+            except TravelNotReached as e:
+                raise CLIError(f"{path}: --rack: {e}") from None
+            (s.path / "steer_solver.csv").write_text(_csv(st))
+            if mj is not None:
+                from validate.metrics import mujoco_steer_curves
+
+                smj, sp = mujoco_steer_curves(str(s.path / "model.xml"), corner_spec(h), z0, rk)
+                (s.path / "steer_mujoco.csv").write_text(_csv(smj))
+                sd = {c: float(np.max(np.abs(smj[c] - st[c]))) for c in st}
+                report["steer_agreement_max_abs"] = sd
+                if sp or any(not d <= tol for d in sd.values()):
+                    code = 1
+                    report["steer_problems"] = sp
+                print(f"steer sweep ({steps} rack stations, {rack_mm[0]:g}..{rack_mm[1]:g} mm): steer "
+                      f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
+                      f"{max(sd.values()):.3g} (deg, mm)")
         from .plots_suspension import plot_curves
 
         plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
@@ -181,7 +203,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
 
 def cmd_analyze(args) -> int:
     return analyze(args.hardpoints, (args.travel[0], args.travel[1]), args.steps, args.out, args.tol,
-                   args.mirror)
+                   args.mirror, tuple(args.rack) if args.rack else None)
 
 
 def cmd_tune(args) -> int:
@@ -237,7 +259,8 @@ def register(sub) -> None:
     a.add_argument("hardpoints")
     a.add_argument("--travel", nargs=2, type=float, required=True, metavar=("LO", "HI"), help="wheel travel, mm")
     a.add_argument("--steps", type=int, required=True)
-    a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"), help="rack travel sweep, mm (pending)")
+    a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="also a rack-travel (steer) sweep at design travel, mm along y")
     a.add_argument("--out", required=True)
     a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
     a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")

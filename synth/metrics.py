@@ -249,3 +249,37 @@ def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float 
     cy0 = contact_point(d0[CENTRE], d0[lay.axis_point], lay.tyre_radius)[0, 1]
     return catalogue(lay, pick(travel, c), float(h.points[CENTRE][2]), float(np.degrees(toe0[0])), float(cy0),
                      pick(travel - delta, c), pick(travel + delta, c), delta, rack)
+
+
+def steer_curves(h, rack: np.ndarray) -> dict[str, np.ndarray]:
+    """Rack-travel sweep at design wheel travel (wheel-centre height held): rack pickup moved
+    ``rack`` (m along y, ascending, through 0), each station solved from its neighbour toward 0.
+    Columns rack_mm, steer_deg, toe_deg, camber_deg, wheel_centre_{x,y,z}_mm."""
+    from .assembly import analysis
+    from .hardpoints import CENTRE, build_model, design_pose
+    from .kinematics import _q_of
+
+    rack = np.asarray(rack, float)
+    z0 = float(h.points[CENTRE][2])
+    k0 = int(np.argmin(np.abs(rack)))
+    coords: list[Coords | None] = [None] * len(rack)
+    for order in (range(k0, len(rack)), range(k0 - 1, -1, -1)):
+        prev = coords[k0]                      # None on the first pass: start from the design
+        for k in order:
+            m = build_model(h, float(rack[k]))
+            pose = design_pose(m) if prev is None else prev
+            an = analysis(m, {n: v.value for n, v in m.design.items()}, pose)
+            q, ok = an.solve(z0, _q_of(an, pose))
+            if not ok:
+                raise TravelNotReached(f"the steer sweep cannot reach rack travel {rack[k] * MM:.4g} mm "
+                                       f"(no assembly from the neighbouring station)")
+            prev = coords[k] = {n: np.asarray(v, float) for n, v in an.coordinates(q).items()}
+    C = {n: np.array([c[n] for c in coords]) for n in coords[0]}
+    cam, toe = wheel_angles(C[CENTRE], C["axle_inboard"], h.side)
+    s = 1.0 if h.side == "left" else -1.0
+    toe_d = np.degrees(toe)
+    out = {"rack_mm": rack * MM, "steer_deg": -s * (toe_d - toe_d[k0]), "toe_deg": toe_d,
+           "camber_deg": np.degrees(cam)}
+    for i, ax in enumerate("xyz"):
+        out[f"wheel_centre_{ax}_mm"] = C[CENTRE][:, i] * MM
+    return out

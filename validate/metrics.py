@@ -205,3 +205,31 @@ def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np
     cols = corner_metrics(spec, pick(travel, S), pick(travel - delta, S), pick(travel + delta, S), delta,
                           design, rack)
     return cols, "; ".join(problems)
+
+
+def mujoco_steer_curves(xml: str, spec: CornerSpec, design_centre_z: float,
+                        rack: np.ndarray) -> tuple[dict[str, np.ndarray], str]:
+    """Rack-travel sweep in MuJoCo at design wheel height: the rack pickup site moved ``rack`` (m, y)
+    in a private copy of the model per station, settled at the design drive value."""
+    cen, axp = spec.upright_sites[0], spec.upright_sites[1]
+    rows, problems = [], []
+    for r in np.asarray(rack, float):
+        m = mujoco.MjModel.from_xml_path(xml)
+        sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, spec.rack_site)
+        if sid < 0 or m.site_bodyid[sid] != 0:
+            raise ValueError(f"{xml}: site {spec.rack_site!r} is not a chassis (world) site")
+        m.site_pos[sid, 1] += r
+        T, msg = _site_sweep(m, np.array([design_centre_z]), [cen, axp])
+        if msg:
+            problems.append(f"rack {r * MM:.4g} mm: {msg}")
+        rows.append((T[cen][0], T[axp][0]))
+    c = np.array([a for a, _ in rows])
+    a = c - np.array([b for _, b in rows])
+    sg = 1.0 if spec.side == "left" else -1.0
+    toe = np.degrees(np.arctan2(a[:, 0], sg * a[:, 1]))
+    k0 = int(np.argmin(np.abs(np.asarray(rack, float))))
+    out = {"rack_mm": np.asarray(rack, float) * MM, "steer_deg": sg * (toe[k0] - toe), "toe_deg": toe,
+           "camber_deg": np.degrees(np.arctan2(-a[:, 2], np.hypot(a[:, 0], a[:, 1])))}
+    for i, ax in enumerate("xyz"):
+        out[f"wheel_centre_{ax}_mm"] = c[:, i] * MM
+    return out, "; ".join(problems)
