@@ -111,14 +111,16 @@ def test_cli_travel_that_folds_a_link(tmp_path, capsys):
 def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
     out = tmp_path / "dw"
     rc = main(["analyze", str(EX / "double_wishbone.toml"), "--travel", "-80", "80", "--steps", "9",
-               "--out", str(out)])
+               "--rack", "-20", "20", "--out", str(out)])
     assert rc == 0, capsys.readouterr()
-    for f in ("curves_solver.csv", "curves_mujoco.csv", "model.xml", "curves.png", "agreement.json"):
+    for f in ("curves_solver.csv", "curves_mujoco.csv", "model.xml", "curves.png", "agreement.json",
+              "steer_solver.csv", "steer_mujoco.csv"):
         assert (out / f).is_file()
     head = (out / "curves_solver.csv").read_text().splitlines()[0].split(",")
     assert head[:4] == ["travel_mm", "camber_deg", "camber_yz_deg", "toe_deg"]
     rep = json.loads((out / "agreement.json").read_text())
     assert rep["agree"] and max(rep["agreement_compared"].values()) <= 1e-6
+    assert max(rep["steer_agreement_max_abs"].values()) <= 1e-6
 
 
 @pytest.mark.parametrize("arch", ARCHS)

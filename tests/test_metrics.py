@@ -124,3 +124,15 @@ def test_mujoco_side_measures_the_same_closed_forms(tmp_path, dw):
     assert c["kpi_deg"][1] == pytest.approx(math.degrees(math.atan2(150, 300)), abs=1e-9)
     gx = 25 * (200 - 7.717133718188052e-05) / 300
     assert c["trail_mm"][1] == pytest.approx(gx + 20.0, abs=1e-6)
+
+
+def test_steer_sweep_sign_and_mirror(dw):
+    from synth.metrics import steer_curves
+
+    r = np.array([-0.01, 0.0, 0.01])
+    left = steer_curves(dw, r)
+    # track rod ahead of the axis: pushing the rack outboard (+y on the left) turns the wheel left
+    assert left["steer_deg"][2] > 0 > left["steer_deg"][0] and left["steer_deg"][1] == 0
+    right = steer_curves(dw.mirrored(), -r)
+    np.testing.assert_allclose(right["steer_deg"], -left["steer_deg"], atol=1e-9)
+    np.testing.assert_allclose(right["toe_deg"], left["toe_deg"], atol=1e-9)
