@@ -90,7 +90,8 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
 
 
 def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
-            mirror: bool = False, rack_mm: tuple[float, float] | None = None) -> int:
+            mirror: bool = False, rack_mm: tuple[float, float] | None = None,
+            roll_deg: tuple[float, float] | None = None) -> int:
     import numpy as np
 
     from mjcf_export import ExportError, export_mjcf
@@ -185,6 +186,18 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 print(f"steer sweep ({steps} rack stations, {rack_mm[0]:g}..{rack_mm[1]:g} mm): steer "
                       f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
                       f"{max(sd.values()):.3g} (deg, mm)")
+        if roll_deg is not None:
+            from synth.metrics import roll_curves
+
+            try:
+                rl = roll_curves(h, np.linspace(roll_deg[0], roll_deg[1], steps))
+            except TravelNotReached as e:
+                raise CLIError(f"{path}: --roll: {e}") from None
+            (s.path / "roll_solver.csv").write_text(_csv(rl))
+            report["roll"] = "solver only (axle = this corner + its mirror image); MuJoCo roll sweep not built"
+            print(f"roll sweep ({steps} stations, {roll_deg[0]:g}..{roll_deg[1]:g} deg, solver): roll centre "
+                  f"z {rl['roll_centre_z_mm'].min():.4g}..{rl['roll_centre_z_mm'].max():.4g} mm, "
+                  f"y {rl['roll_centre_y_mm'].min():.4g}..{rl['roll_centre_y_mm'].max():.4g} mm")
         from .plots_suspension import plot_curves
 
         plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
@@ -203,7 +216,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
 
 def cmd_analyze(args) -> int:
     return analyze(args.hardpoints, (args.travel[0], args.travel[1]), args.steps, args.out, args.tol,
-                   args.mirror, tuple(args.rack) if args.rack else None)
+                   args.mirror, tuple(args.rack) if args.rack else None, tuple(args.roll) if args.roll else None)
 
 
 def cmd_tune(args) -> int:
@@ -261,6 +274,8 @@ def register(sub) -> None:
     a.add_argument("--steps", type=int, required=True)
     a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"),
                    help="also a rack-travel (steer) sweep at design travel, mm along y")
+    a.add_argument("--roll", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="also an axle roll sweep (this corner and its mirror), deg; solver side")
     a.add_argument("--out", required=True)
     a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
     a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")

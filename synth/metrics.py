@@ -108,7 +108,7 @@ def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_d
     out["trail_mm"] = (g[:, 0] - cpnt[:, 0]) * MM
     for i, ax in enumerate("xyz"):
         out[f"wheel_centre_{ax}_mm"] = wc[:, i] * MM
-    out["contact_x_mm"], out["contact_y_mm"] = cpnt[:, 0] * MM, cpnt[:, 1] * MM
+    out["contact_x_mm"], out["contact_y_mm"], out["contact_z_mm"] = cpnt[:, 0] * MM, cpnt[:, 1] * MM, cpnt[:, 2] * MM
     out["half_track_change_mm"] = s * (cpnt[:, 1] - design_contact_y) * MM
     om, v = _velocity(cm, cp, lay.centre, delta)
     fy, fz = wc[:, 1] - v[:, 2] / om[:, 0], wc[:, 2] + v[:, 1] / om[:, 0]
@@ -282,4 +282,39 @@ def steer_curves(h, rack: np.ndarray) -> dict[str, np.ndarray]:
            "camber_deg": np.degrees(cam)}
     for i, ax in enumerate("xyz"):
         out[f"wheel_centre_{ax}_mm"] = C[CENTRE][:, i] * MM
+    return out
+
+
+def roll_curves(h, roll_deg: np.ndarray) -> dict[str, np.ndarray]:
+    """Roll sweep of an axle (this corner and its mirror image), body-fixed axes: at body roll φ
+    (ISO 8855: + right side down) each wheel travels by its contact point's height change on a
+    ground plane rolled by −φ about the design centreline, z_L = −y_L tan φ, z_R = −y_R tan φ
+    (wheel travel taken equal to the contact's height change: first order in the wheel's own
+    camber change). The kinematic roll centre is where the two contact → FVIC lines cross."""
+    from .hardpoints import CENTRE
+
+    phi = np.radians(np.asarray(roll_deg, float))
+    left = h if h.side == "left" else h.mirrored()
+    right = left.mirrored()
+    out = {"roll_deg": np.degrees(phi)}
+    cols = {}
+    for side, hh in (("left", left), ("right", right)):
+        y = float(hh.points[CENTRE][1])
+        t = -y * np.tan(phi)
+        order = np.argsort(t)
+        c = solver_curves(hh, t[order])
+        inv = np.empty_like(order)
+        inv[order] = np.arange(len(order))
+        cols[side] = {k: v[inv] for k, v in c.items()}
+        out[f"{side}_travel_mm"] = t * MM
+    L, R = cols["left"], cols["right"]
+    # lines contact -> FVIC of each side (mm) in the y-z plane, crossed: P_L + a d_L = P_R + b d_R
+    PL = np.stack([L["contact_y_mm"], L["contact_z_mm"]], -1)
+    PR = np.stack([R["contact_y_mm"], R["contact_z_mm"]], -1)
+    dL = np.stack([L["fvic_y_mm"], L["fvic_z_mm"]], -1) - PL
+    dR = np.stack([R["fvic_y_mm"], R["fvic_z_mm"]], -1) - PR
+    A = np.stack([dL, -dR], -1)                                   # (K, 2, 2)
+    ab = np.linalg.solve(A, (PR - PL)[..., None])[..., 0]
+    rc = PL + ab[:, :1] * dL
+    out["roll_centre_y_mm"], out["roll_centre_z_mm"] = rc[:, 0], rc[:, 1]
     return out

@@ -136,3 +136,16 @@ def test_steer_sweep_sign_and_mirror(dw):
     right = steer_curves(dw.mirrored(), -r)
     np.testing.assert_allclose(right["steer_deg"], -left["steer_deg"], atol=1e-9)
     np.testing.assert_allclose(right["toe_deg"], left["toe_deg"], atol=1e-9)
+
+
+def test_axle_roll_sweep_starts_at_the_corner_roll_centre_and_is_symmetric(dw, dw_curves):
+    from synth.metrics import roll_curves
+
+    r = roll_curves(dw, np.array([-2.0, 0.0, 2.0]))
+    assert r["roll_centre_y_mm"][1] == pytest.approx(0.0, abs=1e-6)
+    # the corner value is above its contact point (z = 7.7e-5 mm here), the axle one in body axes
+    assert r["roll_centre_z_mm"][1] == pytest.approx(dw_curves["roll_centre_z_mm"][1] + dw_curves["contact_z_mm"][1],
+                                                     abs=1e-9)
+    assert r["roll_centre_y_mm"][0] == pytest.approx(-r["roll_centre_y_mm"][2], rel=1e-9)
+    assert r["roll_centre_z_mm"][0] == pytest.approx(r["roll_centre_z_mm"][2], rel=1e-9)
+    assert r["left_travel_mm"][2] < 0 < r["right_travel_mm"][2]      # + roll: right side down (bump)

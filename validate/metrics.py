@@ -108,7 +108,7 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
     r["scrub_radius_mm"] = sg * (cp[:, 1] - gy) * MM
     r["trail_mm"] = (gx - cp[:, 0]) * MM
     r["wheel_centre_x_mm"], r["wheel_centre_y_mm"], r["wheel_centre_z_mm"] = (c[:, i] * MM for i in range(3))
-    r["contact_x_mm"], r["contact_y_mm"] = cp[:, 0] * MM, cp[:, 1] * MM
+    r["contact_x_mm"], r["contact_y_mm"], r["contact_z_mm"] = cp[:, 0] * MM, cp[:, 1] * MM, cp[:, 2] * MM
     r["half_track_change_mm"] = sg * (cp[:, 1] - design["contact_y"]) * MM
     names = spec.upright_sites
     R = _rotation(np.stack([Sm[s] for s in names], 1), np.stack([Sp[s] for s in names], 1))
