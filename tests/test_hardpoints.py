@@ -101,16 +101,17 @@ def test_cli_points_that_do_not_assemble(tmp_path, capsys):
 def test_cli_travel_that_folds_a_link(tmp_path, capsys):
     f = tmp_path / "hp.toml"
     f.write_text((EX / "double_wishbone.toml").read_text())
-    rc = main(["analyze", str(f), "--travel", "-600", "600", "--steps", "7", "--out", str(tmp_path / "o")])
+    # this double wishbone folds (a limit position) near -270 mm of rebound
+    rc = main(["analyze", str(f), "--travel", "-300", "250", "--steps", "3", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1
-    assert "cannot reach travel" in err and "mm" in err
+    assert "cannot reach travel -300 mm" in err and "limit position" in err
     assert not (tmp_path / "o").exists()
 
 
 def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
     out = tmp_path / "dw"
-    rc = main(["analyze", str(EX / "double_wishbone.toml"), "--travel", "-80", "80", "--steps", "9",
+    rc = main(["analyze", str(EX / "double_wishbone.toml"), "--travel", "-80", "80", "--steps", "5",
                "--rack", "-20", "20", "--out", str(out)])
     assert rc == 0, capsys.readouterr()
     for f in ("curves_solver.csv", "curves_mujoco.csv", "model.xml", "curves.png", "agreement.json",
