@@ -35,11 +35,13 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 
 
 def _extra(sub) -> None:
-    from . import commands, pipeline
+    from . import analyze, commands, pipeline
+    from .explore import register as explore_commands  # explore, sensitivity, montecarlo
 
     commands.register(sub)
     pipeline.register(sub)
-    __import__("natsynth.explore").explore.register(sub)  # explore, sensitivity, montecarlo
+    explore_commands(sub)
+    analyze.register(sub)  # analyze, tune
 
 
 def main(argv: list[str] | None = None) -> int:

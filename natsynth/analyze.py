@@ -1,0 +1,287 @@
+"""``natsynth analyze HARDPOINTS --travel LO HI --steps N [--rack LO HI] --out DIR`` (mm).
+
+Hardpoint file → natural-coordinate model (synth.hardpoints) → solver sweep and every metric
+(synth.metrics) → MJCF (mjcf_export) → MuJoCo sweep measured on MuJoCo's own sites
+(validate.metrics) → agreement per column. Writes, as one output set (natsynth.outputset):
+curves_solver.csv, curves_mujoco.csv, model.xml, agreement.json, curves.png.
+Exit 0: both sweeps complete and agree on every column within --tol; 1: a verdict failed (or the
+MuJoCo part could not be run: said so); 2: bad input (one line: file, field, what is wrong) or a
+travel the suspension cannot reach (at which travel and why).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from synth.cli import CLIError
+
+MAX_STEPS = 10_001
+
+
+def _csv(cols: dict) -> str:
+    names = list(cols)
+    rows = [",".join(names)]
+    n = len(next(iter(cols.values())))
+    for k in range(n):
+        rows.append(",".join(repr(float(cols[c][k])) for c in names))
+    return "\n".join(rows) + "\n"
+
+
+def corner_spec(h):
+    """validate.metrics.CornerSpec of a Hardpoints (plain names and numbers: validate stays synth-free)."""
+    from mjcf_export import site_name
+    from synth.metrics import layout_of
+    from validate.metrics import CornerSpec
+
+    lay = layout_of(h)
+    up = [site_name(p) for p in h.upright_points]
+    bottom = None
+    if h.damper is not None:
+        bottom = (lay.damper_on_rod and (site_name(lay.damper_on_rod[0]), site_name(lay.damper_on_rod[1]),
+                                         lay.damper_on_rod[2])) or site_name(h.damper[1])
+    top = None
+    if h.damper is not None:
+        top = site_name(h.damper[0]) if h.damper[0] in h.chassis_points + h.upright_points else h.points[h.damper[0]]
+    from synth.hardpoints import STEER_HELD
+
+    return CornerSpec(h.side, h.tyre_radius, up, tuple(site_name(p) for p in lay.steer_axis) if lay.steer_axis
+                      else None, site_name("trackrod_inboard"), site_name(STEER_HELD[h.architecture]), top,
+                      bottom, dict(h.vehicle))
+
+
+def check_assembles(h, model) -> None:
+    """The design pose must satisfy the architecture's constraints (e.g. the strut top on the strut axis)."""
+    import numpy as np
+
+    p = model.compile()
+    r = p.residual(p.x0) if hasattr(p, "residual") else None
+    if r is None:
+        return
+    r = np.asarray(r)
+    if r.size and float(np.abs(r).max()) > 1e-9:
+        raise CLIError(f"{h.file}: hardpoints: the points do not assemble as a {h.architecture} "
+                       f"(largest constraint residual {float(np.abs(r).max()):.3g} m²/m at design)")
+
+
+IC_NOTE = ("instant-centre columns (fvic_*, svic_*) are compared at a 1 m lever: the difference divided "
+           "by max(1, d/1 m)^2, d = the centre's distance from the wheel centre in that view (an IC d away "
+           "moves by d^2 x the angular-velocity difference; a near-parallel arm pair puts it km away)")
+IC_COLS = {"fvic_y_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
+           "fvic_z_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
+           "svic_x_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm"),
+           "svic_z_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm")}
+
+
+def agreement(sol: dict, mj: dict) -> dict[str, float]:
+    """Largest solver - MuJoCo difference per column (deg, mm; instant centres: see IC_NOTE)."""
+    import numpy as np
+
+    out = {}
+    for c in sol:
+        d = np.abs(np.asarray(mj[c]) - np.asarray(sol[c]))
+        if c in IC_COLS:
+            a, b, w = IC_COLS[c]
+            lever = np.hypot(np.asarray(sol[a]) - np.asarray(sol[w]),
+                             np.asarray(sol[b]) - np.asarray(sol["wheel_centre_z_mm"]))
+            d = d / np.maximum(1.0, lever / 1000.0) ** 2
+        out[c] = float(np.max(d))
+    return out
+
+
+def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
+            mirror: bool = False, rack_mm: tuple[float, float] | None = None,
+            roll_deg: tuple[float, float] | None = None) -> int:
+    import numpy as np
+
+    from mjcf_export import ExportError, export_mjcf
+    from synth.errors import SpecError
+    from synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
+    from synth.io import check_output_path
+    from synth.metrics import TravelNotReached, layout_of, solver_curves
+
+    from .outputset import OutputSet
+
+    lo, hi = travel_mm
+    if not (np.isfinite(lo) and np.isfinite(hi) and lo < 0 < hi):
+        raise CLIError(f"--travel: expected LO < 0 < HI (mm from design), got {lo} {hi}")
+    if not (2 <= steps <= MAX_STEPS):
+        raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {steps}")
+    check_output_path(out, kind="dir", inputs=[path], option="--out")
+    OutputSet(out).check()
+    try:
+        h = load_hardpoints(path)
+    except SpecError as e:
+        raise CLIError(str(e)) from None
+    if mirror:
+        h = h.mirrored()
+    model = build_model(h)
+    check_assembles(h, model)
+    travel = np.linspace(lo, hi, steps) * 1e-3
+    try:
+        sol = solver_curves(h, travel)
+    except TravelNotReached as e:
+        raise CLIError(f"{path}: --travel: {e}") from None
+    z0 = float(h.points[CENTRE][2])
+    pose = design_pose(model)
+    design = {k: v.value for k, v in model.design.items()}
+    report = {"file": path, "architecture": h.architecture, "side": h.side, "steps": steps,
+              "travel_mm": [lo, hi], "tolerance": tol}
+    code = 0
+    with OutputSet(out, info={"hardpoints": path}) as s:
+        (s.path / "curves_solver.csv").write_text(_csv(sol))
+        try:
+            xml_text = export_mjcf(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3))
+        except ExportError as e:
+            xml_text = None
+            report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e})"
+            code = 1
+        mj = None
+        if xml_text is not None:
+            xml = s.path / "model.xml"
+            xml.write_text(xml_text)
+            from validate.metrics import mujoco_curves
+
+            steer_xml = None
+            if layout_of(h).steer_axis is None:
+                # the steering screw axis: the same corner driven by the held point's height (rack moved in MuJoCo)
+                sm = build_model(h, drive_point=STEER_HELD[h.architecture])
+                zh = float(h.points[STEER_HELD[h.architecture]][2])
+                steer_xml = s.path / "model_steer.xml"
+                steer_xml.write_text(export_mjcf(sm, design, design_pose(sm),
+                                                 drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3)))
+            mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
+                                         steer_xml=str(steer_xml) if steer_xml else None)
+            (s.path / "curves_mujoco.csv").write_text(_csv(mj))
+            raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
+            diff = agreement(sol, mj)
+            worst = {c: d for c, d in diff.items() if not d <= tol}
+            report["agreement_max_abs"] = raw
+            report["agreement_compared"] = diff
+            report["agreement_note"] = IC_NOTE
+            report["mujoco_problems"] = problems
+            report["agree"] = not worst and not problems
+            report["mujoco"] = "ran"
+            if worst or problems:
+                code = 1
+        if rack_mm is not None:
+            from synth.metrics import steer_curves
+
+            rk = np.linspace(rack_mm[0], rack_mm[1], steps) * 1e-3
+            try:
+                st = steer_curves(h, rk)
+            except TravelNotReached as e:
+                raise CLIError(f"{path}: --rack: {e}") from None
+            (s.path / "steer_solver.csv").write_text(_csv(st))
+            if mj is not None:
+                from validate.metrics import mujoco_steer_curves
+
+                smj, sp = mujoco_steer_curves(str(s.path / "model.xml"), corner_spec(h), z0, rk)
+                (s.path / "steer_mujoco.csv").write_text(_csv(smj))
+                sd = {c: float(np.max(np.abs(smj[c] - st[c]))) for c in st}
+                report["steer_agreement_max_abs"] = sd
+                if sp or any(not d <= tol for d in sd.values()):
+                    code = 1
+                    report["steer_problems"] = sp
+                print(f"steer sweep ({steps} rack stations, {rack_mm[0]:g}..{rack_mm[1]:g} mm): steer "
+                      f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
+                      f"{max(sd.values()):.3g} (deg, mm)")
+        if roll_deg is not None:
+            from synth.metrics import roll_curves
+
+            try:
+                rl = roll_curves(h, np.linspace(roll_deg[0], roll_deg[1], steps))
+            except TravelNotReached as e:
+                raise CLIError(f"{path}: --roll: {e}") from None
+            (s.path / "roll_solver.csv").write_text(_csv(rl))
+            report["roll"] = "solver only (axle = this corner + its mirror image); MuJoCo roll sweep not built"
+            print(f"roll sweep ({steps} stations, {roll_deg[0]:g}..{roll_deg[1]:g} deg, solver): roll centre "
+                  f"z {rl['roll_centre_z_mm'].min():.4g}..{rl['roll_centre_z_mm'].max():.4g} mm, "
+                  f"y {rl['roll_centre_y_mm'].min():.4g}..{rl['roll_centre_y_mm'].max():.4g} mm")
+        from .plots_suspension import plot_curves
+
+        plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
+        (s.path / "agreement.json").write_text(json.dumps(report, indent=2) + "\n")
+    if mj is None:
+        print(f"solver: {steps} stations, every metric written; MuJoCo: {report['mujoco']}")
+    else:
+        bad = [f"{c} {d:.3g}" for c, d in report["agreement_compared"].items() if not d <= tol]
+        print(f"solver vs MuJoCo on {len(sol)} columns x {steps} stations: "
+              + ("AGREE within " + f"{tol:g} (deg, mm)" if not bad else "DIFFER: " + ", ".join(bad))
+              + (f"; MuJoCo: {report['mujoco_problems']}" if report.get("mujoco_problems") else ""))
+    print(f"wrote {Path(out)}/ (curves_solver.csv" + (", curves_mujoco.csv, model.xml" if mj is not None else "")
+          + ", curves.png, agreement.json)")
+    return code
+
+
+def cmd_analyze(args) -> int:
+    return analyze(args.hardpoints, (args.travel[0], args.travel[1]), args.steps, args.out, args.tol,
+                   args.mirror, tuple(args.rack) if args.rack else None, tuple(args.roll) if args.roll else None)
+
+
+def cmd_tune(args) -> int:
+    """Hardpoint synthesis, then the MuJoCo analysis of the result over the first target's travel."""
+    import numpy as np
+
+    from synth.errors import SpecError
+    from synth.hardpoint_synthesis import load_task, solve
+    from synth.hardpoints import to_toml
+    from synth.io import atomic_write_text, check_output_path
+    from synth.metrics import solver_curves
+
+    out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
+    try:
+        task = load_task(args.task)
+    except SpecError as e:
+        raise CLIError(str(e)) from None
+    res = solve(task)
+    h = res["hardpoints"]
+    t0 = task.targets[0]
+    lo, hi = float(t0["travel"][0] * 1000), float(t0["travel"][-1] * 1000)
+    out.mkdir(parents=True, exist_ok=True)
+    hp = out / "hardpoints.toml"
+    moves = ", ".join(f"{k} {v:+.3f} mm" for k, v in res["moves_mm"].items())
+    atomic_write_text(hp, to_toml(h, f"synthesised from {args.task}: {moves}"))
+    code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"))
+    import csv
+
+    mj_file = out / "analysis" / "curves_mujoco.csv"
+    who = "MuJoCo" if mj_file.is_file() else "solver (MuJoCo not run: the model does not export yet)"
+    with open(mj_file if mj_file.is_file() else out / "analysis" / "curves_solver.csv") as f:
+        mj = list(csv.DictReader(f))
+    travel = np.array([t0["travel"][0], t0["travel"][-1]])
+    base = solver_curves(task.base, np.linspace(travel[0], travel[1], args.steps))
+    new = {k: np.array([float(r[k]) for r in mj]) for k in mj[0]}
+    dev = float(np.max(np.abs(new[t0["metric"]] - t0["value"])))
+    dcam = float(np.max(np.abs(new["camber_deg"] - base["camber_deg"])))
+    ok = dev <= t0["tolerance"] and code == 0 and mj_file.is_file()
+    rep = {"moves_mm": res["moves_mm"], "solver_evaluations": res["nfev"], "status": res["status"],
+           "measured_on": who, f"max_abs_{t0['metric']}_error": dev, "tolerance": t0["tolerance"],
+           "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
+    atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")
+    print(f"moves: {moves}")
+    print(f"{who} sweep ({args.steps} stations, {lo:g}..{hi:g} mm): {t0['metric']} within "
+          f"{dev:.4g} of {t0['value']:g} (tolerance {t0['tolerance']:g}): "
+          f"{'MET' if ok else 'NOT VERIFIED in MuJoCo' if not mj_file.is_file() else 'NOT MET'}; "
+          f"camber curve changed by at most {dcam:.4g} deg")
+    return 0 if ok else 1
+
+
+def register(sub) -> None:
+    a = sub.add_parser("analyze", help="suspension hardpoints: every kinematic metric vs travel, solver and MuJoCo")
+    a.add_argument("hardpoints")
+    a.add_argument("--travel", nargs=2, type=float, required=True, metavar=("LO", "HI"), help="wheel travel, mm")
+    a.add_argument("--steps", type=int, required=True)
+    a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="also a rack-travel (steer) sweep at design travel, mm along y")
+    a.add_argument("--roll", nargs=2, type=float, metavar=("LO", "HI"),
+                   help="also an axle roll sweep (this corner and its mirror), deg; solver side")
+    a.add_argument("--out", required=True)
+    a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
+    a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")
+    a.set_defaults(func=cmd_analyze)
+    t = sub.add_parser("tune", help="suspension hardpoint synthesis for metric targets, verified in MuJoCo")
+    t.add_argument("task")
+    t.add_argument("--out", required=True)
+    t.add_argument("--steps", type=int, default=81)
+    t.set_defaults(func=cmd_tune)
