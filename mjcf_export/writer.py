@@ -172,6 +172,13 @@ class Writer:
         _sub(c, "text", name="natsynth:format", data=FORMAT)
         _sub(c, "text", name="natsynth:mechanism", data=escape_text(self.model.name))
         _sub(c, "numeric", name="natsynth:dim", data=str(self.model.dim))
+        # the unit of every length in this file (validate reads it and never assumes metres);
+        # a unitless spec states none
+        unit = str(meta.get("units", "") or "")
+        if unit:
+            _sub(c, "text", name="natsynth:length_unit", data=escape_text(unit))
+        if meta.get("spec_units"):
+            _sub(c, "text", name="natsynth:spec_unit", data=escape_text(str(meta["spec_units"])))
         tup = _sub(c, "tuple", name="natsynth:points")
         for p in self.points:
             _sub(tup, "element", objtype="site", objname=self.site[p], prm="1" if p in self.fixed else "0")

@@ -33,6 +33,21 @@ class Drive:
     def from_meta(cls, meta: dict[str, Any]) -> Drive:
         return cls(meta["kind"], meta["point"], meta.get("pivot"), meta.get("axis", "z"))
 
+    def radius(self, model: Model, design: dict[str, float]) -> float | None:
+        """The crank's length in the design: the ``distance`` constraint between pivot and point
+        (its literal, or its design variable's value in ``design``); None when there is none."""
+        if self.kind != "crank":
+            return None
+        ends = {self.point, self.pivot}
+        for c in model.constraints:
+            pts = c.fields.get("points")
+            if c.kind == "distance" and c.at is None and isinstance(pts, list) and set(pts) == ends:
+                v = c.fields.get("length")
+                if isinstance(v, str):
+                    return float(design.get(v, model.design[v].value)) if v in model.design else None
+                return float(v) if isinstance(v, (int, float)) else None
+        return None
+
     def value(self, coords: dict[str, list[float]]) -> float:
         """Drive value of a configuration ``{entity: coordinates}``."""
         p = np.asarray(coords[self.point])
@@ -87,7 +102,10 @@ class Analysis:
         v0 = drive.value(pose)
         m.design_variable(DRIVE, v0, fixed=True)
         if drive.kind == "crank":
-            length = float(np.linalg.norm(np.subtract(pose[drive.point], pose[drive.pivot])))
+            # the crank's radius is the design's (a least-squares pose need not have it exactly)
+            length = drive.radius(model, design)
+            if length is None:
+                length = float(np.linalg.norm(np.subtract(pose[drive.point], pose[drive.pivot])))
             m.add("angle2d", label="drive", point=drive.point, origin=drive.pivot,
                   length=length, angle=DRIVE)
         else:

@@ -28,6 +28,7 @@ from .spec_options import (
     validate_options,
 )
 from .spec_sections import check_sections
+from .units import to_si
 
 SECTIONS = {"mechanism", "points", "vectors", "design", "constraint", "body", "drive",
             "output", "wheel", "solver", "validate", "analysis"}
@@ -116,7 +117,13 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
     check_name(name, "mechanism.name", "mechanism name")
     if "units" in mech:
         check_name(mech["units"], "mechanism.units", "unit")
+    doc = to_si(doc)  # SI inside: a spec in mm is solved as the same spec in m (synth.units)
     model = Model(dim, [str(p) for p in pps], name=name)
+    if "units" in mech:
+        # the numbers of the model are in metres once a unit is stated: meta["units"] labels them
+        # (every report reads it), meta["spec_units"] keeps what the spec was written in
+        model.meta["units"] = "m"
+        model.meta["spec_units"] = mech["units"]
 
     for section, vector in (("points", False), ("vectors", True)):
         for ename, body in _table(doc, section, section).items():

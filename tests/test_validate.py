@@ -186,7 +186,8 @@ def suspension_xml(drive_eq: bool = True, extra_eq: str = "", metadata: bool = T
     dr = '<joint name="drive" joint1="drive"/>' if drive_eq else ""
     md = ""
     if metadata:
-        md = ('<custom><text name="natsynth:wheel" data="{}"/><tuple name="natsynth:wheel">'
+        md = ('<custom><text name="natsynth:length_unit" data="m"/>'
+              '<text name="natsynth:wheel" data="{}"/><tuple name="natsynth:wheel">'
               '<element objtype="site" objname="C"/><element objtype="site" objname="W"/></tuple>'
               '<tuple name="natsynth:points"><element objtype="site" objname="C"/>'
               '<element objtype="site" objname="K0"/></tuple></custom>').format("right" if mirror else "left")

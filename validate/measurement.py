@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from .curves import atomic_write_text, curves_text
-from .model import Drive
+from .model import Drive, output_lengths
 
 
 def unrepresented_line(labels: list[str]) -> str:
@@ -161,6 +161,8 @@ class SweepMeasurement:
     unrepresented: list[str] = field(default_factory=list)
     allow_unrepresented: bool = False
     notices: list[str] = field(default_factory=list)
+    #: the file's length unit (``natsynth:length_unit``; "" when it states none)
+    length_unit: str = ""
 
     # ---- status ------------------------------------------------------------------------------
     @property
@@ -185,14 +187,15 @@ class SweepMeasurement:
         return self.paths[:, self.sites.index(site)]
 
     # ---- tables --------------------------------------------------------------------------------
-    def curves(self, length_scale: float = 1000.0, length_unit: str = "mm") -> dict[str, np.ndarray]:
+    def curves(self, length_scale: float | None = None, length_unit: str | None = None) -> dict[str, np.ndarray]:
         """Named curves, abscissa first, with the unit in each name (``camber_deg``).
 
         Parameters
         ----------
         length_scale, length_unit : float, str
-            Lengths are multiplied by ``length_scale`` and suffixed ``_<length_unit>`` (default: a
-            model in m reported in mm). Use ``1.0, "u"`` for unitless planar examples.
+            Lengths are multiplied by ``length_scale`` and suffixed ``_<length_unit>``. Default:
+            from the file's ``natsynth:length_unit`` (m → ×1000, ``_mm``); a file that states
+            no unit is reported as it is, suffixed ``_u`` (never assumed to be metres).
 
         Returns
         -------
@@ -202,7 +205,9 @@ class SweepMeasurement:
             ``drive_deg`` / ``drive_<u>`` (absolute command). Then angles ``<name>_deg``, the
             measured drive ``drive_actual_*`` and every site's ``<site>_x_<u>``, ``_y_``, ``_z_``.
         """
-        s, u = length_scale, length_unit
+        s, u = output_lengths(self.length_unit)
+        s = s if length_scale is None else length_scale
+        u = u if length_unit is None else length_unit
         hinge = self.drive.kind == "hinge"
         out: dict[str, np.ndarray] = {}
         if self.wheel is not None and not hinge:
@@ -230,7 +235,7 @@ class SweepMeasurement:
                 out[f"{nm}_{ax}_{u}"] = self.paths[:, j, k] * s
         return out
 
-    def csv_text(self, length_scale: float = 1000.0, length_unit: str = "mm",
+    def csv_text(self, length_scale: float | None = None, length_unit: str | None = None,
                  columns: list[str] | None = None) -> str:
         """``curves()`` (or the chosen ``columns``) as golden-style CSV text with provenance, so a
         caller can write it with its own atomic writer."""
@@ -242,7 +247,7 @@ class SweepMeasurement:
             c = {k: c[k] for k in columns}
         return curves_text(c, provenance=self.provenance())
 
-    def to_csv(self, path: str | os.PathLike, length_scale: float = 1000.0, length_unit: str = "mm",
+    def to_csv(self, path: str | os.PathLike, length_scale: float | None = None, length_unit: str | None = None,
                columns: list[str] | None = None) -> None:
         """Write ``csv_text()`` to ``path`` atomically (an interrupted write keeps the old file)."""
         atomic_write_text(path, self.csv_text(length_scale, length_unit, columns))

@@ -178,6 +178,21 @@ class Metadata:
     outputs: dict[str, tuple[str, list[str]]] = field(default_factory=dict)
     drive_tuple: list[str] = field(default_factory=list)
     unrepresented: list[str] = field(default_factory=list)
+    #: unit of every length in the file (``natsynth:length_unit``: "m", "mm", ...); "" = not stated
+    length_unit: str = ""
+
+
+#: millimetres per length unit an MJCF may state
+MM_PER_UNIT = {"m": 1000.0, "cm": 10.0, "mm": 1.0}
+
+
+def output_lengths(length_unit: str) -> tuple[float, str]:
+    """(factor, suffix) for reporting lengths of a file in ``length_unit``: mm when the unit is
+    known (``("m")`` → (1000, "mm")); a file that states no unit is reported in its own numbers,
+    suffixed ``u``, never assumed to be in metres."""
+    if length_unit in MM_PER_UNIT:
+        return MM_PER_UNIT[length_unit], "mm"
+    return 1.0, "u"
 
 
 def _name(m: mujoco.MjModel, obj: int, i: int) -> str:
@@ -227,6 +242,7 @@ def read_metadata(m: mujoco.MjModel) -> Metadata:
     if r is not None and r.size >= 2:
         md.drive_range = (float(r[0]), float(r[1]))
     md.unrepresented = md.texts.get("natsynth:unrepresented", "").split()
+    md.length_unit = md.texts.get("natsynth:length_unit", "").strip()
     md.points = _tuple_names(m, "natsynth:points") or []
     md.drive_tuple = _tuple_names(m, "natsynth:drive") or []
     w = _tuple_names(m, "natsynth:wheel")

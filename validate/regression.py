@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .curves import CurveFileError, Curves, read_curves
+from .model import output_lengths
 from .sweep import Sweeper
 
 
@@ -193,7 +194,7 @@ def check_tolerances(tolerances: dict[str, float], gold: Curves, where: str = ""
 
 
 def compare_to_golden(measurement, golden_csv: str | os.PathLike, tolerances: dict[str, float],
-                      length_scale: float = 1000.0, length_unit: str = "mm") -> RegressionReport:
+                      length_scale: float | None = None, length_unit: str | None = None) -> RegressionReport:
     """Compare measured curves with a golden CSV, quantity by quantity.
 
     Parameters
@@ -282,7 +283,7 @@ def _compare(measurement, gold: Curves, golden_path: str, tolerances: dict[str, 
 
 
 def assert_matches_golden(measurement, golden_csv: str | os.PathLike, tolerances: dict[str, float],
-                          length_scale: float = 1000.0, length_unit: str = "mm") -> RegressionReport:
+                          length_scale: float | None = None, length_unit: str | None = None) -> RegressionReport:
     """pytest helper: ``compare_to_golden`` and raise ``AssertionError(report.text())`` on failure.
 
     Returns
@@ -313,7 +314,7 @@ MAX_GOLDEN_POINTS = 100_000
 
 def regress(model, golden_csv: str | os.PathLike, tolerances: dict[str, float] | None = None, *,
             drive: str | None = None, sites: list[str] | None = None, wheel=None, angles=None,
-            settle=None, length_scale: float = 1000.0, length_unit: str = "mm",
+            settle=None, length_scale: float | None = None, length_unit: str | None = None,
             allow_unrepresented: bool = False) -> RegressionReport:
     """Re-measure ``model`` in MuJoCo at the golden file's abscissa and compare.
 
@@ -348,16 +349,20 @@ def regress(model, golden_csv: str | os.PathLike, tolerances: dict[str, float] |
     gold = read_curves(golden_csv)
     xa = gold.abscissa
     x = gold[xa]
-    # everything about the golden and the tolerances is checked before MuJoCo is touched
-    if xa not in ("drive_deg", f"drive_{length_unit}", f"travel_{length_unit}"):
-        raise CurveFileError(f"{where}: abscissa {xa!r} is not drive_deg, drive_{length_unit} "
-                               f"or travel_{length_unit}")
+    # everything about the golden and the tolerances is checked before any sweep
     if len(x) > MAX_GOLDEN_POINTS:
         raise CurveFileError(f"{where}: {len(x)} rows, more than the {MAX_GOLDEN_POINTS} a regression re-sweeps")
     if tolerances is None:
         tolerances = default_tolerances([c for c in gold.columns if c != xa])
     tolerances = check_tolerances(tolerances, gold, where)
     sw = Sweeper(model, drive, sites, wheel, angles, settle=settle, allow_unrepresented=allow_unrepresented)
+    # lengths in the unit the model file states (natsynth:length_unit), unless the caller says
+    file_scale, file_unit = output_lengths(sw.metadata.length_unit)
+    length_scale = file_scale if length_scale is None else length_scale
+    length_unit = file_unit if length_unit is None else length_unit
+    if xa not in ("drive_deg", f"drive_{length_unit}", f"travel_{length_unit}"):
+        raise CurveFileError(f"{where}: abscissa {xa!r} is not drive_deg, drive_{length_unit} "
+                               f"or travel_{length_unit}")
     if xa == "drive_deg":
         if sw.drive.kind != "hinge":
             raise CurveFileError(f"{where}: abscissa drive_deg, but the drive {sw.drive.joint!r} is a slide")

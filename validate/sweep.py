@@ -332,6 +332,7 @@ class Sweeper:
             drive_error=derr, branch_jumps=jumps, messages=msgs, qpos=qpos, elapsed_s=elapsed,
             reference_steps=self.reference_steps, approach_steps=app_steps,
             unrepresented=unrep, allow_unrepresented=self.allow_unrepresented, notices=notices,
+            length_unit=self.metadata.length_unit,
             options={"max_steps": opt.max_steps, "tol": opt.tol, "predictor": opt.predictor,
                      "quasi_static": None if opt.quasi_static is None else vars(opt.quasi_static).copy(),
                      "timestep": float(m.opt.timestep), "integrator": int(m.opt.integrator)})

@@ -41,6 +41,7 @@
     <text name="natsynth:format" data="natsynth-mjcf 1" />
     <text name="natsynth:mechanism" data="five_link_motion" />
     <numeric name="natsynth:dim" data="3" />
+    <text name="natsynth:length_unit" data="m" />
     <tuple name="natsynth:points">
       <element objtype="site" objname="1" prm="1" />
       <element objtype="site" objname="2" prm="1" />
