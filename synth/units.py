@@ -28,7 +28,6 @@ _FIELD_POWER: dict[tuple[str, str], int | str] = {
     ("local2d", "xi"): 1, ("local2d", "eta"): 1,
     ("coordinate", "value"): "row", ("position", "target"): "row", ("dot", "value"): "row",
     ("cross2d", "value"): "row", ("triple", "value"): "row",
-    ("point_on_line", "offset"): 1, ("point_on_plane", "offset"): 1,
 }
 #: kinds with scalars of mixed or operand-dependent dimension that this converter does not handle
 _UNSUPPORTED = {"lincomb", "linedet", "anchor"}

@@ -28,6 +28,8 @@ def _cases():
         ("linedet", {}, (3,)),
         ("linedet", {"side": "max"}, (3,)),
         ("linedet", {"side": "min"}, (3,)),
+        ("point_on_line", {}, (2, 3)),
+        ("point_on_plane", {}, (3,)),
     ]
 
 

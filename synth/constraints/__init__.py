@@ -12,6 +12,8 @@ from .dot import Dot
 from .lincomb import LinComb
 from .linedet import LineDet
 from .local2d import Local2D
+from .point_on_line import PointOnLine
+from .point_on_plane import PointOnPlane
 from .position import Position
 from .triple import Triple
 from .unit import Unit
@@ -19,7 +21,7 @@ from .unit import Unit
 KINDS: dict[str, type[ConstraintKind]] = {
     k.name: k
     for k in (Distance, Dot, Angle, Unit, Cross2D, Collinear, LinComb, Local2D, Coordinate,
-              Triple, Position, Angle2D, Anchor, LineDet)
+              Triple, Position, Angle2D, Anchor, LineDet, PointOnLine, PointOnPlane)
 }
 
 __all__ = ["KINDS", "ConstraintKind", "Instance"] + [k.__name__ for k in KINDS.values()]
