@@ -74,8 +74,29 @@ def _entity_refs(value: Any, model: Model) -> set[str]:
     return set()
 
 
-def _representation(model: Model,
-                    bodies: list[tuple[str, list[str]]]) -> tuple[dict[str, set[int]], list[str]]:
+def _fixed_direction(model: Model, ref, design: dict[str, float]) -> np.ndarray | None:
+    """The world direction (3,) of a fixed unit vector name or a segment of two fixed points."""
+    def value(name: str) -> np.ndarray | None:
+        e = model.entities.get(name)
+        if e is None or e.kind != "fixed":
+            return None
+        v = np.array([design.get(x, math.nan) if isinstance(x, str) else x for x in e.value], float)
+        return np.concatenate([v, np.zeros(3 - model.dim)]) if np.all(np.isfinite(v)) else None
+
+    if isinstance(ref, str):
+        e = model.entities.get(ref)
+        u = value(ref) if e is not None and e.vector else None
+    elif isinstance(ref, list) and len(ref) == 2 and all(isinstance(r, str) for r in ref):
+        a, b = value(ref[0]), value(ref[1])
+        u = None if a is None or b is None else b - a
+    else:
+        u = None
+    n = float(np.linalg.norm(u)) if u is not None else 0.0
+    return u / n if n > 0 else None
+
+
+def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: dict[str, float] | None = None
+                    ) -> tuple[dict[str, set[int]], list[str], dict[str, np.ndarray]]:
     """How each geometric constraint of the analysis model appears in MuJoCo.
 
     A constraint among entities of one rigid group (a body's points and ``vectors``) or among
@@ -96,6 +117,7 @@ def _representation(model: Model,
             member.setdefault(n, []).append(i)
     fixed = {n for n, e in model.entities.items() if e.kind == "fixed"}
     sliders: dict[str, set[int]] = {}
+    lines: dict[str, np.ndarray] = {}  # moving point -> direction of the fixed line it slides on
     lost: list[str] = []
     for c in model.constraints:
         if c.kind not in KINDS:
@@ -112,13 +134,22 @@ def _representation(model: Model,
                 else:
                     sliders.setdefault(p, set()).add("xyz".index(c.fields["axis"]))
             continue
+        if c.kind == "point_on_line":
+            # a moving point on a line fixed in the world (fixed origin, fixed direction): a
+            # one-point slider body on the world with one slide along the line
+            p, o = c.fields.get("point"), c.fields.get("origin")
+            u = _fixed_direction(model, c.fields.get("direction"), design or {})
+            if isinstance(p, str) and p not in fixed and o in fixed and u is not None \
+                    and p not in sliders and p not in lines:
+                lines[p] = u
+                continue
         if c.kind == "unit" or refs <= fixed:
             continue
         anchor = next(iter(refs))
         if any(refs <= groups[i] for i in member.get(anchor, ())):
             continue
         lost.append(c.label)
-    return sliders, lost
+    return sliders, lost, lines
 
 
 def _on_line(model: Model, label: str, fixed: set[str]) -> str | None:
@@ -278,7 +309,7 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
                           "coincide in the pose, so the wheel has no spin axis")
     fixed = {n for n, e in model.entities.items() if e.kind == "fixed" and not e.vector}
     bodies, notes = _bodies(model)
-    sliders, lost = _representation(model, bodies)
+    sliders, lost, lines = _representation(model, bodies, values)
     if lost and strict:
         more = f" (and {len(lost) - 1} more)" if len(lost) > 1 else ""
         guide = _on_line(model, lost[0], fixed)
@@ -289,7 +320,7 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
                           "rigid bodies that carry them, or strict=False to export without them (listed in "
                           "natsynth:unrepresented)")
     try:
-        pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders)
+        pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders, lines=lines)
     except ValueError as e:
         raise ExportError(str(e)) from None
     depth = max((n.depth for n in pl.nodes), default=0)

@@ -85,7 +85,8 @@ def _collinear(pts: list[np.ndarray], tol: float) -> bool:
 
 
 def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[tuple[str, list[str]]],
-         drive: dict | None, rods: str = "auto", sliders: dict[str, set[int]] | None = None) -> Plan:
+         drive: dict | None, rods: str = "auto", sliders: dict[str, set[int]] | None = None,
+         lines: dict[str, np.ndarray] | None = None) -> Plan:
     """Lay out the tree. ``coords``: point → world coordinates (3,), already assembled.
 
     Parameters
@@ -201,6 +202,12 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
                     slider=True)
         node.joints = [Joint("slide", f"slide_{AXIS_NAMES[i]}", np.eye(3)[i]) for i in range(dim)
                        if i not in held_axes]
+        roots.append(node)
+        nodes.append(node)
+    for p, u in (lines or {}).items():  # a point on a fixed line (point_on_line): one slide along it
+        node = Node(f"slider@{p}", [p], coords[p].copy(), attached=f"world, point {p} sliding on a line",
+                    slider=True)
+        node.joints = [Joint("slide", "slide_line", np.asarray(u, float))]
         roots.append(node)
         nodes.append(node)
     # breadth-first over shared points: the world's tree first, then the driven body's, then any
