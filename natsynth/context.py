@@ -42,6 +42,9 @@ class RunContext:
     s_vals: np.ndarray | None = None
     s_msg: str = ""
     curves: dict[str, dict[str, np.ndarray]] = field(default_factory=lambda: {"solver": {}, "mujoco": {}})
+    #: (precision point, input deg, target deg, MuJoCo deg, tolerance deg) of every output-angle
+    #: target measured at its input (a function generator's structural error)
+    angle_targets: list[tuple[str, float, float, float, float | None]] = field(default_factory=list)
 
     _problem: Any = None
 

@@ -96,6 +96,15 @@ def draw(ctx: RunContext) -> None:
                 xin = x.min() + (xin - x.min()) % 360  # into the swept interval
                 marks.append((xin, math.degrees(math.atan2(d[1], d[0])), f"P{pp} {o['name']}"))
         plots.function_curves(ctx.outdir / "output_angles.png", f"{model.name}: output vs input", x, cs, marks)
+    if ctx.angle_targets:  # a function generator: how far each pair's output is from the one asked
+        from .plots_function import structural_error
+
+        pp, x_in, want, got, tol = zip(*ctx.angle_targets)
+        tols = [t for t in tol if t is not None]
+        structural_error(ctx.outdir / "structural_error.png",
+                         plots.title_text(f"{model.name}: structural error per precision point (MuJoCo)"),
+                         np.array(x_in), np.array(want), np.array(got), labels=[f"P{p}" for p in pp],
+                         tolerance_deg=min(tols) if tols else None)
 
 
 def _evolution(model, result, drive, point, problem) -> list[tuple[str, np.ndarray]]:

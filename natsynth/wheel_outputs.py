@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 
 from synth.io import atomic_write_text
+from synth.units import length_label
 
 from . import measure
 from .checks.wheel import solver_curves, travel_mm
 from .context import RunContext
 from .sweeps import reference_pp, solver_sweep
-from .units import length_to_mm
 
 GOLDEN_COLUMNS = ["travel_mm", "camber_deg", "toe_deg", "lateral_mm", "longitudinal_mm", "vertical_mm"]
 
@@ -25,7 +25,7 @@ def write(ctx: RunContext) -> None:
     from . import plots
 
     w = ctx.model.meta["wheel"]
-    side, to_mm = w.get("side", "left"), length_to_mm(ctx.model)
+    side, to_mm = w.get("side", "left"), length_label(ctx.model)[0]
     travel = travel_mm(ctx)
     meas = ctx.mj["measurement"]
     series = {}

@@ -88,6 +88,10 @@ def check(ctx: RunContext) -> None:
                            detail="a target on a unit vector: MuJoCo has no site to measure it on")
                 continue
             target_line(ctx, "targets", pp, t, coords, f" {at}", detail=f"branch {hit['branch']}")
+            if t.kind == "angle":
+                want = float(t.value[0])
+                got_deg = want + math.remainder(float(t.measured(coords)[0]) - want, 360.0)
+                ctx.angle_targets.append((pp, math.degrees(v_in), want, got_deg, t.tolerance))
     report.data["branches_mujoco"]["precision_points"] = rows
     sb = ctx.branches
     order, in_order = vc.sequence(trace, rows)

@@ -8,14 +8,15 @@ import math
 
 import numpy as np
 
+from synth.units import length_label
+
 from .. import measure
 from ..context import RunContext
-from ..units import length_to_mm
 
 
 def travel_mm(ctx: RunContext) -> np.ndarray:
     """Wheel travel of every station, mm from the reference configuration."""
-    return (ctx.values - ctx.drive.value(ctx.pose)) * length_to_mm(ctx.model)
+    return (ctx.values - ctx.drive.value(ctx.pose)) * length_label(ctx.model)[0]
 
 
 def solver_curves(ctx: RunContext) -> dict[str, np.ndarray] | None:
@@ -24,7 +25,7 @@ def solver_curves(ctx: RunContext) -> dict[str, np.ndarray] | None:
         return None
     w = ctx.model.meta["wheel"]
     return measure.wheel_curves(ctx.s_coords, w["centre"], w["axis_point"], w.get("side", "left"),
-                                np.asarray(ctx.pose[w["centre"]], float), length_to_mm(ctx.model))
+                                np.asarray(ctx.pose[w["centre"]], float), length_label(ctx.model)[0])
 
 
 def check(ctx: RunContext) -> None:
@@ -34,7 +35,7 @@ def check(ctx: RunContext) -> None:
 
     r, v = ctx.report, ctx.vopt
     meas = ctx.mj["measurement"]
-    mc = meas.curves(length_to_mm(ctx.model))
+    mc = meas.curves(length_label(ctx.model)[0])
     travel = travel_mm(ctx)
     r.data["wheel_mujoco"] = {k: mc[k].tolist() for k in ("camber_deg", "toe_deg", "lateral_mm",
                                                           "longitudinal_mm", "vertical_mm")}
@@ -72,7 +73,7 @@ def check(ctx: RunContext) -> None:
                 dmin = float(measure.segment_distance(paths[a[0]], paths[a[1]], paths[b[0]], paths[b[1]]).min())
                 if dmin < worst:
                     worst, pair = dmin, (a, b)
-        need, to_mm = float(v["min_rod_clearance"]), length_to_mm(ctx.model)
+        need, to_mm = float(v["min_rod_clearance"]), length_label(ctx.model)[0]
         r.add("targets", f"closest approach of two rods over the sweep ≥ {need * to_mm:g} mm "
               "(MuJoCo; value = shortfall)", max(0.0, need - worst) * to_mm, 0.0, "mm",
               detail=f"{worst * to_mm:.2f} mm between rods {pair}")
