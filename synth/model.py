@@ -134,6 +134,8 @@ class Model:
         self.dim = dim
         self.name = name
         self.precision_points = pps
+        #: membership tests of precision point names (a list scan per key made the build quadratic)
+        self._pp_set = frozenset(pps)
         self.entities: dict[str, Entity] = {}
         self.design: dict[str, DesignVariable] = {}
         self.constraints: list[ConstraintDecl] = []
@@ -172,7 +174,7 @@ class Model:
             per_pp: dict[str, np.ndarray] = {}
             if isinstance(data, dict):
                 for k in data:
-                    if str(k) not in self.precision_points:
+                    if str(k) not in self._pp_set:
                         raise SpecError(f"{fname}.{k}", f"unknown precision point {k!r}")
                 for p in self.precision_points:
                     if p not in data and str(p) not in data:
@@ -245,7 +247,7 @@ class Model:
                 raise SpecError(f"{where}.at", "expected a non-empty list of precision points")
             at = [str(a) for a in at]
             for a in at:
-                if a not in self.precision_points:
+                if a not in self._pp_set:
                     raise SpecError(f"{where}.at", f"unknown precision point {a!r}")
         if tolerance is not None:
             tolerance = _finite(tolerance, f"{where}.tolerance")
@@ -299,17 +301,17 @@ class BuildContext:
         for fname, v in decl.fields.items():
             for s in _walk_strings(v):
                 _, at, pp = s.partition("@")
-                if at and pp not in pps:
+                if at and pp not in layout.pp_index:
                     self.fail(fname, f"unknown precision point {pp!r} in {s!r}")
         if self.tied:
             if decl.at is not None:
                 self.fail("at", "a constraint with name@pp references already says its "
                           "precision points; drop 'at'")
             self.rows: list[int | None] = [None]
-            self.row_labels = ["&".join(sorted(_at_pps(decl.fields), key=pps.index))]
+            self.row_labels = ["&".join(sorted(_at_pps(decl.fields), key=layout.pp_index.__getitem__))]
         else:
             names = decl.at if decl.at is not None else pps
-            self.rows = [pps.index(p) for p in names]
+            self.rows = [layout.pp_index[p] for p in names]
             self.row_labels = list(names)
         self.R = len(self.rows)
 
@@ -346,11 +348,10 @@ class BuildContext:
             self.fail(fieldname, f"{name!r} is a {'vector' if ent.vector else 'point'}; "
                       f"expected a {'vector' if vector else 'point'}")
         table = self.layout.entity_index[name]  # (N, dim)
-        pps = self.layout.model.precision_points
         if pp:
-            if pp not in pps:
+            if pp not in self.layout.pp_index:
                 self.fail(fieldname, f"unknown precision point {pp!r} in {ref!r}")
-            return np.repeat(table[pps.index(pp)][None, :], self.R, axis=0)
+            return np.repeat(table[self.layout.pp_index[pp]][None, :], self.R, axis=0)
         if self.tied:
             if ent.kind != "fixed":
                 self.fail(fieldname, f"{name!r} moves: in a constraint that ties precision "
@@ -443,7 +444,7 @@ class BuildContext:
     def _row_dict(self, v: dict, fname: str) -> list:
         out = []
         for k in v:
-            if str(k) not in self.layout.model.precision_points:
+            if str(k) not in self.layout.pp_index:
                 self.fail(f"{fname}.{k}", f"unknown precision point {k!r}")
         for label in self.row_labels:
             if label not in v:

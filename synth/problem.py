@@ -33,18 +33,25 @@ class Layout:
         self.model = model
         d, pps = model.dim, model.precision_points
         N = len(pps)
+        #: precision point name → its position (the compile path looks names up per constraint:
+        #: a list's ``index`` made compile quadratic in N)
+        self.pp_index: dict[str, int] = {p: i for i, p in enumerate(pps)}
         self.x_names: list[str] = []
         x0: list[float] = []
         moving = [e for e in model.entities.values() if e.kind == "moving"]
         self.entity_index: dict[str, np.ndarray] = {}
         for e in moving:
             self.entity_index[e.name] = np.empty((N, d), dtype=np.int64)
-        for i, p in enumerate(pps):
-            for e in moving:
-                for k in range(d):
-                    self.entity_index[e.name][i, k] = len(x0)
-                    self.x_names.append(f"{e.name}.{AXIS_NAMES[k]}@{p}")
-                    x0.append(float(e.initial[p][k]))
+        # unknowns point by point, entity by entity, axis by axis (paper eq 31's block order)
+        n_e = len(moving)
+        order = np.arange(N * n_e * d, dtype=np.int64).reshape(N, n_e, d)
+        for j, e in enumerate(moving):
+            self.entity_index[e.name] = order[:, j, :].copy()
+        if n_e:
+            x0.extend(np.stack([np.stack([np.asarray(e.initial[p], float)[:d] for e in moving])
+                                for p in pps]).ravel().tolist())
+        axes = AXIS_NAMES[:d]
+        self.x_names.extend(f"{e.name}.{a}@{p}" for p in pps for e in moving for a in axes)
         self.n_q = len(x0)
         self.design_index: dict[str, int] = {}
         free = [v for v in model.design.values() if not v.fixed]

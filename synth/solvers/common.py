@@ -40,12 +40,16 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     n = J.shape[1]
     if n <= DENSE_LIMIT:  # a few dense BLAS calls beat any sparse bookkeeping here
         Jd = J.toarray() if sp.issparse(J) else np.asarray(J)
-        A = Jd.T @ Jd
         g = Jd.T @ r
-        d = np.diag(A).copy()
-        scale = d.max() if d.size and d.max() > 0 else 1.0
-        A[np.diag_indices_from(A)] += damping * np.maximum(d, floor * scale) + floor * scale
-        dx = np.linalg.solve(A, -g) if n else np.zeros(0)
+        if not n:
+            return np.zeros(0), g
+        A = Jd.T @ Jd
+        diag = A.reshape(-1)[::n + 1]  # a view: the floor goes onto A in place
+        d = diag.copy()
+        top = d.max()
+        scale = top if top > 0 else 1.0
+        diag += damping * np.maximum(d, floor * scale) + floor * scale if damping else floor * scale
+        dx = _spd_solve(A, g)
         if not np.all(np.isfinite(dx)):
             raise np.linalg.LinAlgError("normal equations are singular")
         return dx, g
@@ -68,6 +72,21 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")
     return dx, g
+
+
+def _spd_solve(A: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """−A⁻¹g for the floored normal matrix (symmetric positive definite): LAPACK Cholesky
+    (potrf/potrs, half the work of LU and no pivoting); LU only if Cholesky finds A not
+    positive definite in floating point (a floor of 1e-12 under a condition near 1e16)."""
+    from scipy.linalg.lapack import dpotrf, dpotrs
+
+    if A.dtype == np.float64:
+        c, info = dpotrf(A, lower=0, clean=0, overwrite_a=0)
+        if info == 0:
+            dx, info = dpotrs(c, g, lower=0)
+            if info == 0:
+                return -dx
+    return np.linalg.solve(A, -g)
 
 
 def project(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

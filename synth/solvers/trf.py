@@ -1,7 +1,11 @@
-"""Trust-region reflective via scipy.optimize.least_squares with our sparse analytic Jacobian.
+"""Trust-region reflective via scipy.optimize.least_squares with our analytic Jacobian.
 
-scipy already does bounded trust-region least squares well; we give it the exact sparse Jacobian
-so it never differences, and translate its status into ours.
+scipy already does bounded trust-region least squares well; we give it the exact Jacobian so it
+never differences, and translate its status into ours. Up to :data:`DENSE_LIMIT` unknowns the
+Jacobian is dense and the trust-region subproblem is solved exactly (``tr_solver="exact"``):
+scipy's iterative lsmr subproblem on these small, often rank-deficient systems stalled (wiper
+stage 1: 500 evaluations, ΦᵀΦ 6.5e-8; dense exact: 7). Larger problems keep the sparse Jacobian
+with lsmr run to tight tolerances (``lsmr_tol``, more inner iterations), which converges there.
 """
 
 from __future__ import annotations
@@ -9,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..result import RawResult
-from .common import Trace
+from .common import DENSE_LIMIT, Trace
 
 #: scipy's status → (ours, stop reason): 1 gtol (gradient vanished), 2 ftol (no cost decrease),
 #: 3 xtol (step too small), 4 ftol and xtol; 0 max_nfev; -1 improper input
@@ -34,13 +38,22 @@ def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     inside = np.where(inside <= lo, lo + 1e-10 * span, inside)
     inside = np.where(inside >= hi, hi - 1e-10 * span, inside)
-    # scipy's lsmr trust region works in a 2-D subspace and fails on one unknown: solve it exactly
-    one = problem.nx < 2
-    jac = (lambda x: np.atleast_2d(problem.jacobian(x).toarray())) if one else problem.jacobian
+    # small problems (and one unknown, where lsmr's 2-D subspace fails): dense, exact subproblem
+    dense = problem.nx <= DENSE_LIMIT
+    if dense:
+        dense_jac = getattr(problem, "jacobian_dense", None) or (lambda x: problem.jacobian(x).toarray())
+
+        def jac(x):
+            return np.atleast_2d(dense_jac(x))
+        solver_opts = {"tr_solver": "exact"}
+    else:
+        jac = problem.jacobian
+        solver_opts = {"tr_solver": "lsmr", "tr_options": {"atol": 1e-14, "btol": 1e-14,
+                                                           "maxiter": 4 * problem.nx}}
     try:
         sol = least_squares(problem.residual, inside, jac=jac, bounds=(lo, hi),
                             method="trf", x_scale="jac", ftol=ftol, xtol=xtol, gtol=gtol,
-                            max_nfev=max_iter, tr_solver="exact" if one else "lsmr")
+                            max_nfev=max_iter, **solver_opts)
     except ValueError as e:  # scipy refuses a Jacobian or residual that is not finite
         return RawResult(x=x0, status=-1, message=f"scipy least_squares: {e}", iterations=0,
                          trace=trace, method="trf", stop_reason="failed")
