@@ -146,73 +146,72 @@ def fd_baseline(residual, x0, method: str):
 
 # --- groups ------------------------------------------------------------------------------------------
 def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
-    import numpy as np
+    """natsynth against every scipy baseline of :mod:`benchmarks.baselines`, same compiled
+    problem, same run; the headline ratios use the best *converged* baseline only."""
 
     from synth import load_spec, synthesize
+    from synth.solve import solve
     from synth.spec import solver_options
 
-    cases: list[tuple[str, Any]] = []
-    x0, res, names = fourbar_flat()
-    cases.append(("Example 1 four-bar (30 eq, 26 unk)", EXAMPLES / "fourbar_path.toml",
-                  (x0, res, names, "hand-written")))
-    cases.append(("Example 2 wiper stage 1 (15 eq, 11 unk)", EXAMPLES / "wiper_linkage1.toml",
-                  None))
-    cases.append(("Example 2 wiper stage 2 (14 eq, 10 unk)", EXAMPLES / "wiper_linkage2.toml",
-                  None))
-    five = EXAMPLES / "five_link.toml"
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
-    from benchmarks import fivelink
+    from benchmarks.baselines import best, run_baselines
 
-    if five.exists():
-        fx0, fres = fivelink.paper_flat()
-        cases.append(("five-link, paper formulation (57 eq, 64 unk)", five,
-                      (fx0, fres, None, "hand-written")))
-    else:
-        tab.row("synthesis", "five-link paper formulation", status="not available",
-                note="examples/five_link.toml missing")
-    for label, spec, flat in cases:
+    cases = [("Example 1 four-bar", "fourbar_path.toml"),
+             ("Example 2 wiper stage 1", "wiper_linkage1.toml"),
+             ("Example 2 wiper stage 2", "wiper_linkage2.toml"),
+             ("five-link, paper formulation", "five_link.toml")]
+    for label, fname in cases:
+        spec = EXAMPLES / fname
+        if not spec.exists():
+            tab.row("synthesis", label, status="not available", note=f"{fname} missing")
+            continue
         model = load_spec(spec)
         opts = solver_options(model)
-        t, r = measure(lambda: synthesize(model, **opts), reps)
+        opts = {k: v for k, v in opts.items() if k != "method"}
         problem = model.compile()
-        if flat is None:  # wrap natsynth's residual: same equations, FD Jacobian
-            fx, fr, fnames, how = problem.x0.copy(), problem.residual, None, "problem.residual"
+        label = f"{label} ({problem.m} eq, {problem.nx} unk)"
+        t_syn, _ = measure(lambda: synthesize(model, **opts), reps)
+        t, r = measure(lambda: solve(problem, **opts), reps)
+        tab.row("synthesis", f"{label} natsynth solve (compiled)", time=t, iterations=r.iterations,
+                objective=r.objective_final, status_natsynth=r.status_name,
+                synthesize_time=t_syn,
+                extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e}; synthesize() incl. "
+                      f"compile {_t(t_syn['median_s'])}")
+        design = r.x[problem.layout.n_q:]  # the free design variables, natsynth's order
+        rows = run_baselines(problem, design, measure, max(1, min(reps, 3)))
+        for b in rows:
+            case = f"  vs {b['method']} {b['jac']}"
+            if "error" in b:
+                tab.row("synthesis", case, status="error", note=b["error"])
+                continue
+            # a non-converged baseline is printed without a ratio
+            tab.row("synthesis", case, time=b["time"],
+                    extra=f"{b['label']}, nfev {b['nfev']}, ΦᵀΦ {b['objective']:.1e}, |Δdesign| "
+                          f"{b['design_max_abs_diff']:.1e}"
+                          + (f", natsynth ×{b['time']['median_s'] / t['median_s']:.2f} faster"
+                             if b["converged"] else ""),
+                    baseline=b)
+        top, top_an, lm_an = best(rows), best(rows, analytic_only=True), \
+            best(rows, analytic_only=True, method="lm")
+        tab.row("synthesis", f"{label} headline", time=t,
+                baseline_time=top["time"] if top else None,
+                best_converged=top and f"{top['method']} {top['jac']}",
+                best_converged_analytic=top_an and f"{top_an['method']} {top_an['jac']}",
+                extra=("best converged baseline: " + (f"{top['method']} {top['jac']}" if top else
+                                                      "none converged"))
+                + (f"; best analytic {top_an['method']} {top_an['jac']} "
+                   f"×{top_an['time']['median_s'] / t['median_s']:.2f}" if top_an else ""))
+        if "paper formulation" in label:
+            tab.target("five-link paper formulation median time (solve)", t["median_s"] * 1e3, 2.5,
+                       "ms")
+            tab.target("five-link ≥ 3× faster than best converged analytic-Jacobian baseline",
+                       top_an["time"]["median_s"] / t["median_s"] if top_an else None, 3.0, "×",
+                       "higher", note=top_an and f"{top_an['method']} {top_an['jac']}")
         else:
-            fx, fr, fnames, how = flat
-        for method in ("trf", "lm"):
-            if quick and method == "lm":
-                continue
-            if method == "lm" and len(fr(fx)) < len(fx):
-                tab.row("synthesis", f"{label} vs FD lm", status="not available",
-                        note="scipy's lm needs at least as many residuals as unknowns")
-                continue
-            tb, sol = measure(lambda: fd_baseline(fr, fx, method), reps)
-            f_base = float(sol.fun @ sol.fun)
-            # same design? lengths only appear squared: compare |L|
-            if fnames is not None:
-                dn = np.array([abs(r.design[k]) for k in fnames])
-                db = np.abs(sol.x[-len(fnames):])
-            elif flat is None:  # same layout as natsynth's x
-                dn = np.abs(r.x[problem.layout.n_q:])
-                db = np.abs(sol.x[problem.layout.n_q:])
-            else:  # five-link flat vector: design after the 45 coordinates, same order as spec
-                keys = list(fivelink.paper_design())
-                dn = np.array([abs(r.design[k]) for k in keys])
-                db = np.abs(sol.x[45:])
-            ddiff = float(np.max(np.abs(dn - db))) if dn.size else 0.0
-            tab.row("synthesis", f"{label} vs FD {method}", time=t, baseline_time=tb,
-                    iterations=r.iterations, objective=r.objective_final,
-                    status_natsynth=r.status_name, baseline_objective=f_base,
-                    baseline_nfev=int(sol.nfev), baseline_method=f"least_squares {method} "
-                    f"2-point dense ({how})", design_max_abs_diff=ddiff,
-                    extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e} vs {f_base:.1e}, "
-                          f"|Δdesign| {ddiff:.1e}")
-            if "paper formulation" in label and method == "trf":
-                tab.target("five-link paper formulation ≥ 10× faster than FD baseline (trf)",
-                           tb["median_s"] / t["median_s"], 10.0, "×", "higher")
-                tab.target("five-link paper formulation median time", t["median_s"] * 1e3, 10.0,
-                           "ms")
+            tab.target(f"{label.split(' (')[0]} faster than scipy lm with analytic Jacobian",
+                       lm_an["time"]["median_s"] / t["median_s"] if lm_an else None, 1.0, "×",
+                       "higher", note="" if lm_an else "lm analytic did not converge")
 
 
 def group_motion(tab: Table, reps: int, quick: bool) -> None:
@@ -514,6 +513,7 @@ def main(argv: list[str] | None = None) -> int:
                 group_end_to_end(tab, reps, a.quick)
         except Exception as e:  # report and go on: one broken group must not hide the others
             tab.row(g, "(group failed)", status="error", note=f"{type(e).__name__}: {e}")
+    print(f"\nload average at the end {os.getloadavg()} (start {machine['load_average']})")
     print("\ntargets")
     for t in tab.targets:
         m = "-" if t["measured"] is None else f"{t['measured']:.4g}"

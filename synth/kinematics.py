@@ -117,8 +117,7 @@ class Analysis:
             r = self.problem.residual(q)
             if np.abs(r).max() <= tol_abs:
                 return q, True
-            J = self.problem.jacobian_dense(q)
-            dq = np.linalg.lstsq(J, -r, rcond=1e-12)[0]
+            dq = _newton_step(self.problem.jacobian_dense(q), r, 1e-12)
             q = q + dq
             if not np.all(np.isfinite(q)):
                 return q0, False
@@ -132,8 +131,7 @@ class Analysis:
         self.set_drive(value - h)
         rm = self.problem.residual(q)
         self.set_drive(value)
-        J = self.problem.jacobian_dense(q)
-        return np.linalg.lstsq(J, -(rp - rm) / (2 * h), rcond=1e-10)[0]
+        return _newton_step(self.problem.jacobian_dense(q), (rp - rm) / (2 * h), 1e-10)
 
     def jacobian_singularity(self, q: np.ndarray) -> float:
         """Smallest singular value of J_q relative to the largest: → 0 at a limit position."""
@@ -209,6 +207,25 @@ class Mobility:
     dof: int
     free_points: list[list[str]]
     message: str
+
+
+def _newton_step(J: np.ndarray, r: np.ndarray, rcond: float) -> np.ndarray:
+    """−J⁺r: LU of J when it is square and regular (one getrf/getrs, ~5× cheaper than the SVD
+    least squares), the rank-revealing least squares when rows are redundant (m > n) or J is
+    singular or too ill-conditioned for LU to beat ``rcond`` (near a limit position)."""
+    m, n = J.shape
+    if m == n and n:
+        try:
+            dq = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError:
+            dq = None
+        # the step a truncated SVD would shorten: trust LU only when J is far from singular
+        # (‖J‖₁‖J⁻¹r‖ / ‖r‖ bounds the condition number from below)
+        if dq is not None and np.all(np.isfinite(dq)):
+            rn = float(np.abs(r).max())
+            if rn == 0.0 or float(np.abs(J).sum(0).max()) * float(np.abs(dq).max()) <= 1e-3 / rcond * rn:
+                return dq
+    return np.linalg.lstsq(J, -r, rcond=rcond)[0]
 
 
 def _q_of(an: Analysis, coords: dict[str, list[float]]) -> np.ndarray:

@@ -169,6 +169,21 @@ def _target_rows(inst, args, err, scaled, tolerance, size) -> list[dict[str, Any
     return out
 
 
+def _used_slots(problem) -> frozenset[int]:
+    """Slots of z some equation reads: structure only, so computed once per compiled problem
+    (a repeated solve of the same problem must not pay it again)."""
+    used = getattr(problem, "_used_slots", None)
+    if used is None:
+        used = frozenset(np.unique(np.concatenate(
+            [ix.ravel() for inst in problem.instances + problem.checks for ix in inst.index]
+            or [np.zeros(0, np.int64)])).tolist())
+        try:
+            problem._used_slots = used
+        except AttributeError:  # a problem-like object without attributes: recompute each time
+            pass
+    return used
+
+
 def design_warnings(problem, x: np.ndarray, size: float, rank=None) -> list[str]:
     """Design variables at a bound, short links, design variables no equation sees, rank."""
     out: list[str] = []
@@ -191,10 +206,7 @@ def design_warnings(problem, x: np.ndarray, size: float, rank=None) -> list[str]
                 what = f"design variable {v}" if isinstance(v, str) else f"{f}"
                 out.append(f"degenerate link {d.label} ({'-'.join(str(p) for p in pts if p)}): {what} = "
                            f"{val:.4g} is {100 * abs(val) / size:.2g} % of the mechanism size {size:.4g}")
-    used: set[int] = set()
-    for inst in problem.instances + problem.checks:
-        for ix in inst.index:
-            used.update(np.unique(ix).tolist())
+    used = _used_slots(problem)
     for name, i in lay.design_index.items():
         if i not in used:
             out.append(f"design variable {name} is used by no equation: the result does not determine it")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import inspect
 from dataclasses import asdict
 from typing import Any
@@ -56,6 +57,19 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
 def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:
     """Squared-distance constraints define a length only up to its sign: report |L| for design
     variables that appear nowhere else (the objective is unchanged)."""
+    x = x.copy()
+    for i in _squared_only(problem):
+        if x[i] < 0 and problem.lower[i] <= -x[i] <= problem.upper[i]:
+            x[i] = -x[i]
+    return x
+
+
+def _squared_only(problem: Problem) -> list[int]:
+    """Free design variables that appear only as a squared length: structure only, computed
+    once per compiled problem."""
+    cached = getattr(problem, "_squared_only", None)
+    if cached is not None:
+        return cached
     from .constraints import Distance
 
     uses: dict[int, bool] = {}
@@ -65,22 +79,27 @@ def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:
                 if i >= problem.layout.n_q:
                     ok = isinstance(inst.kind, Distance) and a == 2
                     uses[int(i)] = uses.get(int(i), True) and ok
-    x = x.copy()
-    for i, only_sq in uses.items():
-        if only_sq and x[i] < 0 and problem.lower[i] <= -x[i] <= problem.upper[i]:
-            x[i] = -x[i]
-    return x
+    out = [i for i, only_sq in uses.items() if only_sq]
+    problem._squared_only = out
+    return out
 
 
 def _options_for(method: str, options: dict[str, Any]) -> dict[str, Any]:
     """Options of ``method``; options that only another method knows (e.g. the Gauss-Newton step
     limit of a spec run with ``--method trf``) are dropped, unknown ones are an error."""
-    accepted = set(inspect.signature(METHODS[method]).parameters)
-    known = set().union(*(inspect.signature(f).parameters for f in METHODS.values()))
+    accepted, known = _parameters(method)
     unknown = set(options) - known
     if unknown:
         raise ValueError(f"unknown solver option(s): {', '.join(sorted(unknown))}")
     return {k: v for k, v in options.items() if k in accepted}
+
+
+@functools.cache
+def _parameters(method: str) -> tuple[frozenset[str], frozenset[str]]:
+    """(options of ``method``, options of any method): ``inspect.signature`` once, not per solve."""
+    accepted = frozenset(inspect.signature(METHODS[method]).parameters)
+    known = frozenset().union(*(inspect.signature(f).parameters for f in METHODS.values()))
+    return accepted, known
 
 
 def synthesize(model: Model, method: str | None = None, **options: Any) -> SynthesisResult:

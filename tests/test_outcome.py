@@ -168,8 +168,9 @@ def test_guarded_fourbar_is_not_solved(capsys):
     assert main(["synthesize", str(EX / "fourbar_path_guarded.toml")]) == 1
     text = capsys.readouterr().out
     assert "status: NOT SOLVED (stop reason stationary" in text
-    # regression pin: ΦᵀΦ 11.2955 copied from this code's output (the issue quotes 11.3)
-    assert "-> 11.2955" in text
+    # regression pin: ΦᵀΦ 0.433218 copied from this code's output (dense exact trf; the sparse
+    # lsmr trf it replaced stalled at 11.2955): a lower minimum, still not a solution
+    assert "-> 0.433218" in text
 
 
 # -- soft rows --------------------------------------------------------------------------------

@@ -40,19 +40,24 @@ def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
     inside = np.where(inside >= hi, hi - 1e-10 * span, inside)
     # small problems (and one unknown, where lsmr's 2-D subspace fails): dense, exact subproblem
     dense = problem.nx <= DENSE_LIMIT
+    m = getattr(problem, "m", None)
+    m = problem.residual(x0).size if m is None else m
     if dense:
         dense_jac = getattr(problem, "jacobian_dense", None) or (lambda x: problem.jacobian(x).toarray())
 
         def jac(x):
             return np.atleast_2d(dense_jac(x))
-        solver_opts = {"tr_solver": "exact"}
+        # x_scale "jac" divides by the column norms; with fewer equations than unknowns the
+        # weakly constrained directions then get huge steps (paper five-link: 282 evaluations
+        # instead of 181, past the spec's max_iter 200), so unit scaling there
+        solver_opts = {"tr_solver": "exact", "x_scale": "jac" if m >= problem.nx else 1.0}
     else:
         jac = problem.jacobian
-        solver_opts = {"tr_solver": "lsmr", "tr_options": {"atol": 1e-14, "btol": 1e-14,
+        solver_opts = {"tr_solver": "lsmr", "x_scale": "jac", "tr_options": {"atol": 1e-14, "btol": 1e-14,
                                                            "maxiter": 4 * problem.nx}}
     try:
         sol = least_squares(problem.residual, inside, jac=jac, bounds=(lo, hi),
-                            method="trf", x_scale="jac", ftol=ftol, xtol=xtol, gtol=gtol,
+                            method="trf", ftol=ftol, xtol=xtol, gtol=gtol,
                             max_nfev=max_iter, **solver_opts)
     except ValueError as e:  # scipy refuses a Jacobian or residual that is not finite
         return RawResult(x=x0, status=-1, message=f"scipy least_squares: {e}", iterations=0,
