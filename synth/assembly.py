@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from .constraints import KINDS
 from .constraints.base import describes_configuration
@@ -203,6 +202,7 @@ def assemble(model: Model, design: dict[str, float], travel: dict[str, float],
             break
         J = p.jacobian(x)
         if J.shape[0] == J.shape[1]:
+            import scipy.sparse.linalg as spla  # deferred: costly import, sparse path only
             dx = spla.spsolve(J.tocsc(), -r)
         else:  # redundant rows: least squares through the regularised normal equations
             dx, _ = normal_step(J, r)

@@ -1,6 +1,6 @@
 """Round-2 fast paths equal the plain computations they replace (no timing: see benchmarks/).
 
-Cholesky normal step vs LU of the same floored system, square-LU Newton step vs SVD least
+normal step (floor added in place) vs the floored system built afresh, square-LU Newton step vs SVD least
 squares, the vectorised unknown layout vs the per-point loop, structure caches vs a fresh
 problem, and the dense exact ``trf`` against Gauss-Newton on every example.
 """
@@ -30,7 +30,7 @@ def _lu_step(J, r, damping=0.0, floor=1e-12):
 
 @pytest.mark.parametrize("shape,rank", [((30, 26), 26), ((57, 64), 57), ((15, 11), 9)])
 @pytest.mark.parametrize("damping", [0.0, 1e-3])
-def test_cholesky_normal_step_is_the_lu_step(shape, rank, damping):
+def test_normal_step_with_in_place_floor_is_the_reference_step(shape, rank, damping):
     m, n = shape
     J = RNG.normal(size=(m, rank)) @ RNG.normal(size=(rank, n))  # rank-deficient when rank < n
     r = RNG.normal(size=m)

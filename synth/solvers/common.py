@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 #: up to this many unknowns the normal equations are factorised dense (faster than SuperLU)
 DENSE_LIMIT = 200
@@ -49,7 +48,9 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
         top = d.max()
         scale = top if top > 0 else 1.0
         diag += damping * np.maximum(d, floor * scale) + floor * scale if damping else floor * scale
-        dx = _spd_solve(A, g)
+        # LU (numpy) rather than LAPACK Cholesky: at these sizes both cost the same (measured at
+        # n = 64), and scipy.linalg's import would add to every `natsynth synthesize`
+        dx = np.linalg.solve(A, -g)
         if not np.all(np.isfinite(dx)):
             raise np.linalg.LinAlgError("normal equations are singular")
         return dx, g
@@ -63,6 +64,7 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     reg = damping * np.maximum(d, floor * scale) + floor * scale
     A = A + sp.diags(reg, format="csc")
     try:
+        import scipy.sparse.linalg as spla  # deferred: costly import, sparse path only
         lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
     except RuntimeError as e:  # "Factor is exactly singular"
@@ -72,21 +74,6 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")
     return dx, g
-
-
-def _spd_solve(A: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """−A⁻¹g for the floored normal matrix (symmetric positive definite): LAPACK Cholesky
-    (potrf/potrs, half the work of LU and no pivoting); LU only if Cholesky finds A not
-    positive definite in floating point (a floor of 1e-12 under a condition near 1e16)."""
-    from scipy.linalg.lapack import dpotrf, dpotrs
-
-    if A.dtype == np.float64:
-        c, info = dpotrf(A, lower=0, clean=0, overwrite_a=0)
-        if info == 0:
-            dx, info = dpotrs(c, g, lower=0)
-            if info == 0:
-                return -dx
-    return np.linalg.solve(A, -g)
 
 
 def project(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -13,7 +13,6 @@ from dataclasses import asdict
 from typing import Any
 
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from ..errors import SpecError
 from ..model import Model
@@ -85,6 +84,8 @@ class MotionProblem:
                 break
             if np.abs(r).max() <= tol_abs:
                 return x[:self.nq], True
+            import scipy.sparse.linalg as spla  # deferred: costly import, used only here
+
             dq = spla.spsolve(self.pa.jacobian(x)[:, :self.nq].tocsc(), -r)
             if not np.all(np.isfinite(dq)):
                 break
@@ -101,6 +102,8 @@ class MotionProblem:
         F = self.pf.residual(x)
         A = self.pa.jacobian(x).tocsc()
         Fj = self.pf.jacobian(x).tocsc()
+        import scipy.sparse.linalg as spla  # deferred: costly import
+
         lu = spla.splu(A[:, :self.nq])
         dq_db = -lu.solve(A[:, self.nq:].toarray())
         G = Fj[:, self.nq:].toarray() + Fj[:, :self.nq] @ dq_db
