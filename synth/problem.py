@@ -184,6 +184,7 @@ class Problem:
                   f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}"
             groups.setdefault(key, []).append(i)
         self._groups = []
+        self._fused: list[tuple[np.ndarray, list[int], np.ndarray | None]] = []
         rows, cols, pos = [], [], []
         for members in groups.values():
             insts = [self.instances[i] for i in members]
@@ -195,6 +196,11 @@ class Problem:
                                      for i in members])
             w = np.concatenate([np.full(inst.n_rows, inst.weight) for inst in insts])
             self._groups.append((kind, index, w[:, None, None]))
+            # one gather of z for all arguments of the group (columns split as views after),
+            # and no weight product when every weight is 1 (the common case)
+            cuts = np.cumsum([ix.shape[1] for ix in index])[:-1].tolist()
+            self._fused.append((np.concatenate(index, axis=1), cuts,
+                                None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
             base = rowpos.reshape(R, m)
             for ix in index:
@@ -248,8 +254,8 @@ class Problem:
         z = self.z(x)
         if not self.instances:
             return np.zeros(0)
-        e = np.concatenate([kind.compute_error([z[ix] for ix in index]).ravel()
-                            for kind, index, _ in self._groups])
+        e = np.concatenate([kind.compute_error(np.hsplit(z[ixcat], cuts)).ravel()
+                            for (kind, _, _), (ixcat, cuts, _) in zip(self._groups, self._fused)])
         return e[self._ginv] * self._weights
 
     def residuals(self, X: np.ndarray) -> np.ndarray:
@@ -266,9 +272,9 @@ class Problem:
             return np.stack([self.residual(x) for x in X])
         Z = np.concatenate([X, np.broadcast_to(self.consts, (T, self.consts.size))], axis=1)
         out = []
-        for kind, index, _ in self._groups:
+        for (kind, index, _), (ixcat, cuts, _) in zip(self._groups, self._fused):
             R = index[0].shape[0]
-            args = [Z[:, ix].reshape(T * R, ix.shape[1]) for ix in index]
+            args = np.hsplit(Z[:, ixcat].reshape(T * R, ixcat.shape[1]), cuts)
             out.append(kind.compute_error(args).reshape(T, R * kind.n_eq()))
         return np.concatenate(out, axis=1)[:, self._ginv] * self._weights
 
@@ -276,11 +282,11 @@ class Problem:
         """The nonzeros of J(x) in the CSR order of :meth:`jacobian` (weights applied)."""
         z = self.z(x)
         vals = []
-        for kind, index, w in self._groups:
-            blocks = kind.compute_jacobian([z[ix] for ix in index])
+        for (kind, index, _), (ixcat, cuts, w) in zip(self._groups, self._fused):
+            blocks = kind.compute_jacobian(np.hsplit(z[ixcat], cuts))
             R, m = index[0].shape[0], kind.n_eq()
             for blk, ix in zip(blocks, index):
-                v = blk * w  # w (R, 1, 1): broadcasts blk's rows too
+                v = blk if w is None else blk * w  # w (R, 1, 1): broadcasts blk's rows too
                 shape = (R, m, ix.shape[1])
                 vals.append(v.ravel() if v.shape == shape else np.broadcast_to(v, shape).ravel())
         if not vals:
