@@ -255,6 +255,7 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
 
 
 def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
+    import numpy as np
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
@@ -263,7 +264,9 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
 
     per_n: dict[int, float] = {}
     for N in sizes:
-        model = fivelink.scaled_model(N)
+        poses = fivelink.travel_poses(np.linspace(-0.1, 0.1, N))  # the targets' data, not timed
+        t_build = time.perf_counter()
+        model = fivelink.scaled_model(N, poses)
         # minimum change (the paper notes the objective is flat): one row per design variable
         # (``at`` one precision point; without it a design-only row repeats at every point),
         # weight 1e-3·√N so the balance between the N target poses and the design change is the
@@ -271,10 +274,15 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
         for k in list(model.design):
             model.add("anchor", design=k, weight=1e-3 * math.sqrt(N),
                       at=[model.precision_points[0]])
+        t_compile = time.perf_counter()
         problem = model.compile()
-        n_rep = reps if N <= 300 else max(3, reps // 2)
-        t, r = measure(lambda: solve(problem, method="gn"), n_rep)
-        mem = peak_memory(lambda: solve(problem, method="gn"))
+        t_done = time.perf_counter()
+        build_s, compile_s = t_compile - t_build, t_done - t_compile
+        n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
+        t, r = measure(lambda: solve(problem, method="gn"), n_rep, warmup=1 if N <= 1000 else 0)
+        mem = peak_memory(lambda: fivelink.scaled_model(N, poses).compile() if N > 1000 else None)
+        mem = max(mem, peak_memory(lambda: solve(problem, method="gn")))
+        total = build_s + compile_s + t["median_s"]
         base = None
         if N <= (10 if quick else 30):  # scipy trf, FD with the known sparsity (best scipy can)
             from scipy.optimize import least_squares
@@ -288,23 +296,25 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
 
             base, sol = measure(run_base, 3, warmup=0)
             bobj = float(sol.fun @ sol.fun)
-        per_n[N] = t["median_s"] / N
+        per_n[N] = total / N
         tab.row("scaling", f"five-link N={N} ({problem.m} eq, {problem.nx} unk)", time=t,
                 baseline_time=base, N=N, m=problem.m, nx=problem.nx, iterations=r.iterations,
                 status_natsynth=r.status_name, objective=r.objective_final,
                 peak_memory_bytes=mem, time_per_N_s=t["median_s"] / N,
                 time_per_iteration_per_N_s=t["median_s"] / max(r.iterations, 1) / N,
                 rank=r.rank.rank,
-                extra=f"it {r.iterations}, {mem / 2**20:.1f} MiB, {t['median_s'] / N * 1e3:.3f} "
+                build_s=build_s, compile_s=compile_s, total_s=total,
+                extra=f"build {_t(build_s)}, compile {_t(compile_s)}, total {_t(total)}, "
+                      f"it {r.iterations}, {mem / 2**20:.1f} MiB, {total / N * 1e3:.3f} "
                       f"ms/N, {t['median_s'] / max(r.iterations, 1) / N * 1e6:.1f} µs/it/N"
                       + (f", base ΦᵀΦ {bobj:.2e} vs {r.objective_final:.2e}"
                                  if base else ""))
-    if 1000 in per_n:
-        tab.target("scaling N=1000 ≤ 1 s", per_n[1000] * 1000, 1.0, "s")
-    flat = [per_n[N] for N in per_n if 30 <= N <= 1000]
+    if 10000 in per_n:
+        tab.target("scaling N=10000 build + compile + solve ≤ 5 s", per_n[10000] * 10000, 5.0, "s")
+    flat = [per_n[N] for N in per_n if 100 <= N <= 10000]
     if len(flat) >= 2:
-        tab.target("scaling time/N flat within 2× (N=30..1000)", max(flat) / min(flat), 2.0,
-                   "× (max/min of time/N)")
+        tab.target("scaling (build+compile+solve)/N flat within 1.5× (N=100..10000)",
+                   max(flat) / min(flat), 1.5, "× (max/min of time/N)")
 
 
 def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
