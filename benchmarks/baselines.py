@@ -89,3 +89,36 @@ def best(rows: list[dict[str, Any]], analytic_only: bool = False,
     ok = [r for r in rows if r.get("converged") and (not analytic_only or r["jac"] != "2-point")
           and (method is None or r["method"] == method)]
     return min(ok, key=lambda r: r["time"]["median_s"]) if ok else None
+
+
+def interleaved(fa, fb, pairs: int = 7) -> dict[str, float]:
+    """Time ``fa`` and ``fb`` in turn (A B A B …) and return the median of the per-pair ratios
+    B/A with both medians: on a shared, drifting machine a ratio of neighbouring runs holds
+    where two separate medians do not."""
+    import time
+
+    fa(), fb()  # warm-up
+    ta, tb, ratio = [], [], []
+    for _ in range(pairs):
+        t = time.perf_counter()
+        fa()
+        a = time.perf_counter() - t
+        t = time.perf_counter()
+        fb()
+        b = time.perf_counter() - t
+        ta.append(a)
+        tb.append(b)
+        ratio.append(b / a)
+    return {"a_median_s": float(np.median(ta)), "b_median_s": float(np.median(tb)),
+            "ratio_median": float(np.median(ratio)), "ratio_min": float(min(ratio)),
+            "ratio_max": float(max(ratio)), "pairs": pairs}
+
+
+def rerun(problem, row: dict[str, Any], max_nfev: int = 2000):
+    """A callable that runs the baseline ``row`` (from :func:`run_baselines`) once more."""
+    from scipy.optimize import least_squares
+
+    kw = next(k for meth, jl, k in variants(problem) if meth == row["method"] and jl == row["jac"])
+    x0 = problem.x0.copy()
+    return lambda: least_squares(problem.residual, x0, method=row["method"], ftol=TOL, xtol=TOL,
+                                 gtol=TOL, max_nfev=max_nfev, **kw)

@@ -155,7 +155,7 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
-    from benchmarks.baselines import best, run_baselines
+    from benchmarks.baselines import best, interleaved, rerun, run_baselines
 
     cases = [("Example 1 four-bar", "fourbar_path.toml"),
              ("Example 2 wiper stage 1", "wiper_linkage1.toml"),
@@ -202,15 +202,25 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                                                       "none converged"))
                 + (f"; best analytic {top_an['method']} {top_an['jac']} "
                    f"×{top_an['time']['median_s'] / t['median_s']:.2f}" if top_an else ""))
+        # the ratios of the targets from interleaved pairs (natsynth, baseline, natsynth, …)
+        ref = top_an if "paper formulation" in label else lm_an
+        pair = interleaved(lambda: solve(problem, **opts), rerun(problem, ref), max(reps, 5)) \
+            if ref else None
+        if pair:
+            tab.row("synthesis", f"{label} interleaved vs {ref['method']} {ref['jac']}",
+                    interleaved=pair,
+                    extra=f"natsynth {_t(pair['a_median_s'])} / baseline {_t(pair['b_median_s'])}: "
+                          f"ratio {pair['ratio_median']:.2f} ({pair['ratio_min']:.2f}-"
+                          f"{pair['ratio_max']:.2f}, {pair['pairs']} pairs)", time=None)
         if "paper formulation" in label:
-            tab.target("five-link paper formulation median time (solve)", t["median_s"] * 1e3, 2.5,
-                       "ms")
+            tab.target("five-link paper formulation median time (solve)",
+                       (pair["a_median_s"] if pair else t["median_s"]) * 1e3, 2.5, "ms")
             tab.target("five-link ≥ 3× faster than best converged analytic-Jacobian baseline",
-                       top_an["time"]["median_s"] / t["median_s"] if top_an else None, 3.0, "×",
+                       pair["ratio_median"] if pair else None, 3.0, "×",
                        "higher", note=top_an and f"{top_an['method']} {top_an['jac']}")
         else:
             tab.target(f"{label.split(' (')[0]} faster than scipy lm with analytic Jacobian",
-                       lm_an["time"]["median_s"] / t["median_s"] if lm_an else None, 1.0, "×",
+                       pair["ratio_median"] if pair else None, 1.0, "×",
                        "higher", note="" if lm_an else "lm analytic did not converge")
 
 
