@@ -171,7 +171,8 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
         return RankReport(m, n, None, None, None,
                           note=f"rank not computed: {n} unknowns exceed the dense SVD limit "
                                f"{max_dense}")
-    J = problem.jacobian(x).toarray()
+    # the dense assembly equals jacobian(x).toarray() without building the sparse matrix
+    J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
     # the right singular vectors span R^n already when m >= n: no need for the m x m U
     _, s, vt = np.linalg.svd(J, full_matrices=m < n)
     tol = max(s.max(), 1e-300) * 1e-9
