@@ -26,6 +26,11 @@ AXIS_NAMES = list(AXES)
 BATCH_ROWS = 6_000
 
 
+def _split(a: np.ndarray, cuts: list[slice]) -> list[np.ndarray]:
+    """The argument columns of one fused gather, as views (``np.hsplit`` costs ~10× more)."""
+    return [a[:, c] for c in cuts]
+
+
 class Layout:
     """Where every coordinate and design variable lives in ``z``."""
 
@@ -184,7 +189,7 @@ class Problem:
                   f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}"
             groups.setdefault(key, []).append(i)
         self._groups = []
-        self._fused: list[tuple[np.ndarray, list[int], np.ndarray | None]] = []
+        self._fused: list[tuple[np.ndarray, list[slice], np.ndarray | None]] = []
         rows, cols, pos = [], [], []
         for members in groups.values():
             insts = [self.instances[i] for i in members]
@@ -198,7 +203,8 @@ class Problem:
             self._groups.append((kind, index, w[:, None, None]))
             # one gather of z for all arguments of the group (columns split as views after),
             # and no weight product when every weight is 1 (the common case)
-            cuts = np.cumsum([ix.shape[1] for ix in index])[:-1].tolist()
+            ends = np.cumsum([ix.shape[1] for ix in index]).tolist()
+            cuts = [slice(a, b) for a, b in zip([0, *ends[:-1]], ends)]
             self._fused.append((np.concatenate(index, axis=1), cuts,
                                 None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
@@ -254,7 +260,7 @@ class Problem:
         z = self.z(x)
         if not self.instances:
             return np.zeros(0)
-        e = np.concatenate([kind.compute_error(np.hsplit(z[ixcat], cuts)).ravel()
+        e = np.concatenate([kind.compute_error(_split(z[ixcat], cuts)).ravel()
                             for (kind, _, _), (ixcat, cuts, _) in zip(self._groups, self._fused)])
         return e[self._ginv] * self._weights
 
@@ -274,7 +280,7 @@ class Problem:
         out = []
         for (kind, index, _), (ixcat, cuts, _) in zip(self._groups, self._fused):
             R = index[0].shape[0]
-            args = np.hsplit(Z[:, ixcat].reshape(T * R, ixcat.shape[1]), cuts)
+            args = _split(Z[:, ixcat].reshape(T * R, ixcat.shape[1]), cuts)
             out.append(kind.compute_error(args).reshape(T, R * kind.n_eq()))
         return np.concatenate(out, axis=1)[:, self._ginv] * self._weights
 
@@ -283,7 +289,7 @@ class Problem:
         z = self.z(x)
         vals = []
         for (kind, index, _), (ixcat, cuts, w) in zip(self._groups, self._fused):
-            blocks = kind.compute_jacobian(np.hsplit(z[ixcat], cuts))
+            blocks = kind.compute_jacobian(_split(z[ixcat], cuts))
             R, m = index[0].shape[0], kind.n_eq()
             for blk, ix in zip(blocks, index):
                 v = blk if w is None else blk * w  # w (R, 1, 1): broadcasts blk's rows too

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import functools
 import inspect
-from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -48,8 +47,10 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
         iterations=raw.iterations, objective_initial=f0, objective_final=problem.cost(x),
         design_initial=problem.design_values(x0), design=problem.design_values(x),
         coordinates=problem.coordinates(x),
-        constraints=[asdict(c) for c in report[:n_inst]],
-        checks=[asdict(c) for c in report[n_inst:]],
+        # asdict's result without its recursive deep copy (the reports are flat; rows is copied:
+        # it is the instance's own list)
+        constraints=[dict(vars(c), rows=list(c.rows)) for c in report[:n_inst]],
+        checks=[dict(vars(c), rows=list(c.rows)) for c in report[n_inst:]],
         rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
         stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank))
 
