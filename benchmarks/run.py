@@ -146,73 +146,82 @@ def fd_baseline(residual, x0, method: str):
 
 # --- groups ------------------------------------------------------------------------------------------
 def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
-    import numpy as np
+    """natsynth against every scipy baseline of :mod:`benchmarks.baselines`, same compiled
+    problem, same run; the headline ratios use the best *converged* baseline only."""
 
     from synth import load_spec, synthesize
+    from synth.solve import solve
     from synth.spec import solver_options
 
-    cases: list[tuple[str, Any]] = []
-    x0, res, names = fourbar_flat()
-    cases.append(("Example 1 four-bar (30 eq, 26 unk)", EXAMPLES / "fourbar_path.toml",
-                  (x0, res, names, "hand-written")))
-    cases.append(("Example 2 wiper stage 1 (15 eq, 11 unk)", EXAMPLES / "wiper_linkage1.toml",
-                  None))
-    cases.append(("Example 2 wiper stage 2 (14 eq, 10 unk)", EXAMPLES / "wiper_linkage2.toml",
-                  None))
-    five = EXAMPLES / "five_link.toml"
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
-    from benchmarks import fivelink
+    from benchmarks.baselines import best, interleaved, rerun, run_baselines
 
-    if five.exists():
-        fx0, fres = fivelink.paper_flat()
-        cases.append(("five-link, paper formulation (57 eq, 64 unk)", five,
-                      (fx0, fres, None, "hand-written")))
-    else:
-        tab.row("synthesis", "five-link paper formulation", status="not available",
-                note="examples/five_link.toml missing")
-    for label, spec, flat in cases:
+    cases = [("Example 1 four-bar", "fourbar_path.toml"),
+             ("Example 2 wiper stage 1", "wiper_linkage1.toml"),
+             ("Example 2 wiper stage 2", "wiper_linkage2.toml"),
+             ("five-link, paper formulation", "five_link.toml")]
+    for label, fname in cases:
+        spec = EXAMPLES / fname
+        if not spec.exists():
+            tab.row("synthesis", label, status="not available", note=f"{fname} missing")
+            continue
         model = load_spec(spec)
         opts = solver_options(model)
-        t, r = measure(lambda: synthesize(model, **opts), reps)
+        opts = {k: v for k, v in opts.items() if k != "method"}
         problem = model.compile()
-        if flat is None:  # wrap natsynth's residual: same equations, FD Jacobian
-            fx, fr, fnames, how = problem.x0.copy(), problem.residual, None, "problem.residual"
+        label = f"{label} ({problem.m} eq, {problem.nx} unk)"
+        t_syn, _ = measure(lambda: synthesize(model, **opts), reps)
+        t, r = measure(lambda: solve(problem, **opts), reps)
+        tab.row("synthesis", f"{label} natsynth solve (compiled)", time=t, iterations=r.iterations,
+                objective=r.objective_final, status_natsynth=r.status_name,
+                synthesize_time=t_syn,
+                extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e}; synthesize() incl. "
+                      f"compile {_t(t_syn['median_s'])}")
+        design = r.x[problem.layout.n_q:]  # the free design variables, natsynth's order
+        rows = run_baselines(problem, design, measure, max(1, min(reps, 3)))
+        for b in rows:
+            case = f"  vs {b['method']} {b['jac']}"
+            if "error" in b:
+                tab.row("synthesis", case, status="error", note=b["error"])
+                continue
+            # a non-converged baseline is printed without a ratio
+            tab.row("synthesis", case, time=b["time"],
+                    extra=f"{b['label']}, nfev {b['nfev']}, ΦᵀΦ {b['objective']:.1e}, |Δdesign| "
+                          f"{b['design_max_abs_diff']:.1e}"
+                          + (f", natsynth ×{b['time']['median_s'] / t['median_s']:.2f} faster"
+                             if b["converged"] else ""),
+                    baseline=b)
+        top, top_an, lm_an = best(rows), best(rows, analytic_only=True), \
+            best(rows, analytic_only=True, method="lm")
+        tab.row("synthesis", f"{label} headline", time=t,
+                baseline_time=top["time"] if top else None,
+                best_converged=top and f"{top['method']} {top['jac']}",
+                best_converged_analytic=top_an and f"{top_an['method']} {top_an['jac']}",
+                extra=("best converged baseline: " + (f"{top['method']} {top['jac']}" if top else
+                                                      "none converged"))
+                + (f"; best analytic {top_an['method']} {top_an['jac']} "
+                   f"×{top_an['time']['median_s'] / t['median_s']:.2f}" if top_an else ""))
+        # the ratios of the targets from interleaved pairs (natsynth, baseline, natsynth, …)
+        ref = top_an if "paper formulation" in label else lm_an
+        pair = interleaved(lambda: solve(problem, **opts), rerun(problem, ref), max(reps, 5)) \
+            if ref else None
+        if pair:
+            tab.row("synthesis", f"{label} interleaved vs {ref['method']} {ref['jac']}",
+                    interleaved=pair,
+                    extra=f"natsynth {_t(pair['a_median_s'])} / baseline {_t(pair['b_median_s'])}: "
+                          f"ratio {pair['ratio_median']:.2f} ({pair['ratio_min']:.2f}-"
+                          f"{pair['ratio_max']:.2f}, {pair['pairs']} pairs)", time=None)
+        if "paper formulation" in label:
+            tab.target("five-link paper formulation median time (solve)",
+                       (pair["a_median_s"] if pair else t["median_s"]) * 1e3, 2.5, "ms")
+            tab.target("five-link ≥ 3× faster than best converged analytic-Jacobian baseline",
+                       pair["ratio_median"] if pair else None, 3.0, "×",
+                       "higher", note=top_an and f"{top_an['method']} {top_an['jac']}")
         else:
-            fx, fr, fnames, how = flat
-        for method in ("trf", "lm"):
-            if quick and method == "lm":
-                continue
-            if method == "lm" and len(fr(fx)) < len(fx):
-                tab.row("synthesis", f"{label} vs FD lm", status="not available",
-                        note="scipy's lm needs at least as many residuals as unknowns")
-                continue
-            tb, sol = measure(lambda: fd_baseline(fr, fx, method), reps)
-            f_base = float(sol.fun @ sol.fun)
-            # same design? lengths only appear squared: compare |L|
-            if fnames is not None:
-                dn = np.array([abs(r.design[k]) for k in fnames])
-                db = np.abs(sol.x[-len(fnames):])
-            elif flat is None:  # same layout as natsynth's x
-                dn = np.abs(r.x[problem.layout.n_q:])
-                db = np.abs(sol.x[problem.layout.n_q:])
-            else:  # five-link flat vector: design after the 45 coordinates, same order as spec
-                keys = list(fivelink.paper_design())
-                dn = np.array([abs(r.design[k]) for k in keys])
-                db = np.abs(sol.x[45:])
-            ddiff = float(np.max(np.abs(dn - db))) if dn.size else 0.0
-            tab.row("synthesis", f"{label} vs FD {method}", time=t, baseline_time=tb,
-                    iterations=r.iterations, objective=r.objective_final,
-                    status_natsynth=r.status_name, baseline_objective=f_base,
-                    baseline_nfev=int(sol.nfev), baseline_method=f"least_squares {method} "
-                    f"2-point dense ({how})", design_max_abs_diff=ddiff,
-                    extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e} vs {f_base:.1e}, "
-                          f"|Δdesign| {ddiff:.1e}")
-            if "paper formulation" in label and method == "trf":
-                tab.target("five-link paper formulation ≥ 10× faster than FD baseline (trf)",
-                           tb["median_s"] / t["median_s"], 10.0, "×", "higher")
-                tab.target("five-link paper formulation median time", t["median_s"] * 1e3, 10.0,
-                           "ms")
+            tab.target(f"{label.split(' (')[0]} faster than scipy lm with analytic Jacobian",
+                       pair["ratio_median"] if pair else None, 1.0, "×",
+                       "higher", note="" if lm_an else "lm analytic did not converge")
 
 
 def group_motion(tab: Table, reps: int, quick: bool) -> None:
@@ -256,6 +265,7 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
 
 
 def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
+    import numpy as np
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
@@ -264,7 +274,9 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
 
     per_n: dict[int, float] = {}
     for N in sizes:
-        model = fivelink.scaled_model(N)
+        poses = fivelink.travel_poses(np.linspace(-0.1, 0.1, N))  # the targets' data, not timed
+        t_build = time.perf_counter()
+        model = fivelink.scaled_model(N, poses)
         # minimum change (the paper notes the objective is flat): one row per design variable
         # (``at`` one precision point; without it a design-only row repeats at every point),
         # weight 1e-3·√N so the balance between the N target poses and the design change is the
@@ -272,10 +284,15 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
         for k in list(model.design):
             model.add("anchor", design=k, weight=1e-3 * math.sqrt(N),
                       at=[model.precision_points[0]])
+        t_compile = time.perf_counter()
         problem = model.compile()
-        n_rep = reps if N <= 300 else max(3, reps // 2)
-        t, r = measure(lambda: solve(problem, method="gn"), n_rep)
-        mem = peak_memory(lambda: solve(problem, method="gn"))
+        t_done = time.perf_counter()
+        build_s, compile_s = t_compile - t_build, t_done - t_compile
+        n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
+        t, r = measure(lambda: solve(problem, method="gn"), n_rep, warmup=1 if N <= 1000 else 0)
+        mem = peak_memory(lambda: fivelink.scaled_model(N, poses).compile() if N > 1000 else None)
+        mem = max(mem, peak_memory(lambda: solve(problem, method="gn")))
+        total = build_s + compile_s + t["median_s"]
         base = None
         if N <= (10 if quick else 30):  # scipy trf, FD with the known sparsity (best scipy can)
             from scipy.optimize import least_squares
@@ -289,23 +306,25 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
 
             base, sol = measure(run_base, 3, warmup=0)
             bobj = float(sol.fun @ sol.fun)
-        per_n[N] = t["median_s"] / N
+        per_n[N] = total / N
         tab.row("scaling", f"five-link N={N} ({problem.m} eq, {problem.nx} unk)", time=t,
                 baseline_time=base, N=N, m=problem.m, nx=problem.nx, iterations=r.iterations,
                 status_natsynth=r.status_name, objective=r.objective_final,
                 peak_memory_bytes=mem, time_per_N_s=t["median_s"] / N,
                 time_per_iteration_per_N_s=t["median_s"] / max(r.iterations, 1) / N,
                 rank=r.rank.rank,
-                extra=f"it {r.iterations}, {mem / 2**20:.1f} MiB, {t['median_s'] / N * 1e3:.3f} "
+                build_s=build_s, compile_s=compile_s, total_s=total,
+                extra=f"build {_t(build_s)}, compile {_t(compile_s)}, total {_t(total)}, "
+                      f"it {r.iterations}, {mem / 2**20:.1f} MiB, {total / N * 1e3:.3f} "
                       f"ms/N, {t['median_s'] / max(r.iterations, 1) / N * 1e6:.1f} µs/it/N"
                       + (f", base ΦᵀΦ {bobj:.2e} vs {r.objective_final:.2e}"
                                  if base else ""))
-    if 1000 in per_n:
-        tab.target("scaling N=1000 ≤ 1 s", per_n[1000] * 1000, 1.0, "s")
-    flat = [per_n[N] for N in per_n if 30 <= N <= 1000]
+    if 10000 in per_n:
+        tab.target("scaling N=10000 build + compile + solve ≤ 5 s", per_n[10000] * 10000, 5.0, "s")
+    flat = [per_n[N] for N in per_n if 100 <= N <= 10000]
     if len(flat) >= 2:
-        tab.target("scaling time/N flat within 2× (N=30..1000)", max(flat) / min(flat), 2.0,
-                   "× (max/min of time/N)")
+        tab.target("scaling (build+compile+solve)/N flat within 1.5× (N=100..10000)",
+                   max(flat) / min(flat), 1.5, "× (max/min of time/N)")
 
 
 def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
@@ -514,6 +533,7 @@ def main(argv: list[str] | None = None) -> int:
                 group_end_to_end(tab, reps, a.quick)
         except Exception as e:  # report and go on: one broken group must not hide the others
             tab.row(g, "(group failed)", status="error", note=f"{type(e).__name__}: {e}")
+    print(f"\nload average at the end {os.getloadavg()} (start {machine['load_average']})")
     print("\ntargets")
     for t in tab.targets:
         m = "-" if t["measured"] is None else f"{t['measured']:.4g}"

@@ -26,6 +26,11 @@ AXIS_NAMES = list(AXES)
 BATCH_ROWS = 6_000
 
 
+def _split(a: np.ndarray, cuts: list[slice]) -> list[np.ndarray]:
+    """The argument columns of one fused gather, as views (``np.hsplit`` costs ~10× more)."""
+    return [a[:, c] for c in cuts]
+
+
 class Layout:
     """Where every coordinate and design variable lives in ``z``."""
 
@@ -33,18 +38,25 @@ class Layout:
         self.model = model
         d, pps = model.dim, model.precision_points
         N = len(pps)
+        #: precision point name → its position (the compile path looks names up per constraint:
+        #: a list's ``index`` made compile quadratic in N)
+        self.pp_index: dict[str, int] = {p: i for i, p in enumerate(pps)}
         self.x_names: list[str] = []
         x0: list[float] = []
         moving = [e for e in model.entities.values() if e.kind == "moving"]
         self.entity_index: dict[str, np.ndarray] = {}
         for e in moving:
             self.entity_index[e.name] = np.empty((N, d), dtype=np.int64)
-        for i, p in enumerate(pps):
-            for e in moving:
-                for k in range(d):
-                    self.entity_index[e.name][i, k] = len(x0)
-                    self.x_names.append(f"{e.name}.{AXIS_NAMES[k]}@{p}")
-                    x0.append(float(e.initial[p][k]))
+        # unknowns point by point, entity by entity, axis by axis (paper eq 31's block order)
+        n_e = len(moving)
+        order = np.arange(N * n_e * d, dtype=np.int64).reshape(N, n_e, d)
+        for j, e in enumerate(moving):
+            self.entity_index[e.name] = order[:, j, :].copy()
+        if n_e:
+            x0.extend(np.stack([np.stack([np.asarray(e.initial[p], float)[:d] for e in moving])
+                                for p in pps]).ravel().tolist())
+        axes = AXIS_NAMES[:d]
+        self.x_names.extend(f"{e.name}.{a}@{p}" for p in pps for e in moving for a in axes)
         self.n_q = len(x0)
         self.design_index: dict[str, int] = {}
         free = [v for v in model.design.values() if not v.fixed]
@@ -177,6 +189,7 @@ class Problem:
                   f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}"
             groups.setdefault(key, []).append(i)
         self._groups = []
+        self._fused: list[tuple[np.ndarray, list[slice], np.ndarray | None]] = []
         rows, cols, pos = [], [], []
         for members in groups.values():
             insts = [self.instances[i] for i in members]
@@ -188,6 +201,12 @@ class Problem:
                                      for i in members])
             w = np.concatenate([np.full(inst.n_rows, inst.weight) for inst in insts])
             self._groups.append((kind, index, w[:, None, None]))
+            # one gather of z for all arguments of the group (columns split as views after),
+            # and no weight product when every weight is 1 (the common case)
+            ends = np.cumsum([ix.shape[1] for ix in index]).tolist()
+            cuts = [slice(a, b) for a, b in zip([0, *ends[:-1]], ends)]
+            self._fused.append((np.concatenate(index, axis=1), cuts,
+                                None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
             base = rowpos.reshape(R, m)
             for ix in index:
@@ -241,8 +260,8 @@ class Problem:
         z = self.z(x)
         if not self.instances:
             return np.zeros(0)
-        e = np.concatenate([kind.compute_error([z[ix] for ix in index]).ravel()
-                            for kind, index, _ in self._groups])
+        e = np.concatenate([kind.compute_error(_split(z[ixcat], cuts)).ravel()
+                            for (kind, _, _), (ixcat, cuts, _) in zip(self._groups, self._fused)])
         return e[self._ginv] * self._weights
 
     def residuals(self, X: np.ndarray) -> np.ndarray:
@@ -259,9 +278,9 @@ class Problem:
             return np.stack([self.residual(x) for x in X])
         Z = np.concatenate([X, np.broadcast_to(self.consts, (T, self.consts.size))], axis=1)
         out = []
-        for kind, index, _ in self._groups:
+        for (kind, index, _), (ixcat, cuts, _) in zip(self._groups, self._fused):
             R = index[0].shape[0]
-            args = [Z[:, ix].reshape(T * R, ix.shape[1]) for ix in index]
+            args = _split(Z[:, ixcat].reshape(T * R, ixcat.shape[1]), cuts)
             out.append(kind.compute_error(args).reshape(T, R * kind.n_eq()))
         return np.concatenate(out, axis=1)[:, self._ginv] * self._weights
 
@@ -269,11 +288,11 @@ class Problem:
         """The nonzeros of J(x) in the CSR order of :meth:`jacobian` (weights applied)."""
         z = self.z(x)
         vals = []
-        for kind, index, w in self._groups:
-            blocks = kind.compute_jacobian([z[ix] for ix in index])
+        for (kind, index, _), (ixcat, cuts, w) in zip(self._groups, self._fused):
+            blocks = kind.compute_jacobian(_split(z[ixcat], cuts))
             R, m = index[0].shape[0], kind.n_eq()
             for blk, ix in zip(blocks, index):
-                v = blk * w  # w (R, 1, 1): broadcasts blk's rows too
+                v = blk if w is None else blk * w  # w (R, 1, 1): broadcasts blk's rows too
                 shape = (R, m, ix.shape[1])
                 vals.append(v.ravel() if v.shape == shape else np.broadcast_to(v, shape).ravel())
         if not vals:

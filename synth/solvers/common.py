@@ -6,7 +6,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 #: up to this many unknowns the normal equations are factorised dense (faster than SuperLU)
 DENSE_LIMIT = 200
@@ -40,12 +39,18 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     n = J.shape[1]
     if n <= DENSE_LIMIT:  # a few dense BLAS calls beat any sparse bookkeeping here
         Jd = J.toarray() if sp.issparse(J) else np.asarray(J)
-        A = Jd.T @ Jd
         g = Jd.T @ r
-        d = np.diag(A).copy()
-        scale = d.max() if d.size and d.max() > 0 else 1.0
-        A[np.diag_indices_from(A)] += damping * np.maximum(d, floor * scale) + floor * scale
-        dx = np.linalg.solve(A, -g) if n else np.zeros(0)
+        if not n:
+            return np.zeros(0), g
+        A = Jd.T @ Jd
+        diag = A.reshape(-1)[::n + 1]  # a view: the floor goes onto A in place
+        d = diag.copy()
+        top = d.max()
+        scale = top if top > 0 else 1.0
+        diag += damping * np.maximum(d, floor * scale) + floor * scale if damping else floor * scale
+        # LU (numpy) rather than LAPACK Cholesky: at these sizes both cost the same (measured at
+        # n = 64), and scipy.linalg's import would add to every `natsynth synthesize`
+        dx = np.linalg.solve(A, -g)
         if not np.all(np.isfinite(dx)):
             raise np.linalg.LinAlgError("normal equations are singular")
         return dx, g
@@ -59,6 +64,7 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     reg = damping * np.maximum(d, floor * scale) + floor * scale
     A = A + sp.diags(reg, format="csc")
     try:
+        import scipy.sparse.linalg as spla  # deferred: costly import, sparse path only
         lu = spla.splu(A.tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
     except RuntimeError as e:  # "Factor is exactly singular"
