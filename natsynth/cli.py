@@ -18,6 +18,7 @@ def _extra(sub) -> None:
 
     commands.register(sub)
     pipeline.register(sub)
+    __import__("natsynth.homotopy_cmd").homotopy_cmd.register(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,92 @@
+"""``natsynth homotopy SPEC --out DIR``: every isolated solution by homotopy continuation.
+
+Writes ``DIR/solutions.csv`` (one row per finite solution that satisfies the full system: one
+column per design variable as named in the spec, then the flags), ``DIR/homotopy.json`` (the
+counts) and, for monodromy runs, ``DIR/start_set.npz`` (reusable with ``--start``). Bertini 2
+is an optional extra; without it the command says how to install it (exit 2).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+from synth.cli import CLIError
+from synth.io import atomic_write_text
+
+FLAG_COLUMNS = ["real", "singular", "polished", "full_residual", "max_imag", "defects", "defect_free",
+                "grashof", "transmission_min_deg"]
+
+
+def solutions_csv(report) -> str:
+    """The solutions table (real and complex finite solutions; complex ones by real part)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["solution", *report.design_names, *FLAG_COLUMNS])
+    dix = {n: report.names.index(n) for n in report.design_names if n in report.names}
+    sols = sorted((s for s in report.solutions if s.satisfies_full), key=lambda s: (not s.real, s.full_residual))
+    for k, s in enumerate(sols):
+        design = s.design if s.design is not None else {n: s.x[i].real for n, i in dix.items()}
+        f = s.flags
+        w.writerow([k, *(f"{design.get(n, float('nan')):.12g}" for n in report.design_names),
+                    int(s.real), int(s.singular), int(s.polished), f"{s.full_residual:.3g}",
+                    f"{float(abs(s.x.imag).max()):.3g}",
+                    "" if f.get("defects") is None else " ".join(f["defects"]) or "none",
+                    "" if f.get("defect_free") is None else int(f["defect_free"]),
+                    f.get("grashof") or "",
+                    "" if f.get("transmission_min_deg") is None else f"{f['transmission_min_deg']:.2f}"])
+    return buf.getvalue()
+
+
+def cmd_homotopy(args) -> int:
+    from synth.homotopy import INSTALL_HINT, available, homotopy_solutions
+    from synth.spec import load_spec
+
+    model = load_spec(args.spec)   # a bad spec is reported before a missing extra
+    if not available():
+        raise CLIError(INSTALL_HINT)
+    out = Path(args.out)
+    print(f"natsynth homotopy: {model.name}")
+    try:
+        rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
+                                 workers=args.workers, max_paths=args.max_paths, start=args.start,
+                                 log=print)
+    except (ValueError, RuntimeError) as e:
+        raise CLIError(f"{args.spec}: homotopy: {e}") from None
+    for line in rep.summary():
+        print(line)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "solutions.csv", solutions_csv(rep))
+    real = rep.real
+    summary = {"spec": str(Path(args.spec).resolve()), "method": rep.method, "seed": rep.seed,
+               "total_degree": rep.total_degree, "multihomogeneous": rep.mhom_count,
+               "paths": rep.n_paths, "finite": rep.finite, "real": len(real), "singular": rep.singular,
+               "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,
+               "seconds": rep.seconds, "paths_per_second": rep.paths_per_second,
+               "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note}
+    atomic_write_text(out / "homotopy.json", json.dumps(summary, indent=2) + "\n")
+    if rep.start is not None:
+        rep.start.save(out / "start_set.npz")
+    for k, s in enumerate(sorted(real, key=lambda s: s.full_residual)):
+        d = ", ".join(f"{n} {v:.6g}" for n, v in (s.design or {}).items())
+        print(f"  real {k}: {d}  [{'polished' if s.polished else 'NOT polished'}; "
+              f"defects: {' '.join(s.flags.get('defects') or []) or 'none' if s.flags else 'not checked'}]")
+    print(f"  wrote {out / 'solutions.csv'}")
+    return 0
+
+
+def register(sub) -> None:
+    from synth.homotopy import METHODS
+
+    h = sub.add_parser("homotopy", help="all isolated solutions by homotopy continuation (Bertini 2, optional)")
+    h.add_argument("spec")
+    h.add_argument("--out", required=True, help="output directory (solutions.csv, homotopy.json)")
+    h.add_argument("--start-system", choices=METHODS, default="auto")
+    h.add_argument("--seed", type=int, default=0, help="random γ / square-down / monodromy seed")
+    h.add_argument("--workers", type=int, default=None, help="tracking threads (default: all cores)")
+    h.add_argument("--max-paths", type=int, default=20_000,
+                   help="largest ab-initio start system to track (auto: monodromy beyond)")
+    h.add_argument("--start", help="a start_set.npz of an earlier monodromy run: track from it")
+    h.set_defaults(func=cmd_homotopy)

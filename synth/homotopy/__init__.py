@@ -1,0 +1,201 @@
+"""All isolated solutions of a model's polynomial system by homotopy continuation (Bertini 2).
+
+:func:`homotopy_solutions` is the one entry point: export the model as polynomials
+(:mod:`synth.polynomial`), solve the square system ab initio from a start system (total degree,
+linear product, multihomogeneous) or, when the root count is too large to track, by monodromy
+and a parameter homotopy (:mod:`synth.homotopy.parameter`), then sort the endpoints: finite /
+real / singular / at infinity, whether each satisfies the *full* (non-randomised) system, and
+the real ones polished by the project's own Gauss-Newton and classified (branch, circuit and
+order defects, Grashof, transmission angle). Bertini is optional and imported lazily.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..model import Model
+from .engine import INSTALL_HINT, START_SYSTEMS, HomotopyUnavailable, available
+
+METHODS = ("auto", *START_SYSTEMS, "monodromy")
+
+__all__ = ["INSTALL_HINT", "METHODS", "HomotopyReport", "HomotopyUnavailable", "Solution", "available",
+           "homotopy_solutions"]
+
+
+def _solved(result: Any) -> bool:
+    """The one adapter to the solver's result object (``solved`` replaces ``converged``)."""
+    if hasattr(result, "solved"):
+        return bool(result.solved)
+    return bool(result.converged) and result.status == 1
+
+
+@dataclass
+class Solution:
+    """One finite endpoint at the target."""
+
+    x: np.ndarray                  # complex, as tracked
+    real: bool
+    singular: bool
+    full_residual: float           # max |Φ(x)| of the full system, relative to the scale of x
+    satisfies_full: bool           # False: an artefact of the random square-down
+    polished: bool = False         # the project's Gauss-Newton converged from Re x, and stayed
+    design: dict[str, float] | None = None
+    coordinates: dict[str, dict[str, list[float]]] | None = None
+    flags: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class HomotopyReport:
+    method: str
+    names: list[str]
+    design_names: list[str]
+    solutions: list[Solution]
+    n_paths: int
+    at_infinity: int
+    failed: int
+    total_degree: int
+    mhom_count: int | None
+    seconds: float
+    seed: int
+    kept: dict[tuple[int, ...], int]
+    note: str = ""
+    start: Any = None              # the StartSet of a monodromy run
+
+    @property
+    def finite(self) -> int:
+        return sum(s.satisfies_full for s in self.solutions)
+
+    @property
+    def extraneous(self) -> int:
+        return sum(not s.satisfies_full for s in self.solutions)
+
+    @property
+    def real(self) -> list[Solution]:
+        return [s for s in self.solutions if s.real and s.satisfies_full]
+
+    @property
+    def singular(self) -> int:
+        return sum(s.singular for s in self.solutions if s.satisfies_full)
+
+    @property
+    def paths_per_second(self) -> float:
+        return self.n_paths / self.seconds if self.seconds > 0 else float("nan")
+
+    def summary(self) -> list[str]:
+        mh = "not computed (too many groups)" if self.mhom_count is None else f"{self.mhom_count:,}"
+        lines = [f"  root counts: total degree {self.total_degree:,}, multihomogeneous {mh}",
+                 f"  method {self.method} (seed {self.seed}): {self.n_paths:,} paths in {self.seconds:.1f} s "
+                 f"({self.paths_per_second:.1f} paths/s)",
+                 f"  finite {self.finite}, real {len(self.real)}, singular {self.singular}, "
+                 f"at infinity {self.at_infinity}, failed {self.failed}, "
+                 f"square-down artefacts {self.extraneous}"]
+        if self.note:
+            lines.append(f"  note: {self.note}")
+        return lines
+
+
+def _distinct(xs: np.ndarray, sing: np.ndarray, tol: float = 1e-6) -> list[tuple[np.ndarray, bool]]:
+    out: list[tuple[np.ndarray, bool]] = []
+    for x, s in zip(xs, sing):
+        if all(np.abs(x - y).max() > tol * max(1.0, np.abs(y).max()) for y, _ in out):
+            out.append((x, bool(s)))
+    return out
+
+
+def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str = "auto",
+                       workers: int | None = None, max_paths: int = 20_000,
+                       x_ref: np.ndarray | None = None, start: Any = None, classify: bool = True,
+                       log: Callable[[str], None] | None = None) -> HomotopyReport:
+    """All finite solutions of ``model`` (see the module doc).
+
+    start_system
+        ``multihomogeneous`` / ``total_degree`` / ``linear_product`` (ab initio), ``monodromy``
+        (parameter homotopy from a monodromy start set), or ``auto``: the smaller start system
+        when it has at most ``max_paths`` paths, else monodromy.
+    gamma_seed
+        Seeds the random square-down, the start system's γ and the monodromy loops; a second
+        seed is an independent run (how a count is checked).
+    x_ref
+        A real solution of the full system; it reveals the redundant rows (default: the project's
+        Gauss-Newton from the spec's initial values).
+    start
+        A stored :class:`~synth.homotopy.parameter.StartSet` (or its ``.npz`` path): track from it.
+    """
+    from ..solve import solve
+    from . import parameter
+    from .engine import solve_ab_initio
+
+    if start_system not in METHODS:
+        raise ValueError(f"unknown start system {start_system!r}; known: {', '.join(METHODS)}")
+    t0 = time.perf_counter()
+    problem = model.compile()
+    if x_ref is None:
+        r = solve(problem, method="gn")
+        x_ref = r.x if _solved(r) else None
+    ps = parameter.parametric_system(problem, x_ref, seed=gamma_seed)
+    td, mh = ps.total_degree(), ps.multihomogeneous_count()
+    method = start_system
+    if start is not None:
+        method = "monodromy"
+    elif method == "auto":
+        best = min(("total_degree", td), ("multihomogeneous", mh if mh is not None else td + 1),
+                   key=lambda kv: kv[1])
+        method = best[0] if best[1] <= max_paths else "monodromy"
+    elif method != "monodromy":
+        count = mh if method == "multihomogeneous" and mh is not None else td
+        if count > max_paths:
+            raise ValueError(f"{method}: {count:,} paths exceed max_paths={max_paths:,}; "
+                             f"use start_system='monodromy'")
+    start_set = None
+    if method == "monodromy":
+        if start is None:
+            start_set = parameter.monodromy(ps, seed=gamma_seed, x_ref=x_ref, workers=workers, log=log)
+        else:
+            start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
+        end = parameter.track_to(ps, start_set, workers=workers)
+        n_paths = end.n_paths
+    else:
+        end = solve_ab_initio(ps, method, gamma_seed, workers)
+        n_paths = end.n_paths
+    sols = [_sort(problem, ps, x, s) for x, s in _distinct(end.x, end.singular)]
+    for s in sols:
+        if s.real and s.satisfies_full:
+            _polish(problem, s)
+            if classify and s.polished:
+                from .classify import atlas_flags
+
+                s.flags = atlas_flags(model, s.design, s.coordinates)
+    return HomotopyReport(method, list(problem.x_names), list(problem.layout.design_index), sols,
+                          n_paths, end.at_infinity, end.failed, td, mh, time.perf_counter() - t0,
+                          gamma_seed, dict(ps.kept), ps.note, start_set)
+
+
+def _sort(problem, ps, x: np.ndarray, singular: bool) -> Solution:
+    scale = max(1.0, float(np.abs(x).max()))
+    real = float(np.abs(x.imag).max()) <= 1e-8 * scale
+    res = float(np.abs(problem.residual(x)).max()) / scale**2
+    return Solution(x, real, singular, res, res <= 1e-8)
+
+
+def _polish(problem, s: Solution) -> None:
+    """Gauss-Newton from Re x; it reports |L| for a length that only appears squared, so a sign
+    flip of such a design variable is the same solution (it is undone to keep the row's x)."""
+    from ..solve import solve
+
+    xr = s.x.real.copy()
+    r = solve(problem, x0=xr, method="gn")
+    scale = max(1.0, float(np.abs(s.x).max()))
+    tol = 1e-6 * scale
+    flipped = np.zeros(problem.nx, bool)
+    flipped[problem.layout.n_q:] = np.abs(r.x + xr)[problem.layout.n_q:] <= tol
+    x = np.where(flipped, -r.x, r.x)
+    s.polished = _solved(r) and float(np.abs(x - xr).max()) <= tol
+    x = x if s.polished else xr
+    s.design = problem.design_values(x)
+    s.coordinates = problem.coordinates(x)

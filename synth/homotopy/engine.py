@@ -1,0 +1,173 @@
+"""Bertini 2 behind one small interface: build systems from :class:`Poly`, solve, track.
+
+Bertini 2 (``pip install bertini2``, module ``bertini``) is GPL-3 and an optional extra
+(``natsynth[homotopy]``): it is imported here, lazily, and nowhere else.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any
+
+import numpy as np
+
+from ..polynomial import Poly, PolySystem
+
+INSTALL_HINT = ("the homotopy method needs Bertini 2 (GPL-3, optional extra): "
+                "pip install 'natsynth[homotopy]'  (or: pip install 'bertini2>=4')")
+
+#: start systems by our name → Bertini's
+START_SYSTEMS = {"multihomogeneous": "mhom", "total_degree": "binomial", "linear_product": "linearproduct"}
+
+
+class HomotopyUnavailable(ImportError):
+    """Bertini 2 is not installed."""
+
+
+def bertini() -> Any:
+    """The ``bertini`` module with its solve records switched off (they would write
+    ``./bertini_output`` next to the user's files)."""
+    try:
+        import bertini as b
+    except ImportError:
+        raise HomotopyUnavailable(INSTALL_HINT) from None
+    b.recording(False)
+    return b
+
+
+def available() -> bool:
+    try:
+        bertini()
+    except HomotopyUnavailable:
+        return False
+    return True
+
+
+def _coef(b: Any, c: complex) -> Any:
+    c = complex(c)
+    if c.imag == 0.0:
+        return b.coefficient(Fraction(c.real))  # the exact binary value of the double
+    return b.coefficient(b.multiprec.complex_mp(repr(c.real), repr(c.imag)))
+
+
+def _node(b: Any, p: Poly, var: dict[int, Any]) -> Any:
+    out = None
+    for mono, c in p.terms.items():
+        term = _coef(b, c)
+        for v, k in mono:
+            term = term * (var[v] if k == 1 else var[v] ** k)
+        out = term if out is None else out + term
+    return out if out is not None else b.coefficient(0)
+
+
+@dataclass
+class Endpoints:
+    """Endpoints of a solve / track: user coordinates and Bertini's flags."""
+
+    x: np.ndarray            # (n, nx) complex, finite endpoints
+    singular: np.ndarray     # (n,) bool
+    n_paths: int
+    at_infinity: int
+    failed: int
+    seconds: float
+
+
+#: wall-clock budget of one path (s): a path that crawls (near a singular point, in double
+#: precision) is abandoned and counted as failed instead of holding up the whole solve
+PATH_SECONDS = 20.0
+
+
+def _configure(solver: Any, workers: int | None) -> None:
+    try:
+        solver.set(num_threads=int(workers or 0), max_path_wall_clock_duration=PATH_SECONDS)
+    except (AttributeError, TypeError, RuntimeError):  # older bindings: the environment decides
+        if workers:
+            os.environ["BERTINI_NUM_THREADS"] = str(int(workers))
+
+
+def _collect(solver: Any, n_paths: int, t0: float) -> Endpoints:
+    md = solver.solution_metadata()
+    sols = solver.all_solutions()
+    xs, sing, inf, fail = [], [], 0, 0
+    for m, s in zip(md, sols):
+        if not m.is_finite:
+            inf += 1
+            continue
+        if m.is_nonsolution or m.crossing_unresolved:
+            fail += 1
+            continue
+        xs.append(np.array([complex(v) for v in s]))
+        sing.append(bool(m.is_singular))
+    fail += max(n_paths - len(md), 0)
+    x = np.array(xs) if xs else np.zeros((0, 0), complex)
+    return Endpoints(x, np.array(sing, bool), n_paths, inf, fail, time.perf_counter() - t0)
+
+
+def solve_ab_initio(ps: PolySystem, start_system: str, seed: int, workers: int | None = None, mptype: str = "double",
+                    params: np.ndarray | None = None) -> Endpoints:
+    """All isolated solutions of the square system by a start system Bertini builds
+    (multihomogeneous: one variable group per precision point and one for the design)."""
+    b = bertini()
+    b.random.set_random_seed(int(seed))
+    sysm, _ = build_system(b, ps, ps.square, params, grouped=start_system == "multihomogeneous")
+    from bertini.nag_algorithm import ZeroDimSolver
+
+    t0 = time.perf_counter()
+    solver = ZeroDimSolver(sysm, startsystem=START_SYSTEMS[start_system], mptype=mptype, endgame="cauchy")
+    _configure(solver, workers)
+    solver.solve()
+    return _collect(solver, int(solver.num_paths()), t0)
+
+
+def build_system(b: Any, ps: PolySystem, polys: list[Poly], params: np.ndarray | None,
+                 grouped: bool, t_params: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Any, Any]:
+    """A Bertini System of ``polys``; parameters are numbers (``params``) or, for a parameter
+    homotopy, ``(1 − t)·target + t·start`` (``t_params`` = (start, target))."""
+    xs = [b.Variable(f"x{i}") for i in range(ps.nx)]
+    var: dict[int, Any] = dict(enumerate(xs))
+    t = None
+    if t_params is not None:
+        t = b.Variable("t")
+        one = b.coefficient(1)
+        for j, s in enumerate(ps.params):
+            var[s] = (one - t) * _coef(b, t_params[1][j]) + t * _coef(b, t_params[0][j])
+        polys_use = polys
+    else:
+        if params is None:  # the model's own (real) parameter values
+            vals = {s: float(ps.problem.consts[s - ps.nx]) for s in ps.params}
+        else:
+            vals = {s: complex(params[j]) for j, s in enumerate(ps.params)}
+        polys_use = [p.substitute(vals) for p in polys] if vals else polys
+    sysm = b.System()
+    if grouped:
+        for g in ps.groups:
+            sysm.add_variable_group(b.VariableGroup([xs[i] for i in g]))
+    else:
+        sysm.add_variable_group(b.VariableGroup(xs))
+    for p in polys_use:
+        sysm.add_function(_node(b, p, var))
+    if t is not None:
+        sysm.add_path_variable(t)
+    return sysm, xs
+
+
+def track(ps: PolySystem, starts: np.ndarray, p_start: np.ndarray, p_target: np.ndarray,
+          workers: int | None = None, mptype: str = "double") -> Endpoints:
+    """Parameter homotopy: follow the solutions ``starts`` of the square system at parameters
+    ``p_start`` along the straight parameter path to ``p_target`` (complex start parameters
+    keep the path off the discriminant with probability one)."""
+    b = bertini()
+    from bertini.nag_algorithm import HomotopySolver
+
+    hom, _ = build_system(b, ps, ps.square, None, grouped=False, t_params=(p_start, p_target))
+    target, _ = build_system(b, ps, ps.square, p_target, grouped=False)
+    t0 = time.perf_counter()
+    if len(starts) == 0:
+        return Endpoints(np.zeros((0, ps.nx), complex), np.zeros(0, bool), 0, 0, 0, 0.0)
+    solver = HomotopySolver(hom, [list(map(complex, s)) for s in starts], target, mptype=mptype, endgame="cauchy")
+    _configure(solver, workers)
+    solver.solve()
+    return _collect(solver, len(starts), t0)

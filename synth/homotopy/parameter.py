@@ -1,0 +1,151 @@
+"""Parameter homotopy: a solution set at generic complex parameters, found by monodromy, stored,
+and tracked to any real targets (precision points, pivots) with one path per stored solution.
+
+Parameters are constant slots of ``z`` kept symbolic in the polynomial export: by default the
+coordinates of every fixed and prescribed entity (ground pivots, prescribed points). A start
+pair (x*, p*) comes from Newton on F(x, p) = 0 in x and p together from a complex perturbation
+of a known real solution (or a random point): a generic point of the incidence variety. Monodromy
+loops p* → p₁ → p₂ → p* with random complex p₁, p₂ permute the fibre over p*; new endpoints are
+added until ``stall`` loops in a row add none. That saturation is evidence, not a proof: the
+count is checked by a second, independent run (another seed) reaching the same set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..polynomial import Poly, PolySystem, export, square_down
+from .engine import track
+
+
+def default_params(problem) -> list[int]:
+    """Constant slots of the coordinates of fixed and prescribed entities."""
+    lay = problem.layout
+    slots: set[int] = set()
+    for name, e in lay.model.entities.items():
+        if e.kind in ("fixed", "prescribed"):
+            ix = lay.entity_index[name]
+            slots |= {int(s) for s in ix.ravel() if s >= lay.nx}
+    return sorted(slots)
+
+
+def parametric_system(problem, x_ref: np.ndarray | None = None, seed: int = 0,
+                      params: list[int] | None = None) -> PolySystem:
+    """The square system with ``params`` (default :func:`default_params`) kept symbolic."""
+    ps = export(problem, default_params(problem) if params is None else params)
+    used = {v for p in ps.rows for v in p.variables()}
+    ps.params = [s for s in ps.params if s in used]
+    return square_down(ps, x_ref, seed)
+
+
+def param_values(ps: PolySystem) -> np.ndarray:
+    return ps.problem.consts[np.array(ps.params, dtype=int) - ps.nx].astype(complex) if ps.params \
+        else np.zeros(0, complex)
+
+
+@dataclass
+class StartSet:
+    """Solutions ``x`` (n, nx) of the square system at complex parameters ``p``."""
+
+    p: np.ndarray
+    x: np.ndarray
+    params: list[int]
+    R: np.ndarray
+    names: list[str]
+    loops: int = 0
+    history: list[int] = field(default_factory=list)
+
+    def save(self, path: str | Path) -> None:
+        np.savez(path, p=self.p, x=self.x, params=np.array(self.params), R=self.R,
+                 names=np.array(self.names), loops=self.loops, history=np.array(self.history))
+
+    @classmethod
+    def load(cls, path: str | Path) -> StartSet:
+        d = np.load(path, allow_pickle=False)
+        return cls(d["p"], d["x"], [int(v) for v in d["params"]], d["R"], [str(n) for n in d["names"]],
+                   int(d["loops"]), [int(v) for v in d["history"]])
+
+
+class _Jac:
+    """F and ∂F/∂(x, p) of the square polynomials (x: unknowns, p: parameter slots)."""
+
+    def __init__(self, ps: PolySystem) -> None:
+        self.ps = ps
+        self.vars = list(range(ps.nx)) + list(ps.params)
+        self.d: list[list[Poly]] = [[f.diff(v) for v in self.vars] for f in ps.square]
+
+    def __call__(self, x: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        vals = self.ps._values(x, p)
+        F = np.array([f.evaluate(vals) for f in self.ps.square])
+        J = np.array([[g.evaluate(vals) if g.terms else 0.0 for g in row] for row in self.d], complex)
+        return F, J
+
+
+def start_pair(ps: PolySystem, rng: np.random.Generator, x_ref: np.ndarray | None = None,
+               scale: float = 0.3, iters: int = 60) -> tuple[np.ndarray, np.ndarray]:
+    """A generic complex point (x*, p*) with F(x*, p*) = 0 (minimum-norm Newton in x and p)."""
+    jac = _Jac(ps)
+    nx = ps.nx
+    p_ref = param_values(ps)
+    size = max(1.0, float(np.abs(p_ref).max(initial=0.0)))
+    x = (np.asarray(x_ref, complex) if x_ref is not None else np.asarray(ps.problem.x0, complex))
+    x = x + scale * size * (rng.standard_normal(nx) + 1j * rng.standard_normal(nx))
+    p = p_ref + scale * size * (rng.standard_normal(p_ref.size) + 1j * rng.standard_normal(p_ref.size))
+    for _ in range(iters):
+        F, J = jac(x, p)
+        if np.abs(F).max() < 1e-13 * size**2:
+            break
+        step = np.linalg.lstsq(J, -F, rcond=None)[0]
+        x, p = x + step[:nx], p + step[nx:]
+    F, J = jac(x, p)
+    if np.abs(F).max() > 1e-9 * size**2 or np.linalg.matrix_rank(J[:, :nx]) < nx:
+        raise RuntimeError("could not find a regular start pair (Newton in x and p did not converge)")
+    return x, p
+
+
+def _merge(known: np.ndarray, new: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, int]:
+    added = 0
+    rows = list(known)
+    for y in new:
+        if not np.all(np.isfinite(y)):
+            continue
+        if all(np.abs(y - k).max() > tol * max(1.0, np.abs(k).max()) for k in rows):
+            rows.append(y)
+            added += 1
+    return (np.array(rows) if rows else known), added
+
+
+def _random_params(p: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    size = max(1.0, float(np.abs(p).max(initial=0.0)))
+    return p + 0.5 * size * (rng.standard_normal(p.size) + 1j * rng.standard_normal(p.size))
+
+
+def monodromy(ps: PolySystem, seed: int = 0, x_ref: np.ndarray | None = None, stall: int = 3,
+              max_loops: int = 40, workers: int | None = None, log=None) -> StartSet:
+    """The fibre over a generic p* by monodromy loops (see the module doc)."""
+    rng = np.random.default_rng(seed)
+    x0, p0 = start_pair(ps, rng, x_ref)
+    S = x0[None, :]
+    quiet, loops, hist = 0, 0, [1]
+    while quiet < stall and loops < max_loops:
+        p1, p2 = _random_params(p0, rng), _random_params(p0, rng)
+        e1 = track(ps, S, p0, p1, workers)
+        e2 = track(ps, e1.x, p1, p2, workers)
+        e3 = track(ps, e2.x, p2, p0, workers)
+        S, added = _merge(S, e3.x)
+        loops += 1
+        hist.append(len(S))
+        quiet = 0 if added else quiet + 1
+        if log:
+            log(f"  monodromy loop {loops}: {len(S)} solutions (+{added})")
+    return StartSet(p0, S, list(ps.params), ps.R, list(ps.names), loops, hist)
+
+
+def track_to(ps: PolySystem, start: StartSet, p_target: np.ndarray | None = None,
+             workers: int | None = None):
+    """Track a stored start set to ``p_target`` (default: the model's own real parameters)."""
+    p_target = param_values(ps) if p_target is None else np.asarray(p_target, complex)
+    return track(ps, start.x, start.p, p_target, workers)
