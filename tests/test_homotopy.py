@@ -1,0 +1,154 @@
+"""Homotopy continuation (synth.homotopy): Burmester's five-pose dyad against the classical
+construction, two start systems agreeing, a parameter homotopy to moved poses, and the CLI."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from natsynth.cli import main
+from synth.homotopy.burmester import POSES, burmester_classical, burmester_model
+
+
+def _x_of(problem, xi, eta, ax, ay, poses=POSES):
+    """x of the dyad model for a circle point (ξ, η) and centre point (ax, ay)."""
+    x = np.zeros(problem.nx)
+    lay = problem.layout
+    for i, (px, py, f) in enumerate(poses):
+        x[lay.entity_index["1"][i]] = [px + math.cos(f) * xi - math.sin(f) * eta,
+                                       py + math.sin(f) * xi + math.cos(f) * eta]
+    L = math.hypot(x[lay.entity_index["1"][0][0]] - ax, x[lay.entity_index["1"][0][1]] - ay)
+    for k, v in {"ax": ax, "ay": ay, "xi": xi, "eta": eta, "L": L}.items():
+        x[lay.design_index[k]] = v
+    return x
+
+
+def test_classical_burmester_points_solve_the_natsynth_model():
+    pairs = burmester_classical()
+    assert len(pairs) == 4 and np.abs(pairs.imag).max() < 1e-9   # these poses: four real pairs
+    pr = burmester_model().compile()
+    for xi, eta, ax, ay in pairs.real:
+        assert np.abs(pr.residual(_x_of(pr, xi, eta, ax, ay))).max() < 1e-10
+
+
+def _spec_text(poses=POSES):
+    P = ", ".join(f'"{i + 1}" = [{x!r}, {y!r}]' for i, (x, y, _) in enumerate(poses))
+    Q = ", ".join(f'"{i + 1}" = [{x + math.cos(f)!r}, {y + math.sin(f)!r}]' for i, (x, y, f) in enumerate(poses))
+    return f"""
+[mechanism]
+name = "burmester"
+dim = 2
+precision_points = ["1", "2", "3", "4", "5"]
+[points.P]
+prescribed = {{ {P} }}
+[points.Q]
+prescribed = {{ {Q} }}
+[points.A]
+fixed = ["ax", "ay"]
+[points.1]
+initial = [0.5, 0.7]
+[design]
+ax = {{ value = 0.3 }}
+ay = {{ value = -0.4 }}
+xi = {{ value = 0.5 }}
+eta = {{ value = 0.7 }}
+L = {{ value = 1.0 }}
+[[constraint]]
+kind = "local2d"
+point = "1"
+origin = "P"
+axis = "Q"
+xi = "xi"
+eta = "eta"
+[[constraint]]
+kind = "distance"
+points = ["A", "1"]
+length = "L"
+"""
+
+
+def test_without_bertini_the_command_says_how_to_install(tmp_path, monkeypatch, capsys):
+    import synth.homotopy
+
+    spec = tmp_path / "dyad.toml"
+    spec.write_text(_spec_text())
+    monkeypatch.setattr(synth.homotopy, "available", lambda: False)
+    assert main(["homotopy", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'natsynth[homotopy]'" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def _matches(found, classical, tol=1e-9):
+    """Each classical pair (ξ, η, ax, ay) appears as found (ξ, η, ax, ay, ±L) rows, twice."""
+    for c in classical.real:
+        hits = [f for f in found if np.abs(f[:4] - c).max() <= tol * max(1.0, np.abs(c).max())]
+        assert len(hits) == 2, (c, found)
+        assert hits[0][4] == pytest.approx(-hits[1][4], abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def td_report():
+    pytest.importorskip("bertini")
+    from synth.homotopy import homotopy_solutions
+
+    return homotopy_solutions(burmester_model(), gamma_seed=1, start_system="total_degree", workers=1)
+
+
+def _design_rows(rep):
+    return np.array([[s.design[k] for k in ("xi", "eta", "ax", "ay", "L")] for s in rep.real])
+
+
+def test_burmester_total_degree_matches_the_classical_construction(td_report):
+    rep = td_report
+    assert rep.total_degree == 32 and rep.n_paths == 32
+    # generic five poses: 4 centre-/circle-point pairs, each twice (±L, L enters squared);
+    # the other 24 paths of the total-degree start system go to infinity
+    assert (rep.finite, len(rep.real), rep.singular, rep.at_infinity, rep.failed) == (8, 8, 0, 24, 0)
+    assert all(s.polished for s in rep.real)
+    _matches(_design_rows(rep), burmester_classical())
+
+
+def test_cli_linear_product_agrees_and_writes_solutions_csv(td_report, tmp_path, capsys):
+    spec = tmp_path / "dyad.toml"
+    spec.write_text(_spec_text())
+    out = tmp_path / "out"
+    assert main(["homotopy", str(spec), "--out", str(out), "--start-system", "linear_product",
+                 "--seed", "7", "--workers", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert "total degree 32" in printed and "finite 8, real 8" in printed
+    rows = list(csv.DictReader((out / "solutions.csv").open()))
+    assert [k for k in rows[0]][:6] == ["solution", "ax", "ay", "xi", "eta", "L"]
+    found = np.array([[float(r[k]) for k in ("xi", "eta", "ax", "ay", "L")] for r in rows])
+    _matches(found, burmester_classical())
+    # the same finite solutions as the total-degree run with another γ
+    a = _design_rows(td_report)
+    for f in found:
+        assert np.abs(a - f).max(axis=1).min() < 1e-9
+    summary = json.loads((out / "homotopy.json").read_text())
+    assert summary["method"] == "linear_product" and summary["finite"] == 8
+
+
+def test_parameter_homotopy_follows_the_poses(td_report):
+    """Track the 8 solutions to moved poses and compare with the classical construction there.
+
+    The path is the straight one through rigid poses: a detour through complex (non-rigid) poses
+    may exchange two of them with the two solutions that sit at infinity for every rigid pose
+    set (the generic fibre of the pose family has 10; seen when trying it)."""
+    from synth.homotopy.engine import track
+    from synth.homotopy.parameter import param_values, parametric_system
+
+    pr = burmester_model().compile()
+    ps = parametric_system(pr, None, seed=1)
+    moved = [(x + 0.05 * k, y - 0.03 * k, f + 0.02 * k) for k, (x, y, f) in enumerate(POSES)]
+    p_new = param_values(parametric_system(burmester_model(moved).compile(), None, seed=1))
+    p_old = param_values(ps)
+    starts = np.array([s.x for s in td_report.real])
+    e2 = track(ps, starts, p_old, p_new, workers=1)
+    assert e2.failed == 0 and len(e2.x) == 8
+    d = pr.layout.design_index
+    found = np.array([[x[d[k]] for k in ("xi", "eta", "ax", "ay", "L")] for x in e2.x])
+    assert np.abs(found.imag).max() < 1e-8
+    _matches(found.real, burmester_classical(moved), tol=1e-8)
