@@ -202,6 +202,8 @@ class PolySystem:
     note: str = ""
     #: z slot of the factor row k was multiplied by (angle2d: L), −1 for none
     row_factor: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    #: design variables that only appear squared (lengths): the polynomials are in λ = L²
+    squared: list[int] = field(default_factory=list)
 
     @property
     def nx(self) -> int:
@@ -226,6 +228,19 @@ class PolySystem:
         Πⱼ αⱼ^{nⱼ} in Πᵢ Σⱼ dᵢⱼ αⱼ (None when the count would take too long to enumerate)."""
         return mhom_bezout(self.degrees(), [len(g) for g in self.groups])
 
+    def to_poly_x(self, x: np.ndarray) -> np.ndarray:
+        """x of the model → unknowns of the polynomials (L → λ = L² for :attr:`squared`)."""
+        y = np.array(x, dtype=complex)
+        y[self.squared] = y[self.squared] ** 2
+        return y
+
+    def from_poly_x(self, y: np.ndarray) -> np.ndarray:
+        """Unknowns of the polynomials → x of the model, L = √λ (principal root: L ≥ 0 for
+        λ ≥ 0; a negative λ gives an imaginary length, a non-real solution)."""
+        x = np.array(y, dtype=complex)
+        x[self.squared] = np.sqrt(x[self.squared])
+        return x
+
     def full_residual(self, x: np.ndarray) -> np.ndarray:
         """Φ(x) of the model as the solvers see it, times the row factors (so it equals
         :meth:`row_values`); complex x allowed."""
@@ -234,10 +249,12 @@ class PolySystem:
         return self.problem.residual(np.asarray(x)) * f
 
     def square_residual(self, x: np.ndarray, params: np.ndarray | None = None) -> np.ndarray:
+        """The square polynomials at polynomial unknowns ``x`` (see :meth:`to_poly_x`)."""
         vals = self._values(x, params)
         return np.array([p.evaluate(vals) for p in self.square])
 
     def row_values(self, x: np.ndarray, params: np.ndarray | None = None) -> np.ndarray:
+        """Every row at polynomial unknowns ``x``."""
         vals = self._values(x, params)
         return np.array([p.evaluate(vals) for p in self.rows])
 
@@ -269,9 +286,10 @@ def mhom_bezout(d: np.ndarray, sizes: list[int], max_states: int = 2_000_000) ->
     return out
 
 
-def export(problem: Problem, params: list[int] | None = None) -> PolySystem:
+def export(problem: Problem, params: list[int] | None = None, halve_lengths: bool = True) -> PolySystem:
     """Every residual row of ``problem`` as a :class:`Poly` (``params``: constant slots of ``z``
-    to keep as symbols, for a parameter homotopy)."""
+    to keep as symbols, for a parameter homotopy; ``halve_lengths``: design variables that only
+    appear squared become λ = L², see :attr:`PolySystem.squared`)."""
     params = list(params or [])
     z = np.empty(problem.nx + problem.consts.size, dtype=object)
     z[:problem.nx] = [Poly.var(i) for i in range(problem.nx)]
@@ -310,7 +328,26 @@ def export(problem: Problem, params: list[int] | None = None) -> PolySystem:
     for k, p in enumerate(rows):
         key = tuple(sorted({where[v] for v in p.variables() if v < problem.nx} & set(range(n_pp_groups))))
         blocks.setdefault(key, []).append(k)
-    return PolySystem(problem, rows, groups, group_names, blocks, params, row_factor=np.array(factor, int))
+    squared = _squared_only(rows, range(lay.n_q, lay.nx)) if halve_lengths else []
+    if squared:
+        rows = [_halve(p, set(squared)) for p in rows]
+    return PolySystem(problem, rows, groups, group_names, blocks, params, row_factor=np.array(factor, int),
+                      squared=squared)
+
+
+def _squared_only(rows: list[Poly], candidates) -> list[int]:
+    """Variables whose every exponent is even (a length L that enters only as L²): L and −L
+    solve alike, so solving for λ = L² halves the solution count per such variable."""
+    exps: dict[int, set[int]] = {}
+    for p in rows:
+        for m in p.terms:
+            for v, k in m:
+                exps.setdefault(v, set()).add(k)
+    return [v for v in candidates if v in exps and all(k % 2 == 0 for k in exps[v])]
+
+
+def _halve(p: Poly, vs: set[int]) -> Poly:
+    return Poly({tuple((v, k // 2 if v in vs else k) for v, k in m): c for m, c in p.terms.items()})
 
 
 def _rank(J: np.ndarray, rtol: float = 1e-9) -> int:
@@ -372,6 +409,6 @@ def square_down(ps: PolySystem, x_ref: np.ndarray | None, seed: int = 0) -> Poly
 
 
 def polynomial_system(problem: Problem, x_ref: np.ndarray | None = None, seed: int = 0,
-                      params: list[int] | None = None) -> PolySystem:
+                      params: list[int] | None = None, halve_lengths: bool = True) -> PolySystem:
     """Export and square down (see :func:`export`, :func:`square_down`)."""
-    return square_down(export(problem, params), x_ref, seed)
+    return square_down(export(problem, params, halve_lengths), x_ref, seed)

@@ -82,11 +82,12 @@ def test_without_bertini_the_command_says_how_to_install(tmp_path, monkeypatch, 
 
 
 def _matches(found, classical, tol=1e-9):
-    """Each classical pair (ξ, η, ax, ay) appears as found (ξ, η, ax, ay, ±L) rows, twice."""
+    """Found rows (ξ, η, ax, ay, L) and the classical pairs (ξ, η, ax, ay) are the same set."""
+    assert len(found) == len(classical)
     for c in classical.real:
         hits = [f for f in found if np.abs(f[:4] - c).max() <= tol * max(1.0, np.abs(c).max())]
-        assert len(hits) == 2, (c, found)
-        assert hits[0][4] == pytest.approx(-hits[1][4], abs=1e-9)
+        assert len(hits) == 1, (c, found)
+        assert hits[0][4] > 0
 
 
 @pytest.fixture(scope="module")
@@ -104,9 +105,9 @@ def _design_rows(rep):
 def test_burmester_total_degree_matches_the_classical_construction(td_report):
     rep = td_report
     assert rep.total_degree == 32 and rep.n_paths == 32
-    # generic five poses: 4 centre-/circle-point pairs, each twice (±L, L enters squared);
-    # the other 24 paths of the total-degree start system go to infinity
-    assert (rep.finite, len(rep.real), rep.singular, rep.at_infinity, rep.failed) == (8, 8, 0, 24, 0)
+    # generic five poses: 4 centre-/circle-point pairs (L enters squared: solved for L²); the
+    # other 28 paths of the total-degree start system go to infinity
+    assert (rep.finite, len(rep.real), rep.singular, rep.at_infinity, rep.failed) == (4, 4, 0, 28, 0)
     assert all(s.polished for s in rep.real)
     _matches(_design_rows(rep), burmester_classical())
 
@@ -118,7 +119,9 @@ def test_cli_linear_product_agrees_and_writes_solutions_csv(td_report, tmp_path,
     assert main(["homotopy", str(spec), "--out", str(out), "--start-system", "linear_product",
                  "--seed", "7", "--workers", "1"]) == 0
     printed = capsys.readouterr().out
-    assert "total degree 32" in printed and "finite 8, real 8" in printed
+    assert "total degree 32" in printed, printed
+    assert "finite 4, real 4" in printed, printed
+    assert "NOT polished" not in printed, printed
     rows = list(csv.DictReader((out / "solutions.csv").open()))
     assert [k for k in rows[0]][:6] == ["solution", "ax", "ay", "xi", "eta", "L"]
     found = np.array([[float(r[k]) for k in ("xi", "eta", "ax", "ay", "L")] for r in rows])
@@ -128,11 +131,11 @@ def test_cli_linear_product_agrees_and_writes_solutions_csv(td_report, tmp_path,
     for f in found:
         assert np.abs(a - f).max(axis=1).min() < 1e-9
     summary = json.loads((out / "homotopy.json").read_text())
-    assert summary["method"] == "linear_product" and summary["finite"] == 8
+    assert summary["method"] == "linear_product" and summary["finite"] == 4
 
 
 def test_parameter_homotopy_follows_the_poses(td_report):
-    """Track the 8 solutions to moved poses and compare with the classical construction there.
+    """Track the 4 solutions to moved poses and compare with the classical construction there.
 
     The path is the straight one through rigid poses: a detour through complex (non-rigid) poses
     may exchange two of them with the two solutions that sit at infinity for every rigid pose
@@ -145,10 +148,10 @@ def test_parameter_homotopy_follows_the_poses(td_report):
     moved = [(x + 0.05 * k, y - 0.03 * k, f + 0.02 * k) for k, (x, y, f) in enumerate(POSES)]
     p_new = param_values(parametric_system(burmester_model(moved).compile(), None, seed=1))
     p_old = param_values(ps)
-    starts = np.array([s.x for s in td_report.real])
+    starts = np.array([s.x_poly for s in td_report.real])
     e2 = track(ps, starts, p_old, p_new, workers=1)
-    assert e2.failed == 0 and len(e2.x) == 8
+    assert e2.failed == 0 and len(e2.x) == 4
     d = pr.layout.design_index
-    found = np.array([[x[d[k]] for k in ("xi", "eta", "ax", "ay", "L")] for x in e2.x])
+    found = np.array([[x[d[k]] for k in ("xi", "eta", "ax", "ay", "L")] for x in map(ps.from_poly_x, e2.x)])
     assert np.abs(found.imag).max() < 1e-8
     _matches(found.real, burmester_classical(moved), tol=1e-8)

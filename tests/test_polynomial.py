@@ -68,7 +68,7 @@ def test_rows_equal_residual_at_random_complex_points(case):
     for _ in range(3):
         x = pr.x0 + rng.standard_normal(pr.nx) + 1j * rng.standard_normal(pr.nx)
         want = ps.full_residual(x)
-        assert np.abs(ps.row_values(x) - want).max() <= 1e-10 * max(1.0, np.abs(want).max())
+        assert np.abs(ps.row_values(ps.to_poly_x(x)) - want).max() <= 1e-10 * max(1.0, np.abs(want).max())
 
 
 def test_every_polynomial_kind_is_covered():
@@ -107,9 +107,11 @@ def test_square_down_keeps_blocks_and_the_paper_design():
     for i, p in enumerate(ps.square):  # each square equation stays inside one precision point
         touched = {g for g, grp in enumerate(ps.groups[:5]) if p.variables() & set(grp)}
         assert len(touched) == 1, i
-    assert np.abs(ps.square_residual(r.x)).max() < 1e-9
+    assert ps.squared == list(range(pr.layout.n_q, pr.nx - 1))   # the five lengths, not W
+    y = ps.to_poly_x(r.x)
+    assert np.abs(ps.square_residual(y)).max() < 1e-9
     # the square system at the solution is regular (the randomisation kept the rank)
-    J = np.array([[g.evaluate(ps._values(r.x, None)) for g in (p.diff(v) for v in range(pr.nx))]
+    J = np.array([[g.evaluate(ps._values(y, None)) for g in (p.diff(v) for v in range(pr.nx))]
                   for p in ps.square], complex)
     assert np.linalg.matrix_rank(J) == pr.nx
     assert ps.total_degree() == 2**26

@@ -48,6 +48,7 @@ class Solution:
     design: dict[str, float] | None = None
     coordinates: dict[str, dict[str, list[float]]] | None = None
     flags: dict[str, Any] = field(default_factory=dict)
+    x_poly: np.ndarray | None = None  # the tracked endpoint (λ = L² for squared-only lengths)
 
 
 @dataclass
@@ -111,7 +112,8 @@ def _distinct(xs: np.ndarray, sing: np.ndarray, tol: float = 1e-6) -> list[tuple
 def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str = "auto",
                        workers: int | None = None, max_paths: int = 20_000,
                        x_ref: np.ndarray | None = None, start: Any = None, classify: bool = True,
-                       log: Callable[[str], None] | None = None) -> HomotopyReport:
+                       log: Callable[[str], None] | None = None,
+                       checkpoint: str | Path | None = None, certify: bool = True) -> HomotopyReport:
     """All finite solutions of ``model`` (see the module doc).
 
     start_system
@@ -124,6 +126,9 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     x_ref
         A real solution of the full system; it reveals the redundant rows (default: the project's
         Gauss-Newton from the spec's initial values).
+    certify
+        Monodromy: track the fibre to the target a second time through a random complex
+        intermediate point and say in ``note`` whether the finite endpoints agree.
     start
         A stored :class:`~synth.homotopy.parameter.StartSet` (or its ``.npz`` path): track from it.
     """
@@ -152,18 +157,24 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         if count > max_paths:
             raise ValueError(f"{method}: {count:,} paths exceed max_paths={max_paths:,}; "
                              f"use start_system='monodromy'")
-    start_set = None
+    start_set, note = None, ""
     if method == "monodromy":
         if start is None:
-            start_set = parameter.monodromy(ps, seed=gamma_seed, x_ref=x_ref, workers=workers, log=log)
+            start_set = parameter.monodromy(ps, seed=gamma_seed, x_ref=x_ref, workers=workers, log=log,
+                                            checkpoint=checkpoint)
         else:
             start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
         end = parameter.track_to(ps, start_set, workers=workers)
         n_paths = end.n_paths
+        if certify:  # the same fibre by another route (the parameter-homotopy analogue of a new γ)
+            other, extra = parameter.track_via(ps, start_set, np.random.default_rng(gamma_seed + 1), workers)
+            n_paths += extra
+            note = _compare(end.x, other.x)
+            log and log(f"  second route: {note}")
     else:
         end = solve_ab_initio(ps, method, gamma_seed, workers)
         n_paths = end.n_paths
-    sols = [_sort(problem, ps, x, s) for x, s in _distinct(end.x, end.singular)]
+    sols = [_sort(problem, ps, y, s) for y, s in _distinct(end.x, end.singular)]
     for s in sols:
         if s.real and s.satisfies_full:
             _polish(problem, s)
@@ -173,14 +184,26 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
                 s.flags = atlas_flags(model, s.design, s.coordinates)
     return HomotopyReport(method, list(problem.x_names), list(problem.layout.design_index), sols,
                           n_paths, end.at_infinity, end.failed, td, mh, time.perf_counter() - t0,
-                          gamma_seed, dict(ps.kept), ps.note, start_set)
+                          gamma_seed, dict(ps.kept), "; ".join(n for n in (ps.note, note) if n), start_set)
 
 
-def _sort(problem, ps, x: np.ndarray, singular: bool) -> Solution:
+def _compare(a: np.ndarray, b: np.ndarray, tol: float = 1e-6) -> str:
+    """Whether two sets of finite endpoints are the same set."""
+    def missing(u, v):
+        return sum(all(np.abs(x - y).max() > tol * max(1.0, np.abs(y).max()) for y in v) for x in u)
+    ma, mb = missing(a, b), missing(b, a)
+    if ma == mb == 0:
+        return f"second route to the target: the same {len(a)} finite endpoints"
+    return (f"second route to the target DISAGREES: {len(a)} vs {len(b)} finite endpoints "
+            f"({ma} only on the first route, {mb} only on the second)")
+
+
+def _sort(problem, ps, y: np.ndarray, singular: bool) -> Solution:
+    x = ps.from_poly_x(y)
     scale = max(1.0, float(np.abs(x).max()))
     real = float(np.abs(x.imag).max()) <= 1e-8 * scale
     res = float(np.abs(problem.residual(x)).max()) / scale**2
-    return Solution(x, real, singular, res, res <= 1e-8)
+    return Solution(x, real, singular, res, res <= 1e-8, x_poly=y)
 
 
 def _polish(problem, s: Solution) -> None:
@@ -195,7 +218,10 @@ def _polish(problem, s: Solution) -> None:
     flipped = np.zeros(problem.nx, bool)
     flipped[problem.layout.n_q:] = np.abs(r.x + xr)[problem.layout.n_q:] <= tol
     x = np.where(flipped, -r.x, r.x)
-    s.polished = _solved(r) and float(np.abs(x - xr).max()) <= tol
+    # a start that is already exact can end "small step" with ΦᵀΦ ~ 1e-30 and a relative cost
+    # tolerance below it: accept a residual at rounding level too
+    exact = r.objective_final <= (1e-10 * scale**2) ** 2
+    s.polished = (_solved(r) or exact) and float(np.abs(x - xr).max()) <= tol
     x = x if s.polished else xr
     s.design = problem.design_values(x)
     s.coordinates = problem.coordinates(x)

@@ -77,7 +77,7 @@ class Endpoints:
 
 #: wall-clock budget of one path (s): a path that crawls (near a singular point, in double
 #: precision) is abandoned and counted as failed instead of holding up the whole solve
-PATH_SECONDS = 20.0
+PATH_SECONDS = 120.0
 
 
 def _configure(solver: Any, workers: int | None) -> None:
@@ -89,18 +89,25 @@ def _configure(solver: Any, workers: int | None) -> None:
 
 
 def _collect(solver: Any, n_paths: int, t0: float) -> Endpoints:
+    """Finite endpoints; a path counts as at infinity only when Bertini says so (not finite, or
+    going to infinity / security norm), as failed when it stopped for any other reason (e.g. the
+    wall-clock budget on a busy machine), so a lost finite solution is never called infinite."""
+    b = bertini()
+    sc = b.SuccessCode
+    infinite_codes = {sc.GoingToInfinity, sc.SecurityMaxNormReached}
     md = solver.solution_metadata()
     sols = solver.all_solutions()
     xs, sing, inf, fail = [], [], 0, 0
     for m, s in zip(md, sols):
-        if not m.is_finite:
-            inf += 1
-            continue
-        if m.is_nonsolution or m.crossing_unresolved:
+        codes = {m.pre_endgame_success_code, m.endgame_success_code}
+        stopped = codes - {sc.Success} - infinite_codes
+        if stopped or m.is_nonsolution or m.crossing_unresolved:
             fail += 1
-            continue
-        xs.append(np.array([complex(v) for v in s]))
-        sing.append(bool(m.is_singular))
+        elif not m.is_finite or codes & infinite_codes:
+            inf += 1
+        else:
+            xs.append(np.array([complex(v) for v in s]))
+            sing.append(bool(m.is_singular))
     fail += max(n_paths - len(md), 0)
     x = np.array(xs) if xs else np.zeros((0, 0), complex)
     return Endpoints(x, np.array(sing, bool), n_paths, inf, fail, time.perf_counter() - t0)
@@ -169,5 +176,8 @@ def track(ps: PolySystem, starts: np.ndarray, p_start: np.ndarray, p_target: np.
         return Endpoints(np.zeros((0, ps.nx), complex), np.zeros(0, bool), 0, 0, 0, 0.0)
     solver = HomotopySolver(hom, [list(map(complex, s)) for s in starts], target, mptype=mptype, endgame="cauchy")
     _configure(solver, workers)
+    # the endgame from t = 0.1 (the default) cost 4x the whole path on Example 1; parameter
+    # homotopy endpoints are mostly regular, and the Cauchy endgame still runs from 1e-3
+    solver.set(endgame_boundary="0.001")
     solver.solve()
     return _collect(solver, len(starts), t0)

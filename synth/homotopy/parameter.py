@@ -48,7 +48,8 @@ def param_values(ps: PolySystem) -> np.ndarray:
 
 @dataclass
 class StartSet:
-    """Solutions ``x`` (n, nx) of the square system at complex parameters ``p``."""
+    """Solutions ``x`` (n, nx) of the square system at complex parameters ``p`` (polynomial
+    unknowns: λ = L² for squared-only lengths)."""
 
     p: np.ndarray
     x: np.ndarray
@@ -85,25 +86,28 @@ class _Jac:
 
 
 def start_pair(ps: PolySystem, rng: np.random.Generator, x_ref: np.ndarray | None = None,
-               scale: float = 0.3, iters: int = 60) -> tuple[np.ndarray, np.ndarray]:
-    """A generic complex point (x*, p*) with F(x*, p*) = 0 (minimum-norm Newton in x and p)."""
+               scale: float = 0.3, iters: int = 60, attempts: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """A generic complex point (x*, p*) with F(x*, p*) = 0: minimum-norm Newton in x and p from a
+    complex perturbation of (x_ref, p), smaller at each failed attempt."""
     jac = _Jac(ps)
     nx = ps.nx
     p_ref = param_values(ps)
     size = max(1.0, float(np.abs(p_ref).max(initial=0.0)))
-    x = (np.asarray(x_ref, complex) if x_ref is not None else np.asarray(ps.problem.x0, complex))
-    x = x + scale * size * (rng.standard_normal(nx) + 1j * rng.standard_normal(nx))
-    p = p_ref + scale * size * (rng.standard_normal(p_ref.size) + 1j * rng.standard_normal(p_ref.size))
-    for _ in range(iters):
+    base = ps.to_poly_x(x_ref if x_ref is not None else ps.problem.x0)
+    for _ in range(attempts):
+        x = base + scale * size * (rng.standard_normal(nx) + 1j * rng.standard_normal(nx))
+        p = p_ref + scale * size * (rng.standard_normal(p_ref.size) + 1j * rng.standard_normal(p_ref.size))
+        for _ in range(iters):
+            F, J = jac(x, p)
+            if np.abs(F).max() < 1e-13 * size**2:
+                break
+            step = np.linalg.lstsq(J, -F, rcond=None)[0]
+            x, p = x + step[:nx], p + step[nx:]
         F, J = jac(x, p)
-        if np.abs(F).max() < 1e-13 * size**2:
-            break
-        step = np.linalg.lstsq(J, -F, rcond=None)[0]
-        x, p = x + step[:nx], p + step[nx:]
-    F, J = jac(x, p)
-    if np.abs(F).max() > 1e-9 * size**2 or np.linalg.matrix_rank(J[:, :nx]) < nx:
-        raise RuntimeError("could not find a regular start pair (Newton in x and p did not converge)")
-    return x, p
+        if np.abs(F).max() <= 1e-9 * size**2 and np.linalg.matrix_rank(J[:, :nx]) == nx:
+            return x, p
+        scale *= 0.5
+    raise RuntimeError("could not find a regular start pair (Newton in x and p did not converge)")
 
 
 def _merge(known: np.ndarray, new: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, int]:
@@ -123,25 +127,50 @@ def _random_params(p: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     return p + 0.5 * size * (rng.standard_normal(p.size) + 1j * rng.standard_normal(p.size))
 
 
-def monodromy(ps: PolySystem, seed: int = 0, x_ref: np.ndarray | None = None, stall: int = 3,
-              max_loops: int = 40, workers: int | None = None, log=None) -> StartSet:
-    """The fibre over a generic p* by monodromy loops (see the module doc)."""
+def monodromy(ps: PolySystem, seed: int = 0, x_ref: np.ndarray | None = None, loops: int = 3,
+              stall: int = 1, max_rounds: int = 200, workers: int | None = None, log=None,
+              checkpoint: str | Path | None = None) -> StartSet:
+    """The fibre over a generic p* by monodromy (see the module doc).
+
+    ``loops`` fixed loops p* → p₁ → p₂ → p*; every known solution is tracked once around each
+    of them (a solution found later is tracked around all of them too), so the set closes under
+    the group the loops generate at a cost of 3 paths per solution and loop. Then ``stall``
+    fresh loops must each add nothing; one that adds something becomes a fixed loop.
+    ``checkpoint``: a file the current (possibly incomplete) set is saved to after every round.
+    """
     rng = np.random.default_rng(seed)
     x0, p0 = start_pair(ps, rng, x_ref)
     S = x0[None, :]
-    quiet, loops, hist = 0, 0, [1]
-    while quiet < stall and loops < max_loops:
-        p1, p2 = _random_params(p0, rng), _random_params(p0, rng)
-        e1 = track(ps, S, p0, p1, workers)
+    edges = [(_random_params(p0, rng), _random_params(p0, rng)) for _ in range(loops)]
+    done = [0] * len(edges)   # solutions 0..done[j]-1 have been around loop j (S only grows)
+    hist, quiet, rounds, n_paths = [1], 0, 0, 0
+    while rounds < max_rounds:
+        rounds += 1
+        j = min(range(len(edges)), key=lambda k: done[k] - len(S))
+        if done[j] == len(S):          # closed under the fixed loops: try a fresh one
+            if quiet >= stall:
+                break
+            edges.append((_random_params(p0, rng), _random_params(p0, rng)))
+            done.append(0)
+            j = len(edges) - 1
+            quiet += 1
+        todo = S[done[j]:]
+        p1, p2 = edges[j]
+        e1 = track(ps, todo, p0, p1, workers)
         e2 = track(ps, e1.x, p1, p2, workers)
         e3 = track(ps, e2.x, p2, p0, workers)
+        n_paths += len(todo) + len(e1.x) + len(e2.x)
+        done[j] = len(S)
         S, added = _merge(S, e3.x)
-        loops += 1
+        if added and j >= loops:
+            quiet = 0   # the fresh loop found something: keep closing under it
         hist.append(len(S))
-        quiet = 0 if added else quiet + 1
+        if checkpoint is not None:
+            StartSet(p0, S, list(ps.params), ps.R, list(ps.names), len(edges), hist).save(checkpoint)
         if log:
-            log(f"  monodromy loop {loops}: {len(S)} solutions (+{added})")
-    return StartSet(p0, S, list(ps.params), ps.R, list(ps.names), loops, hist)
+            log(f"  monodromy: loop {j} tracked {len(todo)}, {len(S)} solutions (+{added}), "
+                f"{n_paths} paths so far")
+    return StartSet(p0, S, list(ps.params), ps.R, list(ps.names), len(edges), hist)
 
 
 def track_to(ps: PolySystem, start: StartSet, p_target: np.ndarray | None = None,
@@ -149,3 +178,12 @@ def track_to(ps: PolySystem, start: StartSet, p_target: np.ndarray | None = None
     """Track a stored start set to ``p_target`` (default: the model's own real parameters)."""
     p_target = param_values(ps) if p_target is None else np.asarray(p_target, complex)
     return track(ps, start.x, start.p, p_target, workers)
+
+
+def track_via(ps: PolySystem, start: StartSet, rng: np.random.Generator, workers: int | None = None):
+    """Track the stored set to the model's parameters through a random complex point:
+    (endpoints, paths tracked)."""
+    mid = _random_params(start.p, rng)
+    e1 = track(ps, start.x, start.p, mid, workers)
+    e2 = track(ps, e1.x, mid, param_values(ps), workers)
+    return e2, e1.n_paths + e2.n_paths
