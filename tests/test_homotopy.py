@@ -4,6 +4,7 @@ construction, two start systems agreeing, a parameter homotopy to moved poses, a
 import csv
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,3 +156,13 @@ def test_parameter_homotopy_follows_the_poses(td_report):
     found = np.array([[x[d[k]] for k in ("xi", "eta", "ax", "ay", "L")] for x in map(ps.from_poly_x, e2.x)])
     assert np.abs(found.imag).max() < 1e-8
     _matches(found.real, burmester_classical(moved), tol=1e-8)
+
+
+def test_a_model_without_polynomial_form_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
+    import synth.homotopy
+
+    monkeypatch.setattr(synth.homotopy, "available", lambda: True)   # fails before any Bertini call
+    spec = str(Path(__file__).resolve().parents[1] / "examples/five_link_curve.toml")
+    assert main(["homotopy", spec, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and spec in err[0] and "linedet" in err[0]

@@ -58,16 +58,18 @@ class StartSet:
     names: list[str]
     loops: int = 0
     history: list[int] = field(default_factory=list)
+    n_paths: int = 0          # paths the monodromy tracked to find the set
 
     def save(self, path: str | Path) -> None:
         np.savez(path, p=self.p, x=self.x, params=np.array(self.params), R=self.R,
-                 names=np.array(self.names), loops=self.loops, history=np.array(self.history))
+                 names=np.array(self.names), loops=self.loops, history=np.array(self.history),
+                 n_paths=self.n_paths)
 
     @classmethod
     def load(cls, path: str | Path) -> StartSet:
         d = np.load(path, allow_pickle=False)
         return cls(d["p"], d["x"], [int(v) for v in d["params"]], d["R"], [str(n) for n in d["names"]],
-                   int(d["loops"]), [int(v) for v in d["history"]])
+                   int(d["loops"]), [int(v) for v in d["history"]], int(d["n_paths"]) if "n_paths" in d else 0)
 
 
 class _Jac:
@@ -166,11 +168,11 @@ def monodromy(ps: PolySystem, seed: int = 0, x_ref: np.ndarray | None = None, lo
             quiet = 0   # the fresh loop found something: keep closing under it
         hist.append(len(S))
         if checkpoint is not None:
-            StartSet(p0, S, list(ps.params), ps.R, list(ps.names), len(edges), hist).save(checkpoint)
+            StartSet(p0, S, list(ps.params), ps.R, list(ps.names), len(edges), hist, n_paths).save(checkpoint)
         if log:
             log(f"  monodromy: loop {j} tracked {len(todo)}, {len(S)} solutions (+{added}), "
                 f"{n_paths} paths so far")
-    return StartSet(p0, S, list(ps.params), ps.R, list(ps.names), len(edges), hist)
+    return StartSet(p0, S, list(ps.params), ps.R, list(ps.names), len(edges), hist, n_paths)
 
 
 def track_to(ps: PolySystem, start: StartSet, p_target: np.ndarray | None = None,
