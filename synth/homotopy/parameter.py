@@ -73,25 +73,31 @@ class StartSet:
 
 
 class _Jac:
-    """F and ∂F/∂(x, p) of the square polynomials (x: unknowns, p: parameter slots)."""
+    """F and ∂F/∂(x, p) of ``polys`` (default: the square ones; x unknowns, p parameter slots)."""
 
-    def __init__(self, ps: PolySystem) -> None:
+    def __init__(self, ps: PolySystem, polys: list[Poly] | None = None) -> None:
         self.ps = ps
+        self.polys = ps.square if polys is None else polys
         self.vars = list(range(ps.nx)) + list(ps.params)
-        self.d: list[list[Poly]] = [[f.diff(v) for v in self.vars] for f in ps.square]
+        self.d: list[list[Poly]] = [[f.diff(v) for v in self.vars] for f in self.polys]
 
     def __call__(self, x: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         vals = self.ps._values(x, p)
-        F = np.array([f.evaluate(vals) for f in self.ps.square])
+        F = np.array([f.evaluate(vals) for f in self.polys])
         J = np.array([[g.evaluate(vals) if g.terms else 0.0 for g in row] for row in self.d], complex)
         return F, J
 
 
 def start_pair(ps: PolySystem, rng: np.random.Generator, x_ref: np.ndarray | None = None,
                scale: float = 0.3, iters: int = 60, attempts: int = 6) -> tuple[np.ndarray, np.ndarray]:
-    """A generic complex point (x*, p*) with F(x*, p*) = 0: minimum-norm Newton in x and p from a
-    complex perturbation of (x_ref, p), smaller at each failed attempt."""
-    jac = _Jac(ps)
+    """A generic complex point (x*, p*) where every row of the *full* system vanishes: minimum-norm
+    Newton in x and p from a complex perturbation of (x_ref, p), smaller at each failed attempt.
+
+    Newton on the square system alone may land on a component of square-down artefacts (seen on
+    Example 1: a 222-solution fibre none of which solved the full system); monodromy never leaves
+    the component it starts on, so the start must be on the true one."""
+    jac = _Jac(ps, ps.rows)
+    sq = _Jac(ps)
     nx = ps.nx
     p_ref = param_values(ps)
     size = max(1.0, float(np.abs(p_ref).max(initial=0.0)))
@@ -105,10 +111,19 @@ def start_pair(ps: PolySystem, rng: np.random.Generator, x_ref: np.ndarray | Non
                 break
             step = np.linalg.lstsq(J, -F, rcond=None)[0]
             x, p = x + step[:nx], p + step[nx:]
-        F, J = jac(x, p)
-        if np.abs(F).max() <= 1e-9 * size**2 and np.linalg.matrix_rank(J[:, :nx]) == nx:
+        F, _ = jac(x, p)
+        _, Js = sq(x, p)
+        if np.abs(F).max() <= 1e-9 * size**2 and np.linalg.matrix_rank(Js[:, :nx]) == nx:
             return x, p
         scale *= 0.5
+    if x_ref is not None:
+        # Example 1: from every perturbation Newton lands where the Jacobian has rank 24 < 26 (a
+        # positive-dimensional component through the design); then loops are based at the real
+        # target itself, whose fibre is the one wanted (regular there: rank checked)
+        x, p = ps.to_poly_x(x_ref), p_ref.astype(complex)
+        _, Js = sq(x, p)
+        if np.linalg.matrix_rank(Js[:, :nx]) == nx:
+            return x, p
     raise RuntimeError("could not find a regular start pair (Newton in x and p did not converge)")
 
 
