@@ -35,13 +35,14 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 
 
 def _extra(sub) -> None:
-    from . import analyze, commands, pipeline
+    from . import analyze, commands, homotopy_cmd, pipeline
     from .explore import register as explore_commands  # explore, sensitivity, montecarlo
 
     commands.register(sub)
     pipeline.register(sub)
     explore_commands(sub)
     analyze.register(sub)  # analyze, tune
+    homotopy_cmd.register(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -38,7 +38,8 @@ def _solve_tight(an: Analysis, v: float, q: np.ndarray) -> np.ndarray:
     return q
 
 
-def _metrics(model, design, pose, drive, values, qs, change: tuple[str, float]) -> np.ndarray:
+def _metrics(model, design, pose, drive, values, qs, change: tuple[str, float], centre: str = "11",
+             axis_point: str = "12") -> np.ndarray:
     """Camber, toe, y11 at ``values`` of the model with one parameter changed, re-solved from the
     nominal configurations."""
     name, dv = change
@@ -53,8 +54,8 @@ def _metrics(model, design, pose, drive, values, qs, change: tuple[str, float]) 
     out = []
     for v, q in zip(values, qs):
         z = an.problem.z(_solve_tight(an, v, q))
-        c = z[an.problem.layout.entity_index["11"][0]]
-        a = z[an.problem.layout.entity_index["12"][0]]
+        c = z[an.problem.layout.entity_index[centre][0]]
+        a = z[an.problem.layout.entity_index[axis_point][0]]
         cam, toe = wheel_angles(c, a, "left")
         out.append([float(cam), float(toe), c[1]])
     return np.array(out)
@@ -154,3 +155,33 @@ def test_tolerances_per_point_and_per_coordinate(tmp_path):
     f = tmp_path / "tol.toml"
     f.write_text('[tolerance]\n"2" = 1.0\n')
     assert parse_tolerances(load_spec(SPEC), None, str(f)) == {"2.x": 0.001, "2.y": 0.001, "2.z": 0.001}
+
+
+# -- a bundled hardpoint suspension (double wishbone, examples/suspensions) -------------------------
+@pytest.fixture(scope="module")
+def double_wishbone():
+    from synth.hardpoints import build_model, design_pose, load_hardpoints
+
+    model = build_model(load_hardpoints(ROOT / "examples" / "suspensions" / "double_wishbone.toml"))
+    p = model.compile()
+    design, pose = p.design_values(p.x0), design_pose(model)
+    drive = Drive.from_meta(model.meta["drive"])
+    w = model.meta["wheel"]
+    values = drive.value(pose) + np.array([-0.08, 0.0, 0.08])
+    ws = wheel_sensitivity(model, design, pose, drive, values, w["centre"], w["axis_point"], w["side"])
+    return model, design, pose, drive, values, ws, w
+
+
+@pytest.mark.parametrize("param", ["trackrod_inboard.y", "upper_wishbone_inboard_front.z",
+                                   "lower_wishbone_inboard_rear.x", "trackrod_outboard_z"])
+def test_ift_matches_central_differences_on_a_hardpoint_table(double_wishbone, param):
+    """The same check on a model natsynth built itself from a hardpoint table (mm → m at the file
+    boundary): chassis hardpoint coordinates and an upright (local) coordinate."""
+    model, design, pose, drive, values, ws, w = double_wishbone
+    j = ws.parameters.index(param)
+    h = 1e-5
+    fd = (_metrics(model, design, pose, drive, values, ws.q, (param, h), w["centre"], w["axis_point"])
+          - _metrics(model, design, pose, drive, values, ws.q, (param, -h), w["centre"], w["axis_point"])) / (2 * h)
+    ift = np.stack([ws.d_camber[:, j], ws.d_toe[:, j], ws.d_lateral[:, j]], axis=1)
+    scale = np.abs(ift).max(axis=0)
+    assert np.all(np.abs(fd - ift) <= 1e-6 * scale), (param, fd, ift)

@@ -484,7 +484,9 @@ def test_golden_on_other_grid_missing_columns_and_failed_sweep(tmp_path, susp_pa
 
 def test_throughput_is_reported(susp_path):
     r = sweep(susp_path, values=0.3 + np.linspace(-0.1, 0.1, 401))
-    assert r.ok and r.points_per_s > 1000          # loose: CI machines vary; see the report for numbers
+    # reported, not timed: a speed threshold in a unit test fails on a shared, busy machine (the
+    # throughput targets live in benchmarks/)
+    assert r.ok and np.isfinite(r.points_per_s) and r.points_per_s > 0
     assert "points/s" in r.summary()
 
 

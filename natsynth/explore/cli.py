@@ -52,7 +52,11 @@ def _cluster_args(args) -> None:
 def cmd_explore(args) -> int:
     from .explore import explore
 
+    if args.method == "homotopy":
+        return _homotopy(args)
     model = _spec(args.spec)
+    if args.starts is None:
+        raise CLIError("--starts: required for --method multistart")
     _count(args.starts, "--starts", MAX_STARTS)
     _cluster_args(args)
     if args.batch is not None:
@@ -70,6 +74,23 @@ def cmd_explore(args) -> int:
             scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
             merge_tol=args.merge_tol, poses=args.poses)
     return 0
+
+
+def _homotopy(args) -> int:
+    """``explore --method homotopy``: the same folder of solutions, from the complete solution set
+    (natsynth.homotopy_cmd; without the extra it says in one line how to install it, exit 2)."""
+    import argparse
+
+    from ..homotopy_cmd import cmd_homotopy
+
+    if args.scheduler is not None:
+        raise CLIError("--scheduler: --method homotopy tracks its paths with Bertini's own threads")
+    if args.workers is not None:
+        _count(args.workers, "--workers", 256)
+    writable_out(args.out)
+    return cmd_homotopy(argparse.Namespace(spec=args.spec, out=args.out, start_system="auto",
+                                           seed=args.seed, workers=args.workers, max_paths=20_000,
+                                           start=None))
 
 
 def cmd_sensitivity(args) -> int:
@@ -103,7 +124,10 @@ def _cluster_opts(p) -> None:
 def register(sub) -> None:
     e = sub.add_parser("explore", help="multi-start atlas of a spec's exact solutions (Dask)")
     e.add_argument("spec")
-    e.add_argument("--starts", type=int, required=True, help=f"number of Sobol starts (1..{MAX_STARTS})")
+    e.add_argument("--method", choices=["multistart", "homotopy"], default="multistart",
+                   help="Sobol multi-start on Dask (default), or every isolated solution by homotopy "
+                        "continuation (Bertini 2, the optional extra natsynth[homotopy])")
+    e.add_argument("--starts", type=int, help=f"number of Sobol starts (1..{MAX_STARTS}; multistart)")
     _cluster_opts(e)
     e.add_argument("--batch", type=int, help="starts per Dask task (default: ~8 tasks per worker, ≤ 64)")
     e.add_argument("--prove", type=int, default=3, help="MJCF + MuJoCo proof for the best K (default 3)")
