@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from synth.kinematics import Drive
+from synth.linkage import grashof  # noqa: F401 - re-exported: the atlas's classification
 from synth.model import Model
 
 
@@ -63,20 +64,6 @@ def four_bar(model: Model) -> FourBar | None:
         if d_in.point in b.get("points", []) and d_out.point in b.get("points", []):
             return FourBar(d_in.pivot, d_in.point, d_out.point, d_out.pivot)
     return None
-
-
-def grashof(lengths: dict[str, float], rel_tol: float = 1e-9) -> str:
-    """Grashof type with respect to the input link (s + l vs p + q; the shortest link decides)."""
-    L = sorted(lengths.values())
-    s, p, q, lng = L
-    excess = (s + lng) - (p + q)
-    if abs(excess) <= rel_tol * lng:
-        return "change-point"
-    if excess > 0:
-        return "non-Grashof (triple rocker)"
-    shortest = min(lengths, key=lengths.get)
-    return {"ground": "Grashof double crank", "input": "Grashof crank-rocker",
-            "coupler": "Grashof double rocker", "output": "Grashof rocker-crank"}[shortest]
 
 
 def joint_links(model: Model, c: dict[str, list[float]]) -> list[float]:

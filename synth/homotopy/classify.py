@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..linkage import grashof as grashof_type
 from ..model import Model
 
 
@@ -40,17 +41,8 @@ def grashof(model: Model, pose: dict[str, list[float]]) -> str | None:
     if fb is None:
         return None
     a, p1, p2, b = (np.asarray(pose[n], float) for n in fb)
-    links = {"ground": np.linalg.norm(b - a), "crank": np.linalg.norm(p1 - a),
-             "coupler": np.linalg.norm(p2 - p1), "rocker": np.linalg.norm(p2 - b)}
-    ls = sorted(links.values())
-    gap = ls[0] + ls[3] - ls[1] - ls[2]
-    if abs(gap) <= 1e-9 * ls[3]:
-        return "change-point"
-    if gap > 0:
-        return "non-Grashof (triple rocker)"
-    shortest = min(links, key=links.get)
-    return {"ground": "Grashof double crank", "crank": "Grashof crank-rocker",
-            "rocker": "Grashof rocker-crank", "coupler": "Grashof double rocker"}[shortest]
+    return grashof_type({"ground": float(np.linalg.norm(b - a)), "input": float(np.linalg.norm(p1 - a)),
+                         "coupler": float(np.linalg.norm(p2 - p1)), "output": float(np.linalg.norm(p2 - b))})
 
 
 def transmission_angle_deg(model: Model, coordinates: dict[str, dict[str, list[float]]]) -> float | None:
