@@ -14,11 +14,12 @@ import datetime as _dt
 import io
 import math
 import os
-import stat
 import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .files import check_regular_file
 
 
 @dataclass
@@ -132,19 +133,7 @@ def write_curves(path: str | os.PathLike, curves: dict[str, np.ndarray] | Curves
 
 def _read_text(path: str | os.PathLike) -> str:
     where = os.fspath(path)
-    try:
-        st = os.stat(where)
-    except FileNotFoundError:
-        raise CurveFileError(f"{where}: file not found") from None
-    except OSError as e:
-        raise CurveFileError(f"{where}: cannot open: {e.strerror or e}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise CurveFileError(f"{where}: is a directory, not a file")
-    if not stat.S_ISREG(st.st_mode):
-        raise CurveFileError(f"{where}: not a regular file (a FIFO, device or socket is not read)")
-    if st.st_size > MAX_CURVE_BYTES:
-        raise CurveFileError(f"{where}: {st.st_size} bytes, more than the {MAX_CURVE_BYTES // 2**20} MiB "
-                             "accepted for a curve file")
+    check_regular_file(where, MAX_CURVE_BYTES, where, CurveFileError, accepted_for="a curve file")
     try:
         with open(where, "rb") as f:
             raw = f.read(MAX_CURVE_BYTES + 1)

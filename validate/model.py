@@ -11,12 +11,13 @@ from __future__ import annotations
 import contextlib
 import copy
 import os
-import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
+from .files import check_regular_file
 
 _OBJ = mujoco.mjtObj
 DRIVE_EQ_ADDED = "validate:drive"   # name of the joint equality we add when the drive is a bare joint
@@ -40,19 +41,8 @@ def check_input_file(path: str | os.PathLike, max_bytes: int, what: str = "") ->
     A FIFO would block the reader forever and ``/dev/zero`` would be read until memory runs out,
     so the file type and size are checked before any byte is read. Raises ``ModelError``.
     """
+    check_regular_file(path, max_bytes, what, ModelError)
     pre = f"{what}: " if what else ""
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise ModelError(f"{pre}file not found") from None
-    except OSError as e:
-        raise ModelError(f"{pre}cannot open: {e.strerror or e}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise ModelError(f"{pre}is a directory, not a file")
-    if not stat.S_ISREG(st.st_mode):
-        raise ModelError(f"{pre}not a regular file (a FIFO, device or socket is not read)")
-    if st.st_size > max_bytes:
-        raise ModelError(f"{pre}{st.st_size} bytes, more than the {max_bytes // 2**20} MiB accepted")
     if not os.access(path, os.R_OK):
         raise ModelError(f"{pre}not readable (permission denied)")
 
