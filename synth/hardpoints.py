@@ -337,7 +337,8 @@ def build_model(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENT
 
 def design_pose(model: Model) -> dict[str, list[float]]:
     """The design configuration (every entity at its hardpoint / initial value)."""
-    return model.compile().coordinates(model.compile().x0)["design"]
+    p = model.compile()
+    return p.coordinates(p.x0)["design"]
 
 
 def to_toml(h: Hardpoints, header: str = "") -> str:
