@@ -281,12 +281,7 @@ def _residuals_at(an: Analysis, X: np.ndarray, drive: np.ndarray) -> np.ndarray:
         T = Xc.shape[0]
         Z = np.concatenate([Xc, np.broadcast_to(p.consts, (T, p.consts.size))], axis=1)
         Z[:, p.nx + an._slot] = drive[c0:c0 + 512]
-        parts = []
-        for kind, index, _ in p._groups:
-            R = index[0].shape[0]
-            parts.append(kind.compute_error([Z[:, ix].reshape(T * R, ix.shape[1]) for ix in index])
-                         .reshape(T, R * kind.n_eq()))
-        out[c0:c0 + T] = np.concatenate(parts, axis=1)[:, p._ginv] * p._weights
+        out[c0:c0 + T] = p.residuals_z(Z)
     return out
 
 

@@ -8,6 +8,7 @@ x in the extended vector ``z = [x, c]``; constraint instances hold only indices 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -15,6 +16,7 @@ import numpy as np
 
 from .constraints import KINDS
 from .constraints.base import Instance
+from .fused import FusedKernel, GroupLayout, fusable_terms
 from .layout import Layout
 from .model import BuildContext, Model
 from .solvers.blockarrow import BlockArrow
@@ -45,8 +47,12 @@ class ConstraintReport:
 class Problem:
     """Residual Φ(x) and sparse Jacobian J(x) of a compiled model (weights applied)."""
 
-    def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance]) -> None:
+    def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance],
+                 fuse: bool | None = None) -> None:
         self.layout = layout
+        #: polynomial groups evaluated by one :class:`synth.fused.FusedKernel` (default on;
+        #: ``NATSYNTH_FUSE=0`` keeps every kind on its own code, for comparison)
+        self.fuse = os.environ.get("NATSYNTH_FUSE", "1") != "0" if fuse is None else bool(fuse)
         self.model = layout.model
         self.instances = instances
         self.checks = checks
@@ -59,7 +65,7 @@ class Problem:
         self._build_pattern()
 
     @classmethod
-    def from_model(cls, model: Model, include_functional: bool = True) -> Problem:
+    def from_model(cls, model: Model, include_functional: bool = True, fuse: bool | None = None) -> Problem:
         layout = Layout(model)
         instances: list[Instance] = []
         checks: list[Instance] = []
@@ -78,7 +84,7 @@ class Problem:
                 checks.append(inst)
             else:
                 instances.append(inst)
-        return cls(layout, instances, checks)
+        return cls(layout, instances, checks, fuse=fuse)
 
     # -- structure ----------------------------------------------------------------------------
     def _build_pattern(self) -> None:
@@ -115,6 +121,11 @@ class Problem:
         rows, cols, pos = [], [], []
         #: (R, m, k) shape of every Jacobian block, in the order the values are concatenated
         self._block_shapes: list[tuple[int, int, int]] = []
+        #: the groups the fused kernel does not take: (group, residual rows, weight per row or None)
+        self._rest: list[tuple[int, np.ndarray, np.ndarray | None]] = []
+        #: each group's range in ``_block_shapes``
+        self._group_blocks: list[tuple[int, int]] = []
+        fusable: list[GroupLayout] = []
         for members in groups.values():
             insts = [self.instances[i] for i in members]
             kind = insts[0].kind
@@ -129,10 +140,18 @@ class Problem:
             # and no weight product when every weight is 1 (the common case)
             ends = np.cumsum([ix.shape[1] for ix in index]).tolist()
             cuts = [slice(a, b) for a, b in zip([0, *ends[:-1]], ends)]
-            self._fused.append((np.concatenate(index, axis=1), cuts,
-                                None if np.all(w == 1.0) else w[:, None, None]))
+            ixcat = np.concatenate(index, axis=1)
+            self._fused.append((ixcat, cuts, None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
             base = rowpos.reshape(R, m)
+            widths = [ix.shape[1] for ix in index]
+            terms = fusable_terms(kind, widths) if self.fuse else None
+            if terms is not None:
+                fusable.append(GroupLayout(kind, ixcat, widths, rowpos, w, terms))
+            else:
+                self._rest.append((len(self._groups) - 1, rowpos,
+                                   None if np.all(w == 1.0) else np.repeat(w, m)))
+            self._group_blocks.append((len(self._block_shapes), len(self._block_shapes) + len(index)))
             for ix in index:
                 k = ix.shape[1]
                 self._block_shapes.append((R, m, k))
@@ -145,6 +164,7 @@ class Problem:
         cols_a = np.concatenate(cols) if cols else np.zeros(0, np.int64)
         self._gkeep = cols_a < self.nx
         self._grows, self._gcols = rows_a[self._gkeep], cols_a[self._gkeep]
+        self.kernel = FusedKernel(fusable, self.nx, self.nx + self.consts.size, self.m) if fusable else None
 
     def _build_csr(self) -> None:
         """CSR structure of J, computed once: each call of :meth:`jacobian` only fills data.
@@ -165,6 +185,10 @@ class Problem:
         self._gather = kept if self._duplicates else kept[np.argsort(self._slot, kind="stable")]
         self._build_scatter(kept)
         self._block_structure: BlockArrow | None | bool = False  # not built yet
+        if self.kernel is not None:  # the kernel's (row, unknown) entries, as CSR slots
+            self._kernel_slot = np.searchsorted(uniq, self.kernel.jac_key)
+            assert np.array_equal(uniq[self._kernel_slot], self.kernel.jac_key)
+        self._rest_duplicates: bool | None = None  # known after the scatter is built
 
     def _build_scatter(self, kept: np.ndarray) -> None:
         """Where each Jacobian block writes its values, in CSR data and in a dense (m, nx) array.
@@ -195,15 +219,38 @@ class Problem:
             self._scatter = out
         return self._scatter
 
+    def _rest_blocks_duplicate(self) -> bool:
+        """Whether two Jacobian values of the unfused groups land on one (row, unknown) (an
+        unknown named twice in one equation): then they are summed (``np.add.at``)."""
+        if self._rest_duplicates is None:
+            sc = self._scatter_indices()
+            nnz = self._csr_indices.size
+            d = [sc[b][0].ravel() for g, _, _ in self._rest for b in range(*self._group_blocks[g])]
+            d = np.concatenate(d) if d else np.zeros(0, np.int64)
+            d = d[d != nnz]
+            self._rest_duplicates = bool(np.unique(d).size != d.size)
+        return self._rest_duplicates
+
     def _scatter_values(self, x: np.ndarray, buf: np.ndarray, dense: bool) -> None:
-        """Write every Jacobian value at ``x`` (weights applied) into ``buf`` (see
+        """Write every Jacobian value at ``x`` (weights applied) into ``buf``, CSR data or the
+        flattened dense (m, nx) array, each with one spare slot at the end (see
         :meth:`_build_scatter`); positions without a value keep what ``buf`` held (zeros)."""
         z = self.z(x)
+        if self.kernel is not None:
+            buf[self.kernel.jac_key if dense else self._kernel_slot] = self.kernel.jacobian(z)
         which = 1 if dense else 0
-        dests = iter(self._scatter_indices())
-        for (kind, _, _), (ixcat, cuts, w) in zip(self._groups, self._fused):
-            for blk in kind.compute_jacobian(_split(z[ixcat], cuts)):
-                buf[next(dests)[which]] = blk if w is None else blk * w
+        sc = self._scatter_indices()
+        add = self._rest_blocks_duplicate()
+        for g, _, _ in self._rest:
+            kind = self._groups[g][0]
+            ixcat, cuts, w = self._fused[g]
+            for b, blk in zip(range(*self._group_blocks[g]), kind.compute_jacobian(_split(z[ixcat], cuts))):
+                dest = sc[b][which]
+                v = blk if w is None else blk * w
+                if add:
+                    np.add.at(buf, dest, np.broadcast_to(v, dest.shape))
+                else:
+                    buf[dest] = v
 
     @property
     def block_structure(self) -> BlockArrow | None:
@@ -223,11 +270,16 @@ class Problem:
     def residual(self, x: np.ndarray) -> np.ndarray:
         """Weighted Φ(x), shape ``(m,)``."""
         z = self.z(x)
-        if not self.instances:
-            return np.zeros(0)
-        e = np.concatenate([kind.compute_error(_split(z[ixcat], cuts)).ravel()
-                            for (kind, _, _), (ixcat, cuts, _) in zip(self._groups, self._fused)])
-        return e[self._ginv] * self._weights
+        if self.kernel is not None and self.kernel.all_rows:
+            return self.kernel.residual(z)
+        out = np.empty(self.m, dtype=z.dtype)
+        if self.kernel is not None:
+            out[self.kernel.rows] = self.kernel.residual(z)
+        for g, rowpos, w in self._rest:
+            ixcat, cuts, _ = self._fused[g]
+            e = self._groups[g][0].compute_error(_split(z[ixcat], cuts)).ravel()
+            out[rowpos] = e if w is None else e * w
+        return out
 
     def residuals(self, X: np.ndarray) -> np.ndarray:
         """Weighted Φ at several points at once: ``X`` ``(T, nx)`` → ``(T, m)``.
@@ -249,14 +301,46 @@ class Problem:
         kind (no size limit: the caller chunks). Each row may carry its own constants (a batched
         kinematic sweep: one drive value per row)."""
         T = Z.shape[0]
-        if not self.instances:
-            return np.zeros((T, 0))
-        out = []
-        for (kind, index, _), (ixcat, cuts, _) in zip(self._groups, self._fused):
+        if self.kernel is not None and self.kernel.all_rows:
+            return self.kernel.residual(Z)
+        out = np.empty((T, self.m), dtype=Z.dtype)
+        if self.kernel is not None:
+            out[:, self.kernel.rows] = self.kernel.residual(Z)
+        self._rest_residuals(Z, out)
+        return out
+
+    def _rest_residuals(self, Z: np.ndarray, out: np.ndarray) -> None:
+        """The unfused groups' weighted rows of Φ at ``Z (T, nz)``, written into ``out (T, m)``."""
+        T = Z.shape[0]
+        for g, rowpos, w in self._rest:
+            kind, index, _ = self._groups[g]
+            ixcat, cuts, _ = self._fused[g]
             R = index[0].shape[0]
             args = _split(Z[:, ixcat].reshape(T * R, ixcat.shape[1]), cuts)
-            out.append(kind.compute_error(args).reshape(T, R * kind.n_eq()))
-        return np.concatenate(out, axis=1)[:, self._ginv] * self._weights
+            e = kind.compute_error(args).reshape(T, R * kind.n_eq())
+            out[:, rowpos] = e if w is None else e * w
+
+    def residuals_along(self, x: np.ndarray, dx: np.ndarray, ts: np.ndarray) -> np.ndarray:
+        """Weighted Φ(x + t·Δx) for every t of ``ts (T,)``: ``(T, m)``, equal to
+        ``residuals(x + ts[:, None] * dx)`` up to rounding.
+
+        The fused rows are polynomials in t (:meth:`synth.fused.FusedKernel.along`), so a line
+        search of any number of trial points costs about two residual evaluations; the unfused
+        groups are evaluated at the trial points.
+        """
+        ts = np.asarray(ts, float).reshape(-1)
+        if self.kernel is None:
+            return self.residuals(x + ts[:, None] * dx)
+        coef = self.kernel.along(self.z(x), dx)  # (D + 1, rows)
+        fused = np.vander(ts, coef.shape[0], increasing=True) @ coef
+        if self.kernel.all_rows:
+            return fused
+        out = np.empty((ts.size, self.m))
+        out[:, self.kernel.rows] = fused
+        X = x + ts[:, None] * dx
+        self._rest_residuals(np.concatenate([X, np.broadcast_to(self.consts, (ts.size, self.consts.size))],
+                                            axis=1), out)
+        return out
 
     def jacobians_z(self, Z: np.ndarray) -> np.ndarray | None:
         """Dense J at several extended vectors ``Z (T, nx + n_consts)``: ``(T, m, nx)``, or None
@@ -266,15 +350,20 @@ class Problem:
         if not self._block_unique():
             return None
         buf = np.zeros((T, m * nx + 1))
-        dests = iter(self._scatter_indices())
-        for (kind, index, _), (ixcat, cuts, w) in zip(self._groups, self._fused):
+        if self.kernel is not None:
+            buf[:, self.kernel.jac_key] = self.kernel.jacobian(Z)
+        sc = self._scatter_indices()
+        add = self._rest_blocks_duplicate()
+        for g, _, _ in self._rest:
+            kind, index, _ = self._groups[g]
+            ixcat, cuts, w = self._fused[g]
             R = index[0].shape[0]
             args = _split(Z[:, ixcat].reshape(T * R, ixcat.shape[1]), cuts)
-            for blk in kind.compute_jacobian(args):
-                pos = next(dests)[1]
+            for b, blk in zip(range(*self._group_blocks[g]), kind.compute_jacobian(args)):
+                pos = sc[b][1]
                 v = np.broadcast_to(blk if w is None else blk * np.tile(w, (T, 1, 1)),
                                     (T * R, *pos.shape[1:])).reshape(T, *pos.shape)
-                if self._duplicates:
+                if add:
                     buf[:, pos] += v
                 else:
                     buf[:, pos] = v
@@ -286,35 +375,21 @@ class Problem:
         if getattr(self, "_unique_blocks", None) is None:
             spare = self.m * self.nx
             ok = True
-            for _, dpos in self._scatter_indices():
-                d = dpos[dpos != spare]
-                ok = ok and np.unique(d).size == d.size
+            sc = self._scatter_indices()
+            for g, _, _ in self._rest:
+                for b in range(*self._group_blocks[g]):
+                    d = sc[b][1][sc[b][1] != spare]
+                    ok = ok and np.unique(d).size == d.size
             self._unique_blocks = ok
         return self._unique_blocks
 
     def jacobian_values(self, x: np.ndarray) -> np.ndarray:
         """The nonzeros of J(x) in the CSR order of :meth:`jacobian` (weights applied)."""
-        if not self._duplicates:
-            # a fresh buffer per call (not a shared one): a compiled problem may be evaluated from
-            # several threads, and zeros cost less than the copy a shared buffer would need
-            buf = np.zeros(self._csr_indices.size + 1)
-            self._scatter_values(x, buf, dense=False)
-            return buf[:-1]
-        z = self.z(x)
-        vals = []
-        for (kind, index, _), (ixcat, cuts, w) in zip(self._groups, self._fused):
-            blocks = kind.compute_jacobian(_split(z[ixcat], cuts))
-            R, m = index[0].shape[0], kind.n_eq()
-            for blk, ix in zip(blocks, index):
-                v = blk if w is None else blk * w  # w (R, 1, 1): broadcasts blk's rows too
-                shape = (R, m, ix.shape[1])
-                vals.append(v.ravel() if v.shape == shape else np.broadcast_to(v, shape).ravel())
-        if not vals:
-            return np.zeros(0)
-        v = np.concatenate(vals)
-        if self._duplicates:
-            return np.bincount(self._slot, weights=v[self._gather], minlength=self._csr_indices.size)
-        return v[self._gather]
+        # a fresh buffer per call (not a shared one): a compiled problem may be evaluated from
+        # several threads, and zeros cost less than the copy a shared buffer would need
+        buf = np.zeros(self._csr_indices.size + 1)
+        self._scatter_values(x, buf, dense=False)
+        return buf[:-1]
 
     def jacobian(self, x: np.ndarray) -> sp.csr_matrix:
         """Weighted ∂Φ/∂x as CSR, shape ``(m, nx)`` (canonical: sorted, no duplicates)."""
@@ -330,16 +405,11 @@ class Problem:
     def jacobian_dense(self, x: np.ndarray) -> np.ndarray:
         """J(x) as a dense ``(m, nx)`` array (equal to ``jacobian(x).toarray()``, without the
         sparse matrix: kinematic analysis of one configuration works on small dense systems)."""
-        if not self._duplicates:
-            buf = np.zeros(self.m * self.nx + 1)
-            self._scatter_values(x, buf, dense=True)
-            return buf[:-1].reshape(self.m, self.nx)
-        if getattr(self, "_dense_pos", None) is None:
-            rows = np.repeat(np.arange(self.m), np.diff(self._csr_indptr))
-            self._dense_pos = rows * self.nx + self._csr_indices
-        J = np.zeros(self.m * self.nx)
-        J[self._dense_pos] = self.jacobian_values(x)
-        return J.reshape(self.m, self.nx)
+        if self.kernel is not None and not self._rest:  # summed straight into place
+            return self.kernel.jacobian_into(self.z(x), self.m * self.nx).reshape(self.m, self.nx)
+        buf = np.zeros(self.m * self.nx + 1)
+        self._scatter_values(x, buf, dense=True)
+        return buf[:-1].reshape(self.m, self.nx)
 
     def _coo_pattern(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(kept, rows, cols) of every Jacobian value in instance order (reference assembly)."""

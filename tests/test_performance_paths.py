@@ -10,6 +10,7 @@ import scipy.sparse as sp
 
 from synth import Model, solve
 from synth.constraints import KINDS
+from synth.problem import Problem
 from synth.result import _rank_block, rank_report
 from synth.solvers.blockarrow import BlockArrow
 from synth.solvers.common import normal_step
@@ -232,11 +233,14 @@ def test_solvers_agree_with_and_without_structure(method, monkeypatch):
 
 @pytest.mark.parametrize("name,p", PROBLEMS, ids=IDS)
 def test_grouped_evaluation_equals_per_instance(name, p):
-    """Instances of one kind are stacked into one call; the residual is unchanged."""
+    """Instances of one kind are stacked into one call; the residual is unchanged bit for bit
+    (kinds on their own code), and the fused kernel agrees to rounding."""
     assert len(p._groups) <= len(p.instances)
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
-    per_instance = np.concatenate([e.ravel() for e in p._errors(p.z(x), p.instances)])
-    np.testing.assert_array_equal(p.residual(x), per_instance * p._weights)
+    per_instance = np.concatenate([e.ravel() for e in p._errors(p.z(x), p.instances)]) * p._weights
+    plain = Problem(p.layout, p.instances, p.checks, fuse=False)
+    np.testing.assert_array_equal(plain.residual(x), per_instance)
+    np.testing.assert_allclose(p.residual(x), per_instance, rtol=0, atol=1e-14 * (1 + np.abs(per_instance).max()))
 
 
 @pytest.mark.parametrize("name,p", PROBLEMS, ids=IDS)
