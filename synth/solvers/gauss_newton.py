@@ -52,6 +52,8 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     it = 0
     structure = getattr(problem, "block_structure", None)
     batched = hasattr(problem, "residuals")
+    # along a line (no bounds to project on) the trial residuals come from one polynomial in t
+    along = getattr(problem, "residuals_along", None)
     # projection onto unbounded limits is the identity: skip its two array passes per trial
     bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
     ts = np.arange(1, n + 1)[:, None] / n
@@ -80,15 +82,23 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         span = 1.0
         for _ in range(4):  # shrink the span if no trial point decreased ΦᵀΦ
             if batched:  # all n trial points in one vectorised evaluation
-                XT = x + (ts * span) * dx
-                if bounded:
-                    XT = project(XT, lo, hi)
-                RT = problem.residuals(XT)
+                if bounded or along is None:
+                    XT = x + (ts * span) * dx
+                    if bounded:
+                        XT = project(XT, lo, hi)
+                    RT = problem.residuals(XT)
+                else:
+                    RT = along(x, dx, (ts * span).ravel())
                 FT = np.einsum("ij,ij->i", RT, RT)
                 FT[~np.isfinite(FT)] = np.inf
                 k = int(np.argmin(FT))  # first of the smallest, as the loop below keeps
                 if FT[k] < best_f:
-                    best_f, best_x, best_r = float(FT[k]), XT[k], RT[k]
+                    if bounded or along is None:
+                        best_f, best_x, best_r = float(FT[k]), XT[k], RT[k]
+                    else:  # the accepted point's residual evaluated directly, not from the polynomial
+                        best_x = x + (ts[k, 0] * span) * dx
+                        best_r = problem.residual(best_x)
+                        best_f = float(best_r @ best_r)
             else:
                 for k in range(1, n + 1):
                     xt = project(x + (k / n) * span * dx, lo, hi)
