@@ -178,6 +178,16 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                 synthesize_time=t_syn,
                 extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e}; synthesize() incl. "
                       f"compile {_t(t_syn['median_s'])}")
+        # the same solve with every kind on its own numpy code (no fused kernel): what the
+        # fused evaluation of synth/fused.py buys, in the same run
+        from synth.problem import Problem
+
+        plain = Problem.from_model(model, fuse=False)
+        t_plain, r_plain = measure(lambda: solve(plain, **opts), reps)
+        tab.row("synthesis", f"{label} natsynth solve, kinds unfused", time=t_plain,
+                iterations=r_plain.iterations, objective=r_plain.objective_final,
+                extra=f"it {r_plain.iterations}, ΦᵀΦ {r_plain.objective_final:.1e}; fused ×"
+                      f"{t_plain['median_s'] / t['median_s']:.2f} faster")
         design = r.x[problem.layout.n_q:]  # the free design variables, natsynth's order
         rows = run_baselines(problem, design, measure, max(1, min(reps, 3)))
         for b in rows:

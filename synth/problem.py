@@ -329,7 +329,7 @@ class Problem:
         groups are evaluated at the trial points.
         """
         ts = np.asarray(ts, float).reshape(-1)
-        if self.kernel is None:
+        if self.kernel is None or not self.kernel.polynomial:
             return self.residuals(x + ts[:, None] * dx)
         coef = self.kernel.along(self.z(x), dx)  # (D + 1, rows)
         fused = np.vander(ts, coef.shape[0], increasing=True) @ coef

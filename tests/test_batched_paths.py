@@ -12,6 +12,7 @@ import pytest
 import synth.kinematics as kin
 from synth import synthesize
 from synth.kinematics import Analysis, Drive
+from synth.problem import Problem
 from synth.spec import load_spec, solver_options
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -41,10 +42,16 @@ def test_stacked_jacobians_with_own_constants_equal_single(name, p):
 
 @pytest.mark.parametrize("name,p", PROBLEMS, ids=IDS)
 def test_scattered_jacobian_equals_reference_assembly(name, p):
+    """Kinds on their own code scatter exactly the reference COO assembly; the fused kernel
+    (other products, same derivatives) agrees to rounding."""
     x = p.x0 + 0.01 * RNG.standard_normal(p.nx)
     ref = p.jacobian_coo(x).toarray()
-    np.testing.assert_array_equal(p.jacobian_dense(x), ref)
-    np.testing.assert_array_equal(p.jacobian(x).toarray(), ref)
+    plain = Problem(p.layout, p.instances, p.checks, fuse=False)
+    np.testing.assert_array_equal(plain.jacobian_dense(x), ref)
+    np.testing.assert_array_equal(plain.jacobian(x).toarray(), ref)
+    atol = 1e-14 * (1 + np.abs(ref).max())
+    np.testing.assert_allclose(p.jacobian_dense(x), ref, rtol=0, atol=atol)
+    np.testing.assert_allclose(p.jacobian(x).toarray(), ref, rtol=0, atol=atol)
 
 
 def _sequential(an, vals, q, v, monkeypatch):

@@ -9,15 +9,16 @@ import pytest
 from test_jacobians import CASES
 
 from synth.constraints import KINDS
-from synth.fused import FusedKernel, GroupLayout, NotFusable, Sym, fusable_terms, trace
+from synth.forms import NotFusable, Sym, fusable_terms, trace
+from synth.fused import FusedKernel, GroupLayout
 from synth.problem import Problem
 from synth.spec import load_spec, solver_options
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(17)
-#: kinds whose residual is not a product of linear forms: a division by an unknown length
-#: (angle2d), cos/sin of an unknown angle (joint_angle), a 6 × 6 determinant (linedet), norms
-NOT_POLYNOMIAL = {"angle2d", "joint_angle", "linedet", "angle"}
+#: kinds whose residual is not a sum of products of (1/y, cos y, sin y of) linear forms: a
+#: 6 × 6 determinant (linedet)
+NOT_POLYNOMIAL = {"linedet"}
 
 
 def _group(kind, R: int, n_const: int) -> tuple[GroupLayout | None, np.ndarray, int]:
@@ -82,11 +83,14 @@ def test_kind_fused_or_left_alone(name, kwargs, dim):
 
 def test_tracer_refuses_what_is_not_a_product_of_linear_forms():
     u, v = Sym({0: 1.0}), Sym({1: 1.0})
-    for bad in (lambda: u / v, lambda: 1.0 / u, lambda: u ** 0.5, lambda: u * u * u * v):
+    for bad in (lambda: u / (u * v), lambda: (u * v).cos(), lambda: u ** 0.5, lambda: u * u * u * v,
+                lambda: u * u * u * u.cos()):
         with pytest.raises(NotFusable):
             bad()
     assert (u - v).prods == [] and (u - v).lin == {0: 1.0, 1: -1.0}  # a difference stays one form
-    assert trace(KINDS["angle2d"](2), [2, 2, 1, 1]) is None
+    assert (u / (u - v)).prods == [(1.0, (("id", ((0, 1.0),)), ("inv", ((0, 1.0), (1, -1.0)))))]
+    assert trace(KINDS["angle2d"](2), [2, 2, 1, 1]) is not None
+    assert trace(KINDS["linedet"](3), KINDS["linedet"](3).arg_sizes()) is None
 
 
 def test_a_kind_with_a_wrong_jacobian_is_not_fused():
