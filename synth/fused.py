@@ -25,7 +25,7 @@ import numpy as np
 
 from .forms import FUNCS, MAX_DEGREE, ONE, FormKey, Term, fusable_terms
 
-__all__ = ["FusedKernel", "GroupLayout", "fusable_terms"]
+__all__ = ["FusedKernel", "GroupLayout", "Template", "fusable_terms", "template"]
 
 
 def _bincount(ids: np.ndarray, v: np.ndarray, minlength: int) -> np.ndarray:
@@ -39,14 +39,14 @@ def _bincount(ids: np.ndarray, v: np.ndarray, minlength: int) -> np.ndarray:
 class GroupLayout:
     """What the problem hands over for one fusable group: the kind, its stacked gather (R, W),
     the argument widths, the residual position of each (row, equation), the row weights and the
-    traced terms (:func:`synth.forms.fusable_terms`)."""
+    kind's traced :class:`Template`."""
 
     kind: object
     ixcat: np.ndarray
     widths: list[int]
     rowpos: np.ndarray  # (R * n_eq,) in (row, equation) order
     weights: np.ndarray  # (R,)
-    terms: list[list[Term]]
+    template: Template
 
 
 class _Builder:
@@ -63,54 +63,97 @@ class _Builder:
         self.nterms = 0
 
     def add(self, g: GroupLayout) -> None:
+        tp = g.template
         R, m = g.ixcat.shape[0], g.kind.n_eq()
+        nf, T = tp.n_forms, tp.F.shape[0]
+        # every row's forms: the template's entries with row r's z indices (row r's forms are
+        # nforms + r·nf + 0 … nf − 1)
+        zc = np.where(tp.cols[None, :] == ONE, self.one, g.ixcat[:, np.maximum(tp.cols, 0)])
+        self.form_cols.append(zc.ravel())
+        self.form_vals.append(np.broadcast_to(tp.vals, zc.shape).ravel())
+        self.form_len.append(np.tile(tp.lens, R))
+        base = self.nforms + np.arange(R)[:, None, None] * nf
+        self.nforms += R * nf
+        # every row's terms
+        self.t_form.append(np.where(tp.F[None] < 0, 0, base + tp.F[None]).reshape(R * T, MAX_DEGREE))
+        self.t_func.append(np.broadcast_to(tp.func, (R, T, MAX_DEGREE)).reshape(R * T, MAX_DEGREE))
+        self.t_coef.append((tp.coef[None, :] * g.weights[:, None]).ravel())
+        rp = g.rowpos.reshape(R, m)
+        self.t_row.append(rp[:, tp.eqs].ravel())
+        # Jacobian entries: (term, factor k, form entry) with a column that is not the constant
+        E = tp.e_term.size
+        if E:
+            rr = np.repeat(np.arange(R), E)
+            self.e_term.append(self.nterms + rr * T + np.tile(tp.e_term, R))
+            self.e_k.append(np.tile(tp.e_k, R))
+            self.e_u.append(np.tile(tp.e_u, R))
+            self.e_col.append(g.ixcat[rr, np.tile(tp.e_col, R)])
+            self.e_row.append(rp[rr, np.tile(tp.eqs[tp.e_term], R)])
+        self.nterms += R * T
+
+
+@dataclass
+class Template:
+    """A kind's traced terms as arrays, for one row (laid out for every row by ``_Builder``):
+    its distinct forms (entries ``cols``/``vals``, ``lens`` per form), and its terms (equation
+    ``eqs``, ``coef``, factor forms ``F`` (−1: padding) and functions ``func``), and the
+    Jacobian entries (term, factor, column, coefficient)."""
+
+    n_forms: int
+    cols: np.ndarray
+    vals: np.ndarray
+    lens: np.ndarray
+    eqs: np.ndarray
+    coef: np.ndarray
+    F: np.ndarray
+    func: np.ndarray
+    e_term: np.ndarray
+    e_k: np.ndarray
+    e_col: np.ndarray
+    e_u: np.ndarray
+
+    @classmethod
+    def of(cls, terms: list[list[Term]], m: int) -> Template:
         keys: dict[FormKey, int] = {}
-        for tt in g.terms:
+        for tt in terms:
             for _, fs in tt:
                 for _, f in fs:
                     keys.setdefault(f, len(keys))
         forms = list(keys)
-        nf = len(forms)
-        # every row's forms: the template's entries with row r's z indices (row r's forms are
-        # nforms + r·nf + 0 … nf − 1)
-        cols_t = np.concatenate([np.array([c for c, _ in f], np.int64) for f in forms])
-        vals_t = np.concatenate([np.array([v for _, v in f]) for f in forms])
-        zc = np.where(cols_t[None, :] == ONE, self.one, g.ixcat[:, np.maximum(cols_t, 0)])
-        self.form_cols.append(zc.ravel())
-        self.form_vals.append(np.broadcast_to(vals_t, zc.shape).ravel())
-        self.form_len.append(np.tile([len(f) for f in forms], R))
-        base = self.nforms + np.arange(R)[:, None, None] * nf
-        self.nforms += R * nf
-        # every row's terms: (equation, coef, [(func, local form)])
         tpl = [(eq, c, [(FUNCS.index(fn), keys[f]) for fn, f in fs])
-               for eq, tt in enumerate(g.terms) for c, fs in tt]
+               for eq, tt in enumerate(terms) for c, fs in tt]
         seen = {eq for eq, _, _ in tpl}
         tpl += [(eq, 0.0, []) for eq in range(m) if eq not in seen]  # an identically zero row
         T = len(tpl)
         F = np.full((T, MAX_DEGREE), -1, np.int64)
-        fn = np.zeros((T, MAX_DEGREE), np.int64)
+        func = np.zeros((T, MAX_DEGREE), np.int64)
         for t, (_, _, fs) in enumerate(tpl):
-            for k, (func, f) in enumerate(fs):
-                F[t, k], fn[t, k] = f, func
-        self.t_form.append(np.where(F[None] < 0, 0, base + F[None]).reshape(R * T, MAX_DEGREE))
-        self.t_func.append(np.broadcast_to(fn, (R, T, MAX_DEGREE)).reshape(R * T, MAX_DEGREE))
-        coef = np.array([c for _, c, _ in tpl])
-        self.t_coef.append((coef[None, :] * g.weights[:, None]).ravel())
-        eqs = np.array([eq for eq, _, _ in tpl])
-        rp = g.rowpos.reshape(R, m)
-        self.t_row.append(rp[:, eqs].ravel())
-        # Jacobian entries: (term, factor k, form entry) with a column that is not the constant
+            for k, (fn, f) in enumerate(fs):
+                F[t, k], func[t, k] = f, fn
         ent = [(t, k, col, v) for t, (_, _, fs) in enumerate(tpl) for k, (_, f) in enumerate(fs)
                for col, v in forms[f] if col != ONE]
-        if ent:
-            et, ek, ec, ev = (np.array(a) for a in zip(*ent))
-            rr = np.repeat(np.arange(R), len(ent))
-            self.e_term.append(self.nterms + rr * T + np.tile(et, R))
-            self.e_k.append(np.tile(ek, R))
-            self.e_u.append(np.tile(ev, R))
-            self.e_col.append(g.ixcat[rr, np.tile(ec, R)])
-            self.e_row.append(rp[rr, np.tile(eqs[et], R)])
-        self.nterms += R * T
+        et, ek, ec, ev = (np.array(a) for a in zip(*ent)) if ent else \
+            (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+        return cls(len(forms),
+                   np.array([c for f in forms for c, _ in f], np.int64),
+                   np.array([v for f in forms for _, v in f], float),
+                   np.array([len(f) for f in forms], np.int64),
+                   np.array([eq for eq, _, _ in tpl], np.int64), np.array([c for _, c, _ in tpl], float),
+                   F, func, et.astype(np.int64), ek.astype(np.int64), ec.astype(np.int64), ev.astype(float))
+
+
+_TEMPLATES: dict[tuple, Template | None] = {}
+
+
+def template(kind, widths: list[int], key: str) -> Template | None:
+    """The :class:`Template` of ``kind`` (None: not fusable), traced once per process for each
+    ``key`` (the kind's class and parameters: what makes two kinds compute the same thing) and
+    argument widths: a motion-valid synthesis compiles its problem dozens of times."""
+    k = (key, tuple(widths))
+    if k not in _TEMPLATES:
+        terms = fusable_terms(kind, widths)
+        _TEMPLATES[k] = None if terms is None else Template.of(terms, kind.n_eq())
+    return _TEMPLATES[k]
 
 
 class FusedKernel:

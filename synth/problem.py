@@ -16,7 +16,7 @@ import numpy as np
 
 from .constraints import KINDS
 from .constraints.base import Instance
-from .fused import FusedKernel, GroupLayout, fusable_terms
+from .fused import FusedKernel, GroupLayout, template
 from .layout import Layout
 from .model import BuildContext, Model
 from .solvers.blockarrow import BlockArrow
@@ -126,7 +126,7 @@ class Problem:
         #: each group's range in ``_block_shapes``
         self._group_blocks: list[tuple[int, int]] = []
         fusable: list[GroupLayout] = []
-        for members in groups.values():
+        for key, members in groups.items():
             insts = [self.instances[i] for i in members]
             kind = insts[0].kind
             index = [np.concatenate([inst.index[a] for inst in insts])
@@ -145,9 +145,9 @@ class Problem:
             R = index[0].shape[0]
             base = rowpos.reshape(R, m)
             widths = [ix.shape[1] for ix in index]
-            terms = fusable_terms(kind, widths) if self.fuse else None
-            if terms is not None:
-                fusable.append(GroupLayout(kind, ixcat, widths, rowpos, w, terms))
+            tp = template(kind, widths, key) if self.fuse else None
+            if tp is not None:
+                fusable.append(GroupLayout(kind, ixcat, widths, rowpos, w, tp))
             else:
                 self._rest.append((len(self._groups) - 1, rowpos,
                                    None if np.all(w == 1.0) else np.repeat(w, m)))

@@ -10,7 +10,7 @@ from test_jacobians import CASES
 
 from synth.constraints import KINDS
 from synth.forms import NotFusable, Sym, fusable_terms, trace
-from synth.fused import FusedKernel, GroupLayout
+from synth.fused import FusedKernel, GroupLayout, Template
 from synth.problem import Problem
 from synth.spec import load_spec, solver_options
 
@@ -34,7 +34,7 @@ def _group(kind, R: int, n_const: int) -> tuple[GroupLayout | None, np.ndarray, 
     if terms is None:
         return None, ix, R * nvar
     m = kind.n_eq()
-    return GroupLayout(kind, ix, widths, np.arange(R * m), np.ones(R), terms), ix, R * nvar
+    return GroupLayout(kind, ix, widths, np.arange(R * m), np.ones(R), Template.of(terms, m)), ix, R * nvar
 
 
 @pytest.mark.parametrize("name,kwargs,dim", CASES, ids=[f"{c[0]}-{c[2]}d" for c in CASES])
