@@ -5,8 +5,9 @@
 ATLAS_DIR is the ``--out`` of ``natsynth explore examples/fourbar_path.toml --starts N ...``
 (its ``solutions.csv`` and ``summary.json``); the homotopy set is the certified one written by
 ``benchmarks.homotopy_certify``. Two designs are the same when every design variable agrees to
-1e-6 relative to the largest. The 20,000-start atlas takes hours on this 2-core machine
-(0.7 starts/s under load), so it is a command to run, not a test:
+1e-6 relative to the largest. The 20,000-start atlas takes about an hour on this 2-core machine
+(5.9 starts/s on 2 Dask workers at load 2-6; its output is kept in
+``benchmarks/homotopy_atlas20000ind/``), so it is a command to run, not a test:
 
     python -m natsynth.cli explore examples/fourbar_path.toml --starts 20000 --poses independent \\
         --prove 0 --out /tmp/atlas20000 && python -m benchmarks.homotopy_atlas /tmp/atlas20000

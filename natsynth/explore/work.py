@@ -59,7 +59,10 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
         t0 = time.perf_counter()
         rec: dict[str, Any] = {"start": first + j}
         try:
-            r = synthesize(start_model(model, box, row), method=method)
+            # a start far from any design overflows on its way to failing: counted as failed,
+            # not printed as thousands of numpy warnings
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                r = synthesize(start_model(model, box, row), method=method)
             size = size_of(r.coordinates[model.precision_points[0]])
             req = max([c["max_abs"] for c in r.constraints if c["kind"] not in PREFERENCES] + [0.0])
             ok = _accepted(r) and all(np.isfinite(r.x))
