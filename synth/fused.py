@@ -171,6 +171,7 @@ class FusedKernel:
         self._layout_terms(b, nrows)
         self._layout_jacobian(b)
         self._offsets: dict[tuple[int, int], np.ndarray] = {}
+        self._moving: tuple[np.ndarray, ...] | None = None
 
     def _layout_forms(self, b: _Builder) -> None:
         cols = np.concatenate(b.form_cols)
@@ -357,10 +358,14 @@ class FusedKernel:
         """
         assert self.polynomial
         y = self._forms(z)
-        sel = self.form_cols < self.nx
-        dy = np.bincount(self.form_id[sel], dx[self.form_cols[sel]] * self.form_vals[sel],
-                         minlength=self.nforms)
-        poly = [self.coef.copy()]
+        if self._moving is None:  # the form entries on unknowns, and the row ids of all powers
+            sel = self.form_cols < self.nx
+            n = self.rows.size
+            self._moving = (self.form_id[sel], self.form_cols[sel], self.form_vals[sel],
+                            np.concatenate([self.term_row + j * n for j in range(len(self.F) + 1)]))
+        fid, cols, vals, rows = self._moving
+        dy = np.bincount(fid, dx[cols] * vals, minlength=self.nforms)
+        poly = [self.coef]
         for f in self.F:
             g, h = y[f], dy[f]
             nxt = [poly[0] * g]
@@ -368,4 +373,5 @@ class FusedKernel:
                 nxt.append(poly[j] * g + poly[j - 1] * h)
             nxt.append(poly[-1] * h)
             poly = nxt
-        return np.stack([np.bincount(self.term_row, p, minlength=self.rows.size) for p in poly])
+        n = self.rows.size
+        return np.bincount(rows, np.concatenate(poly), minlength=len(poly) * n).reshape(len(poly), n)

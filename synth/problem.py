@@ -332,7 +332,7 @@ class Problem:
         if self.kernel is None or not self.kernel.polynomial:
             return self.residuals(x + ts[:, None] * dx)
         coef = self.kernel.along(self.z(x), dx)  # (D + 1, rows)
-        fused = np.vander(ts, coef.shape[0], increasing=True) @ coef
+        fused = (ts[:, None] ** np.arange(coef.shape[0])) @ coef
         if self.kernel.all_rows:
             return fused
         out = np.empty((ts.size, self.m))

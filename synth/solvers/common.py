@@ -13,6 +13,12 @@ if TYPE_CHECKING:
 #: up to this many unknowns the normal equations are factorised dense (faster than SuperLU)
 DENSE_LIMIT = 200
 
+try:  # numpy's own LAPACK gufunc, without numpy.linalg.solve's per-call wrapper (type checks,
+    # result wrapping: ~30 µs of a 64 × 64 solve here, a fifth of a Gauss-Newton iteration)
+    from numpy.linalg._umath_linalg import solve1 as _solve1
+except ImportError:  # a numpy that moved it: the public function, same LAPACK call
+    _solve1 = None
+
 
 @dataclass
 class Trace:
@@ -92,7 +98,11 @@ def dense_solve(A: np.ndarray, g: np.ndarray, damping: float = 0.0, floor: float
     # n = 64), scipy.linalg's import would add to every `natsynth synthesize`, and on an
     # underdetermined system (the paper five-link) the floor makes A ill-conditioned, so any
     # other factorisation moves the design along its solution manifold (2e-3 with (JJᵀ + εI))
-    dx = np.linalg.solve(A, -g)
+    if _solve1 is None:
+        dx = np.linalg.solve(A, -g)
+    else:
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # singular: NaN, below
+            dx = _solve1(A, -g)
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")
     return dx
