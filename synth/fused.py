@@ -35,6 +35,17 @@ def _bincount(ids: np.ndarray, v: np.ndarray, minlength: int) -> np.ndarray:
     return np.bincount(ids, v, minlength=minlength)
 
 
+def _runs(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, return_inverse=True)`` of a sorted array, in one pass (numpy's unique
+    hashes or sorts again: seconds at 10,000 precision points)."""
+    if not a.size:
+        return a.copy(), np.zeros(0, np.int64)
+    start = np.empty(a.size, bool)
+    start[0] = True
+    np.not_equal(a[1:], a[:-1], out=start[1:])
+    return a[start], np.cumsum(start) - 1
+
+
 @dataclass
 class GroupLayout:
     """What the problem hands over for one fusable group: the kind, its stacked gather (R, W),
@@ -182,7 +193,7 @@ class FusedKernel:
         const = cols == b.one
         self.form_const = np.bincount(fid[const], vals[const], minlength=b.nforms)
         cols, vals, fid = cols[~const], vals[~const], fid[~const]
-        bare = np.setdiff1d(np.arange(b.nforms), fid)
+        bare = np.flatnonzero(np.bincount(fid, minlength=b.nforms) == 0)
         cols = np.concatenate([cols, np.zeros(bare.size, cols.dtype)])
         vals = np.concatenate([vals, np.zeros(bare.size)])
         fid = np.concatenate([fid, bare])
@@ -216,8 +227,7 @@ class FusedKernel:
         self._rank = np.empty_like(order)
         self._rank[order] = np.arange(order.size)
         F, coef, trow = F[order], coef[order], trow[order]
-        self.rows, self.term_row = np.unique(trow, return_inverse=True)
-        self.term_row = self.term_row.ravel()
+        self.rows, self.term_row = _runs(trow)
         self.all_rows = bool(self.rows.size == nrows and np.array_equal(self.rows, np.arange(nrows)))
         self.F = [np.ascontiguousarray(F[:, k]) for k in range(used)]
         self.coef = coef
@@ -240,8 +250,7 @@ class FusedKernel:
             self.e_u = u[o]
             #: the factor each value differentiates (its f′ multiplies the value)
             self.e_factor = np.stack(self.F)[k, term]
-            self.jac_key, self.e_entry = np.unique(key, return_inverse=True)
-            self.e_entry = self.e_entry.ravel()
+            self.jac_key, self.e_entry = _runs(key)
             self.e_dense = key  # each value's position in the flattened dense (m, nx) J
         else:
             self.e_q = self.e_factor = self.e_entry = self.e_dense = np.zeros(0, np.int64)
