@@ -34,15 +34,37 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
         signal.signal(_s, _early)
 
 
-def _extra(sub) -> None:
-    from . import analyze, commands, homotopy_cmd, pipeline
-    from .explore import register as explore_commands  # explore, sensitivity, montecarlo
+# Which module's ``register(sub)`` adds each command. Only the chosen command's module is imported
+# (natsynth.pipeline alone pulls in the checks, the figures and the sweeps: ~70 ms of a 0.25 s
+# ``synthesize``); ``--help``, a usage error or a word not in this table register them all, so the
+# parser a user sees is always the full one. A stale entry cannot break a command: see _extra.
+COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline",
+            "explore": "explore", "sensitivity": "explore", "montecarlo": "explore",
+            "analyze": "analyze", "tune": "analyze", "homotopy": "homotopy_cmd"}
 
-    commands.register(sub)
-    pipeline.register(sub)
-    explore_commands(sub)
-    analyze.register(sub)  # analyze, tune
-    homotopy_cmd.register(sub)
+
+def _extra(sub, command: str | None = None) -> None:
+    """Add the commands beyond ``synthesize`` to ``sub``: those of ``command``'s module only when it
+    is in COMMANDS (``synthesize``: none), else every one."""
+    import importlib
+
+    modules = list(dict.fromkeys(COMMANDS.values()))
+    if command == "synthesize":
+        return
+    first = [COMMANDS[command]] if command in COMMANDS else modules
+    for name in first:
+        importlib.import_module(f".{name}", __package__).register(sub)
+    if command not in sub.choices:  # a stale table: the full parser, so the command still runs
+        for name in modules:
+            if name not in first:
+                importlib.import_module(f".{name}", __package__).register(sub)
+
+
+def _command_word(argv: list[str]) -> str | None:
+    """The sub-command ``argv`` names, or None when an option (``-h``) comes first: the top-level
+    parser's only options are ``--debug`` (any position) and ``--help``."""
+    words = [a for a in argv if a != "--debug"]
+    return words[0] if words and not words[0].startswith("-") else None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -53,9 +75,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # not the main thread: Python allows no handlers there
         pass
     try:
-        from synth import cli as synth_cli  # numpy, scipy: the slow part
+        import functools
 
-        return synth_cli.main(argv, extra=_extra)  # installs the full error path itself
+        from synth import cli as synth_cli  # numpy: the slow part
+
+        command = _command_word(sys.argv[1:] if argv is None else argv)
+        # installs the full error path itself
+        return synth_cli.main(argv, extra=functools.partial(_extra, command=command))
     except KeyboardInterrupt:  # a handler other than ours was active (main() called from Python)
         print("natsynth: error: interrupted by SIGINT while starting: nothing was written", file=sys.stderr)
         return 130

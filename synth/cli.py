@@ -116,11 +116,12 @@ def cmd_synthesize(args) -> int:
     so an existing good result is never replaced by a failed one), 2 bad spec (nothing written)."""
     import numpy as np
 
-    from .io import check_output_path, write_json
     from .solve import synthesize
     from .spec import load_spec
 
-    if args.output:
+    if args.output:  # synth.io (json, tempfile) only for a run that writes
+        from .io import check_output_path, write_json
+
         check_output_path(args.output, inputs=[args.spec], option="-o")
         check_output_path(failed_path(args.output), inputs=[args.spec], option="-o (its .failed.json)")
     model = load_spec(args.spec)

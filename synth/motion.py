@@ -23,16 +23,16 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .assembly import Coords, analysis_config, drive_values, kinematic_poses, reference_point
-from .continuation import continuation_stages, restrict
 from .errors import SpecError
 from .model import Model
 from .result import SynthesisResult
-from .solvers.motion import solve_on_motion
+
+if TYPE_CHECKING:
+    from .assembly import Coords
 
 METHOD = "motion"
 
@@ -81,7 +81,12 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
     """Synthesise ``model`` with the motion strategy its spec switches on; keyword arguments
     override the spec's switches. Returns the final stage's :class:`SynthesisResult` with
     ``result.strategy`` a :class:`MotionStrategy`."""
+    # the strategy's machinery (assembly, kinematics, continuation: ~25 ms) only when it runs:
+    # synth.solve imports this module for switches() on every synthesize
+    from .assembly import analysis_config, drive_values, kinematic_poses, reference_point
+    from .continuation import continuation_stages, restrict
     from .solve import solve
+    from .solvers.motion import solve_on_motion
     from .spec import solver_options
 
     t0 = time.perf_counter()
