@@ -137,6 +137,10 @@ def startup_rows(repeats: int = 7, root: Path = ROOT, with_run: bool = False) ->
         for case, t in (("python -c pass", floor), ("python -c 'import numpy'", numpy)):
             rows.append({"group": "startup", "case": f"wall: {case}", "time": t, "extra": f"load {t['load_before']}"})
         t = wall_time(synth_cmd, repeats, root, pyc)  # its warm-up writes synth's bytecode
+        # what every command pays before it runs (the parser, the error path, synth's package)
+        rows.append(_profile_row("importtime: import natsynth.cli, synth.cli",
+                                 import_profile(["-c", "import natsynth.cli, synth.cli"], root, exclude=bare,
+                                                repeats=max(1, repeats // 2), pycache=pyc)))
         rows.append(_profile_row("importtime: natsynth synthesize fourbar_path",
                                  import_profile(synth_cmd, root, exclude=bare, repeats=max(1, repeats // 2),
                                                 pycache=pyc)))
@@ -166,9 +170,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--run", action="store_true", help="also natsynth run examples/five_link_motion.toml")
+    ap.add_argument("--root", type=Path, default=ROOT, help="the checkout to measure (e.g. an older commit's export)")
     a = ap.parse_args(argv)
-    print(f"load average at the start {_load()}")
-    for r in startup_rows(a.repeats, with_run=a.run):
+    print(f"load average at the start {_load()}; measuring {a.root}")
+    for r in startup_rows(a.repeats, root=a.root.resolve(), with_run=a.run):
         t = r["time"]
         wall = f"{t['median_s'] * 1e3:8.1f} ms (min {t['min_s'] * 1e3:.1f}, max {t['max_s'] * 1e3:.1f})" if t else \
             " " * 8
