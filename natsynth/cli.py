@@ -35,8 +35,8 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 
 
 # Which module's ``register(sub)`` adds each command. Only the chosen command's module is imported
-# (natsynth.pipeline alone pulls in the checks, the figures and the sweeps: ~70 ms of a 0.25 s
-# ``synthesize``); ``--help``, a usage error or a word not in this table register them all, so the
+# (natsynth.pipeline alone pulls in the checks, the figures and the sweeps: 50-70 ms, the target
+# for all of ``synthesize`` is 0.25 s); ``--help``, a usage error or a word not in this table register them all, so the
 # parser a user sees is always the full one. A stale entry cannot break a command: see _extra.
 COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline",
             "explore": "explore", "sensitivity": "explore", "montecarlo": "explore",
@@ -48,9 +48,9 @@ def _extra(sub, command: str | None = None) -> None:
     is in COMMANDS (``synthesize``: none), else every one."""
     import importlib
 
-    modules = list(dict.fromkeys(COMMANDS.values()))
-    if command == "synthesize":
+    if command == "synthesize":  # synth.cli's own
         return
+    modules = list(dict.fromkeys(COMMANDS.values()))
     first = [COMMANDS[command]] if command in COMMANDS else modules
     for name in first:
         importlib.import_module(f".{name}", __package__).register(sub)
