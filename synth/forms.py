@@ -217,9 +217,11 @@ def _evaluate(terms: list[Term], a: np.ndarray) -> tuple[float, np.ndarray]:
 def _check(kind, widths: list[int], terms: list[list[Term]], seed: int = 0) -> bool:
     """Whether the traced terms reproduce the kind's residual and analytic Jacobian on a random
     row (so a kind whose arithmetic the tracer misread is never fused)."""
-    rng = np.random.default_rng(seed)
+    # generic values without numpy.random (its import is ~35 ms of every compile's process):
+    # fractional parts of multiples of the golden ratio in [0.5, 1.5), signs mixed
     W = sum(widths)
-    a = rng.uniform(0.5, 1.5, W) * rng.choice([-1.0, 1.0], W)
+    k = np.arange(1, W + 1)
+    a = (0.5 + (k * 0.6180339887498949 + 0.1 * seed) % 1.0) * np.where(k % 3 == 2, -1.0, 1.0)
     cuts = np.cumsum([0, *widths])
     args = [a[None, cuts[i]:cuts[i + 1]].copy() for i in range(len(widths))]
     try:

@@ -200,9 +200,11 @@ def _used_slots(problem) -> frozenset[int]:
     (a repeated solve of the same problem must not pay it again)."""
     used = getattr(problem, "_used_slots", None)
     if used is None:
-        used = frozenset(np.unique(np.concatenate(
+        # a set, not np.unique: np.unique without return arrays imports numpy.ma (~30 ms of
+        # every `natsynth synthesize`)
+        used = frozenset(np.concatenate(
             [ix.ravel() for inst in problem.instances + problem.checks for ix in inst.index]
-            or [np.zeros(0, np.int64)])).tolist())
+            or [np.zeros(0, np.int64)]).tolist())
         try:
             problem._used_slots = used
         except AttributeError:  # a problem-like object without attributes: recompute each time

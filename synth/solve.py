@@ -92,7 +92,7 @@ def _squared_only(problem: Problem) -> list[int]:
     uses: dict[int, bool] = {}
     for inst in problem.instances + problem.checks:
         for a, ix in enumerate(inst.index):
-            for i in np.unique(ix[ix < problem.nx]):
+            for i in sorted(set(ix[ix < problem.nx].tolist())):  # not np.unique: it imports numpy.ma
                 if i >= problem.layout.n_q:
                     ok = isinstance(inst.kind, Distance) and a == 2
                     uses[int(i)] = uses.get(int(i), True) and ok

@@ -36,7 +36,10 @@ def _loaded(argv: list[str]) -> tuple[int, set[str]]:
 
 
 def _heavy(modules: set[str]) -> list[str]:
+    # numpy.ma / numpy.random: ~30 ms each, pulled in by np.unique without return arrays and by
+    # np.random in a compile; neither is needed to synthesise
     return sorted(m for m in modules if m.split(".")[0] in {"mujoco", "matplotlib", "scipy"}
+                  or m in {"numpy.ma", "numpy.random"}
                   or m.startswith(("synth.homotopy", "natsynth.pipeline", "natsynth.figures", "natsynth.checks")))
 
 
