@@ -523,7 +523,22 @@ def group_end_to_end(tab: Table, reps: int, quick: bool) -> None:
     tab.target("natsynth synthesize fourbar_path.toml ≤ 0.25 s wall", ts["median_s"], 0.25, "s")
 
 
-GROUPS = ["synthesis", "motion", "scaling", "sweep", "mujoco", "e2e"]
+def group_startup(tab: Table, reps: int, quick: bool) -> None:
+    """Where a short command's wall time goes (benchmarks/startup.py): import profiles and walls
+    with bytecode cached, as an installed package runs, plus the environment's own setting."""
+    if str(ROOT) not in sys.path:
+        sys.path.append(str(ROOT))
+    from benchmarks.startup import startup_rows
+
+    for r in startup_rows(max(5, reps), with_run=not quick):
+        target = r.pop("target_s", None)
+        row = tab.row(**r)
+        if target is not None:
+            tab.target(f"{row['case'].removeprefix('wall: ')} ≤ {target:g} s wall (bytecode cached)",
+                       row["time"]["median_s"] if row.get("time") else None, target, "s")
+
+
+GROUPS = ["synthesis", "motion", "scaling", "sweep", "mujoco", "e2e", "startup"]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -582,6 +597,8 @@ def main(argv: list[str] | None = None) -> int:
                 group_mujoco(tab, reps, a.quick)
             elif g == "e2e":
                 group_end_to_end(tab, reps, a.quick)
+            elif g == "startup":
+                group_startup(tab, reps, a.quick)
         except Exception as e:  # report and go on: one broken group must not hide the others
             tab.row(g, "(group failed)", status="error", note=f"{type(e).__name__}: {e}")
     print(f"\nload average at the end {os.getloadavg()} (start {machine['load_average']})")
