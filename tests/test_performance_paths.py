@@ -88,12 +88,12 @@ def test_batched_residuals_equal_single(name, p):
 
 
 def test_batched_residuals_chunked(monkeypatch):
-    import synth.problem as problem_module
+    import synth.batch as batch_module
 
     p = _spatial_model().compile()
     X = p.x0 + RNG.normal(scale=0.05, size=(5, p.nx))
     full = p.residuals(X)
-    monkeypatch.setattr(problem_module, "BATCH_ROWS", p.m * 2)  # 5 points > 2 m rows: per point
+    monkeypatch.setattr(batch_module, "BATCH_ROWS", p.m * 2)  # 5 points > 2 m rows: per point
     np.testing.assert_array_equal(p.residuals(X), full)
 
 
