@@ -273,9 +273,10 @@ class Model:
         return m
 
     def copy(self) -> Model:
-        import copy
-
-        return copy.deepcopy(self)
+        """An independent copy (what ``copy.deepcopy`` gives, without its memo and reduce
+        protocol: the motion strategy copies models a dozen times per synthesis, and the generic
+        deep copy was 7 % of it)."""
+        return _clone(self)
 
     def compile(self, include_functional: bool = True):
         """Lay out unknowns and constants and bind every constraint: a :class:`Problem`."""
@@ -527,3 +528,35 @@ def _at_pps(fields: dict[str, Any]) -> set[str]:
 
 
 __all__ = ["Model", "Entity", "DesignVariable", "ConstraintDecl", "BuildContext", "Instance"]
+
+
+#: what a model holds, copied attribute by attribute by :func:`_clone`
+_RECORDS = (Entity, DesignVariable, ConstraintDecl)
+_ATOMS = (str, int, float, bool, type(None), frozenset, np.floating, np.integer)
+
+
+def _clone(v: Any) -> Any:
+    """Deep copy of a model's contents: dicts, lists, tuples, arrays, numbers and strings are
+    rebuilt or shared (immutable) directly; anything else goes through ``copy.deepcopy``."""
+    if isinstance(v, _ATOMS):
+        return v
+    t = type(v)
+    if t is dict:
+        return {k: _clone(x) for k, x in v.items()}
+    if t is list:
+        return [_clone(x) for x in v]
+    if t is tuple:
+        return tuple(_clone(x) for x in v)
+    if t is np.ndarray:
+        return v.copy() if v.dtype != object else _deepcopy(v)
+    if t is Model or t in _RECORDS:
+        out = object.__new__(t)
+        out.__dict__.update({k: _clone(x) for k, x in v.__dict__.items()})
+        return out
+    return _deepcopy(v)
+
+
+def _deepcopy(v: Any) -> Any:
+    import copy
+
+    return copy.deepcopy(v)

@@ -58,6 +58,7 @@ class MotionProblem:
             raise SpecError("analysis.poses", f"poses = 'analysis' needs as many geometric equations "
                             f"as pose unknowns (one driver row added per precision point): "
                             f"{self.pa.m} equations, {self.nq} unknowns")
+        self.blocks = _PoseBlocks.of(self.pa, len(p.model.precision_points), self.nq)
         self.lower = p.lower[self.nq:]
         self.upper = p.upper[self.nq:]
         self.scale = max(float(np.abs(p.z(p.x0)).max()), 1.0)
@@ -79,48 +80,131 @@ class MotionProblem:
                  max_iter: int = 12) -> tuple[np.ndarray, bool]:
         """Poses for design ``b`` from ``q``: chord iterations with the factorised pose Jacobian
         ``lu`` of a nearby point if given (cheap: the step from there is small), Newton else."""
+        nq = self.nq
         x = np.concatenate([q, b])
         r = self.pa.residual(x)
         tol_abs = tol * self.scale**2
         if lu is not None:
             for _ in range(3 * max_iter):
-                if np.abs(r).max() <= tol_abs:
-                    return x[:self.nq], True
-                x[:self.nq] -= lu.solve(r)
+                r_max = np.abs(r).max()
+                if r_max <= tol_abs:
+                    return x[:nq], True
+                x[:nq] -= lu.solve(r)
                 r_new = self.pa.residual(x)
-                if not np.all(np.isfinite(r_new)) or np.abs(r_new).max() > 0.5 * np.abs(r).max():
+                if not np.isfinite(r_new).all() or np.abs(r_new).max() > 0.5 * r_max:
                     r = r_new
                     break                       # chord too slow or diverging: Newton
                 r = r_new
         for _ in range(max_iter):
-            if not np.all(np.isfinite(r)):
+            if not np.isfinite(r).all():
                 break
             if np.abs(r).max() <= tol_abs:
-                return x[:self.nq], True
-            import scipy.sparse.linalg as spla  # deferred: costly import, used only here
-
-            dq = spla.spsolve(self.pa.jacobian(x)[:, :self.nq].tocsc(), -r)
-            if not np.all(np.isfinite(dq)):
+                return x[:nq], True
+            dq = -self._pose_lu(x)[0].solve(r)
+            if not np.isfinite(dq).all():
                 break
-            x[:self.nq] += dq
+            x[:nq] += dq
             r = self.pa.residual(x)
-        return x[:self.nq], False
+        return x[:nq], False
 
     def residual(self, q: np.ndarray, b: np.ndarray) -> np.ndarray:
         return self.pf.residual(np.concatenate([q, b]))
 
-    def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
-        """F, G = dF/db, dq/db and the factorised pose Jacobian (SuperLU) at exact poses ``q``."""
-        x = np.concatenate([q, b])
-        F = self.pf.residual(x)
-        A = self.pa.jacobian(x).tocsc()
-        Fj = self.pf.jacobian(x).tocsc()
+    def _pose_lu(self, x: np.ndarray) -> tuple[Any, np.ndarray]:
+        """The factorised pose Jacobian A_q at ``x`` and dq/db = −A_q⁻¹ A_b.
+
+        The pose equations of one precision point touch only its own poses, so A_q is block
+        diagonal: per-point dense blocks, inverted in one batched call, replace a sparse matrix,
+        its column slices and SuperLU (whose overhead, not arithmetic, was most of a motion-valid
+        synthesis). A system without that structure keeps the sparse LU."""
+        nq, bl = self.nq, self.blocks
+        if bl is not None:
+            Q, B = bl.split(self.pa.jacobian_values(x))
+            lu = _BlockLU(Q, bl)
+            with np.errstate(all="ignore"):
+                dq_db = -(lu.inv @ B).reshape(nq, bl.nd)
+            return lu, dq_db
         import scipy.sparse.linalg as spla  # deferred: costly import
 
-        lu = spla.splu(A[:, :self.nq])
-        dq_db = -lu.solve(A[:, self.nq:].toarray())
-        G = Fj[:, self.nq:].toarray() + Fj[:, :self.nq] @ dq_db
+        A = self.pa.jacobian(x).tocsc()
+        lu = spla.splu(A[:, :nq])
+        return lu, -lu.solve(A[:, nq:].toarray())
+
+    def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        """F, G = dF/db, dq/db and the factorised pose Jacobian at exact poses ``q``."""
+        nq = self.nq
+        x = np.concatenate([q, b])
+        F = self.pf.residual(x)
+        lu, dq_db = self._pose_lu(x)
+        Fj = self.pf.jacobian(x)
+        G = Fj[:, nq:].toarray() + Fj[:, :nq] @ dq_db
         return F, G, dq_db, lu
+
+
+class _PoseBlocks:
+    """Where each nonzero of the pose Jacobian A (CSR order) goes in the dense per-precision-point
+    blocks ``Q (N, nb, nb)`` (the poses) and ``B (N, nb, nd)`` (the design), when A is square
+    block-diagonal in the poses: each pose equation touches one precision point's qⁱ (and b),
+    nb equations per point. Else :meth:`of` returns None (the caller uses sparse LU)."""
+
+    def __init__(self, N: int, nb: int, nd: int, rows: np.ndarray, kq: np.ndarray, tq: np.ndarray,
+                 kb: np.ndarray, tb: np.ndarray) -> None:
+        self.N, self.nb, self.nd = N, nb, nd
+        self.rows = rows                # (N, nb) residual row of each block row
+        self.kq, self.tq = kq, tq       # CSR value k → flat position in Q
+        self.kb, self.tb = kb, tb       # CSR value k → flat position in B
+
+    @classmethod
+    def of(cls, pa: Problem, N: int, nq: int) -> _PoseBlocks | None:
+        if N == 0 or nq == 0 or nq % N or pa.m != nq:
+            return None
+        nb, nd = nq // N, pa.nx - nq
+        J = pa.jacobian(pa.x0)
+        row = np.repeat(np.arange(pa.m), np.diff(J.indptr))
+        col = J.indices.astype(np.int64)
+        isq = col < nq
+        blk = np.full(pa.m, -1)
+        np.maximum.at(blk, row[isq], col[isq] // nb)
+        lo = np.full(pa.m, N)
+        np.minimum.at(lo, row[isq], col[isq] // nb)
+        if (blk < 0).any() or (lo != blk).any() or (np.bincount(blk, minlength=N) != nb).any():
+            return None
+        order = np.argsort(blk, kind="stable")
+        local = np.empty(pa.m, np.int64)
+        local[order] = np.arange(pa.m) % nb
+        rb, lr = blk[row], local[row]
+        kq, kb = np.flatnonzero(isq), np.flatnonzero(~isq)
+        tq = (rb[kq] * nb + lr[kq]) * nb + (col[kq] - rb[kq] * nb)
+        tb = (rb[kb] * nb + lr[kb]) * nd + (col[kb] - nq)
+        return cls(N, nb, nd, order.reshape(N, nb), kq, tq, kb, tb)
+
+    def split(self, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Q (N, nb, nb)`` and ``B (N, nb, nd)`` from the CSR values of A."""
+        Q = np.zeros(self.N * self.nb * self.nb)
+        Q[self.tq] = vals[self.kq]
+        B = np.zeros(self.N * self.nb * self.nd)
+        B[self.tb] = vals[self.kb]
+        return Q.reshape(self.N, self.nb, self.nb), B.reshape(self.N, self.nb, self.nd)
+
+
+class _BlockLU:
+    """The inverse of every pose block Qⁱ (batched LAPACK): ``solve(r)`` answers A_q⁻¹ r for the
+    stacked residual r, as the factorised pose Jacobian of a chord iteration."""
+
+    __slots__ = ("inv", "blocks")
+
+    def __init__(self, Q: np.ndarray, blocks: _PoseBlocks) -> None:
+        self.blocks = blocks
+        with np.errstate(all="ignore"):
+            try:
+                self.inv = np.linalg.inv(Q)
+            except np.linalg.LinAlgError:   # singular block: no step (the callers test for nan)
+                self.inv = np.full_like(Q, np.nan)
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        bl = self.blocks
+        rb = r[bl.rows]                                   # (N, nb)
+        return (self.inv @ rb[:, :, None]).reshape(-1)
 
 
 def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, trace: Any, *,

@@ -1,0 +1,160 @@
+"""The motion strategy's answers, pinned while it is made faster (issue 12, item 5).
+
+The expected values were recorded from commit eab8d4d (main's HEAD when the dense block pose
+solves, the single binding per solve and the model copy without ``copy.deepcopy`` went in), by
+``synthesize_on_motion(load_spec(example), **options)`` on that code: designs, total and
+per-stage Gauss-Newton iterations, status, acceptance and the motion check's verdict.
+
+Designs agree to 1e-8 of the design's norm, not to the last bit: a motion-valid synthesis stops
+when ΦᵀΦ falls by less than 1e-3 in an iteration (``rtol``), so its design is a point on the
+Gauss-Newton path and carries the rounding of every step. Measured on eab8d4d itself, the same
+code with ``NATSYNTH_FUSE=0`` (the same arithmetic in another order) moves the five-link curve's
+design by 2.2e-9 of its norm (1.6e-9 m); the faster pose solves move it by 1.0e-9.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from synth.motion import synthesize_on_motion
+from synth.solvers.motion import MotionProblem
+from synth.spec import load_spec
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+RECORDED = {
+    'motion': ('five_link_motion.toml', {}, dict(
+        iterations=32, stages=[2, 32], status=2, accepted=True,
+        motion_ok=True, design={
+        'L1_6': 0.29697539292652964,
+        'L2_7': 0.29451631699001496,
+        'L3_8': 0.251960123969597,
+        'L4_9': 0.43457865988376976,
+        'L5_10': 0.4290925268052125,
+        'k6_x': -0.132487505042537,
+        'k6_y': -0.06632322551889361,
+        'k6_z': 0.31706871545349247,
+        'k7_x': -0.13691523147165222,
+        'k7_y': -0.09927540583803494,
+        'k7_z': 0.3503899447132212,
+        'k8_x': -0.13317552584477027,
+        'k8_y': -0.15343289444152808,
+        'k8_z': 0.0002357120976225588,
+        'k9_x': -0.059318193764554376,
+        'k9_y': 0.016726543600503217,
+        'k9_z': -0.12195145365523541,
+        'k10_x': -0.035109254171631764,
+        'k10_y': -0.03269400508974982,
+        'k10_z': -0.08739749897068665,
+        'b12': -0.082})),
+    'curve': ('five_link_curve.toml', {}, dict(
+        iterations=36, stages=[36], status=2, accepted=True,
+        motion_ok=True, design={
+        'L1_6': 0.3936508731339072,
+        'L2_7': 0.37906274373090343,
+        'L3_8': 0.32641110063131906,
+        'L4_9': 0.46305770572095817,
+        'L5_10': 0.45937350565870216,
+        'k6_x': -0.18726531508462413,
+        'k6_y': 0.0180037392557403,
+        'k6_z': 0.30143038135136363,
+        'k7_x': -0.17493608403860147,
+        'k7_y': 0.01964507548171677,
+        'k7_z': 0.3257667998907272,
+        'k8_x': -0.2067473197384065,
+        'k8_y': -0.09629277602764444,
+        'k8_z': -0.01766183823743843,
+        'k9_x': -0.10140608261872339,
+        'k9_y': 0.0629059527132547,
+        'k9_z': -0.09271410455002675,
+        'k10_x': -0.025907907357900214,
+        'k10_y': 0.009062400527742256,
+        'k10_z': -0.12455641121859846,
+        'b12': -0.082})),
+    'paper_kinematic': ('five_link_paper.toml', {'start': 'kinematic', 'check': True}, dict(
+        iterations=21, stages=[21], status=1, accepted=False,
+        motion_ok=False, design={
+        'L1_6': 0.4285895013199626,
+        'L2_7': 0.3773851877211944,
+        'L3_8': 0.5997249655614735,
+        'L4_9': 0.5310093289995358,
+        'L5_10': 0.5590908003636681,
+        'L6_11': 0.6021357898487973,
+        'L9_11': 0.14879030020295447,
+        'D6_12': 0.017753981931406836,
+        'D6_9': -0.08602214666773486,
+        'D9_12': -0.0027971841405614924,
+        'c7_1': 1.8931449776750215,
+        'c7_2': -2.712471522214602,
+        'c7_3': 1.5599835301143103,
+        'c8_1': 6.869029198740733,
+        'c8_2': -4.401014629138485,
+        'c8_3': 2.351929806495532,
+        'c10_1': 1.0339412177190674,
+        'c10_2': -1.6361951529561805,
+        'c10_3': 0.046471114855838075,
+        'L11_12': 0.082})),
+}
+
+
+@pytest.mark.parametrize("name", list(RECORDED))
+def test_motion_strategy_answers_unchanged(name):
+    spec, options, want = RECORDED[name]
+    sr = synthesize_on_motion(load_spec(EXAMPLES / spec), **options)
+    assert sr.iterations == want["iterations"]
+    assert [s["iterations"] for s in sr.strategy.stages] == want["stages"]
+    assert sr.status == want["status"] and sr.accepted == want["accepted"]
+    assert (None if sr.strategy.motion is None else bool(sr.strategy.motion.ok)) == want["motion_ok"]
+    assert list(sr.design) == list(want["design"])
+    got = np.array([sr.design[k] for k in want["design"]])
+    ref = np.array(list(want["design"].values()))
+    assert np.abs(got - ref).max() <= 1e-8 * np.linalg.norm(ref)
+
+
+def test_block_pose_solves_match_sparse_lu():
+    """The dense per-precision-point pose blocks give the linearisation (F, G, dq/db) and the
+    chord step of one sparse LU of the whole pose Jacobian."""
+    from synth.assembly import drive_values, kinematic_poses, reference_point
+
+    m = load_spec(EXAMPLES / "five_link_motion.toml")
+    p = m.compile()
+    travel = drive_values(m, p)
+    ref = reference_point(m, travel)
+    poses, _ = kinematic_poses(m, p.design_values(p.x0), p.coordinates(p.x0)[ref], travel, 0.02, travel[ref])
+    for e in m.entities.values():
+        if e.kind == "moving":
+            e.initial = {pp: np.asarray(poses[pp][e.name], float) for pp in m.precision_points}
+    mp = MotionProblem(m, travel)
+    assert mp.blocks is not None and mp.blocks.N == 3
+    x0 = mp.problem.x0
+    q, ok = mp.assemble(x0[:mp.nq], x0[mp.nq:])
+    assert ok
+    b = x0[mp.nq:]
+    F, G, dq_db, lu = mp.linearise(q, b)
+    sparse = object.__new__(MotionProblem)
+    sparse.__dict__.update(mp.__dict__, blocks=None)
+    F2, G2, dq_db2, lu2 = sparse.linearise(q, b)
+    assert np.array_equal(F, F2)
+    assert np.allclose(G, G2, rtol=1e-10, atol=1e-12 * np.abs(G2).max())
+    assert np.allclose(dq_db, dq_db2, rtol=1e-10, atol=1e-12 * np.abs(dq_db2).max())
+    r = mp.pa.residual(np.concatenate([q + 1e-3, b]))
+    assert np.allclose(lu.solve(r), lu2.solve(r), rtol=1e-10, atol=1e-14)
+
+
+def test_model_copy_is_independent():
+    m = load_spec(EXAMPLES / "five_link_motion.toml")
+    c = m.copy()
+    moving = next(e for e in c.entities.values() if e.kind == "moving")
+    pp = m.precision_points[0]
+    before = m.entities[moving.name].initial[pp].copy()
+    moving.initial[pp][:] += 1.0
+    next(iter(c.design.values())).value += 1.0
+    c.constraints[0].fields["__probe__"] = 1
+    c.meta.setdefault("analysis", {})["__probe__"] = 1
+    assert np.array_equal(m.entities[moving.name].initial[pp], before)
+    assert next(iter(m.design.values())).value != next(iter(c.design.values())).value
+    assert "__probe__" not in m.constraints[0].fields and "__probe__" not in m.meta.get("analysis", {})
+    assert c.precision_points == m.precision_points and c.precision_points is not m.precision_points
