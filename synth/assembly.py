@@ -29,6 +29,7 @@ from .model import Entity, Model
 from .problem import Problem
 from .solve import solve
 from .solvers.common import normal_step
+from .solvers.reuse import compile_model
 
 Coords = dict[str, list[float]]
 
@@ -191,7 +192,7 @@ def assemble(model: Model, design: dict[str, float], travel: dict[str, float],
              max_iter: int = 20) -> tuple[dict[str, Coords], bool]:
     """Newton-Raphson for all precision points together (block-diagonal sparse system): the
     configurations of ``design`` at each precision point's travel nearest to ``seeds``."""
-    p = _frozen_model(model, design, travel, seeds).compile()
+    p = compile_model(_frozen_model(model, design, travel, seeds))
     x = p.x0.copy()
     scale = max(float(np.abs(p.z(x)).max()), 1.0)
     ok = False

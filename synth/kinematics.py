@@ -118,7 +118,10 @@ class Analysis:
         m.design_variable(DRIVE, v0, fixed=True)
         add_drive_row(m, model, design, pose, drive, DRIVE)
         self.model = m
-        self.problem = m.compile()
+        # one configuration's structure recurs with every design and drive: reuse its set-up
+        from .solvers.reuse import compile_model
+
+        self.problem = compile_model(m)
         self._slot = self.problem.layout.design_index[DRIVE] - self.problem.nx
         self.q0 = self.problem.x0.copy()
         self.scale = max(float(np.abs(self.problem.z(self.q0)).max()), 1e-12)

@@ -33,6 +33,7 @@ from .errors import SpecError
 from .model import Model
 from .result import SynthesisResult
 from .solvers.motion import solve_on_motion
+from .solvers.reuse import compile_model
 
 METHOD = "motion"
 
@@ -98,7 +99,7 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
     pose_mode = cfg.get("poses", "unknowns") if poses is None else poses
     baseline = model
     work = model.copy()
-    problem = work.compile()
+    problem = compile_model(work)
     travel = drive_values(work, problem)
     reference = reference_point(work, travel)
     design = problem.design_values(problem.x0)

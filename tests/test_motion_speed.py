@@ -158,3 +158,29 @@ def test_model_copy_is_independent():
     assert next(iter(m.design.values())).value != next(iter(c.design.values())).value
     assert "__probe__" not in m.constraints[0].fields and "__probe__" not in m.meta.get("analysis", {})
     assert c.precision_points == m.precision_points and c.precision_points is not m.precision_points
+
+
+def test_reused_setup_gives_a_fresh_compile_bit_for_bit():
+    """compile_model on a second model of the same structure (other design values and poses)
+    takes the first one's set-up and evaluates exactly as that model's own compile."""
+    from synth.solvers.reuse import compile_model
+
+    m1 = load_spec(EXAMPLES / "five_link_motion.toml")
+    m2 = m1.copy()
+    for v in m2.design.values():
+        v.value *= 1.01
+    for e in m2.entities.values():
+        for pp in e.initial:
+            e.initial[pp] = e.initial[pp] + 1e-3
+    p1 = compile_model(m1)
+    p2, fresh = compile_model(m2), m2.compile()
+    assert p2.kernel is p1.kernel                   # the set-up is shared, not rebuilt
+    assert p2.model is m2 and np.array_equal(p2.x0, fresh.x0) and np.array_equal(p2.consts, fresh.consts)
+    assert not np.array_equal(p2.consts, p1.consts)
+    x = fresh.x0 * (1 + 1e-4)
+    assert np.array_equal(p2.residual(x), fresh.residual(x))
+    assert np.array_equal(p2.jacobian(x).toarray(), fresh.jacobian(x).toarray())
+    assert p2.design_values(x) == fresh.design_values(x) and p2.cost(x) == fresh.cost(x)
+    m3 = m1.copy()
+    m3.constraints[0].weight = 2.0                  # another structure: its own set-up
+    assert compile_model(m3).kernel is not p1.kernel

@@ -9,6 +9,7 @@ functional rows F(q(b), b) with the implicit derivative G = F_b − F_q A_q⁻¹
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, replace
 from typing import Any
 
@@ -20,11 +21,15 @@ from ..outcome import assess
 from ..problem import Problem
 from ..result import STOP_OF_STATUS, RankReport, SynthesisResult
 from .common import Trace
+from .reuse import compile_model, problem_of
 
 
 def _drive_rows(model: Model, travel: dict[str, float]) -> Model:
     """The model with one driver row per precision point (wheel-centre height = its travel)."""
-    m = model.copy()
+    # a shallow copy with its own constraint list: only the driver row is added, nothing else of
+    # the model changes (a deep copy cost more than the rest of the set-up)
+    m = copy.copy(model)
+    m.constraints = list(model.constraints)
     drive = m.meta["drive"]
     m.add("coordinate", label="__drive__", point=drive["point"], axis=drive.get("axis", "z"),
           value={p: float(travel[p]) for p in m.precision_points})
@@ -44,7 +49,7 @@ class MotionProblem:
 
     def __init__(self, model: Model, travel: dict[str, float]) -> None:
         self.model = model
-        self.problem = _drive_rows(model, travel).compile()
+        self.problem = compile_model(_drive_rows(model, travel))
         p = self.problem
         self.nq = p.layout.n_q
         a_inst, f_inst = [], []
@@ -52,8 +57,8 @@ class MotionProblem:
             functional = not inst.kind.per_configuration or inst.kind.invariant_along_motion
             (f_inst if functional else a_inst).append(inst)
         # two problems on the same layout: the pose equations (Newton) and the residual rows
-        self.pa = Problem(p.layout, a_inst, [])
-        self.pf = Problem(p.layout, f_inst, [])
+        self.pa = problem_of(p.layout, a_inst, [])
+        self.pf = problem_of(p.layout, f_inst, [])
         if self.pa.m != self.nq:
             raise SpecError("analysis.poses", f"poses = 'analysis' needs as many geometric equations "
                             f"as pose unknowns (one driver row added per precision point): "
@@ -73,7 +78,7 @@ class MotionProblem:
         out.__dict__.update(self.__dict__)
         f_inst = [replace(inst, weight=inst.weight * factor) if inst.kind.name == "anchor" else inst
                   for inst in self.pf.instances]
-        out.pf = Problem(self.problem.layout, f_inst, [])
+        out.pf = problem_of(self.problem.layout, f_inst, [])
         return out
 
     def assemble(self, q: np.ndarray, b: np.ndarray, lu: Any = None, tol: float = 1e-12,
@@ -268,7 +273,7 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
     the simultaneous solvers)."""
 
     mp = MotionProblem(model, travel)
-    orig = model.compile()
+    orig = compile_model(model)
     x = orig.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     nq = mp.nq
     q, b = x[:nq], np.clip(x[nq:], mp.lower, mp.upper)

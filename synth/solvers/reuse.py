@@ -1,0 +1,91 @@
+"""Compiled problems reused across models of one structure (issue 12: compile once and reuse).
+
+The motion strategy compiles the same few structures over and over — the analysis of one
+configuration, the assembly of all precision points, the pose and residual rows of the reduced
+method — each time with other design values, poses or weights. Binding a model's constraints to
+its layout is cheap; what costs is :class:`synth.problem.Problem`'s set-up (groups, fused kernel,
+CSR pattern: ~20 ms for the five-link), and that depends only on the structure: the kinds and
+their parameters, the index of every argument into ``z``, the weights and the sizes of ``x``
+and of the constants. When a binding has the structure of one already set up, the new problem
+takes that set-up and only its own values (``x0``, bounds, constants, layout, model, instances):
+the same numbers as a fresh compile, bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+
+from ..constraints.base import Instance
+from ..layout import Layout
+from ..model import Model
+from ..problem import Problem
+
+#: structures kept (least recently used dropped): a motion-valid synthesis uses about ten
+MAX_KEPT = 64
+_KEPT: OrderedDict[bytes, dict[str, Any]] = OrderedDict()
+
+#: what a problem holds of its own: the values of this model, not the structure's
+_OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "x_names", "consts")
+
+
+class _Bound(Problem):
+    """The binding :meth:`Problem.from_model` makes, without the set-up (see :func:`compile_model`)."""
+
+    def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance],
+                 fuse: bool | None = None) -> None:
+        self.layout, self.instances, self.checks, self.fuse_arg = layout, instances, checks, fuse
+
+
+def _key(layout: Layout, instances: list[Instance], checks: list[Instance], fuse: bool | None) -> bytes:
+    """Everything the set-up of :class:`Problem` reads besides values: kinds and parameters (as
+    the grouping keys them), argument indices, weights, the sizes of x and the constants."""
+    import os
+
+    h = hashlib.blake2b(digest_size=20)
+    fused = os.environ.get("NATSYNTH_FUSE", "1") != "0" if fuse is None else bool(fuse)
+    h.update(repr((fused, layout.nx, len(layout.consts), len(instances), len(checks))).encode())
+    for group in (instances, checks):
+        for inst in group:
+            kind = inst.kind
+            h.update(f"{type(kind).__module__}.{type(kind).__qualname__}:"
+                     f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}|{inst.weight!r}|"
+                     f"{len(inst.index)}".encode())
+            for ix in inst.index:
+                h.update(repr(ix.shape).encode())
+                h.update(np.ascontiguousarray(ix).tobytes())
+        h.update(b"/")
+    return h.digest()
+
+
+def problem_of(layout: Layout, instances: list[Instance], checks: list[Instance],
+               fuse: bool | None = None) -> Problem:
+    """``Problem(layout, instances, checks)``, with the set-up of an earlier problem of the same
+    structure when there is one."""
+    key = _key(layout, instances, checks, fuse)
+    shared = _KEPT.get(key)
+    if shared is None:
+        p = Problem(layout, instances, checks, fuse=fuse)
+        # the set-up as it is right after construction (lazy structure is built per problem)
+        _KEPT[key] = {k: v for k, v in p.__dict__.items() if k not in _OWN}
+        if len(_KEPT) > MAX_KEPT:
+            _KEPT.popitem(last=False)
+        return p
+    _KEPT.move_to_end(key)
+    p = object.__new__(Problem)
+    p.__dict__.update(shared)
+    p.layout, p.model, p.instances, p.checks = layout, layout.model, instances, checks
+    p.x0 = layout.x0.copy()
+    p.lower, p.upper, p.x_names = layout.lower, layout.upper, layout.x_names
+    p.consts = np.array(layout.consts)
+    return p
+
+
+def compile_model(model: Model, include_functional: bool = True) -> Problem:
+    """``model.compile(include_functional)``, reusing the set-up of an earlier problem of the
+    same structure (:func:`problem_of`)."""
+    b = _Bound.from_model(model, include_functional=include_functional)
+    return problem_of(b.layout, b.instances, b.checks, b.fuse_arg)
