@@ -23,6 +23,14 @@ from ..result import STOP_OF_STATUS, RankReport, SynthesisResult
 from .common import Trace
 from .reuse import compile_model, problem_of
 
+#: the residual rows' Jacobian is assembled dense up to this many entries (the five-link with
+#: three precision points has 3,850 and gains 1 ms per linearisation; with 21, 93,000, and dense
+#: costs 4× the sparse product)
+DENSE_F = 20_000
+
+#: the label of the driver rows :func:`_drive_rows` adds
+DRIVE_LABEL = "__drive__"
+
 
 def _drive_rows(model: Model, travel: dict[str, float]) -> Model:
     """The model with one driver row per precision point (wheel-centre height = its travel)."""
@@ -31,7 +39,7 @@ def _drive_rows(model: Model, travel: dict[str, float]) -> Model:
     m = copy.copy(model)
     m.constraints = list(model.constraints)
     drive = m.meta["drive"]
-    m.add("coordinate", label="__drive__", point=drive["point"], axis=drive.get("axis", "z"),
+    m.add("coordinate", label=DRIVE_LABEL, point=drive["point"], axis=drive.get("axis", "z"),
           value={p: float(travel[p]) for p in m.precision_points})
     return m
 
@@ -63,10 +71,20 @@ class MotionProblem:
             raise SpecError("analysis.poses", f"poses = 'analysis' needs as many geometric equations "
                             f"as pose unknowns (one driver row added per precision point): "
                             f"{self.pa.m} equations, {self.nq} unknowns")
+        self._last_F: tuple[bytes, np.ndarray] | None = None
+        self._last_lin: tuple[bytes, tuple] | None = None
         self.blocks = _PoseBlocks.of(self.pa, len(p.model.precision_points), self.nq)
         self.lower = p.lower[self.nq:]
         self.upper = p.upper[self.nq:]
         self.scale = max(float(np.abs(p.z(p.x0)).max()), 1.0)
+
+    def original(self) -> Problem:
+        """The model's own problem (all its rows, no driver rows) on the same binding: what
+        ``model.compile()`` gives, with the driver rows' constants left unused at the end of z."""
+        layout = copy.copy(self.problem.layout)
+        layout.model = self.model
+        return problem_of(layout, [inst for inst in self.problem.instances if inst.label != DRIVE_LABEL],
+                          self.problem.checks)
 
     def with_anchor_weights(self, factor: float) -> MotionProblem:
         """The same problem with every ``anchor`` row's weight × ``factor`` (the polish stage).
@@ -79,6 +97,7 @@ class MotionProblem:
         f_inst = [replace(inst, weight=inst.weight * factor) if inst.kind.name == "anchor" else inst
                   for inst in self.pf.instances]
         out.pf = problem_of(self.problem.layout, f_inst, [])
+        out._last_F = out._last_lin = None       # those were of the other residual rows
         return out
 
     def assemble(self, q: np.ndarray, b: np.ndarray, lu: Any = None, tol: float = 1e-12,
@@ -113,7 +132,11 @@ class MotionProblem:
         return x[:nq], False
 
     def residual(self, q: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return self.pf.residual(np.concatenate([q, b]))
+        """F(q, b); the last one is kept, for :meth:`linearise` at the accepted trial point."""
+        x = np.concatenate([q, b])
+        F = self.pf.residual(x)
+        self._last_F = (x.tobytes(), F)
+        return F
 
     def _pose_lu(self, x: np.ndarray) -> tuple[Any, np.ndarray]:
         """The factorised pose Jacobian A_q at ``x`` and dq/db = −A_q⁻¹ A_b.
@@ -136,13 +159,24 @@ class MotionProblem:
         return lu, -lu.solve(A[:, nq:].toarray())
 
     def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
-        """F, G = dF/db, dq/db and the factorised pose Jacobian at exact poses ``q``."""
+        """F, G = dF/db, dq/db and the factorised pose Jacobian at exact poses ``q``.
+
+        The line search has just evaluated F at the point it accepts, and the rank report asks
+        for the linearisation Gauss-Newton ended on: both are kept (same point, same numbers)."""
         nq = self.nq
         x = np.concatenate([q, b])
-        F = self.pf.residual(x)
+        key = x.tobytes()
+        if self._last_lin is not None and self._last_lin[0] == key:
+            return self._last_lin[1]
+        F = self._last_F[1] if self._last_F is not None and self._last_F[0] == key else self.pf.residual(x)
         lu, dq_db = self._pose_lu(x)
-        Fj = self.pf.jacobian(x)
-        G = Fj[:, nq:].toarray() + Fj[:, :nq] @ dq_db
+        if self.pf.m * self.pf.nx <= DENSE_F:   # small: sparse column slices cost more
+            Fd = self.pf.jacobian_dense(x)
+            G = Fd[:, nq:] + Fd[:, :nq] @ dq_db
+        else:
+            Fj = self.pf.jacobian(x)
+            G = Fj[:, nq:].toarray() + Fj[:, :nq] @ dq_db
+        self._last_lin = (key, (F, G, dq_db, lu))
         return F, G, dq_db, lu
 
 
@@ -273,7 +307,7 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
     the simultaneous solvers)."""
 
     mp = MotionProblem(model, travel)
-    orig = compile_model(model)
+    orig = mp.original()
     x = orig.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     nq = mp.nq
     q, b = x[:nq], np.clip(x[nq:], mp.lower, mp.upper)
