@@ -112,8 +112,10 @@ def configuration_constraints(model: Model) -> list:
 
 def analysis(model: Model, design: dict[str, float], pose: Coords) -> Analysis:
     """:class:`synth.kinematics.Analysis` of ``model`` (drive from ``[drive]``) at ``design``."""
-    m = model.copy()
-    m.constraints = configuration_constraints(m)
+    # Analysis builds its own model from this one and only reads it: a shallow copy with the
+    # configuration's constraints will do
+    m = copy.copy(model)
+    m.constraints = configuration_constraints(model)
     return Analysis(m, design, pose, Drive.from_meta(model.meta["drive"]))
 
 
