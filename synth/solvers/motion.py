@@ -124,7 +124,7 @@ class MotionProblem:
                 break
             if np.abs(r).max() <= tol_abs:
                 return x[:nq], True
-            dq = -self._pose_lu(x)[0].solve(r)
+            dq = -self._pose_lu(x, design=False)[0].solve(r)
             if not np.isfinite(dq).all():
                 break
             x[:nq] += dq
@@ -138,7 +138,7 @@ class MotionProblem:
         self._last_F = (x.tobytes(), F)
         return F
 
-    def _pose_lu(self, x: np.ndarray) -> tuple[Any, np.ndarray]:
+    def _pose_lu(self, x: np.ndarray, design: bool = True) -> tuple[Any, np.ndarray | None]:
         """The factorised pose Jacobian A_q at ``x`` and dq/db = −A_q⁻¹ A_b.
 
         The pose equations of one precision point touch only its own poses, so A_q is block
@@ -149,6 +149,8 @@ class MotionProblem:
         if bl is not None:
             Q, B = bl.split(self.pa.jacobian_values(x))
             lu = _BlockLU(Q, bl)
+            if not design:                      # a Newton step of the assembly needs no dq/db
+                return lu, None
             with np.errstate(all="ignore"):
                 dq_db = -(lu.inv @ B).reshape(nq, bl.nd)
             return lu, dq_db
@@ -156,7 +158,7 @@ class MotionProblem:
 
         A = self.pa.jacobian(x).tocsc()
         lu = spla.splu(A[:, :nq])
-        return lu, -lu.solve(A[:, nq:].toarray())
+        return lu, -lu.solve(A[:, nq:].toarray()) if design else None
 
     def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
         """F, G = dF/db, dq/db and the factorised pose Jacobian at exact poses ``q``.
@@ -381,7 +383,11 @@ def _newton_step(H: np.ndarray, g: np.ndarray, lo: np.ndarray,
         return None, 0.0
     L = np.tril(c)
     # in u = dΔ: uᵀLLᵀu + 2(g/d)ᵀu = ‖Lᵀu + L⁻¹(g/d)‖² − const
-    u = lsq_linear(L.T, -solve_triangular(L, g_a / d, lower=True),
-                   bounds=(lo[act] * d, hi[act] * d), method="bvls").x
+    A, rhs, lb, ub = L.T, -solve_triangular(L, g_a / d, lower=True), lo[act] * d, hi[act] * d
+    # lsq_linear returns the unbounded least-squares solution (lstsq, rcond=-1) as it is when
+    # that lies within the bounds: the usual case, taken here without its checks and set-up
+    u = np.linalg.lstsq(A, rhs, rcond=-1)[0] if np.all(lb < ub) else None
+    if u is None or not np.all((u >= lb) & (u <= ub)):
+        u = lsq_linear(A, rhs, bounds=(lb, ub), method="bvls").x
     step[act] = u / d
     return step, float(-(2.0 * g @ step + step @ H @ step))
