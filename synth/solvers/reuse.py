@@ -14,6 +14,7 @@ the same numbers as a fresh compile, bit for bit.
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 from typing import Any
 
@@ -26,7 +27,11 @@ from ..problem import Problem
 
 #: structures kept (least recently used dropped): a motion-valid synthesis uses about ten
 MAX_KEPT = 64
+#: larger problems are not kept (their set-up is a small part of their solve, and 64 of them
+#: would hold a lot of memory)
+MAX_KEPT_ROWS = 20_000
 _KEPT: OrderedDict[bytes, dict[str, Any]] = OrderedDict()
+_LOCK = threading.Lock()     # sweeps and Monte-Carlo runs may synthesise from several threads
 
 #: what a problem holds of its own: the values of this model, not the structure's
 _OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "x_names", "consts")
@@ -66,15 +71,19 @@ def problem_of(layout: Layout, instances: list[Instance], checks: list[Instance]
     """``Problem(layout, instances, checks)``, with the set-up of an earlier problem of the same
     structure when there is one."""
     key = _key(layout, instances, checks, fuse)
-    shared = _KEPT.get(key)
+    with _LOCK:
+        shared = _KEPT.get(key)
+        if shared is not None:
+            _KEPT.move_to_end(key)
     if shared is None:
         p = Problem(layout, instances, checks, fuse=fuse)
-        # the set-up as it is right after construction (lazy structure is built per problem)
-        _KEPT[key] = {k: v for k, v in p.__dict__.items() if k not in _OWN}
-        if len(_KEPT) > MAX_KEPT:
-            _KEPT.popitem(last=False)
+        if p.m <= MAX_KEPT_ROWS:
+            # the set-up as it is right after construction (lazy structure is built per problem)
+            with _LOCK:
+                _KEPT[key] = {k: v for k, v in p.__dict__.items() if k not in _OWN}
+                if len(_KEPT) > MAX_KEPT:
+                    _KEPT.popitem(last=False)
         return p
-    _KEPT.move_to_end(key)
     p = object.__new__(Problem)
     p.__dict__.update(shared)
     p.layout, p.model, p.instances, p.checks = layout, layout.model, instances, checks
