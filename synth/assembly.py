@@ -29,6 +29,7 @@ from .model import Entity, Model
 from .problem import Problem
 from .solve import solve
 from .solvers.common import normal_step
+from .solvers.reuse import compile_model
 
 Coords = dict[str, list[float]]
 
@@ -111,8 +112,10 @@ def configuration_constraints(model: Model) -> list:
 
 def analysis(model: Model, design: dict[str, float], pose: Coords) -> Analysis:
     """:class:`synth.kinematics.Analysis` of ``model`` (drive from ``[drive]``) at ``design``."""
-    m = model.copy()
-    m.constraints = configuration_constraints(m)
+    # Analysis builds its own model from this one and only reads it: a shallow copy with the
+    # configuration's constraints will do
+    m = copy.copy(model)
+    m.constraints = configuration_constraints(model)
     return Analysis(m, design, pose, Drive.from_meta(model.meta["drive"]))
 
 
@@ -191,7 +194,7 @@ def assemble(model: Model, design: dict[str, float], travel: dict[str, float],
              max_iter: int = 20) -> tuple[dict[str, Coords], bool]:
     """Newton-Raphson for all precision points together (block-diagonal sparse system): the
     configurations of ``design`` at each precision point's travel nearest to ``seeds``."""
-    p = _frozen_model(model, design, travel, seeds).compile()
+    p = compile_model(_frozen_model(model, design, travel, seeds))
     x = p.x0.copy()
     scale = max(float(np.abs(p.z(x)).max()), 1.0)
     ok = False

@@ -87,6 +87,7 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
     from .continuation import continuation_stages, restrict
     from .solve import solve
     from .solvers.motion import solve_on_motion
+    from .solvers.reuse import compile_model
     from .spec import solver_options
 
     t0 = time.perf_counter()
@@ -103,7 +104,7 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
     pose_mode = cfg.get("poses", "unknowns") if poses is None else poses
     baseline = model
     work = model.copy()
-    problem = work.compile()
+    problem = compile_model(work)
     travel = drive_values(work, problem)
     reference = reference_point(work, travel)
     design = problem.design_values(problem.x0)

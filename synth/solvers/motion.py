@@ -9,6 +9,7 @@ functional rows F(q(b), b) with the implicit derivative G = F_b − F_q A_q⁻¹
 
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, replace
 from typing import Any
 
@@ -20,13 +21,25 @@ from ..outcome import assess
 from ..problem import Problem
 from ..result import STOP_OF_STATUS, RankReport, SynthesisResult
 from .common import Trace
+from .reuse import compile_model, problem_of
+
+#: the residual rows' Jacobian is assembled dense up to this many entries (the five-link with
+#: three precision points has 3,850 and gains 1 ms per linearisation; with 21, 93,000, and dense
+#: costs 4× the sparse product)
+DENSE_F = 20_000
+
+#: the label of the driver rows :func:`_drive_rows` adds
+DRIVE_LABEL = "__drive__"
 
 
 def _drive_rows(model: Model, travel: dict[str, float]) -> Model:
     """The model with one driver row per precision point (wheel-centre height = its travel)."""
-    m = model.copy()
+    # a shallow copy with its own constraint list: only the driver row is added, nothing else of
+    # the model changes (a deep copy cost more than the rest of the set-up)
+    m = copy.copy(model)
+    m.constraints = list(model.constraints)
     drive = m.meta["drive"]
-    m.add("coordinate", label="__drive__", point=drive["point"], axis=drive.get("axis", "z"),
+    m.add("coordinate", label=DRIVE_LABEL, point=drive["point"], axis=drive.get("axis", "z"),
           value={p: float(travel[p]) for p in m.precision_points})
     return m
 
@@ -44,7 +57,7 @@ class MotionProblem:
 
     def __init__(self, model: Model, travel: dict[str, float]) -> None:
         self.model = model
-        self.problem = _drive_rows(model, travel).compile()
+        self.problem = compile_model(_drive_rows(model, travel))
         p = self.problem
         self.nq = p.layout.n_q
         a_inst, f_inst = [], []
@@ -52,15 +65,26 @@ class MotionProblem:
             functional = not inst.kind.per_configuration or inst.kind.invariant_along_motion
             (f_inst if functional else a_inst).append(inst)
         # two problems on the same layout: the pose equations (Newton) and the residual rows
-        self.pa = Problem(p.layout, a_inst, [])
-        self.pf = Problem(p.layout, f_inst, [])
+        self.pa = problem_of(p.layout, a_inst, [])
+        self.pf = problem_of(p.layout, f_inst, [])
         if self.pa.m != self.nq:
             raise SpecError("analysis.poses", f"poses = 'analysis' needs as many geometric equations "
                             f"as pose unknowns (one driver row added per precision point): "
                             f"{self.pa.m} equations, {self.nq} unknowns")
+        self._last_F: tuple[bytes, np.ndarray] | None = None
+        self._last_lin: tuple[bytes, tuple] | None = None
+        self.blocks = _PoseBlocks.of(self.pa, len(p.model.precision_points), self.nq)
         self.lower = p.lower[self.nq:]
         self.upper = p.upper[self.nq:]
         self.scale = max(float(np.abs(p.z(p.x0)).max()), 1.0)
+
+    def original(self) -> Problem:
+        """The model's own problem (all its rows, no driver rows) on the same binding: what
+        ``model.compile()`` gives, with the driver rows' constants left unused at the end of z."""
+        layout = copy.copy(self.problem.layout)
+        layout.model = self.model
+        return problem_of(layout, [inst for inst in self.problem.instances if inst.label != DRIVE_LABEL],
+                          self.problem.checks)
 
     def with_anchor_weights(self, factor: float) -> MotionProblem:
         """The same problem with every ``anchor`` row's weight × ``factor`` (the polish stage).
@@ -72,55 +96,156 @@ class MotionProblem:
         out.__dict__.update(self.__dict__)
         f_inst = [replace(inst, weight=inst.weight * factor) if inst.kind.name == "anchor" else inst
                   for inst in self.pf.instances]
-        out.pf = Problem(self.problem.layout, f_inst, [])
+        out.pf = problem_of(self.problem.layout, f_inst, [])
+        out._last_F = out._last_lin = None       # those were of the other residual rows
         return out
 
     def assemble(self, q: np.ndarray, b: np.ndarray, lu: Any = None, tol: float = 1e-12,
                  max_iter: int = 12) -> tuple[np.ndarray, bool]:
         """Poses for design ``b`` from ``q``: chord iterations with the factorised pose Jacobian
         ``lu`` of a nearby point if given (cheap: the step from there is small), Newton else."""
+        nq = self.nq
         x = np.concatenate([q, b])
         r = self.pa.residual(x)
         tol_abs = tol * self.scale**2
         if lu is not None:
             for _ in range(3 * max_iter):
-                if np.abs(r).max() <= tol_abs:
-                    return x[:self.nq], True
-                x[:self.nq] -= lu.solve(r)
+                r_max = np.abs(r).max()
+                if r_max <= tol_abs:
+                    return x[:nq], True
+                x[:nq] -= lu.solve(r)
                 r_new = self.pa.residual(x)
-                if not np.all(np.isfinite(r_new)) or np.abs(r_new).max() > 0.5 * np.abs(r).max():
+                if not np.isfinite(r_new).all() or np.abs(r_new).max() > 0.5 * r_max:
                     r = r_new
                     break                       # chord too slow or diverging: Newton
                 r = r_new
         for _ in range(max_iter):
-            if not np.all(np.isfinite(r)):
+            if not np.isfinite(r).all():
                 break
             if np.abs(r).max() <= tol_abs:
-                return x[:self.nq], True
-            import scipy.sparse.linalg as spla  # deferred: costly import, used only here
-
-            dq = spla.spsolve(self.pa.jacobian(x)[:, :self.nq].tocsc(), -r)
-            if not np.all(np.isfinite(dq)):
+                return x[:nq], True
+            dq = -self._pose_lu(x, design=False)[0].solve(r)
+            if not np.isfinite(dq).all():
                 break
-            x[:self.nq] += dq
+            x[:nq] += dq
             r = self.pa.residual(x)
-        return x[:self.nq], False
+        return x[:nq], False
 
     def residual(self, q: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return self.pf.residual(np.concatenate([q, b]))
-
-    def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
-        """F, G = dF/db, dq/db and the factorised pose Jacobian (SuperLU) at exact poses ``q``."""
+        """F(q, b); the last one is kept, for :meth:`linearise` at the accepted trial point."""
         x = np.concatenate([q, b])
         F = self.pf.residual(x)
-        A = self.pa.jacobian(x).tocsc()
-        Fj = self.pf.jacobian(x).tocsc()
+        self._last_F = (x.tobytes(), F)
+        return F
+
+    def _pose_lu(self, x: np.ndarray, design: bool = True) -> tuple[Any, np.ndarray | None]:
+        """The factorised pose Jacobian A_q at ``x`` and dq/db = −A_q⁻¹ A_b.
+
+        The pose equations of one precision point touch only its own poses, so A_q is block
+        diagonal: per-point dense blocks, inverted in one batched call, replace a sparse matrix,
+        its column slices and SuperLU (whose overhead, not arithmetic, was most of a motion-valid
+        synthesis). A system without that structure keeps the sparse LU."""
+        nq, bl = self.nq, self.blocks
+        if bl is not None:
+            Q, B = bl.split(self.pa.jacobian_values(x))
+            lu = _BlockLU(Q, bl)
+            if not design:                      # a Newton step of the assembly needs no dq/db
+                return lu, None
+            with np.errstate(all="ignore"):
+                dq_db = -(lu.inv @ B).reshape(nq, bl.nd)
+            return lu, dq_db
         import scipy.sparse.linalg as spla  # deferred: costly import
 
-        lu = spla.splu(A[:, :self.nq])
-        dq_db = -lu.solve(A[:, self.nq:].toarray())
-        G = Fj[:, self.nq:].toarray() + Fj[:, :self.nq] @ dq_db
+        A = self.pa.jacobian(x).tocsc()
+        lu = spla.splu(A[:, :nq])
+        return lu, -lu.solve(A[:, nq:].toarray()) if design else None
+
+    def linearise(self, q: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Any]:
+        """F, G = dF/db, dq/db and the factorised pose Jacobian at exact poses ``q``.
+
+        The line search has just evaluated F at the point it accepts, and the rank report asks
+        for the linearisation Gauss-Newton ended on: both are kept (same point, same numbers)."""
+        nq = self.nq
+        x = np.concatenate([q, b])
+        key = x.tobytes()
+        if self._last_lin is not None and self._last_lin[0] == key:
+            return self._last_lin[1]
+        F = self._last_F[1] if self._last_F is not None and self._last_F[0] == key else self.pf.residual(x)
+        lu, dq_db = self._pose_lu(x)
+        if self.pf.m * self.pf.nx <= DENSE_F:   # small: sparse column slices cost more
+            Fd = self.pf.jacobian_dense(x)
+            G = Fd[:, nq:] + Fd[:, :nq] @ dq_db
+        else:
+            Fj = self.pf.jacobian(x)
+            G = Fj[:, nq:].toarray() + Fj[:, :nq] @ dq_db
+        self._last_lin = (key, (F, G, dq_db, lu))
         return F, G, dq_db, lu
+
+
+class _PoseBlocks:
+    """Where each nonzero of the pose Jacobian A (CSR order) goes in the dense per-precision-point
+    blocks ``Q (N, nb, nb)`` (the poses) and ``B (N, nb, nd)`` (the design), when A is square
+    block-diagonal in the poses: each pose equation touches one precision point's qⁱ (and b),
+    nb equations per point. Else :meth:`of` returns None (the caller uses sparse LU)."""
+
+    def __init__(self, N: int, nb: int, nd: int, rows: np.ndarray, kq: np.ndarray, tq: np.ndarray,
+                 kb: np.ndarray, tb: np.ndarray) -> None:
+        self.N, self.nb, self.nd = N, nb, nd
+        self.rows = rows                # (N, nb) residual row of each block row
+        self.kq, self.tq = kq, tq       # CSR value k → flat position in Q
+        self.kb, self.tb = kb, tb       # CSR value k → flat position in B
+
+    @classmethod
+    def of(cls, pa: Problem, N: int, nq: int) -> _PoseBlocks | None:
+        if N == 0 or nq == 0 or nq % N or pa.m != nq:
+            return None
+        nb, nd = nq // N, pa.nx - nq
+        J = pa.jacobian(pa.x0)
+        row = np.repeat(np.arange(pa.m), np.diff(J.indptr))
+        col = J.indices.astype(np.int64)
+        isq = col < nq
+        blk = np.full(pa.m, -1)
+        np.maximum.at(blk, row[isq], col[isq] // nb)
+        lo = np.full(pa.m, N)
+        np.minimum.at(lo, row[isq], col[isq] // nb)
+        if (blk < 0).any() or (lo != blk).any() or (np.bincount(blk, minlength=N) != nb).any():
+            return None
+        order = np.argsort(blk, kind="stable")
+        local = np.empty(pa.m, np.int64)
+        local[order] = np.arange(pa.m) % nb
+        rb, lr = blk[row], local[row]
+        kq, kb = np.flatnonzero(isq), np.flatnonzero(~isq)
+        tq = (rb[kq] * nb + lr[kq]) * nb + (col[kq] - rb[kq] * nb)
+        tb = (rb[kb] * nb + lr[kb]) * nd + (col[kb] - nq)
+        return cls(N, nb, nd, order.reshape(N, nb), kq, tq, kb, tb)
+
+    def split(self, vals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Q (N, nb, nb)`` and ``B (N, nb, nd)`` from the CSR values of A."""
+        Q = np.zeros(self.N * self.nb * self.nb)
+        Q[self.tq] = vals[self.kq]
+        B = np.zeros(self.N * self.nb * self.nd)
+        B[self.tb] = vals[self.kb]
+        return Q.reshape(self.N, self.nb, self.nb), B.reshape(self.N, self.nb, self.nd)
+
+
+class _BlockLU:
+    """The inverse of every pose block Qⁱ (batched LAPACK): ``solve(r)`` answers A_q⁻¹ r for the
+    stacked residual r, as the factorised pose Jacobian of a chord iteration."""
+
+    __slots__ = ("inv", "blocks")
+
+    def __init__(self, Q: np.ndarray, blocks: _PoseBlocks) -> None:
+        self.blocks = blocks
+        with np.errstate(all="ignore"):
+            try:
+                self.inv = np.linalg.inv(Q)
+            except np.linalg.LinAlgError:   # singular block: no step (the callers test for nan)
+                self.inv = np.full_like(Q, np.nan)
+
+    def solve(self, r: np.ndarray) -> np.ndarray:
+        bl = self.blocks
+        rb = r[bl.rows]                                   # (N, nb)
+        return (self.inv @ rb[:, :, None]).reshape(-1)
 
 
 def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, trace: Any, *,
@@ -184,7 +309,7 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
     the simultaneous solvers)."""
 
     mp = MotionProblem(model, travel)
-    orig = model.compile()
+    orig = mp.original()
     x = orig.x0.copy() if x0 is None else np.asarray(x0, float).copy()
     nq = mp.nq
     q, b = x[:nq], np.clip(x[nq:], mp.lower, mp.upper)
@@ -258,7 +383,11 @@ def _newton_step(H: np.ndarray, g: np.ndarray, lo: np.ndarray,
         return None, 0.0
     L = np.tril(c)
     # in u = dΔ: uᵀLLᵀu + 2(g/d)ᵀu = ‖Lᵀu + L⁻¹(g/d)‖² − const
-    u = lsq_linear(L.T, -solve_triangular(L, g_a / d, lower=True),
-                   bounds=(lo[act] * d, hi[act] * d), method="bvls").x
+    A, rhs, lb, ub = L.T, -solve_triangular(L, g_a / d, lower=True), lo[act] * d, hi[act] * d
+    # lsq_linear returns the unbounded least-squares solution (lstsq, rcond=-1) as it is when
+    # that lies within the bounds: the usual case, taken here without its checks and set-up
+    u = np.linalg.lstsq(A, rhs, rcond=-1)[0] if np.all(lb < ub) else None
+    if u is None or not np.all((u >= lb) & (u <= ub)):
+        u = lsq_linear(A, rhs, bounds=(lb, ub), method="bvls").x
     step[act] = u / d
     return step, float(-(2.0 * g @ step + step @ H @ step))
