@@ -137,8 +137,10 @@ def motion_check(model: Model, result: SynthesisResult, baseline: Model | None =
     """
     cfg = analysis_config(model)
     lay = SuspensionLayout.of(model)
+    from .solvers.reuse import compile_model  # the motion strategy's problems share their set-up
+
     baseline = baseline or model
-    problem = model.compile()
+    problem = compile_model(model)
     travel = drive_values(model, problem)
     reference = reference_point(model, travel)
     step = float(cfg.get("sweep_step", 0.005)) if step is None else step
@@ -223,7 +225,7 @@ def motion_check(model: Model, result: SynthesisResult, baseline: Model | None =
             problems.append(f"rods {pair[0]} and {pair[1]} come {clear * 1e3:.3g} mm close at "
                             f"travel {at_travel:.4g} (minimum {clear_min * 1e3:.3g} mm)")
     # knuckle hardpoint moves at the reference pose, against the baseline's reference pose
-    base = baseline.compile()
+    base = compile_model(baseline)
     base_pose = base.coordinates(base.x0)[reference] if reference in baseline.precision_points \
         else {}
     moves = {n: float(np.linalg.norm(np.subtract(poses[reference][n], base_pose[n])))
