@@ -239,7 +239,7 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
         from synth.motion import synthesize_on_motion
     except ImportError as e:
         tab.row("motion", "five-link motion-valid", status="not available", note=str(e))
-        tab.target("motion-valid five-link ≤ 0.5 s", None, 0.5, "s")
+        tab.target("motion-valid five-link ≤ 0.15 s (issue 12)", None, 0.15, "s")
         return
     from synth import load_spec
 
@@ -269,8 +269,8 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
                 extra=f"stages {len(st.stages)}, accepted {r.accepted}, motion ok {ok}; "
                       f"base = one plain solve (×<1: the extra work)")
         if first:
-            tab.target("motion-valid five-link (five_link_motion.toml) ≤ 0.5 s", t["median_s"],
-                       0.5, "s")
+            tab.target("motion-valid five-link (five_link_motion.toml) ≤ 0.15 s warm (issue 12)", t["median_s"],
+                       0.15, "s")
             first = False
 
 
