@@ -105,8 +105,7 @@ class Problem(BatchEvaluation):
         groups: dict[str, list[int]] = {}
         for i, inst in enumerate(self.instances):
             kind = inst.kind
-            key = f"{type(kind).__module__}.{type(kind).__qualname__}:" \
-                  f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}"
+            key = kind.key()
             groups.setdefault(key, []).append(i)
         self._groups = []
         self._fused: list[tuple[np.ndarray, list[slice], np.ndarray | None]] = []

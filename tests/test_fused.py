@@ -155,3 +155,14 @@ def test_solve_fused_equals_kinds(spec):
         return
     for k, v in rb.design.items():
         assert ra.design[k] == pytest.approx(v, rel=1e-8, abs=1e-10), k
+
+
+def test_kind_key_tells_parameters_apart_exactly():
+    """Grouping and the trace cache key a kind by its parameters exactly: two kinds whose array
+    parameter differs beyond repr's 8 digits are different kinds."""
+    a, b = KINDS["distance"](3), KINDS["distance"](3)
+    assert a.key() == b.key()
+    a.probe = np.array([0.1234567890123])
+    b.probe = np.array([0.1234567890124])
+    assert repr(a.probe) == repr(b.probe) and a.key() != b.key()
+    assert KINDS["coordinate"](3, axis=0).key() != KINDS["coordinate"](3, axis=1).key()

@@ -91,6 +91,12 @@ class ConstraintKind:
         self.dim = dim
         self.params = params
 
+    def key(self) -> str:
+        """What makes two instances of this kind compute the same thing: the class and every
+        parameter, exactly (an array by its bytes: its repr rounds to 8 digits). Instances with
+        one key are evaluated as one group, and the fused kernel traces each key once."""
+        return f"{type(self).__module__}.{type(self).__qualname__}:{_exact(vars(self))!r}"
+
     @property
     def hard(self) -> bool:
         """Rows that must vanish for a synthesis to be solved (every role but soft)."""
@@ -133,6 +139,17 @@ class ConstraintKind:
     def build(cls, fields: dict[str, Any], ctx: Any) -> tuple[ConstraintKind, list[np.ndarray]]:
         """Make the kind and its argument index arrays (each ``(R, size)``) from spec fields."""
         raise NotImplementedError
+
+
+def _exact(v: Any) -> Any:
+    """``v`` as nested tuples whose repr loses nothing (see :meth:`ConstraintKind.key`)."""
+    if isinstance(v, np.ndarray):
+        return ("ndarray", v.dtype.str, v.shape, v.tobytes().hex())
+    if isinstance(v, dict):
+        return tuple(sorted((str(k), _exact(x)) for k, x in v.items()))
+    if isinstance(v, (list, tuple)):
+        return tuple(_exact(x) for x in v)
+    return v
 
 
 @dataclass

@@ -56,9 +56,7 @@ def _key(layout: Layout, instances: list[Instance], checks: list[Instance], fuse
     for group in (instances, checks):
         for inst in group:
             kind = inst.kind
-            h.update(f"{type(kind).__module__}.{type(kind).__qualname__}:"
-                     f"{sorted(vars(kind).items(), key=lambda kv: kv[0])!r}|{inst.weight!r}|"
-                     f"{len(inst.index)}".encode())
+            h.update(f"{kind.key()}|{inst.weight!r}|{len(inst.index)}".encode())
             for ix in inst.index:
                 h.update(repr(ix.shape).encode())
                 h.update(np.ascontiguousarray(ix).tobytes())
