@@ -246,14 +246,19 @@ class FusedKernel:
             key = row.astype(np.int64) * nx + col
             o = np.argsort(key, kind="stable")  # values grouped by (row, unknown) entry
             key, term, k = key[o], term[o], k[o]
-            self.e_q = (k * self.nterms + term).astype(np.int64)
+            # int32 where it fits: these index arrays are most of the kernel's memory at 10,000
+            # precision points (several million Jacobian values)
+            idx = np.int32 if max(len(self.F) * self.nterms, key.size) < 2**31 - 1 else np.int64
+            self.e_q = (k * self.nterms + term).astype(idx)
             self.e_u = u[o]
             #: the factor each value differentiates (its f′ multiplies the value)
-            self.e_factor = np.stack(self.F)[k, term]
-            self.jac_key, self.e_entry = _runs(key)
-            self.e_dense = key  # each value's position in the flattened dense (m, nx) J
+            self.e_factor = None if self.polynomial else np.stack(self.F)[k, term].astype(idx)
+            self.jac_key, e_entry = _runs(key)
+            self.e_entry = e_entry.astype(idx)
+            self._e_dense = None  # each value's position in the flattened dense J, on first use
         else:
-            self.e_q = self.e_factor = self.e_entry = self.e_dense = np.zeros(0, np.int64)
+            self.e_q = self.e_entry = self._e_dense = np.zeros(0, np.int64)
+            self.e_factor = None
             self.e_u = np.zeros(0)
             self.jac_key = np.zeros(0, np.int64)
         self.jac_rows = self.jac_key // max(nx, 1)
@@ -272,7 +277,7 @@ class FusedKernel:
         key = (id(ids), T)
         off = self._offsets.get(key)
         if off is None:
-            off = (ids[:, None] * T + np.arange(T)).ravel()
+            off = (ids.astype(np.int64)[:, None] * T + np.arange(T)).ravel()  # int32 ids × T overflow
             if T <= 64:  # line searches and small batches: reuse; long sweeps: recompute
                 self._offsets[key] = off
         return _bincount(off, v.ravel(), minlength=n * T).reshape(n, T)
@@ -355,7 +360,9 @@ class FusedKernel:
     def jacobian_into(self, z: np.ndarray, size: int) -> np.ndarray:
         """The flattened dense J ``(size,)`` at one point (size ≥ m·nx; zeros off the fused
         entries), summed straight into place: one pass instead of summing then scattering."""
-        return _bincount(self.e_dense, self._values(z), minlength=size)
+        if self._e_dense is None:  # only small problems take the dense path
+            self._e_dense = self.jac_key[self.e_entry]
+        return _bincount(self._e_dense, self._values(z), minlength=size)
 
     def along(self, z: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """Φ(x + t·Δx) of the fused rows as a polynomial in t (``polynomial`` kernels only):
