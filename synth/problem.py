@@ -160,9 +160,9 @@ class Problem(BatchEvaluation):
     def _build_csr(self) -> None:
         """CSR structure of J, computed once: each call of :meth:`jacobian` only fills data.
 
-        Entries that land on the same (row, column) (an unknown named twice in one equation) are
-        summed, as the COO → CSR conversion would; ``_gather`` picks the kept Jacobian values in
-        CSR order when there are no such duplicates.
+        Entries that land on the same (row, column) (an unknown named twice in one equation) share
+        one CSR slot and are summed there, as the COO → CSR conversion would (``_slot``: the slot
+        of every kept value).
         """
         key = self._grows * max(self.nx, 1) + self._gcols
         uniq, slot = np.unique(key, return_inverse=True)
@@ -172,8 +172,6 @@ class Problem(BatchEvaluation):
                                            np.arange(self.m + 1)).astype(idx_dtype)
         self._slot = slot.ravel()
         kept = np.flatnonzero(self._gkeep)
-        self._duplicates = uniq.size != kept.size
-        self._gather = kept if self._duplicates else kept[np.argsort(self._slot, kind="stable")]
         self._build_scatter(kept)
         self._block_structure: BlockArrow | None | bool = False  # not built yet
         if self.kernel is not None:  # the kernel's (row, unknown) entries, as CSR slots
@@ -184,10 +182,11 @@ class Problem(BatchEvaluation):
     def _build_scatter(self, kept: np.ndarray) -> None:
         """Where each Jacobian block writes its values, in CSR data and in a dense (m, nx) array.
 
-        Without duplicate entries every value has one fixed destination, so a call of
-        :meth:`jacobian_values` / :meth:`jacobian_dense` writes each kind's blocks straight into
-        a buffer (broadcasting rows the kind did not repeat) instead of broadcasting, ravelling,
-        concatenating and gathering them: the same numbers, fewer array passes.
+        Every value has one fixed destination, so a call of :meth:`jacobian_values` /
+        :meth:`jacobian_dense` writes each unfused kind's blocks straight into a buffer
+        (broadcasting rows the kind did not repeat; values that share a (row, unknown) are summed
+        by ``np.add.at``, see :meth:`_rest_blocks_duplicate`) and the fused kernel's entries by
+        their slots (``_kernel_slot``).
         Entries on constants (columns ≥ nx) go to one spare slot at the end of the buffer, which
         is never read. The scatter is built lazily (first evaluation), it costs one pass.
         """
