@@ -181,7 +181,10 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
     und = []
     if null.size:
         for name, i in problem.layout.design_index.items():
-            if i < n and np.abs(null[:, i]).max() > 1e-3:
+            # the length of the unknown's projection on the null space: the same for every
+            # orthonormal basis of it (a largest component is not, so the dense and the block
+            # report, with different bases, could name different variables)
+            if i < n and float(np.linalg.norm(null[:, i])) > 1e-3:
                 und.append(name)
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
@@ -201,7 +204,7 @@ def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
     if design_null.size:
         n_q = structure.n_q
         for name, i in problem.layout.design_index.items():
-            if n_q <= i < n and np.abs(design_null[i - n_q]).max() > 1e-3:
+            if n_q <= i < n and float(np.linalg.norm(design_null[i - n_q])) > 1e-3:  # basis-free
                 und.append(name)
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero (block SVD "

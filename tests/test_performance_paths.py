@@ -248,3 +248,17 @@ def test_grouped_evaluation_equals_per_instance(name, p):
 def test_dense_jacobian_equals_sparse(name, p):
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
     np.testing.assert_array_equal(p.jacobian_dense(x), p.jacobian(x).toarray())
+
+
+def test_block_and_dense_rank_name_the_same_undetermined_design():
+    """The undetermined design variables are read from the null space itself (the projection's
+    length), not from one basis of it: the dense SVD and the block report choose different bases,
+    and by a largest-component rule they disagreed at 28 of 200 points near the five-link start."""
+    five = EXAMPLES / "five_link.toml"
+    p = load_spec(five).compile()
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        x = p.x0 + rng.normal(scale=0.01, size=p.nx)
+        dense = rank_report(p, x, dense_limit=10**9)
+        block = _rank_block(p, x, p.block_structure)
+        assert (block.rank, block.undetermined_design) == (dense.rank, dense.undetermined_design)
