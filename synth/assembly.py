@@ -137,7 +137,7 @@ class Travel:
 def _entity_arrays(an: Analysis, Q: np.ndarray) -> dict[str, np.ndarray]:
     """Entity coordinates ``(K, dim)`` from analysis unknowns ``Q`` ``(K, nx)`` (vectorised)."""
     p = an.problem
-    Z = np.hstack([Q, np.broadcast_to(p.consts, (Q.shape[0], p.consts.size))])
+    Z = p.z_rows(Q)
     return {n: Z[:, ix[0]] for n, ix in p.layout.entity_index.items()}
 
 

@@ -27,6 +27,16 @@ class BatchEvaluation:
     """Batched Φ and J of a :class:`synth.problem.Problem` (its mixin: the attributes used here
     are the problem's groups, fused kernel, scatter and constants)."""
 
+    def z_rows(self, X: np.ndarray) -> np.ndarray:
+        """The extended vectors ``[x, consts]`` of the rows of ``X (T, nx)``: ``(T, nz)``."""
+        return np.concatenate([X, np.broadcast_to(self.consts, (X.shape[0], self.consts.size))], axis=1)
+
+    @property
+    def polynomial_line(self) -> bool:
+        """Whether :meth:`residuals_along` expands Φ in t (a polynomial fused kernel) rather than
+        evaluating every trial point: only then is it cheaper than :meth:`residuals`."""
+        return self.kernel is not None and self.kernel.polynomial
+
     def residuals(self, X: np.ndarray) -> np.ndarray:
         """Weighted Φ at several points at once: ``X`` ``(T, nx)`` → ``(T, m)``.
 
@@ -39,8 +49,7 @@ class BatchEvaluation:
             return np.zeros((T, 0))
         if T * self.m > BATCH_ROWS:  # larger problems: one point at a time is faster (measured)
             return np.stack([self.residual(x) for x in X])
-        return self.residuals_z(np.concatenate([X, np.broadcast_to(self.consts, (T, self.consts.size))],
-                                               axis=1))
+        return self.residuals_z(self.z_rows(X))
 
     def residuals_z(self, Z: np.ndarray) -> np.ndarray:
         """Weighted Φ of several extended vectors ``Z (T, nx + n_consts)`` in one stacked call per
@@ -75,7 +84,7 @@ class BatchEvaluation:
         groups are evaluated at the trial points.
         """
         ts = np.asarray(ts, float).reshape(-1)
-        if self.kernel is None or not self.kernel.polynomial:
+        if not self.polynomial_line:
             return self.residuals(x + ts[:, None] * dx)
         coef = self.kernel.along(self.z(x), dx)  # (D + 1, rows)
         fused = (ts[:, None] ** np.arange(coef.shape[0])) @ coef
@@ -84,8 +93,7 @@ class BatchEvaluation:
         out = np.empty((ts.size, self.m))
         out[:, self.kernel.rows] = fused
         X = x + ts[:, None] * dx
-        self._rest_residuals(np.concatenate([X, np.broadcast_to(self.consts, (ts.size, self.consts.size))],
-                                            axis=1), out)
+        self._rest_residuals(self.z_rows(X), out)
         return out
 
     def jacobians_z(self, Z: np.ndarray) -> np.ndarray | None:

@@ -279,7 +279,7 @@ def _residuals_at(an: Analysis, X: np.ndarray, drive: np.ndarray) -> np.ndarray:
     for c0 in range(0, X.shape[0], 512):
         Xc = X[c0:c0 + 512]
         T = Xc.shape[0]
-        Z = np.concatenate([Xc, np.broadcast_to(p.consts, (T, p.consts.size))], axis=1)
+        Z = p.z_rows(Xc)
         Z[:, p.nx + an._slot] = drive[c0:c0 + 512]
         out[c0:c0 + T] = p.residuals_z(Z)
     return out

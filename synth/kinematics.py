@@ -277,7 +277,7 @@ class Analysis:
     def _coordinates_of(self, qs: np.ndarray) -> list[dict[str, list[float]]]:
         """``coordinates(q)`` of every row of ``qs`` (one gather per entity, not per point)."""
         p = self.problem
-        Z = np.concatenate([qs, np.broadcast_to(p.consts, (qs.shape[0], p.consts.size))], axis=1)
+        Z = p.z_rows(qs)
         cols = {name: Z[:, ix[0]].tolist() for name, ix in p.layout.entity_index.items()}
         return [{name: c[k] for name, c in cols.items()} for k in range(qs.shape[0])]
 

@@ -52,10 +52,12 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     it = 0
     structure = getattr(problem, "block_structure", None)
     batched = hasattr(problem, "residuals")
-    # along a line (no bounds to project on) the trial residuals come from one polynomial in t
-    along = getattr(problem, "residuals_along", None)
     # projection onto unbounded limits is the identity: skip its two array passes per trial
     bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+    # along a line (no bounds to project on) the trial residuals of a polynomial kernel come
+    # from one polynomial in t; otherwise the trial points are evaluated (and the best kept)
+    along = problem.residuals_along if batched and not bounded and getattr(problem, "polynomial_line", False) \
+        else None
     ts = np.arange(1, n + 1)[:, None] / n
     # small systems are solved dense (normal_step): skip building a sparse matrix for them
     jac = problem.jacobian_dense if hasattr(problem, "jacobian_dense") \
@@ -82,7 +84,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         span = 1.0
         for _ in range(4):  # shrink the span if no trial point decreased ΦᵀΦ
             if batched:  # all n trial points in one vectorised evaluation
-                if bounded or along is None:
+                if along is None:
                     XT = x + (ts * span) * dx
                     if bounded:
                         XT = project(XT, lo, hi)
@@ -93,7 +95,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
                 FT[~np.isfinite(FT)] = np.inf
                 k = int(np.argmin(FT))  # first of the smallest, as the loop below keeps
                 if FT[k] < best_f:
-                    if bounded or along is None:
+                    if along is None:
                         best_f, best_x, best_r = float(FT[k]), XT[k], RT[k]
                     else:  # the accepted point's residual evaluated directly, not from the polynomial
                         best_x = x + (ts[k, 0] * span) * dx
