@@ -23,8 +23,15 @@ MAX_DEGREE = 3
 #: nor more product terms per equation than this
 MAX_TERMS = 64
 ONE = -1  # the column of the constant 1 in a traced linear form
-#: the functions a factor may apply to its form, and (value, derivative) of each
-FUNCS = ("id", "inv", "cos", "sin")
+#: the functions a factor may apply to its form: f(y) and f′(y, f(y)), as numpy functions, so
+#: one table serves a traced row (floats, the build-time check) and the kernel (arrays)
+FACTORS = {
+    "id": (lambda y: y, lambda y, v: np.ones_like(y)),
+    "inv": (lambda y: 1.0 / y, lambda y, v: -v * v),
+    "cos": (np.cos, lambda y, v: -np.sin(y)),
+    "sin": (np.sin, lambda y, v: np.cos(y)),
+}
+FUNCS = tuple(FACTORS)
 
 FormKey = tuple[tuple[int, float], ...]
 Factor = tuple[str, FormKey]
@@ -133,10 +140,10 @@ class Sym:
 
     __rmul__ = __mul__
 
-    def _apply(self, func: str, number) -> Sym:
+    def _apply(self, func: str) -> Sym:
         k = self.constant()
         if k is not None:
-            return Sym({ONE: float(number(k))})
+            return Sym({ONE: float(FACTORS[func][0](k))})
         form = self._form()
         if form is None:
             raise NotFusable(f"{func} of a product")
@@ -147,16 +154,16 @@ class Sym:
         k = o.constant()
         if k is not None:
             return self.scaled(1.0 / k)
-        return self * o._apply("inv", lambda v: 1.0 / v)
+        return self * o._apply("inv")
 
     def __rtruediv__(self, o: object) -> Sym:
-        return Sym.lift(o) * self._apply("inv", lambda v: 1.0 / v)
+        return Sym.lift(o) * self._apply("inv")
 
     def cos(self) -> Sym:  # np.cos of an object array calls this
-        return self._apply("cos", math.cos)
+        return self._apply("cos")
 
     def sin(self) -> Sym:
-        return self._apply("sin", math.sin)
+        return self._apply("sin")
 
     def __pow__(self, n: object) -> Sym:
         if not isinstance(n, (int, np.integer)) and not (isinstance(n, float) and n.is_integer()):
@@ -171,14 +178,10 @@ class Sym:
 
 
 def factor_value(func: str, y: float) -> tuple[float, float]:
-    """f(y) and f′(y) of a factor."""
-    if func == "id":
-        return y, 1.0
-    if func == "inv":
-        return 1.0 / y, -1.0 / (y * y)
-    if func == "cos":
-        return math.cos(y), -math.sin(y)
-    return math.sin(y), math.cos(y)
+    """f(y) and f′(y) of a factor (:data:`FACTORS`)."""
+    f, df = FACTORS[func]
+    v = f(y)
+    return float(v), float(df(y, v))
 
 
 def trace(kind, widths: list[int]) -> list[list[Term]] | None:

@@ -19,13 +19,20 @@ degree) is not fused: :mod:`synth.problem` keeps calling it. Nothing here names 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
-from .forms import FUNCS, MAX_DEGREE, ONE, FormKey, Term, fusable_terms
+from .forms import FACTORS, FUNCS, MAX_DEGREE, ONE, FormKey, Term, fusable_terms
 
-__all__ = ["FusedKernel", "GroupLayout", "Template", "fusable_terms", "template"]
+__all__ = ["FusedKernel", "GroupLayout", "Template", "fusable_terms", "fuse_default", "template"]
+
+
+def fuse_default(fuse: bool | None) -> bool:
+    """Whether a problem fuses its kinds: ``fuse`` when given, else on unless the environment
+    says ``NATSYNTH_FUSE=0`` (every kind on its own code, for comparison)."""
+    return os.environ.get("NATSYNTH_FUSE", "1") != "0" if fuse is None else bool(fuse)
 
 
 def _bincount(ids: np.ndarray, v: np.ndarray, minlength: int) -> np.ndarray:
@@ -297,19 +304,10 @@ class FusedKernel:
         vals, ders = [y], [np.ones_like(y)] if derivative else None
         for f, src in self.special:
             s = y[src]
-            if FUNCS[f] == "inv":
-                v = 1.0 / s
-                vals.append(v)
-                if derivative:
-                    ders.append(-v * v)
-            elif FUNCS[f] == "cos":
-                vals.append(np.cos(s))
-                if derivative:
-                    ders.append(-np.sin(s))
-            else:
-                vals.append(np.sin(s))
-                if derivative:
-                    ders.append(np.cos(s))
+            fn, dfn = FACTORS[FUNCS[f]]
+            vals.append(fn(s))
+            if derivative:
+                ders.append(dfn(s, vals[-1]))
         v = np.concatenate(vals, axis=0)
         return (v, np.concatenate(ders, axis=0)) if derivative else v
 

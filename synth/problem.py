@@ -8,7 +8,6 @@ x in the extended vector ``z = [x, c]``; constraint instances hold only indices 
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -18,7 +17,7 @@ from .batch import BatchEvaluation
 from .batch import split_columns as _split
 from .constraints import KINDS
 from .constraints.base import Instance
-from .fused import FusedKernel, GroupLayout, template
+from .fused import FusedKernel, GroupLayout, fuse_default, template
 from .layout import Layout
 from .model import BuildContext, Model
 from .solvers.blockarrow import BlockArrow
@@ -44,7 +43,7 @@ class Problem(BatchEvaluation):
         self.layout = layout
         #: polynomial groups evaluated by one :class:`synth.fused.FusedKernel` (default on;
         #: ``NATSYNTH_FUSE=0`` keeps every kind on its own code, for comparison)
-        self.fuse = os.environ.get("NATSYNTH_FUSE", "1") != "0" if fuse is None else bool(fuse)
+        self.fuse = fuse_default(fuse)
         self.model = layout.model
         self.instances = instances
         self.checks = checks

@@ -84,23 +84,20 @@ class Context:
         return name in (self.body_vectors(body) if vector else self.body_points(body))
 
     def point(self, f: str, required: bool = True) -> str | None:
-        v = self.j.get(f)
-        if v is None:
-            if required:
-                self.fail(f, "missing")
-            return None
-        if not isinstance(v, str) or v not in self.points:
-            self.fail(f, f"expected the name of a point, got {v!r}")
-        return v
+        return self._name(f, self.j.get(f), required, self.points, "a point")
 
     def vector(self, f: str, v: Any = None, required: bool = True) -> str | None:
-        v = self.j.get(f) if v is None else v
+        return self._name(f, self.j.get(f) if v is None else v, required, self.vectors, "a unit vector")
+
+    def _name(self, f: str, v: Any, required: bool, names: Any, what: str) -> str | None:
+        """Field ``f``'s value ``v`` as the name of one of ``names`` (None when absent and not
+        required; else one line naming the field)."""
         if v is None:
             if required:
                 self.fail(f, "missing")
             return None
-        if not isinstance(v, str) or v not in self.vectors:
-            self.fail(f, f"expected the name of a unit vector, got {v!r}")
+        if not isinstance(v, str) or v not in names:
+            self.fail(f, f"expected the name of {what}, got {v!r}")
         return v
 
     def held_by(self, name: str, body: str, f: str, vector: bool = False) -> None:

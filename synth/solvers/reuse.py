@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..constraints.base import Instance
+from ..fused import fuse_default
 from ..layout import Layout
 from ..model import Model
 from ..problem import Problem
@@ -48,10 +49,8 @@ class _Bound(Problem):
 def _key(layout: Layout, instances: list[Instance], checks: list[Instance], fuse: bool | None) -> bytes:
     """Everything the set-up of :class:`Problem` reads besides values: kinds and parameters (as
     the grouping keys them), argument indices, weights, the sizes of x and the constants."""
-    import os
-
     h = hashlib.blake2b(digest_size=20)
-    fused = os.environ.get("NATSYNTH_FUSE", "1") != "0" if fuse is None else bool(fuse)
+    fused = fuse_default(fuse)
     h.update(repr((fused, layout.nx, len(layout.consts), len(instances), len(checks))).encode())
     for group in (instances, checks):
         for inst in group:
