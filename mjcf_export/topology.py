@@ -75,6 +75,9 @@ class Plan:
     #: loop-closing spatial revolutes: (joint name, parent node or None for the world, child node, a
     #: world point on the axis off the joint point); the joint point itself closes as any shared point
     axis_loops: list[tuple[str, Node | None, Node, np.ndarray]] = field(default_factory=list)
+    #: other loop-closing pairs: (joint name, proxy node carrying the pair's joints, child node),
+    #: written as a weld of the proxy to the child
+    pair_welds: list[tuple[str, Node, Node]] = field(default_factory=list)
 
 
 def _collinear(pts: list[np.ndarray], tol: float) -> bool:
@@ -186,10 +189,10 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
                            else Joint("ball", "ball"))
         return node
 
-    def from_pair(name: str, parent: Node | None, jg, reverse: bool) -> Node:
+    def from_pair(name: str, parent: Node | None, jg, reverse: bool, points: list[str] | None = None) -> Node:
         """The body on its declared pair: the pair's joints at its point (parent → child order,
         reversed when the tree hangs the pair's parent from its child)."""
-        node = Node(name, pts_of[name], jg.origin.copy(), held=set(jg.held))
+        node = Node(name, pts_of[name] if points is None else points, jg.origin.copy(), held=set(jg.held))
         specs = list(reversed(jg.joints)) if reverse else jg.joints
         for k, (typ, axis) in enumerate(specs):
             drives = jg.drive and typ != "ball" and (len(specs) == 1 or typ == "slide")
@@ -293,12 +296,26 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
             axis_loops.append((jg.name, node_of.get(jg.parent) if jg.parent else None, node_of[jg.child],
                                jg.origin + size * jg.joints[0][1]))
             used.add(jg.name)
+    # any other pair off the tree (prismatic, cylindrical, universal, a planar slide): connects
+    # cannot hold it, so its own MuJoCo joints go on a point-less proxy body hung from the parent at
+    # the pair's point, and a weld (relpose from qpos0, the written pose) ties the proxy to the
+    # child. The pair's held point then coincides through the proxy: no connect for it as well.
+    pair_welds: list[tuple[str, Node, Node]] = []
+    for jg in joints or ():
+        if jg.name in used or jg.kind == "spherical" or (dim == 2 and jg.kind == "revolute") \
+                or jg.child not in node_of or not (jg.parent is None or jg.parent in node_of):
+            continue
+        parent = node_of.get(jg.parent) if jg.parent else None
+        proxy = from_pair(f"pair@{jg.name}", parent, jg, False, points=[])
+        proxy.attached += f", welded to {quote(jg.child)} (the pair closes a loop)"
+        proxy.parent, proxy.depth = parent, (parent.depth + 1 if parent else 1)
+        (parent.children if parent else roots).append(proxy)
+        nodes.append(proxy)
+        pair_welds.append((jg.name, proxy, node_of[jg.child]))
     for jg in joints or ():
         if jg.name not in used and not (dim == 2 and jg.kind == "revolute") and jg.kind != "spherical":
-            raise ValueError(f"{jg.kind} joint {quote(jg.name)} closes a loop of the kinematic tree (the "
-                             f"tree reaches {quote(jg.child)} through another pair), and a loop-closing "
-                             f"{jg.kind} pair is not exported yet: declare the tree's joints so that this "
-                             "pair is one of them")
+            raise ValueError(f"{jg.kind} joint {quote(jg.name)} joins {quote(jg.child)}, which is not a "
+                             "body of the kinematic tree")
         if jg.drive and jg.name not in used:
             raise ValueError(f"the drive's joint {quote(jg.name)} is not a joint of the kinematic tree")
     # Canonical site: ground for a fixed point, else the body with the most points that holds it
@@ -321,6 +338,9 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     for node in nodes:
         for p in node.held:
             root[find((p, id(node)))] = find((p, id(node.parent) if node.parent else None))
+    for _, proxy, child in pair_welds:
+        for p in proxy.held:
+            root[find((p, id(child)))] = find((p, id(proxy)))
     on: dict[str, list[Node]] = {}  # point -> nodes holding it, in tree order
     for node in nodes:
         for p in dict.fromkeys(node.points):
@@ -335,4 +355,5 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
             if cls not in done:
                 done.add(cls)
                 loops.append((p, n))
-    return Plan(nodes, roots, rod_list, ground_bodies, canonical, loops, notes, axis_loops=axis_loops)
+    return Plan(nodes, roots, rod_list, ground_bodies, canonical, loops, notes, axis_loops=axis_loops,
+                pair_welds=pair_welds)

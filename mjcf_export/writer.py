@@ -287,7 +287,8 @@ class Writer:
         bname = self.body_name[node]
         el = _sub(parent_el, "body", name=bname, pos=node.origin - parent_origin)
         el.append(_comment(f"attached: {node.attached}"))
-        xyz = np.array([self.coords[p] for p in node.points])
+        # a loop-closing pair's proxy holds no point: its inertia sits at its origin
+        xyz = np.array([self.coords[p] for p in node.points]) if node.points else node.origin[None, :]
         ext = float(np.linalg.norm(xyz.max(axis=0) - xyz.min(axis=0)))
         rg = max(0.5 * ext, 0.05 * self.L)  # radius of gyration; a floor keeps tiny links compiling
         _sub(el, "inertial", pos=xyz.mean(axis=0) - node.origin, mass="1", diaginertia=[rg * rg] * 3)
@@ -333,6 +334,9 @@ class Writer:
         for strut, carrier in self.plan.welds:  # mjcf_export.strut: relpose from qpos0, the assembled pose
             _sub(eq, "weld", name=self.names.claim("equality", derived("strut", strut.name)),
                  body1=self.body_name[strut], body2=self.body_name[carrier], anchor=strut.origin - carrier.origin)
+        for j, proxy, child in self.plan.pair_welds:  # relpose from qpos0, the assembled pose
+            _sub(eq, "weld", name=self.names.claim("equality", derived("pair", j)),
+                 body1=self.body_name[proxy], body2=self.body_name[child], anchor=proxy.origin - child.origin)
         for name, _, _ in self.plan.rods:
             # polycoef 0: hold the tendon at its length in this (assembled) file, i.e. the design length
             _sub(eq, "tendon", name=self.names.claim("equality", derived("rod", name)),

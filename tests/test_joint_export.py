@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import tomllib
 
-from mjcf_export import ExportError, export_mjcf
+from mjcf_export import export_mjcf
 from synth.errors import SpecError
 from synth.kinematics import Analysis, Drive
 from synth.spec import model_from_dict
@@ -334,22 +334,6 @@ def test_spherical_pair_in_the_tree_is_a_ball(tmp_path):
     j = _joints(_round_trip(xml, tmp_path))
     balls = [n for n, (t, _) in j.items() if t == mujoco.mjtJoint.mjJNT_BALL]
     assert balls == ["coupler:ball"]
-
-
-def test_loop_closing_universal_is_refused_in_one_line():
-    """The RUSR with its rocker first: the tree reaches the coupler through the ball at C, so the
-    universal at B would close the loop, which connects cannot hold."""
-    doc = tomllib.loads(RUSR)
-    doc["drive"] = {"kind": "joint", "joint": "input"}
-    doc["body"] = [doc["body"][2], doc["body"][0], doc["body"][1]]
-    doc["joint"][3]["bodies"] = ["rocker", "coupler"]
-    phi = math.radians(109.88543353184927)
-    c = [0.4, 0.8 + 0.5 * math.cos(phi), 0.3 + 0.5 * math.sin(phi)]
-    v = np.cross([0, 0, 1.0], np.subtract(c, [0.3, 0, 0]))
-    model = model_from_dict(doc)
-    with pytest.raises(ExportError, match="universal joint 'cross' closes a loop") as e:
-        export_mjcf(model, {}, {"B": [0.3, 0, 0], "C": c, "v": list(v / np.linalg.norm(v))}, assemble=False)
-    assert "\n" not in str(e.value)
 
 
 @pytest.mark.parametrize("change,field", [
