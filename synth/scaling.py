@@ -48,14 +48,16 @@ therefore rounded to :data:`SIGNIFICANT_BITS` (36) significant bits (a relative 
 prescribed coordinates, lengths, targets, bounds, held values) are scaled exactly: they define
 the problem, and rounding them would leave residuals of 1e-11 relative in the model as written.
 
-Which models. Every spec that states its length unit (``[mechanism] units``, so also every
-spec in mm and every hardpoint table). A unitless spec (the paper's examples, in the paper's own
-numbers) is solved as written while :data:`UNITLESS` is False. Scaling it too is right in
-principle, but it moves the paper's designs at the rounding level (wiper: L12 = 36 exactly
-instead of 35.99999999999922, an equally exact solution), and two checks downstream are that
-sensitive: the exporter test of ``fourbar_path`` (site positions to 1e-12 absolute, off by
-1.5e-12) and MuJoCo's sweep of ``wiper_linkage2``, which then fails to settle at several
-stations and warns of an unstable simulation; to be looked at there before switching it on.
+Which models. Every spec, with a length unit or without one (the paper's examples, in the
+paper's own numbers, are scaled too: a unitless four-bar ×1000 is then the same problem, which
+solved as written it was not: trf stopped at a = 572 instead of 693.3, gn and lm did not converge;
+tests/test_units.py). Scaling moves the paper's exact designs at the rounding level (wiper: L12 =
+36 exactly instead of 35.99999999999922, an equally exact solution; Example 1 takes 26
+Gauss-Newton iterations instead of 22, design within 2e-12). What it does change is the balance
+of rows of different length powers, which is the point: a soft ``anchor`` (length¹) against
+distance rows (length²) weighs L times more than it did unscaled, so a unitless spec tuned on
+unscaled rows divides its anchor weights by L (examples/fourbar_path_free_pivots.toml: 1e-4 →
+5e-6, the same design). :data:`UNITLESS` False restores the unscaled solve of unitless specs.
 
 Not scaled: a model whose design variables are used with two different length powers (not a
 dimensionally consistent spec: nothing to scale it by) is solved as written; so is the motion
@@ -80,8 +82,8 @@ from .units import Scaler
 
 #: False: solve every model as written (the behaviour before this module)
 ENABLED = True
-#: True: scale unitless specs too (see "Which models" in the module docstring)
-UNITLESS = False
+#: True: scale unitless specs too; False: solve them as written ("Which models" above)
+UNITLESS = True
 #: significant bits of every scaled number (the rest rounded off; see the module docstring)
 SIGNIFICANT_BITS = 36
 

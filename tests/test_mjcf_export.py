@@ -130,8 +130,12 @@ def test_planar_example_is_written_assembled(name, tmp_path):
     assert equality_residual(m) < 1e-12
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    for p, c in pose.items():  # canonical sites sit at the pose, in the z = 0 plane
-        np.testing.assert_allclose(d.site(p).xpos, pad(c, 2), rtol=0, atol=1e-12)
+    # canonical sites sit at the pose, in the z = 0 plane, up to the move the exporter made (and
+    # wrote) when it assembled the pose at the design
+    moved = float(m.numeric("natsynth:pose_correction").data[0])
+    assert moved < 1e-9
+    for p, c in pose.items():
+        np.testing.assert_allclose(d.site(p).xpos, pad(c, 2), rtol=0, atol=moved + 1e-12)
     # the drive: a hinge about z hanging the crank from the world, qpos0 = the pose's crank angle
     drv = model.meta["drive"]
     j = m.joint("drive")

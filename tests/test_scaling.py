@@ -113,12 +113,13 @@ def test_characteristic_length():
 
 
 # -- every field of every kind ------------------------------------------------------------------
-def test_unitless_spec_solved_as_written(monkeypatch):
-    """A unitless spec keeps its own numbers (synth.scaling.UNITLESS, see its docstring)."""
+def test_unitless_spec_is_scaled_too(monkeypatch):
+    """A spec without a unit is scaled like one with (synth.scaling.UNITLESS, see its docstring);
+    the switch turns it off."""
     m = model_from_dict(read_toml(EX / "wiper_linkage1.toml"))
-    assert scaling.scaled(m) is None
-    monkeypatch.setattr(scaling, "UNITLESS", True)
     assert scaling.scaled(m) is not None
+    monkeypatch.setattr(scaling, "UNITLESS", False)
+    assert scaling.scaled(m) is None
 
 
 def test_field_table_covers_every_kind():

@@ -126,3 +126,21 @@ def test_validate_columns_follow_the_file_unit(tmp_path):
     meas.length_unit = ""  # a file that states no unit: its own numbers, never ×1000
     cols = meas.curves()
     assert "B_x_u" in cols and cols["B_x_u"][0] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("method", ["gn", "lm", "trf"])
+def test_unitless_fourbar_times_1000_is_the_same_design(method):
+    """The least-squares four-bar without a unit, as written and ×1000 (the issue's case: solved
+    as written, the ×1000 copy gave trf a = 572 instead of 693.3 and gn / lm did not converge).
+    Unitless specs are scaled too (synth.scaling.UNITLESS), so the two are one problem."""
+    doc = read_toml(EX / "fourbar_function_ls.toml")
+    del doc["mechanism"]["units"]
+    big = _mm_doc(doc)
+    del big["mechanism"]["units"]  # the same ×1000 numbers, still without a unit
+    r1 = synthesize(model_from_dict(doc), method=method)
+    r1000 = synthesize(model_from_dict(big), method=method)
+    assert r1.accepted and r1000.accepted
+    assert r1.iterations == r1000.iterations
+    assert (r1.outcome, r1.solved) == (r1000.outcome, r1000.solved)
+    for k in r1.design:
+        assert r1000.design[k] == pytest.approx(1000.0 * r1.design[k], rel=1e-9, abs=0)
