@@ -245,11 +245,15 @@ def cmd_tune(args) -> int:
     except SpecError as e:
         raise CLIError(str(e) if e.file else f"{args.task}: {e}") from None
     h = res["hardpoints"]
-    t0 = task.targets[0]
-    lo, hi = float(t0["travel"][0] * 1000), float(t0["travel"][-1] * 1000)
+    # MuJoCo's analysis spans every target's travel, and each target is judged on its own stations
+    lo = min(float(t["travel"][0]) for t in task.targets) * 1000
+    hi = max(float(t["travel"][-1]) for t in task.targets) * 1000
     out.mkdir(parents=True, exist_ok=True)
     hp = out / "hardpoints.toml"
-    moves = ", ".join(f"{k} {v:+.3f} mm" for k, v in res["moves_mm"].items())
+    bounds = {f"{p}.{'xyz'[i]}": b for p, i, b in task.variables}
+    at_bound = {k for k, v in res["moves_mm"].items() if abs(v) >= bounds[k] * 1000 * (1 - 1e-6)}
+    moves = ", ".join(f"{k} {v:+.3f} mm" + (" (at its bound)" if k in at_bound else "")
+                      for k, v in res["moves_mm"].items())
     atomic_write_text(hp, to_toml(h, f"synthesised from {args.task}: {moves}"))
     code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"))
     import csv
@@ -258,24 +262,35 @@ def cmd_tune(args) -> int:
     who = "MuJoCo" if mj_file.is_file() else "solver (MuJoCo not run: the model does not export yet)"
     with open(mj_file if mj_file.is_file() else out / "analysis" / "curves_solver.csv") as f:
         mj = list(csv.DictReader(f))
-    travel = np.array([t0["travel"][0], t0["travel"][-1]])
-    base = solver_curves(task.base, np.linspace(travel[0], travel[1], args.steps))
     new = {k: np.array([float(r[k]) for r in mj]) for k in mj[0]}
-    dev = float(np.max(np.abs(new[t0["metric"]] - t0["value"])))
+    base = solver_curves(task.base, np.linspace(lo, hi, args.steps) / 1000)
     dcam = float(np.max(np.abs(new["camber_deg"] - base["camber_deg"])))
-    ok = dev <= t0["tolerance"] and code == 0 and mj_file.is_file()
+    checks = []
+    for i, t in enumerate(task.targets):
+        t_lo, t_hi = float(t["travel"][0]) * 1000, float(t["travel"][-1]) * 1000
+        on = (new["travel_mm"] >= t_lo - 1e-6) & (new["travel_mm"] <= t_hi + 1e-6)
+        dev = float(np.max(np.abs(new[t["metric"]][on] - t["value"])))
+        checks.append({"target": i, "metric": t["metric"], "travel_mm": [t_lo, t_hi], "stations": int(on.sum()),
+                       "value": t["value"], "tolerance": t["tolerance"], "max_abs_error": dev,
+                       "met": bool(dev <= t["tolerance"])})
+    ok = all(c["met"] for c in checks) and code == 0 and mj_file.is_file()
     count = {"solver_evaluations": res["nfev"]} if "nfev" in res else {"gauss_newton_iterations": res["iterations"]}
-    rep = {"method": method, "moves_mm": res["moves_mm"], **count, "status": res["status"],
-           "pin_residual_mm": res.get("pin_residual_mm"),
-           "measured_on": who, f"max_abs_{t0['metric']}_error": dev, "tolerance": t0["tolerance"],
-           "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
+    rep = {"method": method, "moves_mm": res["moves_mm"], "at_bound": sorted(at_bound), **count,
+           "status": res["status"], "pin_residual_mm": res.get("pin_residual_mm"), "measured_on": who,
+           "targets": checks, "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
     atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")
     print(f"method {method}: {res['status']}")
     print(f"moves: {moves}")
-    print(f"{who} sweep ({args.steps} stations, {lo:g}..{hi:g} mm): {t0['metric']} within "
-          f"{dev:.4g} of {t0['value']:g} (tolerance {t0['tolerance']:g}): "
-          f"{'MET' if ok else 'NOT VERIFIED in MuJoCo' if not mj_file.is_file() else 'NOT MET'}; "
-          f"camber curve changed by at most {dcam:.4g} deg")
+    for c in checks:
+        verdict = "MET" if c["met"] else "NOT MET"
+        if not mj_file.is_file():
+            verdict += " on the solver (NOT VERIFIED in MuJoCo)"
+        print(f"{who} sweep, target[{c['target']}] ({c['stations']} stations, {c['travel_mm'][0]:g}.."
+              f"{c['travel_mm'][1]:g} mm): {c['metric']} within {c['max_abs_error']:.4g} of {c['value']:g} "
+              f"(tolerance {c['tolerance']:g}): {verdict}")
+    print(f"camber curve changed by at most {dcam:.4g} deg over {lo:g}..{hi:g} mm"
+          + (f"; at its bound: {', '.join(sorted(at_bound))}" if at_bound else ""))
+    print(f"RESULT: {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 
 

@@ -196,3 +196,24 @@ def test_tune_through_the_motion_strategy_meets_macpherson_bump_steer():
     toe = _angle_curve(r["hardpoints"], t.targets[0]["travel"], "toe_deg")
     assert np.max(np.abs(toe)) < 1e-3
     assert np.max(np.abs(_angle_curve(t.base, t.targets[0]["travel"], "toe_deg"))) > 0.5
+
+
+def test_tune_judges_every_target_on_mujoco(tmp_path, capsys):
+    """A task of two targets: toe (met) and an unreachable camber value (the track-rod points do not
+    move camber): each target gets its own line on MuJoCo's sweep over its own travel, and the
+    unmet second one makes the run FAIL (exit 1); tune.json lists both."""
+    base = (EX / "double_wishbone_bump_steer.toml").read_text()
+    base = base.replace('hardpoints = "double_wishbone.toml"', f'hardpoints = "{EX / "double_wishbone.toml"}"')
+    base = base.replace("steps = 17", "steps = 9")
+    task = tmp_path / "two_targets.toml"
+    task.write_text(base + '\n[[target]]\nmetric = "camber_deg"\ntravel_mm = [-20.0, 20.0]\nsteps = 3\n'
+                    'value = -10.0\ntolerance = 0.01\nweight = 1e-3\n')
+    rc = main(["tune", str(task), "--steps", "9", "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 1 and "RESULT: FAIL" in out
+    lines = [ln for ln in out.splitlines() if ln.startswith("MuJoCo sweep, target[")]
+    assert len(lines) == 2 and lines[0].endswith(": MET") and lines[1].endswith(": NOT MET")
+    assert "-20..20 mm" in lines[1]
+    rep = json.loads((tmp_path / "o" / "tune.json").read_text())
+    assert [t["met"] for t in rep["targets"]] == [True, False]
+    assert rep["targets"][1]["stations"] == 3 and not rep["target_met_on_mujoco"]
