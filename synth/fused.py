@@ -285,8 +285,11 @@ class FusedKernel:
         off = self._offsets.get(key)
         if off is None:
             off = (ids.astype(np.int64)[:, None] * T + np.arange(T)).ravel()  # int32 ids × T overflow
-            if T <= 64:  # line searches and small batches: reuse; long sweeps: recompute
-                self._offsets[key] = off
+            if T > 64:  # long batches (a sweep's chunks): keep only the latest few, memory bounded
+                big = [k for k in self._offsets if k[1] > 64]
+                for k in big[:max(0, len(big) - 7)]:
+                    del self._offsets[k]
+            self._offsets[key] = off
         return _bincount(off, v.ravel(), minlength=n * T).reshape(n, T)
 
     def _forms(self, z: np.ndarray) -> np.ndarray:

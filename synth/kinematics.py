@@ -9,6 +9,7 @@ jumped branch and the step is halved instead of accepted.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,6 +24,9 @@ DRIVE = "__drive__"
 #: one batched Newton (:meth:`Analysis._sweep_batched`); shorter ones stay sequential
 BATCH_MIN = 64
 BATCH_STRIDE = 50
+#: chord corrections of a batched sweep use its anchors' inverse Jacobians only when every one is
+#: this well conditioned (near a limit position the batched Newton corrector takes over)
+CHORD_MAX_COND = 1e8
 
 
 @dataclass
@@ -74,14 +78,23 @@ class Drive:
 
 @dataclass
 class SweepResult:
-    """A continuous sweep. ``q[k]`` is valid where ``ok[k]``; it stops at the first failure."""
+    """A continuous sweep. ``q[k]`` is valid where ``ok[k]``; it stops at the first failure.
+    ``coordinates`` (one ``{entity: coordinates}`` per valid point) is built when first read:
+    a sweep used for its ``q`` alone (the motion strategy, the benchmarks) never pays for it."""
 
     values: np.ndarray
     q: np.ndarray
     ok: np.ndarray
     residual: np.ndarray
     message: str
-    coordinates: list[dict[str, list[float]]] = field(default_factory=list)
+    _coordinates: list[dict[str, list[float]]] | Callable[[], list[dict[str, list[float]]]] = \
+        field(default_factory=list, repr=False)
+
+    @property
+    def coordinates(self) -> list[dict[str, list[float]]]:
+        if callable(self._coordinates):
+            self._coordinates = self._coordinates()
+        return self._coordinates
 
     @property
     def complete(self) -> bool:
@@ -234,13 +247,16 @@ class Analysis:
     def _sweep_batched(self, values: np.ndarray, q0: np.ndarray, v0: float, jump_ratio: float,
                        min_step: float) -> SweepResult | None:
         """The sweep as a sequential continuation through every :data:`BATCH_STRIDE`-th value
-        (and the last), then every value between by one batched Newton corrector
-        (:func:`synth.solvers.batched_newton.newton_many`) from the linear interpolation of its
-        two neighbours. Each corrected point must stay within ``jump_ratio`` × its neighbours'
-        distance of that prediction (the sequential branch-jump test); a monotone drive is
-        required. None when any of this does not hold: the caller then runs the sequential
-        sweep, which also says where and why a sweep stops."""
-        from .solvers.batched_newton import newton_many
+        (and the last), the anchors; then every value is predicted by the cubic through the four
+        anchors around it and corrected, all at once, by chord iterations with the inverse
+        Jacobian of its nearest anchor (:func:`synth.solvers.batched_newton.chord_many`); a point
+        the chord does not bring in goes to the batched Newton corrector (``newton_many``), and
+        so does every point when an anchor's Jacobian is ill-conditioned (near a limit
+        position). Each corrected point must stay within ``jump_ratio`` × its anchors' distance of
+        the prediction (the sequential branch-jump test); a monotone drive is required. None when
+        any of this does not hold: the caller then runs the sequential sweep, which also says
+        where and why a sweep stops."""
+        from .solvers.batched_newton import chord_many, newton_many
 
         p = self.problem
         K = values.size
@@ -255,18 +271,28 @@ class Analysis:
             return None
         av = np.concatenate([[v0], values[idx]])
         aq = np.concatenate([q0[None, :], coarse.q])
-        # every value is corrected, the sequential ones too: each gets one Newton step past the
-        # tolerance (newton_many's extra), so all agree with a fine sequential sweep to round-off
-        allk = np.arange(K)
-        seg = np.searchsorted(idx, allk)               # anchors seg (before) and seg + 1 (after)
-        span = av[seg + 1] - av[seg]
-        t = np.divide(values - av[seg], span, out=np.zeros(K), where=span != 0)
+        seg = np.searchsorted(idx, np.arange(K))       # anchors seg (before) and seg + 1 (after)
         dq_seg = aq[seg + 1] - aq[seg]
-        pred = aq[seg] + t[:, None] * dq_seg
+        pred = _cubic_between(av, aq, values, seg)
         pred[idx] = coarse.q
         C = np.repeat(p.consts[None, :], K, axis=0)
         C[:, self._slot] = values
-        qs, conv, res = newton_many(p, pred, C, self.tol * self.scale**2)
+        tol_abs = self.tol * self.scale**2
+        # every value is corrected, the anchors too: each gets one step past the tolerance (the
+        # correctors' extra), so all agree with a fine sequential sweep to round-off
+        Ca = np.repeat(p.consts[None, :], av.size, axis=0)
+        Ca[:, self._slot] = av
+        Ja = p.jacobians_z(np.concatenate([aq, Ca], axis=1))
+        with np.errstate(all="ignore"):
+            cond = np.linalg.cond(Ja)
+        if np.all(np.isfinite(cond)) and cond.max() < CHORD_MAX_COND:
+            near = np.abs(values[:, None] - av[None, :]).argmin(axis=1)
+            qs, conv, res = chord_many(p, pred, C, np.linalg.inv(Ja), near, tol_abs)
+            if not conv.all():
+                left = np.flatnonzero(~conv)
+                qs[left], conv[left], res[left] = newton_many(p, pred[left], C[left], tol_abs)
+        else:
+            qs, conv, res = newton_many(p, pred, C, tol_abs)
         moved = np.linalg.norm(qs - pred, axis=1)
         if not conv.all() or np.any(moved > jump_ratio * np.linalg.norm(dq_seg, axis=1)
                                     + 1e-9 * self.scale):
@@ -274,12 +300,18 @@ class Analysis:
         self.set_drive(float(values[-1]))
         return SweepResult(values, qs, np.ones(K, bool), res, "complete", self._coordinates_of(qs))
 
-    def _coordinates_of(self, qs: np.ndarray) -> list[dict[str, list[float]]]:
-        """``coordinates(q)`` of every row of ``qs`` (one gather per entity, not per point)."""
+    def _coordinates_of(self, qs: np.ndarray) -> Callable[[], list[dict[str, list[float]]]]:
+        """``coordinates(q)`` of every row of ``qs`` (one gather per entity, not per point), built
+        when called; the constants are taken now, so a later change of the drive or the design
+        does not reach them."""
         p = self.problem
         Z = p.z_rows(qs)
-        cols = {name: Z[:, ix[0]].tolist() for name, ix in p.layout.entity_index.items()}
-        return [{name: c[k] for name, c in cols.items()} for k in range(qs.shape[0])]
+        index = p.layout.entity_index
+
+        def build() -> list[dict[str, list[float]]]:
+            cols = {name: Z[:, ix[0]].tolist() for name, ix in index.items()}
+            return [{name: c[k] for name, c in cols.items()} for k in range(Z.shape[0])]
+        return build
 
     def coordinates(self, q: np.ndarray) -> dict[str, list[float]]:
         return self.problem.coordinates(q)["0"]
@@ -294,6 +326,27 @@ class Mobility:
     dof: int
     free_points: list[list[str]]
     message: str
+
+
+def _cubic_between(av: np.ndarray, aq: np.ndarray, values: np.ndarray, seg: np.ndarray) -> np.ndarray:
+    """The configuration at each of ``values`` by the Lagrange cubic through the four anchors
+    ``(av, aq)`` around its segment ``[seg, seg + 1]`` (one-sided at the ends; the line through
+    the two when there are fewer than four anchors). Error O(h⁴) against the line's O(h²): the
+    five-link's prediction is 1e-7 from the root instead of 6e-5."""
+    A = av.size
+    if A < 4:
+        span = av[seg + 1] - av[seg]
+        t = np.divide(values - av[seg], span, out=np.zeros(values.size), where=span != 0)
+        return aq[seg] + t[:, None] * (aq[seg + 1] - aq[seg])
+    s0 = np.clip(seg - 1, 0, A - 4)
+    out = np.zeros((values.size, aq.shape[1]))
+    for j in range(4):
+        w = np.ones(values.size)
+        for k in range(4):
+            if k != j:
+                w *= (values - av[s0 + k]) / (av[s0 + j] - av[s0 + k])
+        out += w[:, None] * aq[s0 + j]
+    return out
 
 
 def _newton_step(J: np.ndarray, r: np.ndarray, rcond: float) -> np.ndarray:

@@ -78,6 +78,7 @@ from .model import Model
 from .outcome import DEFAULT_TOL
 from .problem import Problem
 from .result import SynthesisResult
+from .solvers.reuse import compile_model
 from .units import Scaler
 
 #: False: solve every model as written (the behaviour before this module)
@@ -180,6 +181,19 @@ def scaled(model: Model) -> Scaled | None:
     return Scaled(L, m, powers)
 
 
+def _scaled_problem(model: Model, problem: Problem | None) -> tuple[Scaled | None, Problem | None]:
+    """The scaled model and its compiled problem. Kept on ``problem`` when one is given, so a
+    synthesis of an already compiled problem scales and compiles nothing again; otherwise compiled
+    through the set-up reuse of :mod:`synth.solvers.reuse` (the same numbers as a fresh compile)."""
+    kept = getattr(problem, "_scaled", None) if problem is not None else None
+    if kept is None:
+        sc = scaled(model)
+        kept = (sc, compile_model(sc.model) if sc is not None else None)
+        if problem is not None:
+            problem._scaled = kept
+    return kept
+
+
 def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: float = DEFAULT_TOL,
                 problem: Problem | None = None, **options: Any) -> SynthesisResult:
     """Compile ``model`` and solve it with ``method`` in characteristic units; the result is in the
@@ -188,18 +202,17 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     from .result import rank_report
     from .solve import check_method, finish, run, solve
 
-    sc = scaled(model)
+    sc, ps = _scaled_problem(model, problem)
     if sc is None:
-        return solve(problem or model.compile(), method=method, goal=goal, tol=tol, **options)
+        return solve(problem or compile_model(model), method=method, goal=goal, tol=tol, **options)
     check_method(method, goal)
-    ps = sc.model.compile()
     raw = run(ps, ps.x0, method, options)
     f = sc.x_factor(ps)
     from .solve import _canonical_signs
 
     xs = _canonical_signs(ps, raw.x)
     rank = rank_report(ps, xs)
-    po = problem or model.compile()
+    po = problem or compile_model(model)
     raw.x = xs * f
     raw.trace.x = [np.asarray(x) * f for x in raw.trace.x]
     raw.trace.cost = [po.cost(x) for x in raw.trace.x]

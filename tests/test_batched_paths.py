@@ -89,28 +89,35 @@ def test_batched_sweep_across_a_limit_falls_back_to_the_sequential_stop(monkeypa
 
 
 def test_batched_sweep_refuses_a_branch_jump(monkeypatch):
-    """A corrected point far from its interpolated prediction is not accepted: the sweep is
-    re-run sequentially. Forced by a batched corrector that converges onto points moved away from
-    their predictions (a jump); the sequential sweep then gives the true configurations."""
+    """A corrected point far from its predicted position is not accepted: the sweep is re-run
+    sequentially. Forced by correctors (chord and Newton) that converge onto points moved away
+    from their predictions (a jump); the sequential sweep then gives the true configurations.
+    The five-link's analysis is square, so its sweep takes the batched path (checked first)."""
     import synth.solvers.batched_newton as bn
 
-    m = load_spec(EX / "wiper_linkage1.toml")
-    r = synthesize(m, **solver_options(m))
-    an = Analysis(m, r.design, r.coordinates["1"], Drive.from_meta(m.meta["drive"]))
-    th = np.linspace(0, 2 * math.pi, 200)
-    honest = an.sweep(th)
-    orig = bn.newton_many
+    sys.path.insert(0, str(ROOT))
+    from benchmarks import fivelink
 
-    def jumping(p, Q, C, tol, **k):
-        qs, conv, res = orig(p, Q, C, tol, **k)
-        return qs + 0.5 * an.scale, conv, res  # "converged" somewhere else
-
-    monkeypatch.setattr(bn, "newton_many", jumping)
+    an = fivelink.original_analysis()
+    q, _ = an.solve(0.0, an.q0)
+    vals = np.linspace(0.0, 0.1, 200)[1:]
     calls = []
     follow = Analysis._follow
     monkeypatch.setattr(Analysis, "_follow", lambda self, *a, **k: calls.append(len(a[0])) or follow(self, *a, **k))
-    sw = an.sweep(th)
-    assert calls[-1] == 200  # the batched attempt was refused; the full sequential sweep ran
+    honest = an.sweep(vals, q_start=q, value_start=0.0)
+    assert calls[-1] < len(vals)  # only the anchors sequentially: the batched sweep was accepted
+    used = []
+    for name in ("chord_many", "newton_many"):
+        orig = getattr(bn, name)
+
+        def jumping(*a, _orig=orig, _name=name, **k):
+            used.append(_name)
+            qs, conv, res = _orig(*a, **k)
+            return qs + 0.5 * an.scale, conv, res  # "converged" somewhere else
+
+        monkeypatch.setattr(bn, name, jumping)
+    sw = an.sweep(vals, q_start=q, value_start=0.0)
+    assert used and calls[-1] == len(vals)  # the batched attempt was refused; the full sequential sweep ran
     assert sw.complete and np.allclose(sw.q, honest.q, atol=1e-9 * an.scale)
 
 
@@ -120,3 +127,30 @@ def test_synthesize_on_a_compiled_problem_equals_on_the_model():
     a, b = synthesize(m), synthesize(p)
     np.testing.assert_array_equal(a.x, b.x)
     assert a.iterations == b.iterations and a.outcome == b.outcome and a.warnings == b.warnings
+
+
+def test_chord_corrector_lands_where_newton_does(monkeypatch):
+    """The batched sweep's chord corrections (nearest anchor's inverse Jacobian) give Newton's
+    roots: the same sweep with the chord switched off (every point by the batched Newton) agrees
+    to 1e-13 of the mechanism size; and a chord that cannot converge hands its points to Newton."""
+    import synth.solvers.batched_newton as bn
+
+    sys.path.insert(0, str(ROOT))
+    from benchmarks import fivelink
+
+    an = fivelink.original_analysis()
+    q, _ = an.solve(0.0, an.q0)
+    vals = np.linspace(0.0, 0.1, 401)[1:]
+    used = []
+    orig = bn.chord_many
+    monkeypatch.setattr(bn, "chord_many", lambda *a, **k: used.append(1) or orig(*a, **k))
+    chord = an.sweep(vals, q_start=q, value_start=0.0)
+    assert used and chord.complete
+    with monkeypatch.context() as mp:
+        mp.setattr(kin, "CHORD_MAX_COND", 0.0)  # every anchor "ill-conditioned": Newton only
+        newton = an.sweep(vals, q_start=q, value_start=0.0)
+    np.testing.assert_allclose(chord.q, newton.q, rtol=0, atol=1e-13 * an.scale)
+    with monkeypatch.context() as mp:
+        mp.setattr(bn, "chord_many", lambda *a, **k: orig(*a, **{**k, "max_iter": 0}))
+        handed = an.sweep(vals, q_start=q, value_start=0.0)
+    np.testing.assert_allclose(handed.q, newton.q, rtol=0, atol=1e-13 * an.scale)
