@@ -172,18 +172,22 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
         problem = model.compile()
         label = f"{label} ({problem.m} eq, {problem.nx} unk)"
         t_syn, _ = measure(lambda: synthesize(model, **opts), reps)
-        t, r = measure(lambda: solve(problem, **opts), reps)
-        tab.row("synthesis", f"{label} natsynth solve (compiled)", time=t, iterations=r.iterations,
+        # what a user calls on a compiled problem: synthesize() (solved in characteristic units,
+        # synth/scaling.py; the scaled problem is compiled once and kept on the problem)
+        t, r = measure(lambda: synthesize(problem, **opts), reps)
+        t_raw, r_raw = measure(lambda: solve(problem, **opts), reps)
+        tab.row("synthesis", f"{label} natsynth synthesize (compiled)", time=t, iterations=r.iterations,
                 objective=r.objective_final, status_natsynth=r.status_name,
                 synthesize_time=t_syn,
-                extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e}; synthesize() incl. "
-                      f"compile {_t(t_syn['median_s'])}")
+                extra=f"it {r.iterations}, ΦᵀΦ {r.objective_final:.1e}; synthesize(model) incl. "
+                      f"compile {_t(t_syn['median_s'])}; unscaled solve(problem) "
+                      f"{_t(t_raw['median_s'])}, it {r_raw.iterations}")
         # the same solve with every kind on its own numpy code (no fused kernel): what the
         # fused evaluation of synth/fused.py buys, in the same run
         from synth.problem import Problem
 
         plain = Problem.from_model(model, fuse=False)
-        t_plain, r_plain = measure(lambda: solve(plain, **opts), reps)
+        t_plain, r_plain = measure(lambda: synthesize(plain, **opts), reps)
         tab.row("synthesis", f"{label} natsynth solve, kinds unfused", time=t_plain,
                 iterations=r_plain.iterations, objective=r_plain.objective_final,
                 extra=f"it {r_plain.iterations}, ΦᵀΦ {r_plain.objective_final:.1e}; fused ×"
@@ -214,7 +218,7 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                    f"×{top_an['time']['median_s'] / t['median_s']:.2f}" if top_an else ""))
         # the ratios of the targets from interleaved pairs (natsynth, baseline, natsynth, …)
         ref = top_an if "paper formulation" in label else lm_an
-        pair = interleaved(lambda: solve(problem, **opts), rerun(problem, ref), max(reps, 5)) \
+        pair = interleaved(lambda: synthesize(problem, **opts), rerun(problem, ref), max(reps, 5)) \
             if ref else None
         if pair:
             tab.row("synthesis", f"{label} interleaved vs {ref['method']} {ref['jac']}",
@@ -223,7 +227,7 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                           f"ratio {pair['ratio_median']:.2f} ({pair['ratio_min']:.2f}-"
                           f"{pair['ratio_max']:.2f}, {pair['pairs']} pairs)", time=None)
         if "paper formulation" in label:
-            tab.target("five-link paper formulation median time (solve)",
+            tab.target("five-link paper formulation median time (synthesize, compiled)",
                        (pair["a_median_s"] if pair else t["median_s"]) * 1e3, 2.5, "ms")
             tab.target("five-link ≥ 3× faster than best converged analytic-Jacobian baseline",
                        pair["ratio_median"] if pair else None, 3.0, "×",

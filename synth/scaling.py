@@ -188,7 +188,9 @@ def _scaled_problem(model: Model, problem: Problem | None) -> tuple[Scaled | Non
     kept = getattr(problem, "_scaled", None) if problem is not None else None
     if kept is None:
         sc = scaled(model)
-        kept = (sc, compile_model(sc.model) if sc is not None else None)
+        # the given problem's fusing choice carries over (Problem(fuse=False) stays unfused)
+        fuse = problem.fuse if problem is not None else None
+        kept = (sc, compile_model(sc.model, fuse=fuse) if sc is not None else None)
         if problem is not None:
             problem._scaled = kept
     return kept

@@ -129,6 +129,24 @@ def test_synthesize_on_a_compiled_problem_equals_on_the_model():
     assert a.iterations == b.iterations and a.outcome == b.outcome and a.warnings == b.warnings
 
 
+def test_synthesize_again_on_a_compiled_problem_compiles_nothing(monkeypatch):
+    """The scaled problem is compiled once and kept on the problem: a second synthesis of the
+    same compiled problem scales and compiles nothing, and gives the same answer bit for bit."""
+    import synth.scaling as scaling
+
+    m = load_spec(EX / "fourbar_path.toml")
+    p = m.compile()
+    first = synthesize(p)
+    calls = []
+    for name in ("compile_model", "scaled"):
+        orig = getattr(scaling, name)
+        monkeypatch.setattr(scaling, name, lambda *a, _o=orig, _n=name, **k: calls.append(_n) or _o(*a, **k))
+    again = synthesize(p)
+    assert calls == []
+    np.testing.assert_array_equal(first.x, again.x)
+    assert first.iterations == again.iterations and first.outcome == again.outcome
+
+
 def test_chord_corrector_lands_where_newton_does(monkeypatch):
     """The batched sweep's chord corrections (nearest anchor's inverse Jacobian) give Newton's
     roots: the same sweep with the chord switched off (every point by the batched Newton) agrees

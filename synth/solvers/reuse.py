@@ -90,8 +90,8 @@ def problem_of(layout: Layout, instances: list[Instance], checks: list[Instance]
     return p
 
 
-def compile_model(model: Model, include_functional: bool = True) -> Problem:
-    """``model.compile(include_functional)``, reusing the set-up of an earlier problem of the
-    same structure (:func:`problem_of`)."""
-    b = _Bound.from_model(model, include_functional=include_functional)
+def compile_model(model: Model, include_functional: bool = True, fuse: bool | None = None) -> Problem:
+    """``Problem.from_model(model, include_functional, fuse)``, reusing the set-up of an earlier
+    problem of the same structure (:func:`problem_of`)."""
+    b = _Bound.from_model(model, include_functional=include_functional, fuse=fuse)
     return problem_of(b.layout, b.instances, b.checks, b.fuse_arg)
