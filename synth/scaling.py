@@ -217,5 +217,8 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     po = problem or compile_model(model)
     raw.x = xs * f
     raw.trace.x = [np.asarray(x) * f for x in raw.trace.x]
-    raw.trace.cost = [po.cost(x) for x in raw.trace.x]
+    # ΦᵀΦ of the model as written along the history: one batched evaluation (row t is
+    # residual(x_t) bit for bit), each summed as cost() does
+    R = po.residuals(np.array(raw.trace.x)) if raw.trace.x else np.zeros((0, po.m))
+    raw.trace.cost = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
     return finish(po, po.x0, raw, goal, tol, rank)
