@@ -113,3 +113,21 @@ def test_loop_closing_universal_in_the_rusr(tmp_path):
     assert eqs == ["drive", "pair:cross"]  # B coincides through the weld: no connect for it
     worst = _agree(model, coords, xml, tmp_path, np.radians(np.linspace(0, 120, 13)), ["B", "C"])
     assert worst < 1e-9
+
+
+def test_quick_return_example_synthesises_r_and_runs(tmp_path, capsys):
+    """examples/quick_return.toml: three (crank, rocker) pairs from r = 0.3, d = 0.6 give r back
+    to 1e-9; `natsynth run` exports the loop-closing slot, MuJoCo meets every pair and swings the
+    rocker over 60° (±asin(r/d) = ±30° about the vertical), and the run PASSes."""
+    from natsynth.cli import main
+    from synth import load_spec, synthesize
+
+    spec = Path(__file__).resolve().parent.parent / "examples" / "quick_return.toml"
+    r = synthesize(load_spec(spec))
+    assert r.solved and r.design["r"] == pytest.approx(R_CRANK, abs=1e-9)
+    rc = main(["run", str(spec), "--out", str(tmp_path / "out")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "RESULT: PASS" in out
+    assert sum(ln.strip().startswith("[ok  ] targets") for ln in out.splitlines()) == 3
+    swing = next(ln for ln in out.splitlines() if "rocker: MuJoCo swing" in ln)
+    assert f"swing {2 * math.degrees(math.asin(R_CRANK / D_PIVOTS)):.6f} deg" in swing
