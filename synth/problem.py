@@ -38,22 +38,32 @@ class ConstraintReport:
 class Problem(BatchEvaluation):
     """Residual Φ(x) and sparse Jacobian J(x) of a compiled model (weights applied)."""
 
+    #: what a problem holds of its own model (values), as opposed to the set-up that depends only
+    #: on the structure (groups, fused kernel, CSR pattern): :meth:`_bind` sets exactly these, and
+    #: the set-up reuse of :mod:`synth.solvers.reuse` shares every other attribute. A new value
+    #: of the model goes into :meth:`_bind` and this tuple together.
+    OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "x_names", "consts")
+
     def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance],
                  fuse: bool | None = None) -> None:
-        self.layout = layout
         #: polynomial groups evaluated by one :class:`synth.fused.FusedKernel` (default on;
         #: ``NATSYNTH_FUSE=0`` keeps every kind on its own code, for comparison)
         self.fuse = fuse_default(fuse)
+        self.nx = layout.nx
+        self._bind(layout, instances, checks)
+        self._build_pattern()
+
+    def _bind(self, layout: Layout, instances: list[Instance], checks: list[Instance]) -> None:
+        """Take the values of a model (its layout and bound constraints): :data:`OWN`."""
+        self.layout = layout
         self.model = layout.model
         self.instances = instances
         self.checks = checks
-        self.nx = layout.nx
         self.x0 = layout.x0.copy()
         self.lower = layout.lower
         self.upper = layout.upper
         self.x_names = layout.x_names
         self.consts = np.array(layout.consts)
-        self._build_pattern()
 
     @classmethod
     def from_model(cls, model: Model, include_functional: bool = True, fuse: bool | None = None) -> Problem:

@@ -184,3 +184,21 @@ def test_reused_setup_gives_a_fresh_compile_bit_for_bit():
     m3 = m1.copy()
     m3.constraints[0].weight = 2.0                  # another structure: its own set-up
     assert compile_model(m3).kernel is not p1.kernel
+
+
+def test_problem_own_values_are_what_bind_sets():
+    """Problem.OWN (the values the set-up reuse does not share) is exactly what Problem._bind sets,
+    and every other attribute of a fresh problem is set-up: a value added to a problem's model
+    outside _bind would be shared between models by mistake, and this fails."""
+    from synth.problem import Problem
+
+    m = load_spec(EXAMPLES / "five_link_motion.toml")
+    p = m.compile()
+    bare = object.__new__(Problem)
+    bare._bind(p.layout, p.instances, p.checks)
+    assert set(vars(bare)) == set(Problem.OWN)
+    q = object.__new__(Problem)
+    q.fuse, q.nx = p.fuse, p.nx
+    q._bind(p.layout, p.instances, p.checks)
+    q._build_pattern()
+    assert set(vars(q)) == set(vars(p))  # __init__ is _bind plus the set-up, nothing else

@@ -34,8 +34,6 @@ MAX_KEPT_ROWS = 20_000
 _KEPT: OrderedDict[bytes, dict[str, Any]] = OrderedDict()
 _LOCK = threading.Lock()     # sweeps and Monte-Carlo runs may synthesise from several threads
 
-#: what a problem holds of its own: the values of this model, not the structure's
-_OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "x_names", "consts")
 
 
 class _Bound(Problem):
@@ -77,16 +75,13 @@ def problem_of(layout: Layout, instances: list[Instance], checks: list[Instance]
         if p.m <= MAX_KEPT_ROWS:
             # the set-up as it is right after construction (lazy structure is built per problem)
             with _LOCK:
-                _KEPT[key] = {k: v for k, v in p.__dict__.items() if k not in _OWN}
+                _KEPT[key] = {k: v for k, v in p.__dict__.items() if k not in Problem.OWN}
                 if len(_KEPT) > MAX_KEPT:
                     _KEPT.popitem(last=False)
         return p
     p = object.__new__(Problem)
     p.__dict__.update(shared)
-    p.layout, p.model, p.instances, p.checks = layout, layout.model, instances, checks
-    p.x0 = layout.x0.copy()
-    p.lower, p.upper, p.x_names = layout.lower, layout.upper, layout.x_names
-    p.consts = np.array(layout.consts)
+    p._bind(layout, instances, checks)  # the model's own values, as Problem.__init__ takes them
     return p
 
 
