@@ -54,6 +54,17 @@ def test_scattered_jacobian_equals_reference_assembly(name, p):
     np.testing.assert_allclose(p.jacobian(x).toarray(), ref, rtol=0, atol=atol)
 
 
+def _five_link():
+    """The benchmark's five-link analysis (square: its sweeps take the batched path) and its
+    configuration at travel 0."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks import fivelink
+
+    an = fivelink.original_analysis()
+    q, _ = an.solve(0.0, an.q0)
+    return an, q
+
+
 def _sequential(an, vals, q, v, monkeypatch):
     with monkeypatch.context() as mp:
         mp.setattr(kin, "BATCH_MIN", 10**9)
@@ -61,11 +72,7 @@ def _sequential(an, vals, q, v, monkeypatch):
 
 
 def test_batched_sweep_equals_sequential_five_link(monkeypatch):
-    sys.path.insert(0, str(ROOT))
-    from benchmarks import fivelink
-
-    an = fivelink.original_analysis()
-    q, _ = an.solve(0.0, an.q0)
+    an, q = _five_link()
     vals = np.linspace(0.0, 0.1, 201)
     seq = _sequential(an, vals, q, 0.0, monkeypatch)
     bat = an.sweep(vals, q_start=q, value_start=0.0)
@@ -95,11 +102,7 @@ def test_batched_sweep_refuses_a_branch_jump(monkeypatch):
     The five-link's analysis is square, so its sweep takes the batched path (checked first)."""
     import synth.solvers.batched_newton as bn
 
-    sys.path.insert(0, str(ROOT))
-    from benchmarks import fivelink
-
-    an = fivelink.original_analysis()
-    q, _ = an.solve(0.0, an.q0)
+    an, q = _five_link()
     vals = np.linspace(0.0, 0.1, 200)[1:]
     calls = []
     follow = Analysis._follow
@@ -153,11 +156,7 @@ def test_chord_corrector_lands_where_newton_does(monkeypatch):
     to 1e-13 of the mechanism size; and a chord that cannot converge hands its points to Newton."""
     import synth.solvers.batched_newton as bn
 
-    sys.path.insert(0, str(ROOT))
-    from benchmarks import fivelink
-
-    an = fivelink.original_analysis()
-    q, _ = an.solve(0.0, an.q0)
+    an, q = _five_link()
     vals = np.linspace(0.0, 0.1, 401)[1:]
     used = []
     orig = bn.chord_many
