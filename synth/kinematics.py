@@ -20,10 +20,14 @@ from .drives import add_drive_row, fixed_values
 from .model import Model, _has_at
 
 DRIVE = "__drive__"
-#: sweeps of at least this many values correct the values between every BATCH_STRIDE-th one in
-#: one batched Newton (:meth:`Analysis._sweep_batched`); shorter ones stay sequential
-BATCH_MIN = 64
+#: sweeps of at least this many values solve anchors sequentially and correct every value
+#: between them at once (:meth:`Analysis._sweep_batched`); shorter ones stay sequential
+BATCH_MIN = 16
+#: anchors every BATCH_STRIDE values in a long sweep; a shorter one keeps about BATCH_ANCHORS
+#: anchors, at least BATCH_STRIDE_MIN values apart (a 41-value sweep: 5 anchors, 8 apart)
 BATCH_STRIDE = 50
+BATCH_ANCHORS = 6
+BATCH_STRIDE_MIN = 8
 #: chord corrections of a batched sweep use its anchors' inverse Jacobians only when every one is
 #: this well conditioned (near a limit position the batched Newton corrector takes over)
 CHORD_MAX_COND = 1e8
@@ -263,7 +267,8 @@ class Analysis:
         steps = np.diff(np.concatenate([[v0], values]))
         if p.m != p.nx or not (np.all(steps >= 0) or np.all(steps <= 0)) or not p._block_unique():
             return None
-        idx = np.arange(BATCH_STRIDE - 1, K, BATCH_STRIDE)
+        stride = min(BATCH_STRIDE, max(BATCH_STRIDE_MIN, K // BATCH_ANCHORS))
+        idx = np.arange(stride - 1, K, stride)
         if not idx.size or idx[-1] != K - 1:
             idx = np.append(idx, K - 1)
         coarse = self._follow(values[idx], q0, v0, True, jump_ratio, min_step, coordinates=False)
