@@ -106,16 +106,18 @@ def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.nda
 
 
 def chord_many(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.ndarray, tol_abs: float,
-               max_iter: int = 10, extra: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               max_iter: int = 10, extra: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chord iterations ``q ← q − M[which] Φ(q)`` from the rows of ``Q (T, nx)`` with constants
     ``C (T, n_consts)`` on a square ``problem``; ``M (A, nx, nx)``: inverse Jacobians (one per
-    anchor), ``which (T,)``: each row's anchor. Same stopping rule as :func:`newton_many`, but
-    three ``extra`` steps where Newton takes one: a chord contracts linearly (by ~0.1–0.3 per step
-    between anchors 50 values apart), so a point that starts just inside the tolerance needs three
-    to reach round-off (the five-link: 1e-15 from Newton's roots).
-    Returns (Q, converged (T,), max |Φ| at the returned Q (T,)); a row that
-    has not converged in ``max_iter`` (a chord contracts only near its anchor) is left to the
-    caller, e.g. for :func:`newton_many`."""
+    anchor), ``which (T,)``: each row's anchor. Returns (Q, converged (T,), max |Φ| at the
+    returned Q (T,)); a row that has not converged in ``max_iter`` (a chord contracts only near
+    its anchor) is left to the caller, e.g. for :func:`newton_many`.
+
+    Stopping. A row has converged when max |Φ| ≤ ``tol_abs``; it then keeps stepping until its
+    step is at round-off (max |Δq| ≤ 1e-14 (1 + max |q|)), at most ``extra`` steps more: a chord
+    contracts linearly (by ~0.1–0.3 per step between anchors 50 values apart), so where Newton's
+    one extra step reaches round-off a chord needs two to four (the five-link: 1e-15 from
+    Newton's roots). The last, round-off step is applied without evaluating Φ again."""
     T, nx = Q.shape
     ok = np.zeros(T, bool)
     rmax = np.full(T, np.inf)
@@ -128,24 +130,35 @@ def chord_many(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.n
         more = np.zeros(Z.shape[0], int)
         for it in range(max_iter + extra + 1):
             whole = active.size == Z.shape[0]      # the common case: no gather
-            R = problem.residuals_z(Z if whole else Z[active])
+            if whole or 2 * active.size >= Z.shape[0]:
+                # most rows still active: evaluate them all (a batch of the same size keeps the
+                # kernel's cached offsets; the finished rows are not stepped) and keep the active
+                R = problem.residuals_z(Z)
+                R = R if whole else R[active]
+            else:
+                R = problem.residuals_z(Z[active])
             rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
             rmax[a + active] = rm
             conv = rm <= tol_abs
             ok[a + active[conv]] = True
-            done = conv & (more[active] >= extra)
+            keep = np.isfinite(rm) & ~(conv & (more[active] >= extra))
             more[active[conv]] += 1
-            keep = ~done & np.isfinite(rm)
             if it == max_iter + extra or not keep.any():
                 break
             if not keep.all():
-                active, R = active[keep], R[keep]
+                active, R, conv = active[keep], R[keep], conv[keep]
                 whole = False
             step = np.matmul(mw if whole else mw[active], R[:, :, None])[:, :, 0]
             if whole:
                 Z[:, :nx] -= step
             else:
                 Z[active, :nx] -= step
+            q = Z[active, :nx]
+            final = conv & (np.abs(step).max(axis=1) <= 1e-14 * (1.0 + np.abs(q).max(axis=1)))
+            if final.any():                        # at round-off: done, without another Φ
+                active = active[~final]
+                if not active.size:
+                    break
         out[sl] = Z[:, :nx]
     ok &= np.all(np.isfinite(out), axis=1)
     return out, ok, rmax
