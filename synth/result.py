@@ -173,18 +173,26 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
                                f"{max_dense}")
     # the dense assembly equals jacobian(x).toarray() without building the sparse matrix
     J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
-    # the right singular vectors span R^n already when m >= n: no need for the m x m U
-    _, s, vt = np.linalg.svd(J, full_matrices=m < n)
+    # the singular values first (no vectors: a third of a full SVD); the null space only when
+    # there is one, and by a QR of Jᵀ when J has full row rank (its row space is then range(Q))
+    s = np.linalg.svd(J, compute_uv=False)
     tol = max(s.max(), 1e-300) * 1e-9
     rank = int((s > tol).sum())
-    null = vt[rank:]
+    null_sq = None                       # |projection of each unknown on the null space|²
+    if rank < n:
+        if rank == m:
+            Q = np.linalg.qr(J.T, mode="reduced")[0]
+            null_sq = 1.0 - np.einsum("ij,ij->i", Q, Q)
+        else:
+            vt = np.linalg.svd(J, full_matrices=True)[2]
+            null_sq = np.einsum("ij,ij->j", vt[rank:], vt[rank:])
     und = []
-    if null.size:
+    if null_sq is not None:
         for name, i in problem.layout.design_index.items():
             # the length of the unknown's projection on the null space: the same for every
             # orthonormal basis of it (a largest component is not, so the dense and the block
             # report, with different bases, could name different variables)
-            if i < n and float(np.linalg.norm(null[:, i])) > 1e-3:
+            if i < n and null_sq[i] > 1e-6:
                 und.append(name)
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
