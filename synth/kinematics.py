@@ -256,16 +256,21 @@ class Analysis:
         Jacobian of its nearest anchor (:func:`synth.solvers.batched_newton.chord_many`); a point
         the chord does not bring in goes to the batched Newton corrector (``newton_many``), and
         so does every point when an anchor's Jacobian is ill-conditioned (near a limit
-        position). Each corrected point must stay within ``jump_ratio`` × its anchors' distance of
-        the prediction (the sequential branch-jump test); a monotone drive is required. None when
-        any of this does not hold: the caller then runs the sequential sweep, which also says
-        where and why a sweep stops."""
+        position). An analysis with redundant rows (more equations than unknowns, consistent on
+        the motion: most of them) steps with its anchors' pseudo-inverses and, where the chord
+        does not converge, is swept sequentially. Each corrected point must stay within
+        ``jump_ratio`` × its anchors' distance of the prediction (the sequential branch-jump
+        test); a monotone drive is required. None when any of this does not hold: the caller
+        then runs the sequential sweep, which also says where and why a sweep stops."""
         from .solvers.batched_newton import chord_many, newton_many
 
         p = self.problem
         K = values.size
         steps = np.diff(np.concatenate([[v0], values]))
-        if p.m != p.nx or not (np.all(steps >= 0) or np.all(steps <= 0)) or not p._block_unique():
+        # redundant rows (m > nx, consistent on the motion) are fine for the chord, which then
+        # steps with the anchors' pseudo-inverses; the batched Newton fallback needs m = nx
+        square = p.m == p.nx
+        if p.m < p.nx or not (np.all(steps >= 0) or np.all(steps <= 0)) or not p._block_unique():
             return None
         stride = min(BATCH_STRIDE, max(BATCH_STRIDE_MIN, K // BATCH_ANCHORS))
         idx = np.arange(stride - 1, K, stride)
@@ -292,12 +297,17 @@ class Analysis:
             cond = np.linalg.cond(Ja)
         if np.all(np.isfinite(cond)) and cond.max() < CHORD_MAX_COND:
             near = np.abs(values[:, None] - av[None, :]).argmin(axis=1)
-            qs, conv, res = chord_many(p, pred, C, np.linalg.inv(Ja), near, tol_abs)
+            M = np.linalg.inv(Ja) if square else np.linalg.pinv(Ja)
+            qs, conv, res = chord_many(p, pred, C, M, near, tol_abs)
             if not conv.all():
+                if not square:
+                    return None
                 left = np.flatnonzero(~conv)
                 qs[left], conv[left], res[left] = newton_many(p, pred[left], C[left], tol_abs)
-        else:
+        elif square:
             qs, conv, res = newton_many(p, pred, C, tol_abs)
+        else:
+            return None
         moved = np.linalg.norm(qs - pred, axis=1)
         if not conv.all() or np.any(moved > jump_ratio * np.linalg.norm(dq_seg, axis=1)
                                     + 1e-9 * self.scale):

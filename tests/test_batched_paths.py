@@ -171,3 +171,32 @@ def test_chord_corrector_lands_where_newton_does(monkeypatch):
         mp.setattr(bn, "chord_many", lambda *a, **k: orig(*a, **{**k, "max_iter": 0}))
         handed = an.sweep(vals, q_start=q, value_start=0.0)
     np.testing.assert_allclose(handed.q, newton.q, rtol=0, atol=1e-13 * an.scale)
+
+
+def test_redundant_rows_take_the_chord_with_pseudo_inverses(monkeypatch):
+    """Example 1's analysis has redundant rows (8 equations, 6 unknowns, consistent on the motion):
+    its sweep is batched, the chord stepping with the anchors' pseudo-inverses, and lands on the
+    roots the sequential sweep converges to (within its tolerance, 1e-10 of the size here) with
+    residuals at round-off; a chord that does not converge on such an analysis falls back to the
+    sequential sweep (there is no square Newton to hand it to)."""
+    import synth.solvers.batched_newton as bn
+
+    m = load_spec(EX / "fourbar_path.toml")
+    r = synthesize(m, **solver_options(m))
+    an = Analysis(m, r.design, r.coordinates["1"], Drive.from_meta(m.meta["drive"]))
+    assert an.problem.m > an.problem.nx
+    v0 = an.drive.value(r.coordinates["1"])
+    vals = v0 + np.radians(np.linspace(0.0, 10.0, 201)[1:])
+    calls = []
+    follow = Analysis._follow
+    monkeypatch.setattr(Analysis, "_follow", lambda self, *a, **k: calls.append(len(a[0])) or follow(self, *a, **k))
+    bat = an.sweep(vals, q_start=an.q0.copy(), value_start=v0)
+    assert bat.complete and calls[-1] < len(vals)
+    seq = _sequential(an, vals, an.q0.copy(), v0, monkeypatch)
+    np.testing.assert_allclose(bat.q, seq.q, rtol=0, atol=1e-10 * an.scale)
+    assert np.max(bat.residual) < 0.1 * an.tol * an.scale**2  # round-off of length² rows, not the tolerance
+    orig = bn.chord_many
+    monkeypatch.setattr(bn, "chord_many", lambda *a, **k: orig(*a, **{**k, "max_iter": 0}))
+    calls.clear()
+    again = an.sweep(vals, q_start=an.q0.copy(), value_start=v0)
+    assert calls[-1] == len(vals) and again.complete  # refused: the full sequential sweep ran

@@ -122,43 +122,52 @@ def chord_many(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.n
     ok = np.zeros(T, bool)
     rmax = np.full(T, np.inf)
     out = np.empty_like(Q)
-    for a in range(0, T, CHUNK):
-        sl = slice(a, min(a + CHUNK, T))
-        Z = np.concatenate([Q[sl], C[sl]], axis=1)   # the rows' q is updated in place
-        mw = M[which[sl]]
-        active = np.arange(Z.shape[0])
-        more = np.zeros(Z.shape[0], int)
-        for it in range(max_iter + extra + 1):
-            whole = active.size == Z.shape[0]      # the common case: no gather
-            if whole or 2 * active.size >= Z.shape[0]:
-                # most rows still active: evaluate them all (a batch of the same size keeps the
-                # kernel's cached offsets; the finished rows are not stepped) and keep the active
-                R = problem.residuals_z(Z)
-                R = R if whole else R[active]
-            else:
-                R = problem.residuals_z(Z[active])
-            rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
-            rmax[a + active] = rm
-            conv = rm <= tol_abs
-            ok[a + active[conv]] = True
-            keep = np.isfinite(rm) & ~(conv & (more[active] >= extra))
-            more[active[conv]] += 1
-            if it == max_iter + extra or not keep.any():
-                break
-            if not keep.all():
-                active, R, conv = active[keep], R[keep], conv[keep]
-                whole = False
-            step = np.matmul(mw if whole else mw[active], R[:, :, None])[:, :, 0]
-            if whole:
-                Z[:, :nx] -= step
-            else:
-                Z[active, :nx] -= step
-            q = Z[active, :nx]
-            final = conv & (np.abs(step).max(axis=1) <= 1e-14 * (1.0 + np.abs(q).max(axis=1)))
-            if final.any():                        # at round-off: done, without another Φ
-                active = active[~final]
-                if not active.size:
-                    break
-        out[sl] = Z[:, :nx]
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging row ends non-finite: not ok
+        for a in range(0, T, CHUNK):
+            _chord_chunk(problem, Q, C, M, which, tol_abs, max_iter, extra, slice(a, min(a + CHUNK, T)),
+                         ok, rmax, out)
     ok &= np.all(np.isfinite(out), axis=1)
     return out, ok, rmax
+
+
+def _chord_chunk(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.ndarray, tol_abs: float,
+                 max_iter: int, extra: int, sl: slice, ok: np.ndarray, rmax: np.ndarray,
+                 out: np.ndarray) -> None:
+    """:func:`chord_many` on the rows ``sl`` (one chunk), writing ``ok``, ``rmax`` and ``out``."""
+    a, nx = sl.start, Q.shape[1]
+    Z = np.concatenate([Q[sl], C[sl]], axis=1)   # the rows' q is updated in place
+    mw = M[which[sl]]
+    active = np.arange(Z.shape[0])
+    more = np.zeros(Z.shape[0], int)
+    for it in range(max_iter + extra + 1):
+        whole = active.size == Z.shape[0]      # the common case: no gather
+        if whole or 2 * active.size >= Z.shape[0]:
+            # most rows still active: evaluate them all (a batch of the same size keeps the
+            # kernel's cached offsets; the finished rows are not stepped) and keep the active
+            R = problem.residuals_z(Z)
+            R = R if whole else R[active]
+        else:
+            R = problem.residuals_z(Z[active])
+        rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
+        rmax[a + active] = rm
+        conv = rm <= tol_abs
+        ok[a + active[conv]] = True
+        keep = np.isfinite(rm) & ~(conv & (more[active] >= extra))
+        more[active[conv]] += 1
+        if it == max_iter + extra or not keep.any():
+            break
+        if not keep.all():
+            active, R, conv = active[keep], R[keep], conv[keep]
+            whole = False
+        step = np.matmul(mw if whole else mw[active], R[:, :, None])[:, :, 0]
+        if whole:
+            Z[:, :nx] -= step
+        else:
+            Z[active, :nx] -= step
+        q = Z[active, :nx]
+        final = conv & (np.abs(step).max(axis=1) <= 1e-14 * (1.0 + np.abs(q).max(axis=1)))
+        if final.any():                        # at round-off: done, without another Φ
+            active = active[~final]
+            if not active.size:
+                break
+    out[sl] = Z[:, :nx]
