@@ -261,14 +261,15 @@ class Analysis:
         does not converge, is swept sequentially. Each corrected point must stay within
         ``jump_ratio`` × its anchors' distance of the prediction (the sequential branch-jump
         test); a monotone drive is required. None when any of this does not hold: the caller
-        then runs the sequential sweep, which also says where and why a sweep stops."""
-        from .solvers.batched_newton import chord_many, newton_many
-
+        then runs the sequential sweep, which also says where and why a sweep stops. When the
+        anchors stop short (a limit position), the values up to the last anchor reached are
+        corrected at once and the rest is followed sequentially from there, which finds the stop."""
         p = self.problem
         K = values.size
         steps = np.diff(np.concatenate([[v0], values]))
         # redundant rows (m > nx, consistent on the motion) are fine for the chord, which then
-        # steps with the anchors' pseudo-inverses; the batched Newton fallback needs m = nx
+        # steps with the anchors' pseudo-inverses; the batched Newton takes a whole sweep only when
+        # m = nx (with redundant rows it steps point by point)
         square = p.m == p.nx
         if p.m < p.nx or not (np.all(steps >= 0) or np.all(steps <= 0)) or not p._block_unique():
             return None
@@ -276,20 +277,58 @@ class Analysis:
         idx = np.arange(stride - 1, K, stride)
         if not idx.size or idx[-1] != K - 1:
             idx = np.append(idx, K - 1)
-        coarse = self._follow(values[idx], q0, v0, True, jump_ratio, min_step, coordinates=False)
-        if not coarse.complete:
+        # the anchors give up on a limit position after a few halvings of their spacing (the
+        # sequential tail below then finds the stop at min_step): the halving to min_step, with
+        # a failed corrector at every level, is most of a sweep that meets a limit, done once
+        spacing = float(np.max(np.abs(np.diff(np.concatenate([[v0], values[idx]])))))
+        coarse_min = max(min_step, spacing / 8.0 / max(1.0, float(np.max(np.abs(values)))))
+        coarse = self._follow(values[idx], q0, v0, True, jump_ratio, coarse_min, coordinates=False)
+        if coarse.complete:
+            head = self._correct(values, q0, v0, idx, coarse.q, jump_ratio, square)
+            if head is None:
+                return None
+            self.set_drive(float(values[-1]))
+            qs, res = head
+            return SweepResult(values, qs, np.ones(K, bool), res, "complete", self._coordinates_of(qs))
+        # the anchors stopped (a limit position, a branch point): the values up to the last anchor
+        # reached are corrected at once, and the sequential continuation from there finds the stop
+        # and says where and why, as the sequential sweep of the whole would
+        reached = int(coarse.ok.sum())               # the anchors reached: a prefix
+        if reached == 0:
             return None
+        last = int(idx[reached - 1])
+        head = self._correct(values[:last + 1], q0, v0, idx[:reached], coarse.q[:reached], jump_ratio, square)
+        if head is None:
+            return None
+        tail = self._follow(values[last + 1:], head[0][-1], float(values[last]), True, jump_ratio, min_step,
+                            coordinates=False)
+        qs = np.concatenate([head[0], tail.q])
+        ok = np.concatenate([np.ones(last + 1, bool), tail.ok])
+        res = np.concatenate([head[1], tail.residual])
+        return SweepResult(values, qs, ok, res, tail.message, self._coordinates_of(qs[ok]))
+
+    def _correct(self, values: np.ndarray, q0: np.ndarray, v0: float, idx: np.ndarray, anchor_q: np.ndarray,
+                 jump_ratio: float, square: bool) -> tuple[np.ndarray, np.ndarray] | None:
+        """Every one of ``values`` (monotone from ``v0``) corrected at once from the anchors
+        ``values[idx]`` (solved: ``anchor_q``; ``idx[-1]`` is the last value) and the start
+        ``(v0, q0)``: the cubic prediction, the chord (Newton where it does not converge and the
+        analysis is square) and the branch-jump test of :meth:`_sweep_batched`. Returns
+        ``(q, max |Φ|)`` per value, or None when any of it fails."""
+        from .solvers.batched_newton import chord_many, newton_many
+
+        p = self.problem
+        K = values.size
         av = np.concatenate([[v0], values[idx]])
-        aq = np.concatenate([q0[None, :], coarse.q])
+        aq = np.concatenate([q0[None, :], anchor_q])
         seg = np.searchsorted(idx, np.arange(K))       # anchors seg (before) and seg + 1 (after)
         dq_seg = aq[seg + 1] - aq[seg]
         pred = _cubic_between(av, aq, values, seg)
-        pred[idx] = coarse.q
+        pred[idx] = anchor_q
         C = np.repeat(p.consts[None, :], K, axis=0)
         C[:, self._slot] = values
         tol_abs = self.tol * self.scale**2
-        # every value is corrected, the anchors too: each gets one step past the tolerance (the
-        # correctors' extra), so all agree with a fine sequential sweep to round-off
+        # every value is corrected, the anchors too: each is taken to round-off (the correctors'
+        # extra steps), so all agree with a fine sequential sweep to round-off
         Ca = np.repeat(p.consts[None, :], av.size, axis=0)
         Ca[:, self._slot] = av
         Ja = p.jacobians_z(np.concatenate([aq, Ca], axis=1))
@@ -299,10 +338,11 @@ class Analysis:
             near = np.abs(values[:, None] - av[None, :]).argmin(axis=1)
             M = np.linalg.inv(Ja) if square else np.linalg.pinv(Ja)
             qs, conv, res = chord_many(p, pred, C, M, near, tol_abs)
-            if not conv.all():
-                if not square:
-                    return None
-                left = np.flatnonzero(~conv)
+            left = np.flatnonzero(~conv)
+            # what the chord leaves (near a limit, where an anchor's Jacobian is far from the
+            # point's): Newton from the prediction; with redundant rows its steps are least
+            # squares point by point, which for a whole sweep costs what the sequential one does
+            if left.size:
                 qs[left], conv[left], res[left] = newton_many(p, pred[left], C[left], tol_abs)
         elif square:
             qs, conv, res = newton_many(p, pred, C, tol_abs)
@@ -312,8 +352,7 @@ class Analysis:
         if not conv.all() or np.any(moved > jump_ratio * np.linalg.norm(dq_seg, axis=1)
                                     + 1e-9 * self.scale):
             return None
-        self.set_drive(float(values[-1]))
-        return SweepResult(values, qs, np.ones(K, bool), res, "complete", self._coordinates_of(qs))
+        return qs, res
 
     def _coordinates_of(self, qs: np.ndarray) -> Callable[[], list[dict[str, list[float]]]]:
         """``coordinates(q)`` of every row of ``qs`` (one gather per entity, not per point), built

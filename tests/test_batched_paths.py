@@ -82,19 +82,6 @@ def test_batched_sweep_equals_sequential_five_link(monkeypatch):
     assert float(an.problem.consts[an._slot]) == pytest.approx(0.1, abs=0)
 
 
-def test_batched_sweep_across_a_limit_falls_back_to_the_sequential_stop(monkeypatch):
-    m = load_spec(EX / "fourbar_path.toml")
-    r = synthesize(m, **solver_options(m))
-    an = Analysis(m, r.design, r.coordinates["1"], Drive.from_meta(m.meta["drive"]))
-    v0 = an.drive.value(r.coordinates["1"])
-    vals = np.linspace(math.radians(45.0), math.radians(80.0), 120)  # across the 72.21° limit
-    seq = _sequential(an, vals, an.q0.copy(), v0, monkeypatch)
-    bat = an.sweep(vals, q_start=an.q0.copy(), value_start=v0)
-    assert "limit position" in bat.message and bat.message == seq.message
-    assert list(bat.ok) == list(seq.ok)
-    np.testing.assert_array_equal(bat.q[bat.ok], seq.q[seq.ok])
-
-
 def test_batched_sweep_refuses_a_branch_jump(monkeypatch):
     """A corrected point far from its predicted position is not accepted: the sweep is re-run
     sequentially. Forced by correctors (chord and Newton) that converge onto points moved away
@@ -177,8 +164,8 @@ def test_redundant_rows_take_the_chord_with_pseudo_inverses(monkeypatch):
     """Example 1's analysis has redundant rows (8 equations, 6 unknowns, consistent on the motion):
     its sweep is batched, the chord stepping with the anchors' pseudo-inverses, and lands on the
     roots the sequential sweep converges to (within its tolerance, 1e-10 of the size here) with
-    residuals at round-off; a chord that does not converge on such an analysis falls back to the
-    sequential sweep (there is no square Newton to hand it to)."""
+    residuals at round-off; what a chord leaves goes to Newton with least-squares steps, point by
+    point, and lands on the same roots."""
     import synth.solvers.batched_newton as bn
 
     m = load_spec(EX / "fourbar_path.toml")
@@ -199,4 +186,30 @@ def test_redundant_rows_take_the_chord_with_pseudo_inverses(monkeypatch):
     monkeypatch.setattr(bn, "chord_many", lambda *a, **k: orig(*a, **{**k, "max_iter": 0}))
     calls.clear()
     again = an.sweep(vals, q_start=an.q0.copy(), value_start=v0)
-    assert calls[-1] == len(vals) and again.complete  # refused: the full sequential sweep ran
+    assert calls[-1] < len(vals) and again.complete  # the chord's leftovers: Newton, least squares
+    np.testing.assert_allclose(again.q, bat.q, rtol=0, atol=1e-10 * an.scale)
+
+
+def test_batched_sweep_that_meets_a_limit_corrects_up_to_the_last_anchor(monkeypatch):
+    """Example 1's design from P1's crank angle up across its limit position at 72.21°: the
+    anchors stop there, the values up to the last anchor reached are corrected at once and the
+    rest is followed sequentially, which stops at the limit as the sequential sweep of the whole
+    does: the same points reached, the same configurations (within the sequential tolerance) and
+    the same stop (to the halving step)."""
+    m = load_spec(EX / "fourbar_path.toml")
+    r = synthesize(m, **solver_options(m))
+    an = Analysis(m, r.design, r.coordinates["1"], Drive.from_meta(m.meta["drive"]))
+    v0 = an.drive.value(r.coordinates["1"])
+    assert v0 < math.radians(72.21)
+    vals = np.linspace(v0, math.radians(80.0), 301)[1:]
+    calls = []
+    follow = Analysis._follow
+    monkeypatch.setattr(Analysis, "_follow", lambda self, *a, **k: calls.append(len(a[0])) or follow(self, *a, **k))
+    bat = an.sweep(vals, q_start=an.q0.copy(), value_start=v0)
+    assert len(calls) == 2 and calls[1] < len(vals)  # anchors, then the tail only: no full re-run
+    seq = _sequential(an, vals, an.q0.copy(), v0, monkeypatch)
+    assert "limit position" in bat.message and not bat.complete
+    assert list(bat.ok) == list(seq.ok) and bat.ok.sum() > 100
+    np.testing.assert_allclose(bat.q[bat.ok], seq.q[seq.ok], rtol=0, atol=1e-9 * an.scale)
+    stop = [float(s.message.split("stopped at drive ")[1].split(":")[0]) for s in (bat, seq)]
+    assert stop[0] == pytest.approx(stop[1], rel=1e-6)

@@ -27,8 +27,10 @@ CHUNK = 512
 
 def newton_many(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter: int = 30,
                 rcond: float = 1e-12, extra: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Newton from the rows of ``Q (T, nx)`` with constants ``C (T, n_consts)`` on a square
-    ``problem`` (m = nx). Returns (Q, converged (T,), max |Φ| at the returned Q (T,)).
+    """Newton from the rows of ``Q (T, nx)`` with constants ``C (T, n_consts)`` on ``problem``:
+    batched LU steps when it is square (m = nx), least-squares steps point by point when it has
+    redundant rows (for a few points: the chord's leftovers). Returns (Q, converged (T,),
+    max |Φ| at the returned Q (T,)).
 
     ``extra``: Newton steps taken after max |Φ| ≤ ``tol_abs`` (one batched iteration more for
     all points): the sequential corrector starts from the previous point and usually stops far
@@ -84,19 +86,22 @@ def _newton_chunk(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_ite
 def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.ndarray:
     """−J⁻¹r per point by batched LU where LU is trustworthy (the test of
     :func:`synth.kinematics._newton_step`), the least-squares step elsewhere."""
-    T = J.shape[0]
-    try:
-        dq = np.linalg.solve(J, -R[:, :, None])[:, :, 0]
-        trust = np.all(np.isfinite(dq), axis=1)
-    except np.linalg.LinAlgError:  # one singular J fails the whole batch: go point by point
-        dq = np.zeros_like(R)
-        trust = np.zeros(T, bool)
-        for t in range(T):
-            try:
-                dq[t] = np.linalg.solve(J[t], -R[t])
-                trust[t] = np.all(np.isfinite(dq[t]))
-            except np.linalg.LinAlgError:
-                pass
+    T, m, n = J.shape
+    if m != n:  # redundant rows: least-squares steps, point by point (below)
+        dq, trust = np.zeros((T, n)), np.zeros(T, bool)
+    else:
+        try:
+            dq = np.linalg.solve(J, -R[:, :, None])[:, :, 0]
+            trust = np.all(np.isfinite(dq), axis=1)
+        except np.linalg.LinAlgError:  # one singular J fails the whole batch: go point by point
+            dq = np.zeros((T, n))
+            trust = np.zeros(T, bool)
+            for t in range(T):
+                try:
+                    dq[t] = np.linalg.solve(J[t], -R[t])
+                    trust[t] = np.all(np.isfinite(dq[t]))
+                except np.linalg.LinAlgError:
+                    pass
     norm1 = np.abs(J).sum(axis=1).max(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
         trust &= (rn == 0.0) | (norm1 * np.abs(dq).max(axis=1) <= 1e-3 / rcond * rn)
