@@ -257,8 +257,9 @@ class Analysis:
         the chord does not bring in goes to the batched Newton corrector (``newton_many``), and
         so does every point when an anchor's Jacobian is ill-conditioned (near a limit
         position). An analysis with redundant rows (more equations than unknowns, consistent on
-        the motion: most of them) steps with its anchors' pseudo-inverses and, where the chord
-        does not converge, is swept sequentially. Each corrected point must stay within
+        the motion: most of them) steps with its anchors' pseudo-inverses, and the points its
+        chord leaves take least-squares Newton steps one by one; with an ill-conditioned anchor it
+        is swept sequentially. Each corrected point must stay within
         ``jump_ratio`` × its anchors' distance of the prediction (the sequential branch-jump
         test); a monotone drive is required. None when any of this does not hold: the caller
         then runs the sequential sweep, which also says where and why a sweep stops. When the
