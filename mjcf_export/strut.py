@@ -128,7 +128,7 @@ def find_struts(model: Model, bodies: list[tuple[str, list[str]]], lost: list[st
 
 def add_struts(pl: Plan, struts: list[Strut], coords: dict[str, np.ndarray]) -> None:
     """Add each strut to the plan: a body ``strut@MOUNT`` on the world with a ball at the mount and
-    a slide along the line, and a weld ``(strut node, carrier node)`` in ``pl.welds``.
+    a slide along the line, and a weld ``(("strut", name), strut node, carrier node)`` in ``pl.welds``.
 
     The slide axis is the line's direction in the written (assembled) pose, pointing from the
     mount toward the body. Raises :class:`ExportError` when the carrier is not a MuJoCo body
@@ -157,6 +157,6 @@ def add_struts(pl: Plan, struts: list[Strut], coords: dict[str, np.ndarray]) -> 
         node.joints = [Joint("ball", "ball"), Joint("slide", "slide", axis / n)]
         pl.roots.append(node)
         pl.nodes.append(node)
-        pl.welds.append((node, carrier))
+        pl.welds.append((("strut", node.name), node, carrier))
         pl.notes.append(f"strut {quote(node.name)} from constraint {quote(s.label)} (point {s.mount} on a line "
                         f"of body {quote(s.body)})")

@@ -71,13 +71,13 @@ class Plan:
     canonical: dict[str, Node | None]             # point → body of its canonical site (None: world)
     loops: list[tuple[str, Node]]                 # (point, body): site P:B connected to site P
     notes: list[str] = field(default_factory=list)
-    welds: list[tuple[Node, Node]] = field(default_factory=list)  # (strut, carrier): mjcf_export.strut
+    #: weld equalities, relpose from qpos0 (the written pose): (name parts of the equality, body 1,
+    #: body 2). A loop-closing pair's proxy and its child (below); a strut and its carrier
+    #: (mjcf_export.strut)
+    welds: list[tuple[tuple[str, str], Node, Node]] = field(default_factory=list)
     #: loop-closing spatial revolutes: (joint name, parent node or None for the world, child node, a
     #: world point on the axis off the joint point); the joint point itself closes as any shared point
     axis_loops: list[tuple[str, Node | None, Node, np.ndarray]] = field(default_factory=list)
-    #: other loop-closing pairs: (joint name, proxy node carrying the pair's joints, child node),
-    #: written as a weld of the proxy to the child
-    pair_welds: list[tuple[str, Node, Node]] = field(default_factory=list)
 
 
 def _collinear(pts: list[np.ndarray], tol: float) -> bool:
@@ -300,7 +300,7 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     # cannot hold it, so its own MuJoCo joints go on a point-less proxy body hung from the parent at
     # the pair's point, and a weld (relpose from qpos0, the written pose) ties the proxy to the
     # child. The pair's held point then coincides through the proxy: no connect for it as well.
-    pair_welds: list[tuple[str, Node, Node]] = []
+    welds: list[tuple[tuple[str, str], Node, Node]] = []
     for jg in joints or ():
         if jg.name in used or jg.kind == "spherical" or (dim == 2 and jg.kind == "revolute") \
                 or jg.child not in node_of or not (jg.parent is None or jg.parent in node_of):
@@ -311,7 +311,7 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
         proxy.parent, proxy.depth = parent, (parent.depth + 1 if parent else 1)
         (parent.children if parent else roots).append(proxy)
         nodes.append(proxy)
-        pair_welds.append((jg.name, proxy, node_of[jg.child]))
+        welds.append((("pair", jg.name), proxy, node_of[jg.child]))
     for jg in joints or ():
         if jg.name not in used and not (dim == 2 and jg.kind == "revolute") and jg.kind != "spherical":
             raise ValueError(f"{jg.kind} joint {quote(jg.name)} joins {quote(jg.child)}, which is not a "
@@ -338,7 +338,7 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
     for node in nodes:
         for p in node.held:
             root[find((p, id(node)))] = find((p, id(node.parent) if node.parent else None))
-    for _, proxy, child in pair_welds:
+    for _, proxy, child in welds:
         for p in proxy.held:
             root[find((p, id(child)))] = find((p, id(proxy)))
     on: dict[str, list[Node]] = {}  # point -> nodes holding it, in tree order
@@ -355,5 +355,5 @@ def plan(dim: int, coords: dict[str, np.ndarray], fixed: set[str], bodies: list[
             if cls not in done:
                 done.add(cls)
                 loops.append((p, n))
-    return Plan(nodes, roots, rod_list, ground_bodies, canonical, loops, notes, axis_loops=axis_loops,
-                pair_welds=pair_welds)
+    return Plan(nodes, roots, rod_list, ground_bodies, canonical, loops, notes, welds=welds,
+                axis_loops=axis_loops)

@@ -331,12 +331,9 @@ class Writer:
         for p, node in self.plan.loops:
             _sub(eq, "connect", name=self.names.claim("equality", derived("loop", p, node.name)),
                  site1=self.loop_site[(p, node)], site2=self.site[p])
-        for strut, carrier in self.plan.welds:  # mjcf_export.strut: relpose from qpos0, the assembled pose
-            _sub(eq, "weld", name=self.names.claim("equality", derived("strut", strut.name)),
-                 body1=self.body_name[strut], body2=self.body_name[carrier], anchor=strut.origin - carrier.origin)
-        for j, proxy, child in self.plan.pair_welds:  # relpose from qpos0, the assembled pose
-            _sub(eq, "weld", name=self.names.claim("equality", derived("pair", j)),
-                 body1=self.body_name[proxy], body2=self.body_name[child], anchor=proxy.origin - child.origin)
+        for parts, body1, body2 in self.plan.welds:  # relpose from qpos0, the assembled pose
+            _sub(eq, "weld", name=self.names.claim("equality", derived(*parts)),
+                 body1=self.body_name[body1], body2=self.body_name[body2], anchor=body1.origin - body2.origin)
         for name, _, _ in self.plan.rods:
             # polycoef 0: hold the tendon at its length in this (assembled) file, i.e. the design length
             _sub(eq, "tendon", name=self.names.claim("equality", derived("rod", name)),

@@ -11,10 +11,11 @@ whose LU step is not trustworthy (singular or ill-conditioned J, near a limit po
 rank-revealing least-squares step alone, as the sequential corrector does.
 
 :func:`chord_many` is the cheaper corrector of a sweep whose anchors are already solved: every
-point steps with the inverse Jacobian of its nearest anchor (a chord, or simplified Newton,
-iteration), so an iteration is one stacked residual evaluation and one small matrix product per
-point: no Jacobians, no factorisations. Between anchors of a smooth sweep it converges in a few
-iterations to the root Newton finds (the five-link: 3 iterations + 1, 1e-14 apart).
+point steps with the inverse (or, with redundant rows, pseudo-inverse) Jacobian of its nearest
+anchor (a chord, or simplified Newton, iteration), so an iteration is one stacked residual
+evaluation and one small matrix product per point: no Jacobians, no factorisations. Between
+anchors of a smooth sweep it converges in a few iterations to the root Newton finds (the
+five-link: 1e-15 apart).
 """
 
 from __future__ import annotations
@@ -113,10 +114,11 @@ def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.nda
 def chord_many(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.ndarray, tol_abs: float,
                max_iter: int = 10, extra: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Chord iterations ``q ← q − M[which] Φ(q)`` from the rows of ``Q (T, nx)`` with constants
-    ``C (T, n_consts)`` on a square ``problem``; ``M (A, nx, nx)``: inverse Jacobians (one per
-    anchor), ``which (T,)``: each row's anchor. Returns (Q, converged (T,), max |Φ| at the
-    returned Q (T,)); a row that has not converged in ``max_iter`` (a chord contracts only near
-    its anchor) is left to the caller, e.g. for :func:`newton_many`.
+    ``C (T, n_consts)`` on ``problem``; ``M (A, nx, m)``: the anchors' inverse Jacobians (their
+    pseudo-inverses when the analysis has redundant rows), ``which (T,)``: each row's anchor.
+    Returns (Q, converged (T,), max |Φ| at the returned Q (T,)); a row that has not converged in
+    ``max_iter`` (a chord contracts only near its anchor) is left to the caller, e.g. for
+    :func:`newton_many`.
 
     Stopping. A row has converged when max |Φ| ≤ ``tol_abs``; it then keeps stepping until its
     step is at round-off (max |Δq| ≤ 1e-14 (1 + max |q|)), at most ``extra`` steps more: a chord
