@@ -227,7 +227,8 @@ class Problem(BatchEvaluation):
             d = [sc[b][0].ravel() for g, _, _ in self._rest for b in range(*self._group_blocks[g])]
             d = np.concatenate(d) if d else np.zeros(0, np.int64)
             d = d[d != nnz]
-            self._rest_duplicates = bool(np.unique(d).size != d.size)
+            d = np.sort(d)   # repeats side by side (np.unique would import numpy.ma, ~30 ms)
+            self._rest_duplicates = bool((d[1:] == d[:-1]).any())
         return self._rest_duplicates
 
     def _scatter_values(self, x: np.ndarray, buf: np.ndarray, dense: bool) -> None:

@@ -52,6 +52,16 @@ def test_synthesize_loads_nothing_heavy():
     assert not mods & {"natsynth.analyze", "natsynth.homotopy_cmd", "natsynth.explore.cli", "natsynth.commands"}
 
 
+def test_motion_synthesis_needs_no_scipy():
+    """The motion strategy (the README's main job) solves its poses and design steps with numpy
+    alone: scipy.sparse / scipy.optimize cost ~0.8 s of a `natsynth run` when they were imported
+    for a CSR pattern and a bounded step whose bounds were not reached."""
+    code, mods = _loaded(["synthesize", str(ROOT / "examples" / "five_link_motion.toml")])
+    assert code == 0
+    assert "synth.solvers.motion" in mods
+    assert _heavy(mods) == []
+
+
 def test_help_lists_every_command(capsys):
     """The top-level parser still has every command (a named command imports only its own module)."""
     assert main(["--help"]) == 0

@@ -200,9 +200,10 @@ class _PoseBlocks:
         if N == 0 or nq == 0 or nq % N or pa.m != nq:
             return None
         nb, nd = nq // N, pa.nx - nq
-        J = pa.jacobian(pa.x0)
-        row = np.repeat(np.arange(pa.m), np.diff(J.indptr))
-        col = J.indices.astype(np.int64)
+        # the CSR pattern the compiled problem already holds (building a scipy.sparse matrix
+        # for it would import scipy.sparse, a third of a second of every `natsynth run`)
+        row = np.repeat(np.arange(pa.m), np.diff(pa._csr_indptr))
+        col = pa._csr_indices.astype(np.int64)
         isq = col < nq
         blk = np.full(pa.m, -1)
         np.maximum.at(blk, row[isq], col[isq] // nb)
@@ -364,9 +365,6 @@ def _newton_step(H: np.ndarray, g: np.ndarray, lo: np.ndarray,
     through the Cholesky factor of H, in variables scaled by √diag H (the design mixes lengths,
     coefficients and m⁹ guard values) with a tiny Tikhonov floor in those units. Returns the step
     and the decrease of ΦᵀΦ the model predicts."""
-    from scipy.linalg import cho_factor, solve_triangular
-    from scipy.optimize import lsq_linear
-
     step = np.zeros(g.size)
     act = np.diag(H) > 0.0          # a variable no residual row depends on does not move
     H_a, g_a = H[np.ix_(act, act)], g[act]
@@ -375,19 +373,21 @@ def _newton_step(H: np.ndarray, g: np.ndarray, lo: np.ndarray,
     floor = 1e-12
     for _ in range(12):
         try:
-            c, _ = cho_factor(Hs + floor * np.eye(Hs.shape[0]), lower=True)
+            L = np.linalg.cholesky(Hs + floor * np.eye(Hs.shape[0]))   # LAPACK potrf, lower
             break
         except np.linalg.LinAlgError:
             floor *= 100.0
     else:
         return None, 0.0
-    L = np.tril(c)
     # in u = dΔ: uᵀLLᵀu + 2(g/d)ᵀu = ‖Lᵀu + L⁻¹(g/d)‖² − const
-    A, rhs, lb, ub = L.T, -solve_triangular(L, g_a / d, lower=True), lo[act] * d, hi[act] * d
+    A, rhs, lb, ub = L.T, -np.linalg.solve(L, g_a / d), lo[act] * d, hi[act] * d
     # lsq_linear returns the unbounded least-squares solution (lstsq, rcond=-1) as it is when
-    # that lies within the bounds: the usual case, taken here without its checks and set-up
+    # that lies within the bounds: the usual case, taken here without its checks, its set-up and
+    # the import of scipy.optimize (half a second of a `natsynth run`)
     u = np.linalg.lstsq(A, rhs, rcond=-1)[0] if np.all(lb < ub) else None
     if u is None or not np.all((u >= lb) & (u <= ub)):
+        from scipy.optimize import lsq_linear  # deferred: only when a bound is reached
+
         u = lsq_linear(A, rhs, bounds=(lb, ub), method="bvls").x
     step[act] = u / d
     return step, float(-(2.0 * g @ step + step @ H @ step))
