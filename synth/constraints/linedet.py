@@ -26,6 +26,14 @@ import numpy as np
 from .base import ConstraintKind, is_vector
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (length 3). np.cross moves axes and checks shapes on every call,
+    which was a tenth of a motion-valid five-link synthesis (three calls per evaluation)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _cofactors(M: np.ndarray) -> np.ndarray:
     """Cofactor matrices C = ∂det/∂M of ``(R, n, n)`` matrices: det·M⁻ᵀ where M is well
     conditioned (a guarded pose is), the n² minors where it is (nearly) singular."""
@@ -71,7 +79,7 @@ class LineDet(ConstraintKind):
     def _lines(args):
         u = np.stack([args[3 * i] - args[3 * i + 1] for i in range(6)], axis=1)       # (R, 6, 3)
         p = np.stack([args[3 * i + 2] for i in range(6)], axis=1)
-        return u, p, np.concatenate([u, np.cross(p, u)], axis=2)                       # M (R, 6, 6)
+        return u, p, np.concatenate([u, _cross(p, u)], axis=2)                       # M (R, 6, 6)
 
     def compute_error(self, args):
         _, _, M = self._lines(args)
@@ -87,8 +95,8 @@ class LineDet(ConstraintKind):
         cof = _cofactors(M)
         cu, cm = cof[:, :, :3], cof[:, :, 3:]
         # d det = Σᵢ cuᵢ·duᵢ + cmᵢ·(dpᵢ × uᵢ + pᵢ × duᵢ)
-        d_u = cu + np.cross(cm, p)          # cm·(p × du) = du·(cm × p)
-        d_p = np.cross(u, cm)               # cm·(dp × u) = dp·(u × cm)
+        d_u = cu + _cross(cm, p)          # cm·(p × du) = du·(cm × p)
+        d_p = _cross(u, cm)               # cm·(dp × u) = dp·(u × cm)
         if self.side != "eq":   # one-sided: the derivative vanishes where the bound holds
             e = np.linalg.det(M) - args[18][:, 0]
             active = (e > 0) if self.side == "max" else (e < 0)
