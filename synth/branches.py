@@ -79,7 +79,7 @@ class _Augmented:
     def J(self, y: np.ndarray) -> np.ndarray:
         an, L = self.an, self.L
         an.set_drive(y[-1] / L)
-        Jq = an.problem.jacobian(y[:-1]).toarray()
+        Jq = an.problem.jacobian_dense(y[:-1])   # no scipy.sparse matrix (nor its import)
         ht = 1e-7 * max(1.0, abs(y[-1]))
         an.set_drive((y[-1] + ht) / L)
         rp = an.problem.residual(y[:-1])
