@@ -492,8 +492,8 @@ def group_end_to_end(tab: Table, reps: int, quick: bool) -> None:
         n = max(3, reps // 2)
         t, p = measure(run, n)
         tb, _ = measure(lambda: subprocess.run(
-            [sys.executable, "-c", "import numpy, scipy.optimize, scipy.sparse, mujoco, "
-             "matplotlib.pyplot, synth, natsynth.pipeline"], cwd=ROOT, env=env,
+            [sys.executable, "-c", "import numpy, mujoco, matplotlib.pyplot, synth, natsynth.pipeline"],
+            cwd=ROOT, env=env,
             capture_output=True), n)
     tab.row("e2e", "natsynth run examples/five_link.toml", time=t, baseline_time=tb,
             exit_codes=sorted(set(codes)),

@@ -152,11 +152,18 @@ def startup_rows(repeats: int = 7, root: Path = ROOT, with_run: bool = False) ->
             with tempfile.TemporaryDirectory() as d:
                 run_cmd = _cli("run", str(FIVE_LINK_MOTION), "--out", str(Path(d) / "out"))
                 t = wall_time(run_cmd, max(3, repeats // 2), root, pyc)
+                # what a run cannot do without: the interpreter, numpy, MuJoCo and matplotlib's
+                # pyplot (Agg), imported and nothing else: the floor under the 1.3 s target
+                imp = wall_time(["-c", "import numpy, mujoco, matplotlib; matplotlib.use('Agg'); "
+                                 "import matplotlib.pyplot"], max(3, repeats // 2), root, pyc)
+                rows.append({"group": "startup", "case": "wall: import numpy, mujoco, matplotlib.pyplot",
+                             "time": imp, "extra": f"the floor of any run; load {imp['load_before']}"})
                 rows.append(_profile_row("importtime: natsynth run five_link_motion",
                                          import_profile(run_cmd, root, exclude=bare, pycache=pyc)))
                 rows.append({"group": "startup", "case": "wall: natsynth run five_link_motion.toml", "time": t,
-                             "target_s": 1.3, "extra": f"exit {t['exit_codes']}; load {t['load_before']} -> "
-                                                       f"{t['load_after']}"})
+                             "baseline_time": imp, "target_s": 1.3,
+                             "extra": f"exit {t['exit_codes']}; {(t['median_s'] - imp['median_s']) * 1e3:.0f} ms "
+                                      f"above its imports; load {t['load_before']} -> {t['load_after']}"})
     cold = wall_time(synth_cmd, repeats, root)
     rows.append({"group": "startup", "case": "wall: natsynth synthesize fourbar_path.toml, env's bytecode",
                  "time": cold, "extra": f"PYTHONDONTWRITEBYTECODE={os.environ.get('PYTHONDONTWRITEBYTECODE', '')!r}: "
