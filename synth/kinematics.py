@@ -18,6 +18,7 @@ import numpy as np
 from .constraints import KINDS
 from .drives import add_drive_row, fixed_values
 from .model import Model, _has_at
+from .solvers.common import _solve1
 
 DRIVE = "__drive__"
 #: sweeps of at least this many values solve anchors sequentially and correct every value
@@ -154,19 +155,28 @@ class Analysis:
     def solve(self, value: float, q0: np.ndarray, tol: float | None = None,
               max_iter: int = 30) -> tuple[np.ndarray, bool]:
         """Newton-Raphson (least-squares steps) for drive ``value`` from ``q0``."""
+        q, ok, _ = self._solve(value, q0, tol, max_iter)
+        return q, ok
+
+    def _solve(self, value: float, q0: np.ndarray, tol: float | None = None,
+               max_iter: int = 30) -> tuple[np.ndarray, bool, float]:
+        """:meth:`solve`, and max |Φ| at the returned q (a sweep records it: evaluating Φ again
+        would cost a tenth of an anchor's solve)."""
         tol = self.tol if tol is None else tol
         self.set_drive(value)
         q = q0.copy()
         tol_abs = tol * self.scale**2
         for _ in range(max_iter):
             r = self.problem.residual(q)
-            if np.abs(r).max() <= tol_abs:
-                return q, True
+            r_max = float(np.abs(r).max())
+            if r_max <= tol_abs:
+                return q, True, r_max
             dq = _newton_step(self.problem.jacobian_dense(q), r, 1e-12)
             q = q + dq
             if not np.all(np.isfinite(q)):
-                return q0, False
-        return q, bool(np.abs(self.problem.residual(q)).max() <= tol_abs)
+                return q0, False, math.inf
+        r_max = float(np.abs(self.problem.residual(q)).max())
+        return q, r_max <= tol_abs, r_max
 
     def tangent(self, q: np.ndarray, value: float) -> np.ndarray:
         """dq/d(drive) from J_q dq = −∂Φ/∂drive."""
@@ -216,6 +226,7 @@ class Analysis:
             return SweepResult(values, qs, ok, res, f"start configuration does not assemble at "
                                f"drive {v:.6g}")
         prev: tuple[float, np.ndarray] | None = None  # last accepted (drive, q), for a secant
+        r_q = self.residual_norm(q)                     # max |Φ| at q, kept with q below
         for k, target in enumerate(values):
             step = target - v
             while abs(target - v) > 0:
@@ -227,11 +238,11 @@ class Analysis:
                 else:
                     t = self.tangent(q, v)
                 q_pred = q + t * dv
-                q_new, conv = self.solve(v + dv, q_pred)
+                q_new, conv, r_new = self._solve(v + dv, q_pred)
                 moved = np.linalg.norm(q_pred - q)
                 if conv and np.linalg.norm(q_new - q_pred) <= jump_ratio * moved + 1e-9 * self.scale:
                     prev = (v, q)
-                    q, v = q_new, v + dv
+                    q, v, r_q = q_new, v + dv, r_new
                     step = dv * 2.0
                 else:
                     prev = None
@@ -241,7 +252,7 @@ class Analysis:
                                    f"beyond (limit position or branch point)")
                         break
             else:
-                qs[k], ok[k], res[k] = q, True, self.residual_norm(q)
+                qs[k], ok[k], res[k] = q, True, r_q
                 continue
             break
         self.set_drive(v)
@@ -410,10 +421,14 @@ def _newton_step(J: np.ndarray, r: np.ndarray, rcond: float) -> np.ndarray:
     singular or too ill-conditioned for LU to beat ``rcond`` (near a limit position)."""
     m, n = J.shape
     if m == n and n:
-        try:
-            dq = np.linalg.solve(J, -r)
-        except np.linalg.LinAlgError:
-            dq = None
+        if _solve1 is not None:         # the LAPACK gufunc without numpy.linalg.solve's wrapper
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # singular: NaN
+                dq = _solve1(J, -r)
+        else:
+            try:
+                dq = np.linalg.solve(J, -r)
+            except np.linalg.LinAlgError:
+                dq = None
         # the step a truncated SVD would shorten: trust LU only when J is far from singular
         # (‖J‖₁‖J⁻¹r‖ / ‖r‖ bounds the condition number from below)
         if dq is not None and np.all(np.isfinite(dq)):
