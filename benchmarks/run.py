@@ -19,6 +19,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -479,6 +480,12 @@ def group_end_to_end(tab: Table, reps: int, quick: bool) -> None:
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys([str(SRC), str(ROOT)])) + os.pathsep \
         + env.get("PYTHONPATH", "")
     env["MPLBACKEND"] = "Agg"
+    # bytecode cached (in a temporary prefix; the checkout is left alone), as an installed package
+    # runs: with PYTHONDONTWRITEBYTECODE (the dev sessions set it) every start compiled synth,
+    # validate and natsynth from source, ~1 s of the imports-only baseline
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    pycache = tempfile.mkdtemp(prefix="natsynth-pyc-")
+    env["PYTHONPYCACHEPREFIX"] = pycache
     codes = []
 
     with tempfile.TemporaryDirectory() as d:
@@ -525,6 +532,7 @@ def group_end_to_end(tab: Table, reps: int, quick: bool) -> None:
                   f"imports {_t(t_imp['median_s'])}, the rest (spec, solve, JSON) "
                   f"{_t(ts['median_s'] - t_imp['median_s'])}; heavy modules at start: {heavy}")
     tab.target("natsynth synthesize fourbar_path.toml ≤ 0.25 s wall", ts["median_s"], 0.25, "s")
+    shutil.rmtree(pycache, ignore_errors=True)
 
 
 def group_startup(tab: Table, reps: int, quick: bool) -> None:
