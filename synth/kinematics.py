@@ -18,7 +18,7 @@ import numpy as np
 from .constraints import KINDS
 from .drives import add_drive_row, fixed_values
 from .model import Model, _has_at
-from .solvers.common import _solve1
+from .solvers.common import lu_solve
 
 DRIVE = "__drive__"
 #: sweeps of at least this many values solve anchors sequentially and correct every value
@@ -421,17 +421,10 @@ def _newton_step(J: np.ndarray, r: np.ndarray, rcond: float) -> np.ndarray:
     singular or too ill-conditioned for LU to beat ``rcond`` (near a limit position)."""
     m, n = J.shape
     if m == n and n:
-        if _solve1 is not None:         # the LAPACK gufunc without numpy.linalg.solve's wrapper
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # singular: NaN
-                dq = _solve1(J, -r)
-        else:
-            try:
-                dq = np.linalg.solve(J, -r)
-            except np.linalg.LinAlgError:
-                dq = None
+        dq = lu_solve(J, -r)            # NaN when J is singular: the least squares below
         # the step a truncated SVD would shorten: trust LU only when J is far from singular
         # (‖J‖₁‖J⁻¹r‖ / ‖r‖ bounds the condition number from below)
-        if dq is not None and np.all(np.isfinite(dq)):
+        if np.all(np.isfinite(dq)):
             rn = float(np.abs(r).max())
             if rn == 0.0 or float(np.abs(J).sum(0).max()) * float(np.abs(dq).max()) <= 1e-3 / rcond * rn:
                 return dq

@@ -5,8 +5,8 @@ constant. Sequentially, each Newton iteration is a handful of small NumPy calls 
 kind, so Python overhead, not arithmetic, sets the pace (~1 000 points/s on the five-link).
 Here every iteration evaluates the residuals and Jacobians of all unconverged points as one
 stacked call per kind (each row of ``Z`` carries its own constants) and takes the steps by one
-batched LU solve (``numpy.linalg.solve`` on ``(T, n, n)``). Each point runs the same iteration as
-:meth:`synth.kinematics.Analysis.solve` (stop when max |Φ| ≤ tol, else a Newton step); a point
+batched LU solve (:func:`synth.solvers.common.lu_solve` on ``(T, n, n)``). Each point runs the
+same iteration as :meth:`synth.kinematics.Analysis.solve` (stop when max |Φ| ≤ tol, else a Newton step); a point
 whose LU step is not trustworthy (singular or ill-conditioned J, near a limit position) takes the
 rank-revealing least-squares step alone, as the sequential corrector does.
 
@@ -21,6 +21,8 @@ five-link: 1e-15 apart).
 from __future__ import annotations
 
 import numpy as np
+
+from .common import lu_solve
 
 #: points per stacked evaluation (beyond, the gathers fall out of cache; measured on the five-link)
 CHUNK = 512
@@ -91,18 +93,8 @@ def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.nda
     if m != n:  # redundant rows: least-squares steps, point by point (below)
         dq, trust = np.zeros((T, n)), np.zeros(T, bool)
     else:
-        try:
-            dq = np.linalg.solve(J, -R[:, :, None])[:, :, 0]
-            trust = np.all(np.isfinite(dq), axis=1)
-        except np.linalg.LinAlgError:  # one singular J fails the whole batch: go point by point
-            dq = np.zeros((T, n))
-            trust = np.zeros(T, bool)
-            for t in range(T):
-                try:
-                    dq[t] = np.linalg.solve(J[t], -R[t])
-                    trust[t] = np.all(np.isfinite(dq[t]))
-                except np.linalg.LinAlgError:
-                    pass
+        dq = lu_solve(J, -R)              # a singular J gives a NaN row, not a failed batch
+        trust = np.all(np.isfinite(dq), axis=1)
     norm1 = np.abs(J).sum(axis=1).max(axis=1)
     with np.errstate(invalid="ignore", over="ignore"):
         trust &= (rn == 0.0) | (norm1 * np.abs(dq).max(axis=1) <= 1e-3 / rcond * rn)

@@ -20,6 +20,25 @@ except ImportError:  # a numpy that moved it: the public function, same LAPACK c
     _solve1 = None
 
 
+def lu_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A⁻¹b by LAPACK's LU, batched over leading axes (``A (..., n, n)``, ``b (..., n)``), with
+    NaN in the rows of a singular A instead of ``numpy.linalg.solve``'s LinAlgError, which fails a
+    whole batch for one singular matrix. The callers test ``isfinite`` and fall back or refuse."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        if _solve1 is not None:
+            return _solve1(A, b)
+        try:
+            return np.linalg.solve(A, b[..., None])[..., 0]
+        except np.linalg.LinAlgError:   # one at a time: the singular ones stay NaN
+            out = np.full(np.shape(b), np.nan)
+            for k in np.ndindex(A.shape[:-2]):
+                try:
+                    out[k] = np.linalg.solve(A[k], b[k])
+                except np.linalg.LinAlgError:
+                    pass
+            return out
+
+
 @dataclass
 class Trace:
     """What a method did: iterate history (for Fig. 9 style plots) and ΦᵀΦ per iteration."""
@@ -98,11 +117,7 @@ def dense_solve(A: np.ndarray, g: np.ndarray, damping: float = 0.0, floor: float
     # n = 64), scipy.linalg's import would add to every `natsynth synthesize`, and on an
     # underdetermined system (the paper five-link) the floor makes A ill-conditioned, so any
     # other factorisation moves the design along its solution manifold (2e-3 with (JJᵀ + εI))
-    if _solve1 is None:
-        dx = np.linalg.solve(A, -g)
-    else:
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):  # singular: NaN, below
-            dx = _solve1(A, -g)
+    dx = lu_solve(A, -g)
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")
     return dx
