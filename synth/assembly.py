@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .batch import sorted_unique
 from .constraints import KINDS
 from .constraints.base import describes_configuration
 from .errors import SpecError
@@ -148,9 +149,7 @@ def sweep_travel(model: Model, design: dict[str, float], pose: Coords, values: n
     an = analysis(model, design, pose)
     v0 = an.drive.value(pose) if reference_value is None else reference_value
     q0, ok0 = an.solve(v0, an.q0)
-    values = np.sort(np.append(np.asarray(values, float), v0))
-    # sorted and without repeats; not np.unique, which imports numpy.ma (~30 ms of a synthesis)
-    values = values[np.concatenate(([True], values[1:] != values[:-1]))]
+    values = sorted_unique(np.append(np.asarray(values, float), v0))
     K = len(values)
     Q = np.full((K, an.problem.nx), np.nan)
     ok = np.zeros(K, bool)

@@ -23,6 +23,13 @@ def split_columns(a: np.ndarray, cuts: list[slice]) -> list[np.ndarray]:
 _split = split_columns
 
 
+def sorted_unique(a: np.ndarray) -> np.ndarray:
+    """``np.unique(a)`` of a 1-D array (sorted, no repeats) without importing numpy.ma, which
+    ``np.unique`` does when it returns no index arrays (~30 ms of a synthesis)."""
+    s = np.sort(np.asarray(a).ravel())
+    return s[np.concatenate(([True], s[1:] != s[:-1]))] if s.size else s
+
+
 class BatchEvaluation:
     """Batched Φ and J of a :class:`synth.problem.Problem` (its mixin: the attributes used here
     are the problem's groups, fused kernel, scatter and constants)."""
@@ -133,6 +140,6 @@ class BatchEvaluation:
             for g, _, _ in self._rest:
                 for b in range(*self._group_blocks[g]):
                     d = sc[b][1][sc[b][1] != spare]
-                    ok = ok and np.unique(d).size == d.size
+                    ok = ok and sorted_unique(d).size == d.size
             self._unique_blocks = ok
         return self._unique_blocks

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .batch import BatchEvaluation
+from .batch import BatchEvaluation, sorted_unique
 from .batch import split_columns as _split
 from .constraints import KINDS
 from .constraints.base import Instance
@@ -227,8 +227,7 @@ class Problem(BatchEvaluation):
             d = [sc[b][0].ravel() for g, _, _ in self._rest for b in range(*self._group_blocks[g])]
             d = np.concatenate(d) if d else np.zeros(0, np.int64)
             d = d[d != nnz]
-            d = np.sort(d)   # repeats side by side (np.unique would import numpy.ma, ~30 ms)
-            self._rest_duplicates = bool((d[1:] == d[:-1]).any())
+            self._rest_duplicates = bool(sorted_unique(d).size != d.size)
         return self._rest_duplicates
 
     def _scatter_values(self, x: np.ndarray, buf: np.ndarray, dense: bool) -> None:
