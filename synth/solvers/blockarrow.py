@@ -21,6 +21,23 @@ from __future__ import annotations
 import numpy as np
 
 
+def row_points(problem, N: int, nb: int, n_q: int) -> tuple[np.ndarray, ...]:
+    """The CSR pattern of ``problem``'s Jacobian read by precision point (``N`` points of ``nb``
+    pose unknowns each, the first ``n_q`` columns): each nonzero's row and column, whether its
+    column is a pose unknown, and per row the lowest and highest precision point whose poses it
+    touches (``N`` and −1 for a row that touches none). A row with ``lo == hi`` belongs to one
+    precision point."""
+    m = problem.m
+    row = np.repeat(np.arange(m), np.diff(problem._csr_indptr))
+    cols = problem._csr_indices.astype(np.int64)
+    isq = cols < n_q
+    hi = np.full(m, -1)
+    np.maximum.at(hi, row[isq], cols[isq] // nb)
+    lo = np.full(m, N)
+    np.minimum.at(lo, row[isq], cols[isq] // nb)
+    return row, cols, isq, lo, hi
+
+
 class BlockArrow:
     """Where each nonzero of the CSR Jacobian goes in the dense blocks ``Q (N, mb, nb)``,
     ``B (N, mb, nd)`` and ``B₀ (m₀, nd)`` (``mb``: most equations of one precision point; shorter
@@ -40,15 +57,8 @@ class BlockArrow:
         if N == 0 or n_q == 0 or n_q % N or m == 0:
             return None
         nb, nd = n_q // N, nx - n_q
-        indptr = problem._csr_indptr.astype(np.int64)
-        cols = problem._csr_indices.astype(np.int64)
-        row = np.repeat(np.arange(m), np.diff(indptr))
-        isq = cols < n_q
+        row, cols, isq, lo, hi = row_points(problem, N, nb, n_q)
         blk = cols // nb
-        hi = np.full(m, -1)
-        np.maximum.at(hi, row[isq], blk[isq])
-        lo = np.full(m, N)
-        np.minimum.at(lo, row[isq], blk[isq])
         hasq = hi >= 0
         if np.any(hasq & (lo != hi)):
             return None  # an equation ties precision points together

@@ -20,6 +20,7 @@ from ..model import Model
 from ..outcome import assess
 from ..problem import Problem
 from ..result import STOP_OF_STATUS, RankReport, SynthesisResult
+from .blockarrow import row_points
 from .common import Trace
 from .reuse import compile_model, problem_of
 
@@ -202,13 +203,7 @@ class _PoseBlocks:
         nb, nd = nq // N, pa.nx - nq
         # the CSR pattern the compiled problem already holds (building a scipy.sparse matrix
         # for it would import scipy.sparse, a third of a second of every `natsynth run`)
-        row = np.repeat(np.arange(pa.m), np.diff(pa._csr_indptr))
-        col = pa._csr_indices.astype(np.int64)
-        isq = col < nq
-        blk = np.full(pa.m, -1)
-        np.maximum.at(blk, row[isq], col[isq] // nb)
-        lo = np.full(pa.m, N)
-        np.minimum.at(lo, row[isq], col[isq] // nb)
+        row, col, isq, lo, blk = row_points(pa, N, nb, nq)
         if (blk < 0).any() or (lo != blk).any() or (np.bincount(blk, minlength=N) != nb).any():
             return None
         order = np.argsort(blk, kind="stable")
