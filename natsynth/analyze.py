@@ -220,7 +220,8 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    """Hardpoint synthesis, then the MuJoCo analysis of the result over the first target's travel."""
+    """Hardpoint synthesis, then the MuJoCo analysis of the result over every target's travel (and
+    the design position); each target judged on the analysis stations within its own travel."""
     import numpy as np
 
     from synth.errors import SpecError
@@ -245,9 +246,13 @@ def cmd_tune(args) -> int:
     except SpecError as e:
         raise CLIError(str(e) if e.file else f"{args.task}: {e}") from None
     h = res["hardpoints"]
-    # MuJoCo's analysis spans every target's travel, and each target is judged on its own stations
-    lo = min(float(t["travel"][0]) for t in task.targets) * 1000
-    hi = max(float(t["travel"][-1]) for t in task.targets) * 1000
+    # MuJoCo's analysis spans every target's travel (in either order) and the design position,
+    # travel 0, which natsynth analyze sweeps outward from: a target on one side of it gets one
+    # station spacing on the other. Each target is judged on the stations within its own travel.
+    spans = [(float(np.min(t["travel"])) * 1000, float(np.max(t["travel"])) * 1000) for t in task.targets]
+    lo, hi = min(0.0, *(a for a, _ in spans)), max(0.0, *(b for _, b in spans))
+    spacing = (hi - lo or 1.0) / max(args.steps - 1, 1)
+    lo, hi = (lo if lo < 0 else -spacing), (hi if hi > 0 else spacing)
     out.mkdir(parents=True, exist_ok=True)
     hp = out / "hardpoints.toml"
     bounds = {f"{p}.{'xyz'[i]}": b for p, i, b in task.variables}
@@ -266,13 +271,14 @@ def cmd_tune(args) -> int:
     base = solver_curves(task.base, np.linspace(lo, hi, args.steps) / 1000)
     dcam = float(np.max(np.abs(new["camber_deg"] - base["camber_deg"])))
     checks = []
-    for i, t in enumerate(task.targets):
-        t_lo, t_hi = float(t["travel"][0]) * 1000, float(t["travel"][-1]) * 1000
+    for i, (t, (t_lo, t_hi)) in enumerate(zip(task.targets, spans)):
         on = (new["travel_mm"] >= t_lo - 1e-6) & (new["travel_mm"] <= t_hi + 1e-6)
-        dev = float(np.max(np.abs(new[t["metric"]][on] - t["value"])))
+        # a target whose travel holds no station of the analysis (a point, a narrow band) was not
+        # checked: not met, and said so
+        dev = float(np.max(np.abs(new[t["metric"]][on] - t["value"]))) if on.any() else None
         checks.append({"target": i, "metric": t["metric"], "travel_mm": [t_lo, t_hi], "stations": int(on.sum()),
                        "value": t["value"], "tolerance": t["tolerance"], "max_abs_error": dev,
-                       "met": bool(dev <= t["tolerance"])})
+                       "met": dev is not None and dev <= t["tolerance"]})
     ok = all(c["met"] for c in checks) and code == 0 and mj_file.is_file()
     count = {"solver_evaluations": res["nfev"]} if "nfev" in res else {"gauss_newton_iterations": res["iterations"]}
     rep = {"method": method, "moves_mm": res["moves_mm"], "at_bound": sorted(at_bound), **count,
@@ -285,8 +291,13 @@ def cmd_tune(args) -> int:
         verdict = "MET" if c["met"] else "NOT MET"
         if not mj_file.is_file():
             verdict += " on the solver (NOT VERIFIED in MuJoCo)"
-        print(f"{who} sweep, target[{c['target']}] ({c['stations']} stations, {c['travel_mm'][0]:g}.."
-              f"{c['travel_mm'][1]:g} mm): {c['metric']} within {c['max_abs_error']:.4g} of {c['value']:g} "
+        where = f"{who} sweep, target[{c['target']}] ({c['stations']} stations, {c['travel_mm'][0]:g}.." \
+                f"{c['travel_mm'][1]:g} mm)"
+        if c["max_abs_error"] is None:
+            print(f"{where}: NOT CHECKED: no station of the {args.steps}-station analysis over {lo:g}..{hi:g} mm "
+                  f"lies in its travel (more --steps, or a wider travel_mm): {verdict}")
+            continue
+        print(f"{where}: {c['metric']} within {c['max_abs_error']:.4g} of {c['value']:g} "
               f"(tolerance {c['tolerance']:g}): {verdict}")
     print(f"camber curve changed by at most {dcam:.4g} deg over {lo:g}..{hi:g} mm"
           + (f"; at its bound: {', '.join(sorted(at_bound))}" if at_bound else ""))

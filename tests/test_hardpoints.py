@@ -217,3 +217,45 @@ def test_tune_judges_every_target_on_mujoco(tmp_path, capsys):
     rep = json.loads((tmp_path / "o" / "tune.json").read_text())
     assert [t["met"] for t in rep["targets"]] == [True, False]
     assert rep["targets"][1]["stations"] == 3 and not rep["target_met_on_mujoco"]
+
+
+def _bump_steer_task(tmp_path, target: str, name: str):
+    """The bundled bump-steer task with its toe target's travel and station count replaced."""
+    base = (EX / "double_wishbone_bump_steer.toml").read_text()
+    base = base.replace('hardpoints = "double_wishbone.toml"', f'hardpoints = "{EX / "double_wishbone.toml"}"')
+    assert "travel_mm = [-80.0, 80.0]\nsteps = 17" in base
+    task = tmp_path / name
+    task.write_text(base.replace("travel_mm = [-80.0, 80.0]\nsteps = 17", target))
+    return task
+
+
+def test_tune_target_on_one_side_of_the_design_position(tmp_path, capsys):
+    """A toe target over 10..60 mm only (and one written high to low): MuJoCo's analysis still sweeps
+    through the design position, one station spacing below it, and judges the target on its own
+    stations. Before, tune asked `analyze` for --travel 10 60 and stopped on "--travel: expected
+    LO < 0 < HI", an option the user never gave."""
+    for travel, stations in (("[10.0, 60.0]", 6), ("[60.0, 10.0]", 6)):
+        task = _bump_steer_task(tmp_path, f"travel_mm = {travel}\nsteps = 6", "one_side.toml")
+        out_dir = tmp_path / f"o{travel[1:3]}"
+        rc = main(["tune", str(task), "--steps", "9", "--out", str(out_dir)])
+        out = capsys.readouterr().out
+        assert rc == 0 and "RESULT: PASS" in out, out
+        rep = json.loads((out_dir / "tune.json").read_text())
+        assert rep["targets"][0]["travel_mm"] == [10.0, 60.0]
+        assert rep["targets"][0]["stations"] == stations and rep["targets"][0]["met"]
+
+
+def test_tune_target_between_stations_is_not_checked_and_fails(tmp_path, capsys):
+    """A point target at 33 mm beside a ±80 mm one: with 9 analysis stations (every 20 mm) none lies at
+    33 mm, so that target is not checked, says so, and the run FAILs (before: a traceback from the
+    maximum of no stations)."""
+    task = _bump_steer_task(tmp_path, "travel_mm = [-80.0, 80.0]\nsteps = 9", "point.toml")
+    task.write_text(task.read_text() + '\n[[target]]\nmetric = "toe_deg"\ntravel_mm = [33.0, 33.0]\nsteps = 1\n'
+                    'value = 0.0\ntolerance = 0.02\n')
+    rc = main(["tune", str(task), "--steps", "9", "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 1 and "RESULT: FAIL" in out
+    assert "target[1] (0 stations, 33..33 mm): NOT CHECKED" in out
+    rep = json.loads((tmp_path / "o" / "tune.json").read_text())
+    assert rep["targets"][1] == {**rep["targets"][1], "stations": 0, "max_abs_error": None, "met": False}
+    assert not rep["target_met_on_mujoco"]
