@@ -28,9 +28,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+from natsynth.synth.spec import load_spec  # noqa: E402
+
 from natsynth.explore import work  # noqa: E402
 from natsynth.explore.starts import sobol_starts, start_box  # noqa: E402
-from synth.spec import load_spec  # noqa: E402
 
 
 def _noop(x: int) -> int:

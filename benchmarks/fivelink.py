@@ -17,8 +17,7 @@ Numbers are the paper's (metres); none are read from outside the repository.
 from __future__ import annotations
 
 import numpy as np
-
-from synth import Analysis, Drive, Model
+from natsynth.synth import Analysis, Drive, Model
 
 CHASSIS = {  # Table 7
     "1": [-0.064, 0.413, 0.327],

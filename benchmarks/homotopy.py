@@ -30,8 +30,8 @@ def _row(rep, workers: int) -> dict:
 
 
 def burmester(workers: list[int]) -> list[dict]:
-    from synth.homotopy import homotopy_solutions
-    from synth.homotopy.burmester import burmester_model
+    from natsynth.synth.homotopy import homotopy_solutions
+    from natsynth.synth.homotopy.burmester import burmester_model
 
     out = []
     for w in workers:
@@ -46,9 +46,10 @@ def burmester(workers: list[int]) -> list[dict]:
 
 
 def example1(seed: int, out: Path, workers: int) -> dict:
+    from natsynth.synth.homotopy import homotopy_solutions
+    from natsynth.synth.spec import load_spec
+
     from natsynth.homotopy_cmd import solutions_csv
-    from synth.homotopy import homotopy_solutions
-    from synth.spec import load_spec
 
     model = load_spec(ROOT / "examples/fourbar_path.toml")
     t0 = time.perf_counter()

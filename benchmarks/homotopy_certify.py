@@ -60,12 +60,19 @@ def _equilibrated_cond(J: np.ndarray, x: np.ndarray) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from synth.homotopy import _polish, _sort, path5
-    from synth.homotopy.classify import atlas_flags
-    from synth.homotopy.engine import track
-    from synth.homotopy.parameter import StartSet, _Jac, _random_params, param_values, parametric_system, track_via
-    from synth.solve import solve
-    from synth.spec import load_spec
+    from natsynth.synth.homotopy import _polish, _sort, path5
+    from natsynth.synth.homotopy.classify import atlas_flags
+    from natsynth.synth.homotopy.engine import track
+    from natsynth.synth.homotopy.parameter import (
+        StartSet,
+        _Jac,
+        _random_params,
+        param_values,
+        parametric_system,
+        track_via,
+    )
+    from natsynth.synth.solve import solve
+    from natsynth.synth.spec import load_spec
 
     ap = argparse.ArgumentParser(prog="benchmarks.homotopy_certify")
     ap.add_argument("--reduced", nargs="*", default=[], help="saved reduced solutions (.npy, (n, 12) complex)")

@@ -25,9 +25,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def setup(n_targets: int):
-    from synth.homotopy.parameter import StartSet, param_values, parametric_system
-    from synth.solve import solve
-    from synth.spec import load_spec
+    from natsynth.synth.homotopy.parameter import StartSet, param_values, parametric_system
+    from natsynth.synth.solve import solve
+    from natsynth.synth.spec import load_spec
 
     model = load_spec(ROOT / "examples/fourbar_path.toml")
     pr = model.compile()
@@ -54,7 +54,7 @@ def counts(pr, ps, ends) -> list[dict]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from synth.homotopy.distributed import track_targets
+    from natsynth.synth.homotopy.distributed import track_targets
 
     ap = argparse.ArgumentParser(prog="benchmarks.homotopy_dask")
     ap.add_argument("--targets", type=int, default=4)

@@ -150,9 +150,9 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
     """natsynth against every scipy baseline of :mod:`benchmarks.baselines`, same compiled
     problem, same run; the headline ratios use the best *converged* baseline only."""
 
-    from synth import load_spec, synthesize
-    from synth.solve import solve
-    from synth.spec import solver_options
+    from natsynth.synth import load_spec, synthesize
+    from natsynth.synth.solve import solve
+    from natsynth.synth.spec import solver_options
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
@@ -185,7 +185,7 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                       f"{_t(t_raw['median_s'])}, it {r_raw.iterations}")
         # the same solve with every kind on its own numpy code (no fused kernel): what the
         # fused evaluation of synth/fused.py buys, in the same run
-        from synth.problem import Problem
+        from natsynth.synth.problem import Problem
 
         plain = Problem.from_model(model, fuse=False)
         t_plain, r_plain = measure(lambda: synthesize(plain, **opts), reps)
@@ -241,12 +241,12 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
 
 def group_motion(tab: Table, reps: int, quick: bool) -> None:
     try:
-        from synth.motion import synthesize_on_motion
+        from natsynth.synth.motion import synthesize_on_motion
     except ImportError as e:
         tab.row("motion", "five-link motion-valid", status="not available", note=str(e))
         tab.target("motion-valid five-link ≤ 0.15 s (issue 12)", None, 0.15, "s")
         return
-    from synth import load_spec
+    from natsynth.synth import load_spec
 
     first = True
     for name in ("five_link_motion.toml", "five_link_curve.toml"):
@@ -262,7 +262,7 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
             tab.row("motion", name, status="error", note=f"{type(e).__name__}: {e}")
             continue
         # baseline: the plain synthesis of the same spec (one solve, spec poses, no check)
-        from synth.solve import solve
+        from natsynth.synth.solve import solve
 
         tb, rb = measure(lambda: solve(model.compile(), method="gn"), n)
         st = r.strategy
@@ -284,8 +284,9 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
+    from natsynth.synth import solve
+
     from benchmarks import fivelink
-    from synth import solve
 
     per_n: dict[int, float] = {}
     for N in sizes:
@@ -348,9 +349,10 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
+    from natsynth.synth import Analysis, Drive, load_spec, synthesize
+    from natsynth.synth.spec import solver_options
+
     from benchmarks import fivelink
-    from synth import Analysis, Drive, load_spec, synthesize
-    from synth.spec import solver_options
 
     cases = []
     an5 = fivelink.original_analysis()
@@ -396,7 +398,7 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
             qn = np.concatenate([a.q[a.ok]] + ([b.q[b.ok]] if b is not None else []))
             # the same sweep with the batched corrector off (synth.kinematics.BATCH_MIN): the
             # sequential continuation of round 1, for the speed-up and the agreement
-            import synth.kinematics as kin
+            import natsynth.synth.kinematics as kin
 
             batch_min, kin.BATCH_MIN = kin.BATCH_MIN, 10**9
             try:
@@ -421,16 +423,14 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
 def group_mujoco(tab: Table, reps: int, quick: bool) -> None:
     try:
         import mujoco  # noqa: F401
-
-        from mjcf_export import export_mjcf
-        from validate import Sweeper
+        from natsynth.mjcf_export import export_mjcf
+        from natsynth.validate import Sweeper
     except ImportError as e:
         tab.row("mujoco", "validation throughput", status="not available", note=str(e))
         tab.target("MuJoCo validation ≥ 20,000 points/s", None, 20000, "points/s", "higher")
         return
     import numpy as np
-
-    from synth import load_spec
+    from natsynth.synth import load_spec
 
     spec = EXAMPLES / "five_link.toml"
     model = load_spec(spec)
@@ -578,7 +578,7 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
     import scipy
 
-    import synth
+    from natsynth import synth
 
     reps = a.repeats or (3 if a.quick else 7)
     sizes = a.sizes or ([3, 10, 30, 100, 300] if a.quick else [3, 10, 30, 100, 300, 1000])

@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FOURBAR = ROOT / "examples" / "fourbar_path.toml"
 FIVE_LINK_MOTION = ROOT / "examples" / "five_link_motion.toml"
 # what a plain ``natsynth synthesize`` must not load (tests/test_startup.py asserts it)
-HEAVY = ("mujoco", "matplotlib", "scipy", "synth.homotopy", "natsynth.pipeline", "natsynth.figures",
+HEAVY = ("mujoco", "matplotlib", "scipy", "natsynth.synth.homotopy", "natsynth.pipeline", "natsynth.figures",
          "natsynth.checks")
 _LINE = re.compile(r"^import time:\s*(\d+)\s*\|\s*(\d+)\s*\| ( *)(\S+)\s*$")  # self µs | cumulative µs | name
 

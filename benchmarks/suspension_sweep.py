@@ -27,9 +27,9 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from synth.hardpoints import CENTRE, load_hardpoints  # noqa: E402
-from synth.metrics import catalogue, contact_point, layout_of, solver_curves  # noqa: E402
-from synth.wheel import wheel_angles  # noqa: E402
+from natsynth.synth.hardpoints import CENTRE, load_hardpoints  # noqa: E402
+from natsynth.synth.metrics import catalogue, contact_point, layout_of, solver_curves  # noqa: E402
+from natsynth.synth.wheel import wheel_angles  # noqa: E402
 
 
 def scipy_sweep(h, travel: np.ndarray, delta: float = 1e-3) -> dict[str, np.ndarray]:

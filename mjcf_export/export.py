@@ -12,9 +12,8 @@ import os
 from typing import Any
 
 import numpy as np
-
-from synth.io import atomic_write_text
-from synth.model import Model
+from natsynth.synth.io import atomic_write_text
+from natsynth.synth.model import Model
 
 from .errors import ExportError
 from .inputs import check_meta, check_options, check_pose_entities, full_design, point_coords
@@ -106,8 +105,8 @@ def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: d
     moving point becomes a slider. Anything else (e.g. a distance between points of two different
     bodies that no ``[[body]]`` joins) would be silently lost: returned as unrepresented labels.
     """
-    from synth.constraints import KINDS
-    from synth.constraints.base import describes_configuration
+    from natsynth.synth.constraints import KINDS
+    from natsynth.synth.constraints.base import describes_configuration
 
     groups = [set(pts) for _, pts in bodies]
     for i, b in enumerate(model.meta.get("body", [])):
@@ -195,10 +194,10 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     below ``ASSEMBLY_RESIDUAL`` × scale². Returns the coordinates and the largest residual left
     (synth's residual units: length² for distances, ...).
     """
-    from synth.constraints import KINDS
-    from synth.constraints.base import describes_configuration
-    from synth.errors import SpecError
-    from synth.kinematics import Analysis, Drive
+    from natsynth.synth.constraints import KINDS
+    from natsynth.synth.constraints.base import describes_configuration
+    from natsynth.synth.errors import SpecError
+    from natsynth.synth.kinematics import Analysis, Drive
 
     if drive["kind"] == "crank" and model.dim != 2:
         raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
@@ -207,7 +206,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     geometric = model.copy()
     geometric.constraints = [c for c in geometric.constraints
                              if describes_configuration(KINDS[c.kind], c.fields, c.at)]
-    from synth.drives import fixed_values
+    from natsynth.synth.drives import fixed_values
 
     drv = Drive.from_meta(drive)
     full = {**fixed_values(model, design), **{n: list(v) for n, v in pose.items()}}

@@ -12,8 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
-
-from synth.model import Model
+from natsynth.synth.model import Model
 
 from .errors import ExportError
 from .text import quote

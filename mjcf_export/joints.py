@@ -16,8 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
-from synth.model import Model
+from natsynth.synth.model import Model
 
 from .errors import ExportError
 from .text import quote
@@ -59,7 +58,7 @@ def joint_geometry(model: Model, values: dict[str, float], pose: dict[str, Any],
                    coords: dict[str, np.ndarray]) -> list[JointGeom]:
     """The declared pairs of ``model`` in the pose (``pose``: every entity, vectors too;
     ``coords``: point → world coordinates (3,))."""
-    from synth.joints import JOINTS
+    from natsynth.synth.joints import JOINTS
 
     drive = model.meta.get("drive") or {}
     out = []
@@ -79,7 +78,7 @@ def joint_geometry(model: Model, values: dict[str, float], pose: dict[str, Any],
         g = JointGeom(j["name"], j["kind"], None if j["parent"] == GROUND else j["parent"], j["child"],
                       coords[j["point"]].copy(), joints, set() if sliding else {j["point"]})
         if drive.get("joint") == j["name"]:
-            from synth.kinematics import Drive
+            from natsynth.synth.kinematics import Drive
 
             g.drive = True
             full = {**{n: list(np.asarray(v, float)[: model.dim]) for n, v in coords.items()}, **pose}

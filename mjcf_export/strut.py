@@ -28,8 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from synth.model import Model
+from natsynth.synth.model import Model
 
 from .errors import ExportError
 from .text import quote

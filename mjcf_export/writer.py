@@ -13,8 +13,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-
-from synth.model import Model
+from natsynth.synth.model import Model
 
 from .errors import ExportError
 from .names import Registry, derived, escape

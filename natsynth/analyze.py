@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from synth.cli import CLIError
+from natsynth.synth.cli import CLIError
 
 MAX_STEPS = 10_001
 
@@ -30,9 +30,9 @@ def _csv(cols: dict) -> str:
 
 def corner_spec(h):
     """validate.metrics.CornerSpec of a Hardpoints (plain names and numbers: validate stays synth-free)."""
-    from mjcf_export import site_name
-    from synth.metrics import layout_of
-    from validate.metrics import CornerSpec
+    from natsynth.mjcf_export import site_name
+    from natsynth.synth.metrics import layout_of
+    from natsynth.validate.metrics import CornerSpec
 
     lay = layout_of(h)
     up = [site_name(p) for p in h.upright_points]
@@ -43,7 +43,7 @@ def corner_spec(h):
     top = None
     if h.damper is not None:
         top = site_name(h.damper[0]) if h.damper[0] in h.chassis_points + h.upright_points else h.points[h.damper[0]]
-    from synth.hardpoints import STEER_HELD
+    from natsynth.synth.hardpoints import STEER_HELD
 
     return CornerSpec(h.side, h.tyre_radius, up, tuple(site_name(p) for p in lay.steer_axis) if lay.steer_axis
                       else None, site_name("trackrod_inboard"), site_name(STEER_HELD[h.architecture]), top,
@@ -94,11 +94,11 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
             roll_deg: tuple[float, float] | None = None) -> int:
     import numpy as np
 
-    from mjcf_export import ExportError, export_mjcf
-    from synth.errors import SpecError
-    from synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
-    from synth.io import check_output_path
-    from synth.metrics import TravelNotReached, layout_of, solver_curves
+    from natsynth.mjcf_export import ExportError, export_mjcf
+    from natsynth.synth.errors import SpecError
+    from natsynth.synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
+    from natsynth.synth.io import check_output_path
+    from natsynth.synth.metrics import TravelNotReached, layout_of, solver_curves
 
     from .outputset import OutputSet
 
@@ -140,7 +140,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
         if xml_text is not None:
             xml = s.path / "model.xml"
             xml.write_text(xml_text)
-            from validate.metrics import mujoco_curves
+            from natsynth.validate.metrics import mujoco_curves
 
             steer_xml = None
             if layout_of(h).steer_axis is None:
@@ -165,7 +165,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
             if worst or problems:
                 code = 1
         if rack_mm is not None:
-            from synth.metrics import steer_curves
+            from natsynth.synth.metrics import steer_curves
 
             rk = np.linspace(rack_mm[0], rack_mm[1], steps) * 1e-3
             try:
@@ -174,7 +174,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 raise CLIError(f"{path}: --rack: {e}") from None
             (s.path / "steer_solver.csv").write_text(_csv(st))
             if mj is not None:
-                from validate.metrics import mujoco_steer_curves
+                from natsynth.validate.metrics import mujoco_steer_curves
 
                 smj, sp = mujoco_steer_curves(str(s.path / "model.xml"), corner_spec(h), z0, rk)
                 (s.path / "steer_mujoco.csv").write_text(_csv(smj))
@@ -187,7 +187,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                       f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
                       f"{max(sd.values()):.3g} (deg, mm)")
         if roll_deg is not None:
-            from synth.metrics import roll_curves
+            from natsynth.synth.metrics import roll_curves
 
             try:
                 rl = roll_curves(h, np.linspace(roll_deg[0], roll_deg[1], steps))
@@ -224,11 +224,11 @@ def cmd_tune(args) -> int:
     the design position); each target judged on the analysis stations within its own travel."""
     import numpy as np
 
-    from synth.errors import SpecError
-    from synth.hardpoint_synthesis import load_task, motion_refusal, solve, solve_motion
-    from synth.hardpoints import to_toml
-    from synth.io import atomic_write_text, check_output_path
-    from synth.metrics import solver_curves
+    from natsynth.synth.errors import SpecError
+    from natsynth.synth.hardpoint_synthesis import load_task, motion_refusal, solve, solve_motion
+    from natsynth.synth.hardpoints import to_toml
+    from natsynth.synth.io import atomic_write_text, check_output_path
+    from natsynth.synth.metrics import solver_curves
 
     out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
     try:

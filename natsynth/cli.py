@@ -40,7 +40,7 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 # parser a user sees is always the full one. A stale entry cannot break a command: see _extra.
 COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline",
             "explore": "explore", "sensitivity": "explore", "montecarlo": "explore",
-            "analyze": "analyze", "tune": "analyze", "homotopy": "homotopy_cmd"}
+            "analyze": "analyze", "tune": "analyze", "homotopy": "homotopy_cmd", "examples": "examples_cmd"}
 
 
 def _extra(sub, command: str | None = None) -> None:
@@ -74,10 +74,16 @@ def main(argv: list[str] | None = None) -> int:
             old[s] = signal.signal(s, _early)
     except ValueError:  # not the main thread: Python allows no handlers there
         pass
+    args = sys.argv[1:] if argv is None else argv
+    if args and args[0] == "--version":  # before numpy: a version query answers at once
+        from . import __version__
+
+        print(f"natsynth {__version__}")
+        return 0
     try:
         import functools
 
-        from synth import cli as synth_cli  # numpy: the slow part
+        from natsynth.synth import cli as synth_cli  # numpy: the slow part
 
         command = _command_word(sys.argv[1:] if argv is None else argv)
         # installs the full error path itself

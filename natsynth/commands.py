@@ -11,8 +11,8 @@ import math
 import sys
 from pathlib import Path
 
-from synth.cli import CLIError
-from synth.io import atomic_write_text, check_distinct_outputs, check_output_path, same_file, write_json
+from natsynth.synth.cli import CLIError
+from natsynth.synth.io import atomic_write_text, check_distinct_outputs, check_output_path, same_file, write_json
 
 from .result_file import MAX_RESULT_BYTES, check_regular_file, load_result_file
 
@@ -35,8 +35,8 @@ def write_output(path: str, text: str, option: str) -> None:
 
 def _from_spec(path: str, allow_unsolved: bool):
     """Synthesise a spec now: (model, design, coordinates, notes)."""
-    from synth.solve import synthesize
-    from synth.spec import load_spec
+    from natsynth.synth.solve import synthesize
+    from natsynth.synth.spec import load_spec
 
     check_regular_file(path, MAX_RESULT_BYTES, path)
     model = load_spec(path)
@@ -51,7 +51,7 @@ def _from_spec(path: str, allow_unsolved: bool):
 
 
 def cmd_export(args) -> int:
-    from mjcf_export import ExportError, export_mjcf
+    from natsynth.mjcf_export import ExportError, export_mjcf
 
     check_output_path(args.output, inputs=[args.source], option="-o")
     perturbation = None
@@ -113,7 +113,7 @@ def _warn_notices(notices: list[str], model: str) -> None:
 
 
 def cmd_validate(args) -> int:
-    import validate
+    from natsynth import validate
 
     for p, o in ((args.output, "-o"), (args.csv, "--csv")):
         if p:
@@ -178,7 +178,7 @@ def parse_tolerances(items: list[str] | None) -> dict[str, float]:
 
 
 def cmd_regress(args) -> int:
-    import validate
+    from natsynth import validate
 
     tol = parse_tolerances(args.tol)
     if same_file(args.model, args.golden):

@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from synth.kinematics import Drive
-from synth.model import Model
-from synth.result import SynthesisResult
+from natsynth.synth.kinematics import Drive
+from natsynth.synth.model import Model
+from natsynth.synth.result import SynthesisResult
 
 from .report import RunReport
 

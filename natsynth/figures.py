@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from synth.kinematics import Analysis
+from natsynth.synth.kinematics import Analysis
 
 from . import measure
 from .context import RunContext
@@ -39,9 +39,9 @@ def write_curves(ctx: RunContext) -> None:
     ``name.x_mm``, an output angle ``name_deg``): lengths in mm for a spec that states a unit (SI
     inside, mm where people read them), in model units ``_u`` for a unitless one; names are the
     MJCF's escaped site names, so a comma or quote in a spec name cannot break the CSV."""
-    from mjcf_export import site_name
-    from synth.units import length_label
-    from validate.curves import write_curves as write
+    from natsynth.mjcf_export import site_name
+    from natsynth.synth.units import length_label
+    from natsynth.validate.curves import write_curves as write
 
     crank = ctx.drive.rotary
     factor, length = length_label(ctx.model)
@@ -65,7 +65,7 @@ def write_curves(ctx: RunContext) -> None:
 
 def draw(ctx: RunContext) -> None:
     """The run's figures (crank drives; a wheel's are in natsynth.wheel_outputs)."""
-    from mjcf_export import site_name
+    from natsynth.mjcf_export import site_name
 
     from . import plots
 
@@ -115,7 +115,7 @@ def draw(ctx: RunContext) -> None:
 def _evolution(model, result, drive, point, problem) -> list[tuple[str, np.ndarray]]:
     """Coupler path of the mechanism at a few iterations (paper Fig. 9); ``problem``: ``model``
     compiled (the layout of the iterates)."""
-    from synth.branches import trace_circuit
+    from natsynth.synth.branches import trace_circuit
 
     hist = result.history
     if not hist or len(hist[0]) != problem.nx:

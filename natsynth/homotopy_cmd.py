@@ -13,8 +13,8 @@ import io
 import json
 from pathlib import Path
 
-from synth.cli import CLIError
-from synth.io import atomic_write_text
+from natsynth.synth.cli import CLIError
+from natsynth.synth.io import atomic_write_text
 
 FLAG_COLUMNS = ["real", "singular", "polished", "full_residual", "max_imag", "defects", "defect_free",
                 "grashof", "transmission_min_deg"]
@@ -41,8 +41,8 @@ def solutions_csv(report) -> str:
 
 
 def cmd_homotopy(args) -> int:
-    from synth.homotopy import INSTALL_HINT, available, homotopy_solutions
-    from synth.spec import load_spec
+    from natsynth.synth.homotopy import INSTALL_HINT, available, homotopy_solutions
+    from natsynth.synth.spec import load_spec
 
     model = load_spec(args.spec)   # a bad spec is reported before a missing extra
     if not available():
@@ -78,7 +78,7 @@ def cmd_homotopy(args) -> int:
 
 
 def register(sub) -> None:
-    from synth.homotopy import METHODS
+    from natsynth.synth.homotopy import METHODS
 
     h = sub.add_parser("homotopy", help="all isolated solutions by homotopy continuation (Bertini 2, optional)")
     h.add_argument("spec")

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.wheel import as_xyz, segment_distance
-from synth.wheel import wheel_curves as _wheel_curves
+from natsynth.synth.wheel import as_xyz, segment_distance
+from natsynth.synth.wheel import wheel_curves as _wheel_curves
 
 __all__ = ["output_angle_deg", "segment_distance", "wheel_curves", "xyz"]
 
@@ -20,7 +20,7 @@ def xyz(coords: list[dict[str, list[float]]], name: str) -> np.ndarray:
 def output_angle_deg(o: dict, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
     """An ``[[output]]`` angle along a sweep from the positions ``(K, 3)`` of its segment's ends:
     planar from +x, or about its joint's fixed axis from its reference (a spatial revolute)."""
-    from validate.geometry import axis_angle_deg, planar_angle_deg
+    from natsynth.validate.geometry import axis_angle_deg, planar_angle_deg
 
     if "axis" in o:
         return axis_angle_deg(frm, to, np.asarray(o["axis"]), np.asarray(o["reference"]))

@@ -45,9 +45,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from synth.cli import CLIError
-from synth.errorpath import signals_deferred
-from synth.io import atomic_write_text
+from natsynth.synth.cli import CLIError
+from natsynth.synth.errorpath import signals_deferred
+from natsynth.synth.io import atomic_write_text
 
 MANIFEST = "manifest.json"
 MARKER = ".natsynth-output-sets"

@@ -6,11 +6,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from synth.cli import CLIError
-from synth.io import write_json
-from synth.kinematics import Analysis, Drive
-from synth.model import Model
-from synth.result import SynthesisResult
+from natsynth.synth.cli import CLIError
+from natsynth.synth.io import write_json
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.model import Model
+from natsynth.synth.result import SynthesisResult
 
 from .report import RunReport
 

@@ -14,11 +14,11 @@ import math
 import sys
 from pathlib import Path
 
-from synth.cli import CLIError, print_summary
-from synth.io import atomic_write_text, write_json
-from synth.kinematics import Analysis, Drive, mobility
-from synth.solve import synthesize
-from synth.spec import load_spec, validate_options
+from natsynth.synth.cli import CLIError, print_summary
+from natsynth.synth.io import atomic_write_text, write_json
+from natsynth.synth.kinematics import Analysis, Drive, mobility
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, validate_options
 
 from . import figures, wheel_outputs
 from . import perturb as what_if
@@ -32,7 +32,7 @@ __all__ = ["register", "run", "with_precision_points"]
 
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         perturb: dict[str, float] | None = None) -> int:
-    from synth.io import check_output_path
+    from natsynth.synth.io import check_output_path
 
     from .outputset import OutputSet
 
@@ -72,7 +72,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
             perturb: dict[str, float] | None) -> int:
     """Export, sweep in MuJoCo and the solver, check, write the files into ``outdir``."""
-    from mjcf_export import export_mjcf
+    from natsynth.mjcf_export import export_mjcf
 
     if "drive" not in model.meta:
         raise CLIError(f"{spec}: drive: missing: a run sweeps the declared input")
@@ -133,7 +133,7 @@ def _progress(what: str) -> None:
 
 
 def cmd_run(args) -> int:
-    from synth.spec_options import MAX_STEPS
+    from natsynth.synth.spec_options import MAX_STEPS
 
     from .commands import parse_assignments
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from synth.cli import CLIError
+from natsynth.synth.cli import CLIError
 
 #: Largest result file read: a 5,000-precision-point result is ~2 MB.
 MAX_RESULT_BYTES = 16 * 2**20
@@ -223,7 +223,7 @@ def load_result_file(path: str, allow_unsolved: bool = False) -> LoadedResult:
         Exit 2 for a malformed file (one line naming the field); exit 1 for a well-formed result
         that is not solved, unless ``allow_unsolved`` (then a WARNING note instead).
     """
-    from synth.spec import load_spec
+    from natsynth.synth.spec import load_spec
 
     d = _read_json(path)
     if not isinstance(d, dict):

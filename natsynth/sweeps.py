@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from synth.kinematics import Analysis, Drive
-from synth.model import Model
-from synth.spec import analysis_options
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.model import Model
+from natsynth.synth.spec import analysis_options
 
 
 def size_of(coords: dict[str, list[float]]) -> float:
@@ -129,8 +129,8 @@ def mujoco_sweep(xml: Path, values: np.ndarray, points: list[str]) -> dict[str, 
     """One MuJoCo sweep of the MJCF through ``values`` (validate walks outward from the written
     pose, both ways); the measured arrays, keyed by the spec's point names (the MJCF's site names
     are their escaped forms, :func:`mjcf_export.site_name`), plus the measurement itself."""
-    import validate
-    from mjcf_export import site_name
+    from natsynth import validate
+    from natsynth.mjcf_export import site_name
 
     sites = {p: site_name(p) for p in points}
     meas = validate.sweep(str(xml), values=values, sites=list(sites.values()), warn=False)

@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from synth.kinematics import Drive
-from synth.model import Model
-from synth.problem import Problem
+from natsynth.synth.kinematics import Drive
+from natsynth.synth.model import Model
+from natsynth.synth.problem import Problem
 
 
 @dataclass

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from synth.io import atomic_write_text
-from synth.units import length_label
+from natsynth.synth.io import atomic_write_text
+from natsynth.synth.units import length_label
 
 from . import measure
 from .checks.wheel import solver_curves, travel_mm
@@ -19,8 +19,8 @@ GOLDEN_COLUMNS = ["travel_mm", "camber_deg", "toe_deg", "lateral_mm", "longitudi
 def write(ctx: RunContext) -> None:
     if "wheel" not in ctx.model.meta:
         return
-    import validate
-    from mjcf_export import export_mjcf
+    from natsynth import validate
+    from natsynth.mjcf_export import export_mjcf
 
     from . import plots
 

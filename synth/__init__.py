@@ -41,4 +41,3 @@ def __dir__() -> list[str]:
 
 __all__ = ["Analysis", "Drive", "Model", "Problem", "SpecError", "SweepResult",
            "SynthesisResult", "load_spec", "solve", "synthesize"]
-__version__ = "0.1.0"

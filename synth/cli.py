@@ -150,7 +150,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser(extra=None) -> argparse.ArgumentParser:
+    from natsynth import __version__  # the one version source (the package's __init__, loaded first)
+
     p = _Parser(prog="natsynth", description=__doc__)
+    p.add_argument("--version", action="version", version=f"natsynth {__version__}")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of any error (also accepted after the command)")
     sub = p.add_subparsers(dest="command", required=True)
@@ -199,6 +202,6 @@ def main(argv: list[str] | None = None, extra=None) -> int:
 if __name__ == "__main__":  # pragma: no cover
     # ``python -m synth.cli``: run the imported module's main, so there is one CLIError class (this
     # file as __main__ would define a second one that the error path does not know)
-    from synth.cli import main as _main
+    from natsynth.synth.cli import main as _main
 
     sys.exit(_main())

@@ -134,7 +134,7 @@ def describe(e: BaseException, primary: str | None = None) -> tuple[str, int]:
         return f"natsynth: error: {e if e.file or not primary else e.in_file(primary)}", 2
     if isinstance(e, CLIError):
         return f"natsynth: error: {e}", e.code
-    export = sys.modules.get("mjcf_export.export")  # loaded only if an export ran
+    export = sys.modules.get("natsynth.mjcf_export.export")  # loaded only if an export ran
     if export is not None and isinstance(e, export.ExportError):
         return f"natsynth: error: {where}export: {e}", 2
     if isinstance(e, UnicodeError):

@@ -21,12 +21,12 @@ not yet the MacPherson, whose strut ``collinear`` has a redundant row). A file
 
 from __future__ import annotations
 
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from .errors import SpecError
 from .hardpoints import Hardpoints, load_hardpoints

@@ -72,7 +72,7 @@ def main() -> None:
     import natsynth.cli  # noqa: F401
     import natsynth.commands  # noqa: F401
     import natsynth.pipeline  # noqa: F401
-    import validate  # noqa: F401
+    from natsynth import validate  # noqa: F401
 
     job = json.load(sys.stdin)
     res = [run(c["argv"], job.get("wall_limit_s", 120.0)) for c in job["cases"]]

@@ -17,7 +17,7 @@ RODS = [("1", "6"), ("2", "7"), ("3", "8"), ("4", "9"), ("5", "10")]
 
 def build(travel: float = 0.1):
     """(model, design, pose) with the wheel-centre height driven over ±``travel`` m."""
-    from synth import Model  # deferred: validate's tests must import synth only inside a test
+    from natsynth.synth import Model  # deferred: validate's tests must import synth only inside a test
 
     m = Model(3, ["0"], name="five_link_pp2")
     for n, c in CHASSIS.items():

@@ -11,12 +11,11 @@ import json
 import os
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
-import tomllib
-
-from synth.cli import main
+from natsynth.synth.cli import main
 
 ROOT = Path(__file__).parent.parent
 BAD = Path(__file__).parent / "bad_specs"
@@ -70,7 +69,7 @@ def test_bad_spec_in_process(name, capsys):
 def test_bad_spec_subprocess(name):
     spec = str(BAD / name)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.run([sys.executable, "-m", "synth.cli", "synthesize", spec], cwd=ROOT, env=env,
+    p = subprocess.run([sys.executable, "-m", "natsynth.synth.cli", "synthesize", spec], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=120)
     _check(name, p.returncode, p.stdout, p.stderr, spec)
 
@@ -152,7 +151,7 @@ def _one_line(rc: int, stdout: str, stderr: str, spec: str, field: str, problem:
 def _subprocess(spec: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     # a timeout, so a regression (reading /dev/zero, blocking on a FIFO) fails instead of hanging
-    return subprocess.run([sys.executable, "-m", "synth.cli", "synthesize", spec], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "natsynth.synth.cli", "synthesize", spec], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=60)
 
 
@@ -248,7 +247,7 @@ def test_from_fan_out_is_synthesised_once_per_file(tmp_path, capsys, monkeypatch
     """12 files, each taking three values from the next: 3^11 syntheses without the memo."""
     import importlib
 
-    solve_module = importlib.import_module("synth.solve")  # `synth.solve` is also a function
+    solve_module = importlib.import_module("natsynth.synth.solve")  # `synth.solve` is also a function
     n, calls = 12, []
     real = solve_module.synthesize
 
@@ -291,7 +290,7 @@ def test_new_bad_spec_subprocess(name):
 # --- the same checks for a model built in Python ------------------------------------------------
 
 def _api_model():
-    from synth import Model
+    from natsynth.synth import Model
 
     m = Model(2, ["1", "2"], name="api")
     m.point("A", fixed=[0.0, 0.0])
@@ -308,7 +307,7 @@ def _api_model():
     (lambda m: m.add("unit", vector="B"), "constraint[0].vector", "is a point"),
 ])
 def test_model_api_refuses_at_compile(build, field, problem):
-    from synth import SpecError
+    from natsynth.synth import SpecError
 
     m = _api_model()
     build(m)
@@ -324,7 +323,7 @@ def test_model_api_refuses_at_compile(build, field, problem):
     (lambda m: m.point("p" * 201, fixed=[0.0, 1.0]), "points." + "p" * 201, "at most 200"),
 ])
 def test_model_api_refuses_at_once(build, field, problem):
-    from synth import SpecError
+    from natsynth.synth import SpecError
 
     with pytest.raises(SpecError) as e:
         build(_api_model())
@@ -336,8 +335,8 @@ def test_bad_mechanism_name_and_too_many_precision_points():
     """The spec loader restricts the mechanism name (a Model built in code may carry any string:
     every output escapes it, tests/test_mjcf_injection.py); the precision-point count is bounded
     for both."""
-    from synth import Model, SpecError
-    from synth.spec import model_from_dict
+    from natsynth.synth import Model, SpecError
+    from natsynth.synth.spec import model_from_dict
 
     with pytest.raises(SpecError, match="control character"):
         model_from_dict({"mechanism": {"name": "four\x07bar", "dim": 2, "precision_points": ["1"]}})

@@ -6,14 +6,13 @@ import math
 import sys
 from pathlib import Path
 
+import natsynth.synth.kinematics as kin
 import numpy as np
 import pytest
-
-import synth.kinematics as kin
-from synth import synthesize
-from synth.kinematics import Analysis, Drive
-from synth.problem import Problem
-from synth.spec import load_spec, solver_options
+from natsynth.synth import synthesize
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.problem import Problem
+from natsynth.synth.spec import load_spec, solver_options
 
 ROOT = Path(__file__).resolve().parent.parent
 EX = ROOT / "examples"
@@ -87,7 +86,7 @@ def test_batched_sweep_refuses_a_branch_jump(monkeypatch):
     sequentially. Forced by correctors (chord and Newton) that converge onto points moved away
     from their predictions (a jump); the sequential sweep then gives the true configurations.
     The five-link's analysis is square, so its sweep takes the batched path (checked first)."""
-    import synth.solvers.batched_newton as bn
+    import natsynth.synth.solvers.batched_newton as bn
 
     an, q = _five_link()
     vals = np.linspace(0.0, 0.1, 200)[1:]
@@ -122,7 +121,7 @@ def test_synthesize_on_a_compiled_problem_equals_on_the_model():
 def test_synthesize_again_on_a_compiled_problem_compiles_nothing(monkeypatch):
     """The scaled problem is compiled once and kept on the problem: a second synthesis of the
     same compiled problem scales and compiles nothing, and gives the same answer bit for bit."""
-    import synth.scaling as scaling
+    import natsynth.synth.scaling as scaling
 
     m = load_spec(EX / "fourbar_path.toml")
     p = m.compile()
@@ -141,7 +140,7 @@ def test_chord_corrector_lands_where_newton_does(monkeypatch):
     """The batched sweep's chord corrections (nearest anchor's inverse Jacobian) give Newton's
     roots: the same sweep with the chord switched off (every point by the batched Newton) agrees
     to 1e-13 of the mechanism size; and a chord that cannot converge hands its points to Newton."""
-    import synth.solvers.batched_newton as bn
+    import natsynth.synth.solvers.batched_newton as bn
 
     an, q = _five_link()
     vals = np.linspace(0.0, 0.1, 401)[1:]
@@ -166,7 +165,7 @@ def test_redundant_rows_take_the_chord_with_pseudo_inverses(monkeypatch):
     roots the sequential sweep converges to (within its tolerance, 1e-10 of the size here) with
     residuals at round-off; what a chord leaves goes to Newton with least-squares steps, point by
     point, and lands on the same roots."""
-    import synth.solvers.batched_newton as bn
+    import natsynth.synth.solvers.batched_newton as bn
 
     m = load_spec(EX / "fourbar_path.toml")
     r = synthesize(m, **solver_options(m))

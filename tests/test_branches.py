@@ -5,16 +5,16 @@ configuration the trace starts from — by the solver (synth.branches) and by Mu
 import math
 from pathlib import Path
 
+import natsynth.validate.circuit as vc
 import numpy as np
 import pytest
+from natsynth.mjcf_export import export_mjcf
+from natsynth.synth.branches import branch_report
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, solver_options
 
-import validate.circuit as vc
-from mjcf_export import export_mjcf
 from natsynth.cli import main
-from synth.branches import branch_report
-from synth.kinematics import Analysis, Drive
-from synth.solve import synthesize
-from synth.spec import load_spec, solver_options
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 EX1_LIMITS_DEG = [72.210733, 38.259889]  # paper Example 1: coupler and rocker collinear (closed form in

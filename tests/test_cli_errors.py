@@ -120,12 +120,12 @@ def test_usage_errors_are_one_line(capsys):
 
 
 def test_an_unexpected_error_is_one_internal_line_and_debug_shows_the_traceback(tmp_path, capsys, monkeypatch):
-    import synth.spec
+    import natsynth.synth.spec as synth_spec
 
     def boom(*a, **k):
         raise ZeroDivisionError("a bug")
 
-    monkeypatch.setattr(synth.spec, "load_spec", boom)
+    monkeypatch.setattr(synth_spec, "load_spec", boom)
     spec = str(EX / "wiper_linkage1.toml")
     assert main(["synthesize", spec]) == 3
     err = capsys.readouterr().err
@@ -142,17 +142,17 @@ def test_an_unexpected_error_is_one_internal_line_and_debug_shows_the_traceback(
     (OSError(28, "No space left on device"), ["No space left on device"]),
 ])
 def test_expected_error_types_are_one_line_exit_2(capsys, monkeypatch, exc, needles):
-    import synth.spec
+    import natsynth.synth.spec as synth_spec
 
     def fail(*a, **k):
         raise exc
 
-    monkeypatch.setattr(synth.spec, "load_spec", fail)
+    monkeypatch.setattr(synth_spec, "load_spec", fail)
     _one_line(capsys, 2, main(["synthesize", str(EX / "wiper_linkage1.toml")]), *needles)
 
 
 def test_an_export_error_names_the_input(tmp_path, capsys, monkeypatch):
-    import mjcf_export
+    from natsynth import mjcf_export
 
     def fail(*a, **k):
         raise mjcf_export.ExportError("moving points ['3'] belong to no [[body]]")

@@ -11,12 +11,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from natsynth.synth.spec import load_spec
 
 from natsynth.cli import main
 from natsynth.explore import atlas, work
 from natsynth.explore.starts import sobol_starts, start_box, start_model
 from natsynth.explore.topology import four_bar, grashof, ground_drives
-from synth.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "fourbar_path.toml"
@@ -78,7 +78,7 @@ def test_merge_is_order_and_tolerance_aware():
 
 
 def test_paper_design_is_classified_with_its_branch_defect(model):
-    from synth.solve import synthesize
+    from natsynth.synth.solve import synthesize
 
     r = synthesize(model)
     f = work.classify(model, r.design, r.coordinates)
@@ -97,7 +97,7 @@ def test_a_start_that_raises_is_recorded(model, monkeypatch):
 
     def boom(*a, **k):
         raise np.linalg.LinAlgError("singular")
-    monkeypatch.setattr(sys.modules["synth.solve"], "synthesize", boom)  # synth.solve is also a function
+    monkeypatch.setattr(sys.modules["natsynth.synth.solve"], "synthesize", boom)  # synth.solve is also a function
     box = start_box(model)
     recs = work.solve_batch(model, box, sobol_starts(box, 2, 0), 10)
     assert [r["start"] for r in recs] == [10, 11]

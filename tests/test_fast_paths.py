@@ -9,12 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth import load_spec, solve
-from synth.kinematics import _newton_step
-from synth.model import AXES
-from synth.solvers.common import normal_step
-from synth.spec import solver_options
+from natsynth.synth import load_spec, solve
+from natsynth.synth.kinematics import _newton_step
+from natsynth.synth.model import AXES
+from natsynth.synth.solvers.common import normal_step
+from natsynth.synth.spec import solver_options
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(7)

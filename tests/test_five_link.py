@@ -6,13 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth.assembly import design_from_pose, sweep_travel
-from synth.errors import SpecError
-from synth.motion import synthesize_on_motion
-from synth.spec import load_spec
-from synth.suspension import motion_check
-from synth.wheel import segment_distance, wheel_angles
+from natsynth.synth.assembly import design_from_pose, sweep_travel
+from natsynth.synth.errors import SpecError
+from natsynth.synth.motion import synthesize_on_motion
+from natsynth.synth.spec import load_spec
+from natsynth.synth.suspension import motion_check
+from natsynth.synth.wheel import segment_distance, wheel_angles
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from natsynth.mjcf_export import export_mjcf
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec
 
-from mjcf_export import export_mjcf
 from natsynth.plots_function import structural_error
-from synth.kinematics import Analysis, Drive
-from synth.solve import synthesize
-from synth.spec import load_spec
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -32,7 +32,7 @@ def test_least_squares_fourbar_sweeps_and_agrees(tmp_path):
     solver_out, mj_out = [], []
     xml = export_mjcf(model, res.design, res.coordinates["1"])
     m = mujoco.MjModel.from_xml_string(xml)
-    from validate import sweep
+    from natsynth.validate import sweep
 
     p = tmp_path / "m.xml"
     p.write_text(xml)
@@ -58,8 +58,9 @@ def test_least_squares_fourbar_sweeps_and_agrees(tmp_path):
 def test_run_in_mm_and_in_m_writes_the_same_mm_columns(tmp_path):
     """The same four-bar written in mm and in m: `natsynth run` writes its curves in mm (SI inside,
     mm where people read them) with the unit in every column name, and the two files agree."""
+    from natsynth.validate.curves import read_curves
+
     from natsynth.cli import main
-    from validate.curves import read_curves
 
     out = {}
     for name in ("fourbar_function_ls", "fourbar_function_mm"):

@@ -6,13 +6,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from natsynth.synth.constraints import KINDS
+from natsynth.synth.forms import NotFusable, Sym, fusable_terms, trace
+from natsynth.synth.fused import FusedKernel, GroupLayout, Template
+from natsynth.synth.problem import Problem
+from natsynth.synth.spec import load_spec, solver_options
 from test_jacobians import CASES
-
-from synth.constraints import KINDS
-from synth.forms import NotFusable, Sym, fusable_terms, trace
-from synth.fused import FusedKernel, GroupLayout, Template
-from synth.problem import Problem
-from synth.spec import load_spec, solver_options
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(17)
@@ -140,7 +139,7 @@ def test_problem_fused_equals_kinds(spec):
 @pytest.mark.parametrize("spec", ["five_link.toml", "fourbar_path.toml", "wiper_linkage2.toml",
                                   "fourbar_function_ls.toml"])
 def test_solve_fused_equals_kinds(spec):
-    from synth.solve import solve
+    from natsynth.synth.solve import solve
 
     model = load_spec(EXAMPLES / spec)
     opts = solver_options(model)

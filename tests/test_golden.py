@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-import validate
+from natsynth import validate
 from natsynth.cli import main
 
 GOLD = Path(__file__).resolve().parent / "golden"

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
-import tomllib
+from natsynth.synth.errors import SpecError
+from natsynth.synth.hardpoints import build_model, hardpoints_from_dict, load_hardpoints, tyre_radius_from_size
 
 from natsynth.cli import main
-from synth.errors import SpecError
-from synth.hardpoints import build_model, hardpoints_from_dict, load_hardpoints, tyre_radius_from_size
 
 EX = Path(__file__).resolve().parent.parent / "examples" / "suspensions"
 ARCHS = ["double_wishbone", "macpherson", "multilink"]
@@ -138,7 +138,7 @@ def test_cli_analyze_macpherson_agrees_with_mujoco(tmp_path, capsys):
 
 @pytest.mark.parametrize("arch", ARCHS)
 def test_written_hardpoint_file_reads_back(tmp_path, arch):
-    from synth.hardpoints import to_toml
+    from natsynth.synth.hardpoints import to_toml
 
     h = load_hardpoints(EX / f"{arch}.toml")
     f = tmp_path / "w.toml"
@@ -150,7 +150,7 @@ def test_written_hardpoint_file_reads_back(tmp_path, arch):
 
 
 def test_tune_task_reads_the_bump_steer_example():
-    from synth.hardpoint_synthesis import load_task, residuals
+    from natsynth.synth.hardpoint_synthesis import load_task, residuals
 
     t = load_task(EX / "double_wishbone_bump_steer.toml")
     assert [(p, i) for p, i, _ in t.variables] == [("trackrod_inboard", i) for i in range(3)] + [
@@ -165,7 +165,7 @@ def test_tune_through_the_motion_strategy_meets_bump_steer():
     hardpoints, rebuilt and swept continuously by the trf route's own code, hold toe 0 at the target's
     stations (three stations, six moves: met exactly; the baseline has -1.87 deg at -80 mm), and the
     design position rows put the rods where the moved points say."""
-    from synth.hardpoint_synthesis import _angle_curve, load_task, solve_motion
+    from natsynth.synth.hardpoint_synthesis import _angle_curve, load_task, solve_motion
 
     t = load_task(EX / "double_wishbone_bump_steer.toml")
     t.targets[0]["travel"] = np.linspace(-0.08, 0.08, 3)  # fewer stations: a fast test
@@ -186,7 +186,7 @@ def test_tune_motion_refuses_a_gradient_target_in_one_line(tmp_path, capsys):
 def test_tune_through_the_motion_strategy_meets_macpherson_bump_steer():
     """The MacPherson's strut is a two-row point-on-line, so its pose equations are square and the
     motion strategy takes it: three stations, six moves, toe 0 met on the rebuilt hardpoints."""
-    from synth.hardpoint_synthesis import _angle_curve, load_task, motion_refusal, solve_motion
+    from natsynth.synth.hardpoint_synthesis import _angle_curve, load_task, motion_refusal, solve_motion
 
     t = load_task(EX / "macpherson_bump_steer.toml")
     assert motion_refusal(t) is None

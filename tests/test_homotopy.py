@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from natsynth.synth.homotopy.burmester import POSES, burmester_classical, burmester_model
 
 from natsynth.cli import main
-from synth.homotopy.burmester import POSES, burmester_classical, burmester_model
 
 
 def _x_of(problem, xi, eta, ax, ay, poses=POSES):
@@ -71,11 +71,11 @@ length = "L"
 
 
 def test_without_bertini_the_command_says_how_to_install(tmp_path, monkeypatch, capsys):
-    import synth.homotopy
+    import natsynth.synth.homotopy as synth_homotopy
 
     spec = tmp_path / "dyad.toml"
     spec.write_text(_spec_text())
-    monkeypatch.setattr(synth.homotopy, "available", lambda: False)
+    monkeypatch.setattr(synth_homotopy, "available", lambda: False)
     assert main(["homotopy", str(spec), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "pip install 'natsynth[homotopy]'" in err[0]
@@ -94,7 +94,7 @@ def _matches(found, classical, tol=1e-9):
 @pytest.fixture(scope="module")
 def td_report():
     pytest.importorskip("bertini")
-    from synth.homotopy import homotopy_solutions
+    from natsynth.synth.homotopy import homotopy_solutions
 
     return homotopy_solutions(burmester_model(), gamma_seed=1, start_system="total_degree", workers=1)
 
@@ -141,8 +141,8 @@ def test_parameter_homotopy_follows_the_poses(td_report):
     The path is the straight one through rigid poses: a detour through complex (non-rigid) poses
     may exchange two of them with the two solutions that sit at infinity for every rigid pose
     set (the generic fibre of the pose family has 10; seen when trying it)."""
-    from synth.homotopy.engine import track
-    from synth.homotopy.parameter import param_values, parametric_system
+    from natsynth.synth.homotopy.engine import track
+    from natsynth.synth.homotopy.parameter import param_values, parametric_system
 
     pr = burmester_model().compile()
     ps = parametric_system(pr, None, seed=1)
@@ -159,9 +159,9 @@ def test_parameter_homotopy_follows_the_poses(td_report):
 
 
 def test_a_model_without_polynomial_form_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
-    import synth.homotopy
+    import natsynth.synth.homotopy as synth_homotopy
 
-    monkeypatch.setattr(synth.homotopy, "available", lambda: True)   # fails before any Bertini call
+    monkeypatch.setattr(synth_homotopy, "available", lambda: True)   # fails before any Bertini call
     spec = str(Path(__file__).resolve().parents[1] / "examples/five_link_curve.toml")
     assert main(["homotopy", spec, "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -173,10 +173,9 @@ def test_dask_workers_track_the_same_endpoints_as_one_thread(td_report):
     the four Burmester pairs followed to moved poses, chunk order kept."""
     pytest.importorskip("distributed")
     from dask.distributed import Client, LocalCluster
-
-    from synth.homotopy.distributed import chunks_of, track_targets
-    from synth.homotopy.engine import track
-    from synth.homotopy.parameter import param_values, parametric_system
+    from natsynth.synth.homotopy.distributed import chunks_of, track_targets
+    from natsynth.synth.homotopy.engine import track
+    from natsynth.synth.homotopy.parameter import param_values, parametric_system
 
     assert [(s.start, s.stop) for s in chunks_of(5, 3)] == [(0, 2), (2, 3), (3, 5)]
     ps = parametric_system(burmester_model().compile(), None, seed=1)
@@ -197,9 +196,9 @@ EXAMPLE1 = Path(__file__).resolve().parents[1] / "examples/fourbar_path.toml"
 def test_reduced_loop_equations_are_the_natural_coordinate_model():
     """The paper's design (natsynth's Gauss-Newton) solves the 12 reduced loop equations, and the
     map back reproduces every coordinate and design variable; a perturbed design solves neither."""
-    from synth.homotopy import path5
-    from synth.solve import solve
-    from synth.spec import load_spec
+    from natsynth.synth.homotopy import path5
+    from natsynth.synth.solve import solve
+    from natsynth.synth.spec import load_spec
 
     model = load_spec(EXAMPLE1)
     pr = model.compile()
@@ -218,9 +217,9 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 
 def _example1_system():
-    from synth.homotopy.parameter import parametric_system
-    from synth.solve import solve
-    from synth.spec import load_spec
+    from natsynth.synth.homotopy.parameter import parametric_system
+    from natsynth.synth.solve import solve
+    from natsynth.synth.spec import load_spec
 
     model = load_spec(EXAMPLE1)
     pr = model.compile()
@@ -231,7 +230,7 @@ def test_stored_example1_set_solves_both_formulations():
     """The stored Example-1 set (benchmarks.homotopy_certify): distinct points, each a solution of
     natsynth's full 30-row system and, mapped, of the 12 reduced loop equations; the paper's
     design is one of the real ones; real ones come alone, complex ones with their conjugate."""
-    from synth.homotopy import path5
+    from natsynth.synth.homotopy import path5
 
     model, pr, ps = _example1_system()
     d = path5.data_of(model)
@@ -246,7 +245,7 @@ def test_stored_example1_set_solves_both_formulations():
     real = np.abs(U.imag).max(axis=1) <= 1e-8 * scale
     for x in U[~real]:
         assert np.abs(U - x.conj()).max(axis=1).min() <= 1e-8 * np.abs(x).max()
-    from synth.solve import solve
+    from natsynth.synth.solve import solve
 
     paper = ps.to_poly_x(solve(pr, method="gn").x)
     assert np.abs(U[real] - paper).max(axis=1).min() <= 1e-9 * np.abs(paper).max()
@@ -258,8 +257,8 @@ def test_the_longest_link_design_tracks_to_the_stored_start_set():
     in double precision, and scaled in double alone, this path stops (MinStepSizeReached, seen);
     the adaptive-precision retry of engine.track brings it home."""
     pytest.importorskip("bertini")
-    from synth.homotopy.engine import track
-    from synth.homotopy.parameter import StartSet, param_values
+    from natsynth.synth.homotopy.engine import track
+    from natsynth.synth.homotopy.parameter import StartSet, param_values
 
     _, _, ps = _example1_system()
     start = StartSet.load(BENCH / "homotopy_example1_start.npz")
@@ -274,7 +273,7 @@ def test_the_longest_link_design_tracks_to_the_stored_start_set():
 def test_scaled_system_has_the_same_zeros_in_scaled_unknowns():
     """engine.scaled: F_s(x / s) = F(x) / c row by row (c > 0 the largest scaled coefficient), so
     a solution stays a solution and a non-solution does not become one."""
-    from synth.homotopy.engine import _magnitude_groups, scaled
+    from natsynth.synth.homotopy.engine import _magnitude_groups, scaled
 
     _, _, ps = _example1_system()
     U = np.load(BENCH / "homotopy_example1_solutions.npy")

@@ -3,8 +3,7 @@ planar and spatial configurations."""
 
 import numpy as np
 import pytest
-
-from synth.constraints import KINDS
+from natsynth.synth.constraints import KINDS
 
 RNG = np.random.default_rng(7)
 
@@ -70,7 +69,7 @@ def test_problem_jacobian_matches_finite_differences():
     """The assembled sparse Jacobian (scatter, weights, constant columns dropped)."""
     from pathlib import Path
 
-    from synth.spec import load_spec
+    from natsynth.synth.spec import load_spec
 
     # the joint example too: its rows come from [[joint]] pairs (point_on_circle, joint_angle)
     for spec in ("fourbar_path.toml", "wiper_linkage1.toml", "rssr_function.toml", "slider_crank_inclined.toml"):

@@ -8,16 +8,15 @@ crank, then by the slider), a spatial crank pushing a collar on a cylindrical pa
 from __future__ import annotations
 
 import math
+import tomllib
 
 import mujoco
 import numpy as np
 import pytest
-import tomllib
-
-from mjcf_export import export_mjcf
-from synth.errors import SpecError
-from synth.kinematics import Analysis, Drive
-from synth.spec import model_from_dict
+from natsynth.mjcf_export import export_mjcf
+from natsynth.synth.errors import SpecError
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.spec import model_from_dict
 
 COS30, SIN30 = math.cos(math.radians(30)), 0.5
 
@@ -109,7 +108,7 @@ def _round_trip(xml: str, tmp_path) -> mujoco.MjModel:
 
 def _agree(model, coords, xml, tmp_path, values, points) -> float:
     """Largest |MuJoCo − solver| over the sweep (length unit) for ``points``."""
-    from validate import sweep
+    from natsynth.validate import sweep
 
     p = tmp_path / "m.xml"
     p.write_text(xml)

@@ -10,11 +10,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
-from mjcf_export import ExportError, export_mjcf
-from synth.kinematics import Analysis, Drive
-from synth.solve import synthesize
-from synth.spec import load_spec, model_from_dict, read_toml
+from natsynth.mjcf_export import ExportError, export_mjcf
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, model_from_dict, read_toml
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -43,7 +42,7 @@ def test_inclined_slider_exports_a_slide_on_its_line(slider, tmp_path):
 
 
 def test_inclined_slider_mujoco_matches_solver(slider, tmp_path):
-    from validate import sweep
+    from natsynth.validate import sweep
 
     model, res = slider
     p = tmp_path / "m.xml"

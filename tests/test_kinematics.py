@@ -5,10 +5,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth.kinematics import Analysis, Drive
-from synth.solve import synthesize
-from synth.spec import load_spec, solver_options
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, solver_options
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 

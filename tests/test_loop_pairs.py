@@ -7,16 +7,15 @@ pair off the tree."""
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-import tomllib
+from natsynth.mjcf_export import export_mjcf
+from natsynth.synth.spec import model_from_dict
 from test_joint_export import RUSR, _agree, _joints, _round_trip
-
-from mjcf_export import export_mjcf
-from synth.spec import model_from_dict
 
 SPECS = Path(__file__).parent / "specs"
 R_CRANK, D_PIVOTS = 0.3, 0.6
@@ -64,7 +63,7 @@ def test_quick_return_meets_the_textbook_swing_in_mujoco(spec, tmp_path):
     """The rocker's extremes are where the slot is tangent to the crank circle (crank at 330 and 210
     deg here), at +-asin(r/d) = 30 deg from the line of centres; forward and return strokes take
     180 +- 2 asin(r/d), i.e. 240 and 120 deg of crank (time ratio 2)."""
-    from validate import sweep
+    from natsynth.validate import sweep
 
     model, coords = _quick_return(spec)
     path = tmp_path / "m.xml"
@@ -119,8 +118,9 @@ def test_quick_return_example_synthesises_r_and_runs(tmp_path, capsys):
     """examples/quick_return.toml: three (crank, rocker) pairs from r = 0.3, d = 0.6 give r back
     to 1e-9; `natsynth run` exports the loop-closing slot, MuJoCo meets every pair and swings the
     rocker over 60° (±asin(r/d) = ±30° about the vertical), and the run PASSes."""
+    from natsynth.synth import load_spec, synthesize
+
     from natsynth.cli import main
-    from synth import load_spec, synthesize
 
     spec = Path(__file__).resolve().parent.parent / "examples" / "quick_return.toml"
     r = synthesize(load_spec(spec))

@@ -16,12 +16,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
-from mjcf_export import ExportError, export_mjcf, write_mjcf
-from synth.kinematics import Analysis, Drive
-from synth.model import Model
-from synth.solve import synthesize
-from synth.spec import load_spec, solver_options
+from natsynth.mjcf_export import ExportError, export_mjcf, write_mjcf
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.model import Model
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, solver_options
 
 ROOT = Path(__file__).parent.parent
 EXAMPLES = ROOT / "examples"

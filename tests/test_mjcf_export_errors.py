@@ -12,10 +12,9 @@ import xml.etree.ElementTree as ET
 import mujoco
 import numpy as np
 import pytest
-
-from mjcf_export import ExportError, export_mjcf
-from mjcf_export.topology import MAX_DEPTH
-from synth.model import Model
+from natsynth.mjcf_export import ExportError, export_mjcf
+from natsynth.mjcf_export.topology import MAX_DEPTH
+from natsynth.synth.model import Model
 
 POSE = {"A": [0.0, 0.0], "1": [1.0, 2.0], "2": [4.0, 3.0], "B": [5.0, 0.0]}
 
@@ -165,7 +164,7 @@ def test_an_unforeseen_failure_inside_is_still_one_line(monkeypatch: pytest.Monk
     def broken(*args, **kwargs):
         raise IndexError("list index out of range\nsecond line \x07")
 
-    monkeypatch.setattr("mjcf_export.export.plan", broken)
+    monkeypatch.setattr("natsynth.mjcf_export.export.plan", broken)
     with pytest.raises(ExportError) as err:
         export_mjcf(fourbar(), DESIGN, POSE)
     assert "\n" not in str(err.value) and "\x07" not in str(err.value)

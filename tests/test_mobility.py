@@ -4,11 +4,11 @@ import glob
 from pathlib import Path
 
 import pytest
+from natsynth.synth.kinematics import Analysis, Drive, mobility
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec
 
 from natsynth.cli import main
-from synth.kinematics import Analysis, Drive, mobility
-from synth.solve import synthesize
-from synth.spec import load_spec
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 GUIDANCE = (EX / "fourbar_guidance.toml").read_text()

@@ -18,10 +18,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth.motion import synthesize_on_motion
-from synth.solvers.motion import MotionProblem
-from synth.spec import load_spec
+from natsynth.synth.motion import synthesize_on_motion
+from natsynth.synth.solvers.motion import MotionProblem
+from natsynth.synth.spec import load_spec
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -117,7 +116,7 @@ def test_motion_strategy_answers_unchanged(name):
 def test_block_pose_solves_match_sparse_lu():
     """The dense per-precision-point pose blocks give the linearisation (F, G, dq/db) and the
     chord step of one sparse LU of the whole pose Jacobian."""
-    from synth.assembly import drive_values, kinematic_poses, reference_point
+    from natsynth.synth.assembly import drive_values, kinematic_poses, reference_point
 
     m = load_spec(EXAMPLES / "five_link_motion.toml")
     p = m.compile()
@@ -163,7 +162,7 @@ def test_model_copy_is_independent():
 def test_reused_setup_gives_a_fresh_compile_bit_for_bit():
     """compile_model on a second model of the same structure (other design values and poses)
     takes the first one's set-up and evaluates exactly as that model's own compile."""
-    from synth.solvers.reuse import compile_model
+    from natsynth.synth.solvers.reuse import compile_model
 
     m1 = load_spec(EXAMPLES / "five_link_motion.toml")
     m2 = m1.copy()
@@ -190,7 +189,7 @@ def test_problem_own_values_are_what_bind_sets():
     """Problem.OWN (the values the set-up reuse does not share) is exactly what Problem._bind sets,
     and every other attribute of a fresh problem is set-up: a value added to a problem's model
     outside _bind would be shared between models by mistake, and this fails."""
-    from synth.problem import Problem
+    from natsynth.synth.problem import Problem
 
     m = load_spec(EXAMPLES / "five_link_motion.toml")
     p = m.compile()

@@ -11,17 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
-from synth import Model, solve
-from synth.cli import main
-from synth.constraints import KINDS
-from synth.constraints.angle2d import Angle2D
-from synth.constraints.base import describes_configuration
-from synth.model import _has_at
-from synth.outcome import outcome_of
-from synth.solve import synthesize
-from synth.solvers import METHODS
-from synth.spec import load_spec
+from natsynth.synth import Model, solve
+from natsynth.synth.cli import main
+from natsynth.synth.constraints import KINDS
+from natsynth.synth.constraints.angle2d import Angle2D
+from natsynth.synth.constraints.base import describes_configuration
+from natsynth.synth.model import _has_at
+from natsynth.synth.outcome import outcome_of
+from natsynth.synth.solve import synthesize
+from natsynth.synth.solvers import METHODS
+from natsynth.synth.spec import load_spec
 
 HERE = Path(__file__).resolve().parent
 SPECS = HERE / "specs"

@@ -7,14 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
-from synth import Model, solve
-from synth.constraints import KINDS
-from synth.problem import Problem
-from synth.result import _rank_block, rank_report
-from synth.solvers.blockarrow import BlockArrow
-from synth.solvers.common import normal_step
-from synth.spec import load_spec
+from natsynth.synth import Model, solve
+from natsynth.synth.constraints import KINDS
+from natsynth.synth.problem import Problem
+from natsynth.synth.result import _rank_block, rank_report
+from natsynth.synth.solvers.blockarrow import BlockArrow
+from natsynth.synth.solvers.common import normal_step
+from natsynth.synth.spec import load_spec
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(11)
@@ -89,7 +88,7 @@ def test_batched_residuals_equal_single(name, p):
 
 
 def test_batched_residuals_chunked(monkeypatch):
-    import synth.batch as batch_module
+    import natsynth.synth.batch as batch_module
 
     p = _spatial_model().compile()
     X = p.x0 + RNG.normal(scale=0.05, size=(5, p.nx))
@@ -144,7 +143,7 @@ def test_block_normal_step_equals_sparse(name, p, damping):
 
 def test_sparse_fallback_normal_step_large(monkeypatch):
     """Above DENSE_LIMIT the unstructured path factorises with SuperLU."""
-    import synth.solvers.common as common
+    import natsynth.synth.solvers.common as common
 
     p = _spatial_model(12).compile()
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
@@ -165,7 +164,7 @@ def test_all_zero_normal_equations_give_a_zero_step():
 def test_singular_normal_equations_raise(monkeypatch, dense):
     """A Jacobian that is not finite makes the step non-finite: LinAlgError, which the methods
     turn into stop reason "singular"."""
-    import synth.solvers.common as common
+    import natsynth.synth.solvers.common as common
 
     if not dense:
         monkeypatch.setattr(common, "DENSE_LIMIT", 0)
@@ -209,7 +208,7 @@ def test_solvers_agree_with_and_without_structure(method, monkeypatch):
 
     # the package re-exports the functions under the modules' names: fetch the modules themselves
     for name in ("common", "gauss_newton", "levenberg_marquardt"):
-        monkeypatch.setattr(importlib.import_module(f"synth.solvers.{name}"), "DENSE_LIMIT", 0)
+        monkeypatch.setattr(importlib.import_module(f"natsynth.synth.solvers.{name}"), "DENSE_LIMIT", 0)
     p = _spatial_model().compile()
     assert p.block_structure is not None
     calls = []

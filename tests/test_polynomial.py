@@ -5,11 +5,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth.model import Model
-from synth.polynomial import NotPolynomial, Poly, export, mhom_bezout, polynomial_system
-from synth.solve import solve
-from synth.spec import load_spec
+from natsynth.synth.model import Model
+from natsynth.synth.polynomial import NotPolynomial, Poly, export, mhom_bezout, polynomial_system
+from natsynth.synth.solve import solve
+from natsynth.synth.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -4,9 +4,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth import Model, SpecError, load_spec
-from synth.solve import synthesize
+from natsynth.synth import Model, SpecError, load_spec
+from natsynth.synth.solve import synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 

@@ -10,10 +10,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
-from mjcf_export import export_mjcf
-from synth.solve import synthesize
-from synth.spec import load_spec, read_toml
+from natsynth.mjcf_export import export_mjcf
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, read_toml
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 SPEC = EX / "rssr_function.toml"
@@ -78,7 +77,7 @@ def test_mjcf_has_hinges_on_the_synthesised_axes(solved, tmp_path):
 def _sweep_at_the_pairs(solved, tmp_path):
     """MuJoCo's sweep of the exported design at the four prescribed inputs, and the outputs asked
     there (deg)."""
-    from validate import sweep
+    from natsynth.validate import sweep
 
     model, res = solved
     p = tmp_path / "m.xml"
@@ -128,8 +127,8 @@ def test_output_angle_of_a_spatial_revolute_is_measured_about_its_axis(solved, t
 
 @pytest.mark.parametrize("joint,problem", [("nope", "expected the name of a revolute"), ("input", None)])
 def test_output_joint_must_be_a_revolute_with_fixed_frame(joint, problem):
-    from synth.errors import SpecError
-    from synth.spec import model_from_dict
+    from natsynth.synth.errors import SpecError
+    from natsynth.synth.spec import model_from_dict
 
     doc = read_toml(SPEC)
     doc["output"][0]["joint"] = joint

@@ -7,15 +7,14 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import natsynth.synth.scaling as scaling
 import numpy as np
 import pytest
-
-import synth.scaling as scaling
-from synth.constraints import KINDS
-from synth.model import Model
-from synth.solve import synthesize
-from synth.spec import model_from_dict, read_toml
-from synth.units import FIELD_POWERS, to_si
+from natsynth.synth.constraints import KINDS
+from natsynth.synth.model import Model
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import model_from_dict, read_toml
+from natsynth.synth.units import FIELD_POWERS, to_si
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 #: the two four-bars of the acceptance line: exact (the paper's wiper) and least squares

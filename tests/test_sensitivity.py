@@ -9,11 +9,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from synth.kinematics import Analysis, Drive
-from synth.sensitivity import parameter_slots, wheel_sensitivity
-from synth.spec import load_spec
-from synth.wheel import wheel_angles
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.sensitivity import parameter_slots, wheel_sensitivity
+from natsynth.synth.spec import load_spec
+from natsynth.synth.wheel import wheel_angles
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "five_link.toml"
@@ -21,7 +20,7 @@ SPEC = ROOT / "examples" / "five_link.toml"
 
 @pytest.fixture(scope="module")
 def nominal():
-    from synth.solve import synthesize
+    from natsynth.synth.solve import synthesize
 
     model = load_spec(SPEC)
     r = synthesize(model)
@@ -139,8 +138,9 @@ def test_a_sample_that_does_not_assemble_is_counted(nominal):
     (["1=nan"], "positive"), ([], "at least one"),
 ])
 def test_bad_tolerances_are_one_line(items, word):
+    from natsynth.synth.cli import CLIError
+
     from natsynth.explore.montecarlo import parse_tolerances
-    from synth.cli import CLIError
 
     with pytest.raises(CLIError) as e:
         parse_tolerances(load_spec(SPEC), items, None)
@@ -160,7 +160,7 @@ def test_tolerances_per_point_and_per_coordinate(tmp_path):
 # -- a bundled hardpoint suspension (double wishbone, examples/suspensions) -------------------------
 @pytest.fixture(scope="module")
 def double_wishbone():
-    from synth.hardpoints import build_model, design_pose, load_hardpoints
+    from natsynth.synth.hardpoints import build_model, design_pose, load_hardpoints
 
     model = build_model(load_hardpoints(ROOT / "examples" / "suspensions" / "double_wishbone.toml"))
     p = model.compile()

@@ -12,17 +12,16 @@ from __future__ import annotations
 import copy
 import math
 import tempfile
+import tomllib
 from pathlib import Path
 
 import numpy as np
-import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from synth.constraints import KINDS
-from synth.errors import SpecError
-from synth.spec import load_spec, model_from_dict, solver_options
-from synth.spec_options import ANALYSIS_KEYS, SOLVER_KEYS, VALIDATE_KEYS
+from natsynth.synth.constraints import KINDS
+from natsynth.synth.errors import SpecError
+from natsynth.synth.spec import load_spec, model_from_dict, solver_options
+from natsynth.synth.spec_options import ANALYSIS_KEYS, SOLVER_KEYS, VALIDATE_KEYS
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 BASE_NAMES = ("fourbar_path", "wiper_linkage1")
@@ -208,7 +207,7 @@ def mutated_sections(draw):
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated_sections())
 def test_mutated_sections_load_or_raise_and_options_are_typed(doc):
-    from synth.spec import analysis_options, solver_goal, validate_options
+    from natsynth.synth.spec import analysis_options, solver_goal, validate_options
 
     try:
         model = model_from_dict(doc, base=NOWHERE)

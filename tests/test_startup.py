@@ -40,13 +40,14 @@ def _heavy(modules: set[str]) -> list[str]:
     # np.random in a compile; neither is needed to synthesise
     return sorted(m for m in modules if m.split(".")[0] in {"mujoco", "matplotlib", "scipy"}
                   or m in {"numpy.ma", "numpy.random"}
-                  or m.startswith(("synth.homotopy", "natsynth.pipeline", "natsynth.figures", "natsynth.checks")))
+                  or m.startswith(("natsynth.synth.homotopy", "natsynth.pipeline", "natsynth.figures",
+                                   "natsynth.checks")))
 
 
 def test_synthesize_loads_nothing_heavy():
     code, mods = _loaded(["synthesize", str(ROOT / "examples" / "fourbar_path.toml")])
     assert code == 0
-    assert "synth.solve" in mods  # it did synthesise (the empty list below is not from an early exit)
+    assert "natsynth.synth.solve" in mods  # it did synthesise (the empty list below is not from an early exit)
     assert _heavy(mods) == []
     # the other commands' modules wait for their command
     assert not mods & {"natsynth.analyze", "natsynth.homotopy_cmd", "natsynth.explore.cli", "natsynth.commands"}
@@ -58,7 +59,7 @@ def test_motion_synthesis_needs_no_scipy():
     for a CSR pattern and a bounded step whose bounds were not reached."""
     code, mods = _loaded(["synthesize", str(ROOT / "examples" / "five_link_motion.toml")])
     assert code == 0
-    assert "synth.solvers.motion" in mods
+    assert "natsynth.synth.solvers.motion" in mods
     assert _heavy(mods) == []
 
 
@@ -94,7 +95,7 @@ def test_run_loads_only_its_own_commands():
     code, mods = _loaded(["run", str(ROOT / "examples" / "fourbar_path.toml")])  # no --out: exit 2
     assert code == 2
     assert "natsynth.pipeline" in mods
-    assert not mods & {"natsynth.analyze", "natsynth.homotopy_cmd", "natsynth.explore.cli", "synth.homotopy"}
+    assert not mods & {"natsynth.analyze", "natsynth.homotopy_cmd", "natsynth.explore.cli", "natsynth.synth.homotopy"}
 
 
 def test_unknown_command_lists_every_command(capsys):
@@ -105,10 +106,12 @@ def test_unknown_command_lists_every_command(capsys):
 
 
 def test_synth_package_names_resolve_lazily():
-    """``import synth`` leaves the spec loader and the kinematic analysis for first use (PEP 562),
+    """``import natsynth.synth`` leaves the spec loader and the kinematic analysis for first use (PEP 562),
     and the public names are still the real objects."""
-    probe = ("import sys, synth; before = {'synth.spec', 'synth.kinematics'} & set(sys.modules); "
-             "from synth import Analysis, load_spec, solve; import synth.kinematics as k, synth.spec as s; "
+    probe = ("import sys; from natsynth import synth; "
+             "before = {'natsynth.synth.spec', 'natsynth.synth.kinematics'} & set(sys.modules); "
+             "from natsynth.synth import Analysis, load_spec, solve; "
+             "import natsynth.synth.kinematics as k, natsynth.synth.spec as s; "
              "print(sorted(before), Analysis is k.Analysis, load_spec is s.load_spec, callable(solve), "
              "'Drive' in dir(synth))")
     p = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=60)

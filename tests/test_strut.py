@@ -9,11 +9,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
-from mjcf_export import ExportError, export_mjcf
-from synth.hardpoints import CENTRE, load_hardpoints, model_dict
-from synth.kinematics import Analysis, Drive
-from synth.spec import model_from_dict
+from natsynth.mjcf_export import ExportError, export_mjcf
+from natsynth.synth.hardpoints import CENTRE, load_hardpoints, model_dict
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.spec import model_from_dict
 
 EX = Path(__file__).resolve().parent.parent / "examples" / "suspensions"
 TRAVEL = np.linspace(-0.08, 0.08, 9)  # m from design
@@ -26,7 +25,7 @@ def mac():
 
 
 def _export(doc: dict, **kw) -> tuple:
-    from synth.hardpoints import design_pose
+    from natsynth.synth.hardpoints import design_pose
 
     model = model_from_dict(doc)
     design = {k: v.value for k, v in model.design.items()}
@@ -66,8 +65,8 @@ def test_strut_body_ball_then_slide_welded_to_the_upright(mac, tmp_path):
 
 def _mujoco_vs_solver(doc: dict, tmp_path: Path) -> tuple[float, float]:
     """Largest upright-point difference solver vs MuJoCo (mm) and largest |slide - strut length change| (mm)."""
-    from validate import sweep
-    from validate.settle import SettleOptions
+    from natsynth.validate import sweep
+    from natsynth.validate.settle import SettleOptions
 
     model, design, pose, xml = _export(doc)
     p = tmp_path / "m.xml"
@@ -126,7 +125,7 @@ def test_parallel_segments_are_not_a_strut(mac):
                                  {**c, "b": ["trackrod_inboard", "strut_top"]} for c in doc["constraint"]]}
     model = model_from_dict(doc)
     design = {k: v.value for k, v in model.design.items()}
-    from synth.hardpoints import design_pose
+    from natsynth.synth.hardpoints import design_pose
 
     pose = design_pose(model)
     with pytest.raises(ExportError) as e:

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from natsynth.synth.kinematics import Drive
+from natsynth.synth.spec import load_spec
 
 from natsynth.cli import main
 from natsynth.pipeline import with_precision_points
-from synth.kinematics import Drive
-from synth.spec import load_spec
 
 SPECS = Path(__file__).parent / "specs"
 

@@ -9,13 +9,12 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-
-from mjcf_export import export_mjcf
-from synth.errors import SpecError
-from synth.solve import synthesize
-from synth.spec import load_spec, model_from_dict, read_toml
-from synth.units import length_label, length_to_mm, length_to_spec, to_si
-from validate.model import output_lengths, read_metadata
+from natsynth.mjcf_export import export_mjcf
+from natsynth.synth.errors import SpecError
+from natsynth.synth.solve import synthesize
+from natsynth.synth.spec import load_spec, model_from_dict, read_toml
+from natsynth.synth.units import length_label, length_to_mm, length_to_spec, to_si
+from natsynth.validate.model import output_lengths, read_metadata
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -114,7 +113,7 @@ def test_mjcf_states_its_length_unit(tmp_path):
 
 
 def test_validate_columns_follow_the_file_unit(tmp_path):
-    from validate import sweep
+    from natsynth.validate import sweep
 
     model = load_spec(EX / "fourbar_function_mm.toml")
     res = synthesize(model)

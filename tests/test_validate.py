@@ -15,11 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
-
-import validate
-from validate import (
+from natsynth.validate import (
     SettleOptions,
     SweepFailure,
     SweepWarning,
@@ -31,6 +27,10 @@ from validate import (
     sweep,
     write_curves,
 )
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from natsynth import validate
 
 OPTION = """<option timestep="0.01" gravity="0 0 0" integrator="discrete" solver="Newton" iterations="50"
  tolerance="1e-12"><flag contact="disable" refsafe="disable"/></option>
@@ -503,7 +503,7 @@ def test_non_monotonic_sweep_and_reused_sweeper(susp_path):
     assert np.array_equal(a.paths, b.paths) and np.array_equal(a.steps, b.steps)   # runs are independent
 
 
-FORBIDDEN = ("synth", "mjcf_export", "natsynth")
+FORBIDDEN = ("synth", "mjcf_export")  # the pre-namespace top-level names; natsynth.* is checked by name
 
 
 def _imports(path: Path, package: list[str]) -> list[tuple[int, str]]:
@@ -533,8 +533,15 @@ def _imports(path: Path, package: list[str]) -> list[tuple[int, str]]:
 
 
 def _forbidden(path: Path, package: list[str]) -> list[str]:
-    return [f"{path.name}:{ln}: {mod}" for ln, mod in _imports(path, package)
-            if mod.split(".")[0] in FORBIDDEN]
+    return [f"{path.name}:{ln}: {mod}" for ln, mod in _imports(path, package) if _outside_validate(mod)]
+
+
+def _outside_validate(mod: str) -> bool:
+    """natsynth's own modules other than natsynth.validate, or the pre-namespace top-level names."""
+    top = mod.split(".")[0]
+    if top in FORBIDDEN:
+        return True
+    return top == "natsynth" and not (mod + ".").startswith("natsynth.validate.")
 
 
 def test_validate_never_imports_synth_the_exporter_or_the_cli():
@@ -544,7 +551,7 @@ def test_validate_never_imports_synth_the_exporter_or_the_cli():
     assert len(files) >= 8
     bad = []
     for f in files:
-        pkg = ["validate", *f.relative_to(root).parent.parts]
+        pkg = ["natsynth", "validate", *f.relative_to(root).parent.parts]
         bad += _forbidden(f, pkg)
     assert not bad, f"validate must not import synth / mjcf_export / natsynth: {bad}"
 
@@ -554,19 +561,20 @@ def test_the_import_scan_catches_every_form(tmp_path):
              "from .. import natsynth": True, "from ..synth import model": True,
              "def f():\n    import synth": True, "import importlib\nimportlib.import_module('synth.io')": True,
              "__import__('mjcf_export')": True, "from . import curves\nimport numpy": False,
-             "from .synthesis_notes import x": False}
+             "from .synthesis_notes import x": False, "from natsynth.synth import model": True,
+             "import natsynth.mjcf_export": True, "from natsynth.validate import curves": False}
     for i, (src, bad) in enumerate(cases.items()):
         f = tmp_path / f"m{i}.py"
         f.write_text(src + "\n")
-        assert bool(_forbidden(f, ["validate"])) is bad, src
+        assert bool(_forbidden(f, ["natsynth", "validate"])) is bad, src
 
 
 def test_validate_modules_import_no_cycle():
     """curves <-> sweep used to import each other (regress sat in curves.py): the graph is acyclic."""
     root = Path(__file__).resolve().parent.parent / "validate"
     mods = {f.stem: f for f in root.glob("*.py") if f.stem != "__init__"}
-    graph = {m: {mod.split(".")[1] for _, mod in _imports(f, ["validate"])
-                 if mod.startswith("validate.") and mod.split(".")[1] in mods and mod.split(".")[1] != m}
+    graph = {m: {mod.split(".")[2] for _, mod in _imports(f, ["natsynth", "validate"])
+                 if mod.startswith("natsynth.validate.") and mod.split(".")[2] in mods and mod.split(".")[2] != m}
              for m, f in mods.items()}
     seen: dict[str, int] = {}
 
@@ -588,9 +596,9 @@ def test_validate_modules_import_no_cycle():
 # ---- our exported files (mjcf_export + synth used only to make the files and reference sweeps) -----
 
 def _exporter():
-    mjcf = pytest.importorskip("mjcf_export")
-    kin = pytest.importorskip("synth.kinematics")
-    model_mod = pytest.importorskip("synth.model")
+    mjcf = pytest.importorskip("natsynth.mjcf_export")
+    kin = pytest.importorskip("natsynth.synth.kinematics")
+    model_mod = pytest.importorskip("natsynth.synth.model")
     return mjcf, kin, model_mod
 
 
@@ -626,8 +634,8 @@ def test_exported_suspension_against_synth_analysis(rods, tmp_path):
 
 def test_exported_planar_crank_against_synth_analysis(tmp_path):
     mjcf, kin, _ = _exporter()
-    spec = pytest.importorskip("synth.spec")
-    solve = pytest.importorskip("synth.solve")
+    spec = pytest.importorskip("natsynth.synth.spec")
+    solve = pytest.importorskip("natsynth.synth.solve")
     from pathlib import Path
     model = spec.load_spec(Path(__file__).parent.parent / "examples" / "wiper_linkage1.toml")
     res = solve.synthesize(model, **spec.solver_options(model))

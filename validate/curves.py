@@ -100,7 +100,7 @@ def curves_text(curves: dict[str, np.ndarray] | Curves, provenance: str | None =
     for k in arrs:
         if not k or any(ch in k for ch in ',;"\r\n') or k.startswith("#") or not k.isprintable():
             raise ValueError(f"bad column name {k!r}")
-    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     head = [f"natsynth validate curves; {provenance or 'no provenance'}; written {stamp}"]
     head += list(comments or [])
     buf = io.StringIO()

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from synth.branches import branch_report
-from synth.kinematics import Analysis
+from natsynth.synth.branches import branch_report
+from natsynth.synth.kinematics import Analysis
 
 from ..context import RunContext
 from ..targets import crank_input, precision_targets
@@ -35,8 +35,8 @@ def check(ctx: RunContext) -> None:
     and MuJoCo must agree, and a branch / circuit / order defect fails the run."""
     if not ctx.drive.rotary:
         return
-    import validate.circuit as vc
-    from mjcf_export import site_name
+    import natsynth.validate.circuit as vc
+    from natsynth.mjcf_export import site_name
 
     model, result, drive, report, vopt, xml = ctx.model, ctx.result, ctx.drive, ctx.report, ctx.vopt, ctx.xml
 

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from synth.units import length_label
+from natsynth.synth.units import length_label
 
 from .. import measure
 from ..context import RunContext
@@ -31,7 +31,7 @@ def solver_curves(ctx: RunContext) -> dict[str, np.ndarray] | None:
 def check(ctx: RunContext) -> None:
     if "wheel" not in ctx.model.meta:
         return
-    from mjcf_export import site_name
+    from natsynth.mjcf_export import site_name
 
     r, v = ctx.report, ctx.vopt
     meas = ctx.mj["measurement"]

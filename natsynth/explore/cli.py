@@ -5,13 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from synth.cli import CLIError
+from natsynth.synth.cli import CLIError
 
 from .starts import MAX_STARTS
 
 
 def _spec(path: str):
-    from synth.spec import load_spec
+    from natsynth.synth.spec import load_spec
 
     if not Path(path).is_file():
         raise CLIError(f"{path}: file not found")

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from synth.cli import CLIError
+from natsynth.synth.cli import CLIError
 
 #: seconds to wait for a scheduler given by address before saying it cannot be reached
 CONNECT_TIMEOUT_S = 5.0

@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from synth.io import write_json
-from synth.model import Model
+from natsynth.synth.io import write_json
+from natsynth.synth.model import Model
 
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box

@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from synth.cli import CLIError
-from synth.kinematics import Analysis, Drive
-from synth.model import Model
-from synth.wheel import wheel_angles
+from natsynth.synth.cli import CLIError
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.model import Model
+from natsynth.synth.wheel import wheel_angles
 
 from . import cluster
 from .sensitivity import compute, length_to_mm
@@ -35,8 +35,8 @@ def parse_tolerances(model: Model, items: list[str] | None, path: str | None) ->
     model units}. A [tolerance] table in a TOML file gives the same pairs."""
     pairs: list[tuple[str, Any, str]] = [(*s.partition("=")[::2], "--tolerance") for s in items or []]
     if path:
-        from synth.errors import SpecError
-        from synth.spec import read_toml
+        from natsynth.synth.errors import SpecError
+        from natsynth.synth.spec import read_toml
 
         try:
             doc = read_toml(path)
@@ -190,7 +190,7 @@ def run_montecarlo(model: Model, spec: str, out: str | None, tol: dict[str, floa
 
 
 def _write(d: Path, travel, bands, recs, name, tol_txt) -> None:
-    from synth.io import atomic_write_text
+    from natsynth.synth.io import atomic_write_text
 
     from .plots import band_png
 

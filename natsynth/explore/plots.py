@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from synth.model import Model
+from natsynth.synth.model import Model
 
 
 def _plt():

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from synth.cli import CLIError
-from synth.kinematics import Drive
-from synth.model import Model
-from synth.sensitivity import WheelSensitivity, wheel_sensitivity
+from natsynth.synth.cli import CLIError
+from natsynth.synth.kinematics import Drive
+from natsynth.synth.model import Model
+from natsynth.synth.sensitivity import WheelSensitivity, wheel_sensitivity
 
 from .work import _accepted
 
@@ -28,7 +28,7 @@ def length_to_mm(model: Model) -> float:
 
 def nominal(model: Model, spec: str) -> tuple[Model, dict[str, float], dict[str, dict[str, list[float]]]]:
     """The spec's design, synthesised by its own strategy (the motion strategy may replace the model)."""
-    from synth.solve import synthesize
+    from natsynth.synth.solve import synthesize
 
     r = synthesize(model)
     if not _accepted(r):
@@ -122,7 +122,7 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
         w.writeheader()
         for r in sorted(rows, key=lambda r: -abs(r["camber_deg_bump"])):
             w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
-        from synth.io import atomic_write_text
+        from natsynth.synth.io import atomic_write_text
 
         atomic_write_text(d / "sensitivity.csv", buf.getvalue())
         bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from synth.kinematics import Analysis, Drive
-from synth.model import Model
+from natsynth.synth.kinematics import Analysis, Drive
+from natsynth.synth.model import Model
 
 from .starts import StartBox, start_model
 from .topology import four_bar, grashof, ground_drives, joint_links
@@ -52,7 +52,7 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
                 method: str | None = None, exact_tol: float = 1e-9) -> list[dict[str, Any]]:
     """Solve every start of ``rows`` (start numbers ``first``, ``first + 1``, ...) with the spec's
     strategy. A start that raises is recorded as failed with the error, never dropped."""
-    from synth.solve import synthesize
+    from natsynth.synth.solve import synthesize
 
     out = []
     for j, row in enumerate(rows):
@@ -88,7 +88,7 @@ def _travel_indices(br: dict[str, Any]) -> tuple[int, int] | None:
 
 
 def _drive_report(model: Model, design, coords, drive: Drive, tol: float) -> dict[str, Any]:
-    from synth.branches import branch_report
+    from natsynth.synth.branches import branch_report
 
     try:
         br = branch_report(model, design, coords, drive, tol=tol)
@@ -151,8 +151,8 @@ def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, li
     Returns the MJCF text and the proof (``ok`` only when all of it held)."""
     import os
 
-    import validate.circuit as vc
-    from mjcf_export import export_mjcf
+    import natsynth.validate.circuit as vc
+    from natsynth.mjcf_export import export_mjcf
 
     from ..pipeline import reference_pp, sweep_values
 
@@ -196,7 +196,7 @@ def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, li
 
 
 def _branches_for_range(model, design, coords, drive, tol) -> dict[str, Any] | None:
-    from synth.branches import branch_report
+    from natsynth.synth.branches import branch_report
 
     try:
         br = branch_report(model, design, coords, drive, tol=tol)
