@@ -29,5 +29,6 @@ def _example_packages() -> list[str]:
                          if "__pycache__" not in sub]
 
 
-setup(packages=_packages() + _example_packages(), package_dir={**ROOTS, EXAMPLES: "examples"},
-      package_data={pkg: ["*.toml"] for pkg in _example_packages()})
+if __name__ == "__main__":  # setuptools runs this file as __main__; tests import it for the lists
+    setup(packages=_packages() + _example_packages(), package_dir={**ROOTS, EXAMPLES: "examples"},
+          package_data={pkg: ["*.toml"] for pkg in _example_packages()})

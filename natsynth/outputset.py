@@ -34,7 +34,6 @@ Other guarantees:
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import json
 import os
@@ -48,6 +47,11 @@ from typing import Any
 from natsynth.synth.cli import CLIError
 from natsynth.synth.errorpath import signals_deferred
 from natsynth.synth.io import atomic_write_text
+
+try:  # POSIX only; elsewhere an output set is refused in one line (see require_posix)
+    import fcntl
+except ImportError:  # pragma: no cover — Windows
+    fcntl = None  # type: ignore[assignment]
 
 MANIFEST = "manifest.json"
 MARKER = ".natsynth-output-sets"
@@ -111,6 +115,14 @@ def _fsync_dir(folder: Path) -> None:
             os.close(fd)
 
 
+def require_posix(out: str | os.PathLike, platform: str = os.name) -> None:
+    """Output sets swap a symbolic link and lock with ``flock``: both POSIX. Elsewhere (Windows) the
+    run is refused in one line before anything is written, rather than half-working."""
+    if platform != "posix" or fcntl is None:
+        raise CLIError(f"{out}: --out: output sets need a POSIX system (symbolic links and flock); "
+                       f"this is {platform!r}")
+
+
 class OutputSet:
     """``with OutputSet(DIR) as s:`` write files into ``s.path``; on a normal exit they become the
     set ``DIR`` shows, in one swap; on any exception (a signal included) nothing changes.
@@ -121,6 +133,7 @@ class OutputSet:
 
     def __init__(self, out: str | os.PathLike, *, carry_previous: bool = False,
                  info: dict[str, Any] | None = None) -> None:
+        require_posix(out)
         self.out = Path(os.path.abspath(out))
         self.store = store_of(self.out)
         self.carry_previous = carry_previous

@@ -11,13 +11,9 @@ from __future__ import annotations
 import math
 import os
 import stat
+import tomllib  # Python >= 3.11, as pyproject requires
 from pathlib import Path
 from typing import Any
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
 
 from .errors import SpecError
 
