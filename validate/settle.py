@@ -45,6 +45,11 @@ class SettleOptions:
     jump_floor: float = 1e-9
 
 
+#: the predictor extrapolates over at most this many times the spacing of the states it uses; a
+#: sweep's own stations are evenly spaced (ratio 1) and the approach from the reference at most
+#: one station step, so only a history crowded by round-off or an inserted precision point is refused
+MAX_EXTRAPOLATION = 4.0
+
 
 # ---- the sweep ---------------------------------------------------------------------------------
 
@@ -94,12 +99,22 @@ class _Settler:
             step(m, d)
             n += 1
 
-    def predict(self, q0: np.ndarray | None, q1: np.ndarray, q2: np.ndarray, u: tuple) -> None:
+    def predict(self, q0: np.ndarray | None, q1: np.ndarray, q2: np.ndarray, u: tuple) -> bool:
         """Seed the state by extrapolating the settled states ``q0, q1, q2`` (at drive values
         ``u[0..2]``) to ``u[3]``: quadratic with three states, secant with two (``q0 = None``).
-        In the tangent space at ``q2`` (``mj_differentiatePos``) so quaternions stay unit."""
-        m = self.m
+        In the tangent space at ``q2`` (``mj_differentiatePos``) so quaternions stay unit.
+
+        Returns False, leaving the state at ``q2`` untouched, when the history is too close
+        together for the step: an extrapolation over more than MAX_EXTRAPOLATION of the history's
+        own spacing multiplies that spacing's round-off (a station 3e-35 beside the reference made
+        the secant factor 1e33: a NaN state). The quadratic then falls back to the secant."""
         u0, u1, u2, u3 = u
+        h = abs(u3 - u2)
+        if not h <= MAX_EXTRAPOLATION * abs(u1 - u2):
+            return False
+        if q0 is not None and not h <= MAX_EXTRAPOLATION * min(abs(u0 - u1), abs(u0 - u2)):
+            q0 = None
+        m = self.m
         if self.linear_q:
             x1 = q1 - q2
             x0 = None if q0 is None else q0 - q2
@@ -123,6 +138,7 @@ class _Settler:
             self.qpos[:] = q2
             mujoco.mj_integratePos(m, self.qpos, dx, 1.0)
         self.qvel[:] = 0.0
+        return True
 
     def loop_violation(self) -> float:
         """Largest loop-closure ``|efc_pos|`` of the current state (after ``mj_fwdPosition``)."""

@@ -196,6 +196,8 @@ class Sweeper:
         fwd, settle, predict = mujoco.mj_fwdPosition, st.settle, st.predict
         site_xpos, dqpos, dqvel, ne = d.site_xpos, st.qpos, st.qvel, st.ne
         use_pred = opt.predictor
+        # the same 1e-9 of the travelled range that natsynth.sweeps merges two stations at
+        u_same = 1e-9 * max(float(np.ptp([self.reference, *(p[0] for p in plan)])), 1e-300)
         app_steps = 0
         app_fail = None
         hist: list[tuple[float, np.ndarray]] = []      # last settled states of this chain (u, qpos)
@@ -219,7 +221,7 @@ class Sweeper:
                     if len(hist) == 3:
                         predict(hist[0][1], hist[1][1], hist[2][1], (hist[0][0], hist[1][0], hist[2][0], v))
                     else:
-                        predict(None, hist[0][1], hist[1][1], (0.0, hist[0][0], hist[1][0], v))
+                        predict(None, hist[0][1], hist[1][1], (math.nan, hist[0][0], hist[1][0], v))
                 if self.state_finite:
                     k, ok = settle(v)
                 else:
@@ -245,8 +247,10 @@ class Sweeper:
                     if not ok and app_fail is None:
                         app_fail = v
                 if ok:
-                    # keep the history strictly monotonic in u, so every predictor divisor is nonzero
-                    if hist and hist[-1][0] == v:
+                    # keep the history strictly monotonic in u; a value within round-off of the
+                    # last one (a precision point solved to 3e-35 beside a reference of 0) is the
+                    # same station, not a spacing to extrapolate from (settle.predict refuses the rest)
+                    if hist and abs(hist[-1][0] - v) <= u_same:
                         hist[-1] = (v, q)
                     else:
                         if len(hist) >= 2 and (v - hist[-1][0]) * (hist[-1][0] - hist[-2][0]) <= 0:
