@@ -10,6 +10,13 @@ when ΦᵀΦ falls by less than 1e-3 in an iteration (``rtol``), so its design i
 Gauss-Newton path and carries the rounding of every step. Measured on eab8d4d itself, the same
 code with ``NATSYNTH_FUSE=0`` (the same arithmetic in another order) moves the five-link curve's
 design by 2.2e-9 of its norm (1.6e-9 m); the faster pose solves move it by 1.0e-9.
+
+That bound holds only where the design is determined. The paper's five-link from the kinematic
+start solves 57 equations in 64 unknowns (rank 57): its solutions form a 7-dimensional family, and
+which member Gauss-Newton lands on follows the rounding of every step, along directions no
+equation restores (another machine's BLAS moved it by 1.2e-7 of its norm). There the test pins
+what is reproducible: the equations hold, the family's dimension and which design variables it
+leaves free, and the fixed ones exactly.
 """
 
 from __future__ import annotations
@@ -75,7 +82,7 @@ RECORDED = {
         'b12': -0.082})),
     'paper_kinematic': ('five_link_paper.toml', {'start': 'kinematic', 'check': True}, dict(
         iterations=21, stages=[21], status=1, accepted=False,
-        motion_ok=False, design={
+        motion_ok=False, undetermined=7, fixed=['L11_12'], design={
         'L1_6': 0.4285895013199626,
         'L2_7': 0.3773851877211944,
         'L3_8': 0.5997249655614735,
@@ -110,7 +117,16 @@ def test_motion_strategy_answers_unchanged(name):
     assert list(sr.design) == list(want["design"])
     got = np.array([sr.design[k] for k in want["design"]])
     ref = np.array(list(want["design"].values()))
-    assert np.abs(got - ref).max() <= 1e-8 * np.linalg.norm(ref)
+    free = sr.rank.undetermined_design
+    if sr.rank.undetermined_directions == 0:
+        assert np.abs(got - ref).max() <= 1e-8 * np.linalg.norm(ref)
+        return
+    assert sr.rank.undetermined_directions == want["undetermined"]
+    assert free == [k for k in want["design"] if k not in want["fixed"]]
+    assert sr.strategy.stages[-1]["status"] == "solved"
+    assert sr.objective_final <= 1e-20       # the motion strategy's cost_tol
+    for k in want["fixed"]:
+        assert sr.design[k] == want["design"][k]
 
 
 def test_block_pose_solves_match_sparse_lu():
