@@ -180,16 +180,33 @@ def _catches_sigterm(pid: int) -> bool:
     return bool(caught >> (signal.SIGTERM - 1) & 1)
 
 
-@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc to see the handler go in")
-@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.05), (signal.SIGINT, 0.1),
-                                        (signal.SIGINT, 0.3), (signal.SIGTERM, 0.05)])
-def test_a_signal_while_the_imports_run_is_one_line(sig, delay):
+def _start_synthesize() -> tuple[subprocess.Popen, float]:
+    """natsynth synthesize started and past its first lines (its SIGTERM handler is in)."""
     p = subprocess.Popen([sys.executable, "-m", "natsynth.cli", "synthesize", str(EX / "fourbar_path.toml")],
                          cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t0 = time.monotonic()
     while not _catches_sigterm(p.pid) and p.poll() is None and time.monotonic() - t0 < 20:
         time.sleep(0.002)
-    time.sleep(delay)  # then numpy/scipy load for ~1 s: the signal lands inside them
+    return p, time.monotonic()
+
+
+@pytest.fixture(scope="module")
+def import_time() -> float:
+    """How long this machine's run lasts after the handler goes in (imports, then the solve):
+    the delays below are fractions of it, so the signal lands inside the run on a fast machine
+    too (a fixed 0.3 s outlived the whole run on one)."""
+    p, t = _start_synthesize()
+    p.communicate(timeout=60)
+    assert p.returncode == 0
+    return time.monotonic() - t
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="needs /proc to see the handler go in")
+@pytest.mark.parametrize("sig, frac", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.05), (signal.SIGINT, 0.1),
+                                       (signal.SIGINT, 0.3), (signal.SIGTERM, 0.05)])
+def test_a_signal_while_the_imports_run_is_one_line(sig, frac, import_time):
+    p, _ = _start_synthesize()
+    time.sleep(frac * import_time)  # numpy/scipy are loading: the signal lands inside them
     p.send_signal(sig)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 128 + sig, (p.returncode, err)
