@@ -291,3 +291,20 @@ def test_mm_spec_with_lincomb_and_anchor_loads():
     assert si["constraint"][1]["reference"] == pytest.approx(0.15)
     r = synthesize(model_from_dict(doc))
     assert r.solved and r.design["c"] == pytest.approx(0.15, abs=1e-9)  # the anchor, in m
+
+
+@pytest.mark.parametrize("spec", ["five_link.toml", "wiper_linkage1.toml", "rssr_function.toml"])
+def test_summary_prints_one_objective(spec, capsys):
+    """The solve runs in characteristic units; its stop message used to carry that model's ΦᵀΦ
+    (1.18e-27) beside the objective line's ΦᵀΦ of the model as written (7.4e-28): two values for
+    one solution. The summary now has one ΦᵀΦ value, the plain sum of squares of the weighted
+    residuals of the model as written."""
+    import re
+
+    from natsynth.synth.cli import main
+
+    assert main(["synthesize", str(EX / spec)]) == 0
+    out = capsys.readouterr().out
+    values = re.findall(r"ΦᵀΦ\s*[:=]\s*([-+0-9.e]+)", out)
+    assert len(values) == 1, out
+    assert "ΦᵀΦ ≤ cost_tol" in out  # the stop reason still says why it stopped

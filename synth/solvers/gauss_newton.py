@@ -64,7 +64,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         and problem.nx <= DENSE_LIMIT else problem.jacobian
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
-            status, message, stop, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", "solved", it - 1
+            status, message, stop, it = 1, "ΦᵀΦ ≤ cost_tol", "solved", it - 1
             break
         J = jac(x)
         try:
@@ -113,7 +113,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             span /= n
         if best_x is None:
             status, message, stop = -1, (f"iteration {it}: no trial point along the increment "
-                                         f"decreased ΦᵀΦ = {f:.6g}"), "line_search_failed"
+                                         "decreased ΦᵀΦ"), "line_search_failed"
             break
         d = best_x - x
         step = _norm(d)

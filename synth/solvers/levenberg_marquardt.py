@@ -33,7 +33,7 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
     normal = None  # (JᵀJ, Jᵀr, Gauss-Newton step, its predicted decrease) at the current x
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
-            status, message, stop, it = 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", "solved", it - 1
+            status, message, stop, it = 1, "ΦᵀΦ ≤ cost_tol", "solved", it - 1
             break
         # J and r change only when a step is accepted: a refused step re-uses the normal
         # equations and the Gauss-Newton test (the same numbers as forming them again)

@@ -257,7 +257,7 @@ def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, tra
     status, message, it = 0, f"not converged in {max_iter} iterations", 0
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
-            return q, b, 1, f"ΦᵀΦ = {f:.3g} ≤ cost_tol", it - 1
+            return q, b, 1, "ΦᵀΦ ≤ cost_tol", it - 1
         g = G.T @ F
         step, pred = _newton_step(G.T @ G, g, mp.lower - b, mp.upper - b)
         if step is None or pred <= ftol * f:
@@ -276,7 +276,7 @@ def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, tra
             t *= 0.5
         if not accepted:
             return q, b, -1, (f"iteration {it}: no step along the Gauss-Newton direction keeps the "
-                              f"poses on their branch and decreases ΦᵀΦ = {f:.6g}"), it
+                              "poses on their branch and decreases ΦᵀΦ"), it
         rel = (f - f_new) / max(f, 1e-300)
         small = np.abs(s_t).max() <= xtol * (xtol + np.abs(b).max())
         q, b = q_new, b + s_t

@@ -65,7 +65,7 @@ def trf(problem, x0: np.ndarray, *, max_iter: int = 500, ftol: float = 1e-14,
     f = problem.cost(sol.x)
     trace.add(sol.x, f)
     if f <= cost_tol:
-        status, stop, message = 1, "solved", f"ΦᵀΦ = {f:.3g} ≤ cost_tol"
+        status, stop, message = 1, "solved", "ΦᵀΦ ≤ cost_tol"
     else:
         status, stop = _SCIPY.get(int(sol.status), (-1, "failed"))
         message = f"scipy least_squares: {sol.message}"
