@@ -227,7 +227,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
                 drive_range: tuple[float, float] | None = None, assemble: bool = True,
                 max_correction: float = 1e-2, integrator: str = "discrete", rods: str = "auto",
-                strict: bool = True) -> str:
+                strict: bool = True, provenance: dict[str, str | None] | None = None) -> str:
     """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
 
     Parameters
@@ -260,6 +260,10 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         A geometric constraint that MuJoCo would not enforce (its entities are on no single body,
         and it is not a ``coordinate`` slider) is an :class:`ExportError`; with False it is
         listed in ``natsynth:unrepresented`` instead.
+    provenance
+        What made the file (the app's ``natsynth.provenance.provenance()``: versions and the spec's
+        SHA-256), written as the JSON text field ``natsynth:provenance``. The exporter takes it as
+        an argument: a library does not import the app that calls it.
 
     Returns
     -------
@@ -273,7 +277,8 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         For every input that cannot be exported (one line naming the entity or field and why).
     """
     try:
-        return _export(model, design, pose, drive_range, assemble, max_correction, integrator, rods, strict)
+        return _export(model, design, pose, drive_range, assemble, max_correction, integrator, rods, strict,
+                       provenance)
     except ExportError:
         raise
     except (ValueError, KeyError, IndexError, TypeError, ArithmeticError, AssertionError, RecursionError) as e:
@@ -285,7 +290,7 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
 
 def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]],
             drive_range: tuple[float, float] | None, assemble: bool, max_correction: float, integrator: str,
-            rods: str, strict: bool) -> str:
+            rods: str, strict: bool, provenance: dict[str, str | None] | None = None) -> str:
     if integrator not in INTEGRATORS:
         raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {quote(integrator)}")
     if rods not in ("auto", "body"):
@@ -345,7 +350,8 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
             drive_range = tuple(math.radians(x) for x in drive["range_deg"])
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
-    return Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost).xml()
+    return Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost,
+                  provenance).xml()
 
 
 def write_mjcf(path: str | os.PathLike, xml: str) -> None:

@@ -8,6 +8,7 @@ Every user name reaches the file through :func:`mjcf_export.names.escape` (objec
 
 from __future__ import annotations
 
+import json
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 from typing import Any
@@ -85,8 +86,10 @@ class Writer:
 
     def __init__(self, model: Model, coords: dict[str, np.ndarray], fixed: set[str], pl: Plan,
                  integrator: str, drive_range: tuple[float, float] | None,
-                 assembly: tuple[float | None, float | None], lost: list[str]) -> None:
+                 assembly: tuple[float | None, float | None], lost: list[str],
+                 provenance: dict[str, str | None] | None = None) -> None:
         self.model, self.coords, self.fixed, self.plan = model, coords, fixed, pl
+        self.provenance = provenance
         self.lost = lost
         self.integrator, self.drive_range = integrator, drive_range
         self.correction, self.residual = assembly
@@ -174,6 +177,11 @@ class Writer:
         _sub(c, "text", name="natsynth:format", data=FORMAT)
         _sub(c, "text", name="natsynth:mechanism", data=escape_text(self.model.name))
         _sub(c, "numeric", name="natsynth:dim", data=str(self.model.dim))
+        if self.provenance is not None:
+            # JSON, so a reader gets the same dict as result.json's "provenance" (escape_text keeps
+            # it reversible; ElementTree quotes the double quotes)
+            _sub(c, "text", name="natsynth:provenance",
+                 data=escape_text(json.dumps(self.provenance, separators=(",", ":"))))
         # the unit of every length in this file (validate reads it and never assumes metres);
         # a unitless spec states none
         unit = str(meta.get("units", "") or "")
