@@ -67,6 +67,13 @@ def _command_word(argv: list[str]) -> str | None:
     return words[0] if words and not words[0].startswith("-") else None
 
 
+def _provenance(spec):
+    """natsynth.provenance.provenance, imported when a command writes a file."""
+    from .provenance import provenance
+
+    return provenance(spec)
+
+
 def main(argv: list[str] | None = None) -> int:
     old = {}
     try:
@@ -87,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
         command = _command_word(sys.argv[1:] if argv is None else argv)
         # installs the full error path itself
-        return synth_cli.main(argv, extra=functools.partial(_extra, command=command))
+        return synth_cli.main(argv, extra=functools.partial(_extra, command=command), provenance=_provenance)
     except KeyboardInterrupt:  # a handler other than ours was active (main() called from Python)
         print("natsynth: error: interrupted by SIGINT while starting: nothing was written", file=sys.stderr)
         return 130

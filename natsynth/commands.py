@@ -54,21 +54,25 @@ def cmd_export(args) -> int:
     from natsynth.mjcf_export import ExportError, export_mjcf
 
     check_output_path(args.output, inputs=[args.source], option="-o")
+    from .provenance import provenance
+
     perturbation = None
     if Path(args.source).suffix == ".json":
         res = load_result_file(args.source, allow_unsolved=args.allow_unsolved)
         model, design, coords, notes, perturbation = (res.model, res.design, res.coordinates, res.notes,
                                                       res.perturbation)
         check_output_path(args.output, inputs=[str(res.spec)], option="-o")
+        prov = provenance(res.spec)
     else:
         model, design, coords, notes = _from_spec(args.source, args.allow_unsolved)
+        prov = provenance(args.source)
     pp = args.precision_point or str(model.meta.get("analysis", {}).get("reference",
                                                                      model.precision_points[0]))
     if pp not in coords:
         raise CLIError(f"{args.source}: --precision-point: unknown precision point {pp!r} "
                        f"(the result has {', '.join(coords)})")
     try:
-        xml = export_mjcf(model, design, coords[pp])
+        xml = export_mjcf(model, design, coords[pp], provenance=prov)
     except ExportError as e:
         raise CLIError(f"{args.source}: export: {_one_line(e)}") from None
     for n in notes:
@@ -127,16 +131,23 @@ def cmd_validate(args) -> int:
                               allow_unrepresented=args.allow_unrepresented)
     except (KeyError, ValueError, RuntimeError) as e:
         raise CLIError(f"{args.model}: {_one_line(e)}") from None
+    from .provenance import file_sha256, provenance
+
     print(meas.summary())
     _warn_notices(meas.notices, args.model)
+    # no spec here: the MJCF is the input, named by its SHA-256
+    prov = provenance(None, input_sha256=file_sha256(args.model))
     if args.output:
         try:
-            write_json(args.output, meas.to_dict())
+            write_json(args.output, {"provenance": prov, **meas.to_dict()})
         except OSError as e:
             raise CLIError(f"{args.output}: -o: cannot write: {e.strerror or _one_line(e)}") from None
         print(f"  wrote {args.output}")
     if args.csv and meas.ok:
-        write_output(args.csv, meas.csv_text(), "--csv")
+        try:
+            meas.to_csv(args.csv, provenance=prov)
+        except OSError as e:
+            raise CLIError(f"{args.csv}: --csv: cannot write: {e.strerror or _one_line(e)}") from None
         print(f"  wrote {args.csv}")
     elif args.csv:
         # a curve file of a failed sweep would read like a golden one: leave any old file as it was

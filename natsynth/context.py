@@ -46,6 +46,9 @@ class RunContext:
     #: target measured at its input (a function generator's structural error)
     angle_targets: list[tuple[str, float, float, float, float | None]] = field(default_factory=list)
 
+    #: natsynth.provenance.provenance(spec): in result.json, validation.json, every CSV's sidecar, the MJCF
+    provenance: dict[str, Any] = field(default_factory=dict)
+
     _problem: Any = None
 
     @property

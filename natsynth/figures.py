@@ -34,7 +34,8 @@ def collect_curves(ctx: RunContext) -> None:
 
 
 def write_curves(ctx: RunContext) -> None:
-    """``curves_solver.csv`` and ``curves_mujoco.csv`` through validate's one curve-file writer:
+    """``curves_solver.csv`` and ``curves_mujoco.csv`` through natsynth's one CSV writer (header row
+    first; the run's provenance in the sidecar ``curves_<side>.csv.json``):
     one column per quantity with its unit in the name (``drive_deg``, a point's path as
     ``name.x_mm``, an output angle ``name_deg``): lengths in mm for a spec that states a unit (SI
     inside, mm where people read them), in model units ``_u`` for a unitless one; names are the
@@ -60,7 +61,7 @@ def write_curves(ctx: RunContext) -> None:
         if len(cols) > 1:
             n = min(len(v) for v in cols.values())
             write(ctx.outdir / f"curves_{side}.csv", {k: v[:n] for k, v in cols.items()},
-                  provenance=f"natsynth run of {site_name(ctx.model.name)[:100]}, {side} sweep")
+                  provenance=ctx.provenance, about=f"natsynth run of {site_name(ctx.model.name)[:100]}, {side} sweep")
 
 
 def draw(ctx: RunContext) -> None:

@@ -53,8 +53,8 @@ MANIFEST = "manifest.json"
 MARKER = ".natsynth-output-sets"
 LOCK_WAIT_S = 30.0
 # what an older natsynth's ``run`` left in a real output folder (and may be adopted as a set)
-_OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv|"
-                   r"golden_\w+\.csv|(coupler_path|output_angles|suspension_curves)\.png|"
+_OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv(\.json)?|"
+                   r"golden_\w+\.csv(\.json)?|(coupler_path|output_angles|suspension_curves)\.png|"
                    r"\.natsynth-run-\w+|\..+\.tmp)$")
 
 

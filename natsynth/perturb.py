@@ -12,6 +12,7 @@ from natsynth.synth.kinematics import Analysis, Drive
 from natsynth.synth.model import Model
 from natsynth.synth.result import SynthesisResult
 
+from .provenance import provenance
 from .report import RunReport
 
 
@@ -45,6 +46,7 @@ def apply(model: Model, result: SynthesisResult, drive: Drive, pose: dict[str, l
         "note": "a what-if: the synthesised design changed by --perturb after synthesis; not a synthesis "
                 "result (result.json holds the synthesised design)",
         "perturbation": dict(perturb), "design_synthesised": dict(result.design), "design": design,
-        "coordinates": coords, "spec": str(Path(spec).resolve()), "method": result.method})
+        "coordinates": coords, "spec": str(Path(spec).resolve()), "method": result.method,
+        "provenance": provenance(spec)})
     result.design.update(design)
     return an.coordinates(q)

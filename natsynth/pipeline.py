@@ -25,6 +25,7 @@ from . import perturb as what_if
 from .checks import CHECKS
 from .checks.circuit import prepare as solver_branches
 from .context import RunContext
+from .provenance import provenance
 from .sweeps import mujoco_sweep, reference_pp, size_of, solver_sweep, sweep_values, with_precision_points
 
 __all__ = ["register", "run", "with_precision_points"]
@@ -52,6 +53,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
     res_d = copy.deepcopy(result.to_dict())
     res_d["spec"] = str(Path(spec).resolve())
+    res_d["provenance"] = provenance(spec)
     if not result.accepted:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
         # earlier good result.json stays beside this run's result.failed.json
@@ -79,7 +81,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     pose = result.coordinates[reference_pp(model)]
     ctx = RunContext(spec=spec, model=model, original=original, result=result, outdir=outdir,
                      drive=Drive.from_meta(model.meta["drive"]), pose=pose, size=size_of(pose),
-                     vopt=validate_options(model), motion=motion)
+                     vopt=validate_options(model), motion=motion, provenance=res_d["provenance"])
     if perturb:
         ctx.pose = what_if.apply(model, result, ctx.drive, pose, perturb, ctx.report, outdir, spec)
     # with the drive held the analysis model must be rigid: a missing constraint would make every
@@ -93,7 +95,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     # export, then both sweeps through the same drive values
     ctx.values = sweep_values(model, ctx.drive, result, ctx.branches, steps or ctx.vopt["steps"])
     xml_text = export_mjcf(model, result.design, ctx.pose,
-                           drive_range=(float(ctx.values[0]), float(ctx.values[-1])))
+                           drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
+                           provenance=ctx.provenance)
     write_json(outdir / "result.json", res_d)
     ctx.xml = outdir / "model.xml"
     atomic_write_text(ctx.xml, xml_text)
@@ -115,7 +118,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     wheel_outputs.write(ctx)
     figures.write_curves(ctx)
     _plots(ctx)
-    ctx.report.write(outdir / "validation.json")
+    ctx.report.write(outdir / "validation.json", ctx.provenance)
     ctx.report.print_table(model.name)
     return 0 if ctx.report.ok else 1
 

@@ -62,8 +62,9 @@ class RunReport:
     def ok(self) -> bool:
         return all(c.ok for c in self.checks)
 
-    def write(self, path: Path) -> None:
-        write_json(path, {"ok": self.ok, "checks": [c.to_dict() for c in self.checks],
+    def write(self, path: Path, provenance: dict[str, Any] | None = None) -> None:
+        """``validation.json``; ``provenance`` (natsynth.provenance) under the key ``provenance``."""
+        write_json(path, {"ok": self.ok, "provenance": provenance, "checks": [c.to_dict() for c in self.checks],
                           "notes": self.notes, **self.data})
 
     def print_table(self, name: str) -> None:

@@ -44,13 +44,16 @@ def write(ctx: RunContext) -> None:
             series["original: solver"] = {"travel_mm": travel, **measure.wheel_curves(
                 c0, w["centre"], w["axis_point"], side, np.asarray(pose0[w["centre"]], float), to_mm)}
         xml0 = ctx.outdir / "model_original.xml"
-        atomic_write_text(xml0, export_mjcf(base, design0, pose0, drive_range=(float(values[0]), float(values[-1]))))
+        atomic_write_text(xml0, export_mjcf(base, design0, pose0, drive_range=(float(values[0]), float(values[-1])),
+                                            provenance=ctx.provenance))
         m0 = validate.sweep(str(xml0), values=values, warn=False)
         series["original: MuJoCo"] = {"travel_mm": travel, **m0.curves(to_mm)}
-        m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS)
+        m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
+                  provenance=ctx.provenance)
     except Exception as e:  # noqa: BLE001 - any failure of the comparison is reported, never fatal
         ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
-    meas.to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS)
+    meas.to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
+                provenance=ctx.provenance)
     marks: dict[str, list[tuple[float, float]]] = {}
     for t in ctx.vopt["targets"]["point"]:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))

@@ -133,6 +133,8 @@ def cmd_synthesize(args) -> int:
     if args.output:
         d = result.to_dict()
         d["spec"] = str(Path(args.spec).resolve())
+        if getattr(args, "provenance", None) is not None:  # the app's (natsynth.cli): versions, spec SHA-256
+            d["provenance"] = args.provenance(args.spec)
         out = Path(args.output) if result.accepted else failed_path(args.output)
         write_json(out, d)
         if result.accepted:
@@ -167,8 +169,10 @@ def build_parser(extra=None) -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None, extra=None) -> int:
-    """Run the CLI; ``extra(subparsers)`` adds commands (natsynth.cli adds export/validate/run).
+def main(argv: list[str] | None = None, extra=None, provenance=None) -> int:
+    """Run the CLI; ``extra(subparsers)`` adds commands (natsynth.cli adds export/validate/run);
+    ``provenance(spec) -> dict`` is what ``synthesize -o`` writes under ``provenance`` (the app's
+    natsynth.provenance: synth does not import the app).
 
     The one error path of every command: an expected failure is one line on stderr and exit 2 (bad
     input), 1 (a verdict), 130 / 143 (SIGINT / SIGTERM); a closed stdout ends quietly with 141; a bug
@@ -187,6 +191,7 @@ def main(argv: list[str] | None = None, extra=None) -> int:
             parser = build_parser(extra)
             args = parser.parse_args(argv)
             args.debug = debug
+            args.provenance = provenance
             code = args.func(args)
         except SystemExit as e:  # --help: argparse's own exit
             code = e.code if isinstance(e.code, int) else 0

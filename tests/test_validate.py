@@ -426,8 +426,10 @@ def test_golden_round_trip_and_moved_curve(tmp_path, susp_path):
     g = tmp_path / "golden" / "knuckle.csv"
     r.to_csv(g, columns=GOLD_COLS)
     text = g.read_text().splitlines()
-    assert text[0].startswith("# natsynth validate curves; source=") and "mujoco=" in text[0]
-    assert text[1] == ",".join(GOLD_COLS)
+    assert text[0] == ",".join(GOLD_COLS)    # the header row first: no comment line (pandas, genfromtxt)
+    side = validate.tables.read_sidecar(g)   # what made it: in knuckle.csv.json
+    assert side["about"].startswith("natsynth validate curves; source=") and "mujoco=" in side["about"]
+    assert side["columns"] == GOLD_COLS and side["rows"] == len(text) - 1
     back = read_curves(g)
     assert list(back.columns) == GOLD_COLS and back.abscissa == "travel_mm"
     c = r.curves()

@@ -1,25 +1,28 @@
 """Curve (golden) files: strict reading, atomic writing.
 
-A curve file is CSV: optional ``#`` comment lines (provenance), one header row of quantity names
-with the unit as the last ``_`` part (``travel_mm,camber_deg,toe_deg,lateral_mm``), then one row
-per sweep point. The first column is the abscissa (the drive value or wheel travel). Numbers are
-written with 15 significant digits so that a round trip is exact to ~1e-15 relative.
+A curve file is CSV: one header row of quantity names with the unit as the last ``_`` part
+(``travel_mm,camber_deg,toe_deg,lateral_mm``), then one row per sweep point; what made it is in
+the sidecar ``<file>.json`` (:mod:`validate.tables`, natsynth's one CSV writer). The reader also
+accepts ``#`` comment lines (older natsynth files began with a provenance line). The first column
+is the abscissa (the drive value or wheel travel). Numbers are written with 15 significant digits
+so that a round trip is exact to ~1e-15 relative.
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
-import datetime as _dt
-import io
 import math
 import os
-import tempfile
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from .files import check_regular_file
+from .tables import atomic_write_text, table_text, write_table_text
+
+__all__ = ["CurveFileError", "Curves", "atomic_write_text", "curves_text", "read_curves", "write_curves"]
 
 
 @dataclass
@@ -62,60 +65,21 @@ class CurveFileError(ValueError):
     """A curve (golden) file is malformed; the message is one line naming the file (and row/column)."""
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to a temp file beside ``path`` and rename it over ``path``.
-
-    ``validate`` must not import ``synth`` (whose ``synth.io`` does the same for the CLI), so it
-    keeps this small copy: a kill during the write leaves the old file whole, never a 0-byte one.
-    """
-    path = os.fspath(path)
-    parent = os.path.dirname(os.path.abspath(path))
-    os.makedirs(parent, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a CSV is an ordinary file
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-def curves_text(curves: dict[str, np.ndarray] | Curves, provenance: str | None = None,
-                comments: list[str] | None = None) -> str:
-    """The CSV text ``write_curves`` writes (see there)."""
+def curves_text(curves: dict[str, np.ndarray] | Curves) -> str:
+    """The CSV text ``write_curves`` writes: the header row, then the rows (natsynth's one CSV
+    writer, :func:`validate.tables.table_text`; no comment line, so any CSV reader reads it)."""
     cols = curves.columns if isinstance(curves, Curves) else curves
     if not cols:
         raise ValueError("no columns to write")
     arrs = {k: np.asarray(v, float).ravel() for k, v in cols.items()}
-    n = {a.size for a in arrs.values()}
-    if len(n) != 1:
-        raise ValueError(f"columns of different lengths: { {k: a.size for k, a in arrs.items()} }")
-    for k in arrs:
-        if not k or any(ch in k for ch in ',;"\r\n') or k.startswith("#") or not k.isprintable():
-            raise ValueError(f"bad column name {k!r}")
-    stamp = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
-    head = [f"natsynth validate curves; {provenance or 'no provenance'}; written {stamp}"]
-    head += list(comments or [])
-    buf = io.StringIO()
-    for c in head:
-        buf.write("# " + " ".join(str(c).split()) + "\n")  # a newline in a comment would end it
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(list(arrs))
-    for row in np.column_stack(list(arrs.values())):
-        w.writerow([f"{x:.15g}" for x in row])
-    return buf.getvalue()
+    return table_text(arrs)
 
 
 def write_curves(path: str | os.PathLike, curves: dict[str, np.ndarray] | Curves,
-                 provenance: str | None = None, comments: list[str] | None = None) -> None:
-    """Write curves as CSV with a provenance comment header, atomically.
+                 provenance: Mapping[str, Any] | str | None = None, comments: list[str] | None = None,
+                 about: str | None = None) -> None:
+    """Write curves as CSV, atomically, with what made them in the sidecar ``path.json``
+    (:func:`validate.tables.write_table`).
 
     Parameters
     ----------
@@ -123,12 +87,18 @@ def write_curves(path: str | os.PathLike, curves: dict[str, np.ndarray] | Curves
         Output file (parent directories are created).
     curves : dict or Curves
         Name -> (N,) array, abscissa first; all of one length.
-    provenance : str, optional
-        Written as ``# natsynth validate curves; <provenance>; written <UTC time>``.
+    provenance : dict or str, optional
+        The sidecar's ``provenance`` (the app's versions and spec SHA-256); a string is taken as
+        ``about`` (what the curves are), as written in the ``#`` line of older files.
     comments : list[str], optional
-        More ``#`` lines.
+        More notes, in the sidecar's ``comments``.
+    about : str, optional
+        One line on what the curves are.
     """
-    atomic_write_text(path, curves_text(curves, provenance, comments))
+    if isinstance(provenance, str):
+        provenance, about = None, provenance if about is None else f"{about}; {provenance}"
+    extra = {"comments": list(comments)} if comments else {}
+    write_table_text(path, curves_text(curves), provenance=provenance, about=about, **extra)
 
 
 def _read_text(path: str | os.PathLike) -> str:

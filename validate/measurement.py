@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from .curves import atomic_write_text, curves_text
+from .curves import curves_text, write_curves
 from .model import Drive, output_lengths
 
 
@@ -235,22 +235,29 @@ class SweepMeasurement:
                 out[f"{nm}_{ax}_{u}"] = self.paths[:, j, k] * s
         return out
 
-    def csv_text(self, length_scale: float | None = None, length_unit: str | None = None,
-                 columns: list[str] | None = None) -> str:
-        """``curves()`` (or the chosen ``columns``) as golden-style CSV text with provenance, so a
-        caller can write it with its own atomic writer."""
+    def _columns(self, length_scale: float | None, length_unit: str | None,
+                 columns: list[str] | None) -> dict[str, np.ndarray]:
         c = self.curves(length_scale, length_unit)
         if columns is not None:
             missing = [k for k in columns if k not in c]
             if missing:
                 raise ValueError(f"columns {missing} are not measured (have {list(c)[:8]}...)")
             c = {k: c[k] for k in columns}
-        return curves_text(c, provenance=self.provenance())
+        return c
+
+    def csv_text(self, length_scale: float | None = None, length_unit: str | None = None,
+                 columns: list[str] | None = None) -> str:
+        """``curves()`` (or the chosen ``columns``) as golden-style CSV text (header row first, no
+        comment line); ``to_csv`` writes it with its provenance sidecar."""
+        return curves_text(self._columns(length_scale, length_unit, columns))
 
     def to_csv(self, path: str | os.PathLike, length_scale: float | None = None, length_unit: str | None = None,
-               columns: list[str] | None = None) -> None:
-        """Write ``csv_text()`` to ``path`` atomically (an interrupted write keeps the old file)."""
-        atomic_write_text(path, self.csv_text(length_scale, length_unit, columns))
+               columns: list[str] | None = None, provenance: dict | None = None) -> None:
+        """Write ``csv_text()`` to ``path`` atomically (an interrupted write keeps the old file), and
+        the sidecar ``path.json``: ``provenance`` (the caller's versions and input SHA-256) and this
+        sweep's own line (``provenance()``: source, drive, MuJoCo version, status) as ``about``."""
+        write_curves(path, self._columns(length_scale, length_unit, columns), provenance=provenance,
+                     about=f"natsynth validate curves; {self.provenance()}")
 
     def provenance(self) -> str:
         """One line: source, drive, MuJoCo version, status."""

@@ -1,0 +1,148 @@
+"""natsynth's one CSV writer (and the atomic text writer under it).
+
+Every CSV natsynth writes — curve and golden files, ``natsynth run``'s curves, ``analyze`` /
+``tune``, ``explore``, ``sensitivity``, ``montecarlo``, ``homotopy`` tables — is written by
+:func:`write_table`: the header row first (one name per column, the unit in the name:
+``travel_mm``, ``camber_deg``), then one row per record, comma-separated, nothing else. So
+``pandas.read_csv(path)`` and ``numpy.genfromtxt(path, delimiter=",", names=True)`` read it with
+their defaults (tests/test_csv_outputs.py). What made the file is in a JSON **sidecar** beside it,
+``<name>.csv.json``::
+
+    {"natsynth_csv": 1, "file": "curves_mujoco.csv", "sha256": "<of the CSV bytes>",
+     "rows": 201, "columns": ["drive_deg", ...], "provenance": {"natsynth": "0.1.0", ...},
+     "about": "natsynth run of fourbar, mujoco sweep"}
+
+``provenance`` is the same dict as result.json's and validation.json's ``"provenance"`` (built by
+the app, ``natsynth.provenance``, and passed in: validate never imports the app).
+
+The module sits in ``validate`` because that is the lowest layer that writes CSV (golden files)
+and every caller can import it downward: the app does, and validate must import nothing of synth
+or the app. It imports only the standard library and numpy.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+#: the version of the sidecar's layout
+SIDECAR_FORMAT = 1
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to a temp file beside ``path`` and rename it over ``path``.
+
+    ``validate`` must not import ``synth`` (whose ``synth.io`` does the same for the CLI), so it
+    keeps this small copy: a kill during the write leaves the old file whole, never a 0-byte one.
+    """
+    path = os.fspath(path)
+    parent = os.path.dirname(os.path.abspath(path))
+    os.makedirs(parent, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a CSV is an ordinary file
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def sidecar_path(path: str | os.PathLike) -> str:
+    """Where the provenance of the CSV ``path`` is: ``path`` + ``.json``."""
+    return os.fspath(path) + ".json"
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, (bool, np.bool_)):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        x = float(v)
+        return "nan" if math.isnan(x) else ("inf" if x > 0 else "-inf") if math.isinf(x) else f"{x:.15g}"
+    return " ".join(str(v).split())  # a newline inside a cell would split the record for a naive reader
+
+
+def _check_name(k: str) -> None:
+    if not isinstance(k, str) or not k or k != k.strip() or any(ch in k for ch in ',;"\r\n') \
+            or k.startswith("#") or not k.isprintable():
+        raise ValueError(f"bad column name {k!r}")
+
+
+def table_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
+    """The CSV text of ``columns`` (name -> values, all of one length): the header row, then the
+    rows. Floats with 15 significant digits (a round trip is exact to ~1e-15 relative), NaN as
+    ``nan``, None as an empty cell, booleans ``true`` / ``false``, text as it is (quoted where the
+    CSV needs it)."""
+    if not columns:
+        raise ValueError("no columns to write")
+    cols = {k: (np.asarray(v).ravel() if isinstance(v, np.ndarray) else list(v)) for k, v in columns.items()}
+    n = {len(v) for v in cols.values()}
+    if len(n) != 1:
+        raise ValueError(f"columns of different lengths: { {k: len(v) for k, v in cols.items()} }")
+    for k in cols:
+        _check_name(k)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(list(cols))
+    for i in range(n.pop()):
+        w.writerow([_cell(v[i]) for v in cols.values()])
+    return buf.getvalue()
+
+
+def sidecar(path: str | os.PathLike, text: str, provenance: Mapping[str, Any] | None = None,
+            about: str | None = None, **extra: Any) -> dict[str, Any]:
+    """The sidecar dict of the CSV text ``text`` to be written at ``path``."""
+    head = next(csv.reader([text.split("\n", 1)[0]]))
+    return {"natsynth_csv": SIDECAR_FORMAT, "file": os.path.basename(os.fspath(path)),
+            "sha256": hashlib.sha256(text.encode("utf-8")).hexdigest(),
+            "rows": max(text.count("\n") - 1, 0), "columns": head,
+            "provenance": None if provenance is None else dict(provenance), "about": about, **extra}
+
+
+def write_table(path: str | os.PathLike, columns: Mapping[str, Sequence[Any] | np.ndarray], *,
+                provenance: Mapping[str, Any] | None = None, about: str | None = None,
+                **extra: Any) -> None:
+    """Write ``columns`` as CSV at ``path`` (:func:`table_text`) and its sidecar
+    ``path.json`` (provenance, ``about``: one line on what the table is, and ``extra`` keys), each
+    atomically. The sidecar is written first: a CSV is never newer than what says where it came from
+    (after a kill between the two, the sidecar's ``sha256`` tells that the CSV is the old one)."""
+    write_table_text(path, table_text(columns), provenance=provenance, about=about, **extra)
+
+
+def write_table_text(path: str | os.PathLike, text: str, *, provenance: Mapping[str, Any] | None = None,
+                     about: str | None = None, **extra: Any) -> None:
+    """:func:`write_table` for text made by :func:`table_text` (a caller that builds the text once
+    to check or show it)."""
+    meta = sidecar(path, text, provenance, about, **extra)
+    atomic_write_text(sidecar_path(path), json.dumps(meta, indent=2, allow_nan=False) + "\n")
+    atomic_write_text(path, text)
+
+
+def read_sidecar(path: str | os.PathLike) -> dict[str, Any] | None:
+    """The sidecar of the CSV ``path`` (None when it has none or it is not JSON)."""
+    try:
+        with open(sidecar_path(path), encoding="utf-8") as f:
+            d = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return d if isinstance(d, dict) else None
