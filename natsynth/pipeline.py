@@ -19,6 +19,7 @@ from natsynth.synth.io import atomic_write_text, write_json
 from natsynth.synth.kinematics import Analysis, Drive, mobility
 from natsynth.synth.solve import synthesize
 from natsynth.synth.spec import load_spec, validate_options
+from natsynth.synth.units import result_to_spec_units
 
 from . import figures, wheel_outputs
 from . import perturb as what_if
@@ -51,7 +52,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     if result.strategy is not None:  # the motion strategy: its working model and motion check
         model, motion = result.strategy.model, result.strategy.motion
     # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
-    res_d = copy.deepcopy(result.to_dict())
+    # design and coordinates in the spec's length unit, with "units" saying so (synth.units)
+    res_d = result_to_spec_units(original, copy.deepcopy(result.to_dict()))
     res_d["spec"] = str(Path(spec).resolve())
     res_d["provenance"] = provenance(spec)
     if not result.accepted:

@@ -223,7 +223,9 @@ def load_result_file(path: str, allow_unsolved: bool = False) -> LoadedResult:
         Exit 2 for a malformed file (one line naming the field); exit 1 for a well-formed result
         that is not solved, unless ``allow_unsolved`` (then a WARNING note instead).
     """
+    from natsynth.synth.errors import SpecError
     from natsynth.synth.spec import load_spec
+    from natsynth.synth.units import result_to_si
 
     d = _read_json(path)
     if not isinstance(d, dict):
@@ -231,6 +233,10 @@ def load_result_file(path: str, allow_unsolved: bool = False) -> LoadedResult:
     outcome, notes = _outcome(path, d)
     spec = _spec_path(path, d)
     model = load_spec(spec)
+    try:  # a spec in mm stores its design and coordinates in mm ("units"): SI again, as solved
+        d = result_to_si(model, d)
+    except SpecError as e:
+        raise CLIError(f"{path}: {e}") from None
     design = _design(path, d, model)
     coords = _coordinates(path, d, model)
     pert = _perturbation(path, d, model)

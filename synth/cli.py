@@ -35,11 +35,18 @@ def print_summary(model, result, out=sys.stdout) -> None:
     if rk.undetermined_design:
         print(f"  design variables not fixed by the equations: {', '.join(rk.undetermined_design)}",
               file=out)
+    # the design as the spec writes it (a spec in mm: 420, not 0.42; SI inside, synth.units)
+    from .units import design_to_spec, design_unit
+
     w = max([len(k) for k in r.design] + [6])
-    print(f"  {'design':<{w}}  {'initial':>12}  {'final':>12}", file=out)
+    units = {k: design_unit(model, k) for k in r.design}
+    uw = max([len(u) for u in units.values()] + [0])
+    print(f"  {'design':<{w}}  {'initial':>12}  {'final':>12}" + (f"  {'unit':<{uw}}" if uw else ""), file=out)
     for k, v in r.design.items():
         mark = "" if k in r.design_initial and model.design[k].fixed is False else "  (held)"
-        print(f"  {k:<{w}}  {_fmt(r.design_initial[k]):>12}  {_fmt(v):>12}{mark}", file=out)
+        f = design_to_spec(model, k)
+        unit = f"  {units[k]:<{uw}}" if uw else ""
+        print(f"  {k:<{w}}  {_fmt(r.design_initial[k] * f):>12}  {_fmt(v * f):>12}{unit}{mark}", file=out)
     print(f"  objective ΦᵀΦ: {r.objective_initial:.6g} -> {r.objective_final:.6g}", file=out)
     print(f"  iterations: {r.iterations}", file=out)
     for c in r.checks:
@@ -47,12 +54,16 @@ def print_summary(model, result, out=sys.stdout) -> None:
     for s in a.soft:
         print(f"  soft row {s['label']} ({s['kind']}, not required): max |residual| {s['max_abs']:.3g}",
               file=out)
-    unit = f" {a.unit}" if a.unit else ""
+    # lengths in the spec's unit too (the assessment's are internal SI)
+    from .units import length_to_spec, spec_unit
+
+    ls = length_to_spec(model)
+    unit = f" {spec_unit(model) or a.unit}" if a.unit else ""
     if a.targets and r.outcome != "solved":
         # a compromise or a failure: every target row in its own unit, misses first
         rows = sorted(a.targets, key=lambda t: t["met"])
         for t in rows[:40]:
-            print("  " + _target_line(t, unit), file=out)
+            print("  " + _target_line(t, unit, ls), file=out)
         if len(rows) > 40:
             print(f"  ... {len(rows) - 40} more target rows in the result JSON", file=out)
     elif a.targets:
@@ -64,7 +75,7 @@ def print_summary(model, result, out=sys.stdout) -> None:
     for msg in a.warnings:
         print(f"  warning: {msg}", file=out)
     why = r.message if r.message.startswith(r.stop_reason) else f"{r.stop_reason}: {r.message}"
-    tol = f"tol {a.tol:g} × size {a.size:.4g}{unit} (to the row's length power)"
+    tol = f"tol {a.tol:g} × size {a.size * ls:.4g}{unit} (to the row's length power)"
     if r.outcome == "solved":
         state = f"SOLVED (every hard equation within {tol}; stop reason {why})"
     elif r.outcome == "least_squares_minimum":
@@ -89,18 +100,21 @@ def print_summary(model, result, out=sys.stdout) -> None:
     print(f"  status: {state}", file=out)
 
 
-def _target_line(t: dict, unit: str) -> str:
-    """``P3: path point 3 off by 0.0123 m (0.12 % of size) — missed``."""
+def _target_line(t: dict, unit: str, ls: float = 1.0) -> str:
+    """``P3: path point 3 off by 12.3 mm (0.12 % of size) — missed``; ``ls``: internal length to
+    the spec's unit ``unit``."""
     off = t["off"]
+    tf = 1.0
     if t["unit"] == "length":
-        amount = f"{abs(off):.4g}{unit} ({100 * t['relative_to_size']:.3g} % of size)"
+        amount = f"{abs(off) * ls:.4g}{unit} ({100 * t['relative_to_size']:.3g} % of size)"
+        tf = ls
     elif t["unit"] == "deg":
         amount = f"{off:+.4g} deg"
         if "radius_off" in t:
-            amount += f" (radius off {t['radius_off']:+.3g}{unit})"
+            amount += f" (radius off {t['radius_off'] * ls:+.3g}{unit})"
     else:
         amount = f"{off:.4g} ({'dimensionless' if t['unit'] == '1' else t['unit']})"
-    tol = "" if t["tolerance"] is None else f", tolerance {t['tolerance']:g}"
+    tol = "" if t["tolerance"] is None else f", tolerance {t['tolerance'] * tf:g}"
     return f"{t['row']}: {t['label']} off by {amount}{tol} — {'met' if t['met'] else 'MISSED'}"
 
 
@@ -131,7 +145,9 @@ def cmd_synthesize(args) -> int:
         raise CLIError(f"{args.spec}: solver: NOT SOLVED: {e}", code=1) from None
     print_summary(model, result, out=sys.stdout)  # the current stdout, not the one at import
     if args.output:
-        d = result.to_dict()
+        from .units import result_to_spec_units
+
+        d = result_to_spec_units(model, result.to_dict())  # design and coordinates as the spec writes them
         d["spec"] = str(Path(args.spec).resolve())
         if getattr(args, "provenance", None) is not None:  # the app's (natsynth.cli): versions, spec SHA-256
             d["provenance"] = args.provenance(args.spec)

@@ -121,13 +121,16 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
         check_name(mech["units"], "mechanism.units", "unit")
     # [[joint]] pairs become the constraints they imply, before units: those convert like the rest
     doc, joints = expand_joints(doc)
-    doc = to_si(doc)  # SI inside: a spec in mm is solved as the same spec in m (synth.units)
+    powers: dict[str, int] = {}
+    doc = to_si(doc, powers)  # SI inside: a spec in mm is solved as the same spec in m (synth.units)
     model = Model(dim, [str(p) for p in pps], name=name)
     if "units" in mech:
         # the numbers of the model are in metres once a unit is stated: meta["units"] labels them
         # (every report reads it), meta["spec_units"] keeps what the spec was written in
         model.meta["units"] = "m"
         model.meta["spec_units"] = mech["units"]
+        # the length power of each design variable: outputs show the design in the spec's unit
+        model.meta["design_length_power"] = powers
 
     for section, vector in (("points", False), ("vectors", True)):
         for ename, body in _table(doc, section, section).items():

@@ -207,10 +207,11 @@ class Scaler:
                         t[k] = self.value(t[k], 1, f"{section}.{k}")
 
 
-def to_si(doc: dict[str, Any]) -> dict[str, Any]:
-    """A copy of the parsed spec ``doc`` with every length in metres (``doc`` unchanged)."""
+def to_si(doc: dict[str, Any], powers: dict[str, int] | None = None) -> dict[str, Any]:
+    """A copy of the parsed spec ``doc`` with every length in metres (``doc`` unchanged);
+    ``powers``, when given, receives the length power of every design variable (0: not a length)."""
     s = unit_scale(doc)
-    if s == 1.0:
+    if s == 1.0 and (powers is None or doc.get("mechanism", {}).get("units") is None):
         return doc
     doc = copy.deepcopy(doc)
     design = doc.get("design") if isinstance(doc.get("design"), dict) else {}
@@ -240,6 +241,8 @@ def to_si(doc: dict[str, Any]) -> dict[str, Any]:
         else:
             design[name] = sc.value(body, power, f"design.{name}")
     sc.sections(doc)
+    if powers is not None:
+        powers.update({str(name): sc.power_of(name) for name in design})
     return doc
 
 
@@ -271,3 +274,78 @@ def length_label(model: Any) -> tuple[float, str]:
     """(factor, unit suffix) for a length column: (1000, "mm") with units, (1, "u") without."""
     f = length_to_mm(model)
     return (f, "mm") if f is not None else (1.0, "u")
+
+
+# -- results in the spec's own unit ---------------------------------------------------------------
+#: the result fields written in the spec's length unit (everything else in a result stays SI)
+SPEC_UNIT_FIELDS = ("design", "design_initial", "coordinates")
+
+
+def design_power(model: Any, name: str) -> int:
+    """Length power of design variable ``name`` (1 a length, 2 an area, 0 not a length)."""
+    return int(model.meta.get("design_length_power", {}).get(name, 0))
+
+
+def design_to_spec(model: Any, name: str) -> float:
+    """Factor from the internal value of design variable ``name`` to the spec's unit."""
+    return length_to_spec(model) ** design_power(model, name)
+
+
+def design_unit(model: Any, name: str) -> str:
+    """``"mm"``, ``"mm^2"``, ``"1"`` (not a length) or ``""`` (a unitless spec)."""
+    u = spec_unit(model)
+    if not u:
+        return ""
+    p = design_power(model, name)
+    return "1" if p == 0 else u if p == 1 else f"{u}^{p}"
+
+
+def units_record(model: Any) -> dict[str, Any] | None:
+    """result.json's ``units``: the spec's length unit, the unit of each design variable, and
+    which fields are in it; None for a unitless spec (its numbers are as written)."""
+    u = spec_unit(model)
+    if not u:
+        return None
+    return {"length": u, "angle": "rad", "design": {n: design_unit(model, n) for n in model.design},
+            "fields": list(SPEC_UNIT_FIELDS),
+            "note": f"{', '.join(SPEC_UNIT_FIELDS)} are in the spec's unit ({u}); every other length in "
+                    "this file (residuals, tolerances, sizes, strategy) is in m, natsynth's internal SI"}
+
+
+def _convert(model: Any, d: dict[str, Any], f: float) -> dict[str, Any]:
+    out = dict(d)
+    for key in ("design", "design_initial"):
+        if isinstance(d.get(key), dict):
+            out[key] = {k: (v * f ** design_power(model, k) if isinstance(v, (int, float))
+                            and not isinstance(v, bool) else v) for k, v in d[key].items()}
+    if isinstance(d.get("coordinates"), dict):
+        vec = {n for n, e in model.entities.items() if e.vector}
+        out["coordinates"] = {
+            pp: ({n: ([x * f if isinstance(x, (int, float)) and not isinstance(x, bool) else x for x in v]
+                      if n not in vec and isinstance(v, list) else v) for n, v in ents.items()}
+                 if isinstance(ents, dict) else ents)
+            for pp, ents in d["coordinates"].items()}
+    return out
+
+
+def result_to_spec_units(model: Any, d: dict[str, Any]) -> dict[str, Any]:
+    """A result dict (``SynthesisResult.to_dict()``, SI) with ``SPEC_UNIT_FIELDS`` in the spec's
+    length unit and ``units`` saying so; a unitless spec's dict unchanged (no ``units``)."""
+    rec = units_record(model)
+    if rec is None:
+        return d
+    out = _convert(model, d, length_to_spec(model))
+    out["units"] = rec
+    return out
+
+
+def result_to_si(model: Any, d: dict[str, Any]) -> dict[str, Any]:
+    """The inverse of :func:`result_to_spec_units` for a result read back; a dict without
+    ``units`` (a unitless spec, or a file from before the field) is SI already."""
+    rec = d.get("units")
+    if not isinstance(rec, dict):
+        return d
+    u = rec.get("length")
+    if u not in UNIT_SCALE:
+        raise SpecError("units.length", f"unknown length unit {u!r}; known: {', '.join(UNIT_SCALE)}")
+    return _convert(model, d, UNIT_SCALE[u])
