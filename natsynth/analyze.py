@@ -19,13 +19,13 @@ from natsynth.synth.cli import CLIError
 MAX_STEPS = 10_001
 
 
-def _csv(cols: dict) -> str:
-    names = list(cols)
-    rows = [",".join(names)]
-    n = len(next(iter(cols.values())))
-    for k in range(n):
-        rows.append(",".join(repr(float(cols[c][k])) for c in names))
-    return "\n".join(rows) + "\n"
+def _write_csv(path: Path, cols: dict, prov: dict, about: str) -> None:
+    """natsynth's one CSV writer (header row first; ``prov`` in the sidecar ``path.json``)."""
+    import numpy as np
+
+    from natsynth.validate.tables import write_table
+
+    write_table(path, {k: np.asarray(v, float) for k, v in cols.items()}, provenance=prov, about=about)
 
 
 def corner_spec(h):
@@ -127,11 +127,16 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     design = {k: v.value for k, v in model.design.items()}
     report = {"file": path, "architecture": h.architecture, "side": h.side, "steps": steps,
               "travel_mm": [lo, hi], "tolerance": tol}
+    from .provenance import provenance
+
     code = 0
+    prov = provenance(path)
+    report["provenance"] = prov
     with OutputSet(out, info={"hardpoints": path}) as s:
-        (s.path / "curves_solver.csv").write_text(_csv(sol))
+        _write_csv(s.path / "curves_solver.csv", sol, prov, f"natsynth analyze of {h.name}: curves solver")
         try:
-            xml_text = export_mjcf(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3))
+            xml_text = export_mjcf(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3),
+                                   provenance=prov)
         except ExportError as e:
             xml_text = None
             report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e})"
@@ -149,10 +154,11 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 zh = float(h.points[STEER_HELD[h.architecture]][2])
                 steer_xml = s.path / "model_steer.xml"
                 steer_xml.write_text(export_mjcf(sm, design, design_pose(sm),
-                                                 drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3)))
+                                                 drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3),
+                                                 provenance=prov))
             mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
                                          steer_xml=str(steer_xml) if steer_xml else None)
-            (s.path / "curves_mujoco.csv").write_text(_csv(mj))
+            _write_csv(s.path / "curves_mujoco.csv", mj, prov, f"natsynth analyze of {h.name}: curves mujoco")
             raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
             diff = agreement(sol, mj)
             worst = {c: d for c, d in diff.items() if not d <= tol}
@@ -172,12 +178,12 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 st = steer_curves(h, rk)
             except TravelNotReached as e:
                 raise CLIError(f"{path}: --rack: {e}") from None
-            (s.path / "steer_solver.csv").write_text(_csv(st))
+            _write_csv(s.path / "steer_solver.csv", st, prov, f"natsynth analyze of {h.name}: steer solver")
             if mj is not None:
                 from natsynth.validate.metrics import mujoco_steer_curves
 
                 smj, sp = mujoco_steer_curves(str(s.path / "model.xml"), corner_spec(h), z0, rk)
-                (s.path / "steer_mujoco.csv").write_text(_csv(smj))
+                _write_csv(s.path / "steer_mujoco.csv", smj, prov, f"natsynth analyze of {h.name}: steer mujoco")
                 sd = {c: float(np.max(np.abs(smj[c] - st[c]))) for c in st}
                 report["steer_agreement_max_abs"] = sd
                 if sp or any(not d <= tol for d in sd.values()):
@@ -193,7 +199,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 rl = roll_curves(h, np.linspace(roll_deg[0], roll_deg[1], steps))
             except TravelNotReached as e:
                 raise CLIError(f"{path}: --roll: {e}") from None
-            (s.path / "roll_solver.csv").write_text(_csv(rl))
+            _write_csv(s.path / "roll_solver.csv", rl, prov, f"natsynth analyze of {h.name}: roll solver")
             report["roll"] = "solver only (axle = this corner + its mirror image); MuJoCo roll sweep not built"
             print(f"roll sweep ({steps} stations, {roll_deg[0]:g}..{roll_deg[1]:g} deg, solver): roll centre "
                   f"z {rl['roll_centre_z_mm'].min():.4g}..{rl['roll_centre_z_mm'].max():.4g} mm, "
@@ -229,6 +235,8 @@ def cmd_tune(args) -> int:
     from natsynth.synth.hardpoints import to_toml
     from natsynth.synth.io import atomic_write_text, check_output_path
     from natsynth.synth.metrics import solver_curves
+
+    from .provenance import provenance
 
     out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
     try:
@@ -283,8 +291,9 @@ def cmd_tune(args) -> int:
     count = {"solver_evaluations": res["nfev"]} if "nfev" in res else {"gauss_newton_iterations": res["iterations"]}
     rep = {"method": method, "moves_mm": res["moves_mm"], "at_bound": sorted(at_bound), **count,
            "status": res["status"], "pin_residual_mm": res.get("pin_residual_mm"), "measured_on": who,
-           "targets": checks, "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
-    atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")
+           "targets": checks, "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok,
+           "provenance": provenance(args.task)}
+    atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")  # provenance: of the task file
     print(f"method {method}: {res['status']}")
     print(f"moves: {moves}")
     for c in checks:

@@ -8,8 +8,6 @@ is an optional extra; without it the command says how to install it (exit 2).
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 from pathlib import Path
 
@@ -22,22 +20,22 @@ FLAG_COLUMNS = ["real", "singular", "polished", "full_residual", "max_imag", "de
 
 def solutions_csv(report) -> str:
     """The solutions table (real and complex finite solutions; complex ones by real part)."""
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["solution", *report.design_names, *FLAG_COLUMNS])
+    from natsynth.validate.tables import rows_text
+
+    rows = []
     dix = {n: report.names.index(n) for n in report.design_names if n in report.names}
     sols = sorted((s for s in report.solutions if s.satisfies_full), key=lambda s: (not s.real, s.full_residual))
     for k, s in enumerate(sols):
         design = s.design if s.design is not None else {n: s.x[i].real for n, i in dix.items()}
         f = s.flags
-        w.writerow([k, *(f"{design.get(n, float('nan')):.12g}" for n in report.design_names),
+        rows.append([k, *(f"{design.get(n, float('nan')):.12g}" for n in report.design_names),
                     int(s.real), int(s.singular), int(s.polished), f"{s.full_residual:.3g}",
                     f"{float(abs(s.x.imag).max()):.3g}",
                     "" if f.get("defects") is None else " ".join(f["defects"]) or "none",
                     "" if f.get("defect_free") is None else int(f["defect_free"]),
                     f.get("grashof") or "",
                     "" if f.get("transmission_min_deg") is None else f"{f['transmission_min_deg']:.2f}"])
-    return buf.getvalue()
+    return rows_text(["solution", *report.design_names, *FLAG_COLUMNS], rows)
 
 
 def cmd_homotopy(args) -> int:
@@ -58,9 +56,15 @@ def cmd_homotopy(args) -> int:
     for line in rep.summary():
         print(line)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "solutions.csv", solutions_csv(rep))
+    from natsynth.validate.tables import write_table_text
+
+    from .provenance import provenance
+
+    prov = provenance(args.spec)
+    write_table_text(out / "solutions.csv", solutions_csv(rep), provenance=prov,
+                     about=f"natsynth homotopy of {model.name}: the finite solutions, real ones first")
     real = rep.real
-    summary = {"spec": str(Path(args.spec).resolve()), "method": rep.method, "seed": rep.seed,
+    summary = {"spec": str(Path(args.spec).resolve()), "provenance": prov, "method": rep.method, "seed": rep.seed,
                "total_degree": rep.total_degree, "multihomogeneous": rep.mhom_count,
                "paths": rep.n_paths, "finite": rep.finite, "real": len(real), "singular": rep.singular,
                "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,

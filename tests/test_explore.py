@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_csv_with_defaults
 from natsynth.synth.spec import load_spec
 
 from natsynth.cli import main
@@ -133,8 +134,9 @@ def two_workers(model, cluster2, tmp_path_factory):
 
 def test_two_worker_run_writes_a_complete_atlas(two_workers):
     out, s, lines = two_workers
-    assert sorted(p.name for p in out.iterdir()) == ["atlas.png", "discovery.csv", "proofs", "run.json",
-                                                      "solutions.csv", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["atlas.png", "discovery.csv", "discovery.csv.json", "proofs",
+                                                      "run.json", "solutions.csv", "solutions.csv.json",
+                                                      "summary.json"]
     rows = (out / "solutions.csv").read_text().splitlines()
     head = rows[0].split(",")
     assert head[:4] == ["id", "starts_found", "first_start", "defect_free"]
@@ -142,6 +144,10 @@ def test_two_worker_run_writes_a_complete_atlas(two_workers):
     assert len(rows) - 1 == s["distinct_solutions"] >= 1
     assert sum(int(r.split(",")[1]) for r in rows[1:]) == s["exact"]
     assert (out / "discovery.csv").read_text().splitlines()[-1].startswith(f"{STARTS},{s['distinct_solutions']},")
+    # any CSV reader, defaults only (tests/conftest.py); solutions.csv has text columns (defects, grashof)
+    assert read_csv_with_defaults(out / "discovery.csv").shape == (STARTS, 3)
+    sol = read_csv_with_defaults(out / "solutions.csv", numeric=False)
+    assert len(sol) == s["distinct_solutions"] and sol["starts_found"].dtype.kind == "i"
     assert any(line.startswith("DEFECT-FREE:") for line in lines)
     proof = next((out / "proofs").iterdir())
     assert (proof / "model.xml").read_text().startswith("<mujoco")
@@ -228,6 +234,8 @@ def test_montecarlo_on_the_cluster_counts_every_sample(cluster2, tmp_path):
     rows = (tmp_path / "mc" / "failed_samples.csv").read_text().splitlines()
     assert len(rows) == 1 + failed
     assert (tmp_path / "mc" / "montecarlo.csv").read_text().startswith("travel_mm,camber_deg_nominal")
+    assert len(read_csv_with_defaults(tmp_path / "mc" / "montecarlo.csv")) == 3
+    assert len(read_csv_with_defaults(tmp_path / "mc" / "failed_samples.csv", numeric=False)) == failed
 
 
 def test_montecarlo_bad_tolerance_is_one_line_exit_2(capsys):

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_csv_with_defaults
 from natsynth.synth.errors import SpecError
 from natsynth.synth.hardpoints import build_model, hardpoints_from_dict, load_hardpoints, tyre_radius_from_size
 
@@ -118,6 +119,8 @@ def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
               "steer_solver.csv", "steer_mujoco.csv"):
         assert (out / f).is_file()
     head = (out / "curves_solver.csv").read_text().splitlines()[0].split(",")
+    for f in ("curves_solver.csv", "curves_mujoco.csv"):
+        assert len(read_csv_with_defaults(out / f)) == 5
     assert head[:4] == ["travel_mm", "camber_deg", "camber_yz_deg", "toe_deg"]
     rep = json.loads((out / "agreement.json").read_text())
     assert rep["agree"] and max(rep["agreement_compared"].values()) <= 1e-6

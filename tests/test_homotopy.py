@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_csv_with_defaults
 from natsynth.synth.homotopy.burmester import POSES, burmester_classical, burmester_model
 
 from natsynth.cli import main
@@ -124,6 +125,7 @@ def test_cli_linear_product_agrees_and_writes_solutions_csv(td_report, tmp_path,
     assert "finite 4, real 4" in printed, printed
     assert "NOT polished" not in printed, printed
     rows = list(csv.DictReader((out / "solutions.csv").open()))
+    assert len(read_csv_with_defaults(out / "solutions.csv", numeric=False)) == len(rows) == 4
     assert [k for k in rows[0]][:6] == ["solution", "ax", "ay", "xi", "eta", "L"]
     found = np.array([[float(r[k]) for k in ("xi", "eta", "ax", "ay", "L")] for r in rows])
     _matches(found, burmester_classical())

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import read_csv_with_defaults
 from natsynth.synth.kinematics import Analysis, Drive
 from natsynth.synth.sensitivity import parameter_slots, wheel_sensitivity
 from natsynth.synth.spec import load_spec
@@ -100,6 +101,8 @@ def test_cli_ranks_and_writes(tmp_path):
     lines = (tmp_path / "s" / "sensitivity.csv").read_text().splitlines()
     assert lines[0].startswith("parameter,")
     assert len(lines) > 15
+    df = read_csv_with_defaults(tmp_path / "s" / "sensitivity.csv", numeric=False)  # parameter, unit: text
+    assert df["camber_deg_bump"].dtype.kind == "f" and len(df) == len(lines) - 1
     assert (tmp_path / "s" / "sensitivity_camber.png").stat().st_size > 1000
 
 

@@ -109,6 +109,16 @@ def table_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
     return buf.getvalue()
 
 
+def rows_text(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """:func:`table_text` of a table given row by row (``header`` names, one sequence per row)."""
+    header = list(header)
+    if any(len(r) != len(header) for r in rows):
+        raise ValueError(f"a row's length differs from the header's {len(header)}")
+    if len(set(header)) != len(header):
+        raise ValueError(f"duplicate column name in {header}")
+    return table_text({h: [r[j] for r in rows] for j, h in enumerate(header)})
+
+
 def sidecar(path: str | os.PathLike, text: str, provenance: Mapping[str, Any] | None = None,
             about: str | None = None, **extra: Any) -> dict[str, Any]:
     """The sidecar dict of the CSV text ``text`` to be written at ``path``."""

@@ -8,8 +8,6 @@ the same files whatever the number of workers or the batch size.
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -107,28 +105,15 @@ def discovery(which: list[int | None], sols_in_start_order: list[Solution]) -> l
 
 
 def _unit_columns(model: Model) -> dict[str, str]:
-    """Column headers: a design variable named as in the spec, with its unit when the spec has
-    ``[mechanism] units`` and the variable is a length (a distance, a fixed coordinate) or a
-    length² (a cross / dot product)."""
-    unit = model.meta.get("units") or model.meta.get("mechanism", {}).get("units")
-    power: dict[str, int] = {}
-    for e in model.entities.values():
-        if e.kind == "fixed" and not e.vector:
-            for c in e.value or []:
-                if isinstance(c, str):
-                    power[c] = 1
-    for c in model.constraints:
-        if c.kind == "distance" and isinstance(c.fields.get("length"), str):
-            power[c.fields["length"]] = 1
-        if c.kind in ("cross2d", "dot"):
-            v = c.fields.get("value")
-            for s in (v.values() if isinstance(v, dict) else [v]):
-                if isinstance(s, str):
-                    power[s] = 2
+    """Column headers: a design variable named as in the spec, with its unit as the last ``_`` part
+    when the spec has ``[mechanism] units`` (``a_mm``, an area ``k_mm2``, ``ratio_1`` not a length);
+    the values are written in that unit (the spec's own, :func:`synth.units.design_to_spec`)."""
+    from natsynth.synth.units import design_unit
+
     out = {}
     for n in model.design:
-        p = power.get(n)
-        out[n] = f"{n} [{unit}{'' if p == 1 else '^2'}]" if unit and p else n
+        u = design_unit(model, n).replace("^", "")
+        out[n] = f"{n}_{u}" if u else n
     return out
 
 
@@ -147,22 +132,24 @@ def solutions_csv(sols: list[Solution], model: Model, baseline: dict[str, float]
     head = ["id", "starts_found", "first_start", "defect_free", *cols.values(), "defects", "limits_deg",
             "branches", "sequence", "other_drives", "grashof", "min_transmission_deg", "link_ratio",
             "baseline", "baseline_distance_rel", "mirror_of", "mujoco_proof"]
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(head)
+    from natsynth.synth.units import design_to_spec
+    from natsynth.validate.tables import rows_text
+
+    rows = []
     for s in sols:
         f = s.flags
         d0 = (f.get("drives") or [{}])[0]
         others = "; ".join(f"{d['drive']}: {'+'.join(d['defects']) or 'ok'}" for d in (f.get("drives") or [])[1:])
         dist = baseline_distance(s, baseline) if baseline else None
         proof = "" if s.proof is None else ("PASS" if s.proof["ok"] else "FAIL")
-        w.writerow([s.id, s.count, s.first_start, _g(s.defect_free), *(_g(float(s.design[n])) for n in cols),
+        rows.append([s.id, s.count, s.first_start, _g(s.defect_free),
+                     *(_g(float(s.design[n]) * design_to_spec(model, n)) for n in cols),
                     "+".join(d0.get("defects", [])) or ("none" if d0 else "n/a"),
                     " ".join(f"{v:.6f}" for v in d0.get("limits_deg", [])),
                     " ".join(str(b) for b in d0.get("branches", [])), " ".join(d0.get("sequence", [])),
                     others, f.get("grashof", "n/a"), _g(f.get("min_transmission_deg")), _g(f.get("link_ratio")),
                     _g(dist is not None and dist <= 1e-6), _g(dist), _g(s.mirror_of), proof])
-    return buf.getvalue()
+    return rows_text(head, rows)
 
 
 def baseline_distance(s: Solution, baseline: dict[str, float]) -> float:
@@ -172,4 +159,6 @@ def baseline_distance(s: Solution, baseline: dict[str, float]) -> float:
 
 
 def discovery_csv(rows: list[tuple[int, int, int]]) -> str:
-    return "starts,distinct_solutions,defect_free\n" + "".join(f"{a},{b},{c}\n" for a, b, c in rows)
+    from natsynth.validate.tables import rows_text
+
+    return rows_text(["starts", "distinct_solutions", "defect_free"], rows)

@@ -23,6 +23,7 @@ import numpy as np
 from natsynth.synth.io import write_json
 from natsynth.synth.model import Model
 
+from ..provenance import provenance
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box
 
@@ -62,14 +63,15 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
         best = [s for s in sols if _provable(model)][:prove]
         stage = Path(tempfile.mkdtemp(prefix=f".{out_p.name}.explore-", dir=out_p.parent))
         try:
-            proofs = cluster.run_tasks(c, work.prove, [(s.design, s.coordinates, str(stage)) for s in best],
+            prov = provenance(spec)
+            proofs = cluster.run_tasks(c, work.prove, [(s.design, s.coordinates, str(stage), prov) for s in best],
                                        "explore: MuJoCo proofs", shared={"model": model}) if best else []
             for s, p in zip(best, proofs):
                 s.proof = p["proof"]
                 d = stage / "proofs" / f"solution_{s.id}"
                 d.mkdir(parents=True)
                 (d / "model.xml").write_text(p["xml"], encoding="utf-8")
-                write_json(d / "proof.json", {"solution": s.id, "design": s.design, **p["proof"]})
+                write_json(d / "proof.json", {"solution": s.id, "design": s.design, "provenance": prov, **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
                              n_workers, time.perf_counter() - t0, t_solve, poses)
             _replace(stage, out_p)
@@ -105,15 +107,20 @@ def _replace(stage: Path, out: Path) -> None:
 def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,
            n_workers, elapsed, t_solve, poses) -> dict[str, Any]:
     baseline = base["design"] if base.get("accepted") else None
-    (stage / "solutions.csv").write_text(atlas.solutions_csv(sols, model, baseline), encoding="utf-8")
+    from natsynth.validate.tables import write_table_text
+
+    prov = provenance(spec)
+    write_table_text(stage / "solutions.csv", atlas.solutions_csv(sols, model, baseline), provenance=prov,
+                     about=f"natsynth explore of {model.name}: one row per distinct solution")
     disc = atlas.discovery(which, in_start_order)
-    (stage / "discovery.csv").write_text(atlas.discovery_csv(disc), encoding="utf-8")
+    write_table_text(stage / "discovery.csv", atlas.discovery_csv(disc), provenance=prov,
+                     about=f"natsynth explore of {model.name}: distinct solutions after every start")
     plots.atlas_png(sols, model, str(stage / "atlas.png"))
     n_acc = sum(r["accepted"] for r in records)
     errors = [r for r in records if r["status"] == "error"]
     base_row = next((s.id for s in sols if baseline and atlas.baseline_distance(s, baseline) <= 1e-6), None)
     summary = {
-        "spec": str(Path(spec).resolve()), "seed": seed, "starts": starts, "poses": poses,
+        "spec": str(Path(spec).resolve()), "provenance": prov, "seed": seed, "starts": starts, "poses": poses,
         "accepted": n_acc, "exact": sum(r["exact"] for r in records),
         "least_squares_minima": n_acc - sum(r["exact"] for r in records),
         "errors": len(errors), "error_messages": sorted({r["message"] for r in errors})[:10],

@@ -11,8 +11,6 @@ the track change of a symmetric axle).
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 from typing import Any
@@ -184,29 +182,25 @@ def run_montecarlo(model: Model, spec: str, out: str | None, tol: dict[str, floa
     se = 1.0 / math.sqrt(2 * max(len(good) - 1, 1))
     log(f"  (statistical error of a Monte-Carlo σ with {len(good)} samples: ±{100 * se:.1f} %)")
     if out:
-        _write(Path(out), travel, bands, recs, model.name, tol_txt)
+        from ..provenance import provenance
+
+        _write(Path(out), travel, bands, recs, model.name, tol_txt, provenance(spec))
         log(f"  wrote {Path(out) / 'montecarlo.csv'}, montecarlo.png, failed_samples.csv")
     return 0
 
 
-def _write(d: Path, travel, bands, recs, name, tol_txt) -> None:
-    from natsynth.synth.io import atomic_write_text
+def _write(d: Path, travel, bands, recs, name, tol_txt, prov) -> None:
+    from natsynth.validate.tables import write_table
 
     from .plots import band_png
 
     d.mkdir(parents=True, exist_ok=True)
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
     cols = ["nominal", "mc_mean", "mc_std", "mc_min", "mc_max", "lin_std"]
-    w.writerow(["travel_mm"] + [f"{q}_{c}" for q in bands for c in cols])
-    for k, t in enumerate(travel):
-        w.writerow([f"{t:.9g}"] + [f"{bands[q][c][k]:.9g}" for q in bands for c in cols])
-    atomic_write_text(d / "montecarlo.csv", buf.getvalue())
-    fb = io.StringIO()
-    fw = csv.writer(fb, lineterminator="\n")
-    fw.writerow(["sample", "reason"])
-    for r in recs:
-        if not r["ok"]:
-            fw.writerow([r["sample"], r["reason"]])
-    atomic_write_text(d / "failed_samples.csv", fb.getvalue())
+    table = {"travel_mm": np.asarray(travel, float)}
+    table.update({f"{q}_{c}": np.asarray(bands[q][c], float) for q in bands for c in cols})
+    write_table(d / "montecarlo.csv", table, provenance=prov,
+                about=f"natsynth montecarlo of {name}: {tol_txt}; the unit of a band is its quantity's")
+    write_table(d / "failed_samples.csv", {"sample": [r["sample"] for r in recs if not r["ok"]],
+                                           "reason": [r["reason"] for r in recs if not r["ok"]]},
+                provenance=prov, about=f"natsynth montecarlo of {name}: the samples that did not assemble")
     band_png(travel, bands, str(d / "montecarlo.png"), f"{name}: {tol_txt}")

@@ -4,8 +4,6 @@ the wheel-centre track most, per mm, at full bump and rebound — by the implici
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from pathlib import Path
 from typing import Any
@@ -117,14 +115,15 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
     if out:
         d = Path(out)
         d.mkdir(parents=True, exist_ok=True)
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-        w.writeheader()
-        for r in sorted(rows, key=lambda r: -abs(r["camber_deg_bump"])):
-            w.writerow({k: (f"{v:.9g}" if isinstance(v, float) else v) for k, v in r.items()})
-        from natsynth.synth.io import atomic_write_text
+        from natsynth.validate.tables import rows_text, write_table_text
 
-        atomic_write_text(d / "sensitivity.csv", buf.getvalue())
+        from ..provenance import provenance
+
+        ranked = sorted(rows, key=lambda r: -abs(r["camber_deg_bump"]))
+        text = rows_text(list(rows[0]), [[f"{v:.9g}" if isinstance(v, float) else v for v in r.values()]
+                                         for r in ranked])
+        write_table_text(d / "sensitivity.csv", text, provenance=provenance(spec),
+                         about=f"natsynth sensitivity of {model.name}: d(metric at full bump)/d(parameter)")
         bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
         bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
         print(f"  wrote {d / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")

@@ -145,10 +145,11 @@ def classify(model: Model, design: dict[str, float], coords: dict[str, dict[str,
 
 
 def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, list[float]]],
-          workdir: str, tol: float = 1e-6) -> dict[str, Any]:
-    """Export the design as MJCF and let MuJoCo trace its circuit from the declared crank: every
-    precision point located on MuJoCo's own trace (distance / size), its branch and the order.
-    Returns the MJCF text and the proof (``ok`` only when all of it held)."""
+          workdir: str, provenance: dict[str, Any] | None = None, tol: float = 1e-6) -> dict[str, Any]:
+    """Export the design as MJCF (with ``provenance``, natsynth.provenance of the spec) and let
+    MuJoCo trace its circuit from the declared crank: every precision point located on MuJoCo's
+    own trace (distance / size), its branch and the order. Returns the MJCF text and the proof
+    (``ok`` only when all of it held)."""
     import os
 
     import natsynth.validate.circuit as vc
@@ -161,7 +162,8 @@ def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, li
     res = SimpleNamespace(coordinates=coords)
     values = sweep_values(model, drive, res, None if not drive.rotary else _branches_for_range(
         model, design, coords, drive, tol))
-    xml_text = export_mjcf(model, design, coords[ref], drive_range=(float(values[0]), float(values[-1])))
+    xml_text = export_mjcf(model, design, coords[ref], drive_range=(float(values[0]), float(values[-1])),
+                           provenance=provenance)
     path = os.path.join(workdir, f"proof-{os.getpid()}-{time.monotonic_ns()}.xml")
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(xml_text)
