@@ -82,8 +82,15 @@ def draw(ctx: RunContext) -> None:
         targets = np.array([result.coordinates[pp][p] for pp in model.precision_points])
         s_path = measure.xyz(ctx.solver_circuit, p) if ctx.solver_circuit else curves["solver"].get(p, np.zeros((0, 3)))
         m_path = ctx.trace.sites[site_name(p)] if ctx.trace is not None else curves["mujoco"][p]
+        # drawn in the spec's own length unit (SI inside)
+        from natsynth.synth.units import length_to_spec, spec_unit
+
+        k = length_to_spec(model)
         plots.coupler_path(ctx.outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
-                           s_path, m_path, targets, fixed, _evolution(model, result, drive, p, ctx.problem))
+                           np.asarray(s_path) * k, np.asarray(m_path) * k, targets * k,
+                           {n: v * k for n, v in fixed.items()},
+                           [(lbl, np.asarray(c) * k) for lbl, c in _evolution(model, result, drive, p, ctx.problem)],
+                           unit=spec_unit(model) or "")
     angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
     if angles:
         x = curves["mujoco"]["drive"]

@@ -43,11 +43,17 @@ def _save(fig, path: Path) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def _axes_unit(ax, unit: str) -> None:
+    ax.set_xlabel(f"x [{unit}]" if unit else "x")
+    ax.set_ylabel(f"y [{unit}]" if unit else "y")
+
+
 def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarray,
                  targets: np.ndarray, fixed: dict[str, np.ndarray],
-                 evolution: list[tuple[str, np.ndarray]] | None = None) -> None:
+                 evolution: list[tuple[str, np.ndarray]] | None = None, unit: str = "") -> None:
     """Coupler path (solver line, MuJoCo dots) through the precision points, and optionally the
-    path's evolution over the iterations (paper Fig. 9)."""
+    path's evolution over the iterations (paper Fig. 9). Lengths as given (the caller scales them
+    to the spec's unit); ``unit`` labels the axes ("" for a unitless spec)."""
     n = 2 if evolution else 1
     fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 5.5), squeeze=False)
     ax = axes[0, 0]
@@ -63,6 +69,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
         ax.annotate(name, p[:2], textcoords="offset points", xytext=(5, -12))
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
+    _axes_unit(ax, unit)
     _legend(ax, len(solver) + len(mujoco_xy) + len(targets))
     ax.set_title(title_text(title))
     if evolution:
@@ -74,6 +81,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
             ax.plot(p[0], p[1], "ks", ms=6)
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
+        _axes_unit(ax, unit)
         _legend(ax, sum(len(p) for _, p in evolution) + len(targets))
         ax.set_title("coupler path over the iterations (paper Fig. 9)")
     _save(fig, path)

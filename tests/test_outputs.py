@@ -150,3 +150,19 @@ def test_a_spec_in_metres_and_a_unitless_one_store_what_they_wrote(tmp_path, cap
     assert main(["synthesize", str(EX / "fourbar_path.toml"), "-o", str(u)]) == 0
     d = json.load(open(u))
     assert "units" not in d and not any(math.isnan(v) for v in d["design"].values())
+
+
+def test_a_spec_in_mm_is_plotted_in_mm(tmp_path, monkeypatch, capsys):
+    """The coupler-path figure of a spec in mm is drawn in mm (SI inside), axes labelled."""
+    from natsynth import plots
+
+    text = (EX / "fourbar_path.toml").read_text()
+    spec = tmp_path / "fourbar_path_mm.toml"
+    spec.write_text(text.replace("[mechanism]\n", '[mechanism]\nunits = "mm"\n', 1))
+    seen = {}
+    monkeypatch.setattr(plots, "coupler_path", lambda *a, **k: seen.update(args=a, kw=k))
+    main(["run", str(spec), "--out", str(tmp_path / "o"), "--steps", "31"])  # its branch verdict is not the point
+    _, _, solver, mujoco_xy, targets, fixed, _ = seen["args"]
+    assert seen["kw"]["unit"] == "mm"
+    np.testing.assert_allclose(fixed["B"][:2], [10.0, 0.0])    # B = [10, 0] in the spec: 10 mm, not 0.01
+    assert 3 < np.max(targets[:, 1]) < 12 and 3 < np.max(solver[:, 1]) < 13 and 3 < np.max(mujoco_xy[:, 1]) < 13
