@@ -58,7 +58,12 @@ def example1(seed: int, out: Path, workers: int) -> dict:
                              log=lambda s: print(f"{time.perf_counter() - t0:8.1f} s {s}", flush=True),
                              checkpoint=out / f"example1_partial_{seed}.npz")
     rep.start.save(out / f"example1_start_{seed}.npz")
-    (out / f"example1_solutions_{seed}.csv").write_text(solutions_csv(rep))
+    from natsynth.validate.tables import write_table_text
+
+    from natsynth.provenance import provenance
+
+    write_table_text(out / f"example1_solutions_{seed}.csv", solutions_csv(rep),
+                     provenance=provenance(ROOT / "examples/fourbar_path.toml"), about="benchmarks/homotopy.py")
     row = _row(rep, workers)
     row["monodromy_fibre"] = int(len(rep.start.x))
     row["monodromy_history"] = rep.start.history
