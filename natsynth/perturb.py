@@ -11,6 +11,7 @@ from natsynth.synth.io import write_json
 from natsynth.synth.kinematics import Analysis, Drive
 from natsynth.synth.model import Model
 from natsynth.synth.result import SynthesisResult
+from natsynth.synth.units import result_to_spec_units
 
 from .provenance import provenance
 from .report import RunReport
@@ -41,12 +42,13 @@ def apply(model: Model, result: SynthesisResult, drive: Drive, pose: dict[str, l
     q, ok = an.solve(drive.value(pose), an.q0)
     if not ok:
         raise CLIError("--perturb: the perturbed design does not assemble at the reference input", 1)
-    write_json(outdir / "result.perturbed.json", {
+    # in the spec's length unit, like result.json (synth.units; result_file converts back)
+    write_json(outdir / "result.perturbed.json", result_to_spec_units(model, {
         "outcome": "perturbed", "solved": False,
         "note": "a what-if: the synthesised design changed by --perturb after synthesis; not a synthesis "
                 "result (result.json holds the synthesised design)",
         "perturbation": dict(perturb), "design_synthesised": dict(result.design), "design": design,
         "coordinates": coords, "spec": str(Path(spec).resolve()), "method": result.method,
-        "provenance": provenance(spec)})
+        "provenance": provenance(spec)}))
     result.design.update(design)
     return an.coordinates(q)

@@ -277,8 +277,10 @@ def length_label(model: Any) -> tuple[float, str]:
 
 
 # -- results in the spec's own unit ---------------------------------------------------------------
-#: the result fields written in the spec's length unit (everything else in a result stays SI)
-SPEC_UNIT_FIELDS = ("design", "design_initial", "coordinates")
+#: the result fields written in the spec's length unit (everything else in a result stays SI); the
+#: design-like ones map design variable -> value (or change of value: a --perturb what-if's)
+DESIGN_FIELDS = ("design", "design_initial", "design_synthesised", "perturbation")
+SPEC_UNIT_FIELDS = (*DESIGN_FIELDS, "coordinates")
 
 
 def design_power(model: Any, name: str) -> int:
@@ -300,21 +302,22 @@ def design_unit(model: Any, name: str) -> str:
     return "1" if p == 0 else u if p == 1 else f"{u}^{p}"
 
 
-def units_record(model: Any) -> dict[str, Any] | None:
+def units_record(model: Any, fields: list[str] | None = None) -> dict[str, Any] | None:
     """result.json's ``units``: the spec's length unit, the unit of each design variable, and
-    which fields are in it; None for a unitless spec (its numbers are as written)."""
+    which ``fields`` are in it; None for a unitless spec (its numbers are as written)."""
     u = spec_unit(model)
     if not u:
         return None
+    fields = list(fields or [])
     return {"length": u, "angle": "rad", "design": {n: design_unit(model, n) for n in model.design},
-            "fields": list(SPEC_UNIT_FIELDS),
-            "note": f"{', '.join(SPEC_UNIT_FIELDS)} are in the spec's unit ({u}); every other length in "
+            "fields": fields,
+            "note": f"{', '.join(fields)} are in the spec's unit ({u}); every other length in "
                     "this file (residuals, tolerances, sizes, strategy) is in m, natsynth's internal SI"}
 
 
 def _convert(model: Any, d: dict[str, Any], f: float) -> dict[str, Any]:
     out = dict(d)
-    for key in ("design", "design_initial"):
+    for key in DESIGN_FIELDS:
         if isinstance(d.get(key), dict):
             out[key] = {k: (v * f ** design_power(model, k) if isinstance(v, (int, float))
                             and not isinstance(v, bool) else v) for k, v in d[key].items()}
@@ -331,7 +334,7 @@ def _convert(model: Any, d: dict[str, Any], f: float) -> dict[str, Any]:
 def result_to_spec_units(model: Any, d: dict[str, Any]) -> dict[str, Any]:
     """A result dict (``SynthesisResult.to_dict()``, SI) with ``SPEC_UNIT_FIELDS`` in the spec's
     length unit and ``units`` saying so; a unitless spec's dict unchanged (no ``units``)."""
-    rec = units_record(model)
+    rec = units_record(model, [k for k in SPEC_UNIT_FIELDS if isinstance(d.get(k), dict)])
     if rec is None:
         return d
     out = _convert(model, d, length_to_spec(model))

@@ -166,3 +166,25 @@ def test_a_spec_in_mm_is_plotted_in_mm(tmp_path, monkeypatch, capsys):
     assert seen["kw"]["unit"] == "mm"
     np.testing.assert_allclose(fixed["B"][:2], [10.0, 0.0])    # B = [10, 0] in the spec: 10 mm, not 0.01
     assert 3 < np.max(targets[:, 1]) < 12 and 3 < np.max(solver[:, 1]) < 13 and 3 < np.max(mujoco_xy[:, 1]) < 13
+
+
+def test_spec_units_round_trip_every_design_field():
+    """result_to_si(result_to_spec_units(d)) == d for every design-like field and the points'
+    coordinates (vectors and non-length values untouched); a unitless spec's dict is left alone."""
+    from natsynth.synth.spec import load_spec
+    from natsynth.synth.units import result_to_si, result_to_spec_units
+
+    m = load_spec(MM)
+    d = {"design": {"a": 0.42, "b": 1.05, "c": 0.92}, "design_synthesised": {"a": 0.4},
+         "perturbation": {"a": 0.001}, "coordinates": {"1": {"A": [0.0, 0.0], "B": [1.0, 0.0]}, "2": None},
+         "objective": {"final": 1e-4}}
+    mm = result_to_spec_units(m, d)
+    assert mm["design"]["a"] == pytest.approx(420) and mm["perturbation"]["a"] == pytest.approx(1.0)
+    assert mm["coordinates"]["1"]["B"] == [1000.0, 0.0] and mm["objective"] == d["objective"]
+    assert set(mm["units"]["fields"]) == {"design", "design_synthesised", "perturbation", "coordinates"}
+    back = result_to_si(m, mm)
+    for k in ("design", "design_synthesised", "perturbation"):
+        assert back[k] == pytest.approx(d[k]), k
+    assert back["coordinates"]["1"]["B"] == pytest.approx([1.0, 0.0]) and back["coordinates"]["2"] is None
+    u = load_spec(EX / "fourbar_path.toml")
+    assert result_to_spec_units(u, d) is d and result_to_si(u, d) is d
