@@ -53,6 +53,15 @@ def test_synthesize_loads_nothing_heavy():
     assert not mods & {"natsynth.analyze", "natsynth.homotopy_cmd", "natsynth.explore.cli", "natsynth.commands"}
 
 
+def test_synthesize_with_an_output_loads_nothing_heavy_for_its_provenance(tmp_path):
+    """``-o`` writes the provenance (scipy, mujoco, matplotlib versions): read from the installed
+    metadata, not by importing them."""
+    out = tmp_path / "r.json"
+    code, mods = _loaded(["synthesize", str(ROOT / "examples" / "fourbar_path.toml"), "-o", str(out)])
+    assert code == 0 and _heavy(mods) == []
+    assert json.loads(out.read_text())["provenance"]["scipy"]
+
+
 def test_motion_synthesis_needs_no_scipy():
     """The motion strategy (the README's main job) solves its poses and design steps with numpy
     alone: scipy.sparse / scipy.optimize cost ~0.8 s of a `natsynth run` when they were imported
