@@ -6,6 +6,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from conftest import read_csv_with_defaults
 
 from natsynth import validate
 from natsynth.cli import main
@@ -58,6 +59,11 @@ def test_todays_synthesis_matches_the_golden_curves(tmp_path):
     """synthesize → export → MuJoCo again: the camber curve has not moved (to 1e-6 deg)."""
     out = tmp_path / "run"
     assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out)]) == 0
+    # every CSV of a wheel run (curves and goldens) reads with pandas' / genfromtxt's defaults
+    csvs = sorted(out.glob("*.csv"))
+    assert {"golden_original.csv", "golden_synthesised.csv", "curves_mujoco.csv"} <= {c.name for c in csvs}
+    for c in csvs:
+        assert len(read_csv_with_defaults(c)) >= 2, c.name
     meas = validate.sweep(str(out / "model.xml"), values=np.linspace(-0.1, 0.1, 201), warn=False)
     validate.assert_matches_golden(meas, GOLD / "five_link_synthesised.csv",
                                    {"camber_deg": 1e-6, "lateral_mm": 1e-5, "toe_deg": 1e-6})
