@@ -46,7 +46,7 @@ def print_summary(model, result, out=sys.stdout) -> None:
         mark = "" if k in r.design_initial and model.design[k].fixed is False else "  (held)"
         f = design_to_spec(model, k)
         unit = f"  {units[k]:<{uw}}" if uw else ""
-        print(f"  {k:<{w}}  {_fmt(r.design_initial[k] * f):>12}  {_fmt(v * f):>12}{unit}{mark}", file=out)
+        print(f"  {k:<{w}}  {_fmt(r.design_initial[k] * f):>12}  {_fmt(v * f):>12}{unit}{mark}".rstrip(), file=out)
     print(f"  objective ΦᵀΦ: {r.objective_initial:.6g} -> {r.objective_final:.6g}", file=out)
     print(f"  iterations: {r.iterations}", file=out)
     for c in r.checks:
