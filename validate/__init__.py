@@ -10,7 +10,9 @@ measure; it never imports ``synth`` or ``mjcf_export``. Main entry points:
   ``assert_matches_golden`` (pytest), ``write_curves`` / ``read_curves`` for golden CSV files;
   ``regress(model, golden_csv, tolerances=None, allow_unrepresented=False)`` re-sweeps at the golden
   abscissa and compares; ``curves_text`` / ``SweepMeasurement.csv_text()`` give the CSV text for a
-  caller's own atomic writer.
+  caller's own atomic writer;
+* ``write_table`` (:mod:`validate.tables`): natsynth's one CSV writer, header row first (any CSV
+  reader's defaults read it), provenance in the sidecar ``<file>.csv.json`` (``read_sidecar``).
 
 Verdicts are honest: a model whose ``natsynth:unrepresented`` lists constraints MuJoCo does not
 enforce, or whose state goes non-finite, is never ``ok`` (``allow_unrepresented=True`` downgrades
@@ -63,11 +65,13 @@ from .sweep import (
     WheelSpec,
     sweep,
 )
+from .tables import read_sidecar, write_table
 
 __all__ = [
     "DEFAULT_TOLERANCES", "CurveFileError", "Curves", "Drive", "ModelError", "QuantityDiff", "ToleranceError",
     "curves_text", "QuasiStatic", "RegressionReport",
     "SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "Sweeper", "WheelMeasurement",
     "WheelSpec", "assert_matches_golden", "camber_toe_deg", "compare_to_golden", "detect_branch_jumps",
-    "planar_angle_deg", "read_curves", "read_metadata", "regress", "sweep", "write_curves",
+    "planar_angle_deg", "read_curves", "read_metadata", "read_sidecar", "regress", "sweep", "write_curves",
+    "write_table",
 ]
