@@ -34,7 +34,8 @@ def collect_curves(ctx: RunContext) -> None:
 
 
 def write_curves(ctx: RunContext) -> None:
-    """``curves_solver.csv`` and ``curves_mujoco.csv`` through validate's one curve-file writer:
+    """``curves_solver.csv`` and ``curves_mujoco.csv`` through natsynth's one CSV writer (header row
+    first; the run's provenance in the sidecar ``curves_<side>.csv.json``):
     one column per quantity with its unit in the name (``drive_deg``, a point's path as
     ``name.x_mm``, an output angle ``name_deg``): lengths in mm for a spec that states a unit (SI
     inside, mm where people read them), in model units ``_u`` for a unitless one; names are the
@@ -60,7 +61,7 @@ def write_curves(ctx: RunContext) -> None:
         if len(cols) > 1:
             n = min(len(v) for v in cols.values())
             write(ctx.outdir / f"curves_{side}.csv", {k: v[:n] for k, v in cols.items()},
-                  provenance=f"natsynth run of {site_name(ctx.model.name)[:100]}, {side} sweep")
+                  provenance=ctx.provenance, about=f"natsynth run of {site_name(ctx.model.name)[:100]}, {side} sweep")
 
 
 def draw(ctx: RunContext) -> None:
@@ -81,8 +82,15 @@ def draw(ctx: RunContext) -> None:
         targets = np.array([result.coordinates[pp][p] for pp in model.precision_points])
         s_path = measure.xyz(ctx.solver_circuit, p) if ctx.solver_circuit else curves["solver"].get(p, np.zeros((0, 3)))
         m_path = ctx.trace.sites[site_name(p)] if ctx.trace is not None else curves["mujoco"][p]
+        # drawn in the spec's own length unit (SI inside)
+        from natsynth.synth.units import length_to_spec, spec_unit
+
+        k = length_to_spec(model)
         plots.coupler_path(ctx.outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
-                           s_path, m_path, targets, fixed, _evolution(model, result, drive, p, ctx.problem))
+                           np.asarray(s_path) * k, np.asarray(m_path) * k, targets * k,
+                           {n: v * k for n, v in fixed.items()},
+                           [(lbl, np.asarray(c) * k) for lbl, c in _evolution(model, result, drive, p, ctx.problem)],
+                           unit=spec_unit(model) or "")
     angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
     if angles:
         x = curves["mujoco"]["drive"]
