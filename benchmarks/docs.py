@@ -1,0 +1,522 @@
+"""Every run-derived number of README.md and docs/*.md, written from a fresh run (or, for runs of
+minutes to hours, from the committed output file the text names).
+
+    python -m benchmarks.docs                 # run every generator, rewrite the marked numbers
+    python -m benchmarks.docs --check         # exit 1 listing every marked number that differs
+    python -m benchmarks.docs --only paper sensitivity [--check]
+    python -m benchmarks.docs --tier fast     # only the generators of one tier
+
+A number in the docs is marked ``<!-- num:KEY -->VALUE<!-- /num -->`` and a generated table
+``<!-- table:KEY -->`` … ``<!-- /table -->`` (HTML comments: GitHub renders them as nothing, in
+prose and in table cells alike). Each generator returns {KEY: text} for its own keys; the text is
+formatted here, never typed into the docs by hand.
+
+Tiers, because the test suite can afford only the first:
+
+* ``fast``: syntheses and solver-side analyses (seconds; ``tests/test_docs_numbers.py`` runs them
+  in the default suite);
+* ``slow``: ``natsynth run`` with MuJoCo and the Monte-Carlo bands (about two minutes;
+  ``pytest -m slow``); these also regenerate the docs images they own (not compared by --check:
+  a PNG is not byte-reproducible across matplotlib versions);
+* ``committed``: homotopy continuation (tens of minutes) and the 2,000-start atlases: read from the
+  committed record under ``benchmarks/`` that the docs name, so --check compares the docs against
+  that file, not against a fresh run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import math
+import re
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+IMG = ROOT / "docs" / "img"
+NUM = re.compile(r"<!-- num:(?P<key>[\w.\-]+) -->(?P<val>.*?)<!-- /num -->", re.S)
+TABLE = re.compile(r"<!-- table:(?P<key>[\w.\-]+) -->\n(?P<val>.*?)<!-- /table -->", re.S)
+TIERS = ("fast", "slow", "committed")
+
+
+def doc_files() -> list[Path]:
+    """The documents whose numbers this script owns."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+# --- formatting: the docs' own style (unicode minus, fixed digits) ---------------------------------
+def fx(x: float, digits: int, sign: bool = False) -> str:
+    """``x`` with ``digits`` decimals, a unicode minus, and a ``+`` on positives when ``sign``."""
+    s = f"{x:+.{digits}f}" if sign else f"{x:.{digits}f}"
+    if float(s.replace("+", "")) == 0:         # no "−0.00"
+        s = s.replace("-", "").replace("+", "+" if sign else "")
+    return s.replace("-", "−")
+
+
+def sci(x: float, digits: int = 1) -> str:
+    """1.2e-25 style (ASCII, as the solvers print it)."""
+    return f"{x:.{digits}e}"
+
+
+class Val(str):
+    """A generated text that --check compares loosely: ``decades`` > 0 accepts any value within
+    that many powers of ten of the fresh one (a residual at the rounding floor: its last digits,
+    even its mantissa, depend on the BLAS and the platform, only its order of magnitude does not)."""
+    decades: float = 0.0
+
+    def __new__(cls, text: str, decades: float = 0.0):
+        v = super().__new__(cls, text)
+        v.decades = decades
+        return v
+
+
+def mag(x: float) -> Val:
+    """A residual at the rounding floor: its order of magnitude ("7e-28"), checked to a decade."""
+    return Val(f"{x:.0e}".replace("e-0", "e-"), decades=1.0)
+
+
+def up1(x: float) -> str:
+    """A bound: ``x`` rounded *up* to one significant digit ("within 9e-10" for 8.3e-10)."""
+    e = math.floor(math.log10(x))
+    d = math.ceil(x / 10**e - 1e-9)
+    if d == 10:
+        d, e = 1, e + 1
+    return f"{d}e{e}"
+
+
+# --- the registry -----------------------------------------------------------------------------------
+@dataclass
+class Context:
+    """Scratch space for one run; generators record the images they made as (made, docs path)."""
+    tmp: Path
+    images: list[tuple[Path, Path]] = field(default_factory=list)
+
+
+@dataclass
+class Generator:
+    name: str
+    tier: str
+    fn: Callable[[Context], dict[str, str]]
+
+
+GENERATORS: dict[str, Generator] = {}
+
+
+def generator(name: str, tier: str) -> Callable:
+    assert tier in TIERS, tier
+
+    def register(fn: Callable[[Context], dict[str, str]]) -> Callable[[Context], dict[str, str]]:
+        GENERATORS[name] = Generator(name, tier, fn)
+        return fn
+    return register
+
+
+def load(spec: str):
+    from natsynth.synth.spec import load_spec
+
+    return load_spec(EXAMPLES / spec)
+
+
+def solve(spec: str):
+    """``spec`` as ``natsynth synthesize`` solves it: the one public entry point."""
+    from natsynth.synth.solve import synthesize
+
+    m = load(spec)
+    return m, synthesize(m)
+
+
+def quiet_cli(argv: list[str], expect: int = 0) -> int:
+    """``natsynth ARGV`` with its report swallowed (the numbers are read from its output files);
+    an exit status other than ``expect`` stops the generator with the command's last words."""
+    from natsynth.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    if rc != expect:
+        tail = "\n".join((out.getvalue() + err.getvalue()).strip().splitlines()[-8:])
+        raise RuntimeError(f"natsynth {' '.join(argv)}: exit {rc}, expected {expect}:\n{tail}")
+    return rc
+
+
+# --- markers -----------------------------------------------------------------------------------------
+def markers(text: str) -> list[tuple[str, str]]:
+    """(key, value) of every marker in ``text``, numbers and tables."""
+    return [(m["key"], m["val"]) for m in NUM.finditer(text)] + \
+        [(m["key"], m["val"]) for m in TABLE.finditer(text)]
+
+
+def rewrite(text: str, values: dict[str, str]) -> str:
+    """``text`` with every marker whose key is in ``values`` set to the fresh value."""
+    def num(m: re.Match) -> str:
+        v = values.get(m["key"])
+        return m[0] if v is None else f"<!-- num:{m['key']} -->{v}<!-- /num -->"
+
+    def table(m: re.Match) -> str:
+        v = values.get(m["key"])
+        return m[0] if v is None else f"<!-- table:{m['key']} -->\n{v.rstrip()}\n<!-- /table -->"
+    return TABLE.sub(table, NUM.sub(num, text))
+
+
+def close(old: str, new: str) -> bool:
+    """A loose value (:class:`Val` with ``decades``) within its decades of the fresh one."""
+    d = getattr(new, "decades", 0.0)
+    if not d:
+        return False
+    try:
+        a, b = float(old.strip().replace("−", "-")), float(new.strip().replace("−", "-"))
+    except ValueError:
+        return False
+    return a > 0 and b > 0 and abs(math.log10(a / b)) <= d
+
+
+def stale(text: str, values: dict[str, str], where: str = "") -> list[str]:
+    """One line per marker in ``text`` whose value differs from ``values`` (keys not in ``values``
+    are someone else's: another --only selection)."""
+    out = []
+    for key, old in markers(text):
+        new = values.get(key)
+        if new is not None and old.strip() != new.strip() and not close(old, new):
+            o, n = (old.strip(), new.strip()) if "\n" not in old else ("(table)", "(regenerated table)")
+            out.append(f"{where}{key}: docs say {o!r}, fresh run gives {n!r}")
+    return out
+
+
+def orphans(texts: dict[str, str], values: dict[str, str], names: list[str]) -> list[str]:
+    """Marked keys of the selected generators that no generator made, and made keys no document
+    marks: either means the docs and this script disagree about what is checked."""
+    marked = {k for t in texts.values() for k, _ in markers(t)}
+    mine = {k for k in marked if k.split(".")[0] in names}
+    return [f"marked but not generated: {k}" for k in sorted(mine - set(values))] + \
+        [f"generated but marked nowhere: {k}" for k in sorted(set(values) - marked)]
+
+
+# --- reading output files robustly ------------------------------------------------------------------
+def read_csv(path: Path) -> list[dict[str, str]]:
+    """Rows of a natsynth CSV: ``#`` provenance lines (today's first line; a sidecar tomorrow)
+    skipped wherever they are."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def column(rows: list[dict[str, str]], stem: str) -> tuple[list[float], float]:
+    """Column ``stem_mm`` or ``stem_m`` (whichever the file has) in mm, and the factor used."""
+    for suffix, f in (("_mm", 1.0), ("_m", 1000.0)):
+        if stem + suffix in rows[0]:
+            return [float(r[stem + suffix]) * f for r in rows], f
+    raise KeyError(f"no column {stem}_mm or {stem}_m in {list(rows[0])[:6]}…")
+
+
+def check(validation: dict, name_start: str) -> dict:
+    """The one check of validation.json whose name starts with ``name_start``."""
+    hits = [c for c in validation["checks"] if c["name"].startswith(name_start)]
+    assert len(hits) == 1, (name_start, [c["name"] for c in hits])
+    return hits[0]
+
+
+def run_spec(ctx: Context, spec: str, expect: int) -> Path:
+    """``natsynth run examples/SPEC --out TMP/NAME`` once per context, exit status ``expect``
+    (1: a run whose verdict the docs report as FAIL)."""
+    out = ctx.tmp / Path(spec).stem
+    if not out.exists():
+        quiet_cli(["run", str(EXAMPLES / spec), "--out", str(out)], expect)
+    return out
+
+
+def design_text(design: dict[str, float], names: list[str], digits: int = 4) -> str:
+    return ", ".join(f"{n} {fx(design[n], digits)}" for n in names)
+
+
+# --- fast: syntheses and solver-side analyses ---------------------------------------------------------
+@generator("paper", "fast")
+def gen_paper(ctx: Context) -> dict[str, str]:
+    """The paper's examples as ``natsynth synthesize`` solves them (README table, Python sample)."""
+    out: dict[str, str] = {}
+    for key, spec, names in (("ex1", "fourbar_path.toml", ["L1A", "L12", "L2B", "L13", "L23", "W"]),
+                             ("wiper1", "wiper_linkage1.toml", ["LA", "L12", "L2B"]),
+                             ("wiper2", "wiper_linkage2.toml", ["L23", "LC"])):
+        _, r = solve(spec)
+        assert r.solved, (spec, r.message)
+        out |= {f"{key}.phi0": fx(r.objective_initial, 2), f"{key}.phi": mag(r.objective_final),
+                f"{key}.iter": str(r.iterations), f"{key}.design": design_text(r.design, names)}
+    _, r = solve("fourbar_guidance.toml")
+    assert r.solved, r.message
+    out["guidance.phi"] = mag(r.objective_final)
+    return out
+
+
+@generator("fivelink", "fast")
+def gen_fivelink(ctx: Context) -> dict[str, str]:
+    """The five-link suspension, solver side: the paper's model, its trap, the motion-valid design
+    and the curve design (README headline, docs/five_link.md)."""
+    from natsynth.synth.motion import synthesize_on_motion
+    from natsynth.synth.suspension import motion_check
+
+    out: dict[str, str] = {}
+    m, r = solve("five_link.toml")
+    p = m.compile()
+    out |= {"paper.eq": str(p.m), "paper.unknowns": str(p.nx), "paper.phi0": fx(r.objective_initial, 4),
+            "paper.phi": mag(r.objective_final), "paper.iter": str(r.iterations)}
+    # the trap: the same equations with every switch off, as natsynth synthesize / run solve it
+    m, r = solve("five_link_paper.toml")
+    assert r.solved, r.message
+    rep = motion_check(m, r, baseline=m)
+    pp3 = {x["precision_point"]: x for x in rep.precision_points}["3"]
+    out |= {"trap.phi": mag(r.objective_final), "trap.iter": str(r.iterations),
+            "trap.camber": fx(pp3["camber_deg"], 2), "trap.lateral": fx(pp3["lateral"] * 1e3, 2),
+            "trap.toe": fx(pp3["toe_deg"], 1), "trap.off_mm": fx(pp3["pose_distance"] * 1e3, 1)}
+    sr = synthesize_on_motion(load("five_link_paper.toml"), start="kinematic", check=True)
+    k = sr.strategy.motion
+    out |= {"kin.clearance": fx(k.rod_clearance * 1e3, 2), "kin.at": fx(k.rod_clearance_travel * 1e3, 0),
+            "kin.pair": " and ".join(n.removeprefix("rod_").replace("_", "-") for n in k.rod_clearance_pair),
+            "kin.rod38": fx(k.rod_length_ratio["rod_3_8"], 2)}
+    for key, spec in (("motion", "five_link_motion.toml"), ("curve", "five_link_curve.toml")):
+        _, r = solve(spec)
+        assert r.accepted, (spec, r.message)
+        mo = r.strategy.motion
+        assert mo.ok, mo.problems
+        by = {round(x["travel"], 4): x for x in mo.precision_points}
+        lo, hi = (by[-0.1], by[0.1]) if key == "motion" else (None, None)
+        rods = ["rod_1_6", "rod_2_7", "rod_3_8", "rod_4_9", "rod_5_10"]
+        moves = ", ".join(f"{n}: {fx(mo.knuckle_moves[n] * 1e3, 1 if key == 'motion' else 0)}"
+                          for n in ("6", "7", "8", "9", "10"))
+        out |= {f"{key}.worst_camber": fx(mo.worst_camber_error_deg, 3),
+                f"{key}.clearance": fx(mo.rod_clearance * 1e3, 1), f"{key}.moves": moves,
+                f"{key}.ratios": ", ".join(fx(mo.rod_length_ratio[n], 3 if key == "motion" else 2) for n in rods)}
+        if key == "motion":
+            eq = by[0.0]
+            out |= {"motion.stage_iters": " + ".join(str(s["iterations"]) for s in r.strategy.stages)}
+            for tag, x in (("lo", lo), ("eq", eq), ("hi", hi)):   # lateral, longitudinal 0 at eq by definition
+                out |= {f"motion.{tag}.camber": fx(x["camber_deg"], 4, sign=tag != "eq"),
+                        f"motion.{tag}.toe": fx(x["toe_deg"], 2)}
+                out |= {} if tag == "eq" else {f"motion.{tag}.lateral": fx(x["lateral"] * 1e3, 2),
+                                               f"motion.{tag}.longitudinal": fx(x["longitudinal"] * 1e3, 2, True)}
+        else:
+            t = np.asarray(mo.travel)
+            i0, i1 = int(np.argmin(np.abs(t + 0.1))), int(np.argmin(np.abs(t - 0.1)))
+            out |= {"curve.iter": str(r.iterations), "curve.max_ratio": fx(max(mo.rod_length_ratio.values()), 2),
+                    "curve.max_move": fx(max(mo.knuckle_moves.values()) * 1e3, 0),
+                    "curve.worst_lateral": fx(mo.worst_lateral_error * 1e3, 2),
+                    "curve.camber_ends": f"{fx(mo.camber_deg[i0], 3, True)}° / {fx(mo.camber_deg[i1], 3, True)}°",
+                    "curve.lateral_ends": f"{fx(mo.lateral[i0] * 1e3, 2)} / {fx(mo.lateral[i1] * 1e3, 2)}",
+                    "curve.toe_ends": f"{fx(mo.toe_deg[i0], 2)}° / {fx(mo.toe_deg[i1], 2)}°",
+                    "curve.long_ends": f"{fx(mo.longitudinal[i0] * 1e3, 1, True)} / "
+                                       f"{fx(mo.longitudinal[i1] * 1e3, 1, True)}"}
+    return out
+
+
+@generator("freepivots", "fast")
+def gen_freepivots(ctx: Context) -> dict[str, str]:
+    """Example 1 with free pivots: the synthesis (docs/explore.md)."""
+    _, r = solve("fourbar_path_free_pivots.toml")
+    assert r.solved, r.message
+    d = r.design
+    return {"iter": str(r.iterations), "phi0": fx(r.objective_initial, 1), "phi": mag(r.objective_final),
+            "pivots": f"A = ({fx(d['xA'], 3)}, {fx(d['yA'], 3)}), B = ({fx(d['xB'], 3)}, {fx(d['yB'], 3)})",
+            "design": design_text(d, ["L1A", "L12", "L2B", "L13", "L23"], 3)}
+
+
+@generator("sensitivity", "fast")
+def gen_sensitivity(ctx: Context) -> dict[str, str]:
+    """``natsynth sensitivity examples/five_link.toml``, full bump, the largest hardpoint entries."""
+    from natsynth.explore.sensitivity import compute, ranking
+
+    ws, to_mm = compute(load("five_link.toml"), "five_link.toml")
+    hard = [x for x in ranking(ws, to_mm) if x["unit"] == "per mm"]
+    out = {}
+    for key, q, n, unit in (("camber", "camber_deg_bump", 3, "°/mm"), ("toe", "toe_deg_bump", 3, "°/mm"),
+                            ("track", "track_mm_bump", 1, "mm/mm")):
+        top = sorted(hard, key=lambda x: -abs(x[q]))[:n]
+        out[key] = ", ".join(f"{x['parameter']} ({fx(x[q], 3 if q != 'track_mm_bump' else 2, True)}"
+                             f"{' ' + unit if i == 0 else ''})" for i, x in enumerate(top))
+    return out
+
+
+# --- slow: natsynth run (MuJoCo) and the Monte-Carlo bands ------------------------------------------
+@generator("runs", "slow")
+def gen_runs(ctx: Context) -> dict[str, str]:
+    """``natsynth run`` of Example 1, its free-pivot variant and the five-link trap and design:
+    what MuJoCo measures (README, docs/explore.md, docs/five_link.md) and the two images."""
+    from natsynth.synth.wheel import wheel_angles
+
+    out: dict[str, str] = {}
+    d = run_spec(ctx, "fourbar_path.toml", 1)
+    v = json.loads((d / "validation.json").read_text())
+    lim = v["branches_mujoco"]["limit_positions_deg"]
+    pps = v["precision_points_mujoco"]
+    out |= {"ex1.limits": f"{fx(min(lim), 6)}° and {fx(max(lim), 6)}°",
+            "ex1.limit_hi": fx(max(lim), 4),
+            "ex1.p14": ", ".join(f"{fx(x['drive_deg'], 3)}°" for x in pps[:4]),
+            "ex1.p5": fx(pps[4]["drive_deg"], 3),
+            "ex1.within": up1(max(x["distance_rel"] for x in pps))}
+    ctx.images.append((d / "coupler_path.png", IMG / "fourbar_circuit.png"))
+
+    d = run_spec(ctx, "fourbar_path_free_pivots.toml", 0)
+    v = json.loads((d / "validation.json").read_text())
+    lim = v["branches_mujoco"]["limit_positions_deg"]
+    pps = v["precision_points_mujoco"]
+    assert all(x["branch"] == 0 for x in pps)
+    out |= {"free.cranks": ", ".join(f"{fx(x['drive_deg'], 2)}°" for x in pps),
+            "free.limits": f"{fx(lim[0], 4)}°, {fx(lim[1], 4)}°",
+            "free.within": up1(max(x["distance_rel"] for x in pps))}
+
+    d = run_spec(ctx, "five_link_paper.toml", 1)
+    v = json.loads((d / "validation.json").read_text())
+    off = check(v, "P3: MuJoCo sweep passes through the precision pose")["value"]
+    out |= {"trap.percent": fx(off * 100, 1), "trap.fraction": fx(off, 3)}
+
+    d = run_spec(ctx, "five_link_motion.toml", 0)
+    rows = read_csv(d / "curves_mujoco.csv")
+    travel, _ = column(rows, "drive")
+    xyz = {p: np.array([column(rows, f"{p}.{a}")[0] for a in "xyz"]).T for p in ("11", "12")}
+    cam, toe = (np.degrees(a) for a in wheel_angles(xyz["11"], xyz["12"], "left"))
+    i0 = int(np.argmin(np.abs(np.asarray(travel))))
+    lat = xyz["11"][:, 1] - xyz["11"][i0, 1]
+    for tag, want in (("lo", -100.0), ("eq", 0.0), ("hi", 100.0)):
+        i = int(np.argmin(np.abs(np.asarray(travel) - want)))
+        assert abs(travel[i] - want) < 1e-6, (want, travel[i])
+        out |= {f"mujoco.{tag}.camber": fx(cam[i], 4, sign=tag != "eq"), f"mujoco.{tag}.toe": fx(toe[i], 2)}
+        out |= {} if tag == "eq" else {f"mujoco.{tag}.lateral": fx(lat[i], 2)}
+    v = json.loads((d / "validation.json").read_text())
+    out |= {"mujoco.agree_camber": up1(check(v, "camber_deg, solver vs MuJoCo")["value"])}
+    ctx.images.append((d / "suspension_curves.png", IMG / "five_link_curves.png"))
+    return out
+
+
+@generator("figures", "slow")
+def gen_figures(ctx: Context) -> dict[str, str]:
+    """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
+    run in a scratch folder so that --check writes nothing; no numbers."""
+    import runpy
+
+    work = ctx.tmp / "figures"
+    (work / "docs" / "img").mkdir(parents=True)
+    (work / "examples").symlink_to(EXAMPLES)
+    with contextlib.chdir(work):
+        runpy.run_path(str(IMG / "suspension_metrics_figure.py"), run_name="__main__")
+    ctx.images.append((work / "docs" / "img" / "suspension_metrics.png", IMG / "suspension_metrics.png"))
+    return {}
+
+
+MC_TOLERANCES = (0.1, 1, 5, 20)
+
+
+@generator("montecarlo", "slow")
+def gen_montecarlo(ctx: Context) -> dict[str, str]:
+    """``natsynth montecarlo examples/five_link.toml`` over all 15 chassis coordinates, uniform ±t,
+    200 samples, seed 0, at each t of the table (docs/explore.md)."""
+    lines = []
+    failed = []
+    for t in MC_TOLERANCES:
+        d = ctx.tmp / f"mc_{t:g}"
+        quiet_cli(["montecarlo", str(EXAMPLES / "five_link.toml"), "--tolerance",
+                        *[f"{p}={t:g}" for p in "12345"], "--samples", "200", "--seed", "0",
+                        "--workers", "1", "--out", str(d)])
+        rows = read_csv(d / "montecarlo.csv")
+        failed.append(len(read_csv(d / "failed_samples.csv")))
+        cells = []
+        for q in ("camber_deg", "toe_deg", "track_mm"):
+            mc = max(float(r[f"{q}_mc_std"]) for r in rows)
+            lin = max(float(r[f"{q}_lin_std"]) for r in rows)
+            cells.append(fx(mc / lin, 3))
+        shifts = []
+        for q in ("camber_deg", "toe_deg"):
+            lin = max(float(r[f"{q}_lin_std"]) for r in rows)
+            shifts.append(fx(max(abs(float(r[f"{q}_mc_mean"]) - float(r[f"{q}_nominal"])) for r in rows) / lin, 2))
+        lines.append(f"| {t:g} | " + " | ".join(cells) + f" | {shifts[0]} / {shifts[1]} |")
+    head = ("| t (mm) | camber σ ratio | toe σ ratio | track σ ratio | MC mean − nominal (in σ_lin), camber / toe |\n"
+            "|---|---|---|---|---|\n")
+    return {"table": head + "\n".join(lines), "failed": str(max(failed)) if len(set(failed)) > 1 else str(failed[0])}
+
+
+# --- committed: records of runs too long for a check ----------------------------------------------
+@generator("homotopy", "committed")
+def gen_homotopy(ctx: Context) -> dict[str, str]:
+    """Example 1's homotopy certificate, ``benchmarks/homotopy_example1.json``."""
+    c = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())["counts"]
+    assert c["finite"] == c["real"] + c["complex"]
+    return {"finite": str(c["finite"]), "real": str(c["real"]), "pairs": str(c["complex"] // 2),
+            "singular": "none" if c["singular"] == 0 else str(c["singular"]),
+            "cond": f"{c['max_jacobian_condition']:.1e}".replace("e+0", "e"),
+            "defect_free": "none" if c["defect_free"] == 0 else str(c["defect_free"])}
+
+
+@generator("atlas", "committed")
+def gen_atlas(ctx: Context) -> dict[str, str]:
+    """The multi-start atlases of Example 1, ``benchmarks/homotopy_atlas*/summary.json``."""
+    out = {}
+    for key, folder in (("shared", "homotopy_atlas2000"), ("ind", "homotopy_atlas2000ind"),
+                        ("ind20000", "homotopy_atlas20000ind")):
+        s = json.loads((ROOT / "benchmarks" / folder / "summary.json").read_text())
+        disc = {n: k for n, k, _ in s["discovery"]}
+        out[f"{key}.distinct"] = str(s["distinct_solutions"])
+        if key != "ind20000":       # the docs table has the 2000-start runs only
+            out |= {f"{key}.converged": str(s["accepted"]), f"{key}.exact": str(s["exact"]),
+                    f"{key}.defect_free": str(s["defect_free"]),
+                    f"{key}.curve": ", ".join(str(disc[n]) for n in (1, 16, 32, 256, 512, 1024, s["starts"]))}
+    return out
+
+
+# --- running ------------------------------------------------------------------------------------------
+def collect(names: list[str], ctx: Context, log=print) -> dict[str, str]:
+    """Run the named generators; every key is prefixed by its generator's name."""
+    values: dict[str, str] = {}
+    for n in names:
+        t = time.perf_counter()
+        for k, v in GENERATORS[n].fn(ctx).items():
+            values[f"{n}.{k}"] = v
+        log(f"  {n:<14} {GENERATORS[n].tier:<9} {time.perf_counter() - t:6.1f} s")
+    return values
+
+
+def selection(only: list[str] | None, tier: str | None) -> list[str]:
+    names = list(GENERATORS) if not only else only
+    bad = [n for n in names if n not in GENERATORS]
+    if bad:
+        raise SystemExit(f"benchmarks.docs: unknown generator(s) {', '.join(bad)}; "
+                         f"known: {', '.join(GENERATORS)}")
+    return [n for n in names if tier is None or GENERATORS[n].tier == tier]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.docs", description=__doc__.split("\n")[0])
+    ap.add_argument("--check", action="store_true", help="compare, write nothing; exit 1 on a stale number")
+    ap.add_argument("--only", nargs="+", metavar="NAME", help=f"generators: {', '.join(GENERATORS)}")
+    ap.add_argument("--tier", choices=TIERS)
+    a = ap.parse_args(argv)
+    names = selection(a.only, a.tier)
+    texts = {p: p.read_text() for p in doc_files()}
+    with tempfile.TemporaryDirectory(prefix="natsynth-docs-") as tmp:
+        ctx = Context(Path(tmp))
+        values = collect(names, ctx)
+        problems = orphans({str(p): t for p, t in texts.items()}, values, names)
+        for p, t in texts.items():
+            rel = p.relative_to(ROOT)
+            problems += stale(t, values, f"{rel}: ") if a.check else []
+            if not a.check and rewrite(t, values) != t:
+                p.write_text(rewrite(t, values))
+                print(f"  wrote {rel}")
+        for made, dest in ctx.images if not a.check else []:
+            shutil.copyfile(made, dest)
+            print(f"  wrote {dest.relative_to(ROOT)}")
+    for line in problems:
+        print(line)
+    if a.check:
+        print(f"benchmarks.docs --check: {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
