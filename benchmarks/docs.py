@@ -253,6 +253,9 @@ def gen_paper(ctx: Context) -> dict[str, str]:
     _, r = solve("fourbar_guidance.toml")
     assert r.solved, r.message
     out["guidance.phi"] = mag(r.objective_final)
+    _, r = solve("fourbar_path_guarded.toml")        # the branch guard: no exact design left
+    assert r.outcome == "not_solved", r.outcome
+    out["guarded.phi"] = fx(r.objective_final, 3)
     return out
 
 
@@ -361,6 +364,11 @@ def gen_runs(ctx: Context) -> dict[str, str]:
             "ex1.p5": fx(pps[4]["drive_deg"], 3),
             "ex1.within": up1(max(x["distance_rel"] for x in pps))}
     ctx.images.append((d / "coupler_path.png", IMG / "fourbar_circuit.png"))
+
+    d = run_spec(ctx, "fourbar_guidance.toml", 0)
+    lim = json.loads((d / "validation.json").read_text())["branches_mujoco"]["limit_positions_deg"]
+    assert len(lim) == 2 and abs(lim[0] + lim[1]) < 1e-6, lim     # symmetric: ±
+    out["guidance.limit"] = fx(abs(lim[0]), 6)
 
     d = run_spec(ctx, "fourbar_path_free_pivots.toml", 0)
     v = json.loads((d / "validation.json").read_text())
