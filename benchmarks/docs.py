@@ -253,6 +253,9 @@ def gen_paper(ctx: Context) -> dict[str, str]:
     _, r = solve("fourbar_guidance.toml")
     assert r.solved, r.message
     out["guidance.phi"] = mag(r.objective_final)
+    _, r = solve("rssr_function.toml")
+    assert r.solved, r.message
+    out["rssr.iter"] = str(r.iterations)
     _, r = solve("fourbar_path_guarded.toml")        # the branch guard: no exact design left
     assert r.outcome == "not_solved", r.outcome
     out["guarded.phi"] = fx(r.objective_final, 3)
@@ -399,6 +402,38 @@ def gen_runs(ctx: Context) -> dict[str, str]:
     v = json.loads((d / "validation.json").read_text())
     out |= {"mujoco.agree_camber": up1(check(v, "camber_deg, solver vs MuJoCo")["value"])}
     ctx.images.append((d / "suspension_curves.png", IMG / "five_link_curves.png"))
+    return out
+
+
+def proof(d: Path) -> dict[str, str]:
+    """What README's "Proof in MuJoCo" table reports of one ``natsynth run``, as bounds (rounded up):
+    loop-closure violation, point-path and angle agreement, worst target, swing of each output."""
+    v = json.loads((d / "validation.json").read_text())
+    checks = v["checks"]
+    angles = [c["value"] for c in checks if c["group"] == "agreement" and c["name"].endswith("angle, solver vs MuJoCo")]
+    targets = [c["value"] for c in checks if c["group"] == "targets"]
+    out = {"loop": up1(check(v, "largest loop-closure violation")["value"]),
+           "paths": up1(check(v, "point paths, solver vs MuJoCo")["value"])}
+    if angles:
+        out["angle"] = up1(max(angles))
+    if targets:
+        out["targets"] = up1(max(max(targets), 1e-300))
+    for sw in v.get("swing", {}).values():
+        out["swing"] = fx(sw["swing_deg"], 6)
+    return out
+
+
+@generator("proofs", "slow")
+def gen_proofs(ctx: Context) -> dict[str, str]:
+    """README's "Proof in MuJoCo" table and the RSSR / quick-return sentences: ``natsynth run`` of
+    wiper stage 1, Example 1, the RSSR and the quick-return."""
+    out = {}
+    for key, spec, rc, cells in (("wiper1", "wiper_linkage1.toml", 0, ("angle", "loop", "targets", "swing")),
+                                 ("fourbar", "fourbar_path.toml", 1, ("paths", "loop")),
+                                 ("rssr", "rssr_function.toml", 0, ("paths", "loop", "targets")),
+                                 ("quick", "quick_return.toml", 0, ("paths", "angle", "loop", "targets", "swing"))):
+        got = proof(run_spec(ctx, spec, rc))
+        out |= {f"{key}.{k}": got[k] for k in cells}
     return out
 
 
