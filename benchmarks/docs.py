@@ -322,6 +322,54 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("original", "fast")
+def gen_original(ctx: Context) -> dict[str, str]:
+    """The five-link's original suspension (paper Fig. 14): Tables 9-10 as printed, assembled from
+    Table 8's equilibrium, and rebuilt from that pose with the axis Table 10 implies; ±100 mm in 41
+    stations by kinematic analysis (docs/five_link.md §2, README headline)."""
+    import itertools
+
+    from natsynth.synth.assembly import design_from_pose, sweep_travel
+    from natsynth.synth.wheel import segment_distance, wheel_angles
+
+    m = load("five_link.toml")
+    pose = m.compile().coordinates(m.compile().x0)["2"]
+    printed = {k: v.value for k, v in m.design.items()}
+    pose_orig = dict(pose, **{"12": [0.0, 0.686, -0.001]})
+    rebuilt = design_from_pose(m, pose_orig, "2")
+    out = {"rebuilt.D9_12": fx(rebuilt["D9_12"], 6), "printed.c8_1": fx(printed["c8_1"], 2)}
+    rods = [(str(i), str(i + 5)) for i in range(1, 6)]
+    for key, design, start in (("printed", printed, pose), ("rebuilt", rebuilt, pose_orig)):
+        tr = sweep_travel(m, design, start, np.linspace(-0.1, 0.1, 41), 0.0)
+        assert tr.ok.all(), tr.message
+        c = tr.coords
+        k = int(np.argmin(np.abs(tr.values)))
+        cam, toe = (np.degrees(a) for a in wheel_angles(c["11"], c["12"], "left"))
+        lat, lon = (c["11"][:, 1] - c["11"][k, 1]) * 1e3, (c["11"][:, 0] - c["11"][k, 0]) * 1e3
+        hor = np.hypot(lat, lon)
+        gaps = {(a, b): float(segment_distance(c[a[0]], c[a[1]], c[b[0]], c[b[1]]).min())
+                for a, b in itertools.combinations(rods, 2)}
+        pair = min(gaps, key=gaps.get)
+        d = 3 if key == "printed" else 2   # the table's own digits
+        out |= {f"{key}.eq_camber": fx(cam[k], d), f"{key}.eq_toe": fx(toe[k], 2),
+                f"{key}.camber": f"{fx(cam[0], 3, True)} / {fx(cam[-1], 3, True)}",
+                f"{key}.lateral": f"{fx(lat[0], 2)} / {fx(lat[-1], 2)}",
+                f"{key}.longitudinal": f"{fx(lon[0], 2, True)} / {fx(lon[-1], 2, True)}",
+                f"{key}.horizontal": f"{fx(hor[0], 2)} / {fx(hor[-1], 2)}",
+                f"{key}.clearance": fx(gaps[pair] * 1e3, 1),
+                f"{key}.pair": " and ".join("-".join(r) for r in pair)}
+        if key == "printed":
+            out["printed.moved_mm"] = fx(tr.reference_moved * 1e3, 1)
+        else:
+            out |= {"rebuilt.camber_short": f"{fx(cam[0], 2, True)}° / {fx(cam[-1], 2, True)}°",
+                    "rebuilt.lateral_short": f"{fx(lat[0], 1)} / {fx(lat[-1], 1)}",
+                    "rebuilt.horizontal_short": f"{fx(hor[0], 1)} / {fx(hor[-1], 1)}",
+                    "rebuilt.swing": f"{fx(cam[0] - cam[k], 2, True)}° / {fx(cam[-1] - cam[k], 2, True)}°",
+                    "rebuilt.swing_short": f"{fx(cam[0] - cam[k], 1, True)}° / {fx(cam[-1] - cam[k], 1, True)}°"}
+    assert out.pop("printed.pair") == out["rebuilt.pair"]   # the docs name the pair once
+    return out
+
+
 @generator("freepivots", "fast")
 def gen_freepivots(ctx: Context) -> dict[str, str]:
     """Example 1 with free pivots: the synthesis (docs/explore.md)."""
