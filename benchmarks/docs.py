@@ -485,6 +485,49 @@ def gen_proofs(ctx: Context) -> dict[str, str]:
     return out
 
 
+TOE_WEIGHTS = (None, 0.005, 0.01, 0.02, 0.05)
+
+
+@generator("toe", "slow")
+def gen_toe(ctx: Context) -> dict[str, str]:
+    """docs/five_link.md §4's trade-off table: five_link_motion.toml with its toe row's weight
+    changed (or the row deleted), each synthesised and motion-checked (solver side, ~1.5 s; in this
+    tier only to keep the default suite short)."""
+    import re
+
+    from natsynth.synth.solve import synthesize
+    from natsynth.synth.spec import load_spec
+
+    src = (EXAMPLES / "five_link_motion.toml").read_text()
+    block = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
+    assert block and "weight = 0.01\n" in block[0], "five_link_motion.toml: the toe_travel row changed"
+    rows = ["| toe weight | moves, rss (mm) | largest (mm) | toe −100 / +100 (deg) | clearance (mm) "
+            "| worst camber between (deg) | rod ratios | motion check |", "|---|---|---|---|---|---|---|---|"]
+    for w in TOE_WEIGHTS:
+        text = src.replace(block[0], "" if w is None else block[0].replace("weight = 0.01", f"weight = {w}"))
+        spec = ctx.tmp / f"toe_{w}" / "five_link_motion.toml"
+        spec.parent.mkdir()
+        spec.write_text(text)
+        r = synthesize(load_spec(spec))
+        mo = r.strategy.motion
+        mv = np.array(list(mo.knuckle_moves.values())) * 1e3
+        by = {round(x["travel"], 4): x for x in mo.precision_points}
+        d = 1 if w is None else 2
+        toe = f"{fx(by[-0.1]['toe_deg'], d, w is None)} / {fx(by[0.1]['toe_deg'], d, w is None)}"
+        ratios = mo.rod_length_ratio.values()
+        if mo.ok:
+            verdict = "pass"
+        else:
+            a, b = (n.removeprefix("rod_").replace("_", "-") for n in mo.rod_clearance_pair)
+            assert mo.rod_clearance < 0.005, mo.problems
+            verdict = f"fails: rods {a} / {b} {fx(mo.rod_clearance * 1e3, 2)} mm apart"
+        name = "no toe row" if w is None else ("**0.01** (spec)" if w == 0.01 else f"{w:g}")
+        rows.append(f"| {name} | {fx(float(np.sqrt((mv**2).sum())), 0)} | {fx(mv.max(), 0)} | {toe} "
+                    f"| {fx(mo.rod_clearance * 1e3, 1)} | {fx(mo.worst_camber_error_deg, 2)} "
+                    f"| {fx(min(ratios), 2)}-{fx(max(ratios), 2)} | {verdict} |")
+    return {"table": "\n".join(rows)}
+
+
 @generator("figures", "slow")
 def gen_figures(ctx: Context) -> dict[str, str]:
     """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
