@@ -528,6 +528,37 @@ def gen_toe(ctx: Context) -> dict[str, str]:
     return {"table": "\n".join(rows)}
 
 
+@generator("suspensions", "slow")
+def gen_suspensions(ctx: Context) -> dict[str, str]:
+    """README's hardpoint-table section: ``natsynth analyze`` of the double wishbone and the
+    multi-link (solver vs MuJoCo), ``natsynth tune`` of the two bump-steer cases (~20 s)."""
+    out = {}
+    for key, spec, lo, hi, steps in (("dw", "double_wishbone.toml", -80, 80, 81),
+                                     ("ml", "multilink.toml", -150, 150, 41)):
+        d = ctx.tmp / f"analyze_{key}"
+        quiet_cli(["analyze", str(EXAMPLES / "suspensions" / spec), "--travel", str(lo), str(hi),
+                   "--steps", str(steps), "--out", str(d)])
+        a = json.loads((d / "agreement.json").read_text())
+        assert a["agree"], a.get("mujoco_problems")
+        # positions and angles: every _deg / _mm column but the instant centres, the roll centre
+        # (compared at a lever, see the text) and the gradients
+        pa = {k: v for k, v in a["agreement_max_abs"].items() if k.endswith(("_deg", "_mm"))
+              and not k.startswith(("fvic", "svic", "roll_centre"))}
+        out[f"{key}.agree"] = up1(max(pa.values()))
+    for key, spec in (("dw", "double_wishbone_bump_steer.toml"), ("mp", "macpherson_bump_steer.toml")):
+        d = ctx.tmp / f"tune_{key}"
+        quiet_cli(["tune", str(EXAMPLES / "suspensions" / spec), "--out", str(d)])
+        t = json.loads((d / "tune.json").read_text())
+        (target,) = t["targets"]
+        assert target["met"] and t["target_met_on_mujoco"] and t["measured_on"] == "MuJoCo", t
+        moves = {end: ", ".join(f"{a} {fx(t['moves_mm'][f'trackrod_{end}.{a}'], 1, True)}" for a in "xyz")
+                 for end in ("inboard", "outboard")}
+        out |= {f"{key}.toe": fx(target["max_abs_error"], 4), f"{key}.inner": moves["inboard"],
+                f"{key}.outer": moves["outboard"],
+                f"{key}.camber": fx(t["camber_curve_change_max_abs_deg"], 3)}
+    return out
+
+
 @generator("figures", "slow")
 def gen_figures(ctx: Context) -> dict[str, str]:
     """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
