@@ -559,6 +559,45 @@ def gen_suspensions(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("golden", "slow")
+def gen_golden(ctx: Context) -> dict[str, str]:
+    """README's golden-curve paragraph: chassis hardpoint 1 of the golden synthesised five-link moved
+    by 1 mm in x (the rod keeps its length, as tests/test_golden.py does), re-measured by
+    ``natsynth regress``; and the wiper's --perturb failure line."""
+    import mujoco
+
+    from natsynth import validate
+
+    gold = ROOT / "tests" / "golden"
+    xml = gold / "five_link_synthesised.xml"
+    spec = mujoco.MjSpec.from_file(str(xml))
+    site = next(x for x in spec.sites if x.name == "1")
+    site.pos = np.asarray(site.pos) + np.array([0.001, 0.0, 0.0])
+    m_old = mujoco.MjModel.from_xml_path(str(xml))
+    d_old = mujoco.MjData(m_old)
+    mujoco.mj_forward(m_old, d_old)
+    m_new = spec.compile()
+    d_new = mujoco.MjData(m_new)
+    mujoco.mj_forward(m_new, d_new)
+    for eq in spec.equalities:                  # tendon equalities: keep the design rod length
+        if eq.type == mujoco.mjtEq.mjEQ_TENDON:
+            t = mujoco.mj_name2id(m_old, mujoco.mjtObj.mjOBJ_TENDON, eq.name1)
+            eq.data[0] = d_old.ten_length[t] - d_new.ten_length[t]
+    moved = ctx.tmp / "golden_moved.xml"
+    moved.write_text(spec.to_xml())
+    rep = validate.regress(moved, gold / "five_link_synthesised.csv")
+    assert not rep.ok
+    cam = next(q for q in rep.quantities if q.name == "camber_deg")
+    out = {"camber": fx(cam.max_abs_diff, 3), "at": fx(cam.at * (1000 if abs(cam.at) <= 1 else 1), 0, True)}
+    d = ctx.tmp / "perturbed"
+    quiet_cli(["run", str(EXAMPLES / "wiper_linkage1.toml"), "--out", str(d), "--perturb", "L2B=0.05"], 1)
+    v = json.loads((d / "validation.json").read_text())
+    bad = [c for c in v["checks"] if c["requirement"] and not c["ok"]]
+    assert bad and bad[0]["name"].startswith("P1: rocker_angle"), [c["name"] for c in bad]
+    out["perturb"] = f"`{bad[0]['name']}`"
+    return out
+
+
 @generator("figures", "slow")
 def gen_figures(ctx: Context) -> dict[str, str]:
     """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
