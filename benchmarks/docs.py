@@ -669,6 +669,19 @@ def gen_atlas(ctx: Context) -> dict[str, str]:
             out |= {f"{key}.converged": str(s["accepted"]), f"{key}.exact": str(s["exact"]),
                     f"{key}.defect_free": str(s["defect_free"]),
                     f"{key}.curve": ", ".join(str(disc[n]) for n in (1, 16, 32, 256, 512, 1024, s["starts"]))}
+    rows = read_csv(ROOT / "benchmarks" / "homotopy_atlas2000ind" / "solutions.csv")
+    groups: dict[str, list[str]] = {}
+    for r in rows:
+        groups.setdefault(r["defects"].replace("+", " + "), []).append(f"#{r['id']}")
+    paper = next(r for r in rows if r["baseline"] == "true")
+    low = sum(float(r["min_transmission_deg"]) < 2.0 for r in rows)
+    shared = read_csv(ROOT / "benchmarks" / "homotopy_atlas2000" / "solutions.csv")
+    out |= {"ind.groups": "; ".join(f"{k}: {', '.join(v)}" for k, v in groups.items()),
+            "ind.counts": ", ".join(f"{len(v)} {k}" for k, v in groups.items()),
+            "ind.paper": f"#{paper['id']}, {paper['starts_found']} starts, "
+                         f"μ_min {fx(float(paper['min_transmission_deg']), 1)}°",
+            "ind.low_mu": str(low),
+            "shared.paper_hits": next(r["starts_found"] for r in shared if r["baseline"] == "true")}
     return out
 
 
