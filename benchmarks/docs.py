@@ -648,9 +648,15 @@ def gen_montecarlo(ctx: Context) -> dict[str, str]:
 @generator("homotopy", "committed")
 def gen_homotopy(ctx: Context) -> dict[str, str]:
     """Example 1's homotopy certificate, ``benchmarks/homotopy_example1.json``."""
-    c = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())["counts"]
-    assert c["finite"] == c["real"] + c["complex"]
-    return {"finite": str(c["finite"]), "real": str(c["real"]), "pairs": str(c["complex"] // 2),
+    rec = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())
+    run1 = json.loads((ROOT / "benchmarks" / "homotopy_example1_run1.json").read_text())
+    c = rec["counts"]
+    assert c["finite"] == c["real"] + c["complex"] == rec["union"]["n"]
+    seed1 = {v["n_a"] for k, v in rec["comparisons"].items() if k.startswith("reduced reduced_seed1 vs")}
+    assert len(seed1) == 1, seed1
+    return {"seed1": str(seed1.pop()), "seed2": str(run1["runs"]["reduced seed 2"]["finite"]),
+            "union": str(rec["union"]["n"]), "finite": str(c["finite"]), "real": str(c["real"]),
+            "pairs": str(c["complex"] // 2),
             "singular": "none" if c["singular"] == 0 else str(c["singular"]),
             "cond": f"{c['max_jacobian_condition']:.1e}".replace("e+0", "e"),
             "defect_free": "none" if c["defect_free"] == 0 else str(c["defect_free"])}
