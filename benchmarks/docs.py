@@ -256,10 +256,16 @@ def gen_paper(ctx: Context) -> dict[str, str]:
     _, r = solve("rssr_function.toml")
     assert r.solved, r.message
     out["rssr.iter"] = str(r.iterations)
-    _, r = solve("fourbar_path_guarded.toml")        # the branch guard: no exact design left
-    assert r.outcome == "not_solved", r.outcome
-    out["guarded.phi"] = fx(r.objective_final, 3)
     return out
+
+
+@generator("guarded", "slow")
+def gen_guarded(ctx: Context) -> dict[str, str]:
+    """Example 1 with a branch guard: no exact design left, trf's stop (solver side, but 246 trf
+    iterations and scipy's import: ~0.8 s, more than the default suite's share)."""
+    _, r = solve("fourbar_path_guarded.toml")
+    assert r.outcome == "not_solved", r.outcome
+    return {"phi": fx(r.objective_final, 3)}
 
 
 @generator("fivelink", "fast")
@@ -287,6 +293,15 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
     out |= {"kin.clearance": fx(k.rod_clearance * 1e3, 2), "kin.at": fx(k.rod_clearance_travel * 1e3, 0),
             "kin.pair": " and ".join(n.removeprefix("rod_").replace("_", "-") for n in k.rod_clearance_pair),
             "kin.rod38": fx(k.rod_length_ratio["rod_3_8"], 2)}
+    # the same spec with the poses as unknowns of the one least squares (the paper's way)
+    sr = synthesize_on_motion(load("five_link_motion.toml"), poses="unknowns", check=True)
+    pp = sr.strategy.motion.precision_points
+    gaps = [x["pose_distance"] * 1e3 for x in pp]
+    eq = next(x for x in pp if abs(x["travel"]) < 1e-9)
+    out |= {"unknowns.phi": f"{sr.objective_final:.1e}".replace("e-0", "e-"),
+            "unknowns.gaps": f"{fx(min(gaps), 1)}-{fx(max(gaps), 1)}",
+            "unknowns.lateral": fx(min(x["lateral"] for x in pp) * 1e3, 1),
+            "unknowns.camber": fx(eq["camber_deg"], 2)}
     for key, spec in (("motion", "five_link_motion.toml"), ("curve", "five_link_curve.toml")):
         _, r = solve(spec)
         assert r.accepted, (spec, r.message)
