@@ -85,7 +85,7 @@ def test_python_samples_import(where, i, block):
     """Every ```python block compiles and every name it imports exists (the import names are
     natsynth.synth, natsynth.validate, natsynth.mjcf_export)."""
     tree = ast.parse(block, f"{where} block {i}")
-    import importlib
+    import importlib.util
 
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -104,3 +104,22 @@ def test_readme_example_1_runs():
     ns: dict = {}
     exec(compile(block.replace("print(", "(lambda *a: None)("), "README.md", "exec"), ns)
     assert ns["r"].outcome == "solved"
+
+
+def test_mjcf_conventions_samples_run():
+    """docs/mjcf_conventions.md's two samples (set the drive, read the metadata) run on an
+    exported model as written."""
+    import mujoco
+    from natsynth.mjcf_export import export_mjcf
+    from natsynth.synth.solve import synthesize
+    from natsynth.synth.spec import load_spec
+
+    model = load_spec(ROOT / "examples" / "fourbar_path.toml")
+    r = synthesize(model)
+    xml = export_mjcf(model, r.design, r.coordinates["1"], drive_range=(0.7, 1.2))
+    blocks = [b for p, _, b in _python_blocks() if p.name == "mjcf_conventions.md"]
+    assert len(blocks) == 2
+    ns = {"mujoco": mujoco, "m": mujoco.MjModel.from_xml_string(xml), "v": 0.8}
+    for b in blocks:
+        exec(compile(b, "docs/mjcf_conventions.md", "exec"), ns)
+    assert ns["text"](ns["m"], "natsynth:format") == "natsynth-mjcf 1"
