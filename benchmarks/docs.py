@@ -13,14 +13,22 @@ formatted here, never typed into the docs by hand.
 
 Tiers, because the test suite can afford only the first:
 
-* ``fast``: syntheses and solver-side analyses (seconds; ``tests/test_docs_numbers.py`` runs them
-  in the default suite);
-* ``slow``: ``natsynth run`` with MuJoCo and the Monte-Carlo bands (about two minutes;
-  ``pytest -m slow``); these also regenerate the docs images they own (not compared by --check:
-  a PNG is not byte-reproducible across matplotlib versions);
+* ``fast``: syntheses and solver-side analyses (~3 s; ``tests/test_docs_numbers.py`` checks them
+  in the default suite): the paper's examples, the five-link (paper model, trap, motion-valid and
+  curve designs), its original suspension, the free-pivot four-bar, the sensitivities;
+* ``slow``: ``natsynth run`` / ``analyze`` / ``tune`` / ``regress`` with MuJoCo, ``montecarlo``, the
+  toe-weight trade-off and the guarded four-bar (~40 s; ``pytest -m slow``); these also regenerate
+  the docs images they own (not compared by --check: a PNG is not byte-reproducible across
+  matplotlib versions);
 * ``committed``: homotopy continuation (tens of minutes) and the 2,000-start atlases: read from the
   committed record under ``benchmarks/`` that the docs name, so --check compares the docs against
   that file, not against a fresh run.
+
+Formats: a residual at the rounding floor is written as its order of magnitude and checked to a
+decade (:func:`mag`); a MuJoCo residual is written as a bound, rounded up to one digit (:func:`up1`);
+timings are not generated, because they are the machine's, not the code's. Output files are read by
+their stable fields: JSON keys, CSV columns by name (``#`` provenance lines skipped wherever they
+are, a length column in ``_mm`` or ``_m``), never a command's printed report.
 """
 
 from __future__ import annotations
