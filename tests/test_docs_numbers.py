@@ -4,14 +4,17 @@ repository, and every Python sample compiles and imports what it names."""
 
 import ast
 import re
+import sys
 import tempfile
 from pathlib import Path
 
 import pytest
 
-from benchmarks import docs
-
 ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:      # benchmarks/ is not installed: a bare `pytest` run from elsewhere
+    sys.path.insert(0, str(ROOT))
+from benchmarks import docs  # noqa: E402
+
 FENCE = re.compile(r"^```python\n(.*?)^```", re.S | re.M)
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
