@@ -621,6 +621,25 @@ def gen_golden(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("exports", "slow")
+def gen_exports(ctx: Context) -> dict[str, str]:
+    """docs/mjcf_conventions.md: the exporter's assembly correction (``natsynth:pose_correction``)
+    of the five-link least-squares designs, written at the equilibrium pose, read back by MuJoCo."""
+    import mujoco
+    from natsynth.mjcf_export import export_mjcf
+    from natsynth.synth.motion import synthesize_on_motion
+
+    out = {}
+    for key, poses in (("unknowns", "unknowns"), ("analysis", None)):
+        m = load("five_link_motion.toml")
+        r = synthesize_on_motion(m, poses=poses)
+        model = r.strategy.model if getattr(r.strategy, "model", None) is not None else m
+        xml = export_mjcf(model, r.design, r.coordinates["2"], max_correction=0.05)
+        c = float(mujoco.MjModel.from_xml_string(xml).numeric("natsynth:pose_correction").data[0])
+        out[key] = fx(c * 1e3, 1) if key == "unknowns" else mag(c)   # the latter: rounding level
+    return out
+
+
 @generator("figures", "slow")
 def gen_figures(ctx: Context) -> dict[str, str]:
     """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
