@@ -640,6 +640,35 @@ def gen_exports(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("guard", "slow")
+def gen_guard(ctx: Context) -> dict[str, str]:
+    """docs/five_link.md's switch table, the assembly-mode guard's row: five_link_motion.toml
+    without the linedet guard, with and without the toe row (solver side)."""
+    from natsynth.synth.solve import synthesize
+    from natsynth.synth.spec import load_spec
+
+    src = (EXAMPLES / "five_link_motion.toml").read_text()
+    toe = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
+    guard = re.search(r'\[\[constraint\]\]\nkind = "linedet"\n(?:[^\[\n][^\n]*\n)*', src)
+    assert toe and guard, "five_link_motion.toml: the toe row or the guard changed"
+    out = {}
+    for key, text in (("bare", src.replace(toe[0], "").replace(guard[0], "")), ("toe", src.replace(guard[0], ""))):
+        spec = ctx.tmp / f"guard_{key}" / "five_link_motion.toml"
+        spec.parent.mkdir()
+        spec.write_text(text)
+        mo = synthesize(load_spec(spec)).strategy.motion
+        by = {round(x["travel"], 4): x for x in mo.precision_points}
+        if key == "bare":
+            assert not mo.ok
+            out |= {"bare.toe": fx(by[-0.1]["toe_deg"], 1), "bare.wander": fx(mo.worst_camber_error_deg, 1),
+                    "bare.camber": fx(by[-0.1]["camber_deg"], 2)}
+        else:
+            assert mo.ok, mo.problems
+            mv = np.array(list(mo.knuckle_moves.values())) * 1e3
+            out["toe.rss"] = fx(float(np.sqrt((mv**2).sum())), 0)
+    return out
+
+
 @generator("figures", "slow")
 def gen_figures(ctx: Context) -> dict[str, str]:
     """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
