@@ -669,6 +669,26 @@ def gen_guard(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("burmester", "slow")
+def gen_burmester(ctx: Context) -> dict[str, str]:
+    """Five-pose Burmester guidance by homotopy (Bertini 2, the optional extra): total degree and
+    linear product, two random γ each (~30-60 s, most of it linear product); docs/homotopy.md §3
+    and README."""
+    from natsynth.synth.homotopy import homotopy_solutions
+    from natsynth.synth.homotopy.burmester import burmester_model
+
+    counts = set()
+    for start in ("total_degree", "linear_product"):
+        for seed in (1, 2):
+            rep = homotopy_solutions(burmester_model(), gamma_seed=seed, start_system=start, workers=1)
+            counts.add((rep.n_paths, rep.finite, len(rep.real), rep.singular, rep.at_infinity,
+                        rep.total_degree, rep.mhom_count))
+    assert len(counts) == 1, f"the four runs disagree: {counts}"
+    paths, finite, real, singular, inf, td, mh = counts.pop()
+    return {"paths": str(paths), "finite": str(finite), "real": str(real), "singular": str(singular),
+            "infinity": str(inf), "total_degree": str(td), "mhom": f"{mh:,}"}
+
+
 @generator("figures", "slow")
 def gen_figures(ctx: Context) -> dict[str, str]:
     """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
