@@ -17,7 +17,8 @@ Tiers, because the test suite can afford only the first:
   in the default suite): the paper's examples, the five-link (paper model, trap, motion-valid and
   curve designs), its original suspension, the free-pivot four-bar, the sensitivities;
 * ``slow``: ``natsynth run`` / ``analyze`` / ``tune`` / ``regress`` with MuJoCo, ``montecarlo``, the
-  toe-weight trade-off and the guarded four-bar (~40 s; ``pytest -m slow``); these also regenerate
+  five-link variants, the guarded four-bar and the Burmester homotopy (~90 s, half of it
+  Bertini's linear-product paths; ``pytest -m slow``); these also regenerate
   the docs images they own (not compared by --check: a PNG is not byte-reproducible across
   matplotlib versions);
 * ``committed``: homotopy continuation (tens of minutes) and the 2,000-start atlases: read from the
@@ -505,6 +506,15 @@ def gen_proofs(ctx: Context) -> dict[str, str]:
                                  ("quick", "quick_return.toml", 0, ("paths", "angle", "loop", "targets", "swing"))):
         got = proof(run_spec(ctx, spec, rc))
         out |= {f"{key}.{k}": got[k] for k in cells}
+    # the quick-return's rocker extremes on MuJoCo's 1° sweep: the strokes and the time ratio
+    rows = read_csv(run_spec(ctx, "quick_return.toml", 0) / "curves_mujoco.csv")
+    crank = [float(r["drive_deg"]) for r in rows]
+    rocker = [float(r["rocker_deg"]) for r in rows]
+    hi, lo = crank[rocker.index(max(rocker))], crank[rocker.index(min(rocker))]
+    a, b = sorted((hi % 360, lo % 360))
+    out |= {"quick.extremes": f"{fx(a, 0)}° and {fx(b, 0)}°",
+            "quick.strokes": f"{fx(360 - (b - a), 0)}° and {fx(b - a, 0)}°",
+            "quick.ratio": fx((360 - (b - a)) / (b - a), 0)}
     return out
 
 

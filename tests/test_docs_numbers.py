@@ -43,7 +43,8 @@ def test_committed_numbers_match_their_records():
 
 @pytest.mark.slow
 def test_slow_numbers_are_fresh():
-    """natsynth run in MuJoCo and the Monte-Carlo bands (about half a minute)."""
+    """natsynth run / analyze / tune in MuJoCo, the Monte-Carlo bands, the Burmester homotopy
+    (about a minute and a half)."""
     assert _compare("slow") == []
 
 
