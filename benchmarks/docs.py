@@ -771,11 +771,28 @@ def gen_atlas(ctx: Context) -> dict[str, str]:
                         ("ind20000", "homotopy_atlas20000ind")):
         s = json.loads((ROOT / "benchmarks" / folder / "summary.json").read_text())
         disc = {n: k for n, k, _ in s["discovery"]}
-        out[f"{key}.distinct"] = str(s["distinct_solutions"])
-        if key != "ind20000":       # the docs table has the 2000-start runs only
-            out |= {f"{key}.converged": str(s["accepted"]), f"{key}.exact": str(s["exact"]),
+        if key == "ind20000":      # flat since the first checkpoint with the final count
+            first = min(n for n, k, _ in s["discovery"] if k == s["distinct_solutions"])
+            out["ind20000.flat"] = f"{round((s['starts'] - first) / 100) * 100:,}"
+        else:                      # the docs table has the 2000-start runs only
+            out |= {f"{key}.distinct": str(s["distinct_solutions"]),
+                    f"{key}.converged": str(s["accepted"]), f"{key}.exact": str(s["exact"]),
                     f"{key}.defect_free": str(s["defect_free"]),
                     f"{key}.curve": ", ".join(str(disc[n]) for n in (1, 16, 32, 256, 512, 1024, s["starts"]))}
+    # which of homotopy's 18 real designs each atlas found (design variables to 1e-6 relative)
+    real = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())["real"]
+    names = list(real[0]["design"])
+    for key, folder in (("shared", "homotopy_atlas2000"), ("ind", "homotopy_atlas2000ind"),
+                        ("ind20000", "homotopy_atlas20000ind")):
+        found = read_csv(ROOT / "benchmarks" / folder / "solutions.csv")
+        hit = [any(all(abs(float(f[n]) - r["design"][n]) <= 1e-6 * max(1.0, abs(r["design"][n])) for n in names)
+                   for f in found) for r in real]
+        out[f"{key}.of_real"] = str(sum(hit))
+        if key == "ind20000":
+            links = sorted(max(abs(v) for n, v in r["design"].items() if n.startswith("L"))
+                           for r, h in zip(real, hit) if not h)
+            out |= {"ind20000.missed": str(len(links)),
+                    "ind20000.missed_links": f"{fx(links[0], 0)}–{fx(links[-1], 0)}"}
     rows = read_csv(ROOT / "benchmarks" / "homotopy_atlas2000ind" / "solutions.csv")
     groups: dict[str, list[str]] = {}
     for r in rows:
