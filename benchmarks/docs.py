@@ -281,7 +281,6 @@ def gen_guarded(ctx: Context) -> dict[str, str]:
 def gen_fivelink(ctx: Context) -> dict[str, str]:
     """The five-link suspension, solver side: the paper's model, its trap, the motion-valid design
     and the curve design (README headline, docs/five_link.md)."""
-    from natsynth.synth.motion import synthesize_on_motion
     from natsynth.synth.suspension import motion_check
 
     out: dict[str, str] = {}
@@ -297,20 +296,6 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
     out |= {"trap.phi": mag(r.objective_final), "trap.iter": str(r.iterations),
             "trap.camber": fx(pp3["camber_deg"], 2), "trap.lateral": fx(pp3["lateral"] * 1e3, 2),
             "trap.toe": fx(pp3["toe_deg"], 1), "trap.off_mm": fx(pp3["pose_distance"] * 1e3, 1)}
-    sr = synthesize_on_motion(load("five_link_paper.toml"), start="kinematic", check=True)
-    k = sr.strategy.motion
-    out |= {"kin.clearance": fx(k.rod_clearance * 1e3, 2), "kin.at": fx(k.rod_clearance_travel * 1e3, 0),
-            "kin.pair": " and ".join(n.removeprefix("rod_").replace("_", "-") for n in k.rod_clearance_pair),
-            "kin.rod38": fx(k.rod_length_ratio["rod_3_8"], 2)}
-    # the same spec with the poses as unknowns of the one least squares (the paper's way)
-    sr = synthesize_on_motion(load("five_link_motion.toml"), poses="unknowns", check=True)
-    pp = sr.strategy.motion.precision_points
-    gaps = [x["pose_distance"] * 1e3 for x in pp]
-    eq = next(x for x in pp if abs(x["travel"]) < 1e-9)
-    out |= {"unknowns.phi": f"{sr.objective_final:.1e}".replace("e-0", "e-"),
-            "unknowns.gaps": f"{fx(min(gaps), 1)}-{fx(max(gaps), 1)}",
-            "unknowns.lateral": fx(min(x["lateral"] for x in pp) * 1e3, 1),
-            "unknowns.camber": fx(eq["camber_deg"], 2)}
     for key, spec in (("motion", "five_link_motion.toml"), ("curve", "five_link_curve.toml")):
         _, r = solve(spec)
         assert r.accepted, (spec, r.message)
@@ -697,6 +682,31 @@ def gen_burmester(ctx: Context) -> dict[str, str]:
     paths, finite, real, singular, inf, td, mh = counts.pop()
     return {"paths": str(paths), "finite": str(finite), "real": str(real), "singular": str(singular),
             "infinity": str(inf), "total_degree": str(td), "mhom": f"{mh:,}"}
+
+
+@generator("variants", "slow")
+def gen_variants(ctx: Context) -> dict[str, str]:
+    """docs/five_link.md's what-ifs on the solver side: the paper's formulation from kinematic starts
+    (collides), the motion-valid spec with its poses as unknowns (off the motion). Cheap, but not
+    headline figures: kept out of the default suite's share."""
+    from natsynth.synth.motion import synthesize_on_motion
+
+    out: dict[str, str] = {}
+    sr = synthesize_on_motion(load("five_link_paper.toml"), start="kinematic", check=True)
+    k = sr.strategy.motion
+    out |= {"kin.clearance": fx(k.rod_clearance * 1e3, 2), "kin.at": fx(k.rod_clearance_travel * 1e3, 0),
+            "kin.pair": " and ".join(n.removeprefix("rod_").replace("_", "-") for n in k.rod_clearance_pair),
+            "kin.rod38": fx(k.rod_length_ratio["rod_3_8"], 2)}
+    # the same spec with the poses as unknowns of the one least squares (the paper's way)
+    sr = synthesize_on_motion(load("five_link_motion.toml"), poses="unknowns", check=True)
+    pp = sr.strategy.motion.precision_points
+    gaps = [x["pose_distance"] * 1e3 for x in pp]
+    eq = next(x for x in pp if abs(x["travel"]) < 1e-9)
+    out |= {"unknowns.phi": f"{sr.objective_final:.1e}".replace("e-0", "e-"),
+            "unknowns.gaps": f"{fx(min(gaps), 1)}-{fx(max(gaps), 1)}",
+            "unknowns.lateral": fx(min(x["lateral"] for x in pp) * 1e3, 1),
+            "unknowns.camber": fx(eq["camber_deg"], 2)}
+    return out
 
 
 @generator("figures", "slow")
