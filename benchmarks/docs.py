@@ -1,0 +1,873 @@
+"""Every run-derived number of README.md and docs/*.md, written from a fresh run (or, for runs of
+minutes to hours, from the committed output file the text names).
+
+    python -m benchmarks.docs                 # run every generator, rewrite the marked numbers
+    python -m benchmarks.docs --check         # exit 1 listing every marked number that differs
+    python -m benchmarks.docs --only paper sensitivity [--check]
+    python -m benchmarks.docs --tier fast     # only the generators of one tier
+
+A number in the docs is marked ``<!-- num:KEY -->VALUE<!-- /num -->`` and a generated table
+``<!-- table:KEY -->`` … ``<!-- /table -->`` (HTML comments: GitHub renders them as nothing, in
+prose and in table cells alike). Each generator returns {KEY: text} for its own keys; the text is
+formatted here, never typed into the docs by hand.
+
+Tiers, because the test suite can afford only the first:
+
+* ``fast``: syntheses and solver-side analyses (~3 s; ``tests/test_docs_numbers.py`` checks them
+  in the default suite): the paper's examples, the five-link (paper model, trap, motion-valid and
+  curve designs), its original suspension, the free-pivot four-bar, the sensitivities;
+* ``slow``: ``natsynth run`` / ``analyze`` / ``tune`` / ``regress`` with MuJoCo, ``montecarlo``, the
+  five-link variants, the guarded four-bar and the Burmester homotopy (~90 s, half of it
+  Bertini's linear-product paths; ``pytest -m slow``); these also regenerate
+  the docs images they own (not compared by --check: a PNG is not byte-reproducible across
+  matplotlib versions);
+* ``committed``: homotopy continuation (tens of minutes) and the 2,000-start atlases: read from the
+  committed record under ``benchmarks/`` that the docs name, so --check compares the docs against
+  that file, not against a fresh run.
+
+Formats: a residual at the rounding floor is written as its order of magnitude and checked to a
+decade (:func:`mag`); a MuJoCo residual is written as a bound, rounded up to one digit (:func:`up1`);
+timings are not generated, because they are the machine's, not the code's. Output files are read by
+their stable fields: JSON keys, CSV columns by name (``#`` provenance lines skipped wherever they
+are, a length column in ``_mm`` or ``_m``), never a command's printed report.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import io
+import json
+import math
+import re
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+IMG = ROOT / "docs" / "img"
+NUM = re.compile(r"<!-- num:(?P<key>[\w.\-]+) -->(?P<val>.*?)<!-- /num -->", re.S)
+TABLE = re.compile(r"<!-- table:(?P<key>[\w.\-]+) -->\n(?P<val>.*?)<!-- /table -->", re.S)
+TIERS = ("fast", "slow", "committed")
+
+
+def doc_files() -> list[Path]:
+    """The documents whose numbers this script owns."""
+    return [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+# --- formatting: the docs' own style (unicode minus, fixed digits) ---------------------------------
+def fx(x: float, digits: int, sign: bool = False) -> str:
+    """``x`` with ``digits`` decimals, a unicode minus, and a ``+`` on positives when ``sign``."""
+    s = f"{x:+.{digits}f}" if sign else f"{x:.{digits}f}"
+    if float(s.replace("+", "")) == 0:         # no "−0.00"
+        s = s.replace("-", "").replace("+", "+" if sign else "")
+    return s.replace("-", "−")
+
+
+def sci(x: float, digits: int = 1) -> str:
+    """1.2e-25 style (ASCII, as the solvers print it)."""
+    return f"{x:.{digits}e}"
+
+
+class Val(str):
+    """A generated text that --check compares loosely: ``decades`` > 0 accepts any value within
+    that many powers of ten of the fresh one (a residual at the rounding floor: its last digits,
+    even its mantissa, depend on the BLAS and the platform, only its order of magnitude does not)."""
+    decades: float = 0.0
+
+    def __new__(cls, text: str, decades: float = 0.0):
+        v = super().__new__(cls, text)
+        v.decades = decades
+        return v
+
+
+def mag(x: float) -> Val:
+    """A residual at the rounding floor: its order of magnitude ("7e-28"), checked to a decade."""
+    return Val(f"{x:.0e}".replace("e-0", "e-"), decades=1.0)
+
+
+def up1(x: float) -> str:
+    """A bound: ``x`` rounded *up* to one significant digit ("within 9e-10" for 8.3e-10)."""
+    e = math.floor(math.log10(x))
+    d = math.ceil(x / 10**e - 1e-9)
+    if d == 10:
+        d, e = 1, e + 1
+    return f"{d}e{e}"
+
+
+# --- the registry -----------------------------------------------------------------------------------
+@dataclass
+class Context:
+    """Scratch space for one run; generators record the images they made as (made, docs path)."""
+    tmp: Path
+    images: list[tuple[Path, Path]] = field(default_factory=list)
+
+
+@dataclass
+class Generator:
+    name: str
+    tier: str
+    fn: Callable[[Context], dict[str, str]]
+
+
+GENERATORS: dict[str, Generator] = {}
+
+
+def generator(name: str, tier: str) -> Callable:
+    assert tier in TIERS, tier
+
+    def register(fn: Callable[[Context], dict[str, str]]) -> Callable[[Context], dict[str, str]]:
+        GENERATORS[name] = Generator(name, tier, fn)
+        return fn
+    return register
+
+
+def load(spec: str):
+    from natsynth.synth.spec import load_spec
+
+    return load_spec(EXAMPLES / spec)
+
+
+def solve(spec: str):
+    """``spec`` as ``natsynth synthesize`` solves it: the one public entry point."""
+    from natsynth.synth.solve import synthesize
+
+    m = load(spec)
+    return m, synthesize(m)
+
+
+def quiet_cli(argv: list[str], expect: int = 0) -> int:
+    """``natsynth ARGV`` with its report swallowed (the numbers are read from its output files);
+    an exit status other than ``expect`` stops the generator with the command's last words."""
+    from natsynth.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(argv)
+    if rc != expect:
+        tail = "\n".join((out.getvalue() + err.getvalue()).strip().splitlines()[-8:])
+        raise RuntimeError(f"natsynth {' '.join(argv)}: exit {rc}, expected {expect}:\n{tail}")
+    return rc
+
+
+# --- markers -----------------------------------------------------------------------------------------
+def markers(text: str) -> list[tuple[str, str]]:
+    """(key, value) of every marker in ``text``, numbers and tables."""
+    return [(m["key"], m["val"]) for m in NUM.finditer(text)] + \
+        [(m["key"], m["val"]) for m in TABLE.finditer(text)]
+
+
+def rewrite(text: str, values: dict[str, str]) -> str:
+    """``text`` with every marker whose key is in ``values`` set to the fresh value."""
+    def num(m: re.Match) -> str:
+        v = values.get(m["key"])
+        return m[0] if v is None else f"<!-- num:{m['key']} -->{v}<!-- /num -->"
+
+    def table(m: re.Match) -> str:
+        v = values.get(m["key"])
+        return m[0] if v is None else f"<!-- table:{m['key']} -->\n{v.rstrip()}\n<!-- /table -->"
+    return TABLE.sub(table, NUM.sub(num, text))
+
+
+def close(old: str, new: str) -> bool:
+    """A loose value (:class:`Val` with ``decades``) within its decades of the fresh one."""
+    d = getattr(new, "decades", 0.0)
+    if not d:
+        return False
+    try:
+        a, b = float(old.strip().replace("−", "-")), float(new.strip().replace("−", "-"))
+    except ValueError:
+        return False
+    return a > 0 and b > 0 and abs(math.log10(a / b)) <= d
+
+
+def stale(text: str, values: dict[str, str], where: str = "") -> list[str]:
+    """One line per marker in ``text`` whose value differs from ``values`` (keys not in ``values``
+    are someone else's: another --only selection)."""
+    out = []
+    for key, old in markers(text):
+        new = values.get(key)
+        if new is not None and old.strip() != new.strip() and not close(old, new):
+            o, n = (old.strip(), new.strip()) if "\n" not in old else ("(table)", "(regenerated table)")
+            out.append(f"{where}{key}: docs say {o!r}, fresh run gives {n!r}")
+    return out
+
+
+def orphans(texts: dict[str, str], values: dict[str, str], names: list[str]) -> list[str]:
+    """Marked keys of the selected generators that no generator made, and made keys no document
+    marks: either means the docs and this script disagree about what is checked."""
+    marked = {k for t in texts.values() for k, _ in markers(t)}
+    mine = {k for k in marked if k.split(".")[0] in names}
+    return [f"marked but not generated: {k}" for k in sorted(mine - set(values))] + \
+        [f"generated but marked nowhere: {k}" for k in sorted(set(values) - marked)]
+
+
+# --- reading output files robustly ------------------------------------------------------------------
+def read_csv(path: Path) -> list[dict[str, str]]:
+    """Rows of a natsynth CSV: ``#`` provenance lines (today's first line; a sidecar tomorrow)
+    skipped wherever they are."""
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def column(rows: list[dict[str, str]], stem: str) -> tuple[list[float], float]:
+    """Column ``stem_mm`` or ``stem_m`` (whichever the file has) in mm, and the factor used."""
+    for suffix, f in (("_mm", 1.0), ("_m", 1000.0)):
+        if stem + suffix in rows[0]:
+            return [float(r[stem + suffix]) * f for r in rows], f
+    raise KeyError(f"no column {stem}_mm or {stem}_m in {list(rows[0])[:6]}…")
+
+
+def check(validation: dict, name_start: str) -> dict:
+    """The one check of validation.json whose name starts with ``name_start``."""
+    hits = [c for c in validation["checks"] if c["name"].startswith(name_start)]
+    assert len(hits) == 1, (name_start, [c["name"] for c in hits])
+    return hits[0]
+
+
+def run_spec(ctx: Context, spec: str, expect: int) -> Path:
+    """``natsynth run examples/SPEC --out TMP/NAME`` once per context, exit status ``expect``
+    (1: a run whose verdict the docs report as FAIL)."""
+    out = ctx.tmp / Path(spec).stem
+    if not out.exists():
+        quiet_cli(["run", str(EXAMPLES / spec), "--out", str(out)], expect)
+    return out
+
+
+def design_text(design: dict[str, float], names: list[str], digits: int = 4) -> str:
+    return ", ".join(f"{n} {fx(design[n], digits)}" for n in names)
+
+
+# --- fast: syntheses and solver-side analyses ---------------------------------------------------------
+@generator("paper", "fast")
+def gen_paper(ctx: Context) -> dict[str, str]:
+    """The paper's examples as ``natsynth synthesize`` solves them (README table, Python sample)."""
+    out: dict[str, str] = {}
+    for key, spec, names in (("ex1", "fourbar_path.toml", ["L1A", "L12", "L2B", "L13", "L23", "W"]),
+                             ("wiper1", "wiper_linkage1.toml", ["LA", "L12", "L2B"]),
+                             ("wiper2", "wiper_linkage2.toml", ["L23", "LC"])):
+        _, r = solve(spec)
+        assert r.solved, (spec, r.message)
+        out |= {f"{key}.phi0": fx(r.objective_initial, 2), f"{key}.phi": mag(r.objective_final),
+                f"{key}.iter": str(r.iterations), f"{key}.design": design_text(r.design, names)}
+    _, r = solve("fourbar_guidance.toml")
+    assert r.solved, r.message
+    out["guidance.phi"] = mag(r.objective_final)
+    _, r = solve("rssr_function.toml")
+    assert r.solved, r.message
+    out["rssr.iter"] = str(r.iterations)
+    return out
+
+
+@generator("guarded", "slow")
+def gen_guarded(ctx: Context) -> dict[str, str]:
+    """Example 1 with a branch guard: no exact design left, trf's stop (solver side, but 246 trf
+    iterations and scipy's import: ~0.8 s, more than the default suite's share)."""
+    _, r = solve("fourbar_path_guarded.toml")
+    assert r.outcome == "not_solved", r.outcome
+    return {"phi": fx(r.objective_final, 3)}
+
+
+@generator("fivelink", "fast")
+def gen_fivelink(ctx: Context) -> dict[str, str]:
+    """The five-link suspension, solver side: the paper's model, its trap, the motion-valid design
+    and the curve design (README headline, docs/five_link.md)."""
+    from natsynth.synth.suspension import motion_check
+
+    out: dict[str, str] = {}
+    m, r = solve("five_link.toml")
+    p = m.compile()
+    out |= {"paper.eq": str(p.m), "paper.unknowns": str(p.nx), "paper.phi0": fx(r.objective_initial, 4),
+            "paper.phi": mag(r.objective_final), "paper.iter": str(r.iterations)}
+    # the trap: the same equations with every switch off, as natsynth synthesize / run solve it
+    m, r = solve("five_link_paper.toml")
+    assert r.solved, r.message
+    rep = motion_check(m, r, baseline=m)
+    pp3 = {x["precision_point"]: x for x in rep.precision_points}["3"]
+    out |= {"trap.phi": mag(r.objective_final), "trap.iter": str(r.iterations),
+            "trap.camber": fx(pp3["camber_deg"], 2), "trap.lateral": fx(pp3["lateral"] * 1e3, 2),
+            "trap.toe": fx(pp3["toe_deg"], 1), "trap.off_mm": fx(pp3["pose_distance"] * 1e3, 1)}
+    for key, spec in (("motion", "five_link_motion.toml"), ("curve", "five_link_curve.toml")):
+        _, r = solve(spec)
+        assert r.accepted, (spec, r.message)
+        mo = r.strategy.motion
+        assert mo.ok, mo.problems
+        by = {round(x["travel"], 4): x for x in mo.precision_points}
+        lo, hi = (by[-0.1], by[0.1]) if key == "motion" else (None, None)
+        rods = ["rod_1_6", "rod_2_7", "rod_3_8", "rod_4_9", "rod_5_10"]
+        moves = ", ".join(f"{n}: {fx(mo.knuckle_moves[n] * 1e3, 1 if key == 'motion' else 0)}"
+                          for n in ("6", "7", "8", "9", "10"))
+        out |= {f"{key}.worst_camber": fx(mo.worst_camber_error_deg, 3),
+                f"{key}.clearance": fx(mo.rod_clearance * 1e3, 1), f"{key}.moves": moves,
+                f"{key}.ratios": ", ".join(fx(mo.rod_length_ratio[n], 3 if key == "motion" else 2) for n in rods)}
+        if key == "motion":
+            eq = by[0.0]
+            out |= {"motion.stage_iters": " + ".join(str(s["iterations"]) for s in r.strategy.stages)}
+            for tag, x in (("lo", lo), ("eq", eq), ("hi", hi)):   # lateral, longitudinal 0 at eq by definition
+                out |= {f"motion.{tag}.camber": fx(x["camber_deg"], 4, sign=tag != "eq"),
+                        f"motion.{tag}.toe": fx(x["toe_deg"], 2)}
+                out |= {} if tag == "eq" else {f"motion.{tag}.lateral": fx(x["lateral"] * 1e3, 2),
+                                               f"motion.{tag}.longitudinal": fx(x["longitudinal"] * 1e3, 2, True)}
+        else:
+            t = np.asarray(mo.travel)
+            i0, i1 = int(np.argmin(np.abs(t + 0.1))), int(np.argmin(np.abs(t - 0.1)))
+            out |= {"curve.iter": str(r.iterations), "curve.max_ratio": fx(max(mo.rod_length_ratio.values()), 2),
+                    "curve.max_move": fx(max(mo.knuckle_moves.values()) * 1e3, 0),
+                    "curve.worst_lateral": fx(mo.worst_lateral_error * 1e3, 2),
+                    "curve.camber_ends": f"{fx(mo.camber_deg[i0], 3, True)}° / {fx(mo.camber_deg[i1], 3, True)}°",
+                    "curve.lateral_ends": f"{fx(mo.lateral[i0] * 1e3, 2)} / {fx(mo.lateral[i1] * 1e3, 2)}",
+                    "curve.toe_ends": f"{fx(mo.toe_deg[i0], 2)}° / {fx(mo.toe_deg[i1], 2)}°",
+                    "curve.long_ends": f"{fx(mo.longitudinal[i0] * 1e3, 1, True)} / "
+                                       f"{fx(mo.longitudinal[i1] * 1e3, 1, True)}"}
+    return out
+
+
+@generator("original", "fast")
+def gen_original(ctx: Context) -> dict[str, str]:
+    """The five-link's original suspension (paper Fig. 14): Tables 9-10 as printed, assembled from
+    Table 8's equilibrium, and rebuilt from that pose with the axis Table 10 implies; ±100 mm in 41
+    stations by kinematic analysis (docs/five_link.md §2, README headline)."""
+    import itertools
+
+    from natsynth.synth.assembly import design_from_pose, sweep_travel
+    from natsynth.synth.wheel import segment_distance, wheel_angles
+
+    m = load("five_link.toml")
+    pose = m.compile().coordinates(m.compile().x0)["2"]
+    printed = {k: v.value for k, v in m.design.items()}
+    pose_orig = dict(pose, **{"12": [0.0, 0.686, -0.001]})
+    rebuilt = design_from_pose(m, pose_orig, "2")
+    out = {"rebuilt.D9_12": fx(rebuilt["D9_12"], 6), "printed.c8_1": fx(printed["c8_1"], 2)}
+    rods = [(str(i), str(i + 5)) for i in range(1, 6)]
+    for key, design, start in (("printed", printed, pose), ("rebuilt", rebuilt, pose_orig)):
+        tr = sweep_travel(m, design, start, np.linspace(-0.1, 0.1, 41), 0.0)
+        assert tr.ok.all(), tr.message
+        c = tr.coords
+        k = int(np.argmin(np.abs(tr.values)))
+        cam, toe = (np.degrees(a) for a in wheel_angles(c["11"], c["12"], "left"))
+        lat, lon = (c["11"][:, 1] - c["11"][k, 1]) * 1e3, (c["11"][:, 0] - c["11"][k, 0]) * 1e3
+        hor = np.hypot(lat, lon)
+        gaps = {(a, b): float(segment_distance(c[a[0]], c[a[1]], c[b[0]], c[b[1]]).min())
+                for a, b in itertools.combinations(rods, 2)}
+        pair = min(gaps, key=gaps.get)
+        d = 3 if key == "printed" else 2   # the table's own digits
+        out |= {f"{key}.eq_camber": fx(cam[k], d), f"{key}.eq_toe": fx(toe[k], 2),
+                f"{key}.camber": f"{fx(cam[0], 3, True)} / {fx(cam[-1], 3, True)}",
+                f"{key}.lateral": f"{fx(lat[0], 2)} / {fx(lat[-1], 2)}",
+                f"{key}.longitudinal": f"{fx(lon[0], 2, True)} / {fx(lon[-1], 2, True)}",
+                f"{key}.horizontal": f"{fx(hor[0], 2)} / {fx(hor[-1], 2)}",
+                f"{key}.clearance": fx(gaps[pair] * 1e3, 1),
+                f"{key}.pair": " and ".join("-".join(r) for r in pair)}
+        if key == "printed":
+            out["printed.moved_mm"] = fx(tr.reference_moved * 1e3, 1)
+        else:
+            out |= {"rebuilt.camber_short": f"{fx(cam[0], 2, True)}° / {fx(cam[-1], 2, True)}°",
+                    "rebuilt.lateral_short": f"{fx(lat[0], 1)} / {fx(lat[-1], 1)}",
+                    "rebuilt.horizontal_short": f"{fx(hor[0], 1)} / {fx(hor[-1], 1)}",
+                    "rebuilt.swing": f"{fx(cam[0] - cam[k], 2, True)}° / {fx(cam[-1] - cam[k], 2, True)}°",
+                    "rebuilt.swing_short": f"{fx(cam[0] - cam[k], 1, True)}° / {fx(cam[-1] - cam[k], 1, True)}°"}
+    assert out.pop("printed.pair") == out["rebuilt.pair"]   # the docs name the pair once
+    return out
+
+
+@generator("freepivots", "fast")
+def gen_freepivots(ctx: Context) -> dict[str, str]:
+    """Example 1 with free pivots: the synthesis (docs/explore.md)."""
+    _, r = solve("fourbar_path_free_pivots.toml")
+    assert r.solved, r.message
+    d = r.design
+    return {"iter": str(r.iterations), "phi0": fx(r.objective_initial, 1), "phi": mag(r.objective_final),
+            "pivots": f"A = ({fx(d['xA'], 3)}, {fx(d['yA'], 3)}), B = ({fx(d['xB'], 3)}, {fx(d['yB'], 3)})",
+            "design": design_text(d, ["L1A", "L12", "L2B", "L13", "L23"], 3)}
+
+
+@generator("sensitivity", "fast")
+def gen_sensitivity(ctx: Context) -> dict[str, str]:
+    """``natsynth sensitivity examples/five_link.toml``, full bump, the largest hardpoint entries."""
+    from natsynth.explore.sensitivity import compute, ranking
+
+    ws, to_mm = compute(load("five_link.toml"), "five_link.toml")
+    hard = [x for x in ranking(ws, to_mm) if x["unit"] == "per mm"]
+    out = {}
+    for key, q, n, unit in (("camber", "camber_deg_bump", 3, "°/mm"), ("toe", "toe_deg_bump", 3, "°/mm"),
+                            ("track", "track_mm_bump", 1, "mm/mm")):
+        top = sorted(hard, key=lambda x: -abs(x[q]))[:n]
+        out[key] = ", ".join(f"{x['parameter']} ({fx(x[q], 3 if q != 'track_mm_bump' else 2, True)}"
+                             f"{' ' + unit if i == 0 else ''})" for i, x in enumerate(top))
+    return out
+
+
+# --- slow: natsynth run (MuJoCo) and the Monte-Carlo bands ------------------------------------------
+@generator("runs", "slow")
+def gen_runs(ctx: Context) -> dict[str, str]:
+    """``natsynth run`` of Example 1, its free-pivot variant and the five-link trap and design:
+    what MuJoCo measures (README, docs/explore.md, docs/five_link.md) and the two images."""
+    from natsynth.synth.wheel import wheel_angles
+
+    out: dict[str, str] = {}
+    d = run_spec(ctx, "fourbar_path.toml", 1)
+    v = json.loads((d / "validation.json").read_text())
+    lim = v["branches_mujoco"]["limit_positions_deg"]
+    pps = v["precision_points_mujoco"]
+    out |= {"ex1.limits": f"{fx(min(lim), 6)}° and {fx(max(lim), 6)}°",
+            "ex1.limit_hi": fx(max(lim), 4),
+            "ex1.p14": ", ".join(f"{fx(x['drive_deg'], 3)}°" for x in pps[:4]),
+            "ex1.p5": fx(pps[4]["drive_deg"], 3),
+            "ex1.within": up1(max(x["distance_rel"] for x in pps))}
+    ctx.images.append((d / "coupler_path.png", IMG / "fourbar_circuit.png"))
+
+    d = run_spec(ctx, "fourbar_guidance.toml", 0)
+    lim = json.loads((d / "validation.json").read_text())["branches_mujoco"]["limit_positions_deg"]
+    assert len(lim) == 2 and abs(lim[0] + lim[1]) < 1e-6, lim     # symmetric: ±
+    out["guidance.limit"] = fx(abs(lim[0]), 6)
+
+    d = run_spec(ctx, "fourbar_path_free_pivots.toml", 0)
+    v = json.loads((d / "validation.json").read_text())
+    lim = v["branches_mujoco"]["limit_positions_deg"]
+    pps = v["precision_points_mujoco"]
+    assert all(x["branch"] == 0 for x in pps)
+    out |= {"free.cranks": ", ".join(f"{fx(x['drive_deg'], 2)}°" for x in pps),
+            "free.limits": f"{fx(lim[0], 4)}°, {fx(lim[1], 4)}°",
+            "free.within": up1(max(x["distance_rel"] for x in pps))}
+
+    d = run_spec(ctx, "five_link_paper.toml", 1)
+    v = json.loads((d / "validation.json").read_text())
+    off = check(v, "P3: MuJoCo sweep passes through the precision pose")["value"]
+    out |= {"trap.percent": fx(off * 100, 1), "trap.fraction": fx(off, 3)}
+
+    d = run_spec(ctx, "five_link_motion.toml", 0)
+    rows = read_csv(d / "curves_mujoco.csv")
+    travel, _ = column(rows, "drive")
+    xyz = {p: np.array([column(rows, f"{p}.{a}")[0] for a in "xyz"]).T for p in ("11", "12")}
+    cam, toe = (np.degrees(a) for a in wheel_angles(xyz["11"], xyz["12"], "left"))
+    i0 = int(np.argmin(np.abs(np.asarray(travel))))
+    lat = xyz["11"][:, 1] - xyz["11"][i0, 1]
+    for tag, want in (("lo", -100.0), ("eq", 0.0), ("hi", 100.0)):
+        i = int(np.argmin(np.abs(np.asarray(travel) - want)))
+        assert abs(travel[i] - want) < 1e-6, (want, travel[i])
+        out |= {f"mujoco.{tag}.camber": fx(cam[i], 4, sign=tag != "eq"), f"mujoco.{tag}.toe": fx(toe[i], 2)}
+        out |= {} if tag == "eq" else {f"mujoco.{tag}.lateral": fx(lat[i], 2)}
+    v = json.loads((d / "validation.json").read_text())
+    out |= {"mujoco.agree_camber": up1(check(v, "camber_deg, solver vs MuJoCo")["value"])}
+    ctx.images.append((d / "suspension_curves.png", IMG / "five_link_curves.png"))
+    return out
+
+
+def proof(d: Path) -> dict[str, str]:
+    """What README's "Proof in MuJoCo" table reports of one ``natsynth run``, as bounds (rounded up):
+    loop-closure violation, point-path and angle agreement, worst target, swing of each output."""
+    v = json.loads((d / "validation.json").read_text())
+    checks = v["checks"]
+    angles = [c["value"] for c in checks if c["group"] == "agreement" and c["name"].endswith("angle, solver vs MuJoCo")]
+    targets = [c["value"] for c in checks if c["group"] == "targets"]
+    out = {"loop": up1(check(v, "largest loop-closure violation")["value"]),
+           "paths": up1(check(v, "point paths, solver vs MuJoCo")["value"])}
+    if angles:
+        out["angle"] = up1(max(angles))
+    if targets:
+        out["targets"] = up1(max(max(targets), 1e-300))
+    for sw in v.get("swing", {}).values():
+        out["swing"] = fx(sw["swing_deg"], 6)
+    return out
+
+
+@generator("proofs", "slow")
+def gen_proofs(ctx: Context) -> dict[str, str]:
+    """README's "Proof in MuJoCo" table and the RSSR / quick-return sentences: ``natsynth run`` of
+    wiper stage 1, Example 1, the RSSR and the quick-return."""
+    out = {}
+    for key, spec, rc, cells in (("wiper1", "wiper_linkage1.toml", 0, ("angle", "loop", "targets", "swing")),
+                                 ("fourbar", "fourbar_path.toml", 1, ("paths", "loop")),
+                                 ("rssr", "rssr_function.toml", 0, ("paths", "loop", "targets")),
+                                 ("quick", "quick_return.toml", 0, ("paths", "angle", "loop", "targets", "swing"))):
+        got = proof(run_spec(ctx, spec, rc))
+        out |= {f"{key}.{k}": got[k] for k in cells}
+    # the quick-return's rocker extremes on MuJoCo's 1° sweep: the strokes and the time ratio
+    rows = read_csv(run_spec(ctx, "quick_return.toml", 0) / "curves_mujoco.csv")
+    crank = [float(r["drive_deg"]) for r in rows]
+    rocker = [float(r["rocker_deg"]) for r in rows]
+    hi, lo = crank[rocker.index(max(rocker))], crank[rocker.index(min(rocker))]
+    a, b = sorted((hi % 360, lo % 360))
+    out |= {"quick.extremes": f"{fx(a, 0)}° and {fx(b, 0)}°",
+            "quick.strokes": f"{fx(360 - (b - a), 0)}° and {fx(b - a, 0)}°",
+            "quick.ratio": fx((360 - (b - a)) / (b - a), 0)}
+    return out
+
+
+TOE_WEIGHTS = (None, 0.005, 0.01, 0.02, 0.05)
+
+
+@generator("toe", "slow")
+def gen_toe(ctx: Context) -> dict[str, str]:
+    """docs/five_link.md §4's trade-off table: five_link_motion.toml with its toe row's weight
+    changed (or the row deleted), each synthesised and motion-checked (solver side, ~1.5 s; in this
+    tier only to keep the default suite short)."""
+    import re
+
+    from natsynth.synth.solve import synthesize
+    from natsynth.synth.spec import load_spec
+
+    src = (EXAMPLES / "five_link_motion.toml").read_text()
+    block = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
+    assert block and "weight = 0.01\n" in block[0], "five_link_motion.toml: the toe_travel row changed"
+    rows = ["| toe weight | moves, rss (mm) | largest (mm) | toe −100 / +100 (deg) | clearance (mm) "
+            "| worst camber between (deg) | rod ratios | motion check |", "|---|---|---|---|---|---|---|---|"]
+    for w in TOE_WEIGHTS:
+        text = src.replace(block[0], "" if w is None else block[0].replace("weight = 0.01", f"weight = {w}"))
+        spec = ctx.tmp / f"toe_{w}" / "five_link_motion.toml"
+        spec.parent.mkdir()
+        spec.write_text(text)
+        r = synthesize(load_spec(spec))
+        mo = r.strategy.motion
+        mv = np.array(list(mo.knuckle_moves.values())) * 1e3
+        by = {round(x["travel"], 4): x for x in mo.precision_points}
+        d = 1 if w is None else 2
+        toe = f"{fx(by[-0.1]['toe_deg'], d, w is None)} / {fx(by[0.1]['toe_deg'], d, w is None)}"
+        ratios = mo.rod_length_ratio.values()
+        if mo.ok:
+            verdict = "pass"
+        else:
+            a, b = (n.removeprefix("rod_").replace("_", "-") for n in mo.rod_clearance_pair)
+            assert mo.rod_clearance < 0.005, mo.problems
+            verdict = f"fails: rods {a} / {b} {fx(mo.rod_clearance * 1e3, 2)} mm apart"
+        name = "no toe row" if w is None else ("**0.01** (spec)" if w == 0.01 else f"{w:g}")
+        rows.append(f"| {name} | {fx(float(np.sqrt((mv**2).sum())), 0)} | {fx(mv.max(), 0)} | {toe} "
+                    f"| {fx(mo.rod_clearance * 1e3, 1)} | {fx(mo.worst_camber_error_deg, 2)} "
+                    f"| {fx(min(ratios), 2)}-{fx(max(ratios), 2)} | {verdict} |")
+    return {"table": "\n".join(rows)}
+
+
+@generator("suspensions", "slow")
+def gen_suspensions(ctx: Context) -> dict[str, str]:
+    """README's hardpoint-table section: ``natsynth analyze`` of the double wishbone and the
+    multi-link (solver vs MuJoCo), ``natsynth tune`` of the two bump-steer cases (~20 s)."""
+    out = {}
+    for key, spec, lo, hi, steps in (("dw", "double_wishbone.toml", -80, 80, 81),
+                                     ("ml", "multilink.toml", -150, 150, 41)):
+        d = ctx.tmp / f"analyze_{key}"
+        quiet_cli(["analyze", str(EXAMPLES / "suspensions" / spec), "--travel", str(lo), str(hi),
+                   "--steps", str(steps), "--out", str(d)])
+        a = json.loads((d / "agreement.json").read_text())
+        assert a["agree"], a.get("mujoco_problems")
+        # positions and angles: every _deg / _mm column but the instant centres, the roll centre
+        # (compared at a lever, see the text) and the gradients
+        pa = {k: v for k, v in a["agreement_max_abs"].items() if k.endswith(("_deg", "_mm"))
+              and not k.startswith(("fvic", "svic", "roll_centre"))}
+        out[f"{key}.agree"] = up1(max(pa.values()))
+    for key, spec in (("dw", "double_wishbone_bump_steer.toml"), ("mp", "macpherson_bump_steer.toml")):
+        d = ctx.tmp / f"tune_{key}"
+        quiet_cli(["tune", str(EXAMPLES / "suspensions" / spec), "--out", str(d)])
+        t = json.loads((d / "tune.json").read_text())
+        (target,) = t["targets"]
+        assert target["met"] and t["target_met_on_mujoco"] and t["measured_on"] == "MuJoCo", t
+        moves = {end: ", ".join(f"{a} {fx(t['moves_mm'][f'trackrod_{end}.{a}'], 1, True)}" for a in "xyz")
+                 for end in ("inboard", "outboard")}
+        out |= {f"{key}.toe": fx(target["max_abs_error"], 4), f"{key}.inner": moves["inboard"],
+                f"{key}.outer": moves["outboard"],
+                f"{key}.camber": fx(t["camber_curve_change_max_abs_deg"], 3)}
+    return out
+
+
+@generator("golden", "slow")
+def gen_golden(ctx: Context) -> dict[str, str]:
+    """README's golden-curve paragraph: chassis hardpoint 1 of the golden synthesised five-link moved
+    by 1 mm in x (the rod keeps its length, as tests/test_golden.py does), re-measured by
+    ``natsynth regress``; and the wiper's --perturb failure line."""
+    import mujoco
+
+    from natsynth import validate
+
+    gold = ROOT / "tests" / "golden"
+    xml = gold / "five_link_synthesised.xml"
+    spec = mujoco.MjSpec.from_file(str(xml))
+    site = next(x for x in spec.sites if x.name == "1")
+    site.pos = np.asarray(site.pos) + np.array([0.001, 0.0, 0.0])
+    m_old = mujoco.MjModel.from_xml_path(str(xml))
+    d_old = mujoco.MjData(m_old)
+    mujoco.mj_forward(m_old, d_old)
+    m_new = spec.compile()
+    d_new = mujoco.MjData(m_new)
+    mujoco.mj_forward(m_new, d_new)
+    for eq in spec.equalities:                  # tendon equalities: keep the design rod length
+        if eq.type == mujoco.mjtEq.mjEQ_TENDON:
+            t = mujoco.mj_name2id(m_old, mujoco.mjtObj.mjOBJ_TENDON, eq.name1)
+            eq.data[0] = d_old.ten_length[t] - d_new.ten_length[t]
+    moved = ctx.tmp / "golden_moved.xml"
+    moved.write_text(spec.to_xml())
+    rep = validate.regress(moved, gold / "five_link_synthesised.csv")
+    assert not rep.ok
+    cam = next(q for q in rep.quantities if q.name == "camber_deg")
+    out = {"camber": fx(cam.max_abs_diff, 3), "at": fx(cam.at * (1000 if abs(cam.at) <= 1 else 1), 0, True)}
+    d = ctx.tmp / "perturbed"
+    quiet_cli(["run", str(EXAMPLES / "wiper_linkage1.toml"), "--out", str(d), "--perturb", "L2B=0.05"], 1)
+    v = json.loads((d / "validation.json").read_text())
+    bad = [c for c in v["checks"] if c["requirement"] and not c["ok"]]
+    assert bad and bad[0]["name"].startswith("P1: rocker_angle"), [c["name"] for c in bad]
+    out["perturb"] = f"`{bad[0]['name']}`"
+    return out
+
+
+@generator("exports", "slow")
+def gen_exports(ctx: Context) -> dict[str, str]:
+    """docs/mjcf_conventions.md: the exporter's assembly correction (``natsynth:pose_correction``)
+    of the five-link least-squares designs, written at the equilibrium pose, read back by MuJoCo."""
+    import mujoco
+    from natsynth.mjcf_export import export_mjcf
+    from natsynth.synth.motion import synthesize_on_motion
+
+    out = {}
+    for key, poses in (("unknowns", "unknowns"), ("analysis", None)):
+        m = load("five_link_motion.toml")
+        r = synthesize_on_motion(m, poses=poses)
+        model = r.strategy.model if getattr(r.strategy, "model", None) is not None else m
+        xml = export_mjcf(model, r.design, r.coordinates["2"], max_correction=0.05)
+        c = float(mujoco.MjModel.from_xml_string(xml).numeric("natsynth:pose_correction").data[0])
+        out[key] = fx(c * 1e3, 1) if key == "unknowns" else mag(c)   # the latter: rounding level
+    return out
+
+
+@generator("guard", "slow")
+def gen_guard(ctx: Context) -> dict[str, str]:
+    """docs/five_link.md's switch table, the assembly-mode guard's row: five_link_motion.toml
+    without the linedet guard, with and without the toe row (solver side)."""
+    from natsynth.synth.solve import synthesize
+    from natsynth.synth.spec import load_spec
+
+    src = (EXAMPLES / "five_link_motion.toml").read_text()
+    toe = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
+    guard = re.search(r'\[\[constraint\]\]\nkind = "linedet"\n(?:[^\[\n][^\n]*\n)*', src)
+    assert toe and guard, "five_link_motion.toml: the toe row or the guard changed"
+    out = {}
+    for key, text in (("bare", src.replace(toe[0], "").replace(guard[0], "")), ("toe", src.replace(guard[0], ""))):
+        spec = ctx.tmp / f"guard_{key}" / "five_link_motion.toml"
+        spec.parent.mkdir()
+        spec.write_text(text)
+        mo = synthesize(load_spec(spec)).strategy.motion
+        by = {round(x["travel"], 4): x for x in mo.precision_points}
+        if key == "bare":
+            assert not mo.ok
+            out |= {"bare.toe": fx(by[-0.1]["toe_deg"], 1), "bare.wander": fx(mo.worst_camber_error_deg, 1),
+                    "bare.camber": fx(by[-0.1]["camber_deg"], 2)}
+        else:
+            assert mo.ok, mo.problems
+            mv = np.array(list(mo.knuckle_moves.values())) * 1e3
+            out["toe.rss"] = fx(float(np.sqrt((mv**2).sum())), 0)
+    return out
+
+
+@generator("burmester", "slow")
+def gen_burmester(ctx: Context) -> dict[str, str]:
+    """Five-pose Burmester guidance by homotopy (Bertini 2, the optional extra): total degree and
+    linear product, two random γ each (~30-60 s, most of it linear product); docs/homotopy.md §3
+    and README."""
+    from natsynth.synth.homotopy import homotopy_solutions
+    from natsynth.synth.homotopy.burmester import burmester_model
+
+    counts = set()
+    for start in ("total_degree", "linear_product"):
+        for seed in (1, 2):
+            rep = homotopy_solutions(burmester_model(), gamma_seed=seed, start_system=start, workers=1)
+            counts.add((rep.n_paths, rep.finite, len(rep.real), rep.singular, rep.at_infinity,
+                        rep.total_degree, rep.mhom_count))
+    assert len(counts) == 1, f"the four runs disagree: {counts}"
+    paths, finite, real, singular, inf, td, mh = counts.pop()
+    return {"paths": str(paths), "finite": str(finite), "real": str(real), "singular": str(singular),
+            "infinity": str(inf), "total_degree": str(td), "mhom": f"{mh:,}"}
+
+
+@generator("variants", "slow")
+def gen_variants(ctx: Context) -> dict[str, str]:
+    """docs/five_link.md's what-ifs on the solver side: the paper's formulation from kinematic starts
+    (collides), the motion-valid spec with its poses as unknowns (off the motion). Cheap, but not
+    headline figures: kept out of the default suite's share."""
+    from natsynth.synth.motion import synthesize_on_motion
+
+    out: dict[str, str] = {}
+    sr = synthesize_on_motion(load("five_link_paper.toml"), start="kinematic", check=True)
+    k = sr.strategy.motion
+    out |= {"kin.clearance": fx(k.rod_clearance * 1e3, 2), "kin.at": fx(k.rod_clearance_travel * 1e3, 0),
+            "kin.pair": " and ".join(n.removeprefix("rod_").replace("_", "-") for n in k.rod_clearance_pair),
+            "kin.rod38": fx(k.rod_length_ratio["rod_3_8"], 2)}
+    # the same spec with the poses as unknowns of the one least squares (the paper's way)
+    sr = synthesize_on_motion(load("five_link_motion.toml"), poses="unknowns", check=True)
+    pp = sr.strategy.motion.precision_points
+    gaps = [x["pose_distance"] * 1e3 for x in pp]
+    eq = next(x for x in pp if abs(x["travel"]) < 1e-9)
+    out |= {"unknowns.phi": f"{sr.objective_final:.1e}".replace("e-0", "e-"),
+            "unknowns.gaps": f"{fx(min(gaps), 1)}-{fx(max(gaps), 1)}",
+            "unknowns.lateral": fx(min(x["lateral"] for x in pp) * 1e3, 1),
+            "unknowns.camber": fx(eq["camber_deg"], 2)}
+    return out
+
+
+@generator("figures", "slow")
+def gen_figures(ctx: Context) -> dict[str, str]:
+    """docs/img/suspension_metrics.png by its own script (docs/img/suspension_metrics_figure.py),
+    run in a scratch folder so that --check writes nothing; no numbers."""
+    import runpy
+
+    work = ctx.tmp / "figures"
+    (work / "docs" / "img").mkdir(parents=True)
+    (work / "examples").symlink_to(EXAMPLES)
+    with contextlib.chdir(work):
+        runpy.run_path(str(IMG / "suspension_metrics_figure.py"), run_name="__main__")
+    ctx.images.append((work / "docs" / "img" / "suspension_metrics.png", IMG / "suspension_metrics.png"))
+    return {}
+
+
+MC_TOLERANCES = (0.1, 1, 5, 20)
+
+
+@generator("montecarlo", "slow")
+def gen_montecarlo(ctx: Context) -> dict[str, str]:
+    """``natsynth montecarlo examples/five_link.toml`` over all 15 chassis coordinates, uniform ±t,
+    200 samples, seed 0, at each t of the table (docs/explore.md)."""
+    lines = []
+    failed = []
+    for t in MC_TOLERANCES:
+        d = ctx.tmp / f"mc_{t:g}"
+        quiet_cli(["montecarlo", str(EXAMPLES / "five_link.toml"), "--tolerance",
+                        *[f"{p}={t:g}" for p in "12345"], "--samples", "200", "--seed", "0",
+                        "--workers", "1", "--out", str(d)])
+        rows = read_csv(d / "montecarlo.csv")
+        failed.append(len(read_csv(d / "failed_samples.csv")))
+        cells = []
+        for q in ("camber_deg", "toe_deg", "track_mm"):
+            mc = max(float(r[f"{q}_mc_std"]) for r in rows)
+            lin = max(float(r[f"{q}_lin_std"]) for r in rows)
+            cells.append(fx(mc / lin, 3))
+        shifts = []
+        for q in ("camber_deg", "toe_deg"):
+            lin = max(float(r[f"{q}_lin_std"]) for r in rows)
+            shifts.append(fx(max(abs(float(r[f"{q}_mc_mean"]) - float(r[f"{q}_nominal"])) for r in rows) / lin, 2))
+        lines.append(f"| {t:g} | " + " | ".join(cells) + f" | {shifts[0]} / {shifts[1]} |")
+    head = ("| t (mm) | camber σ ratio | toe σ ratio | track σ ratio | MC mean − nominal (in σ_lin), camber / toe |\n"
+            "|---|---|---|---|---|\n")
+    return {"table": head + "\n".join(lines), "failed": str(max(failed)) if len(set(failed)) > 1 else str(failed[0])}
+
+
+# --- committed: records of runs too long for a check ----------------------------------------------
+@generator("homotopy", "committed")
+def gen_homotopy(ctx: Context) -> dict[str, str]:
+    """Example 1's homotopy certificate, ``benchmarks/homotopy_example1.json``."""
+    rec = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())
+    run1 = json.loads((ROOT / "benchmarks" / "homotopy_example1_run1.json").read_text())
+    c = rec["counts"]
+    assert c["finite"] == c["real"] + c["complex"] == rec["union"]["n"]
+    seed1 = {v["n_a"] for k, v in rec["comparisons"].items() if k.startswith("reduced reduced_seed1 vs")}
+    assert len(seed1) == 1, seed1
+    return {"seed1": str(seed1.pop()), "seed2": str(run1["runs"]["reduced seed 2"]["finite"]),
+            "union": str(rec["union"]["n"]), "finite": str(c["finite"]), "real": str(c["real"]),
+            "pairs": str(c["complex"] // 2),
+            "singular": "none" if c["singular"] == 0 else str(c["singular"]),
+            "cond": f"{c['max_jacobian_condition']:.1e}".replace("e+0", "e"),
+            "defect_free": "none" if c["defect_free"] == 0 else str(c["defect_free"])}
+
+
+@generator("atlas", "committed")
+def gen_atlas(ctx: Context) -> dict[str, str]:
+    """The multi-start atlases of Example 1, ``benchmarks/homotopy_atlas*/summary.json``."""
+    out = {}
+    for key, folder in (("shared", "homotopy_atlas2000"), ("ind", "homotopy_atlas2000ind"),
+                        ("ind20000", "homotopy_atlas20000ind")):
+        s = json.loads((ROOT / "benchmarks" / folder / "summary.json").read_text())
+        disc = {n: k for n, k, _ in s["discovery"]}
+        if key == "ind20000":      # flat since the first checkpoint with the final count
+            first = min(n for n, k, _ in s["discovery"] if k == s["distinct_solutions"])
+            out["ind20000.flat"] = f"{round((s['starts'] - first) / 100) * 100:,}"
+        else:                      # the docs table has the 2000-start runs only
+            out |= {f"{key}.distinct": str(s["distinct_solutions"]),
+                    f"{key}.converged": str(s["accepted"]), f"{key}.exact": str(s["exact"]),
+                    f"{key}.defect_free": str(s["defect_free"]),
+                    f"{key}.curve": ", ".join(str(disc[n]) for n in (1, 16, 32, 256, 512, 1024, s["starts"]))}
+    # which of homotopy's 18 real designs each atlas found (design variables to 1e-6 relative)
+    real = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())["real"]
+    names = list(real[0]["design"])
+    for key, folder in (("shared", "homotopy_atlas2000"), ("ind", "homotopy_atlas2000ind"),
+                        ("ind20000", "homotopy_atlas20000ind")):
+        found = read_csv(ROOT / "benchmarks" / folder / "solutions.csv")
+        hit = [any(all(abs(float(f[n]) - r["design"][n]) <= 1e-6 * max(1.0, abs(r["design"][n])) for n in names)
+                   for f in found) for r in real]
+        out[f"{key}.of_real"] = str(sum(hit))
+        if key == "ind20000":
+            links = sorted(max(abs(v) for n, v in r["design"].items() if n.startswith("L"))
+                           for r, h in zip(real, hit) if not h)
+            out |= {"ind20000.missed": str(len(links)),
+                    "ind20000.missed_links": f"{fx(links[0], 0)}–{fx(links[-1], 0)}"}
+    rows = read_csv(ROOT / "benchmarks" / "homotopy_atlas2000ind" / "solutions.csv")
+    groups: dict[str, list[str]] = {}
+    for r in rows:
+        groups.setdefault(r["defects"].replace("+", " + "), []).append(f"#{r['id']}")
+    paper = next(r for r in rows if r["baseline"] == "true")
+    low = sum(float(r["min_transmission_deg"]) < 2.0 for r in rows)
+    shared = read_csv(ROOT / "benchmarks" / "homotopy_atlas2000" / "solutions.csv")
+    out |= {"ind.groups": "; ".join(f"{k}: {', '.join(v)}" for k, v in groups.items()),
+            "ind.counts": ", ".join(f"{len(v)} {k}" for k, v in groups.items()),
+            "ind.paper": f"#{paper['id']}, {paper['starts_found']} starts, "
+                         f"μ_min {fx(float(paper['min_transmission_deg']), 1)}°",
+            "ind.low_mu": str(low),
+            "shared.paper_hits": next(r["starts_found"] for r in shared if r["baseline"] == "true")}
+    return out
+
+
+# --- running ------------------------------------------------------------------------------------------
+def collect(names: list[str], ctx: Context, log=print) -> dict[str, str]:
+    """Run the named generators; every key is prefixed by its generator's name."""
+    values: dict[str, str] = {}
+    for n in names:
+        t = time.perf_counter()
+        for k, v in GENERATORS[n].fn(ctx).items():
+            values[f"{n}.{k}"] = v
+        log(f"  {n:<14} {GENERATORS[n].tier:<9} {time.perf_counter() - t:6.1f} s")
+    return values
+
+
+def selection(only: list[str] | None, tier: str | None) -> list[str]:
+    names = list(GENERATORS) if not only else only
+    bad = [n for n in names if n not in GENERATORS]
+    if bad:
+        raise SystemExit(f"benchmarks.docs: unknown generator(s) {', '.join(bad)}; "
+                         f"known: {', '.join(GENERATORS)}")
+    return [n for n in names if tier is None or GENERATORS[n].tier == tier]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.docs", description=__doc__.split("\n")[0])
+    ap.add_argument("--check", action="store_true", help="compare, write nothing; exit 1 on a stale number")
+    ap.add_argument("--only", nargs="+", metavar="NAME", help=f"generators: {', '.join(GENERATORS)}")
+    ap.add_argument("--tier", choices=TIERS)
+    a = ap.parse_args(argv)
+    names = selection(a.only, a.tier)
+    texts = {p: p.read_text() for p in doc_files()}
+    with tempfile.TemporaryDirectory(prefix="natsynth-docs-") as tmp:
+        ctx = Context(Path(tmp))
+        values = collect(names, ctx)
+        problems = orphans({str(p): t for p, t in texts.items()}, values, names)
+        for p, t in texts.items():
+            rel = p.relative_to(ROOT)
+            problems += stale(t, values, f"{rel}: ") if a.check else []
+            if not a.check and rewrite(t, values) != t:
+                p.write_text(rewrite(t, values))
+                print(f"  wrote {rel}")
+        for made, dest in ctx.images if not a.check else []:
+            shutil.copyfile(made, dest)
+            print(f"  wrote {dest.relative_to(ROOT)}")
+    for line in problems:
+        print(line)
+    if a.check:
+        print(f"benchmarks.docs --check: {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
