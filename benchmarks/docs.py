@@ -483,9 +483,11 @@ def proof(d: Path) -> dict[str, str]:
 @generator("proofs", "slow")
 def gen_proofs(ctx: Context) -> dict[str, str]:
     """README's "Proof in MuJoCo" table and the RSSR / quick-return sentences: ``natsynth run`` of
-    wiper stage 1, Example 1, the RSSR and the quick-return."""
+    both wiper stages, Example 1, the RSSR and the quick-return (wiper stage 2's swing: rocker C,
+    its last rocker)."""
     out = {}
     for key, spec, rc, cells in (("wiper1", "wiper_linkage1.toml", 0, ("angle", "loop", "targets", "swing")),
+                                 ("wiper2", "wiper_linkage2.toml", 0, ("angle", "loop", "targets", "swing")),
                                  ("fourbar", "fourbar_path.toml", 1, ("paths", "loop")),
                                  ("rssr", "rssr_function.toml", 0, ("paths", "loop", "targets")),
                                  ("quick", "quick_return.toml", 0, ("paths", "angle", "loop", "targets", "swing"))):
