@@ -91,7 +91,9 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
 
 def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
             mirror: bool = False, rack_mm: tuple[float, float] | None = None,
-            roll_deg: tuple[float, float] | None = None) -> int:
+            roll_deg: tuple[float, float] | None = None, jitter=None) -> int:
+    """``jitter`` (a natsynth.jitter.Jitter, development hook): the hardpoints — this command's
+    design — jittered before the model is built, so both sweeps and the export see them."""
     import numpy as np
 
     from natsynth.mjcf_export import ExportError, export_mjcf
@@ -115,6 +117,10 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
         raise CLIError(str(e)) from None
     if mirror:
         h = h.mirrored()
+    if jitter is not None:
+        from .jitter import jitter_hardpoints
+
+        h = jitter_hardpoints(h, jitter)
     model = build_model(h)
     check_assembles(h, model)
     travel = np.linspace(lo, hi, steps) * 1e-3
@@ -127,6 +133,8 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     design = {k: v.value for k, v in model.design.items()}
     report = {"file": path, "architecture": h.architecture, "side": h.side, "steps": steps,
               "travel_mm": [lo, hi], "tolerance": tol}
+    if jitter is not None:  # a jittered analysis says so
+        report["jitter"] = jitter.record()
     code = 0
     with OutputSet(out, info={"hardpoints": path}) as s:
         (s.path / "curves_solver.csv").write_text(_csv(sol))
@@ -215,8 +223,11 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
 
 
 def cmd_analyze(args) -> int:
+    from .jitter import parse
+
     return analyze(args.hardpoints, (args.travel[0], args.travel[1]), args.steps, args.out, args.tol,
-                   args.mirror, tuple(args.rack) if args.rack else None, tuple(args.roll) if args.roll else None)
+                   args.mirror, tuple(args.rack) if args.rack else None, tuple(args.roll) if args.roll else None,
+                   jitter=parse(args.jitter))
 
 
 def cmd_tune(args) -> int:
@@ -231,10 +242,15 @@ def cmd_tune(args) -> int:
     from natsynth.synth.metrics import solver_curves
 
     out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
+    from .jitter import jitter_hardpoints, parse
+
+    jit = parse(args.jitter)
     try:
         task = load_task(args.task)
     except SpecError as e:
         raise CLIError(str(e)) from None
+    if jit is not None:  # the starts: the baseline hardpoints every move is measured from
+        task.base = jitter_hardpoints(task.base, jit)
     method = args.method
     if method == "auto":  # the motion strategy where the task allows it (one line says why not)
         why = motion_refusal(task)
@@ -260,7 +276,8 @@ def cmd_tune(args) -> int:
     moves = ", ".join(f"{k} {v:+.3f} mm" + (" (at its bound)" if k in at_bound else "")
                       for k, v in res["moves_mm"].items())
     atomic_write_text(hp, to_toml(h, f"synthesised from {args.task}: {moves}"))
-    code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"))
+    # with --jitter the solved hardpoints are jittered too, inside analyze (the same generator)
+    code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"), jitter=jit)
     import csv
 
     mj_file = out / "analysis" / "curves_mujoco.csv"
@@ -284,6 +301,8 @@ def cmd_tune(args) -> int:
     rep = {"method": method, "moves_mm": res["moves_mm"], "at_bound": sorted(at_bound), **count,
            "status": res["status"], "pin_residual_mm": res.get("pin_residual_mm"), "measured_on": who,
            "targets": checks, "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok}
+    if jit is not None:
+        rep["jitter"] = jit.record()
     atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")
     print(f"method {method}: {res['status']}")
     print(f"moves: {moves}")
@@ -306,6 +325,8 @@ def cmd_tune(args) -> int:
 
 
 def register(sub) -> None:
+    from .jitter import add_jitter_option
+
     a = sub.add_parser("analyze", help="suspension hardpoints: every kinematic metric vs travel, solver and MuJoCo")
     a.add_argument("hardpoints")
     a.add_argument("--travel", nargs=2, type=float, required=True, metavar=("LO", "HI"), help="wheel travel, mm")
@@ -317,6 +338,7 @@ def register(sub) -> None:
     a.add_argument("--out", required=True)
     a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
     a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")
+    add_jitter_option(a)
     a.set_defaults(func=cmd_analyze)
     t = sub.add_parser("tune", help="suspension hardpoint synthesis for metric targets, verified in MuJoCo")
     t.add_argument("task")
@@ -326,4 +348,5 @@ def register(sub) -> None:
                    help="motion: the motion strategy (synth.solve, poses on each design's own motion, implicit "
                         "derivatives); trf: scipy least squares over continuous sweeps (finite differences); "
                         "auto: motion where the task allows it")
+    add_jitter_option(t)
     t.set_defaults(func=cmd_tune)

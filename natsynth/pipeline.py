@@ -25,13 +25,17 @@ from . import perturb as what_if
 from .checks import CHECKS
 from .checks.circuit import prepare as solver_branches
 from .context import RunContext
+from .jitter import Jitter, add_jitter_option, jitter_design, jitter_poses, jitter_starts
+from .jitter import parse as parse_jitter
 from .sweeps import mujoco_sweep, reference_pp, size_of, solver_sweep, sweep_values, with_precision_points
 
 __all__ = ["register", "run", "with_precision_points"]
 
 
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
-        perturb: dict[str, float] | None = None) -> int:
+        perturb: dict[str, float] | None = None, jitter: Jitter | None = None) -> int:
+    """The ``natsynth run`` job. ``jitter`` (natsynth.jitter, a development hook): every start and
+    the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits."""
     from natsynth.synth.io import check_output_path
 
     from .outputset import OutputSet
@@ -44,6 +48,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     if unknown:  # before the synthesis, not after it
         raise CLIError(f"--perturb: unknown design variable(s) {', '.join(unknown)}; known: {', '.join(model.design)}")
     original = model.copy()  # the baseline design and its poses, before any solver touched them
+    if jitter is not None:
+        model = jitter_starts(model, jitter)
     result = synthesize(model, method=method)
     print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
     motion = None
@@ -52,6 +58,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
     res_d = copy.deepcopy(result.to_dict())
     res_d["spec"] = str(Path(spec).resolve())
+    if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
+        res_d["jitter"] = jitter.record()
     if not result.accepted:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
         # earlier good result.json stays beside this run's result.failed.json
@@ -64,13 +72,13 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     # everything is written into a staging folder that becomes the set --out shows in one swap at
     # the end (natsynth.outputset): a run that fails or is killed half-way changes nothing
     with OutputSet(outdir, info={"spec": res_d["spec"]}) as s:
-        code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb)
+        code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb, jitter)
         s.info["verdict"] = "PASS" if code == 0 else "FAIL"
     return code
 
 
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
-            perturb: dict[str, float] | None) -> int:
+            perturb: dict[str, float] | None, jitter: Jitter | None = None) -> int:
     """Export, sweep in MuJoCo and the solver, check, write the files into ``outdir``."""
     from natsynth.mjcf_export import export_mjcf
 
@@ -82,6 +90,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
                      vopt=validate_options(model), motion=motion)
     if perturb:
         ctx.pose = what_if.apply(model, result, ctx.drive, pose, perturb, ctx.report, outdir, spec)
+    if jitter is not None:
+        ctx.pose = _jitter_design(ctx, jitter, None if perturb else reference_pp(model))
     # with the drive held the analysis model must be rigid: a missing constraint would make every
     # sweep below wander in its free directions (bogus limits, a false circuit defect)
     mob = mobility(Analysis(model, result.design, ctx.pose, ctx.drive),
@@ -120,6 +130,25 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     return 0 if ctx.report.ok else 1
 
 
+def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, list[float]]:
+    """The solved design and precision poses jittered before export (natsynth.jitter): every sweep,
+    the export and every check see them; the reference pose (``ref``'s jittered one, or the
+    --perturb re-assembly when ``ref`` is None) is re-assembled on the jittered design."""
+    ctx.result.design.update(jitter_design(ctx.model, ctx.result.design, j))
+    ctx.result.coordinates = jitter_poses(ctx.model, ctx.result.coordinates, j)
+    if ref is not None:
+        ctx.pose = ctx.result.coordinates[ref]
+    ctx.report.notes.append(f"jitter: every start and the solved design x (1 + {j.relative:g} N(0,1)), seed {j.seed}")
+    an = Analysis(ctx.model, ctx.result.design, ctx.pose, ctx.drive)
+    # Newton may stop short of its 1e-12 tolerance: a design with redundant rows (a rigid coupler
+    # over-specified by its design variables) is no longer exactly consistent once jittered. The
+    # least-squares pose is kept and its residual noted; the checks downstream judge the design.
+    q, ok, resid = an._solve(ctx.drive.value(ctx.pose), an.q0)
+    if not ok:
+        ctx.report.notes.append(f"jitter: the jittered design assembles to |Φ| {resid:.2g} at the reference input")
+    return an.coordinates(q)
+
+
 def _plots(ctx: RunContext) -> None:
     """The figures (a name of its own: tests replace it to time a run without matplotlib)."""
     figures.draw(ctx)
@@ -143,7 +172,8 @@ def cmd_run(args) -> int:
             raise CLIError(f"--perturb {k}={v}: the change must be a finite number")
     if args.steps and not 2 <= args.steps <= MAX_STEPS:
         raise CLIError(f"--steps {args.steps}: expected a whole number from 2 to {MAX_STEPS} (0: the default)")
-    return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb)
+    return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb,
+               jitter=parse_jitter(args.jitter))
 
 
 def register(sub) -> None:
@@ -154,4 +184,6 @@ def register(sub) -> None:
     r.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
     r.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",
                    help="change design variables after synthesis (a what-if that the checks must catch)")
+    add_jitter_option(r)
     r.set_defaults(func=cmd_run)
+
