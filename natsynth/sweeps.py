@@ -72,6 +72,23 @@ def sweep_values(model: Model, drive: Drive, result, branches: dict | None,
     return with_precision_points(np.linspace(lo, hi, n), model, drive, result)
 
 
+#: how far (relative to the swept range) a precision point's drive value, or a target's travel, may lie
+#: outside the range and still be its end station. It was an absolute 1e-12 (1e-9 mm in the wheel
+#: check), so a suspension's +0.1 m precision point solved (or jittered, natsynth.jitter) to
+#: 0.1 + 1e-10, or an equilibrium 1e-9 m off zero, fell out of its sweep and failed as "not a station"
+#: / "outside the swept travel": a verdict on the last bits of a solved pose. 1e-6 is above what a
+#: solved design may leave (every hard row within 1e-8 x size, a few 1e-8 of a range for any bundled
+#: example) and below half the finest station spacing (100 000 steps: 1e-5 of the range), so it
+#: never makes one station of two.
+EDGE_REL = 1e-6
+
+
+def in_range(v: float, lo: float, hi: float) -> bool:
+    """``v`` within ``[lo, hi]`` up to EDGE_REL of the range (the sweeps' and the checks' one test)."""
+    edge = EDGE_REL * max(hi - lo, 1e-300)
+    return lo - edge <= v <= hi + edge
+
+
 def with_precision_points(values: np.ndarray, model: Model, drive: Drive, result) -> np.ndarray:
     """``values`` (ascending) with every precision point's own drive value inserted, so each
     precision point is a sweep station and can be compared exactly, for every drive kind. A crank
@@ -83,7 +100,7 @@ def with_precision_points(values: np.ndarray, model: Model, drive: Drive, result
         v = drive.value(result.coordinates[p])
         if drive.rotary:
             v = lo + (v - lo) % (2 * math.pi)
-        if lo - 1e-12 <= v <= hi + 1e-12:
+        if in_range(v, lo, hi):
             extra.append(min(max(v, lo), hi))
     out = np.unique(np.concatenate([values, extra]))
     # two stations closer than 1e-9 of the range would be one station twice: keep the inserted one
