@@ -21,6 +21,9 @@ from .model import Model, _has_at
 from .solvers.common import lu_solve
 
 DRIVE = "__drive__"
+#: the synthesis' acceptance (every hard row within 1e-8 x size^k, synth.solve): redundant rows of a
+#: design that disagree by less than this are a least-squares assembly, not a failure to assemble
+ASSEMBLY_SLACK = 1e-8
 #: sweeps of at least this many values solve anchors sequentially and correct every value
 #: between them at once (:meth:`Analysis._sweep_batched`); shorter ones stay sequential
 BATCH_MIN = 16
@@ -143,6 +146,36 @@ class Analysis:
         self._slot = self.problem.layout.design_index[DRIVE] - self.problem.nx
         self.q0 = self.problem.x0.copy()
         self.scale = max(float(np.abs(self.problem.z(self.q0)).max()), 1e-12)
+        self.tol = self._least_squares_tol(tol)
+
+    def _least_squares_tol(self, tol: float) -> float:
+        """``tol``, or the floor a design with redundant rows sets itself. Redundant rows that
+        disagree slightly (a design solved to the synthesis' acceptance, every hard row within
+        ASSEMBLY_SLACK x size^k, or rounded, or jittered: natsynth.jitter) have no exact assembly,
+        only a least-squares one, max |Φ| = ε, at every configuration; a 1e-12 tolerance then
+        called a 1e-9-consistent four-bar "does not assemble" and flipped its verdict. Here ε is
+        found at the pose the analysis starts from and the tolerance becomes 10 ε (the residual of
+        a least-squares assembly varies along the motion); a design whose rows disagree by more
+        than the synthesis would accept keeps ``tol`` and fails to assemble, as before."""
+        p, q = self.problem, self.q0.copy()
+        tol_abs = tol * self.scale**2
+        r = p.residual(q)
+        if r.size <= p.nx or float(np.abs(r).max()) <= tol_abs:
+            return tol  # exactly consistent here, or no redundant rows (an exact assembly or none)
+        for _ in range(30):  # Gauss-Newton to the least-squares assembly (a stationary point)
+            dq = _newton_step(p.jacobian_dense(q), r, 1e-12)
+            if not np.all(np.isfinite(dq)):
+                return tol
+            q = q + dq
+            r = p.residual(q)
+            if float(np.abs(dq).max()) <= 1e-12 * self.scale:
+                break
+        else:
+            return tol
+        eps = float(np.abs(r).max())
+        if eps <= tol_abs or eps > ASSEMBLY_SLACK * self.scale**2:
+            return tol
+        return 10 * eps / self.scale**2
 
     # -- single configuration ----------------------------------------------------------------
     def set_drive(self, value: float) -> None:
