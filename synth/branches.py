@@ -105,6 +105,15 @@ class _Augmented:
         return yc, bool(np.abs(self.F(yc)).max() <= tol)
 
 
+def _tol(an: Analysis, y: np.ndarray) -> float:
+    """The corrector's max |Φ|: the analysis' own (``an.tol`` x its scale², what its sweeps and
+    _locate_all accept), never tighter than ``an.tol`` x |y|² as before. With only |y| (the
+    coordinates and L·θ, smaller than the design values that set ``an.scale``) a design whose
+    redundant rows agree to 4e-13 x scale² — accepted by the analysis — stopped the trace at its
+    first step ("singular circuit point") and failed fourbar_path_free_pivots under a 1e-9 jitter."""
+    return an.tol * max(1.0, an.scale, float(np.abs(y).max())) ** 2
+
+
 def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: float,
                   h: float | None = None, max_steps: int = 20000,
                   max_turns: float = 2.0) -> Circuit:
@@ -126,7 +135,7 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
     s = 0.0
     closed = False
     message = f"stopped after {max_steps} steps"
-    tol = an.tol * max(1.0, float(np.abs(y).max())) ** 2
+    tol = _tol(an, y)
     travel = 0.0
     for _ in range(max_steps):
         accepted = False
@@ -187,7 +196,7 @@ def _limit_value(an: Analysis, circ: Circuit, k: int) -> tuple[float, float]:
     t0 = circ._tangents[k - 1]
     span = float(np.linalg.norm(np.concatenate([circ.q[k], [circ.drive[k] * L]]) - y0)) * 1.2
     sign = math.copysign(1.0, t0[-1])  # maximise θ if it was increasing
-    tol = an.tol * max(1.0, float(np.abs(y0).max())) ** 2
+    tol = _tol(an, y0)
 
     def theta(sig: float) -> float:
         y, _ = aug.correct(y0 + sig * t0, t0, tol)

@@ -160,8 +160,11 @@ class Analysis:
         p, q = self.problem, self.q0.copy()
         tol_abs = tol * self.scale**2
         r = p.residual(q)
-        if r.size <= p.nx or float(np.abs(r).max()) <= tol_abs:
-            return tol  # exactly consistent here, or no redundant rows (an exact assembly or none)
+        # within a tenth of the tolerance: exactly consistent (round-off), nothing to look for; no
+        # redundant rows: an exact assembly or none. Between a tenth and 1: consistent here, but a
+        # least-squares residual varies along the motion and may exceed the tolerance elsewhere
+        if r.size <= p.nx or float(np.abs(r).max()) <= 0.1 * tol_abs:
+            return tol
         for _ in range(30):  # Gauss-Newton to the least-squares assembly (a stationary point)
             dq = _newton_step(p.jacobian_dense(q), r, 1e-12)
             if not np.all(np.isfinite(dq)):
@@ -173,9 +176,9 @@ class Analysis:
         else:
             return tol
         eps = float(np.abs(r).max())
-        if eps <= tol_abs or eps > ASSEMBLY_SLACK * self.scale**2:
+        if eps <= 0.1 * tol_abs or eps > ASSEMBLY_SLACK * self.scale**2:
             return tol
-        return 10 * eps / self.scale**2
+        return max(tol, 10 * eps / self.scale**2)
 
     # -- single configuration ----------------------------------------------------------------
     def set_drive(self, value: float) -> None:
