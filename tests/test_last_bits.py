@@ -68,3 +68,16 @@ def test_a_sweep_end_is_an_end_up_to_edge_rel_of_the_range():
     # never one station of two: below half the finest spacing (100 000 steps)
     assert EDGE_REL < 0.5 / 100_000
     assert math.isclose(EDGE_REL, 1e-6)
+
+
+@pytest.mark.parametrize("spec, jitter", [("fourbar_guidance.toml", "1e-9:1"),        # does not assemble
+                                          ("fourbar_path_free_pivots.toml", "1e-9:1"),  # does not assemble
+                                          ("fourbar_path_free_pivots.toml", "1e-9:6"),  # circuit trace tol
+                                          ("five_link_curve.toml", "1e-9:1")])          # outside the travel
+def test_the_jittered_runs_that_flipped_pass(tmp_path, spec, jitter):
+    # the runs of tests/test_perturbed_verdicts.py that found the three causes above, each ~1 s
+    from verdict_harness import run_example
+
+    ex = {"command": "run", "file": f"examples/{spec}", "args": ["--steps", "41"]}
+    out = run_example(ex, tmp_path / "out", jitter=jitter)
+    assert out.code == 0 and "RESULT: PASS" in out.stdout, out.stdout[-2000:]
