@@ -70,10 +70,14 @@ def test_a_sweep_end_is_an_end_up_to_edge_rel_of_the_range():
     assert math.isclose(EDGE_REL, 1e-6)
 
 
-@pytest.mark.parametrize("spec, jitter", [("fourbar_guidance.toml", "1e-9:1"),        # does not assemble
-                                          ("fourbar_path_free_pivots.toml", "1e-9:1"),  # does not assemble
-                                          ("fourbar_path_free_pivots.toml", "1e-9:6"),  # circuit trace tol
-                                          ("five_link_curve.toml", "1e-9:1")])          # outside the travel
+_SLOW = pytest.mark.slow  # the fast suite keeps the one fix without a unit test above (README: < 150 s)
+
+
+@pytest.mark.parametrize("spec, jitter", [
+    pytest.param("fourbar_guidance.toml", "1e-9:1", marks=_SLOW),          # does not assemble
+    pytest.param("fourbar_path_free_pivots.toml", "1e-9:1", marks=_SLOW),  # does not assemble
+    ("fourbar_path_free_pivots.toml", "1e-9:6"),                           # circuit trace tolerance
+    pytest.param("five_link_curve.toml", "1e-9:1", marks=_SLOW)])          # outside the swept travel
 def test_the_jittered_runs_that_flipped_pass(tmp_path, spec, jitter):
     # the runs of tests/test_perturbed_verdicts.py that found the three causes above, each ~1 s
     from verdict_harness import run_example
