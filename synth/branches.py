@@ -4,210 +4,32 @@ A design can pass through every precision point and still be useless: the points
 different *circuits* (the linkage would have to be taken apart), or on different *branches* with
 respect to the driven input (the input must pass a limit position and reverse between them).
 
-We trace the whole circuit through the first precision point by pseudo-arclength continuation of
-Φ(q, θ) = 0 in the joint space (q, θ): unlike a sweep in θ it passes limit positions, where
-dθ/ds changes sign. A *branch* is an arc of the circuit between two limit positions (θ monotonic
-on it). Every precision point is then looked up on the traced circuit.
+The circuit through the reference precision point is traced whole (:mod:`.circuits`: limit
+positions bracketed and refined, never stepped over). A *branch* is an arc of it between two
+limit positions (θ monotonic on it). Every precision point is placed on a traced circuit by
+*membership*: its configuration must be the circuit point the pseudo-arclength corrector finds
+from the nearest traced sample, on the hyperplane through the point — never a fresh Newton solve
+at its drive value, which may converge onto another circuit. A point on no traced circuit starts
+a trace of its own, so every circuit holding a precision point is traced; for a four-bar their
+number is checked against the Grashof type (two circuits iff s + l < p + q).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from .circuits import Circuit, _Augmented, limit_value, trace_circuit
 from .kinematics import Analysis, Drive
+from .linkage import grashof
 from .model import Model
 
+__all__ = ["Circuit", "branch_report", "trace_circuit"]
 
-@dataclass
-class Circuit:
-    """Samples of one circuit: ``y[k] = (q, θ)``, arclength ``s``, limit positions."""
-
-    q: np.ndarray          # (K, nq)
-    drive: np.ndarray      # (K,)
-    s: np.ndarray          # (K,)
-    closed: bool
-    limits: list[int] = field(default_factory=list)  # sample indices where dθ/ds changes sign
-    message: str = ""
-    perimeter: float = 0.0  # arclength of the whole closed circuit (0 when open)
-    limit_s: list[float] = field(default_factory=list)  # arclength of each limit position
-
-    def _limit_s(self) -> list[float]:
-        # refined arclengths when known, else the sample where the sign change was seen
-        return self.limit_s if len(self.limit_s) == len(self.limits) else [float(self.s[k]) for k in self.limits]
-
-    def branch_at(self, s: float) -> int:
-        """Branch of the circuit point at arclength ``s`` (0 = the branch through the trace start).
-
-        The n limit positions cut a closed circuit into n arcs: the arc after the last limit is
-        the one the trace started on, so it is branch 0 again (an open trace has n + 1 arcs).
-        """
-        ls = self._limit_s()
-        if self.closed:
-            s = s % self.perimeter if self.perimeter > 0 else s
-        b = int(sum(1 for v in ls if v < s))
-        return b % len(ls) if self.closed and ls else b
-
-    def branch_of(self, k: int) -> int:
-        """Branch of sample ``k`` (see :meth:`branch_at`)."""
-        return self.branch_at(float(self.s[k]))
-
-    def unwrapped(self, s: float) -> float:
-        """Arclength made monotonic along branch 0 of a closed circuit with limits: the part of
-        branch 0 after the last limit is counted back from the start (negative)."""
-        ls = self._limit_s()
-        if self.closed and self.perimeter > 0:
-            s = s % self.perimeter
-            if ls and s > ls[-1]:
-                return s - self.perimeter
-        return s
-
-
-class _Augmented:
-    """Φ(q, θ) = 0 in y = (q, L·θ): residual, Jacobian, tangent and pseudo-arclength corrector."""
-
-    def __init__(self, an: Analysis, L: float) -> None:
-        self.an, self.L = an, L
-
-    def F(self, y: np.ndarray) -> np.ndarray:
-        self.an.set_drive(y[-1] / self.L)
-        return self.an.problem.residual(y[:-1])
-
-    def J(self, y: np.ndarray) -> np.ndarray:
-        an, L = self.an, self.L
-        an.set_drive(y[-1] / L)
-        Jq = an.problem.jacobian_dense(y[:-1])   # no scipy.sparse matrix (nor its import)
-        ht = 1e-7 * max(1.0, abs(y[-1]))
-        an.set_drive((y[-1] + ht) / L)
-        rp = an.problem.residual(y[:-1])
-        an.set_drive((y[-1] - ht) / L)
-        rm = an.problem.residual(y[:-1])
-        an.set_drive(y[-1] / L)
-        return np.hstack([Jq, ((rp - rm) / (2 * ht))[:, None]])
-
-    def tangent(self, y: np.ndarray, prev: np.ndarray | None = None) -> np.ndarray:
-        t = np.linalg.svd(self.J(y))[2][-1]
-        return -t if prev is not None and t @ prev < 0 else t
-
-    def correct(self, yp: np.ndarray, t: np.ndarray, tol: float) -> tuple[np.ndarray, bool]:
-        """Newton on [Φ(y); t·(y − yp)] = 0: regular even at a limit position."""
-        yc = yp.copy()
-        for _ in range(12):
-            r = self.F(yc)
-            if np.abs(r).max() <= tol:
-                return yc, True
-            g = np.concatenate([r, [t @ (yc - yp)]])
-            Jb = np.vstack([self.J(yc), t[None, :]])
-            yc = yc + np.linalg.lstsq(Jb, -g, rcond=1e-12)[0]
-        return yc, bool(np.abs(self.F(yc)).max() <= tol)
-
-
-def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: float,
-                  h: float | None = None, max_steps: int = 20000,
-                  max_turns: float = 2.0) -> Circuit:
-    """Pseudo-arclength continuation of Φ(q, θ) = 0 from a solution (q0, θ0).
-
-    The drive is scaled by ``length_scale`` (m per rad for a crank) so that arclength weighs it
-    like the coordinates. Stops when the trace closes on itself (a full circuit), or after
-    ``max_turns`` × 2π of drive travel / ``max_steps`` samples.
-    """
-    L = length_scale
-    h = h or 0.01 * L
-    aug = _Augmented(an, L)
-    y = np.concatenate([q0, [theta0 * L]])
-    t = aug.tangent(y)
-    if t[-1] < 0:  # start in the direction of increasing input
-        t = -t
-    ys, ss, ts = [y.copy()], [0.0], [t.copy()]
-    limits: list[int] = []
-    s = 0.0
-    closed = False
-    message = f"stopped after {max_steps} steps"
-    tol = an.tol * max(1.0, float(np.abs(y).max())) ** 2
-    travel = 0.0
-    for _ in range(max_steps):
-        accepted = False
-        while h > 1e-9 * L:
-            yp = y + h * t
-            yc, ok = aug.correct(yp, t, tol)
-            if ok and np.linalg.norm(yc - yp) < 0.2 * h:
-                accepted = True
-                break
-            h /= 2
-        if not accepted:
-            message = f"continuation failed at drive {y[-1] / L:.9g} (singular circuit point)"
-            break
-        t_new = aug.tangent(yc, t)
-        if np.sign(t_new[-1]) != np.sign(t[-1]) and abs(t[-1]) > 0:
-            limits.append(len(ys))  # the limit lies between the previous sample and this one
-        travel += abs(yc[-1] - y[-1]) / L
-        s += np.linalg.norm(yc - y)
-        y, t = yc, t_new
-        ys.append(y.copy())
-        ss.append(s)
-        ts.append(t.copy())
-        h = min(h * 1.5, 0.02 * L)
-        # closed: back at the start (drive modulo 2π for a crank), after leaving it
-        d0 = ys[0]
-        dq = np.linalg.norm(y[:-1] - d0[:-1])
-        dth = (y[-1] - d0[-1]) / L
-        dth = (dth + math.pi) % (2 * math.pi) - math.pi if an.drive.rotary else dth
-        if s > 4 * h and dq + abs(dth) * L < 1.5 * h and len(ys) > 10:
-            closed = True
-            message = "circuit closed"
-            break
-        if travel > max_turns * 2 * math.pi and an.drive.rotary:
-            message = "drive travel limit reached without closing"
-            break
-    Y = np.array(ys)
-    perimeter = 0.0
-    if closed:  # the last sample is within 1.5 h of the start: close the gap (drive modulo 2π)
-        gap = Y[0] - Y[-1]
-        if an.drive.rotary:
-            gap[-1] = math.remainder(gap[-1] / L, 2 * math.pi) * L
-        perimeter = float(s) + float(np.linalg.norm(gap))
-    circ = Circuit(Y[:, :-1], Y[:, -1] / L, np.array(ss), closed, limits, message, perimeter)
-    circ._tangents = np.array(ts)  # for limit refinement
-    circ._scale = L
-    return circ
-
-
-def _limit_value(an: Analysis, circ: Circuit, k: int) -> tuple[float, float]:
-    """Drive value and arclength of the limit position between samples k−1 and k (drive to ~1e-12).
-
-    θ is extremal there along the circuit; the pseudo-arclength corrector stays regular through
-    a limit, so a golden-section search on the arclength offset from sample k−1 finds it.
-    """
-    L = circ._scale
-    aug = _Augmented(an, L)
-    y0 = np.concatenate([circ.q[k - 1], [circ.drive[k - 1] * L]])
-    t0 = circ._tangents[k - 1]
-    span = float(np.linalg.norm(np.concatenate([circ.q[k], [circ.drive[k] * L]]) - y0)) * 1.2
-    sign = math.copysign(1.0, t0[-1])  # maximise θ if it was increasing
-    tol = an.tol * max(1.0, float(np.abs(y0).max())) ** 2
-
-    def theta(sig: float) -> float:
-        y, _ = aug.correct(y0 + sig * t0, t0, tol)
-        return float(y[-1] / L)
-
-    g = (math.sqrt(5) - 1) / 2
-    a, c = 0.0, span
-    x1, x2 = c - g * (c - a), a + g * (c - a)
-    f1, f2 = -sign * theta(x1), -sign * theta(x2)
-    while c - a > 1e-9 * max(span, 1e-12):
-        if f1 < f2:
-            c, x2, f2 = x2, x1, f1
-            x1 = c - g * (c - a)
-            f1 = -sign * theta(x1)
-        else:
-            a, x1, f1 = x1, x2, f2
-            x2 = a + g * (c - a)
-            f2 = -sign * theta(x2)
-    sig = 0.5 * (a + c)
-    return theta(sig), float(circ.s[k - 1]) + sig
+#: a precision point off the traced circuits starts its own trace; at most this many extra
+MAX_EXTRA_TRACES = 4
 
 
 def branch_report(model: Model, design: dict[str, float],
@@ -226,19 +48,17 @@ def branch_report(model: Model, design: dict[str, float],
     an = Analysis(model, design, coordinates[ref], drive)
     size = max(float(np.ptp(np.array([c for c in coordinates[ref].values()]), axis=0).max()), 1e-12)
     L = size if drive.rotary else 1.0
-    q0 = an.q0.copy()
-    th0 = drive.value(coordinates[ref])
-    q0, ok = an.solve(th0, q0)
-    circ = trace_circuit(an, q0, th0, L)
-    limits = []
-    s_lim = []
-    for k in circ.limits:
-        v, sl = _limit_value(an, circ, k)
-        s_lim.append(sl)
-        limits.append({"sample": k, "s": sl, "drive": v,
-                       "drive_deg": math.degrees(v) if drive.rotary else None})
-    circ.limit_s = s_lim
-    points = _locate_all(an, circ, pps, coordinates, size, L, tol)
+    Qt, th = _targets(an, pps, coordinates)
+    i_ref = pps.index(ref)
+    q0, _ = an.solve(float(th[i_ref]), Qt[i_ref].copy())
+    circ = trace_circuit(an, q0, float(th[i_ref]), L)
+    limits = _limits(an, circ)
+    points = _place(an, circ, pps, Qt, th, size, L, tol)
+    for p in points:
+        p["circuit"] = 0 if p["reached"] else None
+    extra = _other_circuits(an, pps, Qt, th, size, L, tol, points)
+    found = 1 + sum(1 for c in extra if c["precision_points"])
+    expected = _grashof_circuits(model, coordinates[ref])
     reached = [p for p in points if p["reached"]]
     canon: dict[int, int] = {}
     for p in reached:
@@ -261,6 +81,10 @@ def branch_report(model: Model, design: dict[str, float],
         "full_rotation": bool(drive.rotary and not circ.limits and circ.closed),
         "limit_positions": limits,
         "precision_points": points,
+        "other_circuits": extra,
+        # circuits holding precision points, and what the Grashof type allows (four-bars only)
+        "circuits_found": found, "circuits_grashof": expected,
+        "circuit_count_ok": expected is None or found <= expected,
         "sequence": seq,
         "between": between,
         "in_order": bool(in_order),
@@ -269,6 +93,69 @@ def branch_report(model: Model, design: dict[str, float],
         "ok": not defect,
         "_circuit": circ,
     }
+
+
+def _limits(an: Analysis, circ: Circuit) -> list[dict[str, Any]]:
+    """Every bracketed limit position refined (drive and arclength); the circuit keeps their s."""
+    out = []
+    for k in circ.limits:
+        v, sl = limit_value(an, circ, k)
+        out.append({"sample": k, "s": sl, "drive": v, "drive_deg": math.degrees(v) if an.drive.rotary else None})
+    circ.limit_s = [lm["s"] for lm in out]
+    return out
+
+
+def _other_circuits(an, pps, Qt, th, size, L, tol, points) -> list[dict[str, Any]]:
+    """Trace the circuit of each precision point not on a traced one yet (its own configuration
+    is a start); place the rest on it. Rows of ``points`` get their circuit's index."""
+    out: list[dict[str, Any]] = []
+    while len(out) < MAX_EXTRA_TRACES:
+        todo = [i for i, p in enumerate(points) if p["circuit"] is None and not p.get("unassembled")]
+        if not todo:
+            break
+        i = todo[0]
+        q, ok = an.solve(float(th[i]), Qt[i].copy())
+        if not ok or np.linalg.norm(q - Qt[i]) > tol * size:
+            points[i]["unassembled"] = True  # not an assembly of this design: on no circuit
+            continue
+        c = trace_circuit(an, q, float(th[i]), L)
+        lims = _limits(an, c)
+        sub = [pps[j] for j in todo]
+        rows = _place(an, c, sub, Qt[todo], th[todo], size, L, tol)
+        names = []
+        for j, r in zip(todo, rows):
+            if r["reached"] or j == i:  # the start is on its own circuit by construction
+                points[j]["circuit"] = len(out) + 1
+                names.append(pps[j])
+        out.append({"closed": c.closed, "trace": c.message, "samples": len(c.drive),
+                    "limit_positions_deg": [lm["drive_deg"] for lm in lims], "precision_points": names})
+    return out
+
+
+def _grashof_circuits(model: Model, pose: dict[str, list[float]]) -> int | None:
+    """Circuits of a planar four-bar from its Grashof type (2 iff s + l < p + q); None when the
+    bodies are not a four-bar, or it is a change-point one (the count is not decisive there)."""
+    if model.dim != 2:
+        return None
+    ents = model.entities
+    ground = []
+    for b in model.meta.get("body", []):
+        pts = [p for p in b.get("points", []) if p in ents and not ents[p].vector]
+        fx = [p for p in pts if ents[p].kind == "fixed"]
+        mv = [p for p in pts if ents[p].kind == "moving"]
+        if len(fx) == 1 and len(mv) == 1:
+            ground.append((fx[0], mv[0]))
+    if len(ground) != 2:
+        return None
+    (a, p1), (b, p2) = ground
+    if not any(p1 in bd.get("points", []) and p2 in bd.get("points", []) for bd in model.meta.get("body", [])):
+        return None
+    r = {n: np.asarray(pose[n], float) for n in (a, p1, p2, b)}
+    kind = grashof({"ground": float(np.linalg.norm(r[b] - r[a])), "input": float(np.linalg.norm(r[p1] - r[a])),
+                    "coupler": float(np.linalg.norm(r[p2] - r[p1])), "output": float(np.linalg.norm(r[p2] - r[b]))})
+    if kind == "change-point":
+        return None
+    return 1 if kind.startswith("non-Grashof") else 2
 
 
 def _residuals_at(an: Analysis, X: np.ndarray, drive: np.ndarray) -> np.ndarray:
@@ -285,17 +172,8 @@ def _residuals_at(an: Analysis, X: np.ndarray, drive: np.ndarray) -> np.ndarray:
     return out
 
 
-def _locate_all(an: Analysis, circ: Circuit, pps: list[str], coordinates: dict[str, dict[str, list[float]]],
-                size: float, L: float, tol: float) -> list[dict[str, Any]]:
-    """Every precision point on the traced circuit: reached?, arclength, branch (trace arc).
-
-    Each configuration is projected on the polyline of the trace (all at once), then Newton at
-    the point's own drive value from the projection, with the Jacobian of the segment's sample
-    (a chord method, vectorised over the points: thousands of precision points cost a few
-    batched residual evaluations, not a dense Newton each). A point is reached when that
-    converges onto its synthesised configuration. Points where it does not converge get the
-    full Newton from the nearest sample.
-    """
+def _targets(an: Analysis, pps: list[str], coordinates) -> tuple[np.ndarray, np.ndarray]:
+    """The precision points' configurations in the analysis's unknowns, and their drive values."""
     lay, nx = an.problem.layout, an.problem.nx
     Qt = np.empty((len(pps), nx))
     for i, pp in enumerate(pps):
@@ -303,73 +181,117 @@ def _locate_all(an: Analysis, circ: Circuit, pps: list[str], coordinates: dict[s
             ix = table[0]  # the analysis model has one configuration
             m = ix < nx
             Qt[i, ix[m]] = np.asarray(coordinates[pp][n])[m]
-    th = np.array([an.drive.value(coordinates[pp]) for pp in pps])
-    Qs, Ds, S = circ.q, circ.drive, circ.s
-    if circ.closed:  # the closing segment, last sample → start, is part of the circuit too
-        turn = 2 * math.pi * round((Ds[-1] - Ds[0]) / (2 * math.pi)) if an.drive.rotary else 0.0
-        Qs, Ds, S = np.vstack([Qs, Qs[:1]]), np.append(Ds, Ds[0] + turn), np.append(S, circ.perimeter)
-    if len(Qs) < 2:  # a trace that did not move: segments of zero length at its one sample
-        Qs, Ds, S = np.vstack([Qs, Qs]), np.append(Ds, Ds), np.append(S, S)
+    return Qt, np.array([an.drive.value(coordinates[pp]) for pp in pps])
+
+
+def _nearest_segments(Qs: np.ndarray, Qt: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``n`` polyline segments nearest to each target configuration (in q) and the projection
+    parameter on each: (T, n) segment indices and (T, n) fractions in [0, 1]."""
     A, AB = Qs[:-1], Qs[1:] - Qs[:-1]
     ab2 = np.maximum((AB * AB).sum(1), 1e-300)
-    ks, fs = np.empty(len(pps), int), np.empty(len(pps))
-    for c0 in range(0, len(pps), 256):
+    n = min(n, len(A))
+    ks, fs = np.empty((len(Qt), n), int), np.empty((len(Qt), n))
+    for c0 in range(0, len(Qt), 256):
         T = Qt[c0:c0 + 256]
         f = np.clip(np.einsum("nkd,kd->nk", T[:, None, :] - A[None], AB) / ab2, 0.0, 1.0)
         d = np.linalg.norm(A[None] + f[..., None] * AB[None] - T[:, None, :], axis=2)
-        k = np.argmin(d, axis=1)
-        ks[c0:c0 + 256], fs[c0:c0 + 256] = k, f[np.arange(len(k)), k]
-    kk = np.minimum(ks, len(circ.q) - 1)  # a sample of the segment (tangent, fallback seed)
-    if an.drive.rotary:  # the trace's drive is continuous (may pass 2π): same turn as the segment
-        th = Ds[ks] + np.remainder(th - Ds[ks] + math.pi, 2 * math.pi) - math.pi
-    Q = A[ks] + fs[:, None] * AB[ks]
-    P = {}
-    for k in np.unique(ks):
-        an.set_drive(float(Ds[k]))
-        P[k] = np.linalg.pinv(an.problem.jacobian_dense(Qs[k]), rcond=1e-12)
-    Pk = np.stack([P[k] for k in ks])
-    tol_abs = an.tol * an.scale**2
-    conv = np.zeros(len(pps), bool)
+        k = np.argsort(d, axis=1)[:, :n]
+        ks[c0:c0 + 256], fs[c0:c0 + 256] = k, np.take_along_axis(f, k, axis=1)
+    return ks, fs
+
+
+def _member(an: Analysis, circ: Circuit, Y: np.ndarray, b: np.ndarray, y0: np.ndarray, yt: np.ndarray,
+            L: float) -> tuple[np.ndarray, np.ndarray]:
+    """The traced circuit's point on the hyperplane through each target ``yt`` normal to the
+    tangent of its base sample ``b``: chord Newton on [Φ(y); t_b·(y − yt)] = 0 from ``y0`` (on the
+    segment), with the bordered Jacobian of sample b — regular at a limit position, and it stays
+    on the traced circuit (a fixed-drive Newton may jump to another one). Vectorised over targets."""
+    aug = _Augmented(an, L)
+    T = circ._tangents[b]
+    P = {k: np.linalg.pinv(np.vstack([aug.J(Y[k]), circ._tangents[k][None, :]]), rcond=1e-12)
+         for k in np.unique(b)}
+    Pk = np.stack([P[k] for k in b])
+    y = y0.copy()
+    conv = np.zeros(len(y), bool)
+    live = np.ones(len(y), bool)  # a target whose iteration runs away (not near this segment) stops
     for _ in range(40):
-        r = _residuals_at(an, Q, th)
-        conv = np.abs(r).max(axis=1) <= tol_abs if r.size else np.ones(len(pps), bool)
-        if conv.all():
+        r = _residuals_at(an, y[:, :-1], y[:, -1] / L)
+        conv = live & (np.abs(r).max(axis=1) <= circ._tol)
+        g = np.hstack([r, np.einsum("nd,nd->n", T, y - yt)[:, None]])
+        dy = np.einsum("nij,nj->ni", Pk, g)
+        if (conv | ~live).all() and np.abs(g[live, -1]).max(initial=0.0) <= 1e-12 * L:
             break
-        live = ~conv
-        Q[live] -= np.einsum("nij,nj->ni", Pk[live], r[live])
-        Q[~np.isfinite(Q).all(axis=1)] = Qs[0]
-    for i in np.flatnonzero(~conv):  # the sure way for the few the chord method did not settle
-        Q[i], conv[i] = an.solve(float(th[i]), circ.q[kk[i]])
-    err = np.where(conv, np.linalg.norm(Q - Qt, axis=1) / size, math.inf)
-    s_all = S[ks] + fs * (S[ks + 1] - S[ks])
+        live &= np.linalg.norm(dy, axis=1) <= L
+        y[live] -= dy[live]
+    return y, conv & live
+
+
+def _place(an: Analysis, circ: Circuit, pps: list[str], Qt: np.ndarray, th: np.ndarray,
+           size: float, L: float, tol: float) -> list[dict[str, Any]]:
+    """Every precision point placed on the traced circuit by membership: reached?, arclength,
+    arc of the trace. The three nearest segments are candidates (a circuit may pass near itself)."""
+    Y = np.hstack([circ.q, circ.drive[:, None] * L])
+    if len(Y) < 2:  # a trace that did not move: segments of zero length at its one sample
+        Y = np.vstack([Y, Y])
+    S = np.append(circ.s, circ.s[-1]) if len(circ.s) < len(Y) else circ.s
+    K = len(circ.q)
+    ks, fs = _nearest_segments(Y[:, :-1], Qt, 3)
+    n = len(pps)
+    reached = np.zeros(n, bool)
+    base = np.minimum(ks[:, 0], K - 1)
+    ystar = np.hstack([Qt, th[:, None] * L])
+    err = np.full(n, math.inf)
+    for c in range(ks.shape[1]):
+        live = np.flatnonzero(~reached)
+        if not live.size:
+            break
+        k, f = ks[live, c], fs[live, c]
+        b = np.minimum(np.where(f < 0.5, k, k + 1), K - 1)
+        thu = th[live]
+        if an.drive.rotary:  # the trace's drive is continuous (may pass 2π): the sample's turn
+            thu = circ.drive[b] + np.remainder(thu - circ.drive[b] + math.pi, 2 * math.pi) - math.pi
+        yt = np.hstack([Qt[live], thu[:, None] * L])
+        y0 = Y[k] + f[:, None] * (Y[k + 1] - Y[k])
+        y, conv = _member(an, circ, Y, b, y0, yt, L)
+        e = np.where(conv, np.linalg.norm(y[:, :-1] - Qt[live], axis=1) / size, math.inf)
+        better = e < err[live]
+        err[live[better]] = e[better]
+        ok = conv & (e <= tol)
+        idx = live[ok]
+        reached[idx], base[idx], ystar[idx] = True, b[ok], y[ok]
+    return _rows(an, circ, pps, reached, base, ystar, err, S, L)
+
+
+def _rows(an, circ, pps, reached, base, ystar, err, S, L) -> list[dict[str, Any]]:
+    """Report rows: a reached point's arclength from its base sample along that sample's tangent;
+    next to a limit, the input's direction at the point itself says which side it is on."""
     ls = circ._limit_s()
     near_limit = set()
     for lk in circ.limits:  # the sample where θ was seen to turn, and its neighbours
-        near_limit.update(range(lk - 2, lk + 2))
+        near_limit.update(range(lk - 2, lk + 3))
     aug = _Augmented(an, L)
+    per = circ.perimeter if circ.closed and circ.perimeter > 0 else None
     rows = []
     for i, pp in enumerate(pps):
-        reached = bool(conv[i] and err[i] <= tol)
-        row: dict[str, Any] = {"precision_point": pp, "reached": reached, "sample": int(kk[i]),
-                               "s": float(s_all[i]), "arc": None, "branch": None, "drive": float(th[i]),
-                               "drive_deg": math.degrees(th[i]) if an.drive.rotary else None,
+        b = int(base[i])
+        th = float(ystar[i, -1] / L)
+        s = float(S[b] + circ._tangents[b] @ (ystar[i] - np.append(circ.q[b], circ.drive[b] * L)))
+        row: dict[str, Any] = {"precision_point": pp, "reached": bool(reached[i]), "sample": b,
+                               "s": s, "arc": None, "branch": None, "drive": th,
+                               "drive_deg": math.degrees(th) if an.drive.rotary else None,
                                "config_error_rel": float(err[i])}
         rows.append(row)
-        if not reached:
+        if not reached[i]:
             continue
-        s = float(s_all[i])
-        # next to a limit the projection can land across it: the direction of the input along
-        # the circuit at the point itself (θ rises on arcs 0, 2, … of the trace) says which side
-        if ls and int(ks[i]) in near_limit:
-            y = np.concatenate([Qt[i], [th[i] * L]])
-            t = aug.tangent(y, circ._tangents[kk[i]])
-            if abs(t[-1]) > 1e-6:
-                j = sum(1 for v in ls if v < (s % circ.perimeter if circ.closed and circ.perimeter > 0 else s))
-                if (t[-1] > 0) != (j % 2 == 0):
-                    li = int(np.argmin([abs(v - s) for v in ls]))
-                    s = ls[li] + 1e-9 * L if s < ls[li] else ls[li] - 1e-9 * L
-        if circ.closed and circ.perimeter > 0:
-            s %= circ.perimeter
+        if ls and b in near_limit:
+            t = aug.tangent(ystar[i], circ._tangents[b])
+            if abs(t[-1]) > 1e-9:
+                j = sum(1 for v in ls if v < (s % per if per else s))
+                if (t[-1] > 0) != (j % 2 == 0):  # θ rises on arcs 0, 2, … of the trace
+                    li = int(np.argmin([abs(v - (s % per if per else s)) for v in ls]))
+                    s = ls[li] + 1e-9 * L if (s % per if per else s) < ls[li] else ls[li] - 1e-9 * L
+        if per:
+            s %= per
         row["s"], row["arc"] = s, circ.branch_at(s)
     return rows
 
