@@ -40,7 +40,11 @@ class CircuitTrace:
     period: float = 0.0               # closed: fractional sample index at which the start recurs
 
 
-HOLD = "validate:hold:"  # prefix of the joint equalities we add to hold other joints
+HOLD = "validate:hold:"
+#: the drive step is cut down to this fraction of ``step`` before a failed step counts as a limit
+MIN_STEP_FRACTION = 1e-4
+#: extra settles a shortened step may take to close its loop (ill-conditioned next to a fold)
+SETTLE_MORE = 20  # prefix of the joint equalities we add to hold other joints
 
 
 def with_hold_equalities(path: str) -> mujoco.MjModel:
@@ -221,37 +225,69 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
         crossing[0] = len(samples_v) - 2 + f
         return True
 
+    h = step
     while travel < max_travel:
         v_prev, q_prev = qs.value, d.qpos.copy()
-        ok, viol = qs.go(v_prev + direction * step)
+        ok, viol = qs.go(v_prev + direction * h)
+        # closing in on a limit (the step already cut down): the soft loop closes slowly next to
+        # a fold, so give the settle more time before a step counts as failed
+        for _ in range(SETTLE_MORE if ok and h < step / 16 else 0):
+            if viol <= loop_tol:
+                break
+            qs.settle()
+            viol = qs.equality_violation()
         if ok and viol <= loop_tol:
             worst = max(worst, viol)
-            travel += step
+            travel += h
             record(branch)
+            h = min(2 * h, step)
             if closes():
                 closed, message = True, "circuit closed"
                 break
             continue
+        # a step the input cannot make brackets a limit only when a much shorter one fails too:
+        # next to a limit MuJoCo's settle may fail a full step the mechanism can make
+        qs.restore(q_prev)
+        if h > step * MIN_STEP_FRACTION:
+            h /= 4
+            continue
+        h = step
         # the input cannot advance: hold the joint that moved fastest relative to it instead
         qs.restore(q_prev)
         if len(samples_q) < 2 or not others:
             message = "limit position with no other joint to hold"
             break
-        dq = samples_q[-1] - samples_q[-2]
+        # the joint motion of the last full step (the shortened ones near the limit are tiny):
+        # the limit search and the passage below move in units of it
+        full = [i for i in range(len(samples_v) - 1, 0, -1)
+                if abs(samples_v[i] - samples_v[i - 1]) >= 0.5 * step and samples_b[i] == branch]
+        i1 = full[0] if full else len(samples_q) - 1
+        dq = samples_q[i1] - samples_q[i1 - 1]
         j = max(others, key=lambda jj: abs(dq[model.jnt_qposadr[jj]]))
         uj = qs.joint_value(j)
-        du = dq[model.jnt_qposadr[j]]
+        du_full = dq[model.jnt_qposadr[j]]
+        # the search for the limit spans a few of the *last* step's worth of u (the limit is
+        # within the failed shortened step); a full step's worth next to a fold is so much u
+        # that MuJoCo, settling there from q_prev, may snap across to another configuration
+        du = (samples_q[-1] - samples_q[-2])[model.jnt_qposadr[j]] or du_full
         if du == 0:
             message = "limit position: no joint moves relative to the input"
             break
 
         def neg_input(u: float, q_prev=q_prev, j=j, direction=direction) -> float:
             qs.restore(q_prev)
-            qs.hold(j, u)
-            return -direction * qs.value
+            _, v_ = qs.hold(j, u)
+            # an opened loop is no configuration: its drive reading is not a limit candidate
+            return -direction * qs.value if v_ <= 10 * loop_tol else math.inf
 
         # the input is extremal along u within a few of the last steps' worth of u
-        u_lim = _golden(neg_input, uj, uj + 4 * du, 1e-11 * max(1.0, abs(uj)))
+        # ... widened (up to a few full steps' worth) while the extremum sits at the far end
+        span = 4 * du
+        while True:
+            u_lim = _golden(neg_input, uj, uj + span, 1e-11 * max(1.0, abs(uj)))
+            if abs(uj + span - u_lim) > 0.02 * abs(span) or abs(span) >= 4 * abs(du_full):
+                break
+            span = math.copysign(min(4 * abs(span), 4 * abs(du_full)), du)
         qs.restore(q_prev)
         qs.hold(j, u_lim)
         v_lim = qs.value
@@ -265,9 +301,10 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
             message = f"stopped after {max_limits} limit positions without closing"
             break
         # step the held joint on until the input has come back by half a step, then re-engage
-        u = u_lim
+        u, inc = u_lim, du / 4
         for _ in range(200):
-            u += du / 4
+            u += inc
+            inc = math.copysign(min(abs(inc) * 1.5, abs(du_full) / 4), du)  # back to full-step pace
             qs.hold(j, u)
             if (qs.value - v_lim) * direction < -0.5 * step:
                 break
@@ -329,6 +366,10 @@ def locate_many(trace: CircuitTrace, site: str | list[str], targets: np.ndarray,
     ab2 = np.maximum((AB * AB).sum(1), 1e-300)
     labels = np.unique(seg_label)
     limit_samples = {int(lm["sample"]) for lm in trace.limits}
+    # next to a limit the drive is a bad parameter (the sites move as its square root, and a
+    # settle at a drive value may land on either branch): there the joint the trace held is used
+    held_at = {int(lm["sample"]): mujoco.mj_name2id(trace.model, mujoco.mjtObj.mjOBJ_JOINT, lm["held_joint"])
+               for lm in trace.limits if lm.get("held_joint")}
     warm: dict[int, tuple] = {}  # segment -> (last settled state, dx/dv) on it (neighbouring targets)
     out = []
     for c0 in range(0, len(targets), 256):  # blocks bound the (targets × segments) arrays
@@ -347,7 +388,9 @@ def locate_many(trace: CircuitTrace, site: str | list[str], targets: np.ndarray,
             for dc, k, fk in cands:
                 if best["reached"] or dc > 4 * cands[0][0] + float(np.sqrt(ab2[k])):
                     break
-                hit = _refine(qs, sid, trace, X, k, fk, t, limit_samples, warm, tol * size)
+                held = held_at.get(k + 1, held_at.get(k))
+                hit = (_refine_held(qs, sid, trace, k, t, held, limit_samples) if held is not None
+                       else _refine(qs, sid, trace, X, k, fk, t, limit_samples, warm, tol * size))
                 hit["distance_rel"] = hit["distance"] / size
                 hit["reached"] = bool(hit["distance_rel"] <= tol)
                 hit["branch"], hit["arc"] = int(trace.branch[k + 1]), int(arc[k + 1])
@@ -402,6 +445,26 @@ def _refine(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, X: np.ndarray
     return {"drive": float(v), "distance": float(np.linalg.norm(x - target)),
             "loop_violation": qs.equality_violation(), "sample": int(seed),
             "position": k + (v - v_a) / (v_b - v_a) if v_b != v_a else float(k)}
+
+
+def _refine_held(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, k: int, target: np.ndarray,
+                 j: int, limit_samples: set[int]) -> dict[str, Any]:
+    """Meet ``target`` on segment k → k+1 next to a limit by holding joint ``j`` (the one the trace
+    held to pass it; smooth through the limit) instead of the drive: golden section on its value."""
+    adr = trace.model.jnt_qposadr[j]
+    u_a, u_b = float(trace.qpos[k][adr]), float(trace.qpos[k + 1][adr])
+    seed = k if k + 1 in limit_samples else k + 1
+
+    def dist(u: float) -> float:
+        qs.restore(trace.qpos[seed])
+        qs.hold(j, u, violation=False)
+        return float(np.linalg.norm(qs.d.site_xpos[sid].ravel() - target))
+
+    lo, hi = min(u_a, u_b), max(u_a, u_b)
+    u = _golden(dist, lo, hi, 1e-13 * max(1.0, abs(hi)))
+    d = dist(u)
+    return {"drive": qs.value, "distance": d, "loop_violation": qs.equality_violation(), "sample": int(seed),
+            "position": k + (u - u_a) / (u_b - u_a) if u_b != u_a else float(k)}
 
 
 def _bracketed(qs: Quasistatic, sid: np.ndarray, q_seed: np.ndarray, target: np.ndarray, lo: float,
