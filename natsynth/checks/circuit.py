@@ -113,6 +113,10 @@ def check(ctx: RunContext) -> None:
     if sb["defects"]:
         report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
                    1.0, 0.0, detail=_defect_text(sb))
+    if not sb.get("circuit_count_ok", True):  # more circuits traced than the four-bar has: a trace fault
+        report.add("branches", "circuits holding precision points ≤ the Grashof type's count",
+                   float(sb["circuits_found"]), float(sb["circuits_grashof"]),
+                   detail="the solver's trace split one circuit: its circuit verdict is not to be trusted")
     report.data["precision_points_mujoco"] = rows
 
 
