@@ -6,7 +6,8 @@ them. Defects as the run reads them: a point not met → circuit, met points on 
 
 Design 16 (transmission angle 0.01 deg, a precision point 0.0003 deg from a limit) is beyond
 MuJoCo's soft equalities: next to its limits the loop does not close to the trace's 1e-8, so the
-trace cannot pass them. Its two pairs are strict xfails, so a fix shows up.
+trace cannot pass them. Its two pairs are strict xfails, so a fix shows up. The other 34 pairs'
+verdicts do not move under 1e-12 relative perturbations of the design (slow).
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ MOVING = ["1", "2", "3"]
 BEYOND_MUJOCO = {16}
 
 
-def _mujoco_defects(tmp_path: Path, k: int, drive: str) -> tuple[list[str], vc.CircuitTrace]:
-    design = DATA["designs"][k]
+def _mujoco_defects(tmp_path: Path, k: int, drive: str,
+                    design: dict | None = None) -> tuple[list[str], vc.CircuitTrace]:
+    design = design or DATA["designs"][k]
     coords = _coords(_configs(design))
     m = _model().with_design(design)
     m.meta["drive"] = {"kind": "crank", "pivot": DRIVES[drive][0], "point": DRIVES[drive][1]}
@@ -79,3 +81,14 @@ def test_96_9566_from_B2_limit_reached_where_the_loop_closes_slowly(tmp_path):
     for k, d in PAIRS], ids=IDS)
 def test_pair_mujoco(tmp_path, k, drive):
     assert _mujoco_defects(tmp_path, k, drive)[0] == _expected(k, drive)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k, drive", [p for p in PAIRS if p[0] not in BEYOND_MUJOCO],
+                         ids=[i for p, i in zip(PAIRS, IDS) if p[0] not in BEYOND_MUJOCO])
+def test_pair_mujoco_verdict_stable_under_1e12_perturbation(tmp_path, k, drive):
+    rng = np.random.default_rng(1000 + 2 * k + (drive == "B-2"))
+    base = _mujoco_defects(tmp_path, k, drive)[0]
+    for _ in range(2):
+        d = {n: v * (1 + 1e-12 * rng.choice([-1.0, 1.0])) for n, v in DATA["designs"][k].items()}
+        assert _mujoco_defects(tmp_path, k, drive, d)[0] == base
