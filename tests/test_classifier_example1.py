@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -21,6 +22,8 @@ from natsynth.synth.branches import branch_report
 from natsynth.synth.kinematics import Drive
 from natsynth.synth.solve import synthesize
 from natsynth.synth.spec import load_spec, solver_options
+
+from natsynth.cli import main
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fourbar_closed_form import classify, configuration  # noqa: E402
@@ -171,3 +174,35 @@ def test_pair_verdict_stable_under_1e12_perturbation(k, drive):
     for _ in range(2):
         d = {n: v * (1 + 1e-12 * rng.choice([-1.0, 1.0])) for n, v in DATA["designs"][k].items()}
         assert _report(d, _coords(_configs(d)), drive)["defects"] == base
+
+
+def _held_spec(k: int) -> str:
+    """examples/fourbar_path.toml with design k held (every digit) and each precision point's
+    closed-form configuration as its start: the spec a user would write to check one design."""
+    d = DATA["designs"][k]
+    c = _coords(_configs(d))
+    s = SPEC.read_text()
+    for n in ("1", "2"):
+        tbl = "{ " + ", ".join(f'"{p}" = [{c[p][n][0]!r}, {c[p][n][1]!r}]' for p in c) + " }"
+        s = re.sub(rf"(\[points\.{n}\][^\n]*\n)initial = \[[^\]]*\]", lambda m, t=tbl: m.group(1) + f"initial = {t}", s)
+    for v, x in d.items():
+        s = re.sub(rf"^{v} = {{ value = [^}}]*}}", f"{v} = {{ value = {x!r}, fixed = true }}", s, flags=re.M)
+    return s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("k", [pytest.param(k, marks=pytest.mark.xfail(
+    strict=True, reason="MuJoCo cannot pass this design's limits (see test_classifier_example1_mujoco)"))
+    if k == 16 else k for k in range(len(DATA["designs"]))])
+def test_run_held_design(tmp_path, capsys, k):
+    """`natsynth run` on the held design (crank A-1): the solver's flags are the closed form's and
+    the solver and MuJoCo branch analyses agree (limits to 1e-6 deg, branches, sequence)."""
+    spec = tmp_path / "held.toml"
+    spec.write_text(_held_spec(k))
+    main(["run", str(spec), "--out", str(tmp_path / "o"), "--steps", "31"])
+    capsys.readouterr()
+    v = json.loads((tmp_path / "o" / "validation.json").read_text())
+    exp = classify(_configs(DATA["designs"][k]), *DRIVES["A-1"])
+    assert v["branches_solver"]["defects"] == exp["defects"]
+    agree = [c for c in v["checks"] if "analyses agree" in c["name"]]
+    assert agree and all(c["ok"] for c in agree), agree
