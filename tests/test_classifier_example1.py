@@ -158,10 +158,11 @@ def test_from_B2_held_design_at_12_digits_trace_starts(k):
 # --- all 36 pairs: exact, free, held; and a 1e-12 perturbation ---------------------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize("mode", ["exact", "free", "held"])
+@pytest.mark.parametrize("mode, digits", [("exact", None), ("free", None), ("held", None), ("held", 12)],
+                         ids=["exact", "free", "held", "held-12-digits"])
 @pytest.mark.parametrize("k, drive", PAIRS, ids=IDS)
-def test_pair(k, drive, mode):
-    _check(k, drive, _report(*_solved(k, mode), drive))
+def test_pair(k, drive, mode, digits):
+    _check(k, drive, _report(*_solved(k, mode, digits), drive))
 
 
 @pytest.mark.slow
