@@ -96,8 +96,8 @@ def read_number(outcome: Outcome, spec: dict[str, Any]) -> float:
     """One headline number: ``path`` (``a.b[0].c``) into the run's JSON file, or ``column[i]`` of a
     CSV; ``select`` (with a JSON list: the one element whose ``name`` contains it, then the rest of
     the path after ``|``); then ``agg`` (max, min, max_abs over a dict's values or a list; failed:
-    how many of a check list's requirements are not ok) and ``scale`` (log10). ``unit = "m"``: the
-    table's value is in metres and a file that says ``"units": "mm"`` stores millimetres."""
+    how many of a check list's requirements are not ok) and ``scale`` (log10). ``unit``: the unit the
+    table's value is in, which the file's ``units`` must give that design variable (or its length)."""
     f = outcome.out / spec["file"]
     if f.suffix == ".csv":
         col, idx = re.fullmatch(r"(\w+)\[(-?\d+)\]", spec["path"]).groups()
@@ -122,9 +122,20 @@ def read_number(outcome: Outcome, spec: dict[str, Any]) -> float:
         vals = list(value.values()) if isinstance(value, dict) else list(value)
         value = {"max": max, "min": min}[agg](vals) if agg != "max_abs" else max(abs(v) for v in vals)
     value = float(value)
-    if spec.get("unit") == "m" and isinstance(doc, dict) and doc.get("units") == "mm":
-        value *= 1e-3
+    if "unit" in spec:
+        _check_unit(doc, spec)
     return math.log10(abs(value)) if spec.get("scale") == "log10" else value
+
+
+def _check_unit(doc: Any, spec: dict[str, Any]) -> None:
+    """The file stores the number in the table's unit: result.json's ``units`` names each design
+    variable's unit (``design``) and the spec's length unit; a file without ``units`` is SI."""
+    units = doc.get("units", {}) if isinstance(doc, dict) else {}
+    name = spec["path"].split(".")[-1]
+    stored = units.get("design", {}).get(name, units.get("length", "m"))
+    if stored != spec["unit"]:
+        raise ValueError(f"{spec['file']} stores {spec['path']} in {stored!r}, "
+                         f"the table's value is in {spec['unit']!r}")
 
 
 def _walk(doc: Any, path: str) -> Any:
