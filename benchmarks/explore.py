@@ -73,6 +73,7 @@ def main() -> int:
     box = start_box(model)
     rows = sobol_starts(box, a.starts, 0)
     load0 = os.getloadavg()
+    date = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     work.solve_batch(model, box, rows[:2], 0)  # warm-up (imports, caches)
     t0 = time.perf_counter()
     n_bare = min(a.starts, 32)
@@ -95,8 +96,10 @@ def main() -> int:
     print(f"batched ({a.batch} starts per task) on 1 worker: {1e3 / one['starts_per_s']:.1f} ms/start "
           f"vs bare {bare * 1e3:.1f} ms ({100 * (1 / one['starts_per_s'] / bare - 1):+.1f} %)")
     if a.json:
-        Path(a.json).write_text(json.dumps({"load_before": load0, "load_after": load1, "bare_s_per_start": bare,
-                                            "one": one, "two": two, "speedup": speedup}, indent=2) + "\n")
+        rec = {"date_utc": date, "command": " ".join(["benchmarks/explore.py", *sys.argv[1:]]),
+               "cores": os.cpu_count(), "load_before": load0, "load_after": load1,
+               "bare_s_per_start": bare, "one": one, "two": two, "speedup": speedup}
+        Path(a.json).write_text(json.dumps(rec, indent=2) + "\n")
     return 0
 
 

@@ -1,18 +1,20 @@
 """Homotopy benchmarks: run time and paths per second (Bertini 2, optional extra).
 
-    python -m benchmarks.homotopy burmester [--workers 1 2]
+    python -m benchmarks.homotopy burmester [--workers 1 2] [--json benchmarks/homotopy_burmester.json]
     python -m benchmarks.homotopy example1 --seed 11 [--out DIR] [--workers 1]
 
 ``burmester``: the five-pose dyad by total degree, linear product and monodromy (+ tracking to
 the target), for each worker count. ``example1``: examples/fourbar_path.toml (paper pivots) by
 monodromy and a parameter homotopy to the paper's precision points; writes the start set, the
-solutions and a JSON summary to ``--out``. Numbers in docs/homotopy.md come from these runs.
+solutions and a JSON summary to ``--out``. docs/homotopy.md's Burmester timing table is read from
+the ``--json`` record of a ``burmester`` run (``python -m benchmarks.docs``, committed tier).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 
@@ -83,10 +85,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, nargs="+", default=[1])
     p.add_argument("--seed", type=int, default=11)
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "homotopy_out"))
+    p.add_argument("--json", help="burmester: write the rows, the date and the machine load here")
     a = p.parse_args(argv)
     np.seterr(all="ignore")
     if a.case == "burmester":
-        burmester(a.workers)
+        date, load0 = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), os.getloadavg()
+        rows = burmester(a.workers)
+        if a.json:
+            Path(a.json).write_text(json.dumps({"date_utc": date, "cores": os.cpu_count(), "load_before": load0,
+                                                "load_after": os.getloadavg(), "rows": rows}, indent=2) + "\n")
     else:
         example1(a.seed, Path(a.out), a.workers[0])
     return 0

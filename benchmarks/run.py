@@ -587,7 +587,8 @@ def main(argv: list[str] | None = None) -> int:
                "scipy": scipy.__version__, "platform": platform.platform(),
                "cpus": os.cpu_count(), "synth": str(Path(synth.__file__).parent),
                "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS"),
-               "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None}
+               "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+               "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     print(f"natsynth benchmarks — {machine['platform']}, {machine['cpus']} CPUs, Python "
           f"{machine['python']}, numpy {machine['numpy']}, scipy {machine['scipy']}; "
           f"{reps} repeats (median, ±spread = (max−min)/median); OPENBLAS_NUM_THREADS="
@@ -623,7 +624,9 @@ def main(argv: list[str] | None = None) -> int:
     total = time.perf_counter() - t0
     print(f"\nbenchmark wall time {total:.1f} s")
     if a.json:
-        doc = {"machine": machine, "repeats": reps, "quick": a.quick, "rows": tab.rows,
+        machine["load_average_end"] = os.getloadavg() if hasattr(os, "getloadavg") else None
+        doc = {"machine": machine, "argv": argv if argv is not None else sys.argv[1:], "repeats": reps,
+               "quick": a.quick, "rows": tab.rows,
                "targets": tab.targets, "wall_time_s": total}
         Path(a.json).write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
         print(f"wrote {a.json}")
