@@ -21,13 +21,17 @@ Tiers, because the test suite can afford only the first:
   Bertini's linear-product paths; ``pytest -m slow``); these also regenerate
   the docs images they own (not compared by --check: a PNG is not byte-reproducible across
   matplotlib versions);
-* ``committed``: homotopy continuation (tens of minutes) and the 2,000-start atlases: read from the
-  committed record under ``benchmarks/`` that the docs name, so --check compares the docs against
-  that file, not against a fresh run.
+* ``committed``: homotopy continuation (tens of minutes), the 2,000-start atlases and every timing
+  (the speed targets, the explore throughput, the Burmester and Dask wall times): read from the
+  committed record under ``benchmarks/`` that the docs name, with the date and load it records, so
+  --check compares the docs against that file, not against a fresh run; a new measurement is a new
+  record (the benchmark script's ``--json``), committed, then ``python -m benchmarks.docs``.
 
 Formats: a residual at the rounding floor is written as its order of magnitude and checked to a
 decade (:func:`mag`); a MuJoCo residual is written as a bound, rounded up to one digit (:func:`up1`);
-timings are not generated, because they are the machine's, not the code's. Output files are read by
+timings are never measured here, because they are the machine's, not the code's: they come from
+records (committed tier). A setting the docs quote (a default, a test's jitter) is read from the code
+that owns it, and a corpus count from the corpus (``settings``). Output files are read by
 their stable fields: JSON keys, CSV columns by name (``#`` provenance lines skipped wherever they
 are, a length column in ``_mm`` or ``_m``), never a command's printed report.
 """
@@ -257,6 +261,16 @@ def gen_paper(ctx: Context) -> dict[str, str]:
                              ("wiper2", "wiper_linkage2.toml", ["L23", "LC"])):
         _, r = solve(spec)
         assert r.solved, (spec, r.message)
+        rk = r.rank
+        out[f"{key}.size"] = f"{rk.n_equations} / {rk.n_unknowns}"
+        if key != "wiper2":        # the table gives stage 2's size only
+            out[f"{key}.redundant"] = str(rk.n_equations - rk.rank)
+        if key == "ex1":
+            links = {n: v for n, v in r.design.items() if n.startswith("L")}
+            assert min(links, key=lambda n: abs(links[n])) == "L12", links   # the coupler
+            sup = str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹")
+            out |= {"ex1.rank": str(rk.rank), "ex1.shortest": fx(abs(links["L12"]), 2),
+                    "ex1.unknowns": str(rk.n_unknowns), "ex1.td": "2" + str(rk.n_unknowns).translate(sup)}
         out |= {f"{key}.phi0": fx(r.objective_initial, 2), f"{key}.phi": mag(r.objective_final),
                 f"{key}.iter": str(r.iterations), f"{key}.design": design_text(r.design, names)}
     _, r = solve("fourbar_guidance.toml")
@@ -274,7 +288,8 @@ def gen_guarded(ctx: Context) -> dict[str, str]:
     iterations and scipy's import: ~0.8 s, more than the default suite's share)."""
     _, r = solve("fourbar_path_guarded.toml")
     assert r.outcome == "not_solved", r.outcome
-    return {"phi": fx(r.objective_final, 3)}
+    (c23,) = [c for c in r.constraints if c.get("label") == "coupler_23"]
+    return {"phi": fx(r.objective_final, 3), "coupler_off": fx(c23["max_abs"], 2)}
 
 
 @generator("fivelink", "fast")
@@ -286,7 +301,9 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
     out: dict[str, str] = {}
     m, r = solve("five_link.toml")
     p = m.compile()
-    out |= {"paper.eq": str(p.m), "paper.unknowns": str(p.nx), "paper.phi0": fx(r.objective_initial, 4),
+    assert p.m % len(m.precision_points) == 0, (p.m, m.precision_points)
+    out |= {"paper.eq": str(p.m), "paper.unknowns": str(p.nx), "paper.per_pp": str(p.m // len(m.precision_points)),
+            "paper.phi0": fx(r.objective_initial, 4),
             "paper.phi": mag(r.objective_final), "paper.iter": str(r.iterations)}
     # the trap: the same equations with every switch off, as natsynth synthesize / run solve it
     m, r = solve("five_link_paper.toml")
@@ -311,7 +328,14 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
                 f"{key}.ratios": ", ".join(fx(mo.rod_length_ratio[n], 3 if key == "motion" else 2) for n in rods)}
         if key == "motion":
             eq = by[0.0]
-            out |= {"motion.stage_iters": " + ".join(str(s["iterations"]) for s in r.strategy.stages)}
+            table8 = load("five_link.toml")
+            t8 = table8.compile().coordinates(table8.compile().x0)["2"]       # Table 8's equilibrium
+            got = r.coordinates[mo.reference]
+            axis = max(float(np.linalg.norm(np.asarray(got[p]) - np.asarray(t8[p]))) for p in ("11", "12"))
+            out |= {"motion.stage_iters": " + ".join(str(s["iterations"]) for s in r.strategy.stages),
+                    "motion.pair": " and ".join(n.removeprefix("rod_").replace("_", "-")
+                                                for n in mo.rod_clearance_pair),
+                    "motion.at": fx(mo.rod_clearance_travel * 1e3, 0), "motion.axis_move": fx(axis * 1e3, 1)}
             for tag, x in (("lo", lo), ("eq", eq), ("hi", hi)):   # lateral, longitudinal 0 at eq by definition
                 out |= {f"motion.{tag}.camber": fx(x["camber_deg"], 4, sign=tag != "eq"),
                         f"motion.{tag}.toe": fx(x["toe_deg"], 2)}
@@ -320,7 +344,9 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
         else:
             t = np.asarray(mo.travel)
             i0, i1 = int(np.argmin(np.abs(t + 0.1))), int(np.argmin(np.abs(t - 0.1)))
-            out |= {"curve.iter": str(r.iterations), "curve.max_ratio": fx(max(mo.rod_length_ratio.values()), 2),
+            out |= {"curve.n": str(len(mo.precision_points)),
+                    "curve.pair": " / ".join(n.removeprefix("rod_").replace("_", "-") for n in mo.rod_clearance_pair),
+                    "curve.iter": str(r.iterations), "curve.max_ratio": fx(max(mo.rod_length_ratio.values()), 2),
                     "curve.max_move": fx(max(mo.knuckle_moves.values()) * 1e3, 0),
                     "curve.worst_lateral": fx(mo.worst_lateral_error * 1e3, 2),
                     "curve.camber_ends": f"{fx(mo.camber_deg[i0], 3, True)}° / {fx(mo.camber_deg[i1], 3, True)}°",
@@ -346,7 +372,8 @@ def gen_original(ctx: Context) -> dict[str, str]:
     printed = {k: v.value for k, v in m.design.items()}
     pose_orig = dict(pose, **{"12": [0.0, 0.686, -0.001]})
     rebuilt = design_from_pose(m, pose_orig, "2")
-    out = {"rebuilt.D9_12": fx(rebuilt["D9_12"], 6), "printed.c8_1": fx(printed["c8_1"], 2)}
+    out = {"rebuilt.D9_12": fx(rebuilt["D9_12"], 6), "printed.c8_1": fx(printed["c8_1"], 2),
+           "printed.max_coef": fx(max(abs(v) for k, v in printed.items() if re.fullmatch(r"c\d+_\d", k)), 1)}
     rods = [(str(i), str(i + 5)) for i in range(1, 6)]
     for key, design, start in (("printed", printed, pose), ("rebuilt", rebuilt, pose_orig)):
         tr = sweep_travel(m, design, start, np.linspace(-0.1, 0.1, 41), 0.0)
@@ -406,6 +433,78 @@ def gen_sensitivity(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("scaling", "fast")
+def gen_scaling(ctx: Context) -> dict[str, str]:
+    """README's characteristic-units paragraph: how far the paper's designs move when their specs
+    are solved unscaled (``synth.scaling.ENABLED`` off) instead of in characteristic units."""
+    from natsynth.synth import scaling
+    from natsynth.synth.solve import synthesize
+
+    move = 0.0
+    for spec in ("fourbar_path.toml", "wiper_linkage1.toml", "wiper_linkage2.toml"):
+        a = synthesize(load(spec))
+        was, scaling.ENABLED = scaling.ENABLED, False
+        try:
+            b = synthesize(load(spec))
+        finally:
+            scaling.ENABLED = was
+        assert a.solved and b.solved, spec
+        move = max(move, max(abs(a.design[k] - b.design[k]) / max(1.0, abs(a.design[k])) for k in a.design))
+    return {"paper_move": mag(move)}
+
+
+def _test_module(name: str):
+    """tests/NAME.py imported by path (tests/ is not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"_docs_{name}", ROOT / "tests" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod             # dataclasses look their module up there
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        del sys.modules[spec.name]
+    return mod
+
+
+@generator("settings", "fast")
+def gen_settings(ctx: Context) -> dict[str, str]:
+    """Counts of the test corpora and the settings the README quotes, read from the code and the
+    tests that own them, so a new case or a changed default changes the text."""
+    import inspect
+    import tomllib
+
+    from natsynth.synth.model import MAX_NAME
+    from natsynth.synth.solvers.trf import trf
+    from natsynth.synth.spec import MAX_FROM_DEPTH
+    from natsynth.synth.spec_io import MAX_FILE_BYTES
+    from natsynth.synth.spec_options import MAX_STEPS, SOLVER_INT_BOUNDS
+    from natsynth.synth.spec_sections import MAX_CRANK_DEG
+    from natsynth.validate.curves import MAX_CURVE_BYTES
+    from natsynth.validate.model import MAX_MODEL_BYTES
+
+    from natsynth.result_file import MAX_RESULT_BYTES
+
+    bad_specs = tomllib.loads((ROOT / "tests" / "bad_specs" / "EXPECTED.toml").read_text(encoding="utf-8"))
+    with tempfile.TemporaryDirectory(prefix="natsynth-docs-cases-") as tmp:
+        inputs = _test_module("test_bad_inputs")._cases(Path(tmp))   # the corpus files + the special files
+    src = (ROOT / "tests" / "test_perturbed_verdicts.py").read_text()
+    jit = re.search(r"^JITTERS = \[\(rel, seed\) for rel in \(([^)]*)\) for seed in range\((\d+)\)\]$", src, re.M)
+    assert jit, "tests/test_perturbed_verdicts.py: JITTERS changed form"
+    rels = sorted(float(x) for x in jit[1].split(","))
+    assert len(rels) == 2, rels
+    return {"bad_specs": str(len(bad_specs)), "bad_inputs": str(len(inputs)),
+            "trf_max_iter": str(inspect.signature(trf).parameters["max_iter"].default),
+            "jitter_small": f"{rels[0]:.0e}".replace("e-0", "e-"),
+            "jitter_large": f"{rels[1]:.0e}".replace("e-0", "e-"), "jitter_seeds": jit[2],
+            "max_iter": f"{SOLVER_INT_BOUNDS['max_iter']:,}".replace(",", " "),
+            "line_search": str(SOLVER_INT_BOUNDS["line_search_points"]),
+            "steps": f"{MAX_STEPS:,}".replace(",", " "), "crank": f"{MAX_CRANK_DEG:g}",
+            "name": str(MAX_NAME), "from_depth": str(MAX_FROM_DEPTH),
+            "cap_spec": str(MAX_FILE_BYTES // 2**20), "cap_model": str(MAX_MODEL_BYTES // 2**20),
+            "cap_golden": str(MAX_CURVE_BYTES // 2**20), "cap_result": str(MAX_RESULT_BYTES // 2**20)}
+
+
 # --- slow: natsynth run (MuJoCo) and the Monte-Carlo bands ------------------------------------------
 @generator("runs", "slow")
 def gen_runs(ctx: Context) -> dict[str, str]:
@@ -419,7 +518,7 @@ def gen_runs(ctx: Context) -> dict[str, str]:
     lim = v["branches_mujoco"]["limit_positions_deg"]
     pps = v["precision_points_mujoco"]
     out |= {"ex1.limits": f"{fx(min(lim), 6)}° and {fx(max(lim), 6)}°",
-            "ex1.limit_hi": fx(max(lim), 4),
+            "ex1.limit_hi": fx(max(lim), 4), "ex1.limit_hi2": fx(max(lim), 2),
             "ex1.p14": ", ".join(f"{fx(x['drive_deg'], 3)}°" for x in pps[:4]),
             "ex1.p5": fx(pps[4]["drive_deg"], 3),
             "ex1.within": up1(max(x["distance_rel"] for x in pps))}
@@ -457,7 +556,8 @@ def gen_runs(ctx: Context) -> dict[str, str]:
         out |= {f"mujoco.{tag}.camber": fx(cam[i], 4, sign=tag != "eq"), f"mujoco.{tag}.toe": fx(toe[i], 2)}
         out |= {} if tag == "eq" else {f"mujoco.{tag}.lateral": fx(lat[i], 2)}
     v = json.loads((d / "validation.json").read_text())
-    out |= {"mujoco.agree_camber": up1(check(v, "camber_deg, solver vs MuJoCo")["value"])}
+    out |= {"mujoco.agree_camber": up1(check(v, "camber_deg, solver vs MuJoCo")["value"]),
+            "mujoco.agree_lateral": up1(check(v, "lateral_mm, solver vs MuJoCo")["value"])}
     ctx.images.append((d / "suspension_curves.png", IMG / "five_link_curves.png"))
     return out
 
@@ -485,21 +585,32 @@ def gen_proofs(ctx: Context) -> dict[str, str]:
     """README's "Proof in MuJoCo" table and the RSSR / quick-return sentences: ``natsynth run`` of
     both wiper stages, Example 1, the RSSR and the quick-return (wiper stage 2's swing: rocker C,
     its last rocker)."""
+    import mujoco
+
     out = {}
+    qpos0 = 0.0          # docs/mjcf_conventions.md: the exported file is assembled at qpos0
     for key, spec, rc, cells in (("wiper1", "wiper_linkage1.toml", 0, ("angle", "loop", "targets", "swing")),
                                  ("wiper2", "wiper_linkage2.toml", 0, ("angle", "loop", "targets", "swing")),
                                  ("fourbar", "fourbar_path.toml", 1, ("paths", "loop")),
                                  ("rssr", "rssr_function.toml", 0, ("paths", "loop", "targets")),
                                  ("quick", "quick_return.toml", 0, ("paths", "angle", "loop", "targets", "swing"))):
-        got = proof(run_spec(ctx, spec, rc))
+        d = run_spec(ctx, spec, rc)
+        got = proof(d)
         out |= {f"{key}.{k}": got[k] for k in cells}
+        mm = mujoco.MjModel.from_xml_path(str(d / "model.xml"))
+        md = mujoco.MjData(mm)
+        mujoco.mj_forward(mm, md)
+        eq = md.efc_type[:md.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+        assert eq.any(), spec
+        qpos0 = max(qpos0, float(np.abs(md.efc_pos[:md.nefc][eq]).max()))
     # the quick-return's rocker extremes on MuJoCo's 1° sweep: the strokes and the time ratio
     rows = read_csv(run_spec(ctx, "quick_return.toml", 0) / "curves_mujoco.csv")
     crank = [float(r["drive_deg"]) for r in rows]
     rocker = [float(r["rocker_deg"]) for r in rows]
     hi, lo = crank[rocker.index(max(rocker))], crank[rocker.index(min(rocker))]
     a, b = sorted((hi % 360, lo % 360))
-    out |= {"quick.extremes": f"{fx(a, 0)}° and {fx(b, 0)}°",
+    out |= {"qpos0": Val(up1(max(qpos0, 1e-300)), decades=1.0),          # rounding level: to a decade
+            "quick.extremes": f"{fx(a, 0)}° and {fx(b, 0)}°",
             "quick.strokes": f"{fx(360 - (b - a), 0)}° and {fx(b - a, 0)}°",
             "quick.ratio": fx((360 - (b - a)) / (b - a), 0)}
     return out
@@ -521,6 +632,7 @@ def gen_toe(ctx: Context) -> dict[str, str]:
     src = (EXAMPLES / "five_link_motion.toml").read_text()
     block = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
     assert block and "weight = 0.01\n" in block[0], "five_link_motion.toml: the toe_travel row changed"
+    rss = []
     rows = ["| toe weight | moves, rss (mm) | largest (mm) | toe −100 / +100 (deg) | clearance (mm) "
             "| worst camber between (deg) | rod ratios | motion check |", "|---|---|---|---|---|---|---|---|"]
     for w in TOE_WEIGHTS:
@@ -531,6 +643,7 @@ def gen_toe(ctx: Context) -> dict[str, str]:
         r = synthesize(load_spec(spec))
         mo = r.strategy.motion
         mv = np.array(list(mo.knuckle_moves.values())) * 1e3
+        rss.append(float(np.sqrt((mv**2).sum())) / 1e3)
         by = {round(x["travel"], 4): x for x in mo.precision_points}
         d = 1 if w is None else 2
         toe = f"{fx(by[-0.1]['toe_deg'], d, w is None)} / {fx(by[0.1]['toe_deg'], d, w is None)}"
@@ -545,7 +658,7 @@ def gen_toe(ctx: Context) -> dict[str, str]:
         rows.append(f"| {name} | {fx(float(np.sqrt((mv**2).sum())), 0)} | {fx(mv.max(), 0)} | {toe} "
                     f"| {fx(mo.rod_clearance * 1e3, 1)} | {fx(mo.worst_camber_error_deg, 2)} "
                     f"| {fx(min(ratios), 2)}-{fx(max(ratios), 2)} | {verdict} |")
-    return {"table": "\n".join(rows)}
+    return {"table": "\n".join(rows), "rss_range": f"{fx(min(rss), 1)}-{fx(max(rss), 1)}"}
 
 
 @generator("suspensions", "slow")
@@ -727,6 +840,7 @@ def gen_figures(ctx: Context) -> dict[str, str]:
 
 
 MC_TOLERANCES = (0.1, 1, 5, 20)
+MC_SAMPLES = 200
 
 
 @generator("montecarlo", "slow")
@@ -735,10 +849,11 @@ def gen_montecarlo(ctx: Context) -> dict[str, str]:
     200 samples, seed 0, at each t of the table (docs/explore.md)."""
     lines = []
     failed = []
+    camber_ratio, shift = {}, {}
     for t in MC_TOLERANCES:
         d = ctx.tmp / f"mc_{t:g}"
         quiet_cli(["montecarlo", str(EXAMPLES / "five_link.toml"), "--tolerance",
-                        *[f"{p}={t:g}" for p in "12345"], "--samples", "200", "--seed", "0",
+                        *[f"{p}={t:g}" for p in "12345"], "--samples", str(MC_SAMPLES), "--seed", "0",
                         "--workers", "1", "--out", str(d)])
         rows = read_csv(d / "montecarlo.csv")
         failed.append(len(read_csv(d / "failed_samples.csv")))
@@ -747,14 +862,22 @@ def gen_montecarlo(ctx: Context) -> dict[str, str]:
             mc = max(float(r[f"{q}_mc_std"]) for r in rows)
             lin = max(float(r[f"{q}_lin_std"]) for r in rows)
             cells.append(fx(mc / lin, 3))
+            camber_ratio.setdefault(t, mc / lin)
         shifts = []
         for q in ("camber_deg", "toe_deg"):
             lin = max(float(r[f"{q}_lin_std"]) for r in rows)
-            shifts.append(fx(max(abs(float(r[f"{q}_mc_mean"]) - float(r[f"{q}_nominal"])) for r in rows) / lin, 2))
+            sh = max(abs(float(r[f"{q}_mc_mean"]) - float(r[f"{q}_nominal"])) for r in rows) / lin
+            shift[t] = max(shift.get(t, 0.0), sh)
+            shifts.append(fx(sh, 2))
         lines.append(f"| {t:g} | " + " | ".join(cells) + f" | {shifts[0]} / {shifts[1]} |")
     head = ("| t (mm) | camber σ ratio | toe σ ratio | track σ ratio | MC mean − nominal (in σ_lin), camber / toe |\n"
             "|---|---|---|---|---|\n")
-    return {"table": head + "\n".join(lines), "failed": str(max(failed)) if len(set(failed)) > 1 else str(failed[0])}
+    lo, hi = MC_TOLERANCES[0], MC_TOLERANCES[-1]
+    return {"table": head + "\n".join(lines), "failed": str(max(failed)) if len(set(failed)) > 1 else str(failed[0]),
+            "t_max": f"{hi:g}", "t_min": f"{lo:g}", "t_agree": f"{MC_TOLERANCES[-2]:g}",
+            "samples": str(MC_SAMPLES), "sampling": fx(100 / math.sqrt(2 * (MC_SAMPLES - 1)), 0),   # σ's standard error
+            "excess": fx(100 * (camber_ratio[hi] / camber_ratio[lo] - 1), 0),
+            "shift": fx(shift[hi], 1)}
 
 
 # --- committed: records of runs too long for a check ----------------------------------------------
@@ -767,12 +890,127 @@ def gen_homotopy(ctx: Context) -> dict[str, str]:
     assert c["finite"] == c["real"] + c["complex"] == rec["union"]["n"]
     seed1 = {v["n_a"] for k, v in rec["comparisons"].items() if k.startswith("reduced reduced_seed1 vs")}
     assert len(seed1) == 1, seed1
-    return {"seed1": str(seed1.pop()), "seed2": str(run1["runs"]["reduced seed 2"]["finite"]),
+    # the first monodromy run against the 36 (stored as homotopy_example1_solutions.npy): the ones it
+    # missed are the six real designs with the longest links (|x| holds λ = L² of the longest)
+    mono = rec["comparisons"]["natsynth monodromy vs stored U36.npy"]
+    U = np.load(ROOT / "benchmarks" / "homotopy_example1_solutions.npy")
+    missed = U[mono["only_b"]]
+    big = np.abs(missed).max(axis=1)
+    assert (np.abs(missed.imag).max(axis=1) <= 1e-8 * big).all(), "a missed solution is not real"
+    links = sorted(max(abs(v) for n, v in r["design"].items() if n.startswith("L")) for r in rec["real"])
+    far = links[-len(missed):]
+    assert np.allclose(sorted(np.sqrt(big)), far, rtol=1e-6), (sorted(np.sqrt(big)), far)
+    bd, via = rec["back_direct"], rec["back_via_random_point"]
+    more = {"mono_finite": str(mono["n_a"]), "mono_real": str(c["real"] - len(missed)),
+            "mono_missed": str(len(missed)), "far_links": f"{fx(far[0], 0)} to {fx(far[-1], 0)}",
+            "far_x": f"{big.min():.1e} to {big.max():.1e}".replace("e+0", "e"),
+            "back_direct": f"{bd['paths']} paths, {bd['finite']} finite",
+            "back_via": f"{via['paths']} paths, {via['finite']} finite"}
+    return more | {"seed1": str(seed1.pop()), "seed2": str(run1["runs"]["reduced seed 2"]["finite"]),
             "union": str(rec["union"]["n"]), "finite": str(c["finite"]), "real": str(c["real"]),
             "pairs": str(c["complex"] // 2),
             "singular": "none" if c["singular"] == 0 else str(c["singular"]),
+            "reduced_paths": str(run1["runs"]["reduced seed 2"]["paths"]),
             "cond": f"{c['max_jacobian_condition']:.1e}".replace("e+0", "e"),
             "defect_free": "none" if c["defect_free"] == 0 else str(c["defect_free"])}
+
+
+def _load_range(*loads) -> str:
+    """The 1-minute load averages of a record as "a–b" (one decimal)."""
+    lo, hi = min(loads), max(loads)
+    return fx(lo, 1) if fx(lo, 1) == fx(hi, 1) else f"{fx(lo, 1)}–{fx(hi, 1)}"
+
+
+@generator("dask", "committed")
+def gen_dask(ctx: Context) -> dict[str, str]:
+    """README's Dask path-tracking timings, ``benchmarks/homotopy_dask.json`` (no date in it)."""
+    rec = json.loads((ROOT / "benchmarks" / "homotopy_dask.json").read_text())
+    rows = {(r["mode"].split(" ")[0], r["workers"]): r for r in rec["rows"]}
+    (paths,) = {r["paths"] for r in rec["rows"]}
+    return {"paths": str(paths), "serial": fx(rows["serial", 1]["seconds"], 0),
+            "w1": fx(rows["dask", 1]["seconds"], 0), "w2": fx(rows["dask", 2]["seconds"], 0),
+            "load": _load_range(*(x for r in rec["rows"] for x in (r["load_before"], r["load_after"]))),
+            "cores": str(rec["cores"])}
+
+
+@generator("burmester_speed", "committed")
+def gen_burmester_speed(ctx: Context) -> dict[str, str]:
+    """docs/homotopy.md's Burmester timing table, ``benchmarks/homotopy_burmester.json``
+    (``python -m benchmarks.homotopy burmester --workers 1 2 --json …``)."""
+    rec = json.loads((ROOT / "benchmarks" / "homotopy_burmester.json").read_text())
+    names = {"total_degree": "total degree", "linear_product": "linear product",
+             "monodromy": "monodromy (fibre {f}) + 2 routes to the target"}
+    lines = ["| method | workers | paths | finite / real / ∞ | wall s | paths/s |", "|---|---|---|---|---|---|"]
+    for r in rec["rows"]:
+        lines.append(f"| {names[r['method']].format(f=r.get('monodromy_fibre'))} | {r['workers']} | {r['paths']} "
+                     f"| {r['finite']} / {r['real']} / {r['at_infinity']} | {fx(r['seconds'], 1)} "
+                     f"| {fx(r['paths_per_second'], 2)} |")
+    td = [r["seconds"] for r in rec["rows"] if r["method"] == "total_degree"]
+    return {"table": "\n".join(lines), "date": rec["date_utc"], "cores": str(rec["cores"]),
+            "load": _load_range(rec["load_before"][0], rec["load_after"][0]),
+            "td_range": f"{fx(min(td), 1)}–{fx(max(td), 1)}"}
+
+
+@generator("throughput", "committed")
+def gen_throughput(ctx: Context) -> dict[str, str]:
+    """docs/explore.md's multi-start throughput, ``benchmarks/explore_results.json``
+    (``python3 benchmarks/explore.py --starts 96 --batch 8 --json …``)."""
+    rec = json.loads((ROOT / "benchmarks" / "explore_results.json").read_text())
+    one, two, bare = rec["one"], rec["two"], rec["bare_s_per_start"]
+    sp = rec["speedup"]
+    over = 100 * (1 / one["starts_per_s"] / bare - 1)
+    table = ("| load (1 min) before / after | bare ms/start | 1 worker starts/s | 2 workers starts/s | speed-up "
+             "| empty task | batched overhead |\n|---|---|---|---|---|---|---|\n"
+             f"| {fx(rec['load_before'][0], 1)} / {fx(rec['load_after'][0], 1)} | {fx(bare * 1e3, 1)} "
+             f"| {fx(one['starts_per_s'], 2)} | {fx(two['starts_per_s'], 2)} "
+             f"| {fx(sp, 2)}× (aim 1.7×: {'PASS' if sp >= 1.7 else 'MISS'}) | {fx(one['empty_task_ms'], 1)} ms "
+             f"| {fx(over, 1, True)} % per start |")
+    task_s = one["batch"] * bare
+    return {"table": table, "date": rec["date_utc"], "cores": str(rec["cores"]),
+            "empty": fx(one["empty_task_ms"], 1), "batch": str(one["batch"]), "task_s": fx(task_s, 2),
+            "share": fx(100 * one["empty_task_ms"] / 1e3 / task_s, 1),
+            "per_task": fx(one["one_start_per_task_s"] * 1e3, 0),
+            "bare": fx(bare * 1e3, 0)}
+
+
+SPEED = ROOT / "benchmarks" / "results_2026-12-23.json"
+
+
+def _measured(t: dict) -> str:
+    """A target's measured value to three significant digits, in its unit."""
+    v, u = t["measured"], t["unit"]
+    if v is None:
+        return "not measured"
+    text = f"{v:,.0f}" if abs(v) >= 1000 else f"{v:.3g}"
+    return f"{text}×" if u == "×" else f"{text} {u}"
+
+
+@generator("speed", "committed")
+def gen_speed(ctx: Context) -> dict[str, str]:
+    """README's speed targets, the ``targets`` of the committed ``benchmarks/run.py --json`` record
+    (``SPEED``), with its date, load and the import floors its start-up group timed."""
+    rec = json.loads(SPEED.read_text())
+    mach = rec["machine"]
+    lines = ["| target | measured | |", "|---|---|---|"]
+    for t in rec["targets"]:
+        note = f" ({t['note']})" if t["note"] else ""
+        lines.append(f"| {t['target']} | {_measured(t)}{note} | {t['verdict']} |")
+    rows = {r["case"]: r for r in rec["rows"]}
+
+    def limit(name: str) -> float:
+        (t,) = [t for t in rec["targets"] if t["target"] == name]
+        return t["limit"]
+    floor = rows["wall: import numpy, mujoco, matplotlib.pyplot"]["time"]["median_s"]
+    return {"table": "\n".join(lines), "date": mach["date_utc"], "cores": str(mach["cpus"]),
+            "load": _load_range(mach["load_average"][0], mach["load_average_end"][0]),
+            "groups": ", ".join(rec["argv"][rec["argv"].index("--only") + 1:rec["argv"].index("--json")]),
+            "wall": fx(rec["wall_time_s"], 0), "file": f"`{SPEED.relative_to(ROOT)}`",
+            "numpy": fx(rows["wall: python -c 'import numpy'"]["time"]["median_s"], 2), "floor": fx(floor, 2),
+            "misses": str(sum(t["verdict"] == "MISS" for t in rec["targets"])),
+            "targets": str(len(rec["targets"])), "repeats": str(rec["repeats"]),
+            "fl_limit": f"{limit('five-link paper formulation median time (synthesize, compiled)'):g}",
+            "syn_limit": f"{limit('natsynth synthesize fourbar_path.toml ≤ 0.25 s wall (bytecode cached)'):g}",
+            "run_limit": f"{limit('natsynth run five_link_motion.toml ≤ 1.3 s wall (bytecode cached)'):g}"}
 
 
 @generator("atlas", "committed")
@@ -786,11 +1024,19 @@ def gen_atlas(ctx: Context) -> dict[str, str]:
         if key == "ind20000":      # flat since the first checkpoint with the final count
             first = min(n for n, k, _ in s["discovery"] if k == s["distinct_solutions"])
             out["ind20000.flat"] = f"{round((s['starts'] - first) / 100) * 100:,}"
+            out["ind20000.starts"] = f"{s['starts']:,}"
         else:                      # the docs table has the 2000-start runs only
-            out |= {f"{key}.distinct": str(s["distinct_solutions"]),
+            out |= {f"{key}.starts": f"{s['starts']:,}", f"{key}.distinct": str(s["distinct_solutions"]),
                     f"{key}.converged": str(s["accepted"]), f"{key}.exact": str(s["exact"]),
                     f"{key}.defect_free": str(s["defect_free"]),
                     f"{key}.curve": ", ".join(str(disc[n]) for n in (1, 16, 32, 256, 512, 1024, s["starts"]))}
+            if key == "ind":       # still rising: what the last checkpoint added
+                prev = sorted(disc)[-2]
+                out |= {"ind.late": str(disc[s["starts"]] - disc[prev]), "ind.late_from": str(prev)}
+    pair = [json.loads((ROOT / "benchmarks" / f / "summary.json").read_text())
+            for f in ("homotopy_atlas2000", "homotopy_atlas2000ind")]
+    assert len({(x["seed"], x["starts"]) for x in pair}) == 1, "the two 2,000-start atlases differ in seed or size"
+    out["seed"] = str(pair[0]["seed"])
     # which of homotopy's 18 real designs each atlas found (design variables to 1e-6 relative)
     real = json.loads((ROOT / "benchmarks" / "homotopy_example1.json").read_text())["real"]
     names = list(real[0]["design"])

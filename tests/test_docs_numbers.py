@@ -37,7 +37,7 @@ def test_fast_numbers_are_fresh():
 
 
 def test_committed_numbers_match_their_records():
-    """Homotopy and 2,000-start atlas counts equal the committed records under benchmarks/."""
+    """Homotopy and atlas counts and every timing equal the committed records under benchmarks/."""
     assert _compare("committed") == []
 
 
