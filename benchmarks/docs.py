@@ -505,6 +505,60 @@ def gen_settings(ctx: Context) -> dict[str, str]:
             "cap_golden": str(MAX_CURVE_BYTES // 2**20), "cap_result": str(MAX_RESULT_BYTES // 2**20)}
 
 
+def _num(x: float) -> str:
+    """A setting as the docs write it: 1e-6, 1e6, 0.0005, 100,000."""
+    if (isinstance(x, int) or float(x).is_integer()) and 1 <= abs(x) < 1e6:
+        return f"{int(x):,}" if abs(x) >= 10_000 else str(int(x))
+    t = f"{x:g}"
+    return t.replace("e-0", "e-").replace("e+0", "e").replace("e+", "e")
+
+
+@generator("defaults", "fast")
+def gen_defaults(ctx: Context) -> dict[str, str]:
+    """docs/spec.md's defaults and bounds, docs/five_link.md's [analysis] table and the README's
+    verdict tolerances, read from the constants and signatures that own them."""
+    import inspect
+
+    from natsynth.synth import outcome
+    from natsynth.synth.solvers.gauss_newton import gauss_newton
+    from natsynth.synth.solvers.levenberg_marquardt import levenberg_marquardt
+    from natsynth.synth.solvers.trf import trf
+    from natsynth.synth.spec_options import (
+        ANALYSIS_DEFAULTS,
+        MAX_STEPS,
+        MAX_SWEEP_STATIONS,
+        SOLVER_INT_BOUNDS,
+        VALIDATE_DEFAULTS,
+        VALIDATE_TOL_MAX,
+    )
+
+    def default(fn, name):
+        return inspect.signature(fn).parameters[name].default
+    v, vm, a = VALIDATE_DEFAULTS, VALIDATE_TOL_MAX, ANALYSIS_DEFAULTS
+    assert v["angle_tol_deg"] == v["agreement_tol_deg"] and vm["angle_tol_deg"] == vm["agreement_tol_deg"]
+    assert default(levenberg_marquardt, "max_iter") == default(trf, "max_iter")
+    sweeps = re.findall(r"steps or (\d+)", (ROOT / "natsynth" / "sweeps.py").read_text())
+    assert len(sweeps) == 2, sweeps                     # crank, then coordinate
+    out = {f"validate.{k}": _num(v[k]) for k in ("position_tol_rel", "agreement_tol_rel", "angle_tol_deg",
+                                                 "agreement_tol_mm", "margin_deg")}
+    out |= {f"validate.max.{k}": _num(vm[k]) for k in ("position_tol_rel", "agreement_tol_rel", "angle_tol_deg",
+                                                       "agreement_tol_mm")}
+    out |= {"validate.steps": f"{sweeps[0]} crank, {sweeps[1]} coordinate", "steps_max": _num(MAX_STEPS),
+            "stations_max": _num(MAX_SWEEP_STATIONS)}
+    out |= {f"analysis.{k}": _num(a[k]) for k in ("camber_target_deg", "camber_tolerance_deg", "lateral_tolerance",
+                                                  "branch_tolerance", "min_rod_clearance", "sweep_step")}
+    lo, hi = a["rod_length_ratio"]
+    out |= {"analysis.ratio": f"[{lo:.1f}, {hi:.1f}]", "analysis.ratio_short": f"[{lo:g}, {hi:g}]"}
+    out |= {"solver.max_iter": f"gn {default(gauss_newton, 'max_iter')}, lm and trf {default(trf, 'max_iter')}",
+            "solver.max_iter_max": _num(SOLVER_INT_BOUNDS["max_iter"]),
+            "solver.line_search": _num(default(gauss_newton, "line_search_points")),
+            "solver.line_search_max": _num(SOLVER_INT_BOUNDS["line_search_points"]),
+            "solver.step_fraction": _num(default(gauss_newton, "step_fraction")),
+            "solver.step_pct": _num(100 * default(gauss_newton, "step_fraction")),
+            "solved_tol": _num(outcome.DEFAULT_TOL), "short_link": _num(100 * outcome.SHORT_LINK)}
+    return out
+
+
 # --- slow: natsynth run (MuJoCo) and the Monte-Carlo bands ------------------------------------------
 @generator("runs", "slow")
 def gen_runs(ctx: Context) -> dict[str, str]:
