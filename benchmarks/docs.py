@@ -467,6 +467,28 @@ def _test_module(name: str):
     return mod
 
 
+@generator("polynomial", "fast")
+def gen_polynomial(ctx: Context) -> dict[str, str]:
+    """docs/homotopy.md §1: Example 1's and Burmester's polynomial systems as ``synth.polynomial``
+    exports and squares them down (Example 1 at the Gauss-Newton solution, the default reference)."""
+    from natsynth.synth.homotopy.burmester import burmester_model
+    from natsynth.synth.polynomial import polynomial_system
+
+    sup = str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹")
+    m, r = solve("fourbar_path.toml")
+    ps = polynomial_system(m.compile(), r.x)
+    keys = sorted(ps.kept)
+    assert all(len(k) == 1 for k in keys), keys          # one block per precision point
+    bp = burmester_model().compile()
+    bs = polynomial_system(bp, None)
+    n, nb = len(ps.squared), len(bs.squared)
+    return {"ex1.rows": str(len(ps.rows)), "ex1.rank": str(sum(ps.kept.values())),
+            "ex1.kept": ", ".join(str(ps.kept[k]) for k in keys),
+            "ex1.copies": f"2{str(n).translate(sup)} = {2**n}",
+            "burmester.copies": f"2{str(nb).translate(sup)} = {2**nb}",
+            "burmester.unknowns": str(bp.nx)}
+
+
 @generator("settings", "fast")
 def gen_settings(ctx: Context) -> dict[str, str]:
     """Counts of the test corpora and the settings the README quotes, read from the code and the
