@@ -515,7 +515,7 @@ def gen_settings(ctx: Context) -> dict[str, str]:
     assert jit, "tests/test_perturbed_verdicts.py: JITTERS changed form"
     rels = sorted(float(x) for x in jit[1].split(","))
     assert len(rels) == 2, rels
-    return {"bad_specs": str(len(bad_specs)), "bad_inputs": str(len(inputs)),
+    out = {"bad_specs": str(len(bad_specs)), "bad_inputs": str(len(inputs)),
             "trf_max_iter": str(inspect.signature(trf).parameters["max_iter"].default),
             "jitter_small": f"{rels[0]:.0e}".replace("e-0", "e-"),
             "jitter_large": f"{rels[1]:.0e}".replace("e-0", "e-"), "jitter_seeds": jit[2],
@@ -525,6 +525,20 @@ def gen_settings(ctx: Context) -> dict[str, str]:
             "name": str(MAX_NAME), "from_depth": str(MAX_FROM_DEPTH),
             "cap_spec": str(MAX_FILE_BYTES // 2**20), "cap_model": str(MAX_MODEL_BYTES // 2**20),
             "cap_golden": str(MAX_CURVE_BYTES // 2**20), "cap_result": str(MAX_RESULT_BYTES // 2**20)}
+    # docs/explore.md and docs/mjcf_conventions.md
+    from natsynth.mjcf_export import writer
+
+    from natsynth.explore import cli as explore_cli
+    from natsynth.explore import cluster
+    from natsynth.explore.explore import explore
+
+    sig = inspect.signature(explore).parameters
+    out |= {"max_starts": f"{explore_cli.MAX_STARTS:,}".replace(",", " "),
+            "connect_s": f"{cluster.CONNECT_TIMEOUT_S:g}",
+            "merge_tol": f"{sig['merge_tol'].default:.0e}".replace("e-0", "e-"),
+            "prove": str(sig["prove"].default), "tiny": f"{writer.TINY:.0e}",
+            "damping": f"{writer.DAMPING_RATE:g}", "armature": f"{writer.ARMATURE_RATIO:.0e}".replace("e-0", "e-")}
+    return out
 
 
 def _num(x: float) -> str:
