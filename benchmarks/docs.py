@@ -501,7 +501,7 @@ def gen_settings(ctx: Context) -> dict[str, str]:
     from natsynth.synth.spec import MAX_FROM_DEPTH
     from natsynth.synth.spec_io import MAX_FILE_BYTES
     from natsynth.synth.spec_options import MAX_STEPS, SOLVER_INT_BOUNDS
-    from natsynth.synth.spec_sections import MAX_CRANK_DEG
+    from natsynth.synth.spec_sections import MAX_CRANK_DEG, MAX_RANGE_SIZES
     from natsynth.validate.curves import MAX_CURVE_BYTES
     from natsynth.validate.model import MAX_MODEL_BYTES
 
@@ -522,6 +522,7 @@ def gen_settings(ctx: Context) -> dict[str, str]:
             "max_iter": f"{SOLVER_INT_BOUNDS['max_iter']:,}".replace(",", " "),
             "line_search": str(SOLVER_INT_BOUNDS["line_search_points"]),
             "steps": f"{MAX_STEPS:,}".replace(",", " "), "crank": f"{MAX_CRANK_DEG:g}",
+            "crank_turns": f"{MAX_CRANK_DEG / 360:g}", "range_sizes": f"{MAX_RANGE_SIZES:g}",
             "name": str(MAX_NAME), "from_depth": str(MAX_FROM_DEPTH),
             "cap_spec": str(MAX_FILE_BYTES // 2**20), "cap_model": str(MAX_MODEL_BYTES // 2**20),
             "cap_golden": str(MAX_CURVE_BYTES // 2**20), "cap_result": str(MAX_RESULT_BYTES // 2**20)}
