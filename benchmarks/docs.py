@@ -529,10 +529,19 @@ def gen_settings(ctx: Context) -> dict[str, str]:
     # docs/explore.md and docs/mjcf_conventions.md
     from natsynth.mjcf_export import writer
 
+    # docs/architecture.md's batched sweeps, the loop-equation formulation's size (README, homotopy.md)
+    from natsynth.synth import kinematics
+    from natsynth.synth.homotopy import path5
+
     from natsynth.explore import cli as explore_cli
     from natsynth.explore import cluster
     from natsynth.explore.explore import explore
 
+    out |= {"batch_min": str(kinematics.BATCH_MIN), "batch_stride": str(kinematics.BATCH_STRIDE),
+            "batch_anchors": str(kinematics.BATCH_ANCHORS),
+            "chord_cond": f"{kinematics.CHORD_MAX_COND:.0e}".replace("e+0", "e"),
+            "jump_ratio": f"{inspect.signature(kinematics.Analysis.sweep).parameters['jump_ratio'].default:g}",
+            "path5_nx": str(path5.NX)}
     sig = inspect.signature(explore).parameters
     out |= {"max_starts": f"{explore_cli.MAX_STARTS:,}".replace(",", " "),
             "connect_s": f"{cluster.CONNECT_TIMEOUT_S:g}",
@@ -1037,9 +1046,10 @@ def gen_burmester_speed(ctx: Context) -> dict[str, str]:
                      f"| {r['finite']} / {r['real']} / {r['at_infinity']} | {fx(r['seconds'], 1)} "
                      f"| {fx(r['paths_per_second'], 2)} |")
     td = [r["seconds"] for r in rec["rows"] if r["method"] == "total_degree"]
+    (fibre,) = {r["monodromy_fibre"] for r in rec["rows"] if r["method"] == "monodromy"}
     return {"table": "\n".join(lines), "date": rec["date_utc"], "cores": str(rec["cores"]),
             "load": _load_range(rec["load_before"][0], rec["load_after"][0]),
-            "td_range": f"{fx(min(td), 1)}–{fx(max(td), 1)}"}
+            "td_range": f"{fx(min(td), 1)}–{fx(max(td), 1)}", "fibre": str(fibre)}
 
 
 @generator("throughput", "committed")
