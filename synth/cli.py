@@ -63,7 +63,7 @@ def print_summary(model, result, out=sys.stdout) -> None:
         # a compromise or a failure: every target row in its own unit, misses first
         rows = sorted(a.targets, key=lambda t: t["met"])
         for t in rows[:40]:
-            print("  " + _target_line(t, unit, ls), file=out)
+            print("  " + _target_line(t, unit, ls, r.outcome == "least_squares_minimum"), file=out)
         if len(rows) > 40:
             print(f"  ... {len(rows) - 40} more target rows in the result JSON", file=out)
     elif a.targets:
@@ -79,8 +79,7 @@ def print_summary(model, result, out=sys.stdout) -> None:
     if r.outcome == "solved":
         state = f"SOLVED (every hard equation within {tol}; stop reason {why})"
     elif r.outcome == "least_squares_minimum":
-        state = (f"LEAST-SQUARES MINIMUM ({len(a.missed())} of {len(a.targets)} target rows outside "
-                 f"their tolerance; stop reason {why})")
+        state = f"LEAST-SQUARES MINIMUM ({_compromise(a.targets)}; stop reason {why})"
     else:
         missed = a.missed()
         what = f"{len(missed)} of {len(a.targets)} target rows missed" if missed else \
@@ -100,9 +99,22 @@ def print_summary(model, result, out=sys.stdout) -> None:
     print(f"  status: {state}", file=out)
 
 
-def _target_line(t: dict, unit: str, ls: float = 1.0) -> str:
-    """``P3: path point 3 off by 12.3 mm (0.12 % of size) — missed``; ``ls``: internal length to
-    the spec's unit ``unit``."""
+def _compromise(targets: list[dict]) -> str:
+    """What a least-squares minimum did with its targets: rows without a tolerance of their own are
+    fitted (their residual is the compromise asked for, not a miss); rows with one are met or not."""
+    judged = [t for t in targets if t["tolerance"] is not None]
+    fitted = len(targets) - len(judged)
+    parts = [f"{fitted} of {len(targets)} target rows fitted, without a tolerance of their own"] if fitted else []
+    if judged:
+        missed = sum(1 for t in judged if not t["met"])
+        parts.append(f"{missed} of {len(judged)} target rows with a tolerance outside it")
+    return "; ".join(parts) or "no target rows"
+
+
+def _target_line(t: dict, unit: str, ls: float = 1.0, compromise: bool = False) -> str:
+    """``P3: path point 3 off by 12.3 mm (0.12 % of size) — MISSED``; ``ls``: internal length to
+    the spec's unit ``unit``. In a least-squares ``compromise`` a row without a tolerance of its
+    own is ``fitted``: its residual is what the compromise left, not a miss."""
     off = t["off"]
     tf = 1.0
     if t["unit"] == "length":
@@ -115,7 +127,8 @@ def _target_line(t: dict, unit: str, ls: float = 1.0) -> str:
     else:
         amount = f"{off:.4g} ({'dimensionless' if t['unit'] == '1' else t['unit']})"
     tol = "" if t["tolerance"] is None else f", tolerance {t['tolerance'] * tf:g}"
-    return f"{t['row']}: {t['label']} off by {amount}{tol} — {'met' if t['met'] else 'MISSED'}"
+    word = "met" if t["met"] else "fitted" if compromise and t["tolerance"] is None else "MISSED"
+    return f"{t['row']}: {t['label']} off by {amount}{tol} — {word}"
 
 
 def failed_path(output: str | Path) -> Path:

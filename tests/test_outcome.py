@@ -70,8 +70,9 @@ def test_inconsistent_spec_as_least_squares_is_accepted(tmp_path, capsys, method
     out = tmp_path / "r.json"
     assert main(["synthesize", str(spec), "--method", method, "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "status: LEAST-SQUARES MINIMUM (3 of 3 target rows outside their tolerance" in text
-    assert "P2: slider S off by 0.3333" in text
+    # no tolerance of their own: fitted rows, not misses (nothing in an accepted run reads as a failure)
+    assert "status: LEAST-SQUARES MINIMUM (3 of 3 target rows fitted, without a tolerance of their own;" in text
+    assert "P2: slider S off by 0.3333 (6.25 % of size) — fitted" in text and "MISSED" not in text
     d = json.loads(out.read_text())
     assert (d["solved"], d["outcome"], d["accepted"]) == (False, "least_squares_minimum", True)
     assert d["design"]["s"] == pytest.approx(16 / 3, rel=1e-6)
@@ -85,7 +86,7 @@ def test_target_tolerance_decides_per_target(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "P3: slider S off by 3.667" in text and "tolerance 3.5 — MISSED" in text
     assert "P1: slider S off by 3.333 (62.5 % of size), tolerance 3.5 — met" in text
-    assert "LEAST-SQUARES MINIMUM (1 of 3 target rows" in text
+    assert "LEAST-SQUARES MINIMUM (1 of 3 target rows with a tolerance outside it;" in text
     # every target within a wider tolerance: solved, whatever the goal
     spec = _with_solver(tmp_path, INCONSISTENT, "",
                         ('label = "slider S"', 'label = "slider S"\ntolerance = 3.7'))
