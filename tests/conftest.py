@@ -15,11 +15,9 @@ def read_csv_with_defaults(path, numeric=True):
     import json
 
     import numpy as np
-    import pytest
+    import pandas as pd  # a declared test dependency: missing, the test fails (no skip)
 
     import natsynth
-
-    pd = pytest.importorskip("pandas")
     with open(f"{path}.json", encoding="utf-8") as f:
         side = json.load(f)
     df = pd.read_csv(path)

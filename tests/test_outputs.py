@@ -66,7 +66,7 @@ def test_every_output_of_a_run_carries_the_provenance(mm_run):
 def _reads_with_defaults(path: Path) -> None:
     """pandas.read_csv(path) and numpy.genfromtxt(path, delimiter=",", names=True), no options:
     the shape the sidecar states, every column numeric."""
-    pd = pytest.importorskip("pandas")
+    import pandas as pd  # a declared test dependency: missing, the test fails (no skip)
     side = json.load(open(f"{path}.json"))
     df = pd.read_csv(path)
     assert df.shape == (side["rows"], len(side["columns"])), path.name
