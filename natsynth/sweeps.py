@@ -83,9 +83,14 @@ def sweep_values(model: Model, drive: Drive, result, branches: dict | None,
 EDGE_REL = 1e-6
 
 
+def edge_of(lo: float, hi: float) -> float:
+    """How far outside ``[lo, hi]`` a value is still at its end: EDGE_REL of the range."""
+    return EDGE_REL * max(hi - lo, 1e-300)
+
+
 def in_range(v: float, lo: float, hi: float) -> bool:
-    """``v`` within ``[lo, hi]`` up to EDGE_REL of the range (the sweeps' and the checks' one test)."""
-    edge = EDGE_REL * max(hi - lo, 1e-300)
+    """``v`` within ``[lo, hi]`` up to :func:`edge_of` (the sweeps' and the checks' one test)."""
+    edge = edge_of(lo, hi)
     return lo - edge <= v <= hi + edge
 
 

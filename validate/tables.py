@@ -5,7 +5,7 @@ Every CSV natsynth writes — curve and golden files, ``natsynth run``'s curves,
 :func:`write_table`: the header row first (one name per column, the unit in the name:
 ``travel_mm``, ``camber_deg``), then one row per record, comma-separated, nothing else. So
 ``pandas.read_csv(path)`` and ``numpy.genfromtxt(path, delimiter=",", names=True)`` read it with
-their defaults (tests/test_csv_outputs.py). What made the file is in a JSON **sidecar** beside it,
+their defaults (tests/test_outputs.py). What made the file is in a JSON **sidecar** beside it,
 ``<name>.csv.json``::
 
     {"natsynth_csv": 1, "file": "curves_mujoco.csv", "sha256": "<of the CSV bytes>",

@@ -10,7 +10,7 @@ import numpy as np
 
 from .. import measure
 from ..context import RunContext
-from ..sweeps import EDGE_REL, in_range
+from ..sweeps import edge_of, in_range
 from ..targets import Target, precision_targets, unchecked
 
 
@@ -61,8 +61,8 @@ def _on_sweep(ctx: RunContext, sweep: dict, who: str, solver_coords: list | None
         lo, hi = float(sweep["drive"].min()), float(sweep["drive"].max())
         k = int(np.argmin(np.abs(sweep["drive"] - v)))
         # the station may be the range end a precision point just outside it was clamped to
-        # (natsynth.sweeps.in_range): the match allows that EDGE_REL of the range too
-        near = 1e-9 * max(1.0, abs(v)) + EDGE_REL * (hi - lo)
+        # (natsynth.sweeps.in_range): the match allows that edge_of the range too
+        near = 1e-9 * max(1.0, abs(v)) + edge_of(lo, hi)
         exact = bool(in_range(v, lo, hi) and abs(sweep["drive"][k] - v) <= near)
         if not exact:
             ctx.report.add(group, f"P{pp}: on the {who} sweep", math.inf, 0.0,

@@ -12,7 +12,7 @@ from natsynth.synth.units import length_label
 
 from .. import measure
 from ..context import RunContext
-from ..sweeps import EDGE_REL, in_range
+from ..sweeps import edge_of, in_range
 
 
 def travel_mm(ctx: RunContext) -> np.ndarray:
@@ -48,7 +48,7 @@ def check(ctx: RunContext) -> None:
             r.add("agreement", f"{q}, solver vs MuJoCo", float(np.abs(sc[q] - mc[q]).max()), tol, unit)
     for t in v["targets"]["point"]:
         q, at_mm = t["quantity"], float(t["travel_mm"])
-        if not in_range(at_mm, travel.min(), travel.max()):  # up to EDGE_REL of the range (sweeps)
+        if not in_range(at_mm, travel.min(), travel.max()):  # up to edge_of the range (sweeps)
             r.add("targets", f"{q} at {at_mm:+.0f} mm travel = {t['value']:g}", math.inf, float(t["tolerance"]),
                   q.rsplit("_", 1)[-1], detail=f"outside the swept travel {travel.min():+.1f}..{travel.max():+.1f} mm")
             continue
@@ -58,7 +58,7 @@ def check(ctx: RunContext) -> None:
     for t in v["targets"]["bound"]:
         q = t["quantity"]
         lo, hi = t.get("travel_mm", [travel.min(), travel.max()])
-        edge = EDGE_REL * max(travel.max() - travel.min(), 1e-300)
+        edge = edge_of(travel.min(), travel.max())
         sel = (travel >= lo - edge) & (travel <= hi + edge)
         dev = float(np.abs(mc[q][sel] - float(t.get("value", 0.0))).max()) if sel.any() else math.inf
         r.add("targets", f"worst |{q} − {t.get('value', 0.0):g}| over {lo:+.0f}..{hi:+.0f} mm (MuJoCo)",
