@@ -315,19 +315,25 @@ def units_record(model: Any, fields: list[str] | None = None) -> dict[str, Any] 
                     "this file (residuals, tolerances, sizes, strategy) is in m, natsynth's internal SI"}
 
 
+def _scaled(v: Any, f: float) -> Any:
+    """``v * f`` for a number (a bool is no number here); anything else as it is."""
+    return v * f if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
 def _convert(model: Any, d: dict[str, Any], f: float) -> dict[str, Any]:
     out = dict(d)
     for key in DESIGN_FIELDS:
         if isinstance(d.get(key), dict):
-            out[key] = {k: (v * f ** design_power(model, k) if isinstance(v, (int, float))
-                            and not isinstance(v, bool) else v) for k, v in d[key].items()}
+            out[key] = {k: _scaled(v, f ** design_power(model, k)) for k, v in d[key].items()}
     if isinstance(d.get("coordinates"), dict):
-        vec = {n for n, e in model.entities.items() if e.vector}
-        out["coordinates"] = {
-            pp: ({n: ([x * f if isinstance(x, (int, float)) and not isinstance(x, bool) else x for x in v]
-                      if n not in vec and isinstance(v, list) else v) for n, v in ents.items()}
-                 if isinstance(ents, dict) else ents)
-            for pp, ents in d["coordinates"].items()}
+        vec = {n for n, e in model.entities.items() if e.vector}  # unit vectors have no length
+
+        def pose(ents: Any) -> Any:
+            if not isinstance(ents, dict):
+                return ents
+            return {n: [_scaled(x, f) for x in v] if n not in vec and isinstance(v, list) else v
+                    for n, v in ents.items()}
+        out["coordinates"] = {pp: pose(ents) for pp, ents in d["coordinates"].items()}
     return out
 
 
