@@ -64,6 +64,21 @@ def check_assembles(h, model) -> None:
                        f"(largest constraint residual {float(np.abs(r).max()):.3g} m²/m at design)")
 
 
+def hardpoint_sanity(h, model) -> None:
+    """The table's WARNING lines on stderr; a corner that is not rigid with the travel held: exit 2."""
+    import sys
+
+    from natsynth.synth.errors import SpecError
+    from natsynth.synth.hardpoint_checks import check_mobility
+
+    for w in h.warnings:
+        print(f"natsynth: {h.file}: {w}", file=sys.stderr)
+    try:
+        check_mobility(h, model)
+    except SpecError as e:
+        raise CLIError(str(e.in_file(h.file))) from None
+
+
 IC_NOTE = ("instant-centre columns (fvic_*, svic_*) are compared at a 1 m lever: the difference divided "
            "by max(1, d/1 m)^2, d = the centre's distance from the wheel centre in that view (an IC d away "
            "moves by d^2 x the angular-velocity difference; a near-parallel arm pair puts it km away)")
@@ -100,7 +115,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     from natsynth.synth.errors import SpecError
     from natsynth.synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
     from natsynth.synth.io import check_output_path
-    from natsynth.synth.metrics import TravelNotReached, layout_of, solver_curves
+    from natsynth.synth.metrics import DELTA, TravelNotReached, difference_offsets, layout_of, reachable_curves
 
     from .outputset import OutputSet
 
@@ -123,16 +138,22 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
         h = jitter_hardpoints(h, jitter)
     model = build_model(h)
     check_assembles(h, model)
+    hardpoint_sanity(h, model)
     travel = np.linspace(lo, hi, steps) * 1e-3
     try:
-        sol = solver_curves(h, travel)
+        sol, one_sided = reachable_curves(h, travel)
     except TravelNotReached as e:
         raise CLIError(f"{path}: --travel: {e}") from None
+    offsets = difference_offsets(travel, DELTA, inside=one_sided)
     z0 = float(h.points[CENTRE][2])
     pose = design_pose(model)
     design = {k: v.value for k, v in model.design.items()}
     report = {"file": path, "architecture": h.architecture, "side": h.side, "steps": steps,
               "travel_mm": [lo, hi], "tolerance": tol}
+    if one_sided:
+        report["differences"] = (f"one-sided at the ends of the travel: the +-{DELTA * 1000:g} mm difference "
+                                 f"stations beyond it are past a limit position")
+        print(f"note: {report['differences']} (velocity columns at the ends: first order)")
     from .provenance import provenance
 
     if jitter is not None:  # a jittered analysis says so
@@ -165,7 +186,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                                                  drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3),
                                                  provenance=prov))
             mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
-                                         steer_xml=str(steer_xml) if steer_xml else None)
+                                         steer_xml=str(steer_xml) if steer_xml else None, offsets=offsets)
             _write_csv(s.path / "curves_mujoco.csv", mj, prov, f"natsynth analyze of {h.name}: curves mujoco")
             raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
             diff = agreement(sol, mj)
@@ -257,6 +278,9 @@ def cmd_tune(args) -> int:
         task = load_task(args.task)
     except SpecError as e:
         raise CLIError(str(e)) from None
+    from natsynth.synth.hardpoints import build_model
+
+    hardpoint_sanity(task.base, build_model(task.base))
     if jit is not None:  # the starts: the baseline hardpoints every move is measured from
         task.base = jitter_hardpoints(task.base, jit)
     method = args.method

@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError
+from .hardpoint_checks import check_geometry
 from .model import Model
 from .spec import model_from_dict
 
@@ -118,6 +119,7 @@ class Hardpoints:
     damper: tuple[str, str] | None = None   # (top point, bottom point)
     vehicle: dict[str, float] = field(default_factory=dict)   # lengths in m, fractions
     file: str = ""
+    warnings: list[str] = field(default_factory=list)   # WARNING lines of synth.hardpoint_checks
 
     @property
     def rods(self) -> list[tuple[str, str, str]]:
@@ -261,7 +263,10 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
             raise SpecError("hardpoints.strut_top", f"the points do not assemble as a macpherson: strut_bottom is "
                             f"{off * 1000:.3g} mm off the strut axis lower_wishbone_outboard -> strut_top")
     h = Hardpoints(arch, side, pts, radius, str(doc.get("name", arch)), damper, vehicle, file)
-    return h.mirrored() if doc.get("mirror", False) is True else h
+    warnings = check_geometry(h, f'units = "{units}"' if "units" in doc else 'units "mm" (the default)')
+    h = h.mirrored() if doc.get("mirror", False) is True else h
+    h.warnings = warnings
+    return h
 
 
 def load_hardpoints(path: str | Path) -> Hardpoints:

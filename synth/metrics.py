@@ -18,6 +18,8 @@ import numpy as np
 from .wheel import wheel_angles
 
 MM = 1000.0
+#: half the spacing of the difference stations of the velocity metrics (m of wheel travel)
+DELTA = 1e-3
 Coords = dict[str, np.ndarray]
 
 
@@ -76,12 +78,13 @@ def _velocity(cm: Coords, cp: Coords, centre: str, delta: float) -> tuple[np.nda
     w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
     sn = np.linalg.norm(w, axis=-1, keepdims=True)
     ang = np.arcsin(np.clip(sn, 0, 1))
-    omega = np.where(sn > 0, w / np.where(sn > 0, sn, 1) * ang, 0.0) / (2 * delta)
-    return omega, (cp[centre] - cm[centre]) / (2 * delta)
+    span = 2 * np.reshape(np.asarray(delta, float), (-1, 1))    # delta: a number or one per station
+    omega = np.where(sn > 0, w / np.where(sn > 0, sn, 1) * ang, 0.0) / span
+    return omega, (cp[centre] - cm[centre]) / span
 
 
 def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_deg: float,
-              design_contact_y: float, cm: Coords, cp: Coords, delta: float,
+              design_contact_y: float, cm: Coords, cp: Coords, delta: float | np.ndarray,
               rack: tuple[Coords, Coords] | None = None) -> dict[str, np.ndarray]:
     """Every metric column at the stations ``c`` (see the module docstring)."""
     s = lay.s
@@ -222,18 +225,31 @@ def steer_stations(h, stations: Coords, rack_offset: float) -> Coords:
     return out
 
 
-def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float = 1e-3,
-                  screw_axis_steering: bool = False) -> dict[str, np.ndarray]:
+def difference_offsets(travel: np.ndarray, delta: float = DELTA, inside: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per station, how far below and above it the difference stations of the velocity metrics
+    lie: ``delta`` each, or with ``inside`` clipped to the requested travel (one-sided at its ends,
+    where the travel beyond is not reachable). Solver and MuJoCo sweeps use the same offsets."""
+    t = np.asarray(travel, float)
+    dm, dp = np.full(t.shape, float(delta)), np.full(t.shape, float(delta))
+    if inside and t.size:
+        dm, dp = np.minimum(dm, t - t.min()), np.minimum(dp, t.max() - t)
+    return dm, dp
+
+
+def solver_curves(h, travel: np.ndarray, delta: float = DELTA, rack_delta: float = 1e-3,
+                  screw_axis_steering: bool = False, delta_inside: bool = False) -> dict[str, np.ndarray]:
     """Every metric at wheel travels ``travel`` (m, relative to design, ascending) on the solver's
     continuous sweep (raises :class:`TravelNotReached`). ``screw_axis_steering``: take the steering
-    axis as the upright's screw axis about the rack input even where ball joints define it."""
+    axis as the upright's screw axis about the rack input even where ball joints define it.
+    ``delta_inside``: difference stations kept inside the travel (:func:`difference_offsets`)."""
     from .hardpoints import CENTRE
 
     lay = layout_of(h)
     if screw_axis_steering:
         lay.steer_axis = None
     travel = np.asarray(travel, float)
-    allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
+    dm, dp = difference_offsets(travel, delta, delta_inside)
+    allt = np.unique(np.round(np.concatenate([travel, travel - dm, travel + dp, [0.0]]), 12))
     c = _sweep(h, allt, requested=travel)
 
     def pick(tt: np.ndarray, cc: Coords) -> Coords:
@@ -248,7 +264,18 @@ def solver_curves(h, travel: np.ndarray, delta: float = 1e-3, rack_delta: float 
     _, toe0 = wheel_angles(d0[CENTRE], d0[lay.axis_point], lay.side)
     cy0 = contact_point(d0[CENTRE], d0[lay.axis_point], lay.tyre_radius)[0, 1]
     return catalogue(lay, pick(travel, c), float(h.points[CENTRE][2]), float(np.degrees(toe0[0])), float(cy0),
-                     pick(travel - delta, c), pick(travel + delta, c), delta, rack)
+                     pick(travel - dm, c), pick(travel + dp, c), (dm + dp) / 2, rack)
+
+
+def reachable_curves(h, travel: np.ndarray, delta: float = DELTA) -> tuple[dict[str, np.ndarray], bool]:
+    """:func:`solver_curves`, with the difference stations moved inside the travel when only they
+    lie beyond a limit position (near lock-up a reachable end station's ``+-delta`` neighbour
+    is not); returns (columns, whether the ends' differences are one-sided). Raises
+    :class:`TravelNotReached` when a requested station itself is out of reach."""
+    try:
+        return solver_curves(h, travel, delta), False
+    except TravelNotReached:
+        return solver_curves(h, travel, delta, delta_inside=True), True
 
 
 def steer_curves(h, rack: np.ndarray) -> dict[str, np.ndarray]:

@@ -65,7 +65,7 @@ def _axis_angle(R: np.ndarray) -> np.ndarray:
 
 
 def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.ndarray],
-                   Sp: dict[str, np.ndarray], delta: float, design: dict[str, float],
+                   Sp: dict[str, np.ndarray], delta: float | np.ndarray, design: dict[str, float],
                    rack: tuple[dict, dict] | None = None) -> dict[str, np.ndarray]:
     """Metric columns from site positions ``S`` (site -> (K, 3)) at the stations and ``Sm`` / ``Sp``
     at travel ∓ delta; ``design``: centre_z, toe_deg, contact_y of the design position."""
@@ -112,8 +112,9 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
     r["half_track_change_mm"] = sg * (cp[:, 1] - design["contact_y"]) * MM
     names = spec.upright_sites
     R = _rotation(np.stack([Sm[s] for s in names], 1), np.stack([Sp[s] for s in names], 1))
-    om = _axis_angle(R) / (2 * delta)
-    v = (Sp[cen] - Sm[cen]) / (2 * delta)
+    span = 2 * np.reshape(np.asarray(delta, float), (-1, 1))    # delta: a number or one per station
+    om = _axis_angle(R) / span
+    v = (Sp[cen] - Sm[cen]) / span
     # projected instant centres: in the front view v_y = -w_x (z - Cz), v_z = w_x (y - Cy); side view alike
     fy, fz = c[:, 1] - v[:, 2] / om[:, 0], c[:, 2] + v[:, 1] / om[:, 0]
     sx, sz = c[:, 0] + v[:, 2] / om[:, 1], c[:, 2] - v[:, 0] / om[:, 1]
@@ -156,11 +157,16 @@ def _site_sweep(model, values: np.ndarray, sites: list[str]) -> tuple[dict[str, 
 def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np.ndarray,
                   delta: float = 1e-3, rack_delta: float = 1e-3,
                   chassis_sites: list[str] | None = None,
-                  steer_xml: str | None = None) -> tuple[dict[str, np.ndarray], str]:
+                  steer_xml: str | None = None,
+                  offsets: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict[str, np.ndarray], str]:
     """Sweep the exported model in MuJoCo at wheel travels ``travel`` (m from design, ascending)
-    and ± delta and measure every metric on its sites; returns (columns, problems or '')."""
+    and ± delta and measure every metric on its sites; returns (columns, problems or '').
+    ``offsets``: per station, how far below and above it the difference stations lie (default
+    ``delta`` each; one-sided at an end next to a limit position: the caller's choice)."""
     travel = np.asarray(travel, float)
-    allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
+    dm, dp = (np.full(travel.shape, delta), np.full(travel.shape, delta)) if offsets is None else \
+        (np.asarray(offsets[0], float), np.asarray(offsets[1], float))
+    allt = np.unique(np.round(np.concatenate([travel, travel - dm, travel + dp, [0.0]]), 12))
     sites = list(dict.fromkeys(spec.upright_sites + list(spec.steer_axis or []) + (chassis_sites or [])
                                + ([spec.held_site] if spec.held_site else [])
                                + ([spec.damper_top] if isinstance(spec.damper_top, str) else [])
@@ -202,7 +208,7 @@ def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np
     down = np.stack([n[:, 0] * n[:, 2], n[:, 1] * n[:, 2], n[:, 2] ** 2 - 1.0], -1)
     cy0 = float((d0[spec.upright_sites[0]] + spec.tyre_radius * _norm(down))[0, 1])
     design = {"centre_z": design_centre_z, "toe_deg": toe0, "contact_y": cy0}
-    cols = corner_metrics(spec, pick(travel, S), pick(travel - delta, S), pick(travel + delta, S), delta,
+    cols = corner_metrics(spec, pick(travel, S), pick(travel - dm, S), pick(travel + dp, S), (dm + dp) / 2,
                           design, rack)
     return cols, "; ".join(problems)
 
