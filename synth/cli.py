@@ -70,7 +70,8 @@ def print_summary(model, result, out=sys.stdout) -> None:
         print(f"  targets: {len(a.targets)} rows, all met", file=out)
     if a.worst_hard is not None and not a.hard_ok:
         h = a.worst_hard
-        print(f"  geometric row {h['label']} ({h['kind']}) at {h['row']}: |residual| "
+        noun = "guard row" if h.get("role") == "guard" else "geometric row"
+        print(f"  {noun} {h['label']} ({h['kind']}) at {h['row']}: |residual| "
               f"{abs(h['residual']):.3g} > tolerance {h['limit']:.3g}", file=out)
     for msg in a.warnings:
         print(f"  warning: {msg}", file=out)

@@ -106,7 +106,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     targets: list[dict[str, Any]] = []
     soft: list[dict[str, Any]] = []
     worst: dict[str, Any] | None = None
-    hard_ok = True
+    hard_ok = joints_ok = True
     z = None
     errors = problem.instance_errors(x) if hasattr(problem, "instance_errors") else None
     for i, (inst, role, powers, tolerance) in enumerate(_instance_roles(problem)):
@@ -131,16 +131,25 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
             r, j = np.unravel_index(int(np.argmax(scaled)), scaled.shape)
             worst = {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r],
                      "residual": float(err[r, j]), "limit": float(limit[j]),
-                     "scaled": float(scaled[r, j])}
+                     "scaled": float(scaled[r, j]), "role": inst.kind.role}
         hard_ok = hard_ok and (not err.size or bool(top <= 1.0))
+        joints_ok = joints_ok and (inst.kind.role == "guard" or not err.size or bool(top <= 1.0))
     solved = hard_ok and all(t["met"] for t in targets)
     a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,
                    unit, hard_ok, worst, targets, soft)
     a.warnings = design_warnings(problem, x, size, rank) + _check_warnings(problem, x, tol, size)
     if a.outcome == "least_squares_minimum" and not hard_ok and worst is not None:
-        a.warnings.append(f"least-squares minimum: geometric row {worst['label']} at {worst['row']} "
-                          f"is off by {abs(worst['residual']):.3g} ({worst['scaled']:.3g} × its "
-                          "tolerance): the design does not assemble exactly")
+        if worst.get("role") == "guard":
+            # a one-sided guard (keep away from a singularity) past its bound: a margin the
+            # compromise gave up, not a joint that fails to close
+            a.warnings.append(f"least-squares minimum: guard row {worst['label']} at {worst['row']} is "
+                              f"{abs(worst['residual']):.3g} past its bound ({worst['scaled']:.3g} × its "
+                              "tolerance): the compromise gives up that much of the guard's margin"
+                              + ("; every other geometric row is within its tolerance" if joints_ok else ""))
+        else:
+            a.warnings.append(f"least-squares minimum: geometric row {worst['label']} at {worst['row']} "
+                              f"is off by {abs(worst['residual']):.3g} ({worst['scaled']:.3g} × its "
+                              "tolerance): the design does not assemble exactly")
     return a
 
 

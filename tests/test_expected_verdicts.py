@@ -6,7 +6,7 @@ Slow (the whole set is ~25 s on two cores): ``python -m pytest -m slow -k expect
 from __future__ import annotations
 
 import pytest
-from verdict_harness import compare, load_table, report, run_example
+from verdict_harness import alarming_lines, compare, load_table, report, run_example
 
 TABLE = load_table()
 
@@ -22,3 +22,5 @@ def test_expected_verdict(ex, tmp_path):
     outcome = run_example(ex, tmp_path / "out")
     bad = compare(ex, outcome)
     assert not bad, report(ex, outcome, bad)
+    if ex["verdict"] == "PASS":   # a PASS reads as one: no line of its output reads as failure
+        assert not alarming_lines(outcome.stdout), alarming_lines(outcome.stdout)

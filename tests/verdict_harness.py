@@ -24,6 +24,17 @@ TABLE = ROOT / "tests" / "expected_verdicts.toml"
 EXIT_OF = {"PASS": 0, "FAIL": 1, "NOT SOLVED": 1}
 
 
+#: what a user reads as failure: none of it may appear in a PASS run's output (issue 22: a PASS
+#: printed "MISSED" x9 and "the design does not assemble exactly" about an intermediate stage)
+ALARM = re.compile(r"MISSED|FAIL|NOT (MET|SOLVED|CHECKED|VERIFIED|RUN|SETTLED)|not converged|does not assemble|"
+                   r"outside (its|their) tolerance|DIFFER|error:|cannot|not settled|unsettled|WARNING|diverge")
+
+
+def alarming_lines(stdout: str) -> list[str]:
+    """The lines of a run's output that read as failure (see :data:`ALARM`)."""
+    return [ln for ln in stdout.splitlines() if ALARM.search(ln)]
+
+
 def load_table(path: Path = TABLE) -> list[dict[str, Any]]:
     """Every example of the table, each checked for the fields a comparison needs (a typo in the
     table must fail loudly, not compare nothing)."""

@@ -322,6 +322,8 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
             q, b, st2, msg2, it2 = _gauss_newton_on_motion(mp.with_anchor_weights(polish), q, b, trace,
                                                            max_iter=polish_iter, rtol=rtol, **opts)
             # the polish only refines a converged design: its own status does not replace that one
+            # a polish stopped by its iteration cap is no failure (the design above stands): said so
+            msg2 = msg2 if st2 != 0 else f"{it2} refinement iterations (its cap; it does not decide the outcome)"
             message = f"{message}; polish (anchors x {polish:g}): {msg2}"
             it += it2
     x = np.concatenate([q, b])
