@@ -38,7 +38,7 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 # (natsynth.pipeline alone pulls in the checks, the figures and the sweeps: 50-70 ms, the target
 # for all of ``synthesize`` is 0.25 s); ``--help``, a usage error or a word not in this table register them all, so the
 # parser a user sees is always the full one. A stale entry cannot break a command: see _extra.
-COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline",
+COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline", "check": "pipeline",
             "explore": "explore", "sensitivity": "explore", "montecarlo": "explore",
             "analyze": "analyze", "tune": "analyze", "homotopy": "homotopy_cmd", "examples": "examples_cmd"}
 

@@ -35,9 +35,11 @@ __all__ = ["register", "run", "with_precision_points"]
 
 
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
-        perturb: dict[str, float] | None = None, jitter: Jitter | None = None) -> int:
+        perturb: dict[str, float] | None = None, jitter: Jitter | None = None, hold: bool = False) -> int:
     """The ``natsynth run`` job. ``jitter`` (natsynth.jitter, a development hook): every start and
-    the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits."""
+    the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits.
+    ``hold`` (``natsynth check``): every design variable held at its value, so the "synthesis" only
+    assembles each precision point from its start and the run verifies the design as given."""
     from natsynth.synth.io import check_output_path
 
     from .outputset import OutputSet
@@ -46,6 +48,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     outdir = check_output_path(out, kind="dir", inputs=[spec], option="--out")
     OutputSet(outdir).check()
     model = load_spec(spec)
+    if hold:
+        hold_design(model)
     unknown = sorted(set(perturb or {}) - set(model.design))
     if unknown:  # before the synthesis, not after it
         raise CLIError(f"--perturb: unknown design variable(s) {', '.join(unknown)}; known: {', '.join(model.design)}")
@@ -64,14 +68,17 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     res_d["provenance"] = provenance(spec)
     if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
         res_d["jitter"] = jitter.record()
+    if not result.accepted and hold:
+        print(f"natsynth check: {unassembled(model, result)}")
     if not result.accepted:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
         # earlier good result.json stays beside this run's result.failed.json
         with OutputSet(outdir, carry_previous=True,
                        info={"spec": res_d["spec"], "verdict": "synthesis did not converge"}) as s:
             write_json(s.path / "result.failed.json", res_d)
-        print(f"natsynth run: synthesis did not converge; wrote {outdir / 'result.failed.json'}, "
-              "nothing else (an earlier result.json is kept)")
+        what = "check: RESULT: FAIL (the held design does not assemble)" if hold else \
+            "run: synthesis did not converge"
+        print(f"natsynth {what}; wrote {outdir / 'result.failed.json'}, nothing else (an earlier result.json is kept)")
         return 1
     # everything is written into a staging folder that becomes the set --out shows in one swap at
     # the end (natsynth.outputset): a run that fails or is killed half-way changes nothing
@@ -79,6 +86,40 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb, jitter)
         s.info["verdict"] = "PASS" if code == 0 else "FAIL"
     return code
+
+
+def hold_design(model) -> None:
+    """Hold every design variable at its spec value and say so (``natsynth check``)."""
+    free = [n for n, v in model.design.items() if not v.fixed]
+    for n in free:
+        model.design[n].fixed = True
+    print(f"natsynth check: the design as given ({len(model.design)} design variables held"
+          + (f", {len(free)} of them free in the spec: {', '.join(free)}" if free else "")
+          + "); each precision point assembled from its start")
+
+
+def unassembled(model, result) -> str:
+    """Which precision points a held design does not assemble at, from their starts, with each
+    one's worst geometric row (relative to the mechanism's size, to that row's length power)."""
+    import numpy as np
+
+    from natsynth.synth.outcome import mechanism_size
+
+    p = model.compile()
+    size = mechanism_size(p, result.x)
+    worst: dict[str, tuple[float, str]] = {}
+    for inst, err in zip(p.instances, p.instance_errors(result.x)):
+        if not inst.kind.hard or inst.kind.role != "geometric" or not err.size:
+            continue
+        rel = np.abs(err).max(axis=1) / size ** float(getattr(inst.kind, "length_power", 1) or 1)
+        for row, r in zip(inst.rows, rel):
+            if r > result.assessment.tol and r > worst.get(row, (0.0, ""))[0]:
+                worst[row] = (float(r), inst.label)
+    if not worst:
+        return "the design does not assemble from the given starts"
+    pts = ", ".join(f"{row} ({label} off by {r:.3g} of the size)" for row, (r, label) in worst.items())
+    return (f"the design does not assemble at precision point(s) {pts} from the given starts: give each a "
+            f"start near its configuration (initial = {{ \"<pp>\" = [...] }}), or the design cannot reach it")
 
 
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
@@ -178,7 +219,7 @@ def cmd_run(args) -> int:
     if args.steps and not 2 <= args.steps <= MAX_STEPS:
         raise CLIError(f"--steps {args.steps}: expected a whole number from 2 to {MAX_STEPS} (0: the default)")
     return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb,
-               jitter=parse_jitter(args.jitter))
+               jitter=parse_jitter(args.jitter), hold=getattr(args, "hold", False))
 
 
 def register(sub) -> None:
@@ -191,4 +232,13 @@ def register(sub) -> None:
                    help="change design variables after synthesis (a what-if that the checks must catch)")
     add_jitter_option(r)
     r.set_defaults(func=cmd_run)
+    c = sub.add_parser("check", help="verify an existing design: run with every design variable held "
+                                     "(each precision point assembled from its start)")
+    c.add_argument("spec")
+    c.add_argument("--out", required=True, help="output folder")
+    c.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
+    c.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",
+                   help="change design variables before the checks (a what-if that the checks must catch)")
+    add_jitter_option(c)
+    c.set_defaults(func=cmd_run, hold=True, method=None)
 
