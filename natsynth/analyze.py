@@ -237,6 +237,9 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
 
         plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
         (s.path / "agreement.json").write_text(json.dumps(report, indent=2) + "\n")
+        from .report_html import write_analysis
+
+        write_analysis(s.path, h.name, report)
     if mj is None:
         print(f"solver: {steps} stations, every metric written; MuJoCo: {report['mujoco']}")
     else:
@@ -245,7 +248,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
               + ("AGREE within " + f"{tol:g} (deg, mm)" if not bad else "DIFFER: " + ", ".join(bad))
               + (f"; MuJoCo: {report['mujoco_problems']}" if report.get("mujoco_problems") else ""))
     print(f"wrote {Path(out)}/ (curves_solver.csv" + (", curves_mujoco.csv, model.xml" if mj is not None else "")
-          + ", curves.png, agreement.json)")
+          + ", curves.png, agreement.json, report.html)")
     return code
 
 

@@ -36,6 +36,7 @@ class RunContext:
     points: list[str] = field(default_factory=list)
     branches: dict | None = None         # the solver's branch report (crank drives)
     solver_circuit: list | None = None   # the solver's whole-circuit trace (coordinates)
+    solver_branch: list | None = None    # the branch label of each sample of that trace (canonical)
     trace: Any = None                    # MuJoCo's circuit trace (validate.circuit)
     mj: dict[str, Any] = field(default_factory=dict)   # MuJoCo's sweep (natsynth.sweeps.mujoco_sweep)
     s_coords: list = field(default_factory=list)       # the solver's sweep: coordinates per station

@@ -90,7 +90,7 @@ def draw(ctx: RunContext) -> None:
                            np.asarray(s_path) * k, np.asarray(m_path) * k, targets * k,
                            {n: v * k for n, v in fixed.items()},
                            [(lbl, np.asarray(c) * k) for lbl, c in _evolution(model, result, drive, p, ctx.problem)],
-                           unit=spec_unit(model) or "")
+                           unit=spec_unit(model) or "", **_branch_marks(ctx))
     angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
     if angles:
         x = curves["mujoco"]["drive"]
@@ -118,6 +118,22 @@ def draw(ctx: RunContext) -> None:
                          plots.title_text(f"{model.name}: structural error per precision point (MuJoCo)"),
                          np.array(x_in), np.array(want), np.array(got), labels=[f"P{p}" for p in pp],
                          tolerance_deg=min(tols) if tols else None)
+
+
+def _branch_marks(ctx: RunContext) -> dict:
+    """The solver circuit's branch labels, its limit positions and each precision point's label
+    with its branch: what the coupler-path figure needs to show a branch or circuit defect."""
+    sb = ctx.branches or {}
+    if not ctx.solver_circuit or ctx.solver_branch is None:
+        return {}
+    limits = [(int(lm["sample"]), float(lm["drive_deg"])) for lm in sb.get("limit_positions", [])
+              if "sample" in lm and "drive_deg" in lm]
+    where = {p["precision_point"]: p for p in sb.get("precision_points", [])}
+    labels = []
+    for pp in ctx.model.precision_points:
+        p = where.get(pp, {})
+        labels.append(f"P{pp} (branch {p['branch']})" if p.get("reached") else f"P{pp} (not on this circuit)")
+    return {"branch": np.asarray(ctx.solver_branch), "limits": limits, "target_labels": labels}
 
 
 def _evolution(model, result, drive, point, problem) -> list[tuple[str, np.ndarray]]:

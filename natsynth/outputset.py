@@ -58,7 +58,7 @@ MARKER = ".natsynth-output-sets"
 LOCK_WAIT_S = 30.0
 # what an older natsynth's ``run`` left in a real output folder (and may be adopted as a set)
 _OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv(\.json)?|"
-                   r"golden_\w+\.csv(\.json)?|(coupler_path|output_angles|suspension_curves)\.png|"
+                   r"golden_\w+\.csv(\.json)?|(coupler_path|output_angles|suspension_curves)\.png|report\.html|"
                    r"\.natsynth-run-\w+|\..+\.tmp)$")
 
 

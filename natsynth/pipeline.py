@@ -66,6 +66,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     res_d = result_to_spec_units(original, copy.deepcopy(result.to_dict()))
     res_d["spec"] = str(Path(spec).resolve())
     res_d["provenance"] = provenance(spec)
+    res_d["command"] = "check" if hold else "run"
+    res_d["held"] = [n for n, v in original.design.items() if v.fixed or hold]
     if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
         res_d["jitter"] = jitter.record()
     if not result.accepted and hold:
@@ -172,6 +174,10 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     figures.write_curves(ctx)
     _plots(ctx)
     ctx.report.write(outdir / "validation.json", ctx.provenance)
+    from . import report_html
+
+    report_html.write_run(outdir, model.name, ctx.report.to_dict(ctx.provenance), res_d,
+                          res_d["command"])
     ctx.report.print_table(model.name)
     return 0 if ctx.report.ok else 1
 

@@ -48,22 +48,66 @@ def _axes_unit(ax, unit: str) -> None:
     ax.set_ylabel(f"y [{unit}]" if unit else "y")
 
 
+#: one colour per branch of the input (the MuJoCo markers stay red, the solver's lines take these)
+BRANCH_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:olive")
+
+
+def _branch_runs(branch: np.ndarray) -> list[tuple[int, int, int]]:
+    """(start, stop, label) of each run of equal labels; a run's line includes the next sample,
+    so consecutive runs touch at the limit position between them."""
+    runs, start = [], 0
+    for k in range(1, len(branch) + 1):
+        if k == len(branch) or branch[k] != branch[start]:
+            runs.append((start, min(k + 1, len(branch)), int(branch[start])))
+            start = k
+    return runs
+
+
+def _solver_by_branch(ax, solver: np.ndarray, branch: np.ndarray | None,
+                      limits: list[tuple[int, float]] | None) -> None:
+    """The solver's circuit, one colour per branch, each limit position marked with its input angle."""
+    if branch is None or len(branch) != len(solver):
+        ax.plot(solver[:, 0], solver[:, 1], "-", color="tab:blue", lw=2, label="solver (kinematic analysis)")
+        return
+    seen: set[int] = set()
+    for a, b, lab in _branch_runs(np.asarray(branch)):
+        ax.plot(solver[a:b, 0], solver[a:b, 1], "-", lw=2.2, color=BRANCH_COLOURS[lab % len(BRANCH_COLOURS)],
+                label=None if lab in seen else f"solver, branch {lab}")
+        seen.add(lab)
+    for i, (k, deg) in enumerate(limits or []):
+        if 0 <= k < len(solver):
+            ax.plot(solver[k, 0], solver[k, 1], "D", ms=8, mfc="white", mec="black", mew=1.5,
+                    label="limit position" if i == 0 else None, zorder=5)
+            ax.annotate(f"limit {deg:.2f}°", solver[k, :2], textcoords="offset points", xytext=(8, -14),
+                        fontsize=9, fontweight="bold")
+
+
 def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarray,
                  targets: np.ndarray, fixed: dict[str, np.ndarray],
-                 evolution: list[tuple[str, np.ndarray]] | None = None, unit: str = "") -> None:
+                 evolution: list[tuple[str, np.ndarray]] | None = None, unit: str = "",
+                 branch: np.ndarray | None = None, limits: list[tuple[int, float]] | None = None,
+                 target_labels: list[str] | None = None) -> None:
     """Coupler path (solver line, MuJoCo dots) through the precision points, and optionally the
     path's evolution over the iterations (paper Fig. 9). Lengths as given (the caller scales them
-    to the spec's unit); ``unit`` labels the axes ("" for a unitless spec)."""
+    to the spec's unit); ``unit`` labels the axes ("" for a unitless spec). ``branch``: the branch
+    label of each solver sample (one colour each), ``limits``: (solver sample, input angle in deg)
+    of each limit position, ``target_labels``: a label per precision point (e.g. its branch)."""
     n = 2 if evolution else 1
     fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 5.5), squeeze=False)
     ax = axes[0, 0]
-    ax.plot(solver[:, 0], solver[:, 1], "-", color="tab:blue", lw=2, label="solver (kinematic analysis)")
+    _solver_by_branch(ax, solver, branch, limits)
     step = max(len(mujoco_xy) // 60, 1)
     ax.plot(mujoco_xy[::step, 0], mujoco_xy[::step, 1], "o", ms=3.5, mfc="none", color="tab:red",
             label="MuJoCo")
     ax.plot(targets[:, 0], targets[:, 1], "k*", ms=11 if len(targets) <= 50 else 3, label="precision points")
+    centre = np.mean(solver[:, :2], axis=0) if len(solver) else np.mean(targets[:, :2], axis=0)
     for i in _labelled(len(targets)):
-        ax.annotate(f"P{i + 1}", targets[i], textcoords="offset points", xytext=(6, 4))
+        text = target_labels[i] if target_labels else f"P{i + 1}"
+        # outward from the path's centre: labels of neighbouring points on a loop do not collide
+        d = targets[i, :2] - centre
+        d = d / (np.linalg.norm(d) or 1.0)
+        ax.annotate(text, targets[i], textcoords="offset points", xytext=(10 * d[0], 10 * d[1] - 4),
+                    ha="left" if d[0] >= 0 else "right", fontsize=9)
     for name, p in fixed.items():
         ax.plot(p[0], p[1], "ks", ms=6)
         ax.annotate(name, p[:2], textcoords="offset points", xytext=(5, -12))

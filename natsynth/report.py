@@ -62,10 +62,14 @@ class RunReport:
     def ok(self) -> bool:
         return all(c.ok for c in self.checks)
 
+    def to_dict(self, provenance: dict[str, Any] | None = None) -> dict[str, Any]:
+        """What ``validation.json`` holds; ``provenance`` (natsynth.provenance) under its own key."""
+        return {"ok": self.ok, "provenance": provenance, "checks": [c.to_dict() for c in self.checks],
+                "notes": self.notes, **self.data}
+
     def write(self, path: Path, provenance: dict[str, Any] | None = None) -> None:
-        """``validation.json``; ``provenance`` (natsynth.provenance) under the key ``provenance``."""
-        write_json(path, {"ok": self.ok, "provenance": provenance, "checks": [c.to_dict() for c in self.checks],
-                          "notes": self.notes, **self.data})
+        """``validation.json`` (see :meth:`to_dict`)."""
+        write_json(path, self.to_dict(provenance))
 
     def print_table(self, name: str) -> None:
         """The run's table: every line (long per-precision-point lists summarised), the measured

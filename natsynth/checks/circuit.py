@@ -26,7 +26,19 @@ def prepare(ctx: RunContext) -> None:
     if circ is not None:
         an = Analysis(m, r.design, r.coordinates[m.precision_points[0]], ctx.drive)
         ctx.solver_circuit = [an.coordinates(q) for q in circ.q]
+        ctx.solver_branch = sample_branches(circ, ctx.branches["precision_points"])
     ctx.report.data["branches_solver"] = ctx.branches
+
+
+def sample_branches(circ, points: list[dict]) -> list[int]:
+    """The branch label of every sample of the solver's circuit trace: the report's canonical
+    labels for arcs holding a precision point, the next free numbers for the others."""
+    arcs = [circ.branch_of(k) for k in range(len(circ.q))]
+    canon = {p["arc"]: p["branch"] for p in points if p.get("reached") and p.get("arc") is not None}
+    nxt = max(canon.values(), default=-1) + 1
+    for a in sorted(set(arcs) - set(canon)):
+        canon[a], nxt = nxt, nxt + 1
+    return [canon[a] for a in arcs]
 
 
 def check(ctx: RunContext) -> None:

@@ -1,0 +1,126 @@
+"""report.html (issue 27): verdict first, every check, every figure embedded, spec text escaped,
+nothing fetched; rendered in headless Chromium (Debian's ``chromium``; `.ci/run` installs it and
+sets NATSYNTH_REQUIRE_CHROMIUM=1, so there the render test cannot skip)."""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+from natsynth import report_html
+from natsynth.cli import main
+
+EX = Path(__file__).resolve().parent.parent / "examples"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+
+
+def _chromium() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        if os.environ.get("NATSYNTH_REQUIRE_CHROMIUM") == "1":
+            pytest.fail("NATSYNTH_REQUIRE_CHROMIUM=1 but no chromium on PATH")
+        pytest.skip("no headless Chromium here (Debian: apt-get install chromium)")
+    return exe
+
+
+FIGURES: dict[str, dict] = {}
+
+
+@pytest.fixture(scope="module")
+def fourbar_run(tmp_path_factory):
+    """``natsynth run examples/fourbar_path.toml``, each figure's legend and annotations kept."""
+    from natsynth import plots
+
+    save = plots._save
+
+    def keep(fig, path):
+        ax = fig.axes[0]
+        FIGURES[Path(path).name] = {
+            "lines": {ln.get_label(): ln.get_color() for ln in ax.get_lines()},
+            "texts": [t.get_text() for t in ax.texts]}
+        save(fig, path)
+
+    out = tmp_path_factory.mktemp("run") / "out"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(plots, "_save", keep)
+        rc = main(["run", str(EX / "fourbar_path.toml"), "--out", str(out), "--steps", "73"])
+    assert rc == 1     # the paper design's branch defect
+    return out
+
+
+def test_coupler_path_shows_the_branches_and_labels_the_limit_positions(fourbar_run):
+    fig = FIGURES["coupler_path.png"]
+    lines = fig["lines"]
+    assert lines["solver, branch 0"] != lines["solver, branch 1"]      # two branches, two colours
+    # the closed form's limits of the paper design: 38.259889 and 72.210733 deg (README)
+    assert "limit 38.26°" in fig["texts"] and "limit 72.21°" in fig["texts"]
+    assert "P5 (branch 1)" in fig["texts"] and "P4 (branch 0)" in fig["texts"]
+
+
+def _images(text: str) -> list[bytes]:
+    return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)]
+
+
+def test_report_is_self_contained_with_the_verdict_first(fourbar_run):
+    text = (fourbar_run / "report.html").read_text()
+    v = json.loads((fourbar_run / "validation.json").read_text())
+    body = text[text.index("<body>"):]
+    assert body.index('id="verdict"') < body.index("<h2>Checks</h2>") < body.index("<h2>Figures</h2>")
+    assert re.search(r'class="verdict fail" id="verdict">FAIL<span class="why">branches: precision points '
+                     r"on one branch.*branch defect; P4→P5 passes limit position\(s\) at 72\.2107", text)
+    assert text.count("<tr class=") == len(v["checks"])          # one row per check line
+    for im in _images(text):                                     # every figure a whole PNG
+        Image.open(io.BytesIO(im)).verify()
+    assert len(_images(text)) == 1                               # fourbar_path draws one figure
+    assert not re.search(r'(src|href)="(?!data:)', text) and "<script" not in text
+    assert v["provenance"]["spec_sha256"] in text and "L1A" in text
+
+
+def test_spec_text_is_escaped(tmp_path):
+    checks = [{"group": "<b>g</b>", "name": "<script>alert(1)</script>", "value": 1.0, "tolerance": 0.0,
+               "unit": "&", "ok": False, "requirement": True, "detail": '"quoted" <i>'}]
+    report_html.write(tmp_path, "<img src=x onerror=alert(1)>", checks, {"natsynth": "x"}, [], [])
+    text = (tmp_path / "report.html").read_text()
+    assert "<script>" not in text and "<img src=x" not in text and "<b>g</b>" not in text
+    assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text and "&quot;quoted&quot; &lt;i&gt;" in text
+
+
+def test_verdict_sentence():
+    ok = [{"group": "a", "name": "x", "ok": True}, {"group": "t", "name": "r", "ok": True, "requirement": False}]
+    assert report_html.verdict_sentence(ok) == "Every requirement was checked and met (1 checks)."
+    bad = ok + [{"group": "b", "name": "y", "ok": False, "detail": "why"}, {"group": "c", "name": "z", "ok": False}]
+    assert report_html.verdict_sentence(bad) == "b: y failed: why (1 more failed)."
+
+
+def test_chromium_renders_the_verdict_above_the_fold_and_every_image(fourbar_run, tmp_path):
+    exe = _chromium()
+    page = fourbar_run / "report.html"
+    shot = tmp_path / "shot.png"
+    subprocess.run([exe, *FLAGS, f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}",
+                    "--window-size=1280,800", page.as_uri()], check=True, capture_output=True, timeout=120)
+    img = Image.open(shot).convert("RGB")
+    top = img.crop((0, 0, img.width, 200))
+    # the FAIL banner's background (#fde7e7) and its red edge (#c5221f) are in the first 200 px
+    colours = {c for _, c in top.getcolors(1 << 20)}
+    assert (0xFD, 0xE7, 0xE7) in colours and (0xC5, 0x22, 0x1F) in colours
+    # every image decoded by the browser: a copy of the page with a probe that writes each
+    # image's natural width into the DOM, dumped after load
+    probe = tmp_path / "probe.html"
+    probe.write_text(page.read_text().replace(
+        "</body>", "<script>onload=()=>document.body.dataset.widths=[...document.images]"
+                   ".map(i=>i.complete?i.naturalWidth:0).join(',')</script></body>"))
+    dom = subprocess.run([exe, *FLAGS, f"--user-data-dir={tmp_path / 'profile2'}", "--dump-dom",
+                          "--virtual-time-budget=5000", probe.as_uri()], check=True, capture_output=True,
+                         text=True, timeout=120).stdout
+    widths = [int(w) for w in re.search(r'data-widths="([0-9,]*)"', dom).group(1).split(",") if w]
+    assert widths and all(w > 100 for w in widths), widths
