@@ -4,3 +4,13 @@ This package is the only place that imports all three; ``validate`` never import
 """
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    # natsynth.run / natsynth.RunResult (natsynth.api) on first use: ``import natsynth`` stays as
+    # cheap as the CLI's start needs (the run pulls in numpy, MuJoCo and the solvers)
+    if name in ("run", "RunResult"):
+        from . import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'natsynth' has no attribute {name!r}")

@@ -21,9 +21,10 @@ from natsynth.synth.io import atomic_write_text
 
 REPORT = "report.html"
 
-_STYLE = """
-body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:1.5em auto;max-width:70em;padding:0 1em;
-color:#1b1b1b}
+_BODY_STYLE = """body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;margin:1.5em auto;max-width:70em;
+padding:0 1em;color:#1b1b1b}"""
+#: the element styles alone (a notebook cell must not restyle the notebook's own body)
+ELEMENT_STYLE = """
 .verdict{font-size:1.6em;font-weight:700;padding:.6em .8em;border-radius:.3em;margin:.2em 0 .6em}
 .pass{background:#e3f4e5;border-left:.4em solid #1e8e3e}.fail{background:#fde7e7;border-left:.4em solid #c5221f}
 .why{font-size:.62em;font-weight:400;display:block;margin-top:.3em}
@@ -34,6 +35,7 @@ tr.bad td{background:#fde7e7}.mark-ok{color:#1e8e3e;font-weight:700}.mark-bad{co
 .mark-info{color:#666}figure{margin:1em 0}img{max-width:100%;border:1px solid #eee}
 figcaption{color:#555;font-size:.9em}.meta{color:#555;font-size:.85em}
 """
+_STYLE = _BODY_STYLE + ELEMENT_STYLE
 
 
 def _e(text: Any) -> str:

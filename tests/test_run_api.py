@@ -1,0 +1,53 @@
+"""``natsynth.run`` (issue 27 item 4): a notebook-style script gets a result object, curves and a
+figure, from the same run and files as the CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import natsynth
+
+EX = Path(__file__).resolve().parent.parent / "examples"
+
+
+@pytest.fixture(scope="module")
+def five_link():
+    return natsynth.run(EX / "five_link_motion.toml")
+
+
+def test_result_object_of_a_pass(five_link):
+    r = five_link
+    assert r.ok and r.code == 0 and r.failed == []
+    v = json.loads((r.folder / "validation.json").read_text())
+    assert r.checks == v["checks"] and v["ok"] is True
+    assert r.design == json.loads((r.folder / "result.json").read_text())["design"]
+    assert "RESULT: PASS" in r.log                        # the CLI's report, not printed
+
+
+def test_curves_are_dataframes_of_the_written_tables(five_link):
+    mj = five_link.curves["mujoco"]
+    assert isinstance(mj, pd.DataFrame) and mj.columns[0] == "drive_mm" and len(mj) == 201
+    text = (five_link.folder / "curves_mujoco.csv").read_text().splitlines()
+    assert text[0].split(",") == list(mj.columns)
+    assert np.array_equal(mj.iloc[-1].to_numpy(), np.array(text[-1].split(","), float))
+
+
+def test_plot_and_notebook_view(five_link):
+    fig = five_link.plot()
+    assert 1 <= len(fig.axes) <= 3
+    with pytest.raises(KeyError, match="no column 'nope'"):
+        five_link.plot(["nope"])
+    html = five_link._repr_html_()
+    assert "PASS" in html and "Every requirement was checked and met" in html and "body{" not in html
+
+
+def test_a_failing_run_and_a_check(tmp_path):
+    r = natsynth.run(EX / "fourbar_path_check.toml", tmp_path / "o", check=True, steps=31)
+    assert not r.ok and r.code == 1
+    assert [c["name"] for c in r.failed] == ["precision points on one branch, in order (circuit/branch/order defect)"]
+    assert r.log.startswith("natsynth check: the design as given")
