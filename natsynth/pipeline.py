@@ -152,6 +152,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     xml_text = export_mjcf(model, result.design, ctx.pose,
                            drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
                            provenance=ctx.provenance)
+    if not perturb and jitter is None:  # a what-if design does not pass through the synthesised poses
+        xml_text = precision_keyframes(xml_text, model, result, ctx.report)
     write_json(outdir / "result.json", res_d)
     ctx.xml = outdir / "model.xml"
     atomic_write_text(ctx.xml, xml_text)
@@ -180,6 +182,25 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
                           res_d["command"])
     ctx.report.print_table(model.name)
     return 0 if ctx.report.ok else 1
+
+
+def precision_keyframes(xml_text: str, model, result, report) -> str:
+    """The MJCF with one keyframe per precision point (``P<name>``: every site on its solved
+    configuration, fitted by validate.keyframes in MuJoCo), or unchanged with a note why not."""
+    from natsynth.mjcf_export import site_name
+    from natsynth.validate.keyframes import fit_keyframes, with_keyframes
+    from natsynth.validate.model import ModelError
+
+    targets = {f"P{pp}": {site_name(n): c for n, c in result.coordinates[pp].items()
+                          if n in model.entities and not model.entities[n].vector}
+               for pp in model.precision_points}
+    try:
+        keys = fit_keyframes(xml_text, targets)
+    except ModelError as e:
+        report.notes.append(f"no precision-point keyframes in model.xml: {e}")
+        return xml_text
+    report.data["keyframes"] = {k: err for k, _, err in keys}
+    return with_keyframes(xml_text, [(k, q) for k, q, _ in keys])
 
 
 def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, list[float]]:

@@ -124,3 +124,46 @@ def test_chromium_renders_the_verdict_above_the_fold_and_every_image(fourbar_run
                          text=True, timeout=120).stdout
     widths = [int(w) for w in re.search(r'data-widths="([0-9,]*)"', dom).group(1).split(",") if w]
     assert widths and all(w > 100 for w in widths), widths
+
+
+def _keyframe_sites(model_xml: Path) -> dict[str, dict[str, "object"]]:
+    """Every keyframe of ``model_xml``, loaded by MuJoCo: {key: {site: world position}}."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(str(model_xml))
+    d = mujoco.MjData(m)
+    out = {}
+    for k in range(m.nkey):
+        mujoco.mj_resetDataKeyframe(m, d, k)
+        mujoco.mj_forward(m, d)
+        out[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_KEY, k)] = {
+            mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i): d.site_xpos[i].copy() for i in range(m.nsite)}
+    return out
+
+
+def assert_keyframes_are_the_precision_points(folder: Path, scale: float = 1.0) -> None:
+    """One keyframe per precision point; in each, every site (loop copies ``P:B`` included) where
+    result.json puts its point, to 1e-9 of the mechanism's size (``scale``: result.json's length
+    unit in metres)."""
+    import numpy as np
+
+    res = json.loads((folder / "result.json").read_text())
+    keys = _keyframe_sites(folder / "model.xml")
+    assert sorted(keys) == sorted(f"P{pp}" for pp in res["coordinates"])
+    for pp, coords in res["coordinates"].items():
+        pts = np.array([c for c in coords.values()]) * scale
+        size = float(np.ptp(pts, axis=0).max())
+        sites = keys[f"P{pp}"]
+        checked = 0
+        for site, xyz in sites.items():
+            point = site.split(":", 1)[0]
+            if point in coords:
+                want = np.pad(np.asarray(coords[point], float) * scale, (0, 3 - len(coords[point])))
+                assert np.abs(xyz - want).max() <= 1e-9 * size, (pp, site, xyz, want)
+                checked += 1
+        assert checked >= 3
+
+
+def test_model_has_a_keyframe_per_precision_point(fourbar_run):
+    # MuJoCo loads the MJCF and, at each keyframe, puts every site on the solver's configuration
+    assert_keyframes_are_the_precision_points(fourbar_run)

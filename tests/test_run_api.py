@@ -51,3 +51,9 @@ def test_a_failing_run_and_a_check(tmp_path):
     assert not r.ok and r.code == 1
     assert [c["name"] for c in r.failed] == ["precision points on one branch, in order (circuit/branch/order defect)"]
     assert r.log.startswith("natsynth check: the design as given")
+
+
+def test_spatial_model_keyframes_equal_the_precision_poses(five_link):
+    from test_report_html import assert_keyframes_are_the_precision_points
+
+    assert_keyframes_are_the_precision_points(five_link.folder)   # result.json in m: the MJCF's unit
