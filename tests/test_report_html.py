@@ -126,7 +126,7 @@ def test_chromium_renders_the_verdict_above_the_fold_and_every_image(fourbar_run
     assert widths and all(w > 100 for w in widths), widths
 
 
-def _keyframe_sites(model_xml: Path) -> dict[str, dict[str, "object"]]:
+def _keyframe_sites(model_xml: Path) -> dict[str, dict[str, object]]:
     """Every keyframe of ``model_xml``, loaded by MuJoCo: {key: {site: world position}}."""
     import mujoco
 
