@@ -120,6 +120,23 @@ def draw(ctx: RunContext) -> None:
                          tolerance_deg=min(tols) if tols else None)
 
 
+def animate(ctx: RunContext) -> None:
+    """``motion.gif``: the MuJoCo sweep frame by frame (natsynth.animation), precision points marked."""
+    from .animation import write_gif
+
+    mj, model = ctx.curves["mujoco"], ctx.model
+    paths = {p: np.asarray(mj[p], float) for p in ctx.points if p in mj and np.asarray(mj[p]).ndim == 2}
+    if not paths or "drive" not in mj:
+        return
+    bodies = [[n for n in b.get("points", []) if n in paths] for b in model.meta.get("body", [])]
+    prescribed = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
+    targets = [np.pad(np.asarray(ctx.result.coordinates[pp][n], float), (0, 3 - model.dim))
+               for n in prescribed for pp in model.precision_points]
+    unit = "deg" if ctx.drive.rotary else (ctx.unit or "model units")
+    caps = [f"{model.name[:60]}: MuJoCo sweep, drive {v:.4g} {unit}" for v in np.asarray(mj["drive"], float)]
+    write_gif(ctx.outdir / "motion.gif", paths, [b for b in bodies if len(b) >= 2], targets, caps)
+
+
 def _branch_marks(ctx: RunContext) -> dict:
     """The solver circuit's branch labels, its limit positions and each precision point's label
     with its branch: what the coupler-path figure needs to show a branch or circuit defect."""

@@ -225,6 +225,7 @@ def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, lis
 def _plots(ctx: RunContext) -> None:
     """The figures (a name of its own: tests replace it to time a run without matplotlib)."""
     figures.draw(ctx)
+    figures.animate(ctx)
 
 
 def _progress(what: str) -> None:

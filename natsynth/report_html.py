@@ -51,9 +51,10 @@ def _num(v: Any) -> str:
 
 
 def figure_tag(path: Path, caption: str) -> str:
-    """An ``<img>`` with the PNG's bytes inline (a data URI: the page needs no other file)."""
+    """An ``<img>`` with the image's bytes inline (a data URI: the page needs no other file)."""
     data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return (f'<figure><img alt="{_e(caption)}" src="data:image/png;base64,{data}">'
+    mime = "image/gif" if path.suffix == ".gif" else "image/png"
+    return (f'<figure><img alt="{_e(caption)}" src="data:{mime};base64,{data}">'
             f"<figcaption>{_e(caption)}</figcaption></figure>")
 
 
@@ -124,7 +125,8 @@ def write(folder: Path, title: str, checks: list[dict[str, Any]], provenance: di
 RUN_FIGURES = [("coupler_path.png", "coupler point over the whole circuit: solver by branch, MuJoCo, limit positions"),
                ("output_angles.png", "output vs input angle, solver and MuJoCo"),
                ("structural_error.png", "structural error per precision point (MuJoCo)"),
-               ("suspension_curves.png", "wheel curves over the travel, solver and MuJoCo")]
+               ("suspension_curves.png", "wheel curves over the travel, solver and MuJoCo"),
+               ("motion.gif", "the mechanism moving through MuJoCo's sweep, precision points marked")]
 
 
 def write_run(folder: Path, name: str, validation: dict[str, Any], result: dict[str, Any],

@@ -68,7 +68,7 @@ def test_coupler_path_shows_the_branches_and_labels_the_limit_positions(fourbar_
 
 
 def _images(text: str) -> list[bytes]:
-    return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)]
+    return [base64.b64decode(m) for m in re.findall(r'src="data:image/(?:png|gif);base64,([A-Za-z0-9+/=]+)"', text)]
 
 
 def test_report_is_self_contained_with_the_verdict_first(fourbar_run):
@@ -81,7 +81,7 @@ def test_report_is_self_contained_with_the_verdict_first(fourbar_run):
     assert text.count("<tr class=") == len(v["checks"])          # one row per check line
     for im in _images(text):                                     # every figure a whole PNG
         Image.open(io.BytesIO(im)).verify()
-    assert len(_images(text)) == 1                               # fourbar_path draws one figure
+    assert len(_images(text)) == 2                 # fourbar_path: the coupler-path figure and the motion
     assert not re.search(r'(src|href)="(?!data:)', text) and "<script" not in text
     assert v["provenance"]["spec_sha256"] in text and "L1A" in text
 
@@ -167,3 +167,15 @@ def assert_keyframes_are_the_precision_points(folder: Path, scale: float = 1.0) 
 def test_model_has_a_keyframe_per_precision_point(fourbar_run):
     # MuJoCo loads the MJCF and, at each keyframe, puts every site on the solver's configuration
     assert_keyframes_are_the_precision_points(fourbar_run)
+
+
+def test_motion_gif_shows_the_mujoco_sweep(fourbar_run):
+    im = Image.open(fourbar_run / "motion.gif")
+    stations = len((fourbar_run / "curves_mujoco.csv").read_text().splitlines()) - 1
+    assert im.n_frames == min(stations, 90) and im.size == (560, 420)
+    # every frame differs from the next: the mechanism moves
+    frames = []
+    for k in (0, im.n_frames // 2, im.n_frames - 1):
+        im.seek(k)
+        frames.append(im.convert("RGB").tobytes())
+    assert len(set(frames)) == 3
