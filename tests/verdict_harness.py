@@ -100,7 +100,7 @@ def read_number(outcome: Outcome, spec: dict[str, Any]) -> float:
     table's value is in, which the file's ``units`` must give that design variable (or its length)."""
     f = outcome.out / spec["file"]
     if f.suffix == ".csv":
-        col, idx = re.fullmatch(r"(\w+)\[(-?\d+)\]", spec["path"]).groups()
+        col, idx = re.fullmatch(r"([^\[\]]+)\[(-?\d+)\]", spec["path"]).groups()  # a column may be "2.x_mm"
         with open(f) as fh:
             # provenance may sit in leading '#' lines (before it moves to a sidecar) or not at all
             lines = [ln for ln in fh if not ln.startswith("#")]
