@@ -489,6 +489,51 @@ def gen_polynomial(ctx: Context) -> dict[str, str]:
             "burmester.unknowns": str(bp.nx)}
 
 
+@generator("textbook", "fast")
+def gen_textbook(ctx: Context) -> dict[str, str]:
+    """docs/textbook.md: each examples/textbook/ design as natsynth synthesises it, beside the closed
+    form or the independent fit that tests/test_textbook.py writes from the textbook (numpy / scipy),
+    and the largest difference between the two."""
+    tb = _test_module("test_textbook")
+    out: dict[str, str] = {}
+
+    def gap(x: float) -> Val:  # an exact 0 is written as the rounding floor, so --check compares decades
+        return mag(max(x, 1e-16))
+    _, r = solve("textbook/log10_generator.toml")
+    t = tb.log10_task()
+    want = dict(zip("abc", tb.freudenstein(np.radians(t["theta_deg"]), np.radians(t["phi_deg"]), 1.0)))
+    err = tb.log10_structural_error()
+    out |= {"log10.x": ", ".join(fx(v, 4) for v in t["x"]), "log10.design": design_text(r.design, list(want), 6),
+            "log10.diff": gap(max(abs(r.design[k] - v) for k, v in want.items())),
+            "log10.dy": fx(err["dy"], 3), "log10.dphi": fx(err["dphi_deg"], 2), "log10.x_worst": fx(err["x_worst"], 0)}
+    _, r = solve("textbook/offset_slider_crank.toml")
+    sc = tb.slider_crank(100.0, 1.2, 20.0)
+    mm = {k: 1e3 * r.design[k] for k in ("a", "b")}  # the solver's design is SI; the task is in mm
+    out |= {"slider.alpha": fx(sc["alpha_deg"], 4), "slider.design": design_text(mm, ["a", "b"], 4),
+            "slider.diff": gap(max(abs(mm[k] - sc[k]) for k in mm))}
+    _, r = solve("textbook/watt_sixbar.toml")
+    w = tb.watt_task()
+    loops = (*tb.freudenstein(np.radians(w["theta_deg"]), np.radians(w["phi_deg"]), 1.0),
+             *tb.freudenstein(np.radians(w["arm_deg"]), np.radians(w["psi_deg"]), 1.2))
+    want = dict(zip(("a1", "b1", "c1", "a2", "b2", "c2"), loops))
+    out |= {"watt.design": design_text(r.design, list(want) + ["L23"], 4),
+            "watt.diff": gap(max(abs(r.design[k] - v) for k, v in want.items()))}
+    _, r = solve("textbook/burmester_five_pose.toml")
+    pairs = tb.burmester_pairs(tb.burmester_poses())
+    ours = [np.array([r.design[k] for k in keys])
+            for keys in (("xi1", "eta1", "ax", "ay"), ("xi2", "eta2", "bx", "by"))]
+    c0, rot = np.array(tb.burmester_poses()[0][:2]), tb._rot(tb.burmester_poses()[0][2])
+    rows = ["| pair | circle point (ξ, η) | centre point (ax, ay) | L | natsynth |", "|---|---|---|---|---|"]
+    for i, p in enumerate(pairs, 1):
+        hit = [k for k, o in enumerate(ours, 1) if np.abs(o - p).max() < 1e-6]
+        length = np.linalg.norm(c0 + rot @ p[:2] - p[2:])
+        rows.append(f"| {i} | ({fx(p[0], 4)}, {fx(p[1], 4)}) | ({fx(p[2], 4)}, {fx(p[3], 4)}) | {fx(length, 4)} "
+                    f"| {'dyad ' + str(hit[0]) if hit else '—'} |")
+    out |= {"burmester.pairs": "\n".join(rows), "burmester.count": str(len(pairs)),
+            "burmester.diff": gap(max(np.abs(pairs - o).max(axis=1).min() for o in ours))}
+    return out
+
+
 @generator("settings", "fast")
 def gen_settings(ctx: Context) -> dict[str, str]:
     """Counts of the test corpora and the settings the README quotes, read from the code and the
