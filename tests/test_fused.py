@@ -106,7 +106,8 @@ def test_a_kind_with_a_wrong_jacobian_is_not_fused():
 
 
 def _specs():
-    return [p for p in sorted(EXAMPLES.glob("*.toml"))]
+    # mechanism specs: the top level and the textbook tasks (suspensions/ are hardpoint specs)
+    return sorted(EXAMPLES.glob("*.toml")) + sorted(EXAMPLES.glob("textbook/*.toml"))
 
 
 @pytest.mark.parametrize("spec", _specs(), ids=lambda p: p.stem)

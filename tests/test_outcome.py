@@ -242,7 +242,8 @@ def test_roles():
     assert [k for k, c in KINDS.items() if c.invariant_along_motion] == ["triple"]
 
 
-@pytest.mark.parametrize("spec", sorted(p.name for p in EX.glob("*.toml")))
+@pytest.mark.parametrize("spec", sorted(p.relative_to(EX).as_posix()  # mechanism specs (not suspensions/)
+                                         for pat in ("*.toml", "textbook/*.toml") for p in EX.glob(pat)))
 def test_describes_configuration_reproduces_the_analysis_filter(spec):
     """The rule synth/kinematics.py (Analysis) applies today, restated literally."""
     m = load_spec(EX / spec)
