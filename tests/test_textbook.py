@@ -15,14 +15,19 @@ Freudenstein root, the mirror assembly or another Burmester pair differs by 1e-2
 
 The fast tests synthesise only (well under a second each); the MuJoCo runs, which compare what
 the textbook asks of the motion itself (stroke and time ratio on MuJoCo's slider; the log10
-generator's structural error over the whole range on MuJoCo's rocker), are marked slow.
+generator's structural error over the whole range on MuJoCo's rocker; for four pairings of the
+Burmester pairs, natsynth's verdict against the closed-form classifier tests/fourbar_closed_form.py),
+are marked slow.
 ``tests/expected_verdicts.toml`` carries every example's verdict for the jitter tests.
 """
 
 from __future__ import annotations
 
 import csv
+import json
 import math
+import re
+import sys
 import tomllib
 from pathlib import Path
 
@@ -31,6 +36,7 @@ import pytest
 from scipy.optimize import fsolve
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests"))  # fourbar_closed_form, when run from elsewhere
 TEXTBOOK = ROOT / "examples" / "textbook"
 SOLVED_TOL = 1e-8  # natsynth's acceptance: every hard row within 1e-8 x size^k
 
@@ -285,3 +291,55 @@ def test_log10_generator_structural_error_in_mujoco(tmp_path):
     x = 1 + (theta[inside] % 360 - 90) * 9 / 120
     dy = np.abs(log10_miss(x, phi[inside])).max()
     assert dy == pytest.approx(log10_structural_error()["dy"], rel=1e-2)  # 1-deg stations vs 2001 points
+
+
+def _pairing_spec(pairs: np.ndarray, crank: int, rocker: int, path: Path) -> Path:
+    """burmester_five_pose.toml started on Burmester pair ``crank`` (dyad 1, driven) and pair
+    ``rocker`` (dyad 2): design and circle-point starts replaced by those pairs' values."""
+    poses = burmester_poses()
+    text = (TEXTBOOK / "burmester_five_pose.toml").read_text(encoding="utf-8")
+    for dyad, (pivot, k) in enumerate(((("ax", "ay"), crank), (("bx", "by"), rocker)), 1):
+        xi, eta, ax, ay = (float(v) for v in pairs[k])
+        w = [np.array(p[:2]) + _rot(p[2]) @ [xi, eta] for p in poses]
+        starts = {pivot[0]: ax, pivot[1]: ay, f"xi{dyad}": xi, f"eta{dyad}": eta}
+        for name, v in starts.items():
+            text = re.sub(rf"^{name} = .*$", f"{name} = {v!r}", text, flags=re.M)
+        length = float(np.hypot(*(w[0] - [ax, ay])))
+        text = re.sub(rf"^L{dyad} = \{{ value = [^,]+", f"L{dyad} = {{ value = {length!r}", text, flags=re.M)
+        initial = ", ".join(f'"{j + 1}" = [{float(p[0])!r}, {float(p[1])!r}]' for j, p in enumerate(w))
+        text = re.sub(rf"(\[points\.{dyad}\][^\n]*\ninitial = ).*", rf"\g<1>{{ {initial} }}", text)
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("crank, rocker", [(0, 1), (0, 3), (1, 0), (0, 2)],
+                         ids=["pairs12", "pairs14", "pairs21", "pairs13"])
+def test_burmester_pairings_get_the_closed_form_classifiers_verdict(crank, rocker, tmp_path):
+    """Any two Burmester pairs make a four-bar through the five poses, but only some move through
+    them in order on one circuit. natsynth's run (MuJoCo's circuit trace) must give the verdict of
+    tests/fourbar_closed_form.py (Grashof, limit positions, assembly mode; no natsynth code) for a
+    crank-rocker that PASSes (1-2), one with limit positions outside the arc (1-4), a branch defect
+    (2-1: the crank must reverse) and a circuit defect (1-3: P2..P5 on the other assembly)."""
+    from fourbar_closed_form import classify
+
+    from natsynth.cli import main
+
+    poses, pairs = burmester_poses(), burmester_pairs(burmester_poses())
+    p, q = pairs[crank], pairs[rocker]
+    configs = [{"A": p[2:], "B": q[2:], "1": np.array(c[:2]) + _rot(c[2]) @ p[:2],
+                "2": np.array(c[:2]) + _rot(c[2]) @ q[:2]} for c in poses]
+    want = classify(configs, "A", "1", "2", "B")
+    spec = _pairing_spec(pairs, crank, rocker, tmp_path / "pairing.toml")
+    rc = main(["run", str(spec), "--out", str(tmp_path / "out"), "--steps", "73"])
+    design = json.loads((tmp_path / "out" / "result.json").read_text())["design"]
+    landed = [design[k] for k in ("xi1", "eta1", "ax", "ay", "xi2", "eta2", "bx", "by")]
+    # size ~25: pair 4's dyad is 22 long
+    assert landed == pytest.approx([*p, *q], abs=SOLVED_TOL * 25), "the solver left the pairs it started on"
+    v = json.loads((tmp_path / "out" / "validation.json").read_text())
+    # the defect check is written only when a defect is found; a PASS has none
+    order = [c["detail"] for c in v["checks"] if c["name"].startswith("precision points on one branch")]
+    got = sorted(set(re.findall(r"(circuit|branch|order) defect", " ".join(order))))
+    assert got == sorted(want["defects"]) and rc == (1 if want["defects"] else 0), (got, want["defects"], rc)
+    limits = sorted(x % 360 for x in v["branches_mujoco"]["limit_positions_deg"])
+    assert limits == pytest.approx(sorted(x % 360 for x in want["ref_limits_deg"]), abs=1e-6)
