@@ -24,6 +24,7 @@ are marked slow.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import re
@@ -149,6 +150,11 @@ def burmester_pairs(poses: list[tuple[float, float, float]], span: float = 16.0,
     return np.array(sorted(found, key=lambda v: np.hypot(*v[:2])))
 
 
+@functools.cache
+def _pairs() -> np.ndarray:
+    return burmester_pairs(burmester_poses())
+
+
 def burmester_poses() -> list[tuple[float, float, float]]:
     """The five poses (x, y, φ deg) the spec's comment states; the test reads them from C and D."""
     doc = _doc("burmester_five_pose")
@@ -167,22 +173,26 @@ def _angles(doc: dict, label: str) -> np.ndarray:
     return np.array([c["angle_deg"][p] for p in doc["mechanism"]["precision_points"]])
 
 
-def _synthesize(name: str):
+def _synthesize(name: str, method: str | None = None):
     from natsynth.synth import load_spec, synthesize
 
-    r = synthesize(load_spec(TEXTBOOK / f"{name}.toml"))
+    r = synthesize(load_spec(TEXTBOOK / f"{name}.toml"), method=method)
     assert r.solved and r.accepted, (name, r.status_name, r.message)
     return r
 
 
 # --- fast: the synthesis against the closed form -------------------------------------------------
-def test_log10_generator_is_freudensteins_three_point_solution():
+#: every simultaneous method lands on the same design (the specs say gn)
+METHODS = pytest.mark.parametrize("method", ["gn", "lm", "trf"])
+
+@METHODS
+def test_log10_generator_is_freudensteins_three_point_solution(method):
     doc, t = _doc("log10_generator"), log10_task()
     # the spec states the textbook's task: its angles are the formulas' to the last digit
     assert _angles(doc, "input") == pytest.approx(t["theta_deg"], abs=1e-12)
     assert _angles(doc, "output") == pytest.approx(t["phi_deg"], abs=1e-12)
     a, b, c = freudenstein(np.radians(t["theta_deg"]), np.radians(t["phi_deg"]), 1.0)
-    r = _synthesize("log10_generator")
+    r = _synthesize("log10_generator", method)
     size = 1.0 + a + b + c
     assert [r.design[k] for k in "abc"] == pytest.approx([a, b, c], abs=SOLVED_TOL * size)
     # the structural error vanishes at the precision points, not between them (three points
@@ -194,14 +204,15 @@ def test_log10_generator_is_freudensteins_three_point_solution():
     assert err["dy"] > 1e-3, err
 
 
-def test_offset_slider_crank_meets_the_closed_form_and_the_dead_centres():
+@METHODS
+def test_offset_slider_crank_meets_the_closed_form_and_the_dead_centres(method):
     S, Q, e = 0.100, 1.2, 0.020  # m (the spec is in mm; natsynth works in SI)
     want = slider_crank(S, Q, e)
     doc = _doc("offset_slider_crank")
     assert doc["mechanism"]["units"] == "mm" and doc["points"]["S"]["fixed"] == [0.0, -1e3 * e]
     tr = next(c for c in doc["constraint"] if c["label"] == "time_ratio")
     assert tr["angle_deg"] == pytest.approx(180 - want["alpha_deg"], abs=1e-12)
-    r = _synthesize("offset_slider_crank")
+    r = _synthesize("offset_slider_crank", method)
     assert [r.design["a"], r.design["b"]] == pytest.approx([want["a"], want["b"]], abs=SOLVED_TOL * 2 * S)
     # the synthesised dead centres: slider S apart, crank 180 - α apart
     p1, p2 = (np.array([r.coordinates[pp][n] for pp in ("odc", "idc")]) for n in ("1", "2"))
@@ -211,7 +222,8 @@ def test_offset_slider_crank_meets_the_closed_form_and_the_dead_centres():
     assert (180 + want["alpha_deg"]) / (180 - want["alpha_deg"]) == pytest.approx(Q, rel=1e-12)
 
 
-def test_watt_sixbar_is_two_freudenstein_loops():
+@METHODS
+def test_watt_sixbar_is_two_freudenstein_loops(method):
     doc, t = _doc("watt_sixbar"), watt_task()
     for label, key in (("input", "theta_deg"), ("intermediate", "phi_deg"), ("ternary_arm", "arm_deg"),
                        ("output", "psi_deg")):
@@ -220,7 +232,7 @@ def test_watt_sixbar_is_two_freudenstein_loops():
     a1, b1, c1 = freudenstein(np.radians(t["theta_deg"]), np.radians(t["phi_deg"]), 1.0)
     a2, b2, c2 = freudenstein(np.radians(t["arm_deg"]), np.radians(t["psi_deg"]), 1.2)
     l23 = math.sqrt(c1 * c1 + a2 * a2 - 2 * c1 * a2 * math.cos(math.radians(120)))
-    r = _synthesize("watt_sixbar")
+    r = _synthesize("watt_sixbar", method)
     want = {"a1": a1, "b1": b1, "c1": c1, "a2": a2, "b2": b2, "c2": c2, "L23": l23}
     size = 2.2 + max(want.values())
     assert {k: r.design[k] for k in want} == pytest.approx(want, abs=SOLVED_TOL * size)
@@ -228,10 +240,11 @@ def test_watt_sixbar_is_two_freudenstein_loops():
     assert ((t["psi_deg"] - 120) * 7 / 45 + 1) == pytest.approx(t["x"] ** 3, rel=1e-12)
 
 
-def test_burmester_dyads_are_two_of_the_four_burmester_pairs():
-    pairs = burmester_pairs(burmester_poses())
+@METHODS
+def test_burmester_dyads_are_two_of_the_four_burmester_pairs(method):
+    pairs = _pairs()
     assert len(pairs) == 4, pairs  # Burmester's bound for five poses: the set is complete
-    r = _synthesize("burmester_five_pose")
+    r = _synthesize("burmester_five_pose", method)
     size = 5.0
     for xi, eta, ax, ay in ((r.design[k] for k in ("xi1", "eta1", "ax", "ay")),
                             (r.design[k] for k in ("xi2", "eta2", "bx", "by"))):
@@ -325,7 +338,7 @@ def test_burmester_pairings_get_the_closed_form_classifiers_verdict(crank, rocke
 
     from natsynth.cli import main
 
-    poses, pairs = burmester_poses(), burmester_pairs(burmester_poses())
+    poses, pairs = burmester_poses(), _pairs()
     p, q = pairs[crank], pairs[rocker]
     configs = [{"A": p[2:], "B": q[2:], "1": np.array(c[:2]) + _rot(c[2]) @ p[:2],
                 "2": np.array(c[:2]) + _rot(c[2]) @ q[:2]} for c in poses]
