@@ -356,3 +356,19 @@ def test_burmester_pairings_get_the_closed_form_classifiers_verdict(crank, rocke
     assert got == sorted(want["defects"]) and rc == (1 if want["defects"] else 0), (got, want["defects"], rc)
     limits = sorted(x % 360 for x in v["branches_mujoco"]["limit_positions_deg"])
     assert limits == pytest.approx(sorted(x % 360 for x in want["ref_limits_deg"]), abs=1e-6)
+
+
+@pytest.mark.xfail(strict=True, reason="natsynth/perturb.py adds --perturb's DELTA to the SI design: on an mm "
+                   "spec `--perturb a=0.5` moves a by 0.5 m (result.perturbed.json: perturbation a = 500 mm; "
+                   "stdout '-> 0.548541', in m), while the spec, the design table and result.json speak mm")
+def test_perturb_delta_is_in_the_spec_unit(tmp_path, capsys):
+    from natsynth.cli import main
+
+    rc = main(["run", str(TEXTBOOK / "offset_slider_crank.toml"), "--out", str(tmp_path / "out"),
+               "--steps", "13", "--perturb", "a=0.5"])
+    capsys.readouterr()
+    what_if = json.loads((tmp_path / "out" / "result.perturbed.json").read_text())
+    assert what_if["units"]["design"]["a"] == "mm"
+    assert what_if["perturbation"]["a"] == pytest.approx(0.5)  # mm, as typed
+    assert what_if["design"]["a"] == pytest.approx(slider_crank(100.0, 1.2, 20.0)["a"] + 0.5, abs=1e-6)
+    assert rc == 1  # a 0.5 mm longer crank misses the dead-centre poses: the checks must catch it
