@@ -185,6 +185,7 @@ def _synthesize(name: str, method: str | None = None):
 #: every simultaneous method lands on the same design (the specs say gn)
 METHODS = pytest.mark.parametrize("method", ["gn", "lm", "trf"])
 
+
 @METHODS
 def test_log10_generator_is_freudensteins_three_point_solution(method):
     doc, t = _doc("log10_generator"), log10_task()
@@ -218,8 +219,9 @@ def test_offset_slider_crank_meets_the_closed_form_and_the_dead_centres(method):
     p1, p2 = (np.array([r.coordinates[pp][n] for pp in ("odc", "idc")]) for n in ("1", "2"))
     assert abs(p2[0, 0] - p2[1, 0]) == pytest.approx(S, abs=SOLVED_TOL * 2 * S)
     turn = math.degrees(math.atan2(p1[1, 1], p1[1, 0]) - math.atan2(p1[0, 1], p1[0, 0])) % 360
-    assert min(turn, 360 - turn) == pytest.approx(180 - want["alpha_deg"], abs=1e-6)
-    assert (180 + want["alpha_deg"]) / (180 - want["alpha_deg"]) == pytest.approx(Q, rel=1e-12)
+    forward = min(turn, 360 - turn)  # the shorter way round: the quick stroke
+    assert forward == pytest.approx(180 - want["alpha_deg"], abs=1e-6)
+    assert (360 - forward) / forward == pytest.approx(Q, abs=1e-7)  # the time ratio of the poses
 
 
 @METHODS
@@ -236,8 +238,10 @@ def test_watt_sixbar_is_two_freudenstein_loops(method):
     want = {"a1": a1, "b1": b1, "c1": c1, "a2": a2, "b2": b2, "c2": c2, "L23": l23}
     size = 2.2 + max(want.values())
     assert {k: r.design[k] for k in want} == pytest.approx(want, abs=SOLVED_TOL * size)
-    # the overall task: x³ at the precision points, through both loops
-    assert ((t["psi_deg"] - 120) * 7 / 45 + 1) == pytest.approx(t["x"] ** 3, rel=1e-12)
+    # the overall task, read off natsynth's poses: the output angle at D gives x³ at each point
+    pps = doc["mechanism"]["precision_points"]
+    psi = [math.degrees(math.atan2(r.coordinates[p]["4"][1], r.coordinates[p]["4"][0] - 2.2)) for p in pps]
+    assert (np.array(psi) - 120) * 7 / 45 + 1 == pytest.approx(t["x"] ** 3, abs=1e-6)
 
 
 @METHODS
@@ -245,11 +249,13 @@ def test_burmester_dyads_are_two_of_the_four_burmester_pairs(method):
     pairs = _pairs()
     assert len(pairs) == 4, pairs  # Burmester's bound for five poses: the set is complete
     r = _synthesize("burmester_five_pose", method)
-    size = 5.0
+    size, hit = 5.0, []
     for xi, eta, ax, ay in ((r.design[k] for k in ("xi1", "eta1", "ax", "ay")),
                             (r.design[k] for k in ("xi2", "eta2", "bx", "by"))):
         gap = np.abs(pairs - [xi, eta, ax, ay]).max(axis=1)
         assert gap.min() < SOLVED_TOL * size, (gap, pairs)
+        hit.append(int(np.argmin(gap)))
+    assert hit == [0, 1], hit  # two different pairs: the crank-rocker's, its dyads 1 and 2
     # the dyad lengths are the centre-circle distances at pose 1
     C = np.array(burmester_poses()[0][:2])
     R1 = _rot(burmester_poses()[0][2])
