@@ -11,7 +11,7 @@ from natsynth.synth.io import write_json
 from natsynth.synth.kinematics import Analysis, Drive
 from natsynth.synth.model import Model
 from natsynth.synth.result import SynthesisResult
-from natsynth.synth.units import result_to_spec_units
+from natsynth.synth.units import design_to_spec, design_unit, result_to_spec_units
 
 from .provenance import provenance
 from .report import RunReport
@@ -25,14 +25,19 @@ def apply(model: Model, result: SynthesisResult, drive: Drive, pose: dict[str, l
     (None where the changed design does not assemble there). Returns the re-assembled reference
     pose; ``result.design`` is the changed design from here on (export and sweeps use it)."""
     design = dict(result.design)
+    internal = {}
     for k, dv in perturb.items():
         if k not in design:
             raise CLIError(f"--perturb: unknown design variable {k!r}; known: {', '.join(design)}")
         if not math.isfinite(dv):
             raise CLIError(f"--perturb: {k}={dv}: the change must be a finite number")
-        design[k] += dv
-        report.notes.append(f"design variable {k} perturbed by {dv:+g} after synthesis")
-        print(f"natsynth run: --perturb {k} {dv:+g} -> {design[k]:.6g} (after synthesis)")
+        # DELTA is typed in the spec's unit (mm in an mm spec), as every design value is shown
+        f, unit = design_to_spec(model, k), design_unit(model, k)
+        unit = "" if unit in ("", "1") else f" {unit}"
+        internal[k] = dv / f
+        design[k] += internal[k]
+        report.notes.append(f"design variable {k} perturbed by {dv:+g}{unit} after synthesis")
+        print(f"natsynth run: --perturb {k} {dv:+g}{unit} -> {design[k] * f:.6g}{unit} (after synthesis)")
     coords: dict[str, Any] = {}
     for pp in model.precision_points:
         an = Analysis(model, design, result.coordinates[pp], drive)
@@ -47,7 +52,7 @@ def apply(model: Model, result: SynthesisResult, drive: Drive, pose: dict[str, l
         "outcome": "perturbed", "solved": False,
         "note": "a what-if: the synthesised design changed by --perturb after synthesis; not a synthesis "
                 "result (result.json holds the synthesised design)",
-        "perturbation": dict(perturb), "design_synthesised": dict(result.design), "design": design,
+        "perturbation": internal, "design_synthesised": dict(result.design), "design": design,
         "coordinates": coords, "spec": str(Path(spec).resolve()), "method": result.method,
         "provenance": provenance(spec)}))
     result.design.update(design)

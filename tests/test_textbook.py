@@ -364,9 +364,6 @@ def test_burmester_pairings_get_the_closed_form_classifiers_verdict(crank, rocke
     assert limits == pytest.approx(sorted(x % 360 for x in want["ref_limits_deg"]), abs=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="natsynth/perturb.py adds --perturb's DELTA to the SI design: on an mm "
-                   "spec `--perturb a=0.5` moves a by 0.5 m (result.perturbed.json: perturbation a = 500 mm; "
-                   "stdout '-> 0.548541', in m), while the spec, the design table and result.json speak mm")
 def test_perturb_delta_is_in_the_spec_unit(tmp_path, capsys):
     from natsynth.cli import main
 
