@@ -379,20 +379,22 @@ CUBIC = f"""<mujoco model="cubic">{OPTION}<worldbody>
 <joint name="cubic" joint1="drive" joint2="sx" polycoef="0 -3 0 100 0"/></equality></mujoco>"""
 
 
-def test_branch_jump_is_detected(tmp_path):
+def test_the_end_of_a_branch_is_a_limit_position_not_a_jump(tmp_path):
     # y = -3x + 100x³ with y driven: the middle branch (through x = 0) ends at y = 0.2, x = -0.1;
-    # beyond it MuJoCo can only settle on the right branch (x ≈ 0.2), a jump of ~0.3 m
+    # beyond it MuJoCo could only settle on the right branch (x ≈ 0.2), a jump of ~0.3 m. The walk
+    # refuses that step, locates the fold and leaves the stations beyond it unreached
     p = tmp_path / "cubic.xml"
     p.write_text(CUBIC)
     vals = np.linspace(0.0, 0.285, 31)
-    with pytest.warns(SweepWarning, match="branch jump"):
+    with pytest.warns(SweepWarning, match="limit position at 0.2"):
         r = sweep(p, values=vals, sites=["P"])
-    # the jump lands on point 22 (0.209) or, when MuJoCo is still sliding across there and 22 is
-    # reported unsettled, is reported between the settled points 21 and 23
-    (j,) = r.branch_jumps
-    assert j in (22, 23) and r.settled[21] and r.settled[j:].all()
-    x = r.path("P")[:, 0]
-    assert x[21] < -0.05 and x[j] > 0.19
+    assert not r.ok and not r.branch_jumps
+    beyond = vals > 0.2
+    assert not r.reached[beyond].any() and r.reached[~beyond].all() and r.settled[~beyond].all()
+    assert np.isnan(r.path("P")[beyond]).all()
+    x = r.path("P")[~beyond, 0]
+    assert (x > -0.1 - 1e-6).all() and (x < 1e-9).all()        # the middle branch throughout
+    assert sum("limit position" in m for m in r.messages) == 1, r.messages
     # before the end of the branch the same model is a clean sweep
     r2 = sweep(p, values=np.linspace(0.0, 0.19, 31), sites=["P"])
     assert r2.ok and not r2.branch_jumps

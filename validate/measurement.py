@@ -163,6 +163,9 @@ class SweepMeasurement:
     notices: list[str] = field(default_factory=list)
     #: the file's length unit (``natsynth:length_unit``; "" when it states none)
     length_unit: str = ""
+    #: (N,) False for a station beyond a limit position the sweep met (never reached, nan state);
+    #: None: every station was tried
+    reached: np.ndarray | None = None
 
     # ---- status ------------------------------------------------------------------------------
     @property

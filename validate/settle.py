@@ -34,6 +34,10 @@ class SettleOptions:
         Solver options applied to a private copy of the model; ``None`` keeps the file's options.
     jump_ratio, jump_window, jump_floor : float, int, float
         Branch-jump detector parameters (see ``geometry.detect_branch_jumps``).
+    max_step : float or None
+        Largest drive step of the continuation (rad or length): the sweep sub-steps between
+        stations further apart (``validate.continuation``). ``None``: 2° for a crank, 1/40 of the
+        travelled range for a slide.
     """
 
     max_steps: int = 200
@@ -43,6 +47,7 @@ class SettleOptions:
     jump_ratio: float = 5.0
     jump_window: int = 3
     jump_floor: float = 1e-9
+    max_step: float | None = None
 
 
 #: the predictor extrapolates over at most this many times the spacing of the states it uses; a

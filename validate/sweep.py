@@ -21,6 +21,7 @@ import warnings
 import mujoco
 import numpy as np
 
+from .continuation import MIN_STEP_REL, Walker
 from .geometry import axis_angle_deg, camber_toe_deg, detect_branch_jumps, planar_angle_deg, step_rates
 from .measurement import (
     SweepFailure,
@@ -30,7 +31,16 @@ from .measurement import (
     WheelSpec,
     unrepresented_line,
 )
-from .model import Drive, ModelError, all_site_names, load, mujoco_warnings, read_metadata, site_ids
+from .model import (
+    Drive,
+    ModelError,
+    all_site_names,
+    load,
+    mujoco_warnings,
+    output_lengths,
+    read_metadata,
+    site_ids,
+)
 from .settle import SettleOptions, _Settler
 
 #: Most points one sweep takes (each is a MuJoCo settle of up to ``max_steps`` steps): a range such
@@ -172,10 +182,23 @@ class Sweeper:
         plan[0] = (v0, i0, -1)
         return plan, app.size
 
+    def _walker(self, plan: list[tuple[float, int, int | None]]) -> Walker:
+        """The continuation for ``plan``: steps of at most ``SettleOptions.max_step`` (default 2° for
+        a crank, 1/40 of the travelled range for a slide), checked unless the reference pose is bad."""
+        travel = [self.reference, *(p[0] for p in plan)]
+        step = self.opt.max_step
+        if step is None:
+            span = float(np.ptp(travel))
+            step = math.radians(2.0) if self.drive.kind == "hinge" else (span / 40.0 if span > 0 else 0.005)
+        size = float(np.ptp(self.reference_positions, axis=0).max()) if self.sid.size else 1.0
+        return Walker(self.st, self.sid, step, step * MIN_STEP_REL, self.opt.predictor,
+                      size if math.isfinite(size) and size > 0 else 1.0,
+                      checked=self.state_finite and not self.reference_problem)
+
     def run(self, values: np.ndarray | list[float] | None = None, *, points: int | None = None,
             strict: bool = False, warn: bool = True) -> SweepMeasurement:
         """Sweep from the reference pose through ``values``; see ``sweep``."""
-        m, drv, opt, st, sid = self.model, self.drive, self.opt, self.st, self.sid
+        m, drv, st, sid = self.model, self.drive, self.st, self.sid
         d = st.d
         vals = (self.default_values(points) if values is None
                 else np.atleast_1d(np.asarray(values, dtype=float)))
@@ -187,91 +210,100 @@ class Sweeper:
         n = vals.size
         plan, n_app = self._plan(vals)
         allsites = sid.size == m.nsite and np.array_equal(sid, np.arange(m.nsite))
-        xpos = np.empty((n, m.nsite, 3))
+        xpos = np.full((n, m.nsite, 3), np.nan)
         efc = np.zeros((n, st.ne))
-        qpos = np.empty((n, m.nq))
+        qpos = np.full((n, m.nq), np.nan)
         steps = np.zeros(n, int)
         settled = np.zeros(n, bool)
-        app_q = np.empty((max(n_app, 1), m.nq))
-        fwd, settle, predict = mujoco.mj_fwdPosition, st.settle, st.predict
-        site_xpos, dqpos, dqvel, ne = d.site_xpos, st.qpos, st.qvel, st.ne
-        use_pred = opt.predictor
-        # the same 1e-9 of the travelled range that natsynth.sweeps merges two stations at
-        u_same = 1e-9 * max(float(np.ptp([self.reference, *(p[0] for p in plan)])), 1e-300)
+        reached = np.ones(n, bool)
+        fwd, site_xpos, dqpos = mujoco.mj_fwdPosition, d.site_xpos, st.qpos
+        walker = self._walker(plan)
         app_steps = 0
         app_fail = None
-        hist: list[tuple[float, np.ndarray]] = []      # last settled states of this chain (u, qpos)
+        limits: list[tuple[float, list[int]]] = []     # (limit position, stations of its chain beyond it)
+        beyond: list[int] | None = None                 # set once this chain stopped at a limit position
         t0 = time.perf_counter()
         # MuJoCo's own warnings (e.g. unstable simulation) become messages, not stderr noise
         with mujoco_warnings() as said:
             for v, i, restart in plan:
                 if restart is not None:
                     # a new chain of continuation: from the reference pose or from a settled sweep point
-                    if restart < 0:
-                        dqpos[:] = self.reference_qpos
-                        hist = [(self.reference, self.reference_qpos)]
+                    beyond = None
+                    if restart < 0 or not settled[restart]:
+                        walker.reset(self.reference, self.reference_qpos, [])
                     else:
-                        dqpos[:] = qpos[restart]
-                        hist = [(float(vals[j]), qpos[j]) for j in (restart - 1, restart)
-                                if 0 <= j < n and settled[j]]
-                    dqvel[:] = 0.0
-                    st.last_n = 1
-                if use_pred and len(hist) >= 2:
-                    # seed from the settled neighbours (continuation with a predictor)
-                    if len(hist) == 3:
-                        predict(hist[0][1], hist[1][1], hist[2][1], (hist[0][0], hist[1][0], hist[2][0], v))
-                    else:
-                        predict(None, hist[0][1], hist[1][1], (math.nan, hist[0][0], hist[1][0], v))
+                        walker.reset(float(vals[restart]), qpos[restart],
+                                     [(float(vals[j]), qpos[j]) for j in (restart - 1, restart)
+                                      if 0 <= j < n and settled[j]])
+                if beyond is not None:
+                    if i >= 0:
+                        reached[i] = False
+                        beyond.append(i)
+                    continue
                 if self.state_finite:
-                    k, ok = settle(v)
+                    k, ok, lim = walker.advance(v)
                 else:
-                    k, ok = 0, False          # a non-finite reference pose: stepping nan teaches nothing
+                    k, ok, lim = 0, False, None   # a non-finite reference pose: stepping nan teaches nothing
                     dqpos[:] = np.nan
                 fwd(m, d)
-                if not ok and self.state_finite and not np.all(np.isfinite(dqpos)):
-                    # the state blew up: the next point starts again from the reference pose
-                    dqpos[:] = self.reference_qpos
-                    dqvel[:] = 0.0
-                    st.last_n = 1
-                    hist = []
+                if i < 0:
+                    app_steps += k
+                if lim is not None:
+                    # past a limit position the drive cannot carry this branch on: the chain stops here
+                    beyond = [i] if i >= 0 else []
+                    limits.append((lim, beyond))
+                    if i >= 0:
+                        reached[i] = False
+                        steps[i] = k
+                    continue
                 if i >= 0:
                     steps[i], settled[i] = k, ok
                     xpos[i] = site_xpos            # contiguous copy; the site subset is taken after the loop
                     qpos[i] = dqpos
-                    efc[i] = d.efc_pos[:ne]
-                    q = qpos[i]
-                else:
-                    app_steps += k
-                    q = app_q[-i - 1]
-                    q[:] = dqpos
-                    if not ok and app_fail is None:
-                        app_fail = v
-                if ok:
-                    # keep the history strictly monotonic in u; a value within round-off of the
-                    # last one (a precision point solved to 3e-35 beside a reference of 0) is the
-                    # same station, not a spacing to extrapolate from (settle.predict refuses the rest)
-                    if hist and abs(hist[-1][0] - v) <= u_same:
-                        hist[-1] = (v, q)
-                    else:
-                        if len(hist) >= 2 and (v - hist[-1][0]) * (hist[-1][0] - hist[-2][0]) <= 0:
-                            hist = hist[-1:]        # the sweep turned back
-                        hist.append((v, q))
-                        if len(hist) > 3:
-                            del hist[0]
-                else:
-                    hist = []
+                    efc[i] = d.efc_pos[:st.ne]
+                elif not ok and app_fail is None:
+                    app_fail = v
+                if not ok and self.state_finite and not np.all(np.isfinite(dqpos)):
+                    # the state blew up (an unchecked walk): the next point starts again from the reference
+                    walker.reset(self.reference, self.reference_qpos, [])
         elapsed = time.perf_counter() - t0
         # after the specific lines (non-finite state, unsettled points), which say more
         msgs += [f"MuJoCo warned: {w}" for w in _distinct(self.load_warnings + said)[:5]]
         if app_fail is not None:
-            msgs.append(f"approach from the reference to the sweep not settled at drive {app_fail:.6g}")
+            msgs.append(f"approach from the reference to the sweep not settled at drive {self._drive_text(app_fail)}")
         paths = xpos if allsites else xpos[:, sid]
         viol = np.abs(efc[:, st.loop_rows]).max(axis=1) if st.loop_rows.size else np.zeros(n)
         actual = qpos[:, drv.qpos_adr].copy()
-        return self._measure(vals, paths, qpos, actual, viol, steps, settled, elapsed, msgs, app_steps,
+        msgs += [self._limit_line(lim, beyond, vals) for lim, beyond in limits]
+        return self._measure(vals, paths, qpos, actual, viol, steps, settled, reached, elapsed, msgs, app_steps,
                              strict, warn)
 
-    def _measure(self, vals, paths, qpos, actual, viol, steps, settled, elapsed, msgs, app_steps,
+    def _limit_line(self, lim: float, beyond: list[int], vals: np.ndarray) -> str:
+        """The one line of a limit position met by the walk, in the drive's units (deg or length)."""
+        where = self._drive_text(lim)
+        if not beyond:
+            return (f"the input range contains a limit position at {where}: the approach from the reference "
+                    "pose to the first station cannot pass it")
+        a, b = min(beyond), max(beyond)
+        what = (f"station {a} ({self._drive_text(vals[a])})" if a == b else
+                f"{len(beyond)} stations ({self._drive_text(vals[a])} to {self._drive_text(vals[b])})")
+        return (f"the input range contains a limit position at {where}: {what} beyond it not reached "
+                "(left out of the curves)")
+
+    def _drive_text(self, v: float) -> str:
+        """A drive value as people read it: degrees for a crank, the file's length unit for a slide."""
+        if self.drive.kind == "hinge":
+            return f"{math.degrees(v):.6g}°"
+        f, u = output_lengths(self.metadata.length_unit)
+        # a file that states no unit: its own numbers (the model's length unit), as the CSV has them
+        return f"{v * f:.6g} {u}" if u != "u" else f"{v:.6g}"
+
+    def _points_text(self, a: int, b: int, vals: np.ndarray) -> str:
+        if a == b:
+            return f"point {a} (drive {self._drive_text(vals[a])})"
+        return f"points {a}-{b} (drive {self._drive_text(vals[a])} to {self._drive_text(vals[b])})"
+
+    def _measure(self, vals, paths, qpos, actual, viol, steps, settled, reached, elapsed, msgs, app_steps,
                  strict, warn) -> SweepMeasurement:
         opt, names, drv, ref_pos = self.opt, self.sites, self.drive, self.reference_positions
         derr = actual - vals
@@ -281,18 +313,19 @@ class Sweeper:
         # measurement, settled or not: without this check the CSV would be nan and the verdict OK
         finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(paths).reshape(len(vals), -1).all(axis=1)
                   & np.isfinite(viol) & np.isfinite(actual))
-        for a, b in _runs(np.flatnonzero(~settled & finite)):
-            msgs.append(f"{_pts(a, b, vals)}: not settled after {opt.max_steps} mj_step each (worst equality "
+        pts = self._points_text
+        for a, b in _runs(np.flatnonzero(~settled & finite & reached)):
+            msgs.append(f"{pts(a, b, vals)}: not settled after {opt.max_steps} mj_step each (worst equality "
                         f"violation {viol[a:b + 1].max():.2e}, "
                         f"worst drive error {np.abs(derr[a:b + 1]).max():.2e})")
         big = np.flatnonzero(settled & ((viol > bad_tol) | (np.abs(derr) > bad_tol)))
         for a, b in _runs(big):
-            msgs.append(f"{_pts(a, b, vals)}: residual too large after settling (equality violation "
+            msgs.append(f"{pts(a, b, vals)}: residual too large after settling (equality violation "
                         f"{viol[a:b + 1].max():.2e}, drive error {np.abs(derr[a:b + 1]).max():.2e})")
-        for a, b in _runs(np.flatnonzero(~finite)):
+        for a, b in _runs(np.flatnonzero(~finite & reached)):
             bad = [nm for j, nm in enumerate(names) if not np.all(np.isfinite(paths[a:b + 1, j]))]
             what = f"site(s) {', '.join(bad[:5])}" if bad else "qpos"
-            msgs.append(f"{_pts(a, b, vals)}: non-finite MuJoCo state ({what} nan/inf)")
+            msgs.append(f"{pts(a, b, vals)}: non-finite MuJoCo state ({what} nan/inf)")
         # judge the settled points in order, skipping unsettled ones, so that a jump hidden behind an
         # unsettled point (typically at a limit position) is still reported
         good = np.flatnonzero(settled & finite)
@@ -302,8 +335,8 @@ class Sweeper:
             disp, rate = step_rates(vals[good], paths[good])
             for k in sub:
                 a, b = int(good[k - 1]), int(good[k])
-                msgs.append(f"branch jump between point {a} (drive {vals[a]:.6g}) and {b} "
-                            f"(drive {vals[b]:.6g}): sites moved {disp[k]:.3g} in one step, "
+                msgs.append(f"branch jump between point {a} ({self._drive_text(vals[a])}) and {b} "
+                            f"({self._drive_text(vals[b])}): sites moved {disp[k]:.3g} in one step, "
                             f"{rate[k]:.3g} per unit drive vs "
                             f"~{_neighbour_rate(rate, k, opt.jump_window):.3g} nearby")
         wm = None
@@ -335,7 +368,7 @@ class Sweeper:
             source=self.source, drive=drv, values=vals, drive_actual=actual, reference=self.reference,
             sites=list(names), paths=paths, reference_positions=ref_pos.copy(), angles=ang,
             angle_segments=dict(self.segments), wheel=wm, settled=settled, steps=steps, eq_violation=viol,
-            drive_error=derr, branch_jumps=jumps, messages=msgs, qpos=qpos, elapsed_s=elapsed,
+            drive_error=derr, branch_jumps=jumps, reached=reached, messages=msgs, qpos=qpos, elapsed_s=elapsed,
             reference_steps=self.reference_steps, approach_steps=app_steps,
             unrepresented=unrep, allow_unrepresented=self.allow_unrepresented, notices=notices,
             length_unit=self.metadata.length_unit,
@@ -428,12 +461,6 @@ def _runs(idx: np.ndarray) -> list[tuple[int, int]]:
         else:
             out.append((i, i))
     return out
-
-
-def _pts(a: int, b: int, vals: np.ndarray) -> str:
-    if a == b:
-        return f"point {a} (drive {vals[a]:.6g})"
-    return f"points {a}-{b} (drive {vals[a]:.6g} to {vals[b]:.6g})"
 
 
 def _neighbour_rate(rate: np.ndarray, k: int, w: int) -> float:
