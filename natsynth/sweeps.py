@@ -150,15 +150,22 @@ def solver_sweep(model: Model, design: dict[str, float], pose: dict[str, list[fl
 def mujoco_sweep(xml: Path, values: np.ndarray, points: list[str]) -> dict[str, Any]:
     """One MuJoCo sweep of the MJCF through ``values`` (validate walks outward from the written
     pose, both ways); the measured arrays, keyed by the spec's point names (the MJCF's site names
-    are their escaped forms, :func:`mjcf_export.site_name`), plus the measurement itself."""
+    are their escaped forms, :func:`mjcf_export.site_name`), plus the measurement itself.
+
+    ``drive`` and ``sites`` hold the settled stations only (``stations`` are their commanded
+    values): a station that did not settle, or lies beyond a limit position the sweep met, is no
+    measurement, so it stays out of every swing, comparison and ``curves_mujoco.csv``; ``settled``
+    (over all ``values``) and ``message`` say which were left out and why."""
     from natsynth import validate
     from natsynth.mjcf_export import site_name
 
     sites = {p: site_name(p) for p in points}
     meas = validate.sweep(str(xml), values=values, sites=list(sites.values()), warn=False)
+    keep = np.asarray(meas.settled, bool)
     return {
-        "drive": np.asarray(meas.drive_actual), "sites": {p: np.asarray(meas.path(s)) for p, s in sites.items()},
-        "settled": np.asarray(meas.settled), "max_violation": float(np.max(meas.eq_violation)),
+        "drive": np.asarray(meas.drive_actual)[keep], "stations": np.asarray(values, float)[keep],
+        "sites": {p: np.asarray(meas.path(s))[keep] for p, s in sites.items()},
+        "settled": keep, "max_violation": float(np.max(meas.eq_violation[keep], initial=0.0)),
         "branch_jumps": [float(values[j]) for j in meas.branch_jumps],
         "ok": meas.ok, "message": "; ".join(meas.messages) or "settled at every point",
         "points_per_s": meas.points_per_s, "measurement": meas,

@@ -246,12 +246,15 @@ class SweepMeasurement:
             if missing:
                 raise ValueError(f"columns {missing} are not measured (have {list(c)[:8]}...)")
             c = {k: c[k] for k in columns}
-        return c
+        # a station that did not settle (or lies beyond a limit position) is no measurement: a
+        # table has the settled rows only, so no CSV carries a guess as a curve point
+        keep = np.asarray(self.settled, bool)
+        return c if keep.all() else {k: v[keep] for k, v in c.items()}
 
     def csv_text(self, length_scale: float | None = None, length_unit: str | None = None,
                  columns: list[str] | None = None) -> str:
-        """``curves()`` (or the chosen ``columns``) as golden-style CSV text (header row first, no
-        comment line); ``to_csv`` writes it with its provenance sidecar."""
+        """``curves()`` (or the chosen ``columns``) of the settled stations as golden-style CSV text
+        (header row first, no comment line); ``to_csv`` writes it with its provenance sidecar."""
         return curves_text(self._columns(length_scale, length_unit, columns))
 
     def to_csv(self, path: str | os.PathLike, length_scale: float | None = None, length_unit: str | None = None,

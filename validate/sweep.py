@@ -147,6 +147,12 @@ class Sweeper:
             self.reference_problem = (f"reference pose (drive {self.reference:.6g}): non-finite MuJoCo state "
                                       f"({what} nan/inf; a non-finite number in the model?)")
 
+    @property
+    def checked(self) -> bool:
+        """Every step of the walk is checked against the branch; False when the reference pose did
+        not settle to a finite state (there is no good state to fall back to)."""
+        return self.state_finite and not self.reference_problem
+
     def default_values(self, points: int | None = None) -> np.ndarray:
         """Drive values used when none are given (see ``sweep``)."""
         return _default_values(self.model, self.drive, self.metadata, self.wheel, points)
@@ -192,8 +198,7 @@ class Sweeper:
             step = math.radians(2.0) if self.drive.kind == "hinge" else (span / 40.0 if span > 0 else 0.005)
         size = float(np.ptp(self.reference_positions, axis=0).max()) if self.sid.size else 1.0
         return Walker(self.st, self.sid, step, step * MIN_STEP_REL, self.opt.predictor,
-                      size if math.isfinite(size) and size > 0 else 1.0,
-                      checked=self.state_finite and not self.reference_problem)
+                      size if math.isfinite(size) and size > 0 else 1.0, checked=self.checked)
 
     def run(self, values: np.ndarray | list[float] | None = None, *, points: int | None = None,
             strict: bool = False, warn: bool = True) -> SweepMeasurement:
@@ -326,9 +331,13 @@ class Sweeper:
             bad = [nm for j, nm in enumerate(names) if not np.all(np.isfinite(paths[a:b + 1, j]))]
             what = f"site(s) {', '.join(bad[:5])}" if bad else "qpos"
             msgs.append(f"{pts(a, b, vals)}: non-finite MuJoCo state ({what} nan/inf)")
-        # judge the settled points in order, skipping unsettled ones, so that a jump hidden behind an
-        # unsettled point (typically at a limit position) is still reported
-        good = np.flatnonzero(settled & finite)
+        # A checked walk (validate.continuation) refuses every step that leaves the branch, so the
+        # rate heuristic is left to unchecked walks: next to a limit position the sites' speed per
+        # unit drive grows without bound, and two stations 0.0046° apart there read as a "jump"
+        # of 5x the neighbours' rate on a sweep that followed its branch to 1e-12 (a false FAIL).
+        # Settled points are judged in order, skipping unsettled ones, so that a jump hidden behind
+        # an unsettled point is still reported.
+        good = np.flatnonzero(settled & finite) if not self.checked else np.zeros(0, int)
         sub = detect_branch_jumps(vals[good], paths[good], opt.jump_ratio, opt.jump_window, opt.jump_floor)
         jumps = [int(good[k]) for k in sub]
         if sub:

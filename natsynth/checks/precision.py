@@ -39,7 +39,7 @@ def check(ctx: RunContext) -> None:
                        detail="its kind states no target (synth.constraints: ConstraintKind.target)")
     if ctx.drive.rotary:
         return  # a crank's precision points are located on its whole circuit (checks.circuit)
-    aligned = ctx.s_coords if len(ctx.s_coords) == len(ctx.mj["drive"]) else None
+    aligned = ctx.s_coords if ctx.aligned else None
     _on_sweep(ctx, ctx.mj, "MuJoCo", aligned)
     if ctx.s_coords:
         solver_side = {"drive": ctx.s_vals, "sites": {p: measure.xyz(ctx.s_coords, p) for p in ctx.points}}

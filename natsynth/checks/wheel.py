@@ -36,8 +36,13 @@ def check(ctx: RunContext) -> None:
 
     r, v = ctx.report, ctx.vopt
     meas = ctx.mj["measurement"]
-    mc = meas.curves(length_label(ctx.model)[0])
-    travel = travel_mm(ctx)
+    # the settled stations only (natsynth.sweeps.mujoco_sweep): an unsettled one is no measurement
+    keep = np.asarray(meas.settled, bool)
+    mc = {k: v[keep] for k, v in meas.curves(length_label(ctx.model)[0]).items()}
+    travel = travel_mm(ctx)[keep]
+    if not keep.any():
+        r.add("targets", "wheel quantities (MuJoCo)", math.inf, 0.0, detail="no station of the MuJoCo sweep settled")
+        return
     r.data["wheel_mujoco"] = {k: mc[k].tolist() for k in ("camber_deg", "toe_deg", "lateral_mm",
                                                           "longitudinal_mm", "vertical_mm")}
     sc = solver_curves(ctx)
@@ -45,7 +50,8 @@ def check(ctx: RunContext) -> None:
         for q, tol, unit in (("camber_deg", v["agreement_tol_deg"], "deg"), ("toe_deg", v["agreement_tol_deg"], "deg"),
                              ("lateral_mm", v["agreement_tol_mm"], "mm"),
                              ("longitudinal_mm", v["agreement_tol_mm"], "mm")):
-            r.add("agreement", f"{q}, solver vs MuJoCo", float(np.abs(sc[q] - mc[q]).max()), tol, unit)
+            r.add("agreement", f"{q}, solver vs MuJoCo", float(np.abs(sc[q][keep] - mc[q]).max(initial=0.0)),
+                  tol, unit)
     for t in v["targets"]["point"]:
         q, at_mm = t["quantity"], float(t["travel_mm"])
         if not in_range(at_mm, travel.min(), travel.max()):  # up to edge_of the range (sweeps)
@@ -65,7 +71,7 @@ def check(ctx: RunContext) -> None:
               dev, float(t["tolerance"]), q.rsplit("_", 1)[-1])
     rods = [b["points"] for b in ctx.model.meta.get("body", []) if len(b["points"]) == 2]
     if len(rods) > 1 and v["min_rod_clearance"] is not None:
-        paths = {n: meas.path(site_name(n)) for rod in rods for n in rod}
+        paths = {n: meas.path(site_name(n))[keep] for rod in rods for n in rod}
         worst, pair = math.inf, None
         for i in range(len(rods)):
             for j in range(i + 1, len(rods)):
