@@ -16,12 +16,12 @@ from natsynth.synth.io import atomic_write_text
 from natsynth.synth.model import Model
 
 from .errors import ExportError
-from .inputs import check_meta, check_options, check_pose_entities, full_design, point_coords
+from .inputs import check_body_extent, check_meta, check_options, check_pose_entities, full_design, point_coords
 from .joints import joint_geometry
 from .strut import add_struts, find_struts
 from .text import one_line, quote
 from .topology import MAX_DEPTH, plan
-from .writer import FORMAT, INTEGRATORS, Writer
+from .writer import FORMAT, INTEGRATORS, MIN_FROMTO, Writer
 
 __all__ = ["ExportError", "FORMAT", "INTEGRATORS", "export_mjcf", "write_mjcf"]
 
@@ -201,7 +201,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
 
     if drive["kind"] == "crank" and model.dim != 2:
         raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
-                          "polished: pass assemble=False with an exactly assembled pose")
+                          "polished", api="pass assemble=False with an exactly assembled pose")
     check_pose_entities(model, pose)
     geometric = model.copy()
     geometric.constraints = [c for c in geometric.constraints
@@ -220,7 +220,8 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
         raise ExportError(f"the pose cannot be assembled: the assembly equations are singular ({e})") from e
     if not np.all(np.isfinite(q)) or not residual <= ASSEMBLY_RESIDUAL * an.scale ** 2:
         raise ExportError(f"the pose does not assemble at the given design (Newton stops at residual "
-                          f"{residual:.3g}); pass a configuration of this design or assemble=False")
+                          f"{residual:.3g}): it is not a configuration of this design",
+                          api="pass a configuration of this design, or assemble=False to write the pose as it is")
     return an.coordinates(q), residual
 
 
@@ -313,10 +314,13 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
         if correction > max_correction * size:
             raise ExportError(f"the pose does not assemble at the given design: assembling it moves point "
                               f"{quote(worst)} by {correction:.3g} (more than {max_correction:g} x the "
-                              f"mechanism size {size:.3g}); pass a configuration of this design, or "
-                              f"assemble=False to write the pose as it is")
+                              f"mechanism size {size:.3g})",
+                              api="pass a configuration of this design, or assemble=False to write the pose as it is")
     else:
         coords = given
+    allc = np.array(list(coords.values()))
+    check_body_extent(model, coords, max(1e-9 * float(np.linalg.norm(allc.max(axis=0) - allc.min(axis=0))),
+                                         2 * MIN_FROMTO))
     wheel = meta.get("wheel")
     if wheel is not None and not np.any(coords[wheel["centre"]] != coords[wheel["axis_point"]]):
         raise ExportError(f"wheel: centre {quote(wheel['centre'])} and axis point {quote(wheel['axis_point'])} "
@@ -332,8 +336,8 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
                "along world axes (a 'coordinate' constraint)" if guide else
                "relates entities that no single [[body]] holds")
         raise ExportError(f"constraint {quote(lost[0])}{more} {why}, so MuJoCo would not enforce it: add the "
-                          "rigid bodies that carry them, or strict=False to export without them (listed in "
-                          "natsynth:unrepresented)")
+                          "[[body]] tables that carry them",
+                          api="or pass strict=False to export without them (listed in natsynth:unrepresented)")
     pairs = joint_geometry(model, values, {**pose, **polished}, coords)
     try:
         pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders, lines=lines, joints=pairs)

@@ -106,6 +106,24 @@ def check_pose_entities(model: Model, pose: dict[str, Any]) -> None:
             _coords(pose[name], model.dim, f"vector {quote(name)}")
 
 
+def check_body_extent(model: Model, coords: dict[str, np.ndarray], min_length: float) -> None:
+    """A ``[[body]]`` whose points all lie at one place in the pose has no length: no capsule to draw,
+    no axis or lever for a joint to act on. Named as one line rather than a file MuJoCo refuses."""
+    for b in model.meta.get("body", []) if isinstance(model.meta, dict) else []:
+        pts = [p for p in b.get("points", []) if p in coords]
+        if len(pts) < 2:
+            continue
+        at = np.array([coords[p] for p in pts], float)
+        span = np.linalg.norm(at[:, None, :] - at[None, :, :], axis=-1)
+        if span.max() <= min_length:
+            i, j = np.unravel_index(int(np.argmax(span)), span.shape) if span.max() > 0 else (0, 1)
+            names = " and ".join(quote(pts[k]) for k in sorted({int(i), int(j)}))
+            more = f" (all {len(pts)} of its points)" if len(pts) > 2 else ""
+            raise ExportError(f"[[body]] {quote(b.get('name', '?'))}: points {names}{more} coincide in the pose "
+                              f"({span.max():.3g} apart), so the body has no length for MuJoCo to hold: "
+                              "place them apart, or make it one point")
+
+
 def check_meta(model: Model) -> None:
     """The export metadata (``model.meta``: body, drive, output, wheel) refers to points that exist and
     has the shape the writer reads."""

@@ -45,6 +45,9 @@ RGBA = {
 
 
 TINY = 1e-14  # |x| below this is written as 0 (see _f)
+#: MuJoCo (4.2, measured) refuses a geom whose ``fromto`` ends are closer than 1e-7 model units
+#: ("fromto points too close in geom"); a shorter edge of a body gets no capsule
+MIN_FROMTO = 1e-7
 
 
 def _f(x: float) -> str:
@@ -253,7 +256,8 @@ class Writer:
                 closer = out & (d < near)
                 near[closer], link[closer] = d[closer], j
         for i, j in edges:
-            if np.linalg.norm(xyz[i] - xyz[j]) > 1e-9 * self.L:  # a zero-length capsule is an error
+            # two points of a body at (nearly) one place: nothing to draw, and MuJoCo refuses the capsule
+            if np.linalg.norm(xyz[i] - xyz[j]) > max(1e-9 * self.L, 2 * MIN_FROMTO):
                 _sub(parent, "geom", class_="link", fromto=np.concatenate([xyz[i], xyz[j]]))
 
     def _world(self, wb: ET.Element) -> None:

@@ -147,7 +147,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                                    provenance=prov)
         except ExportError as e:
             xml_text = None
-            report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e})"
+            report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e.reason})"
             code = 1
         mj = None
         if xml_text is not None:

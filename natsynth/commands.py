@@ -74,7 +74,7 @@ def cmd_export(args) -> int:
     try:
         xml = export_mjcf(model, design, coords[pp], provenance=prov)
     except ExportError as e:
-        raise CLIError(f"{args.source}: export: {_one_line(e)}") from None
+        raise CLIError(f"{args.source}: export: {_one_line(e.reason)}") from None   # no Python-only advice
     for n in notes:
         print(f"natsynth export: {n}", file=sys.stderr if n.startswith("WARNING") else sys.stdout)
     write_output(args.output, xml, "-o")

@@ -169,3 +169,38 @@ def test_an_unforeseen_failure_inside_is_still_one_line(monkeypatch: pytest.Monk
         export_mjcf(fourbar(), DESIGN, POSE)
     assert "\n" not in str(err.value) and "\x07" not in str(err.value)
     assert "unexpected IndexError" in str(err.value) and isinstance(err.value.__cause__, IndexError)
+
+
+def test_a_body_whose_points_coincide_is_one_line_naming_them() -> None:
+    # MuJoCo refuses a capsule shorter than 1e-7 ("fromto points too close in geom"): an exit 3
+    # from the CLI once; the body is named instead, with its points
+    pose = {**POSE, "2": list(POSE["1"])}
+    msg = refused(fourbar(), DESIGN, pose, "[[body]] 'coupler'", "'1' and '2' coincide", assemble=False)
+    assert "(0 apart)" in msg
+
+
+def test_two_close_points_of_a_longer_body_get_no_capsule_mujoco_refuses() -> None:
+    from natsynth.mjcf_export.writer import MIN_FROMTO
+
+    m = fourbar()
+    near = list(np.asarray(POSE["2"], float) + [MIN_FROMTO / 2, 0.0])
+    m.point("3", initial=near)
+    m.add("distance", points=["2", "3"], length=MIN_FROMTO / 2, label="tag")
+    m.meta["body"][1]["points"] = ["1", "2", "3"]
+    mujoco.MjModel.from_xml_string(export_mjcf(m, DESIGN, {**POSE, "3": near}, assemble=False))
+
+
+def test_cli_export_errors_offer_no_python_keyword() -> None:
+    from natsynth.synth.errorpath import describe
+
+    m = fourbar()
+    m.add("cross2d", points=["A", "1", "B"], value=-10.0, label="between_bodies")
+    with pytest.raises(ExportError) as e:
+        export_mjcf(m, DESIGN, POSE)
+    assert "strict=False" in str(e.value) and "strict=False" in e.value.api
+    assert "strict=False" not in e.value.reason and "[[body]]" in e.value.reason
+    line, code = describe(e.value)
+    assert code == 2 and "export: " in line and "strict=False" not in line
+    with pytest.raises(ExportError) as e:
+        export_mjcf(fourbar(), DESIGN, {**POSE, "1": [1.5, 2.5]})   # does not assemble
+    assert "assemble=False" in e.value.api and "assemble=False" not in describe(e.value)[0]
