@@ -144,11 +144,19 @@ def _defect_text(sb: dict) -> str:
             passes.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
                           f"{', '.join(f'{v:.4f}' for v in b[key])}")
     parts += passes[:5] + ([f"and {len(passes) - 5} more"] if len(passes) > 5 else [])
-    missing = [p["precision_point"] for p in sb["precision_points"] if not p["reached"]]
+    missing = [str(p["precision_point"]) for p in sb["precision_points"] if not p["reached"]]
     if missing:
-        ref = sb.get("reference", "1")
-        parts.append(f"not on the circuit of P{ref}: {', '.join(missing[:10])}"
-                     + (f" and {len(missing) - 10} more" if len(missing) > 10 else ""))
+        ref = str(sb.get("reference", "1"))
+        listed = (", ".join(f"P{p}" for p in missing[:10])
+                  + (f" and {len(missing) - 10} more" if len(missing) > 10 else ""))
+        if ref in missing:
+            # the trace starts at the reference's own configuration: not finding it there again is
+            # the trace's fault, and every placement on that trace with it (it once read
+            # "not on the circuit of P1: 1, ...")
+            parts.append(f"the solver's trace from P{ref} does not pass P{ref} itself, so its placements "
+                         f"are not to be trusted (a trace fault); not placed on it: {listed}")
+        else:
+            parts.append(f"not on the circuit of P{ref}: {listed}")
     if "order" in sb["defects"]:
         seq = sb["sequence"]
         parts.append("met in the order " + " → ".join(f"P{p}" for p in seq[:12]) + (" …" if len(seq) > 12 else ""))
