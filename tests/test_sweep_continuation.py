@@ -80,8 +80,8 @@ def test_a_range_across_a_limit_position_says_where_in_degrees(tmp_path):
     assert _off_branch(r)[~beyond].max() < 1e-9 and np.isnan(r.paths[beyond]).all()
     (line,) = [m for m in r.messages if "limit position" in m]
     where = float(line.split("limit position at ")[1].split("°")[0])
-    # MuJoCo's soft loop closure stops settling within ~1e-3° of the fold: that is the resolution
-    assert abs(where - HI) < 0.01
+    # located from the tangents of the last good states (MuJoCo stops settling ~1e-3° short of it)
+    assert abs(where - HI) < 1e-4
     assert "5 stations (76° to 80°) beyond it not reached" in line, line
     assert not any("not settled" in m or "rad" in m for m in r.messages), r.messages
     # the tables carry the settled stations only
@@ -93,8 +93,8 @@ def test_the_cli_reports_the_limit_position_and_writes_no_curves(tmp_path, capsy
     code = main(["validate", xml, "--points", "3", "--csv", str(tmp_path / "c.csv")])
     cap = capsys.readouterr()
     assert code == 1 and not (tmp_path / "c.csv").exists()
-    assert "the input range contains a limit position at 15.36" in cap.out
-    assert "the input range contains a limit position at 75.52" in cap.out
+    assert "the input range contains a limit position at 15.3589°" in cap.out
+    assert "the input range contains a limit position at 75.5225°" in cap.out
     assert "validate FAILED: the input range contains a limit position" in cap.err
 
 

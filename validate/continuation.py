@@ -86,6 +86,7 @@ class Walker:
         self.x = self.t = np.zeros(0)
         self.hist: list[tuple[float, np.ndarray]] = []
         self.steps_taken = 0
+        self.prev = (math.nan, math.nan)            # drive value and |tangent| of the good state before
 
     # ---- state -----------------------------------------------------------------------------------
     def reset(self, u: float, q: np.ndarray, hist: list[tuple[float, np.ndarray]]) -> None:
@@ -99,6 +100,7 @@ class Walker:
         mujoco.mj_fwdPosition(st.m, st.d)
         self.u, self.q = float(u), q.copy()
         self.x, self.t = self._sites(), self._tangent()
+        self.prev = (math.nan, math.nan)
         self.hist = [(h, qh.copy()) for h, qh in hist]
 
     def _restore(self) -> None:
@@ -137,6 +139,21 @@ class Walker:
         turned = float(ta @ tb) < 0.0 and reach > self.floor
         return not turned and miss <= TANGENT_SLACK * reach + self.floor
 
+    def fold(self, direction: float) -> float:
+        """Where the branch ends, past the last good state in ``direction``.
+
+        MuJoCo's soft loop closure stops settling some 1e-3° short of a fold, so the last good state
+        is not the limit itself. Next to a fold the sites' speed per unit drive grows as
+        ``|t| ∝ (u_L - u)^(-1/2)``; the last two good states give ``u_L`` from their tangents
+        (15.35887° for a closed-form 15.35889°, where the last settled state was 15.3613°). Anything
+        but a limit ahead of the walk and within one full step is no fold: the last good state it is."""
+        (u1, s1), u2, s2 = self.prev, self.u, float(np.linalg.norm(self.t))
+        if not (math.isfinite(u1) and math.isfinite(s1) and s2 > s1 > 0):
+            return u2
+        est = (u2 * s2 * s2 - u1 * s1 * s1) / (s2 * s2 - s1 * s1)
+        ahead = (est - u2) * direction
+        return est if 0.0 <= ahead <= self.max_step else u2
+
     # ---- the walk --------------------------------------------------------------------------------
     def _predict(self, w: float) -> None:
         h = self.hist
@@ -156,6 +173,7 @@ class Walker:
                 del h[:-1]                      # the sweep turned back
             h.append((w, q))
             del h[:-3]
+        self.prev = (self.u, float(np.linalg.norm(self.t)))
         self.u, self.q, self.x, self.t = w, q, x, t
 
     def advance(self, v: float) -> tuple[int, bool, float | None]:
@@ -196,7 +214,7 @@ class Walker:
             self._restore()
             st.last_n = 1
             if h <= self.min_step:
-                return steps, False, self.u
+                return steps, False, self.fold(gap)
             fails += 1
             h *= 0.5
         return steps, True, None
