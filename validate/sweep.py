@@ -246,11 +246,11 @@ class Sweeper:
                         beyond.append(i)
                     continue
                 if self.state_finite:
-                    k, ok, lim = walker.advance(v)
+                    k, ok, lim = walker.advance(v)      # leaves the state forward-computed
                 else:
                     k, ok, lim = 0, False, None   # a non-finite reference pose: stepping nan teaches nothing
                     dqpos[:] = np.nan
-                fwd(m, d)
+                    fwd(m, d)
                 if i < 0:
                     app_steps += k
                 if lim is not None:
