@@ -84,8 +84,32 @@ def test_a_range_across_a_limit_position_says_where_in_degrees(tmp_path):
     assert abs(where - HI) < 1e-4
     assert "5 stations (76° to 80°) beyond it not reached" in line, line
     assert not any("not settled" in m or "rad" in m for m in r.messages), r.messages
-    # the tables carry the settled stations only
+    # the tables carry the settled stations only; the JSON says which stations were reached
     assert r.csv_text().count("\n") == 1 + int((~beyond).sum())
+    assert r.to_dict()["reached"] == (~beyond).tolist()
+
+
+def test_a_slide_drive_reports_its_limit_position_in_the_file_length_unit(tmp_path):
+    # y = -3x + 100x³ with the slide y driven: the branch through x = 0 ends at y = 0.2 m (x = -0.1)
+    p = tmp_path / "cubic.xml"
+    p.write_text(CUBIC_M)
+    vals = np.linspace(0.0, 0.285, 31)
+    r = sweep(str(p), values=vals, sites=["P"], warn=False)
+    (line,) = [m for m in r.messages if "limit position" in m]
+    assert line.startswith("the input range contains a limit position at 200"), line
+    where = float(line.split("limit position at ")[1].split(" mm")[0])
+    assert abs(where - 200.0) < 0.01 and "9 stations (209 mm to 285 mm)" in line, line
+
+
+CUBIC_M = """<mujoco model="cubic"><option timestep="0.01" gravity="0 0 0" integrator="discrete"
+ solver="Newton" iterations="50" tolerance="1e-12"><flag contact="disable"/></option>
+<default><joint damping="50" armature="0.01"/><geom contype="0" conaffinity="0"/>
+<equality solref="0.0001 1" solimp="0.99 0.9999 0.001 0.5 2"/></default><worldbody>
+<body name="p"><joint name="sx" type="slide" axis="1 0 0"/><joint name="drive" type="slide" axis="0 1 0"/>
+<geom type="sphere" size="0.01" mass="1"/><site name="P"/></body></worldbody>
+<equality><joint name="drive" joint1="drive"/>
+<joint name="cubic" joint1="drive" joint2="sx" polycoef="0 -3 0 100 0"/></equality>
+<custom><text name="natsynth:length_unit" data="m"/></custom></mujoco>"""
 
 
 def test_the_cli_reports_the_limit_position_and_writes_no_curves(tmp_path, capsys):

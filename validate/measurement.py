@@ -288,6 +288,7 @@ class SweepMeasurement:
             "drive_actual": self.drive_actual.tolist(),
             "drive_error": self.drive_error.tolist(),
             "settled": self.settled.tolist(),
+            "reached": (np.ones(len(self.values), bool) if self.reached is None else self.reached).tolist(),
             "steps": self.steps.tolist(),
             "eq_violation": self.eq_violation.tolist(),
             "max_eq_violation": float(np.max(self.eq_violation, initial=0.0)),
