@@ -99,8 +99,6 @@ class Walker:
         self.slope: np.ndarray | None = None         # qpos change per unit drive over the last good step
         self.prev: tuple[float, np.ndarray] | None = None   # the good state before (drive, qpos)
         self.hist: list[tuple[float, np.ndarray]] = []
-        self.steps_taken = 0
-        self.full_checks = 0
 
     # ---- state -----------------------------------------------------------------------------------
     def reset(self, u: float, q: np.ndarray, hist: list[tuple[float, np.ndarray]]) -> None:
@@ -246,7 +244,6 @@ class Walker:
             reach = self.slope * du
             if math.sqrt(float(miss @ miss)) <= FAST_SLACK * math.sqrt(float(reach @ reach)) + self.floor_q:
                 return True, None, change
-        self.full_checks += 1
         if self.t is None:
             self.x, self.t = self._tangent_at(self.q)
         t = self._tangent()
@@ -280,7 +277,6 @@ class Walker:
             t = change = None
             if ok:
                 ok, t, change = self._step_ok(w)
-            self.steps_taken += 1
             if ok:
                 self._accept(w, t, change)
                 h = min(2 * h, self.max_step) if fails == 0 else h

@@ -37,11 +37,11 @@ from .model import (
     all_site_names,
     load,
     mujoco_warnings,
-    output_lengths,
     read_metadata,
     site_ids,
 )
 from .settle import SettleOptions, _Settler
+from .wording import DriveText
 
 #: Most points one sweep takes (each is a MuJoCo settle of up to ``max_steps`` steps): a range such
 #: as [0, 1e11] rad at the default 2° per point would otherwise allocate and step for hours.
@@ -98,6 +98,7 @@ class Sweeper:
         self.model, self.drive, self.source = load(model, drive, opt.quasi_static, self.load_warnings)
         m, drv = self.model, self.drive
         self.metadata = md = read_metadata(m)
+        self.text = DriveText(drv.kind, md.length_unit)
         self.allow_unrepresented = bool(allow_unrepresented)
         if wheel is None and md.wheel is not None:
             side = md.wheel[2] if md.wheel[2] in ("left", "right") else "auto"
@@ -275,38 +276,13 @@ class Sweeper:
         # after the specific lines (non-finite state, unsettled points), which say more
         msgs += [f"MuJoCo warned: {w}" for w in _distinct(self.load_warnings + said)[:5]]
         if app_fail is not None:
-            msgs.append(f"approach from the reference to the sweep not settled at drive {self._drive_text(app_fail)}")
+            msgs.append(f"approach from the reference to the sweep not settled at drive {self.text.value(app_fail)}")
         paths = xpos if allsites else xpos[:, sid]
         viol = np.abs(efc[:, st.loop_rows]).max(axis=1) if st.loop_rows.size else np.zeros(n)
         actual = qpos[:, drv.qpos_adr].copy()
-        msgs += [self._limit_line(lim, beyond, vals) for lim, beyond in limits]
+        msgs += [self.text.limit(lim, beyond, vals) for lim, beyond in limits]
         return self._measure(vals, paths, qpos, actual, viol, steps, settled, reached, elapsed, msgs, app_steps,
                              strict, warn)
-
-    def _limit_line(self, lim: float, beyond: list[int], vals: np.ndarray) -> str:
-        """The one line of a limit position met by the walk, in the drive's units (deg or length)."""
-        where = self._drive_text(lim)
-        if not beyond:
-            return (f"the input range contains a limit position at {where}: the approach from the reference "
-                    "pose to the first station cannot pass it")
-        a, b = min(beyond), max(beyond)
-        what = (f"station {a} ({self._drive_text(vals[a])})" if a == b else
-                f"{len(beyond)} stations ({self._drive_text(vals[a])} to {self._drive_text(vals[b])})")
-        return (f"the input range contains a limit position at {where}: {what} beyond it not reached "
-                "(left out of the curves)")
-
-    def _drive_text(self, v: float) -> str:
-        """A drive value as people read it: degrees for a crank, the file's length unit for a slide."""
-        if self.drive.kind == "hinge":
-            return f"{math.degrees(v):.6g}°"
-        f, u = output_lengths(self.metadata.length_unit)
-        # a file that states no unit: its own numbers (the model's length unit), as the CSV has them
-        return f"{v * f:.6g} {u}" if u != "u" else f"{v:.6g}"
-
-    def _points_text(self, a: int, b: int, vals: np.ndarray) -> str:
-        if a == b:
-            return f"point {a} (drive {self._drive_text(vals[a])})"
-        return f"points {a}-{b} (drive {self._drive_text(vals[a])} to {self._drive_text(vals[b])})"
 
     def _measure(self, vals, paths, qpos, actual, viol, steps, settled, reached, elapsed, msgs, app_steps,
                  strict, warn) -> SweepMeasurement:
@@ -318,7 +294,7 @@ class Sweeper:
         # measurement, settled or not: without this check the CSV would be nan and the verdict OK
         finite = (np.isfinite(qpos).all(axis=1) & np.isfinite(paths).reshape(len(vals), -1).all(axis=1)
                   & np.isfinite(viol) & np.isfinite(actual))
-        pts = self._points_text
+        pts = self.text.points
         for a, b in _runs(np.flatnonzero(~settled & finite & reached)):
             msgs.append(f"{pts(a, b, vals)}: not settled after {opt.max_steps} mj_step each (worst equality "
                         f"violation {viol[a:b + 1].max():.2e}, "
@@ -344,8 +320,8 @@ class Sweeper:
             disp, rate = step_rates(vals[good], paths[good])
             for k in sub:
                 a, b = int(good[k - 1]), int(good[k])
-                msgs.append(f"branch jump between point {a} ({self._drive_text(vals[a])}) and {b} "
-                            f"({self._drive_text(vals[b])}): sites moved {disp[k]:.3g} in one step, "
+                msgs.append(f"branch jump between point {a} ({self.text.value(vals[a])}) and {b} "
+                            f"({self.text.value(vals[b])}): sites moved {disp[k]:.3g} in one step, "
                             f"{rate[k]:.3g} per unit drive vs "
                             f"~{_neighbour_rate(rate, k, opt.jump_window):.3g} nearby")
         wm = None
