@@ -144,3 +144,16 @@ def test_the_walk_sub_steps_and_reports_only_the_requested_stations(tmp_path):
     assert r.ok and r.values.size == 2 and _off_branch(r, -1.0).max() < 1e-9
     # 50° in steps of at most 2°: at least 25 settles (the steps of those are counted per station)
     assert r.steps.sum() >= 25
+
+
+def test_max_step_is_the_walks_step(tmp_path):
+    from natsynth.validate import SettleOptions
+
+    xml = _write(tmp_path, 45.0)
+    coarse = sweep(xml, values=np.radians([30.0, 60.0]), warn=False)
+    fine = sweep(xml, values=np.radians([30.0, 60.0]), settle=SettleOptions(max_step=math.radians(0.5)), warn=False)
+    assert coarse.ok and fine.ok and fine.steps.sum() > coarse.steps.sum()
+    np.testing.assert_allclose(fine.paths, coarse.paths, atol=1e-9)
+    for bad in (0.0, -1.0, math.nan):
+        with pytest.raises(ValueError, match="max_step"):
+            sweep(xml, values=[0.5], settle=SettleOptions(max_step=bad))

@@ -7,11 +7,13 @@ walk never trusts a step it has not checked:
 
 * it advances from the last settled state by at most ``max_step`` of drive (sub-stepping between
   requested stations; only the requested stations are reported);
-* the predictor only uses states at least ``max_step / MAX_EXTRAPOLATION`` apart, and none after
+* the predictor only uses states at least 1/MAX_EXTRAPOLATION of the step apart, and none after
   a refused step (a plain previous-state seed is the safe one next to a fold);
-* after each settle the step is checked against the kinematic tangent of both ends (from MuJoCo's
-  own constraint Jacobian, ``efc_J``): the measured sites must have moved as the mean of the two
-  tangents says, and the tangents must point the same way. A change of assembly mode fails both;
+* after each settle the step is checked: first against the last step's qpos slope (cheap, and
+  enough away from folds); what that cannot confirm, against the kinematic tangent of both ends
+  (from MuJoCo's own constraint Jacobian, ``efc_J``): the measured sites must have moved as the
+  mean of the two tangents says, and the tangents must point the same way. A change of assembly
+  mode fails both;
 * a refused or unsettled step is halved and retried from the last good state; refused at
   ``min_step`` it is a limit position of the input (there the two modes meet and the branch cannot
   be followed further by the drive): the walk stops and reports where.

@@ -194,6 +194,8 @@ class Sweeper:
         a crank, 1/40 of the travelled range for a slide), checked unless the reference pose is bad."""
         travel = [self.reference, *(p[0] for p in plan)]
         step = self.opt.max_step
+        if step is not None and not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise ModelError(f"SettleOptions.max_step {step!r}: expected a positive drive step (rad or length)")
         if step is None:
             span = float(np.ptp(travel))
             step = math.radians(2.0) if self.drive.kind == "hinge" else (span / 40.0 if span > 0 else 0.005)
