@@ -167,9 +167,13 @@ def test_unreachable_requested_travel_is_still_refused(tmp_path, capsys):
     _one_line_exit_2(rc, err, "cannot reach travel -272 mm", "limit position")
 
 
-@pytest.mark.xfail(strict=True, reason="validate's branch-jump test compares a step's site speed with its "
-                   "neighbours'; next to a limit position the speed grows like 1/sqrt(distance), so the one "
-                   "1 mm step beside the fold (6.85 vs 1.26 per unit drive over 80 mm stations) reads as a jump")
+# the MuJoCo sweep's old rate-based jump test read the 1 mm step beside the fold (site speed 6.85
+# vs 1.26 per unit drive over 80 mm stations: it grows like 1/sqrt(distance) there) as a jump
 def test_coarse_stations_next_to_the_limit_are_not_a_branch_jump(tmp_path, capsys):
     rc, out, err = _analyze(tmp_path, capsys, DW, travel=("-270", "50"), steps=5)
     assert "branch jump" not in out + err
+    # position columns agree; the roll centre at the fold is ill-conditioned (its front-view line
+    # through the instant centre turns as the arm folds: a settle error of 1e-10 m in the 1 mm
+    # one-sided difference moves it by ~1e-6 mm), so it alone may exceed the 1e-6 agreement
+    differ = re.search(r"DIFFER: (.*)", out)
+    assert differ is None or {c.split()[0] for c in differ.group(1).split(", ")} <= {"roll_centre_z_mm"}, out
