@@ -120,9 +120,10 @@ class RunReport:
             seq = bm.get("sequence", [])
             shown = " → ".join("P" + p for p in seq[:SUMMARY_LINES]) + (f" … ({len(seq)} in all)"
                                                                          if len(seq) > SUMMARY_LINES else "")
-            print(f"  MuJoCo circuit: {bm['message']}; limit positions at "
-                  f"{', '.join(f'{v:.4f}' for v in bm['limit_positions_deg']) or 'none'} deg; "
-                  f"precision points met in order: {shown}")
+            lim = bm["limit_positions_deg"]
+            where = (f"limit positions at {', '.join(f'{v:.4f}' for v in lim)} deg" if lim
+                     else "no limit position (the input turns fully)")
+            print(f"  MuJoCo circuit: {bm['message']}; {where}; precision points met in order: {shown}")
 
 
 def _line(c: Check, w: int) -> str:
