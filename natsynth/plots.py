@@ -155,16 +155,18 @@ def function_curves(path: Path, title: str, x_deg: np.ndarray, curves: dict[str,
 def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
                       series: dict[str, dict[str, np.ndarray]],
                       targets: dict[str, list[tuple[float, float]]] | None = None) -> None:
-    """Camber and lateral wheel-centre displacement vs travel (paper Figs 17-18).
+    """Lateral wheel-centre displacement, camber (paper Figs 17-18) and toe vs travel.
 
-    ``series[label] = {"travel_mm", "camber_deg", "lateral_mm"}``; labels with "MuJoCo" are drawn
-    as markers, others as lines (dotted when "original" is in the label).
+    ``series[label] = {"travel_mm", "camber_deg", "lateral_mm", "toe_deg"}``; labels with "MuJoCo"
+    are drawn as markers, others as lines (dotted when "original" is in the label).
     """
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.6))
     for qi, (q, ylabel) in enumerate((("lateral_mm", "lateral displacement [mm]"),
-                                      ("camber_deg", "camber [deg]"))):
+                                      ("camber_deg", "camber [deg]"), ("toe_deg", "toe [deg] (+ toe-in)"))):
         ax = axes[qi]
         for label, s in series.items():
+            if q not in s:
+                continue
             x = s.get("travel_mm", travel_mm)
             if "MuJoCo" in label:
                 step = max(len(x) // 40, 1)

@@ -28,8 +28,15 @@ def structural_error(path: Path, title: str, input_deg: np.ndarray, target_deg: 
         ax.plot(x, err_s, "kx", ms=8, label="solver")
     if tolerance_deg is not None:
         ax.axhspan(-tolerance_deg, tolerance_deg, color="tab:green", alpha=0.1, label="tolerance")
-    for xi, e, lab in zip(x, err_mj, labels or [f"P{i + 1}" for i in range(x.size)]):
-        ax.annotate(f"{lab}\n{e:+.3f}°", (xi, e), ha="center", va="bottom" if e >= 0 else "top", fontsize=8)
+    for i, (xi, e, lab) in enumerate(zip(x, err_mj, labels or [f"P{i + 1}" for i in range(x.size)])):
+        # a 1e-13 deg error printed as "+0.000°" reads as rounding: say its size; neighbours'
+        # labels alternate in height so they do not overlap
+        text = f"{e:+.3f}°" if abs(e) >= 5e-4 else f"{e:+.1e}°"
+        ax.annotate(f"{lab}\n{text}", (xi, e), textcoords="offset points", xytext=(0, 4 + 14 * (i % 2)),
+                    ha="center", va="bottom", fontsize=8)
+    # the scale: at least the tolerance band (or 1e-6 deg), so an exact design shows as exact
+    top = max(float(np.max(np.abs(err_mj))) if err_mj.size else 0.0, tolerance_deg or 0.0, 1e-6)
+    ax.set_ylim(-1.6 * top, 1.9 * top)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("input angle of the pair [deg]")
     ax.set_ylabel("structural error: output reached − asked [deg]")
