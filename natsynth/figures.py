@@ -74,9 +74,10 @@ def draw(ctx: RunContext) -> None:
     if not drive.rotary:
         return
     prescribed = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
-    fixed = {n: np.pad(np.asarray(e.value, float), (0, 3 - model.dim))
-             for n, e in model.entities.items() if e.kind == "fixed" and not e.vector
-             and all(not isinstance(v, str) for v in e.value)}
+    # fixed points at the solved design: a pivot whose coordinates are design variables too
+    first = result.coordinates[model.precision_points[0]]
+    fixed = {n: np.pad(np.asarray(first[n], float), (0, 3 - model.dim))
+             for n, e in model.entities.items() if e.kind == "fixed" and not e.vector and n in first}
     if prescribed:
         p = prescribed[0]
         targets = np.array([result.coordinates[pp][p] for pp in model.precision_points])
