@@ -2,11 +2,14 @@
 driver of a spatial crank): the arm p − c of the turning body, seen along the axis u, makes the
 angle θ with the reference direction r (a unit vector perpendicular to u, on the other body):
 
-    (p − c)·r − ρ cos θ = 0,      (p − c)·(u × r) − ρ sin θ = 0.
+    (p − c)·r / ρ − cos θ = 0,      (p − c)·(u × r) / ρ − sin θ = 0.
 
-θ turns right-handed about u (MuJoCo's hinge sign). With ρ the arm's radius the rows vanish
-only for a real arm of that radius (like ``angle2d``, the planar form, which a planar revolute
-uses instead); with the arm's axial offset the joint's ``point_on_circle`` rows say the rest.
+θ turns right-handed about u (MuJoCo's hinge sign). The sin/cos-over-length form of ``angle2d``
+(paper eq 37, the planar form a planar revolute uses instead): the rows are dimensionless, on an
+arm of radius ρ the chord 2 sin(Δθ/2) of the angle missed, so a least-squares fit weighs angles,
+not lengths (the form × ρ let a fit shrink every radius to its bound to make the rows small),
+and a vanishing arm cannot satisfy them. With the arm's axial offset the joint's
+``point_on_circle`` rows say the rest.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from .base import ConstraintKind, cross3
 class JointAngle(ConstraintKind):
     name = "joint_angle"
     role = "functional"
-    length_power = 1
+    length_power = 0
     fields = ("point", "centre", "axis", "reference", "radius", "angle", "angle_deg")
     required = ("point", "centre", "axis", "reference", "radius")
     lengths = ("radius",)
@@ -37,17 +40,19 @@ class JointAngle(ConstraintKind):
 
     def compute_error(self, args):
         d, _, r, w, rho, th = self._frame(args)
-        return np.stack([np.einsum("ri,ri->r", d, r) - rho * np.cos(th),
-                         np.einsum("ri,ri->r", d, w) - rho * np.sin(th)], axis=1)
+        return np.stack([np.einsum("ri,ri->r", d, r) / rho - np.cos(th),
+                         np.einsum("ri,ri->r", d, w) / rho - np.sin(th)], axis=1)
 
     def compute_jacobian(self, args):
         d, u, r, w, rho, th = self._frame(args)
         R = d.shape[0]
-        dp = np.stack([r, w], axis=1)
-        du = np.stack([np.zeros((R, 3)), cross3(r, d)], axis=1)   # d·(u×r) = u·(r×d)
-        dr = np.stack([d, cross3(d, u)], axis=1)                  # d·(u×r) = r·(d×u)
-        drho = np.stack([-np.cos(th), -np.sin(th)], axis=1)[:, :, None]
-        dth = np.stack([rho * np.sin(th), -rho * np.cos(th)], axis=1)[:, :, None]
+        k = (1.0 / rho)[:, None, None]
+        dp = np.stack([r, w], axis=1) * k
+        du = np.stack([np.zeros((R, 3)), cross3(r, d)], axis=1) * k   # d·(u×r) = u·(r×d)
+        dr = np.stack([d, cross3(d, u)], axis=1) * k                  # d·(u×r) = r·(d×u)
+        drho = -np.stack([np.einsum("ri,ri->r", d, r), np.einsum("ri,ri->r", d, w)],
+                         axis=1)[:, :, None] * (k * k)
+        dth = np.stack([np.sin(th), -np.cos(th)], axis=1)[:, :, None]
         return [dp, -dp, du, dr, drho, dth]
 
     def measure(self, args):

@@ -15,6 +15,7 @@ are converted like the ones a user writes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -152,3 +153,22 @@ def target_fields(ctx: Context, *names: str) -> dict[str, Any]:
     if len(out) > 1:
         ctx.fail(names[-1], f"give {' or '.join(repr(n) for n in names)}, not both")
     return out
+
+
+#: fields of a pair's variable target that go onto its row as they are (checked there, like a
+#: ``[[constraint]]``'s): ``tolerance`` (in the target's unit), ``weight`` (its least-squares weight)
+TARGET_OPTIONS = ("tolerance", "weight")
+
+
+def target_options(ctx: Context, row: dict[str, Any] | None, what: str) -> None:
+    """Copy the pair's :data:`TARGET_OPTIONS` onto its target ``row``; without a target (``row``
+    None) they have nothing to apply to."""
+    for f in TARGET_OPTIONS:
+        if ctx.has(f):
+            if row is None:
+                ctx.fail(f, f"there is no {what} target for it to apply to")
+            v = ctx.get(f)
+            if f == "weight" and (isinstance(v, bool) or not isinstance(v, (int, float))
+                                  or not math.isfinite(v) or v <= 0):
+                ctx.fail(f, f"expected a positive number, got {v!r}")
+            row[f] = v

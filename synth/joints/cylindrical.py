@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .base import GROUND, Context, JointDecl, JointKind, target_fields
+from .base import GROUND, Context, JointDecl, JointKind, target_fields, target_options
 
 
 def line_pair(ctx: Context, decl: JointDecl) -> list[dict[str, Any]]:
@@ -26,17 +26,16 @@ def line_pair(ctx: Context, decl: JointDecl) -> list[dict[str, Any]]:
     if slide:
         row = {"kind": "joint_slide", "label": f"{decl.name}:displacement", "point": decl.point,
                "origin": decl.origin, "axis": decl.axis, "value": slide["displacement"]}
-        if ctx.has("tolerance"):
-            row["tolerance"] = ctx.get("tolerance")
+        target_options(ctx, row, "displacement")
         out.append(row)
-    elif ctx.has("tolerance"):
-        ctx.fail("tolerance", "there is no displacement target to be met within it")
+    else:
+        target_options(ctx, None, "displacement")
     return out
 
 
 class Cylindrical(JointKind):
     name = "cylindrical"
-    fields = ("point", "origin", "axis", "displacement", "tolerance")
+    fields = ("point", "origin", "axis", "displacement", "tolerance", "weight")
     mjcf = (("slide", "axis"), ("hinge", "axis"))
     variable = "slide"
     one_point_child = True

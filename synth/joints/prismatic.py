@@ -15,7 +15,7 @@ from .cylindrical import line_pair
 
 class Prismatic(JointKind):
     name = "prismatic"
-    fields = ("point", "origin", "axis", "displacement", "tolerance", "lock", "lock_value")
+    fields = ("point", "origin", "axis", "displacement", "tolerance", "weight", "lock", "lock_value")
     mjcf = (("slide", "axis"),)
     variable = "slide"
     one_point_child = True

@@ -9,12 +9,13 @@ from typing import Any
 
 import numpy as np
 
-from .base import GROUND, Context, JointDecl, JointKind, per_arm, target_fields
+from .base import GROUND, Context, JointDecl, JointKind, per_arm, target_fields, target_options
 
 
 class Revolute(JointKind):
     name = "revolute"
-    fields = ("point", "axis", "arm", "radius", "offset", "reference", "angle", "angle_deg", "tolerance")
+    fields = ("point", "axis", "arm", "radius", "offset", "reference", "angle", "angle_deg", "tolerance",
+              "weight")
     mjcf = (("hinge", "axis"),)
     variable = "angle"
 
@@ -35,7 +36,7 @@ class Revolute(JointKind):
         if arms is None:
             arms = [p for p in ctx.body_points(decl.child) if p != decl.point]
             if not arms:  # a pin into a one-point body (a slider block): no arm, nothing to add
-                for f in ("radius", "offset", "angle", "angle_deg", "reference", "tolerance"):
+                for f in ("radius", "offset", "angle", "angle_deg", "reference", "tolerance", "weight"):
                     if ctx.has(f):
                         ctx.fail(f, f"body {decl.child!r} has no point besides {decl.point!r}: no arm to "
                                  "give it")
@@ -74,16 +75,15 @@ class Revolute(JointKind):
             ctx.fail("reference", "a planar revolute measures its angle from +x: drop 'reference'")
         if angles:
             row = {"label": f"{decl.name}:angle", **angles}
-            if ctx.has("tolerance"):
-                row["tolerance"] = ctx.get("tolerance")
+            target_options(ctx, row, "angle")
             if spatial:
                 row.update(kind="joint_angle", point=decl.arms[0], centre=decl.point, axis=decl.axis,
                            reference=decl.reference, radius=radius[0])
             else:
                 row.update(kind="angle2d", point=decl.arms[0], origin=decl.point, length=radius[0])
             out.append(row)
-        elif ctx.has("tolerance"):
-            ctx.fail("tolerance", "there is no angle target to be met within it")
+        else:
+            target_options(ctx, None, "angle")
         return out
 
 
