@@ -109,7 +109,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     hard_ok = True
     z = None
     errors = problem.instance_errors(x) if hasattr(problem, "instance_errors") else None
-    for i, (inst, role, powers, tolerance) in enumerate(_instance_roles(problem)):
+    for i, (inst, role, powers, tolerance) in enumerate(instance_roles(problem)):
         if errors is not None:
             err = errors[i]
         else:
@@ -144,9 +144,10 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     return a
 
 
-def _instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
+def instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
     """(instance, "soft" | "target" | "hard", row length powers, tolerance) per instance:
-    structure only, computed once per compiled problem (a repeated solve does not pay it)."""
+    structure only, computed once per compiled problem (a repeated solve does not pay it). The
+    "hard" rows are also the rows a least-squares fit keeps exact (:mod:`synth.solvers.constrained`)."""
     cached = getattr(problem, "_instance_roles", None)
     if cached is not None:
         return cached

@@ -208,7 +208,7 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     if sc is None:
         return solve(problem or compile_model(model), method=method, goal=goal, tol=tol, **options)
     check_method(method, goal)
-    raw = run(ps, ps.x0, method, options)
+    raw = run(ps, ps.x0, method, options, goal)
     f = sc.x_factor(ps)
     from .solve import _canonical_signs
 

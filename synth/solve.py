@@ -13,6 +13,7 @@ from .outcome import DEFAULT_TOL, GOALS, assess
 from .problem import Problem
 from .result import STOP_OF_STATUS, RankReport, RawResult, SynthesisResult, rank_report
 from .solvers import METHODS
+from .solvers.constrained import Constrained, split_rows
 
 
 def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
@@ -24,7 +25,9 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
         (Levenberg-Marquardt) or ``"trf"`` (scipy trust-region reflective, true bounds).
     goal
         ``"exact"`` (every hard equation must hold) or ``"least_squares"`` (a stationary
-        compromise of more equations than unknowns is accepted, reported per target).
+        compromise of more equations than unknowns is accepted, reported per target; the
+        geometric rows are kept exact and only the requirements fitted, see
+        :mod:`synth.solvers.constrained`).
     tol
         Relative tolerance of a hard row (see :mod:`synth.outcome`).
     options
@@ -32,7 +35,7 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
     """
     check_method(method, goal)
     x0 = problem.x0 if x0 is None else np.asarray(x0, float)
-    return finish(problem, x0, run(problem, x0, method, options), goal, tol)
+    return finish(problem, x0, run(problem, x0, method, options, goal), goal, tol)
 
 
 def check_method(method: str, goal: str) -> None:
@@ -43,9 +46,43 @@ def check_method(method: str, goal: str) -> None:
         raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
 
 
-def run(problem: Problem, x0: np.ndarray, method: str, options: dict[str, Any]) -> RawResult:
-    """The method's own answer from ``x0`` (options another method knows are dropped)."""
-    return METHODS[method](problem, x0, **_options_for(method, options))
+def run(problem: Problem, x0: np.ndarray, method: str, options: dict[str, Any],
+        goal: str = "exact") -> RawResult:
+    """The method's own answer from ``x0`` (options another method knows are dropped). With
+    ``goal = "least_squares"`` the method solves the constrained problem (geometric rows exact,
+    requirements fitted; :mod:`synth.solvers.constrained`) whenever the problem has both; its
+    trace's ΦᵀΦ is then the problem's own, not the merit the method read."""
+    opts = _options_for(method, options)
+    hard = split_rows(problem) if goal == "least_squares" else None
+    if hard is None:
+        return METHODS[method](problem, x0, **opts)
+    view = Constrained(problem, hard)
+    raw = METHODS[method](view, x0, **opts)
+    if method == "trf" and raw.status >= 0:
+        raw = _polish(view, raw)
+    x = view.settle(raw.x)
+    if not np.array_equal(x, raw.x):
+        raw.x = x
+        raw.trace.x.append(x.copy())
+    raw.trace.cost = [problem.cost(x) for x in raw.trace.x]
+    return raw
+
+
+def _polish(view: Constrained, raw: RawResult) -> RawResult:
+    """scipy's trust region knows no equality constraints: its minimum of the merit (geometric rows
+    heavily weighted, not exact) is finished by the constrained Gauss-Newton iteration, from the
+    nearest point that meets them, to the constrained minimum nearby."""
+    from .solvers.gauss_newton import gauss_newton
+
+    # from the constraints (scipy's point minimises the merit itself: from there no step that
+    # keeps the geometry looks better on it)
+    gn = gauss_newton(view, view.settle(raw.x))
+    raw.trace.x += gn.trace.x
+    raw.trace.cost += gn.trace.cost
+    return RawResult(x=gn.x, status=gn.status, message=f"{raw.message}; geometric rows made exact by "
+                     f"{gn.iterations} constrained Gauss-Newton step(s): {gn.message}",
+                     iterations=raw.iterations + gn.iterations, trace=raw.trace, method="trf",
+                     stop_reason=gn.stop_reason)
 
 
 def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: float,

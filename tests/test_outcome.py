@@ -126,8 +126,11 @@ def test_collapsing_fourbar_least_squares_names_each_variable_at_its_bound(tmp_p
     assert named == at_bound
     d = json.loads(out.read_text())
     assert sum("is at its lower bound" in w for w in d["warnings"]) == len(at_bound)
-    # the coupler does not close exactly: said, not hidden
-    assert any("does not assemble exactly" in w for w in d["warnings"])
+    # the least squares fits the angles only: the coupler (a geometric row) closes exactly at every
+    # precision point, however far the fit is from the targets (issue 22 item 6)
+    assert not any("does not assemble exactly" in w for w in d["warnings"])
+    assert d["hard"]["ok"] and d["hard"]["worst"]["label"] == "coupler"
+    assert d["hard"]["worst"]["scaled"] < 1e-3
     # angle targets in degrees, per precision point
     assert {t["unit"] for t in d["targets"]} == {"deg"} and len(d["targets"]) == 10
 

@@ -36,6 +36,10 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         (a least-squares minimum that is not zero).
     xtol
         Converged when the step taken is below xtol·(xtol + ‖x‖).
+
+    A ``problem`` with ``hard_rows`` (:class:`synth.solvers.constrained.Constrained`) takes its
+    constrained step (those rows exact, the rest fitted) in place of the normal equations, and
+    restores its trial points onto the constraints before the line search compares them.
     """
     lo, hi = problem.lower, problem.upper
     x = project(np.asarray(x0, float).copy(), lo, hi)
@@ -51,6 +55,8 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     status, message, stop = 0, f"not converged in {max_iter} iterations", "max_iter"
     it = 0
     structure = getattr(problem, "block_structure", None)
+    hard = getattr(problem, "hard_rows", None)
+    predict = getattr(problem, "predicted_reduction", predicted_reduction)
     batched = hasattr(problem, "residuals")
     # projection onto unbounded limits is the identity: skip its two array passes per trial
     bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
@@ -68,11 +74,11 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             break
         J = jac(x)
         try:
-            dx, g = normal_step(J, r, structure=structure)
+            dx, g = normal_step(J, r, structure=structure) if hard is None else problem.step(x, J, r)
         except np.linalg.LinAlgError as e:
             status, message, stop = -1, f"iteration {it}: {e}", "singular"
             break
-        pred = predicted_reduction(J, g, dx)
+        pred = predict(J, g, dx)
         if pred <= ftol * f:
             status, message, stop, it = 2, (f"stationary: Gauss-Newton step predicts a relative "
                                             f"decrease of {pred / f:.2g}"), "stationary", it - 1
@@ -89,6 +95,8 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
                     if bounded:
                         XT = project(XT, lo, hi)
                     RT = problem.residuals(XT)
+                    if hard is not None:
+                        XT, RT = problem.restore(XT, RT)
                 else:
                     RT = along(x, dx, (ts * span).ravel())
                 FT = np.einsum("ij,ij->i", RT, RT)

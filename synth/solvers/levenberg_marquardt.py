@@ -11,7 +11,9 @@ from .common import DENSE_LIMIT, Trace, dense_normal, dense_solve, normal_step, 
 def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: float = 1e-3,
                         cost_tol: float = 1e-24, ftol: float = 1e-12,
                         xtol: float = 1e-12) -> RawResult:
-    """Minimise ΦᵀΦ; ``tau`` sets the initial damping relative to diag(JᵀJ)."""
+    """Minimise ΦᵀΦ; ``tau`` sets the initial damping relative to diag(JᵀJ). A ``problem`` with
+    ``hard_rows`` takes the damped constrained step and restores its trial point onto the
+    constraints (:mod:`synth.solvers.constrained`)."""
     lo, hi = problem.lower, problem.upper
     x = project(np.asarray(x0, float).copy(), lo, hi)
     r = problem.residual(x)
@@ -30,6 +32,8 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
     J = jac(x)
     structure = getattr(problem, "block_structure", None)
     dense = problem.nx <= DENSE_LIMIT
+    hard = getattr(problem, "hard_rows", None)
+    predict = getattr(problem, "predicted_reduction", predicted_reduction)
     normal = None  # (JᵀJ, Jᵀr, Gauss-Newton step, its predicted decrease) at the current x
     for it in range(1, max_iter + 1):
         if f <= cost_tol:
@@ -39,7 +43,10 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
         # equations and the Gauss-Newton test (the same numbers as forming them again)
         if normal is None:
             try:
-                if dense:
+                if hard is not None:
+                    A = None
+                    dx_gn, g = problem.step(x, J, r)
+                elif dense:
                     A, g = dense_normal(J, r)
                     dx_gn = dense_solve(A, g)
                 else:
@@ -48,22 +55,30 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
             except np.linalg.LinAlgError as e:
                 status, message, stop = -1, f"iteration {it}: {e}", "singular"
                 break
-            normal = (A, g, dx_gn, predicted_reduction(J, g, dx_gn))
+            normal = (A, g, dx_gn, predict(J, g, dx_gn))
         A, g, dx_gn, pred_gn = normal
         if pred_gn <= ftol * f:
             status, message, stop, it = (2, "stationary: Gauss-Newton step predicts no decrease",
                                          "stationary", it - 1)
             break
         try:
-            dx = dense_solve(A, g, damping=mu) if dense else \
-                normal_step(J, r, damping=mu, structure=structure)[0]
+            if hard is not None:
+                dx = problem.step(x, J, r, damping=mu)[0]
+            elif dense:
+                dx = dense_solve(A, g, damping=mu)
+            else:
+                dx = normal_step(J, r, damping=mu, structure=structure)[0]
         except np.linalg.LinAlgError as e:
             status, message, stop = -1, f"iteration {it}: {e}", "singular"
             break
         xt = project(x + dx, lo, hi)
         rt = problem.residual(xt)
+        # the model's decrease for the step itself: a restoration onto the constraints is a
+        # correction of second order, which the linear model cannot predict
+        pred = predict(J, g, xt - x)
+        if hard is not None:
+            xt, rt = (a[0] for a in problem.restore(xt[None], rt[None]))
         ft = float(rt @ rt)
-        pred = predicted_reduction(J, g, xt - x)
         rho = (f - ft) / pred if pred > 0 else -1.0
         if np.isfinite(ft) and rho > 0:
             step = np.linalg.norm(xt - x)
