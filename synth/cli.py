@@ -80,6 +80,8 @@ def print_summary(model, result, out=sys.stdout) -> None:
         state = f"SOLVED (every hard equation within {tol}; stop reason {why})"
     elif r.outcome == "least_squares_minimum":
         state = f"LEAST-SQUARES MINIMUM ({_compromise(a.targets)}; stop reason {why})"
+        if not a.acceptable:
+            state = f"NOT ACCEPTED ({_compromise(a.targets)}; stop reason {why})"
     else:
         missed = a.missed()
         what = f"{len(missed)} of {len(a.targets)} target rows missed" if missed else \
@@ -139,8 +141,9 @@ def failed_path(output: str | Path) -> Path:
 
 def cmd_synthesize(args) -> int:
     """Exit 0 when the result is accepted (solved, or a least-squares minimum the spec asked
-    for), 1 otherwise (figures and missed targets printed; ``-o`` goes to ``<name>.failed.json``
-    so an existing good result is never replaced by a failed one), 2 bad spec (nothing written)."""
+    for that meets every tolerance it gives), 1 otherwise (figures and missed targets printed;
+    ``-o`` goes to ``<name>.failed.json`` so an existing good result is never replaced by a
+    failed one), 2 bad spec (nothing written)."""
     import numpy as np
 
     from .solve import synthesize

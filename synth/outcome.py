@@ -20,6 +20,8 @@ Rule (also written into ``result.json`` as ``tolerance.rule``):
 * ``solved`` — every non-target hard row holds and every target is met.
 * ``outcome`` — ``"solved"``; else ``"least_squares_minimum"`` when ``goal = "least_squares"`` and
   the method stopped at a stationary point or on a small step; else ``"not_solved"``.
+* accepted (:attr:`Assessment.acceptable`) — solved, or a least-squares minimum whose targets
+  with a tolerance of their own are all within it.
 """
 
 from __future__ import annotations
@@ -64,6 +66,20 @@ class Assessment:
     @property
     def targets_met(self) -> bool:
         return all(t["met"] for t in self.targets)
+
+    @property
+    def acceptable(self) -> bool:
+        """Whether the outcome is one to accept: solved, or a least-squares minimum that meets every
+        target that carries a tolerance of its own (a tolerance is the spec's own limit on the
+        compromise; rows without one are only fitted). A minimum whose hard rows do not hold is
+        said in a warning, not refused: gn, lm and trf keep them exact by construction
+        (:mod:`synth.solvers.constrained`), the motion strategy's reduced method to its analysis
+        tolerance (its guard rows are fitted: examples/five_link_motion.toml's linedet guard ends
+        2.4e-8 off, 4 × the 1e-8 relative tolerance)."""
+        if self.outcome == "solved":
+            return True
+        return self.outcome == "least_squares_minimum" and all(
+            t["met"] for t in self.targets if t["tolerance"] is not None)
 
     def missed(self) -> list[dict[str, Any]]:
         return [t for t in self.targets if not t["met"]]

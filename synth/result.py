@@ -98,9 +98,11 @@ class SynthesisResult:
 
     @property
     def accepted(self) -> bool:
-        """Solved, or a least-squares minimum that the spec asked for — and, where a strategy checked
-        the design on its motion (the motion strategy's motion check), that check passed."""
-        return self.outcome in ("solved", "least_squares_minimum") and (
+        """Solved, or a least-squares minimum that the spec asked for, that assembles and that meets
+        every tolerance the spec gives (:attr:`synth.outcome.Assessment.acceptable`) — and, where a
+        strategy checked the design on its motion (the motion strategy's motion check), that check
+        passed."""
+        return self.assessment.acceptable and (
             self.strategy is None or bool(self.strategy.ok))
 
     @property

@@ -82,11 +82,13 @@ def test_target_tolerance_decides_per_target(tmp_path, capsys):
     """tolerance 3.5 (length unit): P1 (3.33) and P2 (0.33) are met, P3 (3.67) is not."""
     spec = _with_solver(tmp_path, INCONSISTENT, 'goal = "least_squares"\n',
                         ('label = "slider S"', 'label = "slider S"\ntolerance = 3.5'))
-    assert main(["synthesize", str(spec)]) == 0
+    # a least-squares minimum that misses a tolerance the spec gives is not accepted: exit 1
+    # (issue 22 item 6: it exited 0 for a fit 8 × outside its 3 deg)
+    assert main(["synthesize", str(spec)]) == 1
     text = capsys.readouterr().out
     assert "P3: slider S off by 3.667" in text and "tolerance 3.5 — MISSED" in text
     assert "P1: slider S off by 3.333 (62.5 % of size), tolerance 3.5 — met" in text
-    assert "LEAST-SQUARES MINIMUM (1 of 3 target rows with a tolerance outside it;" in text
+    assert "status: NOT ACCEPTED (1 of 3 target rows with a tolerance outside it;" in text
     # every target within a wider tolerance: solved, whatever the goal
     spec = _with_solver(tmp_path, INCONSISTENT, "",
                         ('label = "slider S"', 'label = "slider S"\ntolerance = 3.7'))
