@@ -83,9 +83,8 @@ def check(ctx: RunContext) -> None:
         coords = {n: np.asarray(got["sites"][site_name(n)], float)[: model.dim] for n in points}
         at = f"at input {math.degrees(v_in):.4f} deg"
         for t in ptargets[pp]:
-            if t.vector:  # nothing to measure it on in MuJoCo: an unchecked target fails the run
-                report.add("targets", f"P{pp}: {t.describe()} {at}", math.inf, 0.0,
-                           detail="a target on a unit vector: MuJoCo has no site to measure it on")
+            if t.vector:  # MuJoCo has no site for a vector: the solver's motion at the same input
+                _vector_line(ctx, pp, t, v_in, at)
                 continue
             target_line(ctx, "targets", pp, t, coords, f" {at}", detail=f"branch {hit['branch']}")
             if t.kind == "angle":
@@ -153,3 +152,20 @@ def _defect_text(sb: dict) -> str:
         seq = sb["sequence"]
         parts.append("met in the order " + " → ".join(f"P{p}" for p in seq[:12]) + (" …" if len(seq) > 12 else ""))
     return "; ".join(parts)
+
+
+def _vector_line(ctx: RunContext, pp: str, t, v_in: float, at: str) -> None:
+    """A target on a unit vector (or about a moving axis) at a crank's precision point: measured
+    on the solver's own motion of the design (synth.kinematics, the analysis the solver's sweep
+    runs) at the precision point's input, continued from its synthesised pose, as the docs say
+    (natsynth.targets); an input the analysis does not reach fails the line."""
+    m, r = ctx.model, ctx.result
+    an = Analysis(m, r.design, r.coordinates[pp], ctx.drive)
+    q, ok = an.solve(v_in, an.q0)
+    if not ok:
+        ctx.report.add("targets", f"P{pp}: {t.describe()} {at}", math.inf, 0.0,
+                       detail="the solver's analysis does not reach the input from the precision pose")
+        return
+    coords = {n: np.asarray(c, float) for n, c in an.coordinates(q).items()}
+    target_line(ctx, "targets", pp, t, coords, f" {at} (solver: MuJoCo has no site for a vector)",
+                detail="solver analysis from the precision pose", source="solver")
