@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from natsynth.synth.drives import is_input
 from natsynth.synth.kinematics import Drive
 from natsynth.synth.model import Model
 from natsynth.synth.problem import Problem
@@ -107,7 +108,7 @@ def precision_targets(model: Model, design: dict[str, float], drive: Drive | Non
             if pp not in out:
                 continue  # a row that ties precision points together: the solver's equation only
             t = inst.kind.target(inst.fields, inst.index, r, z)
-            if t is None or _is_input(t, drive):
+            if t is None or is_input(t, drive):
                 continue
             vecs = [t[k][0] for k in ("axis", "reference") if t.get(k) is not None]
             out[pp].append(Target(pp, inst.label, t["kind"], t["point"], np.asarray(t["value"], float),
@@ -122,13 +123,6 @@ def precision_targets(model: Model, design: dict[str, float], drive: Drive | Non
                 out[pp].append(Target(pp, f"prescribed {n}", "position", n, v,
                                       tuple(range(model.dim))))
     return out
-
-
-def _is_input(t: dict, drive: Drive | None) -> bool:
-    """The drive's own row (a crank's angle, a driven pair's variable) is the input, not a target."""
-    if drive is None or t.get("origin") != drive.pivot or t["point"] != drive.point:
-        return False
-    return (t["kind"] == "angle" and drive.rotary) or (t["kind"] == "slide" and drive.kind == "prismatic")
 
 
 def unchecked(model: Model, problem: Problem | None = None) -> list[str]:
@@ -150,6 +144,6 @@ def crank_input(model: Model, design: dict[str, float], drive: Drive,
     for inst in problem.instances + problem.checks:
         for r, pp in enumerate(inst.rows):
             t = inst.kind.target(inst.fields, inst.index, r, z)
-            if t is not None and t["kind"] == "angle" and _is_input(t, drive):
+            if t is not None and t["kind"] == "angle" and is_input(t, drive):
                 out[pp] = float(np.radians(t["value"][0]))
     return out

@@ -43,6 +43,32 @@ def drive_radius(drive: Drive, model: Model, design: dict[str, float]) -> float 
     return None
 
 
+def is_input(target: dict[str, Any], drive: Drive | None) -> bool:
+    """Whether a row's target (:meth:`synth.constraints.base.ConstraintKind.target`) is the drive's
+    own variable (a crank's angle, a driven pair's angle or slide): the input of the mechanism,
+    not a requirement on it."""
+    if drive is None or target.get("origin") != drive.pivot or target["point"] != drive.point:
+        return False
+    return (target["kind"] == "angle" and drive.rotary) or (target["kind"] == "slide" and drive.kind == "prismatic")
+
+
+def input_instances(problem: Any) -> list[bool]:
+    """Per constraint instance of ``problem``: whether its rows are the drive's own variable
+    (:func:`is_input`); every False without a drive."""
+    from .kinematics import Drive
+
+    meta = problem.model.meta.get("drive")
+    if not isinstance(meta, dict) or "point" not in meta:
+        return [False] * len(problem.instances)
+    drive = Drive.from_meta(meta)
+    z = problem.z(problem.x0)
+    out = []
+    for inst in problem.instances:
+        t = inst.kind.target(inst.fields, inst.index, 0, z) if inst.n_rows else None
+        out.append(t is not None and is_input(t, drive))
+    return out
+
+
 def fixed_values(model: Model, design: dict[str, float]) -> dict[str, list[float]]:
     """Coordinates of the fixed entities (design-variable components take ``design``'s values)."""
     return {n: [float(design.get(x, model.design[x].value)) if isinstance(x, str) else float(x) for x in e.value]

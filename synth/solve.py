@@ -13,7 +13,7 @@ from .outcome import DEFAULT_TOL, GOALS, assess
 from .problem import Problem
 from .result import STOP_OF_STATUS, RankReport, RawResult, SynthesisResult, rank_report
 from .solvers import METHODS
-from .solvers.constrained import Constrained, split_rows
+from .solvers.constrained import MERIT, TRF_MERIT, Constrained, split_rows
 
 
 def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
@@ -56,9 +56,10 @@ def run(problem: Problem, x0: np.ndarray, method: str, options: dict[str, Any],
     hard = split_rows(problem) if goal == "least_squares" else None
     if hard is None:
         return METHODS[method](problem, x0, **opts)
-    view = Constrained(problem, hard)
+    view = Constrained(problem, hard, merit=TRF_MERIT if method == "trf" else MERIT)
     raw = METHODS[method](view, x0, **opts)
     if method == "trf" and raw.status >= 0:
+        view = Constrained(problem, hard)
         raw = _polish(view, raw)
     x = view.settle(raw.x)
     if not np.array_equal(x, raw.x):

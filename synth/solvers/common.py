@@ -106,13 +106,7 @@ def dense_solve(A: np.ndarray, g: np.ndarray, damping: float = 0.0, floor: float
     n = g.size
     if not n:
         return np.zeros(0)
-    if not overwrite:
-        A = A.copy()
-    diag = A.reshape(-1)[::n + 1]  # a view: the floor goes onto A in place
-    d = diag.copy()
-    top = d.max()
-    scale = top if top > 0 else 1.0
-    diag += damping * np.maximum(d, floor * scale) + floor * scale if damping else floor * scale
+    A = regularised(A, damping, floor, overwrite)
     # LU (numpy) rather than LAPACK Cholesky: at these sizes both cost the same (measured at
     # n = 64), scipy.linalg's import would add to every `natsynth synthesize`, and on an
     # underdetermined system (the paper five-link) the floor makes A ill-conditioned, so any
@@ -121,6 +115,21 @@ def dense_solve(A: np.ndarray, g: np.ndarray, damping: float = 0.0, floor: float
     if not np.all(np.isfinite(dx)):
         raise np.linalg.LinAlgError("normal equations are singular")
     return dx
+
+
+def regularised(A: np.ndarray, damping: float = 0.0, floor: float = 1e-12,
+                overwrite: bool = False) -> np.ndarray:
+    """A + μ D + εI of :func:`dense_solve` (D = diag(A), ε = ``floor`` × its largest entry), for a
+    caller that solves it for several right-hand sides."""
+    n = A.shape[0]
+    if not overwrite:
+        A = A.copy()
+    diag = A.reshape(-1)[::n + 1]  # a view: the floor goes onto A in place
+    d = diag.copy()
+    top = d.max() if n else 0.0
+    scale = top if top > 0 else 1.0
+    diag += damping * np.maximum(d, floor * scale) + floor * scale if damping else floor * scale
+    return A
 
 
 def project(x: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -77,7 +77,11 @@ def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: fl
         # correction of second order, which the linear model cannot predict
         pred = predict(J, g, xt - x)
         if hard is not None:
-            xt, rt = (a[0] for a in problem.restore(xt[None], rt[None]))
+            XT, RT = problem.restore(xt[None], rt[None])
+            FT = np.einsum("ij,ij->i", RT, RT)
+            FT[~np.isfinite(FT)] = np.inf
+            k = int(np.argmin(FT))
+            xt, rt = XT[k], RT[k]
         ft = float(rt @ rt)
         rho = (f - ft) / pred if pred > 0 else -1.0
         if np.isfinite(ft) and rho > 0:
