@@ -105,7 +105,8 @@ def _compromise(targets: list[dict]) -> str:
     """What a least-squares minimum did with its targets: rows without a tolerance of their own are
     fitted (their residual is the compromise asked for, not a miss); rows with one are met or not."""
     judged = [t for t in targets if t["tolerance"] is not None]
-    fitted = len(targets) - len(judged)
+    # rows without a tolerance that hold as hard rows (a function generator's exact inputs) are met
+    fitted = sum(1 for t in targets if t["tolerance"] is None and not t["met"])
     parts = [f"{fitted} of {len(targets)} target rows fitted, without a tolerance of their own"] if fitted else []
     if judged:
         missed = sum(1 for t in judged if not t["met"])
