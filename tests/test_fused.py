@@ -15,9 +15,10 @@ from test_jacobians import CASES
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(17)
-#: kinds whose residual is not a sum of products of (1/y, cos y, sin y of) linear forms: a
-#: 6 × 6 determinant (linedet)
-NOT_POLYNOMIAL = {"linedet"}
+#: kinds whose residual is not a sum of products of (1/y, cos y, sin y of) linear forms of at
+#: most synth.forms.MAX_DEGREE factors: a 6 × 6 determinant (linedet), (p − c)·(u × r)/ρ (joint_angle,
+#: four factors since its rows are in angle units)
+NOT_POLYNOMIAL = {"linedet", "joint_angle"}
 
 
 def _group(kind, R: int, n_const: int) -> tuple[GroupLayout | None, np.ndarray, int]:
