@@ -5,7 +5,8 @@ at that precision point's input: a prescribed point (rigid-body guidance / path 
 ``position`` row on a point (path generation, guidance, any subset of axes), an ``angle2d`` row
 other than the input itself (function generation). A requirement MuJoCo cannot measure (a
 ``position`` row on a unit vector: MuJoCo has no site for a vector) is measured on the solver's
-continuous sweep instead, and the check line says so. All values come from the spec (and the
+continuous sweep instead (a crank's precision point: the solver's analysis of the design at its
+input, natsynth.checks.circuit), and the check line says so. All values come from the spec (and the
 design, where a target is a design variable), none from the solver's poses.
 """
 
