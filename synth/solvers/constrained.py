@@ -49,8 +49,9 @@ from .common import lu_solve, regularised
 #: only until the first accepted step (the start need not assemble; every later iterate does)
 MERIT = 1.0
 #: the same for scipy's trf, which minimises the merit itself before the constrained iteration
-#: finishes: a light weight keeps its problem well scaled (measured on the bundled fits: 15-31
-#: evaluations at 1e-3, up to its 500 limit at 1 or 1e3), the finish makes the rows exact anyway
+#: finishes: a light weight keeps its problem well scaled (measured on the two textbook fits, the
+#: 5-pair four-bar and the collapsing one: 15-31 evaluations and finishing steps at 1e-3, 14-505
+#: at 1, its 500 limit hit twice), the finish makes the rows exact anyway
 TRF_MERIT = 1e-3
 #: Newton steps of a point onto the constraints (it converges quadratically from a trial point)
 SETTLE_ITERATIONS = 6
@@ -83,7 +84,8 @@ class Constrained:
     """``problem`` as the methods see it in a constrained least squares: the residual and Jacobian
     with the geometric rows weighted for the merit (see the module docstring), ``hard_rows`` (the
     mask that tells a method to take :meth:`step` instead of the normal equations), and
-    :meth:`restore`, the correction of trial points. Everything else is the problem's."""
+    :meth:`restore`, the correction of trial points; bounds, sizes and the start are the
+    problem's (the methods read nothing else)."""
 
     def __init__(self, problem: Any, hard: np.ndarray, merit: float = MERIT) -> None:
         self.problem = problem
@@ -173,7 +175,10 @@ class Constrained:
         for _ in range(iterations):
             if not gn > 0 or not np.isfinite(gn):
                 break
-            lin = Linearised(self.jacobian_dense(x), h, fit=False)
+            try:
+                lin = Linearised(self.jacobian_dense(x), h, fit=False)
+            except np.linalg.LinAlgError:  # a Jacobian that is not finite: x as it is
+                break
             xt = np.minimum(np.maximum(x + lin.onto_constraints(r), self.lower), self.upper)
             rt = self.residual(xt)
             gt = float(np.linalg.norm(rt[h]))
