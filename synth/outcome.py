@@ -20,6 +20,8 @@ Rule (also written into ``result.json`` as ``tolerance.rule``):
 * ``solved`` — every non-target hard row holds and every target is met.
 * ``outcome`` — ``"solved"``; else ``"least_squares_minimum"`` when ``goal = "least_squares"`` and
   the method stopped at a stationary point or on a small step; else ``"not_solved"``.
+* accepted (:attr:`Assessment.acceptable`) — solved, or a least-squares minimum whose targets
+  with a tolerance of their own are all within it.
 """
 
 from __future__ import annotations
@@ -65,6 +67,20 @@ class Assessment:
     def targets_met(self) -> bool:
         return all(t["met"] for t in self.targets)
 
+    @property
+    def acceptable(self) -> bool:
+        """Whether the outcome is one to accept: solved, or a least-squares minimum that meets every
+        target that carries a tolerance of its own (a tolerance is the spec's own limit on the
+        compromise; rows without one are only fitted). A minimum whose hard rows do not hold is
+        said in a warning, not refused: gn, lm and trf keep them exact by construction
+        (:mod:`synth.solvers.constrained`), the motion strategy's reduced method to its analysis
+        tolerance (its guard rows are fitted: examples/five_link_motion.toml's linedet guard ends
+        2.4e-8 off, 4 × the 1e-8 relative tolerance)."""
+        if self.outcome == "solved":
+            return True
+        return self.outcome == "least_squares_minimum" and all(
+            t["met"] for t in self.targets if t["tolerance"] is not None)
+
     def missed(self) -> list[dict[str, Any]]:
         return [t for t in self.targets if not t["met"]]
 
@@ -109,7 +125,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     hard_ok = joints_ok = True
     z = None
     errors = problem.instance_errors(x) if hasattr(problem, "instance_errors") else None
-    for i, (inst, role, powers, tolerance) in enumerate(_instance_roles(problem)):
+    for i, (inst, role, powers, tolerance) in enumerate(instance_roles(problem)):
         if errors is not None:
             err = errors[i]
         else:
@@ -153,9 +169,10 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     return a
 
 
-def _instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
+def instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
     """(instance, "soft" | "target" | "hard", row length powers, tolerance) per instance:
-    structure only, computed once per compiled problem (a repeated solve does not pay it)."""
+    structure only, computed once per compiled problem (a repeated solve does not pay it). The
+    "hard" rows are also the rows a least-squares fit keeps exact (:mod:`synth.solvers.constrained`)."""
     cached = getattr(problem, "_instance_roles", None)
     if cached is not None:
         return cached
