@@ -70,9 +70,18 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     res_d["held"] = [n for n, v in original.design.items() if v.fixed or hold]
     if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
         res_d["jitter"] = jitter.record()
-    if not result.accepted and hold:
-        print(f"natsynth check: {unassembled(model, result)}")
-    if not result.accepted:
+    # a held design that assembles is verified in MuJoCo even when it misses a target's tolerance:
+    # the checks then say by how much, in the target's unit (a synthesis would stop here)
+    stop = not result.accepted
+    if hold:
+        # the held design must close every joint at every precision point (a least-squares
+        # compromise that leaves one open is no configuration of it); then MuJoCo measures the rest
+        stop = not result.assessment.hard_ok
+        if stop:
+            print(f"natsynth check: {unassembled(model, result)}")
+        elif not result.accepted:
+            print("natsynth check: the design assembles at every precision point; MuJoCo measures each target")
+    if stop:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
         # earlier good result.json stays beside this run's result.failed.json
         with OutputSet(outdir, carry_previous=True,
@@ -95,6 +104,9 @@ def hold_design(model) -> None:
     free = [n for n, v in model.design.items() if not v.fixed]
     for n in free:
         model.design[n].fixed = True
+    # a held design meets its functional rows (targets) only if it is exact: fitted, not forced,
+    # so the joints close exactly and the checks below measure how far each target is missed
+    model.meta["solver"] = {**model.meta.get("solver", {}), "goal": "least_squares"}
     print(f"natsynth check: the design as given ({len(model.design)} design variables held"
           + (f", {len(free)} of them free in the spec: {', '.join(free)}" if free else "")
           + "); each precision point assembled from its start")

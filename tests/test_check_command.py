@@ -70,3 +70,31 @@ def test_check_takes_no_method(tmp_path, capsys):
     rc = main(["check", str(EX / "fourbar_path_check.toml"), "--out", str(tmp_path / "o"), "--method", "gn"])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1 and "--method" in err
+
+
+def _tutorial_spec() -> str:
+    page = (HERE.parent / "docs" / "tutorial.md").read_text()
+    return re.search(r"```toml\n(.*?)```", page, re.S).group(1)
+
+
+@pytest.mark.parametrize("tolerance, rc, verdict", [(0.003, 1, "FAIL"), (0.005, 0, "PASS")])
+def test_check_of_a_built_design_measures_each_target_in_its_unit(tmp_path, capsys, tolerance, rc, verdict):
+    # the tutorial's function generator built with round lengths 300 / 1000 / 800 mm: it assembles
+    # at every precision point but misses the asked rocker angles by a few thousandths of a degree;
+    # check fits the targets with the joints exact and MuJoCo measures each miss (the closed form:
+    # Freudenstein's equation at crank 40, 80, 120 deg gives 88.2321, 95.8885, 110.3640 deg)
+    text = _tutorial_spec()
+    for k, v in (("crank", 300.0), ("coupler", 1000.0), ("rocker", 800.0)):
+        text = re.sub(rf"^{k} = \{{[^}}]*\}}", f"{k} = {{ value = {v} }}", text, flags=re.M)
+    text = text.replace('angle_deg = { "1" = 88.23, "2" = 95.89, "3" = 110.36 }',
+                        f'angle_deg = {{ "1" = 88.23, "2" = 95.89, "3" = 110.36 }}\ntolerance = {tolerance}')
+    spec = tmp_path / "built.toml"
+    spec.write_text(text)
+    assert main(["check", str(spec), "--out", str(tmp_path / "o"), "--steps", "37"]) == rc
+    out = capsys.readouterr().out
+    assert f"RESULT: {verdict}" in out
+    v = json.loads((tmp_path / "o" / "validation.json").read_text())
+    miss = {c["name"][:2]: c["value"] for c in v["checks"] if "output:angle" in c["name"]}
+    want = {"P1": 88.2321 - 88.23, "P2": 95.89 - 95.8885, "P3": 110.3640 - 110.36}
+    for p, m in want.items():
+        assert miss[p] == pytest.approx(abs(m), abs=1e-4)      # the closed form to its 4 printed decimals
