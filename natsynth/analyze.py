@@ -11,8 +11,10 @@ travel the suspension cannot reach (at which travel and why).
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 from natsynth.synth.cli import CLIError
 
@@ -91,26 +93,27 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
 
 def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
             mirror: bool = False, rack_mm: tuple[float, float] | None = None,
-            roll_deg: tuple[float, float] | None = None, jitter=None) -> int:
+            roll_deg: tuple[float, float] | None = None, jitter=None, into: Path | None = None) -> int:
     """``jitter`` (a natsynth.jitter.Jitter, development hook): the hardpoints — this command's
-    design — jittered before the model is built, so both sweeps and the export see them."""
+    design — jittered before the model is built, so both sweeps and the export see them.
+    ``into``: write into this folder of a caller's output set (``tune``) instead of opening one
+    at ``out`` (which then only names it in the messages)."""
     import numpy as np
 
     from natsynth.mjcf_export import ExportError, export_mjcf
     from natsynth.synth.errors import SpecError
     from natsynth.synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
-    from natsynth.synth.io import check_output_path
     from natsynth.synth.metrics import TravelNotReached, layout_of, solver_curves
 
-    from .outputset import OutputSet
+    from .outputset import OutputSet, check_out
 
     lo, hi = travel_mm
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < 0 < hi):
         raise CLIError(f"--travel: expected LO < 0 < HI (mm from design), got {lo} {hi}")
     if not (2 <= steps <= MAX_STEPS):
         raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {steps}")
-    check_output_path(out, kind="dir", inputs=[path], option="--out")
-    OutputSet(out).check()
+    if into is None:
+        check_out(out, inputs=[path])
     try:
         h = load_hardpoints(path)
     except SpecError as e:
@@ -140,7 +143,10 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     code = 0
     prov = provenance(path)
     report["provenance"] = prov
-    with OutputSet(out, info={"hardpoints": path}) as s:
+    if into is not None:
+        into.mkdir(parents=True, exist_ok=True)
+    with (OutputSet(out, info={"hardpoints": path, "command": "analyze"}) if into is None
+          else contextlib.nullcontext(SimpleNamespace(path=into))) as s:
         _write_csv(s.path / "curves_solver.csv", sol, prov, f"natsynth analyze of {h.name}: curves solver")
         try:
             xml_text = export_mjcf(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3),
@@ -237,100 +243,10 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    """Hardpoint synthesis, then the MuJoCo analysis of the result over every target's travel (and
-    the design position); each target judged on the analysis stations within its own travel."""
-    import numpy as np
+    """``natsynth tune`` (natsynth.tune: synthesis, then this module's analysis of the result)."""
+    from .tune import cmd_tune as tune
 
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.hardpoint_synthesis import load_task, motion_refusal, solve, solve_motion
-    from natsynth.synth.hardpoints import to_toml
-    from natsynth.synth.io import atomic_write_text, check_output_path
-    from natsynth.synth.metrics import solver_curves
-
-    from .provenance import provenance
-
-    out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
-    from .jitter import jitter_hardpoints, parse
-
-    jit = parse(args.jitter)
-    try:
-        task = load_task(args.task)
-    except SpecError as e:
-        raise CLIError(str(e)) from None
-    if jit is not None:  # the starts: the baseline hardpoints every move is measured from
-        task.base = jitter_hardpoints(task.base, jit)
-    method = args.method
-    if method == "auto":  # the motion strategy where the task allows it (one line says why not)
-        why = motion_refusal(task)
-        method = "motion" if why is None else "trf"
-        if why is not None:
-            print(f"method trf (not motion: {why})")
-    try:
-        res = solve_motion(task) if method == "motion" else solve(task)
-    except SpecError as e:
-        raise CLIError(str(e) if e.file else f"{args.task}: {e}") from None
-    h = res["hardpoints"]
-    # MuJoCo's analysis spans every target's travel (in either order) and the design position,
-    # travel 0, which natsynth analyze sweeps outward from: a target on one side of it gets one
-    # station spacing on the other. Each target is judged on the stations within its own travel.
-    spans = [(float(np.min(t["travel"])) * 1000, float(np.max(t["travel"])) * 1000) for t in task.targets]
-    lo, hi = min(0.0, *(a for a, _ in spans)), max(0.0, *(b for _, b in spans))
-    spacing = (hi - lo or 1.0) / max(args.steps - 1, 1)
-    lo, hi = (lo if lo < 0 else -spacing), (hi if hi > 0 else spacing)
-    out.mkdir(parents=True, exist_ok=True)
-    hp = out / "hardpoints.toml"
-    bounds = {f"{p}.{'xyz'[i]}": b for p, i, b in task.variables}
-    at_bound = {k for k, v in res["moves_mm"].items() if abs(v) >= bounds[k] * 1000 * (1 - 1e-6)}
-    moves = ", ".join(f"{k} {v:+.3f} mm" + (" (at its bound)" if k in at_bound else "")
-                      for k, v in res["moves_mm"].items())
-    atomic_write_text(hp, to_toml(h, f"synthesised from {args.task}: {moves}"))
-    # with --jitter the solved hardpoints are jittered too, inside analyze (the same generator)
-    code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"), jitter=jit)
-    import csv
-
-    mj_file = out / "analysis" / "curves_mujoco.csv"
-    who = "MuJoCo" if mj_file.is_file() else "solver (MuJoCo not run: the model does not export yet)"
-    with open(mj_file if mj_file.is_file() else out / "analysis" / "curves_solver.csv") as f:
-        mj = list(csv.DictReader(f))
-    new = {k: np.array([float(r[k]) for r in mj]) for k in mj[0]}
-    base = solver_curves(task.base, np.linspace(lo, hi, args.steps) / 1000)
-    dcam = float(np.max(np.abs(new["camber_deg"] - base["camber_deg"])))
-    checks = []
-    for i, (t, (t_lo, t_hi)) in enumerate(zip(task.targets, spans)):
-        on = (new["travel_mm"] >= t_lo - 1e-6) & (new["travel_mm"] <= t_hi + 1e-6)
-        # a target whose travel holds no station of the analysis (a point, a narrow band) was not
-        # checked: not met, and said so
-        dev = float(np.max(np.abs(new[t["metric"]][on] - t["value"]))) if on.any() else None
-        checks.append({"target": i, "metric": t["metric"], "travel_mm": [t_lo, t_hi], "stations": int(on.sum()),
-                       "value": t["value"], "tolerance": t["tolerance"], "max_abs_error": dev,
-                       "met": dev is not None and dev <= t["tolerance"]})
-    ok = all(c["met"] for c in checks) and code == 0 and mj_file.is_file()
-    count = {"solver_evaluations": res["nfev"]} if "nfev" in res else {"gauss_newton_iterations": res["iterations"]}
-    rep = {"method": method, "moves_mm": res["moves_mm"], "at_bound": sorted(at_bound), **count,
-           "status": res["status"], "pin_residual_mm": res.get("pin_residual_mm"), "measured_on": who,
-           "targets": checks, "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok,
-           "provenance": provenance(args.task)}
-    if jit is not None:
-        rep["jitter"] = jit.record()
-    atomic_write_text(out / "tune.json", json.dumps(rep, indent=2) + "\n")  # provenance: of the task file
-    print(f"method {method}: {res['status']}")
-    print(f"moves: {moves}")
-    for c in checks:
-        verdict = "MET" if c["met"] else "NOT MET"
-        if not mj_file.is_file():
-            verdict += " on the solver (NOT VERIFIED in MuJoCo)"
-        where = f"{who} sweep, target[{c['target']}] ({c['stations']} stations, {c['travel_mm'][0]:g}.." \
-                f"{c['travel_mm'][1]:g} mm)"
-        if c["max_abs_error"] is None:
-            print(f"{where}: NOT CHECKED: no station of the {args.steps}-station analysis over {lo:g}..{hi:g} mm "
-                  f"lies in its travel (more --steps, or a wider travel_mm): {verdict}")
-            continue
-        print(f"{where}: {c['metric']} within {c['max_abs_error']:.4g} of {c['value']:g} "
-              f"(tolerance {c['tolerance']:g}): {verdict}")
-    print(f"camber curve changed by at most {dcam:.4g} deg over {lo:g}..{hi:g} mm"
-          + (f"; at its bound: {', '.join(sorted(at_bound))}" if at_bound else ""))
-    print(f"RESULT: {'PASS' if ok else 'FAIL'}")
-    return 0 if ok else 1
+    return tune(args)
 
 
 def register(sub) -> None:

@@ -42,10 +42,12 @@ def cmd_homotopy(args) -> int:
     from natsynth.synth.homotopy import INSTALL_HINT, available, homotopy_solutions
     from natsynth.synth.spec import load_spec
 
+    from .outputset import OutputSet, check_out
+
     model = load_spec(args.spec)   # a bad spec is reported before a missing extra
     if not available():
         raise CLIError(INSTALL_HINT)
-    out = Path(args.out)
+    out = check_out(args.out, inputs=[args.spec, args.start])
     print(f"natsynth homotopy: {model.name}")
     try:
         rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
@@ -55,24 +57,25 @@ def cmd_homotopy(args) -> int:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():
         print(line)
-    out.mkdir(parents=True, exist_ok=True)
-    from natsynth.validate.tables import write_table_text
+    # one output set (natsynth.outputset): --out shows the previous complete set or this one
+    with OutputSet(out, info={"spec": str(Path(args.spec).resolve()), "command": "homotopy"}) as oset:
+        from natsynth.validate.tables import write_table_text
 
-    from .provenance import provenance
+        from .provenance import provenance
 
-    prov = provenance(args.spec)
-    write_table_text(out / "solutions.csv", solutions_csv(rep), provenance=prov,
-                     about=f"natsynth homotopy of {model.name}: the finite solutions, real ones first")
-    real = rep.real
-    summary = {"spec": str(Path(args.spec).resolve()), "provenance": prov, "method": rep.method, "seed": rep.seed,
-               "total_degree": rep.total_degree, "multihomogeneous": rep.mhom_count,
-               "paths": rep.n_paths, "finite": rep.finite, "real": len(real), "singular": rep.singular,
-               "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,
-               "seconds": rep.seconds, "paths_per_second": rep.paths_per_second,
-               "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note}
-    atomic_write_text(out / "homotopy.json", json.dumps(summary, indent=2) + "\n")
-    if rep.start is not None:
-        rep.start.save(out / "start_set.npz")
+        prov = provenance(args.spec)
+        write_table_text(oset.path / "solutions.csv", solutions_csv(rep), provenance=prov,
+                         about=f"natsynth homotopy of {model.name}: the finite solutions, real ones first")
+        real = rep.real
+        summary = {"spec": str(Path(args.spec).resolve()), "provenance": prov, "method": rep.method, "seed": rep.seed,
+                   "total_degree": rep.total_degree, "multihomogeneous": rep.mhom_count,
+                   "paths": rep.n_paths, "finite": rep.finite, "real": len(real), "singular": rep.singular,
+                   "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,
+                   "seconds": rep.seconds, "paths_per_second": rep.paths_per_second,
+                   "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note}
+        atomic_write_text(oset.path / "homotopy.json", json.dumps(summary, indent=2) + "\n")
+        if rep.start is not None:
+            rep.start.save(oset.path / "start_set.npz")
     for k, s in enumerate(sorted(real, key=lambda s: s.full_residual)):
         d = ", ".join(f"{n} {v:.6g}" for n, v in (s.design or {}).items())
         print(f"  real {k}: {d}  [{'polished' if s.polished else 'NOT polished'}; "

@@ -41,6 +41,7 @@ import re
 import secrets
 import shutil
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -56,10 +57,16 @@ except ImportError:  # pragma: no cover — Windows
 MANIFEST = "manifest.json"
 MARKER = ".natsynth-output-sets"
 LOCK_WAIT_S = 30.0
-# what an older natsynth's ``run`` left in a real output folder (and may be adopted as a set)
+# what a natsynth command leaves in an output folder: a real folder holding only these (the output
+# of an older natsynth, which wrote folders file by file) may be adopted as the previous set
 _OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv(\.json)?|"
-                   r"golden_\w+\.csv(\.json)?|(coupler_path|output_angles|suspension_curves)\.png|"
+                   r"golden_\w+\.csv(\.json)?|(coupler_path|output_angles|suspension_curves|curves)\.png|"
+                   r"(solutions|discovery|sensitivity|montecarlo|failed_samples|steer_\w+|roll_solver)\.csv(\.json)?|"
+                   r"(summary|run|homotopy|agreement|tune)\.json|start_set\.npz|(atlas|montecarlo)\.png|"
+                   r"sensitivity_\w+\.png|hardpoints(\.failed)?\.toml|proofs|analysis|"
                    r"\.natsynth-run-\w+|\..+\.tmp)$")
+# the names natsynth itself makes in a set store; nothing else there is ever removed
+_SET_NAME = re.compile(r"^\d{8}T\d{6}Z-\d+-[0-9a-f]+(-adopted)?$")
 
 
 def store_of(out: str | os.PathLike) -> Path:
@@ -121,6 +128,58 @@ def require_posix(out: str | os.PathLike, platform: str = os.name) -> None:
     if platform != "posix" or fcntl is None:
         raise CLIError(f"{out}: --out: output sets need a POSIX system (symbolic links and flock); "
                        f"this is {platform!r}")
+
+
+def _within(path: str, folder: str) -> bool:
+    return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
+
+
+def store_holding(path: str | os.PathLike) -> Path | None:
+    """The set store (a folder with natsynth's marker) that ``path`` is or lies inside, or None.
+    The last component is not resolved: ``DIR``, a link into ``DIR.sets``, is not inside it."""
+    a = Path(os.path.abspath(path))
+    p = Path(os.path.realpath(a.parent)) / a.name
+    for folder in (p, *p.parents):
+        if (folder / MARKER).is_file():
+            return folder
+    return None
+
+
+def check_out(out: str | os.PathLike, *, inputs: Iterable[str | os.PathLike | None] = (),
+              option: str = "--out") -> Path:
+    """Every refusal of an output set's ``--out``, in one line (exit 2), before anything is read
+    long or written: unusable (synth.io.check_output_path); is, holds or lies inside an input, or
+    its set store would hold one (the commit replaces ``out`` and the sweep clears the store); is
+    or lies inside a set store (the next run over that store would sweep it); is the working
+    directory's own set or holds the working directory (``cd out; natsynth run spec --out .``:
+    the swap would pull the shell's folder away); and whatever OutputSet.check refuses."""
+    from natsynth.synth.io import check_output_path
+
+    given = [Path(i) for i in inputs if i is not None]
+    p = check_output_path(out, kind="dir", inputs=given, option=option)
+    a = Path(os.path.abspath(p))
+    here = os.path.join(os.path.realpath(a.parent), a.name)  # where DIR itself is (a link is not followed)
+    real, store = os.path.realpath(p), os.path.realpath(store_of(p))
+
+    def bad(problem: str) -> CLIError:
+        return CLIError(f"{out}: {option}: {problem}")
+
+    for q in given:
+        rq = os.path.realpath(q)
+        if _within(here, rq):
+            raise bad(f"lies inside the input {q}; the output set would be written into it")
+        if _within(rq, store):
+            raise bad(f"its set store {store_of(p)} holds the input {q}; give another --out")
+    held = store_holding(p)
+    if held is not None:
+        raise bad(f"is inside the output-set store {held} of another run (which removes what it did not "
+                  "write); give a folder outside it")
+    cwd = os.path.realpath(os.getcwd())
+    if _within(cwd, real) or _within(cwd, store):
+        raise bad(f"holds the working directory {cwd}; the new set would replace the folder this "
+                  "command runs in (give a folder outside it)")
+    OutputSet(p).check()
+    return p
 
 
 class OutputSet:
@@ -209,6 +268,8 @@ class OutputSet:
                 continue
             if not m and name.startswith(".") and not name.startswith(".link-"):
                 continue  # a temp file of a write in progress (atomic_write_text's own)
+            if not (m or name.startswith(".link-") or _SET_NAME.match(name)):
+                continue  # not a name natsynth makes here: someone else's, never deleted
             if entry.is_dir(follow_symlinks=False):
                 shutil.rmtree(entry.path, ignore_errors=True)
             else:

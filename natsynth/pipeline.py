@@ -38,13 +38,10 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         perturb: dict[str, float] | None = None, jitter: Jitter | None = None) -> int:
     """The ``natsynth run`` job. ``jitter`` (natsynth.jitter, a development hook): every start and
     the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits."""
-    from natsynth.synth.io import check_output_path
-
-    from .outputset import OutputSet
+    from .outputset import OutputSet, check_out
 
     # an unusable --out fails now, not after a minute of synthesis and sweeps
-    outdir = check_output_path(out, kind="dir", inputs=[spec], option="--out")
-    OutputSet(outdir).check()
+    outdir = check_out(out, inputs=[spec])
     model = load_spec(spec)
     unknown = sorted(set(perturb or {}) - set(model.design))
     if unknown:  # before the synthesis, not after it

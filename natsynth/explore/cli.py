@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from natsynth.synth.cli import CLIError
@@ -24,22 +23,11 @@ def _count(v: int, option: str, hi: int) -> int:
     return v
 
 
-def writable_out(out: str) -> Path:
-    """``--out`` must be a folder we can create and replace: tried (a temporary file in its
-    parent) before any work starts, since permission bits say little when running as root."""
-    import tempfile
+def checked_out(out: str | None, *inputs: str | None) -> Path | None:
+    """``--out`` refused now (natsynth.outputset.check_out: one line, exit 2), before any work."""
+    from ..outputset import check_out
 
-    p = Path(out).resolve()
-    if p.exists() and not p.is_dir():
-        raise CLIError(f"--out {out}: exists and is not a folder")
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=f".{p.name}.probe-", dir=p.parent)
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as e:
-        raise CLIError(f"--out {out}: cannot write in {p.parent} ({e.strerror or e})") from None
-    return p
+    return None if out is None else check_out(out, inputs=inputs)
 
 
 def _cluster_args(args) -> None:
@@ -69,7 +57,7 @@ def cmd_explore(args) -> int:
         raise CLIError(f"--merge-tol {args.merge_tol}: expected a relative tolerance in (0, 1)")
     if not 0 <= args.seed < 2**63:
         raise CLIError(f"--seed {args.seed}: expected a non-negative whole number")
-    writable_out(args.out)
+    checked_out(args.out, args.spec)
     explore(model, args.spec, args.out, args.starts, seed=args.seed, workers=args.workers,
             scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
             merge_tol=args.merge_tol, poses=args.poses)
@@ -87,7 +75,7 @@ def _homotopy(args) -> int:
         raise CLIError("--scheduler: --method homotopy tracks its paths with Bertini's own threads")
     if args.workers is not None:
         _count(args.workers, "--workers", 256)
-    writable_out(args.out)
+    checked_out(args.out, args.spec)
     return cmd_homotopy(argparse.Namespace(spec=args.spec, out=args.out, start_system="auto",
                                            seed=args.seed, workers=args.workers, max_paths=20_000,
                                            start=None))
@@ -97,8 +85,7 @@ def cmd_sensitivity(args) -> int:
     from .sensitivity import run_sensitivity
 
     model = _spec(args.spec)
-    if args.out:
-        writable_out(args.out)
+    checked_out(args.out, args.spec)
     return run_sensitivity(model, args.spec, args.out, travel_mm=args.travel, points=args.points)
 
 
@@ -109,8 +96,7 @@ def cmd_montecarlo(args) -> int:
     _count(args.samples, "--samples", 1_000_000)
     _cluster_args(args)
     tol = parse_tolerances(model, args.tolerance, args.tolerance_file)
-    if args.out:
-        writable_out(args.out)
+    checked_out(args.out, args.spec, args.tolerance_file)
     return run_montecarlo(model, args.spec, args.out, tol, args.dist, args.samples, seed=args.seed,
                           workers=args.workers, scheduler=args.scheduler, points=args.points)
 

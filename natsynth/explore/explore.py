@@ -4,7 +4,8 @@ Starts (scrambled Sobol, :mod:`.starts`) are cut into batches, one Dask task eac
 solved by the spec's own strategy (:func:`synth.solve.synthesize`); exact solutions are merged
 (:mod:`.atlas`), each distinct one classified on a worker (:func:`.work.classify`), the best
 ``prove`` of them exported and traced in MuJoCo (:func:`.work.prove`). Every output file is
-written into a staging folder next to ``--out`` which then replaces ``--out`` in one rename.
+written into one output set (natsynth.outputset): ``--out`` shows the previous complete atlas or
+the new one, never a mix.
 """
 
 from __future__ import annotations
@@ -12,8 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ import numpy as np
 from natsynth.synth.io import write_json
 from natsynth.synth.model import Model
 
+from ..outputset import OutputSet
 from ..provenance import provenance
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box
@@ -39,7 +39,7 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
     """Run the atlas and write ``out`` (see the module docstring). Returns the summary dict."""
     box = start_box(model, spread, poses)
     rows = sobol_starts(box, starts, seed)
-    out_p = Path(out).resolve()
+    out_p = Path(os.path.abspath(out))  # not resolve(): --out is a link to its current set
     t0 = time.perf_counter()
     with cluster.client(workers, scheduler) as c:
         n_workers = len(c.scheduler_info()["workers"])
@@ -61,22 +61,22 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
         sols = atlas.order(sols, model)
         atlas.name_mirrors(sols, model, merge_tol)
         best = [s for s in sols if _provable(model)][:prove]
-        stage = Path(tempfile.mkdtemp(prefix=f".{out_p.name}.explore-", dir=out_p.parent))
-        try:
+        # every file goes into one output set (natsynth.outputset): --out shows the previous
+        # complete atlas or this one, whatever stops the run
+        with OutputSet(out_p, info={"spec": str(Path(spec).resolve()), "command": "explore"}) as oset:
+            stage = oset.path
             prov = provenance(spec)
             proofs = cluster.run_tasks(c, work.prove, [(s.design, s.coordinates, str(stage), prov) for s in best],
                                        "explore: MuJoCo proofs", shared={"model": model}) if best else []
-            for s, p in zip(best, proofs):
-                s.proof = p["proof"]
-                d = stage / "proofs" / f"solution_{s.id}"
+            for sol, p in zip(best, proofs):
+                sol.proof = p["proof"]
+                d = stage / "proofs" / f"solution_{sol.id}"
                 d.mkdir(parents=True)
                 (d / "model.xml").write_text(p["xml"], encoding="utf-8")
-                write_json(d / "proof.json", {"solution": s.id, "design": s.design, "provenance": prov, **p["proof"]})
+                write_json(d / "proof.json", {"solution": sol.id, "design": sol.design, "provenance": prov,
+                                              **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
                              n_workers, time.perf_counter() - t0, t_solve, poses)
-            _replace(stage, out_p)
-        finally:
-            shutil.rmtree(stage, ignore_errors=True)
     _print(summary, sols, log)
     return summary
 
@@ -89,19 +89,6 @@ def _identity_box():
 
 def _provable(model: Model) -> bool:
     return model.meta.get("drive", {}).get("kind") == "crank" and bool(model.meta.get("body"))
-
-
-def _replace(stage: Path, out: Path) -> None:
-    """``stage`` becomes ``out``: an earlier ``out`` is moved aside first and removed after, so
-    at every instant ``out`` is either the old complete set or the new complete set."""
-    old = None
-    if out.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
-        os.replace(out, old / "set")
-    os.replace(stage, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-    stage.mkdir()  # the caller's cleanup expects it
 
 
 def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,

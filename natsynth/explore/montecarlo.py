@@ -182,9 +182,12 @@ def run_montecarlo(model: Model, spec: str, out: str | None, tol: dict[str, floa
     se = 1.0 / math.sqrt(2 * max(len(good) - 1, 1))
     log(f"  (statistical error of a Monte-Carlo σ with {len(good)} samples: ±{100 * se:.1f} %)")
     if out:
+        from ..outputset import OutputSet
         from ..provenance import provenance
 
-        _write(Path(out), travel, bands, recs, model.name, tol_txt, provenance(spec))
+        # one output set (natsynth.outputset): the previous complete folder or this one
+        with OutputSet(out, info={"spec": str(Path(spec).resolve()), "command": "montecarlo"}) as oset:
+            _write(oset.path, travel, bands, recs, model.name, tol_txt, provenance(spec))
         log(f"  wrote {Path(out) / 'montecarlo.csv'}, montecarlo.png, failed_samples.csv")
     return 0
 
@@ -194,7 +197,6 @@ def _write(d: Path, travel, bands, recs, name, tol_txt, prov) -> None:
 
     from .plots import band_png
 
-    d.mkdir(parents=True, exist_ok=True)
     cols = ["nominal", "mc_mean", "mc_std", "mc_min", "mc_max", "lin_std"]
     table = {"travel_mm": np.asarray(travel, float)}
     table.update({f"{q}_{c}": np.asarray(bands[q][c], float) for q in bands for c in cols})

@@ -113,18 +113,20 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
         print("  design variables, camber at full bump per model unit: "
               + ", ".join(f"{r['parameter']} {r['camber_deg_bump']:+.4g}" for r in top) + " (see the CSV)")
     if out:
-        d = Path(out)
-        d.mkdir(parents=True, exist_ok=True)
         from natsynth.validate.tables import rows_text, write_table_text
 
+        from ..outputset import OutputSet
         from ..provenance import provenance
 
         ranked = sorted(rows, key=lambda r: -abs(r["camber_deg_bump"]))
         text = rows_text(list(rows[0]), [[f"{v:.9g}" if isinstance(v, float) else v for v in r.values()]
                                          for r in ranked])
-        write_table_text(d / "sensitivity.csv", text, provenance=provenance(spec),
-                         about=f"natsynth sensitivity of {model.name}: d(metric at full bump)/d(parameter)")
-        bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
-        bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
-        print(f"  wrote {d / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")
+        # one output set (natsynth.outputset): the previous complete folder or this one
+        with OutputSet(out, info={"spec": str(Path(spec).resolve()), "command": "sensitivity"}) as oset:
+            d = oset.path
+            write_table_text(d / "sensitivity.csv", text, provenance=provenance(spec),
+                             about=f"natsynth sensitivity of {model.name}: d(metric at full bump)/d(parameter)")
+            bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
+            bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
+        print(f"  wrote {Path(out) / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")
     return 0
