@@ -106,6 +106,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     from natsynth.synth.metrics import TravelNotReached, layout_of, solver_curves
 
     from .outputset import OutputSet, check_out
+    from .progress import Stage
 
     lo, hi = travel_mm
     if not (np.isfinite(lo) and np.isfinite(hi) and lo < 0 < hi):
@@ -128,7 +129,8 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     check_assembles(h, model)
     travel = np.linspace(lo, hi, steps) * 1e-3
     try:
-        sol = solver_curves(h, travel)
+        with Stage(f"analyze: solver sweep ({steps} stations)"):
+            sol = solver_curves(h, travel)
     except TravelNotReached as e:
         raise CLIError(f"{path}: --travel: {e}") from None
     z0 = float(h.points[CENTRE][2])
@@ -170,8 +172,9 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 steer_xml.write_text(export_mjcf(sm, design, design_pose(sm),
                                                  drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3),
                                                  provenance=prov))
-            mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
-                                         steer_xml=str(steer_xml) if steer_xml else None)
+            with Stage(f"analyze: MuJoCo sweep ({steps} stations)"):
+                mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
+                                             steer_xml=str(steer_xml) if steer_xml else None)
             _write_csv(s.path / "curves_mujoco.csv", mj, prov, f"natsynth analyze of {h.name}: curves mujoco")
             raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
             diff = agreement(sol, mj)

@@ -107,9 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         with contextlib.suppress(ValueError):
             for s, h in old.items():
-                # called from Python (tests): the caller's handlers back; as a program, a signal while
-                # the interpreter shuts down ends quietly too (stdout is flushed by now)
-                signal.signal(s, h if argv is not None else _early)
+                # called from Python (tests): the caller's handlers back. As a program the command is
+                # over (its outputs committed, its status known): a signal now is ignored, since while
+                # the interpreter shuts down Python puts SIG_DFL back for any handler of its own, and
+                # a Ctrl-C in those last ~50 ms killed the process by the signal with no line at all
+                signal.signal(s, h if argv is not None else signal.SIG_IGN)
 
 
 if __name__ == "__main__":  # pragma: no cover

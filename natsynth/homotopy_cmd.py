@@ -43,6 +43,7 @@ def cmd_homotopy(args) -> int:
     from natsynth.synth.spec import load_spec
 
     from .outputset import OutputSet, check_out
+    from .progress import Stage
 
     model = load_spec(args.spec)   # a bad spec is reported before a missing extra
     if not available():
@@ -50,9 +51,10 @@ def cmd_homotopy(args) -> int:
     out = check_out(args.out, inputs=[args.spec, args.start])
     print(f"natsynth homotopy: {model.name}")
     try:
-        rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
-                                 workers=args.workers, max_paths=args.max_paths, start=args.start,
-                                 log=print)
+        with Stage("homotopy: path tracking"):
+            rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
+                                     workers=args.workers, max_paths=args.max_paths, start=args.start,
+                                     log=print)
     except (ValueError, RuntimeError) as e:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():

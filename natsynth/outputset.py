@@ -178,8 +178,25 @@ def check_out(out: str | os.PathLike, *, inputs: Iterable[str | os.PathLike | No
     if _within(cwd, real) or _within(cwd, store):
         raise bad(f"holds the working directory {cwd}; the new set would replace the folder this "
                   "command runs in (give a folder outside it)")
+    _probe(a.parent, bad)
     OutputSet(p).check()
     return p
+
+
+def _probe(parent: Path, bad) -> None:
+    """A file made and removed where the set store will go: permission bits say little for root
+    (and nothing on /proc), so the folder is tried before any work starts."""
+    import tempfile
+
+    anc = parent
+    while not anc.exists() and anc != anc.parent:
+        anc = anc.parent
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".natsynth-probe-", dir=anc)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise bad(f"cannot write in {anc} ({e.strerror or e})") from None
 
 
 class OutputSet:

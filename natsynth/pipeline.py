@@ -28,6 +28,7 @@ from .checks.circuit import prepare as solver_branches
 from .context import RunContext
 from .jitter import Jitter, add_jitter_option, jitter_design, jitter_poses, jitter_starts
 from .jitter import parse as parse_jitter
+from .progress import Stage
 from .provenance import provenance
 from .sweeps import mujoco_sweep, reference_pp, size_of, solver_sweep, sweep_values, with_precision_points
 
@@ -49,7 +50,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     original = model.copy()  # the baseline design and its poses, before any solver touched them
     if jitter is not None:
         model = jitter_starts(model, jitter)
-    result = synthesize(model, method=method)
+    with Stage(f"synthesis ({len(model.precision_points)} precision points)"):
+        result = synthesize(model, method=method)
     print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
     motion = None
     if result.strategy is not None:  # the motion strategy: its working model and motion check
@@ -95,11 +97,12 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         ctx.pose = _jitter_design(ctx, jitter, None if perturb else reference_pp(model))
     # with the drive held the analysis model must be rigid: a missing constraint would make every
     # sweep below wander in its free directions (bogus limits, a false circuit defect)
-    mob = mobility(Analysis(model, result.design, ctx.pose, ctx.drive),
-                   [result.coordinates[p] for p in model.precision_points])
-    if mob.dof:
-        raise CLIError(f"{spec}: constraint: {mob.message}", 2)
-    solver_branches(ctx)  # a crank's limits set the sweep range
+    with Stage("mobility and branch analysis"):
+        mob = mobility(Analysis(model, result.design, ctx.pose, ctx.drive),
+                       [result.coordinates[p] for p in model.precision_points])
+        if mob.dof:
+            raise CLIError(f"{spec}: constraint: {mob.message}", 2)
+        solver_branches(ctx)  # a crank's limits set the sweep range
 
     # export, then both sweeps through the same drive values
     ctx.values = sweep_values(model, ctx.drive, result, ctx.branches, steps or ctx.vopt["steps"])
@@ -110,23 +113,24 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     ctx.xml = outdir / "model.xml"
     atomic_write_text(ctx.xml, xml_text)
     ctx.points = [n for n, e in model.entities.items() if not e.vector]
-    _progress(f"MuJoCo and solver sweeps, {len(ctx.values)} stations")
-    ctx.mj = mujoco_sweep(ctx.xml, ctx.values, ctx.points)
-    ctx.s_coords, ctx.s_vals, ctx.s_msg = solver_sweep(model, result.design, ctx.pose, ctx.drive, ctx.values)
+    with Stage(f"MuJoCo and solver sweeps ({len(ctx.values)} stations)"):
+        ctx.mj = mujoco_sweep(ctx.xml, ctx.values, ctx.points)
+        ctx.s_coords, ctx.s_vals, ctx.s_msg = solver_sweep(model, result.design, ctx.pose, ctx.drive, ctx.values)
     figures.collect_curves(ctx)
     crank = ctx.drive.rotary
     ctx.report.data["mujoco_sweep"] = {"points": int(len(ctx.mj["drive"])),
                                        "range": [float(ctx.values[0]), float(ctx.values[-1])],
                                        "unit": "rad" if crank else ctx.unit}
 
-    for check in CHECKS:
-        _progress(f"check: {check.__module__.rsplit('.', 1)[-1]}")
-        check(ctx)
+    with Stage("checks", total=len(CHECKS), unit="checks") as st:
+        for check in CHECKS:
+            check(ctx)
+            st.advance()
 
-    _progress("files and figures")
-    wheel_outputs.write(ctx)
-    figures.write_curves(ctx)
-    _plots(ctx)
+    with Stage("files and figures"):
+        wheel_outputs.write(ctx)
+        figures.write_curves(ctx)
+        _plots(ctx)
     ctx.report.write(outdir / "validation.json", ctx.provenance)
     ctx.report.print_table(model.name)
     return 0 if ctx.report.ok else 1
@@ -154,13 +158,6 @@ def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, lis
 def _plots(ctx: RunContext) -> None:
     """The figures (a name of its own: tests replace it to time a run without matplotlib)."""
     figures.draw(ctx)
-
-
-def _progress(what: str) -> None:
-    """A progress line on a terminal's stderr, so a long run says what it is doing (stdout keeps
-    the report; a script reading stderr sees only errors)."""
-    if sys.stderr.isatty():
-        print(f"natsynth run: {what} …", file=sys.stderr, flush=True)
 
 
 def cmd_run(args) -> int:

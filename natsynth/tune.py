@@ -101,6 +101,7 @@ def cmd_tune(args) -> int:
     from .analyze import analyze
     from .jitter import jitter_hardpoints, parse
     from .outputset import OutputSet, check_out
+    from .progress import Stage
     from .provenance import provenance
 
     _check_options(args)
@@ -119,7 +120,8 @@ def cmd_tune(args) -> int:
         if why is not None:
             print(f"method trf (not motion: {why})")
     try:
-        res = solve_motion(task) if method == "motion" else solve(task)
+        with Stage(f"tune: {method} synthesis of {len(task.variables)} coordinates"):
+            res = solve_motion(task) if method == "motion" else solve(task)
     except SpecError as e:
         raise CLIError(str(e) if e.file else f"{args.task}: {e}") from None
     spans, lo, hi = _analysis_travel(task, args.steps)

@@ -134,9 +134,9 @@ def two_workers(model, cluster2, tmp_path_factory):
 
 def test_two_worker_run_writes_a_complete_atlas(two_workers):
     out, s, lines = two_workers
-    assert sorted(p.name for p in out.iterdir()) == ["atlas.png", "discovery.csv", "discovery.csv.json", "proofs",
-                                                      "run.json", "solutions.csv", "solutions.csv.json",
-                                                      "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["atlas.png", "discovery.csv", "discovery.csv.json",
+                                                      "manifest.json", "proofs", "run.json", "solutions.csv",
+                                                      "solutions.csv.json", "summary.json"]
     rows = (out / "solutions.csv").read_text().splitlines()
     head = rows[0].split(",")
     assert head[:4] == ["id", "starts_found", "first_start", "defect_free"]
@@ -152,8 +152,10 @@ def test_two_worker_run_writes_a_complete_atlas(two_workers):
     proof = next((out / "proofs").iterdir())
     assert (proof / "model.xml").read_text().startswith("<mujoco")
     assert (out / "atlas.png").stat().st_size > 5000
-    # nothing left behind next to --out
-    assert [p.name for p in out.parent.iterdir()] == ["two"]
+    # nothing left behind next to --out but its output sets (natsynth.outputset): the one it shows
+    assert sorted(p.name for p in out.parent.iterdir()) == ["two", "two.sets"]
+    assert sorted(p.name for p in (out.parent / "two.sets").iterdir() if not p.name.startswith(".")) == \
+        [os.path.basename(os.readlink(out))]
 
 
 def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):

@@ -1,5 +1,5 @@
 """The Dask side: a LocalCluster by default (one single-threaded process per core), any running
-scheduler by address; batches submitted as tasks, progress on stderr, results in task order.
+scheduler by address; batches submitted as tasks, progress on stderr (natsynth.progress), results in task order.
 
 Worker death is the scheduler's business: distributed re-runs the lost tasks on the remaining
 workers (up to ``distributed.scheduler.allowed-failures`` times), so every batch comes back or
@@ -9,13 +9,13 @@ the run fails loudly. A task that raises is retried ``retries`` times, then the 
 from __future__ import annotations
 
 import os
-import sys
-import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 from natsynth.synth.cli import CLIError
+
+from ..progress import Stage
 
 #: seconds to wait for a scheduler given by address before saying it cannot be reached
 CONNECT_TIMEOUT_S = 5.0
@@ -61,33 +61,6 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
         cluster.close()
 
 
-class Progress:
-    """A one-line progress bar on stderr (only when stderr is a terminal, else a line per 10 %)."""
-
-    def __init__(self, total: int, label: str, stream=None) -> None:
-        self.total, self.label, self.done = total, label, 0
-        self.stream = stream or sys.stderr
-        self.tty = self.stream.isatty()
-        self.t0 = time.perf_counter()
-        self._last_decile = -1
-
-    def update(self, n: int) -> None:
-        self.done += n
-        frac = self.done / max(self.total, 1)
-        rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
-        if self.tty:
-            bar = "#" * int(30 * frac)
-            print(f"\r{self.label} [{bar:<30}] {self.done}/{self.total} ({rate:.1f}/s)", end="",
-                  file=self.stream, flush=True)
-        elif int(10 * frac) != self._last_decile:
-            self._last_decile = int(10 * frac)
-            print(f"{self.label}: {self.done}/{self.total} ({rate:.1f}/s)", file=self.stream, flush=True)
-
-    def close(self) -> None:
-        if self.tty:
-            print(file=self.stream, flush=True)
-
-
 def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: Sequence[int] | None = None,
               shared: dict[str, Any] | None = None, retries: int = 2) -> list[Any]:
     """``[fn(*shared_values, *a) for a in args]`` on the cluster, in the order of ``args``.
@@ -104,18 +77,19 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
     futs = [c.submit(fn, *sh, *a, retries=retries, pure=False) for a in args]
     index = {f.key: i for i, f in enumerate(futs)}
     out: list[Any] = [None] * len(futs)
-    bar = Progress(sum(weights) if weights else len(futs), label)
+    # natsynth.progress: lines on stderr once the tasks take longer than ~2 s
     try:
-        for f in as_completed(futs):
-            i = index[f.key]
-            try:
-                out[i] = f.result()
-            except Exception as e:  # after the retries: one line, not a traceback from the cluster
-                raise CLIError(f"{label}: task {i} failed on the cluster after {retries} retries: "
-                               f"{type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}", 1) from None
-            bar.update(weights[i] if weights else 1)
+        with Stage(label, sum(weights) if weights else len(futs)) as bar:
+            for f in as_completed(futs):
+                i = index[f.key]
+                try:
+                    out[i] = f.result()
+                except Exception as e:  # after the retries: one line, not a traceback from the cluster
+                    raise CLIError(f"{label}: task {i} failed on the cluster after {retries} retries: "
+                                   f"{type(e).__name__}: {str(e).splitlines()[0][:200] if str(e) else ''}",
+                                   1) from None
+                bar.advance(weights[i] if weights else 1)
     finally:
-        bar.close()
         for f in futs:
             f.release()
     return out

@@ -55,19 +55,21 @@ def wheel_setup(model: Model, spec: str) -> tuple[str, str, str, Drive]:
 def compute(model: Model, spec: str, travel_mm: float = 100.0, points: int = 21) -> tuple[WheelSensitivity, float]:
     """Nominal design and its wheel sensitivities; returns (sensitivities, length unit → mm)."""
     from ..pipeline import reference_pp
+    from ..progress import Stage
 
     if not (0 < travel_mm <= 1e4) or not math.isfinite(travel_mm):
         raise CLIError(f"--travel {travel_mm}: expected a positive travel in mm")
     if not 2 <= points <= 10_000:
         raise CLIError(f"--points {points}: expected 2 to 10000")
     centre, axis_point, side, drive = wheel_setup(model, spec)
-    model, design, coords = nominal(model, spec)
-    pose = coords[reference_pp(model)]
-    values = stations(model, pose, drive, travel_mm, points)
-    try:
-        ws = wheel_sensitivity(model, design, pose, drive, values, centre, axis_point, side)
-    except ValueError as e:
-        raise CLIError(f"{spec}: {e}", 1) from None
+    with Stage(f"synthesis and wheel sensitivities ({points} stations)"):
+        model, design, coords = nominal(model, spec)
+        pose = coords[reference_pp(model)]
+        values = stations(model, pose, drive, travel_mm, points)
+        try:
+            ws = wheel_sensitivity(model, design, pose, drive, values, centre, axis_point, side)
+        except ValueError as e:
+            raise CLIError(f"{spec}: {e}", 1) from None
     return ws, length_to_mm(model)
 
 
