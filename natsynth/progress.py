@@ -5,7 +5,12 @@
 lasts prints ``natsynth: <stage>: 7 s`` (with ``st.advance(n)`` calls and a ``total``: how far,
 the rate and the time left) every ``EVERY_S``, and a last ``done in`` line. A timer thread prints,
 so a single long call (the solver on 10,000 precision points, which reports nothing while it
-runs) is covered too. ``NATSYNTH_PROGRESS=0`` turns every line off.
+runs) is covered too.
+
+Where: on a terminal's stderr by default. A stderr that is a file or a pipe gets the lines only
+with ``NATSYNTH_PROGRESS=1`` (a log, CI): a script that reads stderr relies on the error path's
+promise of one ``natsynth: error:`` line, and a failure after a long stage must keep it.
+``NATSYNTH_PROGRESS=0`` turns the lines off everywhere.
 """
 
 from __future__ import annotations
@@ -21,8 +26,15 @@ AFTER_S = 2.0
 EVERY_S = 5.0
 
 
-def enabled() -> bool:
-    return os.environ.get("NATSYNTH_PROGRESS", "1") != "0"
+def enabled(stream: TextIO | None = None) -> bool:
+    """Progress lines for ``stream`` (stderr): see the module docstring."""
+    choice = os.environ.get("NATSYNTH_PROGRESS", "")
+    if choice in ("0", "1"):
+        return choice == "1"
+    try:
+        return bool((stream or sys.stderr).isatty())
+    except (AttributeError, ValueError):  # no stderr, or a closed one
+        return False
 
 
 class Stage:
@@ -67,7 +79,7 @@ class Stage:
 
     def __enter__(self) -> Stage:
         self.t0 = time.monotonic()
-        if enabled():
+        if enabled(self.stream):
             self._thread = threading.Thread(target=self._loop, name=f"progress: {self.what}", daemon=True)
             self._thread.start()
         return self
