@@ -15,10 +15,10 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from natsynth.synth.errorpath import Interrupted
 
 from natsynth.cli import main
 from natsynth.outputset import MANIFEST, MARKER, OutputSet, read_manifest, store_of
-from natsynth.synth.errorpath import Interrupted
 
 ROOT = Path(__file__).resolve().parent.parent
 EX = ROOT / "examples"
@@ -62,7 +62,8 @@ def one_error_line(err: str) -> str:
 
 def bump_steer_task(folder: Path, table: Path, extra: str = "") -> Path:
     text = (SUSP / "double_wishbone_bump_steer.toml").read_text()
-    text = text.replace('hardpoints = "double_wishbone.toml"', f'hardpoints = "{table}"').replace("steps = 17", "steps = 9")
+    text = text.replace('hardpoints = "double_wishbone.toml"', f'hardpoints = "{table}"')
+    text = text.replace("steps = 17", "steps = 9")
     task = folder / "task.toml"
     task.write_text(text + extra)
     return task
@@ -246,8 +247,9 @@ def _report(names: list[str]) -> SimpleNamespace:
 def test_homotopy_interrupted_while_writing_keeps_the_previous_folder(tmp_path, monkeypatch, capsys):
     """Before: solutions.csv new beside the previous homotopy.json. (The solver is replaced by its
     report: what is tested is the writer; tests/test_homotopy.py runs the real one.)"""
-    import natsynth.homotopy_cmd as hc
     import natsynth.synth.homotopy as sh
+
+    import natsynth.homotopy_cmd as hc
 
     if not sh.available():
         pytest.skip("the homotopy extra is not installed")
