@@ -63,9 +63,10 @@ def _figure(*a, **kw) -> None:
 
 def setup(command: str, d: Path) -> tuple[list[list[str]], list[Path]]:
     """The two argv variants and the input files of ``command`` (inputs copied into ``d/in``)."""
+    import serial_cluster
+
     import natsynth.explore.plots as plots
     import natsynth.plots_suspension as ps
-    import serial_cluster
 
     serial_cluster.install()
     for mod, name in ((plots, "bars_png"), (plots, "band_png"), (plots, "atlas_png"), (ps, "plot_curves")):
@@ -77,7 +78,8 @@ def setup(command: str, d: Path) -> tuple[list[list[str]], list[Path]]:
 
         (d / "in" / "hp.toml").write_bytes((SUSP / "double_wishbone.toml").read_bytes())
         task = (SUSP / "double_wishbone_bump_steer.toml").read_text().replace("steps = 17", "steps = 9")
-        (d / "in" / "task.toml").write_text(task.replace('hardpoints = "double_wishbone.toml"', 'hardpoints = "hp.toml"'))
+        task = task.replace('hardpoints = "double_wishbone.toml"', 'hardpoints = "hp.toml"')
+        (d / "in" / "task.toml").write_text(task)
         _cached(hs, "solve_motion", key=lambda task: "one task")
         _cached(hs, "solve", key=lambda task: "one task")
         ins = [d / "in" / "task.toml", d / "in" / "hp.toml"]
