@@ -113,6 +113,9 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
         raise CLIError(f"--travel: expected LO < 0 < HI (mm from design), got {lo} {hi}")
     if not (2 <= steps <= MAX_STEPS):
         raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {steps}")
+    for option, pair in (("--rack", rack_mm), ("--roll", roll_deg)):  # before anything is written
+        if pair is not None and not (np.isfinite(pair[0]) and np.isfinite(pair[1]) and pair[0] < pair[1]):
+            raise CLIError(f"{option}: expected finite LO < HI, got {pair[0]} {pair[1]}")
     if into is None:
         check_out(out, inputs=[path])
     try:

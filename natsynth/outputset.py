@@ -1,4 +1,5 @@
-"""Output sets of ``natsynth run``: readers see the previous complete set or the new one, never a mix.
+"""Output sets of every ``--out`` command (run, analyze, tune, explore, homotopy, sensitivity,
+montecarlo): readers see the previous complete set or the new one, never a mix.
 
 Design: ``DIR`` (``--out``) is a symbolic link to ``DIR.sets/<id>``, one folder per complete set. A
 run writes its files into a staging folder ``DIR.sets/.stage-<pid>-<random>``, adds ``manifest.json``
@@ -247,7 +248,7 @@ class OutputSet:
         self.store.mkdir(parents=True, exist_ok=True)
         marker = self.store / MARKER
         if not marker.exists():
-            atomic_write_text(marker, f"Output sets of {self.out.name} (natsynth run): {self.out.name} links "
+            atomic_write_text(marker, f"Output sets of {self.out.name} (natsynth): {self.out.name} links "
                                       "to the current one; the others are removed by the next run.\n")
         with open(self.store / ".lock", "a+") as fh:
             # polled, not blocking, and taken before signals are held: a run stopped while holding
