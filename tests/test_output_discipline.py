@@ -54,6 +54,18 @@ def assert_complete_set(out: Path) -> dict:
     return m
 
 
+def quick_figures(monkeypatch) -> None:
+    """The figures as small files written in place (matplotlib's time; the figures are not under test)."""
+    import natsynth.explore.plots as plots
+
+    def figure(*a, **kw):
+        path = next(x for x in (*a, *kw.values()) if isinstance(x, (str, Path)) and str(x).endswith(".png"))
+        Path(path).write_bytes(b"\x89PNG" + repr(a[:1]).encode()[:100])
+
+    for name in ("atlas_png", "bars_png", "band_png"):
+        monkeypatch.setattr(plots, name, figure)
+
+
 def one_error_line(err: str) -> str:
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("natsynth: error: "), err
@@ -97,6 +109,7 @@ def test_explore_interrupted_at_the_swap_still_shows_the_previous_atlas(tmp_path
     """Before: a SIGINT between explore's two renames left no --out at all (and said every output
     was as it was). Now the swap is one rename of a link: the previous atlas stays shown."""
     serial_cluster.install(monkeypatch)
+    quick_figures(monkeypatch)
     out = tmp_path / "atlas"
     argv = ["explore", str(EX / "fourbar_path.toml"), "--starts", "2", "--prove", "0", "--out", str(out)]
     assert main(argv) == 0
@@ -207,6 +220,7 @@ def test_sensitivity_interrupted_while_writing_keeps_the_previous_folder(tmp_pat
     """Before: sensitivity.csv was new and the figures old after a SIGINT between them."""
     import natsynth.explore.plots as plots
 
+    quick_figures(monkeypatch)
     out = tmp_path / "s"
     spec = str(EX / "five_link.toml")
     assert main(["sensitivity", spec, "--points", "5", "--out", str(out)]) == 0
@@ -224,6 +238,7 @@ def test_montecarlo_interrupted_while_writing_keeps_the_previous_folder(tmp_path
     import natsynth.explore.plots as plots
 
     serial_cluster.install(monkeypatch)
+    quick_figures(monkeypatch)
     out = tmp_path / "mc"
     argv = ["montecarlo", str(EX / "five_link.toml"), "--tolerance", "1=0.5", "--samples", "3", "--points", "5"]
     assert main(argv + ["--out", str(out)]) == 0
