@@ -55,19 +55,21 @@ def wheel_setup(model: Model, spec: str) -> tuple[str, str, str, Drive]:
 def compute(model: Model, spec: str, travel_mm: float = 100.0, points: int = 21) -> tuple[WheelSensitivity, float]:
     """Nominal design and its wheel sensitivities; returns (sensitivities, length unit → mm)."""
     from ..pipeline import reference_pp
+    from ..progress import Stage
 
     if not (0 < travel_mm <= 1e4) or not math.isfinite(travel_mm):
         raise CLIError(f"--travel {travel_mm}: expected a positive travel in mm")
     if not 2 <= points <= 10_000:
         raise CLIError(f"--points {points}: expected 2 to 10000")
     centre, axis_point, side, drive = wheel_setup(model, spec)
-    model, design, coords = nominal(model, spec)
-    pose = coords[reference_pp(model)]
-    values = stations(model, pose, drive, travel_mm, points)
-    try:
-        ws = wheel_sensitivity(model, design, pose, drive, values, centre, axis_point, side)
-    except ValueError as e:
-        raise CLIError(f"{spec}: {e}", 1) from None
+    with Stage(f"synthesis and wheel sensitivities ({points} stations)"):
+        model, design, coords = nominal(model, spec)
+        pose = coords[reference_pp(model)]
+        values = stations(model, pose, drive, travel_mm, points)
+        try:
+            ws = wheel_sensitivity(model, design, pose, drive, values, centre, axis_point, side)
+        except ValueError as e:
+            raise CLIError(f"{spec}: {e}", 1) from None
     return ws, length_to_mm(model)
 
 
@@ -113,18 +115,20 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
         print("  design variables, camber at full bump per model unit: "
               + ", ".join(f"{r['parameter']} {r['camber_deg_bump']:+.4g}" for r in top) + " (see the CSV)")
     if out:
-        d = Path(out)
-        d.mkdir(parents=True, exist_ok=True)
         from natsynth.validate.tables import rows_text, write_table_text
 
+        from ..outputset import OutputSet
         from ..provenance import provenance
 
         ranked = sorted(rows, key=lambda r: -abs(r["camber_deg_bump"]))
         text = rows_text(list(rows[0]), [[f"{v:.9g}" if isinstance(v, float) else v for v in r.values()]
                                          for r in ranked])
-        write_table_text(d / "sensitivity.csv", text, provenance=provenance(spec),
-                         about=f"natsynth sensitivity of {model.name}: d(metric at full bump)/d(parameter)")
-        bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
-        bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
-        print(f"  wrote {d / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")
+        # one output set (natsynth.outputset): the previous complete folder or this one
+        with OutputSet(out, info={"spec": str(Path(spec).resolve()), "command": "sensitivity"}) as oset:
+            d = oset.path
+            write_table_text(d / "sensitivity.csv", text, provenance=provenance(spec),
+                             about=f"natsynth sensitivity of {model.name}: d(metric at full bump)/d(parameter)")
+            bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
+            bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
+        print(f"  wrote {Path(out) / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")
     return 0
