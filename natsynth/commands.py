@@ -215,20 +215,23 @@ def cmd_regress(args) -> int:
 def register(sub) -> None:
     e = sub.add_parser("export", help="write MJCF from a result JSON or a spec")
     e.add_argument("source", help="result.json (from synthesize/run) or a spec .toml")
-    e.add_argument("-o", "--output", required=True)
+    e.add_argument("-o", "--output", required=True, help="the MJCF file to write")
     e.add_argument("--precision-point", help="pose to write (default: the reference one)")
     e.add_argument("--allow-unsolved", action="store_true",
                    help="export a design that is not solved (outcome not_solved), with a warning")
     e.set_defaults(func=cmd_export)
 
     v = sub.add_parser("validate", help="sweep an MJCF in MuJoCo and measure it")
-    v.add_argument("model")
+    v.add_argument("model", help="MJCF file (natsynth's or any with a drive and sites)")
     v.add_argument("--drive", help="joint equality or joint of the input (default: 'drive')")
     v.add_argument("--sites", nargs="+", help="sites to record (default: natsynth:points)")
-    v.add_argument("--range", nargs=2, type=float, metavar=("LOW", "HIGH"))
+    v.add_argument("--range", nargs=2, type=float, metavar=("LOW", "HIGH"),
+                   help="drive values to sweep (rad or m; deg with --degrees; default: the model's range)")
     v.add_argument("--degrees", action="store_true", help="--range is in degrees (hinge drive)")
-    v.add_argument("--points", type=int)
-    v.add_argument("--wheel", nargs=3, metavar=("CENTRE", "AXIS_POINT", "SIDE"))
+    v.add_argument("--points", type=int, help="stations over the range (default 41)")
+    v.add_argument("--wheel", nargs=3, metavar=("CENTRE", "AXIS_POINT", "SIDE"),
+                   help="measure camber and toe of the wheel whose spin axis runs AXIS_POINT -> CENTRE (sites), "
+                        "SIDE left or right")
     v.add_argument("-o", "--output", help="report JSON")
     v.add_argument("--csv", help="curves CSV")
     v.add_argument("--allow-unrepresented", action="store_true",
@@ -237,9 +240,10 @@ def register(sub) -> None:
     v.set_defaults(func=cmd_validate)
 
     g = sub.add_parser("regress", help="re-measure an MJCF and compare with a golden curve file")
-    g.add_argument("model")
-    g.add_argument("golden")
-    g.add_argument("--tol", nargs="+", metavar="QUANTITY=VALUE")
+    g.add_argument("model", help="MJCF file to re-measure")
+    g.add_argument("golden", help="golden curve CSV (written by run: golden_*.csv)")
+    g.add_argument("--tol", nargs="+", metavar="QUANTITY=VALUE",
+                   help="tolerance per column, in its unit (e.g. camber_deg=1e-6)")
     g.add_argument("--allow-unrepresented", action="store_true",
                    help="as for validate: unrepresented constraints warn instead of failing")
     g.set_defaults(func=cmd_regress)

@@ -258,9 +258,10 @@ def cmd_run(args) -> int:
 
 def register(sub) -> None:
     r = sub.add_parser("run", help="synthesize, export, sweep in MuJoCo, compare, report")
-    r.add_argument("spec")
+    r.add_argument("spec", help="spec file (.toml; docs/spec.md)")
     r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--method", choices=["gn", "lm", "trf", "motion"])
+    r.add_argument("--method", choices=["gn", "lm", "trf", "motion"],
+                   help="solver method (default: the spec's [solver] method; motion: the motion strategy)")
     r.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
     r.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",
                    help="change design variables after synthesis (a what-if that the checks must catch)")
@@ -268,7 +269,7 @@ def register(sub) -> None:
     r.set_defaults(func=cmd_run)
     c = sub.add_parser("check", help="verify an existing design: run with every design variable held "
                                      "(each precision point assembled from its start)")
-    c.add_argument("spec")
+    c.add_argument("spec", help="spec file with the design's values and a start per precision point")
     c.add_argument("--out", required=True, help="output folder")
     c.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
     c.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",

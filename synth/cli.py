@@ -185,18 +185,25 @@ class _Parser(argparse.ArgumentParser):
         raise CLIError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
+#: what ``natsynth --help`` says first (the module docstring is for developers)
+DESCRIPTION = ("Dimensional kinematic synthesis in natural coordinates, proved in MuJoCo: design a "
+               "mechanism from a spec, export it as MJCF, sweep it in MuJoCo and check every target. "
+               "Start with `natsynth examples` and docs/tutorial.md.")
+
+
 def build_parser(extra=None) -> argparse.ArgumentParser:
     from natsynth import __version__  # the one version source (the package's __init__, loaded first)
 
-    p = _Parser(prog="natsynth", description=__doc__)
+    p = _Parser(prog="natsynth", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"natsynth {__version__}")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of any error (also accepted after the command)")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("synthesize", help="solve a spec and print/write the design")
-    s.add_argument("spec")
-    s.add_argument("-o", "--output", help="result JSON")
-    s.add_argument("--method", choices=["gn", "lm", "trf", "motion"])
+    s.add_argument("spec", help="spec file (.toml; docs/spec.md)")
+    s.add_argument("-o", "--output", help="write the result JSON here")
+    s.add_argument("--method", choices=["gn", "lm", "trf", "motion"],
+                   help="solver method (default: the spec's [solver] method; motion: the motion strategy)")
     s.set_defaults(func=cmd_synthesize)
     if extra is not None:
         extra(sub)
