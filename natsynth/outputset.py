@@ -44,6 +44,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from natsynth import files
 from natsynth.synth.cli import CLIError
 from natsynth.synth.errorpath import signals_deferred
 from natsynth.synth.io import atomic_write_text
@@ -83,8 +84,8 @@ def current_set(out: str | os.PathLike) -> Path | None:
 def read_manifest(folder: str | os.PathLike) -> dict[str, Any] | None:
     """The manifest of a set (``DIR`` or a set folder), or None if it has none."""
     try:
-        return json.loads((Path(folder) / MANIFEST).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        return json.loads(files.read_text(Path(folder) / MANIFEST))
+    except (files.FileRefused, ValueError, RecursionError):
         return None
 
 

@@ -26,7 +26,7 @@ import os
 import platform
 import sys
 
-from . import __version__
+from . import __version__, files
 
 #: the libraries named in every provenance, in this order
 LIBRARIES = ("numpy", "scipy", "mujoco", "matplotlib")
@@ -50,13 +50,19 @@ def _installed_version(name: str) -> str | None:
         return None
 
 
+#: largest input hashed: the largest input natsynth reads (an MJCF, validate's cap)
+MAX_HASHED_BYTES = 64 * 2**20
+
+
 def file_sha256(path: str | os.PathLike) -> str:
-    """SHA-256 of a file's bytes, as 64 hex digits."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+    """SHA-256 of an input file's bytes, as 64 hex digits, read by the one reader (the input was
+    read before; a file swapped for a FIFO or a device since is refused, exit 2, not hashed forever)."""
+    from natsynth.synth.cli import CLIError
+
+    try:
+        return hashlib.sha256(files.read_regular_file(path, MAX_HASHED_BYTES)).hexdigest()
+    except files.FileRefused as e:
+        raise CLIError(f"{os.fspath(path)}: {e}") from None
 
 
 def provenance(spec: str | os.PathLike | None = None, **extra: str | None) -> dict[str, str | None]:

@@ -22,11 +22,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from natsynth import files
 from natsynth.synth.cli import CLIError
 
 #: Largest result file read: a 5,000-precision-point result is ~2 MB.
@@ -50,32 +50,20 @@ class LoadedResult:
 
 
 def check_regular_file(path: str | os.PathLike, max_bytes: int, what: str) -> None:
-    """CLIError (exit 2) unless ``path`` is an existing regular file of at most ``max_bytes``:
-    a FIFO would block forever and ``/dev/zero`` would be read until memory runs out."""
+    """CLIError (exit 2) unless ``path`` is a readable regular file of at most ``max_bytes``
+    (:mod:`natsynth.files`, the one reader: a FIFO would block forever and ``/dev/zero`` would be
+    read until memory runs out)."""
     try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise CLIError(f"{what}: file not found") from None
-    except OSError as e:
-        raise CLIError(f"{what}: cannot open: {e.strerror or e}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise CLIError(f"{what}: is a directory, not a file")
-    if not stat.S_ISREG(st.st_mode):
-        raise CLIError(f"{what}: not a regular file (a FIFO, device or socket is not read)")
-    if st.st_size > max_bytes:
-        raise CLIError(f"{what}: {st.st_size} bytes, more than the {max_bytes // 2**20} MiB accepted")
+        files.check_regular_file(path, max_bytes)
+    except files.FileRefused as e:
+        raise CLIError(f"{what}: {e}") from None
 
 
 def _read_json(path: str) -> Any:
-    check_regular_file(path, MAX_RESULT_BYTES, path)
     try:
-        raw = Path(path).read_bytes()
-    except OSError as e:
-        raise CLIError(f"{path}: cannot read: {e.strerror or e}") from None
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise CLIError(f"{path}: not UTF-8 text (byte {e.start})") from None
+        text = files.read_text(path, MAX_RESULT_BYTES, bom=True)
+    except files.FileRefused as e:
+        raise CLIError(f"{path}: {e}") from None
     if not text.strip():
         raise CLIError(f"{path}: empty file (not a natsynth result)")
     try:

@@ -21,7 +21,6 @@ not yet the MacPherson, whose strut ``collinear`` has a redundant row). A file
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,6 +30,7 @@ import numpy as np
 from .errors import SpecError
 from .hardpoints import Hardpoints, load_hardpoints
 from .metrics import TravelNotReached, solver_curves
+from .spec_io import read_toml
 
 MM = 1000.0
 
@@ -45,8 +45,7 @@ class HardpointTask:
 
 def load_task(path: str | Path) -> HardpointTask:
     path = Path(path)
-    with open(path, "rb") as f:
-        doc = tomllib.load(f)
+    doc = read_toml(path)
     try:
         if "hardpoints" not in doc:
             raise SpecError("hardpoints", "missing: the hardpoint file to start from")

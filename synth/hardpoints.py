@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +48,7 @@ import numpy as np
 from .errors import SpecError
 from .model import Model
 from .spec import model_from_dict
+from .spec_io import read_toml
 
 ARCHITECTURES = ("double_wishbone", "macpherson", "multilink")
 UNITS = {"mm": 1e-3, "m": 1.0}
@@ -267,13 +267,7 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
 def load_hardpoints(path: str | Path) -> Hardpoints:
     """Read and check a hardpoint TOML file (SpecError names the file and the field)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except OSError as e:
-        raise SpecError("file", f"cannot read: {e.strerror}", str(path)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise SpecError("toml", str(e), str(path)) from None
+    doc = read_toml(path)   # the one reader: regular file, capped, nesting and numbers bounded
     try:
         return hardpoints_from_dict(doc, str(path))
     except SpecError as e:

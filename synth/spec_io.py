@@ -3,23 +3,24 @@
 A spec comes from a user who may point natsynth at anything: ``/dev/zero`` (endless), a FIFO (a
 read that never returns), a directory, a symlink loop, a multi-gigabyte file, 5,000-deep TOML
 arrays or a 400-digit integer. Each of these is one :class:`synth.errors.SpecError` naming the
-file, raised before anything is parsed or built.
+file, raised before anything is parsed or built. The bytes come from natsynth's one reader
+(:mod:`natsynth.files`); this module adds the TOML parsing and the document limits, for specs,
+hardpoint tables and tune tasks alike.
 """
 
 from __future__ import annotations
 
 import math
 import os
-import stat
 import tomllib  # Python >= 3.11, as pyproject requires
 from pathlib import Path
 from typing import Any
 
+from natsynth import files
+from natsynth.files import MAX_FILE_BYTES
+
 from .errors import SpecError
 
-#: Largest spec (or result) file read, bytes. The biggest example is ~20 kB; 4 MiB holds
-#: 100,000 precision points of a small mechanism.
-MAX_FILE_BYTES = 4 * 2**20
 #: Deepest nesting of tables / arrays in a parsed spec (the examples nest 4 deep).
 MAX_DEPTH = 32
 #: Largest magnitude of an integer in a spec; every count and coordinate is far below it, and a
@@ -42,40 +43,13 @@ def safe_resolve(path: str | os.PathLike) -> Path:
 
 def read_regular_file(path: str | os.PathLike, limit: int = MAX_FILE_BYTES,
                       field: str = "file") -> bytes:
-    """The bytes of a regular file of at most ``limit`` bytes; anything else is a SpecError
-    (without a file name: the caller adds it with :meth:`SpecError.in_file`).
-
-    The file is opened non-blocking and checked with ``fstat`` on the open descriptor, so a FIFO
-    (or a file swapped for one after a check) never blocks and a device is never read.
-    """
+    """The bytes of a regular file of at most ``limit`` bytes (:func:`natsynth.files.read_regular_file`,
+    the one reader); anything else is a SpecError on ``field`` (without a file name: the caller adds
+    it with :meth:`SpecError.in_file`)."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
-    except OSError as e:
-        raise SpecError(field, f"cannot read: {e.strerror or e}") from None
-    except (ValueError, TypeError):  # a NUL in the path, or not a path at all
-        raise SpecError(field, f"cannot read: not a usable file path: {str(path)[:200]!r}") from None
-    try:
-        st = os.fstat(fd)
-        if stat.S_ISDIR(st.st_mode):
-            raise SpecError(field, "is a directory, not a file")
-        if not stat.S_ISREG(st.st_mode):
-            raise SpecError(field, "is not a regular file (a device, FIFO or socket); give a file")
-        if st.st_size > limit:
-            raise SpecError(field, f"is {st.st_size} bytes: larger than the limit of {limit} bytes")
-        chunks, total = [], 0
-        while True:  # read to the end, but never more than the limit (the file may grow)
-            b = os.read(fd, min(1 << 20, limit + 1 - total))
-            if not b:
-                break
-            chunks.append(b)
-            total += len(b)
-            if total > limit:
-                raise SpecError(field, f"is larger than the limit of {limit} bytes")
-        return b"".join(chunks)
-    except OSError as e:
-        raise SpecError(field, f"cannot read: {e.strerror or e}") from None
-    finally:
-        os.close(fd)
+        return files.read_regular_file(path, limit)
+    except files.FileRefused as e:
+        raise SpecError(field, str(e)) from None
 
 
 def parse_toml(raw: bytes) -> dict[str, Any]:

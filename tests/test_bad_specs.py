@@ -194,8 +194,8 @@ def test_unreadable_special_file_subprocess(tmp_path, special):
 
 
 @pytest.mark.parametrize("special, problem", [
-    ("symlink_loop", "cannot read"), ("directory", "is a directory"), ("missing", "cannot read"),
-    ("too_big", "larger than the limit"), ("dev_null", "not a regular file")])
+    ("symlink_loop", "cannot open: a symlink loop"), ("directory", "is a directory"), ("missing", "file not found"),
+    ("too_big", "more than the 4 MiB accepted"), ("dev_null", "not a regular file")])
 def test_unreadable_input_in_process(tmp_path, capsys, special, problem):
     spec = tmp_path / "spec.toml"
     if special == "symlink_loop":
@@ -213,7 +213,7 @@ def test_unreadable_input_in_process(tmp_path, capsys, special, problem):
     _one_line(rc, out, err, str(spec), "file", problem)
 
 
-@pytest.mark.parametrize("target, problem", [("fifo", "not a regular file"), ("loop", "cannot read"),
+@pytest.mark.parametrize("target, problem", [("fifo", "not a regular file"), ("loop", "cannot open"),
                                              ("dir", "directory")])
 def test_from_special_file(tmp_path, capsys, target, problem):
     if target == "fifo":

@@ -543,7 +543,9 @@ def _outside_validate(mod: str) -> bool:
     top = mod.split(".")[0]
     if top in FORBIDDEN:
         return True
-    return top == "natsynth" and not (mod + ".").startswith("natsynth.validate.")
+    # natsynth.files, the one input reader, sits below every library (standard library only:
+    # tests/test_hostile_inputs.py checks it imports nothing of natsynth)
+    return top == "natsynth" and not (mod + ".").startswith(("natsynth.validate.", "natsynth.files."))
 
 
 def test_validate_never_imports_synth_the_exporter_or_the_cli():
@@ -564,7 +566,9 @@ def test_the_import_scan_catches_every_form(tmp_path):
              "def f():\n    import synth": True, "import importlib\nimportlib.import_module('synth.io')": True,
              "__import__('mjcf_export')": True, "from . import curves\nimport numpy": False,
              "from .synthesis_notes import x": False, "from natsynth.synth import model": True,
-             "import natsynth.mjcf_export": True, "from natsynth.validate import curves": False}
+             "import natsynth.mjcf_export": True, "from natsynth.validate import curves": False,
+             "import natsynth.files": False, "from natsynth.files import read_text": False,
+             "from natsynth import cli": True, "import natsynth.filesystem": True}
     for i, (src, bad) in enumerate(cases.items()):
         f = tmp_path / f"m{i}.py"
         f.write_text(src + "\n")

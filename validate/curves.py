@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .files import check_regular_file
+from .files import read_text
 from .tables import atomic_write_text, table_text, write_table_text
 
 __all__ = ["CurveFileError", "Curves", "atomic_write_text", "curves_text", "read_curves", "write_curves"]
@@ -103,17 +103,7 @@ def write_curves(path: str | os.PathLike, curves: dict[str, np.ndarray] | Curves
 
 def _read_text(path: str | os.PathLike) -> str:
     where = os.fspath(path)
-    check_regular_file(where, MAX_CURVE_BYTES, where, CurveFileError, accepted_for="a curve file")
-    try:
-        with open(where, "rb") as f:
-            raw = f.read(MAX_CURVE_BYTES + 1)
-    except OSError as e:
-        raise CurveFileError(f"{where}: cannot read: {e.strerror or e}") from None
-    try:
-        # utf-8-sig: a spreadsheet's byte-order mark is stripped rather than glued to the first name
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        raise CurveFileError(f"{where}: not UTF-8 text (byte {e.start})") from None
+    return read_text(where, MAX_CURVE_BYTES, where, CurveFileError, accepted_for="a curve file")
 
 
 def _column_problem(name: str, units: frozenset[str]) -> str:

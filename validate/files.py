@@ -1,28 +1,36 @@
-"""Input files of validate: regular files of a bounded size only, checked before any byte is read
-(a FIFO would block the reader forever, ``/dev/zero`` would be read until memory runs out)."""
+"""Input files of validate, through natsynth's one reader (:mod:`natsynth.files`, standard library
+only, so validate still imports nothing of synth, mjcf_export or the app): regular files of a bounded
+size, checked on the open descriptor before any byte is read (a FIFO would block the reader
+forever, ``/dev/zero`` would be read until memory runs out)."""
 
 from __future__ import annotations
 
 import os
-import stat
+
+import natsynth.files as files
+
+
+def _refuse(e: files.FileRefused, what: str, error: type[Exception], accepted_for: str) -> Exception:
+    text = str(e) + (f" for {accepted_for}" if accepted_for and "accepted" in str(e) else "")
+    return error(f"{what}: {text}" if what else text)
 
 
 def check_regular_file(path: str | os.PathLike, max_bytes: int, what: str, error: type[Exception],
                        accepted_for: str = "") -> None:
-    """Raise ``error`` (one line, prefixed ``what: `` when given) unless ``path`` is an existing
+    """Raise ``error`` (one line, prefixed ``what: `` when given) unless ``path`` is a readable
     regular file of at most ``max_bytes``; ``accepted_for`` names the kind of file in the size
-    message."""
-    pre = f"{what}: " if what else ""
+    message. For MuJoCo, which opens the model itself; text is read with :func:`read_text`."""
     try:
-        st = os.stat(path)
-    except FileNotFoundError:
-        raise error(f"{pre}file not found") from None
-    except OSError as e:
-        raise error(f"{pre}cannot open: {e.strerror or e}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise error(f"{pre}is a directory, not a file")
-    if not stat.S_ISREG(st.st_mode):
-        raise error(f"{pre}not a regular file (a FIFO, device or socket is not read)")
-    if st.st_size > max_bytes:
-        raise error(f"{pre}{st.st_size} bytes, more than the {max_bytes // 2**20} MiB accepted"
-                    + (f" for {accepted_for}" if accepted_for else ""))
+        files.check_regular_file(path, max_bytes)
+    except files.FileRefused as e:
+        raise _refuse(e, what, error, accepted_for) from None
+
+
+def read_text(path: str | os.PathLike, max_bytes: int, what: str, error: type[Exception],
+              accepted_for: str = "") -> str:
+    """The UTF-8 text of a regular file of at most ``max_bytes`` (a byte-order mark dropped), or
+    ``error`` as in :func:`check_regular_file`."""
+    try:
+        return files.read_text(path, max_bytes, bom=True)
+    except files.FileRefused as e:
+        raise _refuse(e, what, error, accepted_for) from None

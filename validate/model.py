@@ -39,12 +39,10 @@ def check_input_file(path: str | os.PathLike, max_bytes: int, what: str = "") ->
     """Refuse anything but an existing regular file of at most ``max_bytes``.
 
     A FIFO would block the reader forever and ``/dev/zero`` would be read until memory runs out,
-    so the file type and size are checked before any byte is read. Raises ``ModelError``.
+    so the file type and size are checked on an open descriptor (which also proves it readable)
+    before MuJoCo reads a byte. Raises ``ModelError``.
     """
     check_regular_file(path, max_bytes, what, ModelError)
-    pre = f"{what}: " if what else ""
-    if not os.access(path, os.R_OK):
-        raise ModelError(f"{pre}not readable (permission denied)")
 
 
 @contextlib.contextmanager

@@ -17,7 +17,7 @@ the app, ``natsynth.provenance``, and passed in: validate never imports the app)
 
 The module sits in ``validate`` because that is the lowest layer that writes CSV (golden files)
 and every caller can import it downward: the app does, and validate must import nothing of synth
-or the app. It imports only the standard library and numpy.
+or the app. It imports only the standard library, numpy and natsynth's one reader (natsynth.files).
 """
 
 from __future__ import annotations
@@ -35,8 +35,12 @@ from typing import Any
 
 import numpy as np
 
+import natsynth.files as files
+
 #: the version of the sidecar's layout
 SIDECAR_FORMAT = 1
+#: largest sidecar read: provenance and a few comments, a few kB
+MAX_SIDECAR_BYTES = 2**20
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
@@ -151,8 +155,7 @@ def write_table_text(path: str | os.PathLike, text: str, *, provenance: Mapping[
 def read_sidecar(path: str | os.PathLike) -> dict[str, Any] | None:
     """The sidecar of the CSV ``path`` (None when it has none or it is not JSON)."""
     try:
-        with open(sidecar_path(path), encoding="utf-8") as f:
-            d = json.load(f)
-    except (OSError, ValueError):
+        d = json.loads(files.read_text(sidecar_path(path), MAX_SIDECAR_BYTES))
+    except (files.FileRefused, ValueError, RecursionError):
         return None
     return d if isinstance(d, dict) else None

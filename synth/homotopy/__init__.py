@@ -164,6 +164,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
                                             checkpoint=checkpoint)
         else:
             start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
+            start_set.check_fits(ps.nx, len(ps.params))
         end = parameter.track_to(ps, start_set, workers=workers)
         n_paths = end.n_paths + (start_set.n_paths if start is None else 0)
         if certify:  # the same fibre by another route (the parameter-homotopy analogue of a new γ)

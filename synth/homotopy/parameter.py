@@ -12,11 +12,16 @@ count is checked by a second, independent run (another seed) reaching the same s
 
 from __future__ import annotations
 
+import io
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from natsynth.files import FileRefused, read_regular_file
+
+from ..errors import one_line
 from ..polynomial import Poly, PolySystem, export, square_down
 from .engine import track
 
@@ -39,6 +44,10 @@ def parametric_system(problem, x_ref: np.ndarray | None = None, seed: int = 0,
     used = {v for p in ps.rows for v in p.variables()}
     ps.params = [s for s in ps.params if s in used]
     return square_down(ps, x_ref, seed)
+
+
+#: Largest start set read: a monodromy set of thousands of solutions is a few MB.
+MAX_START_BYTES = 256 * 2**20
 
 
 def param_values(ps: PolySystem) -> np.ndarray:
@@ -67,9 +76,32 @@ class StartSet:
 
     @classmethod
     def load(cls, path: str | Path) -> StartSet:
-        d = np.load(path, allow_pickle=False)
-        return cls(d["p"], d["x"], [int(v) for v in d["params"]], d["R"], [str(n) for n in d["names"]],
-                   int(d["loops"]), [int(v) for v in d["history"]], int(d["n_paths"]) if "n_paths" in d else 0)
+        """A saved start set, read by the one reader (regular file, capped); a file that is not
+        one (not an .npz, a key missing, an array of the wrong kind) is a one-line ValueError."""
+        try:
+            raw = read_regular_file(path, MAX_START_BYTES)
+        except FileRefused as e:
+            raise ValueError(f"--start {path}: {e}") from None
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as d:
+                out = cls(np.asarray(d["p"], complex), np.asarray(d["x"], complex),
+                          [int(v) for v in d["params"]], np.asarray(d["R"]), [str(n) for n in d["names"]],
+                          int(d["loops"]), [int(v) for v in d["history"]],
+                          int(d["n_paths"]) if "n_paths" in d else 0)
+        except KeyError as e:
+            raise ValueError(f"--start {path}: not a natsynth start set (no array {e})") from None
+        except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f"--start {path}: not a natsynth start set ({one_line(str(e), 200)})") from None
+        if out.x.ndim != 2 or out.p.ndim != 1 or not (np.all(np.isfinite(out.x)) and np.all(np.isfinite(out.p))):
+            raise ValueError(f"--start {path}: not a natsynth start set (x must be finite solutions x unknowns, "
+                             "p a finite parameter vector)")
+        return out
+
+    def check_fits(self, nx: int, n_params: int) -> None:
+        """ValueError unless the set was made for a system of ``nx`` unknowns and ``n_params`` parameters."""
+        if self.x.shape[1:] != (nx,) or self.p.shape != (n_params,):
+            raise ValueError(f"--start: the start set is of another system ({self.x.shape[1]} unknowns, "
+                             f"{self.p.size} parameters; this spec has {nx} and {n_params})")
 
 
 class _Jac:
