@@ -17,6 +17,33 @@ from pathlib import Path
 from natsynth.synth.cli import CLIError
 
 MAX_STEPS = 10_001
+#: the sweep ranges a command line may ask for: far beyond any road vehicle's corner (wheel travel
+#: of a few hundred mm, rack travel of ~100 mm, body roll of a few degrees), far below what turns
+#: the stations into overflow
+MAX_TRAVEL_MM = 1000.0
+MAX_RACK_MM = 500.0
+MAX_ROLL_DEG = 45.0
+
+
+def check_ranges(travel_mm: tuple[float, float], steps: int, tol: float,
+                 rack_mm: tuple[float, float] | None, roll_deg: tuple[float, float] | None) -> None:
+    """One line (CLIError, exit 2) for a sweep range or tolerance no sweep can use: NaN, infinite,
+    reversed, empty, or beyond the MAX_* limits above."""
+    import math
+
+    lo, hi = travel_mm
+    if not (math.isfinite(lo) and math.isfinite(hi) and -MAX_TRAVEL_MM <= lo < 0 < hi <= MAX_TRAVEL_MM):
+        raise CLIError(f"--travel: expected -{MAX_TRAVEL_MM:g} <= LO < 0 < HI <= {MAX_TRAVEL_MM:g} "
+                       f"(mm from design), got {lo} {hi}")
+    if not (2 <= steps <= MAX_STEPS):
+        raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {steps}")
+    if not (math.isfinite(tol) and tol > 0):
+        raise CLIError(f"--tol: expected a finite tolerance > 0 (deg and mm), got {tol}")
+    for option, rng, cap, unit in (("--rack", rack_mm, MAX_RACK_MM, "mm along y"),
+                                   ("--roll", roll_deg, MAX_ROLL_DEG, "deg")):
+        if rng is not None and not (all(math.isfinite(v) for v in rng)
+                                    and -cap <= rng[0] < rng[1] <= cap):
+            raise CLIError(f"{option}: expected -{cap:g} <= LO < HI <= {cap:g} ({unit}), got {rng[0]} {rng[1]}")
 
 
 def _write_csv(path: Path, cols: dict, prov: dict, about: str) -> None:
@@ -104,11 +131,8 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
 
     from .outputset import OutputSet
 
+    check_ranges(travel_mm, steps, tol, rack_mm, roll_deg)
     lo, hi = travel_mm
-    if not (np.isfinite(lo) and np.isfinite(hi) and lo < 0 < hi):
-        raise CLIError(f"--travel: expected LO < 0 < HI (mm from design), got {lo} {hi}")
-    if not (2 <= steps <= MAX_STEPS):
-        raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {steps}")
     check_output_path(out, kind="dir", inputs=[path], option="--out")
     OutputSet(out).check()
     try:
@@ -249,6 +273,8 @@ def cmd_tune(args) -> int:
 
     from .provenance import provenance
 
+    if not (2 <= args.steps <= MAX_STEPS):  # before the synthesis, not after it
+        raise CLIError(f"--steps: expected 2 .. {MAX_STEPS}, got {args.steps}")
     out = check_output_path(args.out, kind="dir", inputs=[args.task], option="--out")
     from .jitter import jitter_hardpoints, parse
 
