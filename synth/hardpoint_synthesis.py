@@ -28,7 +28,14 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError
-from .hardpoints import Hardpoints, load_hardpoints
+from .hardpoint_schema import (
+    DEFAULT_BOUND_MM,
+    DEFAULT_TARGET_STEPS,
+    DEFAULT_TRAVEL_MM,
+    available_metrics,
+    check_task,
+)
+from .hardpoints import CENTRE, Hardpoints, load_hardpoints
 from .metrics import TravelNotReached, solver_curves
 from .spec_io import read_toml
 
@@ -44,36 +51,51 @@ class HardpointTask:
 
 
 def load_task(path: str | Path) -> HardpointTask:
+    """Read and check a tune task (:func:`synth.hardpoint_schema.check_task`, then its points and
+    metrics against the hardpoint file it names); SpecError names the file and the field."""
     path = Path(path)
     doc = read_toml(path)
     try:
-        if "hardpoints" not in doc:
-            raise SpecError("hardpoints", "missing: the hardpoint file to start from")
-        base = load_hardpoints(path.parent / str(doc["hardpoints"]))
-        var = []
-        for i, v in enumerate(doc.get("variable", [])):
-            if v.get("point") not in base.points:
-                raise SpecError(f"variable[{i}].point", f"unknown hardpoint {v.get('point')!r}")
-            for ax in str(v.get("axes", "xyz")):
-                if ax not in "xyz":
-                    raise SpecError(f"variable[{i}].axes", f"expected letters of xyz, got {v.get('axes')!r}")
-                var.append((v["point"], "xyz".index(ax), float(v.get("bound_mm", 20.0)) / MM))
-        if not var:
-            raise SpecError("variable", "no design variables")
-        tg = []
-        for t in doc.get("target", []):
-            lo, hi = t.get("travel_mm", [-80, 80])
-            tg.append({"metric": str(t["metric"]), "travel": np.linspace(lo, hi, int(t.get("steps", 17))) / MM,
-                       "value": float(t.get("value", 0.0)), "tolerance": float(t.get("tolerance", 0.0)),
-                       "weight": float(t.get("weight", 1.0))})
-        if not tg:
-            raise SpecError("target", "no targets")
-        cw = float(doc.get("minimum_change", {}).get("weight", 0.0))
+        t = check_task(doc)
     except SpecError as e:
         raise e.in_file(str(path)) from None
-    except (KeyError, TypeError, ValueError) as e:
-        raise SpecError("file", f"malformed task: {e}", str(path)) from None
-    return HardpointTask(base, var, tg, cw)
+    base = load_hardpoints(path.parent / t["hardpoints"])   # its own errors name the hardpoint file
+    try:
+        return HardpointTask(base, _variables(t["variable"], base), _targets(t["target"], base),
+                             t["change_weight"])
+    except SpecError as e:
+        raise e.in_file(str(path)) from None
+
+
+def _variables(entries: list[dict[str, Any]], base: Hardpoints) -> list[tuple[str, int, float]]:
+    movable = base.chassis_points + [p for p in base.upright_points if p != CENTRE]
+    out, seen = [], {}
+    for i, v in enumerate(entries):
+        if v["point"] not in movable:
+            raise SpecError(f"variable[{i}].point", f"not a movable point of this {base.architecture}: "
+                            f"{v['point']!r} (one of {', '.join(movable)})")
+        for ax in v.get("axes", "xyz"):
+            key = (v["point"], ax)
+            if key in seen:
+                raise SpecError(f"variable[{i}].axes", f"{v['point']}.{ax} is already a variable "
+                                f"(variable[{seen[key]}])")
+            seen[key] = i
+            out.append((v["point"], "xyz".index(ax), v.get("bound_mm", DEFAULT_BOUND_MM) / MM))
+    return out
+
+
+def _targets(entries: list[dict[str, Any]], base: Hardpoints) -> list[dict[str, Any]]:
+    known = available_metrics(base)
+    out = []
+    for i, t in enumerate(entries):
+        if t["metric"] not in known:
+            raise SpecError(f"target[{i}].metric", f"unknown metric {t['metric']!r} for this corner; "
+                            f"one of {', '.join(known)}")
+        lo, hi = t.get("travel_mm", DEFAULT_TRAVEL_MM)
+        out.append({"metric": t["metric"], "travel": np.linspace(lo, hi, t.get("steps", DEFAULT_TARGET_STEPS)) / MM,
+                    "value": t.get("value", 0.0), "tolerance": t.get("tolerance", 0.0),
+                    "weight": t.get("weight", 1.0)})
+    return out
 
 
 def moved(task: HardpointTask, x: np.ndarray) -> Hardpoints:

@@ -37,7 +37,6 @@ File layout (see examples/suspensions/*.toml)::
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,15 +44,12 @@ from typing import Any
 
 import numpy as np
 
-from .errors import SpecError
-from .model import Model
+from .errors import SpecError, one_line
+from .hardpoint_schema import ARCHITECTURES, MAX_RADIUS_M, MAX_VEHICLE_M, UNITS, check_sections, vec3
+from .model import Model, check_name
 from .spec import model_from_dict
+from .spec_checks import as_table
 from .spec_io import read_toml
-
-ARCHITECTURES = ("double_wishbone", "macpherson", "multilink")
-UNITS = {"mm": 1e-3, "m": 1.0}
-TOP_KEYS = {"architecture", "units", "side", "mirror", "name", "description", "source", "hardpoints",
-            "spin_axis", "tyre", "steering", "damper", "vehicle"}
 
 #: rods per architecture: (rod name, chassis point, upright point)
 RODS: dict[str, list[tuple[str, str, str]]] = {
@@ -156,59 +152,38 @@ class Hardpoints:
                           dict(self.vehicle), self.file)
 
 
-def _vec3(v: Any, where: str, scale: float) -> np.ndarray:
-    if (not isinstance(v, list) or len(v) != 3
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-        raise SpecError(where, f"expected [x, y, z] numbers, got {v!r}")
-    a = np.array(v, float) * scale
-    if not np.all(np.isfinite(a)):
-        raise SpecError(where, f"not finite: {v!r}")
-    return a
-
-
-def _number(v: Any, where: str, positive: bool = True) -> float:
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
-        raise SpecError(where, f"expected a number, got {v!r}")
-    if positive and v <= 0:
-        raise SpecError(where, f"must be positive, got {v!r}")
-    return float(v)
-
-
-def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
-    """Check a parsed hardpoint document and convert it to metres (raises SpecError)."""
-    for k in doc:
-        if k not in TOP_KEYS:
-            raise SpecError(k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
-    arch = doc.get("architecture")
-    if arch is None:
-        raise SpecError("architecture", f"missing; one of {', '.join(ARCHITECTURES)}")
-    if arch not in ARCHITECTURES:
-        raise SpecError("architecture", f"unknown architecture {arch!r}; known: {', '.join(ARCHITECTURES)}")
-    units = doc.get("units", "mm")
-    if units not in UNITS:
-        raise SpecError("units", f"expected 'mm' or 'm', got {units!r}")
-    s = UNITS[units]
-    side = doc.get("side", "left")
-    if side not in ("left", "right"):
-        raise SpecError("side", f"expected 'left' or 'right', got {side!r}")
-    hp = doc.get("hardpoints")
-    if not isinstance(hp, dict):
-        raise SpecError("hardpoints", "missing table of named points")
-    pts = {str(k): _vec3(v, f"hardpoints.{k}", s) for k, v in hp.items()}
-    for n in required_points(arch):
+def _points(hp: Any, arch: str, damper: dict[str, str], scale: float) -> dict[str, np.ndarray]:
+    """The [hardpoints] table in metres: every required name of the architecture, plus the damper
+    ends; any other name is refused (a misspelt point would otherwise be ignored)."""
+    need = required_points(arch)
+    pts = {}
+    for k, v in as_table(hp, "hardpoints").items():
+        check_name(k, f"hardpoints.{k}", "hardpoint name")
+        if k in (CENTRE, AXIS_POINT):
+            raise SpecError(f"hardpoints.{k}", "is given by [spin_axis] (outboard / centre, inboard)")
+        pts[k] = np.array(vec3(v, f"hardpoints.{k}")) * scale
+    for n in need:
         if n not in pts:
-            raise SpecError(f"hardpoints.{n}", f"missing (a {arch} needs {', '.join(required_points(arch))})")
-    ax = doc.get("spin_axis")
-    if not isinstance(ax, dict):
-        raise SpecError("spin_axis", "missing: inboard = [..], outboard = [..] (or centre, direction)")
+            raise SpecError(f"hardpoints.{n}", f"missing (a {arch} needs {', '.join(need)})")
+    for k in pts:
+        if k not in need and k not in damper.values():
+            raise SpecError(f"hardpoints.{k}", f"not a point of a {arch} (it needs {', '.join(need)}) nor a "
+                            "[damper] end")
+    for k, n in damper.items():
+        if n not in pts:
+            raise SpecError(f"damper.{k}", f"unknown hardpoint {n!r}")
+    return pts
+
+
+def _spin_axis(ax: dict[str, list[float]], side: str, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """(inboard, outboard = wheel centre), metres."""
     if "outboard" in ax or "inboard" in ax:
         for k in ("inboard", "outboard"):
             if k not in ax:
                 raise SpecError(f"spin_axis.{k}", "missing")
-        inb, outb = _vec3(ax["inboard"], "spin_axis.inboard", s), _vec3(ax["outboard"], "spin_axis.outboard", s)
+        inb, outb = np.array(ax["inboard"]) * scale, np.array(ax["outboard"]) * scale
     elif "centre" in ax and "direction" in ax:
-        outb = _vec3(ax["centre"], "spin_axis.centre", s)
-        d = _vec3(ax["direction"], "spin_axis.direction", 1.0)
+        outb, d = np.array(ax["centre"]) * scale, np.array(ax["direction"])
         if np.linalg.norm(d) == 0:
             raise SpecError("spin_axis.direction", "zero vector")
         inb = outb - 0.15 * d / np.linalg.norm(d)   # an inboard point 150 mm in, rigid on the upright
@@ -218,50 +193,54 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
         raise SpecError("spin_axis", "inboard and outboard points coincide")
     if (outb[1] - inb[1]) * (1 if side == "left" else -1) <= 0:
         raise SpecError("spin_axis.outboard", f"must lie outboard of the inboard point on a {side} corner")
-    pts[CENTRE], pts[AXIS_POINT] = outb, inb
-    tyre = doc.get("tyre")
-    if not isinstance(tyre, dict) or not ({"radius", "size"} & set(tyre)):
-        raise SpecError("tyre", "missing: radius = <unloaded radius> or size = '270/55 R13'")
+    return inb, outb
+
+
+def _tyre_radius(tyre: dict[str, Any], scale: float) -> float:
     if "radius" in tyre:
-        radius = _number(tyre["radius"], "tyre.radius") * s
-    else:
+        r = tyre["radius"] * scale
+        if r > MAX_RADIUS_M:
+            raise SpecError("tyre.radius", f"{tyre['radius']:g} is {r:g} m: more than {MAX_RADIUS_M:g} m")
+        return r
+    if "size" in tyre:
         try:
-            radius = tyre_radius_from_size(str(tyre["size"])) * 1e-3
+            return tyre_radius_from_size(tyre["size"]) * 1e-3
         except ValueError as e:
             raise SpecError("tyre.size", str(e)) from None
-    steer = doc.get("steering", {"rack": "held"})
-    if not isinstance(steer, dict) or steer.get("rack", "held") not in ("held", "swept"):
-        raise SpecError("steering.rack", "expected 'held' or 'swept'")
-    damper = None
-    if "damper" in doc:
-        dm = doc["damper"]
-        if not isinstance(dm, dict) or set(dm) - {"top", "bottom"} or len(dm) != 2:
-            raise SpecError("damper", "expected top = NAME, bottom = NAME (hardpoint names)")
-        for k in ("top", "bottom"):
-            if dm[k] not in pts:
-                raise SpecError(f"damper.{k}", f"unknown hardpoint {dm[k]!r}")
-        damper = (dm["top"], dm["bottom"])
-    vehicle = {}
-    for k, v in (doc.get("vehicle") or {}).items():
-        if k == "axle":
-            if v not in ("front", "rear"):
-                raise SpecError("vehicle.axle", f"expected 'front' or 'rear', got {v!r}")
-            vehicle[k] = v
-        elif k in ("wheelbase", "cg_height"):
-            vehicle[k] = _number(v, f"vehicle.{k}") * s
-        elif k in ("brake_front_fraction", "drive_rear_fraction"):
-            vehicle[k] = _number(v, f"vehicle.{k}", positive=False)
-        else:
-            raise SpecError(f"vehicle.{k}", "unknown key; allowed: axle, wheelbase, cg_height, "
-                            "brake_front_fraction, drive_rear_fraction")
+    raise SpecError("tyre", "missing: radius = <unloaded radius> or size = '270/55 R13'")
+
+
+def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
+    """Check a parsed hardpoint document (:mod:`synth.hardpoint_schema`) and convert it to metres
+    (raises SpecError)."""
+    sec = check_sections(doc)
+    top = sec[""]
+    if "architecture" not in top:
+        raise SpecError("architecture", f"missing; one of {', '.join(ARCHITECTURES)}")
+    arch, side, s = top["architecture"], top.get("side", "left"), UNITS[top.get("units", "mm")]
+    if "hardpoints" not in top:
+        raise SpecError("hardpoints", "missing table of named points")
+    if "spin_axis" not in top:
+        raise SpecError("spin_axis", "missing: inboard = [..], outboard = [..] (or centre, direction)")
+    if "tyre" not in top:
+        raise SpecError("tyre", "missing: radius = <unloaded radius> or size = '270/55 R13'")
+    pts = _points(top["hardpoints"], arch, sec["damper"], s)
+    pts[AXIS_POINT], pts[CENTRE] = _spin_axis(sec["spin_axis"], side, s)
+    radius = _tyre_radius(sec["tyre"], s)
+    damper = (sec["damper"]["top"], sec["damper"]["bottom"]) if sec["damper"] else None
+    vehicle: dict[str, Any] = {}
+    for k, v in sec["vehicle"].items():
+        vehicle[k] = v * s if k in ("wheelbase", "cg_height") else v
+        if k in ("wheelbase", "cg_height") and vehicle[k] > MAX_VEHICLE_M:
+            raise SpecError(f"vehicle.{k}", f"{v:g} is {vehicle[k]:g} m: more than {MAX_VEHICLE_M:g} m")
     if arch == "macpherson":
         a, t, b = pts["lower_wishbone_outboard"], pts["strut_top"], pts["strut_bottom"]
-        off = np.linalg.norm(np.cross(b - a, t - a)) / np.linalg.norm(t - a)
+        off = np.linalg.norm(np.cross(b - a, t - a)) / max(float(np.linalg.norm(t - a)), 1e-300)
         if off > 1e-4:
             raise SpecError("hardpoints.strut_top", f"the points do not assemble as a macpherson: strut_bottom is "
                             f"{off * 1000:.3g} mm off the strut axis lower_wishbone_outboard -> strut_top")
-    h = Hardpoints(arch, side, pts, radius, str(doc.get("name", arch)), damper, vehicle, file)
-    return h.mirrored() if doc.get("mirror", False) is True else h
+    h = Hardpoints(arch, side, pts, radius, top.get("name", arch), damper, vehicle, file)
+    return h.mirrored() if top.get("mirror", False) else h
 
 
 def load_hardpoints(path: str | Path) -> Hardpoints:
@@ -342,21 +321,25 @@ def design_pose(model: Model) -> dict[str, list[float]]:
 
 
 def to_toml(h: Hardpoints, header: str = "") -> str:
-    """A hardpoint file (mm) of ``h``: the inverse of :func:`load_hardpoints` for the kinematic data."""
-    def v(p: np.ndarray) -> str:
-        return "[" + ", ".join(repr(round(float(x) * 1000, 9)) for x in p) + "]"
+    """A hardpoint file (mm) of ``h``: the inverse of :func:`load_hardpoints` for the kinematic data.
 
-    lines = [f"# {ln}" for ln in header.splitlines()] + [
-        f'architecture = "{h.architecture}"', 'units = "mm"', f'side = "{h.side}"', f'name = "{h.name}"', "",
-        "[hardpoints]"]
-    for n, p in h.points.items():
-        if n not in (CENTRE, AXIS_POINT):
-            lines.append(f"{n} = {v(p)}")
-    lines += ["", "[spin_axis]", f"inboard = {v(h.points[AXIS_POINT])}", f"outboard = {v(h.points[CENTRE])}", "",
-              "[tyre]", f"radius = {h.tyre_radius * 1000!r}", "", "[steering]", 'rack = "held"']
+    Written by tomli_w, which quotes and escapes every key and string (a name holding ``"``, a
+    newline and ``mirror = true`` stays one name; tests/test_hostile_inputs.py round-trips a corpus
+    of such names); ``header`` becomes comment lines, each made one line by :func:`one_line`.
+    """
+    import tomli_w  # ~4 ms (python -X importtime), only for the command that writes hardpoints
+
+    def mm(p: np.ndarray) -> list[float]:
+        return [round(float(x) * 1000, 9) for x in p]
+
+    doc: dict[str, Any] = {
+        "architecture": h.architecture, "units": "mm", "side": h.side, "name": h.name,
+        "hardpoints": {n: mm(p) for n, p in h.points.items() if n not in (CENTRE, AXIS_POINT)},
+        "spin_axis": {"inboard": mm(h.points[AXIS_POINT]), "outboard": mm(h.points[CENTRE])},
+        "tyre": {"radius": h.tyre_radius * 1000}, "steering": {"rack": "held"}}
     if h.damper:
-        lines += ["", "[damper]", f'top = "{h.damper[0]}"', f'bottom = "{h.damper[1]}"']
+        doc["damper"] = {"top": h.damper[0], "bottom": h.damper[1]}
     if h.vehicle:
-        lines += ["", "[vehicle]"] + [f"{k} = {(val * 1000 if k in ('wheelbase', 'cg_height') else val)!r}"
-                                      if not isinstance(val, str) else f'{k} = "{val}"' for k, val in h.vehicle.items()]
-    return "\n".join(lines) + "\n"
+        doc["vehicle"] = {k: val * 1000 if k in ("wheelbase", "cg_height") else val for k, val in h.vehicle.items()}
+    comments = "".join(f"# {one_line(ln)}\n" for ln in header.split("\n")) if header else ""
+    return comments + tomli_w.dumps(doc)

@@ -16,6 +16,9 @@ from .model import Model, check_name
 from .spec_checks import as_table, check_keys, model_size, number, pair, point_name, point_names
 from .spec_options import analysis_options, check_solver, solver_continuation, validate_options
 
+#: The name of the drive's curve beside the points' paths in a sweep (natsynth.figures): no point
+#: and no angle output of a spec with a [drive] may take it.
+DRIVE_CURVE = "drive"
 #: Crank drive range ends, degrees (ten turns each way).
 MAX_CRANK_DEG = 3600.0
 #: Coordinate drive range ends: at most this many times the mechanism's size.
@@ -118,6 +121,12 @@ def _check_outputs(model: Model) -> None:
         if not isinstance(o, dict) or "name" not in o or "kind" not in o:
             raise SpecError(where, "needs 'name' and 'kind'")
         check_name(o["name"], f"{where}.name", "output name")
+        if o.get("kind") == "angle" and (o["name"] == DRIVE_CURVE or o["name"] in model.entities):
+            # natsynth run keeps the drive, every point's path and every angle in one table of
+            # curves by name: an angle named like the drive or a point would overwrite it
+            raise SpecError(f"{where}.name", f"{o['name']!r} names "
+                            + ("the drive's curve" if o["name"] == DRIVE_CURVE else "a point")
+                            + "; an angle output needs a name of its own")
         if o["name"] in names:
             raise SpecError(f"{where}.name", f"output {o['name']!r} is declared twice")
         names.add(o["name"])
@@ -209,6 +218,10 @@ def check_sections(model: Model) -> None:
     """Check every non-solving section of ``model.meta``; raises SpecError (no file name)."""
     check_solver(model)
     _check_bodies(model)
+    if "drive" in model.meta and DRIVE_CURVE in model.entities:
+        kind = "vectors" if model.entities[DRIVE_CURVE].vector else "points"
+        raise SpecError(f"{kind}.{DRIVE_CURVE}", f"{DRIVE_CURVE!r} names the drive's curve of the sweep (its "
+                        f"{DRIVE_CURVE}_deg / {DRIVE_CURVE}_mm column); pick another point name")
     _check_drive(model)
     _check_outputs(model)
     _check_wheel(model)

@@ -16,6 +16,7 @@ import numpy as np
 from .curves import CurveFileError, Curves, read_curves
 from .model import output_lengths
 from .sweep import Sweeper
+from .tables import column_name
 
 
 class ToleranceError(ValueError):
@@ -161,7 +162,8 @@ def _measured_columns(measurement, length_scale: float, length_unit: str) -> tup
     if isinstance(measurement, (str, os.PathLike)):
         return read_curves(measurement).columns, problems
     # a SweepMeasurement (duck-typed: curves() and messages)
-    cols = measurement.curves(length_scale, length_unit)
+    # named as a golden written by the one CSV writer names them (a site "a,b" is column "a%2Cb_x_mm")
+    cols = {column_name(k): v for k, v in measurement.curves(length_scale, length_unit).items()}
     problems += [f"sweep: {m}" for m in getattr(measurement, "messages", [])]
     if not problems and not getattr(measurement, "ok", True):
         problems.append("sweep: not ok")

@@ -29,6 +29,7 @@ import io
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -86,10 +87,28 @@ def _cell(v: Any) -> str:
     return " ".join(str(v).split())  # a newline inside a cell would split the record for a naive reader
 
 
-def _check_name(k: str) -> None:
-    if not isinstance(k, str) or not k or k != k.strip() or any(ch in k for ch in ',;"\r\n') \
-            or k.startswith("#") or not k.isprintable():
-        raise ValueError(f"bad column name {k!r}")
+#: characters a column name cannot carry as they are: the CSV's own delimiters and quote, a
+#: separator some readers sniff (``;``), blanks (curve readers split on them) and, through
+#: :func:`column_name`, every character that is not printable (controls, U+202E, U+200B, ...)
+_UNSAFE = re.compile(r'[,;"\s]')
+
+
+def _percent(ch: str) -> str:
+    return "".join(f"%{b:02X}" for b in ch.encode("utf-8", "surrogatepass"))
+
+
+def column_name(name: str) -> str:
+    """``name`` as a CSV column name any reader takes as it is: the characters above, a leading
+    ``#`` (a comment to numpy and others) and non-printable characters percent-encoded per UTF-8
+    byte, everything else verbatim (an ordinary name is unchanged); the empty name is ``%00``.
+
+    A literal ``%`` is kept, so that names already percent-encoded (MJCF site names,
+    :func:`natsynth.mjcf_export.site_name`, which encodes ``%`` itself) are not encoded twice; two
+    names that meet here are refused by :func:`table_text` as a duplicate column."""
+    if not isinstance(name, str):
+        raise TypeError(f"a column name is text, got {type(name).__name__}")
+    out = "".join(_percent(c) if _UNSAFE.match(c) or not c.isprintable() else c for c in name)
+    return ("%23" + out[1:] if out.startswith("#") else out) or "%00"
 
 
 def table_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
@@ -103,8 +122,9 @@ def table_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
     n = {len(v) for v in cols.values()}
     if len(n) != 1:
         raise ValueError(f"columns of different lengths: { {k: len(v) for k, v in cols.items()} }")
-    for k in cols:
-        _check_name(k)
+    cols = {column_name(k): v for k, v in cols.items()}
+    if len(cols) != len(columns):
+        raise ValueError(f"two column names are one after encoding: {list(columns)}")
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(list(cols))
