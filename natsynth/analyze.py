@@ -17,10 +17,9 @@ from pathlib import Path
 from natsynth.synth.cli import CLIError
 
 MAX_STEPS = 10_001
-#: the sweep ranges a command line may ask for: far beyond any road vehicle's corner (wheel travel
-#: of a few hundred mm, rack travel of ~100 mm, body roll of a few degrees), far below what turns
-#: the stations into overflow
-MAX_TRAVEL_MM = 1000.0
+#: the sweep ranges a command line may ask for: far beyond any road vehicle's corner (rack travel
+#: of ~100 mm, body roll of a few degrees), far below what turns the stations into overflow; wheel
+#: travel as a tune target's (synth.hardpoint_schema.MAX_TRAVEL_MM, 1000 mm)
 MAX_RACK_MM = 500.0
 MAX_ROLL_DEG = 45.0
 
@@ -30,6 +29,8 @@ def check_ranges(travel_mm: tuple[float, float], steps: int, tol: float,
     """One line (CLIError, exit 2) for a sweep range or tolerance no sweep can use: NaN, infinite,
     reversed, empty, or beyond the MAX_* limits above."""
     import math
+
+    from natsynth.synth.hardpoint_schema import MAX_TRAVEL_MM
 
     lo, hi = travel_mm
     if not (math.isfinite(lo) and math.isfinite(hi) and -MAX_TRAVEL_MM <= lo < 0 < hi <= MAX_TRAVEL_MM):

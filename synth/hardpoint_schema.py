@@ -19,7 +19,7 @@ from typing import Any
 
 from .errors import SpecError
 from .model import MAX_NAME, check_name
-from .spec_checks import as_table, boolean, check_keys, choice, number
+from .spec_checks import as_table, boolean, choice, number
 
 Checker = Callable[[Any, str], Any]
 
@@ -48,8 +48,10 @@ DEFAULT_TARGET_STEPS = 17
 def check_table(d: Any, schema: Mapping[str, Checker], where: str) -> dict[str, Any]:
     """The checked values of table ``d`` (only the keys present): unknown keys refused, each
     value through its checker."""
-    d = as_table(d, where)
-    check_keys(d, set(schema), where or "toml")
+    d = as_table(d, where or "toml")
+    for k in d:
+        if k not in schema:
+            raise SpecError(f"{where}.{k}" if where else k, f"unknown field; allowed: {', '.join(sorted(schema))}")
     return {k: schema[k](v, f"{where}.{k}" if where else k) for k, v in d.items()}
 
 

@@ -48,6 +48,8 @@ def parametric_system(problem, x_ref: np.ndarray | None = None, seed: int = 0,
 
 #: Largest start set read: a monodromy set of thousands of solutions is a few MB.
 MAX_START_BYTES = 256 * 2**20
+#: the arrays StartSet.save writes (n_paths is newer and optional)
+START_ARRAYS = ("p", "x", "params", "R", "names", "loops", "history")
 
 
 def param_values(ps: PolySystem) -> np.ndarray:
@@ -77,24 +79,28 @@ class StartSet:
     @classmethod
     def load(cls, path: str | Path) -> StartSet:
         """A saved start set, read by the one reader (regular file, capped); a file that is not
-        one (not an .npz, a key missing, an array of the wrong kind) is a one-line ValueError."""
+        one (not an .npz, an array missing or of the wrong kind) is a one-line ValueError."""
         try:
             raw = read_regular_file(path, MAX_START_BYTES)
         except FileRefused as e:
             raise ValueError(f"--start {path}: {e}") from None
+        bad = f"--start {path}: not a natsynth start set"
         try:
-            with np.load(io.BytesIO(raw), allow_pickle=False) as d:
-                out = cls(np.asarray(d["p"], complex), np.asarray(d["x"], complex),
-                          [int(v) for v in d["params"]], np.asarray(d["R"]), [str(n) for n in d["names"]],
-                          int(d["loops"]), [int(v) for v in d["history"]],
-                          int(d["n_paths"]) if "n_paths" in d else 0)
-        except KeyError as e:
-            raise ValueError(f"--start {path}: not a natsynth start set (no array {e})") from None
+            with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
+                d = {k: npz[k] for k in npz.files}
         except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as e:
-            raise ValueError(f"--start {path}: not a natsynth start set ({one_line(str(e), 200)})") from None
+            raise ValueError(f"{bad} ({one_line(str(e), 200)})") from None
+        missing = [k for k in START_ARRAYS if k not in d]
+        if missing:
+            raise ValueError(f"{bad} (no array {', '.join(missing)})")
+        try:
+            out = cls(np.asarray(d["p"], complex), np.asarray(d["x"], complex), [int(v) for v in d["params"]],
+                      np.asarray(d["R"]), [str(n) for n in d["names"]], int(d["loops"]),
+                      [int(v) for v in d["history"]], int(d["n_paths"]) if "n_paths" in d else 0)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{bad} ({one_line(str(e), 200)})") from None
         if out.x.ndim != 2 or out.p.ndim != 1 or not (np.all(np.isfinite(out.x)) and np.all(np.isfinite(out.p))):
-            raise ValueError(f"--start {path}: not a natsynth start set (x must be finite solutions x unknowns, "
-                             "p a finite parameter vector)")
+            raise ValueError(f"{bad} (x must be finite solutions x unknowns, p a finite parameter vector)")
         return out
 
     def check_fits(self, nx: int, n_params: int) -> None:
