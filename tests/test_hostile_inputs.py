@@ -527,3 +527,47 @@ def test_analyze_options_are_one_line_exit_2(tmp_path, capsys, args, option):
 def test_tune_steps_are_checked_before_the_synthesis(tmp_path, capsys):
     rc = main(["tune", str(TASK), "--steps", "0", "--out", str(tmp_path / "o")])
     _one_line(rc, capsys.readouterr().err, "--steps: expected 2 ..")
+
+
+# ---- docs/hardpoints.md is the schema's documentation -------------------------------------------
+def _doc_blocks() -> list[str]:
+    import re
+
+    return re.findall(r"```toml\n(.*?)```", (ROOT / "docs" / "hardpoints.md").read_text(encoding="utf-8"), re.S)
+
+
+def test_every_key_of_both_schemas_is_documented_and_every_documented_key_exists():
+    from natsynth.synth import hardpoint_schema as hs
+
+    text = (ROOT / "docs" / "hardpoints.md").read_text(encoding="utf-8")
+    for schema in (hs.TOP, hs.SPIN_AXIS, hs.TYRE, hs.STEERING, hs.DAMPER, hs.VEHICLE, hs.TASK, hs.VARIABLE,
+                   hs.TARGET, hs.MINIMUM_CHANGE):
+        for key in schema:
+            assert any(f in text for f in (f"{key} = ", f"`{key}`", f"[{key}]")), key
+    reference, task = _doc_blocks()[0], _doc_blocks()[1]
+    hs.check_sections(tomllib.loads(reference))  # every key of the reference block is one the schema has
+    hs.check_task(tomllib.loads(task))
+
+
+def test_the_documented_example_loads(tmp_path):
+    for block in _doc_blocks()[2:]:
+        name = block.split("\n", 1)[0].lstrip("# ").strip()
+        (tmp_path / name).write_text(block)
+    h = load_hardpoints(tmp_path / "corner.toml")
+    t = load_task(tmp_path / "toe.toml")
+    assert h.name == "my_front_corner" and len(t.variables) == 4 and t.targets[0]["metric"] == "toe_deg"
+
+
+@pytest.mark.slow
+def test_tune_writes_the_injected_name_back_as_a_name_and_verifies_the_corner_it_read(tmp_path, capsys):
+    """The issue's case end to end (~15 s): tune used to write `mirror = true` as a key of
+    hardpoints.toml and then verify the mirrored corner."""
+    hp = tmp_path / "hp.toml"
+    hp.write_text(DW.read_text().replace('name = "double_wishbone"', 'name = "dw\\"\\nmirror = true\\n#"'))
+    task = tmp_path / "task.toml"
+    task.write_text(TASK.read_text().replace('"double_wishbone.toml"', json.dumps(str(hp))))
+    rc = main(["tune", str(task), "--steps", "9", "--out", str(tmp_path / "o")])
+    out = capsys.readouterr().out
+    assert rc == 0 and "RESULT: PASS" in out, out
+    written = tomllib.loads((tmp_path / "o" / "hardpoints.toml").read_text(encoding="utf-8"))
+    assert written["name"] == 'dw"\nmirror = true\n#' and "mirror" not in written and written["side"] == "left"
