@@ -35,7 +35,9 @@ def plot_curves(solver: dict, mujoco: dict | None, path: str | Path, title: str)
     for ax in list(axs.flat)[len(names):]:
         ax.axis("off")
     axs.flat[0].legend(fontsize=8)
-    fig.suptitle(title)
+    from .plots import title_text  # the hardpoint table's name: "$" is not mathtext, controls escaped
+
+    fig.suptitle(title_text(title, 200))
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

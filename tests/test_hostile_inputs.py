@@ -123,6 +123,21 @@ def test_dev_zero_is_refused_without_reading_it(tmp_path, kind):
     _one_line(p.returncode, p.stderr, "/dev/zero", "not a regular file")
 
 
+BAD_TOML = {"syntax": (b"architecture = \n", "syntax error"), "latin1": (b"name = \"caf\xe9\"\n", "not UTF-8"),
+            "empty": (b"\n\n", "is empty"), "deep": (b"a = " + b"[" * 5000 + b"]" * 5000 + b"\n", "nest"),
+            "bigint": (b"x = " + b"9" * 400 + b"\n", "out of range"), "nan": (b"x = nan\n", "must be finite")}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TOML))
+@pytest.mark.parametrize("kind", ["hardpoints", "task", "task_hardpoints"])
+def test_a_table_or_task_that_is_not_usable_toml_is_one_line(tmp_path, capsys, kind, case):
+    raw, says = BAD_TOML[case]
+    f = tmp_path / "bad.toml"
+    f.write_bytes(raw)
+    rc = main(_argv(kind, str(f), tmp_path))
+    _one_line(rc, capsys.readouterr().err, "bad.toml", says)
+
+
 def test_a_big_hardpoint_table_is_refused_by_its_size_not_read_whole(tmp_path, capsys):
     f = tmp_path / "big.toml"
     f.write_text(DW.read_text() + "# " + "x" * (5 * 2**20) + "\n")
@@ -484,7 +499,7 @@ def _tiny_spec(tmp: Path, point: str) -> Path:
 
 def test_natsynth_run_writes_curves_for_a_point_named_with_a_quote(tmp_path, capsys):
     """The spec accepts the name; the run used to synthesise and then stop with exit 3 in the CSV writer."""
-    rc = main(["run", str(_tiny_spec(tmp_path, 'a"b\u202e')), "--out", str(tmp_path / "o")])
+    rc = main(["run", str(_tiny_spec(tmp_path, 'a"b\u202e')), "--out", str(tmp_path / "o"), "--steps", "37"])
     err = capsys.readouterr().err
     assert rc in (0, 1) and "internal error" not in err, err  # fourbar_path's own verdict is a FAIL (exit 1)
     head = (tmp_path / "o" / "curves_mujoco.csv").read_text(encoding="utf-8").splitlines()[0]
@@ -571,3 +586,76 @@ def test_tune_writes_the_injected_name_back_as_a_name_and_verifies_the_corner_it
     assert rc == 0 and "RESULT: PASS" in out, out
     written = tomllib.loads((tmp_path / "o" / "hardpoints.toml").read_text(encoding="utf-8"))
     assert written["name"] == 'dw"\nmirror = true\n#' and "mirror" not in written and written["side"] == "left"
+
+
+def test_a_hardpoint_name_is_plain_text_in_the_figure_title(tmp_path):
+    """analyze put the table's name in the figure title as mathtext: `a$\\frac{$b` was exit 3 (~3 s:
+    one panel is enough, the title is the figure's)."""
+    from natsynth.plots_suspension import plot_curves
+
+    cols = {"travel_mm": np.array([0.0, 1.0]), "camber_deg": np.array([0.0, 0.1])}
+    plot_curves(cols, None, tmp_path / "c.png", "a$\\frac{$b\n\u202e (double_wishbone, left)")
+    assert (tmp_path / "c.png").stat().st_size > 0
+
+
+# ---- fuzz: any value anywhere in a table or a task is a Hardpoints / task or a SpecError ---------
+def _values():
+    from hypothesis import strategies as st
+
+    scalars = st.one_of(st.none(), st.booleans(), st.integers(-2**60, 2**60), st.floats(allow_nan=True),
+                        st.text(max_size=8), st.sampled_from(["left", "right", "mm", "m", "held", "xyz", "toe_deg"]))
+    return st.recursive(scalars, lambda c: st.lists(c, max_size=4) | st.dictionaries(st.text(max_size=6), c,
+                                                                                       max_size=3), max_leaves=8)
+
+
+def _paths(doc: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k, v in doc.items():
+        out.append(prefix + k)
+        if isinstance(v, dict):
+            out += _paths(v, prefix + k + ".")
+    return out
+
+
+def test_fuzz_hardpoint_tables_give_a_corner_or_a_spec_error():
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    base = tomllib.loads(ML.read_text())
+    paths = _paths(base) + ["mirror", "vehicle.axle", "vehicle.wheelbase", "spin_axis.centre", "tyre.radius"]
+
+    @settings(max_examples=150, deadline=None, derandomize=True)
+    @given(st.sampled_from(paths), _values())
+    def one(path, value):
+        try:
+            hardpoints_from_dict(_with(base, path, value))
+        except SpecError as e:
+            assert "\n" not in str(e)
+    one()
+
+
+def test_fuzz_tune_tasks_give_a_task_or_a_spec_error(tmp_path):
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    base = tomllib.loads(TASK.read_text())
+    base["hardpoints"] = str(DW)
+    fields = ["point", "axes", "bound_mm", "metric", "travel_mm", "steps", "value", "tolerance", "weight", "bound"]
+
+    @settings(max_examples=100, deadline=None, derandomize=True)
+    @given(st.sampled_from(["variable", "target", "minimum_change"]), st.sampled_from(fields), _values())
+    def one(table, key, value):
+        doc = copy.deepcopy(base)
+        entry = doc[table][0] if isinstance(doc[table], list) else doc[table]
+        entry[key] = value
+        try:
+            text = tomli_w.dumps({k: v for k, v in doc.items()})
+        except (TypeError, ValueError):  # None, or a key TOML cannot hold: not a file anyone can write
+            return
+        f = tmp_path / "fuzz.toml"
+        f.write_text(text)
+        try:
+            load_task(f)
+        except SpecError as e:
+            assert "\n" not in str(e) and e.file
+    one()
