@@ -9,8 +9,9 @@ bounded least squares (trust-region reflective, finite differences over whole sw
 and :func:`solve_motion`, the same task as a natural-coordinate synthesis through the one front
 (``synth.solve.synthesize``, method ``"motion"``: poses by kinematic analysis at every station,
 implicit derivatives; toe 0 and camber targets, architectures whose pose equations are square —
-not yet the MacPherson, whose strut ``collinear`` has a redundant row). A file
-(examples/suspensions/double_wishbone_bump_steer.toml)::
+not yet the MacPherson, whose strut ``collinear`` has a redundant row). A file (every key:
+docs/hardpoints.md, checked by :func:`synth.hardpoint_schema.check_task`;
+examples/suspensions/double_wishbone_bump_steer.toml)::
 
     hardpoints = "double_wishbone.toml"          # relative to this file
     [[variable]]  point = "trackrod_inboard", axes = "xyz", bound_mm = 40

@@ -21,7 +21,8 @@ drive on the wheel-centre height, the track-rod inner point held (rack held)):
 ``multilink``
     Five rods from chassis to upright (four locating links + track rod).
 
-File layout (see examples/suspensions/*.toml)::
+File layout (every key, unit, default and range: docs/hardpoints.md; the schema:
+:mod:`synth.hardpoint_schema`; examples: examples/suspensions/*.toml)::
 
     architecture = "double_wishbone"      # | "macpherson" | "multilink"
     units = "mm"                          # default; or "m"
