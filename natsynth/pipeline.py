@@ -35,9 +35,11 @@ __all__ = ["register", "run", "with_precision_points"]
 
 
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
-        perturb: dict[str, float] | None = None, jitter: Jitter | None = None) -> int:
+        perturb: dict[str, float] | None = None, jitter: Jitter | None = None, hold: bool = False) -> int:
     """The ``natsynth run`` job. ``jitter`` (natsynth.jitter, a development hook): every start and
-    the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits."""
+    the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits.
+    ``hold`` (``natsynth check``): every design variable held at its value, so the "synthesis" only
+    assembles each precision point from its start and the run verifies the design as given."""
     from natsynth.synth.io import check_output_path
 
     from .outputset import OutputSet
@@ -46,6 +48,8 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     outdir = check_output_path(out, kind="dir", inputs=[spec], option="--out")
     OutputSet(outdir).check()
     model = load_spec(spec)
+    if hold:
+        hold_design(model)
     unknown = sorted(set(perturb or {}) - set(model.design))
     if unknown:  # before the synthesis, not after it
         raise CLIError(f"--perturb: unknown design variable(s) {', '.join(unknown)}; known: {', '.join(model.design)}")
@@ -62,16 +66,21 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     res_d = result_to_spec_units(original, copy.deepcopy(result.to_dict()))
     res_d["spec"] = str(Path(spec).resolve())
     res_d["provenance"] = provenance(spec)
+    res_d["command"] = "check" if hold else "run"
+    res_d["held"] = [n for n, v in original.design.items() if v.fixed or hold]
     if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
         res_d["jitter"] = jitter.record()
+    if not result.accepted and hold:
+        print(f"natsynth check: {unassembled(model, result)}")
     if not result.accepted:
         # a new set too (so a kill cannot leave a mix), holding the previous set's files: the
         # earlier good result.json stays beside this run's result.failed.json
         with OutputSet(outdir, carry_previous=True,
                        info={"spec": res_d["spec"], "verdict": "synthesis did not converge"}) as s:
             write_json(s.path / "result.failed.json", res_d)
-        print(f"natsynth run: synthesis did not converge; wrote {outdir / 'result.failed.json'}, "
-              "nothing else (an earlier result.json is kept)")
+        what = "check: RESULT: FAIL (the held design does not assemble)" if hold else \
+            "run: synthesis did not converge"
+        print(f"natsynth {what}; wrote {outdir / 'result.failed.json'}, nothing else (an earlier result.json is kept)")
         return 1
     # everything is written into a staging folder that becomes the set --out shows in one swap at
     # the end (natsynth.outputset): a run that fails or is killed half-way changes nothing
@@ -79,6 +88,40 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
         code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb, jitter)
         s.info["verdict"] = "PASS" if code == 0 else "FAIL"
     return code
+
+
+def hold_design(model) -> None:
+    """Hold every design variable at its spec value and say so (``natsynth check``)."""
+    free = [n for n, v in model.design.items() if not v.fixed]
+    for n in free:
+        model.design[n].fixed = True
+    print(f"natsynth check: the design as given ({len(model.design)} design variables held"
+          + (f", {len(free)} of them free in the spec: {', '.join(free)}" if free else "")
+          + "); each precision point assembled from its start")
+
+
+def unassembled(model, result) -> str:
+    """Which precision points a held design does not assemble at, from their starts, with each
+    one's worst geometric row (relative to the mechanism's size, to that row's length power)."""
+    import numpy as np
+
+    from natsynth.synth.outcome import mechanism_size
+
+    p = model.compile()
+    size = mechanism_size(p, result.x)
+    worst: dict[str, tuple[float, str]] = {}
+    for inst, err in zip(p.instances, p.instance_errors(result.x)):
+        if not inst.kind.hard or inst.kind.role != "geometric" or not err.size:
+            continue
+        rel = np.abs(err).max(axis=1) / size ** float(getattr(inst.kind, "length_power", 1) or 1)
+        for row, r in zip(inst.rows, rel):
+            if r > result.assessment.tol and r > worst.get(row, (0.0, ""))[0]:
+                worst[row] = (float(r), inst.label)
+    if not worst:
+        return "the design does not assemble from the given starts"
+    pts = ", ".join(f"{row} ({label} off by {r:.3g} of the size)" for row, (r, label) in worst.items())
+    return (f"the design does not assemble at precision point(s) {pts} from the given starts: give each a "
+            f"start near its configuration (initial = {{ \"<pp>\" = [...] }}), or the design cannot reach it")
 
 
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
@@ -109,6 +152,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     xml_text = export_mjcf(model, result.design, ctx.pose,
                            drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
                            provenance=ctx.provenance)
+    if not perturb and jitter is None:  # a what-if design does not pass through the synthesised poses
+        xml_text = precision_keyframes(xml_text, model, result, ctx.report)
     write_json(outdir / "result.json", res_d)
     ctx.xml = outdir / "model.xml"
     atomic_write_text(ctx.xml, xml_text)
@@ -131,8 +176,31 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     figures.write_curves(ctx)
     _plots(ctx)
     ctx.report.write(outdir / "validation.json", ctx.provenance)
+    from . import report_html
+
+    report_html.write_run(outdir, model.name, ctx.report.to_dict(ctx.provenance), res_d,
+                          res_d["command"])
     ctx.report.print_table(model.name)
     return 0 if ctx.report.ok else 1
+
+
+def precision_keyframes(xml_text: str, model, result, report) -> str:
+    """The MJCF with one keyframe per precision point (``P<name>``: every site on its solved
+    configuration, fitted by validate.keyframes in MuJoCo), or unchanged with a note why not."""
+    from natsynth.mjcf_export import site_name
+    from natsynth.validate.keyframes import fit_keyframes, with_keyframes
+    from natsynth.validate.model import ModelError
+
+    targets = {f"P{pp}": {site_name(n): c for n, c in result.coordinates[pp].items()
+                          if n in model.entities and not model.entities[n].vector}
+               for pp in model.precision_points}
+    try:
+        keys = fit_keyframes(xml_text, targets)
+    except ModelError as e:
+        report.notes.append(f"no precision-point keyframes in model.xml: {e}")
+        return xml_text
+    report.data["keyframes"] = {k: err for k, _, err in keys}
+    return with_keyframes(xml_text, [(k, q) for k, q, _ in keys])
 
 
 def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, list[float]]:
@@ -178,7 +246,7 @@ def cmd_run(args) -> int:
     if args.steps and not 2 <= args.steps <= MAX_STEPS:
         raise CLIError(f"--steps {args.steps}: expected a whole number from 2 to {MAX_STEPS} (0: the default)")
     return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb,
-               jitter=parse_jitter(args.jitter))
+               jitter=parse_jitter(args.jitter), hold=getattr(args, "hold", False))
 
 
 def register(sub) -> None:
@@ -191,4 +259,13 @@ def register(sub) -> None:
                    help="change design variables after synthesis (a what-if that the checks must catch)")
     add_jitter_option(r)
     r.set_defaults(func=cmd_run)
+    c = sub.add_parser("check", help="verify an existing design: run with every design variable held "
+                                     "(each precision point assembled from its start)")
+    c.add_argument("spec")
+    c.add_argument("--out", required=True, help="output folder")
+    c.add_argument("--steps", type=int, default=0, help="sweep points (default 361 crank / 201)")
+    c.add_argument("--perturb", nargs="+", metavar="NAME=DELTA",
+                   help="change design variables before the checks (a what-if that the checks must catch)")
+    add_jitter_option(c)
+    c.set_defaults(func=cmd_run, hold=True, method=None)
 

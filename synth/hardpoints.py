@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from .errors import SpecError, one_line
+from .hardpoint_checks import check_geometry
 from .hardpoint_schema import ARCHITECTURES, MAX_RADIUS_M, MAX_VEHICLE_M, UNITS, check_sections, vec3
 from .model import Model, check_name
 from .spec import model_from_dict
@@ -115,6 +116,7 @@ class Hardpoints:
     damper: tuple[str, str] | None = None   # (top point, bottom point)
     vehicle: dict[str, float] = field(default_factory=dict)   # lengths in m, fractions
     file: str = ""
+    warnings: list[str] = field(default_factory=list)   # WARNING lines of synth.hardpoint_checks
 
     @property
     def rods(self) -> list[tuple[str, str, str]]:
@@ -241,7 +243,11 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
             raise SpecError("hardpoints.strut_top", f"the points do not assemble as a macpherson: strut_bottom is "
                             f"{off * 1000:.3g} mm off the strut axis lower_wishbone_outboard -> strut_top")
     h = Hardpoints(arch, side, pts, radius, top.get("name", arch), damper, vehicle, file)
-    return h.mirrored() if top.get("mirror", False) else h
+    units = f'units = "{top["units"]}"' if "units" in top else 'units "mm" (the default)'
+    warnings = check_geometry(h, units)
+    h = h.mirrored() if top.get("mirror", False) else h
+    h.warnings = warnings
+    return h
 
 
 def load_hardpoints(path: str | Path) -> Hardpoints:

@@ -211,6 +211,9 @@ ALLOWED = {
     ("natsynth/outputset.py", 'open("DIR/model.xml")'),           # docstring
     ("natsynth/analyze.py", 'open(mj_file if'),                   # tune reads the curves it just wrote
     ("natsynth/examples_cmd.py", "f.read_text("),                 # the bundled examples
+    ("natsynth/api.py", "json.loads(res_file.read_text())"),      # the run's own result.json
+    ("natsynth/api.py", "json.loads(val_file.read_text())"),      # the run's own validation.json
+    ("natsynth/report_html.py", "path.read_bytes()"),             # the set's own figures, embedded
     ("synth/homotopy/parameter.py", "np.load(io.BytesIO(raw)"),   # bytes from the one reader
     ("validate/model.py", "from_xml_path(label)"),                # after check_input_file
     ("validate/model.py", "MjSpec.from_file(label)"),             # after check_input_file
