@@ -41,7 +41,7 @@ MAX_TARGET_STEPS = 1001
 MAX_BOUND_MM = 1000.0
 DEFAULT_BOUND_MM = 20.0
 #: A tune target's travel and stations when the file gives none.
-DEFAULT_TRAVEL_MM = [-80.0, 80.0]
+DEFAULT_TRAVEL_MM = (-80.0, 80.0)
 DEFAULT_TARGET_STEPS = 17
 
 
@@ -151,7 +151,12 @@ def path_text(v: Any, where: str) -> str:
     return v
 
 
-TASK: dict[str, Checker] = {"hardpoints": path_text, "variable": lambda v, w: v, "target": lambda v, w: v,
+def _later(v: Any, where: str) -> Any:
+    """An array of tables checked entry by entry afterwards (:func:`entries`)."""
+    return v
+
+
+TASK: dict[str, Checker] = {"hardpoints": path_text, "variable": _later, "target": _later,
                             "minimum_change": as_table, "name": label, "description": text()}
 VARIABLE: dict[str, Checker] = {"point": point_ref, "axes": axes,
                                 "bound_mm": num(0.0, MAX_BOUND_MM, lo_open=True)}
