@@ -1,4 +1,5 @@
-"""natsynth's one reader of input files: regular files only, a size cap, checked on the open descriptor.
+"""natsynth's one reader of input files (regular files only, a size cap, checked on the open
+descriptor) and its one atomic writer.
 
 Every input a user names goes through here: specs, MJCF models, hardpoint tables, tune tasks,
 golden curves, result files, CSV sidecars, homotopy start sets. A user may point natsynth at
@@ -11,6 +12,10 @@ This module sits below all three libraries (``synth``, ``validate``, ``mjcf_expo
 it imports only the standard library (a test checks it), so ``validate`` may use it without
 importing ``synth`` and ``synth`` without importing MuJoCo. Errors are :class:`FileRefused` — one
 line without the file name (callers add it in their own error type).
+
+Writing is :func:`atomic_write_bytes` / :func:`atomic_write_text`: a temp file beside the target,
+fsynced and renamed over it, so an interrupted or failed write never leaves a half-written file and
+never destroys an existing one (``synth.io`` and validate's CSV writer both use it).
 """
 
 from __future__ import annotations
@@ -18,6 +23,8 @@ from __future__ import annotations
 import errno
 import os
 import stat
+import tempfile
+from pathlib import Path
 
 #: A spec, hardpoint table, tune task or result file: the biggest example is ~20 kB; 4 MiB holds
 #: 100,000 precision points of a small mechanism.
@@ -95,3 +102,40 @@ def read_text(path: str | os.PathLike, limit: int = MAX_FILE_BYTES, *, bom: bool
         return raw.decode("utf-8-sig" if bom else "utf-8")
     except UnicodeDecodeError as e:
         raise FileRefused(f"not UTF-8 text (byte {e.start})") from None
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to a temp file beside ``path`` and rename it over ``path`` (folders made as
+    needed). An OSError names ``path``, never the temp file."""
+    path = Path(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise _naming(e, path) from None
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException as e:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(e, OSError):  # ENOSPC from write() names no file: name the target
+            raise _naming(e, path) from None
+        raise
+
+
+def _naming(e: OSError, path: Path) -> OSError:
+    """The same error, naming the output the user asked for (not our temp file)."""
+    if e.filename is not None and Path(e.filename) == path:
+        return e
+    return type(e)(e.errno, e.strerror or str(e), str(path)) if e.errno else e
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """:func:`atomic_write_bytes` of ``text`` in UTF-8 (newlines as written)."""
+    atomic_write_bytes(path, text.encode("utf-8"))

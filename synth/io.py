@@ -1,4 +1,5 @@
-"""Atomic output: write to a temp file in the same folder, then rename over the target.
+"""Atomic output: write to a temp file in the same folder, then rename over the target
+(:func:`natsynth.files.atomic_write_bytes`, the one atomic writer, re-exported here).
 
 An interrupted or failed run never leaves a half-written file and never destroys an existing one.
 :func:`check_output_path` refuses an unusable output before any work starts (so a long run does not
@@ -9,44 +10,14 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from natsynth.files import atomic_write_bytes, atomic_write_text  # the one atomic writer
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    path = Path(path)
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    except OSError as e:
-        raise _naming(e, path) from None
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; outputs are ordinary files
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException as e:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(e, OSError):  # ENOSPC from write() names no file: name the target
-            raise _naming(e, path) from None
-        raise
-
-
-def _naming(e: OSError, path: Path) -> OSError:
-    """The same error, naming the output the user asked for (not our temp file)."""
-    if e.filename is not None and Path(e.filename) == path:
-        return e
-    return type(e)(e.errno, e.strerror or str(e), str(path)) if e.errno else e
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
+__all__ = ["atomic_write_bytes", "atomic_write_text", "check_output_path", "check_distinct_outputs",
+           "same_file", "write_json"]
 
 
 def _finite(obj: Any) -> Any:

@@ -181,14 +181,13 @@ def test_a_start_set_of_another_system_is_refused():
         s.check_fits(5, 2)
 
 
-# Every read of an input goes through natsynth/files.py. Allowed elsewhere: writers, natsynth's own
-# outputs of the same run, and MuJoCo opening a model by path after check_regular_file.
+# Every read of an input goes through natsynth/files.py (so does every atomic write). Allowed
+# elsewhere: writers, natsynth's own outputs of the same run, and MuJoCo opening a model by path
+# after check_regular_file.
 READ_CALLS = ("open(", "tomllib.load(", ".read_bytes(", ".read_text(", "np.load(", "json.load(",
               "from_xml_path(", "MjSpec.from_file(")
 ALLOWED = {
     ("synth/errorpath.py", "os.open(os.devnull"),                 # stderr to /dev/null at exit
-    ("synth/io.py", "os.fdopen(fd"),                              # the atomic writer
-    ("validate/tables.py", "os.fdopen(fd"),                       # the CSV writer's atomic copy
     ("natsynth/explore/work.py", 'open(path, "w"'),               # a writer
     ("natsynth/outputset.py", "os.open(folder"),                  # fsync of a folder
     ("natsynth/outputset.py", 'open(path, "rb")'),                # SHA-256 of the set's own files

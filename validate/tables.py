@@ -17,12 +17,12 @@ the app, ``natsynth.provenance``, and passed in: validate never imports the app)
 
 The module sits in ``validate`` because that is the lowest layer that writes CSV (golden files)
 and every caller can import it downward: the app does, and validate must import nothing of synth
-or the app. It imports only the standard library, numpy and natsynth's one reader (natsynth.files).
+or the app. It imports only the standard library, numpy and natsynth.files (the one reader and
+atomic writer).
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
@@ -30,43 +30,18 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 import natsynth.files as files
+from natsynth.files import atomic_write_text  # the one atomic writer (validate imports nothing of synth)
 
 #: the version of the sidecar's layout
 SIDECAR_FORMAT = 1
 #: largest sidecar read: provenance and a few comments, a few kB
 MAX_SIDECAR_BYTES = 2**20
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to a temp file beside ``path`` and rename it over ``path``.
-
-    ``validate`` must not import ``synth`` (whose ``synth.io`` does the same for the CLI), so it
-    keeps this small copy: a kill during the write leaves the old file whole, never a 0-byte one.
-    """
-    path = os.fspath(path)
-    parent = os.path.dirname(os.path.abspath(path))
-    os.makedirs(parent, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a CSV is an ordinary file
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
 
 
 def sidecar_path(path: str | os.PathLike) -> str:
