@@ -81,6 +81,8 @@ def print_summary(model, result, out=sys.stdout) -> None:
         state = f"SOLVED (every hard equation within {tol}; stop reason {why})"
     elif r.outcome == "least_squares_minimum":
         state = f"LEAST-SQUARES MINIMUM ({_compromise(a.targets)}; stop reason {why})"
+        if not a.acceptable:
+            state = f"NOT ACCEPTED ({_compromise(a.targets)}; stop reason {why})"
     else:
         missed = a.missed()
         what = f"{len(missed)} of {len(a.targets)} target rows missed" if missed else \
@@ -104,7 +106,8 @@ def _compromise(targets: list[dict]) -> str:
     """What a least-squares minimum did with its targets: rows without a tolerance of their own are
     fitted (their residual is the compromise asked for, not a miss); rows with one are met or not."""
     judged = [t for t in targets if t["tolerance"] is not None]
-    fitted = len(targets) - len(judged)
+    # rows without a tolerance that hold as hard rows (a function generator's exact inputs) are met
+    fitted = sum(1 for t in targets if t["tolerance"] is None and not t["met"])
     parts = [f"{fitted} of {len(targets)} target rows fitted, without a tolerance of their own"] if fitted else []
     if judged:
         missed = sum(1 for t in judged if not t["met"])
@@ -140,8 +143,9 @@ def failed_path(output: str | Path) -> Path:
 
 def cmd_synthesize(args) -> int:
     """Exit 0 when the result is accepted (solved, or a least-squares minimum the spec asked
-    for), 1 otherwise (figures and missed targets printed; ``-o`` goes to ``<name>.failed.json``
-    so an existing good result is never replaced by a failed one), 2 bad spec (nothing written)."""
+    for that meets every tolerance it gives), 1 otherwise (figures and missed targets printed;
+    ``-o`` goes to ``<name>.failed.json`` so an existing good result is never replaced by a
+    failed one), 2 bad spec (nothing written)."""
     import numpy as np
 
     from .solve import synthesize

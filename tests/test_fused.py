@@ -15,9 +15,10 @@ from test_jacobians import CASES
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(17)
-#: kinds whose residual is not a sum of products of (1/y, cos y, sin y of) linear forms: a
-#: 6 × 6 determinant (linedet)
-NOT_POLYNOMIAL = {"linedet"}
+#: kinds whose residual is not a sum of products of (1/y, cos y, sin y of) linear forms of at
+#: most synth.forms.MAX_DEGREE factors: a 6 × 6 determinant (linedet), (p − c)·(u × r)/ρ (joint_angle,
+#: four factors since its rows are in angle units)
+NOT_POLYNOMIAL = {"linedet", "joint_angle"}
 
 
 def _group(kind, R: int, n_const: int) -> tuple[GroupLayout | None, np.ndarray, int]:
@@ -106,7 +107,8 @@ def test_a_kind_with_a_wrong_jacobian_is_not_fused():
 
 
 def _specs():
-    return [p for p in sorted(EXAMPLES.glob("*.toml"))]
+    # mechanism specs: the top level and the textbook tasks (suspensions/ are hardpoint specs)
+    return sorted(EXAMPLES.glob("*.toml")) + sorted(EXAMPLES.glob("textbook/*.toml"))
 
 
 @pytest.mark.parametrize("spec", _specs(), ids=lambda p: p.stem)

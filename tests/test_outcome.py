@@ -82,11 +82,13 @@ def test_target_tolerance_decides_per_target(tmp_path, capsys):
     """tolerance 3.5 (length unit): P1 (3.33) and P2 (0.33) are met, P3 (3.67) is not."""
     spec = _with_solver(tmp_path, INCONSISTENT, 'goal = "least_squares"\n',
                         ('label = "slider S"', 'label = "slider S"\ntolerance = 3.5'))
-    assert main(["synthesize", str(spec)]) == 0
+    # a least-squares minimum that misses a tolerance the spec gives is not accepted: exit 1
+    # (issue 22 item 6: it exited 0 for a fit 8 × outside its 3 deg)
+    assert main(["synthesize", str(spec)]) == 1
     text = capsys.readouterr().out
     assert "P3: slider S off by 3.667" in text and "tolerance 3.5 — MISSED" in text
     assert "P1: slider S off by 3.333 (62.5 % of size), tolerance 3.5 — met" in text
-    assert "LEAST-SQUARES MINIMUM (1 of 3 target rows with a tolerance outside it;" in text
+    assert "status: NOT ACCEPTED (1 of 3 target rows with a tolerance outside it;" in text
     # every target within a wider tolerance: solved, whatever the goal
     spec = _with_solver(tmp_path, INCONSISTENT, "",
                         ('label = "slider S"', 'label = "slider S"\ntolerance = 3.7'))
@@ -126,8 +128,11 @@ def test_collapsing_fourbar_least_squares_names_each_variable_at_its_bound(tmp_p
     assert named == at_bound
     d = json.loads(out.read_text())
     assert sum("is at its lower bound" in w for w in d["warnings"]) == len(at_bound)
-    # the coupler does not close exactly: said, not hidden
-    assert any("does not assemble exactly" in w for w in d["warnings"])
+    # the least squares fits the angles only: the coupler (a geometric row) closes exactly at every
+    # precision point, however far the fit is from the targets (issue 22 item 6)
+    assert not any("does not assemble exactly" in w for w in d["warnings"])
+    assert d["hard"]["ok"] and d["hard"]["worst"]["label"] == "coupler"
+    assert d["hard"]["worst"]["scaled"] < 1e-3
     # angle targets in degrees, per precision point
     assert {t["unit"] for t in d["targets"]} == {"deg"} and len(d["targets"]) == 10
 
@@ -242,7 +247,8 @@ def test_roles():
     assert [k for k, c in KINDS.items() if c.invariant_along_motion] == ["triple"]
 
 
-@pytest.mark.parametrize("spec", sorted(p.name for p in EX.glob("*.toml")))
+@pytest.mark.parametrize("spec", sorted(p.relative_to(EX).as_posix()  # mechanism specs (not suspensions/)
+                                         for pat in ("*.toml", "textbook/*.toml") for p in EX.glob(pat)))
 def test_describes_configuration_reproduces_the_analysis_filter(spec):
     """The rule synth/kinematics.py (Analysis) applies today, restated literally."""
     m = load_spec(EX / spec)
