@@ -17,51 +17,31 @@ the app, ``natsynth.provenance``, and passed in: validate never imports the app)
 
 The module sits in ``validate`` because that is the lowest layer that writes CSV (golden files)
 and every caller can import it downward: the app does, and validate must import nothing of synth
-or the app. It imports only the standard library and numpy.
+or the app. It imports only the standard library, numpy and natsynth.files (the one reader and
+atomic writer).
 """
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import io
 import json
 import math
 import os
-import tempfile
+import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
+import natsynth.files as files
+from natsynth.files import atomic_write_text  # the one atomic writer (validate imports nothing of synth)
+
 #: the version of the sidecar's layout
 SIDECAR_FORMAT = 1
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to a temp file beside ``path`` and rename it over ``path``.
-
-    ``validate`` must not import ``synth`` (whose ``synth.io`` does the same for the CLI), so it
-    keeps this small copy: a kill during the write leaves the old file whole, never a 0-byte one.
-    """
-    path = os.fspath(path)
-    parent = os.path.dirname(os.path.abspath(path))
-    os.makedirs(parent, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp", dir=parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a CSV is an ordinary file
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
+#: largest sidecar read: provenance and a few comments, a few kB
+MAX_SIDECAR_BYTES = 2**20
 
 
 def sidecar_path(path: str | os.PathLike) -> str:
@@ -82,10 +62,28 @@ def _cell(v: Any) -> str:
     return " ".join(str(v).split())  # a newline inside a cell would split the record for a naive reader
 
 
-def _check_name(k: str) -> None:
-    if not isinstance(k, str) or not k or k != k.strip() or any(ch in k for ch in ',;"\r\n') \
-            or k.startswith("#") or not k.isprintable():
-        raise ValueError(f"bad column name {k!r}")
+#: characters a column name cannot carry as they are: the CSV's own delimiters and quote, a
+#: separator some readers sniff (``;``), blanks (curve readers split on them) and, through
+#: :func:`column_name`, every character that is not printable (controls, U+202E, U+200B, ...)
+_UNSAFE = re.compile(r'[,;"\s]')
+
+
+def _percent(ch: str) -> str:
+    return "".join(f"%{b:02X}" for b in ch.encode("utf-8", "surrogatepass"))
+
+
+def column_name(name: str) -> str:
+    """``name`` as a CSV column name any reader takes as it is: the characters above, a leading
+    ``#`` (a comment to numpy and others) and non-printable characters percent-encoded per UTF-8
+    byte, everything else verbatim (an ordinary name is unchanged); the empty name is ``%00``.
+
+    A literal ``%`` is kept, so that names already percent-encoded (MJCF site names,
+    :func:`natsynth.mjcf_export.site_name`, which encodes ``%`` itself) are not encoded twice; two
+    names that meet here are refused by :func:`table_text` as a duplicate column."""
+    if not isinstance(name, str):
+        raise TypeError(f"a column name is text, got {type(name).__name__}")
+    out = "".join(_percent(c) if _UNSAFE.match(c) or not c.isprintable() else c for c in name)
+    return ("%23" + out[1:] if out.startswith("#") else out) or "%00"
 
 
 def table_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
@@ -99,8 +97,9 @@ def table_text(columns: Mapping[str, Sequence[Any] | np.ndarray]) -> str:
     n = {len(v) for v in cols.values()}
     if len(n) != 1:
         raise ValueError(f"columns of different lengths: { {k: len(v) for k, v in cols.items()} }")
-    for k in cols:
-        _check_name(k)
+    cols = {column_name(k): v for k, v in cols.items()}
+    if len(cols) != len(columns):
+        raise ValueError(f"two column names are one after encoding: {list(columns)}")
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(list(cols))
@@ -151,8 +150,7 @@ def write_table_text(path: str | os.PathLike, text: str, *, provenance: Mapping[
 def read_sidecar(path: str | os.PathLike) -> dict[str, Any] | None:
     """The sidecar of the CSV ``path`` (None when it has none or it is not JSON)."""
     try:
-        with open(sidecar_path(path), encoding="utf-8") as f:
-            d = json.load(f)
-    except (OSError, ValueError):
+        d = json.loads(files.read_text(sidecar_path(path), MAX_SIDECAR_BYTES))
+    except (files.FileRefused, ValueError, RecursionError):
         return None
     return d if isinstance(d, dict) else None
