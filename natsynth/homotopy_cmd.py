@@ -38,10 +38,31 @@ def solutions_csv(report) -> str:
     return rows_text(["solution", *report.design_names, *FLAG_COLUMNS], rows)
 
 
+def check_limits(args) -> int | None:
+    """The option checks of the limits (one line, exit 2, before the spec is read): ``--workers``
+    up to what this machine can start, ``--max-paths`` at least 1, ``--max-memory`` positive;
+    returns the memory limit in bytes (None: the default share of the available memory)."""
+    from natsynth.synth.homotopy import bounds
+
+    try:
+        bounds.check_workers(args.workers)
+        # above the cap is refused after the root counts are known, so the line can name them
+        bounds.check_whole(args.max_paths, "max_paths", 1, 10**18)
+    except bounds.HomotopyLimit as e:
+        raise CLIError(f"--{e}".replace("--max_paths", "--max-paths")) from None
+    gbytes = getattr(args, "max_memory", None)
+    if gbytes is None:
+        return None
+    if not 0 < gbytes < float("inf") or gbytes * 1e9 > 1e15:
+        raise CLIError(f"--max-memory {gbytes}: expected a size in GB above 0 and at most 1e6")
+    return int(gbytes * 1e9)
+
+
 def cmd_homotopy(args) -> int:
     from natsynth.synth.homotopy import INSTALL_HINT, available, homotopy_solutions
     from natsynth.synth.spec import load_spec
 
+    max_memory = check_limits(args)
     model = load_spec(args.spec)   # a bad spec is reported before a missing extra
     if not available():
         raise CLIError(INSTALL_HINT)
@@ -50,7 +71,7 @@ def cmd_homotopy(args) -> int:
     try:
         rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
                                  workers=args.workers, max_paths=args.max_paths, start=args.start,
-                                 log=print)
+                                 log=print, max_memory=max_memory)
     except (ValueError, RuntimeError) as e:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():
@@ -89,8 +110,12 @@ def register(sub) -> None:
     h.add_argument("--out", required=True, help="output directory (solutions.csv, homotopy.json)")
     h.add_argument("--start-system", choices=METHODS, default="auto")
     h.add_argument("--seed", type=int, default=0, help="random γ / square-down / monodromy seed")
-    h.add_argument("--workers", type=int, default=None, help="tracking threads (default: all cores)")
+    h.add_argument("--workers", type=int, default=None,
+                   help="tracking threads (default: all cores; at most 4 per core, 256)")
     h.add_argument("--max-paths", type=int, default=20_000,
-                   help="largest ab-initio start system to track (auto: monodromy beyond)")
+                   help="largest ab-initio start system to track (auto: monodromy beyond; "
+                        "at most 100,000,000)")
+    h.add_argument("--max-memory", type=float, default=None, metavar="GB",
+                   help="path state an ab-initio run may need (default: half the memory available)")
     h.add_argument("--start", help="a start_set.npz of an earlier monodromy run: track from it")
     h.set_defaults(func=cmd_homotopy)

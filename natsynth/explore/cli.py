@@ -42,11 +42,18 @@ def writable_out(out: str) -> Path:
     return p
 
 
+def _workers(v: int) -> int:
+    """A worker count this machine can start (natsynth.synth.homotopy.bounds.max_threads)."""
+    from natsynth.synth.homotopy.bounds import max_threads
+
+    return _count(v, "--workers", max_threads())
+
+
 def _cluster_args(args) -> None:
     if args.workers is not None and args.scheduler is not None:
         raise CLIError("--workers and --scheduler: give one (workers start a local cluster)")
     if args.workers is not None:
-        _count(args.workers, "--workers", 256)
+        _workers(args.workers)
 
 
 def cmd_explore(args) -> int:
@@ -86,7 +93,7 @@ def _homotopy(args) -> int:
     if args.scheduler is not None:
         raise CLIError("--scheduler: --method homotopy tracks its paths with Bertini's own threads")
     if args.workers is not None:
-        _count(args.workers, "--workers", 256)
+        _workers(args.workers)
     writable_out(args.out)
     return cmd_homotopy(argparse.Namespace(spec=args.spec, out=args.out, start_system="auto",
                                            seed=args.seed, workers=args.workers, max_paths=20_000,
@@ -117,7 +124,8 @@ def cmd_montecarlo(args) -> int:
 
 def _cluster_opts(p) -> None:
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, help="local Dask worker processes (default: the cores)")
+    p.add_argument("--workers", type=int,
+                   help="local Dask worker processes (default: the cores; at most 4 per core, 256)")
     p.add_argument("--scheduler", help="a running Dask scheduler, e.g. tcp://host:8786")
 
 

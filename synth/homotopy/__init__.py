@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..model import Model
+from . import bounds
 from .engine import INSTALL_HINT, START_SYSTEMS, HomotopyUnavailable, available
 
 METHODS = ("auto", *START_SYSTEMS, "monodromy")
@@ -113,7 +114,8 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
                        workers: int | None = None, max_paths: int = 20_000,
                        x_ref: np.ndarray | None = None, start: Any = None, classify: bool = True,
                        log: Callable[[str], None] | None = None,
-                       checkpoint: str | Path | None = None, certify: bool = True) -> HomotopyReport:
+                       checkpoint: str | Path | None = None, certify: bool = True,
+                       max_memory: int | None = None) -> HomotopyReport:
     """All finite solutions of ``model`` (see the module doc).
 
     start_system
@@ -131,13 +133,21 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         intermediate point and say in ``note`` whether the finite endpoints agree.
     start
         A stored :class:`~synth.homotopy.parameter.StartSet` (or its ``.npz`` path): track from it.
+    max_paths, max_memory, workers
+        Limits checked before any path is tracked (:mod:`synth.homotopy.bounds`): at most
+        ``MAX_PATHS_CAP`` paths, path state within ``max_memory`` bytes (default half the memory
+        available), at most ``max_threads()`` threads; a run beyond them raises
+        :class:`~synth.homotopy.bounds.HomotopyLimit` (a ValueError) naming the root count.
     """
     from ..solve import solve
     from . import parameter
     from .engine import solve_ab_initio
 
-    if start_system not in METHODS:
+    if not isinstance(start_system, str) or start_system not in METHODS:
         raise ValueError(f"unknown start system {start_system!r}; known: {', '.join(METHODS)}")
+    max_paths = bounds.check_whole(max_paths, "max_paths", 1, 10**18)
+    workers = bounds.check_workers(workers)
+    gamma_seed = bounds.check_whole(gamma_seed, "gamma_seed", 0, 2**32 - 1)
     t0 = time.perf_counter()
     problem = model.compile()
     if x_ref is None:
@@ -145,6 +155,10 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         x_ref = r.x if _solved(r) else None
     ps = parameter.parametric_system(problem, x_ref, seed=gamma_seed)
     td, mh = ps.total_degree(), ps.multihomogeneous_count()
+    counts = f"total degree {td:,}, multihomogeneous {'not computed' if mh is None else f'{mh:,}'}"
+    if max_paths > bounds.MAX_PATHS_CAP:
+        raise bounds.HomotopyLimit(f"max_paths {max_paths:,}: at most {bounds.MAX_PATHS_CAP:,} "
+                                   f"(root counts of this system: {counts})")
     method = start_system
     if start is not None:
         method = "monodromy"
@@ -157,6 +171,13 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         if count > max_paths:
             raise ValueError(f"{method}: {count:,} paths exceed max_paths={max_paths:,}; "
                              f"use start_system='monodromy'")
+    if method in START_SYSTEMS:
+        count = mh if method == "multihomogeneous" and mh is not None else td
+        need = bounds.check_memory(method, count, ps.nx, max_memory)
+        log and log(f"  root counts: {counts}; tracking {count:,} paths ({method}), "
+                    f"≈ {bounds.gb(need)} of path state")
+    else:
+        log and log(f"  root counts: {counts}; monodromy (more than max_paths={max_paths:,})")
     start_set, note = None, ""
     if method == "monodromy":
         if start is None:
