@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..polynomial import Poly, PolySystem
+from .killable import run_killable
 
 INSTALL_HINT = ("the homotopy method needs Bertini 2 (GPL-3, optional extra): "
                 "pip install 'natsynth[homotopy]'  (or: pip install 'bertini2>=4')")
@@ -137,8 +138,13 @@ def solve_ab_initio(ps: PolySystem, start_system: str, seed: int, workers: int |
     t0 = time.perf_counter()
     solver = ZeroDimSolver(sysm, startsystem=START_SYSTEMS[start_system], mptype=mptype, endgame="cauchy")
     _configure(solver, workers)
+    return run_killable(lambda: _solved_endpoints(solver, None, t0))
+
+
+def _solved_endpoints(solver: Any, n_paths: int | None, t0: float) -> Endpoints:
+    """Solve and collect (what the killable child runs: see :mod:`synth.homotopy.killable`)."""
     solver.solve()
-    return _collect(solver, int(solver.num_paths()), t0)
+    return _collect(solver, int(solver.num_paths()) if n_paths is None else n_paths, t0)
 
 
 def build_system(b: Any, ps: PolySystem, polys: list[Poly], params: np.ndarray | None,
@@ -264,5 +270,4 @@ def track_unscaled(ps: PolySystem, starts: np.ndarray, p_start: np.ndarray, p_ta
     # the endgame from t = 0.1 (the default) cost 4x the whole path on Example 1; parameter
     # homotopy endpoints are mostly regular, and the Cauchy endgame still runs from 1e-3
     solver.set(endgame_boundary="0.001")
-    solver.solve()
-    return _collect(solver, len(starts), t0)
+    return run_killable(lambda: _solved_endpoints(solver, len(starts), t0))

@@ -105,7 +105,8 @@ def solve(d: PathData, start_system: str, seed: int, workers: int | None = 1) ->
     """All finite solutions of the reduced system by one of Bertini's start systems."""
     from bertini.nag_algorithm import ZeroDimSolver
 
-    from .engine import START_SYSTEMS, _collect, _configure, _node, bertini
+    from .engine import START_SYSTEMS, _configure, _node, _solved_endpoints, bertini
+    from .killable import run_killable
 
     b = bertini()
     b.random.set_random_seed(int(seed))
@@ -122,8 +123,7 @@ def solve(d: PathData, start_system: str, seed: int, workers: int | None = 1) ->
     t0 = time.perf_counter()
     solver = ZeroDimSolver(sysm, startsystem=START_SYSTEMS[start_system], mptype="double", endgame="cauchy")
     _configure(solver, workers)
-    solver.solve()
-    e = _collect(solver, int(solver.num_paths()), t0)
+    e = run_killable(lambda: _solved_endpoints(solver, None, t0))
     keep: list[int] = []
     for k, y in enumerate(e.x):
         if all(np.abs(y - e.x[m]).max() > 1e-6 * max(1.0, np.abs(y).max()) for m in keep):
