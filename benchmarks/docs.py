@@ -544,7 +544,7 @@ def gen_settings(ctx: Context) -> dict[str, str]:
             "path5_nx": str(path5.NX)}
     sig = inspect.signature(explore).parameters
     out |= {"max_starts": f"{explore_cli.MAX_STARTS:,}".replace(",", " "),
-            "connect_s": f"{cluster.CONNECT_TIMEOUT_S:g}",
+            "connect_s": f"{cluster.SCHEDULER_TIMEOUT_S:g}",
             "merge_tol": f"{sig['merge_tol'].default:.0e}".replace("e-0", "e-"),
             "prove": str(sig["prove"].default), "tiny": f"{writer.TINY:.0e}",
             "damping": f"{writer.DAMPING_RATE:g}", "armature": f"{writer.ARMATURE_RATIO:.0e}".replace("e-0", "e-")}

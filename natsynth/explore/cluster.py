@@ -17,8 +17,9 @@ from typing import Any
 
 from natsynth.synth.cli import CLIError
 
-#: seconds to wait for a scheduler given by address before saying it cannot be reached
-CONNECT_TIMEOUT_S = 5.0
+#: seconds, in all, for a scheduler given by address to connect, answer the Dask protocol
+#: (an ``identity`` request) and report at least one worker; beyond it the run stops in one line
+SCHEDULER_TIMEOUT_S = 10.0
 
 
 def default_workers() -> int:
@@ -39,11 +40,13 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
     if scheduler is not None:
         if "://" not in scheduler or not scheduler.split("://", 1)[1]:
             raise CLIError(f"--scheduler {scheduler!r}: expected an address like tcp://host:8786")
+        deadline = time.monotonic() + SCHEDULER_TIMEOUT_S
+        probe_scheduler(scheduler, SCHEDULER_TIMEOUT_S)
         try:
-            c = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            c = Client(scheduler, timeout=max(deadline - time.monotonic(), 1.0))
         except Exception as e:  # OSError, TimeoutError, ValueError for a bad protocol: all one line
             raise CLIError(f"--scheduler {scheduler}: cannot reach the scheduler within "
-                           f"{CONNECT_TIMEOUT_S:g} s ({type(e).__name__}: {str(e).splitlines()[0][:120]})") from None
+                           f"{SCHEDULER_TIMEOUT_S:g} s ({_first_line(e)})") from None
         try:
             yield c
         finally:
@@ -59,6 +62,46 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
     finally:
         c.close()
         cluster.close()
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).splitlines()[0][:120] if str(e).strip() else ""
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> int:
+    """The number of workers of the Dask scheduler at ``address``, asked in the Dask protocol
+    itself (``identity``) under one total deadline. A TCP connect alone proves nothing: an HTTP
+    server or a socket that accepts and never answers connected within the old 5 s limit and
+    then held ``Client()`` for ever, and a scheduler with no workers took tasks it never ran."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def ask() -> Any:
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    where = f"--scheduler {address}"
+    try:
+        info = asyncio.run(asyncio.wait_for(ask(), timeout))
+    except TimeoutError:
+        raise CLIError(f"{where}: no answer in the Dask protocol within {timeout:g} s "
+                       f"(not a Dask scheduler, or a stalled one)") from None
+    except Exception as e:  # OSError, a comm closed mid-handshake, a bad protocol: one line
+        raise CLIError(f"{where}: not a Dask scheduler, or not reachable within {timeout:g} s "
+                       f"({_first_line(e)})") from None
+    if not isinstance(info, dict) or info.get("type") != "Scheduler":
+        kind = info.get("type") if isinstance(info, dict) else type(info).__name__
+        raise CLIError(f"{where}: answered as {kind!r}, not as a Dask scheduler")
+    n = info.get("n_workers", len(info.get("workers") or {}))
+    if not isinstance(n, int) or n < 1:
+        raise CLIError(f"{where}: the scheduler has no workers (start some: dask worker {address})")
+    return n
 
 
 class Progress:
