@@ -165,9 +165,9 @@ class BlockArrow:
         rank_q = int(keep.sum())
         Uk = U * keep[:, None, :]
         Bp = B - Uk @ (Uk.transpose(0, 2, 1) @ B)          # B off the range of each Qᵢ
-        M = np.concatenate([Bp.reshape(-1, nd), B0])
-        if nd == 0:
+        if nd == 0:  # every design variable held: no b columns (reshape(-1, 0) is an error)
             return rank_q, np.zeros((0, 0))
+        M = np.concatenate([Bp.reshape(-1, nd), B0])
         _, sb, Vbt = np.linalg.svd(M, full_matrices=M.shape[0] < nd)
         rank_b = int((sb > tol).sum())
         W = Vbt[rank_b:].T                                   # (nd, k) design null directions
