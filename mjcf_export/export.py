@@ -276,6 +276,9 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
     ExportError
         For every input that cannot be exported (one line naming the entity or field and why).
     """
+    if not isinstance(model, Model):  # a path or None: say so, not AttributeError on .entities
+        raise ExportError(f"model: expected a natsynth.synth.Model (natsynth.synth.load_spec reads a "
+                          f"spec), got {type(model).__name__}")
     try:
         return _export(model, design, pose, drive_range, assemble, max_correction, integrator, rods, strict,
                        provenance)

@@ -46,10 +46,12 @@ def check_limits(args) -> int | None:
 
     try:
         bounds.check_workers(args.workers)
-        # above the cap is refused after the root counts are known, so the line can name them
-        bounds.check_whole(args.max_paths, "max_paths", 1, 10**18)
     except bounds.HomotopyLimit as e:
-        raise CLIError(f"--{e}".replace("--max_paths", "--max-paths")) from None
+        raise CLIError(f"--{e.field}: {e.problem}") from None
+    # above the cap is refused after the root counts are known, so the line can name them
+    if args.max_paths < 1:
+        raise CLIError(f"--max-paths: expected a whole number from 1 to {bounds.MAX_PATHS_CAP:,}, "
+                       f"got {args.max_paths:,}")
     gbytes = getattr(args, "max_memory", None)
     if gbytes is None:
         return None
@@ -59,7 +61,7 @@ def check_limits(args) -> int | None:
 
 
 def cmd_homotopy(args) -> int:
-    from natsynth.synth.homotopy import INSTALL_HINT, available, homotopy_solutions
+    from natsynth.synth.homotopy import INSTALL_HINT, available, bounds, homotopy_solutions
     from natsynth.synth.spec import load_spec
 
     max_memory = check_limits(args)
@@ -72,6 +74,8 @@ def cmd_homotopy(args) -> int:
         rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
                                  workers=args.workers, max_paths=args.max_paths, start=args.start,
                                  log=print, max_memory=max_memory)
+    except bounds.HomotopyLimit as e:  # named as the option that sets the limit
+        raise CLIError(f"{args.spec}: homotopy: --{e.field.replace('_', '-')}: {e.problem}") from None
     except (ValueError, RuntimeError) as e:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():

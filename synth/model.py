@@ -7,12 +7,16 @@ A :class:`Model` is a description; :meth:`Model.compile` lays out the unknowns a
 from __future__ import annotations
 
 import math
+import numbers
 import unicodedata
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from .arguments import coords as _coords
+from .arguments import finite as _finite
+from .arguments import flag, mapping, sequence, text
 from .constraints import KINDS
 from .constraints.base import Instance
 from .errors import SpecError
@@ -92,34 +96,14 @@ class ConstraintDecl:
     tolerance: float | None = None
 
 
-def _finite(value: Any, fieldname: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(fieldname, f"expected a number, got {type(value).__name__} {value!r}")
-    try:
-        v = float(value)
-    except OverflowError:  # an integer beyond the float range
-        raise SpecError(fieldname, "is out of range (|value| > 1e12)") from None
-    if not math.isfinite(v):
-        raise SpecError(fieldname, f"must be finite, got {value!r}")
-    if abs(v) > 1e12:
-        raise SpecError(fieldname, f"{value!r} is out of range (|value| > 1e12)")
-    return v
-
-
-def _coords(value: Any, dim: int, fieldname: str) -> np.ndarray:
-    if not isinstance(value, (list, tuple, np.ndarray)):
-        raise SpecError(fieldname, f"expected a list of {dim} numbers, got {value!r}")
-    if len(value) != dim:
-        raise SpecError(fieldname, f"expected {dim} coordinates, got {len(value)}")
-    return np.array([_finite(v, f"{fieldname}[{i}]") for i, v in enumerate(value)])
-
-
 class Model:
     """A mechanism to synthesise: ``dim`` 2 or 3, named precision points."""
 
     def __init__(self, dim: int, precision_points: list[str], name: str = "mechanism") -> None:
-        if isinstance(dim, bool) or dim not in (2, 3):
+        if isinstance(dim, (bool, np.bool_)) or not isinstance(dim, numbers.Integral) or dim not in (2, 3):
             raise SpecError("mechanism.dim", f"must be 2 or 3, got {dim!r}")
+        dim = int(dim)
+        precision_points = sequence(precision_points, "mechanism.precision_points", "precision point names")
         # the mechanism name is only a label of outputs, each of which escapes it; the spec loader
         # restricts it (synth.spec), and derived models (analysis, assembly) carry it on unchecked
         if not isinstance(name, str):
@@ -163,7 +147,8 @@ class Model:
             raise SpecError(where, "give exactly one of 'fixed', 'initial' (moving) or "
                             f"'prescribed'; got {given or 'none'}")
         if fixed is not None:
-            if not isinstance(fixed, (list, tuple)) or len(fixed) != self.dim:
+            fixed = sequence(fixed, f"{where}.fixed", f"{self.dim} numbers or design variable names")
+            if len(fixed) != self.dim:
                 raise SpecError(f"{where}.fixed", f"expected {self.dim} coordinates, got {fixed!r}")
             vals: list[float | str] = []
             for i, v in enumerate(fixed):
@@ -214,8 +199,7 @@ class Model:
         hi = math.inf if upper is None else _finite(upper, f"{where}.upper")
         if lo > hi:
             raise SpecError(f"{where}.lower", f"lower bound {lo} exceeds upper bound {hi}")
-        if not isinstance(fixed, bool):
-            raise SpecError(f"{where}.fixed", f"expected true or false, got {fixed!r}")
+        fixed = flag(fixed, f"{where}.fixed")
         if not (lo <= v <= hi):  # a held value outside its bounds is as wrong as a start there
             raise SpecError(f"{where}.value", f"{'held' if fixed else 'initial'} value {v} lies "
                             f"outside [{lo}, {hi}]")
@@ -233,6 +217,8 @@ class Model:
         :mod:`synth.outcome`). Without it a target must hold to the hard tolerance.
         """
         where = f"constraint[{len(self.constraints)}]"
+        text(kind, f"{where}.kind")
+        text(label, f"{where}.label")
         if kind not in KINDS:
             raise SpecError(f"{where}.kind", f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
         cls = KINDS[kind]
@@ -248,7 +234,8 @@ class Model:
         if w <= 0:
             raise SpecError(f"{where}.weight", f"must be positive, got {weight!r}")
         if at is not None:
-            if not isinstance(at, list) or not at:
+            at = sequence(at, f"{where}.at", "precision points")
+            if not at:
                 raise SpecError(f"{where}.at", "expected a non-empty list of precision points")
             at = [str(a) for a in at]
             for a in at:
@@ -266,10 +253,11 @@ class Model:
     # -- derived models ---------------------------------------------------------------------
     def with_design(self, values: dict[str, float]) -> Model:
         """A copy with design variables set to ``values`` (others unchanged)."""
+        mapping(values, "design", "design variable names to numbers")
         m = self.copy()
         for k, v in values.items():
             if k in m.design:
-                m.design[k].value = float(v)
+                m.design[k].value = _finite(v, f"design.{k}.value")
         return m
 
     def copy(self) -> Model:

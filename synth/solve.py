@@ -131,8 +131,15 @@ def synthesize(model: Model | Problem, method: str | None = None, **options: Any
     (:mod:`synth.scaling`); the result is in the model's own units either way. ``model`` may be a
     compiled :class:`Problem` (``model.compile()``) to solve it again without rebuilding it.
     """
+    from .arguments import model_arg
     from .errors import SpecError
     from .motion import METHOD, switches, synthesize_on_motion
+    from .spec_options import SOLVER_KEYS, solver_values
+
+    model_arg(model, "synthesize.model", (Problem,))
+    # the API's options get the spec's checks (max_iter="10" was a TypeError deep in the solver)
+    options = {**options, **solver_values({k: v for k, v in options.items() if k in SOLVER_KEYS},
+                                          "synthesize.")}
 
     # an already compiled problem is solved as it is (no rebuilding: compiling the paper
     # five-link costs a third of its solve)

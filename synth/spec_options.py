@@ -46,9 +46,15 @@ def check_solver(model: Model) -> dict[str, Any]:
     """``[solver]`` checked and typed (every key it has, nothing defaulted)."""
     s = as_table(model.meta.get("solver", {}), "solver")
     check_keys(s, SOLVER_KEYS, "solver")
+    return solver_values(s, "solver.")
+
+
+def solver_values(s: dict[str, Any], prefix: str) -> dict[str, Any]:
+    """The values of solver options ``s`` checked and typed; errors name ``prefix + key``
+    (``solver.max_iter`` in a spec, ``synthesize.max_iter`` in the Python API)."""
     out: dict[str, Any] = {}
     for k, v in s.items():
-        where = f"solver.{k}"
+        where = f"{prefix}{k}"
         if k == "method":
             if v not in METHODS:
                 raise SpecError(where, f"expected gn, lm, trf or motion, got {v!r}")

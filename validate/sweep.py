@@ -408,9 +408,27 @@ def sweep(model: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
     -------
     SweepMeasurement
     """
+    _check_arguments(model, drive, values, sites)
     sw = Sweeper(model, drive, sites, wheel, angles, reference=reference, settle=settle,
                  allow_unrepresented=allow_unrepresented)
     return sw.run(values, points=points, strict=strict, warn=warn)
+
+
+def _check_arguments(model: object, drive: object, values: object, sites: object) -> None:
+    """The argument types of :func:`sweep`, each one ModelError naming the argument (an int for
+    the model or the drive was a TypeError from inside MuJoCo's bindings)."""
+    if not isinstance(model, (str, os.PathLike, mujoco.MjModel, mujoco.MjSpec)):
+        raise ModelError(f"model: expected an MJCF path, MjModel or MjSpec, got {type(model).__name__}")
+    if drive is not None and not isinstance(drive, str):
+        raise ModelError(f"drive: expected a joint or equality name, got {type(drive).__name__}")
+    if sites is not None and (isinstance(sites, str) or not all(isinstance(s, str) for s in sites)):
+        raise ModelError(f"sites: expected a list of site names, got {sites!r}"[:200])
+    if values is not None:
+        try:
+            np.asarray(values, dtype=float)
+        except (TypeError, ValueError):
+            raise ModelError(f"values: expected drive values (a list or array of numbers), "
+                             f"got {values!r}"[:200]) from None
 
 
 

@@ -139,10 +139,12 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         available), at most ``max_threads()`` threads; a run beyond them raises
         :class:`~synth.homotopy.bounds.HomotopyLimit` (a ValueError) naming the root count.
     """
+    from ..arguments import model_arg
     from ..solve import solve
     from . import parameter
     from .engine import solve_ab_initio
 
+    model_arg(model, "homotopy.model")
     if not isinstance(start_system, str) or start_system not in METHODS:
         raise ValueError(f"unknown start system {start_system!r}; known: {', '.join(METHODS)}")
     max_paths = bounds.check_whole(max_paths, "max_paths", 1, 10**18)
@@ -157,7 +159,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     td, mh = ps.total_degree(), ps.multihomogeneous_count()
     counts = f"total degree {td:,}, multihomogeneous {'not computed' if mh is None else f'{mh:,}'}"
     if max_paths > bounds.MAX_PATHS_CAP:
-        raise bounds.HomotopyLimit(f"max_paths {max_paths:,}: at most {bounds.MAX_PATHS_CAP:,} "
+        raise bounds.HomotopyLimit("max_paths", f"{max_paths:,} is more than {bounds.MAX_PATHS_CAP:,} "
                                    f"(root counts of this system: {counts})")
     method = start_system
     if start is not None:

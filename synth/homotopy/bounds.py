@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 
+from ..errors import SpecError
+
 #: largest ``max_paths`` accepted: 10⁸ paths need ≥ 200 GB of path state (see PATH_BYTES_*)
 MAX_PATHS_CAP = 100_000_000
 
@@ -28,8 +30,9 @@ THREADS_PER_CORE = 4
 MAX_THREADS = 256
 
 
-class HomotopyLimit(ValueError):
-    """A run that would exceed a limit (paths, memory, threads); ``str()`` is one line."""
+class HomotopyLimit(SpecError):
+    """A run that would exceed a limit (paths, memory, threads), or a limit that is not a whole
+    number: the field (``max_paths``, ``workers``) and the numbers, one line."""
 
 
 def cores() -> int:
@@ -82,12 +85,12 @@ def check_whole(value: object, name: str, lo: int, hi: int) -> int:
     """``value`` as an int in ``lo..hi`` (a bool, a float or a string is refused, not truncated)."""
     import numbers
 
+    expected = f"expected a whole number from {lo:,} to {hi:,}"
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise HomotopyLimit(f"{name}: expected a whole number from {lo:,} to {hi:,}, "
-                            f"got {type(value).__name__} {value!r}"[:300])
+        raise HomotopyLimit(name, f"{expected}, got {type(value).__name__} {value!r}"[:300])
     v = int(value)
     if not lo <= v <= hi:
-        raise HomotopyLimit(f"{name} {v:,}: expected a whole number from {lo:,} to {hi:,}")
+        raise HomotopyLimit(name, f"{expected}, got {v:,}")
     return v
 
 
@@ -106,7 +109,7 @@ def check_memory(method: str, n_paths: int, nx: int, limit: int | None = None) -
     if need > lim:
         how = "the limit given" if limit is not None else \
             f"{MEMORY_SHARE:.0%} of the {gb(available_memory())} available"
-        raise HomotopyLimit(f"{method}: {n_paths:,} paths × {path_bytes(nx):,} B of path state "
-                            f"({nx} unknowns) ≈ {gb(need)}, more than {gb(lim)} ({how}); "
+        raise HomotopyLimit("max_memory", f"{method}: {n_paths:,} paths × {path_bytes(nx):,} B of "
+                            f"path state ({nx} unknowns) ≈ {gb(need)}, more than {gb(lim)} ({how}); "
                             f"lower max_paths for monodromy, or raise the memory limit")
     return need
