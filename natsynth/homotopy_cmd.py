@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from natsynth.synth.cli import CLIError
+from natsynth.synth.errors import SpecError
 from natsynth.synth.io import atomic_write_text
 
 FLAG_COLUMNS = ["real", "singular", "polished", "full_residual", "max_imag", "defects", "defect_free",
@@ -46,6 +47,7 @@ def check_limits(args) -> int | None:
 
     try:
         bounds.check_workers(args.workers)
+        bounds.check_whole(args.seed, "seed", 0, 2**32 - 1)
     except bounds.HomotopyLimit as e:
         raise CLIError(f"--{e.field}: {e.problem}") from None
     # above the cap is refused after the root counts are known, so the line can name them
@@ -76,6 +78,8 @@ def cmd_homotopy(args) -> int:
                                  log=print, max_memory=max_memory)
     except bounds.HomotopyLimit as e:  # named as the option that sets the limit
         raise CLIError(f"{args.spec}: homotopy: --{e.field.replace('_', '-')}: {e.problem}") from None
+    except SpecError:  # a bad --start names its file and field itself
+        raise
     except (ValueError, RuntimeError) as e:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():

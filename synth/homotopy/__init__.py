@@ -187,6 +187,12 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
                                             checkpoint=checkpoint)
         else:
             start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
+            if not isinstance(start_set, parameter.StartSet):
+                from ..errors import SpecError
+
+                raise SpecError("start", f"expected a StartSet or the path of its .npz, got "
+                                         f"{type(start).__name__}")
+            start_set.check_fits(ps)
         end = parameter.track_to(ps, start_set, workers=workers)
         n_paths = end.n_paths + (start_set.n_paths if start is None else 0)
         if certify:  # the same fibre by another route (the parameter-homotopy analogue of a new γ)

@@ -46,6 +46,22 @@ def param_values(ps: PolySystem) -> np.ndarray:
         else np.zeros(0, complex)
 
 
+#: arrays a start set file must hold; its largest accepted size (bytes)
+START_KEYS = ("p", "x", "params", "R", "names", "loops", "history")
+MAX_START_BYTES = 1 << 30
+
+
+def _read(path: str | Path) -> bytes:
+    """The file's bytes by the one capped reader (a FIFO or /dev/zero is refused, not read)."""
+    from ..errors import SpecError
+    from ..spec_io import read_regular_file
+
+    try:
+        return read_regular_file(path, limit=MAX_START_BYTES, field="start")
+    except SpecError as e:
+        raise e.in_file(str(path)) from None
+
+
 @dataclass
 class StartSet:
     """Solutions ``x`` (n, nx) of the square system at complex parameters ``p`` (polynomial
@@ -67,9 +83,43 @@ class StartSet:
 
     @classmethod
     def load(cls, path: str | Path) -> StartSet:
-        d = np.load(path, allow_pickle=False)
-        return cls(d["p"], d["x"], [int(v) for v in d["params"]], d["R"], [str(n) for n in d["names"]],
-                   int(d["loops"]), [int(v) for v in d["history"]], int(d["n_paths"]) if "n_paths" in d else 0)
+        """A saved start set; anything that is not one (a folder, a device, another archive, a
+        truncated file) is a SpecError naming ``start`` (the one capped reader reads it)."""
+        import io
+        import zipfile
+
+        from ..errors import SpecError
+
+        data = _read(path)
+        try:
+            d = np.load(io.BytesIO(data), allow_pickle=False)
+            if not isinstance(d, np.lib.npyio.NpzFile):
+                raise ValueError("a single .npy array, not an .npz archive")
+            missing = [k for k in START_KEYS if k not in d.files]
+            if missing:
+                raise ValueError(f"missing {', '.join(missing)}")
+            return cls(d["p"].astype(complex), d["x"].astype(complex), [int(v) for v in d["params"]],
+                       d["R"], [str(n) for n in d["names"]], int(d["loops"]), [int(v) for v in d["history"]],
+                       int(d["n_paths"]) if "n_paths" in d.files else 0)
+        except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as e:
+            raise SpecError("start", f"not a start_set.npz written by natsynth homotopy "
+                                     f"({str(e).splitlines()[0][:160] if str(e) else type(e).__name__})",
+                            str(path)) from None
+
+    def check_fits(self, ps: PolySystem, where: str = "start") -> None:
+        """SpecError unless this set was made for ``ps`` (same unknowns and parameters)."""
+        from ..errors import SpecError
+
+        x, p = np.asarray(self.x), np.asarray(self.p)
+        if x.ndim != 2 or x.shape[1] != ps.nx or x.shape[0] == 0:
+            raise SpecError(where, f"holds solutions of shape {x.shape}; this system has {ps.nx} unknowns")
+        if p.shape != (len(ps.params),) or list(self.params) != list(ps.params):
+            raise SpecError(where, f"made for {p.size} parameters, this system has {len(ps.params)} "
+                                   f"(a start set of another spec?)")
+        if list(self.names) != list(ps.names):
+            raise SpecError(where, "its unknowns are named differently: a start set of another spec")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(p))):
+            raise SpecError(where, "holds values that are not finite")
 
 
 class _Jac:
