@@ -79,7 +79,8 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> int:
     from distributed.comm import connect
 
     async def ask() -> Any:
-        comm = await connect(address, timeout=timeout)
+        # the connect gives up first, so a refused port says so rather than "no answer"
+        comm = await connect(address, timeout=0.8 * timeout)
         try:
             await comm.write({"op": "identity", "reply": True})
             return await comm.read()
@@ -92,9 +93,10 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> int:
     except TimeoutError:
         raise CLIError(f"{where}: no answer in the Dask protocol within {timeout:g} s "
                        f"(not a Dask scheduler, or a stalled one)") from None
-    except Exception as e:  # OSError, a comm closed mid-handshake, a bad protocol: one line
-        raise CLIError(f"{where}: not a Dask scheduler, or not reachable within {timeout:g} s "
-                       f"({_first_line(e)})") from None
+    except OSError as e:  # refused, unknown host, closed mid-handshake
+        raise CLIError(f"{where}: cannot reach the scheduler within {timeout:g} s ({_first_line(e)})") from None
+    except Exception as e:  # a reply that is not the Dask protocol, a bad address: one line
+        raise CLIError(f"{where}: not a Dask scheduler ({_first_line(e)})") from None
     if not isinstance(info, dict) or info.get("type") != "Scheduler":
         kind = info.get("type") if isinstance(info, dict) else type(info).__name__
         raise CLIError(f"{where}: answered as {kind!r}, not as a Dask scheduler")
