@@ -245,7 +245,9 @@ class Model:
             tolerance = _finite(tolerance, f"{where}.tolerance")
             if tolerance <= 0:
                 raise SpecError(f"{where}.tolerance", f"must be positive, got {tolerance!r}")
-        decl = ConstraintDecl(kind, dict(fields), w, label or f"{kind}[{len(self.constraints)}]", at,
+        # an array of names or numbers is the list it holds (the kinds read lists)
+        fields = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in fields.items()}
+        decl = ConstraintDecl(kind, fields, w, label or f"{kind}[{len(self.constraints)}]", at,
                               tolerance)
         self.constraints.append(decl)
         return decl
