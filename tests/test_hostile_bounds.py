@@ -233,3 +233,104 @@ def test_many_moving_points_with_every_design_variable_held_is_not_an_internal_e
     out = capsys.readouterr()
     assert rc == 0, out.err
     assert "internal error" not in out.err and "SOLVED" in out.out
+
+
+# -- signals: a blocking tracker is stopped, the child reaped ------------------------------------
+class _Alarm(Exception):
+    pass
+
+
+def _raise_alarm(signum, frame):
+    raise _Alarm
+
+
+def test_a_blocking_call_in_the_killable_child_ends_at_the_first_signal():
+    """The parent's handler raises during the wait; the child (sleeping with signals ignored, as
+    Bertini's threads do) is killed and reaped in the ``finally``."""
+    import signal
+
+    from natsynth.synth.homotopy.killable import run_killable
+
+    pids: list[int] = []
+
+    def block() -> None:
+        os.write(w, str(os.getpid()).encode())
+        time.sleep(60)
+
+    r, w = os.pipe()
+    old = signal.signal(signal.SIGALRM, _raise_alarm)
+    t0 = time.monotonic()
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.5)
+        with pytest.raises(_Alarm):
+            run_killable(block)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert time.monotonic() - t0 < 1.5
+    pids.append(int(os.read(r, 32)))
+    os.close(r)
+    os.close(w)
+    with pytest.raises(ChildProcessError):   # already reaped: not our child any more
+        os.waitpid(pids[0], os.WNOHANG)
+    with pytest.raises(ProcessLookupError):
+        os.kill(pids[0], 0)
+
+
+def test_the_killable_child_returns_its_result_and_raises_its_errors():
+    import faulthandler
+    import signal
+
+    from natsynth.synth.homotopy.killable import run_killable
+
+    assert run_killable(lambda: np.arange(3)).tolist() == [0, 1, 2]
+    with pytest.raises(ZeroDivisionError):
+        run_killable(lambda: 1 / 0)
+    with pytest.raises(RuntimeError, match="SIGSEGV"):   # a crash in the C library is one line
+        run_killable(lambda: (faulthandler.disable(), os.kill(os.getpid(), signal.SIGSEGV)))
+
+
+def _children(pid: int) -> set[int]:
+    out: set[int] = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        with open(task / "children") as f:
+            out |= {int(c) for c in f.read().split()}
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signame, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_two_thread_homotopy_stops_within_a_second_of_the_signal(signame, code, tmp_path):
+    """slider_crank_inclined ab initio: 16,384 paths, two Bertini threads (before the killable
+    child, SIGTERM was ignored until kill -9)."""
+    import signal
+    import subprocess
+    import sys
+
+    pytest.importorskip("bertini")
+    spec = str(ROOT / "examples" / "slider_crank_inclined.toml")
+    p = subprocess.Popen([sys.executable, "-m", "natsynth", "homotopy", spec, "--out", str(tmp_path / "h"),
+                          "--start-system", "total_degree", "--workers", "2"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in p.stdout:
+            if "root counts" in line:
+                break
+        time.sleep(1.0)
+        kids = _children(p.pid)
+        assert kids, "the tracker should run in a child"
+        t0 = time.monotonic()
+        p.send_signal(getattr(signal, signame))
+        rc = p.wait(timeout=10)
+        elapsed = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    err = p.stderr.read().strip().splitlines()
+    assert rc == code and elapsed < 1.0, (rc, elapsed, err)
+    assert len(err) == 1 and f"interrupted by {signame}" in err[0], err
+    for k in kids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(k, 0)
+    assert not (tmp_path / "h").exists()
