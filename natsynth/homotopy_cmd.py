@@ -48,12 +48,10 @@ def check_limits(args) -> int | None:
     try:
         bounds.check_workers(args.workers)
         bounds.check_whole(args.seed, "seed", 0, 2**32 - 1)
+        # above the cap is refused after the root counts are known, so the line can name them
+        bounds.check_max_paths(args.max_paths)
     except bounds.HomotopyLimit as e:
-        raise CLIError(f"--{e.field}: {e.problem}") from None
-    # above the cap is refused after the root counts are known, so the line can name them
-    if args.max_paths < 1:
-        raise CLIError(f"--max-paths: expected a whole number from 1 to {bounds.MAX_PATHS_CAP:,}, "
-                       f"got {args.max_paths:,}")
+        raise CLIError(f"--{e.field.replace('_', '-')}: {e.problem}") from None
     gbytes = getattr(args, "max_memory", None)
     if gbytes is None:
         return None

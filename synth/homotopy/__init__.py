@@ -147,7 +147,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     model_arg(model, "homotopy.model")
     if not isinstance(start_system, str) or start_system not in METHODS:
         raise ValueError(f"unknown start system {start_system!r}; known: {', '.join(METHODS)}")
-    max_paths = bounds.check_whole(max_paths, "max_paths", 1, 10**18)
+    max_paths = bounds.check_max_paths(max_paths)
     workers = bounds.check_workers(workers)
     gamma_seed = bounds.check_whole(gamma_seed, "gamma_seed", 0, 2**32 - 1)
     t0 = time.perf_counter()

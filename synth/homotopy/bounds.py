@@ -94,6 +94,13 @@ def check_whole(value: object, name: str, lo: int, hi: int) -> int:
     return v
 
 
+def check_max_paths(value: object) -> int:
+    """A whole number of at least 1; above :data:`MAX_PATHS_CAP` it is returned as it is, for the
+    caller to refuse once the root counts are known (the line then names them)."""
+    big = isinstance(value, int) and not isinstance(value, bool) and value > MAX_PATHS_CAP
+    return int(value) if big else check_whole(value, "max_paths", 1, MAX_PATHS_CAP)
+
+
 def check_workers(workers: object) -> int | None:
     """``None`` (all cores) or a thread count this machine can start."""
     if workers is None:
