@@ -12,6 +12,7 @@ import json
 from pathlib import Path
 
 from natsynth.synth.cli import CLIError
+from natsynth.synth.errors import SpecError
 from natsynth.synth.io import atomic_write_text
 
 FLAG_COLUMNS = ["real", "singular", "polished", "full_residual", "max_imag", "defects", "defect_free",
@@ -38,13 +39,35 @@ def solutions_csv(report) -> str:
     return rows_text(["solution", *report.design_names, *FLAG_COLUMNS], rows)
 
 
+def check_limits(args) -> int | None:
+    """The option checks of the limits (one line, exit 2, before the spec is read): ``--workers``
+    up to what this machine can start, ``--max-paths`` at least 1, ``--max-memory`` positive;
+    returns the memory limit in bytes (None: the default share of the available memory)."""
+    from natsynth.synth.homotopy import bounds
+
+    try:
+        bounds.check_workers(args.workers)
+        bounds.check_whole(args.seed, "seed", 0, 2**32 - 1)
+        # above the cap is refused after the root counts are known, so the line can name them
+        bounds.check_max_paths(args.max_paths)
+    except bounds.HomotopyLimit as e:
+        raise CLIError(f"--{e.field.replace('_', '-')}: {e.problem}") from None
+    gbytes = getattr(args, "max_memory", None)
+    if gbytes is None:
+        return None
+    if not 0 < gbytes < float("inf") or gbytes * 1e9 > 1e15:
+        raise CLIError(f"--max-memory {gbytes}: expected a size in GB above 0 and at most 1e6")
+    return int(gbytes * 1e9)
+
+
 def cmd_homotopy(args) -> int:
-    from natsynth.synth.homotopy import INSTALL_HINT, available, homotopy_solutions
+    from natsynth.synth.homotopy import INSTALL_HINT, available, bounds, homotopy_solutions
     from natsynth.synth.spec import load_spec
 
     from .outputset import OutputSet, check_out
     from .progress import Stage
 
+    max_memory = check_limits(args)
     model = load_spec(args.spec)   # a bad spec is reported before a missing extra
     if not available():
         raise CLIError(INSTALL_HINT)
@@ -54,7 +77,11 @@ def cmd_homotopy(args) -> int:
         with Stage("homotopy: path tracking"):
             rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
                                      workers=args.workers, max_paths=args.max_paths, start=args.start,
-                                     log=print)
+                                     log=print, max_memory=max_memory)
+    except bounds.HomotopyLimit as e:  # named as the option that sets the limit
+        raise CLIError(f"{args.spec}: homotopy: --{e.field.replace('_', '-')}: {e.problem}") from None
+    except SpecError:  # a bad --start names its file and field itself
+        raise
     except (ValueError, RuntimeError) as e:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():
@@ -94,8 +121,12 @@ def register(sub) -> None:
     h.add_argument("--out", required=True, help="output directory (solutions.csv, homotopy.json)")
     h.add_argument("--start-system", choices=METHODS, default="auto")
     h.add_argument("--seed", type=int, default=0, help="random γ / square-down / monodromy seed")
-    h.add_argument("--workers", type=int, default=None, help="tracking threads (default: all cores)")
+    h.add_argument("--workers", type=int, default=None,
+                   help="tracking threads (default: all cores; at most 4 per core, 256)")
     h.add_argument("--max-paths", type=int, default=20_000,
-                   help="largest ab-initio start system to track (auto: monodromy beyond)")
+                   help="largest ab-initio start system to track (auto: monodromy beyond; "
+                        "at most 100,000,000)")
+    h.add_argument("--max-memory", type=float, default=None, metavar="GB",
+                   help="path state an ab-initio run may need (default: half the memory available)")
     h.add_argument("--start", help="a start_set.npz of an earlier monodromy run: track from it")
     h.set_defaults(func=cmd_homotopy)

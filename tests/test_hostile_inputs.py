@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tomllib
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -152,10 +153,16 @@ def _start(tmp: Path, **arrays) -> Path:
     return f
 
 
+#: the system a start set is checked against (StartSet.check_fits reads nx, params and names)
+SYSTEM = SimpleNamespace(nx=4, params=[4, 5], names=["a", "b"])
+
+
 @pytest.mark.parametrize("case, says", [
-    ("garbage", "not a natsynth start set"), ("fifo", "not a regular file"), ("no_x", "no array x"),
-    ("x_1d", "x must be finite"), ("x_nan", "x must be finite"), ("pickled", "not a natsynth start set")])
+    ("garbage", "not a start_set.npz written by natsynth homotopy"), ("fifo", "regular file"),
+    ("no_x", "missing x"), ("x_1d", "holds solutions of shape"), ("x_nan", "not finite"),
+    ("pickled", "not a start_set.npz written by natsynth homotopy")])
 def test_start_sets_are_read_by_the_one_reader_and_checked(tmp_path, case, says):
+    from natsynth.synth.errors import SpecError
     from natsynth.synth.homotopy.parameter import StartSet
 
     if case == "garbage":
@@ -168,17 +175,18 @@ def test_start_sets_are_read_by_the_one_reader_and_checked(tmp_path, case, says)
     else:
         f = _start(tmp_path, **{"no_x": {"x": None}, "x_1d": {"x": np.zeros(3, complex)},
                                 "x_nan": {"x": np.full((2, 4), np.nan, complex)}}[case])
-    with pytest.raises(ValueError, match=says):
-        StartSet.load(f)
+    with pytest.raises(SpecError, match=says):
+        StartSet.load(f).check_fits(SYSTEM)
 
 
 def test_a_start_set_of_another_system_is_refused():
+    from natsynth.synth.errors import SpecError
     from natsynth.synth.homotopy.parameter import StartSet
 
     s = StartSet(np.zeros(2, complex), np.zeros((3, 4), complex), [4, 5], np.eye(2), ["a", "b"])
-    s.check_fits(4, 2)
-    with pytest.raises(ValueError, match="another system"):
-        s.check_fits(5, 2)
+    s.check_fits(SYSTEM)
+    with pytest.raises(SpecError, match="this system has 5 unknowns"):
+        s.check_fits(SimpleNamespace(nx=5, params=[4, 5], names=["a", "b"]))
 
 
 # Every read of an input goes through natsynth/files.py (so does every atomic write). Allowed
@@ -200,7 +208,8 @@ ALLOWED = {
     ("natsynth/api.py", "json.loads(res_file.read_text())"),      # the run's own result.json
     ("natsynth/api.py", "json.loads(val_file.read_text())"),      # the run's own validation.json
     ("natsynth/report_html.py", "path.read_bytes()"),             # the set's own figures, embedded
-    ("synth/homotopy/parameter.py", "np.load(io.BytesIO(raw)"),   # bytes from the one reader
+    ("synth/homotopy/parameter.py", "np.load(io.BytesIO(data)"),  # bytes from the one reader
+    ("synth/homotopy/bounds.py", 'open("/proc/meminfo"'),         # the machine's memory, not an input
     ("validate/model.py", "from_xml_path(label)"),                # after check_input_file
     ("validate/model.py", "MjSpec.from_file(label)"),             # after check_input_file
     ("validate/quasistatic.py", "MjSpec.from_file(str(path))"),   # a model load() checked

@@ -19,9 +19,6 @@ from pathlib import Path
 
 import numpy as np
 
-from natsynth.files import FileRefused, read_regular_file
-
-from ..errors import one_line
 from ..polynomial import Poly, PolySystem, export, square_down
 from .engine import track
 
@@ -46,15 +43,26 @@ def parametric_system(problem, x_ref: np.ndarray | None = None, seed: int = 0,
     return square_down(ps, x_ref, seed)
 
 
-#: Largest start set read: a monodromy set of thousands of solutions is a few MB.
-MAX_START_BYTES = 256 * 2**20
-#: the arrays StartSet.save writes (n_paths is newer and optional)
-START_ARRAYS = ("p", "x", "params", "R", "names", "loops", "history")
-
-
 def param_values(ps: PolySystem) -> np.ndarray:
     return ps.problem.consts[np.array(ps.params, dtype=int) - ps.nx].astype(complex) if ps.params \
         else np.zeros(0, complex)
+
+
+#: arrays a start set file must hold (n_paths is newer and optional); its largest accepted size:
+#: a monodromy set of thousands of solutions is a few MB
+START_KEYS = ("p", "x", "params", "R", "names", "loops", "history")
+MAX_START_BYTES = 256 * 2**20
+
+
+def _read(path: str | Path) -> bytes:
+    """The file's bytes by the one capped reader (a FIFO or /dev/zero is refused, not read)."""
+    from ..errors import SpecError
+    from ..spec_io import read_regular_file
+
+    try:
+        return read_regular_file(path, limit=MAX_START_BYTES, field="start")
+    except SpecError as e:
+        raise e.in_file(str(path)) from None
 
 
 @dataclass
@@ -78,36 +86,41 @@ class StartSet:
 
     @classmethod
     def load(cls, path: str | Path) -> StartSet:
-        """A saved start set, read by the one reader (regular file, capped); a file that is not
-        one (not an .npz, an array missing or of the wrong kind) is a one-line ValueError."""
-        try:
-            raw = read_regular_file(path, MAX_START_BYTES)
-        except FileRefused as e:
-            raise ValueError(f"--start {path}: {e}") from None
-        bad = f"--start {path}: not a natsynth start set"
-        try:
-            with np.load(io.BytesIO(raw), allow_pickle=False) as npz:
-                d = {k: npz[k] for k in npz.files}
-        except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as e:
-            raise ValueError(f"{bad} ({one_line(str(e), 200)})") from None
-        missing = [k for k in START_ARRAYS if k not in d]
-        if missing:
-            raise ValueError(f"{bad} (no array {', '.join(missing)})")
-        try:
-            out = cls(np.asarray(d["p"], complex), np.asarray(d["x"], complex), [int(v) for v in d["params"]],
-                      np.asarray(d["R"]), [str(n) for n in d["names"]], int(d["loops"]),
-                      [int(v) for v in d["history"]], int(d["n_paths"]) if "n_paths" in d else 0)
-        except (ValueError, TypeError) as e:
-            raise ValueError(f"{bad} ({one_line(str(e), 200)})") from None
-        if out.x.ndim != 2 or out.p.ndim != 1 or not (np.all(np.isfinite(out.x)) and np.all(np.isfinite(out.p))):
-            raise ValueError(f"{bad} (x must be finite solutions x unknowns, p a finite parameter vector)")
-        return out
+        """A saved start set; anything that is not one (a folder, a device, another archive, a
+        truncated file) is a SpecError naming ``start`` (the one capped reader reads it)."""
 
-    def check_fits(self, nx: int, n_params: int) -> None:
-        """ValueError unless the set was made for a system of ``nx`` unknowns and ``n_params`` parameters."""
-        if self.x.shape[1:] != (nx,) or self.p.shape != (n_params,):
-            raise ValueError(f"--start: the start set is of another system ({self.x.shape[1]} unknowns, "
-                             f"{self.p.size} parameters; this spec has {nx} and {n_params})")
+        from ..errors import SpecError
+
+        data = _read(path)
+        try:
+            d = np.load(io.BytesIO(data), allow_pickle=False)
+            if not isinstance(d, np.lib.npyio.NpzFile):
+                raise ValueError("a single .npy array, not an .npz archive")
+            missing = [k for k in START_KEYS if k not in d.files]
+            if missing:
+                raise ValueError(f"missing {', '.join(missing)}")
+            return cls(d["p"].astype(complex), d["x"].astype(complex), [int(v) for v in d["params"]],
+                       d["R"], [str(n) for n in d["names"]], int(d["loops"]), [int(v) for v in d["history"]],
+                       int(d["n_paths"]) if "n_paths" in d.files else 0)
+        except (ValueError, TypeError, OSError, EOFError, zipfile.BadZipFile) as e:
+            raise SpecError("start", f"not a start_set.npz written by natsynth homotopy "
+                                     f"({str(e).splitlines()[0][:160] if str(e) else type(e).__name__})",
+                            str(path)) from None
+
+    def check_fits(self, ps: PolySystem, where: str = "start") -> None:
+        """SpecError unless this set was made for ``ps`` (same unknowns and parameters)."""
+        from ..errors import SpecError
+
+        x, p = np.asarray(self.x), np.asarray(self.p)
+        if x.ndim != 2 or x.shape[1] != ps.nx or x.shape[0] == 0:
+            raise SpecError(where, f"holds solutions of shape {x.shape}; this system has {ps.nx} unknowns")
+        if p.shape != (len(ps.params),) or list(self.params) != list(ps.params):
+            raise SpecError(where, f"made for {p.size} parameters, this system has {len(ps.params)} "
+                                   f"(a start set of another spec?)")
+        if list(self.names) != list(ps.names):
+            raise SpecError(where, "its unknowns are named differently: a start set of another spec")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(p))):
+            raise SpecError(where, "holds values that are not finite")
 
 
 class _Jac:
