@@ -305,22 +305,22 @@ def register(sub) -> None:
     from .jitter import add_jitter_option
 
     a = sub.add_parser("analyze", help="suspension hardpoints: every kinematic metric vs travel, solver and MuJoCo")
-    a.add_argument("hardpoints")
+    a.add_argument("hardpoints", help="hardpoint table (.toml, mm, ISO 8855; docs/hardpoints.md)")
     a.add_argument("--travel", nargs=2, type=float, required=True, metavar=("LO", "HI"), help="wheel travel, mm")
-    a.add_argument("--steps", type=int, required=True)
+    a.add_argument("--steps", type=int, required=True, help="stations over the travel (2 .. 10,001)")
     a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"),
                    help="also a rack-travel (steer) sweep at design travel, mm along y")
     a.add_argument("--roll", nargs=2, type=float, metavar=("LO", "HI"),
                    help="also an axle roll sweep (this corner and its mirror), deg; solver side")
-    a.add_argument("--out", required=True)
+    a.add_argument("--out", required=True, help="output folder (one complete set: curves, model, report)")
     a.add_argument("--tol", type=float, default=1e-6, help="agreement tolerance, deg and mm")
     a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")
     add_jitter_option(a)
     a.set_defaults(func=cmd_analyze)
     t = sub.add_parser("tune", help="suspension hardpoint synthesis for metric targets, verified in MuJoCo")
-    t.add_argument("task")
-    t.add_argument("--out", required=True)
-    t.add_argument("--steps", type=int, default=81)
+    t.add_argument("task", help="tune task (.toml: the table, the variables, the targets; docs/hardpoints.md)")
+    t.add_argument("--out", required=True, help="output folder (the tuned table, its analysis, tune.json)")
+    t.add_argument("--steps", type=int, default=81, help="stations of the MuJoCo analysis (default 81)")
     t.add_argument("--method", choices=("auto", "motion", "trf"), default="auto",
                    help="motion: the motion strategy (synth.solve, poses on each design's own motion, implicit "
                         "derivatives); trf: scipy least squares over continuous sweeps (finite differences); "

@@ -117,9 +117,10 @@ def register(sub) -> None:
     from natsynth.synth.homotopy import METHODS
 
     h = sub.add_parser("homotopy", help="all isolated solutions by homotopy continuation (Bertini 2, optional)")
-    h.add_argument("spec")
+    h.add_argument("spec", help="spec file (.toml) with a polynomial form (docs/homotopy.md)")
     h.add_argument("--out", required=True, help="output directory (solutions.csv, homotopy.json)")
-    h.add_argument("--start-system", choices=METHODS, default="auto")
+    h.add_argument("--start-system", choices=METHODS, default="auto",
+                   help="start system (default auto: the smaller ab-initio one within --max-paths, else monodromy)")
     h.add_argument("--seed", type=int, default=0, help="random γ / square-down / monodromy seed")
     h.add_argument("--workers", type=int, default=None,
                    help="tracking threads (default: all cores; at most 4 per core, 256)")

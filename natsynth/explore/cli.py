@@ -109,7 +109,7 @@ def cmd_montecarlo(args) -> int:
 
 
 def _cluster_opts(p) -> None:
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="random seed of the starts or samples (default 0)")
     p.add_argument("--workers", type=int,
                    help="local Dask worker processes (default: the cores; at most 4 per core, 256)")
     p.add_argument("--scheduler", help="a running Dask scheduler, e.g. tcp://host:8786")
@@ -117,7 +117,7 @@ def _cluster_opts(p) -> None:
 
 def register(sub) -> None:
     e = sub.add_parser("explore", help="multi-start atlas of a spec's exact solutions (Dask)")
-    e.add_argument("spec")
+    e.add_argument("spec", help="spec file (.toml) whose exact solutions to collect")
     e.add_argument("--method", choices=["multistart", "homotopy"], default="multistart",
                    help="Sobol multi-start on Dask (default), or every isolated solution by homotopy "
                         "continuation (Bertini 2, the optional extra natsynth[homotopy])")
@@ -134,19 +134,19 @@ def register(sub) -> None:
     e.set_defaults(func=cmd_explore)
 
     s = sub.add_parser("sensitivity", help="d(camber, toe)/d(hardpoint coordinate) by the implicit function theorem")
-    s.add_argument("spec")
+    s.add_argument("spec", help="spec file (.toml) of a wheel mechanism (a [wheel] section)")
     s.add_argument("--travel", type=float, default=100.0, help="full bump / rebound travel, mm (default 100)")
     s.add_argument("--points", type=int, default=21, help="sweep stations over ±travel (default 21)")
     s.add_argument("--out", help="folder for sensitivity.csv and sensitivity.png")
     s.set_defaults(func=cmd_sensitivity)
 
     m = sub.add_parser("montecarlo", help="hardpoint tolerances -> camber/toe/track band (Dask)")
-    m.add_argument("spec")
+    m.add_argument("spec", help="spec file (.toml) of a wheel mechanism (a [wheel] section)")
     m.add_argument("--tolerance", nargs="+", metavar="POINT[.AXIS]=MM", help="± tolerance per point or coordinate")
     m.add_argument("--tolerance-file", help="TOML with a [tolerance] table of POINT[.AXIS] = MM")
     m.add_argument("--dist", choices=["uniform", "normal"], default="uniform",
                    help="uniform in ±tol, or normal with σ = tol / 3 (default uniform)")
-    m.add_argument("--samples", type=int, required=True)
+    m.add_argument("--samples", type=int, required=True, help="how many toleranced designs to sample")
     m.add_argument("--points", type=int, default=21, help="sweep stations over the travel (default 21)")
     _cluster_opts(m)
     m.add_argument("--out", help="folder for montecarlo.csv and montecarlo.png")
