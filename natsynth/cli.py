@@ -92,7 +92,9 @@ def main(argv: list[str] | None = None) -> int:
 
         from natsynth.synth import cli as synth_cli  # numpy: the slow part
 
-        command = _command_word(sys.argv[1:] if argv is None else argv)
+        command = _command_word(args)
+        if "--json" in args:
+            return _as_json(args, functools.partial(_extra, command=command))
         # installs the full error path itself
         return synth_cli.main(argv, extra=functools.partial(_extra, command=command), provenance=_provenance)
     except KeyboardInterrupt:  # a handler other than ours was active (main() called from Python)
@@ -112,6 +114,29 @@ def main(argv: list[str] | None = None) -> int:
                 # the interpreter shuts down Python puts SIG_DFL back for any handler of its own, and
                 # a Ctrl-C in those last ~50 ms killed the process by the signal with no line at all
                 signal.signal(s, h if argv is not None else signal.SIG_IGN)
+
+
+def _as_json(args: list[str], extra) -> int:
+    """``--json``: the command with its report captured, then one JSON object on stdout
+    (natsynth.json_summary); an error line still goes to stderr as well."""
+    import io
+
+    from natsynth.synth import cli as synth_cli
+
+    from .json_summary import dumps, summary
+
+    rest = [a for a in args if a != "--json"]
+    report, errors = io.StringIO(), io.StringIO()
+    stdout, stderr = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = report, errors
+    try:
+        code = synth_cli.main(rest, extra=extra, provenance=_provenance)
+    finally:
+        sys.stdout, sys.stderr = stdout, stderr
+    if errors.getvalue():
+        print(errors.getvalue(), end="", file=sys.stderr)
+    print(dumps(summary(rest, code, report.getvalue(), errors.getvalue())))
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -198,6 +198,9 @@ def build_parser(extra=None) -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"natsynth {__version__}")
     p.add_argument("--debug", action="store_true",
                    help="print the traceback of any error (also accepted after the command)")
+    p.add_argument("--json", action="store_true",
+                   help="print the command's summary as one JSON object (its report, exit status and "
+                        "every JSON file it wrote); also accepted after the command")
     sub = p.add_subparsers(dest="command", required=True)
     s = sub.add_parser("synthesize", help="solve a spec and print/write the design")
     s.add_argument("spec", help="spec file (.toml; docs/spec.md)")
