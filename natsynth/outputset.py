@@ -63,7 +63,7 @@ LOCK_WAIT_S = 30.0
 # of an older natsynth, which wrote folders file by file) may be adopted as the previous set
 _OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|manifest\.json|curves_\w+\.csv(\.json)?|"
                    r"golden_\w+\.csv(\.json)?|(coupler_path|output_angles|suspension_curves|curves)\.png|"
-                   r"report\.html|motion\.gif|structural_error\.png|"
+                   r"report\.html|motion\.gif|structural_error\.png|tune\.png|"
                    r"(solutions|discovery|sensitivity|montecarlo|failed_samples|steer_\w+|roll_solver)\.csv(\.json)?|"
                    r"(summary|run|homotopy|agreement|tune)\.json|start_set\.npz|(atlas|montecarlo)\.png|"
                    r"sensitivity_\w+\.png|hardpoints(\.failed)?\.toml|proofs|analysis|"

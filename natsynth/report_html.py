@@ -180,3 +180,25 @@ def write_analysis(folder: Path, name: str, report: dict[str, Any]) -> Path:
                  + "".join(f'<p class="meta">{_e(n)}</p>' for n in notes))]
     return write(folder, f"natsynth analyze: {name}", checks, report.get("provenance") or {}, sections,
                  [("curves.png", "every metric over the travel, solver and MuJoCo")])
+
+
+def write_tune(folder: Path, name: str, rep: dict[str, Any]) -> Path:
+    """``report.html`` of ``natsynth tune`` (``rep``: tune.json's content): one check per target,
+    its largest error over its travel against its tolerance, in the metric's unit."""
+    checks = []
+    for t in rep["targets"]:
+        lo, hi = t["travel_mm"]
+        dev = t["max_abs_error"]
+        checks.append({"group": "target", "name": f"target[{t['target']}]: {t['metric']} = {t['value']:g} over "
+                                                  f"{lo:g}..{hi:g} mm ({rep['measured_on']})",
+                       "value": dev, "tolerance": t["tolerance"], "unit": column_unit(t["metric"]),
+                       "ok": bool(t["met"]), "requirement": True,
+                       "detail": "" if dev is not None else "not checked: no station of the analysis in its travel"})
+    bound = set(rep.get("at_bound", []))
+    moves = [(k, float(v), "mm", "at its bound" if k in bound else "") for k, v in rep["moves_mm"].items()]
+    sections = [("Moves", key_value_table(moves, ("coordinate", "move", "unit", ""))),
+                ("Synthesis", f"<p>{_e(rep['method'])}: {_e(rep['status'])}; tuned table: {_e(rep['table'])}; "
+                              f"camber curve changed by at most {rep['camber_curve_change_max_abs_deg']:.4g} deg</p>")]
+    return write(folder, f"natsynth tune: {name}", checks, rep.get("provenance") or {}, sections,
+                 [("tune.png", "each targeted metric before and after, with its target band"),
+                  ("analysis/curves.png", "every metric of the tuned table, solver and MuJoCo")])

@@ -157,9 +157,21 @@ def cmd_tune(args) -> int:
         if not ok:
             _mark_failed(oset.path, _why_failed(checks, code, on_mujoco))
         atomic_write_text(oset.path / "tune.json", json.dumps(rep, indent=2) + "\n")  # provenance: of the task
+        _tune_figure_and_report(oset.path, task, base, new, checks, rep, who)
         oset.info["verdict"] = rep["verdict"]
     _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bound, ok)
     return 0 if ok else 1
+
+
+def _tune_figure_and_report(folder: Path, task, base: dict, new: dict, checks: list, rep: dict, who: str) -> None:
+    """``tune.png`` (before / after / target bands) and ``report.html`` (the targets first)."""
+    from .plots_tune import before_after
+    from .report_html import write_tune
+
+    name = task.base.name
+    before_after(folder / "tune.png", f"{name}: before and after tune", base, new, checks,
+                 after_label=f"tuned ({who.split(' ')[0]})")
+    write_tune(folder, name, rep)
 
 
 def _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bound, ok) -> None:

@@ -220,6 +220,12 @@ def test_tune_judges_every_target_on_mujoco(tmp_path, capsys):
     rep = json.loads((tmp_path / "o" / "tune.json").read_text())
     assert [t["met"] for t in rep["targets"]] == [True, False]
     assert rep["targets"][1]["stations"] == 3 and not rep["target_met_on_mujoco"]
+    # report.html: the FAIL first, one row per target (the camber one failed), the figures embedded
+    page = (tmp_path / "o" / "report.html").read_text()
+    assert 'class="verdict fail"' in page and page.count('<tr class="bad">') == 1
+    assert "target[1]: camber_deg = -10 over -20..20 mm" in page
+    assert page.count("data:image/png;base64,") == 2      # tune.png and the analysis' curves.png
+    assert (tmp_path / "o" / "tune.png").stat().st_size > 10_000
 
 
 def _bump_steer_task(tmp_path, target: str, name: str):
