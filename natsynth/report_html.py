@@ -64,7 +64,7 @@ def check_table(checks: Iterable[dict[str, Any]]) -> str:
     for c in checks:
         info = not c.get("requirement", True)
         mark = ("info", "mark-info") if info else (("ok", "mark-ok") if c["ok"] else ("FAIL", "mark-bad"))
-        tol = "residual, no tolerance" if info else _num(c.get("tolerance"))
+        tol = ("residual, no tolerance" if c.get("value") is not None else "") if info else _num(c.get("tolerance"))
         rows.append(f'<tr class="{"" if c["ok"] or info else "bad"}"><td class="{mark[1]}">{mark[0]}</td>'
                     f"<td>{_e(c.get('group', ''))}</td><td>{_e(c['name'])}</td>"
                     f'<td class="num">{_num(c.get("value"))}</td><td class="num">{tol}</td>'
@@ -202,3 +202,37 @@ def write_tune(folder: Path, name: str, rep: dict[str, Any]) -> Path:
     return write(folder, f"natsynth tune: {name}", checks, rep.get("provenance") or {}, sections,
                  [("tune.png", "each targeted metric before and after, with its target band"),
                   ("analysis/curves.png", "every metric of the tuned table, solver and MuJoCo")])
+
+
+#: the atlas columns a person reads first (solutions.csv has every one)
+EXPLORE_COLUMNS = ("id", "starts_found", "defect_free", "defects", "grashof", "limits_deg", "min_transmission_deg",
+                   "other_drives", "mujoco_proof")
+
+
+def write_explore(folder: Path, name: str, summary: dict[str, Any]) -> Path:
+    """``report.html`` of ``natsynth explore``: how many distinct exact designs the starts found, how
+    many are defect-free for the declared input (the banner: PASS when at least one is), the
+    MuJoCo proofs, the atlas table (solutions.csv's main columns) and atlas.png."""
+    import csv
+    import io
+
+    from natsynth.files import read_text
+
+    n, free = int(summary["distinct_solutions"]), int(summary["defect_free"])
+    checks = [{"group": "atlas", "name": "defect-free exact designs for the declared input", "value": float(free),
+               "tolerance": None, "unit": "", "ok": free > 0, "requirement": True,
+               "detail": f"{free} of {n} distinct exact solutions from {summary['starts']} starts"}]
+    for sid, proven in (summary.get("proofs") or {}).items():
+        checks.append({"group": "mujoco", "name": f"solution #{sid}: natsynth run's checks in MuJoCo",
+                       "value": None, "tolerance": None, "unit": "", "ok": bool(proven), "requirement": False,
+                       "detail": "PASS" if proven else "FAIL (its defects, above)"})
+    rows = list(csv.DictReader(io.StringIO(read_text(folder / "solutions.csv")))) \
+        if (folder / "solutions.csv").is_file() else []
+    table = key_value_table(([r.get(c, "") for c in EXPLORE_COLUMNS] for r in rows[:200]), EXPLORE_COLUMNS)
+    facts = [("starts", summary["starts"]), ("accepted", summary["accepted"]), ("exact", summary["exact"]),
+             ("starts that raised", summary["errors"]), ("poses", summary.get("poses", ""))]
+    sections = [("Atlas", table + (f"<p class='meta'>first 200 of {len(rows)}: solutions.csv has all</p>"
+                                   if len(rows) > 200 else "")),
+                ("Starts", key_value_table(facts, ("", "")))]
+    return write(folder, f"natsynth explore: {name}", checks, summary.get("provenance") or {}, sections,
+                 [("atlas.png", "every distinct exact solution: its coupler path and flags")])

@@ -135,8 +135,13 @@ def two_workers(model, cluster2, tmp_path_factory):
 def test_two_worker_run_writes_a_complete_atlas(two_workers):
     out, s, lines = two_workers
     assert sorted(p.name for p in out.iterdir()) == ["atlas.png", "discovery.csv", "discovery.csv.json",
-                                                      "manifest.json", "proofs", "run.json", "solutions.csv",
-                                                      "solutions.csv.json", "summary.json"]
+                                                      "manifest.json", "proofs", "report.html", "run.json",
+                                                      "solutions.csv", "solutions.csv.json", "summary.json"]
+    # report.html: the count of defect-free designs first, one atlas row per distinct solution
+    page = (out / "report.html").read_text()
+    verdict = "pass" if s["defect_free"] else "fail"
+    assert f'class="verdict {verdict}"' in page
+    assert f"{s['defect_free']} of {s['distinct_solutions']} distinct exact solutions" in page
     rows = (out / "solutions.csv").read_text().splitlines()
     head = rows[0].split(",")
     assert head[:4] == ["id", "starts_found", "first_start", "defect_free"]

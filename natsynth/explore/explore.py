@@ -77,6 +77,9 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
                                               **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
                              n_workers, time.perf_counter() - t0, t_solve, poses)
+            from ..report_html import write_explore
+
+            write_explore(stage, model.name, summary)
     _print(summary, sols, log)
     return summary
 
