@@ -72,13 +72,14 @@ def atlas_png(sols: list, model: Model, path: str, max_panels: int = 36) -> None
     plt.close(fig)
 
 
-def bars_png(rows: list[dict[str, Any]], metric: str, path: str, top: int = 15) -> None:
-    """Horizontal bars of the largest |d metric / d parameter| (sensitivity ranking)."""
+def bars_png(rows: list[dict[str, Any]], metric: str, path: str, top: int = 15, label: str | None = None) -> None:
+    """Horizontal bars of the largest |d metric / d parameter| (sensitivity ranking); ``label``:
+    the x axis with its unit, a rate (e.g. "camber at full bump [deg per mm of the coordinate]")."""
     plt = _plt()
     r = sorted(rows, key=lambda x: -abs(x[metric]))[:top][::-1]
     fig, ax = plt.subplots(figsize=(6.5, 0.3 * len(r) + 1.2))
     ax.barh([x["parameter"] for x in r], [x[metric] for x in r], color="tab:blue")
-    ax.set_xlabel(metric)
+    ax.set_xlabel(label or f"d {metric} / d parameter")
     ax.axvline(0, color="0.3", lw=0.8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -128,7 +128,9 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
             d = oset.path
             write_table_text(d / "sensitivity.csv", text, provenance=provenance(spec),
                              about=f"natsynth sensitivity of {model.name}: d(metric at full bump)/d(parameter)")
-            bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"))
-            bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"))
+            bars_png(hard, "camber_deg_bump", str(d / "sensitivity_camber.png"),
+                     label="d camber at full bump / d coordinate [deg per mm]")
+            bars_png(hard, "toe_deg_bump", str(d / "sensitivity_toe.png"),
+                     label="d toe at full bump / d coordinate [deg per mm]")
         print(f"  wrote {Path(out) / 'sensitivity.csv'}, sensitivity_camber.png, sensitivity_toe.png")
     return 0
