@@ -76,6 +76,7 @@ def test_guidance_poses_on_one_branch_for_every_reference_mujoco(tmp_path, guida
     assert order == [0, 1, 2] and in_order
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_guidance_run_passes_with_reference_3(tmp_path, capsys):
     spec = tmp_path / "g.toml"
     spec.write_text((EX / "fourbar_guidance.toml").read_text() + '\n[analysis]\nreference = "3"\n')

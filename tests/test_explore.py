@@ -214,7 +214,11 @@ def test_bad_input_is_one_line_exit_2(args, word, capsys, tmp_path, monkeypatch)
     assert not (tmp_path / "X").exists()
 
 
-def test_unreachable_scheduler_is_one_line_exit_2(capsys, tmp_path):
+def test_unreachable_scheduler_is_one_line_exit_2(capsys, tmp_path, monkeypatch):
+    from natsynth.explore import cluster
+
+    # the deadline is the documented 10 s; a refused port is retried until it: 1 s here
+    monkeypatch.setattr(cluster, "SCHEDULER_TIMEOUT_S", 1.0)
     t0 = time.monotonic()
     code = main(["explore", str(SPEC), "--starts", "5", "--scheduler", "tcp://127.0.0.1:9", "--out",
                  str(tmp_path / "o")])

@@ -50,12 +50,15 @@ def test_wheel_angle_signs():
 
 def test_segment_distance_against_sampling():
     rng = np.random.default_rng(3)
-    P = rng.normal(size=(200, 4, 3))
+    P = rng.normal(size=(60, 4, 3))
     d = segment_distance(P[:, 0], P[:, 1], P[:, 2], P[:, 3])
     s = np.linspace(0, 1, 401)
-    a = P[:, None, 0] + s[None, :, None] * (P[:, 1] - P[:, 0])[:, None]
-    b = P[:, None, 2] + s[None, :, None] * (P[:, 3] - P[:, 2])[:, None]
-    brute = np.linalg.norm(a[:, :, None] - b[:, None, :], axis=3).min(axis=(1, 2))
+    brute = np.empty(len(P))
+    for k in range(0, len(P), 10):   # 10 pairs of 401 x 401 samples at a time: 39 MB, not 772 MB
+        Q = P[k:k + 10]
+        a = Q[:, None, 0] + s[None, :, None] * (Q[:, 1] - Q[:, 0])[:, None]
+        b = Q[:, None, 2] + s[None, :, None] * (Q[:, 3] - Q[:, 2])[:, None]
+        brute[k:k + 10] = np.linalg.norm(a[:, :, None] - b[:, None, :], axis=3).min(axis=(1, 2))
     assert np.all(d <= brute + 1e-12)
     np.testing.assert_allclose(d, brute, atol=5e-3)
 

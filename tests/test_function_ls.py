@@ -9,6 +9,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import pytest
 from natsynth.mjcf_export import export_mjcf
 from natsynth.synth.kinematics import Analysis, Drive
 from natsynth.synth.solve import synthesize
@@ -55,6 +56,7 @@ def test_least_squares_fourbar_sweeps_and_agrees(tmp_path):
     assert png.stat().st_size > 1000
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_run_in_mm_and_in_m_writes_the_same_mm_columns(tmp_path):
     """The same four-bar written in mm and in m: `natsynth run` writes its curves in mm (SI inside,
     mm where people read them) with the unit in every column name, and the two files agree."""

@@ -154,6 +154,7 @@ def test_reachable_travel_next_to_a_limit_position(tmp_path, capsys):
     assert cols["camber_gain_deg_per_m"][0] == pytest.approx(fd, rel=1e-9)
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_cli_analyses_up_to_the_limit_and_mujoco_agrees(tmp_path, capsys):
     rc, out, err = _analyze(tmp_path, capsys, DW, travel=("-270", "50"), steps=11)
     assert rc == 0, out + err
@@ -169,6 +170,7 @@ def test_unreachable_requested_travel_is_still_refused(tmp_path, capsys):
 
 # the MuJoCo sweep's old rate-based jump test read the 1 mm step beside the fold (site speed 6.85
 # vs 1.26 per unit drive over 80 mm stations: it grows like 1/sqrt(distance) there) as a jump
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_coarse_stations_next_to_the_limit_are_not_a_branch_jump(tmp_path, capsys):
     rc, out, err = _analyze(tmp_path, capsys, DW, travel=("-270", "50"), steps=5)
     assert "branch jump" not in out + err

@@ -238,6 +238,7 @@ def _bump_steer_task(tmp_path, target: str, name: str):
     return task
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_tune_target_on_one_side_of_the_design_position(tmp_path, capsys):
     """A toe target over 10..60 mm only (and one written high to low): MuJoCo's analysis still sweeps
     through the design position, one station spacing below it, and judges the target on its own
@@ -254,6 +255,7 @@ def test_tune_target_on_one_side_of_the_design_position(tmp_path, capsys):
         assert rep["targets"][0]["stations"] == stations and rep["targets"][0]["met"]
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_tune_target_between_stations_is_not_checked_and_fails(tmp_path, capsys):
     """A point target at 33 mm beside a ±80 mm one: with 9 analysis stations (every 20 mm) none lies at
     33 mm, so that target is not checked, says so, and the run FAILs (before: a traceback from the

@@ -114,6 +114,7 @@ def test_burmester_total_degree_matches_the_classical_construction(td_report):
     _matches(_design_rows(rep), burmester_classical())
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_cli_linear_product_agrees_and_writes_solutions_csv(td_report, tmp_path, capsys):
     spec = tmp_path / "dyad.toml"
     spec.write_text(_spec_text())

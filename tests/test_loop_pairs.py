@@ -114,6 +114,7 @@ def test_loop_closing_universal_in_the_rusr(tmp_path):
     assert worst < 1e-9
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_quick_return_example_synthesises_r_and_runs(tmp_path, capsys):
     """examples/quick_return.toml: three (crank, rocker) pairs from r = 0.3, d = 0.6 give r back
     to 1e-9; `natsynth run` exports the loop-closing slot, MuJoCo meets every pair and swings the

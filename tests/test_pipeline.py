@@ -19,6 +19,7 @@ def _checks(out):
     return {c["name"]: c for c in json.loads((out / "validation.json").read_text())["checks"]}
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_wiper_runs_green_and_swings_as_specified(tmp_path, capsys):
     out = tmp_path / "w2"
     assert _run("wiper_linkage2.toml", out) == 0
@@ -37,6 +38,7 @@ def test_wiper_runs_green_and_swings_as_specified(tmp_path, capsys):
     assert "RESULT: PASS" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_fourbar_branch_defect_reported_by_mujoco_and_solver(tmp_path, capsys):
     out = tmp_path / "fb"
     assert _run("fourbar_path.toml", out) == 1  # the defect is a failed requirement
@@ -54,6 +56,7 @@ def test_fourbar_branch_defect_reported_by_mujoco_and_solver(tmp_path, capsys):
     assert "branch defect; P4→P5 passes limit position(s) at 72.2107" in text
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_perturbed_design_fails_naming_the_target(tmp_path, capsys):
     out = tmp_path / "w1"
     assert _run("wiper_linkage1.toml", out, "--perturb", "L2B=0.05") == 1
@@ -105,6 +108,7 @@ def test_a_run_that_crashes_half_way_leaves_the_previous_outputs(tmp_path, monke
     assert after == before  # nothing replaced, no staging folder left behind
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_paper_suspension_formulation_low_objective_but_mujoco_misses_the_targets(tmp_path, capsys):
     """The paper's trap: ΦᵀΦ → 1e-28, yet the top precision pose is a mirror image that the real
     motion never reaches; MuJoCo's continuous sweep measures the miss and the run fails."""
@@ -119,6 +123,7 @@ def test_paper_suspension_formulation_low_objective_but_mujoco_misses_the_target
     assert "RESULT: FAIL" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_motion_valid_suspension_runs_green(tmp_path):
     out = tmp_path / "motion"
     assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out)]) == 0

@@ -98,6 +98,7 @@ def test_mujoco_meets_every_precision_pair(solved, tmp_path):
     assert np.max(np.abs(got - want)) < 1e-6
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_run_checks_every_precision_pair(tmp_path):
     from natsynth.cli import main
 

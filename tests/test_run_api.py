@@ -46,6 +46,7 @@ def test_plot_and_notebook_view(five_link):
     assert "PASS" in html and "Every requirement was checked and met" in html and "body{" not in html
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_a_failing_run_and_a_check(tmp_path):
     r = natsynth.run(EX / "fourbar_path_check.toml", tmp_path / "o", check=True, steps=31)
     assert not r.ok and r.code == 1

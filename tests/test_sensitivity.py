@@ -93,6 +93,7 @@ def test_every_hardpoint_coordinate_is_a_parameter(nominal):
         parameter_slots(an, ["nope.x"])
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
 def test_cli_ranks_and_writes(tmp_path):
     r = subprocess.run([sys.executable, "-m", "natsynth.cli", "sensitivity", str(SPEC), "--points", "5",
                         "--out", str(tmp_path / "s")], capture_output=True, text=True, cwd=ROOT, timeout=120)
