@@ -76,3 +76,20 @@ def test_the_commands_with_an_output_set(tmp_path, capsys, argv, files):
     rc, doc, _ = _json(capsys, [*argv, "--out", str(tmp_path / "o")])
     _common(doc, argv[0], rc)
     assert rc in (0, 1) and files <= set(doc["files"]), sorted(doc["files"])
+
+
+@pytest.mark.slow
+def test_montecarlo_and_homotopy(tmp_path, capsys):
+    rc, doc, _ = _json(capsys, ["montecarlo", str(EX / "five_link.toml"), "--tolerance", "1=1", "--samples", "4",
+                                "--workers", "1", "--out", str(tmp_path / "m")])
+    _common(doc, "montecarlo", rc)
+    assert rc in (0, 1) and "files" in doc and "montecarlo" in doc["report"]
+    pytest.importorskip("bertini")
+    from test_homotopy import _spec_text
+
+    spec = tmp_path / "dyad.toml"
+    spec.write_text(_spec_text())
+    rc, doc, _ = _json(capsys, ["homotopy", str(spec), "--out", str(tmp_path / "h"), "--start-system",
+                                "linear_product", "--seed", "7", "--workers", "1"])
+    _common(doc, "homotopy", rc)
+    assert rc == 0 and doc["files"]["homotopy.json"]["finite"] == 4
