@@ -16,7 +16,7 @@ import numpy as np
 
 from natsynth.synth.io import atomic_write_bytes
 
-MAX_FRAMES = 90
+MAX_FRAMES = 60
 SIZE = (560, 420)
 COLOURS = ((31, 119, 180), (44, 160, 44), (148, 103, 189), (255, 127, 14), (140, 86, 75), (23, 190, 207))
 
@@ -49,28 +49,36 @@ def write_gif(path: Path, paths: Mapping[str, np.ndarray], bodies: Sequence[Sequ
     scale = 0.86 * min(w, h - 30) / span
     mid = (lo + hi) / 2
 
-    def px(p: np.ndarray) -> tuple[float, float]:
-        return (w / 2 + (p[ix] - mid[0]) * scale, (h + 24) / 2 - (p[iy] - mid[1]) * scale)
+    def px(p: np.ndarray) -> np.ndarray:   # (..., 2|3) positions -> (..., 2) pixels, y down
+        p = np.asarray(p, float)
+        return np.stack([w / 2 + (p[..., ix] - mid[0]) * scale, (h + 24) / 2 - (p[..., iy] - mid[1]) * scale], -1)
 
+    # drawn straight into a paletted image (white, black, the body colours): converting RGB frames
+    # with an adaptive palette cost 13 ms a frame, drawing with palette indices nothing; the
+    # targets go on a base image once, and every pixel position is computed once for all stations
+    palette = [255, 255, 255, 0, 0, 0, *[v for c in COLOURS for v in c]]
+    white, black, first = 0, 1, 2
+    base = Image.new("P", SIZE, white)
+    base.putpalette(palette)
+    for x, y in (px(np.asarray(targets, float)) if len(targets) else []):
+        ImageDraw.Draw(base).regular_polygon((float(x), float(y), 7), 5, fill=black)
+    pix = {n: px(p).tolist() for n, p in paths.items()}
     frames = []
     for k in np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int)):
-        im = Image.new("RGB", SIZE, "white")
+        im = base.copy()
         dr = ImageDraw.Draw(im)
-        for t in targets:
-            x, y = px(np.asarray(t, float))
-            dr.regular_polygon((x, y, 7), 5, fill=(0, 0, 0))
         for b, names in enumerate(bodies):
-            xy = [px(np.asarray(paths[n][k], float)) for n in names if n in paths]
+            xy = [tuple(pix[n][k]) for n in names if n in pix]
             if len(xy) >= 2:
-                dr.line(xy + ([xy[0]] if len(xy) > 2 else []), fill=COLOURS[b % len(COLOURS)], width=4)
-        for p in paths.values():
-            x, y = px(np.asarray(p[k], float))
-            dr.ellipse((x - 3, y - 3, x + 3, y + 3), outline=(0, 0, 0), fill="white")
-        dr.text((8, 6), captions[k], fill=(0, 0, 0), font=font)
-        frames.append(im.convert("P", palette=Image.Palette.ADAPTIVE, colors=32))
+                dr.line(xy + ([xy[0]] if len(xy) > 2 else []), fill=first + b % len(COLOURS), width=4)
+        for q in pix.values():
+            x, y = q[k]
+            dr.ellipse((x - 3, y - 3, x + 3, y + 3), outline=black, fill=white)
+        dr.text((8, 6), captions[k], fill=black, font=font)
+        frames.append(im)
     import io
 
     buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=60, loop=0)
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=80, loop=0, optimize=False)
     atomic_write_bytes(path, buf.getvalue())
     return len(frames)

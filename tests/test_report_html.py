@@ -172,7 +172,9 @@ def test_model_has_a_keyframe_per_precision_point(fourbar_run):
 def test_motion_gif_shows_the_mujoco_sweep(fourbar_run):
     im = Image.open(fourbar_run / "motion.gif")
     stations = len((fourbar_run / "curves_mujoco.csv").read_text().splitlines()) - 1
-    assert im.n_frames == min(stations, 90) and im.size == (560, 420)
+    from natsynth.animation import MAX_FRAMES, SIZE
+
+    assert im.n_frames == min(stations, MAX_FRAMES) and im.size == SIZE
     # every frame differs from the next: the mechanism moves
     frames = []
     for k in (0, im.n_frames // 2, im.n_frames - 1):
