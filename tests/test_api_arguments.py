@@ -18,19 +18,10 @@ from natsynth.validate.model import ModelError
 
 
 def fourbar() -> Model:
-    m = Model(dim=2, precision_points=["1", "2", "3", "4", "5"], name="fourbar_path")
-    m.point("A", fixed=[0.0, 0.0])
-    m.point("B", fixed=[10.0, 0.0])
-    m.point("1", initial=[3.0, 10.0])
-    m.point("2", initial=[8.0, 12.0])
-    m.point("3", prescribed={"1": [4.0, 8.0], "2": [4.5, 10.0], "3": [5.0, 11.5],
-                             "4": [5.5, 11.0], "5": [6.0, 10.0]})
-    for name, v in {"L1A": 10.44, "L12": 5.39, "L2B": 12.17, "L13": 2.24, "L23": 5.66, "W": -12.0}.items():
-        m.design_variable(name, v)
-    for p, q, L in (("A", "1", "L1A"), ("1", "2", "L12"), ("2", "B", "L2B"), ("1", "3", "L13"), ("2", "3", "L23")):
-        m.add("distance", points=[p, q], length=L)
-    m.add("cross2d", points=["1", "2", "3"], value="W")
-    return m
+    """Example 1 built in code: the one in tests/test_python_api.py."""
+    from test_python_api import fourbar_in_code
+
+    return fourbar_in_code()
 
 
 def _compiled_with(**fields):
