@@ -47,17 +47,15 @@ def limits_deg(a: float, b: float, c: float, g: float) -> list[float]:
     return sorted(out)
 
 
-def fourbar_xml(a: float, b: float, c: float, g: float, phi0: float, sigma: float = 1.0,
-                drive_range: tuple[float, float] | None = None) -> str:
-    """The MJCF of the four-bar written at crank angle ``phi0`` (rad) in mode ``sigma``."""
-    p1, p2 = (np.append(p, 0.0) for p in closed_form(phi0, a, b, c, g, sigma))
+def four_bar_mjcf(p1, p2, g: float, phi0: float, *, coupler_sites: str = "", custom: str = "",
+                  name: str = "fourbar") -> str:
+    """The MJCF of a four-bar with its crank pivot A at the origin and its rocker pivot B at (g, 0),
+    written with the crank tip at ``p1`` and the rocker tip at ``p2`` (2D or 3D), the crank hinge
+    ``drive`` at ``phi0`` (rad); ``coupler_sites``: more sites on the coupler, in its frame at 1;
+    ``custom``: the inside of ``<custom>`` (none when empty)."""
+    p1, p2 = (np.pad(np.asarray(p, float), (0, 3 - len(p))) for p in (p1, p2))
     bb = np.array([g, 0.0, 0.0])
-    custom = '<text name="natsynth:format" data="natsynth-mjcf 1"/>'
-    if drive_range is not None:
-        custom += f'<numeric name="natsynth:drive_range" data="{_f(drive_range)}"/>'
-    custom += ('<tuple name="natsynth:output:rocker"><element objtype="site" objname="B"/>'
-               '<element objtype="site" objname="2"/></tuple><text name="natsynth:output:rocker" data="angle"/>')
-    return f"""<mujoco model="fourbar_limits"><compiler angle="radian"/>{OPTION}
+    return f"""<mujoco model="{name}"><compiler angle="radian"/>{OPTION}
 <worldbody>
   <site name="A" pos="0 0 0"/><site name="B" pos="{_f(bb)}"/>
   <body name="crank">
@@ -67,7 +65,7 @@ def fourbar_xml(a: float, b: float, c: float, g: float, phi0: float, sigma: floa
     <body name="coupler" pos="{_f(p1)}">
       <joint name="coupler:hinge" type="hinge" axis="0 0 1"/>
       <geom type="capsule" fromto="0 0 0 {_f(p2 - p1)}" size="0.005" mass="0.2"/>
-      <site name="2:coupler" pos="{_f(p2 - p1)}"/>
+      <site name="2:coupler" pos="{_f(p2 - p1)}"/>{coupler_sites}
     </body>
   </body>
   <body name="rocker" pos="{_f(bb)}">
@@ -79,5 +77,20 @@ def fourbar_xml(a: float, b: float, c: float, g: float, phi0: float, sigma: floa
 <equality>
   <joint name="drive" joint1="drive"/>
   <connect name="loop:2:coupler" site1="2:coupler" site2="2"/>
-</equality><custom>{custom}</custom>
+</equality>{f"<custom>{custom}</custom>" if custom else ""}
 </mujoco>"""
+
+
+#: the rocker angle B -> 2 as an output in natsynth's MJCF conventions (docs/mjcf_conventions.md)
+ROCKER_OUTPUT = ('<tuple name="natsynth:output:rocker"><element objtype="site" objname="B"/>'
+                 '<element objtype="site" objname="2"/></tuple><text name="natsynth:output:rocker" data="angle"/>')
+
+
+def fourbar_xml(a: float, b: float, c: float, g: float, phi0: float, sigma: float = 1.0,
+                drive_range: tuple[float, float] | None = None) -> str:
+    """The MJCF of the four-bar written at crank angle ``phi0`` (rad) in mode ``sigma``."""
+    p1, p2 = closed_form(phi0, a, b, c, g, sigma)
+    custom = '<text name="natsynth:format" data="natsynth-mjcf 1"/>'
+    if drive_range is not None:
+        custom += f'<numeric name="natsynth:drive_range" data="{_f(drive_range)}"/>'
+    return four_bar_mjcf(p1, p2, g, phi0, custom=custom + ROCKER_OUTPUT, name="fourbar_limits")

@@ -1,6 +1,7 @@
 """validate: MuJoCo sweeps measured against numbers computed here independently of MuJoCo.
 
-Every model is hand-written MJCF in this file (no mjcf_export, no synth): a planar four-bar
+Every model is hand-written MJCF (no mjcf_export, no synth; the four-bar's template is
+tests/fourbar_mjcf.py's, shared with the sweep-continuation tests): a planar four-bar
 (crank hinge drive, connect loop closure) checked against the closed-form position analysis, a
 five-rod suspension knuckle (slides + ball joint, rods as tendon equalities) checked against a
 scipy solve of the rod equations, plus crafted failures (conflicting equalities, a branch jump).
@@ -15,6 +16,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from fourbar_mjcf import OPTION, ROCKER_OUTPUT, _f, four_bar_mjcf
 from natsynth.validate import (
     SettleOptions,
     SweepFailure,
@@ -32,19 +34,9 @@ from scipy.spatial.transform import Rotation
 
 from natsynth import validate
 
-OPTION = """<option timestep="0.01" gravity="0 0 0" integrator="discrete" solver="Newton" iterations="50"
- tolerance="1e-12"><flag contact="disable" refsafe="disable"/></option>
-<default><joint damping="50" armature="0.01"/><geom contype="0" conaffinity="0"/>
-<equality solref="0.0001 1" solimp="0.99 0.9999 0.001 0.5 2"/></default>"""
-
-
-def _f(v) -> str:
-    return " ".join(f"{float(x):.17g}" for x in v)
-
-
 # ---- planar four-bar ---------------------------------------------------------------------------
 
-A = np.array([0.0, 0.0])
+A = np.array([0.0, 0.0])             # at the origin, B on +x: the frame of fourbar_mjcf.four_bar_mjcf
 B = np.array([0.4, 0.0])
 LA, LB, LC = 0.1, 0.35, 0.3          # crank, coupler, rocker (Grashof crank-rocker: 0.1+0.4 < 0.35+0.3)
 XI, ETA = 0.15, 0.08                 # coupler point 3 in the coupler frame (along 1->2, left normal)
@@ -69,39 +61,13 @@ def fourbar_closed_form(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def fourbar_xml(drive_range: tuple[float, float] | None = None) -> str:
-    p1, p2, p3 = (np.append(p, 0.0) for p in fourbar_closed_form(TH0))
-    a, b = np.append(A, 0.0), np.append(B, 0.0)
+    p1, p2, p3 = fourbar_closed_form(TH0)
     custom = ""
     if drive_range is not None:
-        custom = (f'<custom><numeric name="natsynth:drive_range" data="{_f(drive_range)}"/>'
-                  '<text name="natsynth:format" data="natsynth-mjcf 1"/>'
-                  '<tuple name="natsynth:output:rocker"><element objtype="site" objname="B"/>'
-                  '<element objtype="site" objname="2"/></tuple>'
-                  '<text name="natsynth:output:rocker" data="angle"/></custom>')
-    return f"""<mujoco model="fourbar"><compiler angle="radian"/>{OPTION}
-<worldbody>
-  <site name="A" pos="{_f(a)}"/><site name="B" pos="{_f(b)}"/>
-  <body name="crank" pos="{_f(a)}">
-    <joint name="drive" type="hinge" axis="0 0 1" ref="{TH0!r}"/>
-    <geom type="capsule" fromto="0 0 0 {_f(p1 - a)}" size="0.005" mass="0.1"/>
-    <site name="1" pos="{_f(p1 - a)}"/>
-    <body name="coupler" pos="{_f(p1 - a)}">
-      <joint name="coupler:hinge" type="hinge" axis="0 0 1"/>
-      <geom type="capsule" fromto="0 0 0 {_f(p2 - p1)}" size="0.005" mass="0.2"/>
-      <site name="2:coupler" pos="{_f(p2 - p1)}"/><site name="3" pos="{_f(p3 - p1)}"/>
-    </body>
-  </body>
-  <body name="rocker" pos="{_f(b)}">
-    <joint name="rocker:hinge" type="hinge" axis="0 0 1"/>
-    <geom type="capsule" fromto="0 0 0 {_f(p2 - b)}" size="0.005" mass="0.2"/>
-    <site name="2" pos="{_f(p2 - b)}"/>
-  </body>
-</worldbody>
-<equality>
-  <joint name="drive" joint1="drive"/>
-  <connect name="loop:2:coupler" site1="2:coupler" site2="2"/>
-</equality>{custom}
-</mujoco>"""
+        custom = (f'<numeric name="natsynth:drive_range" data="{_f(drive_range)}"/>'
+                  '<text name="natsynth:format" data="natsynth-mjcf 1"/>' + ROCKER_OUTPUT)
+    return four_bar_mjcf(p1, p2, float(B[0]), TH0, coupler_sites=f'<site name="3" pos="{_f(np.append(p3 - p1, 0))}"/>',
+                         custom=custom)
 
 
 @pytest.fixture
