@@ -104,19 +104,30 @@ def _check_upper_lower(h) -> None:
                         f"{' and '.join(low)} (z {zl * 1000:.4g} mm): upper and lower points swapped?")
 
 
-def _check_damper(h) -> None:
-    if h.damper is None or h.damper[1] in h.upright_points:
-        return
-    bot = h.points[h.damper[1]]
-    off = []
+def _link_offsets(h, point: np.ndarray) -> list[tuple[float, str, str, str, float]]:
+    """(distance from the line, rod, chassis end, upright end, fraction along it) of ``point``
+    against every link's line, in the links' order."""
+    out = []
     for rod, c, u in h.rods:
         A, B = h.points[c], h.points[u]
-        t = float((bot - A) @ (B - A) / ((B - A) @ (B - A)))
-        d = float(np.linalg.norm(A + t * (B - A) - bot))
-        if d < ON_LINE_M:
-            return
-        off.append((d, rod))
-    d, rod = min(off)
+        t = float((point - A) @ (B - A) / ((B - A) @ (B - A)))
+        out.append((float(np.linalg.norm(A + t * (B - A) - point)), rod, c, u, t))
+    return out
+
+
+def damper_link(h) -> tuple[str, str, float] | None:
+    """(chassis end, upright end, fraction) of the first link whose line holds the damper's bottom
+    point (within ON_LINE_M), or None (no damper, a bottom on the upright, or on no link)."""
+    if h.damper is None or h.damper[1] in h.upright_points:
+        return None
+    hit = next((x for x in _link_offsets(h, h.points[h.damper[1]]) if x[0] < ON_LINE_M), None)
+    return None if hit is None else (hit[2], hit[3], hit[4])
+
+
+def _check_damper(h) -> None:
+    if h.damper is None or h.damper[1] in h.upright_points or damper_link(h) is not None:
+        return
+    d, rod = min(x[:2] for x in _link_offsets(h, h.points[h.damper[1]]))
     raise SpecError("damper.bottom", f"{h.damper[1]} is neither on the upright nor on a link: the nearest "
                     f"link line ({rod}) passes {_mm(d)} from it (a damper on a link needs its bottom point "
                     f"on the line of the link's two ends, within {_mm(ON_LINE_M)})")
@@ -163,10 +174,11 @@ def check_mobility(h, model) -> None:
     """With the wheel-centre height held the corner must be rigid (``natsynth run``'s mobility
     check, for tables): a lost or duplicated link leaves the upright free, and every sweep would
     wander in the free direction (a solver/MuJoCo disagreement with no diagnosis)."""
+    from .hardpoints import design_pose
     from .kinematics import Analysis, Drive, mobility
 
-    pose = model.compile().coordinates(model.compile().x0)["design"]
-    an = Analysis(model, {k: v.value for k, v in model.design.items()}, pose, Drive.from_meta(model.meta["drive"]))
+    an = Analysis(model, {k: v.value for k, v in model.design.items()}, design_pose(model),
+                  Drive.from_meta(model.meta["drive"]))
     mob = mobility(an)
     if mob.dof:
         # the knuckle frame kx, ky, kz is the model's, not the table's: it shows as "the upright turns"

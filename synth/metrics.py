@@ -154,20 +154,14 @@ class TravelNotReached(RuntimeError):
 
 def layout_of(h) -> MetricLayout:
     """:class:`MetricLayout` of a :class:`synth.hardpoints.Hardpoints`."""
+    from .hardpoint_checks import damper_link
     from .hardpoints import STEER_AXIS
 
-    on_rod = None
-    if h.damper is not None and h.damper[1] not in h.upright_points:
-        # a damper on a link: its bottom point on the link's centreline, at the design fraction
-        bot = h.points[h.damper[1]]
-        for _, ca, ub in h.rods:
-            A, B = h.points[ca], h.points[ub]
-            t = float((bot - A) @ (B - A) / ((B - A) @ (B - A)))
-            if np.linalg.norm(A + t * (B - A) - bot) < 1e-3:
-                on_rod = (ca, ub, t)
-                break
-        else:
-            raise ValueError(f"damper.bottom: {h.damper[1]} is neither on the upright nor on a link")
+    # a damper on a link: its bottom point on the link's centreline, at the design fraction (a
+    # table whose damper is on neither was refused when it was read: synth.hardpoint_checks)
+    on_rod = damper_link(h)
+    if h.damper is not None and h.damper[1] not in h.upright_points and on_rod is None:
+        raise ValueError(f"damper.bottom: {h.damper[1]} is neither on the upright nor on a link")
     return MetricLayout(h.side, h.tyre_radius, steer_axis=STEER_AXIS.get(h.architecture), damper=h.damper,
                         damper_on_rod=on_rod, vehicle=dict(h.vehicle))
 
