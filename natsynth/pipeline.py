@@ -113,21 +113,11 @@ def hold_design(model) -> None:
 
 def unassembled(model, result) -> str:
     """Which precision points a held design does not assemble at, from their starts, with each
-    one's worst geometric row (relative to the mechanism's size, to that row's length power)."""
-    import numpy as np
+    one's worst hard row (relative to the mechanism's size, to that row's length power): the rule
+    of the verdict itself (synth.outcome.hard_rows_off)."""
+    from natsynth.synth.outcome import hard_rows_off
 
-    from natsynth.synth.outcome import mechanism_size
-
-    p = model.compile()
-    size = mechanism_size(p, result.x)
-    worst: dict[str, tuple[float, str]] = {}
-    for inst, err in zip(p.instances, p.instance_errors(result.x)):
-        if not inst.kind.hard or inst.kind.role != "geometric" or not err.size:
-            continue
-        rel = np.abs(err).max(axis=1) / size ** float(getattr(inst.kind, "length_power", 1) or 1)
-        for row, r in zip(inst.rows, rel):
-            if r > result.assessment.tol and r > worst.get(row, (0.0, ""))[0]:
-                worst[row] = (float(r), inst.label)
+    worst = hard_rows_off(model.compile(), result.x, result.assessment.tol)
     if not worst:
         return "the design does not assemble from the given starts"
     pts = ", ".join(f"{row} ({label} off by {r:.3g} of the size)" for row, (r, label) in worst.items())

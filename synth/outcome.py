@@ -169,6 +169,23 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     return a
 
 
+def hard_rows_off(problem, x: np.ndarray, tol: float) -> dict[str, tuple[float, str]]:
+    """Per row (a precision point), the worst hard row outside its tolerance by the rule of
+    :func:`assess` (|residual| > tol × size to the row's length power): (|residual| / size^power,
+    instance label). Empty when every hard row holds."""
+    size = float(mechanism_size(problem, x))
+    out: dict[str, tuple[float, str]] = {}
+    for (inst, role, powers, _), err in zip(instance_roles(problem), problem.instance_errors(x)):
+        if role != "hard" or not err.size:
+            continue
+        rel = np.abs(err) / size ** powers
+        rel[~np.isfinite(rel)] = np.inf
+        for row, r in zip(inst.rows, rel.max(axis=1)):
+            if r > tol and r > out.get(row, (0.0, ""))[0]:
+                out[row] = (float(r), inst.label)
+    return out
+
+
 def instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
     """(instance, "soft" | "target" | "hard", row length powers, tolerance) per instance:
     structure only, computed once per compiled problem (a repeated solve does not pay it). The
