@@ -12,9 +12,10 @@ and a new command has ``--json`` without writing anything.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
+
+from natsynth.synth.io import finite_json
 
 from .files import read_regular_file
 
@@ -30,17 +31,6 @@ def _option(argv: list[str], *names: str) -> str | None:
             if a.startswith(n + "="):
                 return a.split("=", 1)[1]
     return None
-
-
-def _finite(obj: Any) -> Any:
-    """NaN and infinities as null: the object stays strict JSON (a NaN is no JSON number)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def _json_files(where: Path) -> dict[str, Any]:
@@ -69,7 +59,7 @@ def summary(argv: list[str], code: int, report: str, errors: str) -> dict[str, A
                            "report": report, "error": errors.strip() or None, "output": out}
     if out is not None and code in (0, 1):
         doc["files"] = _json_files(Path(out))
-    return _finite(doc)
+    return finite_json(doc)
 
 
 def dumps(doc: dict[str, Any]) -> str:

@@ -20,21 +20,21 @@ __all__ = ["atomic_write_bytes", "atomic_write_text", "check_output_path", "chec
            "same_file", "write_json"]
 
 
-def _finite(obj: Any) -> Any:
+def finite_json(obj: Any) -> Any:
     """Strict JSON: NaN and ±inf become null (other tools reject bare NaN)."""
     if isinstance(obj, float):
         return obj if obj == obj and obj not in (float("inf"), float("-inf")) else None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     if hasattr(obj, "tolist"):
-        return _finite(obj.tolist())
+        return finite_json(obj.tolist())
     return obj
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(_finite(obj), indent=2, allow_nan=False) + "\n")
+    atomic_write_text(path, json.dumps(finite_json(obj), indent=2, allow_nan=False) + "\n")
 
 
 # -- output paths, checked before work starts -----------------------------------------------------------
