@@ -103,11 +103,14 @@ def run(spec: str | Path, out: str | Path | None = None, *, steps: int = 0, meth
     buf = io.StringIO()
     with contextlib.nullcontext() if echo else contextlib.redirect_stdout(buf):
         code = pipeline.run(str(spec), str(folder), method=method, steps=steps, hold=check)
-    res_file = folder / ("result.json" if (folder / "result.json").is_file() else "result.failed.json")
+    # a synthesis that was not accepted publishes result.failed.json beside the previous set's
+    # files (natsynth.outputset carry_previous): those are an earlier run's, not this one's
+    failed = (folder / "result.failed.json").is_file()
+    res_file = folder / ("result.failed.json" if failed else "result.json")
     res = json.loads(res_file.read_text())
     val_file = folder / "validation.json"
-    val = json.loads(val_file.read_text()) if val_file.is_file() and res_file.name == "result.json" else {}
-    curves = {side: _table(folder / f"curves_{side}.csv") for side in ("solver", "mujoco")
-              if (folder / f"curves_{side}.csv").is_file() and res_file.name == "result.json"}
+    val = {} if failed else json.loads(val_file.read_text())
+    curves = {} if failed else {side: _table(folder / f"curves_{side}.csv") for side in ("solver", "mujoco")
+                                if (folder / f"curves_{side}.csv").is_file()}
     return RunResult(ok=code == 0, code=code, checks=val.get("checks", []), design=res.get("design", {}),
                      outcome=res.get("outcome", ""), folder=folder, log=buf.getvalue(), curves=curves)

@@ -66,7 +66,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     res_d["spec"] = str(Path(spec).resolve())
     res_d["provenance"] = provenance(spec)
     res_d["command"] = "check" if hold else "run"
-    res_d["held"] = [n for n, v in original.design.items() if v.fixed or hold]
+    res_d["held"] = [n for n, v in original.design.items() if v.fixed]   # check: every one
     if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
         res_d["jitter"] = jitter.record()
     # a held design that assembles is verified in MuJoCo even when it misses a target's tolerance:

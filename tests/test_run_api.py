@@ -58,3 +58,14 @@ def test_spatial_model_keyframes_equal_the_precision_poses(five_link):
     from test_report_html import assert_keyframes_are_the_precision_points
 
     assert_keyframes_are_the_precision_points(five_link.folder)   # result.json in m: the MJCF's unit
+
+
+@pytest.mark.slow
+def test_a_failed_synthesis_after_a_good_run_reports_itself(tmp_path):
+    # the failed run's set carries the previous set's files: the result must be this run's
+    good = natsynth.run(EX / "fourbar_guidance.toml", tmp_path / "o")
+    assert good.ok and good.checks
+    bad = natsynth.run(EX / "fourbar_path_guarded.toml", tmp_path / "o")
+    assert not bad.ok and bad.code == 1 and bad.outcome == "not_solved"
+    assert bad.checks == [] and bad.curves == {} and "L1A" in bad.design
+    assert json.loads((tmp_path / "o" / "result.failed.json").read_text())["design"] == bad.design
