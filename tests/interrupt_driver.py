@@ -4,7 +4,7 @@ the trials' outcomes (used by tests/test_output_interrupts.py).
 
 The driver imports natsynth once, runs the command once for real (the previous set every trial
 starts from, and the timing), then per trial forks a child that runs ``natsynth.cli.main(argv)``
-and hits it after a random delay within that run's duration with SIGINT, SIGTERM or SIGKILL. The
+and hits it after a random delay of up to 1.5 times that run's duration with SIGINT, SIGTERM or SIGKILL. The
 expensive science (the synthesis, the homotopy tracking, the multi-start solves) is computed
 once and served from a cache in the children, so a trial is mostly what is under test: writing
 the set. Two argument variants alternate, so a new set differs from the previous one.
@@ -202,7 +202,9 @@ def main() -> None:
     for k in range(trials):
         before, why = check_set(out)
         sig = rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
-        delay = rng.uniform(0.0, duration * 1.05)
+        # up to 1.5 runs: the trials' runs vary by tens of per cent on a shared machine, and with
+        # 1.05 a run of 20 trials once ended with no trial past the commit (no new set seen)
+        delay = rng.uniform(0.0, duration * 1.5)
         pid, status = run_child(variants[k % 2], err, delay, sig)
         code = os.waitstatus_to_exitcode(status)
         text = Path(err).read_text(errors="replace")
