@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from natsynth.synth.core.problem import Problem
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -136,14 +137,14 @@ def generator(name: str, tier: str) -> Callable:
 
 
 def load(spec: str):
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     return load_spec(EXAMPLES / spec)
 
 
 def solve(spec: str):
     """``spec`` as ``natsynth synthesize`` solves it: the one public entry point."""
-    from natsynth.synth.solve import synthesize
+    from natsynth.synth.synthesis import synthesize
 
     m = load(spec)
     return m, synthesize(m)
@@ -296,11 +297,11 @@ def gen_guarded(ctx: Context) -> dict[str, str]:
 def gen_fivelink(ctx: Context) -> dict[str, str]:
     """The five-link suspension, solver side: the paper's model, its trap, the motion-valid design
     and the curve design (README headline, docs/five_link.md)."""
-    from natsynth.synth.suspension import motion_check
+    from natsynth.synth.suspension.motion_check import motion_check
 
     out: dict[str, str] = {}
     m, r = solve("five_link.toml")
-    p = m.compile()
+    p = Problem.from_model(m)
     assert p.m % len(m.precision_points) == 0, (p.m, m.precision_points)
     out |= {"paper.eq": str(p.m), "paper.unknowns": str(p.nx), "paper.per_pp": str(p.m // len(m.precision_points)),
             "paper.phi0": fx(r.objective_initial, 4),
@@ -329,7 +330,8 @@ def gen_fivelink(ctx: Context) -> dict[str, str]:
         if key == "motion":
             eq = by[0.0]
             table8 = load("five_link.toml")
-            t8 = table8.compile().coordinates(table8.compile().x0)["2"]       # Table 8's equilibrium
+            p8 = Problem.from_model(table8)
+            t8 = p8.coordinates(p8.x0)["2"]       # Table 8's equilibrium
             got = r.coordinates[mo.reference]
             axis = max(float(np.linalg.norm(np.asarray(got[p]) - np.asarray(t8[p]))) for p in ("11", "12"))
             out |= {"motion.stage_iters": " + ".join(str(s["iterations"]) for s in r.strategy.stages),
@@ -364,11 +366,11 @@ def gen_original(ctx: Context) -> dict[str, str]:
     stations by kinematic analysis (docs/five_link.md §2, README headline)."""
     import itertools
 
-    from natsynth.synth.assembly import design_from_pose, sweep_travel
-    from natsynth.synth.wheel import segment_distance, wheel_angles
+    from natsynth.synth.analysis.assembly import design_from_pose, sweep_travel
+    from natsynth.synth.suspension.wheel import segment_distance, wheel_angles
 
     m = load("five_link.toml")
-    pose = m.compile().coordinates(m.compile().x0)["2"]
+    pose = Problem.from_model(m).coordinates(Problem.from_model(m).x0)["2"]
     printed = {k: v.value for k, v in m.design.items()}
     pose_orig = dict(pose, **{"12": [0.0, 0.686, -0.001]})
     rebuilt = design_from_pose(m, pose_orig, "2")
@@ -436,9 +438,9 @@ def gen_sensitivity(ctx: Context) -> dict[str, str]:
 @generator("scaling", "fast")
 def gen_scaling(ctx: Context) -> dict[str, str]:
     """README's characteristic-units paragraph: how far the paper's designs move when their specs
-    are solved unscaled (``synth.scaling.ENABLED`` off) instead of in characteristic units."""
-    from natsynth.synth import scaling
-    from natsynth.synth.solve import synthesize
+    are solved unscaled (``synth.solvers.scaling.ENABLED`` off) instead of in characteristic units."""
+    from natsynth.synth.solvers import scaling
+    from natsynth.synth.synthesis import synthesize
 
     move = 0.0
     for spec in ("fourbar_path.toml", "wiper_linkage1.toml", "wiper_linkage2.toml"):
@@ -469,17 +471,17 @@ def _test_module(name: str):
 
 @generator("polynomial", "fast")
 def gen_polynomial(ctx: Context) -> dict[str, str]:
-    """docs/homotopy.md §1: Example 1's and Burmester's polynomial systems as ``synth.polynomial``
+    """docs/homotopy.md §1: Example 1's and Burmester's polynomial systems as ``synth.homotopy.polynomial``
     exports and squares them down (Example 1 at the Gauss-Newton solution, the default reference)."""
     from natsynth.synth.homotopy.burmester import burmester_model
-    from natsynth.synth.polynomial import polynomial_system
+    from natsynth.synth.homotopy.polynomial import polynomial_system
 
     sup = str.maketrans("0123456789", "⁰¹²³⁴⁵⁶⁷⁸⁹")
     m, r = solve("fourbar_path.toml")
-    ps = polynomial_system(m.compile(), r.x)
+    ps = polynomial_system(Problem.from_model(m), r.x)
     keys = sorted(ps.kept)
     assert all(len(k) == 1 for k in keys), keys          # one block per precision point
-    bp = burmester_model().compile()
+    bp = Problem.from_model(burmester_model())
     bs = polynomial_system(bp, None)
     n, nb = len(ps.squared), len(bs.squared)
     return {"ex1.rows": str(len(ps.rows)), "ex1.rank": str(sum(ps.kept.values())),
@@ -541,12 +543,12 @@ def gen_settings(ctx: Context) -> dict[str, str]:
     import inspect
     import tomllib
 
-    from natsynth.synth.model import MAX_NAME
+    from natsynth.synth.core.model import MAX_NAME
     from natsynth.synth.solvers.trf import trf
-    from natsynth.synth.spec import MAX_FROM_DEPTH
-    from natsynth.synth.spec_io import MAX_FILE_BYTES
-    from natsynth.synth.spec_options import MAX_STEPS, SOLVER_INT_BOUNDS
-    from natsynth.synth.spec_sections import MAX_CRANK_DEG, MAX_RANGE_SIZES
+    from natsynth.synth.spec.files import MAX_FILE_BYTES
+    from natsynth.synth.spec.load import MAX_FROM_DEPTH
+    from natsynth.synth.spec.options import MAX_STEPS, SOLVER_INT_BOUNDS
+    from natsynth.synth.spec.sections import MAX_CRANK_DEG, MAX_RANGE_SIZES
     from natsynth.validate.curves import MAX_CURVE_BYTES
     from natsynth.validate.model import MAX_MODEL_BYTES
 
@@ -575,7 +577,7 @@ def gen_settings(ctx: Context) -> dict[str, str]:
     from natsynth.mjcf_export import writer
 
     # docs/architecture.md's batched sweeps, the loop-equation formulation's size (README, homotopy.md)
-    from natsynth.synth import kinematics
+    from natsynth.synth.analysis import kinematics
     from natsynth.synth.homotopy import path5
 
     from natsynth.explore import cli as explore_cli
@@ -610,11 +612,11 @@ def gen_defaults(ctx: Context) -> dict[str, str]:
     verdict tolerances, read from the constants and signatures that own them."""
     import inspect
 
-    from natsynth.synth import outcome
+    from natsynth.synth.solvers import outcome
     from natsynth.synth.solvers.gauss_newton import gauss_newton
     from natsynth.synth.solvers.levenberg_marquardt import levenberg_marquardt
     from natsynth.synth.solvers.trf import trf
-    from natsynth.synth.spec_options import (
+    from natsynth.synth.spec.options import (
         ANALYSIS_DEFAULTS,
         MAX_STEPS,
         MAX_SWEEP_STATIONS,
@@ -655,7 +657,7 @@ def gen_defaults(ctx: Context) -> dict[str, str]:
 def gen_runs(ctx: Context) -> dict[str, str]:
     """``natsynth run`` of Example 1, its free-pivot variant and the five-link trap and design:
     what MuJoCo measures (README, docs/explore.md, docs/five_link.md) and the two images."""
-    from natsynth.synth.wheel import wheel_angles
+    from natsynth.synth.suspension.wheel import wheel_angles
 
     out: dict[str, str] = {}
     d = run_spec(ctx, "fourbar_path.toml", 1)
@@ -771,8 +773,7 @@ def gen_toe(ctx: Context) -> dict[str, str]:
     tier only to keep the default suite short)."""
     import re
 
-    from natsynth.synth.solve import synthesize
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec, synthesize
 
     src = (EXAMPLES / "five_link_motion.toml").read_text()
     block = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
@@ -882,12 +883,13 @@ def gen_exports(ctx: Context) -> dict[str, str]:
     of the five-link least-squares designs, written at the equilibrium pose, read back by MuJoCo."""
     import mujoco
     from natsynth.mjcf_export import export_mjcf
-    from natsynth.synth.motion import synthesize_on_motion
+    from natsynth.synth.strategies.motion import synthesize_on_motion
+    from natsynth.synth.synthesis import motion_check
 
     out = {}
     for key, poses in (("unknowns", "unknowns"), ("analysis", None)):
         m = load("five_link_motion.toml")
-        r = synthesize_on_motion(m, poses=poses)
+        r = synthesize_on_motion(m, poses=poses, motion_check=motion_check)
         model = r.strategy.model if getattr(r.strategy, "model", None) is not None else m
         xml = export_mjcf(model, r.design, r.coordinates["2"], max_correction=0.05)
         c = float(mujoco.MjModel.from_xml_string(xml).numeric("natsynth:pose_correction").data[0])
@@ -899,8 +901,7 @@ def gen_exports(ctx: Context) -> dict[str, str]:
 def gen_guard(ctx: Context) -> dict[str, str]:
     """docs/five_link.md's switch table, the assembly-mode guard's row: five_link_motion.toml
     without the linedet guard, with and without the toe row (solver side)."""
-    from natsynth.synth.solve import synthesize
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec, synthesize
 
     src = (EXAMPLES / "five_link_motion.toml").read_text()
     toe = re.search(r'\[\[constraint\]\][^\n]*\nkind = "position"\nlabel = "toe_travel"\n(?:[^\[\n][^\n]*\n)*', src)
@@ -949,16 +950,19 @@ def gen_variants(ctx: Context) -> dict[str, str]:
     """docs/five_link.md's what-ifs on the solver side: the paper's formulation from kinematic starts
     (collides), the motion-valid spec with its poses as unknowns (off the motion). Cheap, but not
     headline figures: kept out of the default suite's share."""
-    from natsynth.synth.motion import synthesize_on_motion
+    from natsynth.synth.strategies.motion import synthesize_on_motion
+    from natsynth.synth.synthesis import motion_check
 
     out: dict[str, str] = {}
-    sr = synthesize_on_motion(load("five_link_paper.toml"), start="kinematic", check=True)
+    sr = synthesize_on_motion(load("five_link_paper.toml"), start="kinematic", check=True,
+                              motion_check=motion_check)
     k = sr.strategy.motion
     out |= {"kin.clearance": fx(k.rod_clearance * 1e3, 2), "kin.at": fx(k.rod_clearance_travel * 1e3, 0),
             "kin.pair": " and ".join(n.removeprefix("rod_").replace("_", "-") for n in k.rod_clearance_pair),
             "kin.rod38": fx(k.rod_length_ratio["rod_3_8"], 2)}
     # the same spec with the poses as unknowns of the one least squares (the paper's way)
-    sr = synthesize_on_motion(load("five_link_motion.toml"), poses="unknowns", check=True)
+    sr = synthesize_on_motion(load("five_link_motion.toml"), poses="unknowns", check=True,
+                              motion_check=motion_check)
     pp = sr.strategy.motion.precision_points
     gaps = [x["pose_distance"] * 1e3 for x in pp]
     eq = next(x for x in pp if abs(x["travel"]) < 1e-9)

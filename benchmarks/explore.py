@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-from natsynth.synth.spec import load_spec  # noqa: E402
+from natsynth.synth.synthesis import load_spec  # noqa: E402
 
 from natsynth.explore import work  # noqa: E402
 from natsynth.explore.starts import sobol_starts, start_box  # noqa: E402

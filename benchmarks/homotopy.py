@@ -49,7 +49,7 @@ def burmester(workers: list[int]) -> list[dict]:
 
 def example1(seed: int, out: Path, workers: int) -> dict:
     from natsynth.synth.homotopy import homotopy_solutions
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     from natsynth.homotopy_cmd import solutions_csv
 

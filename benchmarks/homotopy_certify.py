@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from natsynth.synth.core.problem import Problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples/fourbar_path.toml"
@@ -71,8 +72,8 @@ def main(argv: list[str] | None = None) -> int:
         parametric_system,
         track_via,
     )
-    from natsynth.synth.solve import solve
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.solvers.front import solve
+    from natsynth.synth.synthesis import load_spec
 
     ap = argparse.ArgumentParser(prog="benchmarks.homotopy_certify")
     ap.add_argument("--reduced", nargs="*", default=[], help="saved reduced solutions (.npy, (n, 12) complex)")
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     t00 = time.perf_counter()
     out = Path(a.out)
     model = load_spec(SPEC)
-    pr = model.compile()
+    pr = Problem.from_model(model)
     d = path5.data_of(model)
     ps = parametric_system(pr, solve(pr, method="gn").x, seed=a.seed)
     p_real = param_values(ps)

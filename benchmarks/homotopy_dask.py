@@ -20,17 +20,18 @@ import time
 from pathlib import Path
 
 import numpy as np
+from natsynth.synth.core.problem import Problem
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def setup(n_targets: int):
     from natsynth.synth.homotopy.parameter import StartSet, param_values, parametric_system
-    from natsynth.synth.solve import solve
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.solvers.front import solve
+    from natsynth.synth.synthesis import load_spec
 
     model = load_spec(ROOT / "examples/fourbar_path.toml")
-    pr = model.compile()
+    pr = Problem.from_model(model)
     ps = parametric_system(pr, solve(pr, method="gn").x, seed=5)
     start = StartSet.load(ROOT / "benchmarks/homotopy_example1_start.npz")
     p0 = param_values(ps)

@@ -151,8 +151,9 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
     problem, same run; the headline ratios use the best *converged* baseline only."""
 
     from natsynth.synth import load_spec, synthesize
-    from natsynth.synth.solve import solve
-    from natsynth.synth.spec import solver_options
+    from natsynth.synth.core.problem import Problem
+    from natsynth.synth.solvers.front import solve
+    from natsynth.synth.spec.load import solver_options
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
@@ -170,11 +171,11 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
         model = load_spec(spec)
         opts = solver_options(model)
         opts = {k: v for k, v in opts.items() if k != "method"}
-        problem = model.compile()
+        problem = Problem.from_model(model)
         label = f"{label} ({problem.m} eq, {problem.nx} unk)"
         t_syn, _ = measure(lambda: synthesize(model, **opts), reps)
         # what a user calls on a compiled problem: synthesize() (solved in characteristic units,
-        # synth/scaling.py; the scaled problem is compiled once and kept on the problem)
+        # synth/solvers/scaling.py; the scaled problem is compiled once and kept on the problem)
         t, r = measure(lambda: synthesize(problem, **opts), reps)
         t_raw, r_raw = measure(lambda: solve(problem, **opts), reps)
         tab.row("synthesis", f"{label} natsynth synthesize (compiled)", time=t, iterations=r.iterations,
@@ -184,8 +185,8 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                       f"compile {_t(t_syn['median_s'])}; unscaled solve(problem) "
                       f"{_t(t_raw['median_s'])}, it {r_raw.iterations}")
         # the same solve with every kind on its own numpy code (no fused kernel): what the
-        # fused evaluation of synth/fused.py buys, in the same run
-        from natsynth.synth.problem import Problem
+        # fused evaluation of synth/core/fused.py buys, in the same run
+        from natsynth.synth.core.problem import Problem
 
         plain = Problem.from_model(model, fuse=False)
         t_plain, r_plain = measure(lambda: synthesize(plain, **opts), reps)
@@ -240,8 +241,10 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
 
 
 def group_motion(tab: Table, reps: int, quick: bool) -> None:
+    from natsynth.synth.core.problem import Problem
     try:
-        from natsynth.synth.motion import synthesize_on_motion
+        from natsynth.synth.strategies.motion import synthesize_on_motion
+        from natsynth.synth.synthesis import motion_check
     except ImportError as e:
         tab.row("motion", "five-link motion-valid", status="not available", note=str(e))
         tab.target("motion-valid five-link ≤ 0.15 s (issue 12)", None, 0.15, "s")
@@ -257,14 +260,14 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
         model = load_spec(spec)
         n = max(2, reps // 2) if name.endswith("curve.toml") else reps
         try:
-            t, r = measure(lambda: synthesize_on_motion(model), n)
+            t, r = measure(lambda: synthesize_on_motion(model, motion_check=motion_check), n)
         except Exception as e:  # a colleague's module in progress
             tab.row("motion", name, status="error", note=f"{type(e).__name__}: {e}")
             continue
         # baseline: the plain synthesis of the same spec (one solve, spec poses, no check)
-        from natsynth.synth.solve import solve
+        from natsynth.synth.solvers.front import solve
 
-        tb, rb = measure(lambda: solve(model.compile(), method="gn"), n)
+        tb, rb = measure(lambda: solve(Problem.from_model(model), method="gn"), n)
         st = r.strategy
         ok = st.ok
         tab.row("motion", f"{name} motion strategy", time=t, baseline_time=tb,
@@ -281,6 +284,7 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
 
 def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
     import numpy as np
+    from natsynth.synth.core.problem import Problem
 
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
@@ -301,12 +305,12 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
             model.add("anchor", design=k, weight=1e-3 * math.sqrt(N),
                       at=[model.precision_points[0]])
         t_compile = time.perf_counter()
-        problem = model.compile()
+        problem = Problem.from_model(model)
         t_done = time.perf_counter()
         build_s, compile_s = t_compile - t_build, t_done - t_compile
         n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
         t, r = measure(lambda: solve(problem, method="gn"), n_rep, warmup=1 if N <= 1000 else 0)
-        mem = peak_memory(lambda: fivelink.scaled_model(N, poses).compile() if N > 1000 else None)
+        mem = peak_memory(lambda: Problem.from_model(fivelink.scaled_model(N, poses)) if N > 1000 else None)
         mem = max(mem, peak_memory(lambda: solve(problem, method="gn")))
         total = build_s + compile_s + t["median_s"]
         base = None
@@ -350,7 +354,7 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
     from natsynth.synth import Analysis, Drive, load_spec, synthesize
-    from natsynth.synth.spec import solver_options
+    from natsynth.synth.spec.load import solver_options
 
     from benchmarks import fivelink
 
@@ -396,9 +400,9 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
 
             tb, qb = measure(run_base, max(1, (reps if K == 41 else 1)))
             qn = np.concatenate([a.q[a.ok]] + ([b.q[b.ok]] if b is not None else []))
-            # the same sweep with the batched corrector off (synth.kinematics.BATCH_MIN): the
+            # the same sweep with the batched corrector off (synth.analysis.kinematics.BATCH_MIN): the
             # sequential continuation of round 1, for the speed-up and the agreement
-            import natsynth.synth.kinematics as kin
+            import natsynth.synth.analysis.kinematics as kin
 
             batch_min, kin.BATCH_MIN = kin.BATCH_MIN, 10**9
             try:
@@ -421,6 +425,7 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
 
 
 def group_mujoco(tab: Table, reps: int, quick: bool) -> None:
+    from natsynth.synth.core.problem import Problem
     try:
         import mujoco  # noqa: F401
         from natsynth.mjcf_export import export_mjcf
@@ -434,7 +439,7 @@ def group_mujoco(tab: Table, reps: int, quick: bool) -> None:
 
     spec = EXAMPLES / "five_link.toml"
     model = load_spec(spec)
-    problem = model.compile()
+    problem = Problem.from_model(model)
     design = problem.design_values(problem.x0)
     if str(ROOT) not in sys.path:
         sys.path.append(str(ROOT))
@@ -463,7 +468,7 @@ def group_mujoco(tab: Table, reps: int, quick: bool) -> None:
             best = pps if best is None else max(best, pps)
             tab.row("mujoco", f"five-link MuJoCo sweep, {K} values", time=t, baseline_time=tb,
                     points=K, points_per_s=pps, ok=bool(meas.ok),
-                    extra=f"{pps:,.0f} pts/s, ok {meas.ok}; base = synth.kinematics sweep")
+                    extra=f"{pps:,.0f} pts/s, ok {meas.ok}; base = synth.analysis.kinematics sweep")
         tab.target("MuJoCo validation ≥ 20,000 points/s (1001-point sweep)", pps, 20000,
                    "points/s", "higher")
 

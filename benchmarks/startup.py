@@ -138,8 +138,9 @@ def startup_rows(repeats: int = 7, root: Path = ROOT, with_run: bool = False) ->
             rows.append({"group": "startup", "case": f"wall: {case}", "time": t, "extra": f"load {t['load_before']}"})
         t = wall_time(synth_cmd, repeats, root, pyc)  # its warm-up writes synth's bytecode
         # what every command pays before it runs (the parser, the error path, synth's package)
-        rows.append(_profile_row("importtime: import natsynth.cli, synth.cli",
-                                 import_profile(["-c", "import natsynth.cli, synth.cli"], root, exclude=bare,
+        rows.append(_profile_row("importtime: import natsynth.cli, natsynth.cli_synthesize",
+                                 import_profile(["-c", "import natsynth.cli, natsynth.cli_synthesize"], root,
+                                                exclude=bare,
                                                 repeats=max(1, repeats // 2), pycache=pyc)))
         rows.append(_profile_row("importtime: natsynth synthesize fourbar_path",
                                  import_profile(synth_cmd, root, exclude=bare, repeats=max(1, repeats // 2),

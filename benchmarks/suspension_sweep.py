@@ -1,5 +1,5 @@
 """Suspension sweep benchmark: an 81-point wheel-travel sweep with every metric, solver side
-(synth.metrics.solver_curves on a hardpoint file), against a hand-written scipy least_squares
+(synth.suspension.metrics.solver_curves on a hardpoint file), against a hand-written scipy least_squares
 per-point sweep of the same model measured in the same run.
 
     python benchmarks/suspension_sweep.py [--file examples/suspensions/double_wishbone.toml] [--repeats 5]
@@ -8,7 +8,7 @@ The baseline: unknowns = upright pose (wheel centre, rotation vector: 6 numbers)
 residuals = every rod length (and, on a MacPherson, the strut-axis cross product) minus design,
 wheel-centre height minus the station's; least_squares (trf, 2-point Jacobian, tolerances 1e-12)
 from the previous station's pose, at the same 3 x 81 stations (travel and +-delta); its poses go
-through the same metric catalogue (synth.metrics.catalogue). Both sides' metrics are compared, so
+through the same metric catalogue (synth.suspension.metrics.catalogue). Both sides' metrics are compared, so
 the speed ratio is between two answers that agree. Median of repeats, time.perf_counter; nothing
 asserts on time.
 """
@@ -27,9 +27,9 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from natsynth.synth.hardpoints import CENTRE, load_hardpoints  # noqa: E402
-from natsynth.synth.metrics import catalogue, contact_point, layout_of, solver_curves  # noqa: E402
-from natsynth.synth.wheel import wheel_angles  # noqa: E402
+from natsynth.synth.suspension.hardpoints import CENTRE, load_hardpoints  # noqa: E402
+from natsynth.synth.suspension.metrics import catalogue, contact_point, layout_of, solver_curves  # noqa: E402
+from natsynth.synth.suspension.wheel import wheel_angles  # noqa: E402
 
 
 def scipy_sweep(h, travel: np.ndarray, delta: float = 1e-3) -> dict[str, np.ndarray]:

@@ -12,8 +12,9 @@ import os
 from typing import Any
 
 import numpy as np
-from natsynth.synth.io import atomic_write_text
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
+
+from natsynth.base.files import atomic_write_text
 
 from .errors import ExportError
 from .inputs import check_body_extent, check_meta, check_options, check_pose_entities, full_design, point_coords
@@ -105,8 +106,8 @@ def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: d
     moving point becomes a slider. Anything else (e.g. a distance between points of two different
     bodies that no ``[[body]]`` joins) would be silently lost: returned as unrepresented labels.
     """
-    from natsynth.synth.constraints import KINDS
-    from natsynth.synth.constraints.base import describes_configuration
+    from natsynth.synth.core.constraints import KINDS
+    from natsynth.synth.core.constraints.base import describes_configuration
 
     groups = [set(pts) for _, pts in bodies]
     for i, b in enumerate(model.meta.get("body", [])):
@@ -130,7 +131,7 @@ def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: d
         if not describes_configuration(KINDS[c.kind], c.fields, c.at):
             continue  # not a fact about the geometry of one configuration
         refs = set().union(*(_entity_refs(v, model) for v in c.fields.values()))
-        rep = KINDS[c.kind].mujoco  # how the kind says MuJoCo holds it (synth.constraints.base)
+        rep = KINDS[c.kind].mujoco  # how the kind says MuJoCo holds it (synth.core.constraints.base)
         if rep == "slider":  # a coordinate is relative to ground, whatever body holds it
             moving = refs - fixed
             if moving:
@@ -194,10 +195,10 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     below ``ASSEMBLY_RESIDUAL`` × scale². Returns the coordinates and the largest residual left
     (synth's residual units: length² for distances, ...).
     """
-    from natsynth.synth.constraints import KINDS
-    from natsynth.synth.constraints.base import describes_configuration
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.kinematics import Analysis, Drive
+    from natsynth.synth.analysis.kinematics import Analysis, Drive
+    from natsynth.synth.core.constraints import KINDS
+    from natsynth.synth.core.constraints.base import describes_configuration
+    from natsynth.synth.core.errors import SpecError
 
     if drive["kind"] == "crank" and model.dim != 2:
         raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
@@ -206,7 +207,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     geometric = model.copy()
     geometric.constraints = [c for c in geometric.constraints
                              if describes_configuration(KINDS[c.kind], c.fields, c.at)]
-    from natsynth.synth.drives import fixed_values
+    from natsynth.synth.analysis.drives import fixed_values
 
     drv = Drive.from_meta(drive)
     full = {**fixed_values(model, design), **{n: list(v) for n, v in pose.items()}}

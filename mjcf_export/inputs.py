@@ -1,7 +1,7 @@
 """What the exporter accepts: a design, a pose and the export metadata, checked before any use.
 
-A spec file has been checked by ``synth.spec`` already, but ``export_mjcf`` is also called with
-hand-built :class:`~synth.model.Model` objects and with hand-edited result files. Every check here
+A spec file has been checked by ``synth.spec.load`` already, but ``export_mjcf`` is also called with
+hand-built :class:`~synth.core.model.Model` objects and with hand-edited result files. Every check here
 turns what would be a KeyError, a numpy error or a NaN in the file into one :class:`ExportError`
 line naming the entity or field.
 """
@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 from .errors import ExportError
 from .text import quote

@@ -1,4 +1,4 @@
-"""Declared ``[[joint]]`` pairs (:mod:`synth.joints`) as MuJoCo joints: the world geometry of each
+"""Declared ``[[joint]]`` pairs (:mod:`synth.spec.joints`) as MuJoCo joints: the world geometry of each
 pair in the written pose, for :func:`mjcf_export.topology.plan`.
 
 A revolute becomes a hinge about its axis at its point, a prismatic a slide along its line, a
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 from .errors import ExportError
 from .text import quote
@@ -58,7 +58,7 @@ def joint_geometry(model: Model, values: dict[str, float], pose: dict[str, Any],
                    coords: dict[str, np.ndarray]) -> list[JointGeom]:
     """The declared pairs of ``model`` in the pose (``pose``: every entity, vectors too;
     ``coords``: point → world coordinates (3,))."""
-    from natsynth.synth.joints import JOINTS
+    from natsynth.synth.spec.joints import JOINTS
 
     drive = model.meta.get("drive") or {}
     out = []
@@ -78,7 +78,7 @@ def joint_geometry(model: Model, values: dict[str, float], pose: dict[str, Any],
         g = JointGeom(j["name"], j["kind"], None if j["parent"] == GROUND else j["parent"], j["child"],
                       coords[j["point"]].copy(), joints, set() if sliding else {j["point"]})
         if drive.get("joint") == j["name"]:
-            from natsynth.synth.kinematics import Drive
+            from natsynth.synth.analysis.kinematics import Drive
 
             g.drive = True
             full = {**{n: list(np.asarray(v, float)[: model.dim]) for n, v in coords.items()}, **pose}

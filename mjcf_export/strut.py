@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 from .errors import ExportError
 from .text import quote

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 from .errors import ExportError
 from .names import Registry, derived, escape

@@ -3,7 +3,9 @@
 This package is the only place that imports all three; ``validate`` never imports ``synth``.
 """
 
-__version__ = "0.1.0"
+from ._version import __version__
+
+__all__ = ["RunResult", "__version__", "run"]
 
 
 def __getattr__(name: str):

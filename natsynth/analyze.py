@@ -1,7 +1,7 @@
 """``natsynth analyze HARDPOINTS --travel LO HI --steps N [--rack LO HI] --out DIR`` (mm).
 
-Hardpoint file → natural-coordinate model (synth.hardpoints) → solver sweep and every metric
-(synth.metrics) → MJCF (mjcf_export) → MuJoCo sweep measured on MuJoCo's own sites
+Hardpoint file → natural-coordinate model (synth.suspension.hardpoints) → solver sweep and every metric
+(synth.suspension.metrics) → MJCF (mjcf_export) → MuJoCo sweep measured on MuJoCo's own sites
 (validate.metrics) → agreement per column. Writes, as one output set (natsynth.outputset):
 curves_solver.csv, curves_mujoco.csv, model.xml, agreement.json, curves.png.
 Exit 0: both sweeps complete and agree on every column within --tol; 1: a verdict failed (or the
@@ -16,12 +16,13 @@ import json
 from pathlib import Path
 from types import SimpleNamespace
 
-from natsynth.synth.cli import CLIError
+from natsynth.errors import CLIError
+from natsynth.synth.core.problem import Problem
 
 MAX_STEPS = 10_001
 #: the sweep ranges a command line may ask for: far beyond any road vehicle's corner (rack travel
 #: of ~100 mm, body roll of a few degrees), far below what turns the stations into overflow; wheel
-#: travel as a tune target's (synth.hardpoint_schema.MAX_TRAVEL_MM, 1000 mm)
+#: travel as a tune target's (synth.suspension.schema.MAX_TRAVEL_MM, 1000 mm)
 MAX_RACK_MM = 500.0
 MAX_ROLL_DEG = 45.0
 
@@ -32,7 +33,7 @@ def check_ranges(travel_mm: tuple[float, float], steps: int, tol: float,
     reversed, empty, or beyond the MAX_* limits above."""
     import math
 
-    from natsynth.synth.hardpoint_schema import MAX_TRAVEL_MM
+    from natsynth.synth.suspension.schema import MAX_TRAVEL_MM
 
     lo, hi = travel_mm
     if not (math.isfinite(lo) and math.isfinite(hi) and -MAX_TRAVEL_MM <= lo < 0 < hi <= MAX_TRAVEL_MM):
@@ -61,7 +62,7 @@ def _write_csv(path: Path, cols: dict, prov: dict, about: str) -> None:
 def corner_spec(h):
     """validate.metrics.CornerSpec of a Hardpoints (plain names and numbers: validate stays synth-free)."""
     from natsynth.mjcf_export import site_name
-    from natsynth.synth.metrics import layout_of
+    from natsynth.synth.suspension.metrics import layout_of
     from natsynth.validate.metrics import CornerSpec
 
     lay = layout_of(h)
@@ -73,7 +74,7 @@ def corner_spec(h):
     top = None
     if h.damper is not None:
         top = site_name(h.damper[0]) if h.damper[0] in h.chassis_points + h.upright_points else h.points[h.damper[0]]
-    from natsynth.synth.hardpoints import STEER_HELD
+    from natsynth.synth.suspension.hardpoints import STEER_HELD
 
     return CornerSpec(h.side, h.tyre_radius, up, tuple(site_name(p) for p in lay.steer_axis) if lay.steer_axis
                       else None, site_name("trackrod_inboard"), site_name(STEER_HELD[h.architecture]), top,
@@ -84,7 +85,7 @@ def check_assembles(h, model) -> None:
     """The design pose must satisfy the architecture's constraints (e.g. the strut top on the strut axis)."""
     import numpy as np
 
-    p = model.compile()
+    p = Problem.from_model(model)
     r = p.residual(p.x0) if hasattr(p, "residual") else None
     if r is None:
         return
@@ -98,8 +99,8 @@ def hardpoint_sanity(h, model) -> None:
     """The table's WARNING lines on stderr; a corner that is not rigid with the travel held: exit 2."""
     import sys
 
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.hardpoint_checks import check_mobility
+    from natsynth.synth.core.errors import SpecError
+    from natsynth.synth.suspension.checks import check_mobility
 
     for w in h.warnings:
         print(f"natsynth: {h.file}: {w}", file=sys.stderr)
@@ -144,9 +145,15 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     import numpy as np
 
     from natsynth.mjcf_export import ExportError, export_mjcf
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
-    from natsynth.synth.metrics import DELTA, TravelNotReached, difference_offsets, layout_of, reachable_curves
+    from natsynth.synth.core.errors import SpecError
+    from natsynth.synth.suspension.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
+    from natsynth.synth.suspension.metrics import (
+        DELTA,
+        TravelNotReached,
+        difference_offsets,
+        layout_of,
+        reachable_curves,
+    )
 
     from .outputset import OutputSet, check_out
     from .progress import Stage
@@ -234,7 +241,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
             if worst or problems:
                 code = 1
         if rack_mm is not None:
-            from natsynth.synth.metrics import steer_curves
+            from natsynth.synth.suspension.metrics import steer_curves
 
             rk = np.linspace(rack_mm[0], rack_mm[1], steps) * 1e-3
             try:
@@ -256,7 +263,7 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                       f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
                       f"{max(sd.values()):.3g} (deg, mm)")
         if roll_deg is not None:
-            from natsynth.synth.metrics import roll_curves
+            from natsynth.synth.suspension.metrics import roll_curves
 
             try:
                 rl = roll_curves(h, np.linspace(roll_deg[0], roll_deg[1], steps))
@@ -322,7 +329,7 @@ def register(sub) -> None:
     t.add_argument("--out", required=True, help="output folder (the tuned table, its analysis, tune.json)")
     t.add_argument("--steps", type=int, default=81, help="stations of the MuJoCo analysis (default 81)")
     t.add_argument("--method", choices=("auto", "motion", "trf"), default="auto",
-                   help="motion: the motion strategy (synth.solve, poses on each design's own motion, implicit "
+                   help="motion: the motion strategy (synth.solvers.front, poses on each design's own motion, implicit "
                         "derivatives); trf: scipy least squares over continuous sweeps (finite differences); "
                         "auto: motion where the task allows it")
     add_jitter_option(t)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from natsynth.synth.io import atomic_write_bytes
+from natsynth.output_files import atomic_write_bytes
 
 MAX_FRAMES = 60
 SIZE = (560, 420)

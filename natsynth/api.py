@@ -96,7 +96,7 @@ def run(spec: str | Path, out: str | Path | None = None, *, steps: int = 0, meth
         check: bool = False, echo: bool = False) -> RunResult:
     """Run ``natsynth run`` (``check=True``: ``natsynth check``) on ``spec``; ``out`` defaults to
     a new temporary folder (kept: the result points into it). Bad input raises the CLI's error
-    (:class:`natsynth.synth.cli.CLIError`, the message one line naming file, field and problem)."""
+    (:class:`natsynth.cli_synthesize.CLIError`, the message one line naming file, field and problem)."""
     from . import pipeline
 
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="natsynth-run-")) / "out"

@@ -3,7 +3,7 @@
 This module is the console entry point and imports nothing heavy at module level: numpy, scipy,
 MuJoCo and matplotlib take ~1 s to load, and a Ctrl-C or SIGTERM in that time must end with one
 line and exit 130 / 143 like at any other moment, not with a 40-line traceback from inside numpy.
-The error path itself (every command, every exit status) is :mod:`synth.errorpath`.
+The error path itself (every command, every exit status) is :mod:`natsynth.errorpath`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _early(signum, frame) -> None:
-    """SIGINT/SIGTERM before synth.errorpath takes over: nothing is written yet, so end at once with
+    """SIGINT/SIGTERM before natsynth.errorpath takes over: nothing is written yet, so end at once with
     the line and the status (raising could itself surface as a traceback from module-level code)."""
     name = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}.get(signum, str(signum))
     try:
@@ -48,7 +48,7 @@ def _extra(sub, command: str | None = None) -> None:
     is in COMMANDS (``synthesize``: none), else every one."""
     import importlib
 
-    if command == "synthesize":  # synth.cli's own
+    if command == "synthesize":  # natsynth.cli_synthesize's own
         return
     modules = list(dict.fromkeys(COMMANDS.values()))
     first = [COMMANDS[command]] if command in COMMANDS else modules
@@ -83,14 +83,14 @@ def main(argv: list[str] | None = None) -> int:
         pass
     args = sys.argv[1:] if argv is None else argv
     if args and args[0] == "--version":  # before numpy: a version query answers at once
-        from . import __version__
+        from ._version import __version__
 
         print(f"natsynth {__version__}")
         return 0
     try:
         import functools
 
-        from natsynth.synth import cli as synth_cli  # numpy: the slow part
+        from . import cli_synthesize as synth_cli  # numpy: the slow part
 
         command = _command_word(args)
         if "--json" in args:
@@ -121,8 +121,7 @@ def _as_json(args: list[str], extra) -> int:
     (natsynth.json_summary); an error line still goes to stderr as well."""
     import io
 
-    from natsynth.synth import cli as synth_cli
-
+    from . import cli_synthesize as synth_cli
     from .json_summary import dumps, summary
 
     rest = [a for a in args if a != "--json"]

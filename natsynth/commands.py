@@ -11,8 +11,8 @@ import math
 import sys
 from pathlib import Path
 
-from natsynth.synth.cli import CLIError
-from natsynth.synth.io import atomic_write_text, check_distinct_outputs, check_output_path, same_file, write_json
+from natsynth.errors import CLIError
+from natsynth.output_files import atomic_write_text, check_distinct_outputs, check_output_path, same_file, write_json
 
 from .result_file import MAX_RESULT_BYTES, check_regular_file, load_result_file
 
@@ -35,8 +35,7 @@ def write_output(path: str, text: str, option: str) -> None:
 
 def _from_spec(path: str, allow_unsolved: bool):
     """Synthesise a spec now: (model, design, coordinates, notes)."""
-    from natsynth.synth.solve import synthesize
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec, synthesize
 
     check_regular_file(path, MAX_RESULT_BYTES, path)
     model = load_spec(path)

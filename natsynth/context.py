@@ -8,9 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.kinematics import Drive
-from natsynth.synth.model import Model
-from natsynth.synth.result import SynthesisResult
+from natsynth.synth.analysis.kinematics import Drive
+from natsynth.synth.core.model import Model
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.solvers.result import SynthesisResult
 
 from .report import RunReport
 
@@ -28,7 +29,7 @@ class RunContext:
     drive: Drive
     pose: dict[str, list[float]]         # the reference configuration (exported, swept from)
     size: float
-    vopt: dict[str, Any]                 # [validate], typed (synth.spec.validate_options)
+    vopt: dict[str, Any]                 # [validate], typed (synth.spec.load.validate_options)
     report: RunReport = field(default_factory=RunReport)
     motion: Any = None                   # the motion strategy's motion check, if it ran
     values: np.ndarray | None = None     # drive values of the sweeps
@@ -56,7 +57,7 @@ class RunContext:
     def problem(self) -> Any:
         """``model`` compiled, once for every check that needs its layout."""
         if self._problem is None:
-            self._problem = self.model.compile()
+            self._problem = Problem.from_model(self.model)
         return self._problem
 
     @property

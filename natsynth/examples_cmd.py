@@ -12,7 +12,7 @@ import shutil
 from importlib import resources
 from pathlib import Path
 
-from natsynth.synth.cli import CLIError
+from natsynth.errors import CLIError
 
 
 def examples_root() -> Path:

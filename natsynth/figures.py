@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from natsynth.synth.kinematics import Analysis
+from natsynth.synth.analysis.kinematics import Analysis
 
 from . import measure
 from .context import RunContext
@@ -41,7 +41,7 @@ def write_curves(ctx: RunContext) -> None:
     inside, mm where people read them), in model units ``_u`` for a unitless one; names are the
     MJCF's escaped site names, so a comma or quote in a spec name cannot break the CSV."""
     from natsynth.mjcf_export import site_name
-    from natsynth.synth.units import length_label
+    from natsynth.synth.spec.units import length_label
     from natsynth.validate.curves import write_curves as write
 
     crank = ctx.drive.rotary
@@ -84,7 +84,7 @@ def draw(ctx: RunContext) -> None:
         s_path = measure.xyz(ctx.solver_circuit, p) if ctx.solver_circuit else curves["solver"].get(p, np.zeros((0, 3)))
         m_path = ctx.trace.sites[site_name(p)] if ctx.trace is not None else curves["mujoco"][p]
         # drawn in the spec's own length unit (SI inside)
-        from natsynth.synth.units import length_to_spec, spec_unit
+        from natsynth.synth.spec.units import length_to_spec, spec_unit
 
         k = length_to_spec(model)
         plots.coupler_path(ctx.outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
@@ -157,7 +157,7 @@ def _branch_marks(ctx: RunContext) -> dict:
 def _evolution(model, result, drive, point, problem) -> list[tuple[str, np.ndarray]]:
     """Coupler path of the mechanism at a few iterations (paper Fig. 9); ``problem``: ``model``
     compiled (the layout of the iterates)."""
-    from natsynth.synth.branches import trace_circuit
+    from natsynth.synth.analysis.branches import trace_circuit
 
     hist = result.history
     if not hist or len(hist[0]) != problem.nx:

@@ -11,9 +11,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from natsynth.synth.cli import CLIError
-from natsynth.synth.errors import SpecError
-from natsynth.synth.io import atomic_write_text
+from natsynth.errors import CLIError
+from natsynth.output_files import atomic_write_text
+from natsynth.synth.core.errors import SpecError
 
 FLAG_COLUMNS = ["real", "singular", "polished", "full_residual", "max_imag", "defects", "defect_free",
                 "grashof", "transmission_min_deg"]
@@ -62,7 +62,7 @@ def check_limits(args) -> int | None:
 
 def cmd_homotopy(args) -> int:
     from natsynth.synth.homotopy import INSTALL_HINT, available, bounds, homotopy_solutions
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     from .outputset import OutputSet, check_out
     from .progress import Stage

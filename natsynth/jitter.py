@@ -28,12 +28,12 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from natsynth.synth.cli import CLIError
+from natsynth.errors import CLIError
 
 if TYPE_CHECKING:  # numpy and the model load lazily: the option is registered at CLI start-up
     import numpy as np
 
-    from natsynth.synth.model import Model
+    from natsynth.synth.core.model import Model
 
 __all__ = ["Jitter", "add_jitter_option", "jitter", "parse"]
 

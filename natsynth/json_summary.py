@@ -15,9 +15,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from natsynth.synth.io import finite_json
+from natsynth.output_files import finite_json
 
-from .files import read_regular_file
+from .base.files import read_regular_file
 
 #: a JSON file of an output larger than this is named, not included (a 10,000-point result)
 MAX_INCLUDED_BYTES = 8 * 2**20

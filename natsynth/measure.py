@@ -1,13 +1,13 @@
 """Solver-side measurements along a sweep (lists of coordinate dicts), for comparison with what
 ``validate`` reads from MuJoCo. The wheel measures themselves are defined once, in
-:mod:`synth.wheel`; this module only turns a sweep into arrays."""
+:mod:`synth.suspension.wheel`; this module only turns a sweep into arrays."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from natsynth.synth.wheel import as_xyz, segment_distance
-from natsynth.synth.wheel import wheel_curves as _wheel_curves
+from natsynth.synth.suspension.wheel import as_xyz, segment_distance
+from natsynth.synth.suspension.wheel import wheel_curves as _wheel_curves
 
 __all__ = ["output_angle_deg", "segment_distance", "wheel_curves", "xyz"]
 
@@ -29,5 +29,5 @@ def output_angle_deg(o: dict, frm: np.ndarray, to: np.ndarray) -> np.ndarray:
 
 def wheel_curves(coords: list[dict[str, list[float]]], centre: str, axis_point: str, side: str,
                  reference: np.ndarray, length_to_mm: float = 1000.0) -> dict[str, np.ndarray]:
-    """:func:`synth.wheel.wheel_curves` along a solver sweep, each ``(K,)``."""
+    """:func:`synth.suspension.wheel.wheel_curves` along a solver sweep, each ``(K,)``."""
     return _wheel_curves(xyz(coords, centre), xyz(coords, axis_point), side, reference, length_to_mm)

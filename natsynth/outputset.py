@@ -19,7 +19,7 @@ before; ``cd DIR`` keeps a shell in the set it entered).
 Other guarantees:
 
 * Every exit path cleans up: an exception, Ctrl-C or SIGTERM (raised as an exception by
-  :mod:`synth.errorpath`) removes the staging folder; the commit and the cleanup run with SIGINT
+  :mod:`natsynth.errorpath`) removes the staging folder; the commit and the cleanup run with SIGINT
   and SIGTERM held, so a signal cannot cut them in half. kill -9 cannot be caught: the next run
   over ``DIR`` sweeps staging folders whose owning pid is gone, sets the link does not point to
   (a kill between the rename and the swap, or before the old set was removed) and stray links.
@@ -46,10 +46,10 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from natsynth import files
-from natsynth.synth.cli import CLIError
-from natsynth.synth.errorpath import signals_deferred
-from natsynth.synth.io import atomic_write_text
+from natsynth.base import files
+from natsynth.errorpath import signals_deferred
+from natsynth.errors import CLIError
+from natsynth.output_files import atomic_write_text
 
 try:  # POSIX only; elsewhere an output set is refused in one line (see require_posix)
     import fcntl
@@ -151,12 +151,12 @@ def store_holding(path: str | os.PathLike) -> Path | None:
 def check_out(out: str | os.PathLike, *, inputs: Iterable[str | os.PathLike | None] = (),
               option: str = "--out") -> Path:
     """Every refusal of an output set's ``--out``, in one line (exit 2), before anything is read
-    long or written: unusable (synth.io.check_output_path); is, holds or lies inside an input, or
+    long or written: unusable (natsynth.output_files.check_output_path); is, holds or lies inside an input, or
     its set store would hold one (the commit replaces ``out`` and the sweep clears the store); is
     or lies inside a set store (the next run over that store would sweep it); is the working
     directory's own set or holds the working directory (``cd out; natsynth run spec --out .``:
     the swap would pull the shell's folder away); and whatever OutputSet.check refuses."""
-    from natsynth.synth.io import check_output_path
+    from natsynth.output_files import check_output_path
 
     given = [Path(i) for i in inputs if i is not None]
     p = check_output_path(out, kind="dir", inputs=given, option=option)

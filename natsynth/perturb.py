@@ -6,12 +6,12 @@ import math
 from pathlib import Path
 from typing import Any
 
-from natsynth.synth.cli import CLIError
-from natsynth.synth.io import write_json
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.model import Model
-from natsynth.synth.result import SynthesisResult
-from natsynth.synth.units import design_to_spec, design_unit, result_to_spec_units
+from natsynth.errors import CLIError
+from natsynth.output_files import write_json
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.model import Model
+from natsynth.synth.solvers.result import SynthesisResult
+from natsynth.synth.spec.units import design_to_spec, design_unit, result_to_spec_units
 
 from .provenance import provenance
 from .report import RunReport
@@ -47,7 +47,7 @@ def apply(model: Model, result: SynthesisResult, drive: Drive, pose: dict[str, l
     q, ok = an.solve(drive.value(pose), an.q0)
     if not ok:
         raise CLIError("--perturb: the perturbed design does not assemble at the reference input", 1)
-    # in the spec's length unit, like result.json (synth.units; result_file converts back)
+    # in the spec's length unit, like result.json (synth.spec.units; result_file converts back)
     write_json(outdir / "result.perturbed.json", result_to_spec_units(model, {
         "outcome": "perturbed", "solved": False,
         "note": "a what-if: the synthesised design changed by --perturb after synthesis; not a synthesis "

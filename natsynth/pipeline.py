@@ -4,7 +4,7 @@ This module only composes: the sweeps (``natsynth.sweeps``), the checks (``natsy
 small unit each, all with the interface ``check(ctx)``), the report (``natsynth.report``) and the
 artefacts (``natsynth.figures``, ``natsynth.wheel_outputs``). Everything MuJoCo measures comes from
 ``validate`` (which never imports ``synth``); the solver's own reference curves come from
-``synth.kinematics``.
+``synth.analysis.kinematics``.
 """
 
 from __future__ import annotations
@@ -14,12 +14,14 @@ import math
 import sys
 from pathlib import Path
 
-from natsynth.synth.cli import CLIError, print_summary
-from natsynth.synth.io import atomic_write_text, write_json
-from natsynth.synth.kinematics import Analysis, Drive, mobility
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, validate_options
-from natsynth.synth.units import result_to_spec_units
+from natsynth.cli_synthesize import print_summary
+from natsynth.errors import CLIError
+from natsynth.output_files import atomic_write_text, write_json
+from natsynth.synth.analysis.kinematics import Analysis, Drive, mobility
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import validate_options
+from natsynth.synth.spec.units import result_to_spec_units
+from natsynth.synth.synthesis import load_spec, synthesize
 
 from . import figures, wheel_outputs
 from . import perturb as what_if
@@ -61,7 +63,7 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     if result.strategy is not None:  # the motion strategy: its working model and motion check
         model, motion = result.strategy.model, result.strategy.motion
     # a plain-data copy: a --perturb what-if changes result.design later, never what result.json says
-    # design and coordinates in the spec's length unit, with "units" saying so (synth.units)
+    # design and coordinates in the spec's length unit, with "units" saying so (synth.spec.units)
     res_d = result_to_spec_units(original, copy.deepcopy(result.to_dict()))
     res_d["spec"] = str(Path(spec).resolve())
     res_d["provenance"] = provenance(spec)
@@ -114,10 +116,10 @@ def hold_design(model) -> None:
 def unassembled(model, result) -> str:
     """Which precision points a held design does not assemble at, from their starts, with each
     one's worst hard row (relative to the mechanism's size, to that row's length power): the rule
-    of the verdict itself (synth.outcome.hard_rows_off)."""
-    from natsynth.synth.outcome import hard_rows_off
+    of the verdict itself (synth.solvers.outcome.hard_rows_off)."""
+    from natsynth.synth.solvers.outcome import hard_rows_off
 
-    worst = hard_rows_off(model.compile(), result.x, result.assessment.tol)
+    worst = hard_rows_off(Problem.from_model(model), result.x, result.assessment.tol)
     if not worst:
         return "the design does not assemble from the given starts"
     pts = ", ".join(f"{row} ({label} off by {r:.3g} of the size)" for row, (r, label) in worst.items())
@@ -232,7 +234,7 @@ def _plots(ctx: RunContext) -> None:
 
 
 def cmd_run(args) -> int:
-    from natsynth.synth.spec_options import MAX_STEPS
+    from natsynth.synth.spec.options import MAX_STEPS
 
     from .commands import parse_assignments
 

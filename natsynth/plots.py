@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from natsynth.synth.io import atomic_write_bytes  # noqa: E402
+from natsynth.output_files import atomic_write_bytes  # noqa: E402
 
 #: precision points labelled in a figure at most (thousands of labels take minutes to place)
 MAX_LABELS = 12

@@ -26,7 +26,8 @@ import os
 import platform
 import sys
 
-from . import __version__, files
+from ._version import __version__
+from .base import files
 
 #: the libraries named in every provenance, in this order
 LIBRARIES = ("numpy", "scipy", "mujoco", "matplotlib")
@@ -57,7 +58,7 @@ MAX_HASHED_BYTES = 64 * 2**20
 def file_sha256(path: str | os.PathLike) -> str:
     """SHA-256 of an input file's bytes, as 64 hex digits, read by the one reader (the input was
     read before; a file swapped for a FIFO or a device since is refused, exit 2, not hashed forever)."""
-    from natsynth.synth.cli import CLIError
+    from natsynth.errors import CLIError
 
     try:
         return hashlib.sha256(files.read_regular_file(path, MAX_HASHED_BYTES)).hexdigest()

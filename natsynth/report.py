@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.io import write_json
+from natsynth.output_files import write_json
 
 #: more precision-point lines than this are summarised on screen (all are in validation.json)
 SUMMARY_LINES = 24

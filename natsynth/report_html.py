@@ -17,7 +17,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-from natsynth.synth.io import atomic_write_text
+from natsynth.output_files import atomic_write_text
 
 REPORT = "report.html"
 
@@ -216,7 +216,7 @@ def write_explore(folder: Path, name: str, summary: dict[str, Any]) -> Path:
     import csv
     import io
 
-    from natsynth.files import read_text
+    from natsynth.base.files import read_text
 
     n, free = int(summary["distinct_solutions"]), int(summary["defect_free"])
     checks = [{"group": "atlas", "name": "defect-free exact designs for the declared input", "value": float(free),

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from natsynth import files
-from natsynth.synth.cli import CLIError
+from natsynth.base import files
+from natsynth.errors import CLIError
 
 #: Largest result file read: a 5,000-precision-point result is ~2 MB.
 MAX_RESULT_BYTES = 16 * 2**20
@@ -51,7 +51,7 @@ class LoadedResult:
 
 def check_regular_file(path: str | os.PathLike, max_bytes: int, what: str) -> None:
     """CLIError (exit 2) unless ``path`` is a readable regular file of at most ``max_bytes``
-    (:mod:`natsynth.files`, the one reader: a FIFO would block forever and ``/dev/zero`` would be
+    (:mod:`natsynth.base.files`, the one reader: a FIFO would block forever and ``/dev/zero`` would be
     read until memory runs out)."""
     try:
         files.check_regular_file(path, max_bytes)
@@ -211,9 +211,9 @@ def load_result_file(path: str, allow_unsolved: bool = False) -> LoadedResult:
         Exit 2 for a malformed file (one line naming the field); exit 1 for a well-formed result
         that is not solved, unless ``allow_unsolved`` (then a WARNING note instead).
     """
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.spec import load_spec
-    from natsynth.synth.units import result_to_si
+    from natsynth.synth.core.errors import SpecError
+    from natsynth.synth.spec.units import result_to_si
+    from natsynth.synth.synthesis import load_spec
 
     d = _read_json(path)
     if not isinstance(d, dict):

@@ -9,9 +9,9 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.model import Model
-from natsynth.synth.spec import analysis_options
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.model import Model
+from natsynth.synth.spec.load import analysis_options
 
 
 def size_of(coords: dict[str, list[float]]) -> float:

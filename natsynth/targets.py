@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from natsynth.synth.drives import is_input
-from natsynth.synth.kinematics import Drive
-from natsynth.synth.model import Model
-from natsynth.synth.problem import Problem
+from natsynth.synth.analysis.kinematics import Drive
+from natsynth.synth.core.drive import is_input
+from natsynth.synth.core.model import Model
+from natsynth.synth.core.problem import Problem
 
 
 @dataclass
@@ -99,7 +99,7 @@ def precision_targets(model: Model, design: dict[str, float], drive: Drive | Non
     """Every functional target of ``model`` per precision point (the input's own ``angle2d`` row
     of a crank drive is the drive value, not a target). ``problem``: ``model`` compiled, if the
     caller has it (compiling thousands of precision points is not free)."""
-    problem = problem or model.compile()
+    problem = problem or Problem.from_model(model)
     z = _z(problem, design)
     out: dict[str, list[Target]] = {p: [] for p in model.precision_points}
     tols = {c.label: getattr(c, "tolerance", None) for c in model.constraints}
@@ -129,7 +129,7 @@ def precision_targets(model: Model, design: dict[str, float], drive: Drive | Non
 def unchecked(model: Model, problem: Problem | None = None) -> list[str]:
     """Labels of the functional requirements no :class:`Target` measures (a kind without
     ``target``): a run that left them out must not call the design PASS."""
-    problem = problem or model.compile()
+    problem = problem or Problem.from_model(model)
     z = _z(problem, {})  # only whether a target exists matters, not its value
     return [inst.label for inst in problem.instances
             if inst.kind.role == "functional" and inst.kind.target(inst.fields, inst.index, 0, z) is None]
@@ -139,7 +139,7 @@ def crank_input(model: Model, design: dict[str, float], drive: Drive,
                 problem: Problem | None = None) -> dict[str, float]:
     """The input angle (rad) each precision point prescribes (the drive's own angle row: a crank's
     ``angle2d``, a driven revolute's ``joint_angle``), where the spec prescribes one."""
-    problem = problem or model.compile()
+    problem = problem or Problem.from_model(model)
     z = _z(problem, design)
     out: dict[str, float] = {}
     for inst in problem.instances + problem.checks:

@@ -17,7 +17,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from natsynth.synth.cli import CLIError
+from natsynth.errors import CLIError
 
 TABLE, FAILED_TABLE = "hardpoints.toml", "hardpoints.failed.toml"
 
@@ -75,7 +75,7 @@ def _why_failed(checks: list[dict[str, Any]], code: int, on_mujoco: bool) -> str
 
 def _mark_failed(folder: Path, why: str) -> None:
     """The table of a FAIL: renamed and headed ``# FAILED: ...`` (the analysis names it too)."""
-    from natsynth.synth.io import atomic_write_text
+    from natsynth.output_files import atomic_write_text
 
     text = (folder / TABLE).read_text(encoding="utf-8")
     atomic_write_text(folder / FAILED_TABLE, f"# FAILED: {why}\n{text}")
@@ -92,11 +92,11 @@ def cmd_tune(args) -> int:
     the design position); each target judged on the analysis stations within its own travel."""
     import numpy as np
 
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.hardpoint_synthesis import load_task, motion_refusal, solve, solve_motion
-    from natsynth.synth.hardpoints import to_toml
-    from natsynth.synth.io import atomic_write_text
-    from natsynth.synth.metrics import solver_curves
+    from natsynth.output_files import atomic_write_text
+    from natsynth.synth.core.errors import SpecError
+    from natsynth.synth.suspension.hardpoints import to_toml
+    from natsynth.synth.suspension.metrics import solver_curves
+    from natsynth.synth.suspension.tuning import load_task, motion_refusal, solve, solve_motion
 
     from .analyze import analyze
     from .jitter import jitter_hardpoints, parse
@@ -111,7 +111,7 @@ def cmd_tune(args) -> int:
     except SpecError as e:
         raise CLIError(str(e)) from None
     out = check_out(args.out, inputs=[args.task, task.base.file or None])
-    from natsynth.synth.hardpoints import build_model
+    from natsynth.synth.suspension.hardpoints import build_model
 
     from .analyze import hardpoint_sanity
 

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from natsynth.synth.io import atomic_write_text
-from natsynth.synth.units import length_label
+from natsynth.output_files import atomic_write_text
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.units import length_label
 
 from . import measure
 from .checks.wheel import solver_curves, travel_mm
@@ -36,7 +37,7 @@ def write(ctx: RunContext) -> None:
     values = ctx.values
     try:  # the original design, for comparison: context, not a check — say why it is missing
         base = ctx.original
-        p0 = base.compile()
+        p0 = Problem.from_model(base)
         pose0 = p0.coordinates(p0.x0)[reference_pp(base)]
         design0 = p0.design_values(p0.x0)
         c0, _, _ = solver_sweep(base, design0, pose0, ctx.drive, values)

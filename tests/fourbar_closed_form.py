@@ -1,6 +1,6 @@
 """An independent branch / circuit / order classifier of a planar four-bar, in closed form.
 
-Test code only: it imports nothing of natsynth, so it can judge ``synth.branches`` and
+Test code only: it imports nothing of natsynth, so it can judge ``synth.analysis.branches`` and
 ``validate.circuit``. The input crank O_in-P (length a), coupler P-Q (b), output Q-O_out (c),
 ground O_in-O_out (g). With φ the input angle from the ground line, the distance d = |P - O_out|
 obeys d² = a² + g² - 2ag·cos φ, and the dyad P-Q-O_out closes iff |b - c| <= d <= b + c. Its two

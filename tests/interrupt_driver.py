@@ -74,7 +74,7 @@ def setup(command: str, d: Path) -> tuple[list[list[str]], list[Path]]:
     (d / "in").mkdir()
     out = str(d / "out")
     if command == "tune":
-        import natsynth.synth.hardpoint_synthesis as hs
+        import natsynth.synth.suspension.tuning as hs
 
         (d / "in" / "hp.toml").write_bytes((SUSP / "double_wishbone.toml").read_bytes())
         task = (SUSP / "double_wishbone_bump_steer.toml").read_text().replace("steps = 17", "steps = 9")

@@ -12,7 +12,8 @@ import pytest
 from natsynth.mjcf_export import export_mjcf
 from natsynth.mjcf_export.errors import ExportError
 from natsynth.synth import Model, SpecError
-from natsynth.synth.solve import synthesize
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.synthesis import synthesize
 from natsynth.validate import sweep
 from natsynth.validate.model import ModelError
 
@@ -27,7 +28,7 @@ def fourbar() -> Model:
 def _compiled_with(**fields):
     m = fourbar()
     m.add("distance", **fields)
-    m.compile()
+    Problem.from_model(m)
 
 
 SYNTH = [  # (id, call, field named in the message)
@@ -95,7 +96,7 @@ def test_numpy_arrays_and_scalars_of_the_right_shape_are_accepted():
     m.add("distance", points=np.array(["A", "1"]), length="L", weight=np.float64(1.0), at=("1", "2"))
     assert m.entities["1"].initial["2"].tolist() == [3.0, 10.0]
     assert isinstance(m.design["L"].value, float) and m.design["L"].fixed is False
-    m.compile()
+    Problem.from_model(m)
 
 
 @pytest.fixture(scope="module")

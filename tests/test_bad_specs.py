@@ -1,7 +1,7 @@
 """Malformed specs fail with one readable line and exit status 2; a failed run destroys nothing.
 
 Every file in ``tests/bad_specs`` is listed in ``tests/bad_specs/EXPECTED.toml`` with the field its
-error must name. Most cases run ``synth.cli.main`` in-process; a handful run the real command in a
+error must name. Most cases run ``natsynth.cli_synthesize.main`` in-process; a handful run the real command in a
 subprocess to prove no traceback escapes.
 """
 
@@ -15,7 +15,9 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from natsynth.synth.cli import main
+from natsynth.synth.core.problem import Problem
+
+from natsynth.cli_synthesize import main
 
 ROOT = Path(__file__).parent.parent
 BAD = Path(__file__).parent / "bad_specs"
@@ -69,7 +71,7 @@ def test_bad_spec_in_process(name, capsys):
 def test_bad_spec_subprocess(name):
     spec = str(BAD / name)
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.run([sys.executable, "-m", "natsynth.synth.cli", "synthesize", spec], cwd=ROOT, env=env,
+    p = subprocess.run([sys.executable, "-m", "natsynth.cli_synthesize", "synthesize", spec], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=120)
     _check(name, p.returncode, p.stdout, p.stderr, spec)
 
@@ -151,7 +153,7 @@ def _one_line(rc: int, stdout: str, stderr: str, spec: str, field: str, problem:
 def _subprocess(spec: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     # a timeout, so a regression (reading /dev/zero, blocking on a FIFO) fails instead of hanging
-    return subprocess.run([sys.executable, "-m", "natsynth.synth.cli", "synthesize", spec], cwd=ROOT, env=env,
+    return subprocess.run([sys.executable, "-m", "natsynth.cli_synthesize", "synthesize", spec], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=60)
 
 
@@ -247,7 +249,7 @@ def test_from_fan_out_is_synthesised_once_per_file(tmp_path, capsys, monkeypatch
     """12 files, each taking three values from the next: 3^11 syntheses without the memo."""
     import importlib
 
-    solve_module = importlib.import_module("natsynth.synth.solve")  # `synth.solve` is also a function
+    solve_module = importlib.import_module("natsynth.synth.synthesis")
     n, calls = 12, []
     real = solve_module.synthesize
 
@@ -312,7 +314,7 @@ def test_model_api_refuses_at_compile(build, field, problem):
     m = _api_model()
     build(m)
     with pytest.raises(SpecError) as e:
-        m.compile()
+        Problem.from_model(m)
     assert e.value.field == field and problem in e.value.problem
     assert "\n" not in str(e.value)
 
@@ -336,7 +338,7 @@ def test_bad_mechanism_name_and_too_many_precision_points():
     every output escapes it, tests/test_mjcf_injection.py); the precision-point count is bounded
     for both."""
     from natsynth.synth import Model, SpecError
-    from natsynth.synth.spec import model_from_dict
+    from natsynth.synth.spec.load import model_from_dict
 
     with pytest.raises(SpecError, match="control character"):
         model_from_dict({"mechanism": {"name": "four\x07bar", "dim": 2, "precision_points": ["1"]}})

@@ -6,13 +6,14 @@ import math
 import sys
 from pathlib import Path
 
-import natsynth.synth.kinematics as kin
+import natsynth.synth.analysis.kinematics as kin
 import numpy as np
 import pytest
 from natsynth.synth import synthesize
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.problem import Problem
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 EX = ROOT / "examples"
@@ -112,7 +113,7 @@ def test_batched_sweep_refuses_a_branch_jump(monkeypatch):
 
 def test_synthesize_on_a_compiled_problem_equals_on_the_model():
     m = load_spec(EX / "wiper_linkage2.toml")
-    p = m.compile()
+    p = Problem.from_model(m)
     a, b = synthesize(m), synthesize(p)
     np.testing.assert_array_equal(a.x, b.x)
     assert a.iterations == b.iterations and a.outcome == b.outcome and a.warnings == b.warnings
@@ -121,10 +122,10 @@ def test_synthesize_on_a_compiled_problem_equals_on_the_model():
 def test_synthesize_again_on_a_compiled_problem_compiles_nothing(monkeypatch):
     """The scaled problem is compiled once and kept on the problem: a second synthesis of the
     same compiled problem scales and compiles nothing, and gives the same answer bit for bit."""
-    import natsynth.synth.scaling as scaling
+    import natsynth.synth.solvers.scaling as scaling
 
     m = load_spec(EX / "fourbar_path.toml")
-    p = m.compile()
+    p = Problem.from_model(m)
     first = synthesize(p)
     calls = []
     for name in ("compile_model", "scaled"):

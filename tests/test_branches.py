@@ -1,5 +1,5 @@
 """Branches of a closed circuit: joined through the start, cyclic order, independent of the
-configuration the trace starts from — by the solver (synth.branches) and by MuJoCo
+configuration the trace starts from — by the solver (synth.analysis.branches) and by MuJoCo
 (validate.circuit)."""
 
 import math
@@ -9,10 +9,10 @@ import natsynth.validate.circuit as vc
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.branches import branch_report
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.analysis.branches import branch_report
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 
 from natsynth.cli import main
 

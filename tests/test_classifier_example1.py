@@ -1,4 +1,4 @@
-"""synth.branches against the closed-form four-bar classifier (tests/fourbar_closed_form.py) on
+"""synth.analysis.branches against the closed-form four-bar classifier (tests/fourbar_closed_form.py) on
 the 18 certified real designs of the paper's Example 1, each driven from either ground link.
 
 Expected flags come from the closed form only (Grashof type, the input's range, the assembly
@@ -18,15 +18,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.branches import branch_report
-from natsynth.synth.kinematics import Drive
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.analysis.branches import branch_report
+from natsynth.synth.analysis.kinematics import Drive
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 
 from natsynth.cli import main
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from fourbar_closed_form import classify, configuration  # noqa: E402
+from natsynth.synth.core.problem import Problem
 
 HERE = Path(__file__).resolve().parent
 DATA = json.loads((HERE / "data" / "example1_real_designs.json").read_text())
@@ -98,7 +99,7 @@ def test_closed_form_configurations_hold_the_spec():
     constraint rows (the assembly the closed form picks is the synthesised one)."""
     m = _model()
     for k, d in enumerate(DATA["designs"]):
-        pr = m.with_design(d).compile()
+        pr = Problem.from_model(m.with_design(d))
         coords = _coords(_configs(d))
         lay = pr.layout
         x = np.zeros(pr.nx)

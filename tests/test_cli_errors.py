@@ -120,7 +120,7 @@ def test_usage_errors_are_one_line(capsys):
 
 
 def test_an_unexpected_error_is_one_internal_line_and_debug_shows_the_traceback(tmp_path, capsys, monkeypatch):
-    import natsynth.synth.spec as synth_spec
+    import natsynth.synth.spec.load as synth_spec
 
     def boom(*a, **k):
         raise ZeroDivisionError("a bug")
@@ -142,7 +142,7 @@ def test_an_unexpected_error_is_one_internal_line_and_debug_shows_the_traceback(
     (OSError(28, "No space left on device"), ["No space left on device"]),
 ])
 def test_expected_error_types_are_one_line_exit_2(capsys, monkeypatch, exc, needles):
-    import natsynth.synth.spec as synth_spec
+    import natsynth.synth.spec.load as synth_spec
 
     def fail(*a, **k):
         raise exc

@@ -5,9 +5,8 @@ from __future__ import annotations
 
 import argparse
 
-from natsynth.synth.cli import DESCRIPTION, build_parser
-
 from natsynth.cli import _extra
+from natsynth.cli_synthesize import DESCRIPTION, build_parser
 
 
 def _full_parser() -> argparse.ArgumentParser:
@@ -27,4 +26,4 @@ def test_every_argument_has_help():
 
 def test_top_level_help_is_for_users():
     text = _full_parser().format_help()
-    assert DESCRIPTION.split(":")[0] in text and "``" not in text and "synth.cli" not in text
+    assert DESCRIPTION.split(":")[0] in text and "``" not in text and "natsynth.cli_synthesize" not in text

@@ -115,8 +115,7 @@ def test_mjcf_conventions_samples_run():
     exported model as written."""
     import mujoco
     from natsynth.mjcf_export import export_mjcf
-    from natsynth.synth.solve import synthesize
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec, synthesize
 
     model = load_spec(ROOT / "examples" / "fourbar_path.toml")
     r = synthesize(model)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import read_csv_with_defaults
-from natsynth.synth.spec import load_spec
+from natsynth.synth.synthesis import load_spec
 
 from natsynth.cli import main
 from natsynth.explore import atlas, work
@@ -79,7 +79,7 @@ def test_merge_is_order_and_tolerance_aware():
 
 
 def test_paper_design_is_classified_with_its_branch_defect(model):
-    from natsynth.synth.solve import synthesize
+    from natsynth.synth.synthesis import synthesize
 
     r = synthesize(model)
     f = work.classify(model, r.design, r.coordinates)
@@ -98,7 +98,7 @@ def test_a_start_that_raises_is_recorded(model, monkeypatch):
 
     def boom(*a, **k):
         raise np.linalg.LinAlgError("singular")
-    monkeypatch.setattr(sys.modules["natsynth.synth.solve"], "synthesize", boom)  # synth.solve is also a function
+    monkeypatch.setattr(sys.modules["natsynth.synth.synthesis"], "synthesize", boom)
     box = start_box(model)
     recs = work.solve_batch(model, box, sobol_starts(box, 2, 0), 10)
     assert [r["start"] for r in recs] == [10, 11]

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from natsynth.synth import load_spec, solve
-from natsynth.synth.kinematics import _newton_step
-from natsynth.synth.model import AXES
+from natsynth.synth.analysis.kinematics import _newton_step
+from natsynth.synth.core.model import AXES
+from natsynth.synth.core.problem import Problem
 from natsynth.synth.solvers.common import normal_step
-from natsynth.synth.spec import solver_options
+from natsynth.synth.spec.load import solver_options
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(7)
@@ -58,7 +59,7 @@ def test_square_newton_step_is_least_squares_when_regular_and_falls_back_when_si
 @pytest.mark.parametrize("name", ["fourbar_path.toml", "five_link.toml", "wiper_linkage2.toml"])
 def test_layout_matches_the_per_point_loop(name):
     model = load_spec(EXAMPLES / name)
-    lay = model.compile().layout
+    lay = Problem.from_model(model).layout
     moving = [e for e in model.entities.values() if e.kind == "moving"]
     names, x0 = [], []
     for p in model.precision_points:
@@ -74,9 +75,9 @@ def test_layout_matches_the_per_point_loop(name):
 def test_repeated_solve_of_one_compiled_problem_is_identical():
     model = load_spec(EXAMPLES / "wiper_linkage1.toml")
     opts = {k: v for k, v in solver_options(model).items() if k != "method"}
-    problem = model.compile()
+    problem = Problem.from_model(model)
     a, b = solve(problem, **opts), solve(problem, **opts)  # second solve uses the cached structure
-    c = solve(model.compile(), **opts)
+    c = solve(Problem.from_model(model), **opts)
     assert np.array_equal(a.x, b.x) and np.array_equal(a.x, c.x)
     assert a.assessment.warnings == b.assessment.warnings == c.assessment.warnings
 
@@ -86,7 +87,7 @@ def test_repeated_solve_of_one_compiled_problem_is_identical():
 def test_trf_converges_where_gn_does_with_the_same_design(name):
     model = load_spec(EXAMPLES / name)
     opts = {k: v for k, v in solver_options(model).items() if k != "method"}
-    problem = model.compile()
+    problem = Problem.from_model(model)
     gn, trf = solve(problem, method="gn", **opts), solve(problem, method="trf", **opts)
     assert gn.solved and trf.solved, (trf.stop_reason, trf.message, trf.objective_final)
     if problem.m >= problem.nx:  # a unique solution: the same design (lengths as |L|)

@@ -6,12 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.assembly import design_from_pose, sweep_travel
-from natsynth.synth.errors import SpecError
-from natsynth.synth.motion import synthesize_on_motion
-from natsynth.synth.spec import load_spec
-from natsynth.synth.suspension import motion_check
-from natsynth.synth.wheel import segment_distance, wheel_angles
+from natsynth.synth.analysis.assembly import design_from_pose, sweep_travel
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.strategies.motion import synthesize_on_motion
+from natsynth.synth.suspension.motion_check import motion_check
+from natsynth.synth.suspension.wheel import segment_distance, wheel_angles
+from natsynth.synth.synthesis import load_spec
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 
@@ -23,7 +24,7 @@ def paper_model():
 
 def test_paper_counts_and_initial_objective(paper_model):
     """57 equations, 64 unknowns, ΦᵀΦ ≈ 1.807 (paper prints 1.8064) from Tables 7-10."""
-    p = paper_model.compile()
+    p = Problem.from_model(paper_model)
     assert (p.m, p.nx) == (57, 64)
     assert p.cost(p.x0) == pytest.approx(1.8072, abs=5e-4)
     # the wheel-axis length has no unknowns with 11/12 imposed: a target check, not an equation
@@ -84,7 +85,7 @@ def test_original_suspension_sweep(paper_model):
     displacement is 20.2 / 12.4 mm; the paper's 21 / 14 mm match the horizontal displacement
     (lateral and longitudinal together: 20.9 / 13.8 mm)."""
     m = paper_model
-    p = m.compile()
+    p = Problem.from_model(m)
     pose = p.coordinates(p.x0)["2"]
     printed = {k: v.value for k, v in m.design.items()}
     tr, cam, toe, lat, lon, k0 = _curves(m, printed, pose)
@@ -108,7 +109,7 @@ def test_paper_formulation_fails_on_the_motion():
     """ΦᵀΦ 1.8072 → ~1e-28, yet the top precision pose is a mirror image of the knuckle: the
     motion from equilibrium misses it (camber at +100 mm is -4.7°, not 0)."""
     m = load_spec(EXAMPLES / "five_link_paper.toml")
-    sr = synthesize_on_motion(m)
+    sr = synthesize_on_motion(m, motion_check=motion_check)
     assert sr.strategy.motion is None    # motion_check = false: the paper did not look
     assert sr.solved and sr.objective_final < 1e-20
     rep = motion_check(sr.strategy.model, sr, baseline=m)
@@ -129,7 +130,7 @@ def test_paper_formulation_from_kinematic_starts_collides():
     """Started as the paper says (poses from a kinematic sweep) the motion does pass through the
     three poses, but rods 1-6 and 2-7 collide and rod 3-8 more than doubles."""
     m = load_spec(EXAMPLES / "five_link_paper.toml")
-    sr = synthesize_on_motion(m, start="kinematic", check=True)
+    sr = synthesize_on_motion(m, start="kinematic", check=True, motion_check=motion_check)
     rep = sr.strategy.motion
     assert sr.objective_final < 1e-20
     assert rep.branch_ok and rep.targets_ok and not rep.ok
@@ -144,7 +145,7 @@ def test_paper_formulation_with_handedness():
     m.design_variable("V_knuckle", 7.955126534e-4, lower=2e-4)
     m.add("triple", label="knuckle_handedness", a=["11", "6"], b=["11", "9"], c=["11", "12"],
           value="V_knuckle")
-    sr = synthesize_on_motion(m, check=True)
+    sr = synthesize_on_motion(m, check=True, motion_check=motion_check)
     assert sr.objective_final < 1e-20 and sr.design["V_knuckle"] >= 2e-4
     assert sr.strategy.motion.branch_ok and not sr.strategy.motion.ok
     assert max(sr.strategy.motion.rod_length_ratio.values()) > 2.0
@@ -153,7 +154,7 @@ def test_paper_formulation_with_handedness():
 def test_poses_by_analysis_needs_a_square_pose_system():
     m = load_spec(EXAMPLES / "five_link.toml")   # rigid-body guidance: 19 equations, 15 unknowns
     with pytest.raises(SpecError, match="analysis.poses"):
-        synthesize_on_motion(m, poses="analysis")
+        synthesize_on_motion(m, poses="analysis", motion_check=motion_check)
 
 
 # --- a design valid on the motion -------------------------------------------------------------------
@@ -179,7 +180,7 @@ def test_motion_valid_design():
     """Handedness, assembly-mode guard, rod bounds, minimum change, kinematic starts,
     continuation, poses by analysis: the continuous sweep meets the targets at ±100 mm."""
     m = load_spec(EXAMPLES / "five_link_motion.toml")
-    sr = synthesize_on_motion(m)
+    sr = synthesize_on_motion(m, motion_check=motion_check)
     assert sr.accepted, sr.message
     _acceptance(sr.strategy.motion, result=sr)
     assert len(sr.strategy.stages) == 2 and sr.strategy.stages[0]["precision_points"] == ["2"]
@@ -191,7 +192,7 @@ def test_motion_valid_design():
 def test_curve_design():
     """Camber and lateral prescribed at 21 travel values: |camber| ≤ 0.05° on the whole sweep."""
     m = load_spec(EXAMPLES / "five_link_curve.toml")
-    sr = synthesize_on_motion(m)
+    sr = synthesize_on_motion(m, motion_check=motion_check)
     assert sr.accepted, sr.message
     _acceptance(sr.strategy.motion, worst_camber=0.05, result=sr)
     assert sr.strategy.motion.worst_lateral_error < 0.0005

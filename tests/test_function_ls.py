@@ -11,9 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.synthesis import load_spec, synthesize
 
 from natsynth.plots_function import structural_error
 

@@ -1,4 +1,4 @@
-"""The fused kernel (synth/fused.py) against each kind's own code and against finite differences:
+"""The fused kernel (synth/core/fused.py) against each kind's own code and against finite differences:
 every kind is either fused and reproduces its residual and Jacobian, or stays on its own code;
 a compiled problem gives the same Φ, J, batches, line-search polynomial and solve either way."""
 
@@ -6,17 +6,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.constraints import KINDS
-from natsynth.synth.forms import NotFusable, Sym, fusable_terms, trace
-from natsynth.synth.fused import FusedKernel, GroupLayout, Template
-from natsynth.synth.problem import Problem
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.forms import NotFusable, Sym, fusable_terms, trace
+from natsynth.synth.core.fused import FusedKernel, GroupLayout, Template
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec
 from test_jacobians import CASES
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(17)
 #: kinds whose residual is not a sum of products of (1/y, cos y, sin y of) linear forms of at
-#: most synth.forms.MAX_DEGREE factors: a 6 × 6 determinant (linedet), (p − c)·(u × r)/ρ (joint_angle,
+#: most synth.core.forms.MAX_DEGREE factors: a 6 × 6 determinant (linedet), (p − c)·(u × r)/ρ (joint_angle,
 #: four factors since its rows are in angle units)
 NOT_POLYNOMIAL = {"linedet", "joint_angle"}
 
@@ -141,7 +142,7 @@ def test_problem_fused_equals_kinds(spec):
 @pytest.mark.parametrize("spec", ["five_link.toml", "fourbar_path.toml", "wiper_linkage2.toml",
                                   "fourbar_function_ls.toml"])
 def test_solve_fused_equals_kinds(spec):
-    from natsynth.synth.solve import solve
+    from natsynth.synth.solvers.front import solve
 
     model = load_spec(EXAMPLES / spec)
     opts = solver_options(model)

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.hardpoints import load_hardpoints
-from natsynth.synth.metrics import TravelNotReached, reachable_curves, solver_curves
+from natsynth.synth.suspension.hardpoints import load_hardpoints
+from natsynth.synth.suspension.metrics import TravelNotReached, reachable_curves, solver_curves
 
 from natsynth.cli import main
 

@@ -9,8 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import read_csv_with_defaults
-from natsynth.synth.errors import SpecError
-from natsynth.synth.hardpoints import build_model, hardpoints_from_dict, load_hardpoints, tyre_radius_from_size
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.suspension.hardpoints import (
+    build_model,
+    hardpoints_from_dict,
+    load_hardpoints,
+    tyre_radius_from_size,
+)
 
 from natsynth.cli import main
 
@@ -33,7 +39,7 @@ def test_tyre_size_gives_the_fixture_radius():
 def test_bundled_sets_assemble_in_metres(arch):
     h = load_hardpoints(EX / f"{arch}.toml")
     assert h.points["wheel_centre"][1] > 0.8          # mm converted to m at the boundary
-    p = build_model(h).compile()
+    p = Problem.from_model(build_model(h))
     assert np.abs(p.residual(p.x0)).max() < 1e-12
 
 
@@ -141,7 +147,7 @@ def test_cli_analyze_macpherson_agrees_with_mujoco(tmp_path, capsys):
 
 @pytest.mark.parametrize("arch", ARCHS)
 def test_written_hardpoint_file_reads_back(tmp_path, arch):
-    from natsynth.synth.hardpoints import to_toml
+    from natsynth.synth.suspension.hardpoints import to_toml
 
     h = load_hardpoints(EX / f"{arch}.toml")
     f = tmp_path / "w.toml"
@@ -153,7 +159,7 @@ def test_written_hardpoint_file_reads_back(tmp_path, arch):
 
 
 def test_tune_task_reads_the_bump_steer_example():
-    from natsynth.synth.hardpoint_synthesis import load_task, residuals
+    from natsynth.synth.suspension.tuning import load_task, residuals
 
     t = load_task(EX / "double_wishbone_bump_steer.toml")
     assert [(p, i) for p, i, _ in t.variables] == [("trackrod_inboard", i) for i in range(3)] + [
@@ -164,11 +170,11 @@ def test_tune_task_reads_the_bump_steer_example():
 
 
 def test_tune_through_the_motion_strategy_meets_bump_steer():
-    """The bump-steer task as a natural-coordinate synthesis (synth.solve, method 'motion'): the moved
+    """The bump-steer task as a natural-coordinate synthesis (synth.solvers.front, method 'motion'): the moved
     hardpoints, rebuilt and swept continuously by the trf route's own code, hold toe 0 at the target's
     stations (three stations, six moves: met exactly; the baseline has -1.87 deg at -80 mm), and the
     design position rows put the rods where the moved points say."""
-    from natsynth.synth.hardpoint_synthesis import _angle_curve, load_task, solve_motion
+    from natsynth.synth.suspension.tuning import _angle_curve, load_task, solve_motion
 
     t = load_task(EX / "double_wishbone_bump_steer.toml")
     t.targets[0]["travel"] = np.linspace(-0.08, 0.08, 3)  # fewer stations: a fast test
@@ -189,7 +195,7 @@ def test_tune_motion_refuses_a_gradient_target_in_one_line(tmp_path, capsys):
 def test_tune_through_the_motion_strategy_meets_macpherson_bump_steer():
     """The MacPherson's strut is a two-row point-on-line, so its pose equations are square and the
     motion strategy takes it: three stations, six moves, toe 0 met on the rebuilt hardpoints."""
-    from natsynth.synth.hardpoint_synthesis import _angle_curve, load_task, motion_refusal, solve_motion
+    from natsynth.synth.suspension.tuning import _angle_curve, load_task, motion_refusal, solve_motion
 
     t = load_task(EX / "macpherson_bump_steer.toml")
     assert motion_refusal(t) is None

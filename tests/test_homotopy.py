@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import read_csv_with_defaults
+from natsynth.synth.core.problem import Problem
 from natsynth.synth.homotopy.burmester import POSES, burmester_classical, burmester_model
 
 from natsynth.cli import main
@@ -30,7 +31,7 @@ def _x_of(problem, xi, eta, ax, ay, poses=POSES):
 def test_classical_burmester_points_solve_the_natsynth_model():
     pairs = burmester_classical()
     assert len(pairs) == 4 and np.abs(pairs.imag).max() < 1e-9   # these poses: four real pairs
-    pr = burmester_model().compile()
+    pr = Problem.from_model(burmester_model())
     for xi, eta, ax, ay in pairs.real:
         assert np.abs(pr.residual(_x_of(pr, xi, eta, ax, ay))).max() < 1e-10
 
@@ -147,10 +148,10 @@ def test_parameter_homotopy_follows_the_poses(td_report):
     from natsynth.synth.homotopy.engine import track
     from natsynth.synth.homotopy.parameter import param_values, parametric_system
 
-    pr = burmester_model().compile()
+    pr = Problem.from_model(burmester_model())
     ps = parametric_system(pr, None, seed=1)
     moved = [(x + 0.05 * k, y - 0.03 * k, f + 0.02 * k) for k, (x, y, f) in enumerate(POSES)]
-    p_new = param_values(parametric_system(burmester_model(moved).compile(), None, seed=1))
+    p_new = param_values(parametric_system(Problem.from_model(burmester_model(moved)), None, seed=1))
     p_old = param_values(ps)
     starts = np.array([s.x_poly for s in td_report.real])
     e2 = track(ps, starts, p_old, p_new, workers=1)
@@ -181,9 +182,9 @@ def test_dask_workers_track_the_same_endpoints_as_one_thread(td_report):
     from natsynth.synth.homotopy.parameter import param_values, parametric_system
 
     assert [(s.start, s.stop) for s in chunks_of(5, 3)] == [(0, 2), (2, 3), (3, 5)]
-    ps = parametric_system(burmester_model().compile(), None, seed=1)
+    ps = parametric_system(Problem.from_model(burmester_model()), None, seed=1)
     moved = [(x + 0.04 * k, y + 0.02 * k, f - 0.01 * k) for k, (x, y, f) in enumerate(POSES)]
-    p_new = param_values(parametric_system(burmester_model(moved).compile(), None, seed=1))
+    p_new = param_values(parametric_system(Problem.from_model(burmester_model(moved)), None, seed=1))
     starts = np.array([s.x_poly for s in td_report.real])
     serial = track(ps, starts, param_values(ps), p_new, workers=1)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
@@ -200,11 +201,11 @@ def test_reduced_loop_equations_are_the_natural_coordinate_model():
     """The paper's design (natsynth's Gauss-Newton) solves the 12 reduced loop equations, and the
     map back reproduces every coordinate and design variable; a perturbed design solves neither."""
     from natsynth.synth.homotopy import path5
-    from natsynth.synth.solve import solve
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.solvers.front import solve
+    from natsynth.synth.synthesis import load_spec
 
     model = load_spec(EXAMPLE1)
-    pr = model.compile()
+    pr = Problem.from_model(model)
     d = path5.data_of(model)
     x = solve(pr, method="gn").x
     y = path5.from_model_x(pr, d, x)
@@ -221,11 +222,11 @@ BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
 def _example1_system():
     from natsynth.synth.homotopy.parameter import parametric_system
-    from natsynth.synth.solve import solve
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.solvers.front import solve
+    from natsynth.synth.synthesis import load_spec
 
     model = load_spec(EXAMPLE1)
-    pr = model.compile()
+    pr = Problem.from_model(model)
     return model, pr, parametric_system(pr, solve(pr, method="gn").x, seed=5)
 
 
@@ -248,7 +249,7 @@ def test_stored_example1_set_solves_both_formulations():
     real = np.abs(U.imag).max(axis=1) <= 1e-8 * scale
     for x in U[~real]:
         assert np.abs(U - x.conj()).max(axis=1).min() <= 1e-8 * np.abs(x).max()
-    from natsynth.synth.solve import solve
+    from natsynth.synth.solvers.front import solve
 
     paper = ps.to_poly_x(solve(pr, method="gn").x)
     assert np.abs(U[real] - paper).max(axis=1).min() <= 1e-9 * np.abs(paper).max()

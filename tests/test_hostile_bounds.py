@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from natsynth.synth.core.problem import Problem
 from natsynth.synth.homotopy import bounds
 
 from natsynth.cli import main
@@ -143,10 +144,10 @@ def servers():
 def starts(tmp_path_factory):
     """Start-set files that are not this system's, or not start sets at all."""
     from natsynth.synth.homotopy import parameter
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     d = tmp_path_factory.mktemp("starts")
-    ps = parameter.parametric_system(load_spec(WIPER).compile(), None, seed=0)
+    ps = parameter.parametric_system(Problem.from_model(load_spec(WIPER)), None, seed=0)
     p = parameter.param_values(ps) + 0.1j
     good = dict(p=p, x=np.ones((2, ps.nx), complex), params=np.array(ps.params), R=ps.R,
                 names=np.array(ps.names), loops=3, history=np.array([1, 2]))

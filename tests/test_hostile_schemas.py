@@ -1,5 +1,5 @@
 """Issue 23's hostile corpus, item 3: the schemas of hardpoint tables and tune tasks
-(synth/hardpoint_schema.py), field by field and fuzzed, and docs/hardpoints.md kept equal to them.
+(synth/suspension/schema.py), field by field and fuzzed, and docs/hardpoints.md kept equal to them.
 Each case is one SpecError naming the field (the CLI's one line and exit 2), never exit 3.
 """
 
@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import tomli_w
 from hostile import DW, EX, ML, ROOT, TASK, one_line
-from natsynth.synth.errors import SpecError
-from natsynth.synth.hardpoint_schema import available_metrics
-from natsynth.synth.hardpoint_synthesis import load_task
-from natsynth.synth.hardpoints import hardpoints_from_dict, load_hardpoints
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.suspension.hardpoints import hardpoints_from_dict, load_hardpoints
+from natsynth.synth.suspension.schema import available_metrics
+from natsynth.synth.suspension.tuning import load_task
 
 from natsynth.cli import main
 
@@ -191,7 +191,7 @@ def test_the_bundled_tasks_still_load():
                                       "drive_rear_fraction": 1.0}])
 @pytest.mark.parametrize("hp", [DW, ML])
 def test_the_metrics_a_target_may_name_are_the_columns_of_the_corner(hp, vehicle):
-    from natsynth.synth.metrics import solver_curves
+    from natsynth.synth.suspension.metrics import solver_curves
 
     doc = tomllib.loads(hp.read_text())
     if vehicle:
@@ -208,7 +208,7 @@ def _doc_blocks() -> list[str]:
 
 
 def test_every_key_of_both_schemas_is_documented_and_every_documented_key_exists():
-    from natsynth.synth import hardpoint_schema as hs
+    from natsynth.synth.suspension import schema as hs
 
     text = (ROOT / "docs" / "hardpoints.md").read_text(encoding="utf-8")
     for schema in (hs.TOP, hs.SPIN_AXIS, hs.TYRE, hs.STEERING, hs.DAMPER, hs.VEHICLE, hs.TASK, hs.VARIABLE,

@@ -3,7 +3,8 @@ planar and spatial configurations."""
 
 import numpy as np
 import pytest
-from natsynth.synth.constraints import KINDS
+from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.problem import Problem
 
 RNG = np.random.default_rng(7)
 
@@ -69,11 +70,11 @@ def test_problem_jacobian_matches_finite_differences():
     """The assembled sparse Jacobian (scatter, weights, constant columns dropped)."""
     from pathlib import Path
 
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     # the joint example too: its rows come from [[joint]] pairs (point_on_circle, joint_angle)
     for spec in ("fourbar_path.toml", "wiper_linkage1.toml", "rssr_function.toml", "slider_crank_inclined.toml"):
-        p = load_spec(Path(__file__).parent.parent / "examples" / spec).compile()
+        p = Problem.from_model(load_spec(Path(__file__).parent.parent / "examples" / spec))
         x = p.x0 + RNG.normal(scale=0.1, size=p.nx)
         J = p.jacobian(x).toarray()
         fd = np.empty_like(J)

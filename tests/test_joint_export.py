@@ -14,9 +14,9 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.errors import SpecError
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.spec import model_from_dict
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.spec.load import model_from_dict
 
 COS30, SIN30 = math.cos(math.radians(30)), 0.5
 

@@ -11,9 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import ExportError, export_mjcf
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, model_from_dict, read_toml
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.spec.load import model_from_dict, read_toml
+from natsynth.synth.synthesis import load_spec, synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 

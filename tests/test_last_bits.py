@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.branches import branch_report
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.analysis.branches import branch_report
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 
 from natsynth.sweeps import EDGE_REL, in_range
 

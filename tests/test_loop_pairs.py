@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.spec import model_from_dict
+from natsynth.synth.spec.load import model_from_dict
 from test_joint_export import RUSR, _agree, _joints, _round_trip
 
 SPECS = Path(__file__).parent / "specs"

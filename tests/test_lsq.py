@@ -10,9 +10,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.cli import main as synth_main
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, model_from_dict, read_toml
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import model_from_dict, read_toml
+from natsynth.synth.synthesis import load_spec, synthesize
+
+from natsynth.cli_synthesize import main as synth_main
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 FOURBAR6 = EX / "fourbar_function_ls6.toml"
@@ -129,9 +131,9 @@ def test_geometric_rows_and_inputs_are_exact_with_every_method(request, which, m
 def test_the_weighted_form_gave_geometry_away():
     """Why the split: the same six pairs as one weighted ΦᵀΦ (every row fitted, the old least
     squares) trade the coupler's length for the angles, so the design does not assemble."""
-    from natsynth.synth.solve import solve
+    from natsynth.synth.solvers.front import solve
 
-    problem = load_spec(FOURBAR6).compile()
+    problem = Problem.from_model(load_spec(FOURBAR6))
     res = solve(problem, goal="exact", max_iter=200)
     assert not res.assessment.hard_ok  # the exact goal minimises every row alike: no mechanism
     fitted = solve(problem, goal="least_squares")
@@ -159,7 +161,7 @@ def test_joint_weight_reaches_the_row_and_a_bad_weight_is_one_line(tmp_path, cap
 def test_joint_angle_rows_are_dimensionless():
     """On an arm of radius ρ the rows are the chord of the angle missed, whatever ρ: a fit cannot
     make them small by shrinking the radius (they were ρ × the chord)."""
-    from natsynth.synth.constraints import JointAngle
+    from natsynth.synth.core.constraints import JointAngle
 
     k = JointAngle(3)
     u, r = np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]])

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.hardpoints import hardpoints_from_dict, load_hardpoints
-from natsynth.synth.metrics import solver_curves
+from natsynth.synth.suspension.hardpoints import hardpoints_from_dict, load_hardpoints
+from natsynth.synth.suspension.metrics import solver_curves
 
 EX = Path(__file__).resolve().parent.parent / "examples" / "suspensions"
 T = np.array([-0.05, 0.0, 0.05])
@@ -108,7 +108,7 @@ def test_mirrored_side_gives_mirrored_curves(arch):
 def test_mujoco_side_measures_the_same_closed_forms(tmp_path, dw):
     """validate.metrics on MuJoCo's sites of the exported double wishbone: the same closed forms."""
     from natsynth.mjcf_export import export_mjcf
-    from natsynth.synth.hardpoints import build_model, design_pose
+    from natsynth.synth.suspension.hardpoints import build_model, design_pose
     from natsynth.validate.metrics import mujoco_curves
 
     from natsynth.analyze import corner_spec
@@ -127,7 +127,7 @@ def test_mujoco_side_measures_the_same_closed_forms(tmp_path, dw):
 
 
 def test_steer_sweep_sign_and_mirror(dw):
-    from natsynth.synth.metrics import steer_curves
+    from natsynth.synth.suspension.metrics import steer_curves
 
     r = np.array([-0.01, 0.0, 0.01])
     left = steer_curves(dw, r)
@@ -139,7 +139,7 @@ def test_steer_sweep_sign_and_mirror(dw):
 
 
 def test_axle_roll_sweep_starts_at_the_corner_roll_centre_and_is_symmetric(dw, dw_curves):
-    from natsynth.synth.metrics import roll_curves
+    from natsynth.synth.suspension.metrics import roll_curves
 
     r = roll_curves(dw, np.array([-2.0, 0.0, 2.0]))
     assert r["roll_centre_y_mm"][1] == pytest.approx(0.0, abs=1e-6)

@@ -17,10 +17,10 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import ExportError, export_mjcf, write_mjcf
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.model import Model
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.model import Model
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 
 ROOT = Path(__file__).parent.parent
 EXAMPLES = ROOT / "examples"

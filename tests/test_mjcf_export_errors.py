@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from natsynth.mjcf_export import ExportError, export_mjcf
 from natsynth.mjcf_export.topology import MAX_DEPTH
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 POSE = {"A": [0.0, 0.0], "1": [1.0, 2.0], "2": [4.0, 3.0], "B": [5.0, 0.0]}
 
@@ -191,7 +191,7 @@ def test_two_close_points_of_a_longer_body_get_no_capsule_mujoco_refuses() -> No
 
 
 def test_cli_export_errors_offer_no_python_keyword() -> None:
-    from natsynth.synth.errorpath import describe
+    from natsynth.errorpath import describe
 
     m = fourbar()
     m.add("cross2d", points=["A", "1", "B"], value=-10.0, label="between_bodies")

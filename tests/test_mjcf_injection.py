@@ -21,9 +21,9 @@ from hypothesis import strategies as st
 from natsynth.mjcf_export import ExportError, export_mjcf
 from natsynth.mjcf_export.names import escape
 from natsynth.mjcf_export.text import comment, escape_text
-from natsynth.synth.model import Model
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.core.model import Model
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 
 INJECT = '<worldbody><body name="evil"><freejoint/><geom size="1"/></body></worldbody>'
 NAME = f"wiper --> {INJECT} <!-- ]]> & ' \" ünïcødé →"
@@ -206,8 +206,8 @@ def mjcf_form(text: str) -> str:
                                 INJECT, "-->", "]]>", "&amp;\"'", "%41"])
 def test_control_characters_give_a_well_formed_file(tmp_path: Path, ch: str,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    # synth.model refuses such names; the exporter must stay safe if a caller gets past that check
-    monkeypatch.setattr("natsynth.synth.model.check_name", lambda name, *a, **k: name)
+    # synth.core.model refuses such names; the exporter must stay safe if a caller gets past that check
+    monkeypatch.setattr("natsynth.synth.core.model.check_name", lambda name, *a, **k: name)
     model, design, pose = control_model(f"P{ch}1", f"crank{ch}", f"drive arm{ch}-->", f"mech{ch}--")
     try:
         xml = export_mjcf(model, design, pose, assemble=False, strict=False)

@@ -4,9 +4,9 @@ import glob
 from pathlib import Path
 
 import pytest
-from natsynth.synth.kinematics import Analysis, Drive, mobility
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec
+from natsynth.synth.analysis.kinematics import Analysis, Drive, mobility
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.synthesis import load_spec, synthesize
 
 from natsynth.cli import main
 
@@ -67,7 +67,7 @@ def test_every_example_is_rigid_with_its_drive_held(spec):
     """At the spec's own starting design and poses (no synthesis needed: the rank of the
     Jacobian is generic), the drive alone moves every example."""
     m = load_spec(spec)
-    p = m.compile()
+    p = Problem.from_model(m)
     coords = p.coordinates(p.x0)
     an = Analysis(m, p.design_values(p.x0), coords[m.precision_points[0]], Drive.from_meta(m.meta["drive"]))
     mob = mobility(an)

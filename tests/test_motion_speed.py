@@ -25,9 +25,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.motion import synthesize_on_motion
+from natsynth.synth.core.problem import Problem
 from natsynth.synth.solvers.motion import MotionProblem
-from natsynth.synth.spec import load_spec
+from natsynth.synth.strategies.motion import synthesize_on_motion
+from natsynth.synth.synthesis import load_spec, motion_check
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -109,7 +110,7 @@ RECORDED = {
 @pytest.mark.parametrize("name", list(RECORDED))
 def test_motion_strategy_answers_unchanged(name):
     spec, options, want = RECORDED[name]
-    sr = synthesize_on_motion(load_spec(EXAMPLES / spec), **options)
+    sr = synthesize_on_motion(load_spec(EXAMPLES / spec), motion_check=motion_check, **options)
     assert sr.iterations == want["iterations"]
     assert [s["iterations"] for s in sr.strategy.stages] == want["stages"]
     assert sr.status == want["status"] and sr.accepted == want["accepted"]
@@ -132,10 +133,10 @@ def test_motion_strategy_answers_unchanged(name):
 def test_block_pose_solves_match_sparse_lu():
     """The dense per-precision-point pose blocks give the linearisation (F, G, dq/db) and the
     chord step of one sparse LU of the whole pose Jacobian."""
-    from natsynth.synth.assembly import drive_values, kinematic_poses, reference_point
+    from natsynth.synth.analysis.assembly import drive_values, kinematic_poses, reference_point
 
     m = load_spec(EXAMPLES / "five_link_motion.toml")
-    p = m.compile()
+    p = Problem.from_model(m)
     travel = drive_values(m, p)
     ref = reference_point(m, travel)
     poses, _ = kinematic_poses(m, p.design_values(p.x0), p.coordinates(p.x0)[ref], travel, 0.02, travel[ref])
@@ -178,7 +179,7 @@ def test_model_copy_is_independent():
 def test_reused_setup_gives_a_fresh_compile_bit_for_bit():
     """compile_model on a second model of the same structure (other design values and poses)
     takes the first one's set-up and evaluates exactly as that model's own compile."""
-    from natsynth.synth.solvers.reuse import compile_model
+    from natsynth.synth.core.reuse import compile_model
 
     m1 = load_spec(EXAMPLES / "five_link_motion.toml")
     m2 = m1.copy()
@@ -188,7 +189,7 @@ def test_reused_setup_gives_a_fresh_compile_bit_for_bit():
         for pp in e.initial:
             e.initial[pp] = e.initial[pp] + 1e-3
     p1 = compile_model(m1)
-    p2, fresh = compile_model(m2), m2.compile()
+    p2, fresh = compile_model(m2), Problem.from_model(m2)
     assert p2.kernel is p1.kernel                   # the set-up is shared, not rebuilt
     assert p2.model is m2 and np.array_equal(p2.x0, fresh.x0) and np.array_equal(p2.consts, fresh.consts)
     assert not np.array_equal(p2.consts, p1.consts)
@@ -205,10 +206,10 @@ def test_problem_own_values_are_what_bind_sets():
     """Problem.OWN (the values the set-up reuse does not share) is exactly what Problem._bind sets,
     and every other attribute of a fresh problem is set-up: a value added to a problem's model
     outside _bind would be shared between models by mistake, and this fails."""
-    from natsynth.synth.problem import Problem
+    from natsynth.synth.core.problem import Problem
 
     m = load_spec(EXAMPLES / "five_link_motion.toml")
-    p = m.compile()
+    p = Problem.from_model(m)
     bare = object.__new__(Problem)
     bare._bind(p.layout, p.instances, p.checks)
     assert set(vars(bare)) == set(Problem.OWN)

@@ -12,15 +12,16 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from natsynth.synth import Model, solve
-from natsynth.synth.cli import main
-from natsynth.synth.constraints import KINDS
-from natsynth.synth.constraints.angle2d import Angle2D
-from natsynth.synth.constraints.base import describes_configuration
-from natsynth.synth.model import _has_at
-from natsynth.synth.outcome import outcome_of
-from natsynth.synth.solve import synthesize
+from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.constraints.angle2d import Angle2D
+from natsynth.synth.core.constraints.base import describes_configuration
+from natsynth.synth.core.model import _has_at
+from natsynth.synth.core.problem import Problem
 from natsynth.synth.solvers import METHODS
-from natsynth.synth.spec import load_spec
+from natsynth.synth.solvers.outcome import outcome_of
+from natsynth.synth.synthesis import load_spec, synthesize
+
+from natsynth.cli_synthesize import main
 
 HERE = Path(__file__).resolve().parent
 SPECS = HERE / "specs"
@@ -223,7 +224,7 @@ def test_length_power_of_operands():
     m.add("triple", a=["A", "B"], b=["A", "C"], c="u", value=1.0, label="triple")
     m.add("position", point="u", target=[0.0, 0.0, 1.0], label="pos-u")
     m.add("position", point="B", target=[1.0, 0.0, 0.0], label="pos-B")
-    p = m.compile()
+    p = Problem.from_model(m)
     powers = {i.label: i.kind.length_power for i in p.instances + p.checks}
     assert powers == {"uu": 0, "u-seg": 1, "seg-seg": 2, "triple": 2, "pos-u": 0, "pos-B": 1}
 
@@ -250,7 +251,7 @@ def test_roles():
 @pytest.mark.parametrize("spec", sorted(p.relative_to(EX).as_posix()  # mechanism specs (not suspensions/)
                                          for pat in ("*.toml", "textbook/*.toml") for p in EX.glob(pat)))
 def test_describes_configuration_reproduces_the_analysis_filter(spec):
-    """The rule synth/kinematics.py (Analysis) applies today, restated literally."""
+    """The rule synth/analysis/kinematics.py (Analysis) applies today, restated literally."""
     m = load_spec(EX / spec)
     for c in m.constraints:
         old = not (KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None
@@ -321,4 +322,4 @@ def test_outcome_rules():
 
 def test_unknown_goal_is_refused():
     with pytest.raises(ValueError, match="unknown goal"):
-        solve(load_spec(INCONSISTENT).compile(), goal="roughly")
+        solve(Problem.from_model(load_spec(INCONSISTENT)), goal="roughly")

@@ -15,9 +15,9 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
-from natsynth.synth.errorpath import Interrupted
 
 from natsynth.cli import main
+from natsynth.errorpath import Interrupted
 from natsynth.outputset import MANIFEST, MARKER, OutputSet, read_manifest, store_of
 
 ROOT = Path(__file__).resolve().parent.parent

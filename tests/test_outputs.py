@@ -122,8 +122,7 @@ def test_a_spec_in_mm_prints_and_stores_its_design_in_mm(mm_run):
 def test_a_result_in_mm_reads_back_as_the_si_design_it_was(mm_run, tmp_path):
     """natsynth export (and anything using natsynth.result_file) converts the stored mm back to the
     SI the solver works in: the same design as the same four-bar written in metres."""
-    from natsynth.synth.solve import synthesize
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec, synthesize
 
     from natsynth.result_file import load_result_file
 
@@ -171,8 +170,8 @@ def test_a_spec_in_mm_is_plotted_in_mm(tmp_path, monkeypatch, capsys):
 def test_spec_units_round_trip_every_design_field():
     """result_to_si(result_to_spec_units(d)) == d for every design-like field and the points'
     coordinates (vectors and non-length values untouched); a unitless spec's dict is left alone."""
-    from natsynth.synth.spec import load_spec
-    from natsynth.synth.units import result_to_si, result_to_spec_units
+    from natsynth.synth.spec.units import result_to_si, result_to_spec_units
+    from natsynth.synth.synthesis import load_spec
 
     m = load_spec(MM)
     d = {"design": {"a": 0.42, "b": 1.05, "c": 0.92}, "design_synthesised": {"a": 0.4},

@@ -12,10 +12,10 @@ import sys
 from pathlib import Path
 
 import pytest
-from natsynth.synth.cli import CLIError
 
 import natsynth
 from natsynth.cli import main
+from natsynth.errors import CLIError
 
 ROOT = Path(__file__).resolve().parents[1]
 LIBRARIES = {"synth": "natsynth.synth", "mjcf_export": "natsynth.mjcf_export", "validate": "natsynth.validate",
@@ -40,11 +40,11 @@ def _package_folders() -> dict[str, Path]:
 
 
 def test_setup_finds_every_package_under_the_namespace():
-    """A hand list once left synth.joints out of every wheel: the list comes from the tree now."""
+    """A hand list once left synth.spec.joints out of every wheel: the list comes from the tree now."""
     packages = set(_setup_module()._packages())
     assert packages == set(_package_folders()), "setup.py and the tree disagree"
     assert all(p == "natsynth" or p.startswith("natsynth.") for p in packages)
-    assert "natsynth.synth.joints" in packages
+    assert "natsynth.synth.spec.joints" in packages
 
 
 def test_the_examples_ship_as_package_data():

@@ -5,10 +5,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.branches import branch_report
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.analysis.branches import branch_report
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -25,7 +26,7 @@ def fourbar():
 
 def test_example1_reproduces_table3(fourbar):
     m, r = fourbar
-    p = m.compile()
+    p = Problem.from_model(m)
     assert (p.m, p.nx) == (30, 26)  # paper: 30 equations, 26 unknowns
     assert r.solved and r.outcome == "solved" and r.objective_final < 1e-10
     d = r.design
@@ -71,7 +72,7 @@ def test_example1_crank_sweep_passes_through_every_precision_point(fourbar):
 
 def test_example2_stage1_reproduces_table5():
     m, r = _solve("wiper_linkage1.toml")
-    p = m.compile()
+    p = Problem.from_model(m)
     assert (p.m, p.nx) == (15, 11)
     # regression pin: 41666.113 was copied from this code's output (the paper prints 41666.0)
     assert r.objective_initial == pytest.approx(41666.113, abs=1e-3)

@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 from verdict_harness import ALARM, alarming_lines
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"

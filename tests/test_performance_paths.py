@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from natsynth.synth import Model, solve
-from natsynth.synth.constraints import KINDS
-from natsynth.synth.problem import Problem
-from natsynth.synth.result import _rank_block, rank_report
-from natsynth.synth.solvers.blockarrow import BlockArrow
+from natsynth.synth.core.blockarrow import BlockArrow
+from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.problem import Problem
 from natsynth.synth.solvers.common import normal_step
-from natsynth.synth.spec import load_spec
+from natsynth.synth.solvers.result import _rank_block, rank_report
+from natsynth.synth.synthesis import load_spec
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 RNG = np.random.default_rng(11)
@@ -44,12 +44,12 @@ def _spatial_model(N: int = 6) -> Model:
 
 
 def _problems():
-    out = [("fourbar", load_spec(EXAMPLES / "fourbar_path.toml").compile()),
-           ("wiper1", load_spec(EXAMPLES / "wiper_linkage1.toml").compile()),
-           ("toy", _spatial_model().compile())]
+    out = [("fourbar", Problem.from_model(load_spec(EXAMPLES / "fourbar_path.toml"))),
+           ("wiper1", Problem.from_model(load_spec(EXAMPLES / "wiper_linkage1.toml"))),
+           ("toy", Problem.from_model(_spatial_model()))]
     five = EXAMPLES / "five_link.toml"
     if five.exists():
-        out.append(("five_link", load_spec(five).compile()))
+        out.append(("five_link", Problem.from_model(load_spec(five))))
     return out
 
 
@@ -71,7 +71,7 @@ def test_cached_csr_jacobian_equals_coo_assembly(name, p):
 
 
 def test_duplicate_entries_are_summed():
-    p = _spatial_model().compile()
+    p = Problem.from_model(_spatial_model())
     # the lincomb names W and P in two basis operands: more Jacobian values than CSR slots
     assert p._slot.size > p._csr_indices.size
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
@@ -88,9 +88,9 @@ def test_batched_residuals_equal_single(name, p):
 
 
 def test_batched_residuals_chunked(monkeypatch):
-    import natsynth.synth.batch as batch_module
+    import natsynth.synth.core.batch as batch_module
 
-    p = _spatial_model().compile()
+    p = Problem.from_model(_spatial_model())
     X = p.x0 + RNG.normal(scale=0.05, size=(5, p.nx))
     full = p.residuals(X)
     monkeypatch.setattr(batch_module, "BATCH_ROWS", p.m * 2)  # 5 points > 2 m rows: per point
@@ -112,9 +112,9 @@ def test_every_kind_is_row_wise():
 
 
 def test_block_structure_detection():
-    assert load_spec(EXAMPLES / "fourbar_path.toml").compile().block_structure is not None
+    assert Problem.from_model(load_spec(EXAMPLES / "fourbar_path.toml")).block_structure is not None
     # the wiper's alignment ties precision points 1 and 2: no block-arrow structure
-    assert load_spec(EXAMPLES / "wiper_linkage1.toml").compile().block_structure is None
+    assert Problem.from_model(load_spec(EXAMPLES / "wiper_linkage1.toml")).block_structure is None
 
 
 @pytest.mark.parametrize("damping", [0.0, 1e-3, 1.0])
@@ -145,7 +145,7 @@ def test_sparse_fallback_normal_step_large(monkeypatch):
     """Above DENSE_LIMIT the unstructured path factorises with SuperLU."""
     import natsynth.synth.solvers.common as common
 
-    p = _spatial_model(12).compile()
+    p = Problem.from_model(_spatial_model(12))
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
     J, r = p.jacobian(x), p.residual(x)
     dense, _ = normal_step(J, r)
@@ -192,7 +192,7 @@ def test_rank_deficient_block_rank():
     m.design_variable("ghost", 2.0)
     m.add("anchor", design="ghost", weight=1.0)
     m.add("anchor", design="ghost", weight=2.0)  # redundant row
-    p = m.compile()
+    p = Problem.from_model(m)
     dense = rank_report(p, p.x0, dense_limit=10**9)
     block = _rank_block(p, p.x0, p.block_structure)
     assert block.rank == dense.rank
@@ -209,7 +209,7 @@ def test_solvers_agree_with_and_without_structure(method, monkeypatch):
     # the package re-exports the functions under the modules' names: fetch the modules themselves
     for name in ("common", "gauss_newton", "levenberg_marquardt"):
         monkeypatch.setattr(importlib.import_module(f"natsynth.synth.solvers.{name}"), "DENSE_LIMIT", 0)
-    p = _spatial_model().compile()
+    p = Problem.from_model(_spatial_model())
     assert p.block_structure is not None
     calls = []
     real = BlockArrow.normal_step
@@ -254,7 +254,7 @@ def test_block_and_dense_rank_name_the_same_undetermined_design():
     length), not from one basis of it: the dense SVD and the block report choose different bases,
     and by a largest-component rule they disagreed at 28 of 200 points near the five-link start."""
     five = EXAMPLES / "five_link.toml"
-    p = load_spec(five).compile()
+    p = Problem.from_model(load_spec(five))
     rng = np.random.default_rng(0)
     for _ in range(40):
         x = p.x0 + rng.normal(scale=0.01, size=p.nx)

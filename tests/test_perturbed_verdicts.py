@@ -55,7 +55,7 @@ def test_perturbed_verdict(ex, tmp_path, pool):
 # -- the hook itself (fast) -----------------------------------------------------------------------
 
 def _model():
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     return load_spec(str(ROOT / "examples" / "wiper_linkage1.toml"))
 
@@ -111,8 +111,7 @@ def test_jitter_moves_the_solved_design_and_poses():
 
 @pytest.mark.parametrize("text", ["1e-2:1", "0:1", "nan:1", "x:1", "1e-9:y"])
 def test_jitter_option_refuses_bad_values(text):
-    from natsynth.synth.cli import CLIError
-
+    from natsynth.errors import CLIError
     from natsynth.jitter import parse
 
     with pytest.raises(CLIError):

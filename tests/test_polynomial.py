@@ -1,14 +1,15 @@
-"""Polynomial export (synth.polynomial): every kind's polynomial equals its residual, the
+"""Polynomial export (synth.homotopy.polynomial): every kind's polynomial equals its residual, the
 square-down keeps the block structure and the true solutions, and the Bézout counts are right."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.model import Model
-from natsynth.synth.polynomial import NotPolynomial, Poly, export, mhom_bezout, polynomial_system
-from natsynth.synth.solve import solve
-from natsynth.synth.spec import load_spec
+from natsynth.synth.core.model import Model
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.homotopy.polynomial import NotPolynomial, Poly, export, mhom_bezout, polynomial_system
+from natsynth.synth.solvers.front import solve
+from natsynth.synth.synthesis import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -60,7 +61,7 @@ CASES = {"spatial": _spatial_model, "planar": _planar_model,
 
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_rows_equal_residual_at_random_complex_points(case):
-    pr = CASES[case]().compile()
+    pr = Problem.from_model(CASES[case]())
     ps = export(pr)
     assert len(ps.rows) == pr.m
     rng = np.random.default_rng(3)
@@ -71,13 +72,13 @@ def test_rows_equal_residual_at_random_complex_points(case):
 
 
 def test_every_polynomial_kind_is_covered():
-    kinds = {i.kind.name for c in ("spatial", "planar") for i in CASES[c]().compile().instances}
+    kinds = {i.kind.name for c in ("spatial", "planar") for i in Problem.from_model(CASES[c]()).instances}
     assert kinds >= {"unit", "dot", "angle", "collinear", "lincomb", "triple", "coordinate", "anchor",
                      "position", "local2d", "angle2d", "cross2d"}
 
 
 def test_degrees_are_exact():
-    pr = load_spec(ROOT / "examples/fourbar_path.toml").compile()
+    pr = Problem.from_model(load_spec(ROOT / "examples/fourbar_path.toml"))
     ps = export(pr)
     assert max(p.degree() for p in ps.rows) == 2
     # cross2d 1-2-3 with 3 prescribed: linear in W, bilinear in the coordinates of 1 and 2
@@ -87,16 +88,16 @@ def test_degrees_are_exact():
 
 def test_linedet_and_unknown_angles_are_refused():
     with pytest.raises(NotPolynomial, match="linedet"):
-        export(load_spec(ROOT / "examples/five_link_curve.toml").compile())
+        export(Problem.from_model(load_spec(ROOT / "examples/five_link_curve.toml")))
     m = _planar_model()
     m.design_variable("psi", 0.3)
     m.add("angle2d", point="2", origin="A", length="L", angle="psi")
     with pytest.raises(NotPolynomial, match="unknown angle"):
-        export(m.compile())
+        export(Problem.from_model(m))
 
 
 def test_square_down_keeps_blocks_and_the_paper_design():
-    pr = load_spec(ROOT / "examples/fourbar_path.toml").compile()
+    pr = Problem.from_model(load_spec(ROOT / "examples/fourbar_path.toml"))
     r = solve(pr, method="gn")
     ps = polynomial_system(pr, r.x, seed=4)
     # 30 rows, rank 26: precision point 1 keeps its 6 rows, the others 5 (the coupler's W is
@@ -117,7 +118,7 @@ def test_square_down_keeps_blocks_and_the_paper_design():
 
 
 def test_without_reference_rows_are_mixed_globally():
-    pr = load_spec(ROOT / "examples/fourbar_path.toml").compile()
+    pr = Problem.from_model(load_spec(ROOT / "examples/fourbar_path.toml"))
     ps = polynomial_system(pr, None, seed=1)
     assert "mixed globally" in ps.note
     assert all(len(p.variables()) > 20 for p in ps.square)

@@ -5,7 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from natsynth.synth import Model, SpecError, load_spec
-from natsynth.synth.solve import synthesize
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.synthesis import synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -31,7 +32,7 @@ def fourbar_in_code() -> Model:
 
 def test_code_and_spec_give_the_same_problem_and_design():
     code, spec = fourbar_in_code(), load_spec(EX / "fourbar_path.toml")
-    pc, ps = code.compile(), spec.compile()
+    pc, ps = Problem.from_model(code), Problem.from_model(spec)
     assert (pc.m, pc.nx) == (ps.m, ps.nx)
     np.testing.assert_allclose(pc.residual(pc.x0), ps.residual(ps.x0))
     rc = synthesize(code, step_fraction=0.1, line_search_points=10)
@@ -44,4 +45,4 @@ def test_code_errors_name_the_field():
     m = fourbar_in_code()
     with pytest.raises(SpecError, match=r"constraint\[6\]\.points\[1\]: unknown point or vector 'Q'"):
         m.add("distance", points=["A", "Q"], length="L1A")
-        m.compile()
+        Problem.from_model(m)

@@ -11,8 +11,8 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, read_toml
+from natsynth.synth.spec.load import read_toml
+from natsynth.synth.synthesis import load_spec, synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 SPEC = EX / "rssr_function.toml"
@@ -128,8 +128,8 @@ def test_output_angle_of_a_spatial_revolute_is_measured_about_its_axis(solved, t
 
 @pytest.mark.parametrize("joint,problem", [("nope", "expected the name of a revolute"), ("input", None)])
 def test_output_joint_must_be_a_revolute_with_fixed_frame(joint, problem):
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.spec import model_from_dict
+    from natsynth.synth.core.errors import SpecError
+    from natsynth.synth.spec.load import model_from_dict
 
     doc = read_toml(SPEC)
     doc["output"][0]["joint"] = joint

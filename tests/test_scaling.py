@@ -1,4 +1,4 @@
-"""Synthesis in characteristic units (synth.scaling): the same mechanism at any size and in any
+"""Synthesis in characteristic units (synth.solvers.scaling): the same mechanism at any size and in any
 unit is the same nondimensional problem — same design, iterations and verdicts with gn, lm, trf —
 and every field of every kind is scaled to its own length power."""
 
@@ -7,14 +7,15 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
-import natsynth.synth.scaling as scaling
+import natsynth.synth.solvers.scaling as scaling
 import numpy as np
 import pytest
-from natsynth.synth.constraints import KINDS
-from natsynth.synth.model import Model
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import model_from_dict, read_toml
-from natsynth.synth.units import FIELD_POWERS, to_si
+from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.model import Model
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import model_from_dict, read_toml
+from natsynth.synth.spec.units import FIELD_POWERS, to_si
+from natsynth.synth.synthesis import synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 #: the two four-bars of the acceptance line: exact (the paper's wiper) and least squares
@@ -22,7 +23,7 @@ SPECS = ("wiper_linkage1.toml", "fourbar_function_ls.toml")
 
 
 def _sized(doc: dict, factor: float, units: str = "m") -> dict:
-    """``doc`` with every length written ×``factor`` (by hand, independently of synth.units: the
+    """``doc`` with every length written ×``factor`` (by hand, independently of synth.spec.units: the
     four-bar specs hold lengths only in coordinates and link-length design variables)."""
     d = copy.deepcopy(doc)
     d["mechanism"]["units"] = units
@@ -113,7 +114,7 @@ def test_characteristic_length():
 
 # -- every field of every kind ------------------------------------------------------------------
 def test_unitless_spec_is_scaled_too(monkeypatch):
-    """A spec without a unit is scaled like one with (synth.scaling.UNITLESS, see its docstring);
+    """A spec without a unit is scaled like one with (synth.solvers.scaling.UNITLESS, see its docstring);
     the switch turns it off."""
     m = model_from_dict(read_toml(EX / "wiper_linkage1.toml"))
     assert scaling.scaled(m) is not None
@@ -122,7 +123,7 @@ def test_unitless_spec_is_scaled_too(monkeypatch):
 
 
 def test_field_table_covers_every_kind():
-    """A new kind must say the length power of each of its fields (synth.units.FIELD_POWERS)."""
+    """A new kind must say the length power of each of its fields (synth.spec.units.FIELD_POWERS)."""
     assert set(FIELD_POWERS) == set(KINDS)
     for name, cls in KINDS.items():
         assert set(FIELD_POWERS[name]) == set(cls.fields), name
@@ -219,7 +220,7 @@ def test_every_row_divided_by_its_length_power(build):
     sc = scaling.scaled(m)
     assert sc is not None
     L = sc.length
-    po, ps = m.compile(), sc.model.compile()
+    po, ps = Problem.from_model(m), Problem.from_model(sc.model)
     f = sc.x_factor(ps)
     assert np.allclose(ps.x0 * f, po.x0, rtol=1e-10, atol=0)
     # away from the start, where some rows hold by construction and would check nothing
@@ -301,7 +302,7 @@ def test_summary_prints_one_objective(spec, capsys):
     residuals of the model as written."""
     import re
 
-    from natsynth.synth.cli import main
+    from natsynth.cli_synthesize import main
 
     assert main(["synthesize", str(EX / spec)]) == 0
     out = capsys.readouterr().out

@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import read_csv_with_defaults
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.sensitivity import parameter_slots, wheel_sensitivity
-from natsynth.synth.spec import load_spec
-from natsynth.synth.wheel import wheel_angles
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.analysis.sensitivity import parameter_slots, wheel_sensitivity
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.suspension.wheel import wheel_angles
+from natsynth.synth.synthesis import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "five_link.toml"
@@ -21,7 +22,7 @@ SPEC = ROOT / "examples" / "five_link.toml"
 
 @pytest.fixture(scope="module")
 def nominal():
-    from natsynth.synth.solve import synthesize
+    from natsynth.synth.synthesis import synthesize
 
     model = load_spec(SPEC)
     r = synthesize(model)
@@ -142,8 +143,7 @@ def test_a_sample_that_does_not_assemble_is_counted(nominal):
     (["1=nan"], "positive"), ([], "at least one"),
 ])
 def test_bad_tolerances_are_one_line(items, word):
-    from natsynth.synth.cli import CLIError
-
+    from natsynth.errors import CLIError
     from natsynth.explore.montecarlo import parse_tolerances
 
     with pytest.raises(CLIError) as e:
@@ -164,10 +164,10 @@ def test_tolerances_per_point_and_per_coordinate(tmp_path):
 # -- a bundled hardpoint suspension (double wishbone, examples/suspensions) -------------------------
 @pytest.fixture(scope="module")
 def double_wishbone():
-    from natsynth.synth.hardpoints import build_model, design_pose, load_hardpoints
+    from natsynth.synth.suspension.hardpoints import build_model, design_pose, load_hardpoints
 
     model = build_model(load_hardpoints(ROOT / "examples" / "suspensions" / "double_wishbone.toml"))
-    p = model.compile()
+    p = Problem.from_model(model)
     design, pose = p.design_values(p.x0), design_pose(model)
     drive = Drive.from_meta(model.meta["drive"])
     w = model.meta["wheel"]

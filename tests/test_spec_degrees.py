@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 
 import pytest
-from natsynth.synth.errors import SpecError
-from natsynth.synth.spec import model_from_dict, read_toml
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.spec.load import model_from_dict, read_toml
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 

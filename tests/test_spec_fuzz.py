@@ -2,7 +2,7 @@
 
 Random mutations of the paper examples (keys deleted or renamed, values replaced by other types,
 NaN, inf, huge numbers, strings, lists, tables, references renamed to other or unknown names) go
-through ``synth.spec.model_from_dict``; byte-level mutations of the files go through
+through ``synth.spec.load.model_from_dict``; byte-level mutations of the files go through
 ``load_spec``. A model that does build must compile and evaluate to finite residuals and Jacobian
 at its initial values.
 """
@@ -18,10 +18,12 @@ from pathlib import Path
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from natsynth.synth.constraints import KINDS
-from natsynth.synth.errors import SpecError
-from natsynth.synth.spec import load_spec, model_from_dict, solver_options
-from natsynth.synth.spec_options import ANALYSIS_KEYS, SOLVER_KEYS, VALIDATE_KEYS
+from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.spec.load import model_from_dict, solver_options
+from natsynth.synth.spec.options import ANALYSIS_KEYS, SOLVER_KEYS, VALIDATE_KEYS
+from natsynth.synth.synthesis import load_spec
 
 EXAMPLES = Path(__file__).parent.parent / "examples"
 BASE_NAMES = ("fourbar_path", "wiper_linkage1")
@@ -112,7 +114,7 @@ def mutated_specs(draw):
 
 def _check_built(model) -> None:
     solver_options(model)
-    problem = model.compile()
+    problem = Problem.from_model(model)
     with np.errstate(divide="raise", over="raise", invalid="raise"):
         r = problem.residual(problem.x0)
         J = problem.jacobian(problem.x0)
@@ -207,7 +209,7 @@ def mutated_sections(draw):
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated_sections())
 def test_mutated_sections_load_or_raise_and_options_are_typed(doc):
-    from natsynth.synth.spec import analysis_options, solver_goal, validate_options
+    from natsynth.synth.spec.load import analysis_options, solver_goal, validate_options
 
     try:
         model = model_from_dict(doc, base=NOWHERE)

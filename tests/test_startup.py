@@ -47,7 +47,7 @@ def _heavy(modules: set[str]) -> list[str]:
 def test_synthesize_loads_nothing_heavy():
     code, mods = _loaded(["synthesize", str(ROOT / "examples" / "fourbar_path.toml")])
     assert code == 0
-    assert "natsynth.synth.solve" in mods  # it did synthesise (the empty list below is not from an early exit)
+    assert "natsynth.synth.solvers.front" in mods  # it did synthesise (the empty list below is not from an early exit)
     assert _heavy(mods) == []
     # the other commands' modules wait for their command
     assert not mods & {"natsynth.analyze", "natsynth.homotopy_cmd", "natsynth.explore.cli", "natsynth.commands"}
@@ -118,9 +118,9 @@ def test_synth_package_names_resolve_lazily():
     """``import natsynth.synth`` leaves the spec loader and the kinematic analysis for first use (PEP 562),
     and the public names are still the real objects."""
     probe = ("import sys; from natsynth import synth; "
-             "before = {'natsynth.synth.spec', 'natsynth.synth.kinematics'} & set(sys.modules); "
+             "before = {'natsynth.synth.spec.load', 'natsynth.synth.analysis.kinematics'} & set(sys.modules); "
              "from natsynth.synth import Analysis, load_spec, solve; "
-             "import natsynth.synth.kinematics as k, natsynth.synth.spec as s; "
+             "import natsynth.synth.analysis.kinematics as k, natsynth.synth.synthesis as s; "
              "print(sorted(before), Analysis is k.Analysis, load_spec is s.load_spec, callable(solve), "
              "'Drive' in dir(synth))")
     p = subprocess.run([sys.executable, "-c", probe], cwd=ROOT, capture_output=True, text=True, timeout=60)

@@ -10,9 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import ExportError, export_mjcf
-from natsynth.synth.hardpoints import CENTRE, load_hardpoints, model_dict
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.spec import model_from_dict
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.spec.load import model_from_dict
+from natsynth.synth.suspension.hardpoints import CENTRE, load_hardpoints, model_dict
 
 EX = Path(__file__).resolve().parent.parent / "examples" / "suspensions"
 TRAVEL = np.linspace(-0.08, 0.08, 9)  # m from design
@@ -25,7 +25,7 @@ def mac():
 
 
 def _export(doc: dict, **kw) -> tuple:
-    from natsynth.synth.hardpoints import design_pose
+    from natsynth.synth.suspension.hardpoints import design_pose
 
     model = model_from_dict(doc)
     design = {k: v.value for k, v in model.design.items()}
@@ -125,7 +125,7 @@ def test_parallel_segments_are_not_a_strut(mac):
                                  {**c, "b": ["trackrod_inboard", "strut_top"]} for c in doc["constraint"]]}
     model = model_from_dict(doc)
     design = {k: v.value for k, v in model.design.items()}
-    from natsynth.synth.hardpoints import design_pose
+    from natsynth.synth.suspension.hardpoints import design_pose
 
     pose = design_pose(model)
     with pytest.raises(ExportError) as e:

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, solver_options
+from natsynth.synth.spec.load import solver_options
+from natsynth.synth.synthesis import load_spec, synthesize
 from natsynth.validate import SettleOptions, Sweeper
 from natsynth.validate.settle import MAX_EXTRAPOLATION
 

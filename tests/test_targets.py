@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from natsynth.synth.kinematics import Drive
-from natsynth.synth.spec import load_spec
+from natsynth.synth.analysis.kinematics import Drive
+from natsynth.synth.synthesis import load_spec
 
 from natsynth.cli import main
 from natsynth.pipeline import with_precision_points

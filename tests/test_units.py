@@ -10,10 +10,10 @@ import mujoco
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
-from natsynth.synth.errors import SpecError
-from natsynth.synth.solve import synthesize
-from natsynth.synth.spec import load_spec, model_from_dict, read_toml
-from natsynth.synth.units import length_label, length_to_mm, length_to_spec, to_si
+from natsynth.synth.core.errors import SpecError
+from natsynth.synth.spec.load import model_from_dict, read_toml
+from natsynth.synth.spec.units import length_label, length_to_mm, length_to_spec, to_si
+from natsynth.synth.synthesis import load_spec, synthesize
 from natsynth.validate.model import output_lengths, read_metadata
 
 EX = Path(__file__).resolve().parent.parent / "examples"
@@ -131,7 +131,7 @@ def test_validate_columns_follow_the_file_unit(tmp_path):
 def test_unitless_fourbar_times_1000_is_the_same_design(method):
     """The least-squares four-bar without a unit, as written and ×1000 (the issue's case: solved
     as written, the ×1000 copy gave trf a = 572 instead of 693.3 and gn / lm did not converge).
-    Unitless specs are scaled too (synth.scaling.UNITLESS), so the two are one problem."""
+    Unitless specs are scaled too (synth.solvers.scaling.UNITLESS), so the two are one problem."""
     doc = read_toml(EX / "fourbar_function_ls.toml")
     del doc["mechanism"]["units"]
     big = _mm_doc(doc)

@@ -511,9 +511,9 @@ def _outside_validate(mod: str) -> bool:
     top = mod.split(".")[0]
     if top in FORBIDDEN:
         return True
-    # natsynth.files, the one input reader, sits below every library (standard library only:
+    # natsynth.base.files, the one input reader, sits below every library (standard library only:
     # tests/test_hostile_inputs.py checks it imports nothing of natsynth)
-    return top == "natsynth" and not (mod + ".").startswith(("natsynth.validate.", "natsynth.files."))
+    return top == "natsynth" and not (mod + ".").startswith(("natsynth.validate.", "natsynth.base.files."))
 
 
 def test_validate_never_imports_synth_the_exporter_or_the_cli():
@@ -529,13 +529,13 @@ def test_validate_never_imports_synth_the_exporter_or_the_cli():
 
 
 def test_the_import_scan_catches_every_form(tmp_path):
-    cases = {"import synth.spec": True, "from mjcf_export.export import export_mjcf": True,
+    cases = {"import synth.spec.load": True, "from mjcf_export.export import export_mjcf": True,
              "from .. import natsynth": True, "from ..synth import model": True,
              "def f():\n    import synth": True, "import importlib\nimportlib.import_module('synth.io')": True,
              "__import__('mjcf_export')": True, "from . import curves\nimport numpy": False,
              "from .synthesis_notes import x": False, "from natsynth.synth import model": True,
              "import natsynth.mjcf_export": True, "from natsynth.validate import curves": False,
-             "import natsynth.files": False, "from natsynth.files import read_text": False,
+             "import natsynth.base.files": False, "from natsynth.base.files import read_text": False,
              "from natsynth import cli": True, "import natsynth.filesystem": True}
     for i, (src, bad) in enumerate(cases.items()):
         f = tmp_path / f"m{i}.py"
@@ -571,8 +571,8 @@ def test_validate_modules_import_no_cycle():
 
 def _exporter():
     mjcf = pytest.importorskip("natsynth.mjcf_export")
-    kin = pytest.importorskip("natsynth.synth.kinematics")
-    model_mod = pytest.importorskip("natsynth.synth.model")
+    kin = pytest.importorskip("natsynth.synth.analysis.kinematics")
+    model_mod = pytest.importorskip("natsynth.synth.core.model")
     return mjcf, kin, model_mod
 
 
@@ -608,8 +608,8 @@ def test_exported_suspension_against_synth_analysis(rods, tmp_path):
 
 def test_exported_planar_crank_against_synth_analysis(tmp_path):
     mjcf, kin, _ = _exporter()
-    spec = pytest.importorskip("natsynth.synth.spec")
-    solve = pytest.importorskip("natsynth.synth.solve")
+    spec = pytest.importorskip("natsynth.synth.spec.load")
+    solve = pytest.importorskip("natsynth.synth.synthesis")
     from pathlib import Path
     model = spec.load_spec(Path(__file__).parent.parent / "examples" / "wiper_linkage1.toml")
     res = solve.synthesize(model, **spec.solver_options(model))

@@ -1,4 +1,4 @@
-"""Input files of validate, through natsynth's one reader (:mod:`natsynth.files`, standard library
+"""Input files of validate, through natsynth's one reader (:mod:`natsynth.base.files`, standard library
 only, so validate still imports nothing of synth, mjcf_export or the app): regular files of a bounded
 size, checked on the open descriptor before any byte is read (a FIFO would block the reader
 forever, ``/dev/zero`` would be read until memory runs out)."""
@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 
-import natsynth.files as files
+import natsynth.base.files as files
 
 
 def _refuse(e: files.FileRefused, what: str, error: type[Exception], accepted_for: str) -> Exception:

@@ -17,7 +17,7 @@ the app, ``natsynth.provenance``, and passed in: validate never imports the app)
 
 The module sits in ``validate`` because that is the lowest layer that writes CSV (golden files)
 and every caller can import it downward: the app does, and validate must import nothing of synth
-or the app. It imports only the standard library, numpy and natsynth.files (the one reader and
+or the app. It imports only the standard library, numpy and natsynth.base.files (the one reader and
 atomic writer).
 """
 
@@ -35,8 +35,8 @@ from typing import Any
 
 import numpy as np
 
-import natsynth.files as files
-from natsynth.files import atomic_write_text  # the one atomic writer (validate imports nothing of synth)
+import natsynth.base.files as files
+from natsynth.base.files import atomic_write_text  # the one atomic writer (validate imports nothing of synth)
 
 #: the version of the sidecar's layout
 SIDECAR_FORMAT = 1

@@ -5,8 +5,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from natsynth.synth.hardpoints import load_hardpoints  # noqa: E402
-from natsynth.synth.metrics import solver_curves  # noqa: E402
+from natsynth.synth.suspension.hardpoints import load_hardpoints  # noqa: E402
+from natsynth.synth.suspension.metrics import solver_curves  # noqa: E402
 
 h = load_hardpoints("examples/suspensions/double_wishbone.toml")
 c = {k: float(v[0]) for k, v in solver_curves(h, np.array([0.0])).items()}

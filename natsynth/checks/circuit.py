@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from natsynth.synth.branches import branch_report
-from natsynth.synth.kinematics import Analysis
+from natsynth.synth.analysis.branches import branch_report
+from natsynth.synth.analysis.kinematics import Analysis
 
 from ..context import RunContext
 from ..targets import crank_input, precision_targets
@@ -176,7 +176,7 @@ def _defect_text(sb: dict) -> str:
 
 def _vector_line(ctx: RunContext, pp: str, t, v_in: float, at: str) -> None:
     """A target on a unit vector (or about a moving axis) at a crank's precision point: measured
-    on the solver's own motion of the design (synth.kinematics, the analysis the solver's sweep
+    on the solver's own motion of the design (synth.analysis.kinematics, the analysis the solver's sweep
     runs) at the precision point's input, continued from its synthesised pose, as the docs say
     (natsynth.targets); an input the analysis does not reach fails the line."""
     m, r = ctx.model, ctx.result

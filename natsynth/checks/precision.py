@@ -36,7 +36,7 @@ def target_line(ctx: RunContext, group: str, pp: str, t: Target, coords: dict[st
 def check(ctx: RunContext) -> None:
     for label in unchecked(ctx.model, ctx.problem):  # PASS means every requirement was measured
         ctx.report.add("targets", f"{label}: a requirement the run cannot measure", math.inf, 0.0,
-                       detail="its kind states no target (synth.constraints: ConstraintKind.target)")
+                       detail="its kind states no target (synth.core.constraints: ConstraintKind.target)")
     if ctx.drive.rotary:
         return  # a crank's precision points are located on its whole circuit (checks.circuit)
     aligned = ctx.s_coords if ctx.aligned else None

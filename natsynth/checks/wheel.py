@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from natsynth.synth.units import length_label
+from natsynth.synth.spec.units import length_label
 
 from .. import measure
 from ..context import RunContext

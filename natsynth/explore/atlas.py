@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 
 @dataclass
@@ -107,8 +107,8 @@ def discovery(which: list[int | None], sols_in_start_order: list[Solution]) -> l
 def _unit_columns(model: Model) -> dict[str, str]:
     """Column headers: a design variable named as in the spec, with its unit as the last ``_`` part
     when the spec has ``[mechanism] units`` (``a_mm``, an area ``k_mm2``, ``ratio_1`` not a length);
-    the values are written in that unit (the spec's own, :func:`synth.units.design_to_spec`)."""
-    from natsynth.synth.units import design_unit
+    the values are written in that unit (the spec's own, :func:`synth.spec.units.design_to_spec`)."""
+    from natsynth.synth.spec.units import design_unit
 
     out = {}
     for n in model.design:
@@ -132,7 +132,7 @@ def solutions_csv(sols: list[Solution], model: Model, baseline: dict[str, float]
     head = ["id", "starts_found", "first_start", "defect_free", *cols.values(), "defects", "limits_deg",
             "branches", "sequence", "other_drives", "grashof", "min_transmission_deg", "link_ratio",
             "baseline", "baseline_distance_rel", "mirror_of", "mujoco_proof"]
-    from natsynth.synth.units import design_to_spec
+    from natsynth.synth.spec.units import design_to_spec
     from natsynth.validate.tables import rows_text
 
     rows = []

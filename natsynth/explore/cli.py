@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from natsynth.synth.cli import CLIError
+from natsynth.errors import CLIError
 
 from .starts import MAX_STARTS
 
 
 def _spec(path: str):
-    from natsynth.synth.spec import load_spec
+    from natsynth.synth.synthesis import load_spec
 
     if not Path(path).is_file():
         raise CLIError(f"{path}: file not found")

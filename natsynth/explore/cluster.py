@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
-from natsynth.synth.cli import CLIError
+from natsynth.errors import CLIError
 
 from ..progress import Stage
 

@@ -1,7 +1,7 @@
 """``natsynth explore``: a multi-start atlas of a spec's exact solutions, on Dask.
 
 Starts (scrambled Sobol, :mod:`.starts`) are cut into batches, one Dask task each; every start is
-solved by the spec's own strategy (:func:`synth.solve.synthesize`); exact solutions are merged
+solved by the spec's own strategy (:func:`synth.synthesis.synthesize`); exact solutions are merged
 (:mod:`.atlas`), each distinct one classified on a worker (:func:`.work.classify`), the best
 ``prove`` of them exported and traced in MuJoCo (:func:`.work.prove`). Every output file is
 written into one output set (natsynth.outputset): ``--out`` shows the previous complete atlas or
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.io import write_json
-from natsynth.synth.model import Model
+from natsynth.output_files import write_json
+from natsynth.synth.core.model import Model
 
 from ..outputset import OutputSet
 from ..provenance import provenance

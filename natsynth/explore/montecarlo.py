@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.cli import CLIError
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.model import Model
-from natsynth.synth.wheel import wheel_angles
+from natsynth.errors import CLIError
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.model import Model
+from natsynth.synth.suspension.wheel import wheel_angles
 
 from . import cluster
 from .sensitivity import compute, length_to_mm
@@ -33,8 +33,8 @@ def parse_tolerances(model: Model, items: list[str] | None, path: str | None) ->
     model units}. A [tolerance] table in a TOML file gives the same pairs."""
     pairs: list[tuple[str, Any, str]] = [(*s.partition("=")[::2], "--tolerance") for s in items or []]
     if path:
-        from natsynth.synth.errors import SpecError
-        from natsynth.synth.spec import read_toml
+        from natsynth.synth.core.errors import SpecError
+        from natsynth.synth.spec.load import read_toml
 
         try:
             doc = read_toml(path)

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 
 def _plt():

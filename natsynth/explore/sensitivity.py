@@ -1,6 +1,6 @@
 """``natsynth sensitivity``: which hardpoint coordinate (or design variable) moves camber, toe and
 the wheel-centre track most, per mm, at full bump and rebound — by the implicit function theorem
-(:mod:`synth.sensitivity`) on the synthesised design of a spec with a ``[wheel]`` section."""
+(:mod:`synth.analysis.sensitivity`) on the synthesised design of a spec with a ``[wheel]`` section."""
 
 from __future__ import annotations
 
@@ -10,10 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.cli import CLIError
-from natsynth.synth.kinematics import Drive
-from natsynth.synth.model import Model
-from natsynth.synth.sensitivity import WheelSensitivity, wheel_sensitivity
+from natsynth.errors import CLIError
+from natsynth.synth.analysis.kinematics import Drive
+from natsynth.synth.analysis.sensitivity import WheelSensitivity, wheel_sensitivity
+from natsynth.synth.core.model import Model
 
 from .work import _accepted
 
@@ -26,7 +26,7 @@ def length_to_mm(model: Model) -> float:
 
 def nominal(model: Model, spec: str) -> tuple[Model, dict[str, float], dict[str, dict[str, list[float]]]]:
     """The spec's design, synthesised by its own strategy (the motion strategy may replace the model)."""
-    from natsynth.synth.solve import synthesize
+    from natsynth.synth.synthesis import synthesize
 
     r = synthesize(model)
     if not _accepted(r):

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from natsynth.synth.model import Model
+from natsynth.synth.core.model import Model
 
 #: starts beyond this are refused (a typo like --starts 2e9 must not queue a day of work)
 MAX_STARTS = 1_000_000

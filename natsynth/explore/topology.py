@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from natsynth.synth.kinematics import Drive
-from natsynth.synth.linkage import grashof  # noqa: F401 - re-exported: the atlas's classification
-from natsynth.synth.model import Model
+from natsynth.synth.analysis.kinematics import Drive
+from natsynth.synth.analysis.linkage import grashof  # noqa: F401 - re-exported: the atlas's classification
+from natsynth.synth.core.model import Model
 
 
 def ground_drives(model: Model) -> list[Drive]:

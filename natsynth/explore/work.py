@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from natsynth.synth.kinematics import Analysis, Drive
-from natsynth.synth.model import Model
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.model import Model
 
 from .starts import StartBox, start_model
 from .topology import four_bar, grashof, ground_drives, joint_links
@@ -26,7 +26,7 @@ PREFERENCES = ("anchor",)
 
 def _accepted(result) -> bool:
     """The one place that reads the result's verdict: solved, or a least-squares minimum the spec
-    asked for (synth.result.SynthesisResult.accepted); ``exact`` is judged apart, on the
+    asked for (synth.solvers.result.SynthesisResult.accepted); ``exact`` is judged apart, on the
     requirement rows."""
     return bool(result.accepted)
 
@@ -52,7 +52,7 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
                 method: str | None = None, exact_tol: float = 1e-9) -> list[dict[str, Any]]:
     """Solve every start of ``rows`` (start numbers ``first``, ``first + 1``, ...) with the spec's
     strategy. A start that raises is recorded as failed with the error, never dropped."""
-    from natsynth.synth.solve import synthesize
+    from natsynth.synth.synthesis import synthesize
 
     out = []
     for j, row in enumerate(rows):
@@ -88,7 +88,7 @@ def _travel_indices(br: dict[str, Any]) -> tuple[int, int] | None:
 
 
 def _drive_report(model: Model, design, coords, drive: Drive, tol: float) -> dict[str, Any]:
-    from natsynth.synth.branches import branch_report
+    from natsynth.synth.analysis.branches import branch_report
 
     try:
         br = branch_report(model, design, coords, drive, tol=tol)
@@ -198,7 +198,7 @@ def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, li
 
 
 def _branches_for_range(model, design, coords, drive, tol) -> dict[str, Any] | None:
-    from natsynth.synth.branches import branch_report
+    from natsynth.synth.analysis.branches import branch_report
 
     try:
         br = branch_report(model, design, coords, drive, tol=tol)

@@ -1,7 +1,7 @@
 """All isolated solutions of a model's polynomial system by homotopy continuation (Bertini 2).
 
 :func:`homotopy_solutions` is the one entry point: export the model as polynomials
-(:mod:`synth.polynomial`), solve the square system ab initio from a start system (total degree,
+(:mod:`synth.homotopy.polynomial`), solve the square system ab initio from a start system (total degree,
 linear product, multihomogeneous) or, when the root count is too large to track, by monodromy
 and a parameter homotopy (:mod:`synth.homotopy.parameter`), then sort the endpoints: finite /
 real / singular / at infinity, whether each satisfies the *full* (non-randomised) system, and
@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ..model import Model
+from ..core.model import Model
+from ..core.problem import Problem
 from . import bounds
 from .engine import INSTALL_HINT, START_SYSTEMS, HomotopyUnavailable, available
 
@@ -139,8 +140,8 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         available), at most ``max_threads()`` threads; a run beyond them raises
         :class:`~synth.homotopy.bounds.HomotopyLimit` (a ValueError) naming the root count.
     """
-    from ..arguments import model_arg
-    from ..solve import solve
+    from ..core.model import model_arg
+    from ..solvers.front import solve
     from . import parameter
     from .engine import solve_ab_initio
 
@@ -151,7 +152,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     workers = bounds.check_workers(workers)
     gamma_seed = bounds.check_whole(gamma_seed, "gamma_seed", 0, 2**32 - 1)
     t0 = time.perf_counter()
-    problem = model.compile()
+    problem = Problem.from_model(model)
     if x_ref is None:
         r = solve(problem, method="gn")
         x_ref = r.x if _solved(r) else None
@@ -188,7 +189,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         else:
             start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
             if not isinstance(start_set, parameter.StartSet):
-                from ..errors import SpecError
+                from ..core.errors import SpecError
 
                 raise SpecError("start", f"expected a StartSet or the path of its .npz, got "
                                          f"{type(start).__name__}")
@@ -256,7 +257,7 @@ def _sort(problem, ps, y: np.ndarray, singular: bool) -> Solution:
 def _polish(problem, s: Solution) -> None:
     """Gauss-Newton from Re x; it reports |L| for a length that only appears squared, so a sign
     flip of such a design variable is the same solution (it is undone to keep the row's x)."""
-    from ..solve import solve
+    from ..solvers.front import solve
 
     xr = s.x.real.copy()
     r = solve(problem, x0=xr, method="gn")

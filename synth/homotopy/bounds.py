@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import os
 
-from ..errors import SpecError
+from ..core.errors import SpecError
 
 #: largest ``max_paths`` accepted: 10⁸ paths need ≥ 200 GB of path state (see PATH_BYTES_*)
 MAX_PATHS_CAP = 100_000_000

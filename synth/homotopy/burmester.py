@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..model import Model
+from ..core.model import Model
 
 #: five poses (P_x, P_y, φ rad) in general position, used by the tests and the benchmark
 POSES = [(0.0, 0.0, 0.0), (1.0, 0.2, 0.35), (1.8, 0.9, 0.8), (2.2, 1.9, 1.3), (1.9, 2.9, 1.9)]

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from ..linkage import grashof as grashof_type
-from ..model import Model
+from ..analysis.linkage import grashof as grashof_type
+from ..core.model import Model
 
 
 def fourbar_points(model: Model) -> tuple[str, str, str, str] | None:
@@ -63,15 +63,15 @@ def transmission_angle_deg(model: Model, coordinates: dict[str, dict[str, list[f
 
 def atlas_flags(model: Model, design: dict[str, float],
                 coordinates: dict[str, dict[str, list[float]]]) -> dict[str, Any]:
-    """Defects from :func:`synth.branches.branch_report` (when the spec has a drive), Grashof
+    """Defects from :func:`synth.analysis.branches.branch_report` (when the spec has a drive), Grashof
     type and worst transmission angle."""
     out: dict[str, Any] = {"defects": None, "defect_free": None,
                            "grashof": grashof(model, coordinates[model.precision_points[0]]),
                            "transmission_min_deg": transmission_angle_deg(model, coordinates)}
     drive = model.meta.get("drive")
     if drive:
-        from ..branches import branch_report
-        from ..kinematics import Drive
+        from ..analysis.branches import branch_report
+        from ..analysis.kinematics import Drive
 
         try:
             rep = branch_report(model.with_design(design), design, coordinates, Drive.from_meta(drive))

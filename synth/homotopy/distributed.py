@@ -3,7 +3,7 @@
 A parameter homotopy tracks every start independently, so the starts are cut into chunks and
 each chunk is one Dask task running :func:`synth.homotopy.engine.track` with one Bertini thread
 (the worker processes are the parallelism). The task ships the polynomial system itself (plain
-picklable data: the compiled problem and the :class:`~synth.polynomial.Poly` rows), so any
+picklable data: the compiled problem and the :class:`~synth.homotopy.polynomial.Poly` rows), so any
 scheduler works: ``dask.distributed.LocalCluster(processes=True)`` or a remote one. The endpoints
 come back in the order of the starts; a chunk that raises counts its paths as failed, never lost.
 """
@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..polynomial import PolySystem
 from .engine import Endpoints, track
+from .polynomial import PolySystem
 
 
 def _track_chunk(ps: PolySystem, starts: np.ndarray, p_start: np.ndarray, p_target: np.ndarray) -> dict[str, Any]:

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from ..polynomial import Poly, PolySystem
 from .killable import run_killable
+from .polynomial import Poly, PolySystem
 
 INSTALL_HINT = ("the homotopy method needs Bertini 2 (GPL-3, optional extra): "
                 "pip install 'natsynth[homotopy]'  (or: pip install 'bertini2>=4')")

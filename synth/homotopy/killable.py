@@ -3,7 +3,7 @@
 Bertini 2's ``solve()`` is one long C++ call. With more than one tracking thread it does not
 return to Python when SIGTERM arrives (measured: a 16,384-path total-degree solve with two
 threads still ran 8 s after SIGTERM, until killed), so the Python handler that turns the signal
-into :class:`~synth.errorpath.Interrupted` never ran. Here the call runs in a child forked from
+into :class:`~natsynth.errorpath.Interrupted` never ran. Here the call runs in a child forked from
 this process (it inherits the built solver: nothing is pickled on the way in), and the parent
 waits on a pipe in short polls, where a signal handler can raise. Whatever ends the wait — a
 signal, an exception, the result — the ``finally`` kills and reaps the child, so no tracker is
@@ -68,7 +68,7 @@ def run_killable(fn: Callable[[], T]) -> T:
         return fn()
     import multiprocessing as mp
 
-    from ..errorpath import flush_stdout, signals_deferred
+    from natsynth.base.signals import flush_stdout, signals_deferred
 
     # the child would flush a copy of whatever the parent's buffers hold: empty them first
     with contextlib.suppress(OSError, ValueError):

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..polynomial import Poly, PolySystem, export, square_down
 from .engine import track
+from .polynomial import Poly, PolySystem, export, square_down
 
 
 def default_params(problem) -> list[int]:
@@ -56,8 +56,8 @@ MAX_START_BYTES = 256 * 2**20
 
 def _read(path: str | Path) -> bytes:
     """The file's bytes by the one capped reader (a FIFO or /dev/zero is refused, not read)."""
-    from ..errors import SpecError
-    from ..spec_io import read_regular_file
+    from ..core.errors import SpecError
+    from ..spec.files import read_regular_file
 
     try:
         return read_regular_file(path, limit=MAX_START_BYTES, field="start")
@@ -89,7 +89,7 @@ class StartSet:
         """A saved start set; anything that is not one (a folder, a device, another archive, a
         truncated file) is a SpecError naming ``start`` (the one capped reader reads it)."""
 
-        from ..errors import SpecError
+        from ..core.errors import SpecError
 
         data = _read(path)
         try:
@@ -109,7 +109,7 @@ class StartSet:
 
     def check_fits(self, ps: PolySystem, where: str = "start") -> None:
         """SpecError unless this set was made for ``ps`` (same unknowns and parameters)."""
-        from ..errors import SpecError
+        from ..core.errors import SpecError
 
         x, p = np.asarray(self.x), np.asarray(self.p)
         if x.ndim != 2 or x.shape[1] != ps.nx or x.shape[0] == 0:

@@ -25,8 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..model import Model
-from ..polynomial import Poly
+from ..core.model import Model
+from ..core.problem import Problem
+from .polynomial import Poly
 
 NX = 12   # u1 u2 v1 v2, then (c_j, s_j) for j = 2..5
 
@@ -45,7 +46,7 @@ def data_of(model: Model) -> PathData:
     pps = model.precision_points
     if len(pps) != 5 or any(e.get(n) is None for n in ("A", "B", "3")):
         raise ValueError("expected five precision points and points A, B (fixed) and 3 (prescribed)")
-    pr = model.compile()
+    pr = Problem.from_model(model)
     z = np.concatenate([np.zeros(pr.nx), pr.consts])
     ix = pr.layout.entity_index
 
@@ -84,7 +85,7 @@ def total_degree() -> int:
 
 def mhom_count() -> int:
     """The 2-homogeneous Bézout number of :data:`GROUPS` (from the equations' degrees)."""
-    from ..polynomial import mhom_bezout
+    from .polynomial import mhom_bezout
 
     polys = equations(_sample_data())
     deg = np.array([[p.degree(set(g)) for g in GROUPS] for p in polys], dtype=int)
@@ -153,7 +154,7 @@ def to_model_x(problem, d: PathData, y: np.ndarray) -> np.ndarray:
     lengths = {"L1A": sq(p1 - d.A), "L12": sq(p1 - p2), "L2B": sq(p2 - d.B), "L13": sq(u), "L23": sq(v)}
     for n, lam in lengths.items():
         x[lay.design_index[n]] = np.sqrt(lam)
-    # cross2d of (1, 2, 3) at the first point, as synth/constraints/cross2d.py defines it
+    # cross2d of (1, 2, 3) at the first point, as synth/core/constraints/cross2d.py defines it
     a, c = p2 - p1, p3 - p1
     x[lay.design_index["W"]] = a[0] * c[1] - a[1] * c[0]
     return x

@@ -1,5 +1,5 @@
-"""Least-squares methods, one module each; all return a :class:`synth.result.SynthesisResult`
-through the single front :func:`synth.solve.solve`."""
+"""Least-squares methods, one module each; all return a :class:`synth.solvers.result.SynthesisResult`
+through the single front :func:`synth.solvers.front.solve`."""
 
 from .gauss_newton import gauss_newton
 from .levenberg_marquardt import levenberg_marquardt

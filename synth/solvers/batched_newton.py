@@ -6,7 +6,8 @@ kind, so Python overhead, not arithmetic, sets the pace (~1 000 points/s on the 
 Here every iteration evaluates the residuals and Jacobians of all unconverged points as one
 stacked call per kind (each row of ``Z`` carries its own constants) and takes the steps by one
 batched LU solve (:func:`synth.solvers.common.lu_solve` on ``(T, n, n)``). Each point runs the
-same iteration as :meth:`synth.kinematics.Analysis.solve` (stop when max |Φ| ≤ tol, else a Newton step); a point
+same iteration as :meth:`synth.analysis.kinematics.Analysis.solve` (stop when max |Φ| ≤ tol,
+else a Newton step); a point
 whose LU step is not trustworthy (singular or ill-conditioned J, near a limit position) takes the
 rank-revealing least-squares step alone, as the sequential corrector does.
 
@@ -88,7 +89,7 @@ def _newton_chunk(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_ite
 
 def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.ndarray:
     """−J⁻¹r per point by batched LU where LU is trustworthy (the test of
-    :func:`synth.kinematics._newton_step`), the least-squares step elsewhere."""
+    :func:`synth.analysis.kinematics._newton_step`), the least-squares step elsewhere."""
     T, m, n = J.shape
     if m != n:  # redundant rows: least-squares steps, point by point (below)
         dq, trust = np.zeros((T, n)), np.zeros(T, bool)

@@ -59,7 +59,7 @@ def normal_step(J: sp.csr_matrix, r: np.ndarray, damping: float = 0.0,
     solvable when constraints are redundant (they often are: sin/cos pairs, three-row cross
     products) or an unknown appears in no equation; it does not move a well-posed step.
 
-    ``structure``: the problem's :class:`synth.solvers.blockarrow.BlockArrow` (``J`` must come
+    ``structure``: the problem's :class:`synth.core.blockarrow.BlockArrow` (``J`` must come
     from that problem's ``jacobian``): block elimination, linear in the number of precision
     points. Without it: dense LU for small systems, else sparse LU (SuperLU) with a symmetric
     minimum-degree ordering and diagonal pivots (JᵀJ + εI is symmetric positive definite).

@@ -30,9 +30,9 @@ need not assemble. The stationarity test reads the constrained model's own predi
 to rounding. Without the corrections the curvature of the rows along a step reads as a loss and
 the line search cuts every step to a fraction.
 
-Which rows are exact: the verdict's hard rows (:func:`synth.outcome.instance_roles`, so the rows
+Which rows are exact: the verdict's hard rows (:func:`synth.solvers.outcome.instance_roles`, so the rows
 the fit keeps exact are the rows the verdict requires) and the drive's own rows without a
-tolerance (:func:`synth.drives.input_instances`: a function generator's input angles are the
+tolerance (:func:`synth.core.drive.input_instances`: a function generator's input angles are the
 function's argument; fitted with a heavy weight instead, they made the problem so stiff that
 Gauss-Newton crawled, 171 iterations for the six-pair four-bar at weight 1e3, 6 exact).
 """
@@ -66,8 +66,8 @@ def split_rows(problem: Any) -> np.ndarray | None:
     (no row is fitted, or none is exact): then least squares is plain. Exact: the verdict's hard
     rows, and the drive's own rows without a tolerance of their own (a function generator's
     input angles: the function's argument, not a requirement to trade)."""
-    from ..drives import input_instances
-    from ..outcome import instance_roles
+    from ..core.drive import input_instances
+    from .outcome import instance_roles
 
     hard = np.zeros(problem.m, bool)
     fitted = False

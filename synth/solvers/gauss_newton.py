@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from ..result import RawResult
 from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
+from .result import RawResult
 
 
 def _norm(v: np.ndarray) -> float:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..result import RawResult
 from .common import DENSE_LIMIT, Trace, dense_normal, dense_solve, normal_step, predicted_reduction, project
+from .result import RawResult
 
 
 def levenberg_marquardt(problem, x0: np.ndarray, *, max_iter: int = 500, tau: float = 1e-3,

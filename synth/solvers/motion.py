@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SpecError
-from ..model import Model
-from ..outcome import assess
-from ..problem import Problem
-from ..result import STOP_OF_STATUS, RankReport, SynthesisResult
-from .blockarrow import row_points
+from ..core.blockarrow import row_points
+from ..core.errors import SpecError
+from ..core.model import Model
+from ..core.problem import Problem
+from ..core.reuse import compile_model, problem_of
 from .common import Trace
-from .reuse import compile_model, problem_of
+from .outcome import assess
+from .result import STOP_OF_STATUS, RankReport, SynthesisResult
 
 #: the residual rows' Jacobian is assembled dense up to this many entries (the five-link with
 #: three precision points has 3,850 and gains 1 ms per linearisation; with 21, 93,000, and dense
@@ -81,7 +81,7 @@ class MotionProblem:
 
     def original(self) -> Problem:
         """The model's own problem (all its rows, no driver rows) on the same binding: what
-        ``model.compile()`` gives, with the driver rows' constants left unused at the end of z."""
+        ``Problem.from_model(model)`` gives, with the driver rows' constants left unused at the end of z."""
         layout = copy.copy(self.problem.layout)
         layout.model = self.model
         return problem_of(layout, [inst for inst in self.problem.instances if inst.label != DRIVE_LABEL],

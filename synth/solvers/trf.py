@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..result import RawResult
 from .common import DENSE_LIMIT, Trace
+from .result import RawResult
 
 #: scipy's status → (ours, stop reason): 1 gtol (gradient vanished), 2 ftol (no cost decrease),
 #: 3 xtol (step too small), 4 ftol and xtol; 0 max_nfev; -1 improper input

@@ -1,0 +1,1 @@
+"""Kinematics of a fixed design: drives, assembly, sweeps, branches and circuits, sensitivities."""

@@ -1,0 +1,556 @@
+"""Mechanism model in natural coordinates: entities, design variables and constraints.
+
+A :class:`Model` is a description; :meth:`synth.core.problem.Problem.from_model` lays out the unknowns and returns a
+:class:`synth.core.problem.Problem` whose residual and Jacobian the solvers use.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import unicodedata
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .arguments import _what, flag, mapping, sequence, text
+from .arguments import coords as _coords
+from .arguments import finite as _finite
+from .constraints import KINDS
+from .constraints.base import Instance
+from .errors import SpecError
+
+AXES = {"x": 0, "y": 1, "z": 2}
+ENTITY_KINDS = ("moving", "fixed", "prescribed")
+#: Longest name (point, vector, design variable, precision point, label, body, mechanism): names
+#: go into MJCF attributes, CSV headers, plot titles and error lines.
+MAX_NAME = 200
+#: Most precision points in one model (each is a full copy of the moving coordinates).
+MAX_PRECISION_POINTS = 100_000
+#: What an entity field of a kind must name: "point" or "vector" (absent: either). ``points``
+#: fields (``BuildContext.points``) and segment ends are always points. ``lincomb.point`` is a
+#: point with an ``origin`` and a vector without one (see :meth:`BuildContext.entity`).
+ENTITY_ROLES = {
+    ("unit", "vector"): "vector",
+    ("lincomb", "origin"): "point",
+    ("local2d", "point"): "point", ("local2d", "origin"): "point", ("local2d", "axis"): "point",
+    ("angle2d", "point"): "point", ("angle2d", "origin"): "point",
+    ("point_on_circle", "point"): "point", ("point_on_circle", "centre"): "point",
+    ("point_on_circle", "axis"): "vector",
+    ("joint_angle", "point"): "point", ("joint_angle", "centre"): "point",
+    ("joint_angle", "axis"): "vector", ("joint_angle", "reference"): "vector",
+    ("joint_slide", "point"): "point", ("joint_slide", "origin"): "point", ("joint_slide", "axis"): "vector",
+}
+
+
+def check_name(name: Any, where: str, what: str = "name") -> str:
+    """A name is non-empty printable text of at most :data:`MAX_NAME` characters: no control
+    characters (NUL, BEL, newline, ...), which would break the MJCF, CSV headers and error lines.
+    Other text (``-->``, ``<``, spaces, any script) is allowed; writers escape it."""
+    if not isinstance(name, str) or not name:
+        raise SpecError(where, f"expected a non-empty {what}, got {name!r}")
+    if len(name) > MAX_NAME:
+        raise SpecError(where, f"{what} is {len(name)} characters long; at most {MAX_NAME}")
+    for c in name:
+        if unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp"):
+            raise SpecError(where, f"{what} {name!r} contains the control character U+{ord(c):04X}")
+    return name
+
+
+@dataclass
+class Entity:
+    """A point or a unit vector.
+
+    ``kind`` is ``moving`` (unknown at each precision point; ``initial`` per precision point),
+    ``fixed`` (``value``: one coordinate list, entries float or design-variable name) or
+    ``prescribed`` (``initial``: known coordinates per precision point).
+    """
+
+    name: str
+    vector: bool
+    kind: str
+    value: list[float | str] | None = None
+    initial: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass
+class DesignVariable:
+    """A design variable b_k (length m, angle rad, dot-product constant m², coefficient −)."""
+
+    name: str
+    value: float
+    lower: float = -math.inf
+    upper: float = math.inf
+    fixed: bool = False
+
+
+@dataclass
+class ConstraintDecl:
+    kind: str
+    fields: dict[str, Any]
+    weight: float = 1.0
+    label: str = ""
+    at: list[str] | None = None
+    #: a functional target is met within this (deg for angles, the length unit otherwise)
+    tolerance: float | None = None
+
+
+class Model:
+    """A mechanism to synthesise: ``dim`` 2 or 3, named precision points."""
+
+    def __init__(self, dim: int, precision_points: list[str], name: str = "mechanism") -> None:
+        if isinstance(dim, (bool, np.bool_)) or not isinstance(dim, numbers.Integral) or dim not in (2, 3):
+            raise SpecError("mechanism.dim", f"must be 2 or 3, got {dim!r}")
+        dim = int(dim)
+        precision_points = sequence(precision_points, "mechanism.precision_points", "precision point names")
+        # the mechanism name is only a label of outputs, each of which escapes it; the spec loader
+        # restricts it (synth.spec.load), and derived models (analysis, assembly) carry it on unchecked
+        if not isinstance(name, str):
+            raise SpecError("mechanism.name", f"expected a string, got {name!r}")
+        if len(precision_points) > MAX_PRECISION_POINTS:
+            raise SpecError("mechanism.precision_points", f"{len(precision_points)} precision points; "
+                            f"at most {MAX_PRECISION_POINTS}")
+        pps = [str(p) for p in precision_points]
+        if not pps:
+            raise SpecError("mechanism.precision_points", "needs at least one precision point")
+        for p in pps:
+            check_name(p, "mechanism.precision_points", "precision point name")
+            if "@" in p:
+                raise SpecError("mechanism.precision_points", f"bad name {p!r} (no '@')")
+        if len(set(pps)) != len(pps):
+            raise SpecError("mechanism.precision_points", "precision point names repeat")
+        self.dim = dim
+        self.name = name
+        self.precision_points = pps
+        #: membership tests of precision point names (a list scan per key made the build quadratic)
+        self._pp_set = frozenset(pps)
+        self.entities: dict[str, Entity] = {}
+        self.design: dict[str, DesignVariable] = {}
+        self.constraints: list[ConstraintDecl] = []
+        #: Export / validation metadata (bodies, drive, outputs, wheel); synth does not read it.
+        self.meta: dict[str, Any] = {}
+
+    # -- building -------------------------------------------------------------------------
+    def _check_new(self, name: str, where: str) -> None:
+        check_name(name, where)
+        if "@" in name:
+            raise SpecError(where, f"bad name {name!r} (no '@': it is reserved for name@pp)")
+        if name in self.entities or name in self.design:
+            raise SpecError(where, f"name {name!r} is already used")
+
+    def _entity(self, name, vector, fixed, initial, prescribed, where) -> Entity:
+        self._check_new(name, where)
+        given = [k for k, v in (("fixed", fixed), ("initial", initial),
+                                ("prescribed", prescribed)) if v is not None]
+        if len(given) != 1:
+            raise SpecError(where, "give exactly one of 'fixed', 'initial' (moving) or "
+                            f"'prescribed'; got {given or 'none'}")
+        if fixed is not None:
+            fixed = sequence(fixed, f"{where}.fixed", f"{self.dim} numbers or design variable names")
+            if len(fixed) != self.dim:
+                raise SpecError(f"{where}.fixed", f"expected {self.dim} coordinates, got {fixed!r}")
+            vals: list[float | str] = []
+            for i, v in enumerate(fixed):
+                if isinstance(v, str):
+                    vals.append(v)  # a design variable, resolved at compile time
+                else:
+                    vals.append(_finite(v, f"{where}.fixed[{i}]"))
+            e = Entity(name, vector, "fixed", value=vals)
+        else:
+            kind = "moving" if initial is not None else "prescribed"
+            data = initial if initial is not None else prescribed
+            fname = f"{where}.{'initial' if initial is not None else 'prescribed'}"
+            per_pp: dict[str, np.ndarray] = {}
+            if isinstance(data, dict):
+                for k in data:
+                    if str(k) not in self._pp_set:
+                        raise SpecError(f"{fname}.{k}", f"unknown precision point {k!r}")
+                for p in self.precision_points:
+                    if p not in data and str(p) not in data:
+                        raise SpecError(fname, f"missing precision point {p!r}")
+                    per_pp[p] = _coords(data[p], self.dim, f"{fname}.{p}")
+            else:
+                c = _coords(data, self.dim, fname)
+                per_pp = {p: c.copy() for p in self.precision_points}
+            e = Entity(name, vector, kind, initial=per_pp)
+        self.entities[name] = e
+        return e
+
+    def point(self, name: str, *, fixed=None, initial=None, prescribed=None,
+              where: str | None = None) -> Entity:
+        """Add a point: ``fixed=[x, y(, z)]`` (entries may name design variables),
+        ``initial=`` coordinates (moving; one list or ``{pp: list}``) or ``prescribed={pp: list}``."""
+        return self._entity(name, False, fixed, initial, prescribed, where or f"points.{name}")
+
+    def vector(self, name: str, *, fixed=None, initial=None, prescribed=None,
+               where: str | None = None) -> Entity:
+        """Add a unit vector (same forms as :meth:`point`; add a ``unit`` constraint for moving ones)."""
+        return self._entity(name, True, fixed, initial, prescribed, where or f"vectors.{name}")
+
+    def design_variable(self, name: str, value: float, *, lower: float | None = None,
+                        upper: float | None = None, fixed: bool = False,
+                        where: str | None = None) -> DesignVariable:
+        """Add a design variable with its initial value, optional bounds and hold flag."""
+        where = where or f"design.{name}"
+        self._check_new(name, where)
+        v = _finite(value, f"{where}.value")
+        lo = -math.inf if lower is None else _finite(lower, f"{where}.lower")
+        hi = math.inf if upper is None else _finite(upper, f"{where}.upper")
+        if lo > hi:
+            raise SpecError(f"{where}.lower", f"lower bound {lo} exceeds upper bound {hi}")
+        fixed = flag(fixed, f"{where}.fixed")
+        if not (lo <= v <= hi):  # a held value outside its bounds is as wrong as a start there
+            raise SpecError(f"{where}.value", f"{'held' if fixed else 'initial'} value {v} lies "
+                            f"outside [{lo}, {hi}]")
+        dv = DesignVariable(name, v, lo, hi, fixed)
+        self.design[name] = dv
+        return dv
+
+    def add(self, kind: str, *, weight: float = 1.0, label: str = "",
+            at: list[str] | None = None, tolerance: float | None = None,
+            **fields: Any) -> ConstraintDecl:
+        """Add a constraint of a registered kind (see :data:`synth.core.constraints.KINDS`).
+
+        ``tolerance``: how far a target may miss and still be met, in the target's own unit
+        (degrees for angle / angle2d, the length unit for position and distance; see
+        :mod:`synth.solvers.outcome`). Without it a target must hold to the hard tolerance.
+        """
+        where = f"constraint[{len(self.constraints)}]"
+        text(kind, f"{where}.kind")
+        text(label, f"{where}.label")
+        if kind not in KINDS:
+            raise SpecError(f"{where}.kind", f"unknown kind {kind!r}; known: {', '.join(KINDS)}")
+        cls = KINDS[kind]
+        for f in fields:
+            if f not in cls.fields:
+                raise SpecError(f"{where}.{f}", f"unknown field for kind {kind!r}; "
+                                f"allowed: {', '.join(cls.fields) or 'none'}")
+        for f in cls.required:
+            if f not in fields:
+                raise SpecError(f"{where}.{f}", f"missing (kind {kind!r} needs "
+                                f"{', '.join(cls.required)})")
+        w = _finite(weight, f"{where}.weight")
+        if w <= 0:
+            raise SpecError(f"{where}.weight", f"must be positive, got {weight!r}")
+        if at is not None:
+            at = sequence(at, f"{where}.at", "precision points")
+            if not at:
+                raise SpecError(f"{where}.at", "expected a non-empty list of precision points")
+            at = [str(a) for a in at]
+            for a in at:
+                if a not in self._pp_set:
+                    raise SpecError(f"{where}.at", f"unknown precision point {a!r}")
+        if tolerance is not None:
+            tolerance = _finite(tolerance, f"{where}.tolerance")
+            if tolerance <= 0:
+                raise SpecError(f"{where}.tolerance", f"must be positive, got {tolerance!r}")
+        # an array of names or numbers is the list it holds (the kinds read lists)
+        fields = {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in fields.items()}
+        decl = ConstraintDecl(kind, fields, w, label or f"{kind}[{len(self.constraints)}]", at,
+                              tolerance)
+        self.constraints.append(decl)
+        return decl
+
+    # -- derived models ---------------------------------------------------------------------
+    def with_design(self, values: dict[str, float]) -> Model:
+        """A copy with design variables set to ``values`` (others unchanged)."""
+        mapping(values, "design", "design variable names to numbers")
+        m = self.copy()
+        for k, v in values.items():
+            if k in m.design:
+                m.design[k].value = _finite(v, f"design.{k}.value")
+        return m
+
+    def copy(self) -> Model:
+        """An independent copy (what ``copy.deepcopy`` gives, without its memo and reduce
+        protocol: the motion strategy copies models a dozen times per synthesis, and the generic
+        deep copy was 7 % of it)."""
+        return _clone(self)
+
+def model_arg(value: Any, fieldname: str, compiled: tuple[type, ...] = ()) -> Any:
+    """A :class:`Model` (or one of the ``compiled`` types); a path or a dict is
+    refused with the way to make one."""
+    if isinstance(value, (Model, *compiled)):
+        return value
+    hint = " (load a spec file with natsynth.synth.load_spec)" if isinstance(value, (str, Mapping)) \
+        or hasattr(value, "__fspath__") else ""
+    raise SpecError(fieldname, f"expected a natsynth.synth.Model, got {_what(value)}{hint}")
+
+
+class BuildContext:
+    """What a constraint kind sees while it binds its fields to indices into ``z``."""
+
+    def __init__(self, layout: Any, decl: ConstraintDecl, where: str) -> None:
+        self.layout = layout
+        self.decl = decl
+        self.fields = decl.fields
+        self.where = where
+        self.dim = layout.model.dim
+        pps = layout.model.precision_points
+        if decl.label:
+            try:
+                check_name(decl.label, f"{where}.label", "label")
+            except SpecError as e:
+                self.fail("label", e.problem)
+        if decl.at is not None and len(set(decl.at)) != len(decl.at):
+            dup = next(a for i, a in enumerate(decl.at) if a in decl.at[:i])
+            self.fail("at", f"names precision point {dup!r} twice: its rows would count twice")
+        self.tied = _has_at(decl.fields)
+        for fname, v in decl.fields.items():
+            for s in _walk_strings(v):
+                _, at, pp = s.partition("@")
+                if at and pp not in layout.pp_index:
+                    self.fail(fname, f"unknown precision point {pp!r} in {s!r}")
+        if self.tied:
+            if decl.at is not None:
+                self.fail("at", "a constraint with name@pp references already says its "
+                          "precision points; drop 'at'")
+            self.rows: list[int | None] = [None]
+            self.row_labels = ["&".join(sorted(_at_pps(decl.fields), key=layout.pp_index.__getitem__))]
+        else:
+            names = decl.at if decl.at is not None else pps
+            self.rows = [layout.pp_index[p] for p in names]
+            self.row_labels = list(names)
+        self.R = len(self.rows)
+
+    def fail(self, fieldname: str, problem: str):
+        raise SpecError(f"{self.where}.{fieldname}", problem)
+
+    def _get(self, fieldname: str, index: int | None = None):
+        if fieldname not in self.fields:
+            self.fail(fieldname, "missing")
+        v = self.fields[fieldname]
+        if index is not None:
+            if not isinstance(v, list) or index >= len(v):
+                self.fail(fieldname, f"expected a list, got {v!r}")
+            v = v[index]
+        return v
+
+    def list_field(self, fieldname: str) -> list:
+        v = self._get(fieldname)
+        if not isinstance(v, list):
+            self.fail(fieldname, f"expected a list, got {v!r}")
+        return v
+
+    # -- entity references -----------------------------------------------------------------
+    def ref(self, ref: Any, fieldname: str, vector: bool | None = None) -> np.ndarray:
+        """Index array ``(R, dim)`` of an entity reference ``name`` or ``name@pp``."""
+        if not isinstance(ref, str):
+            self.fail(fieldname, f"expected a point or vector name, got {ref!r}")
+        name, _, pp = ref.partition("@")
+        ents = self.layout.model.entities
+        if name not in ents:
+            self.fail(fieldname, f"unknown point or vector {name!r}")
+        ent = ents[name]
+        if vector is not None and ent.vector != vector:
+            self.fail(fieldname, f"{name!r} is a {'vector' if ent.vector else 'point'}; "
+                      f"expected a {'vector' if vector else 'point'}")
+        table = self.layout.entity_index[name]  # (N, dim)
+        if pp:
+            if pp not in self.layout.pp_index:
+                self.fail(fieldname, f"unknown precision point {pp!r} in {ref!r}")
+            return np.repeat(table[self.layout.pp_index[pp]][None, :], self.R, axis=0)
+        if self.tied:
+            if ent.kind != "fixed":
+                self.fail(fieldname, f"{name!r} moves: in a constraint that ties precision "
+                          f"points name it as {name}@<precision point>")
+            return table[:1].copy()
+        return table[self.rows].copy()
+
+    def entity(self, fieldname: str) -> np.ndarray:
+        """An entity field; a field that only makes sense for a point (or only for a vector,
+        :data:`ENTITY_ROLES`) refuses the other kind of entity."""
+        role = ENTITY_ROLES.get((self.decl.kind, fieldname))
+        if self.decl.kind == "lincomb" and fieldname == "point":
+            # r − r₀ = Σ cⱼ eⱼ: a point relative to its origin, or a vector (no origin)
+            role = "point" if "origin" in self.fields else "vector"
+            ref = self._get(fieldname)
+            name = ref.partition("@")[0] if isinstance(ref, str) else None
+            ent = self.layout.model.entities.get(name)
+            if ent is not None and ent.vector != (role == "vector"):
+                self.fail(fieldname, f"{name!r} is a {'vector' if ent.vector else 'point'}: a lincomb "
+                          + ("with an 'origin' places a point" if role == "point"
+                             else "without an 'origin' combines a vector; give 'origin' for a point"))
+        return self.ref(self._get(fieldname), fieldname,
+                        vector=None if role is None else role == "vector")
+
+    def points(self, fieldname: str, n: int) -> list[np.ndarray]:
+        v = self._get(fieldname)
+        if not isinstance(v, list) or len(v) != n:
+            self.fail(fieldname, f"expected a list of {n} point names, got {v!r}")
+        idx = [self.ref(r, f"{fieldname}[{i}]", vector=False) for i, r in enumerate(v)]
+        if len(set(v)) != n:
+            self.fail(fieldname, f"names the same point twice ({v!r}): the constraint is degenerate")
+        return idx
+
+    def operand(self, fieldname: str, index: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(head, tail)`` of an operand: a vector name, or a segment ``[i, j]`` = r_j − r_i."""
+        v = self._get(fieldname, index)
+        fname = fieldname if index is None else f"{fieldname}[{index}]"
+        if isinstance(v, str):
+            return self.ref(v, fname, vector=True), self.zero()
+        if isinstance(v, list) and len(v) == 2:
+            tail = self.ref(v[0], f"{fname}[0]", vector=False)
+            head = self.ref(v[1], f"{fname}[1]", vector=False)
+            if v[0] == v[1]:
+                self.fail(fname, f"segment {v!r} has zero length (same point twice)")
+            return head, tail
+        self.fail(fname, f"expected a vector name or a segment [from, to], got {v!r}")
+        raise AssertionError  # unreachable
+
+    def zero(self) -> np.ndarray:
+        return np.full((self.R, self.dim), self.layout.const_slot(0.0), dtype=np.int64)
+
+    # -- scalars -----------------------------------------------------------------------------
+    def _scalar_value(self, v: Any, fname: str) -> int:
+        if isinstance(v, str):
+            if v not in self.layout.model.design:
+                self.fail(fname.split(".")[-1], f"unknown design variable {v!r}")
+            return self.layout.design_index[v]
+        return self.layout.const_slot(_finite_ctx(self, v, fname))
+
+    def scalar(self, fieldname: str, default: float | None = None, index: int | None = None,
+               per_row: bool = False) -> np.ndarray:
+        """``(R, 1)``: a design variable name, a number, or (``per_row``) ``{pp: number}``."""
+        if fieldname not in self.fields:
+            if default is None:
+                self.fail(fieldname, "missing")
+            return np.full((self.R, 1), self.layout.const_slot(default), dtype=np.int64)
+        v = self._get(fieldname, index)
+        fname = fieldname if index is None else f"{fieldname}[{index}]"
+        if per_row and isinstance(v, dict):
+            vals = self._row_dict(v, fname)
+            return np.array([[self._scalar_value(x, fname)] for x in vals], dtype=np.int64)
+        return np.full((self.R, 1), self._scalar_value(v, fname), dtype=np.int64)
+
+    def angle(self, rad_field: str, deg_field: str, per_row: bool = False) -> np.ndarray:
+        """An angle in rad: ``angle`` (design variable or number, rad) or ``angle_deg``."""
+        has_r, has_d = rad_field in self.fields, deg_field in self.fields
+        if has_r == has_d:
+            self.fail(deg_field, f"give exactly one of '{rad_field}' (rad or a design "
+                      f"variable) or '{deg_field}' (degrees)")
+        if has_r:
+            return self.scalar(rad_field, per_row=per_row)
+        v = self.fields[deg_field]
+        vals = self._row_dict(v, deg_field) if isinstance(v, dict) else [v] * self.R
+        if not per_row and isinstance(v, dict):
+            self.fail(deg_field, "expected one number")
+        slots = [self.layout.const_slot(math.radians(_finite_ctx(self, x, deg_field)))
+                 for x in vals]
+        return np.array(slots, dtype=np.int64)[:, None]
+
+    def _row_dict(self, v: dict, fname: str) -> list:
+        out = []
+        for k in v:
+            if str(k) not in self.layout.pp_index:
+                self.fail(f"{fname}.{k}", f"unknown precision point {k!r}")
+        for label in self.row_labels:
+            if label not in v:
+                self.fail(fname, f"missing a value for precision point {label!r}")
+            out.append(v[label])
+        return out
+
+    def per_row(self, fieldname: str, size: int) -> np.ndarray:
+        """Constant targets ``(R, size)``: one list for all rows, or ``{pp: list}``."""
+        v = self._get(fieldname)
+        vals = self._row_dict(v, fieldname) if isinstance(v, dict) else [v] * self.R
+        out = np.empty((self.R, size), dtype=np.int64)
+        for r, row in enumerate(vals):
+            if isinstance(row, (int, float)) and size == 1:
+                row = [row]
+            if not isinstance(row, list) or len(row) != size:
+                self.fail(fieldname, f"expected {size} numbers per precision point, got {row!r}")
+            out[r] = [self.layout.const_slot(_finite_ctx(self, x, fieldname)) for x in row]
+        return out
+
+    def components(self, fieldname: str) -> tuple[int, ...]:
+        if fieldname not in self.fields:
+            return tuple(range(self.dim))
+        v = self.fields[fieldname]
+        if not isinstance(v, list) or not v:
+            self.fail(fieldname, f"expected a list of axes like [\"x\", \"z\"], got {v!r}")
+        comps = tuple(self._axis_value(a, fieldname) for a in v)
+        if len(set(comps)) != len(comps):
+            self.fail(fieldname, "repeats an axis")
+        return comps
+
+    def axis(self, fieldname: str) -> int:
+        return self._axis_value(self._get(fieldname), fieldname)
+
+    def _axis_value(self, a: Any, fieldname: str) -> int:
+        if isinstance(a, str) and a in AXES and AXES[a] < self.dim:
+            return AXES[a]
+        self.fail(fieldname, f"expected an axis among {list(AXES)[:self.dim]}, got {a!r}")
+        raise AssertionError
+
+    def reference_of(self, idx: np.ndarray, fieldname: str) -> np.ndarray:
+        """Constants holding a reference for ``idx``: given values, else the initial values."""
+        if fieldname in self.fields:
+            return self.per_row(fieldname, idx.shape[1])
+        z0 = self.layout.z_initial()
+        out = np.empty_like(idx)
+        for r in range(idx.shape[0]):
+            for j in range(idx.shape[1]):
+                out[r, j] = self.layout.const_slot(float(z0[idx[r, j]]))
+        return out
+
+
+def _finite_ctx(ctx: BuildContext, v: Any, fname: str) -> float:
+    try:
+        return _finite(v, fname)
+    except SpecError as e:
+        ctx.fail(fname, e.problem)
+        raise
+
+
+def _walk_strings(v: Any):
+    if isinstance(v, str):
+        yield v
+    elif isinstance(v, list):
+        for x in v:
+            yield from _walk_strings(x)
+
+
+def _has_at(fields: dict[str, Any]) -> bool:
+    return any("@" in s for v in fields.values() for s in _walk_strings(v))
+
+
+def _at_pps(fields: dict[str, Any]) -> set[str]:
+    return {s.partition("@")[2] for v in fields.values() for s in _walk_strings(v) if "@" in s}
+
+
+__all__ = ["Model", "Entity", "DesignVariable", "ConstraintDecl", "BuildContext", "Instance"]
+
+
+#: what a model holds, copied attribute by attribute by :func:`_clone`
+_RECORDS = (Entity, DesignVariable, ConstraintDecl)
+_ATOMS = (str, int, float, bool, type(None), frozenset, np.floating, np.integer)
+
+
+def _clone(v: Any) -> Any:
+    """Deep copy of a model's contents: dicts, lists, tuples, arrays, numbers and strings are
+    rebuilt or shared (immutable) directly; anything else goes through ``copy.deepcopy``."""
+    if isinstance(v, _ATOMS):
+        return v
+    t = type(v)
+    if t is dict:
+        return {k: _clone(x) for k, x in v.items()}
+    if t is list:
+        return [_clone(x) for x in v]
+    if t is tuple:
+        return tuple(_clone(x) for x in v)
+    if t is np.ndarray:
+        return v.copy() if v.dtype != object else _deepcopy(v)
+    if t is Model or t in _RECORDS:
+        out = object.__new__(t)
+        out.__dict__.update({k: _clone(x) for k, x in v.__dict__.items()})
+        return out
+    return _deepcopy(v)
+
+
+def _deepcopy(v: Any) -> Any:
+    import copy
+
+    return copy.deepcopy(v)

@@ -1,0 +1,156 @@
+"""The one public front for synthesis: :func:`synthesize` (model) and :func:`solve` (problem)."""
+
+from __future__ import annotations
+
+import functools
+import inspect
+from typing import Any
+
+import numpy as np
+
+from ..core.problem import Problem
+from . import METHODS
+from .constrained import MERIT, TRF_MERIT, Constrained, split_rows
+from .outcome import DEFAULT_TOL, GOALS, assess
+from .result import STOP_OF_STATUS, RankReport, RawResult, SynthesisResult, rank_report
+
+
+def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
+          goal: str = "exact", tol: float = DEFAULT_TOL, **options: Any) -> SynthesisResult:
+    """Minimise ΦᵀΦ over all precision-point coordinates and free design variables at once.
+
+    method
+        ``"gn"`` (paper: Gauss-Newton, step limit, line search), ``"lm"``
+        (Levenberg-Marquardt) or ``"trf"`` (scipy trust-region reflective, true bounds).
+    goal
+        ``"exact"`` (every hard equation must hold) or ``"least_squares"`` (a stationary
+        compromise of more equations than unknowns is accepted, reported per target; the
+        geometric rows are kept exact and only the requirements fitted, see
+        :mod:`synth.solvers.constrained`).
+    tol
+        Relative tolerance of a hard row (see :mod:`synth.solvers.outcome`).
+    options
+        Passed to the method (e.g. ``step_fraction``, ``line_search_points``, ``max_iter``).
+    """
+    check_method(method, goal)
+    x0 = problem.x0 if x0 is None else np.asarray(x0, float)
+    return finish(problem, x0, run(problem, x0, method, options, goal), goal, tol)
+
+
+def check_method(method: str, goal: str) -> None:
+    """ValueError unless ``method`` and ``goal`` are known."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    if goal not in GOALS:
+        raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
+
+
+def run(problem: Problem, x0: np.ndarray, method: str, options: dict[str, Any],
+        goal: str = "exact") -> RawResult:
+    """The method's own answer from ``x0`` (options another method knows are dropped). With
+    ``goal = "least_squares"`` the method solves the constrained problem (geometric rows exact,
+    requirements fitted; :mod:`synth.solvers.constrained`) whenever the problem has both; its
+    trace's ΦᵀΦ is then the problem's own, not the merit the method read."""
+    opts = _options_for(method, options)
+    hard = split_rows(problem) if goal == "least_squares" else None
+    if hard is None:
+        return METHODS[method](problem, x0, **opts)
+    view = Constrained(problem, hard, merit=TRF_MERIT if method == "trf" else MERIT)
+    raw = METHODS[method](view, x0, **opts)
+    if method == "trf" and raw.status >= 0:
+        view = Constrained(problem, hard)
+        raw = _polish(view, raw)
+    x = view.settle(raw.x)
+    if not np.array_equal(x, raw.x):
+        raw.x = x
+        raw.trace.x.append(x.copy())
+    raw.trace.cost = [problem.cost(x) for x in raw.trace.x]
+    return raw
+
+
+def _polish(view: Constrained, raw: RawResult) -> RawResult:
+    """scipy's trust region knows no equality constraints: its minimum of the merit (geometric rows
+    heavily weighted, not exact) is finished by the constrained Gauss-Newton iteration, from the
+    nearest point that meets them, to the constrained minimum nearby."""
+    from .gauss_newton import gauss_newton
+
+    # from the constraints (scipy's point minimises the merit itself: from there no step that
+    # keeps the geometry looks better on it)
+    gn = gauss_newton(view, view.settle(raw.x))
+    raw.trace.x += gn.trace.x
+    raw.trace.cost += gn.trace.cost
+    return RawResult(x=gn.x, status=gn.status, message=f"{raw.message}; geometric rows made exact by "
+                     f"{gn.iterations} constrained Gauss-Newton step(s): {gn.message}",
+                     iterations=raw.iterations + gn.iterations, trace=raw.trace, method="trf",
+                     stop_reason=gn.stop_reason)
+
+
+def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: float,
+           rank: RankReport | None = None) -> SynthesisResult:
+    """The :class:`SynthesisResult` of ``raw`` (an iterate of ``problem``) judged on ``problem``;
+    ``rank``: computed here unless given (:mod:`synth.solvers.scaling` gives the scaled problem's)."""
+    f0 = problem.cost(x0)
+    x = _canonical_signs(problem, raw.x)
+    report = problem.report(x)
+    n_inst = len(problem.instances)
+    rank = rank_report(problem, x) if rank is None else rank
+    stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
+    return SynthesisResult(
+        x=x, status=raw.status, message=raw.message, method=raw.method,
+        iterations=raw.iterations, objective_initial=f0, objective_final=problem.cost(x),
+        design_initial=problem.design_values(x0), design=problem.design_values(x),
+        coordinates=problem.coordinates(x),
+        # asdict's result without its recursive deep copy (the reports are flat; rows is copied:
+        # it is the instance's own list)
+        constraints=[dict(vars(c), rows=list(c.rows)) for c in report[:n_inst]],
+        checks=[dict(vars(c), rows=list(c.rows)) for c in report[n_inst:]],
+        rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
+        stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank))
+
+
+def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:
+    """Squared-distance constraints define a length only up to its sign: report |L| for design
+    variables that appear nowhere else (the objective is unchanged)."""
+    x = x.copy()
+    for i in _squared_only(problem):
+        if x[i] < 0 and problem.lower[i] <= -x[i] <= problem.upper[i]:
+            x[i] = -x[i]
+    return x
+
+
+def _squared_only(problem: Problem) -> list[int]:
+    """Free design variables that appear only as a squared length: structure only, computed
+    once per compiled problem."""
+    cached = getattr(problem, "_squared_only", None)
+    if cached is not None:
+        return cached
+    from ..core.constraints import Distance
+
+    uses: dict[int, bool] = {}
+    for inst in problem.instances + problem.checks:
+        for a, ix in enumerate(inst.index):
+            for i in sorted(set(ix[ix < problem.nx].tolist())):  # not np.unique: it imports numpy.ma
+                if i >= problem.layout.n_q:
+                    ok = isinstance(inst.kind, Distance) and a == 2
+                    uses[int(i)] = uses.get(int(i), True) and ok
+    out = [i for i, only_sq in uses.items() if only_sq]
+    problem._squared_only = out
+    return out
+
+
+def _options_for(method: str, options: dict[str, Any]) -> dict[str, Any]:
+    """Options of ``method``; options that only another method knows (e.g. the Gauss-Newton step
+    limit of a spec run with ``--method trf``) are dropped, unknown ones are an error."""
+    accepted, known = _parameters(method)
+    unknown = set(options) - known
+    if unknown:
+        raise ValueError(f"unknown solver option(s): {', '.join(sorted(unknown))}")
+    return {k: v for k, v in options.items() if k in accepted}
+
+
+@functools.cache
+def _parameters(method: str) -> tuple[frozenset[str], frozenset[str]]:
+    """(options of ``method``, options of any method): ``inspect.signature`` once, not per solve."""
+    accepted = frozenset(inspect.signature(METHODS[method]).parameters)
+    known = frozenset().union(*(inspect.signature(f).parameters for f in METHODS.values()))
+    return accepted, known

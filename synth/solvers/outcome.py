@@ -1,0 +1,342 @@
+"""What a synthesis reached, judged by the equations themselves rather than by the method's flag.
+
+Rule (also written into ``result.json`` as ``tolerance.rule``):
+
+* **size** — the diagonal of the bounding box of every point (fixed, moving, prescribed; not the
+  unit vectors) over all precision points at the result, in the model's length unit (1 if the
+  points coincide).
+* **hard rows** — every row of a geometric, functional or guard constraint. A row whose residual
+  has length dimension k (distance rows length², angle2d / unit / cos-sin rows dimensionless,
+  positions length; the kind's ``length_power``) holds when ``|residual| ≤ tol · size**k``, with
+  ``tol`` = :data:`DEFAULT_TOL` unless given.
+* **targets** — functional constraints (``position``, ``angle2d``), every constraint that carries a
+  ``tolerance`` and every constraint tied across precision points (``name@pp``). Each row is
+  measured in the target's own unit (position → length and % of size, angle2d / angle → degrees,
+  distance → length; other kinds → their residual in length**k). A target row is *met* when it is
+  within its ``tolerance`` (angle2d: the angle within it and the radius within the same arc,
+  L·tolerance in rad), or, without a tolerance, when its rows hold as hard rows.
+* **soft rows** — ``anchor`` (minimum change) and any kind whose role is ``soft``: reported apart,
+  never required.
+* ``solved`` — every non-target hard row holds and every target is met.
+* ``outcome`` — ``"solved"``; else ``"least_squares_minimum"`` when ``goal = "least_squares"`` and
+  the method stopped at a stationary point or on a small step; else ``"not_solved"``.
+* accepted (:attr:`Assessment.acceptable`) — solved, or a least-squares minimum whose targets
+  with a tolerance of their own are all within it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: relative tolerance of a hard row: |residual| ≤ DEFAULT_TOL · size**k
+DEFAULT_TOL = 1e-8
+#: a link shorter than this fraction of the mechanism size is degenerate
+SHORT_LINK = 0.01
+#: a design variable this close to a bound (relative to max(|bound|, size)) sits at it
+AT_BOUND = 1e-6
+GOALS = ("exact", "least_squares")
+LEAST_SQUARES_STOPS = ("stationary", "small_step")
+RULE = ("hard row holds when |residual| <= tol * size**k (k: the row's length dimension; size: "
+        "bounding-box diagonal of all points at the result); a target is met within its tolerance "
+        "(own unit), else as a hard row; soft rows (anchor) do not count")
+
+
+@dataclass
+class Assessment:
+    """The verdict on one synthesis result (see the module docstring for the rule)."""
+
+    solved: bool
+    goal: str
+    outcome: str
+    stop_reason: str
+    tol: float
+    size: float
+    unit: str
+    hard_ok: bool
+    worst_hard: dict[str, Any] | None
+    targets: list[dict[str, Any]] = field(default_factory=list)
+    soft: list[dict[str, Any]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    basis: str = "equations"
+
+    @property
+    def targets_met(self) -> bool:
+        return all(t["met"] for t in self.targets)
+
+    @property
+    def acceptable(self) -> bool:
+        """Whether the outcome is one to accept: solved, or a least-squares minimum that meets every
+        target that carries a tolerance of its own (a tolerance is the spec's own limit on the
+        compromise; rows without one are only fitted). A minimum whose hard rows do not hold is
+        said in a warning, not refused: gn, lm and trf keep them exact by construction
+        (:mod:`synth.solvers.constrained`), the motion strategy's reduced method to its analysis
+        tolerance (its guard rows are fitted: examples/five_link_motion.toml's linedet guard ends
+        2.4e-8 off, 4 × the 1e-8 relative tolerance)."""
+        if self.outcome == "solved":
+            return True
+        return self.outcome == "least_squares_minimum" and all(
+            t["met"] for t in self.targets if t["tolerance"] is not None)
+
+    def missed(self) -> list[dict[str, Any]]:
+        return [t for t in self.targets if not t["met"]]
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["targets_met"] = self.targets_met
+        d["tolerance"] = {"rule": RULE, "tol": d.pop("tol"), "size": d.pop("size"),
+                          "unit": d.pop("unit")}
+        return d
+
+
+def outcome_of(solved: bool, goal: str, stop_reason: str) -> str:
+    if solved:
+        return "solved"
+    if goal == "least_squares" and stop_reason in LEAST_SQUARES_STOPS:
+        return "least_squares_minimum"
+    return "not_solved"
+
+
+def mechanism_size(problem, x: np.ndarray) -> float:
+    """Bounding-box diagonal of every point over all precision points (1 when degenerate)."""
+    ents = problem.model.entities
+    pts = [c for per in problem.coordinates(x).values() for n, c in per.items()
+           if n in ents and not ents[n].vector]
+    if not pts:
+        return 1.0
+    a = np.asarray(pts, float)
+    d = float(np.linalg.norm(a.max(axis=0) - a.min(axis=0)))
+    return d if d > 0 and math.isfinite(d) else 1.0
+
+
+def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: float = DEFAULT_TOL,
+           rank=None) -> Assessment:
+    """Judge ``x`` against every row of ``problem`` (see the module docstring for the rule)."""
+    if goal not in GOALS:
+        raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
+    size = mechanism_size(problem, x)
+    unit = str(problem.model.meta.get("units", "") or "")
+    targets: list[dict[str, Any]] = []
+    soft: list[dict[str, Any]] = []
+    worst: dict[str, Any] | None = None
+    hard_ok = joints_ok = True
+    z = None
+    errors = problem.instance_errors(x) if hasattr(problem, "instance_errors") else None
+    for i, (inst, role, powers, tolerance) in enumerate(instance_roles(problem)):
+        if errors is not None:
+            err = errors[i]
+        else:
+            z = problem.z(x) if z is None else z
+            err = np.asarray(inst.kind.compute_error([z[ix] for ix in inst.index]), float)
+        if role == "soft":
+            soft.append({"label": inst.label, "kind": inst.kind.name,
+                         "max_abs": float(np.abs(err).max()) if err.size else 0.0})
+            continue
+        limit = tol * float(size) ** powers
+        scaled = np.abs(err) / limit
+        scaled[~np.isfinite(scaled)] = np.inf
+        if role == "target":
+            z = problem.z(x) if z is None else z
+            targets += _target_rows(inst, [z[ix] for ix in inst.index], err, scaled, tolerance, size)
+            continue
+        top = scaled.max() if err.size else None
+        if err.size and top > (worst["scaled"] if worst else -1.0):
+            r, j = np.unravel_index(int(np.argmax(scaled)), scaled.shape)
+            worst = {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r],
+                     "residual": float(err[r, j]), "limit": float(limit[j]),
+                     "scaled": float(scaled[r, j]), "role": inst.kind.role}
+        hard_ok = hard_ok and (not err.size or bool(top <= 1.0))
+        joints_ok = joints_ok and (inst.kind.role == "guard" or not err.size or bool(top <= 1.0))
+    solved = hard_ok and all(t["met"] for t in targets)
+    a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,
+                   unit, hard_ok, worst, targets, soft)
+    a.warnings = design_warnings(problem, x, size, rank) + _check_warnings(problem, x, tol, size)
+    if a.outcome == "least_squares_minimum" and not hard_ok and worst is not None:
+        if worst.get("role") == "guard":
+            # a one-sided guard (keep away from a singularity) past its bound: a margin the
+            # compromise gave up, not a joint that fails to close
+            a.warnings.append(f"least-squares minimum: guard row {worst['label']} at {worst['row']} is "
+                              f"{abs(worst['residual']):.3g} past its bound ({worst['scaled']:.3g} × its "
+                              "tolerance): the compromise gives up that much of the guard's margin"
+                              + ("; every other geometric row is within its tolerance" if joints_ok else ""))
+        else:
+            a.warnings.append(f"least-squares minimum: geometric row {worst['label']} at {worst['row']} "
+                              f"is off by {abs(worst['residual']):.3g} ({worst['scaled']:.3g} × its "
+                              "tolerance): the design does not assemble exactly")
+    return a
+
+
+def hard_rows_off(problem, x: np.ndarray, tol: float) -> dict[str, tuple[float, str]]:
+    """Per row (a precision point), the worst hard row outside its tolerance by the rule of
+    :func:`assess` (|residual| > tol × size to the row's length power): (|residual| / size^power,
+    instance label). Empty when every hard row holds."""
+    size = float(mechanism_size(problem, x))
+    out: dict[str, tuple[float, str]] = {}
+    for (inst, role, powers, _), err in zip(instance_roles(problem), problem.instance_errors(x)):
+        if role != "hard" or not err.size:
+            continue
+        rel = np.abs(err) / size ** powers
+        rel[~np.isfinite(rel)] = np.inf
+        for row, r in zip(inst.rows, rel.max(axis=1)):
+            if r > tol and r > out.get(row, (0.0, ""))[0]:
+                out[row] = (float(r), inst.label)
+    return out
+
+
+def instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
+    """(instance, "soft" | "target" | "hard", row length powers, tolerance) per instance:
+    structure only, computed once per compiled problem (a repeated solve does not pay it). The
+    "hard" rows are also the rows a least-squares fit keeps exact (:mod:`synth.solvers.constrained`)."""
+    cached = getattr(problem, "_instance_roles", None)
+    if cached is not None:
+        return cached
+    decls = {d.label: d for d in problem.model.constraints}
+    out = []
+    for inst in problem.instances:
+        tolerance = getattr(decls.get(inst.label), "tolerance", None)
+        if not inst.kind.hard:
+            role = "soft"
+        elif inst.kind.role == "functional" or tolerance is not None or any("&" in r for r in inst.rows):
+            role = "target"
+        else:
+            role = "hard"
+        out.append((inst, role, inst.kind.row_powers().astype(float), tolerance))
+    try:
+        problem._instance_roles = out
+    except AttributeError:  # a problem-like object without attributes: recompute each time
+        pass
+    return out
+
+
+def _target_rows(inst, args, err, scaled, tolerance, size) -> list[dict[str, Any]]:
+    m = inst.kind.measure(args)
+    out = []
+    for r, row in enumerate(inst.rows):
+        if m is None:
+            off = float(np.abs(err[r]).max())
+            unit = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
+            met = off <= tolerance if tolerance is not None else bool(scaled[r].max() <= 1.0)
+            rec = {"off": off, "unit": unit}
+        else:
+            off = float(m["off"][r])
+            rec = {"off": off, "unit": m["unit"]}
+            if tolerance is not None:
+                met = abs(off) <= tolerance
+                if "radius_off" in m:  # the tip must also sit within the same arc radially
+                    met = met and abs(float(m["radius_off"][r])) <= m["radius"][r] * math.radians(tolerance)
+            else:
+                met = bool(scaled[r].max() <= 1.0)
+            if "radius_off" in m:
+                rec["radius_off"] = float(m["radius_off"][r])
+        if rec["unit"] == "length":
+            rec["relative_to_size"] = abs(rec["off"]) / size
+        out.append({"label": inst.label, "kind": inst.kind.name, "row": row, **rec,
+                    "tolerance": tolerance, "met": bool(met) and math.isfinite(off)})
+    return out
+
+
+def _used_slots(problem) -> frozenset[int]:
+    """Slots of z some equation reads: structure only, so computed once per compiled problem
+    (a repeated solve of the same problem must not pay it again)."""
+    used = getattr(problem, "_used_slots", None)
+    if used is None:
+        # a set, not np.unique: np.unique without return arrays imports numpy.ma (~30 ms of
+        # every `natsynth synthesize`)
+        used = frozenset(np.concatenate(
+            [ix.ravel() for inst in problem.instances + problem.checks for ix in inst.index]
+            or [np.zeros(0, np.int64)]).tolist())
+        try:
+            problem._used_slots = used
+        except AttributeError:  # a problem-like object without attributes: recompute each time
+            pass
+    return used
+
+
+def design_warnings(problem, x: np.ndarray, size: float, rank=None) -> list[str]:
+    """Design variables at a bound, short links, design variables no equation sees, rank."""
+    out: list[str] = []
+    lay = problem.layout
+    xv = np.asarray(x, float)
+    for name, i in lay.design_index.items():
+        if i >= problem.nx:
+            continue
+        for side, b in (("lower", problem.lower[i]), ("upper", problem.upper[i])):
+            if math.isfinite(b) and abs(xv[i] - b) <= AT_BOUND * max(abs(b), size):
+                out.append(f"design variable {name} = {xv[i]:.6g} is at its {side} bound {b:.6g}")
+    design = problem.design_values(x)
+    for d in problem.model.constraints:
+        fields = d.fields
+        for f in _length_fields(d.kind):
+            v = fields.get(f)
+            val = design.get(v) if isinstance(v, str) else v
+            if isinstance(val, (int, float)) and abs(val) < SHORT_LINK * size:
+                pts = fields.get("points") or [fields.get("point"), fields.get("origin")]
+                what = f"design variable {v}" if isinstance(v, str) else f"{f}"
+                out.append(f"degenerate link {d.label} ({'-'.join(str(p) for p in pts if p)}): {what} = "
+                           f"{val:.4g} is {100 * abs(val) / size:.2g} % of the mechanism size {size:.4g}")
+    used = _used_slots(problem)
+    for name, i in lay.design_index.items():
+        if i not in used:
+            out.append(f"design variable {name} is used by no equation: the result does not determine it")
+    if rank is not None and rank.rank is not None and rank.rank < rank.n_unknowns:
+        und = f": {', '.join(rank.undetermined_design)}" if rank.undetermined_design else ""
+        out.append(f"rank deficient: rank of J {rank.rank} < {rank.n_unknowns} unknowns "
+                   f"({rank.n_unknowns - rank.rank} direction(s) undetermined){und}")
+    return out
+
+
+def _length_fields(kind: str) -> tuple[str, ...]:
+    from ..core.constraints import KINDS
+
+    cls = KINDS.get(kind)
+    return tuple(getattr(cls, "lengths", ())) if cls is not None else ()
+
+
+def _check_warnings(problem, x: np.ndarray, tol: float, size: float) -> list[str]:
+    """Target consistency checks (constraints on constants only) that do not hold."""
+    out = []
+    if not problem.checks:
+        return out
+    z = problem.z(x)
+    # the checks come after the instances in instance_errors (cached at this x by assess)
+    errors = problem.instance_errors(x)[len(problem.instances):] \
+        if hasattr(problem, "instance_errors") else [None] * len(problem.checks)
+    for inst, e in zip(problem.checks, errors):
+        err = np.abs(inst.kind.compute_error([z[ix] for ix in inst.index]) if e is None else e)
+        limit = tol * float(size) ** inst.kind.row_powers().astype(float)
+        if err.size and (err > limit).any():
+            out.append(f"target check {inst.label}: the given data disagree by up to {err.max():.3g}")
+    return out
+
+
+def assess_from_report(constraints: list[dict[str, Any]], coordinates: dict, status: int,
+                       stop_reason: str, goal: str = "exact", tol: float = DEFAULT_TOL) -> Assessment:
+    """A coarser verdict when only the per-constraint report is at hand (a result built without
+    its problem): each instance's largest residual against tol · size**k with the kind's default
+    length power; the size counts every entity (unit vectors too). Targets are not measured."""
+    from ..core.constraints import KINDS
+
+    pts = [c for per in coordinates.values() for c in per.values()]
+    size = 1.0
+    if pts:
+        a = np.asarray(pts, float)
+        d = float(np.linalg.norm(a.max(axis=0) - a.min(axis=0)))
+        size = d if d > 0 and math.isfinite(d) else 1.0
+    hard_ok, worst, soft = True, None, []
+    for c in constraints:
+        cls = KINDS.get(c["kind"])
+        if cls is not None and cls.role == "soft":
+            soft.append({"label": c["label"], "kind": c["kind"], "max_abs": c["max_abs"]})
+            continue
+        limit = tol * size ** float(getattr(cls, "length_power", 0))
+        scaled = c["max_abs"] / limit
+        if worst is None or scaled > worst["scaled"]:
+            worst = {"label": c["label"], "kind": c["kind"], "row": "", "residual": c["max_abs"],
+                     "limit": limit, "scaled": scaled}
+        hard_ok = hard_ok and bool(scaled <= 1.0)
+    a = Assessment(hard_ok, goal, outcome_of(hard_ok, goal, stop_reason), stop_reason, tol, size,
+                   "", hard_ok, worst, [], soft, basis="constraint report")
+    return a

@@ -1,0 +1,221 @@
+"""Honest result objects: what the solver reached, not what we hoped for."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .outcome import Assessment, assess_from_report
+
+STATUS = {
+    -1: "failed",
+    0: "max_iterations",
+    1: "solved",      # ΦᵀΦ ≤ cost_tol
+    2: "stationary",  # a least-squares minimum (ΦᵀΦ may be > 0)
+    3: "small_step",
+}
+#: the stop reason a bare status stands for (methods report a finer one, e.g. "singular")
+STOP_OF_STATUS = {-1: "failed", 0: "max_iter", 1: "solved", 2: "stationary", 3: "small_step"}
+
+
+@dataclass
+class RawResult:
+    """What a method returns to the front."""
+
+    x: np.ndarray
+    status: int
+    message: str
+    iterations: int
+    trace: Any
+    method: str
+    #: what the method saw when it stopped: solved, stationary, small_step, max_iter, singular,
+    #: line_search_failed, damping_limit, diverged, failed
+    stop_reason: str = ""
+
+
+@dataclass
+class RankReport:
+    """Numerical rank of J at the solution (paper §4: redundant constraints are normal)."""
+
+    n_equations: int
+    n_unknowns: int
+    rank: int | None
+    redundant_equations: int | None
+    undetermined_directions: int | None
+    undetermined_design: list[str] = field(default_factory=list)
+    note: str = ""
+
+
+@dataclass
+class SynthesisResult:
+    """Outcome of a synthesis.
+
+    ``status`` / ``stop_reason`` say why the method stopped; ``solved`` / ``outcome`` say what
+    was reached, judged by :func:`synth.solvers.outcome.assess` on the equations (``assessment``). A
+    result made without an assessment (e.g. by another strategy) is judged from its
+    per-constraint report (:func:`synth.solvers.outcome.assess_from_report`, coarser).
+    """
+
+    x: np.ndarray
+    status: int
+    message: str
+    method: str
+    iterations: int
+    objective_initial: float
+    objective_final: float
+    design_initial: dict[str, float]
+    design: dict[str, float]
+    coordinates: dict[str, dict[str, list[float]]]
+    constraints: list[dict[str, Any]]
+    checks: list[dict[str, Any]]
+    rank: RankReport
+    history: list[np.ndarray]
+    cost_history: list[float]
+    stop_reason: str = ""
+    goal: str = "exact"
+    assessment: Assessment | None = None
+    #: what a strategy did besides the final solve (the motion strategy: stages, motion check)
+    strategy: Any = None
+
+    def __post_init__(self) -> None:
+        if not self.stop_reason:
+            self.stop_reason = STOP_OF_STATUS.get(self.status, "failed")
+        if self.assessment is None:
+            self.assessment = assess_from_report(self.constraints, self.coordinates, self.status,
+                                                 self.stop_reason, self.goal)
+
+    @property
+    def solved(self) -> bool:
+        """Every hard equation holds to the stated tolerance and every target is met."""
+        return self.assessment.solved
+
+    @property
+    def outcome(self) -> str:
+        """``"solved"``, ``"least_squares_minimum"`` or ``"not_solved"``."""
+        return self.assessment.outcome
+
+    @property
+    def accepted(self) -> bool:
+        """Solved, or a least-squares minimum that the spec asked for, that assembles and that meets
+        every tolerance the spec gives (:attr:`synth.solvers.outcome.Assessment.acceptable`) — and, where a
+        strategy checked the design on its motion (the motion strategy's motion check), that check
+        passed."""
+        return self.assessment.acceptable and (
+            self.strategy is None or bool(self.strategy.ok))
+
+    @property
+    def warnings(self) -> list[str]:
+        return self.assessment.warnings
+
+    @property
+    def status_name(self) -> str:
+        return STATUS.get(self.status, str(self.status))
+
+    def to_dict(self) -> dict[str, Any]:
+        r = self.rank
+        a = self.assessment.to_dict()
+        return {
+            "solved": self.solved,
+            "goal": self.goal,
+            "outcome": self.outcome,
+            "accepted": self.accepted,
+            "stop_reason": self.stop_reason,
+            "message": self.message,
+            "tolerance": a["tolerance"],
+            "hard": {"ok": a["hard_ok"], "worst": a["worst_hard"], "basis": a["basis"]},
+            "targets": a["targets"],
+            "targets_met": a["targets_met"],
+            "soft": a["soft"],
+            "warnings": a["warnings"],
+            "method": self.method,
+            "iterations": self.iterations,
+            "objective": {"initial": self.objective_initial, "final": self.objective_final,
+                          "definition": "plain sum of squares of the (weighted) residuals"},
+            "design_initial": self.design_initial,
+            "design": self.design,
+            "coordinates": self.coordinates,
+            "constraints": self.constraints,
+            "target_checks": self.checks,
+            "rank": {
+                "n_equations": r.n_equations, "n_unknowns": r.n_unknowns, "rank": r.rank,
+                "redundant_equations": r.redundant_equations,
+                "undetermined_directions": r.undetermined_directions,
+                "undetermined_design": r.undetermined_design, "note": r.note,
+            },
+            "objective_history": self.cost_history,
+            "strategy": None if self.strategy is None else self.strategy.to_dict(),
+        }
+
+
+def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int = 300,
+                max_block: int = 5000) -> RankReport:
+    """Rank of J(x) by SVD; skipped (``rank`` None, with a note) for very large problems.
+
+    Up to ``dense_limit`` unknowns (or, when J has no block-arrow structure, up to ``max_dense``):
+    dense SVD of J. Block-arrow problems up to ``max_block`` unknowns: per precision point the
+    SVD of its own block and one SVD of the design columns projected off their ranges
+    (:meth:`synth.core.blockarrow.BlockArrow.rank`), linear in the number of precision points,
+    with the same tolerance (1e-9 × the largest singular value of J).
+    """
+    m, n = problem.m, problem.nx
+    if n == 0 or m == 0:
+        return RankReport(m, n, 0, m, n, note="empty problem")
+    structure = getattr(problem, "block_structure", None) if n > dense_limit else None
+    if structure is not None:
+        if n > max_block:
+            return RankReport(m, n, None, None, None,
+                              note=f"rank not computed: {n} unknowns exceed the block SVD limit "
+                                   f"{max_block}")
+        return _rank_block(problem, x, structure)
+    if n > max_dense or m > 4 * max_dense:
+        return RankReport(m, n, None, None, None,
+                          note=f"rank not computed: {n} unknowns exceed the dense SVD limit "
+                               f"{max_dense}")
+    # the dense assembly equals jacobian(x).toarray() without building the sparse matrix
+    J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
+    # the singular values first (no vectors: a third of a full SVD); the null space only when
+    # there is one, and by a QR of Jᵀ when J has full row rank (its row space is then range(Q))
+    s = np.linalg.svd(J, compute_uv=False)
+    tol = max(s.max(), 1e-300) * 1e-9
+    rank = int((s > tol).sum())
+    null_sq = None                       # |projection of each unknown on the null space|²
+    if rank < n:
+        if rank == m:
+            Q = np.linalg.qr(J.T, mode="reduced")[0]
+            null_sq = 1.0 - np.einsum("ij,ij->i", Q, Q)
+        else:
+            vt = np.linalg.svd(J, full_matrices=True)[2]
+            null_sq = np.einsum("ij,ij->j", vt[rank:], vt[rank:])
+    und = []
+    if null_sq is not None:
+        for name, i in problem.layout.design_index.items():
+            # the length of the unknown's projection on the null space: the same for every
+            # orthonormal basis of it (a largest component is not, so the dense and the block
+            # report, with different bases, could name different variables)
+            if i < n and null_sq[i] > 1e-6:
+                und.append(name)
+    return RankReport(m, n, rank, m - rank, n - rank, und,
+                      note="singular values below 1e-9 × largest count as zero")
+
+
+def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
+    import scipy.sparse.linalg as spla
+
+    m, n = problem.m, problem.nx
+    J = problem.jacobian(x)
+    try:
+        smax = float(spla.svds(J, k=1, tol=1e-6, return_singular_vectors=False)[0])
+    except Exception:  # ARPACK did not converge: the Frobenius norm bounds it from above
+        smax = float(np.sqrt(J.multiply(J).sum()))
+    rank, design_null = structure.rank(J.data, smax)
+    und = []
+    if design_null.size:
+        n_q = structure.n_q
+        for name, i in problem.layout.design_index.items():
+            if n_q <= i < n and float(np.linalg.norm(design_null[i - n_q])) > 1e-3:  # basis-free
+                und.append(name)
+    return RankReport(m, n, rank, m - rank, n - rank, und,
+                      note="singular values below 1e-9 × largest count as zero (block SVD "
+                           "per precision point + design Schur part)")

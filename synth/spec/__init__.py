@@ -1,0 +1,1 @@
+"""The TOML spec language: reading files, sections, options, joints and units into a core Model."""

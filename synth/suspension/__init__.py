@@ -1,0 +1,1 @@
+"""Wheel suspensions: hardpoint tables, their checks, metrics (camber, toe, kingpin...), the motion check and tuning."""

@@ -1,0 +1,224 @@
+"""Schemas of the two suspension input formats: hardpoint tables and tune tasks (docs/hardpoints.md).
+
+Checked like a spec (:mod:`synth.spec.checks`): every table lists the keys it reads, and any other
+key is an error naming it (a typo such as ``bound = 1`` for ``bound_mm`` used to be ignored and the
+20 mm default applied); every value has a type and a range; contradictions (two ways of giving the
+spin axis or the tyre at once, a damper from a point to itself, one coordinate of a point moved
+twice) are refused. Each failure is a :class:`SpecError` naming the field; the loaders add the file.
+
+A schema is a mapping key -> checker ``f(value, where) -> checked value``; :func:`check_table`
+applies one to a table. The loaders (:func:`synth.suspension.hardpoints.hardpoints_from_dict`,
+:func:`synth.suspension.tuning.load_task`) then do what needs the whole document (required
+names per architecture, the spin axis outboard of its inboard point).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from ..core.errors import SpecError
+from ..core.model import MAX_NAME, check_name
+from ..spec.checks import as_table, boolean, choice, number
+
+Checker = Callable[[Any, str], Any]
+
+ARCHITECTURES = ("double_wishbone", "macpherson", "multilink")
+UNITS = {"mm": 1e-3, "m": 1.0}
+#: Longest free text (description, source) in a hardpoint file.
+MAX_TEXT = 10_000
+#: Largest |coordinate| of a hardpoint, in the file's unit: well past any vehicle in mm (a
+#: geometry this far off is caught by the assembly checks, not here).
+MAX_COORD = 1e7
+#: Tyre radius, wheelbase and CG height limits, metres (a bicycle's tyre to a mining truck's).
+MAX_RADIUS_M = 5.0
+MAX_VEHICLE_M = 100.0
+#: Wheel travel a tune target may span, mm from design (as natsynth analyze's --travel).
+MAX_TRAVEL_MM = 1000.0
+#: Stations of one tune target's sweep.
+MAX_TARGET_STEPS = 1001
+#: A tune variable's move bound, mm (default 20 mm).
+MAX_BOUND_MM = 1000.0
+DEFAULT_BOUND_MM = 20.0
+#: A tune target's travel and stations when the file gives none.
+DEFAULT_TRAVEL_MM = (-80.0, 80.0)
+DEFAULT_TARGET_STEPS = 17
+
+
+def check_table(d: Any, schema: Mapping[str, Checker], where: str) -> dict[str, Any]:
+    """The checked values of table ``d`` (only the keys present): unknown keys refused, each
+    value through its checker."""
+    d = as_table(d, where or "toml")
+    for k in d:
+        if k not in schema:
+            raise SpecError(f"{where}.{k}" if where else k, f"unknown field; allowed: {', '.join(sorted(schema))}")
+    return {k: schema[k](v, f"{where}.{k}" if where else k) for k, v in d.items()}
+
+
+def text(limit: int = MAX_TEXT) -> Checker:
+    def check(v: Any, where: str) -> str:
+        if not isinstance(v, str):
+            raise SpecError(where, f"expected text, got {v!r}")
+        if len(v) > limit:
+            raise SpecError(where, f"is {len(v)} characters long; at most {limit}")
+        return v
+    return check
+
+
+def label(v: Any, where: str) -> str:
+    """A display name (``name``): any non-empty text of at most MAX_NAME characters; it is never
+    an identifier (the model's name is made from it), and every writer escapes it."""
+    if not isinstance(v, str) or not v:
+        raise SpecError(where, f"expected a non-empty name, got {v!r}")
+    return text(MAX_NAME)(v, where)
+
+
+def one_of(*options: str) -> Checker:
+    return lambda v, where: choice(v, where, options)
+
+
+def num(lo: float, hi: float, lo_open: bool = False, integer: bool = False) -> Checker:
+    return lambda v, where: number(v, where, lo=lo, hi=hi, lo_open=lo_open, integer=integer)
+
+
+def vec3(v: Any, where: str) -> list[float]:
+    """[x, y, z], each a finite number within ±MAX_COORD."""
+    if not isinstance(v, list) or len(v) != 3:
+        raise SpecError(where, f"expected [x, y, z] numbers, got {v!r}")
+    return [number(x, f"{where}[{i}]", lo=-MAX_COORD, hi=MAX_COORD) for i, x in enumerate(v)]
+
+
+def point_ref(v: Any, where: str) -> str:
+    return check_name(v, where, "hardpoint name")
+
+
+# -- hardpoint tables -------------------------------------------------------------------------------
+TOP: dict[str, Checker] = {
+    "architecture": one_of(*ARCHITECTURES), "units": one_of(*UNITS), "side": one_of("left", "right"),
+    "mirror": boolean, "name": label, "description": text(), "source": text(),
+    "hardpoints": as_table, "spin_axis": as_table, "tyre": as_table, "steering": as_table,
+    "damper": as_table, "vehicle": as_table}
+SPIN_AXIS: dict[str, Checker] = {"inboard": vec3, "outboard": vec3, "centre": vec3, "direction": vec3}
+TYRE: dict[str, Checker] = {"radius": num(0.0, 1e12, lo_open=True), "size": text(100)}
+STEERING: dict[str, Checker] = {"rack": one_of("held")}
+DAMPER: dict[str, Checker] = {"top": point_ref, "bottom": point_ref}
+VEHICLE: dict[str, Checker] = {
+    "axle": one_of("front", "rear"), "wheelbase": num(0.0, 1e12, lo_open=True),
+    "cg_height": num(0.0, 1e12, lo_open=True), "brake_front_fraction": num(0.0, 1.0),
+    "drive_rear_fraction": num(0.0, 1.0)}
+
+
+def check_sections(doc: Any) -> dict[str, dict[str, Any]]:
+    """Every section of a hardpoint document checked on its own: ``{"": top-level keys,
+    "spin_axis": ..., "tyre": ..., ...}`` (sections absent from the file are empty)."""
+    top = check_table(doc, TOP, "")
+    out = {"": top}
+    for key, schema in (("spin_axis", SPIN_AXIS), ("tyre", TYRE), ("steering", STEERING),
+                        ("damper", DAMPER), ("vehicle", VEHICLE)):
+        out[key] = check_table(top[key], schema, key) if key in top else {}
+    ax = out["spin_axis"]
+    if {"inboard", "outboard"} & set(ax) and {"centre", "direction"} & set(ax):
+        raise SpecError("spin_axis", "give inboard + outboard, or centre + direction, not both")
+    if {"radius", "size"} <= set(out["tyre"]):
+        raise SpecError("tyre", "give radius or size, not both")
+    dm = out["damper"]
+    if "damper" in top and set(dm) != {"top", "bottom"}:
+        raise SpecError("damper", "expected top = NAME, bottom = NAME (hardpoint names)")
+    if dm and dm["top"] == dm["bottom"]:
+        raise SpecError("damper.bottom", f"the damper runs from {dm['top']!r} to itself")
+    return out
+
+
+# -- tune tasks -------------------------------------------------------------------------------------
+def axes(v: Any, where: str) -> str:
+    if not isinstance(v, str) or not v or set(v) - set("xyz"):
+        raise SpecError(where, f"expected letters of xyz (e.g. \"xz\"), got {v!r}")
+    if len(set(v)) != len(v):
+        raise SpecError(where, f"names an axis twice: {v!r}")
+    return v
+
+
+def travel(v: Any, where: str) -> list[float]:
+    if not isinstance(v, list) or len(v) != 2:
+        raise SpecError(where, f"expected [from, to] (mm from design), got {v!r}")
+    # either order is a span (tune sweeps each target's travel as written); equal ends are a point
+    return [number(x, f"{where}[{i}]", lo=-MAX_TRAVEL_MM, hi=MAX_TRAVEL_MM) for i, x in enumerate(v)]
+
+
+def path_text(v: Any, where: str) -> str:
+    if not isinstance(v, str) or not v.strip() or "\x00" in v:
+        raise SpecError(where, f"expected the path of a hardpoint file, got {v!r}")
+    return v
+
+
+def _later(v: Any, where: str) -> Any:
+    """An array of tables checked entry by entry afterwards (:func:`entries`)."""
+    return v
+
+
+TASK: dict[str, Checker] = {"hardpoints": path_text, "variable": _later, "target": _later,
+                            "minimum_change": as_table, "name": label, "description": text()}
+VARIABLE: dict[str, Checker] = {"point": point_ref, "axes": axes,
+                                "bound_mm": num(0.0, MAX_BOUND_MM, lo_open=True)}
+TARGET: dict[str, Checker] = {
+    "metric": text(100), "travel_mm": travel, "steps": num(1, MAX_TARGET_STEPS, integer=True),
+    "value": num(-1e12, 1e12), "tolerance": num(0.0, 1e12), "weight": num(0.0, 1e12, lo_open=True)}
+MINIMUM_CHANGE: dict[str, Checker] = {"weight": num(0.0, 1e12)}
+
+
+def entries(v: Any, where: str, schema: Mapping[str, Checker], required: tuple[str, ...]) -> list[dict]:
+    """An array of tables (``[[variable]]``, ``[[target]]``), each checked, at least one."""
+    if not isinstance(v, list) or not v:
+        raise SpecError(where, f"expected one or more [[{where}]] tables")
+    out = []
+    for i, e in enumerate(v):
+        got = check_table(e, schema, f"{where}[{i}]")
+        for k in required:
+            if k not in got:
+                raise SpecError(f"{where}[{i}].{k}", "missing")
+        if "travel_mm" in schema:
+            _check_stations(got, f"{where}[{i}]")
+        out.append(got)
+    return out
+
+
+def _check_stations(t: dict[str, Any], where: str) -> None:
+    """A target over a span has two stations or more; one at a point has one (a span of one station
+    would ignore its far end, a point of many would repeat one station)."""
+    lo, hi = t.get("travel_mm", DEFAULT_TRAVEL_MM)
+    steps = t.get("steps", DEFAULT_TARGET_STEPS)
+    if lo == hi and steps != 1:
+        raise SpecError(f"{where}.steps", f"travel_mm = [{lo:g}, {hi:g}] is one point: steps = 1, got {steps}")
+    if lo != hi and steps < 2:
+        raise SpecError(f"{where}.steps", f"travel_mm = [{lo:g}, {hi:g}] is a span: steps ≥ 2, got {steps}")
+
+
+def check_task(doc: Any) -> dict[str, Any]:
+    """A tune task's keys, types and ranges (the points and metrics are checked against the
+    hardpoint file by the loader): ``{"hardpoints", "variable", "target", "change_weight"}``."""
+    top = check_table(doc, TASK, "")
+    if "hardpoints" not in top:
+        raise SpecError("hardpoints", "missing: the hardpoint file to start from")
+    variables = entries(top.get("variable"), "variable", VARIABLE, ("point",))
+    targets = entries(top.get("target"), "target", TARGET, ("metric",))
+    change = check_table(top.get("minimum_change", {}), MINIMUM_CHANGE, "minimum_change")
+    return {"hardpoints": top["hardpoints"], "variable": variables, "target": targets,
+            "change_weight": change.get("weight", 0.0)}
+
+
+def available_metrics(h: Any) -> list[str]:
+    """The metric columns :func:`synth.suspension.metrics.solver_curves` gives for the corner ``h`` (a
+    :class:`synth.suspension.hardpoints.Hardpoints`): the tune targets it can take. A test keeps this equal to
+    the columns solver_curves returns."""
+    out = ["travel_mm", "camber_deg", "camber_yz_deg", "toe_deg", "steer_deg", "caster_deg", "kpi_deg",
+           "scrub_radius_mm", "trail_mm", "wheel_centre_x_mm", "wheel_centre_y_mm", "wheel_centre_z_mm",
+           "contact_x_mm", "contact_y_mm", "contact_z_mm", "half_track_change_mm", "fvic_y_mm", "fvic_z_mm",
+           "svic_x_mm", "svic_z_mm", "roll_centre_z_mm", "bump_steer_deg_per_m", "camber_gain_deg_per_m"]
+    veh = h.vehicle
+    if {"wheelbase", "cg_height", "brake_front_fraction"} <= set(veh) and veh.get("axle", "front") == "front":
+        out.append("anti_dive_pct")
+    if {"wheelbase", "cg_height", "drive_rear_fraction"} <= set(veh) and veh.get("axle") == "rear":
+        out.append("anti_squat_pct")
+    if h.damper is not None:
+        out += ["damper_length_mm", "motion_ratio"]
+    return out

@@ -1,0 +1,93 @@
+"""The public synthesis front: :func:`synthesize` (a model, by the strategy its spec chooses) and
+:func:`load_spec` (a spec file, with ``from =`` references synthesised).
+
+This is the top of ``synth``: it composes the least-squares front (:mod:`synth.solvers.front`,
+with its characteristic-unit scaling), the motion strategy (:mod:`synth.strategies.motion`) and the
+suspension's motion check (:mod:`synth.suspension.motion_check`), which the strategy takes as an
+argument. Nothing below imports this module.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .core.errors import SpecError
+from .core.model import Model
+from .core.problem import Problem
+from .solvers import METHODS
+from .solvers.result import SynthesisResult
+from .spec import load as _load
+
+
+def load_spec(path: str | Path) -> Model:
+    """Build a :class:`Model` from a spec file (:func:`synth.spec.load.load_spec`); a design variable
+    ``from = "other.toml"`` takes the value of ``other.toml``'s synthesis (each referenced spec
+    synthesised once per load)."""
+    return _load.load_spec(path, solve_stage=_stage_design)
+
+
+def _stage_design(model: Model, spec: str) -> dict[str, float]:
+    """The design of a stage a ``from`` names; SpecError when its synthesis is not solved."""
+    res = synthesize(model)
+    if not res.accepted:
+        raise SpecError("from", f"synthesis of {spec} is not solved ({res.stop_reason}): {res.message}")
+    return res.design
+
+
+def synthesize(model: Model | Problem, method: str | None = None, **options: Any) -> SynthesisResult:
+    """The one entry point: compile ``model`` and solve it with the strategy its spec chooses.
+
+    ``method``: ``None`` takes ``[solver] method`` from the spec, else ``"motion"`` when the spec
+    switches the motion strategy on (``[analysis] start = "kinematic"``, ``poses = "analysis"``,
+    ``motion_check``, ``[solver] continuation``; see :mod:`synth.strategies.motion`), else ``"gn"``. A
+    simultaneous method (gn, lm, trf) on a spec with motion switches, or ``"motion"`` on one
+    without, is refused (it would silently drop sections of the spec). ``options`` override the
+    spec's ``[solver]`` options. gn, lm and trf solve a spec with units in characteristic units
+    (:mod:`synth.solvers.scaling`); the result is in the model's own units either way. ``model`` may be a
+    compiled :class:`Problem` (``Problem.from_model(model)``) to solve it again without rebuilding it.
+    """
+    from .core.model import model_arg
+    from .spec.options import SOLVER_KEYS, solver_values
+    from .strategies.motion import METHOD, switches, synthesize_on_motion
+
+    model_arg(model, "synthesize.model", (Problem,))
+    # the API's options get the spec's checks (max_iter="10" was a TypeError deep in the solver)
+    options = {**options, **solver_values({k: v for k, v in options.items() if k in SOLVER_KEYS},
+                                          "synthesize.")}
+
+    # an already compiled problem is solved as it is (no rebuilding: compiling the paper
+    # five-link costs a third of its solve)
+    compiled = model if isinstance(model, Problem) else None
+    model = compiled.model if compiled is not None else model
+    spec_opts = dict(model.meta.get("solver", {}))
+    spec_opts.pop("continuation", None)
+    where = "--method" if method is not None else "solver.method"
+    chosen = method or spec_opts.pop("method", None)
+    spec_opts.pop("method", None)
+    on = switches(model)
+    chosen = chosen or (METHOD if on else "gn")
+    if chosen == METHOD:
+        if not on:
+            raise SpecError(where, "'motion' needs a motion-strategy switch ([analysis] start = "
+                            "\"kinematic\", poses = \"analysis\", motion_check, or [solver] "
+                            "continuation) and a coordinate drive")
+        return synthesize_on_motion(model, motion_check=motion_check, **{**spec_opts, **options})
+    if chosen not in METHODS:
+        raise SpecError(where, f"unknown method {chosen!r}; known: {', '.join([*METHODS, METHOD])}")
+    if on:
+        raise SpecError(where, f"{chosen!r} would ignore {', '.join(on)}: this spec is solved by the "
+                        f"motion strategy (method \"motion\")")
+    # solved in characteristic units (lengths ÷ the mechanism's size), answered in the model's own
+    from .solvers.scaling import solve_model
+
+    return solve_model(model, method=chosen, problem=compiled, **{**spec_opts, **options})
+
+
+def motion_check(model: Model, result: SynthesisResult, baseline: Model | None = None,
+                 step: float | None = None) -> Any:
+    """The motion strategy's check (``[analysis] motion_check``): the suspension's sweep of the
+    synthesised design (:func:`synth.suspension.motion_check.motion_check`), imported when it runs."""
+    from .suspension.motion_check import motion_check as check
+
+    return check(model, result, baseline=baseline, step=step)
