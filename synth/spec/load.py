@@ -111,6 +111,36 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
     for k in doc:
         if k not in SECTIONS:
             raise SpecError(k or "\"\"", f"unknown section; known: {', '.join(sorted(SECTIONS))}")
+    dim, pps, name, mech = _mechanism(doc)
+    # [[joint]] pairs become the constraints they imply, before units: those convert like the rest
+    doc, joints = expand_joints(doc)
+    powers: dict[str, int] = {}
+    doc = to_si(doc, powers)  # SI inside: a spec in mm is solved as the same spec in m (synth.spec.units)
+    model = Model(dim, [str(p) for p in pps], name=name)
+    if "units" in mech:
+        # the numbers of the model are in metres once a unit is stated: meta["units"] labels them
+        # (every report reads it), meta["spec_units"] keeps what the spec was written in
+        model.meta["units"] = "m"
+        model.meta["spec_units"] = mech["units"]
+        # the length power of each design variable: outputs show the design in the spec's unit
+        model.meta["design_length_power"] = powers
+    _entities(model, doc)
+    _design(model, doc, base, stack, load)
+    _constraints(model, doc)
+    model.meta["solver"] = dict(_table(doc, "solver", "solver"))
+    for s in META_SECTIONS:
+        if s in doc:
+            model.meta[s] = doc[s]
+    if joints:
+        model.meta["joint"] = [d.as_meta() for d in joints]
+    check_sections(model)  # every section fails at load time, not after the model is solved
+    # bind every constraint now, so a bad reference fails at load time with its field name
+    _check_contradictions(model, Problem.from_model(model))
+    return model
+
+
+def _mechanism(doc: dict[str, Any]) -> tuple[int, list, str, dict[str, Any]]:
+    """``[mechanism]``: dim, precision points, name (and the table, for its units)."""
     if "mechanism" not in doc:
         raise SpecError("mechanism", "missing section")
     mech = _table(doc, "mechanism", "mechanism")
@@ -134,19 +164,11 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
     check_name(name, "mechanism.name", "mechanism name")
     if "units" in mech:
         check_name(mech["units"], "mechanism.units", "unit")
-    # [[joint]] pairs become the constraints they imply, before units: those convert like the rest
-    doc, joints = expand_joints(doc)
-    powers: dict[str, int] = {}
-    doc = to_si(doc, powers)  # SI inside: a spec in mm is solved as the same spec in m (synth.spec.units)
-    model = Model(dim, [str(p) for p in pps], name=name)
-    if "units" in mech:
-        # the numbers of the model are in metres once a unit is stated: meta["units"] labels them
-        # (every report reads it), meta["spec_units"] keeps what the spec was written in
-        model.meta["units"] = "m"
-        model.meta["spec_units"] = mech["units"]
-        # the length power of each design variable: outputs show the design in the spec's unit
-        model.meta["design_length_power"] = powers
+    return dim, pps, name, mech
 
+
+def _entities(model: Model, doc: dict[str, Any]) -> None:
+    """``[points.*]`` and ``[vectors.*]``."""
     for section, vector in (("points", False), ("vectors", True)):
         for ename, body in _table(doc, section, section).items():
             where = f"{section}.{ename}"
@@ -160,6 +182,9 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
     if not model.entities:
         raise SpecError("points", "the mechanism has no points")
 
+
+def _design(model: Model, doc: dict[str, Any], base: Path, stack: tuple[str, ...], load: _Load) -> None:
+    """``[design.*]``: each variable's value (or the value a ``from`` stage gives), bounds, fixed."""
     for dname, body in _table(doc, "design", "design").items():
         where = f"design.{dname}"
         if not isinstance(body, dict):
@@ -180,6 +205,9 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
                               upper=body.get("upper"), fixed=body.get("fixed", False),
                               where=where)
 
+
+def _constraints(model: Model, doc: dict[str, Any]) -> None:
+    """``[[constraint]]``: each entry's kind and fields, labels unique, lengths positive."""
     cons = doc.get("constraint", [])
     if not isinstance(cons, list):
         raise SpecError("constraint", "expected [[constraint]] entries")
@@ -216,17 +244,6 @@ def model_from_dict(doc: dict[str, Any], base: Path = Path("."),
                             f"constraint[{first[d.label]}]")
         first[d.label] = i
     _check_lengths(model)
-
-    model.meta["solver"] = dict(_table(doc, "solver", "solver"))
-    for s in META_SECTIONS:
-        if s in doc:
-            model.meta[s] = doc[s]
-    if joints:
-        model.meta["joint"] = [d.as_meta() for d in joints]
-    check_sections(model)  # every section fails at load time, not after the model is solved
-    # bind every constraint now, so a bad reference fails at load time with its field name
-    _check_contradictions(model, Problem.from_model(model))
-    return model
 
 
 def _check_lengths(model: Model) -> None:
