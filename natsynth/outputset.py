@@ -375,7 +375,7 @@ class OutputSet:
                 shutil.rmtree(self.path, ignore_errors=True)
                 self.path = None
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type, _exc, _tb) -> None:
         try:
             if exc_type is None and self.committed is None:
                 self.commit()

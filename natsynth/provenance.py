@@ -75,8 +75,3 @@ def provenance(spec: str | os.PathLike | None = None, **extra: str | None) -> di
     out["spec_sha256"] = file_sha256(spec) if spec is not None else None
     out.update(extra)
     return out
-
-
-def provenance_text(prov: dict[str, str | None]) -> str:
-    """One line ``natsynth=0.1.0; python=3.11.7; ...`` (an MJCF text field, a log line)."""
-    return "; ".join(f"{k}={'none' if v is None else v}" for k, v in prov.items())

@@ -177,12 +177,6 @@ class Analysis:
         self.set_drive(value)
         return _newton_step(self.problem.jacobian_dense(q), (rp - rm) / (2 * h), 1e-10)
 
-    def jacobian_singularity(self, q: np.ndarray) -> float:
-        """Smallest singular value of J_q relative to the largest: → 0 at a limit position."""
-        s = np.linalg.svd(self.problem.jacobian_dense(q), compute_uv=False)
-        n = self.problem.nx
-        return float(s[n - 1] / s[0]) if s.size >= n and s[0] > 0 else 0.0
-
     # -- sweeps --------------------------------------------------------------------------------
     def sweep(self, values: np.ndarray, q_start: np.ndarray | None = None,
               value_start: float | None = None, jump_ratio: float = 0.3,

@@ -388,11 +388,3 @@ class Problem(BatchEvaluation):
         return {p: {name: v[i] for name, v in vals.items()}
                 for i, p in enumerate(self.model.precision_points)}
 
-    def with_x(self, x: np.ndarray) -> Model:
-        """The model with its design variables and moving initial values set from ``x``."""
-        m = self.model.with_design(self.design_values(x))
-        coords = self.coordinates(x)
-        for e in m.entities.values():
-            if e.kind == "moving":
-                e.initial = {p: np.array(coords[p][e.name]) for p in m.precision_points}
-        return m

@@ -68,18 +68,6 @@ def _default_chunks(client: Any) -> int:
     return 2 * max(1, sum(client.nthreads().values()))
 
 
-def track_distributed(ps: PolySystem, starts: np.ndarray, p_start: np.ndarray, p_target: np.ndarray,
-                      client: Any, n_chunks: int | None = None) -> Endpoints:
-    """:func:`~synth.homotopy.engine.track` with the starts spread over ``client``'s workers
-    (``n_chunks`` tasks, default two per worker thread so a slow chunk does not idle the others)."""
-    import time
-
-    t0 = time.perf_counter()
-    [ps_f] = client.scatter([ps], broadcast=True)
-    futs = _submit(client, ps_f, np.asarray(starts, complex), p_start, p_target, n_chunks or _default_chunks(client))
-    return _gather(ps.nx, futs, t0)
-
-
 def track_targets(ps: PolySystem, starts: np.ndarray, p_start: np.ndarray, targets: list[np.ndarray],
                   client: Any | None = None, n_chunks: int | None = None) -> list[Endpoints]:
     """Follow one stored solution set to each of several targets (e.g. pivots moving step by step):

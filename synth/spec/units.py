@@ -252,12 +252,6 @@ def spec_unit(model: Any) -> str | None:
     return model.meta.get("spec_units")
 
 
-def internal_unit(model: Any) -> str:
-    """The unit of every length inside the model and its results: ``"m"`` when the spec states a
-    unit (converted at load), ``""`` for a unitless spec."""
-    return str(model.meta.get("units", "") or "")
-
-
 def length_to_mm(model: Any) -> float | None:
     """Factor from an internal length to millimetres: 1000 for a spec with units (SI inside);
     None for a unitless spec (its outputs must not claim mm: label them in model units)."""

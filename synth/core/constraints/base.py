@@ -13,15 +13,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-
-@dataclass
-class ArgSpec:
-    """One argument of a kind: a name and its size (``"d"`` = the mechanism dimension)."""
-
-    name: str
-    size: int | str
-
-
 ROLES = ("geometric", "functional", "guard", "soft")
 
 
