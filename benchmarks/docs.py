@@ -536,6 +536,35 @@ def gen_textbook(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("layers", "fast")
+def gen_layers(ctx: Context) -> dict[str, str]:
+    """The layers of synth and the libraries' import rules, drawn from the contract itself
+    (pyproject's [tool.importlinter]) and each layer's one-sentence docstring: the page cannot
+    describe a house other than the one lint-imports checks."""
+    import ast
+    import tomllib
+
+    contracts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]
+    [layers] = [c for c in contracts if c["type"] == "layers"]
+    rows = ["| layer (top first) | purpose | modules |", "|---|---|---|"]
+    for line in layers["layers"]:
+        for name in (n.strip() for n in line.replace(":", "|").split("|")):
+            path = ROOT / "synth" / name
+            init = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+            doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+            purpose = " ".join(doc.split("\n\n")[0].split())
+            purpose = purpose.split(". ")[0].rstrip(".") + "."
+            purpose = re.sub(r":\w+:`~?([^`]+)`", r"`\1`", purpose).replace("``", "`")
+            mods = sorted(q.stem if q.parent == path else f"{q.parent.name}/" for q in path.rglob("*.py")
+                          if q.name != "__init__.py" and "__pycache__" not in q.parts) if path.is_dir() else []
+            mods = list(dict.fromkeys(mods))
+            same = " (beside: " + ", ".join(f"`{n.strip()}`" for n in line.replace(":", "|").split("|")
+                                            if n.strip() != name) + ")" if "|" in line else ""
+            rows.append(f"| `synth.{name}`{same} | {purpose} | {', '.join(mods) or '(one module)'} |")
+    rules = [f"* {c['name']}" for c in contracts if c["type"] != "layers"]
+    return {"synth": "\n".join(rows), "rules": "\n".join(rules)}
+
+
 @generator("settings", "fast")
 def gen_settings(ctx: Context) -> dict[str, str]:
     """Counts of the test corpora and the settings the README quotes, read from the code and the
