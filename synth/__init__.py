@@ -6,25 +6,40 @@ After Jiménez, Álvarez, Cardenal & Cuadrado, Mech. Mach. Theory 32(3) 323-341,
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
-from .errors import SpecError
-from .model import Model
-from .problem import Problem
-from .result import SynthesisResult
-
-# Eager: ``solve`` is also the name of the submodule synth.solve, and importing a submodule sets
-# the package attribute of that name; bound here, after the import, the name stays the function.
-from .solve import solve, synthesize
-
-# Lazy (PEP 562): the spec loader (~50 ms) and the kinematic analysis (~15 ms) are imported on
-# first use, not by every ``import synth`` (``natsynth validate`` needs neither; ``natsynth
-# synthesize`` does not need the analysis).
-_LAZY = {"Analysis": "kinematics", "Drive": "kinematics", "SweepResult": "kinematics", "load_spec": "spec"}
+# Lazy (PEP 562): every public name is imported on first use, so ``import natsynth.synth.model``
+# (the exporter, validate's tests) loads the model, not the solvers (~30 modules) with it; the
+# spec loader (~50 ms) and the kinematic analysis (~15 ms) wait for ``load_spec`` / ``Analysis``.
+_LAZY = {"Analysis": "kinematics", "Drive": "kinematics", "Model": "model", "Problem": "problem",
+         "SpecError": "errors", "SweepResult": "kinematics", "SynthesisResult": "result",
+         "load_spec": "spec", "solve": "solve", "synthesize": "solve"}
 
 if TYPE_CHECKING:
+    from .errors import SpecError
     from .kinematics import Analysis, Drive, SweepResult
+    from .model import Model
+    from .problem import Problem
+    from .result import SynthesisResult
+    from .solve import solve, synthesize
     from .spec import load_spec
+
+
+class _Package(types.ModuleType):
+    """The package module: the name ``solve`` is the function, never the submodule of that name."""
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # importing the submodule synth.solve (which assembly, motion, ... do) sets the package
+        # attribute ``solve`` to it; left alone, ``from natsynth.synth import solve`` would then give
+        # the module. ``__getattr__`` below binds the function on first use instead.
+        if name == "solve" and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name: str) -> Any:
