@@ -13,13 +13,14 @@ from typing import TYPE_CHECKING, Any
 # Lazy (PEP 562): every public name is imported on first use, so ``import natsynth.synth.model``
 # (the exporter, validate's tests) loads the model, not the solvers (~30 modules) with it; the
 # spec loader (~50 ms) and the kinematic analysis (~15 ms) wait for ``load_spec`` / ``Analysis``.
-_LAZY = {"Analysis": "kinematics", "Drive": "kinematics", "Model": "model", "Problem": "problem",
+_LAZY = {"Analysis": "kinematics", "Drive": "drives", "Model": "model", "Problem": "problem",
          "SpecError": "errors", "SweepResult": "kinematics", "SynthesisResult": "result",
          "load_spec": "spec", "solve": "solve", "synthesize": "solve"}
 
 if TYPE_CHECKING:
+    from .drives import Drive
     from .errors import SpecError
-    from .kinematics import Analysis, Drive, SweepResult
+    from .kinematics import Analysis, SweepResult
     from .model import Model
     from .problem import Problem
     from .result import SynthesisResult

@@ -1,4 +1,5 @@
-"""The driver equation of kinematic analysis, one per drive kind, and the drive's radius.
+"""The drive (:class:`Drive`), its driver equation in kinematic analysis, one per drive kind, its
+radius, and the model of one configuration that analysis solves (:func:`configuration_model`).
 
 A crank (planar) is an ``angle2d`` row, a spatial revolute drive a ``joint_angle`` row about its
 axis, a prismatic drive a ``joint_slide`` row along its line, a coordinate drive a ``coordinate``
@@ -9,13 +10,59 @@ that disagrees with the arm's own constraint would not assemble.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .kinematics import Drive
-    from .model import Model
+from .constraints import KINDS
+from .model import Model, _has_at
+
+
+@dataclass
+class Drive:
+    """The driven input: ``crank`` (planar: angle of point−pivot from +x, rad), ``coordinate``
+    (a world coordinate of a point), or the variable of a ground pair (``[drive] kind = "joint"``,
+    :mod:`synth.joints`): ``revolute`` (spatial: angle of point−pivot about the unit vector
+    ``vector`` from ``reference``, right-handed, rad) or ``prismatic`` ((point − pivot)·vector,
+    length)."""
+
+    kind: str
+    point: str
+    pivot: str | None = None
+    axis: str = "z"
+    vector: str | None = None
+    reference: str | None = None
+    joint: str | None = None
+
+    @classmethod
+    def from_meta(cls, meta: dict[str, Any]) -> Drive:
+        return cls(meta["kind"], meta["point"], meta.get("pivot"), meta.get("axis", "z"),
+                   meta.get("vector"), meta.get("reference"), meta.get("joint"))
+
+    @property
+    def rotary(self) -> bool:
+        """An angle (rad, periodic) rather than a length."""
+        return self.kind in ("crank", "revolute")
+
+    def radius(self, model: Model, design: dict[str, float]) -> float | None:
+        """The crank's length in the design (see :func:`synth.drives.drive_radius`)."""
+        return drive_radius(self, model, design)
+
+    def value(self, coords: dict[str, list[float]]) -> float:
+        """Drive value of a configuration ``{entity: coordinates}``."""
+        p = np.asarray(coords[self.point], float)
+        if self.kind == "crank":
+            d = p - np.asarray(coords[self.pivot])
+            return math.atan2(d[1], d[0])
+        if self.kind == "revolute":
+            d = p - np.asarray(coords[self.pivot], float)
+            u, r = np.asarray(coords[self.vector], float), np.asarray(coords[self.reference], float)
+            return math.atan2(float(d @ np.cross(u, r)), float(d @ r))
+        if self.kind == "prismatic":
+            return float((p - np.asarray(coords[self.pivot], float)) @ np.asarray(coords[self.vector], float))
+        return float(p["xyz".index(self.axis)])
 
 
 def _value(v: Any, model: Model, design: dict[str, float]) -> float | None:
@@ -55,8 +102,6 @@ def is_input(target: dict[str, Any], drive: Drive | None) -> bool:
 def input_instances(problem: Any) -> list[bool]:
     """Per constraint instance of ``problem``: whether its rows are the drive's own variable
     (:func:`is_input`); every False without a drive."""
-    from .kinematics import Drive
-
     meta = problem.model.meta.get("drive")
     if not isinstance(meta, dict) or "point" not in meta:
         return [False] * len(problem.instances)
@@ -96,3 +141,30 @@ def add_drive_row(m: Model, model: Model, design: dict[str, float], pose: dict[s
         m.add("joint_slide", label="drive", point=drive.point, origin=drive.pivot, axis=drive.vector, value=var)
     else:
         m.add("coordinate", label="drive", point=drive.point, axis=drive.axis, value=var)
+
+
+def configuration_model(model: Model, design: dict[str, float], pose: dict[str, list[float]],
+                        drive: Drive | None, var: str) -> Model:
+    """One configuration of ``model`` (the model kinematic analysis solves): every design variable
+    held at ``design``, every entity that is not fixed an unknown starting at ``pose``, the
+    constraints that describe one configuration, and the row that holds ``drive`` at ``pose``'s
+    own value (the held design variable ``var``; none without a drive)."""
+    m = Model(model.dim, ["0"], name=f"{model.name}:analysis")
+    for e in model.entities.values():
+        if e.kind == "fixed":
+            m._entity(e.name, e.vector, list(e.value), None, None, f"points.{e.name}")
+        else:
+            m._entity(e.name, e.vector, None, list(pose[e.name]), None, f"points.{e.name}")
+    for v in model.design.values():
+        m.design_variable(v.name, design.get(v.name, v.value), fixed=True)
+    for c in model.constraints:
+        # requirements, constraints that tie precision points, or with values per precision
+        # point (e.g. a branch guard) do not describe one configuration of the mechanism
+        if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None \
+                or any(isinstance(v, dict) for v in c.fields.values()):
+            continue
+        m.add(c.kind, label=c.label, **c.fields)
+    if drive is not None:
+        m.design_variable(var, drive.value({**fixed_values(model, design), **pose}), fixed=True)
+        add_drive_row(m, model, design, pose, drive, var)
+    return m

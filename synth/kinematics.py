@@ -11,16 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from .constraints import KINDS
-from .drives import add_drive_row, fixed_values
-from .model import Model, _has_at
+from .drives import Drive, configuration_model  # Drive: re-exported, its old home
+from .model import Model
 from .solvers.common import lu_solve
 
-DRIVE = "__drive__"
+DRIVE = "__drive__"  # the design variable of the drive value
 #: the synthesis' acceptance (every hard row within 1e-8 x size^k, synth.solve): redundant rows of a
 #: design that disagree by less than this are a least-squares assembly, not a failure to assemble
 ASSEMBLY_SLACK = 1e-8
@@ -35,53 +33,6 @@ BATCH_STRIDE_MIN = 8
 #: chord corrections of a batched sweep use its anchors' inverse Jacobians only when every one is
 #: this well conditioned (near a limit position the batched Newton corrector takes over)
 CHORD_MAX_COND = 1e8
-
-
-@dataclass
-class Drive:
-    """The driven input: ``crank`` (planar: angle of point−pivot from +x, rad), ``coordinate``
-    (a world coordinate of a point), or the variable of a ground pair (``[drive] kind = "joint"``,
-    :mod:`synth.joints`): ``revolute`` (spatial: angle of point−pivot about the unit vector
-    ``vector`` from ``reference``, right-handed, rad) or ``prismatic`` ((point − pivot)·vector,
-    length)."""
-
-    kind: str
-    point: str
-    pivot: str | None = None
-    axis: str = "z"
-    vector: str | None = None
-    reference: str | None = None
-    joint: str | None = None
-
-    @classmethod
-    def from_meta(cls, meta: dict[str, Any]) -> Drive:
-        return cls(meta["kind"], meta["point"], meta.get("pivot"), meta.get("axis", "z"),
-                   meta.get("vector"), meta.get("reference"), meta.get("joint"))
-
-    @property
-    def rotary(self) -> bool:
-        """An angle (rad, periodic) rather than a length."""
-        return self.kind in ("crank", "revolute")
-
-    def radius(self, model: Model, design: dict[str, float]) -> float | None:
-        """The crank's length in the design (see :func:`synth.drives.drive_radius`)."""
-        from .drives import drive_radius
-
-        return drive_radius(self, model, design)
-
-    def value(self, coords: dict[str, list[float]]) -> float:
-        """Drive value of a configuration ``{entity: coordinates}``."""
-        p = np.asarray(coords[self.point], float)
-        if self.kind == "crank":
-            d = p - np.asarray(coords[self.pivot])
-            return math.atan2(d[1], d[0])
-        if self.kind == "revolute":
-            d = p - np.asarray(coords[self.pivot], float)
-            u, r = np.asarray(coords[self.vector], float), np.asarray(coords[self.reference], float)
-            return math.atan2(float(d @ np.cross(u, r)), float(d @ r))
-        if self.kind == "prismatic":
-            return float((p - np.asarray(coords[self.pivot], float)) @ np.asarray(coords[self.vector], float))
-        return float(p["xyz".index(self.axis)])
 
 
 @dataclass
@@ -120,24 +71,7 @@ class Analysis:
         self.drive = drive
         #: the export bodies of the spec ([[body]] points), used to suggest a missing constraint
         self.meta_bodies = list(model.meta.get("body", []))
-        m = Model(model.dim, ["0"], name=f"{model.name}:analysis")
-        for e in model.entities.values():
-            if e.kind == "fixed":
-                m._entity(e.name, e.vector, list(e.value), None, None, f"points.{e.name}")
-            else:
-                m._entity(e.name, e.vector, None, list(pose[e.name]), None, f"points.{e.name}")
-        for v in model.design.values():
-            m.design_variable(v.name, design.get(v.name, v.value), fixed=True)
-        for c in model.constraints:
-            # requirements, constraints that tie precision points, or with values per precision
-            # point (e.g. a branch guard) do not describe one configuration of the mechanism
-            if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None \
-                    or any(isinstance(v, dict) for v in c.fields.values()):
-                continue
-            m.add(c.kind, label=c.label, **c.fields)
-        v0 = drive.value({**fixed_values(model, design), **pose})
-        m.design_variable(DRIVE, v0, fixed=True)
-        add_drive_row(m, model, design, pose, drive, DRIVE)
+        m = configuration_model(model, design, pose, drive, DRIVE)
         self.model = m
         # one configuration's structure recurs with every design and drive: reuse its set-up
         from .solvers.reuse import compile_model

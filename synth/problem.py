@@ -20,10 +20,11 @@ from .constraints.base import Instance
 from .fused import FusedKernel, GroupLayout, fuse_default, template
 from .layout import Layout
 from .model import BuildContext, Model
-from .solvers.blockarrow import BlockArrow
 
 if TYPE_CHECKING:
     import scipy.sparse as sp
+
+    from .solvers.blockarrow import BlockArrow
 
 @dataclass
 class ConstraintReport:
@@ -256,6 +257,10 @@ class Problem(BatchEvaluation):
         """The block-arrow layout of J (see :class:`BlockArrow`), or None when some equation
         ties precision points together (then the solvers use general sparse factorisation)."""
         if self._block_structure is False:
+            # deferred: the package synth.solvers loads every method, and a problem that is only
+            # evaluated (the exporter's assembly check) never factorises
+            from .solvers.blockarrow import BlockArrow
+
             self._block_structure = BlockArrow.of(self)
         return self._block_structure  # type: ignore[return-value]
 
