@@ -878,19 +878,19 @@ def gen_golden(ctx: Context) -> dict[str, str]:
 
 @generator("exports", "slow")
 def gen_exports(ctx: Context) -> dict[str, str]:
-    """docs/mjcf_conventions.md: the exporter's assembly correction (``natsynth:pose_correction``)
-    of the five-link least-squares designs, written at the equilibrium pose, read back by MuJoCo."""
-    import mujoco
-    from natsynth.mjcf_export import export_mjcf
+    """docs/mjcf_conventions.md: the assembly correction an export writes (``natsynth:pose_correction``,
+    made by ``natsynth.export_pose`` before the exporter's check) of the five-link least-squares
+    designs at the equilibrium pose."""
     from natsynth.synth.motion import synthesize_on_motion
+
+    from natsynth.export_pose import assembled_pose
 
     out = {}
     for key, poses in (("unknowns", "unknowns"), ("analysis", None)):
         m = load("five_link_motion.toml")
         r = synthesize_on_motion(m, poses=poses)
         model = r.strategy.model if getattr(r.strategy, "model", None) is not None else m
-        xml = export_mjcf(model, r.design, r.coordinates["2"], max_correction=0.05)
-        c = float(mujoco.MjModel.from_xml_string(xml).numeric("natsynth:pose_correction").data[0])
+        _, c = assembled_pose(model, r.design, r.coordinates["2"], max_correction=0.05)
         out[key] = fx(c * 1e3, 1) if key == "unknowns" else mag(c)   # the latter: rounding level
     return out
 

@@ -17,8 +17,11 @@ Structure
     becomes a body ``strut@M`` on the world (ball at ``M``, then a slide along the line) with a
     ``weld`` ``strut:strut@M`` to that body (:mod:`mjcf_export.strut`); any other
     constraint MuJoCo could not enforce is refused (``strict=False``: listed in
-    ``natsynth:unrepresented``). Body frames are world-aligned; the pose is Newton-polished on the
-    design (``assemble``) and written assembled, so every equality holds at ``qpos0``.
+    ``natsynth:unrepresented``). Body frames are world-aligned. The pose is written as given and
+    must already assemble: the exporter solves nothing, it evaluates the design's equations once at
+    the pose (:mod:`mjcf_export.pose`) and refuses one whose largest row exceeds 1e-6 × scale², so
+    every equality holds at ``qpos0``. Polishing a synthesis pose onto its design is the caller's
+    (the app's ``natsynth.export_pose``, with synth's kinematic analysis).
 
 Names
     The canonical site of point ``P`` is named ``P`` (whitespace, ``%`` and control characters
@@ -32,8 +35,9 @@ Names
 Errors
     Every input that cannot be exported raises :class:`ExportError` (a ``ValueError``) with one line
     naming the entity or field and why (:mod:`mjcf_export.inputs` checks design, pose and metadata
-    first); a body tree deeper than :data:`mjcf_export.topology.MAX_DEPTH` (MuJoCo's XML parser
-    stops near 500 nested elements) is refused.
+    first, :mod:`mjcf_export.pose` that the pose assembles); a body tree deeper than
+    :data:`mjcf_export.topology.MAX_DEPTH` (MuJoCo's XML parser stops near 500 nested elements) is
+    refused.
 
 Drive
     Joint ``drive``: a hinge about +z at the pivot (crank; the crank body hangs from the world by
@@ -48,8 +52,10 @@ Metadata (``<custom>``; a text, tuple and/or numeric under one name)
     ``natsynth:dim`` (numeric), ``natsynth:points`` (tuple of the canonical sites; prm 1 = fixed),
     ``natsynth:drive`` (text ``crank`` / ``coordinate z``; tuple: joint, equality, driven-point
     site, pivot site), ``natsynth:drive_range`` (numeric, absolute low/high),
-    ``natsynth:pose_correction`` (numeric: largest Newton correction of the given pose, length),
-    ``natsynth:pose_residual`` (numeric: design equations' residual left at the written pose),
+    ``natsynth:pose_correction`` (numeric: largest Newton correction the caller made to the pose,
+    length; only when the caller passes ``pose_correction``),
+    ``natsynth:pose_residual`` (numeric: the design equations' largest residual at the written pose,
+    from the exporter's check; absent with ``check_pose=False``),
     ``natsynth:wheel`` (text side; tuple centre and axis-point sites; numeric radius, width),
     ``natsynth:output:NAME`` (text ``point``/``angle``; tuple of its sites),
     ``natsynth:unrepresented`` (text, only with ``strict=False``).

@@ -15,7 +15,7 @@ class ExportError(ValueError):
         What is wrong and what a spec can change: the line the command line prints.
     api : str
         Advice that only a Python caller can follow (a keyword of ``export_mjcf`` such as
-        ``assemble=False``; the CLI has none of them), "" when there is none. ``str(e)`` is the
+        ``check_pose=False``; the CLI has none of them), "" when there is none. ``str(e)`` is the
         reason followed by this advice.
     """
 

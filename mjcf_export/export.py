@@ -1,8 +1,9 @@
 """Write a synthesised mechanism as MJCF text (see the package docstring for the conventions).
 
-This module reads the mechanism (which rigid groups exist, how each constraint appears in MuJoCo,
-the assembled pose); :mod:`mjcf_export.topology` lays out the tree and :mod:`mjcf_export.writer`
-writes the XML. Inputs are checked first by :mod:`mjcf_export.inputs`.
+This module reads the mechanism (which rigid groups exist, how each constraint appears in MuJoCo);
+:mod:`mjcf_export.topology` lays out the tree and :mod:`mjcf_export.writer` writes the XML. Inputs
+are checked first by :mod:`mjcf_export.inputs`, and that the pose assembles by
+:mod:`mjcf_export.pose` (one evaluation of the design's equations: the exporter solves nothing).
 """
 
 from __future__ import annotations
@@ -16,8 +17,9 @@ from natsynth.synth.io import atomic_write_text
 from natsynth.synth.model import Model
 
 from .errors import ExportError
-from .inputs import check_body_extent, check_meta, check_options, check_pose_entities, full_design, point_coords
+from .inputs import check_body_extent, check_meta, check_options, full_design, point_coords
 from .joints import joint_geometry
+from .pose import check_assembled
 from .strut import add_struts, find_struts
 from .text import one_line, quote
 from .topology import MAX_DEPTH, plan
@@ -179,55 +181,9 @@ def _strings(v: Any):
             yield from _strings(x)
 
 
-ASSEMBLY_RESIDUAL = 1e-6  # accepted |Φ| / scale² of a least-squares assembly (inconsistent design)
-
-
-def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float]],
-              drive: dict[str, Any]) -> tuple[dict[str, list[float]], float]:
-    """Newton-polish the pose on the frozen design's geometric constraints at its own drive value.
-
-    Why: a synthesis result satisfies its constraints only to the solver tolerance (or, for an
-    over-determined problem, not at all); MuJoCo would hold whatever geometry the file states.
-    Solving the analysis model makes every body, rod and loop in the file the design's own.
-    A design whose redundant equations disagree slightly (e.g. a synthesised triple-product value
-    a little off 1) has no exact assembly: its least-squares one is accepted when the residual is
-    below ``ASSEMBLY_RESIDUAL`` × scale². Returns the coordinates and the largest residual left
-    (synth's residual units: length² for distances, ...).
-    """
-    from natsynth.synth.constraints import KINDS
-    from natsynth.synth.constraints.base import describes_configuration
-    from natsynth.synth.errors import SpecError
-    from natsynth.synth.kinematics import Analysis, Drive
-
-    if drive["kind"] == "crank" and model.dim != 2:
-        raise ExportError("synth's kinematic analysis has no spatial crank, so the pose cannot be "
-                          "polished", api="pass assemble=False with an exactly assembled pose")
-    check_pose_entities(model, pose)
-    geometric = model.copy()
-    geometric.constraints = [c for c in geometric.constraints
-                             if describes_configuration(KINDS[c.kind], c.fields, c.at)]
-    from natsynth.synth.drives import fixed_values
-
-    drv = Drive.from_meta(drive)
-    full = {**fixed_values(model, design), **{n: list(v) for n, v in pose.items()}}
-    try:
-        an = Analysis(geometric, design, full, drv)
-        q, _ = an.solve(drv.value(full), an.q0, tol=1e-14, max_iter=50)
-        residual = an.residual_norm(q)
-    except SpecError as e:  # the analysis model rebuilt from this model and pose is refused
-        raise ExportError(f"the pose cannot be assembled: {one_line(str(e))}") from e
-    except np.linalg.LinAlgError as e:
-        raise ExportError(f"the pose cannot be assembled: the assembly equations are singular ({e})") from e
-    if not np.all(np.isfinite(q)) or not residual <= ASSEMBLY_RESIDUAL * an.scale ** 2:
-        raise ExportError(f"the pose does not assemble at the given design (Newton stops at residual "
-                          f"{residual:.3g}): it is not a configuration of this design",
-                          api="pass a configuration of this design, or assemble=False to write the pose as it is")
-    return an.coordinates(q), residual
-
-
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
-                drive_range: tuple[float, float] | None = None, assemble: bool = True,
-                max_correction: float = 1e-2, integrator: str = "discrete", rods: str = "auto",
+                drive_range: tuple[float, float] | None = None, check_pose: bool = True,
+                pose_correction: float | None = None, integrator: str = "discrete", rods: str = "auto",
                 strict: bool = True, provenance: dict[str, str | None] | None = None) -> str:
     """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
 
@@ -239,19 +195,21 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         Design-variable values (length unit, rad, ...): every free variable, each a finite
         number; a held (``fixed``) variable left out takes the model's value.
     pose
-        ``{entity name: coordinates}`` of one assembled configuration (length unit), e.g.
-        ``SynthesisResult.coordinates["1"]`` or ``Analysis.coordinates(q)``.
+        ``{entity name: coordinates}`` of one assembled configuration (length unit; every entity
+        that is not fixed, vectors too), e.g. ``Analysis.coordinates(q)``, or a synthesis
+        result's ``coordinates["1"]`` polished on its design by
+        :func:`natsynth.export_pose.assembled_pose` (the exporter solves nothing: MuJoCo holds the
+        geometry the file states, so the pose must be the design's own).
     drive_range
         ``(low, high)`` absolute drive values written as ``natsynth:drive_range`` (rad for a
         crank, length unit for a coordinate drive). Default: the spec's ``range_deg`` / ``range``.
-    assemble
-        Newton-polish ``pose`` on the design's geometric constraints first (needs a drive); the
-        largest point correction is written as ``natsynth:pose_correction`` (length unit).
-    max_correction
-        Largest accepted correction relative to the mechanism size (bounding-box diagonal): a
-        bigger one means ``pose`` is far from any configuration of ``design`` (or Newton went to
-        another branch), which is an :class:`ExportError`. The default 1 % admits the mm-sized
-        corrections of a least-squares (not exact) synthesis such as the motion-valid five-link.
+    check_pose
+        Evaluate the design's equations once at ``pose`` (:mod:`mjcf_export.pose`) and refuse a
+        pose that does not assemble (largest row above 1e-6 × scale²); the largest residual is
+        written as ``natsynth:pose_residual``. False writes the pose as it is, unchecked.
+    pose_correction
+        The largest point correction the caller made when it assembled ``pose`` (length unit),
+        written as ``natsynth:pose_correction``; None (a pose not polished here): left out.
     integrator
         ``"discrete"`` (default, see the MuJoCo notes) or ``"implicitfast"`` (the fallback).
     rods
@@ -281,7 +239,7 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         raise ExportError(f"model: expected a natsynth.synth.Model (natsynth.synth.load_spec reads a "
                           f"spec), got {type(model).__name__}")
     try:
-        return _export(model, design, pose, drive_range, assemble, max_correction, integrator, rods, strict,
+        return _export(model, design, pose, drive_range, check_pose, pose_correction, integrator, rods, strict,
                        provenance)
     except ExportError:
         raise
@@ -293,34 +251,19 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
 
 
 def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]],
-            drive_range: tuple[float, float] | None, assemble: bool, max_correction: float, integrator: str,
-            rods: str, strict: bool, provenance: dict[str, str | None] | None = None) -> str:
+            drive_range: tuple[float, float] | None, check_pose: bool, pose_correction: float | None,
+            integrator: str, rods: str, strict: bool, provenance: dict[str, str | None] | None = None) -> str:
     if integrator not in INTEGRATORS:
         raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {quote(integrator)}")
     if rods not in ("auto", "body"):
         raise ExportError(f"rods must be 'auto' or 'body', got {quote(rods)}")
-    drive_range = check_options(drive_range, max_correction)
+    drive_range, pose_correction = check_options(drive_range, pose_correction)
     check_meta(model)
     meta = model.meta
     drive = meta.get("drive")
     values = full_design(model, design)
-    correction = residual = None
-    polished: dict[str, list[float]] = {}
-    given = point_coords(model, values, pose)  # checks the pose before anything uses it
-    if assemble and drive is not None:
-        polished, residual = _assemble(model, values, pose, drive)
-        coords = point_coords(model, values, {**pose, **polished})
-        worst = max(coords, key=lambda p: float(np.abs(coords[p] - given[p]).max()))
-        correction = float(np.abs(coords[worst] - given[worst]).max())
-        allc = np.array(list(given.values()))
-        size = float(np.linalg.norm(allc.max(axis=0) - allc.min(axis=0))) or 1.0
-        if correction > max_correction * size:
-            raise ExportError(f"the pose does not assemble at the given design: assembling it moves point "
-                              f"{quote(worst)} by {correction:.3g} (more than {max_correction:g} x the "
-                              f"mechanism size {size:.3g})",
-                              api="pass a configuration of this design, or assemble=False to write the pose as it is")
-    else:
-        coords = given
+    coords = point_coords(model, values, pose)  # checks the pose before anything uses it
+    residual = check_assembled(model, values, pose) if check_pose else None
     allc = np.array(list(coords.values()))
     check_body_extent(model, coords, max(1e-9 * float(np.linalg.norm(allc.max(axis=0) - allc.min(axis=0))),
                                          2 * MIN_FROMTO))
@@ -341,7 +284,7 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
         raise ExportError(f"constraint {quote(lost[0])}{more} {why}, so MuJoCo would not enforce it: add the "
                           "[[body]] tables that carry them",
                           api="or pass strict=False to export without them (listed in natsynth:unrepresented)")
-    pairs = joint_geometry(model, values, {**pose, **polished}, coords)
+    pairs = joint_geometry(model, values, pose, coords)
     try:
         pl = plan(model.dim, coords, fixed, bodies, drive, rods=rods, sliders=sliders, lines=lines, joints=pairs)
     except ValueError as e:
@@ -357,7 +300,7 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
             drive_range = tuple(math.radians(x) for x in drive["range_deg"])
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
-    return Writer(model, coords, fixed, pl, integrator, drive_range, (correction, residual), lost,
+    return Writer(model, coords, fixed, pl, integrator, drive_range, (pose_correction, residual), lost,
                   provenance).xml()
 
 

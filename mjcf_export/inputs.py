@@ -83,15 +83,16 @@ def _coords(value: Any, dim: int, what: str) -> np.ndarray:
     return c
 
 
-def check_options(drive_range: Any, max_correction: Any) -> tuple[float, float] | None:
-    """The numeric keyword arguments of ``export_mjcf``: finite, and a positive correction bound."""
-    if _number(max_correction, "max_correction") <= 0:
-        raise ExportError(f"max_correction: must be positive, got {max_correction!r}")
+def check_options(drive_range: Any, pose_correction: Any) -> tuple[tuple[float, float] | None, float | None]:
+    """The numeric keyword arguments of ``export_mjcf``: finite, and a correction that is not negative."""
+    if pose_correction is not None and _number(pose_correction, "pose_correction") < 0:
+        raise ExportError(f"pose_correction: must not be negative, got {pose_correction!r}")
+    correction = None if pose_correction is None else float(pose_correction)
     if drive_range is None:
-        return None
+        return None, correction
     if not isinstance(drive_range, (list, tuple, np.ndarray)) or len(drive_range) != 2:
         raise ExportError(f"drive_range: expected (low, high), got {quote(drive_range, 60)}")
-    return (_number(drive_range[0], "drive_range low"), _number(drive_range[1], "drive_range high"))
+    return (_number(drive_range[0], "drive_range low"), _number(drive_range[1], "drive_range high")), correction
 
 
 def check_pose_entities(model: Model, pose: dict[str, Any]) -> None:

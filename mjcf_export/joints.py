@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from natsynth.synth.drives import Drive
 from natsynth.synth.model import Model
 
 from .errors import ExportError
@@ -78,8 +79,6 @@ def joint_geometry(model: Model, values: dict[str, float], pose: dict[str, Any],
         g = JointGeom(j["name"], j["kind"], None if j["parent"] == GROUND else j["parent"], j["child"],
                       coords[j["point"]].copy(), joints, set() if sliding else {j["point"]})
         if drive.get("joint") == j["name"]:
-            from natsynth.synth.kinematics import Drive
-
             g.drive = True
             full = {**{n: list(np.asarray(v, float)[: model.dim]) for n, v in coords.items()}, **pose}
             for n, e in model.entities.items():

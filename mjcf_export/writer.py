@@ -209,8 +209,9 @@ class Writer:
                 _sub(c, "numeric", name="natsynth:drive_range", data=_v(self.drive_range))
         if self.lost:
             _sub(c, "text", name="natsynth:unrepresented", data=" ".join(escape(x) for x in self.lost))
-        if self.correction is not None:
+        if self.correction is not None:  # given by the caller that assembled the pose
             _sub(c, "numeric", name="natsynth:pose_correction", data=_f(self.correction))
+        if self.residual is not None:  # the exporter's own check (mjcf_export.pose)
             _sub(c, "numeric", name="natsynth:pose_residual", data=repr(float(self.residual)))
         wheel = meta.get("wheel")
         if wheel is not None:

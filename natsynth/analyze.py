@@ -143,11 +143,12 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     at ``out`` (which then only names it in the messages)."""
     import numpy as np
 
-    from natsynth.mjcf_export import ExportError, export_mjcf
+    from natsynth.mjcf_export import ExportError
     from natsynth.synth.errors import SpecError
     from natsynth.synth.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
     from natsynth.synth.metrics import DELTA, TravelNotReached, difference_offsets, layout_of, reachable_curves
 
+    from .export_pose import export_assembled
     from .outputset import OutputSet, check_out
     from .progress import Stage
 
@@ -197,8 +198,8 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
           else contextlib.nullcontext(SimpleNamespace(path=into))) as s:
         _write_csv(s.path / "curves_solver.csv", sol, prov, f"natsynth analyze of {h.name}: curves solver")
         try:
-            xml_text = export_mjcf(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3),
-                                   provenance=prov)
+            xml_text = export_assembled(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3),
+                                        provenance=prov)
         except ExportError as e:
             xml_text = None
             report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e.reason})"
@@ -215,9 +216,9 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
                 sm = build_model(h, drive_point=STEER_HELD[h.architecture])
                 zh = float(h.points[STEER_HELD[h.architecture]][2])
                 steer_xml = s.path / "model_steer.xml"
-                steer_xml.write_text(export_mjcf(sm, design, design_pose(sm),
-                                                 drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3),
-                                                 provenance=prov))
+                steer_xml.write_text(export_assembled(sm, design, design_pose(sm),
+                                                      drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3),
+                                                      provenance=prov))
             with Stage(f"analyze: MuJoCo sweep ({steps} stations)"):
                 mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
                                              steer_xml=str(steer_xml) if steer_xml else None, offsets=offsets)

@@ -51,7 +51,9 @@ def _from_spec(path: str, allow_unsolved: bool):
 
 
 def cmd_export(args) -> int:
-    from natsynth.mjcf_export import ExportError, export_mjcf
+    from natsynth.mjcf_export import ExportError
+
+    from .export_pose import export_assembled
 
     check_output_path(args.output, inputs=[args.source], option="-o")
     from .provenance import provenance
@@ -72,7 +74,7 @@ def cmd_export(args) -> int:
         raise CLIError(f"{args.source}: --precision-point: unknown precision point {pp!r} "
                        f"(the result has {', '.join(coords)})")
     try:
-        xml = export_mjcf(model, design, coords[pp], provenance=prov)
+        xml = export_assembled(model, design, coords[pp], provenance=prov)
     except ExportError as e:
         raise CLIError(f"{args.source}: export: {_one_line(e.reason)}") from None   # no Python-only advice
     for n in notes:

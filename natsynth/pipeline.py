@@ -128,7 +128,7 @@ def unassembled(model, result) -> str:
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
             perturb: dict[str, float] | None, jitter: Jitter | None = None) -> int:
     """Export, sweep in MuJoCo and the solver, check, write the files into ``outdir``."""
-    from natsynth.mjcf_export import export_mjcf
+    from .export_pose import export_assembled
 
     if "drive" not in model.meta:
         raise CLIError(f"{spec}: drive: missing: a run sweeps the declared input")
@@ -151,9 +151,9 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
 
     # export, then both sweeps through the same drive values
     ctx.values = sweep_values(model, ctx.drive, result, ctx.branches, steps or ctx.vopt["steps"])
-    xml_text = export_mjcf(model, result.design, ctx.pose,
-                           drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
-                           provenance=ctx.provenance)
+    xml_text = export_assembled(model, result.design, ctx.pose,
+                                drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
+                                provenance=ctx.provenance)
     if not perturb and jitter is None:  # a what-if design does not pass through the synthesised poses
         xml_text = precision_keyframes(xml_text, model, result, ctx.report)
     write_json(outdir / "result.json", res_d)

@@ -20,9 +20,9 @@ def write(ctx: RunContext) -> None:
     if "wheel" not in ctx.model.meta:
         return
     from natsynth import validate
-    from natsynth.mjcf_export import export_mjcf
 
     from . import plots
+    from .export_pose import export_assembled
 
     w = ctx.model.meta["wheel"]
     side, to_mm = w.get("side", "left"), length_label(ctx.model)[0]
@@ -44,8 +44,9 @@ def write(ctx: RunContext) -> None:
             series["original: solver"] = {"travel_mm": travel, **measure.wheel_curves(
                 c0, w["centre"], w["axis_point"], side, np.asarray(pose0[w["centre"]], float), to_mm)}
         xml0 = ctx.outdir / "model_original.xml"
-        atomic_write_text(xml0, export_mjcf(base, design0, pose0, drive_range=(float(values[0]), float(values[-1])),
-                                            provenance=ctx.provenance))
+        atomic_write_text(xml0, export_assembled(base, design0, pose0,
+                                                 drive_range=(float(values[0]), float(values[-1])),
+                                                 provenance=ctx.provenance))
         m0 = validate.sweep(str(xml0), values=values, warn=False)
         series["original: MuJoCo"] = {"travel_mm": travel, **m0.curves(to_mm)}
         m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,

@@ -136,7 +136,7 @@ def describe(e: BaseException, primary: str | None = None) -> tuple[str, int]:
         return f"natsynth: error: {e}", e.code
     export = sys.modules.get("natsynth.mjcf_export.export")  # loaded only if an export ran
     if export is not None and isinstance(e, export.ExportError):
-        # the reason only: its Python-only advice (assemble=False, strict=False) is no CLI option
+        # the reason only: its Python-only advice (check_pose=False, strict=False) is no CLI option
         return f"natsynth: error: {where}export: {getattr(e, 'reason', e)}", 2
     if isinstance(e, UnicodeError):
         return f"natsynth: error: {where}not UTF-8 text: {e}", 2

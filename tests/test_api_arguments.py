@@ -16,6 +16,8 @@ from natsynth.synth.solve import synthesize
 from natsynth.validate import sweep
 from natsynth.validate.model import ModelError
 
+from natsynth.export_pose import export_assembled
+
 
 def fourbar() -> Model:
     """Example 1 built in code: the one in tests/test_python_api.py."""
@@ -115,7 +117,8 @@ EXPORT = [
     ("pose_none", lambda m, d, p: export_mjcf(m, d, None), "pose"),
     ("pose_str_coordinate", lambda m, d, p: export_mjcf(m, d, {**p, "1": ["1", "2"]}), "point '1'"),
     ("drive_range_str", lambda m, d, p: export_mjcf(m, d, p, drive_range="0 1"), "drive_range"),
-    ("max_correction_str", lambda m, d, p: export_mjcf(m, d, p, max_correction="0.1"), "max_correction"),
+    ("pose_correction_str", lambda m, d, p: export_mjcf(m, d, p, pose_correction="0.1"), "pose_correction"),
+    ("max_correction_str", lambda m, d, p: export_assembled(m, d, p, max_correction="0.1"), "max_correction"),
 ]
 
 

@@ -68,5 +68,5 @@ def test_line_through_a_moving_point_is_refused_in_one_line(slider):
     model = model_from_dict(doc)
     _, res = slider
     with pytest.raises(ExportError) as e:
-        export_mjcf(model, res.design, res.coordinates["1"], assemble=False)
+        export_mjcf(model, res.design, res.coordinates["1"], check_pose=False)
     assert "\n" not in str(e.value) and "slider_line" in str(e.value)

@@ -22,6 +22,8 @@ from natsynth.synth.model import Model
 from natsynth.synth.solve import synthesize
 from natsynth.synth.spec import load_spec, solver_options
 
+from natsynth.export_pose import export_assembled
+
 ROOT = Path(__file__).parent.parent
 EXAMPLES = ROOT / "examples"
 PLANAR = ["fourbar_path", "wiper_linkage1", "wiper_linkage2"]
@@ -125,12 +127,12 @@ def rssr() -> tuple[Model, dict[str, float], dict[str, list[float]]]:
 def test_planar_example_is_written_assembled(name, tmp_path):
     model, res = synthesized(name)
     pose = res.coordinates["1"]
-    m = load(export_mjcf(model, res.design, pose), tmp_path)
+    m = load(export_assembled(model, res.design, pose), tmp_path)
     assert equality_residual(m) < 1e-12
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
-    # canonical sites sit at the pose, in the z = 0 plane, up to the move the exporter made (and
-    # wrote) when it assembled the pose at the design
+    # canonical sites sit at the pose, in the z = 0 plane, up to the move the caller made (and the
+    # exporter wrote) when it assembled the pose at the design
     moved = float(m.numeric("natsynth:pose_correction").data[0])
     assert moved < 1e-9
     for p, c in pose.items():
@@ -285,8 +287,8 @@ def test_spatial_suspension_assembled_and_swept(rods, tmp_path):
 def test_spatial_rssr_hinge_about_a_line_and_rod_tendon(tmp_path):
     model, design, pose = rssr()
     with pytest.raises(ExportError, match="spatial crank"):
-        export_mjcf(model, design, pose)  # synth cannot polish a spatial crank pose
-    m = load(export_mjcf(model, design, pose, assemble=False), tmp_path)
+        export_assembled(model, design, pose)  # synth's analysis cannot polish a spatial crank pose
+    m = load(export_mjcf(model, design, pose), tmp_path)  # exact: the exporter's check passes it as it is
     assert equality_residual(m) < 1e-12
     assert m.ntendon == 1  # the coupler 1-2 between the crank and the rocker
     rocker = m.joint("rocker:hinge")
@@ -422,19 +424,22 @@ def test_constraint_mujoco_would_not_enforce_is_refused():
     model, design, pose = slider_crank()
     model.add("cross2d", label="between_bodies", points=["A", "1", "2"], value=0.1)
     with pytest.raises(ExportError, match="between_bodies"):
-        export_mjcf(model, design, pose, assemble=False)
-    xml = export_mjcf(model, design, pose, assemble=False, strict=False)
+        export_mjcf(model, design, pose, check_pose=False)
+    xml = export_mjcf(model, design, pose, check_pose=False, strict=False)
     m = mujoco.MjModel.from_xml_string(xml)
     assert text(m, "natsynth:unrepresented") == "between_bodies"
 
 
 def test_pose_is_polished_onto_the_design(tmp_path):
-    """A pose 1e-6 off its design (a synthesis tolerance) is written as the design's own assembly."""
+    """A pose 1e-6 off its design (a synthesis tolerance) is refused by the exporter, which moves no
+    pose, and written as the design's own assembly once the caller has polished it."""
     model, design, pose = suspension()
     rng = np.random.default_rng(7)
     noisy = {p: (list(np.add(c, 1e-6 * rng.standard_normal(3))) if p in KNUCKLE else c)
              for p, c in pose.items()}
-    m = load(export_mjcf(model, design, noisy), tmp_path)
+    with pytest.raises(ExportError, match="does not assemble"):
+        export_mjcf(model, design, noisy)
+    m = load(export_assembled(model, design, noisy), tmp_path)
     assert equality_residual(m) < 1e-12
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
@@ -443,7 +448,7 @@ def test_pose_is_polished_onto_the_design(tmp_path):
     assert 1e-7 < m.numeric("natsynth:pose_correction").data[0] < 1e-5
     assert m.numeric("natsynth:pose_residual").data[0] < 1e-14
     with pytest.raises(ExportError, match="moves point"):
-        export_mjcf(model, design, noisy, max_correction=1e-8)
+        export_assembled(model, design, noisy, max_correction=1e-8)
 
 
 def test_per_precision_point_constraints_are_not_geometry():

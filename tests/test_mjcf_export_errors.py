@@ -153,7 +153,7 @@ def test_long_names_stay_short_in_messages_and_whole_in_the_file() -> None:
 
 
 def test_bad_options_and_huge_coordinates_are_refused() -> None:
-    refused(fourbar(), DESIGN, POSE, "max_correction", max_correction=float("nan"))
+    refused(fourbar(), DESIGN, POSE, "pose_correction", pose_correction=float("nan"))
     refused(fourbar(), DESIGN, POSE, "drive_range", drive_range=(0.0, float("inf")))
     refused(fourbar(), DESIGN, POSE, "rods", rods="tendon")
     refused(fourbar(), DESIGN, {**POSE, "2": [4.0, 1e300]}, "point '2'", "out of range")
@@ -175,7 +175,7 @@ def test_a_body_whose_points_coincide_is_one_line_naming_them() -> None:
     # MuJoCo refuses a capsule shorter than 1e-7 ("fromto points too close in geom"): an exit 3
     # from the CLI once; the body is named instead, with its points
     pose = {**POSE, "2": list(POSE["1"])}
-    msg = refused(fourbar(), DESIGN, pose, "[[body]] 'coupler'", "'1' and '2' coincide", assemble=False)
+    msg = refused(fourbar(), DESIGN, pose, "[[body]] 'coupler'", "'1' and '2' coincide", check_pose=False)
     assert "(0 apart)" in msg
 
 
@@ -187,7 +187,7 @@ def test_two_close_points_of_a_longer_body_get_no_capsule_mujoco_refuses() -> No
     m.point("3", initial=near)
     m.add("distance", points=["2", "3"], length=MIN_FROMTO / 2, label="tag")
     m.meta["body"][1]["points"] = ["1", "2", "3"]
-    mujoco.MjModel.from_xml_string(export_mjcf(m, DESIGN, {**POSE, "3": near}, assemble=False))
+    mujoco.MjModel.from_xml_string(export_mjcf(m, DESIGN, {**POSE, "3": near}, check_pose=False))
 
 
 def test_cli_export_errors_offer_no_python_keyword() -> None:
@@ -203,4 +203,4 @@ def test_cli_export_errors_offer_no_python_keyword() -> None:
     assert code == 2 and "export: " in line and "strict=False" not in line
     with pytest.raises(ExportError) as e:
         export_mjcf(fourbar(), DESIGN, {**POSE, "1": [1.5, 2.5]})   # does not assemble
-    assert "assemble=False" in e.value.api and "assemble=False" not in describe(e.value)[0]
+    assert "check_pose=False" in e.value.api and "check_pose=False" not in describe(e.value)[0]

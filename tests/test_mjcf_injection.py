@@ -210,7 +210,7 @@ def test_control_characters_give_a_well_formed_file(tmp_path: Path, ch: str,
     monkeypatch.setattr("natsynth.synth.model.check_name", lambda name, *a, **k: name)
     model, design, pose = control_model(f"P{ch}1", f"crank{ch}", f"drive arm{ch}-->", f"mech{ch}--")
     try:
-        xml = export_mjcf(model, design, pose, assemble=False, strict=False)
+        xml = export_mjcf(model, design, pose, check_pose=False, strict=False)
     except ExportError as e:  # acceptable, if it is one clean line
         assert "\n" not in str(e)
         return

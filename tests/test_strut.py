@@ -129,7 +129,7 @@ def test_parallel_segments_are_not_a_strut(mac):
 
     pose = design_pose(model)
     with pytest.raises(ExportError) as e:
-        export_mjcf(model, design, pose, assemble=False)
+        export_mjcf(model, design, pose, check_pose=False)
     assert "\n" not in str(e.value) and "strut_axis" in str(e.value)
-    xml = export_mjcf(model, design, pose, assemble=False, strict=False)
+    xml = export_mjcf(model, design, pose, check_pose=False, strict=False)
     assert 'name="natsynth:unrepresented" data="strut_axis"' in xml and "strut@" not in xml

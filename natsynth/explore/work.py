@@ -153,8 +153,8 @@ def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, li
     import os
 
     import natsynth.validate.circuit as vc
-    from natsynth.mjcf_export import export_mjcf
 
+    from ..export_pose import export_assembled
     from ..pipeline import reference_pp, sweep_values
 
     drive = Drive.from_meta(model.meta["drive"])
@@ -162,8 +162,8 @@ def prove(model: Model, design: dict[str, float], coords: dict[str, dict[str, li
     res = SimpleNamespace(coordinates=coords)
     values = sweep_values(model, drive, res, None if not drive.rotary else _branches_for_range(
         model, design, coords, drive, tol))
-    xml_text = export_mjcf(model, design, coords[ref], drive_range=(float(values[0]), float(values[-1])),
-                           provenance=provenance)
+    xml_text = export_assembled(model, design, coords[ref], drive_range=(float(values[0]), float(values[-1])),
+                                provenance=provenance)
     path = os.path.join(workdir, f"proof-{os.getpid()}-{time.monotonic_ns()}.xml")
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(xml_text)
