@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from natsynth.synth.core.drive import Drive
 from natsynth.synth.core.model import Model
 
 from .errors import ExportError
@@ -54,32 +55,45 @@ def _vector(model: Model, name: str, values: dict[str, float], pose: dict[str, A
     return u / n
 
 
+#: How MJCF represents each kinematic pair a spec declares (``[[joint]] kind``; the pair's
+#: equations are synth.spec.joints'): the joints written on the child body, parent to child, each
+#: (MJCF joint type, which declared axis it turns or slides along: None for a ball, "axis", or
+#: "axes[0]"/"axes[1]" of a universal), and whether the pair's own variable is a slide (then its
+#: point moves with the child, so it is not a shared point of the tree). The exporter's table, not
+#: the spec language's: a new pair kind is exported once it has a row here.
+PAIRS: dict[str, tuple[tuple[tuple[str, str | None], ...], bool]] = {
+    "revolute": ((("hinge", "axis"),), False),
+    "prismatic": ((("slide", "axis"),), True),
+    "cylindrical": ((("slide", "axis"), ("hinge", "axis")), True),
+    "spherical": ((("ball", None),), False),
+    "universal": ((("hinge", "axes[0]"), ("hinge", "axes[1]")), False),
+}
+
+
 def joint_geometry(model: Model, values: dict[str, float], pose: dict[str, Any],
                    coords: dict[str, np.ndarray]) -> list[JointGeom]:
     """The declared pairs of ``model`` in the pose (``pose``: every entity, vectors too;
     ``coords``: point → world coordinates (3,))."""
-    from natsynth.synth.spec.joints import JOINTS
-
     drive = model.meta.get("drive") or {}
     out = []
     for j in model.meta.get("joint", []):
-        kind = JOINTS[j["kind"]]
+        if j["kind"] not in PAIRS:
+            raise ExportError(f"joint {j['name']!r}: no MJCF representation of a {j['kind']!r} pair "
+                              f"(mjcf_export.joints.PAIRS knows {', '.join(PAIRS)})")
+        mjcf, sliding = PAIRS[j["kind"]]
         axes = {"axis": j.get("axis"), "axes[0]": (j.get("axes") or [None, None])[0],
                 "axes[1]": (j.get("axes") or [None, None])[1]}
         joints = []
-        for typ, role in kind.mjcf:
+        for typ, role in mjcf:
             if role is None:
                 joints.append((typ, None))
             elif axes[role] is None:  # planar: about z
                 joints.append((typ, np.array([0.0, 0.0, 1.0])))
             else:
                 joints.append((typ, _vector(model, axes[role], values, pose, j["name"])))
-        sliding = kind.variable == "slide"
         g = JointGeom(j["name"], j["kind"], None if j["parent"] == GROUND else j["parent"], j["child"],
                       coords[j["point"]].copy(), joints, set() if sliding else {j["point"]})
         if drive.get("joint") == j["name"]:
-            from natsynth.synth.analysis.kinematics import Drive
-
             g.drive = True
             full = {**{n: list(np.asarray(v, float)[: model.dim]) for n, v in coords.items()}, **pose}
             for n, e in model.entities.items():

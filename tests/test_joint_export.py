@@ -462,3 +462,16 @@ def test_a_body_of_fixed_points_is_ground_for_its_joints(tmp_path):
     doc["joint"][1]["bodies"] = ["crank", "frame"]
     with pytest.raises(SpecError, match="only fixed points"):
         model_from_dict(doc)
+
+
+def test_the_exporter_represents_every_pair_kind_the_spec_declares():
+    """The spec language's pair kinds and the exporter's table (its own, not a field of the kind)
+    name the same kinds, and agree on which pairs slide: a new kind without a row fails here, not
+    at a user's export."""
+    from natsynth.mjcf_export.joints import PAIRS
+    from natsynth.synth.spec.joints import JOINTS
+
+    assert set(PAIRS) == set(JOINTS)
+    for name, (mjcf, sliding) in PAIRS.items():
+        assert sliding == (JOINTS[name].variable == "slide"), name
+        assert all(typ in ("hinge", "slide", "ball") for typ, _ in mjcf), name

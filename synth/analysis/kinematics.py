@@ -14,13 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.constraints import KINDS
-from ..core.drive import Drive  # noqa: F401 — re-exported: the analysis' drive
-from ..core.model import Model, _has_at
+from ..core.drive import Drive, configuration_model  # Drive: re-exported, the analysis' drive
+from ..core.model import Model
 from ..solvers.common import lu_solve
-from .drives import add_drive_row, fixed_values
 
-DRIVE = "__drive__"
+DRIVE = "__drive__"  # the design variable of the drive value
 #: the synthesis' acceptance (every hard row within 1e-8 x size^k, synth.solvers.front): redundant rows of a
 #: design that disagree by less than this are a least-squares assembly, not a failure to assemble
 ASSEMBLY_SLACK = 1e-8
@@ -73,24 +71,7 @@ class Analysis:
         self.drive = drive
         #: the export bodies of the spec ([[body]] points), used to suggest a missing constraint
         self.meta_bodies = list(model.meta.get("body", []))
-        m = Model(model.dim, ["0"], name=f"{model.name}:analysis")
-        for e in model.entities.values():
-            if e.kind == "fixed":
-                m._entity(e.name, e.vector, list(e.value), None, None, f"points.{e.name}")
-            else:
-                m._entity(e.name, e.vector, None, list(pose[e.name]), None, f"points.{e.name}")
-        for v in model.design.values():
-            m.design_variable(v.name, design.get(v.name, v.value), fixed=True)
-        for c in model.constraints:
-            # requirements, constraints that tie precision points, or with values per precision
-            # point (e.g. a branch guard) do not describe one configuration of the mechanism
-            if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None \
-                    or any(isinstance(v, dict) for v in c.fields.values()):
-                continue
-            m.add(c.kind, label=c.label, **c.fields)
-        v0 = drive.value({**fixed_values(model, design), **pose})
-        m.design_variable(DRIVE, v0, fixed=True)
-        add_drive_row(m, model, design, pose, drive, DRIVE)
+        m = configuration_model(model, design, pose, drive, DRIVE)
         self.model = m
         # one configuration's structure recurs with every design and drive: reuse its set-up
         from ..core.reuse import compile_model

@@ -1,18 +1,27 @@
-"""The driven input of a mechanism (``[drive]``): its kind, its value in a configuration, the
-crank's radius in a design, and which constraint rows are the drive's own variable (the input,
-not a requirement). The analysis adds its driver row (:mod:`synth.analysis.drives`); the
-constrained least squares leaves the input rows to the fit (:mod:`synth.solvers.constrained`)."""
+"""The driven input of a mechanism (``[drive]``, :class:`Drive`): its kind and value in a
+configuration, the crank's radius in a design, which constraint rows are the drive's own variable
+(the input, not a requirement: the constrained least squares leaves them to the fit), its driver
+equation, and the model of one configuration that kinematic analysis solves and the exporter
+checks a pose against (:func:`configuration_model`). Core, because the least squares below the
+analysis and the exporter beside it both need it.
+
+A crank (planar) is an ``angle2d`` row, a spatial revolute drive a ``joint_angle`` row about its
+axis, a prismatic drive a ``joint_slide`` row along its line, a coordinate drive a ``coordinate``
+row; each sets the design variable ``var`` (the drive value). The radius of an angle row is the
+design's, not the pose's: a least-squares design's poses need not have it exactly, and a driver
+that disagrees with the arm's own constraint would not assemble.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from .model import Model
+from .constraints import KINDS
+from .model import Model, _has_at
 
 
 @dataclass
@@ -107,3 +116,59 @@ def input_instances(problem: Any) -> list[bool]:
         t = inst.kind.target(inst.fields, inst.index, 0, z) if inst.n_rows else None
         out.append(t is not None and is_input(t, drive))
     return out
+
+
+def fixed_values(model: Model, design: dict[str, float]) -> dict[str, list[float]]:
+    """Coordinates of the fixed entities (design-variable components take ``design``'s values)."""
+    return {n: [float(design.get(x, model.design[x].value)) if isinstance(x, str) else float(x) for x in e.value]
+            for n, e in model.entities.items() if e.kind == "fixed"}
+
+
+def add_drive_row(m: Model, model: Model, design: dict[str, float], pose: dict[str, list[float]],
+                  drive: Drive, var: str) -> None:
+    """Add to the analysis model ``m`` the row that sets ``drive`` to the design variable ``var``."""
+    coords = {**fixed_values(model, design), **pose}
+    if drive.rotary:
+        length = drive.radius(model, design)
+        if length is None:
+            d = np.subtract(coords[drive.point], coords[drive.pivot])
+            if drive.kind == "revolute":  # the arm's distance from the axis
+                u = np.asarray(coords[drive.vector], float)
+                d = d - (d @ u) * u
+            length = float(np.linalg.norm(d))
+        if drive.kind == "crank":
+            m.add("angle2d", label="drive", point=drive.point, origin=drive.pivot, length=length, angle=var)
+        else:
+            m.add("joint_angle", label="drive", point=drive.point, centre=drive.pivot, axis=drive.vector,
+                  reference=drive.reference, radius=length, angle=var)
+    elif drive.kind == "prismatic":
+        m.add("joint_slide", label="drive", point=drive.point, origin=drive.pivot, axis=drive.vector, value=var)
+    else:
+        m.add("coordinate", label="drive", point=drive.point, axis=drive.axis, value=var)
+
+
+def configuration_model(model: Model, design: dict[str, float], pose: dict[str, list[float]],
+                        drive: Drive | None, var: str) -> Model:
+    """One configuration of ``model`` (the model kinematic analysis solves): every design variable
+    held at ``design``, every entity that is not fixed an unknown starting at ``pose``, the
+    constraints that describe one configuration, and the row that holds ``drive`` at ``pose``'s
+    own value (the held design variable ``var``; none without a drive)."""
+    m = Model(model.dim, ["0"], name=f"{model.name}:analysis")
+    for e in model.entities.values():
+        if e.kind == "fixed":
+            m._entity(e.name, e.vector, list(e.value), None, None, f"points.{e.name}")
+        else:
+            m._entity(e.name, e.vector, None, list(pose[e.name]), None, f"points.{e.name}")
+    for v in model.design.values():
+        m.design_variable(v.name, design.get(v.name, v.value), fixed=True)
+    for c in model.constraints:
+        # requirements, constraints that tie precision points, or with values per precision
+        # point (e.g. a branch guard) do not describe one configuration of the mechanism
+        if KINDS[c.kind].functional or _has_at(c.fields) or c.at is not None \
+                or any(isinstance(v, dict) for v in c.fields.values()):
+            continue
+        m.add(c.kind, label=c.label, **c.fields)
+    if drive is not None:
+        m.design_variable(var, drive.value({**fixed_values(model, design), **pose}), fixed=True)
+        add_drive_row(m, model, design, pose, drive, var)
+    return m

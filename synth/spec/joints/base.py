@@ -5,9 +5,9 @@ In natural coordinates two bodies joined by a pair *share* entities: a spherical
 point, a revolute pair a point and the axis vector, so the pair itself adds no equation; what it
 adds is what the shared entities impose on the turning or sliding body's other points (a point of
 a body turning about an axis stays on its circle) and the pair's variable (the angle, the
-displacement) where the spec prescribes it per precision point. A kind declares how MuJoCo
-represents it (``mjcf``: the joints written on the child body, parent to child) and its variable,
-so the exporter and the drive never list kind names.
+displacement) where the spec prescribes it per precision point. A kind declares its variable, so
+the drive never lists kind names; how MJCF represents a pair is the exporter's own table
+(``mjcf_export.joints.PAIRS``).
 
 The expansion works on the parsed spec, before units are converted, so the constraints it writes
 are converted like the ones a user writes.
@@ -109,14 +109,11 @@ class Context:
 
 
 class JointKind:
-    """A family of kinematic pairs. Subclasses set ``name``, ``fields``, ``mjcf`` and ``variable``
-    and implement :meth:`expand`."""
+    """A family of kinematic pairs. Subclasses set ``name``, ``fields`` and ``variable`` and
+    implement :meth:`expand`."""
 
     name: ClassVar[str] = ""
     fields: ClassVar[tuple[str, ...]] = ()
-    #: MuJoCo joints of the child body, parent to child: ("hinge" | "slide" | "ball", axis role)
-    #: where the axis role names a field of the declaration ("axis", "axes[0]", ...) or None
-    mjcf: ClassVar[tuple[tuple[str, str | None], ...]] = ()
     #: the pair's variable a drive or a per-precision-point target sets: "angle", "slide" or None
     variable: ClassVar[str | None] = None
     #: the child body may be one point (a slider block on its line)

@@ -36,7 +36,6 @@ def line_pair(ctx: Context, decl: JointDecl) -> list[dict[str, Any]]:
 class Cylindrical(JointKind):
     name = "cylindrical"
     fields = ("point", "origin", "axis", "displacement", "tolerance", "weight")
-    mjcf = (("slide", "axis"), ("hinge", "axis"))
     variable = "slide"
     one_point_child = True
 

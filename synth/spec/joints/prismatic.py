@@ -16,7 +16,6 @@ from .cylindrical import line_pair
 class Prismatic(JointKind):
     name = "prismatic"
     fields = ("point", "origin", "axis", "displacement", "tolerance", "weight", "lock", "lock_value")
-    mjcf = (("slide", "axis"),)
     variable = "slide"
     one_point_child = True
 

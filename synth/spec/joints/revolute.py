@@ -16,7 +16,6 @@ class Revolute(JointKind):
     name = "revolute"
     fields = ("point", "axis", "arm", "radius", "offset", "reference", "angle", "angle_deg", "tolerance",
               "weight")
-    mjcf = (("hinge", "axis"),)
     variable = "angle"
 
     @classmethod

@@ -12,7 +12,6 @@ from .base import Context, JointDecl, JointKind
 class Spherical(JointKind):
     name = "spherical"
     fields = ("point",)
-    mjcf = (("ball", None),)
 
     @classmethod
     def expand(cls, ctx: Context, decl: JointDecl) -> list[dict[str, Any]]:

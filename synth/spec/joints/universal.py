@@ -13,7 +13,6 @@ from .base import Context, JointDecl, JointKind
 class Universal(JointKind):
     name = "universal"
     fields = ("point", "axes")
-    mjcf = (("hinge", "axes[0]"), ("hinge", "axes[1]"))
 
     @classmethod
     def expand(cls, ctx: Context, decl: JointDecl) -> list[dict[str, Any]]:
