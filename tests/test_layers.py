@@ -62,13 +62,33 @@ def _targets(module: str, is_pkg: bool, node: ast.Import | ast.ImportFrom) -> It
             yield n
 
 
+def _dynamic(module: str, is_pkg: bool, node: ast.Call) -> ast.Import | ast.ImportFrom | None:
+    """``importlib.import_module("a.b")`` / ``import_module(".b", __package__)`` /
+    ``__import__("a")`` with a literal name, as the import statement it amounts to."""
+    f = node.func
+    name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+    if name not in ("import_module", "__import__") or not node.args \
+            or not isinstance(node.args[0], ast.Constant) or not isinstance(node.args[0].value, str):
+        return None
+    target = node.args[0].value
+    level = len(target) - len(target.lstrip("."))
+    if level:
+        return ast.ImportFrom(module=target[level:] or None, names=[], level=level)
+    return ast.Import(names=[ast.alias(name=target)])
+
+
+def _edges(module: str, is_pkg: bool, source: str) -> set[str]:
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call):
+            node = _dynamic(module, is_pkg, node)
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            out.update(_targets(module, is_pkg, node))
+    return out
+
+
 def _graph() -> dict[str, set[str]]:
-    graph: dict[str, set[str]] = {m: set() for m in MODULES}
-    for m, (path, is_pkg) in MODULES.items():
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
-            if isinstance(node, (ast.Import, ast.ImportFrom)):
-                graph[m].update(_targets(m, is_pkg, node))
-    return graph
+    return {m: _edges(m, is_pkg, path.read_text()) for m, (path, is_pkg) in MODULES.items()}
 
 
 GRAPH = _graph()
@@ -161,10 +181,24 @@ def test_no_import_cycle_counting_every_import_statement():
         " <-> ".join(c) for c in cycles)
 
 
-def test_the_scan_sees_function_level_and_relative_imports():
-    """The scan the contracts rest on reads imports inside functions and resolves relative ones
-    (``synth.synthesis`` reaches the motion strategy only from inside ``synthesize``)."""
+def test_the_scan_sees_every_form_of_import():
+    """The scan the contracts rest on reads imports inside functions, resolves relative ones and
+    sees literal dynamic imports (``synth.synthesis`` reaches the motion strategy only from inside
+    ``synthesize``)."""
     assert "natsynth.synth.strategies.motion" in GRAPH["natsynth.synth.synthesis"]
+    here = ("natsynth.validate.sweep", False)
+    cases = {"import natsynth.synth.core.model": {"natsynth.synth.core.model"},
+             "from ..synth.core import model": {"natsynth.synth.core.model"},
+             "from .. import mjcf_export": {"natsynth.mjcf_export"},
+             "def f():\n    from natsynth.synth import spec": {"natsynth.synth.spec"},
+             "if TYPE_CHECKING:\n    from ..synth.core.problem import Problem": {"natsynth.synth.core.problem"},
+             "import importlib\nimportlib.import_module('natsynth.synth.core.errors')": {"natsynth.synth.core.errors"},
+             "__import__('natsynth.mjcf_export')": {"natsynth.mjcf_export"},
+             "importlib.import_module('.curves', __package__)": {"natsynth.validate.curves"},
+             "from . import curves\nimport numpy": {"natsynth.validate.curves"},
+             "from natsynth.base.files import read_text": {"natsynth.base.files"}}
+    for src, want in cases.items():
+        assert _edges(*here, src) == want, src
     assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
