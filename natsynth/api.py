@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import os
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,8 +97,14 @@ def run(spec: str | Path, out: str | Path | None = None, *, steps: int = 0, meth
         check: bool = False, echo: bool = False) -> RunResult:
     """Run ``natsynth run`` (``check=True``: ``natsynth check``) on ``spec``; ``out`` defaults to
     a new temporary folder (kept: the result points into it). Bad input raises the CLI's error
-    (:class:`natsynth.cli_synthesize.CLIError`, the message one line naming file, field and problem)."""
+    (:class:`natsynth.errors.CLIError`, the message one line naming file, field and problem)."""
     from . import pipeline
+    from .errors import CLIError
+
+    for name, value in (("spec", spec), ("out", out)):
+        if not (isinstance(value, (str, os.PathLike)) or (name == "out" and value is None)):
+            raise CLIError(f"natsynth.run: {name}: expected a file path (str or os.PathLike), got "
+                           f"{type(value).__name__} {value!r:.60}")
 
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="natsynth-run-")) / "out"
     buf = io.StringIO()

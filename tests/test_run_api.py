@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 import natsynth
+from natsynth.errors import CLIError
 
 EX = Path(__file__).resolve().parent.parent / "examples"
 
@@ -69,3 +70,10 @@ def test_a_failed_synthesis_after_a_good_run_reports_itself(tmp_path):
     assert not bad.ok and bad.code == 1 and bad.outcome == "not_solved"
     assert bad.checks == [] and bad.curves == {} and "L1A" in bad.design
     assert json.loads((tmp_path / "o" / "result.failed.json").read_text())["design"] == bad.design
+
+
+@pytest.mark.parametrize("spec", [123, None, b"five_link.toml", ["a.toml"]], ids=repr)
+def test_a_spec_that_is_no_path_is_named_in_one_line(spec):
+    with pytest.raises(CLIError, match=r"^natsynth.run: spec: expected a file path .*, got ") as e:
+        natsynth.run(spec)
+    assert "\n" not in str(e.value) and e.value.code == 2
