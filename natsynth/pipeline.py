@@ -185,7 +185,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
 
     report_html.write_run(outdir, model.name, ctx.report.to_dict(ctx.provenance), res_d,
                           res_d["command"])
-    ctx.report.print_table(model.name)
+    ctx.report.print_table(model.name, res_d["command"])
     return 0 if ctx.report.ok else 1
 
 

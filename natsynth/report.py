@@ -71,10 +71,11 @@ class RunReport:
         """``validation.json`` (see :meth:`to_dict`)."""
         write_json(path, self.to_dict(provenance))
 
-    def print_table(self, name: str) -> None:
-        """The run's table: every line (long per-precision-point lists summarised), the measured
-        figures worth reading, RESULT, and every failed line again in full."""
-        print(f"\nnatsynth run: {name} — checks")
+    def print_table(self, name: str, command: str = "run") -> None:
+        """The run's table (``command``: the natsynth command that made it, run or check): every
+        line (long per-precision-point lists summarised), the measured figures worth reading,
+        RESULT, and every failed line again in full."""
+        print(f"\nnatsynth {command}: {name} — checks")
         per_pp = [c for c in self.checks if c.name.startswith("P")]
         long = len(per_pp) > SUMMARY_LINES
         summarised = {id(c) for c in per_pp if c.ok} if long else set()  # by identity: linear in lines

@@ -47,6 +47,7 @@ def test_check_holds_every_design_variable_and_finds_the_branch_defect(tmp_path,
     assert np.allclose(lim, sorted(exp["ref_limits_deg"]), atol=1e-6)
     assert np.allclose(sorted(v["branches_mujoco"]["limit_positions_deg"]), sorted(exp["ref_limits_deg"]), atol=1e-6)
     assert "branch defect; P4→P5 passes limit position(s) at 72.2107" in out
+    assert re.search(r"^natsynth check: \S+ — checks$", out, re.M) and "natsynth run:" not in out  # its own name
 
 
 def test_check_names_each_precision_point_its_starts_do_not_assemble(tmp_path, capsys):
