@@ -211,10 +211,7 @@ ALLOWED = {
     ("synth/homotopy/parameter.py", "np.load(io.BytesIO(data)"),  # bytes from the one reader
     ("synth/homotopy/bounds.py", 'open("/proc/meminfo"'),         # the machine's memory, not an input
     ("validate/model.py", "from_xml_path(label)"),                # after check_input_file
-    ("validate/model.py", "MjSpec.from_file(label)"),             # after check_input_file
-    ("validate/quasistatic.py", "MjSpec.from_file(str(path))"),   # a model load() checked
-    ("validate/metrics.py", "from_xml_path(steer_xml)"),          # analyze's own exported model
-    ("validate/metrics.py", "from_xml_path(xml)"),                # analyze's own exported model
+    ("validate/model.py", "MjSpec.from_file(label)"),             # after check_input_file (the one loader)
 }
 
 

@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 import mujoco
 import numpy as np
 
-from .model import ModelError
+from .model import ModelError, load_mjcf_text
 
 MAX_ITER = 60
 
@@ -51,10 +51,7 @@ def fit_keyframes(xml: str, targets: Mapping[str, Mapping[str, Sequence[float]]]
     """(name, qpos, largest site error) per keyframe: ``targets[name][site] = (x, y, z)`` (every
     site of the model whose name, or whose first ``:``-separated part, is a key). Raises
     :class:`ModelError` naming the keyframe whose sites cannot be met within ``tol`` × extent."""
-    try:
-        m = mujoco.MjModel.from_xml_string(xml)
-    except ValueError as e:
-        raise ModelError(f"MuJoCo cannot load the model: {e}") from None
+    m = load_mjcf_text(xml).model
     d = mujoco.MjData(m)
     names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, i) or "" for i in range(m.nsite)]
     out: list[tuple[str, np.ndarray, float]] = []

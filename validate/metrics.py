@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
+from .model import load_mjcf
 from .settle import SettleOptions
 from .sweep import sweep as mj_sweep
 
@@ -188,7 +189,7 @@ def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np
         order = np.argsort(zh)
         pair = []
         for sgn in (-1.0, 1.0):
-            m = mujoco.MjModel.from_xml_path(steer_xml)
+            m = load_mjcf(steer_xml).model
             sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, spec.rack_site)
             if sid < 0 or m.site_bodyid[sid] != 0:
                 raise ValueError(f"{steer_xml}: site {spec.rack_site!r} is not a chassis (world) site")
@@ -220,7 +221,7 @@ def mujoco_steer_curves(xml: str, spec: CornerSpec, design_centre_z: float,
     cen, axp = spec.upright_sites[0], spec.upright_sites[1]
     rows, problems = [], []
     for r in np.asarray(rack, float):
-        m = mujoco.MjModel.from_xml_path(xml)
+        m = load_mjcf(xml).model
         sid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, spec.rack_site)
         if sid < 0 or m.site_bodyid[sid] != 0:
             raise ValueError(f"{xml}: site {spec.rack_site!r} is not a chassis (world) site")

@@ -1,4 +1,4 @@
-"""Loading an MJCF for validation: drive resolution, natsynth metadata, quasi-static options.
+"""Loading an MJCF for validation: the one loader (``load_mjcf``), quasi-static options, the drive.
 
 Nothing here knows about ``synth``: a model is an MJCF file (ours or a user's) or an ``MjModel``,
 and everything is found by MuJoCo names. The natsynth naming and ``<custom>`` conventions are
@@ -11,13 +11,14 @@ from __future__ import annotations
 import contextlib
 import copy
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 
 from .files import check_regular_file
+from .metadata import Metadata, obj_name, output_lengths, read_metadata
 
 _OBJ = mujoco.mjtObj
 DRIVE_EQ_ADDED = "validate:drive"   # name of the joint equality we add when the drive is a bare joint
@@ -135,122 +136,96 @@ class Drive:
     added: bool = False
 
 
+
+#: the options every load applies unless its caller keeps the file's own (``quasi_static=None``)
+QUASI_STATIC = QuasiStatic()
+
+
 @dataclass
-class Metadata:
-    """natsynth ``<custom>`` metadata found in a model (all fields optional).
+class Loaded:
+    """A private compiled copy of an MJCF and what is read off it once.
 
     Attributes
     ----------
-    texts : dict[str, str]
-        Every ``<text>`` whose name starts with ``natsynth:``.
-    drive_range : tuple[float, float] | None
-        Absolute drive values (rad or length), from ``natsynth:drive_range``.
-    points : list[str]
-        Canonical sites of the natural-coordinate points (``natsynth:points``).
-    wheel : tuple[str, str, str] | None
-        (centre site, axis-point site, side) from ``natsynth:wheel``.
-    outputs : dict[str, tuple[str, list[str]]]
-        Output name -> (kind, sites) from ``natsynth:output:NAME``.
-    drive_tuple : list[str]
-        Names in the ``natsynth:drive`` tuple.
-    unrepresented : list[str]
-        Constraint labels of ``natsynth:unrepresented``: constraints of the design that the file
-        does not make MuJoCo enforce (an export with ``strict=False``). Non-empty means a sweep
-        measures a different mechanism, so it is never OK unless explicitly allowed.
+    model : mujoco.MjModel
+        Never the caller's object: a copy, with the quasi-static options applied when asked.
+    metadata : Metadata
+        The natsynth ``<custom>`` entries (empty for a file without them).
+    label : str
+        Names the source for provenance and messages: the file path, ``"<MjModel>"``,
+        ``"<MjSpec>"`` or ``"<MJCF text>"``.
+    warnings : list[str]
+        MuJoCo's own warnings while parsing (e.g. "XML contains a 'NaN'"), one line each.
     """
 
-    texts: dict[str, str] = field(default_factory=dict)
-    drive_range: tuple[float, float] | None = None
-    points: list[str] = field(default_factory=list)
-    wheel: tuple[str, str, str] | None = None
-    outputs: dict[str, tuple[str, list[str]]] = field(default_factory=dict)
-    #: angle outputs measured about an axis (a spatial revolute): name -> (axis, reference), each (3,)
-    output_frames: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
-    drive_tuple: list[str] = field(default_factory=list)
-    unrepresented: list[str] = field(default_factory=list)
-    #: unit of every length in the file (``natsynth:length_unit``: "m", "mm", ...); "" = not stated
-    length_unit: str = ""
+    model: mujoco.MjModel
+    metadata: Metadata
+    label: str
+    warnings: list[str] = field(default_factory=list)
 
 
-#: millimetres per length unit an MJCF may state
-MM_PER_UNIT = {"m": 1000.0, "cm": 10.0, "mm": 1.0}
+def load_mjcf(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, *,
+              quasi_static: QuasiStatic | None = QUASI_STATIC,
+              edit: Callable[[mujoco.MjSpec], None] | None = None) -> Loaded:
+    """The one way ``validate`` turns an MJCF into a model (sweeps, circuit traces, keyframes, metrics).
 
-
-def output_lengths(length_unit: str) -> tuple[float, str]:
-    """(factor, suffix) for reporting lengths of a file in ``length_unit``: mm when the unit is
-    known (``("m")`` → (1000, "mm")); a file that states no unit is reported in its own numbers,
-    suffixed ``u``, never assumed to be in metres."""
-    if length_unit in MM_PER_UNIT:
-        return MM_PER_UNIT[length_unit], "mm"
-    return 1.0, "u"
-
-
-def _name(m: mujoco.MjModel, obj: int, i: int) -> str:
-    return mujoco.mj_id2name(m, obj, int(i)) or ""
-
-
-def _text(m: mujoco.MjModel, i: int) -> str:
-    # text_size counts the final NUL (see docs/mjcf_conventions.md)
-    a, n = int(m.text_adr[i]), int(m.text_size[i])
-    return bytes(m.text_data[a:a + max(n - 1, 0)]).decode("utf-8", "replace")
-
-
-def _tuple_names(m: mujoco.MjModel, name: str) -> list[str] | None:
-    i = mujoco.mj_name2id(m, _OBJ.mjOBJ_TUPLE, name)
-    if i < 0:
-        return None
-    a, n = int(m.tuple_adr[i]), int(m.tuple_size[i])
-    return [_name(m, int(m.tuple_objtype[k]), int(m.tuple_objid[k])) for k in range(a, a + n)]
-
-
-def _numeric(m: mujoco.MjModel, name: str) -> np.ndarray | None:
-    i = mujoco.mj_name2id(m, _OBJ.mjOBJ_NUMERIC, name)
-    if i < 0:
-        return None
-    a, n = int(m.numeric_adr[i]), int(m.numeric_size[i])
-    return np.array(m.numeric_data[a:a + n], dtype=float)
-
-
-def read_metadata(m: mujoco.MjModel) -> Metadata:
-    """Read the natsynth ``<custom>`` entries of ``m`` (missing entries stay empty).
-
-    Parameters
-    ----------
-    m : mujoco.MjModel
-        Any model; one without natsynth metadata gives an empty ``Metadata``.
-
-    Returns
-    -------
-    Metadata
+    A path is refused unless it is a regular readable file of at most ``MAX_MODEL_BYTES`` (checked
+    on the open file before MuJoCo reads a byte); an ``MjModel`` is copied; ``edit`` changes the
+    parsed spec before it is compiled (a path or an ``MjSpec``, which is copied first). Raises
+    ``ModelError``: "not a loadable MJCF: ..." for a file MuJoCo cannot parse or compile; with
+    ``edit``, MuJoCo's own one-line text for a spec the edit made uncompilable (the caller says
+    what it added).
     """
-    md = Metadata()
-    for i in range(m.ntext):
-        nm = _name(m, _OBJ.mjOBJ_TEXT, i)
-        if nm.startswith("natsynth:"):
-            md.texts[nm] = _text(m, i)
-    r = _numeric(m, "natsynth:drive_range")
-    if r is not None and r.size >= 2:
-        md.drive_range = (float(r[0]), float(r[1]))
-    md.unrepresented = md.texts.get("natsynth:unrepresented", "").split()
-    md.length_unit = md.texts.get("natsynth:length_unit", "").strip()
-    md.points = _tuple_names(m, "natsynth:points") or []
-    md.drive_tuple = _tuple_names(m, "natsynth:drive") or []
-    w = _tuple_names(m, "natsynth:wheel")
-    if w and len(w) >= 2:
-        md.wheel = (w[0], w[1], md.texts.get("natsynth:wheel", "").strip() or "auto")
-    for nm, kind in md.texts.items():
-        if nm.startswith("natsynth:output:"):
-            md.outputs[nm[len("natsynth:output:"):]] = (kind.strip(), _tuple_names(m, nm) or [])
-            frame = _numeric(m, nm)
-            if kind.strip() == "angle" and frame is not None and frame.size == 6 and np.all(np.isfinite(frame)):
-                md.output_frames[nm[len("natsynth:output:"):]] = (frame[:3], frame[3:])
-    return md
+    if isinstance(source, mujoco.MjModel):
+        if edit is not None:
+            raise ModelError("a compiled MjModel cannot be edited: pass the MJCF path or an MjSpec")
+        return _loaded(copy.copy(source), "<MjModel>", [], quasi_static)
+    if isinstance(source, mujoco.MjSpec):
+        return _compiled(source if edit is None else source.copy(), "<MjSpec>", [], quasi_static, edit)
+    label = os.fspath(source)
+    check_input_file(label, MAX_MODEL_BYTES)
+    with mujoco_warnings() as said:
+        try:
+            if edit is None:
+                return _loaded(mujoco.MjModel.from_xml_path(label), label, said, quasi_static)
+            spec = mujoco.MjSpec.from_file(label)
+        except ValueError as e:  # MuJoCo's parse / compile errors
+            raise ModelError(f"not a loadable MJCF: {one_line(e)}") from None
+        return _compiled(spec, label, said, quasi_static, edit)
+
+
+def load_mjcf_text(xml: str, *, quasi_static: QuasiStatic | None = QUASI_STATIC) -> Loaded:
+    """``load_mjcf`` for MJCF text in memory (the exporter's own, before it is written)."""
+    size = len(xml.encode("utf-8", "surrogatepass"))
+    if size > MAX_MODEL_BYTES:
+        raise ModelError(f"MJCF text of {size} bytes, more than the {MAX_MODEL_BYTES} validate reads")
+    with mujoco_warnings() as said:
+        try:
+            return _loaded(mujoco.MjModel.from_xml_string(xml), "<MJCF text>", said, quasi_static)
+        except ValueError as e:
+            raise ModelError(f"not a loadable MJCF: {one_line(e)}") from None
+
+
+def _compiled(spec: mujoco.MjSpec, label: str, said: list[str], quasi_static: QuasiStatic | None,
+              edit: Callable[[mujoco.MjSpec], None] | None) -> Loaded:
+    if edit is not None:
+        edit(spec)
+    try:
+        m = spec.compile()
+    except ValueError as e:
+        raise ModelError(one_line(e) if edit is not None else f"not a loadable MJCF: {one_line(e)}") from None
+    return _loaded(m, label, said, quasi_static)
+
+
+def _loaded(m: mujoco.MjModel, label: str, said: list[str], quasi_static: QuasiStatic | None) -> Loaded:
+    if quasi_static is not None:
+        quasi_static.apply(m)
+    return Loaded(m, read_metadata(m), label, [one_line(w) for w in said])
 
 
 def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str | None,
-         quasi_static: QuasiStatic | None,
-         warnings_out: list[str] | None = None) -> tuple[mujoco.MjModel, Drive, str]:
-    """Load ``source`` into a private model and resolve the drive.
+         quasi_static: QuasiStatic | None) -> tuple[Loaded, Drive]:
+    """``load_mjcf`` and the drive resolved: a joint equality, or a bare joint given one.
 
     Parameters
     ----------
@@ -261,66 +236,42 @@ def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
         the natsynth convention, equality ``drive`` (else a joint ``drive``).
     quasi_static : QuasiStatic or None
         Options applied to the private copy; ``None`` keeps the model's own options.
-    warnings_out : list, optional
-        Receives MuJoCo's warnings while parsing (e.g. "XML contains a 'NaN'"), one line each.
-
-    Returns
-    -------
-    (model, drive, label)
-        ``label`` names the source for provenance (file path or ``"<MjModel>"``).
 
     Raises
     ------
     ModelError (a ValueError)
         If the file is not a regular readable file of at most ``MAX_MODEL_BYTES``, MuJoCo cannot
-        load it, or the drive cannot be found, is not a hinge/slide, or is a bare joint of an ``MjModel``
-        (an equality can only be added when the XML or spec is available).
+        load it, or the drive cannot be found or is not a hinge/slide; a ``ValueError`` for a bare
+        joint of an ``MjModel`` (an equality can only be added when the XML or spec is available).
     """
-    spec: mujoco.MjSpec | None = None
+    got = load_mjcf(source, quasi_static=quasi_static)
+    d = resolve_drive(got.model, drive)
+    if d is not None:
+        return got, d
+    jname = drive or "drive"
+    if mujoco.mj_name2id(got.model, _OBJ.mjOBJ_JOINT, jname) < 0:
+        raise ModelError(f"drive {jname!r}: no joint equality and no joint of that name "
+                         "(name the input with --drive)")
     if isinstance(source, mujoco.MjModel):
-        m, label = copy.copy(source), "<MjModel>"
-    elif isinstance(source, mujoco.MjSpec):
-        spec, label = source, "<MjSpec>"
-        m = spec.compile()
-    else:
-        label = os.fspath(source)
-        check_input_file(label, MAX_MODEL_BYTES)
-        with mujoco_warnings() as said:
-            try:
-                m = mujoco.MjModel.from_xml_path(label)
-            except ValueError as e:  # MuJoCo's parse / compile errors
-                raise ModelError(f"not a loadable MJCF: {one_line(e)}") from None
-        if warnings_out is not None:
-            warnings_out += [one_line(w) for w in said]
-    d = _resolve_drive(m, drive)
-    if d is None:
-        # a bare joint: add a joint equality on it, which needs the spec
-        jname = drive or "drive"
-        if mujoco.mj_name2id(m, _OBJ.mjOBJ_JOINT, jname) < 0:
-            raise ModelError(f"drive {jname!r}: no joint equality and no joint of that name "
-                             "(name the input with --drive)")
-        if spec is None:
-            if isinstance(source, mujoco.MjModel):
-                raise ValueError(f"drive joint {jname!r} has no joint equality holding it; pass the XML path "
-                                 "(validate then adds one) or add <equality><joint joint1=...>")
-            with mujoco_warnings():
-                spec = mujoco.MjSpec.from_file(label)
-        else:
-            spec = spec.copy() if hasattr(spec, "copy") else spec
+        raise ValueError(f"drive joint {jname!r} has no joint equality holding it; pass the XML path "
+                         "(validate then adds one) or add <equality><joint joint1=...>")
+
+    def add_drive(spec: mujoco.MjSpec) -> None:
         spec.add_equality(name=DRIVE_EQ_ADDED, type=mujoco.mjtEq.mjEQ_JOINT, name1=jname)
-        try:
-            m = spec.compile()
-        except ValueError as e:
-            raise ModelError(f"cannot add a joint equality on drive {jname!r}: {one_line(e)}") from None
-        d = _resolve_drive(m, DRIVE_EQ_ADDED)
-        assert d is not None
-        d.added = True
-    if quasi_static is not None:
-        quasi_static.apply(m)
-    return m, d, label
+
+    try:
+        again = load_mjcf(source, quasi_static=quasi_static, edit=add_drive)
+    except ModelError as e:
+        raise ModelError(f"cannot add a joint equality on drive {jname!r}: {e}") from None
+    d = resolve_drive(again.model, DRIVE_EQ_ADDED)
+    assert d is not None
+    d.added = True
+    # the first parse's warnings: the second parse of the same file says the same
+    return Loaded(again.model, again.metadata, again.label, got.warnings), d
 
 
-def _resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
+def resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
+    """The drive named ``name`` (``None``: ``drive``): ``None`` for a bare joint no equality holds."""
     eq = -1
     names = [name] if name else ["drive"]
     for nm in names:
@@ -343,9 +294,9 @@ def _resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
     jt = int(m.jnt_type[jid])
     kinds = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
     if jt not in kinds:
-        raise ModelError(f"drive joint {_name(m, _OBJ.mjOBJ_JOINT, jid)!r} must be a hinge or a slide")
+        raise ModelError(f"drive joint {obj_name(m, _OBJ.mjOBJ_JOINT, jid)!r} must be a hinge or a slide")
     qadr = int(m.jnt_qposadr[jid])
-    return Drive(joint=_name(m, _OBJ.mjOBJ_JOINT, jid), equality=_name(m, _OBJ.mjOBJ_EQUALITY, eq),
+    return Drive(joint=obj_name(m, _OBJ.mjOBJ_JOINT, jid), equality=obj_name(m, _OBJ.mjOBJ_EQUALITY, eq),
                  joint_id=jid, eq_id=int(eq), qpos_adr=qadr, dof_adr=int(m.jnt_dofadr[jid]),
                  kind=kinds[jt], qpos0=float(m.qpos0[qadr]))
 
@@ -361,4 +312,10 @@ def site_ids(m: mujoco.MjModel, names: list[str]) -> np.ndarray:
 
 def all_site_names(m: mujoco.MjModel) -> list[str]:
     """Every named site of ``m`` in id order."""
-    return [n for n in (_name(m, _OBJ.mjOBJ_SITE, i) for i in range(m.nsite)) if n]
+    return [n for n in (obj_name(m, _OBJ.mjOBJ_SITE, i) for i in range(m.nsite)) if n]
+
+
+# output_lengths and read_metadata live in validate.metadata; importable from here as before
+__all__ = ["DRIVE_EQ_ADDED", "MAX_MODEL_BYTES", "QUASI_STATIC", "Drive", "Loaded", "Metadata", "ModelError",
+           "QuasiStatic", "all_site_names", "check_input_file", "load", "load_mjcf", "load_mjcf_text",
+           "mujoco_warnings", "one_line", "output_lengths", "read_metadata", "resolve_drive", "site_ids"]

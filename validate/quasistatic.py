@@ -7,10 +7,13 @@ Only MuJoCo state is read; nothing here knows how the mechanism was designed.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
+from .model import load_mjcf
 
 
 @dataclass
@@ -33,24 +36,25 @@ class CircuitTrace:
 HOLD = "validate:hold:"  # prefix of the joint equalities we add to hold other joints
 
 
-def with_hold_equalities(path: str) -> mujoco.MjModel:
-    """Compile ``path`` with an inactive joint equality for every other hinge/slide joint.
+def with_hold_equalities(path: str | os.PathLike) -> mujoco.MjModel:
+    """Load ``path`` with an inactive joint equality for every other hinge/slide joint.
 
     Past a limit position of the input the mechanism is moved by holding another joint instead;
-    these equalities exist only in our private compiled copy, never in the user's file.
+    these equalities exist only in our private compiled copy, never in the user's file. The
+    quasi-static options give them the drive's stiffness, as every equality of the copy.
     """
-    spec = mujoco.MjSpec.from_file(str(path))
-    drive = next((e for e in spec.equalities if e.name == "drive"), None)
-    if drive is None:
-        raise KeyError(f"{path}: no equality named 'drive'")
-    for j in spec.joints:
-        if j.name and j.name != drive.name1 and j.type in (mujoco.mjtJoint.mjJNT_HINGE,
-                                                            mujoco.mjtJoint.mjJNT_SLIDE):
-            e = spec.add_equality()
-            e.name, e.type, e.name1 = HOLD + j.name, mujoco.mjtEq.mjEQ_JOINT, j.name
-            e.active = False
-            e.solref, e.solimp = drive.solref, drive.solimp
-    return spec.compile()
+    def add_holds(spec: mujoco.MjSpec) -> None:
+        drive = next((e for e in spec.equalities if e.name == "drive"), None)
+        if drive is None:
+            raise KeyError(f"{path}: no equality named 'drive'")
+        for j in spec.joints:
+            if j.name and j.name != drive.name1 and j.type in (mujoco.mjtJoint.mjJNT_HINGE,
+                                                                mujoco.mjtJoint.mjJNT_SLIDE):
+                e = spec.add_equality()
+                e.name, e.type, e.name1 = HOLD + j.name, mujoco.mjtEq.mjEQ_JOINT, j.name
+                e.active = False
+
+    return load_mjcf(path, edit=add_holds).model
 
 
 class Quasistatic:

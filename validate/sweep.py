@@ -37,7 +37,6 @@ from .model import (
     all_site_names,
     load,
     mujoco_warnings,
-    read_metadata,
     site_ids,
 )
 from .settle import SettleOptions, _Settler
@@ -94,10 +93,10 @@ class Sweeper:
                  angles: dict[str, tuple[str, str]] | list | None = None, *, reference: float | None = None,
                  settle: SettleOptions | None = None, allow_unrepresented: bool = False):
         self.opt = opt = settle or SettleOptions()
-        self.load_warnings: list[str] = []
-        self.model, self.drive, self.source = load(model, drive, opt.quasi_static, self.load_warnings)
-        m, drv = self.model, self.drive
-        self.metadata = md = read_metadata(m)
+        got, self.drive = load(model, drive, opt.quasi_static)
+        self.model, self.source, self.metadata = got.model, got.label, got.metadata
+        self.load_warnings = list(got.warnings)
+        m, drv, md = self.model, self.drive, self.metadata
         self.text = DriveText(drv.kind, md.length_unit)
         self.allow_unrepresented = bool(allow_unrepresented)
         if wheel is None and md.wheel is not None:
