@@ -5,8 +5,8 @@ them. Defects as the run reads them: a point not met → circuit, met points on 
 → branch, out of sequence → order.
 
 Design 16 (transmission angle 0.01 deg, a precision point 0.0003 deg from a limit) is beyond
-MuJoCo's soft equalities: next to its limits the loop does not close to the trace's 1e-8, so the
-trace cannot pass them. Its two pairs are strict xfails, so a fix shows up. The other 34 pairs'
+MuJoCo's soft equalities: next to its limits the loop does not settle (validate.settle's test), so
+the trace cannot pass them. Its two pairs are strict xfails, so a fix shows up. The other 34 pairs'
 verdicts do not move under 1e-12 relative perturbations of the design (slow).
 """
 

@@ -1,8 +1,9 @@
-"""validate has one MJCF loader (issue 24).
+"""validate has one MJCF loader and one settler (issue 24).
 
 Every path (sweep, regression, circuit trace, keyframes, metrics) parses an MJCF only through
 ``validate.model.load_mjcf`` / ``load_mjcf_text`` (size cap on the open file, quasi-static
-options, metadata read once).
+options, metadata read once), and every settle, a sweep station's or a circuit trace's, is judged
+by the one test of ``validate.settle``: the last step moved nothing AND every equality holds.
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
-from fourbar_mjcf import four_bar_mjcf
+from fourbar_mjcf import OPTION, four_bar_mjcf
 from natsynth.validate import circuit, keyframes, model, quasistatic, sweep
+from natsynth.validate.quasistatic import Quasistatic
+from natsynth.validate.settle import SettleOptions, _Settler
 
 VALIDATE = Path(__file__).resolve().parent.parent / "validate"
 #: MuJoCo's ways of reading an MJCF (a file or text) into a model or a spec
@@ -95,3 +98,36 @@ def test_the_circuit_trace_gets_the_size_cap_and_the_quasi_static_options(tmp_pa
         f.truncate(model.MAX_MODEL_BYTES + 1)
     with pytest.raises(model.ModelError, match="larger than|at most|bytes"):
         circuit.trace_circuit(str(big), ["1"])
+
+
+def _fighting_equalities_xml() -> str:
+    """A slide ``drive`` held by its equality, and a second slide ``j2`` held by two joint
+    equalities at 0 and at 1 mm: they fight, ``j2`` comes to rest between them (velocity zero) with
+    both violated by 0.5 mm while the drive holds exactly."""
+    return f"""<mujoco><compiler angle="radian"/>{OPTION}
+<worldbody><body name="slider"><joint name="drive" type="slide" axis="1 0 0"/>
+  <geom type="sphere" size="0.01" mass="1"/><site name="s"/></body>
+  <body name="other"><joint name="j2" type="slide" axis="0 1 0"/><geom type="sphere" size="0.01" mass="1"/></body>
+</worldbody>
+<equality><joint name="drive" joint1="drive"/><joint name="pin0" joint1="j2"/>
+  <joint name="pin1" joint1="j2" polycoef="0.001 0 0 0 0"/></equality></mujoco>"""
+
+
+def test_the_settler_refuses_a_state_at_rest_whose_equalities_do_not_hold():
+    m = model.load_mjcf_text(_fighting_equalities_xml()).model
+    drv = model.resolve_drive(m, None)
+    st = _Settler(m, drv, SettleOptions(max_steps=200))
+    n, settled = st.settle(0.0)
+    mujoco.mj_fwdPosition(m, st.d)
+    assert n == 200 and not settled
+    assert float(np.abs(st.qvel).max()) * m.opt.timestep < 1e-10      # it does not move any more ...
+    assert float(np.abs(st.d.efc_pos[:st.ne]).max()) > 1e-4             # ... but nothing holds
+
+
+def test_the_circuit_trace_settles_by_the_same_test(tmp_path):
+    p = tmp_path / "fight.xml"
+    p.write_text(_fighting_equalities_xml())
+    qs = Quasistatic(circuit.with_hold_equalities(p))
+    ok, viol = qs.go(0.0)
+    assert abs(qs.value) < 1e-12 and float(np.abs(qs.d.qvel).max()) < 1e-8   # held, at rest ...
+    assert viol > 1e-4 and not ok                                            # ... and not settled

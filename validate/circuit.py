@@ -32,20 +32,24 @@ SETTLE_MORE = 20
 
 
 def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
-                  max_limits: int = 16, max_travel: float = 8 * math.pi, loop_tol: float = 1e-8,
+                  max_limits: int = 16, max_travel: float = 8 * math.pi, loop_tol: float = 1e-7,
                   crank: bool = True) -> CircuitTrace:
     """Trace the circuit through the written pose (qpos0) of the MJCF at ``path`` with MuJoCo.
 
     step
         Drive increment between samples (rad for a crank).
     loop_tol
-        Loop-closure violation above which a configuration does not count (length unit).
+        In the search for a limit position: the loop-closure violation (length unit) above which a
+        state held at another joint's value is an opened loop, not a configuration. Looser than a
+        settle's own tolerance (``quasistatic.SETTLE_TOL``): the search holds values right at the
+        fold, where the loop closes too slowly to settle in a settle's steps.
     max_limits, max_travel
         Safety stops for a trace that never closes (a real circuit of a planar linkage has few
         limit positions; these do not depend on how many precision points the design has).
 
-    At a limit position the joint that was moving fastest relative to the input is held instead
-    and stepped on; the limit is where the input is extremal along that joint (golden-section
+    Every sample is a settled state (``validate.settle``: the last step moved nothing and every
+    equality holds). At a limit position the joint that was moving fastest relative to the input
+    is held instead and stepped on; the limit is where the input is extremal along that joint (golden-section
     search), and the input is re-engaged on the other side. The trace is closed when, moving the
     way it started (after an even number of limits), it passes the start drive
     value with the sites back where they started: within the last step's own motion, so a start
@@ -76,7 +80,7 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     # a start within one step of a limit position cannot go up: start down instead (the limit
     # is then met at the end of the circuit, with samples before it to find it from)
     ok, viol = qs.go(v0 + step)
-    if not (ok and viol <= loop_tol):
+    if not ok:
         direction = -1.0
     qs.restore(samples_q[0])
     start_direction = direction
@@ -104,7 +108,7 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     h = step
     while travel < max_travel:
         q_prev = d.qpos.copy()
-        ok, viol, h = _advance(qs, direction, h, step, loop_tol)
+        ok, viol, h = _advance(qs, direction, h, step)
         if ok:
             worst = max(worst, viol)
             travel += h
@@ -156,8 +160,7 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
     return trace
 
 
-def _advance(qs: Quasistatic, direction: float, h: float, step: float,
-             loop_tol: float) -> tuple[bool, float, float]:
+def _advance(qs: Quasistatic, direction: float, h: float, step: float) -> tuple[bool, float, float]:
     """One drive step of ``h`` (cut by 4 while it fails, down to MIN_STEP_FRACTION of ``step``):
     (made, loop violation, the step made). Only when the shortest step fails is it a limit:
     next to a near-singular configuration MuJoCo's settle may fail a step the linkage can make."""
@@ -166,12 +169,12 @@ def _advance(qs: Quasistatic, direction: float, h: float, step: float,
         ok, viol = qs.go(v_prev + direction * h)
         # closing in on a limit (the step already cut down): the soft loop closes slowly next to
         # a fold, so give the settle more time before a step counts as failed
-        for _ in range(SETTLE_MORE if ok and h < step / 16 else 0):
-            if viol <= loop_tol:
+        for _ in range(SETTLE_MORE if h < step / 16 else 0):
+            if ok:
                 break
-            qs.settle()
+            ok = qs.settle()
             viol = qs.equality_violation()
-        if ok and viol <= loop_tol:
+        if ok:
             return True, viol, h
         qs.restore(q_prev)
         if h <= step * MIN_STEP_FRACTION:
@@ -207,7 +210,7 @@ def _find_limit(qs: Quasistatic, others: list[int], samples_v, samples_b, sample
         qs.restore(q_prev)
         _, v_ = qs.hold(j, u)
         # an opened loop is no configuration: its drive reading is not a limit candidate
-        return -direction * qs.value if v_ <= 10 * loop_tol else math.inf
+        return -direction * qs.value if v_ <= loop_tol else math.inf
 
     span = 4 * du
     while True:

@@ -13,7 +13,15 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from .model import load_mjcf
+from .model import load_mjcf, resolve_drive
+from .settle import SettleOptions, _Settler
+
+#: how far a circuit trace's settle is taken (rad or length): one step moves qpos by less than this
+#: (the trace's former velocity test, |qvel| < 1e-10 at the 0.01 s quasi-static timestep) and
+#: every equality row is within it, the one convergence test of ``validate.settle``
+SETTLE_TOL = 1e-12
+#: mj_step per settle: a held value is a small move from a settled state
+MAX_STEPS = 60
 
 
 @dataclass
@@ -58,16 +66,16 @@ def with_hold_equalities(path: str | os.PathLike) -> mujoco.MjModel:
 
 
 class Quasistatic:
-    """Hold one joint (the drive, or another) at a value and let MuJoCo settle."""
+    """Hold one joint (the drive, or another) at a value and let MuJoCo settle (``validate.settle``)."""
 
-    def __init__(self, model: mujoco.MjModel, drive_joint: str = "drive",
-                 settle_tol: float = 1e-10, max_steps: int = 60) -> None:
-        self.m = model
-        self.d = mujoco.MjData(model)
-        self.jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, drive_joint)
-        self.eid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_EQUALITY, "drive")
-        if self.jid < 0 or self.eid < 0:
-            raise KeyError(f"model has no joint/equality named {drive_joint!r}/'drive'")
+    def __init__(self, model: mujoco.MjModel) -> None:
+        drv = resolve_drive(model, "drive")
+        if drv is None:
+            raise KeyError("model has no joint equality named 'drive'")
+        self.st = _Settler(model, drv, SettleOptions(tol=SETTLE_TOL, max_steps=MAX_STEPS, predictor=False,
+                                                     quasi_static=None))
+        self.m, self.d = model, self.st.d
+        self.jid, self.eid = drv.joint_id, drv.eq_id
         self.holds = {}  # joint id -> equality id
         for e in range(model.neq):
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY, e) or ""
@@ -75,10 +83,8 @@ class Quasistatic:
                 self.holds[int(model.eq_obj1id[e])] = e
         self.holds[self.jid] = self.eid
         self.active = self.jid
-        self.qadr = model.jnt_qposadr[self.jid]
-        self.tol = settle_tol
-        self.max_steps = max_steps
-        mujoco.mj_forward(model, self.d)
+        self.qadr = drv.qpos_adr
+        self.target = self.value
 
     @property
     def value(self) -> float:
@@ -89,34 +95,20 @@ class Quasistatic:
 
     def equality_violation(self) -> float:
         """Largest |efc_pos| over equality rows except the holding one (length unit / rad)."""
-        d = self.d
-        n = d.nefc
-        if n == 0:
-            return 0.0
-        sel = (d.efc_type[:n] == mujoco.mjtConstraint.mjCNSTR_EQUALITY) \
-            & (d.efc_id[:n] != self.holds[self.active])
-        return float(np.abs(d.efc_pos[:n][sel]).max()) if sel.any() else 0.0
+        return self.st.loop_violation()
 
     def settle(self) -> bool:
-        d, m = self.d, self.m
-        for _ in range(self.max_steps):
-            mujoco.mj_step(m, d)
-            if np.abs(d.qvel).max() < self.tol:
-                break
-        mujoco.mj_forward(m, d)
-        return bool(np.abs(d.qvel).max() < 1e3 * self.tol)
+        """Settle on at the held value (a state that did not settle yet): settled?"""
+        _, ok = self.st.settle(self.target)
+        mujoco.mj_fwdPosition(self.m, self.d)
+        return ok
 
     def hold(self, j: int, value: float, violation: bool = True) -> tuple[bool, float]:
-        """Hold joint ``j`` at ``value`` (absolute qpos); returns (held within 1e-9, loop violation;
-        0.0 unless ``violation``: skipping it saves time when only positions are wanted)."""
-        for jj, e in self.holds.items():
-            self.d.eq_active[e] = 1 if jj == j else 0
-        self.active = j
-        adr = self.m.jnt_qposadr[j]
-        self.m.eq_data[self.holds[j], 0] = value - self.m.qpos0[adr]
-        self.settle()
-        return (abs(self.d.qpos[adr] - value) < 1e-9 * max(1.0, abs(value)),
-                self.equality_violation() if violation else 0.0)
+        """Hold joint ``j`` at ``value`` (absolute qpos); returns (settled, loop violation; 0.0
+        unless ``violation``: skipping it saves time when only positions are wanted)."""
+        self.st.hold_with(self.holds[j], float(self.m.qpos0[self.m.jnt_qposadr[j]]))
+        self.active, self.target = j, value
+        return self.settle(), (self.equality_violation() if violation else 0.0)
 
     def go(self, value: float, violation: bool = True) -> tuple[bool, float]:
         """Drive the input to ``value``."""

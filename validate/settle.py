@@ -64,14 +64,12 @@ class _Settler:
     def __init__(self, m: mujoco.MjModel, drv: Drive, opt: SettleOptions):
         self.m, self.drv, self.opt = m, drv, opt
         self.d = mujoco.MjData(m)
+        # the equality that holds the input now: the drive, or another joint's (a circuit trace
+        # passing a limit position holds another joint instead)
+        self.held, self.held_qpos0 = drv.eq_id, drv.qpos0
         self.d.eq_active[drv.eq_id] = 1
         mujoco.mj_fwdPosition(m, self.d)
-        self.ne = int(self.d.ne)
-        # MuJoCo puts the equality rows first in efc_*; every residual read relies on it
-        if not np.all(self.d.efc_type[:self.ne] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)):
-            raise RuntimeError("unexpected efc row order: equality rows are not first")
-        ids = np.asarray(self.d.efc_id[:self.ne])
-        self.loop_rows = np.flatnonzero(ids != drv.eq_id)
+        self._rows()
         self.vtol2 = (opt.tol / m.opt.timestep) ** 2
         # plain vector arithmetic is exact for the predictor unless a ball/free joint has a quaternion
         self.linear_q = m.nq == m.nv
@@ -82,9 +80,33 @@ class _Settler:
         self.eq_data = m.eq_data
         self.last_n = 1
 
+    def _rows(self) -> None:
+        """The equality rows of the forward-computed state and which of them close the loops."""
+        self.ne = int(self.d.ne)
+        # MuJoCo puts the equality rows first in efc_*; every residual read relies on it
+        if not np.all(self.d.efc_type[:self.ne] == int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)):
+            raise RuntimeError("unexpected efc row order: equality rows are not first")
+        ids = np.asarray(self.d.efc_id[:self.ne])
+        self.loop_rows = np.flatnonzero(ids != self.held)
+
+    def hold_with(self, eq_id: int, qpos0: float) -> None:
+        """Hold the input by the one-joint equality ``eq_id`` (its joint's ``qpos0``) instead of the
+        current one, which is released; the state is forward-computed again."""
+        if eq_id == self.held:
+            return
+        self.d.eq_active[self.held] = 0
+        self.d.eq_active[eq_id] = 1
+        self.held, self.held_qpos0 = eq_id, qpos0
+        mujoco.mj_fwdPosition(self.m, self.d)
+        self._rows()
+        self.last_n = 1
+
     def settle(self, value: float) -> tuple[int, bool]:
+        """Hold the input at ``value`` and ``mj_step`` until settled: (steps, settled). The one
+        convergence test of ``validate``: the last step moved ``qpos`` by less than ``tol`` and every
+        equality row (loops and the holding one) is within ``tol`` too."""
         m, d = self.m, self.d
-        self.eq_data[self.drv.eq_id, 0] = value - self.drv.qpos0
+        self.eq_data[self.held, 0] = value - self.held_qpos0
         qvel, vtol2, tol, ne = self.qvel, self.vtol2, self.opt.tol, self.ne
         step = mujoco.mj_step
         # the previous point needed last_n steps: take all but the last one in one C call (no
