@@ -14,6 +14,7 @@ the mechanism was designed.
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -31,7 +32,7 @@ MIN_STEP_FRACTION = 1e-4
 SETTLE_MORE = 20
 
 
-def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
+def trace_circuit(path: str | os.PathLike, sites: list[str], step: float = math.radians(1.0),
                   max_limits: int = 16, max_travel: float = 8 * math.pi, loop_tol: float = 1e-7,
                   crank: bool = True) -> CircuitTrace:
     """Trace the circuit through the written pose (qpos0) of the MJCF at ``path`` with MuJoCo.
@@ -49,115 +50,132 @@ def trace_circuit(path: str, sites: list[str], step: float = math.radians(1.0),
 
     Every sample is a settled state (``validate.settle``: the last step moved nothing and every
     equality holds). At a limit position the joint that was moving fastest relative to the input
-    is held instead and stepped on; the limit is where the input is extremal along that joint (golden-section
-    search), and the input is re-engaged on the other side. The trace is closed when, moving the
-    way it started (after an even number of limits), it passes the start drive
+    is held instead and stepped on; the limit is where the input is extremal along that joint
+    (golden-section search), and the input is re-engaged on the other side. The trace is closed
+    when, moving the way it started (after an even number of limits), it passes the start drive
     value with the sites back where they started: within the last step's own motion, so a start
     next to a limit position (where the sites move fast) closes as well as one far from it. A
     start less than a step below a limit position starts with the input decreasing instead.
     On a closed circuit the arc after the last limit is the start arc again: it is labelled 0.
     """
-    model = with_hold_equalities(path)
-    qs = Quasistatic(model)
-    sid = site_ids(model, sites)
-    d = qs.d
-    start_sites = d.site_xpos[sid].copy()
-    size = max(float(np.ptp(d.site_xpos, axis=0).max()), 1e-12)
-    samples_v, samples_b, samples_x, samples_q = [], [], [], []
-    limits: list[dict[str, float]] = []
-    worst = 0.0
+    tr = _Tracer(with_hold_equalities(path), sites, step, loop_tol, crank)
+    closed, message = tr.run(max_limits, max_travel)
+    return tr.result(closed, message)
 
-    def record(branch: int) -> None:
-        samples_v.append(qs.value)
-        samples_b.append(branch)
-        samples_x.append(d.site_xpos[sid].copy())
-        samples_q.append(d.qpos.copy())
 
-    ok, viol = qs.go(qs.value)
-    record(0)
-    v0 = samples_v[0]
-    direction, branch, travel = 1.0, 0, 0.0
-    # a start within one step of a limit position cannot go up: start down instead (the limit
-    # is then met at the end of the circuit, with samples before it to find it from)
-    ok, viol = qs.go(v0 + step)
-    if not ok:
-        direction = -1.0
-    qs.restore(samples_q[0])
-    start_direction = direction
-    closed, message = False, "max travel reached"
-    others = [j for j in qs.holds if j != qs.jid]
-    crossing = [0.0]  # fractional sample index where a closed trace is back at its start
+class _Tracer:
+    """One trace under way: its samples, the limits met, the way the input moves now."""
 
-    def closes() -> bool:
+    def __init__(self, model: mujoco.MjModel, sites: list[str], step: float, loop_tol: float,
+                 crank: bool) -> None:
+        self.model, self.sites, self.step, self.loop_tol, self.crank = model, sites, step, loop_tol, crank
+        self.qs = qs = Quasistatic(model)
+        self.sid = site_ids(model, sites)
+        d = qs.d
+        self.start_sites = d.site_xpos[self.sid].copy()
+        self.size = max(float(np.ptp(d.site_xpos, axis=0).max()), 1e-12)
+        self.v: list[float] = []
+        self.b: list[int] = []
+        self.x: list[np.ndarray] = []
+        self.q: list[np.ndarray] = []
+        self.limits: list[dict[str, float]] = []
+        self.worst, self.branch, self.travel = 0.0, 0, 0.0
+        self.crossing = 0.0  # fractional sample index where a closed trace is back at its start
+        qs.go(qs.value)
+        self.record()
+        self.v0 = self.v[0]
+        # a start within one step of a limit position cannot go up: start down instead (the limit
+        # is then met at the end of the circuit, with samples before it to find it from)
+        ok, _ = qs.go(self.v0 + step)
+        self.direction = self.start_direction = 1.0 if ok else -1.0
+        qs.restore(self.q[0])
+        self.others = [j for j in qs.holds if j != qs.jid]
+
+    def record(self) -> None:
+        d = self.qs.d
+        self.v.append(self.qs.value)
+        self.b.append(self.branch)
+        self.x.append(d.site_xpos[self.sid].copy())
+        self.q.append(d.qpos.copy())
+
+    def closes(self) -> bool:
         """Did the last recorded segment (on one arc) pass the start configuration?"""
-        if direction != start_direction or len(limits) % 2 or travel <= 2 * step:
+        if self.direction != self.start_direction or len(self.limits) % 2 or self.travel <= 2 * self.step:
             return False
-        va, vb = samples_v[-2], samples_v[-1]
-        a = direction * (math.remainder(va - v0, 2 * math.pi) if crank else va - v0)
-        b = direction * (math.remainder(vb - v0, 2 * math.pi) if crank else vb - v0)
+        va, vb, v0 = self.v[-2], self.v[-1], self.v0
+        a = self.direction * (math.remainder(va - v0, 2 * math.pi) if self.crank else va - v0)
+        b = self.direction * (math.remainder(vb - v0, 2 * math.pi) if self.crank else vb - v0)
         if not (a < 0 <= b) or b - a > math.pi:
             return False
-        xa, xb = samples_x[-2], samples_x[-1]
+        xa, xb = self.x[-2], self.x[-1]
         f = -a / (b - a) if b > a else 0.0
         x = xa + (xb - xa) * f
-        if float(np.abs(x - start_sites).max()) > 0.5 * float(np.abs(xb - xa).max()) + 1e-9 * size:
+        if float(np.abs(x - self.start_sites).max()) > 0.5 * float(np.abs(xb - xa).max()) + 1e-9 * self.size:
             return False
-        crossing[0] = len(samples_v) - 2 + f
+        self.crossing = len(self.v) - 2 + f
         return True
 
-    h = step
-    while travel < max_travel:
-        q_prev = d.qpos.copy()
-        ok, viol, h = _advance(qs, direction, h, step)
-        if ok:
-            worst = max(worst, viol)
-            travel += h
-            record(branch)
-            h = min(2 * h, step)
-            if closes():
-                closed, message = True, "circuit closed"
-                break
-            continue
-        h = step
-        # the input cannot advance: hold the joint that moved fastest relative to it instead
-        qs.restore(q_prev)
-        if len(samples_q) < 2 or not others:
-            message = "limit position with no other joint to hold"
-            break
-        found = _find_limit(qs, others, samples_v, samples_b, samples_q, branch, direction, step, loop_tol)
+    def run(self, max_limits: int, max_travel: float) -> tuple[bool, str]:
+        """Step the input on, through every limit position met: (closed, message)."""
+        qs, h = self.qs, self.step
+        while self.travel < max_travel:
+            q_prev = qs.d.qpos.copy()
+            ok, viol, h = _advance(qs, self.direction, h, self.step)
+            if ok:
+                self.worst = max(self.worst, viol)
+                self.travel += h
+                self.record()
+                h = min(2 * h, self.step)
+                if self.closes():
+                    return True, "circuit closed"
+                continue
+            h = self.step
+            # the input cannot advance: hold the joint that moved fastest relative to it instead
+            qs.restore(q_prev)
+            stop = self.through_limit(max_limits)
+            if stop is not None:
+                return stop
+        return False, "max travel reached"
+
+    def through_limit(self, max_limits: int) -> tuple[bool, str] | None:
+        """Find the limit ahead, pass it and re-engage the input the other way; (closed, message)
+        when the trace ends here, else None."""
+        qs = self.qs
+        if len(self.q) < 2 or not self.others:
+            return False, "limit position with no other joint to hold"
+        found = _find_limit(qs, self.others, self.v, self.b, self.q, self.branch, self.direction, self.step,
+                            self.loop_tol)
         if found is None:
-            message = "limit position: no joint moves relative to the input"
-            break
+            return False, "limit position: no joint moves relative to the input"
         j, u_lim, v_lim, du, du_full = found
-        record(branch)  # the limit configuration closes this branch
-        if closes():  # the start lay between the last step and the limit
-            closed, message = True, "circuit closed"
-            break
-        limits.append({"drive": v_lim, "sample": len(samples_v) - 1, "branch_before": branch,
-                       "held_joint": mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)})
-        if len(limits) > max_limits:
-            message = f"stopped after {max_limits} limit positions without closing"
-            break
-        if not _pass_limit(qs, j, u_lim, v_lim, du, du_full, direction, step):
-            message = f"could not pass the limit at drive {v_lim:.9g}"
-            break
-        direction = -direction
-        branch += 1
-        ok, viol = qs.go(qs.value)
-        record(branch)
-        if closes():  # the start lay between the limit and the re-engaged input
-            closed, message = True, "circuit closed"
-            break
-    arcs = np.array(samples_b)
-    labels = arcs.copy()
-    if closed and limits:
-        labels[arcs == len(limits)] = 0  # the last arc is the start arc
-    trace = CircuitTrace(np.array(samples_v), labels, {
-        n: np.array([x[i] for x in samples_x]) for i, n in enumerate(sites)},
-        np.array(samples_q), limits, closed, message, worst, model)
-    trace.arc = arcs
-    trace.period = crossing[0] if closed else 0.0
-    return trace
+        self.record()  # the limit configuration closes this branch
+        if self.closes():  # the start lay between the last step and the limit
+            return True, "circuit closed"
+        self.limits.append({"drive": v_lim, "sample": len(self.v) - 1, "branch_before": self.branch,
+                            "held_joint": mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_JOINT, j)})
+        if len(self.limits) > max_limits:
+            return False, f"stopped after {max_limits} limit positions without closing"
+        if not _pass_limit(qs, j, u_lim, v_lim, du, du_full, self.direction, self.step):
+            return False, f"could not pass the limit at drive {v_lim:.9g}"
+        self.direction = -self.direction
+        self.branch += 1
+        qs.go(qs.value)
+        self.record()
+        if self.closes():  # the start lay between the limit and the re-engaged input
+            return True, "circuit closed"
+        return None
+
+    def result(self, closed: bool, message: str) -> CircuitTrace:
+        arcs = np.array(self.b)
+        labels = arcs.copy()
+        if closed and self.limits:
+            labels[arcs == len(self.limits)] = 0  # the last arc is the start arc
+        trace = CircuitTrace(np.array(self.v), labels, {
+            n: np.array([x[i] for x in self.x]) for i, n in enumerate(self.sites)},
+            np.array(self.q), self.limits, closed, message, self.worst, self.model)
+        trace.arc = arcs
+        trace.period = self.crossing if closed else 0.0
+        return trace
 
 
 def _advance(qs: Quasistatic, direction: float, h: float, step: float) -> tuple[bool, float, float]:
