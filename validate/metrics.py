@@ -65,6 +65,32 @@ def _axis_angle(R: np.ndarray) -> np.ndarray:
     return np.where(s > 0, w / np.where(s > 0, s, 1) * ang, 0.0)
 
 
+def _steer_axis(spec: CornerSpec, S: dict[str, np.ndarray],
+                rack: tuple[dict, dict] | None) -> tuple[np.ndarray, np.ndarray]:
+    """(a point on, unit direction of) the steering axis per station: the line of two sites, or
+    the screw axis of the upright between the two rack sweeps."""
+    if spec.steer_axis is not None:
+        base = S[spec.steer_axis[0]]
+        return base, _norm(S[spec.steer_axis[1]] - base)
+    if rack is None:
+        raise ValueError("a screw-axis steering axis needs the rack sweeps")
+    cen, names = spec.upright_sites[0], spec.upright_sites
+    P0 = np.stack([rack[0][s] for s in names], 1)
+    P1 = np.stack([rack[1][s] for s in names], 1)
+    R = _rotation(P0, P1)
+    w = _axis_angle(R)
+    ax = _norm(w) * np.sign(w[:, 2:3])
+    m0, m1 = P0.mean(1), P1.mean(1)
+    base = np.empty_like(m0)
+    for k in range(len(m0)):
+        t = m1[k] - R[k] @ m0[k]            # x' = R x + t
+        t_perp = t - ax[k] * (ax[k] @ t)
+        # point on the axis nearest the wheel centre: (I - R) p = t_perp, p = c0 + least-norm q
+        q = np.linalg.lstsq(np.eye(3) - R[k], t_perp - (np.eye(3) - R[k]) @ rack[0][cen][k], rcond=None)[0]
+        base[k] = rack[0][cen][k] + q
+    return base, ax
+
+
 def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.ndarray],
                    Sp: dict[str, np.ndarray], delta: float | np.ndarray, design: dict[str, float],
                    rack: tuple[dict, dict] | None = None) -> dict[str, np.ndarray]:
@@ -82,26 +108,7 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
     n = _norm(a)
     down = np.stack([n[:, 0] * n[:, 2], n[:, 1] * n[:, 2], n[:, 2] ** 2 - 1.0], -1)
     cp = c + spec.tyre_radius * _norm(down)
-    if spec.steer_axis is not None:
-        base = S[spec.steer_axis[0]]
-        ax = _norm(S[spec.steer_axis[1]] - base)
-    else:
-        if rack is None:
-            raise ValueError("a screw-axis steering axis needs the rack sweeps")
-        names = spec.upright_sites
-        P0 = np.stack([rack[0][s] for s in names], 1)
-        P1 = np.stack([rack[1][s] for s in names], 1)
-        R = _rotation(P0, P1)
-        w = _axis_angle(R)
-        ax = _norm(w) * np.sign(w[:, 2:3])
-        m0, m1 = P0.mean(1), P1.mean(1)
-        base = np.empty_like(m0)
-        for k in range(len(m0)):
-            t = m1[k] - R[k] @ m0[k]            # x' = R x + t
-            t_perp = t - ax[k] * (ax[k] @ t)
-            # point on the axis nearest the wheel centre: (I - R) p = t_perp, p = c0 + least-norm q
-            q = np.linalg.lstsq(np.eye(3) - R[k], t_perp - (np.eye(3) - R[k]) @ rack[0][cen][k], rcond=None)[0]
-            base[k] = rack[0][cen][k] + q
+    base, ax = _steer_axis(spec, S, rack)
     r["caster_deg"] = np.degrees(np.arctan2(-ax[:, 0], ax[:, 2]))
     r["kpi_deg"] = np.degrees(np.arctan2(-sg * ax[:, 1], ax[:, 2]))
     lam = (cp[:, 2] - base[:, 2]) / ax[:, 2]
