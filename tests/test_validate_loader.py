@@ -100,6 +100,17 @@ def test_the_circuit_trace_gets_the_size_cap_and_the_quasi_static_options(tmp_pa
         circuit.trace_circuit(str(big), ["1"])
 
 
+def test_every_mj_step_in_validate_is_the_one_settler():
+    """A second settle loop would bring a second convergence test with it."""
+    steps = []
+    for f in sorted(VALIDATE.rglob("*.py")):
+        for fn in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if isinstance(fn, ast.FunctionDef):
+                steps += [(f.name, fn.name) for node in ast.walk(fn)
+                          if isinstance(node, ast.Attribute) and node.attr == "mj_step"]
+    assert steps and set(steps) == {("settle.py", "settle")}, steps
+
+
 def _fighting_equalities_xml() -> str:
     """A slide ``drive`` held by its equality, and a second slide ``j2`` held by two joint
     equalities at 0 and at 1 mm: they fight, ``j2`` comes to rest between them (velocity zero) with
