@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from .files import check_regular_file
-from .metadata import Metadata, obj_name, output_lengths, read_metadata
+from .metadata import MM_PER_UNIT, Metadata, obj_name, output_lengths, read_metadata
 
 _OBJ = mujoco.mjtObj
 DRIVE_EQ_ADDED = "validate:drive"   # name of the joint equality we add when the drive is a bare joint
@@ -315,7 +315,8 @@ def all_site_names(m: mujoco.MjModel) -> list[str]:
     return [n for n in (obj_name(m, _OBJ.mjOBJ_SITE, i) for i in range(m.nsite)) if n]
 
 
-# output_lengths and read_metadata live in validate.metadata; importable from here as before
-__all__ = ["DRIVE_EQ_ADDED", "MAX_MODEL_BYTES", "QUASI_STATIC", "Drive", "Loaded", "Metadata", "ModelError",
-           "QuasiStatic", "all_site_names", "check_input_file", "load", "load_mjcf", "load_mjcf_text",
+# MM_PER_UNIT, Metadata, output_lengths and read_metadata live in validate.metadata; importable
+# from here as before
+__all__ = ["DRIVE_EQ_ADDED", "MAX_MODEL_BYTES", "MM_PER_UNIT", "QUASI_STATIC", "Drive", "Loaded", "Metadata",
+           "ModelError", "QuasiStatic", "all_site_names", "check_input_file", "load", "load_mjcf", "load_mjcf_text",
            "mujoco_warnings", "one_line", "output_lengths", "read_metadata", "resolve_drive", "site_ids"]
