@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from fourbar_mjcf import OPTION, four_bar_mjcf
 from natsynth.validate import circuit, keyframes, model, quasistatic, sweep
-from natsynth.validate.quasistatic import Quasistatic
+from natsynth.validate.quasistatic import JointHold
 from natsynth.validate.settle import SettleOptions, _Settler
 
 VALIDATE = Path(__file__).resolve().parent.parent / "validate"
@@ -138,7 +138,7 @@ def test_the_settler_refuses_a_state_at_rest_whose_equalities_do_not_hold():
 def test_the_circuit_trace_settles_by_the_same_test(tmp_path):
     p = tmp_path / "fight.xml"
     p.write_text(_fighting_equalities_xml())
-    qs = Quasistatic(circuit.with_hold_equalities(p))
+    qs = JointHold(circuit.with_hold_equalities(p))
     ok, viol = qs.go(0.0)
     assert abs(qs.value) < 1e-12 and float(np.abs(qs.d.qvel).max()) < 1e-8   # held, at rest ...
     assert viol > 1e-4 and not ok                                            # ... and not settled

@@ -45,7 +45,7 @@ pointing outboard):
 
 from .curves import CurveFileError, Curves, curves_text, read_curves, write_curves
 from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
-from .model import Drive, ModelError, QuasiStatic, read_metadata
+from .model import DriveJoint, ModelError, QuasiStatic, read_metadata
 from .regression import (
     DEFAULT_TOLERANCES,
     QuantityDiff,
@@ -68,7 +68,7 @@ from .sweep import (
 from .tables import read_sidecar, write_table
 
 __all__ = [
-    "DEFAULT_TOLERANCES", "CurveFileError", "Curves", "Drive", "ModelError", "QuantityDiff", "ToleranceError",
+    "DEFAULT_TOLERANCES", "CurveFileError", "Curves", "DriveJoint", "ModelError", "QuantityDiff", "ToleranceError",
     "curves_text", "QuasiStatic", "RegressionReport",
     "SettleOptions", "SweepFailure", "SweepMeasurement", "SweepWarning", "Sweeper", "WheelMeasurement",
     "WheelSpec", "assert_matches_golden", "camber_toe_deg", "compare_to_golden", "detect_branch_jumps",

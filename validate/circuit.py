@@ -21,9 +21,9 @@ import numpy as np
 
 from .circuit_locate import drive_on_branch, locate, locate_many, sequence
 from .model import site_ids
-from .quasistatic import HOLD, CircuitTrace, Quasistatic, _golden, with_hold_equalities
+from .quasistatic import HOLD, CircuitTrace, JointHold, _golden, with_hold_equalities
 
-__all__ = ["HOLD", "CircuitTrace", "Quasistatic", "drive_on_branch", "locate", "locate_many", "sequence",
+__all__ = ["HOLD", "CircuitTrace", "JointHold", "drive_on_branch", "locate", "locate_many", "sequence",
            "trace_circuit", "with_hold_equalities"]
 
 #: the drive step is cut down to this fraction of ``step`` before a failed step counts as a limit
@@ -69,7 +69,7 @@ class _Tracer:
     def __init__(self, model: mujoco.MjModel, sites: list[str], step: float, loop_tol: float,
                  crank: bool) -> None:
         self.model, self.sites, self.step, self.loop_tol, self.crank = model, sites, step, loop_tol, crank
-        self.qs = qs = Quasistatic(model)
+        self.qs = qs = JointHold(model)
         self.sid = site_ids(model, sites)
         d = qs.d
         self.start_sites = d.site_xpos[self.sid].copy()
@@ -178,7 +178,7 @@ class _Tracer:
         return trace
 
 
-def _advance(qs: Quasistatic, direction: float, h: float, step: float) -> tuple[bool, float, float]:
+def _advance(qs: JointHold, direction: float, h: float, step: float) -> tuple[bool, float, float]:
     """One drive step of ``h`` (cut by 4 while it fails, down to MIN_STEP_FRACTION of ``step``):
     (made, loop violation, the step made). Only when the shortest step fails is it a limit:
     next to a near-singular configuration MuJoCo's settle may fail a step the linkage can make."""
@@ -200,7 +200,7 @@ def _advance(qs: Quasistatic, direction: float, h: float, step: float) -> tuple[
         h /= 4
 
 
-def _find_limit(qs: Quasistatic, others: list[int], samples_v, samples_b, samples_q, branch: int,
+def _find_limit(qs: JointHold, others: list[int], samples_v, samples_b, samples_q, branch: int,
                 direction: float, step: float, loop_tol: float) -> tuple | None:
     """The limit ahead of the current state (the input cannot advance): the extremum of the input
     along the joint that moved fastest relative to it. Returns (joint, its value and the input's
@@ -241,7 +241,7 @@ def _find_limit(qs: Quasistatic, others: list[int], samples_v, samples_b, sample
     return j, u_lim, qs.value, du, du_full
 
 
-def _pass_limit(qs: Quasistatic, j: int, u_lim: float, v_lim: float, du: float, du_full: float,
+def _pass_limit(qs: JointHold, j: int, u_lim: float, v_lim: float, du: float, du_full: float,
                 direction: float, step: float) -> bool:
     """Step the held joint on until the input has come back by half a step (then the caller
     re-engages the drive): at the shortened pace first, back to a full step's pace."""

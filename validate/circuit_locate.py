@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from .model import site_ids
-from .quasistatic import CircuitTrace, Quasistatic, _golden
+from .quasistatic import CircuitTrace, JointHold, _golden
 
 
 def locate(trace: CircuitTrace, site: str | list[str], target: np.ndarray,
@@ -38,7 +38,7 @@ def locate_many(trace: CircuitTrace, site: str | list[str], targets: np.ndarray,
     branch, drive, distance (absolute and relative to the size), loop violation, the seed
     sample and ``position`` (fractional sample index along the trace, for ordering).
     """
-    qs = Quasistatic(trace.model)
+    qs = JointHold(trace.model)
     names = [site] if isinstance(site, str) else list(site)
     sid = np.array(site_ids(trace.model, names))
     X = np.hstack([trace.sites[n] for n in names])
@@ -86,7 +86,7 @@ def locate_many(trace: CircuitTrace, site: str | list[str], targets: np.ndarray,
     return out
 
 
-def _refine(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
+def _refine(qs: JointHold, sid: np.ndarray, trace: CircuitTrace, X: np.ndarray, k: int, f: float,
             target: np.ndarray, limit_samples: set[int], warm: dict[int, tuple],
             tol_abs: float) -> dict[str, Any]:
     """Drive MuJoCo so that site ``sid`` (traced as ``X``) meets ``target`` near segment k → k+1.
@@ -133,7 +133,7 @@ def _refine(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, X: np.ndarray
             "position": k + (v - v_a) / (v_b - v_a) if v_b != v_a else float(k)}
 
 
-def _refine_held(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, k: int, target: np.ndarray,
+def _refine_held(qs: JointHold, sid: np.ndarray, trace: CircuitTrace, k: int, target: np.ndarray,
                  j: int, limit_samples: set[int]) -> dict[str, Any]:
     """Meet ``target`` on segment k → k+1 next to a limit by holding joint ``j`` (the one the trace
     held to pass it; smooth through the limit) instead of the drive: golden section on its value."""
@@ -153,7 +153,7 @@ def _refine_held(qs: Quasistatic, sid: np.ndarray, trace: CircuitTrace, k: int, 
             "position": k + (u - u_a) / (u_b - u_a) if u_b != u_a else float(k)}
 
 
-def _bracketed(qs: Quasistatic, sid: np.ndarray, q_seed: np.ndarray, target: np.ndarray, lo: float,
+def _bracketed(qs: JointHold, sid: np.ndarray, q_seed: np.ndarray, target: np.ndarray, lo: float,
                hi: float) -> tuple[float, np.ndarray]:
     """Golden-section search of the drive on [lo, hi] (the slow, sure fallback)."""
     def f(v: float) -> float:
@@ -209,7 +209,7 @@ def drive_on_branch(trace: CircuitTrace, branch: int, value: float,
     continues along the branch. Returns positions (length unit), the drive actually held and the
     loop violation.
     """
-    qs = Quasistatic(trace.model)
+    qs = JointHold(trace.model)
     sid = site_ids(trace.model, sites)
     limit_samples = {int(lm["sample"]) for lm in trace.limits}
     ks = [k for k in np.flatnonzero(trace.branch == branch) if k not in limit_samples]

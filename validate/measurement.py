@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from .curves import curves_text, write_curves
-from .model import Drive, output_lengths
+from .model import DriveJoint, output_lengths
 
 
 def unrepresented_line(labels: list[str]) -> str:
@@ -91,7 +91,7 @@ class SweepMeasurement:
     ----------
     source : str
         File path (or ``"<MjModel>"``) the model came from.
-    drive : Drive
+    drive : DriveJoint
         The resolved drive (joint, equality, kind, qpos0).
     values : (N,) array
         Commanded absolute drive values (rad for a hinge, length for a slide).
@@ -136,7 +136,7 @@ class SweepMeasurement:
     """
 
     source: str
-    drive: Drive
+    drive: DriveJoint
     values: np.ndarray
     drive_actual: np.ndarray
     reference: float

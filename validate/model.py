@@ -107,7 +107,7 @@ class QuasiStatic:
 
 
 @dataclass
-class Drive:
+class DriveJoint:
     """The resolved input: a hinge or slide joint held by a one-joint equality.
 
     Attributes
@@ -224,7 +224,7 @@ def _loaded(m: mujoco.MjModel, label: str, said: list[str], quasi_static: QuasiS
 
 
 def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str | None,
-         quasi_static: QuasiStatic | None) -> tuple[Loaded, Drive]:
+         quasi_static: QuasiStatic | None) -> tuple[Loaded, DriveJoint]:
     """``load_mjcf`` and the drive resolved: a joint equality, or a bare joint given one.
 
     Parameters
@@ -270,7 +270,7 @@ def load(source: str | os.PathLike | mujoco.MjModel | mujoco.MjSpec, drive: str 
     return Loaded(again.model, again.metadata, again.label, got.warnings), d
 
 
-def resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
+def resolve_drive(m: mujoco.MjModel, name: str | None) -> DriveJoint | None:
     """The drive named ``name`` (``None``: ``drive``): ``None`` for a bare joint no equality holds."""
     eq = -1
     names = [name] if name else ["drive"]
@@ -296,7 +296,7 @@ def resolve_drive(m: mujoco.MjModel, name: str | None) -> Drive | None:
     if jt not in kinds:
         raise ModelError(f"drive joint {obj_name(m, _OBJ.mjOBJ_JOINT, jid)!r} must be a hinge or a slide")
     qadr = int(m.jnt_qposadr[jid])
-    return Drive(joint=obj_name(m, _OBJ.mjOBJ_JOINT, jid), equality=obj_name(m, _OBJ.mjOBJ_EQUALITY, eq),
+    return DriveJoint(joint=obj_name(m, _OBJ.mjOBJ_JOINT, jid), equality=obj_name(m, _OBJ.mjOBJ_EQUALITY, eq),
                  joint_id=jid, eq_id=int(eq), qpos_adr=qadr, dof_adr=int(m.jnt_dofadr[jid]),
                  kind=kinds[jt], qpos0=float(m.qpos0[qadr]))
 
@@ -317,6 +317,6 @@ def all_site_names(m: mujoco.MjModel) -> list[str]:
 
 # MM_PER_UNIT, Metadata, output_lengths and read_metadata live in validate.metadata; importable
 # from here as before
-__all__ = ["DRIVE_EQ_ADDED", "MAX_MODEL_BYTES", "MM_PER_UNIT", "QUASI_STATIC", "Drive", "Loaded", "Metadata",
+__all__ = ["DRIVE_EQ_ADDED", "MAX_MODEL_BYTES", "MM_PER_UNIT", "QUASI_STATIC", "DriveJoint", "Loaded", "Metadata",
            "ModelError", "QuasiStatic", "all_site_names", "check_input_file", "load", "load_mjcf", "load_mjcf_text",
            "mujoco_warnings", "one_line", "output_lengths", "read_metadata", "resolve_drive", "site_ids"]

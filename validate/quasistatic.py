@@ -65,7 +65,7 @@ def with_hold_equalities(path: str | os.PathLike) -> mujoco.MjModel:
     return load_mjcf(path, edit=add_holds).model
 
 
-class Quasistatic:
+class JointHold:
     """Hold one joint (the drive, or another) at a value and let MuJoCo settle (``validate.settle``)."""
 
     def __init__(self, model: mujoco.MjModel) -> None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from .model import Drive, QuasiStatic
+from .model import DriveJoint, QuasiStatic
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ MAX_EXTRAPOLATION = 4.0
 class _Settler:
     """Holds the model, data and cached views; ``settle`` is the per-point hot path."""
 
-    def __init__(self, m: mujoco.MjModel, drv: Drive, opt: SettleOptions):
+    def __init__(self, m: mujoco.MjModel, drv: DriveJoint, opt: SettleOptions):
         self.m, self.drv, self.opt = m, drv, opt
         self.d = mujoco.MjData(m)
         # the equality that holds the input now: the drive, or another joint's (a circuit trace

@@ -35,7 +35,7 @@ from .measurement import (
     unrepresented_line,
 )
 from .model import (
-    Drive,
+    DriveJoint,
     ModelError,
     all_site_names,
     load,
@@ -51,7 +51,7 @@ from .wording import DriveText
 MAX_SWEEP_POINTS = 100_000
 
 
-def _default_values(m: mujoco.MjModel, drv: Drive, md, wheel: WheelSpec | None, points: int | None):
+def _default_values(m: mujoco.MjModel, drv: DriveJoint, md, wheel: WheelSpec | None, points: int | None):
     if md.drive_range is not None:
         lo, hi = md.drive_range
     elif wheel is not None and drv.kind == "slide":
