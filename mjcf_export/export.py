@@ -19,6 +19,7 @@ from natsynth.base.files import atomic_write_text
 from .errors import ExportError
 from .inputs import check_body_extent, check_meta, check_options, check_pose_entities, full_design, point_coords
 from .joints import joint_geometry
+from .kinds import INTRINSIC, LINE, SLIDER, parallel, point_on_line, representation, rod
 from .strut import add_struts, find_struts
 from .text import one_line, quote
 from .topology import MAX_DEPTH, plan
@@ -41,8 +42,8 @@ def _bodies(model: Model) -> tuple[list[tuple[str, list[str]]], list[str]]:
         for p in pts:
             holders.setdefault(p, set()).add(i)
     for c in model.constraints:
-        pair = c.fields.get("points")
-        if c.kind != "distance" or c.at is not None or not isinstance(pair, list) or len(pair) != 2:
+        pair = rod(c)
+        if pair is None or c.at is not None:
             continue
         if any(not isinstance(p, str) or "@" in p or p not in points for p in pair) or set(pair) <= fixed:
             continue
@@ -106,8 +107,7 @@ def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: d
     moving point becomes a slider. Anything else (e.g. a distance between points of two different
     bodies that no ``[[body]]`` joins) would be silently lost: returned as unrepresented labels.
     """
-    from natsynth.synth.core.constraints import KINDS
-    from natsynth.synth.core.constraints.base import describes_configuration
+    from natsynth.synth.core.constraints import KINDS, describes_configuration
 
     groups = [set(pts) for _, pts in bodies]
     for i, b in enumerate(model.meta.get("body", [])):
@@ -131,8 +131,8 @@ def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: d
         if not describes_configuration(KINDS[c.kind], c.fields, c.at):
             continue  # not a fact about the geometry of one configuration
         refs = set().union(*(_entity_refs(v, model) for v in c.fields.values()))
-        rep = KINDS[c.kind].mujoco  # how the kind says MuJoCo holds it (synth.core.constraints.base)
-        if rep == "slider":  # a coordinate is relative to ground, whatever body holds it
+        rep = representation(KINDS[c.kind], c.fields)  # read off what the kind declares (.kinds)
+        if rep == SLIDER:  # a coordinate is relative to ground, whatever body holds it
             moving = refs - fixed
             if moving:
                 p = next(iter(moving))
@@ -141,16 +141,16 @@ def _representation(model: Model, bodies: list[tuple[str, list[str]]], design: d
                 else:
                     sliders.setdefault(p, set()).add("xyz".index(c.fields["axis"]))
             continue
-        if rep == "line" and "point" in c.fields:
+        if rep == LINE:
             # a moving point on a line fixed in the world (fixed origin, fixed direction): a
             # one-point slider body on the world with one slide along the line
-            p, o = c.fields.get("point"), c.fields.get("origin")
-            u = _fixed_direction(model, c.fields.get("direction"), design or {})
+            p, o, direction = point_on_line(c)
+            u = _fixed_direction(model, direction, design or {})
             if isinstance(p, str) and p not in fixed and o in fixed and u is not None \
                     and p not in sliders and p not in lines:
                 lines[p] = u
                 continue
-        if rep == "intrinsic" or refs <= fixed:
+        if rep == INTRINSIC or refs <= fixed:
             continue
         anchor = next(iter(refs))
         if any(refs <= groups[i] for i in member.get(anchor, ())):
@@ -163,7 +163,7 @@ def _on_line(model: Model, label: str, fixed: set[str]) -> str | None:
     """The moving point of a point-on-line constraint (a ``cross2d`` / ``collinear`` whose other
     points are fixed: the slider of a slider-crank written in natural coordinates), else None."""
     c = next(c for c in model.constraints if c.label == label)
-    if c.kind not in ("cross2d", "collinear") or (c.kind == "cross2d" and c.fields.get("value", 0) != 0):
+    if parallel(c) is None:
         return None
     moving = set().union(*(_entity_refs(v, model) for v in c.fields.values())) - fixed
     return next(iter(moving)) if len(moving) == 1 else None
@@ -196,8 +196,7 @@ def _assemble(model: Model, design: dict[str, float], pose: dict[str, list[float
     (synth's residual units: length² for distances, ...).
     """
     from natsynth.synth.analysis.kinematics import Analysis, Drive
-    from natsynth.synth.core.constraints import KINDS
-    from natsynth.synth.core.constraints.base import describes_configuration
+    from natsynth.synth.core.constraints import KINDS, describes_configuration
     from natsynth.synth.core.errors import SpecError
 
     if drive["kind"] == "crank" and model.dim != 2:

@@ -31,6 +31,7 @@ import numpy as np
 from natsynth.synth.core.model import Model
 
 from .errors import ExportError
+from .kinds import parallel, point_on_line
 from .text import quote
 from .topology import Joint, Node, Plan
 
@@ -49,15 +50,15 @@ class Strut:
     body: str                           # the rigid group carrying the line (a [[body]] name)
 
 
-def _point_on_line(model: Model, fields: dict[str, Any], kind: str
-                   ) -> tuple[str, str, tuple[str, str] | None, set[str]] | None:
+def _point_on_line(model: Model, c: Any) -> tuple[str, str, tuple[str, str] | None, set[str]] | None:
     """``(point on the line, a point of the line, its direction segment or None, the line's
     entities)`` of a point-on-line pair with exactly one fixed point, else None.
 
-    ``collinear`` ``a × b = 0`` with segments ``a``, ``b``: with the fixed point ``m`` in ``a =
-    [m, p]``, ``m`` lies on the line through ``p`` along ``b`` (``b`` may share ``p`` or not); in
-    both segments, on the line through their other two points. ``point_on_line``: the line through
-    ``origin`` along ``direction`` (a segment, or a vector: then along mount -> origin in the pose).
+    Two segments ``a``, ``b`` the kind holds parallel (``collinear``, ``a × b = 0``): with the
+    fixed point ``m`` in ``a = [m, p]``, ``m`` lies on the line through ``p`` along ``b`` (``b``
+    may share ``p`` or not); in both segments, on the line through their other two points. A point
+    the kind puts on a line (``point_on_line``): the line through ``origin`` along ``direction``
+    (a segment, or a vector: then along mount -> origin in the pose).
     """
     def seg(v: Any) -> tuple[str, str] | None:
         ok = isinstance(v, list) and len(v) == 2 and all(isinstance(x, str) and "@" not in x for x in v)
@@ -66,8 +67,11 @@ def _point_on_line(model: Model, fields: dict[str, Any], kind: str
     def fixed(n: str) -> bool:
         return model.entities[n].kind == "fixed"
 
-    if kind == "collinear":
-        a, b = seg(fields.get("a")), seg(fields.get("b"))
+    par, pol = parallel(c), point_on_line(c)
+    # in a plane a zero cross2d (three points aligned) is a slider-crank's guide
+    # (export._on_line), not a strut's ball joint
+    if par is not None and model.dim == 3:
+        a, b = seg(par[0]), seg(par[1])
         if a is None or b is None:
             return None
         mounts = {n for n in (*a, *b) if fixed(n)}
@@ -82,8 +86,8 @@ def _point_on_line(model: Model, fields: dict[str, Any], kind: str
             return None
         partner = own[1] if own[0] == m else own[0]
         return m, partner, other, {partner, *other}
-    if kind == "point_on_line":
-        p, o, d = fields.get("point"), fields.get("origin"), fields.get("direction")
+    if pol is not None:
+        p, o, d = pol
         if not (isinstance(p, str) and isinstance(o, str) and p in model.entities and o in model.entities) \
                 or not fixed(p) or model.entities[p].vector or model.entities[o].vector:
             return None
@@ -112,7 +116,7 @@ def find_struts(model: Model, bodies: list[tuple[str, list[str]]], lost: list[st
     left: list[str] = []
     for label in lost:
         c = by_label.get(label)
-        found = _point_on_line(model, c.fields, c.kind) if c is not None and c.at is None else None
+        found = _point_on_line(model, c) if c is not None and c.at is None else None
         if found is not None:
             mount, through, direction, carried = found
             carriers = [n for n, g in groups.items() if carried <= g and mount not in g]

@@ -12,9 +12,8 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from natsynth.synth import Model, solve
-from natsynth.synth.core.constraints import KINDS
+from natsynth.synth.core.constraints import KINDS, describes_configuration
 from natsynth.synth.core.constraints.angle2d import Angle2D
-from natsynth.synth.core.constraints.base import describes_configuration
 from natsynth.synth.core.model import _has_at
 from natsynth.synth.core.problem import Problem
 from natsynth.synth.solvers import METHODS
@@ -231,10 +230,19 @@ def test_length_power_of_operands():
 
 # -- roles and per_configuration --------------------------------------------------------------------
 def test_every_kind_says_how_mujoco_holds_it():
-    reps = {k: c.mujoco for k, c in KINDS.items()}
+    """The exporter's policy is no longer on the math class (``ConstraintKind.mujoco`` is gone):
+    mjcf_export.kinds reads it off what each geometric kind declares, and gives the old table —
+    a ``collinear`` (the old "line" with no ``point`` field, which the exporter held by rigidity)
+    is rigid and declares its parallel operands, which the strut search reads."""
+    from natsynth.mjcf_export.kinds import representation
+
+    geometric = {k: c for k, c in KINDS.items() if c.role == "geometric"}
+    reps = {k: representation(c, {}) for k, c in geometric.items()}
     assert set(reps.values()) <= {"rigid", "intrinsic", "slider", "line"}
     assert reps["unit"] == "intrinsic" and reps["coordinate"] == "slider"
-    assert reps["point_on_line"] == reps["collinear"] == "line" and reps["distance"] == "rigid"
+    assert reps["point_on_line"] == "line" and reps["collinear"] == reps["distance"] == "rigid"
+    assert {k for k, r in reps.items() if r != "rigid"} == {"unit", "coordinate", "point_on_line"}
+    assert KINDS["collinear"].parallel({"a": ["A", "B"], "b": "u"}) == (["A", "B"], "u")
 
 
 def test_roles():

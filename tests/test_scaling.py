@@ -14,7 +14,7 @@ from natsynth.synth.core.constraints import KINDS
 from natsynth.synth.core.model import Model
 from natsynth.synth.core.problem import Problem
 from natsynth.synth.spec.load import model_from_dict, read_toml
-from natsynth.synth.spec.units import FIELD_POWERS, to_si
+from natsynth.synth.spec.units import to_si
 from natsynth.synth.synthesis import synthesize
 
 EX = Path(__file__).resolve().parent.parent / "examples"
@@ -123,10 +123,11 @@ def test_unitless_spec_is_scaled_too(monkeypatch):
 
 
 def test_field_table_covers_every_kind():
-    """A new kind must say the length power of each of its fields (synth.spec.units.FIELD_POWERS)."""
-    assert set(FIELD_POWERS) == set(KINDS)
+    """A new kind must say the length power of each of its fields (its ``field_powers``; the
+    module-level table synth.spec.units.FIELD_POWERS it replaces is gone): defining a kind that
+    does not is a TypeError (tests/test_kind_names.py), so every registered kind has them."""
     for name, cls in KINDS.items():
-        assert set(FIELD_POWERS[name]) == set(cls.fields), name
+        assert set(cls.field_powers) == set(cls.fields), name
 
 
 def _every_kind_3d() -> Model:

@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from ..core.batch import sorted_unique
-from ..core.constraints import KINDS
-from ..core.constraints.base import describes_configuration
+from ..core.constraints import KINDS, describes_configuration
+from ..core.constraints.position import Position
 from ..core.errors import SpecError
 from ..core.model import Entity, Model
 from ..core.problem import Problem
@@ -71,7 +71,7 @@ def position_targets(problem: Problem, point: str, axis: int) -> dict[str, float
     z = problem.z(problem.x0)
     out: dict[str, float] = {}
     for inst in problem.instances + problem.checks:
-        if inst.kind.name == "position" and inst.fields.get("point") == point \
+        if isinstance(inst.kind, Position) and inst.fields.get("point") == point \
                 and axis in inst.kind.components:
             j = inst.kind.components.index(axis)
             for label, v in zip(inst.rows, z[inst.index[1][:, j]]):

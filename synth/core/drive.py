@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .constraints import KINDS
+
 if TYPE_CHECKING:
     from .model import Model
 
@@ -67,21 +69,22 @@ def _value(v: Any, model: Model, design: dict[str, float]) -> float | None:
 
 
 def drive_radius(drive: Drive, model: Model, design: dict[str, float]) -> float | None:
-    """The arm length of an angle drive in the design: the ``distance`` between pivot and point
-    (planar) or the radius of the point's ``point_on_circle`` about the pivot (spatial); its
-    literal or its design variable's value in ``design``. None when there is none."""
+    """The arm length of an angle drive in the design: the length a constraint holds between
+    pivot and point (planar, a ``distance``) or the radius of the circle a constraint keeps the
+    point on about the pivot (spatial, a ``point_on_circle``); its literal or its design
+    variable's value in ``design``. None when there is none."""
     if not drive.rotary:
         return None
     ends = {drive.point, drive.pivot}
     for c in model.constraints:
         if c.at is not None:
             continue
-        pts = c.fields.get("points")
-        if c.kind == "distance" and isinstance(pts, list) and set(pts) == ends:
-            return _value(c.fields.get("length"), model, design)
-        if c.kind == "point_on_circle" and c.fields.get("point") == drive.point \
-                and c.fields.get("centre") == drive.pivot:
-            return _value(c.fields.get("radius"), model, design)
+        kind = KINDS[c.kind]
+        rod, circle = kind.length_between(c.fields), kind.circle(c.fields)
+        if rod is not None and isinstance(rod[0], list) and set(rod[0]) == ends:
+            return _value(rod[1], model, design)
+        if circle is not None and circle[:2] == (drive.point, drive.pivot):
+            return _value(circle[2], model, design)
     return None
 
 

@@ -16,11 +16,12 @@ import numpy as np
 from .batch import BatchEvaluation, sorted_unique
 from .batch import split_columns as _split
 from .blockarrow import BlockArrow
+from .build import BuildContext
 from .constraints import KINDS
 from .constraints.base import Instance
 from .fused import FusedKernel, GroupLayout, fuse_default, template
 from .layout import Layout
-from .model import BuildContext, Model
+from .model import Model
 
 if TYPE_CHECKING:
     import scipy.sparse as sp

@@ -22,6 +22,7 @@ from functools import cache
 import numpy as np
 
 from ..core.constraints import KINDS
+from ..core.constraints.base import NoPolynomialForm
 from ..core.problem import Problem
 
 Monomial = tuple[tuple[int, int], ...]  # ((variable id, exponent), ...) sorted by id
@@ -153,14 +154,6 @@ class Poly:
         return " + ".join(f"{c:g}*" + "*".join(f"v{v}^{k}" for v, k in m) for m, c in self.terms.items()) or "0"
 
 
-def _angle2d_rows(args: list[np.ndarray]) -> np.ndarray:
-    """angle2d × L: (p − o) − L (cos ψ, sin ψ); ψ must be a number (the angle is given)."""
-    p, o, L, psi = args
-    if psi.dtype == object:  # still holds a Poly (see _rows_of)
-        raise NotPolynomial("angle2d with an unknown angle ψ")
-    return (p - o) - L * np.concatenate([np.cos(psi), np.sin(psi)], axis=1)
-
-
 def _symbolic(a: np.ndarray) -> bool:
     return any(isinstance(v, Poly) for v in a.ravel())
 
@@ -168,15 +161,12 @@ def _symbolic(a: np.ndarray) -> bool:
 def _rows_of(inst, z: np.ndarray) -> np.ndarray:
     # arguments made only of numbers go in as float arrays, so np.cos of a given angle works
     args = [z[ix] if _symbolic(z[ix]) else z[ix].astype(float) for ix in inst.index]
-    if inst.kind.name == "angle2d":
-        e = _angle2d_rows(args)
-    elif inst.kind.name == "linedet":
-        raise NotPolynomial("linedet (a 6×6 determinant with one-sided bounds)")
-    else:
-        try:
-            e = inst.kind.compute_error(args)
-        except (TypeError, AttributeError) as err:   # numpy refused an object array
-            raise NotPolynomial(f"{inst.kind.name}: {err}") from None
+    try:
+        e = inst.kind.polynomial_error(args)
+    except NoPolynomialForm as err:   # the kind says it has none
+        raise NotPolynomial(str(err)) from None
+    except (TypeError, AttributeError) as err:   # numpy refused an object array
+        raise NotPolynomial(f"{inst.kind.name}: {err}") from None
     return np.asarray(e, dtype=object).reshape(inst.n_rows * inst.kind.n_eq()) * inst.weight
 
 
@@ -304,9 +294,9 @@ def export(problem: Problem, params: list[int] | None = None, halve_lengths: boo
         for p in _rows_of(inst, z):
             rows.append(p if isinstance(p, Poly) else Poly.const(float(p)))
         n = inst.n_rows * inst.kind.n_eq()
-        # angle2d rows are the residual times L: remember the slot of L
-        factor += (np.repeat(inst.index[2][:, 0], inst.kind.n_eq()).tolist() if inst.kind.name == "angle2d"
-                   else [-1] * n)
+        # rows that are the residual times an argument (angle2d's L): remember its slot
+        k = inst.kind.polynomial_factor
+        factor += np.repeat(inst.index[k][:, 0], inst.kind.n_eq()).tolist() if k is not None else [-1] * n
     lay = problem.layout
     pps = problem.model.precision_points
     groups: list[list[int]] = [[] for _ in pps]

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..core.blockarrow import row_points
+from ..core.constraints import KINDS
 from ..core.errors import SpecError
 from ..core.model import Model
 from ..core.problem import Problem
@@ -88,14 +89,15 @@ class MotionProblem:
                           self.problem.checks)
 
     def with_anchor_weights(self, factor: float) -> MotionProblem:
-        """The same problem with every ``anchor`` row's weight × ``factor`` (the polish stage).
+        """The same problem with every soft row's weight × ``factor`` (the polish stage: the
+        ``anchor`` rows, minimum change).
 
         Only the residual rows change: the pose equations, the layout and the compiled model are
         shared, so the polish neither copies the model nor compiles it again (the weights are
         the ones a copy with ``weight *= factor`` would compile to, bit for bit)."""
         out = object.__new__(MotionProblem)
         out.__dict__.update(self.__dict__)
-        f_inst = [replace(inst, weight=inst.weight * factor) if inst.kind.name == "anchor" else inst
+        f_inst = [replace(inst, weight=inst.weight * factor) if inst.kind.role == "soft" else inst
                   for inst in self.pf.instances]
         out.pf = problem_of(self.problem.layout, f_inst, [])
         out._last_F = out._last_lin = None       # those were of the other residual rows
@@ -318,7 +320,7 @@ def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | Non
     else:
         q, b, status, message, it = _gauss_newton_on_motion(mp, q, b, trace, max_iter=max_iter,
                                                             rtol=rtol, **opts)
-        if polish and status >= 0 and any(c.kind == "anchor" for c in model.constraints):
+        if polish and status >= 0 and any(KINDS[c.kind].role == "soft" for c in model.constraints):
             q, b, st2, msg2, it2 = _gauss_newton_on_motion(mp.with_anchor_weights(polish), q, b, trace,
                                                            max_iter=polish_iter, rtol=rtol, **opts)
             # the polish only refines a converged design: its own status does not replace that one

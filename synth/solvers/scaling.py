@@ -23,7 +23,8 @@ count and the same verdicts with every method. Row weights are kept as written (
 spec's own relative importances, now of dimensionless rows). Solver tolerances (``cost_tol``,
 ``ftol``, ``xtol``) apply to the nondimensional problem, which is what makes them scale-free.
 
-What is scaled (one table, :data:`synth.spec.units.FIELD_POWERS`, the same the mm → m conversion uses):
+What is scaled (each kind's ``field_powers``, read by :class:`synth.spec.units.Scaler` as the mm → m
+conversion reads them):
 point coordinates (power 1; unit vectors 0); every scalar field of every kind to its length
 power (distance and angle2d lengths 1; local2d ξ η 0, they are in units of the axis length;
 dot / triple / cross2d / coordinate / position / linedet values the row's power; lincomb
@@ -77,7 +78,7 @@ from ..core.errors import SpecError
 from ..core.model import Model
 from ..core.problem import Problem
 from ..core.reuse import compile_model
-from ..spec.units import Scaler
+from ..spec.units import Scaler, converted_last
 from .outcome import DEFAULT_TOL
 from .result import SynthesisResult
 
@@ -151,7 +152,7 @@ def scale_model(model: Model, s: float) -> tuple[Model, dict[str, int]]:
             e.initial = {k: (start if e.kind == "moving" else sc).value(np.asarray(v, float), 1, where)
                          for k, v in e.initial.items()}
     # anchors last: an anchored design variable's power comes from the constraints that use it
-    order = sorted(range(len(m.constraints)), key=lambda i: m.constraints[i].kind == "anchor")
+    order = sorted(range(len(m.constraints)), key=lambda i: converted_last(m.constraints[i].kind))
     for i in order:
         d = m.constraints[i]
         d.tolerance = sc.constraint(d.kind, d.fields, f"constraint[{i}]", d.tolerance)

@@ -15,62 +15,17 @@ column). :func:`length_to_mm` says by how much an internal length is multiplied 
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
 
+from ..core.constraints import KINDS, ConstraintKind
 from ..core.errors import SpecError
 
 #: metres per unit
 UNIT_SCALE = {"m": 1.0, "mm": 1e-3, "cm": 1e-2}
 
-#: length power of every field of every kind (tests/test_scaling.py checks that each kind's
-#: ``fields`` are all listed): an int, "row" (the instance's row power, :func:`row_power`), a
-#: function ``(fields, is_vector) -> power`` (one power, or a list of powers for a list field),
-#: or None (an entity reference or a flag: not a number to convert)
-_Power = int | str | Callable[[dict, Callable[[Any], bool]], "int | list[int]"] | None
-
-
-def _seg(name: str) -> Callable[[dict, Callable[[Any], bool]], int]:
-    """The operand ``name`` is a segment (a length) or a unit vector (dimensionless)."""
-    return lambda c, isv: 0 if isinstance(c.get(name), str) else 1
-
-
-def _lincomb_coefficients(c: dict, isv: Callable[[Any], bool]) -> list[int]:
-    # r − r₀ = Σ cⱼ eⱼ: cⱼ carries the point's length power less the operand's own
-    rp = 0 if isv(c.get("point")) else 1
-    return [rp - (0 if isinstance(b, str) else 1) for b in (c.get("basis") or [])]
-
-
-FIELD_POWERS: dict[str, dict[str, _Power]] = {
-    "distance": {"points": None, "length": 1},
-    "angle": {"a": None, "b": None, "la": _seg("a"), "lb": _seg("b"), "angle": 0, "angle_deg": 0},
-    "angle2d": {"point": None, "origin": None, "length": 1, "angle": 0, "angle_deg": 0},
-    # ξ, η are in units of |r₂ − r₁| (the paper's ξ/d₁₂): dimensionless
-    "local2d": {"point": None, "origin": None, "axis": None, "xi": 0, "eta": 0},
-    "coordinate": {"point": None, "axis": None, "value": "row"},
-    "position": {"point": None, "target": "row", "components": None},
-    "dot": {"a": None, "b": None, "value": "row"},
-    "cross2d": {"points": None, "value": "row"},
-    "triple": {"a": None, "b": None, "c": None, "value": "row"},
-    "collinear": {"a": None, "b": None, "rows": None},
-    "unit": {"vector": None},
-    "point_on_line": {"point": None, "origin": None, "direction": None},
-    "point_on_plane": {"point": None, "origin": None, "normal": None},
-    "point_on_circle": {"point": None, "centre": None, "axis": None, "radius": 1, "offset": 1},
-    "joint_angle": {"point": None, "centre": None, "axis": None, "reference": None, "radius": 1,
-                    "angle": 0, "angle_deg": 0},
-    "joint_slide": {"point": None, "origin": None, "axis": None, "value": 1},
-    "lincomb": {"point": None, "origin": None, "basis": None, "coefficients": _lincomb_coefficients},
-    "linedet": {"lines": None, "value": "row", "max": "row", "min": "row"},
-    # the reference has the power of what it anchors (a design variable's: known once every other
-    # constraint has been read, so anchors are converted last)
-    "anchor": {"design": None, "point": None, "reference": "anchor"},
-}
-#: tolerance unit per kind: degrees (0) or the length unit (1); other kinds: the row's power
-_TOL_POWER = {"angle": 0, "angle2d": 0, "joint_angle": 0, "joint_slide": 1, "distance": 1, "position": "row",
-              "coordinate": "row"}
 #: lengths outside the constraints, by section
 _SECTION_LENGTHS = {"analysis": ("lateral_tolerance", "min_rod_clearance", "sweep_step"),
                     "wheel": ("radius", "width"), "validate": ("min_rod_clearance",)}
@@ -86,30 +41,17 @@ def unit_scale(doc: dict[str, Any]) -> float:
     return UNIT_SCALE[units]
 
 
-def row_power(kind: str, c: dict, is_vector: Callable[[Any], bool]) -> int:
-    """Length power of the rows of a ``kind`` constraint with fields ``c`` (what its ``build``
-    sets as ``length_power``); ``is_vector(ref)``: the reference names a unit vector."""
-    def segs(names: tuple[str, ...]) -> int:
-        return sum(1 for n in names if n in c and not isinstance(c[n], str))
+def kind_of(kind: Any) -> type[ConstraintKind] | None:
+    """The registered kind named ``kind`` (None for an unknown one or a value that is no name:
+    the loader reports those; conversion leaves their fields as they are)."""
+    return KINDS.get(kind) if isinstance(kind, str) else None
 
-    if kind in ("coordinate", "position", "lincomb", "anchor"):
-        return 0 if is_vector(c.get("point")) else 1
-    if kind in ("dot", "angle", "collinear"):
-        return segs(("a", "b"))
-    if kind == "triple":
-        return segs(("a", "b", "c"))
-    if kind in ("cross2d", "distance"):
-        return 2
-    if kind == "point_on_line":
-        return 1 + segs(("direction",))
-    if kind == "point_on_plane":
-        return 1 + segs(("normal",))
-    if kind == "linedet":
-        lines = c.get("lines") or []
-        return 3 + sum(1 for ln in lines if isinstance(ln, list) and len(ln) == 2 and not is_vector(ln[1]))
-    if kind == "local2d":
-        return 1
-    return 0
+
+def converted_last(kind: Any) -> bool:
+    """Whether a constraint of ``kind`` has a length whose power is that of what it anchors
+    (a design variable's: known once every other constraint has been read)."""
+    cls = kind_of(kind)
+    return cls is not None and "anchored" in cls.field_powers.values()
 
 
 class Scaler:
@@ -166,12 +108,13 @@ class Scaler:
     def constraint(self, kind: Any, c: dict, where: str, tolerance: Any = None) -> Any:
         """Convert the fields of one constraint in place (``c`` without kind / weight / label /
         at); returns the converted ``tolerance``. Anchors: call after every other constraint."""
-        table = FIELD_POWERS.get(kind, {}) if isinstance(kind, str) else {}
-        rp = row_power(kind, c, self.is_vector) if isinstance(kind, str) else 0
+        cls = kind_of(kind)
+        table = cls.field_powers if cls is not None else {}
+        rp = cls.row_power(c, self.is_vector) if cls is not None else 0
         for f, p in table.items():
             if f not in c or p is None:
                 continue
-            if p == "anchor":
+            if p == "anchored":
                 if "design" in c:
                     p = self.power_of(c["design"]) if isinstance(c["design"], str) else 0
                 else:
@@ -189,7 +132,7 @@ class Scaler:
             c[f] = self.value(c[f], int(p), f"{where}.{f}")
         if tolerance is None:
             return None
-        tp = _TOL_POWER.get(kind, "row")
+        tp = cls.tolerance_power if cls is not None else "row"
         return self.value(tolerance, rp if tp == "row" else tp, f"{where}.tolerance")
 
     def sections(self, doc: dict) -> None:
@@ -226,7 +169,7 @@ def to_si(doc: dict[str, Any], powers: dict[str, int] | None = None) -> dict[str
     cons = doc.get("constraint") or []
     cons = [(i, c) for i, c in enumerate(cons if isinstance(cons, list) else []) if isinstance(c, dict)]
     # anchors last: an anchored design variable's power comes from the constraints that use it
-    for i, c in sorted(cons, key=lambda ic: ic[1].get("kind") == "anchor"):
+    for i, c in sorted(cons, key=lambda ic: converted_last(ic[1].get("kind"))):
         tol = sc.constraint(c.get("kind"), c, f"constraint[{i}]", c.get("tolerance"))
         if tol is not None:
             c["tolerance"] = tol

@@ -21,6 +21,7 @@ import numpy as np
 
 from ..analysis.assembly import analysis_config, drive_values, kinematic_poses, position_targets, reference_point
 from ..analysis.kinematics import Drive
+from ..core.constraints import KINDS
 from ..core.errors import SpecError
 from ..core.model import Model
 from ..core.problem import Problem
@@ -54,8 +55,9 @@ class SuspensionLayout:
         ents = model.entities
         lengths = {}
         for c in model.constraints:
-            if c.kind == "distance" and isinstance(c.fields.get("points"), list):
-                lengths[frozenset(c.fields["points"])] = c.fields.get("length")
+            rod = KINDS[c.kind].length_between(c.fields)
+            if rod is not None and isinstance(rod[0], list):
+                lengths[frozenset(rod[0])] = rod[1]
         rods, knuckle = [], []
         for b in meta.get("body", []):
             pts = list(b["points"])

@@ -8,15 +8,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, is_vector
+from .base import ConstraintKind
+from .fields import point_power
 
 
 class Anchor(ConstraintKind):
     name = "anchor"
     # minimum change: a preference, never required to vanish
     role = "soft"
+    relates = "world"
     fields = ("design", "point", "reference")
     required = ()
+    # the reference has the power of what it anchors
+    field_powers = {"design": None, "point": None, "reference": "anchored"}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return point_power(fields, is_vector)
 
     def __init__(self, dim: int, size: int) -> None:
         super().__init__(dim, size=size)
@@ -47,5 +55,5 @@ class Anchor(ConstraintKind):
             return cls(ctx.dim, 1), [v, ctx.reference_of(v, "reference")]
         v = ctx.entity("point")
         kind = cls(ctx.dim, v.shape[1])
-        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [v, ctx.reference_of(v, "reference")]

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, segments
+from .base import ConstraintKind
+from .fields import operand_power, segments
 
 
 class Angle(ConstraintKind):
@@ -16,6 +17,13 @@ class Angle(ConstraintKind):
     fields = ("a", "b", "la", "lb", "angle", "angle_deg")
     required = ("a", "b")
     lengths = ("la", "lb")
+    field_powers = {"a": None, "b": None, "la": operand_power("a"), "lb": operand_power("b"),
+                    "angle": 0, "angle_deg": 0}
+    tolerance_power = 0  # degrees
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return segments(fields, ("a", "b"))
 
     def arg_sizes(self) -> list[int]:
         d = self.dim
@@ -54,5 +62,5 @@ class Angle(ConstraintKind):
         lb = ctx.scalar("lb", default=1.0)
         th = ctx.angle("angle", "angle_deg")
         kind = cls(ctx.dim)
-        kind.length_power = segments(fields, ("a", "b"))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [a1, a0, b1, b0, la, lb, th]

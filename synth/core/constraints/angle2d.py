@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind
+from .base import ConstraintKind, NoPolynomialForm
 
 
 class Angle2D(ConstraintKind):
@@ -19,6 +19,10 @@ class Angle2D(ConstraintKind):
     fields = ("point", "origin", "length", "angle_deg", "angle")
     required = ("point", "origin", "length")
     lengths = ("length",)
+    field_powers = {"point": None, "origin": None, "length": 1, "angle": 0, "angle_deg": 0}
+    tolerance_power = 0  # degrees
+    relates = "world"  # ψ is measured from the world x axis
+    polynomial_factor = 2  # the residual is over L
 
     def arg_sizes(self) -> list[int]:
         return [2, 2, 1, 1]
@@ -30,6 +34,13 @@ class Angle2D(ConstraintKind):
         p, o, L, psi = args
         d = (p - o) / L
         return d - np.concatenate([np.cos(psi), np.sin(psi)], axis=1)
+
+    def polynomial_error(self, args):
+        """The residual × L: (p − o) − L (cos ψ, sin ψ); ψ must be a number (the angle is given)."""
+        p, o, L, psi = args
+        if psi.dtype == object:  # still holds a polynomial: cos ψ has none
+            raise NoPolynomialForm("angle2d with an unknown angle ψ")
+        return (p - o) - L * np.concatenate([np.cos(psi), np.sin(psi)], axis=1)
 
     def measure(self, args):
         """Angle off in degrees (wrapped to ±180) and radius off |p − o| − L (length)."""

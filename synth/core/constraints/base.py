@@ -13,6 +13,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from .fields import KindFields
+
 
 @dataclass
 class ArgSpec:
@@ -23,15 +25,25 @@ class ArgSpec:
 
 
 ROLES = ("geometric", "functional", "guard", "soft")
+#: what the rows relate (``ConstraintKind.relates``)
+RELATES = ("entities", "world", "itself")
+#: every kind by name: a kind registers by being defined (``ConstraintKind.__init_subclass__``)
+KINDS: dict[str, type[ConstraintKind]] = {}
 
 
-class ConstraintKind:
+class NoPolynomialForm(ValueError):
+    """The rows of a kind are no polynomial of its arguments (:meth:`ConstraintKind.polynomial_error`)."""
+
+
+class ConstraintKind(KindFields):
     """A family of equations Φ(args) = 0, vectorised over rows.
 
     Subclasses set ``name`` and ``role`` and implement :meth:`arg_sizes` (how many entries each
-    argument has), :meth:`n_eq`, :meth:`compute_error` and :meth:`compute_jacobian`, and
-    :meth:`build`, which turns spec fields into argument references through a
-    :class:`synth.core.model.BuildContext`.
+    argument has), :meth:`n_eq`, :meth:`compute_error` and :meth:`compute_jacobian`; what the
+    kind is in the spec (its fields, their length powers, ``build``) is
+    :class:`synth.core.constraints.fields.KindFields`. A class that sets its own ``name`` is a
+    kind: defining it registers it in :data:`KINDS` (a subclass that keeps its parent's name, e.g.
+    a test's variant, does not).
 
     A kind declares what its rows are, so no caller keeps lists of kind names:
 
@@ -48,44 +60,52 @@ class ConstraintKind:
         ``include_functional`` and the analysis filters have always read).
     ``per_configuration``
         The kind describes one configuration of the mechanism, so kinematic analysis keeps it
-        (True for geometric kinds; an instance may still not, see :func:`describes_configuration`).
+        (True for geometric kinds; an instance may still not, see
+        :func:`synth.core.constraints.fields.describes_configuration`).
     ``invariant_along_motion``
         The row holds by continuity along any motion once it holds at the start (handedness,
         ``triple``): a redundant equation in kinematic analysis, which may drop it.
-    ``mujoco``
-        How the exported MJCF holds the rows (:mod:`mjcf_export`): ``"rigid"`` — by rigidity, when
-        every entity it names is on one body (or fixed); ``"intrinsic"`` — always (a unit vector
-        is a direction of a body frame); ``"slider"`` — a held world coordinate of a moving point
-        becomes a slide body (``coordinate``); ``"line"`` — a moving point on a line fixed in the
-        world becomes a slide along it, a fixed point on a body's line a strut (``point_on_line``,
-        ``collinear``), else rigid. A declared ``[[joint]]`` holds the rows it expands into.
+    ``relates``
+        ``"entities"`` — the rows relate entities to one another and hold whatever rigid motion
+        moves them all (a distance, a dot product, a point on a line): rigidity holds them among
+        entities of one body. ``"world"`` — the rows tie an entity to the world frame (a held
+        coordinate, a target position). ``"itself"`` — the rows are a property of one entity on
+        its own, in any frame (a unit vector's length).
     ``length_power``
         Length dimension k of each row's residual (distance rows length², angle2d rows
         dimensionless, positions length): a row is judged against ``tol · size**k``.
         ``build`` sets it per instance where it depends on the operands (unit vector or segment).
+    ``polynomial_factor``
+        The argument the residual divides by (angle2d's L), or None: :meth:`polynomial_error`
+        is the residual times it.
+
+    What the rows hold, read off the fields by those who build on it (the exporter, the drive,
+    the suspension layout), is declared by :meth:`length_between`, :meth:`circle`,
+    :meth:`point_on_line` and :meth:`parallel`: None unless the kind holds that.
     """
 
-    name: ClassVar[str] = ""
     role: ClassVar[str] = "geometric"
     #: Derived from ``role`` in ``__init_subclass__``: True unless the kind is geometric.
     functional: ClassVar[bool] = False
     per_configuration: ClassVar[bool] = True
     invariant_along_motion: ClassVar[bool] = False
-    mujoco: ClassVar[str] = "rigid"
-    length_power: int = 0
-    #: Fields the spec may give for this kind (besides kind/name/weight/at).
-    fields: ClassVar[tuple[str, ...]] = ()
-    required: ClassVar[tuple[str, ...]] = ()
-    #: Fields that are lengths: the spec loader requires them positive (literal or initial value).
-    lengths: ClassVar[tuple[str, ...]] = ()
+    relates: ClassVar[str] = "entities"
+    polynomial_factor: ClassVar[int | None] = None
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         if cls.role not in ROLES:
             raise TypeError(f"{cls.__name__}.role must be one of {ROLES}, got {cls.role!r}")
+        if cls.relates not in RELATES:
+            raise TypeError(f"{cls.__name__}.relates must be one of {RELATES}, got {cls.relates!r}")
         cls.functional = cls.role != "geometric"
         if "per_configuration" not in cls.__dict__:
             cls.per_configuration = cls.role == "geometric"
+        if cls.__dict__.get("name"):
+            old = KINDS.get(cls.name)
+            if old is not None and (old.__module__, old.__qualname__) != (cls.__module__, cls.__qualname__):
+                raise TypeError(f"{cls.__name__}: kind {cls.name!r} is already {old.__module__}.{old.__qualname__}")
+            KINDS[cls.name] = cls
 
     def __init__(self, dim: int, **params: Any) -> None:
         self.dim = dim
@@ -119,6 +139,36 @@ class ConstraintKind:
         geometric kind). A functional kind without one is reported unchecked by the run."""
         return None
 
+    def polynomial_error(self, args: list[np.ndarray]) -> np.ndarray:
+        """The rows as polynomials of the arguments (homotopy): the residual, times argument
+        ``polynomial_factor`` when the residual divides by it. Raises :class:`NoPolynomialForm`
+        when the rows are no polynomial."""
+        return self.compute_error(args)
+
+    @classmethod
+    def length_between(cls, fields: dict[str, Any]) -> tuple[Any, Any] | None:
+        """``(the two points, the length)`` when the rows hold two points at a fixed distance
+        (a rod between them), as the spec gives them; None otherwise."""
+        return None
+
+    @classmethod
+    def circle(cls, fields: dict[str, Any]) -> tuple[Any, Any, Any] | None:
+        """``(point, centre, radius)`` when the rows keep a point on a circle about an axis
+        through the centre (an arm of a revolute); None otherwise."""
+        return None
+
+    @classmethod
+    def point_on_line(cls, fields: dict[str, Any]) -> tuple[Any, Any, Any] | None:
+        """``(point, origin, direction)`` when the rows put a point on the line through
+        ``origin`` along ``direction`` (a vector or a segment); None otherwise."""
+        return None
+
+    @classmethod
+    def parallel(cls, fields: dict[str, Any]) -> tuple[Any, Any] | None:
+        """``(a, b)`` when the rows hold two operands (vectors or segments) parallel, i.e. points
+        on one line; None otherwise."""
+        return None
+
     def arg_sizes(self) -> list[int]:
         """Entries of each argument (its width in ``z``)."""
         raise NotImplementedError
@@ -133,11 +183,6 @@ class ConstraintKind:
 
     def compute_jacobian(self, args: list[np.ndarray]) -> list[np.ndarray]:
         """∂Φ/∂args[a] for every argument, each of shape ``(R, n_eq, arg_sizes()[a])``."""
-        raise NotImplementedError
-
-    @classmethod
-    def build(cls, fields: dict[str, Any], ctx: Any) -> tuple[ConstraintKind, list[np.ndarray]]:
-        """Make the kind and its argument index arrays (each ``(R, size)``) from spec fields."""
         raise NotImplementedError
 
 
@@ -195,34 +240,3 @@ def skew(a: np.ndarray) -> np.ndarray:
         ],
         axis=1,
     )
-
-
-def _strings(v: Any):
-    if isinstance(v, str):
-        yield v
-    elif isinstance(v, (list, tuple)):
-        for x in v:
-            yield from _strings(x)
-
-
-def describes_configuration(kind: type[ConstraintKind] | ConstraintKind, fields: dict[str, Any],
-                            at: list[str] | None = None) -> bool:
-    """Whether one declared constraint is a fact about a single configuration of the mechanism
-    (kinematic analysis keeps it): its kind is ``per_configuration``, it is not restricted to
-    some precision points (``at``), it ties no precision points together (``name@pp``) and no
-    field has a value per precision point (``{pp: value}``, e.g. a branch guard)."""
-    return (kind.per_configuration and at is None
-            and not any("@" in s for v in fields.values() for s in _strings(v))
-            and not any(isinstance(v, dict) for v in fields.values()))
-
-
-def segments(fields: dict[str, Any], names: tuple[str, ...]) -> int:
-    """How many of the operands ``names`` are segments ``[p, q]`` (a length each) rather than
-    unit vectors (dimensionless): the length power of a product of operands."""
-    return sum(1 for n in names if n in fields and not isinstance(fields[n], str))
-
-
-def is_vector(ctx: Any, ref: Any) -> bool:
-    """Whether the entity reference ``name`` / ``name@pp`` names a unit vector."""
-    ent = ctx.layout.model.entities.get(str(ref).partition("@")[0])
-    return bool(ent is not None and ent.vector)

@@ -8,19 +8,28 @@ strut keeps x and y), which makes a square system for methods that need one (the
 
 from __future__ import annotations
 
-from .base import ConstraintKind, cross3, segments, skew
+from .base import ConstraintKind, cross3, skew
+from .fields import segments
 
 
 class Collinear(ConstraintKind):
     name = "collinear"
-    mujoco = "line"
     length_power = 2  # default; build sets it from the operands
     fields = ("a", "b", "rows")
     required = ("a", "b")
+    field_powers = {"a": None, "b": None, "rows": None}
 
     def __init__(self, dim: int, rows: tuple[int, ...] = (0, 1, 2)) -> None:
         super().__init__(dim, rows=rows)
         self.rows = list(rows)
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return segments(fields, ("a", "b"))
+
+    @classmethod
+    def parallel(cls, fields):
+        return fields.get("a"), fields.get("b")
 
     def arg_sizes(self) -> list[int]:
         return [3, 3, 3, 3]
@@ -49,5 +58,5 @@ class Collinear(ConstraintKind):
         if len(rows) < 2:
             ctx.fail("rows", "keep at least two rows: a line through a point has two conditions")
         kind = cls(3, rows)
-        kind.length_power = segments(fields, ("a", "b"))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [a1, a0, b1, b0]

@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, is_vector
+from .base import ConstraintKind
+from .fields import point_power
 
 
 class Coordinate(ConstraintKind):
     name = "coordinate"
-    mujoco = "slider"
+    relates = "world"
     length_power = 1  # default; build sets it from the operands
     fields = ("point", "axis", "value")
     required = ("point", "axis", "value")
+    field_powers = {"point": None, "axis": None, "value": "row"}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return point_power(fields, is_vector)
 
     def __init__(self, dim: int, axis: int) -> None:
         super().__init__(dim, axis=axis)
@@ -39,5 +45,5 @@ class Coordinate(ConstraintKind):
         axis = ctx.axis("axis")
         kind = cls(ctx.dim, axis)
         idx = [ctx.entity("point"), ctx.scalar("value", per_row=True)]
-        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, idx

@@ -18,6 +18,15 @@ class Cross2D(ConstraintKind):
     fields = ("points", "value")
     required = ("points",)
     length_power = 2
+    field_powers = {"points": None, "value": "row"}
+
+    @classmethod
+    def parallel(cls, fields):
+        # W = 0: the three points on one line, p2 − p1 parallel to p3 − p1
+        pts = fields.get("points")
+        if fields.get("value", 0) != 0 or not isinstance(pts, list) or len(pts) != 3:
+            return None
+        return [pts[0], pts[1]], [pts[0], pts[2]]
 
     def arg_sizes(self) -> list[int]:
         return [2, 2, 2, 1]

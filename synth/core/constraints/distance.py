@@ -13,6 +13,12 @@ class Distance(ConstraintKind):
     required = ("points", "length")
     lengths = ("length",)
     length_power = 2
+    field_powers = {"points": None, "length": 1}
+    tolerance_power = 1  # the length unit
+
+    @classmethod
+    def length_between(cls, fields):
+        return fields.get("points"), fields.get("length")
 
     def arg_sizes(self) -> list[int]:
         return [self.dim, self.dim, 1]

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, segments
+from .base import ConstraintKind
+from .fields import segments
 
 
 class Dot(ConstraintKind):
@@ -15,6 +16,11 @@ class Dot(ConstraintKind):
     length_power = 2  # default; build sets it from the operands
     fields = ("a", "b", "value")
     required = ("a", "b", "value")
+    field_powers = {"a": None, "b": None, "value": "row"}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return segments(fields, ("a", "b"))
 
     def arg_sizes(self) -> list[int]:
         d = self.dim
@@ -38,5 +44,5 @@ class Dot(ConstraintKind):
         a1, a0 = ctx.operand("a")
         b1, b0 = ctx.operand("b")
         kind = cls(ctx.dim)
-        kind.length_power = segments(fields, ("a", "b"))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [a1, a0, b1, b0, ctx.scalar("value")]

@@ -26,6 +26,10 @@ class JointAngle(ConstraintKind):
     fields = ("point", "centre", "axis", "reference", "radius", "angle", "angle_deg")
     required = ("point", "centre", "axis", "reference", "radius")
     lengths = ("radius",)
+    entity_roles = {"point": "point", "centre": "point", "axis": "vector", "reference": "vector"}
+    field_powers = {"point": None, "centre": None, "axis": None, "reference": None, "radius": 1,
+                    "angle": 0, "angle_deg": 0}
+    tolerance_power = 0  # degrees
 
     def arg_sizes(self) -> list[int]:
         return [3, 3, 3, 3, 1, 1]

@@ -19,6 +19,9 @@ class JointSlide(ConstraintKind):
     length_power = 1
     fields = ("point", "origin", "axis", "value")
     required = ("point", "origin", "axis", "value")
+    entity_roles = {"point": "point", "origin": "point", "axis": "vector"}
+    field_powers = {"point": None, "origin": None, "axis": None, "value": 1}
+    tolerance_power = 1  # the length unit
 
     def arg_sizes(self) -> list[int]:
         return [self.dim] * 3 + [1]

@@ -8,7 +8,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, is_vector
+from .base import ConstraintKind
+from .fields import point_power
+
+
+def _coefficient_powers(c: dict, isv) -> list[int]:
+    # r − r₀ = Σ cⱼ eⱼ: cⱼ carries the point's length power less the operand's own
+    rp = 0 if isv(c.get("point")) else 1
+    return [rp - (0 if isinstance(b, str) else 1) for b in (c.get("basis") or [])]
 
 
 class LinComb(ConstraintKind):
@@ -16,6 +23,13 @@ class LinComb(ConstraintKind):
     length_power = 1  # default; build sets it from the operands
     fields = ("point", "origin", "basis", "coefficients")
     required = ("point", "basis", "coefficients")
+    # ``point`` is a point with an ``origin`` and a vector without one (checked in build)
+    entity_roles = {"origin": "point"}
+    field_powers = {"point": None, "origin": None, "basis": None, "coefficients": _coefficient_powers}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return point_power(fields, is_vector)
 
     def __init__(self, dim: int, n_basis: int) -> None:
         super().__init__(dim, n_basis=n_basis)
@@ -65,12 +79,20 @@ class LinComb(ConstraintKind):
         if len(basis) != len(coefs):
             ctx.fail("coefficients", f"needs one coefficient per basis operand "
                      f"({len(basis)} basis, {len(coefs)} coefficients)")
-        r = ctx.entity("point")
+        # r − r₀ = Σ cⱼ eⱼ: a point relative to its origin, or a vector (no origin)
+        vector = "origin" not in fields
+        name = fields["point"].partition("@")[0] if isinstance(fields["point"], str) else None
+        ent = ctx.layout.model.entities.get(name)
+        if ent is not None and ent.vector != vector:
+            ctx.fail("point", f"{name!r} is a {'vector' if ent.vector else 'point'}: a lincomb "
+                     + ("without an 'origin' combines a vector; give 'origin' for a point" if vector
+                        else "with an 'origin' places a point"))
+        r = ctx.ref(fields["point"], "point", vector=vector)
         r0 = ctx.entity("origin") if "origin" in fields else ctx.zero()
         idx = [r, r0]
         for j in range(len(basis)):
             idx += list(ctx.operand("basis", j))
         idx += [ctx.scalar("coefficients", index=j) for j in range(len(coefs))]
         kind = cls(ctx.dim, len(basis))
-        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, idx

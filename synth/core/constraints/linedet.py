@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, is_vector
+from .base import ConstraintKind, NoPolynomialForm
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -63,6 +63,16 @@ class LineDet(ConstraintKind):
     role = "guard"
     fields = ("lines", "value", "max", "min")
     required = ("lines",)
+    field_powers = {"lines": None, "value": "row", "max": "row", "min": "row"}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        # scaling every length by s scales a segment line's row by s and every moment column by s
+        lines = fields.get("lines") or []
+        return 3 + sum(1 for ln in lines if isinstance(ln, list) and len(ln) == 2 and not is_vector(ln[1]))
+
+    def polynomial_error(self, args):
+        raise NoPolynomialForm("linedet (a 6×6 determinant with one-sided bounds)")
 
     def __init__(self, dim: int, side: str = "eq") -> None:
         super().__init__(dim, side=side)
@@ -136,6 +146,5 @@ class LineDet(ConstraintKind):
         if side != "eq" and not isinstance(fields[given[0]], (int, float)):
             ctx.fail(given[0], f"expected a number, got {fields[given[0]]!r}")
         kind = cls(3, side)
-        # scaling every length by s scales a segment line's row by s and every moment column by s
-        kind.length_power = 3 + sum(1 for ln in lines if not is_vector(ctx, ln[1]))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, idx + [ctx.scalar(given[0], per_row=True)]

@@ -16,6 +16,9 @@ class Local2D(ConstraintKind):
     fields = ("point", "origin", "axis", "xi", "eta")
     required = ("point", "origin", "axis", "xi", "eta")
     length_power = 1
+    entity_roles = {"point": "point", "origin": "point", "axis": "point"}
+    # ξ, η are in units of |r₂ − r₁| (the paper's ξ/d₁₂): dimensionless
+    field_powers = {"point": None, "origin": None, "axis": None, "xi": 0, "eta": 0}
 
     def arg_sizes(self) -> list[int]:
         return [2, 2, 2, 1, 1]

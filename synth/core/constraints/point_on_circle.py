@@ -19,6 +19,12 @@ class PointOnCircle(ConstraintKind):
     fields = ("point", "centre", "axis", "radius", "offset")
     required = ("point", "centre", "axis", "radius")
     lengths = ("radius",)
+    entity_roles = {"point": "point", "centre": "point", "axis": "vector"}
+    field_powers = {"point": None, "centre": None, "axis": None, "radius": 1, "offset": 1}
+
+    @classmethod
+    def circle(cls, fields):
+        return fields.get("point"), fields.get("centre"), fields.get("radius")
 
     def arg_sizes(self) -> list[int]:
         return [3, 3, 3, 1, 1]

@@ -11,15 +11,24 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, cross3, segments, skew
+from .base import ConstraintKind, cross3, skew
+from .fields import segments
 
 
 class PointOnLine(ConstraintKind):
     name = "point_on_line"
-    mujoco = "line"
     length_power = 1  # default; build sets it from the direction operand
     fields = ("point", "origin", "direction")
     required = ("point", "origin", "direction")
+    field_powers = {"point": None, "origin": None, "direction": None}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return 1 + segments(fields, ("direction",))
+
+    @classmethod
+    def point_on_line(cls, fields):
+        return fields.get("point"), fields.get("origin"), fields.get("direction")
 
     def arg_sizes(self) -> list[int]:
         return [self.dim] * 4
@@ -51,5 +60,5 @@ class PointOnLine(ConstraintKind):
         o = ctx.entity("origin")
         u1, u0 = ctx.operand("direction")
         kind = cls(ctx.dim)
-        kind.length_power = 1 + segments(fields, ("direction",))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [p, o, u1, u0]

@@ -4,7 +4,8 @@
 
 from __future__ import annotations
 
-from .base import ConstraintKind, segments
+from .base import ConstraintKind
+from .fields import segments
 
 
 class PointOnPlane(ConstraintKind):
@@ -12,6 +13,11 @@ class PointOnPlane(ConstraintKind):
     length_power = 1  # default; build sets it from the normal operand
     fields = ("point", "origin", "normal")
     required = ("point", "origin", "normal")
+    field_powers = {"point": None, "origin": None, "normal": None}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return 1 + segments(fields, ("normal",))
 
     def arg_sizes(self) -> list[int]:
         return [self.dim] * 4
@@ -37,5 +43,5 @@ class PointOnPlane(ConstraintKind):
         o = ctx.entity("origin")
         n1, n0 = ctx.operand("normal")
         kind = cls(3)
-        kind.length_power = 1 + segments(fields, ("normal",))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [p, o, n1, n0]

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, is_vector
+from .base import ConstraintKind
+from .fields import point_power
 
 
 class Position(ConstraintKind):
@@ -14,6 +15,12 @@ class Position(ConstraintKind):
     length_power = 1  # default; build sets it from the operands
     fields = ("point", "target", "components")
     required = ("point", "target")
+    relates = "world"
+    field_powers = {"point": None, "target": "row", "components": None}
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return point_power(fields, is_vector)
 
     def __init__(self, dim: int, components: tuple[int, ...]) -> None:
         super().__init__(dim, components=components)
@@ -51,5 +58,5 @@ class Position(ConstraintKind):
         comps = ctx.components("components")
         kind = cls(ctx.dim, comps)
         idx = [ctx.entity("point"), ctx.per_row("target", len(comps))]
-        kind.length_power = 0 if is_vector(ctx, fields["point"]) else 1
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, idx

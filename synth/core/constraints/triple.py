@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import ConstraintKind, cross3, segments
+from .base import ConstraintKind, cross3
+from .fields import segments
 
 
 class Triple(ConstraintKind):
@@ -17,8 +18,13 @@ class Triple(ConstraintKind):
     length_power = 3  # default; build sets it from the operands
     fields = ("a", "b", "c", "value")
     required = ("a", "b", "c", "value")
+    field_powers = {"a": None, "b": None, "c": None, "value": "row"}
     # a body cannot turn into its mirror image along a continuous motion
     invariant_along_motion = True
+
+    @classmethod
+    def row_power(cls, fields, is_vector):
+        return segments(fields, ("a", "b", "c"))
 
     def arg_sizes(self) -> list[int]:
         return [3] * 6 + [1]
@@ -47,5 +53,5 @@ class Triple(ConstraintKind):
         b1, b0 = ctx.operand("b")
         c1, c0 = ctx.operand("c")
         kind = cls(3)
-        kind.length_power = segments(fields, ("a", "b", "c"))
+        kind.length_power = cls.row_power(fields, ctx.is_vector)
         return kind, [a1, a0, b1, b0, c1, c0, ctx.scalar("value")]

@@ -9,9 +9,11 @@ from .base import ConstraintKind
 
 class Unit(ConstraintKind):
     name = "unit"
-    mujoco = "intrinsic"
+    relates = "itself"
     fields = ("vector",)
     required = ("vector",)
+    entity_roles = {"vector": "vector"}
+    field_powers = {"vector": None}
 
     def arg_sizes(self) -> list[int]:
         return [self.dim]
