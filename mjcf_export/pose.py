@@ -13,8 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from natsynth.synth.core.constraints import KINDS
-from natsynth.synth.core.constraints.base import describes_configuration
+from natsynth.synth.core.constraints import KINDS, describes_configuration
 from natsynth.synth.core.drive import Drive, configuration_model, fixed_values
 from natsynth.synth.core.errors import SpecError
 from natsynth.synth.core.model import Model
