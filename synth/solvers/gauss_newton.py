@@ -7,23 +7,18 @@ points along the increment and keeps the best. Bounds are kept by projection.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
+from .newton import Stop, newton, norm2, sum_squares
 from .result import RawResult
-
-
-def _norm(v: np.ndarray) -> float:
-    """‖v‖₂ as numpy.linalg.norm computes it for a vector (√(v·v)), without its dispatch."""
-    return math.sqrt(float(v @ v))
 
 
 def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction: float = 0.1,
                  line_search_points: int = 10, cost_tol: float = 1e-24, ftol: float = 1e-12,
                  xtol: float = 1e-12) -> RawResult:
-    """Minimise ΦᵀΦ of ``problem`` from ``x0``.
+    """Minimise ΦᵀΦ of ``problem`` from ``x0`` (the iteration and its stopping rules:
+    :func:`synth.solvers.newton.newton`).
 
     step_fraction
         Cap on ‖Δx‖ as a fraction of ‖x₀‖ (0 or None: no cap).
@@ -41,94 +36,96 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     constrained step (those rows exact, the rest fitted) in place of the normal equations, and
     restores its trial points onto the constraints before the line search compares them.
     """
-    lo, hi = problem.lower, problem.upper
-    x = project(np.asarray(x0, float).copy(), lo, hi)
-    r = problem.residual(x)
-    f = float(r @ r)
+    x = project(np.asarray(x0, float).copy(), problem.lower, problem.upper)
     trace = Trace()
-    trace.add(x, f)
-    if not np.isfinite(f):
-        return RawResult(x=x, status=-1, message=f"ΦᵀΦ = {f} at the start", iterations=0,
-                         trace=trace, method="gn", stop_reason="diverged")
-    cap = step_fraction * max(_norm(x), 1e-300) if step_fraction else np.inf
-    n = max(int(line_search_points), 1)
-    status, message, stop = 0, f"not converged in {max_iter} iterations", "max_iter"
-    it = 0
+    cap = step_fraction * max(norm2(x), 1e-300) if step_fraction else np.inf
+    res = newton(problem.residual, x, gn_step(problem), search=_LineSearch(problem, line_search_points),
+                 measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
+                 record=trace.add)
+    return RawResult(x=res.x, status=res.status, message=res.message, iterations=res.iterations,
+                     trace=trace, method="gn", stop_reason=res.stop)
+
+
+def dense_jacobian(problem):
+    """The problem's Jacobian function: dense for small systems (normal_step solves them dense:
+    building a sparse matrix for them is wasted), sparse else."""
+    return problem.jacobian_dense if hasattr(problem, "jacobian_dense") \
+        and problem.nx <= DENSE_LIMIT else problem.jacobian
+
+
+def gn_step(problem):
+    """The Gauss-Newton step rule: the normal equations (block elimination when the problem has
+    the structure), or a constrained problem's own step; the prediction is the linear model's."""
+    jac = dense_jacobian(problem)
     structure = getattr(problem, "block_structure", None)
     hard = getattr(problem, "hard_rows", None)
     predict = getattr(problem, "predicted_reduction", predicted_reduction)
-    batched = hasattr(problem, "residuals")
-    # projection onto unbounded limits is the identity: skip its two array passes per trial
-    bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
-    # along a line (no bounds to project on) the trial residuals of a polynomial kernel come
-    # from one polynomial in t; otherwise the trial points are evaluated (and the best kept)
-    along = problem.residuals_along if batched and not bounded and getattr(problem, "polynomial_line", False) \
-        else None
-    ts = np.arange(1, n + 1)[:, None] / n
-    # small systems are solved dense (normal_step): skip building a sparse matrix for them
-    jac = problem.jacobian_dense if hasattr(problem, "jacobian_dense") \
-        and problem.nx <= DENSE_LIMIT else problem.jacobian
-    for it in range(1, max_iter + 1):
-        if f <= cost_tol:
-            status, message, stop, it = 1, "ΦᵀΦ ≤ cost_tol", "solved", it - 1
-            break
+
+    def step(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float]:
         J = jac(x)
-        try:
-            dx, g = normal_step(J, r, structure=structure) if hard is None else problem.step(x, J, r)
-        except np.linalg.LinAlgError as e:
-            status, message, stop = -1, f"iteration {it}: {e}", "singular"
-            break
-        pred = predict(J, g, dx)
-        if pred <= ftol * f:
-            status, message, stop, it = 2, (f"stationary: Gauss-Newton step predicts a relative "
-                                            f"decrease of {pred / f:.2g}"), "stationary", it - 1
-            break
-        norm = _norm(dx)
-        if norm > cap:
-            dx *= cap / norm
-        best_f, best_x, best_r = f, None, None
+        dx, g = normal_step(J, r, structure=structure) if hard is None else problem.step(x, J, r)
+        return dx, predict(J, g, dx)
+    return step
+
+
+class _LineSearch:
+    """Fig. 7: ΦᵀΦ at n equally spaced points along the increment, the best kept; the span is
+    shrunk (÷ n, up to four times) when none decreased it."""
+
+    def __init__(self, problem, line_search_points: int) -> None:
+        self.problem = problem
+        lo, hi = problem.lower, problem.upper
+        self.n = n = max(int(line_search_points), 1)
+        self.batched = batched = hasattr(problem, "residuals")
+        # projection onto unbounded limits is the identity: skip its two array passes per trial
+        self.bounded = bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+        # along a line (no bounds to project on) the trial residuals of a polynomial kernel come
+        # from one polynomial in t; otherwise the trial points are evaluated (and the best kept)
+        self.along = problem.residuals_along if batched and not bounded \
+            and getattr(problem, "polynomial_line", False) else None
+        self.hard = getattr(problem, "hard_rows", None)
+        self.ts = np.arange(1, n + 1)[:, None] / n
+
+    def __call__(self, x: np.ndarray, r: np.ndarray, f: float, dx: np.ndarray):
+        best = (f, None, None)
         span = 1.0
         for _ in range(4):  # shrink the span if no trial point decreased ΦᵀΦ
-            if batched:  # all n trial points in one vectorised evaluation
-                if along is None:
-                    XT = x + (ts * span) * dx
-                    if bounded:
-                        XT = project(XT, lo, hi)
-                    RT = problem.residuals(XT)
-                    if hard is not None:
-                        XT, RT = problem.restore(XT, RT)
-                else:
-                    RT = along(x, dx, (ts * span).ravel())
-                FT = np.einsum("ij,ij->i", RT, RT)
-                FT[~np.isfinite(FT)] = np.inf
-                k = int(np.argmin(FT))  # first of the smallest, as the loop below keeps
-                if FT[k] < best_f:
-                    if along is None:
-                        best_f, best_x, best_r = float(FT[k]), XT[k], RT[k]
-                    else:  # the accepted point's residual evaluated directly, not from the polynomial
-                        best_x = x + (ts[k, 0] * span) * dx
-                        best_r = problem.residual(best_x)
-                        best_f = float(best_r @ best_r)
-            else:
-                for k in range(1, n + 1):
-                    xt = project(x + (k / n) * span * dx, lo, hi)
-                    rt = problem.residual(xt)
-                    ft = float(rt @ rt)
-                    if np.isfinite(ft) and ft < best_f:
-                        best_f, best_x, best_r = ft, xt, rt
-            if best_x is not None:
-                break
-            span /= n
-        if best_x is None:
-            status, message, stop = -1, (f"iteration {it}: no trial point along the increment "
-                                         "decreased ΦᵀΦ"), "line_search_failed"
-            break
-        d = best_x - x
-        step = _norm(d)
-        x, r, f = best_x, best_r, best_f
-        trace.add(x, f)
-        if step <= xtol * (xtol + _norm(x)):
-            status, message, stop = 3, f"step {step:.2g} below xtol", "small_step"
-            break
-    return RawResult(x=x, status=status, message=message, iterations=it, trace=trace,
-                     method="gn", stop_reason=stop)
+            best = self._batched(x, dx, span, best) if self.batched else self._each(x, dx, span, best)
+            if best[1] is not None:
+                return best[1], best[2], best[0]
+            span /= self.n
+        return Stop("line_search_failed", "no trial point along the increment decreased ΦᵀΦ")
+
+    def _batched(self, x: np.ndarray, dx: np.ndarray, span: float, best: tuple) -> tuple:
+        """All n trial points in one vectorised evaluation."""
+        p, ts = self.problem, self.ts
+        if self.along is None:
+            XT = x + (ts * span) * dx
+            if self.bounded:
+                XT = project(XT, p.lower, p.upper)
+            RT = p.residuals(XT)
+            if self.hard is not None:
+                XT, RT = p.restore(XT, RT)
+        else:
+            RT = self.along(x, dx, (ts * span).ravel())
+        FT = np.einsum("ij,ij->i", RT, RT)
+        FT[~np.isfinite(FT)] = np.inf
+        k = int(np.argmin(FT))  # first of the smallest, as the loop of _each keeps
+        if FT[k] >= best[0]:
+            return best
+        if self.along is None:
+            return float(FT[k]), XT[k], RT[k]
+        # the accepted point's residual evaluated directly, not from the polynomial
+        xb = x + (ts[k, 0] * span) * dx
+        rb = p.residual(xb)
+        return float(rb @ rb), xb, rb
+
+    def _each(self, x: np.ndarray, dx: np.ndarray, span: float, best: tuple) -> tuple:
+        p, n = self.problem, self.n
+        for k in range(1, n + 1):
+            xt = project(x + (k / n) * span * dx, p.lower, p.upper)
+            rt = p.residual(xt)
+            ft = float(rt @ rt)
+            if np.isfinite(ft) and ft < best[0]:
+                best = (ft, xt, rt)
+        return best
