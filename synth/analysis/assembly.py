@@ -30,6 +30,7 @@ from ..core.problem import Problem
 from ..core.reuse import compile_model
 from ..solvers.common import normal_step
 from ..solvers.front import solve
+from ..solvers.newton import newton
 from .kinematics import Analysis, Drive
 
 Coords = dict[str, list[float]]
@@ -198,22 +199,15 @@ def assemble(model: Model, design: dict[str, float], travel: dict[str, float],
     p = compile_model(_frozen_model(model, design, travel, seeds))
     x = p.x0.copy()
     scale = max(float(np.abs(p.z(x)).max()), 1.0)
-    ok = False
-    for _ in range(max_iter):
-        r = p.residual(x)
-        if np.abs(r).max() <= tol * scale**2:
-            ok = True
-            break
+
+    def step(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, None]:
         J = p.jacobian(x)
         if J.shape[0] == J.shape[1]:
             import scipy.sparse.linalg as spla  # deferred: costly import, sparse path only
-            dx = spla.spsolve(J.tocsc(), -r)
-        else:  # redundant rows: least squares through the regularised normal equations
-            dx, _ = normal_step(J, r)
-        if not np.all(np.isfinite(dx)):
-            break
-        x = x + dx
-    return p.coordinates(x), ok
+            return spla.spsolve(J.tocsc(), -r), None
+        return normal_step(J, r)[0], None  # redundant rows: the regularised normal equations
+    res = newton(p.residual, x, step, tol=tol * scale**2, max_iter=max_iter)
+    return p.coordinates(res.x), res.solved
 
 
 def kinematic_poses(model: Model, design: dict[str, float], reference_pose: Coords,

@@ -18,6 +18,7 @@ from ..core.constraints import KINDS
 from ..core.drive import Drive  # noqa: F401 — re-exported: the analysis' drive
 from ..core.model import Model, _has_at
 from ..solvers.common import lu_solve
+from ..solvers.newton import newton
 from .drives import add_drive_row, fixed_values
 
 DRIVE = "__drive__"
@@ -153,19 +154,12 @@ class Analysis:
         would cost a tenth of an anchor's solve)."""
         tol = self.tol if tol is None else tol
         self.set_drive(value)
-        q = q0.copy()
-        tol_abs = tol * self.scale**2
-        for _ in range(max_iter):
-            r = self.problem.residual(q)
-            r_max = float(np.abs(r).max())
-            if r_max <= tol_abs:
-                return q, True, r_max
-            dq = _newton_step(self.problem.jacobian_dense(q), r, 1e-12)
-            q = q + dq
-            if not np.all(np.isfinite(q)):
-                return q0, False, math.inf
-        r_max = float(np.abs(self.problem.residual(q)).max())
-        return q, r_max <= tol_abs, r_max
+        p = self.problem
+        res = newton(p.residual, q0.copy(), lambda q, r: (_newton_step(p.jacobian_dense(q), r, 1e-12), None),
+                     tol=tol * self.scale**2, max_iter=max_iter)
+        if res.stop == "diverged":
+            return q0, False, math.inf
+        return res.x, res.solved, res.measure
 
     def tangent(self, q: np.ndarray, value: float) -> np.ndarray:
         """dq/d(drive) from J_q dq = −∂Φ/∂drive."""

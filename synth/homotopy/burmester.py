@@ -8,7 +8,8 @@ The classical construction (:func:`burmester_classical`) works on the 4 bilinear
 the circle-point m = (ξ, η) and the centre point a, |P_j + M_j m − a|² = |P_1 + M_1 m − a|²,
 j = 2..5 (M_j the rotation of pose j): a is eliminated with poses 2-3, leaving two cubics in m
 whose resultant in η is a degree-9 polynomial in ξ (numpy); spurious roots (where poses 2-3 do
-not determine a) are dropped. Nothing of natsynth's solver or of Bertini is used.
+not determine a) are dropped. Nothing of natsynth's synthesis or of Bertini is used (only the
+one Newton iteration, :func:`synth.solvers.newton.newton`, polishes the roots).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.model import Model
+from ..solvers.newton import newton
 
 #: five poses (P_x, P_y, φ rad) in general position, used by the tests and the benchmark
 POSES = [(0.0, 0.0, 0.0), (1.0, 0.2, 0.35), (1.8, 0.9, 0.8), (2.2, 1.9, 1.3), (1.9, 2.9, 1.9)]
@@ -101,11 +103,13 @@ def burmester_classical(poses: list[tuple[float, float, float]] = POSES) -> np.n
 
 def _newton(poses, v: np.ndarray, steps: int = 8) -> np.ndarray:
     """Polish (ξ, η, ax, ay) on the four bilinear equations (finite differences are not
-    needed: the Jacobian is written out)."""
-    for _ in range(steps):
+    needed: the Jacobian is written out): ``steps`` Newton steps, fewer once F = 0 exactly."""
+    def F(v: np.ndarray) -> np.ndarray:
+        A = _rows(poses, v[:2])
+        return A[:, :2] @ v[2:] - A[:, 2]
+
+    def step(v: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, None]:
         m, a = v[:2], v[2:]
-        A = _rows(poses, m)
-        F = A[:, :2] @ a - A[:, 2]
         P = [np.array(p[:2]) for p in poses]
         M = [_rot(p[2]) for p in poses]
         w1 = P[0] + M[0] @ m
@@ -114,8 +118,8 @@ def _newton(poses, v: np.ndarray, steps: int = 8) -> np.ndarray:
             wj = P[j] + M[j] @ m
             J[j - 1, :2] = 2 * (M[j] - M[0]).T @ a - 2 * (M[j].T @ wj - M[0].T @ w1)
             J[j - 1, 2:] = 2 * (wj - w1)
-        v = v - np.linalg.solve(J, F)
-    return v
+        return -np.linalg.solve(J, F), None
+    return newton(F, v, step, max_iter=steps).x
 
 
 def _distinct(rows: list[np.ndarray], tol: float = 1e-7) -> np.ndarray:

@@ -21,6 +21,7 @@ from ..core.model import Model
 from ..core.problem import Problem
 from ..core.reuse import compile_model, problem_of
 from .common import Trace
+from .newton import Stop, newton, norm_inf, sum_squares
 from .outcome import assess
 from .result import STOP_OF_STATUS, RankReport, SynthesisResult
 
@@ -105,32 +106,21 @@ class MotionProblem:
                  max_iter: int = 12) -> tuple[np.ndarray, bool]:
         """Poses for design ``b`` from ``q``: chord iterations with the factorised pose Jacobian
         ``lu`` of a nearby point if given (cheap: the step from there is small), Newton else."""
-        nq = self.nq
-        x = np.concatenate([q, b])
-        r = self.pa.residual(x)
+        def residual(q: np.ndarray) -> np.ndarray:
+            return self.pa.residual(np.concatenate([q, b]))
+
+        def newton_step(q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, None]:
+            return -self._pose_lu(np.concatenate([q, b]), design=False)[0].solve(r), None
         tol_abs = tol * self.scale**2
-        if lu is not None:
-            for _ in range(3 * max_iter):
-                r_max = np.abs(r).max()
-                if r_max <= tol_abs:
-                    return x[:nq], True
-                x[:nq] -= lu.solve(r)
-                r_new = self.pa.residual(x)
-                if not np.isfinite(r_new).all() or np.abs(r_new).max() > 0.5 * r_max:
-                    r = r_new
-                    break                       # chord too slow or diverging: Newton
-                r = r_new
-        for _ in range(max_iter):
-            if not np.isfinite(r).all():
-                break
-            if np.abs(r).max() <= tol_abs:
-                return x[:nq], True
-            dq = -self._pose_lu(x, design=False)[0].solve(r)
-            if not np.isfinite(dq).all():
-                break
-            x[:nq] += dq
-            r = self.pa.residual(x)
-        return x[:nq], False
+        res = None
+        if lu is not None:  # chord too slow (|Φ| not halved by a step) or diverging: Newton
+            res = newton(residual, q.copy(), lambda q, r: (-lu.solve(r), None), tol=tol_abs,
+                         max_iter=3 * max_iter, stall=0.5)
+            if res.solved:
+                return res.x, True
+        res = newton(residual, q.copy() if res is None else res.x, newton_step, tol=tol_abs,
+                     max_iter=max_iter, r0=None if res is None else res.r)
+        return res.x, res.solved
 
     def residual(self, q: np.ndarray, b: np.ndarray) -> np.ndarray:
         """F(q, b); the last one is kept, for :meth:`linearise` at the accepted trial point."""
@@ -247,47 +237,56 @@ class _BlockLU:
 def _gauss_newton_on_motion(mp: MotionProblem, q: np.ndarray, b: np.ndarray, trace: Any, *,
                             max_iter: int, cost_tol: float, ftol: float, xtol: float,
                             rtol: float, jump_ratio: float) -> tuple:
-    """Gauss-Newton on the design of ``mp`` from exact poses ``q``; bounds kept by a bounded
-    least-squares step, Armijo backtracking. A step is refused when the poses do not follow the
+    """Gauss-Newton on the design of ``mp`` from exact poses ``q`` (the iteration and its stopping
+    rules: :func:`synth.solvers.newton.newton`; the step and search: :class:`_OnMotion`). Returns
+    q, b, status, message, iterations."""
+    rule = _OnMotion(mp, q, jump_ratio)
+    res = newton(lambda b: mp.linearise(rule.q, b)[0], b, rule.step, search=rule.search,
+                 measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol,
+                 xnorm=norm_inf, stall=rtol, record=lambda b, f: trace.add(np.concatenate([rule.q, b]), f),
+                 messages=MOTION_MESSAGES)
+    # a relative decrease below rtol is the stationary end of this method (see solve_on_motion)
+    status = 2 if res.stop == "stagnation" else res.status
+    return rule.q, res.x, status, res.message, res.iterations
+
+
+MOTION_MESSAGES = {"stationary": "stationary: the Gauss-Newton step predicts no decrease",
+                   "small_step": "step below xtol",
+                   "stagnation": "stationary: ΦᵀΦ decreased by a relative {ratio:.2g}"}
+
+
+class _OnMotion:
+    """The reduced step and its search: bounds kept by a bounded least-squares step
+    (:func:`_newton_step`), Armijo backtracking. A step is refused when the poses do not follow the
     first-order prediction (``jump_ratio`` × the predicted pose change): the assembly would have
-    jumped to another branch. Returns q, b, status, message, iterations."""
-    F, G, dq_db, lu = mp.linearise(q, b)
-    f = float(F @ F)
-    trace.add(np.concatenate([q, b]), f)
-    status, message, it = 0, f"not converged in {max_iter} iterations", 0
-    for it in range(1, max_iter + 1):
-        if f <= cost_tol:
-            return q, b, 1, "ΦᵀΦ ≤ cost_tol", it - 1
-        g = G.T @ F
-        step, pred = _newton_step(G.T @ G, g, mp.lower - b, mp.upper - b)
-        if step is None or pred <= ftol * f:
-            return q, b, 2, "stationary: the Gauss-Newton step predicts no decrease", it - 1
-        t, accepted = 1.0, False
+    jumped to another branch. ``q``: the exact poses of the current design."""
+
+    def __init__(self, mp: MotionProblem, q: np.ndarray, jump_ratio: float) -> None:
+        self.mp, self.q, self.jump_ratio = mp, q, jump_ratio
+        self.pred, self.dq_db, self.lu = 0.0, None, None
+
+    def step(self, b: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, float]:
+        mp = self.mp
+        _, G, self.dq_db, self.lu = mp.linearise(self.q, b)
+        step, self.pred = _newton_step(G.T @ G, G.T @ F, mp.lower - b, mp.upper - b)
+        # no step (no factor of GᵀG): its prediction 0 ends the iteration as stationary
+        return (np.zeros(b.size) if step is None else step), self.pred
+
+    def search(self, b: np.ndarray, F: np.ndarray, f: float, step: np.ndarray):
+        mp, q, t = self.mp, self.q, 1.0
         for _ in range(30):
             s_t = t * step
-            q_pred = q + dq_db @ s_t
-            q_new, ok = mp.assemble(q_pred, b + s_t, lu)
-            if ok and np.abs(q_new - q_pred).max() <= jump_ratio * np.abs(q_pred - q).max() + 1e-9:
+            q_pred = q + self.dq_db @ s_t
+            q_new, ok = mp.assemble(q_pred, b + s_t, self.lu)
+            if ok and np.abs(q_new - q_pred).max() <= self.jump_ratio * np.abs(q_pred - q).max() + 1e-9:
                 F_new = mp.residual(q_new, b + s_t)
                 f_new = float(F_new @ F_new)
-                if f_new <= f - 1e-4 * t * pred:
-                    accepted = True
-                    break
+                if f_new <= f - 1e-4 * t * self.pred:
+                    self.q = q_new
+                    return b + s_t, F_new, f_new
             t *= 0.5
-        if not accepted:
-            return q, b, -1, (f"iteration {it}: no step along the Gauss-Newton direction keeps the "
-                              "poses on their branch and decreases ΦᵀΦ"), it
-        rel = (f - f_new) / max(f, 1e-300)
-        small = np.abs(s_t).max() <= xtol * (xtol + np.abs(b).max())
-        q, b = q_new, b + s_t
-        F, G, dq_db, lu = mp.linearise(q, b)
-        f = float(F @ F)
-        trace.add(np.concatenate([q, b]), f)
-        if small:
-            return q, b, 3, "step below xtol", it
-        if rel <= rtol:
-            return q, b, 2, f"stationary: ΦᵀΦ decreased by a relative {rel:.2g}", it
-    return q, b, status, message, it
+        return Stop("line_search_failed", "no step along the Gauss-Newton direction keeps the poses "
+                    "on their branch and decreases ΦᵀΦ")
 
 
 def solve_on_motion(model: Model, travel: dict[str, float], x0: np.ndarray | None = None, *,
