@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..solvers.newton import newton
 from .kinematics import Analysis
 
 #: the tangent may turn at most this much per step (cosine): a bracket then holds one limit
@@ -107,15 +108,12 @@ class _Augmented:
         """Newton on [Φ(y); t·(y − yp)] = 0: regular even at a limit position. ``min_iter``
         iterations are made even when the prediction already meets ``tol`` (where θ itself is
         wanted to rounding: at a limit θ is flat, the prediction's error is all in θ)."""
-        yc = yp.copy()
-        for it in range(12 + min_iter):
-            r = self.F(yc)
-            if it >= min_iter and np.abs(r).max() <= tol:
-                return yc, True
-            g = np.concatenate([r, [t @ (yc - yp)]])
-            Jb = np.vstack([self.J(yc), t[None, :]])
-            yc = yc + np.linalg.lstsq(Jb, -g, rcond=1e-12)[0]
-        return yc, bool(np.abs(self.F(yc)).max() <= tol)
+        def step(y: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, None]:
+            g = np.concatenate([r, [t @ (y - yp)]])
+            Jb = np.vstack([self.J(y), t[None, :]])
+            return np.linalg.lstsq(Jb, -g, rcond=1e-12)[0], None
+        res = newton(self.F, yp.copy(), step, tol=tol, max_iter=12 + min_iter, min_iter=min_iter)
+        return res.x, res.solved
 
 
 def corrector_tol(an: Analysis, q0: np.ndarray, theta0: float, L: float) -> float:

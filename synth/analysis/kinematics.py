@@ -18,7 +18,7 @@ from ..core.constraints import KINDS
 from ..core.drive import Drive  # noqa: F401 — re-exported: the analysis' drive
 from ..core.model import Model, _has_at
 from ..solvers.common import lu_solve
-from ..solvers.newton import newton
+from ..solvers.newton import newton, norm_inf
 from .drives import add_drive_row, fixed_values
 
 DRIVE = "__drive__"
@@ -119,17 +119,12 @@ class Analysis:
         # least-squares residual varies along the motion and may exceed the tolerance elsewhere
         if r.size <= p.nx or float(np.abs(r).max()) <= 0.1 * tol_abs:
             return tol
-        for _ in range(30):  # Gauss-Newton to the least-squares assembly (a stationary point)
-            dq = _newton_step(p.jacobian_dense(q), r, 1e-12)
-            if not np.all(np.isfinite(dq)):
-                return tol
-            q = q + dq
-            r = p.residual(q)
-            if float(np.abs(dq).max()) <= 1e-12 * self.scale:
-                break
-        else:
+        # Gauss-Newton to the least-squares assembly (a stationary point): until the step is small
+        res = newton(p.residual, q, lambda q, r: (_newton_step(p.jacobian_dense(q), r, 1e-12), None), r0=r,
+                     max_iter=30, xtol=1e-12, xnorm=norm_inf, xref=self.scale)
+        if res.stop != "small_step":
             return tol
-        eps = float(np.abs(r).max())
+        eps = res.measure
         if eps <= 0.1 * tol_abs or eps > ASSEMBLY_SLACK * self.scale**2:
             return tol
         return max(tol, 10 * eps / self.scale**2)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..solvers.newton import newton
 from .engine import track
 from .polynomial import Poly, PolySystem, export, square_down
 
@@ -156,12 +157,7 @@ def start_pair(ps: PolySystem, rng: np.random.Generator, x_ref: np.ndarray | Non
     for _ in range(attempts):
         x = base + scale * size * (rng.standard_normal(nx) + 1j * rng.standard_normal(nx))
         p = p_ref + scale * size * (rng.standard_normal(p_ref.size) + 1j * rng.standard_normal(p_ref.size))
-        for _ in range(iters):
-            F, J = jac(x, p)
-            if np.abs(F).max() < 1e-13 * size**2:
-                break
-            step = np.linalg.lstsq(J, -F, rcond=None)[0]
-            x, p = x + step[:nx], p + step[nx:]
+        x, p = _min_norm_newton(jac, x, p, 1e-13 * size**2, iters)
         F, _ = jac(x, p)
         _, Js = sq(x, p)
         if np.abs(F).max() <= 1e-9 * size**2 and np.linalg.matrix_rank(Js[:, :nx]) == nx:
@@ -176,6 +172,20 @@ def start_pair(ps: PolySystem, rng: np.random.Generator, x_ref: np.ndarray | Non
         if np.linalg.matrix_rank(Js[:, :nx]) == nx:
             return x, p
     raise RuntimeError("could not find a regular start pair (Newton in x and p did not converge)")
+
+
+def _min_norm_newton(jac, x: np.ndarray, p: np.ndarray, tol: float, iters: int) -> tuple[np.ndarray, np.ndarray]:
+    """Newton in (x, p) together, minimum-norm (least-squares) steps, until max |F| ≤ ``tol``."""
+    nx, last = x.size, {}
+
+    def residual(y: np.ndarray) -> np.ndarray:
+        F, last["J"] = jac(y[:nx], y[nx:])
+        return F
+
+    def step(y: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, None]:
+        return np.linalg.lstsq(last["J"], -F, rcond=None)[0], None   # J at y: the last evaluated
+    y = newton(residual, np.concatenate([x, p]), step, tol=tol, max_iter=iters).x
+    return y[:nx], y[nx:]
 
 
 def _merge(known: np.ndarray, new: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, int]:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from .common import lu_solve
+from .newton import newton_batch
 
 #: points per stacked evaluation (beyond, the gathers fall out of cache; measured on the five-link)
 CHUNK = 512
@@ -54,37 +55,13 @@ def newton_many(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter:
 
 def _newton_chunk(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter: int,
                   rcond: float, extra: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    T, n = Q.shape
-    ok = np.zeros(T, bool)
-    failed = np.zeros(T, bool)
-    rmax = np.full(T, np.inf)
-    active = np.arange(T)
-    more = np.zeros(T, int)  # extra steps still owed to a converged point
-    for _ in range(max_iter + extra + 1):
-        if not active.size:
-            break
-        Z = np.concatenate([Q[active], C[active]], axis=1)
-        R = problem.residuals_z(Z)
-        rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
-        rmax[active] = rm
-        conv = rm <= tol_abs
-        ok[active[conv]] = True
-        done = conv & (more[active] >= extra)
-        more[active[conv]] += 1
-        if _ == max_iter + extra:
-            break
-        keep = ~done
-        active, Z, R, rm = active[keep], Z[keep], R[keep], rm[keep]
-        if not active.size:
-            break
-        J = problem.jacobians_z(Z)
-        dq = _steps(J, R, rm, rcond)
-        Q[active] += dq
-        bad = ~np.all(np.isfinite(Q[active]), axis=1)
-        failed[active[bad]] = True
-        active = active[~bad]
-    ok &= ~failed
-    return Q, ok, rmax
+    """:func:`newton_many` on one chunk: the batched iteration of :func:`synth.solvers.newton.newton_batch`."""
+    def residuals(idx: np.ndarray, Qa: np.ndarray) -> np.ndarray:
+        return problem.residuals_z(np.concatenate([Qa, C[idx]], axis=1))
+
+    def step(idx: np.ndarray, Qa: np.ndarray, R: np.ndarray, rm: np.ndarray) -> np.ndarray:
+        return _steps(problem.jacobians_z(np.concatenate([Qa, C[idx]], axis=1)), R, rm, rcond)
+    return newton_batch(residuals, step, Q, tol=tol_abs, max_iter=max_iter, extra=extra)
 
 
 def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.ndarray:

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from .common import lu_solve, regularised
+from .newton import Stop, newton
 
 #: weight of a geometric row in the merit, relative to the heaviest weight of any row: it matters
 #: only until the first accepted step (the start need not assemble; every later iterate does)
@@ -171,21 +172,19 @@ class Constrained:
         """(x, r) moved onto the constraints by least-norm Newton steps on the geometric rows alone
         (G⁺ at each point), until a step no longer shrinks them."""
         h = self.hard_rows
-        gn = float(np.linalg.norm(r[h]))
-        for _ in range(iterations):
-            if not gn > 0 or not np.isfinite(gn):
-                break
-            try:
-                lin = Linearised(self.jacobian_dense(x), h, fit=False)
-            except np.linalg.LinAlgError:  # a Jacobian that is not finite: x as it is
-                break
-            xt = np.minimum(np.maximum(x + lin.onto_constraints(r), self.lower), self.upper)
+
+        def step(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, None]:
+            # a Jacobian that is not finite raises LinAlgError: x stays as it is
+            return Linearised(self.jacobian_dense(x), h, fit=False).onto_constraints(r), None
+
+        def search(x: np.ndarray, r: np.ndarray, gn: float, dx: np.ndarray):
+            xt = np.minimum(np.maximum(x + dx, self.lower), self.upper)
             rt = self.residual(xt)
             gt = float(np.linalg.norm(rt[h]))
-            if not gt < gn:
-                break
-            x, r, gn = xt, rt, gt
-        return x, r
+            return (xt, rt, gt) if gt < gn else Stop("no_decrease", "the step does not shrink the rows")
+        res = newton(self.residual, x, step, search=search, r0=r, max_iter=iterations,
+                     measure=lambda r: float(np.linalg.norm(r[h])))
+        return res.x, res.r
 
 
 class Linearised:

@@ -8,7 +8,8 @@ once, :func:`newton_many`, which shares them):
 * ``diverged``   — the start's measure, a step or an accepted iterate's measure is not finite;
 * ``solved``     — measure(r) ≤ ``tol`` (once ``min_iter`` steps are made);
 * ``stationary`` — the step's predicted decrease ≤ ``ftol`` × measure (a least-squares minimum);
-* ``small_step`` — ‖Δx‖ ≤ ``xtol`` (``xtol`` + ‖x‖) after an accepted step;
+* ``small_step`` — ‖Δx‖ ≤ ``xtol`` (``xtol`` + ‖x‖) after an accepted step (≤ ``xtol`` · ``xref``
+  when the caller gives the problem's size ``xref``);
 * ``stagnation`` — an accepted step decreased the measure by a relative ``stall`` or less;
 * ``singular``   — the step rule raised :class:`numpy.linalg.LinAlgError`;
 * ``max_iter``   — ``max_iter`` steps made (the iterate after the last one is still tested);
@@ -108,7 +109,7 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
            step: Callable[[np.ndarray, np.ndarray], tuple[Any, float | None]], *,
            search: Callable | None = None, measure: Callable[[np.ndarray], float] = max_abs,
            tol: float = 0.0, max_iter: int = 30, min_iter: int = 0, ftol: float | None = None,
-           xtol: float | None = None, xnorm: Callable[[np.ndarray], float] = norm2,
+           xtol: float | None = None, xnorm: Callable[[np.ndarray], float] = norm2, xref: float | None = None,
            stall: float | None = None, cap: float = math.inf, r0: np.ndarray | None = None,
            record: Callable[[np.ndarray, float], None] | None = None,
            messages: dict[str, str] | None = None) -> NewtonResult:
@@ -164,10 +165,51 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
             return end("diverged", it, detail="the residual is not finite")
         if xtol is not None:
             size = xnorm(x - x_old)
-            if size <= xtol * (xtol + xnorm(x)):
+            if size <= xtol * (xtol + xnorm(x) if xref is None else xref):
                 return end("small_step", it, step=size)
         if stall is not None:
             rel = (f_old - f) / max(f_old, 1e-300)
             if rel <= stall:
                 return end("stagnation", it, ratio=rel)
     return end("max_iter", max_iter)
+
+
+def newton_batch(residuals: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                 step: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                 X: np.ndarray, *, tol: float, max_iter: int,
+                 extra: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`newton` for many independent points at once (the rows of ``X``, updated in place),
+    with its root-finding rules per point: solved when max |r| ≤ ``tol``, diverged when a step
+    leaves x non-finite, at most ``max_iter`` steps. ``extra``: steps still taken by a point once
+    solved (a batch starts farther away than a sequential corrector and would stop just below
+    ``tol``; one more step puts it at round-off). Only the unfinished points are evaluated.
+
+    ``residuals(idx, X[idx]) -> R`` and ``step(idx, X[idx], R, max |R| per row) -> ΔX``.
+    Returns (X, solved (T,), max |r| at the returned X (T,))."""
+    T = X.shape[0]
+    ok = np.zeros(T, bool)
+    diverged = np.zeros(T, bool)
+    rmax = np.full(T, np.inf)
+    active = np.arange(T)
+    more = np.zeros(T, int)  # extra steps still owed to a solved point
+    for k in range(max_iter + extra + 1):
+        if not active.size:
+            break
+        R = residuals(active, X[active])
+        rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
+        rmax[active] = rm
+        conv = rm <= tol
+        ok[active[conv]] = True
+        done = conv & (more[active] >= extra)
+        more[active[conv]] += 1
+        if k == max_iter + extra:
+            break
+        keep = ~done
+        active, R, rm = active[keep], R[keep], rm[keep]
+        if not active.size:
+            break
+        X[active] += step(active, X[active], R, rm)
+        bad = ~np.all(np.isfinite(X[active]), axis=1)
+        diverged[active[bad]] = True
+        active = active[~bad]
+    return X, ok & ~diverged, rmax
