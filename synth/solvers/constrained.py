@@ -7,8 +7,9 @@ with a tolerance of their own, soft rows) are what it may miss. Minimising Φᵀ
 weights makes the trade a matter of weight scales (the README's ``[[joint]]`` form took no weight,
 so a fit gave geometry away and the design no longer assembled); here it is not a weight at all.
 
-How. Gauss-Newton on the linearised problem (the paper's §3.4 iteration, the same loop and
-stopping rules in :mod:`.gauss_newton` and :mod:`.levenberg_marquardt`): each step solves
+How. Gauss-Newton on the linearised problem (the paper's §3.4 iteration: the one loop and its
+stopping rules, :func:`.newton.newton`, with the step rules of :mod:`.gauss_newton` and
+:mod:`.levenberg_marquardt`): each step solves
 
     min ‖f + F Δx‖²   subject to   g + G Δx = 0,
 
