@@ -47,6 +47,7 @@ CALL_SITES = {
     "solvers/motion.py:MotionProblem.assemble": "the precision poses: chord, then Newton",
     "solvers/motion.py:_gauss_newton_on_motion": "Gauss-Newton on the design over exact poses",
     "solvers/batched_newton.py:_newton_chunk": "Newton for a chunk of sweep stations (batched)",
+    "solvers/batched_newton.py:_chord_chunk": "chord steps (anchor inverses) for a chunk of stations",
     "analysis/kinematics.py:Analysis._solve": "one configuration of a kinematic analysis",
     "analysis/kinematics.py:Analysis._least_squares_tol": "the least-squares assembly of redundant rows",
     "analysis/assembly.py:assemble": "all precision points of a design at once",
@@ -194,18 +195,19 @@ def test_stationary_small_step_stagnation_and_a_refused_step():
 
 
 def test_newton_batch_solves_each_point_and_flags_the_diverged():
-    X = np.array([[1.0], [3.0], [0.0]])
+    X = np.array([[1.0, 2.0], [3.0, 2.0], [0.0, 2.0], [1.0, -1.0]])   # unknown x, constant c: x² = c
 
-    def residuals(idx, Xa):
-        return Xa**2 - 2.0
+    def residuals(idx):
+        return X[idx, :1] ** 2 - X[idx, 1:]
 
-    def step(idx, Xa, R, rm):
+    def step(idx, R, rm):
         with np.errstate(divide="ignore", invalid="ignore"):
-            return -R / (2 * Xa)
-    X, ok, rmax = newton_batch(residuals, step, X, tol=1e-14, max_iter=30, extra=1)
-    assert ok.tolist() == [True, True, False]
+            return -R / (2 * X[idx, :1])
+    with np.errstate(invalid="ignore"):
+        ok, rmax = newton_batch(residuals, step, X, n=1, tol=1e-14, max_iter=30, extra=1)
+    assert ok.tolist() == [True, True, False, False]   # x = 0: a step not finite; c < 0: no root
     np.testing.assert_allclose(X[:2, 0], math.sqrt(2), atol=1e-15)
-    assert (rmax[:2] <= 1e-14).all()
+    assert (rmax[:2] <= 1e-14).all() and (X[:, 1] == [2.0, 2.0, 2.0, -1.0]).all()
 
 
 # --- the acceptance numbers: iteration counts and designs of the paper's examples ---------------

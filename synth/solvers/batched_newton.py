@@ -43,7 +43,7 @@ def newton_many(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter:
     and would stop just below it, 1e-10 apart in q. One more step puts them at round-off."""
     out_q, out_ok, out_r = [], [], []
     for a in range(0, Q.shape[0], CHUNK):
-        q, ok, r = _newton_chunk(problem, Q[a:a + CHUNK].copy(), C[a:a + CHUNK], tol_abs,
+        q, ok, r = _newton_chunk(problem, Q[a:a + CHUNK], C[a:a + CHUNK], tol_abs,
                                  max_iter, rcond, extra)
         out_q.append(q)
         out_ok.append(ok)
@@ -55,13 +55,16 @@ def newton_many(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter:
 
 def _newton_chunk(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter: int,
                   rcond: float, extra: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`newton_many` on one chunk: the batched iteration of :func:`synth.solvers.newton.newton_batch`."""
-    def residuals(idx: np.ndarray, Qa: np.ndarray) -> np.ndarray:
-        return problem.residuals_z(np.concatenate([Qa, C[idx]], axis=1))
+    """:func:`newton_many` on one chunk: the batched iteration of :func:`synth.solvers.newton.newton_batch`
+    on the rows ``Z = [q, c]`` (each row carries its own constants)."""
+    Z = np.concatenate([Q, C], axis=1)
+    n = Q.shape[1]
 
-    def step(idx: np.ndarray, Qa: np.ndarray, R: np.ndarray, rm: np.ndarray) -> np.ndarray:
-        return _steps(problem.jacobians_z(np.concatenate([Qa, C[idx]], axis=1)), R, rm, rcond)
-    return newton_batch(residuals, step, Q, tol=tol_abs, max_iter=max_iter, extra=extra)
+    def step(idx: np.ndarray, R: np.ndarray, rm: np.ndarray) -> np.ndarray:
+        return _steps(problem.jacobians_z(Z[idx]), R, rm, rcond)
+    ok, rmax = newton_batch(lambda idx: problem.residuals_z(Z[idx]), step, Z, n=n, tol=tol_abs,
+                            max_iter=max_iter, extra=extra)
+    return Z[:, :n], ok, rmax
 
 
 def _steps(J: np.ndarray, R: np.ndarray, rn: np.ndarray, rcond: float) -> np.ndarray:
@@ -95,56 +98,36 @@ def chord_many(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.n
     contracts linearly (by ~0.1–0.3 per step between anchors 50 values apart), so where Newton's
     one extra step reaches round-off a chord needs two to four (the five-link: 1e-15 from
     Newton's roots). The last, round-off step is applied without evaluating Φ again."""
-    T, nx = Q.shape
-    ok = np.zeros(T, bool)
-    rmax = np.full(T, np.inf)
-    out = np.empty_like(Q)
+    out_q, out_ok, out_r = [], [], []
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging row ends non-finite: not ok
-        for a in range(0, T, CHUNK):
-            _chord_chunk(problem, Q, C, M, which, tol_abs, max_iter, extra, slice(a, min(a + CHUNK, T)),
-                         ok, rmax, out)
-    ok &= np.all(np.isfinite(out), axis=1)
-    return out, ok, rmax
+        for a in range(0, Q.shape[0], CHUNK):
+            sl = slice(a, a + CHUNK)
+            q, ok, r = _chord_chunk(problem, Q[sl], C[sl], M[which[sl]], tol_abs, max_iter, extra)
+            out_q.append(q)
+            out_ok.append(ok)
+            out_r.append(r)
+    if not out_q:
+        return Q.copy(), np.zeros(0, bool), np.zeros(0)
+    return np.concatenate(out_q), np.concatenate(out_ok), np.concatenate(out_r)
 
 
-def _chord_chunk(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.ndarray, tol_abs: float,
-                 max_iter: int, extra: int, sl: slice, ok: np.ndarray, rmax: np.ndarray,
-                 out: np.ndarray) -> None:
-    """:func:`chord_many` on the rows ``sl`` (one chunk), writing ``ok``, ``rmax`` and ``out``."""
-    a, nx = sl.start, Q.shape[1]
-    Z = np.concatenate([Q[sl], C[sl]], axis=1)   # the rows' q is updated in place
-    mw = M[which[sl]]
-    active = np.arange(Z.shape[0])
-    more = np.zeros(Z.shape[0], int)
-    for it in range(max_iter + extra + 1):
-        whole = active.size == Z.shape[0]      # the common case: no gather
-        if whole or 2 * active.size >= Z.shape[0]:
+def _chord_chunk(problem, Q: np.ndarray, C: np.ndarray, mw: np.ndarray, tol_abs: float, max_iter: int,
+                 extra: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`chord_many` on one chunk (``mw``: each row's anchor matrix), by
+    :func:`synth.solvers.newton.newton_batch` on the rows ``Z = [q, c]``, stepped in place."""
+    Z = np.concatenate([Q, C], axis=1)
+    T = Z.shape[0]
+
+    def residuals(idx: np.ndarray) -> np.ndarray:
+        if 2 * idx.size >= T:
             # most rows still active: evaluate them all (a batch of the same size keeps the
             # kernel's cached offsets; the finished rows are not stepped) and keep the active
             R = problem.residuals_z(Z)
-            R = R if whole else R[active]
-        else:
-            R = problem.residuals_z(Z[active])
-        rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
-        rmax[a + active] = rm
-        conv = rm <= tol_abs
-        ok[a + active[conv]] = True
-        keep = np.isfinite(rm) & ~(conv & (more[active] >= extra))
-        more[active[conv]] += 1
-        if it == max_iter + extra or not keep.any():
-            break
-        if not keep.all():
-            active, R, conv = active[keep], R[keep], conv[keep]
-            whole = False
-        step = np.matmul(mw if whole else mw[active], R[:, :, None])[:, :, 0]
-        if whole:
-            Z[:, :nx] -= step
-        else:
-            Z[active, :nx] -= step
-        q = Z[active, :nx]
-        final = conv & (np.abs(step).max(axis=1) <= 1e-14 * (1.0 + np.abs(q).max(axis=1)))
-        if final.any():                        # at round-off: done, without another Φ
-            active = active[~final]
-            if not active.size:
-                break
-    out[sl] = Z[:, :nx]
+            return R if idx.size == T else R[idx]
+        return problem.residuals_z(Z[idx])
+
+    def step(idx: np.ndarray, R: np.ndarray, rm: np.ndarray) -> np.ndarray:
+        return -np.matmul(mw if idx.size == T else mw[idx], R[:, :, None])[:, :, 0]
+    ok, rmax = newton_batch(residuals, step, Z, n=Q.shape[1], tol=tol_abs, max_iter=max_iter, extra=extra,
+                            xtol=1e-14)
+    return Z[:, :Q.shape[1]], ok, rmax

@@ -174,42 +174,54 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
     return end("max_iter", max_iter)
 
 
-def newton_batch(residuals: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                 step: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray],
-                 X: np.ndarray, *, tol: float, max_iter: int,
-                 extra: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`newton` for many independent points at once (the rows of ``X``, updated in place),
-    with its root-finding rules per point: solved when max |r| ≤ ``tol``, diverged when a step
-    leaves x non-finite, at most ``max_iter`` steps. ``extra``: steps still taken by a point once
-    solved (a batch starts farther away than a sequential corrector and would stop just below
-    ``tol``; one more step puts it at round-off). Only the unfinished points are evaluated.
+def newton_batch(residuals: Callable[[np.ndarray], np.ndarray],
+                 step: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
+                 X: np.ndarray, *, tol: float, max_iter: int, n: int | None = None, extra: int = 0,
+                 xtol: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`newton` for many independent points at once, vectorised: the rows of ``X``, whose
+    first ``n`` columns (all by default) are the unknowns, updated in place (the rest: constants
+    the callbacks read along). Only the unfinished points are evaluated and stepped:
+    ``residuals(idx) -> R`` for the rows ``idx`` of ``X`` as they are, ``step(idx, R, max |R| per
+    row) -> ΔX (len(idx), n)``.
 
-    ``residuals(idx, X[idx]) -> R`` and ``step(idx, X[idx], R, max |R| per row) -> ΔX``.
-    Returns (X, solved (T,), max |r| at the returned X (T,))."""
-    T = X.shape[0]
+    The root-finding rules of :func:`newton`, per point: solved when max |r| ≤ ``tol``; diverged
+    when its residual or a step is not finite; at most ``max_iter`` steps. ``extra``: steps still
+    taken by a point once solved (a batch starts farther away than a sequential corrector and would
+    stop just below ``tol``; one more step puts it at round-off), ended early by a step at
+    round-off, |Δx|∞ ≤ ``xtol`` (1 + |x|∞), when ``xtol`` is given (then without evaluating r).
+    Returns (solved (T,), max |r| at the returned X (T,))."""
+    T, n = X.shape[0], X.shape[1] if n is None else n
     ok = np.zeros(T, bool)
     diverged = np.zeros(T, bool)
     rmax = np.full(T, np.inf)
     active = np.arange(T)
     more = np.zeros(T, int)  # extra steps still owed to a solved point
     for k in range(max_iter + extra + 1):
-        if not active.size:
-            break
-        R = residuals(active, X[active])
+        R = residuals(active)
         rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
         rmax[active] = rm
         conv = rm <= tol
         ok[active[conv]] = True
-        done = conv & (more[active] >= extra)
+        diverged[active[~np.isfinite(rm)]] = True
+        keep = np.isfinite(rm) & ~(conv & (more[active] >= extra))
         more[active[conv]] += 1
-        if k == max_iter + extra:
+        if k == max_iter + extra or not keep.any():
             break
-        keep = ~done
-        active, R, rm = active[keep], R[keep], rm[keep]
+        if not keep.all():
+            active, R, rm, conv = active[keep], R[keep], rm[keep], conv[keep]
+        dX = step(active, R, rm)
+        if active.size == T:  # the common case: no scatter, no gather
+            X[:, :n] += dX
+            x = X[:, :n]
+        else:
+            X[active, :n] += dX
+            x = X[active, :n]
+        bad = ~np.all(np.isfinite(x), axis=1)
+        diverged[active[bad]] = True
+        done = bad
+        if xtol is not None:  # solved and at round-off: done, without another evaluation
+            done = done | (conv & (np.abs(dX).max(axis=1) <= xtol * (1.0 + np.abs(x).max(axis=1))))
+        active = active[~done]
         if not active.size:
             break
-        X[active] += step(active, X[active], R, rm)
-        bad = ~np.all(np.isfinite(X[active]), axis=1)
-        diverged[active[bad]] = True
-        active = active[~bad]
-    return X, ok & ~diverged, rmax
+    return ok & ~diverged, rmax
