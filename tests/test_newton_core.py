@@ -52,6 +52,7 @@ CALL_SITES = {
     "analysis/kinematics.py:Analysis._least_squares_tol": "the least-squares assembly of redundant rows",
     "analysis/assembly.py:assemble": "all precision points of a design at once",
     "analysis/circuits.py:_Augmented.correct": "the circuit trace's pseudo-arclength corrector",
+    "analysis/branches.py:_member": "precision points placed on a traced circuit (batched chord)",
     "homotopy/burmester.py:_newton": "the polish of a classical Burmester root",
     "homotopy/parameter.py:_min_norm_newton": "the complex start pair of monodromy",
 }
@@ -208,6 +209,23 @@ def test_newton_batch_solves_each_point_and_flags_the_diverged():
     assert ok.tolist() == [True, True, False, False]   # x = 0: a step not finite; c < 0: no root
     np.testing.assert_allclose(X[:2, 0], math.sqrt(2), atol=1e-15)
     assert (rmax[:2] <= 1e-14).all() and (X[:, 1] == [2.0, 2.0, 2.0, -1.0]).all()
+
+
+def test_newton_batch_together_and_a_runaway_step():
+    X = np.array([[1.4], [1.0], [100.0]])
+    counts = np.zeros(3, int)
+
+    def residuals(idx):
+        return X[idx] ** 2 - 2.0
+
+    def step(idx, R, rm):
+        counts[idx] += 1
+        dx = -R / (2 * X[idx])
+        dx[idx == 2] = 1e3                       # the third point runs away
+        return dx
+    ok, _ = newton_batch(residuals, step, X, tol=1e-12, max_iter=30, together=True, max_step=10.0)
+    assert ok.tolist() == [True, True, False] and X[2, 0] == 100.0
+    assert counts[0] == counts[1]            # the one nearer kept stepping until the other was solved
 
 
 # --- the acceptance numbers: iteration counts and designs of the paper's examples ---------------

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..core.model import Model
+from ..solvers.newton import newton_batch
 from .circuits import Circuit, _Augmented, limit_value, trace_circuit
 from .kinematics import Analysis, Drive
 from .linkage import grashof
@@ -205,25 +206,28 @@ def _member(an: Analysis, circ: Circuit, Y: np.ndarray, b: np.ndarray, y0: np.nd
     """The traced circuit's point on the hyperplane through each target ``yt`` normal to the
     tangent of its base sample ``b``: chord Newton on [Φ(y); t_b·(y − yt)] = 0 from ``y0`` (on the
     segment), with the bordered Jacobian of sample b — regular at a limit position, and it stays
-    on the traced circuit (a fixed-drive Newton may jump to another one). Vectorised over targets."""
+    on the traced circuit (a fixed-drive Newton may jump to another one). Vectorised over targets
+    (:func:`synth.solvers.newton.newton_batch`, the targets placed together): a target is placed
+    when max |Φ| is within the trace's tolerance and it is within 1e-12 L of its hyperplane; a
+    target whose step is longer than L runs away (it is not near this segment) and is dropped."""
     aug = _Augmented(an, L)
     T = circ._tangents[b]
     P = {k: np.linalg.pinv(np.vstack([aug.J(Y[k]), circ._tangents[k][None, :]]), rcond=1e-12)
          for k in np.unique(b)}
     Pk = np.stack([P[k] for k in b])
     y = y0.copy()
-    conv = np.zeros(len(y), bool)
-    live = np.ones(len(y), bool)  # a target whose iteration runs away (not near this segment) stops
-    for _ in range(40):
-        r = _residuals_at(an, y[:, :-1], y[:, -1] / L)
-        conv = live & (np.abs(r).max(axis=1) <= circ._tol)
-        g = np.hstack([r, np.einsum("nd,nd->n", T, y - yt)[:, None]])
-        dy = np.einsum("nij,nj->ni", Pk, g)
-        if (conv | ~live).all() and np.abs(g[live, -1]).max(initial=0.0) <= 1e-12 * L:
-            break
-        live &= np.linalg.norm(dy, axis=1) <= L
-        y[live] -= dy[live]
-    return y, conv & live
+
+    def residuals(idx: np.ndarray) -> np.ndarray:
+        r = _residuals_at(an, y[idx, :-1], y[idx, -1] / L)
+        return np.hstack([r, np.einsum("nd,nd->n", T[idx], y[idx] - yt[idx])[:, None]])
+
+    def measure(G: np.ndarray) -> np.ndarray:  # each part against its own tolerance: ≤ 1 when placed
+        return np.maximum(np.abs(G[:, :-1]).max(axis=1, initial=0.0) / circ._tol, np.abs(G[:, -1]) / (1e-12 * L))
+
+    def step(idx: np.ndarray, G: np.ndarray, rm: np.ndarray) -> np.ndarray:
+        return -np.einsum("nij,nj->ni", Pk[idx], G)
+    ok, _ = newton_batch(residuals, step, y, tol=1.0, max_iter=39, max_step=L, together=True, measure=measure)
+    return y, ok
 
 
 def _place(an: Analysis, circ: Circuit, pps: list[str], Qt: np.ndarray, th: np.ndarray,

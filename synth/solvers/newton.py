@@ -174,22 +174,30 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
     return end("max_iter", max_iter)
 
 
+def _row_max_abs(R: np.ndarray) -> np.ndarray:
+    return np.abs(R).max(axis=1) if R.shape[1] else np.zeros(R.shape[0])
+
+
 def newton_batch(residuals: Callable[[np.ndarray], np.ndarray],
                  step: Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray],
                  X: np.ndarray, *, tol: float, max_iter: int, n: int | None = None, extra: int = 0,
-                 xtol: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                 xtol: float | None = None, max_step: float | None = None, together: bool = False,
+                 measure: Callable[[np.ndarray], np.ndarray] = _row_max_abs) -> tuple[np.ndarray, np.ndarray]:
     """:func:`newton` for many independent points at once, vectorised: the rows of ``X``, whose
     first ``n`` columns (all by default) are the unknowns, updated in place (the rest: constants
     the callbacks read along). Only the unfinished points are evaluated and stepped:
-    ``residuals(idx) -> R`` for the rows ``idx`` of ``X`` as they are, ``step(idx, R, max |R| per
+    ``residuals(idx) -> R`` for the rows ``idx`` of ``X`` as they are, ``step(idx, R, measure per
     row) -> ΔX (len(idx), n)``.
 
-    The root-finding rules of :func:`newton`, per point: solved when max |r| ≤ ``tol``; diverged
-    when its residual or a step is not finite; at most ``max_iter`` steps. ``extra``: steps still
-    taken by a point once solved (a batch starts farther away than a sequential corrector and would
-    stop just below ``tol``; one more step puts it at round-off), ended early by a step at
-    round-off, |Δx|∞ ≤ ``xtol`` (1 + |x|∞), when ``xtol`` is given (then without evaluating r).
-    Returns (solved (T,), max |r| at the returned X (T,))."""
+    The root-finding rules of :func:`newton`, per point: solved when ``measure`` (max |r| by
+    default) ≤ ``tol``; diverged when its residual or a step is not finite, or a step is longer
+    (‖Δx‖₂) than ``max_step`` (it runs away: not taken); at most ``max_iter`` steps. ``extra``:
+    steps still taken by a point once solved (a batch starts farther away than a sequential
+    corrector and would stop just below ``tol``; one more step puts it at round-off), ended early
+    by a step at round-off, |Δx|∞ ≤ ``xtol`` (1 + |x|∞), when ``xtol`` is given (then without
+    evaluating r). ``together``: the points end on one iteration, when every one still running is
+    solved (until then the solved ones keep stepping: a set of points placed as one).
+    Returns (solved (T,), the measure at the returned X (T,))."""
     T, n = X.shape[0], X.shape[1] if n is None else n
     ok = np.zeros(T, bool)
     diverged = np.zeros(T, bool)
@@ -198,29 +206,36 @@ def newton_batch(residuals: Callable[[np.ndarray], np.ndarray],
     more = np.zeros(T, int)  # extra steps still owed to a solved point
     for k in range(max_iter + extra + 1):
         R = residuals(active)
-        rm = np.abs(R).max(axis=1) if R.shape[1] else np.zeros(active.size)
+        rm = measure(R)
         rmax[active] = rm
         conv = rm <= tol
         ok[active[conv]] = True
-        diverged[active[~np.isfinite(rm)]] = True
-        keep = np.isfinite(rm) & ~(conv & (more[active] >= extra))
+        finite = np.isfinite(rm)
+        diverged[active[~finite]] = True
+        finish = conv & (more[active] >= extra)
+        if together and not conv[finite].all():
+            finish[:] = False
+        keep = finite & ~finish
         more[active[conv]] += 1
         if k == max_iter + extra or not keep.any():
             break
         if not keep.all():
             active, R, rm, conv = active[keep], R[keep], rm[keep], conv[keep]
         dX = step(active, R, rm)
+        if max_step is not None:
+            away = np.linalg.norm(dX, axis=1) > max_step
+            diverged[active[away]] = True
+            active, dX, conv = active[~away], dX[~away], conv[~away]
         if active.size == T:  # the common case: no scatter, no gather
             X[:, :n] += dX
             x = X[:, :n]
         else:
             X[active, :n] += dX
             x = X[active, :n]
-        bad = ~np.all(np.isfinite(x), axis=1)
-        diverged[active[bad]] = True
-        done = bad
+        done = ~np.all(np.isfinite(x), axis=1)
+        diverged[active[done]] = True
         if xtol is not None:  # solved and at round-off: done, without another evaluation
-            done = done | (conv & (np.abs(dX).max(axis=1) <= xtol * (1.0 + np.abs(x).max(axis=1))))
+            done |= conv & (np.abs(dX).max(axis=1) <= xtol * (1.0 + np.abs(x).max(axis=1)))
         active = active[~done]
         if not active.size:
             break
