@@ -3,7 +3,7 @@
 :func:`newton` evaluates the residual, asks a *step rule* for a step, optionally caps it, lets a
 *search* (line search, damping acceptance, branch check) turn it into the next iterate, and decides
 when to stop. The stopping rules live only in :func:`newton` (and, for many independent points at
-once, :func:`newton_many`, which shares them):
+once, :func:`newton_batch`, which applies the root-finding ones per point):
 
 * ``diverged``   — the start's measure, a step or an accepted iterate's measure is not finite;
 * ``solved``     — measure(r) ≤ ``tol`` (once ``min_iter`` steps are made);
@@ -49,6 +49,7 @@ def norm2(v: np.ndarray) -> float:
 
 
 def norm_inf(v: np.ndarray) -> float:
+    """max |vᵢ| (0 for an empty vector): the step size of the motion method's xtol test."""
     return float(np.abs(v).max()) if v.size else 0.0
 
 
