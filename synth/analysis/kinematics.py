@@ -17,6 +17,7 @@ import numpy as np
 from ..core.drive import Drive, configuration_model  # Drive: re-exported, the analysis' drive
 from ..core.model import Model
 from ..solvers.common import lu_solve
+from ..solvers.newton import newton, norm_inf
 
 DRIVE = "__drive__"  # the design variable of the drive value
 #: the synthesis' acceptance (every hard row within 1e-8 x size^k, synth.solvers.front): redundant rows of a
@@ -99,17 +100,12 @@ class Analysis:
         # least-squares residual varies along the motion and may exceed the tolerance elsewhere
         if r.size <= p.nx or float(np.abs(r).max()) <= 0.1 * tol_abs:
             return tol
-        for _ in range(30):  # Gauss-Newton to the least-squares assembly (a stationary point)
-            dq = _newton_step(p.jacobian_dense(q), r, 1e-12)
-            if not np.all(np.isfinite(dq)):
-                return tol
-            q = q + dq
-            r = p.residual(q)
-            if float(np.abs(dq).max()) <= 1e-12 * self.scale:
-                break
-        else:
+        # Gauss-Newton to the least-squares assembly (a stationary point): until the step is small
+        res = newton(p.residual, q, lambda q, r: (_newton_step(p.jacobian_dense(q), r, 1e-12), None), r0=r,
+                     max_iter=30, xtol=1e-12, xnorm=norm_inf, xref=self.scale)
+        if res.stop != "small_step":
             return tol
-        eps = float(np.abs(r).max())
+        eps = res.measure
         if eps <= 0.1 * tol_abs or eps > ASSEMBLY_SLACK * self.scale**2:
             return tol
         return max(tol, 10 * eps / self.scale**2)
@@ -134,19 +130,12 @@ class Analysis:
         would cost a tenth of an anchor's solve)."""
         tol = self.tol if tol is None else tol
         self.set_drive(value)
-        q = q0.copy()
-        tol_abs = tol * self.scale**2
-        for _ in range(max_iter):
-            r = self.problem.residual(q)
-            r_max = float(np.abs(r).max())
-            if r_max <= tol_abs:
-                return q, True, r_max
-            dq = _newton_step(self.problem.jacobian_dense(q), r, 1e-12)
-            q = q + dq
-            if not np.all(np.isfinite(q)):
-                return q0, False, math.inf
-        r_max = float(np.abs(self.problem.residual(q)).max())
-        return q, r_max <= tol_abs, r_max
+        p = self.problem
+        res = newton(p.residual, q0.copy(), lambda q, r: (_newton_step(p.jacobian_dense(q), r, 1e-12), None),
+                     tol=tol * self.scale**2, max_iter=max_iter)
+        if res.stop == "diverged":
+            return q0, False, math.inf
+        return res.x, res.solved, res.measure
 
     def tangent(self, q: np.ndarray, value: float) -> np.ndarray:
         """dq/d(drive) from J_q dq = −∂Φ/∂drive."""
