@@ -17,7 +17,8 @@ from pathlib import Path
 from natsynth.cli_synthesize import print_summary
 from natsynth.errors import CLIError
 from natsynth.output_files import atomic_write_text, write_json
-from natsynth.synth.analysis.kinematics import Analysis, Drive, mobility
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.analysis.mobility import mobility
 from natsynth.synth.core.problem import Problem
 from natsynth.synth.spec.load import validate_options
 from natsynth.synth.spec.units import result_to_spec_units

@@ -4,7 +4,8 @@ import glob
 from pathlib import Path
 
 import pytest
-from natsynth.synth.analysis.kinematics import Analysis, Drive, mobility
+from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.analysis.mobility import mobility
 from natsynth.synth.core.problem import Problem
 from natsynth.synth.synthesis import load_spec, synthesize
 

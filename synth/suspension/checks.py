@@ -182,7 +182,8 @@ def check_mobility(h, model) -> None:
     """With the wheel-centre height held the corner must be rigid (``natsynth run``'s mobility
     check, for tables): a lost or duplicated link leaves the upright free, and every sweep would
     wander in the free direction (a solver/MuJoCo disagreement with no diagnosis)."""
-    from ..analysis.kinematics import Analysis, Drive, mobility
+    from ..analysis.kinematics import Analysis, Drive
+    from ..analysis.mobility import mobility
 
     an = Analysis(model, {k: v.value for k, v in model.design.items()}, design_pose(model),
                   Drive.from_meta(model.meta["drive"]))
