@@ -302,13 +302,6 @@ def cmd_analyze(args) -> int:
                    jitter=parse(args.jitter))
 
 
-def cmd_tune(args) -> int:
-    """``natsynth tune`` (natsynth.tune: synthesis, then this module's analysis of the result)."""
-    from .tune import cmd_tune as tune
-
-    return tune(args)
-
-
 def register(sub) -> None:
     from .jitter import add_jitter_option
 
@@ -325,13 +318,3 @@ def register(sub) -> None:
     a.add_argument("--mirror", action="store_true", help="analyse the mirrored (other-side) corner")
     add_jitter_option(a)
     a.set_defaults(func=cmd_analyze)
-    t = sub.add_parser("tune", help="suspension hardpoint synthesis for metric targets, verified in MuJoCo")
-    t.add_argument("task", help="tune task (.toml: the table, the variables, the targets; docs/hardpoints.md)")
-    t.add_argument("--out", required=True, help="output folder (the tuned table, its analysis, tune.json)")
-    t.add_argument("--steps", type=int, default=81, help="stations of the MuJoCo analysis (default 81)")
-    t.add_argument("--method", choices=("auto", "motion", "trf"), default="auto",
-                   help="motion: the motion strategy (synth.solvers.front, poses on each design's own motion, implicit "
-                        "derivatives); trf: scipy least squares over continuous sweeps (finite differences); "
-                        "auto: motion where the task allows it")
-    add_jitter_option(t)
-    t.set_defaults(func=cmd_tune)

@@ -39,8 +39,8 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 # for all of ``synthesize`` is 0.25 s); ``--help``, a usage error or a word not in this table register them all, so the
 # parser a user sees is always the full one. A stale entry cannot break a command: see _extra.
 COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline", "check": "pipeline",
-            "explore": "explore", "sensitivity": "explore", "montecarlo": "explore",
-            "analyze": "analyze", "tune": "analyze", "homotopy": "homotopy_cmd", "examples": "examples_cmd"}
+            "explore": "explore.cli", "sensitivity": "explore.cli", "montecarlo": "explore.cli",
+            "analyze": "analyze", "tune": "tune", "homotopy": "homotopy_cmd", "examples": "examples_cmd"}
 
 
 def _extra(sub, command: str | None = None) -> None:

@@ -193,3 +193,18 @@ def _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bo
           + (f"; at its bound: {', '.join(sorted(at_bound))}" if at_bound else ""))
     print(f"wrote {Path(args.out) / (TABLE if ok else FAILED_TABLE)}" + ("" if ok else " (marked FAILED)"))
     print(f"RESULT: {'PASS' if ok else 'FAIL'}")
+
+
+def register(sub) -> None:
+    from .jitter import add_jitter_option
+
+    t = sub.add_parser("tune", help="suspension hardpoint synthesis for metric targets, verified in MuJoCo")
+    t.add_argument("task", help="tune task (.toml: the table, the variables, the targets; docs/hardpoints.md)")
+    t.add_argument("--out", required=True, help="output folder (the tuned table, its analysis, tune.json)")
+    t.add_argument("--steps", type=int, default=81, help="stations of the MuJoCo analysis (default 81)")
+    t.add_argument("--method", choices=("auto", "motion", "trf"), default="auto",
+                   help="motion: the motion strategy (poses on each design's own motion, implicit "
+                        "derivatives); trf: scipy least squares over continuous sweeps (finite differences); "
+                        "auto: motion where the task allows it")
+    add_jitter_option(t)
+    t.set_defaults(func=cmd_tune)

@@ -1,11 +1,6 @@
 """Design-space exploration on Dask: multi-start atlases (``natsynth explore``), implicit-function
-sensitivities (``natsynth sensitivity``) and tolerance Monte Carlo (``natsynth montecarlo``)."""
+sensitivities (``natsynth sensitivity``) and tolerance Monte Carlo (``natsynth montecarlo``).
 
-from __future__ import annotations
-
-
-def register(sub) -> None:
-    """Add the sub-commands to ``natsynth``'s parser (called from natsynth.cli)."""
-    from .cli import register as _register
-
-    _register(sub)
+The package imports none of its modules: ``natsynth.explore.cli`` registers the sub-commands
+(natsynth.cli's table names it), so a module here that imports a sibling never imports itself
+back through this file."""
