@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -135,34 +136,27 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
     return out
 
 
-def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
-            mirror: bool = False, rack_mm: tuple[float, float] | None = None,
-            roll_deg: tuple[float, float] | None = None, jitter=None, into: Path | None = None) -> int:
-    """``jitter`` (a natsynth.jitter.Jitter, development hook): the hardpoints — this command's
-    design — jittered before the model is built, so both sweeps and the export see them.
-    ``into``: write into this folder of a caller's output set (``tune``) instead of opening one
-    at ``out`` (which then only names it in the messages)."""
-    import numpy as np
+@dataclass
+class _Run:
+    """What every step of one analysis reads: the input, its hardpoints and model, the stations."""
 
-    from natsynth.mjcf_export import ExportError
+    path: str
+    h: object
+    model: object
+    steps: int
+    tol: float
+    travel_mm: tuple[float, float]
+    travel: object                      # the stations, m from design
+    prov: dict
+    report: dict
+
+
+def _load(path: str, mirror: bool, jitter):
+    """The hardpoints (mirrored, jittered) and their model; one line when they do not assemble or
+    are not rigid with the travel held."""
     from natsynth.synth.core.errors import SpecError
-    from natsynth.synth.suspension.hardpoints import CENTRE, STEER_HELD, build_model, design_pose, load_hardpoints
-    from natsynth.synth.suspension.metrics import (
-        DELTA,
-        TravelNotReached,
-        difference_offsets,
-        layout_of,
-        reachable_curves,
-    )
+    from natsynth.synth.suspension.hardpoints import build_model, load_hardpoints
 
-    from .export_pose import export_assembled
-    from .outputset import OutputSet, check_out
-    from .progress import Stage
-
-    check_ranges(travel_mm, steps, tol, rack_mm, roll_deg)
-    lo, hi = travel_mm
-    if into is None:
-        check_out(out, inputs=[path])
     try:
         h = load_hardpoints(path)
     except SpecError as e:
@@ -176,112 +170,135 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
     model = build_model(h)
     check_assembles(h, model)
     hardpoint_sanity(h, model)
-    travel = np.linspace(lo, hi, steps) * 1e-3
-    try:
-        with Stage(f"analyze: solver sweep ({steps} stations)"):
-            sol, one_sided = reachable_curves(h, travel)
-    except TravelNotReached as e:
-        raise CLIError(f"{path}: --travel: {e}") from None
-    offsets = difference_offsets(travel, DELTA, inside=one_sided)
-    z0 = float(h.points[CENTRE][2])
-    pose = design_pose(model)
-    design = {k: v.value for k, v in model.design.items()}
+    return h, model
+
+
+def _report_head(path: str, h, steps: int, travel_mm: tuple[float, float], tol: float, one_sided: bool,
+                 jitter) -> dict:
+    """agreement.json's first keys (the one-sided note printed), its provenance last."""
+    from natsynth.synth.suspension.metrics import DELTA
+
+    from .provenance import provenance
+
     report = {"file": path, "architecture": h.architecture, "side": h.side, "steps": steps,
-              "travel_mm": [lo, hi], "tolerance": tol}
+              "travel_mm": list(travel_mm), "tolerance": tol}
     if one_sided:
         report["differences"] = (f"one-sided at the ends of the travel: the +-{DELTA * 1000:g} mm difference "
                                  f"stations beyond it are past a limit position")
         print(f"note: {report['differences']} (velocity columns at the ends: first order)")
-    from .provenance import provenance
-
     if jitter is not None:  # a jittered analysis says so
         report["jitter"] = jitter.record()
+    report["provenance"] = provenance(path)
+    return report
+
+
+def _steer_xml(folder: Path, r: _Run, design: dict) -> Path | None:
+    """model_steer.xml when the layout has no steering axis: the steering screw axis is then the
+    same corner driven by the held point's height (rack moved in MuJoCo)."""
+    from natsynth.synth.suspension.hardpoints import STEER_HELD, build_model, design_pose
+    from natsynth.synth.suspension.metrics import layout_of
+
+    from .export_pose import export_assembled
+
+    if layout_of(r.h).steer_axis is not None:
+        return None
+    lo, hi = r.travel_mm
+    sm = build_model(r.h, drive_point=STEER_HELD[r.h.architecture])
+    zh = float(r.h.points[STEER_HELD[r.h.architecture]][2])
+    xml = folder / "model_steer.xml"
+    xml.write_text(export_assembled(sm, design, design_pose(sm),
+                                    drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3), provenance=r.prov))
+    return xml
+
+
+def _mujoco(folder: Path, r: _Run, sol: dict, design: dict, pose, offsets) -> tuple[dict | None, int]:
+    """Export, MuJoCo sweep and agreement into ``r.report``: (MuJoCo's curves or None, exit code)."""
+    import numpy as np
+
+    from natsynth.mjcf_export import ExportError
+    from natsynth.synth.suspension.hardpoints import CENTRE
+
+    from .export_pose import export_assembled
+    from .progress import Stage
+
+    lo, hi = r.travel_mm
+    z0 = float(r.h.points[CENTRE][2])
+    try:
+        xml_text = export_assembled(r.model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3),
+                                    provenance=r.prov)
+    except ExportError as e:
+        r.report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e.reason})"
+        return None, 1
+    xml = folder / "model.xml"
+    xml.write_text(xml_text)
+    from natsynth.validate.metrics import mujoco_curves
+
+    steer_xml = _steer_xml(folder, r, design)
+    with Stage(f"analyze: MuJoCo sweep ({r.steps} stations)"):
+        mj, problems = mujoco_curves(str(xml), corner_spec(r.h), z0, r.travel,
+                                     steer_xml=str(steer_xml) if steer_xml else None, offsets=offsets)
+    _write_csv(folder / "curves_mujoco.csv", mj, r.prov, f"natsynth analyze of {r.h.name}: curves mujoco")
+    raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
+    diff = agreement(sol, mj)
+    worst = {c: d for c, d in diff.items() if not d <= r.tol}
+    r.report.update({"agreement_max_abs": raw, "agreement_compared": diff, "agreement_note": IC_NOTE,
+                     "mujoco_problems": problems, "agree": not worst and not problems, "mujoco": "ran"})
+    return mj, 1 if worst or problems else 0
+
+
+def _steer(folder: Path, r: _Run, rack_mm: tuple[float, float], on_mujoco: bool) -> int:
+    """``--rack``: the solver's steer sweep, and MuJoCo's beside it when the model exported
+    (``r.report``'s steer keys); 1 when they differ or MuJoCo had problems."""
+    import numpy as np
+
+    from natsynth.synth.suspension.hardpoints import CENTRE
+    from natsynth.synth.suspension.metrics import TravelNotReached, steer_curves
+
+    rk = np.linspace(rack_mm[0], rack_mm[1], r.steps) * 1e-3
+    try:
+        st = steer_curves(r.h, rk)
+    except TravelNotReached as e:
+        raise CLIError(f"{r.path}: --rack: {e}") from None
+    _write_csv(folder / "steer_solver.csv", st, r.prov, f"natsynth analyze of {r.h.name}: steer solver")
+    if not on_mujoco:
+        return 0
+    from natsynth.validate.metrics import mujoco_steer_curves
+
+    z0 = float(r.h.points[CENTRE][2])
+    smj, sp = mujoco_steer_curves(str(folder / "model.xml"), corner_spec(r.h), z0, rk)
+    _write_csv(folder / "steer_mujoco.csv", smj, r.prov, f"natsynth analyze of {r.h.name}: steer mujoco")
+    sd = {c: float(np.max(np.abs(smj[c] - st[c]))) for c in st}
+    r.report["steer_agreement_max_abs"] = sd
     code = 0
-    prov = provenance(path)
-    report["provenance"] = prov
-    if into is not None:
-        into.mkdir(parents=True, exist_ok=True)
-    with (OutputSet(out, info={"hardpoints": path, "command": "analyze"}) if into is None
-          else contextlib.nullcontext(SimpleNamespace(path=into))) as s:
-        _write_csv(s.path / "curves_solver.csv", sol, prov, f"natsynth analyze of {h.name}: curves solver")
-        try:
-            xml_text = export_assembled(model, design, pose, drive_range=(z0 + lo * 1e-3, z0 + hi * 1e-3),
-                                        provenance=prov)
-        except ExportError as e:
-            xml_text = None
-            report["mujoco"] = f"NOT RUN: the exporter refuses this model ({e.reason})"
-            code = 1
-        mj = None
-        if xml_text is not None:
-            xml = s.path / "model.xml"
-            xml.write_text(xml_text)
-            from natsynth.validate.metrics import mujoco_curves
+    if sp or any(not d <= r.tol for d in sd.values()):
+        code = 1
+        r.report["steer_problems"] = sp
+    print(f"steer sweep ({r.steps} rack stations, {rack_mm[0]:g}..{rack_mm[1]:g} mm): steer "
+          f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
+          f"{max(sd.values()):.3g} (deg, mm)")
+    return code
 
-            steer_xml = None
-            if layout_of(h).steer_axis is None:
-                # the steering screw axis: the same corner driven by the held point's height (rack moved in MuJoCo)
-                sm = build_model(h, drive_point=STEER_HELD[h.architecture])
-                zh = float(h.points[STEER_HELD[h.architecture]][2])
-                steer_xml = s.path / "model_steer.xml"
-                steer_xml.write_text(export_assembled(sm, design, design_pose(sm),
-                                                      drive_range=(zh + 2 * lo * 1e-3, zh + 2 * hi * 1e-3),
-                                                      provenance=prov))
-            with Stage(f"analyze: MuJoCo sweep ({steps} stations)"):
-                mj, problems = mujoco_curves(str(xml), corner_spec(h), z0, travel,
-                                             steer_xml=str(steer_xml) if steer_xml else None, offsets=offsets)
-            _write_csv(s.path / "curves_mujoco.csv", mj, prov, f"natsynth analyze of {h.name}: curves mujoco")
-            raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
-            diff = agreement(sol, mj)
-            worst = {c: d for c, d in diff.items() if not d <= tol}
-            report["agreement_max_abs"] = raw
-            report["agreement_compared"] = diff
-            report["agreement_note"] = IC_NOTE
-            report["mujoco_problems"] = problems
-            report["agree"] = not worst and not problems
-            report["mujoco"] = "ran"
-            if worst or problems:
-                code = 1
-        if rack_mm is not None:
-            from natsynth.synth.suspension.metrics import steer_curves
 
-            rk = np.linspace(rack_mm[0], rack_mm[1], steps) * 1e-3
-            try:
-                st = steer_curves(h, rk)
-            except TravelNotReached as e:
-                raise CLIError(f"{path}: --rack: {e}") from None
-            _write_csv(s.path / "steer_solver.csv", st, prov, f"natsynth analyze of {h.name}: steer solver")
-            if mj is not None:
-                from natsynth.validate.metrics import mujoco_steer_curves
+def _roll(folder: Path, r: _Run, roll_deg: tuple[float, float]) -> None:
+    """``--roll``: the solver's axle roll sweep (this corner and its mirror image)."""
+    import numpy as np
 
-                smj, sp = mujoco_steer_curves(str(s.path / "model.xml"), corner_spec(h), z0, rk)
-                _write_csv(s.path / "steer_mujoco.csv", smj, prov, f"natsynth analyze of {h.name}: steer mujoco")
-                sd = {c: float(np.max(np.abs(smj[c] - st[c]))) for c in st}
-                report["steer_agreement_max_abs"] = sd
-                if sp or any(not d <= tol for d in sd.values()):
-                    code = 1
-                    report["steer_problems"] = sp
-                print(f"steer sweep ({steps} rack stations, {rack_mm[0]:g}..{rack_mm[1]:g} mm): steer "
-                      f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
-                      f"{max(sd.values()):.3g} (deg, mm)")
-        if roll_deg is not None:
-            from natsynth.synth.suspension.metrics import roll_curves
+    from natsynth.synth.suspension.metrics import TravelNotReached, roll_curves
 
-            try:
-                rl = roll_curves(h, np.linspace(roll_deg[0], roll_deg[1], steps))
-            except TravelNotReached as e:
-                raise CLIError(f"{path}: --roll: {e}") from None
-            _write_csv(s.path / "roll_solver.csv", rl, prov, f"natsynth analyze of {h.name}: roll solver")
-            report["roll"] = "solver only (axle = this corner + its mirror image); MuJoCo roll sweep not built"
-            print(f"roll sweep ({steps} stations, {roll_deg[0]:g}..{roll_deg[1]:g} deg, solver): roll centre "
-                  f"z {rl['roll_centre_z_mm'].min():.4g}..{rl['roll_centre_z_mm'].max():.4g} mm, "
-                  f"y {rl['roll_centre_y_mm'].min():.4g}..{rl['roll_centre_y_mm'].max():.4g} mm")
-        from .plots_suspension import plot_curves
+    try:
+        rl = roll_curves(r.h, np.linspace(roll_deg[0], roll_deg[1], r.steps))
+    except TravelNotReached as e:
+        raise CLIError(f"{r.path}: --roll: {e}") from None
+    _write_csv(folder / "roll_solver.csv", rl, r.prov, f"natsynth analyze of {r.h.name}: roll solver")
+    r.report["roll"] = "solver only (axle = this corner + its mirror image); MuJoCo roll sweep not built"
+    print(f"roll sweep ({r.steps} stations, {roll_deg[0]:g}..{roll_deg[1]:g} deg, solver): roll centre "
+          f"z {rl['roll_centre_z_mm'].min():.4g}..{rl['roll_centre_z_mm'].max():.4g} mm, "
+          f"y {rl['roll_centre_y_mm'].min():.4g}..{rl['roll_centre_y_mm'].max():.4g} mm")
 
-        plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
-        (s.path / "agreement.json").write_text(json.dumps(report, indent=2) + "\n")
-        from .report_html import write_analysis
 
-        write_analysis(s.path, h.name, report)
+def _summary(out: str, r: _Run, sol: dict, mj: dict | None) -> None:
+    """The closing lines: the agreement verdict (or why MuJoCo did not run) and what was written."""
+    report, steps, tol = r.report, r.steps, r.tol
     if mj is None:
         print(f"solver: {steps} stations, every metric written; MuJoCo: {report['mujoco']}")
     else:
@@ -291,6 +308,57 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
               + (f"; MuJoCo: {report['mujoco_problems']}" if report.get("mujoco_problems") else ""))
     print(f"wrote {Path(out)}/ (curves_solver.csv" + (", curves_mujoco.csv, model.xml" if mj is not None else "")
           + ", curves.png, agreement.json, report.html)")
+
+
+def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol: float = 1e-6,
+            mirror: bool = False, rack_mm: tuple[float, float] | None = None,
+            roll_deg: tuple[float, float] | None = None, jitter=None, into: Path | None = None) -> int:
+    """``jitter`` (a natsynth.jitter.Jitter, development hook): the hardpoints — this command's
+    design — jittered before the model is built, so both sweeps and the export see them.
+    ``into``: write into this folder of a caller's output set (``tune``) instead of opening one
+    at ``out`` (which then only names it in the messages)."""
+    import numpy as np
+
+    from natsynth.synth.suspension.hardpoints import design_pose
+    from natsynth.synth.suspension.metrics import DELTA, TravelNotReached, difference_offsets, reachable_curves
+
+    from .outputset import OutputSet, check_out
+    from .progress import Stage
+
+    check_ranges(travel_mm, steps, tol, rack_mm, roll_deg)
+    lo, hi = travel_mm
+    if into is None:
+        check_out(out, inputs=[path])
+    h, model = _load(path, mirror, jitter)
+    travel = np.linspace(lo, hi, steps) * 1e-3
+    try:
+        with Stage(f"analyze: solver sweep ({steps} stations)"):
+            sol, one_sided = reachable_curves(h, travel)
+    except TravelNotReached as e:
+        raise CLIError(f"{path}: --travel: {e}") from None
+    offsets = difference_offsets(travel, DELTA, inside=one_sided)
+    pose = design_pose(model)
+    design = {k: v.value for k, v in model.design.items()}
+    report = _report_head(path, h, steps, (lo, hi), tol, one_sided, jitter)
+    r = _Run(path, h, model, steps, tol, (lo, hi), travel, report["provenance"], report)
+    if into is not None:
+        into.mkdir(parents=True, exist_ok=True)
+    with (OutputSet(out, info={"hardpoints": path, "command": "analyze"}) if into is None
+          else contextlib.nullcontext(SimpleNamespace(path=into))) as s:
+        _write_csv(s.path / "curves_solver.csv", sol, r.prov, f"natsynth analyze of {h.name}: curves solver")
+        mj, code = _mujoco(s.path, r, sol, design, pose, offsets)
+        if rack_mm is not None:
+            code = max(code, _steer(s.path, r, rack_mm, mj is not None))
+        if roll_deg is not None:
+            _roll(s.path, r, roll_deg)
+        from .plots_suspension import plot_curves
+
+        plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
+        (s.path / "agreement.json").write_text(json.dumps(report, indent=2) + "\n")
+        from .report_html import write_analysis
+
+        write_analysis(s.path, h.name, report)
+    _summary(out, r, sol, mj)
     return code
 
 
