@@ -50,29 +50,19 @@ def check(ctx: RunContext) -> None:
     import natsynth.validate.circuit as vc
     from natsynth.mjcf_export import site_name
 
-    model, result, drive, report, vopt, xml = ctx.model, ctx.result, ctx.drive, ctx.report, ctx.vopt, ctx.xml
-
+    model, result, drive, report = ctx.model, ctx.result, ctx.drive, ctx.report
     points = [n for n, e in model.entities.items() if not e.vector]
     moving = [n for n in points if model.entities[n].kind != "fixed"]
-    tol = vopt["position_tol_rel"]
-    rows = []
-    trace = ctx.trace = vc.trace_circuit(str(xml), [site_name(n) for n in moving])
+    trace = ctx.trace = vc.trace_circuit(str(ctx.xml), [site_name(n) for n in moving])
     ptargets = precision_targets(model, result.design, drive, ctx.problem)
     inputs = crank_input(model, result.design, drive, ctx.problem)
     limits_deg = [math.degrees(lm["drive"]) for lm in trace.limits]
     report.data["branches_mujoco"] = {"closed": trace.closed, "message": trace.message,
                                       "limit_positions_deg": limits_deg,
                                       "samples": int(len(trace.drive))}
-    # the point that carries the design requirement: a prescribed point, else the last moving one
-    # the whole configuration (every moving point) is matched: one point alone can pass its
-    # target twice per turn (a rocker tip), a configuration occurs once on a circuit
-    probe = ", ".join(moving)
-    targets_xyz = np.array([np.concatenate([np.pad(np.asarray(result.coordinates[pp][n], float),
-                                                   (0, 3 - model.dim)) for n in moving])
-                            for pp in model.precision_points])
-    hits = vc.locate_many(trace, [site_name(n) for n in moving], targets_xyz, tol=tol)  # all at once: O(N) settles
+    rows = []
     canon: dict[int, int] = {}  # branch labels in precision-point order, as the solver's
-    for pp, hit in zip(model.precision_points, hits):
+    for pp, hit in zip(model.precision_points, _locate(ctx, trace, moving)):
         hit["precision_point"] = pp
         if "branch" in hit:  # the nearest branch even when missed: the input targets are read there
             hit["trace_branch"] = hit["branch"]
@@ -80,36 +70,68 @@ def check(ctx: RunContext) -> None:
         hit["drive_deg"] = math.degrees(hit.get("drive", math.nan))
         hit["solver_drive_deg"] = math.degrees(drive.value(result.coordinates[pp]))
         rows.append(hit)
-        # the design requirements themselves, measured on MuJoCo's sites at this precision point
-        v_in = inputs.get(pp)
-        if v_in is None or "trace_branch" not in hit:
-            report.add("targets", f"P{pp}: MuJoCo puts {probe} on their targets (|Δ| / size)",
-                       hit["distance_rel"], tol, "rel",
-                       detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
-            if v_in is None:
-                continue
-        if "trace_branch" not in hit:
-            continue
-        got = vc.drive_on_branch(trace, hit["trace_branch"], v_in, [site_name(n) for n in points])
-        hit["input_deg"] = math.degrees(v_in)
-        coords = {n: np.asarray(got["sites"][site_name(n)], float)[: model.dim] for n in points}
-        at = f"at input {math.degrees(v_in):.4f} deg"
-        for t in ptargets[pp]:
-            if t.vector:  # MuJoCo has no site for a vector: the solver's motion at the same input
-                _vector_line(ctx, pp, t, v_in, at)
-                continue
-            target_line(ctx, "targets", pp, t, coords, f" {at}", detail=f"branch {hit['branch']}")
-            if t.kind == "angle":
-                want = float(t.value[0])
-                got_deg = want + math.remainder(float(t.measured(coords)[0]) - want, 360.0)
-                ctx.angle_targets.append((pp, math.degrees(v_in), want, got_deg, t.tolerance))
+        _measure_targets(ctx, trace, pp, hit, inputs.get(pp), ptargets[pp], points, ", ".join(moving))
     report.data["branches_mujoco"]["precision_points"] = rows
-    sb = ctx.branches
+    _compare_branches(ctx, trace, rows, limits_deg)
+    report.data["precision_points_mujoco"] = rows
+
+
+def _locate(ctx: RunContext, trace, moving: list[str]) -> list[dict]:
+    """Each precision point's configuration located on MuJoCo's circuit. The whole configuration
+    (every moving point) is matched: one point alone can pass its target twice per turn (a rocker
+    tip), a configuration occurs once on a circuit."""
+    import natsynth.validate.circuit as vc
+    from natsynth.mjcf_export import site_name
+
+    model, result = ctx.model, ctx.result
+    targets_xyz = np.array([np.concatenate([np.pad(np.asarray(result.coordinates[pp][n], float),
+                                                   (0, 3 - model.dim)) for n in moving])
+                            for pp in model.precision_points])
+    # all at once: O(N) settles
+    return vc.locate_many(trace, [site_name(n) for n in moving], targets_xyz, tol=ctx.vopt["position_tol_rel"])
+
+
+def _measure_targets(ctx: RunContext, trace, pp: str, hit: dict, v_in: float | None, targets: list,
+                     points: list[str], probe: str) -> None:
+    """The design requirements of precision point ``pp``, measured on MuJoCo's sites at its input
+    on the branch it was located on (or, without an input target, where it was located)."""
+    import natsynth.validate.circuit as vc
+    from natsynth.mjcf_export import site_name
+
+    model, report, tol = ctx.model, ctx.report, ctx.vopt["position_tol_rel"]
+    if v_in is None or "trace_branch" not in hit:
+        report.add("targets", f"P{pp}: MuJoCo puts {probe} on their targets (|Δ| / size)",
+                   hit["distance_rel"], tol, "rel",
+                   detail=f"branch {hit.get('branch')}, crank {hit['drive_deg']:.6f} deg")
+        if v_in is None:
+            return
+    if "trace_branch" not in hit:
+        return
+    got = vc.drive_on_branch(trace, hit["trace_branch"], v_in, [site_name(n) for n in points])
+    hit["input_deg"] = math.degrees(v_in)
+    coords = {n: np.asarray(got["sites"][site_name(n)], float)[: model.dim] for n in points}
+    at = f"at input {math.degrees(v_in):.4f} deg"
+    for t in targets:
+        if t.vector:  # MuJoCo has no site for a vector: the solver's motion at the same input
+            _vector_line(ctx, pp, t, v_in, at)
+            continue
+        target_line(ctx, "targets", pp, t, coords, f" {at}", detail=f"branch {hit['branch']}")
+        if t.kind == "angle":
+            want = float(t.value[0])
+            got_deg = want + math.remainder(float(t.measured(coords)[0]) - want, 360.0)
+            ctx.angle_targets.append((pp, math.degrees(v_in), want, got_deg, t.tolerance))
+
+
+def _compare_branches(ctx: RunContext, trace, rows: list[dict], limits_deg: list[float]) -> None:
+    """Solver and MuJoCo: the same branches (labels are canonical on both sides), the same limits
+    and the same order; the solver's defects and a split circuit fail the run."""
+    import natsynth.validate.circuit as vc
+
+    report, sb = ctx.report, ctx.branches
     order, in_order = vc.sequence(trace, rows)
     seq = [rows[i]["precision_point"] for i in order]
     report.data["branches_mujoco"]["sequence"] = seq
     report.data["branches_mujoco"]["in_order"] = in_order
-    # the same branches (labels are canonical on both sides), the same limits and the same order
     same = ([r.get("branch") if r["reached"] else None for r in rows]
             == [p["branch"] for p in sb["precision_points"]]
             and len(limits_deg) == len(sb["limit_positions"])
@@ -128,7 +150,6 @@ def check(ctx: RunContext) -> None:
         report.add("branches", "circuits holding precision points ≤ the Grashof type's count",
                    float(sb["circuits_found"]), float(sb["circuits_grashof"]),
                    detail="the solver's trace split one circuit: its circuit verdict is not to be trusted")
-    report.data["precision_points_mujoco"] = rows
 
 
 def _runs(labels: list) -> str:

@@ -162,51 +162,85 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     if max_paths > bounds.MAX_PATHS_CAP:
         raise bounds.HomotopyLimit("max_paths", f"{max_paths:,} is more than {bounds.MAX_PATHS_CAP:,} "
                                    f"(root counts of this system: {counts})")
-    method = start_system
+    method = _method(start_system, start, td, mh, max_paths)
+    _announce(method, ps.nx, td, mh, counts, max_paths, max_memory, log)
+    start_set, note = None, ""
+    if method == "monodromy":
+        end, n_paths, start_set, note = _by_monodromy(ps, start, gamma_seed, x_ref, workers, log, checkpoint,
+                                                      certify)
+    else:
+        end = solve_ab_initio(ps, method, gamma_seed, workers)
+        n_paths = end.n_paths
+    sols = _solutions(model, problem, ps, end, classify)
+    return HomotopyReport(method, list(problem.x_names), list(problem.layout.design_index), sols,
+                          n_paths, end.at_infinity, end.failed, td, mh, time.perf_counter() - t0,
+                          gamma_seed, dict(ps.kept), "; ".join(n for n in (ps.note, note) if n), start_set)
+
+
+def _method(start_system: str, start: Any, td: int, mh: int | None, max_paths: int) -> str:
+    """The start system tracked: ``start_system``, or what ``auto`` (the smaller start system when
+    it has at most ``max_paths`` paths, else monodromy) and a stored ``start`` make of it."""
     if start is not None:
-        method = "monodromy"
-    elif method == "auto":
+        return "monodromy"
+    if start_system == "auto":
         best = min(("total_degree", td), ("multihomogeneous", mh if mh is not None else td + 1),
                    key=lambda kv: kv[1])
-        method = best[0] if best[1] <= max_paths else "monodromy"
-    elif method != "monodromy":
-        count = mh if method == "multihomogeneous" and mh is not None else td
+        return best[0] if best[1] <= max_paths else "monodromy"
+    if start_system != "monodromy":
+        count = mh if start_system == "multihomogeneous" and mh is not None else td
         if count > max_paths:
-            raise ValueError(f"{method}: {count:,} paths exceed max_paths={max_paths:,}; "
+            raise ValueError(f"{start_system}: {count:,} paths exceed max_paths={max_paths:,}; "
                              f"use start_system='monodromy'")
+    return start_system
+
+
+def _announce(method: str, nx: int, td: int, mh: int | None, counts: str, max_paths: int,
+              max_memory: int | None, log: Callable[[str], None] | None) -> None:
+    """The path state checked against ``max_memory`` (ab initio), and the root counts logged."""
     if method in START_SYSTEMS:
         count = mh if method == "multihomogeneous" and mh is not None else td
-        need = bounds.check_memory(method, count, ps.nx, max_memory)
+        need = bounds.check_memory(method, count, nx, max_memory)
         log and log(f"  root counts: {counts}; tracking {count:,} paths ({method}), "
                     f"≈ {bounds.gb(need)} of path state")
     else:
         log and log(f"  root counts: {counts}; monodromy (more than max_paths={max_paths:,})")
-    start_set, note = None, ""
-    if method == "monodromy":
-        if start is None:
-            start_set = parameter.monodromy(ps, seed=gamma_seed, x_ref=x_ref, workers=workers, log=log,
-                                            checkpoint=checkpoint)
-        else:
-            start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
-            if not isinstance(start_set, parameter.StartSet):
-                from ..core.errors import SpecError
 
-                raise SpecError("start", f"expected a StartSet or the path of its .npz, got "
-                                         f"{type(start).__name__}")
-            start_set.check_fits(ps)
-        end = parameter.track_to(ps, start_set, workers=workers)
-        n_paths = end.n_paths + (start_set.n_paths if start is None else 0)
-        if certify:  # the same fibre by another route (the parameter-homotopy analogue of a new γ)
-            other, extra = parameter.track_via(ps, start_set, np.random.default_rng(gamma_seed + 1), workers)
-            n_paths += extra
-            note = _compare(end.x, other.x)
-            log and log(f"  second route: {note}")
-            # a path lost on one route (Example 1: the 3e6-norm design, direct route) is kept
-            # from the other: the solutions are the union, the note says whether they agreed
-            end = _union(end, other)
+
+def _by_monodromy(ps: Any, start: Any, gamma_seed: int, x_ref: np.ndarray | None, workers: int | None,
+                  log: Callable[[str], None] | None, checkpoint: str | Path | None,
+                  certify: bool) -> tuple[Any, int, Any, str]:
+    """The target's endpoints tracked from a monodromy start set (found now, or ``start``):
+    (endpoints, paths tracked, the start set, the second route's note)."""
+    from . import parameter
+
+    if start is None:
+        start_set = parameter.monodromy(ps, seed=gamma_seed, x_ref=x_ref, workers=workers, log=log,
+                                        checkpoint=checkpoint)
     else:
-        end = solve_ab_initio(ps, method, gamma_seed, workers)
-        n_paths = end.n_paths
+        start_set = parameter.StartSet.load(start) if isinstance(start, (str, Path)) else start
+        if not isinstance(start_set, parameter.StartSet):
+            from ..core.errors import SpecError
+
+            raise SpecError("start", f"expected a StartSet or the path of its .npz, got "
+                                     f"{type(start).__name__}")
+        start_set.check_fits(ps)
+    end = parameter.track_to(ps, start_set, workers=workers)
+    n_paths = end.n_paths + (start_set.n_paths if start is None else 0)
+    note = ""
+    if certify:  # the same fibre by another route (the parameter-homotopy analogue of a new γ)
+        other, extra = parameter.track_via(ps, start_set, np.random.default_rng(gamma_seed + 1), workers)
+        n_paths += extra
+        note = _compare(end.x, other.x)
+        log and log(f"  second route: {note}")
+        # a path lost on one route (Example 1: the 3e6-norm design, direct route) is kept
+        # from the other: the solutions are the union, the note says whether they agreed
+        end = _union(end, other)
+    return end, n_paths, start_set, note
+
+
+def _solutions(model: Model, problem: Any, ps: Any, end: Any, classify: bool) -> list[Solution]:
+    """The distinct endpoints sorted (finite, real, singular, on the full system); the real ones
+    polished and, with ``classify``, given their atlas flags."""
     with np.errstate(over="ignore", invalid="ignore"):   # a far endpoint's residual may overflow: it fails the check
         sols = [_sort(problem, ps, y, s) for y, s in _distinct(end.x, end.singular)]
     for s in sols:
@@ -216,9 +250,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
                 from .classify import atlas_flags
 
                 s.flags = atlas_flags(model, s.design, s.coordinates)
-    return HomotopyReport(method, list(problem.x_names), list(problem.layout.design_index), sols,
-                          n_paths, end.at_infinity, end.failed, td, mh, time.perf_counter() - t0,
-                          gamma_seed, dict(ps.kept), "; ".join(n for n in (ps.note, note) if n), start_set)
+    return sols
 
 
 def _union(a, b, tol: float = 1e-6):
