@@ -96,15 +96,18 @@ def test_tracer_refuses_what_is_not_a_product_of_linear_forms():
 
 def test_a_kind_with_a_wrong_jacobian_is_not_fused():
     """The build-time check compares the trace with the kind's own compute_jacobian."""
-    class Broken(KINDS["distance"]):
-        name = "broken_distance_for_test"
+    try:
+        class Broken(KINDS["distance"]):
+            name = "broken_distance_for_test"   # a kind registers by being defined: unregistered below
 
-        def compute_jacobian(self, args):
-            blocks = super().compute_jacobian(args)
-            return [1.01 * b for b in blocks]
+            def compute_jacobian(self, args):
+                blocks = super().compute_jacobian(args)
+                return [1.01 * b for b in blocks]
 
-    assert fusable_terms(KINDS["distance"](2), [2, 2, 1]) is not None
-    assert fusable_terms(Broken(2), [2, 2, 1]) is None
+        assert fusable_terms(KINDS["distance"](2), [2, 2, 1]) is not None
+        assert fusable_terms(Broken(2), [2, 2, 1]) is None
+    finally:
+        KINDS.pop("broken_distance_for_test", None)
 
 
 def _specs():
