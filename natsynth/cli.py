@@ -90,7 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         import functools
 
-        from . import cli_synthesize as synth_cli  # numpy: the slow part
+        # numpy, the slow part every command needs, loads while _early is the handler: a signal
+        # inside a C extension's import surfaces as an ImportError (numpy's "PyCapsule_Import
+        # could not import module datetime"), which only _early, ending at once, turns into the line
+        import numpy  # noqa: F401
+
+        from . import cli_synthesize as synth_cli
 
         command = _command_word(args)
         if "--json" in args:
