@@ -171,17 +171,6 @@ def _on_line(model: Model, label: str, fixed: set[str]) -> str | None:
     return next(iter(moving)) if len(moving) == 1 else None
 
 
-def _strings(v: Any):
-    if isinstance(v, str):
-        yield v
-    elif isinstance(v, (list, tuple)):
-        for x in v:
-            yield from _strings(x)
-    elif isinstance(v, dict):
-        for x in v.values():
-            yield from _strings(x)
-
-
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
                 drive_range: tuple[float, float] | None = None, check_pose: bool = True,
                 pose_correction: float | None = None, integrator: str = "discrete", rods: str = "auto",

@@ -41,16 +41,15 @@ def newton_many(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter:
     all points): the sequential corrector starts from the previous point and usually stops far
     below the tolerance (quadratic convergence overshoots it); these points start farther away
     and would stop just below it, 1e-10 apart in q. One more step puts them at round-off."""
-    out_q, out_ok, out_r = [], [], []
-    for a in range(0, Q.shape[0], CHUNK):
-        q, ok, r = _newton_chunk(problem, Q[a:a + CHUNK], C[a:a + CHUNK], tol_abs,
-                                 max_iter, rcond, extra)
-        out_q.append(q)
-        out_ok.append(ok)
-        out_r.append(r)
-    if not out_q:
+    return _in_chunks(Q, lambda sl: _newton_chunk(problem, Q[sl], C[sl], tol_abs, max_iter, rcond, extra))
+
+
+def _in_chunks(Q: np.ndarray, run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``run(slice)`` over the rows of ``Q`` in chunks of :data:`CHUNK`, joined."""
+    out = [run(slice(a, a + CHUNK)) for a in range(0, Q.shape[0], CHUNK)]
+    if not out:
         return Q.copy(), np.zeros(0, bool), np.zeros(0)
-    return np.concatenate(out_q), np.concatenate(out_ok), np.concatenate(out_r)
+    return tuple(np.concatenate(part) for part in zip(*out))
 
 
 def _newton_chunk(problem, Q: np.ndarray, C: np.ndarray, tol_abs: float, max_iter: int,
@@ -98,17 +97,9 @@ def chord_many(problem, Q: np.ndarray, C: np.ndarray, M: np.ndarray, which: np.n
     contracts linearly (by ~0.1–0.3 per step between anchors 50 values apart), so where Newton's
     one extra step reaches round-off a chord needs two to four (the five-link: 1e-15 from
     Newton's roots). The last, round-off step is applied without evaluating Φ again."""
-    out_q, out_ok, out_r = [], [], []
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging row ends non-finite: not ok
-        for a in range(0, Q.shape[0], CHUNK):
-            sl = slice(a, a + CHUNK)
-            q, ok, r = _chord_chunk(problem, Q[sl], C[sl], M[which[sl]], tol_abs, max_iter, extra)
-            out_q.append(q)
-            out_ok.append(ok)
-            out_r.append(r)
-    if not out_q:
-        return Q.copy(), np.zeros(0, bool), np.zeros(0)
-    return np.concatenate(out_q), np.concatenate(out_ok), np.concatenate(out_r)
+        return _in_chunks(Q, lambda sl: _chord_chunk(problem, Q[sl], C[sl], M[which[sl]], tol_abs, max_iter,
+                                                     extra))
 
 
 def _chord_chunk(problem, Q: np.ndarray, C: np.ndarray, mw: np.ndarray, tol_abs: float, max_iter: int,

@@ -112,12 +112,16 @@ def point_power(fields: dict[str, Any], is_vector: Callable[[Any], bool]) -> int
     return 0 if is_vector(fields.get("point")) else 1
 
 
-def _strings(v: Any):
+def strings_in(v: Any):
+    """Every string a field value holds (a name, a list of names, a table's values), depth first."""
     if isinstance(v, str):
         yield v
     elif isinstance(v, (list, tuple)):
         for x in v:
-            yield from _strings(x)
+            yield from strings_in(x)
+    elif isinstance(v, dict):
+        for x in v.values():
+            yield from strings_in(x)
 
 
 def describes_configuration(kind: Any, fields: dict[str, Any], at: list[str] | None = None) -> bool:
@@ -126,5 +130,5 @@ def describes_configuration(kind: Any, fields: dict[str, Any], at: list[str] | N
     some precision points (``at``), it ties no precision points together (``name@pp``) and no
     field has a value per precision point (``{pp: value}``, e.g. a branch guard)."""
     return (kind.per_configuration and at is None
-            and not any("@" in s for v in fields.values() for s in _strings(v))
+            and not any("@" in s for v in fields.values() for s in strings_in(v))
             and not any(isinstance(v, dict) for v in fields.values()))
