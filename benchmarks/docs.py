@@ -738,6 +738,16 @@ def gen_runs(ctx: Context) -> dict[str, str]:
     return out
 
 
+#: below this a proof's figure (deg, or relative to the size) is at the rounding floor of MuJoCo's
+#: and the solver's arithmetic: --check accepts it within a decade (its digit depends on the BLAS)
+ROUNDING_FLOOR = 1e-9
+
+
+def floor_bound(x: float) -> str:
+    """:func:`up1` of ``x``, compared within a decade when ``x`` is at the rounding floor."""
+    return Val(up1(x), 1.0) if x < ROUNDING_FLOOR else up1(x)
+
+
 def proof(d: Path) -> dict[str, str]:
     """What README's "Proof in MuJoCo" table reports of one ``natsynth run``, as bounds (rounded up):
     loop-closure violation, point-path and angle agreement, worst target, swing of each output."""
@@ -745,12 +755,12 @@ def proof(d: Path) -> dict[str, str]:
     checks = v["checks"]
     angles = [c["value"] for c in checks if c["group"] == "agreement" and c["name"].endswith("angle, solver vs MuJoCo")]
     targets = [c["value"] for c in checks if c["group"] == "targets"]
-    out = {"loop": up1(check(v, "largest loop-closure violation")["value"]),
-           "paths": up1(check(v, "point paths, solver vs MuJoCo")["value"])}
+    out = {"loop": floor_bound(check(v, "largest loop-closure violation")["value"]),
+           "paths": floor_bound(check(v, "point paths, solver vs MuJoCo")["value"])}
     if angles:
-        out["angle"] = up1(max(angles))
+        out["angle"] = floor_bound(max(angles))
     if targets:
-        out["targets"] = up1(max(max(targets), 1e-300))
+        out["targets"] = floor_bound(max(max(targets), 1e-300))
     for sw in v.get("swing", {}).values():
         out["swing"] = fx(sw["swing_deg"], 6)
     return out
