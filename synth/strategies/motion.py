@@ -94,10 +94,8 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
     # synth.synthesis imports this module for switches() on every synthesize
     from ..analysis.assembly import analysis_config, drive_values, kinematic_poses, reference_point
     from ..core.reuse import compile_model
-    from ..solvers.front import solve
-    from ..solvers.motion import solve_on_motion
     from ..spec.load import solver_options
-    from .continuation import continuation_stages, restrict
+    from .continuation import continuation_stages
 
     t0 = time.perf_counter()
     cfg = analysis_config(model)
@@ -129,6 +127,30 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
                             f"{tr.message}")
         _set_poses(work, start_poses, list(work.precision_points))
     stages = continuation_stages(work, travel, reference, cont)
+    res, log = _run_stages(work, stages, travel, reference, start, start_step, pose_mode, goal, opts)
+    assert res is not None
+    t_synth = time.perf_counter() - t0
+    report = None
+    t1 = time.perf_counter()
+    if check:
+        if motion_check is None:
+            raise SpecError("analysis.motion_check", "the motion strategy was given no check to run: "
+                            "synthesize through natsynth.synth.synthesize, or pass motion_check")
+        report = motion_check(work, res, baseline=baseline, step=step)
+    res.strategy = MotionStrategy(work, log, report, t_synth, time.perf_counter() - t1,
+                                  switches(model))
+    return res
+
+
+def _run_stages(work: Model, stages: list[list[str]], travel: dict[str, float], reference: str, start: str,
+                start_step: float, pose_mode: str, goal: str, opts: dict[str, Any]):
+    """Solve each continuation stage in turn, carrying its design and poses into ``work``: (the
+    last stage's result, one log entry per stage)."""
+    from ..analysis.assembly import kinematic_poses
+    from ..solvers.front import solve
+    from ..solvers.motion import solve_on_motion
+    from .continuation import restrict
+
     log: list[dict[str, Any]] = []
     solved: list[str] = []
     res = None
@@ -158,18 +180,7 @@ def synthesize_on_motion(model: Model, *, start: str | None = None, continuation
                 work.design[name].value = v
         _set_poses(work, res.coordinates, list(pps))
         solved = list(pps)
-    assert res is not None
-    t_synth = time.perf_counter() - t0
-    report = None
-    t1 = time.perf_counter()
-    if check:
-        if motion_check is None:
-            raise SpecError("analysis.motion_check", "the motion strategy was given no check to run: "
-                            "synthesize through natsynth.synth.synthesize, or pass motion_check")
-        report = motion_check(work, res, baseline=baseline, step=step)
-    res.strategy = MotionStrategy(work, log, report, t_synth, time.perf_counter() - t1,
-                                  switches(model))
-    return res
+    return res, log
 
 
 def _set_poses(model: Model, poses: dict[str, Coords], pps: list[str]) -> None:
