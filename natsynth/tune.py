@@ -22,6 +22,14 @@ from natsynth.errors import CLIError
 TABLE, FAILED_TABLE = "hardpoints.toml", "hardpoints.failed.toml"
 
 
+def table_names(base_file: str) -> tuple[str, str]:
+    """(the tuned table, its FAIL name) in the form of the task's hardpoint table: TOML, YAML or CSV."""
+    suffix = Path(base_file).suffix.lower()
+    if suffix not in (".yaml", ".yml", ".csv"):
+        return TABLE, FAILED_TABLE
+    return f"hardpoints{suffix}", f"hardpoints.failed{suffix}"
+
+
 def _check_options(args) -> None:
     from .analyze import MAX_STEPS
 
@@ -73,17 +81,19 @@ def _why_failed(checks: list[dict[str, Any]], code: int, on_mujoco: bool) -> str
     return "; ".join(why)
 
 
-def _mark_failed(folder: Path, why: str) -> None:
-    """The table of a FAIL: renamed and headed ``# FAILED: ...`` (the analysis names it too)."""
+def _mark_failed(folder: Path, why: str, names: tuple[str, str] = (TABLE, FAILED_TABLE)) -> None:
+    """The table of a FAIL: renamed and headed ``# FAILED: ...`` (the analysis names it too; a
+    comment in each form, as the key of a CSV fact is lowercase)."""
     from natsynth.output_files import atomic_write_text
 
-    text = (folder / TABLE).read_text(encoding="utf-8")
-    atomic_write_text(folder / FAILED_TABLE, f"# FAILED: {why}\n{text}")
-    (folder / TABLE).unlink()
+    table, failed = names
+    text = (folder / table).read_text(encoding="utf-8")
+    atomic_write_text(folder / failed, f"# FAILED: {why}\n{text}")
+    (folder / table).unlink()
     agreement = folder / "analysis" / "agreement.json"
     if agreement.is_file():
         rep = json.loads(agreement.read_text(encoding="utf-8"))
-        rep["file"] = f"../{FAILED_TABLE}"
+        rep["file"] = f"../{failed}"
         atomic_write_text(agreement, json.dumps(rep, indent=2) + "\n")
 
 
@@ -94,7 +104,7 @@ def cmd_tune(args) -> int:
 
     from natsynth.output_files import atomic_write_text
     from natsynth.synth.core.errors import SpecError
-    from natsynth.synth.suspension.hardpoints import to_toml
+    from natsynth.synth.suspension.hardpoints import table_text
     from natsynth.synth.suspension.metrics import solver_curves
     from natsynth.synth.suspension.tuning import load_task, motion_refusal, solve, solve_motion
 
@@ -135,8 +145,9 @@ def cmd_tune(args) -> int:
     moves = ", ".join(f"{k} {v:+.3f} mm" + (" (at its bound)" if k in at_bound else "")
                       for k, v in res["moves_mm"].items())
     with OutputSet(out, info={"task": str(Path(args.task).resolve()), "command": "tune"}) as oset:
-        hp = oset.path / TABLE
-        atomic_write_text(hp, to_toml(res["hardpoints"], f"synthesised from {args.task}: {moves}"))
+        names = table_names(task.base.file)   # written back in the input's form
+        hp = oset.path / names[0]
+        atomic_write_text(hp, table_text(res["hardpoints"], hp.suffix, f"synthesised from {args.task}: {moves}"))
         # with --jitter the solved hardpoints are jittered too, inside analyze (the same generator)
         code = analyze(str(hp), (lo, hi), args.steps, str(out / "analysis"), jitter=jit,
                        into=oset.path / "analysis")
@@ -150,16 +161,16 @@ def cmd_tune(args) -> int:
         rep = {"method": method, "moves_mm": res["moves_mm"], "at_bound": sorted(at_bound), **count,
                "status": res["status"], "pin_residual_mm": res.get("pin_residual_mm"), "measured_on": who,
                "targets": checks, "camber_curve_change_max_abs_deg": dcam, "target_met_on_mujoco": ok,
-               "verdict": "PASS" if ok else "FAIL", "table": TABLE if ok else FAILED_TABLE,
+               "verdict": "PASS" if ok else "FAIL", "table": names[0] if ok else names[1],
                "provenance": provenance(args.task)}
         if jit is not None:
             rep["jitter"] = jit.record()
         if not ok:
-            _mark_failed(oset.path, _why_failed(checks, code, on_mujoco))
+            _mark_failed(oset.path, _why_failed(checks, code, on_mujoco), names)
         atomic_write_text(oset.path / "tune.json", json.dumps(rep, indent=2) + "\n")  # provenance: of the task
         _tune_figure_and_report(oset.path, task, base, new, checks, rep, who)
         oset.info["verdict"] = rep["verdict"]
-    _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bound, ok)
+    _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bound, ok, rep["table"])
     return 0 if ok else 1
 
 
@@ -174,7 +185,7 @@ def _tune_figure_and_report(folder: Path, task, base: dict, new: dict, checks: l
     write_tune(folder, name, rep)
 
 
-def _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bound, ok) -> None:
+def _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bound, ok, table) -> None:
     print(f"method {method}: {res['status']}")
     print(f"moves: {moves}")
     for c in checks:
@@ -191,7 +202,7 @@ def _print(args, method, res, moves, checks, who, on_mujoco, lo, hi, dcam, at_bo
               f"(tolerance {c['tolerance']:g}): {verdict}")
     print(f"camber curve changed by at most {dcam:.4g} deg over {lo:g}..{hi:g} mm"
           + (f"; at its bound: {', '.join(sorted(at_bound))}" if at_bound else ""))
-    print(f"wrote {Path(args.out) / (TABLE if ok else FAILED_TABLE)}" + ("" if ok else " (marked FAILED)"))
+    print(f"wrote {Path(args.out) / table}" + ("" if ok else " (marked FAILED)"))
     print(f"RESULT: {'PASS' if ok else 'FAIL'}")
 
 

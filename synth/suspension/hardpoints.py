@@ -48,32 +48,23 @@ import numpy as np
 from ..core.errors import SpecError, one_line
 from ..core.model import Model, check_name
 from ..spec.checks import as_table
-from ..spec.files import read_toml
+from ..spec.files import read_regular_file, read_toml
 from ..spec.load import model_from_dict
 from .checks import check_geometry, design_pose  # noqa: F401 — design_pose: re-exported
-from .schema import ARCHITECTURES, MAX_RADIUS_M, MAX_VEHICLE_M, UNITS, check_sections, vec3
+from .formats import CSV_SUFFIXES, YAML_SUFFIXES, doc_from_csv, doc_from_yaml, parse_yaml, to_csv, to_yaml
+from .schema import (  # noqa: F401 — RODS, EXTRA, CENTRE, AXIS_POINT: re-exported (their home is the schema)
+    ARCHITECTURES,
+    AXIS_POINT,
+    CENTRE,
+    EXTRA,
+    MAX_RADIUS_M,
+    MAX_VEHICLE_M,
+    RODS,
+    UNITS,
+    check_sections,
+    vec3,
+)
 
-#: rods per architecture: (rod name, chassis point, upright point)
-RODS: dict[str, list[tuple[str, str, str]]] = {
-    "double_wishbone": [
-        ("upper_wishbone_front_leg", "upper_wishbone_inboard_front", "upper_wishbone_outboard"),
-        ("upper_wishbone_rear_leg", "upper_wishbone_inboard_rear", "upper_wishbone_outboard"),
-        ("lower_wishbone_front_leg", "lower_wishbone_inboard_front", "lower_wishbone_outboard"),
-        ("lower_wishbone_rear_leg", "lower_wishbone_inboard_rear", "lower_wishbone_outboard"),
-        ("trackrod", "trackrod_inboard", "trackrod_outboard")],
-    "macpherson": [
-        ("lower_wishbone_front_leg", "lower_wishbone_inboard_front", "lower_wishbone_outboard"),
-        ("lower_wishbone_rear_leg", "lower_wishbone_inboard_rear", "lower_wishbone_outboard"),
-        ("trackrod", "trackrod_inboard", "trackrod_outboard")],
-    "multilink": [
-        ("upper_front_link", "upper_front_link_inboard", "upper_front_link_outboard"),
-        ("upper_rear_link", "upper_rear_link_inboard", "upper_rear_link_outboard"),
-        ("lower_front_link", "lower_front_link_inboard", "lower_front_link_outboard"),
-        ("lower_rear_link", "lower_rear_link_inboard", "lower_rear_link_outboard"),
-        ("trackrod", "trackrod_inboard", "trackrod_outboard")],
-}
-#: extra points: MacPherson strut (top mount chassis-fixed, clamp on the upright)
-EXTRA = {"macpherson": ["strut_top", "strut_bottom"]}
 #: steering axis (lower point, upper point) where it is a ball-joint line
 STEER_AXIS = {"double_wishbone": ("lower_wishbone_outboard", "upper_wishbone_outboard"),
               "macpherson": ("lower_wishbone_outboard", "strut_top")}
@@ -82,7 +73,6 @@ RACK = "trackrod_inboard"
 #: outboard joint (on a double wishbone its A-arm is then held, so the axis is the ball-joint line)
 STEER_HELD = {"double_wishbone": "lower_wishbone_outboard", "macpherson": "lower_wishbone_outboard",
               "multilink": "lower_rear_link_outboard"}
-CENTRE, AXIS_POINT = "wheel_centre", "axle_inboard"
 
 _TYRE_SIZE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*/\s*(\d+(?:\.\d+)?)\s*Z?R\s*(\d+(?:\.\d+)?)\s*$", re.I)
 
@@ -251,13 +241,33 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
 
 
 def load_hardpoints(path: str | Path) -> Hardpoints:
-    """Read and check a hardpoint TOML file (SpecError names the file and the field)."""
+    """Read and check a hardpoint table, TOML, YAML (``.yaml``/``.yml``) or CSV (``.csv``) by its
+    suffix (:mod:`synth.suspension.formats`); SpecError names the file and the field."""
     path = Path(path)
-    doc = read_toml(path)   # the one reader: regular file, capped, nesting and numbers bounded
+    suffix = path.suffix.lower()
+    if suffix not in YAML_SUFFIXES + CSV_SUFFIXES:
+        doc = read_toml(path)   # the one reader: regular file, capped, nesting and numbers bounded
     try:
+        if suffix in YAML_SUFFIXES:
+            doc = doc_from_yaml(parse_yaml(read_regular_file(path)))
+        elif suffix in CSV_SUFFIXES:
+            raw = read_regular_file(path)
+            try:
+                doc = doc_from_csv(raw.decode("utf-8-sig"))   # a spreadsheet's byte-order mark dropped
+            except UnicodeDecodeError as e:
+                raise SpecError("file", f"is not UTF-8 (byte {e.start})") from None
         return hardpoints_from_dict(doc, str(path))
     except SpecError as e:
         raise e.in_file(str(path)) from None
+
+
+def table_text(h: Hardpoints, suffix: str, header: str = "") -> str:
+    """``h`` as a table in the form of ``suffix`` (``.toml``, ``.yaml``/``.yml``, ``.csv``): what
+    ``natsynth tune`` writes back, in its input's form."""
+    suffix = suffix.lower()
+    if suffix in YAML_SUFFIXES:
+        return to_yaml(h, header)
+    return to_csv(h, header) if suffix in CSV_SUFFIXES else to_toml(h, header)
 
 
 # ---------------------------------------------------------------------------------------------

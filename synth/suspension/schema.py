@@ -93,6 +93,28 @@ def point_ref(v: Any, where: str) -> str:
 
 
 # -- hardpoint tables -------------------------------------------------------------------------------
+#: rods per architecture: (rod name, chassis point, upright point)
+RODS: dict[str, list[tuple[str, str, str]]] = {
+    "double_wishbone": [
+        ("upper_wishbone_front_leg", "upper_wishbone_inboard_front", "upper_wishbone_outboard"),
+        ("upper_wishbone_rear_leg", "upper_wishbone_inboard_rear", "upper_wishbone_outboard"),
+        ("lower_wishbone_front_leg", "lower_wishbone_inboard_front", "lower_wishbone_outboard"),
+        ("lower_wishbone_rear_leg", "lower_wishbone_inboard_rear", "lower_wishbone_outboard"),
+        ("trackrod", "trackrod_inboard", "trackrod_outboard")],
+    "macpherson": [
+        ("lower_wishbone_front_leg", "lower_wishbone_inboard_front", "lower_wishbone_outboard"),
+        ("lower_wishbone_rear_leg", "lower_wishbone_inboard_rear", "lower_wishbone_outboard"),
+        ("trackrod", "trackrod_inboard", "trackrod_outboard")],
+    "multilink": [
+        ("upper_front_link", "upper_front_link_inboard", "upper_front_link_outboard"),
+        ("upper_rear_link", "upper_rear_link_inboard", "upper_rear_link_outboard"),
+        ("lower_front_link", "lower_front_link_inboard", "lower_front_link_outboard"),
+        ("lower_rear_link", "lower_rear_link_inboard", "lower_rear_link_outboard"),
+        ("trackrod", "trackrod_inboard", "trackrod_outboard")],
+}
+#: extra points: MacPherson strut (top mount chassis-fixed, clamp on the upright)
+EXTRA = {"macpherson": ["strut_top", "strut_bottom"]}
+CENTRE, AXIS_POINT = "wheel_centre", "axle_inboard"
 TOP: dict[str, Checker] = {
     "architecture": one_of(*ARCHITECTURES), "units": one_of(*UNITS), "side": one_of("left", "right"),
     "mirror": boolean, "name": label, "description": text(), "source": text(),
