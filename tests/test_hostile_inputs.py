@@ -201,7 +201,7 @@ ALLOWED = {
     ("natsynth/outputset.py", '".lock", "a+"'),                   # the lock file
     ("natsynth/outputset.py", 'open("DIR/model.xml")'),           # docstring
     ("natsynth/tune.py", 'open(mj_file if on_mujoco'),           # tune reads the curves it just wrote
-    ("natsynth/tune.py", "(folder / TABLE).read_text("),         # the table it just wrote, marked FAILED
+    ("natsynth/tune.py", "(folder / table).read_text("),         # the table it just wrote, marked FAILED
     ("natsynth/tune.py", "json.loads(agreement.read_text("),     # its analysis' own agreement.json
     ("natsynth/examples_cmd.py", "f.read_text("),                 # the bundled examples
     ("natsynth/api.py", "json.loads(res_file.read_text())"),      # the run's own result.json

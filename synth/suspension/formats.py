@@ -127,7 +127,9 @@ YAML_STRUT: dict[str, Checker] = {"top_mount_chassis": vec3, "clamp_on_upright":
 
 def _add(pts: dict[str, list[float]], where_of: dict[str, str], name: str, p: list[float], where: str) -> None:
     if name in pts and pts[name] != p:
-        raise SpecError(where, f"{name} is {p} here but {pts[name]} at {where_of[name]}")
+        def show(q: list[float]) -> str:
+            return "[" + ", ".join(f"{x:.12g}" for x in q) + "]"
+        raise SpecError(where, f"{name} is {show(p)} here but {show(pts[name])} at {where_of[name]}")
     pts.setdefault(name, p)
     where_of.setdefault(name, where)
 
@@ -150,7 +152,7 @@ def _check_rods(rods: list[dict[str, Any]], arch: str) -> None:
         if "length" in d:
             dist = float(np.linalg.norm(np.subtract(d["upright_point"], d["chassis_point"])))
             if abs(dist - d["length"]) > LENGTH_TOL * max(1.0, dist):
-                raise SpecError(f"rods[{i}].length", f"{d['length']!r} but its points are {dist!r} apart")
+                raise SpecError(f"rods[{i}].length", f"{d['length']:.12g} but its points are {dist:.12g} apart")
     for r, c, u in RODS[arch]:
         if (c, u) not in seen:
             raise SpecError("rods", f"missing the rod {r} ({c} -> {u})")
@@ -289,10 +291,10 @@ def _csv_fact(key: str, value: str, unit: str, out: dict[str, Any], where: str) 
     if k in table:
         raise SpecError(where, f"{key} given twice")
     if kind == "number":
-        table[k] = _csv_number(value, f"{where} {key}")
+        table[k] = _csv_number(value, f"{where}, {key}")
     elif kind == "bool":
         if value not in ("true", "false"):
-            raise SpecError(f"{where} {key}", f"expected true or false, got {value!r}")
+            raise SpecError(f"{where}, {key}", f"expected true or false, got {value!r}")
         table[k] = value == "true"
     else:
         table[k] = value
@@ -322,16 +324,17 @@ def doc_from_csv(src: str) -> dict[str, Any]:
         if not row or not "".join(row).strip():
             continue
         name = row[0]
-        where = f"line {lineno} ({name})"
+        where = f"line {lineno}, {name}"
         point_ref(name, f"line {lineno}.name")
         if len(row) != 4:
             cols = ["name", f"x_{unit}", f"y_{unit}", f"z_{unit}"]
-            what = f"{cols[len(row)]}: missing" if len(row) < 4 else f"{len(row)} fields, expected 4"
-            raise SpecError(where, what)
+            if len(row) < 4:
+                raise SpecError(f"{where}.{cols[len(row)]}", "missing")
+            raise SpecError(where, f"{len(row)} fields, expected 4 ({','.join(cols)})")
         if name in first:
             raise SpecError(where, f"the point {name!r} is given twice (line {first[name]})")
         first[name] = lineno
-        pts[name] = [_csv_number(s.strip(), f"{where} {ax}_{unit}") for ax, s in zip("xyz", row[1:])]
+        pts[name] = [_csv_number(s.strip(), f"{where}.{ax}_{unit}") for ax, s in zip("xyz", row[1:])]
     for name, what in ((CENTRE, "the spin axis' outboard point"), (AXIS_POINT, "a point inboard on the spin axis")):
         if name not in pts:
             raise SpecError(name, f"missing row: {what}")
