@@ -374,7 +374,7 @@ def register(sub) -> None:
     from .jitter import add_jitter_option
 
     a = sub.add_parser("analyze", help="suspension hardpoints: every kinematic metric vs travel, solver and MuJoCo")
-    a.add_argument("hardpoints", help="hardpoint table (.toml, mm, ISO 8855; docs/hardpoints.md)")
+    a.add_argument("hardpoints", help="hardpoint table (.toml, .yaml/.yml or .csv; ISO 8855; docs/hardpoints.md)")
     a.add_argument("--travel", nargs=2, type=float, required=True, metavar=("LO", "HI"), help="wheel travel, mm")
     a.add_argument("--steps", type=int, required=True, help="stations over the travel (2 .. 10,001)")
     a.add_argument("--rack", nargs=2, type=float, metavar=("LO", "HI"),
