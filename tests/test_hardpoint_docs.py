@@ -99,3 +99,18 @@ def test_the_docs_example_files_load(tmp_path):
     assert (a.tyre_radius, a.damper, a.vehicle) == (b.tyre_radius, b.damper, b.vehicle)
     c, d = load_hardpoints(tmp_path / "dw.toml"), load_hardpoints(tmp_path / "dw.csv")
     assert {k: list(v) for k, v in c.points.items()} == {k: list(v) for k, v in d.points.items()}
+
+
+def test_a_table_written_from_the_docs_alone_analyses(tmp_path, capsys):
+    """tests/data/suspensions/new_user_rear_right.toml was written from this page only (a corner not in
+    examples/: right side, rear axle, metres, centre + direction, anti-squat): it loads without a
+    warning and `natsynth analyze` agrees with MuJoCo on it (exit 0)."""
+    from natsynth.cli import main
+
+    table = ROOT / "tests" / "data" / "suspensions" / "new_user_rear_right.toml"
+    assert not load_hardpoints(table).warnings
+    rc = main(["analyze", str(table), "--travel", "-60", "60", "--steps", "7", "--out", str(tmp_path / "o")])
+    out = capsys.readouterr()
+    assert rc == 0 and "AGREE" in out.out, out
+    header = (tmp_path / "o" / "curves_solver.csv").read_text().splitlines()[0].split(",")
+    assert "anti_squat_pct" in header and "anti_dive_pct" not in header
