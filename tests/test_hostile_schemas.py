@@ -215,15 +215,19 @@ def test_every_key_of_both_schemas_is_documented_and_every_documented_key_exists
                    hs.TARGET, hs.MINIMUM_CHANGE):
         for key in schema:
             assert any(f in text for f in (f"{key} = ", f"`{key}`", f"[{key}]")), key
-    reference, task = _doc_blocks()[0], _doc_blocks()[1]
+    # the reference table is the page's first block, the reference task the first that starts with its key
+    reference, task = _doc_blocks()[0], next(b for b in _doc_blocks() if b.startswith("hardpoints = "))
     hs.check_sections(tomllib.loads(reference))  # every key of the reference block is one the schema has
     hs.check_task(tomllib.loads(task))
 
 
 def test_the_documented_example_loads(tmp_path):
-    for block in _doc_blocks()[2:]:
-        name = block.split("\n", 1)[0].lstrip("# ").strip()
-        (tmp_path / name).write_text(block)
+    import re
+
+    for block in _doc_blocks():   # the example files: blocks headed "# NAME.toml"
+        m = re.match(r"# ([\w.-]+\.toml)\b", block)
+        if m:
+            (tmp_path / m.group(1)).write_text(block)
     h = load_hardpoints(tmp_path / "corner.toml")
     t = load_task(tmp_path / "toe.toml")
     assert h.name == "my_front_corner" and len(t.variables) == 4 and t.targets[0]["metric"] == "toe_deg"

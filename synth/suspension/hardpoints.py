@@ -1,8 +1,10 @@
 """Suspension hardpoint files → natural-coordinate models (the user never writes a constraint).
 
-A hardpoint file (TOML) names points in mm (or m) in ISO 8855 vehicle axes (x forward, y left,
-z up) and an ``architecture``; :func:`load_hardpoints` reads and checks it, :func:`build_model`
-turns it into a :class:`synth.core.model.Model` in metres (SI inside; mm only at this boundary).
+A hardpoint file names points in mm (or m) in ISO 8855 vehicle axes (x forward, y left, z up) and
+an ``architecture``; :func:`load_hardpoints` reads and checks it (TOML, or the YAML and CSV forms of
+:mod:`synth.suspension.formats`, by its suffix), :func:`build_model` turns it into a
+:class:`synth.core.model.Model` in metres (SI inside; mm only at this boundary), and
+:func:`table_text` writes one back in any of the three forms.
 
 Templates (every one: a knuckle carrying an orthonormal frame kx, ky, kz = vehicle axes at design,
 every upright point ``r = wc + a kx + b ky + c kz`` with its design offsets held, a coordinate
@@ -21,7 +23,7 @@ drive on the wheel-centre height, the track-rod inner point held (rack held)):
 ``multilink``
     Five rods from chassis to upright (four locating links + track rod).
 
-File layout (every key, unit, default and range: docs/hardpoints.md; the schema:
+The TOML layout (every key, unit, default and range of the three forms: docs/hardpoints.md; the schema:
 :mod:`synth.suspension.schema`; examples: examples/suspensions/*.toml)::
 
     architecture = "double_wishbone"      # | "macpherson" | "multilink"
