@@ -183,3 +183,53 @@ def test_yaml_is_imported_only_for_a_yaml_table():
             f"load_hardpoints({str(DATA / 'macpherson.yaml')!r}); print(a, 'yaml' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "True"]
+
+
+# -- fuzz: any text is a table or a SpecError, never another exception -------------------------------
+def _settings():
+    from hypothesis import HealthCheck, settings
+
+    return settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+def test_fuzz_csv_text_is_a_table_or_one_spec_error():
+    from hypothesis import given
+    from hypothesis import strategies as st
+    from natsynth.synth.suspension.formats import doc_from_csv
+    from natsynth.synth.suspension.hardpoints import hardpoints_from_dict
+
+    base = (DATA / "double_wishbone.csv").read_text().splitlines(keepends=True)
+    pieces = st.sampled_from(base + ["#", "# mirror: true\n", ",", '"', "\n", "nan", "1e999", "x_m", "name", " "])
+    line = st.lists(st.one_of(pieces, st.text(max_size=6)), max_size=20).map("".join)
+
+    @_settings()
+    @given(line)
+    def check(text):
+        try:
+            hardpoints_from_dict(doc_from_csv(text))
+        except SpecError:
+            pass
+
+    check()
+
+
+def test_fuzz_yaml_is_a_table_or_one_spec_error():
+    from hypothesis import given
+    from hypothesis import strategies as st
+    from natsynth.synth.suspension.formats import doc_from_yaml, parse_yaml
+    from natsynth.synth.suspension.hardpoints import hardpoints_from_dict
+
+    base = (DATA / "macpherson.yaml").read_text().splitlines(keepends=True)
+    pieces = st.sampled_from(base + ["- ", ": ", "[", "]", "{", "}", "&a ", "*a", "!!set ", "? ", "\n", "  ", "1e3",
+                                     ".inf", "2001-01-01"])
+    text = st.lists(st.one_of(pieces, st.text(max_size=4)), max_size=25).map("".join)
+
+    @_settings()
+    @given(text)
+    def check(src):
+        try:
+            hardpoints_from_dict(doc_from_yaml(parse_yaml(src.encode("utf-8", "surrogatepass"))))
+        except SpecError:
+            pass
+
+    check()

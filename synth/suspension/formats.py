@@ -325,7 +325,7 @@ def doc_from_csv(src: str) -> dict[str, Any]:
             continue
         name = row[0]
         where = f"line {lineno}, {name}"
-        point_ref(name, f"line {lineno}.name")
+        point_ref(name, f"line {lineno}, name")
         if len(row) != 4:
             cols = ["name", f"x_{unit}", f"y_{unit}", f"z_{unit}"]
             if len(row) < 4:
