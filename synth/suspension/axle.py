@@ -229,6 +229,9 @@ def axle_model_dict(ax: Axle) -> dict[str, Any]:
              "normal": ["right_arb_pivot", "left_arb_pivot"]},
             {"kind": "distance", "label": f"{side}_arb_drop_link", "points": [arm, drop],
              "length": f"{side}_arb_drop_length"}]
+        for b in doc["body"]:       # the drop link's bottom rides on its link
+            if b["name"] == pre + on.link:
+                b["points"].append(drop)
         doc["body"] += [{"name": f"{side}_arb_arm", "points": [piv, arm]},
                         {"name": f"{side}_arb_drop_link", "points": [arm, drop]}]
     zr = float(ax.right.points[CENTRE][2])
