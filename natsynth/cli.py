@@ -40,7 +40,8 @@ if __name__ == "__main__":  # ``python -m natsynth.cli``: from the first line on
 # parser a user sees is always the full one. A stale entry cannot break a command: see _extra.
 COMMANDS = {"export": "commands", "validate": "commands", "regress": "commands", "run": "pipeline", "check": "pipeline",
             "explore": "explore.cli", "sensitivity": "explore.cli", "montecarlo": "explore.cli",
-            "analyze": "analyze", "tune": "tune", "homotopy": "homotopy_cmd", "examples": "examples_cmd"}
+            "analyze": "analyze", "axle": "axle_cmd", "tune": "tune", "homotopy": "homotopy_cmd",
+            "examples": "examples_cmd"}
 
 
 def _extra(sub, command: str | None = None) -> None:

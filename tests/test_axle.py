@@ -197,3 +197,33 @@ def test_bad_axle_tables_name_the_field(change, field):
 def test_example_reads_as_toml():
     with open(EX / "double_wishbone_axle.toml", "rb") as f:
         assert "axle" in tomllib.load(f)
+
+
+def test_axle_command_writes_the_three_sweeps(tmp_path):
+    import csv
+    import json
+
+    from natsynth.cli import main
+
+    out = tmp_path / "ax"
+    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "5", "--out", str(out)]) == 0
+    for stem in ("heave", "roll", "steer"):
+        with open(out / f"{stem}_solver.csv") as f:
+            head = next(csv.reader(f))
+        # every column carries its unit, or is a ratio / percentage by name
+        assert all(h.endswith(("_mm", "_deg", "_j", "_per_deg", "_per_m", "_per_mm", "ratio", "_pct")) for h in head)
+    rep = json.loads((out / "axle.json").read_text())
+    assert rep["roll_stiffness_nm_per_deg"] == pytest.approx(roll_stiffness(load_axle(EX / "double_wishbone_axle.toml"))
+                                                             ["roll_stiffness_nm_per_deg"], rel=1e-12)
+    assert rep["mujoco"].startswith("NOT RUN")
+    assert (out / "axle.png").stat().st_size > 10_000
+
+
+def test_axle_command_bad_table_is_one_line_exit_2(tmp_path, capsys):
+    from natsynth.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text((EX / "double_wishbone_axle.toml").read_text().replace("rate = 35.0", "rate = -35.0"))
+    assert main(["axle", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad.toml" in err[0] and "axle.spring.rate" in err[0]

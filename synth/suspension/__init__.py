@@ -1,1 +1,2 @@
-"""Wheel suspensions: hardpoint tables, their checks, metrics (camber, toe, kingpin...), the motion check and tuning."""
+"""Wheel suspensions: hardpoint tables, their checks, metrics (camber, toe, kingpin...), axles (two corners, springs,
+anti-roll bar), the motion check and tuning."""
