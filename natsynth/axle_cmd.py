@@ -5,7 +5,9 @@ and anti-roll bar in one natural-coordinate model (synth.suspension.axle) → he
 sweeps and the axle metrics (synth.suspension.axle_metrics). Writes, as one output set:
 heave_solver.csv, roll_solver.csv, steer_solver.csv, axle.json (the design-point figures),
 axle.png. Solver side only: the two-wheel MJCF is not built yet (axle.json says so).
-Exit 0: every sweep reached; 2: bad input (one line) or a station that does not assemble.
+Exit 1: every sweep reached, but MuJoCo's side is not run, so there is no agreement verdict (as
+``natsynth analyze`` when its MuJoCo part cannot run: said so); 2: bad input (one line) or a station
+that does not assemble.
 """
 
 from __future__ import annotations
@@ -48,7 +50,10 @@ def _plot(heave: dict, roll: dict, steer: dict, path: Path, title: str) -> None:
 
 
 def axle(path: str, travel_mm: tuple[float, float], roll_deg: tuple[float, float], rack_mm: tuple[float, float],
-         steps: int, out: str) -> int:
+         steps: int, out: str, jitter=None) -> int:
+    """``jitter`` (natsynth.jitter.Jitter, development hook): both corners' hardpoints jittered."""
+    import dataclasses
+
     import numpy as np
 
     from natsynth.synth.core.errors import SpecError
@@ -69,6 +74,10 @@ def axle(path: str, travel_mm: tuple[float, float], roll_deg: tuple[float, float
         ax = load_axle(path)
     except SpecError as e:
         raise CLIError(str(e)) from None
+    if jitter is not None:
+        from .jitter import jitter_hardpoints
+
+        ax = dataclasses.replace(ax, left=jitter_hardpoints(ax.left, jitter), right=jitter_hardpoints(ax.right, jitter))
     name = ax.left.name
     try:
         heave = heave_curves(ax, np.linspace(*travel_mm, steps) * 1e-3)
@@ -101,11 +110,14 @@ def axle(path: str, travel_mm: tuple[float, float], roll_deg: tuple[float, float
           f"{summary['roll_steer_deg_per_deg']:.4g} deg/deg; roll centre z {summary['roll_centre_z_mm']:.4g} mm")
     print(f"MuJoCo: {summary['mujoco']}")
     print(f"wrote {Path(out)}/ (heave_solver.csv, roll_solver.csv, steer_solver.csv, axle.json, axle.png)")
-    return 0
+    return 1
 
 
 def cmd_axle(args) -> int:
-    return axle(args.axle, tuple(args.travel), tuple(args.roll), tuple(args.rack), args.steps, args.out)
+    from .jitter import parse
+
+    return axle(args.axle, tuple(args.travel), tuple(args.roll), tuple(args.rack), args.steps, args.out,
+                jitter=parse(args.jitter))
 
 
 def register(sub) -> None:
@@ -119,4 +131,7 @@ def register(sub) -> None:
                    help="rack travel along y, mm (default -30 30)")
     a.add_argument("--steps", type=int, default=21, help="stations per sweep (2 .. 10,001; default 21)")
     a.add_argument("--out", required=True, help="output folder (one complete set)")
+    from .jitter import add_jitter_option
+
+    add_jitter_option(a)
     a.set_defaults(func=cmd_axle)

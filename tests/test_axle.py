@@ -206,7 +206,8 @@ def test_axle_command_writes_the_three_sweeps(tmp_path):
     from natsynth.cli import main
 
     out = tmp_path / "ax"
-    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "5", "--out", str(out)]) == 0
+    # exit 1: every sweep ran, but MuJoCo NOT RUN (no agreement verdict)
+    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "5", "--out", str(out)]) == 1
     for stem in ("heave", "roll", "steer"):
         with open(out / f"{stem}_solver.csv") as f:
             head = next(csv.reader(f))

@@ -20,14 +20,15 @@ from test_output_discipline import EX, SUSP, _a_set, one_error_line, tree  # noq
 COMMANDS = {
     "run": lambda i: ["run", i["fourbar"]],
     "analyze": lambda i: ["analyze", i["hp"], "--travel", "-10", "10", "--steps", "3"],
+    "axle": lambda i: ["axle", i["axle"], "--steps", "3"],
     "tune": lambda i: ["tune", i["task"], "--steps", "9"],
     "explore": lambda i: ["explore", i["fourbar"], "--starts", "2", "--workers", "1"],
     "homotopy": lambda i: ["homotopy", i["fourbar"]],
     "sensitivity": lambda i: ["sensitivity", i["five_link"]],
     "montecarlo": lambda i: ["montecarlo", i["five_link"], "--tolerance", "1=0.5", "--samples", "2"],
 }
-MAIN_INPUT = {"run": "fourbar", "analyze": "hp", "tune": "task", "explore": "fourbar", "homotopy": "fourbar",
-              "sensitivity": "five_link", "montecarlo": "five_link"}
+MAIN_INPUT = {"run": "fourbar", "analyze": "hp", "axle": "axle", "tune": "task", "explore": "fourbar",
+              "homotopy": "fourbar", "sensitivity": "five_link", "montecarlo": "five_link"}
 # name -> (the --out, the working directory) in the layout of _hostile_layout
 HOSTILE = {
     "is_the_input": lambda t, main_in: (main_in, None),
@@ -51,6 +52,7 @@ def _hostile_layout(t: Path) -> dict[str, str]:
     shutil.copy(EX / "fourbar_path.toml", t / "in" / "fourbar.toml")
     shutil.copy(EX / "five_link.toml", t / "in" / "five_link.toml")
     shutil.copy(SUSP / "double_wishbone.toml", t / "in" / "hp.toml")
+    shutil.copy(SUSP / "double_wishbone_axle.toml", t / "in" / "axle.toml")
     task = (SUSP / "double_wishbone_bump_steer.toml").read_text()
     (t / "in" / "task.toml").write_text(task.replace('hardpoints = "double_wishbone.toml"', 'hardpoints = "hp.toml"'))
     _a_set(t / "prev")
@@ -60,7 +62,7 @@ def _hostile_layout(t: Path) -> dict[str, str]:
     (t / "file.txt").write_text("mine\n")
     (t / "elsewhere").mkdir()
     os.symlink(t / "elsewhere", t / "link")
-    return {k: str(t / "in" / f"{k}.toml") for k in ("fourbar", "five_link", "hp", "task")}
+    return {k: str(t / "in" / f"{k}.toml") for k in ("fourbar", "five_link", "hp", "task", "axle")}
 
 
 @pytest.mark.parametrize("where", list(HOSTILE))

@@ -47,7 +47,7 @@ def load_table(path: Path = TABLE) -> list[dict[str, Any]]:
         assert not missing, f"{path}: example {ex.get('name')}: missing {sorted(missing)}"
         extra = set(ex) - {*FIELDS, *OPTIONAL}
         assert not extra, f"{path}: example {ex['name']}: unknown field(s) {sorted(extra)}"
-        assert ex["command"] in ("run", "check", "analyze", "tune"), f"{ex['name']}: command {ex['command']!r}"
+        assert ex["command"] in ("run", "check", "analyze", "tune", "axle"), f"{ex['name']}: command {ex['command']!r}"
         assert (ROOT / ex["file"]).is_file(), f"{ex['name']}: no file {ex['file']}"
         assert EXIT_OF[ex["verdict"]] == ex["exit"], f"{ex['name']}: verdict {ex['verdict']} is not exit {ex['exit']}"
         assert 1 <= len(ex["number"]) <= 3, f"{ex['name']}: 1-3 headline numbers, not {len(ex['number'])}"
