@@ -228,3 +228,22 @@ def test_axle_command_bad_table_is_one_line_exit_2(tmp_path, capsys):
     assert main(["axle", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "bad.toml" in err[0] and "axle.spring.rate" in err[0]
+
+
+def test_a_right_table_of_its_own_gives_the_mirrored_axle(tmp_path):
+    from natsynth.synth.suspension.hardpoints import to_toml
+
+    ax = load_axle(EX / "double_wishbone_axle.toml")
+    (tmp_path / "right.toml").write_text(to_toml(ax.left.mirrored()))
+    with open(EX / "double_wishbone_axle.toml", "rb") as f:
+        doc = tomllib.load(f)
+    doc["axle"]["right"] = "right.toml"
+    two = axle_from_dict(doc, base=tmp_path)
+    a, b = roll_curves(ax, np.array([-1.0, 1.0])), roll_curves(two, np.array([-1.0, 1.0]))
+    # the same corner, once mirrored in memory and once through a table written in mm at 9 decimals
+    for k in ("right_camber_deg", "right_toe_deg", "roll_centre_z_mm", "elastic_energy_j"):
+        assert np.max(np.abs(a[k] - b[k])) < 1e-6
+    doc["axle"]["right"] = str(EX / "double_wishbone.toml")        # a left corner
+    with pytest.raises(SpecError) as e:
+        axle_from_dict(doc)
+    assert e.value.field == "axle.right"
