@@ -199,25 +199,43 @@ def test_example_reads_as_toml():
         assert "axle" in tomllib.load(f)
 
 
-def test_axle_command_writes_the_three_sweeps(tmp_path):
+def test_axle_command_sweeps_solver_and_mujoco_and_they_agree(tmp_path):
     import csv
     import json
+
+    import mujoco
 
     from natsynth.cli import main
 
     out = tmp_path / "ax"
-    # exit 1: every sweep ran, but MuJoCo NOT RUN (no agreement verdict)
-    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "5", "--out", str(out)]) == 1
+    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "5", "--out", str(out)]) == 0
     for stem in ("heave", "roll", "steer"):
-        with open(out / f"{stem}_solver.csv") as f:
-            head = next(csv.reader(f))
-        # every column carries its unit, or is a ratio / percentage by name
-        assert all(h.endswith(("_mm", "_deg", "_j", "_per_deg", "_per_m", "_per_mm", "ratio", "_pct")) for h in head)
+        heads = []
+        for who in ("solver", "mujoco"):
+            with open(out / f"{stem}_{who}.csv") as f:
+                heads.append(next(csv.reader(f)))
+        # every column carries its unit, or is a ratio / percentage by name; MuJoCo has every one
+        units = ("_mm", "_deg", "_j", "_per_deg", "_per_m", "_per_mm", "ratio", "_pct")
+        assert all(h.endswith(units) for h in heads[0])
+        assert sorted(heads[0]) == sorted(heads[1])
     rep = json.loads((out / "axle.json").read_text())
+    assert rep["agree"] and not rep["mujoco_problems"] and rep["agreement_tol"] == 1e-6
+    assert all(d <= 1e-6 for dd in rep["agreement_compared"].values() for d in dd.values())
     assert rep["roll_stiffness_nm_per_deg"] == pytest.approx(roll_stiffness(load_axle(EX / "double_wishbone_axle.toml"))
                                                              ["roll_stiffness_nm_per_deg"], rel=1e-12)
-    assert rep["mujoco"].startswith("NOT RUN")
+    m = mujoco.MjModel.from_xml_path(str(out / "model_axle.xml"))      # one MJCF, both wheels and the bar
+    for site in ("left_wheel_centre", "r:right_wheel_centre", "left_arb_arm_end", "r:right_arb_arm_end"):
+        assert mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, site) >= 0
     assert (out / "axle.png").stat().st_size > 10_000
+
+
+def test_a_tolerance_below_the_agreement_is_a_fail(tmp_path, capsys):
+    from natsynth.cli import main
+
+    # MuJoCo settles to 1e-13 and the solver to 1e-12 relative: 1e-15 (deg, mm) is below both
+    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "3", "--tol", "1e-15",
+                 "--out", str(tmp_path / "o")]) == 1
+    assert "DIFFER" in capsys.readouterr().out
 
 
 def test_axle_command_bad_table_is_one_line_exit_2(tmp_path, capsys):

@@ -194,52 +194,76 @@ def _m(v: np.ndarray) -> list[float]:
     return [float(x) for x in v]
 
 
+def _add_side(ax: Axle, side: str, doc: dict[str, Any]) -> None:
+    """One corner (prefixed), its rack point on a design variable, its bar arm and drop link."""
+    h, pre = ax.corner(side), f"{side}_"
+    d = _prefixed(model_dict(h), pre)
+    rack = d["points"][pre + RACK]["fixed"]
+    doc["design"][f"{side}_rack_y"] = {"value": rack[1], "fixed": True}
+    d["points"][pre + RACK] = {"fixed": [rack[0], f"{side}_rack_y", rack[2]]}
+    for k in ("points", "vectors", "design"):
+        doc[k].update(d[k])
+    doc["constraint"] += d["constraint"]
+    on, P = ax.arb_on, h.points
+    drop, arm, piv = f"{side}_arb_link_point", f"{side}_arb_arm_end", f"{side}_arb_pivot"
+    pv, ae = ax.side_point(ax.arb_pivot, side), ax.side_point(ax.arb_arm_end, side)
+    dp = P[on.a] + on.t * (P[on.b] - P[on.a])
+    for s_ in SIDES:            # both bar ends: the bar axis is their line
+        doc["points"].setdefault(f"{s_}_arb_pivot", {"fixed": _m(ax.side_point(ax.arb_pivot, s_))})
+    doc["points"][drop] = {"initial": _m(dp)}
+    doc["points"][arm] = {"initial": _m(ae)}
+    doc["design"][f"{side}_arb_t"] = {"value": on.t, "fixed": True}
+    doc["design"][f"{side}_arb_arm_length"] = {"value": float(np.linalg.norm(ae - pv)), "fixed": True}
+    doc["design"][f"{side}_arb_drop_length"] = {"value": float(np.linalg.norm(ae - dp)), "fixed": True}
+    doc["constraint"] += [
+        {"kind": "lincomb", "label": f"{side}_arb_on_link", "point": drop, "origin": pre + on.a,
+         "basis": [[pre + on.a, pre + on.b]], "coefficients": [f"{side}_arb_t"]},
+        {"kind": "distance", "label": f"{side}_arb_arm", "points": [piv, arm], "length": f"{side}_arb_arm_length"},
+        {"kind": "point_on_plane", "label": f"{side}_arb_arm_plane", "point": arm, "origin": piv,
+         "normal": ["right_arb_pivot", "left_arb_pivot"]},
+        {"kind": "distance", "label": f"{side}_arb_drop_link", "points": [arm, drop],
+         "length": f"{side}_arb_drop_length"}]
+    # export bodies: a wishbone carrying the drop link is one rigid A-arm (a hinge about its
+    # inboard axis), not its two legs; the bar arm hangs on a hinge about the bar axis
+    arm_of = on.link.rsplit("_", 2)[0] if on.link.endswith(("_front_leg", "_rear_leg")) else None
+    legs = [r for r in (f"{arm_of}_front_leg", f"{arm_of}_rear_leg")] if arm_of else [on.link]
+    merged: list[str] = []
+    for b in d["body"]:
+        if b["name"] in {pre + n for n in legs}:
+            merged += [p for p in b["points"] if p not in merged]
+        else:
+            doc["body"].append(b)
+    doc["body"] += [{"name": pre + (arm_of or on.link), "points": merged + [drop]},
+                    {"name": f"{side}_arb_arm", "points": ["left_arb_pivot", "right_arb_pivot", arm]},
+                    {"name": f"{side}_arb_drop_link", "points": [arm, drop]}]
+
+
+def _empty(name: str, what: str) -> dict[str, Any]:
+    return {"mechanism": {"name": name, "dim": 3, "precision_points": ["design"], "units": "m",
+                          "description": what}, "points": {}, "vectors": {}, "design": {}, "constraint": [], "body": []}
+
+
 def axle_model_dict(ax: Axle) -> dict[str, Any]:
     """The spec document of the axle (see the module docstring)."""
-    doc: dict[str, Any] = {
-        "mechanism": {"name": "axle", "dim": 3, "precision_points": ["design"], "units": "m",
-                      "description": "double_wishbone axle from hardpoints: two corners, anti-roll bar"},
-        "points": {}, "vectors": {}, "design": {}, "constraint": [], "body": []}
+    doc = _empty("axle", "double_wishbone axle from hardpoints: two corners, anti-roll bar")
     for side in SIDES:
-        h, pre = ax.corner(side), f"{side}_"
-        d = _prefixed(model_dict(h), pre)
-        rack = d["points"][pre + RACK]["fixed"]
-        doc["design"][f"{side}_rack_y"] = {"value": rack[1], "fixed": True}
-        d["points"][pre + RACK] = {"fixed": [rack[0], f"{side}_rack_y", rack[2]]}
-        for k in ("points", "vectors", "design"):
-            doc[k].update(d[k])
-        doc["constraint"] += d["constraint"]
-        doc["body"] += d["body"]
-        on = ax.arb_on
-        P = h.points
-        drop, arm, piv = f"{side}_arb_link_point", f"{side}_arb_arm_end", f"{side}_arb_pivot"
-        pv, ae = ax.side_point(ax.arb_pivot, side), ax.side_point(ax.arb_arm_end, side)
-        dp = P[on.a] + on.t * (P[on.b] - P[on.a])
-        doc["points"][piv] = {"fixed": _m(pv)}
-        doc["points"][drop] = {"initial": _m(dp)}
-        doc["points"][arm] = {"initial": _m(ae)}
-        doc["design"][f"{side}_arb_t"] = {"value": on.t, "fixed": True}
-        doc["design"][f"{side}_arb_arm_length"] = {"value": float(np.linalg.norm(ae - pv)), "fixed": True}
-        doc["design"][f"{side}_arb_drop_length"] = {"value": float(np.linalg.norm(ae - dp)), "fixed": True}
-        doc["constraint"] += [
-            {"kind": "lincomb", "label": f"{side}_arb_on_link", "point": drop, "origin": pre + on.a,
-             "basis": [[pre + on.a, pre + on.b]], "coefficients": [f"{side}_arb_t"]},
-            {"kind": "distance", "label": f"{side}_arb_arm", "points": [piv, arm], "length": f"{side}_arb_arm_length"},
-            {"kind": "point_on_plane", "label": f"{side}_arb_arm_plane", "point": arm, "origin": piv,
-             "normal": ["right_arb_pivot", "left_arb_pivot"]},
-            {"kind": "distance", "label": f"{side}_arb_drop_link", "points": [arm, drop],
-             "length": f"{side}_arb_drop_length"}]
-        for b in doc["body"]:       # the drop link's bottom rides on its link
-            if b["name"] == pre + on.link:
-                b["points"].append(drop)
-        doc["body"] += [{"name": f"{side}_arb_arm", "points": [piv, arm]},
-                        {"name": f"{side}_arb_drop_link", "points": [arm, drop]}]
+        _add_side(ax, side, doc)
     zr = float(ax.right.points[CENTRE][2])
     doc["design"]["right_wheel_centre_z"] = {"value": zr, "fixed": True}
     doc["constraint"].append({"kind": "coordinate", "label": "right_wheel_height", "point": "right_" + CENTRE,
                               "axis": "z", "value": "right_wheel_centre_z"})
     zl = float(ax.left.points[CENTRE][2])
     doc["drive"] = {"kind": "coordinate", "point": "left_" + CENTRE, "axis": "z", "range": [zl - 0.1, zl + 0.1]}
+    return doc
+
+
+def side_model_dict(ax: Axle, side: str, travel: float = 0.1) -> dict[str, Any]:
+    """One side of the axle (corner, bar arm, drop link) driven by its wheel-centre height over
+    ± ``travel`` (m): what the two-wheel MJCF is assembled from (natsynth.axle_mujoco)."""
+    doc = _empty(f"axle_{side}", f"double_wishbone axle, {side} side: corner, anti-roll bar arm, drop link")
+    _add_side(ax, side, doc)
+    z = float(ax.corner(side).points[CENTRE][2])
+    doc["drive"] = {"kind": "coordinate", "point": f"{side}_{CENTRE}", "axis": "z", "range": [z - travel, z + travel]}
     return doc
 
 
