@@ -2,8 +2,8 @@
 and rack travel and measured on MuJoCo's own sites (``natsynth axle``).
 
 The MJCF: each side (:func:`synth.suspension.axle.side_model_dict`: corner, bar arm on a hinge
-about the bar axis, drop link as a rod) exported by mjcf_export, the right side attached into the
-left's MjSpec under the prefix ``r:``; the right wheel's drive equality becomes a coupling to the
+about the bar axis, drop link as a rod) exported by mjcf_export, the right side merged into the
+left's file under the prefix ``r:`` (:func:`merge_sides`); the right wheel's drive equality becomes a coupling to the
 left's drive, ``z_R − z_R0 = c (z_L − z_L0)``: c = 1 in heave, c = y_R / y_L in roll (both wheel
 travels are −y tan φ, so one sweep of the left drive is the roll sweep). Steer: both rack sites
 moved in a copy of the model per station at design heights. The corner columns are
@@ -96,9 +96,14 @@ def _sites(ax) -> list[str]:
 
 
 def _sweep(model, zl: np.ndarray, sites: list[str]) -> tuple[dict[str, np.ndarray], str]:
-    from natsynth.validate.metrics import _site_sweep
+    """validate's sweep of the left drive, settled as tightly as analyze's (velocity metrics divide
+    site differences by 2 delta): (site paths, problems or '')."""
+    from natsynth.validate.metrics import SETTLE_TOL
+    from natsynth.validate.settle import SettleOptions
+    from natsynth.validate.sweep import sweep
 
-    return _site_sweep(model, zl, sites)
+    meas = sweep(model, values=zl, sites=sites, warn=False, settle=SettleOptions(tol=SETTLE_TOL))
+    return {s: np.asarray(meas.path(s)) for s in sites}, ("; ".join(meas.messages) if not meas.ok else "")
 
 
 def _pick(allv: np.ndarray, want: np.ndarray, S: dict) -> dict:

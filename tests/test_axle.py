@@ -229,6 +229,15 @@ def test_axle_command_sweeps_solver_and_mujoco_and_they_agree(tmp_path):
     assert (out / "axle.png").stat().st_size > 10_000
 
 
+def test_a_jittered_table_still_agrees(tmp_path):
+    from natsynth.cli import main
+
+    # hardpoints with all their digits (1e-9 relative jitter): the two-wheel MJCF must carry them
+    # unrounded (MjSpec.to_xml rounded positions by ~1e-9 m: 1e-6 mm differences, a FAIL)
+    assert main(["axle", str(EX / "double_wishbone_axle.toml"), "--steps", "3", "--jitter", "1e-9:3",
+                 "--out", str(tmp_path / "o")]) == 0
+
+
 def test_a_tolerance_below_the_agreement_is_a_fail(tmp_path, capsys):
     from natsynth.cli import main
 
