@@ -60,8 +60,14 @@ def _mujoco(folder: Path, ax, sol: dict, prov: dict, name: str, tol: float) -> t
 
     t, phi, rk = sol["heave"]["travel_mm"] / 1e3, sol["roll"]["roll_deg"], sol["steer"]["rack_mm"] / 1e3
     reach = max(float(np.abs(t).max()), float(np.abs(sol["roll"]["left_travel_mm"]).max() / 1e3)) + 0.01
+    from natsynth.mjcf_export import ExportError
+
+    try:
+        text = am.axle_mjcf(ax, reach, prov)
+    except ExportError as e:
+        return {"mujoco": f"NOT RUN: the exporter refuses this axle ({e.reason})", "agree": False}, False
     xml = folder / "model_axle.xml"
-    xml.write_text(am.axle_mjcf(ax, reach, prov))
+    xml.write_text(text)
     mj, problems = {}, []
     for stem, (cols, msg) in (("heave", am.heave(str(xml), ax, t, DELTA)),
                               ("roll", am.roll(str(xml), ax, phi, DELTA, 0.01)),
@@ -141,6 +147,10 @@ def axle(path: str, travel_mm: tuple[float, float], roll_deg: tuple[float, float
           f"in roll {k['wheel_rate_roll_n_per_mm']:.4g} N/mm; roll stiffness {k['roll_stiffness_nm_per_deg']:.4g} "
           f"Nm/deg; roll camber {summary['roll_camber_deg_per_deg']:.4g}, roll steer "
           f"{summary['roll_steer_deg_per_deg']:.4g} deg/deg; roll centre z {summary['roll_centre_z_mm']:.4g} mm")
+    if rep["mujoco"] != "ran":
+        print(f"MuJoCo: {rep['mujoco']}")
+        print(f"wrote {Path(out)}/ (heave_solver.csv, roll_solver.csv, steer_solver.csv, axle.json, axle.png)")
+        return 1
     n = sum(len(d) for d in rep["agreement_compared"].values())
     worst = max(d for dd in rep["agreement_compared"].values() for d in dd.values())
     print(f"solver vs MuJoCo on {n} columns of the heave, roll and steer sweeps x {steps} stations: "

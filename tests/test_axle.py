@@ -180,6 +180,7 @@ def test_roll_centre_matches_the_single_corner_roll_sweep():
 @pytest.mark.parametrize("change, field", [
     (lambda d: d["axle"]["spring"].update(link_point=[0, 0, 0]), "axle.spring.link_point"),
     (lambda d: d["axle"]["spring"].update(link="wishbone"), "axle.spring.link"),
+    (lambda d: d["axle"]["anti_roll_bar"].update(link="trackrod"), "axle.anti_roll_bar.link"),
     (lambda d: d["axle"]["anti_roll_bar"].update(arm_end=[0, 1000, 400]), "axle.anti_roll_bar.arm_end"),
     (lambda d: d["axle"]["spring"].update(rate=-1), "axle.spring.rate"),
     (lambda d: d["axle"]["spring"].pop("rate"), "axle.spring.rate"),

@@ -94,9 +94,12 @@ class Axle:
 
 
 def _on_link(h: Hardpoints, link: str, p: np.ndarray, where: str) -> OnLink:
-    rods = {r: (c, u) for r, c, u in h.rods}
+    # a wishbone's leg: the arm it belongs to is one rigid body in the export (a hinge about its
+    # inboard axis); the track rod is refused (it hangs from the rack, which a steer sweep moves)
+    rods = {r: (c, u) for r, c, u in h.rods if r.endswith("_leg")}
     if link not in rods:
-        raise SpecError(f"{where}.link", f"{link!r} is not a link of a {h.architecture} (one of {', '.join(rods)})")
+        raise SpecError(f"{where}.link", f"{link!r} is not a wishbone leg of a {h.architecture} (one of "
+                        f"{', '.join(rods)})")
     a, b = rods[link]
     pa, pb = h.points[a], h.points[b]
     t = float((p - pa) @ (pb - pa) / ((pb - pa) @ (pb - pa)))
@@ -226,7 +229,7 @@ def _add_side(ax: Axle, side: str, doc: dict[str, Any]) -> None:
     # export bodies: a wishbone carrying the drop link is one rigid A-arm (a hinge about its
     # inboard axis), not its two legs; the bar arm hangs on a hinge about the bar axis
     arm_of = on.link.rsplit("_", 2)[0] if on.link.endswith(("_front_leg", "_rear_leg")) else None
-    legs = [r for r in (f"{arm_of}_front_leg", f"{arm_of}_rear_leg")] if arm_of else [on.link]
+    legs = [f"{arm_of}_front_leg", f"{arm_of}_rear_leg"] if arm_of else [on.link]
     merged: list[str] = []
     for b in d["body"]:
         if b["name"] in {pre + n for n in legs}:
