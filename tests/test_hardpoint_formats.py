@@ -9,6 +9,7 @@ reads outside the project.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -189,11 +190,13 @@ def test_yaml_is_imported_only_for_a_yaml_table():
 def _settings():
     from hypothesis import HealthCheck, settings
 
-    return settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    # FUZZ_N: a longer search by hand (4000 each found nothing more once the two below were fixed)
+    return settings(max_examples=int(os.environ.get("FUZZ_N", 300)), deadline=None,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 def test_fuzz_csv_text_is_a_table_or_one_spec_error():
-    from hypothesis import given
+    from hypothesis import example, given
     from hypothesis import strategies as st
     from natsynth.synth.suspension.formats import doc_from_csv
     from natsynth.synth.suspension.hardpoints import hardpoints_from_dict
@@ -204,6 +207,8 @@ def test_fuzz_csv_text_is_a_table_or_one_spec_error():
 
     @_settings()
     @given(line)
+    @example("name,x_mm,y_mm,z_mm\n\r0")   # a lone CR: csv.Error from the csv module once
+    @example('name,x_mm,y_mm,z_mm\n"a')
     def check(text):
         try:
             hardpoints_from_dict(doc_from_csv(text))
@@ -214,7 +219,7 @@ def test_fuzz_csv_text_is_a_table_or_one_spec_error():
 
 
 def test_fuzz_yaml_is_a_table_or_one_spec_error():
-    from hypothesis import given
+    from hypothesis import example, given
     from hypothesis import strategies as st
     from natsynth.synth.suspension.formats import doc_from_yaml, parse_yaml
     from natsynth.synth.suspension.hardpoints import hardpoints_from_dict
@@ -226,6 +231,8 @@ def test_fuzz_yaml_is_a_table_or_one_spec_error():
 
     @_settings()
     @given(text)
+    @example("!!set architecture: macpherson\n")   # a tag on a scalar reached construct_mapping once
+    @example("a: !!binary x\n")
     def check(src):
         try:
             hardpoints_from_dict(doc_from_yaml(parse_yaml(src.encode("utf-8", "surrogatepass"))))

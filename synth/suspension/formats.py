@@ -49,6 +49,8 @@ def _yaml_loader():
             return super().compose_node(parent, index)
 
         def construct_mapping(self, node, deep=False):
+            if not isinstance(node, yaml.MappingNode):  # a tag such as !!set on a scalar
+                raise SpecError(f"line {node.start_mark.line + 1}", f"expected a mapping, got {node.tag}")
             seen: dict[Any, int] = {}
             for k, _ in node.value:
                 key, line = self.construct_object(k, deep=True), k.start_mark.line + 1
@@ -82,6 +84,8 @@ def parse_yaml(raw: bytes) -> dict[str, Any]:
         raise SpecError(where, f"YAML syntax error: {getattr(e, 'problem', None) or e}") from None
     except RecursionError:
         raise SpecError("yaml", "nested too deeply") from None
+    except (ValueError, TypeError) as e:  # a tagged value PyYAML's safe constructors cannot build
+        raise SpecError("yaml", f"a value that is no table, list, text or number: {e}") from None
     check_tree(doc)
     return as_table(doc, "yaml")
 
@@ -270,8 +274,8 @@ def _csv_number(s: str, where: str) -> float:
 
 def _csv_header(line: str, lineno: int) -> str:
     """The unit of the header ``name,x_U,y_U,z_U`` (one unit of the TOML form's)."""
-    cols = [c.strip() for c in next(csv.reader([line]))]
     where = f"line {lineno} (header)"
+    cols = [c.strip() for c in next(_csv_rows(csv.reader([line]), lineno - 1), [])]
     if len(cols) != 4 or cols[0] != "name" or [(_UNIT.match(c) or [None, None])[1] for c in cols[1:]] != list("xyz"):
         raise SpecError(where, f"expected name,x_mm,y_mm,z_mm (or x_m, y_m, z_m), got {line.strip()!r}")
     units = {_UNIT.match(c).group(2) for c in cols[1:]}
@@ -300,6 +304,18 @@ def _csv_fact(key: str, value: str, unit: str, out: dict[str, Any], where: str) 
         table[k] = value
 
 
+def _csv_rows(reader, offset: int):
+    """The rows of ``reader``; a csv.Error as a SpecError naming the line."""
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as e:
+            raise SpecError(f"line {offset + reader.line_num}", f"not a CSV row: {e}") from None
+        yield row
+
+
 def doc_from_csv(src: str) -> dict[str, Any]:
     """The TOML form's document of a CSV table (every error names its line)."""
     lines = src.splitlines(keepends=True)
@@ -318,8 +334,10 @@ def doc_from_csv(src: str) -> dict[str, Any]:
         _csv_fact(key, value, unit, out, f"line {lineno}")
     pts: dict[str, list[float]] = {}
     first: dict[str, int] = {}
-    reader = csv.reader(io.StringIO("".join(lines[n + 1:])))
-    for row in reader:
+    # newline="": the csv module reads its own line ends (a lone CR inside a line is then a line end,
+    # not csv.Error); anything it still cannot parse is one line naming where
+    reader = csv.reader(io.StringIO("".join(lines[n + 1:]), newline=""))
+    for row in _csv_rows(reader, n + 1):
         lineno = n + 1 + reader.line_num
         if not row or not "".join(row).strip():
             continue
