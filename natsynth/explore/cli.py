@@ -88,24 +88,60 @@ def _homotopy(args) -> int:
                                            start=None))
 
 
+def _spec_travel(args) -> float:
+    """A natural-coordinate spec's ``--travel MM`` (± MM around the reference; default 100)."""
+    t = args.travel or [100.0]
+    if len(t) != 1:
+        raise CLIError(f"--travel: a natural-coordinate spec takes one value MM (± MM), got {len(t)}; "
+                       "LO HI is for hardpoint tables")
+    return t[0]
+
+
+def _table_only(args) -> None:
+    for opt, v in (("--point", getattr(args, "point", None)), ("--realign", args.realign)):
+        if v is not None:
+            raise CLIError(f"{opt}: only for a hardpoint table (a natural-coordinate spec has no table points)")
+
+
 def cmd_sensitivity(args) -> int:
+    from .table import is_table
+
+    if is_table(args.spec):
+        from .table import run_table_sensitivity
+
+        checked_out(args.out, args.spec)
+        return run_table_sensitivity(args.spec, args.out, args.travel, args.points is not None, args.point,
+                                     args.realign)
     from .sensitivity import run_sensitivity
 
+    _table_only(args)
     model = _spec(args.spec)
     checked_out(args.out, args.spec)
-    return run_sensitivity(model, args.spec, args.out, travel_mm=args.travel, points=args.points)
+    return run_sensitivity(model, args.spec, args.out, travel_mm=_spec_travel(args),
+                           points=21 if args.points is None else args.points)
 
 
 def cmd_montecarlo(args) -> int:
-    from .montecarlo import parse_tolerances, run_montecarlo
+    from .table import is_table
 
-    model = _spec(args.spec)
     _count(args.samples, "--samples", 1_000_000)
     _cluster_args(args)
+    if is_table(args.spec):
+        from .table_mc import run_table_montecarlo
+
+        checked_out(args.out, args.spec, args.tolerance_file)
+        run_table_montecarlo(args.spec, args.out, args.tolerance, args.tolerance_file, args.dist, args.samples,
+                             args.seed, args.workers, args.scheduler, args.travel, args.points, args.realign)
+        return 0
+    from .montecarlo import parse_tolerances, run_montecarlo
+
+    _table_only(args)
+    model = _spec(args.spec)
     tol = parse_tolerances(model, args.tolerance, args.tolerance_file)
     checked_out(args.out, args.spec, args.tolerance_file)
     return run_montecarlo(model, args.spec, args.out, tol, args.dist, args.samples, seed=args.seed,
-                          workers=args.workers, scheduler=args.scheduler, points=args.points)
+                          workers=args.workers, scheduler=args.scheduler,
+                          points=21 if args.points is None else args.points, travel_mm=_spec_travel(args))
 
 
 def _cluster_opts(p) -> None:
@@ -133,21 +169,34 @@ def register(sub) -> None:
     e.add_argument("--out", required=True, help="output folder (replaced as a whole)")
     e.set_defaults(func=cmd_explore)
 
-    s = sub.add_parser("sensitivity", help="d(camber, toe)/d(hardpoint coordinate) by the implicit function theorem")
-    s.add_argument("spec", help="spec file (.toml) of a wheel mechanism (a [wheel] section)")
-    s.add_argument("--travel", type=float, default=100.0, help="full bump / rebound travel, mm (default 100)")
-    s.add_argument("--points", type=int, default=21, help="sweep stations over ±travel (default 21)")
-    s.add_argument("--out", help="folder for sensitivity.csv and sensitivity.png")
+    s = sub.add_parser("sensitivity", help="d(camber, toe)/d(hardpoint coordinate): a spec or a hardpoint table")
+    s.add_argument("spec", help="spec file (.toml) with a [wheel] section, or a hardpoint table (docs/hardpoints.md)")
+    _travel_opts(s)
+    s.add_argument("--point", nargs="+", metavar="POINT[.AXIS]",
+                   help="hardpoint table: the coordinates to rank (default: every coordinate of every point)")
+    s.add_argument("--out", help="folder for sensitivity.csv and the bar / tornado charts")
     s.set_defaults(func=cmd_sensitivity)
 
     m = sub.add_parser("montecarlo", help="hardpoint tolerances -> camber/toe/track band (Dask)")
-    m.add_argument("spec", help="spec file (.toml) of a wheel mechanism (a [wheel] section)")
-    m.add_argument("--tolerance", nargs="+", metavar="POINT[.AXIS]=MM", help="± tolerance per point or coordinate")
+    m.add_argument("spec", help="spec file (.toml) with a [wheel] section, or a hardpoint table")
+    m.add_argument("--tolerance", nargs="+", metavar="POINT[.AXIS]=MM",
+                   help="± tolerance per point or coordinate (a hardpoint table: any point, or all=MM)")
     m.add_argument("--tolerance-file", help="TOML with a [tolerance] table of POINT[.AXIS] = MM")
     m.add_argument("--dist", choices=["uniform", "normal"], default="uniform",
                    help="uniform in ±tol, or normal with σ = tol / 3 (default uniform)")
     m.add_argument("--samples", type=int, required=True, help="how many toleranced designs to sample")
-    m.add_argument("--points", type=int, default=21, help="sweep stations over the travel (default 21)")
+    _travel_opts(m)
     _cluster_opts(m)
     m.add_argument("--out", help="folder for montecarlo.csv and montecarlo.png")
     m.set_defaults(func=cmd_montecarlo)
+
+
+def _travel_opts(p) -> None:
+    p.add_argument("--travel", nargs="+", type=float, metavar="MM",
+                   help="a spec: MM, full bump / rebound ± MM (default 100); a hardpoint table: LO HI, "
+                        "mm from design (required)")
+    p.add_argument("--points", type=int,
+                   help="sweep stations over the travel (default 21; a table's sensitivity: LO, design, HI)")
+    p.add_argument("--realign", choices=["toe", "camber", "toe+camber"],
+                   help="hardpoint table: hold the design toe (track-rod length) and / or camber "
+                        "(docs/explore.md) at the baseline's")

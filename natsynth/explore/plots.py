@@ -105,3 +105,23 @@ def band_png(travel: np.ndarray, bands: dict[str, dict[str, np.ndarray]], path: 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def tornado_png(rows: list[dict[str, Any]], col: str, path: str, title: str, top: int = 15) -> None:
+    """Tornado chart of a table sensitivity: per coordinate (largest effect on top) the change of
+    ``col`` per +1 mm at full rebound and at full bump (``{col}_per_mm_rebound`` / ``_bump``)."""
+    plt = _plt()
+    lo, hi = f"{col}_per_mm_rebound", f"{col}_per_mm_bump"
+    r = sorted(rows, key=lambda x: -max(abs(x[lo]), abs(x[hi])))[:top][::-1]
+    y = np.arange(len(r))
+    fig, ax = plt.subplots(figsize=(7.0, 0.32 * len(r) + 1.4))
+    ax.barh(y - 0.2, [x[lo] for x in r], height=0.4, color="tab:blue", label="full rebound")
+    ax.barh(y + 0.2, [x[hi] for x in r], height=0.4, color="tab:orange", label="full bump")
+    ax.set_yticks(y, [x["coordinate"] for x in r], fontsize=7)
+    ax.axvline(0, color="0.3", lw=0.8)
+    ax.set_xlabel(f"d {col} per +1 mm of the coordinate")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
