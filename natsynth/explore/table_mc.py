@@ -88,7 +88,8 @@ def _bands(recs, s, sig: np.ndarray, y0: float) -> dict[str, dict[str, np.ndarra
 
 def run_table_montecarlo(path: str, out: str | None, tol_items, tol_file, dist: str, samples: int, seed: int,
                          workers, scheduler, travel, points: int | None, realign: str | None, log=print) -> dict:
-    """The Monte Carlo (and its linear propagation) of a table; returns the bands (tests, benchmarks)."""
+    """The Monte Carlo (and its linear propagation) of a table; returns the bands, the stations
+    (mm) and the counts (tests, benchmarks)."""
     from natsynth.synth.suspension.table_sensitivity import table_sensitivity
 
     from .montecarlo import _write, draw, sample_sigma
@@ -139,4 +140,5 @@ def run_table_montecarlo(path: str, out: str | None, tol_items, tol_file, dist: 
         with OutputSet(out, info={"hardpoints": str(Path(path).resolve()), "command": "montecarlo"}) as oset:
             _write(oset.path, t * 1000, bands, recs, h.name, tol_txt, provenance(path))
         log(f"  wrote {Path(out) / 'montecarlo.csv'}, montecarlo.png, failed_samples.csv")
-    return bands
+    return {"bands": bands, "travel_mm": t * 1000, "samples": len(recs), "failed": len(failed),
+            "workers": n_workers}
