@@ -73,15 +73,16 @@ def compute(model: Model, spec: str, travel_mm: float = 100.0, points: int = 21)
     return ws, length_to_mm(model)
 
 
-def ranking(ws: WheelSensitivity, to_mm: float) -> list[dict[str, Any]]:
+def ranking(ws: WheelSensitivity, to_mm: float, model: Model | None = None) -> list[dict[str, Any]]:
     """Per parameter: d camber, d toe (deg) and d track (mm) at full rebound (first station) and
-    full bump (last station), per mm of a hardpoint coordinate (``P.x``), per model unit of a
-    design variable (m, m² or 1 as the variable: a knuckle coefficient is not a length)."""
+    full bump (last station), per mm of a hardpoint coordinate (``P.x``), per the spec's unit of a
+    design variable (mm, mm^2 or 1 in an mm spec: a knuckle coefficient is not a length; "per model
+    unit" only in a spec without units)."""
     rows = []
     for j, p in enumerate(ws.parameters):
         hard = _is_hardpoint(p)
-        per = 1.0 / to_mm if hard else 1.0
-        rows.append({"parameter": p, "unit": "per mm" if hard else "per model unit",
+        per, unit = (1.0 / to_mm, "per mm") if hard else _design_per(model, p)
+        rows.append({"parameter": p, "unit": unit,
                      "camber_deg_bump": math.degrees(ws.d_camber[-1, j]) * per,
                      "toe_deg_bump": math.degrees(ws.d_toe[-1, j]) * per,
                      "track_mm_bump": ws.d_lateral[-1, j] * to_mm * per,
@@ -89,6 +90,16 @@ def ranking(ws: WheelSensitivity, to_mm: float) -> list[dict[str, Any]]:
                      "toe_deg_rebound": math.degrees(ws.d_toe[0, j]) * per,
                      "track_mm_rebound": ws.d_lateral[0, j] * to_mm * per})
     return rows
+
+
+def _design_per(m: Model | None, name: str) -> tuple[float, str]:
+    """(factor from per internal unit to per spec unit, label) of a design variable."""
+    from natsynth.synth.spec.units import design_to_spec, design_unit
+
+    u = design_unit(m, name) if m is not None else ""
+    if not u:
+        return 1.0, "per model unit"
+    return 1.0 / design_to_spec(m, name), f"per {u} (design variable)"
 
 
 def _is_hardpoint(p: str) -> bool:
@@ -99,7 +110,7 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
     from .plots import bars_png
 
     ws, to_mm = compute(model, spec, travel_mm, points)
-    rows = ranking(ws, to_mm)
+    rows = ranking(ws, to_mm, model)
     hard = [r for r in rows if r["unit"] == "per mm"]
     print(f"natsynth sensitivity: {model.name}, {len(ws.parameters)} parameters, {points} stations over "
           f"±{travel_mm:g} mm (implicit function theorem at the synthesised design)")
@@ -112,8 +123,8 @@ def run_sensitivity(model: Model, spec: str, out: str | None, travel_mm: float =
     soft = [r for r in rows if r["unit"] != "per mm"]
     if soft:
         top = sorted(soft, key=lambda r: -abs(r["camber_deg_bump"]))[:3]
-        print("  design variables, camber at full bump per model unit: "
-              + ", ".join(f"{r['parameter']} {r['camber_deg_bump']:+.4g}" for r in top) + " (see the CSV)")
+        print("  design variables, camber at full bump (deg per unit of the variable): "
+              + ", ".join(f"{r['parameter']} {r['camber_deg_bump']:+.4g} {r['unit']}" for r in top) + " (see the CSV)")
     if out:
         from natsynth.validate.tables import rows_text, write_table_text
 
