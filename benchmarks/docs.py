@@ -435,6 +435,41 @@ def gen_sensitivity(ctx: Context) -> dict[str, str]:
     return out
 
 
+@generator("table_sens", "fast")
+def gen_table_sens(ctx: Context) -> dict[str, str]:
+    """docs/explore.md's hardpoint-table sensitivities (``natsynth sensitivity
+    examples/suspensions/double_wishbone.toml --travel -80 80``) and the worst agreement of the
+    table derivatives with central differences of analyze's sweep on moved tables."""
+    from natsynth.synth.suspension.hardpoints import load_hardpoints
+    from natsynth.synth.suspension.metrics import solver_curves
+    from natsynth.synth.suspension.table_sensitivity import table_sensitivity
+
+    from natsynth.explore.table import ranking
+
+    h = load_hardpoints(EXAMPLES / "suspensions" / "double_wishbone.toml")
+    t = np.array([-0.08, 0.0, 0.08])
+    s = table_sensitivity(h, t)
+    rows = ranking(h, s)
+    out = {}
+    for key in ("toe", "camber"):
+        col = f"{key}_deg_per_mm_bump"
+        top = sorted(rows, key=lambda r: -abs(r[col]))[:3]
+        out[key] = ", ".join(f"{r['coordinate']} ({fx(r[col], 3, True)}{' °/mm' if i == 0 else ''})"
+                             for i, r in enumerate(top))
+    worst, hh = 0.0, 1e-5
+    for j, c in enumerate(s.coordinates):
+        pt, ax = c.split(".")
+        e = np.zeros(3)
+        e["xyz".index(ax)] = hh
+        cp, cm = solver_curves(h.moved({pt: e}), t), solver_curves(h.moved({pt: -e}), t)
+        for key, col, f in (("camber", "camber_deg", np.radians), ("toe", "toe_deg", np.radians),
+                            ("y", "wheel_centre_y_mm", lambda v: v * 1e-3)):
+            fd = (f(cp[col]) - f(cm[col])) / (2 * hh)
+            worst = max(worst, float(np.abs(fd - s.derivs[key][:, j]).max() / np.abs(s.derivs[key]).max()))
+    out["fd"] = mag(worst)
+    return out
+
+
 @generator("scaling", "fast")
 def gen_scaling(ctx: Context) -> dict[str, str]:
     """README's characteristic-units paragraph: how far the paper's designs move when their specs
@@ -1138,6 +1173,23 @@ def gen_burmester_speed(ctx: Context) -> dict[str, str]:
     return {"table": "\n".join(lines), "date": rec["date_utc"], "cores": str(rec["cores"]),
             "load": _load_range(rec["load_before"][0], rec["load_after"][0]),
             "td_range": f"{fx(min(td), 1)}–{fx(max(td), 1)}", "fibre": str(fibre)}
+
+
+@generator("table_mc", "committed")
+def gen_table_mc(ctx: Context) -> dict[str, str]:
+    """docs/explore.md's table Monte Carlo against its linear propagation, from the record
+    ``benchmarks/table_montecarlo.json`` (``python -m benchmarks.table_montecarlo --json …``)."""
+    rec = json.loads((ROOT / "benchmarks" / "table_montecarlo.json").read_text())
+    lines = ["| re-alignment | wall (s) | failed | camber σ rebound MC / linear (°) | camber σ bump | toe σ rebound "
+             "| toe σ bump | worst linear − MC |", "|---|---|---|---|---|---|---|---|"]
+    for mode, m in rec["modes"].items():
+        cells = [f"{fx(m[k]['mc_std'], 4)} / {fx(m[k]['lin_std'], 4)}"
+                 for k in ("camber_deg_rebound", "camber_deg_bump", "toe_deg_rebound", "toe_deg_bump")]
+        worst = max(m[k]["rel_diff"] for k in m if k.endswith(("_rebound", "_bump")))
+        lines.append(f"| {mode} | {fx(m['wall_s'], 0)} | {m['failed']} | " + " | ".join(cells)
+                     + f" | {fx(100 * worst, 2)} % ({'PASS' if worst <= 0.05 else 'MISS'}: ≤ 5 %) |")
+    return {"table": "\n".join(lines) + "\n", "samples": f"{rec['samples']:,}",
+            "date": f"{rec['date']}, {rec['workers']} workers, load {fx(rec['load_average'], 1)}"}
 
 
 @generator("throughput", "committed")

@@ -1,1 +1,1 @@
-"""Wheel suspensions: hardpoint tables, their checks, metrics (camber, toe, kingpin...), the motion check and tuning."""
+"""Wheel suspensions: hardpoint tables, their checks, metrics (camber, toe...), motion check, tuning, sensitivities."""
