@@ -467,6 +467,9 @@ def gen_table_sens(ctx: Context) -> dict[str, str]:
             fd = (f(cp[col]) - f(cm[col])) / (2 * hh)
             worst = max(worst, float(np.abs(fd - s.derivs[key][:, j]).max() / np.abs(s.derivs[key]).max()))
     out["fd"] = mag(worst)
+    from natsynth.explore.table import DEFAULT_TRAVEL_MM
+
+    out["travel"] = " ".join(fx(v, 0) for v in DEFAULT_TRAVEL_MM)
     return out
 
 

@@ -110,6 +110,11 @@ def test_sensitivity_command_on_the_table(tmp_path, capsys):
     assert abs(float(r["toe_deg_per_mm_rebound"]) - fd[0]) <= 1e-6 * abs(fd[0])
 
 
+def test_sensitivity_on_the_table_without_options(tmp_path, capsys):
+    assert main(["sensitivity", str(DW)]) == 0
+    assert "travel -50 .. 50 mm" in capsys.readouterr().out
+
+
 def test_montecarlo_command_on_the_table(tmp_path, capsys):
     out = tmp_path / "m"
     assert main(["montecarlo", str(DW), "--tolerance", "all=0.5", "--samples", "60", "--workers", "1",
@@ -127,6 +132,7 @@ def test_montecarlo_command_on_the_table(tmp_path, capsys):
     (["sensitivity", str(DW), "--travel", "-50", "50", "--point", "wheel_centre.w"], "'w' is not x, y or z"),
     (["sensitivity", str(DW), "--travel", "-900", "50"], "--travel: the sweep cannot reach"),
     (["sensitivity", str(DW), "--travel", "50"], "needs two values LO HI"),
+    (["sensitivity", str(DW), "--travel", "10", "50"], "--travel: expected"),
     (["sensitivity", str(DW), "--travel", "-50", "50", "--points", "5"], "--points"),
     (["montecarlo", str(DW), "--travel", "-50", "50", "--samples", "2", "--tolerance", "knuckle=1"],
      "'knuckle' is not a point"),

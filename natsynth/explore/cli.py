@@ -194,7 +194,7 @@ def register(sub) -> None:
 def _travel_opts(p) -> None:
     p.add_argument("--travel", nargs="+", type=float, metavar="MM",
                    help="a spec: MM, full bump / rebound ± MM (default 100); a hardpoint table: LO HI, "
-                        "mm from design (required)")
+                        "mm from design (default -50 50)")
     p.add_argument("--points", type=int,
                    help="sweep stations over the travel (default 21; a table's sensitivity: LO, design, HI)")
     p.add_argument("--realign", choices=["toe", "camber", "toe+camber"],

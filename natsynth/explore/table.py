@@ -17,6 +17,8 @@ from natsynth.errors import CLIError
 METRIC_COLS = (("camber", "camber_deg"), ("toe", "toe_deg"), ("y", "wheel_centre_y_mm"))
 ENDS = (("rebound", 0), ("design", 1), ("bump", 2))
 REALIGN_CHOICES = ("toe", "camber", "toe+camber")
+#: a table's travel without --travel (mm from design): a road car's corner reaches it
+DEFAULT_TRAVEL_MM = (-50.0, 50.0)
 
 
 def is_table(path: str) -> bool:
@@ -46,8 +48,7 @@ def travel_of(path: str, h, travel: list[float] | None) -> np.ndarray:
 
     from ..analyze import check_ranges
 
-    if travel is None:
-        raise CLIError("--travel: a hardpoint table needs --travel LO HI (mm from design, e.g. -50 50)")
+    travel = list(DEFAULT_TRAVEL_MM) if travel is None else travel
     if len(travel) != 2:
         raise CLIError(f"--travel: a hardpoint table needs two values LO HI (mm from design), got {len(travel)}")
     check_ranges((travel[0], travel[1]), 2, 1.0, None, None)
