@@ -151,7 +151,7 @@ def test_bad_table_inputs_are_one_line_and_exit_2(capsys, argv, says):
 def test_linear_propagation_is_within_5_percent_of_10000_brute_force_samples(realign):
     """±0.5 mm uniform on every coordinate of every point; σ of camber and toe at ±100 mm: the
     linear propagation of the table sensitivities within 5 % of 10,000 rebuilt-table samples (the
-    reference; a σ from 10,000 samples is itself good to ±0.7 %). ~1-3 min each on 2 workers;
+    reference; a σ from 10,000 samples is itself good to ±0.7 %). ~1 min plain, ~5-10 min re-aligned, on 2 workers;
     benchmarks/table_montecarlo.py records the same runs."""
     from natsynth.explore.table_mc import run_table_montecarlo
 
