@@ -662,6 +662,9 @@ def gen_settings(ctx: Context) -> dict[str, str]:
             "merge_tol": f"{sig['merge_tol'].default:.0e}".replace("e-0", "e-"),
             "prove": str(sig["prove"].default), "tiny": f"{writer.TINY:.0e}",
             "damping": f"{writer.DAMPING_RATE:g}", "armature": f"{writer.ARMATURE_RATIO:.0e}".replace("e-0", "e-")}
+    from natsynth.synth.suspension import checks as hardpoint_checks
+
+    out["damper_on_line_mm"] = f"{hardpoint_checks.ON_LINE_M * 1e3:g}"
     return out
 
 
