@@ -87,6 +87,7 @@ def _task(tmp: Path, table: Path) -> Path:
     return task
 
 
+@pytest.mark.slow  # three whole tune runs, 4-6 s: the default suite has a 150 s budget
 def test_tune_writes_the_table_back_in_the_inputs_form(tmp_path, capsys):
     """TOML -> hardpoints.toml, YAML -> hardpoints.yaml, CSV -> hardpoints.csv: the same names, in mm,
     and the three tuned tables are the same corner (the runs solve the same numbers)."""

@@ -55,6 +55,7 @@ CALL_SITES = {
     "analysis/branches.py:_member": "precision points placed on a traced circuit (batched chord)",
     "homotopy/burmester.py:_newton": "the polish of a classical Burmester root",
     "homotopy/parameter.py:_min_norm_newton": "the complex start pair of monodromy",
+    "suspension/table_sensitivity.py:_realigned": "a table's toe / camber re-alignment at design",
 }
 
 
@@ -111,7 +112,7 @@ def test_the_only_newton_loops_are_the_cores():
                     for node in _own_nodes(fn))}
     assert loops == CORE | set(NOT_NEWTON), (
         f"Newton-type loops outside the core: {sorted(loops - CORE - set(NOT_NEWTON))}; "
-        f"listed but gone: {sorted(CORE | set(NOT_NEWTON) - loops)}")
+        f"listed but gone: {sorted((CORE | set(NOT_NEWTON)) - loops)}")
 
 
 def test_the_call_sites_are_the_documented_ones():

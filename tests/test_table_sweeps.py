@@ -36,7 +36,9 @@ def _moved(h, coord: str, d: float):
     return h.moved({pt: e})
 
 
-@pytest.mark.parametrize("table", ["double_wishbone", "macpherson", "multilink"])
+# the multilink's 15 coordinates x 3 stations cost 3.6 s: the slow set (the other two, 1.6 s, stay)
+@pytest.mark.parametrize("table", ["double_wishbone", "macpherson",
+                                   pytest.param("multilink", marks=pytest.mark.slow)])
 def test_table_derivatives_are_central_differences_of_analyze_on_moved_tables(table):
     h = load_hardpoints(SUS / f"{table}.toml")
     s = table_sensitivity(h, TRAVEL)
@@ -115,6 +117,7 @@ def test_sensitivity_on_the_table_without_options(tmp_path, capsys):
     assert "travel -50 .. 50 mm" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # a whole Monte Carlo run on a Dask cluster, 6 s: the default suite has a 150 s budget
 def test_montecarlo_command_on_the_table(tmp_path, capsys):
     out = tmp_path / "m"
     assert main(["montecarlo", str(DW), "--tolerance", "all=0.5", "--samples", "60", "--workers", "1",

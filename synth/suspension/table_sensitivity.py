@@ -28,6 +28,7 @@ import numpy as np
 from ..analysis.assembly import analysis, sweep_travel
 from ..analysis.kinematics import DRIVE, _q_of
 from ..analysis.sensitivity import camber_toe_gradients, jacobian_z, parameter_slots
+from ..solvers.newton import newton
 from ..spec.load import model_from_dict
 from .hardpoints import AXIS_POINT, CENTRE, Hardpoints, design_pose, model_dict
 from .metrics import TravelNotReached
@@ -181,6 +182,28 @@ def table_sensitivity(h: Hardpoints, travel: np.ndarray, coords: list[str] | Non
                             {m: D[ii, i, :N] for i, m in enumerate(METRICS)})
 
 
+def _realigned(h: Hardpoints, ctrl: tuple[str, ...], goal: np.ndarray, tol: float) -> dict[str, float]:
+    """The control values (tie-rod length, camber adjuster) that put the design camber / toe on
+    ``goal`` (rad): Newton on the one core, the Jacobian the implicit derivative at each iterate."""
+    held = [METRICS.index(r) for r in ctrl]
+    jac: dict[str, np.ndarray] = {}
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        vals, D = _derivatives(h, model_from_dict(table_doc(h, dict(zip(ctrl, x.tolist())), ctrl)),
+                               np.array([0.0]), [], ctrl)
+        jac["at_x"] = D[0][held]  # the core evaluates, then steps from the same iterate
+        return vals[0][held] - goal
+
+    def step(x: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, None]:
+        return -np.linalg.solve(jac["at_x"], r), None
+
+    res = newton(residual, np.zeros(len(ctrl)), step, tol=tol, max_iter=12)
+    if not res.solved:
+        raise ValueError(f"the {' and '.join(ctrl)} re-alignment did not converge "
+                         f"(residual {res.measure:.3g} rad)")
+    return dict(zip(ctrl, res.x.tolist()))
+
+
 def table_curves(h: Hardpoints, travel: np.ndarray, realign: tuple[str, ...] = (),
                  target: dict[str, float] | None = None, tol: float = 1e-13) -> dict[str, np.ndarray]:
     """Camber, toe (rad) and wheel-centre y (m) at ``travel`` of the table rebuilt as it is; with
@@ -191,18 +214,7 @@ def table_curves(h: Hardpoints, travel: np.ndarray, realign: tuple[str, ...] = (
     allt = np.unique(np.append(t, 0.0))
     u = {r: 0.0 for r in ctrl}
     if ctrl:
-        held = [METRICS.index(r) for r in ctrl]
-        goal = np.array([target[r] for r in ctrl])
-        for _ in range(12):
-            vals, D = _derivatives(h, model_from_dict(table_doc(h, u, ctrl)), np.array([0.0]), [], ctrl)
-            err = vals[0][held] - goal
-            if np.abs(err).max() <= tol:
-                break
-            step = np.linalg.solve(D[0][held], err)
-            u = {r: u[r] - float(s) for r, s in zip(ctrl, step)}
-        else:
-            raise ValueError(f"the {' and '.join(ctrl)} re-alignment did not converge "
-                             f"(residual {np.abs(err).max():.3g} rad)")
+        u = _realigned(h, ctrl, np.array([target[r] for r in ctrl]), tol)
     an, values, Q = _sweep_model(h, model_from_dict(table_doc(h, u, ctrl)), allt)
     ii = np.searchsorted(allt, t)
     P = an.problem
