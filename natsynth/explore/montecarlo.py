@@ -28,9 +28,10 @@ from .sensitivity import compute, length_to_mm
 QUANTITIES = ("camber_deg", "toe_deg", "track_mm")
 
 
-def parse_tolerances(model: Model, items: list[str] | None, path: str | None) -> dict[str, float]:
-    """``POINT=MM`` (every coordinate of a fixed point) or ``POINT.AXIS=MM`` → {``P.x``: tol in
-    model units}. A [tolerance] table in a TOML file gives the same pairs."""
+def tolerance_pairs(items: list[str] | None, path: str | None, forms: str) -> list[tuple[str, float, str]]:
+    """(name, mm, where) of every ``--tolerance NAME=MM`` and every entry of the ``[tolerance]``
+    table of ``--tolerance-file``: each a positive number of mm up to 1000, one line otherwise
+    (``forms``: the NAME forms the command takes, for the message when there is none)."""
     pairs: list[tuple[str, Any, str]] = [(*s.partition("=")[::2], "--tolerance") for s in items or []]
     if path:
         from natsynth.synth.core.errors import SpecError
@@ -45,9 +46,8 @@ def parse_tolerances(model: Model, items: list[str] | None, path: str | None) ->
             raise CLIError(f"{path}: tolerance: missing or empty (expected a [tolerance] table of POINT = MM)")
         pairs += [(str(k), v, f"{path}: tolerance") for k, v in tab.items()]
     if not pairs:
-        raise CLIError("--tolerance: give at least one POINT=MM (or --tolerance-file)")
-    to_mm = length_to_mm(model)
-    out: dict[str, float] = {}
+        raise CLIError(f"--tolerance: give at least one {forms} (or --tolerance-file)")
+    out = []
     for name, raw, where in pairs:
         try:
             mm = float(raw)
@@ -55,6 +55,16 @@ def parse_tolerances(model: Model, items: list[str] | None, path: str | None) ->
             raise CLIError(f"{where} {name}={raw}: expected POINT[.AXIS]=MM with a number of mm") from None
         if not (math.isfinite(mm) and 0 < mm <= 1000):
             raise CLIError(f"{where} {name}={raw}: the tolerance must be a positive number of mm up to 1000")
+        out.append((name, mm, where))
+    return out
+
+
+def parse_tolerances(model: Model, items: list[str] | None, path: str | None) -> dict[str, float]:
+    """``POINT=MM`` (every coordinate of a fixed point) or ``POINT.AXIS=MM`` → {``P.x``: tol in
+    model units}. A [tolerance] table in a TOML file gives the same pairs."""
+    to_mm = length_to_mm(model)
+    out: dict[str, float] = {}
+    for name, mm, where in tolerance_pairs(items, path, "POINT=MM"):
         point, _, axis = name.partition(".")
         e = model.entities.get(point)
         if e is None or e.kind != "fixed" or e.vector:

@@ -16,34 +16,14 @@ import numpy as np
 from natsynth.errors import CLIError
 
 from . import cluster
+from .montecarlo import tolerance_pairs
 from .table import load, parse_coords, realign_of, travel_of
 
 
 def parse_table_tolerances(path: str, h, items: list[str] | None, tol_file: str | None) -> dict[str, float]:
     """``POINT=MM``, ``POINT.AXIS=MM`` or ``all=MM`` (every coordinate of every point) → {``P.x``: m}."""
-    pairs: list[tuple[str, Any, str]] = [(*s.partition("=")[::2], "--tolerance") for s in items or []]
-    if tol_file:
-        from natsynth.synth.core.errors import SpecError
-        from natsynth.synth.spec.load import read_toml
-
-        try:
-            doc = read_toml(tol_file)
-        except SpecError as e:
-            raise CLIError(f"--tolerance-file {tol_file}: {e.problem}") from None
-        tab = doc.get("tolerance")
-        if not isinstance(tab, dict) or not tab:
-            raise CLIError(f"{tol_file}: tolerance: missing or empty (expected a [tolerance] table of POINT = MM)")
-        pairs += [(str(k), v, f"{tol_file}: tolerance") for k, v in tab.items()]
-    if not pairs:
-        raise CLIError("--tolerance: give at least one POINT=MM, POINT.AXIS=MM or all=MM (or --tolerance-file)")
     out: dict[str, float] = {}
-    for name, raw, where in pairs:
-        try:
-            mm = float(raw)
-        except (TypeError, ValueError):
-            raise CLIError(f"{where} {name}={raw}: expected POINT[.AXIS]=MM with a number of mm") from None
-        if not (math.isfinite(mm) and 0 < mm <= 1000):
-            raise CLIError(f"{where} {name}={raw}: the tolerance must be a positive number of mm up to 1000")
+    for name, mm, where in tolerance_pairs(items, tol_file, "POINT=MM, POINT.AXIS=MM or all=MM"):
         for c in parse_coords(path, h, None if name == "all" else [name], where):
             out[c] = mm * 1e-3
     return out
