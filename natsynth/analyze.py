@@ -16,6 +16,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any
 
 from natsynth.errors import CLIError
 from natsynth.synth.core.problem import Problem
@@ -246,9 +247,10 @@ def _mujoco(folder: Path, r: _Run, sol: dict, design: dict, pose, offsets) -> tu
     return mj, 1 if worst or problems else 0
 
 
-def _steer(folder: Path, r: _Run, rack_mm: tuple[float, float], on_mujoco: bool) -> int:
+def _steer(folder: Path, r: _Run, rack_mm: tuple[float, float], on_mujoco: bool) -> tuple[int, Any]:
     """``--rack``: the solver's steer sweep, and MuJoCo's beside it when the model exported
-    (``r.report``'s steer keys); 1 when they differ or MuJoCo had problems."""
+    (``r.report``'s steer keys); (1 when they differ or MuJoCo had problems, else 0; the grid's
+    steer row)."""
     import numpy as np
 
     from natsynth.synth.suspension.hardpoints import CENTRE
@@ -260,8 +262,10 @@ def _steer(folder: Path, r: _Run, rack_mm: tuple[float, float], on_mujoco: bool)
     except TravelNotReached as e:
         raise CLIError(f"{r.path}: --rack: {e}") from None
     _write_csv(folder / "steer_solver.csv", st, r.prov, f"natsynth analyze of {r.h.name}: steer solver")
+    from .plots_suspension import steer_sweep
+
     if not on_mujoco:
-        return 0
+        return 0, steer_sweep(st, None)
     from natsynth.validate.metrics import mujoco_steer_curves
 
     z0 = float(r.h.points[CENTRE][2])
@@ -276,11 +280,12 @@ def _steer(folder: Path, r: _Run, rack_mm: tuple[float, float], on_mujoco: bool)
     print(f"steer sweep ({r.steps} rack stations, {rack_mm[0]:g}..{rack_mm[1]:g} mm): steer "
           f"{st['steer_deg'][0]:.4g}..{st['steer_deg'][-1]:.4g} deg; solver vs MuJoCo largest difference "
           f"{max(sd.values()):.3g} (deg, mm)")
-    return code
+    return code, steer_sweep(st, smj)
 
 
-def _roll(folder: Path, r: _Run, roll_deg: tuple[float, float]) -> None:
-    """``--roll``: the solver's axle roll sweep (this corner and its mirror image)."""
+def _roll(folder: Path, r: _Run, roll_deg: tuple[float, float]) -> Any:
+    """``--roll``: the solver's axle roll sweep (this corner and its mirror image); the grid's
+    roll row."""
     import numpy as np
 
     from natsynth.synth.suspension.metrics import TravelNotReached, roll_curves
@@ -290,10 +295,14 @@ def _roll(folder: Path, r: _Run, roll_deg: tuple[float, float]) -> None:
     except TravelNotReached as e:
         raise CLIError(f"{r.path}: --roll: {e}") from None
     _write_csv(folder / "roll_solver.csv", rl, r.prov, f"natsynth analyze of {r.h.name}: roll solver")
-    r.report["roll"] = "solver only (axle = this corner + its mirror image); MuJoCo roll sweep not built"
+    r.report["roll"] = ("solver only (axle = this corner + its mirror image); the two-wheel MJCF and its "
+                        "MuJoCo roll sweep: natsynth axle")
     print(f"roll sweep ({r.steps} stations, {roll_deg[0]:g}..{roll_deg[1]:g} deg, solver): roll centre "
           f"z {rl['roll_centre_z_mm'].min():.4g}..{rl['roll_centre_z_mm'].max():.4g} mm, "
           f"y {rl['roll_centre_y_mm'].min():.4g}..{rl['roll_centre_y_mm'].max():.4g} mm")
+    from .plots_suspension import roll_sweep
+
+    return roll_sweep(rl)
 
 
 def _summary(out: str, r: _Run, sol: dict, mj: dict | None) -> None:
@@ -347,13 +356,16 @@ def analyze(path: str, travel_mm: tuple[float, float], steps: int, out: str, tol
           else contextlib.nullcontext(SimpleNamespace(path=into))) as s:
         _write_csv(s.path / "curves_solver.csv", sol, r.prov, f"natsynth analyze of {h.name}: curves solver")
         mj, code = _mujoco(s.path, r, sol, design, pose, offsets)
+        sweeps = []
         if rack_mm is not None:
-            code = max(code, _steer(s.path, r, rack_mm, mj is not None))
+            steer_code, steer = _steer(s.path, r, rack_mm, mj is not None)
+            code = max(code, steer_code)
+            sweeps.append(steer)
         if roll_deg is not None:
-            _roll(s.path, r, roll_deg)
+            sweeps.append(_roll(s.path, r, roll_deg))
         from .plots_suspension import plot_curves
 
-        plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})")
+        plot_curves(sol, mj, s.path / "curves.png", f"{h.name} ({h.architecture}, {h.side})", sweeps)
         (s.path / "agreement.json").write_text(json.dumps(report, indent=2) + "\n")
         from .report_html import write_analysis
 

@@ -311,7 +311,8 @@ def roll_curves(h, roll_deg: np.ndarray) -> dict[str, np.ndarray]:
     (ISO 8855: + right side down) each wheel travels by its contact point's height change on a
     ground plane rolled by −φ about the design centreline, z_L = −y_L tan φ, z_R = −y_R tan φ
     (wheel travel taken equal to the contact's height change: first order in the wheel's own
-    camber change). The kinematic roll centre is where the two contact → FVIC lines cross."""
+    camber change). The kinematic roll centre is where the two contact → FVIC lines cross; each
+    wheel's camber and toe (road-vehicle signs of its own side) come with it."""
     from .hardpoints import CENTRE
 
     phi = np.radians(np.asarray(roll_deg, float))
@@ -328,6 +329,7 @@ def roll_curves(h, roll_deg: np.ndarray) -> dict[str, np.ndarray]:
         inv[order] = np.arange(len(order))
         cols[side] = {k: v[inv] for k, v in c.items()}
         out[f"{side}_travel_mm"] = t * MM
+        out[f"{side}_camber_deg"], out[f"{side}_toe_deg"] = cols[side]["camber_deg"], cols[side]["toe_deg"]
     L, R = cols["left"], cols["right"]
     # lines contact -> FVIC of each side (mm) in the y-z plane, crossed: P_L + a d_L = P_R + b d_R
     PL = np.stack([L["contact_y_mm"], L["contact_z_mm"]], -1)
