@@ -42,6 +42,14 @@ def test_scrub_and_trail_from_the_axis_and_the_contact_point(dw_curves):
     assert dw_curves["trail_mm"][1] == pytest.approx(gx - (-20.0), abs=1e-6)
 
 
+def test_kingpin_and_caster_offset_at_the_wheel_centre_from_the_ball_joints(dw_curves):
+    # wheel centre (-20, 950, 313.426) mm; the axis lbj + f (-25, -150, 300) reaches its height at
+    # f = 113.426 / 300
+    f = 113.426 / 300
+    assert dw_curves["kingpin_offset_wc_mm"][1] == pytest.approx(950 - (900 - 150 * f), abs=1e-6)
+    assert dw_curves["caster_offset_wc_mm"][1] == pytest.approx(-25 * f - (-20), abs=1e-6)
+
+
 def test_design_camber_is_the_fixtures(dw_curves):
     assert dw_curves["camber_deg"][1] == pytest.approx(-1.909, abs=1e-3)
     assert dw_curves["travel_mm"].tolist() == pytest.approx([-50, 0, 50], abs=1e-9)

@@ -115,6 +115,9 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
     gx, gy = base[:, 0] + lam * ax[:, 0], base[:, 1] + lam * ax[:, 1]
     r["scrub_radius_mm"] = sg * (cp[:, 1] - gy) * MM
     r["trail_mm"] = (gx - cp[:, 0]) * MM
+    lam = (c[:, 2] - base[:, 2]) / ax[:, 2]            # the axis at wheel-centre height
+    r["kingpin_offset_wc_mm"] = sg * (c[:, 1] - base[:, 1] - lam * ax[:, 1]) * MM
+    r["caster_offset_wc_mm"] = (base[:, 0] + lam * ax[:, 0] - c[:, 0]) * MM
     r["wheel_centre_x_mm"], r["wheel_centre_y_mm"], r["wheel_centre_z_mm"] = (c[:, i] * MM for i in range(3))
     r["contact_x_mm"], r["contact_y_mm"], r["contact_z_mm"] = cp[:, 0] * MM, cp[:, 1] * MM, cp[:, 2] * MM
     r["half_track_change_mm"] = sg * (cp[:, 1] - design["contact_y"]) * MM

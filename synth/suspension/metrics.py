@@ -109,6 +109,9 @@ def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_d
     g = p0 + u * ((cpnt[:, 2] - p0[:, 2]) / u[:, 2])[:, None]     # axis meets the ground plane
     out["scrub_radius_mm"] = s * (cpnt[:, 1] - g[:, 1]) * MM
     out["trail_mm"] = (g[:, 0] - cpnt[:, 0]) * MM
+    h = p0 + u * ((wc[:, 2] - p0[:, 2]) / u[:, 2])[:, None]    # the axis at wheel-centre height
+    out["kingpin_offset_wc_mm"] = s * (wc[:, 1] - h[:, 1]) * MM
+    out["caster_offset_wc_mm"] = (h[:, 0] - wc[:, 0]) * MM
     for i, ax in enumerate("xyz"):
         out[f"wheel_centre_{ax}_mm"] = wc[:, i] * MM
     out["contact_x_mm"], out["contact_y_mm"], out["contact_z_mm"] = cpnt[:, 0] * MM, cpnt[:, 1] * MM, cpnt[:, 2] * MM

@@ -233,7 +233,8 @@ def available_metrics(h: Any) -> list[str]:
     :class:`synth.suspension.hardpoints.Hardpoints`): the tune targets it can take. A test keeps this equal to
     the columns solver_curves returns."""
     out = ["travel_mm", "camber_deg", "camber_yz_deg", "toe_deg", "steer_deg", "caster_deg", "kpi_deg",
-           "scrub_radius_mm", "trail_mm", "wheel_centre_x_mm", "wheel_centre_y_mm", "wheel_centre_z_mm",
+           "scrub_radius_mm", "trail_mm", "kingpin_offset_wc_mm", "caster_offset_wc_mm", "wheel_centre_x_mm",
+           "wheel_centre_y_mm", "wheel_centre_z_mm",
            "contact_x_mm", "contact_y_mm", "contact_z_mm", "half_track_change_mm", "fvic_y_mm", "fvic_z_mm",
            "svic_x_mm", "svic_z_mm", "roll_centre_z_mm", "bump_steer_deg_per_m", "camber_gain_deg_per_m"]
     veh = h.vehicle
