@@ -86,10 +86,20 @@ def _cli(tmp_path, capsys, text: str, *extra: str) -> tuple[int, str]:
 
 
 def test_cli_missing_point_one_line(tmp_path, capsys):
+    text = (EX / "double_wishbone.toml").read_text()
+    text = "\n".join(ln for ln in text.splitlines() if not ln.startswith("lower_wishbone_outboard"))
+    rc, err = _cli(tmp_path, capsys, text)
+    assert rc == 2 and len(err.splitlines()) == 1 and "hardpoints.lower_wishbone_outboard: missing" in err
+    assert "hp.toml" in err and "Traceback" not in err
+
+
+def test_cli_renamed_point_is_unknown_with_the_missing_name(tmp_path, capsys):
+    # a name not close to any (difflib finds none) but one name missing: that one is suggested
     text = (EX / "double_wishbone.toml").read_text().replace("lower_wishbone_outboard", "lower_ball_joint")
     rc, err = _cli(tmp_path, capsys, text)
-    assert rc == 2 and len(err.splitlines()) == 1 and "hardpoints.lower_wishbone_outboard" in err
-    assert "hp.toml" in err and "Traceback" not in err
+    assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "hp.toml: hardpoints.lower_ball_joint: unknown hardpoint name 'lower_ball_joint': did you mean " \
+           "'lower_wishbone_outboard'?" in err
 
 
 def test_cli_unknown_architecture(tmp_path, capsys):
@@ -98,11 +108,16 @@ def test_cli_unknown_architecture(tmp_path, capsys):
     assert rc == 2 and len(err.splitlines()) == 1 and "architecture" in err
 
 
-def test_cli_points_that_do_not_assemble(tmp_path, capsys):
-    # the MacPherson top mount moved 20 mm off the strut axis (lower ball joint -> clamp)
-    text = (EX / "macpherson.toml").read_text().replace("[-40, 700, 850]", "[-40, 720, 850]")
-    rc, err = _cli(tmp_path, capsys, text)
-    assert rc == 2 and len(err.splitlines()) == 1 and "do not assemble" in err
+def test_top_mount_off_the_kingpin_line_is_an_offset_strut(tmp_path):
+    # the MacPherson top mount moved 20 mm off the line lower ball joint -> clamp: refused before
+    # offset struts, now a strut axis strut_bottom -> strut_top that misses the ball joint; the
+    # design pose satisfies every constraint (the strut is on its own axis by construction)
+    f = tmp_path / "hp.toml"
+    f.write_text((EX / "macpherson.toml").read_text().replace("[-40, 700, 850]", "[-40, 720, 850]"))
+    h = load_hardpoints(f)
+    assert h.strut_axis[0] == "strut_axis_foot"
+    p = Problem.from_model(build_model(h))
+    assert float(np.abs(p.residual(p.x0)).max()) < 1e-15   # m²: rounding of the design offsets
 
 
 def test_cli_travel_that_folds_a_link(tmp_path, capsys):

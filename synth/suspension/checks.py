@@ -106,6 +106,36 @@ def _check_upper_lower(h) -> None:
                         f"{' and '.join(low)} (z {zl * 1000:.4g} mm): upper and lower points swapped?")
 
 
+def strut_foot(P: dict[str, np.ndarray]) -> tuple[np.ndarray, float]:
+    """(the point of the strut axis strut_bottom -> strut_top nearest the lower ball joint, the ball
+    joint's distance from the axis) in the points' unit."""
+    b, t, a = P["strut_bottom"], P["strut_top"], P["lower_wishbone_outboard"]
+    u = (t - b) / max(float(np.linalg.norm(t - b)), 1e-300)
+    foot = b + ((a - b) @ u) * u
+    return foot, float(np.linalg.norm(a - foot))
+
+
+def _check_strut(h) -> None:
+    """A MacPherson strut axis strut_bottom -> strut_top (any offset from the kingpin): two distinct
+    points, the top mount above the clamp, the clamp up the axis from the lower ball joint."""
+    if h.architecture != "macpherson":
+        return
+    P = h.points
+    b, t = P["strut_bottom"], P["strut_top"]
+    d = float(np.linalg.norm(t - b))
+    if d < PIVOT_AXIS_MIN_M:
+        raise SpecError("hardpoints.strut_bottom", f"is {_mm(d)} from strut_top: the strut axis strut_bottom -> "
+                        f"strut_top needs two distinct points")
+    if t[2] <= b[2]:
+        raise SpecError("hardpoints.strut_top", f"(z {t[2] * 1000:.4g} mm) is not above strut_bottom (z "
+                        f"{b[2] * 1000:.4g} mm): the top mount sits above the clamp on the strut axis (swapped?)")
+    foot, _ = strut_foot(P)
+    along = float(np.linalg.norm(b - foot))
+    if along < PIVOT_AXIS_MIN_M:
+        raise SpecError("hardpoints.strut_bottom", f"is {_mm(along)} along the strut axis from the lower ball "
+                        "joint's level on it: the clamp sits up the strut, above lower_wishbone_outboard")
+
+
 def _link_offsets(h, point: np.ndarray) -> list[tuple[float, str, str, str, float]]:
     """(distance from the line, rod, chassis end, upright end, fraction along it) of ``point``
     against every link's line, in the links' order."""
@@ -166,6 +196,7 @@ def check_geometry(h, units: str = 'units = "mm"') -> list[str]:
     (for the message), e.g. ``units = "mm"``."""
     _check_units(h, units)
     _check_rods(h)
+    _check_strut(h)
     _check_distinct(h)
     _check_upper_lower(h)
     _check_damper(h)

@@ -26,7 +26,22 @@ import numpy as np
 from ..core.errors import SpecError, one_line
 from ..spec.checks import as_table, boolean, number
 from ..spec.files import check_tree
-from .schema import AXIS_POINT, CENTRE, EXTRA, RODS, TOP, Checker, check_table, num, point_ref, text, vec3
+from .schema import (
+    ARCHITECTURES,
+    AXIS_POINT,
+    CENTRE,
+    EXTRA,
+    RODS,
+    TOP,
+    Checker,
+    check_table,
+    num,
+    point_ref,
+    required_points,
+    text,
+    unknown_point,
+    vec3,
+)
 
 #: A rod's ``length`` (file units) may differ from its points' distance by this much: the fixtures
 #: print it to double precision (the difference is ~1e-13 mm), and a length that disagrees by more
@@ -143,8 +158,13 @@ def _check_rods(rods: list[dict[str, Any]], arch: str) -> None:
     and ``length`` (when given) the rod's."""
     want = {(c, u): r for r, c, u in RODS[arch]}
     seen: dict[tuple[str, str], int] = {}
+    valid = required_points(arch)
     for i, d in enumerate(rods):
         pair = (d["chassis_point_name"], d["upright_point_name"])
+        for name, key in zip(pair, ("chassis_point_name", "upright_point_name")):
+            if name not in valid:   # a misspelt name: unknown, the nearest valid one suggested
+                given = {r[k] for r in rods for k in ("chassis_point_name", "upright_point_name")}
+                raise unknown_point(name, arch, f"rods[{i}].{key}", [n for n in valid if n not in given])
         if pair not in want:
             raise SpecError(f"rods[{i}]", f"{pair[0]} -> {pair[1]} is not a rod of a {arch} (its rods: "
                             + ", ".join(f"{c} -> {u}" for _, c, u in RODS[arch]) + ")")
@@ -195,9 +215,12 @@ def doc_from_yaml(doc: dict[str, Any]) -> dict[str, Any]:
             raise SpecError(f"strut.{k}", "missing")
         if k in strut:
             _add(pts, where_of, name, strut[k], f"strut.{k}")
+    dampers = set(as_table(top.get("damper", {}), "damper").values())
     for name, p in top.get("points", {}).items():
         if name in pts or name in (CENTRE, AXIS_POINT):
             raise SpecError(f"points.{name}", "already given by rods, strut or spin_axis: name it once")
+        if name not in required_points(arch) and name not in dampers:
+            raise unknown_point(name, arch, f"points.{name}")
         pts[name] = p
     ax = check_table(top["spin_axis"], YAML_SPIN_AXIS, "spin_axis")
     if "inboard_point" not in ax:
@@ -358,7 +381,21 @@ def doc_from_csv(src: str) -> dict[str, Any]:
             raise SpecError(name, f"missing row: {what}")
     out["spin_axis"] = {"inboard": pts.pop(AXIS_POINT), "outboard": pts.pop(CENTRE)}
     out["hardpoints"] = pts
+    _csv_names(out, first)
     return out
+
+
+def _csv_names(out: dict[str, Any], first: dict[str, int]) -> None:
+    """A point row whose name the architecture has not (nor a damper end): unknown, named by its line,
+    with the nearest valid name (an unknown architecture is reported by the table's check)."""
+    arch = out.get("architecture")
+    if arch not in ARCHITECTURES:
+        return
+    valid, dampers = required_points(arch), set(out.get("damper", {}).values())
+    missing = [n for n in valid if n not in out["hardpoints"]]
+    for name in out["hardpoints"]:
+        if name not in valid and name not in dampers:
+            raise unknown_point(name, arch, f"line {first[name]}, {name}", missing)
 
 
 def to_csv(h: Any, header: str = "") -> str:

@@ -52,9 +52,9 @@ from ..core.model import Model, check_name
 from ..spec.checks import as_table
 from ..spec.files import read_regular_file, read_toml
 from ..spec.load import model_from_dict
-from .checks import check_geometry, design_pose  # noqa: F401 — design_pose: re-exported
+from .checks import check_geometry, design_pose, strut_foot  # noqa: F401 — design_pose: re-exported
 from .formats import CSV_SUFFIXES, YAML_SUFFIXES, doc_from_csv, doc_from_yaml, parse_yaml, to_csv, to_yaml
-from .schema import (  # noqa: F401 — RODS, EXTRA, CENTRE, AXIS_POINT: re-exported (their home is the schema)
+from .schema import (  # noqa: F401 — RODS, EXTRA, CENTRE, AXIS_POINT, required_points: re-exported (home: schema)
     ARCHITECTURES,
     AXIS_POINT,
     CENTRE,
@@ -62,8 +62,11 @@ from .schema import (  # noqa: F401 — RODS, EXTRA, CENTRE, AXIS_POINT: re-expo
     MAX_RADIUS_M,
     MAX_VEHICLE_M,
     RODS,
+    STRUT_FOOT,
     UNITS,
     check_sections,
+    required_points,
+    unknown_point,
     vec3,
 )
 
@@ -73,18 +76,14 @@ STEER_AXIS = {"double_wishbone": ("lower_wishbone_outboard", "upper_wishbone_out
 RACK = "trackrod_inboard"
 #: the point whose height is held while the rack moves (the steering screw axis): the lower link's
 #: outboard joint (on a double wishbone its A-arm is then held, so the axis is the ball-joint line)
+#: a strut axis passing this close (m) to the lower ball joint goes through it: the ball joint is then
+#: the axis' second upright point (the model of a coincident strut, bit for bit); farther, the
+#: derived point STRUT_FOOT is (an offset strut)
+STRUT_COINCIDENT_M = 1e-9
 STEER_HELD = {"double_wishbone": "lower_wishbone_outboard", "macpherson": "lower_wishbone_outboard",
               "multilink": "lower_rear_link_outboard"}
 
 _TYRE_SIZE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*/\s*(\d+(?:\.\d+)?)\s*Z?R\s*(\d+(?:\.\d+)?)\s*$", re.I)
-
-
-def required_points(architecture: str) -> list[str]:
-    """Hardpoint names an architecture needs (besides the spin axis)."""
-    names = []
-    for _, c, u in RODS[architecture]:
-        names += [n for n in (c, u) if n not in names]
-    return names + EXTRA.get(architecture, [])
 
 
 def tyre_radius_from_size(size: str) -> float:
@@ -129,6 +128,17 @@ class Hardpoints:
             out.append("strut_bottom")
         return out
 
+    @property
+    def strut_axis(self) -> tuple[str, dict[str, np.ndarray]]:
+        """A MacPherson's strut axis (the line through strut_bottom along strut_top - strut_bottom,
+        fixed in the upright): ``(its upright point besides strut_bottom, {derived point: position})``.
+        The point is the axis' foot of the perpendicular from the lower ball joint; when that is the
+        ball joint itself (a coincident strut, today's tables) the ball joint, and nothing is derived."""
+        foot, off = strut_foot(self.points)
+        if off < STRUT_COINCIDENT_M:
+            return "lower_wishbone_outboard", {}
+        return STRUT_FOOT, {STRUT_FOOT: foot}
+
     def mirrored(self) -> Hardpoints:
         """The other side: every point mirrored through y = 0."""
         flip = np.array([1.0, -1.0, 1.0])
@@ -137,10 +147,11 @@ class Hardpoints:
                           self.damper, dict(self.vehicle), self.file)
 
     def moved(self, moves: dict[str, np.ndarray]) -> Hardpoints:
-        """A copy with points displaced by ``moves`` (m). A MacPherson's strut clamp follows its axis
-        (projected onto the moved line lower ball joint -> top mount), so the strut still assembles."""
+        """A copy with points displaced by ``moves`` (m). A coincident MacPherson strut stays
+        coincident: its clamp follows its axis (projected onto the moved line lower ball joint -> top
+        mount); an offset strut's points move as given (its axis is strut_bottom -> strut_top)."""
         pts = {k: v + np.asarray(moves.get(k, 0.0), float) for k, v in self.points.items()}
-        if self.architecture == "macpherson":
+        if self.architecture == "macpherson" and not self.strut_axis[1]:
             a, t, b = pts["lower_wishbone_outboard"], pts["strut_top"], pts["strut_bottom"]
             pts["strut_bottom"] = a + (b - a) @ (t - a) / ((t - a) @ (t - a)) * (t - a)
         return Hardpoints(self.architecture, self.side, pts, self.tyre_radius, self.name, self.damper,
@@ -157,13 +168,15 @@ def _points(hp: Any, arch: str, damper: dict[str, str], scale: float) -> dict[st
         if k in (CENTRE, AXIS_POINT):
             raise SpecError(f"hardpoints.{k}", "is given by [spin_axis] (outboard / centre, inboard)")
         pts[k] = np.array(vec3(v, f"hardpoints.{k}")) * scale
-    for n in need:
-        if n not in pts:
-            raise SpecError(f"hardpoints.{n}", f"missing (a {arch} needs {', '.join(need)})")
+    missing = [n for n in need if n not in pts]
     for k in pts:
+        if k == STRUT_FOOT and arch == "macpherson":
+            raise SpecError(f"hardpoints.{k}", "is derived (the strut axis' point nearest the lower ball joint), "
+                            "not given")
         if k not in need and k not in damper.values():
-            raise SpecError(f"hardpoints.{k}", f"not a point of a {arch} (it needs {', '.join(need)}) nor a "
-                            "[damper] end")
+            raise unknown_point(k, arch, f"hardpoints.{k}", missing)
+    for n in missing:
+        raise SpecError(f"hardpoints.{n}", f"missing (a {arch} needs {', '.join(need)})")
     for k, n in damper.items():
         if n not in pts:
             raise SpecError(f"damper.{k}", f"unknown hardpoint {n!r}")
@@ -228,12 +241,6 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
         vehicle[k] = v * s if k in ("wheelbase", "cg_height") else v
         if k in ("wheelbase", "cg_height") and vehicle[k] > MAX_VEHICLE_M:
             raise SpecError(f"vehicle.{k}", f"{v:g} is {vehicle[k]:g} m: more than {MAX_VEHICLE_M:g} m")
-    if arch == "macpherson":
-        a, t, b = pts["lower_wishbone_outboard"], pts["strut_top"], pts["strut_bottom"]
-        off = np.linalg.norm(np.cross(b - a, t - a)) / max(float(np.linalg.norm(t - a)), 1e-300)
-        if off > 1e-4:
-            raise SpecError("hardpoints.strut_top", f"the points do not assemble as a macpherson: strut_bottom is "
-                            f"{off * 1000:.3g} mm off the strut axis lower_wishbone_outboard -> strut_top")
     h = Hardpoints(arch, side, pts, radius, top.get("name", arch), damper, vehicle, file)
     units = f'units = "{top["units"]}"' if "units" in top else 'units "mm" (the default)'
     warnings = check_geometry(h, units)
@@ -282,7 +289,9 @@ def _m(v: np.ndarray) -> list[float]:
 def model_dict(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENTRE) -> dict[str, Any]:
     """The spec document of the natural-coordinate model (metres). ``rack_offset`` moves the rack
     pickup along vehicle y (m): a steer input; ``drive_point``: the point whose height drives it."""
-    P = h.points
+    axis_point, derived = h.strut_axis if h.architecture == "macpherson" else ("", {})
+    P = {**h.points, **derived}
+    upright = h.upright_points + list(derived)
     wc = P[CENTRE]
     doc: dict[str, Any] = {
         "mechanism": {"name": re.sub(r"[^A-Za-z0-9_]", "_", h.name) or "suspension", "dim": 3,
@@ -293,14 +302,14 @@ def model_dict(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENTR
     for n in h.chassis_points:
         p = P[n] + (np.array([0.0, rack_offset, 0.0]) if n == RACK else 0.0)
         pts[n] = {"fixed": _m(p)}
-    for n in h.upright_points:
+    for n in upright:
         pts[n] = {"initial": _m(P[n])}
     for k, e in (("kx", [1.0, 0, 0]), ("ky", [0, 1.0, 0]), ("kz", [0, 0, 1.0])):
         doc["vectors"][k] = {"initial": e}
         cons.append({"kind": "unit", "label": f"unit_{k}", "vector": k})
     for a, b in (("kx", "ky"), ("ky", "kz"), ("kz", "kx")):
         cons.append({"kind": "dot", "label": f"normal_{a}_{b}", "a": a, "b": b, "value": 0.0})
-    for n in h.upright_points[1:]:
+    for n in upright[1:]:
         local = P[n] - wc
         for i, ax in enumerate("xyz"):
             des[f"{n}_{ax}"] = {"value": float(local[i]), "fixed": True}
@@ -312,16 +321,15 @@ def model_dict(h: Hardpoints, rack_offset: float = 0.0, drive_point: str = CENTR
         cons.append({"kind": "distance", "label": rod, "points": [c, u], "length": f"L_{rod}"})
         doc["body"].append({"name": rod, "points": [c, u]})
     if h.architecture == "macpherson":
-        # point-on-line: the top mount lies on the strut axis (lower ball joint -> clamp, in the upright)
-        # two rows, not three: the components of the cross product off the strut's dominant axis are
-        # independent while it stays dominant (a strut stays near vertical), so the pose equations
-        # are square, as the motion strategy needs
-        axis = np.abs(P["strut_bottom"] - P["lower_wishbone_outboard"])
+        # point-on-line: the top mount lies on the strut axis (a line of the upright through its point
+        # axis_point and the clamp; Hardpoints.strut_axis). Two rows, not three: the components of the
+        # cross product off the strut's dominant axis are independent while it stays dominant (a strut
+        # stays near vertical), so the pose equations are square, as the motion strategy needs
+        axis = np.abs(P["strut_bottom"] - P[axis_point])
         keep = [c for i, c in enumerate("xyz") if i != int(np.argmax(axis))]
-        cons.append({"kind": "collinear", "label": "strut_axis",
-                     "a": ["lower_wishbone_outboard", "strut_bottom"],
-                     "b": ["lower_wishbone_outboard", "strut_top"], "rows": keep})
-    doc["body"].append({"name": "upright", "points": h.upright_points, "vectors": ["kx", "ky", "kz"]})
+        cons.append({"kind": "collinear", "label": "strut_axis", "a": [axis_point, "strut_bottom"],
+                     "b": [axis_point, "strut_top"], "rows": keep})
+    doc["body"].append({"name": "upright", "points": upright, "vectors": ["kx", "ky", "kz"]})
     zd = float(P[drive_point][2])
     doc["drive"] = {"kind": "coordinate", "point": drive_point, "axis": "z", "range": [zd - 0.1, zd + 0.1]}
     doc["wheel"] = {"centre": CENTRE, "axis_point": AXIS_POINT, "side": h.side, "radius": h.tyre_radius}

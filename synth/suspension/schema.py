@@ -115,6 +115,31 @@ RODS: dict[str, list[tuple[str, str, str]]] = {
 #: extra points: MacPherson strut (top mount chassis-fixed, clamp on the upright)
 EXTRA = {"macpherson": ["strut_top", "strut_bottom"]}
 CENTRE, AXIS_POINT = "wheel_centre", "axle_inboard"
+#: an offset strut's second axis point on the upright, derived (never written in a table): the point
+#: of the strut axis strut_bottom -> strut_top nearest the lower ball joint (synth.suspension.hardpoints)
+STRUT_FOOT = "strut_axis_foot"
+
+
+def required_points(architecture: str) -> list[str]:
+    """Hardpoint names an architecture needs (besides the spin axis)."""
+    names = []
+    for _, c, u in RODS[architecture]:
+        names += [n for n in (c, u) if n not in names]
+    return names + EXTRA.get(architecture, [])
+
+
+def unknown_point(name: str, architecture: str, where: str, prefer: list[str] | None = None) -> SpecError:
+    """The error of a hardpoint name the architecture has not (and no [damper] end): unknown, with
+    the nearest valid name (difflib; the names still missing first, since a misspelt point is one of
+    them, and the one missing name when there is only one)."""
+    import difflib  # stdlib; only on this error
+
+    valid = required_points(architecture)
+    prefer = prefer or []
+    near = (difflib.get_close_matches(name, prefer, n=1) or (prefer if len(prefer) == 1 else [])
+            or difflib.get_close_matches(name, valid, n=1))
+    hint = f"did you mean {near[0]!r}?" if near else f"a {architecture} has {', '.join(valid)}"
+    return SpecError(where, f"unknown hardpoint name {name!r}: {hint} (or make it a damper end)")
 TOP: dict[str, Checker] = {
     "architecture": one_of(*ARCHITECTURES), "units": one_of(*UNITS), "side": one_of("left", "right"),
     "mirror": boolean, "name": label, "description": text(), "source": text(),
