@@ -665,6 +665,10 @@ def gen_settings(ctx: Context) -> dict[str, str]:
     from natsynth.synth.suspension import checks as hardpoint_checks
 
     out["damper_on_line_mm"] = f"{hardpoint_checks.ON_LINE_M * 1e3:g}"
+    from natsynth.synth.suspension import hardpoints as hardpoint_tables
+
+    out["strut_min_mm"] = f"{hardpoint_checks.PIVOT_AXIS_MIN_M * 1e3:g}"
+    out["strut_coincident_m"] = _num(hardpoint_tables.STRUT_COINCIDENT_M)
     return out
 
 

@@ -3,9 +3,11 @@
 The natural-coordinate constraint is a point-on-line pair: a ``collinear`` of two segments with
 one fixed point among their ends, or a ``point_on_line``, where the point on the line is fixed in
 the world (the strut's top mount) and every entity of the line belongs to one moving rigid group (the upright
-carrying the lower ball joint and the strut clamp). It removes two degrees of freedom from the
+carrying the strut clamp and a second point of the strut axis: the lower ball joint, or a derived
+point for an offset strut). It removes two degrees of freedom from the
 body. MuJoCo has no such pair, so the export builds what the hardware is: a strut body hung from
-the world by a ``ball`` at the fixed point, a ``slide`` along the line (after the ball, so it
+the world by a ``ball`` at the fixed point, a ``slide`` along the line (the strut's own axis, which
+need not pass through the lower ball joint: an offset strut; after the ball, so it
 slides along the rotated line: MuJoCo applies a body's joints in order), and the strut welded to
 the body that carries the line (the damper tube clamped to the upright).
 

@@ -41,9 +41,9 @@ def test_the_example_is_an_offset_strut_as_its_comment_says(off):
     P = {k: v * 1000 for k, v in off.points.items()}
     T, B = P["strut_top"], P["strut_bottom"]
     at_lbj = B + (T - B) * (P[LBJ][2] - B[2]) / (T[2] - B[2])   # the strut axis at the ball joint's height
-    np.testing.assert_allclose(at_lbj - P[LBJ], [-5.0, -20.0, 0.0], atol=1e-12)  # 20 mm in, 5 mm back
+    np.testing.assert_allclose(at_lbj - P[LBJ], [5.0, -20.0, 0.0], atol=1e-12)  # 20 mm in, 5 mm ahead
     kp, st = T - P[LBJ], T - B
-    for d, front, side in ((kp, 17.1, 3.5), (st, 15.5, 3.1)):   # the comment's one-decimal angles
+    for d, front, side in ((kp, 17.1, 3.5), (st, 15.5, 4.0)):   # the comment's one-decimal angles
         assert abs(np.degrees(np.arctan2(-d[1], d[2])) - front) < 0.05
         assert abs(np.degrees(np.arctan2(-d[0], d[2])) - side) < 0.05
     assert off.strut_axis[0] == hp.STRUT_FOOT
@@ -260,9 +260,9 @@ def test_a_yaml_extra_point_misspelt_is_named_under_points(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("old,new,want", [
-    ("strut_bottom                 = [-17.25, 817, 427.5]", "strut_bottom = [-40, 700, 850.5]",
+    ("strut_bottom                 = [-10.75, 817, 427.5]", "strut_bottom = [-40, 700, 850.5]",
      "hardpoints.strut_bottom: is 0.5 mm from strut_top"),
-    ("strut_bottom                 = [-17.25, 817, 427.5]", "strut_bottom = [-17.25, 817, 900]",
+    ("strut_bottom                 = [-10.75, 817, 427.5]", "strut_bottom = [-10.75, 817, 900]",
      "hardpoints.strut_top: (z 850 mm) is not above strut_bottom (z 900 mm)"),
     ("strut_bottom", "strut_axis_foot", "hardpoints.strut_axis_foot: is derived"),
 ])
@@ -280,6 +280,39 @@ def test_a_clamp_at_the_ball_joints_level_on_its_axis_is_refused(tmp_path, capsy
     u = (P["strut_top"] - P["strut_bottom"]) / np.linalg.norm(P["strut_top"] - P["strut_bottom"])
     b = (off.strut_axis[1][hp.STRUT_FOOT] + 0.0005 * u) * 1000
     text = (EX / "macpherson_offset.toml").read_text().replace(
-        "[-17.25, 817, 427.5]", "[" + ", ".join(repr(float(x)) for x in b) + "]")
+        "[-10.75, 817, 427.5]", "[" + ", ".join(repr(float(x)) for x in b) + "]")
     err = _run(tmp_path, capsys, "hp.toml", text)
     assert "hardpoints.strut_bottom: is 0.5 mm along the strut axis from the lower ball joint's level" in err, err
+
+
+def test_a_coincident_table_builds_the_model_it_built_before():
+    """The strut constraint of a coincident table is the one written before offset struts (the ball
+    joint as the axis' second point, no derived point): the same model, so the same numbers bit for
+    bit (the bundled analyze CSVs were compared byte for byte when this changed)."""
+    from natsynth.synth.suspension.hardpoints import model_dict
+
+    doc = model_dict(load_hardpoints(EX / "macpherson.toml"))
+    (strut,) = [c for c in doc["constraint"] if c["label"] == "strut_axis"]
+    assert strut == {"kind": "collinear", "label": "strut_axis", "a": [LBJ, "strut_bottom"],
+                     "b": [LBJ, "strut_top"], "rows": ["x", "y"]}
+    assert hp.STRUT_FOOT not in doc["points"]
+
+
+@pytest.mark.slow   # a whole analyze run (~4 s); the fast MuJoCo check is test_mjcf_slides_along_...
+def test_analyze_the_offset_example_agrees_with_mujoco_on_every_column(tmp_path, capsys):
+    import json
+
+    out = tmp_path / "o"
+    rc = main(["analyze", str(EX / "macpherson_offset.toml"), "--travel", "-80", "80", "--steps", "9",
+               "--rack", "-20", "20", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    a = json.loads((out / "agreement.json").read_text())
+    assert a["agree"] and {"damper_length_mm", "motion_ratio"} <= set(a["agreement_max_abs"])
+    # every column within 1e-6 (mm, deg) as compared (the verdict); every one but the instant centres
+    # also as measured: an instant centre d away (tens to hundreds of metres here, in the side view)
+    # moves by d^2 x the angular-velocity difference, so it is compared at a 1 m lever (IC_NOTE)
+    assert max(a["agreement_compared"].values()) <= 1e-6
+    raw = {k: v for k, v in a["agreement_max_abs"].items() if not k.startswith(("fvic", "svic"))}
+    worst = max(raw.items(), key=lambda kv: kv[1])
+    assert worst[1] <= 1e-6, worst
+    assert max(a["steer_agreement_max_abs"].values()) <= 1e-6

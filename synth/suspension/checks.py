@@ -12,6 +12,9 @@ suspension its names say:
 * two differently named points at one place (within 0.01 mm): one point typed twice;
 * an upper joint at or below its lower one (upper and lower swapped: the steering axis would
   point down, caster and KPI come out near ±180°);
+* a MacPherson strut axis strut_bottom -> strut_top without two distinct points, with the top mount
+  not above the clamp, or with the clamp at the lower ball joint's level on the axis (each error
+  names the point that is wrong);
 * a damper whose bottom point is neither on the upright nor on a link's line.
 
 Warnings (``WARNING: ...`` lines, printed on stderr; the analysis runs) — legal but unusual:

@@ -17,9 +17,11 @@ drive on the wheel-centre height, the track-rod inner point held (rack held)):
     kinematics are the triangle's. Plus the track rod: five rods.
 ``macpherson``
     Lower A-arm (two legs), track rod, and the strut: the chassis top mount lies on the strut axis,
-    a line fixed in the upright through the lower ball joint and the strut clamp (point-on-line:
-    ``collinear``; exported as a strut body on a ball at the top mount, sliding along the axis and
-    welded to the upright: mjcf_export/strut.py). Steering axis = lower ball joint → top mount.
+    the line fixed in the upright through the clamp strut_bottom along strut_top - strut_bottom
+    (point-on-line: ``collinear``; exported as a strut body on a ball at the top mount, sliding
+    along the axis and welded to the upright: mjcf_export/strut.py). The axis may miss the lower
+    ball joint (an offset strut): its second upright point is then derived, ``strut_axis_foot``
+    (:attr:`Hardpoints.strut_axis`). Steering axis = lower ball joint → top mount, offset or not.
 ``multilink``
     Five rods from chassis to upright (four locating links + track rod).
 
