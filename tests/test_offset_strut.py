@@ -83,7 +83,14 @@ def _rigid_sweep(h, travel: np.ndarray) -> dict[str, np.ndarray]:
     return {n: np.array([p for _, p in sorted(v, key=lambda e: e[0])]) for n, v in out.items()}
 
 
-def test_solver_poses_match_an_independent_rigid_body_sweep(off):
+@pytest.mark.parametrize("mirror", [False, True])
+def test_solver_poses_match_an_independent_rigid_body_sweep(off, tmp_path, mirror):
+    if mirror:   # the right corner, built from the left table mirrored through y = 0
+        f = tmp_path / "r.toml"
+        text = (EX / "macpherson_offset.toml").read_text()
+        f.write_text(text.replace('side = "left"', 'side = "left"\nmirror = true'))
+        off = load_hardpoints(f)
+        assert off.side == "right" and off.strut_axis[0] == hp.STRUT_FOOT
     c = _sweep(off, TRAVEL)
     ref = _rigid_sweep(off, TRAVEL)
     worst = max(float(np.abs(c[n] - ref[n]).max()) for n in off.upright_points)
@@ -116,6 +123,22 @@ def test_invariants_of_the_offset_strut_along_the_sweep(off):
     np.testing.assert_allclose(cur["kpi_deg"], np.degrees(np.arctan2(-u[:, 1], u[:, 2])), atol=1e-9)
     # the damper (top mount -> clamp) lies along the strut axis: its length is the slide along it
     np.testing.assert_allclose(cur["damper_length_mm"], np.linalg.norm(top - bot, axis=1) * 1000, atol=1e-9)
+
+
+@pytest.mark.parametrize("suffix", [".yaml", ".csv", ".toml"])
+def test_an_offset_table_round_trips_through_every_form(off, tmp_path, suffix):
+    """The derived axis point is never written: each form reads back to the same points and model."""
+    from natsynth.synth.suspension.hardpoints import model_dict, table_text
+
+    f = tmp_path / f"t{suffix}"
+    f.write_text(table_text(off, suffix))
+    assert hp.STRUT_FOOT not in f.read_text()
+    back = load_hardpoints(f)
+    assert set(back.points) == set(off.points)
+    for k, v in off.points.items():
+        assert float(np.abs(back.points[k] - v).max()) < 1e-12, k   # m: the writers round to 1e-9 mm
+    a, b = model_dict(off), model_dict(back)
+    assert a["constraint"] == b["constraint"] and set(a["points"]) == set(b["points"])
 
 
 # -- (ii) hand-built equivalences -----------------------------------------------------------------
