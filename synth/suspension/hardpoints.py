@@ -78,12 +78,12 @@ STEER_AXIS = {"double_wishbone": ("lower_wishbone_outboard", "upper_wishbone_out
 RACK = "trackrod_inboard"
 #: the point whose height is held while the rack moves (the steering screw axis): the lower link's
 #: outboard joint (on a double wishbone its A-arm is then held, so the axis is the ball-joint line)
+STEER_HELD = {"double_wishbone": "lower_wishbone_outboard", "macpherson": "lower_wishbone_outboard",
+              "multilink": "lower_rear_link_outboard"}
 #: a strut axis passing this close (m) to the lower ball joint goes through it: the ball joint is then
 #: the axis' second upright point (the model of a coincident strut, bit for bit); farther, the
 #: derived point STRUT_FOOT is (an offset strut)
 STRUT_COINCIDENT_M = 1e-9
-STEER_HELD = {"double_wishbone": "lower_wishbone_outboard", "macpherson": "lower_wishbone_outboard",
-              "multilink": "lower_rear_link_outboard"}
 
 _TYRE_SIZE = re.compile(r"^\s*(\d+(?:\.\d+)?)\s*/\s*(\d+(?:\.\d+)?)\s*Z?R\s*(\d+(?:\.\d+)?)\s*$", re.I)
 
@@ -177,8 +177,8 @@ def _points(hp: Any, arch: str, damper: dict[str, str], scale: float) -> dict[st
                             "not given")
         if k not in need and k not in damper.values():
             raise unknown_point(k, arch, f"hardpoints.{k}", missing)
-    for n in missing:
-        raise SpecError(f"hardpoints.{n}", f"missing (a {arch} needs {', '.join(need)})")
+    if missing:
+        raise SpecError(f"hardpoints.{missing[0]}", f"missing (a {arch} needs {', '.join(need)})")
     for k, n in damper.items():
         if n not in pts:
             raise SpecError(f"damper.{k}", f"unknown hardpoint {n!r}")
