@@ -121,6 +121,18 @@ def test_invariants_of_the_offset_strut_along_the_sweep(off):
     u = top - lbj
     np.testing.assert_allclose(cur["caster_deg"], np.degrees(np.arctan2(-u[:, 0], u[:, 2])), atol=1e-9)
     np.testing.assert_allclose(cur["kpi_deg"], np.degrees(np.arctan2(-u[:, 1], u[:, 2])), atol=1e-9)
+    # scrub and trail: where the ball joint -> top mount line meets the ground plane at the contact
+    # point's height (a line-plane intersection written here), measured from the contact point; the
+    # strut axis meets the ground elsewhere (so the check tells the two axes apart)
+    contact = np.stack([cur[f"contact_{a}_mm"] for a in "xyz"], axis=1) / 1000
+
+    def ground(p, q):   # the line p -> q at z = the contact's height
+        return p + (q - p) * ((contact[:, 2] - p[:, 2]) / (q[:, 2] - p[:, 2]))[:, None]
+
+    g = ground(lbj, top)
+    np.testing.assert_allclose(cur["scrub_radius_mm"], (contact[:, 1] - g[:, 1]) * 1000, atol=1e-9)
+    np.testing.assert_allclose(cur["trail_mm"], (g[:, 0] - contact[:, 0]) * 1000, atol=1e-9)
+    assert float(np.abs(ground(bot, top) - g).max()) > 0.010   # m: the strut axis is not the kingpin
     # the damper (top mount -> clamp) lies along the strut axis: its length is the slide along it
     np.testing.assert_allclose(cur["damper_length_mm"], np.linalg.norm(top - bot, axis=1) * 1000, atol=1e-9)
 
