@@ -5,7 +5,8 @@ per-point sweep of the same model measured in the same run.
     python benchmarks/suspension_sweep.py [--file examples/suspensions/double_wishbone.toml] [--repeats 5]
 
 The baseline: unknowns = upright pose (wheel centre, rotation vector: 6 numbers) per station;
-residuals = every rod length (and, on a MacPherson, the strut-axis cross product) minus design,
+residuals = every rod length (and, on a MacPherson, the top mount's offset from the strut axis
+strut_bottom -> strut_top, fixed in the upright) minus design,
 wheel-centre height minus the station's; least_squares (trf, 2-point Jacobian, tolerances 1e-12)
 from the previous station's pose, at the same 3 x 81 stations (travel and +-delta); its poses go
 through the same metric catalogue (synth.suspension.metrics.catalogue). Both sides' metrics are compared, so
@@ -37,6 +38,7 @@ def scipy_sweep(h, travel: np.ndarray, delta: float = 1e-3) -> dict[str, np.ndar
     wc0 = P[CENTRE]
     local = {n: P[n] - wc0 for n in h.upright_points}
     rods = [(P[c], local[u], np.linalg.norm(P[u] - P[c])) for _, c, u in h.rods]
+    axis = P["strut_top"] - P["strut_bottom"] if h.architecture == "macpherson" else None
 
     def pose(x):
         R = Rotation.from_rotvec(x[3:]).as_matrix()
@@ -45,9 +47,9 @@ def scipy_sweep(h, travel: np.ndarray, delta: float = 1e-3) -> dict[str, np.ndar
     def res(x, z):
         R, c = pose(x)
         r = [np.linalg.norm(c + R @ lu - pc) - L for pc, lu, L in rods]
-        if h.architecture == "macpherson":
-            lbj, sb = c + R @ local["lower_wishbone_outboard"], c + R @ local["strut_bottom"]
-            r += list(np.cross(sb - lbj, P["strut_top"] - lbj))
+        if h.architecture == "macpherson":   # the top mount on the strut axis, a line fixed in the upright
+            sb = c + R @ local["strut_bottom"]
+            r += list(np.cross(R @ axis, P["strut_top"] - sb))
         return np.array(r + [c[2] - z])
 
     allt = np.unique(np.round(np.concatenate([travel, travel - delta, travel + delta, [0.0]]), 12))
