@@ -68,18 +68,39 @@ def corner_spec(h):
 
     lay = layout_of(h)
     up = [site_name(p) for p in h.upright_points]
-    bottom = None
-    if h.damper is not None:
-        bottom = (lay.damper_on_rod and (site_name(lay.damper_on_rod[0]), site_name(lay.damper_on_rod[1]),
-                                         lay.damper_on_rod[2])) or site_name(h.damper[1])
-    top = None
-    if h.damper is not None:
-        top = site_name(h.damper[0]) if h.damper[0] in h.chassis_points + h.upright_points else h.points[h.damper[0]]
     from natsynth.synth.suspension.hardpoints import STEER_HELD
 
     return CornerSpec(h.side, h.tyre_radius, up, tuple(site_name(p) for p in lay.steer_axis) if lay.steer_axis
-                      else None, site_name("trackrod_inboard"), site_name(STEER_HELD[h.architecture]), top,
-                      bottom, dict(h.vehicle))
+                      else None, site_name("trackrod_inboard"), site_name(STEER_HELD[h.architecture]),
+                      vehicle=dict(h.vehicle), mounts=mount_specs(h, lay.mounts))
+
+
+def mount_specs(h, placed) -> list:
+    """validate.metrics.MountSpec per mount (synth.suspension.mounts.Placed): the same body point,
+    carried in MuJoCo by its body's sites (a link's two sites; a Kabsch fit of an arm's or the
+    upright's sites from their design positions) instead of the solver's frame vectors."""
+    import numpy as np
+
+    from natsynth.mjcf_export import site_name
+    from natsynth.synth.suspension.mounts import ARMS
+    from natsynth.validate.metrics import MountSpec
+
+    out = []
+    for pl in placed:
+        m = pl.mount
+        length, ratio = m.columns
+        ch = site_name(m.chassis) if m.chassis in h.chassis_points + h.upright_points else h.points[m.chassis]
+        kw: dict = {"magnitude": m.legacy}
+        if pl.how == "point":
+            kw["site"] = site_name(m.body)
+        elif pl.how == "line":
+            kw["line"] = (site_name(pl.refs[0]), site_name(pl.refs[1]), pl.local[0])
+        else:
+            names = h.upright_points if m.on == "upright" else list(ARMS[h.architecture][m.on])
+            kw |= {"rigid": [site_name(n) for n in names], "ref": np.array([h.points[n] for n in names]),
+                   "point": np.array(h.points[m.body])}
+        out.append(MountSpec(length, ratio, ch, **kw))
+    return out
 
 
 def check_assembles(h, model) -> None:
@@ -111,13 +132,17 @@ def hardpoint_sanity(h, model) -> None:
         raise CLIError(str(e.in_file(h.file))) from None
 
 
-IC_NOTE = ("instant-centre columns (fvic_*, svic_*) are compared at a 1 m lever: the difference divided "
+IC_NOTE = ("instant-centre columns (fvic_*, svic_*, fvsa_length_mm, svsa_length_mm) are compared at a 1 m "
+           "lever: the difference divided "
            "by max(1, d/1 m)^2, d = the centre's distance from the wheel centre in that view (an IC d away "
            "moves by d^2 x the angular-velocity difference; a near-parallel arm pair puts it km away)")
 IC_COLS = {"fvic_y_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
            "fvic_z_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
            "svic_x_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm"),
-           "svic_z_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm")}
+           "svic_z_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm"),
+           # a swing arm's length is the instant centre's distance from the contact point: the same lever
+           "fvsa_length_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
+           "svsa_length_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm")}
 
 
 def agreement(sol: dict, mj: dict) -> dict[str, float]:

@@ -7,8 +7,8 @@ left's file under the prefix ``r:`` (:func:`merge_sides`); the right wheel's dri
 left's drive, ``z_R − z_R0 = c (z_L − z_L0)``: c = 1 in heave, c = y_R / y_L in roll (both wheel
 travels are −y tan φ, so one sweep of the left drive is the roll sweep). Steer: both rack sites
 moved in a copy of the model per station at design heights. The corner columns are
-validate.metrics.corner_metrics (its own code, never synth's); the spring is measured as a damper
-on a link; the bar arm's angle from its two sites.
+validate.metrics.corner_metrics (its own code, never synth's); the spring is a mount on its link
+(validate.metrics.MountSpec); the bar arm's angle from its two sites.
 """
 
 from __future__ import annotations
@@ -74,15 +74,17 @@ def axle_mjcf(ax, travel: float, prov: dict | None = None) -> str:
 
 def _spec(ax, side: str):
     from natsynth.mjcf_export import site_name
-    from natsynth.validate.metrics import CornerSpec
+    from natsynth.validate.metrics import CornerSpec, MountSpec
 
     h = ax.corner(side)
     p = "" if side == "left" else PRE
     up = [p + site_name(f"{side}_{n}") for n in h.upright_points]
     on = ax.spring_on
     axis = (p + f"{side}_lower_wishbone_outboard", p + f"{side}_upper_wishbone_outboard")
-    return CornerSpec(side, h.tyre_radius, up, axis, damper_top=ax.side_point(ax.spring_chassis, side),
-                      damper_bottom=(p + f"{side}_{on.a}", p + f"{side}_{on.b}", on.t), vehicle=dict(h.vehicle))
+    # the spring: a mount on its link (validate.metrics.MountSpec), its ratio a magnitude as the solver's
+    spring = MountSpec("spring_length_mm", "spring_motion_ratio", ax.side_point(ax.spring_chassis, side),
+                       line=(p + f"{side}_{on.a}", p + f"{side}_{on.b}", on.t), magnitude=True)
+    return CornerSpec(side, h.tyre_radius, up, axis, vehicle=dict(h.vehicle), mounts=[spring])
 
 
 def _sites(ax) -> list[str]:
@@ -90,7 +92,7 @@ def _sites(ax) -> list[str]:
     for side in ("left", "right"):
         s = _spec(ax, side)
         p = "" if side == "left" else PRE
-        out += s.upright_sites + list(s.steer_axis) + list(s.damper_bottom[:2])
+        out += s.upright_sites + list(s.steer_axis) + [n for m in s.mounts for n in m.sites()]
         out += [p + f"{side}_arb_arm_end", p + f"{side}_arb_pivot", p + f"{side}_trackrod_inboard"]
     return list(dict.fromkeys(out))
 
@@ -132,9 +134,7 @@ def _angles(ax, side: str, T: dict) -> tuple[np.ndarray, np.ndarray]:
 
 def _spring(ax, side: str, T: dict) -> np.ndarray:
     """Spring length (m) from the sites of its link's ends."""
-    spec = _spec(ax, side)
-    a, b, t = spec.damper_bottom
-    return np.linalg.norm((1 - t) * T[a] + t * T[b] - spec.damper_top, axis=-1)
+    return _spec(ax, side).mounts[0].length(T)
 
 
 def _arm_angle(S: dict, side: str) -> np.ndarray:
@@ -148,7 +148,6 @@ def _side(ax, side: str, c, cm, cp, delta, d0) -> dict[str, np.ndarray]:
 
     spec = _spec(ax, side)
     r = corner_metrics(spec, c, cm, cp, delta, _design(spec, d0))
-    r["spring_length_mm"], r["spring_motion_ratio"] = r.pop("damper_length_mm"), r.pop("motion_ratio")
     p = "" if side == "left" else PRE
     dz = cp[spec.upright_sites[0]][:, 2] - cm[spec.upright_sites[0]][:, 2]
     g = (_arm_angle(cp, side) - _arm_angle(cm, side)) / dz

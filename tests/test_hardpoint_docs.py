@@ -32,7 +32,7 @@ def _documented(key: str, text: str) -> bool:
 
 SECTIONS = {
     "Hardpoint table (TOML)": [schema.TOP, schema.SPIN_AXIS, schema.TYRE, schema.STEERING, schema.DAMPER,
-                               schema.VEHICLE],
+                               schema.VEHICLE, schema.MOUNT],
     "Hardpoint table (YAML)": [formats.YAML_TOP, formats.ROD, formats.YAML_SPIN_AXIS, formats.YAML_TYRE,
                                formats.YAML_STRUT],
     "Hardpoint table (CSV)": [{k.format(u=u): None for k in formats.CSV_FACTS for u in ("mm", "m")}],

@@ -36,8 +36,8 @@ def test_yaml_and_csv_load_to_the_tomls_model(arch, fmt):
     assert set(a.points) == set(b.points)
     for k in a.points:
         assert np.array_equal(a.points[k], b.points[k]), k
-    assert (a.architecture, a.side, a.name, a.tyre_radius, a.damper, a.vehicle, a.rods) == \
-        (b.architecture, b.side, b.name, b.tyre_radius, b.damper, b.vehicle, b.rods)
+    assert (a.architecture, a.side, a.name, a.tyre_radius, a.damper, a.vehicle, a.rods, a.mounts) == \
+        (b.architecture, b.side, b.name, b.tyre_radius, b.damper, b.vehicle, b.rods, b.mounts)
     da, db = model_dict(a), model_dict(b)
     assert da["design"] == db["design"] and da["constraint"] == db["constraint"]
     travel = np.linspace(-0.05, 0.05, 5)
@@ -61,6 +61,7 @@ def test_written_table_reads_back(tmp_path, arch, fmt):
     f.write_text(table_text(h, f.suffix, "synthesised from x.toml: a: b\nsecond line"))
     g = load_hardpoints(f)
     assert set(g.points) == set(h.points) and g.damper == h.damper and g.name == h.name
+    assert g.mounts == h.mounts
     for k in h.points:
         assert np.max(np.abs(g.points[k] - h.points[k])) < 1e-12, k   # m: 1e-9 mm
     assert abs(g.tyre_radius - h.tyre_radius) < 1e-12
@@ -119,14 +120,14 @@ def _edit(fmt: str, old: str, new: str) -> str:
 BAD = {
     "csv": [
         ("missing coordinate", ("trackrod_inboard,50,200,250", "trackrod_inboard,50,200"),
-         "line 15, trackrod_inboard.z_mm: missing"),
+         "line 26, trackrod_inboard.z_mm: missing"),
         ("not a number", ("trackrod_inboard,50,200,250", "trackrod_inboard,50,abc,250"),
-         "line 15, trackrod_inboard.y_mm: expected a number, got 'abc'"),
+         "line 26, trackrod_inboard.y_mm: expected a number, got 'abc'"),
         ("unknown key", ("# side: left", "# sied: left"), "line 4: unknown key 'sied'"),
         ("duplicate name", ("axle_inboard,", "trackrod_inboard,1,2,3\naxle_inboard,"),
-         "line 18, trackrod_inboard: the point 'trackrod_inboard' is given twice (line 15)"),
-        ("wrong unit", ("name,x_mm,y_mm,z_mm", "name,x_in,y_in,z_in"), "line 8 (header): unit in"),
-        ("mixed units", ("name,x_mm,y_mm,z_mm", "name,x_mm,y_mm,z_m"), "line 8 (header): unit m, mm"),
+         "line 35, trackrod_inboard: the point 'trackrod_inboard' is given twice (line 26)"),
+        ("wrong unit", ("name,x_mm,y_mm,z_mm", "name,x_in,y_in,z_in"), "line 19 (header): unit in"),
+        ("mixed units", ("name,x_mm,y_mm,z_mm", "name,x_mm,y_mm,z_m"), "line 19 (header): unit m, mm"),
         ("a length in another unit", ("# tyre_size: 270/55 R13", "# tyre_radius_m: 0.3"),
          "line 6: tyre_radius_m: the coordinate columns are in mm: tyre_radius_mm"),
         ("no spin axis", ("axle_inboard,-20,800,308.426", ""), "axle_inboard: missing row"),

@@ -96,8 +96,10 @@ def test_sensitivity_command_on_the_table(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "table semantics" in printed and "deg per mm" in printed
     rows = _rows(out / "sensitivity.csv")
-    assert len(rows) == 30 and {"toe_deg_per_mm_bump", "camber_deg_per_mm_rebound",
-                                "wheel_centre_y_mm_per_mm_bump"} <= set(rows[0])
+    # every coordinate of the table: the corner's 10 points and the 6 mount ends (their rows rank 0:
+    # a mount moves no kinematic metric)
+    assert len(rows) == 3 * len(load_hardpoints(DW).points) == 48
+    assert {"toe_deg_per_mm_bump", "camber_deg_per_mm_rebound", "wheel_centre_y_mm_per_mm_bump"} <= set(rows[0])
     rank = [float(r["rank_deg_per_mm"]) for r in rows]
     assert rank == sorted(rank, reverse=True)
     for name in ("camber_deg", "toe_deg", "wheel_centre_y_mm"):

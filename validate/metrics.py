@@ -34,9 +34,44 @@ class CornerSpec:
     steer_axis: tuple[str, str] | None = None  # (lower, upper) sites; None: screw axis about the rack
     rack_site: str = "trackrod_inboard"
     held_site: str | None = None                # held (drive) site of the steer model
-    damper_top: np.ndarray | str | None = None  # a site name or a chassis-fixed point
-    damper_bottom: str | tuple[str, str, float] | None = None   # site, or (site a, site b, t) on a link
     vehicle: dict = field(default_factory=dict)
+    #: mounts (:class:`MountSpec`): the damper and any spring / ARB drop link
+    mounts: list = field(default_factory=list)
+
+
+@dataclass
+class MountSpec:
+    """One mount measured on MuJoCo's sites: its chassis end (a site or a chassis-fixed point) and
+    its body end: a site, a point ``(site a, site b, t)`` on a link, or a point carried rigidly by
+    the body whose sites ``rigid`` are at ``ref`` at design (a Kabsch fit of the sites carries it)."""
+
+    length_column: str
+    ratio_column: str
+    chassis: np.ndarray | str
+    site: str | None = None
+    line: tuple[str, str, float] | None = None
+    rigid: list[str] = field(default_factory=list)
+    ref: np.ndarray | None = None               # (n, 3) design positions of ``rigid``
+    point: np.ndarray | None = None             # (3,) design position of the body end
+    magnitude: bool = False                     # the legacy damper's |ratio|
+
+    def sites(self) -> list[str]:
+        return ([self.chassis] if isinstance(self.chassis, str) else []) + ([self.site] if self.site else []) \
+            + (list(self.line[:2]) if self.line else []) + list(self.rigid)
+
+    def length(self, T: dict[str, np.ndarray]) -> np.ndarray:
+        top = T[self.chassis] if isinstance(self.chassis, str) else np.asarray(self.chassis)
+        if self.site:
+            bot = T[self.site]
+        elif self.line:
+            a, b, t = self.line
+            bot = (1 - t) * T[a] + t * T[b]
+        else:
+            P1 = np.stack([T[s] for s in self.rigid], 1)
+            P0 = np.broadcast_to(self.ref, P1.shape)
+            R = _rotation(P0, P1)
+            bot = P1.mean(axis=1) + np.einsum("kij,j->ki", R, self.point - self.ref.mean(axis=0))
+        return np.linalg.norm(bot - top, axis=-1)
 
 
 def _norm(v: np.ndarray) -> np.ndarray:
@@ -130,20 +165,13 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
     slope = (fz - cp[:, 2]) / (fy - cp[:, 1])
     r["roll_centre_z_mm"] = slope * (0.0 - cp[:, 1]) * MM
     vh = spec.vehicle
-    if {"wheelbase", "cg_height", "brake_front_fraction"} <= set(vh) and vh.get("axle", "front") == "front":
-        r["anti_dive_pct"] = (100 * vh["brake_front_fraction"] * vh["wheelbase"] / vh["cg_height"]
-                              * (sz - cp[:, 2]) / (cp[:, 0] - sx))
-    if {"wheelbase", "cg_height", "drive_rear_fraction"} <= set(vh) and vh.get("axle") == "rear":
-        r["anti_squat_pct"] = (100 * vh["drive_rear_fraction"] * vh["wheelbase"] / vh["cg_height"]
-                               * (sz - c[:, 2]) / (sx - c[:, 0]))
-    if spec.damper_top is not None and spec.damper_bottom is not None:
-        def dl(T: dict) -> np.ndarray:
-            top = T[spec.damper_top] if isinstance(spec.damper_top, str) else np.asarray(spec.damper_top)
-            b = spec.damper_bottom
-            bot = T[b] if isinstance(b, str) else (1 - b[2]) * T[b[0]] + b[2] * T[b[1]]
-            return np.linalg.norm(bot - top, axis=-1)
-        r["damper_length_mm"] = dl(S) * MM
-        r["motion_ratio"] = np.abs((dl(Sp) - dl(Sm)) / (Sp[cen][:, 2] - Sm[cen][:, 2]))
+    r.update(_swing_arms(fy, fz, sx, sz, cp, sg, vh.get("axle", "front")))
+    r.update(_anti(vh, sx, sz, cp, c))
+    dzc = Sp[cen][:, 2] - Sm[cen][:, 2]
+    for m in spec.mounts:
+        r[m.length_column] = m.length(S) * MM
+        ratio = (m.length(Sp) - m.length(Sm)) / dzc
+        r[m.ratio_column] = np.abs(ratio) if m.magnitude else ratio
     def cam_toe(T):
         b = T[cen] - T[axp]
         return (np.degrees(np.arctan2(-b[:, 2], np.hypot(b[:, 0], b[:, 1]))),
@@ -152,6 +180,42 @@ def corner_metrics(spec: CornerSpec, S: dict[str, np.ndarray], Sm: dict[str, np.
     dz = Sp[cen][:, 2] - Sm[cen][:, 2]
     r["bump_steer_deg_per_m"] = (tp - tm) / dz
     r["camber_gain_deg_per_m"] = (cpl - cm) / dz
+    return r
+
+
+def _swing_arms(fy, fz, sx, sz, cp: np.ndarray, sg: float, axle: str) -> dict[str, np.ndarray]:
+    """Front- and side-view swing arms, contact point -> instant centre: signed length (+ toward the
+    inboard side / the vehicle's middle) and slope in -90..90 deg (+ rising that way)."""
+    out = {}
+    toward = -1.0 if axle == "front" else 1.0
+    for view, h, v in (("fvsa", sg * (cp[:, 1] - fy), fz - cp[:, 2]),
+                       ("svsa", toward * (sx - cp[:, 0]), sz - cp[:, 2])):
+        ang = np.arctan2(v, h)                                  # direction of the arm, -180..180
+        ang = np.where(ang > np.pi / 2, ang - np.pi, np.where(ang <= -np.pi / 2, ang + np.pi, ang))
+        out[f"{view}_length_mm"] = np.where(h >= 0, 1.0, -1.0) * np.sqrt(h * h + v * v) * MM
+        out[f"{view}_angle_deg"] = np.degrees(ang)
+    return out
+
+
+def _anti(vh: dict, sx, sz, cp: np.ndarray, c: np.ndarray) -> dict[str, np.ndarray]:
+    """Anti-dive / anti-lift (front: braking, drive) and anti-lift / anti-squat (rear: braking,
+    drive), % (definitions: docs/suspension_metrics.md)."""
+    r: dict[str, np.ndarray] = {}
+    if not {"wheelbase", "cg_height"} <= set(vh):
+        return r
+    front = vh.get("axle", "front") == "front"
+    uses = []
+    if "brake_front_fraction" in vh:
+        bf = vh["brake_front_fraction"]
+        uses.append(("anti_dive_pct" if front else "anti_lift_brake_pct", bf if front else 1 - bf,
+                     c if vh.get("brakes") == "inboard" else cp))
+    if "drive_rear_fraction" in vh and vh.get("drive") != "none":
+        dr = vh["drive_rear_fraction"]
+        uses.append(("anti_lift_drive_pct" if front else "anti_squat_pct", 1 - dr if front else dr,
+                     cp if vh.get("drive") == "outboard" else c))
+    for col, share, p in uses:
+        run = (p[:, 0] - sx) if front else (sx - p[:, 0])
+        r[col] = 100 * share * vh["wheelbase"] / vh["cg_height"] * (sz - p[:, 2]) / run
     return r
 
 
@@ -177,9 +241,7 @@ def mujoco_curves(xml: str, spec: CornerSpec, design_centre_z: float, travel: np
     allt = np.unique(np.round(np.concatenate([travel, travel - dm, travel + dp, [0.0]]), 12))
     sites = list(dict.fromkeys(spec.upright_sites + list(spec.steer_axis or []) + (chassis_sites or [])
                                + ([spec.held_site] if spec.held_site else [])
-                               + ([spec.damper_top] if isinstance(spec.damper_top, str) else [])
-                               + ([spec.damper_bottom] if isinstance(spec.damper_bottom, str) else
-                                  list(spec.damper_bottom[:2]) if spec.damper_bottom else [])))
+                               + [n for m in spec.mounts for n in m.sites()]))
     S, msg = _site_sweep(xml, design_centre_z + allt, sites)
 
     def pick(tt, T):

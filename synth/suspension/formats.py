@@ -55,7 +55,9 @@ def _yaml_loader():
             for k, _ in node.value:
                 key, line = self.construct_object(k, deep=True), k.start_mark.line + 1
                 if not isinstance(key, str):
-                    raise SpecError(f"line {line}", f"a key is a name, got {key!r}")
+                    hint = " (YAML 1.1 reads a bare on/off/yes/no as true/false: quote it, \"on\")" \
+                        if isinstance(key, bool) else ""
+                    raise SpecError(f"line {line}", f"a key is a name, got {key!r}{hint}")
                 if key in seen:
                     raise SpecError(f"line {line}", f"key {key!r} given twice (first on line {seen[key]})")
                 seen[key] = line
@@ -119,7 +121,7 @@ ROD: dict[str, Checker] = {"name": text(200), "chassis_point_name": point_ref, "
                            "length": num(0.0, 1e12, lo_open=True)}
 YAML_TOP: dict[str, Checker] = {
     **{k: TOP[k] for k in ("architecture", "units", "side", "mirror", "name", "description", "source",
-                           "damper", "vehicle")},
+                           "damper", "vehicle", "mounts")},
     "rods": _rods, "wheel_centre": vec3, "spin_axis": as_table, "tyre": as_table, "rack_held": _true,
     "strut": as_table, "points": _points_map}
 YAML_SPIN_AXIS: dict[str, Checker] = {"inboard_point": vec3, "outboard_point": vec3}
@@ -205,7 +207,7 @@ def doc_from_yaml(doc: dict[str, Any]) -> dict[str, Any]:
     if "outboard_point" in ax and ax["outboard_point"] != top["wheel_centre"]:
         raise SpecError("spin_axis.outboard_point", "is the wheel centre: equal to wheel_centre, or left out")
     out: dict[str, Any] = {k: top[k] for k in ("architecture", "units", "side", "mirror", "name", "description",
-                                                "source", "damper", "vehicle") if k in top}
+                                                "source", "damper", "vehicle", "mounts") if k in top}
     out["hardpoints"] = pts
     out["spin_axis"] = {"inboard": ax["inboard_point"], "outboard": top["wheel_centre"]}
     out["tyre"] = _yaml_tyre(check_table(top["tyre"], YAML_TYRE, "tyre"))
@@ -236,6 +238,8 @@ def to_yaml(h: Any, header: str = "") -> str:
         doc["points"] = extra
     if h.damper:
         doc["damper"] = {"top": h.damper[0], "bottom": h.damper[1]}
+    if h.mounts:
+        doc["mounts"] = {m.name: {"kind": m.kind, "chassis": m.chassis, "body": m.body, "on": m.on} for m in h.mounts}
     if h.vehicle:
         doc["vehicle"] = {k: v * 1000 if k in ("wheelbase", "cg_height") else v for k, v in h.vehicle.items()}
     comments = "".join(f"# {one_line(ln)}\n" for ln in header.split("\n")) if header else ""
@@ -261,7 +265,8 @@ CSV_FACTS: dict[str, tuple[str, str, str]] = {
     "vehicle_wheelbase_{u}": ("vehicle", "wheelbase", "number"),
     "vehicle_cg_height_{u}": ("vehicle", "cg_height", "number"),
     "vehicle_brake_front_fraction": ("vehicle", "brake_front_fraction", "number"),
-    "vehicle_drive_rear_fraction": ("vehicle", "drive_rear_fraction", "number")}
+    "vehicle_drive_rear_fraction": ("vehicle", "drive_rear_fraction", "number"),
+    "vehicle_brakes": ("vehicle", "brakes", "text"), "vehicle_drive": ("vehicle", "drive", "text")}
 
 
 def _csv_number(s: str, where: str) -> float:
@@ -284,7 +289,19 @@ def _csv_header(line: str, lineno: int) -> str:
     return units.pop()
 
 
+#: a mount's facts: ``# mount_NAME_kind: spring`` and ``_chassis``, ``_body``, ``_on`` (the TOML form's
+#: ``[mounts.NAME]`` keys)
+_MOUNT_FACT = re.compile(r"^mount_(\w+)_(kind|chassis|body|on)$")
+
+
 def _csv_fact(key: str, value: str, unit: str, out: dict[str, Any], where: str) -> None:
+    m = _MOUNT_FACT.match(key)
+    if m:
+        table = out.setdefault("mounts", {}).setdefault(m.group(1), {})
+        if m.group(2) in table:
+            raise SpecError(where, f"{key} given twice")
+        table[m.group(2)] = value
+        return
     facts = {k.format(u=unit): v for k, v in CSV_FACTS.items()}
     if key not in facts:
         if re.sub(r"_(mm|m)$", "_{u}", key) in CSV_FACTS:
@@ -370,9 +387,11 @@ def to_csv(h: Any, header: str = "") -> str:
              "tyre_radius_mm": repr(h.tyre_radius * 1000), "rack": "held"}
     if h.damper:
         facts |= {"damper_top": h.damper[0], "damper_bottom": h.damper[1]}
+    for m in h.mounts:
+        facts |= {f"mount_{m.name}_{k}": getattr(m, k) for k in ("kind", "chassis", "body", "on")}
     for k, v in h.vehicle.items():
         facts[f"vehicle_{k}_mm" if k in ("wheelbase", "cg_height") else f"vehicle_{k}"] = \
-            repr(v * 1000 if k in ("wheelbase", "cg_height") else v)
+            v if isinstance(v, str) else repr(v * 1000 if k in ("wheelbase", "cg_height") else v)
     for k, v in facts.items():
         buf.write(f"# {k}: {v}\n")
     w = csv.writer(buf, lineterminator="\n")

@@ -35,6 +35,7 @@ The TOML layout (every key, unit, default and range of the three forms: docs/har
     [tyre]        radius = 313.6  or  size = "270/55 R13"
     [steering]    rack = "held"           # the track-rod inner point is chassis-fixed in bump
     [damper]      top = NAME, bottom = NAME          (optional; bottom on the upright or a rod)
+    [mounts.NAME] kind, chassis = NAME, body = NAME, on = BODY   (optional: synth.suspension.mounts)
     [vehicle]     wheelbase, cg_height, brake_front_fraction, drive_rear_fraction, axle (optional)
 """
 
@@ -54,6 +55,7 @@ from ..spec.files import read_regular_file, read_toml
 from ..spec.load import model_from_dict
 from .checks import check_geometry, design_pose  # noqa: F401 — design_pose: re-exported
 from .formats import CSV_SUFFIXES, YAML_SUFFIXES, doc_from_csv, doc_from_yaml, parse_yaml, to_csv, to_yaml
+from .mounts import check_mounts, mounts_from_tables
 from .schema import (  # noqa: F401 — RODS, EXTRA, CENTRE, AXIS_POINT: re-exported (their home is the schema)
     ARCHITECTURES,
     AXIS_POINT,
@@ -109,6 +111,7 @@ class Hardpoints:
     vehicle: dict[str, float] = field(default_factory=dict)   # lengths in m, fractions
     file: str = ""
     warnings: list[str] = field(default_factory=list)   # WARNING lines of synth.suspension.checks
+    mounts: tuple = ()                      # synth.suspension.mounts.Mount, the [mounts.*] tables
 
     @property
     def rods(self) -> list[tuple[str, str, str]]:
@@ -134,7 +137,7 @@ class Hardpoints:
         flip = np.array([1.0, -1.0, 1.0])
         return Hardpoints(self.architecture, "right" if self.side == "left" else "left",
                           {k: v * flip for k, v in self.points.items()}, self.tyre_radius, self.name,
-                          self.damper, dict(self.vehicle), self.file)
+                          self.damper, dict(self.vehicle), self.file, mounts=self.mounts)
 
     def moved(self, moves: dict[str, np.ndarray]) -> Hardpoints:
         """A copy with points displaced by ``moves`` (m). A MacPherson's strut clamp follows its axis
@@ -144,12 +147,14 @@ class Hardpoints:
             a, t, b = pts["lower_wishbone_outboard"], pts["strut_top"], pts["strut_bottom"]
             pts["strut_bottom"] = a + (b - a) @ (t - a) / ((t - a) @ (t - a)) * (t - a)
         return Hardpoints(self.architecture, self.side, pts, self.tyre_radius, self.name, self.damper,
-                          dict(self.vehicle), self.file)
+                          dict(self.vehicle), self.file, mounts=self.mounts)
 
 
-def _points(hp: Any, arch: str, damper: dict[str, str], scale: float) -> dict[str, np.ndarray]:
+def _points(hp: Any, arch: str, damper: dict[str, str], scale: float,
+            mounts: dict[str, dict[str, str]] | None = None) -> dict[str, np.ndarray]:
     """The [hardpoints] table in metres: every required name of the architecture, plus the damper
-    ends; any other name is refused (a misspelt point would otherwise be ignored)."""
+    and mount ends; any other name is refused (a misspelt point would otherwise be ignored)."""
+    ends = {n for t in (mounts or {}).values() for n in (t["chassis"], t["body"])}
     need = required_points(arch)
     pts = {}
     for k, v in as_table(hp, "hardpoints").items():
@@ -160,13 +165,17 @@ def _points(hp: Any, arch: str, damper: dict[str, str], scale: float) -> dict[st
     for n in need:
         if n not in pts:
             raise SpecError(f"hardpoints.{n}", f"missing (a {arch} needs {', '.join(need)})")
-    for k in pts:
-        if k not in need and k not in damper.values():
-            raise SpecError(f"hardpoints.{k}", f"not a point of a {arch} (it needs {', '.join(need)}) nor a "
-                            "[damper] end")
     for k, n in damper.items():
         if n not in pts:
             raise SpecError(f"damper.{k}", f"unknown hardpoint {n!r}")
+    for name, t in (mounts or {}).items():
+        for k in ("chassis", "body"):
+            if t[k] not in pts:
+                raise SpecError(f"mounts.{name}.{k}", f"unknown hardpoint {t[k]!r} (name it in [hardpoints])")
+    for k in pts:
+        if k not in need and k not in damper.values() and k not in ends:
+            raise SpecError(f"hardpoints.{k}", f"not a point of a {arch} (it needs {', '.join(need)}) nor a "
+                            "[damper] or [mounts.*] end")
     return pts
 
 
@@ -219,7 +228,7 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
         raise SpecError("spin_axis", "missing: inboard = [..], outboard = [..] (or centre, direction)")
     if "tyre" not in top:
         raise SpecError("tyre", "missing: radius = <unloaded radius> or size = '270/55 R13'")
-    pts = _points(top["hardpoints"], arch, sec["damper"], s)
+    pts = _points(top["hardpoints"], arch, sec["damper"], s, sec["mounts"])
     pts[AXIS_POINT], pts[CENTRE] = _spin_axis(sec["spin_axis"], side, s)
     radius = _tyre_radius(sec["tyre"], s)
     damper = (sec["damper"]["top"], sec["damper"]["bottom"]) if sec["damper"] else None
@@ -234,7 +243,9 @@ def hardpoints_from_dict(doc: dict[str, Any], file: str = "") -> Hardpoints:
         if off > 1e-4:
             raise SpecError("hardpoints.strut_top", f"the points do not assemble as a macpherson: strut_bottom is "
                             f"{off * 1000:.3g} mm off the strut axis lower_wishbone_outboard -> strut_top")
-    h = Hardpoints(arch, side, pts, radius, top.get("name", arch), damper, vehicle, file)
+    h = Hardpoints(arch, side, pts, radius, top.get("name", arch), damper, vehicle, file,
+                   mounts=mounts_from_tables(sec["mounts"]))
+    check_mounts(arch, h.rods, pts, h.upright_points, h.mounts)
     units = f'units = "{top["units"]}"' if "units" in top else 'units "mm" (the default)'
     warnings = check_geometry(h, units)
     h = h.mirrored() if top.get("mirror", False) else h
@@ -352,6 +363,8 @@ def to_toml(h: Hardpoints, header: str = "") -> str:
         "tyre": {"radius": h.tyre_radius * 1000}, "steering": {"rack": "held"}}
     if h.damper:
         doc["damper"] = {"top": h.damper[0], "bottom": h.damper[1]}
+    if h.mounts:
+        doc["mounts"] = {m.name: {"kind": m.kind, "chassis": m.chassis, "body": m.body, "on": m.on} for m in h.mounts}
     if h.vehicle:
         doc["vehicle"] = {k: val * 1000 if k in ("wheelbase", "cg_height") else val for k, val in h.vehicle.items()}
     comments = "".join(f"# {one_line(ln)}\n" for ln in header.split("\n")) if header else ""

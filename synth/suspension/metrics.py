@@ -15,6 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .mounts import Placed, all_mounts, mount_columns, place
+from .schema import anti_plan
 from .wheel import wheel_angles
 
 MM = 1000.0
@@ -34,6 +36,7 @@ class MetricLayout:
     steer_axis: tuple[str, str] | None = None      # ball-joint line (lower, upper); None: screw axis
     damper: tuple[str, str] | None = None          # (top, bottom) point names
     damper_on_rod: tuple[str, str, float] | None = None   # bottom = a + t (b - a) on a rod a-b
+    mounts: list[Placed] = field(default_factory=list)   # the damper and [mounts.*], evaluated
     vehicle: dict = field(default_factory=dict)
 
     @property
@@ -83,6 +86,33 @@ def _velocity(cm: Coords, cp: Coords, centre: str, delta: float) -> tuple[np.nda
     return omega, (cp[centre] - cm[centre]) / span
 
 
+def swing_arms(fy, fz, sx, sz, cpnt: np.ndarray, s: float, axle: str) -> dict[str, np.ndarray]:
+    """Swing arms (docs/suspension_metrics.md): the lines from the contact point to the front- and
+    side-view instant centres. Length (mm): that line's length in its view, signed + when the centre
+    lies inboard of the contact point (front view) or toward the vehicle's middle (side view:
+    rearward on a front axle, forward on a rear axle), - beyond it. Angle (deg, -90..90): the
+    line's slope, + when it rises toward the inboard / middle side (continuous as the centre
+    passes through infinity, where the length changes sign)."""
+    d = -1.0 if axle == "front" else 1.0
+    dy, dz = s * (cpnt[:, 1] - fy), fz - cpnt[:, 2]
+    ex, ez = d * (sx - cpnt[:, 0]), sz - cpnt[:, 2]
+    return {"fvsa_length_mm": np.sign(dy) * np.hypot(dy, dz) * MM, "fvsa_angle_deg": np.degrees(np.arctan(dz / dy)),
+            "svsa_length_mm": np.sign(ex) * np.hypot(ex, ez) * MM, "svsa_angle_deg": np.degrees(np.arctan(ez / ex))}
+
+
+def anti_columns(veh: dict, sx: np.ndarray, sz: np.ndarray, cpnt: np.ndarray, wc: np.ndarray) -> dict[str, np.ndarray]:
+    """Anti-dive / anti-lift / anti-squat (%) of :func:`synth.suspension.schema.anti_plan`: 100 x the
+    axle's force share x tan(theta) x wheelbase / CG height, theta the side-view slope of the line
+    from the contact patch or the wheel centre to the SVIC, toward the vehicle's middle."""
+    out = {}
+    front = veh.get("axle", "front") == "front"
+    for col, f, through in anti_plan(veh):
+        p = cpnt if through == "contact" else wc
+        tan = (sz - p[:, 2]) / (p[:, 0] - sx) if front else (sz - p[:, 2]) / (sx - p[:, 0])
+        out[col] = 100 * f * tan * veh["wheelbase"] / veh["cg_height"]
+    return out
+
+
 def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_deg: float,
               design_contact_y: float, cm: Coords, cp: Coords, delta: float | np.ndarray,
               rack: tuple[Coords, Coords] | None = None) -> dict[str, np.ndarray]:
@@ -119,24 +149,9 @@ def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_d
     out["fvic_y_mm"], out["fvic_z_mm"] = fy * MM, fz * MM
     out["svic_x_mm"], out["svic_z_mm"] = sx * MM, sz * MM
     out["roll_centre_z_mm"] = ((fz - cpnt[:, 2]) * (0.0 - cpnt[:, 1]) / (fy - cpnt[:, 1])) * MM
-    veh = lay.vehicle
-    if {"wheelbase", "cg_height", "brake_front_fraction"} <= set(veh) and veh.get("axle", "front") == "front":
-        tan = (sz - cpnt[:, 2]) / (cpnt[:, 0] - sx)
-        out["anti_dive_pct"] = 100 * veh["brake_front_fraction"] * tan * veh["wheelbase"] / veh["cg_height"]
-    if {"wheelbase", "cg_height", "drive_rear_fraction"} <= set(veh) and veh.get("axle") == "rear":
-        tan = (sz - wc[:, 2]) / (sx - wc[:, 0])     # inboard drive: the wheel-centre line
-        out["anti_squat_pct"] = 100 * veh["drive_rear_fraction"] * tan * veh["wheelbase"] / veh["cg_height"]
-    if lay.damper is not None:
-        def length(cc: Coords) -> np.ndarray:
-            top = cc[lay.damper[0]]
-            if lay.damper_on_rod is not None:
-                ra, rb, t = lay.damper_on_rod
-                bot = cc[ra] + t * (cc[rb] - cc[ra])
-            else:
-                bot = cc[lay.damper[1]]
-            return np.linalg.norm(top - bot, axis=-1)
-        out["damper_length_mm"] = length(c) * MM
-        out["motion_ratio"] = np.abs(length(cp) - length(cm)) / np.abs(cp[lay.centre][:, 2] - cm[lay.centre][:, 2])
+    out.update(swing_arms(fy, fz, sx, sz, cpnt, s, lay.vehicle.get("axle", "front")))
+    out.update(anti_columns(lay.vehicle, sx, sz, cpnt, wc))
+    out.update(mount_columns(lay.mounts, c, cm, cp, lay.centre))
     cam_m, toe_m = wheel_angles(cm[lay.centre], cm[lay.axis_point], lay.side)
     cam_p, toe_p = wheel_angles(cp[lay.centre], cp[lay.axis_point], lay.side)
     dz = cp[lay.centre][:, 2] - cm[lay.centre][:, 2]
@@ -154,16 +169,13 @@ class TravelNotReached(RuntimeError):
 
 def layout_of(h) -> MetricLayout:
     """:class:`MetricLayout` of a :class:`synth.suspension.hardpoints.Hardpoints`."""
-    from .checks import damper_link
     from .hardpoints import STEER_AXIS
 
-    # a damper on a link: its bottom point on the link's centreline, at the design fraction (a
-    # table whose damper is on neither was refused when it was read: synth.suspension.checks)
-    on_rod = damper_link(h)
-    if h.damper is not None and h.damper[1] not in h.upright_points and on_rod is None:
-        raise ValueError(f"damper.bottom: {h.damper[1]} is neither on the upright nor on a link")
+    # the damper and the [mounts.*]: each body point held in its body's frame (synth.suspension.mounts)
+    placed = [place(h, m) for m in all_mounts(h)]
+    on_rod = next(((p.refs[0], p.refs[1], p.local[0]) for p in placed if p.mount.legacy and p.how == "line"), None)
     return MetricLayout(h.side, h.tyre_radius, steer_axis=STEER_AXIS.get(h.architecture), damper=h.damper,
-                        damper_on_rod=on_rod, vehicle=dict(h.vehicle))
+                        damper_on_rod=on_rod, vehicle=dict(h.vehicle), mounts=placed)
 
 
 def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0, requested: np.ndarray | None = None) -> Coords:

@@ -14,6 +14,7 @@ names per architecture, the spin axis outboard of its inboard point).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -119,7 +120,7 @@ TOP: dict[str, Checker] = {
     "architecture": one_of(*ARCHITECTURES), "units": one_of(*UNITS), "side": one_of("left", "right"),
     "mirror": boolean, "name": label, "description": text(), "source": text(),
     "hardpoints": as_table, "spin_axis": as_table, "tyre": as_table, "steering": as_table,
-    "damper": as_table, "vehicle": as_table}
+    "damper": as_table, "vehicle": as_table, "mounts": as_table}
 SPIN_AXIS: dict[str, Checker] = {"inboard": vec3, "outboard": vec3, "centre": vec3, "direction": vec3}
 TYRE: dict[str, Checker] = {"radius": num(0.0, 1e12, lo_open=True), "size": text(100)}
 STEERING: dict[str, Checker] = {"rack": one_of("held")}
@@ -127,7 +128,11 @@ DAMPER: dict[str, Checker] = {"top": point_ref, "bottom": point_ref}
 VEHICLE: dict[str, Checker] = {
     "axle": one_of("front", "rear"), "wheelbase": num(0.0, 1e12, lo_open=True),
     "cg_height": num(0.0, 1e12, lo_open=True), "brake_front_fraction": num(0.0, 1.0),
-    "drive_rear_fraction": num(0.0, 1.0)}
+    "drive_rear_fraction": num(0.0, 1.0), "brakes": one_of("outboard", "inboard"),
+    "drive": one_of("none", "inboard", "outboard")}
+#: one ``[mounts.<name>]`` table (synth.suspension.mounts): every key required
+MOUNT: dict[str, Checker] = {"kind": one_of("spring", "damper", "arb_drop_link"), "chassis": point_ref,
+                             "body": point_ref, "on": point_ref}
 
 
 def check_sections(doc: Any) -> dict[str, dict[str, Any]]:
@@ -138,6 +143,7 @@ def check_sections(doc: Any) -> dict[str, dict[str, Any]]:
     for key, schema in (("spin_axis", SPIN_AXIS), ("tyre", TYRE), ("steering", STEERING),
                         ("damper", DAMPER), ("vehicle", VEHICLE)):
         out[key] = check_table(top[key], schema, key) if key in top else {}
+    out["mounts"] = _mounts(top.get("mounts", {}), "damper" in top)
     ax = out["spin_axis"]
     if {"inboard", "outboard"} & set(ax) and {"centre", "direction"} & set(ax):
         raise SpecError("spin_axis", "give inboard + outboard, or centre + direction, not both")
@@ -148,6 +154,23 @@ def check_sections(doc: Any) -> dict[str, dict[str, Any]]:
         raise SpecError("damper", "expected top = NAME, bottom = NAME (hardpoint names)")
     if dm and dm["top"] == dm["bottom"]:
         raise SpecError("damper.bottom", f"the damper runs from {dm['top']!r} to itself")
+    return out
+
+
+def _mounts(tables: Any, with_damper: bool) -> dict[str, dict[str, str]]:
+    """The checked ``[mounts.<name>]`` tables (every key present; ``damper`` not also a [damper])."""
+    out = {}
+    for name, t in as_table(tables, "mounts").items():
+        check_name(name, f"mounts.{name}", "mount name")
+        if not re.fullmatch(r"[a-z][a-z0-9_]*", name):   # it names columns (and the CSV form's facts)
+            raise SpecError(f"mounts.{name}", "a mount name is lowercase letters, digits and _, starting with a letter")
+        got = check_table(t, MOUNT, f"mounts.{name}")
+        for k in MOUNT:
+            if k not in got:
+                raise SpecError(f"mounts.{name}.{k}", "missing (a mount needs kind, chassis, body, on)")
+        if name == "damper" and with_damper:
+            raise SpecError("mounts.damper", "the [damper] table is the mount named damper: give one of the two")
+        out[name] = got
     return out
 
 
@@ -228,6 +251,25 @@ def check_task(doc: Any) -> dict[str, Any]:
             "change_weight": change.get("weight", 0.0)}
 
 
+def anti_plan(veh: Mapping[str, Any]) -> list[tuple[str, float, str]]:
+    """The anti-geometry columns of a ``[vehicle]`` table: (column, the axle's share of the brake or
+    drive force, "contact" | "centre": the side-view line to the SVIC starts at the contact patch
+    (torque reacted at the upright: outboard brakes, hub motors) or the wheel centre (torque reacted
+    at the chassis: inboard brakes, a chassis-mounted differential)). Front axle: anti-dive
+    (braking), anti-lift (drive); rear: anti-lift (braking), anti-squat (drive). Defaults:
+    ``brakes = "outboard"``, ``drive = "inboard"`` (the columns before these keys existed)."""
+    if not {"wheelbase", "cg_height"} <= set(veh):
+        return []
+    front, out = veh.get("axle", "front") == "front", []
+    if "brake_front_fraction" in veh:
+        f, through = veh["brake_front_fraction"], "centre" if veh.get("brakes") == "inboard" else "contact"
+        out.append(("anti_dive_pct", f, through) if front else ("anti_lift_brake_pct", 1 - f, through))
+    if "drive_rear_fraction" in veh and veh.get("drive", "inboard") != "none":
+        f, through = veh["drive_rear_fraction"], "contact" if veh.get("drive") == "outboard" else "centre"
+        out.append(("anti_lift_drive_pct", 1 - f, through) if front else ("anti_squat_pct", f, through))
+    return out
+
+
 def available_metrics(h: Any) -> list[str]:
     """The metric columns :func:`synth.suspension.metrics.solver_curves` gives for the corner ``h`` (a
     :class:`synth.suspension.hardpoints.Hardpoints`): the tune targets it can take. A test keeps this equal to
@@ -236,11 +278,10 @@ def available_metrics(h: Any) -> list[str]:
            "scrub_radius_mm", "trail_mm", "wheel_centre_x_mm", "wheel_centre_y_mm", "wheel_centre_z_mm",
            "contact_x_mm", "contact_y_mm", "contact_z_mm", "half_track_change_mm", "fvic_y_mm", "fvic_z_mm",
            "svic_x_mm", "svic_z_mm", "roll_centre_z_mm", "bump_steer_deg_per_m", "camber_gain_deg_per_m"]
-    veh = h.vehicle
-    if {"wheelbase", "cg_height", "brake_front_fraction"} <= set(veh) and veh.get("axle", "front") == "front":
-        out.append("anti_dive_pct")
-    if {"wheelbase", "cg_height", "drive_rear_fraction"} <= set(veh) and veh.get("axle") == "rear":
-        out.append("anti_squat_pct")
+    out += ["fvsa_length_mm", "fvsa_angle_deg", "svsa_length_mm", "svsa_angle_deg"]
+    out += [col for col, _, _ in anti_plan(h.vehicle)]
     if h.damper is not None:
         out += ["damper_length_mm", "motion_ratio"]
+    for m in getattr(h, "mounts", ()):
+        out += [f"{m.name}_length_mm", f"{m.name}_motion_ratio"]
     return out

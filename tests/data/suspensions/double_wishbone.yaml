@@ -45,3 +45,15 @@ tyre:
   aspect_ratio: 0.55
   rim_diameter: 13
 rack_held: true
+# mount points and mounts (ours, not the fixture's): as examples/suspensions/double_wishbone.toml
+points:
+  damper_top: [-100, 640, 580]
+  damper_bottom: [-100, 720, 200]
+  spring_top: [10, 650, 600]
+  spring_seat: [10, 760, 240]
+  arb_arm_end: [120, 620, 300]
+  arb_link_lower: [120, 700, 215]
+damper: {top: damper_top, bottom: damper_bottom}
+mounts:
+  spring: {kind: spring, chassis: spring_top, body: spring_seat, "on": lower_wishbone}
+  arb_link: {kind: arb_drop_link, chassis: arb_arm_end, body: arb_link_lower, "on": lower_wishbone}

@@ -39,3 +39,8 @@ strut:
 damper:
   top: strut_top
   bottom: strut_bottom
+# the spring seat on the strut (ours, not the fixture's): as examples/suspensions/macpherson.toml
+points:
+  spring_seat: [-24.4, 778, 596.5]
+mounts:
+  spring: {kind: spring, chassis: strut_top, body: spring_seat, "on": upright}
