@@ -899,10 +899,10 @@ def gen_suspensions(ctx: Context) -> dict[str, str]:
                    "--steps", str(steps), "--out", str(d)])
         a = json.loads((d / "agreement.json").read_text())
         assert a["agree"], a.get("mujoco_problems")
-        # positions and angles: every _deg / _mm column but the instant centres, the roll centre
-        # (compared at a lever, see the text) and the gradients
+        # positions and angles: every _deg / _mm column but the instant centres, the swing-arm
+        # lengths to them, the roll centre (compared at a lever, see the text) and the gradients
         pa = {k: v for k, v in a["agreement_max_abs"].items() if k.endswith(("_deg", "_mm"))
-              and not k.startswith(("fvic", "svic", "roll_centre"))}
+              and not k.startswith(("fvic", "svic", "roll_centre")) and k not in ("fvsa_length_mm", "svsa_length_mm")}
         out[f"{key}.agree"] = up1(max(pa.values()))
     for key, spec in (("dw", "double_wishbone_bump_steer.toml"), ("mp", "macpherson_bump_steer.toml")):
         d = ctx.tmp / f"tune_{key}"

@@ -131,6 +131,11 @@ def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
     rep = json.loads((out / "agreement.json").read_text())
     assert rep["agree"] and max(rep["agreement_compared"].values()) <= 1e-6
     assert max(rep["steer_agreement_max_abs"].values()) <= 1e-6
+    # the example's mounts (docs/hardpoints.md): solver and MuJoCo columns for each, compared above
+    mj_head = (out / "curves_mujoco.csv").read_text().splitlines()[0].split(",")
+    for c in ("damper_length_mm", "motion_ratio", "spring_length_mm", "spring_motion_ratio", "arb_link_length_mm",
+              "arb_link_motion_ratio", "fvsa_length_mm", "fvsa_angle_deg", "svsa_length_mm", "svsa_angle_deg"):
+        assert c in head and c in mj_head and c in rep["agreement_compared"], c
 
 
 def test_cli_analyze_macpherson_agrees_with_mujoco(tmp_path, capsys):
@@ -140,7 +145,7 @@ def test_cli_analyze_macpherson_agrees_with_mujoco(tmp_path, capsys):
     assert rc == 0, capsys.readouterr()
     rep = json.loads((out / "agreement.json").read_text())
     assert rep["mujoco"] == "ran" and rep["agree"] and not rep["mujoco_problems"]
-    assert "damper_length_mm" in rep["agreement_compared"]
+    assert {"damper_length_mm", "spring_length_mm", "spring_motion_ratio"} <= set(rep["agreement_compared"])
     assert max(rep["agreement_compared"].values()) <= 1e-6
     assert 'joint name="strut@strut_top:slide"' in (out / "model.xml").read_text()
 

@@ -268,9 +268,11 @@ def test_mujoco_carries_every_mount_body_as_the_closed_form(tmp_path, capsys):
         assert rep[f"{n}_length_mm"] <= 1e-6 and rep[f"{n}_motion_ratio"] <= 1e-6, n
 
 
-@pytest.mark.parametrize("vehicle", [
-    {"axle": "rear", "brakes": "inboard", "drive": "outboard"},
-    pytest.param({"axle": "front", "brakes": "outboard", "drive": "inboard"}, marks=pytest.mark.slow)])
+@pytest.mark.slow  # two whole analyze runs, ~4 s each: the default suite's budget; the fast tests
+# hold the same columns to closed forms on the solver side, the parallelogram the MuJoCo mounts, and
+# tests/test_hardpoints.py's analyze of the example every column's agreement
+@pytest.mark.parametrize("vehicle", [{"axle": "rear", "brakes": "inboard", "drive": "outboard"},
+                                     {"axle": "front", "brakes": "outboard", "drive": "inboard"}])
 def test_mujoco_agrees_on_swing_arms_antis_and_mounts(tmp_path, capsys, vehicle):
     """The bundled double wishbone (spring, ARB drop link, damper) with a vehicle: every column, the
     swing arms and the anti percentages of the brake / drive layout among them, agrees <= 1e-6."""
