@@ -52,7 +52,7 @@ def _design_refs(ax: Axle, side: str) -> tuple[float, float, float]:
 def _side_cols(ax: Axle, side: str, c, cm, cp, delta: float) -> Cols:
     h = ax.corner(side)
     lay = layout_of(h)
-    lay.damper, lay.mounts = None, []   # the axle's own spring is reported below
+    lay.mounts = []              # the axle's own spring is reported below
     z0, toe0, cy0 = _design_refs(ax, side)
     cols = catalogue(lay, _corner(c, side), z0, toe0, cy0, _corner(cm, side), _corner(cp, side),
                      np.full(len(c["left_" + CENTRE]), delta))

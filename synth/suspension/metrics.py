@@ -34,9 +34,7 @@ class MetricLayout:
     centre: str = "wheel_centre"
     axis_point: str = "axle_inboard"
     steer_axis: tuple[str, str] | None = None      # ball-joint line (lower, upper); None: screw axis
-    damper: tuple[str, str] | None = None          # (top, bottom) point names
-    damper_on_rod: tuple[str, str, float] | None = None   # bottom = a + t (b - a) on a rod a-b
-    mounts: list[Placed] = field(default_factory=list)   # the damper and [mounts.*], evaluated
+    mounts: list[Placed] = field(default_factory=list)   # the [damper] and [mounts.*], evaluated
     vehicle: dict = field(default_factory=dict)
 
     @property
@@ -172,10 +170,8 @@ def layout_of(h) -> MetricLayout:
     from .hardpoints import STEER_AXIS
 
     # the damper and the [mounts.*]: each body point held in its body's frame (synth.suspension.mounts)
-    placed = [place(h, m) for m in all_mounts(h)]
-    on_rod = next(((p.refs[0], p.refs[1], p.local[0]) for p in placed if p.mount.legacy and p.how == "line"), None)
-    return MetricLayout(h.side, h.tyre_radius, steer_axis=STEER_AXIS.get(h.architecture), damper=h.damper,
-                        damper_on_rod=on_rod, vehicle=dict(h.vehicle), mounts=placed)
+    return MetricLayout(h.side, h.tyre_radius, steer_axis=STEER_AXIS.get(h.architecture), vehicle=dict(h.vehicle),
+                        mounts=[place(h, m) for m in all_mounts(h)])
 
 
 def _sweep(h, travel: np.ndarray, rack_offset: float = 0.0, requested: np.ndarray | None = None) -> Coords:
