@@ -167,7 +167,8 @@ def test_zero_offset_through_the_derived_point_equals_the_coincident_model(monke
     for k, v in today.items():
         # 1e-12 (mm, deg) on the positions and angles; the instant centres, far from the wheel,
         # amplify rounding by their lever (as analyze's agreement scales them: IC_NOTE)
-        tol = 1e-12 if not k.startswith(("fvic", "svic", "roll_centre")) and "per_m" not in k else 1e-9
+        # (the swing arms run from the contact point to those centres: their lengths with them)
+        tol = 1e-12 if not k.startswith(("fvic", "svic", "fvsa", "svsa", "roll_centre")) and "per_m" not in k else 1e-9
         assert float(np.max(np.abs(derived[k] - v))) <= tol * max(1.0, float(np.max(np.abs(v)))), k
 
 
@@ -276,7 +277,7 @@ MISSPELT = "unknown hardpoint name 'lower_wishbone_outbord': did you mean 'lower
 
 @pytest.mark.parametrize("src,field", [
     (EX / "macpherson.toml", "hardpoints.lower_wishbone_outbord"),
-    (DATA / "macpherson.csv", "line 13, lower_wishbone_outbord"),
+    (DATA / "macpherson.csv", "line 18, lower_wishbone_outbord"),
     (DATA / "macpherson.yaml", "rods[0].upright_point_name"),
 ])
 def test_a_misspelt_point_is_unknown_with_the_nearest_name(tmp_path, capsys, src, field):
@@ -288,7 +289,8 @@ def test_a_misspelt_point_is_unknown_with_the_nearest_name(tmp_path, capsys, src
 
 
 def test_a_yaml_extra_point_misspelt_is_named_under_points(tmp_path, capsys):
-    text = (DATA / "macpherson.yaml").read_text() + "points:\n  trackrod_outbord: [1, 2, 3]\n"
+    text = (DATA / "macpherson.yaml").read_text().replace("\npoints:\n", "\npoints:\n  trackrod_outbord: [1, 2, 3]\n")
+    assert "trackrod_outbord" in text
     err = _run(tmp_path, capsys, "hp.yaml", text)
     assert ("points.trackrod_outbord: unknown hardpoint name 'trackrod_outbord': did you mean "
             "'trackrod_outboard'?") in err

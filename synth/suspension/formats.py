@@ -70,7 +70,9 @@ def _yaml_loader():
             for k, _ in node.value:
                 key, line = self.construct_object(k, deep=True), k.start_mark.line + 1
                 if not isinstance(key, str):
-                    raise SpecError(f"line {line}", f"a key is a name, got {key!r}")
+                    hint = " (YAML 1.1 reads a bare on/off/yes/no as true/false: quote it, \"on\")" \
+                        if isinstance(key, bool) else ""
+                    raise SpecError(f"line {line}", f"a key is a name, got {key!r}{hint}")
                 if key in seen:
                     raise SpecError(f"line {line}", f"key {key!r} given twice (first on line {seen[key]})")
                 seen[key] = line
@@ -134,7 +136,7 @@ ROD: dict[str, Checker] = {"name": text(200), "chassis_point_name": point_ref, "
                            "length": num(0.0, 1e12, lo_open=True)}
 YAML_TOP: dict[str, Checker] = {
     **{k: TOP[k] for k in ("architecture", "units", "side", "mirror", "name", "description", "source",
-                           "damper", "vehicle")},
+                           "damper", "vehicle", "mounts")},
     "rods": _rods, "wheel_centre": vec3, "spin_axis": as_table, "tyre": as_table, "rack_held": _true,
     "strut": as_table, "points": _points_map}
 YAML_SPIN_AXIS: dict[str, Checker] = {"inboard_point": vec3, "outboard_point": vec3}
@@ -215,7 +217,7 @@ def doc_from_yaml(doc: dict[str, Any]) -> dict[str, Any]:
             raise SpecError(f"strut.{k}", "missing")
         if k in strut:
             _add(pts, where_of, name, strut[k], f"strut.{k}")
-    dampers = set(as_table(top.get("damper", {}), "damper").values())
+    dampers = _ends(top)
     for name, p in top.get("points", {}).items():
         if name in pts or name in (CENTRE, AXIS_POINT):
             raise SpecError(f"points.{name}", "already given by rods, strut or spin_axis: name it once")
@@ -228,7 +230,7 @@ def doc_from_yaml(doc: dict[str, Any]) -> dict[str, Any]:
     if "outboard_point" in ax and ax["outboard_point"] != top["wheel_centre"]:
         raise SpecError("spin_axis.outboard_point", "is the wheel centre: equal to wheel_centre, or left out")
     out: dict[str, Any] = {k: top[k] for k in ("architecture", "units", "side", "mirror", "name", "description",
-                                                "source", "damper", "vehicle") if k in top}
+                                                "source", "damper", "vehicle", "mounts") if k in top}
     out["hardpoints"] = pts
     out["spin_axis"] = {"inboard": ax["inboard_point"], "outboard": top["wheel_centre"]}
     out["tyre"] = _yaml_tyre(check_table(top["tyre"], YAML_TYRE, "tyre"))
@@ -259,6 +261,8 @@ def to_yaml(h: Any, header: str = "") -> str:
         doc["points"] = extra
     if h.damper:
         doc["damper"] = {"top": h.damper[0], "bottom": h.damper[1]}
+    if h.mounts:
+        doc["mounts"] = {m.name: {"kind": m.kind, "chassis": m.chassis, "body": m.body, "on": m.on} for m in h.mounts}
     if h.vehicle:
         doc["vehicle"] = {k: v * 1000 if k in ("wheelbase", "cg_height") else v for k, v in h.vehicle.items()}
     comments = "".join(f"# {one_line(ln)}\n" for ln in header.split("\n")) if header else ""
@@ -284,7 +288,8 @@ CSV_FACTS: dict[str, tuple[str, str, str]] = {
     "vehicle_wheelbase_{u}": ("vehicle", "wheelbase", "number"),
     "vehicle_cg_height_{u}": ("vehicle", "cg_height", "number"),
     "vehicle_brake_front_fraction": ("vehicle", "brake_front_fraction", "number"),
-    "vehicle_drive_rear_fraction": ("vehicle", "drive_rear_fraction", "number")}
+    "vehicle_drive_rear_fraction": ("vehicle", "drive_rear_fraction", "number"),
+    "vehicle_brakes": ("vehicle", "brakes", "text"), "vehicle_drive": ("vehicle", "drive", "text")}
 
 
 def _csv_number(s: str, where: str) -> float:
@@ -307,7 +312,19 @@ def _csv_header(line: str, lineno: int) -> str:
     return units.pop()
 
 
+#: a mount's facts: ``# mount_NAME_kind: spring`` and ``_chassis``, ``_body``, ``_on`` (the TOML form's
+#: ``[mounts.NAME]`` keys)
+_MOUNT_FACT = re.compile(r"^mount_(\w+)_(kind|chassis|body|on)$")
+
+
 def _csv_fact(key: str, value: str, unit: str, out: dict[str, Any], where: str) -> None:
+    m = _MOUNT_FACT.match(key)
+    if m:
+        table = out.setdefault("mounts", {}).setdefault(m.group(1), {})
+        if m.group(2) in table:
+            raise SpecError(where, f"{key} given twice")
+        table[m.group(2)] = value
+        return
     facts = {k.format(u=unit): v for k, v in CSV_FACTS.items()}
     if key not in facts:
         if re.sub(r"_(mm|m)$", "_{u}", key) in CSV_FACTS:
@@ -385,13 +402,25 @@ def doc_from_csv(src: str) -> dict[str, Any]:
     return out
 
 
+def _ends(doc: dict[str, Any]) -> set[str]:
+    """The point names a table's [damper] and [mounts.*] name (their ends may be any name); a
+    malformed section contributes nothing here: the table's own check names its field."""
+    ends = {v for v in (doc.get("damper") or {}).values() if isinstance(v, str)} \
+        if isinstance(doc.get("damper"), dict) else set()
+    mounts = doc.get("mounts")
+    for t in (mounts.values() if isinstance(mounts, dict) else ()):
+        if isinstance(t, dict):
+            ends |= {t[k] for k in ("chassis", "body") if isinstance(t.get(k), str)}
+    return ends
+
+
 def _csv_names(out: dict[str, Any], first: dict[str, int]) -> None:
-    """A point row whose name the architecture has not (nor a damper end): unknown, named by its line,
+    """A point row whose name the architecture has not (nor a damper or mount end): unknown, named by its line,
     with the nearest valid name (an unknown architecture is reported by the table's check)."""
     arch = out.get("architecture")
     if arch not in ARCHITECTURES:
         return
-    valid, dampers = required_points(arch), set(out.get("damper", {}).values())
+    valid, dampers = required_points(arch), _ends(out)
     missing = [n for n in valid if n not in out["hardpoints"]]
     for name in out["hardpoints"]:
         if name not in valid and name not in dampers:
@@ -407,9 +436,11 @@ def to_csv(h: Any, header: str = "") -> str:
              "tyre_radius_mm": repr(h.tyre_radius * 1000), "rack": "held"}
     if h.damper:
         facts |= {"damper_top": h.damper[0], "damper_bottom": h.damper[1]}
+    for m in h.mounts:
+        facts |= {f"mount_{m.name}_{k}": getattr(m, k) for k in ("kind", "chassis", "body", "on")}
     for k, v in h.vehicle.items():
         facts[f"vehicle_{k}_mm" if k in ("wheelbase", "cg_height") else f"vehicle_{k}"] = \
-            repr(v * 1000 if k in ("wheelbase", "cg_height") else v)
+            v if isinstance(v, str) else repr(v * 1000 if k in ("wheelbase", "cg_height") else v)
     for k, v in facts.items():
         buf.write(f"# {k}: {v}\n")
     w = csv.writer(buf, lineterminator="\n")
