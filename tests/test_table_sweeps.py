@@ -96,9 +96,11 @@ def test_sensitivity_command_on_the_table(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "table semantics" in printed and "deg per mm" in printed
     rows = _rows(out / "sensitivity.csv")
-    # every coordinate of the table: the corner's 10 points and the 6 mount ends (their rows rank 0:
-    # a mount moves no kinematic metric)
-    assert len(rows) == 3 * len(load_hardpoints(DW).points) == 48
+    # every coordinate of the linkage: the corner's 10 points, not the 6 points that only end a
+    # mount (they move no wheel metric: named, they are refused with that reason)
+    h = load_hardpoints(DW)
+    assert len(rows) == 3 * (len(h.points) - 6) == 30
+    assert {r["point"] for r in rows} == set(h.chassis_points) | set(h.upright_points)
     assert {"toe_deg_per_mm_bump", "camber_deg_per_mm_rebound", "wheel_centre_y_mm_per_mm_bump"} <= set(rows[0])
     rank = [float(r["rank_deg_per_mm"]) for r in rows]
     assert rank == sorted(rank, reverse=True)
@@ -168,3 +170,9 @@ def test_linear_propagation_is_within_5_percent_of_10000_brute_force_samples(rea
         b = r["bands"][q]
         for k in (0, -1):
             assert abs(b["lin_std"][k] - b["mc_std"][k]) <= 0.05 * b["mc_std"][k], (q, k, b["lin_std"], b["mc_std"])
+
+
+def test_a_point_that_only_ends_a_mount_is_refused_with_the_reason(capsys):
+    assert main(["sensitivity", str(DW), "--point", "spring_seat", "--travel", "-80", "80"]) == 2
+    err = capsys.readouterr().err
+    assert "--point spring_seat" in err and "changes no wheel metric" in err and len(err.strip().splitlines()) == 1

@@ -60,16 +60,28 @@ def travel_of(path: str, h, travel: list[float] | None) -> np.ndarray:
     return t
 
 
+def kinematic_points(h) -> list[str]:
+    """The table's points that carry the linkage (chassis, upright, spin axis), in table order: a
+    point that only ends a damper, spring or drop link moves no wheel metric, only its own mount's."""
+    moving = set(h.chassis_points) | set(h.upright_points)
+    return [n for n in h.points if n in moving]
+
+
 def parse_coords(path: str, h, items: list[str] | None, option: str = "--point") -> list[str]:
-    """``POINT`` (its x, y, z) or ``POINT.AXIS`` of the table → ``["P.x", ...]``; none: every coordinate."""
+    """``POINT`` (its x, y, z) or ``POINT.AXIS`` of the table → ``["P.x", ...]``; none: every
+    coordinate of the linkage's points (:func:`kinematic_points`)."""
     if not items:
-        return [f"{n}.{a}" for n in h.points for a in "xyz"]
+        return [f"{n}.{a}" for n in kinematic_points(h) for a in "xyz"]
     out: list[str] = []
+    linkage = kinematic_points(h)
     for it in items:
         point, _, axis = it.partition(".")
+        if point in h.points and point not in linkage:
+            raise CLIError(f"{path}: {option} {it}: {point!r} only ends a damper, spring or drop link: moving "
+                           f"it changes no wheel metric (camber, toe, ...), only that mount's length and ratio")
         if point not in h.points:
             raise CLIError(f"{path}: {option} {it}: {point!r} is not a point of the table; points: "
-                           f"{', '.join(h.points)}")
+                           f"{', '.join(linkage)}")
         if axis and axis not in ("x", "y", "z"):
             raise CLIError(f"{path}: {option} {it}: coordinate {axis!r} is not x, y or z")
         out += [c for c in (f"{point}.{a}" for a in (axis or "xyz")) if c not in out]
