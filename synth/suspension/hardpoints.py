@@ -175,6 +175,15 @@ def _points(hp: Any, arch: str, damper: dict[str, str], scale: float,
         if k in (CENTRE, AXIS_POINT):
             raise SpecError(f"hardpoints.{k}", "is given by [spin_axis] (outboard / centre, inboard)")
         pts[k] = np.array(vec3(v, f"hardpoints.{k}")) * scale
+    refs = [(f"damper.{k}", n) for k, n in damper.items()]
+    refs += [(f"mounts.{name}.{k}", t[k]) for name, t in (mounts or {}).items() for k in ("chassis", "body")]
+    for where, n in refs:     # a reference first: its misspelling would also make its point look unknown
+        if n not in pts:
+            import difflib
+
+            near = difflib.get_close_matches(n, list(pts), n=1)
+            raise SpecError(where, f"unknown hardpoint {n!r} (" + (f"did you mean {near[0]!r}?" if near else
+                                                                    "name it in [hardpoints]") + ")")
     missing = [n for n in need if n not in pts]
     for k in pts:
         if k == STRUT_FOOT and arch == "macpherson":
@@ -184,13 +193,6 @@ def _points(hp: Any, arch: str, damper: dict[str, str], scale: float,
             raise unknown_point(k, arch, f"hardpoints.{k}", missing)
     if missing:
         raise SpecError(f"hardpoints.{missing[0]}", f"missing (a {arch} needs {', '.join(need)})")
-    for k, n in damper.items():
-        if n not in pts:
-            raise SpecError(f"damper.{k}", f"unknown hardpoint {n!r}")
-    for name, t in (mounts or {}).items():
-        for k in ("chassis", "body"):
-            if t[k] not in pts:
-                raise SpecError(f"mounts.{name}.{k}", f"unknown hardpoint {t[k]!r} (name it in [hardpoints])")
     return pts
 
 

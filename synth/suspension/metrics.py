@@ -114,7 +114,16 @@ def anti_columns(veh: dict, sx: np.ndarray, sz: np.ndarray, cpnt: np.ndarray, wc
 def catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_deg: float,
               design_contact_y: float, cm: Coords, cp: Coords, delta: float | np.ndarray,
               rack: tuple[Coords, Coords] | None = None) -> dict[str, np.ndarray]:
-    """Every metric column at the stations ``c`` (see the module docstring)."""
+    """Every metric column at the stations ``c`` (see the module docstring). An instant centre at
+    infinity (parallel arms, a wheel that does not turn) is an honest ±inf or NaN in its columns
+    and those computed from it, not a floating-point warning on the user's terminal."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _catalogue(lay, c, design_centre_z, design_toe_deg, design_contact_y, cm, cp, delta, rack)
+
+
+def _catalogue(lay: MetricLayout, c: Coords, design_centre_z: float, design_toe_deg: float,
+               design_contact_y: float, cm: Coords, cp: Coords, delta: float | np.ndarray,
+               rack: tuple[Coords, Coords] | None) -> dict[str, np.ndarray]:
     s = lay.s
     wc, ap = c[lay.centre], c[lay.axis_point]
     out: dict[str, np.ndarray] = {"travel_mm": (wc[:, 2] - design_centre_z) * MM}
