@@ -39,6 +39,18 @@ def solutions_csv(report) -> str:
     return rows_text(["solution", *report.design_names, *FLAG_COLUMNS], rows)
 
 
+def completeness(rep) -> str:
+    """Whether the list is complete: a family run that accounted for every stored path and agreed
+    on two γ is certified; otherwise what is known."""
+    if rep.complete and "DISAGREE" not in rep.note:
+        return (f"certified: all {rep.finite} isolated solutions ({len(rep.real)} real), "
+                f"the same on two random γ from the stored start set")
+    if rep.complete is False:
+        return f"NOT certified complete: {rep.failed} paths lost ({rep.finite} solutions found)"
+    return (f"{rep.finite} isolated solutions by {rep.method}; completeness not certified "
+            f"(see the note: a second route's agreement is the evidence)")
+
+
 def check_limits(args) -> int | None:
     """The option checks of the limits (one line, exit 2, before the spec is read): ``--workers``
     up to what this machine can start, ``--max-paths`` at least 1, ``--max-memory`` positive;
@@ -68,16 +80,21 @@ def cmd_homotopy(args) -> int:
     from .progress import Stage
 
     max_memory = check_limits(args)
+    from natsynth.synth.homotopy.families import family_of
+
     model = load_spec(args.spec)   # a bad spec is reported before a missing extra
-    if not available():
+    fam = family_of(model) if args.start is None and args.start_system in ("auto", "family") else None
+    if fam is None and not available():   # a known family is solved without Bertini
         raise CLIError(INSTALL_HINT)
     out = check_out(args.out, inputs=[args.spec, args.start])
     print(f"natsynth homotopy: {model.name}")
     try:
-        with Stage("homotopy: path tracking"):
+        with Stage("homotopy: path tracking", unit="paths") as st:
+            def progress(done: int, total: int) -> None:
+                st.total, st.done = total, done
             rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
                                      workers=args.workers, max_paths=args.max_paths, start=args.start,
-                                     log=print, max_memory=max_memory)
+                                     log=print, max_memory=max_memory, progress=progress)
     except bounds.HomotopyLimit as e:  # named as the option that sets the limit
         raise CLIError(f"{args.spec}: homotopy: --{e.field.replace('_', '-')}: {e.problem}") from None
     except SpecError:  # a bad --start names its file and field itself
@@ -86,6 +103,7 @@ def cmd_homotopy(args) -> int:
         raise CLIError(f"{args.spec}: homotopy: {e}") from None
     for line in rep.summary():
         print(line)
+    print("  " + completeness(rep))
     # one output set (natsynth.outputset): --out shows the previous complete set or this one
     with OutputSet(out, info={"spec": str(Path(args.spec).resolve()), "command": "homotopy"}) as oset:
         from natsynth.validate.tables import write_table_text
@@ -101,7 +119,8 @@ def cmd_homotopy(args) -> int:
                    "paths": rep.n_paths, "finite": rep.finite, "real": len(real), "singular": rep.singular,
                    "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,
                    "seconds": rep.seconds, "paths_per_second": rep.paths_per_second,
-                   "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note}
+                   "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note,
+                   "complete": rep.complete, "completeness": completeness(rep)}
         atomic_write_text(oset.path / "homotopy.json", json.dumps(summary, indent=2) + "\n")
         if rep.start is not None:
             rep.start.save(oset.path / "start_set.npz")

@@ -37,7 +37,7 @@ NOT_NEWTON = {
     "solvers/motion.py:_newton_step": "the Cholesky factor retried with a larger floor",
     "homotopy/burmester.py:burmester_classical": "one start per root of the resultant",
     "suspension/metrics.py:screw_axis": "one least-squares solve per station",
-    "homotopy/tracker.py:_solve": "a batch with an exactly singular matrix solved again one by one",
+    "homotopy/stepping.py:_solve": "a batch with an exactly singular matrix solved again one by one",
 }
 
 #: every function that runs the core, and the loop it replaced
@@ -56,8 +56,8 @@ CALL_SITES = {
     "analysis/branches.py:_member": "precision points placed on a traced circuit (batched chord)",
     "homotopy/burmester.py:_newton": "the polish of a classical Burmester root",
     "homotopy/parameter.py:_min_norm_newton": "the complex start pair of monodromy",
-    "homotopy/tracker.py:_newton_h": "the vectorised tracker's corrector and endpoint polish (batched)",
-    "homotopy/tracker.py:start_pair": "a family's complex start pair (minimum-norm, x and p together)",
+    "homotopy/stepping.py:_newton_h": "the vectorised tracker's corrector and endpoint polish (batched)",
+    "homotopy/tracker.py:_min_norm_point": "a family's complex start pair (minimum-norm, x and p together)",
     "suspension/table_sensitivity.py:_realigned": "a table's toe / camber re-alignment at design",
 }
 

@@ -24,7 +24,7 @@ from ..core.problem import Problem
 from . import bounds
 from .engine import INSTALL_HINT, START_SYSTEMS, HomotopyUnavailable, available
 
-METHODS = ("auto", *START_SYSTEMS, "monodromy")
+METHODS = ("auto", *START_SYSTEMS, "monodromy", "family")
 
 __all__ = ["INSTALL_HINT", "METHODS", "HomotopyReport", "HomotopyUnavailable", "Solution", "available",
            "homotopy_solutions"]
@@ -69,6 +69,7 @@ class HomotopyReport:
     kept: dict[tuple[int, ...], int]
     note: str = ""
     start: Any = None              # the StartSet of a monodromy run
+    complete: bool | None = None   # a family run: every stored path accounted for (None: not claimed)
 
     @property
     def finite(self) -> int:
@@ -116,7 +117,8 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
                        x_ref: np.ndarray | None = None, start: Any = None, classify: bool = True,
                        log: Callable[[str], None] | None = None,
                        checkpoint: str | Path | None = None, certify: bool = True,
-                       max_memory: int | None = None) -> HomotopyReport:
+                       max_memory: int | None = None,
+                       progress: Callable[[int, int], None] | None = None) -> HomotopyReport:
     """All finite solutions of ``model`` (see the module doc).
 
     start_system
@@ -134,6 +136,9 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         intermediate point and say in ``note`` whether the finite endpoints agree.
     start
         A stored :class:`~synth.homotopy.parameter.StartSet` (or its ``.npz`` path): track from it.
+        Without one, ``auto`` (or ``family``) solves a model of a known family
+        (:mod:`synth.homotopy.families`) from the family's stored start set on the vectorised
+        tracker (:mod:`synth.homotopy.certified`); ``progress(done, total)`` sees its paths.
     max_paths, max_memory, workers
         Limits checked before any path is tracked (:mod:`synth.homotopy.bounds`): at most
         ``MAX_PATHS_CAP`` paths, path state within ``max_memory`` bytes (default half the memory
@@ -153,6 +158,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     gamma_seed = bounds.check_whole(gamma_seed, "gamma_seed", 0, 2**32 - 1)
     t0 = time.perf_counter()
     problem = Problem.from_model(model)
+    fam = _family(model, start_system, start)
     if x_ref is None:
         r = solve(problem, method="gn")
         x_ref = r.x if _solved(r) else None
@@ -162,6 +168,8 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     if max_paths > bounds.MAX_PATHS_CAP:
         raise bounds.HomotopyLimit("max_paths", f"{max_paths:,} is more than {bounds.MAX_PATHS_CAP:,} "
                                    f"(root counts of this system: {counts})")
+    if fam is not None:
+        return _by_family(model, problem, ps, fam, gamma_seed, classify, log, progress, td, mh, t0)
     method = _method(start_system, start, td, mh, max_paths)
     _announce(method, ps.nx, td, mh, counts, max_paths, max_memory, log)
     start_set, note = None, ""
@@ -175,6 +183,30 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
     return HomotopyReport(method, list(problem.x_names), list(problem.layout.design_index), sols,
                           n_paths, end.at_infinity, end.failed, td, mh, time.perf_counter() - t0,
                           gamma_seed, dict(ps.kept), "; ".join(n for n in (ps.note, note) if n), start_set)
+
+
+def _family(model: Model, start_system: str, start: Any):
+    """The family that solves ``model`` (``auto`` / ``family`` without a ``start``), or None."""
+    if start is not None or start_system not in ("auto", "family"):
+        return None
+    from .families import family_of
+
+    fam = family_of(model)
+    if fam is None and start_system == "family":
+        raise ValueError("start_system='family': no family matches this model (synth.homotopy.families)")
+    return fam
+
+
+def _by_family(model, problem, ps, fam, gamma_seed, classify, log, progress, td, mh, t0) -> HomotopyReport:
+    from .certified import family_endpoints, solve_family
+
+    run = solve_family(fam, fam.parameters(model), gamma_seed=gamma_seed, log=log, progress=progress)
+    end = family_endpoints(fam, problem, ps, run)
+    sols = _solutions(model, problem, ps, end, classify)
+    note = f"{fam.describe}; start set from the {run.source}; {run.note}"
+    return HomotopyReport(f"family {fam.key}", list(problem.x_names), list(problem.layout.design_index), sols,
+                          run.n_paths, run.at_infinity, run.failed, td, mh, time.perf_counter() - t0,
+                          gamma_seed, dict(ps.kept), note, None, complete=run.failed == 0)
 
 
 def _method(start_system: str, start: Any, td: int, mh: int | None, max_paths: int) -> str:

@@ -30,195 +30,18 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..solvers.newton import newton, newton_batch
+from ..solvers.newton import newton
+from .stepping import Tracked, _finish, _newton_h, _progress_every, _run, _scale, rel_residual
 
 System = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 Homotopy = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
-PRED_TOL = 1e-4      # first correction: the predictor's error
-CORR_TOL = 1e-8      # the corrector's last correction while tracking
-COND_SINGULAR = 1e10
-S_STOP = 1e-10       # 1 - t where a path that cannot reach t = 1 stops (singular or at infinity)
-S_WATCH = 1e-5       # 1 - t where |x| is remembered for the growth test
-H_MIN = 1e-14
-
-
-@dataclass
-class Tracked:
-    x: np.ndarray
-    ok: np.ndarray
-    singular: np.ndarray
-    diverged: np.ndarray
-    failed: np.ndarray
-    residual: np.ndarray
-    cond: np.ndarray
-    steps: np.ndarray
-    seconds: float
-
-    @staticmethod
-    def concat(parts: list[Tracked], seconds: float) -> Tracked:
-        f = {k: np.concatenate([getattr(p, k) for p in parts]) for k in
-             ("x", "ok", "singular", "diverged", "failed", "residual", "cond", "steps")}
-        return Tracked(**f, seconds=seconds)
-
-
-def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched A⁻¹ b (b (m, n)); NaN rows where a matrix is exactly singular."""
-    try:
-        return np.linalg.solve(A, b[..., None])[..., 0]
-    except np.linalg.LinAlgError:
-        out = np.full(b.shape, np.nan + 0j)
-        for i in range(A.shape[0]):
-            try:
-                out[i] = np.linalg.solve(A[i], b[i])
-            except np.linalg.LinAlgError:
-                pass
-        return out
-
-
-def _scale(x: np.ndarray) -> np.ndarray:
-    return 1.0 + np.abs(x).max(axis=1)
-
-
-def _newton_h(H, rows: np.ndarray, x: np.ndarray, t: np.ndarray, tol: float,
-              iters: int, extra: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Newton at fixed t on every row of x (the paths ``rows``; ``H(rows, x, t)``): (x, converged,
-    first relative correction). Its measure: the relative correction |h_x⁻¹ h|∞ / (1 + |x|∞);
-    ``extra``: corrections still applied once it is ≤ tol (a polish: to round-off)."""
-    X = np.array(x, dtype=complex)
-    first = np.full(X.shape[0], np.nan)
-    seen = np.zeros(X.shape[0], bool)
-    last: dict[str, np.ndarray] = {}
-
-    def corrections(idx: np.ndarray) -> np.ndarray:
-        h, hx, _ = H(rows[idx], X[idx], t[idx])
-        c = _solve(hx, h)
-        sc = _scale(X[idx])
-        last["c"], last["sc"] = c, sc
-        r = c / sc[:, None]
-        fresh = idx[~seen[idx]]
-        first[fresh] = np.abs(r[~seen[idx]]).max(axis=1)
-        seen[idx] = True
-        return r
-
-    def step(idx: np.ndarray, R: np.ndarray, rm: np.ndarray) -> np.ndarray:
-        return -R * _scale(X[idx])[:, None]
-
-    ok, _ = newton_batch(corrections, step, X, tol=tol, max_iter=iters, extra=extra)
-    return X, ok, first
-
-
-def _rk4(H, rows: np.ndarray, x: np.ndarray, t: np.ndarray, dt: np.ndarray) -> np.ndarray:
-    def v(y: np.ndarray, s: np.ndarray) -> np.ndarray:
-        _, hx, ht = H(rows, y, s)
-        return -_solve(hx, ht)
-
-    d = dt[:, None]
-    k1 = v(x, t)
-    k2 = v(x + 0.5 * d * k1, t + 0.5 * dt)
-    k3 = v(x + 0.5 * d * k2, t + 0.5 * dt)
-    k4 = v(x + d * k3, t + dt)
-    return x + d * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
-
-
-RUN, END, STOP, DIV, FAIL = range(5)
-
-
-def _run(H, rows: np.ndarray, x0: np.ndarray, max_steps: int, bound: float,
-         progress: Callable[[int], None] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Track every row of x0 from t = 0 towards t = 1: (x, state, accepted steps)."""
-    m = x0.shape[0]
-    x = np.array(x0, dtype=complex)
-    t, h = np.zeros(m), np.full(m, 0.02)
-    state, steps, tries, streak = np.full(m, RUN), np.zeros(m, int), np.zeros(m, int), np.zeros(m, int)
-    big = bound * _scale(x)
-    watch = np.full(m, np.nan)
-    while (run := np.flatnonzero(state == RUN)).size:
-        xi, ti = x[run], t[run]
-        dt = np.minimum(h[run], 1.0 - ti)
-        t1 = np.where(1.0 - (ti + dt) < 1e-15, 1.0, ti + dt)
-        xp = _rk4(H, rows[run], xi, ti, t1 - ti)
-        xc, conv, first = _newton_h(H, rows[run], xp, t1, CORR_TOL, 3)
-        good = conv & (first <= PRED_TOL) & np.all(np.isfinite(xc), axis=1)
-        tries[run] += 1
-        acc, rej = run[good], run[~good]
-        x[acc], t[acc] = xc[good], t1[good]
-        steps[acc] += 1
-        streak[acc] += 1
-        grow = acc[streak[acc] >= 3]
-        h[grow] *= 2.0
-        streak[grow] = 0
-        h[rej] *= 0.5
-        streak[rej] = 0
-        s = 1.0 - t
-        mark = acc[(s[acc] <= S_WATCH) & np.isnan(watch[acc])]
-        watch[mark] = np.abs(x[mark]).max(axis=1)
-        size = np.abs(x[run]).max(axis=1)
-        state[run[t[run] >= 1.0]] = END
-        state[run[(size > big[run]) | ~np.isfinite(size)]] = DIV
-        near = run[(state[run] == RUN) & ((s[run] <= S_STOP) | (h[run] < H_MIN))]
-        state[near] = np.where(s[near] <= S_WATCH, STOP, FAIL)
-        state[run[(state[run] == RUN) & (tries[run] >= max_steps)]] = FAIL
-        if progress is not None:
-            progress(int((state != RUN).sum()))
-    grown = (state == STOP) & (np.abs(x).max(axis=1) > 10.0 * np.maximum(watch, 1.0))
-    state[grown] = DIV
-    return x, state, steps
-
-
-def _finish(H, rows: np.ndarray, x: np.ndarray, state: np.ndarray, steps: np.ndarray, tol: float,
-            t0: float) -> Tracked:
-    """Polish the paths that reached (or approached) t = 1 and classify every endpoint."""
-    m = x.shape[0]
-    one = np.ones(m)
-    near = (state == END) | (state == STOP)
-    xe = np.full(x.shape, np.nan + 0j)
-    conv = np.zeros(m, bool)
-    if near.any():
-        xe[near], conv[near], _ = _newton_h(H, rows[near], x[near], one[near], tol, 8, extra=1)
-    residual, cond = np.full(m, np.inf), np.full(m, np.inf)
-    if near.any():
-        h, hx, _ = H(rows[near], xe[near], one[near])
-        residual[near] = np.abs(h).max(axis=1) / (1 + np.abs(hx).sum(axis=2).max(axis=1) * np.abs(xe[near]).max(axis=1))
-        sv = np.linalg.svd(hx, compute_uv=False)
-        cond[near] = sv[:, 0] / np.maximum(sv[:, -1], 1e-300)
-    fin = near & np.all(np.isfinite(xe), axis=1)
-    singular = fin & (~conv | (cond > COND_SINGULAR) | _shared(xe, fin))
-    ok = fin & conv & ~singular
-    diverged = state == DIV
-    failed = ~(ok | singular | diverged)
-    xe[~(ok | singular)] = np.nan
-    return Tracked(xe, ok, singular, diverged, failed, residual, cond, steps, time.perf_counter() - t0)
-
-
-def _shared(x: np.ndarray, mask: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """Rows (among ``mask``) whose point another row of ``mask`` also reached."""
-    out = np.zeros(x.shape[0], bool)
-    idx = np.flatnonzero(mask)
-    if idx.size < 2:
-        return out
-    y = x[idx]
-    d = np.abs(y[:, None, :] - y[None, :, :]).max(axis=2) / np.maximum(_scale(y)[:, None], _scale(y)[None, :])
-    np.fill_diagonal(d, np.inf)
-    out[idx] = d.min(axis=1) <= tol
-    return out
-
-
-def _progress_every(progress, total: int, offset: int = 0, every: float = 1.0):
-    if progress is None:
-        return None
-    last = [0.0]
-
-    def tick(done: int) -> None:
-        now = time.perf_counter()
-        if now - last[0] >= every or done == total - offset:
-            last[0] = now
-            progress(offset + done, total)
-    return tick
+__all__ = ["Homotopy", "System", "Tracked", "dedupe", "monodromy", "newton_polish", "random_gamma",
+           "relative_residual", "start_pair", "total_degree", "track_homotopy", "track_parameter",
+           "track_parameter_dask"]
 
 
 def track_homotopy(H: Homotopy, x0: np.ndarray, *, tol: float = 1e-10, max_steps: int = 2000,
@@ -296,9 +119,15 @@ def newton_polish(F: System, x: np.ndarray, p: np.ndarray, iters: int = 5,
         return f, fx, None
     with np.errstate(all="ignore"):
         X, _, _ = _newton_h(H, np.arange(m), x, np.ones(m), tol, iters, extra=1)
-        f, fx, _ = F(X, pm)
-        res = np.abs(f).max(axis=1) / (1 + np.abs(fx).sum(axis=2).max(axis=1) * np.abs(X).max(axis=1))
-    return X, res
+    return X, relative_residual(F, X, pm)
+
+
+def relative_residual(F: System, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """|f|∞ / (1 + ‖f_x‖∞ |x|∞) of each row of x at p ((k,) or (m, k))."""
+    x = np.atleast_2d(np.asarray(x, complex))
+    with np.errstate(all="ignore"):
+        f, fx, _ = F(x, np.broadcast_to(np.asarray(p, complex), (x.shape[0], np.shape(p)[-1])))
+        return rel_residual(f, fx, x)
 
 
 def dedupe(x: np.ndarray, tol: float = 1e-8) -> np.ndarray:
@@ -353,11 +182,22 @@ def monodromy(F: System, x0: np.ndarray, p0: np.ndarray, *, seed: int = 0, stall
 
 
 def start_pair(F: System, n: int, k: int, *, seed: int = 0, x: np.ndarray | None = None,
-               p: np.ndarray | None = None, iters: int = 50) -> tuple[np.ndarray, np.ndarray]:
+               p: np.ndarray | None = None, iters: int = 50, attempts: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """A generic point (x*, p*) of the incidence variety F(x, p) = 0: minimum-norm Newton in x and
-    p together from a random complex point (or from the given x, p perturbed)."""
+    p together from a random complex point (or from the given x, p perturbed). A landing where
+    f_x is singular (cond > 1e8: seen on the five-point family, a degenerate component) is no
+    start of a fibre: another random point is tried."""
     rng = np.random.default_rng([seed, 13])
+    for _ in range(attempts):
+        y = _min_norm_point(F, n, k, rng, x, p, iters)
+        if y is not None:
+            _, fx, _ = F(y[None, :n], y[None, n:])
+            if np.linalg.cond(fx[0]) <= 1e8:
+                return y[:n], y[n:]
+    raise RuntimeError(f"start_pair: no regular point of F(x, p) = 0 in {attempts} attempts")
 
+
+def _min_norm_point(F: System, n: int, k: int, rng: np.random.Generator, x, p, iters: int) -> np.ndarray | None:
     def rnd(size):
         return rng.standard_normal(size) + 1j * rng.standard_normal(size)
     y0 = np.concatenate([rnd(n) if x is None else np.asarray(x, complex) + 0.1 * rnd(n),
@@ -373,9 +213,7 @@ def start_pair(F: System, n: int, k: int, *, seed: int = 0, x: np.ndarray | None
         return np.linalg.lstsq(last["J"], -r, rcond=None)[0], None
     with np.errstate(all="ignore"):
         res = newton(residual, y0, step, tol=1e-13, max_iter=iters)
-    if not res.solved:
-        raise RuntimeError("start_pair: Newton in (x, p) did not converge")
-    return res.x[:n], res.x[n:]
+    return res.x if res.solved else None
 
 
 def _track_batch(F, x0, p0, p1, kw):
