@@ -42,10 +42,11 @@ def solutions_csv(report) -> str:
 def completeness(rep) -> str:
     """Whether the list is complete: a family run that accounted for every stored path and agreed
     on two γ is certified; otherwise what is known."""
-    if rep.complete and "DISAGREE" not in rep.note:
+    complete = getattr(rep, "complete", None)   # a report of an older run has no such field
+    if complete and "DISAGREE" not in rep.note:
         return (f"certified: all {rep.finite} isolated solutions ({len(rep.real)} real), "
                 f"the same on two random γ from the stored start set")
-    if rep.complete is False:
+    if complete is False:
         return f"NOT certified complete: {rep.failed} paths lost ({rep.finite} solutions found)"
     return (f"{rep.finite} isolated solutions by {rep.method}; completeness not certified "
             f"(see the note: a second route's agreement is the evidence)")
@@ -120,7 +121,7 @@ def cmd_homotopy(args) -> int:
                    "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,
                    "seconds": rep.seconds, "paths_per_second": rep.paths_per_second,
                    "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note,
-                   "complete": rep.complete, "completeness": completeness(rep)}
+                   "complete": getattr(rep, "complete", None), "completeness": completeness(rep)}
         atomic_write_text(oset.path / "homotopy.json", json.dumps(summary, indent=2) + "\n")
         if rep.start is not None:
             rep.start.save(oset.path / "start_set.npz")

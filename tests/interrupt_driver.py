@@ -104,7 +104,8 @@ def setup(command: str, d: Path) -> tuple[list[list[str]], list[Path]]:
         spec.write_bytes((EX / "fourbar_path.toml").read_bytes())
         _cached(work, "solve_batch", key=_rows_key)
         _cached(work, "classify", key=lambda model, design, coords, tol=1e-6: repr(sorted(design.items())))
-        return [["explore", str(spec), "--starts", "3", "--prove", "0", "--seed", s, "--out", out]
+        return [["explore", str(spec), "--method=multistart", "--starts", "3", "--prove", "0", "--seed", s,
+                 "--out", out]
                 for s in ("1", "2")], [spec]
     if command == "homotopy":
         import natsynth.synth.homotopy as sh

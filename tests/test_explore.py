@@ -199,12 +199,13 @@ def test_a_killed_worker_is_replaced_and_the_atlas_is_complete(model, cluster2, 
 # -- bad input: one line, exit 2 ----------------------------------------------------------------
 @pytest.mark.parametrize("args, word", [
     (["explore", "nope.toml", "--starts", "5", "--out", "X"], "file not found"),
-    (["explore", str(SPEC), "--starts", "0", "--out", "X"], "--starts 0"),
-    (["explore", str(SPEC), "--starts", "-4", "--out", "X"], "--starts -4"),
-    (["explore", str(SPEC), "--starts", "2000000000", "--out", "X"], "--starts 2000000000"),
-    (["explore", str(SPEC), "--starts", "5", "--workers", "0", "--out", "X"], "--workers 0"),
-    (["explore", str(SPEC), "--starts", "5", "--scheduler", "nonsense", "--out", "X"], "--scheduler"),
-    (["explore", str(SPEC), "--starts", "5", "--out", "/proc/natsynth/out"], "--out"),
+    (["explore", str(SPEC), "--method", "multistart", "--starts", "0", "--out", "X"], "--starts 0"),
+    (["explore", str(SPEC), "--method", "multistart", "--starts", "-4", "--out", "X"], "--starts -4"),
+    (["explore", str(SPEC), "--method", "multistart", "--starts", "2000000000", "--out", "X"], "--starts 2000000000"),
+    (["explore", str(SPEC), "--method", "multistart", "--starts", "5", "--workers", "0", "--out", "X"], "--workers 0"),
+    (["explore", str(SPEC), "--method=multistart", "--starts", "5", "--scheduler", "nonsense", "--out", "X"],
+     "--scheduler"),
+    (["explore", str(SPEC), "--method", "multistart", "--starts", "5", "--out", "/proc/natsynth/out"], "--out"),
 ])
 def test_bad_input_is_one_line_exit_2(args, word, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
@@ -220,8 +221,8 @@ def test_unreachable_scheduler_is_one_line_exit_2(capsys, tmp_path, monkeypatch)
     # the deadline is the documented 10 s; a refused port is retried until it: 1 s here
     monkeypatch.setattr(cluster, "SCHEDULER_TIMEOUT_S", 1.0)
     t0 = time.monotonic()
-    code = main(["explore", str(SPEC), "--starts", "5", "--scheduler", "tcp://127.0.0.1:9", "--out",
-                 str(tmp_path / "o")])
+    code = main(["explore", str(SPEC), "--method=multistart", "--starts", "5", "--scheduler", "tcp://127.0.0.1:9",
+                 "--out", str(tmp_path / "o")])
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot reach the scheduler" in err[0]

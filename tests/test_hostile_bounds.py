@@ -46,7 +46,9 @@ def _homotopy(*opts: str, spec: str = EX1) -> list[str]:
 HOMOTOPY = [
     ("ex1_max_paths_1e12", _homotopy("--max-paths", str(10**12)), "67,108,864"),
     ("ex1_max_paths_above_cap", _homotopy("--max-paths", str(bounds.MAX_PATHS_CAP + 1)), "root counts"),
-    ("ex1_memory_over_limit", _homotopy("--max-paths", str(bounds.MAX_PATHS_CAP), "--max-memory", "1"),
+    # total_degree named: auto would solve Example 1 as a known family from its stored start set
+    ("ex1_memory_over_limit", _homotopy("--start-system", "total_degree", "--max-paths", str(bounds.MAX_PATHS_CAP),
+                                        "--max-memory", "1"),
      "67,108,864 paths"),
     ("wiper_memory_tiny_limit", _homotopy("--start-system", "total_degree", "--max-memory", "1e-6", spec=WIPER),
      "2,048 paths"),
@@ -79,7 +81,7 @@ START_SAYS = {"missing.npz": "file not found", "folder": "directory", "/dev/zero
               "not_finite.npz": "not finite", "other_names.npz": "named differently",
               "no_solutions.npz": "shape (0, 11)"}
 
-EXPLORE = ["explore", EX1, "--starts", "5", "--out", "{tmp}/e"]
+EXPLORE = ["explore", EX1, "--method", "multistart", "--starts", "5", "--out", "{tmp}/e"]
 MONTECARLO = ["montecarlo", FIVE, "--tolerance", "1=1", "--samples", "4", "--out", "{tmp}/m"]
 CLUSTER = [
     ("explore_workers_0", [*EXPLORE, "--workers", "0"], "--workers"),

@@ -69,7 +69,7 @@ def test_an_error_is_one_line_on_stderr_and_in_the_object(tmp_path, capsys):
     (["run", str(EX / "fourbar_guidance.toml")], {"result.json", "validation.json"}),
     (["check", str(EX / "fourbar_path_check.toml"), "--steps", "31"], {"result.json", "validation.json"}),
     (["tune", str(EX / "suspensions" / "double_wishbone_bump_steer.toml"), "--steps", "9"], {"tune.json"}),
-    (["explore", str(EX / "fourbar_path.toml"), "--starts", "8", "--workers", "1"], set()),
+    (["explore", str(EX / "fourbar_path.toml"), "--method", "multistart", "--starts", "8", "--workers", "1"], set()),
     (["sensitivity", str(EX / "five_link_motion.toml")], set()),
 ])
 def test_the_commands_with_an_output_set(tmp_path, capsys, argv, files):

@@ -89,7 +89,8 @@ def test_explore_refuses_an_out_that_holds_its_spec(tmp_path, capsys):
     spec = folder / "fourbar_path.toml"
     shutil.copy(EX / "fourbar_path.toml", spec)
     before = tree(tmp_path)
-    assert main(["explore", str(spec), "--starts", "2", "--workers", "1", "--out", str(folder)]) == 2
+    assert main(["explore", str(spec), "--method=multistart", "--starts", "2", "--workers", "1",
+                 "--out", str(folder)]) == 2
     assert "holds the input" in one_error_line(capsys.readouterr().err)
     assert tree(tmp_path) == before
 
@@ -100,7 +101,8 @@ def test_explore_refuses_a_folder_of_user_files_and_leaves_it(tmp_path, capsys):
     out.mkdir()
     (out / "thesis.tex").write_text("years of work\n")
     before = tree(tmp_path)
-    assert main(["explore", str(EX / "fourbar_path.toml"), "--starts", "2", "--workers", "1", "--out", str(out)]) == 2
+    assert main(["explore", str(EX / "fourbar_path.toml"), "--method=multistart", "--starts", "2", "--workers", "1",
+                 "--out", str(out)]) == 2
     assert "thesis.tex" in one_error_line(capsys.readouterr().err)
     assert tree(tmp_path) == before
 
@@ -111,7 +113,8 @@ def test_explore_interrupted_at_the_swap_still_shows_the_previous_atlas(tmp_path
     serial_cluster.install(monkeypatch)
     quick_figures(monkeypatch)
     out = tmp_path / "atlas"
-    argv = ["explore", str(EX / "fourbar_path.toml"), "--starts", "2", "--prove", "0", "--out", str(out)]
+    argv = ["explore", str(EX / "fourbar_path.toml"), "--method=multistart", "--starts", "2", "--prove", "0",
+            "--out", str(out)]
     assert main(argv) == 0
     first = assert_complete_set(out)
     real_replace = os.replace

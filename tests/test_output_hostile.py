@@ -22,7 +22,7 @@ COMMANDS = {
     "analyze": lambda i: ["analyze", i["hp"], "--travel", "-10", "10", "--steps", "3"],
     "axle": lambda i: ["axle", i["axle"], "--steps", "3"],
     "tune": lambda i: ["tune", i["task"], "--steps", "9"],
-    "explore": lambda i: ["explore", i["fourbar"], "--starts", "2", "--workers", "1"],
+    "explore": lambda i: ["explore", i["fourbar"], "--method", "multistart", "--starts", "2", "--workers", "1"],
     "homotopy": lambda i: ["homotopy", i["fourbar"]],
     "sensitivity": lambda i: ["sensitivity", i["five_link"]],
     "montecarlo": lambda i: ["montecarlo", i["five_link"], "--tolerance", "1=0.5", "--samples", "2"],

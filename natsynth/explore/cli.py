@@ -44,15 +44,37 @@ def _cluster_args(args) -> None:
         _workers(args.workers)
 
 
+def _auto_method(args, model) -> str:
+    """``--method auto``: the certified homotopy when the spec is of a known family (its start set
+    is stored, or found once by monodromy and cached: about a minute), unless a --scheduler asks
+    for the Dask cluster; otherwise the multi-start atlas."""
+    from natsynth.synth.homotopy.families import family_of
+
+    fam = family_of(model) if args.scheduler is None else None
+    if fam is not None:
+        print(f"natsynth explore: method homotopy (certified; the spec is a {fam.describe}; "
+              f"--method multistart for the multi-start atlas)")
+        return "homotopy"
+    print("natsynth explore: method multistart (no known polynomial family for this spec): "
+          "the list is what the starts found, not certified complete")
+    return "multistart"
+
+
 def cmd_explore(args) -> int:
     from .explore import explore
 
+    if args.starts is not None:   # checked whichever method runs: a typo is refused, not ignored
+        _count(args.starts, "--starts", MAX_STARTS)
+    model = None
+    if args.method == "auto":
+        _cluster_args(args)
+        model = _spec(args.spec)
+        args.method = _auto_method(args, model)
     if args.method == "homotopy":
         return _homotopy(args)
-    model = _spec(args.spec)
+    model = model or _spec(args.spec)
     if args.starts is None:
         raise CLIError("--starts: required for --method multistart")
-    _count(args.starts, "--starts", MAX_STARTS)
     _cluster_args(args)
     if args.batch is not None:
         _count(args.batch, "--batch", 100_000)
@@ -67,7 +89,7 @@ def cmd_explore(args) -> int:
     checked_out(args.out, args.spec)
     explore(model, args.spec, args.out, args.starts, seed=args.seed, workers=args.workers,
             scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
-            merge_tol=args.merge_tol, poses=args.poses)
+            merge_tol=args.merge_tol, poses=args.poses or "independent")
     return 0
 
 
@@ -154,17 +176,19 @@ def _cluster_opts(p) -> None:
 def register(sub) -> None:
     e = sub.add_parser("explore", help="multi-start atlas of a spec's exact solutions (Dask)")
     e.add_argument("spec", help="spec file (.toml) whose exact solutions to collect")
-    e.add_argument("--method", choices=["multistart", "homotopy"], default="multistart",
-                   help="Sobol multi-start on Dask (default), or every isolated solution by homotopy "
-                        "continuation (Bertini 2, the optional extra natsynth[homotopy])")
+    e.add_argument("--method", choices=["auto", "multistart", "homotopy"], default="auto",
+                   help="auto (default): the certified homotopy for a spec of a known family "
+                        "(every isolated solution), else the Sobol multi-start on Dask; or either one")
     e.add_argument("--starts", type=int, help=f"number of Sobol starts (1..{MAX_STARTS}; multistart)")
     _cluster_opts(e)
     e.add_argument("--batch", type=int, help="starts per Dask task (default: ~8 tasks per worker, ≤ 64)")
     e.add_argument("--prove", type=int, default=3, help="MJCF + MuJoCo proof for the best K (default 3)")
     e.add_argument("--spread", type=float, default=1.0,
                    help="sample box beyond unbounded variables and the known points (default 1)")
-    e.add_argument("--poses", choices=["shared", "independent"], default="shared",
-                   help="moving points' starts: one for all precision points (default) or one per precision point")
+    e.add_argument("--poses", choices=["shared", "independent", "rigid"], default=None,
+                   help="multistart: moving points' starts, one per precision point (independent, the "
+                        "default: it finds more), one for all precision points (shared, the paper's), or "
+                        "carried rigidly with the one prescribed point (rigid: planar, docs/explore.md)")
     e.add_argument("--merge-tol", type=float, default=1e-6, help="duplicate tolerance, relative to size")
     e.add_argument("--out", required=True, help="output folder (replaced as a whole)")
     e.set_defaults(func=cmd_explore)

@@ -157,3 +157,5 @@ def _print(summary: dict[str, Any], sols, log) -> None:
             f"{s.flags.get('grashof', 'n/a'):<28} μmin {s.flags.get('min_transmission_deg', math.nan):6.2f}°  "
             f"other input: {other or 'n/a'}{proof}" + (f"  (mirror of #{s.mirror_of})" if s.mirror_of else ""))
     log(f"DEFECT-FREE: {summary['defect_free']} of {summary['distinct_solutions']} distinct exact solutions")
+    log(f"  method multistart (poses {summary['poses']}): the list is what the starts found, not certified "
+        f"complete (a spec of a known family: --method homotopy lists every isolated solution)")

@@ -11,6 +11,10 @@ The box has one dimension per free design variable and one per coordinate of eve
   reaches those points can have its joints. ``poses = "shared"`` (default) samples one start
   position per moving entity for all precision points (the paper's way); ``"independent"`` one
   per precision point (more dimensions; on Example 1 it reaches solutions the shared starts miss).
+  ``"rigid"`` (planar, one prescribed point): one start position per moving entity at the first
+  precision point and one rotation angle per later precision point; every moving point is
+  carried with the prescribed point by that rigid motion (P_i + R(θ_i)(q − P_1)), so the starts
+  keep every distance to the prescribed point and between moving points (the coupler's) exact.
 
 Moving unit vectors start at a random direction (normalised box sample).
 """
@@ -56,7 +60,15 @@ def known_points(model: Model) -> np.ndarray:
     return np.array(rows, float)
 
 
-POSES = ("shared", "independent")
+POSES = ("shared", "independent", "rigid")
+
+
+def _prescribed_point(model: Model) -> str:
+    """The one prescribed point of a planar model ("rigid" starts move the rest with it)."""
+    names = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
+    if model.dim != 2 or len(names) != 1:
+        raise ValueError("poses 'rigid' needs a planar spec with exactly one prescribed point")
+    return names[0]
 
 
 def start_box(model: Model, spread: float = 1.0, poses: str = "shared") -> StartBox:
@@ -75,7 +87,13 @@ def start_box(model: Model, spread: float = 1.0, poses: str = "shared") -> Start
         names.append(f"design:{v.name}")
     if poses not in POSES:
         raise ValueError(f"poses must be one of {', '.join(POSES)}, got {poses!r}")
-    tags = [""] if poses == "shared" else [f"@{pp}" for pp in model.precision_points]
+    tags = [""] if poses != "independent" else [f"@{pp}" for pp in model.precision_points]
+    if poses == "rigid":
+        _prescribed_point(model)
+        for pp in model.precision_points[1:]:
+            lower.append(-math.pi)
+            upper.append(math.pi)
+            names.append(f"rotation:{pp}")
     for e in model.entities.values():
         if e.kind != "moving":
             continue
@@ -109,10 +127,13 @@ def start_model(model: Model, box: StartBox, row: np.ndarray) -> Model:
     """A copy of ``model`` whose start values are the sample ``row``."""
     m = model.copy()
     by_entity: dict[str, np.ndarray] = {}
+    turn: dict[str, float] = {}
     for name, v in zip(box.names, row):
         tag, _, rest = name.partition(":")
         if tag == "design":
             m.design[rest].value = float(v)
+        elif tag == "rotation":
+            turn[rest] = float(v)
         else:
             ent, _, k = rest.rpartition(":")
             by_entity.setdefault(ent, np.zeros(model.dim))[int(k)] = v
@@ -122,5 +143,15 @@ def start_model(model: Model, box: StartBox, row: np.ndarray) -> Model:
         if e.vector:
             c = c / max(float(np.linalg.norm(c)), 1e-12)
         for pp in [pp_only] if pp_only else m.precision_points:
-            e.initial[pp] = c.copy()
+            e.initial[pp] = c.copy() if pp not in turn else _carried(m, pp, c, turn[pp])
     return m
+
+
+def _carried(m: Model, pp: str, q: np.ndarray, angle: float) -> np.ndarray:
+    """q (a position at the first precision point) carried by the rigid motion that takes the
+    prescribed point from its first position to its position at ``pp``, turning by ``angle``."""
+    P = m.entities[_prescribed_point(m)].initial
+    p1, pi = np.asarray(P[m.precision_points[0]], float), np.asarray(P[pp], float)
+    c, s = math.cos(angle), math.sin(angle)
+    d = q - p1
+    return pi + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
