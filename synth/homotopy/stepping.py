@@ -14,7 +14,7 @@ import numpy as np
 
 from ..solvers.newton import newton_batch
 
-PRED_TOL = 1e-4      # first correction: the predictor's error
+PRED_TOL = 1e-3      # first correction: the predictor's error (1e-2 lost paths on the five-point family)
 CORR_TOL = 1e-8      # the corrector's last correction while tracking
 COND_SINGULAR = 1e10
 S_STOP = 1e-10       # 1 - t where a path that cannot reach t = 1 stops (singular or at infinity)
@@ -57,6 +57,17 @@ def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def _scale(x: np.ndarray) -> np.ndarray:
     return 1.0 + np.abs(x).max(axis=1)
+
+
+def scaled_cond(fx: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """σ_max / σ_min of f_x with its columns scaled by max(1, |x_j|) and its rows then to unit
+    length: a far but regular root (a design with 1000-unit links) is not called singular for
+    its size alone (seen: cond 3e11 unscaled at |x| = 3.7e3, a regular root)."""
+    J = fx * np.maximum(1.0, np.abs(x))[:, None, :]
+    J = J / np.maximum(np.linalg.norm(J, axis=2, keepdims=True), 1e-300)
+    with np.errstate(all="ignore"):
+        sv = np.linalg.svd(J, compute_uv=False)
+    return sv[:, 0] / np.maximum(sv[:, -1], 1e-300)
 
 
 def rel_residual(f: np.ndarray, fx: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -164,8 +175,7 @@ def _finish(H, rows: np.ndarray, x: np.ndarray, state: np.ndarray, steps: np.nda
     if near.any():
         h, hx, _ = H(rows[near], xe[near], one[near])
         residual[near] = rel_residual(h, hx, xe[near])
-        sv = np.linalg.svd(hx, compute_uv=False)
-        cond[near] = sv[:, 0] / np.maximum(sv[:, -1], 1e-300)
+        cond[near] = scaled_cond(hx, xe[near])
     fin = near & np.all(np.isfinite(xe), axis=1)
     singular = fin & (~conv | (cond > COND_SINGULAR) | _shared(xe, fin))
     ok = fin & conv & ~singular

@@ -9,7 +9,7 @@ one) discriminant with probability one for a random unit γ.
 
 Each step: a Runge-Kutta 4 predictor on dx/dt = −h_x⁻¹ h_t, then Newton at the new t (the one
 core, :func:`synth.solvers.newton.newton_batch`: at most three corrections). A step is taken when
-the first correction (the predictor's error) is ≤ 1e-4 and the corrector's last one ≤ 1e-8,
+the first correction (the predictor's error) is ≤ 1e-3 and the corrector's last one ≤ 1e-8,
 both relative to 1 + |x|∞; then after three taken steps in a row the step doubles, after a
 refused one it halves. A step never passes t = 1.
 
@@ -19,11 +19,12 @@ or one at infinity: x is analytic in (1 − t)^(1/c), steps must stay a fraction
 at 1 − t ≤ 1e-10; it is *diverged* when |x|∞ passed ``bound`` (1 + |x0|∞) or grew tenfold since
 1 − t = 1e-5 (|x| ~ (1 − t)^(−1/c), c ≤ 4 tenfold over five decades), else it is polished at
 t = 1 and is *singular* when the polish does not converge to ``tol`` (Newton converges only
-linearly at a singular root), its condition number exceeds 1e10, or another path ends at the
+linearly at a singular root), its (scaled) condition number exceeds 1e10, or another path ends at the
 same point (a nonsingular root is the end of exactly one path).
 
 Relative residual: |f|∞ / (1 + ‖f_x‖∞ |x|∞), the residual against the size of the terms of a
-polynomial of degree ≥ 1 at x. Condition number: σ_max / σ_min of f_x (2-norm).
+polynomial of degree ≥ 1 at x. Condition number: σ_max / σ_min of f_x with columns scaled by
+max(1, |x_j|) and rows to unit length (stepping.scaled_cond).
 """
 
 from __future__ import annotations
