@@ -78,6 +78,11 @@ def roles(model: Model) -> Roles | None:
     return Roles(A, B, m1, m2, P, lengths, cross)
 
 
+_ROWS = (np.arange(4) * 3, np.arange(4) * 3 + 1, np.arange(4) * 3 + 2)   # crank, rocker, circle rows
+_CCOL = 4 + 2 * np.arange(4)          # c_j (s_j next to it)
+_PCOL = 4 + 2 * np.arange(1, 5)       # P_j's x in p, j = 2..5 (its y next to it)
+
+
 class FourbarPath5(Family):
     key = "fourbar-path5-fixed-pivots-v1"
     n, k = 12, 14
@@ -96,27 +101,33 @@ class FourbarPath5(Family):
     def F(self, x: np.ndarray, p: np.ndarray):
         m = x.shape[0]
         c, s = x[:, 4::2], x[:, 5::2]                       # (m, 4)
-        P = p[:, 4:].reshape(m, 5, 2)
-        f = np.zeros((m, 12), complex)
+        Px, Py = p[:, 4::2], p[:, 5::2]                     # (m, 5) the five points
+        f = np.empty((m, 12), complex)
         fx = np.zeros((m, 12, 12), complex)
         fp = np.zeros((m, 12, 14), complex)
-        r = np.arange(4)
-        for side, (w, G, wc, gc) in enumerate(((x[:, 0:2], p[:, 0:2], 0, 0), (x[:, 2:4], p[:, 2:4], 2, 2))):
-            Rw = np.stack([c * w[:, :1] - s * w[:, 1:], s * w[:, :1] + c * w[:, 1:]], axis=2)   # (m, 4, 2)
-            dj, d1 = P[:, 1:] - G[:, None], P[:, 0] - G
-            rows = 3 * r + side
-            f[:, rows] = ((dj * Rw).sum(2) - (d1 * w).sum(1)[:, None]
-                          + 0.5 * ((dj * dj).sum(2) - (d1 * d1).sum(1)[:, None]))
-            fx[:, rows, wc] = dj[..., 0] * c + dj[..., 1] * s - d1[:, None, 0]
-            fx[:, rows, wc + 1] = -dj[..., 0] * s + dj[..., 1] * c - d1[:, None, 1]
-            fx[:, rows, 4 + 2 * r] = dj[..., 0] * w[:, None, 0] + dj[..., 1] * w[:, None, 1]
-            fx[:, rows, 5 + 2 * r] = -dj[..., 0] * w[:, None, 1] + dj[..., 1] * w[:, None, 0]
-            fp[:, rows, gc:gc + 2] = -Rw + w[:, None] - dj + d1[:, None]
-            fp[:, rows[:, None], 4 + 2 * (r[:, None] + 1) + np.arange(2)] = Rw + dj
-            fp[:, rows, 4:6] = (-w - d1)[:, None]
-        f[:, 3 * r + 2] = c * c + s * s - 1.0
-        fx[:, 3 * r + 2, 4 + 2 * r] = 2 * c
-        fx[:, 3 * r + 2, 5 + 2 * r] = 2 * s
+        for side in (0, 1):                                 # the crank rows (A, u), the rocker rows (B, v)
+            w0, w1 = x[:, 2 * side, None], x[:, 2 * side + 1, None]
+            g0, g1 = p[:, 2 * side, None], p[:, 2 * side + 1, None]
+            dj0, dj1 = Px[:, 1:] - g0, Py[:, 1:] - g1       # P_j − G, j = 2..5
+            d10, d11 = Px[:, :1] - g0, Py[:, :1] - g1       # P_1 − G
+            Rw0, Rw1 = c * w0 - s * w1, s * w0 + c * w1     # R_j w
+            rows = _ROWS[side]
+            f[:, rows] = (dj0 * Rw0 + dj1 * Rw1 - d10 * w0 - d11 * w1
+                          + 0.5 * (dj0 * dj0 + dj1 * dj1 - d10 * d10 - d11 * d11))
+            fx[:, rows, 2 * side] = dj0 * c + dj1 * s - d10
+            fx[:, rows, 2 * side + 1] = dj1 * c - dj0 * s - d11
+            fx[:, rows, _CCOL] = dj0 * w0 + dj1 * w1
+            fx[:, rows, _CCOL + 1] = dj1 * w0 - dj0 * w1
+            fp[:, rows, 2 * side] = w0 - Rw0 - dj0 + d10
+            fp[:, rows, 2 * side + 1] = w1 - Rw1 - dj1 + d11
+            fp[:, rows, _PCOL] = Rw0 + dj0
+            fp[:, rows, _PCOL + 1] = Rw1 + dj1
+            fp[:, rows, 4] = -w0 - d10
+            fp[:, rows, 5] = -w1 - d11
+        circ = _ROWS[2]
+        f[:, circ] = c * c + s * s - 1.0
+        fx[:, circ, _CCOL] = 2 * c
+        fx[:, circ, _CCOL + 1] = 2 * s
         return f, fx, fp
 
     def to_model_x(self, problem, x_family: np.ndarray) -> np.ndarray:
