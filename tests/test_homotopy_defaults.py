@@ -54,3 +54,10 @@ def test_explore_with_defaults_lists_every_real_design_and_says_it_is_certified(
     assert "method homotopy (certified" in out
     assert "certified: all 36 isolated solutions (18 real)" in out
     assert sum(line.startswith("  real ") for line in out.splitlines()) == 18
+
+
+def test_default_poses_are_rigid_where_they_apply():
+    from natsynth.explore.starts import default_poses
+
+    assert default_poses(load_spec(EX / "fourbar_path.toml")) == "rigid"
+    assert default_poses(load_spec(EX / "wiper_linkage1.toml")) == "independent"

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from natsynth.errors import CLIError
 
-from .starts import MAX_STARTS
+from .starts import MAX_STARTS, default_poses
 
 
 def _spec(path: str):
@@ -89,7 +89,7 @@ def cmd_explore(args) -> int:
     checked_out(args.out, args.spec)
     explore(model, args.spec, args.out, args.starts, seed=args.seed, workers=args.workers,
             scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
-            merge_tol=args.merge_tol, poses=args.poses or "independent")
+            merge_tol=args.merge_tol, poses=args.poses or default_poses(model))
     return 0
 
 
@@ -186,9 +186,9 @@ def register(sub) -> None:
     e.add_argument("--spread", type=float, default=1.0,
                    help="sample box beyond unbounded variables and the known points (default 1)")
     e.add_argument("--poses", choices=["shared", "independent", "rigid"], default=None,
-                   help="multistart: moving points' starts, one per precision point (independent, the "
-                        "default: it finds more), one for all precision points (shared, the paper's), or "
-                        "carried rigidly with the one prescribed point (rigid: planar, docs/explore.md)")
+                   help="multistart: moving points' starts carried rigidly with the one prescribed point "
+                        "(rigid: the default where it applies, planar), one per precision point "
+                        "(independent: the default otherwise), or one for all (shared, the paper's)")
     e.add_argument("--merge-tol", type=float, default=1e-6, help="duplicate tolerance, relative to size")
     e.add_argument("--out", required=True, help="output folder (replaced as a whole)")
     e.set_defaults(func=cmd_explore)

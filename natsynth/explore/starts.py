@@ -63,6 +63,17 @@ def known_points(model: Model) -> np.ndarray:
 POSES = ("shared", "independent", "rigid")
 
 
+def default_poses(model: Model) -> str:
+    """explore's default: ``rigid`` where it applies (planar, one prescribed point), else
+    ``independent``. Example 1 at 2000 starts (seed 0): rigid 15 distinct exact designs, independent 9
+    (docs/explore.md, benchmarks/homotopy_tracker.json)."""
+    try:
+        _prescribed_point(model)
+    except ValueError:
+        return "independent"
+    return "rigid"
+
+
 def _prescribed_point(model: Model) -> str:
     """The one prescribed point of a planar model ("rigid" starts move the rest with it)."""
     names = [n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector]
