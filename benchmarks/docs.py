@@ -1150,6 +1150,37 @@ def _load_range(*loads) -> str:
     return fx(lo, 1) if fx(lo, 1) == fx(hi, 1) else f"{fx(lo, 1)}–{fx(hi, 1)}"
 
 
+@generator("tracker", "committed")
+def gen_tracker(ctx: Context) -> dict[str, str]:
+    """The vectorised tracker's record (``benchmarks/homotopy_tracker.json``) and the 2,000-start
+    multi-start atlases of Example 1 by poses (``benchmarks/explore_{rigid,independent}2000/``),
+    matched design by design against the certified real designs
+    (``benchmarks/homotopy_tracker_example1_solutions.csv``)."""
+    rec = json.loads((ROOT / "benchmarks" / "homotopy_tracker.json").read_text())
+    full, bare = rec["example1"]
+    ni = rec["new_instance"]
+    tp = {(r["mode"].split(" ")[0], r["workers"]): r for r in rec["throughput"]}
+    names = ["L1A", "L12", "L2B", "L13", "L23", "W"]
+    cert = np.array([[float(r[n]) for n in names] for r in read_csv(ROOT / "benchmarks" /
+                     "homotopy_tracker_example1_solutions.csv") if r["real"] == "1"])
+    out = {"ex1.seconds": fx(full["seconds"], 0), "ex1.bare": fx(bare["seconds"], 0),
+           "ex1.load": fx(full["load_before"], 1), "ex1.finite": str(full["finite"]), "ex1.real": str(full["real"]),
+           "new.seconds": fx(ni["seconds"], 1), "new.load": fx(ni["load_before"], 1), "new.finite": str(ni["finite"]),
+           "paths": str(tp["this", 1]["paths"]), "numpy": fx(tp["this", 1]["paths_per_second"], 0),
+           "w1": fx(tp["dask", 1]["paths_per_second"], 0), "w2": fx(tp["dask", 2]["paths_per_second"], 0),
+           "tp.load": fx(tp["dask", 2]["load_before"], 1), "certified_real": str(len(cert))}
+    for poses in ("rigid", "independent"):
+        d = ROOT / "benchmarks" / f"explore_{poses}2000"
+        rows = np.array([[float(r[n]) for n in names] for r in read_csv(d / "solutions.csv")])
+        gap = [float((np.abs(cert - r).max(axis=1) / np.abs(r).max()).min()) for r in rows]
+        hits = {int(np.argmin(np.abs(cert - r).max(axis=1))) for r in rows}
+        assert max(gap) < 1e-6 and len(hits) == len(rows), (poses, max(gap))
+        out[f"{poses}.found"] = str(len(rows))
+        if poses == "rigid":
+            out["rigid.gap"] = sci(max(gap))
+    return out
+
+
 @generator("dask", "committed")
 def gen_dask(ctx: Context) -> dict[str, str]:
     """README's Dask path-tracking timings, ``benchmarks/homotopy_dask.json`` (no date in it)."""

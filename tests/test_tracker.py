@@ -150,5 +150,6 @@ def test_dask_batches_give_the_single_process_endpoints():
     S0 = _fibre(p0)
     here = track_parameter(_param_system, S0, p0, p1, seed=2)
     with distributed.Client(processes=False, n_workers=2, threads_per_worker=1, dashboard_address=":0") as c:
-        there = track_parameter_dask(c, _param_system, S0, p0, p1, batch=3, seed=2)
+        track_parameter_dask(c, _param_system, S0[:2], p0, p1, batch=1, seed=2)   # a first call, then:
+        there = track_parameter_dask(c, _param_system, S0, p0, p1, batch=3, seed=2)   # (it lost F once)
     assert there.ok.all() and np.abs(there.x - here.x).max() < 1e-12

@@ -128,3 +128,26 @@ def test_a_new_instance_agrees_with_bertini_ab_initio():
     run = solve_family(FAM, p.astype(complex), gamma_seed=4, fallback=False)
     ref = FAM.bertini_solutions(p.astype(complex), seed=1)
     assert _same(run.y, dedupe(ref, 1e-6), 1e-6) == (0, 0)
+
+
+@pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system
+def test_paths_lost_on_both_routes_are_recovered_by_the_bertini_fallback(monkeypatch):
+    pytest.importorskip("bertini")
+    from dataclasses import replace
+
+    import natsynth.synth.homotopy.certified as certified
+
+    real_track = certified.track_parameter
+
+    def losing(*a, **kw):   # the same two starts lost on both γ
+        r = real_track(*a, **kw)
+        gone = np.zeros(len(r.ok), bool)
+        gone[:2] = True
+        x = r.x.copy()
+        x[gone] = np.nan
+        return replace(r, x=x, ok=r.ok & ~gone, singular=r.singular & ~gone, failed=r.failed | gone)
+    monkeypatch.setattr(certified, "track_parameter", losing)
+    model = load_spec(EXAMPLE1)
+    run = solve_family(FAM, FAM.parameters(model), gamma_seed=0)
+    assert run.from_bertini >= 1 and run.failed == 0 and len(run.y) == 36
+    assert "Bertini 2 fallback for the lost paths added" in run.note

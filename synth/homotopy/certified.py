@@ -70,20 +70,28 @@ def solve_family(fam, p_target: np.ndarray, *, gamma_seed: int = 0, log: Callabl
     note = (f"two γ: the same {len(dedupe(ya))} finite endpoints" if only_a == only_b == 0 else
             f"two γ DISAGREE: {only_a} endpoints only on the first, {only_b} only on the second")
     y = dedupe(np.concatenate([ya, yb]))
-    lost = int(((~(a.ok | a.singular | a.diverged)) & ~(b.ok | b.singular | b.diverged)).sum())
+    # lost: endpoints neither route reached. A start need not end at the same endpoint on two γ
+    # (the routes differ by monodromy), so the union counts, not the paths' indices
+    at_inf = int(min(a.diverged.sum(), b.diverged.sum()))
+    lost = 0 if len(y) + at_inf >= m else int(min(a.failed.sum(), b.failed.sum(), m - len(y) - at_inf))
     from_bertini = 0
     if lost and fallback and hasattr(fam, "bertini_solutions"):
         log and log(f"  {lost} paths lost on both routes: Bertini 2 fallback")
         extra = fam.bertini_solutions(p_target, gamma_seed)
-        if extra is not None:
+        if extra is None:
+            note += f"; {lost} paths lost on both routes (Bertini 2 fallback not available here)"
+        else:
             new = dedupe(np.concatenate([y, extra]))
             from_bertini = len(new) - len(y)
             y, lost = new, 0 if len(new) >= m else max(lost - from_bertini, 0)
-            note += f"; Bertini 2 fallback for {lost or 'the'} lost paths added {from_bertini}"
+            note += f"; Bertini 2 fallback for the lost paths added {from_bertini} endpoints"
+    elif lost:
+        note += f"; {lost} paths lost on both routes (no Bertini 2 fallback: not installed or not real)"
+    else:
+        note += "; no path lost (Bertini 2 fallback not needed)"
     # a point reached on either route; singular if either route said so
     sing = np.array([any(np.abs(r.x[r.singular] - q).max(axis=1).min() <= 1e-6 * max(1.0, np.abs(q).max())
                          for r in routes if r.singular.any()) for q in y], bool) if len(y) else np.zeros(0, bool)
-    at_inf = int(min(a.diverged.sum(), b.diverged.sum()))
     return FamilyRun(y, sing, 2 * m, at_inf, lost, from_bertini, source, note, time.perf_counter() - t0)
 
 

@@ -231,7 +231,7 @@ def track_parameter_dask(client, F: System, x0: np.ndarray, p0: np.ndarray, p1: 
     P0 = np.broadcast_to(np.asarray(p0, complex), (m, np.shape(p0)[-1]))
     P1 = np.broadcast_to(np.asarray(p1, complex), (m, np.shape(p1)[-1]))
     kw.setdefault("gamma", random_gamma(kw.pop("seed", 0)))
-    Fs = client.scatter(F, broadcast=True)
+    Fs = client.scatter(F, broadcast=True, hash=False)   # its own key: a second call must not share (and lose) it
     futs = [client.submit(_track_batch, Fs, x0[a:a + batch], P0[a:a + batch], P1[a:a + batch], kw, pure=False)
             for a in range(0, m, batch)]
     return Tracked.concat(client.gather(futs), time.perf_counter() - t0)
