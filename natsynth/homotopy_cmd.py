@@ -93,6 +93,8 @@ def cmd_homotopy(args) -> int:
         with Stage("homotopy: path tracking", unit="paths") as st:
             def progress(done: int, total: int) -> None:
                 st.total, st.done = total, done
+                if done >= total:   # the paths are done: what follows is the sorting and classification
+                    st.what, st.total, st.unit = "homotopy: polish and classify the endpoints", None, ""
             rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
                                      workers=args.workers, max_paths=args.max_paths, start=args.start,
                                      log=print, max_memory=max_memory, progress=progress)

@@ -34,6 +34,10 @@ class Family:
     start_file the stored start set's file name (default ``key + ".npz"``)
     expected   the generic root count, when known from an independent computation (monodromy
                stops when it is reached; otherwise it stops after quiet loops)
+    describe   one line naming the family (printed when explore picks it)
+
+    Optional: ``bertini_solutions(p, seed) -> (N, n) array | None``, every finite solution at
+    real ``p`` by Bertini 2 (the fallback for paths the tracker lost; None without Bertini).
     """
 
     key: ClassVar[str] = ""
