@@ -113,9 +113,13 @@ def test_example1_from_the_stored_set_is_todays_bertini_set():
 
 
 def test_a_new_instance_from_the_stored_set_solves_the_new_equations():
+    import warnings
+
     rng = np.random.default_rng(7)
     p = FAM.random_instance(rng).astype(complex)
-    run = solve_family(FAM, p, gamma_seed=3, fallback=False)
+    with warnings.catch_warnings():   # no numpy overflow / invalid-value noise on stderr (issue 26)
+        warnings.simplefilter("error")
+        run = solve_family(FAM, p, gamma_seed=3, fallback=False)
     assert run.failed == 0 and len(run.y) == 36 and "the same" in run.note
     assert relative_residual(FAM.F, run.y, p).max() < 1e-12
 
@@ -138,16 +142,17 @@ def test_paths_lost_on_both_routes_are_recovered_by_the_bertini_fallback(monkeyp
     import natsynth.synth.homotopy.certified as certified
 
     real_track = certified.track_parameter
+    model = load_spec(EXAMPLE1)
+    gone_points = solve_family(FAM, FAM.parameters(model)).y[:2]   # two endpoints both routes lose
 
-    def losing(*a, **kw):   # the same two starts lost on both γ
+    def losing(*a, **kw):
         r = real_track(*a, **kw)
-        gone = np.zeros(len(r.ok), bool)
-        gone[:2] = True
+        gone = np.array([np.abs(gone_points - y).max(axis=1).min() < 1e-6 * np.abs(y).max()
+                         if np.all(np.isfinite(y)) else False for y in r.x])
         x = r.x.copy()
         x[gone] = np.nan
         return replace(r, x=x, ok=r.ok & ~gone, singular=r.singular & ~gone, failed=r.failed | gone)
     monkeypatch.setattr(certified, "track_parameter", losing)
-    model = load_spec(EXAMPLE1)
     run = solve_family(FAM, FAM.parameters(model), gamma_seed=0)
-    assert run.from_bertini >= 1 and run.failed == 0 and len(run.y) == 36
+    assert run.from_bertini == 2 and run.failed == 0 and len(run.y) == 36
     assert "Bertini 2 fallback for the lost paths added" in run.note
