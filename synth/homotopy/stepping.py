@@ -24,14 +24,17 @@ H_MIN = 1e-14
 
 @dataclass
 class Tracked:
-    x: np.ndarray
-    ok: np.ndarray
-    singular: np.ndarray
-    diverged: np.ndarray
-    failed: np.ndarray
-    residual: np.ndarray
-    cond: np.ndarray
-    steps: np.ndarray
+    """The endpoints of m paths (tasks/tracker_api.md); exactly one of ok / singular / diverged /
+    failed holds per path."""
+
+    x: np.ndarray        # (m, n) endpoints at t = 1 (NaN where diverged or failed)
+    ok: np.ndarray       # (m,) reached t = 1, Newton-converged there, nonsingular
+    singular: np.ndarray  # (m,) at t = 1 but singular (see the tracker's module doc)
+    diverged: np.ndarray  # (m,) |x| past the bound or still growing: a solution at infinity
+    failed: np.ndarray   # (m,) step-size underflow before the endgame / too many steps
+    residual: np.ndarray  # (m,) relative |f| at the endpoint (rel_residual)
+    cond: np.ndarray     # (m,) scaled condition number of f_x at the endpoint (scaled_cond)
+    steps: np.ndarray    # (m,) accepted steps
     seconds: float
 
     @staticmethod
