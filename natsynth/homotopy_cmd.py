@@ -90,7 +90,7 @@ def cmd_homotopy(args) -> int:
     out = check_out(args.out, inputs=[args.spec, args.start])
     print(f"natsynth homotopy: {model.name}")
     try:
-        with Stage("homotopy: path tracking", unit="paths") as st:
+        with Stage("homotopy: path tracking", unit="paths", every=2.0) as st:
             def progress(done: int, total: int) -> None:
                 st.total, st.done = total, done
                 if done >= total:   # the paths are done: what follows is the sorting and classification

@@ -40,8 +40,10 @@ def enabled(stream: TextIO | None = None) -> bool:
 class Stage:
     """One stage's progress lines (see the module docstring)."""
 
-    def __init__(self, what: str, total: int | None = None, unit: str = "", stream: TextIO | None = None) -> None:
+    def __init__(self, what: str, total: int | None = None, unit: str = "", stream: TextIO | None = None,
+                 every: float | None = None) -> None:
         self.what, self.total, self.unit = what, total, unit
+        self.every = EVERY_S if every is None else every   # seconds between lines
         self.stream = stream
         self.done = 0
         self.printed = 0
@@ -74,7 +76,7 @@ class Stage:
             return
         while True:
             self._print(self.line())
-            if self._stop.wait(EVERY_S):
+            if self._stop.wait(self.every):
                 return
 
     def __enter__(self) -> Stage:

@@ -61,3 +61,21 @@ def test_default_poses_are_rigid_where_they_apply():
 
     assert default_poses(load_spec(EX / "fourbar_path.toml")) == "rigid"
     assert default_poses(load_spec(EX / "wiper_linkage1.toml")) == "independent"
+
+
+def test_a_stage_can_print_more_often_than_the_default(monkeypatch):
+    """homotopy's path counter asks for a line every 2 s (the issue: silent for minutes)."""
+    import io
+    import time
+
+    import natsynth.progress as progress
+
+    monkeypatch.setenv("NATSYNTH_PROGRESS", "1")
+    monkeypatch.setattr(progress, "AFTER_S", 0.0)
+    buf = io.StringIO()
+    with progress.Stage("paths", total=10, unit="paths", stream=buf, every=0.02) as st:
+        st.done = 4
+        time.sleep(0.2)
+    lines = buf.getvalue().splitlines()
+    assert len(lines) >= 4 and "4/10 paths" in lines[1]   # 0.2 s at 0.02 s: many lines, not one per EVERY_S
+    assert progress.EVERY_S > 0.2
