@@ -1,4 +1,5 @@
-"""All isolated solutions of a model's polynomial system by homotopy continuation (Bertini 2).
+"""All isolated solutions of a model's polynomial system by homotopy continuation (Bertini 2;
+known families on natsynth's own vectorised tracker).
 
 :func:`homotopy_solutions` is the one entry point: export the model as polynomials
 (:mod:`synth.homotopy.polynomial`), solve the square system ab initio from a start system (total degree,
