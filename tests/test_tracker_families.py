@@ -156,3 +156,16 @@ def test_paths_lost_on_both_routes_are_recovered_by_the_bertini_fallback(monkeyp
     run = solve_family(FAM, FAM.parameters(model), gamma_seed=0)
     assert run.from_bertini == 2 and run.failed == 0 and len(run.y) == 36
     assert "Bertini 2 fallback for the lost paths added" in run.note
+
+
+@pytest.mark.slow   # a monodromy run: ~1 min here
+def test_a_family_without_a_bundled_set_computes_and_caches_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(startstore, "DATA", tmp_path / "no_package_data")
+    monkeypatch.setenv("NATSYNTH_CACHE", str(tmp_path / "cache"))
+    s, source = startstore.get(FAM)
+    assert source == "computed" and len(s.x) == 36 and startstore.check(FAM, s) is None
+    assert (startstore.cache_dir() / FAM.start_file).is_file()
+    again, source = startstore.get(FAM)
+    assert source == "cache" and np.array_equal(again.x, s.x)
+    (startstore.cache_dir() / FAM.start_file).write_bytes(b"damaged")
+    assert startstore.get(FAM, compute_missing=False) == (None, "missing")
