@@ -124,7 +124,7 @@ def test_a_new_instance_from_the_stored_set_solves_the_new_equations():
     assert relative_residual(FAM.F, run.y, p).max() < 1e-12
 
 
-@pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system: ~1 min here
+@pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system: 211 s at load 8
 def test_a_new_instance_agrees_with_bertini_ab_initio():
     pytest.importorskip("bertini")
     rng = np.random.default_rng(8)
