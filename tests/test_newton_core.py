@@ -27,8 +27,10 @@ SOLVES = {"lu_solve", "normal_step", "dense_solve", "lstsq", "spsolve", "splu", 
           "solve_triangular", "inv", "pinv", "cholesky", "step", "_newton_step", "_steps",
           "onto_constraints"}
 
-#: the core's own loops
-CORE = {"solvers/newton.py:newton", "solvers/newton.py:newton_batch"}
+#: the core's own loops; _kernels.gn_loop is newton() with the Gauss-Newton step rule and Fig. 7
+#: search compiled as one numba function (issue 28): tests/test_kernel.py holds it to the same
+#: iterates, iteration counts, stop reasons and messages as newton() on every GN example
+CORE = {"solvers/newton.py:newton", "solvers/newton.py:newton_batch", "solvers/_kernels.py:gn_loop"}
 
 #: loops that solve linear systems but iterate on no residual
 NOT_NEWTON = {

@@ -105,7 +105,8 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
         constraints=[dict(vars(c), rows=list(c.rows)) for c in report[:n_inst]],
         checks=[dict(vars(c), rows=list(c.rows)) for c in report[n_inst:]],
         rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
-        stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank))
+        stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank),
+        kernel=getattr(raw, "kernel", "numpy"))
 
 
 def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
 from .newton import Stop, newton, norm2, sum_squares
 from .result import RawResult
@@ -16,7 +17,7 @@ from .result import RawResult
 
 def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction: float = 0.1,
                  line_search_points: int = 10, cost_tol: float = 1e-24, ftol: float = 1e-12,
-                 xtol: float = 1e-12) -> RawResult:
+                 xtol: float = 1e-12, kernel: str | None = None) -> RawResult:
     """Minimise ΦᵀΦ of ``problem`` from ``x0`` (the iteration and its stopping rules:
     :func:`synth.solvers.newton.newton`).
 
@@ -31,6 +32,10 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
         (a least-squares minimum that is not zero).
     xtol
         Converged when the step taken is below xtol·(xtol + ‖x‖).
+    kernel
+        ``"numpy"``, ``"compiled"`` or ``"auto"`` (default: ``NATSYNTH_KERNEL``, else auto): the
+        compiled twin of this iteration (:mod:`synth.solvers.compiled`) for a fully fused dense
+        problem; the result's ``kernel`` says which ran.
 
     A ``problem`` with ``hard_rows`` (:class:`synth.solvers.constrained.Constrained`) takes its
     constrained step (those rows exact, the rest fitted) in place of the normal equations, and
@@ -39,6 +44,14 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     x = project(np.asarray(x0, float).copy(), problem.lower, problem.upper)
     trace = Trace()
     cap = step_fraction * max(norm2(x), 1e-300) if step_fraction else np.inf
+    choice = compiled.selected(kernel)
+    if choice != "numpy" and compiled.eligible(problem) and compiled.ready(wait=choice == "compiled"):
+        out = compiled.run_gn(problem, x, max_iter=max_iter, line_search_points=line_search_points,
+                              cost_tol=cost_tol, ftol=ftol, xtol=xtol, cap=cap)
+        if out is not None:
+            xf, status, message, iterations, tr, stop = out
+            return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
+                             method="gn", stop_reason=stop, kernel="compiled")
     res = newton(problem.residual, x, gn_step(problem), search=_LineSearch(problem, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)

@@ -98,6 +98,14 @@ class NewtonResult:
         return STATUS.get(self.stop, -1)
 
 
+def stop_text(msgs: dict[str, str], reason: str, it: int, max_iter: int, measure: float,
+              template: str | None = None, **fields: Any) -> str:
+    """The message of a stop (:data:`MESSAGES`; the compiled twin of the Gauss-Newton loop,
+    :mod:`synth.solvers.compiled`, words its stops through here too)."""
+    text = template or msgs.get(reason, "iteration {it}: {detail}")
+    return text.format(it=it, max_iter=max_iter, measure=measure, **fields)
+
+
 def _full_step(residual: Callable, measure: Callable) -> Callable:
     def search(x: np.ndarray, r: np.ndarray, f: float, dx: np.ndarray):
         xt = x + dx
@@ -128,9 +136,7 @@ def newton(residual: Callable[[np.ndarray], np.ndarray], x0: np.ndarray,
         record(x, f)
 
     def end(reason: str, it: int, template: str | None = None, **fields: Any) -> NewtonResult:
-        text = template or msgs.get(reason, "iteration {it}: {detail}")
-        text = text.format(it=it, max_iter=max_iter, measure=f, **fields)
-        return NewtonResult(x, r, f, it, reason, text)
+        return NewtonResult(x, r, f, it, reason, stop_text(msgs, reason, it, max_iter, f, template, **fields))
 
     if not math.isfinite(f):
         return end("diverged", 0, msgs["start"])

@@ -33,6 +33,8 @@ class RawResult:
     #: what the method saw when it stopped: solved, stationary, small_step, max_iter, singular,
     #: line_search_failed, damping_limit, diverged, failed
     stop_reason: str = ""
+    #: which evaluation ran the iteration: "numpy" or "compiled" (synth/solvers/compiled.py)
+    kernel: str = "numpy"
 
 
 @dataclass
@@ -78,6 +80,8 @@ class SynthesisResult:
     assessment: Assessment | None = None
     #: what a strategy did besides the final solve (the motion strategy: stages, motion check)
     strategy: Any = None
+    #: which evaluation ran the method's iteration: "numpy" or "compiled" (synth/solvers/compiled.py)
+    kernel: str = "numpy"
 
     def __post_init__(self) -> None:
         if not self.stop_reason:
