@@ -8,18 +8,21 @@ polynomial and unbounded) and the stopping rules of :func:`synth.solvers.newton.
 same rules, the same iterates (tests/test_kernel.py: every GN example, designs to 1e-12 relative,
 same iterations and stop). Every other problem keeps the numpy path.
 
-Selection: ``NATSYNTH_KERNEL=numpy`` (always numpy), ``compiled`` (wait for the compile, then
-the kernel), unset: the kernel once it is ready. numba's first-ever compile takes seconds
-(benchmarks/kernel.json), so the first eligible solve starts it in a background thread and runs
-on numpy until it is done; afterwards numba's cache loads it in a fraction of a second. The
-result says which ran (``RawResult.kernel``). ``gauss_newton(..., kernel="numpy")`` overrides
-per call.
+Selection: ``NATSYNTH_KERNEL=numpy`` (always numpy), ``compiled`` (wait for the load, then the
+kernel), unset (``auto``): the kernel once it is loaded, numpy until then. The load costs: numba's
+import (~0.3-0.8 s), its first-ever compile (~20 s), cached afterwards (benchmarks/kernel.json).
+A one-shot ``natsynth synthesize`` solves in milliseconds, so ``auto`` does not load numba for
+it: the load starts in a background thread once this process has spent :data:`AUTO_AFTER`
+seconds in numpy Gauss-Newton solves (or numba is imported already), and the solves go on in
+numpy until it is done. ``python -m natsynth.synth.solvers.compiled`` builds numba's cache ahead
+of time. The result says which ran (``RawResult.kernel``); ``gauss_newton(..., kernel=...)``
+overrides per call.
 """
 
 from __future__ import annotations
 
-import math
 import os
+import sys
 import threading
 
 import numpy as np
@@ -27,10 +30,14 @@ import numpy as np
 from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
-__all__ = ["arrays", "eligible", "ready", "run_gn", "selected"]
+__all__ = ["arrays", "eligible", "ready", "run_gn", "selected", "spent", "wanted"]
+
+#: numpy Gauss-Newton seconds after which ``auto`` starts loading the kernel (a process that
+#: solves this much will solve more: a sweep, explore, tune, the motion strategy, a benchmark)
+AUTO_AFTER = 0.25
 
 _lock = threading.Lock()
-_state: dict = {"thread": None, "module": None, "error": None}
+_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0}
 
 _STOPS = ("max_iter", "solved", "stationary", "small_step", "diverged", "singular", "diverged",
           "line_search_failed")
@@ -76,6 +83,24 @@ def ready(wait: bool = False) -> bool:
         if wait:
             _state["thread"].join()
     return _state["module"] is not None
+
+
+def spent(seconds: float) -> None:
+    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run."""
+    _state["numpy_s"] += seconds
+
+
+def wanted(choice: str) -> bool:
+    """Whether to use the kernel for a solve under ``choice`` (loading it if that is due)."""
+    if choice == "numpy":
+        return False
+    if choice == "compiled":
+        return ready(wait=True)
+    if _state["module"] is not None:
+        return True
+    if _state["thread"] is None and (_state["numpy_s"] >= AUTO_AFTER or "numba" in sys.modules):
+        start()
+    return False
 
 
 def selected(kernel: str | None = None) -> str:
@@ -153,7 +178,16 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     return xf, STATUS.get(reason, -1), text, int(it), trace, reason
 
 
-def cap_of(x: np.ndarray, step_fraction: float | None) -> float:
-    from .newton import norm2
+def main() -> int:
+    """Build numba's cache of the kernels ahead of time, and say what it cost."""
+    import time
 
-    return step_fraction * max(norm2(x), 1e-300) if step_fraction else math.inf
+    t = time.perf_counter()
+    ok = ready(wait=True)
+    print(f"natsynth compiled kernel: {'loaded' if ok else 'not available: ' + str(_state['error'])} "
+          f"in {time.perf_counter() - t:.2f} s")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

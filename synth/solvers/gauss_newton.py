@@ -7,6 +7,8 @@ points along the increment and keeps the best. Bounds are kept by projection.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from . import compiled
@@ -45,16 +47,20 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     trace = Trace()
     cap = step_fraction * max(norm2(x), 1e-300) if step_fraction else np.inf
     choice = compiled.selected(kernel)
-    if choice != "numpy" and compiled.eligible(problem) and compiled.ready(wait=choice == "compiled"):
+    fast = compiled.eligible(problem)
+    if fast and compiled.wanted(choice):
         out = compiled.run_gn(problem, x, max_iter=max_iter, line_search_points=line_search_points,
                               cost_tol=cost_tol, ftol=ftol, xtol=xtol, cap=cap)
         if out is not None:
             xf, status, message, iterations, tr, stop = out
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
+    t0 = time.perf_counter()
     res = newton(problem.residual, x, gn_step(problem), search=_LineSearch(problem, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)
+    if fast and choice == "auto":
+        compiled.spent(time.perf_counter() - t0)
     return RawResult(x=res.x, status=res.status, message=res.message, iterations=res.iterations,
                      trace=trace, method="gn", stop_reason=res.stop)
 

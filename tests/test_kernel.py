@@ -1,0 +1,144 @@
+"""The compiled Gauss-Newton kernel (synth/solvers/compiled.py, issue 28) against the numpy path.
+
+The kernel's claim is that it is the numpy iteration, compiled: the same iterates, hence the same
+designs, iteration counts, stop reasons and verdicts. Measured on every GN example here the
+iterates are bit-equal (the kernel adds in the numpy code's order and calls the BLAS/LAPACK
+routines numpy calls); the designs are held to 1e-12 relative to the design's own size (a design
+value at 0 has no relative error of its own), which leaves room for a libm cos/sin ulp on
+another machine and nothing more. Skipped when numba is absent; the kernels are loaded once per
+session (numba's cache: seconds only the first time ever on a machine).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from natsynth.synth import load_spec, synthesize
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.solvers import compiled
+from natsynth.synth.solvers.gauss_newton import gauss_newton
+from natsynth.synth.solvers.scaling import _scaled_problem
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+SPECS = sorted(EXAMPLES.glob("*.toml")) + sorted((EXAMPLES / "textbook").glob("*.toml"))
+#: whole-run motion-strategy examples (seconds each; their solves are not fused: numpy both ways)
+SLOW = {"five_link_curve.toml", "five_link_motion.toml", "rssr_function_ls5.toml",
+        "fourbar_function_ls6.toml"}
+#: the examples the issue's acceptance names: these must run compiled
+HEADLINE = {"fourbar_path.toml", "wiper_linkage1.toml", "wiper_linkage2.toml", "five_link.toml"}
+
+
+@pytest.fixture(scope="session")
+def kernel():
+    pytest.importorskip("numba")
+    if not compiled.ready(wait=True):
+        pytest.fail(f"numba is importable but the kernel did not load: {compiled._state['error']}")
+    return compiled._state["module"]
+
+
+def _solve(spec: Path, choice: str, monkeypatch):
+    monkeypatch.setenv("NATSYNTH_KERNEL", choice)
+    return synthesize(load_spec(spec))
+
+
+def _same_design(a: dict[str, float], b: dict[str, float]) -> None:
+    assert a.keys() == b.keys()
+    scale = max([abs(v) for v in a.values()] + [1e-300])
+    for k in a:
+        assert abs(a[k] - b[k]) <= 1e-12 * max(abs(a[k]), scale), (k, a[k], b[k])
+
+
+@pytest.mark.parametrize("spec", [pytest.param(s, id=s.name, marks=[pytest.mark.slow] if s.name in SLOW else [])
+                                  for s in SPECS])
+def test_kernel_equals_numpy_on_every_example(spec, kernel, monkeypatch):
+    a = _solve(spec, "numpy", monkeypatch)
+    b = _solve(spec, "compiled", monkeypatch)
+    assert a.kernel == "numpy"
+    if spec.name in HEADLINE:
+        assert b.kernel == "compiled"
+    _same_design(a.design, b.design)
+    assert (a.iterations, a.status, a.stop_reason, a.message) == (b.iterations, b.status, b.stop_reason, b.message)
+    assert (a.outcome, a.solved, a.accepted, a.warnings) == (b.outcome, b.solved, b.accepted, b.warnings)
+    assert len(a.history) == len(b.history)
+    # ΦᵀΦ along the way: at round-off (1e-17 .. 1e-30) a last-ulp change of x is all there is,
+    # so the absolute floor is the rounding of the largest ΦᵀΦ summed
+    np.testing.assert_allclose(b.cost_history, a.cost_history, rtol=1e-9, atol=1e-15 * max(a.cost_history))
+    assert a.assessment.to_dict()["hard_ok"] == b.assessment.to_dict()["hard_ok"]
+
+
+def _scaled(name: str) -> Problem:
+    model = load_spec(EXAMPLES / name)
+    p = Problem.from_model(model)
+    return _scaled_problem(model, p)[1] or p
+
+
+@pytest.mark.parametrize("name", sorted(HEADLINE))
+def test_compiled_residual_and_jacobian_equal_numpy(name, kernel):
+    p = _scaled(name)
+    K = compiled.arrays(p.kernel)
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x = p.x0 + 0.05 * rng.standard_normal(p.nx)
+        z = p.z(x)
+        np.testing.assert_allclose(kernel.residual(z, K), p.residual(x), rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(kernel.jacobian(z, K, p.nx), p.jacobian_dense(x), rtol=1e-14, atol=1e-15)
+        if p.kernel.polynomial:  # the line search's expansion in t against the evaluated points
+            dx, ts = 0.1 * rng.standard_normal(p.nx), np.arange(1, 11) / 10.0
+            np.testing.assert_allclose(kernel.along(z, dx, K, ts), p.residuals(x + ts[:, None] * dx),
+                                       rtol=1e-12, atol=1e-13)
+
+
+def test_every_stop_reason_words_as_newton(kernel):
+    """max_iter, stationary (a least-squares minimum), small_step and line-search failure: the
+    compiled loop stops where newton() does, with its message."""
+    p = _scaled("fourbar_path.toml")
+    cases = [dict(max_iter=3), dict(max_iter=40, ftol=2.0), dict(cost_tol=0.0, ftol=0.0),
+             dict(cost_tol=0.0, ftol=0.0, xtol=0.0, max_iter=60), dict(step_fraction=0, line_search_points=1)]
+    seen = set()
+    for kw in cases:
+        a, b = gauss_newton(p, p.x0, kernel="numpy", **kw), gauss_newton(p, p.x0, kernel="compiled", **kw)
+        assert b.kernel == "compiled"
+        assert (a.stop_reason, a.iterations, a.message) == (b.stop_reason, b.iterations, b.message), kw
+        np.testing.assert_array_equal(a.x, b.x)
+        seen.add(a.stop_reason)
+    assert {"max_iter", "stationary", "small_step", "line_search_failed"} <= seen, seen
+
+
+def test_a_problem_with_an_unfused_kind_falls_back(kernel, monkeypatch):
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    rssr = load_spec(EXAMPLES / "rssr_function.toml")  # a kind the fused kernel does not trace
+    assert Problem.from_model(rssr)._rest and not compiled.eligible(Problem.from_model(rssr))
+    assert synthesize(rssr).kernel == "numpy"
+    unfused = Problem.from_model(load_spec(EXAMPLES / "fourbar_path.toml"), fuse=False)
+    assert not compiled.eligible(unfused)
+    assert gauss_newton(unfused, unfused.x0).kernel == "numpy"
+
+
+def test_the_environment_switch_and_the_per_call_override(kernel, monkeypatch):
+    p = _scaled("wiper_linkage1.toml")
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    assert gauss_newton(p, p.x0).kernel == "numpy"
+    assert gauss_newton(p, p.x0, kernel="compiled").kernel == "compiled"
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    assert gauss_newton(p, p.x0).kernel == "compiled"
+    assert gauss_newton(p, p.x0, kernel="numpy").kernel == "numpy"
+    monkeypatch.setenv("NATSYNTH_KERNEL", "fast")
+    with pytest.raises(ValueError, match="NATSYNTH_KERNEL"):
+        gauss_newton(p, p.x0)
+
+
+def test_auto_runs_numpy_until_the_background_load_is_done(kernel, monkeypatch):
+    """auto: a process that has solved little does not load numba; past AUTO_AFTER seconds of
+    numpy solves the load starts in a thread and the solves switch once it is done."""
+    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0})
+    monkeypatch.delitem(__import__("sys").modules, "numba")  # as in a process that never imported it
+    p = _scaled("wiper_linkage1.toml")
+    assert gauss_newton(p, p.x0).kernel == "numpy"
+    assert compiled._state["thread"] is None  # a few ms of solving: no load
+    compiled.spent(compiled.AUTO_AFTER)
+    assert gauss_newton(p, p.x0).kernel == "numpy"  # the load has just begun
+    assert compiled.ready(wait=True)
+    assert gauss_newton(p, p.x0).kernel == "compiled"
