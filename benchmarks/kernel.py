@@ -1,0 +1,247 @@
+# ruff: noqa: B023  (the timed closures are called at once inside med(), in the loop body)
+"""The compiled Gauss-Newton kernel (issue 28) against natsynth's numpy path and the baselines.
+
+    python -m benchmarks.kernel [--reps 25] [--json benchmarks/kernel.json] [--no-startup]
+    python -m benchmarks.kernel --readme      # only rewrite the README table from the JSON
+
+Per case (Example 1, wiper stage 1 and 2, the paper five-link), in one run, interleaved round by
+round so that every ratio compares neighbouring calls on this shared machine:
+
+* natsynth ``synthesize(problem)`` with ``kernel="compiled"`` and with ``kernel="numpy"`` (the call
+  a user makes: scaling, iteration and verdict), and the iteration alone (``gauss_newton`` on the
+  scaled problem) both ways;
+* scipy ``least_squares`` lm, trf and dogbox, each with natsynth's analytic Jacobian, dense
+  (``tr_solver="exact"``) and sparse (``lsmr``; lm is dense only): the best *converged* one
+  (:mod:`benchmarks.baselines`' rule) is the reference;
+* a numba Gauss-Newton a strong user would write: Gauss-Newton steps ``x -= (JᵀJ)⁻¹Jᵀr`` with
+  the paper's cap (‖Δx‖ ≤ 0.1 ‖x₀‖), no line search, in one ``@njit`` loop on the same compiled
+  Φ and J (what hand-written numba residuals would compute), on the unscaled problem as scipy
+  gets it, until ΦᵀΦ ≤ 1e-24 or 200 steps; converged by the same rule as scipy's.
+
+Medians of ``--reps`` warm calls; the load average (os.getloadavg) before and after is recorded.
+Start-up (in subprocesses): numba's import (``python -X importtime``), the kernels' first-ever
+compile (an empty ``NUMBA_CACHE_DIR``) and their load from that cache.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+JSON = ROOT / "benchmarks" / "kernel.json"
+README = ROOT / "benchmarks" / "README.md"
+CASES = [("Example 1 four-bar", "fourbar_path.toml"), ("wiper stage 1", "wiper_linkage1.toml"),
+         ("wiper stage 2", "wiper_linkage2.toml"), ("paper five-link", "five_link.toml")]
+#: acceptance of issue 28: natsynth (compiled) at least this many times faster than the best
+#: converged scipy method with the analytic Jacobian; the five-link also at most 1.5 ms
+FACTOR = {"fourbar_path.toml": 3.0, "wiper_linkage1.toml": 3.0, "wiper_linkage2.toml": 3.0,
+          "five_link.toml": 5.0}
+FIVE_LINK_MS = 1.5
+
+
+def _numba_gn():
+    from natsynth.synth.solvers import _kernels as k
+    from numba import njit
+
+    @njit
+    def gn(x, K, consts, nx, tol, max_iter):
+        x = x.copy()
+        cap = 0.1 * np.sqrt(x @ x)
+        for it in range(max_iter + 1):
+            z = np.concatenate((x, consts))
+            r = k.residual(z, K)
+            f = r @ r
+            if f <= tol or it == max_iter or not np.isfinite(f):
+                return x, it
+            J = k.jacobian(z, K, nx)
+            A = J.T @ J
+            for i in range(nx):
+                A[i, i] += 1e-12 * A[i, i] + 1e-300  # an unknown in no equation stays put
+            dx = np.linalg.solve(A, J.T @ r)
+            n = np.sqrt(dx @ dx)
+            x -= dx * min(1.0, cap / n) if n > 0 else dx
+        return x, max_iter
+    return gn
+
+
+def _case(label: str, fname: str, reps: int) -> dict:
+    from natsynth.synth import load_spec, synthesize
+    from natsynth.synth.core.problem import Problem
+    from natsynth.synth.solvers import compiled
+    from natsynth.synth.solvers.gauss_newton import gauss_newton
+    from natsynth.synth.solvers.scaling import _scaled_problem
+    from natsynth.synth.spec.load import solver_options
+    from scipy.optimize import least_squares
+
+    from benchmarks.baselines import CONVERGED_COST, SAME_DESIGN, TOL, variants
+
+    model = load_spec(ROOT / "examples" / fname)
+    opts = {k: v for k, v in solver_options(model).items() if k != "method"}
+    p = Problem.from_model(model)
+    ps = _scaled_problem(model, p)[1] or p
+    nq = p.layout.n_q
+    runs = {
+        "natsynth compiled": lambda: synthesize(p, kernel="compiled", **opts),
+        "natsynth numpy": lambda: synthesize(p, kernel="numpy", **opts),
+        "iteration compiled": lambda: gauss_newton(ps, ps.x0, kernel="compiled", **opts),
+        "iteration numpy": lambda: gauss_newton(ps, ps.x0, kernel="numpy", **opts),
+    }
+    for method, jac, kw in variants(p):
+        if jac != "2-point":
+            runs[f"scipy {method} {jac}"] = (lambda method=method, kw=kw: least_squares(
+                p.residual, p.x0.copy(), method=method, ftol=TOL, xtol=TOL, gtol=TOL, max_nfev=2000, **kw))
+    gn, K = _numba_gn(), compiled.arrays(p.kernel)
+    consts = np.ascontiguousarray(p.consts, float)
+    runs["numba GN (user)"] = lambda: gn(p.x0.copy(), K, consts, p.nx, 1e-24, 200)
+    first = {name: fn() for name, fn in runs.items()}  # warm-up (and compile)
+    times: dict[str, list[float]] = {name: [] for name in runs}
+    load0 = os.getloadavg()
+    for _ in range(reps):  # round-robin: every entry of a round runs at the same load
+        for name, fn in runs.items():
+            t = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t)
+    load1 = os.getloadavg()
+    ref = first["natsynth compiled"]
+    design = ref.x[nq:]
+    determined = p.m >= p.nx
+    out = {"case": label, "spec": fname, "m": p.m, "nx": p.nx, "load_before": load0, "load_after": load1,
+           "reps": reps, "iterations": ref.iterations, "kernel": ref.kernel, "rows": {}}
+    for name, ts in times.items():
+        row = {"median_s": float(np.median(ts)), "min_s": float(min(ts)), "max_s": float(max(ts))}
+        res = first[name]
+        if name.startswith("scipy") or name.startswith("numba"):
+            x = res.x if name.startswith("scipy") else res[0]
+            r = p.residual(x)
+            cost = float(r @ r)
+            dd = float(np.max(np.abs(np.abs(x[nq:]) - np.abs(design)))) if design.size else 0.0
+            row.update(objective=cost, design_max_abs_diff=dd,
+                       converged=bool(np.isfinite(cost) and cost <= CONVERGED_COST
+                                      and (not determined or dd <= SAME_DESIGN)))
+            row["nfev" if name.startswith("scipy") else "iterations"] = \
+                int(res.nfev) if name.startswith("scipy") else int(res[1])
+        else:
+            row.update(iterations=res.iterations, kernel=res.kernel)
+        out["rows"][name] = row
+    ok = [(n, r) for n, r in out["rows"].items() if n.startswith("scipy") and r["converged"]]
+    best = min(ok, key=lambda nr: nr[1]["median_s"]) if ok else None
+    nat = out["rows"]["natsynth compiled"]["median_s"]
+    out["best_scipy"] = best and best[0]
+    out["ratio_vs_best_scipy"] = best and best[1]["median_s"] / nat
+    out["ratio_numpy_over_compiled"] = out["rows"]["natsynth numpy"]["median_s"] / nat
+    user = out["rows"]["numba GN (user)"]
+    out["ratio_vs_numba_user"] = user["median_s"] / nat if user["converged"] else None
+    out["target_factor"] = FACTOR[fname]
+    met = best is not None and out["ratio_vs_best_scipy"] >= FACTOR[fname]
+    if fname == "five_link.toml":
+        met = met and nat * 1e3 <= FIVE_LINK_MS
+    out["acceptance"] = "PASS" if met else "MISS"
+    return out
+
+
+def _startup() -> dict:
+    """numba import, first-ever compile and cached load of the kernels (fresh processes)."""
+    py = sys.executable
+    imp = subprocess.run([py, "-X", "importtime", "-c", "import numba"], capture_output=True, text=True)
+    cum = [int(line.split("|")[1]) for line in imp.stderr.splitlines() if line.rstrip().endswith("| numba")]
+    out = {"numba_import_s": cum[-1] / 1e6 if cum else None}
+    code = ("import time; t = time.perf_counter(); from natsynth.synth.solvers import compiled; "
+            "ok = compiled.ready(wait=True); print(ok, time.perf_counter() - t)")
+    with tempfile.TemporaryDirectory() as d:
+        env = {**os.environ, "NUMBA_CACHE_DIR": d}
+        for key in ("first_compile_s", "cached_load_s"):
+            r = subprocess.run([py, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
+            ok, s = r.stdout.split()
+            out[key] = float(s) if ok == "True" else None
+    out["load"] = os.getloadavg()
+    return out
+
+
+def _ms(s: float | None) -> str:
+    return "—" if s is None else f"{s * 1e3:.3f}"
+
+
+def readme_table(data: dict) -> str:
+    lines = ["| case | natsynth compiled ms | natsynth numpy ms | iteration compiled / numpy ms | best converged "
+             "scipy (analytic J) ms | × vs scipy (target) | numba plain GN (user) ms | load | verdict |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for c in data["cases"]:
+        r = c["rows"]
+        b = r.get(c["best_scipy"]) if c["best_scipy"] else None
+        u = r["numba GN (user)"]
+        lines.append(
+            f"| {c['case']} ({c['m']}×{c['nx']}, {c['iterations']} it) | {_ms(r['natsynth compiled']['median_s'])} | "
+            f"{_ms(r['natsynth numpy']['median_s'])} | {_ms(r['iteration compiled']['median_s'])} / "
+            f"{_ms(r['iteration numpy']['median_s'])} | "
+            f"{(c['best_scipy'] + ' ' + _ms(b['median_s'])) if b else 'none converged'} | "
+            f"{c['ratio_vs_best_scipy']:.2f} (≥ {c['target_factor']:g}) | "
+            f"{_ms(u['median_s'])}{'' if u['converged'] else ' (not converged)'} | "
+            f"{c['load_before'][0]:.1f}–{c['load_after'][0]:.1f} | {c['acceptance']} |")
+    s = data.get("startup")
+    if s:
+        lines += ["", f"Start-up (fresh processes, load {s['load'][0]:.1f}): numba import "
+                  f"{s['numba_import_s']:.2f} s, the kernels' first-ever compile {s['first_compile_s']:.1f} s, "
+                  f"loaded from numba's cache {s['cached_load_s']:.2f} s."]
+    lines.append(f"\n{data['machine']}; medians of {data['cases'][0]['reps']} warm calls, interleaved; "
+                 "`python -m benchmarks.kernel` wrote this table and benchmarks/kernel.json.")
+    return "\n".join(lines)
+
+
+def write_readme(data: dict) -> None:
+    text = README.read_text()
+    block = f"<!-- kernel:start -->\n{readme_table(data)}\n<!-- kernel:end -->"
+    if "<!-- kernel:start -->" in text:
+        text = re.sub(r"<!-- kernel:start -->.*?<!-- kernel:end -->", lambda _: block, text, flags=re.S)
+    else:
+        text += "\n## Round 6 (issue 28): the compiled kernel\n\n" + block + "\n"
+    README.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reps", type=int, default=25)
+    ap.add_argument("--json", type=Path, default=JSON)
+    ap.add_argument("--no-startup", action="store_true")
+    ap.add_argument("--readme", action="store_true", help="only rewrite the README table from --json")
+    a = ap.parse_args(argv)
+    if a.readme:
+        write_readme(json.loads(a.json.read_text()))
+        return 0
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import platform
+
+    import numba
+    import scipy
+    from natsynth.synth.solvers import compiled
+
+    compiled.ready(wait=True)
+    data = {"machine": f"{os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}, "
+                       f"scipy {scipy.__version__}, numba {numba.__version__}",
+            "cases": []}
+    for label, fname in CASES:
+        c = _case(label, fname, a.reps)
+        data["cases"].append(c)
+        print(f"{label}: compiled {_ms(c['rows']['natsynth compiled']['median_s'])} ms, numpy "
+              f"{_ms(c['rows']['natsynth numpy']['median_s'])} ms, best scipy {c['best_scipy']} ×"
+              f"{c['ratio_vs_best_scipy'] or 0:.2f}, load {c['load_before'][0]:.1f} {c['acceptance']}", flush=True)
+    if not a.no_startup:
+        data["startup"] = _startup()
+        print("startup", data["startup"])
+    a.json.write_text(json.dumps(data, indent=1) + "\n")
+    write_readme(data)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
