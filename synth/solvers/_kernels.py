@@ -235,3 +235,13 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
             if size <= xtol * (xtol + np.sqrt(x @ x)):
                 return x, r, f, it, SMALL_STEP, size, X, Fs, nt
     return x, r, f, max_iter, MAX_ITER, 0.0, X, Fs, nt
+
+
+@njit(cache=True)
+def costs(X, K, consts):
+    """ΦᵀΦ at every row of X (a method's history), each as residual() and r @ r compute it."""
+    out = np.empty(X.shape[0])
+    for t in range(X.shape[0]):
+        r = residual(np.concatenate((X[t], consts)), K)
+        out[t] = r @ r
+    return out

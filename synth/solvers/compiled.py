@@ -30,7 +30,7 @@ import numpy as np
 from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
-__all__ = ["arrays", "eligible", "ready", "run_gn", "selected", "spent", "wanted"]
+__all__ = ["arrays", "eligible", "ready", "history_costs", "run_gn", "selected", "spent", "wanted"]
 
 #: numpy Gauss-Newton seconds after which ``auto`` starts loading the kernel (a process that
 #: solves this much will solve more: a sweep, explore, tune, the motion strategy, a benchmark)
@@ -56,6 +56,7 @@ def _load() -> None:
                   np.arange(1, 11) / 10.0, True, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
         k.gn_loop(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf),
                   np.arange(1, 11) / 10.0, False, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
+        k.costs(np.ones((2, 1)), K, np.zeros(0))
         _state["module"] = k
     except Exception as e:  # numba absent or broken: numpy, and say why
         _state["error"] = f"{type(e).__name__}: {e}"
@@ -176,6 +177,17 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     text = stop_text(MESSAGES, reason, int(it), max_iter, f, template, **fields)
     trace = Trace(x=list(X[:nt]), cost=[float(c) for c in Fs[:nt]])
     return xf, STATUS.get(reason, -1), text, int(it), trace, reason
+
+
+def history_costs(problem, X: list) -> list[float] | None:
+    """ΦᵀΦ of ``problem`` along the iterates ``X`` in one compiled call (the numbers of
+    ``problem.residuals``, row by row), or None when the kernel is not loaded or does not take it."""
+    k = _state["module"]
+    if k is None or not X or not eligible(problem):
+        return None
+    c = k.costs(np.ascontiguousarray(np.array(X), float), arrays(problem.kernel),
+                np.ascontiguousarray(problem.consts, float))
+    return c.tolist()
 
 
 def main() -> int:

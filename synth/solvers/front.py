@@ -89,7 +89,7 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
            rank: RankReport | None = None) -> SynthesisResult:
     """The :class:`SynthesisResult` of ``raw`` (an iterate of ``problem``) judged on ``problem``;
     ``rank``: computed here unless given (:mod:`synth.solvers.scaling` gives the scaled problem's)."""
-    f0 = problem.cost(x0)
+    f0 = _initial_cost(problem, x0)
     x = _canonical_signs(problem, raw.x)
     report = problem.report(x)
     n_inst = len(problem.instances)
@@ -107,6 +107,21 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
         rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
         stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank),
         kernel=getattr(raw, "kernel", "numpy"))
+
+
+def _initial_cost(problem: Problem, x0: np.ndarray) -> float:
+    """ΦᵀΦ at the start, kept on the problem for its own start (a repeated solve of one compiled
+    problem starts from the same x0 with the same constants)."""
+    key = np.asarray(x0, float).tobytes() + np.asarray(problem.consts).tobytes()
+    kept = getattr(problem, "_initial_cost", None)
+    if kept is not None and kept[0] == key:
+        return kept[1]
+    f0 = problem.cost(x0)
+    try:
+        problem._initial_cost = (key, f0)
+    except AttributeError:  # a problem-like object without attributes
+        pass
+    return f0
 
 
 def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:

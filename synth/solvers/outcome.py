@@ -103,11 +103,16 @@ def outcome_of(solved: bool, goal: str, stop_reason: str) -> str:
 def mechanism_size(problem, x: np.ndarray) -> float:
     """Bounding-box diagonal of every point over all precision points (1 when degenerate)."""
     ents = problem.model.entities
-    pts = [c for per in problem.coordinates(x).values() for n, c in per.items()
-           if n in ents and not ents[n].vector]
-    if not pts:
+    index = getattr(getattr(problem, "layout", None), "entity_index", None)
+    try:  # the same values as coordinates(x) gives, without its dictionaries of lists
+        z = problem.z(x)
+        a = np.concatenate([z[ix] for n, ix in index.items() if n in ents and not ents[n].vector])
+    except (AttributeError, ValueError, TypeError):  # a problem-like object, or no / mixed points
+        pts = [c for per in problem.coordinates(x).values() for n, c in per.items()
+               if n in ents and not ents[n].vector]
+        a = np.asarray(pts, float) if pts else np.zeros((0, 0))
+    if not a.size:
         return 1.0
-    a = np.asarray(pts, float)
     d = float(np.linalg.norm(a.max(axis=0) - a.min(axis=0)))
     return d if d > 0 and math.isfinite(d) else 1.0
 

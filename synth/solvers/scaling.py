@@ -202,6 +202,7 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     """Compile ``model`` and solve it with ``method`` in characteristic units; the result is in the
     model's own units (see the module docstring). ``problem``: ``model`` already compiled (reused
     for the unscaled solve and for judging the answer). ``options`` go to the method."""
+    from . import compiled
     from .front import check_method, finish, run, solve
     from .result import rank_report
 
@@ -220,6 +221,9 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     raw.trace.x = [np.asarray(x) * f for x in raw.trace.x]
     # ΦᵀΦ of the model as written along the history: one batched evaluation (row t is
     # residual(x_t) bit for bit), each summed as cost() does
-    R = po.residuals(np.array(raw.trace.x)) if raw.trace.x else np.zeros((0, po.m))
-    raw.trace.cost = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
+    costs = compiled.history_costs(po, raw.trace.x) if getattr(raw, "kernel", "") == "compiled" else None
+    if costs is None:
+        R = po.residuals(np.array(raw.trace.x)) if raw.trace.x else np.zeros((0, po.m))
+        costs = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
+    raw.trace.cost = costs
     return finish(po, po.x0, raw, goal, tol, rank)
