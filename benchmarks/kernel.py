@@ -35,7 +35,9 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as natsynth's CLI sets it (before numpy loads BLAS)
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 JSON = ROOT / "benchmarks" / "kernel.json"
@@ -47,6 +49,9 @@ CASES = [("Example 1 four-bar", "fourbar_path.toml"), ("wiper stage 1", "wiper_l
 FACTOR = {"fourbar_path.toml": 3.0, "wiper_linkage1.toml": 3.0, "wiper_linkage2.toml": 3.0,
           "five_link.toml": 5.0}
 FIVE_LINK_MS = 1.5
+#: a baseline slower than this per call (scipy trf on the five-link: 15-45 s at max_nfev 2000)
+#: is timed only SLOW_REPS times: it is no candidate for the best, and 25 calls would take an hour
+SLOW_S, SLOW_REPS = 0.2, 3
 
 
 def _numba_gn():
@@ -103,11 +108,18 @@ def _case(label: str, fname: str, reps: int) -> dict:
     gn, K = _numba_gn(), compiled.arrays(p.kernel)
     consts = np.ascontiguousarray(p.consts, float)
     runs["numba GN (user)"] = lambda: gn(p.x0.copy(), K, consts, p.nx, 1e-24, 200)
-    first = {name: fn() for name, fn in runs.items()}  # warm-up (and compile)
+    first, slow = {}, set()
+    for name, fn in runs.items():  # warm-up (and compile)
+        t = time.perf_counter()
+        first[name] = fn()
+        if time.perf_counter() - t > SLOW_S:
+            slow.add(name)
     times: dict[str, list[float]] = {name: [] for name in runs}
     load0 = os.getloadavg()
-    for _ in range(reps):  # round-robin: every entry of a round runs at the same load
+    for i in range(reps):  # round-robin: every entry of a round runs at the same load
         for name, fn in runs.items():
+            if name in slow and i >= SLOW_REPS:
+                continue
             t = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t)
@@ -118,7 +130,8 @@ def _case(label: str, fname: str, reps: int) -> dict:
     out = {"case": label, "spec": fname, "m": p.m, "nx": p.nx, "load_before": load0, "load_after": load1,
            "reps": reps, "iterations": ref.iterations, "kernel": ref.kernel, "rows": {}}
     for name, ts in times.items():
-        row = {"median_s": float(np.median(ts)), "min_s": float(min(ts)), "max_s": float(max(ts))}
+        row = {"median_s": float(np.median(ts)), "min_s": float(min(ts)), "max_s": float(max(ts)),
+               "reps": len(ts)}
         res = first[name]
         if name.startswith("scipy") or name.startswith("numba"):
             x = res.x if name.startswith("scipy") else res[0]
@@ -173,8 +186,10 @@ def _ms(s: float | None) -> str:
 
 def readme_table(data: dict) -> str:
     lines = ["| case | natsynth compiled ms | natsynth numpy ms | iteration compiled / numpy ms | best converged "
-             "scipy (analytic J) ms | × vs scipy (target) | numba plain GN (user) ms | load | verdict |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "scipy (analytic J) ms | × vs scipy (target) | iteration × vs scipy | numba plain GN (user) ms | "
+             "load | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines[0] = lines[0].replace("numba plain GN", "numba GN")
     for c in data["cases"]:
         r = c["rows"]
         b = r.get(c["best_scipy"]) if c["best_scipy"] else None
@@ -185,6 +200,7 @@ def readme_table(data: dict) -> str:
             f"{_ms(r['iteration numpy']['median_s'])} | "
             f"{(c['best_scipy'] + ' ' + _ms(b['median_s'])) if b else 'none converged'} | "
             f"{c['ratio_vs_best_scipy']:.2f} (≥ {c['target_factor']:g}) | "
+            f"{b['median_s'] / r['iteration compiled']['median_s'] if b else float('nan'):.1f} | "
             f"{_ms(u['median_s'])}{'' if u['converged'] else ' (not converged)'} | "
             f"{c['load_before'][0]:.1f}–{c['load_after'][0]:.1f} | {c['acceptance']} |")
     s = data.get("startup")
@@ -227,7 +243,8 @@ def main(argv: list[str] | None = None) -> int:
 
     compiled.ready(wait=True)
     data = {"machine": f"{os.cpu_count()} CPUs, Python {platform.python_version()}, numpy {np.__version__}, "
-                       f"scipy {scipy.__version__}, numba {numba.__version__}",
+                       f"scipy {scipy.__version__}, numba {numba.__version__}, "
+                       f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}",
             "cases": []}
     for label, fname in CASES:
         c = _case(label, fname, a.reps)

@@ -26,6 +26,7 @@ Rule (also written into ``result.json`` as ``tolerance.rule``):
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -293,6 +294,7 @@ def design_warnings(problem, x: np.ndarray, size: float, rank=None) -> list[str]
     return out
 
 
+@functools.cache
 def _length_fields(kind: str) -> tuple[str, ...]:
     from ..core.constraints import KINDS
 

@@ -101,7 +101,11 @@ class Scaled:
 
     def x_factor(self, problem: Any) -> np.ndarray:
         """Per unknown of ``problem`` (compiled from :attr:`model`): the factor from characteristic
-        units back to the model's own (L for a point coordinate, L^p for a design variable)."""
+        units back to the model's own (L for a point coordinate, L^p for a design variable).
+        Structure and L only: kept for the last problem asked (a repeated solve reuses it)."""
+        kept = getattr(self, "_x_factor", None)
+        if kept is not None and kept[0] is problem:
+            return kept[1]
         f = np.ones(problem.nx)
         lay = problem.layout
         for name, e in self.model.entities.items():
@@ -111,6 +115,8 @@ class Scaled:
             p = self.design_power.get(name, 0)
             if i < problem.nx and p:
                 f[i] = self.length ** p
+        f.flags.writeable = False  # shared by every solve of the problem
+        self._x_factor = (problem, f)
         return f
 
 
