@@ -9,8 +9,9 @@ same rules, the same iterates (tests/test_kernel.py: every GN example, designs t
 same iterations and stop). Every other problem keeps the numpy path.
 
 Selection: ``NATSYNTH_KERNEL=numpy`` (always numpy), ``compiled`` (wait for the load, then the
-kernel), unset (``auto``): the kernel once it is loaded, numpy until then. The load costs: numba's
-import (~0.3-0.8 s), its first-ever compile (~20 s), cached afterwards (benchmarks/kernel.json).
+kernel), unset (``auto``): the kernel once it is loaded, numpy until then. The load costs numba's
+import (about a second), its first-ever compile (about a minute on a loaded 2-core machine),
+cached afterwards (measured: benchmarks/kernel.json, "startup").
 A one-shot ``natsynth synthesize`` solves in milliseconds, so ``auto`` does not load numba for
 it: the load starts in a background thread once this process has spent :data:`AUTO_AFTER`
 seconds in numpy Gauss-Newton solves (or numba is imported already), and the solves go on in
