@@ -108,11 +108,17 @@ def _case(label: str, fname: str, reps: int) -> dict:
     gn, K = _numba_gn(), compiled.arrays(p.kernel)
     consts = np.ascontiguousarray(p.consts, float)
     runs["numba GN (user)"] = lambda: gn(p.x0.copy(), K, consts, p.nx, 1e-24, 200)
+    runs["numba GN (user)"]()  # its compile, before the warm-up below sorts out the slow entries
     first, slow = {}, set()
-    for name, fn in runs.items():  # warm-up (and compile)
+    for name, fn in runs.items():  # warm-up (and compile), then one timed call to sort out the slow
         t = time.perf_counter()
         first[name] = fn()
-        if time.perf_counter() - t > SLOW_S:
+        took = time.perf_counter() - t
+        if took > SLOW_S and took < 10 * SLOW_S:  # maybe only the compile: time a warm call
+            t = time.perf_counter()
+            fn()
+            took = time.perf_counter() - t
+        if took > SLOW_S:
             slow.add(name)
     times: dict[str, list[float]] = {name: [] for name in runs}
     load0 = os.getloadavg()
@@ -186,9 +192,9 @@ def _ms(s: float | None) -> str:
 
 def readme_table(data: dict) -> str:
     lines = ["| case | natsynth compiled ms | natsynth numpy ms | iteration compiled / numpy ms | best converged "
-             "scipy (analytic J) ms | × vs scipy (target) | iteration × vs scipy | numba plain GN (user) ms | "
-             "load | verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "scipy (analytic J) ms | × vs scipy (target) | iteration × vs scipy | × of the fastest calls | "
+             "numba plain GN (user) ms | load | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     lines[0] = lines[0].replace("numba plain GN", "numba GN")
     for c in data["cases"]:
         r = c["rows"]
@@ -201,6 +207,7 @@ def readme_table(data: dict) -> str:
             f"{(c['best_scipy'] + ' ' + _ms(b['median_s'])) if b else 'none converged'} | "
             f"{c['ratio_vs_best_scipy']:.2f} (≥ {c['target_factor']:g}) | "
             f"{b['median_s'] / r['iteration compiled']['median_s'] if b else float('nan'):.1f} | "
+            f"{b['min_s'] / r['natsynth compiled']['min_s'] if b else float('nan'):.2f} | "
             f"{_ms(u['median_s'])}{'' if u['converged'] else ' (not converged)'} | "
             f"{c['load_before'][0]:.1f}–{c['load_after'][0]:.1f} | {c['acceptance']} |")
     s = data.get("startup")
@@ -208,7 +215,10 @@ def readme_table(data: dict) -> str:
         lines += ["", f"Start-up (fresh processes, load {s['load'][0]:.1f}): numba import "
                   f"{s['numba_import_s']:.2f} s, the kernels' first-ever compile {s['first_compile_s']:.1f} s, "
                   f"loaded from numba's cache {s['cached_load_s']:.2f} s."]
-    lines.append(f"\n{data['machine']}; medians of {data['cases'][0]['reps']} warm calls, interleaved; "
+    lines.append(f"\n{data['machine']}; medians of {data['cases'][0]['reps']} warm calls, interleaved (a "
+                 f"baseline slower than {SLOW_S} s a call: {SLOW_REPS}); the verdict is the median ratio's "
+                 "(and the five-link's median time); '× of the fastest calls' is the ratio of the minimum "
+                 "times, what an unloaded machine would come nearer to, not the acceptance. "
                  "`python -m benchmarks.kernel` wrote this table and benchmarks/kernel.json.")
     return "\n".join(lines)
 
