@@ -84,6 +84,7 @@ def test_compiled_residual_and_jacobian_equal_numpy(name, kernel):
         z = p.z(x)
         np.testing.assert_allclose(kernel.residual(z, K), p.residual(x), rtol=1e-14, atol=1e-15)
         np.testing.assert_allclose(kernel.jacobian(z, K, p.nx), p.jacobian_dense(x), rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(compiled.dense_jacobian(p, x), p.jacobian_dense(x), rtol=1e-14, atol=1e-15)
         if p.kernel.polynomial:  # the line search's expansion in t against the evaluated points
             dx, ts = 0.1 * rng.standard_normal(p.nx), np.arange(1, 11) / 10.0
             np.testing.assert_allclose(kernel.along(z, dx, K, ts), p.residuals(x + ts[:, None] * dx),

@@ -31,7 +31,7 @@ import numpy as np
 from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
-__all__ = ["arrays", "eligible", "ready", "history_costs", "run_gn", "selected", "spent", "wanted"]
+__all__ = ["arrays", "dense_jacobian", "eligible", "ready", "history_costs", "run_gn", "selected", "spent", "wanted"]
 
 #: numpy Gauss-Newton seconds after which ``auto`` starts loading the kernel (a process that
 #: solves this much will solve more: a sweep, explore, tune, the motion strategy, a benchmark)
@@ -189,6 +189,16 @@ def history_costs(problem, X: list) -> list[float] | None:
     c = k.costs(np.ascontiguousarray(np.array(X), float), arrays(problem.kernel),
                 np.ascontiguousarray(problem.consts, float))
     return c.tolist()
+
+
+def dense_jacobian(problem, x: np.ndarray) -> np.ndarray | None:
+    """``problem.jacobian_dense(x)`` from the compiled kernel (the same sums in the same order),
+    or None when it is not loaded or does not take the problem."""
+    k = _state["module"]
+    if k is None or not eligible(problem):
+        return None
+    z = np.ascontiguousarray(problem.z(np.asarray(x, float)), float)
+    return k.jacobian(z, arrays(problem.kernel), problem.nx)
 
 
 def main() -> int:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from . import compiled
 from .outcome import Assessment, assess_from_report
 
 STATUS = {
@@ -178,7 +179,9 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
                           note=f"rank not computed: {n} unknowns exceed the dense SVD limit "
                                f"{max_dense}")
     # the dense assembly equals jacobian(x).toarray() without building the sparse matrix
-    J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
+    J = compiled.dense_jacobian(problem, x)  # None unless the compiled kernel is loaded and takes it
+    if J is None:
+        J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
     # the singular values first (no vectors: a third of a full SVD); the null space only when
     # there is one, and by a QR of Jᵀ when J has full row rank (its row space is then range(Q))
     s = np.linalg.svd(J, compute_uv=False)
