@@ -101,7 +101,11 @@ class Scaled:
 
     def x_factor(self, problem: Any) -> np.ndarray:
         """Per unknown of ``problem`` (compiled from :attr:`model`): the factor from characteristic
-        units back to the model's own (L for a point coordinate, L^p for a design variable)."""
+        units back to the model's own (L for a point coordinate, L^p for a design variable).
+        Structure and L only: kept for the last problem asked (a repeated solve reuses it)."""
+        kept = getattr(self, "_x_factor", None)
+        if kept is not None and kept[0] is problem:
+            return kept[1]
         f = np.ones(problem.nx)
         lay = problem.layout
         for name, e in self.model.entities.items():
@@ -111,6 +115,8 @@ class Scaled:
             p = self.design_power.get(name, 0)
             if i < problem.nx and p:
                 f[i] = self.length ** p
+        f.flags.writeable = False  # shared by every solve of the problem
+        self._x_factor = (problem, f)
         return f
 
 
@@ -202,6 +208,7 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     """Compile ``model`` and solve it with ``method`` in characteristic units; the result is in the
     model's own units (see the module docstring). ``problem``: ``model`` already compiled (reused
     for the unscaled solve and for judging the answer). ``options`` go to the method."""
+    from . import compiled
     from .front import check_method, finish, run, solve
     from .result import rank_report
 
@@ -220,6 +227,9 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     raw.trace.x = [np.asarray(x) * f for x in raw.trace.x]
     # ΦᵀΦ of the model as written along the history: one batched evaluation (row t is
     # residual(x_t) bit for bit), each summed as cost() does
-    R = po.residuals(np.array(raw.trace.x)) if raw.trace.x else np.zeros((0, po.m))
-    raw.trace.cost = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
+    costs = compiled.history_costs(po, raw.trace.x) if getattr(raw, "kernel", "") == "compiled" else None
+    if costs is None:
+        R = po.residuals(np.array(raw.trace.x)) if raw.trace.x else np.zeros((0, po.m))
+        costs = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
+    raw.trace.cost = costs
     return finish(po, po.x0, raw, goal, tol, rank)
