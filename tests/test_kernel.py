@@ -130,10 +130,19 @@ def test_the_environment_switch_and_the_per_call_override(kernel, monkeypatch):
         gauss_newton(p, p.x0)
 
 
+def test_unset_is_numpy_and_starts_no_load(kernel, monkeypatch):
+    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0})
+    p = _scaled("wiper_linkage1.toml")
+    compiled.spent(10 * compiled.AUTO_AFTER)
+    assert gauss_newton(p, p.x0).kernel == "numpy"
+    assert compiled._state["thread"] is None
+
+
 def test_auto_runs_numpy_until_the_background_load_is_done(kernel, monkeypatch):
     """auto: a process that has solved little does not load numba; past AUTO_AFTER seconds of
     numpy solves the load starts in a thread and the solves switch once it is done."""
-    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "auto")
     monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0})
     monkeypatch.delitem(__import__("sys").modules, "numba")  # as in a process that never imported it
     p = _scaled("wiper_linkage1.toml")

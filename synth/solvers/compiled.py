@@ -8,14 +8,15 @@ polynomial and unbounded) and the stopping rules of :func:`synth.solvers.newton.
 same rules, the same iterates (tests/test_kernel.py: every GN example, designs to 1e-12 relative,
 same iterations and stop). Every other problem keeps the numpy path.
 
-Selection: ``NATSYNTH_KERNEL=numpy`` (always numpy), ``compiled`` (wait for the load, then the
-kernel), unset (``auto``): the kernel once it is loaded, numpy until then. The load costs numba's
-import (about a second), its first-ever compile (about a minute on a loaded 2-core machine),
-cached afterwards (measured: benchmarks/kernel.json, "startup").
-A one-shot ``natsynth synthesize`` solves in milliseconds, so ``auto`` does not load numba for
-it: the load starts in a background thread once this process has spent :data:`AUTO_AFTER`
-seconds in numpy Gauss-Newton solves (or numba is imported already), and the solves go on in
-numpy until it is done. ``python -m natsynth.synth.solvers.compiled`` builds numba's cache ahead
+Selection: ``NATSYNTH_KERNEL`` unset or ``numpy``: numpy, always — a process's numbers do not
+depend on when a background load happened to finish, and no thread is running when a process
+forks its workers. ``compiled``: wait for the load, then the kernel. ``auto``: the kernel once it
+is loaded, numpy until then. The load costs numba's import (about a second), its first-ever
+compile (about a minute on a loaded 2-core machine), cached afterwards (measured:
+benchmarks/kernel.json, "startup"). Under ``auto`` a one-shot run, which solves in milliseconds,
+does not load numba: the load starts in a background thread once this process has spent
+:data:`AUTO_AFTER` seconds in numpy Gauss-Newton solves (or numba is imported already), and the
+solves go on in numpy until it is done. ``python -m natsynth.build_kernel`` builds numba's cache ahead
 of time. The result says which ran (``RawResult.kernel``); ``gauss_newton(..., kernel=...)``
 overrides per call.
 """
@@ -87,6 +88,11 @@ def ready(wait: bool = False) -> bool:
     return _state["module"] is not None
 
 
+def load_error() -> str | None:
+    """Why the kernels did not load (None: loaded, or not tried yet)."""
+    return _state["error"]
+
+
 def spent(seconds: float) -> None:
     """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run."""
     _state["numpy_s"] += seconds
@@ -106,9 +112,9 @@ def wanted(choice: str) -> bool:
 
 
 def selected(kernel: str | None = None) -> str:
-    """``"numpy"`` or ``"compiled"``: the per-call choice, else ``NATSYNTH_KERNEL``, else
-    ``"auto"`` (compiled once loaded)."""
-    choice = kernel or os.environ.get("NATSYNTH_KERNEL", "auto")
+    """``"numpy"``, ``"compiled"`` or ``"auto"``: the per-call choice, else ``NATSYNTH_KERNEL``,
+    else ``"numpy"`` (deterministic: see the module docstring)."""
+    choice = kernel or os.environ.get("NATSYNTH_KERNEL", "numpy")
     if choice not in ("numpy", "compiled", "auto"):
         raise ValueError(f"NATSYNTH_KERNEL / kernel must be numpy, compiled or auto, not {choice!r}")
     return choice
@@ -199,18 +205,3 @@ def dense_jacobian(problem, x: np.ndarray) -> np.ndarray | None:
         return None
     z = np.ascontiguousarray(problem.z(np.asarray(x, float)), float)
     return k.jacobian(z, arrays(problem.kernel), problem.nx)
-
-
-def main() -> int:
-    """Build numba's cache of the kernels ahead of time, and say what it cost."""
-    import time
-
-    t = time.perf_counter()
-    ok = ready(wait=True)
-    print(f"natsynth compiled kernel: {'loaded' if ok else 'not available: ' + str(_state['error'])} "
-          f"in {time.perf_counter() - t:.2f} s")
-    return 0 if ok else 1
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

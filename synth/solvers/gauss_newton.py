@@ -35,7 +35,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     xtol
         Converged when the step taken is below xtol·(xtol + ‖x‖).
     kernel
-        ``"numpy"``, ``"compiled"`` or ``"auto"`` (default: ``NATSYNTH_KERNEL``, else auto): the
+        ``"numpy"``, ``"compiled"`` or ``"auto"`` (default: ``NATSYNTH_KERNEL``, else numpy): the
         compiled twin of this iteration (:mod:`synth.solvers.compiled`) for a fully fused dense
         problem; the result's ``kernel`` says which ran.
 
