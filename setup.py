@@ -31,4 +31,5 @@ def _example_packages() -> list[str]:
 
 if __name__ == "__main__":  # setuptools runs this file as __main__; tests import it for the lists
     setup(packages=_packages() + _example_packages(), package_dir={**ROOTS, EXAMPLES: "examples"},
-          package_data={pkg: ["*.toml"] for pkg in _example_packages()})
+          package_data={**{pkg: ["*.toml"] for pkg in _example_packages()},
+                        "natsynth.synth.homotopy": ["data/*.npz"]})  # the families' stored start sets

@@ -174,9 +174,9 @@ def start_pair(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     e = np.empty(8, complex)
     nodes = np.array([-1.0, 0.0, 1.0, 2.0]) * (1 + 0.5j)
     vals = np.array([F(x[None], np.concatenate([d, np.full(8, t)])[None])[0][0] for t in nodes])  # (4, 8)
-    V = np.vander(nodes, 4)
+    coef = np.linalg.solve(np.vander(nodes, 4), vals)    # (4, 8): the cubics, highest power first
     for j in range(8):
-        roots = np.roots(np.linalg.solve(V, vals[:, j]))
+        roots = np.roots(coef[:, j])
         e[j] = roots[np.argmin(np.abs(roots - rng.standard_normal()))]
     return x, np.concatenate([d, e])
 

@@ -113,3 +113,38 @@ def from_model_x(problem: Problem, P: np.ndarray, x: np.ndarray) -> np.ndarray:
         u, v = pts[n]
         out += [u + 1j * v, u - 1j * v]
     return np.array(out)
+
+
+def model_report(model: Model, inst, *, classify: bool = True, seed: int = 0, seconds: float | None = None):
+    """A :class:`synth.homotopy.HomotopyReport` of a solved instance
+    (:class:`synth.homotopy.ninepoint_solve.Instance`): one Solution per family solution (the
+    natural-coordinate x by :func:`to_model_x`), each flagged with its cognate triple
+    (``triple``: the orbit), which of the three cognates (``cognate``) and which naming of the
+    dyads (``swapped``); the real ones polished by the project's Gauss-Newton and classified
+    (branch / circuit / order defects, Grashof, transmission angle) as every homotopy run is."""
+    from . import HomotopyReport, Solution, _polish
+    from .classify import atlas_flags
+
+    pr = Problem.from_model(model)
+    P = precision_points(model)
+    sols = []
+    for k, y in enumerate(inst.x):
+        x = to_model_x(pr, P, y)
+        scale = max(1.0, float(np.abs(x).max()))
+        with np.errstate(over="ignore", invalid="ignore"):
+            res = float(np.abs(pr.residual(x)).max()) / scale**2
+        real = bool(inst.real[k]) and float(np.abs(x.imag).max()) <= 1e-8 * scale
+        s = Solution(x, real, False, res, res <= 1e-8, x_poly=y)
+        s.flags = {"triple": int(inst.orbit[k]), "cognate": k % 3, "swapped": bool(k % 6 >= 3)}
+        if s.real and s.satisfies_full:
+            _polish(pr, s)
+            if classify and s.polished:
+                s.flags.update(atlas_flags(model, s.design, s.coordinates))
+        sols.append(s)
+    note = (f"nine-point family ({nine.FAMILY}): {inst.n_paths} orbit representatives tracked, "
+            f"{inst.tracked_ok} regular endpoints, {inst.triples} cognate triples "
+            f"({len(inst.x)} solutions, published generic {nine.GENERIC_COUNT}); "
+            f"max relative residual {float(inst.residual.max(initial=0.0)):.2g}")
+    return HomotopyReport("monodromy", list(pr.x_names), list(pr.layout.design_index), sols, inst.n_paths,
+                          inst.diverged, inst.failed + inst.singular, 7**8, None,
+                          inst.seconds if seconds is None else seconds, seed, {}, note)

@@ -1,0 +1,189 @@
+"""The nine-point family solved: its generic solution set by monodromy on orbit representatives,
+stored in the package, and tracked to a real instance by parameter homotopy (optionally on Dask).
+
+Orbit trick. The symmetry group G (dyad swap × Roberts cognates, order 6,
+:func:`synth.homotopy.ninepoint.orbit`) acts on every fibre by maps that do not depend on the
+parameters, so it commutes with path tracking: the image of g(x) along a path is g of the image
+of x. Monodromy therefore permutes orbits, and tracking one representative per orbit finds the
+fibre; each new endpoint brings its whole orbit (six solutions).
+
+Loops. ``loops`` fixed triangles p₀ → p₁ → p₂ → p₀ (random complex p₁, p₂, one γ per segment);
+every representative is sent once round every loop, new ones in turn, until the set is closed
+under all the loops (or ``expected`` orbits are known). Closure under a few generic loops is
+evidence, not proof, that the set is the whole fibre: the count is compared with the published
+one, never forced to it.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import ninepoint as nine
+from . import tracker as tr
+
+DATA = Path(__file__).resolve().parent / "data" / "ninepoint_generic.npz"
+ORBITS = nine.GENERIC_COUNT // nine.ORBIT_SIZE    # 1442 published
+
+
+def invariant(x: np.ndarray) -> np.ndarray:
+    """(m, 16) functions of a solution that are constant on its orbit (the orbit's mean and mean
+    square): two solutions are in one orbit iff (generically) their invariants agree."""
+    orb = nine.orbit(x)
+    return np.concatenate([orb.mean(axis=1), (orb**2).mean(axis=1)], axis=1)
+
+
+def _close(a: np.ndarray, b: np.ndarray, tol: float) -> np.ndarray:
+    """(len(a),) whether each row of a is within relative ``tol`` of some row of b."""
+    out = np.zeros(len(a), bool)
+    if not len(b) or not len(a):
+        return out
+    sb = 1 + np.abs(b).max(axis=1)
+    for s in range(0, len(a), 128):
+        d = np.abs(a[s:s + 128, None, :] - b[None]).max(axis=2) / sb[None]
+        out[s:s + 128] = d.min(axis=1) <= tol
+    return out
+
+
+def merge_orbits(known: np.ndarray, new: np.ndarray, tol: float = 1e-7) -> np.ndarray:
+    """``known`` representatives plus those of ``new`` (finite) in no known orbit and distinct
+    among themselves."""
+    new = new[np.all(np.isfinite(new), axis=1)]
+    inv_k, inv_n = invariant(known), invariant(new)
+    fresh = ~_close(inv_n, inv_k, tol)
+    keep: list[int] = []
+    for i in np.flatnonzero(fresh):
+        if not keep or not _close(inv_n[i:i + 1], inv_n[keep], tol)[0]:
+            keep.append(i)
+    return np.concatenate([known, new[keep]]) if keep else known
+
+
+@dataclass
+class Generic:
+    """Orbit representatives ``x`` (N, 8) of the fibre over generic complex parameters ``p``."""
+
+    p: np.ndarray
+    x: np.ndarray
+    stats: dict = field(default_factory=dict)
+    history: list = field(default_factory=list)   # orbits known after each loop
+
+    @property
+    def count(self) -> int:
+        return len(self.x) * nine.ORBIT_SIZE
+
+    def save(self, path: str | Path) -> None:
+        buf = io.BytesIO()
+        np.savez_compressed(buf, family=np.array(nine.FAMILY), nx=nine.NX, np=nine.NP, orbit_size=nine.ORBIT_SIZE,
+                            p=self.p, x=self.x, stats_keys=np.array(list(self.stats), dtype=str),
+                            stats_values=np.array([float(v) for v in self.stats.values()]),
+                            history=np.array(self.history, dtype=int))
+        Path(path).write_bytes(buf.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path = DATA) -> Generic:
+        """A stored set; refused (ValueError naming the file and field) unless it is this family's."""
+        raw = Path(path).read_bytes()
+        if len(raw) > 64 * 2**20:
+            raise ValueError(f"{path}: larger than 64 MB, not a nine-point start set")
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+                d = {k: z[k] for k in z.files}
+        except (OSError, ValueError, zipfile.BadZipFile) as e:
+            raise ValueError(f"{path}: not a start set ({e})") from None
+        for k, want in (("family", nine.FAMILY), ("nx", nine.NX), ("np", nine.NP), ("orbit_size", nine.ORBIT_SIZE)):
+            if k not in d or d[k].item() != want:
+                raise ValueError(f"{path}: {k}: expected {want!r}, got {d[k].item() if k in d else 'nothing'!r}")
+        x, p = d["x"], d["p"]
+        if x.ndim != 2 or x.shape[1] != nine.NX or p.shape != (nine.NP,):
+            raise ValueError(f"{path}: x / p: expected shapes (N, {nine.NX}) / ({nine.NP},), got {x.shape} / {p.shape}")
+        return cls(p, x, dict(zip(d["stats_keys"].tolist(), d["stats_values"].tolist())),
+                   d["history"].tolist() if "history" in d else [])
+
+
+def monodromy_orbits(seed: int = 0, loops: int = 4, expected: int | None = None,
+                     log: Callable[[str], None] | None = None) -> Generic:
+    """The generic fibre's orbit representatives by closure under ``loops`` fixed loops (module
+    doc), from one start pair made by choosing x first."""
+    t0 = time.perf_counter()
+    rng = np.random.default_rng([seed, 26])
+    x0, p0 = nine.start_pair(rng)
+    reps = merge_orbits(np.zeros((0, nine.NX), complex), x0[None])
+    tri = []
+    for _ in range(loops):
+        p1, p2 = (p0 + rng.standard_normal(nine.NP) + 1j * rng.standard_normal(nine.NP) for _ in range(2))
+        tri.append([(p0, p1, tr.random_gamma(int(rng.integers(2**31)))),
+                    (p1, p2, tr.random_gamma(int(rng.integers(2**31)))),
+                    (p2, p0, tr.random_gamma(int(rng.integers(2**31))))])
+    done = [0] * loops
+    paths, rounds, lost, hist = 0, 0, 0, [len(reps)]
+    while any(d < len(reps) for d in done) and (expected is None or len(reps) < expected):
+        rounds += 1
+        for i, segs in enumerate(tri):
+            y, done[i] = reps[done[i]:], len(reps)
+            for a, b, g in segs:
+                r = tr.track_parameter(nine.F, y, a, b, gamma=g)
+                paths += len(y)
+                lost += int((~r.ok).sum())
+                y = r.x[r.ok]
+            y = tr.newton_polish(nine.F, y, p0)[0]
+            reps = merge_orbits(reps, y)
+            hist.append(len(reps))
+            log and log(f"  round {rounds} loop {i}: {len(reps)} orbits ({len(reps) * nine.ORBIT_SIZE} solutions), "
+                        f"{paths} paths, {time.perf_counter() - t0:.0f} s")
+    stats = {"seed": seed, "loops": loops, "rounds": rounds, "paths": paths, "lost_paths": lost,
+             "seconds": time.perf_counter() - t0, "orbits": len(reps)}
+    return Generic(p0, reps, stats, hist)
+
+
+@dataclass
+class Instance:
+    """The fibre over one (real) instance: every solution, its orbit, its residual."""
+
+    x: np.ndarray              # (N, 8) distinct solutions, polished
+    orbit: np.ndarray          # (N,) the orbit (cognate triple × dyad naming) of each
+    residual: np.ndarray       # (N,) relative residual (ninepoint.relative_residual) after polishing
+    real: np.ndarray           # (N,) z̄ = conj(z) for all four vectors
+    n_paths: int
+    tracked_ok: int
+    singular: int
+    diverged: int
+    failed: int
+    merged: int                # tracked endpoints that fell into an orbit already found (path jumping)
+    seconds: float
+
+    @property
+    def triples(self) -> int:
+        return len(np.unique(self.orbit))
+
+
+def is_real(x: np.ndarray, tol: float = 1e-8) -> np.ndarray:
+    x = np.atleast_2d(x)
+    return np.abs(x[:, 1::2] - x[:, 0::2].conj()).max(axis=1) <= tol * (1 + np.abs(x).max(axis=1))
+
+
+def solve(p: np.ndarray, generic: Generic | None = None, client=None, *, seed: int = 0,
+          batch: int = 64, polish_iters: int = 8) -> Instance:
+    """All solutions over parameters ``p`` (16,): the stored orbit representatives tracked from
+    the generic point (on Dask when ``client`` is given), polished, and each endpoint's orbit
+    added in closed form and polished again (module doc: the group commutes with tracking)."""
+    t0 = time.perf_counter()
+    g = Generic.load() if generic is None else generic
+    p = np.asarray(p, complex)
+    if client is not None:
+        r = tr.track_parameter_dask(client, nine.F, g.x, g.p, p, batch=batch, seed=seed)
+    else:
+        r = tr.track_parameter(nine.F, g.x, g.p, p, seed=seed)
+    reps = merge_orbits(np.zeros((0, nine.NX), complex), tr.newton_polish(nine.F, r.x[r.ok], p, polish_iters)[0])
+    merged = int(r.ok.sum()) - len(reps)
+    x = nine.orbit(reps).reshape(-1, nine.NX)
+    x = tr.newton_polish(nine.F, x, p, polish_iters)[0]
+    res = nine.relative_residual(x, p)
+    return Instance(x, np.repeat(np.arange(len(reps)), nine.ORBIT_SIZE), res, is_real(x), len(g.x),
+                    int(r.ok.sum()), int(r.singular.sum()), int(r.diverged.sum()), int(r.failed.sum()), merged,
+                    time.perf_counter() - t0)

@@ -1,0 +1,104 @@
+"""The nine-point family solved (synth/homotopy/ninepoint_solve.py): the stored generic set, orbit
+bookkeeping, and tracking from the stored set to examples/fourbar_path_nine_points.toml (a subset
+by default; the whole instance and a monodromy run are slow)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from natsynth.synth import load_spec
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.homotopy import ninepoint as nine
+from natsynth.synth.homotopy import ninepoint_model as nm
+from natsynth.synth.homotopy import ninepoint_solve as ns
+
+SPEC = Path(__file__).resolve().parents[1] / "examples" / "fourbar_path_nine_points.toml"
+
+
+def test_invariant_is_constant_on_an_orbit_and_merge_keeps_one_per_orbit():
+    y, _ = nine.start_pair(np.random.default_rng(1))
+    z, _ = nine.start_pair(np.random.default_rng(2))
+    orb = nine.orbit(y[None])[0]
+    inv = ns.invariant(orb)
+    assert np.abs(inv - inv[0]).max() <= 1e-12 * np.abs(inv).max()
+    known = ns.merge_orbits(np.zeros((0, 8), complex), orb)
+    assert len(known) == 1
+    both = ns.merge_orbits(known, np.concatenate([nine.orbit(z[None])[0], orb, [[np.nan] * 8]]))
+    assert len(both) == 2
+
+
+def test_generic_set_round_trip_and_refusals(tmp_path):
+    y, p = nine.start_pair(np.random.default_rng(3))
+    g = ns.Generic(p, y[None], {"loops": 3.0}, [1])
+    g.save(tmp_path / "s.npz")
+    h = ns.Generic.load(tmp_path / "s.npz")
+    np.testing.assert_array_equal(h.x, g.x)
+    np.testing.assert_array_equal(h.p, g.p)
+    assert h.stats == {"loops": 3.0} and h.history == [1] and h.count == 6
+    bad = dict(np.load(tmp_path / "s.npz"))
+    bad["family"] = np.array("fourbar-path5-fixed-pivots-v1")
+    np.savez(tmp_path / "bad.npz", **bad)
+    with pytest.raises(ValueError, match="bad.npz: family: expected"):
+        ns.Generic.load(tmp_path / "bad.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="junk.npz: not a start set"):
+        ns.Generic.load(tmp_path / "junk.npz")
+
+
+@pytest.fixture(scope="module")
+def stored():
+    return ns.Generic.load()
+
+
+def test_stored_set_is_the_published_count_of_distinct_nonsingular_solutions(stored):
+    # 1442 orbit representatives = 8652 solutions (WMS 1992), each a root at the stored p to
+    # rounding (relative to its terms), each orbit distinct (invariants apart), each nonsingular
+    assert len(stored.x) == ns.ORBITS and stored.count == nine.GENERIC_COUNT
+    assert nine.relative_residual(stored.x, stored.p).max() <= 1e-12
+    inv = ns.invariant(stored.x)
+    for i in range(0, len(inv), 200):
+        d = np.abs(inv[i:i + 200, None] - inv[None]).max(axis=2) / (1 + np.abs(inv).max(axis=1))[None]
+        d[np.arange(d.shape[0]), np.arange(i, i + d.shape[0])] = np.inf
+        assert d.min() > 1e-6
+    fx = nine.F(stored.x, stored.p)[1]
+    s = np.linalg.svd(fx, compute_uv=False)
+    assert (s[:, -1] / s[:, 0]).min() > 1e-12
+
+
+def test_a_subset_tracked_to_the_example_satisfies_every_equation(stored):
+    # the acceptance bound: relative residual ≤ 1e-10 after polishing, family and model rows
+    model = load_spec(SPEC)
+    sub = ns.Generic(stored.p, stored.x[:6])
+    inst = ns.solve(nm.parameters(model), sub)
+    assert inst.tracked_ok >= 5 and len(inst.x) == 6 * inst.triples
+    assert inst.residual.max() <= 1e-10
+    pr = Problem.from_model(model)
+    P = nm.precision_points(model)
+    for y in inst.x:
+        x = nm.to_model_x(pr, P, y)
+        assert np.abs(pr.residual(x)).max() <= 1e-9 * max(1.0, np.abs(x).max()) ** 2
+
+
+@pytest.mark.slow
+def test_whole_instance_holds_the_hand_built_fourbar(stored):
+    # ~3 min on two cores: every stored path tracked; the spec's own four-bar (an exact solution
+    # by construction) must be among the real endpoints
+    model = load_spec(SPEC)
+    inst = ns.solve(nm.parameters(model), stored)
+    assert inst.residual.max() <= 1e-10
+    built = nm.from_model_x(Problem.from_model(model), nm.precision_points(model), _built(model))
+    d = np.abs(inst.x - built).max(axis=1)
+    assert d.min() <= 1e-8 * (1 + np.abs(built).max())
+
+
+def _built(model):
+    from natsynth.synth.solvers.front import solve
+
+    return solve(Problem.from_model(model), method="gn").x
+
+
+@pytest.mark.slow
+def test_monodromy_from_another_seed_reaches_the_same_count():
+    # ~5 min on two cores: an independent start pair and loops close on 1442 orbits again
+    g = ns.monodromy_orbits(seed=1, loops=3)
+    assert len(g.x) == ns.ORBITS
