@@ -1162,6 +1162,33 @@ def gen_dask(ctx: Context) -> dict[str, str]:
             "cores": str(rec["cores"])}
 
 
+@generator("ninepoint", "committed")
+def gen_ninepoint(ctx: Context) -> dict[str, str]:
+    """The nine-point family: two monodromy runs and the example's instance on Dask
+    (``benchmarks/ninepoint_monodromy*.json``, ``benchmarks/ninepoint_instance.json``)."""
+    b = ROOT / "benchmarks"
+    m0 = json.loads((b / "ninepoint_monodromy.json").read_text())
+    m1 = json.loads((b / "ninepoint_monodromy_seed1.json").read_text())
+    ins = json.loads((b / "ninepoint_instance.json").read_text())
+    out = {"published": f"{m0['published_solutions']:,}", "orbits_published": f"{m0['published_orbits']:,}"}
+    for tag, m in (("m0", m0), ("m1", m1)):
+        out |= {f"{tag}.orbits": f"{m['orbits']:,}", f"{tag}.solutions": f"{m['solutions']:,}",
+                f"{tag}.paths": f"{m['paths']:,}", f"{tag}.seconds": fx(m["seconds"], 0),
+                f"{tag}.lost": str(m["lost_paths"]), f"{tag}.rounds": str(m["rounds"]),
+                f"{tag}.load": _load_range(m["load_before"][0], m["load_after"][0])}
+    out["m0.kb"] = fx(m0["stored_bytes"] / 1e3, 0)
+    out |= {f"i.{k}": (f"{ins[k]:,}" if isinstance(ins[k], int) else str(ins[k]))
+            for k in ("workers", "paths", "regular_endpoints", "singular", "diverged", "failed", "solutions",
+                      "recovered_by_second_route", "lost",
+                      "cognate_triples", "real", "real_triples", "real_polished", "defect_free")}
+    out |= {"i.residual": up1(ins["max_relative_residual"]), "i.model_residual": up1(ins["model_max_residual"]),
+            "i.solve_s": fx(ins["solve_s"], 0), "i.classify_s": fx(ins["classify_s"], 0),
+            "i.cluster_s": fx(ins["cluster_start_s"], 1), "i.built": "yes" if ins["hand_built_found"] else "NO",
+            "i.load": _load_range(ins["load_before"][0], ins["load_after_tracking"][0], ins["load_after"][0]),
+            "i.grashof": ", ".join(f"{v} {k}" for k, v in sorted(ins["grashof"].items(), key=lambda kv: -kv[1]))}
+    return out
+
+
 @generator("burmester_speed", "committed")
 def gen_burmester_speed(ctx: Context) -> dict[str, str]:
     """docs/homotopy.md's Burmester timing table, ``benchmarks/homotopy_burmester.json``

@@ -2,11 +2,17 @@
 
     python -m benchmarks.ninepoint monodromy [--seed 0] [--loops 3] [--store]
     python -m benchmarks.ninepoint instance [--workers 2]
+    python -m benchmarks.ninepoint plain [--seed 0]
 
 ``monodromy``: the generic fibre by monodromy on orbit representatives
 (synth/homotopy/ninepoint_solve.py), from one start pair made by choosing x first; records
 loops, paths, seconds and the load to ``benchmarks/ninepoint_monodromy.json``; ``--store``
 writes the set to the package (synth/homotopy/data/ninepoint_generic.npz).
+
+``plain``: the same count without the orbit trick (synth.homotopy.tracker.monodromy: every
+known solution round every new random loop, until ``expected`` = 8652 or 5 quiet loops); the
+record ``benchmarks/ninepoint_plain.json`` is rewritten after every loop, so a run stopped by the
+clock still says how far it got.
 
 ``instance``: examples/fourbar_path_nine_points.toml from the stored set by parameter homotopy on
 a ``dask.distributed.LocalCluster`` of ``--workers`` single-threaded processes; every endpoint's
@@ -52,9 +58,31 @@ def monodromy(seed: int, loops: int, store: bool, out: Path) -> dict:
     return rec
 
 
+def plain(seed: int, out: Path) -> dict:
+    from natsynth.synth.homotopy import ninepoint as nine
+    from natsynth.synth.homotopy import tracker as tr
+
+    rec = _env()
+    rec.update(method="tracker.monodromy on all solutions (no orbit trick)", seed=seed, history=[],
+               published_solutions=nine.GENERIC_COUNT)
+    t0 = time.perf_counter()
+    x0, p0 = nine.start_pair(np.random.default_rng([seed, 26]))
+
+    def progress(loops: int, known: int) -> None:
+        rec["history"].append([loops, known, round(time.perf_counter() - t0, 1)])
+        rec["load_now"] = os.getloadavg()
+        out.write_text(json.dumps(rec, indent=2) + "\n")
+        print(f"  loop {loops}: {known} solutions, {time.perf_counter() - t0:.0f} s", flush=True)
+    S, st = tr.monodromy(nine.F, x0[None], p0, seed=seed, expected=nine.GENERIC_COUNT, progress=progress)
+    rec.update(load_after=os.getloadavg(), solutions=len(S), loops=st["loops"], paths=st["paths"],
+               seconds=st["seconds"], finished=True)
+    out.write_text(json.dumps(rec, indent=2) + "\n")
+    return rec
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="benchmarks.ninepoint")
-    ap.add_argument("case", choices=["monodromy", "instance"])
+    ap.add_argument("case", choices=["monodromy", "instance", "plain"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--loops", type=int, default=3)
     ap.add_argument("--store", action="store_true")
@@ -64,6 +92,8 @@ def main(argv: list[str] | None = None) -> int:
     np.seterr(all="ignore")
     if a.case == "monodromy":
         rec = monodromy(a.seed, a.loops, a.store, Path(a.out or ROOT / "benchmarks/ninepoint_monodromy.json"))
+    elif a.case == "plain":
+        rec = plain(a.seed, Path(a.out or ROOT / "benchmarks/ninepoint_plain.json"))
     else:
         from .ninepoint_instance import instance
 

@@ -15,8 +15,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "examples" / "fourbar_path_nine_points.toml"
 
 
-def _track(workers: int, p: np.ndarray):
+def _run(workers: int, model, p: np.ndarray):
+    """Track on the cluster, then classify the real solutions on it: (instance, report, times)."""
     from dask.distributed import Client, LocalCluster
+    from natsynth.synth.homotopy import ninepoint_model as nm
     from natsynth.synth.homotopy import ninepoint_solve as ns
 
     t0 = time.perf_counter()
@@ -24,7 +26,14 @@ def _track(workers: int, p: np.ndarray):
             Client(cl) as client:
         t_up = time.perf_counter() - t0
         inst = ns.solve(p, client=client, batch=96)
-    return inst, t_up
+        print(f"  tracked {inst.n_paths} paths in {inst.seconds:.0f} s: {len(inst.x)} solutions, "
+              f"{int(inst.real.sum())} real, load {os.getloadavg()[0]:.1f}", flush=True)
+        load_tracked = os.getloadavg()
+        t1 = time.perf_counter()
+        rep = nm.model_report(model, inst, client=client)
+        t_cls = time.perf_counter() - t1
+        print(f"  classified in {t_cls:.0f} s", flush=True)
+    return inst, rep, {"cluster_start_s": t_up, "classify_s": t_cls, "load_after_tracking": load_tracked}
 
 
 def _atlas(model, rep, out: Path, panels: int = 24) -> dict:
@@ -57,16 +66,15 @@ def instance(workers: int, out: Path) -> dict:
            "load_before": os.getloadavg(), "workers": workers, "spec": str(SPEC.relative_to(ROOT))}
     model = load_spec(SPEC)
     p = nm.parameters(model)
-    inst, t_up = _track(workers, p)
-    rec.update(load_after_tracking=os.getloadavg(), cluster_start_s=t_up, solve_s=inst.seconds,
+    inst, rep, times = _run(workers, model, p)
+    rec.update(times)
+    rec.update(solve_s=inst.seconds,
                paths=inst.n_paths, regular_endpoints=inst.tracked_ok, singular=inst.singular,
                diverged=inst.diverged, failed=inst.failed, merged_into_known_orbit=inst.merged,
+               recovered_by_second_route=inst.recovered, lost=inst.lost,
                solutions=len(inst.x), cognate_triples=inst.triples,
                max_relative_residual=float(inst.residual.max()), real=int(inst.real.sum()),
                real_triples=int(len(np.unique(inst.orbit[inst.real]))))
-    t0 = time.perf_counter()
-    rep = nm.model_report(model, inst)
-    rec["classify_s"] = time.perf_counter() - t0
     real = rep.real
     rec.update(model_max_residual=max(s.full_residual for s in rep.solutions),
                model_satisfies_full=rep.finite, real_polished=sum(s.polished for s in real),

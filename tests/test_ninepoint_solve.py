@@ -102,3 +102,20 @@ def test_monodromy_from_another_seed_reaches_the_same_count():
     # ~5 min on two cores: an independent start pair and loops close on 1442 orbits again
     g = ns.monodromy_orbits(seed=1, loops=3)
     assert len(g.x) == ns.ORBITS
+
+
+def test_model_report_groups_triples_and_polishes_the_real_ones(stored):
+    # the orbits containing the real solutions of the example are found by tracking the first
+    # 40 representatives; classification itself (seconds per design) is left to the slow run
+    model = load_spec(SPEC)
+    inst = ns.solve(nm.parameters(model), ns.Generic(stored.p, stored.x[:40]))
+    rep = nm.model_report(model, inst, classify=False)
+    assert rep.finite == len(inst.x) == 6 * inst.triples
+    triples = {}
+    for s in rep.solutions:
+        triples.setdefault(s.flags["triple"], []).append((s.flags["cognate"], s.flags["swapped"]))
+    assert all(sorted(v) == sorted((c, w) for c in range(3) for w in (False, True)) for v in triples.values())
+    assert all(s.polished for s in rep.real)
+    # a real orbit is real throughout (the maps send real designs to real designs)
+    real_triples = {s.flags["triple"] for s in rep.real}
+    assert len(rep.real) == 6 * len(real_triples)

@@ -115,15 +115,24 @@ def from_model_x(problem: Problem, P: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def model_report(model: Model, inst, *, classify: bool = True, seed: int = 0, seconds: float | None = None):
+def _flags(model: Model, designs: list) -> list[dict]:
+    """atlas_flags of each (design, coordinates): one Dask task's share."""
+    from .classify import atlas_flags
+
+    return [atlas_flags(model, d, c) for d, c in designs]
+
+
+def model_report(model: Model, inst, *, classify: bool = True, seed: int = 0, seconds: float | None = None,
+                 client=None, chunk: int = 8):
     """A :class:`synth.homotopy.HomotopyReport` of a solved instance
     (:class:`synth.homotopy.ninepoint_solve.Instance`): one Solution per family solution (the
     natural-coordinate x by :func:`to_model_x`), each flagged with its cognate triple
     (``triple``: the orbit), which of the three cognates (``cognate``) and which naming of the
     dyads (``swapped``); the real ones polished by the project's Gauss-Newton and classified
-    (branch / circuit / order defects, Grashof, transmission angle) as every homotopy run is."""
+    (branch / circuit / order defects, Grashof, transmission angle) as every homotopy run is —
+    the classification (seconds per design: two circuit traces) in ``chunk``-design tasks on a
+    Dask ``client`` when one is given."""
     from . import HomotopyReport, Solution, _polish
-    from .classify import atlas_flags
 
     pr = Problem.from_model(model)
     P = precision_points(model)
@@ -138,9 +147,16 @@ def model_report(model: Model, inst, *, classify: bool = True, seed: int = 0, se
         s.flags = {"triple": int(inst.orbit[k]), "cognate": k % 3, "swapped": bool(k % 6 >= 3)}
         if s.real and s.satisfies_full:
             _polish(pr, s)
-            if classify and s.polished:
-                s.flags.update(atlas_flags(model, s.design, s.coordinates))
         sols.append(s)
+    todo = [s for s in sols if s.real and s.satisfies_full and s.polished] if classify else []
+    parts = [[(s.design, s.coordinates) for s in todo[i:i + chunk]] for i in range(0, len(todo), chunk)]
+    if client is not None and parts:
+        flags = [f for part in client.gather(client.map(_flags, [model] * len(parts), parts, pure=False))
+                 for f in part]
+    else:
+        flags = [f for part in parts for f in _flags(model, part)]
+    for s, f in zip(todo, flags):
+        s.flags.update(f)
     note = (f"nine-point family ({nine.FAMILY}): {inst.n_paths} orbit representatives tracked, "
             f"{inst.tracked_ok} regular endpoints, {inst.triples} cognate triples "
             f"({len(inst.x)} solutions, published generic {nine.GENERIC_COUNT}); "

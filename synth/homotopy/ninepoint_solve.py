@@ -156,6 +156,8 @@ class Instance:
     failed: int
     merged: int                # tracked endpoints that fell into an orbit already found (path jumping)
     seconds: float
+    recovered: int = 0         # paths not regular on the direct route, regular by another route
+    lost: int = 0              # paths not regular on any route (each loses an orbit of six)
 
     @property
     def triples(self) -> int:
@@ -167,23 +169,46 @@ def is_real(x: np.ndarray, tol: float = 1e-8) -> np.ndarray:
     return np.abs(x[:, 1::2] - x[:, 0::2].conj()).max(axis=1) <= tol * (1 + np.abs(x).max(axis=1))
 
 
+def _track(x, p0, p1, client, batch: int, seed: int):
+    if client is not None:
+        return tr.track_parameter_dask(client, nine.F, x, p0, p1, batch=batch, seed=seed)
+    return tr.track_parameter(nine.F, x, p0, p1, seed=seed)
+
+
+def _retrack(g: Generic, p: np.ndarray, r, client, batch: int, seed: int, retries: int):
+    """The paths that did not end regular, again by another route: through a random complex
+    intermediate point (two new γ), up to ``retries`` times. Returns the final Tracked-like
+    fields (x, ok) and the number recovered."""
+    x, ok = r.x.copy(), r.ok.copy()
+    rng = np.random.default_rng([seed, 99])
+    for k in range(retries):
+        idx = np.flatnonzero(~ok)
+        if not len(idx):
+            break
+        mid = g.p + rng.standard_normal(nine.NP) + 1j * rng.standard_normal(nine.NP)
+        a = _track(g.x[idx], g.p, mid, client, batch, seed + 2 * k + 1)
+        b = _track(a.x[a.ok], mid, p, client, batch, seed + 2 * k + 2)
+        back = idx[a.ok][b.ok]
+        x[back], ok[back] = b.x[b.ok], True
+    return x, ok, int(ok.sum() - r.ok.sum())
+
+
 def solve(p: np.ndarray, generic: Generic | None = None, client=None, *, seed: int = 0,
-          batch: int = 64, polish_iters: int = 8) -> Instance:
+          batch: int = 64, polish_iters: int = 8, retries: int = 2) -> Instance:
     """All solutions over parameters ``p`` (16,): the stored orbit representatives tracked from
-    the generic point (on Dask when ``client`` is given), polished, and each endpoint's orbit
+    the generic point (on Dask when ``client`` is given; a path that does not end regular is
+    tracked again by another route, :func:`_retrack`), polished, and each endpoint's orbit
     added in closed form and polished again (module doc: the group commutes with tracking)."""
     t0 = time.perf_counter()
     g = Generic.load() if generic is None else generic
     p = np.asarray(p, complex)
-    if client is not None:
-        r = tr.track_parameter_dask(client, nine.F, g.x, g.p, p, batch=batch, seed=seed)
-    else:
-        r = tr.track_parameter(nine.F, g.x, g.p, p, seed=seed)
-    reps = merge_orbits(np.zeros((0, nine.NX), complex), tr.newton_polish(nine.F, r.x[r.ok], p, polish_iters)[0])
-    merged = int(r.ok.sum()) - len(reps)
+    r = _track(g.x, g.p, p, client, batch, seed)
+    x_end, ok, recovered = _retrack(g, p, r, client, batch, seed, retries)
+    reps = merge_orbits(np.zeros((0, nine.NX), complex), tr.newton_polish(nine.F, x_end[ok], p, polish_iters)[0])
+    merged = int(ok.sum()) - len(reps)
     x = nine.orbit(reps).reshape(-1, nine.NX)
     x = tr.newton_polish(nine.F, x, p, polish_iters)[0]
     res = nine.relative_residual(x, p)
     return Instance(x, np.repeat(np.arange(len(reps)), nine.ORBIT_SIZE), res, is_real(x), len(g.x),
                     int(r.ok.sum()), int(r.singular.sum()), int(r.diverged.sum()), int(r.failed.sum()), merged,
-                    time.perf_counter() - t0)
+                    time.perf_counter() - t0, recovered, int((~ok).sum()))
