@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--store", action="store_true")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--budget", type=float, default=1500.0, help="instance: seconds for the classification")
     a = ap.parse_args(argv)
     np.seterr(all="ignore")
     if a.case == "monodromy":
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         from .ninepoint_instance import instance
 
-        rec = instance(a.workers, Path(a.out or ROOT / "benchmarks/ninepoint_instance.json"))
+        rec = instance(a.workers, Path(a.out or ROOT / "benchmarks/ninepoint_instance.json"), a.budget)
     print(json.dumps({k: v for k, v in rec.items() if not isinstance(v, list)}, indent=2))
     return 0
 

@@ -125,6 +125,10 @@ def cmd_homotopy(args) -> int:
         atomic_write_text(oset.path / "homotopy.json", json.dumps(summary, indent=2) + "\n")
         if rep.start is not None:
             rep.start.save(oset.path / "start_set.npz")
+        if getattr(rep, "atlas_panels", 0):   # a family that asks for the figure (its classification costs)
+            from .explore.homotopy_atlas import draw
+
+            draw(model, rep, oset.path / "atlas.png", rep.atlas_panels)
     for k, s in enumerate(sorted(real, key=lambda s: s.full_residual)):
         d = ", ".join(f"{n} {v:.6g}" for n, v in (s.design or {}).items())
         print(f"  real {k}: {d}  [{'polished' if s.polished else 'NOT polished'}; "

@@ -145,3 +145,19 @@ def test_complex_solutions_map_to_complex_model_solutions():
     X, Xb, a, ab = y[:4]
     lhs = (p[:8] + th[0] * a - X) * (p[8:] + thb[0] * ab - Xb)
     assert np.abs(lhs - (a - X) * (ab - Xb)).max() <= 1e-10 * abs((a - X) * (ab - Xb))
+
+
+def test_the_registry_finds_the_family_and_maps_like_the_model_module():
+    from natsynth.synth.homotopy.families import FAMILIES, family_of
+    from natsynth.synth.homotopy.families.ninepoint import NinePoint
+
+    model = load_spec(SPEC)
+    fam = family_of(model)
+    assert isinstance(fam, NinePoint) and FAMILIES[fam.key] is fam and fam.solves_itself
+    assert family_of(load_spec(SPEC.parent / "fourbar_path.toml")) is not fam
+    pr = Problem.from_model(model)
+    y, P = _fourbar()
+    np.testing.assert_array_equal(fam.to_model_x(pr, y), nm.to_model_x(pr, P, y))
+    np.testing.assert_array_equal(fam.parameters(model), nine.params_of(P))
+    p = fam.random_instance(np.random.default_rng(0))
+    assert p.shape == (16,) and np.allclose(p[8:], p[:8].conj())

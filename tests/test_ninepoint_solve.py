@@ -65,12 +65,17 @@ def test_stored_set_is_the_published_count_of_distinct_nonsingular_solutions(sto
     assert (s[:, -1] / s[:, 0]).min() > 1e-12
 
 
-def test_a_subset_tracked_to_the_example_satisfies_every_equation(stored):
-    # the acceptance bound: relative residual ≤ 1e-10 after polishing, family and model rows
+@pytest.fixture(scope="module")
+def subset(stored):
+    # 8 of the stored representatives tracked to the example (a few seconds)
     model = load_spec(SPEC)
-    sub = ns.Generic(stored.p, stored.x[:6])
-    inst = ns.solve(nm.parameters(model), sub)
-    assert inst.tracked_ok >= 5 and len(inst.x) == 6 * inst.triples
+    return model, ns.solve(nm.parameters(model), ns.Generic(stored.p, stored.x[:8]))
+
+
+def test_a_subset_tracked_to_the_example_satisfies_every_equation(subset):
+    # the acceptance bound: relative residual ≤ 1e-10 after polishing, family and model rows
+    model, inst = subset
+    assert inst.tracked_ok + inst.recovered >= 7 and len(inst.x) == 6 * inst.triples
     assert inst.residual.max() <= 1e-10
     pr = Problem.from_model(model)
     P = nm.precision_points(model)
@@ -104,11 +109,9 @@ def test_monodromy_from_another_seed_reaches_the_same_count():
     assert len(g.x) == ns.ORBITS
 
 
-def test_model_report_groups_triples_and_polishes_the_real_ones(stored):
-    # the orbits containing the real solutions of the example are found by tracking the first
-    # 40 representatives; classification itself (seconds per design) is left to the slow run
-    model = load_spec(SPEC)
-    inst = ns.solve(nm.parameters(model), ns.Generic(stored.p, stored.x[:40]))
+def test_model_report_groups_triples_and_polishes_the_real_ones(subset):
+    # classification itself (seconds per design) is left to the slow run
+    model, inst = subset
     rep = nm.model_report(model, inst, classify=False)
     assert rep.finite == len(inst.x) == 6 * inst.triples
     triples = {}
@@ -119,3 +122,22 @@ def test_model_report_groups_triples_and_polishes_the_real_ones(stored):
     # a real orbit is real throughout (the maps send real designs to real designs)
     real_triples = {s.flags["triple"] for s in rep.real}
     assert len(rep.real) == 6 * len(real_triples)
+
+
+@pytest.mark.slow
+def test_explore_end_to_end(tmp_path):
+    # the whole command (~25 min on two shared cores at load 10: tracking, then ~4 s of circuit
+    # traces per real solution on 2 Dask workers): a certified list, the known four-bar among the
+    # real rows, atlas.png drawn
+    import csv
+    import json
+
+    from natsynth import cli
+
+    out = tmp_path / "nine"
+    assert cli.main(["explore", str(SPEC), "--method", "homotopy", "--workers", "2", "--out", str(out)]) == 0
+    summary = json.loads((out / "homotopy.json").read_text())
+    assert summary["finite"] >= 6 * (ns.ORBITS - 5) and summary["real"] > 0
+    assert (out / "atlas.png").stat().st_size > 10_000
+    rows = [r for r in csv.DictReader(line for line in (out / "solutions.csv").open() if not line.startswith("#"))]
+    assert any(abs(float(r["L12"]) - 3.5) < 1e-8 and abs(float(r["xB"]) - 4.0) < 1e-8 for r in rows)

@@ -169,7 +169,7 @@ def homotopy_solutions(model: Model, *, gamma_seed: int = 0, start_system: str =
         raise bounds.HomotopyLimit("max_paths", f"{max_paths:,} is more than {bounds.MAX_PATHS_CAP:,} "
                                    f"(root counts of this system: {counts})")
     if fam is not None:
-        return _by_family(model, problem, ps, fam, gamma_seed, classify, log, progress, td, mh, t0)
+        return _by_family(model, problem, ps, fam, gamma_seed, classify, log, progress, td, mh, t0, workers)
     method = _method(start_system, start, td, mh, max_paths)
     _announce(method, ps.nx, td, mh, counts, max_paths, max_memory, log)
     start_set, note = None, ""
@@ -197,7 +197,10 @@ def _family(model: Model, start_system: str, start: Any):
     return fam
 
 
-def _by_family(model, problem, ps, fam, gamma_seed, classify, log, progress, td, mh, t0) -> HomotopyReport:
+def _by_family(model, problem, ps, fam, gamma_seed, classify, log, progress, td, mh, t0,
+               workers: int | None = None) -> HomotopyReport:
+    if getattr(fam, "solves_itself", False):   # e.g. a start set of orbit representatives (families/ninepoint.py)
+        return fam.solve_model(model, gamma_seed=gamma_seed, classify=classify, workers=workers, log=log)
     from .certified import family_endpoints, solve_family
 
     run = solve_family(fam, fam.parameters(model), gamma_seed=gamma_seed, log=log, progress=progress)
