@@ -26,6 +26,6 @@ def draw(model, report, path: str | Path, panels: int) -> int:
                                    flags=classify(model, s.design, s.coordinates), id=k + 1))
     free = sum(bool(s.flags.get("defect_free")) for s in real)
     plots.atlas_png(sols, model, str(path), max_panels=panels,
-                    title=f"{model.name}: {len(sols)} of {len(real)} real solutions ({free} defect-free for the "
+                    heading=f"{model.name}: {len(sols)} of {len(real)} real solutions ({free} defect-free for the "
                           f"declared input), defect-free first")
     return len(sols)

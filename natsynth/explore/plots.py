@@ -19,7 +19,7 @@ def _plt():
     return plt
 
 
-def atlas_png(sols: list, model: Model, path: str, max_panels: int = 36, title: str | None = None) -> None:
+def atlas_png(sols: list, model: Model, path: str, max_panels: int = 36, heading: str | None = None) -> None:
     """Each solution's probe-point curve over the declared input's circuit, its precision points
     (numbered), the linkage at the first precision point; a red title for a defective one."""
     plt = _plt()
@@ -65,7 +65,7 @@ def atlas_png(sols: list, model: Model, path: str, max_panels: int = 36, title: 
             ax.text(0.98, 0.98, "✗", transform=ax.transAxes, ha="right", va="top", color="tab:red", fontsize=14)
         ax.set_aspect("equal", adjustable="datalim")
         ax.tick_params(labelsize=6)
-    fig.suptitle(title or f"{model.name}: {len(sols)} distinct exact solutions "
+    fig.suptitle(heading or f"{model.name}: {len(sols)} distinct exact solutions "
                  f"({sum(s.defect_free for s in sols)} defect-free for the declared input)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

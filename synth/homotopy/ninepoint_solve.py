@@ -203,7 +203,9 @@ def solve(p: np.ndarray, generic: Generic | None = None, client=None, *, seed: i
     g = Generic.load() if generic is None else generic
     p = np.asarray(p, complex)
     r = _track(g.x, g.p, p, client, batch, seed)
-    x_end, ok, recovered = _retrack(g, p, r, client, batch, seed, retries)
+    # the few retried paths run here: a second track_parameter_dask of the same F on one client
+    # can find its scattered copy released ("lost dependencies")
+    x_end, ok, recovered = _retrack(g, p, r, None, batch, seed, retries)
     reps = merge_orbits(np.zeros((0, nine.NX), complex), tr.newton_polish(nine.F, x_end[ok], p, polish_iters)[0])
     merged = int(ok.sum()) - len(reps)
     x = nine.orbit(reps).reshape(-1, nine.NX)
