@@ -1179,10 +1179,13 @@ def gen_ninepoint(ctx: Context) -> dict[str, str]:
     out["m0.kb"] = fx(m0["stored_bytes"] / 1e3, 0)
     out |= {f"i.{k}": (f"{ins[k]:,}" if isinstance(ins[k], int) else str(ins[k]))
             for k in ("workers", "paths", "regular_endpoints", "singular", "diverged", "failed", "solutions",
-                      "recovered_by_second_route", "lost",
+                      "recovered_by_second_route", "lost", "classified", "merged_into_known_orbit",
                       "cognate_triples", "real", "real_triples", "real_polished", "defect_free")}
     out |= {"i.residual": up1(ins["max_relative_residual"]), "i.model_residual": up1(ins["model_max_residual"]),
             "i.solve_s": fx(ins["solve_s"], 0), "i.classify_s": fx(ins["classify_s"], 0),
+            "i.solve_min": fx(ins["solve_s"] / 60, 1), "i.target": "meets" if ins["solve_s"] <= 1800 else "MISSES",
+            "i.budget_s": fx(ins["classify_budget_s"], 0),
+            "i.classify_load": _load_range(ins["load_after_tracking"][0], ins["load_after_classify"][0]),
             "i.cluster_s": fx(ins["cluster_start_s"], 1), "i.built": "yes" if ins["hand_built_found"] else "NO",
             "i.load": _load_range(ins["load_before"][0], ins["load_after_tracking"][0], ins["load_after"][0]),
             "i.grashof": ", ".join(f"{v} {k}" for k, v in sorted(ins["grashof"].items(), key=lambda kv: -kv[1]))}

@@ -103,6 +103,7 @@ def instance(workers: int, out: Path, budget: float = 1500.0) -> dict:
     folder = out.with_suffix("")
     folder.mkdir(parents=True, exist_ok=True)
     rec["atlas_panels"] = draw(model, rep, folder / "atlas.png", 8)
-    rec.update(atlas=str(folder / "atlas.png"), atlas_s=time.perf_counter() - t0, load_after=os.getloadavg())
+    rec.update(atlas=str((folder / "atlas.png").relative_to(ROOT)), atlas_s=time.perf_counter() - t0,
+               load_after=os.getloadavg())
     out.write_text(json.dumps(rec, indent=2) + "\n")
     return rec
