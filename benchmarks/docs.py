@@ -1189,6 +1189,9 @@ def gen_ninepoint(ctx: Context) -> dict[str, str]:
             "i.cluster_s": fx(ins["cluster_start_s"], 1), "i.built": "yes" if ins["hand_built_found"] else "NO",
             "i.load": _load_range(ins["load_before"][0], ins["load_after_tracking"][0], ins["load_after"][0]),
             "i.grashof": ", ".join(f"{v} {k}" for k, v in sorted(ins["grashof"].items(), key=lambda kv: -kv[1]))}
+    ex = json.loads((b / "ninepoint_explore.json").read_text())   # the command's own homotopy.json
+    out |= {"e.seconds": fx(ex["seconds"], 0), "e.finite": f"{ex['finite']:,}", "e.real": str(ex["real"]),
+            "e.defect_free": str(ex["defect_free"]), "e.completeness": ex["completeness"]}
     return out
 
 

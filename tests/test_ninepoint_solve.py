@@ -126,9 +126,9 @@ def test_model_report_groups_triples_and_polishes_the_real_ones(subset):
 
 @pytest.mark.slow
 def test_explore_end_to_end(tmp_path):
-    # the whole command (~25 min on two shared cores at load 10: tracking, then ~4 s of circuit
-    # traces per real solution on 2 Dask workers): a certified list, the known four-bar among the
-    # real rows, atlas.png drawn
+    # the whole command (322 s on two shared cores at load ~4, benchmarks/ninepoint_explore.json:
+    # tracking, then seconds of circuit traces per real solution on 2 Dask workers): the list,
+    # the known four-bar among the real rows, atlas.png drawn
     import csv
     import json
 
