@@ -47,6 +47,8 @@ def _cluster_args(args) -> None:
 def cmd_explore(args) -> int:
     from .explore import explore
 
+    if args.nearest_defect_free:
+        return _nearest(args)
     if args.method == "homotopy":
         return _homotopy(args)
     model = _spec(args.spec)
@@ -69,6 +71,42 @@ def cmd_explore(args) -> int:
             scheduler=args.scheduler, batch=args.batch, prove=args.prove, spread=args.spread,
             merge_tol=args.merge_tol, poses=args.poses)
     return 0
+
+
+def _nearest(args) -> int:
+    """``explore --nearest-defect-free``: the defect-free exact designs nearest the spec's pivots
+    (natsynth.explore.nearest); the option checks first, one line each."""
+    from .nearest import family_check, parse_vary, run_nearest
+
+    parse_vary(args.vary)
+    if not 0 <= args.seed < 2**32:
+        raise CLIError(f"--seed {args.seed}: expected a whole number from 0 to 2**32 - 1")
+    if not 0 < args.radius <= 100:
+        raise CLIError(f"--radius {args.radius}: expected a pivot distance above 0 and at most 100")
+    _count(args.shells, "--shells", 20)
+    if not 0 <= args.margin <= 10:
+        raise CLIError(f"--margin {args.margin}: expected a pivot distance from 0 to 10")
+    if args.rays is not None:
+        _count(args.rays, "--rays", 1000)
+    if args.scheduler is not None:
+        raise CLIError("--scheduler: --nearest-defect-free classifies on local processes (--workers)")
+    if args.workers is not None:
+        _workers(args.workers)
+    model = _spec(args.spec)
+    family_check(model, args.spec)
+    checked_out(args.out, args.spec)
+    if args.spec_out is not None:
+        checked_spec_out(args.spec_out, args.spec)
+    return run_nearest(args, model)
+
+
+def checked_spec_out(path: str, spec: str) -> None:
+    """``--spec-out`` a .toml file in an existing folder, not the input spec."""
+    p = Path(path)
+    if p.suffix != ".toml" or not p.parent.is_dir():
+        raise CLIError(f"--spec-out {path}: expected a .toml file in an existing folder")
+    if p.exists() and p.resolve() == Path(spec).resolve():
+        raise CLIError(f"--spec-out {path}: would overwrite the input spec")
 
 
 def _homotopy(args) -> int:
@@ -167,6 +205,7 @@ def register(sub) -> None:
                    help="moving points' starts: one for all precision points (default) or one per precision point")
     e.add_argument("--merge-tol", type=float, default=1e-6, help="duplicate tolerance, relative to size")
     e.add_argument("--out", required=True, help="output folder (replaced as a whole)")
+    _nearest_opts(e)
     e.set_defaults(func=cmd_explore)
 
     s = sub.add_parser("sensitivity", help="d(camber, toe)/d(hardpoint coordinate): a spec or a hardpoint table")
@@ -189,6 +228,20 @@ def register(sub) -> None:
     _cluster_opts(m)
     m.add_argument("--out", help="folder for montecarlo.csv and montecarlo.png")
     m.set_defaults(func=cmd_montecarlo)
+
+
+def _nearest_opts(e) -> None:
+    e.add_argument("--nearest-defect-free", action="store_true",
+                   help="the defect-free exact designs nearest the spec's pivots, ranked by Σ pivot shift² "
+                        "(a five-point path four-bar; docs/explore.md)")
+    e.add_argument("--vary", help="pivot coordinates that move, e.g. xA,yA,xB,yB (default all four)")
+    e.add_argument("--radius", type=float, default=0.6, help="largest shell radius, pivot units (default 0.6)")
+    e.add_argument("--shells", type=int, default=1, help="shells of samples up to --radius (default 1)")
+    e.add_argument("--rays", type=int, help="directions per shell (default 2k, the ± axes of the k varied "
+                                            "coordinates; more add the ± pair diagonals, then random ones)")
+    e.add_argument("--margin", type=float, default=0.05,
+                   help="the written design: this far (pivot units) beyond the defect boundary (default 0.05)")
+    e.add_argument("--spec-out", help="also write the chosen design's spec here (.toml)")
 
 
 def _travel_opts(p) -> None:
