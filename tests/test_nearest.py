@@ -98,13 +98,19 @@ def test_small_neighbourhood_bisection_moves_toward_the_pivots():
 
 @pytest.mark.slow
 def test_whole_search_finds_a_design_within_half_a_unit_squared():
-    """The issue: defect-free exact designs exist within Σ shift² 0.395; acceptance ≤ 0.5."""
+    """The boundary design (``best``) and the one the command returns (``chosen``, ``margin`` beyond)
+    both clean by the closed form; the boundary is the Grashof change point (s + l = p + q, to 1e-4),
+    on whose non-Grashof side the trace once called a linkage with limits fully turning (the
+    classifier's consistency check, nearest_path5.defects, keeps the search off that side)."""
     r = nearest.nearest_defect_free(_model(), _start(), workers=2)   # the command's defaults
-    for b in (r.best, r.chosen):
-        assert b is not None and b.shift2 <= 0.5
-        assert _equations_hold(b) <= 1e-10
-        cf = _closed_form(b.design, b.p)
+    b, c = r.best, r.chosen
+    assert b is not None and c is not None and b.shift2 <= c.shift2 <= 0.5
+    for d in (b, c):
+        assert _equations_hold(d) <= 1e-10
+        cf = _closed_form(d.design, d.p)
         assert not cf["defects"] and len({q["branch"] for q in cf["points"]}) == 1
+    s = sorted(_closed_form(b.design, b.p)["links"].values())
+    assert -1e-4 < s[0] + s[3] - s[1] - s[2] < 0
     assert r.instances >= 9 and r.classified >= r.instances
 
 

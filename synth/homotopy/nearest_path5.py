@@ -59,7 +59,12 @@ def design_of(model_p: Model, y: np.ndarray) -> tuple[dict[str, float], dict[str
 def defects(model_p: Model, design: dict[str, float],
             coordinates: dict[str, dict[str, list[float]]]) -> list[str]:
     """Circuit / branch / order defects by the project's classifier (the traced circuit,
-    synth.analysis.branches.branch_report); a design the trace cannot follow is "not traced"."""
+    synth.analysis.branches.branch_report); a design the trace cannot follow is "not traced".
+
+    The report's own two counts must agree, too: a trace that turns the crank fully on a linkage
+    whose Grashof type allows one circuit only (non-Grashof: no link turns fully) has missed limit
+    positions (the trace passes them within a hair of the change point s + l = p + q, where the
+    closed form and MuJoCo still see them); such a design is "not certified", never defect-free."""
     from ..analysis.branches import branch_report
     from ..analysis.kinematics import Drive
 
@@ -68,4 +73,7 @@ def defects(model_p: Model, design: dict[str, float],
                                             Drive.from_meta(model_p.meta["drive"]))
     except (np.linalg.LinAlgError, ValueError, RuntimeError, FloatingPointError) as e:
         return [f"not traced: {type(e).__name__}"]
-    return list(rep["defects"])
+    out = list(rep["defects"])
+    if rep["full_rotation"] and rep["circuits_grashof"] == 1:
+        out.append("not certified: full turn on a non-Grashof linkage")
+    return out
