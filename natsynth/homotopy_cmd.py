@@ -42,10 +42,11 @@ def solutions_csv(report) -> str:
 def completeness(rep) -> str:
     """Whether the list is complete: a family run that accounted for every stored path and agreed
     on two γ is certified; otherwise what is known."""
-    if rep.complete and "DISAGREE" not in rep.note:
+    complete = getattr(rep, "complete", None)   # a report of an older run has no such field
+    if complete and "DISAGREE" not in rep.note:
         return (f"certified: all {rep.finite} isolated solutions ({len(rep.real)} real), "
                 f"the same on two random γ from the stored start set")
-    if rep.complete is False:
+    if complete is False:
         return f"NOT certified complete: {rep.failed} paths lost ({rep.finite} solutions found)"
     return (f"{rep.finite} isolated solutions by {rep.method}; completeness not certified "
             f"(see the note: a second route's agreement is the evidence)")
@@ -89,9 +90,11 @@ def cmd_homotopy(args) -> int:
     out = check_out(args.out, inputs=[args.spec, args.start])
     print(f"natsynth homotopy: {model.name}")
     try:
-        with Stage("homotopy: path tracking", unit="paths") as st:
+        with Stage("homotopy: path tracking", unit="paths", every=2.0) as st:
             def progress(done: int, total: int) -> None:
                 st.total, st.done = total, done
+                if done >= total:   # the paths are done: what follows is the sorting and classification
+                    st.what, st.total, st.unit = "homotopy: polish and classify the endpoints", None, ""
             rep = homotopy_solutions(model, gamma_seed=args.seed, start_system=args.start_system,
                                      workers=args.workers, max_paths=args.max_paths, start=args.start,
                                      log=print, max_memory=max_memory, progress=progress)
@@ -120,7 +123,7 @@ def cmd_homotopy(args) -> int:
                    "at_infinity": rep.at_infinity, "failed": rep.failed, "square_down_artefacts": rep.extraneous,
                    "seconds": rep.seconds, "paths_per_second": rep.paths_per_second,
                    "defect_free": sum(bool(s.flags.get("defect_free")) for s in real), "note": rep.note,
-                   "complete": rep.complete, "completeness": completeness(rep)}
+                   "complete": getattr(rep, "complete", None), "completeness": completeness(rep)}
         atomic_write_text(oset.path / "homotopy.json", json.dumps(summary, indent=2) + "\n")
         if rep.start is not None:
             rep.start.save(oset.path / "start_set.npz")

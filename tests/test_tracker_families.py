@@ -113,14 +113,18 @@ def test_example1_from_the_stored_set_is_todays_bertini_set():
 
 
 def test_a_new_instance_from_the_stored_set_solves_the_new_equations():
+    import warnings
+
     rng = np.random.default_rng(7)
     p = FAM.random_instance(rng).astype(complex)
-    run = solve_family(FAM, p, gamma_seed=3, fallback=False)
+    with warnings.catch_warnings():   # no numpy overflow / invalid-value noise on stderr (issue 26)
+        warnings.simplefilter("error")
+        run = solve_family(FAM, p, gamma_seed=3, fallback=False)
     assert run.failed == 0 and len(run.y) == 36 and "the same" in run.note
     assert relative_residual(FAM.F, run.y, p).max() < 1e-12
 
 
-@pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system: ~1 min here
+@pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system: 211 s at load 8
 def test_a_new_instance_agrees_with_bertini_ab_initio():
     pytest.importorskip("bertini")
     rng = np.random.default_rng(8)
@@ -128,3 +132,40 @@ def test_a_new_instance_agrees_with_bertini_ab_initio():
     run = solve_family(FAM, p.astype(complex), gamma_seed=4, fallback=False)
     ref = FAM.bertini_solutions(p.astype(complex), seed=1)
     assert _same(run.y, dedupe(ref, 1e-6), 1e-6) == (0, 0)
+
+
+@pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system
+def test_paths_lost_on_both_routes_are_recovered_by_the_bertini_fallback(monkeypatch):
+    pytest.importorskip("bertini")
+    from dataclasses import replace
+
+    import natsynth.synth.homotopy.certified as certified
+
+    real_track = certified.track_parameter
+    model = load_spec(EXAMPLE1)
+    gone_points = solve_family(FAM, FAM.parameters(model)).y[:2]   # two endpoints both routes lose
+
+    def losing(*a, **kw):
+        r = real_track(*a, **kw)
+        gone = np.array([np.abs(gone_points - y).max(axis=1).min() < 1e-6 * np.abs(y).max()
+                         if np.all(np.isfinite(y)) else False for y in r.x])
+        x = r.x.copy()
+        x[gone] = np.nan
+        return replace(r, x=x, ok=r.ok & ~gone, singular=r.singular & ~gone, failed=r.failed | gone)
+    monkeypatch.setattr(certified, "track_parameter", losing)
+    run = solve_family(FAM, FAM.parameters(model), gamma_seed=0)
+    assert run.from_bertini == 2 and run.failed == 0 and len(run.y) == 36
+    assert "Bertini 2 fallback for the lost paths added" in run.note
+
+
+@pytest.mark.slow   # a monodromy run: ~1 min here
+def test_a_family_without_a_bundled_set_computes_and_caches_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(startstore, "DATA", tmp_path / "no_package_data")
+    monkeypatch.setenv("NATSYNTH_CACHE", str(tmp_path / "cache"))
+    s, source = startstore.get(FAM)
+    assert source == "computed" and len(s.x) == 36 and startstore.check(FAM, s) is None
+    assert (startstore.cache_dir() / FAM.start_file).is_file()
+    again, source = startstore.get(FAM)
+    assert source == "cache" and np.array_equal(again.x, s.x)
+    (startstore.cache_dir() / FAM.start_file).write_bytes(b"damaged")
+    assert startstore.get(FAM, compute_missing=False) == (None, "missing")
