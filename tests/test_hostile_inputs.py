@@ -208,6 +208,8 @@ ALLOWED = {
     ("natsynth/api.py", "json.loads(val_file.read_text())"),      # the run's own validation.json
     ("natsynth/report_html.py", "path.read_bytes()"),             # the set's own figures, embedded
     ("synth/homotopy/parameter.py", "np.load(io.BytesIO(data)"),  # bytes from the one reader
+    ("synth/homotopy/ninepoint_solve.py", "np.load(io.BytesIO(raw)"),  # bytes from the one reader
+    ("synth/homotopy/startstore.py", "np.load(io.BytesIO(read_regular_file("),  # the one reader's bytes
     ("synth/homotopy/bounds.py", 'open("/proc/meminfo"'),         # the machine's memory, not an input
     ("validate/model.py", "from_xml_path(label)"),                # after check_input_file
     ("validate/model.py", "MjSpec.from_file(label)"),             # after check_input_file (the one loader)

@@ -5,7 +5,6 @@ a spec (``nearest.toml``, or ``--spec-out``) with its pivots and design held, fo
 from __future__ import annotations
 
 import json
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -84,7 +83,9 @@ def spec_text(spec: str, model, cand, command: str) -> str:
     design variable's value the exact design's, points 1 and 2 starting at its configurations."""
     import tomli_w  # ~4 ms (python -X importtime), only when a spec is written
 
-    doc = tomllib.loads(Path(spec).read_text())
+    from natsynth.synth.spec.files import read_toml  # the one capped reader (already read once by load_spec)
+
+    doc = read_toml(spec)
     p = [float(v) for v in cand.p]
     doc["points"]["A"]["fixed"] = p[0:2]
     doc["points"]["B"]["fixed"] = p[2:4]

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from natsynth.base.files import FileRefused, atomic_write_bytes, read_regular_file
+
 from . import ninepoint as nine
 from . import tracker as tr
 
@@ -83,14 +85,15 @@ class Generic:
                             p=self.p, x=self.x, stats_keys=np.array(list(self.stats), dtype=str),
                             stats_values=np.array([float(v) for v in self.stats.values()]),
                             history=np.array(self.history, dtype=int))
-        Path(path).write_bytes(buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())   # the one atomic writer
 
     @classmethod
     def load(cls, path: str | Path = DATA) -> Generic:
         """A stored set; refused (ValueError naming the file and field) unless it is this family's."""
-        raw = Path(path).read_bytes()
-        if len(raw) > 64 * 2**20:
-            raise ValueError(f"{path}: larger than 64 MB, not a nine-point start set")
+        try:
+            raw = read_regular_file(path, limit=64 * 2**20)   # the one capped reader
+        except (FileRefused, OSError) as e:
+            raise ValueError(f"{path}: not a nine-point start set ({e})") from None
         try:
             with np.load(io.BytesIO(raw), allow_pickle=False) as z:
                 d = {k: z[k] for k in z.files}

@@ -4,8 +4,8 @@ keyed by the family's structure key, so that every later instance tracks only th
 
 Where: the package's own ``synth/homotopy/data/<start_file>`` for the bundled families, else the
 user cache ``$XDG_CACHE_HOME/natsynth/start_sets/`` (``~/.cache/natsynth/start_sets/`` without
-it; ``NATSYNTH_CACHE`` overrides the folder), written atomically (a temporary file in the same
-folder, then ``os.replace``). A file is checked before use: its key, its shapes, finite values
+it; ``NATSYNTH_CACHE`` overrides the folder), written atomically (natsynth.base.files.atomic_write_bytes, the one
+atomic writer). A file is checked before use: its key, its shapes, finite values
 and every point a solution at its parameters (relative residual ≤ 1e-10); one that fails is
 ignored (the cache) or an error (the package's).
 """
@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import io
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from natsynth.base.files import atomic_write_bytes
 
 from .tracker import monodromy, relative_residual, start_pair
 
@@ -36,22 +37,12 @@ class FamilyStart:
 
     def save(self, path: str | Path) -> None:
         """Atomic: a reader sees the old file or the new one, never half of one."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
         buf = io.BytesIO()
         np.savez_compressed(buf, key=np.array(self.key), p=self.p, x=self.x,
                             loops=self.stats.get("loops", 0), paths=self.stats.get("paths", 0),
                             seconds=self.stats.get("seconds", 0.0), seed=self.stats.get("seed", 0),
                             history=np.array(self.stats.get("history", []), int))
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(buf.getvalue())
-            os.chmod(tmp, 0o644)   # mkstemp's 0600 would hide a bundled set from other users
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic_write_bytes(path, buf.getvalue())   # the one atomic writer
 
     @classmethod
     def load(cls, path: str | Path) -> FamilyStart:
