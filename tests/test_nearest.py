@@ -77,6 +77,8 @@ def test_start_set_is_complete_and_solves_the_family():
     assert np.abs(st.F(x, np.broadcast_to(st.q0, (36, len(st.q0))))[0]).max() <= 1e-9 * np.abs(x).max()
 
 
+# ~5 s: a search over a small neighbourhood (instances solved and classified); slow set
+@pytest.mark.slow
 def test_small_neighbourhood_bisection_moves_toward_the_pivots():
     """Fast: one instance at xA + 0.6 solved completely, its defect-free designs bisected toward
     the paper's pivots (bracket 0.02): nearer, still defect-free by the closed form."""
@@ -96,6 +98,7 @@ def test_small_neighbourhood_bisection_moves_toward_the_pivots():
     assert _equations_hold(b) <= 1e-10
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow
 def test_whole_search_finds_a_design_within_half_a_unit_squared():
     """The boundary design (``best``) and the one the command returns (``chosen``, ``margin`` beyond)
@@ -114,6 +117,7 @@ def test_whole_search_finds_a_design_within_half_a_unit_squared():
     assert r.instances >= 9 and r.classified >= r.instances
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow
 def test_the_best_design_is_stable_under_a_1e9_start_perturbation():
     """The same best (boundary) and chosen (margin) designs, to 1e-8, from pivots moved by 1e-9:
@@ -129,6 +133,8 @@ def test_the_best_design_is_stable_under_a_1e9_start_perturbation():
             assert b.design[n] == pytest.approx(v, rel=1e-8, abs=1e-8)
 
 
+# a whole natsynth run (MuJoCo); the verdict table runs it again; slow set
+@pytest.mark.slow
 def test_generated_example_is_near_and_proved_by_run(tmp_path, capsys):
     """examples/fourbar_path_nearest.toml (written by the command): Σ shift² ≤ 0.5 from the
     paper's pivots, clean by the closed form, and natsynth run passes (P1..P5 in order, one branch)."""

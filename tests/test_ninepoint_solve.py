@@ -84,6 +84,7 @@ def test_a_subset_tracked_to_the_example_satisfies_every_equation(subset):
         assert np.abs(pr.residual(x)).max() <= 1e-9 * max(1.0, np.abs(x).max()) ** 2
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow
 def test_whole_instance_holds_the_hand_built_fourbar(stored):
     # ~3 min on two cores: every stored path tracked; the spec's own four-bar (an exact solution
@@ -102,6 +103,7 @@ def _built(model):
     return solve(Problem.from_model(model), method="gn").x
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow
 def test_monodromy_from_another_seed_reaches_the_same_count():
     # ~5 min on two cores: an independent start pair and loops close on 1442 orbits again
@@ -124,6 +126,7 @@ def test_model_report_groups_triples_and_polishes_the_real_ones(subset):
     assert len(rep.real) == 6 * len(real_triples)
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow
 def test_explore_end_to_end(tmp_path):
     # the whole command (322 s on two shared cores at load ~4, benchmarks/ninepoint_explore.json:

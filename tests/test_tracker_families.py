@@ -124,6 +124,7 @@ def test_a_new_instance_from_the_stored_set_solves_the_new_equations():
     assert relative_residual(FAM.F, run.y, p).max() < 1e-12
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system: 211 s at load 8
 def test_a_new_instance_agrees_with_bertini_ab_initio():
     pytest.importorskip("bertini")
@@ -134,6 +135,7 @@ def test_a_new_instance_agrees_with_bertini_ab_initio():
     assert _same(run.y, dedupe(ref, 1e-6), 1e-6) == (0, 0)
 
 
+@pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow   # Bertini's 256-path ab-initio run of the reduced system
 def test_paths_lost_on_both_routes_are_recovered_by_the_bertini_fallback(monkeypatch):
     pytest.importorskip("bertini")
