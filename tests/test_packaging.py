@@ -55,13 +55,29 @@ def test_the_examples_ship_as_package_data():
     assert shipped and all(p.count("/") <= 1 for p in shipped)  # the globs "*.toml" per package reach them
 
 
+def _optional_libraries() -> set[str]:
+    """Top-level import names of pyproject's optional extras (not the test tools): a module that
+    needs one may be absent from an install without it (numba -> numba; bertini2 -> bertini2)."""
+    import re
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    return {re.split(r"[<>=!\[ ;]", req, maxsplit=1)[0].replace("-", "_")
+            for extra, reqs in extras.items() if extra != "test" for req in reqs}
+
+
 def test_every_module_imports_under_its_namespaced_name():
     names = []
     for name, folder in _package_folders().items():
         names += [name] + [f"{name}.{f.stem}" for f in sorted(folder.glob("*.py")) if f.stem != "__init__"]
     names = [n for n in names if not n.endswith("__main__")]
+    optional = _optional_libraries()
     for n in names:
-        importlib.import_module(n)
+        try:
+            importlib.import_module(n)
+        except ModuleNotFoundError as e:   # only an optional extra's library may be missing
+            if (e.name or "").split(".")[0] not in optional:
+                raise
     assert len(names) > 100
 
 
