@@ -907,7 +907,7 @@ def gen_suspensions(ctx: Context) -> dict[str, str]:
         # lengths to them, the roll centre (compared at a lever, see the text) and the gradients
         pa = {k: v for k, v in a["agreement_max_abs"].items() if k.endswith(("_deg", "_mm"))
               and not k.startswith(("fvic", "svic", "roll_centre")) and k not in ("fvsa_length_mm", "svsa_length_mm")}
-        out[f"{key}.agree"] = up1(max(pa.values()))
+        out[f"{key}.agree"] = floor_bound(max(pa.values()))   # ~1e-11: its digit is the BLAS's
     for key, spec in (("dw", "double_wishbone_bump_steer.toml"), ("mp", "macpherson_bump_steer.toml")):
         d = ctx.tmp / f"tune_{key}"
         quiet_cli(["tune", str(EXAMPLES / "suspensions" / spec), "--out", str(d)])

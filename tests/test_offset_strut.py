@@ -349,7 +349,8 @@ def test_analyze_the_offset_example_agrees_with_mujoco_on_every_column(tmp_path,
     # also as measured: an instant centre d away (tens to hundreds of metres here, in the side view)
     # moves by d^2 x the angular-velocity difference, so it is compared at a 1 m lever (IC_NOTE)
     assert max(a["agreement_compared"].values()) <= 1e-6
-    raw = {k: v for k, v in a["agreement_max_abs"].items() if not k.startswith(("fvic", "svic"))}
+    # (the swing arms end at those centres: their lengths with them)
+    raw = {k: v for k, v in a["agreement_max_abs"].items() if not k.startswith(("fvic", "svic", "fvsa", "svsa"))}
     worst = max(raw.items(), key=lambda kv: kv[1])
     assert worst[1] <= 1e-6, worst
     assert max(a["steer_agreement_max_abs"].values()) <= 1e-6
