@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from natsynth.synth.suspension.axle_metrics import roll_centre
+
 MM = 1000.0
 PRE = "r:"
 
@@ -205,14 +207,7 @@ def roll(xml: str, ax, roll_deg: np.ndarray, delta: float, droll: float) -> tupl
         if hi[0] < lo[0]:
             lo, hi = hi, lo
         out.update(_side(ax, side, c, _pick(allz, lo, S), _pick(allz, hi, S), delta, d0))
-    L = {k[5:]: v for k, v in out.items() if k.startswith("left_")}
-    R = {k[6:]: v for k, v in out.items() if k.startswith("right_")}
-    PL, PR = (np.stack([X["contact_y_mm"], X["contact_z_mm"]], -1) for X in (L, R))
-    dL = np.stack([L["fvic_y_mm"], L["fvic_z_mm"]], -1) - PL
-    dR = np.stack([R["fvic_y_mm"], R["fvic_z_mm"]], -1) - PR
-    ab = np.linalg.solve(np.stack([dL, -dR], -1), (PR - PL)[..., None])[..., 0]
-    rc = PL + ab[:, :1] * dL
-    out["roll_centre_y_mm"], out["roll_centre_z_mm"] = rc[:, 0], rc[:, 1]
+    out["roll_centre_y_mm"], out["roll_centre_z_mm"] = roll_centre(out)
     lo_, hi_ = (_pick(allz, -yl * np.tan(np.radians(phi + d)), S) for d in (-droll, droll))
     for side in ("left", "right"):
         sg = 1.0 if side == "left" else -1.0

@@ -104,6 +104,18 @@ def roll_travel(ax: Axle, roll_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return -float(ax.left.points[CENTRE][1]) * tan, -float(ax.right.points[CENTRE][1]) * tan
 
 
+def roll_centre(cols: Cols) -> tuple[np.ndarray, np.ndarray]:
+    """The axle's roll centre (y, z mm) at every station: where the left and right lines from the
+    contact patch through the front-view instant centre cross. Geometry of the columns alone, so
+    the MuJoCo side (natsynth.axle_mujoco) reads its own measured columns through it."""
+    PL, PR = (np.stack([cols[f"{s}_contact_y_mm"], cols[f"{s}_contact_z_mm"]], -1) for s in ("left", "right"))
+    dL = np.stack([cols["left_fvic_y_mm"], cols["left_fvic_z_mm"]], -1) - PL
+    dR = np.stack([cols["right_fvic_y_mm"], cols["right_fvic_z_mm"]], -1) - PR
+    ab = np.linalg.solve(np.stack([dL, -dR], -1), (PR - PL)[..., None])[..., 0]
+    rc = PL + ab[:, :1] * dL
+    return rc[:, 0], rc[:, 1]
+
+
 def roll_curves(ax: Axle, roll_deg: np.ndarray, delta: float = DELTA, droll_deg: float = 0.01) -> Cols:
     """Roll sweep (deg, ascending): each corner's columns, the roll centre (the two contact → FVIC
     lines crossed), roll camber and roll steer (central differences at ± ``droll_deg``), the bar
@@ -120,14 +132,7 @@ def roll_curves(ax: Axle, roll_deg: np.ndarray, delta: float = DELTA, droll_deg:
     for side in SIDES:
         out.update(_side_cols(ax, side, c, cm, cp, delta))
     out.update(_axle_cols(ax, c, cm, cp))
-    L = {k[5:]: v for k, v in out.items() if k.startswith("left_")}
-    R = {k[6:]: v for k, v in out.items() if k.startswith("right_")}
-    PL, PR = (np.stack([X["contact_y_mm"], X["contact_z_mm"]], -1) for X in (L, R))
-    dL = np.stack([L["fvic_y_mm"], L["fvic_z_mm"]], -1) - PL
-    dR = np.stack([R["fvic_y_mm"], R["fvic_z_mm"]], -1) - PR
-    ab = np.linalg.solve(np.stack([dL, -dR], -1), (PR - PL)[..., None])[..., 0]
-    rc = PL + ab[:, :1] * dL
-    out["roll_centre_y_mm"], out["roll_centre_z_mm"] = rc[:, 0], rc[:, 1]
+    out["roll_centre_y_mm"], out["roll_centre_z_mm"] = roll_centre(out)
     lo, hi = (_pick(allp, phi + d, S) for d in (-droll_deg, droll_deg))
     for side in SIDES:
         z0, toe0, _ = _design_refs(ax, side)
