@@ -7,7 +7,7 @@ import re
 from pathlib import Path
 
 import pytest
-from natsynth.synth.suspension import formats, schema
+from natsynth.synth.suspension import formats, formats_csv, schema
 from natsynth.synth.suspension.hardpoints import load_hardpoints, required_points
 from natsynth.synth.suspension.tuning import load_task
 
@@ -35,7 +35,7 @@ SECTIONS = {
                                schema.VEHICLE, schema.MOUNT],
     "Hardpoint table (YAML)": [formats.YAML_TOP, formats.ROD, formats.YAML_SPIN_AXIS, formats.YAML_TYRE,
                                formats.YAML_STRUT],
-    "Hardpoint table (CSV)": [{k.format(u=u): None for k in formats.CSV_FACTS for u in ("mm", "m")}],
+    "Hardpoint table (CSV)": [{k.format(u=u): None for k in formats_csv.CSV_FACTS for u in ("mm", "m")}],
     "Tune task": [schema.TASK, schema.VARIABLE, schema.TARGET, schema.MINIMUM_CHANGE],
 }
 

@@ -71,7 +71,7 @@ def test_a_failed_csv_table_still_reads():
     """tune heads a FAIL's table with "# FAILED: why": a comment in the CSV form (a fact's key is lowercase)."""
     h = load_hardpoints(EX / "double_wishbone.toml")
     text = "# FAILED: not met: target[0] toe_deg\n" + table_text(h, ".csv", "x")
-    from natsynth.synth.suspension.formats import doc_from_csv
+    from natsynth.synth.suspension.formats_csv import doc_from_csv
 
     assert doc_from_csv(text)["architecture"] == "double_wishbone"
 
@@ -200,7 +200,7 @@ def _settings():
 def test_fuzz_csv_text_is_a_table_or_one_spec_error():
     from hypothesis import example, given
     from hypothesis import strategies as st
-    from natsynth.synth.suspension.formats import doc_from_csv
+    from natsynth.synth.suspension.formats_csv import doc_from_csv
     from natsynth.synth.suspension.hardpoints import hardpoints_from_dict
 
     base = (DATA / "double_wishbone.csv").read_text().splitlines(keepends=True)

@@ -56,7 +56,8 @@ from ..spec.checks import as_table
 from ..spec.files import read_regular_file, read_toml
 from ..spec.load import model_from_dict
 from .checks import check_geometry, design_pose, strut_foot  # noqa: F401 — design_pose: re-exported
-from .formats import CSV_SUFFIXES, YAML_SUFFIXES, doc_from_csv, doc_from_yaml, parse_yaml, to_csv, to_yaml
+from .formats import YAML_SUFFIXES, doc_from_yaml, parse_yaml, to_yaml
+from .formats_csv import CSV_SUFFIXES, doc_from_csv, to_csv
 from .mounts import check_mounts, mounts_from_tables
 from .schema import (  # noqa: F401 — RODS, EXTRA, CENTRE, AXIS_POINT, required_points: re-exported (home: schema)
     ARCHITECTURES,
