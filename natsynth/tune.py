@@ -123,7 +123,7 @@ def cmd_tune(args) -> int:
     out = check_out(args.out, inputs=[args.task, task.base.file or None])
     from natsynth.synth.suspension.hardpoints import build_model
 
-    from .analyze import hardpoint_sanity
+    from .corner_checks import hardpoint_sanity
 
     hardpoint_sanity(task.base, build_model(task.base))   # the table's WARNINGs; a loose corner: exit 2
     if jit is not None:  # the starts: the baseline hardpoints every move is measured from

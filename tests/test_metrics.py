@@ -119,7 +119,7 @@ def test_mujoco_side_measures_the_same_closed_forms(tmp_path, dw):
     from natsynth.synth.suspension.hardpoints import build_model, design_pose
     from natsynth.validate.metrics import mujoco_curves
 
-    from natsynth.analyze import corner_spec
+    from natsynth.corner_checks import corner_spec
 
     m = build_model(dw)
     z0 = float(dw.points["wheel_centre"][2])
