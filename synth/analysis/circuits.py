@@ -29,6 +29,9 @@ from .kinematics import Analysis
 
 #: the tangent may turn at most this much per step (cosine): a bracket then holds one limit
 MAX_TURN_COS = math.cos(math.radians(25.0))
+#: a step may be at most this fraction of σ_min(Φ_y) / M, the distance to where Φ_y would lose
+#: rank (two branches meet there; see :func:`_neck_ok`)
+NECK = 0.5
 
 
 @dataclass
@@ -101,8 +104,19 @@ class _Augmented:
         return np.hstack([Jq, ((rp - rm) / (2 * ht))[:, None]])
 
     def tangent(self, y: np.ndarray, prev: np.ndarray | None = None) -> np.ndarray:
-        t = np.linalg.svd(self.J(y))[2][-1]
-        return -t if prev is not None and t @ prev < 0 else t
+        return self.frame(y, prev)[0]
+
+    def frame(self, y: np.ndarray, prev: np.ndarray | None = None) -> tuple[np.ndarray, float, np.ndarray, np.ndarray]:
+        """(tangent oriented like ``prev``, σ: the smallest singular value of Φ_y off the tangent,
+        its left singular vector u, Φ_y): σ falls to zero where two circuits touch (a change
+        point), not at a limit position (the curve is regular there)."""
+        J = self.J(y)
+        u, s, vt = np.linalg.svd(J)
+        t = vt[-1]
+        n = y.size - 1
+        k = min(n, s.size) - 1
+        sigma = float(s[k]) if k >= 0 else 0.0
+        return (-t if prev is not None and t @ prev < 0 else t), sigma, u[:, k], J
 
     def correct(self, yp: np.ndarray, t: np.ndarray, tol: float, min_iter: int = 0) -> tuple[np.ndarray, bool]:
         """Newton on [Φ(y); t·(y − yp)] = 0: regular even at a limit position. ``min_iter``
@@ -137,6 +151,22 @@ def _step_ok(t: np.ndarray, t_new: np.ndarray, dy: np.ndarray) -> bool:
     return True
 
 
+def _neck_ok(h: float, sig: float, u: np.ndarray, J0: np.ndarray, J1: np.ndarray) -> bool:
+    """The step stays within its own branch. Near a change point two circuits pass within a gap
+    of 2√δ (a pinched figure eight) and a pseudo-arclength step longer than that lands on the
+    other one with a tangent that looks continuous (a full turn on a non-Grashof four-bar, both
+    circuits of a Grashof one traced as one). Φ_y loses rank at the pinch: σ, its smallest
+    singular value off the tangent, is the gradient of the row combination uᵀΦ, which vanishes
+    there and grows like M · distance with M = ‖uᵀ ΔΦ_y‖ / ‖Δy‖ (exact along the step: the rows
+    are quadratic in natural coordinates). σ / M is the distance to where that combination's
+    gradient would vanish, so h ≤ NECK · σ / M keeps every step short of the pinch while it
+    approaches (the steps shrink geometrically) and under the gap at it. Measured on the same
+    row combination as σ, the bound does not depend on how the rows are scaled; far from a
+    pinch it does not bind."""
+    M = float(np.linalg.norm(u @ (J1 - J0))) / max(h, 1e-300)
+    return h * M <= NECK * sig
+
+
 def _closes(y: np.ndarray, yc: np.ndarray, start: np.ndarray, t0: np.ndarray, h: float) -> bool:
     """Does the step y → yc pass the start (drive already shifted to this turn), moving the way
     the trace left it? Then the step ends at the start and the circuit is closed."""
@@ -165,7 +195,7 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
     aug = _Augmented(an, L)
     y = np.concatenate([q0, [theta0 * L]])
     tol = corrector_tol(an, q0, theta0, L)
-    t = aug.tangent(y)
+    t, sig, u, Jy = aug.frame(y)
     if t[-1] < 0:  # start in the direction of increasing input
         t = -t
     y_start, t0 = y.copy(), t.copy()
@@ -182,8 +212,8 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
             yp = y + h * t
             yc, ok = aug.correct(yp, t, tol)
             if ok and np.linalg.norm(yc - yp) < 0.2 * h:
-                t_new = aug.tangent(yc, t)
-                if _step_ok(t, t_new, yc - y):
+                t_new, sig_new, u_new, J_new = aug.frame(yc, t)
+                if _step_ok(t, t_new, yc - y) and _neck_ok(float(np.linalg.norm(yc - y)), sig, u, Jy, J_new):
                     accepted = True
                     break
             h /= 2
@@ -202,6 +232,8 @@ def trace_circuit(an: Analysis, q0: np.ndarray, theta0: float, length_scale: flo
         travel += abs(yc[-1] - y[-1]) / L
         s += float(np.linalg.norm(yc - y))
         y, t = yc, t_new
+        if not closed:
+            sig, u, Jy = sig_new, u_new, J_new
         ys.append(y.copy())
         ss.append(s)
         ts.append(t.copy())
