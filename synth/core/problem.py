@@ -352,12 +352,21 @@ class Problem(BatchEvaluation):
         last result is kept, because a solve's report and its assessment both ask for it at the
         final point.
         """
+        return self._errors_kept(x)[1]
+
+    def error_vector(self, x: np.ndarray) -> np.ndarray:
+        """The instances' unweighted errors at ``x`` as one flat vector in instance order (the
+        arrays of :meth:`instance_errors` are views of it; the checks are not in it)."""
+        return self._errors_kept(x)[2]
+
+    def _errors_kept(self, x: np.ndarray) -> tuple[bytes, list[np.ndarray], np.ndarray]:
         key = np.asarray(x, float).tobytes() + self.consts.tobytes()
         cached = getattr(self, "_errors_at", None)
         if cached is not None and cached[0] == key:
-            return cached[1]
+            return cached
         z = self.z(x)
         out: list[np.ndarray] = []
+        e = np.zeros(0)
         if self.instances:
             e = np.concatenate([kind.compute_error(_split(z[ixcat], cuts)).ravel()
                                 for (kind, _, _), (ixcat, cuts, _) in zip(self._groups, self._fused)])
@@ -365,17 +374,46 @@ class Problem(BatchEvaluation):
             out = [e[sl].reshape(inst.n_rows, inst.kind.n_eq())
                    for inst, sl in zip(self.instances, self.slices)]
         out += self._errors(z, self.checks)
-        self._errors_at = (key, out)
-        return out
+        self._errors_at = (key, out, e)
+        return self._errors_at
 
     def report(self, x: np.ndarray) -> list[ConstraintReport]:
         """Residual of every constraint instance (unweighted) and of the target checks."""
-        out = []
-        for inst, err in zip(self.instances + self.checks, self.instance_errors(x)):
-            out.append(ConstraintReport(inst.label, inst.kind.name, inst.rows, inst.kind.n_eq(),
-                                        float(np.abs(err).max()) if err.size else 0.0,
-                                        float((err**2).sum())))
-        return out
+        return [ConstraintReport(**d) for d in self.report_dicts(x)]
+
+    def report_dicts(self, x: np.ndarray) -> list[dict]:
+        """:meth:`report` as the dictionaries a result holds (``rows`` a copy of the instance's):
+        the largest |error| and the sum of squares of all instances of one shape ``(R, n_eq)`` by
+        one reduction over their stacked errors, not one per instance (the same numbers: a
+        stacked ``sum(axis=(1, 2))`` adds each instance's entries in the order ``(err**2).sum()``
+        adds them; tests/test_fast_verdict.py compares)."""
+        errs = self.instance_errors(x)
+        n = len(self.instances)
+        max_abs, sum_sq = [0.0] * n, [0.0] * n
+        groups = getattr(self, "_report_groups", None)
+        if groups is None:
+            by_shape: dict[tuple[int, int], list[int]] = {}
+            for i, inst in enumerate(self.instances):
+                if inst.size:
+                    by_shape.setdefault((inst.n_rows, inst.kind.n_eq()), []).append(i)
+            groups = [(shape, members, np.concatenate([np.arange(self.slices[i].start, self.slices[i].stop)
+                                                       for i in members]))
+                      for shape, members in by_shape.items()]
+            self._report_groups = groups
+        if groups:
+            e = self.error_vector(x)
+            for shape, members, at in groups:
+                g = e[at].reshape(len(members), *shape)
+                ma = np.abs(g).max(axis=(1, 2)).tolist()
+                ss = (g**2).sum(axis=(1, 2)).tolist()
+                for k, i in enumerate(members):
+                    max_abs[i], sum_sq[i] = ma[k], ss[k]
+        for err in errs[n:]:
+            max_abs.append(float(np.abs(err).max()) if err.size else 0.0)
+            sum_sq.append(float((err**2).sum()))
+        return [{"label": inst.label, "kind": inst.kind.name, "rows": list(inst.rows),
+                 "n_eq": inst.kind.n_eq(), "max_abs": a, "sum_sq": b}
+                for inst, a, b in zip(self.instances + self.checks, max_abs, sum_sq)]
 
     # -- unpacking ----------------------------------------------------------------------------
     def design_values(self, x: np.ndarray) -> dict[str, float]:

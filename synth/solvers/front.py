@@ -91,8 +91,12 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
     ``rank``: computed here unless given (:mod:`synth.solvers.scaling` gives the scaled problem's)."""
     f0 = _initial_cost(problem, x0)
     x = _canonical_signs(problem, raw.x)
-    report = problem.report(x)
     n_inst = len(problem.instances)
+    if hasattr(problem, "report_dicts"):  # one reduction over the flat error vector
+        report = problem.report_dicts(x)
+    else:  # asdict's result without its recursive deep copy (the reports are flat; rows is
+        # copied: it is the instance's own list)
+        report = [dict(vars(c), rows=list(c.rows)) for c in problem.report(x)]
     rank = rank_report(problem, x) if rank is None else rank
     stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
     return SynthesisResult(
@@ -100,10 +104,7 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
         iterations=raw.iterations, objective_initial=f0, objective_final=problem.cost(x),
         design_initial=problem.design_values(x0), design=problem.design_values(x),
         coordinates=problem.coordinates(x),
-        # asdict's result without its recursive deep copy (the reports are flat; rows is copied:
-        # it is the instance's own list)
-        constraints=[dict(vars(c), rows=list(c.rows)) for c in report[:n_inst]],
-        checks=[dict(vars(c), rows=list(c.rows)) for c in report[n_inst:]],
+        constraints=report[:n_inst], checks=report[n_inst:],
         rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
         stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank),
         kernel=getattr(raw, "kernel", "numpy"))

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from .verdict import Plan, flat_errors, plan_of
+
 #: relative tolerance of a hard row: |residual| ≤ DEFAULT_TOL · size**k
 DEFAULT_TOL = 1e-8
 #: a link shorter than this fraction of the mechanism size is degenerate
@@ -104,62 +106,56 @@ def outcome_of(solved: bool, goal: str, stop_reason: str) -> str:
 def mechanism_size(problem, x: np.ndarray) -> float:
     """Bounding-box diagonal of every point over all precision points (1 when degenerate)."""
     ents = problem.model.entities
-    index = getattr(getattr(problem, "layout", None), "entity_index", None)
     try:  # the same values as coordinates(x) gives, without its dictionaries of lists
-        z = problem.z(x)
-        a = np.concatenate([z[ix] for n, ix in index.items() if n in ents and not ents[n].vector])
+        ix = _plan(problem).point_ix
+        if ix is None:
+            raise ValueError("no points, or points of different dimensions")
+        a = problem.z(x)[ix]
     except (AttributeError, ValueError, TypeError):  # a problem-like object, or no / mixed points
         pts = [c for per in problem.coordinates(x).values() for n, c in per.items()
                if n in ents and not ents[n].vector]
         a = np.asarray(pts, float) if pts else np.zeros((0, 0))
+    return _diagonal(a)
+
+
+def _diagonal(a: np.ndarray) -> float:
     if not a.size:
         return 1.0
     d = float(np.linalg.norm(a.max(axis=0) - a.min(axis=0)))
     return d if d > 0 and math.isfinite(d) else 1.0
 
 
+def _plan(problem) -> Plan:
+    return plan_of(problem, instance_roles(problem), _length_fields)
+
+
 def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: float = DEFAULT_TOL,
            rank=None) -> Assessment:
-    """Judge ``x`` against every row of ``problem`` (see the module docstring for the rule)."""
+    """Judge ``x`` against every row of ``problem`` (see the module docstring for the rule): one
+    vectorised pass over the flat error vector with the structure kept on the problem
+    (:mod:`synth.solvers.verdict`); Python per instance only for targets and soft rows."""
     if goal not in GOALS:
         raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
-    size = mechanism_size(problem, x)
+    plan = _plan(problem)
+    z = problem.z(x)
+    size = _diagonal(z[plan.point_ix]) if plan.point_ix is not None else mechanism_size(problem, x)
     unit = str(problem.model.meta.get("units", "") or "")
+    e, errors, check_errors = flat_errors(problem, x)
+    v = plan.judge(e, size, tol)
+    soft = [{"label": plan.roles[i][0].label, "kind": plan.roles[i][0].kind.name,
+             "max_abs": float(np.abs(errors[i]).max()) if errors[i].size else 0.0} for i in plan.soft]
     targets: list[dict[str, Any]] = []
-    soft: list[dict[str, Any]] = []
-    worst: dict[str, Any] | None = None
-    hard_ok = joints_ok = True
-    z = None
-    errors = problem.instance_errors(x) if hasattr(problem, "instance_errors") else None
-    for i, (inst, role, powers, tolerance) in enumerate(instance_roles(problem)):
-        if errors is not None:
-            err = errors[i]
-        else:
-            z = problem.z(x) if z is None else z
-            err = np.asarray(inst.kind.compute_error([z[ix] for ix in inst.index]), float)
-        if role == "soft":
-            soft.append({"label": inst.label, "kind": inst.kind.name,
-                         "max_abs": float(np.abs(err).max()) if err.size else 0.0})
-            continue
-        limit = tol * float(size) ** powers
-        scaled = np.abs(err) / limit
-        scaled[~np.isfinite(scaled)] = np.inf
-        if role == "target":
-            z = problem.z(x) if z is None else z
-            targets += _target_rows(inst, [z[ix] for ix in inst.index], err, scaled, tolerance, size)
-            continue
-        top = scaled.max() if err.size else None
-        if err.size and top > (worst["scaled"] if worst else -1.0):
-            r, j = np.unravel_index(int(np.argmax(scaled)), scaled.shape)
-            worst = {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r],
-                     "residual": float(err[r, j]), "limit": float(limit[j]),
-                     "scaled": float(scaled[r, j]), "role": inst.kind.role}
-        hard_ok = hard_ok and (not err.size or bool(top <= 1.0))
-        joints_ok = joints_ok and (inst.kind.role == "guard" or not err.size or bool(top <= 1.0))
+    for i in plan.targets:
+        inst, _, _, tolerance = plan.roles[i]
+        err = errors[i]
+        scaled = v["scaled"][plan.starts[i]:plan.starts[i] + err.size].reshape(err.shape)
+        targets += _target_rows(inst, [z[ix] for ix in inst.index], err, scaled, tolerance, size)
+    hard_ok, worst = v["hard_ok"], v["worst"]
     solved = hard_ok and all(t["met"] for t in targets)
     a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,
                    unit, hard_ok, worst, targets, soft)
-    a.warnings = design_warnings(problem, x, size, rank) + _check_warnings(problem, x, tol, size)
+    a.warnings = (plan.design_warnings(problem, z, size, AT_BOUND, SHORT_LINK) + _unused(problem)
+                  + _rank_warning(rank) + plan.check_warnings(check_errors, tol, size))
     if a.outcome == "least_squares_minimum" and not hard_ok and worst is not None:
         if worst.get("role") == "guard":
             # a one-sided guard (keep away from a singularity) past its bound: a margin the
@@ -167,7 +163,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
             a.warnings.append(f"least-squares minimum: guard row {worst['label']} at {worst['row']} is "
                               f"{abs(worst['residual']):.3g} past its bound ({worst['scaled']:.3g} × its "
                               "tolerance): the compromise gives up that much of the guard's margin"
-                              + ("; every other geometric row is within its tolerance" if joints_ok else ""))
+                              + ("; every other geometric row is within its tolerance" if v["joints_ok"] else ""))
         else:
             a.warnings.append(f"least-squares minimum: geometric row {worst['label']} at {worst['row']} "
                               f"is off by {abs(worst['residual']):.3g} ({worst['scaled']:.3g} × its "
@@ -263,35 +259,30 @@ def _used_slots(problem) -> frozenset[int]:
 
 def design_warnings(problem, x: np.ndarray, size: float, rank=None) -> list[str]:
     """Design variables at a bound, short links, design variables no equation sees, rank."""
-    out: list[str] = []
-    lay = problem.layout
-    xv = np.asarray(x, float)
-    for name, i in lay.design_index.items():
-        if i >= problem.nx:
-            continue
-        for side, b in (("lower", problem.lower[i]), ("upper", problem.upper[i])):
-            if math.isfinite(b) and abs(xv[i] - b) <= AT_BOUND * max(abs(b), size):
-                out.append(f"design variable {name} = {xv[i]:.6g} is at its {side} bound {b:.6g}")
-    design = problem.design_values(x)
-    for d in problem.model.constraints:
-        fields = d.fields
-        for f in _length_fields(d.kind):
-            v = fields.get(f)
-            val = design.get(v) if isinstance(v, str) else v
-            if isinstance(val, (int, float)) and abs(val) < SHORT_LINK * size:
-                pts = fields.get("points") or [fields.get("point"), fields.get("origin")]
-                what = f"design variable {v}" if isinstance(v, str) else f"{f}"
-                out.append(f"degenerate link {d.label} ({'-'.join(str(p) for p in pts if p)}): {what} = "
-                           f"{val:.4g} is {100 * abs(val) / size:.2g} % of the mechanism size {size:.4g}")
-    used = _used_slots(problem)
-    for name, i in lay.design_index.items():
-        if i not in used:
-            out.append(f"design variable {name} is used by no equation: the result does not determine it")
+    return (_plan(problem).design_warnings(problem, problem.z(x), size, AT_BOUND, SHORT_LINK)
+            + _unused(problem) + _rank_warning(rank))
+
+
+def _unused(problem) -> list[str]:
+    """Design variables no equation reads (structure only: kept with the used slots)."""
+    kept = getattr(problem, "_unused_warnings", None)
+    if kept is None:
+        used = _used_slots(problem)
+        kept = [f"design variable {name} is used by no equation: the result does not determine it"
+                for name, i in problem.layout.design_index.items() if i not in used]
+        try:
+            problem._unused_warnings = kept
+        except AttributeError:
+            pass
+    return list(kept)
+
+
+def _rank_warning(rank) -> list[str]:
     if rank is not None and rank.rank is not None and rank.rank < rank.n_unknowns:
         und = f": {', '.join(rank.undetermined_design)}" if rank.undetermined_design else ""
-        out.append(f"rank deficient: rank of J {rank.rank} < {rank.n_unknowns} unknowns "
-                   f"({rank.n_unknowns - rank.rank} direction(s) undetermined){und}")
-    return out
+        return [f"rank deficient: rank of J {rank.rank} < {rank.n_unknowns} unknowns "
+                f"({rank.n_unknowns - rank.rank} direction(s) undetermined){und}"]
+    return []
 
 
 @functools.cache
@@ -300,23 +291,6 @@ def _length_fields(kind: str) -> tuple[str, ...]:
 
     cls = KINDS.get(kind)
     return tuple(getattr(cls, "lengths", ())) if cls is not None else ()
-
-
-def _check_warnings(problem, x: np.ndarray, tol: float, size: float) -> list[str]:
-    """Target consistency checks (constraints on constants only) that do not hold."""
-    out = []
-    if not problem.checks:
-        return out
-    z = problem.z(x)
-    # the checks come after the instances in instance_errors (cached at this x by assess)
-    errors = problem.instance_errors(x)[len(problem.instances):] \
-        if hasattr(problem, "instance_errors") else [None] * len(problem.checks)
-    for inst, e in zip(problem.checks, errors):
-        err = np.abs(inst.kind.compute_error([z[ix] for ix in inst.index]) if e is None else e)
-        limit = tol * float(size) ** inst.kind.row_powers().astype(float)
-        if err.size and (err > limit).any():
-            out.append(f"target check {inst.label}: the given data disagree by up to {err.max():.3g}")
-    return out
 
 
 def assess_from_report(constraints: list[dict[str, Any]], coordinates: dict, status: int,

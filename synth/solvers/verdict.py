@@ -1,0 +1,163 @@
+"""The verdict's structure, computed once per compiled problem, and its one vectorised pass.
+
+:func:`synth.solvers.outcome.assess` judges every row of a problem at a result. What it needs of
+the problem besides the numbers at ``x`` is structure: where each instance's rows sit in the one
+flat error vector, each row's length power (hence its limit ``tol · size**k``), which instances
+are hard, guards, targets or soft, where the points and the design variables sit in ``z``, which
+design variables no equation reads, which constraint fields are link lengths. :class:`Plan`
+holds all of it, built on the first assessment of a problem and kept on it (a repeated solve of
+one compiled problem pays it once). An assessment is then one pass of numpy over the flat error
+vector (:meth:`Plan.judge`); Python per instance only where a target's rows are written out (and
+for the soft rows and the target checks, a handful). The numbers are those of the per-instance
+rule bit for bit (tests/test_fast_verdict.py compares the whole assessment with the per-instance
+implementation, tests/_reference_assess.py, on every bundled example).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class Plan:
+    """Structure of the verdict on one compiled problem (see the module docstring)."""
+
+    def __init__(self, problem, roles: list, length_fields) -> None:
+        insts = problem.instances
+        sizes = [inst.n_rows * inst.kind.n_eq() for inst in insts]
+        self.starts = np.cumsum([0, *sizes])[:-1].astype(np.int64)
+        self.n_el = int(sum(sizes))
+        powers = [np.broadcast_to(p, (inst.n_rows, p.size)).ravel()
+                  for (inst, _, p, _) in roles] or [np.zeros(0)]
+        flat = np.concatenate(powers)
+        #: the distinct length powers and each element's one (limits: tol · size**powers)
+        self.powers, self.power_of = (np.unique(flat), np.searchsorted(np.unique(flat), flat)) \
+            if flat.size else (np.zeros(0), np.zeros(0, np.int64))
+        role_el = np.concatenate([np.full(s, r[1] == "hard") for s, r in zip(sizes, roles)] or [np.zeros(0, bool)])
+        guard_el = np.concatenate([np.full(s, r[0].kind.role == "guard") for s, r in zip(sizes, roles)]
+                                  or [np.zeros(0, bool)])
+        self.hard = np.flatnonzero(role_el)
+        #: hard elements of instances that are not guards (a geometric row, a joint)
+        self.joint = np.flatnonzero(role_el & ~guard_el)
+        self.el_inst = np.repeat(np.arange(len(insts)), sizes)
+        self.targets = [i for i, r in enumerate(roles) if r[1] == "target"]
+        self.soft = [i for i, r in enumerate(roles) if r[1] == "soft"]
+        self.roles = roles
+        self.point_ix = _point_index(problem)
+        lay = problem.layout
+        names = [(n, i) for n, i in lay.design_index.items() if i < problem.nx]
+        self.bound_names = [n for n, _ in names]
+        self.bound_ix = np.array([i for _, i in names], np.int64)
+        self.check_powers = [inst.kind.row_powers().astype(float) for inst in problem.checks]
+        self.links = []  # (label, field, value or design variable, its slot or None, points)
+        for d in problem.model.constraints:
+            for f in length_fields(d.kind):
+                v = d.fields.get(f)
+                slot = lay.design_index.get(v) if isinstance(v, str) else None
+                if isinstance(v, str) and slot is None:
+                    continue  # a name that is no design variable: not a length to check
+                if slot is None and not isinstance(v, (int, float)):
+                    continue
+                pts = d.fields.get("points") or [d.fields.get("point"), d.fields.get("origin")]
+                self.links.append((d.label, f, v, slot, pts))
+
+    def judge(self, e: np.ndarray, size: float, tol: float) -> dict[str, Any]:
+        """The per-row verdict of the flat error vector ``e`` (instance order): hard_ok, joints_ok,
+        the worst hard row (as ``assess`` reports it), and the scaled errors and limits."""
+        limit = (tol * float(size) ** self.powers)[self.power_of]
+        scaled = np.abs(e) / limit
+        scaled[~np.isfinite(scaled)] = np.inf
+        worst = None
+        hard_ok = joints_ok = True
+        if self.hard.size:
+            sh = scaled[self.hard]
+            k = int(np.argmax(sh))  # the first of the largest: the first instance's, row by row
+            g = int(self.hard[k])
+            i = int(self.el_inst[g])
+            inst = self.roles[i][0]
+            r = (g - int(self.starts[i])) // inst.kind.n_eq()
+            worst = {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r],
+                     "residual": float(e[g]), "limit": float(limit[g]),
+                     "scaled": float(sh[k]), "role": inst.kind.role}
+            hard_ok = bool(sh[k] <= 1.0)
+            joints_ok = bool((scaled[self.joint] <= 1.0).all())
+        return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled}
+
+    def design_warnings(self, problem, z: np.ndarray, size: float, at_bound: float,
+                        short_link: float) -> list[str]:
+        """Design variables at a bound and degenerate links (the rule of
+        :func:`synth.solvers.outcome.design_warnings`), in its order."""
+        out: list[str] = []
+        if self.bound_ix.size:
+            xv = z[self.bound_ix]
+            lo, hi = problem.lower[self.bound_ix], problem.upper[self.bound_ix]
+            near = [(np.isfinite(b) & (np.abs(xv - b) <= at_bound * np.maximum(np.abs(b), size)))
+                    for b in (lo, hi)]
+            for k in np.flatnonzero(near[0] | near[1]).tolist():
+                for side, b, hit in (("lower", lo[k], near[0][k]), ("upper", hi[k], near[1][k])):
+                    if hit:
+                        out.append(f"design variable {self.bound_names[k]} = {xv[k]:.6g} is at its "
+                                   f"{side} bound {b:.6g}")
+        for label, f, v, slot, pts in self.links:
+            val = float(z[slot]) if slot is not None else v
+            if abs(val) < short_link * size:
+                what = f"design variable {v}" if isinstance(v, str) else f"{f}"
+                out.append(f"degenerate link {label} ({'-'.join(str(p) for p in pts if p)}): {what} = "
+                           f"{val:.4g} is {100 * abs(val) / size:.2g} % of the mechanism size {size:.4g}")
+        return out
+
+    def check_warnings(self, check_errors: list[np.ndarray], tol: float, size: float) -> list[str]:
+        """Target consistency checks (constraints on constants only) that do not hold."""
+        out = []
+        for inst, e, p in zip(self._checks, check_errors, self.check_powers):
+            err = np.abs(e)
+            limit = tol * float(size) ** p
+            if err.size and (err > limit).any():
+                out.append(f"target check {inst.label}: the given data disagree by up to {err.max():.3g}")
+        return out
+
+
+def plan_of(problem, roles, length_fields) -> Plan:
+    """The problem's :class:`Plan`, built once and kept on it."""
+    plan = getattr(problem, "_verdict_plan", None)
+    if plan is None or plan._instances is not problem.instances:
+        plan = Plan(problem, roles, length_fields)
+        plan._instances, plan._checks = problem.instances, problem.checks
+        try:
+            problem._verdict_plan = plan
+        except AttributeError:  # a problem-like object without attributes: rebuilt each time
+            pass
+    return plan
+
+
+def _point_index(problem) -> np.ndarray | None:
+    """The slots in z of every point (not a unit vector) over all precision points, one row per
+    point and precision point; None when there is none or their dimensions differ."""
+    ents = problem.model.entities
+    index = getattr(getattr(problem, "layout", None), "entity_index", None)
+    if index is None:
+        return None
+    parts = [ix for n, ix in index.items() if n in ents and not ents[n].vector]
+    if not parts or len({ix.shape[-1] for ix in parts}) != 1:
+        return None
+    return np.concatenate(parts)
+
+
+def flat_errors(problem, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
+    """(flat unweighted error vector of the instances, per-instance views of it, the checks'
+    errors) at ``x``: the numbers of ``problem.instance_errors(x)``."""
+    flat = getattr(problem, "error_vector", None)
+    if flat is not None:
+        e = flat(x)
+        errs = problem.instance_errors(x)
+        n = len(problem.instances)
+        return e, errs[:n], errs[n:]
+    z = problem.z(x)
+    errs = [np.asarray(inst.kind.compute_error([z[ix] for ix in inst.index]), float)
+            for inst in problem.instances + problem.checks]
+    n = len(problem.instances)
+    e = np.concatenate([a.ravel() for a in errs[:n]]) if n else np.zeros(0)
+    return e, errs[:n], errs[n:]
+
+
