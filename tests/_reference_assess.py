@@ -246,3 +246,23 @@ def _check_warnings(problem, x: np.ndarray, tol: float, size: float) -> list[str
     return out
 
 
+
+
+def reference_rank(problem, x) -> tuple:
+    """The dense rank report as rank_report computed it before (singular values, then the null
+    space from the full Q of Jᵀ or the full SVD): (m, n, rank, undetermined design variables)."""
+    m, n = problem.m, problem.nx
+    J = problem.jacobian(x).toarray()
+    s = np.linalg.svd(J, compute_uv=False)
+    rank = int((s > max(s.max(), 1e-300) * 1e-9).sum())
+    null_sq = None
+    if rank < n:
+        if rank == m:
+            Q = np.linalg.qr(J.T, mode="reduced")[0]
+            null_sq = 1.0 - np.einsum("ij,ij->i", Q, Q)
+        else:
+            vt = np.linalg.svd(J, full_matrices=True)[2]
+            null_sq = np.einsum("ij,ij->j", vt[rank:], vt[rank:])
+    und = [name for name, i in problem.layout.design_index.items()
+           if null_sq is not None and i < n and null_sq[i] > 1e-6]
+    return m, n, rank, und

@@ -13,6 +13,7 @@ solved) are in the default set; every example runs in the slow set.
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import _reference_assess as ref
 import numpy as np
@@ -20,6 +21,7 @@ import pytest
 from natsynth.synth import load_spec, synthesize
 from natsynth.synth.core.problem import Problem
 from natsynth.synth.solvers.outcome import assess, design_warnings, mechanism_size
+from natsynth.synth.solvers.result import rank_report
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted(p.relative_to(ROOT).as_posix() for p in [*ROOT.glob("examples/*.toml"),
@@ -62,6 +64,9 @@ def _compare(path: str) -> None:
         assert mechanism_size(p, x) == ref.mechanism_size(q, x)
         size = mechanism_size(p, x)
         assert design_warnings(p, x, size, r.rank) == ref.design_warnings(q, x, size, r.rank)
+        if p.nx <= 300:  # the dense rank report (the block one is tests/test_performance_paths.py's)
+            k = rank_report(p, x)
+            assert (k.n_equations, k.n_unknowns, k.rank, k.undetermined_design) == ref.reference_rank(q, x)
 
 
 @pytest.mark.parametrize("path", FAST)
@@ -100,3 +105,33 @@ def test_structure_is_kept_per_problem():
     assert p._verdict_plan is plan
     p2 = compile_model(model)
     assert getattr(p2, "_verdict_plan", None) is None
+
+
+class _Dense:
+    """A problem-like object with a given dense J (for the rank branches no example reaches)."""
+
+    def __init__(self, J: np.ndarray, design: dict[str, int]) -> None:
+        self.J, (self.m, self.nx) = J, J.shape
+        self.layout = SimpleNamespace(design_index=design)
+
+    def jacobian_dense(self, x):
+        return self.J
+
+    def jacobian(self, x):
+        return SimpleNamespace(toarray=lambda: self.J)
+
+
+@pytest.mark.parametrize("shape, rank", [((8, 5), 4), ((4, 6), 3), ((4, 6), 4), ((6, 6), 5)])
+def test_rank_branches_equal_reference(shape, rank):
+    """Rank deficient with more equations than unknowns, with fewer (both not of full row rank:
+    the full SVD's null space) and of full row rank (R of the QR of Jᵀ): the same rank and the
+    same undetermined design variables as the reference."""
+    rng = np.random.default_rng(7)
+    m, n = shape
+    J = rng.standard_normal((m, rank)) @ rng.standard_normal((rank, n))
+    J[:, 1] = 0.0  # an unknown no equation sees: undetermined in every case
+    design = {"a": 1, "b": n - 1, "c": n - 2}
+    k = rank_report(_Dense(J, design), np.zeros(n))
+    want = ref.reference_rank(_Dense(J, design), np.zeros(n))
+    assert (k.n_equations, k.n_unknowns, k.rank, k.undetermined_design) == want
+    assert "a" in k.undetermined_design

@@ -182,29 +182,35 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
     J = compiled.dense_jacobian(problem, x)  # None unless the compiled kernel is loaded and takes it
     if J is None:
         J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
-    # the singular values first (no vectors: a third of a full SVD); the null space only when
-    # there is one, and by a QR of Jᵀ when J has full row rank (its row space is then range(Q))
+    # the singular values only (no vectors: a third of a full SVD); the null space only when
+    # there is one, and then only its projection on the design variables' unknowns (the names)
     s = np.linalg.svd(J, compute_uv=False)
     tol = max(s.max(), 1e-300) * 1e-9
     rank = int((s > tol).sum())
-    null_sq = None                       # |projection of each unknown on the null space|²
-    if rank < n:
-        if rank == m:
-            Q = np.linalg.qr(J.T, mode="reduced")[0]
-            null_sq = 1.0 - np.einsum("ij,ij->i", Q, Q)
-        else:
-            vt = np.linalg.svd(J, full_matrices=True)[2]
-            null_sq = np.einsum("ij,ij->j", vt[rank:], vt[rank:])
-    und = []
-    if null_sq is not None:
-        for name, i in problem.layout.design_index.items():
-            # the length of the unknown's projection on the null space: the same for every
-            # orthonormal basis of it (a largest component is not, so the dense and the block
-            # report, with different bases, could name different variables)
-            if i < n and null_sq[i] > 1e-6:
-                und.append(name)
+    und = _undetermined(problem, J, rank) if rank < n else []
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
+
+
+def _undetermined(problem, J: np.ndarray, rank: int) -> list[str]:
+    """The design variables with a component in the null space of J (rank < n): the length of
+    the unknown's projection on it, the same for every orthonormal basis of it (a largest component
+    is not, so the dense and the block report, with different bases, could name different
+    variables). With full row rank the row space is range(Q) of Jᵀ = QR, and row i of Q is
+    R⁻ᵀ J[:, i]: only R is formed, and only the design variables' rows of Q."""
+    m, n = J.shape
+    names = [(name, i) for name, i in problem.layout.design_index.items() if i < n]
+    if not names:
+        return []
+    cols = [i for _, i in names]
+    if rank == m:
+        R = np.linalg.qr(J.T, mode="r")
+        Y = np.linalg.solve(R.T, J[:, cols])
+        null_sq = 1.0 - np.einsum("ij,ij->j", Y, Y)  # |projection on the null space|²
+    else:
+        vt = np.linalg.svd(J, full_matrices=True)[2]
+        null_sq = np.einsum("ij,ij->j", vt[rank:, cols], vt[rank:, cols])
+    return [name for (name, _), v in zip(names, null_sq.tolist()) if v > 1e-6]
 
 
 def _rank_block(problem, x: np.ndarray, structure) -> RankReport:

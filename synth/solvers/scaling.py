@@ -224,12 +224,15 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     rank = rank_report(ps, xs)
     po = problem or compile_model(model)
     raw.x = xs * f
-    raw.trace.x = [np.asarray(x) * f for x in raw.trace.x]
-    # ΦᵀΦ of the model as written along the history: one batched evaluation (row t is
+    # the history in the model's units: one product of the stacked iterates (the numbers of
+    # x_t * f, each a row of its own array)
+    X = np.array(raw.trace.x, float).reshape(len(raw.trace.x), f.size) * f
+    raw.trace.x = list(X)
+    # ΦᵀΦ of the model as written along the history, once: one batched evaluation (row t is
     # residual(x_t) bit for bit), each summed as cost() does
     costs = compiled.history_costs(po, raw.trace.x) if getattr(raw, "kernel", "") == "compiled" else None
     if costs is None:
-        R = po.residuals(np.array(raw.trace.x)) if raw.trace.x else np.zeros((0, po.m))
+        R = po.residuals(X) if raw.trace.x else np.zeros((0, po.m))
         costs = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
     raw.trace.cost = costs
     return finish(po, po.x0, raw, goal, tol, rank)
