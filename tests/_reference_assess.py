@@ -266,3 +266,15 @@ def reference_rank(problem, x) -> tuple:
     und = [name for name, i in problem.layout.design_index.items()
            if null_sq is not None and i < n and null_sq[i] > 1e-6]
     return m, n, rank, und
+
+
+def reference_to_dict(a: Assessment) -> dict[str, Any]:
+    """Assessment.to_dict as it was: dataclasses.asdict (a deep copy), then the derived keys."""
+    from dataclasses import asdict
+
+    from natsynth.synth.solvers.outcome import RULE
+
+    d = asdict(a)
+    d["targets_met"] = a.targets_met
+    d["tolerance"] = {"rule": RULE, "tol": d.pop("tol"), "size": d.pop("size"), "unit": d.pop("unit")}
+    return d

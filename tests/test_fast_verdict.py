@@ -48,7 +48,8 @@ def _compare(path: str) -> None:
     tol = r.assessment.tol
     # the result itself: its verdict, report and objective as the reference computes them
     q = Problem.from_model(model)  # a fresh problem: no structure kept from the solve
-    assert repr(r.assessment.to_dict()) == repr(ref.assess(q, r.x, r.stop_reason, r.goal, tol, r.rank).to_dict())
+    want = ref.assess(q, r.x, r.stop_reason, r.goal, tol, r.rank)
+    assert repr(r.assessment.to_dict()) == repr(ref.reference_to_dict(want))
     report = ref.reference_report(q, r.x)
     n = len(q.instances)
     assert repr(r.constraints) == repr(report[:n]) and repr(r.checks) == repr(report[n:])
@@ -58,7 +59,7 @@ def _compare(path: str) -> None:
             for stop in (r.stop_reason, "stationary"):
                 a = assess(p, x, stop, goal, tol, r.rank)
                 b = ref.assess(q, x, stop, goal, tol, r.rank)
-                assert repr(a.to_dict()) == repr(b.to_dict()), (path, goal, stop)
+                assert repr(a.to_dict()) == repr(ref.reference_to_dict(b)), (path, goal, stop)
                 assert (a.acceptable, a.targets_met) == (b.acceptable, b.targets_met)
         assert repr(p.report_dicts(x)) == repr(ref.reference_report(q, x))
         assert mechanism_size(p, x) == ref.mechanism_size(q, x)

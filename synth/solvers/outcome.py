@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -88,11 +88,22 @@ class Assessment:
         return [t for t in self.targets if not t["met"]]
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
+        # asdict's result without its recursive deep copy: every record is a flat dictionary of
+        # numbers, strings and None (copied one level, as asdict would give new containers)
+        d = {f.name: _copied(getattr(self, f.name)) for f in fields(self)}
         d["targets_met"] = self.targets_met
         d["tolerance"] = {"rule": RULE, "tol": d.pop("tol"), "size": d.pop("size"),
                           "unit": d.pop("unit")}
         return d
+
+
+def _copied(v: Any) -> Any:
+    """A copy of ``v`` as ``dataclasses.asdict`` makes it, for lists and dictionaries of atoms."""
+    if isinstance(v, list):
+        return [_copied(a) for a in v]
+    if isinstance(v, dict):
+        return {k: _copied(a) for k, a in v.items()}
+    return v
 
 
 def outcome_of(solved: bool, goal: str, stop_reason: str) -> str:
@@ -144,12 +155,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     v = plan.judge(e, size, tol)
     soft = [{"label": plan.roles[i][0].label, "kind": plan.roles[i][0].kind.name,
              "max_abs": float(np.abs(errors[i]).max()) if errors[i].size else 0.0} for i in plan.soft]
-    targets: list[dict[str, Any]] = []
-    for i in plan.targets:
-        inst, _, _, tolerance = plan.roles[i]
-        err = errors[i]
-        scaled = v["scaled"][plan.starts[i]:plan.starts[i] + err.size].reshape(err.shape)
-        targets += _target_rows(inst, [z[ix] for ix in inst.index], err, scaled, tolerance, size)
+    targets = plan.target_rows(z, errors, v["scaled"], size)
     hard_ok, worst = v["hard_ok"], v["worst"]
     solved = hard_ok and all(t["met"] for t in targets)
     a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,
@@ -210,33 +216,6 @@ def instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
         problem._instance_roles = out
     except AttributeError:  # a problem-like object without attributes: recompute each time
         pass
-    return out
-
-
-def _target_rows(inst, args, err, scaled, tolerance, size) -> list[dict[str, Any]]:
-    m = inst.kind.measure(args)
-    out = []
-    for r, row in enumerate(inst.rows):
-        if m is None:
-            off = float(np.abs(err[r]).max())
-            unit = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
-            met = off <= tolerance if tolerance is not None else bool(scaled[r].max() <= 1.0)
-            rec = {"off": off, "unit": unit}
-        else:
-            off = float(m["off"][r])
-            rec = {"off": off, "unit": m["unit"]}
-            if tolerance is not None:
-                met = abs(off) <= tolerance
-                if "radius_off" in m:  # the tip must also sit within the same arc radially
-                    met = met and abs(float(m["radius_off"][r])) <= m["radius"][r] * math.radians(tolerance)
-            else:
-                met = bool(scaled[r].max() <= 1.0)
-            if "radius_off" in m:
-                rec["radius_off"] = float(m["radius_off"][r])
-        if rec["unit"] == "length":
-            rec["relative_to_size"] = abs(rec["off"]) / size
-        out.append({"label": inst.label, "kind": inst.kind.name, "row": row, **rec,
-                    "tolerance": tolerance, "met": bool(met) and math.isfinite(off)})
     return out
 
 

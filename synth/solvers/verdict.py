@@ -15,6 +15,7 @@ implementation, tests/_reference_assess.py, on every bundled example).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -44,6 +45,17 @@ class Plan:
         self.targets = [i for i, r in enumerate(roles) if r[1] == "target"]
         self.soft = [i for i, r in enumerate(roles) if r[1] == "soft"]
         self.roles = roles
+        #: targets of one kind key measured in one call (the kinds' measures are row-wise):
+        #: (kind, members, stacked argument indices, first row of each member in the stack)
+        groups: dict[str, list[int]] = {}
+        for i in self.targets:
+            groups.setdefault(roles[i][0].kind.key(), []).append(i)
+        self.target_groups = []
+        for members in groups.values():
+            first = [roles[i][0] for i in members]
+            index = [np.concatenate([inst.index[a] for inst in first]) for a in range(len(first[0].index))]
+            offsets = np.cumsum([0, *(inst.n_rows for inst in first)])[:-1].tolist()
+            self.target_groups.append((first[0].kind, members, index, offsets))
         self.point_ix = _point_index(problem)
         lay = problem.layout
         names = [(n, i) for n, i in lay.design_index.items() if i < problem.nx]
@@ -84,6 +96,24 @@ class Plan:
             joints_ok = bool((scaled[self.joint] <= 1.0).all())
         return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled}
 
+    def target_rows(self, z: np.ndarray, errors: list[np.ndarray], scaled: np.ndarray,
+                    size: float) -> list[dict[str, Any]]:
+        """Every target row, in instance order (the rule of the module docstring of
+        :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row."""
+        rows: dict[int, list[dict[str, Any]]] = {}
+        for kind, members, index, offsets in self.target_groups:
+            m = kind.measure([z[ix] for ix in index])
+            cols = None if m is None else {k: m[k].tolist() for k in ("off", "radius_off", "radius") if k in m}
+            for i, at in zip(members, offsets):
+                inst, _, _, tolerance = self.roles[i]
+                err = errors[i]
+                s = scaled[self.starts[i]:self.starts[i] + err.size].reshape(err.shape)
+                held = (s.max(axis=1) <= 1.0).tolist() if err.size else []
+                rows[i] = _records(inst, tolerance, size, held, None if m is None else m["unit"],
+                                   np.abs(err).max(axis=1).tolist() if m is None and err.size else [],
+                                   cols, at)
+        return [rec for i in self.targets for rec in rows[i]]
+
     def design_warnings(self, problem, z: np.ndarray, size: float, at_bound: float,
                         short_link: float) -> list[str]:
         """Design variables at a bound and degenerate links (the rule of
@@ -116,6 +146,34 @@ class Plan:
             if err.size and (err > limit).any():
                 out.append(f"target check {inst.label}: the given data disagree by up to {err.max():.3g}")
         return out
+
+
+def _records(inst, tolerance, size, held, unit, offs, cols, at) -> list[dict[str, Any]]:
+    """The target records of one instance: ``held`` whether each row holds as a hard row, ``offs``
+    its largest |error| (a kind without a measure), ``cols`` the measure's columns from row ``at``."""
+    out = []
+    for r, row in enumerate(inst.rows):
+        if cols is None:
+            off = offs[r]
+            unit_r = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
+            met = off <= tolerance if tolerance is not None else held[r]
+            rec = {"off": off, "unit": unit_r}
+        else:
+            off = cols["off"][at + r]
+            rec = {"off": off, "unit": unit}
+            if tolerance is not None:
+                met = abs(off) <= tolerance
+                if "radius_off" in cols:  # the tip must also sit within the same arc radially
+                    met = met and abs(cols["radius_off"][at + r]) <= cols["radius"][at + r] * math.radians(tolerance)
+            else:
+                met = held[r]
+            if "radius_off" in cols:
+                rec["radius_off"] = cols["radius_off"][at + r]
+        if rec["unit"] == "length":
+            rec["relative_to_size"] = abs(rec["off"]) / size
+        out.append({"label": inst.label, "kind": inst.kind.name, "row": row, **rec,
+                    "tolerance": tolerance, "met": bool(met) and math.isfinite(off)})
+    return out
 
 
 def plan_of(problem, roles, length_fields) -> Plan:
