@@ -33,8 +33,9 @@ class Plan:
                   for (inst, _, p, _) in roles] or [np.zeros(0)]
         flat = np.concatenate(powers)
         #: the distinct length powers and each element's one (limits: tol · size**powers)
-        self.powers, self.power_of = (np.unique(flat), np.searchsorted(np.unique(flat), flat)) \
-            if flat.size else (np.zeros(0), np.zeros(0, np.int64))
+        # a sorted set, not np.unique: np.unique imports numpy.ma (~30 ms of a first synthesis)
+        self.powers = np.array(sorted(set(flat.tolist())), float)
+        self.power_of = np.searchsorted(self.powers, flat)
         role_el = np.concatenate([np.full(s, r[1] == "hard") for s, r in zip(sizes, roles)] or [np.zeros(0, bool)])
         guard_el = np.concatenate([np.full(s, r[0].kind.role == "guard") for s, r in zip(sizes, roles)]
                                   or [np.zeros(0, bool)])
