@@ -136,3 +136,21 @@ def test_rank_branches_equal_reference(shape, rank):
     want = ref.reference_rank(_Dense(J, design), np.zeros(n))
     assert (k.n_equations, k.n_unknowns, k.rank, k.undetermined_design) == want
     assert "a" in k.undetermined_design
+
+
+def test_design_variables_at_their_bounds_as_reference():
+    """A design variable at its lower bound, one at its upper, the rest unbounded: the same
+    warnings as the reference, and again after the bounds of the problem change."""
+    model = load_spec(ROOT / "examples/fourbar_path.toml")
+    r = synthesize(model)
+    free = [n for n, v in model.design.items() if not v.fixed]
+    model.design[free[0]].lower = r.design[free[0]]
+    model.design[free[-1]].upper = r.design[free[-1]]
+    p, q = Problem.from_model(model), Problem.from_model(model)
+    a = assess(p, r.x, "solved").warnings
+    assert a == ref.assess(q, r.x, "solved").warnings
+    assert sum("is at its lower bound" in w for w in a) == 1 and sum("upper bound" in w for w in a) == 1
+    p.lower = np.full_like(p.lower, -np.inf)
+    q.lower = p.lower
+    assert assess(p, r.x, "solved").warnings == ref.assess(q, r.x, "solved").warnings
+    assert sum("bound" in w for w in assess(p, r.x, "solved").warnings) == 1

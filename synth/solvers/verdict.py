@@ -120,15 +120,21 @@ class Plan:
         """Design variables at a bound and degenerate links (the rule of
         :func:`synth.solvers.outcome.design_warnings`), in its order."""
         out: list[str] = []
-        if self.bound_ix.size:
-            xv = z[self.bound_ix]
-            lo, hi = problem.lower[self.bound_ix], problem.upper[self.bound_ix]
+        key = (problem.lower.tobytes(), problem.upper.tobytes())
+        if getattr(self, "_bounds_key", None) != key:  # the design variables with a finite bound
+            finite = np.isfinite(problem.lower[self.bound_ix]) | np.isfinite(problem.upper[self.bound_ix])
+            self._bounded, self._bounds_key = self.bound_ix[finite], key
+            self._bounded_names = [n for n, f in zip(self.bound_names, finite.tolist()) if f]
+        ix = self._bounded
+        if ix.size:
+            xv = z[ix]
+            lo, hi = problem.lower[ix], problem.upper[ix]
             near = [(np.isfinite(b) & (np.abs(xv - b) <= at_bound * np.maximum(np.abs(b), size)))
                     for b in (lo, hi)]
             for k in np.flatnonzero(near[0] | near[1]).tolist():
                 for side, b, hit in (("lower", lo[k], near[0][k]), ("upper", hi[k], near[1][k])):
                     if hit:
-                        out.append(f"design variable {self.bound_names[k]} = {xv[k]:.6g} is at its "
+                        out.append(f"design variable {self._bounded_names[k]} = {xv[k]:.6g} is at its "
                                    f"{side} bound {b:.6g}")
         for label, f, v, slot, pts in self.links:
             val = float(z[slot]) if slot is not None else v
