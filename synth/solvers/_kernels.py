@@ -5,16 +5,31 @@ Every function reads the flat arrays of a :class:`synth.core.fused.FusedKernel` 
 the kernel's numpy code does with bincount and gathers, in the same order: the fused Φ and dense J
 (:func:`residual`, :func:`jacobian`), and the paper's Gauss-Newton iteration with the rules of
 :func:`synth.solvers.newton.newton` and :mod:`synth.solvers.gauss_newton` (:func:`gn_loop`).
-Rounding may differ from numpy only where a library call does (BLAS/LAPACK of JᵀJ and the LU
-solve, libm's cos / sin, pow): tests/test_kernel.py holds the two paths to the same iterates.
+The loop allocates its arrays once per solve (:func:`_work`: z = [x, consts], the factor values,
+J, JᵀJ, the trial points and residuals) and calls the BLAS/LAPACK routines numpy's code calls —
+dsyrk for JᵀJ (numpy's ``J.T @ J``; its mirror is exactly symmetric as numpy's), dgesv for the LU
+solve — without numpy's or np.linalg's wrappers. Rounding may differ from numpy only where a
+library does (another BLAS build, libm's cos / sin, pow): tests/test_kernel.py holds the two paths
+to the same iterates (measured bit-equal on the headline examples here).
 ``cache=True``: compiled once per machine (numba's cache, beside this file or in the user's cache
 directory when that is not writable).
 """
 
 from __future__ import annotations
 
+import llvmlite.binding as _ll
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import get_cython_function_address as _address
+
+# BLAS dsyrk and LAPACK dgesv of the library numba's own linear algebra calls (scipy's), by their
+# Fortran interface (every argument a pointer), bound by name so that numba's cache can keep the
+# calls: JᵀJ without gemm's transposed copy and result array, the solve without np.linalg.solve's
+# checks, copies and exception (a singular system is LAPACK's info > 0, as numpy's NaN)
+_ll.add_symbol("natsynth_dsyrk", _address("scipy.linalg.cython_blas", "dsyrk"))
+_ll.add_symbol("natsynth_dgesv", _address("scipy.linalg.cython_lapack", "dgesv"))
+_dsyrk = types.ExternalFunction("natsynth_dsyrk", types.void(*[types.voidptr] * 10))
+_dgesv = types.ExternalFunction("natsynth_dgesv", types.void(*[types.voidptr] * 8))
 
 #: stop codes of :func:`gn_loop` (mapped back to newton's stop reasons by compiled.py)
 MAX_ITER, SOLVED, STATIONARY, SMALL_STEP, DIVERGED_START, SINGULAR, DIVERGED_R, LS_FAILED = range(8)
@@ -140,99 +155,268 @@ def along(z, dx, K, ts):
 
 
 @njit(cache=True)
-def step(x, z, r, K, nx, floor):
-    """The dense Gauss-Newton step of common.normal_step (JᵀJ + εI, ε = floor × max diag) and the
-    linear model's predicted decrease −(2 gᵀΔx + ‖JΔx‖²)."""
-    J = jacobian(z, K, nx)
-    A = np.ascontiguousarray(J.T) @ J  # the BLAS calls numpy's J.T @ J and J.T @ r make
-    g = J.T @ r  # (measured bit-equal here; the paper five-link's floored system amplifies any ulp)
-    top = A[0, 0]
-    for i in range(1, nx):
-        if A[i, i] > top or np.isnan(A[i, i]):
-            top = A[i, i]
-    scale = top if top > 0 else 1.0
-    for i in range(nx):
-        A[i, i] += floor * scale
-    dx = np.linalg.solve(A, -g)
-    Jd = J @ dx
-    return dx, -(2.0 * (g @ dx) + Jd @ Jd)
+def _factors_into(z, K, y, v, d, with_d):
+    """:func:`factors` of :func:`forms` into the work arrays ``y`` (forms), ``v`` (factor values)
+    and, ``with_d``, ``d`` (f′): the same sums, no array allocated."""
+    fcols, fvals, fid, fconst, sp_func, sp_src = K[:6]
+    y[:] = 0.0
+    for i in range(fcols.size):
+        y[fid[i]] += z[fcols[i]] * fvals[i]
+    n = fconst.size
+    for i in range(n):
+        y[i] += fconst[i]
+        v[i] = y[i]
+    for j in range(sp_src.size):
+        s = y[sp_src[j]]
+        c = sp_func[j]
+        if c == 1:
+            v[n + j] = 1.0 / s
+            if with_d:
+                d[n + j] = -v[n + j] * v[n + j]
+        elif c == 2:
+            v[n + j] = np.cos(s)
+            if with_d:
+                d[n + j] = -np.sin(s)
+        else:
+            v[n + j] = np.sin(s)
+            if with_d:
+                d[n + j] = np.cos(s)
 
 
 @njit(cache=True)
-def _search(x, r, f, dx, K, consts, lower, upper, ts, use_along):
-    """Fig. 7 (gauss_newton._LineSearch): the best of the n trial points, the span shrunk ÷ n up
-    to four times. Returns (found, x, r, f)."""
-    nx = x.size
+def _residual_at(x, W, K, out):
+    """:func:`residual` at ``x`` into ``out`` (z = [x, consts] written into W's z)."""
+    z, y, v, d = W[0], W[1], W[2], W[3]
+    z[:x.size] = x
+    _factors_into(z, K, y, v, d, False)
+    F, coef, trow = K[6], K[7], K[8]
+    out[:] = 0.0
+    D = F.shape[0]
+    for i in range(coef.size):
+        t = coef[i] * v[F[0, i]]
+        for k in range(1, D):
+            t *= v[F[k, i]]
+        out[trow[i]] += t
+
+
+@njit(cache=True)
+def _jacobian_into(K, v, d, Q, g, pre, Jf):
+    """:func:`jacobian`'s sums from the factor values ``v`` (and f′ ``d``) of :func:`_into`,
+    into the flat work array ``Jf`` (m·nx, C order)."""
+    F, coef = K[6], K[7]
+    e_q, e_u, e_fac, e_dense, polynomial = K[10:15]
+    D, T = F.shape
+    for i in range(T):
+        c = coef[i]
+        for k in range(D):
+            g[k] = v[F[k, i]]
+        if D == 1:
+            Q[0, i] = c
+            continue
+        pre[0] = c * g[0]
+        for k in range(1, D - 1):
+            pre[k] = pre[k - 1] * g[k]
+        Q[D - 1, i] = pre[D - 2]
+        suf = g[D - 1]
+        for k in range(D - 2, 0, -1):
+            Q[k, i] = pre[k - 1] * suf
+            suf = suf * g[k]
+        Q[0, i] = c * suf
+    Qf = Q.ravel()
+    Jf[:] = 0.0
+    for e in range(e_q.size):
+        val = Qf[e_q[e]] * e_u[e]
+        if not polynomial:
+            val *= d[e_fac[e]]
+        Jf[e_dense[e]] += val
+
+
+@njit(cache=True)
+def _coefficients(z, dx, K, C, dy, p, q):
+    """The expansion of a polynomial kernel's Φ(x + t·Δx) in t (:func:`along`'s C) into ``C``."""
+    fcols, fvals, fid, fconst, _, _, F, coef, trow, _ = K[:10]
+    mfid, mcols, mvals = K[15:18]
+    y = forms(z, fcols, fvals, fid, fconst)
+    dy[:] = 0.0
+    for i in range(mfid.size):
+        dy[mfid[i]] += dx[mcols[i]] * mvals[i]
+    D, T = F.shape
+    C[:, :] = 0.0
+    for i in range(T):
+        p[0] = coef[i]
+        n = 1
+        for k in range(D):
+            gk, hk = y[F[k, i]], dy[F[k, i]]
+            q[0] = p[0] * gk
+            for j in range(1, n):
+                q[j] = p[j] * gk + p[j - 1] * hk
+            q[n] = p[n - 1] * hk
+            n += 1
+            p[:n] = q[:n]
+        for j in range(D + 1):
+            C[j, trow[i]] += p[j]
+
+
+@njit(cache=True)
+def _work(x, K, consts, ts):
+    """Every array the iteration writes, allocated once per solve."""
+    nx, m, nf = x.size, K[9], K[3].size
+    nv = nf + K[5].size
+    D, T = K[6].shape
     n = ts.size
-    span = 1.0
-    z = np.concatenate((x, consts))
-    for _ in range(4):
-        FT = np.empty(n)
-        XT = np.empty((n, nx))
-        RT = np.empty((n, K[9]))
+    chars, scal = np.empty(2, np.uint8), np.empty(2)
+    chars[0], chars[1], scal[0], scal[1] = 76, 78, 1.0, 0.0  # dsyrk's 'L', 'N', alpha, beta
+    return (np.empty(nx + consts.size), np.empty(nf), np.empty(nv), np.ones(nv), np.empty((D, T)),
+            np.empty(D), np.empty(D), np.empty(m * nx), np.empty((nx, nx)), np.empty(nx), np.empty(nx),
+            np.empty(m), np.empty((n, nx)), np.empty((n, m)), np.empty(n), np.empty((D + 1, m)),
+            np.empty(nf), np.empty(D + 1), np.empty(D + 1), np.zeros(nx, np.int32),
+            np.zeros(4, np.int32), chars, scal)
+
+
+@njit(cache=True)
+def step(x, r, W, K, floor):
+    """The dense Gauss-Newton step of common.normal_step into W's Δx (JᵀJ + εI, ε = floor × max
+    diag; JᵀJ by BLAS dsyrk and its mirror as numpy's J.T @ J, the solve by LAPACK dgesv as
+    numpy's): (0 or LAPACK's info, the linear model's predicted decrease −(2 gᵀΔx + ‖JΔx‖²))."""
+    z, y, v, d, Q, gk, pre, Jf, A, g, dx, Jd = W[:12]
+    ipiv, ints, chars, scal = W[19:23]
+    nx = x.size
+    m = r.size
+    z[:nx] = x
+    _factors_into(z, K, y, v, d, not K[14])
+    _jacobian_into(K, v, d, Q, gk, pre, Jf)
+    J = Jf.reshape(m, nx)
+    ints[0] = nx
+    ints[1] = m
+    _dsyrk(chars[0:].ctypes, chars[1:].ctypes, ints[0:].ctypes, ints[1:].ctypes, scal[0:].ctypes,
+           Jf.ctypes, ints[0:].ctypes, scal[1:].ctypes, A.ctypes, ints[0:].ctypes)
+    top = A[0, 0]
+    for i in range(nx):
+        for k in range(i + 1, nx):
+            A[k, i] = A[i, k]
+        if i and (A[i, i] > top or np.isnan(A[i, i])):
+            top = A[i, i]
+    np.dot(J.T, r, g)
+    scale = top if top > 0 else 1.0
+    for i in range(nx):
+        A[i, i] += floor * scale
+        dx[i] = -g[i]
+    ints[2] = 1
+    ints[3] = 0
+    _dgesv(ints[0:].ctypes, ints[2:].ctypes, A.ctypes, ints[0:].ctypes, ipiv.ctypes, dx.ctypes,
+           ints[0:].ctypes, ints[3:].ctypes)
+    np.dot(J, dx, Jd)
+    return ints[3], -(2.0 * np.dot(g, dx) + np.dot(Jd, Jd))
+
+
+@njit(cache=True)
+def _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded):
+    """Fig. 7's n trial points at t·span into W's XT, RT, FT (along a polynomial's expansion in t
+    when ``use_along``; W's C is then already set for this Δx); returns the first of the least."""
+    XT, RT, FT, C = W[12], W[13], W[14], W[15]
+    nx, n, m = x.size, ts.size, RT.shape[1]
+    D1 = C.shape[0]
+    k = -1
+    for t in range(n):
+        tt = ts[t] * span
+        xt = XT[t]
+        for i in range(nx):
+            xt[i] = x[i] + tt * dx[i]
+        rt = RT[t]
         if use_along:
-            RT[:, :] = along(z, dx, K, ts * span)
-            for t in range(n):
-                XT[t] = x + (ts[t] * span) * dx
-        for t in range(n):
+            rt[:] = 0.0
+            for j in range(D1):
+                w = tt ** j
+                for i in range(m):
+                    rt[i] += w * C[j, i]
+        else:
+            if bounded:
+                for i in range(nx):
+                    if xt[i] < lower[i]:
+                        xt[i] = lower[i]
+                    if xt[i] > upper[i]:
+                        xt[i] = upper[i]
+            _residual_at(xt, W, K, rt)
+        ft = np.dot(rt, rt)
+        FT[t] = ft if np.isfinite(ft) else np.inf
+        if k < 0 or FT[t] < FT[k]:
+            k = t
+    return k
+
+
+@njit(cache=True)
+def _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn):
+    """Fig. 7 (gauss_newton._LineSearch): the best of the n trial points, the span shrunk ÷ n up
+    to four times, into ``xn``, ``rn``. Returns (found, f)."""
+    if use_along:
+        z = W[0]
+        z[:x.size] = x
+        _coefficients(z, dx, K, W[15], W[16], W[17], W[18])
+    span = 1.0
+    for _ in range(4):
+        k = _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded)
+        if W[14][k] < f:
+            xn[:] = W[12][k]
             if not use_along:
-                XT[t] = np.minimum(np.maximum(x + (ts[t] * span) * dx, lower), upper)
-                RT[t] = residual(np.concatenate((XT[t], consts)), K)
-            FT[t] = RT[t] @ RT[t]
-            if not np.isfinite(FT[t]):
-                FT[t] = np.inf
-        k = int(np.argmin(FT))
-        if FT[k] < f:
-            if not use_along:
-                return True, XT[k].copy(), RT[k].copy(), FT[k]
-            rb = residual(np.concatenate((XT[k], consts)), K)
-            return True, XT[k].copy(), rb, rb @ rb
-        span /= n
-    return False, x, r, f
+                rn[:] = W[13][k]
+                return True, W[14][k]
+            _residual_at(xn, W, K, rn)
+            return True, np.dot(rn, rn)
+        span /= ts.size
+    return False, f
 
 
 @njit(cache=True)
 def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol, cap, floor):
-    """newton() with gn_step and _LineSearch, min_iter 0, no stall test. Returns (x, r, f,
-    iterations, stop code, ratio or step size, trace X, trace costs, trace length)."""
-    nx = x.size
+    """newton() with gn_step and _LineSearch, min_iter 0, no stall test, every array of the
+    iteration allocated once (:func:`_work`); ``use_along``: the kernel is polynomial (its line
+    search then expands Φ in t unless a bound is finite). Returns (x, r, f, iterations, stop code, ratio or
+    step size, trace X, trace costs, trace length)."""
+    nx, m = x.size, K[9]
+    W = _work(x, K, consts, ts)
+    W[0][nx:] = consts
+    bounded = False
+    for i in range(nx):
+        bounded = bounded or np.isfinite(lower[i]) or np.isfinite(upper[i])
+    use_along = use_along and not bounded  # no projection in the expansion in t
     X = np.empty((max_iter + 1, nx))
     Fs = np.empty(max_iter + 1)
-    r = residual(np.concatenate((x, consts)), K)
-    f = r @ r
+    x, xn, r, rn = x.copy(), np.empty(nx), np.empty(m), np.empty(m)
+    _residual_at(x, W, K, r)
+    f = np.dot(r, r)
     X[0] = x
     Fs[0] = f
     nt = 1
     if not np.isfinite(f):
         return x, r, f, 0, DIVERGED_START, 0.0, X, Fs, nt
+    dx = W[10]
     for it in range(1, max_iter + 2):
         if f <= tol:
             return x, r, f, it - 1, SOLVED, 0.0, X, Fs, nt
         if it > max_iter:
             break
-        dx, pred = step(x, np.concatenate((x, consts)), r, K, nx, floor)
-        if not np.all(np.isfinite(dx)):  # dense_solve's LinAlgError
+        info, pred = step(x, r, W, K, floor)
+        if info != 0 or not np.all(np.isfinite(dx)):  # dense_solve's LinAlgError
             return x, r, f, it, SINGULAR, 0.0, X, Fs, nt
         if ftol >= 0 and pred <= ftol * f:
             return x, r, f, it - 1, STATIONARY, pred / f if f else 0.0, X, Fs, nt
         if cap < np.inf:
-            nrm = np.sqrt(dx @ dx)
+            nrm = np.sqrt(np.dot(dx, dx))
             if nrm > cap:
                 dx *= cap / nrm
-        found, xn, rn, fn = _search(x, r, f, dx, K, consts, lower, upper, ts, use_along)
+        found, fn = _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn)
         if not found:
             return x, r, f, it, LS_FAILED, 0.0, X, Fs, nt
-        x_old = x
-        x, r, f = xn, rn, fn
+        x, xn, r, rn, f = xn, x, rn, r, fn  # xn now holds the previous iterate
         X[nt] = x
         Fs[nt] = f
         nt += 1
         if not np.isfinite(f):
             return x, r, f, it, DIVERGED_R, 0.0, X, Fs, nt
         if xtol >= 0:
-            s = x - x_old
-            size = np.sqrt(s @ s)
-            if size <= xtol * (xtol + np.sqrt(x @ x)):
+            s = x - xn
+            size = np.sqrt(np.dot(s, s))
+            if size <= xtol * (xtol + np.sqrt(np.dot(x, x))):
                 return x, r, f, it, SMALL_STEP, size, X, Fs, nt
     return x, r, f, max_iter, MAX_ITER, 0.0, X, Fs, nt
 

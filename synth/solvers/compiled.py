@@ -43,6 +43,8 @@ _state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0}
 
 _STOPS = ("max_iter", "solved", "stationary", "small_step", "diverged", "singular", "diverged",
           "line_search_failed")
+#: the line search's trial fractions t = k/n per n (one array per n, read-only in the kernel)
+_TS: dict[int, np.ndarray] = {}
 _DETAIL = {5: "normal equations are singular", 6: "the residual is not finite",
            7: "no trial point along the increment decreased ΦᵀΦ"}
 
@@ -162,28 +164,27 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     raised (numba's LU on an exactly singular matrix): the caller then runs numpy."""
     k = _state["module"]
     K = arrays(problem.kernel)
-    lo, hi = np.asarray(problem.lower, float), np.asarray(problem.upper, float)
-    bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
     n = max(int(line_search_points), 1)
-    ts = np.arange(1, n + 1) / n
-    try:
+    ts = _TS.get(n)
+    if ts is None:
+        ts = _TS[n] = np.arange(1, n + 1) / n
+    try:  # the kernel tests the bounds itself (a finite one: no expansion in t, projection)
         xf, r, f, it, code, val, X, Fs, nt = k.gn_loop(
-            np.ascontiguousarray(x, float), K, np.ascontiguousarray(problem.consts, float), lo, hi, ts,
-            bool(K[14] and not bounded), float(cost_tol), int(max_iter), -1.0 if ftol is None else float(ftol),
-            -1.0 if xtol is None else float(xtol), float(cap), 1e-12)
+            np.ascontiguousarray(x, float), K, np.ascontiguousarray(problem.consts, float),
+            np.asarray(problem.lower, float), np.asarray(problem.upper, float), ts, K[14], float(cost_tol),
+            int(max_iter), -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol),
+            float(cap), 1e-12)
     except Exception:
         return None
-    f = float(f)
     reason = _STOPS[code]
-    fields = {"detail": _DETAIL.get(code, "")}
     if code == k.STATIONARY:
-        fields["ratio"] = float(val)
+        text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", ratio=val)
     elif code == k.SMALL_STEP:
-        fields["step"] = float(val)
-    template = MESSAGES["start"] if code == k.DIVERGED_START else None
-    text = stop_text(MESSAGES, reason, int(it), max_iter, f, template, **fields)
-    trace = Trace(x=list(X[:nt]), cost=[float(c) for c in Fs[:nt]])
-    return xf, STATUS.get(reason, -1), text, int(it), trace, reason
+        text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", step=val)
+    else:
+        text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
+                         else None, detail=_DETAIL.get(code, ""))
+    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist()), reason
 
 
 def history_costs(problem, X: list) -> list[float] | None:
