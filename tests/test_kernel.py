@@ -130,25 +130,105 @@ def test_the_environment_switch_and_the_per_call_override(kernel, monkeypatch):
         gauss_newton(p, p.x0)
 
 
+def _fresh(monkeypatch) -> None:
+    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0,
+                                             "auto": None})
+
+
 def test_unset_is_numpy_and_starts_no_load(kernel, monkeypatch):
     monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
-    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0})
+    _fresh(monkeypatch)
+    monkeypatch.setattr(compiled, "build_in_background", lambda: pytest.fail("a build was started"))
     p = _scaled("wiper_linkage1.toml")
     compiled.spent(10 * compiled.AUTO_AFTER)
     assert gauss_newton(p, p.x0).kernel == "numpy"
     assert compiled._state["thread"] is None
 
 
-def test_auto_runs_numpy_until_the_background_load_is_done(kernel, monkeypatch):
-    """auto: a process that has solved little does not load numba; past AUTO_AFTER seconds of
-    numpy solves the load starts in a thread and the solves switch once it is done."""
+@pytest.mark.parametrize("is_warm", [True, False])
+def test_auto_is_decided_once_per_process(kernel, monkeypatch, is_warm):
+    """auto: the first eligible solve decides for the whole process — the kernel when its cache
+    is warm (loaded then), else numpy and one background build, and numpy even once it is warm."""
     monkeypatch.setenv("NATSYNTH_KERNEL", "auto")
-    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0})
-    monkeypatch.delitem(__import__("sys").modules, "numba")  # as in a process that never imported it
+    _fresh(monkeypatch)
+    builds = []
+    monkeypatch.setattr(compiled, "build_in_background", lambda: builds.append(1) or True)
+    monkeypatch.setattr(compiled, "warm", lambda: is_warm)
     p = _scaled("wiper_linkage1.toml")
-    assert gauss_newton(p, p.x0).kernel == "numpy"
-    assert compiled._state["thread"] is None  # a few ms of solving: no load
-    compiled.spent(compiled.AUTO_AFTER)
-    assert gauss_newton(p, p.x0).kernel == "numpy"  # the load has just begun
-    assert compiled.ready(wait=True)
-    assert gauss_newton(p, p.x0).kernel == "compiled"
+    rssr = Problem.from_model(load_spec(EXAMPLES / "rssr_function.toml"))
+    assert gauss_newton(rssr, rssr.x0).kernel == "numpy" and compiled._state["auto"] is None  # not eligible
+    first = gauss_newton(p, p.x0).kernel
+    assert first == ("compiled" if is_warm else "numpy")
+    assert builds == ([] if is_warm else [1])
+    monkeypatch.setattr(compiled, "warm", lambda: not is_warm)  # a build finished meanwhile
+    assert [gauss_newton(p, p.x0).kernel for _ in range(2)] == [first] * 2
+    assert builds == ([] if is_warm else [1])
+
+
+def test_the_warm_marker_follows_the_source(kernel, monkeypatch, tmp_path, capsys):
+    """build_kernel marks the cache warm for this source, numba and Python; a changed kernel
+    source is cold again (numba would compile it again: not in a user's foreground)."""
+    from natsynth import build_kernel
+
+    src = tmp_path / "_kernels.py"
+    src.write_text("x = 1\n")
+    monkeypatch.setattr(compiled, "_SOURCE", str(src))
+    (tmp_path / "file").write_text("")  # a directory that cannot be made: the next one is used
+    monkeypatch.setattr(compiled, "_marker_dirs", lambda: [str(tmp_path / "file" / "d"), str(tmp_path / "cache")])
+    assert not compiled.warm()
+    lock = tmp_path / "build.lock"
+    lock.write_text("1")
+    assert build_kernel.main(["--quiet", "--lock", str(lock)]) == 0
+    assert capsys.readouterr().out == "" and not lock.exists()
+    assert compiled.warm()
+    src.write_text("x = 22\n")
+    assert not compiled.warm()
+
+
+def test_one_background_build_at_a_time(monkeypatch, tmp_path):
+    import subprocess
+
+    started = []
+    monkeypatch.setattr(compiled, "_marker_dirs", lambda: [str(tmp_path)])
+    monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: started.append((cmd, kw)))
+    assert compiled.build_in_background()
+    assert not compiled.build_in_background()  # the first one's lock is held
+    cmd, kw = started[0]
+    assert cmd[1:4] == ["-m", "natsynth.build_kernel", "--quiet"] and Path(cmd[-1]).exists()
+    assert kw["start_new_session"] and kw["stdout"] is subprocess.DEVNULL and kw["stderr"] is subprocess.DEVNULL
+    Path(cmd[-1]).unlink()  # what build_kernel does when done
+    assert compiled.build_in_background() and len(started) == 2
+
+
+def test_bulk_means_auto_unless_chosen(monkeypatch):
+    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    compiled.bulk()
+    assert compiled.selected() == "auto"
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    compiled.bulk()
+    assert compiled.selected() == "numpy"
+
+
+def _x2_plus_1() -> tuple:
+    """:func:`compiled.arrays`' flat arrays of Φ(x) = x·x + 1·1 (forms x and the constant 1)."""
+    i, f = (lambda *a: np.array(a, np.int64)), (lambda *a: np.array(a, float))
+    return (i(0), f(1.0), i(0), f(0.0, 1.0), i(), i(), np.array([[0, 1], [0, 1]], np.int64), f(1.0, 1.0),
+            i(0, 0), 1, i(0, 2), f(1.0, 1.0), i(), i(0, 0), True, i(0), i(0), f(1.0))
+
+
+def test_a_singular_system_stops_as_numpy_does(kernel):
+    """Φ = x² + 1 at x = 0: J = 0, so JᵀJ without the floor is exactly singular — LAPACK's
+    info > 0 is the stop numpy's NaN solve (common.dense_solve's LinAlgError) gives."""
+    from natsynth.synth.solvers.common import dense_solve
+
+    K = _x2_plus_1()
+    z = np.array([0.0])
+    assert kernel.residual(z, K)[0] == 1.0 and kernel.jacobian(z, K, 1)[0, 0] == 0.0
+    np.testing.assert_array_equal(kernel.jacobian(np.array([3.0]), K, 1), [[6.0]])  # the arrays are x² + 1
+    with pytest.raises(np.linalg.LinAlgError):
+        dense_solve(np.zeros((1, 1)), np.zeros(1), floor=0.0)
+    args = (K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf), np.arange(1, 11) / 10.0, True, 1e-24, 5,
+            1e-12, 1e-12, 1.0)
+    out = kernel.gn_loop(z, *args, 0.0)
+    assert (out[3], out[4]) == (1, kernel.SINGULAR)
+    assert kernel.gn_loop(z, *args, 1e-12)[4] != kernel.SINGULAR  # the floor makes it solvable, as numpy's

@@ -8,17 +8,20 @@ polynomial and unbounded) and the stopping rules of :func:`synth.solvers.newton.
 same rules, the same iterates (tests/test_kernel.py: every GN example, designs to 1e-12 relative,
 same iterations and stop). Every other problem keeps the numpy path.
 
-Selection: ``NATSYNTH_KERNEL`` unset or ``numpy``: numpy, always — a process's numbers do not
-depend on when a background load happened to finish, and no thread is running when a process
-forks its workers. ``compiled``: wait for the load, then the kernel. ``auto``: the kernel once it
-is loaded, numpy until then. The load costs numba's import (about a second), its first-ever
-compile (about a minute on a loaded 2-core machine), cached afterwards (measured:
-benchmarks/kernel.json, "startup"). Under ``auto`` a one-shot run, which solves in milliseconds,
-does not load numba: the load starts in a background thread once this process has spent
-:data:`AUTO_AFTER` seconds in numpy Gauss-Newton solves (or numba is imported already), and the
-solves go on in numpy until it is done. ``python -m natsynth.build_kernel`` builds numba's cache ahead
-of time. The result says which ran (``RawResult.kernel``); ``gauss_newton(..., kernel=...)``
-overrides per call.
+Selection, one rule, decided per process and never by a background thread's progress:
+``NATSYNTH_KERNEL`` unset or ``numpy``: numpy, always. A one-shot run (``natsynth synthesize``,
+``natsynth run``) solves in milliseconds and would pay numba's import and the kernels' cached load
+(measured: benchmarks/kernel.json, "startup") for nothing. ``compiled``: load the kernels
+(compiling them the first time ever, seconds to a minute), wait, then the kernel. ``auto``:
+decided at the process's first eligible solve: when numba is installed and its cache of the
+kernels is warm (:func:`warm`: the marker ``python -m natsynth.build_kernel`` writes, checked by a
+few stat calls without importing numba) the kernels are loaded then and every eligible solve of
+the process is compiled; otherwise the whole process runs numpy and starts one detached, silent
+``python -m natsynth.build_kernel`` (:func:`build_in_background`, a lock file against a second),
+so that the first-ever use after ``pip install natsynth[fast]`` costs no compile and the next
+process has the kernel. A process that solves a lot (explore, tune, sweeps, benchmarks) calls
+:func:`bulk`: unset then means ``auto`` there and in its workers. The result says which ran
+(``RawResult.kernel``); ``gauss_newton(..., kernel=...)`` overrides per call.
 """
 
 from __future__ import annotations
@@ -32,14 +35,18 @@ import numpy as np
 from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
-__all__ = ["arrays", "dense_jacobian", "eligible", "ready", "history_costs", "run_gn", "selected", "spent", "wanted"]
+__all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "ready",
+           "run_gn", "selected", "spent", "wanted", "warm"]
 
-#: numpy Gauss-Newton seconds after which ``auto`` starts loading the kernel (a process that
-#: solves this much will solve more: a sweep, explore, tune, the motion strategy, a benchmark)
+#: kept for callers of the earlier ``auto`` (which loaded numba after this many numpy seconds);
+#: ``auto`` now decides once per process from :func:`warm` and reads it no more
 AUTO_AFTER = 0.25
 
 _lock = threading.Lock()
-_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0}
+_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0, "auto": None}
+#: the kernels' source (its stat is part of the warm-cache marker) and the marker's file name
+_SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py")
+_MARKER = "natsynth-kernel.warm"
 
 _STOPS = ("max_iter", "solved", "stationary", "small_step", "diverged", "singular", "diverged",
           "line_search_failed")
@@ -96,26 +103,126 @@ def load_error() -> str | None:
 
 
 def spent(seconds: float) -> None:
-    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run."""
+    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run (a figure
+    only: since the deterministic ``auto`` it starts nothing)."""
     _state["numpy_s"] += seconds
 
 
 def wanted(choice: str) -> bool:
-    """Whether to use the kernel for a solve under ``choice`` (loading it if that is due)."""
+    """Whether to use the kernel for a solve under ``choice`` (loading it if that is due).
+    ``auto`` decides once per process, at its first call: the kernel (loaded now, waited for)
+    when numba's cache of it is warm (:func:`warm`), else numpy for the whole process and one
+    detached background build (:func:`build_in_background`) for the next process."""
     if choice == "numpy":
         return False
     if choice == "compiled":
         return ready(wait=True)
-    if _state["module"] is not None:
+    if _state["auto"] is None:
+        _state["auto"] = warm() and ready(wait=True)
+        if not _state["auto"] and _state["error"] is None and _numba_spec() is not None:
+            build_in_background()
+    return _state["auto"]
+
+
+def bulk() -> None:
+    """Declare this process one that solves a lot (explore, tune, a sweep of thousands, a
+    benchmark): ``NATSYNTH_KERNEL`` unset then means ``auto`` here and in the worker processes
+    it starts (an explicit ``NATSYNTH_KERNEL`` is kept)."""
+    os.environ.setdefault("NATSYNTH_KERNEL", "auto")
+
+
+def _numba_spec():
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("numba")
+    except (ImportError, ValueError):
+        return None
+
+
+def _stamp() -> str | None:
+    """What a warm cache was built for: the kernels' source, numba's install, Python, numba's
+    cache directory (a source or numba changed since: numba compiles again, a minute)."""
+    spec = _numba_spec()
+    if spec is None or not spec.origin:
+        return None
+    src, nb = os.stat(_SOURCE), os.stat(spec.origin)
+    return (f"{src.st_mtime_ns} {src.st_size} {nb.st_mtime_ns} {sys.version_info[0]}.{sys.version_info[1]} "
+            f"{os.environ.get('NUMBA_CACHE_DIR', '')}")
+
+
+def _marker_dirs() -> list[str]:
+    """Where :func:`built` writes its marker: beside the kernels (numba's cache is there when it
+    is writable), else the user's cache directory."""
+    user = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return [os.path.join(os.path.dirname(_SOURCE), "__pycache__"), os.path.join(user, "natsynth")]
+
+
+def warm() -> bool:
+    """Whether numba is installed and :func:`built` has marked its cache of the kernels warm for
+    the present source, numba and Python (a few stat calls; numba is not imported)."""
+    stamp = _stamp()
+    if stamp is None:
+        return False
+    for d in _marker_dirs():
+        try:
+            with open(os.path.join(d, _MARKER), encoding="utf-8") as fh:
+                if fh.read() == stamp:
+                    return True
+        except OSError:
+            continue
+    return False
+
+
+def built() -> bool:
+    """Load the kernels (compiling them into numba's cache if it is cold) and mark the cache
+    warm for :func:`warm`; False (and :func:`load_error` says why) when they cannot load."""
+    if not ready(wait=True):
+        return False
+    stamp = _stamp()
+    for d in _marker_dirs():
+        try:
+            os.makedirs(d, exist_ok=True)
+            tmp = os.path.join(d, f"{_MARKER}.{os.getpid()}")
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(stamp or "")
+            os.replace(tmp, os.path.join(d, _MARKER))
+            return True
+        except OSError:
+            continue
+    return True
+
+
+def build_in_background() -> bool:
+    """Start ``python -m natsynth.build_kernel --quiet`` detached (its own session, no output to
+    this terminal), unless one started in the last half hour still holds the lock file; True
+    when it was started. Two at once are harmless: numba writes its cache files atomically."""
+    import subprocess
+    import time
+
+    for d in _marker_dirs():
+        lock = os.path.join(d, _MARKER + ".lock")
+        try:
+            os.makedirs(d, exist_ok=True)
+            if os.path.exists(lock) and time.time() - os.stat(lock).st_mtime < 1800:
+                return False
+            with open(lock, "w", encoding="utf-8") as fh:
+                fh.write(str(os.getpid()))
+        except OSError:
+            continue
+        try:
+            subprocess.Popen([sys.executable, "-m", "natsynth.build_kernel", "--quiet", "--lock", lock],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True, close_fds=True)
+        except OSError:
+            return False
         return True
-    if _state["thread"] is None and (_state["numpy_s"] >= AUTO_AFTER or "numba" in sys.modules):
-        start()
     return False
 
 
 def selected(kernel: str | None = None) -> str:
     """``"numpy"``, ``"compiled"`` or ``"auto"``: the per-call choice, else ``NATSYNTH_KERNEL``,
-    else ``"numpy"`` (deterministic: see the module docstring)."""
+    else ``"numpy"`` (deterministic: see the module docstring; :func:`bulk` sets ``auto``)."""
     choice = kernel or os.environ.get("NATSYNTH_KERNEL", "numpy")
     if choice not in ("numpy", "compiled", "auto"):
         raise ValueError(f"NATSYNTH_KERNEL / kernel must be numpy, compiled or auto, not {choice!r}")
