@@ -168,12 +168,73 @@ def _case(label: str, fname: str, reps: int) -> dict:
     return out
 
 
+#: a fresh process's load of the kernels, piece by piece (numba's import; _kernels' import, which
+#: binds BLAS/LAPACK through scipy.linalg; the first call of each entry point: numba's cache load)
+_PARTS = """import sys, time
+t0 = time.perf_counter()
+import numpy as np
+from natsynth.synth.solvers import compiled
+t1 = time.perf_counter(); w = compiled.warm(); t2 = time.perf_counter()
+import numba
+t3 = time.perf_counter()
+from natsynth.synth.solvers import _kernels as k
+t4 = time.perf_counter()
+K = compiled._tiny()
+k.gn_loop(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf), np.arange(1, 11) / 10.0,
+          True, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
+t5 = time.perf_counter(); k.costs(np.ones((2, 1)), K, np.zeros(0)); t6 = time.perf_counter()
+k.jacobian(np.ones(1), K, 1); t7 = time.perf_counter()
+print(w, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, "scipy.linalg" in sys.modules)
+"""
+_PART_KEYS = ("warm_check_s", "numba_import_s", "kernels_import_s", "gn_loop_load_s", "costs_load_s",
+              "jacobian_load_s")
+
+
+def _wall(cmd: list[str], env: dict) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
+    return time.perf_counter() - t
+
+
+def _one_shot(py: str, reps: int = 5) -> dict:
+    """``natsynth synthesize`` of Example 1 (one eligible solve) as a user runs it, unset (numpy)
+    against ``auto`` with the cache warm, interleaved: what loading numba costs a one-shot run."""
+    cmd = [py, "-m", "natsynth", "synthesize", "examples/fourbar_path.toml"]
+    base = {k: v for k, v in os.environ.items() if k not in ("NATSYNTH_KERNEL", "PYTHONDONTWRITEBYTECODE")}
+    runs: dict[str, list[float]] = {"unset": [], "auto": []}
+    for _ in range(reps):
+        runs["unset"].append(_wall(cmd, base))
+        runs["auto"].append(_wall(cmd, {**base, "NATSYNTH_KERNEL": "auto"}))
+    return {f"synthesize_{k}_median_s": float(np.median(v)) for k, v in runs.items()}
+
+
+def _first_use(py: str, cache: str) -> dict:
+    """The first use after install under ``auto``: an empty numba cache, so this process runs
+    numpy and starts the background build; how long that build takes; then the next process."""
+    from natsynth.synth.solvers import compiled
+
+    cmd = [py, "-m", "natsynth", "synthesize", "examples/fourbar_path.toml"]
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "NATSYNTH_KERNEL": "auto"}
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    lock = os.path.join(compiled._marker_dirs()[0], compiled._marker(cache) + ".lock")
+    if os.path.exists(lock):
+        return {"first_use": "skipped: a background build holds " + lock}
+    out = {"first_use_auto_s": _wall(cmd, env)}
+    t = time.perf_counter()
+    while os.path.exists(lock) and time.perf_counter() - t < 900:
+        time.sleep(0.5)
+    out["background_build_s"] = time.perf_counter() - t  # from the first run's exit
+    out["next_run_auto_s"] = _wall(cmd, env)
+    return out
+
+
 def _startup() -> dict:
-    """numba import, first-ever compile and cached load of the kernels (fresh processes)."""
+    """numba import, first-ever compile and cached load of the kernels (fresh processes), the
+    cached load's pieces, a one-shot run with and without the kernel, the first use under auto."""
     py = sys.executable
     imp = subprocess.run([py, "-X", "importtime", "-c", "import numba"], capture_output=True, text=True)
     cum = [int(line.split("|")[1]) for line in imp.stderr.splitlines() if line.rstrip().endswith("| numba")]
-    out = {"numba_import_s": cum[-1] / 1e6 if cum else None}
+    out = {"numba_import_s": cum[-1] / 1e6 if cum else None, "load": os.getloadavg()}
     code = ("import time; t = time.perf_counter(); from natsynth.synth.solvers import compiled; "
             "ok = compiled.ready(wait=True); print(ok, time.perf_counter() - t)")
     with tempfile.TemporaryDirectory() as d:
@@ -182,12 +243,38 @@ def _startup() -> dict:
             r = subprocess.run([py, "-c", code], capture_output=True, text=True, env=env, cwd=ROOT)
             ok, s = r.stdout.split()
             out[key] = float(s) if ok == "True" else None
-    out["load"] = os.getloadavg()
+    r = subprocess.run([py, "-c", _PARTS], capture_output=True, text=True, cwd=ROOT).stdout.split()
+    out["parts"] = dict(zip(_PART_KEYS, map(float, r[1:7]))) | {"warm": r[0] == "True",
+                                                                  "imports_scipy_linalg": r[7] == "True"}
+    out.update(_one_shot(py))
+    with tempfile.TemporaryDirectory() as d:
+        out.update(_first_use(py, d))
+    out["load_after"] = os.getloadavg()
     return out
 
 
 def _ms(s: float | None) -> str:
     return "—" if s is None else f"{s * 1e3:.3f}"
+
+
+def _startup_text(s: dict) -> str:
+    p = s.get("parts", {})
+    text = (f"Start-up (fresh processes, load {s['load'][0]:.1f}–{s.get('load_after', s['load'])[0]:.1f}): numba "
+            f"import {s['numba_import_s']:.2f} s, the kernels' first-ever compile {s['first_compile_s']:.1f} s, "
+            f"loaded from numba's cache {s['cached_load_s']:.2f} s")
+    if p:
+        text += (f" (numba {p['numba_import_s']:.2f} s, the kernels' module with scipy.linalg "
+                 f"{p['kernels_import_s']:.2f} s, gn_loop {p['gn_loop_load_s']:.2f} s, costs "
+                 f"{p['costs_load_s']:.2f} s, jacobian {p['jacobian_load_s']:.2f} s; the warm-cache check "
+                 f"{p['warm_check_s'] * 1e3:.2f} ms)")
+    if "synthesize_unset_median_s" in s:
+        text += (f". `natsynth synthesize` of Example 1, medians: unset (numpy) "
+                 f"{s['synthesize_unset_median_s']:.2f} s, `auto` with a warm cache "
+                 f"{s['synthesize_auto_median_s']:.2f} s")
+    if "first_use_auto_s" in s:
+        text += (f"; first use under `auto` (empty cache: numpy, background build) {s['first_use_auto_s']:.2f} s, "
+                 f"the build done {s['background_build_s']:.0f} s later, the next run {s['next_run_auto_s']:.2f} s")
+    return text + "."
 
 
 def readme_table(data: dict) -> str:
@@ -212,9 +299,7 @@ def readme_table(data: dict) -> str:
             f"{c['load_before'][0]:.1f}–{c['load_after'][0]:.1f} | {c['acceptance']} |")
     s = data.get("startup")
     if s:
-        lines += ["", f"Start-up (fresh processes, load {s['load'][0]:.1f}): numba import "
-                  f"{s['numba_import_s']:.2f} s, the kernels' first-ever compile {s['first_compile_s']:.1f} s, "
-                  f"loaded from numba's cache {s['cached_load_s']:.2f} s."]
+        lines += ["", _startup_text(s)]
     lines.append(f"\n{data['machine']}; medians of {data['cases'][0]['reps']} warm calls, interleaved (a "
                  f"baseline slower than {SLOW_S} s a call: {SLOW_REPS}); the verdict is the median ratio's "
                  "(and the five-link's median time); '× of the fastest calls' is the ratio of the minimum "

@@ -29,6 +29,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import zlib
 
 import numpy as np
 
@@ -47,6 +48,12 @@ _state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0, "
 #: the kernels' source (its stat is part of the warm-cache marker) and the marker's file name
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py")
 _MARKER = "natsynth-kernel.warm"
+
+
+def _marker(cache_dir: str | None = None) -> str:
+    """The marker's file name: one per numba cache directory (``NUMBA_CACHE_DIR``)."""
+    d = os.environ.get("NUMBA_CACHE_DIR", "") if cache_dir is None else cache_dir
+    return _MARKER if not d else f"{_MARKER[:-5]}-{zlib.crc32(d.encode()):08x}.warm"
 
 _STOPS = ("max_iter", "solved", "stationary", "small_step", "diverged", "singular", "diverged",
           "line_search_failed")
@@ -166,7 +173,7 @@ def warm() -> bool:
         return False
     for d in _marker_dirs():
         try:
-            with open(os.path.join(d, _MARKER), encoding="utf-8") as fh:
+            with open(os.path.join(d, _marker()), encoding="utf-8") as fh:
                 if fh.read() == stamp:
                     return True
         except OSError:
@@ -183,10 +190,10 @@ def built() -> bool:
     for d in _marker_dirs():
         try:
             os.makedirs(d, exist_ok=True)
-            tmp = os.path.join(d, f"{_MARKER}.{os.getpid()}")
+            tmp = os.path.join(d, f"{_marker()}.{os.getpid()}")
             with open(tmp, "w", encoding="utf-8") as fh:
                 fh.write(stamp or "")
-            os.replace(tmp, os.path.join(d, _MARKER))
+            os.replace(tmp, os.path.join(d, _marker()))
             return True
         except OSError:
             continue
@@ -201,7 +208,7 @@ def build_in_background() -> bool:
     import time
 
     for d in _marker_dirs():
-        lock = os.path.join(d, _MARKER + ".lock")
+        lock = os.path.join(d, _marker() + ".lock")
         try:
             os.makedirs(d, exist_ok=True)
             if os.path.exists(lock) and time.time() - os.stat(lock).st_mtime < 1800:
