@@ -169,7 +169,8 @@ def _case(label: str, fname: str, reps: int) -> dict:
 
 
 #: a fresh process's load of the kernels, piece by piece (numba's import; _kernels' import, which
-#: binds BLAS/LAPACK through scipy.linalg; the first call of each entry point: numba's cache load)
+#: binds BLAS/LAPACK — numpy's own OpenBLAS, else scipy.linalg's; the first call of each entry
+#: point: numba's cache load), and whether scipy.linalg got imported on the way
 _PARTS = """import sys, time
 t0 = time.perf_counter()
 import numpy as np
@@ -263,8 +264,9 @@ def _startup_text(s: dict) -> str:
             f"import {s['numba_import_s']:.2f} s, the kernels' first-ever compile {s['first_compile_s']:.1f} s, "
             f"loaded from numba's cache {s['cached_load_s']:.2f} s")
     if p:
-        text += (f" (numba {p['numba_import_s']:.2f} s, the kernels' module with scipy.linalg "
-                 f"{p['kernels_import_s']:.2f} s, gn_loop {p['gn_loop_load_s']:.2f} s, costs "
+        text += (f" (numba {p['numba_import_s']:.2f} s, the kernels' module {p['kernels_import_s']:.2f} s"
+                 f"{' with scipy.linalg' if p['imports_scipy_linalg'] else ''}, gn_loop {p['gn_loop_load_s']:.2f} s, "
+                 f"costs "
                  f"{p['costs_load_s']:.2f} s, jacobian {p['jacobian_load_s']:.2f} s; the warm-cache check "
                  f"{p['warm_check_s'] * 1e3:.2f} ms)")
     if "synthesize_unset_median_s" in s:

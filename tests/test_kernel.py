@@ -232,3 +232,28 @@ def test_a_singular_system_stops_as_numpy_does(kernel):
     out = kernel.gn_loop(z, *args, 0.0)
     assert (out[3], out[4]) == (1, kernel.SINGULAR)
     assert kernel.gn_loop(z, *args, 1e-12)[4] != kernel.SINGULAR  # the floor makes it solvable, as numpy's
+
+
+_FALLBACK = """import glob, sys
+glob.glob = lambda *a, **k: []  # as on a numpy without its own OpenBLAS: scipy's LP64 routines
+from natsynth.synth import load_spec, synthesize
+from natsynth.synth.solvers import _kernels
+r = synthesize(load_spec(sys.argv[1]), kernel="compiled")
+print(r.kernel, r.iterations, r.stop_reason, repr(r.design))
+"""
+
+
+@pytest.mark.slow
+def test_the_scipy_blas_fallback_gives_the_same_solve(kernel):
+    """Without numpy's scipy-openblas64 the kernel binds scipy's cython_blas / cython_lapack (LP64
+    integers from the int64 work array): the same cached code, the same design and iterations
+    (a fresh process: the routines are bound when _kernels is imported)."""
+    import subprocess
+    import sys
+
+    spec = EXAMPLES / "wiper_linkage1.toml"
+    out = subprocess.run([sys.executable, "-c", _FALLBACK, str(spec)], capture_output=True, text=True,
+                         cwd=EXAMPLES.parent, check=True).stdout.split(maxsplit=3)
+    ref = synthesize(load_spec(spec), kernel="numpy")
+    assert out[:3] == ["compiled", str(ref.iterations), ref.stop_reason]
+    _same_design(ref.design, eval(out[3]))  # noqa: S307 (our own child's repr of a dict of floats)

@@ -7,8 +7,9 @@ the kernel's numpy code does with bincount and gathers, in the same order: the f
 :func:`synth.solvers.newton.newton` and :mod:`synth.solvers.gauss_newton` (:func:`gn_loop`).
 The loop allocates its arrays once per solve (:func:`_work`: z = [x, consts], the factor values,
 J, JᵀJ, the trial points and residuals) and calls the BLAS/LAPACK routines numpy's code calls —
-dsyrk for JᵀJ (numpy's ``J.T @ J``; its mirror is exactly symmetric as numpy's), dgesv for the LU
-solve — without numpy's or np.linalg's wrappers. Rounding may differ from numpy only where a
+dsyrk for JᵀJ (numpy's ``J.T @ J``; its mirror is exactly symmetric as numpy's), dgemv, ddot,
+dgesv for the LU solve — in numpy's own OpenBLAS where numpy has one (:func:`_blas`), without
+numpy's, np.linalg's or numba's wrappers. Rounding may differ from numpy only where a
 library does (another BLAS build, libm's cos / sin, pow): tests/test_kernel.py holds the two paths
 to the same iterates (measured bit-equal on the headline examples here).
 ``cache=True``: compiled once per machine (numba's cache, beside this file or in the user's cache
@@ -17,19 +18,50 @@ directory when that is not writable).
 
 from __future__ import annotations
 
+import glob
+import os
+import sys
+
 import llvmlite.binding as _ll
 import numpy as np
 from numba import njit, types
-from numba.extending import get_cython_function_address as _address
 
-# BLAS dsyrk and LAPACK dgesv of the library numba's own linear algebra calls (scipy's), by their
-# Fortran interface (every argument a pointer), bound by name so that numba's cache can keep the
-# calls: JᵀJ without gemm's transposed copy and result array, the solve without np.linalg.solve's
-# checks, copies and exception (a singular system is LAPACK's info > 0, as numpy's NaN)
-_ll.add_symbol("natsynth_dsyrk", _address("scipy.linalg.cython_blas", "dsyrk"))
-_ll.add_symbol("natsynth_dgesv", _address("scipy.linalg.cython_lapack", "dgesv"))
-_dsyrk = types.ExternalFunction("natsynth_dsyrk", types.void(*[types.voidptr] * 10))
-_dgesv = types.ExternalFunction("natsynth_dgesv", types.void(*[types.voidptr] * 8))
+
+def _blas() -> dict[str, int]:
+    """The addresses of BLAS dsyrk, dgemv, ddot and LAPACK dgesv (Fortran interface: every argument
+    a pointer): numpy's own OpenBLAS (the wheel's scipy-openblas64, ILP64) — the very routines
+    numpy's ``J.T @ J``, ``J @ x`` and solve call, and no scipy.linalg import — else scipy's
+    cython_blas / cython_lapack, LP64, whose integers the int64 work array gives on a little-endian
+    machine (a small value's low half comes first; the outputs are zeroed before)."""
+    import ctypes
+
+    names = ("dsyrk", "dgesv", "dgemv", "ddot")
+    here = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so*")
+    for path in sorted(glob.glob(here)):
+        try:
+            lib = ctypes.CDLL(path)
+            return {n: ctypes.cast(getattr(lib, f"scipy_{n}_64_"), ctypes.c_void_p).value for n in names}
+        except (OSError, AttributeError):
+            continue
+    if sys.byteorder != "little":
+        raise ImportError("the compiled kernel needs numpy's scipy-openblas64 on a big-endian machine")
+    from numba.extending import get_cython_function_address as address
+
+    return {n: address("scipy.linalg.cython_lapack" if n == "dgesv" else "scipy.linalg.cython_blas", n)
+            for n in names}
+
+
+# bound by name (not as ctypes pointers) so that numba's cache can keep the calls: JᵀJ without
+# gemm's transposed copy and result array, the solve without np.linalg.solve's checks, copies
+# and exception (a singular system is LAPACK's info > 0, as numpy's NaN), no BLAS through numba's
+# helpers (which import scipy.linalg on their first call)
+for _name, _addr in _blas().items():
+    _ll.add_symbol(f"natsynth_{_name}", _addr)
+_vp = types.voidptr
+_dsyrk = types.ExternalFunction("natsynth_dsyrk", types.void(*[_vp] * 10))
+_dgesv = types.ExternalFunction("natsynth_dgesv", types.void(*[_vp] * 8))
+_dgemv = types.ExternalFunction("natsynth_dgemv", types.void(*[_vp] * 11))
+_ddot = types.ExternalFunction("natsynth_ddot", types.float64(*[_vp] * 5))
 
 #: stop codes of :func:`gn_loop` (mapped back to newton's stop reasons by compiled.py)
 MAX_ITER, SOLVED, STATIONARY, SMALL_STEP, DIVERGED_START, SINGULAR, DIVERGED_R, LS_FAILED = range(8)
@@ -46,38 +78,18 @@ def forms(z, fcols, fvals, fid, fconst):
 
 
 @njit(cache=True)
-def factors(y, sp_func, sp_src):
+def _values(z, K, with_d):
     """The factor values v (forms, then 1/y, cos y, sin y of the forms that need them) and f′."""
-    n = y.size
-    v = np.empty(n + sp_src.size)
-    d = np.ones(n + sp_src.size)
-    v[:n] = y
-    for j in range(sp_src.size):
-        s = y[sp_src[j]]
-        c = sp_func[j]
-        if c == 1:
-            v[n + j] = 1.0 / s
-            d[n + j] = -v[n + j] * v[n + j]
-        elif c == 2:
-            v[n + j] = np.cos(s)
-            d[n + j] = -np.sin(s)
-        else:
-            v[n + j] = np.sin(s)
-            d[n + j] = np.cos(s)
+    nv = K[3].size + K[5].size
+    y, v, d = np.empty(K[3].size), np.empty(nv), np.ones(nv)
+    _factors_into(z, K, y, v, d, with_d)
     return v, d
 
 
 @njit(cache=True)
 def residual(z, K):
-    fcols, fvals, fid, fconst, sp_func, sp_src, F, coef, trow, nrows = K[:10]
-    v, _ = factors(forms(z, fcols, fvals, fid, fconst), sp_func, sp_src)
-    out = np.zeros(nrows)
-    D = F.shape[0]
-    for i in range(coef.size):
-        t = coef[i] * v[F[0, i]]
-        for k in range(1, D):
-            t *= v[F[k, i]]
-        out[trow[i]] += t
+    out = np.empty(K[9])
+    _terms_into(K, _values(z, K, False)[0], out)
     return out
 
 
@@ -85,66 +97,20 @@ def residual(z, K):
 def jacobian(z, K, nx):
     """The dense J (m, nx): q_k = c·Π_{l≠k} v_l by the prefix and suffix products of
     FusedKernel._values, times the form entry (and f′), summed into place in entry order."""
-    fcols, fvals, fid, fconst, sp_func, sp_src, F, coef, trow, nrows = K[:10]
-    e_q, e_u, e_fac, e_dense, polynomial = K[10:15]
-    v, d = factors(forms(z, fcols, fvals, fid, fconst), sp_func, sp_src)
-    D, T = F.shape
-    Q = np.empty((D, T))
-    g = np.empty(D)
-    pre = np.empty(D)
-    for i in range(T):
-        c = coef[i]
-        for k in range(D):
-            g[k] = v[F[k, i]]
-        if D == 1:
-            Q[0, i] = c
-            continue
-        pre[0] = c * g[0]
-        for k in range(1, D - 1):
-            pre[k] = pre[k - 1] * g[k]
-        Q[D - 1, i] = pre[D - 2]
-        suf = g[D - 1]
-        for k in range(D - 2, 0, -1):
-            Q[k, i] = pre[k - 1] * suf
-            suf = suf * g[k]
-        Q[0, i] = c * suf
-    Qf = Q.ravel()
-    J = np.zeros(nrows * nx)
-    for e in range(e_q.size):
-        val = Qf[e_q[e]] * e_u[e]
-        if not polynomial:
-            val *= d[e_fac[e]]
-        J[e_dense[e]] += val
-    return J.reshape(nrows, nx)
+    v, d = _values(z, K, True)
+    D, T = K[6].shape
+    J = np.empty(K[9] * nx)
+    _jacobian_into(K, v, d, np.empty((D, T)), np.empty(D), np.empty(D), J)
+    return J.reshape(K[9], nx)
 
 
 @njit(cache=True)
 def along(z, dx, K, ts):
     """Φ(x + t·Δx) of a polynomial kernel at every t of ``ts``, from its expansion in t (as
     FusedKernel.along and BatchEvaluation.residuals_along): (T, m)."""
-    fcols, fvals, fid, fconst, _, _, F, coef, trow, nrows = K[:10]
-    mfid, mcols, mvals = K[15:18]
-    y = forms(z, fcols, fvals, fid, fconst)
-    dy = np.zeros(fconst.size)
-    for i in range(mfid.size):
-        dy[mfid[i]] += dx[mcols[i]] * mvals[i]
-    D, T = F.shape
-    C = np.zeros((D + 1, nrows))
-    p = np.empty(D + 1)
-    q = np.empty(D + 1)
-    for i in range(T):
-        p[0] = coef[i]
-        n = 1
-        for k in range(D):
-            gk, hk = y[F[k, i]], dy[F[k, i]]
-            q[0] = p[0] * gk
-            for j in range(1, n):
-                q[j] = p[j] * gk + p[j - 1] * hk
-            q[n] = p[n - 1] * hk
-            n += 1
-            p[:n] = q[:n]
-        for j in range(D + 1):
-            C[j, trow[i]] += p[j]
+    D, nrows = K[6].shape[0], K[9]
+    C = np.empty((D + 1, nrows))
+    _coefficients(z, dx, K, C, np.empty(K[3].size), np.empty(D + 1), np.empty(D + 1))
     out = np.zeros((ts.size, nrows))
     for t in range(ts.size):
         for j in range(D + 1):
@@ -189,6 +155,12 @@ def _residual_at(x, W, K, out):
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
     _factors_into(z, K, y, v, d, False)
+    _terms_into(K, v, out)
+
+
+@njit(cache=True)
+def _terms_into(K, v, out):
+    """Φ from the factor values: each term c·Πv summed into its row, in term order."""
     F, coef, trow = K[6], K[7], K[8]
     out[:] = 0.0
     D = F.shape[0]
@@ -258,19 +230,34 @@ def _coefficients(z, dx, K, C, dy, p, q):
 
 
 @njit(cache=True)
+def _dot(a, b, ints):
+    """aᵀb by BLAS ddot (what numpy's ``a @ b`` of two vectors calls); ``ints``: the int64 work
+    array (ints[2] = 1, the stride; ints[4] takes the length)."""
+    ints[4] = a.size
+    return _ddot(ints[4:].ctypes, a.ctypes, ints[2:].ctypes, b.ctypes, ints[2:].ctypes)
+
+
+@njit(cache=True)
 def _work(x, K, consts, ts):
     """Every array the iteration writes, allocated once per solve."""
     nx, m, nf = x.size, K[9], K[3].size
     nv = nf + K[5].size
     D, T = K[6].shape
     n = ts.size
-    chars, scal = np.empty(2, np.uint8), np.empty(2)
-    chars[0], chars[1], scal[0], scal[1] = 76, 78, 1.0, 0.0  # dsyrk's 'L', 'N', alpha, beta
+    chars, scal = np.empty(3, np.uint8), np.empty(2)
+    chars[0], chars[1], chars[2], scal[0], scal[1] = 76, 78, 84, 1.0, 0.0  # 'L', 'N', 'T', alpha, beta
     return (np.empty(nx + consts.size), np.empty(nf), np.empty(nv), np.ones(nv), np.empty((D, T)),
             np.empty(D), np.empty(D), np.empty(m * nx), np.empty((nx, nx)), np.empty(nx), np.empty(nx),
             np.empty(m), np.empty((n, nx)), np.empty((n, m)), np.empty(n), np.empty((D + 1, m)),
-            np.empty(nf), np.empty(D + 1), np.empty(D + 1), np.zeros(nx, np.int32),
-            np.zeros(4, np.int32), chars, scal)
+            np.empty(nf), np.empty(D + 1), np.empty(D + 1), np.zeros(nx, np.int64), _ints(), chars, scal)
+
+
+@njit(cache=True)
+def _ints():
+    """The int64 work array of the BLAS/LAPACK calls: [nx, m, 1, info, a length]."""
+    ints = np.zeros(8, np.int64)
+    ints[2] = 1
+    return ints
 
 
 @njit(cache=True)
@@ -285,7 +272,6 @@ def step(x, r, W, K, floor):
     z[:nx] = x
     _factors_into(z, K, y, v, d, not K[14])
     _jacobian_into(K, v, d, Q, gk, pre, Jf)
-    J = Jf.reshape(m, nx)
     ints[0] = nx
     ints[1] = m
     _dsyrk(chars[0:].ctypes, chars[1:].ctypes, ints[0:].ctypes, ints[1:].ctypes, scal[0:].ctypes,
@@ -296,17 +282,19 @@ def step(x, r, W, K, floor):
             A[k, i] = A[i, k]
         if i and (A[i, i] > top or np.isnan(A[i, i])):
             top = A[i, i]
-    np.dot(J.T, r, g)
+    # g = Jᵀr and below JΔx: J (m, nx) in C order is Jᵀ in Fortran's, ld nx — numpy's gemv calls
+    _dgemv(chars[1:].ctypes, ints[0:].ctypes, ints[1:].ctypes, scal[0:].ctypes, Jf.ctypes, ints[0:].ctypes,
+           r.ctypes, ints[2:].ctypes, scal[1:].ctypes, g.ctypes, ints[2:].ctypes)
     scale = top if top > 0 else 1.0
     for i in range(nx):
         A[i, i] += floor * scale
         dx[i] = -g[i]
-    ints[2] = 1
     ints[3] = 0
     _dgesv(ints[0:].ctypes, ints[2:].ctypes, A.ctypes, ints[0:].ctypes, ipiv.ctypes, dx.ctypes,
            ints[0:].ctypes, ints[3:].ctypes)
-    np.dot(J, dx, Jd)
-    return ints[3], -(2.0 * np.dot(g, dx) + np.dot(Jd, Jd))
+    _dgemv(chars[2:].ctypes, ints[0:].ctypes, ints[1:].ctypes, scal[0:].ctypes, Jf.ctypes, ints[0:].ctypes,
+           dx.ctypes, ints[2:].ctypes, scal[1:].ctypes, Jd.ctypes, ints[2:].ctypes)
+    return ints[3], -(2.0 * _dot(g, dx, ints) + _dot(Jd, Jd, ints))
 
 
 @njit(cache=True)
@@ -337,7 +325,7 @@ def _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded):
                     if xt[i] > upper[i]:
                         xt[i] = upper[i]
             _residual_at(xt, W, K, rt)
-        ft = np.dot(rt, rt)
+        ft = _dot(rt, rt, W[20])
         FT[t] = ft if np.isfinite(ft) else np.inf
         if k < 0 or FT[t] < FT[k]:
             k = t
@@ -361,7 +349,7 @@ def _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn):
                 rn[:] = W[13][k]
                 return True, W[14][k]
             _residual_at(xn, W, K, rn)
-            return True, np.dot(rn, rn)
+            return True, _dot(rn, rn, W[20])
         span /= ts.size
     return False, f
 
@@ -383,7 +371,8 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
     Fs = np.empty(max_iter + 1)
     x, xn, r, rn = x.copy(), np.empty(nx), np.empty(m), np.empty(m)
     _residual_at(x, W, K, r)
-    f = np.dot(r, r)
+    ints = W[20]
+    f = _dot(r, r, ints)
     X[0] = x
     Fs[0] = f
     nt = 1
@@ -401,7 +390,7 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
         if ftol >= 0 and pred <= ftol * f:
             return x, r, f, it - 1, STATIONARY, pred / f if f else 0.0, X, Fs, nt
         if cap < np.inf:
-            nrm = np.sqrt(np.dot(dx, dx))
+            nrm = np.sqrt(_dot(dx, dx, ints))
             if nrm > cap:
                 dx *= cap / nrm
         found, fn = _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn)
@@ -415,8 +404,8 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
             return x, r, f, it, DIVERGED_R, 0.0, X, Fs, nt
         if xtol >= 0:
             s = x - xn
-            size = np.sqrt(np.dot(s, s))
-            if size <= xtol * (xtol + np.sqrt(np.dot(x, x))):
+            size = np.sqrt(_dot(s, s, ints))
+            if size <= xtol * (xtol + np.sqrt(_dot(x, x, ints))):
                 return x, r, f, it, SMALL_STEP, size, X, Fs, nt
     return x, r, f, max_iter, MAX_ITER, 0.0, X, Fs, nt
 
@@ -425,7 +414,8 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
 def costs(X, K, consts):
     """ΦᵀΦ at every row of X (a method's history), each as residual() and r @ r compute it."""
     out = np.empty(X.shape[0])
+    ints = _ints()
     for t in range(X.shape[0]):
         r = residual(np.concatenate((X[t], consts)), K)
-        out[t] = r @ r
+        out[t] = _dot(r, r, ints)
     return out
