@@ -64,17 +64,17 @@ _DETAIL = {5: "normal equations are singular", 6: "the residual is not finite",
 
 
 def _load() -> None:
-    """Import (and so compile, or load from numba's cache) the kernels, then run them once on a
-    tiny problem so that every specialisation the solver uses is built."""
+    """Import the kernels and call each entry point once on a tiny problem: numba compiles it, or
+    (warm cache) loads it — most of that is numba's own first-call set-up (its target context,
+    which imports scipy.linalg), not the kernels' code (benchmarks/kernel.json, "startup" parts)."""
     try:
         from . import _kernels as k
 
         K = _tiny()
         k.gn_loop(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf),
                   np.arange(1, 11) / 10.0, True, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
-        k.gn_loop(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf),
-                  np.arange(1, 11) / 10.0, False, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
         k.costs(np.ones((2, 1)), K, np.zeros(0))
+        k.jacobian(np.ones(1), K, 1)
         _state["module"] = k
     except Exception as e:  # numba absent or broken: numpy, and say why
         _state["error"] = f"{type(e).__name__}: {e}"
