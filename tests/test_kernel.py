@@ -91,6 +91,21 @@ def test_compiled_residual_and_jacobian_equal_numpy(name, kernel):
                                        rtol=1e-12, atol=1e-13)
 
 
+@pytest.mark.parametrize("name", sorted(HEADLINE))
+def test_every_iterate_equals_numpy(name, kernel):
+    """The iteration alone, iterate by iterate: 1e-12 of the iterate's size (measured here:
+    bit-equal, the same BLAS/LAPACK routines as numpy; the room is for libm's cos/sin elsewhere)."""
+    from natsynth.synth.spec.load import solver_options
+
+    p = _scaled(name)
+    opts = {k: v for k, v in solver_options(load_spec(EXAMPLES / name)).items() if k != "method"}
+    a, b = gauss_newton(p, p.x0, kernel="numpy", **opts), gauss_newton(p, p.x0, kernel="compiled", **opts)
+    assert (b.kernel, b.iterations, b.stop_reason) == ("compiled", a.iterations, a.stop_reason)
+    assert len(a.trace.x) == len(b.trace.x) == a.iterations + 1
+    for xa, xb in zip(a.trace.x, b.trace.x):
+        assert np.max(np.abs(xa - xb)) <= 1e-12 * np.max(np.abs(xa))
+
+
 def test_every_stop_reason_words_as_newton(kernel):
     """max_iter, stationary (a least-squares minimum), small_step and line-search failure: the
     compiled loop stops where newton() does, with its message."""
