@@ -8,17 +8,20 @@ polynomial and unbounded) and the stopping rules of :func:`synth.solvers.newton.
 same rules, the same iterates (tests/test_kernel.py: every GN example, designs to 1e-12 relative,
 same iterations and stop). Every other problem keeps the numpy path.
 
-Selection: ``NATSYNTH_KERNEL`` unset or ``numpy``: numpy, always — a process's numbers do not
-depend on when a background load happened to finish, and no thread is running when a process
-forks its workers. ``compiled``: wait for the load, then the kernel. ``auto``: the kernel once it
-is loaded, numpy until then. The load costs numba's import (about a second), its first-ever
-compile (about a minute on a loaded 2-core machine), cached afterwards (measured:
-benchmarks/kernel.json, "startup"). Under ``auto`` a one-shot run, which solves in milliseconds,
-does not load numba: the load starts in a background thread once this process has spent
-:data:`AUTO_AFTER` seconds in numpy Gauss-Newton solves (or numba is imported already), and the
-solves go on in numpy until it is done. ``python -m natsynth.build_kernel`` builds numba's cache ahead
-of time. The result says which ran (``RawResult.kernel``); ``gauss_newton(..., kernel=...)``
-overrides per call.
+Selection, one rule, decided per process and never by a background thread's progress:
+``NATSYNTH_KERNEL`` unset or ``numpy``: numpy, always. A one-shot run (``natsynth synthesize``,
+``natsynth run``) solves in milliseconds and would pay numba's import and the kernels' cached load
+(measured: benchmarks/kernel.json, "startup") for nothing. ``compiled``: load the kernels
+(compiling them the first time ever, seconds to a minute), wait, then the kernel. ``auto``:
+decided at the process's first eligible solve: when numba is installed and its cache of the
+kernels is warm (:func:`warm`: the marker ``python -m natsynth.build_kernel`` writes, checked by a
+few stat calls without importing numba) the kernels are loaded then and every eligible solve of
+the process is compiled; otherwise the whole process runs numpy and starts one detached, silent
+``python -m natsynth.build_kernel`` (:func:`build_in_background`, a lock file against a second),
+so that the first-ever use after ``pip install natsynth[fast]`` costs no compile and the next
+process has the kernel. A process that solves a lot (explore, tune, sweeps, benchmarks) calls
+:func:`bulk`: unset then means ``auto`` there and in its workers. The result says which ran
+(``RawResult.kernel``); ``gauss_newton(..., kernel=...)`` overrides per call.
 """
 
 from __future__ import annotations
@@ -26,39 +29,52 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import zlib
 
 import numpy as np
 
 from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
-__all__ = ["arrays", "dense_jacobian", "eligible", "ready", "history_costs", "run_gn", "selected", "spent", "wanted"]
+__all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "ready",
+           "run_gn", "selected", "spent", "wanted", "warm"]
 
-#: numpy Gauss-Newton seconds after which ``auto`` starts loading the kernel (a process that
-#: solves this much will solve more: a sweep, explore, tune, the motion strategy, a benchmark)
+#: kept for callers of the earlier ``auto`` (which loaded numba after this many numpy seconds);
+#: ``auto`` now decides once per process from :func:`warm` and reads it no more
 AUTO_AFTER = 0.25
 
 _lock = threading.Lock()
-_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0}
+_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0, "auto": None}
+#: the kernels' source (its stat is part of the warm-cache marker) and the marker's file name
+_SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py")
+_MARKER = "natsynth-kernel.warm"
+
+
+def _marker(cache_dir: str | None = None) -> str:
+    """The marker's file name: one per numba cache directory (``NUMBA_CACHE_DIR``)."""
+    d = os.environ.get("NUMBA_CACHE_DIR", "") if cache_dir is None else cache_dir
+    return _MARKER if not d else f"{_MARKER[:-5]}-{zlib.crc32(d.encode()):08x}.warm"
 
 _STOPS = ("max_iter", "solved", "stationary", "small_step", "diverged", "singular", "diverged",
           "line_search_failed")
+#: the line search's trial fractions t = k/n per n (one array per n, read-only in the kernel)
+_TS: dict[int, np.ndarray] = {}
 _DETAIL = {5: "normal equations are singular", 6: "the residual is not finite",
            7: "no trial point along the increment decreased ΦᵀΦ"}
 
 
 def _load() -> None:
-    """Import (and so compile, or load from numba's cache) the kernels, then run them once on a
-    tiny problem so that every specialisation the solver uses is built."""
+    """Import the kernels and call each entry point once on a tiny problem: numba compiles it, or
+    (warm cache) loads it — most of that is numba's own first-call set-up (its target context,
+    which imports scipy.linalg), not the kernels' code (benchmarks/kernel.json, "startup" parts)."""
     try:
         from . import _kernels as k
 
         K = _tiny()
         k.gn_loop(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf),
                   np.arange(1, 11) / 10.0, True, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
-        k.gn_loop(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf),
-                  np.arange(1, 11) / 10.0, False, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12)
         k.costs(np.ones((2, 1)), K, np.zeros(0))
+        k.jacobian(np.ones(1), K, 1)
         _state["module"] = k
     except Exception as e:  # numba absent or broken: numpy, and say why
         _state["error"] = f"{type(e).__name__}: {e}"
@@ -94,26 +110,126 @@ def load_error() -> str | None:
 
 
 def spent(seconds: float) -> None:
-    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run."""
+    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run (a figure
+    only: since the deterministic ``auto`` it starts nothing)."""
     _state["numpy_s"] += seconds
 
 
 def wanted(choice: str) -> bool:
-    """Whether to use the kernel for a solve under ``choice`` (loading it if that is due)."""
+    """Whether to use the kernel for a solve under ``choice`` (loading it if that is due).
+    ``auto`` decides once per process, at its first call: the kernel (loaded now, waited for)
+    when numba's cache of it is warm (:func:`warm`), else numpy for the whole process and one
+    detached background build (:func:`build_in_background`) for the next process."""
     if choice == "numpy":
         return False
     if choice == "compiled":
         return ready(wait=True)
-    if _state["module"] is not None:
+    if _state["auto"] is None:
+        _state["auto"] = warm() and ready(wait=True)
+        if not _state["auto"] and _state["error"] is None and _numba_spec() is not None:
+            build_in_background()
+    return _state["auto"]
+
+
+def bulk() -> None:
+    """Declare this process one that solves a lot (explore, tune, a sweep of thousands, a
+    benchmark): ``NATSYNTH_KERNEL`` unset then means ``auto`` here and in the worker processes
+    it starts (an explicit ``NATSYNTH_KERNEL`` is kept)."""
+    os.environ.setdefault("NATSYNTH_KERNEL", "auto")
+
+
+def _numba_spec():
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("numba")
+    except (ImportError, ValueError):
+        return None
+
+
+def _stamp() -> str | None:
+    """What a warm cache was built for: the kernels' source, numba's install, Python, numba's
+    cache directory (a source or numba changed since: numba compiles again, a minute)."""
+    spec = _numba_spec()
+    if spec is None or not spec.origin:
+        return None
+    src, nb = os.stat(_SOURCE), os.stat(spec.origin)
+    return (f"{src.st_mtime_ns} {src.st_size} {nb.st_mtime_ns} {sys.version_info[0]}.{sys.version_info[1]} "
+            f"{os.environ.get('NUMBA_CACHE_DIR', '')}")
+
+
+def _marker_dirs() -> list[str]:
+    """Where :func:`built` writes its marker: beside the kernels (numba's cache is there when it
+    is writable), else the user's cache directory."""
+    user = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return [os.path.join(os.path.dirname(_SOURCE), "__pycache__"), os.path.join(user, "natsynth")]
+
+
+def warm() -> bool:
+    """Whether numba is installed and :func:`built` has marked its cache of the kernels warm for
+    the present source, numba and Python (a few stat calls; numba is not imported)."""
+    stamp = _stamp()
+    if stamp is None:
+        return False
+    for d in _marker_dirs():
+        try:
+            with open(os.path.join(d, _marker()), encoding="utf-8") as fh:
+                if fh.read() == stamp:
+                    return True
+        except OSError:
+            continue
+    return False
+
+
+def built() -> bool:
+    """Load the kernels (compiling them into numba's cache if it is cold) and mark the cache
+    warm for :func:`warm`; False (and :func:`load_error` says why) when they cannot load."""
+    if not ready(wait=True):
+        return False
+    stamp = _stamp()
+    for d in _marker_dirs():
+        try:
+            os.makedirs(d, exist_ok=True)
+            tmp = os.path.join(d, f"{_marker()}.{os.getpid()}")
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(stamp or "")
+            os.replace(tmp, os.path.join(d, _marker()))
+            return True
+        except OSError:
+            continue
+    return True
+
+
+def build_in_background() -> bool:
+    """Start ``python -m natsynth.build_kernel --quiet`` detached (its own session, no output to
+    this terminal), unless one started in the last half hour still holds the lock file; True
+    when it was started. Two at once are harmless: numba writes its cache files atomically."""
+    import subprocess
+    import time
+
+    for d in _marker_dirs():
+        lock = os.path.join(d, _marker() + ".lock")
+        try:
+            os.makedirs(d, exist_ok=True)
+            if os.path.exists(lock) and time.time() - os.stat(lock).st_mtime < 1800:
+                return False
+            with open(lock, "w", encoding="utf-8") as fh:
+                fh.write(str(os.getpid()))
+        except OSError:
+            continue
+        try:
+            subprocess.Popen([sys.executable, "-m", "natsynth.build_kernel", "--quiet", "--lock", lock],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             start_new_session=True, close_fds=True)
+        except OSError:
+            return False
         return True
-    if _state["thread"] is None and (_state["numpy_s"] >= AUTO_AFTER or "numba" in sys.modules):
-        start()
     return False
 
 
 def selected(kernel: str | None = None) -> str:
     """``"numpy"``, ``"compiled"`` or ``"auto"``: the per-call choice, else ``NATSYNTH_KERNEL``,
-    else ``"numpy"`` (deterministic: see the module docstring)."""
+    else ``"numpy"`` (deterministic: see the module docstring; :func:`bulk` sets ``auto``)."""
     choice = kernel or os.environ.get("NATSYNTH_KERNEL", "numpy")
     if choice not in ("numpy", "compiled", "auto"):
         raise ValueError(f"NATSYNTH_KERNEL / kernel must be numpy, compiled or auto, not {choice!r}")
@@ -162,28 +278,27 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     raised (numba's LU on an exactly singular matrix): the caller then runs numpy."""
     k = _state["module"]
     K = arrays(problem.kernel)
-    lo, hi = np.asarray(problem.lower, float), np.asarray(problem.upper, float)
-    bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
     n = max(int(line_search_points), 1)
-    ts = np.arange(1, n + 1) / n
-    try:
+    ts = _TS.get(n)
+    if ts is None:
+        ts = _TS[n] = np.arange(1, n + 1) / n
+    try:  # the kernel tests the bounds itself (a finite one: no expansion in t, projection)
         xf, r, f, it, code, val, X, Fs, nt = k.gn_loop(
-            np.ascontiguousarray(x, float), K, np.ascontiguousarray(problem.consts, float), lo, hi, ts,
-            bool(K[14] and not bounded), float(cost_tol), int(max_iter), -1.0 if ftol is None else float(ftol),
-            -1.0 if xtol is None else float(xtol), float(cap), 1e-12)
+            np.ascontiguousarray(x, float), K, np.ascontiguousarray(problem.consts, float),
+            np.asarray(problem.lower, float), np.asarray(problem.upper, float), ts, K[14], float(cost_tol),
+            int(max_iter), -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol),
+            float(cap), 1e-12)
     except Exception:
         return None
-    f = float(f)
     reason = _STOPS[code]
-    fields = {"detail": _DETAIL.get(code, "")}
     if code == k.STATIONARY:
-        fields["ratio"] = float(val)
+        text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", ratio=val)
     elif code == k.SMALL_STEP:
-        fields["step"] = float(val)
-    template = MESSAGES["start"] if code == k.DIVERGED_START else None
-    text = stop_text(MESSAGES, reason, int(it), max_iter, f, template, **fields)
-    trace = Trace(x=list(X[:nt]), cost=[float(c) for c in Fs[:nt]])
-    return xf, STATUS.get(reason, -1), text, int(it), trace, reason
+        text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", step=val)
+    else:
+        text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
+                         else None, detail=_DETAIL.get(code, ""))
+    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist()), reason
 
 
 def history_costs(problem, X: list) -> list[float] | None:
