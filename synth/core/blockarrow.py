@@ -107,6 +107,32 @@ class BlockArrow:
         nb, nd = self.nb, self.nd
         return K[:, :, :nb], K[:, :, nb:nb + nd], K0[:, :nd]
 
+    def row_entries(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The nonzeros of J row by row, for a kernel that forms the blocks' products from them
+        (:mod:`synth.solvers._block_kernels`): ``ptr`` (CSR over the ``N·mb`` padded block rows,
+        then the ``m₀`` design-only rows), each entry's column (``< nb``: its block's pose
+        unknown, else ``nb`` + design index) and its index in the CSR data, and each row's
+        residual index (−1: a padding row). Built once, from :meth:`fill`'s destinations."""
+        got = getattr(self, "_row_entries", None)
+        if got is not None:
+            return got
+        N, mb, nb, nd = self.N, self.mb, self.nb, self.nd
+        w, a = nb + nd + 1, N * mb * (nb + nd + 1)
+        dest = self.dest
+        q = dest < a
+        row = np.where(q, dest // w, N * mb + (dest - a) // (nd + 1))
+        col = np.where(q, dest % w, nb + (dest - a) % (nd + 1))
+        order = np.argsort(row * w + col, kind="stable")
+        nrow = N * mb + self.m0
+        ptr = np.searchsorted(row[order], np.arange(nrow + 1)).astype(np.int64)
+        rsrc = np.full(nrow, -1, np.int64)
+        rq = self.rdest < a
+        rrow = np.where(rq, self.rdest // w, N * mb + (self.rdest - a) // (nd + 1))
+        rsrc[rrow] = np.arange(self.rdest.size)
+        got = (ptr, col[order].astype(np.int64), order.astype(np.int64), rsrc)
+        self._row_entries = got
+        return got
+
     def matches(self, J) -> bool:
         """Whether ``J`` has the shape and nonzero count this structure was built for."""
         return J.shape[1] == self.nx and J.nnz == self.nnz

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from . import compiled
+from . import blocks, compiled
 from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
 from .newton import Stop, newton, norm2, sum_squares
 from .result import RawResult
@@ -56,7 +56,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
     t0 = time.perf_counter()
-    res = newton(problem.residual, x, gn_step(problem), search=_LineSearch(problem, line_search_points),
+    res = newton(problem.residual, x, gn_step(problem, choice), search=_LineSearch(problem, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)
     if fast and choice == "auto":
@@ -72,11 +72,12 @@ def dense_jacobian(problem):
         and problem.nx <= DENSE_LIMIT else problem.jacobian
 
 
-def gn_step(problem):
+def gn_step(problem, kernel: str | None = None):
     """The Gauss-Newton step rule: the normal equations (block elimination when the problem has
-    the structure), or a constrained problem's own step; the prediction is the linear model's."""
+    the structure, by numpy or the compiled kernel as ``kernel`` selects: :mod:`.blocks`), or a
+    constrained problem's own step; the prediction is the linear model's."""
     jac = dense_jacobian(problem)
-    structure = getattr(problem, "block_structure", None)
+    structure = blocks.structure_for(problem, kernel)
     hard = getattr(problem, "hard_rows", None)
     predict = getattr(problem, "predicted_reduction", predicted_reduction)
 

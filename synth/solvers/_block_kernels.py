@@ -1,0 +1,197 @@
+"""The numba-compiled block-arrow normal equations (issue 28, item 2; imported only when numba is).
+
+:func:`normal_step` solves ``(JᵀJ + μD + εI) Δx = −Jᵀr`` on the structure of
+:class:`synth.core.blockarrow.BlockArrow` with the same D and floor ε as its numpy
+:meth:`~synth.core.blockarrow.BlockArrow.normal_step`, by the same elimination (each precision
+point's ``qⁱ`` block, then the Schur complement in ``b``), one block at a time:
+
+* ``Hᵢ = QᵢᵀQᵢ``, ``Gᵢ = QᵢᵀBᵢ``, ``gᵢ = Qᵢᵀrᵢ`` and the ``b`` sums are formed from the nonzeros
+  of each row of J (a row of the five-link touches 1-6 pose and 1-3 design unknowns: a tenth of
+  the dense block product numpy's batched matmul does);
+* ``Hᵢ + reg`` (symmetric positive definite: the floor makes it so) is factorised by Cholesky
+  rather than numpy's LU, ``Wᵢ = Lᵢ⁻¹[Gᵢ | gᵢ]``, and ``S −= WᵢᵀWᵢ`` — the same Schur complement;
+* back substitution ``dqᵢ = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ)`` from the stored ``Lᵢ`` (``Gᵢ db + gᵢ`` without
+  keeping ``Gᵢ``: memory N·nb² instead of N·nb·(nb+nd)).
+
+So the numbers differ from numpy's only by rounding (summation order, Cholesky vs LU): the
+tolerance of the equality test is the conditioning's (tests/test_block_kernels.py).
+``cache=True``: compiled once per machine (numba's cache beside this file).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _cholesky(A, n):
+    """In place: the lower Cholesky factor of the leading n × n of A; False if not positive."""
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def _cho_solve(L, y, n):
+    """In place: y ← (L Lᵀ)⁻¹ y."""
+    for i in range(n):
+        s = y[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * y[k]
+        y[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc):
+    """μ·max(dᵢ, ε) + ε per unknown, d = diag(JᵀJ), ε = floor × max d (common.normal_step's)."""
+    n_q = N * nb
+    d = np.zeros(n_q + nd)
+    for R in range(ptr.size - 1):
+        base = (R // mb) * nb if R < N * mb else 0
+        for e in range(ptr[R], ptr[R + 1]):
+            c = ecol[e]
+            v = data[esrc[e]]
+            if c < nb:
+                d[base + c] += v * v
+            else:
+                d[n_q + c - nb] += v * v
+    top = 0.0
+    for i in range(d.size):
+        if d[i] > top:
+            top = d[i]
+    fl = floor * (top if top > 0.0 else 1.0)
+    reg = np.empty(d.size)
+    for i in range(d.size):
+        reg[i] = damping * max(d[i], fl) + fl
+    return reg
+
+
+@njit(cache=True)
+def _products(data, r, R0, R1, nb, nd, ptr, ecol, esrc, rsrc, H, W, S, gb):
+    """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB, gb += Bᵀr."""
+    for R in range(R0, R1):
+        s = rsrc[R]
+        rv = r[s] if s >= 0 else 0.0
+        a, b = ptr[R], ptr[R + 1]
+        for e in range(a, b):
+            c = ecol[e]
+            v = data[esrc[e]]
+            if c < nb:
+                for f in range(a, b):
+                    c2 = ecol[f]
+                    if c2 < nb:
+                        H[c, c2] += v * data[esrc[f]]
+                    else:
+                        W[c, c2 - nb] += v * data[esrc[f]]
+                W[c, nd] += v * rv
+            else:
+                for f in range(a, b):
+                    c2 = ecol[f]
+                    if c2 >= nb:
+                        S[c - nb, c2 - nb] += v * data[esrc[f]]
+                gb[c - nb] += v * rv
+
+
+@njit(cache=True)
+def _eliminate(H, W, S, t, nb, nd):
+    """W ← L⁻¹W (L: the Cholesky factor of H, in place), S −= WᵀW, t += Wᵀw_g; False if H is
+    not positive definite."""
+    if not _cholesky(H, nb):
+        return False
+    for k in range(nb):  # forward substitution, row by row
+        for j in range(k):
+            lkj = H[k, j]
+            for c in range(nd + 1):
+                W[k, c] -= lkj * W[j, c]
+        inv = 1.0 / H[k, k]
+        for c in range(nd + 1):
+            W[k, c] *= inv
+    for k in range(nb):
+        wg = W[k, nd]
+        for a in range(nd):
+            wa = W[k, a]
+            t[a] += wa * wg
+            for b in range(nd):
+                S[a, b] -= wa * W[k, b]
+    return True
+
+
+@njit(cache=True)
+def _back(data, r, db, L, R0, R1, nb, ptr, ecol, esrc, rsrc, y):
+    """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1."""
+    y[:] = 0.0
+    for R in range(R0, R1):
+        s = rsrc[R]
+        u = r[s] if s >= 0 else 0.0
+        a, b = ptr[R], ptr[R + 1]
+        for e in range(a, b):
+            c = ecol[e]
+            if c >= nb:
+                u += data[esrc[e]] * db[c - nb]
+        for e in range(a, b):
+            c = ecol[e]
+            if c < nb:
+                y[c] += data[esrc[e]] * u
+    _cho_solve(L, y, nb)
+    for k in range(nb):
+        y[k] = -y[k]
+
+
+@njit(cache=True)
+def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, ecol, esrc, rsrc):
+    """(Δx, Jᵀr) of the regularised normal equations; Δx is NaN when a factor is not positive
+    definite (the caller raises, as the numpy path does on a non-finite step).
+
+    Rows (``ptr``: CSR over ``N·mb`` padded block rows, then the ``m₀`` design-only rows): each
+    entry's column ``ecol`` (``< nb``: pose unknown of its block, else ``nb + design index``) and
+    its index ``esrc`` into ``data``; ``rsrc``: each row's residual index (−1: padding)."""
+    n_q = N * nb
+    reg = _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc)
+    S = np.zeros((nd, nd))
+    t = np.zeros(nd)
+    g = np.zeros(n_q + nd)
+    gb = g[n_q:]
+    Ls = np.empty((N, nb, nb))
+    H = np.empty((nb, nb))
+    W = np.empty((nb, nd + 1))
+    dx = np.full(n_q + nd, np.nan)
+    for i in range(N):
+        H[:, :] = 0.0
+        W[:, :] = 0.0
+        _products(data, r, i * mb, (i + 1) * mb, nb, nd, ptr, ecol, esrc, rsrc, H, W, S, gb)
+        for k in range(nb):
+            H[k, k] += reg[i * nb + k]
+            g[i * nb + k] = W[k, nd]
+        if not _eliminate(H, W, S, t, nb, nd):
+            return dx, g
+        Ls[i] = H
+    _products(data, r, N * mb, ptr.size - 1, nb, nd, ptr, ecol, esrc, rsrc, H, W, S, gb)
+    for k in range(nd):
+        S[k, k] += reg[n_q + k]
+        t[k] -= gb[k]
+    if nd and not _cholesky(S, nd):
+        return dx, g
+    _cho_solve(S, t, nd)
+    y = np.empty(nb)
+    for i in range(N):
+        _back(data, r, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, esrc, rsrc, y)
+        dx[i * nb:(i + 1) * nb] = y
+    dx[n_q:] = t
+    return dx, g

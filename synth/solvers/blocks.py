@@ -1,0 +1,91 @@
+"""The block-arrow normal equations by numpy or by the compiled kernel (issue 28, item 2).
+
+:func:`structure_for` gives a solver the problem's :class:`synth.core.blockarrow.BlockArrow`
+(numpy: batched matmul and LAPACK solves) or, when :func:`synth.solvers.compiled.selected`
+chooses the kernel, the same structure whose ``normal_step`` is
+:func:`synth.solvers._block_kernels.normal_step` (numba: the blocks' products from each row's
+nonzeros, Cholesky per block; same D, same floor, same elimination). Selection follows
+:mod:`synth.solvers.compiled`: ``numpy`` (the default) always numpy; ``compiled`` waits for the
+kernel (numpy when numba is absent); ``auto`` starts loading it in the background at the first
+block solve (a problem with the structure is large: its solve outlasts numba's import) and uses
+numpy until it is loaded.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from . import compiled
+from .common import DENSE_LIMIT
+
+_lock = threading.Lock()
+_state: dict = {"thread": None, "module": None, "error": None}
+
+
+def _load() -> None:
+    """Import (compile, or load from numba's cache) the kernel and run it once on a tiny system."""
+    try:
+        from . import _block_kernels as k
+
+        two = np.array([0, 1], np.int64)  # one block row on q, one design-only row on b
+        k.normal_step(np.ones(2), np.ones(2), 0.0, 1e-12, 1, 1, 1, 1, np.arange(3), two, two, two)
+        _state["module"] = k
+    except Exception as e:  # numba absent or broken: numpy, and say why
+        _state["error"] = f"{type(e).__name__}: {e}"
+
+
+def _start() -> threading.Thread:
+    with _lock:
+        if _state["thread"] is None:
+            _state["thread"] = threading.Thread(target=_load, name="natsynth-block-kernel", daemon=True)
+            _state["thread"].start()
+        return _state["thread"]
+
+
+def kernel(choice: str):
+    """The loaded kernel module under ``choice`` (None: numpy)."""
+    if choice == "numpy":
+        return None
+    if _state["module"] is None and _state["error"] is None:
+        t = _start()
+        if choice == "compiled":
+            t.join()
+    return _state["module"]
+
+
+def load_error() -> str | None:
+    """Why the kernel did not load (None: loaded, or not tried)."""
+    return _state["error"]
+
+
+class KernelStructure:
+    """A BlockArrow whose normal equations the compiled kernel solves (everything else is the
+    structure's own)."""
+
+    def __init__(self, structure, module) -> None:
+        self._s, self._k = structure, module
+
+    def __getattr__(self, name: str):
+        return getattr(self._s, name)
+
+    def normal_step(self, data: np.ndarray, r: np.ndarray, damping: float = 0.0,
+                    floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+        s = self._s
+        ptr, col, src, rsrc = s.row_entries()
+        dx, g = self._k.normal_step(np.ascontiguousarray(data, float), np.ascontiguousarray(r, float),
+                                    float(damping), float(floor), s.N, s.nb, s.nd, s.mb, ptr, col, src, rsrc)
+        if not np.all(np.isfinite(dx)):
+            raise np.linalg.LinAlgError("normal equations are singular")
+        return dx, g
+
+
+def structure_for(problem, kernel_choice: str | None = None):
+    """``problem``'s block-arrow structure (None: it has none), its normal equations by the
+    kernel when ``kernel_choice`` (else ``NATSYNTH_KERNEL``) selects it and it is loaded."""
+    structure = getattr(problem, "block_structure", None)
+    if structure is None or isinstance(structure, KernelStructure) or problem.nx <= DENSE_LIMIT:
+        return structure  # (a small system is solved dense: no block solve to compile for)
+    module = kernel(compiled.selected(kernel_choice))
+    return structure if module is None else KernelStructure(structure, module)
