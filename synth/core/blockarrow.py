@@ -107,12 +107,13 @@ class BlockArrow:
         nb, nd = self.nb, self.nd
         return K[:, :, :nb], K[:, :, nb:nb + nd], K0[:, :nd]
 
-    def row_entries(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def row_entries(self) -> tuple[np.ndarray, ...]:
         """The nonzeros of J row by row, for a kernel that forms the blocks' products from them
         (:mod:`synth.solvers._block_kernels`): ``ptr`` (CSR over the ``N·mb`` padded block rows,
-        then the ``m₀`` design-only rows), each entry's column (``< nb``: its block's pose
-        unknown, else ``nb`` + design index) and its index in the CSR data, and each row's
-        residual index (−1: a padding row). Built once, from :meth:`fill`'s destinations."""
+        then the ``m₀`` design-only rows), ``qend`` (per row, where its entries on b begin: those
+        on q come first), each entry's column (``< nb``: its block's pose unknown, else ``nb`` +
+        design index) and its index in the CSR data, and each row's residual index (−1: a
+        padding row). Built once, from :meth:`fill`'s destinations."""
         got = getattr(self, "_row_entries", None)
         if got is not None:
             return got
@@ -129,7 +130,10 @@ class BlockArrow:
         rq = self.rdest < a
         rrow = np.where(rq, self.rdest // w, N * mb + (self.rdest - a) // (nd + 1))
         rsrc[rrow] = np.arange(self.rdest.size)
-        got = (ptr, col[order].astype(np.int64), order.astype(np.int64), rsrc)
+        col = col[order].astype(np.int64)
+        onq = np.concatenate([[0], np.cumsum(col < nb)])
+        qend = ptr[:-1] + (onq[ptr[1:]] - onq[ptr[:-1]])
+        got = (ptr, qend, col, order.astype(np.int64), rsrc)
         self._row_entries = got
         return got
 

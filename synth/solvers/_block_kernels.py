@@ -9,7 +9,8 @@ point's ``qⁱ`` block, then the Schur complement in ``b``), one block at a time
   of each row of J (a row of the five-link touches 1-6 pose and 1-3 design unknowns: a tenth of
   the dense block product numpy's batched matmul does);
 * ``Hᵢ + reg`` (symmetric positive definite: the floor makes it so) is factorised by Cholesky
-  rather than numpy's LU, ``Wᵢ = Lᵢ⁻¹[Gᵢ | gᵢ]``, and ``S −= WᵢᵀWᵢ`` — the same Schur complement;
+  rather than numpy's LU, ``Wᵢ = Lᵢ⁻¹[Gᵢ | gᵢ]``, and ``S −= WᵢᵀWᵢ`` — the same Schur complement,
+  its upper triangle only (mirrored once at the end);
 * back substitution ``dqᵢ = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ)`` from the stored ``Lᵢ`` (``Gᵢ db + gᵢ`` without
   keeping ``Gᵢ``: memory N·nb² instead of N·nb·(nb+nd)).
 
@@ -84,29 +85,30 @@ def _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc):
 
 
 @njit(cache=True)
-def _products(data, r, R0, R1, nb, nd, ptr, ecol, esrc, rsrc, H, W, S, gb):
-    """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB, gb += Bᵀr."""
+def _products(data, r, R0, R1, nb, nd, ptr, qend, ecol, esrc, rsrc, H, W, S, gb, v):
+    """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB (upper triangle),
+    gb += Bᵀr. A row's entries on q come first (``qend``: where its b entries begin); ``v``: a
+    work vector for one row's values."""
     for R in range(R0, R1):
         s = rsrc[R]
         rv = r[s] if s >= 0 else 0.0
-        a, b = ptr[R], ptr[R + 1]
+        a, m, b = ptr[R], qend[R], ptr[R + 1]
         for e in range(a, b):
+            v[e - a] = data[esrc[e]]
+        for e in range(a, m):
             c = ecol[e]
-            v = data[esrc[e]]
-            if c < nb:
-                for f in range(a, b):
-                    c2 = ecol[f]
-                    if c2 < nb:
-                        H[c, c2] += v * data[esrc[f]]
-                    else:
-                        W[c, c2 - nb] += v * data[esrc[f]]
-                W[c, nd] += v * rv
-            else:
-                for f in range(a, b):
-                    c2 = ecol[f]
-                    if c2 >= nb:
-                        S[c - nb, c2 - nb] += v * data[esrc[f]]
-                gb[c - nb] += v * rv
+            ve = v[e - a]
+            for f in range(a, m):
+                H[c, ecol[f]] += ve * v[f - a]
+            for f in range(m, b):
+                W[c, ecol[f] - nb] += ve * v[f - a]
+            W[c, nd] += ve * rv
+        for e in range(m, b):
+            c = ecol[e] - nb
+            ve = v[e - a]
+            for f in range(e, b):
+                S[c, ecol[f] - nb] += ve * v[f - a]
+            gb[c] += ve * rv
 
 
 @njit(cache=True)
@@ -128,7 +130,7 @@ def _eliminate(H, W, S, t, nb, nd):
         for a in range(nd):
             wa = W[k, a]
             t[a] += wa * wg
-            for b in range(nd):
+            for b in range(a, nd):  # the upper triangle (mirrored once, after every block)
                 S[a, b] -= wa * W[k, b]
     return True
 
@@ -155,13 +157,14 @@ def _back(data, r, db, L, R0, R1, nb, ptr, ecol, esrc, rsrc, y):
 
 
 @njit(cache=True)
-def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, ecol, esrc, rsrc):
+def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, rsrc):
     """(Δx, Jᵀr) of the regularised normal equations; Δx is NaN when a factor is not positive
     definite (the caller raises, as the numpy path does on a non-finite step).
 
-    Rows (``ptr``: CSR over ``N·mb`` padded block rows, then the ``m₀`` design-only rows): each
-    entry's column ``ecol`` (``< nb``: pose unknown of its block, else ``nb + design index``) and
-    its index ``esrc`` into ``data``; ``rsrc``: each row's residual index (−1: padding)."""
+    Rows (``ptr``: CSR over ``N·mb`` padded block rows, then the ``m₀`` design-only rows; ``qend``:
+    where each row's entries on b begin): each entry's column ``ecol`` (``< nb``: pose unknown of
+    its block, else ``nb + design index``) and its index ``esrc`` into ``data``; ``rsrc``: each
+    row's residual index (−1: padding)."""
     n_q = N * nb
     reg = _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc)
     S = np.zeros((nd, nd))
@@ -171,18 +174,22 @@ def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, ecol, esrc, rsrc):
     Ls = np.empty((N, nb, nb))
     H = np.empty((nb, nb))
     W = np.empty((nb, nd + 1))
+    v = np.empty(nb + nd)
     dx = np.full(n_q + nd, np.nan)
     for i in range(N):
         H[:, :] = 0.0
         W[:, :] = 0.0
-        _products(data, r, i * mb, (i + 1) * mb, nb, nd, ptr, ecol, esrc, rsrc, H, W, S, gb)
+        _products(data, r, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, esrc, rsrc, H, W, S, gb, v)
         for k in range(nb):
             H[k, k] += reg[i * nb + k]
             g[i * nb + k] = W[k, nd]
         if not _eliminate(H, W, S, t, nb, nd):
             return dx, g
         Ls[i] = H
-    _products(data, r, N * mb, ptr.size - 1, nb, nd, ptr, ecol, esrc, rsrc, H, W, S, gb)
+    _products(data, r, N * mb, ptr.size - 1, nb, nd, ptr, qend, ecol, esrc, rsrc, H, W, S, gb, v)
+    for a in range(nd):
+        for b in range(a + 1, nd):
+            S[b, a] = S[a, b]
     for k in range(nd):
         S[k, k] += reg[n_q + k]
         t[k] -= gb[k]

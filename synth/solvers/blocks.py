@@ -30,7 +30,8 @@ def _load() -> None:
         from . import _block_kernels as k
 
         two = np.array([0, 1], np.int64)  # one block row on q, one design-only row on b
-        k.normal_step(np.ones(2), np.ones(2), 0.0, 1e-12, 1, 1, 1, 1, np.arange(3), two, two, two)
+        k.normal_step(np.ones(2), np.ones(2), 0.0, 1e-12, 1, 1, 1, 1, np.arange(3), np.array([1, 1]),
+                      two, two, two)
         _state["module"] = k
     except Exception as e:  # numba absent or broken: numpy, and say why
         _state["error"] = f"{type(e).__name__}: {e}"
@@ -73,9 +74,8 @@ class KernelStructure:
     def normal_step(self, data: np.ndarray, r: np.ndarray, damping: float = 0.0,
                     floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
         s = self._s
-        ptr, col, src, rsrc = s.row_entries()
         dx, g = self._k.normal_step(np.ascontiguousarray(data, float), np.ascontiguousarray(r, float),
-                                    float(damping), float(floor), s.N, s.nb, s.nd, s.mb, ptr, col, src, rsrc)
+                                    float(damping), float(floor), s.N, s.nb, s.nd, s.mb, *s.row_entries())
         if not np.all(np.isfinite(dx)):
             raise np.linalg.LinAlgError("normal equations are singular")
         return dx, g
