@@ -282,68 +282,111 @@ def group_motion(tab: Table, reps: int, quick: bool) -> None:
             first = False
 
 
-def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
-    import numpy as np
+def _scaled_problem(N: int, poses):
+    """The N-point five-link as benchmarks/fivelink.py builds it, with one minimum-change row per
+    design variable (``at`` one precision point; without it a design-only row repeats at every
+    point), weight 1e-3·√N so the balance between the N target poses and the design change is
+    the same at every N (= weight 1e-3 repeated at each precision point): (model, problem,
+    build s, compile s, build CPU s, compile CPU s)."""
     from natsynth.synth.core.problem import Problem
-
-    if str(ROOT) not in sys.path:
-        sys.path.append(str(ROOT))
-    from natsynth.synth import solve
 
     from benchmarks import fivelink
 
-    per_n: dict[int, float] = {}
+    t0, c0 = time.perf_counter(), time.process_time()
+    model = fivelink.scaled_model(N, poses)
+    for k in list(model.design):
+        model.add("anchor", design=k, weight=1e-3 * math.sqrt(N), at=[model.precision_points[0]])
+    t1, c1 = time.perf_counter(), time.process_time()
+    problem = Problem.from_model(model)
+    t2, c2 = time.perf_counter(), time.process_time()
+    return model, problem, t1 - t0, t2 - t1, c1 - c0, c2 - c1
+
+
+def _scaled_solve(problem, kernel: str):
+    """``solve(problem)`` under ``kernel`` and, when the result's rank report was skipped for size
+    (``rank_report``'s ``max_block``), the block rank report at this size too — the verdict the
+    acceptance line counts: (result, rank report)."""
+    from natsynth.synth import solve
+    from natsynth.synth.solvers.result import rank_report
+
+    was = os.environ.get("NATSYNTH_KERNEL")
+    os.environ["NATSYNTH_KERNEL"] = kernel
+    try:
+        r = solve(problem, method="gn")
+    finally:
+        if was is None:
+            os.environ.pop("NATSYNTH_KERNEL", None)
+        else:
+            os.environ["NATSYNTH_KERNEL"] = was
+    rank = r.rank if r.rank.rank is not None else rank_report(problem, r.x, max_block=10**12)
+    return r, rank
+
+
+def _kernels_for_scaling() -> list[str]:
+    from natsynth.synth.solvers import blocks
+
+    return ["numpy", "compiled"] if blocks.kernel("compiled") is not None else ["numpy"]
+
+
+def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
+    """The five-link with N precision points: build + compile + solve (+ the rank report at the
+    sizes where solve() skips it), numpy and the compiled block kernel interleaved, wall and CPU
+    time, peak traced memory, the load."""
+    import numpy as np
+
+    if str(ROOT) not in sys.path:
+        sys.path.append(str(ROOT))
+    from benchmarks import fivelink
+
+    kernels = _kernels_for_scaling()
+    per_n: dict[tuple[str, int], float] = {}
     for N in sizes:
         poses = fivelink.travel_poses(np.linspace(-0.1, 0.1, N))  # the targets' data, not timed
-        t_build = time.perf_counter()
-        model = fivelink.scaled_model(N, poses)
-        # minimum change (the paper notes the objective is flat): one row per design variable
-        # (``at`` one precision point; without it a design-only row repeats at every point),
-        # weight 1e-3·√N so the balance between the N target poses and the design change is the
-        # same at every N (= weight 1e-3 repeated at each precision point)
-        for k in list(model.design):
-            model.add("anchor", design=k, weight=1e-3 * math.sqrt(N),
-                      at=[model.precision_points[0]])
-        t_compile = time.perf_counter()
-        problem = Problem.from_model(model)
-        t_done = time.perf_counter()
-        build_s, compile_s = t_compile - t_build, t_done - t_compile
+        load0 = os.getloadavg()[0]
+        _, problem, build_s, compile_s, build_cpu, compile_cpu = _scaled_problem(N, poses)
+        mem_build = peak_memory(lambda: _scaled_problem(N, poses)) if N > 1000 or not quick else 0
         n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
-        t, r = measure(lambda: solve(problem, method="gn"), n_rep, warmup=1 if N <= 1000 else 0)
-        mem = peak_memory(lambda: Problem.from_model(fivelink.scaled_model(N, poses)) if N > 1000 else None)
-        mem = max(mem, peak_memory(lambda: solve(problem, method="gn")))
-        total = build_s + compile_s + t["median_s"]
-        base = None
-        if N <= (10 if quick else 30):  # scipy trf, FD with the known sparsity (best scipy can)
-            from scipy.optimize import least_squares
-
-            sparsity = problem.jacobian(problem.x0) != 0
-
-            def run_base():
-                return least_squares(problem.residual, problem.x0, jac="2-point",
-                                     jac_sparsity=sparsity, method="trf", x_scale="jac",
-                                     ftol=1e-12, xtol=1e-12, gtol=1e-12, max_nfev=2000)
-
-            base, sol = measure(run_base, 3, warmup=0)
-            bobj = float(sol.fun @ sol.fun)
-        per_n[N] = total / N
-        tab.row("scaling", f"five-link N={N} ({problem.m} eq, {problem.nx} unk)", time=t,
-                baseline_time=base, N=N, m=problem.m, nx=problem.nx, iterations=r.iterations,
-                status_natsynth=r.status_name, objective=r.objective_final,
-                peak_memory_bytes=mem, time_per_N_s=t["median_s"] / N,
-                time_per_iteration_per_N_s=t["median_s"] / max(r.iterations, 1) / N,
-                rank=r.rank.rank,
-                build_s=build_s, compile_s=compile_s, total_s=total,
-                extra=f"build {_t(build_s)}, compile {_t(compile_s)}, total {_t(total)}, "
-                      f"it {r.iterations}, {mem / 2**20:.1f} MiB, {total / N * 1e3:.3f} "
-                      f"ms/N, {t['median_s'] / max(r.iterations, 1) / N * 1e6:.1f} µs/it/N"
-                      + (f", base ΦᵀΦ {bobj:.2e} vs {r.objective_final:.2e}"
-                                 if base else ""))
-    if 10000 in per_n:
-        tab.target("scaling N=10000 build + compile + solve ≤ 5 s", per_n[10000] * 10000, 5.0, "s")
-    flat = [per_n[N] for N in per_n if 100 <= N <= 10000]
+        for k in kernels:  # warm-up (numba's cache load, the structure's one-time set-up)
+            if N <= 1000:
+                _scaled_solve(problem, k)
+        times: dict[str, list[tuple[float, float]]] = {k: [] for k in kernels}
+        out = {}
+        for _ in range(n_rep):  # interleaved: numpy, kernel, numpy, ...
+            for k in kernels:
+                t, c = time.perf_counter(), time.process_time()
+                out[k] = _scaled_solve(problem, k)
+                times[k].append((time.perf_counter() - t, time.process_time() - c))
+        for k in kernels:
+            ts = sorted(w for w, _ in times[k])
+            cs = sorted(c for _, c in times[k])
+            med, cpu = ts[len(ts) // 2], cs[len(cs) // 2]
+            t = {"median_s": med, "min_s": ts[0], "max_s": ts[-1], "repeats": len(ts),
+                 "spread": (ts[-1] - ts[0]) / med if med > 0 else 0.0}
+            r, rank = out[k]
+            mem = max(mem_build, peak_memory(lambda: _scaled_solve(problem, k)))
+            total, total_cpu = build_s + compile_s + med, build_cpu + compile_cpu + cpu
+            per_n[(k, N)] = total / N
+            tab.row("scaling", f"five-link N={N} {k} ({problem.m} eq, {problem.nx} unk)", time=t,
+                    N=N, kernel=k, m=problem.m, nx=problem.nx, iterations=r.iterations,
+                    status_natsynth=r.status_name, objective=r.objective_final, accepted=bool(r.accepted),
+                    peak_memory_bytes=mem, time_per_N_s=total / N, rank=rank.rank,
+                    rank_in_solve=r.rank.rank is not None, build_s=build_s, compile_s=compile_s,
+                    solve_s=med, total_s=total, build_cpu_s=build_cpu, compile_cpu_s=compile_cpu,
+                    solve_cpu_s=cpu, total_cpu_s=total_cpu, load=[load0, os.getloadavg()[0]],
+                    extra=f"build {_t(build_s)}, compile {_t(compile_s)}, total {_t(total)} (CPU "
+                          f"{_t(total_cpu)}), it {r.iterations}, rank {rank.rank}"
+                          f"{'' if r.rank.rank is not None else ' (+rank)'}, {mem / 2**20:.0f} MiB, "
+                          f"{total / N * 1e3:.3f} ms/N, load {load0:.1f}")
+    best = kernels[-1]
+    if (best, 10000) in per_n:
+        tab.target(f"scaling N=10000 build + compile + solve + rank ≤ 3 s ({best})",
+                   per_n[(best, 10000)] * 10000, 3.0, "s")
+        row = [x for x in tab.rows if x.get("N") == 10000 and x.get("kernel") == best][-1]
+        tab.target(f"scaling N=10000 peak traced memory ≤ 300 MiB ({best})",
+                   row["peak_memory_bytes"] / 2**20, 300.0, "MiB")
+    flat = [per_n[(best, N)] for N in sizes if 100 <= N <= 10000]
     if len(flat) >= 2:
-        tab.target("scaling (build+compile+solve)/N flat within 1.5× (N=100..10000)",
+        tab.target(f"scaling (build+compile+solve)/N flat within 1.5× (N=100..10000, {best})",
                    max(flat) / min(flat), 1.5, "× (max/min of time/N)")
 
 
