@@ -120,3 +120,28 @@ def test_numpy_selection_keeps_the_structure(monkeypatch):
     monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
     assert blocks.structure_for(p) is p.block_structure
     assert blocks.structure_for(p, "numpy") is p.block_structure
+
+
+def test_auto_runs_numpy_until_the_background_load_is_done(monkeypatch):
+    """``auto``: the first block solve starts the load and gets numpy; once loaded, the kernel."""
+    monkeypatch.setattr(blocks, "_state", {"thread": None, "module": None, "error": None})
+    gate = __import__("threading").Event()
+    load = blocks._load
+    monkeypatch.setattr(blocks, "_load", lambda: (gate.wait(60), load()))
+    p = scaled_problem(20)
+    assert blocks.structure_for(p, "auto") is p.block_structure      # numpy while loading
+    gate.set()
+    blocks._state["thread"].join()
+    assert isinstance(blocks.structure_for(p, "auto"), blocks.KernelStructure)
+
+
+def test_a_kernel_that_cannot_load_leaves_numpy(monkeypatch):
+    """numba absent (or broken): ``compiled`` falls back to numpy and says why."""
+    monkeypatch.setattr(blocks, "_state", {"thread": None, "module": None, "error": None})
+    import natsynth.synth.solvers as pkg
+
+    monkeypatch.delattr(pkg, "_block_kernels", raising=False)
+    monkeypatch.setitem(sys.modules, "natsynth.synth.solvers._block_kernels", None)  # import fails
+    p = scaled_problem(20)
+    assert blocks.structure_for(p, "compiled") is p.block_structure
+    assert "ImportError" in blocks.load_error() or "ModuleNotFoundError" in blocks.load_error()
