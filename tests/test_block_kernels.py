@@ -145,3 +145,25 @@ def test_a_kernel_that_cannot_load_leaves_numpy(monkeypatch):
     p = scaled_problem(20)
     assert blocks.structure_for(p, "compiled") is p.block_structure
     assert "ImportError" in blocks.load_error() or "ModuleNotFoundError" in blocks.load_error()
+
+
+def test_every_design_variable_held_no_schur_part(monkeypatch):
+    """nd = 0 (no b columns): only the per-point blocks; the kernel's step and solve equal numpy's."""
+    N = 20
+    model = fivelink.scaled_model(N, fivelink.travel_poses(np.linspace(-0.1, 0.1, N)))
+    for dv in model.design.values():
+        dv.fixed = True
+    p = Problem.from_model(model)
+    assert p.block_structure is not None and p.block_structure.nd == 0 and p.nx > 200
+    J, r = p.jacobian(p.x0), p.residual(p.x0)
+    dx0, g0 = p.block_structure.normal_step(J.data, r)
+    dx1, g1 = kernel_structure(p).normal_step(J.data, r)
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=1e3 * EPS * np.abs(g0).max())
+    Jd = J.toarray()
+    A = Jd.T @ Jd
+    A[np.diag_indices_from(A)] += 1e-12 * np.diag(A).max()
+    assert np.abs(dx1 - dx0).max() <= 100 * np.linalg.cond(A) * EPS * np.abs(dx0).max()
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    a = solve(p, method="gn", max_iter=10)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    _same(a, solve(p, method="gn", max_iter=10))
