@@ -167,3 +167,32 @@ def test_every_design_variable_held_no_schur_part(monkeypatch):
     a = solve(p, method="gn", max_iter=10)
     monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
     _same(a, solve(p, method="gn", max_iter=10))
+
+
+def test_compiled_view_equals_the_problem():
+    """Φ, Φ along a line and the CSR Jacobian of the compiled view: the numpy kernel's sums in
+    the same order (Φ and J: equal to the last bit but for libm; along: the powers of t summed by
+    BLAS in numpy, so a few ulps of the largest term)."""
+    p = scaled_problem(20)
+    v = blocks.view(p, "compiled")
+    assert isinstance(v, blocks.CompiledView)
+    x = p.x0 + 1e-3 * np.cos(np.arange(p.nx))
+    dx = 1e-2 * np.sin(np.arange(p.nx))
+    ts = np.arange(1, 11) / 10.0
+    r0, r1 = p.residual(x), v.residual(x)
+    np.testing.assert_allclose(r1, r0, rtol=0, atol=8 * EPS * np.abs(r0).max())
+    J0, J1 = p.jacobian(x), v.jacobian(x)
+    assert np.array_equal(J0.indices, J1.indices) and np.array_equal(J0.indptr, J1.indptr)
+    np.testing.assert_allclose(J1.data, J0.data, rtol=0, atol=8 * EPS * np.abs(J0.data).max())
+    A0, A1 = p.residuals_along(x, dx, ts), v.residuals_along(x, dx, ts)
+    np.testing.assert_allclose(A1, A0, rtol=0, atol=64 * EPS * np.abs(A0).max())
+    # and the trial points themselves (an independent reference for the polynomial in t)
+    np.testing.assert_allclose(A1, p.residuals(x + ts[:, None] * dx), rtol=0,
+                               atol=1e3 * EPS * np.abs(A0).max())
+
+
+def test_view_only_for_the_compiled_choice_and_large_problems(monkeypatch):
+    p = scaled_problem(20)
+    assert blocks.view(p, "numpy") is p
+    small = scaled_problem(5)
+    assert small.nx <= 200 and blocks.view(small, "compiled") is small

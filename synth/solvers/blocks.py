@@ -89,3 +89,57 @@ def structure_for(problem, kernel_choice: str | None = None):
         return structure  # (a small system is solved dense: no block solve to compile for)
     module = kernel(compiled.selected(kernel_choice))
     return structure if module is None else KernelStructure(structure, module)
+
+
+class CompiledView:
+    """A fully fused problem whose Φ, Φ along a line (polynomial kernels) and CSR Jacobian values
+    come from compiled loops (:func:`synth.solvers._kernels.residual` and ``along``, read-only,
+    and :func:`synth.solvers._block_kernels.jacobian_values`): the same sums in the same order
+    as the numpy kernel's bincounts; everything else is the problem's own."""
+
+    def __init__(self, problem, kernels, block_kernels) -> None:
+        self._p, self._k, self._bk = problem, kernels, block_kernels
+        fk = problem.kernel
+        self._K = compiled.arrays(fk)
+        self._slot = np.ascontiguousarray(problem._kernel_slot[fk.e_entry], np.int64)
+        self._consts = np.ascontiguousarray(problem.consts, float)
+
+    def __getattr__(self, name: str):
+        return getattr(self._p, name)
+
+    def _z(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(x, float), self._consts])
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return self._k.residual(self._z(x), self._K)
+
+    def residuals_along(self, x: np.ndarray, dx: np.ndarray, ts: np.ndarray) -> np.ndarray:
+        return self._k.along(self._z(x), np.ascontiguousarray(dx, float), self._K,
+                             np.ascontiguousarray(np.reshape(ts, -1), float))
+
+    def jacobian(self, x: np.ndarray):
+        import scipy.sparse as sp
+
+        p = self._p
+        data = self._bk.jacobian_values(self._z(x), self._K, p._csr_indices.size, self._slot)
+        J = sp.csr_matrix((data, p._csr_indices.copy(), p._csr_indptr.copy()), shape=(p.m, p.nx))
+        J.has_sorted_indices = True
+        J.has_canonical_format = True
+        return J
+
+
+def view(problem, kernel_choice: str | None = None):
+    """``problem`` for the Gauss-Newton loop: a :class:`CompiledView` when the kernels are selected
+    and loaded and the problem is a large (block-solved), fully fused, polynomial one; else itself."""
+    fk = getattr(problem, "kernel", None)
+    if (problem.nx <= DENSE_LIMIT or fk is None or not fk.all_rows or getattr(problem, "_rest", True)
+            or not fk.polynomial or fk.e_q.size == 0 or getattr(problem, "hard_rows", None) is not None
+            or hasattr(problem, "predicted_reduction") or getattr(problem, "block_structure", None) is None):
+        return problem
+    choice = compiled.selected(kernel_choice)
+    bk = kernel(choice)
+    if bk is None or not compiled.wanted(choice):
+        return problem
+    from . import _kernels
+
+    return CompiledView(problem, _kernels, bk)

@@ -56,7 +56,8 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
     t0 = time.perf_counter()
-    res = newton(problem.residual, x, gn_step(problem, choice), search=_LineSearch(problem, line_search_points),
+    loop = blocks.view(problem, choice)  # a large fused problem's Φ and J compiled, when selected
+    res = newton(loop.residual, x, gn_step(loop, choice), search=_LineSearch(loop, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)
     if fast and choice == "auto":
