@@ -62,7 +62,7 @@ def _cho_solve(L, y, n):
 
 
 @njit(cache=True)
-def _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc):
+def _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol):
     """μ·max(dᵢ, ε) + ε per unknown, d = diag(JᵀJ), ε = floor × max d (common.normal_step's)."""
     n_q = N * nb
     d = np.zeros(n_q + nd)
@@ -70,7 +70,7 @@ def _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc):
         base = (R // mb) * nb if R < N * mb else 0
         for e in range(ptr[R], ptr[R + 1]):
             c = ecol[e]
-            v = data[esrc[e]]
+            v = vals[e]
             if c < nb:
                 d[base + c] += v * v
             else:
@@ -87,30 +87,27 @@ def _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc):
 
 
 @njit(cache=True)
-def _products(data, r, R0, R1, nb, nd, ptr, qend, ecol, esrc, rsrc, H, W, S, gb, v):
+def _products(vals, rv, R0, R1, nb, nd, ptr, qend, ecol, H, W, S, gb):
     """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB (upper triangle),
-    gb += Bᵀr. A row's entries on q come first (``qend``: where its b entries begin); ``v``: a
-    work vector for one row's values."""
+    gb += Bᵀr, from J's values ``vals`` and r ``rv`` in row order. A row's entries on q come
+    first (``qend``: where its b entries begin)."""
     for R in range(R0, R1):
-        s = rsrc[R]
-        rv = r[s] if s >= 0 else 0.0
+        r = rv[R]
         a, m, b = ptr[R], qend[R], ptr[R + 1]
-        for e in range(a, b):
-            v[e - a] = data[esrc[e]]
         for e in range(a, m):
             c = ecol[e]
-            ve = v[e - a]
+            ve = vals[e]
             for f in range(a, m):
-                H[c, ecol[f]] += ve * v[f - a]
+                H[c, ecol[f]] += ve * vals[f]
             for f in range(m, b):
-                W[c, ecol[f] - nb] += ve * v[f - a]
-            W[c, nd] += ve * rv
+                W[c, ecol[f] - nb] += ve * vals[f]
+            W[c, nd] += ve * r
         for e in range(m, b):
             c = ecol[e] - nb
-            ve = v[e - a]
+            ve = vals[e]
             for f in range(e, b):
-                S[c, ecol[f] - nb] += ve * v[f - a]
-            gb[c] += ve * rv
+                S[c, ecol[f] - nb] += ve * vals[f]
+            gb[c] += ve * r
 
 
 @njit(cache=True)
@@ -138,21 +135,20 @@ def _eliminate(H, W, S, t, nb, nd):
 
 
 @njit(cache=True)
-def _back(data, r, db, L, R0, R1, nb, ptr, ecol, esrc, rsrc, y):
+def _back(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
     """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1."""
     y[:] = 0.0
     for R in range(R0, R1):
-        s = rsrc[R]
-        u = r[s] if s >= 0 else 0.0
+        u = rv[R]
         a, b = ptr[R], ptr[R + 1]
         for e in range(a, b):
             c = ecol[e]
             if c >= nb:
-                u += data[esrc[e]] * db[c - nb]
+                u += vals[e] * db[c - nb]
         for e in range(a, b):
             c = ecol[e]
             if c < nb:
-                y[c] += data[esrc[e]] * u
+                y[c] += vals[e] * u
     _cho_solve(L, y, nb)
     for k in range(nb):
         y[k] = -y[k]
@@ -168,7 +164,15 @@ def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, r
     its block, else ``nb + design index``) and its index ``esrc`` into ``data``; ``rsrc``: each
     row's residual index (−1: padding)."""
     n_q = N * nb
-    reg = _regularisation(data, damping, floor, N, nb, nd, mb, ptr, ecol, esrc)
+    nrow = ptr.size - 1
+    vals = np.empty(esrc.size)  # J's values and r in block order, once: every pass reads them in turn
+    for e in range(esrc.size):
+        vals[e] = data[esrc[e]]
+    rv = np.zeros(nrow)
+    for R in range(nrow):
+        if rsrc[R] >= 0:
+            rv[R] = r[rsrc[R]]
+    reg = _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol)
     S = np.zeros((nd, nd))
     t = np.zeros(nd)
     g = np.zeros(n_q + nd)
@@ -176,19 +180,18 @@ def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, r
     Ls = np.empty((N, nb, nb))
     H = np.empty((nb, nb))
     W = np.empty((nb, nd + 1))
-    v = np.empty(nb + nd)
     dx = np.full(n_q + nd, np.nan)
     for i in range(N):
         H[:, :] = 0.0
         W[:, :] = 0.0
-        _products(data, r, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, esrc, rsrc, H, W, S, gb, v)
+        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, H, W, S, gb)
         for k in range(nb):
             H[k, k] += reg[i * nb + k]
             g[i * nb + k] = W[k, nd]
         if not _eliminate(H, W, S, t, nb, nd):
             return dx, g
         Ls[i] = H
-    _products(data, r, N * mb, ptr.size - 1, nb, nd, ptr, qend, ecol, esrc, rsrc, H, W, S, gb, v)
+    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, W, S, gb)
     for a in range(nd):
         for b in range(a + 1, nd):
             S[b, a] = S[a, b]
@@ -200,7 +203,7 @@ def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, r
     _cho_solve(S, t, nd)
     y = np.empty(nb)
     for i in range(N):
-        _back(data, r, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, esrc, rsrc, y)
+        _back(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
         dx[i * nb:(i + 1) * nb] = y
     dx[n_q:] = t
     return dx, g
