@@ -323,9 +323,12 @@ def _scaled_solve(problem, kernel: str):
 
 
 def _kernels_for_scaling() -> list[str]:
-    from natsynth.synth.solvers import blocks
+    """numpy, and the compiled kernels when numba is there (loaded here, untimed: numba's import
+    and cache load are a once-per-process cost, measured by benchmarks/kernel.py)."""
+    from natsynth.synth.solvers import blocks, compiled
 
-    return ["numpy", "compiled"] if blocks.kernel("compiled") is not None else ["numpy"]
+    ok = blocks.kernel("compiled") is not None and compiled.ready(wait=True)
+    return ["numpy", "compiled"] if ok else ["numpy"]
 
 
 def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
