@@ -106,6 +106,7 @@ def test_scaled_five_link_same_design_iterations_verdict(N, monkeypatch):
     calls = _counting(monkeypatch)
     b = solve(p, method="gn")
     assert len(calls) >= b.iterations
+    assert (a.kernel, b.kernel) == ("numpy", "compiled")
     _same(a, b)
 
 

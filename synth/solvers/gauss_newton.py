@@ -63,7 +63,8 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     if fast and choice == "auto":
         compiled.spent(time.perf_counter() - t0)
     return RawResult(x=res.x, status=res.status, message=res.message, iterations=res.iterations,
-                     trace=trace, method="gn", stop_reason=res.stop)
+                     trace=trace, method="gn", stop_reason=res.stop,
+                     kernel="numpy" if loop is problem else "compiled")
 
 
 def dense_jacobian(problem):
