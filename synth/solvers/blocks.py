@@ -131,12 +131,13 @@ class CompiledView:
 def view(problem, kernel_choice: str | None = None):
     """``problem`` for the Gauss-Newton loop: a :class:`CompiledView` when the kernels are selected
     and loaded and the problem is a large (block-solved), fully fused, polynomial one; else itself."""
-    fk = getattr(problem, "kernel", None)
-    if (problem.nx <= DENSE_LIMIT or fk is None or not fk.all_rows or getattr(problem, "_rest", True)
-            or not fk.polynomial or fk.e_q.size == 0 or getattr(problem, "hard_rows", None) is not None
-            or hasattr(problem, "predicted_reduction") or getattr(problem, "block_structure", None) is None):
-        return problem
     choice = compiled.selected(kernel_choice)
+    fk = getattr(problem, "kernel", None)
+    if (choice == "numpy" or problem.nx <= DENSE_LIMIT or fk is None or not fk.all_rows
+            or getattr(problem, "_rest", True) or not fk.polynomial or fk.e_q.size == 0
+            or getattr(problem, "hard_rows", None) is not None or hasattr(problem, "predicted_reduction")
+            or getattr(problem, "block_structure", None) is None):
+        return problem
     bk = kernel(choice)
     if bk is None or not compiled.wanted(choice):
         return problem
