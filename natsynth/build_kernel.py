@@ -19,10 +19,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lock", help="a lock file to remove when done")
     a = ap.parse_args(argv)
     try:
-        from natsynth.synth.solvers import compiled
+        from natsynth.synth.solvers import blocks, compiled
 
         t = time.perf_counter()
-        ok = compiled.built()
+        ok = compiled.built(loaders=(blocks.load,))
         why = "" if ok else f"not available: {compiled.load_error()}"
         if not a.quiet:
             print(f"natsynth compiled kernel: {'loaded' if ok else why} in {time.perf_counter() - t:.2f} s")

@@ -181,13 +181,15 @@ def test_auto_is_decided_once_per_process(kernel, monkeypatch, is_warm):
 
 
 def test_the_warm_marker_follows_the_source(kernel, monkeypatch, tmp_path, capsys):
-    """build_kernel marks the cache warm for this source, numba and Python; a changed kernel
-    source is cold again (numba would compile it again: not in a user's foreground)."""
+    """build_kernel marks the cache warm for these sources (every compiled module: the GN loop's,
+    the block-arrow and sweep kernels'), numba and Python; a changed source of any is cold again
+    (numba would compile it again: not in a user's foreground)."""
     from natsynth import build_kernel
 
-    src = tmp_path / "_kernels.py"
+    src, other = tmp_path / "_kernels.py", tmp_path / "_block_kernels.py"
     src.write_text("x = 1\n")
-    monkeypatch.setattr(compiled, "_SOURCE", str(src))
+    other.write_text("y = 1\n")
+    monkeypatch.setattr(compiled, "_SOURCES", (str(src), str(other)))
     (tmp_path / "file").write_text("")  # a directory that cannot be made: the next one is used
     monkeypatch.setattr(compiled, "_marker_dirs", lambda: [str(tmp_path / "file" / "d"), str(tmp_path / "cache")])
     assert not compiled.warm()
@@ -197,6 +199,9 @@ def test_the_warm_marker_follows_the_source(kernel, monkeypatch, tmp_path, capsy
     assert capsys.readouterr().out == "" and not lock.exists()
     assert compiled.warm()
     src.write_text("x = 22\n")
+    assert not compiled.warm()
+    assert build_kernel.main(["--quiet"]) == 0 and compiled.warm()
+    other.write_text("y = 22\n")
     assert not compiled.warm()
 
 

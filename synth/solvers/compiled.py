@@ -47,6 +47,10 @@ _lock = threading.Lock()
 _state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0, "auto": None}
 #: the kernels' source (its stat is part of the warm-cache marker) and the marker's file name
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py")
+#: every compiled module's source (the block-arrow and sweep kernels too): one warm marker says
+#: numba's cache holds all of them, so a process decided for the kernels compiles none
+_SOURCES = tuple(os.path.join(os.path.dirname(_SOURCE), f) for f in ("_kernels.py", "_block_kernels.py",
+                                                                     "_sweep_kernels.py"))
 _MARKER = "natsynth-kernel.warm"
 
 
@@ -153,8 +157,9 @@ def _stamp() -> str | None:
     spec = _numba_spec()
     if spec is None or not spec.origin:
         return None
-    src, nb = os.stat(_SOURCE), os.stat(spec.origin)
-    return (f"{src.st_mtime_ns} {src.st_size} {nb.st_mtime_ns} {sys.version_info[0]}.{sys.version_info[1]} "
+    nb = os.stat(spec.origin)
+    srcs = " ".join(f"{st.st_mtime_ns} {st.st_size}" for st in (os.stat(f) for f in _SOURCES if os.path.exists(f)))
+    return (f"{srcs} {nb.st_mtime_ns} {sys.version_info[0]}.{sys.version_info[1]} "
             f"{os.environ.get('NUMBA_CACHE_DIR', '')}")
 
 
@@ -181,11 +186,17 @@ def warm() -> bool:
     return False
 
 
-def built() -> bool:
-    """Load the kernels (compiling them into numba's cache if it is cold) and mark the cache
-    warm for :func:`warm`; False (and :func:`load_error` says why) when they cannot load."""
+def built(loaders=()) -> bool:
+    """Load the kernels and each of ``loaders``' (the other compiled modules' load functions,
+    given by the caller: they import this module), compiling them into numba's cache if it is
+    cold, and mark the cache warm for :func:`warm`; False (and :func:`load_error` says why) when
+    one cannot load."""
     if not ready(wait=True):
         return False
+    for load in loaders:
+        if not load():
+            _state["error"] = _state["error"] or f"{getattr(load, '__module__', load)} did not load"
+            return False
     stamp = _stamp()
     for d in _marker_dirs():
         try:

@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from . import compiled
+from . import blocks, compiled
 from .common import DENSE_LIMIT, Trace, normal_step, predicted_reduction, project
 from .newton import Stop, newton, norm2, sum_squares
 from .result import RawResult
@@ -56,13 +56,15 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
     t0 = time.perf_counter()
-    res = newton(problem.residual, x, gn_step(problem), search=_LineSearch(problem, line_search_points),
+    loop = blocks.view(problem, choice)  # a large fused problem's Φ and J compiled, when selected
+    res = newton(loop.residual, x, gn_step(loop, choice), search=_LineSearch(loop, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)
     if fast and choice == "auto":
         compiled.spent(time.perf_counter() - t0)
     return RawResult(x=res.x, status=res.status, message=res.message, iterations=res.iterations,
-                     trace=trace, method="gn", stop_reason=res.stop)
+                     trace=trace, method="gn", stop_reason=res.stop,
+                     kernel="numpy" if loop is problem else "compiled")
 
 
 def dense_jacobian(problem):
@@ -72,11 +74,12 @@ def dense_jacobian(problem):
         and problem.nx <= DENSE_LIMIT else problem.jacobian
 
 
-def gn_step(problem):
+def gn_step(problem, kernel: str | None = None):
     """The Gauss-Newton step rule: the normal equations (block elimination when the problem has
-    the structure), or a constrained problem's own step; the prediction is the linear model's."""
+    the structure, by numpy or the compiled kernel as ``kernel`` selects: :mod:`.blocks`), or a
+    constrained problem's own step; the prediction is the linear model's."""
     jac = dense_jacobian(problem)
-    structure = getattr(problem, "block_structure", None)
+    structure = blocks.structure_for(problem, kernel)
     hard = getattr(problem, "hard_rows", None)
     predict = getattr(problem, "predicted_reduction", predicted_reduction)
 

@@ -1,0 +1,247 @@
+"""The numba-compiled block-arrow normal equations (issue 28, item 2; imported only when numba is).
+
+:func:`normal_step` solves ``(JᵀJ + μD + εI) Δx = −Jᵀr`` on the structure of
+:class:`synth.core.blockarrow.BlockArrow` with the same D and floor ε as its numpy
+:meth:`~synth.core.blockarrow.BlockArrow.normal_step`, by the same elimination (each precision
+point's ``qⁱ`` block, then the Schur complement in ``b``), one block at a time:
+
+* ``Hᵢ = QᵢᵀQᵢ``, ``Gᵢ = QᵢᵀBᵢ``, ``gᵢ = Qᵢᵀrᵢ`` and the ``b`` sums are formed from the nonzeros
+  of each row of J (a row of the five-link touches 1-6 pose and 1-3 design unknowns: a tenth of
+  the dense block product numpy's batched matmul does);
+* ``Hᵢ + reg`` (symmetric positive definite: the floor makes it so) is factorised by Cholesky
+  rather than numpy's LU, ``Wᵢ = Lᵢ⁻¹[Gᵢ | gᵢ]``, and ``S −= WᵢᵀWᵢ`` — the same Schur complement,
+  its upper triangle only (mirrored once at the end);
+* back substitution ``dqᵢ = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ)`` from the stored ``Lᵢ`` (``Gᵢ db + gᵢ`` without
+  keeping ``Gᵢ``: memory N·nb² instead of N·nb·(nb+nd)).
+
+So the numbers differ from numpy's only by rounding (summation order, Cholesky vs LU): the
+tolerance of the equality test is the conditioning's (tests/test_block_kernels.py).
+``cache=True``: compiled once per machine (numba's cache beside this file).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._kernels import _values
+
+
+@njit(cache=True)
+def _cholesky(A, n):
+    """In place: the lower Cholesky factor of the leading n × n of A; False if not positive."""
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= A[j, k] * A[j, k]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        A[j, j] = d
+        for i in range(j + 1, n):
+            s = A[i, j]
+            for k in range(j):
+                s -= A[i, k] * A[j, k]
+            A[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def _cho_solve(L, y, n):
+    """In place: y ← (L Lᵀ)⁻¹ y."""
+    for i in range(n):
+        s = y[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * y[k]
+        y[i] = s / L[i, i]
+
+
+@njit(cache=True)
+def _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol):
+    """μ·max(dᵢ, ε) + ε per unknown, d = diag(JᵀJ), ε = floor × max d (common.normal_step's)."""
+    n_q = N * nb
+    d = np.zeros(n_q + nd)
+    for R in range(ptr.size - 1):
+        base = (R // mb) * nb if R < N * mb else 0
+        for e in range(ptr[R], ptr[R + 1]):
+            c = ecol[e]
+            v = vals[e]
+            if c < nb:
+                d[base + c] += v * v
+            else:
+                d[n_q + c - nb] += v * v
+    top = 0.0
+    for i in range(d.size):
+        if d[i] > top:
+            top = d[i]
+    fl = floor * (top if top > 0.0 else 1.0)
+    reg = np.empty(d.size)
+    for i in range(d.size):
+        reg[i] = damping * max(d[i], fl) + fl
+    return reg
+
+
+@njit(cache=True)
+def _products(vals, rv, R0, R1, nb, nd, ptr, qend, ecol, H, W, S, gb):
+    """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB (upper triangle),
+    gb += Bᵀr, from J's values ``vals`` and r ``rv`` in row order. A row's entries on q come
+    first (``qend``: where its b entries begin)."""
+    for R in range(R0, R1):
+        r = rv[R]
+        a, m, b = ptr[R], qend[R], ptr[R + 1]
+        for e in range(a, m):
+            c = ecol[e]
+            ve = vals[e]
+            for f in range(a, m):
+                H[c, ecol[f]] += ve * vals[f]
+            for f in range(m, b):
+                W[c, ecol[f] - nb] += ve * vals[f]
+            W[c, nd] += ve * r
+        for e in range(m, b):
+            c = ecol[e] - nb
+            ve = vals[e]
+            for f in range(e, b):
+                S[c, ecol[f] - nb] += ve * vals[f]
+            gb[c] += ve * r
+
+
+@njit(cache=True)
+def _eliminate(H, W, S, t, nb, nd):
+    """W ← L⁻¹W (L: the Cholesky factor of H, in place), S −= WᵀW, t += Wᵀw_g; False if H is
+    not positive definite."""
+    if not _cholesky(H, nb):
+        return False
+    for k in range(nb):  # forward substitution, row by row
+        for j in range(k):
+            lkj = H[k, j]
+            for c in range(nd + 1):
+                W[k, c] -= lkj * W[j, c]
+        inv = 1.0 / H[k, k]
+        for c in range(nd + 1):
+            W[k, c] *= inv
+    for k in range(nb):
+        wg = W[k, nd]
+        for a in range(nd):
+            wa = W[k, a]
+            t[a] += wa * wg
+            for b in range(a, nd):  # the upper triangle (mirrored once, after every block)
+                S[a, b] -= wa * W[k, b]
+    return True
+
+
+@njit(cache=True)
+def _back(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
+    """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1."""
+    y[:] = 0.0
+    for R in range(R0, R1):
+        u = rv[R]
+        a, b = ptr[R], ptr[R + 1]
+        for e in range(a, b):
+            c = ecol[e]
+            if c >= nb:
+                u += vals[e] * db[c - nb]
+        for e in range(a, b):
+            c = ecol[e]
+            if c < nb:
+                y[c] += vals[e] * u
+    _cho_solve(L, y, nb)
+    for k in range(nb):
+        y[k] = -y[k]
+
+
+@njit(cache=True)
+def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, rsrc):
+    """(Δx, Jᵀr) of the regularised normal equations; Δx is NaN when a factor is not positive
+    definite (the caller raises, as the numpy path does on a non-finite step).
+
+    Rows (``ptr``: CSR over ``N·mb`` padded block rows, then the ``m₀`` design-only rows; ``qend``:
+    where each row's entries on b begin): each entry's column ``ecol`` (``< nb``: pose unknown of
+    its block, else ``nb + design index``) and its index ``esrc`` into ``data``; ``rsrc``: each
+    row's residual index (−1: padding)."""
+    n_q = N * nb
+    nrow = ptr.size - 1
+    vals = np.empty(esrc.size)  # J's values and r in block order, once: every pass reads them in turn
+    for e in range(esrc.size):
+        vals[e] = data[esrc[e]]
+    rv = np.zeros(nrow)
+    for R in range(nrow):
+        if rsrc[R] >= 0:
+            rv[R] = r[rsrc[R]]
+    reg = _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol)
+    S = np.zeros((nd, nd))
+    t = np.zeros(nd)
+    g = np.zeros(n_q + nd)
+    gb = g[n_q:]
+    Ls = np.empty((N, nb, nb))
+    H = np.empty((nb, nb))
+    W = np.empty((nb, nd + 1))
+    dx = np.full(n_q + nd, np.nan)
+    for i in range(N):
+        H[:, :] = 0.0
+        W[:, :] = 0.0
+        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, H, W, S, gb)
+        for k in range(nb):
+            H[k, k] += reg[i * nb + k]
+            g[i * nb + k] = W[k, nd]
+        if not _eliminate(H, W, S, t, nb, nd):
+            return dx, g
+        Ls[i] = H
+    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, W, S, gb)
+    for a in range(nd):
+        for b in range(a + 1, nd):
+            S[b, a] = S[a, b]
+    for k in range(nd):
+        S[k, k] += reg[n_q + k]
+        t[k] -= gb[k]
+    if nd and not _cholesky(S, nd):
+        return dx, g
+    _cho_solve(S, t, nd)
+    y = np.empty(nb)
+    for i in range(N):
+        _back(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
+        dx[i * nb:(i + 1) * nb] = y
+    dx[n_q:] = t
+    return dx, g
+
+
+@njit(cache=True)
+def jacobian_values(z, K, nnz, slot):
+    """The CSR data of J (``nnz`` values) of a problem whose every row is fused: the products of
+    ``_kernels.jacobian`` summed per entry in entry order (FusedKernel.jacobian's bincount) and
+    written to each entry's CSR slot (Problem._kernel_slot), as Problem.jacobian_values does."""
+    fcols, fvals, fid, fconst, sp_func, sp_src, F, coef, trow, nrows = K[:10]
+    e_q, e_u, e_fac, e_dense, polynomial = K[10:15]
+    v, d = _values(z, K, True)
+    D, T = F.shape
+    Q = np.empty((D, T))
+    g = np.empty(D)
+    pre = np.empty(D)
+    for i in range(T):
+        c = coef[i]
+        for k in range(D):
+            g[k] = v[F[k, i]]
+        if D == 1:
+            Q[0, i] = c
+            continue
+        pre[0] = c * g[0]
+        for k in range(1, D - 1):
+            pre[k] = pre[k - 1] * g[k]
+        Q[D - 1, i] = pre[D - 2]
+        suf = g[D - 1]
+        for k in range(D - 2, 0, -1):
+            Q[k, i] = pre[k - 1] * suf
+            suf = suf * g[k]
+        Q[0, i] = c * suf
+    Qf = Q.ravel()
+    out = np.zeros(nnz)
+    for e in range(e_q.size):
+        val = Qf[e_q[e]] * e_u[e]
+        if not polynomial:
+            val *= d[e_fac[e]]
+        out[slot[e]] += val
+    return out

@@ -1,0 +1,136 @@
+"""The block-arrow normal equations by numpy or by the compiled kernel (issue 28, item 2).
+
+:func:`structure_for` gives a solver the problem's :class:`synth.core.blockarrow.BlockArrow`
+(numpy: batched matmul and LAPACK solves) or, when :func:`synth.solvers.compiled.selected`
+chooses the kernel, the same structure whose ``normal_step`` is
+:func:`synth.solvers._block_kernels.normal_step` (numba: the blocks' products from each row's
+nonzeros, Cholesky per block; same D, same floor, same elimination). Selection is
+:mod:`synth.solvers.compiled`'s one rule (:func:`compiled.wanted`): ``numpy`` (the default)
+always numpy; ``compiled`` loads the kernel (numpy when numba is absent, :func:`load_error` says
+why); ``auto`` the kernel when the process decided for the kernels (their cache warm), else numpy
+for the whole process — never a switch when a load finishes. ``python -m natsynth.build_kernel``
+builds this kernel's cache with the others (:func:`load`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import compiled
+from .common import DENSE_LIMIT
+
+_state: dict = {"module": None, "error": None}
+
+
+def load() -> bool:
+    """Import (compile, or load from numba's cache) the kernel and run it once on a tiny system;
+    False when it cannot (numba absent or broken: :func:`load_error` says why)."""
+    if _state["module"] is None and _state["error"] is None:
+        try:
+            from . import _block_kernels as k
+
+            two = np.array([0, 1], np.int64)  # one block row on q, one design-only row on b
+            k.normal_step(np.ones(2), np.ones(2), 0.0, 1e-12, 1, 1, 1, 1, np.arange(3), np.array([1, 1]),
+                          two, two, two)
+            _state["module"] = k
+        except Exception as e:  # numba absent or broken: numpy, and say why
+            _state["error"] = f"{type(e).__name__}: {e}"
+    return _state["module"] is not None
+
+
+def kernel(choice: str):
+    """The loaded kernel module under ``choice`` (None: numpy), by the one rule of
+    :func:`synth.solvers.compiled.wanted`."""
+    if choice == "numpy" or not compiled.wanted(choice):
+        return None
+    return _state["module"] if load() else None
+
+
+def load_error() -> str | None:
+    """Why the kernel did not load (None: loaded, or not tried)."""
+    return _state["error"]
+
+
+class KernelStructure:
+    """A BlockArrow whose normal equations the compiled kernel solves (everything else is the
+    structure's own)."""
+
+    def __init__(self, structure, module) -> None:
+        self._s, self._k = structure, module
+
+    def __getattr__(self, name: str):
+        return getattr(self._s, name)
+
+    def normal_step(self, data: np.ndarray, r: np.ndarray, damping: float = 0.0,
+                    floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
+        s = self._s
+        dx, g = self._k.normal_step(np.ascontiguousarray(data, float), np.ascontiguousarray(r, float),
+                                    float(damping), float(floor), s.N, s.nb, s.nd, s.mb, *s.row_entries())
+        if not np.all(np.isfinite(dx)):
+            raise np.linalg.LinAlgError("normal equations are singular")
+        return dx, g
+
+
+def structure_for(problem, kernel_choice: str | None = None):
+    """``problem``'s block-arrow structure (None: it has none), its normal equations by the
+    kernel when ``kernel_choice`` (else ``NATSYNTH_KERNEL``) selects it and it is loaded."""
+    structure = getattr(problem, "block_structure", None)
+    if structure is None or isinstance(structure, KernelStructure) or problem.nx <= DENSE_LIMIT:
+        return structure  # (a small system is solved dense: no block solve to compile for)
+    module = kernel(compiled.selected(kernel_choice))
+    return structure if module is None else KernelStructure(structure, module)
+
+
+class CompiledView:
+    """A fully fused problem whose Φ, Φ along a line (polynomial kernels) and CSR Jacobian values
+    come from compiled loops (:func:`synth.solvers._kernels.residual` and ``along``, read-only,
+    and :func:`synth.solvers._block_kernels.jacobian_values`): the same sums in the same order
+    as the numpy kernel's bincounts; everything else is the problem's own."""
+
+    def __init__(self, problem, kernels, block_kernels) -> None:
+        self._p, self._k, self._bk = problem, kernels, block_kernels
+        fk = problem.kernel
+        self._K = compiled.arrays(fk)
+        self._slot = np.ascontiguousarray(problem._kernel_slot[fk.e_entry], np.int64)
+        self._consts = np.ascontiguousarray(problem.consts, float)
+
+    def __getattr__(self, name: str):
+        return getattr(self._p, name)
+
+    def _z(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(x, float), self._consts])
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return self._k.residual(self._z(x), self._K)
+
+    def residuals_along(self, x: np.ndarray, dx: np.ndarray, ts: np.ndarray) -> np.ndarray:
+        return self._k.along(self._z(x), np.ascontiguousarray(dx, float), self._K,
+                             np.ascontiguousarray(np.reshape(ts, -1), float))
+
+    def jacobian(self, x: np.ndarray):
+        import scipy.sparse as sp
+
+        p = self._p
+        data = self._bk.jacobian_values(self._z(x), self._K, p._csr_indices.size, self._slot)
+        J = sp.csr_matrix((data, p._csr_indices.copy(), p._csr_indptr.copy()), shape=(p.m, p.nx))
+        J.has_sorted_indices = True
+        J.has_canonical_format = True
+        return J
+
+
+def view(problem, kernel_choice: str | None = None):
+    """``problem`` for the Gauss-Newton loop: a :class:`CompiledView` when the kernels are selected
+    and loaded and the problem is a large (block-solved), fully fused, polynomial one; else itself."""
+    choice = compiled.selected(kernel_choice)
+    fk = getattr(problem, "kernel", None)
+    if (choice == "numpy" or problem.nx <= DENSE_LIMIT or fk is None or not fk.all_rows
+            or getattr(problem, "_rest", True) or not fk.polynomial or fk.e_q.size == 0
+            or getattr(problem, "hard_rows", None) is not None or hasattr(problem, "predicted_reduction")
+            or getattr(problem, "block_structure", None) is None):
+        return problem
+    bk = kernel(choice)
+    if bk is None or not compiled.wanted(choice):
+        return problem
+    from . import _kernels
+
+    return CompiledView(problem, _kernels, bk)

@@ -1,0 +1,201 @@
+"""The compiled block-arrow normal equations (synth/solvers/_block_kernels.py) against numpy's
+(synth/core/blockarrow.py): the same step to the system's conditioning, and the same synthesis —
+designs, iterations, stop and verdict — on the scaled five-link at several N. (No shipped example
+takes this path: examples/five_link_curve.toml has the structure, but its least-squares goal
+solves the constrained step of synth/solvers/constrained.py.)"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("numba")
+
+from natsynth.synth.core.problem import Problem  # noqa: E402
+from natsynth.synth.solvers import blocks, compiled  # noqa: E402
+from natsynth.synth.solvers.front import solve  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.append(str(ROOT))
+from benchmarks import fivelink  # noqa: E402
+
+EPS = np.finfo(float).eps
+
+
+def scaled_problem(N: int) -> Problem:
+    """The benchmark's scaled five-link (benchmarks/run.py group_scaling): N poses, one anchor per
+    design variable."""
+    model = fivelink.scaled_model(N, fivelink.travel_poses(np.linspace(-0.1, 0.1, N)))
+    for k in list(model.design):
+        model.add("anchor", design=k, weight=1e-3 * math.sqrt(N), at=[model.precision_points[0]])
+    return Problem.from_model(model)
+
+
+def kernel_structure(problem):
+    s = blocks.structure_for(problem, "compiled")
+    assert isinstance(s, blocks.KernelStructure), blocks.load_error()
+    return s
+
+
+@pytest.mark.parametrize("damping", [0.0, 1e-3])
+def test_step_equals_numpy_within_the_conditioning(damping):
+    """Both solve the same SPD system A Δx = −g (A = JᵀJ + μD + εI) by backward-stable
+    factorisations (Cholesky per block vs LU), so they may differ by ~cond(A)·ε·|Δx| — the bound
+    tested, with cond(A) from the dense A itself (N = 30: 469 unknowns)."""
+    p = scaled_problem(30)
+    x = p.x0 + 1e-3 * np.sin(np.arange(p.nx))  # off the start: every residual nonzero
+    J, r = p.jacobian(x), p.residual(x)
+    s = p.block_structure
+    dx0, g0 = s.normal_step(J.data, r, damping)
+    dx1, g1 = kernel_structure(p).normal_step(J.data, r, damping)
+    Jd = J.toarray()
+    A = Jd.T @ Jd
+    d = np.diag(A)
+    A[np.diag_indices_from(A)] += damping * np.maximum(d, 1e-12 * d.max()) + 1e-12 * d.max()
+    cond = np.linalg.cond(A)
+    # independent reference for g = Jᵀr; the steps against each other and against a dense solve
+    np.testing.assert_allclose(g1, Jd.T @ r, rtol=0, atol=1e3 * EPS * np.abs(Jd.T @ r).max())
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=1e3 * EPS * np.abs(g0).max())
+    bound = 100 * cond * EPS * np.abs(dx0).max()
+    assert np.abs(dx1 - dx0).max() <= bound
+    assert np.abs(dx1 - np.linalg.solve(A, -Jd.T @ r)).max() <= bound
+
+
+def test_a_non_positive_block_is_refused():
+    p = scaled_problem(20)
+    J, r = p.jacobian(p.x0), p.residual(p.x0)
+    data = J.data.copy()
+    data[:] = np.nan
+    with pytest.raises(np.linalg.LinAlgError):
+        kernel_structure(p).normal_step(data, r)
+
+
+def _counting(monkeypatch) -> list:
+    """Count the compiled block solves (so a test knows the kernel, not numpy, ran)."""
+    calls: list = []
+    step = blocks.KernelStructure.normal_step
+    monkeypatch.setattr(blocks.KernelStructure, "normal_step",
+                        lambda self, *a, **k: calls.append(1) or step(self, *a, **k))
+    return calls
+
+
+def _verdict(r) -> tuple:
+    return (r.iterations, r.status, r.stop_reason, r.outcome, r.solved, r.accepted, r.rank.rank,
+            r.rank.undetermined_design, len(r.assessment.warnings))
+
+
+def _same(a, b, rtol: float = 1e-12) -> None:
+    """Designs to 1e-12 relative (both converge to the same stationary point; their iterates
+    differ by rounding only, which the stationary stop does not amplify), same verdict."""
+    assert _verdict(a) == _verdict(b)
+    da, db = np.array(list(a.design.values())), np.array(list(b.design.values()))
+    assert np.abs(da - db).max() <= rtol * np.abs(da).max()
+
+
+@pytest.mark.parametrize("N", [15, 60])
+def test_scaled_five_link_same_design_iterations_verdict(N, monkeypatch):
+    p = scaled_problem(N)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    a = solve(p, method="gn")
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    calls = _counting(monkeypatch)
+    b = solve(p, method="gn")
+    assert len(calls) >= b.iterations
+    assert (a.kernel, b.kernel) == ("numpy", "compiled")
+    _same(a, b)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("N", [300, 1000])
+def test_scaled_five_link_large_same(N, monkeypatch):
+    test_scaled_five_link_same_design_iterations_verdict(N, monkeypatch)
+
+
+def test_numpy_selection_keeps_the_structure(monkeypatch):
+    p = scaled_problem(20)
+    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    assert blocks.structure_for(p) is p.block_structure
+    assert blocks.structure_for(p, "numpy") is p.block_structure
+
+
+@pytest.mark.parametrize("is_warm", [True, False])
+def test_auto_follows_the_process_decision(monkeypatch, is_warm):
+    """``auto``: the block kernel when the process decided for the kernels (cache warm), numpy
+    for the whole process otherwise (compiled.wanted's one rule, no background switch)."""
+    monkeypatch.setattr(compiled, "_state", {**compiled._state, "auto": None})
+    monkeypatch.setattr(compiled, "warm", lambda: is_warm)
+    monkeypatch.setattr(compiled, "build_in_background", lambda: True)
+    p = scaled_problem(20)
+    s = blocks.structure_for(p, "auto")
+    assert isinstance(s, blocks.KernelStructure) if is_warm else s is p.block_structure
+    monkeypatch.setattr(compiled, "warm", lambda: not is_warm)  # a build finished meanwhile: no switch
+    s = blocks.structure_for(p, "auto")
+    assert isinstance(s, blocks.KernelStructure) if is_warm else s is p.block_structure
+
+
+def test_a_kernel_that_cannot_load_leaves_numpy(monkeypatch):
+    """numba absent (or broken): ``compiled`` falls back to numpy and says why."""
+    monkeypatch.setattr(blocks, "_state", {"module": None, "error": None})
+    import natsynth.synth.solvers as pkg
+
+    monkeypatch.delattr(pkg, "_block_kernels", raising=False)
+    monkeypatch.setitem(sys.modules, "natsynth.synth.solvers._block_kernels", None)  # import fails
+    p = scaled_problem(20)
+    assert blocks.structure_for(p, "compiled") is p.block_structure
+    assert "ImportError" in blocks.load_error() or "ModuleNotFoundError" in blocks.load_error()
+
+
+def test_every_design_variable_held_no_schur_part(monkeypatch):
+    """nd = 0 (no b columns): only the per-point blocks; the kernel's step and solve equal numpy's."""
+    N = 20
+    model = fivelink.scaled_model(N, fivelink.travel_poses(np.linspace(-0.1, 0.1, N)))
+    for dv in model.design.values():
+        dv.fixed = True
+    p = Problem.from_model(model)
+    assert p.block_structure is not None and p.block_structure.nd == 0 and p.nx > 200
+    J, r = p.jacobian(p.x0), p.residual(p.x0)
+    dx0, g0 = p.block_structure.normal_step(J.data, r)
+    dx1, g1 = kernel_structure(p).normal_step(J.data, r)
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=1e3 * EPS * np.abs(g0).max())
+    Jd = J.toarray()
+    A = Jd.T @ Jd
+    A[np.diag_indices_from(A)] += 1e-12 * np.diag(A).max()
+    assert np.abs(dx1 - dx0).max() <= 100 * np.linalg.cond(A) * EPS * np.abs(dx0).max()
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    a = solve(p, method="gn", max_iter=10)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    _same(a, solve(p, method="gn", max_iter=10))
+
+
+def test_compiled_view_equals_the_problem():
+    """Φ, Φ along a line and the CSR Jacobian of the compiled view: the numpy kernel's sums in
+    the same order (Φ and J: equal to the last bit but for libm; along: the powers of t summed by
+    BLAS in numpy, so a few ulps of the largest term)."""
+    p = scaled_problem(20)
+    v = blocks.view(p, "compiled")
+    assert isinstance(v, blocks.CompiledView)
+    x = p.x0 + 1e-3 * np.cos(np.arange(p.nx))
+    dx = 1e-2 * np.sin(np.arange(p.nx))
+    ts = np.arange(1, 11) / 10.0
+    r0, r1 = p.residual(x), v.residual(x)
+    np.testing.assert_allclose(r1, r0, rtol=0, atol=8 * EPS * np.abs(r0).max())
+    J0, J1 = p.jacobian(x), v.jacobian(x)
+    assert np.array_equal(J0.indices, J1.indices) and np.array_equal(J0.indptr, J1.indptr)
+    np.testing.assert_allclose(J1.data, J0.data, rtol=0, atol=8 * EPS * np.abs(J0.data).max())
+    A0, A1 = p.residuals_along(x, dx, ts), v.residuals_along(x, dx, ts)
+    np.testing.assert_allclose(A1, A0, rtol=0, atol=64 * EPS * np.abs(A0).max())
+    # and the trial points themselves (an independent reference for the polynomial in t)
+    np.testing.assert_allclose(A1, p.residuals(x + ts[:, None] * dx), rtol=0,
+                               atol=1e3 * EPS * np.abs(A0).max())
+
+
+def test_view_only_for_the_compiled_choice_and_large_problems(monkeypatch):
+    p = scaled_problem(20)
+    assert blocks.view(p, "numpy") is p
+    small = scaled_problem(5)
+    assert small.nx <= 200 and blocks.view(small, "compiled") is small
