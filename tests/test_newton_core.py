@@ -25,12 +25,16 @@ SYNTH = Path(__file__).resolve().parent.parent / "synth"
 #: calls that solve a linear system (or are a step rule's step)
 SOLVES = {"lu_solve", "normal_step", "dense_solve", "lstsq", "spsolve", "splu", "cho_solve",
           "solve_triangular", "inv", "pinv", "cholesky", "step", "_newton_step", "_steps",
-          "onto_constraints"}
+          "onto_constraints", "newton_step"}
 
 #: the core's own loops; _kernels.gn_loop is newton() with the Gauss-Newton step rule and Fig. 7
 #: search compiled as one numba function (issue 28): tests/test_kernel.py holds it to the same
 #: iterates, iteration counts, stop reasons and messages as newton() on every GN example
-CORE = {"solvers/newton.py:newton", "solvers/newton.py:newton_batch", "solvers/_kernels.py:gn_loop"}
+#: _sweep_kernels.solve / newton_point are newton() (Analysis._solve's Newton) and newton_batch's
+#: rules for one point (batched_newton.newton_many) compiled for the sweep (issue 28):
+#: tests/test_sweep_kernel.py holds the compiled sweep to the numpy one's points and verdicts
+CORE = {"solvers/newton.py:newton", "solvers/newton.py:newton_batch", "solvers/_kernels.py:gn_loop",
+        "solvers/_sweep_kernels.py:solve", "solvers/_sweep_kernels.py:newton_point"}
 
 #: loops that solve linear systems but iterate on no residual
 NOT_NEWTON = {

@@ -81,6 +81,7 @@ class Analysis:
         self._slot = self.problem.layout.design_index[DRIVE] - self.problem.nx
         self.q0 = self.problem.x0.copy()
         self.scale = max(float(np.abs(self.problem.z(self.q0)).max()), 1e-12)
+        self._kern = None  # the compiled sweep's module while a sweep runs it (sweep's kernel)
         self.tol = self._least_squares_tol(tol)
 
     def _least_squares_tol(self, tol: float) -> float:
@@ -150,17 +151,27 @@ class Analysis:
     # -- sweeps --------------------------------------------------------------------------------
     def sweep(self, values: np.ndarray, q_start: np.ndarray | None = None,
               value_start: float | None = None, jump_ratio: float = 0.3,
-              min_step: float = 1e-9) -> SweepResult:
+              min_step: float = 1e-9, kernel: str | None = None) -> SweepResult:
         """Follow the configuration continuously through ``values`` from ``q_start``.
 
         A step is refused (and halved) when the Newton corrector moves further than
         ``jump_ratio`` × the predicted step from the tangent prediction: that is a branch jump.
+        ``kernel``: numpy or compiled (synth.solvers.compiled.selected: default NATSYNTH_KERNEL,
+        else numpy); the compiled sweep (synth.solvers._sweep_kernels) runs the same steps.
         """
-        values = np.asarray(values, float)
+        from ..solvers.batched_newton import sweep_kernel
+
+        self._kern = sweep_kernel(self.problem, kernel)
+        values = np.ascontiguousarray(values, float)
         q = self.q0.copy() if q_start is None else np.asarray(q_start, float).copy()
         v = self.drive.value(self.problem.coordinates(q)["0"]) if value_start is None \
             else value_start
-        q, ok0 = self.solve(v, q)
+        if self._kern is not None:
+            self.set_drive(v)
+            q, ok0, _ = self._kern.solve(q, self.problem.z(q), self._arrays(), self.problem.nx,
+                                         self.tol * self.scale**2, 30)
+        else:
+            q, ok0 = self.solve(v, q)
         if ok0 and values.size >= BATCH_MIN:
             out = self._sweep_batched(values, q, v, jump_ratio, min_step)
             if out is not None:
@@ -178,6 +189,22 @@ class Analysis:
         if not ok0:
             return SweepResult(values, qs, ok, res, f"start configuration does not assemble at "
                                f"drive {v:.6g}")
+        if self._kern is not None:
+            qs, ok, res, stopped, v = self._kern.follow(
+                values, q, float(v), self.problem.consts.copy(), self._arrays(), self._slot,
+                self.tol * self.scale**2, self.scale, float(jump_ratio), float(min_step))
+            message = _stopped(v) if stopped else message
+        else:
+            message, v = self._follow_numpy(values, q, v, jump_ratio, min_step, qs, ok, res)
+        self.set_drive(v)
+        coords = self._coordinates_of(qs[ok]) if coordinates else []
+        return SweepResult(values, qs, ok, res, message, coords)
+
+    def _follow_numpy(self, values: np.ndarray, q: np.ndarray, v: float, jump_ratio: float,
+                      min_step: float, qs: np.ndarray, ok: np.ndarray, res: np.ndarray) -> tuple[str, float]:
+        """:meth:`_follow`'s continuation in numpy, filling ``qs``, ``ok``, ``res``; returns
+        the message and the drive where the continuation ended."""
+        message = "complete"
         prev: tuple[float, np.ndarray] | None = None  # last accepted (drive, q), for a secant
         r_q = self.residual_norm(q)                     # max |Φ| at q, kept with q below
         for k, target in enumerate(values):
@@ -201,16 +228,13 @@ class Analysis:
                     prev = None
                     step = dv / 2.0
                     if abs(step) < min_step * max(1.0, abs(v)):
-                        message = (f"stopped at drive {v:.9g}: no continuous configuration "
-                                   f"beyond (limit position or branch point)")
+                        message = _stopped(v)
                         break
             else:
                 qs[k], ok[k], res[k] = q, True, r_q
                 continue
             break
-        self.set_drive(v)
-        coords = self._coordinates_of(qs[ok]) if coordinates else []
-        return SweepResult(values, qs, ok, res, message, coords)
+        return message, v
 
     def _sweep_batched(self, values: np.ndarray, q0: np.ndarray, v0: float, jump_ratio: float,
                        min_step: float) -> SweepResult | None:
@@ -282,6 +306,12 @@ class Analysis:
         from ..solvers.batched_newton import chord_many, newton_many
 
         p = self.problem
+        if self._kern is not None:
+            qs, res, good = self._kern.correct(values, q0, float(v0), idx, np.ascontiguousarray(anchor_q),
+                                               p.consts.copy(), self._arrays(), self._slot,
+                                               self.tol * self.scale**2, self.scale, float(jump_ratio),
+                                               CHORD_MAX_COND)
+            return (qs, res) if good else None
         K = values.size
         av = np.concatenate([[v0], values[idx]])
         aq = np.concatenate([q0[None, :], anchor_q])
@@ -334,6 +364,16 @@ class Analysis:
 
     def coordinates(self, q: np.ndarray) -> dict[str, list[float]]:
         return self.problem.coordinates(q)["0"]
+
+    def _arrays(self) -> tuple:
+        from ..solvers.compiled import arrays
+
+        return arrays(self.problem.kernel)
+
+
+def _stopped(v: float) -> str:
+    return (f"stopped at drive {v:.9g}: no continuous configuration beyond (limit position or "
+            f"branch point)")
 
 
 def _cubic_between(av: np.ndarray, aq: np.ndarray, values: np.ndarray, seg: np.ndarray) -> np.ndarray:

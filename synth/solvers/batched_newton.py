@@ -122,3 +122,40 @@ def _chord_chunk(problem, Q: np.ndarray, C: np.ndarray, mw: np.ndarray, tol_abs:
     ok, rmax = newton_batch(residuals, step, Z, n=Q.shape[1], tol=tol_abs, max_iter=max_iter, extra=extra,
                             xtol=1e-14)
     return Z[:, :Q.shape[1]], ok, rmax
+
+
+_sweep: dict = {"module": None, "thread": None, "error": None}
+
+
+def sweep_kernel(problem, kernel: str | None = None):
+    """The compiled sweep (:mod:`synth.solvers._sweep_kernels`) when the one selection rule
+    (:func:`synth.solvers.compiled.selected` / ``wanted``: ``NATSYNTH_KERNEL``, or ``kernel``)
+    says compiled and the analysis is one the kernel takes (``compiled.eligible``: every row
+    fused, dense; at least as many rows as unknowns, as the batched sweep needs); else None, the
+    numpy path. Under ``auto`` the module is loaded in the background the first time and the
+    sweeps go on in numpy until it is."""
+    from . import compiled
+
+    choice = compiled.selected(kernel)
+    if choice == "numpy" or problem.m < problem.nx or not compiled.eligible(problem):
+        return None
+    if not compiled.wanted(choice):
+        return None
+    if _sweep["module"] is None and _sweep["error"] is None:
+        import threading
+
+        if _sweep["thread"] is None:
+            _sweep["thread"] = threading.Thread(target=_load_sweep, name="natsynth-sweep-kernel", daemon=True)
+            _sweep["thread"].start()
+        if choice == "compiled":
+            _sweep["thread"].join()
+    return _sweep["module"]
+
+
+def _load_sweep() -> None:
+    try:
+        from . import _sweep_kernels
+
+        _sweep["module"] = _sweep_kernels
+    except Exception as e:  # numba absent or broken: numpy
+        _sweep["error"] = f"{type(e).__name__}: {e}"
