@@ -422,6 +422,67 @@ def group_sweeps(tab: Table, reps: int, quick: bool) -> None:
             if K == 1001 and "five-link" in label:
                 tab.target("solver sweep of the five-link ≥ 20,000 points/s (1001 values)",
                            K / t["median_s"], 20000, "points/s", "higher")
+            _sweep_kernel_row(tab, label, K, an, up, down, q0, v0, reps if K == 41 else max(5, reps), tb)
+
+
+def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, dict[str, float]]:
+    """Wall and CPU time (time.process_time) of each of ``fns``, called in turn ``repeats`` times
+    after one warm-up each (so a change of load falls on all alike): median, min, max, spread."""
+    for f in fns.values():
+        f()
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t, c = time.perf_counter(), time.process_time()
+            f()
+            cpu[k].append(time.process_time() - c)
+            wall[k].append(time.perf_counter() - t)
+    out = {}
+    for k in fns:
+        ts = sorted(wall[k])
+        med = ts[len(ts) // 2]
+        out[k] = {"median_s": med, "min_s": ts[0], "max_s": ts[-1], "repeats": len(ts),
+                  "spread": (ts[-1] - ts[0]) / med if med > 0 else 0.0,
+                  "cpu_median_s": sorted(cpu[k])[len(ts) // 2]}
+    return out
+
+
+def _sweep_kernel_row(tab: Table, label: str, K: int, an, up, down, q0, v0, reps: int,
+                      scipy_time: dict[str, float]) -> None:
+    """The compiled sweep (synth.solvers._sweep_kernels) against the numpy sweep, interleaved in
+    this run: points/s of both, the largest |Δq| between them, the load; and against the
+    per-point scipy baseline of the numpy row (measured just before, same run)."""
+    import numpy as np
+    from natsynth.synth.solvers import batched_newton, compiled
+
+    if batched_newton.sweep_kernel(an.problem, "compiled") is None:
+        tab.row("sweep", f"{label}, {K} values, compiled", status="not available",
+                note=compiled.load_error() or batched_newton._sweep["error"] or "not eligible")
+        return
+
+    def run(kernel):
+        return lambda: (an.sweep(up, q_start=q0, value_start=v0, kernel=kernel),
+                        an.sweep(down, q_start=q0, value_start=v0, kernel=kernel) if down.size else None)
+    load0 = os.getloadavg()
+    t = _interleaved({"numpy": run("numpy"), "compiled": run("compiled")}, reps)
+    load = (load0, os.getloadavg())
+    a, b = run("numpy")(), run("compiled")()
+    same = all((x is None and y is None) or (x.message == y.message and list(x.ok) == list(y.ok))
+               for x, y in zip(a, b))
+    dq = max(float(np.max(np.abs(x.q[x.ok] - y.q[y.ok]), initial=0.0)) for x, y in zip(a, b) if x is not None)
+    pps = K / t["compiled"]["median_s"]
+    tab.row("sweep", f"{label}, {K} values, compiled", time=t["compiled"], baseline_time=t["numpy"],
+            points=K, points_per_s=pps, points_per_s_numpy=K / t["numpy"]["median_s"],
+            points_per_cpu_s=K / t["compiled"]["cpu_median_s"], same_verdicts=same,
+            max_abs_diff_vs_numpy=dq, load=load, scipy_time=scipy_time,
+            extra=f"{pps:,.0f} pts/s (CPU {K / t['compiled']['cpu_median_s']:,.0f}); numpy "
+                  f"{K / t['numpy']['median_s']:,.0f} pts/s (base), same verdicts {same}, |Δq| {dq:.1e}, "
+                  f"scipy ×{scipy_time['median_s'] / t['compiled']['median_s']:.0f}, "
+                  f"load {load[0][0]:.1f}→{load[1][0]:.1f}")
+    if K == 1001 and "five-link" in label:
+        tab.target("compiled sweep of the five-link ≥ 200,000 points/s (1001 values)", pps, 200000,
+                   "points/s", "higher", note=f"load {load[0][0]:.1f}→{load[1][0]:.1f}")
 
 
 def group_mujoco(tab: Table, reps: int, quick: bool) -> None:

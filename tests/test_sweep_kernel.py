@@ -114,6 +114,20 @@ def test_five_link_branch_jump_rule(kern):
     assert a.ok.sum() == 0 and a.message.startswith("stopped at drive 0:")
 
 
+@pytest.mark.parametrize("limit", [0.0, 50.0, 2000.0, 5000.0, 1e8])
+def test_five_link_chord_or_newton_by_the_anchors_condition(kern, monkeypatch, limit):
+    """CHORD_MAX_COND decides chord or Newton for the whole correction. The five-link's anchors
+    have κ₂ ≈ 2.3e3: 50 and 1e8 are decided by the kernel's 1-norm bracket (κ₁/n ≤ κ₂ ≤ n κ₁),
+    2000 and 5000 straddle it and go to the SVD, as numpy.linalg.cond; every choice, the same
+    points and verdicts."""
+    import natsynth.synth.analysis.kinematics as kin
+
+    monkeypatch.setattr(kin, "CHORD_MAX_COND", limit)
+    an, q = _five_link()
+    a, _ = _same(an, np.linspace(0.0, 0.1, 201)[1:], q, 0.0)
+    assert a.complete
+
+
 @pytest.mark.parametrize("deg", [15.0, 10.0])
 def test_example_1_crank_redundant_rows(kern, deg):
     an, q, v0 = _synthesized("fourbar_path.toml")

@@ -39,12 +39,12 @@ def maxabs(r):
 
 
 @njit(cache=True)
-def lu_solve(A, b):
-    """A⁻¹b by LU with partial pivoting; NaN everywhere when a pivot is exactly zero (as
-    common.lu_solve's singular rows)."""
-    n = b.size
+def lu_factor(A):
+    """LU with partial pivoting (rows swapped whole, multipliers kept below the diagonal): (LU,
+    row permutation, regular); not regular when a pivot is exactly zero."""
+    n = A.shape[0]
     L = A.copy()
-    x = b.copy()
+    perm = np.arange(n)
     for k in range(n):
         p = k
         big = abs(L[k, k])
@@ -53,24 +53,64 @@ def lu_solve(A, b):
                 big = abs(L[i, k])
                 p = i
         if big == 0.0 or np.isnan(big):
-            return np.full(n, np.nan)
+            return L, perm, False
         if p != k:
             for j in range(n):
                 L[k, j], L[p, j] = L[p, j], L[k, j]
-            x[k], x[p] = x[p], x[k]
+            perm[k], perm[p] = perm[p], perm[k]
         piv = L[k, k]
         for i in range(k + 1, n):
             f = L[i, k] / piv
+            L[i, k] = f
             if f != 0.0:
                 for j in range(k + 1, n):
                     L[i, j] -= f * L[k, j]
-                x[i] -= f * x[k]
+    return L, perm, True
+
+
+@njit(cache=True)
+def lu_apply(L, perm, b):
+    """A⁻¹b from :func:`lu_factor`'s factors."""
+    n = b.size
+    x = np.empty(n)
+    for i in range(n):
+        x[i] = b[perm[i]]
+    for k in range(n):
+        for i in range(k + 1, n):
+            if L[i, k] != 0.0:
+                x[i] -= L[i, k] * x[k]
     for i in range(n - 1, -1, -1):
         s = x[i]
         for j in range(i + 1, n):
             s -= L[i, j] * x[j]
         x[i] = s / L[i, i]
     return x
+
+
+@njit(cache=True)
+def lu_solve(A, b):
+    """A⁻¹b by LU with partial pivoting; NaN everywhere when a pivot is exactly zero (as
+    common.lu_solve's singular rows)."""
+    L, perm, regular = lu_factor(A)
+    if not regular:
+        return np.full(b.size, np.nan)
+    return lu_apply(L, perm, b)
+
+
+@njit(cache=True)
+def lu_inverse(A):
+    """A⁻¹ column by column from one :func:`lu_factor` (NaN when A is singular)."""
+    n = A.shape[0]
+    out = np.full((n, n), np.nan)
+    L, perm, regular = lu_factor(A)
+    if not regular:
+        return out
+    e = np.zeros(n)
+    for j in range(n):
+        e[j] = 1.0
+        out[:, j] = lu_apply(L, perm, e)
+        e[j] = 0.0
+    return out
 
 
 @njit(cache=True)
@@ -356,14 +396,26 @@ def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump
         if not np.all(np.isfinite(Ja)):
             chordable = False
             break
-        # numpy.linalg.cond's σmax/σmin, and from the same SVD the inverse (the pseudo-inverse
-        # with redundant rows; below CHORD_MAX_COND no singular value is cut)
+        if m == nx:
+            # square: the inverse by LU; its 1-norm condition number c1 brackets numpy.linalg.cond's
+            # 2-norm one, c1/n ≤ κ₂ ≤ n c1, so the SVD is needed only when the bracket straddles
+            # the limit
+            Ms[a] = lu_inverse(Ja)
+            c1 = norm1(Ja) * norm1(Ms[a])
+            if np.isfinite(c1) and nx * c1 < max_cond:
+                continue
+            if not np.isfinite(c1) or c1 / nx >= max_cond:
+                chordable = False
+                break
+        # numpy.linalg.cond's σmax/σmin, and from the same SVD the pseudo-inverse with redundant
+        # rows (below CHORD_MAX_COND no singular value is cut)
         U, sv, Vt = np.linalg.svd(Ja, False)
         c = sv[0] / sv[sv.size - 1]
         if not (np.isfinite(c) and c < max_cond):
             chordable = False
             break
-        Ms[a] = (np.ascontiguousarray(Vt.T) / sv) @ np.ascontiguousarray(U.T)
+        if m != nx:
+            Ms[a] = (np.ascontiguousarray(Vt.T) / sv) @ np.ascontiguousarray(U.T)
     if not chordable and m != nx:
         return pred, np.zeros(Kn), False
     qs = pred.copy()
