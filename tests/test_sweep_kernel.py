@@ -174,3 +174,13 @@ def test_selection_follows_the_one_rule(kern, monkeypatch):
     assert an._kern is not None
     an.sweep(vals, q_start=q, value_start=0.0, kernel="numpy")
     assert an._kern is None                          # the per-call override
+    an.sweep(vals, q_start=q, value_start=0.0, kernel="auto")
+    assert an._kern is not None                      # auto: the kernels are loaded (the fixture)
+
+
+def test_without_the_kernel_the_sweep_is_numpy(monkeypatch):
+    """compiled asked for, but the kernels cannot load (numba absent or broken): numpy, no error."""
+    monkeypatch.setattr(compiled, "wanted", lambda choice: False)
+    an, q = _five_link()
+    sw = an.sweep(np.linspace(0.0, 0.1, 21), q_start=q, value_start=0.0, kernel="compiled")
+    assert an._kern is None and sw.complete
