@@ -448,6 +448,28 @@ def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, d
     return out
 
 
+def _numba_user_sweep(an, up, down, q0, v0):
+    """(the run, largest |Δq| against the natsynth sweep) of benchmarks/sweep_baseline.py on this
+    analysis (square only: its chord steps with J⁻¹), or None when it does not import."""
+    import numpy as np
+
+    try:
+        from benchmarks import sweep_baseline as sb
+    except ImportError:
+        return None
+    from natsynth.synth.solvers.compiled import arrays
+
+    p = an.problem
+    K, c, tol = arrays(p.kernel), p.consts.copy(), an.tol * an.scale**2
+    parts = [np.ascontiguousarray(x, float) for x in (up, down) if len(x)]
+
+    def run():
+        return [sb.sweep(x, q0, float(v0), c, K, an._slot, tol) for x in parts]
+    got = run()
+    ref = [an.sweep(x, q_start=q0, value_start=v0, kernel="numpy").q for x in parts]
+    return run, max(float(np.max(np.abs(g - r))) for g, r in zip(got, ref))
+
+
 def _sweep_kernel_row(tab: Table, label: str, K: int, an, up, down, q0, v0, reps: int,
                       scipy_time: dict[str, float]) -> None:
     """The compiled sweep (synth.solvers._sweep_kernels) against the numpy sweep, interleaved in
@@ -464,14 +486,24 @@ def _sweep_kernel_row(tab: Table, label: str, K: int, an, up, down, q0, v0, reps
     def run(kernel):
         return lambda: (an.sweep(up, q_start=q0, value_start=v0, kernel=kernel),
                         an.sweep(down, q_start=q0, value_start=v0, kernel=kernel) if down.size else None)
+    fns = {"numpy": run("numpy"), "compiled": run("compiled")}
+    user = _numba_user_sweep(an, up, down, q0, v0) if an.problem.m == an.problem.nx else None
+    if user is not None:
+        fns["numba user loop"] = user[0]
     load0 = os.getloadavg()
-    t = _interleaved({"numpy": run("numpy"), "compiled": run("compiled")}, reps)
+    t = _interleaved(fns, reps)
     load = (load0, os.getloadavg())
     a, b = run("numpy")(), run("compiled")()
     same = all((x is None and y is None) or (x.message == y.message and list(x.ok) == list(y.ok))
                for x, y in zip(a, b))
     dq = max(float(np.max(np.abs(x.q[x.ok] - y.q[y.ok]), initial=0.0)) for x, y in zip(a, b) if x is not None)
     pps = K / t["compiled"]["median_s"]
+    if user is not None:
+        tu = t["numba user loop"]
+        tab.row("sweep", f"{label}, {K} values, numba user loop", time=t["compiled"], baseline_time=tu,
+                points=K, points_per_s_user=K / tu["median_s"], max_abs_diff_user=user[1], load=load,
+                extra=f"base = benchmarks/sweep_baseline.py (quadratic predictor + chord, no branch "
+                      f"test): {K / tu['median_s']:,.0f} pts/s, |Δq| vs natsynth {user[1]:.1e}")
     tab.row("sweep", f"{label}, {K} values, compiled", time=t["compiled"], baseline_time=t["numpy"],
             points=K, points_per_s=pps, points_per_s_numpy=K / t["numpy"]["median_s"],
             points_per_cpu_s=K / t["compiled"]["cpu_median_s"], same_verdicts=same,
