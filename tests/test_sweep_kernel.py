@@ -70,10 +70,10 @@ def _corner(name: str):
 def _same(an, vals, q, v, atol_rel=1e-12, **kw):
     """The numpy and the compiled sweep of ``vals`` from (v, q): the same verdicts and points."""
     a = an.sweep(vals, q_start=q, value_start=v, kernel="numpy", **kw)
-    assert an._kern is None
+    assert a.kernel == "numpy"
     drive_a = float(an.problem.consts[an._slot])
     b = an.sweep(vals, q_start=q, value_start=v, kernel="compiled", **kw)
-    assert an._kern is not None                      # the kernel took it
+    assert b.kernel == "compiled"                    # the kernel took it
     assert float(an.problem.consts[an._slot]) == drive_a
     assert (a.message, a.complete) == (b.message, b.complete)
     assert list(a.ok) == list(b.ok)
@@ -167,15 +167,15 @@ def test_selection_follows_the_one_rule(kern, monkeypatch):
     an, q = _five_link()
     vals = np.linspace(0.0, 0.1, 21)
     monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
-    an.sweep(vals, q_start=q, value_start=0.0)
-    assert an._kern is None                          # unset: numpy
+    assert an.sweep(vals, q_start=q, value_start=0.0).kernel == "numpy"          # unset: numpy
     monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
-    an.sweep(vals, q_start=q, value_start=0.0)
-    assert an._kern is not None
-    an.sweep(vals, q_start=q, value_start=0.0, kernel="numpy")
-    assert an._kern is None                          # the per-call override
-    an.sweep(vals, q_start=q, value_start=0.0, kernel="auto")
-    assert an._kern is not None                      # auto: the kernels are loaded (the fixture)
+    assert an.sweep(vals, q_start=q, value_start=0.0).kernel == "compiled"
+    assert an.sweep(vals, q_start=q, value_start=0.0, kernel="numpy").kernel == "numpy"  # per call
+    # auto: the kernels are loaded (the fixture)
+    assert an.sweep(vals, q_start=q, value_start=0.0, kernel="auto").kernel == "compiled"
+    import pickle
+
+    assert pickle.loads(pickle.dumps(an)).tol == an.tol       # the analysis keeps no module
 
 
 def test_without_the_kernel_the_sweep_is_numpy(monkeypatch):
@@ -183,4 +183,4 @@ def test_without_the_kernel_the_sweep_is_numpy(monkeypatch):
     monkeypatch.setattr(compiled, "wanted", lambda choice: False)
     an, q = _five_link()
     sw = an.sweep(np.linspace(0.0, 0.1, 21), q_start=q, value_start=0.0, kernel="compiled")
-    assert an._kern is None and sw.complete
+    assert sw.kernel == "numpy" and sw.complete

@@ -47,6 +47,8 @@ class SweepResult:
     ok: np.ndarray
     residual: np.ndarray
     message: str
+    #: which sweep ran: "numpy" or "compiled" (synth.solvers._sweep_kernels)
+    kernel: str = field(default="numpy", compare=False)
     _coordinates: list[dict[str, list[float]]] | Callable[[], list[dict[str, list[float]]]] = \
         field(default_factory=list, repr=False)
 
@@ -157,12 +159,21 @@ class Analysis:
         A step is refused (and halved) when the Newton corrector moves further than
         ``jump_ratio`` × the predicted step from the tangent prediction: that is a branch jump.
         ``kernel``: numpy or compiled (synth.solvers.compiled.selected: default NATSYNTH_KERNEL,
-        else numpy); the compiled sweep (synth.solvers._sweep_kernels) runs the same steps.
+        else numpy); the compiled sweep (synth.solvers._sweep_kernels) runs the same steps, and
+        the result says which ran (``SweepResult.kernel``).
         """
         from ..solvers.batched_newton import sweep_kernel
 
         self._kern = sweep_kernel(self.problem, kernel)
-        values = np.ascontiguousarray(values, float)
+        try:
+            out = self._sweep(np.ascontiguousarray(values, float), q_start, value_start, jump_ratio, min_step)
+        finally:   # the module is no state of the analysis (which stays picklable)
+            kern, self._kern = self._kern, None
+        out.kernel = "numpy" if kern is None else "compiled"
+        return out
+
+    def _sweep(self, values: np.ndarray, q_start: np.ndarray | None, value_start: float | None,
+               jump_ratio: float, min_step: float) -> SweepResult:
         q = self.q0.copy() if q_start is None else np.asarray(q_start, float).copy()
         v = self.drive.value(self.problem.coordinates(q)["0"]) if value_start is None \
             else value_start
@@ -198,7 +209,7 @@ class Analysis:
             message, v = self._follow_numpy(values, q, v, jump_ratio, min_step, qs, ok, res)
         self.set_drive(v)
         coords = self._coordinates_of(qs[ok]) if coordinates else []
-        return SweepResult(values, qs, ok, res, message, coords)
+        return SweepResult(values, qs, ok, res, message, _coordinates=coords)
 
     def _follow_numpy(self, values: np.ndarray, q: np.ndarray, v: float, jump_ratio: float,
                       min_step: float, qs: np.ndarray, ok: np.ndarray, res: np.ndarray) -> tuple[str, float]:
@@ -278,7 +289,7 @@ class Analysis:
                 return None
             self.set_drive(float(values[-1]))
             qs, res = head
-            return SweepResult(values, qs, np.ones(K, bool), res, "complete", self._coordinates_of(qs))
+            return SweepResult(values, qs, np.ones(K, bool), res, "complete", _coordinates=self._coordinates_of(qs))
         # the anchors stopped (a limit position, a branch point): the values up to the last anchor
         # reached are corrected at once, and the sequential continuation from there finds the stop
         # and says where and why, as the sequential sweep of the whole would
@@ -294,7 +305,7 @@ class Analysis:
         qs = np.concatenate([head[0], tail.q])
         ok = np.concatenate([np.ones(last + 1, bool), tail.ok])
         res = np.concatenate([head[1], tail.residual])
-        return SweepResult(values, qs, ok, res, tail.message, self._coordinates_of(qs[ok]))
+        return SweepResult(values, qs, ok, res, tail.message, _coordinates=self._coordinates_of(qs[ok]))
 
     def _correct(self, values: np.ndarray, q0: np.ndarray, v0: float, idx: np.ndarray, anchor_q: np.ndarray,
                  jump_ratio: float, square: bool) -> tuple[np.ndarray, np.ndarray] | None:
