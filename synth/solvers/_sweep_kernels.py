@@ -10,9 +10,13 @@ and halving, stop at ``min_step``) and the batched correction between solved anc
 Jacobians, chord with their (pseudo-)inverses, Newton for what the chord leaves, branch-jump test;
 :func:`synth.solvers.batched_newton.chord_many` / ``newton_many``'s stopping rules per point).
 Φ and J are :mod:`synth.solvers._kernels`' (the FusedKernel's sums in its order). Rounding differs
-from numpy only where a library call does (the LU here is a plain partial-pivoting one, LAPACK's
-the numpy path's): the points agree to the correctors' round-off and every verdict is the same
-(tests/test_sweep_kernel.py). ``cache=True``: compiled once per machine.
+from numpy only in the linear algebra: the LU here (steps and the anchors' inverses) is a plain
+partial-pivoting one where numpy calls LAPACK, and the chord's J⁻¹Φ is summed in row order; the
+anchors' condition test is numpy.linalg.cond's (an SVD where the 1-norm bracket κ₁/n ≤ κ₂ ≤ n κ₁
+does not decide it). The points agree to the correctors' round-off (≤ 7e-16 of the size
+measured) and every verdict is the same (tests/test_sweep_kernel.py). ``cache=True``: compiled
+once per machine (about a minute on the loaded 2-core test machine, ~27 s of CPU; then loaded
+from numba's cache in under a second).
 """
 
 from __future__ import annotations
