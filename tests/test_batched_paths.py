@@ -23,6 +23,13 @@ from test_performance_paths import IDS, PROBLEMS  # noqa: E402
 RNG = np.random.default_rng(5)
 
 
+@pytest.fixture(autouse=True)
+def _numpy_path(monkeypatch):
+    """These tests look inside the numpy sweep (they replace its correctors): pin it, whatever
+    NATSYNTH_KERNEL says (the compiled sweep is held to it in tests/test_sweep_kernel.py)."""
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+
+
 @pytest.mark.parametrize("name,p", PROBLEMS, ids=IDS)
 def test_stacked_jacobians_with_own_constants_equal_single(name, p):
     X = p.x0 + 0.01 * RNG.standard_normal((5, p.nx))
