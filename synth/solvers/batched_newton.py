@@ -122,3 +122,49 @@ def _chord_chunk(problem, Q: np.ndarray, C: np.ndarray, mw: np.ndarray, tol_abs:
     ok, rmax = newton_batch(residuals, step, Z, n=Q.shape[1], tol=tol_abs, max_iter=max_iter, extra=extra,
                             xtol=1e-14)
     return Z[:, :Q.shape[1]], ok, rmax
+
+
+_sweep: dict = {"module": None, "error": None}
+
+
+def sweep_kernel(problem, kernel: str | None = None):
+    """The compiled sweep (:mod:`synth.solvers._sweep_kernels`) when the one selection rule
+    (:func:`synth.solvers.compiled.selected` / ``wanted``: ``NATSYNTH_KERNEL``, or ``kernel``)
+    says compiled and the analysis is one the kernel takes (``compiled.eligible``: every row
+    fused, dense; at least as many rows as unknowns, as the batched sweep needs); else None, the
+    numpy path. Under ``auto`` it follows the process's one decision (the kernels' cache warm:
+    compiled for every sweep of the process; else numpy for all of them)."""
+    from . import compiled
+
+    choice = compiled.selected(kernel)
+    if choice == "numpy" or problem.m < problem.nx or not compiled.eligible(problem):
+        return None
+    if not compiled.wanted(choice):
+        return None
+    return _sweep["module"] if load_sweep() else None
+
+
+def load_sweep() -> bool:
+    """Import the compiled sweep and run each kernel once on Φ(x; c) = x² − c, in the argument
+    types a sweep passes, so that numba compiles (or loads from its cache) every specialisation
+    here and not inside the first sweep (``python -m natsynth.build_kernel`` calls this); False
+    when it cannot load (numba absent or broken)."""
+    if _sweep["module"] is not None or _sweep["error"] is not None:
+        return _sweep["module"] is not None
+    try:
+        from . import _sweep_kernels as k
+
+        i, f = (lambda *a: np.array(a, np.int64)), (lambda *a: np.array(a, float))
+        # forms y0 = x, y1 = c, y2 = 1; terms 1·y0·y0 and −1·y1·y2 into row 0; ∂/∂x: both y0 factors
+        K = (i(0, 1), f(1.0, 1.0), i(0, 1), f(0.0, 0.0, 1.0), i(), i(), np.array([[0, 1], [0, 2]], np.int64),
+             f(1.0, -1.0), i(0, 0), 1, i(0, 2), f(1.0, 1.0), i(), i(0, 0), True, i(0), i(0), f(1.0))
+        c, q = f(2.0), f(2.0**0.5)
+        k.solve(f(1.5), np.concatenate([q, c]), K, 1, 1e-24, 30)
+        k.follow(f(2.0, 2.1), q, 2.0, c.copy(), K, 0, 1e-24, 2.0, 0.3, 1e-9)
+        vals = np.linspace(2.05, 2.8, 16)
+        idx = i(7, 15)
+        k.correct(vals, q, 2.0, idx, np.sqrt(vals[idx])[:, None].copy(), c.copy(), K, 0, 1e-24, 2.0, 0.3, 1e8)
+        _sweep["module"] = k
+    except Exception as e:  # numba absent or broken: numpy
+        _sweep["error"] = f"{type(e).__name__}: {e}"
+    return _sweep["module"] is not None
