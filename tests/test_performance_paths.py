@@ -206,6 +206,8 @@ def test_solvers_agree_with_and_without_structure(method, monkeypatch):
     taken (counted), and then the general sparse (SuperLU) path."""
     import importlib
 
+    # numpy's block elimination is what is counted (the compiled kernels have their own tests)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
     # the package re-exports the functions under the modules' names: fetch the modules themselves
     for name in ("common", "gauss_newton", "levenberg_marquardt"):
         monkeypatch.setattr(importlib.import_module(f"natsynth.synth.solvers.{name}"), "DENSE_LIMIT", 0)
