@@ -1,17 +1,18 @@
-"""Matplotlib figures of a run: solver vs MuJoCo, in the style of the paper's Figs 9, 17-18."""
+"""Matplotlib figures of a run: solver vs MuJoCo, in the style of the paper's Figs 9, 17-18.
+
+Drawn on ``matplotlib.figure.Figure`` with the Agg canvas directly, never through ``pyplot``: no
+backend selection, no figure manager, no global state, and matplotlib's import is paid only when
+a figure is drawn (``import natsynth.plots`` costs nothing: ``title_text`` is used without it).
+"""
 
 from __future__ import annotations
 
 import io
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from natsynth.output_files import atomic_write_bytes  # noqa: E402
+from natsynth.output_files import atomic_write_bytes
 
 #: precision points labelled in a figure at most (thousands of labels take minutes to place)
 MAX_LABELS = 12
@@ -36,10 +37,28 @@ def _legend(ax, n_points: int) -> None:
     ax.legend(loc="best" if n_points <= 2000 else "upper right", fontsize=8)
 
 
+def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float], squeeze: bool = True,
+             margins: dict[str, float] | None = None):
+    """``pyplot.subplots`` without pyplot: a Figure on its own Agg canvas. ``margins``
+    (``Figure.subplots_adjust``'s keywords) fix the layout, so ``_save`` need not measure every
+    artist to crop the figure (a whole extra draw); without them ``_save`` crops tightly."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    if margins:
+        fig.subplots_adjust(**margins)
+    fig._natsynth_fixed = bool(margins)
+    return fig, fig.subplots(nrows, ncols, squeeze=squeeze)
+
+
 def _save(fig, path: Path) -> None:
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120, bbox_inches="tight")
-    plt.close(fig)
+    tight = {} if getattr(fig, "_natsynth_fixed", False) else {"bbox_inches": "tight"}
+    # PIL's default zlib level 6: level 1 saved 12 ms of 57 on the suspension figure for 9 % more
+    # bytes (which report.html embeds too) - not worth it
+    fig.savefig(buf, format="png", dpi=120, **tight)
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -93,7 +112,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
     label of each solver sample (one colour each), ``limits``: (solver sample, input angle in deg)
     of each limit position, ``target_labels``: a label per precision point (e.g. its branch)."""
     n = 2 if evolution else 1
-    fig, axes = plt.subplots(1, n, figsize=(6.5 * n, 5.5), squeeze=False)
+    fig, axes = subplots(1, n, figsize=(6.5 * n, 5.5), squeeze=False)
     ax = axes[0, 0]
     _solver_by_branch(ax, solver, branch, limits)
     step = max(len(mujoco_xy) // 60, 1)
@@ -134,7 +153,7 @@ def coupler_path(path: Path, title: str, solver: np.ndarray, mujoco_xy: np.ndarr
 def function_curves(path: Path, title: str, x_deg: np.ndarray, curves: dict[str, tuple],
                     targets: list[tuple[float, float, str]], ylabel: str = "output angle from +x [deg]") -> None:
     """Output angles vs input angle: ``curves[name] = (solver_deg, mujoco_deg)``."""
-    fig, ax = plt.subplots(figsize=(7.5, 5))
+    fig, ax = subplots(figsize=(7.5, 5))
     for i, (name, (s, m)) in enumerate(curves.items()):
         c = f"C{i}"
         ax.plot(x_deg, s, "-", color=c, lw=2, label=f"{name}: solver")
@@ -160,7 +179,9 @@ def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
     ``series[label] = {"travel_mm", "camber_deg", "lateral_mm", "toe_deg"}``; labels with "MuJoCo"
     are drawn as markers, others as lines (dotted when "original" is in the label).
     """
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.6))
+    # fixed margins (no tight crop): 1620 x 564 px, the cropped figure's size and text
+    fig, axes = subplots(1, 3, figsize=(13.5, 4.7),
+                        margins={"left": 0.06, "right": 0.99, "bottom": 0.11, "top": 0.9, "wspace": 0.25})
     for qi, (q, ylabel) in enumerate((("lateral_mm", "lateral displacement [mm]"),
                                       ("camber_deg", "camber [deg]"), ("toe_deg", "toe [deg] (+ toe-in)"))):
         ax = axes[qi]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .plots import _save, plt
+from .plots import _save, subplots
 
 
 def structural_error(path: Path, title: str, input_deg: np.ndarray, target_deg: np.ndarray,
@@ -20,7 +20,7 @@ def structural_error(path: Path, title: str, input_deg: np.ndarray, target_deg: 
     output angle each side reaches at the pair's input, and the one the pair asks for)."""
     x = np.asarray(input_deg, float)
     err_mj = np.asarray(mujoco_deg, float) - np.asarray(target_deg, float)
-    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    fig, ax = subplots(figsize=(7.0, 4.2))
     width = 0.6 * (np.min(np.diff(np.sort(x))) if x.size > 1 else 1.0)
     ax.bar(x, err_mj, width=width, color="tab:blue", alpha=0.7, label="MuJoCo")
     if solver_deg is not None:

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from .plots import _save, plt, title_text
+from .plots import _save, subplots, title_text
 
 
 def before_after(path: Path, title: str, before: dict[str, np.ndarray], after: dict[str, np.ndarray],
@@ -16,7 +16,7 @@ def before_after(path: Path, title: str, before: dict[str, np.ndarray], after: d
     tuned table (``after``: MuJoCo's analysis, markers) and each target's band, value ± tolerance
     over its travel (a point target: a bar). ``targets``: tune.json's target entries."""
     metrics = list(dict.fromkeys(t["metric"] for t in targets))
-    fig, axes = plt.subplots(1, len(metrics), figsize=(6.2 * len(metrics), 4.4), squeeze=False)
+    fig, axes = subplots(1, len(metrics), figsize=(6.2 * len(metrics), 4.4), squeeze=False)
     for ax, m in zip(axes[0], metrics):
         ax.plot(before["travel_mm"], before[m], ":", lw=2, color="tab:gray", label="as given (solver)")
         step = max(len(after["travel_mm"]) // 40, 1)
