@@ -51,6 +51,9 @@ class RunContext:
     #: natsynth.provenance.provenance(spec): in result.json, validation.json, every CSV's sidecar, the MJCF
     provenance: dict[str, Any] = field(default_factory=dict)
 
+    #: natsynth.plots_worker.FigureWorker drawing this run's figures, or None (drawn in process)
+    figures: Any = None
+
     _problem: Any = None
 
     @property

@@ -69,6 +69,7 @@ def draw(ctx: RunContext) -> None:
     from natsynth.mjcf_export import site_name
 
     from . import plots
+    from .plots_worker import draw as plot
 
     model, result, drive, curves = ctx.model, ctx.result, ctx.drive, ctx.curves
     if not drive.rotary:
@@ -87,11 +88,12 @@ def draw(ctx: RunContext) -> None:
         from natsynth.synth.spec.units import length_to_spec, spec_unit
 
         k = length_to_spec(model)
-        plots.coupler_path(ctx.outdir / "coupler_path.png", f"{model.name}: coupler point {p} over the whole circuit",
-                           np.asarray(s_path) * k, np.asarray(m_path) * k, targets * k,
-                           {n: v * k for n, v in fixed.items()},
-                           [(lbl, np.asarray(c) * k) for lbl, c in _evolution(model, result, drive, p, ctx.problem)],
-                           unit=spec_unit(model) or "", **_branch_marks(ctx))
+        plot(ctx.figures, "coupler_path.png", plots.coupler_path, ctx.outdir / "coupler_path.png",
+             f"{model.name}: coupler point {p} over the whole circuit",
+             np.asarray(s_path) * k, np.asarray(m_path) * k, targets * k,
+             {n: v * k for n, v in fixed.items()},
+             [(lbl, np.asarray(c) * k) for lbl, c in _evolution(model, result, drive, p, ctx.problem)],
+             unit=spec_unit(model) or "", **_branch_marks(ctx))
     angles = [o for o in model.meta.get("output", []) if o["kind"] == "angle"]
     if angles:
         x = curves["mujoco"]["drive"]
@@ -108,22 +110,23 @@ def draw(ctx: RunContext) -> None:
                 marks.append((xin, float(measure.output_angle_deg(o, *ends)[0]), f"P{pp} {o['name']}"))
         about = {f"of joint {o['joint']} about its axis" if "axis" in o else "from +x" for o in angles}
         ylabel = f"output angle {about.pop()} [deg]" if len(about) == 1 else "output angle [deg]"
-        plots.function_curves(ctx.outdir / "output_angles.png", f"{model.name}: output vs input", x, cs, marks,
-                              ylabel=ylabel)
+        plot(ctx.figures, "output_angles.png", plots.function_curves, ctx.outdir / "output_angles.png",
+             f"{model.name}: output vs input", x, cs, marks, ylabel=ylabel)
     if ctx.angle_targets:  # a function generator: how far each pair's output is from the one asked
         from .plots_function import structural_error
 
         pp, x_in, want, got, tol = zip(*ctx.angle_targets)
         tols = [t for t in tol if t is not None]
-        structural_error(ctx.outdir / "structural_error.png",
-                         plots.title_text(f"{model.name}: structural error per precision point (MuJoCo)"),
-                         np.array(x_in), np.array(want), np.array(got), labels=[f"P{p}" for p in pp],
-                         tolerance_deg=min(tols) if tols else None)
+        plot(ctx.figures, "structural_error.png", structural_error, ctx.outdir / "structural_error.png",
+             plots.title_text(f"{model.name}: structural error per precision point (MuJoCo)"),
+             np.array(x_in), np.array(want), np.array(got), labels=[f"P{p}" for p in pp],
+             tolerance_deg=min(tols) if tols else None)
 
 
 def animate(ctx: RunContext) -> None:
     """``motion.gif``: the MuJoCo sweep frame by frame (natsynth.animation), precision points marked."""
     from .animation import write_gif
+    from .plots_worker import draw
 
     mj, model = ctx.curves["mujoco"], ctx.model
     paths = {p: np.asarray(mj[p], float) for p in ctx.points if p in mj and np.asarray(mj[p]).ndim == 2}
@@ -135,7 +138,8 @@ def animate(ctx: RunContext) -> None:
                for n in prescribed for pp in model.precision_points]
     unit = "deg" if ctx.drive.rotary else (ctx.unit or "model units")
     caps = [f"{model.name[:60]}: MuJoCo sweep, drive {v:.4g} {unit}" for v in np.asarray(mj["drive"], float)]
-    write_gif(ctx.outdir / "motion.gif", paths, [b for b in bodies if len(b) >= 2], targets, caps)
+    draw(ctx.figures, "motion.gif", write_gif, ctx.outdir / "motion.gif", paths, [b for b in bodies if len(b) >= 2],
+         targets, caps)
 
 
 def _branch_marks(ctx: RunContext) -> dict:

@@ -39,11 +39,24 @@ __all__ = ["register", "run", "with_precision_points"]
 
 
 def run(spec: str, out: str, method: str | None = None, steps: int = 0,
-        perturb: dict[str, float] | None = None, jitter: Jitter | None = None, hold: bool = False) -> int:
+        perturb: dict[str, float] | None = None, jitter: Jitter | None = None, hold: bool = False,
+        figure_worker: bool = False) -> int:
     """The ``natsynth run`` job. ``jitter`` (natsynth.jitter, a development hook): every start and
     the solved design perturbed by a tiny relative amount, to prove no verdict hangs on the last bits.
     ``hold`` (``natsynth check``): every design variable held at its value, so the "synthesis" only
-    assembles each precision point from its start and the run verifies the design as given."""
+    assembles each precision point from its start and the run verifies the design as given.
+    ``figure_worker``: the figures drawn in a forked process (natsynth.plots_worker) while the
+    synthesis, the sweeps and the checks run; it is ended here whatever happens."""
+    workers: list = [] if figure_worker else None
+    try:
+        return _run(spec, out, method, steps, perturb, jitter, hold, workers)
+    finally:
+        for w in workers or []:
+            w.stop()
+
+
+def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str, float] | None,
+         jitter: Jitter | None, hold: bool, workers: list | None) -> int:
     from .outputset import OutputSet, check_out
 
     # an unusable --out fails now, not after a minute of synthesis and sweeps
@@ -57,6 +70,10 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     original = model.copy()  # the baseline design and its poses, before any solver touched them
     if jitter is not None:
         model = jitter_starts(model, jitter)
+    if workers is not None:  # forked now, before any thread: it imports matplotlib while we synthesise
+        from .plots_worker import FigureWorker
+
+        workers.append(FigureWorker())
     with Stage(f"synthesis ({len(model.precision_points)} precision points)"):
         result = synthesize(model, method=method)
     print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
@@ -96,7 +113,12 @@ def run(spec: str, out: str, method: str | None = None, steps: int = 0,
     # everything is written into a staging folder that becomes the set --out shows in one swap at
     # the end (natsynth.outputset): a run that fails or is killed half-way changes nothing
     with OutputSet(outdir, info={"spec": res_d["spec"]}) as s:
-        code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb, jitter)
+        try:
+            code = _verify(spec, model, original, result, res_d, motion, s.path, steps, perturb, jitter,
+                           workers[0] if workers else None)
+        finally:  # a worker still drawing is killed before a failed set's staging folder goes
+            for w in workers or []:
+                w.stop()
         s.info["verdict"] = "PASS" if code == 0 else "FAIL"
     return code
 
@@ -129,8 +151,9 @@ def unassembled(model, result) -> str:
 
 
 def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: int,
-            perturb: dict[str, float] | None, jitter: Jitter | None = None) -> int:
-    """Export, sweep in MuJoCo and the solver, check, write the files into ``outdir``."""
+            perturb: dict[str, float] | None, jitter: Jitter | None = None, worker=None) -> int:
+    """Export, sweep in MuJoCo and the solver, check, write the files into ``outdir``; the figures
+    in ``worker`` (natsynth.plots_worker) if given, waited for before report.html embeds them."""
     from .export_pose import export_assembled
 
     if "drive" not in model.meta:
@@ -138,7 +161,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     pose = result.coordinates[reference_pp(model)]
     ctx = RunContext(spec=spec, model=model, original=original, result=result, outdir=outdir,
                      drive=Drive.from_meta(model.meta["drive"]), pose=pose, size=size_of(pose),
-                     vopt=validate_options(model), motion=motion, provenance=res_d["provenance"])
+                     vopt=validate_options(model), motion=motion, provenance=res_d["provenance"],
+                     figures=worker)
     if perturb:
         ctx.pose = what_if.apply(model, result, ctx.drive, pose, perturb, ctx.report, outdir, spec)
     if jitter is not None:
@@ -182,6 +206,9 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         figures.write_curves(ctx)
         _plots(ctx)
     ctx.report.write(outdir / "validation.json", ctx.provenance)
+    if worker is not None:
+        with Stage("figures (drawn in a worker process)"):
+            worker.finish()
     from . import report_html
 
     report_html.write_run(outdir, model.name, ctx.report.to_dict(ctx.provenance), res_d,
@@ -245,8 +272,10 @@ def cmd_run(args) -> int:
             raise CLIError(f"--perturb {k}={v}: the change must be a finite number")
     if args.steps and not 2 <= args.steps <= MAX_STEPS:
         raise CLIError(f"--steps {args.steps}: expected a whole number from 2 to {MAX_STEPS} (0: the default)")
+    from .plots_worker import wanted
+
     return run(args.spec, args.out, method=args.method, steps=args.steps, perturb=perturb,
-               jitter=parse_jitter(args.jitter), hold=getattr(args, "hold", False))
+               jitter=parse_jitter(args.jitter), hold=getattr(args, "hold", False), figure_worker=wanted())
 
 
 def register(sub) -> None:

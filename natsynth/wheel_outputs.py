@@ -24,6 +24,7 @@ def write(ctx: RunContext) -> None:
 
     from . import plots
     from .export_pose import export_assembled
+    from .plots_worker import draw
 
     w = ctx.model.meta["wheel"]
     side, to_mm = w.get("side", "left"), length_label(ctx.model)[0]
@@ -59,6 +60,5 @@ def write(ctx: RunContext) -> None:
     marks: dict[str, list[tuple[float, float]]] = {}
     for t in ctx.vopt["targets"]["point"]:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
-    plots.suspension_curves(ctx.outdir / "suspension_curves.png",
-                            f"{ctx.model.name}: wheel travel {travel.min():+.0f}..{travel.max():+.0f} mm",
-                            travel, series, marks)
+    draw(ctx.figures, "suspension_curves.png", plots.suspension_curves, ctx.outdir / "suspension_curves.png",
+         f"{ctx.model.name}: wheel travel {travel.min():+.0f}..{travel.max():+.0f} mm", travel, series, marks)

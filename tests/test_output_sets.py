@@ -18,7 +18,9 @@ from natsynth.outputset import MANIFEST, OutputSet, current_set, read_manifest, 
 
 ROOT = Path(__file__).resolve().parent.parent
 EX = ROOT / "examples"
-ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
+# figures drawn in process: the renames counted are the run's own (natsynth.plots_worker's are
+# tested in tests/test_plots_worker.py)
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg", "NATSYNTH_FIGURES": "inline"}
 
 # Runs natsynth's `run` with os.replace / os.rename counted; at the k-th counted call it dies like
 # kill -9 (os._exit: no cleanup of any kind), before ("before") or right after ("after") the call.

@@ -160,6 +160,7 @@ def test_a_spec_in_mm_is_plotted_in_mm(tmp_path, monkeypatch, capsys):
     spec.write_text(text.replace("[mechanism]\n", '[mechanism]\nunits = "mm"\n', 1))
     seen = {}
     monkeypatch.setattr(plots, "coupler_path", lambda *a, **k: seen.update(args=a, kw=k))
+    monkeypatch.setenv("NATSYNTH_FIGURES", "inline")  # the call is seen in this process
     main(["run", str(spec), "--out", str(tmp_path / "o"), "--steps", "31"])  # its branch verdict is not the point
     _, _, solver, mujoco_xy, targets, fixed, _ = seen["args"]
     assert seen["kw"]["unit"] == "mm"

@@ -53,6 +53,7 @@ def fourbar_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("run") / "out"
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(plots, "_save", keep)
+        mp.setenv("NATSYNTH_FIGURES", "inline")  # the figures are inspected here, not in a worker
         rc = main(["run", str(EX / "fourbar_path.toml"), "--out", str(out), "--steps", "73"])
     assert rc == 1     # the paper design's branch defect
     return out

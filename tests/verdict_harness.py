@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import math
+import os
 import re
 import tomllib
 from dataclasses import dataclass
@@ -95,12 +96,17 @@ def run_example(ex: dict[str, Any], out: Path, jitter: str | None = None, reduce
 
 @contextlib.contextmanager
 def _no_plots(pipeline):
-    saved = pipeline._plots
+    saved, mode = pipeline._plots, os.environ.get("NATSYNTH_FIGURES")
     pipeline._plots = lambda ctx: None
+    os.environ["NATSYNTH_FIGURES"] = "inline"  # no worker forked (and importing matplotlib) per run
     try:
         yield
     finally:
         pipeline._plots = saved
+        if mode is None:
+            os.environ.pop("NATSYNTH_FIGURES", None)
+        else:
+            os.environ["NATSYNTH_FIGURES"] = mode
 
 
 def read_number(outcome: Outcome, spec: dict[str, Any]) -> float:

@@ -1,0 +1,145 @@
+"""The main job's wall time: ``natsynth run examples/five_link_motion.toml`` (issue 28, item 3).
+
+    python3 benchmarks/main_job.py [--runs 7] [--fresh] [--json PATH]
+
+* warm rows: ``runs`` interleaved pairs of fresh subprocesses, the figures drawn in the forked
+  worker (the default) and in process (``NATSYNTH_FIGURES=inline``), after one warm-up each.
+  Bytecode is cached the way an installed package has it (``PYTHONDONTWRITEBYTECODE`` removed,
+  bytecode in a temporary ``PYTHONPYCACHEPREFIX``, so the checkout is left alone). Per run: wall
+  (monotonic, start to reaped), CPU of the whole process tree (``os.wait4``), and the CPU of the
+  command's own process alone (the critical path's work when the worker runs beside it, written
+  by the runner at exit). Medians; the load average before and after every pair.
+* ``--fresh``: the first-ever run after install: the checkout built as a wheel, installed into a
+  new venv outside the checkout (``pip install``), a new ``MPLCONFIGDIR`` (matplotlib builds its
+  font list on first import) and every ``__pycache__`` of the venv removed; then the same run
+  once more (bytecode and font cache now warm), and a third variant with pip's own bytecode kept
+  and only the font cache fresh (the font cache's share).
+
+Absolute times on the shared development machine are inflated by the other processes: the load
+is printed with every figure; ratios and CPU seconds travel better. Nothing asserts on time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+SPEC = ROOT / "examples" / "five_link_motion.toml"
+# the command run in process; the command's own CPU (RUSAGE_SELF) goes to $NATSYNTH_BENCH_SELF at exit
+RUNNER = ("import os, resource, sys\n"
+          "from natsynth.cli import main\n"
+          "rc = main(sys.argv[1:])\n"
+          "ru = resource.getrusage(resource.RUSAGE_SELF)\n"
+          "open(os.environ['NATSYNTH_BENCH_SELF'], 'w').write(repr(ru.ru_utime + ru.ru_stime))\n"
+          "sys.exit(rc)\n")
+
+
+def _load() -> list[float]:
+    return [round(v, 2) for v in os.getloadavg()] if hasattr(os, "getloadavg") else []
+
+
+def _timed(argv: list[str], env: dict[str, str], cwd: Path | None = None) -> dict[str, float]:
+    t0 = time.monotonic()
+    p = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, ru = os.wait4(p.pid, 0)
+    wall = time.monotonic() - t0
+    p.returncode = os.waitstatus_to_exitcode(status)
+    err = p.stderr.read().decode(errors="replace") if p.stderr else ""
+    if p.returncode not in (0, 1):
+        raise SystemExit(f"{' '.join(argv)}: exit {p.returncode}: {err.strip()[-300:]}")
+    return {"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime, "exit": p.returncode}
+
+
+def warm(runs: int, python: str = sys.executable) -> dict:
+    """Interleaved worker/inline pairs of the main job, bytecode cached."""
+    with tempfile.TemporaryDirectory(prefix="natsynth-mainjob-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "NATSYNTH_FIGURES")}
+        env.update(PYTHONPATH=str(ROOT), PYTHONPYCACHEPREFIX=str(Path(tmp) / "pycache"), MPLBACKEND="Agg")
+        rows: dict[str, list[dict]] = {"worker": [], "inline": []}
+        loads = []
+        for k in range(runs + 1):                      # k = 0: the warm-up pair (bytecode, file cache)
+            loads.append(_load())
+            for mode in ("worker", "inline"):
+                self_file = Path(tmp) / f"self-{mode}"
+                e = {**env, "NATSYNTH_FIGURES": mode, "NATSYNTH_BENCH_SELF": str(self_file)}
+                r = _timed([python, "-c", RUNNER, "run", str(SPEC), "--out", str(Path(tmp) / f"out-{mode}")], e)
+                r["own_cpu_s"] = float(self_file.read_text())
+                if k:
+                    rows[mode].append(r)
+        loads.append(_load())
+
+    def med(mode: str, key: str) -> float:
+        return round(statistics.median(r[key] for r in rows[mode]), 3)
+
+    out = {"runs": runs, "load_before_after_each_pair": loads}
+    for mode in rows:
+        out[mode] = {key: med(mode, key) for key in ("wall_s", "cpu_s", "own_cpu_s")}
+        out[mode]["wall_s_min_max"] = [round(min(r["wall_s"] for r in rows[mode]), 3),
+                                       round(max(r["wall_s"] for r in rows[mode]), 3)]
+    out["wall_worker_over_inline_median_of_pairs"] = round(statistics.median(
+        w["wall_s"] / i["wall_s"] for w, i in zip(rows["worker"], rows["inline"])), 3)
+    return out
+
+
+def _strip_pycache(root: Path) -> None:
+    for d in list(root.rglob("__pycache__")):
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def fresh(python: str = sys.executable) -> dict:
+    """The first-ever run after install, in a new venv outside the checkout."""
+    with tempfile.TemporaryDirectory(prefix="natsynth-fresh-") as tmp:
+        t = Path(tmp)
+        subprocess.run([python, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(t / "whl"), str(ROOT)],
+                       check=True, stdout=subprocess.DEVNULL)
+        base = getattr(sys, "_base_executable", python)
+        subprocess.run([base, "-m", "venv", str(t / "venv")], check=True)
+        vpy = str(t / "venv" / "bin" / "python")
+        wheel = next((t / "whl").glob("natsynth-*.whl"))
+        subprocess.run([vpy, "-m", "pip", "install", "-q", str(wheel)], check=True, stdout=subprocess.DEVNULL)
+        (t / "run").mkdir()
+        shutil.copy(SPEC, t / "run" / SPEC.name)
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPATH", "PYTHONPYCACHEPREFIX", "NATSYNTH_FIGURES")}
+        cmd = [str(t / "venv" / "bin" / "natsynth"), "run", SPEC.name, "--out"]
+        res: dict = {"load_before": _load()}
+        # pip's own bytecode kept, only matplotlib's font cache new: the font cache's share
+        res["fresh_font_cache_only"] = _timed(cmd + ["o0"], {**env, "MPLCONFIGDIR": str(t / "mpl0")}, t / "run")
+        _strip_pycache(t / "venv")
+        first_env = {**env, "MPLCONFIGDIR": str(t / "mpl1")}
+        res["first_ever"] = _timed(cmd + ["o1"], first_env, t / "run")
+        res["second"] = _timed(cmd + ["o2"], first_env, t / "run")
+        res["load_after"] = _load()
+        return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--fresh", action="store_true", help="also time the first-ever run in a new venv")
+    ap.add_argument("--no-warm", action="store_true", help="skip the warm pairs")
+    ap.add_argument("--json", help="write the results here (committed only as the lead's final word)")
+    a = ap.parse_args(argv)
+    res: dict = {"command": f"natsynth run {SPEC.relative_to(ROOT)} --out DIR", "cores": os.cpu_count()}
+    if not a.no_warm:
+        res["warm"] = warm(a.runs)
+    if a.fresh:
+        res["fresh"] = fresh()
+    text = json.dumps(res, indent=1)
+    print(text)
+    if a.json:
+        Path(a.json).write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""natsynth.plots_worker: a run's figures drawn in a forked process. A failure there is one error
+naming the file, the worker is gone before a failed set's staging folder is, an interrupt still
+ends the run with nothing replaced, and the files are the very bytes the sequential path writes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from natsynth.cli import main
+from natsynth.plots_worker import FigureWorker, FigureWorkerError
+
+EX = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _fails(path, *args, **kwargs):
+    raise ValueError(f"no figure for {Path(path).name}")
+
+
+def _exits(path):
+    os._exit(7)
+
+
+def _writes(path, text):
+    Path(path).write_text(text)
+
+
+def _sleeps(path, pidfile):
+    Path(pidfile).write_text(str(os.getpid()))
+    time.sleep(60)
+
+
+def test_a_figure_that_raises_in_the_worker_is_raised_in_the_parent_naming_its_file(tmp_path):
+    w = FigureWorker(warm=False)  # no matplotlib import: these jobs draw nothing
+    w.submit("a.txt", _writes, tmp_path / "a.txt", "first")
+    w.submit("bad.png", _fails, tmp_path / "bad.png")
+    w.submit("c.txt", _writes, tmp_path / "c.txt", "after the failure")
+    with pytest.raises(FigureWorkerError, match=r"bad\.png not drawn: ValueError: no figure for bad\.png"):
+        w.finish()
+    # the jobs around the failure still ran, in order, and the worker is reaped
+    assert (tmp_path / "a.txt").read_text() == "first" and (tmp_path / "c.txt").exists()
+    assert w._proc.exitcode is not None
+
+
+def test_a_worker_that_dies_says_its_exit_code_and_the_figure_it_did_not_draw(tmp_path):
+    w = FigureWorker(warm=False)
+    w.submit("dies.png", _exits, tmp_path / "dies.png")
+    with pytest.raises(FigureWorkerError, match=r"exited with code 7 before drawing dies\.png"):
+        w.finish()
+
+
+def test_stop_kills_a_worker_still_drawing_so_it_writes_nothing_afterwards(tmp_path):
+    w = FigureWorker(warm=False)
+    w.submit("slow.png", _sleeps, tmp_path / "slow.png", tmp_path / "pid")
+    for _ in range(500):
+        if (tmp_path / "pid").exists():
+            break
+        time.sleep(0.01)
+    t0 = time.monotonic()
+    w.stop()
+    assert time.monotonic() - t0 < 10 and w._proc.exitcode == -signal.SIGTERM
+    w.stop()  # idempotent
+
+
+def _curves():
+    t = np.linspace(-100, 100, 41)
+    series = {"synthesised: solver": {"travel_mm": t, "camber_deg": 1e-5 * t**2, "lateral_mm": -1e-3 * t**2,
+                                      "toe_deg": -1e-4 * t**2},
+              "synthesised: MuJoCo": {"travel_mm": t, "camber_deg": 1e-5 * t**2, "lateral_mm": -1e-3 * t**2,
+                                      "toe_deg": -1e-4 * t**2}}
+    return t, series, {"lateral_mm": [(-100.0, -10.0), (100.0, -10.0)]}
+
+
+def test_the_worker_draws_the_same_png_and_gif_bytes_as_the_process_itself(tmp_path):
+    """Same code, same fonts, same Agg: the figures do not depend on where they are drawn."""
+    from natsynth import plots
+    from natsynth.animation import write_gif
+
+    t, series, marks = _curves()
+    paths = {"a": np.c_[t, t * 0.5, t * 0], "b": np.c_[t * 0 + 10, t, t * 0]}
+    for where in ("inline", "worker"):
+        (tmp_path / where).mkdir()
+    plots.suspension_curves(tmp_path / "inline" / "s.png", "t", t, series, marks)
+    write_gif(tmp_path / "inline" / "m.gif", paths, [["a", "b"]], [], [f"{v:.3g}" for v in t])
+    w = FigureWorker()
+    w.submit("s.png", plots.suspension_curves, tmp_path / "worker" / "s.png", "t", t, series, marks)
+    w.submit("m.gif", write_gif, tmp_path / "worker" / "m.gif", paths, [["a", "b"]], [], [f"{v:.3g}" for v in t])
+    w.finish()
+    for f in ("s.png", "m.gif"):
+        assert (tmp_path / "worker" / f).read_bytes() == (tmp_path / "inline" / f).read_bytes(), f
+
+
+def test_an_unknown_figure_mode_is_one_line_naming_the_variable(monkeypatch):
+    from natsynth.errors import CLIError
+    from natsynth.plots_worker import wanted
+
+    monkeypatch.setenv("NATSYNTH_FIGURES", "threads")
+    with pytest.raises(CLIError, match="NATSYNTH_FIGURES"):
+        wanted()
+    monkeypatch.setenv("NATSYNTH_FIGURES", "inline")
+    assert not wanted()
+
+
+def _files(out: Path) -> dict:
+    return json.loads((out / "manifest.json").read_text())["files"]  # each file's bytes and sha256
+
+
+def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set(tmp_path, monkeypatch, capsys):
+    import natsynth.animation as an
+
+    out = tmp_path / "w"
+    monkeypatch.setenv("NATSYNTH_FIGURES", "worker")
+    assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 0
+    before = {f.name: f.read_bytes() for f in out.iterdir()}
+    capsys.readouterr()
+    monkeypatch.setattr(an, "write_gif", _fails)  # looked up by name in the forked worker: it fails there
+    assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "figure worker: motion.gif not drawn: ValueError: no figure for motion.gif" in err[0]
+    assert {f.name: f.read_bytes() for f in out.iterdir()} == before
+    assert [p.name for p in (tmp_path / "w.sets").iterdir() if p.name.startswith(".stage-")] == []
+
+
+def test_an_interrupt_while_the_worker_draws_ends_the_run_and_the_worker(tmp_path, monkeypatch, capsys):
+    import natsynth.animation as an
+
+    pid = tmp_path / "pid"
+    monkeypatch.setenv("NATSYNTH_FIGURES", "worker")
+    monkeypatch.setattr(an, "write_gif", _SleepGif(pid))  # a lambda would not pickle; an instance does
+
+    def interrupt_when_drawing():
+        for _ in range(3000):
+            if pid.exists():
+                break
+            time.sleep(0.01)
+        os.kill(os.getpid(), signal.SIGINT)
+
+    threading.Thread(target=interrupt_when_drawing, daemon=True).start()
+    out = tmp_path / "w"
+    assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 130
+    child = int(pid.read_text())
+    with pytest.raises(ProcessLookupError):  # killed and reaped, not left drawing
+        os.kill(child, 0)
+    assert not out.exists() or not any(out.iterdir())
+
+
+class _SleepGif:
+    """write_gif's stand-in that sleeps in the worker (an instance of a module-level class pickles)."""
+
+    def __init__(self, pidfile):
+        self.pidfile = pidfile
+
+    def __call__(self, path, *args):
+        _sleeps(path, self.pidfile)
+
+
+@pytest.mark.slow  # two whole runs of the main job
+def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path, monkeypatch):
+    runs = {}
+    for mode in ("inline", "worker"):
+        monkeypatch.setenv("NATSYNTH_FIGURES", mode)
+        out = tmp_path / mode
+        assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out)]) == 0
+        runs[mode] = _files(out)
+    assert runs["inline"] == runs["worker"]     # every file, report.html and the figures included
+
+
+def test_the_worker_path_writes_the_same_files_as_the_sequential_one(tmp_path, monkeypatch):
+    runs = {}
+    for mode in ("inline", "worker"):
+        monkeypatch.setenv("NATSYNTH_FIGURES", mode)
+        out = tmp_path / mode
+        assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 0
+        runs[mode] = _files(out)
+    assert "motion.gif" in runs["worker"] and "output_angles.png" in runs["worker"]
+    assert runs["inline"] == runs["worker"]
