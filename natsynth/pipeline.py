@@ -191,6 +191,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         ctx.mj = mujoco_sweep(ctx.xml, ctx.values, ctx.points)
         ctx.s_coords, ctx.s_vals, ctx.s_msg = solver_sweep(model, result.design, ctx.pose, ctx.drive, ctx.values)
     figures.collect_curves(ctx)
+    if worker is not None:  # the GIF needs MuJoCo's sweep only: drawn while the checks run
+        _early_plots(ctx)
     crank = ctx.drive.rotary
     ctx.report.data["mujoco_sweep"] = {"points": int(len(ctx.mj["drive"])),
                                        "range": [float(ctx.values[0]), float(ctx.values[-1])],
@@ -256,8 +258,15 @@ def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, lis
 
 
 def _plots(ctx: RunContext) -> None:
-    """The figures (a name of its own: tests replace it to time a run without matplotlib)."""
+    """The figures (a name of its own: tests replace it to time a run without matplotlib); with a
+    worker the GIF was asked for earlier (``_early_plots``)."""
     figures.draw(ctx)
+    if ctx.figures is None:
+        figures.animate(ctx)
+
+
+def _early_plots(ctx: RunContext) -> None:
+    """What a worker can draw as soon as MuJoCo's sweep is in: ``motion.gif``."""
     figures.animate(ctx)
 
 

@@ -23,8 +23,10 @@ from __future__ import annotations
 import contextlib
 import multiprocessing as mp
 import os
+import queue
 import signal
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -49,14 +51,26 @@ def _warm() -> None:
 def _serve(conn, warm: bool) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)    # the parent decides; it kills us with SIGTERM
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # a thread drains the pipe at once: a figure's data (100 kB) is more than the pipe holds, and
+    # the parent's send must not wait while this process imports matplotlib or draws
+    jobs: queue.SimpleQueue = queue.SimpleQueue()
+
+    def read() -> None:
+        while True:
+            try:
+                job = conn.recv()
+            except (EOFError, OSError):             # the parent is gone
+                job = None
+            jobs.put(job)
+            if job is None:
+                return
+
+    threading.Thread(target=read, name="natsynth figures: jobs", daemon=True).start()
     if warm:
         with contextlib.suppress(Exception):        # a failed warm-up shows in the first job instead
             _warm()
     while True:
-        try:
-            job = conn.recv()
-        except EOFError:                            # the parent is gone
-            break
+        job = jobs.get()
         if job is None:
             break
         name, fn, args, kwargs = job
