@@ -110,14 +110,20 @@ def fresh(python: str = sys.executable) -> dict:
         shutil.copy(SPEC, t / "run" / SPEC.name)
         env = {k: v for k, v in os.environ.items()
                if k not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPATH", "PYTHONPYCACHEPREFIX", "NATSYNTH_FIGURES")}
-        cmd = [str(t / "venv" / "bin" / "natsynth"), "run", SPEC.name, "--out"]
         res: dict = {"load_before": _load()}
+
+        def once(out: str, mpl: str) -> dict:
+            own = t / f"self-{out}"
+            e = {**env, "MPLCONFIGDIR": str(t / mpl), "NATSYNTH_BENCH_SELF": str(own)}
+            r = _timed([vpy, "-c", RUNNER, "run", SPEC.name, "--out", out], e, t / "run")
+            r["own_cpu_s"] = float(own.read_text())
+            return r
+
         # pip's own bytecode kept, only matplotlib's font cache new: the font cache's share
-        res["fresh_font_cache_only"] = _timed(cmd + ["o0"], {**env, "MPLCONFIGDIR": str(t / "mpl0")}, t / "run")
+        res["fresh_font_cache_only"] = once("o0", "mpl0")
         _strip_pycache(t / "venv")
-        first_env = {**env, "MPLCONFIGDIR": str(t / "mpl1")}
-        res["first_ever"] = _timed(cmd + ["o1"], first_env, t / "run")
-        res["second"] = _timed(cmd + ["o2"], first_env, t / "run")
+        res["first_ever"] = once("o1", "mpl1")      # no bytecode, no font cache
+        res["second"] = once("o2", "mpl1")
         res["load_after"] = _load()
         return res
 

@@ -179,9 +179,14 @@ def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
     ``series[label] = {"travel_mm", "camber_deg", "lateral_mm", "toe_deg"}``; labels with "MuJoCo"
     are drawn as markers, others as lines (dotted when "original" is in the label).
     """
-    # fixed margins (no tight crop): 1620 x 564 px, the cropped figure's size and text
+    from matplotlib.ticker import MaxNLocator
+
+    # fixed margins (no tight crop): 1620 x 564 px, the cropped figure's size and text; one legend
+    # for the three panels (they show the same series) and at most 6 y ticks: half the text
+    # objects of three legends and 9-10 ticks each, the same curves and markers
     fig, axes = subplots(1, 3, figsize=(13.5, 4.7),
-                        margins={"left": 0.06, "right": 0.99, "bottom": 0.11, "top": 0.9, "wspace": 0.25})
+                        margins={"left": 0.06, "right": 0.99, "bottom": 0.11, "top": 0.84, "wspace": 0.25})
+    handles: dict[str, object] = {}
     for qi, (q, ylabel) in enumerate((("lateral_mm", "lateral displacement [mm]"),
                                       ("camber_deg", "camber [deg]"), ("toe_deg", "toe [deg] (+ toe-in)"))):
         ax = axes[qi]
@@ -200,7 +205,11 @@ def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
             ax.plot(x, y, "k*", ms=10)
         ax.set_xlabel("wheel travel [mm]")
         ax.set_ylabel(ylabel)
+        ax.yaxis.set_major_locator(MaxNLocator(6))
         ax.grid(alpha=0.3)
-        _legend(ax, len(travel_mm) * max(len(series), 1))
+        for h, lbl in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(lbl, h)
+    fig.legend(list(handles.values()), list(handles), loc="upper center", bbox_to_anchor=(0.5, 0.935),
+               ncol=max(len(handles), 1), fontsize=9, frameon=False)
     fig.suptitle(title_text(title))
     _save(fig, path)
