@@ -1,6 +1,6 @@
 """The main job's wall time: ``natsynth run examples/five_link_motion.toml`` (issue 28, item 3).
 
-    python3 benchmarks/main_job.py [--runs 7] [--fresh] [--json PATH]
+    python3 benchmarks/main_job.py [--runs 7] [--trace N] [--fresh] [--json PATH]
 
 * warm rows: ``runs`` interleaved pairs of fresh subprocesses, the figures drawn in the forked
   worker (the default) and in process (``NATSYNTH_FIGURES=inline``), after one warm-up each.
@@ -9,6 +9,10 @@
   (monotonic, start to reaped), CPU of the whole process tree (``os.wait4``), and the CPU of the
   command's own process alone (the critical path's work when the worker runs beside it, written
   by the runner at exit). Medians; the load average before and after every pair.
+* ``--trace N``: on a loaded machine the pairs' wall times say little about the overlap; these
+  runs time the worker's events in CPU seconds of each process and estimate what an idle 2-core
+  machine would take (the worker starts at the fork, warms up, draws each figure when it is
+  free and asked; the parent waits, then finishes): an estimate, without I/O.
 * ``--fresh``: the first-ever run after install: the checkout built as a wheel, installed into a
   new venv outside the checkout (``pip install``), a new ``MPLCONFIGDIR`` (matplotlib builds its
   font list on first import) and every ``__pycache__`` of the venv removed; then the same run
@@ -41,6 +45,61 @@ RUNNER = ("import os, resource, sys\n"
           "ru = resource.getrusage(resource.RUSAGE_SELF)\n"
           "open(os.environ['NATSYNTH_BENCH_SELF'], 'w').write(repr(ru.ru_utime + ru.ru_stime))\n"
           "sys.exit(rc)\n")
+
+
+# the same command with the worker's events timed in CPU seconds of each process (parent: at the
+# fork, at every figure asked for, around the wait; worker: before and after every figure)
+TRACER = ("import json, os, sys, time\n"
+          "import natsynth.plots_worker as pw\n"
+          "TR = os.environ['NATSYNTH_BENCH_TRACE']\n"
+          "ev = {}\n"
+          "class Traced:\n"
+          "    def __init__(self, fn, name): self.fn, self.name = fn, name\n"
+          "    def __call__(self, *a, **k):\n"
+          "        t0 = time.process_time(); self.fn(*a, **k)\n"
+          "        open(TR + '.child', 'a').write(json.dumps([self.name, t0, time.process_time()]) + '\\n')\n"
+          "init, submit, finish = pw.FigureWorker.__init__, pw.FigureWorker.submit, pw.FigureWorker.finish\n"
+          "def i(self, *a, **k): ev['fork'] = time.process_time(); init(self, *a, **k)\n"
+          "def s(self, n, fn, *a, **k): ev['ask ' + n] = time.process_time(); submit(self, n, Traced(fn, n), *a, **k)\n"
+          "def f(self):\n"
+          "    ev['wait'] = time.process_time(); w = time.monotonic(); finish(self)\n"
+          "    ev['waited_wall'] = time.monotonic() - w; ev['waited'] = time.process_time()\n"
+          "pw.FigureWorker.__init__, pw.FigureWorker.submit, pw.FigureWorker.finish = i, s, f\n"
+          "from natsynth.cli import main\n"
+          "rc = main(sys.argv[1:]); ev['exit'] = time.process_time()\n"
+          "json.dump(ev, open(TR + '.parent', 'w')); sys.exit(rc)\n")
+
+
+def trace(runs: int, python: str = sys.executable) -> dict:
+    """What an idle 2-core machine would take, from each process's CPU seconds: the worker starts
+    at the fork, warms up, and draws each figure when it is free and the figure has been asked
+    for; the parent waits for it, then finishes. An estimate (no I/O, no start-up of the
+    interpreter before its first instruction), printed beside the load it was measured at."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="natsynth-mainjob-trace-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "NATSYNTH_FIGURES")}
+        env.update(PYTHONPATH=str(ROOT), PYTHONPYCACHEPREFIX=str(Path(tmp) / "pycache"), MPLBACKEND="Agg")
+        for k in range(runs + 1):
+            tr = str(Path(tmp) / f"trace{k}")
+            load = _load()
+            _timed([python, "-c", TRACER, "run", str(SPEC), "--out", str(Path(tmp) / "out")],
+                   {**env, "NATSYNTH_BENCH_TRACE": tr})
+            if not k:
+                continue                              # the warm-up (bytecode)
+            ev = json.loads(Path(tr + ".parent").read_text())
+            jobs = [json.loads(line) for line in Path(tr + ".child").read_text().splitlines()]
+            t = ev["fork"] + jobs[0][1]               # the worker's CPU before its first figure: its warm-up
+            for name, c0, c1 in jobs:
+                t = max(t, ev["ask " + name]) + (c1 - c0)
+            after = ev["exit"] - ev["waited"]
+            rows.append({"load": load, "parent_cpu_s": round(ev["exit"], 3), "fork_at": round(ev["fork"], 3),
+                         "worker_warm_up_s": round(jobs[0][1], 3),
+                         "figures": {n: {"asked_at": round(ev["ask " + n], 3), "cpu_s": round(c1 - c0, 3)}
+                                     for n, c0, c1 in jobs},
+                         "parent_waits_from": round(ev["wait"], 3), "worker_done_at": round(t, 3),
+                         "idle_estimate_s": round(max(ev["wait"], t) + after, 3),
+                         "waited_wall_s_at_this_load": round(ev["waited_wall"], 3)})
+    return {"runs": rows, "idle_estimate_median_s": round(statistics.median(r["idle_estimate_s"] for r in rows), 3)}
 
 
 def _load() -> list[float]:
@@ -133,11 +192,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=7)
     ap.add_argument("--fresh", action="store_true", help="also time the first-ever run in a new venv")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm pairs")
+    ap.add_argument("--trace", type=int, default=0, metavar="N",
+                    help="N runs with the worker's events timed: an idle 2-core estimate from CPU seconds")
     ap.add_argument("--json", help="write the results here (committed only as the lead's final word)")
     a = ap.parse_args(argv)
     res: dict = {"command": f"natsynth run {SPEC.relative_to(ROOT)} --out DIR", "cores": os.cpu_count()}
     if not a.no_warm:
         res["warm"] = warm(a.runs)
+    if a.trace:
+        res["trace"] = trace(a.trace)
     if a.fresh:
         res["fresh"] = fresh()
     text = json.dumps(res, indent=1)
