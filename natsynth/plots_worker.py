@@ -142,13 +142,16 @@ class FigureWorker:
 
 def wanted(default: str = "worker") -> bool:
     """Whether this run draws in a worker: ``NATSYNTH_FIGURES`` (``worker`` or ``inline``) or
-    ``default``; never on a platform without fork."""
+    ``default``; never on a platform without fork, and never when this process runs other threads
+    (a caller's: a fork copies only this one, and a lock another holds would stay held in the
+    worker; the command itself forks before its first thread)."""
     mode = os.environ.get(ENV, default).strip().lower()
     if mode not in ("worker", "inline"):
         from .errors import CLIError
 
         raise CLIError(f"environment variable {ENV}: {mode!r} is not a figure mode; expected worker or inline")
-    return mode == "worker" and "fork" in mp.get_all_start_methods() and sys.platform != "win32"
+    return (mode == "worker" and "fork" in mp.get_all_start_methods() and sys.platform != "win32"
+            and threading.active_count() == 1)
 
 
 def draw(worker: FigureWorker | None, name: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:

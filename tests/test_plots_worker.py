@@ -5,6 +5,7 @@ ends the run with nothing replaced, and the files are the very bytes the sequent
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import threading
@@ -108,10 +109,34 @@ def test_an_unknown_figure_mode_is_one_line_naming_the_variable(monkeypatch):
     assert not wanted()
 
 
+def test_no_worker_is_forked_beside_another_thread(monkeypatch):
+    from natsynth.plots_worker import wanted
+
+    monkeypatch.delenv("NATSYNTH_FIGURES", raising=False)
+    assert wanted() == (threading.active_count() == 1)
+    stop = threading.Event()
+    t = threading.Thread(target=stop.wait, daemon=True)
+    t.start()
+    try:
+        assert not wanted()
+    finally:
+        stop.set()
+        t.join()
+
+
+@pytest.fixture
+def needs_worker():
+    """The whole-run tests below need the worker path, which a thread left running by an earlier
+    test turns off (checked when the test starts, not when it is collected)."""
+    if threading.active_count() > 1:
+        pytest.skip(f"{threading.active_count() - 1} other thread(s) run in this process: no worker is forked")
+
+
 def _files(out: Path) -> dict:
     return json.loads((out / "manifest.json").read_text())["files"]  # each file's bytes and sha256
 
 
+@pytest.mark.usefixtures("needs_worker")
 def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set(tmp_path, monkeypatch, capsys):
     import natsynth.animation as an
 
@@ -128,6 +153,7 @@ def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set
     assert [p.name for p in (tmp_path / "w.sets").iterdir() if p.name.startswith(".stage-")] == []
 
 
+@pytest.mark.usefixtures("needs_worker")
 def test_an_interrupt_while_the_worker_draws_ends_the_run_and_the_worker(tmp_path, monkeypatch, capsys):
     import natsynth.animation as an
 
@@ -135,20 +161,27 @@ def test_an_interrupt_while_the_worker_draws_ends_the_run_and_the_worker(tmp_pat
     monkeypatch.setenv("NATSYNTH_FIGURES", "worker")
     monkeypatch.setattr(an, "write_gif", _SleepGif(pid))  # a lambda would not pickle; an instance does
 
-    def interrupt_when_drawing():
-        for _ in range(3000):
-            if pid.exists():
-                break
-            time.sleep(0.01)
-        os.kill(os.getpid(), signal.SIGINT)
-
-    threading.Thread(target=interrupt_when_drawing, daemon=True).start()
+    # a process, not a thread: with another thread running no worker would be forked
+    killer = multiprocessing.get_context("fork").Process(target=_interrupt_when_drawing, args=(pid, os.getpid()))
+    killer.start()
     out = tmp_path / "w"
-    assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 130
+    try:
+        assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 130
+    finally:
+        killer.join(timeout=60)
     child = int(pid.read_text())
+    assert child != os.getpid()                 # it was the worker that drew
     with pytest.raises(ProcessLookupError):  # killed and reaped, not left drawing
         os.kill(child, 0)
     assert not out.exists() or not any(out.iterdir())
+
+
+def _interrupt_when_drawing(pidfile: Path, parent: int) -> None:
+    for _ in range(6000):
+        if pidfile.exists():
+            break
+        time.sleep(0.01)
+    os.kill(parent, signal.SIGINT)
 
 
 class _SleepGif:
@@ -162,6 +195,7 @@ class _SleepGif:
 
 
 @pytest.mark.slow  # two whole runs of the main job
+@pytest.mark.usefixtures("needs_worker")
 def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path, monkeypatch):
     runs = {}
     for mode in ("inline", "worker"):
@@ -172,6 +206,7 @@ def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path
     assert runs["inline"] == runs["worker"]     # every file, report.html and the figures included
 
 
+@pytest.mark.usefixtures("needs_worker")
 def test_the_worker_path_writes_the_same_files_as_the_sequential_one(tmp_path, monkeypatch):
     runs = {}
     for mode in ("inline", "worker"):
