@@ -65,10 +65,17 @@ def _serve(conn, warm: bool) -> None:
             if job is None:
                 return
 
+    # SIGTERM held through the warm-up (the reader thread keeps it held for good, so it is always
+    # this thread that takes it): matplotlib's first import writes its font cache under a lock
+    # file, and a worker killed there would leave the lock that makes every later import wait
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
     threading.Thread(target=read, name="natsynth figures: jobs", daemon=True).start()
-    if warm:
-        with contextlib.suppress(Exception):        # a failed warm-up shows in the first job instead
-            _warm()
+    try:
+        if warm:
+            with contextlib.suppress(Exception):    # a failed warm-up shows in the first job instead
+                _warm()
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
     while True:
         job = jobs.get()
         if job is None:
@@ -125,15 +132,10 @@ class FigureWorker:
             raise failed
 
     def stop(self) -> None:
-        """End the worker now: asked to (no figure pending) or killed (a failure or an interrupt in
-        the parent), and reaped, so it writes nothing after this returns."""
-        if self._proc.pid is None or self._proc.exitcode is not None:
-            return
-        if not self._pending:
-            with contextlib.suppress(OSError, ValueError):
-                self._conn.send(None)
-            self._proc.join(timeout=5)
-        if self._proc.exitcode is None:
+        """End the worker now (SIGTERM: it is idle after :meth:`finish`, or the parent failed or was
+        interrupted) and reap it, so it writes nothing after this returns; a worker still warming
+        up takes the signal when its imports are done."""
+        if self._proc.pid is not None and self._proc.exitcode is None:
             self._proc.terminate()
             self._proc.join()
         with contextlib.suppress(OSError):
