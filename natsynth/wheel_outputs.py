@@ -36,6 +36,7 @@ def write(ctx: RunContext) -> None:
         series["synthesised: solver"] = {"travel_mm": travel, **sc}
     series["synthesised: MuJoCo"] = {"travel_mm": travel, **meas.curves(to_mm)}
     values = ctx.values
+    m0 = None
     try:  # the original design, for comparison: context, not a check — say why it is missing
         base = ctx.original
         p0 = Problem.from_model(base)
@@ -51,14 +52,20 @@ def write(ctx: RunContext) -> None:
                                                  provenance=ctx.provenance))
         m0 = validate.sweep(str(xml0), values=values, warn=False)
         series["original: MuJoCo"] = {"travel_mm": travel, **m0.curves(to_mm)}
-        m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
-                  provenance=ctx.provenance)
     except Exception as e:  # noqa: BLE001 - any failure of the comparison is reported, never fatal
+        m0 = None
         ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
-    meas.to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
-                provenance=ctx.provenance)
     marks: dict[str, list[tuple[float, float]]] = {}
     for t in ctx.vopt["targets"]["point"]:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
+    # the figure first: a worker draws it while the golden files are written here
     draw(ctx.figures, "suspension_curves.png", plots.suspension_curves, ctx.outdir / "suspension_curves.png",
          f"{ctx.model.name}: wheel travel {travel.min():+.0f}..{travel.max():+.0f} mm", travel, series, marks)
+    if m0 is not None:
+        try:
+            m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
+                      provenance=ctx.provenance)
+        except Exception as e:  # noqa: BLE001 - as above: the comparison is context, never fatal
+            ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
+    meas.to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
+                provenance=ctx.provenance)

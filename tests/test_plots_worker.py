@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import re
 import signal
 import threading
 import time
@@ -194,6 +195,16 @@ class _SleepGif:
         _sleeps(path, self.pidfile)
 
 
+def _same_but_timings(obj):
+    """A JSON value without what differs between any two runs: the solver's timings (``time``,
+    ``time_*_s`` keys) and the staging folder a file was written in (in a sidecar's ``about``)."""
+    if isinstance(obj, dict):
+        return {k: _same_but_timings(v) for k, v in obj.items() if not k.startswith("time")}
+    if isinstance(obj, list):
+        return [_same_but_timings(v) for v in obj]
+    return re.sub(r"\S*\.stage-[^/]+/", "STAGE/", obj) if isinstance(obj, str) else obj
+
+
 @pytest.mark.slow  # two whole runs of the main job
 @pytest.mark.usefixtures("needs_worker")
 def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path, monkeypatch):
@@ -202,8 +213,15 @@ def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path
         monkeypatch.setenv("NATSYNTH_FIGURES", mode)
         out = tmp_path / mode
         assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out)]) == 0
-        runs[mode] = _files(out)
-    assert runs["inline"] == runs["worker"]     # every file, report.html and the figures included
+        runs[mode] = out
+    names = set(_files(runs["inline"]))
+    assert names == set(_files(runs["worker"])) and {"suspension_curves.png", "motion.gif"} <= names
+    for name in sorted(names):
+        a, b = (runs[m] / name for m in ("inline", "worker"))
+        if name.endswith(".json"):  # the synthesis' timings differ between any two runs
+            assert _same_but_timings(json.loads(a.read_text())) == _same_but_timings(json.loads(b.read_text())), name
+        elif name != "report.html":  # it shows those timings; its figures are the PNG and GIF compared here
+            assert a.read_bytes() == b.read_bytes(), name    # CSV, MJCF, PNG, GIF: byte-identical
 
 
 @pytest.mark.usefixtures("needs_worker")
