@@ -14,7 +14,7 @@ process is). Interrupt: the worker ignores SIGINT (the terminal sends it to the 
 group; the parent's handler raises ``Interrupted`` and :meth:`FigureWorker.stop` kills the worker
 before the staging folder is discarded) and dies on SIGTERM.
 
-Fork, not spawn: the child inherits the loaded numpy and natsynth (spawn would import them again,
+Fork (Linux only), not spawn: the child inherits the loaded numpy and natsynth (spawn would import them again,
 ~0.5 s), and the run forks once, before any thread of its own (the progress timer) exists.
 """
 
@@ -144,7 +144,7 @@ class FigureWorker:
 
 def wanted(default: str = "worker") -> bool:
     """Whether this run draws in a worker: ``NATSYNTH_FIGURES`` (``worker`` or ``inline``) or
-    ``default``; never on a platform without fork, and never when this process runs other threads
+    ``default``; only on Linux, and never when this process runs other threads
     (a caller's: a fork copies only this one, and a lock another holds would stay held in the
     worker; the command itself forks before its first thread)."""
     mode = os.environ.get(ENV, default).strip().lower()
@@ -152,8 +152,9 @@ def wanted(default: str = "worker") -> bool:
         from .errors import CLIError
 
         raise CLIError(f"environment variable {ENV}: {mode!r} is not a figure mode; expected worker or inline")
-    return (mode == "worker" and "fork" in mp.get_all_start_methods() and sys.platform != "win32"
-            and threading.active_count() == 1)
+    # Linux only: macOS's system libraries (Accelerate, the Objective-C runtime) are not fork-safe,
+    # which is why Python spawns there by default
+    return mode == "worker" and sys.platform.startswith("linux") and threading.active_count() == 1
 
 
 def draw(worker: FigureWorker | None, name: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
