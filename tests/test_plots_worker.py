@@ -224,6 +224,7 @@ def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path
             assert a.read_bytes() == b.read_bytes(), name    # CSV, MJCF, PNG, GIF: byte-identical
 
 
+@pytest.mark.slow  # two whole runs; by default the figures' bytes are compared above, in a worker and here
 @pytest.mark.usefixtures("needs_worker")
 def test_the_worker_path_writes_the_same_files_as_the_sequential_one(tmp_path, monkeypatch):
     runs = {}
