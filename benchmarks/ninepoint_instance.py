@@ -49,7 +49,7 @@ def _run(workers: int, model, p: np.ndarray, rec: dict, out: Path, budget: float
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             Client(cl) as client:
         rec["cluster_start_s"] = time.perf_counter() - t0
-        inst = ns.solve(p, client=client, batch=96)
+        inst = ns.solve(p, client=client, batch=96, log=print)
         rec["load_after_tracking"] = os.getloadavg()
         print(f"  tracked {inst.n_paths} paths in {inst.seconds:.0f} s: {len(inst.x)} solutions, "
               f"{int(inst.real.sum())} real, load {os.getloadavg()[0]:.1f}", flush=True)
@@ -65,12 +65,17 @@ def _run(workers: int, model, p: np.ndarray, rec: dict, out: Path, budget: float
 def _tracked(rec: dict, inst, rep, model) -> None:
     from natsynth.synth.core.problem import Problem
     from natsynth.synth.homotopy import ninepoint_model as nm
+    from natsynth.synth.homotopy import ninepoint_solve as ns
     from natsynth.synth.solvers.front import solve
 
     rec.update(solve_s=inst.seconds,
                paths=inst.n_paths, regular_endpoints=inst.tracked_ok, singular=inst.singular,
                diverged=inst.diverged, failed=inst.failed, merged_into_known_orbit=inst.merged,
-               recovered_by_second_route=inst.recovered, lost=inst.lost,
+               settled_by_retrack_or_endgame=inst.recovered, lost=inst.lost, at_infinity=inst.at_infinity,
+               singular_ends=inst.singular_ends, suspect_paths=inst.paths, checks=inst.notes,
+               complete=inst.complete, verdict=ns.account(inst)[1],
+               settled_by_endgame=sum(d["how"] == "endgame" for d in inst.paths),
+               settled_by_tight_rule=sum(d["how"].startswith("tight") for d in inst.paths),
                solutions=len(inst.x), cognate_triples=inst.triples,
                max_relative_residual=float(inst.residual.max()), real=int(inst.real.sum()),
                real_triples=int(len(np.unique(inst.orbit[inst.real]))),

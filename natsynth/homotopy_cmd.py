@@ -43,6 +43,8 @@ def completeness(rep) -> str:
     """Whether the list is complete: a family run that accounted for every stored path and agreed
     on two γ is certified; otherwise what is known."""
     complete = getattr(rep, "complete", None)   # a report of an older run has no such field
+    if getattr(rep, "certificate", None):       # a family that accounts for its paths itself (nine-point)
+        return rep.certificate
     if complete and "DISAGREE" not in rep.note:
         return (f"certified: all {rep.finite} isolated solutions ({len(rep.real)} real), "
                 f"the same on two random γ from the stored start set")

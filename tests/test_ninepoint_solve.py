@@ -92,6 +92,11 @@ def test_whole_instance_holds_the_hand_built_fourbar(stored):
     model = load_spec(SPEC)
     inst = ns.solve(nm.parameters(model), stored)
     assert inst.residual.max() <= 1e-10
+    # every stored path accounted for (synth/homotopy/pathcheck.py): this instance reaches the
+    # published generic count once the jumped paths are re-tracked and the ill-conditioned one
+    # settled by the Cauchy endgame (benchmarks/ninepoint_instance.json)
+    assert inst.complete and len(inst.x) == nine.GENERIC_COUNT and inst.lost == 0
+    assert "certified complete" in ns.account(inst)[1]
     built = nm.from_model_x(Problem.from_model(model), nm.precision_points(model), _built(model))
     d = np.abs(inst.x - built).max(axis=1)
     assert d.min() <= 1e-8 * (1 + np.abs(built).max())
@@ -109,6 +114,58 @@ def test_monodromy_from_another_seed_reaches_the_same_count():
     # ~5 min on two cores: an independent start pair and loops close on 1442 orbits again
     g = ns.monodromy_orbits(seed=1, loops=3)
     assert len(g.x) == ns.ORBITS
+
+
+def test_one_family_key_for_the_registry_the_store_and_the_outputs(subset):
+    from natsynth.synth.homotopy.families.ninepoint import NinePoint
+
+    assert NinePoint.key == nine.FAMILY == "fourbar-path9-free-pivots-wms1992-v1"
+    with np.load(ns.DATA) as z:
+        assert z["family"].item() == nine.FAMILY
+    model, inst = subset
+    assert nine.FAMILY in nm.model_report(model, inst, classify=False).note
+
+
+def test_the_subset_accounts_for_every_path(subset):
+    # 8 stored paths: each a distinct regular orbit, a singular end or at infinity, and the
+    # verdict line says which; no path unresolved
+    _, inst = subset
+    lines, verdict = ns.account(inst)
+    assert inst.triples + len(inst.singular_ends) + inst.at_infinity == inst.n_paths == 8
+    assert verdict.startswith("certified complete") and "= 8 of 8 paths" in verdict
+    assert any(line.startswith("  non-degenerate solutions: 48 (8 cognate triples)") for line in lines)
+
+
+def test_degeneracy_names_the_vanishing_links():
+    y, _ = nine.start_pair(np.random.default_rng(3))
+    assert nine.degeneracy(y) == []
+    z = y.copy()
+    z[2:4] = z[0:2]                     # a = x: the crank has no length
+    z[4:6] = z[0:2]                     # y = x: one ground pivot
+    assert nine.degeneracy(z) == ["zero crank (x = a)", "coincident ground pivots (x = y)"]
+
+
+def test_the_bertini_fallback_says_why_it_offers_nothing(monkeypatch, stored):
+    from natsynth.synth.homotopy import ninepoint_bertini as nb
+
+    monkeypatch.setattr(nb, "available", lambda: False)
+    got = nb.fallback(stored, nm.parameters(load_spec(SPEC)), np.arange(2))
+    assert isinstance(got, str) and "not installed" in got
+
+
+@pytest.mark.slow
+def test_the_bertini_fallback_tracks_stored_starts_to_the_instance(stored):
+    # Bertini 2's own parameter homotopy (adaptive precision, ~5 s a path here): regular endpoints
+    # that satisfy the family's equations to the acceptance bound, 1e-10 relative
+    from natsynth.synth.homotopy import ninepoint_bertini as nb
+    from natsynth.synth.homotopy.engine import available
+
+    if not available():
+        pytest.skip("Bertini 2 not installed")
+    p = nm.parameters(load_spec(SPEC))
+    x, ok, note = nb.fallback(stored, p, np.array([0, 1]))
+    assert ok.all() and "2 regular endpoints" in note
+    assert nine.relative_residual(x, p).max() <= 1e-10
 
 
 def test_model_report_groups_triples_and_polishes_the_real_ones(subset):
@@ -140,9 +197,9 @@ def test_explore_end_to_end(tmp_path):
     out = tmp_path / "nine"
     assert cli.main(["explore", str(SPEC), "--method", "homotopy", "--workers", "2", "--out", str(out)]) == 0
     summary = json.loads((out / "homotopy.json").read_text())
-    # this instance: 1435 regular orbits of the generic 1442 (benchmarks/ninepoint_instance.json;
-    # 7 paths end singular and their second route joins known orbits), so not "complete"
-    assert summary["finite"] >= 6 * (ns.ORBITS - 10) and summary["real"] > 0
+    # this instance: all 1442 orbits once every path is settled (benchmarks/ninepoint_instance.json)
+    assert summary["complete"] is True and summary["completeness"].startswith("certified complete")
+    assert summary["finite"] == nine.GENERIC_COUNT and summary["real"] > 0
     assert (out / "atlas.png").stat().st_size > 10_000
     rows = [r for r in csv.DictReader(line for line in (out / "solutions.csv").open() if not line.startswith("#"))]
     assert any(abs(float(r["L12"]) - 3.5) < 1e-8 and abs(float(r["xB"]) - 4.0) < 1e-8 for r in rows)

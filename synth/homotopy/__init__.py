@@ -71,6 +71,7 @@ class HomotopyReport:
     note: str = ""
     start: Any = None              # the StartSet of a monodromy run
     complete: bool | None = None   # a family run: every stored path accounted for (None: not claimed)
+    certificate: str | None = None  # a family that accounts for every path itself: its verdict line
 
     @property
     def finite(self) -> int:

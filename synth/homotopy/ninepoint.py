@@ -49,7 +49,7 @@ import numpy as np
 NX = 8          # x, x̄, a, ā, y, ȳ, b, b̄
 NP = 16         # δ_1..δ_8, δ̄_1..δ̄_8
 NAMES = ("x", "xb", "a", "ab", "y", "yb", "b", "bb")
-FAMILY = "fourbar-path-9-wms1992"
+FAMILY = "fourbar-path9-free-pivots-wms1992-v1"   # the registry's key (families/ninepoint.py)
 GENERIC_COUNT = 8652      # published: nonsingular solutions, dyad-swap pairs counted twice
 ORBIT_SIZE = 6
 
@@ -135,6 +135,17 @@ def cognates(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     one = np.stack([X, Xb, X - a, Xb - ab, C, Cb, (1 - r) * (X - a), (1 - rb) * (Xb - ab)], axis=-1)
     two = np.stack([Y, Yb, Y - b, Yb - bb, C, Cb, r * (Y - b), rb * (Yb - bb)], axis=-1)
     return one, two
+
+
+def degeneracy(y: np.ndarray, tol: float = 1e-6) -> list[str]:
+    """Why a solution (8,) is a degenerate four-bar, if it is: the vectors (both isotropic
+    coordinates) that vanish within ``tol`` relative to its size, by name."""
+    X, Xb, a, ab, Y, Yb, b, bb = np.asarray(y, complex)
+    s = tol * (1 + float(np.abs(y).max()))
+    tests = {"moving pivot A at the coupler point (a = 0)": (a, ab), "moving pivot B at the coupler point (b = 0)":
+             (b, bb), "zero crank (x = a)": (X - a, Xb - ab), "zero rocker (y = b)": (Y - b, Yb - bb),
+             "zero coupler (a = b)": (a - b, ab - bb), "coincident ground pivots (x = y)": (X - Y, Xb - Yb)}
+    return [k for k, (u, v) in tests.items() if max(abs(u), abs(v)) <= s]
 
 
 def orbit(x: np.ndarray) -> np.ndarray:

@@ -158,9 +158,10 @@ def model_report(model: Model, inst, *, classify: bool = True, seed: int = 0, se
     for s, f in zip(todo, flags):
         s.flags.update(f)
     note = (f"nine-point family ({nine.FAMILY}): {inst.n_paths} orbit representatives tracked, "
-            f"{inst.tracked_ok} regular endpoints, {inst.triples} cognate triples "
+            f"{inst.tracked_ok} regular on the direct route, {inst.recovered} settled by re-tracking or the endgame, "
+            f"{inst.lost} unresolved, {inst.triples} cognate triples "
             f"({len(inst.x)} solutions, published generic {nine.GENERIC_COUNT}); "
             f"max relative residual {float(inst.residual.max(initial=0.0)):.2g}")
     return HomotopyReport("monodromy", list(pr.x_names), list(pr.layout.design_index), sols, inst.n_paths,
-                          inst.diverged, inst.failed + inst.singular, 7**8, None,
+                          inst.at_infinity, inst.lost, 7**8, None,
                           inst.seconds if seconds is None else seconds, seed, {}, note)

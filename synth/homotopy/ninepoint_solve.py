@@ -146,25 +146,35 @@ def monodromy_orbits(seed: int = 0, loops: int = 4, expected: int | None = None,
 
 @dataclass
 class Instance:
-    """The fibre over one (real) instance: every solution, its orbit, its residual."""
+    """The fibre over one (real) instance: every solution, its orbit, its residual, and how every
+    stored path ended (synth.homotopy.pathcheck)."""
 
-    x: np.ndarray              # (N, 8) distinct solutions, polished
+    x: np.ndarray              # (N, 8) distinct regular solutions, polished
     orbit: np.ndarray          # (N,) the orbit (cognate triple × dyad naming) of each
     residual: np.ndarray       # (N,) relative residual (ninepoint.relative_residual) after polishing
     real: np.ndarray           # (N,) z̄ = conj(z) for all four vectors
     n_paths: int
-    tracked_ok: int
-    singular: int
+    tracked_ok: int            # regular on the direct route
+    singular: int              # direct route: ended singular (the tracker's test)
     diverged: int
     failed: int
-    merged: int                # tracked endpoints that fell into an orbit already found (path jumping)
+    merged: int                # direct route: regular endpoints in an orbit another path also reached
     seconds: float
-    recovered: int = 0         # paths not regular on the direct route, regular by another route
-    lost: int = 0              # paths not regular on any route (each loses an orbit of six)
+    recovered: int = 0         # suspect paths settled regular by a tighter re-track or the endgame
+    lost: int = 0              # paths unresolved (each would lose an orbit of six)
+    at_infinity: int = 0       # paths the endgame followed to infinity
+    singular_ends: list = field(default_factory=list)   # the singular endpoints: dicts (path, cycle, ...)
+    paths: list = field(default_factory=list)           # the settled suspect paths: dicts
+    notes: list = field(default_factory=list)
 
     @property
     def triples(self) -> int:
         return len(np.unique(self.orbit))
+
+    @property
+    def complete(self) -> bool:
+        """Every stored path accounted for: a distinct regular orbit, a singular end, or infinity."""
+        return self.lost == 0 and self.triples + len(self.singular_ends) + self.at_infinity == self.n_paths
 
 
 def is_real(x: np.ndarray, tol: float = 1e-8) -> np.ndarray:
@@ -178,42 +188,84 @@ def _track(x, p0, p1, client, batch: int, seed: int):
     return tr.track_parameter(nine.F, x, p0, p1, seed=seed)
 
 
-def _retrack(g: Generic, p: np.ndarray, r, client, batch: int, seed: int, retries: int):
-    """The paths that did not end regular, again by another route: through a random complex
-    intermediate point (two new γ), up to ``retries`` times. Returns the final Tracked-like
-    fields (x, ok) and the number recovered."""
-    x, ok = r.x.copy(), r.ok.copy()
-    rng = np.random.default_rng([seed, 99])
-    for k in range(retries):
-        idx = np.flatnonzero(~ok)
-        if not len(idx):
-            break
-        mid = g.p + rng.standard_normal(nine.NP) + 1j * rng.standard_normal(nine.NP)
-        a = _track(g.x[idx], g.p, mid, client, batch, seed + 2 * k + 1)
-        b = _track(a.x[a.ok], mid, p, client, batch, seed + 2 * k + 2)
-        back = idx[a.ok][b.ok]
-        x[back], ok[back] = b.x[b.ok], True
-    return x, ok, int(ok.sum() - r.ok.sum())
+def _suspects(c, r) -> list[dict]:
+    """The paths not settled on the direct route: how each was, how it ended."""
+    out = []
+    for i in np.flatnonzero(c.how != "direct"):
+        d = {"path": int(i), "direct": "regular" if r.ok[i] else "singular" if r.singular[i] else
+             "at infinity" if r.diverged[i] else "failed", "direct_cond": float(r.cond[i]),
+             "ended": str(c.kind[i]), "how": str(c.how[i]), "cycle": int(c.cycle[i])}
+        if np.all(np.isfinite(c.x[i])):
+            d["cond"] = float(c.cond[i]) if np.isfinite(c.cond[i]) else None
+            d["size"] = float(np.abs(c.x[i]).max())
+            d["moved_rel"] = float(np.abs(c.x[i] - r.x[i]).max() / (1 + np.abs(c.x[i]).max())) \
+                if np.all(np.isfinite(r.x[i])) else None
+            d["degenerate"] = nine.degeneracy(c.x[i])
+        out.append(d)
+    return out
 
 
 def solve(p: np.ndarray, generic: Generic | None = None, client=None, *, seed: int = 0,
-          batch: int = 64, polish_iters: int = 8, retries: int = 2) -> Instance:
+          batch: int = 64, polish_iters: int = 8, fallback=True, log=None) -> Instance:
     """All solutions over parameters ``p`` (16,): the stored orbit representatives tracked from
-    the generic point (on Dask when ``client`` is given; a path that does not end regular is
-    tracked again by another route, :func:`_retrack`), polished, and each endpoint's orbit
-    added in closed form and polished again (module doc: the group commutes with tracking)."""
+    the generic point (on Dask when ``client`` is given), every path settled
+    (:func:`synth.homotopy.pathcheck.check`: the key is the orbit, so two paths in one orbit are
+    a jump), the regular endpoints polished and each one's orbit added in closed form and
+    polished again (module doc: the group commutes with tracking). ``fallback``: what the check
+    hands the paths it cannot settle (True: Bertini 2, ninepoint_bertini.fallback; False: none)."""
+    from . import endgame, pathcheck
+
+    if fallback is True:
+        from .ninepoint_bertini import fallback
+
     t0 = time.perf_counter()
     g = Generic.load() if generic is None else generic
     p = np.asarray(p, complex)
     r = _track(g.x, g.p, p, client, batch, seed)
-    # the few retried paths run here: a second track_parameter_dask of the same F on one client
+    merged = int(pathcheck.coinciding(invariant(np.where(np.isfinite(r.x), r.x, 0)), r.ok).sum())
+    # the few re-tracked paths run here: a second track_parameter_dask of the same F on one client
     # can find its scattered copy released ("lost dependencies")
-    x_end, ok, recovered = _retrack(g, p, r, None, batch, seed, retries)
-    reps = merge_orbits(np.zeros((0, nine.NX), complex), tr.newton_polish(nine.F, x_end[ok], p, polish_iters)[0])
-    merged = int(ok.sum()) - len(reps)
+    c = pathcheck.check(nine.F, g.x, g.p, p, tr.random_gamma(seed), r, key=invariant,
+                        fallback=(lambda idx: fallback(g, p, idx)) if fallback else None, log=log)
+    reg = c.kind == "regular"
+    reps = merge_orbits(np.zeros((0, nine.NX), complex), tr.newton_polish(nine.F, c.x[reg], p, polish_iters)[0])
     x = nine.orbit(reps).reshape(-1, nine.NX)
     x = tr.newton_polish(nine.F, x, p, polish_iters)[0]
     res = nine.relative_residual(x, p)
+    sing = np.flatnonzero(c.kind == "singular")
+    mult = endgame.multiplicity(c.x[sing]) if sing.size else np.zeros(0, int)
+    ends = [{"path": int(i), "cycle": int(c.cycle[i]), "paths_at_point": int(k), "x": c.x[i].tolist(),
+             "degenerate": nine.degeneracy(c.x[i])} for i, k in zip(sing, mult)]
     return Instance(x, np.repeat(np.arange(len(reps)), nine.ORBIT_SIZE), res, is_real(x), len(g.x),
                     int(r.ok.sum()), int(r.singular.sum()), int(r.diverged.sum()), int(r.failed.sum()), merged,
-                    time.perf_counter() - t0, recovered, int((~ok).sum()))
+                    time.perf_counter() - t0, int(((c.how != "direct") & reg).sum()), c.count("unresolved"),
+                    c.count("infinity"), ends, _suspects(c, r), c.log)
+
+
+def account(inst: Instance) -> tuple[list[str], str]:
+    """The lines that say how every stored path ended, and the verdict (certified complete only
+    when every path is a distinct regular orbit, a singular endpoint or at infinity)."""
+    jumps = [d for d in inst.paths if d["direct"] == "regular"]
+    ill = [d for d in inst.paths if d["direct"] != "regular"]
+    lines = [f"  paths: {inst.n_paths} stored orbit representatives; {inst.tracked_ok} regular on the direct route, "
+             f"{inst.merged} of them in an orbit another path also reached (path jumping), "
+             f"{len(ill)} not regular (singular {inst.singular}, at infinity {inst.diverged}, failed {inst.failed})"]
+    for d in jumps + ill:
+        c = "" if d.get("cond") is None else f", cond {d['cond']:.2g}"
+        lines.append(f"    path {d['path']}: direct {d['direct']} (cond {d['direct_cond']:.2g}) -> {d['ended']} by "
+                     f"{d['how']} (cycle {d['cycle']}{c}, |x| {d.get('size', float('nan')):.3g}, "
+                     f"moved {d.get('moved_rel') if d.get('moved_rel') is None else format(d['moved_rel'], '.2g')})")
+    lines += ["  " + s for s in inst.notes]
+    lines.append(f"  non-degenerate solutions: {len(inst.x)} ({inst.triples} cognate triples) vs the generic "
+                 f"{nine.GENERIC_COUNT} ({nine.GENERIC_COUNT // nine.ORBIT_SIZE})")
+    if inst.singular_ends:
+        lines.append(f"  singular / degenerate endpoints ({len(inst.singular_ends)}), not counted above:")
+        lines += [f"    path {e['path']}: cycle {e['cycle']}, {e['paths_at_point']} paths at the point; "
+                  f"{', '.join(e['degenerate']) or 'no vanishing link'}" for e in inst.singular_ends]
+    else:
+        lines.append("  singular / degenerate endpoints: none")
+    parts = (f"{inst.triples} regular orbits + {len(inst.singular_ends)} singular + {inst.at_infinity} at infinity"
+             f" = {inst.triples + len(inst.singular_ends) + inst.at_infinity} of {inst.n_paths} paths")
+    verdict = (f"certified complete: every stored path accounted for ({parts}); {len(inst.x)} solutions"
+               if inst.complete else f"NOT certified complete: {inst.lost} paths unresolved ({parts})")
+    return lines, verdict

@@ -123,11 +123,14 @@ RUN, END, STOP, DIV, FAIL = range(5)
 
 
 def _run(H, rows: np.ndarray, x0: np.ndarray, max_steps: int, bound: float,
-         progress: Callable[[int], None] | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Track every row of x0 from t = 0 towards t = 1: (x, state, accepted steps)."""
+         progress: Callable[[int], None] | None, pred_tol: float = PRED_TOL,
+         h_max: float = 1.0, h0: float = 0.02) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Track every row of x0 from t = 0 towards t = 1: (x, state, accepted steps). ``pred_tol``
+    (the predictor's error a step may have) and ``h_max`` (the largest step) are tightened for a
+    re-track of a suspect path (path jumping: synth.homotopy.pathcheck); ``h0``: the first step."""
     m = x0.shape[0]
     x = np.array(x0, dtype=complex)
-    t, h = np.zeros(m), np.full(m, 0.02)
+    t, h = np.zeros(m), np.full(m, min(h0, h_max))
     state, steps, tries, streak = np.full(m, RUN), np.zeros(m, int), np.zeros(m, int), np.zeros(m, int)
     big = bound * _scale(x)
     watch = np.full(m, np.nan)
@@ -137,14 +140,14 @@ def _run(H, rows: np.ndarray, x0: np.ndarray, max_steps: int, bound: float,
         t1 = np.where(1.0 - (ti + dt) < 1e-15, 1.0, ti + dt)
         xp = _rk4(H, rows[run], xi, ti, t1 - ti)
         xc, conv, first = _newton_h(H, rows[run], xp, t1, CORR_TOL, 3)
-        good = conv & (first <= PRED_TOL) & np.all(np.isfinite(xc), axis=1)
+        good = conv & (first <= pred_tol) & np.all(np.isfinite(xc), axis=1)
         tries[run] += 1
         acc, rej = run[good], run[~good]
         x[acc], t[acc] = xc[good], t1[good]
         steps[acc] += 1
         streak[acc] += 1
         grow = acc[streak[acc] >= 3]
-        h[grow] *= 2.0
+        h[grow] = np.minimum(2.0 * h[grow], h_max)
         streak[grow] = 0
         h[rej] *= 0.5
         streak[rej] = 0

@@ -56,7 +56,7 @@ def track_homotopy(H: Homotopy, x0: np.ndarray, *, tol: float = 1e-10, max_steps
 
 
 def _track(H, x0: np.ndarray, *, tol: float, max_steps: int, batch: int | None, bound: float,
-           progress: Callable[[int, int], None] | None) -> Tracked:
+           progress: Callable[[int, int], None] | None, tight: tuple[float, float] | None = None) -> Tracked:
     t0 = time.perf_counter()
     x0 = np.atleast_2d(np.asarray(x0, complex))
     m = x0.shape[0]
@@ -68,7 +68,7 @@ def _track(H, x0: np.ndarray, *, tol: float, max_steps: int, batch: int | None, 
             if not xb.shape[0]:
                 break
             rows = np.arange(a, a + xb.shape[0])
-            x, state, steps = _run(H, rows, xb, max_steps, bound, _progress_every(progress, m, a))
+            x, state, steps = _run(H, rows, xb, max_steps, bound, _progress_every(progress, m, a), *(tight or ()))
             parts.append(_finish(H, rows, x, state, steps, tol, t0))
     if not parts:
         return _finish(H, np.zeros(0, int), x0, np.zeros(0, int), np.zeros(0, int), tol, t0)
@@ -99,13 +99,16 @@ def random_gamma(seed: int) -> complex:
 def track_parameter(F: System, x0: np.ndarray, p0: np.ndarray, p1: np.ndarray, *,
                     gamma: complex | None = None, seed: int = 0, tol: float = 1e-10,
                     max_steps: int = 2000, batch: int | None = None, bound: float = 1e8,
-                    progress: Callable[[int, int], None] | None = None) -> Tracked:
+                    progress: Callable[[int, int], None] | None = None,
+                    tight: tuple[float, float] | None = None) -> Tracked:
     """Track the solutions x0 (m, n) of F(x, p0) = 0 to F(x, p1) = 0 along the gamma-trick
-    parameter path (module doc); γ random from ``seed`` unless given. p0, p1: (k,) or (m, k)."""
+    parameter path (module doc); γ random from ``seed`` unless given. p0, p1: (k,) or (m, k).
+    ``tight`` = (predictor tolerance, largest step): a stricter step rule for re-tracking a path
+    suspected of jumping (default 1e-3 and 1)."""
     x0 = np.atleast_2d(np.asarray(x0, complex))
     g = random_gamma(seed) if gamma is None else gamma
     return _track(_ParameterPath(F, p0, p1, g, x0.shape[0]), x0, tol=tol, max_steps=max_steps,
-                  batch=batch, bound=bound, progress=progress)
+                  batch=batch, bound=bound, progress=progress, tight=tight)
 
 
 def newton_polish(F: System, x: np.ndarray, p: np.ndarray, iters: int = 5,

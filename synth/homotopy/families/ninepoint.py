@@ -22,7 +22,7 @@ from . import Family
 
 
 class NinePoint(Family):
-    key = "fourbar-path9-free-pivots-wms1992-v1"
+    key = nine.FAMILY
     n, k = nine.NX, nine.NP
     expected = nine.GENERIC_COUNT
     describe = "four-bar path generation, nine precision points, free pivots (WMS 1992: 8 isotropic unknowns)"
@@ -79,6 +79,9 @@ class NinePoint(Family):
             rep = nm.model_report(model, inst, classify=classify, seed=gamma_seed)
         rep.method = f"family {self.key}"
         rep.seconds = time.perf_counter() - t0
-        rep.complete = inst.lost == 0 and inst.merged == 0
+        rep.complete = inst.complete
+        lines, rep.certificate = ns.account(inst)
+        for line in lines:
+            log and log(line)
         rep.atlas_panels = 12      # natsynth homotopy / explore draw atlas.png of the first 12 real
         return rep
