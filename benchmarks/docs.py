@@ -1214,8 +1214,16 @@ def gen_ninepoint(ctx: Context) -> dict[str, str]:
     out["m0.kb"] = fx(m0["stored_bytes"] / 1e3, 0)
     out |= {f"i.{k}": (f"{ins[k]:,}" if isinstance(ins[k], int) else str(ins[k]))
             for k in ("workers", "paths", "regular_endpoints", "singular", "diverged", "failed", "solutions",
-                      "recovered_by_second_route", "lost", "classified", "merged_into_known_orbit",
-                      "cognate_triples", "real", "real_triples", "real_polished", "defect_free")}
+                      "settled_by_retrack_or_endgame", "settled_by_tight_rule", "settled_by_endgame", "lost",
+                      "at_infinity", "classified", "merged_into_known_orbit", "cognate_triples", "real",
+                      "real_triples", "real_polished", "defect_free", "verdict")}
+    out["i.singular_ends"] = str(len(ins["singular_ends"]))
+    ill = [d for d in ins["suspect_paths"] if d["how"] == "endgame"]
+    out["i.endgame_cond"] = ", ".join(up1(d["cond"]) for d in ill) or "none"
+    out["i.endgame_size"] = ", ".join(fx(d["size"], 0) for d in ill) or "none"
+    out["i.suspects"] = "; ".join(f"{d['path']}: {d['direct']}, {up1(d['direct_cond'])} → {d['ended']} by {d['how']}"
+                                  + (f" (cycle {d['cycle']})" if d["how"] == "endgame" else "")
+                                  for d in ins["suspect_paths"]) or "none"
     out |= {"i.residual": up1(ins["max_relative_residual"]), "i.model_residual": up1(ins["model_max_residual"]),
             "i.solve_s": fx(ins["solve_s"], 0), "i.classify_s": fx(ins["classify_s"], 0),
             "i.solve_min": fx(ins["solve_s"] / 60, 1), "i.target": "meets" if ins["solve_s"] <= 1800 else "MISSES",

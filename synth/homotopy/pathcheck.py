@@ -122,6 +122,8 @@ def check(F: System, x0: np.ndarray, p0: np.ndarray, p1: np.ndarray, gamma: comp
             again = coinciding(keys(x), kind == "regular") & (how == "fallback")
             kind[again], how[again] = "unresolved", "fallback endpoint coincides with another"
     x[kind == "unresolved"] = np.nan
+    if notes:
+        notes.append(f"path check: {time.perf_counter() - t0:.1f} s")
     for s in notes:
         log and log("  " + s)
     return Checked(x, kind, cycle, how, cond, time.perf_counter() - t0, notes)
