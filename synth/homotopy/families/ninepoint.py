@@ -73,15 +73,26 @@ class NinePoint(Family):
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cl, Client(cl) as client:
                 inst = ns.solve(p, g, client, seed=gamma_seed)
+                lines, verdict = self._account(inst, classify, log)
                 rep = nm.model_report(model, inst, classify=classify, seed=gamma_seed, client=client)
         else:
             inst = ns.solve(p, g, seed=gamma_seed)
+            lines, verdict = self._account(inst, classify, log)
             rep = nm.model_report(model, inst, classify=classify, seed=gamma_seed)
         rep.method = f"family {self.key}"
         rep.seconds = time.perf_counter() - t0
-        rep.complete = inst.complete
-        lines, rep.certificate = ns.account(inst)
-        for line in lines:
-            log and log(line)
+        rep.complete, rep.certificate = inst.complete, verdict
         rep.atlas_panels = 12      # natsynth homotopy / explore draw atlas.png of the first 12 real
         return rep
+
+    @staticmethod
+    def _account(inst, classify: bool, log):
+        """How every stored path ended and the verdict, said before the (slow) classification."""
+        from .. import ninepoint_solve as ns
+
+        lines, verdict = ns.account(inst)
+        for line in [*lines, "  " + verdict]:
+            log and log(line)
+        if classify and log:
+            log(f"  classifying the {int(inst.real.sum())} real solutions (two circuit traces each: seconds a design)")
+        return lines, verdict
