@@ -1214,7 +1214,7 @@ def gen_ninepoint(ctx: Context) -> dict[str, str]:
     out["m0.kb"] = fx(m0["stored_bytes"] / 1e3, 0)
     out |= {f"i.{k}": (f"{ins[k]:,}" if isinstance(ins[k], int) else str(ins[k]))
             for k in ("workers", "paths", "regular_endpoints", "singular", "diverged", "failed", "solutions",
-                      "settled_by_retrack_or_endgame", "settled_by_tight_rule", "settled_by_endgame", "lost",
+                      "settled_by_tight_rule", "settled_by_endgame", "lost",
                       "at_infinity", "classified", "merged_into_known_orbit", "cognate_triples", "real",
                       "real_triples", "real_polished", "defect_free", "verdict")}
     out["i.singular_ends"] = str(len(ins["singular_ends"]))
