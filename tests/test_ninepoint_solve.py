@@ -186,7 +186,7 @@ def test_model_report_groups_triples_and_polishes_the_real_ones(subset):
 @pytest.mark.long   # minutes: .ci/run --full, or python -m pytest -m long
 @pytest.mark.slow
 def test_explore_end_to_end(tmp_path):
-    # the whole command (322 s on two shared cores at load ~4, benchmarks/ninepoint_explore.json:
+    # the whole command (minutes to half an hour on two shared cores, benchmarks/ninepoint_explore.json:
     # tracking, then seconds of circuit traces per real solution on 2 Dask workers): the list,
     # the known four-bar among the real rows, atlas.png drawn
     import csv
