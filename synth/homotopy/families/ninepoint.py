@@ -22,7 +22,7 @@ from . import Family
 
 
 class NinePoint(Family):
-    key = "fourbar-path9-free-pivots-wms1992-v1"
+    key = nine.FAMILY
     n, k = nine.NX, nine.NP
     expected = nine.GENERIC_COUNT
     describe = "four-bar path generation, nine precision points, free pivots (WMS 1992: 8 isotropic unknowns)"
@@ -73,12 +73,26 @@ class NinePoint(Family):
             with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cl, Client(cl) as client:
                 inst = ns.solve(p, g, client, seed=gamma_seed)
+                lines, verdict = self._account(inst, classify, log)
                 rep = nm.model_report(model, inst, classify=classify, seed=gamma_seed, client=client)
         else:
             inst = ns.solve(p, g, seed=gamma_seed)
+            lines, verdict = self._account(inst, classify, log)
             rep = nm.model_report(model, inst, classify=classify, seed=gamma_seed)
         rep.method = f"family {self.key}"
         rep.seconds = time.perf_counter() - t0
-        rep.complete = inst.lost == 0 and inst.merged == 0
+        rep.complete, rep.certificate = inst.complete, verdict
         rep.atlas_panels = 12      # natsynth homotopy / explore draw atlas.png of the first 12 real
         return rep
+
+    @staticmethod
+    def _account(inst, classify: bool, log):
+        """How every stored path ended and the verdict, said before the (slow) classification."""
+        from .. import ninepoint_solve as ns
+
+        lines, verdict = ns.account(inst)
+        for line in [*lines, "  " + verdict]:
+            log and log(line)
+        if classify and log:
+            log(f"  classifying the {int(inst.real.sum())} real solutions (two circuit traces each: seconds a design)")
+        return lines, verdict
