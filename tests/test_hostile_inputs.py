@@ -211,6 +211,7 @@ ALLOWED = {
     ("synth/homotopy/ninepoint_solve.py", "np.load(io.BytesIO(raw)"),  # bytes from the one reader
     ("synth/homotopy/startstore.py", "np.load(io.BytesIO(read_regular_file("),  # the one reader's bytes
     ("synth/homotopy/bounds.py", 'open("/proc/meminfo"'),         # the machine's memory, not an input
+    ("synth/solvers/compiled.py", "subprocess.Popen([sys.executable"),  # starts the kernel build, reads nothing
     ("validate/model.py", "from_xml_path(label)"),                # after check_input_file
     ("validate/model.py", "MjSpec.from_file(label)"),             # after check_input_file (the one loader)
 }

@@ -176,12 +176,13 @@ def warm() -> bool:
     stamp = _stamp()
     if stamp is None:
         return False
+    from natsynth.base.files import FileRefused, read_text
+
     for d in _marker_dirs():
         try:
-            with open(os.path.join(d, _marker()), encoding="utf-8") as fh:
-                if fh.read() == stamp:
-                    return True
-        except OSError:
+            if read_text(os.path.join(d, _marker()), limit=4096) == stamp:
+                return True
+        except (OSError, FileRefused):
             continue
     return False
 
@@ -197,14 +198,12 @@ def built(loaders=()) -> bool:
         if not load():
             _state["error"] = _state["error"] or f"{getattr(load, '__module__', load)} did not load"
             return False
+    from natsynth.base.files import atomic_write_text
+
     stamp = _stamp()
     for d in _marker_dirs():
         try:
-            os.makedirs(d, exist_ok=True)
-            tmp = os.path.join(d, f"{_marker()}.{os.getpid()}")
-            with open(tmp, "w", encoding="utf-8") as fh:
-                fh.write(stamp or "")
-            os.replace(tmp, os.path.join(d, _marker()))
+            atomic_write_text(os.path.join(d, _marker()), stamp or "")
             return True
         except OSError:
             continue
@@ -218,14 +217,14 @@ def build_in_background() -> bool:
     import subprocess
     import time
 
+    from natsynth.base.files import atomic_write_text
+
     for d in _marker_dirs():
         lock = os.path.join(d, _marker() + ".lock")
         try:
-            os.makedirs(d, exist_ok=True)
             if os.path.exists(lock) and time.time() - os.stat(lock).st_mtime < 1800:
                 return False
-            with open(lock, "w", encoding="utf-8") as fh:
-                fh.write(str(os.getpid()))
+            atomic_write_text(lock, str(os.getpid()))
         except OSError:
             continue
         try:
