@@ -221,7 +221,10 @@ def test_one_background_build_at_a_time(monkeypatch, tmp_path):
 
 
 def test_bulk_means_auto_unless_chosen(monkeypatch):
-    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    # setenv first: monkeypatch then restores the variable's state before the test (bulk() sets
+    # it through os.environ, and a leaked "auto" would load numba in every later subprocess)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    monkeypatch.delenv("NATSYNTH_KERNEL")
     compiled.bulk()
     assert compiled.selected() == "auto"
     monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
