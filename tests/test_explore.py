@@ -105,6 +105,69 @@ def test_a_start_that_raises_is_recorded(model, monkeypatch):
     assert all(r["status"] == "error" and "singular" in r["message"] for r in recs)
 
 
+def _strip(recs):
+    """A batch's records without their clock (repr: NaN equals NaN, floats compared bit for bit)."""
+    return [repr({k: v for k, v in r.items() if k not in ("time_s", "trace")}) for r in recs]
+
+
+def test_reused_problem_gives_the_records_of_a_fresh_compile(model):
+    """Every start bound to the model's compiled set-up (work.start_problem) gives exactly the
+    records of compiling every start (reuse=False, the path before): same designs, same stops."""
+    box = start_box(model, 1.0, "rigid")
+    rows = sobol_starts(box, 12, 3)
+    assert work.base_problem(model) is not None
+    fresh = work.solve_batch(model, box, rows, 0, kernel="numpy", reuse=False)
+    reused = work.solve_batch(model, box, rows, 0, kernel="numpy", reuse=True)
+    assert _strip(fresh) == _strip(reused)
+    assert sum(r["exact"] for r in fresh) >= 1 and {r["kernel"] for r in reused} == {"numpy"}
+
+
+def test_a_start_dependent_constant_compiles_every_start():
+    """An anchor without a reference takes its constant from the start values: no shared problem
+    (base_problem None), every start compiled on its own, as before."""
+    m = load_spec(ROOT / "examples" / "fourbar_path_free_pivots.toml")
+    assert work.base_problem(m) is not None
+    for d in m.constraints:
+        if d.kind == "anchor":
+            d.fields.pop("reference", None)
+    assert work.base_problem(m) is None
+    box = start_box(m)
+    assert len(work.solve_batch(m, box, sobol_starts(box, 2, 0), 0, kernel="numpy")) == 2
+
+
+@pytest.mark.parametrize("env, expected", [("numpy", "numpy"), ("compiled", "compiled"), ("auto", "compiled"),
+                                           (None, "compiled")])
+def test_the_run_kernel_is_decided_once_by_the_one_rule(env, expected, monkeypatch):
+    pytest.importorskip("numba")
+    from natsynth.explore.explore import run_kernel
+
+    if env is None:
+        monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    else:
+        monkeypatch.setenv("NATSYNTH_KERNEL", env)
+    assert run_kernel() == expected
+    assert run_kernel("numpy") == "numpy"
+
+
+def test_numpy_and_the_kernel_give_the_same_atlas(model, monkeypatch, tmp_path):
+    """The same seed with every start on numpy and on the compiled kernel: the same designs in the
+    same order with the same verdicts (the files write 9 significant digits; the kernel's designs
+    agree with numpy's to ~1e-12 relative, tests/test_kernel.py)."""
+    pytest.importorskip("numba")
+    import serial_cluster
+
+    serial_cluster.install(monkeypatch)
+    runs = {}
+    for k in ("numpy", "compiled"):
+        monkeypatch.setenv("NATSYNTH_KERNEL", k)
+        runs[k] = _explore(model, tmp_path / k, prove=0)[0]
+        assert (tmp_path / k / "run.json").read_text().count(f'"{k}"') == 2
+    for f in ("solutions.csv", "discovery.csv", "summary.json"):
+        a, b = ((tmp_path / k / f).read_text() for k in runs)
+        assert a.replace(str(tmp_path / "numpy"), "") == b.replace(str(tmp_path / "compiled"), ""), f
+    assert runs["numpy"]["distinct_solutions"] >= 1
+
+
 # -- the Dask runs ------------------------------------------------------------------------------
 def _explore(model, out, **kw):
     from natsynth.explore.explore import explore

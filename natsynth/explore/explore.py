@@ -10,6 +10,7 @@ the new one, never a mix.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -27,10 +28,38 @@ from ..provenance import provenance
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box
 
+#: Dask's cost per task, seconds (submit, ship the model and the rows, run, result back: the
+#: pipelined round trip of a task doing nothing on a LocalCluster, benchmarks/explore.json
+#: "empty_task_ms", measured at load ~3 on 2 cores; an idle machine is faster)
+TASK_OVERHEAD_S = 0.01
+#: one start of a small spec with the compiled kernel, seconds (Example 1: benchmarks/explore.json)
+START_S = 0.007
+#: the share of a task's time its overhead may take
+OVERHEAD_SHARE = 0.05
+
 
 def default_batch(n: int, workers: int) -> int:
-    """Starts per task: ~8 tasks per worker (load balance, retries cheap), at most 64 starts."""
-    return max(1, min(64, math.ceil(n / (8 * max(workers, 1)))))
+    """Starts per task: at least enough that the task overhead is ≤ :data:`OVERHEAD_SHARE` of the
+    task (TASK_OVERHEAD_S / (OVERHEAD_SHARE · START_S), ~29 starts) unless that would leave a
+    worker without a task; else ~8 tasks per worker (load balance, a lost worker's retry cheap),
+    at most 64 starts (the progress bar moves, an interrupt loses little)."""
+    w = max(workers, 1)
+    least = math.ceil(TASK_OVERHEAD_S / (OVERHEAD_SHARE * START_S))
+    balanced = min(64, math.ceil(n / (8 * w)))
+    return max(1, balanced, min(least, math.ceil(n / w)))
+
+
+def run_kernel(kernel: str | None = None) -> str:
+    """The Gauss-Newton kernel every start of this run uses, decided once, here, by the one rule
+    (synth.solvers.compiled): ``kernel``, else ``NATSYNTH_KERNEL``, else ``compiled`` — explore
+    solves thousands of starts, the process the kernel is for. ``compiled`` and ``auto`` wait for
+    the load (numba's cache is then built in this process, before any worker starts, so no
+    worker compiles); numba absent: numpy. The workers are told the answer, so every start of
+    a run, on any worker, runs the same kernel and the atlas does not depend on timing."""
+    from natsynth.synth.solvers import compiled
+
+    choice = compiled.selected(kernel or os.environ.get("NATSYNTH_KERNEL") or "compiled")
+    return "compiled" if choice != "numpy" and compiled.wanted("compiled") else "numpy"
 
 
 def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, workers: int | None = None,
@@ -41,13 +70,15 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
     rows = sobol_starts(box, starts, seed)
     out_p = Path(os.path.abspath(out))  # not resolve(): --out is a link to its current set
     t0 = time.perf_counter()
+    kernel = run_kernel()
+    solve = functools.partial(work.solve_batch, kernel=kernel)
     with cluster.client(workers, scheduler) as c:
         n_workers = len(c.scheduler_info()["workers"])
         b = batch or default_batch(starts, n_workers)
         chunks = [(rows[i:i + b], i) for i in range(0, starts, b)]
         # the baseline: the spec solved from its own start, alongside the multi-start tasks
-        base_fut = c.submit(work.solve_batch, model, _identity_box(), np.zeros((1, 0)), -1, pure=False)
-        res = cluster.run_tasks(c, work.solve_batch, chunks, "explore: starts", [len(ch[0]) for ch in chunks],
+        base_fut = c.submit(solve, model, _identity_box(), np.zeros((1, 0)), -1, pure=False)
+        res = cluster.run_tasks(c, solve, chunks, "explore: starts", [len(ch[0]) for ch in chunks],
                                 shared={"model": model, "box": box})
         records = [r for part in res for r in part]
         base = base_fut.result()[0]
@@ -76,7 +107,7 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
                 write_json(d / "proof.json", {"solution": sol.id, "design": sol.design, "provenance": prov,
                                               **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
-                             n_workers, time.perf_counter() - t0, t_solve, poses)
+                             n_workers, time.perf_counter() - t0, t_solve, poses, kernel)
             from ..report_html import write_explore
 
             write_explore(stage, model.name, summary)
@@ -95,7 +126,7 @@ def _provable(model: Model) -> bool:
 
 
 def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,
-           n_workers, elapsed, t_solve, poses) -> dict[str, Any]:
+           n_workers, elapsed, t_solve, poses, kernel) -> dict[str, Any]:
     baseline = base["design"] if base.get("accepted") else None
     from natsynth.validate.tables import write_table_text
 
@@ -123,7 +154,9 @@ def _write(stage: Path, model, spec, records, sols, in_start_order, which, base,
     # run facts that legitimately differ between runs go to run.json, not into the atlas itself
     (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     write_json(stage / "run.json", {"workers": n_workers, "batch": batch, "elapsed_s": elapsed, "solve_s": t_solve,
-                                    "starts_per_s": starts / max(t_solve, 1e-9)})
+                                    "starts_per_s": starts / max(t_solve, 1e-9), "kernel": kernel,
+                                    "kernels_ran": sorted({str(r.get("kernel")) for r in records
+                                                           if r["status"] != "error"})})
     summary["_elapsed"], summary["_workers"] = elapsed, n_workers
     return summary
 

@@ -6,9 +6,11 @@ plain data, so any scheduler can ship them. Nothing here prints.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 import traceback
+from collections import OrderedDict
 from types import SimpleNamespace
 from typing import Any
 
@@ -49,11 +51,20 @@ def solution_vector(model: Model, design: dict[str, float], coords: dict[str, di
 
 
 def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
-                method: str | None = None, exact_tol: float = 1e-9) -> list[dict[str, Any]]:
+                method: str | None = None, exact_tol: float = 1e-9, kernel: str | None = None,
+                reuse: bool = True) -> list[dict[str, Any]]:
     """Solve every start of ``rows`` (start numbers ``first``, ``first + 1``, ...) with the spec's
-    strategy. A start that raises is recorded as failed with the error, never dropped."""
+    strategy. A start that raises is recorded as failed with the error, never dropped.
+
+    ``kernel``: the Gauss-Newton kernel every start runs (``"numpy"`` / ``"compiled"``, passed to
+    ``synthesize``; None: the process's own selection, synth.solvers.compiled.selected).
+    ``reuse``: each start's problem takes the compiled set-up of the model's problem in this
+    process (:func:`start_problem`) instead of compiling its own; the records are the same
+    (tests/test_explore.py compares them with ``reuse=False``)."""
     from natsynth.synth.synthesis import synthesize
 
+    base = base_problem(model) if reuse else None
+    opts = {} if kernel is None else {"kernel": kernel}
     out = []
     for j, row in enumerate(rows):
         t0 = time.perf_counter()
@@ -62,14 +73,16 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
             # a start far from any design overflows on its way to failing: counted as failed,
             # not printed as thousands of numpy warnings
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                r = synthesize(start_model(model, box, row), method=method)
+                m = start_model(model, box, row)
+                r = synthesize(m if base is None else start_problem(base, m), method=method, **opts)
             size = size_of(r.coordinates[model.precision_points[0]])
             req = max([c["max_abs"] for c in r.constraints if c["kind"] not in PREFERENCES] + [0.0])
             ok = _accepted(r) and all(np.isfinite(r.x))
             rec.update(accepted=ok, exact=bool(ok and req <= exact_tol * size**2), status=r.status_name,
                        objective=float(r.objective_final), requirement_max=float(req), size=size,
                        message=r.message, design=dict(r.design), coordinates=r.coordinates,
-                       key=solution_vector(model, r.design, r.coordinates) if ok else None)
+                       key=solution_vector(model, r.design, r.coordinates) if ok else None,
+                       kernel=getattr(r, "kernel", "numpy"))
         except Exception as e:  # a start that breaks the solver is a result too: counted, reported
             rec.update(accepted=False, exact=False, status="error", objective=math.nan,
                        requirement_max=math.nan, message=f"{type(e).__name__}: {e}",
@@ -77,6 +90,75 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
         rec["time_s"] = time.perf_counter() - t0
         out.append(rec)
     return out
+
+
+#: the compiled problems of the models this process has solved starts of, by the model's pickle
+#: (a worker receives the model with every task: its problem is compiled once per process)
+_BASES: OrderedDict[bytes, tuple[Any, dict[str, Any]] | None] = OrderedDict()
+
+
+def base_problem(model: Model) -> tuple[Any, dict[str, Any]] | None:
+    """``model``'s compiled problem and its set-up (every attribute but the model's own values,
+    :data:`Problem.OWN`), or None when a start changes more than the start vector: the problem
+    of a start other than the model's own is compiled too and must have the same constants (an
+    anchor's reference, taken from the start values, is a constant: such a spec compiles every
+    start, as before)."""
+    import hashlib
+    import pickle
+
+    from natsynth.synth.core.problem import Problem
+
+    key = hashlib.blake2b(pickle.dumps(model, protocol=5), digest_size=20).digest()
+    if key in _BASES:
+        _BASES.move_to_end(key)
+        return _BASES[key]
+    kept = None
+    try:
+        p = Problem.from_model(model)
+        other = _shifted(model)
+        q = Problem.from_model(other) if other is not None else None
+        if q is not None and q.nx == p.nx and np.array_equal(q.consts, p.consts) \
+                and not np.array_equal(q.x0, p.x0):
+            kept = (p, {k: v for k, v in p.__dict__.items() if k not in Problem.OWN})
+    except Exception:  # the spec does not compile: every start says so on its own
+        kept = None
+    _BASES[key] = kept
+    while len(_BASES) > 4:
+        _BASES.popitem(last=False)
+    return kept
+
+
+def _shifted(model: Model) -> Model | None:
+    """A copy of ``model`` with every start value moved (None: it has none to move)."""
+    m = model.copy()
+    moved = False
+    for e in m.entities.values():
+        if e.kind == "moving":
+            for pp, v in e.initial.items():
+                a = np.asarray(v, float)
+                e.initial[pp] = (a / max(float(np.linalg.norm(a)), 1e-12) if e.vector else a * 1.25 + 0.375)
+                moved = True
+    for v in m.design.values():
+        if not v.fixed:
+            v.value = float(np.clip(v.value * 0.875 + 0.0625, v.lower, v.upper))
+            moved = True
+    return m if moved else None
+
+
+def start_problem(base: tuple[Any, dict[str, Any]], m: Model) -> Any:
+    """The compiled problem of ``m`` (a start of the base problem's model: other start values,
+    nothing else): the base's set-up and constants with ``m``'s start vector, the numbers of
+    ``Problem.from_model(m)`` without binding its constraints again."""
+    from natsynth.synth.core.layout import Layout
+    from natsynth.synth.core.problem import Problem
+
+    p0, setup = base
+    lay = copy.copy(p0.layout)
+    lay.model, lay.x0 = m, Layout(m).x0
+    p = object.__new__(Problem)
+    p.__dict__.update(setup)
+    p._bind(lay, p0.instances, p0.checks)
+    return p
 
 
 def _travel_indices(br: dict[str, Any]) -> tuple[int, int] | None:
