@@ -1,17 +1,27 @@
-"""Multi-start throughput on Dask: starts per second with 1 and 2 workers, Dask overhead per task.
+"""Multi-start throughput of ``natsynth explore``: starts per second, 1 and 2 workers, Dask's cost per task.
 
-    python3 benchmarks/explore.py [--starts 96] [--batch 8] [--json out.json]
+    python3 benchmarks/explore.py [--starts 256] [--batches 1,4,16,64] [--json out.json]
 
-Rows (Example 1, examples/fourbar_path.toml, Sobol starts as `natsynth explore` draws them):
+Example 1 (examples/fourbar_path.toml), Sobol starts as `natsynth explore` draws them (its default
+poses, seed 0). Rows, all in one run, each timed as wall and CPU (``time.process_time``):
 
-* bare: ``solve_batch`` in this process, no Dask (the reference s/start);
-* dask K workers: a LocalCluster of K single-threaded processes, started and warmed up (one task
-  per worker) before the clock starts; the same starts in batches of ``--batch``;
-* overhead per task: 400 empty tasks on one worker (submit → result), and (1 start per task) −
-  (bare s/start).
+* in process, no Dask: ``work.solve_batch`` as before issue 28 (numpy, every start compiled:
+  ``reuse=False``), numpy with the reused problem, the kernel as before (``reuse=False``) and the
+  kernel with the reused problem (what explore runs); interleaved rounds, medians;
+* the baseline of issue 28: a ProcessPool of K processes, scipy's ``lm`` (``max_nfev`` 200) on
+  natsynth's own residual and analytic Jacobian per start, K = 1 and 2;
+* Dask: a LocalCluster of K single-threaded processes (K = 1, 2) started and warmed (imports, the
+  kernel, the compiled problem: ``Client.run`` on every worker) before any clock starts, each
+  batch size of ``--batches``; the workers' CPU seconds;
+* Dask's cost per task: 400 empty tasks (pipelined submit → result), tasks that ship the model
+  and a batch of rows and do nothing, and the fit of the 1-worker time per task over the batch
+  size (its intercept is the overhead; the break-even batch keeps it ≤ 5 % of a task);
+* worker start-up: the cluster's start, then the first ``Client.run`` (numba's import and its
+  cached kernels, no compile: the cache is built in this process first).
 
-The machine load (``os.getloadavg``) is printed before and after: on a shared 2-core machine a
-speed-up below 2 often says more about the neighbours than about Dask. Nothing asserts on time.
+The machine load (``os.getloadavg``) is recorded before and after: on a shared 2-core machine a
+2-worker speed-up below 2 says as much about the neighbours as about Dask; CPU time does not.
+Nothing asserts on time.
 """
 
 from __future__ import annotations
@@ -19,88 +29,228 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-
+import numpy as np  # noqa: E402
 from natsynth.synth.synthesis import load_spec  # noqa: E402
 
 from natsynth.explore import work  # noqa: E402
-from natsynth.explore.starts import sobol_starts, start_box  # noqa: E402
+from natsynth.explore.starts import default_poses, sobol_starts, start_box, start_model  # noqa: E402
+
+SPEC = ROOT / "examples" / "fourbar_path.toml"
+MODES = {"numpy_before": ("numpy", False), "numpy": ("numpy", True), "kernel_before": ("compiled", False),
+         "kernel": ("compiled", True)}
 
 
-def _noop(x: int) -> int:
-    return x
+def _noop(*a) -> int:
+    return len(a)
 
 
-def dask_rate(model, box, rows, workers: int, batch: int) -> dict:
+def _warm(model, box, rows) -> dict:
+    """On a worker: imports, the kernel (numba from its cache), the model's compiled problem."""
+    t0 = time.perf_counter()
+    from natsynth.synth.solvers import compiled
+
+    ok = compiled.ready(wait=True)
+    t_kernel = time.perf_counter() - t0
+    work.solve_batch(model, box, rows, 0, kernel="compiled")
+    return {"kernel_load_s": t_kernel, "warm_s": time.perf_counter() - t0, "kernel": ok, "pid": os.getpid()}
+
+
+def _cpu() -> float:
+    return time.process_time()
+
+
+def setup():
+    model = load_spec(SPEC)
+    box = start_box(model, 1.0, default_poses(model))
+    return model, box
+
+
+def in_process(model, box, rows, rounds: int) -> dict:
+    """Seconds per start of every mode, interleaved rounds over the same rows, medians."""
+    per: dict[str, dict[str, list[float]]] = {k: {"wall": [], "cpu": []} for k in MODES}
+    exact: dict[str, int] = {}
+    for _ in range(rounds):
+        for name, (kernel, reuse) in MODES.items():
+            n = len(rows) if kernel == "compiled" else max(4, len(rows) // 4)
+            t0, c0 = time.perf_counter(), time.process_time()
+            recs = work.solve_batch(model, box, rows[:n], 0, kernel=kernel, reuse=reuse)
+            per[name]["wall"].append((time.perf_counter() - t0) / n)
+            per[name]["cpu"].append((time.process_time() - c0) / n)
+            exact[name] = sum(r["exact"] for r in recs)
+    return {k: {"wall_s": statistics.median(v["wall"]), "cpu_s": statistics.median(v["cpu"]),
+                "exact_of_first": exact[k]} for k, v in per.items()}
+
+
+def _lm_batch(model, box, rows) -> list[bool]:
+    """The baseline a user would write: each start compiled, scipy lm on natsynth's own residual and
+    analytic Jacobian, max_nfev 200; solved = every residual ≤ 1e-9 size² (explore's ``exact``)."""
+    from natsynth.synth.core.problem import Problem
+    from scipy.optimize import least_squares
+
+    out = []
+    for row in rows:
+        p = Problem.from_model(start_model(model, box, row))
+        with np.errstate(all="ignore"):
+            try:
+                r = least_squares(p.residual, p.x0, jac=p.jacobian_dense, method="lm", max_nfev=200)
+                size = work.size_of(p.coordinates(r.x)[model.precision_points[0]])
+                out.append(bool(np.all(np.isfinite(r.fun)) and np.abs(r.fun).max() <= 1e-9 * size**2))
+            except Exception:
+                out.append(False)
+    return out
+
+
+def lm_pool(model, box, rows, procs: int, batch: int) -> dict:
+    with ProcessPoolExecutor(procs) as ex:
+        list(ex.map(_lm_batch, [model] * procs, [box] * procs, [rows[:1]] * procs))  # imports
+        t0 = time.perf_counter()
+        parts = list(ex.map(_lm_batch, [model] * len(rows[::batch]), [box] * len(rows[::batch]),
+                            [rows[i:i + batch] for i in range(0, len(rows), batch)]))
+        dt = time.perf_counter() - t0
+    return {"procs": procs, "batch": batch, "seconds": dt, "starts_per_s": len(rows) / dt,
+            "solved": sum(sum(p) for p in parts)}
+
+
+def _start_cluster(workers: int):
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=50) as cl, Client(cl) as c:
-        c.gather([c.submit(work.solve_batch, model, box, rows[:1], 0, pure=False) for _ in range(workers)])
+    t0 = time.perf_counter()
+    cl = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      silence_logs=50, env={v: "1" for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")})
+    c = Client(cl)
+    t_start = time.perf_counter() - t0
+    return cl, c, t_start
+
+
+def dask_rates(model, box, rows, workers: int, batches: list[int]) -> dict:
+    """starts/s per batch size on a warm cluster of ``workers``; on 1 worker also the task costs."""
+    cl, c, t_start = _start_cluster(workers)
+    try:
         t0 = time.perf_counter()
-        futs = [c.submit(work.solve_batch, model, box, rows[i:i + batch], i, pure=False)
-                for i in range(0, len(rows), batch)]
-        res = c.gather(futs)
-        dt = time.perf_counter() - t0
-        out = {"workers": workers, "batch": batch, "starts": len(rows), "seconds": dt,
-               "starts_per_s": len(rows) / dt, "solved": sum(r["exact"] for p in res for r in p)}
+        warm = c.run(_warm, model, box, rows[:2])
+        out: dict = {"workers": workers, "cluster_start_s": t_start, "first_run_s": time.perf_counter() - t0,
+                     "worker_kernel_load_s": [w["kernel_load_s"] for w in warm.values()], "by_batch": {}}
+        for b in batches:
+            cpu0 = sum(c.run(_cpu).values())
+            t0 = time.perf_counter()
+            futs = [c.submit(work.solve_batch, model, box, rows[i:i + b], i, kernel="compiled", pure=False)
+                    for i in range(0, len(rows), b)]
+            res = c.gather(futs)
+            dt = time.perf_counter() - t0
+            cpu = sum(c.run(_cpu).values()) - cpu0
+            out["by_batch"][b] = {"seconds": dt, "starts_per_s": len(rows) / dt, "tasks": len(futs),
+                                  "worker_cpu_s_per_start": cpu / len(rows),
+                                  "exact": sum(r["exact"] for p in res for r in p)}
         if workers == 1:
-            c.gather([c.submit(_noop, i, pure=False) for i in range(50)])
-            t0 = time.perf_counter()
-            c.gather([c.submit(_noop, i, pure=False) for i in range(400)])
-            out["empty_task_ms"] = (time.perf_counter() - t0) / 400 * 1e3
-            t0 = time.perf_counter()
-            n1 = min(len(rows), 32)
-            c.gather([c.submit(work.solve_batch, model, box, rows[i:i + 1], i, pure=False) for i in range(n1)])
-            out["one_start_per_task_s"] = (time.perf_counter() - t0) / n1
+            out.update(_task_costs(c, model, box, rows))
+    finally:
+        c.close()
+        cl.close()
     return out
+
+
+def _task_costs(c, model, box, rows) -> dict:
+    c.gather([c.submit(_noop, i, pure=False) for i in range(50)])
+    t0 = time.perf_counter()
+    c.gather([c.submit(_noop, i, pure=False) for i in range(400)])
+    empty = (time.perf_counter() - t0) / 400
+    t0 = time.perf_counter()
+    c.gather([c.submit(_noop, model, box, rows[:64], i, pure=False) for i in range(200)])
+    shipped = (time.perf_counter() - t0) / 200
+    return {"empty_task_ms": empty * 1e3, "shipping_task_ms": shipped * 1e3}
+
+
+def fit_overhead(one: dict) -> dict:
+    """Time per task = overhead + batch × per-start, least squares over the 1-worker batch sizes."""
+    bs = sorted(one["by_batch"])
+    t = [one["by_batch"][b]["seconds"] / one["by_batch"][b]["tasks"] for b in bs]
+    n = [one["starts"] / one["by_batch"][b]["tasks"] for b in bs]
+    slope, icpt = np.polyfit(n, t, 1)
+    return {"per_task_s": float(max(icpt, 0.0)), "per_start_s": float(slope),
+            "break_even_batch": int(np.ceil(max(icpt, 0.0) / (0.05 * slope))) if slope > 0 else None}
 
 
 def main() -> int:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--starts", type=int, default=96)
-    ap.add_argument("--batch", type=int, default=8)
+    ap.add_argument("--starts", type=int, default=256)
+    ap.add_argument("--batches", default="1,4,16,64")
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--json")
     a = ap.parse_args()
-    model = load_spec(ROOT / "examples" / "fourbar_path.toml")
-    box = start_box(model)
+    batches = [int(b) for b in a.batches.split(",")]
+    model, box = setup()
     rows = sobol_starts(box, a.starts, 0)
-    load0 = os.getloadavg()
-    date = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
-    work.solve_batch(model, box, rows[:2], 0)  # warm-up (imports, caches)
-    t0 = time.perf_counter()
-    n_bare = min(a.starts, 32)
-    work.solve_batch(model, box, rows[:n_bare], 0)
-    bare = (time.perf_counter() - t0) / n_bare
-    one = dask_rate(model, box, rows, 1, a.batch)
-    two = dask_rate(model, box, rows, 2, a.batch)
+    load0, date = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    from natsynth.synth.solvers import compiled
+
+    compiled.ready(wait=True)  # numba's cache built here, before any worker starts
+    for kernel, reuse in MODES.values():
+        work.solve_batch(model, box, rows[:2], 0, kernel=kernel, reuse=reuse)  # imports, caches
+    bare = in_process(model, box, rows[:64], a.rounds)
+    lm = [lm_pool(model, box, rows, k, 16) for k in (1, 2)]
+    one = dask_rates(model, box, rows, 1, batches)
+    two = dask_rates(model, box, rows, 2, batches)
+    one["starts"] = two["starts"] = len(rows)
+    fit = fit_overhead(one)
     load1 = os.getloadavg()
-    speedup = two["starts_per_s"] / one["starts_per_s"]
-    print(f"machine load (1, 5, 15 min) before {tuple(round(x, 2) for x in load0)}, after "
-          f"{tuple(round(x, 2) for x in load1)}; {os.cpu_count()} cores")
-    print(f"bare solve (no Dask): {bare * 1e3:.1f} ms/start ({1 / bare:.2f} starts/s)")
-    for r in (one, two):
-        print(f"dask {r['workers']} worker(s), batch {r['batch']}: {r['starts_per_s']:.2f} starts/s "
-              f"({r['starts']} starts in {r['seconds']:.1f} s)")
-    print(f"speed-up 2 vs 1 workers: {speedup:.2f}x (aim >= 1.7x)  {'PASS' if speedup >= 1.7 else 'MISS'}")
-    print(f"Dask overhead per task: empty task {one['empty_task_ms']:.2f} ms; one start per task "
-          f"{one['one_start_per_task_s'] * 1e3:.1f} ms vs bare {bare * 1e3:.1f} ms "
-          f"(+{(one['one_start_per_task_s'] - bare) * 1e3:.1f} ms per task)")
-    print(f"batched ({a.batch} starts per task) on 1 worker: {1e3 / one['starts_per_s']:.1f} ms/start "
-          f"vs bare {bare * 1e3:.1f} ms ({100 * (1 / one['starts_per_s'] / bare - 1):+.1f} %)")
+    rec = {"date_utc": date, "command": " ".join(["benchmarks/explore.py", *sys.argv[1:]]), "cores": os.cpu_count(),
+           "load_before": load0, "load_after": load1, "starts": len(rows), "in_process": bare, "lm_pool": lm,
+           "dask_one": one, "dask_two": two, "fit": fit}
+    rec.update(_legacy(rec, batches))
+    _print(rec, batches)
     if a.json:
-        rec = {"date_utc": date, "command": " ".join(["benchmarks/explore.py", *sys.argv[1:]]),
-               "cores": os.cpu_count(), "load_before": load0, "load_after": load1,
-               "bare_s_per_start": bare, "one": one, "two": two, "speedup": speedup}
-        Path(a.json).write_text(json.dumps(rec, indent=2) + "\n")
+        Path(a.json).write_text(json.dumps(rec, indent=2, default=float) + "\n")
     return 0
+
+
+def _legacy(rec: dict, batches: list[int]) -> dict:
+    """The fields docs/explore.md's generator reads (benchmarks/docs.py gen_throughput): the largest
+    batch's rates, the kernel's in-process s/start, one start per task (the smallest batch)."""
+    b, b1 = max(batches), min(batches)
+    one, two = rec["dask_one"], rec["dask_two"]
+    r1 = {"workers": 1, "batch": b, **one["by_batch"][b], "empty_task_ms": one["empty_task_ms"],
+          "one_start_per_task_s": one["by_batch"][b1]["seconds"] / rec["starts"] * b1}
+    r2 = {"workers": 2, "batch": b, **two["by_batch"][b]}
+    return {"bare_s_per_start": rec["in_process"]["kernel"]["wall_s"], "one": r1, "two": r2,
+            "speedup": r2["starts_per_s"] / r1["starts_per_s"]}
+
+
+def _print(rec: dict, batches: list[int]) -> None:
+    f = lambda x: tuple(round(v, 2) for v in x)  # noqa: E731
+    print(f"{rec['date_utc']}, {rec['cores']} cores, load (1, 5, 15 min) before {f(rec['load_before'])}, "
+          f"after {f(rec['load_after'])}; Example 1, {rec['starts']} starts")
+    for k, v in rec["in_process"].items():
+        print(f"  in process {k:<14} {v['wall_s'] * 1e3:6.2f} ms/start wall ({1 / v['wall_s']:6.1f} starts/s), "
+              f"{v['cpu_s'] * 1e3:6.2f} ms CPU ({1 / v['cpu_s']:6.1f} starts/s per core)")
+    for r in rec["lm_pool"]:
+        print(f"  ProcessPool {r['procs']} + scipy lm: {r['starts_per_s']:6.1f} starts/s, solved {r['solved']}")
+    for d in (rec["dask_one"], rec["dask_two"]):
+        print(f"  dask {d['workers']} worker(s): cluster start {d['cluster_start_s']:.2f} s, first run "
+              f"{d['first_run_s']:.2f} s (kernel load {', '.join(f'{x:.2f}' for x in d['worker_kernel_load_s'])} s)")
+        for b in batches:
+            r = d["by_batch"][b]
+            cpu = r["worker_cpu_s_per_start"] * 1e3
+            print(f"    batch {b:>3}: {r['starts_per_s']:6.1f} starts/s, worker CPU {cpu:5.2f} ms/start, "
+                  f"exact {r['exact']}")
+    for b in batches:
+        s = rec["dask_two"]["by_batch"][b]["starts_per_s"] / rec["dask_one"]["by_batch"][b]["starts_per_s"]
+        print(f"  speed-up 2 vs 1 workers at batch {b}: {s:.2f}x (aim >= 1.7x on an idle machine)")
+    o, fit = rec["dask_one"], rec["fit"]
+    print(f"  Dask per task: empty {o['empty_task_ms']:.2f} ms, shipping model + 64 rows "
+          f"{o['shipping_task_ms']:.2f} ms; "
+          f"fit over batches: {fit['per_task_s'] * 1e3:.2f} ms per task + {fit['per_start_s'] * 1e3:.2f} ms per start "
+          f"-> break-even batch (overhead <= 5 %) {fit['break_even_batch']}")
 
 
 if __name__ == "__main__":

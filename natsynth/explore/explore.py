@@ -74,6 +74,7 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
     solve = functools.partial(work.solve_batch, kernel=kernel)
     with cluster.client(workers, scheduler) as c:
         n_workers = len(c.scheduler_info()["workers"])
+        t_up = time.perf_counter() - t0  # the kernel's load here and the cluster's start
         b = batch or default_batch(starts, n_workers)
         chunks = [(rows[i:i + b], i) for i in range(0, starts, b)]
         # the baseline: the spec solved from its own start, alongside the multi-start tasks
@@ -107,7 +108,7 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
                 write_json(d / "proof.json", {"solution": sol.id, "design": sol.design, "provenance": prov,
                                               **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
-                             n_workers, time.perf_counter() - t0, t_solve, poses, kernel)
+                             n_workers, time.perf_counter() - t0, t_solve, poses, {"kernel": kernel, "startup_s": t_up})
             from ..report_html import write_explore
 
             write_explore(stage, model.name, summary)
@@ -126,7 +127,7 @@ def _provable(model: Model) -> bool:
 
 
 def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,
-           n_workers, elapsed, t_solve, poses, kernel) -> dict[str, Any]:
+           n_workers, elapsed, t_solve, poses, facts) -> dict[str, Any]:
     baseline = base["design"] if base.get("accepted") else None
     from natsynth.validate.tables import write_table_text
 
@@ -154,7 +155,9 @@ def _write(stage: Path, model, spec, records, sols, in_start_order, which, base,
     # run facts that legitimately differ between runs go to run.json, not into the atlas itself
     (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     write_json(stage / "run.json", {"workers": n_workers, "batch": batch, "elapsed_s": elapsed, "solve_s": t_solve,
-                                    "starts_per_s": starts / max(t_solve, 1e-9), "kernel": kernel,
+                                    "starts_per_s": starts / max(t_solve, 1e-9), **facts,
+                                    # the rate once the workers are up (solve_s less the start-up)
+                                    "starts_per_s_running": starts / max(t_solve - facts["startup_s"], 1e-9),
                                     "kernels_ran": sorted({str(r.get("kernel")) for r in records
                                                            if r["status"] != "error"})})
     summary["_elapsed"], summary["_workers"] = elapsed, n_workers
