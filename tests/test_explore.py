@@ -4,6 +4,7 @@ determinism across worker counts, a worker killed mid-run, bad input."""
 from __future__ import annotations
 
 import os
+import pickle
 import signal
 import threading
 import time
@@ -116,9 +117,11 @@ def test_reused_problem_gives_the_records_of_a_fresh_compile(model):
     box = start_box(model, 1.0, "rigid")
     rows = sobol_starts(box, 12, 3)
     assert work.base_problem(model) is not None
+    before = pickle.dumps(model)
     fresh = work.solve_batch(model, box, rows, 0, kernel="numpy", reuse=False)
     reused = work.solve_batch(model, box, rows, 0, kernel="numpy", reuse=True)
     assert _strip(fresh) == _strip(reused)
+    assert pickle.dumps(model) == before  # the starts share the model's parts (share=True): untouched
     assert sum(r["exact"] for r in fresh) >= 1 and {r["kernel"] for r in reused} == {"numpy"}
 
 

@@ -21,6 +21,7 @@ Moving unit vectors start at a random direction (normalised box sample).
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -134,9 +135,12 @@ def sobol_starts(box: StartBox, n: int, seed: int) -> np.ndarray:
     return box.lower + u * (box.upper - box.lower)
 
 
-def start_model(model: Model, box: StartBox, row: np.ndarray) -> Model:
-    """A copy of ``model`` whose start values are the sample ``row``."""
-    m = model.copy()
+def start_model(model: Model, box: StartBox, row: np.ndarray, share: bool = False) -> Model:
+    """A copy of ``model`` whose start values are the sample ``row``. ``share``: the copy shares
+    with ``model`` everything a start does not set (constraints, meta, fixed and prescribed
+    entities; new design variables and moving entities): a tenth of a deep copy's cost, for a
+    caller that changes neither (explore's solve: its records are tested equal to a deep copy's)."""
+    m = _shallow(model) if share else model.copy()
     by_entity: dict[str, np.ndarray] = {}
     turn: dict[str, float] = {}
     for name, v in zip(box.names, row):
@@ -156,6 +160,19 @@ def start_model(model: Model, box: StartBox, row: np.ndarray) -> Model:
         for pp in [pp_only] if pp_only else m.precision_points:
             e.initial[pp] = c.copy() if pp not in turn else _carried(m, pp, c, turn[pp])
     return m
+
+
+def _shallow(model: Model) -> Model:
+    m = copy.copy(model)
+    m.design = {k: copy.copy(v) for k, v in model.design.items()}
+    m.entities = {k: _own_initial(e) if e.kind == "moving" else e for k, e in model.entities.items()}
+    return m
+
+
+def _own_initial(e):
+    c = copy.copy(e)
+    c.initial = dict(e.initial)
+    return c
 
 
 def _carried(m: Model, pp: str, q: np.ndarray, angle: float) -> np.ndarray:

@@ -73,7 +73,7 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
             # a start far from any design overflows on its way to failing: counted as failed,
             # not printed as thousands of numpy warnings
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                m = start_model(model, box, row)
+                m = start_model(model, box, row, share=base is not None)
                 r = synthesize(m if base is None else start_problem(base, m), method=method, **opts)
             size = size_of(r.coordinates[model.precision_points[0]])
             req = max([c["max_abs"] for c in r.constraints if c["kind"] not in PREFERENCES] + [0.0])
