@@ -94,12 +94,13 @@ def solve_batch(model: Model, box: StartBox, rows: np.ndarray, first: int,
 
 #: the compiled problems of the models this process has solved starts of, by the model's pickle
 #: (a worker receives the model with every task: its problem is compiled once per process)
-_BASES: OrderedDict[bytes, tuple[Any, dict[str, Any]] | None] = OrderedDict()
+_BASES: OrderedDict[bytes, tuple[Any, dict[str, Any], bool] | None] = OrderedDict()
 
 
-def base_problem(model: Model) -> tuple[Any, dict[str, Any]] | None:
-    """``model``'s compiled problem and its set-up (every attribute but the model's own values,
-    :data:`Problem.OWN`), or None when a start changes more than the start vector: the problem
+def base_problem(model: Model) -> tuple[Any, dict[str, Any], bool] | None:
+    """``model``'s compiled problem, its set-up (every attribute but the model's own values,
+    :data:`Problem.OWN`) and whether :func:`start_vector` gives its layout's start; or None when a
+    start changes more than the start vector: the problem
     of a start other than the model's own is compiled too and must have the same constants (an
     anchor's reference, taken from the start values, is a constant: such a spec compiles every
     start, as before)."""
@@ -119,7 +120,9 @@ def base_problem(model: Model) -> tuple[Any, dict[str, Any]] | None:
         q = Problem.from_model(other) if other is not None else None
         if q is not None and q.nx == p.nx and np.array_equal(q.consts, p.consts) \
                 and not np.array_equal(q.x0, p.x0):
-            kept = (p, {k: v for k, v in p.__dict__.items() if k not in Problem.OWN})
+            # start_vector is Layout's x0 (checked on both models; else Layout itself, per start)
+            own = all(np.array_equal(start_vector(a), b.x0) for a, b in ((model, p), (other, q)))
+            kept = (p, {k: v for k, v in p.__dict__.items() if k not in Problem.OWN}, own)
     except Exception:  # the spec does not compile: every start says so on its own
         kept = None
     _BASES[key] = kept
@@ -145,16 +148,24 @@ def _shifted(model: Model) -> Model | None:
     return m if moved else None
 
 
-def start_problem(base: tuple[Any, dict[str, Any]], m: Model) -> Any:
+def start_vector(m: Model) -> np.ndarray:
+    """The unknowns' start of ``m`` in :class:`synth.core.layout.Layout`'s order (moving entities
+    point by point, then the free design variables), without the rest of a layout."""
+    moving = [e for e in m.entities.values() if e.kind == "moving"]
+    q = [np.asarray(e.initial[p], float)[:m.dim] for p in m.precision_points for e in moving]
+    return np.array((np.concatenate(q).tolist() if q else []) + [v.value for v in m.design.values() if not v.fixed])
+
+
+def start_problem(base: tuple[Any, dict[str, Any], bool], m: Model) -> Any:
     """The compiled problem of ``m`` (a start of the base problem's model: other start values,
     nothing else): the base's set-up and constants with ``m``'s start vector, the numbers of
     ``Problem.from_model(m)`` without binding its constraints again."""
     from natsynth.synth.core.layout import Layout
     from natsynth.synth.core.problem import Problem
 
-    p0, setup = base
+    p0, setup, own = base
     lay = copy.copy(p0.layout)
-    lay.model, lay.x0 = m, Layout(m).x0
+    lay.model, lay.x0 = m, start_vector(m) if own else Layout(m).x0
     p = object.__new__(Problem)
     p.__dict__.update(setup)
     p._bind(lay, p0.instances, p0.checks)
