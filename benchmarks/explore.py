@@ -13,9 +13,10 @@ poses, seed 0). Rows, all in one run, each timed as wall and CPU (``time.process
 * Dask: a LocalCluster of K single-threaded processes (K = 1, 2) started and warmed (imports, the
   kernel, the compiled problem: ``Client.run`` on every worker) before any clock starts, each
   batch size of ``--batches``; the workers' CPU seconds;
-* Dask's cost per task: 400 empty tasks (pipelined submit → result), tasks that ship the model
-  and a batch of rows and do nothing, and the fit of the 1-worker time per task over the batch
-  size (its intercept is the overhead; the break-even batch keeps it ≤ 5 % of a task);
+* Dask's cost per task: 400 empty tasks (pipelined submit → result), tasks that ship the model,
+  the box and 64 rows and do nothing (as objects, as explore's bytes, as scattered futures), and
+  the fit of the 1-worker time per task over the batch size (its intercept is the overhead; the
+  break-even batch keeps it ≤ 5 % of a task);
 * worker start-up: the cluster's start, then the first ``Client.run`` (numba's import and its
   cached kernels, no compile: the cache is built in this process first).
 
@@ -27,6 +28,7 @@ Nothing asserts on time.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import statistics
@@ -40,10 +42,12 @@ for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import cloudpickle  # noqa: E402
 import numpy as np  # noqa: E402
 from natsynth.synth.synthesis import load_spec  # noqa: E402
 
 from natsynth.explore import work  # noqa: E402
+from natsynth.explore.cluster import _call  # noqa: E402
 from natsynth.explore.starts import default_poses, sobol_starts, start_box, start_model  # noqa: E402
 
 SPEC = ROOT / "examples" / "fourbar_path.toml"
@@ -141,11 +145,13 @@ def dask_rates(model, box, rows, workers: int, batches: list[int]) -> dict:
         warm = c.run(_warm, model, box, rows[:2])
         out: dict = {"workers": workers, "cluster_start_s": t_start, "first_run_s": time.perf_counter() - t0,
                      "worker_kernel_load_s": [w["kernel_load_s"] for w in warm.values()], "by_batch": {}}
+        # as explore submits them (cluster.run_tasks): model and box pickled once, as bytes
+        blob = cloudpickle.dumps([model, box], protocol=5)
+        solve = functools.partial(work.solve_batch, kernel="compiled")
         for b in batches:
             cpu0 = sum(c.run(_cpu).values())
             t0 = time.perf_counter()
-            futs = [c.submit(work.solve_batch, model, box, rows[i:i + b], i, kernel="compiled", pure=False)
-                    for i in range(0, len(rows), b)]
+            futs = [c.submit(_call, solve, blob, rows[i:i + b], i, pure=False) for i in range(0, len(rows), b)]
             res = c.gather(futs)
             dt = time.perf_counter() - t0
             cpu = sum(c.run(_cpu).values()) - cpu0
@@ -165,10 +171,15 @@ def _task_costs(c, model, box, rows) -> dict:
     t0 = time.perf_counter()
     c.gather([c.submit(_noop, i, pure=False) for i in range(400)])
     empty = (time.perf_counter() - t0) / 400
-    t0 = time.perf_counter()
-    c.gather([c.submit(_noop, model, box, rows[:64], i, pure=False) for i in range(200)])
-    shipped = (time.perf_counter() - t0) / 200
-    return {"empty_task_ms": empty * 1e3, "shipping_task_ms": shipped * 1e3}
+    blob = cloudpickle.dumps([model, box], protocol=5)
+    fm, fb = c.scatter(model, broadcast=True), c.scatter(box, broadcast=True)
+    shipped = {}
+    for name, args in (("objects", (model, box)), ("bytes", (blob,)), ("scattered", (fm, fb))):
+        t0 = time.perf_counter()
+        c.gather([c.submit(_noop, *args, rows[:64], i, pure=False) for i in range(200)])
+        shipped[name] = (time.perf_counter() - t0) / 200 * 1e3
+    # the bytes are what explore ships (cluster.run_tasks)
+    return {"empty_task_ms": empty * 1e3, "shipping_task_ms": shipped["bytes"], "shipping_ms": shipped}
 
 
 def fit_overhead(one: dict) -> dict:
@@ -247,8 +258,8 @@ def _print(rec: dict, batches: list[int]) -> None:
         s = rec["dask_two"]["by_batch"][b]["starts_per_s"] / rec["dask_one"]["by_batch"][b]["starts_per_s"]
         print(f"  speed-up 2 vs 1 workers at batch {b}: {s:.2f}x (aim >= 1.7x on an idle machine)")
     o, fit = rec["dask_one"], rec["fit"]
-    print(f"  Dask per task: empty {o['empty_task_ms']:.2f} ms, shipping model + 64 rows "
-          f"{o['shipping_task_ms']:.2f} ms; "
+    ship = ", ".join(f"{k} {v:.2f}" for k, v in o["shipping_ms"].items())
+    print(f"  Dask per task: empty {o['empty_task_ms']:.2f} ms; model, box and 64 rows as {ship} ms; "
           f"fit over batches: {fit['per_task_s'] * 1e3:.2f} ms per task + {fit['per_start_s'] * 1e3:.2f} ms per start "
           f"-> break-even batch (overhead <= 5 %) {fit['break_even_batch']}")
 

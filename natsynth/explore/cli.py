@@ -219,7 +219,8 @@ def register(sub) -> None:
                         "(every isolated solution), else the Sobol multi-start on Dask; or either one")
     e.add_argument("--starts", type=int, help=f"number of Sobol starts (1..{MAX_STARTS}; multistart)")
     _cluster_opts(e)
-    e.add_argument("--batch", type=int, help="starts per Dask task (default: ~8 tasks per worker, ≤ 64)")
+    e.add_argument("--batch", type=int, help="starts per Dask task (default: enough that Dask's cost per task "
+                        "stays ≤ 5 %% of it, ~8 tasks per worker, ≤ 64)")
     e.add_argument("--prove", type=int, default=3, help="MJCF + MuJoCo proof for the best K (default 3)")
     e.add_argument("--spread", type=float, default=1.0,
                    help="sample box beyond unbounded variables and the known points (default 1)")

@@ -111,16 +111,20 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
               shared: dict[str, Any] | None = None, retries: int = 2) -> list[Any]:
     """``[fn(*shared_values, *a) for a in args]`` on the cluster, in the order of ``args``.
 
-    ``shared`` values (e.g. the model) are scattered once and passed first to every call.
+    ``shared`` values (e.g. the model) are pickled once and passed first to every call.
     ``weights[i]`` is what task ``i`` counts for on the progress bar (its number of starts).
     """
-    from distributed import as_completed
-
     # shared values travel inside every task rather than scattered once: a scattered value lives on
     # workers only, so a worker killed mid-run could take the only copy with it (and a broadcast
-    # scatter to a dying worker fails); the model is a few kB against batches of many starts
-    sh = list((shared or {}).values())
-    futs = [c.submit(fn, *sh, *a, retries=retries, pure=False) for a in args]
+    # scatter to a dying worker fails). They travel pickled once, here, as bytes: Dask ships bytes
+    # as they are, where it pickled the model again for every task (benchmarks/explore.py,
+    # "shipping": a task with the model as an object cost ~1.6x an empty one, as bytes ~1.1x,
+    # as a scattered future the same; load 15-20)
+    import cloudpickle  # Dask's own pickler for what plain pickle refuses
+    from distributed import as_completed
+
+    blob = cloudpickle.dumps(list(shared.values()), protocol=5) if shared else None
+    futs = [c.submit(_call, fn, blob, *a, retries=retries, pure=False) for a in args]
     index = {f.key: i for i, f in enumerate(futs)}
     out: list[Any] = [None] * len(futs)
     # natsynth.progress: lines on stderr once the tasks take longer than ~2 s
@@ -139,3 +143,11 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
         for f in futs:
             f.release()
     return out
+
+
+def _call(fn: Callable, blob: bytes | None, *a: Any) -> Any:
+    """On a worker: ``fn(*shared, *a)`` with the shared values unpickled for this task alone (a
+    task never sees another's objects, as when they travelled as objects)."""
+    import pickle
+
+    return fn(*(pickle.loads(blob) if blob is not None else ()), *a)

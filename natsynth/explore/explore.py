@@ -28,11 +28,12 @@ from ..provenance import provenance
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box
 
-#: Dask's cost per task, seconds (submit, ship the model and the rows, run, result back: the
-#: pipelined round trip of a task doing nothing on a LocalCluster, benchmarks/explore.json
-#: "empty_task_ms", measured at load ~3 on 2 cores; an idle machine is faster)
-TASK_OVERHEAD_S = 0.01
-#: one start of a small spec with the compiled kernel, seconds (Example 1: benchmarks/explore.json)
+#: Dask's cost per task, seconds: the pipelined round trip of an empty task on a LocalCluster
+#: (6.0 ms at load 2.7, benchmarks/explore_results.json "empty_task_ms") and ~10 % more for the
+#: shared values as bytes (cluster.run_tasks; benchmarks/explore.py "shipping_task_ms")
+TASK_OVERHEAD_S = 0.007
+#: one start of Example 1 with the compiled kernel, seconds of CPU (7.0-8.0 ms measured at load
+#: 11-15 in benchmarks/explore.py, "in_process" "kernel"; an idle machine is faster)
 START_S = 0.007
 #: the share of a task's time its overhead may take
 OVERHEAD_SHARE = 0.05
@@ -40,7 +41,7 @@ OVERHEAD_SHARE = 0.05
 
 def default_batch(n: int, workers: int) -> int:
     """Starts per task: at least enough that the task overhead is ≤ :data:`OVERHEAD_SHARE` of the
-    task (TASK_OVERHEAD_S / (OVERHEAD_SHARE · START_S), ~29 starts) unless that would leave a
+    task (TASK_OVERHEAD_S / (OVERHEAD_SHARE · START_S), 20 starts) unless that would leave a
     worker without a task; else ~8 tasks per worker (load balance, a lost worker's retry cheap),
     at most 64 starts (the progress bar moves, an interrupt loses little)."""
     w = max(workers, 1)
