@@ -171,6 +171,24 @@ def test_numpy_and_the_kernel_give_the_same_atlas(model, monkeypatch, tmp_path):
     assert runs["numpy"]["distinct_solutions"] >= 1
 
 
+def test_default_batch_keeps_the_task_overhead_small_and_every_worker_busy():
+    """Batches hold at least the starts that make Dask's cost per task ≤ OVERHEAD_SHARE of the
+    task (the measured TASK_OVERHEAD_S against START_S), unless that would leave a worker without
+    a task; never more than one worker's share, at most 64 when there is plenty."""
+    import math
+
+    from natsynth.explore import explore as ex
+
+    least = math.ceil(ex.TASK_OVERHEAD_S / (ex.OVERHEAD_SHARE * ex.START_S))
+    for n in (1, 3, 8, 30, 100, 500, 2000, 100_000):
+        for w in (1, 2, 3, 8):
+            b = ex.default_batch(n, w)
+            share = math.ceil(n / w)
+            assert min(least, share) <= b <= max(share, 1), (n, w, b)
+            assert b <= max(64, least), (n, w, b)
+            assert ex.TASK_OVERHEAD_S / (b * ex.START_S) <= ex.OVERHEAD_SHARE or b == share, (n, w, b)
+
+
 # -- the Dask runs ------------------------------------------------------------------------------
 def _explore(model, out, **kw):
     from natsynth.explore.explore import explore
