@@ -1,7 +1,10 @@
 """``natsynth explore``: a multi-start atlas of a spec's exact solutions, on Dask.
 
 Starts (scrambled Sobol, :mod:`.starts`) are cut into batches, one Dask task each; every start is
-solved by the spec's own strategy (:func:`synth.synthesis.synthesize`); exact solutions are merged
+solved by the spec's own strategy (:func:`synth.synthesis.synthesize`; every start on one
+Gauss-Newton kernel, the compiled one unless ``NATSYNTH_KERNEL=numpy`` or numba is absent:
+:func:`run_kernel`), each start bound to the model's compiled problem in its worker
+(:func:`.work.start_problem`); exact solutions are merged
 (:mod:`.atlas`), each distinct one classified on a worker (:func:`.work.classify`), the best
 ``prove`` of them exported and traced in MuJoCo (:func:`.work.prove`). Every output file is
 written into one output set (natsynth.outputset): ``--out`` shows the previous complete atlas or
