@@ -182,14 +182,21 @@ def _task_costs(c, model, box, rows) -> dict:
     return {"empty_task_ms": empty * 1e3, "shipping_task_ms": shipped["bytes"], "shipping_ms": shipped}
 
 
-def fit_overhead(one: dict) -> dict:
-    """Time per task = overhead + batch × per-start, least squares over the 1-worker batch sizes."""
+def fit_overhead(one: dict, bare: dict) -> dict:
+    """Time per task = overhead + batch × per-start, least squares over the 1-worker batch sizes;
+    and the break-even batch from the two direct measurements of the same run (an empty task's
+    round trip with the shared bytes, the kernel's in-process wall time per start): the smallest
+    batch whose overhead is ≤ 5 % of its solving. On a loaded machine the fit's intercept drowns
+    in the noise (then 0); the direct one does not."""
     bs = sorted(one["by_batch"])
     t = [one["by_batch"][b]["seconds"] / one["by_batch"][b]["tasks"] for b in bs]
     n = [one["starts"] / one["by_batch"][b]["tasks"] for b in bs]
     slope, icpt = np.polyfit(n, t, 1)
+    task_s, start_s = one["shipping_task_ms"] / 1e3, bare["kernel"]["wall_s"]
     return {"per_task_s": float(max(icpt, 0.0)), "per_start_s": float(slope),
-            "break_even_batch": int(np.ceil(max(icpt, 0.0) / (0.05 * slope))) if slope > 0 else None}
+            "break_even_batch": int(np.ceil(max(icpt, 0.0) / (0.05 * slope))) if slope > 0 else None,
+            "direct": {"per_task_s": task_s, "per_start_s": start_s,
+                       "break_even_batch": int(np.ceil(task_s / (0.05 * start_s)))}}
 
 
 def main() -> int:
@@ -213,7 +220,7 @@ def main() -> int:
     one = dask_rates(model, box, rows, 1, batches)
     two = dask_rates(model, box, rows, 2, batches)
     one["starts"] = two["starts"] = len(rows)
-    fit = fit_overhead(one)
+    fit = fit_overhead(one, bare)
     load1 = os.getloadavg()
     rec = {"date_utc": date, "command": " ".join(["benchmarks/explore.py", *sys.argv[1:]]), "cores": os.cpu_count(),
            "load_before": load0, "load_after": load1, "starts": len(rows), "in_process": bare, "lm_pool": lm,
@@ -261,8 +268,17 @@ def _print(rec: dict, batches: list[int]) -> None:
     ship = ", ".join(f"{k} {v:.2f}" for k, v in o["shipping_ms"].items())
     print(f"  Dask per task: empty {o['empty_task_ms']:.2f} ms; model, box and 64 rows as {ship} ms; "
           f"fit over batches: {fit['per_task_s'] * 1e3:.2f} ms per task + {fit['per_start_s'] * 1e3:.2f} ms per start "
-          f"-> break-even batch (overhead <= 5 %) {fit['break_even_batch']}")
+          f"-> break-even batch (overhead <= 5 %) {fit['break_even_batch']}; directly (task with the bytes "
+          f"{fit['direct']['per_task_s'] * 1e3:.2f} ms / 5 % of {fit['direct']['per_start_s'] * 1e3:.2f} ms per start "
+          f"in process): {fit['direct']['break_even_batch']}")
 
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def refit(path: str) -> None:
+    """Recompute a record's ``fit`` (after a change of :func:`fit_overhead`) from its own data."""
+    rec = json.loads(Path(path).read_text())
+    rec["fit"] = fit_overhead(rec["dask_one"], rec["in_process"])
+    Path(path).write_text(json.dumps(rec, indent=2, default=float) + "\n")
