@@ -247,6 +247,22 @@ def test_two_worker_run_writes_a_complete_atlas(two_workers):
         [os.path.basename(os.readlink(out))]
 
 
+def _profile_enabled() -> bool:
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled"))
+
+
+def test_explore_workers_take_no_statistical_profile():
+    """cluster.client's LocalCluster workers run without Dask's 10 ms stack sampler (10-20 % of a
+    start's CPU); the setting does not leak into this process."""
+    from natsynth.explore import cluster
+
+    with cluster.client(workers=1) as c:
+        assert list(c.run(_profile_enabled).values()) == [False]
+    assert _profile_enabled()
+
+
 def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):
     out2, s2, _ = two_workers
     out1 = tmp_path / "one"

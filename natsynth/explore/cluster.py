@@ -55,14 +55,27 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
         return
     n = workers or default_workers()
     env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=50, env=env)
+    with no_worker_profiler():
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=50, env=env)
     c = Client(cluster)
     try:
         yield c
     finally:
         c.close()
         cluster.close()
+
+
+@contextmanager
+def no_worker_profiler() -> Iterator[None]:
+    """Workers started inside take no statistical profile (Dask samples every worker's stack every
+    10 ms for its dashboard, which explore does not show): 1-2 ms of CPU per start of Example 1 on
+    the worker, 10-20 % (measured at load 12, one worker, batches of 32). The spawned worker
+    receives the configuration at its start."""
+    import dask
+
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        yield
 
 
 def _first_line(e: BaseException) -> str:
