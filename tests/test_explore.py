@@ -4,6 +4,7 @@ determinism across worker counts, a worker killed mid-run, bad input."""
 from __future__ import annotations
 
 import os
+import pickle
 import signal
 import threading
 import time
@@ -105,6 +106,97 @@ def test_a_start_that_raises_is_recorded(model, monkeypatch):
     assert all(r["status"] == "error" and "singular" in r["message"] for r in recs)
 
 
+def _strip(recs):
+    """A batch's records without their clock (repr: NaN equals NaN, floats compared bit for bit)."""
+    return [repr({k: v for k, v in r.items() if k not in ("time_s", "trace")}) for r in recs]
+
+
+def test_reused_problem_gives_the_records_of_a_fresh_compile(model):
+    """Every start bound to the model's compiled set-up (work.start_problem) gives exactly the
+    records of compiling every start (reuse=False, the path before): same designs, same stops."""
+    box = start_box(model, 1.0, "rigid")
+    rows = sobol_starts(box, 12, 3)
+    assert work.base_problem(model) is not None
+    before = pickle.dumps(model)
+    fresh = work.solve_batch(model, box, rows, 0, kernel="numpy", reuse=False)
+    reused = work.solve_batch(model, box, rows, 0, kernel="numpy", reuse=True)
+    assert _strip(fresh) == _strip(reused)
+    assert pickle.dumps(model) == before  # the starts share the model's parts (share=True): untouched
+    assert sum(r["exact"] for r in fresh) >= 1 and {r["kernel"] for r in reused} == {"numpy"}
+
+
+def test_a_start_dependent_constant_compiles_every_start():
+    """An anchor without a reference takes its constant from the start values: no shared problem
+    (base_problem None), every start compiled on its own, as before."""
+    m = load_spec(ROOT / "examples" / "fourbar_path_free_pivots.toml")
+    assert work.base_problem(m) is not None
+    for d in m.constraints:
+        if d.kind == "anchor":
+            d.fields.pop("reference", None)
+    assert work.base_problem(m) is None
+    box = start_box(m)
+    assert len(work.solve_batch(m, box, sobol_starts(box, 2, 0), 0, kernel="numpy")) == 2
+
+
+@pytest.mark.parametrize("env, warm, expected", [
+    ("numpy", True, "numpy"), ("compiled", False, "compiled"), ("auto", True, "compiled"),
+    (None, True, "compiled"), (None, False, "numpy"), ("auto", False, "numpy")])
+def test_the_run_kernel_is_decided_once_by_the_one_rule(env, warm, expected, monkeypatch):
+    """Unset means auto for explore: the kernel when its cache is warm, else numpy for the run
+    (and one background build, stubbed here) — a first-ever run compiles nothing."""
+    pytest.importorskip("numba")
+    from natsynth.synth.solvers import compiled
+
+    from natsynth.explore.explore import run_kernel
+
+    monkeypatch.setattr(compiled, "_state", {**compiled._state, "auto": None})
+    monkeypatch.setattr(compiled, "warm", lambda: warm)
+    monkeypatch.setattr(compiled, "build_in_background", lambda: True)
+    if env is None:
+        monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    else:
+        monkeypatch.setenv("NATSYNTH_KERNEL", env)
+    assert run_kernel() == expected
+    assert run_kernel("numpy") == "numpy"
+
+
+def test_numpy_and_the_kernel_give_the_same_atlas(model, monkeypatch, tmp_path):
+    """The same seed with every start on numpy and on the compiled kernel: the same designs in the
+    same order with the same verdicts (the files write 9 significant digits; the kernel's designs
+    agree with numpy's to ~1e-12 relative, tests/test_kernel.py)."""
+    pytest.importorskip("numba")
+    import serial_cluster
+
+    serial_cluster.install(monkeypatch)
+    runs = {}
+    for k in ("numpy", "compiled"):
+        monkeypatch.setenv("NATSYNTH_KERNEL", k)
+        runs[k] = _explore(model, tmp_path / k, prove=0)[0]
+        assert (tmp_path / k / "run.json").read_text().count(f'"{k}"') == 2
+    for f in ("solutions.csv", "discovery.csv", "summary.json"):
+        a, b = ((tmp_path / k / f).read_text() for k in runs)
+        assert a.replace(str(tmp_path / "numpy"), "") == b.replace(str(tmp_path / "compiled"), ""), f
+    assert runs["numpy"]["distinct_solutions"] >= 1
+
+
+def test_default_batch_keeps_the_task_overhead_small_and_every_worker_busy():
+    """Batches hold at least the starts that make Dask's cost per task ≤ OVERHEAD_SHARE of the
+    task (the measured TASK_OVERHEAD_S against START_S), unless that would leave a worker without
+    a task; never more than one worker's share, at most 64 when there is plenty."""
+    import math
+
+    from natsynth.explore import explore as ex
+
+    least = math.ceil(ex.TASK_OVERHEAD_S / (ex.OVERHEAD_SHARE * ex.START_S))
+    for n in (1, 3, 8, 30, 100, 500, 2000, 100_000):
+        for w in (1, 2, 3, 8):
+            b = ex.default_batch(n, w)
+            share = math.ceil(n / w)
+            assert min(least, share) <= b <= max(share, 1), (n, w, b)
+            assert b <= max(64, least), (n, w, b)
+            assert ex.TASK_OVERHEAD_S / (b * ex.START_S) <= ex.OVERHEAD_SHARE or b == share, (n, w, b)
+
+
 # -- the Dask runs ------------------------------------------------------------------------------
 def _explore(model, out, **kw):
     from natsynth.explore.explore import explore
@@ -161,6 +253,22 @@ def test_two_worker_run_writes_a_complete_atlas(two_workers):
     assert sorted(p.name for p in out.parent.iterdir()) == ["two", "two.sets"]
     assert sorted(p.name for p in (out.parent / "two.sets").iterdir() if not p.name.startswith(".")) == \
         [os.path.basename(os.readlink(out))]
+
+
+def _profile_enabled() -> bool:
+    import dask
+
+    return bool(dask.config.get("distributed.worker.profile.enabled"))
+
+
+def test_explore_workers_take_no_statistical_profile():
+    """cluster.client's LocalCluster workers run without Dask's 10 ms stack sampler (10-20 % of a
+    start's CPU); the setting does not leak into this process."""
+    from natsynth.explore import cluster
+
+    with cluster.client(workers=1) as c:
+        assert list(c.run(_profile_enabled).values()) == [False]
+    assert _profile_enabled()
 
 
 def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):

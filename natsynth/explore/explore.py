@@ -1,7 +1,10 @@
 """``natsynth explore``: a multi-start atlas of a spec's exact solutions, on Dask.
 
 Starts (scrambled Sobol, :mod:`.starts`) are cut into batches, one Dask task each; every start is
-solved by the spec's own strategy (:func:`synth.synthesis.synthesize`); exact solutions are merged
+solved by the spec's own strategy (:func:`synth.synthesis.synthesize`; every start on one
+Gauss-Newton kernel, the compiled one when numba's cache of it is warm unless
+``NATSYNTH_KERNEL=numpy``: :func:`run_kernel`), each start bound to the model's compiled problem in its worker
+(:func:`.work.start_problem`); exact solutions are merged
 (:mod:`.atlas`), each distinct one classified on a worker (:func:`.work.classify`), the best
 ``prove`` of them exported and traced in MuJoCo (:func:`.work.prove`). Every output file is
 written into one output set (natsynth.outputset): ``--out`` shows the previous complete atlas or
@@ -10,6 +13,7 @@ the new one, never a mix.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -27,10 +31,42 @@ from ..provenance import provenance
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box
 
+#: Dask's cost per task, seconds: the pipelined round trip of an empty task on a LocalCluster
+#: (6.0 ms at load 2.7, benchmarks/explore_results.json "empty_task_ms") and ~10 % more for the
+#: shared values as bytes (cluster.run_tasks; benchmarks/explore.py "shipping_task_ms")
+TASK_OVERHEAD_S = 0.007
+#: one start of Example 1 with the compiled kernel, seconds of CPU (7.0-8.0 ms measured at load
+#: 11-15 in benchmarks/explore.py, "in_process" "kernel"; an idle machine is faster)
+START_S = 0.007
+#: the share of a task's time its overhead may take
+OVERHEAD_SHARE = 0.05
+
 
 def default_batch(n: int, workers: int) -> int:
-    """Starts per task: ~8 tasks per worker (load balance, retries cheap), at most 64 starts."""
-    return max(1, min(64, math.ceil(n / (8 * max(workers, 1)))))
+    """Starts per task: at least enough that the task overhead is ≤ :data:`OVERHEAD_SHARE` of the
+    task (TASK_OVERHEAD_S / (OVERHEAD_SHARE · START_S), 20 starts) unless that would leave a
+    worker without a task; else ~8 tasks per worker (load balance, a lost worker's retry cheap),
+    at most 64 starts (the progress bar moves, an interrupt loses little)."""
+    w = max(workers, 1)
+    least = math.ceil(TASK_OVERHEAD_S / (OVERHEAD_SHARE * START_S))
+    balanced = min(64, math.ceil(n / (8 * w)))
+    return max(1, balanced, min(least, math.ceil(n / w)))
+
+
+def run_kernel(kernel: str | None = None) -> str:
+    """The Gauss-Newton kernel every start of this run uses, decided once, here, by the one rule
+    (synth.solvers.compiled.wanted): ``kernel``, else ``NATSYNTH_KERNEL``, else ``auto`` —
+    explore solves thousands of starts, the process the kernel is for (compiled.bulk's meaning
+    of unset, without changing this process's environment). ``auto``: the kernel when numba's
+    cache of it is warm (loaded here, before any worker starts, so no worker compiles), else
+    numpy for this run and one background build for the next — a first-ever run pays no
+    compile; ``compiled``: wait for it, compiling if need be; numba absent: numpy. The workers
+    are told the answer, so every start of a run, on any worker, runs the same kernel and the
+    atlas does not depend on timing."""
+    from natsynth.synth.solvers import compiled
+
+    choice = compiled.selected(kernel or os.environ.get("NATSYNTH_KERNEL") or "auto")
+    return "compiled" if choice != "numpy" and compiled.wanted(choice) else "numpy"
 
 
 def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, workers: int | None = None,
@@ -41,13 +77,16 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
     rows = sobol_starts(box, starts, seed)
     out_p = Path(os.path.abspath(out))  # not resolve(): --out is a link to its current set
     t0 = time.perf_counter()
+    kernel = run_kernel()
+    solve = functools.partial(work.solve_batch, kernel=kernel)
     with cluster.client(workers, scheduler) as c:
         n_workers = len(c.scheduler_info()["workers"])
+        t_up = time.perf_counter() - t0  # the kernel's load here and the cluster's start
         b = batch or default_batch(starts, n_workers)
         chunks = [(rows[i:i + b], i) for i in range(0, starts, b)]
         # the baseline: the spec solved from its own start, alongside the multi-start tasks
-        base_fut = c.submit(work.solve_batch, model, _identity_box(), np.zeros((1, 0)), -1, pure=False)
-        res = cluster.run_tasks(c, work.solve_batch, chunks, "explore: starts", [len(ch[0]) for ch in chunks],
+        base_fut = c.submit(solve, model, _identity_box(), np.zeros((1, 0)), -1, pure=False)
+        res = cluster.run_tasks(c, solve, chunks, "explore: starts", [len(ch[0]) for ch in chunks],
                                 shared={"model": model, "box": box})
         records = [r for part in res for r in part]
         base = base_fut.result()[0]
@@ -76,7 +115,7 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
                 write_json(d / "proof.json", {"solution": sol.id, "design": sol.design, "provenance": prov,
                                               **p["proof"]})
             summary = _write(stage, model, spec, records, sols, in_start_order, which, base, seed, starts, b,
-                             n_workers, time.perf_counter() - t0, t_solve, poses)
+                             n_workers, time.perf_counter() - t0, t_solve, poses, {"kernel": kernel, "startup_s": t_up})
             from ..report_html import write_explore
 
             write_explore(stage, model.name, summary)
@@ -95,7 +134,7 @@ def _provable(model: Model) -> bool:
 
 
 def _write(stage: Path, model, spec, records, sols, in_start_order, which, base, seed, starts, batch,
-           n_workers, elapsed, t_solve, poses) -> dict[str, Any]:
+           n_workers, elapsed, t_solve, poses, facts) -> dict[str, Any]:
     baseline = base["design"] if base.get("accepted") else None
     from natsynth.validate.tables import write_table_text
 
@@ -123,7 +162,11 @@ def _write(stage: Path, model, spec, records, sols, in_start_order, which, base,
     # run facts that legitimately differ between runs go to run.json, not into the atlas itself
     (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     write_json(stage / "run.json", {"workers": n_workers, "batch": batch, "elapsed_s": elapsed, "solve_s": t_solve,
-                                    "starts_per_s": starts / max(t_solve, 1e-9)})
+                                    "starts_per_s": starts / max(t_solve, 1e-9), **facts,
+                                    # the rate once the workers are up (solve_s less the start-up)
+                                    "starts_per_s_running": starts / max(t_solve - facts["startup_s"], 1e-9),
+                                    "kernels_ran": sorted({str(r.get("kernel")) for r in records
+                                                           if r["status"] != "error"})})
     summary["_elapsed"], summary["_workers"] = elapsed, n_workers
     return summary
 
