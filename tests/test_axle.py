@@ -230,6 +230,7 @@ def test_axle_command_sweeps_solver_and_mujoco_and_they_agree(tmp_path):
     assert (out / "axle.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_a_jittered_table_still_agrees(tmp_path):
     from natsynth.cli import main
 
@@ -239,6 +240,7 @@ def test_a_jittered_table_still_agrees(tmp_path):
                  "--out", str(tmp_path / "o")]) == 0
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_a_tolerance_below_the_agreement_is_a_fail(tmp_path, capsys):
     from natsynth.cli import main
 

@@ -160,6 +160,7 @@ def test_the_run_kernel_is_decided_once_by_the_one_rule(env, warm, expected, mon
     assert run_kernel("numpy") == "numpy"
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_numpy_and_the_kernel_give_the_same_atlas(model, monkeypatch, tmp_path):
     """The same seed with every start on numpy and on the compiled kernel: the same designs in the
     same order with the same verdicts (the files write 9 significant digits; the kernel's designs
@@ -261,6 +262,7 @@ def _profile_enabled() -> bool:
     return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_explore_workers_take_no_statistical_profile():
     """cluster.client's LocalCluster workers run without Dask's 10 ms stack sampler (10-20 % of a
     start's CPU); the setting does not leak into this process."""
@@ -271,6 +273,7 @@ def test_explore_workers_take_no_statistical_profile():
     assert _profile_enabled()
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):
     out2, s2, _ = two_workers
     out1 = tmp_path / "one"
@@ -279,6 +282,7 @@ def test_one_worker_gives_the_same_atlas(model, two_workers, tmp_path):
         assert (out1 / f).read_text() == (out2 / f).read_text(), f
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_a_killed_worker_is_replaced_and_the_atlas_is_complete(model, cluster2, two_workers, tmp_path):
     """A worker process killed mid-run: distributed re-runs its tasks, the atlas is the same."""
     from distributed import Client
@@ -338,6 +342,7 @@ def test_unreachable_scheduler_is_one_line_exit_2(capsys, tmp_path, monkeypatch)
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_montecarlo_on_the_cluster_counts_every_sample(cluster2, tmp_path):
     from natsynth.explore.montecarlo import run_montecarlo
 

@@ -101,6 +101,7 @@ def test_the_docs_example_files_load(tmp_path):
     assert {k: list(v) for k, v in c.points.items()} == {k: list(v) for k, v in d.points.items()}
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_a_table_written_from_the_docs_alone_analyses(tmp_path, capsys):
     """tests/data/suspensions/new_user_rear_right.toml was written from this page only (a corner not in
     examples/: right side, rear axle, metres, centre + direction, anti-squat): it loads without a

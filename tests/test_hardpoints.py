@@ -153,6 +153,7 @@ def test_cli_analyze_double_wishbone_agrees_with_mujoco(tmp_path, capsys):
         assert c in head and c in mj_head and c in rep["agreement_compared"], c
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_cli_analyze_macpherson_agrees_with_mujoco(tmp_path, capsys):
     """The strut exports (mjcf_export.strut): the MacPherson's MuJoCo half runs and agrees on every column."""
     out = tmp_path / "mp"
@@ -227,6 +228,7 @@ def test_tune_through_the_motion_strategy_meets_macpherson_bump_steer():
     assert np.max(np.abs(_angle_curve(t.base, t.targets[0]["travel"], "toe_deg"))) > 0.5
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_tune_judges_every_target_on_mujoco(tmp_path, capsys):
     """A task of two targets: toe (met) and an unreachable camber value (the track-rod points do not
     move camber): each target gets its own line on MuJoCo's sweep over its own travel, and the

@@ -172,6 +172,7 @@ def test_a_model_without_polynomial_form_is_one_line_exit_2(tmp_path, monkeypatc
     assert len(err) == 1 and spec in err[0] and "linedet" in err[0]
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_dask_workers_track_the_same_endpoints_as_one_thread(td_report):
     """Paths spread over two Dask worker processes (by paths) come back as the serial track's:
     the four Burmester pairs followed to moved poses, chunk order kept."""
@@ -255,6 +256,7 @@ def test_stored_example1_set_solves_both_formulations():
     assert np.abs(U[real] - paper).max(axis=1).min() <= 1e-9 * np.abs(paper).max()
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_the_longest_link_design_tracks_to_the_stored_start_set():
     """Parameter homotopy from the paper's points to the stored generic complex point: the design
     with a 1750-unit coupler (|x| = 3e6 as λ = L²) ends on one of the 36 stored starts. Unscaled

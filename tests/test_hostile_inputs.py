@@ -309,6 +309,7 @@ def _tiny_spec(tmp: Path, point: str) -> Path:
     return f
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_natsynth_run_writes_curves_for_a_point_named_with_a_quote(tmp_path, capsys):
     """The spec accepts the name; the run used to synthesise and then stop with exit 3 in the CSV writer."""
     rc = main(["run", str(_tiny_spec(tmp_path, 'a"b\u202e')), "--out", str(tmp_path / "o"), "--steps", "37"])

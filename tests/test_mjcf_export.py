@@ -368,6 +368,7 @@ print(img.shape, float(img.std()))
 """
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_renders_offscreen_if_a_gl_backend_works(tmp_path):
     model, design, pose = suspension()
     path = tmp_path / "s.xml"

@@ -103,6 +103,7 @@ CASES = [("before", 1, "publish"),   # before the staging folder becomes a set
          ("never", 0, "publish")]    # no kill: the new set
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_a_kill_at_any_rename_leaves_the_old_or_the_new_set(old_set, tmp_path):
     old = read_manifest(old_set / "out")
     drv = tmp_path / "driver.py"

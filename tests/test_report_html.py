@@ -103,6 +103,7 @@ def test_verdict_sentence():
     assert report_html.verdict_sentence(bad) == "b: y failed: why (1 more failed)."
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_chromium_renders_the_verdict_above_the_fold_and_every_image(fourbar_run, tmp_path):
     exe = _chromium()
     page = fourbar_run / "report.html"

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import numpy as np
+import pytest
 from natsynth.synth.suspension.hardpoints import load_hardpoints
 from natsynth.synth.suspension.metrics import roll_curves, solver_curves
 
@@ -25,6 +26,7 @@ def test_roll_wheel_columns_are_each_side_at_its_own_travel_and_mirror_in_roll()
     np.testing.assert_allclose(r["right_toe_deg"], flip["left_toe_deg"], atol=1e-9)
 
 
+@pytest.mark.slow  # the analyze tests draw the grid by default; its steer and roll rows in CI's slow set
 def test_grid_has_a_row_per_sweep(tmp_path, monkeypatch):
     import matplotlib
 

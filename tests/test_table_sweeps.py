@@ -90,6 +90,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
     return list(csv.DictReader(ln for ln in path.read_text().splitlines() if not ln.startswith("#")))
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_sensitivity_command_on_the_table(tmp_path, capsys):
     out = tmp_path / "s"
     assert main(["sensitivity", str(DW), "--travel", "-80", "80", "--out", str(out)]) == 0

@@ -96,6 +96,7 @@ def test_start_store_writes_atomically_and_refuses_another_familys_file(tmp_path
     assert "no solution" in startstore.check(FAM, back)
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_example1_from_the_stored_set_is_todays_bertini_set():
     """36 finite, the same points as the stored Bertini monodromy set (a different formulation,
     tracker and start set: an independent computation), and the same on two γ (the note)."""
@@ -112,6 +113,7 @@ def test_example1_from_the_stored_set_is_todays_bertini_set():
     assert _same(end.x, U, 1e-7) == (0, 0)   # relative; U's own accuracy is ~1e-10 (its test)
 
 
+@pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_a_new_instance_from_the_stored_set_solves_the_new_equations():
     import warnings
 
