@@ -1276,9 +1276,9 @@ def gen_table_mc(ctx: Context) -> dict[str, str]:
 
 @generator("throughput", "committed")
 def gen_throughput(ctx: Context) -> dict[str, str]:
-    """docs/explore.md's multi-start throughput, ``benchmarks/explore_results.json``
-    (``python3 benchmarks/explore.py --starts 96 --batch 8 --json …``)."""
-    rec = json.loads((ROOT / "benchmarks" / "explore_results.json").read_text())
+    """docs/explore.md's multi-start throughput, ``benchmarks/explore_kernel.json``
+    (``python3 benchmarks/explore.py --json benchmarks/explore_kernel.json``)."""
+    rec = json.loads((ROOT / "benchmarks" / "explore_kernel.json").read_text())
     one, two, bare = rec["one"], rec["two"], rec["bare_s_per_start"]
     sp = rec["speedup"]
     over = 100 * (1 / one["starts_per_s"] / bare - 1)
@@ -1296,7 +1296,18 @@ def gen_throughput(ctx: Context) -> dict[str, str]:
             "bare": fx(bare * 1e3, 0)}
 
 
-SPEED = ROOT / "benchmarks" / "results_2026-12-23.json"
+SPEED = ROOT / "benchmarks" / "results_2026-12-24.json"
+
+
+def _only_groups(argv: list[str]) -> str:
+    """The groups a record's ``--only`` named (up to the next option), and its ``--sizes``."""
+    def after(flag: str) -> list[str]:
+        if flag not in argv:
+            return []
+        rest = argv[argv.index(flag) + 1:]
+        return rest[:next((i for i, a in enumerate(rest) if a.startswith("--")), len(rest))]
+    sizes = after("--sizes")
+    return ", ".join(after("--only")) + (f"` with `--sizes {' '.join(sizes)}" if sizes else "")
 
 
 def _measured(t: dict) -> str:
@@ -1326,12 +1337,11 @@ def gen_speed(ctx: Context) -> dict[str, str]:
     floor = rows["wall: import numpy, mujoco, matplotlib.pyplot"]["time"]["median_s"]
     return {"table": "\n".join(lines), "date": mach["date_utc"], "cores": str(mach["cpus"]),
             "load": _load_range(mach["load_average"][0], mach["load_average_end"][0]),
-            "groups": ", ".join(rec["argv"][rec["argv"].index("--only") + 1:rec["argv"].index("--json")]),
+            "groups": _only_groups(rec["argv"]),
             "wall": fx(rec["wall_time_s"], 0), "file": f"`{SPEED.relative_to(ROOT)}`",
             "numpy": fx(rows["wall: python -c 'import numpy'"]["time"]["median_s"], 2), "floor": fx(floor, 2),
             "misses": str(sum(t["verdict"] == "MISS" for t in rec["targets"])),
             "targets": str(len(rec["targets"])), "repeats": str(rec["repeats"]),
-            "fl_limit": f"{limit('five-link paper formulation median time (synthesize, compiled)'):g}",
             "syn_limit": f"{limit('natsynth synthesize fourbar_path.toml ≤ 0.25 s wall (bytecode cached)'):g}",
             "run_limit": f"{limit('natsynth run five_link_motion.toml ≤ 1.3 s wall (bytecode cached)'):g}"}
 
