@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._kernels import _values
+from ._kernels import _values, products_into
 
 
 @njit(cache=True)
@@ -214,30 +214,10 @@ def jacobian_values(z, K, nnz, slot):
     """The CSR data of J (``nnz`` values) of a problem whose every row is fused: the products of
     ``_kernels.jacobian`` summed per entry in entry order (FusedKernel.jacobian's bincount) and
     written to each entry's CSR slot (Problem._kernel_slot), as Problem.jacobian_values does."""
-    fcols, fvals, fid, fconst, sp_func, sp_src, F, coef, trow, nrows = K[:10]
-    e_q, e_u, e_fac, e_dense, polynomial = K[10:15]
+    e_q, e_u, e_fac, polynomial = K[10], K[11], K[12], K[14]
     v, d = _values(z, K, True)
-    D, T = F.shape
-    Q = np.empty((D, T))
-    g = np.empty(D)
-    pre = np.empty(D)
-    for i in range(T):
-        c = coef[i]
-        for k in range(D):
-            g[k] = v[F[k, i]]
-        if D == 1:
-            Q[0, i] = c
-            continue
-        pre[0] = c * g[0]
-        for k in range(1, D - 1):
-            pre[k] = pre[k - 1] * g[k]
-        Q[D - 1, i] = pre[D - 2]
-        suf = g[D - 1]
-        for k in range(D - 2, 0, -1):
-            Q[k, i] = pre[k - 1] * suf
-            suf = suf * g[k]
-        Q[0, i] = c * suf
-    Qf = Q.ravel()
+    D = K[6].shape[0]
+    Qf = products_into(K, v, np.empty(K[6].shape), np.empty(D), np.empty(D))
     out = np.zeros(nnz)
     for e in range(e_q.size):
         val = Qf[e_q[e]] * e_u[e]

@@ -175,8 +175,22 @@ def _terms_into(K, v, out):
 def _jacobian_into(K, v, d, Q, g, pre, Jf):
     """:func:`jacobian`'s sums from the factor values ``v`` (and f′ ``d``) of :func:`_into`,
     into the flat work array ``Jf`` (m·nx, C order)."""
-    F, coef = K[6], K[7]
     e_q, e_u, e_fac, e_dense, polynomial = K[10:15]
+    Qf = products_into(K, v, Q, g, pre)
+    Jf[:] = 0.0
+    for e in range(e_q.size):
+        val = Qf[e_q[e]] * e_u[e]
+        if not polynomial:
+            val *= d[e_fac[e]]
+        Jf[e_dense[e]] += val
+
+
+@njit(cache=True)
+def products_into(K, v, Q, g, pre):
+    """Every term's derivative by each of its factors, q_k = c·Π_{l≠k} v_l, by prefix and suffix
+    products, into ``Q`` (D, T); returns it flat (the entries' e_q index it). Shared by the dense
+    J here and the CSR values of the block kernels."""
+    F, coef = K[6], K[7]
     D, T = F.shape
     for i in range(T):
         c = coef[i]
@@ -194,13 +208,7 @@ def _jacobian_into(K, v, d, Q, g, pre, Jf):
             Q[k, i] = pre[k - 1] * suf
             suf = suf * g[k]
         Q[0, i] = c * suf
-    Qf = Q.ravel()
-    Jf[:] = 0.0
-    for e in range(e_q.size):
-        val = Qf[e_q[e]] * e_u[e]
-        if not polynomial:
-            val *= d[e_fac[e]]
-        Jf[e_dense[e]] += val
+    return Q.ravel()
 
 
 @njit(cache=True)

@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._kernels import jacobian, residual
+from ._kernels import _factors_into, _terms_into, jacobian, residual
 
 
 @njit(cache=True)
@@ -244,31 +244,10 @@ def follow(values, q, v, consts, K, slot, tol_abs, scale, jump_ratio, min_step):
 
 @njit(cache=True)
 def residual_into(z, K, y, v, out):
-    """_kernels.residual's Φ(z), the same sums in the same order, into the buffers ``y`` (forms),
-    ``v`` (factors) and ``out`` (rows): a chord step allocates nothing."""
-    fcols, fvals, fid, fconst, sp_func, sp_src, F, coef, trow, nrows = K[:10]
-    n = fconst.size
-    y[:] = 0.0
-    for i in range(fcols.size):
-        y[fid[i]] += z[fcols[i]] * fvals[i]
-    for i in range(n):
-        y[i] += fconst[i]
-        v[i] = y[i]
-    for j in range(sp_src.size):
-        c = sp_func[j]
-        if c == 1:
-            v[n + j] = 1.0 / y[sp_src[j]]
-        elif c == 2:
-            v[n + j] = np.cos(y[sp_src[j]])
-        else:
-            v[n + j] = np.sin(y[sp_src[j]])
-    out[:] = 0.0
-    D = F.shape[0]
-    for i in range(coef.size):
-        t = coef[i] * v[F[0, i]]
-        for k in range(1, D):
-            t *= v[F[k, i]]
-        out[trow[i]] += t
+    """_kernels.residual's Φ(z), the same sums in the same order (its own loops), into the
+    buffers ``y`` (forms), ``v`` (factors) and ``out`` (rows): a chord step allocates nothing."""
+    _factors_into(z, K, y, v, v, False)  # no f′ wanted: its buffer is never written
+    _terms_into(K, v, out)
 
 
 @njit(cache=True)
