@@ -22,7 +22,7 @@ import glob
 import os
 import sys
 
-import llvmlite.binding as _ll
+import llvmlite.binding as _ll  # numba's own dependency, declared in the extra too
 import numpy as np
 from numba import njit, types
 
