@@ -43,11 +43,19 @@ def _solve(spec: Path, choice: str, monkeypatch):
     return synthesize(load_spec(spec))
 
 
-def _same_design(a: dict[str, float], b: dict[str, float]) -> None:
+#: A least-squares minimum is where the stationarity test stopped (predicted reduction ≤ ftol ·
+#: ΦᵀΦ), not a root: with the compiled sweep in the motion strategy (its own LU, last digits apart
+#: from LAPACK's) the stages' path moves by rounding and the stop moves along the minimum's flat
+#: valley. Measured 1.8e-9 of the design and 7e-9 of ΦᵀΦ (five_link_curve, five_link_motion;
+#: cond(J) 3e3); an exact solve agrees to 1e-12.
+LSQ_REL = 1e-7
+
+
+def _same_design(a: dict[str, float], b: dict[str, float], rel: float = 1e-12) -> None:
     assert a.keys() == b.keys()
     scale = max([abs(v) for v in a.values()] + [1e-300])
     for k in a:
-        assert abs(a[k] - b[k]) <= 1e-12 * max(abs(a[k]), scale), (k, a[k], b[k])
+        assert abs(a[k] - b[k]) <= rel * max(abs(a[k]), scale), (k, a[k], b[k])
 
 
 @pytest.mark.parametrize("spec", [pytest.param(s, id=s.name, marks=[pytest.mark.slow] if s.name in SLOW else [])
@@ -58,9 +66,14 @@ def test_kernel_equals_numpy_on_every_example(spec, kernel, monkeypatch):
     assert a.kernel == "numpy"
     if spec.name in HEADLINE:
         assert b.kernel == "compiled"
-    _same_design(a.design, b.design)
-    assert (a.iterations, a.status, a.stop_reason, a.message) == (b.iterations, b.status, b.stop_reason, b.message)
+    lsq = a.outcome == "least_squares_minimum"
+    _same_design(a.design, b.design, LSQ_REL if lsq else 1e-12)
     assert (a.outcome, a.solved, a.accepted, a.warnings) == (b.outcome, b.solved, b.accepted, b.warnings)
+    if lsq:  # the verdict and the minimum, not the path to it (LSQ_REL)
+        assert a.stop_reason == b.stop_reason
+        assert b.objective_final == pytest.approx(a.objective_final, rel=LSQ_REL)
+        return
+    assert (a.iterations, a.status, a.stop_reason, a.message) == (b.iterations, b.status, b.stop_reason, b.message)
     assert len(a.history) == len(b.history)
     # ΦᵀΦ along the way: at round-off (1e-17 .. 1e-30) a last-ulp change of x is all there is,
     # so the absolute floor is the rounding of the largest ΦᵀΦ summed
