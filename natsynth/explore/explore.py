@@ -31,9 +31,9 @@ from ..provenance import provenance
 from . import atlas, cluster, plots, work
 from .starts import sobol_starts, start_box
 
-#: Dask's cost per task, seconds: the pipelined round trip of an empty task on a LocalCluster
-#: (6.0 ms at load 2.7, benchmarks/explore_results.json "empty_task_ms") and ~10 % more for the
-#: shared values as bytes (cluster.run_tasks; benchmarks/explore.py "shipping_task_ms")
+#: Dask's cost per task, seconds: the intercept of the one-worker time per task over the batch
+#: size (6.7 ms at load 0.6–1, benchmarks/explore_kernel.json "fit" "per_task_s"; an empty task's
+#: round trip alone was 4.0 ms in the same run, "dask_one" "empty_task_ms")
 TASK_OVERHEAD_S = 0.007
 #: one start of Example 1 with the compiled kernel, seconds of CPU (7.0-8.0 ms measured at load
 #: 11-15 in benchmarks/explore.py, "in_process" "kernel"; an idle machine is faster)

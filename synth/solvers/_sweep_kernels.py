@@ -251,6 +251,16 @@ def residual_into(z, K, y, v, out):
 
 
 @njit(cache=True)
+def _after_residual(rm, tol_abs, ok, bad, more, extra):
+    """newton_batch's rule after one evaluation of max |Φ| = ``rm``, shared by the chord and the
+    Newton point: (solved now, solved once, non-finite once, solved evaluations so far, go on)."""
+    conv = rm <= tol_abs
+    finite = np.isfinite(rm)
+    keep = finite and not (conv and more >= extra)
+    return conv, ok or conv, bad or not finite, more + 1 if conv else more, keep
+
+
+@njit(cache=True)
 def chord(x, z, K, nx, M, tol_abs, max_iter, extra, xtol, y, v, R):
     """One point of batched_newton.chord_many (newton_batch's rules for one row), in place on
     ``x``: steps x ← x − M Φ(x) until max |Φ| ≤ tol_abs and then a step at round-off, at most
@@ -263,16 +273,8 @@ def chord(x, z, K, nx, M, tol_abs, max_iter, extra, xtol, y, v, R):
     for k in range(max_iter + extra + 1):
         z[:nx] = x
         residual_into(z, K, y, v, R)
-        rm = maxabs(R)
-        rmax = rm
-        conv = rm <= tol_abs
-        if conv:
-            ok = True
-        if not np.isfinite(rm):
-            bad = True
-        keep = np.isfinite(rm) and not (conv and more >= extra)
-        if conv:
-            more += 1
+        rmax = maxabs(R)
+        conv, ok, bad, more, keep = _after_residual(rmax, tol_abs, ok, bad, more, extra)
         if k == max_iter + extra or not keep:
             break
         big = 0.0       # max |Δx|
@@ -309,16 +311,8 @@ def newton_point(q, z, K, nx, tol_abs, max_iter, extra, rcond):
     for k in range(max_iter + extra + 1):
         z[:nx] = x
         R = residual(z, K)
-        rm = maxabs(R)
-        rmax = rm
-        conv = rm <= tol_abs
-        if conv:
-            ok = True
-        if not np.isfinite(rm):
-            bad = True
-        keep = np.isfinite(rm) and not (conv and more >= extra)
-        if conv:
-            more += 1
+        rmax = maxabs(R)
+        _, ok, bad, more, keep = _after_residual(rmax, tol_abs, ok, bad, more, extra)
         if k == max_iter + extra or not keep:
             break
         x += newton_step(jacobian(z, K, nx), R, rcond)
