@@ -18,7 +18,11 @@ round so that every ratio compares neighbouring calls on this shared machine:
   Φ and J (what hand-written numba residuals would compute), on the unscaled problem as scipy
   gets it, until ΦᵀΦ ≤ 1e-24 or 200 steps; converged by the same rule as scipy's.
 
-Medians of ``--reps`` warm calls; the load average (os.getloadavg) before and after is recorded.
+Two regimes, medians, both in the same run: *cold*, ``--reps`` round-robin rounds of one call per
+entry (each call comes after every other entry's, as a single solve among other work), and
+*warm*, rounds of calls in a row per entry (a loop of solves: explore, an atlas's
+classification), the rounds interleaving the entries. The acceptance needs both. The load
+average (os.getloadavg) before and after is recorded.
 Start-up (in subprocesses): numba's import (``python -X importtime``), the kernels' first-ever
 compile (an empty ``NUMBA_CACHE_DIR``) and their load from that cache.
 """
@@ -52,6 +56,8 @@ FIVE_LINK_MS = 1.5
 #: a baseline slower than this per call (scipy trf on the five-link: 15-45 s at max_nfev 2000)
 #: is timed only SLOW_REPS times: it is no candidate for the best, and 25 calls would take an hour
 SLOW_S, SLOW_REPS = 0.2, 3
+#: calls in a row per entry and round of the warm measurement (the first untimed)
+BLOCK = 8
 
 
 def _numba_gn():
@@ -129,6 +135,7 @@ def _case(label: str, fname: str, reps: int) -> dict:
             t = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t)
+    warm = _warm_times(runs, slow, max(3, reps // 3))
     load1 = os.getloadavg()
     ref = first["natsynth compiled"]
     design = ref.x[nq:]
@@ -138,6 +145,8 @@ def _case(label: str, fname: str, reps: int) -> dict:
     for name, ts in times.items():
         row = {"median_s": float(np.median(ts)), "min_s": float(min(ts)), "max_s": float(max(ts)),
                "reps": len(ts)}
+        if warm.get(name):
+            row.update(warm_median_s=float(np.median(warm[name])), warm_reps=len(warm[name]))
         res = first[name]
         if name.startswith("scipy") or name.startswith("numba"):
             x = res.x if name.startswith("scipy") else res[0]
@@ -153,19 +162,44 @@ def _case(label: str, fname: str, reps: int) -> dict:
             row.update(iterations=res.iterations, kernel=res.kernel)
         out["rows"][name] = row
     ok = [(n, r) for n, r in out["rows"].items() if n.startswith("scipy") and r["converged"]]
-    best = min(ok, key=lambda nr: nr[1]["median_s"]) if ok else None
-    nat = out["rows"]["natsynth compiled"]["median_s"]
-    out["best_scipy"] = best and best[0]
-    out["ratio_vs_best_scipy"] = best and best[1]["median_s"] / nat
-    out["ratio_numpy_over_compiled"] = out["rows"]["natsynth numpy"]["median_s"] / nat
+    out["ratio_numpy_over_compiled"] = (out["rows"]["natsynth numpy"]["median_s"]
+                                        / out["rows"]["natsynth compiled"]["median_s"])
     user = out["rows"]["numba GN (user)"]
-    out["ratio_vs_numba_user"] = user["median_s"] / nat if user["converged"] else None
+    out["ratio_vs_numba_user"] = (user["median_s"] / out["rows"]["natsynth compiled"]["median_s"]
+                                  if user["converged"] else None)
     out["target_factor"] = FACTOR[fname]
-    met = best is not None and out["ratio_vs_best_scipy"] >= FACTOR[fname]
-    if fname == "five_link.toml":
-        met = met and nat * 1e3 <= FIVE_LINK_MS
-    out["acceptance"] = "PASS" if met else "MISS"
+    verdicts = []
+    for tag, key in (("", "median_s"), ("_warm", "warm_median_s")):
+        cands = [(n, r) for n, r in ok if key in r]
+        best = min(cands, key=lambda nr: nr[1][key]) if cands else None
+        nat = out["rows"]["natsynth compiled"].get(key)
+        out["best_scipy" + tag] = best and best[0]
+        out["ratio_vs_best_scipy" + tag] = best and nat and best[1][key] / nat
+        met = best is not None and nat is not None and best[1][key] / nat >= FACTOR[fname]
+        if fname == "five_link.toml":
+            met = met and nat * 1e3 <= FIVE_LINK_MS
+        verdicts.append(met)
+    # both regimes must meet the line: a first call among other work (cold) and a loop of solves
+    out["acceptance"] = ("PASS" if all(verdicts) else "MISS" if not any(verdicts)
+                         else "PASS warm, MISS cold" if verdicts[1] else "PASS cold, MISS warm")
     return out
+
+
+def _warm_times(runs: dict, slow: set, rounds: int, block: int = BLOCK) -> dict[str, list[float]]:
+    """Warm times: per round every entry (slow ones left out) is called ``block`` times in a row,
+    the first untimed, so each timed call finds its own code and data in the caches, as in a loop
+    of solves; the rounds interleave the entries, so they share the machine's load. The
+    round-robin above is the other regime: one call each, after the other entries' calls."""
+    times: dict[str, list[float]] = {name: [] for name in runs if name not in slow}
+    for _ in range(rounds):
+        for name in times:
+            fn = runs[name]
+            fn()
+            for _ in range(block - 1):
+                t = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - t)
+    return times
 
 
 #: a fresh process's load of the kernels, piece by piece (numba's import; _kernels' import, which
@@ -281,9 +315,9 @@ def _startup_text(s: dict) -> str:
 
 def readme_table(data: dict) -> str:
     lines = ["| case | natsynth compiled ms | natsynth numpy ms | iteration compiled / numpy ms | best converged "
-             "scipy (analytic J) ms | × vs scipy (target) | iteration × vs scipy | × of the fastest calls | "
-             "numba plain GN (user) ms | load | verdict |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "scipy (analytic J) ms | × vs scipy (target) | warm: natsynth / best scipy ms, × | iteration × vs "
+             "scipy | × of the fastest calls | numba plain GN (user) ms | load | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     lines[0] = lines[0].replace("numba plain GN", "numba GN")
     for c in data["cases"]:
         r = c["rows"]
@@ -294,7 +328,7 @@ def readme_table(data: dict) -> str:
             f"{_ms(r['natsynth numpy']['median_s'])} | {_ms(r['iteration compiled']['median_s'])} / "
             f"{_ms(r['iteration numpy']['median_s'])} | "
             f"{(c['best_scipy'] + ' ' + _ms(b['median_s'])) if b else 'none converged'} | "
-            f"{c['ratio_vs_best_scipy']:.2f} (≥ {c['target_factor']:g}) | "
+            f"{c['ratio_vs_best_scipy']:.2f} (≥ {c['target_factor']:g}) | {_warm_cell(c)} | "
             f"{b['median_s'] / r['iteration compiled']['median_s'] if b else float('nan'):.1f} | "
             f"{b['min_s'] / r['natsynth compiled']['min_s'] if b else float('nan'):.2f} | "
             f"{_ms(u['median_s'])}{'' if u['converged'] else ' (not converged)'} | "
@@ -302,12 +336,22 @@ def readme_table(data: dict) -> str:
     s = data.get("startup")
     if s:
         lines += ["", _startup_text(s)]
-    lines.append(f"\n{data['machine']}; medians of {data['cases'][0]['reps']} warm calls, interleaved (a "
-                 f"baseline slower than {SLOW_S} s a call: {SLOW_REPS}); the verdict is the median ratio's "
-                 "(and the five-link's median time); '× of the fastest calls' is the ratio of the minimum "
+    lines.append(f"\n{data['machine']}; cold: medians of {data['cases'][0]['reps']} round-robin calls (a "
+                 f"baseline slower than {SLOW_S} s a call: {SLOW_REPS}); warm: medians of calls {BLOCK - 1} in "
+                 "a row after an untimed one, rounds interleaved (slow baselines left out); the verdict needs "
+                 "the median ratio (and the five-link's median time) in both; '× of the fastest calls' is "
+                 "the cold ratio of the minimum "
                  "times, what an unloaded machine would come nearer to, not the acceptance. "
                  "`python -m benchmarks.kernel` wrote this table and benchmarks/kernel.json.")
     return "\n".join(lines)
+
+
+def _warm_cell(c: dict) -> str:
+    best = c.get("best_scipy_warm")
+    if not best:
+        return "—"
+    nat, ref = c["rows"]["natsynth compiled"]["warm_median_s"], c["rows"][best]["warm_median_s"]
+    return f"{_ms(nat)} / {best.removeprefix('scipy ')} {_ms(ref)}, {ref / nat:.2f}"
 
 
 def write_readme(data: dict) -> None:
