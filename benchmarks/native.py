@@ -1,7 +1,7 @@
 # ruff: noqa: B023  (the timed closures are called at once, inside the loop body)
 """The numba Gauss-Newton kernel against its C twin (issue 28 item 1: "measure both and choose").
 
-    python -m benchmarks.native [--reps 15] [--json benchmarks/native.json] [--no-compile]
+    python -m benchmarks.native [--reps 31] [--json benchmarks/native.json] [--no-compile]
     python -m benchmarks.native --readme      # only rewrite the README section from the JSON
 
 benchmarks/native/gn.c is synth/solvers/_kernels.py's ``gn_loop`` in C, line for line (the same
@@ -14,7 +14,7 @@ signature. This script
   wall and CPU time is the "install" cost a source install would pay (Cython + gcc);
 * checks that both give numba's iterates on the four benchmark cases (the arguments run_gn gives
   the numba kernel for ``gauss_newton`` on the scaled problem): the same iteration count, stop
-  code and trace length, x to 1e-12 of its size (measured: bit-equal);
+  code and trace length, x and every iterate to 1e-12 of its size (measured: bit-equal);
 * in fresh processes, interleaved: start-up (importing the extension vs ``import numba`` and the
   kernels' module), first use (that, plus the first solve of Example 1: numba's cached load of
   gn_loop's machine code), the second solve; and numba's first-ever compile of gn_loop (an
@@ -143,8 +143,9 @@ def loop_args(fname: str) -> tuple[tuple, int]:
 
 
 def agree(a: tuple, b: tuple, nq: int) -> dict:
-    """How far gn_loop result ``b`` is from ``a``: iterations, stop code and trace length, x's and
-    the design's largest difference relative to max(|a_i|, max|a|), bit-equality of the traces."""
+    """How far gn_loop result ``b`` is from ``a``: iterations, stop code and trace length; the
+    largest difference of x, of the design and of every iterate on the way (a converged x hides a
+    different path to it), each relative to max(|a_i|, max|a|); bit-equality of the traces."""
     def rel(u, v):
         scale = max(float(np.max(np.abs(u))) if u.size else 0.0, 1e-300)
         return float(np.max(np.abs(u - v) / np.maximum(np.abs(u), scale))) if u.size else 0.0
@@ -155,7 +156,8 @@ def agree(a: tuple, b: tuple, nq: int) -> dict:
            "trace_len": [int(a[8]), int(b[8])], "x_rel": rel(a[0], b[0]), "design_rel": rel(a[0][nq:], b[0][nq:]),
            "trace_bit_equal": bool(same and np.array_equal(a[6][:nt], b[6][:nt])
                                    and np.array_equal(a[7][:nt], b[7][:nt]))}
-    out["agree"] = bool(same and out["x_rel"] <= REL)
+    out["trace_rel"] = max((rel(a[6][t], b[6][t]) for t in range(nt)), default=0.0) if same else float("inf")
+    out["agree"] = bool(same and out["x_rel"] <= REL and out["trace_rel"] <= REL)
     return out
 
 
@@ -368,7 +370,7 @@ def write_readme(data: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--reps", type=int, default=15, help="warm rounds per case")
+    ap.add_argument("--reps", type=int, default=31, help="warm rounds per case")
     ap.add_argument("--fresh-reps", type=int, default=5, help="fresh processes per implementation")
     ap.add_argument("--json", type=Path, default=JSON)
     ap.add_argument("--no-compile", action="store_true", help="skip numba's first-ever compile (minutes here)")

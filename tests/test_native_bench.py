@@ -3,11 +3,12 @@
 benchmarks/native.py compares numba's ``gn_loop`` with a C translation; the comparison is only
 worth its numbers if the two run the same iteration. The slow test builds the extension (Cython
 + gcc, ~10 s) and holds its iterates to numba's on Example 1 — the same iteration count, stop
-code and trace, x to 1e-12 of its size (tests/test_kernel.py's rule: room for a libm cos/sin ulp
-on another machine; measured here: bit-equal) — from the start natsynth uses, and on the two
-paths that start does not reach: finite bounds (projected trial points, no expansion in t) and an
-iteration limit (the MAX_ITER stop). The fast test checks that the agreement rule itself fails
-on a real difference, so the slow one cannot pass by comparing nothing.
+code and trace, x and every iterate on the way to 1e-12 of its size (tests/test_kernel.py's
+rule: room for a libm cos/sin ulp on another machine; measured here: bit-equal) — from the start
+natsynth uses, and on the two paths that start does not reach: finite bounds (projected trial
+points, no expansion in t) and an iteration limit (the MAX_ITER stop). The fast test checks that
+the agreement rule itself fails on a real difference, so the slow one cannot pass by comparing
+nothing (and a 1e-9 change of gn.c's step fractions fails it: checked by hand).
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ def test_agreement_rule_sees_differences():
     assert not native.agree(_result(x), _result(moved), 1)["agree"]
     assert not native.agree(_result(x), _result(x.copy(), it=6), 1)["agree"]
     assert not native.agree(_result(x), _result(x.copy(), code=3), 1)["agree"]
+    path = _result(x.copy())
+    path[6][2, 1] += 1e-9  # the same end point by another path
+    assert not native.agree(_result(x), path, 1)["agree"]
     ulp = x.copy()
     ulp[3] = np.nextafter(ulp[3], 4.0)  # one ulp: agrees (1e-12), but is not bit-equal
     r = native.agree(_result(x), _result(ulp), 1)
