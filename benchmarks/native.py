@@ -53,6 +53,8 @@ JSON = ROOT / "benchmarks" / "native.json"
 README = ROOT / "benchmarks" / "README.md"
 CASES = [("Example 1 four-bar", "fourbar_path.toml"), ("wiper stage 1", "wiper_linkage1.toml"),
          ("wiper stage 2", "wiper_linkage2.toml"), ("paper five-link", "five_link.toml")]
+#: the warm row of gn_loop on Example 1 with max_iter 0 (arguments, work arrays, one Φ, the result)
+OVERHEAD = "call overhead: Example 1, max_iter 0"
 #: no -ffast-math and no FMA contraction: numba contracts none either, so the iterates stay numba's
 CFLAGS = ["-O3", "-ffp-contract=off", "-fPIC", "-shared"]
 VARIANTS = {"native": ["-march=native"], "portable": []}
@@ -286,6 +288,9 @@ def measure(reps: int, fresh_reps: int, compile_: bool) -> dict:
         data["build"] = {"load_before": load0, "load_after": os.getloadavg(), "variants": builds}
         mods = {b["variant"]: load(b["path"]) for b in builds}
         cases = [(label, *loop_args(fname)) for label, fname in CASES]
+        ex1 = list(cases[0][1])
+        ex1[8] = 0  # max_iter 0: the call, the work arrays and one Φ — what a call costs beyond the loop
+        cases.append((OVERHEAD, tuple(ex1), cases[0][2]))
         data["agreement"] = {label: {v: agree(k.gn_loop(*args), m.gn_loop(*args), nq) for v, m in mods.items()}
                              for label, args, nq in cases}
         impls = {"numba": k.gn_loop, **{f"C {v}": m.gn_loop for v, m in mods.items()}}
@@ -299,7 +304,7 @@ def measure(reps: int, fresh_reps: int, compile_: bool) -> dict:
 def choice(data: dict) -> dict:
     """What the numbers say, axis by axis (C over numba ratios: > 1 means C is faster)."""
     s = data["startup"]["rows"]
-    w = [c["rows"] for c in data["warm"]]
+    w = [c["rows"] for c in data["warm"] if c["case"] != OVERHEAD]
     return {"first_use_numba_over_c": s["numba"]["first_use_s"] / s["C native"]["first_use_s"],
             "import_numba_over_c": s["numba"]["import_s"] / s["C native"]["import_s"],
             "warm_numba_over_c_native": [r["numba"]["median_us"] / r["C native"]["median_us"] for r in w],
@@ -315,14 +320,14 @@ def _us(x: float) -> str:
 def readme_table(data: dict) -> str:
     """The README section's generated part, from the JSON."""
     b = {v["variant"]: v for v in data["build"]["variants"]}
-    lines = ["| case (m×nx, iterations) | numba gn_loop µs (CPU) | C -march=native µs (CPU) | C portable µs (CPU) | "
+    lines = ["| case (iterations) | numba gn_loop µs (CPU) | C -march=native µs (CPU) | C portable µs (CPU) | "
              "numba ÷ C native | iterates | load |", "|---|---|---|---|---|---|---|"]
     for c in data["warm"]:
         r, a = c["rows"], data["agreement"][c["case"]]
         same = all(x["agree"] for x in a.values())
         bits = all(x["trace_bit_equal"] for x in a.values())
-        it = a["native"]["iterations"][0]
-        lines.append(f"| {c['case']} ({it} it) | {_us(r['numba']['median_us'])} ({_us(r['numba']['cpu_median_us'])}) | "
+        it = "" if c["case"] == OVERHEAD else f" ({a['native']['iterations'][0]} it)"
+        lines.append(f"| {c['case']}{it} | {_us(r['numba']['median_us'])} ({_us(r['numba']['cpu_median_us'])}) | "
                      f"{_us(r['C native']['median_us'])} ({_us(r['C native']['cpu_median_us'])}) | "
                      f"{_us(r['C portable']['median_us'])} ({_us(r['C portable']['cpu_median_us'])}) | "
                      f"{r['numba']['median_us'] / r['C native']['median_us']:.2f} | "
@@ -354,6 +359,14 @@ def readme_table(data: dict) -> str:
               f"{sz['llvmlite_version']} {sz['numba_llvmlite_bytes'] / 1e6:.0f} MB, plus numba's cache of the "
               f"kernels {sz['numba_cache_bytes'] / 1e6:.1f} MB. Fresh processes: medians of {s['reps']} interleaved, "
               f"load {s['load_before'][0]:.1f}–{s['load_after'][0]:.1f}."]
+    ch = data["choice"]
+    w, wc = ch["warm_numba_over_c_native"], ch["warm_cpu_numba_over_c_native"]
+    lines.append(f"\nC (-march=native) against numba, this run: first use {ch['first_use_numba_over_c']:.0f}× less "
+                 f"time, the import {ch['import_numba_over_c']:.0f}×; the warm loop {min(w):.2f}–{max(w):.2f}× faster "
+                 f"(CPU {min(wc):.2f}–{max(wc):.2f}×; portable {min(ch['warm_numba_over_c_portable']):.2f}–"
+                 f"{max(ch['warm_numba_over_c_portable']):.2f}×); installed "
+                 f"{(sz['numba_llvmlite_bytes'] + sz['numba_cache_bytes']) / sz['extensions']['native']:.0f}× smaller; "
+                 f"iterates {'the same on every case' if ch['all_agree'] else 'DIFFERENT (the timings mean nothing)'}.")
     lines.append(f"\n{data['machine']}; warm rows: medians of {data['warm'][0]['reps']} interleaved rounds of "
                  "~2 ms batches, wall (CPU) per call. `python -m benchmarks.native` wrote this and "
                  "benchmarks/native.json.")
