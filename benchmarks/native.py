@@ -55,6 +55,8 @@ CASES = [("Example 1 four-bar", "fourbar_path.toml"), ("wiper stage 1", "wiper_l
          ("wiper stage 2", "wiper_linkage2.toml"), ("paper five-link", "five_link.toml")]
 #: the warm row of gn_loop on Example 1 with max_iter 0 (arguments, work arrays, one Φ, the result)
 OVERHEAD = "call overhead: Example 1, max_iter 0"
+#: a warm row of wiper stage 1 with this many line-search points (its spec's: 10)
+TRIALS = 40
 #: no -ffast-math and no FMA contraction: numba contracts none either, so the iterates stay numba's
 CFLAGS = ["-O3", "-ffp-contract=off", "-fPIC", "-shared"]
 VARIANTS = {"native": ["-march=native"], "portable": []}
@@ -288,6 +290,9 @@ def measure(reps: int, fresh_reps: int, compile_: bool) -> dict:
         data["build"] = {"load_before": load0, "load_after": os.getloadavg(), "variants": builds}
         mods = {b["variant"]: load(b["path"]) for b in builds}
         cases = [(label, *loop_args(fname)) for label, fname in CASES]
+        wiper = list(cases[1][1])
+        wiper[5] = np.arange(1, TRIALS + 1) / TRIALS  # where the two differ: Φ at each trial point
+        cases.append((f"wiper stage 1, {TRIALS} trial points", tuple(wiper), cases[1][2]))
         ex1 = list(cases[0][1])
         ex1[8] = 0  # max_iter 0: the call, the work arrays and one Φ — what a call costs beyond the loop
         cases.append((OVERHEAD, tuple(ex1), cases[0][2]))
@@ -304,7 +309,7 @@ def measure(reps: int, fresh_reps: int, compile_: bool) -> dict:
 def choice(data: dict) -> dict:
     """What the numbers say, axis by axis (C over numba ratios: > 1 means C is faster)."""
     s = data["startup"]["rows"]
-    w = [c["rows"] for c in data["warm"] if c["case"] != OVERHEAD]
+    w = [c["rows"] for c in data["warm"] if c["case"] in {label for label, _ in CASES}]
     return {"first_use_numba_over_c": s["numba"]["first_use_s"] / s["C native"]["first_use_s"],
             "import_numba_over_c": s["numba"]["import_s"] / s["C native"]["import_s"],
             "warm_numba_over_c_native": [r["numba"]["median_us"] / r["C native"]["median_us"] for r in w],
@@ -356,8 +361,9 @@ def readme_table(data: dict) -> str:
                  if fe else "")
               + f". Installed size: the extension {sz['extensions']['native'] / 1e3:.0f} kB "
               f"(portable {sz['extensions']['portable'] / 1e3:.0f} kB); numba {sz['numba_version']} + llvmlite "
-              f"{sz['llvmlite_version']} {sz['numba_llvmlite_bytes'] / 1e6:.0f} MB, plus numba's cache of the "
-              f"kernels {sz['numba_cache_bytes'] / 1e6:.1f} MB. Fresh processes: medians of {s['reps']} interleaved, "
+              f"{sz['llvmlite_version']} {sz['numba_llvmlite_bytes'] / 1e6:.0f} MB, plus numba's cache of all of "
+              f"natsynth's numba kernels (gn_loop is one) {sz['numba_cache_bytes'] / 1e6:.1f} MB. "
+              f"Fresh processes: medians of {s['reps']} interleaved, "
               f"load {s['load_before'][0]:.1f}–{s['load_after'][0]:.1f}."]
     ch = data["choice"]
     w, wc = ch["warm_numba_over_c_native"], ch["warm_cpu_numba_over_c_native"]
@@ -365,7 +371,7 @@ def readme_table(data: dict) -> str:
                  f"time, the import {ch['import_numba_over_c']:.0f}×; the warm loop {min(w):.2f}–{max(w):.2f}× faster "
                  f"(CPU {min(wc):.2f}–{max(wc):.2f}×; portable {min(ch['warm_numba_over_c_portable']):.2f}–"
                  f"{max(ch['warm_numba_over_c_portable']):.2f}×); installed "
-                 f"{(sz['numba_llvmlite_bytes'] + sz['numba_cache_bytes']) / sz['extensions']['native']:.0f}× smaller; "
+                 f"{sz['numba_llvmlite_bytes'] / sz['extensions']['native']:.0f}× smaller than numba + llvmlite; "
                  f"iterates {'the same on every case' if ch['all_agree'] else 'DIFFERENT (the timings mean nothing)'}.")
     lines.append(f"\n{data['machine']}; warm rows: medians of {data['warm'][0]['reps']} interleaved rounds of "
                  "~2 ms batches, wall (CPU) per call. `python -m benchmarks.native` wrote this and "
