@@ -17,6 +17,7 @@ pytest.importorskip("numba")
 
 from natsynth.synth.core.problem import Problem  # noqa: E402
 from natsynth.synth.solvers import blocks, compiled  # noqa: E402
+from natsynth.synth.solvers.common import normal_step, predicted_reduction  # noqa: E402
 from natsynth.synth.solvers.front import solve  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -173,9 +174,9 @@ def test_every_design_variable_held_no_schur_part(monkeypatch):
 
 
 def test_compiled_view_equals_the_problem():
-    """Φ, Φ along a line and the CSR Jacobian of the compiled view: the numpy kernel's sums in
-    the same order (Φ and J: equal to the last bit but for libm; along: the powers of t summed by
-    BLAS in numpy, so a few ulps of the largest term)."""
+    """Φ, Φ along a line and the block-ordered Jacobian of the compiled view: the numpy kernel's
+    sums in the same order (Φ and J: equal to the last bit but for libm; along: the powers of t
+    summed by BLAS in numpy, so a few ulps of the largest term)."""
     p = scaled_problem(20)
     v = blocks.view(p, "compiled")
     assert isinstance(v, blocks.CompiledView)
@@ -185,8 +186,22 @@ def test_compiled_view_equals_the_problem():
     r0, r1 = p.residual(x), v.residual(x)
     np.testing.assert_allclose(r1, r0, rtol=0, atol=8 * EPS * np.abs(r0).max())
     J0, J1 = p.jacobian(x), v.jacobian(x)
-    assert np.array_equal(J0.indices, J1.indices) and np.array_equal(J0.indptr, J1.indptr)
-    np.testing.assert_allclose(J1.data, J0.data, rtol=0, atol=8 * EPS * np.abs(J0.data).max())
+    # J1: the kernel's entries in block order; every other CSR slot is a structural zero
+    order = v.block_structure._e[3]
+    slots = p._kernel_slot[order]
+    np.testing.assert_allclose(J1.data, J0.data[slots], rtol=0, atol=8 * EPS * np.abs(J0.data).max())
+    rest = np.ones(J0.nnz, bool)
+    rest[slots] = False
+    assert not np.any(J0.data[rest])
+    # the ordered step and prediction: the CSR kernel's sums less exact zeros (so equal up to the
+    # rounding of J's values above, amplified by the conditioning: compared to 1e-9 relative)
+    r = p.residual(x)
+    dx0, g0 = blocks.structure_for(p, "compiled").normal_step(J0.data, r)
+    dx1, g1 = normal_step(J1, r, structure=blocks.structure_for(v, "compiled"))
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=1e3 * EPS * np.abs(g0).max())
+    np.testing.assert_allclose(dx1, dx0, rtol=0, atol=1e-9 * np.abs(dx0).max())
+    p0, p1 = predicted_reduction(J0, g0, dx0), v.predicted_reduction(J1, g0, dx0)
+    assert abs(p1 - p0) <= 1e3 * EPS * (abs(2 * g0 @ dx0) + (J0 @ dx0) @ (J0 @ dx0))
     A0, A1 = p.residuals_along(x, dx, ts), v.residuals_along(x, dx, ts)
     np.testing.assert_allclose(A1, A0, rtol=0, atol=64 * EPS * np.abs(A0).max())
     # and the trial points themselves (an independent reference for the polynomial in t)
@@ -199,3 +214,17 @@ def test_view_only_for_the_compiled_choice_and_large_problems(monkeypatch):
     assert blocks.view(p, "numpy") is p
     small = scaled_problem(5)
     assert small.nx <= 200 and blocks.view(small, "compiled") is small
+
+
+def test_two_factor_along_equals_the_general_one():
+    """_block_kernels.along writes out _kernels.along for terms of two factors: the same sums in
+    the same order, so equal to the bit (the five-link's kernel, degree 2)."""
+    from natsynth.synth.solvers import _block_kernels, _kernels
+
+    p = scaled_problem(20)
+    v = blocks.view(p, "compiled")
+    assert v._K[6].shape[0] == 2
+    z = v._z(p.x0 + 1e-3 * np.cos(np.arange(p.nx)))
+    dx = 1e-2 * np.sin(np.arange(p.nx))
+    ts = np.arange(1, 11) / 10.0
+    assert np.array_equal(_block_kernels.along(z, dx, v._K, ts), _kernels.along(z, dx, v._K, ts))

@@ -115,11 +115,16 @@ class BlockArrow:
         design index) and its index in the CSR data, and each row's residual index (−1: a
         padding row). Built once, from :meth:`fill`'s destinations."""
         got = getattr(self, "_row_entries", None)
-        if got is not None:
-            return got
+        if got is None:
+            got = self._row_entries = self.entries_of(self.dest)
+        return got
+
+    def entries_of(self, dest: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`row_entries` of the entries whose :meth:`fill` destinations are ``dest`` (a
+        subset of J's nonzeros, e.g. those a fused kernel computes: the others are structural
+        zeros), each entry's index being its position in ``dest``."""
         N, mb, nb, nd = self.N, self.mb, self.nb, self.nd
         w, a = nb + nd + 1, N * mb * (nb + nd + 1)
-        dest = self.dest
         q = dest < a
         row = np.where(q, dest // w, N * mb + (dest - a) // (nd + 1))
         col = np.where(q, dest % w, nb + (dest - a) % (nd + 1))
@@ -133,9 +138,7 @@ class BlockArrow:
         col = col[order].astype(np.int64)
         onq = np.concatenate([[0], np.cumsum(col < nb)])
         qend = ptr[:-1] + (onq[ptr[1:]] - onq[ptr[:-1]])
-        got = (ptr, qend, col, order.astype(np.int64), rsrc)
-        self._row_entries = got
-        return got
+        return ptr, qend, col, order.astype(np.int64), rsrc
 
     def matches(self, J) -> bool:
         """Whether ``J`` has the shape and nonzero count this structure was built for."""

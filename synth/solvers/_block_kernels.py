@@ -10,9 +10,15 @@ point's ``qⁱ`` block, then the Schur complement in ``b``), one block at a time
   the dense block product numpy's batched matmul does);
 * ``Hᵢ + reg`` (symmetric positive definite: the floor makes it so) is factorised by Cholesky
   rather than numpy's LU, ``Wᵢ = Lᵢ⁻¹[Gᵢ | gᵢ]``, and ``S −= WᵢᵀWᵢ`` — the same Schur complement,
-  its upper triangle only (mirrored once at the end);
+  summed by one BLAS product per :data:`CHUNK` stacked blocks (a third of the step's time when
+  written as loops);
 * back substitution ``dqᵢ = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ)`` from the stored ``Lᵢ`` (``Gᵢ db + gᵢ`` without
   keeping ``Gᵢ``: memory N·nb² instead of N·nb·(nb+nd)).
+
+A :class:`synth.solvers.blocks.CompiledView` writes J's values straight into block order
+(:func:`jacobian_values` with block slots; only the fused kernel's entries, the CSR pattern's
+other slots being structural zeros) and solves them by :func:`step_ordered` (no gather), its
+predicted decrease by :func:`predicted` and Φ along the step by :func:`along`.
 
 So the numbers differ from numpy's only by rounding (summation order, Cholesky vs LU): the
 tolerance of the equality test is the conditioning's (tests/test_block_kernels.py).
@@ -24,7 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._kernels import _values, products_into
+from ._kernels import _values, forms, products_into
+from ._kernels import along as _along
 
 
 @njit(cache=True)
@@ -110,10 +117,15 @@ def _products(vals, rv, R0, R1, nb, nd, ptr, qend, ecol, H, W, S, gb):
             gb[c] += ve * r
 
 
+#: blocks whose Lᵢ⁻¹[Gᵢ | gᵢ] are stacked before one BLAS product adds their WᵢᵀWᵢ to the Schur
+#: complement: 32 × 15 rows keep OpenBLAS's product single-threaded (its threshold is
+#: M·N·K = 262144; two cores shared by several processes make its threads a loss) and in cache
+CHUNK = 32
+
+
 @njit(cache=True)
-def _eliminate(H, W, S, t, nb, nd):
-    """W ← L⁻¹W (L: the Cholesky factor of H, in place), S −= WᵀW, t += Wᵀw_g; False if H is
-    not positive definite."""
+def _forward(H, W, nb, nd):
+    """W ← L⁻¹W with L the Cholesky factor of H (in place); False if H is not positive definite."""
     if not _cholesky(H, nb):
         return False
     for k in range(nb):  # forward substitution, row by row
@@ -124,18 +136,19 @@ def _eliminate(H, W, S, t, nb, nd):
         inv = 1.0 / H[k, k]
         for c in range(nd + 1):
             W[k, c] *= inv
-    for k in range(nb):
-        wg = W[k, nd]
-        for a in range(nd):
-            wa = W[k, a]
-            t[a] += wa * wg
-            for b in range(a, nd):  # the upper triangle (mirrored once, after every block)
-                S[a, b] -= wa * W[k, b]
     return True
 
 
 @njit(cache=True)
-def _back(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
+def _schur_add(Wc, rows, P):
+    """P += WcᵀWc over the first ``rows`` stacked rows (one BLAS product)."""
+    if rows:
+        A = Wc[:rows]
+        P += np.dot(A.T, A)
+
+
+@njit(cache=True)
+def _back_ordered(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
     """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1."""
     y[:] = 0.0
     for R in range(R0, R1):
@@ -156,54 +169,70 @@ def _back(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
 
 @njit(cache=True)
 def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, rsrc):
+    """(Δx, Jᵀr) of the regularised normal equations from the CSR data of J: its values in
+    block order (``esrc``: each entry's index into ``data``), then :func:`step_ordered`."""
+    vals = np.empty(esrc.size)  # J's values in block order, once: every pass reads them in turn
+    for e in range(esrc.size):
+        vals[e] = data[esrc[e]]
+    return step_ordered(vals, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, rsrc)
+
+
+@njit(cache=True)
+def step_ordered(vals, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, rsrc):
     """(Δx, Jᵀr) of the regularised normal equations; Δx is NaN when a factor is not positive
     definite (the caller raises, as the numpy path does on a non-finite step).
 
-    Rows (``ptr``: CSR over ``N·mb`` padded block rows, then the ``m₀`` design-only rows; ``qend``:
-    where each row's entries on b begin): each entry's column ``ecol`` (``< nb``: pose unknown of
-    its block, else ``nb + design index``) and its index ``esrc`` into ``data``; ``rsrc``: each
-    row's residual index (−1: padding)."""
+    ``vals``: J's values in block order. Rows (``ptr``: CSR over ``N·mb`` padded block rows, then
+    the ``m₀`` design-only rows; ``qend``: where each row's entries on b begin): each entry's
+    column ``ecol`` (``< nb``: pose unknown of its block, else ``nb + design index``); ``rsrc``:
+    each row's residual index (−1: padding). The Schur complement's ΣWᵢᵀWᵢ (and Σ Wᵢᵀwᵢ, its last
+    column) is summed by one BLAS product per :data:`CHUNK` blocks."""
     n_q = N * nb
     nrow = ptr.size - 1
-    vals = np.empty(esrc.size)  # J's values and r in block order, once: every pass reads them in turn
-    for e in range(esrc.size):
-        vals[e] = data[esrc[e]]
     rv = np.zeros(nrow)
     for R in range(nrow):
         if rsrc[R] >= 0:
             rv[R] = r[rsrc[R]]
     reg = _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol)
     S = np.zeros((nd, nd))
-    t = np.zeros(nd)
     g = np.zeros(n_q + nd)
     gb = g[n_q:]
     Ls = np.empty((N, nb, nb))
     H = np.empty((nb, nb))
-    W = np.empty((nb, nd + 1))
+    Wc = np.empty((CHUNK * nb, nd + 1))
+    P = np.zeros((nd + 1, nd + 1))
     dx = np.full(n_q + nd, np.nan)
     for i in range(N):
+        j = i % CHUNK
+        if j == 0:
+            _schur_add(Wc, CHUNK * nb if i else 0, P)
+        W = Wc[j * nb:(j + 1) * nb]
         H[:, :] = 0.0
         W[:, :] = 0.0
         _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, H, W, S, gb)
         for k in range(nb):
             H[k, k] += reg[i * nb + k]
             g[i * nb + k] = W[k, nd]
-        if not _eliminate(H, W, S, t, nb, nd):
+        if not _forward(H, W, nb, nd):
             return dx, g
         Ls[i] = H
-    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, W, S, gb)
+    _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
+    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
+    t = np.empty(nd)
     for a in range(nd):
         for b in range(a + 1, nd):
             S[b, a] = S[a, b]
-    for k in range(nd):
-        S[k, k] += reg[n_q + k]
-        t[k] -= gb[k]
+    for a in range(nd):
+        for b in range(nd):
+            S[a, b] -= P[a, b]
+        S[a, a] += reg[n_q + a]
+        t[a] = P[a, nd] - gb[a]
     if nd and not _cholesky(S, nd):
         return dx, g
     _cho_solve(S, t, nd)
     y = np.empty(nb)
     for i in range(N):
-        _back(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
+        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
         dx[i * nb:(i + 1) * nb] = y
     dx[n_q:] = t
     return dx, g
@@ -224,4 +253,51 @@ def jacobian_values(z, K, nnz, slot):
         if not polynomial:
             val *= d[e_fac[e]]
         out[slot[e]] += val
+    return out
+
+
+@njit(cache=True)
+def predicted(vals, g, dx, N, nb, mb, ptr, ecol):
+    """−(2 gᵀΔx + ‖JΔx‖²) from J's values in block order (rows as in :func:`step_ordered`)."""
+    n_q = N * nb
+    s = 0.0
+    for R in range(ptr.size - 1):
+        base = (R // mb) * nb if R < N * mb else 0
+        u = 0.0
+        for e in range(ptr[R], ptr[R + 1]):
+            c = ecol[e]
+            u += vals[e] * (dx[base + c] if c < nb else dx[n_q + c - nb])
+        s += u * u
+    gd = 0.0
+    for i in range(g.size):
+        gd += g[i] * dx[i]
+    return -(2.0 * gd + s)
+
+
+@njit(cache=True)
+def along(z, dx, K, ts):
+    """``_kernels.along`` (Φ(x + t·Δx) at every t of ``ts``: (T, m)) with the same sums in the
+    same order, written out for a kernel of terms of at most two factors (the five-link's: one
+    pass over the terms, three coefficient rows, no work arrays); others go to ``_kernels.along``."""
+    F, coef, trow, nrows = K[6], K[7], K[8], K[9]
+    if F.shape[0] != 2:
+        return _along(z, dx, K, ts)
+    mfid, mcols, mvals = K[15:18]
+    y = forms(z, K[0], K[1], K[2], K[3])
+    dy = np.zeros(y.size)
+    for i in range(mfid.size):
+        dy[mfid[i]] += dx[mcols[i]] * mvals[i]
+    c0, c1, c2 = np.zeros(nrows), np.zeros(nrows), np.zeros(nrows)
+    for i in range(coef.size):
+        a, b = F[0, i], F[1, i]
+        pa, qa = coef[i] * y[a], coef[i] * dy[a]  # the product after the first factor
+        r = trow[i]
+        c0[r] += pa * y[b]
+        c1[r] += pa * dy[b] + qa * y[b]
+        c2[r] += qa * dy[b]
+    out = np.empty((ts.size, nrows))
+    for t in range(ts.size):
+        w1, w2 = ts[t] ** 1, ts[t] ** 2
+        for r in range(nrows):
+            out[t, r] = 0.0 + c0[r] + w1 * c1[r] + w2 * c2[r]
     return out

@@ -63,12 +63,41 @@ class KernelStructure:
 
     def normal_step(self, data: np.ndarray, r: np.ndarray, damping: float = 0.0,
                     floor: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
-        s = self._s
-        dx, g = self._k.normal_step(np.ascontiguousarray(data, float), np.ascontiguousarray(r, float),
-                                    float(damping), float(floor), s.N, s.nb, s.nd, s.mb, *s.row_entries())
+        dx, g = self._solve(np.ascontiguousarray(data, float), np.ascontiguousarray(r, float),
+                            float(damping), float(floor))
         if not np.all(np.isfinite(dx)):
             raise np.linalg.LinAlgError("normal equations are singular")
         return dx, g
+
+    def _solve(self, data, r, damping, floor):
+        s = self._s
+        return self._k.normal_step(data, r, damping, floor, s.N, s.nb, s.nd, s.mb, *s.row_entries())
+
+
+class BlockJacobian:
+    """J of a :class:`CompiledView`: its values in the block order of the view's
+    :class:`OrderedStructure` (only the fused kernel's entries: the CSR pattern's other slots are
+    structural zeros), with what :func:`synth.solvers.common.normal_step` reads of a matrix."""
+
+    def __init__(self, data: np.ndarray, shape: tuple[int, int]) -> None:
+        self.data, self.shape = data, shape
+        self.nnz = data.size
+
+
+class OrderedStructure(KernelStructure):
+    """The compiled normal equations of a :class:`CompiledView`'s :class:`BlockJacobian`, whose
+    values are already in block order (no gather); ``entries``: ``BlockArrow.entries_of``."""
+
+    def __init__(self, structure, module, entries: tuple[np.ndarray, ...]) -> None:
+        super().__init__(structure, module)
+        self._e = entries
+
+    def matches(self, J) -> bool:
+        return isinstance(J, BlockJacobian) and J.shape[1] == self._s.nx and J.nnz == self._e[2].size
+
+    def _solve(self, data, r, damping, floor):
+        s, (ptr, qend, ecol, _, rsrc) = self._s, self._e
+        return self._k.step_ordered(data, r, damping, floor, s.N, s.nb, s.nd, s.mb, ptr, qend, ecol, rsrc)
 
 
 def structure_for(problem, kernel_choice: str | None = None):
@@ -82,17 +111,25 @@ def structure_for(problem, kernel_choice: str | None = None):
 
 
 class CompiledView:
-    """A fully fused problem whose Φ, Φ along a line (polynomial kernels) and CSR Jacobian values
+    """A fully fused problem whose Φ, Φ along a line (polynomial kernels) and Jacobian values
     come from compiled loops (:func:`synth.solvers._kernels.residual` and ``along``, read-only,
     and :func:`synth.solvers._block_kernels.jacobian_values`): the same sums in the same order
-    as the numpy kernel's bincounts; everything else is the problem's own."""
+    as the numpy kernel's bincounts. J's values are summed straight into the block order of the
+    normal equations (:class:`BlockJacobian`, solved by :class:`OrderedStructure`), and the
+    linear model's predicted decrease is compiled too; everything else is the problem's own."""
 
     def __init__(self, problem, kernels, block_kernels) -> None:
         self._p, self._k, self._bk = problem, kernels, block_kernels
         fk = problem.kernel
         self._K = compiled.arrays(fk)
-        self._slot = np.ascontiguousarray(problem._kernel_slot[fk.e_entry], np.int64)
         self._consts = np.ascontiguousarray(problem.consts, float)
+        s = problem.block_structure
+        entries = s.entries_of(s.dest[problem._kernel_slot])
+        at = np.empty(entries[3].size, np.int64)  # each kernel entry's place in block order
+        at[entries[3]] = np.arange(at.size)
+        self._slot = np.ascontiguousarray(at[fk.e_entry])
+        self._nval = entries[2].size
+        self.block_structure = OrderedStructure(s, block_kernels, entries)
 
     def __getattr__(self, name: str):
         return getattr(self._p, name)
@@ -104,18 +141,19 @@ class CompiledView:
         return self._k.residual(self._z(x), self._K)
 
     def residuals_along(self, x: np.ndarray, dx: np.ndarray, ts: np.ndarray) -> np.ndarray:
-        return self._k.along(self._z(x), np.ascontiguousarray(dx, float), self._K,
-                             np.ascontiguousarray(np.reshape(ts, -1), float))
+        return self._bk.along(self._z(x), np.ascontiguousarray(dx, float), self._K,
+                              np.ascontiguousarray(np.reshape(ts, -1), float))
 
-    def jacobian(self, x: np.ndarray):
-        import scipy.sparse as sp
+    def jacobian(self, x: np.ndarray) -> BlockJacobian:
+        data = self._bk.jacobian_values(self._z(x), self._K, self._nval, self._slot)
+        return BlockJacobian(data, (self._p.m, self._p.nx))
 
-        p = self._p
-        data = self._bk.jacobian_values(self._z(x), self._K, p._csr_indices.size, self._slot)
-        J = sp.csr_matrix((data, p._csr_indices.copy(), p._csr_indptr.copy()), shape=(p.m, p.nx))
-        J.has_sorted_indices = True
-        J.has_canonical_format = True
-        return J
+    def predicted_reduction(self, J: BlockJacobian, g: np.ndarray, dx: np.ndarray) -> float:
+        """−(2 gᵀΔx + ‖JΔx‖²), as :func:`synth.solvers.common.predicted_reduction`."""
+        s = self.block_structure
+        ptr, _, ecol, _, _ = s._e
+        return float(self._bk.predicted(J.data, np.ascontiguousarray(g, float),
+                                        np.ascontiguousarray(dx, float), s.N, s.nb, s.mb, ptr, ecol))
 
 
 def view(problem, kernel_choice: str | None = None):
