@@ -228,3 +228,55 @@ def test_two_factor_along_equals_the_general_one():
     dx = 1e-2 * np.sin(np.arange(p.nx))
     ts = np.arange(1, 11) / 10.0
     assert np.array_equal(_block_kernels.along(z, dx, v._K, ts), _kernels.along(z, dx, v._K, ts))
+
+
+def _with_loose_point(N: int) -> Problem:
+    """The scaled five-link plus a point held by one distance only (its block Qᵢ has rank
+    nb − 2: the compiled rank's SVD path) and a design variable no equation uses (a null
+    direction in the design columns: the basis by numpy)."""
+    model = fivelink.scaled_model(N, fivelink.travel_poses(np.linspace(-0.1, 0.1, N)))
+    model.point("13", initial={p: [0.1, 0.5, 0.1] for p in model.precision_points})
+    model.add("distance", points=["1", "13"], length="L_loose")
+    model.design_variable("L_loose", 0.3)
+    model.design_variable("unused", 1.0)
+    model.add("anchor", design="L_loose", weight=1e-3, at=[model.precision_points[0]])
+    return Problem.from_model(model)
+
+
+@pytest.mark.parametrize("loose", [False, True])
+def test_compiled_rank_equals_numpy(loose, monkeypatch):
+    """The compiled block rank (per-block Householder QR with a certified σ_min, the SVD where it
+    is not certified, TSQR of the design part) counts what numpy's block SVDs count, and σ_max by
+    Lanczos matches ARPACK's to its tolerance (1e-6); the rank against the dense SVD too."""
+    from natsynth.synth.solvers.result import _rank_block, _smax, rank_report
+
+    p = _with_loose_point(20) if loose else scaled_problem(30)
+    x = p.x0 + 1e-3 * np.sin(np.arange(p.nx))
+    J = p.jacobian(x)
+    ks = kernel_structure(p)
+    s0, s1 = _smax(J), ks.smax(J.data)
+    assert abs(s1 - s0) <= 1e-6 * s0
+    assert abs(s0 - np.linalg.svd(J.toarray(), compute_uv=False)[0]) <= 1e-6 * s0
+    r0, null0 = p.block_structure.rank(J.data, s0)
+    r1, null1 = ks.rank(J.data, s0)
+    assert r1 == r0 and null1.shape == null0.shape
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    a = _rank_block(p, x, p.block_structure)
+    dense = rank_report(p, x, dense_limit=10**9)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    b = _rank_block(p, x, p.block_structure)
+    assert (a.rank, a.undetermined_design) == (b.rank, b.undetermined_design) == (dense.rank, dense.undetermined_design)
+    assert (b.rank < p.nx) == loose and (("unused" in b.undetermined_design) == loose)
+
+
+def test_compiled_rank_above_the_numpy_limit(monkeypatch):
+    """Above ``max_block`` the numpy path skips the rank (the note says so); the compiled one
+    computes it up to COMPILED_MAX_BLOCK."""
+    from natsynth.synth.solvers.result import rank_report
+
+    p = scaled_problem(30)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    skipped = rank_report(p, p.x0, max_block=100)
+    assert skipped.rank is None and "not computed" in skipped.note
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    assert rank_report(p, p.x0, max_block=100).rank == rank_report(p, p.x0).rank == p.nx

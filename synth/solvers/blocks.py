@@ -19,23 +19,50 @@ import numpy as np
 from . import compiled
 from .common import DENSE_LIMIT
 
-_state: dict = {"module": None, "error": None}
+_state: dict = {"module": None, "rank": None, "error": None}
 
 
 def load() -> bool:
-    """Import (compile, or load from numba's cache) the kernel and run it once on a tiny system;
-    False when it cannot (numba absent or broken: :func:`load_error` says why)."""
+    """Import (compile, or load from numba's cache) the kernels and run each entry point once on a
+    tiny system; False when they cannot (numba absent or broken: :func:`load_error` says why)."""
     if _state["module"] is None and _state["error"] is None:
         try:
             from . import _block_kernels as k
+            from . import _rank_kernels as rk
 
-            two = np.array([0, 1], np.int64)  # one block row on q, one design-only row on b
-            k.normal_step(np.ones(2), np.ones(2), 0.0, 1e-12, 1, 1, 1, 1, np.arange(3), np.array([1, 1]),
-                          two, two, two)
-            _state["module"] = k
+            _warm(k, rk)
+            _state["module"], _state["rank"] = k, rk
         except Exception as e:  # numba absent or broken: numpy, and say why
             _state["error"] = f"{type(e).__name__}: {e}"
     return _state["module"] is not None
+
+
+def _warm(k, rk) -> None:
+    """Every entry point once on one block of one pose and one design unknown (a row on both,
+    then a design-only row): numba compiles them or loads them from its cache, here, not inside
+    a timed solve."""
+    two, one = np.array([0, 1], np.int64), np.ones(2)
+    ptr, qend = np.arange(3), np.array([1, 2])
+    k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)
+    k.predicted(one, one, one, 1, 1, 1, ptr, two)
+    rk.rank_parts(one, 1, 1, 1, 1, ptr, two, 1e-9)
+    rk.largest_singular(one, 1, 1, 1, ptr, two, 2, 5)
+    K = compiled.arrays(_tiny_kernel())
+    z = np.ones(K[0].max() + 1)
+    k.along(z, np.ones(z.size), K, np.ones(1))
+    k.jacobian_values(z, K, K[13].size, np.arange(K[10].size))
+
+
+def _tiny_kernel():
+    """The fused kernel of a one-distance problem (two factors a term, as the five-link's)."""
+    from ..core.model import Model
+    from ..core.problem import Problem
+
+    m = Model(2, ["p"], name="tiny")
+    m.point("a", fixed=[0.0, 0.0])
+    m.point("b", initial=[1.0, 0.0])
+    m.add("distance", points=["a", "b"], length=1.0)
+    return Problem.from_model(m).kernel
 
 
 def kernel(choice: str):
@@ -72,6 +99,29 @@ class KernelStructure:
     def _solve(self, data, r, damping, floor):
         s = self._s
         return self._k.normal_step(data, r, damping, floor, s.N, s.nb, s.nd, s.mb, *s.row_entries())
+
+    def smax(self, data: np.ndarray) -> float:
+        """The largest singular value of J from its CSR data (compiled Lanczos on JᵀJ)."""
+        s = self._s
+        ptr, _, ecol, esrc, _ = s.row_entries()
+        return float(_state["rank"].largest_singular(np.ascontiguousarray(data[esrc], float), s.N, s.nb, s.mb,
+                                              ptr, ecol, s.nx, 200))
+
+    def rank(self, data: np.ndarray, smax: float, rtol: float = 1e-9):
+        """:meth:`synth.core.blockarrow.BlockArrow.rank` by the compiled per-block QR/SVD
+        (:func:`synth.solvers._rank_kernels.rank_parts`); with a null space in the design
+        columns (or no design column) numpy's, which also gives that null space's basis."""
+        s = self._s
+        if s.nd == 0:
+            return s.rank(data, smax, rtol)
+        ptr, _, ecol, esrc, _ = s.row_entries()
+        tol = max(smax, 1e-300) * rtol
+        rank_q, sb, _ = _state["rank"].rank_parts(np.ascontiguousarray(data[esrc], float), s.N, s.nb, s.nd, s.mb,
+                                           ptr, ecol, tol)
+        rank_b = int((sb > tol).sum())
+        if rank_b < s.nd:
+            return s.rank(data, smax, rtol)
+        return int(rank_q) + rank_b, np.zeros((s.nd, 0))
 
 
 class BlockJacobian:

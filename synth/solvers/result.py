@@ -169,7 +169,7 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
         return RankReport(m, n, 0, m, n, note="empty problem")
     structure = getattr(problem, "block_structure", None) if n > dense_limit else None
     if structure is not None:
-        if n > max_block:
+        if n > max_block and not (n <= COMPILED_MAX_BLOCK and _compiled_rank(problem) is not None):
             return RankReport(m, n, None, None, None,
                               note=f"rank not computed: {n} unknowns exceed the block SVD limit "
                                    f"{max_block}")
@@ -213,15 +213,30 @@ def _undetermined(problem, J: np.ndarray, rank: int) -> list[str]:
     return [name for (name, _), v in zip(names, null_sq.tolist()) if v > 1e-6]
 
 
-def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
-    import scipy.sparse.linalg as spla
+#: the block rank report's limit in unknowns when the compiled block kernel computes it (per-block
+#: QR/SVD and a Lanczos smax, linear in N: N = 10,000 precision points, 150,019 unknowns, in
+#: ~0.25 s; benchmarks/run.py group_scaling); numpy's batched SVDs keep ``max_block``
+COMPILED_MAX_BLOCK = 1_000_000
 
+
+def _compiled_rank(problem):
+    """The problem's block structure with the compiled rank (:class:`synth.solvers.blocks.
+    KernelStructure`) when NATSYNTH_KERNEL selects the kernels and they are loaded, else None."""
+    from . import blocks
+
+    s = blocks.structure_for(problem)
+    return s if isinstance(s, blocks.KernelStructure) else None
+
+
+def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
     m, n = problem.m, problem.nx
     J = problem.jacobian(x)
-    try:
-        smax = float(spla.svds(J, k=1, tol=1e-6, return_singular_vectors=False)[0])
-    except Exception:  # ARPACK did not converge: the Frobenius norm bounds it from above
-        smax = float(np.sqrt(J.multiply(J).sum()))
+    fast = _compiled_rank(problem)
+    if fast is not None:  # per-block QR/SVD compiled, smax by Lanczos (svds' tolerance)
+        structure = fast
+        smax = fast.smax(J.data)
+    else:
+        smax = _smax(J)
     rank, design_null = structure.rank(J.data, smax)
     und = []
     if design_null.size:
@@ -232,3 +247,13 @@ def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero (block SVD "
                            "per precision point + design Schur part)")
+
+
+def _smax(J) -> float:
+    """The largest singular value of the sparse J by ARPACK (numpy's block rank report)."""
+    import scipy.sparse.linalg as spla
+
+    try:
+        return float(spla.svds(J, k=1, tol=1e-6, return_singular_vectors=False)[0])
+    except Exception:  # ARPACK did not converge: the Frobenius norm bounds it from above
+        return float(np.sqrt(J.multiply(J).sum()))

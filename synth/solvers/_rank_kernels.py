@@ -1,0 +1,170 @@
+"""The numba-compiled rank report of a block-arrow Jacobian (issue 28, item 2; imported only
+when numba is): :meth:`synth.core.blockarrow.BlockArrow.rank`'s numbers — rank Qᵢ per precision
+point plus the rank of the design columns projected off the Qᵢ's ranges, singular values below
+``tol`` = 1e-9 × σ_max counting as zero — and σ_max itself, linear in the number of precision
+points and without numpy's per-block SVD of every block (:func:`rank_parts`), nor ARPACK
+(:func:`largest_singular`). J's values come in the block order of
+:meth:`~synth.core.blockarrow.BlockArrow.row_entries` (``ptr``, ``ecol``: as in
+:mod:`synth.solvers._block_kernels`). ``cache=True``: compiled once per machine.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _householder(A, rows, ncols, npiv):
+    """In place: A[:rows, :ncols] ← H A with H the Householder reflections that zero the first
+    ``npiv`` columns below their diagonal (R on top; the other columns transformed alike)."""
+    for k in range(min(npiv, rows)):
+        s = 0.0
+        for i in range(k, rows):
+            s += A[i, k] * A[i, k]
+        if s == 0.0:
+            continue
+        nrm = np.sqrt(s)
+        akk = A[k, k]
+        alpha = -nrm if akk >= 0.0 else nrm
+        v0 = akk - alpha
+        vv = v0 * v0 + s - akk * akk
+        A[k, k] = alpha
+        if vv > 0.0:
+            for j in range(k + 1, ncols):
+                d = v0 * A[k, j]
+                for i in range(k + 1, rows):
+                    d += A[i, k] * A[i, j]
+                f = 2.0 * d / vv
+                A[k, j] -= f * v0
+                for i in range(k + 1, rows):
+                    A[i, j] -= f * A[i, k]
+        for i in range(k + 1, rows):
+            A[i, k] = 0.0
+
+
+@njit(cache=True)
+def _certified(A, nb, tol):
+    """Whether every singular value of the upper triangle R = A[:nb, :nb] exceeds ``tol``:
+    σ_min(R) ≥ 1/‖R⁻¹‖_F (R⁻¹ by back substitution, column by column)."""
+    x = np.empty(nb)
+    fro = 0.0
+    for j in range(nb):
+        for i in range(nb - 1, -1, -1):
+            s = 1.0 if i == j else 0.0
+            for k in range(i + 1, nb):
+                s -= A[i, k] * x[k]
+            if A[i, i] == 0.0:
+                return False
+            x[i] = s / A[i, i]
+            fro += x[i] * x[i]
+    return fro * tol * tol < 1.0
+
+
+@njit(cache=True)
+def _fold(T, fill, nd):
+    """The R factor of the stacked rows T[:fill] into T[:nd] (the rest zeroed): one TSQR step."""
+    _householder(T, fill, nd, nd)
+    T[nd:fill] = 0.0
+    return min(fill, nd)
+
+
+@njit(cache=True)
+def _block_values(A, vals, R0, R1, ptr, ecol):
+    """A ← the dense rows R0..R1 of [Qᵢ | Bᵢ] (columns as ``ecol``)."""
+    A[:, :] = 0.0
+    for R in range(R0, R1):
+        for e in range(ptr[R], ptr[R + 1]):
+            A[R - R0, ecol[e]] += vals[e]
+
+
+@njit(cache=True)
+def _off_range(A, nb, tol):
+    """The SVD of Qᵢ = A[:, :nb] (LAPACK): its rank, and Bᵢ = A[:, nb:] projected off the range
+    of the singular vectors kept (as numpy's B − UₖUₖᵀB)."""
+    U, s, _ = np.linalg.svd(np.ascontiguousarray(A[:, :nb]), full_matrices=False)
+    B = np.ascontiguousarray(A[:, nb:])
+    U_k = np.ascontiguousarray(U[:, :int((s > tol).sum())])
+    B -= U_k @ (U_k.T @ B)
+    return U_k.shape[1], B
+
+
+@njit(cache=True)
+def rank_parts(vals, N, nb, nd, mb, ptr, ecol, tol):
+    """(rank of the Qᵢ summed, the singular values of the design part, its right singular
+    vectors) of :meth:`synth.core.blockarrow.BlockArrow.rank`, from J's values in block order.
+
+    Per block: Householder QR of [Qᵢ | Bᵢ]; when σ_min(Rᵢ) > ``tol`` is certified
+    (:func:`_certified`) rank Qᵢ = nb and the last mb − nb rows of the transformed Bᵢ span what
+    (I − Pᵢ)Bᵢ spans (the same Gram matrix); otherwise the SVD of Qᵢ (:func:`_off_range`). Those
+    rows and the design-only rows B₀ are folded into one R (TSQR), whose SVD gives the design
+    part's singular values."""
+    A = np.zeros((mb, nb + nd))
+    T = np.zeros((nd + 64 * mb, nd))  # rows at and after ``fill`` are zero
+    fill = 0
+    rank_q = 0
+    for i in range(N):
+        _block_values(A, vals, i * mb, (i + 1) * mb, ptr, ecol)
+        _householder(A, mb, nb + nd, nb)
+        if mb >= nb and _certified(A, nb, tol):
+            rank_q += nb
+            src = A[nb:, nb:]
+        else:
+            _block_values(A, vals, i * mb, (i + 1) * mb, ptr, ecol)
+            k, src = _off_range(A, nb, tol)
+            rank_q += k
+        if fill + src.shape[0] > T.shape[0]:
+            fill = _fold(T, fill, nd)
+        T[fill:fill + src.shape[0]] = src
+        fill += src.shape[0]
+    for R in range(N * mb, ptr.size - 1):
+        if fill == T.shape[0]:
+            fill = _fold(T, fill, nd)
+        for e in range(ptr[R], ptr[R + 1]):
+            T[fill, ecol[e] - nb] += vals[e]
+        fill += 1
+    fill = _fold(T, fill, nd)
+    _, sb, vt = np.linalg.svd(np.ascontiguousarray(T[:nd]))
+    return rank_q, sb, vt
+
+
+@njit(cache=True)
+def largest_singular(vals, N, nb, mb, ptr, ecol, nx, steps):
+    """The largest singular value of J (values in block order) by Lanczos on JᵀJ from a fixed
+    start, up to ``steps`` steps, stopped when the top Ritz pair's residual β·|yⱼ| is below 1e-6
+    of its value (ARPACK's test at the tolerance ``svds(J, k=1, tol=1e-6)`` is given): what svds
+    gives, without ARPACK's reorthogonalised basis of 20 vectors (three vectors here)."""
+    n_q = N * nb
+    v = np.empty(nx)
+    for i in range(nx):
+        v[i] = 1.0 + 0.5 * np.sin(i)
+    v /= np.sqrt(v @ v)
+    prev = np.zeros(nx)
+    al, be = np.zeros(steps), np.zeros(steps)
+    beta, lam = 0.0, 0.0
+    for j in range(steps):
+        w = np.zeros(nx)
+        for R in range(ptr.size - 1):  # w = Jᵀ(J v)
+            base = (R // mb) * nb if R < N * mb else 0
+            t = 0.0
+            for e in range(ptr[R], ptr[R + 1]):
+                c = ecol[e]
+                t += vals[e] * v[base + c if c < nb else n_q + c - nb]
+            for e in range(ptr[R], ptr[R + 1]):
+                c = ecol[e]
+                w[base + c if c < nb else n_q + c - nb] += vals[e] * t
+        w -= beta * prev
+        al[j] = w @ v
+        w -= al[j] * v
+        beta = np.sqrt(w @ w)
+        Tm = np.diag(al[:j + 1])
+        for k in range(j):
+            Tm[k, k + 1] = Tm[k + 1, k] = be[k]
+        ev, Y = np.linalg.eigh(Tm)
+        lam = ev[-1]
+        if beta * abs(Y[j, -1]) <= 1e-6 * lam or beta <= 1e-14 * lam:
+            break  # the Ritz residual bound (ARPACK's test, its tol as svds is called)
+        be[j] = beta
+        prev = v
+        v = w / beta
+    return np.sqrt(max(lam, 0.0))
