@@ -108,6 +108,14 @@ def test_scaled_five_link_same_design_iterations_verdict(N, monkeypatch):
     b = solve(p, method="gn")
     assert len(calls) >= b.iterations
     assert (a.kernel, b.kernel) == ("numpy", "compiled")
+    if a.rank.rank is None:  # above numpy's max_block the rank is skipped; the compiled one has it
+        from natsynth.synth.solvers.result import rank_report
+
+        assert "not computed" in a.rank.note and b.rank.rank is not None
+        monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+        ref = rank_report(p, b.x, max_block=10**12)
+        assert (b.rank.rank, b.rank.undetermined_design) == (ref.rank, ref.undetermined_design)
+        a.rank = b.rank
     _same(a, b)
 
 

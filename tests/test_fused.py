@@ -171,3 +171,32 @@ def test_kind_key_tells_parameters_apart_exactly():
     b.probe = np.array([0.1234567890124])
     assert repr(a.probe) == repr(b.probe) and a.key() != b.key()
     assert KINDS["coordinate"](3, axis=0).key() != KINDS["coordinate"](3, axis=1).key()
+
+
+@pytest.mark.parametrize("spec", _specs(), ids=lambda p: p.stem)
+def test_int32_layout_same_numbers_bit_for_bit(spec, monkeypatch):
+    """The compile's index arrays in int32 (its memory at 10,000 precision points) index the
+    same entries as the int64 layout it replaced: Φ, J (CSR and dense) and Φ along a line equal
+    to the bit, and the kernel's arrays equal value for value."""
+    from natsynth.synth.core import fused
+
+    model = load_spec(spec)
+    a = Problem.from_model(model)
+    monkeypatch.setattr(fused, "INDEX_LIMIT", 0)  # every index int64, as before
+    b = Problem.from_model(model)
+    if a.kernel is None:
+        return
+    assert a.kernel.e_q.dtype == np.int32 and b.kernel.e_q.dtype == np.int64
+    for name in ("form_cols", "form_id", "term_row", "rows", "e_q", "e_entry", "jac_key", "coef", "e_u"):
+        np.testing.assert_array_equal(getattr(a.kernel, name), getattr(b.kernel, name))
+    x = a.x0 + 1e-3 * np.cos(np.arange(a.nx))
+    dx = 1e-2 * np.sin(np.arange(a.nx))
+    np.testing.assert_array_equal(a.residual(x), b.residual(x))
+    Ja, Jb = a.jacobian(x), b.jacobian(x)
+    np.testing.assert_array_equal(Ja.indptr, Jb.indptr)
+    np.testing.assert_array_equal(Ja.indices, Jb.indices)
+    np.testing.assert_array_equal(Ja.data, Jb.data)
+    np.testing.assert_array_equal(a.jacobian_dense(x), b.jacobian_dense(x))
+    if a.polynomial_line:
+        ts = np.arange(1, 11) / 10.0
+        np.testing.assert_array_equal(a.residuals_along(x, dx, ts), b.residuals_along(x, dx, ts))

@@ -70,11 +70,11 @@ class GroupLayout:
 class _Builder:
     """Accumulates the forms, terms and Jacobian entries of every group (vectorised over rows)."""
 
-    def __init__(self, nx: int, one: int) -> None:
-        self.nx, self.one = nx, one
-        self.form_cols = [np.array([one])]
+    def __init__(self, nx: int, one: int, idx=np.int64) -> None:
+        self.nx, self.one, self.idx = nx, one, idx  # idx: the dtype of every index kept
+        self.form_cols = [np.array([one], idx)]
         self.form_vals = [np.array([1.0])]
-        self.form_len = [np.array([1])]
+        self.form_len = [np.array([1], idx)]
         self.nforms = 1  # form 0: the constant 1 (pads terms of fewer factors)
         self.t_form, self.t_func, self.t_coef, self.t_row = [], [], [], []
         self.e_term, self.e_k, self.e_u, self.e_col, self.e_row = [], [], [], [], []
@@ -86,27 +86,28 @@ class _Builder:
         nf, T = tp.n_forms, tp.F.shape[0]
         # every row's forms: the template's entries with row r's z indices (row r's forms are
         # nforms + r·nf + 0 … nf − 1)
+        idx = self.idx  # (int32 where every index fits: the lists are the build's peak memory)
         zc = np.where(tp.cols[None, :] == ONE, self.one, g.ixcat[:, np.maximum(tp.cols, 0)])
-        self.form_cols.append(zc.ravel())
+        self.form_cols.append(zc.astype(idx).ravel())
         self.form_vals.append(np.broadcast_to(tp.vals, zc.shape).ravel())
-        self.form_len.append(np.tile(tp.lens, R))
+        self.form_len.append(np.tile(tp.lens.astype(idx), R))
         base = self.nforms + np.arange(R)[:, None, None] * nf
         self.nforms += R * nf
         # every row's terms
-        self.t_form.append(np.where(tp.F[None] < 0, 0, base + tp.F[None]).reshape(R * T, MAX_DEGREE))
-        self.t_func.append(np.broadcast_to(tp.func, (R, T, MAX_DEGREE)).reshape(R * T, MAX_DEGREE))
+        self.t_form.append(np.where(tp.F[None] < 0, 0, base + tp.F[None]).astype(idx).reshape(R * T, MAX_DEGREE))
+        self.t_func.append(np.broadcast_to(tp.func.astype(np.int8), (R, T, MAX_DEGREE)).reshape(R * T, MAX_DEGREE))
         self.t_coef.append((tp.coef[None, :] * g.weights[:, None]).ravel())
         rp = g.rowpos.reshape(R, m)
-        self.t_row.append(rp[:, tp.eqs].ravel())
+        self.t_row.append(rp[:, tp.eqs].astype(idx).ravel())
         # Jacobian entries: (term, factor k, form entry) with a column that is not the constant
         E = tp.e_term.size
         if E:
             rr = np.repeat(np.arange(R), E)
-            self.e_term.append(self.nterms + rr * T + np.tile(tp.e_term, R))
-            self.e_k.append(np.tile(tp.e_k, R))
+            self.e_term.append((self.nterms + rr * T + np.tile(tp.e_term, R)).astype(idx))
+            self.e_k.append(np.tile(tp.e_k.astype(np.int8), R))
             self.e_u.append(np.tile(tp.e_u, R))
-            self.e_col.append(g.ixcat[rr, np.tile(tp.e_col, R)])
-            self.e_row.append(rp[rr, np.tile(tp.eqs[tp.e_term], R)])
+            self.e_col.append(g.ixcat[rr, np.tile(tp.e_col, R)].astype(idx))
+            self.e_row.append(rp[rr, np.tile(tp.eqs[tp.e_term], R)].astype(idx))
         self.nterms += R * T
 
 
@@ -160,6 +161,10 @@ class Template:
                    F, func, et.astype(np.int64), ek.astype(np.int64), ec.astype(np.int64), ev.astype(float))
 
 
+#: index arrays of the layout (z columns, rows, forms, terms, Jacobian values) are int32 below
+#: this (the values are the same: tests/test_fused.py compares with int64 layouts bit for bit)
+INDEX_LIMIT = 2**31 - 1
+
 _TEMPLATES: dict[tuple, Template | None] = {}
 
 
@@ -182,7 +187,10 @@ class FusedKernel:
 
     def __init__(self, groups: list[GroupLayout], nx: int, nz: int, nrows: int) -> None:
         self.nx, self.nz = nx, nz
-        b = _Builder(nx, one=nz)
+        # every index the layout holds (z columns, rows, forms, terms) in int32 when it fits
+        top = max(nz + 1, nrows, 1 + sum(g.ixcat.shape[0] * (g.template.F.shape[0] + g.template.n_forms)
+                                         for g in groups))
+        b = _Builder(nx, one=nz, idx=np.int32 if top < INDEX_LIMIT else np.int64)
         for g in groups:
             b.add(g)
         self._layout_forms(b)
@@ -195,6 +203,7 @@ class FusedKernel:
         cols = np.concatenate(b.form_cols)
         vals = np.concatenate(b.form_vals)
         fid = np.repeat(np.arange(b.nforms), np.concatenate(b.form_len))
+        b.form_cols = b.form_vals = b.form_len = None  # each list freed once read: the peak
         # constant parts are added after the sum (no evaluation appends a 1 to z); a form of
         # constants only gets one zero entry so that every form has entries
         const = cols == b.one
@@ -211,6 +220,7 @@ class FusedKernel:
     def _layout_terms(self, b: _Builder, nrows: int) -> None:
         F = np.concatenate(b.t_form)
         fn = np.concatenate(b.t_func)
+        b.t_form = b.t_func = None
         # the factors other than the identity: one value per distinct (function, form)
         special = fn > 0
         pairs = np.unique(np.stack([fn[special], F[special]], axis=1), axis=0) if special.any() \
@@ -230,6 +240,7 @@ class FusedKernel:
         used = int(np.flatnonzero((F > 0).any(axis=0)).max(initial=0) + 1)
         coef = np.concatenate(b.t_coef)
         trow = np.concatenate(b.t_row)
+        b.t_coef = b.t_row = None
         order = np.argsort(trow, kind="stable")  # terms by residual row, each row in trace order
         self._rank = np.empty_like(order)
         self._rank[order] = np.arange(order.size)
@@ -248,6 +259,7 @@ class FusedKernel:
             u = np.concatenate(b.e_u)
             col = np.concatenate(b.e_col)
             row = np.concatenate(b.e_row)
+            b.e_term = b.e_k = b.e_u = b.e_col = b.e_row = None
             keep = (col < nx) & (k < len(self.F))
             term, k, u, col, row = term[keep], k[keep], u[keep], col[keep], row[keep]
             key = row.astype(np.int64) * nx + col
@@ -255,8 +267,8 @@ class FusedKernel:
             key, term, k = key[o], term[o], k[o]
             # int32 where it fits: these index arrays are most of the kernel's memory at 10,000
             # precision points (several million Jacobian values)
-            idx = np.int32 if max(len(self.F) * self.nterms, key.size) < 2**31 - 1 else np.int64
-            self.e_q = (k * self.nterms + term).astype(idx)
+            idx = np.int32 if max(len(self.F) * self.nterms, key.size) < INDEX_LIMIT else np.int64
+            self.e_q = (k.astype(np.int64) * self.nterms + term).astype(idx)
             self.e_u = u[o]
             #: the factor each value differentiates (its f′ multiplies the value)
             self.e_factor = None if self.polynomial else np.stack(self.F)[k, term].astype(idx)

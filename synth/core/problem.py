@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from . import fused
 from .batch import BatchEvaluation, sorted_unique
 from .batch import split_columns as _split
 from .blockarrow import BlockArrow
@@ -127,6 +128,9 @@ class Problem(BatchEvaluation):
         #: each group's range in ``_block_shapes``
         self._group_blocks: list[tuple[int, int]] = []
         fusable: list[GroupLayout] = []
+        # the pattern's indices in int32 where they fit (rows < m, columns < nz): with the fused
+        # kernel's layout they are most of a compile's memory at 10,000 precision points
+        idx = np.int32 if max(self.m, self.nx + self.consts.size) < fused.INDEX_LIMIT else np.int64
         for key, members in groups.items():
             insts = [self.instances[i] for i in members]
             kind = insts[0].kind
@@ -156,15 +160,18 @@ class Problem(BatchEvaluation):
             for ix in index:
                 k = ix.shape[1]
                 self._block_shapes.append((R, m, k))
-                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).ravel())
-                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).ravel())
+                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).astype(idx).ravel())
+                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).astype(idx).ravel())
             pos.append(rowpos)
         self._gpos = np.concatenate(pos) if pos else np.zeros(0, np.int64)
         self._ginv = np.argsort(self._gpos)
-        rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
-        cols_a = np.concatenate(cols) if cols else np.zeros(0, np.int64)
+        rows_a = np.concatenate(rows) if rows else np.zeros(0, idx)
+        del rows
+        cols_a = np.concatenate(cols) if cols else np.zeros(0, idx)
+        del cols
         self._gkeep = cols_a < self.nx
         self._grows, self._gcols = rows_a[self._gkeep], cols_a[self._gkeep]
+        del rows_a, cols_a  # (before the kernel's layout, the other large transient)
         self.kernel = FusedKernel(fusable, self.nx, self.nx + self.consts.size, self.m) if fusable else None
 
     def _build_csr(self) -> None:
@@ -174,7 +181,8 @@ class Problem(BatchEvaluation):
         one CSR slot and are summed there, as the COO → CSR conversion would (``_slot``: the slot
         of every kept value).
         """
-        key = self._grows * max(self.nx, 1) + self._gcols
+        key = self._grows.astype(np.int64) * max(self.nx, 1) + self._gcols
+        del self._grows, self._gcols  # read only here
         uniq, slot = np.unique(key, return_inverse=True)
         idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
         self._csr_indices = (uniq % max(self.nx, 1)).astype(idx_dtype)
