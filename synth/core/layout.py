@@ -39,8 +39,9 @@ class Layout:
         for j, e in enumerate(moving):
             self.entity_index[e.name] = order[:, j, :].copy()
         if n_e:
-            x0.extend(np.stack([np.stack([np.asarray(e.initial[p], float)[:d] for e in moving])
-                                for p in pps]).ravel().tolist())
+            # one array call for all points (a stack per precision point was a tenth of a compile
+            # at 10,000 of them)
+            x0.extend(np.array([[e.initial[p][:d] for e in moving] for p in pps], float).ravel().tolist())
         axes = AXIS_NAMES[:d]
         self.x_names.extend(f"{e.name}.{a}@{p}" for p in pps for e in moving for a in axes)
         self.n_q = len(x0)

@@ -162,7 +162,9 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
     dense SVD of J. Block-arrow problems up to ``max_block`` unknowns: per precision point the
     SVD of its own block and one SVD of the design columns projected off their ranges
     (:meth:`synth.core.blockarrow.BlockArrow.rank`), linear in the number of precision points,
-    with the same tolerance (1e-9 × the largest singular value of J).
+    with the same tolerance (1e-9 × the largest singular value of J); up to
+    :data:`COMPILED_MAX_BLOCK` when the compiled block kernel is selected and loaded
+    (:func:`_rank_block`).
     """
     m, n = problem.m, problem.nx
     if n == 0 or m == 0:
@@ -214,8 +216,8 @@ def _undetermined(problem, J: np.ndarray, rank: int) -> list[str]:
 
 
 #: the block rank report's limit in unknowns when the compiled block kernel computes it (per-block
-#: QR/SVD and a Lanczos smax, linear in N: N = 10,000 precision points, 150,019 unknowns, in
-#: ~0.25 s; benchmarks/run.py group_scaling); numpy's batched SVDs keep ``max_block``
+#: QR/SVD and a Lanczos smax, linear in N: benchmarks/run.py group_scaling measures it at 10,000
+#: precision points); numpy's batched SVDs keep ``max_block``
 COMPILED_MAX_BLOCK = 1_000_000
 
 
