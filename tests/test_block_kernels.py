@@ -17,6 +17,7 @@ pytest.importorskip("numba")
 
 from natsynth.synth.core.problem import Problem  # noqa: E402
 from natsynth.synth.solvers import blocks, compiled  # noqa: E402
+from natsynth.synth.solvers.common import normal_step, predicted_reduction  # noqa: E402
 from natsynth.synth.solvers.front import solve  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -107,6 +108,14 @@ def test_scaled_five_link_same_design_iterations_verdict(N, monkeypatch):
     b = solve(p, method="gn")
     assert len(calls) >= b.iterations
     assert (a.kernel, b.kernel) == ("numpy", "compiled")
+    if a.rank.rank is None:  # above numpy's max_block the rank is skipped; the compiled one has it
+        from natsynth.synth.solvers.result import rank_report
+
+        assert "not computed" in a.rank.note and b.rank.rank is not None
+        monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+        ref = rank_report(p, b.x, max_block=10**12)
+        assert (b.rank.rank, b.rank.undetermined_design) == (ref.rank, ref.undetermined_design)
+        a.rank = b.rank
     _same(a, b)
 
 
@@ -173,9 +182,9 @@ def test_every_design_variable_held_no_schur_part(monkeypatch):
 
 
 def test_compiled_view_equals_the_problem():
-    """Φ, Φ along a line and the CSR Jacobian of the compiled view: the numpy kernel's sums in
-    the same order (Φ and J: equal to the last bit but for libm; along: the powers of t summed by
-    BLAS in numpy, so a few ulps of the largest term)."""
+    """Φ, Φ along a line and the block-ordered Jacobian of the compiled view: the numpy kernel's
+    sums in the same order (Φ and J: equal to the last bit but for libm; along: the powers of t
+    summed by BLAS in numpy, so a few ulps of the largest term)."""
     p = scaled_problem(20)
     v = blocks.view(p, "compiled")
     assert isinstance(v, blocks.CompiledView)
@@ -185,8 +194,22 @@ def test_compiled_view_equals_the_problem():
     r0, r1 = p.residual(x), v.residual(x)
     np.testing.assert_allclose(r1, r0, rtol=0, atol=8 * EPS * np.abs(r0).max())
     J0, J1 = p.jacobian(x), v.jacobian(x)
-    assert np.array_equal(J0.indices, J1.indices) and np.array_equal(J0.indptr, J1.indptr)
-    np.testing.assert_allclose(J1.data, J0.data, rtol=0, atol=8 * EPS * np.abs(J0.data).max())
+    # J1: the kernel's entries in block order; every other CSR slot is a structural zero
+    order = v.block_structure._e[3]
+    slots = p._kernel_slot[order]
+    np.testing.assert_allclose(J1.data, J0.data[slots], rtol=0, atol=8 * EPS * np.abs(J0.data).max())
+    rest = np.ones(J0.nnz, bool)
+    rest[slots] = False
+    assert not np.any(J0.data[rest])
+    # the ordered step and prediction: the CSR kernel's sums less exact zeros (so equal up to the
+    # rounding of J's values above, amplified by the conditioning: compared to 1e-9 relative)
+    r = p.residual(x)
+    dx0, g0 = blocks.structure_for(p, "compiled").normal_step(J0.data, r)
+    dx1, g1 = normal_step(J1, r, structure=blocks.structure_for(v, "compiled"))
+    np.testing.assert_allclose(g1, g0, rtol=0, atol=1e3 * EPS * np.abs(g0).max())
+    np.testing.assert_allclose(dx1, dx0, rtol=0, atol=1e-9 * np.abs(dx0).max())
+    p0, p1 = predicted_reduction(J0, g0, dx0), v.predicted_reduction(J1, g0, dx0)
+    assert abs(p1 - p0) <= 1e3 * EPS * (abs(2 * g0 @ dx0) + (J0 @ dx0) @ (J0 @ dx0))
     A0, A1 = p.residuals_along(x, dx, ts), v.residuals_along(x, dx, ts)
     np.testing.assert_allclose(A1, A0, rtol=0, atol=64 * EPS * np.abs(A0).max())
     # and the trial points themselves (an independent reference for the polynomial in t)
@@ -199,3 +222,69 @@ def test_view_only_for_the_compiled_choice_and_large_problems(monkeypatch):
     assert blocks.view(p, "numpy") is p
     small = scaled_problem(5)
     assert small.nx <= 200 and blocks.view(small, "compiled") is small
+
+
+def test_two_factor_along_equals_the_general_one():
+    """_block_kernels.along writes out _kernels.along for terms of two factors: the same sums in
+    the same order, so equal to the bit (the five-link's kernel, degree 2)."""
+    from natsynth.synth.solvers import _block_kernels, _kernels
+
+    p = scaled_problem(20)
+    v = blocks.view(p, "compiled")
+    assert v._K[6].shape[0] == 2
+    z = v._z(p.x0 + 1e-3 * np.cos(np.arange(p.nx)))
+    dx = 1e-2 * np.sin(np.arange(p.nx))
+    ts = np.arange(1, 11) / 10.0
+    assert np.array_equal(_block_kernels.along(z, dx, v._K, ts), _kernels.along(z, dx, v._K, ts))
+
+
+def _with_loose_point(N: int) -> Problem:
+    """The scaled five-link plus a point held by one distance only (its block Qᵢ has rank
+    nb − 2: the compiled rank's SVD path) and a design variable no equation uses (a null
+    direction in the design columns: the basis by numpy)."""
+    model = fivelink.scaled_model(N, fivelink.travel_poses(np.linspace(-0.1, 0.1, N)))
+    model.point("13", initial={p: [0.1, 0.5, 0.1] for p in model.precision_points})
+    model.add("distance", points=["1", "13"], length="L_loose")
+    model.design_variable("L_loose", 0.3)
+    model.design_variable("unused", 1.0)
+    model.add("anchor", design="L_loose", weight=1e-3, at=[model.precision_points[0]])
+    return Problem.from_model(model)
+
+
+@pytest.mark.parametrize("loose", [False, True])
+def test_compiled_rank_equals_numpy(loose, monkeypatch):
+    """The compiled block rank (per-block Householder QR with a certified σ_min, the SVD where it
+    is not certified, TSQR of the design part) counts what numpy's block SVDs count, and σ_max by
+    Lanczos matches ARPACK's to its tolerance (1e-6); the rank against the dense SVD too."""
+    from natsynth.synth.solvers.result import _rank_block, _smax, rank_report
+
+    p = _with_loose_point(20) if loose else scaled_problem(30)
+    x = p.x0 + 1e-3 * np.sin(np.arange(p.nx))
+    J = p.jacobian(x)
+    ks = kernel_structure(p)
+    s0, s1 = _smax(J), ks.smax(J.data)
+    assert abs(s1 - s0) <= 1e-6 * s0
+    assert abs(s0 - np.linalg.svd(J.toarray(), compute_uv=False)[0]) <= 1e-6 * s0
+    r0, null0 = p.block_structure.rank(J.data, s0)
+    r1, null1 = ks.rank(J.data, s0)
+    assert r1 == r0 and null1.shape == null0.shape
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    a = _rank_block(p, x, p.block_structure)
+    dense = rank_report(p, x, dense_limit=10**9)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    b = _rank_block(p, x, p.block_structure)
+    assert (a.rank, a.undetermined_design) == (b.rank, b.undetermined_design) == (dense.rank, dense.undetermined_design)
+    assert (b.rank < p.nx) == loose and (("unused" in b.undetermined_design) == loose)
+
+
+def test_compiled_rank_above_the_numpy_limit(monkeypatch):
+    """Above ``max_block`` the numpy path skips the rank (the note says so); the compiled one
+    computes it up to COMPILED_MAX_BLOCK."""
+    from natsynth.synth.solvers.result import rank_report
+
+    p = scaled_problem(30)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
+    skipped = rank_report(p, p.x0, max_block=100)
+    assert skipped.rank is None and "not computed" in skipped.note
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    assert rank_report(p, p.x0, max_block=100).rank == rank_report(p, p.x0).rank == p.nx
