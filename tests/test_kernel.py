@@ -159,8 +159,7 @@ def test_the_environment_switch_and_the_per_call_override(kernel, monkeypatch):
 
 
 def _fresh(monkeypatch) -> None:
-    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "numpy_s": 0.0,
-                                             "auto": None})
+    monkeypatch.setattr(compiled, "_state", {"thread": None, "module": None, "error": None, "auto": None})
 
 
 def test_unset_is_numpy_and_starts_no_load(kernel, monkeypatch):
@@ -168,7 +167,6 @@ def test_unset_is_numpy_and_starts_no_load(kernel, monkeypatch):
     _fresh(monkeypatch)
     monkeypatch.setattr(compiled, "build_in_background", lambda: pytest.fail("a build was started"))
     p = _scaled("wiper_linkage1.toml")
-    compiled.spent(10 * compiled.AUTO_AFTER)
     assert gauss_newton(p, p.x0).kernel == "numpy"
     assert compiled._state["thread"] is None
 

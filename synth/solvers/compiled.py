@@ -37,14 +37,10 @@ from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
 __all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "ready",
-           "run_gn", "selected", "spent", "wanted", "warm"]
-
-#: kept for callers of the earlier ``auto`` (which loaded numba after this many numpy seconds);
-#: ``auto`` now decides once per process from :func:`warm` and reads it no more
-AUTO_AFTER = 0.25
+           "run_gn", "selected", "wanted", "warm"]
 
 _lock = threading.Lock()
-_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0, "auto": None}
+_state: dict = {"thread": None, "module": None, "error": None, "auto": None}
 #: the kernels' source (its stat is part of the warm-cache marker) and the marker's file name
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py")
 #: every compiled module's source (the block-arrow and sweep kernels too): one warm marker says
@@ -111,12 +107,6 @@ def ready(wait: bool = False) -> bool:
 def load_error() -> str | None:
     """Why the kernels did not load (None: loaded, or not tried yet)."""
     return _state["error"]
-
-
-def spent(seconds: float) -> None:
-    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run (a figure
-    only: since the deterministic ``auto`` it starts nothing)."""
-    _state["numpy_s"] += seconds
 
 
 def wanted(choice: str) -> bool:

@@ -7,8 +7,6 @@ points along the increment and keeps the best. Bounds are kept by projection.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from . import blocks, compiled
@@ -55,13 +53,10 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             xf, status, message, iterations, tr, stop = out
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
-    t0 = time.perf_counter()
     loop = blocks.view(problem, choice)  # a large fused problem's Φ and J compiled, when selected
     res = newton(loop.residual, x, gn_step(loop, choice), search=_LineSearch(loop, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)
-    if fast and choice == "auto":
-        compiled.spent(time.perf_counter() - t0)
     return RawResult(x=res.x, status=res.status, message=res.message, iterations=res.iterations,
                      trace=trace, method="gn", stop_reason=res.stop,
                      kernel="numpy" if loop is problem else "compiled")
