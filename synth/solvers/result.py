@@ -51,6 +51,35 @@ class RankReport:
     note: str = ""
 
 
+class Deferred:
+    """A value of a result computed on its first read (``fn()``, of numbers captured when the
+    result was made: nothing a later change of the problem can move)."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+
+
+class _OnFirstRead:
+    """A field of :class:`SynthesisResult` that may be given as a :class:`Deferred`: computed on
+    the first read and kept, so ``to_dict()``, ``repr`` and every reader see the one value."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.key = f"_{name}_value"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            raise AttributeError  # no default: dataclasses reads the class attribute
+        v = obj.__dict__[self.key]
+        if type(v) is Deferred:
+            v = obj.__dict__[self.key] = v.fn()
+        return v
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__[self.key] = value
+
+
 @dataclass
 class SynthesisResult:
     """Outcome of a synthesis.
@@ -70,9 +99,11 @@ class SynthesisResult:
     objective_final: float
     design_initial: dict[str, float]
     design: dict[str, float]
-    coordinates: dict[str, dict[str, list[float]]]
-    constraints: list[dict[str, Any]]
-    checks: list[dict[str, Any]]
+    #: the presentation below (coordinates, per-constraint reports) may be given as a
+    #: :class:`Deferred`: computed on first read, from numbers fixed when the result was made
+    coordinates: dict[str, dict[str, list[float]]] = _OnFirstRead()
+    constraints: list[dict[str, Any]] = _OnFirstRead()
+    checks: list[dict[str, Any]] = _OnFirstRead()
     rank: RankReport
     history: list[np.ndarray]
     cost_history: list[float]
@@ -182,33 +213,78 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
     J = compiled.dense_jacobian(problem, x)  # None unless the compiled kernel is loaded and takes it
     if J is None:
         J = problem.jacobian_dense(x) if hasattr(problem, "jacobian_dense") else problem.jacobian(x).toarray()
-    # the singular values only (no vectors: a third of a full SVD); the null space only when
-    # there is one, and then only its projection on the design variables' unknowns (the names)
-    s = np.linalg.svd(J, compute_uv=False)
-    tol = max(s.max(), 1e-300) * 1e-9
-    rank = int((s > tol).sum())
-    und = _undetermined(problem, J, rank) if rank < n else []
+    return rank_of_dense(problem, J)
+
+
+def rank_of_dense(problem, J: np.ndarray) -> RankReport:
+    """The dense rank report of ``J`` (m, n): singular values below 1e-9 × the largest count as
+    zero, and the design variables with a component in the null space (rank < n).
+
+    More unknowns than equations (the paper five-link: 57 × 64): the rank is below n whatever J
+    is, and the null space is read from Jᵀ = QR (:func:`_undetermined`). That R also decides the
+    rank when it proves it full: sᵢ(J) = sᵢ(R), s_max ≤ ‖R‖_F and s_min ≥ 1/‖R⁻¹‖_F, so
+    ‖R‖_F·‖R⁻¹‖_F ≤ 1e6 means s_min > 1e-6 s_max — a thousand times above the threshold, far
+    beyond QR's rounding (≈ 1e-15 s_max) — and the rank is m, as the SVD would count it. One
+    factorisation then, no SVD; otherwise (not proven) the SVD decides as before."""
+    m, n = J.shape
+    if m < n:
+        R = np.linalg.qr(J.T, mode="r")
+        with np.errstate(all="ignore"):
+            Ri = np.linalg.inv(R) if np.all(np.isfinite(R)) and np.all(np.diag(R) != 0) else None
+        if Ri is not None and np.all(np.isfinite(Ri)) and \
+                float(np.sqrt(np.einsum("ij,ij->", R, R) * np.einsum("ij,ij->", Ri, Ri))) <= 1e6:
+            return RankReport(m, n, m, 0, n - m, _undetermined(problem, J, m, Ri),
+                              note="singular values below 1e-9 × largest count as zero")
+        # not proven full: the SVD with its vectors, once (rank < n certainly: the null space too)
+        s, vt = np.linalg.svd(J, full_matrices=True)[1:]
+        rank = _rank(s)
+        und = _undetermined(problem, J, rank, vt=vt)
+    else:
+        rank = _rank(np.linalg.svd(J, compute_uv=False))
+        und = _undetermined(problem, J, rank) if rank < n else []
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
 
 
-def _undetermined(problem, J: np.ndarray, rank: int) -> list[str]:
+def _rank(s: np.ndarray) -> int:
+    return int((s > max(s.max(), 1e-300) * 1e-9).sum())
+
+
+def _design_columns(problem, n: int) -> list[tuple[str, int]]:
+    """(name, column) of every free design variable (structure: kept on the problem)."""
+    kept = getattr(problem, "_design_columns", None)
+    if kept is None or kept[0] != n:
+        kept = (n, [(name, i) for name, i in problem.layout.design_index.items() if i < n])
+        try:
+            problem._design_columns = kept
+        except AttributeError:
+            pass
+    return kept[1]
+
+
+def _undetermined(problem, J: np.ndarray, rank: int, Ri: np.ndarray | None = None,
+                  vt: np.ndarray | None = None) -> list[str]:
     """The design variables with a component in the null space of J (rank < n): the length of
     the unknown's projection on it, the same for every orthonormal basis of it (a largest component
     is not, so the dense and the block report, with different bases, could name different
     variables). With full row rank the row space is range(Q) of Jᵀ = QR, and row i of Q is
-    R⁻ᵀ J[:, i]: only R is formed, and only the design variables' rows of Q."""
+    R⁻ᵀ J[:, i]: only R is formed (``Ri``: R⁻¹ when the caller has it), and only the design
+    variables' rows of Q. Otherwise the last n − rank rows of the SVD's Vᵀ (``vt``: the caller's
+    full SVD) span the null space."""
     m, n = J.shape
-    names = [(name, i) for name, i in problem.layout.design_index.items() if i < n]
+    names = _design_columns(problem, n)
     if not names:
         return []
     cols = [i for _, i in names]
-    if rank == m:
-        R = np.linalg.qr(J.T, mode="r")
-        Y = np.linalg.solve(R.T, J[:, cols])
+    if rank == m and vt is None:
+        if Ri is not None:
+            Y = Ri.T @ J[:, cols]
+        else:
+            R = np.linalg.qr(J.T, mode="r")
+            Y = np.linalg.solve(R.T, J[:, cols])
         null_sq = 1.0 - np.einsum("ij,ij->j", Y, Y)  # |projection on the null space|²
     else:
-        vt = np.linalg.svd(J, full_matrices=True)[2]
+        vt = np.linalg.svd(J, full_matrices=True)[2] if vt is None else vt
         null_sq = np.einsum("ij,ij->j", vt[rank:, cols], vt[rank:, cols])
     return [name for (name, _), v in zip(names, null_sq.tolist()) if v > 1e-6]
 
