@@ -19,10 +19,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lock", help="a lock file to remove when done")
     a = ap.parse_args(argv)
     try:
-        from natsynth.synth.solvers import batched_newton, blocks, compiled
+        from natsynth.synth.solvers import batched_newton, blocks, compiled, verdict
 
         t = time.perf_counter()
-        ok = compiled.built(loaders=(blocks.load, batched_newton.load_sweep))
+        ok = compiled.built(loaders=(blocks.load, batched_newton.load_sweep, verdict.load))
         why = "" if ok else f"not available: {compiled.load_error()}"
         if not a.quiet:
             print(f"natsynth compiled kernel: {'loaded' if ok else why} in {time.perf_counter() - t:.2f} s")

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from .core.errors import SpecError
-from .core.model import Model
+from .core.model import Model, model_arg
 from .core.problem import Problem
 from .solvers import METHODS
 from .solvers.result import SynthesisResult
@@ -47,19 +47,60 @@ def synthesize(model: Model | Problem, method: str | None = None, **options: Any
     (:mod:`synth.solvers.scaling`); the result is in the model's own units either way. ``model`` may be a
     compiled :class:`Problem` (``Problem.from_model(model)``) to solve it again without rebuilding it.
     """
-    from .core.model import model_arg
-    from .spec.options import SOLVER_KEYS, solver_values
-    from .strategies.motion import METHOD, switches, synthesize_on_motion
-
     model_arg(model, "synthesize.model", (Problem,))
+    compiled = model if isinstance(model, Problem) else None
+    model = compiled.model if compiled is not None else model
+    chosen, opts = _resolved(compiled, model, method, options)
+    if chosen is None:  # the motion strategy
+        from .strategies.motion import synthesize_on_motion
+
+        return synthesize_on_motion(model, motion_check=motion_check, **opts)
+    # solved in characteristic units (lengths ÷ the mechanism's size), answered in the model's own
+    from .solvers.scaling import solve_model
+
+    return solve_model(model, method=chosen, problem=compiled, **opts)
+
+
+def _resolved(compiled: Problem | None, model: Model, method: str | None,
+              options: dict[str, Any]) -> tuple[str | None, dict[str, Any]]:
+    """(the method, None for the motion strategy; the options it gets: the spec's ``[solver]``
+    with the call's over them, checked). Depends only on the call and on the model's ``[solver]``
+    and ``[analysis]`` switches, so it is kept on an already compiled problem per call, and
+    served again only while those sections are what they were (a changed option or section is
+    resolved anew)."""
+    try:
+        key = (method, tuple((k, type(v), v) for k, v in options.items()))  # 1, 1.0, True differ
+        hash(key)
+    except TypeError:  # an unhashable option value: resolved every time (and refused below)
+        key = None
+    if compiled is not None and key is not None:
+        seen = _sections(model)
+        kept = getattr(compiled, "_synthesize_calls", None)
+        hit = kept.get(key) if kept is not None else None
+        if hit is not None and hit[0] is model and hit[1] == seen:
+            return hit[2], dict(hit[3])
+    out = _resolve(model, method, options)
+    if compiled is not None and key is not None:
+        if kept is None or len(kept) > 64:
+            kept = compiled._synthesize_calls = {}
+        kept[key] = (model, seen, out[0], dict(out[1]))
+    return out
+
+
+def _sections(model: Model) -> tuple:
+    """What :func:`_resolve` reads of the model, as a value to compare."""
+    a = model.meta.get("analysis", {})
+    return (repr(model.meta.get("solver", {})), a.get("start"), a.get("poses"), bool(a.get("motion_check")))
+
+
+def _resolve(model: Model, method: str | None, options: dict[str, Any]) -> tuple[str | None, dict[str, Any]]:
+    """:func:`_resolved` computed: the checks and the choice of :func:`synthesize`'s docstring."""
+    from .spec.options import SOLVER_KEYS, solver_values
+    from .strategies.motion import METHOD, switches
+
     # the API's options get the spec's checks (max_iter="10" was a TypeError deep in the solver)
     options = {**options, **solver_values({k: v for k, v in options.items() if k in SOLVER_KEYS},
                                           "synthesize.")}
-
-    # an already compiled problem is solved as it is (no rebuilding: compiling the paper
-    # five-link costs a third of its solve)
-    compiled = model if isinstance(model, Problem) else None
-    model = compiled.model if compiled is not None else model
     spec_opts = dict(model.meta.get("solver", {}))
     spec_opts.pop("continuation", None)
     where = "--method" if method is not None else "solver.method"
@@ -72,16 +113,13 @@ def synthesize(model: Model | Problem, method: str | None = None, **options: Any
             raise SpecError(where, "'motion' needs a motion-strategy switch ([analysis] start = "
                             "\"kinematic\", poses = \"analysis\", motion_check, or [solver] "
                             "continuation) and a coordinate drive")
-        return synthesize_on_motion(model, motion_check=motion_check, **{**spec_opts, **options})
+        return None, {**spec_opts, **options}
     if chosen not in METHODS:
         raise SpecError(where, f"unknown method {chosen!r}; known: {', '.join([*METHODS, METHOD])}")
     if on:
         raise SpecError(where, f"{chosen!r} would ignore {', '.join(on)}: this spec is solved by the "
                         f"motion strategy (method \"motion\")")
-    # solved in characteristic units (lengths ÷ the mechanism's size), answered in the model's own
-    from .solvers.scaling import solve_model
-
-    return solve_model(model, method=chosen, problem=compiled, **{**spec_opts, **options})
+    return chosen, {**spec_opts, **options}
 
 
 def motion_check(model: Model, result: SynthesisResult, baseline: Model | None = None,

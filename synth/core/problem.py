@@ -387,7 +387,11 @@ class Problem(BatchEvaluation):
         one reduction over their stacked errors, not one per instance (the same numbers: a
         stacked ``sum(axis=(1, 2))`` adds each instance's entries in the order ``(err**2).sum()``
         adds them; tests/test_fast_verdict.py compares)."""
-        errs = self.instance_errors(x)
+        return self.report_of(self.instance_errors(x), self.error_vector(x))
+
+    def report_of(self, errs: list[np.ndarray], e: np.ndarray) -> list[dict]:
+        """:meth:`report_dicts` of the errors ``errs`` (:meth:`instance_errors`) and ``e``
+        (:meth:`error_vector`) at one point."""
         n = len(self.instances)
         max_abs, sum_sq = [0.0] * n, [0.0] * n
         groups = getattr(self, "_report_groups", None)
@@ -401,7 +405,6 @@ class Problem(BatchEvaluation):
                       for shape, members in by_shape.items()]
             self._report_groups = groups
         if groups:
-            e = self.error_vector(x)
             for shape, members, at in groups:
                 g = e[at].reshape(len(members), *shape)
                 ma = np.abs(g).max(axis=(1, 2)).tolist()
@@ -422,7 +425,10 @@ class Problem(BatchEvaluation):
 
     def coordinates(self, x: np.ndarray) -> dict[str, dict[str, list[float]]]:
         """``{precision point: {entity: coordinates}}`` for every entity."""
-        z = self.z(x)
+        return self.coordinates_of(self.z(x))
+
+    def coordinates_of(self, z: np.ndarray) -> dict[str, dict[str, list[float]]]:
+        """:meth:`coordinates` of the extended vector ``z`` = [x, consts]."""
         vals = {name: z[ix].tolist() for name, ix in self.layout.entity_index.items()}
         return {p: {name: v[i] for name, v in vals.items()}
                 for i, p in enumerate(self.model.precision_points)}

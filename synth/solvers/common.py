@@ -45,6 +45,8 @@ class Trace:
 
     x: list[np.ndarray] = field(default_factory=list)
     cost: list[float] = field(default_factory=list)
+    #: the compiled loop's iterates as one (len(x), nx) array (x is its rows), else None
+    stack: np.ndarray | None = None
 
     def add(self, x: np.ndarray, cost: float) -> None:
         self.x.append(x.copy())

@@ -46,7 +46,7 @@ _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py"
 #: every compiled module's source (the block-arrow and sweep kernels too): one warm marker says
 #: numba's cache holds all of them, so a process decided for the kernels compiles none
 _SOURCES = tuple(os.path.join(os.path.dirname(_SOURCE), f) for f in ("_kernels.py", "_block_kernels.py",
-                                                                     "_sweep_kernels.py"))
+                                                                     "_sweep_kernels.py", "_verdict_kernels.py"))
 _MARKER = "natsynth-kernel.warm"
 
 
@@ -298,7 +298,7 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     else:
         text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
                          else None, detail=_DETAIL.get(code, ""))
-    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist()), reason
+    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist(), stack=X[:nt]), reason
 
 
 def history_costs(problem, X: list) -> list[float] | None:

@@ -9,10 +9,11 @@ from typing import Any
 import numpy as np
 
 from ..core.problem import Problem
-from . import METHODS
+from . import METHODS, compiled
 from .constrained import MERIT, TRF_MERIT, Constrained, split_rows
-from .outcome import DEFAULT_TOL, GOALS, assess
-from .result import STOP_OF_STATUS, RankReport, RawResult, SynthesisResult, rank_report
+from .outcome import DEFAULT_TOL, GOALS, _plan, assess
+from .result import STOP_OF_STATUS, Deferred, RankReport, RawResult, SynthesisResult, rank_of_dense, rank_report
+from .verdict import flat_errors, kernels
 
 
 def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
@@ -108,6 +109,60 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
         rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
         stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank),
         kernel=getattr(raw, "kernel", "numpy"))
+
+
+def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f: np.ndarray, goal: str,
+                    tol: float) -> SynthesisResult | None:
+    """:func:`finish` of a compiled Gauss-Newton solve of ``ps`` (``po``'s model in characteristic
+    units, ``f`` the factor back, ``xs`` the iterate with canonical signs): the numbers of the
+    verdict from one compiled pass (:mod:`synth.solvers._verdict_kernels`: J for the rank report,
+    ΦᵀΦ along the history and at the result, size, scaled errors, worst hard row), the records
+    in Python, the presentation (coordinates, per-constraint reports) on first read. The same
+    result as :func:`synth.solvers.scaling.solve_model`'s numpy finish (tests/test_fast_verdict.py);
+    None (nothing changed) when the pass does not take the problem."""
+    vk = kernels()
+    stack = raw.trace.stack
+    if vk is None or stack is None or len(stack) != len(raw.trace.x) or not (
+            compiled.eligible(po) and compiled.eligible(ps)):
+        return None
+    plan = _plan(po)
+    if plan.point_ix is None:
+        return None
+    x = _canonical_signs(po, xs * f)
+    X = stack * f
+    e, errors, check_errors = flat_errors(po, x)
+    J, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
+        xs, compiled.arrays(ps.kernel), _consts(ps), X, x, compiled.arrays(po.kernel), _consts(po), e,
+        plan.point_ix, plan.powers, plan.power_of, plan.hard, plan.joint, float(tol))
+    rank = rank_of_dense(ps, J)
+    v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)
+    stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
+    a = assess(po, x, stop, goal, tol, rank, judged=(size, v, errors, check_errors))
+    n_inst = len(po.instances)
+    errs = [*errors, *check_errors]
+    kept: list = []
+
+    def report() -> list[dict]:
+        if not kept:
+            kept.append(po.report_of(errs, e))
+        return kept[0]
+    z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
+    history = costs.tolist()
+    final = history.pop()
+    return SynthesisResult(
+        x=x, status=raw.status, message=raw.message, method=raw.method, iterations=raw.iterations,
+        objective_initial=_initial_cost(po, po.x0), objective_final=final,
+        design_initial=po.design_values(po.x0), design=po.design_values(x),
+        coordinates=Deferred(lambda: po.coordinates_of(z)),
+        constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
+        rank=rank, history=list(X), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
+        kernel="compiled")
+
+
+def _consts(problem: Problem) -> np.ndarray:
+    """The problem's constants, contiguous float (the compiled pass's type)."""
+    c = problem.consts
+    return c if c.dtype == np.float64 and c.flags.c_contiguous else np.ascontiguousarray(c, float)
 
 
 def _initial_cost(problem: Problem, x0: np.ndarray) -> float:

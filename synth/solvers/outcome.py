@@ -141,18 +141,23 @@ def _plan(problem) -> Plan:
 
 
 def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: float = DEFAULT_TOL,
-           rank=None) -> Assessment:
+           rank=None, judged: tuple | None = None) -> Assessment:
     """Judge ``x`` against every row of ``problem`` (see the module docstring for the rule): one
     vectorised pass over the flat error vector with the structure kept on the problem
-    (:mod:`synth.solvers.verdict`); Python per instance only for targets and soft rows."""
+    (:mod:`synth.solvers.verdict`); Python per instance only for targets and soft rows.
+    ``judged``: (size, :meth:`Plan.judged`'s answer, the instances' and the checks' errors) of
+    the compiled pass at ``x`` (:mod:`synth.solvers._verdict_kernels`), the same numbers."""
     if goal not in GOALS:
         raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
     plan = _plan(problem)
     z = problem.z(x)
-    size = _diagonal(z[plan.point_ix]) if plan.point_ix is not None else mechanism_size(problem, x)
+    if judged is not None:
+        size, v, errors, check_errors = judged
+    else:
+        size = _diagonal(z[plan.point_ix]) if plan.point_ix is not None else mechanism_size(problem, x)
+        e, errors, check_errors = flat_errors(problem, x)
+        v = plan.judge(e, size, tol)
     unit = str(problem.model.meta.get("units", "") or "")
-    e, errors, check_errors = flat_errors(problem, x)
-    v = plan.judge(e, size, tol)
     soft = [{"label": plan.roles[i][0].label, "kind": plan.roles[i][0].kind.name,
              "max_abs": float(np.abs(errors[i]).max()) if errors[i].size else 0.0} for i in plan.soft]
     targets = plan.target_rows(z, errors, v["scaled"], size)

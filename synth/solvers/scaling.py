@@ -79,8 +79,10 @@ from ..core.model import Model
 from ..core.problem import Problem
 from ..core.reuse import compile_model
 from ..spec.units import Scaler, converted_last
+from . import compiled
+from .front import _canonical_signs, check_method, finish, finish_compiled, run, solve
 from .outcome import DEFAULT_TOL
-from .result import SynthesisResult
+from .result import SynthesisResult, rank_report
 
 #: False: solve every model as written (the behaviour before this module)
 ENABLED = True
@@ -208,21 +210,19 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     """Compile ``model`` and solve it with ``method`` in characteristic units; the result is in the
     model's own units (see the module docstring). ``problem``: ``model`` already compiled (reused
     for the unscaled solve and for judging the answer). ``options`` go to the method."""
-    from . import compiled
-    from .front import check_method, finish, run, solve
-    from .result import rank_report
-
     sc, ps = _scaled_problem(model, problem)
     if sc is None:
         return solve(problem or compile_model(model), method=method, goal=goal, tol=tol, **options)
     check_method(method, goal)
     raw = run(ps, ps.x0, method, options, goal)
     f = sc.x_factor(ps)
-    from .front import _canonical_signs
-
     xs = _canonical_signs(ps, raw.x)
-    rank = rank_report(ps, xs)
     po = problem or compile_model(model)
+    if raw.kernel == "compiled":  # the verdict's numbers from one compiled pass, when it takes po
+        res = finish_compiled(po, ps, raw, xs, f, goal, tol)
+        if res is not None:
+            return res
+    rank = rank_report(ps, xs)
     raw.x = xs * f
     # the history in the model's units: one product of the stacked iterates (the numbers of
     # x_t * f, each a row of its own array)

@@ -87,15 +87,27 @@ class Plan:
             sh = scaled[self.hard]
             k = int(np.argmax(sh))  # the first of the largest: the first instance's, row by row
             g = int(self.hard[k])
-            i = int(self.el_inst[g])
-            inst = self.roles[i][0]
-            r = (g - int(self.starts[i])) // inst.kind.n_eq()
-            worst = {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r],
-                     "residual": float(e[g]), "limit": float(limit[g]),
-                     "scaled": float(sh[k]), "role": inst.kind.role}
+            worst = self._worst(g, float(e[g]), float(limit[g]), float(sh[k]))
             hard_ok = bool(sh[k] <= 1.0)
             joints_ok = bool((scaled[self.joint] <= 1.0).all())
         return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled}
+
+    def judged(self, e: np.ndarray, scaled: np.ndarray, lim: np.ndarray, k: int, hard_ok: bool,
+               joints_ok: bool) -> dict[str, Any]:
+        """:meth:`judge`'s answer from the compiled pass's numbers (:mod:`._verdict_kernels`:
+        the scaled errors, the limit per distinct power, the worst hard element ``k``)."""
+        worst = None
+        if k >= 0:
+            g = int(self.hard[k])
+            worst = self._worst(g, float(e[g]), float(lim[self.power_of[g]]), float(scaled[g]))
+        return {"hard_ok": bool(hard_ok), "joints_ok": bool(joints_ok), "worst": worst, "scaled": scaled}
+
+    def _worst(self, g: int, residual: float, limit: float, scaled: float) -> dict[str, Any]:
+        i = int(self.el_inst[g])
+        inst = self.roles[i][0]
+        r = (g - int(self.starts[i])) // inst.kind.n_eq()
+        return {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r], "residual": residual,
+                "limit": limit, "scaled": scaled, "role": inst.kind.role}
 
     def target_rows(self, z: np.ndarray, errors: list[np.ndarray], scaled: np.ndarray,
                     size: float) -> list[dict[str, Any]]:
@@ -194,6 +206,40 @@ def plan_of(problem, roles, length_fields) -> Plan:
         except AttributeError:  # a problem-like object without attributes: rebuilt each time
             pass
     return plan
+
+
+#: the compiled verdict pass (:mod:`._verdict_kernels`): loaded once the GN kernels are
+_VK: dict[str, Any] = {"module": None, "error": None}
+
+
+def kernels():
+    """The compiled verdict pass's module, or None: only in a process whose Gauss-Newton kernels
+    are loaded (the one selection rule, :func:`synth.solvers.compiled.wanted`, decided for them),
+    and only when it loads (numba compiles it into its cache the first time)."""
+    if _VK["module"] is None and _VK["error"] is None:
+        from . import compiled
+
+        if compiled._state["module"] is None:
+            return None
+        try:
+            from . import _verdict_kernels as vk
+
+            K = compiled._tiny()
+            i = np.zeros(1, np.int64)
+            vk.post(np.ones(1), K, np.zeros(0), np.ones((1, 1)), np.ones(1), K, np.zeros(0), np.zeros(1),
+                    np.zeros((1, 1), np.int64), np.ones(1), i, i, i, 1e-8)
+            _VK["module"] = vk
+        except Exception as e:  # numba broken for this module: the numpy verdict, and say why
+            _VK["error"] = f"{type(e).__name__}: {e}"
+    return _VK["module"]
+
+
+def load() -> bool:
+    """Load (compiling into numba's cache if cold) the compiled verdict pass; for
+    ``python -m natsynth.build_kernel``."""
+    from . import compiled
+
+    return compiled.ready(wait=True) and kernels() is not None
 
 
 def _point_index(problem) -> np.ndarray | None:

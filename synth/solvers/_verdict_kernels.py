@@ -1,0 +1,87 @@
+"""The compiled pass after a compiled Gauss-Newton solve (issue 28, item 5): numba, optional.
+
+One call (:func:`post`) computes from the loop's final iterate everything of the verdict that is
+numbers, reading the flat arrays of :func:`synth.solvers.compiled.arrays` with the kernels of
+:mod:`synth.solvers._kernels` (imported, never changed):
+
+* the dense J of the scaled problem at its final iterate (:func:`_kernels.jacobian`, the rank
+  report's matrix);
+* ΦᵀΦ of the model as written along the history and at the result (``residual`` and BLAS ddot:
+  the numbers of :func:`synth.solvers.compiled.history_costs`);
+* the mechanism size (bounding-box diagonal of the points, its norm by BLAS ddot as numpy's
+  ``norm`` of a vector), every element's scaled error |e| / (tol · size^k), the worst hard
+  element (the first of the largest, as ``np.argmax``) and whether every hard row and every
+  joint row holds — the arithmetic of :meth:`synth.solvers.verdict.Plan.judge`, element by
+  element, on the flat error vector the numpy code computed (each kind's own ``compute_error``:
+  the verdict reads the same errors either way).
+
+Python then only builds the records (:func:`synth.solvers.verdict.compiled_judge`).
+tests/test_fast_verdict.py compares the verdict of this pass with the numpy one on every
+example, to the last bit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._kernels import _dot, _ints, jacobian, residual
+
+
+@njit(cache=True)
+def _costs_into(X, K, consts, out, ints):
+    for t in range(X.shape[0]):
+        r = residual(np.concatenate((X[t], consts)), K)
+        out[t] = _dot(r, r, ints)
+
+
+@njit(cache=True)
+def _size(z, pix, ints):
+    """outcome._diagonal(z[pix]): max − min per column (NaN propagates as numpy's), its norm; 1
+    when that is not a positive finite number (or there is no point)."""
+    P, d = pix.shape
+    if P == 0 or d == 0:
+        return 1.0
+    span = np.empty(d)
+    for j in range(d):
+        lo = hi = z[pix[0, j]]
+        for i in range(1, P):
+            v = z[pix[i, j]]
+            if not np.isnan(hi) and (np.isnan(v) or v > hi):
+                hi = v
+            if not np.isnan(lo) and (np.isnan(v) or v < lo):
+                lo = v
+        span[j] = hi - lo
+    s = np.sqrt(_dot(span, span, ints))
+    return s if s > 0 and np.isfinite(s) else 1.0
+
+
+@njit(cache=True)
+def post(xs, Ks, cs, X, x, Ko, co, e, pix, powers, power_of, hard, joint, tol):
+    """(J of the scaled problem at ``xs``, ΦᵀΦ at every row of ``X`` and at ``x`` (the model's
+    problem), size, the scaled errors, the limit per distinct power, the worst hard element (−1:
+    none), hard rows hold, joint rows hold). See the module docstring."""
+    J = jacobian(np.concatenate((xs, cs)), Ks, xs.size)
+    ints = _ints()
+    costs = np.empty(X.shape[0] + 1)
+    _costs_into(X, Ko, co, costs, ints)
+    r = residual(np.concatenate((x, co)), Ko)
+    costs[X.shape[0]] = _dot(r, r, ints)
+    size = _size(np.concatenate((x, co)), pix, ints)
+    lim = np.empty(powers.size)
+    for i in range(powers.size):
+        lim[i] = tol * size ** powers[i]
+    scaled = np.empty(e.size)
+    for i in range(e.size):
+        s = np.abs(e[i]) / lim[power_of[i]]
+        scaled[i] = s if np.isfinite(s) else np.inf
+    k = -1
+    for j in range(hard.size):
+        if k < 0 or scaled[hard[j]] > scaled[hard[k]]:
+            k = j
+    hard_ok = k < 0 or scaled[hard[k]] <= 1.0
+    joints_ok = True
+    for j in range(joint.size):
+        if not scaled[joint[j]] <= 1.0:
+            joints_ok = False
+    return J, costs, size, scaled, lim, k, hard_ok, joints_ok
