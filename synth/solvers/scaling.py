@@ -222,6 +222,15 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
         res = finish_compiled(po, ps, raw, xs, f, goal, tol)
         if res is not None:
             return res
+    return finish_numpy(po, ps, raw, xs, f, goal, tol)
+
+
+def finish_numpy(po: Problem, ps: Problem, raw: Any, xs: np.ndarray, f: np.ndarray, goal: str,
+                 tol: float) -> SynthesisResult:
+    """The result of ``raw`` (a solve of ``ps``, ``po``'s model in characteristic units; ``xs``
+    its iterate with canonical signs, ``f`` the factor back) on ``po``, by numpy: the rank report
+    on ``ps``, the history and everything else on the model as written. ``raw`` is changed (its
+    iterates into the model's units)."""
     rank = rank_report(ps, xs)
     raw.x = xs * f
     # the history in the model's units: one product of the stacked iterates (the numbers of

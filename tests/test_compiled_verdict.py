@@ -1,0 +1,189 @@
+"""The compiled verdict pass (synth/solvers/_verdict_kernels.py, issue 28 items 1 and 5) is the
+numpy finish, and the structure kept per compiled problem is never served stale.
+
+On every bundled example whose Gauss-Newton solve runs compiled, the same loop answer (``raw``)
+is finished both ways — :func:`synth.solvers.front.finish_compiled` and
+:func:`synth.solvers.scaling.finish_numpy` — at the result and at the result perturbed by 1e-12
+and 1e-9 relative, with both goals and two stop reasons: the whole result dictionary
+(``to_dict``: the assessment, warnings, rank, per-constraint reports, objective and its history,
+design, coordinates) is compared by ``repr``, so every float to its last bit. That holds because
+the pass reads the same errors (each kind's own ``compute_error``, in numpy) and does the judge's
+arithmetic element by element (|e| / (tol · size^k), the same pow, the norm by the same BLAS ddot),
+and its Φ is the kernel's, whose sums are the numpy kernel's in the same order (tests/test_kernel.py).
+Skipped when numba is absent.
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import pytest
+from natsynth.synth import load_spec, synthesize
+from natsynth.synth.core.problem import Problem
+from natsynth.synth.solvers import compiled, front, verdict
+from natsynth.synth.solvers.result import RankReport, SynthesisResult, rank_of_dense
+from natsynth.synth.solvers.scaling import _scaled_problem, finish_numpy
+from natsynth.synth.spec.load import solver_options
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = sorted([*ROOT.glob("examples/*.toml"), *ROOT.glob("examples/textbook/*.toml")])
+#: the motion strategy's whole runs (seconds each; their final solve is not this path)
+MOTION = {"five_link_curve.toml", "five_link_motion.toml", "rssr_function_ls5.toml", "fourbar_function_ls6.toml"}
+FAST = {"fourbar_path.toml", "wiper_linkage1.toml", "wiper_linkage2.toml", "five_link.toml",
+        "fourbar_path_free_pivots.toml"}
+
+
+@pytest.fixture(scope="module")
+def vk():
+    pytest.importorskip("numba")
+    assert compiled.ready(wait=True), compiled.load_error()
+    module = verdict.kernels()
+    assert module is not None, verdict._VK["error"]
+    return module
+
+
+def _loop(spec: Path):
+    """(model problem, scaled problem, factor, the compiled loop's answer, goal, tol) or None."""
+    model = load_spec(spec)
+    if model.meta.get("analysis", {}).get("start") == "kinematic":
+        return None
+    po = Problem.from_model(model)
+    sc, ps = _scaled_problem(model, po)
+    if sc is None or not compiled.eligible(ps):
+        return None
+    opts = {k: v for k, v in solver_options(model).items() if k not in ("method", "goal")}
+    goal = model.meta.get("solver", {}).get("goal", "exact")
+    raw = front.run(ps, ps.x0, "gn", {**opts, "kernel": "compiled"}, goal)
+    if raw.kernel != "compiled":
+        return None
+    return po, ps, sc.x_factor(ps), raw, goal, 1e-8
+
+
+def _both(po, ps, f, raw, xs, goal, tol, stop=None) -> tuple[SynthesisResult, SynthesisResult]:
+    raw = copy.deepcopy(raw)
+    if stop is not None:
+        raw.stop_reason = stop
+    a = front.finish_compiled(po, ps, copy.deepcopy(raw), xs.copy(), f, goal, tol)
+    po._errors_at = None  # nothing kept from the pass: the numpy finish computes its own errors
+    b = finish_numpy(po, ps, copy.deepcopy(raw), xs.copy(), f, goal, tol)
+    assert a is not None and a.kernel == "compiled"
+    return a, b
+
+
+def _check(spec: Path, vk) -> None:
+    got = _loop(spec)
+    if got is None:
+        pytest.skip("not solved by the compiled Gauss-Newton loop")
+    po, ps, f, raw, goal, tol = got
+    xs0 = front._canonical_signs(ps, raw.x)
+    sign = np.where(np.arange(xs0.size) % 2, 1.0, -1.0)
+    points = [xs0 * (1 + rel * sign) for rel in (0.0, 1e-12, 1e-9)] + [ps.x0.copy()]  # the start: rows off
+    bounded = np.flatnonzero(np.isfinite(ps.lower))
+    if bounded.size:  # a design variable at its bound: the bound warning
+        at = xs0.copy()
+        at[bounded[0]] = ps.lower[bounded[0]]
+        points.append(at)
+    for rel, xs in enumerate(points):
+        for g in ("exact", "least_squares"):
+            for stop in (None, "stationary"):
+                a, b = _both(po, ps, f, raw, xs, g, tol, stop)
+                assert repr(a.to_dict()) == repr(b.to_dict()), (spec.name, rel, g, stop)
+                assert repr(a.history) == repr(b.history) and np.array_equal(a.x, b.x)
+                assert (a.solved, a.accepted, a.warnings) == (b.solved, b.accepted, b.warnings)
+
+
+@pytest.mark.parametrize("spec", [pytest.param(s, id=s.name) for s in SPECS if s.name in FAST])
+def test_compiled_verdict_equals_numpy(spec, vk):
+    _check(spec, vk)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec", [pytest.param(s, id=s.name) for s in SPECS
+                                  if s.name not in FAST and s.name not in MOTION])
+def test_compiled_verdict_equals_numpy_every_example(spec, vk):
+    _check(spec, vk)
+
+
+def test_synthesize_compiled_and_numpy_give_one_verdict(vk, monkeypatch):
+    """The whole call both ways (the loops' iterates are bit-equal here, tests/test_kernel.py):
+    the same result dictionary, the verdict and the reports included."""
+    for name in ("wiper_linkage1.toml", "five_link.toml", "fourbar_path.toml"):
+        model = load_spec(ROOT / "examples" / name)
+        a = synthesize(Problem.from_model(model), kernel="compiled")
+        b = synthesize(Problem.from_model(model), kernel="numpy")
+        assert (a.kernel, b.kernel) == ("compiled", "numpy")
+        da, db = a.to_dict(), b.to_dict()
+        assert repr(da) == repr(db), name
+
+
+def test_deferred_presentation_is_the_eager_one(vk):
+    """coordinates / constraints / checks computed on first read equal the eager numpy ones, are
+    kept (one object for every reader), and are of the result's point even if x is changed later."""
+    model = load_spec(ROOT / "examples" / "five_link.toml")  # it has a target check
+    p = Problem.from_model(model)
+    r = synthesize(p, kernel="compiled")
+    assert r.kernel == "compiled"
+    x = r.x.copy()
+    r.x[:] = 0.0  # a reader that scribbles on x does not move the deferred presentation
+    d = r.to_dict()
+    q = Problem.from_model(model)
+    report = q.report_dicts(x)
+    n = len(q.instances)
+    assert repr(d["constraints"]) == repr(report[:n]) and repr(d["target_checks"]) == repr(report[n:])
+    assert d["target_checks"], "the example has a target check"
+    assert d["coordinates"] == q.coordinates(x)
+    assert r.constraints is r.constraints and r.coordinates is d["coordinates"]
+
+
+def test_resolution_is_never_served_stale(monkeypatch):
+    """synthesize keeps its method/option resolution on the compiled problem: a changed option,
+    a value of another type, a changed [solver] section are each resolved anew."""
+    monkeypatch.delenv("NATSYNTH_KERNEL", raising=False)
+    model = load_spec(ROOT / "examples" / "wiper_linkage1.toml")
+    p = Problem.from_model(model)
+    full = synthesize(p)
+    assert synthesize(p, max_iter=1).iterations == 1
+    assert synthesize(p).iterations == full.iterations
+    from natsynth.synth.core.errors import SpecError
+
+    with pytest.raises(SpecError, match="max_iter"):
+        synthesize(p, max_iter=True)  # == 1 and hashes as 1, but not a whole number
+    model.meta.setdefault("solver", {})["max_iter"] = 2
+    assert synthesize(p).iterations == 2
+    model.meta["solver"]["method"] = "lm"
+    assert synthesize(p).method == "lm"
+    del model.meta["solver"]["method"], model.meta["solver"]["max_iter"]
+    model.meta.setdefault("analysis", {})["start"] = "kinematic"
+    with pytest.raises(SpecError, match="motion"):
+        synthesize(p, method="gn")
+    del model.meta["analysis"]["start"]
+    assert synthesize(p).iterations == full.iterations
+
+
+class _Cols:
+    """A problem-like object with design variables in every column (for rank_of_dense)."""
+
+    def __init__(self, n: int) -> None:
+        self.layout = type("L", (), {"design_index": {f"d{i}": i for i in range(n)}})()
+
+
+def test_rank_of_a_wide_matrix_proven_or_by_svd():
+    """m < n: a well-conditioned J is proven of rank m from its QR (no SVD); an ill-conditioned
+    one (cond 1e7: not proven) and a rank-deficient one are counted by the SVD — the rank and the
+    undetermined design variables as the SVD's null space gives them."""
+    rng = np.random.default_rng(3)
+    U, _ = np.linalg.qr(rng.standard_normal((6, 6)))
+    V, _ = np.linalg.qr(rng.standard_normal((9, 9)))
+    for s, want in (([1, 2, 3, 4, 5, 6], 6), ([1, 1, 1, 1, 1, 1e-7], 6), ([1, 1, 1, 1, 1, 1e-12], 5)):
+        J = (U * np.asarray(s, float)) @ V[:6]
+        J[:, 8] = 0.0  # column 8 in no equation: in the null space whatever the rest
+        k = rank_of_dense(_Cols(9), J)
+        sv = np.linalg.svd(J, compute_uv=False)
+        assert k.rank == want == int((sv > sv.max() * 1e-9).sum())
+        vt = np.linalg.svd(J, full_matrices=True)[2]
+        null = np.einsum("ij,ij->j", vt[want:], vt[want:])
+        assert k.undetermined_design == [f"d{i}" for i in range(9) if null[i] > 1e-6]
+        assert "d8" in k.undetermined_design
+        assert isinstance(k, RankReport) and (k.n_equations, k.n_unknowns) == (6, 9)
