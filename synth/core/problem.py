@@ -419,8 +419,9 @@ class Problem(BatchEvaluation):
                 for inst, a, b in zip(self.instances + self.checks, max_abs, sum_sq)]
 
     # -- unpacking ----------------------------------------------------------------------------
-    def design_values(self, x: np.ndarray) -> dict[str, float]:
-        z = self.z(x)
+    def design_values(self, x: np.ndarray, z: np.ndarray | None = None) -> dict[str, float]:
+        """``{design variable: value}`` at ``x`` (``z``: its extended vector, when at hand)."""
+        z = self.z(x) if z is None else z
         return {name: float(z[i]) for name, i in self.layout.design_index.items()}
 
     def coordinates(self, x: np.ndarray) -> dict[str, dict[str, list[float]]]:

@@ -137,7 +137,8 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
     rank = rank_of_dense(ps, J)
     v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)
     stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
-    a = assess(po, x, stop, goal, tol, rank, judged=(size, v, errors, check_errors))
+    z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
+    a = assess(po, x, stop, goal, tol, rank, judged=(size, v, errors, check_errors, z))
     n_inst = len(po.instances)
     errs = [*errors, *check_errors]
     kept: list = []
@@ -146,13 +147,12 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
         if not kept:
             kept.append(po.report_of(errs, e))
         return kept[0]
-    z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
     history = costs.tolist()
     final = history.pop()
+    f0, d0 = _initial(po)
     return SynthesisResult(
         x=x, status=raw.status, message=raw.message, method=raw.method, iterations=raw.iterations,
-        objective_initial=_initial_cost(po, po.x0), objective_final=final,
-        design_initial=po.design_values(po.x0), design=po.design_values(x),
+        objective_initial=f0, objective_final=final, design_initial=d0, design=po.design_values(x, z),
         coordinates=Deferred(lambda: po.coordinates_of(z)),
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
         rank=rank, history=list(X), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
@@ -163,6 +163,15 @@ def _consts(problem: Problem) -> np.ndarray:
     """The problem's constants, contiguous float (the compiled pass's type)."""
     c = problem.consts
     return c if c.dtype == np.float64 and c.flags.c_contiguous else np.ascontiguousarray(c, float)
+
+
+def _initial(problem: Problem) -> tuple[float, dict[str, float]]:
+    """(ΦᵀΦ, the design) at the problem's own start, kept with :func:`_initial_cost`'s key."""
+    f0 = _initial_cost(problem, problem.x0)
+    kept = getattr(problem, "_initial_design", None)
+    if kept is None or kept[0] is not problem._initial_cost:
+        kept = problem._initial_design = (problem._initial_cost, problem.design_values(problem.x0))
+    return f0, dict(kept[1])
 
 
 def _initial_cost(problem: Problem, x0: np.ndarray) -> float:

@@ -145,15 +145,15 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     """Judge ``x`` against every row of ``problem`` (see the module docstring for the rule): one
     vectorised pass over the flat error vector with the structure kept on the problem
     (:mod:`synth.solvers.verdict`); Python per instance only for targets and soft rows.
-    ``judged``: (size, :meth:`Plan.judged`'s answer, the instances' and the checks' errors) of
+    ``judged``: (size, :meth:`Plan.judged`'s answer, the instances' and the checks' errors, z) of
     the compiled pass at ``x`` (:mod:`synth.solvers._verdict_kernels`), the same numbers."""
     if goal not in GOALS:
         raise ValueError(f"unknown goal {goal!r}; known: {', '.join(GOALS)}")
     plan = _plan(problem)
-    z = problem.z(x)
     if judged is not None:
-        size, v, errors, check_errors = judged
+        size, v, errors, check_errors, z = judged
     else:
+        z = problem.z(x)
         size = _diagonal(z[plan.point_ix]) if plan.point_ix is not None else mechanism_size(problem, x)
         e, errors, check_errors = flat_errors(problem, x)
         v = plan.judge(e, size, tol)

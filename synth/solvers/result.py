@@ -240,10 +240,26 @@ def rank_of_dense(problem, J: np.ndarray) -> RankReport:
         rank = _rank(s)
         und = _undetermined(problem, J, rank, vt=vt)
     else:
-        rank = _rank(np.linalg.svd(J, compute_uv=False))
+        rank = _rank(_singular_values(J))
         und = _undetermined(problem, J, rank) if rank < n else []
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
+
+
+try:  # numpy's LAPACK gufunc, without np.linalg.svd's wrapper (a fifth of a wiper's rank report)
+    from numpy.linalg._umath_linalg import svd as _svd_values
+except ImportError:  # a numpy that moved it: the public function, the same LAPACK call
+    _svd_values = None
+
+
+def _singular_values(J: np.ndarray) -> np.ndarray:
+    """``np.linalg.svd(J, compute_uv=False)``: the gufunc np.linalg calls (same LAPACK gesdd) for a
+    finite J; the public function otherwise (its LinAlgError on NaN, or on no convergence)."""
+    if _svd_values is not None and J.dtype == np.float64 and np.isfinite(J).all():
+        s = _svd_values(J, signature="d->d")
+        if np.isfinite(s).all():
+            return s
+    return np.linalg.svd(J, compute_uv=False)
 
 
 def _rank(s: np.ndarray) -> int:

@@ -56,7 +56,10 @@ class Plan:
             first = [roles[i][0] for i in members]
             index = [np.concatenate([inst.index[a] for inst in first]) for a in range(len(first[0].index))]
             offsets = np.cumsum([0, *(inst.n_rows for inst in first)])[:-1].tolist()
-            self.target_groups.append((first[0].kind, members, index, offsets))
+            # every member's elements in the flat error vector, a row per target row
+            n_eq = first[0].kind.n_eq()
+            el = np.concatenate([self.starts[i] + np.arange(roles[i][0].n_rows * n_eq) for i in members])
+            self.target_groups.append((first[0].kind, members, index, offsets, el.reshape(-1, n_eq)))
         self.point_ix = _point_index(problem)
         lay = problem.layout
         names = [(n, i) for n, i in lay.design_index.items() if i < problem.nx]
@@ -114,15 +117,17 @@ class Plan:
         """Every target row, in instance order (the rule of the module docstring of
         :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row."""
         rows: dict[int, list[dict[str, Any]]] = {}
-        for kind, members, index, offsets in self.target_groups:
+        for kind, members, index, offsets, el in self.target_groups:
             m = kind.measure([z[ix] for ix in index])
             cols = None if m is None else {k: m[k].tolist() for k in ("off", "radius_off", "radius") if k in m}
+            unit = None if m is None else m["unit"]
+            # whether each row holds as a hard row: one reduction for the group's rows
+            held_all = (scaled[el].max(axis=1) <= 1.0).tolist() if el.size else []
             for i, at in zip(members, offsets):
                 inst, _, _, tolerance = self.roles[i]
                 err = errors[i]
-                s = scaled[self.starts[i]:self.starts[i] + err.size].reshape(err.shape)
-                held = (s.max(axis=1) <= 1.0).tolist() if err.size else []
-                rows[i] = _records(inst, tolerance, size, held, None if m is None else m["unit"],
+                held = held_all[at:at + inst.n_rows] if err.size else []
+                rows[i] = _records(inst, tolerance, size, held, unit,
                                    np.abs(err).max(axis=1).tolist() if m is None and err.size else [],
                                    cols, at)
         return [rec for i in self.targets for rec in rows[i]]
@@ -171,27 +176,29 @@ def _records(inst, tolerance, size, held, unit, offs, cols, at) -> list[dict[str
     """The target records of one instance: ``held`` whether each row holds as a hard row, ``offs``
     its largest |error| (a kind without a measure), ``cols`` the measure's columns from row ``at``."""
     out = []
+    label, name = inst.label, inst.kind.name
+    radial = cols is not None and "radius_off" in cols
+    if cols is None:
+        unit = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
+    arc = math.radians(tolerance) if radial and tolerance is not None else 0.0
     for r, row in enumerate(inst.rows):
-        if cols is None:
-            off = offs[r]
-            unit_r = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
-            met = off <= tolerance if tolerance is not None else held[r]
-            rec = {"off": off, "unit": unit_r}
+        off = offs[r] if cols is None else cols["off"][at + r]
+        rec = {"label": label, "kind": name, "row": row, "off": off, "unit": unit}
+        if tolerance is None:
+            met = held[r]
+        elif cols is None:
+            met = off <= tolerance
         else:
-            off = cols["off"][at + r]
-            rec = {"off": off, "unit": unit}
-            if tolerance is not None:
-                met = abs(off) <= tolerance
-                if "radius_off" in cols:  # the tip must also sit within the same arc radially
-                    met = met and abs(cols["radius_off"][at + r]) <= cols["radius"][at + r] * math.radians(tolerance)
-            else:
-                met = held[r]
-            if "radius_off" in cols:
-                rec["radius_off"] = cols["radius_off"][at + r]
-        if rec["unit"] == "length":
-            rec["relative_to_size"] = abs(rec["off"]) / size
-        out.append({"label": inst.label, "kind": inst.kind.name, "row": row, **rec,
-                    "tolerance": tolerance, "met": bool(met) and math.isfinite(off)})
+            met = abs(off) <= tolerance
+            if radial:  # the tip must also sit within the same arc radially
+                met = met and abs(cols["radius_off"][at + r]) <= cols["radius"][at + r] * arc
+        if radial:
+            rec["radius_off"] = cols["radius_off"][at + r]
+        if unit == "length":
+            rec["relative_to_size"] = abs(off) / size
+        rec["tolerance"] = tolerance
+        rec["met"] = bool(met) and math.isfinite(off)
+        out.append(rec)
     return out
 
 
