@@ -187,3 +187,22 @@ def test_rank_of_a_wide_matrix_proven_or_by_svd():
         assert k.undetermined_design == [f"d{i}" for i in range(9) if null[i] > 1e-6]
         assert "d8" in k.undetermined_design
         assert isinstance(k, RankReport) and (k.n_equations, k.n_unknowns) == (6, 9)
+
+
+def test_full_rank_proof_only_when_the_svd_agrees_with_margin(vk):
+    """The compiled pass's proof of full column rank (m ≥ n): true for well-conditioned matrices
+    (cond ≤ 1e4 here), never for cond 1e7 (the SVD counts that one full too: not proven is not
+    wrong, the SVD then decides), never for a rank-deficient one, a zero column, a NaN."""
+    rng = np.random.default_rng(5)
+    for m, n in ((15, 11), (40, 26), (12, 12)):
+        U, _ = np.linalg.qr(rng.standard_normal((m, n)))
+        V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+        for cond, proven in ((1.0, True), (1e4, True), (1e7, False), (1e12, False)):
+            J = (U * np.geomspace(1.0, 1.0 / cond, n)) @ V
+            assert vk.full_rank_proven(J) is proven, (m, n, cond)
+        J = U @ V
+        J[:, 3] = 0.0
+        assert not vk.full_rank_proven(J)
+        J[0, 0] = np.nan
+        assert not vk.full_rank_proven(J)
+    assert not vk.full_rank_proven(np.ones((3, 5)))  # m < n: not this proof's case

@@ -6,6 +6,7 @@ numbers, reading the flat arrays of :func:`synth.solvers.compiled.arrays` with t
 
 * the dense J of the scaled problem at its final iterate (:func:`_kernels.jacobian`, the rank
   report's matrix);
+* whether that J has full column rank *proven* (:func:`full_rank_proven`: no SVD then);
 * ΦᵀΦ of the model as written along the history and at the result (``residual`` and BLAS ddot:
   the numbers of :func:`synth.solvers.compiled.history_costs`);
 * the mechanism size (bounding-box diagonal of the points, its norm by BLAS ddot as numpy's
@@ -56,12 +57,68 @@ def _size(z, pix, ints):
     return s if s > 0 and np.isfinite(s) else 1.0
 
 
+#: the proof's bound on ‖L‖_F·‖L⁻¹‖_F (see :func:`full_rank_proven`)
+PROOF_BOUND = 1e5
+#: up to this many unknowns the proof is tried (its cost grows as n³; the SVD's overhead does not)
+PROOF_MAX_N = 80
+
+
+@njit(cache=True)
+def full_rank_proven(J):
+    """True when J (m ≥ n) provably has rank n by the rank report's rule (no singular value below
+    1e-9 × the largest). G = JᵀJ = LLᵀ (Cholesky): s_i(J)² = λ_i(G), and λ_max ≤ ‖L‖_F²,
+    λ_min ≥ 1/‖L⁻¹‖_F² for the computed L, which is exact for JᵀJ + δG with
+    ‖δG‖ ≲ (m + n)·n·ε·s_max² (the product's and the factorisation's rounding; asked ≤ 1e-11 s_max²
+    here, else not proven). ‖L‖_F‖L⁻¹‖_F ≤ 1e5 then gives s_min² ≥ (1e-10 − 1e-11) s_max², i.e.
+    s_min > 9e-6 s_max — far above the rule's 1e-9. False (not proven: the SVD decides) otherwise,
+    or when the factorisation meets a pivot ≤ 0."""
+    m, n = J.shape
+    if n == 0 or m < n or n > PROOF_MAX_N or (m + n) * n * 2.3e-16 > 1e-11:
+        return False
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = 0.0
+            for r in range(m):
+                acc += J[r, i] * J[r, j]
+            L[i, j] = acc
+    fro = 0.0
+    for j in range(n):  # Cholesky in place (lower), column by column
+        d = L[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        d = np.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            acc = L[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / d
+    for i in range(n):
+        for j in range(i + 1):
+            fro += L[i, j] * L[i, j]
+    inv = np.zeros((n, n))  # L⁻¹, lower, by forward substitution of the identity
+    finv = 0.0
+    for c in range(n):
+        for i in range(c, n):
+            acc = 1.0 if i == c else 0.0
+            for k in range(c, i):
+                acc -= L[i, k] * inv[k, c]
+            inv[i, c] = acc / L[i, i]
+            finv += inv[i, c] * inv[i, c]
+    prod = np.sqrt(fro * finv)
+    return np.isfinite(prod) and prod <= PROOF_BOUND
+
+
 @njit(cache=True)
 def post(xs, Ks, cs, X, x, Ko, co, e, pix, powers, power_of, hard, joint, tol):
-    """(J of the scaled problem at ``xs``, ΦᵀΦ at every row of ``X`` and at ``x`` (the model's
-    problem), size, the scaled errors, the limit per distinct power, the worst hard element (−1:
-    none), hard rows hold, joint rows hold). See the module docstring."""
+    """(J of the scaled problem at ``xs``, its full column rank proven, ΦᵀΦ at every row of ``X``
+    and at ``x`` (the model's problem), size, the scaled errors, the limit per distinct power, the
+    worst hard element (−1: none), hard rows hold, joint rows hold). See the module docstring."""
     J = jacobian(np.concatenate((xs, cs)), Ks, xs.size)
+    proven = full_rank_proven(J)
     ints = _ints()
     costs = np.empty(X.shape[0] + 1)
     _costs_into(X, Ko, co, costs, ints)
@@ -84,4 +141,4 @@ def post(xs, Ks, cs, X, x, Ko, co, e, pix, powers, power_of, hard, joint, tol):
     for j in range(joint.size):
         if not scaled[joint[j]] <= 1.0:
             joints_ok = False
-    return J, costs, size, scaled, lim, k, hard_ok, joints_ok
+    return J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok

@@ -216,7 +216,7 @@ def rank_report(problem, x: np.ndarray, max_dense: int = 2500, dense_limit: int 
     return rank_of_dense(problem, J)
 
 
-def rank_of_dense(problem, J: np.ndarray) -> RankReport:
+def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
     """The dense rank report of ``J`` (m, n): singular values below 1e-9 × the largest count as
     zero, and the design variables with a component in the null space (rank < n).
 
@@ -225,8 +225,13 @@ def rank_of_dense(problem, J: np.ndarray) -> RankReport:
     rank when it proves it full: sᵢ(J) = sᵢ(R), s_max ≤ ‖R‖_F and s_min ≥ 1/‖R⁻¹‖_F, so
     ‖R‖_F·‖R⁻¹‖_F ≤ 1e6 means s_min > 1e-6 s_max — a thousand times above the threshold, far
     beyond QR's rounding (≈ 1e-15 s_max) — and the rank is m, as the SVD would count it. One
-    factorisation then, no SVD; otherwise (not proven) the SVD decides as before."""
+    factorisation then, no SVD; otherwise (not proven) the SVD decides as before.
+
+    ``proven``: the caller proved full column rank (m ≥ n; the compiled verdict pass,
+    :func:`synth.solvers._verdict_kernels.full_rank_proven`): rank n, as the SVD would count it."""
     m, n = J.shape
+    if proven and m >= n:
+        return RankReport(m, n, n, m - n, 0, [], note="singular values below 1e-9 × largest count as zero")
     if m < n:
         R = np.linalg.qr(J.T, mode="r")
         with np.errstate(all="ignore"):
