@@ -47,8 +47,9 @@ def synthesize(model: Model | Problem, method: str | None = None, **options: Any
     (:mod:`synth.solvers.scaling`); the result is in the model's own units either way. ``model`` may be a
     compiled :class:`Problem` (``Problem.from_model(model)``) to solve it again without rebuilding it.
     """
-    model_arg(model, "synthesize.model", (Problem,))
     compiled = model if isinstance(model, Problem) else None
+    if compiled is None:
+        model_arg(model, "synthesize.model")
     model = compiled.model if compiled is not None else model
     chosen, opts = _resolved(compiled, model, method, options)
     if chosen is None:  # the motion strategy

@@ -42,7 +42,6 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
     restores its trial points onto the constraints before the line search compares them.
     """
     x = project(np.asarray(x0, float).copy(), problem.lower, problem.upper)
-    trace = Trace()
     cap = step_fraction * max(norm2(x), 1e-300) if step_fraction else np.inf
     choice = compiled.selected(kernel)
     fast = compiled.eligible(problem)
@@ -53,6 +52,7 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             xf, status, message, iterations, tr, stop = out
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
+    trace = Trace()
     loop = blocks.view(problem, choice)  # a large fused problem's Φ and J compiled, when selected
     res = newton(loop.residual, x, gn_step(loop, choice), search=_LineSearch(loop, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
