@@ -206,3 +206,26 @@ def test_full_rank_proof_only_when_the_svd_agrees_with_margin(vk):
         J[0, 0] = np.nan
         assert not vk.full_rank_proven(J)
     assert not vk.full_rank_proven(np.ones((3, 5)))  # m < n: not this proof's case
+
+
+def test_a_result_pickles_and_copies_with_its_deferred_values(vk):
+    """A result whose presentation is still deferred pickles (a worker's answer) and copies with
+    the computed values: the same dictionary as the original's."""
+    import pickle
+
+    model = load_spec(ROOT / "examples" / "five_link.toml")
+    for make in (lambda r: pickle.loads(pickle.dumps(r)), copy.deepcopy):
+        r = synthesize(Problem.from_model(model), kernel="compiled")
+        assert type(r.__dict__["_constraints_value"]).__name__ == "Deferred"
+        assert repr(make(r).to_dict()) == repr(r.to_dict())
+
+
+def test_the_scaled_problem_is_kept_per_model():
+    """The scaled problem kept on a compiled problem is served for its own model only."""
+    model = load_spec(ROOT / "examples" / "wiper_linkage1.toml")
+    p = Problem.from_model(model)
+    first = _scaled_problem(model, p)
+    assert _scaled_problem(model, p)[1] is first[1]
+    other = model.copy()
+    assert _scaled_problem(other, p)[1] is not first[1]
+    assert _scaled_problem(other, p)[0].model is not first[0].model

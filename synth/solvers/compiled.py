@@ -22,6 +22,11 @@ so that the first-ever use after ``pip install natsynth[fast]`` costs no compile
 process has the kernel. A process that solves a lot (explore, tune, sweeps, benchmarks) calls
 :func:`bulk`: unset then means ``auto`` there and in its workers. The result says which ran
 (``RawResult.kernel``); ``gauss_newton(..., kernel=...)`` overrides per call.
+
+After a compiled solve the verdict's numbers (J for the rank report, ΦᵀΦ along the history, the
+size, the scaled errors, the worst hard row) come from one more compiled call
+(:mod:`synth.solvers._verdict_kernels`, through :func:`synth.solvers.front.finish_compiled`): the
+same result as the numpy finish, to the last bit (tests/test_compiled_verdict.py).
 """
 
 from __future__ import annotations

@@ -131,9 +131,12 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
     x = _canonical_signs(po, xs * f)
     X = stack * f
     e, errors, check_errors = flat_errors(po, x)
-    J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
-        xs, compiled.arrays(ps.kernel), _consts(ps), X, x, compiled.arrays(po.kernel), _consts(po), e,
-        plan.point_ix, plan.powers, plan.power_of, plan.hard, plan.joint, float(tol))
+    try:
+        J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
+            xs, compiled.arrays(ps.kernel), _consts(ps), X, x, compiled.arrays(po.kernel), _consts(po), e,
+            plan.point_ix, plan.powers, plan.power_of, plan.hard, plan.joint, float(tol))
+    except Exception:  # numba refused these arrays: the numpy finish, which reads the same numbers
+        return None
     rank = rank_of_dense(ps, J, proven)
     v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)
     stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")

@@ -122,6 +122,13 @@ class SynthesisResult:
             self.assessment = assess_from_report(self.constraints, self.coordinates, self.status,
                                                  self.stop_reason, self.goal)
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The state with every deferred value computed (a pickle, a copy, a worker's answer
+        carries numbers, not the closure that makes them)."""
+        for name in ("coordinates", "constraints", "checks"):
+            getattr(self, name)
+        return dict(self.__dict__)
+
     @property
     def solved(self) -> bool:
         """Every hard equation holds to the stated tolerance and every target is met."""

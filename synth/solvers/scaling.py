@@ -195,14 +195,14 @@ def _scaled_problem(model: Model, problem: Problem | None) -> tuple[Scaled | Non
     synthesis of an already compiled problem scales and compiles nothing again; otherwise compiled
     through the set-up reuse of :mod:`synth.core.reuse` (the same numbers as a fresh compile)."""
     kept = getattr(problem, "_scaled", None) if problem is not None else None
-    if kept is None:
+    if kept is None or kept[0] is not model:  # kept for this model only
         sc = scaled(model)
         # the given problem's fusing choice carries over (Problem(fuse=False) stays unfused)
         fuse = problem.fuse if problem is not None else None
-        kept = (sc, compile_model(sc.model, fuse=fuse) if sc is not None else None)
+        kept = (model, sc, compile_model(sc.model, fuse=fuse) if sc is not None else None)
         if problem is not None:
             problem._scaled = kept
-    return kept
+    return kept[1], kept[2]
 
 
 def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: float = DEFAULT_TOL,
