@@ -169,10 +169,18 @@ class _Cols:
         self.layout = type("L", (), {"design_index": {f"d{i}": i for i in range(n)}})()
 
 
-def test_rank_of_a_wide_matrix_proven_or_by_svd():
+@pytest.mark.parametrize("lapack", [True, False], ids=["dtrtri", "numpy-inv"])
+def test_rank_of_a_wide_matrix_proven_or_by_svd(lapack, monkeypatch):
     """m < n: a well-conditioned J is proven of rank m from its QR (no SVD); an ill-conditioned
     one (cond 1e7: not proven) and a rank-deficient one are counted by the SVD — the rank and the
-    undetermined design variables as the SVD's null space gives them."""
+    undetermined design variables as the SVD's null space gives them; R⁻¹ by LAPACK's dtrtri (scipy
+    loaded) or numpy's inverse."""
+    import sys
+
+    import scipy.linalg.lapack  # noqa: F401
+
+    if not lapack:
+        monkeypatch.delitem(sys.modules, "scipy.linalg.lapack")
     rng = np.random.default_rng(3)
     U, _ = np.linalg.qr(rng.standard_normal((6, 6)))
     V, _ = np.linalg.qr(rng.standard_normal((9, 9)))

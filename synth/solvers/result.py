@@ -241,10 +241,8 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
         return RankReport(m, n, n, m - n, 0, [], note="singular values below 1e-9 × largest count as zero")
     if m < n:
         R = np.linalg.qr(J.T, mode="r")
-        with np.errstate(all="ignore"):
-            Ri = np.linalg.inv(R) if np.all(np.isfinite(R)) and np.all(np.diag(R) != 0) else None
-        if Ri is not None and np.all(np.isfinite(Ri)) and \
-                float(np.sqrt(np.einsum("ij,ij->", R, R) * np.einsum("ij,ij->", Ri, Ri))) <= 1e6:
+        Ri = _triangular_inverse(R)
+        if Ri is not None and float(np.sqrt((R * R).sum() * (Ri * Ri).sum())) <= 1e6:  # NaN: not proven
             return RankReport(m, n, m, 0, n - m, _undetermined(problem, J, m, Ri),
                               note="singular values below 1e-9 × largest count as zero")
         # not proven full: the SVD with its vectors, once (rank < n certainly: the null space too)
@@ -274,6 +272,24 @@ def _singular_values(J: np.ndarray) -> np.ndarray:
     return np.linalg.svd(J, compute_uv=False)
 
 
+def _triangular_inverse(R: np.ndarray) -> np.ndarray | None:
+    """R⁻¹ of an upper-triangular R, None when singular: LAPACK dtrtri (n³/3) when scipy.linalg is
+    already imported (always in a process that loaded the compiled kernels: numba imports it),
+    else numpy's general inverse (LU; importing scipy.linalg would cost a one-shot run more). The
+    two differ by rounding only (~1e-15 relative), far inside the proof's margin."""
+    import sys
+
+    lapack = sys.modules.get("scipy.linalg.lapack")
+    if lapack is not None:
+        Ri, info = lapack.dtrtri(R, lower=0)
+        return Ri if info == 0 else None
+    try:
+        with np.errstate(all="ignore"):
+            return np.linalg.inv(R)
+    except np.linalg.LinAlgError:
+        return None
+
+
 def _rank(s: np.ndarray) -> int:
     return int((s > max(s.max(), 1e-300) * 1e-9).sum())
 
@@ -282,7 +298,8 @@ def _design_columns(problem, n: int) -> list[tuple[str, int]]:
     """(name, column) of every free design variable (structure: kept on the problem)."""
     kept = getattr(problem, "_design_columns", None)
     if kept is None or kept[0] != n:
-        kept = (n, [(name, i) for name, i in problem.layout.design_index.items() if i < n])
+        names = [(name, i) for name, i in problem.layout.design_index.items() if i < n]
+        kept = (n, names, np.array([i for _, i in names], np.int64))
         try:
             problem._design_columns = kept
         except AttributeError:
@@ -303,7 +320,7 @@ def _undetermined(problem, J: np.ndarray, rank: int, Ri: np.ndarray | None = Non
     names = _design_columns(problem, n)
     if not names:
         return []
-    cols = [i for _, i in names]
+    cols = problem._design_columns[2] if hasattr(problem, "_design_columns") else [i for _, i in names]
     if rank == m and vt is None:
         if Ri is not None:
             Y = Ri.T @ J[:, cols]
