@@ -31,8 +31,12 @@ from ._kernels import _dot, _ints, jacobian, residual
 
 @njit(cache=True)
 def _costs_into(X, K, consts, out, ints):
+    nx = X.shape[1]
+    z = np.empty(nx + consts.size)  # one z = [x_t, consts] for every row
+    z[nx:] = consts
     for t in range(X.shape[0]):
-        r = residual(np.concatenate((X[t], consts)), K)
+        z[:nx] = X[t]
+        r = residual(z, K)
         out[t] = _dot(r, r, ints)
 
 

@@ -122,7 +122,7 @@ class Plan:
             cols = None if m is None else {k: m[k].tolist() for k in ("off", "radius_off", "radius") if k in m}
             unit = None if m is None else m["unit"]
             # whether each row holds as a hard row: one reduction for the group's rows
-            held_all = (scaled[el].max(axis=1) <= 1.0).tolist() if el.size else []
+            held_all = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
             for i, at in zip(members, offsets):
                 inst, _, _, tolerance = self.roles[i]
                 err = errors[i]
