@@ -49,7 +49,8 @@ class Angle2D(ConstraintKind):
         off = np.arctan2(d[:, 1], d[:, 0]) - psi[:, 0]
         off = (off + np.pi) % (2 * np.pi) - np.pi
         return {"off": np.degrees(off), "unit": "deg",
-                "radius_off": np.linalg.norm(d, axis=1) - np.abs(L[:, 0]), "radius": np.abs(L[:, 0])}
+                # |d| as np.linalg.norm(d, axis=1) computes it (√ of add.reduce of d·d), without its wrapper
+                "radius_off": np.sqrt(np.add.reduce(d * d, axis=1)) - np.abs(L[:, 0]), "radius": np.abs(L[:, 0])}
 
     def target(self, fields, index, r, z):
         return {"kind": "angle", "point": fields["point"], "origin": fields["origin"],
