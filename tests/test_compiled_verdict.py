@@ -237,3 +237,17 @@ def test_the_scaled_problem_is_kept_per_model():
     other = model.copy()
     assert _scaled_problem(other, p)[1] is not first[1]
     assert _scaled_problem(other, p)[0].model is not first[0].model
+
+
+def test_one_set_of_kernel_arrays_serves_both_problems_only_when_equal(vk):
+    """The pass reads one set of kernel arrays for the scaled and the model's problem (scaling
+    changes constants only); when the arrays differ (here: another model) it declines and the
+    numpy finish answers."""
+    po, ps, f, raw, goal, tol = _loop(ROOT / "examples" / "wiper_linkage1.toml")
+    K = compiled.arrays(ps.kernel)
+    assert front._same_arrays(ps, po, K)
+    other = Problem.from_model(load_spec(ROOT / "examples" / "wiper_linkage2.toml"))
+    assert not front._same_arrays(ps, other, K)
+    xs = front._canonical_signs(ps, raw.x)
+    assert front.finish_compiled(other, ps, raw, xs, f, goal, tol) is None
+    assert front.finish_compiled(po, ps, raw, xs, f, goal, tol) is not None

@@ -117,16 +117,18 @@ def full_rank_proven(J):
 
 
 @njit(cache=True)
-def post(xs, Ks, cs, X, x, Ko, co, e, pix, powers, power_of, hard, joint, tol):
+def post(xs, K, cs, X, x, co, e, pix, powers, power_of, hard, joint, tol):
     """(J of the scaled problem at ``xs``, its full column rank proven, ΦᵀΦ at every row of ``X``
     and at ``x`` (the model's problem), size, the scaled errors, the limit per distinct power, the
-    worst hard element (−1: none), hard rows hold, joint rows hold). See the module docstring."""
-    J = jacobian(np.concatenate((xs, cs)), Ks, xs.size)
+    worst hard element (−1: none), hard rows hold, joint rows hold). See the module docstring.
+    ``K``: the kernel arrays of both problems (scaling changes constants only: ``cs`` the scaled
+    problem's, ``co`` the model's; the caller checks that the arrays are equal)."""
+    J = jacobian(np.concatenate((xs, cs)), K, xs.size)
     proven = full_rank_proven(J)
     ints = _ints()
     costs = np.empty(X.shape[0] + 1)
-    _costs_into(X, Ko, co, costs, ints)
-    r = residual(np.concatenate((x, co)), Ko)
+    _costs_into(X, K, co, costs, ints)
+    r = residual(np.concatenate((x, co)), K)
     costs[X.shape[0]] = _dot(r, r, ints)
     size = _size(np.concatenate((x, co)), pix, ints)
     lim = np.empty(powers.size)

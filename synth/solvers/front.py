@@ -126,15 +126,16 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
             compiled.eligible(po) and compiled.eligible(ps)):
         return None
     plan = _plan(po)
-    if plan.point_ix is None:
+    K = compiled.arrays(ps.kernel)
+    if plan.point_ix is None or not _same_arrays(ps, po, K):
         return None
     x = _canonical_signs(po, xs * f)
     X = stack * f
     e, errors, check_errors = flat_errors(po, x)
     try:
         J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
-            xs, compiled.arrays(ps.kernel), _consts(ps), X, x, compiled.arrays(po.kernel), _consts(po), e,
-            plan.point_ix, plan.powers, plan.power_of, plan.hard, plan.joint, float(tol))
+            xs, K, _consts(ps), X, x, _consts(po), e, plan.point_ix, plan.powers, plan.power_of, plan.hard,
+            plan.joint, float(tol))
     except Exception:  # numba refused these arrays: the numpy finish, which reads the same numbers
         return None
     rank = rank_of_dense(ps, J, proven)
@@ -160,6 +161,17 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
         rank=rank, history=list(X), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
         kernel="compiled")
+
+
+def _same_arrays(ps: Problem, po: Problem, K: tuple) -> bool:
+    """Whether the two problems' kernel arrays are equal (the scaled copy of a model differs from
+    it in its constants only, which z carries), so one set serves both; kept on ``ps`` for ``po``."""
+    kept = getattr(ps, "_same_arrays_as", None)
+    if kept is None or kept[0] is not po:
+        Ko = compiled.arrays(po.kernel)
+        same = all(np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b for a, b in zip(K, Ko))
+        kept = ps._same_arrays_as = (po, same)
+    return kept[1]
 
 
 def _consts(problem: Problem) -> np.ndarray:

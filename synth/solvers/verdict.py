@@ -233,7 +233,7 @@ def kernels():
 
             K = compiled._tiny()
             i = np.zeros(1, np.int64)
-            vk.post(np.ones(1), K, np.zeros(0), np.ones((1, 1)), np.ones(1), K, np.zeros(0), np.zeros(1),
+            vk.post(np.ones(1), K, np.zeros(0), np.ones((1, 1)), np.ones(1), np.zeros(0), np.zeros(1),
                     np.zeros((1, 1), np.int64), np.ones(1), i, i, i, 1e-8)
             _VK["module"] = vk
         except Exception as e:  # numba broken for this module: the numpy verdict, and say why
