@@ -128,7 +128,7 @@ class Plan:
                 err = errors[i]
                 held = held_all[at:at + inst.n_rows] if err.size else []
                 rows[i] = _records(inst, tolerance, size, held, unit,
-                                   np.abs(err).max(axis=1).tolist() if m is None and err.size else [],
+                                   np.maximum.reduce(np.abs(err), axis=1).tolist() if m is None and err.size else [],
                                    cols, at)
         return [rec for i in self.targets for rec in rows[i]]
 
