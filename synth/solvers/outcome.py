@@ -160,7 +160,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     unit = str(problem.model.meta.get("units", "") or "")
     soft = [{"label": plan.roles[i][0].label, "kind": plan.roles[i][0].kind.name,
              "max_abs": float(np.abs(errors[i]).max()) if errors[i].size else 0.0} for i in plan.soft]
-    targets = plan.target_rows(z, errors, v["scaled"], size)
+    targets = plan.target_rows(z, v["e"], v["scaled"], size)
     hard_ok, worst = v["hard_ok"], v["worst"]
     solved = hard_ok and all(t["met"] for t in targets)
     a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,

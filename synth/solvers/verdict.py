@@ -55,11 +55,16 @@ class Plan:
         for members in groups.values():
             first = [roles[i][0] for i in members]
             index = [np.concatenate([inst.index[a] for inst in first]) for a in range(len(first[0].index))]
-            offsets = np.cumsum([0, *(inst.n_rows for inst in first)])[:-1].tolist()
             # every member's elements in the flat error vector, a row per target row
             n_eq = first[0].kind.n_eq()
             el = np.concatenate([self.starts[i] + np.arange(roles[i][0].n_rows * n_eq) for i in members])
-            self.target_groups.append((first[0].kind, members, index, offsets, el.reshape(-1, n_eq)))
+            # what each stacked row's record says of itself: (instance, label, kind, row, tolerance,
+            # the unit of a kind without a measure, the angle tolerance in rad)
+            meta = [(i, inst.label, inst.kind.name, row, tol,
+                     f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1",
+                     math.radians(tol) if tol is not None else 0.0)
+                    for i in members for inst, _, _, tol in (roles[i],) for row in inst.rows]
+            self.target_groups.append((first[0].kind, index, el.reshape(-1, n_eq), meta))
         self.point_ix = _point_index(problem)
         lay = problem.layout
         names = [(n, i) for n, i in lay.design_index.items() if i < problem.nx]
@@ -93,7 +98,7 @@ class Plan:
             worst = self._worst(g, float(e[g]), float(limit[g]), float(sh[k]))
             hard_ok = bool(sh[k] <= 1.0)
             joints_ok = bool((scaled[self.joint] <= 1.0).all())
-        return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled}
+        return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled, "e": e}
 
     def judged(self, e: np.ndarray, scaled: np.ndarray, lim: np.ndarray, k: int, hard_ok: bool,
                joints_ok: bool) -> dict[str, Any]:
@@ -103,7 +108,8 @@ class Plan:
         if k >= 0:
             g = int(self.hard[k])
             worst = self._worst(g, float(e[g]), float(lim[self.power_of[g]]), float(scaled[g]))
-        return {"hard_ok": bool(hard_ok), "joints_ok": bool(joints_ok), "worst": worst, "scaled": scaled}
+        return {"hard_ok": bool(hard_ok), "joints_ok": bool(joints_ok), "worst": worst, "scaled": scaled,
+                "e": e}
 
     def _worst(self, g: int, residual: float, limit: float, scaled: float) -> dict[str, Any]:
         i = int(self.el_inst[g])
@@ -112,25 +118,44 @@ class Plan:
         return {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r], "residual": residual,
                 "limit": limit, "scaled": scaled, "role": inst.kind.role}
 
-    def target_rows(self, z: np.ndarray, errors: list[np.ndarray], scaled: np.ndarray,
-                    size: float) -> list[dict[str, Any]]:
+    def target_rows(self, z: np.ndarray, e: np.ndarray, scaled: np.ndarray, size: float) -> list[dict[str, Any]]:
         """Every target row, in instance order (the rule of the module docstring of
-        :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row."""
+        :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row (``e``:
+        the flat error vector, ``scaled`` its scaled errors)."""
         rows: dict[int, list[dict[str, Any]]] = {}
-        for kind, members, index, offsets, el in self.target_groups:
+        for kind, index, el, meta in self.target_groups:
             m = kind.measure([z[ix] for ix in index])
-            cols = None if m is None else {k: m[k].tolist() for k in ("off", "radius_off", "radius") if k in m}
-            unit = None if m is None else m["unit"]
-            # whether each row holds as a hard row: one reduction for the group's rows
-            held_all = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
-            for i, at in zip(members, offsets):
-                inst, _, _, tolerance = self.roles[i]
-                err = errors[i]
-                held = held_all[at:at + inst.n_rows] if err.size else []
-                rows[i] = _records(inst, tolerance, size, held, unit,
-                                   np.maximum.reduce(np.abs(err), axis=1).tolist() if m is None and err.size else [],
-                                   cols, at)
-        return [rec for i in self.targets for rec in rows[i]]
+            # whether each row holds as a hard row, and a measure-less row's largest |error|: one
+            # reduction for the group's rows
+            held = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
+            if m is None:
+                offs = np.maximum.reduce(np.abs(e[el]), axis=1).tolist() if el.size else []
+                radial = False
+            else:
+                offs, unit = m["off"].tolist(), m["unit"]
+                radial = "radius_off" in m
+                if radial:
+                    r_off, radius = m["radius_off"].tolist(), m["radius"].tolist()
+            for j, (i, label, name, row, tol, unit_r, arc) in enumerate(meta):
+                off = offs[j]
+                u = unit_r if m is None else unit
+                rec = {"label": label, "kind": name, "row": row, "off": off, "unit": u}
+                if tol is None:
+                    met = held[j]
+                elif m is None:
+                    met = off <= tol
+                else:
+                    met = abs(off) <= tol
+                    if radial:  # the tip must also sit within the same arc radially
+                        met = met and abs(r_off[j]) <= radius[j] * arc
+                if radial:
+                    rec["radius_off"] = r_off[j]
+                if u == "length":
+                    rec["relative_to_size"] = abs(off) / size
+                rec["tolerance"] = tol
+                rec["met"] = bool(met) and math.isfinite(off)
+                rows.setdefault(i, []).append(rec)
+        return [rec for i in self.targets for rec in rows.get(i, ())]
 
     def design_warnings(self, problem, z: np.ndarray, size: float, at_bound: float,
                         short_link: float) -> list[str]:
@@ -170,36 +195,6 @@ class Plan:
             if err.size and (err > limit).any():
                 out.append(f"target check {inst.label}: the given data disagree by up to {err.max():.3g}")
         return out
-
-
-def _records(inst, tolerance, size, held, unit, offs, cols, at) -> list[dict[str, Any]]:
-    """The target records of one instance: ``held`` whether each row holds as a hard row, ``offs``
-    its largest |error| (a kind without a measure), ``cols`` the measure's columns from row ``at``."""
-    out = []
-    label, name = inst.label, inst.kind.name
-    radial = cols is not None and "radius_off" in cols
-    if cols is None:
-        unit = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
-    arc = math.radians(tolerance) if radial and tolerance is not None else 0.0
-    for r, row in enumerate(inst.rows):
-        off = offs[r] if cols is None else cols["off"][at + r]
-        rec = {"label": label, "kind": name, "row": row, "off": off, "unit": unit}
-        if tolerance is None:
-            met = held[r]
-        elif cols is None:
-            met = off <= tolerance
-        else:
-            met = abs(off) <= tolerance
-            if radial:  # the tip must also sit within the same arc radially
-                met = met and abs(cols["radius_off"][at + r]) <= cols["radius"][at + r] * arc
-        if radial:
-            rec["radius_off"] = cols["radius_off"][at + r]
-        if unit == "length":
-            rec["relative_to_size"] = abs(off) / size
-        rec["tolerance"] = tolerance
-        rec["met"] = bool(met) and math.isfinite(off)
-        out.append(rec)
-    return out
 
 
 def plan_of(problem, roles, length_fields) -> Plan:
