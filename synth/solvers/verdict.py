@@ -260,6 +260,11 @@ def _point_index(problem) -> np.ndarray | None:
 def flat_errors(problem, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
     """(flat unweighted error vector of the instances, per-instance views of it, the checks'
     errors) at ``x``: the numbers of ``problem.instance_errors(x)``."""
+    kept = getattr(problem, "_errors_kept", None)
+    if kept is not None:  # a Problem: error_vector's and instance_errors' numbers, in one look-up
+        _, errs, e = kept(x)
+        n = len(problem.instances)
+        return e, errs[:n], errs[n:]
     flat = getattr(problem, "error_vector", None)
     if flat is not None:
         e = flat(x)
