@@ -22,6 +22,11 @@ so that the first-ever use after ``pip install natsynth[fast]`` costs no compile
 process has the kernel. A process that solves a lot (explore, tune, sweeps, benchmarks) calls
 :func:`bulk`: unset then means ``auto`` there and in its workers. The result says which ran
 (``RawResult.kernel``); ``gauss_newton(..., kernel=...)`` overrides per call.
+
+After a compiled solve the verdict's numbers (J for the rank report, ΦᵀΦ along the history, the
+size, the scaled errors, the worst hard row) come from one more compiled call
+(:mod:`synth.solvers._verdict_kernels`, through :func:`synth.solvers.front.finish_compiled`): the
+same result as the numpy finish, to the last bit (tests/test_compiled_verdict.py).
 """
 
 from __future__ import annotations
@@ -37,20 +42,17 @@ from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
 __all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "ready",
-           "run_gn", "selected", "spent", "wanted", "warm"]
-
-#: kept for callers of the earlier ``auto`` (which loaded numba after this many numpy seconds);
-#: ``auto`` now decides once per process from :func:`warm` and reads it no more
-AUTO_AFTER = 0.25
+           "run_gn", "selected", "wanted", "warm"]
 
 _lock = threading.Lock()
-_state: dict = {"thread": None, "module": None, "error": None, "numpy_s": 0.0, "auto": None}
+_state: dict = {"thread": None, "module": None, "error": None, "auto": None}
 #: the kernels' source (its stat is part of the warm-cache marker) and the marker's file name
 _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py")
 #: every compiled module's source (the block-arrow and sweep kernels too): one warm marker says
 #: numba's cache holds all of them, so a process decided for the kernels compiles none
 _SOURCES = tuple(os.path.join(os.path.dirname(_SOURCE), f) for f in ("_kernels.py", "_block_kernels.py",
-                                                                     "_rank_kernels.py", "_sweep_kernels.py"))
+                                                                     "_rank_kernels.py", "_sweep_kernels.py",
+                                                                     "_verdict_kernels.py"))
 _MARKER = "natsynth-kernel.warm"
 
 
@@ -111,12 +113,6 @@ def ready(wait: bool = False) -> bool:
 def load_error() -> str | None:
     """Why the kernels did not load (None: loaded, or not tried yet)."""
     return _state["error"]
-
-
-def spent(seconds: float) -> None:
-    """Count ``seconds`` of a numpy Gauss-Newton solve an ``auto`` selection let run (a figure
-    only: since the deterministic ``auto`` it starts nothing)."""
-    _state["numpy_s"] += seconds
 
 
 def wanted(choice: str) -> bool:
@@ -308,7 +304,7 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     else:
         text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
                          else None, detail=_DETAIL.get(code, ""))
-    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist()), reason
+    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist(), stack=X[:nt]), reason
 
 
 def history_costs(problem, X: list) -> list[float] | None:

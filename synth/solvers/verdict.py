@@ -55,8 +55,16 @@ class Plan:
         for members in groups.values():
             first = [roles[i][0] for i in members]
             index = [np.concatenate([inst.index[a] for inst in first]) for a in range(len(first[0].index))]
-            offsets = np.cumsum([0, *(inst.n_rows for inst in first)])[:-1].tolist()
-            self.target_groups.append((first[0].kind, members, index, offsets))
+            # every member's elements in the flat error vector, a row per target row
+            n_eq = first[0].kind.n_eq()
+            el = np.concatenate([self.starts[i] + np.arange(roles[i][0].n_rows * n_eq) for i in members])
+            # what each stacked row's record says of itself: (instance, label, kind, row, tolerance,
+            # the unit of a kind without a measure, the angle tolerance in rad)
+            meta = [(i, inst.label, inst.kind.name, row, tol,
+                     f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1",
+                     math.radians(tol) if tol is not None else 0.0)
+                    for i in members for inst, _, _, tol in (roles[i],) for row in inst.rows]
+            self.target_groups.append((first[0].kind, index, el.reshape(-1, n_eq), meta))
         self.point_ix = _point_index(problem)
         lay = problem.layout
         names = [(n, i) for n, i in lay.design_index.items() if i < problem.nx]
@@ -87,33 +95,67 @@ class Plan:
             sh = scaled[self.hard]
             k = int(np.argmax(sh))  # the first of the largest: the first instance's, row by row
             g = int(self.hard[k])
-            i = int(self.el_inst[g])
-            inst = self.roles[i][0]
-            r = (g - int(self.starts[i])) // inst.kind.n_eq()
-            worst = {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r],
-                     "residual": float(e[g]), "limit": float(limit[g]),
-                     "scaled": float(sh[k]), "role": inst.kind.role}
+            worst = self._worst(g, float(e[g]), float(limit[g]), float(sh[k]))
             hard_ok = bool(sh[k] <= 1.0)
             joints_ok = bool((scaled[self.joint] <= 1.0).all())
-        return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled}
+        return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled, "e": e}
 
-    def target_rows(self, z: np.ndarray, errors: list[np.ndarray], scaled: np.ndarray,
-                    size: float) -> list[dict[str, Any]]:
+    def judged(self, e: np.ndarray, scaled: np.ndarray, lim: np.ndarray, k: int, hard_ok: bool,
+               joints_ok: bool) -> dict[str, Any]:
+        """:meth:`judge`'s answer from the compiled pass's numbers (:mod:`._verdict_kernels`:
+        the scaled errors, the limit per distinct power, the worst hard element ``k``)."""
+        worst = None
+        if k >= 0:
+            g = int(self.hard[k])
+            worst = self._worst(g, float(e[g]), float(lim[self.power_of[g]]), float(scaled[g]))
+        return {"hard_ok": bool(hard_ok), "joints_ok": bool(joints_ok), "worst": worst, "scaled": scaled,
+                "e": e}
+
+    def _worst(self, g: int, residual: float, limit: float, scaled: float) -> dict[str, Any]:
+        i = int(self.el_inst[g])
+        inst = self.roles[i][0]
+        r = (g - int(self.starts[i])) // inst.kind.n_eq()
+        return {"label": inst.label, "kind": inst.kind.name, "row": inst.rows[r], "residual": residual,
+                "limit": limit, "scaled": scaled, "role": inst.kind.role}
+
+    def target_rows(self, z: np.ndarray, e: np.ndarray, scaled: np.ndarray, size: float) -> list[dict[str, Any]]:
         """Every target row, in instance order (the rule of the module docstring of
-        :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row."""
+        :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row (``e``:
+        the flat error vector, ``scaled`` its scaled errors)."""
         rows: dict[int, list[dict[str, Any]]] = {}
-        for kind, members, index, offsets in self.target_groups:
+        for kind, index, el, meta in self.target_groups:
             m = kind.measure([z[ix] for ix in index])
-            cols = None if m is None else {k: m[k].tolist() for k in ("off", "radius_off", "radius") if k in m}
-            for i, at in zip(members, offsets):
-                inst, _, _, tolerance = self.roles[i]
-                err = errors[i]
-                s = scaled[self.starts[i]:self.starts[i] + err.size].reshape(err.shape)
-                held = (s.max(axis=1) <= 1.0).tolist() if err.size else []
-                rows[i] = _records(inst, tolerance, size, held, None if m is None else m["unit"],
-                                   np.abs(err).max(axis=1).tolist() if m is None and err.size else [],
-                                   cols, at)
-        return [rec for i in self.targets for rec in rows[i]]
+            # whether each row holds as a hard row, and a measure-less row's largest |error|: one
+            # reduction for the group's rows
+            held = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
+            if m is None:
+                offs = np.maximum.reduce(np.abs(e[el]), axis=1).tolist() if el.size else []
+                radial = False
+            else:
+                offs, unit = m["off"].tolist(), m["unit"]
+                radial = "radius_off" in m
+                if radial:
+                    r_off, radius = m["radius_off"].tolist(), m["radius"].tolist()
+            for j, (i, label, name, row, tol, unit_r, arc) in enumerate(meta):
+                off = offs[j]
+                u = unit_r if m is None else unit
+                rec = {"label": label, "kind": name, "row": row, "off": off, "unit": u}
+                if tol is None:
+                    met = held[j]
+                elif m is None:
+                    met = off <= tol
+                else:
+                    met = abs(off) <= tol
+                    if radial:  # the tip must also sit within the same arc radially
+                        met = met and abs(r_off[j]) <= radius[j] * arc
+                if radial:
+                    rec["radius_off"] = r_off[j]
+                if u == "length":
+                    rec["relative_to_size"] = abs(off) / size
+                rec["tolerance"] = tol
+                rec["met"] = bool(met) and math.isfinite(off)
+                rows.setdefault(i, []).append(rec)
+        return [rec for i in self.targets for rec in rows.get(i, ())]
 
     def design_warnings(self, problem, z: np.ndarray, size: float, at_bound: float,
                         short_link: float) -> list[str]:
@@ -155,34 +197,6 @@ class Plan:
         return out
 
 
-def _records(inst, tolerance, size, held, unit, offs, cols, at) -> list[dict[str, Any]]:
-    """The target records of one instance: ``held`` whether each row holds as a hard row, ``offs``
-    its largest |error| (a kind without a measure), ``cols`` the measure's columns from row ``at``."""
-    out = []
-    for r, row in enumerate(inst.rows):
-        if cols is None:
-            off = offs[r]
-            unit_r = f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1"
-            met = off <= tolerance if tolerance is not None else held[r]
-            rec = {"off": off, "unit": unit_r}
-        else:
-            off = cols["off"][at + r]
-            rec = {"off": off, "unit": unit}
-            if tolerance is not None:
-                met = abs(off) <= tolerance
-                if "radius_off" in cols:  # the tip must also sit within the same arc radially
-                    met = met and abs(cols["radius_off"][at + r]) <= cols["radius"][at + r] * math.radians(tolerance)
-            else:
-                met = held[r]
-            if "radius_off" in cols:
-                rec["radius_off"] = cols["radius_off"][at + r]
-        if rec["unit"] == "length":
-            rec["relative_to_size"] = abs(rec["off"]) / size
-        out.append({"label": inst.label, "kind": inst.kind.name, "row": row, **rec,
-                    "tolerance": tolerance, "met": bool(met) and math.isfinite(off)})
-    return out
-
-
 def plan_of(problem, roles, length_fields) -> Plan:
     """The problem's :class:`Plan`, built once and kept on it."""
     plan = getattr(problem, "_verdict_plan", None)
@@ -194,6 +208,40 @@ def plan_of(problem, roles, length_fields) -> Plan:
         except AttributeError:  # a problem-like object without attributes: rebuilt each time
             pass
     return plan
+
+
+#: the compiled verdict pass (:mod:`._verdict_kernels`): loaded once the GN kernels are
+_VK: dict[str, Any] = {"module": None, "error": None}
+
+
+def kernels():
+    """The compiled verdict pass's module, or None: only in a process whose Gauss-Newton kernels
+    are loaded (the one selection rule, :func:`synth.solvers.compiled.wanted`, decided for them),
+    and only when it loads (numba compiles it into its cache the first time)."""
+    if _VK["module"] is None and _VK["error"] is None:
+        from . import compiled
+
+        if compiled._state["module"] is None:
+            return None
+        try:
+            from . import _verdict_kernels as vk
+
+            K = compiled._tiny()
+            i = np.zeros(1, np.int64)
+            vk.post(np.ones(1), K, np.zeros(0), np.ones((1, 1)), np.ones(1), np.zeros(0), np.zeros(1),
+                    np.zeros((1, 1), np.int64), np.ones(1), i, i, i, 1e-8)
+            _VK["module"] = vk
+        except Exception as e:  # numba broken for this module: the numpy verdict, and say why
+            _VK["error"] = f"{type(e).__name__}: {e}"
+    return _VK["module"]
+
+
+def load() -> bool:
+    """Load (compiling into numba's cache if cold) the compiled verdict pass; for
+    ``python -m natsynth.build_kernel``."""
+    from . import compiled
+
+    return compiled.ready(wait=True) and kernels() is not None
 
 
 def _point_index(problem) -> np.ndarray | None:
@@ -212,6 +260,11 @@ def _point_index(problem) -> np.ndarray | None:
 def flat_errors(problem, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
     """(flat unweighted error vector of the instances, per-instance views of it, the checks'
     errors) at ``x``: the numbers of ``problem.instance_errors(x)``."""
+    kept = getattr(problem, "_errors_kept", None)
+    if kept is not None:  # a Problem: error_vector's and instance_errors' numbers, in one look-up
+        _, errs, e = kept(x)
+        n = len(problem.instances)
+        return e, errs[:n], errs[n:]
     flat = getattr(problem, "error_vector", None)
     if flat is not None:
         e = flat(x)
