@@ -249,7 +249,7 @@ def _first_use(py: str, cache: str) -> dict:
     from natsynth.synth.solvers import compiled
 
     cmd = [py, "-m", "natsynth", "synthesize", "examples/fourbar_path.toml"]
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "NATSYNTH_KERNEL": "auto"}
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache, "NATSYNTH_KERNEL": "auto", "NATSYNTH_BACKGROUND_BUILD": "1"}
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     lock = os.path.join(compiled._marker_dirs()[0], compiled._marker(cache) + ".lock")
     if os.path.exists(lock):

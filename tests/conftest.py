@@ -1,7 +1,14 @@
 """Test-wide settings. The machines are shared and noisy (2 cores): hypothesis judges its examples,
 not their wall time, so its per-example deadline is off everywhere."""
 
+import os
+
 from hypothesis import settings
+
+# a test that solves under NATSYNTH_KERNEL=auto with numba installed and its cache cold would
+# start the detached kernel build (a minute of both cores) beside the suite, it and every
+# subprocess it starts; the tests of that build clear this themselves
+os.environ["NATSYNTH_BACKGROUND_BUILD"] = "0"
 
 settings.register_profile("natsynth", deadline=None)
 settings.load_profile("natsynth")

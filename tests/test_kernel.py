@@ -222,6 +222,9 @@ def test_one_background_build_at_a_time(monkeypatch, tmp_path):
     started = []
     monkeypatch.setattr(compiled, "_marker_dirs", lambda: [str(tmp_path)])
     monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: started.append((cmd, kw)))
+    monkeypatch.setenv("NATSYNTH_BACKGROUND_BUILD", "0")  # the switch (the test session sets it)
+    assert not compiled.build_in_background() and not started and not list(tmp_path.iterdir())
+    monkeypatch.setenv("NATSYNTH_BACKGROUND_BUILD", "1")
     assert compiled.build_in_background()
     assert not compiled.build_in_background()  # the first one's lock is held
     cmd, kw = started[0]

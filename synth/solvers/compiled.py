@@ -208,12 +208,17 @@ def built(loaders=()) -> bool:
 
 def build_in_background() -> bool:
     """Start ``python -m natsynth.build_kernel --quiet`` detached (its own session, no output to
-    this terminal), unless one started in the last half hour still holds the lock file; True
-    when it was started. Two at once are harmless: numba writes its cache files atomically."""
+    this terminal), unless one started in the last half hour still holds the lock file or
+    ``NATSYNTH_BACKGROUND_BUILD=0`` (a test session, a read-only or metered install: ``auto``
+    then stays numpy until ``python -m natsynth.build_kernel`` is run by hand); True when it was
+    started. Two at once are harmless: numba writes its cache files atomically."""
     import subprocess
     import time
 
     from natsynth.base.files import atomic_write_text
+
+    if os.environ.get("NATSYNTH_BACKGROUND_BUILD", "1").strip() == "0":
+        return False
 
     for d in _marker_dirs():
         lock = os.path.join(d, _marker() + ".lock")
