@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from natsynth.output_files import atomic_write_bytes
+from natsynth.synth.core.batch import sorted_unique
 
 MAX_FRAMES = 60
 SIZE = (560, 420)
@@ -64,7 +65,8 @@ def write_gif(path: Path, paths: Mapping[str, np.ndarray], bodies: Sequence[Sequ
         ImageDraw.Draw(base).regular_polygon((float(x), float(y), 7), 5, fill=black)
     pix = {n: px(p).tolist() for n, p in paths.items()}
     frames = []
-    for k in np.unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int)):
+    # np.unique's stations without its import of numpy.ma (~30 ms: this is drawn in the run's own process)
+    for k in sorted_unique(np.linspace(0, K - 1, min(K, MAX_FRAMES)).round().astype(int)):
         im = base.copy()
         dr = ImageDraw.Draw(im)
         for b, names in enumerate(bodies):

@@ -17,6 +17,10 @@ import sys
 # over them (N = 1000 precision points: 0.7 s on one thread, 1.3-1.7 s on two with a busy core).
 # Must be set before numpy loads; a user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# natsynth renders nothing with MuJoCo's OpenGL: without this, ``import mujoco`` loads its GLFW
+# context, and the glfw package looks for libglfw by starting a Python subprocess per candidate
+# (~0.1-0.2 s of every command that sweeps in MuJoCo). A user's own setting wins.
+os.environ.setdefault("MUJOCO_GL", "disable")
 
 
 def _early(signum, frame) -> None:

@@ -124,9 +124,9 @@ def draw(ctx: RunContext) -> None:
 
 
 def animate(ctx: RunContext) -> None:
-    """``motion.gif``: the MuJoCo sweep frame by frame (natsynth.animation), precision points marked."""
+    """``motion.gif``: the MuJoCo sweep frame by frame (natsynth.animation), precision points
+    marked; drawn in this process (Pillow only) while a worker draws the matplotlib figures."""
     from .animation import write_gif
-    from .plots_worker import draw
 
     mj, model = ctx.curves["mujoco"], ctx.model
     paths = {p: np.asarray(mj[p], float) for p in ctx.points if p in mj and np.asarray(mj[p]).ndim == 2}
@@ -138,8 +138,7 @@ def animate(ctx: RunContext) -> None:
                for n in prescribed for pp in model.precision_points]
     unit = "deg" if ctx.drive.rotary else (ctx.unit or "model units")
     caps = [f"{model.name[:60]}: MuJoCo sweep, drive {v:.4g} {unit}" for v in np.asarray(mj["drive"], float)]
-    draw(ctx.figures, "motion.gif", write_gif, ctx.outdir / "motion.gif", paths, [b for b in bodies if len(b) >= 2],
-         targets, caps)
+    write_gif(ctx.outdir / "motion.gif", paths, [b for b in bodies if len(b) >= 2], targets, caps)
 
 
 def _branch_marks(ctx: RunContext) -> dict:

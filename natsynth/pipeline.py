@@ -32,7 +32,7 @@ from .context import RunContext
 from .jitter import Jitter, add_jitter_option, jitter_design, jitter_poses, jitter_starts
 from .jitter import parse as parse_jitter
 from .progress import Stage
-from .provenance import provenance
+from .provenance import installed_versions, provenance, use_installed_versions
 from .sweeps import mujoco_sweep, reference_pp, size_of, solver_sweep, sweep_values, with_precision_points
 
 __all__ = ["register", "run", "with_precision_points"]
@@ -59,6 +59,11 @@ def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str,
          jitter: Jitter | None, hold: bool, workers: list | None) -> int:
     from .outputset import OutputSet, check_out
 
+    if workers is not None:  # forked first, before any thread: it imports matplotlib while we load and synthesise
+        from .plots_worker import FigureWorker
+
+        # and first of all reads the libraries' installed versions for the provenance below
+        workers.append(FigureWorker(prefetch=installed_versions))
     # an unusable --out fails now, not after a minute of synthesis and sweeps
     outdir = check_out(out, inputs=[spec])
     model = load_spec(spec)
@@ -70,10 +75,6 @@ def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str,
     original = model.copy()  # the baseline design and its poses, before any solver touched them
     if jitter is not None:
         model = jitter_starts(model, jitter)
-    if workers is not None:  # forked now, before any thread: it imports matplotlib while we synthesise
-        from .plots_worker import FigureWorker
-
-        workers.append(FigureWorker())
     with Stage(f"synthesis ({len(model.precision_points)} precision points)"):
         result = synthesize(model, method=method)
     print_summary(model, result, out=sys.stdout)  # the current stdout (the default is bound at import)
@@ -84,6 +85,8 @@ def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str,
     # design and coordinates in the spec's length unit, with "units" saying so (synth.spec.units)
     res_d = result_to_spec_units(original, copy.deepcopy(result.to_dict()))
     res_d["spec"] = str(Path(spec).resolve())
+    if workers:
+        use_installed_versions(workers[0].prefetched())
     res_d["provenance"] = provenance(spec)
     res_d["command"] = "check" if hold else "run"
     res_d["held"] = [n for n, v in original.design.items() if v.fixed]   # check: every one
@@ -191,8 +194,9 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         ctx.mj = mujoco_sweep(ctx.xml, ctx.values, ctx.points)
         ctx.s_coords, ctx.s_vals, ctx.s_msg = solver_sweep(model, result.design, ctx.pose, ctx.drive, ctx.values)
     figures.collect_curves(ctx)
-    if worker is not None:  # the GIF needs MuJoCo's sweep only: drawn while the checks run
-        _early_plots(ctx)
+    # a wheel's figure needs the sweeps only (and the original design's, made now): with a worker it
+    # is drawn while the checks run and the files are written
+    compared = wheel_outputs.compare(ctx)
     crank = ctx.drive.rotary
     ctx.report.data["mujoco_sweep"] = {"points": int(len(ctx.mj["drive"])),
                                        "range": [float(ctx.values[0]), float(ctx.values[-1])],
@@ -204,7 +208,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
             st.advance()
 
     with Stage("files and figures"):
-        wheel_outputs.write(ctx)
+        wheel_outputs.write(ctx, compared)
         figures.write_curves(ctx)
         _plots(ctx)
     ctx.report.write(outdir / "validation.json", ctx.provenance)
@@ -258,15 +262,12 @@ def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, lis
 
 
 def _plots(ctx: RunContext) -> None:
-    """The figures (a name of its own: tests replace it to time a run without matplotlib); with a
-    worker the GIF was asked for earlier (``_early_plots``)."""
+    """The figures (a name of its own: tests replace it to time a run without matplotlib): the
+    matplotlib ones asked for (in the worker, if there is one), then ``motion.gif`` drawn here.
+    Pillow alone draws the GIF (no matplotlib: cheap to import here), and a worker is busy with
+    the matplotlib figures the whole time this process goes on, so it is drawn while this
+    process would otherwise wait for them (measured: benchmarks/main_job.py --trace)."""
     figures.draw(ctx)
-    if ctx.figures is None:
-        figures.animate(ctx)
-
-
-def _early_plots(ctx: RunContext) -> None:
-    """What a worker can draw as soon as MuJoCo's sweep is in: ``motion.gif``."""
     figures.animate(ctx)
 
 

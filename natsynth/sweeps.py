@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from natsynth.synth.analysis.kinematics import Analysis, Drive
+from natsynth.synth.core.batch import sorted_unique
 from natsynth.synth.core.model import Model
 from natsynth.synth.spec.load import analysis_options
 
@@ -107,7 +108,7 @@ def with_precision_points(values: np.ndarray, model: Model, drive: Drive, result
             v = lo + (v - lo) % (2 * math.pi)
         if in_range(v, lo, hi):
             extra.append(min(max(v, lo), hi))
-    out = np.unique(np.concatenate([values, extra]))
+    out = sorted_unique(np.concatenate([values, extra]))  # np.unique's result; it would import numpy.ma (~30 ms)
     # two stations closer than 1e-9 of the range would be one station twice: keep the inserted one
     keep = np.ones(out.size, bool)
     gap = 1e-9 * max(hi - lo, 1e-300)

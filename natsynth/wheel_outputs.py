@@ -17,9 +17,14 @@ from .sweeps import reference_pp, solver_sweep
 GOLDEN_COLUMNS = ["travel_mm", "camber_deg", "toe_deg", "lateral_mm", "longitudinal_mm", "vertical_mm"]
 
 
-def write(ctx: RunContext) -> None:
+def compare(ctx: RunContext) -> dict | None:
+    """The original design swept for comparison (solver and MuJoCo, ``model_original.xml``) and the
+    suspension-curves figure asked for: everything the figure needs exists once both sweeps of the
+    synthesised design are in, so a worker (natsynth.plots_worker) draws it while the checks run
+    and the files are written here. Returns what :func:`write` finishes (None: not a wheel run);
+    a note is kept for :func:`write`, so validation.json lists it where it always has."""
     if "wheel" not in ctx.model.meta:
-        return
+        return None
     from natsynth import validate
 
     from . import plots
@@ -36,7 +41,7 @@ def write(ctx: RunContext) -> None:
         series["synthesised: solver"] = {"travel_mm": travel, **sc}
     series["synthesised: MuJoCo"] = {"travel_mm": travel, **meas.curves(to_mm)}
     values = ctx.values
-    m0 = None
+    m0, notes = None, []
     try:  # the original design, for comparison: context, not a check — say why it is missing
         base = ctx.original
         p0 = Problem.from_model(base)
@@ -54,18 +59,27 @@ def write(ctx: RunContext) -> None:
         series["original: MuJoCo"] = {"travel_mm": travel, **m0.curves(to_mm)}
     except Exception as e:  # noqa: BLE001 - any failure of the comparison is reported, never fatal
         m0 = None
-        ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
+        notes.append(f"original design not swept: {type(e).__name__}: {e}")
     marks: dict[str, list[tuple[float, float]]] = {}
     for t in ctx.vopt["targets"]["point"]:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
-    # the figure first: a worker draws it while the golden files are written here
     draw(ctx.figures, "suspension_curves.png", plots.suspension_curves, ctx.outdir / "suspension_curves.png",
          f"{ctx.model.name}: wheel travel {travel.min():+.0f}..{travel.max():+.0f} mm", travel, series, marks)
+    return {"original": m0, "notes": notes}
+
+
+def write(ctx: RunContext, compared: dict | None) -> None:
+    """The golden curve files of both designs (``compared``: :func:`compare`'s, after the checks)."""
+    if compared is None:
+        return
+    to_mm = length_label(ctx.model)[0]
+    ctx.report.notes.extend(compared["notes"])
+    m0 = compared["original"]
     if m0 is not None:
         try:
             m0.to_csv(ctx.outdir / "golden_original.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
                       provenance=ctx.provenance)
         except Exception as e:  # noqa: BLE001 - as above: the comparison is context, never fatal
             ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
-    meas.to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm, columns=GOLDEN_COLUMNS,
-                provenance=ctx.provenance)
+    ctx.mj["measurement"].to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm,
+                                 columns=GOLDEN_COLUMNS, provenance=ctx.provenance)

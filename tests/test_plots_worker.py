@@ -139,28 +139,29 @@ def _files(out: Path) -> dict:
 
 @pytest.mark.usefixtures("needs_worker")
 def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set(tmp_path, monkeypatch, capsys):
-    import natsynth.animation as an
+    from natsynth import plots
 
     out = tmp_path / "w"
     monkeypatch.setenv("NATSYNTH_FIGURES", "worker")
     assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 0
     before = {f.name: f.read_bytes() for f in out.iterdir()}
     capsys.readouterr()
-    monkeypatch.setattr(an, "write_gif", _fails)  # looked up by name in the forked worker: it fails there
+    monkeypatch.setattr(plots, "function_curves", _fails)  # pickled by name, run in the worker: it fails there
     assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 3
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "figure worker: motion.gif not drawn: ValueError: no figure for motion.gif" in err[0]
+    assert len(err) == 1 and \
+        "figure worker: output_angles.png not drawn: ValueError: no figure for output_angles.png" in err[0]
     assert {f.name: f.read_bytes() for f in out.iterdir()} == before
     assert [p.name for p in (tmp_path / "w.sets").iterdir() if p.name.startswith(".stage-")] == []
 
 
 @pytest.mark.usefixtures("needs_worker")
 def test_an_interrupt_while_the_worker_draws_ends_the_run_and_the_worker(tmp_path, monkeypatch, capsys):
-    import natsynth.animation as an
+    from natsynth import plots
 
     pid = tmp_path / "pid"
     monkeypatch.setenv("NATSYNTH_FIGURES", "worker")
-    monkeypatch.setattr(an, "write_gif", _SleepGif(pid))  # a lambda would not pickle; an instance does
+    monkeypatch.setattr(plots, "function_curves", _SleepFigure(pid))  # a lambda would not pickle; an instance does
 
     # a process, not a thread: with another thread running no worker would be forked
     killer = multiprocessing.get_context("fork").Process(target=_interrupt_when_drawing, args=(pid, os.getpid()))
@@ -185,13 +186,13 @@ def _interrupt_when_drawing(pidfile: Path, parent: int) -> None:
     os.kill(parent, signal.SIGINT)
 
 
-class _SleepGif:
-    """write_gif's stand-in that sleeps in the worker (an instance of a module-level class pickles)."""
+class _SleepFigure:
+    """A figure's stand-in that sleeps in the worker (an instance of a module-level class pickles)."""
 
     def __init__(self, pidfile):
         self.pidfile = pidfile
 
-    def __call__(self, path, *args):
+    def __call__(self, path, *args, **kwargs):
         _sleeps(path, self.pidfile)
 
 
@@ -235,3 +236,27 @@ def test_the_worker_path_writes_the_same_files_as_the_sequential_one(tmp_path, m
         runs[mode] = _files(out)
     assert "motion.gif" in runs["worker"] and "output_angles.png" in runs["worker"]
     assert runs["inline"] == runs["worker"]
+
+
+RACE = """
+import signal
+signal.signal(signal.SIGTERM, lambda *a: None)   # a parent handler that does not end the process
+from natsynth.plots_worker import FigureWorker
+for _ in range(20):
+    w = FigureWorker(warm=False, prefetch=str)
+    w.stop()                                    # at once: before the worker set its own handlers
+    assert w._proc.exitcode == -signal.SIGTERM, w._proc.exitcode
+print("ok")
+"""
+
+
+def test_a_worker_stopped_the_moment_it_is_forked_is_gone():
+    """The worker is forked with SIGINT/SIGTERM blocked: a SIGTERM sent before it set its own
+    handlers waits for them, instead of reaching the parent's inherited handler (a ``run`` whose
+    --out was refused right after the fork hung in stop() for ever)."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", RACE], capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[1])
+    assert p.stdout.strip() == "ok", p.stderr[-1000:]

@@ -87,9 +87,17 @@ def with_keyframes(xml: str, keys: Sequence[tuple[str, np.ndarray]]) -> str:
     """The MJCF text with a ``<keyframe>`` element holding one ``<key name qpos>`` per entry."""
     if not keys:
         return xml
-    from xml.sax.saxutils import quoteattr
-
-    lines = ["  <keyframe>"] + [f"    <key name={quoteattr(n)} qpos=\"{' '.join(repr(float(v)) for v in q)}\"/>"
+    lines = ["  <keyframe>"] + [f"    <key name={_quoteattr(n)} qpos=\"{' '.join(repr(float(v)) for v in q)}\"/>"
                                 for n, q in keys] + ["  </keyframe>"]
     at = xml.rindex("</mujoco>")
     return xml[:at] + "\n".join(lines) + "\n" + xml[at:]
+
+
+def _quoteattr(text: str) -> str:
+    """``xml.sax.saxutils.quoteattr(text)``, the same characters (tests/test_main_job_imports.py compares
+    them), without its import of urllib.request, http.client and ssl (~30 ms of every run)."""
+    text = text.replace("&", "&amp;").replace(">", "&gt;").replace("<", "&lt;")
+    text = text.replace("\n", "&#10;").replace("\r", "&#13;").replace("\t", "&#9;")
+    if '"' not in text:
+        return f'"{text}"'
+    return f"'{text}'" if "'" not in text else '"{}"'.format(text.replace('"', "&quot;"))

@@ -1,0 +1,160 @@
+"""The main job's floor (issue 28, item 3): what ``natsynth run`` no longer loads in its own process,
+and that the cheaper ways give the very same bytes (benchmarks/main_job.py measures the time).
+
+* ``MUJOCO_GL=disable`` (natsynth.cli, unless the user set it): ``import mujoco`` then skips its
+  GLFW context, whose library search starts a Python subprocess per candidate;
+* keyframe names quoted without ``xml.sax.saxutils`` (which imports urllib.request, http.client, ssl);
+* sweep stations and GIF frames de-duplicated without ``np.unique`` (which imports numpy.ma);
+* the provenance's installed versions read by the figure worker (importlib.metadata) while the
+  parent synthesises.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import subprocess
+import sys
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: the run's process must not load these (the worker may: matplotlib imports what it likes)
+NOT_IN_THE_RUN = ("glfw", "mujoco.glfw", "xml.sax.saxutils", "urllib.request", "http.client", "ssl", "numpy.ma",
+                  "matplotlib")
+
+PROBE = """
+import json, sys
+from natsynth.cli import main
+code = main({argv!r})
+print(json.dumps({{"code": code, "modules": sorted(sys.modules), "gl": __import__("os").environ.get("MUJOCO_GL")}}))
+"""
+
+
+def _probe(argv: list[str], **env: str) -> dict:
+    e = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "NATSYNTH_FIGURES")}
+    e.update(MPLBACKEND="Agg", **env)
+    p = subprocess.run([sys.executable, "-c", PROBE.format(argv=argv)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300, env=e)
+    assert p.returncode == 0, p.stderr[-2000:]
+    return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def test_the_run_process_loads_no_gl_urllib_or_matplotlib(tmp_path):
+    """The figures are drawn in the worker (forked: it has its own sys.modules), the GIF here with
+    Pillow; MuJoCo's GL context and the XML quoting's urllib are not loaded. (numpy.ma is: this
+    example's fused kernel calls np.unique, synth/core/fused.py; the main job's is checked below.)"""
+    d = _probe(["run", str(ROOT / "examples" / "wiper_linkage1.toml"), "--out", str(tmp_path / "o"), "--steps", "37"],
+               NATSYNTH_FIGURES="worker")
+    assert d["code"] == 0 and d["gl"] == "disable"
+    mods = set(d["modules"])
+    assert "mujoco" in mods and "PIL.Image" in mods  # it did sweep in MuJoCo and draw the GIF here
+    assert sorted(m for m in NOT_IN_THE_RUN if m in mods and m != "numpy.ma") == []
+    assert (tmp_path / "o" / "motion.gif").stat().st_size > 0 and (tmp_path / "o" / "output_angles.png").exists()
+
+
+@pytest.mark.slow  # a whole run of the main job (~2 s); the wiper run above is the default suite's
+def test_the_main_job_process_loads_none_of_them(tmp_path):
+    d = _probe(["run", str(ROOT / "examples" / "five_link_motion.toml"), "--out", str(tmp_path / "o")],
+               NATSYNTH_FIGURES="worker")
+    assert d["code"] == 0
+    assert sorted(m for m in NOT_IN_THE_RUN if m in set(d["modules"])) == []
+    assert (tmp_path / "o" / "motion.gif").exists() and (tmp_path / "o" / "suspension_curves.png").exists()
+
+
+def test_a_users_mujoco_gl_is_kept():
+    p = subprocess.run([sys.executable, "-c", "import os, natsynth.cli; print(os.environ['MUJOCO_GL'])"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60, env={**os.environ, "MUJOCO_GL": "egl"})
+    assert p.stdout.strip() == "egl", p.stderr
+
+
+def test_keyframe_names_are_quoted_exactly_as_the_standard_library_quotes_them():
+    """The reference is xml.sax.saxutils.quoteattr itself, on every special character and on
+    random names made of them (both quote kinds, entities, controls, non-ASCII)."""
+    from natsynth.validate.keyframes import _quoteattr
+
+    alphabet = list("&<>\"'\n\r\t aZ9_-é€\u202e;%")
+    rng = random.Random(28)
+    names = ["P1", "", "a\"b", "a'b", "a\"b'c", "&amp;", "<key>", *alphabet]
+    names += ["".join(rng.choice(alphabet) for _ in range(rng.randint(1, 12))) for _ in range(2000)]
+    for n in names:
+        assert _quoteattr(n) == quoteattr(n), repr(n)
+
+
+def test_sweep_stations_are_what_np_unique_gives():
+    """with_precision_points' stations are np.unique's (the reference), precision values inserted
+    on, between and beside the grid, -0.0 and 0.0 among them."""
+    from natsynth.synth.core.batch import sorted_unique
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        grid = np.linspace(-0.1, 0.1, int(rng.integers(2, 50)))
+        extra = np.concatenate([rng.choice(grid, 3), rng.uniform(-0.1, 0.1, 2), [0.0, -0.0]])
+        a = np.concatenate([grid, extra])
+        u = sorted_unique(a)
+        assert u.tobytes() == np.unique(a).tobytes()
+        k = np.linspace(0, 200, 60).round().astype(int)
+        assert np.array_equal(sorted_unique(k), np.unique(k))
+
+
+@pytest.mark.parametrize("when", ["taken", "not taken"])
+def test_the_worker_prefetches_the_installed_versions_the_parent_would_read(when):
+    """installed_versions() in the forked worker is what this process reads itself; finish() works
+    whether the parent took the prefetched value or not (it is the worker's first message)."""
+    import time
+
+    from natsynth.plots_worker import FigureWorker
+    from natsynth.provenance import installed_versions
+
+    here = installed_versions()
+    w = FigureWorker(warm=False, prefetch=installed_versions)
+    try:
+        if when == "taken":
+            got = None
+            for _ in range(3000):
+                got = w.prefetched()
+                if got is not None:
+                    break
+                time.sleep(0.01)
+            assert got == here and w.prefetched() is None  # once
+        w.submit("x.txt", str)  # a job after it: its answer is not mistaken for the prefetch
+        w.finish()
+    finally:
+        w.stop()
+
+
+def _raises():
+    raise RuntimeError("no metadata")
+
+
+def test_a_prefetch_that_fails_is_none_and_the_parent_looks_it_up_itself():
+    import time
+
+    from natsynth.plots_worker import FigureWorker
+
+    w = FigureWorker(warm=False, prefetch=_raises)
+    try:
+        for _ in range(3000):
+            if w._conn.poll(0):
+                break
+            time.sleep(0.01)
+        assert w.prefetched() is None
+        w.finish()
+    finally:
+        w.stop()
+
+
+def test_provenance_takes_the_prefetched_versions_but_a_loaded_library_reports_its_own(monkeypatch):
+    from natsynth import provenance as pv
+
+    monkeypatch.setattr(pv, "_READ_ELSEWHERE", {})
+    pv.use_installed_versions({"scipy": "9.9.9", "numpy": "0.0.1"})
+    assert pv.library_version("scipy") == ("9.9.9" if "scipy" not in sys.modules else sys.modules["scipy"].__version__)
+    assert pv.library_version("numpy") == np.__version__  # imported here: what actually ran
+    pv.use_installed_versions(None)  # not ready: nothing changes
+    assert pv._READ_ELSEWHERE == {"scipy": "9.9.9", "numpy": "0.0.1"}
