@@ -16,6 +16,8 @@ Numbers are the paper's (metres); none are read from outside the repository.
 
 from __future__ import annotations
 
+from operator import itemgetter
+
 import numpy as np
 from natsynth.synth import Analysis, Drive, Model
 
@@ -163,11 +165,12 @@ def scaled_model(N: int, poses: list[dict[str, list[float]]] | None = None) -> M
     for k, v in CHASSIS.items():
         m.point(k, fixed=v)
     for k in KNUCKLE:
-        m.point(k, initial={p: poses[i][k] for i, p in enumerate(pps)})
+        m.point(k, initial=dict(zip(pps, map(itemgetter(k), poses))))
     y = lateral_target(z)
-    m.point("11", prescribed={p: [0.0, float(y[i]), float(z[i])] for i, p in enumerate(pps)})
-    m.point("12", prescribed={p: [0.0, float(y[i]) - AXIS_LENGTH, float(z[i])]
-                              for i, p in enumerate(pps)})
+    # the targets' rows in one array call each (the same floats as float(y[i]) - AXIS_LENGTH)
+    zero = np.zeros(N)
+    m.point("11", prescribed=dict(zip(pps, np.column_stack([zero, y, z]).tolist())))
+    m.point("12", prescribed=dict(zip(pps, np.column_stack([zero, y - AXIS_LENGTH, z]).tolist())))
     d = original_design()
     d.pop("L11_12")
     _design(m, d)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import numbers
 from collections.abc import Mapping
+from itertools import chain
 from typing import Any
 
 import numpy as np
@@ -67,6 +68,31 @@ def coords(value: Any, dim: int, fieldname: str) -> np.ndarray:
     if len(items) != dim:
         raise SpecError(fieldname, f"expected {dim} coordinates, got {len(items)}")
     return np.array([finite(v, f"{fieldname}[{i}]") for i, v in enumerate(items)])
+
+
+#: the element types :func:`coords_rows` converts in one array call: for them ``float(v)`` and
+#: numpy's conversion are the same number (anything else, bools included, goes through
+#: :func:`coords`, which names the entry that is wrong)
+_PLAIN_NUMBERS = frozenset({float, int, np.float64, np.float32, np.int64, np.int32})
+
+
+def coords_rows(rows: list, dim: int) -> np.ndarray | None:
+    """``rows`` as one ``(len(rows), dim)`` float array when each row is a list or tuple of
+    ``dim`` plain numbers (``_PLAIN_NUMBERS``), all finite within ±MAX_ABS — what :func:`coords`
+    gives row by row, in one call (its per-entry checks were most of building a model of 10,000
+    precision points). None when any row is anything else: then :func:`coords` on each row finds
+    the first wrong entry and names it."""
+    if not set(map(type, rows)) <= {list, tuple}:
+        return None
+    if not set(map(type, chain.from_iterable(rows))) <= _PLAIN_NUMBERS:
+        return None
+    try:
+        a = np.array(rows, dtype=float)
+    except (ValueError, OverflowError):  # ragged rows, an integer beyond the float range
+        return None
+    if a.shape != (len(rows), dim) or not (np.abs(a) <= MAX_ABS).all():  # NaN fails it too
+        return None
+    return a
 
 
 def whole(value: Any, fieldname: str, lo: int, hi: int) -> int:

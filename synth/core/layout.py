@@ -27,32 +27,26 @@ class Layout:
         #: precision point name → its position (the compile path looks names up per constraint:
         #: a list's ``index`` made compile quadratic in N)
         self.pp_index: dict[str, int] = {p: i for i, p in enumerate(pps)}
-        self.x_names: list[str] = []
-        x0: list[float] = []
         moving = [e for e in model.entities.values() if e.kind == "moving"]
         self.entity_index: dict[str, np.ndarray] = {}
-        for e in moving:
-            self.entity_index[e.name] = np.empty((N, d), dtype=np.int64)
         # unknowns point by point, entity by entity, axis by axis (paper eq 31's block order)
         n_e = len(moving)
         order = np.arange(N * n_e * d, dtype=np.int64).reshape(N, n_e, d)
+        q0 = np.empty((N, n_e, d))
         for j, e in enumerate(moving):
             self.entity_index[e.name] = order[:, j, :].copy()
-        if n_e:
-            # one array call for all points (a stack per precision point was a tenth of a compile
-            # at 10,000 of them)
-            x0.extend(np.array([[e.initial[p][:d] for e in moving] for p in pps], float).ravel().tolist())
+            q0[:, j, :] = _table(e, pps, d)  # one array call per entity, not one per point
         axes = AXIS_NAMES[:d]
-        self.x_names.extend(f"{e.name}.{a}@{p}" for p in pps for e in moving for a in axes)
-        self.n_q = len(x0)
+        heads = [f"{e.name}.{a}@" for e in moving for a in axes]
+        self.x_names: list[str] = [h + p for p in pps for h in heads]
+        self.n_q = q0.size
         self.design_index: dict[str, int] = {}
         free = [v for v in model.design.values() if not v.fixed]
-        for v in free:
-            self.design_index[v.name] = len(x0)
+        for i, v in enumerate(free):
+            self.design_index[v.name] = self.n_q + i
             self.x_names.append(v.name)
-            x0.append(v.value)
-        self.nx = len(x0)
-        self.x0 = np.array(x0)
+        self.x0 = np.concatenate([q0.ravel(), np.array([v.value for v in free], float)])
+        self.nx = self.x0.size
         self.lower = np.full(self.nx, -math.inf)
         self.upper = np.full(self.nx, math.inf)
         for v in free:
@@ -76,11 +70,12 @@ class Layout:
                         row.append(self.const_slot(c, shared=False))
                 self.entity_index[e.name] = np.repeat(np.array(row)[None, :], N, axis=0)
             elif e.kind == "prescribed":
-                t = np.empty((N, d), dtype=np.int64)
-                for i, p in enumerate(pps):
-                    for k in range(d):
-                        t[i, k] = self.const_slot(float(e.initial[p][k]), shared=False)
-                self.entity_index[e.name] = t
+                # a slot of its own per coordinate, point by point, axis by axis (const_slot's
+                # unshared order), all at once
+                values = _table(e, pps, d)
+                start = self.nx + len(self.consts)
+                self.entity_index[e.name] = start + np.arange(N * d, dtype=np.int64).reshape(N, d)
+                self.consts.extend(values.ravel().tolist())
 
     def const_slot(self, value: float, shared: bool = True) -> int:
         """Index in z of a constant; literals share slots, named constants get their own."""
@@ -95,3 +90,12 @@ class Layout:
 
     def z_initial(self) -> np.ndarray:
         return np.concatenate([self.x0, np.array(self.consts)])
+
+
+def _table(e, pps: list[str], d: int) -> np.ndarray:
+    """An entity's coordinates at every precision point as one ``(N, d)`` float array."""
+    rows = list(map(e.initial.__getitem__, pps))
+    try:
+        return np.array(rows, float)[:, :d]
+    except ValueError:  # rows of different lengths (only the first d coordinates count)
+        return np.array([r[:d] for r in rows], float)

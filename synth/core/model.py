@@ -17,6 +17,7 @@ import numpy as np
 
 from .arguments import _what, flag, mapping, sequence, text
 from .arguments import coords as _coords
+from .arguments import coords_rows as _coords_rows
 from .arguments import finite as _finite
 from .constraints import KINDS
 from .constraints.base import Instance
@@ -102,10 +103,15 @@ class Model:
         pps = [str(p) for p in precision_points]
         if not pps:
             raise SpecError("mechanism.precision_points", "needs at least one precision point")
-        for p in pps:
-            check_name(p, "mechanism.precision_points", "precision point name")
-            if "@" in p:
-                raise SpecError("mechanism.precision_points", f"bad name {p!r} (no '@')")
+        joined = "".join(pps)
+        # all names at once when none can be wrong (printable text excludes every control
+        # category check_name refuses); otherwise name by name, the first wrong one named
+        if not (joined.isprintable() and "@" not in joined and 0 < min(map(len, pps))
+                and max(map(len, pps)) <= MAX_NAME):
+            for p in pps:
+                check_name(p, "mechanism.precision_points", "precision point name")
+                if "@" in p:
+                    raise SpecError("mechanism.precision_points", f"bad name {p!r} (no '@')")
         if len(set(pps)) != len(pps):
             raise SpecError("mechanism.precision_points", "precision point names repeat")
         self.dim = dim
@@ -151,13 +157,19 @@ class Model:
             fname = f"{where}.{'initial' if initial is not None else 'prescribed'}"
             per_pp: dict[str, np.ndarray] = {}
             if isinstance(data, dict):
-                for k in data:
-                    if str(k) not in self._pp_set:
-                        raise SpecError(f"{fname}.{k}", f"unknown precision point {k!r}")
-                for p in self.precision_points:
-                    if p not in data and str(p) not in data:
-                        raise SpecError(fname, f"missing precision point {p!r}")
-                    per_pp[p] = _coords(data[p], self.dim, f"{fname}.{p}")
+                pps = self.precision_points
+                if data.keys() != self._pp_set:  # (the common case: exactly the names, checked at once)
+                    for k in data:
+                        if str(k) not in self._pp_set:
+                            raise SpecError(f"{fname}.{k}", f"unknown precision point {k!r}")
+                    for p in pps:
+                        if p not in data:
+                            raise SpecError(fname, f"missing precision point {p!r}")
+                table = _coords_rows(list(map(data.__getitem__, pps)), self.dim)
+                if table is not None:  # every row plain: one array, a row (view) per point
+                    per_pp = dict(zip(pps, table))
+                else:  # row by row, the first wrong entry named
+                    per_pp = {p: _coords(data[p], self.dim, f"{fname}.{p}") for p in pps}
             else:
                 c = _coords(data, self.dim, fname)
                 per_pp = {p: c.copy() for p in self.precision_points}
