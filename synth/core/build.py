@@ -52,10 +52,15 @@ class BuildContext:
                           "precision points; drop 'at'")
             self.rows: list[int | None] = [None]
             self.row_labels = ["&".join(sorted(_at_pps(decl.fields), key=layout.pp_index.__getitem__))]
-        else:
-            names = decl.at if decl.at is not None else pps
-            self.rows = [layout.pp_index[p] for p in names]
-            self.row_labels = list(names)
+            self._take: np.ndarray | None = None
+        elif decl.at is not None:
+            self.rows = [layout.pp_index[p] for p in decl.at]
+            self.row_labels = list(decl.at)
+            self._take = np.array(self.rows, np.intp)
+        else:  # every precision point in order: a table is taken whole
+            self.rows = list(range(len(pps)))
+            self.row_labels = list(pps)
+            self._take = None
         self.R = len(self.rows)
 
     def fail(self, fieldname: str, problem: str):
@@ -100,7 +105,7 @@ class BuildContext:
                 self.fail(fieldname, f"{name!r} moves: in a constraint that ties precision "
                           f"points name it as {name}@<precision point>")
             return table[:1].copy()
-        return table[self.rows].copy()
+        return table.copy() if self._take is None else table[self._take]
 
     def entity(self, fieldname: str) -> np.ndarray:
         """An entity field; a field that only makes sense for a point (or only for a vector,
@@ -227,12 +232,10 @@ class BuildContext:
         """Constants holding a reference for ``idx``: given values, else the initial values."""
         if fieldname in self.fields:
             return self.per_row(fieldname, idx.shape[1])
-        z0 = self.layout.z_initial()
-        out = np.empty_like(idx)
-        for r in range(idx.shape[0]):
-            for j in range(idx.shape[1]):
-                out[r, j] = self.layout.const_slot(float(z0[idx[r, j]]))
-        return out
+        lay = self.layout
+        values = [float(lay.x0[i]) if i < lay.nx else lay.consts[i - lay.nx] for i in idx.ravel().tolist()]
+        out = np.array([lay.const_slot(v) for v in values], dtype=idx.dtype)  # row by row, as before
+        return out.reshape(idx.shape)
 
 
 def _finite_ctx(ctx: BuildContext, v: Any, fname: str) -> float:

@@ -37,14 +37,15 @@ class Layout:
             self.entity_index[e.name] = order[:, j, :].copy()
             q0[:, j, :] = _table(e, pps, d)  # one array call per entity, not one per point
         axes = AXIS_NAMES[:d]
-        heads = [f"{e.name}.{a}@" for e in moving for a in axes]
-        self.x_names: list[str] = [h + p for p in pps for h in heads]
+        # the unknowns' names on first use (150,000 strings at 10,000 points; a solve reads none)
+        self._names = ([f"{e.name}.{a}@" for e in moving for a in axes], tuple(pps))
+        self._x_names: list[str] | None = None
         self.n_q = q0.size
         self.design_index: dict[str, int] = {}
         free = [v for v in model.design.values() if not v.fixed]
         for i, v in enumerate(free):
             self.design_index[v.name] = self.n_q + i
-            self.x_names.append(v.name)
+        self._names += ([v.name for v in free],)
         self.x0 = np.concatenate([q0.ravel(), np.array([v.value for v in free], float)])
         self.nx = self.x0.size
         self.lower = np.full(self.nx, -math.inf)
@@ -76,6 +77,14 @@ class Layout:
                 start = self.nx + len(self.consts)
                 self.entity_index[e.name] = start + np.arange(N * d, dtype=np.int64).reshape(N, d)
                 self.consts.extend(values.ravel().tolist())
+
+    @property
+    def x_names(self) -> list[str]:
+        """``entity.axis@pp`` of every coordinate unknown, then the free design variables."""
+        if self._x_names is None:
+            heads, pps, free = self._names
+            self._x_names = [h + p for p in pps for h in heads] + free
+        return self._x_names
 
     def const_slot(self, value: float, shared: bool = True) -> int:
         """Index in z of a constant; literals share slots, named constants get their own."""

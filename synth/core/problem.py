@@ -20,7 +20,7 @@ from .blockarrow import BlockArrow
 from .build import BuildContext
 from .constraints import KINDS
 from .constraints.base import Instance
-from .fused import FusedKernel, GroupLayout, fuse_default, template
+from .fused import FusedKernel, GroupLayout, fuse_default, template, unique_inverse
 from .layout import Layout
 from .model import Model
 
@@ -44,7 +44,7 @@ class Problem(BatchEvaluation):
     #: on the structure (groups, fused kernel, CSR pattern): :meth:`_bind` sets exactly these, and
     #: the set-up reuse of :mod:`synth.core.reuse` shares every other attribute. A new value
     #: of the model goes into :meth:`_bind` and this tuple together.
-    OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "x_names", "consts")
+    OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "consts")
 
     def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance],
                  fuse: bool | None = None) -> None:
@@ -64,8 +64,12 @@ class Problem(BatchEvaluation):
         self.x0 = layout.x0.copy()
         self.lower = layout.lower
         self.upper = layout.upper
-        self.x_names = layout.x_names
         self.consts = np.array(layout.consts)
+
+    @property
+    def x_names(self) -> list[str]:
+        """The unknowns' names (the layout's, built on first use)."""
+        return self.layout.x_names
 
     @classmethod
     def from_model(cls, model: Model, include_functional: bool = True, fuse: bool | None = None) -> Problem:
@@ -181,14 +185,16 @@ class Problem(BatchEvaluation):
         one CSR slot and are summed there, as the COO → CSR conversion would (``_slot``: the slot
         of every kept value).
         """
-        key = self._grows.astype(np.int64) * max(self.nx, 1) + self._gcols
+        nx = max(self.nx, 1)
+        key = self._grows.astype(np.int64) * nx + self._gcols
         del self._grows, self._gcols  # read only here
-        uniq, slot = np.unique(key, return_inverse=True)
+        uniq, slot = unique_inverse(key)
         idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
-        self._csr_indices = (uniq % max(self.nx, 1)).astype(idx_dtype)
-        self._csr_indptr = np.searchsorted(uniq // max(self.nx, 1),
-                                           np.arange(self.m + 1)).astype(idx_dtype)
-        self._slot = slot.ravel()
+        rows = uniq // nx
+        self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
+        self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
+        del rows
+        self._slot = slot
         kept = np.flatnonzero(self._gkeep)
         self._build_scatter(kept)
         self._block_structure: BlockArrow | None | bool = False  # not built yet
