@@ -133,11 +133,30 @@ def test_kernel_layout_and_pattern_equal_the_old_ones(make, monkeypatch):
     for (f, src), (g, ref) in zip(p.kernel.special, old.special):
         assert f == g
         _same(src, ref, "special")
-    indices, indptr, slot, uniq = old_csr(seen["key"] // max(p.nx, 1), seen["key"] % max(p.nx, 1), p.m, p.nx)
+    rows, cols = _old_pattern(p)
+    keep = cols < p.nx
+    _same(seen["key"], rows[keep].astype(np.int64) * max(p.nx, 1) + cols[keep], "pattern keys")
+    _same(p._gkeep, keep, "pattern kept")
+    indices, indptr, slot, uniq = old_csr(rows[keep], cols[keep], p.m, p.nx)
     _same(p._csr_indices, indices, "csr indices")
     _same(p._csr_indptr, indptr, "csr indptr")
     _same(p._slot, slot, "slot")
     _same(p._kernel_slot, np.searchsorted(uniq, p.kernel.jac_key), "kernel slot")
+
+
+def _old_pattern(p: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """Every Jacobian block's (row, column) in group order, as _build_groups laid them out at
+    1ce4f66 (rows from each group's residual positions, columns from its index arrays)."""
+    rows, cols, at = [], [], 0
+    for kind, index, _ in p._groups:
+        R, m = index[0].shape[0], kind.n_eq()
+        base = p._gpos[at:at + R * m].reshape(R, m)
+        at += R * m
+        for ix in index:
+            k = ix.shape[1]
+            rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).ravel())
+            cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).ravel())
+    return np.concatenate(rows), np.concatenate(cols)
 
 
 def test_mixed_rows_take_the_entry_by_entry_path(monkeypatch):

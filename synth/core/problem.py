@@ -13,7 +13,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import fused
 from .batch import BatchEvaluation, sorted_unique
 from .batch import split_columns as _split
 from .blockarrow import BlockArrow
@@ -124,7 +123,7 @@ class Problem(BatchEvaluation):
             groups.setdefault(key, []).append(i)
         self._groups = []
         self._fused: list[tuple[np.ndarray, list[slice], np.ndarray | None]] = []
-        rows, cols, pos = [], [], []
+        keys, kept, pos = [], [], []
         #: (R, m, k) shape of every Jacobian block, in the order the values are concatenated
         self._block_shapes: list[tuple[int, int, int]] = []
         #: the groups the fused kernel does not take: (group, residual rows, weight per row or None)
@@ -132,9 +131,10 @@ class Problem(BatchEvaluation):
         #: each group's range in ``_block_shapes``
         self._group_blocks: list[tuple[int, int]] = []
         fusable: list[GroupLayout] = []
-        # the pattern's indices in int32 where they fit (rows < m, columns < nz): with the fused
-        # kernel's layout they are most of a compile's memory at 10,000 precision points
-        idx = np.int32 if max(self.m, self.nx + self.consts.size) < fused.INDEX_LIMIT else np.int64
+        # the pattern as one key row·nx + column per value on an unknown, block by block (no
+        # row and column arrays of every value: with the fused kernel's layout they were most
+        # of a compile's memory and time at 10,000 precision points)
+        nx = max(self.nx, 1)
         for key, members in groups.items():
             insts = [self.instances[i] for i in members]
             kind = insts[0].kind
@@ -164,18 +164,21 @@ class Problem(BatchEvaluation):
             for ix in index:
                 k = ix.shape[1]
                 self._block_shapes.append((R, m, k))
-                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).astype(idx).ravel())
-                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).astype(idx).ravel())
+                on_x = ix < self.nx
+                sel = on_x[0]
+                if (on_x == sel).all():  # the same columns on unknowns in every row: keys of those only
+                    kept.append(np.broadcast_to(sel, (R, m, k)).ravel())
+                    keys.append((base.astype(np.int64)[:, :, None] * nx + ix[:, None, sel]).ravel())
+                else:
+                    on_x = np.broadcast_to(on_x[:, None, :], (R, m, k)).ravel()
+                    kept.append(on_x)
+                    keys.append((base.astype(np.int64)[:, :, None] * nx + ix[:, None, :]).ravel()[on_x])
             pos.append(rowpos)
         self._gpos = np.concatenate(pos) if pos else np.zeros(0, np.int64)
-        self._ginv = np.argsort(self._gpos)
-        rows_a = np.concatenate(rows) if rows else np.zeros(0, idx)
-        del rows
-        cols_a = np.concatenate(cols) if cols else np.zeros(0, idx)
-        del cols
-        self._gkeep = cols_a < self.nx
-        self._grows, self._gcols = rows_a[self._gkeep], cols_a[self._gkeep]
-        del rows_a, cols_a  # (before the kernel's layout, the other large transient)
+        self._ginv = np.argsort(self._gpos, kind="stable")  # (distinct rows: any sort's order)
+        self._gkeep = np.concatenate(kept) if kept else np.zeros(0, bool)
+        self._gkey = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+        del keys, kept  # (before the kernel's layout, the other large transient)
         self.kernel = FusedKernel(fusable, self.nx, self.nx + self.consts.size, self.m) if fusable else None
 
     def _build_csr(self) -> None:
@@ -186,9 +189,10 @@ class Problem(BatchEvaluation):
         of every kept value).
         """
         nx = max(self.nx, 1)
-        key = self._grows.astype(np.int64) * nx + self._gcols
-        del self._grows, self._gcols  # read only here
+        key = self._gkey
+        del self._gkey  # read only here
         uniq, slot = unique_inverse(key)
+        del key
         idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
         rows = uniq // nx
         self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
