@@ -23,7 +23,7 @@ import os
 
 import numpy as np
 
-from .forms import FACTORS, FUNCS, fusable_terms
+from .forms import FACTORS, FUNCS, MAX_DEGREE, fusable_terms
 from .fusedlayout import GroupLayout, Template, _Builder, _runs, template, unique_inverse
 
 __all__ = ["FusedKernel", "GroupLayout", "Template", "fusable_terms", "fuse_default", "template",
@@ -75,16 +75,21 @@ class FusedKernel:
         # row's forms come laid out so, in form order)
         self.form_cols = np.concatenate(b.form_cols)
         self.form_vals = np.concatenate(b.form_vals)
-        self.form_id = np.repeat(np.arange(b.nforms), np.concatenate(b.form_len))
+        self.form_id = np.concatenate(b.form_id)
         self.form_const = np.concatenate(b.form_const)
-        b.form_cols = b.form_vals = b.form_len = b.form_const = None  # freed once read: the peak
+        b.form_cols = b.form_vals = b.form_id = b.form_const = None  # freed once read: the peak
         self.nforms = b.nforms
 
     def _layout_terms(self, b: _Builder, nrows: int) -> None:
         F = np.concatenate(b.t_form)
         # the factors other than the identity (when some template has one, ``b.special``): one
         # value per distinct (function, form)
-        self.special = self._special_factors(F, np.concatenate(b.t_func)) if b.special else []
+        if b.special:
+            fn = np.concatenate([np.broadcast_to(func.astype(np.int8), (R,) + func.shape).reshape(-1, MAX_DEGREE)
+                                 for R, func in b.t_func])
+            self.special = self._special_factors(F, fn)
+        else:
+            self.special = []
         b.t_form = b.t_func = None
         self.polynomial = not self.special
         used = b.used  # only as many factor slots as some term uses (padding is form 0 = 1)

@@ -66,7 +66,7 @@ class _Builder:
         # form 0: the constant 1 (pads terms of fewer factors), a bare form (see Template.laid)
         self.form_cols = [np.array([0], idx)]
         self.form_vals = [np.array([0.0])]
-        self.form_len = [np.array([1], idx)]
+        self.form_id = [np.zeros(1, np.int64)]  # each entry's form
         self.form_const = [np.array([1.0])]
         self.nforms = 1
         self.t_form, self.t_func, self.t_coef, self.t_row = [], [], [], []
@@ -91,17 +91,18 @@ class _Builder:
         zc[:, cols == BARE] = 0
         self.form_cols.append(zc.ravel())
         self.form_vals.append(np.broadcast_to(vals, zc.shape).ravel())
-        self.form_len.append(np.tile(lens.astype(idx), R))
+        fid = np.repeat(np.arange(nf), lens)  # the template's, then offset per row
+        self.form_id.append(((self.nforms + np.arange(R) * nf)[:, None] + fid[None, :]).ravel())
         self.form_const.append(np.tile(const, R))
         # every row's terms (padding: form 0)
         tf = (self.nforms + r_ * nf)[:, :, None] + tp.F.astype(idx)[None]
-        tf[:, tp.F < 0] = 0
+        tf *= (tp.F >= 0).astype(idx)  # padding → 0
         self.t_form.append(tf.reshape(R * T, MAX_DEGREE))
         self.nforms += R * nf
         if R:
             self.used = max(self.used, int(np.flatnonzero((tp.F >= 0).any(axis=0)).max(initial=0) + 1))
             self.special = self.special or bool((tp.func > 0).any())
-        self.t_func.append(np.broadcast_to(tp.func.astype(np.int8), (R, T, MAX_DEGREE)).reshape(R * T, MAX_DEGREE))
+        self.t_func.append((R, tp.func))  # (laid out only when some term has a special factor)
         self.t_coef.append((tp.coef[None, :] * g.weights[:, None]).ravel())
         rp = g.rowpos.reshape(R, m).astype(idx, copy=False)
         self.t_row.append(rp[:, tp.eqs].ravel())
@@ -109,17 +110,17 @@ class _Builder:
         # (z index ≥ nx: no Jacobian value), in (row, entry) order
         E = tp.e_term.size
         if E:
-            col = ix[:, tp.e_col]
-            keep = col < self.nx
-            sel = keep[0]
-            if (keep == sel).all():  # the same entries of every row (the rule): drop them once
-                e_term, col = tp.e_term[sel], col[:, sel]
+            on_x = ix < self.nx  # (R, W): which of each row's z columns are unknowns
+            if (on_x == on_x[0]).all():  # the same in every row (the rule): drop entries once
+                sel = on_x[0][tp.e_col]
+                e_term, col = tp.e_term[sel], ix[:, tp.e_col[sel]]
                 k, u = np.tile(tp.e_k[sel].astype(np.int8), R), np.tile(tp.e_u[sel], R)
                 self.e_term.append((r_ * T + (self.nterms + e_term).astype(idx)).ravel())
                 self.e_row.append(rp[:, tp.eqs[e_term]].ravel())
                 self.e_col.append(col.ravel())
             else:  # rows that differ (name@pp references): entry by entry
-                keep = keep.ravel()
+                col = ix[:, tp.e_col]
+                keep = (col < self.nx).ravel()
                 k, u = np.tile(tp.e_k.astype(np.int8), R)[keep], np.tile(tp.e_u, R)[keep]
                 self.e_term.append((r_ * T + (self.nterms + tp.e_term).astype(idx)).ravel()[keep])
                 self.e_row.append(rp[:, tp.eqs[tp.e_term]].ravel()[keep])
