@@ -13,14 +13,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import fused
 from .batch import BatchEvaluation, sorted_unique
 from .batch import split_columns as _split
 from .blockarrow import BlockArrow
 from .build import BuildContext
 from .constraints import KINDS
 from .constraints.base import Instance
-from .fused import FusedKernel, GroupLayout, fuse_default, template
+from .fused import FusedKernel, GroupLayout, fuse_default, template, unique_inverse
 from .layout import Layout
 from .model import Model
 
@@ -44,7 +43,7 @@ class Problem(BatchEvaluation):
     #: on the structure (groups, fused kernel, CSR pattern): :meth:`_bind` sets exactly these, and
     #: the set-up reuse of :mod:`synth.core.reuse` shares every other attribute. A new value
     #: of the model goes into :meth:`_bind` and this tuple together.
-    OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "x_names", "consts")
+    OWN = ("layout", "model", "instances", "checks", "x0", "lower", "upper", "consts")
 
     def __init__(self, layout: Layout, instances: list[Instance], checks: list[Instance],
                  fuse: bool | None = None) -> None:
@@ -64,8 +63,12 @@ class Problem(BatchEvaluation):
         self.x0 = layout.x0.copy()
         self.lower = layout.lower
         self.upper = layout.upper
-        self.x_names = layout.x_names
         self.consts = np.array(layout.consts)
+
+    @property
+    def x_names(self) -> list[str]:
+        """The unknowns' names (the layout's, built on first use)."""
+        return self.layout.x_names
 
     @classmethod
     def from_model(cls, model: Model, include_functional: bool = True, fuse: bool | None = None) -> Problem:
@@ -120,7 +123,7 @@ class Problem(BatchEvaluation):
             groups.setdefault(key, []).append(i)
         self._groups = []
         self._fused: list[tuple[np.ndarray, list[slice], np.ndarray | None]] = []
-        rows, cols, pos = [], [], []
+        keys, kept, pos = [], [], []
         #: (R, m, k) shape of every Jacobian block, in the order the values are concatenated
         self._block_shapes: list[tuple[int, int, int]] = []
         #: the groups the fused kernel does not take: (group, residual rows, weight per row or None)
@@ -128,9 +131,10 @@ class Problem(BatchEvaluation):
         #: each group's range in ``_block_shapes``
         self._group_blocks: list[tuple[int, int]] = []
         fusable: list[GroupLayout] = []
-        # the pattern's indices in int32 where they fit (rows < m, columns < nz): with the fused
-        # kernel's layout they are most of a compile's memory at 10,000 precision points
-        idx = np.int32 if max(self.m, self.nx + self.consts.size) < fused.INDEX_LIMIT else np.int64
+        # the pattern as one key row·nx + column per value on an unknown, block by block (no
+        # row and column arrays of every value: with the fused kernel's layout they were most
+        # of a compile's memory and time at 10,000 precision points)
+        nx = max(self.nx, 1)
         for key, members in groups.items():
             insts = [self.instances[i] for i in members]
             kind = insts[0].kind
@@ -160,18 +164,21 @@ class Problem(BatchEvaluation):
             for ix in index:
                 k = ix.shape[1]
                 self._block_shapes.append((R, m, k))
-                rows.append(np.broadcast_to(base[:, :, None], (R, m, k)).astype(idx).ravel())
-                cols.append(np.broadcast_to(ix[:, None, :], (R, m, k)).astype(idx).ravel())
+                on_x = ix < self.nx
+                sel = on_x[0]
+                if (on_x == sel).all():  # the same columns on unknowns in every row: keys of those only
+                    kept.append(np.broadcast_to(sel, (R, m, k)).ravel())
+                    keys.append((base.astype(np.int64)[:, :, None] * nx + ix[:, None, sel]).ravel())
+                else:
+                    on_x = np.broadcast_to(on_x[:, None, :], (R, m, k)).ravel()
+                    kept.append(on_x)
+                    keys.append((base.astype(np.int64)[:, :, None] * nx + ix[:, None, :]).ravel()[on_x])
             pos.append(rowpos)
         self._gpos = np.concatenate(pos) if pos else np.zeros(0, np.int64)
-        self._ginv = np.argsort(self._gpos)
-        rows_a = np.concatenate(rows) if rows else np.zeros(0, idx)
-        del rows
-        cols_a = np.concatenate(cols) if cols else np.zeros(0, idx)
-        del cols
-        self._gkeep = cols_a < self.nx
-        self._grows, self._gcols = rows_a[self._gkeep], cols_a[self._gkeep]
-        del rows_a, cols_a  # (before the kernel's layout, the other large transient)
+        self._ginv = np.argsort(self._gpos, kind="stable")  # (distinct rows: any sort's order)
+        self._gkeep = np.concatenate(kept) if kept else np.zeros(0, bool)
+        self._gkey = np.concatenate(keys) if keys else np.zeros(0, np.int64)
+        del keys, kept  # (before the kernel's layout, the other large transient)
         self.kernel = FusedKernel(fusable, self.nx, self.nx + self.consts.size, self.m) if fusable else None
 
     def _build_csr(self) -> None:
@@ -181,14 +188,17 @@ class Problem(BatchEvaluation):
         one CSR slot and are summed there, as the COO → CSR conversion would (``_slot``: the slot
         of every kept value).
         """
-        key = self._grows.astype(np.int64) * max(self.nx, 1) + self._gcols
-        del self._grows, self._gcols  # read only here
-        uniq, slot = np.unique(key, return_inverse=True)
+        nx = max(self.nx, 1)
+        key = self._gkey
+        del self._gkey  # read only here
+        uniq, slot = unique_inverse(key)
+        del key
         idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
-        self._csr_indices = (uniq % max(self.nx, 1)).astype(idx_dtype)
-        self._csr_indptr = np.searchsorted(uniq // max(self.nx, 1),
-                                           np.arange(self.m + 1)).astype(idx_dtype)
-        self._slot = slot.ravel()
+        rows = uniq // nx
+        self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
+        self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
+        del rows
+        self._slot = slot
         kept = np.flatnonzero(self._gkeep)
         self._build_scatter(kept)
         self._block_structure: BlockArrow | None | bool = False  # not built yet
