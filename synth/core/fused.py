@@ -109,8 +109,10 @@ class FusedKernel:
         """The (function, source forms) of the factors 1/y, cos y, sin y, each numbered after the
         forms; ``F`` renumbered in place to point at them."""
         special = fn > 0
-        pairs = np.unique(np.stack([fn[special], F[special]], axis=1), axis=0) if special.any() \
-            else np.zeros((0, 2), np.int64)
+        # np.unique(rows, axis=0)'s sorted distinct pairs, without its import of numpy.ma (~10-30 ms
+        # of a one-shot run); the same dtype as the stacked pairs
+        pairs = np.array(sorted(set(zip(fn[special].tolist(), F[special].tolist()))),
+                         np.result_type(fn, F)).reshape(-1, 2) if special.any() else np.zeros((0, 2), np.int64)
         out = [(f, pairs[pairs[:, 0] == f, 1]) for f in range(1, len(FUNCS)) if (pairs[:, 0] == f).any()]
         index = {}
         at = self.nforms
