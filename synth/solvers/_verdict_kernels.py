@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ._block_kernels import _cholesky
 from ._kernels import _dot, _ints, jacobian, residual
 
 
@@ -86,20 +87,9 @@ def full_rank_proven(J):
             for r in range(m):
                 acc += J[r, i] * J[r, j]
             L[i, j] = acc
+    if not _cholesky(L, n):  # in place (lower), the block kernel's own factorisation
+        return False
     fro = 0.0
-    for j in range(n):  # Cholesky in place (lower), column by column
-        d = L[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        if not d > 0.0:
-            return False
-        d = np.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            acc = L[i, j]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            L[i, j] = acc / d
     for i in range(n):
         for j in range(i + 1):
             fro += L[i, j] * L[i, j]
