@@ -9,11 +9,18 @@ and halving, stop at ``min_step``) and the batched correction between solved anc
 (:func:`correct`: ``Analysis._correct``'s cubic prediction, condition test of the anchors'
 Jacobians, chord with their (pseudo-)inverses, Newton for what the chord leaves, branch-jump test;
 :func:`synth.solvers.batched_newton.chord_many` / ``newton_many``'s stopping rules per point).
-Φ and J are :mod:`synth.solvers._kernels`' (the FusedKernel's sums in its order). Rounding differs
+One difference of path, not of rule: the points are corrected one after another here, so a
+square analysis's chord starts from the quartic through the five points just corrected
+(:func:`_extrapolate`: a sweep step away, not an anchor stride; on the five-link 3e-15 from the
+root where the anchors' cubic is 3e-8: 1.02 chord evaluations per point instead of 3.75), kept
+when the chord ends at round-off (its fixed point, the root: where the chord from the anchors'
+cubic, and Newton, end too), else the numpy path's start. Φ and J are
+:mod:`synth.solvers._kernels`' (the FusedKernel's sums in its order; the chord's Φ by
+:func:`synth.solvers._sweep_linalg.residual_rows`, the same bits). Rounding differs
 from numpy only in the linear algebra: the LU here (steps and the anchors' inverses) is a plain
 partial-pivoting one where numpy calls LAPACK, and the chord's J⁻¹Φ is summed in row order; the
 anchors' condition test is numpy.linalg.cond's (an SVD where the 1-norm bracket κ₁/n ≤ κ₂ ≤ n κ₁
-does not decide it). The points agree to the correctors' round-off (≤ 7e-16 of the size
+does not decide it). The points agree to the correctors' round-off (≤ 2e-16 of the size
 measured) and every verdict is the same (tests/test_sweep_kernel.py). ``cache=True``: compiled
 once per machine (about a minute on the loaded 2-core test machine, ~27 s of CPU; then loaded
 from numba's cache in under a second).
@@ -26,122 +33,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ._kernels import _factors_into, _terms_into, jacobian, residual
-
-
-@njit(cache=True)
-def maxabs(r):
-    """max |rᵢ| (0 for no rows), NaN when any is (as numpy's max)."""
-    m = 0.0
-    for i in range(r.size):
-        a = abs(r[i])
-        if np.isnan(a):
-            return np.nan
-        if a > m:
-            m = a
-    return m
-
-
-@njit(cache=True)
-def lu_factor(A):
-    """LU with partial pivoting (rows swapped whole, multipliers kept below the diagonal): (LU,
-    row permutation, regular); not regular when a pivot is exactly zero."""
-    n = A.shape[0]
-    L = A.copy()
-    perm = np.arange(n)
-    for k in range(n):
-        p = k
-        big = abs(L[k, k])
-        for i in range(k + 1, n):
-            if abs(L[i, k]) > big:
-                big = abs(L[i, k])
-                p = i
-        if big == 0.0 or np.isnan(big):
-            return L, perm, False
-        if p != k:
-            for j in range(n):
-                L[k, j], L[p, j] = L[p, j], L[k, j]
-            perm[k], perm[p] = perm[p], perm[k]
-        piv = L[k, k]
-        for i in range(k + 1, n):
-            f = L[i, k] / piv
-            L[i, k] = f
-            if f != 0.0:
-                for j in range(k + 1, n):
-                    L[i, j] -= f * L[k, j]
-    return L, perm, True
-
-
-@njit(cache=True)
-def lu_apply(L, perm, b):
-    """A⁻¹b from :func:`lu_factor`'s factors."""
-    n = b.size
-    x = np.empty(n)
-    for i in range(n):
-        x[i] = b[perm[i]]
-    for k in range(n):
-        for i in range(k + 1, n):
-            if L[i, k] != 0.0:
-                x[i] -= L[i, k] * x[k]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for j in range(i + 1, n):
-            s -= L[i, j] * x[j]
-        x[i] = s / L[i, i]
-    return x
-
-
-@njit(cache=True)
-def lu_solve(A, b):
-    """A⁻¹b by LU with partial pivoting; NaN everywhere when a pivot is exactly zero (as
-    common.lu_solve's singular rows)."""
-    L, perm, regular = lu_factor(A)
-    if not regular:
-        return np.full(b.size, np.nan)
-    return lu_apply(L, perm, b)
-
-
-@njit(cache=True)
-def lu_inverse(A):
-    """A⁻¹ column by column from one :func:`lu_factor` (NaN when A is singular)."""
-    n = A.shape[0]
-    out = np.full((n, n), np.nan)
-    L, perm, regular = lu_factor(A)
-    if not regular:
-        return out
-    e = np.zeros(n)
-    for j in range(n):
-        e[j] = 1.0
-        out[:, j] = lu_apply(L, perm, e)
-        e[j] = 0.0
-    return out
-
-
-@njit(cache=True)
-def norm1(J):
-    """‖J‖₁: the largest column sum of |J|."""
-    top = 0.0
-    for j in range(J.shape[1]):
-        s = 0.0
-        for i in range(J.shape[0]):
-            s += abs(J[i, j])
-        if s > top or np.isnan(s):
-            top = s
-    return top
-
-
-@njit(cache=True)
-def newton_step(J, r, rcond):
-    """−J⁺r as kinematics._newton_step: LU when J is square and LU is trusted (‖J‖₁ ‖J⁻¹r‖∞ ≤
-    10⁻³/rcond ‖r‖∞), else the rank-revealing least squares."""
-    m, n = J.shape
-    if m == n and n > 0:
-        dq = lu_solve(J, -r)
-        if np.all(np.isfinite(dq)):
-            rn = maxabs(r)
-            if rn == 0.0 or norm1(J) * maxabs(dq) <= 1e-3 / rcond * rn:
-                return dq
-    return np.linalg.lstsq(J, -r, rcond)[0]
+from ._kernels import jacobian, residual
+from ._sweep_linalg import lu_inverse_into, maxabs, newton_step, norm1, residual_rows, rows_layout
 
 
 @njit(cache=True)
@@ -243,14 +136,6 @@ def follow(values, q, v, consts, K, slot, tol_abs, scale, jump_ratio, min_step):
 
 
 @njit(cache=True)
-def residual_into(z, K, y, v, out):
-    """_kernels.residual's Φ(z), the same sums in the same order (its own loops), into the
-    buffers ``y`` (forms), ``v`` (factors) and ``out`` (rows): a chord step allocates nothing."""
-    _factors_into(z, K, y, v, v, False)  # no f′ wanted: its buffer is never written
-    _terms_into(K, v, out)
-
-
-@njit(cache=True)
 def _after_residual(rm, tol_abs, ok, bad, more, extra):
     """newton_batch's rule after one evaluation of max |Φ| = ``rm``, shared by the chord and the
     Newton point: (solved now, solved once, non-finite once, solved evaluations so far, go on)."""
@@ -261,10 +146,11 @@ def _after_residual(rm, tol_abs, ok, bad, more, extra):
 
 
 @njit(cache=True)
-def chord(x, z, K, nx, M, tol_abs, max_iter, extra, xtol, y, v, R):
+def chord(x, z, L, nx, M, tol_abs, max_iter, extra, xtol, v, R):
     """One point of batched_newton.chord_many (newton_batch's rules for one row), in place on
     ``x``: steps x ← x − M Φ(x) until max |Φ| ≤ tol_abs and then a step at round-off, at most
-    ``extra`` steps after the first solved one. Returns (converged, max |Φ| last evaluated)."""
+    ``extra`` steps after the first solved one. Returns (converged, max |Φ| last evaluated, ended
+    by the step at round-off)."""
     ok = False
     bad = False
     rmax = np.inf
@@ -272,7 +158,7 @@ def chord(x, z, K, nx, M, tol_abs, max_iter, extra, xtol, y, v, R):
     m = R.size
     for k in range(max_iter + extra + 1):
         z[:nx] = x
-        residual_into(z, K, y, v, R)
+        residual_rows(z, L, v, R)
         rmax = maxabs(R)
         conv, ok, bad, more, keep = _after_residual(rmax, tol_abs, ok, bad, more, extra)
         if k == max_iter + extra or not keep:
@@ -295,8 +181,8 @@ def chord(x, z, K, nx, M, tol_abs, max_iter, extra, xtol, y, v, R):
             bad = True
             break
         if conv and big <= xtol * (1.0 + top):
-            break
-    return ok and not bad, rmax
+            return not bad, rmax, True
+    return ok and not bad, rmax, False
 
 
 @njit(cache=True)
@@ -346,6 +232,28 @@ def cubic(av, aq, values, seg):
 
 
 @njit(cache=True)
+def _extrapolate(values, qs, i):
+    """qs[i] ← the Lagrange quartic through (values, qs)[i-5:i] at values[i] (False, qs[i] left
+    as it is, before the sixth point or when two of those values coincide). A quartic: on the
+    five-link (1001 values) it starts 3e-15 from the root, where the cubic starts 3e-13 and the
+    quintic's larger weights give round-off back (7e-15): one chord evaluation per point."""
+    if i < 5:
+        return False
+    for j in range(i - 5, i):
+        for k in range(j + 1, i):
+            if values[j] == values[k]:
+                return False
+    qs[i] = 0.0
+    for j in range(i - 5, i):
+        w = 1.0
+        for k in range(i - 5, i):
+            if k != j:
+                w *= (values[i] - values[k]) / (values[j] - values[k])
+        qs[i] += w * qs[j]
+    return True
+
+
+@njit(cache=True)
 def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump_ratio, max_cond):
     """Analysis._correct: every value corrected from the anchors ``values[idx]`` (solved:
     ``anchor_q``) and the start (v0, q0). Returns (q per value, max |Φ| per value, accepted:
@@ -377,7 +285,7 @@ def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump
             # square: the inverse by LU; its 1-norm condition number c1 brackets numpy.linalg.cond's
             # 2-norm one, c1/n ≤ κ₂ ≤ n c1, so the SVD is needed only when the bracket straddles
             # the limit
-            Ms[a] = lu_inverse(Ja)
+            lu_inverse_into(Ja, Ms[a])
             c1 = norm1(Ja) * norm1(Ms[a])
             if np.isfinite(c1) and nx * c1 < max_cond:
                 continue
@@ -397,7 +305,7 @@ def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump
         return pred, np.zeros(Kn), False
     qs = pred.copy()
     res = np.empty(Kn)
-    y = np.empty(K[3].size)
+    L = rows_layout(K)
     v = np.empty(K[3].size + K[5].size)
     R = np.empty(m)
     for i in range(Kn):
@@ -408,7 +316,16 @@ def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump
             for a in range(1, A):
                 if abs(values[i] - av[a]) < abs(values[i] - av[near]):
                     near = a
-            conv, res[i] = chord(qs[i], z, K, nx, Ms[near], tol_abs, 10, 4, 1e-14, y, v, R)
+            # from the quartic through the five points just corrected (a step of the sweep away,
+            # not a stride: one chord step instead of four on the five-link). Kept only when the chord ends at
+            # round-off, at its fixed point: with m = nx the root, where the chord from the
+            # anchors' cubic and Newton end too (with redundant rows that disagree slightly the
+            # chord's fixed point is not Newton's least squares); else the numpy path's chord
+            ahead = m == nx and _extrapolate(values, qs, i)
+            conv, res[i], settled = chord(qs[i], z, L, nx, Ms[near], tol_abs, 10, 4, 1e-14, v, R)
+            if ahead and not (conv and settled):
+                qs[i] = pred[i]
+                conv, res[i], _ = chord(qs[i], z, L, nx, Ms[near], tol_abs, 10, 4, 1e-14, v, R)
         if not conv:
             qs[i], conv, res[i] = newton_point(pred[i], z, K, nx, tol_abs, 30, 1, 1e-12)
         if not conv or _dist(qs[i], pred[i]) > jump_ratio * _dist(aq[seg[i] + 1], aq[seg[i]]) + 1e-9 * scale:
