@@ -1,40 +1,16 @@
-"""The compiled sweep's allocation-free pieces (synth/solvers/_sweep_linalg.py) and its start of
-each chord from the points just corrected (_sweep_kernels._extrapolate), against independent
-references: _kernels.residual to the bit (the same sums, regrouped), the inverse by its column
-solves (lu_apply, to the bit) and by A·X = I, the quartic's exactness on a quartic. Skipped when numba
-is absent."""
+"""The compiled sweep's anchor inverse (synth/solvers/_sweep_linalg.py) and its start of each
+chord from the points just corrected (_sweep_kernels._extrapolate), against independent
+references: the inverse by its column solves (lu_apply, to the bit) and by A·X = I, the
+quartic's exactness on a quartic. Skipped when numba is absent."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_sweep_kernel import _corner, _five_link, _synthesized
 
 numba = pytest.importorskip("numba")
 from natsynth.synth.solvers import _sweep_kernels as sk  # noqa: E402
 from natsynth.synth.solvers import _sweep_linalg as sl  # noqa: E402
-from natsynth.synth.solvers import compiled  # noqa: E402
-from natsynth.synth.solvers._kernels import residual  # noqa: E402
-
-
-def _analyses():
-    yield _five_link()[0]                               # square, polynomial
-    yield _synthesized("fourbar_path.toml")[0]          # redundant rows
-    yield _synthesized("wiper_linkage1.toml")[0]
-    yield _corner("multilink.toml")[0]
-
-
-def test_residual_rows_is_the_kernels_residual_to_the_bit():
-    rng = np.random.default_rng(7)
-    for an in _analyses():
-        p = an.problem
-        K = compiled.arrays(p.kernel)
-        L = sl.rows_layout(K)
-        v, out = np.empty(K[3].size + K[5].size), np.empty(p.m)
-        for s in (0.0, 1e-3, 0.3):
-            z = p.z(an.q0 + s * an.scale * rng.standard_normal(p.nx))
-            sl.residual_rows(z, L, v, out)
-            assert np.array_equal(out, residual(z, K)), p.m
 
 
 def test_lu_inverse_into_is_the_column_solves():

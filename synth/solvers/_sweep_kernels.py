@@ -15,8 +15,7 @@ square analysis's chord starts from the quartic through the five points just cor
 root where the anchors' cubic is 3e-8: 1.02 chord evaluations per point instead of 3.75), kept
 when the chord ends at round-off (its fixed point, the root: where the chord from the anchors'
 cubic, and Newton, end too), else the numpy path's start. Φ and J are
-:mod:`synth.solvers._kernels`' (the FusedKernel's sums in its order; the chord's Φ by
-:func:`synth.solvers._sweep_linalg.residual_rows`, the same bits). Rounding differs
+:mod:`synth.solvers._kernels`' (the FusedKernel's sums in its order). Rounding differs
 from numpy only in the linear algebra: the LU here (steps and the anchors' inverses) is a plain
 partial-pivoting one where numpy calls LAPACK, and the chord's J⁻¹Φ is summed in row order; the
 anchors' condition test is numpy.linalg.cond's (an SVD where the 1-norm bracket κ₁/n ≤ κ₂ ≤ n κ₁
@@ -33,8 +32,8 @@ import math
 import numpy as np
 from numba import njit
 
-from ._kernels import jacobian, residual
-from ._sweep_linalg import lu_inverse_into, maxabs, newton_step, norm1, residual_rows, rows_layout
+from ._kernels import _factors_into, _terms_into, jacobian, residual
+from ._sweep_linalg import lu_inverse_into, maxabs, newton_step, norm1
 
 
 @njit(cache=True)
@@ -136,6 +135,14 @@ def follow(values, q, v, consts, K, slot, tol_abs, scale, jump_ratio, min_step):
 
 
 @njit(cache=True)
+def residual_into(z, K, y, v, out):
+    """_kernels.residual's Φ(z), the same sums in the same order (its own loops), into the
+    buffers ``y`` (forms), ``v`` (factors) and ``out`` (rows): a chord step allocates nothing."""
+    _factors_into(z, K, y, v, v, False)  # no f′ wanted: its buffer is never written
+    _terms_into(K, v, out)
+
+
+@njit(cache=True)
 def _after_residual(rm, tol_abs, ok, bad, more, extra):
     """newton_batch's rule after one evaluation of max |Φ| = ``rm``, shared by the chord and the
     Newton point: (solved now, solved once, non-finite once, solved evaluations so far, go on)."""
@@ -146,7 +153,7 @@ def _after_residual(rm, tol_abs, ok, bad, more, extra):
 
 
 @njit(cache=True)
-def chord(x, z, L, nx, M, tol_abs, max_iter, extra, xtol, v, R):
+def chord(x, z, K, nx, M, tol_abs, max_iter, extra, xtol, y, v, R):
     """One point of batched_newton.chord_many (newton_batch's rules for one row), in place on
     ``x``: steps x ← x − M Φ(x) until max |Φ| ≤ tol_abs and then a step at round-off, at most
     ``extra`` steps after the first solved one. Returns (converged, max |Φ| last evaluated, ended
@@ -158,7 +165,7 @@ def chord(x, z, L, nx, M, tol_abs, max_iter, extra, xtol, v, R):
     m = R.size
     for k in range(max_iter + extra + 1):
         z[:nx] = x
-        residual_rows(z, L, v, R)
+        residual_into(z, K, y, v, R)
         rmax = maxabs(R)
         conv, ok, bad, more, keep = _after_residual(rmax, tol_abs, ok, bad, more, extra)
         if k == max_iter + extra or not keep:
@@ -305,7 +312,7 @@ def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump
         return pred, np.zeros(Kn), False
     qs = pred.copy()
     res = np.empty(Kn)
-    L = rows_layout(K)
+    y = np.empty(K[3].size)
     v = np.empty(K[3].size + K[5].size)
     R = np.empty(m)
     for i in range(Kn):
@@ -322,10 +329,10 @@ def correct(values, q0, v0, idx, anchor_q, consts, K, slot, tol_abs, scale, jump
             # anchors' cubic and Newton end too (with redundant rows that disagree slightly the
             # chord's fixed point is not Newton's least squares); else the numpy path's chord
             ahead = m == nx and _extrapolate(values, qs, i)
-            conv, res[i], settled = chord(qs[i], z, L, nx, Ms[near], tol_abs, 10, 4, 1e-14, v, R)
+            conv, res[i], settled = chord(qs[i], z, K, nx, Ms[near], tol_abs, 10, 4, 1e-14, y, v, R)
             if ahead and not (conv and settled):
                 qs[i] = pred[i]
-                conv, res[i], _ = chord(qs[i], z, L, nx, Ms[near], tol_abs, 10, 4, 1e-14, v, R)
+                conv, res[i], _ = chord(qs[i], z, K, nx, Ms[near], tol_abs, 10, 4, 1e-14, y, v, R)
         if not conv:
             qs[i], conv, res[i] = newton_point(pred[i], z, K, nx, tol_abs, 30, 1, 1e-12)
         if not conv or _dist(qs[i], pred[i]) > jump_ratio * _dist(aq[seg[i] + 1], aq[seg[i]]) + 1e-9 * scale:

@@ -1,14 +1,8 @@
 """The allocation-free pieces of the compiled sweep (:mod:`synth.solvers._sweep_kernels`, issue
 28): its small dense linear algebra (partial-pivoting LU, the anchors' inverses, the trusted
-Newton step) and Φ evaluated row by row (:func:`residual_rows`), the chord's one evaluation per
-step. Imported only when numba is.
-
-:func:`residual_rows` is :func:`synth.solvers._kernels.residual` to the bit: the same products
-summed in the same order, only regrouped so that each form and each row is summed in a register
-(a stable counting sort of the form entries by form and of the terms by row, :func:`rows_layout`,
-once per correction) instead of scattered into memory entry by entry; measured on the five-link
-(21 rows, 81 terms, 100 forms) about twice as fast. :func:`lu_inverse_into` solves
-for every column of the identity at once (row operations, vectorised), into a given buffer.
+Newton step). Imported only when numba is. :func:`lu_inverse_into` solves for every column of the
+identity at once (row operations, vectorised) into a given buffer: 4 us instead of 17 for the
+five-link's 21 × 21 anchors, column by column with a vector allocated for each.
 """
 
 from __future__ import annotations
@@ -144,68 +138,3 @@ def lu_inverse_into(A, out):
         d = L[i, i]
         for j in range(n):
             X[i, j] = X[i, j] / d
-
-
-@njit(cache=True)
-def _by_key(key, nkeys):
-    """A stable counting sort of ``key``'s indices: (start of each key's run (nkeys + 1), the
-    indices in key order, equal keys in index order)."""
-    ptr = np.zeros(nkeys + 1, np.int64)
-    for i in range(key.size):
-        ptr[key[i] + 1] += 1
-    for k in range(nkeys):
-        ptr[k + 1] += ptr[k]
-    fill = ptr[:nkeys].copy()
-    order = np.empty(key.size, np.int64)
-    for i in range(key.size):
-        order[fill[key[i]]] = i
-        fill[key[i]] += 1
-    return ptr, order
-
-
-@njit(cache=True)
-def rows_layout(K):
-    """The FusedKernel arrays ``K`` (compiled.arrays) grouped for :func:`residual_rows`: form
-    entries by form, terms by row (each in its original order) and the terms' factor indices one
-    term per row of a (terms, degree) array."""
-    fcols, fvals, fid, fconst, sp_func, sp_src, F, coef, trow, m = K[:10]
-    fptr, fo = _by_key(fid, fconst.size)
-    tptr, to = _by_key(trow, m)
-    FT = np.empty((to.size, F.shape[0]), np.int64)
-    for t in range(to.size):
-        for k in range(F.shape[0]):
-            FT[t, k] = F[k, to[t]]
-    return fptr, fcols[fo], fvals[fo], fconst, sp_func, sp_src, FT, coef[to], tptr
-
-
-@njit(cache=True)
-def residual_rows(z, L, v, out):
-    """Φ(z) into ``out`` by the layout ``L`` (:func:`rows_layout`), ``v``: the factor values'
-    buffer (forms, then the special factors). Each form is its entries summed from 0 in entry
-    order plus its constant, each row its terms summed from 0 in term order: the sums, and so
-    the bits, of _kernels._factors_into and _terms_into."""
-    fptr, fc, fv, fconst, sp_func, sp_src, FT, coef, tptr = L
-    n = fconst.size
-    for f in range(n):
-        s = 0.0
-        for e in range(fptr[f], fptr[f + 1]):
-            s += z[fc[e]] * fv[e]
-        v[f] = s + fconst[f]
-    for j in range(sp_src.size):
-        s = v[sp_src[j]]
-        c = sp_func[j]
-        if c == 1:
-            v[n + j] = 1.0 / s
-        elif c == 2:
-            v[n + j] = np.cos(s)
-        else:
-            v[n + j] = np.sin(s)
-    D = FT.shape[1]
-    for r in range(out.size):
-        s = 0.0
-        for t in range(tptr[r], tptr[r + 1]):
-            p = coef[t] * v[FT[t, 0]]
-            for k in range(1, D):
-                p *= v[FT[t, k]]
-            s += p
-        out[r] = s
