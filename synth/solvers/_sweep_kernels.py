@@ -234,7 +234,8 @@ def cubic(av, aq, values, seg):
             for k in range(4):
                 if k != j:
                     w *= (values[i] - av[s0 + k]) / (av[s0 + j] - av[s0 + k])
-            out[i] += w * aq[s0 + j]
+            for c in range(out.shape[1]):   # out[i] += w · aq[s0 + j], without a temporary
+                out[i, c] += w * aq[s0 + j, c]
     return out
 
 
@@ -256,7 +257,8 @@ def _extrapolate(values, qs, i):
         for k in range(i - 5, i):
             if k != j:
                 w *= (values[i] - values[k]) / (values[j] - values[k])
-        qs[i] += w * qs[j]
+        for c in range(qs.shape[1]):        # qs[i] += w · qs[j], without a temporary
+            qs[i, c] += w * qs[j, c]
     return True
 
 
