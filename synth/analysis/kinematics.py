@@ -266,12 +266,13 @@ class Analysis:
         corrected at once and the rest is followed sequentially from there, which finds the stop."""
         p = self.problem
         K = values.size
-        steps = np.diff(np.concatenate([[v0], values]))
         # redundant rows (m > nx, consistent on the motion) are fine for the chord, which then
         # steps with the anchors' pseudo-inverses; the batched Newton takes a whole sweep only when
         # m = nx (with redundant rows it steps point by point)
         square = p.m == p.nx
-        if p.m < p.nx or not (np.all(steps >= 0) or np.all(steps <= 0)) or not p._block_unique():
+        d, first = values[1:] - values[:-1], values[0] - v0      # monotone from v0: one sign throughout
+        if p.m < p.nx or not ((first >= 0 and (d >= 0).all()) or (first <= 0 and (d <= 0).all())) \
+                or not p._block_unique():
             return None
         stride = min(BATCH_STRIDE, max(BATCH_STRIDE_MIN, K // BATCH_ANCHORS))
         idx = np.arange(stride - 1, K, stride)
@@ -281,7 +282,7 @@ class Analysis:
         # sequential tail below then finds the stop at min_step): the halving to min_step, with
         # a failed corrector at every level, is most of a sweep that meets a limit, done once
         spacing = float(np.max(np.abs(np.diff(np.concatenate([[v0], values[idx]])))))
-        coarse_min = max(min_step, spacing / 8.0 / max(1.0, float(np.max(np.abs(values)))))
+        coarse_min = max(min_step, spacing / 8.0 / max(1.0, abs(float(values[0])), abs(float(values[-1]))))
         coarse = self._follow(values[idx], q0, v0, True, jump_ratio, coarse_min, coordinates=False)
         if coarse.complete:
             head = self._correct(values, q0, v0, idx, coarse.q, jump_ratio, square)
