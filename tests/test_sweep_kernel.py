@@ -2,12 +2,14 @@
 
 The kernel runs the numpy sweep's steps (anchors followed sequentially, the cubic prediction,
 the chord with the anchors' inverses, Newton for what the chord leaves, the branch-jump tests,
-the halving to ``min_step``) with the same Φ and J; only the LU / inverse rounding differs. So
-every verdict must be the same (complete, ok per value, the message, the stop drive to its nine
-printed digits) and every point the same root: each is corrected to round-off of its rows
-(max |Φ| ≤ tol · size², then steps at round-off), so the two land within a few ulps of the
-size — 1e-12 of the size is the bound here (measured: at most 7e-16 of the size on every case
-below, 0 on Example 1, whose least squares are the same LAPACK calls). Where the
+the halving to ``min_step``) with the same Φ and J; only the LU / inverse rounding differs, and
+where a square analysis's chord starts (from the points just corrected, kept when it ends at
+round-off, i.e. at the root). So every verdict must be the same (complete, ok per value, the
+message, the stop drive to its nine printed digits) and every point the same root: each is
+corrected to round-off of its rows (max |Φ| ≤ tol · size², then steps at round-off), so the two
+land within a few ulps of the size — 1e-12 of the size is the bound here (measured: at most
+1.1e-15 of the size on every case below, 0 on Example 1, whose least squares are the same LAPACK
+calls). Where the
 sequential tolerance alone decides a point (a sweep that stops at a limit, where J is nearly
 singular and a last ulp moves the root by √ε), the bound is the one test_batched_paths holds the
 batched sweep to against the sequential one, 1e-9 of the size. Skipped when numba is absent.

@@ -19,7 +19,7 @@ cubic, and Newton, end too), else the numpy path's start. Φ and J are
 from numpy only in the linear algebra: the LU here (steps and the anchors' inverses) is a plain
 partial-pivoting one where numpy calls LAPACK, and the chord's J⁻¹Φ is summed in row order; the
 anchors' condition test is numpy.linalg.cond's (an SVD where the 1-norm bracket κ₁/n ≤ κ₂ ≤ n κ₁
-does not decide it). The points agree to the correctors' round-off (≤ 2e-16 of the size
+does not decide it). The points agree to the correctors' round-off (≤ 1.1e-15 of the size
 measured) and every verdict is the same (tests/test_sweep_kernel.py). ``cache=True``: compiled
 once per machine (about a minute on the loaded 2-core test machine, ~27 s of CPU; then loaded
 from numba's cache in under a second).
