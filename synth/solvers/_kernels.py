@@ -6,12 +6,13 @@ the kernel's numpy code does with bincount and gathers, in the same order: the f
 (:func:`residual`, :func:`jacobian`), and the paper's Gauss-Newton iteration with the rules of
 :func:`synth.solvers.newton.newton` and :mod:`synth.solvers.gauss_newton` (:func:`gn_loop`).
 The loop allocates its arrays once per solve (:func:`_work`: z = [x, consts], the factor values,
-J, JᵀJ, the trial points and residuals) and calls the BLAS/LAPACK routines numpy's code calls —
-dsyrk for JᵀJ (numpy's ``J.T @ J``; its mirror is exactly symmetric as numpy's), dgemv, ddot,
-dgesv for the LU solve — in numpy's own OpenBLAS where numpy has one (:func:`_blas`), without
-numpy's, np.linalg's or numba's wrappers. Rounding may differ from numpy only where a
-library does (another BLAS build, libm's cos / sin, pow): tests/test_kernel.py holds the two paths
-to the same iterates (measured bit-equal on the headline examples here).
+J, JᵀJ, the trial points and residuals; the constant special factors once) and calls the
+BLAS/LAPACK routines numpy's code calls — dsyrk for JᵀJ (numpy's ``J.T @ J``; its mirror is
+exactly symmetric as numpy's), dgemv, ddot, dgesv for the LU solve — in numpy's own OpenBLAS where
+numpy has one (:func:`_blas`), without numpy's, np.linalg's or numba's wrappers. Rounding may
+differ from numpy only where a library does (another BLAS build, libm's cos / sin, pow):
+tests/test_kernel.py holds the two paths to the same iterates (measured bit-equal on the headline
+examples here). Inner functions are inlined: a call copies the work and kernel tuples (~0.3 µs).
 ``cache=True``: compiled once per machine (numba's cache, beside this file or in the user's cache
 directory when that is not writable).
 """
@@ -124,37 +125,48 @@ def along(z, dx, K, ts):
 def _factors_into(z, K, y, v, d, with_d):
     """:func:`factors` of :func:`forms` into the work arrays ``y`` (forms), ``v`` (factor values)
     and, ``with_d``, ``d`` (f′): the same sums, no array allocated."""
-    fcols, fvals, fid, fconst, sp_func, sp_src = K[:6]
+    _forms_into(z, K, y, v)
+    for j in range(K[5].size):
+        _special_into(j, K, y, v, d, with_d)
+
+
+@njit(cache=True, inline="always")
+def _forms_into(z, K, y, v):
+    fcols, fvals, fid, fconst = K[:4]
     y[:] = 0.0
     for i in range(fcols.size):
         y[fid[i]] += z[fcols[i]] * fvals[i]
-    n = fconst.size
-    for i in range(n):
+    for i in range(fconst.size):
         y[i] += fconst[i]
         v[i] = y[i]
-    for j in range(sp_src.size):
-        s = y[sp_src[j]]
-        c = sp_func[j]
-        if c == 1:
-            v[n + j] = 1.0 / s
-            if with_d:
-                d[n + j] = -v[n + j] * v[n + j]
-        elif c == 2:
-            v[n + j] = np.cos(s)
-            if with_d:
-                d[n + j] = -np.sin(s)
-        else:
-            v[n + j] = np.sin(s)
-            if with_d:
-                d[n + j] = np.cos(s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _special_into(j, K, y, v, d, with_d):
+    """Special factor j (1/y, cos y or sin y of its form) into ``v`` and, ``with_d``, f′ into ``d``."""
+    n, s, c = K[3].size, y[K[5][j]], K[4][j]
+    if c == 1:
+        v[n + j] = 1.0 / s
+        if with_d:
+            d[n + j] = -v[n + j] * v[n + j]
+    elif c == 2:
+        v[n + j] = np.cos(s)
+        if with_d:
+            d[n + j] = -np.sin(s)
+    else:
+        v[n + j] = np.sin(s)
+        if with_d:
+            d[n + j] = np.cos(s)
+
+
+@njit(cache=True, inline="always")  # inlined: a call copies W and K (tuples of arrays)
 def _residual_at(x, W, K, out):
     """:func:`residual` at ``x`` into ``out`` (z = [x, consts] written into W's z)."""
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
-    _factors_into(z, K, y, v, d, False)
+    _forms_into(z, K, y, v)
+    for j in W[23]:  # the live special factors only: the constant ones keep _work's values
+        _special_into(j, K, y, v, d, False)
     _terms_into(K, v, out)
 
 
@@ -254,10 +266,17 @@ def _work(x, K, consts, ts):
     n = ts.size
     chars, scal = np.empty(3, np.uint8), np.empty(2)
     chars[0], chars[1], chars[2], scal[0], scal[1] = 76, 78, 84, 1.0, 0.0  # 'L', 'N', 'T', alpha, beta
-    return (np.empty(nx + consts.size), np.empty(nf), np.empty(nv), np.ones(nv), np.empty((D, T)),
+    z, y, v, d = np.concatenate((x, consts)), np.empty(nf), np.empty(nv), np.ones(nv)
+    # every factor (f′ too) once: the constant ones (cos ψ, 1/L held) stay; the loop redoes `live`,
+    # those of the forms with an entry on an unknown (K[15])
+    _factors_into(z, K, y, v, d, True)
+    moving = np.zeros(nf, np.bool_)
+    moving[K[15]] = True
+    return (z, y, v, d, np.empty((D, T)),
             np.empty(D), np.empty(D), np.empty(m * nx), np.empty((nx, nx)), np.empty(nx), np.empty(nx),
             np.empty(m), np.empty((n, nx)), np.empty((n, m)), np.empty(n), np.empty((D + 1, m)),
-            np.empty(nf), np.empty(D + 1), np.empty(D + 1), np.zeros(nx, np.int64), _ints(), chars, scal)
+            np.empty(nf), np.empty(D + 1), np.empty(D + 1), np.zeros(nx, np.int64), _ints(), chars, scal,
+            np.flatnonzero(moving[K[5]]))
 
 
 @njit(cache=True)
@@ -268,7 +287,7 @@ def _ints():
     return ints
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call copies W and K (tuples of arrays)
 def step(x, r, W, K, floor):
     """The dense Gauss-Newton step of common.normal_step into W's Δx (JᵀJ + εI, ε = floor × max
     diag; JᵀJ by BLAS dsyrk and its mirror as numpy's J.T @ J, the solve by LAPACK dgesv as
@@ -278,7 +297,9 @@ def step(x, r, W, K, floor):
     nx = x.size
     m = r.size
     z[:nx] = x
-    _factors_into(z, K, y, v, d, not K[14])
+    _forms_into(z, K, y, v)
+    for j in W[23]:
+        _special_into(j, K, y, v, d, not K[14])
     _jacobian_into(K, v, d, Q, gk, pre, Jf)
     ints[0] = nx
     ints[1] = m
@@ -305,7 +326,7 @@ def step(x, r, W, K, floor):
     return ints[3], -(2.0 * _dot(g, dx, ints) + _dot(Jd, Jd, ints))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call copies W and K (tuples of arrays)
 def _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded):
     """Fig. 7's n trial points at t·span into W's XT, RT, FT (along a polynomial's expansion in t
     when ``use_along``; W's C is then already set for this Δx); returns the first of the least."""
@@ -340,7 +361,7 @@ def _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded):
     return k
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined: a call copies W and K (tuples of arrays)
 def _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn):
     """Fig. 7 (gauss_newton._LineSearch): the best of the n trial points, the span shrunk ÷ n up
     to four times, into ``xn``, ``rn``. Returns (found, f)."""
@@ -370,7 +391,6 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
     step size, trace X, trace costs, trace length)."""
     nx, m = x.size, K[9]
     W = _work(x, K, consts, ts)
-    W[0][nx:] = consts
     bounded = False
     for i in range(nx):
         bounded = bounded or np.isfinite(lower[i]) or np.isfinite(upper[i])
