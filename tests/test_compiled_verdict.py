@@ -109,7 +109,7 @@ def test_compiled_verdict_equals_numpy_every_example(spec, vk):
 def test_synthesize_compiled_and_numpy_give_one_verdict(vk, monkeypatch):
     """The whole call both ways (the loops' iterates are bit-equal here, tests/test_kernel.py):
     the same result dictionary, the verdict and the reports included."""
-    for name in ("wiper_linkage1.toml", "five_link.toml", "fourbar_path.toml"):
+    for name in ("wiper_linkage1.toml", "wiper_linkage2.toml", "five_link.toml", "fourbar_path.toml"):
         model = load_spec(ROOT / "examples" / name)
         a = synthesize(Problem.from_model(model), kernel="compiled")
         b = synthesize(Problem.from_model(model), kernel="numpy")
@@ -169,12 +169,12 @@ class _Cols:
         self.layout = type("L", (), {"design_index": {f"d{i}": i for i in range(n)}})()
 
 
-@pytest.mark.parametrize("lapack", [True, False], ids=["dtrtri", "numpy-inv"])
+@pytest.mark.parametrize("lapack", [True, False], ids=["scipy-loaded", "scipy-not-loaded"])
 def test_rank_of_a_wide_matrix_proven_or_by_svd(lapack, monkeypatch):
     """m < n: a well-conditioned J is proven of rank m from its QR (no SVD); an ill-conditioned
     one (cond 1e7: not proven) and a rank-deficient one are counted by the SVD — the rank and the
-    undetermined design variables as the SVD's null space gives them; R⁻¹ by LAPACK's dtrtri (scipy
-    loaded) or numpy's inverse."""
+    undetermined design variables as the SVD's null space gives them; the same whether
+    scipy.linalg is imported or not (R⁻¹ by one routine: LAPACK dtrtri)."""
     import sys
 
     import scipy.linalg.lapack  # noqa: F401
@@ -251,3 +251,54 @@ def test_one_set_of_kernel_arrays_serves_both_problems_only_when_equal(vk):
     xs = front._canonical_signs(ps, raw.x)
     assert front.finish_compiled(other, ps, raw, xs, f, goal, tol) is None
     assert front.finish_compiled(po, ps, raw, xs, f, goal, tol) is not None
+
+
+def test_the_pass_declines_only_what_numba_refuses(vk, monkeypatch):
+    """finish_compiled falls back to the numpy finish only when numba does not take the pass's
+    arguments (a typing error: here the error vector given as a 2-D array); a pass that fails on
+    arrays it typed (here the kernel's row count made negative: numba's ValueError when it
+    allocates J) raises, it is not silently answered by numpy."""
+    po, ps, f, raw, goal, tol = _loop(ROOT / "examples" / "wiper_linkage1.toml")
+    xs = front._canonical_signs(ps, raw.x)
+    assert front.finish_compiled(po, ps, copy.deepcopy(raw), xs, f, goal, tol) is not None
+    flat = front.flat_errors
+
+    def two_d(problem, x):
+        e, errors, checks = flat(problem, x)
+        return e[:, None], errors, checks
+    monkeypatch.setattr(front, "flat_errors", two_d)
+    assert front.finish_compiled(po, ps, copy.deepcopy(raw), xs, f, goal, tol) is None
+    monkeypatch.setattr(front, "flat_errors", flat)
+    K = compiled.arrays(ps.kernel)
+    bad = (*K[:9], -1, *K[10:])
+    monkeypatch.setattr(front.compiled, "arrays", lambda fk: bad)
+    with pytest.raises(ValueError, match="negative"):
+        front.finish_compiled(po, ps, copy.deepcopy(raw), xs, f, goal, tol)
+    assert verdict.refused() and ValueError not in verdict.refused()
+
+
+def test_triangular_inverse_is_one_routine_whatever_is_imported(monkeypatch):
+    """R⁻¹ for the wide rank report is LAPACK's dtrtri whether or not scipy.linalg is loaded (it
+    was dtrtri with scipy, numpy's LU inverse without: the 1e-6 threshold on R⁻¹'s products then
+    depended on the process's imports): bit-equal both ways, an inverse (R⁻¹R = I to rounding:
+    n·ε·cond ≈ 1e-13 here), None for a singular or non-finite R."""
+    import sys
+
+    import scipy.linalg.lapack
+    from natsynth.synth.solvers import result
+
+    rng = np.random.default_rng(11)
+    R = np.triu(rng.standard_normal((57, 57))) + 4 * np.eye(57)
+    with_scipy = result._triangular_inverse(R)
+    ref, info = scipy.linalg.lapack.dtrtri(R, lower=0)
+    monkeypatch.delitem(sys.modules, "scipy.linalg.lapack")
+    without = result._triangular_inverse(R)
+    assert np.array_equal(with_scipy, without) and info == 0
+    # scipy's own dtrtri: another OpenBLAS build, which may round differently (bit-equal here)
+    np.testing.assert_allclose(without, ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(without @ R, np.eye(57), atol=1e-13)
+    singular = R.copy()
+    singular[5, 5] = 0.0
+    assert result._triangular_inverse(singular) is None
+    singular[5, 5] = np.nan
+    assert result._triangular_inverse(singular) is None

@@ -13,7 +13,7 @@ from . import METHODS, compiled
 from .constrained import MERIT, TRF_MERIT, Constrained, split_rows
 from .outcome import DEFAULT_TOL, GOALS, _plan, assess
 from .result import STOP_OF_STATUS, Deferred, RankReport, RawResult, SynthesisResult, rank_of_dense, rank_report
-from .verdict import flat_errors, kernels
+from .verdict import flat_errors, kernels, refused
 
 
 def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
@@ -136,7 +136,9 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
         J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
             xs, K, _consts(ps), X, x, _consts(po), e, plan.point_ix, plan.powers, plan.power_of, plan.hard,
             plan.joint, float(tol))
-    except Exception:  # numba refused these arrays: the numpy finish, which reads the same numbers
+    except refused():  # numba did not type / compile the pass for these arguments, or met a
+        # float division by zero (its Python error model; numpy answers inf): the numpy finish,
+        # which reads the same numbers. Anything else is a fault and raises.
         return None
     rank = rank_of_dense(ps, J, proven)
     v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)

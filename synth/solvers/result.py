@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -275,21 +276,53 @@ def _singular_values(J: np.ndarray) -> np.ndarray:
 
 
 def _triangular_inverse(R: np.ndarray) -> np.ndarray | None:
-    """R⁻¹ of an upper-triangular R, None when singular: LAPACK dtrtri (n³/3) when scipy.linalg is
-    already imported (always in a process that loaded the compiled kernels: numba imports it),
-    else numpy's general inverse (LU; importing scipy.linalg would cost a one-shot run more). The
-    two differ by rounding only (~1e-15 relative), far inside the proof's margin."""
-    import sys
+    """R⁻¹ of an upper-triangular R, None when singular (or not finite): always LAPACK's dtrtri
+    (n³/3; numpy's general inverse, an LU, costs four times as much at n = 57), whatever else the
+    process has imported, so the proof and the undetermined variables' 1e-6 threshold read the
+    same R⁻¹ in a one-shot run and in a process that loaded the compiled kernels. The routine is
+    numpy's own OpenBLAS's (the wheel's scipy-openblas64, by ctypes: no scipy.linalg import),
+    else scipy's (``scipy.linalg.lapack``, a dependency) on a numpy built without it."""
+    n = R.shape[0]
+    if n == 0 or not np.isfinite(R).all():
+        return None
+    call = _dtrtri()
+    if call is None:
+        from scipy.linalg import lapack
 
-    lapack = sys.modules.get("scipy.linalg.lapack")
-    if lapack is not None:
         Ri, info = lapack.dtrtri(R, lower=0)
         return Ri if info == 0 else None
-    try:
-        with np.errstate(all="ignore"):
-            return np.linalg.inv(R)
-    except np.linalg.LinAlgError:
-        return None
+    A = np.array(R, float, order="F")  # upper triangle read in Fortran order, as scipy's wrapper
+    return A if call(A, n) == 0 else None
+
+
+@functools.cache
+def _dtrtri():
+    """numpy's bundled OpenBLAS's ILP64 dtrtri as ``call(A, n) -> info`` (``A`` Fortran-ordered,
+    inverted in place), or None when numpy has no such library (then scipy's is used)."""
+    import ctypes
+    import glob
+    import os
+
+    here = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so*")
+    for path in sorted(glob.glob(here)):
+        try:
+            f = ctypes.CDLL(path).scipy_dtrtri_64_
+        except (OSError, AttributeError):
+            continue
+        f.restype = None
+        return functools.partial(_call_dtrtri, f)
+    return None
+
+
+def _call_dtrtri(f, A: np.ndarray, n: int) -> int:
+    """``f`` (Fortran dtrtri, ILP64) on the upper triangle of the Fortran-ordered ``A``, in place;
+    LAPACK's info (0: inverted; > 0: a zero pivot)."""
+    import ctypes
+
+    size, info = ctypes.c_int64(n), ctypes.c_int64(0)
+    f(ctypes.c_char_p(b"U"), ctypes.c_char_p(b"N"), ctypes.byref(size), A.ctypes.data_as(ctypes.c_void_p),
+      ctypes.byref(size), ctypes.byref(info), ctypes.c_size_t(1), ctypes.c_size_t(1))
+    return int(info.value)
 
 
 def _rank(s: np.ndarray) -> int:

@@ -236,6 +236,22 @@ def kernels():
     return _VK["module"]
 
 
+def refused() -> tuple[type[BaseException], ...]:
+    """What the compiled pass raises when it does not take its arguments (numba's typing and
+    compile errors: arrays of another type or dimension) or meets a float division by zero
+    (numba's Python error model, where numpy gives inf): the caller then finishes by numpy. Only
+    these: any other exception from the pass is a fault and propagates. Empty (nothing caught)
+    while the pass is not loaded."""
+    kept = _VK.get("refused")
+    if kept is None:
+        if _VK["module"] is None:
+            return ()
+        from numba.core.errors import CompilerError, LoweringError, TypingError, UnsupportedError
+
+        kept = _VK["refused"] = (TypingError, UnsupportedError, LoweringError, CompilerError, ZeroDivisionError)
+    return kept
+
+
 def load() -> bool:
     """Load (compiling into numba's cache if cold) the compiled verdict pass; for
     ``python -m natsynth.build_kernel``."""
