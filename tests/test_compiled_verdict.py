@@ -302,3 +302,40 @@ def test_triangular_inverse_is_one_routine_whatever_is_imported(monkeypatch):
     assert result._triangular_inverse(singular) is None
     singular[5, 5] = np.nan
     assert result._triangular_inverse(singular) is None
+
+
+@pytest.mark.parametrize("name", ["wiper_linkage2.toml", "five_link.toml", "fourbar_function_ls.toml"])
+def test_deferred_targets_and_warnings_are_the_eager_ones(name):
+    """The assessment's target records and warnings are built on first read: the flags assess()
+    computed (targets met, those with a tolerance met) are what the records say, the records are
+    those of Plan.target_rows, the warnings are of the bounds as they were at the assessment (a
+    bound changed afterwards moves nothing), and a pickle carries the computed values."""
+    import pickle
+
+    from natsynth.synth.solvers import outcome
+
+    model = load_spec(ROOT / "examples" / name)
+    p = Problem.from_model(model)
+    r = synthesize(p, kernel="numpy")
+    a = r.assessment
+    assert type(a.__dict__["_targets_value"]).__name__ == "Deferred"
+    met, tol_met = a.targets_met, a.acceptable
+    lower = p.lower.copy()
+    p.lower[:] = r.x  # every unknown at its lower bound now: a bound warning each, if read now
+    targets = a.targets
+    assert met == all(t["met"] for t in targets) and (targets or name == "five_link.toml")
+    assert tol_met == (a.outcome == "solved" or a.outcome == "least_squares_minimum" and all(
+        t["met"] for t in targets if t["tolerance"] is not None))
+    plan = outcome._plan(p)
+    z = p.z(r.x)
+    e = p.error_vector(r.x)
+    v = plan.judge(e, a.size, a.tol)
+    assert repr(targets) == repr(plan.target_rows(z, e, v["scaled"], a.size))
+    p.lower[:] = lower
+    eager = outcome.assess(p, r.x, r.stop_reason, r.goal, a.tol, r.rank)
+    p.lower[:] = r.x
+    assert a.warnings == eager.warnings
+    assert "at its lower bound" in " ".join(outcome.assess(p, r.x, r.stop_reason, r.goal, a.tol, r.rank).warnings)
+    p.lower[:] = lower
+    b = pickle.loads(pickle.dumps(outcome.assess(p, r.x, r.stop_reason, r.goal, a.tol, r.rank)))
+    assert repr(b.to_dict()) == repr(a.to_dict())

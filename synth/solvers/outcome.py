@@ -48,6 +48,36 @@ RULE = ("hard row holds when |residual| <= tol * size**k (k: the row's length di
         "(own unit), else as a hard row; soft rows (anchor) do not count")
 
 
+class Deferred:
+    """A value of a result computed on its first read (``fn()``, of numbers captured when the
+    result was made: nothing a later change of the problem can move)."""
+
+    __slots__ = ("fn",)
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+
+
+class _OnFirstRead:
+    """A field of a result (:class:`synth.solvers.result.SynthesisResult`, :class:`Assessment`)
+    that may be given as a :class:`Deferred`: computed on the first read and kept, so
+    ``to_dict()``, ``repr`` and every reader see the one value."""
+
+    def __set_name__(self, owner, name: str) -> None:
+        self.key = f"_{name}_value"
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            raise AttributeError  # no default: dataclasses reads the class attribute
+        v = obj.__dict__[self.key]
+        if type(v) is Deferred:
+            v = obj.__dict__[self.key] = v.fn()
+        return v
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__[self.key] = value
+
+
 @dataclass
 class Assessment:
     """The verdict on one synthesis result (see the module docstring for the rule)."""
@@ -66,9 +96,21 @@ class Assessment:
     warnings: list[str] = field(default_factory=list)
     basis: str = "equations"
 
+    def __getstate__(self) -> dict[str, Any]:
+        """The state with the deferred records computed (a pickle or copy carries numbers)."""
+        self.targets, self.warnings  # noqa: B018 (computed and kept on read)
+        return dict(self.__dict__)
+
+    def _flags(self) -> tuple[bool, bool] | None:
+        """(every target met, every target with a tolerance met) as :func:`assess` computed them
+        while the target records are still deferred (the records say the same: they are built
+        from the same comparisons), else None."""
+        return self.__dict__.get("_met") if type(self.__dict__.get("_targets_value")) is Deferred else None
+
     @property
     def targets_met(self) -> bool:
-        return all(t["met"] for t in self.targets)
+        flags = self._flags()
+        return flags[0] if flags is not None else all(t["met"] for t in self.targets)
 
     @property
     def acceptable(self) -> bool:
@@ -81,8 +123,10 @@ class Assessment:
         2.4e-8 off, 4 × the 1e-8 relative tolerance)."""
         if self.outcome == "solved":
             return True
-        return self.outcome == "least_squares_minimum" and all(
-            t["met"] for t in self.targets if t["tolerance"] is not None)
+        if self.outcome != "least_squares_minimum":
+            return False
+        flags = self._flags()
+        return flags[1] if flags is not None else all(t["met"] for t in self.targets if t["tolerance"] is not None)
 
     def missed(self) -> list[dict[str, Any]]:
         return [t for t in self.targets if not t["met"]]
@@ -95,6 +139,15 @@ class Assessment:
         d["tolerance"] = {"rule": RULE, "tol": d.pop("tol"), "size": d.pop("size"),
                           "unit": d.pop("unit")}
         return d
+
+
+# the target records and the warnings may be given as a Deferred (built on first read: most
+# callers of a solve in a loop read the verdict's flags, not its sentences); the dataclass keeps
+# their defaults and positions, the descriptor stands in for the plain attribute
+for _name in ("targets", "warnings"):
+    _field = _OnFirstRead()
+    _field.__set_name__(Assessment, _name)
+    setattr(Assessment, _name, _field)
 
 
 def _copied(v: Any) -> Any:
@@ -160,26 +213,50 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
     unit = str(problem.model.meta.get("units", "") or "")
     soft = [{"label": plan.roles[i][0].label, "kind": plan.roles[i][0].kind.name,
              "max_abs": float(np.abs(errors[i]).max()) if errors[i].size else 0.0} for i in plan.soft]
-    targets = plan.target_rows(z, v["e"], v["scaled"], size)
+    # whether the targets are met: one measure and one comparison per kind; their records (and
+    # the warnings' sentences) are built on first read, from these numbers
+    numbers, met, tol_met = plan.target_numbers(z, v["e"], v["scaled"])
     hard_ok, worst = v["hard_ok"], v["worst"]
-    solved = hard_ok and all(t["met"] for t in targets)
+    solved = hard_ok and met
     a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,
-                   unit, hard_ok, worst, targets, soft)
-    a.warnings = (plan.design_warnings(problem, z, size, AT_BOUND, SHORT_LINK) + _unused(problem)
-                  + _rank_warning(rank) + plan.check_warnings(check_errors, tol, size))
-    if a.outcome == "least_squares_minimum" and not hard_ok and worst is not None:
+                   unit, hard_ok, worst, Deferred(lambda: plan.target_records(numbers, size)), soft)
+    a._met = (met, tol_met)
+    bounds = _Bounds(np.array(problem.lower, float), np.array(problem.upper, float))  # as they are now
+    lsq = (a.outcome, worst, hard_ok, v["joints_ok"])
+    a.warnings = Deferred(lambda: _warnings(plan, problem, bounds, z, size, rank, check_errors, tol, lsq))
+    return a
+
+
+class _Bounds:
+    """A problem's bounds as they were at an assessment (what ``Plan.design_warnings`` reads)."""
+
+    __slots__ = ("lower", "upper")
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        self.lower, self.upper = lower, upper
+
+
+def _warnings(plan: Plan, problem, bounds: _Bounds, z: np.ndarray, size: float, rank, check_errors: list,
+              tol: float, lsq: tuple) -> list[str]:
+    """:func:`assess`'s warnings (design variables at a bound, degenerate links, unused design
+    variables, rank, target checks, and a least-squares minimum's hard row: ``lsq`` = (outcome,
+    worst hard row, hard rows hold, joint rows hold)), in that order."""
+    out = (plan.design_warnings(bounds, z, size, AT_BOUND, SHORT_LINK) + _unused(problem)
+           + _rank_warning(rank) + plan.check_warnings(check_errors, tol, size))
+    outcome, worst, hard_ok, joints_ok = lsq
+    if outcome == "least_squares_minimum" and not hard_ok and worst is not None:
         if worst.get("role") == "guard":
             # a one-sided guard (keep away from a singularity) past its bound: a margin the
             # compromise gave up, not a joint that fails to close
-            a.warnings.append(f"least-squares minimum: guard row {worst['label']} at {worst['row']} is "
-                              f"{abs(worst['residual']):.3g} past its bound ({worst['scaled']:.3g} × its "
-                              "tolerance): the compromise gives up that much of the guard's margin"
-                              + ("; every other geometric row is within its tolerance" if v["joints_ok"] else ""))
+            out.append(f"least-squares minimum: guard row {worst['label']} at {worst['row']} is "
+                       f"{abs(worst['residual']):.3g} past its bound ({worst['scaled']:.3g} × its "
+                       "tolerance): the compromise gives up that much of the guard's margin"
+                       + ("; every other geometric row is within its tolerance" if joints_ok else ""))
         else:
-            a.warnings.append(f"least-squares minimum: geometric row {worst['label']} at {worst['row']} "
-                              f"is off by {abs(worst['residual']):.3g} ({worst['scaled']:.3g} × its "
-                              "tolerance): the design does not assemble exactly")
-    return a
+            out.append(f"least-squares minimum: geometric row {worst['label']} at {worst['row']} "
+                       f"is off by {abs(worst['residual']):.3g} ({worst['scaled']:.3g} × its "
+                       "tolerance): the design does not assemble exactly")
+    return out
 
 
 def hard_rows_off(problem, x: np.ndarray, tol: float) -> dict[str, tuple[float, str]]:

@@ -9,7 +9,9 @@ from typing import Any
 import numpy as np
 
 from . import compiled
-from .outcome import Assessment, assess_from_report
+from .outcome import Assessment, Deferred, _OnFirstRead, assess_from_report
+
+__all__ = ["Deferred", "RankReport", "RawResult", "SynthesisResult", "rank_of_dense", "rank_report"]
 
 STATUS = {
     -1: "failed",
@@ -50,35 +52,6 @@ class RankReport:
     undetermined_directions: int | None
     undetermined_design: list[str] = field(default_factory=list)
     note: str = ""
-
-
-class Deferred:
-    """A value of a result computed on its first read (``fn()``, of numbers captured when the
-    result was made: nothing a later change of the problem can move)."""
-
-    __slots__ = ("fn",)
-
-    def __init__(self, fn) -> None:
-        self.fn = fn
-
-
-class _OnFirstRead:
-    """A field of :class:`SynthesisResult` that may be given as a :class:`Deferred`: computed on
-    the first read and kept, so ``to_dict()``, ``repr`` and every reader see the one value."""
-
-    def __set_name__(self, owner, name: str) -> None:
-        self.key = f"_{name}_value"
-
-    def __get__(self, obj, owner=None):
-        if obj is None:
-            raise AttributeError  # no default: dataclasses reads the class attribute
-        v = obj.__dict__[self.key]
-        if type(v) is Deferred:
-            v = obj.__dict__[self.key] = v.fn()
-        return v
-
-    def __set__(self, obj, value) -> None:
-        obj.__dict__[self.key] = value
 
 
 @dataclass

@@ -122,38 +122,61 @@ class Plan:
         """Every target row, in instance order (the rule of the module docstring of
         :mod:`synth.solvers.outcome`): one measure per kind key, then a record per row (``e``:
         the flat error vector, ``scaled`` its scaled errors)."""
-        rows: dict[int, list[dict[str, Any]]] = {}
+        return self.target_records(self.target_numbers(z, e, scaled)[0], size)
+
+    def target_numbers(self, z: np.ndarray, e: np.ndarray, scaled: np.ndarray) -> tuple[list, bool, bool]:
+        """(per target group: its measure's unit (None: the kind has none), each row's off, radius
+        off (None: not radial) and met; every target met; every target with a tolerance met): one
+        measure per kind key, the rows compared in Python (a handful: cheaper than a dozen array
+        operations). A row is met within its tolerance (angle2d: the radius within the same arc),
+        or, without one, when its rows hold as hard rows; never when its off is not finite."""
+        out = []
+        met_all = tol_met = True
         for kind, index, el, meta in self.target_groups:
             m = kind.measure([z[ix] for ix in index])
             # whether each row holds as a hard row, and a measure-less row's largest |error|: one
             # reduction for the group's rows
             held = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
+            r_off = None
             if m is None:
                 offs = np.maximum.reduce(np.abs(e[el]), axis=1).tolist() if el.size else []
-                radial = False
             else:
-                offs, unit = m["off"].tolist(), m["unit"]
-                radial = "radius_off" in m
-                if radial:
+                offs = m["off"].tolist()
+                if "radius_off" in m:
                     r_off, radius = m["radius_off"].tolist(), m["radius"].tolist()
-            for j, (i, label, name, row, tol, unit_r, arc) in enumerate(meta):
+            mets = []
+            for j, (_, _, _, _, tol, _, arc) in enumerate(meta):
                 off = offs[j]
-                u = unit_r if m is None else unit
-                rec = {"label": label, "kind": name, "row": row, "off": off, "unit": u}
                 if tol is None:
                     met = held[j]
                 elif m is None:
                     met = off <= tol
                 else:
                     met = abs(off) <= tol
-                    if radial:  # the tip must also sit within the same arc radially
+                    if r_off is not None:  # the tip must also sit within the same arc radially
                         met = met and abs(r_off[j]) <= radius[j] * arc
-                if radial:
+                met = bool(met) and math.isfinite(off)
+                mets.append(met)
+                met_all = met_all and met
+                if tol is not None:
+                    tol_met = tol_met and met
+            out.append((None if m is None else m["unit"], offs, r_off, mets))
+        return out, met_all, tol_met
+
+    def target_records(self, numbers: list, size: float) -> list[dict[str, Any]]:
+        """The records of :meth:`target_numbers`' rows, in instance order."""
+        rows: dict[int, list[dict[str, Any]]] = {}
+        for (_, _, _, meta), (unit, offs, r_off, mets) in zip(self.target_groups, numbers):
+            for j, (i, label, name, row, tol, unit_r, _) in enumerate(meta):
+                off = offs[j]
+                u = unit_r if unit is None else unit
+                rec = {"label": label, "kind": name, "row": row, "off": off, "unit": u}
+                if r_off is not None:
                     rec["radius_off"] = r_off[j]
                 if u == "length":
                     rec["relative_to_size"] = abs(off) / size
                 rec["tolerance"] = tol
-                rec["met"] = bool(met) and math.isfinite(off)
+                rec["met"] = mets[j]
                 rows.setdefault(i, []).append(rec)
         return [rec for i in self.targets for rec in rows.get(i, ())]
 

@@ -48,9 +48,10 @@ class Angle2D(ConstraintKind):
         d = p - o
         off = np.arctan2(d[:, 1], d[:, 0]) - psi[:, 0]
         off = (off + np.pi) % (2 * np.pi) - np.pi
+        radius = np.abs(L[:, 0])
         return {"off": np.degrees(off), "unit": "deg",
                 # |d| as np.linalg.norm(d, axis=1) computes it (√ of add.reduce of d·d), without its wrapper
-                "radius_off": np.sqrt(np.add.reduce(d * d, axis=1)) - np.abs(L[:, 0]), "radius": np.abs(L[:, 0])}
+                "radius_off": np.sqrt(np.add.reduce(d * d, axis=1)) - radius, "radius": radius}
 
     def target(self, fields, index, r, z):
         return {"kind": "angle", "point": fields["point"], "origin": fields["origin"],
