@@ -339,3 +339,20 @@ def test_deferred_targets_and_warnings_are_the_eager_ones(name):
     p.lower[:] = lower
     b = pickle.loads(pickle.dumps(outcome.assess(p, r.x, r.stop_reason, r.goal, a.tol, r.rank)))
     assert repr(b.to_dict()) == repr(a.to_dict())
+
+
+def test_qr_r_is_numpys_to_the_bit():
+    """The wide rank report's R: numpy's own dgeqrf gufunc and np.triu's triangle without the
+    wrapper, equal to np.linalg.qr(mode="r") bit for bit (the same LAPACK call on the same copy),
+    and the public function for what it does not take (a NaN)."""
+    from natsynth.synth.solvers import result
+
+    rng = np.random.default_rng(2)
+    for shape in ((64, 57), (9, 6), (5, 5), (7, 1)):
+        A = rng.standard_normal(shape)
+        A[0, 0] = -0.0 if shape[1] > 1 else A[0, 0]
+        got, want = result._qr_r(A), np.linalg.qr(A, mode="r")
+        assert got.shape == want.shape and np.array_equal(got, want) and got.tobytes() == want.tobytes()
+    A = rng.standard_normal((6, 4))
+    A[2, 1] = np.nan
+    assert np.isnan(result._qr_r(A)).any() == np.isnan(np.linalg.qr(A, mode="r")).any()

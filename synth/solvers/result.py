@@ -216,7 +216,7 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
     if proven and m >= n:
         return RankReport(m, n, n, m - n, 0, [], note="singular values below 1e-9 × largest count as zero")
     if m < n:
-        R = np.linalg.qr(J.T, mode="r")
+        R = _qr_r(J.T)
         Ri = _triangular_inverse(R)
         if Ri is not None and float(np.sqrt((R * R).sum() * (Ri * Ri).sum())) <= 1e6:  # NaN: not proven
             return RankReport(m, n, m, 0, n - m, _undetermined(problem, J, m, Ri),
@@ -230,6 +230,32 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
         und = _undetermined(problem, J, rank) if rank < n else []
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
+
+
+try:  # numpy's LAPACK gufunc of np.linalg.qr(a, mode="r"), without its wrapper
+    from numpy.linalg._umath_linalg import qr_r_raw as _qr_r_raw
+except ImportError:  # a numpy that moved it: the public function, the same LAPACK dgeqrf
+    _qr_r_raw = None
+
+
+def _qr_r(A: np.ndarray) -> np.ndarray:
+    """``np.linalg.qr(A, mode="r")`` of a real (m, n) A, m ≥ n: the gufunc it calls (LAPACK dgeqrf
+    on a copy) and its upper triangle as ``np.triu`` takes it (``where`` of a mask, kept per
+    shape), without the wrapper's checks and error state (a fifth of the call at 64 × 57); the
+    public function for anything else (a NaN, a numpy without the gufunc)."""
+    m, n = A.shape
+    if _qr_r_raw is None or A.dtype != np.float64 or m < n or not np.isfinite(A).all():
+        return np.linalg.qr(A, mode="r")
+    a = np.array(A, float)  # C order, as np.linalg.qr's astype(copy=True) gives it
+    _qr_r_raw(a, signature="d->d")
+    mask = _UPPER.get(n)
+    if mask is None:
+        mask = _UPPER[n] = np.tri(n, n, -1, bool).T.copy() | np.eye(n, dtype=bool)
+    return np.where(mask, a[:n], np.zeros(1, a.dtype))
+
+
+#: np.triu's masks per size (upper triangle and diagonal True)
+_UPPER: dict[int, np.ndarray] = {}
 
 
 try:  # numpy's LAPACK gufunc, without np.linalg.svd's wrapper (a fifth of a wiper's rank report)
@@ -333,7 +359,7 @@ def _undetermined(problem, J: np.ndarray, rank: int, Ri: np.ndarray | None = Non
         if Ri is not None:
             Y = Ri.T @ J[:, cols]
         else:
-            R = np.linalg.qr(J.T, mode="r")
+            R = _qr_r(J.T)
             Y = np.linalg.solve(R.T, J[:, cols])
         null_sq = 1.0 - np.einsum("ij,ij->j", Y, Y)  # |projection on the null space|²
     else:
