@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from . import compiled
-from .outcome import Assessment, assess_from_report
+from .outcome import Assessment, Deferred, _OnFirstRead, assess_from_report
+
+__all__ = ["Deferred", "RankReport", "RawResult", "SynthesisResult", "rank_of_dense", "rank_report"]
 
 STATUS = {
     -1: "failed",
@@ -49,35 +52,6 @@ class RankReport:
     undetermined_directions: int | None
     undetermined_design: list[str] = field(default_factory=list)
     note: str = ""
-
-
-class Deferred:
-    """A value of a result computed on its first read (``fn()``, of numbers captured when the
-    result was made: nothing a later change of the problem can move)."""
-
-    __slots__ = ("fn",)
-
-    def __init__(self, fn) -> None:
-        self.fn = fn
-
-
-class _OnFirstRead:
-    """A field of :class:`SynthesisResult` that may be given as a :class:`Deferred`: computed on
-    the first read and kept, so ``to_dict()``, ``repr`` and every reader see the one value."""
-
-    def __set_name__(self, owner, name: str) -> None:
-        self.key = f"_{name}_value"
-
-    def __get__(self, obj, owner=None):
-        if obj is None:
-            raise AttributeError  # no default: dataclasses reads the class attribute
-        v = obj.__dict__[self.key]
-        if type(v) is Deferred:
-            v = obj.__dict__[self.key] = v.fn()
-        return v
-
-    def __set__(self, obj, value) -> None:
-        obj.__dict__[self.key] = value
 
 
 @dataclass
@@ -242,7 +216,7 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
     if proven and m >= n:
         return RankReport(m, n, n, m - n, 0, [], note="singular values below 1e-9 × largest count as zero")
     if m < n:
-        R = np.linalg.qr(J.T, mode="r")
+        R = _qr_r(J.T)
         Ri = _triangular_inverse(R)
         if Ri is not None and float(np.sqrt((R * R).sum() * (Ri * Ri).sum())) <= 1e6:  # NaN: not proven
             return RankReport(m, n, m, 0, n - m, _undetermined(problem, J, m, Ri),
@@ -256,6 +230,32 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
         und = _undetermined(problem, J, rank) if rank < n else []
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero")
+
+
+try:  # numpy's LAPACK gufunc of np.linalg.qr(a, mode="r"), without its wrapper
+    from numpy.linalg._umath_linalg import qr_r_raw as _qr_r_raw
+except ImportError:  # a numpy that moved it: the public function, the same LAPACK dgeqrf
+    _qr_r_raw = None
+
+
+def _qr_r(A: np.ndarray) -> np.ndarray:
+    """``np.linalg.qr(A, mode="r")`` of a real (m, n) A, m ≥ n: the gufunc it calls (LAPACK dgeqrf
+    on a copy) and its upper triangle as ``np.triu`` takes it (``where`` of a mask, kept per
+    shape), without the wrapper's checks and error state (a fifth of the call at 64 × 57); the
+    public function for anything else (a NaN, a numpy without the gufunc)."""
+    m, n = A.shape
+    if _qr_r_raw is None or A.dtype != np.float64 or m < n or not np.isfinite(A).all():
+        return np.linalg.qr(A, mode="r")
+    a = np.array(A, float)  # C order, as np.linalg.qr's astype(copy=True) gives it
+    _qr_r_raw(a, signature="d->d")
+    mask = _UPPER.get(n)
+    if mask is None:
+        mask = _UPPER[n] = np.tri(n, n, -1, bool).T.copy() | np.eye(n, dtype=bool)
+    return np.where(mask, a[:n], np.zeros(1, a.dtype))
+
+
+#: np.triu's masks per size (upper triangle and diagonal True)
+_UPPER: dict[int, np.ndarray] = {}
 
 
 try:  # numpy's LAPACK gufunc, without np.linalg.svd's wrapper (a fifth of a wiper's rank report)
@@ -275,21 +275,53 @@ def _singular_values(J: np.ndarray) -> np.ndarray:
 
 
 def _triangular_inverse(R: np.ndarray) -> np.ndarray | None:
-    """R⁻¹ of an upper-triangular R, None when singular: LAPACK dtrtri (n³/3) when scipy.linalg is
-    already imported (always in a process that loaded the compiled kernels: numba imports it),
-    else numpy's general inverse (LU; importing scipy.linalg would cost a one-shot run more). The
-    two differ by rounding only (~1e-15 relative), far inside the proof's margin."""
-    import sys
+    """R⁻¹ of an upper-triangular R, None when singular (or not finite): always LAPACK's dtrtri
+    (n³/3; numpy's general inverse, an LU, costs four times as much at n = 57), whatever else the
+    process has imported, so the proof and the undetermined variables' 1e-6 threshold read the
+    same R⁻¹ in a one-shot run and in a process that loaded the compiled kernels. The routine is
+    numpy's own OpenBLAS's (the wheel's scipy-openblas64, by ctypes: no scipy.linalg import),
+    else scipy's (``scipy.linalg.lapack``, a dependency) on a numpy built without it."""
+    n = R.shape[0]
+    if n == 0 or not np.isfinite(R).all():
+        return None
+    call = _dtrtri()
+    if call is None:
+        from scipy.linalg import lapack
 
-    lapack = sys.modules.get("scipy.linalg.lapack")
-    if lapack is not None:
         Ri, info = lapack.dtrtri(R, lower=0)
         return Ri if info == 0 else None
-    try:
-        with np.errstate(all="ignore"):
-            return np.linalg.inv(R)
-    except np.linalg.LinAlgError:
-        return None
+    A = np.array(R, float, order="F")  # upper triangle read in Fortran order, as scipy's wrapper
+    return A if call(A, n) == 0 else None
+
+
+@functools.cache
+def _dtrtri():
+    """numpy's bundled OpenBLAS's ILP64 dtrtri as ``call(A, n) -> info`` (``A`` Fortran-ordered,
+    inverted in place), or None when numpy has no such library (then scipy's is used)."""
+    import ctypes
+    import glob
+    import os
+
+    here = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so*")
+    for path in sorted(glob.glob(here)):
+        try:
+            f = ctypes.CDLL(path).scipy_dtrtri_64_
+        except (OSError, AttributeError):
+            continue
+        f.restype = None
+        return functools.partial(_call_dtrtri, f)
+    return None
+
+
+def _call_dtrtri(f, A: np.ndarray, n: int) -> int:
+    """``f`` (Fortran dtrtri, ILP64) on the upper triangle of the Fortran-ordered ``A``, in place;
+    LAPACK's info (0: inverted; > 0: a zero pivot)."""
+    import ctypes
+
+    size, info = ctypes.c_int64(n), ctypes.c_int64(0)
+    f(ctypes.c_char_p(b"U"), ctypes.c_char_p(b"N"), ctypes.byref(size), A.ctypes.data_as(ctypes.c_void_p),
+      ctypes.byref(size), ctypes.byref(info), ctypes.c_size_t(1), ctypes.c_size_t(1))
+    return int(info.value)
 
 
 def _rank(s: np.ndarray) -> int:
@@ -327,7 +359,7 @@ def _undetermined(problem, J: np.ndarray, rank: int, Ri: np.ndarray | None = Non
         if Ri is not None:
             Y = Ri.T @ J[:, cols]
         else:
-            R = np.linalg.qr(J.T, mode="r")
+            R = _qr_r(J.T)
             Y = np.linalg.solve(R.T, J[:, cols])
         null_sq = 1.0 - np.einsum("ij,ij->j", Y, Y)  # |projection on the null space|²
     else:
