@@ -104,6 +104,7 @@ def test_scaled_five_link_same_design_iterations_verdict(N, monkeypatch):
     monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
     a = solve(p, method="gn")
     monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    monkeypatch.setattr(blocks, "WHOLE_LOOP", False)  # the per-call kernels (the whole loop: test_block_loop.py)
     calls = _counting(monkeypatch)
     b = solve(p, method="gn")
     assert len(calls) >= b.iterations

@@ -25,15 +25,19 @@ SYNTH = Path(__file__).resolve().parent.parent / "synth"
 #: calls that solve a linear system (or are a step rule's step)
 SOLVES = {"lu_solve", "normal_step", "dense_solve", "lstsq", "spsolve", "splu", "cho_solve",
           "solve_triangular", "inv", "pinv", "cholesky", "step", "_newton_step", "_steps",
-          "onto_constraints", "newton_step"}
+          "onto_constraints", "newton_step", "step_into"}
 
 #: the core's own loops; _kernels.gn_loop is newton() with the Gauss-Newton step rule and Fig. 7
 #: search compiled as one numba function (issue 28): tests/test_kernel.py holds it to the same
 #: iterates, iteration counts, stop reasons and messages as newton() on every GN example
 #: _sweep_kernels.solve / newton_point are newton() (Analysis._solve's Newton) and newton_batch's
 #: rules for one point (batched_newton.newton_many) compiled for the sweep (issue 28):
-#: tests/test_sweep_kernel.py holds the compiled sweep to the numpy one's points and verdicts
+#: tests/test_sweep_kernel.py holds the compiled sweep to the numpy one's points and verdicts;
+#: _block_loop.gn_blocks is newton() with the block-arrow Gauss-Newton step and the Fig. 7 search
+#: along a polynomial compiled as one call (issue 28, item 2): tests/test_block_loop.py holds it to
+#: newton()'s iterations, stops and messages and its steps to the per-call kernels' to the bit
 CORE = {"solvers/newton.py:newton", "solvers/newton.py:newton_batch", "solvers/_kernels.py:gn_loop",
+        "solvers/_block_loop.py:gn_blocks",
         "solvers/_sweep_kernels.py:solve", "solvers/_sweep_kernels.py:newton_point"}
 
 #: loops that solve linear systems but iterate on no residual

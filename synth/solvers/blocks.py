@@ -19,7 +19,12 @@ import numpy as np
 from . import compiled
 from .common import DENSE_LIMIT
 
-_state: dict = {"module": None, "rank": None, "error": None}
+_state: dict = {"module": None, "rank": None, "loop": None, "error": None}
+
+#: a :class:`CompiledView` that takes it runs the whole iteration as one compiled call
+#: (:func:`run_gn`); False: the Python loop with one compiled call per step (what the tests and
+#: benchmarks compare it with)
+WHOLE_LOOP = True
 
 
 def load() -> bool:
@@ -28,16 +33,17 @@ def load() -> bool:
     if _state["module"] is None and _state["error"] is None:
         try:
             from . import _block_kernels as k
+            from . import _block_loop as lk
             from . import _rank_kernels as rk
 
-            _warm(k, rk)
-            _state["module"], _state["rank"] = k, rk
+            _warm(k, rk, lk)
+            _state["module"], _state["rank"], _state["loop"] = k, rk, lk
         except Exception as e:  # numba absent or broken: numpy, and say why
             _state["error"] = f"{type(e).__name__}: {e}"
     return _state["module"] is not None
 
 
-def _warm(k, rk) -> None:
+def _warm(k, rk, lk) -> None:
     """Every entry point once on one block of one pose and one design unknown (a row on both,
     then a design-only row): numba compiles them or loads them from its cache, here, not inside
     a timed solve."""
@@ -51,6 +57,11 @@ def _warm(k, rk) -> None:
     z = np.ones(K[0].max() + 1)
     k.along(z, np.ones(z.size), K, np.ones(1))
     k.jacobian_values(z, K, K[13].size, np.arange(K[10].size))
+    f1, m1 = np.ones(1), np.ones((1, 1))
+    w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
+    b = (m1, f1, np.ones((1, 1, 1)), m1, np.ones((1, 2)), np.ones((2, 2)), f1, f1, f1, f1, f1, f1, f1)
+    zs = (ptr, qend, two, two, ptr, one, two, one)
+    lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
 
 
 def _tiny_kernel():
@@ -180,6 +191,7 @@ class CompiledView:
         self._slot = np.ascontiguousarray(at[fk.e_entry])
         self._nval = entries[2].size
         self.block_structure = OrderedStructure(s, block_kernels, entries)
+        self._loop = None  # the whole loop's arrays (_loop_arrays), built on first run_gn
 
     def __getattr__(self, name: str):
         return getattr(self._p, name)
@@ -204,6 +216,72 @@ class CompiledView:
         ptr, _, ecol, _, _ = s._e
         return float(self._bk.predicted(J.data, np.ascontiguousarray(g, float),
                                         np.ascontiguousarray(dx, float), s.N, s.nb, s.mb, ptr, ecol))
+
+
+    def takes_whole_loop(self) -> bool:
+        """Whether :func:`synth.solvers._block_loop.gn_blocks` runs this view: terms of two
+        factors, no finite bound (the search expands Φ in t, as _LineSearch then does)."""
+        p = self._p
+        return (WHOLE_LOOP and _state["loop"] is not None and self._K[6].shape[0] == 2
+                and hasattr(p, "residuals") and bool(getattr(p, "polynomial_line", False))
+                and not (np.isfinite(p.lower).any() or np.isfinite(p.upper).any()))
+
+    def _loop_arrays(self) -> tuple:
+        """The structure of :func:`~synth.solvers._block_loop.jacobian_into`: each block-order
+        entry's kernel entries (in entry order: a stable sort by slot), the coefficient of their
+        term, the value index of the term's other factor, the form's entry."""
+        K, slot = self._K, self._slot
+        e_q, e_u, F, coef = K[10], K[11], K[6], K[7]
+        order = np.argsort(slot, kind="stable")
+        k, i = np.divmod(e_q[order], F.shape[1])
+        sptr = np.searchsorted(slot[order], np.arange(self._nval + 1)).astype(np.int64)
+        ptr, qend, ecol, _, rsrc = self.block_structure._e
+        return (ptr, qend, ecol, rsrc, sptr, np.ascontiguousarray(coef[i]), np.ascontiguousarray(F[1 - k, i]),
+                np.ascontiguousarray(e_u[order]))
+
+    def run_gn(self, x: np.ndarray, ts: np.ndarray, cost_tol: float, max_iter: int, ftol: float,
+               xtol: float, cap: float) -> tuple:
+        """:func:`synth.solvers._block_loop.gn_blocks` from ``x`` with work arrays for this solve
+        (numpy's, so tracemalloc counts them): its raw return."""
+        if self._loop is None:
+            self._loop = self._loop_arrays()
+        s, K, nx, m = self._p.block_structure, self._K, self._p.nx, self._p.m
+        N, nb, nd, mb = s.N, s.nb, s.nd, s.mb
+        nf, nv, e = K[3].size, K[3].size + K[5].size, np.empty
+        W = (self._z(x), e(nf), e(nv), np.ones(nv), e(m), e(m), e(nx))
+        A = (e(nf), e(m), e(m), e(m), e(ts.size))
+        B = (e((nd, nd)), e(nx), e((N, nb, nb)), e((nb, nb)), e((self._bk.CHUNK * nb, nd + 1)), e((nd + 1, nd + 1)),
+             e(nd), e(self._loop[0].size - 1), e(nx), e(nb), e(self._nval), e(nx), e(nx))
+        return _state["loop"].gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
+                                        cost_tol, max_iter, ftol, xtol, cap, 1e-12, N, nb, nd, mb)
+
+
+def run_gn(loop, x: np.ndarray, *, max_iter: int, line_search_points: int, cost_tol: float,
+           ftol: float | None, xtol: float | None, cap: float):
+    """The whole Gauss-Newton iteration of a :class:`CompiledView` ``loop`` in one compiled call
+    (:mod:`synth.solvers._block_loop`): (x, status, message, iterations, trace, stop) as
+    gauss_newton's newton() returns them, or None when ``loop`` does not take it."""
+    if not isinstance(loop, CompiledView) or not loop.takes_whole_loop():
+        return None
+    from . import _block_loop as lk
+    from .common import Trace
+    from .newton import MESSAGES, STATUS, stop_text
+
+    n = max(int(line_search_points), 1)
+    xf, _, f, it, code, val, xs, fs = loop.run_gn(
+        x, np.arange(1, n + 1) / n, float(cost_tol), int(max_iter), -1.0 if ftol is None else float(ftol),
+        -1.0 if xtol is None else float(xtol), float(cap))
+    reason = _STOPS[code]
+    text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == lk.DIVERGED_START else None,
+                     detail=_DETAIL.get(code, ""), ratio=val, step=val)
+    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(xs), cost=list(fs)), reason
+
+
+#: gn_blocks' stop codes (_kernels' numbering) as newton()'s reasons, and their details
+_STOPS = ("max_iter", "solved", "stationary", "small_step", "diverged", "singular", "diverged",
+          "line_search_failed")
+_DETAIL = {5: "normal equations are singular", 6: "the residual is not finite",
+           7: "no trial point along the increment decreased ΦᵀΦ"}
 
 
 def view(problem, kernel_choice: str | None = None):

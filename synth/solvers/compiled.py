@@ -51,8 +51,8 @@ _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py"
 #: every compiled module's source (the block-arrow and sweep kernels too): one warm marker says
 #: numba's cache holds all of them, so a process decided for the kernels compiles none
 _SOURCES = tuple(os.path.join(os.path.dirname(_SOURCE), f) for f in ("_kernels.py", "_block_kernels.py",
-                                                                     "_rank_kernels.py", "_sweep_kernels.py",
-                                                                     "_verdict_kernels.py"))
+                                                                     "_block_loop.py", "_rank_kernels.py",
+                                                                     "_sweep_kernels.py", "_verdict_kernels.py"))
 _MARKER = "natsynth-kernel.warm"
 
 

@@ -52,8 +52,14 @@ def gauss_newton(problem, x0: np.ndarray, *, max_iter: int = 200, step_fraction:
             xf, status, message, iterations, tr, stop = out
             return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
                              method="gn", stop_reason=stop, kernel="compiled")
-    trace = Trace()
     loop = blocks.view(problem, choice)  # a large fused problem's Φ and J compiled, when selected
+    out = blocks.run_gn(loop, x, max_iter=max_iter, line_search_points=line_search_points,
+                        cost_tol=cost_tol, ftol=ftol, xtol=xtol, cap=cap)  # its whole loop compiled
+    if out is not None:
+        xf, status, message, iterations, tr, stop = out
+        return RawResult(x=xf, status=status, message=message, iterations=iterations, trace=tr,
+                         method="gn", stop_reason=stop, kernel="compiled")
+    trace = Trace()
     res = newton(loop.residual, x, gn_step(loop, choice), search=_LineSearch(loop, line_search_points),
                  measure=sum_squares, tol=cost_tol, max_iter=max_iter, ftol=ftol, xtol=xtol, cap=cap,
                  record=trace.add)

@@ -1,0 +1,273 @@
+"""The block-arrow Gauss-Newton iteration as one compiled call (issue 28, item 2; imported only
+when numba is).
+
+:func:`gn_blocks` is :func:`synth.solvers.newton.newton` with gauss_newton's step rule on the
+block-arrow structure and Fig. 7's line search along a polynomial (``_LineSearch`` with
+``residuals_along``), for a :class:`synth.solvers.blocks.CompiledView` whose fused kernel has
+terms of two factors (the five-link's) and no finite bound — the same stopping rules, in the same
+order, as ``_kernels.gn_loop`` is for a dense problem (tests/test_newton_core.py lists it). What
+one iteration of the Python loop did in six compiled calls and numpy glue it does in four passes
+over memory it holds for the whole solve (no allocation per iteration):
+
+* :func:`jacobian_into` — J's values summed straight into block order from the factor values of
+  the residual evaluation at the same x (``∂(c·v_a·v_b)/∂v_a = c·v_b``: no product array), with
+  diag(JᵀJ) for the floor in the same pass (``_block_kernels._regularisation``'s sums);
+* :func:`step_into` — ``_block_kernels.step_ordered``'s elimination (its helpers, the same
+  operations in the same order) with the linear model's predicted decrease summed during the back
+  substitution, while each block's rows are in cache (``_block_kernels.predicted``'s sums);
+* :func:`search` — the trial points' ΦᵀΦ from the expansion in t without the (T, m) residuals;
+* the accepted point's residual (its factor values serve the next Jacobian).
+
+So the numbers are the Python loop's but for the order of three sums (‖Δx‖ and ‖x‖ of the cap
+and xtol tests, ΦᵀΦ of the trial points: sequential here, BLAS / einsum there):
+tests/test_block_loop.py. ``cache=True``: compiled once per machine.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ._block_kernels import CHUNK, _back_ordered, _cho_solve, _cholesky, _forward, _products, _schur_add
+from ._kernels import (
+    DIVERGED_R,
+    DIVERGED_START,
+    LS_FAILED,
+    MAX_ITER,
+    SINGULAR,
+    SMALL_STEP,
+    SOLVED,
+    STATIONARY,
+    _residual_at,
+)
+
+__all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
+           "SOLVED", "STATIONARY", "gn_blocks", "jacobian_into", "search", "step_into"]
+
+
+@njit(cache=True)
+def _sumsq(a):
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * a[i]
+    return s
+
+
+@njit(cache=True)
+def jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
+    """J's values in block order into ``vals``: entry e is the sum, in kernel-entry order, of its
+    kernel entries j (``sptr``) ``cj[j]·v[fj[j]]·uj[j]`` — the term's coefficient, its other
+    factor's value, the form's entry (``products_into``'s c·Π_{l≠k} v_l for two factors, times
+    e_u, as ``jacobian_values`` adds them). ``dcol``: diag(JᵀJ), row by row."""
+    n_q = N * nb
+    dcol[:] = 0.0
+    for R in range(ptr.size - 1):
+        base = (R // mb) * nb if R < N * mb else 0
+        for e in range(ptr[R], ptr[R + 1]):
+            s = 0.0
+            for j in range(sptr[e], sptr[e + 1]):
+                s += cj[j] * v[fj[j]] * uj[j]
+            vals[e] = s
+            c = ecol[e]
+            if c < nb:
+                dcol[base + c] += s * s
+            else:
+                dcol[n_q + c - nb] += s * s
+
+
+@njit(cache=True)
+def _floor(dcol, reg, floor):
+    """reg ← μ·max(dᵢ, ε) + ε with μ = 0 (Gauss-Newton), ε = floor × max d (_regularisation's)."""
+    top = 0.0
+    for i in range(dcol.size):
+        if dcol[i] > top:
+            top = dcol[i]
+    fl = floor * (top if top > 0.0 else 1.0)
+    for i in range(dcol.size):
+        reg[i] = 0.0 * max(dcol[i], fl) + fl
+
+
+@njit(cache=True)
+def _eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B):
+    """step_ordered's first half into B: each block's products, Cholesky and L⁻¹[G | g], the
+    Schur complement S and its right-hand side t; False when a factor is not positive definite."""
+    S, g, Ls, H, Wc, P, t = B[0], B[1], B[2], B[3], B[4], B[5], B[6]
+    n_q, nrow = N * nb, ptr.size - 1
+    S[:, :] = 0.0
+    g[:] = 0.0
+    P[:, :] = 0.0
+    gb = g[n_q:]
+    for i in range(N):
+        j = i % CHUNK
+        if j == 0:
+            _schur_add(Wc, CHUNK * nb if i else 0, P)
+        W = Wc[j * nb:(j + 1) * nb]
+        H[:, :] = 0.0
+        W[:, :] = 0.0
+        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, H, W, S, gb)
+        for k in range(nb):
+            H[k, k] += reg[i * nb + k]
+            g[i * nb + k] = W[k, nd]
+        if not _forward(H, W, nb, nd):
+            return False
+        Ls[i] = H
+    _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
+    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
+    for a in range(nd):
+        for b in range(a + 1, nd):
+            S[b, a] = S[a, b]
+    for a in range(nd):
+        for b in range(nd):
+            S[a, b] -= P[a, b]
+        S[a, a] += reg[n_q + a]
+        t[a] = P[a, nd] - gb[a]
+    return True
+
+
+@njit(cache=True)
+def _row_dot(vals, a, b, nb, ecol, dq, db):
+    """(JΔx)_R of a row with entries a..b: its pose entries on ``dq``, its design ones on ``db``."""
+    u = 0.0
+    for e in range(a, b):
+        c = ecol[e]
+        u += vals[e] * (dq[c] if c < nb else db[c - nb])
+    return u
+
+
+@njit(cache=True)
+def step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B):
+    """step_ordered's (Δx, Jᵀr) into B's dx and g, and the linear model's predicted decrease
+    −(2 gᵀΔx + ‖JΔx‖²) (``predicted``'s sums: rows in order, then gᵀΔx); (False, 0) when a
+    factor is not positive definite (Δx is then NaN, as step_ordered leaves it)."""
+    g, Ls, t, rv, dx, y = B[1], B[2], B[6], B[7], B[8], B[9]
+    n_q, nrow = N * nb, ptr.size - 1
+    for R in range(nrow):
+        rv[R] = r[rsrc[R]] if rsrc[R] >= 0 else 0.0
+    if not _eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B):
+        dx[:] = np.nan
+        return False, 0.0
+    S = B[0]
+    if nd and not _cholesky(S, nd):
+        dx[:] = np.nan
+        return False, 0.0
+    _cho_solve(S, t, nd)
+    s = 0.0
+    for i in range(N):
+        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
+        dx[i * nb:(i + 1) * nb] = y
+        for R in range(i * mb, (i + 1) * mb):
+            u = _row_dot(vals, ptr[R], ptr[R + 1], nb, ecol, y, t)
+            s += u * u
+    dx[n_q:] = t
+    for R in range(N * mb, nrow):
+        u = _row_dot(vals, ptr[R], ptr[R + 1], nb, ecol, dx, t)
+        s += u * u
+    gd = 0.0
+    for i in range(g.size):
+        gd += g[i] * dx[i]
+    return True, -(2.0 * gd + s)
+
+
+@njit(cache=True)
+def _expand(dx, K, y, A):
+    """Φ(x + tΔx) = c₀ + t c₁ + t² c₂ per row into A's c₀, c₁, c₂ (``_block_kernels.along``'s sums;
+    ``y``: the forms at x)."""
+    F, coef, trow = K[6], K[7], K[8]
+    mfid, mcols, mvals = K[15:18]
+    dy, c0, c1, c2 = A[0], A[1], A[2], A[3]
+    dy[:] = 0.0
+    for i in range(mfid.size):
+        dy[mfid[i]] += dx[mcols[i]] * mvals[i]
+    c0[:] = 0.0
+    c1[:] = 0.0
+    c2[:] = 0.0
+    for i in range(coef.size):
+        a, b = F[0, i], F[1, i]
+        pa, qa = coef[i] * y[a], coef[i] * dy[a]
+        r = trow[i]
+        c0[r] += pa * y[b]
+        c1[r] += pa * dy[b] + qa * y[b]
+        c2[r] += qa * dy[b]
+
+
+@njit(cache=True)
+def search(x, f, dx, W, K, ts, A, xn, rn):
+    """Fig. 7 (gauss_newton._LineSearch along a polynomial): the first of the least ΦᵀΦ of the n
+    trial points t·span, the span shrunk ÷ n up to four times; the accepted point and its
+    residual (evaluated, not expanded) into ``xn``, ``rn``. Returns (found, its ΦᵀΦ)."""
+    _expand(dx, K, W[1], A)
+    c0, c1, c2, FT = A[1], A[2], A[3], A[4]
+    n, m = ts.size, c0.size
+    span = 1.0
+    for _ in range(4):
+        k = -1
+        for t in range(n):
+            tt = ts[t] * span
+            w1, w2 = tt ** 1, tt ** 2
+            s = 0.0
+            for i in range(m):
+                u = 0.0 + c0[i] + w1 * c1[i] + w2 * c2[i]
+                s += u * u
+            FT[t] = s if np.isfinite(s) else np.inf
+            if k < 0 or FT[t] < FT[k]:
+                k = t
+        if FT[k] < f:
+            tt = ts[k] * span
+            for i in range(x.size):
+                xn[i] = x[i] + tt * dx[i]
+            _residual_at(xn, W, K, rn)
+            return True, _sumsq(rn)
+        span /= n
+    return False, f
+
+
+@njit(cache=True)
+def gn_blocks(x, K, W, A, B, Z, ts, tol, max_iter, ftol, xtol, cap, floor, N, nb, nd, mb):
+    """newton() with gauss_newton's block-arrow step rule and Fig. 7's search along the polynomial
+    (min_iter 0, no stall test, xref None), every array preallocated by the caller: ``W`` (z, forms,
+    factor values, f′, r, r at the trial, x at the trial), ``A`` (:func:`search`'s), ``B``
+    (:func:`step_into`'s, then J's values, diag(JᵀJ), the floor per unknown), ``Z`` the structure
+    (ptr, qend, ecol, rsrc, then :func:`jacobian_into`'s sptr, cj, fj, uj). ``x``: the start, its
+    residual is evaluated here. Returns (x, r, f, iterations, stop code, ratio or step size,
+    the accepted iterates (the start first), their ΦᵀΦ)."""
+    ptr, qend, ecol, rsrc, sptr, cj, fj, uj = Z
+    r, rn, xn = W[4], W[5], W[6]
+    dx, vals, dcol, reg = B[8], B[10], B[11], B[12]
+    x = x.copy()
+    _residual_at(x, W, K, r)
+    f = _sumsq(r)
+    xs, fs = [x.copy()], [f]
+    if not np.isfinite(f):
+        return x, r, f, 0, DIVERGED_START, 0.0, xs, fs
+    for it in range(1, max_iter + 2):
+        if f <= tol:
+            return x, r, f, it - 1, SOLVED, 0.0, xs, fs
+        if it > max_iter:
+            break
+        jacobian_into(W[2], cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol)  # v: r's at x
+        _floor(dcol, reg, floor)
+        ok, pred = step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B)
+        if not ok or not np.all(np.isfinite(dx)):  # KernelStructure.normal_step's LinAlgError
+            return x, r, f, it, SINGULAR, 0.0, xs, fs
+        if ftol >= 0 and pred <= ftol * f:
+            return x, r, f, it - 1, STATIONARY, pred / f if f else 0.0, xs, fs
+        if cap < np.inf:
+            nrm = np.sqrt(_sumsq(dx))
+            if nrm > cap:
+                dx *= cap / nrm
+        found, fn = search(x, f, dx, W, K, ts, A, xn, rn)
+        if not found:
+            return x, r, f, it, LS_FAILED, 0.0, xs, fs
+        x, xn, r, rn, f = xn, x, rn, r, fn  # xn now holds the previous iterate
+        xs.append(x.copy())
+        fs.append(f)
+        if not np.isfinite(f):
+            return x, r, f, it, DIVERGED_R, 0.0, xs, fs
+        if xtol >= 0:
+            s = 0.0
+            for i in range(x.size):
+                s += (x[i] - xn[i]) ** 2
+            size = np.sqrt(s)
+            if size <= xtol * (xtol + np.sqrt(_sumsq(x))):
+                return x, r, f, it, SMALL_STEP, size, xs, fs
+    return x, r, f, max_iter, MAX_ITER, 0.0, xs, fs
