@@ -102,15 +102,15 @@ def _eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B):
         if j == 0:
             _schur_add(Wc, CHUNK * nb if i else 0, P)
         W = Wc[j * nb:(j + 1) * nb]
-        H[:, :] = 0.0
+        Hi = Ls[i]  # factorised in place (step_ordered factorises a work array, then copies it)
+        Hi[:, :] = 0.0
         W[:, :] = 0.0
-        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, H, W, S, gb)
+        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, Hi, W, S, gb)
         for k in range(nb):
-            H[k, k] += reg[i * nb + k]
+            Hi[k, k] += reg[i * nb + k]
             g[i * nb + k] = W[k, nd]
-        if not _forward(H, W, nb, nd):
+        if not _forward(Hi, W, nb, nd):
             return False
-        Ls[i] = H
     _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
     _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
     for a in range(nd):
@@ -198,17 +198,22 @@ def search(x, f, dx, W, K, ts, A, xn, rn):
     _expand(dx, K, W[1], A)
     c0, c1, c2, FT = A[1], A[2], A[3], A[4]
     n, m = ts.size, c0.size
+    w1, w2 = np.empty(n), np.empty(n)
     span = 1.0
     for _ in range(4):
-        k = -1
         for t in range(n):
             tt = ts[t] * span
-            w1, w2 = tt ** 1, tt ** 2
-            s = 0.0
-            for i in range(m):
-                u = 0.0 + c0[i] + w1 * c1[i] + w2 * c2[i]
-                s += u * u
-            FT[t] = s if np.isfinite(s) else np.inf
+            w1[t], w2[t] = tt ** 1, tt ** 2
+        FT[:] = 0.0
+        for i in range(m):  # one pass over c₀, c₁, c₂ for all n trial points (each a sum in row order)
+            a, b, c = c0[i], c1[i], c2[i]
+            for t in range(n):
+                u = 0.0 + a + w1[t] * b + w2[t] * c
+                FT[t] += u * u
+        k = -1
+        for t in range(n):
+            if not np.isfinite(FT[t]):
+                FT[t] = np.inf
             if k < 0 or FT[t] < FT[k]:
                 k = t
         if FT[k] < f:
