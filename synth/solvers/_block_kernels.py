@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._kernels import _values, forms, products_into
+from ._kernels import _dsyrk, _values, forms, products_into
 from ._kernels import along as _along
 
 
@@ -117,9 +117,10 @@ def _products(vals, rv, R0, R1, nb, nd, ptr, qend, ecol, H, W, S, gb):
             gb[c] += ve * r
 
 
-#: blocks whose Lᵢ⁻¹[Gᵢ | gᵢ] are stacked before one BLAS product adds their WᵢᵀWᵢ to the Schur
-#: complement: 32 × 15 rows keep OpenBLAS's product single-threaded (its threshold is
-#: M·N·K = 262144; two cores shared by several processes make its threads a loss) and in cache
+#: blocks whose Lᵢ⁻¹[Gᵢ | gᵢ] are stacked before one BLAS dsyrk adds their WᵢᵀWᵢ to the Schur
+#: complement: 32 × 15 rows stay in cache, and OpenBLAS runs a rank-480 update of a 20 × 20
+#: triangle on one thread (measured: CPU time below wall time; two cores shared by several
+#: processes make its threads a loss)
 CHUNK = 32
 
 
@@ -141,10 +142,24 @@ def _forward(H, W, nb, nd):
 
 @njit(cache=True)
 def _schur_add(Wc, rows, P):
-    """P += WcᵀWc over the first ``rows`` stacked rows (one BLAS product)."""
+    """P += WcᵀWc over the first ``rows`` stacked rows, its upper triangle only (:func:`_mirror`
+    fills the rest once): one BLAS dsyrk, half the products of a general matrix product. Wc (C
+    order, rows × n) is the n × rows matrix A of Fortran's dsyrk('L', 'N'), whose lower triangle
+    of A·Aᵀ is P's upper one in C order."""
     if rows:
-        A = Wc[:rows]
-        P += np.dot(A.T, A)
+        ints = np.zeros(2, np.int64)
+        ints[0], ints[1] = P.shape[0], rows
+        chars, one = np.array([76, 78], np.uint8), np.ones(1)  # 'L', 'N'; alpha = beta = 1
+        _dsyrk(chars[0:].ctypes, chars[1:].ctypes, ints[0:].ctypes, ints[1:].ctypes, one.ctypes,
+               Wc.ctypes, ints[0:].ctypes, one.ctypes, P.ctypes, ints[0:].ctypes)
+
+
+@njit(cache=True)
+def _mirror(P):
+    """P's lower triangle from its upper one (what :func:`_schur_add` summed)."""
+    for a in range(P.shape[0]):
+        for b in range(a + 1, P.shape[0]):
+            P[b, a] = P[a, b]
 
 
 @njit(cache=True)
@@ -217,6 +232,7 @@ def step_ordered(vals, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, rsrc):
             return dx, g
         Ls[i] = H
     _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
+    _mirror(P)
     _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
     t = np.empty(nd)
     for a in range(nd):

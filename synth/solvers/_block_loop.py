@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._block_kernels import CHUNK, _back_ordered, _cho_solve, _cholesky, _forward, _products, _schur_add
+from ._block_kernels import CHUNK, _back_ordered, _cho_solve, _cholesky, _forward, _mirror, _products, _schur_add
 from ._kernels import (
     DIVERGED_R,
     DIVERGED_START,
@@ -112,6 +112,7 @@ def _eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B):
         if not _forward(Hi, W, nb, nd):
             return False
     _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
+    _mirror(P)
     _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
     for a in range(nd):
         for b in range(a + 1, nd):
