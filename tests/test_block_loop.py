@@ -73,6 +73,13 @@ def test_passes_equal_the_per_call_kernels():
     x = p.x0 + 1e-3 * np.cos(np.arange(p.nx))
     Z, W, A, B = _work(v, x)
     ptr, qend, ecol, rsrc, sptr, cj, fj, uj = Z
+    # the counting sort against numpy's stable argsort of the slots (an independent construction)
+    K, slot = v._K, v._slot
+    order = np.argsort(slot, kind="stable")
+    k, i = np.divmod(K[10][order], K[6].shape[1])
+    assert np.array_equal(sptr, np.searchsorted(slot[order], np.arange(v._nval + 1)))
+    assert np.array_equal(cj, K[7][i]) and np.array_equal(fj, K[6][1 - k, i])
+    assert np.array_equal(uj, K[11][order])
     s = p.block_structure
     r = W[4]
     _kernels._residual_at(x, W, v._K, r)

@@ -42,7 +42,7 @@ from ._kernels import (
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
-           "SOLVED", "STATIONARY", "gn_blocks", "jacobian_into", "search", "step_into"]
+           "SOLVED", "STATIONARY", "entry_order", "gn_blocks", "jacobian_into", "search", "step_into"]
 
 
 @njit(cache=True)
@@ -73,6 +73,29 @@ def jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
                 dcol[base + c] += s * s
             else:
                 dcol[n_q + c - nb] += s * s
+
+
+@njit(cache=True)
+def entry_order(slot, nval, e_q, e_u, F, coef):
+    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot: (sptr, cj,
+    fj, uj), each slot's entries in kernel-entry order (a stable counting sort, linear in the
+    entries)."""
+    T = F.shape[1]
+    sptr = np.zeros(nval + 1, np.int64)
+    for e in range(slot.size):
+        sptr[slot[e] + 1] += 1
+    for j in range(nval):
+        sptr[j + 1] += sptr[j]
+    pos = sptr[:-1].copy()
+    n = slot.size
+    cj, fj, uj = np.empty(n), np.empty(n, np.int64), np.empty(n)
+    for e in range(n):
+        j = pos[slot[e]]
+        pos[slot[e]] += 1
+        k = e_q[e] // T
+        i = e_q[e] - k * T
+        cj[j], fj[j], uj[j] = coef[i], F[1 - k, i], e_u[e]
+    return sptr, cj, fj, uj
 
 
 @njit(cache=True)

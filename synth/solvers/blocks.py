@@ -61,6 +61,7 @@ def _warm(k, rk, lk) -> None:
     w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
     b = (m1, f1, np.ones((1, 1, 1)), m1, np.ones((1, 2)), np.ones((2, 2)), f1, f1, f1, f1, f1, f1, f1)
     zs = (ptr, qend, two, two, ptr, one, two, one)
+    lk.entry_order(np.arange(K[10].size), K[10].size, K[10], K[11], K[6], K[7])
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
 
 
@@ -227,17 +228,13 @@ class CompiledView:
                 and not (np.isfinite(p.lower).any() or np.isfinite(p.upper).any()))
 
     def _loop_arrays(self) -> tuple:
-        """The structure of :func:`~synth.solvers._block_loop.jacobian_into`: each block-order
-        entry's kernel entries (in entry order: a stable sort by slot), the coefficient of their
-        term, the value index of the term's other factor, the form's entry."""
-        K, slot = self._K, self._slot
-        e_q, e_u, F, coef = K[10], K[11], K[6], K[7]
-        order = np.argsort(slot, kind="stable")
-        k, i = np.divmod(e_q[order], F.shape[1])
-        sptr = np.searchsorted(slot[order], np.arange(self._nval + 1)).astype(np.int64)
+        """The structure of :func:`~synth.solvers._block_loop.gn_blocks`: the rows' (ptr, qend,
+        ecol, rsrc), then each block-order entry's kernel entries (in entry order), the coefficient
+        of their term, the value index of the term's other factor, the form's entry."""
+        K = self._K
         ptr, qend, ecol, _, rsrc = self.block_structure._e
-        return (ptr, qend, ecol, rsrc, sptr, np.ascontiguousarray(coef[i]), np.ascontiguousarray(F[1 - k, i]),
-                np.ascontiguousarray(e_u[order]))
+        return (ptr, qend, ecol, rsrc) + tuple(_state["loop"].entry_order(self._slot, self._nval, K[10], K[11],
+                                                                          K[6], K[7]))
 
     def run_gn(self, x: np.ndarray, ts: np.ndarray, cost_tol: float, max_iter: int, ftol: float,
                xtol: float, cap: float) -> tuple:
