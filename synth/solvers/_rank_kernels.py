@@ -129,6 +129,16 @@ def rank_parts(vals, N, nb, nd, mb, ptr, ecol, tol):
 
 
 @njit(cache=True)
+def _vdot(a, b):
+    """aᵀb summed in order: numba's ``a @ b`` calls BLAS ddot, which OpenBLAS splits across threads
+    at this length (N·nb + nd ≈ 150k); on two shared cores its threads cost 5× the sum."""
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * b[i]
+    return s
+
+
+@njit(cache=True)
 def largest_singular(vals, N, nb, mb, ptr, ecol, nx, steps):
     """The largest singular value of J (values in block order) by Lanczos on JᵀJ from a fixed
     start, up to ``steps`` steps, stopped when the top Ritz pair's residual β·|yⱼ| is below 1e-6
@@ -138,7 +148,7 @@ def largest_singular(vals, N, nb, mb, ptr, ecol, nx, steps):
     v = np.empty(nx)
     for i in range(nx):
         v[i] = 1.0 + 0.5 * np.sin(i)
-    v /= np.sqrt(v @ v)
+    v /= np.sqrt(_vdot(v, v))
     prev = np.zeros(nx)
     al, be = np.zeros(steps), np.zeros(steps)
     beta, lam = 0.0, 0.0
@@ -154,9 +164,9 @@ def largest_singular(vals, N, nb, mb, ptr, ecol, nx, steps):
                 c = ecol[e]
                 w[base + c if c < nb else n_q + c - nb] += vals[e] * t
         w -= beta * prev
-        al[j] = w @ v
+        al[j] = _vdot(w, v)
         w -= al[j] * v
-        beta = np.sqrt(w @ w)
+        beta = np.sqrt(_vdot(w, w))
         Tm = np.diag(al[:j + 1])
         for k in range(j):
             Tm[k, k + 1] = Tm[k + 1, k] = be[k]
