@@ -76,26 +76,23 @@ def jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
 
 
 @njit(cache=True)
-def entry_order(slot, nval, e_q, e_u, F, coef):
-    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot: (sptr, cj,
-    fj, uj), each slot's entries in kernel-entry order (a stable counting sort, linear in the
-    entries)."""
-    T = F.shape[1]
-    sptr = np.zeros(nval + 1, np.int64)
+def entry_order(slot, e_q, e_u, F, coef, sptr, cj, fj, uj):
+    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot into (sptr, cj,
+    fj, uj) (the caller's: numpy counts them), each slot's entries in kernel-entry order (a
+    stable counting sort, linear in the entries)."""
+    T, nval = F.shape[1], sptr.size - 1
+    sptr[:] = 0
     for e in range(slot.size):
         sptr[slot[e] + 1] += 1
     for j in range(nval):
         sptr[j + 1] += sptr[j]
     pos = sptr[:-1].copy()
-    n = slot.size
-    cj, fj, uj = np.empty(n), np.empty(n, np.int64), np.empty(n)
-    for e in range(n):
+    for e in range(slot.size):
         j = pos[slot[e]]
         pos[slot[e]] += 1
         k = e_q[e] // T
         i = e_q[e] - k * T
         cj[j], fj[j], uj[j] = coef[i], F[1 - k, i], e_u[e]
-    return sptr, cj, fj, uj
 
 
 @njit(cache=True)

@@ -61,7 +61,9 @@ def _warm(k, rk, lk) -> None:
     w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
     b = (m1, f1, np.ones((1, 1, 1)), m1, np.ones((1, 2)), np.ones((2, 2)), f1, f1, f1, f1, f1, f1, f1)
     zs = (ptr, qend, two, two, ptr, one, two, one)
-    lk.entry_order(np.arange(K[10].size), K[10].size, K[10], K[11], K[6], K[7])
+    n = K[10].size
+    lk.entry_order(np.arange(n), K[10], K[11], K[6], K[7], np.empty(n + 1, np.int64), np.empty(n),
+                   np.empty(n, np.int64), np.empty(n))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
 
 
@@ -231,10 +233,11 @@ class CompiledView:
         """The structure of :func:`~synth.solvers._block_loop.gn_blocks`: the rows' (ptr, qend,
         ecol, rsrc), then each block-order entry's kernel entries (in entry order), the coefficient
         of their term, the value index of the term's other factor, the form's entry."""
-        K = self._K
+        K, n = self._K, self._slot.size
         ptr, qend, ecol, _, rsrc = self.block_structure._e
-        return (ptr, qend, ecol, rsrc) + tuple(_state["loop"].entry_order(self._slot, self._nval, K[10], K[11],
-                                                                          K[6], K[7]))
+        order = (np.empty(self._nval + 1, np.int64), np.empty(n), np.empty(n, np.int64), np.empty(n))
+        _state["loop"].entry_order(self._slot, K[10], K[11], K[6], K[7], *order)
+        return (ptr, qend, ecol, rsrc) + order
 
     def run_gn(self, x: np.ndarray, ts: np.ndarray, cost_tol: float, max_iter: int, ftol: float,
                xtol: float, cap: float) -> tuple:
