@@ -172,3 +172,23 @@ def test_a_bound_leaves_the_python_loop(monkeypatch):
                          xtol=1e-12, cap=1.0) is None
     assert blocks.run_gn(p, p.x0, max_iter=5, line_search_points=10, cost_tol=0.0, ftol=1e-12,
                          xtol=1e-12, cap=1.0) is None
+
+
+@pytest.mark.parametrize("opts", [{"max_iter": 3}, {"xtol": 1e-3}, {"cost_tol": 1e-2}, {"step_fraction": 0}])
+def test_every_stop_as_newton_words_it(opts, monkeypatch):
+    """max_iter, small_step, solved and the uncapped step: the stop, its message, the iterations
+    and the trace length of newton() with the per-call kernels; the iterate to 1e-9 relative
+    (stopped mid-way, before the convergence that undoes the rounding: see above)."""
+    from natsynth.synth.solvers.gauss_newton import gauss_newton
+
+    p = scaled_problem(20)
+    monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
+    monkeypatch.setattr(blocks, "WHOLE_LOOP", True)
+    a = gauss_newton(p, p.x0, **opts)
+    monkeypatch.setattr(blocks, "WHOLE_LOOP", False)
+    b = gauss_newton(p, p.x0, **opts)
+    assert (a.stop_reason, a.message, a.iterations, len(a.trace.x)) == \
+        (b.stop_reason, b.message, b.iterations, len(b.trace.x))
+    assert np.abs(a.x - b.x).max() <= 1e-9 * np.abs(b.x).max()
+    assert a.stop_reason == {"max_iter": "max_iter", "xtol": "small_step", "cost_tol": "solved",
+                             "step_fraction": a.stop_reason}[next(iter(opts))]
