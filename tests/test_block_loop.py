@@ -66,7 +66,6 @@ def test_passes_equal_the_per_call_kernels():
     jacobian_values, step_ordered and predicted, so equal to the bit; the trial points' ΦᵀΦ sum
     the same residuals sequentially where _LineSearch uses einsum (64 ulp of the sum)."""
     from natsynth.synth.solvers import _block_loop as lk
-    from natsynth.synth.solvers import _kernels
 
     p = scaled_problem(20)
     v = _view(p)
@@ -82,7 +81,7 @@ def test_passes_equal_the_per_call_kernels():
     assert np.array_equal(uj, K[11][order])
     s = p.block_structure
     r = W[4]
-    _kernels._residual_at(x, W, v._K, r)
+    lk._residual_at(x, W, v._K, r)
     assert np.array_equal(r, v.residual(x))
     J = v.jacobian(x)
     lk.jacobian_into(W[2], cj, fj, uj, sptr, B[10], B[11], s.N, s.nb, s.mb, ptr, ecol)

@@ -38,11 +38,22 @@ from ._kernels import (
     SMALL_STEP,
     SOLVED,
     STATIONARY,
-    _residual_at,
+    _factors_into,
+    _terms_into,
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
            "SOLVED", "STATIONARY", "entry_order", "gn_blocks", "jacobian_into", "search", "step_into"]
+
+
+@njit(cache=True)
+def _residual_at(x, W, K, out):
+    """Φ at ``x`` into ``out`` with every factor recomputed: the dense loop's ``_kernels._residual_at``
+    redoes only the live ones and reads the list from its own work tuple, which this loop's W is not."""
+    z, y, v, d = W[0], W[1], W[2], W[3]
+    z[:x.size] = x
+    _factors_into(z, K, y, v, d, False)
+    _terms_into(K, v, out)
 
 
 @njit(cache=True)
