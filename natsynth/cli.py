@@ -72,6 +72,17 @@ def _command_word(argv: list[str]) -> str | None:
     return words[0] if words and not words[0].startswith("-") else None
 
 
+def _fork_figure_worker() -> None:
+    """``run`` / ``check``: the figure worker (natsynth.plots_worker) forked right after numpy, the one
+    library it shares with this process, so its matplotlib import overlaps the rest of this start-up
+    (the worker's warm-up is on the run's critical path: benchmarks/main_job.py --trace); the run
+    takes it, and main() ends it if the command stops before."""
+    from .plots_worker import start_early
+    from .provenance import installed_versions
+
+    start_early(prefetch=installed_versions)
+
+
 def _provenance(spec):
     """natsynth.provenance.provenance, imported when a command writes a file."""
     from .provenance import provenance
@@ -100,9 +111,11 @@ def main(argv: list[str] | None = None) -> int:
         # could not import module datetime"), which only _early, ending at once, turns into the line
         import numpy  # noqa: F401
 
+        command = _command_word(args)
+        if command in ("run", "check") and not {"-h", "--help"} & set(args):
+            _fork_figure_worker()
         from . import cli_synthesize as synth_cli
 
-        command = _command_word(args)
         if "--json" in args:
             return _as_json(args, functools.partial(_extra, command=command))
         # installs the full error path itself
@@ -117,6 +130,9 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 3
     finally:
+        early = sys.modules.get("natsynth.plots_worker")
+        if early is not None:  # a worker forked for a run that never took it
+            early.stop_early()
         with contextlib.suppress(ValueError):
             for s, h in old.items():
                 # called from Python (tests): the caller's handlers back. As a program the command is

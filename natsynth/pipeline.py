@@ -60,10 +60,11 @@ def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str,
     from .outputset import OutputSet, check_out
 
     if workers is not None:  # forked first, before any thread: it imports matplotlib while we load and synthesise
-        from .plots_worker import FigureWorker
+        from .plots_worker import FigureWorker, take_early
 
-        # and first of all reads the libraries' installed versions for the provenance below
-        workers.append(FigureWorker(prefetch=installed_versions))
+        # natsynth.cli's, forked at start-up, if any; it first of all reads the libraries' installed
+        # versions for the provenance below
+        workers.append(take_early() or FigureWorker(prefetch=installed_versions))
     # an unusable --out fails now, not after a minute of synthesis and sweeps
     outdir = check_out(out, inputs=[spec])
     model = load_spec(spec)

@@ -16,19 +16,28 @@ process is). Interrupt: the worker ignores SIGINT (the terminal sends it to the 
 group; the parent's handler raises ``Interrupted`` and :meth:`FigureWorker.stop` kills the worker
 before the staging folder is discarded) and dies on SIGTERM.
 
-Fork (Linux only), not spawn: the child inherits the loaded numpy and natsynth (spawn would import them again,
-~0.5 s), and the run forks once, before any thread of its own (the progress timer) exists.
+Fork (Linux only), not spawn: the child inherits the loaded numpy (spawn would import it again), and
+the run forks once, before any thread of its own (the progress timer) exists. ``natsynth run`` forks
+it as early as it can (:func:`start_early`, called by natsynth.cli right after numpy loads), so its
+warm-up overlaps the rest of the parent's start-up too (on a first run after install, the parent
+compiling natsynth's own bytecode). The fork is ``os.fork`` with two pipes, not multiprocessing:
+its import (socket, pickle's reducers, ~25 ms) came before the fork, on both processes' paths; and
+the child closes the parent's ends, so a parent that dies without stopping it (kill -9) ends it
+too (its job pipe reads end of file) instead of leaving it waiting for ever.
 """
 
 from __future__ import annotations
 
 import contextlib
-import multiprocessing as mp
 import os
+import pickle
 import queue
+import select
 import signal
+import struct
 import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -104,27 +113,111 @@ def _serve(conn, warm: bool, prefetch: Callable[[], Any] | None = None) -> None:
 _PREFETCH = "(prefetch)"
 
 
+class _Conn:
+    """One end of the worker's channel: pickled messages (length-prefixed) written to one pipe and
+    read from another; the interface of multiprocessing's Connection that the worker uses."""
+
+    _HEAD = struct.Struct("!Q")
+
+    def __init__(self, rfd: int, wfd: int) -> None:
+        self.rfd, self.wfd = rfd, wfd
+
+    def send(self, obj: Any) -> None:
+        data = pickle.dumps(obj, pickle.HIGHEST_PROTOCOL)
+        view = memoryview(self._HEAD.pack(len(data)) + data)
+        while view:
+            view = view[os.write(self.wfd, view):]
+
+    def _read(self, n: int) -> bytes:
+        parts = []
+        while n:
+            b = os.read(self.rfd, min(n, 1 << 20))
+            if not b:
+                raise EOFError("the other end closed")
+            parts.append(b)
+            n -= len(b)
+        return b"".join(parts)
+
+    def recv(self) -> Any:
+        (n,) = self._HEAD.unpack(self._read(self._HEAD.size))
+        return pickle.loads(self._read(n))
+
+    def poll(self, timeout: float = 0.0) -> bool:
+        return bool(select.select([self.rfd], [], [], timeout)[0])
+
+    def close(self) -> None:
+        for fd in (self.rfd, self.wfd):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self.rfd = self.wfd = -1
+
+
+class _Child:
+    """The forked worker's pid and, once reaped, its exit code (negative: the signal that ended it),
+    as multiprocessing.Process reports them."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid, self.exitcode = pid, None
+
+    def _reap(self, flags: int) -> None:
+        if self.exitcode is None:
+            with contextlib.suppress(ChildProcessError):
+                pid, status = os.waitpid(self.pid, flags)
+                if pid:
+                    self.exitcode = os.waitstatus_to_exitcode(status)
+
+    def join(self, timeout: float | None = None) -> None:
+        if timeout is None:
+            self._reap(0)
+            return
+        deadline = time.monotonic() + timeout
+        self._reap(os.WNOHANG)
+        while self.exitcode is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+            self._reap(os.WNOHANG)
+
+    def terminate(self) -> None:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(self.pid, signal.SIGTERM)
+
+
+def _fork(warm: bool, prefetch: Callable[[], Any] | None) -> tuple[_Child, _Conn]:
+    jobs_r, jobs_w = os.pipe()
+    answers_r, answers_w = os.pipe()
+    for f in (sys.stdout, sys.stderr):  # nothing buffered here is written twice
+        with contextlib.suppress(Exception):
+            f.flush()
+    pid = os.fork()
+    if pid == 0:  # the worker: never returns into the parent's code
+        code = 1
+        try:
+            os.close(jobs_w)
+            os.close(answers_r)
+            _serve(_Conn(jobs_r, answers_w), warm, prefetch)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(jobs_r)
+    os.close(answers_w)
+    return _Child(pid), _Conn(answers_r, jobs_w)
+
+
 class FigureWorker:
     """One forked process drawing figures in submission order (:meth:`submit`), waited for by
     :meth:`finish`; :meth:`stop` ends it whatever state it is in (idempotent)."""
 
     def __init__(self, warm: bool = True, prefetch: Callable[[], Any] | None = None) -> None:
         """``warm``: import matplotlib and Pillow at once, before the first figure is asked for.
-        ``prefetch`` (a module-level function): called in the worker first, before its warm-up,
-        while this process goes on; its value is :meth:`prefetched` (work the parent needs soon
-        and the worker has time for: it waits for its first figure anyway)."""
-        ctx = mp.get_context("fork")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child, warm, prefetch), name="natsynth figures",
-                                 daemon=True)
+        ``prefetch`` (any function: the worker is forked, nothing is pickled): called in the worker
+        first, before its warm-up, while this process goes on; its value is :meth:`prefetched`
+        (work the parent needs soon and the worker has time for: it waits for its first figure)."""
         # forked with SIGINT and SIGTERM blocked (the child unblocks them once its own handlers are
         # set, _serve); here they wait the fork's few microseconds and then reach our handlers
         held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
-            self._proc.start()
+            self._proc, self._conn = _fork(warm, prefetch)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
-        child.close()
         self._pending: list[str] = []
         self._prefetch = prefetch is not None       # its message not yet received
 
@@ -139,7 +232,7 @@ class FigureWorker:
         self._prefetch = False
         try:
             name, value = self._conn.recv()
-        except (EOFError, ConnectionError):         # died: finish() says so, naming a figure
+        except (EOFError, OSError):                 # died: finish() says so, naming a figure
             return None
         return value if name == _PREFETCH else None
 
@@ -148,7 +241,7 @@ class FigureWorker:
         arguments picklable); ``name`` (the file it writes) names it in a failure."""
         try:
             self._conn.send((name, fn, args, kwargs))
-        except (BrokenPipeError, ConnectionError):
+        except OSError:                             # BrokenPipeError: it is gone
             raise self._died(name) from None
         self._pending.append(name)
 
@@ -165,7 +258,7 @@ class FigureWorker:
             name = self._pending[0]
             try:
                 done, err = self._conn.recv()
-            except (EOFError, ConnectionError):
+            except (EOFError, OSError):
                 raise self._died(name) from None
             self._pending.pop(0)
             if err is not None and failed is None:
@@ -178,11 +271,10 @@ class FigureWorker:
         """End the worker now (SIGTERM: it is idle after :meth:`finish`, or the parent failed or was
         interrupted) and reap it, so it writes nothing after this returns; a worker still warming
         up takes the signal when its imports are done."""
-        if self._proc.pid is not None and self._proc.exitcode is None:
+        if self._proc.exitcode is None:
             self._proc.terminate()
             self._proc.join()
-        with contextlib.suppress(OSError):
-            self._conn.close()
+        self._conn.close()
 
 
 def wanted(default: str = "worker") -> bool:
@@ -206,3 +298,32 @@ def draw(worker: FigureWorker | None, name: str, fn: Callable[..., Any], *args: 
         fn(*args, **kwargs)
     else:
         worker.submit(name, fn, *args, **kwargs)
+
+
+#: the worker natsynth.cli forked at start-up for a ``run`` / ``check`` (:func:`start_early`), until
+#: the run takes it (:func:`take_early`) or the command ends without it (:func:`stop_early`)
+_early: list[FigureWorker] = []
+
+
+def start_early(prefetch: Callable[[], Any] | None = None) -> None:
+    """Fork the run's figure worker now, if this run draws in one (:func:`wanted`; a bad
+    ``NATSYNTH_FIGURES`` is left for the command itself to report): right after numpy loads,
+    before the rest of natsynth and the spec, so its matplotlib import starts ~0.1 s earlier (on
+    a first run after install, while this process compiles natsynth's bytecode: ~0.5 s)."""
+    try:
+        if _early or not wanted():
+            return
+    except Exception:  # noqa: BLE001 - the CLIError comes again, in its place, from the run
+        return
+    _early.append(FigureWorker(prefetch=prefetch))
+
+
+def take_early() -> FigureWorker | None:
+    """The worker :func:`start_early` forked (the caller now stops it), or None."""
+    return _early.pop() if _early else None
+
+
+def stop_early() -> None:
+    """End a worker forked early that no run took (help, a usage error, a refused command)."""
+    while _early:
+        _early.pop().stop()

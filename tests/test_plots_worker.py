@@ -260,3 +260,87 @@ def test_a_worker_stopped_the_moment_it_is_forked_is_gone():
     p = subprocess.run([sys.executable, "-c", RACE], capture_output=True, text=True, timeout=120,
                        cwd=Path(__file__).resolve().parents[1])
     assert p.stdout.strip() == "ok", p.stderr[-1000:]
+
+
+ORPHAN = """
+import os, sys
+from natsynth.plots_worker import FigureWorker
+w = FigureWorker(warm=False)
+print(w._proc.pid, flush=True)
+os._exit(0)                                     # no stop(): as a kill -9 would leave it
+"""
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    try:  # a zombie nobody reaps (a container's init) has exited all the same
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def test_a_worker_whose_parent_dies_without_stopping_it_ends_by_itself():
+    """The worker holds none of the parent's pipe ends: the parent gone, its job pipe reads end of
+    file and it exits (multiprocessing's Pipe left it a copy, and so a worker waiting for ever)."""
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", ORPHAN], capture_output=True, text=True, timeout=120,
+                       cwd=Path(__file__).resolve().parents[1])
+    pid = int(p.stdout.split()[0])
+    for _ in range(1000):
+        if _gone(pid):
+            break
+        time.sleep(0.01)
+    assert _gone(pid)
+
+
+@pytest.mark.usefixtures("needs_worker")
+@pytest.mark.parametrize("argv", [["run", str(EX / "wiper_linkage1.toml")],               # usage: no --out
+                                  ["run", str(EX / "no_such_spec.toml"), "--out", "OUT"],  # refused input
+                                  ["check", str(EX / "wiper_linkage1.toml"), "--out", "OUT", "--steps", "1"]])
+def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_early(argv, tmp_path, monkeypatch,
+                                                                                     capsys):
+    from natsynth import plots_worker
+
+    started = []
+    real = plots_worker.FigureWorker
+
+    class Recorded(real):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            started.append(self)
+
+    monkeypatch.setattr(plots_worker, "FigureWorker", Recorded)
+    monkeypatch.delenv("NATSYNTH_FIGURES", raising=False)
+    assert main([a.replace("OUT", str(tmp_path / "o")) for a in argv]) == 2
+    assert len(started) == 1 and started[0]._proc.exitcode is not None  # forked at start-up, and reaped
+    assert plots_worker._early == []
+    capsys.readouterr()
+
+
+@pytest.mark.usefixtures("needs_worker")
+def test_a_run_takes_the_worker_the_cli_forked(tmp_path, monkeypatch):
+    import traceback
+
+    from natsynth import plots_worker
+
+    started = []
+    real = plots_worker.FigureWorker
+
+    class Recorded(real):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            started.append(self)
+            self.forked_by = [f.name for f in traceback.extract_stack()]
+
+    monkeypatch.setattr(plots_worker, "FigureWorker", Recorded)
+    monkeypatch.delenv("NATSYNTH_FIGURES", raising=False)
+    out = tmp_path / "w"
+    assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 0
+    assert len(started) == 1 and started[0]._proc.exitcode is not None   # one worker, reaped
+    assert "_fork_figure_worker" in started[0].forked_by and "_run" not in started[0].forked_by  # the early one
+    assert (out / "output_angles.png").stat().st_size > 0
