@@ -185,8 +185,6 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     xml_text = export_assembled(model, result.design, ctx.pose,
                                 drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
                                 provenance=ctx.provenance)
-    if not perturb and jitter is None:  # a what-if design does not pass through the synthesised poses
-        xml_text = precision_keyframes(xml_text, model, result, ctx.report)
     write_json(outdir / "result.json", res_d)
     ctx.xml = outdir / "model.xml"
     atomic_write_text(ctx.xml, xml_text)
@@ -198,6 +196,11 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     # a wheel's figure needs the sweeps only (and the original design's, made now): with a worker it
     # is drawn while the checks run and the files are written
     compared = wheel_outputs.compare(ctx)
+    # the keyframes once a wheel's figure is asked for (the worker draws it meanwhile): no sweep reads
+    # them, and model.xml holds them before any check reads it; a what-if design does not pass
+    # through the synthesised poses
+    if not perturb and jitter is None:
+        atomic_write_text(ctx.xml, precision_keyframes(xml_text, model, result, ctx.report))
     crank = ctx.drive.rotary
     ctx.report.data["mujoco_sweep"] = {"points": int(len(ctx.mj["drive"])),
                                        "range": [float(ctx.values[0]), float(ctx.values[-1])],

@@ -6,7 +6,9 @@ and that the cheaper ways give the very same bytes (benchmarks/main_job.py measu
 * keyframe names quoted without ``xml.sax.saxutils`` (which imports urllib.request, http.client, ssl);
 * sweep stations and GIF frames de-duplicated without ``np.unique`` (which imports numpy.ma);
 * the provenance's installed versions read by the figure worker (importlib.metadata) while the
-  parent synthesises.
+  parent synthesises;
+* the worker forked by os.fork, not multiprocessing (socket, its reducers: ~25 ms before the fork),
+  and validate's golden-file comparison (validate.regression) loaded only when used.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: the run's process must not load these (the worker may: matplotlib imports what it likes)
 NOT_IN_THE_RUN = ("glfw", "mujoco.glfw", "xml.sax.saxutils", "urllib.request", "http.client", "ssl", "numpy.ma",
-                  "matplotlib")
+                  "matplotlib", "multiprocessing", "natsynth.validate.regression")
 
 PROBE = """
 import json, sys

@@ -46,15 +46,6 @@ pointing outboard):
 from .curves import CurveFileError, Curves, curves_text, read_curves, write_curves
 from .geometry import camber_toe_deg, detect_branch_jumps, planar_angle_deg
 from .model import DriveJoint, ModelError, QuasiStatic, read_metadata
-from .regression import (
-    DEFAULT_TOLERANCES,
-    QuantityDiff,
-    RegressionReport,
-    ToleranceError,
-    assert_matches_golden,
-    compare_to_golden,
-    regress,
-)
 from .sweep import (
     SettleOptions,
     Sweeper,
@@ -75,3 +66,16 @@ __all__ = [
     "planar_angle_deg", "read_curves", "read_metadata", "read_sidecar", "regress", "sweep", "write_curves",
     "write_table",
 ]
+
+#: the golden-file comparison (:mod:`validate.regression`), imported on first use: a sweep that
+#: compares with no golden file (every ``natsynth run``) does not load it (~5-10 ms)
+_REGRESSION = ("DEFAULT_TOLERANCES", "QuantityDiff", "RegressionReport", "ToleranceError", "assert_matches_golden",
+               "compare_to_golden", "regress")
+
+
+def __getattr__(name: str):
+    if name in _REGRESSION:
+        from . import regression
+
+        return getattr(regression, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
