@@ -8,7 +8,9 @@
   bytecode in a temporary ``PYTHONPYCACHEPREFIX``, so the checkout is left alone). Per run: wall
   (monotonic, start to reaped), CPU of the whole process tree (``os.wait4``), and the CPU of the
   command's own process alone (the critical path's work when the worker runs beside it, written
-  by the runner at exit). Medians; the load average before and after every pair.
+  by the runner at exit). The runner ends as the console script does (``natsynth.cli.exit_now``,
+  since this round: the interpreter's teardown, 0.07-0.15 s, is no longer in the wall time).
+  Medians; the load average before and after every pair.
 * ``--trace N``: on a loaded machine the pairs' wall times say little about the overlap; these
   runs time the worker's events in CPU seconds of each process and estimate what an idle 2-core
   machine would take (the worker starts at the fork, warms up, draws each figure when it is
@@ -38,13 +40,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "examples" / "five_link_motion.toml"
-# the command run in process; the command's own CPU (RUSAGE_SELF) goes to $NATSYNTH_BENCH_SELF at exit
+# the command run in process; the command's own CPU (RUSAGE_SELF) goes to $NATSYNTH_BENCH_SELF at exit;
+# then it ends as the console script does (natsynth.cli.exit_now: no interpreter teardown; a checkout
+# older than exit_now ends by sys.exit, as its console script did)
 RUNNER = ("import os, resource, sys\n"
-          "from natsynth.cli import main\n"
-          "rc = main(sys.argv[1:])\n"
+          "from natsynth import cli\n"
+          "rc = cli.main(sys.argv[1:])\n"
           "ru = resource.getrusage(resource.RUSAGE_SELF)\n"
           "open(os.environ['NATSYNTH_BENCH_SELF'], 'w').write(repr(ru.ru_utime + ru.ru_stime))\n"
-          "sys.exit(rc)\n")
+          "getattr(cli, 'exit_now', sys.exit)(rc)\n")
 
 
 # the same command with the worker's events timed in CPU seconds of each process (parent: at the
@@ -65,9 +69,9 @@ TRACER = ("import json, os, sys, time\n"
           "    ev['wait'] = time.process_time(); w = time.monotonic(); finish(self)\n"
           "    ev['waited_wall'] = time.monotonic() - w; ev['waited'] = time.process_time()\n"
           "pw.FigureWorker.__init__, pw.FigureWorker.submit, pw.FigureWorker.finish = i, s, f\n"
-          "from natsynth.cli import main\n"
-          "rc = main(sys.argv[1:]); ev['exit'] = time.process_time()\n"
-          "json.dump(ev, open(TR + '.parent', 'w')); sys.exit(rc)\n")
+          "from natsynth import cli\n"
+          "rc = cli.main(sys.argv[1:]); ev['exit'] = time.process_time()\n"
+          "json.dump(ev, open(TR + '.parent', 'w')); getattr(cli, 'exit_now', sys.exit)(rc)\n")
 
 
 def trace(runs: int, python: str = sys.executable) -> dict:

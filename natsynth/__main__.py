@@ -1,8 +1,6 @@
 """``python -m natsynth``: the same command as ``natsynth``."""
 
-import sys
-
-from natsynth.cli import main
+from natsynth.cli import console
 
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

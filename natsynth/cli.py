@@ -164,5 +164,26 @@ def _as_json(args: list[str], extra) -> int:
     return code
 
 
+def exit_now(code: int) -> None:
+    """End the process with ``code`` at once, once stdout and stderr are flushed: the console
+    script's last step (:func:`console`). Every output is committed, closed and synced by then
+    (natsynth.outputset); what the interpreter's own shutdown would add is tearing down numpy,
+    MuJoCo, Pillow and natsynth's modules, 0.07-0.15 s after main() returned on the shared 2-core
+    machine (load 4), and a window in which a Ctrl-C kills the finished command without its line.
+    Skipped too: the atexit handlers of logging (natsynth configures none) and Pillow (a cache).
+    A flush that fails (stdout a closed pipe) leaves the exit to the interpreter, as before."""
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except BaseException:  # noqa: BLE001 - Python reports it and exits as it always has
+        sys.exit(code)
+    os._exit(code)
+
+
+def console() -> None:
+    """``natsynth`` (the console script), ``python -m natsynth`` and ``python -m natsynth.cli``."""
+    exit_now(main())
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

@@ -160,3 +160,26 @@ def test_provenance_takes_the_prefetched_versions_but_a_loaded_library_reports_i
     assert pv.library_version("numpy") == np.__version__  # imported here: what actually ran
     pv.use_installed_versions(None)  # not ready: nothing changes
     assert pv._READ_ELSEWHERE == {"scipy": "9.9.9", "numpy": "0.0.1"}
+
+
+EXIT_PROBE = """
+import atexit, os, sys
+atexit.register(lambda: open(sys.argv[1], "w").write("the interpreter's shutdown ran"))
+sys.argv[1:] = sys.argv[2:]
+from natsynth.cli import console
+console()
+"""
+
+
+@pytest.mark.parametrize("argv, code", [(["--version"], 0), (["run", "no_such_spec.toml", "--out", "o"], 2)])
+def test_the_console_script_exits_with_the_status_and_every_line_without_the_teardown(argv, code, tmp_path):
+    """console() = main(), stdout and stderr flushed, os._exit: a pipe gets every line and the
+    status is main()'s, while the interpreter's shutdown (atexit here) never runs."""
+    marker = tmp_path / "shutdown"
+    p = subprocess.run([sys.executable, "-c", EXIT_PROBE, str(marker), *argv], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=120, env={**os.environ, "NATSYNTH_FIGURES": "inline"})
+    assert p.returncode == code and not marker.exists(), p.stderr[-500:]
+    if code == 0:
+        assert p.stdout.startswith("natsynth ") and p.stderr == ""
+    else:
+        assert p.stdout == "" and len(p.stderr.strip().splitlines()) == 1 and "no_such_spec.toml" in p.stderr
