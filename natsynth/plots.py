@@ -171,25 +171,17 @@ def function_curves(path: Path, title: str, x_deg: np.ndarray, curves: dict[str,
     _save(fig, path)
 
 
-def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
-                      series: dict[str, dict[str, np.ndarray]],
-                      targets: dict[str, list[tuple[float, float]]] | None = None) -> None:
-    """Lateral wheel-centre displacement, camber (paper Figs 17-18) and toe vs travel.
+#: the suspension figure's panels: (quantity, y label)
+_WHEEL_PANELS = (("lateral_mm", "lateral displacement [mm]"), ("camber_deg", "camber [deg]"),
+                 ("toe_deg", "toe [deg] (+ toe-in)"))
+#: figures begun by :func:`suspension_begin`, by path, until :func:`suspension_curves` finishes them
+_begun: dict[str, tuple] = {}
 
-    ``series[label] = {"travel_mm", "camber_deg", "lateral_mm", "toe_deg"}``; labels with "MuJoCo"
-    are drawn as markers, others as lines (dotted when "original" is in the label).
-    """
-    from matplotlib.ticker import MaxNLocator
 
-    # fixed margins (no tight crop): 1620 x 564 px, the cropped figure's size and text; one legend
-    # for the three panels (they show the same series) and at most 6 y ticks: half the text
-    # objects of three legends and 9-10 ticks each, the same curves and markers
-    fig, axes = subplots(1, 3, figsize=(13.5, 4.7),
-                        margins={"left": 0.06, "right": 0.99, "bottom": 0.11, "top": 0.84, "wspace": 0.25})
-    handles: dict[str, object] = {}
-    for qi, (q, ylabel) in enumerate((("lateral_mm", "lateral displacement [mm]"),
-                                      ("camber_deg", "camber [deg]"), ("toe_deg", "toe [deg] (+ toe-in)"))):
-        ax = axes[qi]
+def _wheel_series(axes, travel_mm: np.ndarray, series: dict[str, dict[str, np.ndarray]]) -> None:
+    """Each series on each panel: labels with "MuJoCo" as markers, others as lines (dotted when
+    "original" is in the label)."""
+    for ax, (q, _) in zip(axes, _WHEEL_PANELS):
         for label, s in series.items():
             if q not in s:
                 continue
@@ -201,6 +193,44 @@ def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
             else:
                 ax.plot(x, s[q], ":" if "original" in label else "-", lw=2, label=label,
                         color="tab:gray" if "original" in label else "tab:blue")
+
+
+def _wheel_axes():
+    # fixed margins (no tight crop): 1620 x 564 px, the cropped figure's size and text; one legend
+    # for the three panels (they show the same series) and at most 6 y ticks: half the text
+    # objects of three legends and 9-10 ticks each, the same curves and markers
+    return subplots(1, 3, figsize=(13.5, 4.7),
+                    margins={"left": 0.06, "right": 0.99, "bottom": 0.11, "top": 0.84, "wspace": 0.25})
+
+
+def suspension_begin(path: Path, travel_mm: np.ndarray, series: dict[str, dict[str, np.ndarray]]) -> None:
+    """The suspension figure's panels and its first series (the synthesised design's), drawn
+    before the rest exists: a worker does it while the run sweeps the original design, then
+    :func:`suspension_curves` of the same ``path`` adds the rest. Each panel gets the same artists
+    in the same order as in one call, so the PNG is the same bytes (tests/test_plots_worker.py)."""
+    fig, axes = _wheel_axes()
+    _wheel_series(axes, travel_mm, series)
+    _begun.clear()  # one at a time: a run that failed before finishing its figure leaves none behind
+    _begun[str(path)] = (fig, axes, list(series))
+
+
+def suspension_curves(path: Path, title: str, travel_mm: np.ndarray,
+                      series: dict[str, dict[str, np.ndarray]],
+                      targets: dict[str, list[tuple[float, float]]] | None = None) -> None:
+    """Lateral wheel-centre displacement, camber (paper Figs 17-18) and toe vs travel.
+
+    ``series[label] = {"travel_mm", "camber_deg", "lateral_mm", "toe_deg"}``; labels with "MuJoCo"
+    are drawn as markers, others as lines (dotted when "original" is in the label). A figure
+    :func:`suspension_begin` started for ``path`` with the first of these series is finished.
+    """
+    from matplotlib.ticker import MaxNLocator
+
+    fig, axes, done = _begun.pop(str(path), (None, None, None))
+    if done is None or list(series)[: len(done)] != done:
+        fig, axes, done = (*_wheel_axes(), [])
+    _wheel_series(axes, travel_mm, {k: v for k, v in series.items() if k not in done})
+    handles: dict[str, object] = {}
+    for ax, (q, ylabel) in zip(axes, _WHEEL_PANELS):
         for x, y in (targets or {}).get(q, []):
             ax.plot(x, y, "k*", ms=10)
         ax.set_xlabel("wheel travel [mm]")

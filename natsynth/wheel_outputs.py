@@ -40,6 +40,9 @@ def compare(ctx: RunContext) -> dict | None:
     if sc is not None:
         series["synthesised: solver"] = {"travel_mm": travel, **sc}
     series["synthesised: MuJoCo"] = {"travel_mm": travel, **meas.curves(to_mm)}
+    # the panels and these curves drawn now (by a worker: while the original design is swept here)
+    figure = ctx.outdir / "suspension_curves.png"
+    draw(ctx.figures, figure.name, plots.suspension_begin, figure, travel, dict(series))
     values = ctx.values
     m0, notes = None, []
     try:  # the original design, for comparison: context, not a check — say why it is missing
@@ -63,7 +66,7 @@ def compare(ctx: RunContext) -> dict | None:
     marks: dict[str, list[tuple[float, float]]] = {}
     for t in ctx.vopt["targets"]["point"]:
         marks.setdefault(t["quantity"], []).append((float(t["travel_mm"]), float(t["value"])))
-    draw(ctx.figures, "suspension_curves.png", plots.suspension_curves, ctx.outdir / "suspension_curves.png",
+    draw(ctx.figures, figure.name, plots.suspension_curves, figure,
          f"{ctx.model.name}: wheel travel {travel.min():+.0f}..{travel.max():+.0f} mm", travel, series, marks)
     return {"original": m0, "notes": notes}
 

@@ -344,3 +344,25 @@ def test_a_run_takes_the_worker_the_cli_forked(tmp_path, monkeypatch):
     assert len(started) == 1 and started[0]._proc.exitcode is not None   # one worker, reaped
     assert "_fork_figure_worker" in started[0].forked_by and "_run" not in started[0].forked_by  # the early one
     assert (out / "output_angles.png").stat().st_size > 0
+
+
+def test_a_suspension_figure_begun_early_is_the_same_png_as_one_drawn_at_once(tmp_path):
+    """suspension_begin draws the panels and the first series (in the worker, while the run sweeps
+    the original design); suspension_curves finishes it: the same bytes as one call in process.
+    A begun figure whose series are not the first ones given is not used (drawn anew)."""
+    from natsynth import plots
+
+    t, series, marks = _curves()
+    series["original: solver"] = {k: 1.1 * v for k, v in series["synthesised: solver"].items()}
+    series["original: MuJoCo"] = {k: 0.9 * v for k, v in series["synthesised: MuJoCo"].items()}
+    first = {k: series[k] for k in ("synthesised: solver", "synthesised: MuJoCo")}
+    plots.suspension_curves(tmp_path / "once.png", "t", t, series, marks)
+    w = FigureWorker()
+    w.submit("s.png", plots.suspension_begin, tmp_path / "s.png", t, first)
+    w.submit("s.png", plots.suspension_curves, tmp_path / "s.png", "t", t, series, marks)
+    w.finish()
+    plots.suspension_begin(tmp_path / "other.png", t, {"original: solver": series["original: solver"]})
+    plots.suspension_curves(tmp_path / "other.png", "t", t, series, marks)
+    once = (tmp_path / "once.png").read_bytes()
+    assert (tmp_path / "s.png").read_bytes() == once and (tmp_path / "other.png").read_bytes() == once
+    assert plots._begun == {}
