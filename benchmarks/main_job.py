@@ -64,7 +64,8 @@ TRACER = ("import json, os, sys, time\n"
           "        open(TR + '.child', 'a').write(json.dumps([self.name, t0, time.process_time()]) + '\\n')\n"
           "init, submit, finish = pw.FigureWorker.__init__, pw.FigureWorker.submit, pw.FigureWorker.finish\n"
           "def i(self, *a, **k): ev['fork'] = time.process_time(); init(self, *a, **k)\n"
-          "def s(self, n, fn, *a, **k): ev['ask ' + n] = time.process_time(); submit(self, n, Traced(fn, n), *a, **k)\n"
+          "def s(self, n, fn, *a, **k):\n"
+          "    ev.setdefault('asks', []).append([n, time.process_time()]); submit(self, n, Traced(fn, n), *a, **k)\n"
           "def f(self):\n"
           "    ev['wait'] = time.process_time(); w = time.monotonic(); finish(self)\n"
           "    ev['waited_wall'] = time.monotonic() - w; ev['waited'] = time.process_time()\n"
@@ -93,13 +94,13 @@ def trace(runs: int, python: str = sys.executable) -> dict:
             ev = json.loads(Path(tr + ".parent").read_text())
             jobs = [json.loads(line) for line in Path(tr + ".child").read_text().splitlines()]
             t = ev["fork"] + jobs[0][1]               # the worker's CPU before its first figure: its warm-up
-            for name, c0, c1 in jobs:
-                t = max(t, ev["ask " + name]) + (c1 - c0)
+            for (_n, c0, c1), (_, asked) in zip(jobs, ev["asks"]):   # in submission order (a figure
+                t = max(t, asked) + (c1 - c0)                          # may come in two jobs)
             after = ev["exit"] - ev["waited"]
             rows.append({"load": load, "parent_cpu_s": round(ev["exit"], 3), "fork_at": round(ev["fork"], 3),
                          "worker_warm_up_s": round(jobs[0][1], 3),
-                         "figures": {n: {"asked_at": round(ev["ask " + n], 3), "cpu_s": round(c1 - c0, 3)}
-                                     for n, c0, c1 in jobs},
+                         "jobs": [{"figure": n, "asked_at": round(asked, 3), "cpu_s": round(c1 - c0, 3)}
+                                  for (n, c0, c1), (_, asked) in zip(jobs, ev["asks"])],
                          "parent_waits_from": round(ev["wait"], 3), "worker_done_at": round(t, 3),
                          "idle_estimate_s": round(max(ev["wait"], t) + after, 3),
                          "waited_wall_s_at_this_load": round(ev["waited_wall"], 3)})
