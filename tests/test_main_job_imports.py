@@ -6,7 +6,9 @@ and that the cheaper ways give the very same bytes (benchmarks/main_job.py measu
 * keyframe names quoted without ``xml.sax.saxutils`` (which imports urllib.request, http.client, ssl);
 * sweep stations and GIF frames de-duplicated without ``np.unique`` (which imports numpy.ma);
 * the provenance's installed versions read by the figure worker (importlib.metadata) while the
-  parent synthesises.
+  parent synthesises;
+* the worker forked by os.fork, not multiprocessing (socket, its reducers: ~25 ms before the fork),
+  and validate's golden-file comparison (validate.regression) loaded only when used.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: the run's process must not load these (the worker may: matplotlib imports what it likes)
 NOT_IN_THE_RUN = ("glfw", "mujoco.glfw", "xml.sax.saxutils", "urllib.request", "http.client", "ssl", "numpy.ma",
-                  "matplotlib")
+                  "matplotlib", "multiprocessing", "natsynth.validate.regression")
 
 PROBE = """
 import json, sys
@@ -158,3 +160,26 @@ def test_provenance_takes_the_prefetched_versions_but_a_loaded_library_reports_i
     assert pv.library_version("numpy") == np.__version__  # imported here: what actually ran
     pv.use_installed_versions(None)  # not ready: nothing changes
     assert pv._READ_ELSEWHERE == {"scipy": "9.9.9", "numpy": "0.0.1"}
+
+
+EXIT_PROBE = """
+import atexit, os, sys
+atexit.register(lambda: open(sys.argv[1], "w").write("the interpreter's shutdown ran"))
+sys.argv[1:] = sys.argv[2:]
+from natsynth.cli import console
+console()
+"""
+
+
+@pytest.mark.parametrize("argv, code", [(["--version"], 0), (["run", "no_such_spec.toml", "--out", "o"], 2)])
+def test_the_console_script_exits_with_the_status_and_every_line_without_the_teardown(argv, code, tmp_path):
+    """console() = main(), stdout and stderr flushed, os._exit: a pipe gets every line and the
+    status is main()'s, while the interpreter's shutdown (atexit here) never runs."""
+    marker = tmp_path / "shutdown"
+    p = subprocess.run([sys.executable, "-c", EXIT_PROBE, str(marker), *argv], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=120, env={**os.environ, "NATSYNTH_FIGURES": "inline"})
+    assert p.returncode == code and not marker.exists(), p.stderr[-500:]
+    if code == 0:
+        assert p.stdout.startswith("natsynth ") and p.stderr == ""
+    else:
+        assert p.stdout == "" and len(p.stderr.strip().splitlines()) == 1 and "no_such_spec.toml" in p.stderr
