@@ -180,9 +180,18 @@ def exit_now(code: int) -> None:
     os._exit(code)
 
 
+#: the commands whose process ends at once after main() (:func:`exit_now`): every output of theirs
+#: goes through natsynth.outputset and they start no Dask cluster, process pool or solver
+#: subprocess whose clean-up might sit in an exit hook; every other command ends as Python does
+FAST_EXIT = frozenset({"run", "check", "synthesize"})
+
+
 def console() -> None:
     """``natsynth`` (the console script), ``python -m natsynth`` and ``python -m natsynth.cli``."""
-    exit_now(main())
+    code = main()
+    if _command_word(sys.argv[1:]) in FAST_EXIT or sys.argv[1:] == ["--version"]:
+        exit_now(code)
+    sys.exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -164,21 +164,25 @@ def test_provenance_takes_the_prefetched_versions_but_a_loaded_library_reports_i
 
 EXIT_PROBE = """
 import atexit, os, sys
-atexit.register(lambda: open(sys.argv[1], "w").write("the interpreter's shutdown ran"))
+marker = sys.argv[1]
+atexit.register(lambda: open(marker, "w").write("the interpreter's shutdown ran"))
 sys.argv[1:] = sys.argv[2:]
 from natsynth.cli import console
 console()
 """
 
 
-@pytest.mark.parametrize("argv, code", [(["--version"], 0), (["run", "no_such_spec.toml", "--out", "o"], 2)])
-def test_the_console_script_exits_with_the_status_and_every_line_without_the_teardown(argv, code, tmp_path):
-    """console() = main(), stdout and stderr flushed, os._exit: a pipe gets every line and the
-    status is main()'s, while the interpreter's shutdown (atexit here) never runs."""
+@pytest.mark.parametrize("argv, code, fast", [(["--version"], 0, True),
+                                             (["run", "no_such_spec.toml", "--out", "o"], 2, True),
+                                             (["explore", "no_such_spec.toml", "--out", "o"], 2, False)])
+def test_the_console_script_exits_with_the_status_and_every_line_without_the_teardown(argv, code, fast, tmp_path):
+    """console() = main(), stdout and stderr flushed, then for run/check/synthesize os._exit: a pipe
+    gets every line and the status is main()'s, while the interpreter's shutdown (atexit here)
+    never runs; any other command (explore: a Dask cluster) ends through the shutdown as before."""
     marker = tmp_path / "shutdown"
     p = subprocess.run([sys.executable, "-c", EXIT_PROBE, str(marker), *argv], cwd=tmp_path, capture_output=True,
                        text=True, timeout=120, env={**os.environ, "NATSYNTH_FIGURES": "inline"})
-    assert p.returncode == code and not marker.exists(), p.stderr[-500:]
+    assert p.returncode == code and marker.exists() != fast, p.stderr[-500:]
     if code == 0:
         assert p.stdout.startswith("natsynth ") and p.stderr == ""
     else:
