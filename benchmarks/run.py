@@ -331,10 +331,26 @@ def _kernels_for_scaling() -> list[str]:
     return ["numpy", "compiled"] if ok else ["numpy"]
 
 
+def _mib(b: float | None) -> str:
+    return "-" if b is None else f"{b / 2**20:.0f}"
+
+
+def _job_memory(N: int, poses, kernel: str, quick: bool) -> tuple[int, dict]:
+    """The whole job's memory at N (benchmarks/jobmem.py): tracemalloc's peak over build +
+    compile + solve + rank in one run here, and a subprocess's peak RSS above its post-import
+    baseline; (0, {}) for the small sizes of a quick run."""
+    from benchmarks import jobmem
+
+    if quick and N <= 1000:
+        return 0, {}
+    traced = jobmem.traced_peak(lambda: _scaled_solve(_scaled_problem(N, poses)[1], kernel))
+    return traced, jobmem.rss_peak(N, kernel, SRC)
+
+
 def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
     """The five-link with N precision points: build + compile + solve (+ the rank report at the
     sizes where solve() skips it), numpy and the compiled block kernel interleaved, wall and CPU
-    time, peak traced memory, the load."""
+    time, the whole job's peak memory (benchmarks/jobmem.py: traced and RSS), the load."""
     import numpy as np
 
     if str(ROOT) not in sys.path:
@@ -347,7 +363,6 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
         poses = fivelink.travel_poses(np.linspace(-0.1, 0.1, N))  # the targets' data, not timed
         load0 = os.getloadavg()[0]
         _, problem, build_s, compile_s, build_cpu, compile_cpu = _scaled_problem(N, poses)
-        mem_build = peak_memory(lambda: _scaled_problem(N, poses)) if N > 1000 or not quick else 0
         n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
         for k in kernels:  # warm-up (numba's cache load, the structure's one-time set-up)
             if N <= 1000:
@@ -366,27 +381,32 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
             t = {"median_s": med, "min_s": ts[0], "max_s": ts[-1], "repeats": len(ts),
                  "spread": (ts[-1] - ts[0]) / med if med > 0 else 0.0}
             r, rank = out[k]
-            mem = max(mem_build, peak_memory(lambda: _scaled_solve(problem, k)))
+            mem_traced, rss = _job_memory(N, poses, k, quick)
+            mem = max(mem_traced, rss.get("rss_peak_bytes", 0))
             total, total_cpu = build_s + compile_s + med, build_cpu + compile_cpu + cpu
             per_n[(k, N)] = total / N
             tab.row("scaling", f"five-link N={N} {k} ({problem.m} eq, {problem.nx} unk)", time=t,
                     N=N, kernel=k, m=problem.m, nx=problem.nx, iterations=r.iterations,
                     status_natsynth=r.status_name, objective=r.objective_final, accepted=bool(r.accepted),
-                    peak_memory_bytes=mem, time_per_N_s=total / N, rank=rank.rank,
+                    peak_memory_bytes=mem, traced_job_peak_bytes=mem_traced, rss_job=rss,
+                    time_per_N_s=total / N, rank=rank.rank,
                     rank_in_solve=r.rank.rank is not None, build_s=build_s, compile_s=compile_s,
                     solve_s=med, total_s=total, build_cpu_s=build_cpu, compile_cpu_s=compile_cpu,
                     solve_cpu_s=cpu, total_cpu_s=total_cpu, load=[load0, os.getloadavg()[0]],
                     extra=f"build {_t(build_s)}, compile {_t(compile_s)}, total {_t(total)} (CPU "
                           f"{_t(total_cpu)}), it {r.iterations}, rank {rank.rank}"
-                          f"{'' if r.rank.rank is not None else ' (+rank)'}, {mem / 2**20:.0f} MiB, "
+                          f"{'' if r.rank.rank is not None else ' (+rank)'}, {mem / 2**20:.0f} MiB (traced "
+                          f"{mem_traced / 2**20:.0f}, RSS {_mib(rss.get('rss_peak_bytes'))}), "
                           f"{total / N * 1e3:.3f} ms/N, load {load0:.1f}")
     best = kernels[-1]
     if (best, 10000) in per_n:
         tab.target(f"scaling N=10000 build + compile + solve + rank ≤ 3 s ({best})",
                    per_n[(best, 10000)] * 10000, 3.0, "s")
         row = [x for x in tab.rows if x.get("N") == 10000 and x.get("kernel") == best][-1]
-        tab.target(f"scaling N=10000 peak traced memory ≤ 300 MiB ({best})",
-                   row["peak_memory_bytes"] / 2**20, 300.0, "MiB")
+        tab.target(f"scaling N=10000 whole-job peak memory ≤ 300 MiB ({best})",
+                   row["peak_memory_bytes"] / 2**20, 300.0, "MiB",
+                   note="the larger of tracemalloc's peak over build + compile + solve + rank and a "
+                        "subprocess's peak RSS above its post-import baseline (benchmarks/jobmem.py)")
     flat = [per_n[(best, N)] for N in sizes if 100 <= N <= 10000]
     if len(flat) >= 2:
         tab.target(f"scaling (build+compile+solve)/N flat within 1.5× (N=100..10000, {best})",
