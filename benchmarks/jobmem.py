@@ -67,7 +67,7 @@ def rss_peak(N: int, kernel: str, src: Path | None = None, timeout: float = 600.
     p = subprocess.run([sys.executable, "-m", "benchmarks.jobmem", str(N), kernel], cwd=ROOT, env=env,
                        capture_output=True, text=True, timeout=timeout)
     if p.returncode != 0:
-        return {"error": (p.stderr.strip().splitlines() or ["exit %d" % p.returncode])[-1]}
+        return {"error": (p.stderr.strip().splitlines() or [f"exit {p.returncode}"])[-1]}
     return json.loads(p.stdout.strip().splitlines()[-1])
 
 

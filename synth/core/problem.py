@@ -134,12 +134,15 @@ class Problem(BatchEvaluation, Reporting):
             rowpos = np.concatenate([np.arange(self.slices[i].start, self.slices[i].stop)
                                      for i in members])
             w = np.concatenate([np.full(inst.n_rows, inst.weight) for inst in insts])
-            self._groups.append((kind, index, w[:, None, None]))
             # one gather of z for all arguments of the group (columns split as views after),
             # and no weight product when every weight is 1 (the common case)
             ends = np.cumsum([ix.shape[1] for ix in index]).tolist()
             cuts = [slice(a, b) for a, b in zip([0, *ends[:-1]], ends)]
             ixcat = np.concatenate(index, axis=1)
+            # the arguments as views of the one gather (the same values): a second copy of every
+            # group's index arrays was a tenth of a 10,000-point problem's memory
+            index = [ixcat[:, c] for c in cuts]
+            self._groups.append((kind, index, w[:, None, None]))
             self._fused.append((ixcat, cuts, None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
             base = rowpos.reshape(R, m)
@@ -246,6 +249,8 @@ class Problem(BatchEvaluation, Reporting):
         z = self.z(x)
         if self.kernel is not None:
             buf[self.kernel.jac_key if dense else self._kernel_slot] = self.kernel.jacobian(z)
+        if not self._rest:  # every value is the kernel's: no scatter (two int64 arrays of every
+            return  # block's values, half a 10,000-point problem's Jacobian memory, never read)
         which = 1 if dense else 0
         sc = self._scatter_indices()
         add = self._rest_blocks_duplicate()
