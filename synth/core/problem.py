@@ -192,15 +192,14 @@ class Problem(BatchEvaluation, Reporting):
         self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
         del rows
         self._slot = slot
-        kept = np.flatnonzero(self._gkeep)
-        self._build_scatter(kept)
+        self._build_scatter()
         self._block_structure: BlockArrow | None | bool = False  # not built yet
         if self.kernel is not None:  # the kernel's (row, unknown) entries, as CSR slots
             self._kernel_slot = np.searchsorted(uniq, self.kernel.jac_key)
             assert np.array_equal(uniq[self._kernel_slot], self.kernel.jac_key)
         self._rest_duplicates: bool | None = None  # known after the scatter is built
 
-    def _build_scatter(self, kept: np.ndarray) -> None:
+    def _build_scatter(self) -> None:
         """Where each Jacobian block writes its values, in CSR data and in a dense (m, nx) array.
 
         Every value has one fixed destination, so a call of :meth:`jacobian_values` /
@@ -212,14 +211,14 @@ class Problem(BatchEvaluation, Reporting):
         is never read. The scatter is built lazily (first evaluation), it costs one pass.
         """
         self._scatter: list[tuple[np.ndarray, np.ndarray]] | None = None
-        self._scatter_kept = kept
 
     def _scatter_indices(self) -> list[tuple[np.ndarray, np.ndarray]]:
         if self._scatter is None:
             nnz, mn = self._csr_indices.size, self.m * self.nx
             total = int(sum(R * m * k for R, m, k in self._block_shapes))
             dest = np.full(total, nnz, np.int64)
-            dest[self._scatter_kept] = self._slot
+            dest[np.flatnonzero(self._gkeep)] = self._slot  # (the kept positions: not held, 8 B
+            # a value, for a scatter a fully fused problem never builds)
             rows = np.repeat(np.arange(self.m, dtype=np.int64), np.diff(self._csr_indptr))
             dense_of = np.append(rows * self.nx + self._csr_indices, mn)
             out, a = [], 0
