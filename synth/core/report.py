@@ -5,6 +5,8 @@ mixin of :class:`synth.core.problem.Problem` (the attributes it reads are the pr
 
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +22,21 @@ class ConstraintReport:
     n_eq: int
     max_abs: float
     sum_sq: float
+
+
+@contextmanager
+def _collector_paused():
+    """The cyclic garbage collector off while the block runs (and back on if it was on): the
+    coordinates are hundreds of thousands of fresh lists and floats, none in a cycle, and each
+    generation-0 overflow among them made the collector walk the whole heap again — two thirds of
+    :meth:`Reporting.coordinates_of`'s time at 10,000 precision points."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 class Reporting:
@@ -111,7 +128,8 @@ class Reporting:
 
     def coordinates_of(self, z: np.ndarray) -> dict[str, dict[str, list[float]]]:
         """:meth:`coordinates` of the extended vector ``z`` = [x, consts]."""
-        vals = {name: z[ix].tolist() for name, ix in self.layout.entity_index.items()}
-        return {p: {name: v[i] for name, v in vals.items()}
-                for i, p in enumerate(self.model.precision_points)}
+        with _collector_paused():
+            vals = {name: z[ix].tolist() for name, ix in self.layout.entity_index.items()}
+            return {p: {name: v[i] for name, v in vals.items()}
+                    for i, p in enumerate(self.model.precision_points)}
 
