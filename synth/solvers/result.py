@@ -385,14 +385,15 @@ def _compiled_rank(problem):
 
 def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
     m, n = problem.m, problem.nx
-    J = problem.jacobian(x)
     fast = _compiled_rank(problem)
-    if fast is not None:  # per-block QR/SVD compiled, smax by Lanczos (svds' tolerance)
-        structure = fast
-        smax = fast.smax(J.data)
+    if fast is not None:  # per-block QR/SVD compiled, smax by Lanczos (svds' tolerance), both
+        structure = fast  # from the CSR values alone (no sparse matrix: its index copies)
+        data = problem.jacobian_values(x) if hasattr(problem, "jacobian_values") else problem.jacobian(x).data
+        smax = fast.smax(data)
     else:
-        smax = _smax(J)
-    rank, design_null = structure.rank(J.data, smax)
+        J = problem.jacobian(x)
+        data, smax = J.data, _smax(J)
+    rank, design_null = structure.rank(data, smax)
     und = []
     if design_null.size:
         n_q = structure.n_q
