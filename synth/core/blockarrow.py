@@ -78,7 +78,9 @@ class BlockArrow:
         # nonzero of J and every residual has one destination in it
         w = nb + nd + 1
         pr = rb * mb + local                                   # padded row of each q-row
-        dest = np.empty(cols.size, np.int64)
+        # int32 when the buffer's size fits (8 → 4 B a nonzero, held for the problem's life; only
+        # numpy indexes with it, and entries_of's arithmetic on it stays below that size)
+        dest = np.empty(cols.size, np.int32 if N * mb * w + rows_0.size * (nd + 1) < 2**31 - 1 else np.int64)
         dest[eQ] = pr[row[eQ]] * w + cols[eQ] - blk[eQ] * nb
         dest[eB] = pr[row[eB]] * w + nb + cols[eB] - n_q
         dest[e0] = N * mb * w + local[row[e0]] * (nd + 1) + cols[e0] - n_q
