@@ -74,3 +74,30 @@ def test_coordinates_leave_the_collector_as_they_found_it(enabled):
                 assert got[pp][name] == [float(v) for v in z[ix][i]]
     finally:
         (gc.enable if was else gc.disable)()
+
+
+def test_whole_job_memory_is_traced_in_one_run():
+    """benchmarks/jobmem.py's traced figure covers everything the job allocates: a job that holds
+    two arrays at once peaks at their sum, not at the larger one (the figure the old benchmark,
+    a max of separately traced parts, reported)."""
+    from benchmarks import jobmem
+
+    def job():
+        a = np.ones(2**20)  # 8 MiB
+        b = np.ones(2**20)
+        return a.sum() + b.sum()
+
+    peak = jobmem.traced_peak(job)
+    assert 2 * 8 * 2**20 <= peak < 2 * 8 * 2**20 + 2**20
+
+
+@pytest.mark.slow
+def test_whole_job_rss_of_a_small_job():
+    """The subprocess's peak RSS above its post-import baseline, for the 3-point job: positive
+    and well below the whole process (the baseline is taken after the imports)."""
+    from benchmarks import jobmem
+
+    got = jobmem.rss_peak(3, "numpy")
+    assert "error" not in got, got
+    assert 0 < got["rss_peak_bytes"] < got["baseline_bytes"]
+    assert got["peak_bytes"] == got["baseline_bytes"] + got["rss_peak_bytes"]
