@@ -405,8 +405,7 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
         row = [x for x in tab.rows if x.get("N") == 10000 and x.get("kernel") == best][-1]
         tab.target(f"scaling N=10000 whole-job peak memory ≤ 300 MiB ({best})",
                    row["peak_memory_bytes"] / 2**20, 300.0, "MiB",
-                   note="the larger of tracemalloc's peak over build + compile + solve + rank and a "
-                        "subprocess's peak RSS above its post-import baseline (benchmarks/jobmem.py)")
+                   note="the larger of traced and RSS above the imports, one whole job: benchmarks/jobmem.py")
     flat = [per_n[(best, N)] for N in sizes if 100 <= N <= 10000]
     if len(flat) >= 2:
         tab.target(f"scaling (build+compile+solve)/N flat within 1.5× (N=100..10000, {best})",
