@@ -51,26 +51,44 @@ def synthesize(model: Model | Problem, method: str | None = None, **options: Any
     if compiled is None:
         model_arg(model, "synthesize.model")
     model = compiled.model if compiled is not None else model
-    chosen, opts = _resolved(compiled, model, method, options)
+    chosen, opts, kept = _resolved(compiled, model, method, options)
     if chosen is None:  # the motion strategy
         from .strategies.motion import synthesize_on_motion
 
         return synthesize_on_motion(model, motion_check=motion_check, **opts)
+    lean = kept[-1] if kept is not None else None
+    if lean is not None:  # this problem solved with these options before: its lean path
+        res = lean(compiled)
+        if res is not None:
+            return res
     # solved in characteristic units (lengths ÷ the mechanism's size), answered in the model's own
-    from .solvers.scaling import solve_model
+    return _solve_model()(model, method=chosen, problem=compiled, keep_lean=kept, **opts)
 
-    return solve_model(model, method=chosen, problem=compiled, **opts)
+
+def _solve_model():
+    """:func:`synth.solvers.scaling.solve_model`, imported on the first synthesis (not by
+    ``load_spec`` alone) and kept: an import statement per call costs its package look-up."""
+    fn = _SOLVE_MODEL.get("fn")
+    if fn is None:
+        from .solvers.scaling import solve_model as fn
+
+        _SOLVE_MODEL["fn"] = fn
+    return fn
+
+
+_SOLVE_MODEL: dict = {}
 
 
 def _resolved(compiled: Problem | None, model: Model, method: str | None,
-              options: dict[str, Any]) -> tuple[str | None, dict[str, Any]]:
+              options: dict[str, Any]) -> tuple[str | None, dict[str, Any], list | None]:
     """(the method, None for the motion strategy; the options it gets: the spec's ``[solver]``
-    with the call's over them, checked). Depends only on the call and on the model's ``[solver]``
-    and ``[analysis]`` switches, so it is kept on an already compiled problem per call, and
-    served again only while those sections are what they were (a changed option or section is
-    resolved anew)."""
-    try:
-        key = (method, tuple((k, type(v), v) for k, v in options.items()))  # 1, 1.0, True differ
+    with the call's over them, checked; the kept entry of this resolution, whose last item is the
+    call's lean path once one is built (:class:`synth.solvers.scaling.Lean`), or None). Depends
+    only on the call and on the model's ``[solver]`` and ``[analysis]`` switches, so it is kept on
+    an already compiled problem per call, and served again only while those sections are what
+    they were (a changed option or section is resolved anew, with no lean path yet)."""
+    try:  # 1, 1.0, True differ: the types are part of the key
+        key = (method, tuple(options.items()), tuple(map(type, options.values())))
         hash(key)
     except TypeError:  # an unhashable option value: resolved every time (and refused below)
         key = None
@@ -79,13 +97,14 @@ def _resolved(compiled: Problem | None, model: Model, method: str | None,
         kept = getattr(compiled, "_synthesize_calls", None)
         hit = kept.get(key) if kept is not None else None
         if hit is not None and hit[0] is model and hit[1] == seen:
-            return hit[2], dict(hit[3])
+            return hit[2], dict(hit[3]), hit
     out = _resolve(model, method, options)
-    if compiled is not None and key is not None:
-        if kept is None or len(kept) > 64:
-            kept = compiled._synthesize_calls = {}
-        kept[key] = (model, seen, out[0], dict(out[1]))
-    return out
+    if compiled is None or key is None:
+        return out[0], out[1], None
+    if kept is None or len(kept) > 64:
+        kept = compiled._synthesize_calls = {}
+    entry = kept[key] = [model, seen, out[0], dict(out[1]), None]
+    return out[0], out[1], entry
 
 
 def _sections(model: Model) -> tuple:

@@ -41,8 +41,8 @@ import numpy as np
 from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
-__all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "ready",
-           "run_gn", "selected", "wanted", "warm"]
+__all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "loop",
+           "ready", "run_gn", "stop_of", "trial_fractions", "selected", "wanted", "warm"]
 
 _lock = threading.Lock()
 _state: dict = {"thread": None, "module": None, "error": None, "auto": None}
@@ -288,12 +288,29 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     """The compiled Gauss-Newton from the projected start ``x``: (x, status, message, iterations,
     trace, stop) as gauss_newton's newton() would return them, or None when the compiled solve
     raised (numba's LU on an exactly singular matrix): the caller then runs numpy."""
-    k = _state["module"]
-    K = arrays(problem.kernel)
+    out = loop(problem, arrays(problem.kernel), x, trial_fractions(line_search_points), max_iter=max_iter,
+               cost_tol=cost_tol, ftol=ftol, xtol=xtol, cap=cap)
+    if out is None:
+        return None
+    xf, status, text, reason, it, X, Fs = out
+    return xf, status, text, it, Trace(x=list(X), cost=Fs.tolist(), stack=X), reason
+
+
+def trial_fractions(line_search_points: int) -> np.ndarray:
+    """The line search's t = k/n, one read-only array per n."""
     n = max(int(line_search_points), 1)
     ts = _TS.get(n)
     if ts is None:
         ts = _TS[n] = np.arange(1, n + 1) / n
+    return ts
+
+
+def loop(problem, K: tuple, x: np.ndarray, ts: np.ndarray, *, max_iter: int, cost_tol: float,
+         ftol: float | None, xtol: float | None, cap: float):
+    """:func:`run_gn`'s one compiled call on ``K`` (:func:`arrays` of the problem's kernel) and
+    ``ts`` (:func:`trial_fractions`): (x, status, message, stop, iterations, the iterates stacked,
+    their ΦᵀΦ), or None when the compiled solve raised."""
+    k = _state["module"]
     try:  # the kernel tests the bounds itself (a finite one: no expansion in t, projection)
         xf, r, f, it, code, val, X, Fs, nt = k.gn_loop(
             np.ascontiguousarray(x, float), K, np.ascontiguousarray(problem.consts, float),
@@ -302,6 +319,12 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
             float(cap), 1e-12)
     except Exception:
         return None
+    return (xf, *stop_of(code, it, max_iter, f, val), it, X[:nt], Fs[:nt])
+
+
+def stop_of(code: int, it: int, max_iter: int, f: float, val: float) -> tuple[int, str, str]:
+    """(status, message, stop reason) of the loop's stop ``code`` (newton()'s words)."""
+    k = _state["module"]
     reason = _STOPS[code]
     if code == k.STATIONARY:
         text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", ratio=val)
@@ -310,7 +333,7 @@ def run_gn(problem, x: np.ndarray, *, max_iter: int, line_search_points: int, co
     else:
         text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
                          else None, detail=_DETAIL.get(code, ""))
-    return xf, STATUS.get(reason, -1), text, it, Trace(x=list(X[:nt]), cost=Fs[:nt].tolist(), stack=X[:nt]), reason
+    return STATUS.get(reason, -1), text, reason
 
 
 def history_costs(problem, X: list) -> list[float] | None:

@@ -122,19 +122,35 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
     None (nothing changed) when the pass does not take the problem."""
     vk = kernels()
     stack = raw.trace.stack
-    if vk is None or stack is None or len(stack) != len(raw.trace.x) or not (
-            compiled.eligible(po) and compiled.eligible(ps)):
+    if vk is None or stack is None or len(stack) != len(raw.trace.x) or not takes_compiled(po, ps):
         return None
-    plan = _plan(po)
-    K = compiled.arrays(ps.kernel)
-    if plan.point_ix is None or not _same_arrays(ps, po, K):
-        return None
-    x = _canonical_signs(po, xs * f)
+    stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
+    return compiled_result(vk, po, ps, _plan(po), compiled.arrays(ps.kernel),
+                           (raw.status, raw.message, raw.method, raw.iterations, stop), stack, xs,
+                           _canonical_signs(po, xs * f), f, (_consts(ps), _consts(po)), goal, tol)
+
+
+def takes_compiled(po: Problem, ps: Problem) -> bool:
+    """Whether the compiled verdict pass takes a solve of ``ps`` judged on ``po`` (structure only:
+    both eligible, points of one dimension, one set of kernel arrays for both)."""
+    return (compiled.eligible(po) and compiled.eligible(ps) and _plan(po).point_ix is not None
+            and _same_arrays(ps, po, compiled.arrays(ps.kernel)))
+
+
+def compiled_result(vk, po: Problem, ps: Problem, plan, K: tuple, head: tuple, stack: np.ndarray,
+                    xs: np.ndarray, x: np.ndarray, f: np.ndarray, consts: tuple, goal: str,
+                    tol: float) -> SynthesisResult | None:
+    """:func:`finish_compiled` once it is known to take the problem (:func:`takes_compiled`):
+    ``vk`` the verdict pass, ``plan`` ``po``'s, ``K`` ``ps``'s kernel arrays, ``head`` (status,
+    message, method, iterations, stop reason), ``stack`` the iterates of ``ps``, ``xs`` the last
+    with canonical signs and ``x`` it in ``po``'s units with ``po``'s canonical signs, ``consts``
+    (``ps``'s, ``po``'s) as :func:`_consts` gives them. None when the pass refuses its arguments
+    (the numpy finish then)."""
     X = stack * f
     e, errors, check_errors = flat_errors(po, x)
     try:
         J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
-            xs, K, _consts(ps), X, x, _consts(po), e, plan.point_ix, plan.powers, plan.power_of, plan.hard,
+            xs, K, consts[0], X, x, consts[1], e, plan.point_ix, plan.powers, plan.power_of, plan.hard,
             plan.joint, float(tol))
     except refused():  # numba did not type / compile the pass for these arguments, or met a
         # float division by zero (its Python error model; numpy answers inf): the numpy finish,
@@ -142,7 +158,7 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
         return None
     rank = rank_of_dense(ps, J, proven)
     v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)
-    stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
+    status, message, method, iterations, stop = head
     z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
     a = assess(po, x, stop, goal, tol, rank, judged=(size, v, errors, check_errors, z))
     n_inst = len(po.instances)
@@ -157,7 +173,7 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
     final = history.pop()
     f0, d0 = _initial(po)
     return SynthesisResult(
-        x=x, status=raw.status, message=raw.message, method=raw.method, iterations=raw.iterations,
+        x=x, status=status, message=message, method=method, iterations=iterations,
         objective_initial=f0, objective_final=final, design_initial=d0, design=po.design_values(x, z),
         coordinates=Deferred(lambda: po.coordinates_of(z)),
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),

@@ -69,6 +69,7 @@ strategy (method ``"motion"``), whose stages and motion check are solved in the 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -80,7 +81,22 @@ from ..core.problem import Problem
 from ..core.reuse import compile_model
 from ..spec.units import Scaler, converted_last
 from . import compiled
-from .front import _canonical_signs, check_method, finish, finish_compiled, run, solve
+from .common import project
+from .front import (
+    _canonical_signs,
+    _consts,
+    _options_for,
+    _plan,
+    _squared_only,
+    check_method,
+    compiled_result,
+    finish,
+    finish_compiled,
+    kernels,
+    run,
+    solve,
+)
+from .newton import norm2
 from .outcome import DEFAULT_TOL
 from .result import SynthesisResult, rank_report
 
@@ -206,10 +222,13 @@ def _scaled_problem(model: Model, problem: Problem | None) -> tuple[Scaled | Non
 
 
 def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: float = DEFAULT_TOL,
-                problem: Problem | None = None, **options: Any) -> SynthesisResult:
+                problem: Problem | None = None, keep_lean: list | None = None, **options: Any) -> SynthesisResult:
     """Compile ``model`` and solve it with ``method`` in characteristic units; the result is in the
     model's own units (see the module docstring). ``problem``: ``model`` already compiled (reused
-    for the unscaled solve and for judging the answer). ``options`` go to the method."""
+    for the unscaled solve and for judging the answer). ``options`` go to the method.
+    ``keep_lean``: a list whose last item receives the :class:`Lean` path of this call (None when
+    the call does not take it), for the caller to keep (:func:`synth.synthesis.synthesize` keeps it
+    with the call's resolved options)."""
     sc, ps = _scaled_problem(model, problem)
     if sc is None:
         return solve(problem or compile_model(model), method=method, goal=goal, tol=tol, **options)
@@ -221,6 +240,8 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     if raw.kernel == "compiled":  # the verdict's numbers from one compiled pass, when it takes po
         res = finish_compiled(po, ps, raw, xs, f, goal, tol)
         if res is not None:
+            if keep_lean is not None and problem is not None:
+                keep_lean[-1] = Lean.of(problem, ps, f, method, goal, tol, options)
             return res
     return finish_numpy(po, ps, raw, xs, f, goal, tol)
 
@@ -245,3 +266,112 @@ def finish_numpy(po: Problem, ps: Problem, raw: Any, xs: np.ndarray, f: np.ndarr
         costs = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
     raw.trace.cost = costs
     return finish(po, po.x0, raw, goal, tol, rank)
+
+
+class Lean:
+    """One compiled problem's repeated Gauss-Newton synthesis with one set of options, everything
+    that does not depend on the iterate prepared once (issue 28: a small problem's call was ~70 %
+    Python around its two compiled calls): the options resolved into the loop's arguments, the
+    kernel arrays, the trial fractions, the scaled problem and its factor back, the verdict's plan
+    and its compiled pass, the eligibility of both problems decided. A call is then the loop's
+    compiled call, the canonical signs, the verdict's compiled pass and the result
+    (:func:`synth.solvers.front.compiled_result`, its presentation deferred): the same numbers as
+    the full path (tests/test_lean.py), which it leaves to whenever the kernel is not selected for
+    the call (``NATSYNTH_KERNEL`` read each call) or the loop raises. Read-only once built: threads
+    solving the same problem share it (the loop allocates its work arrays per call)."""
+
+    __slots__ = ("problem", "ps", "po", "f", "K", "ts", "vk", "plan", "kernel", "step_fraction", "max_iter",
+                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args")
+
+    @classmethod
+    def of(cls, problem: Problem, ps: Problem, f: np.ndarray, method: str, goal: str, tol: float,
+           options: dict[str, Any]) -> Lean | None:
+        """The lean path of a call that the full path just solved with the compiled loop and
+        finished with the compiled verdict pass, or None when such a call may take another road
+        (another method; a least-squares goal, which may split the rows; the kernel not loaded)."""
+        from .gauss_newton import gauss_newton
+
+        if method != "gn" or goal != "exact" or kernels() is None or not compiled.eligible(ps):
+            return None
+        kw = {k: p.default for k, p in _gn_parameters(gauss_newton).items()}
+        kw.update(_options_for(method, options))
+        if kw["kernel"] not in (None, "compiled", "auto"):
+            return None
+        self = cls()
+        self.problem, self.ps, self.po, self.f = problem, ps, problem, f
+        self.K, self.vk, self.plan = compiled.arrays(ps.kernel), kernels(), _plan(problem)
+        self.ts = compiled.trial_fractions(kw["line_search_points"])
+        self.kernel, self.step_fraction, self.max_iter = kw["kernel"], kw["step_fraction"], int(kw["max_iter"])
+        self.cost_tol, self.ftol, self.xtol = kw["cost_tol"], kw["ftol"], kw["xtol"]
+        self.goal, self.tol, self.start = goal, tol, None
+        # the design variables _canonical_signs may flip, of each problem (structure)
+        self.signs = (_squared_only(ps), _squared_only(problem))
+        return self
+
+    def _start(self, ps: Problem) -> tuple:
+        """(the loop's arguments but the start's, gauss_newton's projected start and its step cap),
+        kept while the scaled problem's start, bounds and constants are the arrays they were."""
+        kept = self.start
+        if kept is None or kept[0] is not ps.x0 or kept[1] is not ps.lower or kept[2] is not ps.upper \
+                or kept[3] is not ps.consts:
+            x = project(np.asarray(ps.x0, float), ps.lower, ps.upper)
+            cap = self.step_fraction * max(norm2(x), 1e-300) if self.step_fraction else np.inf
+            ftol, xtol = self.ftol, self.xtol
+            args = (self.K, np.ascontiguousarray(ps.consts, float), np.asarray(ps.lower, float),
+                    np.asarray(ps.upper, float), self.ts, self.K[14], float(self.cost_tol), self.max_iter,
+                    -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol), float(cap), 1e-12)
+            kept = self.start = (ps.x0, ps.lower, ps.upper, ps.consts, np.ascontiguousarray(x, float), args)
+        return kept
+
+    def __call__(self, problem: Problem) -> SynthesisResult | None:
+        """The synthesis of ``problem`` (the one this was built on), or None: take the full path."""
+        ps, po = self.ps, self.po
+        kept = getattr(problem, "_scaled", None)
+        if problem is not self.problem or kept is None or kept[2] is not ps or not self._selected():
+            return None
+        start = self._start(ps)
+        try:  # compiled.loop's call, its arguments prepared once
+            xf, _, fc, it, code, val, X, _, nt = compiled._state["module"].gn_loop(start[4], *start[5])
+        except Exception:
+            return None
+        status, text, reason = compiled.stop_of(code, it, self.max_iter, fc, val)
+        sp, so = self.signs
+        xs = _flipped(xf, sp, ps) if sp else xf  # a fresh array from the loop either way
+        x = xs * self.f
+        if so:
+            _flipped(x, so, po, copy=False)
+        return compiled_result(self.vk, po, ps, self.plan, self.K, (status, text, "gn", it, reason), X[:nt], xs, x,
+                               self.f, (start[5][1], _consts(po)), self.goal, self.tol)
+
+    def _selected(self) -> bool:
+        """Whether this call's kernel choice is the compiled loop (compiled.wanted(selected(...))
+        without their calls where the answer is fixed: an explicit ``compiled`` once loaded, an
+        ``auto`` the process decided for the kernel; ``NATSYNTH_KERNEL`` read every call)."""
+        choice = self.kernel
+        if choice is None:
+            choice = os.environ.get("NATSYNTH_KERNEL", "numpy")
+        return choice == "compiled" or (choice == "auto" and compiled._state["auto"] is True)
+
+
+def _flipped(x: np.ndarray, ix: list[int], problem: Problem, copy: bool = True) -> np.ndarray:
+    """:func:`synth.solvers.front._canonical_signs` with the problem's flippable variables ``ix``."""
+    if copy:
+        x = x.copy()
+    lo, hi = problem.lower, problem.upper
+    for i in ix:
+        if x[i] < 0 and lo[i] <= -x[i] <= hi[i]:
+            x[i] = -x[i]
+    return x
+
+
+_GN_PARAMETERS: dict = {}
+
+
+def _gn_parameters(fn) -> dict:
+    """``fn``'s keyword parameters (inspect.signature once)."""
+    if not _GN_PARAMETERS:
+        import inspect
+
+        _GN_PARAMETERS.update({k: p for k, p in inspect.signature(fn).parameters.items()
+                               if p.kind is p.KEYWORD_ONLY})
+    return _GN_PARAMETERS
