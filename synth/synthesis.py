@@ -57,7 +57,7 @@ def synthesize(model: Model | Problem, method: str | None = None, **options: Any
 
         return synthesize_on_motion(model, motion_check=motion_check, **opts)
     lean = kept[-1] if kept is not None else None
-    if lean is not None:  # this problem solved with these options before: its lean path
+    if lean:  # this problem solved with these options twice before: its lean path
         res = lean(compiled)
         if res is not None:
             return res
@@ -97,7 +97,7 @@ def _resolved(compiled: Problem | None, model: Model, method: str | None,
         kept = getattr(compiled, "_synthesize_calls", None)
         hit = kept.get(key) if kept is not None else None
         if hit is not None and hit[0] is model and hit[1] == seen:
-            return hit[2], dict(hit[3]), hit
+            return hit[2], hit[3], hit  # the kept options, not a copy: the callers unpack them (**)
     out = _resolve(model, method, options)
     if compiled is None or key is None:
         return out[0], out[1], None

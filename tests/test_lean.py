@@ -2,11 +2,12 @@
 issue 28 acceptance line 1) is the full path, and it is never served stale.
 
 On every bundled example whose synthesis runs the compiled Gauss-Newton loop and the compiled
-verdict pass, the second ``synthesize(problem)`` with the same options takes the lean path (its
-entry is kept with the call's resolution); its whole result (``to_dict`` compared by ``repr``: every
-float to its last bit, plus the history of iterates) is the first call's, which took the full path.
-Equal to the bit, not within a tolerance: the lean path calls the same two compiled functions on
-the same arrays and builds the result with the same function (front.compiled_result).
+verdict pass, the third ``synthesize(problem)`` with the same options takes the lean path (built
+by the second, kept with the call's resolution; a problem solved once builds none); its whole
+result (``to_dict`` compared by ``repr``: every float to its last bit, plus the history of
+iterates) is the first call's, which took the full path. Equal to the bit, not within a
+tolerance: the lean path calls the same two compiled functions on the same arrays and builds the
+result with the same function (front.compiled_result).
 The cache's keys: other call options, a changed ``[solver]`` section, another kernel choice
 (``NATSYNTH_KERNEL`` read each call) each take the full path with their own resolution.
 Skipped when numba is absent.
@@ -72,8 +73,10 @@ def _check(spec: Path) -> None:
         first = synthesize(p, **opts)
     except Exception as e:  # a spec the front refuses: not this test's business
         pytest.skip(f"refused: {e}")
+    assert not _lean_of(p, **opts)  # one call: none built
+    _same(first, synthesize(p, **opts))
     lean = _lean_of(p, **opts)
-    if lean is None:
+    if not lean:
         pytest.skip("no lean path (not the compiled loop and the compiled verdict pass)")
     second = synthesize(p, **opts)
     _same(first, second)
@@ -103,6 +106,7 @@ def test_the_lean_path_is_taken_and_halves_the_python_calls():
 
     p, opts = _problem("wiper_linkage1.toml")
     synthesize(p, kernel="compiled", **opts)
+    synthesize(p, kernel="compiled", **opts)
     assert isinstance(_lean_of(p, kernel="compiled", **opts), Lean)
     seen = []
     orig = synthesis._solve_model()
@@ -125,7 +129,9 @@ def test_other_options_are_resolved_anew():
     p, opts = _problem("wiper_linkage1.toml")
     a = synthesize(p, kernel="compiled", **opts)
     synthesize(p, kernel="compiled", **opts)
+    assert isinstance(_lean_of(p, kernel="compiled", **opts), Lean)
     b = synthesize(p, kernel="compiled", **{**opts, "max_iter": 2})
+    synthesize(p, kernel="compiled", **{**opts, "max_iter": 2})
     assert b.iterations <= 2 < a.iterations and b.stop_reason == "max_iter"
     assert _lean_of(p, kernel="compiled", **{**opts, "max_iter": 2}) is not _lean_of(p, kernel="compiled", **opts)
     c = synthesize(p, kernel="compiled", **{**opts, "max_iter": 2})  # its own lean path now
@@ -137,7 +143,7 @@ def test_a_changed_solver_section_is_resolved_anew():
     p, _ = _problem("wiper_linkage1.toml")
     a = synthesize(p, kernel="compiled")
     synthesize(p, kernel="compiled")
-    assert _lean_of(p, kernel="compiled") is not None
+    assert isinstance(_lean_of(p, kernel="compiled"), Lean)
     p.model.meta.setdefault("solver", {})["max_iter"] = 2
     b = synthesize(p, kernel="compiled")
     assert b.iterations <= 2 < a.iterations and b.stop_reason == "max_iter"
@@ -147,7 +153,8 @@ def test_the_kernel_choice_is_read_every_call(monkeypatch):
     p, opts = _problem("wiper_linkage1.toml")
     monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")
     synthesize(p, **opts)
-    assert _lean_of(p, **opts) is not None
+    synthesize(p, **opts)
+    assert isinstance(_lean_of(p, **opts), Lean)
     monkeypatch.setenv("NATSYNTH_KERNEL", "numpy")
     assert synthesize(p, **opts).kernel == "numpy"
     monkeypatch.setenv("NATSYNTH_KERNEL", "compiled")

@@ -227,8 +227,8 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     model's own units (see the module docstring). ``problem``: ``model`` already compiled (reused
     for the unscaled solve and for judging the answer). ``options`` go to the method.
     ``keep_lean``: a list whose last item receives the :class:`Lean` path of this call (None when
-    the call does not take it), for the caller to keep (:func:`synth.synthesis.synthesize` keeps it
-    with the call's resolved options)."""
+    the call does not take it; False after the first such call), for the caller to keep
+    (:func:`synth.synthesis.synthesize` keeps it with the call's resolved options)."""
     sc, ps = _scaled_problem(model, problem)
     if sc is None:
         return solve(problem or compile_model(model), method=method, goal=goal, tol=tol, **options)
@@ -240,8 +240,9 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     if raw.kernel == "compiled":  # the verdict's numbers from one compiled pass, when it takes po
         res = finish_compiled(po, ps, raw, xs, f, goal, tol)
         if res is not None:
-            if keep_lean is not None and problem is not None:
-                keep_lean[-1] = Lean.of(problem, ps, f, method, goal, tol, options)
+            if keep_lean is not None and problem is not None:  # built on the second such call:
+                # a problem solved once (explore's starts) does not pay for it
+                keep_lean[-1] = False if keep_lean[-1] is None else Lean.of(problem, ps, f, method, goal, tol, options)
             return res
     return finish_numpy(po, ps, raw, xs, f, goal, tol)
 
