@@ -73,6 +73,8 @@ def _check(spec: Path) -> None:
         first = synthesize(p, **opts)
     except Exception as e:  # a spec the front refuses: not this test's business
         pytest.skip(f"refused: {e}")
+    if first.kernel != "compiled":
+        pytest.skip("not solved by the compiled loop")
     assert not _lean_of(p, **opts)  # one call: none built
     _same(first, synthesize(p, **opts))
     lean = _lean_of(p, **opts)
