@@ -302,7 +302,7 @@ class Lean:
         self.problem, self.ps, self.po, self.f = problem, ps, problem, f
         self.K, self.vk, self.plan = compiled.arrays(ps.kernel), kernels(), _plan(problem)
         self.ts = compiled.trial_fractions(kw["line_search_points"])
-        self.kernel, self.step_fraction, self.max_iter = kw["kernel"], kw["step_fraction"], int(kw["max_iter"])
+        self.kernel, self.step_fraction, self.max_iter = kw["kernel"], kw["step_fraction"], kw["max_iter"]
         self.cost_tol, self.ftol, self.xtol = kw["cost_tol"], kw["ftol"], kw["xtol"]
         self.goal, self.tol, self.start = goal, tol, None
         # the design variables _canonical_signs may flip, of each problem (structure)
@@ -319,7 +319,7 @@ class Lean:
             cap = self.step_fraction * max(norm2(x), 1e-300) if self.step_fraction else np.inf
             ftol, xtol = self.ftol, self.xtol
             args = (self.K, np.ascontiguousarray(ps.consts, float), np.asarray(ps.lower, float),
-                    np.asarray(ps.upper, float), self.ts, self.K[14], float(self.cost_tol), self.max_iter,
+                    np.asarray(ps.upper, float), self.ts, self.K[14], float(self.cost_tol), int(self.max_iter),
                     -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol), float(cap), 1e-12)
             kept = self.start = (ps.x0, ps.lower, ps.upper, ps.consts, np.ascontiguousarray(x, float), args)
         return kept
