@@ -104,11 +104,20 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
         x=x, status=raw.status, message=raw.message, method=raw.method,
         iterations=raw.iterations, objective_initial=f0, objective_final=problem.cost(x),
         design_initial=problem.design_values(x0), design=problem.design_values(x),
-        coordinates=problem.coordinates(x),
+        coordinates=_coordinates(problem, x),
         constraints=report[:n_inst], checks=report[n_inst:],
         rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
         stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank),
         kernel=getattr(raw, "kernel", "numpy"))
+
+
+def _coordinates(problem: Problem, x: np.ndarray):
+    """The coordinates of ``x``, built on first read from a copy of the point (at N = 10,000 the
+    dicts are 17 MiB and 0.1 s that a caller reading only the design never needs)."""
+    if not hasattr(problem, "coordinates_of"):
+        return problem.coordinates(x)
+    z = problem.z(x)
+    return Deferred(lambda: problem.coordinates_of(z))
 
 
 def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f: np.ndarray, goal: str,
