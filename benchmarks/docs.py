@@ -1346,6 +1346,75 @@ def gen_speed(ctx: Context) -> dict[str, str]:
             "run_limit": f"{limit('natsynth run five_link_motion.toml ≤ 1.3 s wall (bytecode cached)'):g}"}
 
 
+def _kernel_line(c: dict) -> tuple[str, str]:
+    """One case of benchmarks/kernel.json as issue 28's line: both regimes' ratios and times."""
+    r, best, wbest = c["rows"], c["best_scipy"], c.get("best_scipy_warm")
+    if not best:
+        return "no scipy method converged", "MISS"
+    nat, ref = r["natsynth compiled"], r[best]
+    text = (f"cold ×{fx(c['ratio_vs_best_scipy'], 2)} ({fx(nat['median_s'] * 1e3, 3)} vs "
+            f"{best.removeprefix('scipy ').split(' ')[0]} {fx(ref['median_s'] * 1e3, 3)} ms)")
+    if wbest:
+        text += (f", warm ×{fx(c['ratio_vs_best_scipy_warm'], 2)} ({fx(nat['warm_median_s'] * 1e3, 3)} vs "
+                 f"{fx(r[wbest]['warm_median_s'] * 1e3, 3)} ms)")
+    return text + f"; load {_load_range(c['load_before'][0], c['load_after'][0])}", c["acceptance"]
+
+
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "MISS"
+
+
+@generator("speed28", "committed")
+def gen_speed28(ctx: Context) -> dict[str, str]:
+    """README's table of issue 28's acceptance (the optional compiled kernel), line by line, from
+    the committed records: benchmarks/kernel.json, the ``SPEED`` record's sweep and scaling targets,
+    benchmarks/explore_kernel.json (the speed-up at explore's own default batches) and
+    benchmarks/main_job.json."""
+    bench = ROOT / "benchmarks"
+    kern = json.loads((bench / "kernel.json").read_text())
+    speed = json.loads(SPEED.read_text())
+    expl = json.loads((bench / "explore_kernel.json").read_text())
+    job = json.loads((bench / "main_job.json").read_text())
+    targets, mach = {t["target"]: t for t in speed["targets"]}, speed["machine"]
+    lines = ["| acceptance line | measured | record | |", "|---|---|---|---|"]
+    for c in kern["cases"]:
+        text, verdict = _kernel_line(c)
+        line = f"{c['case']} ≥ {c['target_factor']:g}× scipy's best converged method (analytic J), cold and warm"
+        if c["spec"] == "five_link.toml":
+            line += ", and ≤ 1.5 ms"
+        lines.append(f"| {line} | {text} | `kernel.json` | {verdict} |")
+    sweep = targets["compiled sweep of the five-link ≥ 200,000 points/s (1001 values)"]
+    lines.append(f"| five-link sweep ≥ 200,000 points/s (1001 values) | {_measured(sweep)} "
+                 f"(load {_load_range(mach['load_average'][0], mach['load_average_end'][0])}) "
+                 f"| `{SPEED.name}` | {sweep['verdict']} |")
+    best1 = max(v["starts_per_s"] for v in expl["dask_one"]["by_batch"].values())
+    d = expl["defaults"]
+    lines.append(f"| explore, Example 1: ≥ 150 starts/s on one worker | {fx(best1, 1)} starts/s (best batch; "
+                 f"{fx(d['one_starts_per_s'], 1)} at the default {d['batch_one']}) | `explore_kernel.json` "
+                 f"| {_verdict(best1 >= 150)} |")
+    lines.append(f"| explore: 2 workers ≥ 1.7× one (idle machine) | ×{fx(d['speedup'], 2)} at explore's default "
+                 f"batches ({d['batch_one']} and {d['batch_two']}); load "
+                 f"{_load_range(expl['load_before'][0], expl['load_after'][0])} | `explore_kernel.json` "
+                 f"| {_verdict(d['speedup'] >= 1.7)} |")
+    for name, line in (("scaling N=10000 build + compile + solve + rank ≤ 3 s (compiled)",
+                        "N = 10,000 in ≤ 3 s end to end"),
+                       ("scaling N=10000 peak traced memory ≤ 300 MiB (compiled)", "N = 10,000 in ≤ 300 MiB"),
+                       ("scaling (build+compile+solve)/N flat within 1.5× (N=100..10000, compiled)",
+                        "time per point flat within 1.5× (N = 100 … 10,000)")):
+        t = targets[name]
+        lines.append(f"| {line} | {_measured(t)} | `{SPEED.name}` | {t['verdict']} |")
+    warm, first = job["warm"]["worker"], job["fresh"]["first_ever"]
+    loads = [x for pair in job["warm"]["load_before_after_each_pair"] for x in pair[:1]]
+    lines.append(f"| `natsynth run examples/five_link_motion.toml` ≤ 1.3 s median (caches warm, load < 1) "
+                 f"| {fx(warm['wall_s'], 2)} s (median of {job['warm']['runs']}, load {_load_range(*loads)}) "
+                 f"| `main_job.json` | {_verdict(warm['wall_s'] <= 1.3)} |")
+    lines.append(f"| first-ever run after install ≤ 3.5 s (no bytecode, no font cache) | {fx(first['wall_s'], 2)} s "
+                 f"(load {fx(job['fresh']['load_before'][0], 1)}) | `main_job.json` "
+                 f"| {_verdict(first['wall_s'] <= 3.5)} |")
+    return {"table": "\n".join(lines),
+            "misses": str(sum(" MISS" in ln for ln in lines[2:])), "lines": str(len(lines) - 2)}
+
+
 @generator("atlas", "committed")
 def gen_atlas(ctx: Context) -> dict[str, str]:
     """The multi-start atlases of Example 1, ``benchmarks/homotopy_atlas*/summary.json``."""

@@ -48,6 +48,7 @@ from natsynth.synth.synthesis import load_spec  # noqa: E402
 
 from natsynth.explore import work  # noqa: E402
 from natsynth.explore.cluster import _call  # noqa: E402
+from natsynth.explore.explore import default_batch  # noqa: E402
 from natsynth.explore.starts import default_poses, sobol_starts, start_box, start_model  # noqa: E402
 
 SPEC = ROOT / "examples" / "fourbar_path.toml"
@@ -209,9 +210,12 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--json")
     a = ap.parse_args()
-    batches = [int(b) for b in a.batches.split(",")]
     model, box = setup()
     rows = sobol_starts(box, a.starts, 0)
+    # the batch `natsynth explore --workers K` picks for this many starts is always measured: the
+    # 2-against-1 speed-up a user gets is the one at those defaults
+    defaults = {k: default_batch(len(rows), k) for k in (1, 2)}
+    batches = sorted({int(b) for b in a.batches.split(",")} | set(defaults.values()))
     load0, date = os.getloadavg(), time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     from natsynth.synth.solvers import compiled
 
@@ -229,6 +233,9 @@ def main() -> int:
            "load_before": load0, "load_after": load1, "starts": len(rows), "in_process": bare, "lm_pool": lm,
            "dask_one": one, "dask_two": two, "fit": fit}
     rec.update(_legacy(rec, batches))
+    r1, r2 = one["by_batch"][defaults[1]], two["by_batch"][defaults[2]]
+    rec["defaults"] = {"batch_one": defaults[1], "batch_two": defaults[2], "one_starts_per_s": r1["starts_per_s"],
+                       "two_starts_per_s": r2["starts_per_s"], "speedup": r2["starts_per_s"] / r1["starts_per_s"]}
     _print(rec, batches)
     if a.json:
         Path(a.json).write_text(json.dumps(rec, indent=2, default=float) + "\n")
@@ -267,6 +274,9 @@ def _print(rec: dict, batches: list[int]) -> None:
     for b in batches:
         s = rec["dask_two"]["by_batch"][b]["starts_per_s"] / rec["dask_one"]["by_batch"][b]["starts_per_s"]
         print(f"  speed-up 2 vs 1 workers at batch {b}: {s:.2f}x (aim >= 1.7x on an idle machine)")
+    d = rec["defaults"]
+    print(f"  at explore's default batches (1 worker {d['batch_one']}, 2 workers {d['batch_two']}): "
+          f"{d['one_starts_per_s']:.1f} and {d['two_starts_per_s']:.1f} starts/s, speed-up {d['speedup']:.2f}x")
     o, fit = rec["dask_one"], rec["fit"]
     ship = ", ".join(f"{k} {v:.2f}" for k, v in o["shipping_ms"].items())
     print(f"  Dask per task: empty {o['empty_task_ms']:.2f} ms; model, box and 64 rows as {ship} ms; "

@@ -146,6 +146,13 @@ def fd_baseline(residual, x0, method: str):
 
 
 # --- groups ------------------------------------------------------------------------------------------
+def _path() -> str:
+    """Which Gauss-Newton path the synthesis rows time: NATSYNTH_KERNEL as this run has it (unset:
+    numpy, the default of a one-shot solve; benchmarks/kernel.py times the compiled kernel)."""
+    k = os.environ.get("NATSYNTH_KERNEL")
+    return "numpy path" if k in (None, "", "numpy") else f"NATSYNTH_KERNEL={k}"
+
+
 def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
     """natsynth against every scipy baseline of :mod:`benchmarks.baselines`, same compiled
     problem, same run; the headline ratios use the best *converged* baseline only."""
@@ -229,13 +236,13 @@ def group_synthesis(tab: Table, reps: int, quick: bool) -> None:
                           f"ratio {pair['ratio_median']:.2f} ({pair['ratio_min']:.2f}-"
                           f"{pair['ratio_max']:.2f}, {pair['pairs']} pairs)", time=None)
         if "paper formulation" in label:
-            tab.target("five-link paper formulation median time (synthesize, compiled)",
+            tab.target(f"five-link paper formulation median time (synthesize, {_path()})",
                        (pair["a_median_s"] if pair else t["median_s"]) * 1e3, 2.5, "ms")
-            tab.target("five-link ≥ 3× faster than best converged analytic-Jacobian baseline",
+            tab.target(f"five-link ≥ 3× faster than best converged analytic-Jacobian baseline ({_path()})",
                        pair["ratio_median"] if pair else None, 3.0, "×",
                        "higher", note=top_an and f"{top_an['method']} {top_an['jac']}")
         else:
-            tab.target(f"{label.split(' (')[0]} faster than scipy lm with analytic Jacobian",
+            tab.target(f"{label.split(' (')[0]} faster than scipy lm with analytic Jacobian ({_path()})",
                        pair["ratio_median"] if pair else None, 1.0, "×",
                        "higher", note="" if lm_an else "lm analytic did not converge")
 
