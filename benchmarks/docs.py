@@ -1408,9 +1408,11 @@ def gen_speed28(ctx: Context) -> dict[str, str]:
     lines.append(f"| `natsynth run examples/five_link_motion.toml` ≤ 1.3 s median (caches warm, load < 1) "
                  f"| {fx(warm['wall_s'], 2)} s (median of {job['warm']['runs']}, load {_load_range(*loads)}) "
                  f"| `main_job.json` | {_verdict(warm['wall_s'] <= 1.3)} |")
-    lines.append(f"| first-ever run after install ≤ 3.5 s (no bytecode, no font cache) | {fx(first['wall_s'], 2)} s "
-                 f"(load {fx(job['fresh']['load_before'][0], 1)}) | `main_job.json` "
-                 f"| {_verdict(first['wall_s'] <= 3.5)} |")
+    pip = job["fresh"]["fresh_font_cache_only"]
+    lines.append(f"| first-ever run after install ≤ 3.5 s | {fx(first['wall_s'], 2)} s with no bytecode "
+                 f"(an install that compiles none: uv, `pip --no-compile`), {fx(pip['wall_s'], 2)} s after pip's "
+                 f"install (bytecode compiled by pip); a new font cache in both; load "
+                 f"{fx(job['fresh']['load_before'][0], 1)} | `main_job.json` | {_verdict(first['wall_s'] <= 3.5)} |")
     return {"table": "\n".join(lines),
             "misses": str(sum(" MISS" in ln for ln in lines[2:])), "lines": str(len(lines) - 2)}
 
