@@ -1398,7 +1398,8 @@ def gen_speed28(ctx: Context) -> dict[str, str]:
                  f"| {_verdict(d['speedup'] >= 1.7)} |")
     for name, line in (("scaling N=10000 build + compile + solve + rank ≤ 3 s (compiled)",
                         "N = 10,000 in ≤ 3 s end to end"),
-                       ("scaling N=10000 peak traced memory ≤ 300 MiB (compiled)", "N = 10,000 in ≤ 300 MiB"),
+                       ("scaling N=10000 whole-job peak memory ≤ 300 MiB (compiled)",
+                        "N = 10,000 in ≤ 300 MiB (the whole job: traced and RSS, the larger)"),
                        ("scaling (build+compile+solve)/N flat within 1.5× (N=100..10000, compiled)",
                         "time per point flat within 1.5× (N = 100 … 10,000)")):
         t = targets[name]
