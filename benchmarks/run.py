@@ -24,7 +24,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import tracemalloc
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -49,16 +48,6 @@ def measure(fn: Callable[[], Any], repeats: int, warmup: int = 1) -> tuple[dict[
     med = ts[len(ts) // 2] if len(ts) % 2 else 0.5 * (ts[len(ts) // 2 - 1] + ts[len(ts) // 2])
     return {"median_s": med, "min_s": ts[0], "max_s": ts[-1], "repeats": len(ts),
             "spread": (ts[-1] - ts[0]) / med if med > 0 else 0.0}, out
-
-
-def peak_memory(fn: Callable[[], Any]) -> int:
-    """Peak bytes traced by tracemalloc during one call (a separate, untimed run)."""
-    tracemalloc.start()
-    try:
-        fn()
-        return tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
 
 
 class Table:

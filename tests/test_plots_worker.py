@@ -298,24 +298,35 @@ def test_a_worker_whose_parent_dies_without_stopping_it_ends_by_itself():
     assert _gone(pid)
 
 
+@pytest.fixture
+def started(monkeypatch) -> list:
+    """Every FigureWorker created from here on, each with the names of the frames that created it
+    (``forked_by``); the figures in a worker (NATSYNTH_FIGURES unset)."""
+    import traceback
+
+    from natsynth import plots_worker
+
+    made = []
+
+    class Recorded(plots_worker.FigureWorker):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            made.append(self)
+            self.forked_by = [f.name for f in traceback.extract_stack()]
+
+    monkeypatch.setattr(plots_worker, "FigureWorker", Recorded)
+    monkeypatch.delenv("NATSYNTH_FIGURES", raising=False)
+    return made
+
+
 @pytest.mark.usefixtures("needs_worker")
 @pytest.mark.parametrize("argv", [["run", str(EX / "wiper_linkage1.toml")],               # usage: no --out
                                   ["run", str(EX / "no_such_spec.toml"), "--out", "OUT"],  # refused input
                                   ["check", str(EX / "wiper_linkage1.toml"), "--out", "OUT", "--steps", "1"]])
-def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_early(argv, tmp_path, monkeypatch,
+def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_early(argv, tmp_path, started,
                                                                                      capsys):
     from natsynth import plots_worker
 
-    started = []
-    real = plots_worker.FigureWorker
-
-    class Recorded(real):
-        def __init__(self, *a, **k):
-            super().__init__(*a, **k)
-            started.append(self)
-
-    monkeypatch.setattr(plots_worker, "FigureWorker", Recorded)
-    monkeypatch.delenv("NATSYNTH_FIGURES", raising=False)
     assert main([a.replace("OUT", str(tmp_path / "o")) for a in argv]) == 2
     assert len(started) == 1 and started[0]._proc.exitcode is not None  # forked at start-up, and reaped
     assert plots_worker._early == []
@@ -323,22 +334,7 @@ def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_ea
 
 
 @pytest.mark.usefixtures("needs_worker")
-def test_a_run_takes_the_worker_the_cli_forked(tmp_path, monkeypatch):
-    import traceback
-
-    from natsynth import plots_worker
-
-    started = []
-    real = plots_worker.FigureWorker
-
-    class Recorded(real):
-        def __init__(self, *a, **k):
-            super().__init__(*a, **k)
-            started.append(self)
-            self.forked_by = [f.name for f in traceback.extract_stack()]
-
-    monkeypatch.setattr(plots_worker, "FigureWorker", Recorded)
-    monkeypatch.delenv("NATSYNTH_FIGURES", raising=False)
+def test_a_run_takes_the_worker_the_cli_forked(tmp_path, started):
     out = tmp_path / "w"
     assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 0
     assert len(started) == 1 and started[0]._proc.exitcode is not None   # one worker, reaped

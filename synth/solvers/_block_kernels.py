@@ -183,6 +183,44 @@ def _back_ordered(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
 
 
 @njit(cache=True)
+def eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, S, g, Ls, H, Wc, P, t):
+    """The elimination half of the step, into the caller's arrays: each block's products, its
+    Cholesky factor (in ``Ls[i]``, in place) and L⁻¹[G | g], then the Schur complement ``S`` and
+    its right-hand side ``t``; ``g`` gets Jᵀr. False when a factor is not positive definite."""
+    n_q, nrow = N * nb, ptr.size - 1
+    S[:, :] = 0.0
+    g[:] = 0.0
+    P[:, :] = 0.0
+    gb = g[n_q:]
+    for i in range(N):
+        j = i % CHUNK
+        if j == 0:
+            _schur_add(Wc, CHUNK * nb if i else 0, P)
+        W = Wc[j * nb:(j + 1) * nb]
+        Hi = Ls[i]
+        Hi[:, :] = 0.0
+        W[:, :] = 0.0
+        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, Hi, W, S, gb)
+        for k in range(nb):
+            Hi[k, k] += reg[i * nb + k]
+            g[i * nb + k] = W[k, nd]
+        if not _forward(Hi, W, nb, nd):
+            return False
+    _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
+    _mirror(P)
+    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
+    for a in range(nd):
+        for b in range(a + 1, nd):
+            S[b, a] = S[a, b]
+    for a in range(nd):
+        for b in range(nd):
+            S[a, b] -= P[a, b]
+        S[a, a] += reg[n_q + a]
+        t[a] = P[a, nd] - gb[a]
+    return True
+
+
+@njit(cache=True)
 def normal_step(data, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, esrc, rsrc):
     """(Δx, Jᵀr) of the regularised normal equations from the CSR data of J: its values in
     block order (``esrc``: each entry's index into ``data``), then :func:`step_ordered`."""
@@ -209,40 +247,11 @@ def step_ordered(vals, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, rsrc):
         if rsrc[R] >= 0:
             rv[R] = r[rsrc[R]]
     reg = _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol)
-    S = np.zeros((nd, nd))
-    g = np.zeros(n_q + nd)
-    gb = g[n_q:]
-    Ls = np.empty((N, nb, nb))
-    H = np.empty((nb, nb))
-    Wc = np.empty((CHUNK * nb, nd + 1))
-    P = np.zeros((nd + 1, nd + 1))
+    S, g, Ls, H = np.empty((nd, nd)), np.empty(n_q + nd), np.empty((N, nb, nb)), np.empty((nb, nb))
+    Wc, P, t = np.empty((CHUNK * nb, nd + 1)), np.empty((nd + 1, nd + 1)), np.empty(nd)
     dx = np.full(n_q + nd, np.nan)
-    for i in range(N):
-        j = i % CHUNK
-        if j == 0:
-            _schur_add(Wc, CHUNK * nb if i else 0, P)
-        W = Wc[j * nb:(j + 1) * nb]
-        H[:, :] = 0.0
-        W[:, :] = 0.0
-        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, H, W, S, gb)
-        for k in range(nb):
-            H[k, k] += reg[i * nb + k]
-            g[i * nb + k] = W[k, nd]
-        if not _forward(H, W, nb, nd):
-            return dx, g
-        Ls[i] = H
-    _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
-    _mirror(P)
-    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
-    t = np.empty(nd)
-    for a in range(nd):
-        for b in range(a + 1, nd):
-            S[b, a] = S[a, b]
-    for a in range(nd):
-        for b in range(nd):
-            S[a, b] -= P[a, b]
-        S[a, a] += reg[n_q + a]
-        t[a] = P[a, nd] - gb[a]
+    if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, S, g, Ls, H, Wc, P, t):
+        return dx, g
     if nd and not _cholesky(S, nd):
         return dx, g
     _cho_solve(S, t, nd)

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._block_kernels import CHUNK, _back_ordered, _cho_solve, _cholesky, _forward, _mirror, _products, _schur_add
+from ._block_kernels import _back_ordered, _cho_solve, _cholesky, eliminate
 from ._kernels import (
     DIVERGED_R,
     DIVERGED_START,
@@ -119,44 +119,6 @@ def _floor(dcol, reg, floor):
 
 
 @njit(cache=True)
-def _eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B):
-    """step_ordered's first half into B: each block's products, Cholesky and L⁻¹[G | g], the
-    Schur complement S and its right-hand side t; False when a factor is not positive definite."""
-    S, g, Ls, H, Wc, P, t = B[0], B[1], B[2], B[3], B[4], B[5], B[6]
-    n_q, nrow = N * nb, ptr.size - 1
-    S[:, :] = 0.0
-    g[:] = 0.0
-    P[:, :] = 0.0
-    gb = g[n_q:]
-    for i in range(N):
-        j = i % CHUNK
-        if j == 0:
-            _schur_add(Wc, CHUNK * nb if i else 0, P)
-        W = Wc[j * nb:(j + 1) * nb]
-        Hi = Ls[i]  # factorised in place (step_ordered factorises a work array, then copies it)
-        Hi[:, :] = 0.0
-        W[:, :] = 0.0
-        _products(vals, rv, i * mb, (i + 1) * mb, nb, nd, ptr, qend, ecol, Hi, W, S, gb)
-        for k in range(nb):
-            Hi[k, k] += reg[i * nb + k]
-            g[i * nb + k] = W[k, nd]
-        if not _forward(Hi, W, nb, nd):
-            return False
-    _schur_add(Wc, ((N - 1) % CHUNK + 1) * nb if N else 0, P)
-    _mirror(P)
-    _products(vals, rv, N * mb, nrow, nb, nd, ptr, qend, ecol, H, Wc[:nb], S, gb)
-    for a in range(nd):
-        for b in range(a + 1, nd):
-            S[b, a] = S[a, b]
-    for a in range(nd):
-        for b in range(nd):
-            S[a, b] -= P[a, b]
-        S[a, a] += reg[n_q + a]
-        t[a] = P[a, nd] - gb[a]
-    return True
-
-
-@njit(cache=True)
 def _row_dot(vals, a, b, nb, ecol, dq, db):
     """(JΔx)_R of a row with entries a..b: its pose entries on ``dq``, its design ones on ``db``."""
     u = 0.0
@@ -175,7 +137,7 @@ def step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B):
     n_q, nrow = N * nb, ptr.size - 1
     for R in range(nrow):
         rv[R] = r[rsrc[R]] if rsrc[R] >= 0 else 0.0
-    if not _eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B):
+    if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B[0], B[1], B[2], B[3], B[4], B[5], B[6]):
         dx[:] = np.nan
         return False, 0.0
     S = B[0]
