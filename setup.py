@@ -8,6 +8,8 @@ prefix a folder's packages with a namespace, so the packages are found here, und
 and nobody keeps a hand list that can miss one.
 """
 
+from pathlib import Path
+
 from setuptools import find_namespace_packages, find_packages, setup
 
 # import name -> folder in the repository
@@ -23,6 +25,17 @@ def _packages() -> list[str]:
     return out
 
 
+def _data_packages() -> list[str]:
+    """The data-only folders inside the libraries (no __init__: the homotopy families' stored start
+    sets), listed as packages so setuptools ships their files by name, not as a folder it warns
+    it may stop including."""
+    out = []
+    for name, folder in ROOTS.items():
+        out += [f"{name}.{sub}" for sub in find_namespace_packages(folder)
+                if "__pycache__" not in sub and not Path(folder, *sub.split("."), "__init__.py").exists()]
+    return out
+
+
 def _example_packages() -> list[str]:
     """natsynth.examples and each subfolder of it (data folders, no __init__ needed)."""
     return [EXAMPLES] + [f"{EXAMPLES}.{sub}" for sub in find_namespace_packages("examples")
@@ -30,6 +43,6 @@ def _example_packages() -> list[str]:
 
 
 if __name__ == "__main__":  # setuptools runs this file as __main__; tests import it for the lists
-    setup(packages=_packages() + _example_packages(), package_dir={**ROOTS, EXAMPLES: "examples"},
+    setup(packages=_packages() + _data_packages() + _example_packages(), package_dir={**ROOTS, EXAMPLES: "examples"},
           package_data={**{pkg: ["*.toml"] for pkg in _example_packages()},
-                        "natsynth.synth.homotopy": ["data/*.npz"]})  # the families' stored start sets
+                        **{pkg: ["*.npz"] for pkg in _data_packages()}})

@@ -47,6 +47,19 @@ def test_setup_finds_every_package_under_the_namespace():
     assert "natsynth.synth.spec.joints" in packages
 
 
+def test_data_folders_inside_the_libraries_ship_as_packages():
+    """A folder without __init__ (data only) is listed by name: setuptools warned that one it
+    reached only through a parent's package_data glob 'would be ignored' in a later version."""
+    setup = _setup_module()
+    data = set(setup._data_packages())
+    folders = {".".join((name, *d.relative_to(ROOT / folder).parts))
+               for folder, name in LIBRARIES.items() for d in (ROOT / folder).rglob("*")
+               if d.is_dir() and d.name != "__pycache__" and "__pycache__" not in d.parts
+               and not (d / "__init__.py").exists()}
+    assert data == folders and "natsynth.synth.homotopy.data" in data
+    assert any((ROOT / "synth" / "homotopy" / "data").glob("*.npz"))
+
+
 def test_the_examples_ship_as_package_data():
     setup = _setup_module()
     examples = setup._example_packages()
