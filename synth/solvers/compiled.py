@@ -311,15 +311,21 @@ def loop(problem, K: tuple, x: np.ndarray, ts: np.ndarray, *, max_iter: int, cos
     ``ts`` (:func:`trial_fractions`): (x, status, message, stop, iterations, the iterates stacked,
     their ΦᵀΦ), or None when the compiled solve raised."""
     k = _state["module"]
+    args = loop_args(problem, K, ts, max_iter=max_iter, cost_tol=cost_tol, ftol=ftol, xtol=xtol, cap=cap)
     try:  # the kernel tests the bounds itself (a finite one: no expansion in t, projection)
-        xf, r, f, it, code, val, X, Fs, nt = k.gn_loop(
-            np.ascontiguousarray(x, float), K, np.ascontiguousarray(problem.consts, float),
-            np.asarray(problem.lower, float), np.asarray(problem.upper, float), ts, K[14], float(cost_tol),
-            int(max_iter), -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol),
-            float(cap), 1e-12)
+        xf, r, f, it, code, val, X, Fs, nt = k.gn_loop(np.ascontiguousarray(x, float), *args)
     except Exception:
         return None
     return (xf, *stop_of(code, it, max_iter, f, val), it, X[:nt], Fs[:nt])
+
+
+def loop_args(problem, K: tuple, ts: np.ndarray, *, max_iter: int, cost_tol: float, ftol: float | None,
+              xtol: float | None, cap: float) -> tuple:
+    """``gn_loop``'s arguments after the start, in its types (a missing ftol/xtol is -1; the
+    regularisation floor 1e-12): :func:`loop` builds them per call, the lean path once."""
+    return (K, np.ascontiguousarray(problem.consts, float), np.asarray(problem.lower, float),
+            np.asarray(problem.upper, float), ts, K[14], float(cost_tol), int(max_iter),
+            -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol), float(cap), 1e-12)
 
 
 def stop_of(code: int, it: int, max_iter: int, f: float, val: float) -> tuple[int, str, str]:

@@ -317,10 +317,8 @@ class Lean:
                 or kept[3] is not ps.consts:
             x = project(np.asarray(ps.x0, float), ps.lower, ps.upper)
             cap = self.step_fraction * max(norm2(x), 1e-300) if self.step_fraction else np.inf
-            ftol, xtol = self.ftol, self.xtol
-            args = (self.K, np.ascontiguousarray(ps.consts, float), np.asarray(ps.lower, float),
-                    np.asarray(ps.upper, float), self.ts, self.K[14], float(self.cost_tol), int(self.max_iter),
-                    -1.0 if ftol is None else float(ftol), -1.0 if xtol is None else float(xtol), float(cap), 1e-12)
+            args = compiled.loop_args(ps, self.K, self.ts, max_iter=self.max_iter, cost_tol=self.cost_tol,
+                                      ftol=self.ftol, xtol=self.xtol, cap=cap)
             kept = self.start = (ps.x0, ps.lower, ps.upper, ps.consts, np.ascontiguousarray(x, float), args)
         return kept
 
