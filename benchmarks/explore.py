@@ -18,7 +18,13 @@ poses, seed 0). Rows, all in one run, each timed as wall and CPU (``time.process
   the fit of the 1-worker time per task over the batch size (its intercept is the overhead; the
   break-even batch keeps it ≤ 5 % of a task);
 * worker start-up: the cluster's start, then the first ``Client.run`` (numba's import and its
-  cached kernels, no compile: the cache is built in this process first).
+  cached kernels, no compile: the cache is built in this process first);
+* the line's judgement (``speedup_rounds``, the record's ``defaults``): a 1-worker and a 2-worker
+  cluster up and warm at once, then ``--speedup-rounds`` interleaved rounds of every start at
+  explore's own split (``task_bounds``: the task count a multiple of the workers), the 2-worker
+  run also with the fixed-size tasks of before (the A/B of the split); per run the workers' CPU
+  and the client's and schedulers' own CPU per start and the load; the median of the rounds'
+  ratios. ``--speedup-only``: these rounds and the in-process rows alone.
 
 The machine load (``os.getloadavg``) is recorded before and after: on a shared 2-core machine a
 2-worker speed-up below 2 says as much about the neighbours as about Dask; CPU time does not.
@@ -48,7 +54,7 @@ from natsynth.synth.synthesis import load_spec  # noqa: E402
 
 from natsynth.explore import work  # noqa: E402
 from natsynth.explore.cluster import _call  # noqa: E402
-from natsynth.explore.explore import default_batch  # noqa: E402
+from natsynth.explore.explore import default_batch, task_bounds  # noqa: E402
 from natsynth.explore.starts import default_poses, sobol_starts, start_box, start_model  # noqa: E402
 
 SPEC = ROOT / "examples" / "fourbar_path.toml"
@@ -170,6 +176,56 @@ def dask_rates(model, box, rows, workers: int, batches: list[int]) -> dict:
     return out
 
 
+def speedup_rounds(model, box, rows, rounds: int) -> dict:
+    """The line's judgement (2 workers against 1 at explore's own split, :func:`task_bounds`):
+    both clusters started and warmed before any clock (``_warm`` on every worker, then one untimed
+    round of each run), then ``rounds`` rounds of every start, each run once a round, the order
+    reversed every other round so a drift of the machine's load falls on all of them; per run the
+    wall time, the workers' CPU, this process's CPU (the client and both schedulers: they share
+    the 2 cores with the workers) and the load before it. The speed-up is the median of the
+    rounds' ratios. ``w2_fixed``: 2 workers with fixed-size tasks of default_batch (the split
+    before task_bounds: 13 tasks of 20 for 256 starts), the A/B of the split in the same rounds."""
+    n = len(rows)
+    runs = {"w1": (1, task_bounds(n, 1)), "w2": (2, task_bounds(n, 2)),
+            "w2_fixed": (2, task_bounds(n, 2, default_batch(n, 2)))}
+    clusters = {k: _start_cluster(k) for k in (1, 2)}
+    blob = cloudpickle.dumps([model, box], protocol=5)      # as explore ships them (cluster.run_tasks)
+    solve = functools.partial(work.solve_batch, kernel="compiled")
+    per: dict[str, list[dict]] = {name: [] for name in runs}
+    try:
+        for _, c, _ in clusters.values():
+            c.run(_warm, model, box, rows[:2])
+        for r in range(rounds + 1):                         # r = 0: the untimed round
+            for name in (list(runs) if r % 2 else list(runs)[::-1]):
+                k, bounds = runs[name]
+                c = clusters[k][1]
+                load = os.getloadavg()[0]
+                cpu0, own0 = sum(c.run(_cpu).values()), time.process_time()
+                t0 = time.perf_counter()
+                res = c.gather([c.submit(_call, solve, blob, rows[i:j], i, pure=False) for i, j in bounds])
+                dt = time.perf_counter() - t0
+                own = time.process_time() - own0
+                cpu = sum(c.run(_cpu).values()) - cpu0
+                if r:
+                    per[name].append({"seconds": dt, "starts_per_s": n / dt, "load_1min": load,
+                                      "worker_cpu_ms_per_start": cpu / n * 1e3,
+                                      "client_cpu_ms_per_start": own / n * 1e3,
+                                      "exact": sum(x["exact"] for p in res for x in p)})
+    finally:
+        for cl, c, _ in clusters.values():
+            c.close()
+            cl.close()
+    ratio = lambda a, b: [y["starts_per_s"] / x["starts_per_s"] for x, y in zip(per[a], per[b])]  # noqa: E731
+    med = lambda name, key: statistics.median(x[key] for x in per[name])  # noqa: E731
+    out = {"rounds": rounds, "ratios": ratio("w1", "w2"), "ratios_fixed_split": ratio("w1", "w2_fixed")}
+    out["speedup_median"] = statistics.median(out["ratios"])
+    out["speedup_median_fixed_split"] = statistics.median(out["ratios_fixed_split"])
+    for name, (k, bounds) in runs.items():
+        out[name] = {"workers": k, "tasks": len(bounds), "largest_batch": max(j - i for i, j in bounds),
+                     **{key: med(name, key) for key in per[name][0] if key != "exact"}, "runs": per[name]}
+    return out
+
+
 def _task_costs(c, model, box, rows) -> dict:
     c.gather([c.submit(_noop, i, pure=False) for i in range(50)])
     t0 = time.perf_counter()
@@ -208,6 +264,9 @@ def main() -> int:
     ap.add_argument("--starts", type=int, default=256)
     ap.add_argument("--batches", default="1,4,16,64")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--speedup-rounds", type=int, default=5, metavar="R",
+                    help="interleaved 1-/2-worker rounds at explore's own split: the line's judgement")
+    ap.add_argument("--speedup-only", action="store_true", help="only those rounds (and the in-process rows)")
     ap.add_argument("--json")
     a = ap.parse_args()
     model, box = setup()
@@ -223,19 +282,27 @@ def main() -> int:
     for kernel, reuse in MODES.values():
         work.solve_batch(model, box, rows[:2], 0, kernel=kernel, reuse=reuse)  # imports, caches
     bare = in_process(model, box, rows[:64], a.rounds)
-    lm = [lm_pool(model, box, rows, k, 16) for k in (1, 2)]
-    one = dask_rates(model, box, rows, 1, batches)
-    two = dask_rates(model, box, rows, 2, batches)
-    one["starts"] = two["starts"] = len(rows)
-    fit = fit_overhead(one, bare)
-    load1 = os.getloadavg()
+    rounds = speedup_rounds(model, box, rows, a.speedup_rounds)
     rec = {"date_utc": date, "command": " ".join(["benchmarks/explore.py", *sys.argv[1:]]), "cores": os.cpu_count(),
-           "load_before": load0, "load_after": load1, "starts": len(rows), "in_process": bare, "lm_pool": lm,
-           "dask_one": one, "dask_two": two, "fit": fit}
-    rec.update(_legacy(rec, batches))
-    r1, r2 = one["by_batch"][defaults[1]], two["by_batch"][defaults[2]]
-    rec["defaults"] = {"batch_one": defaults[1], "batch_two": defaults[2], "one_starts_per_s": r1["starts_per_s"],
-                       "two_starts_per_s": r2["starts_per_s"], "speedup": r2["starts_per_s"] / r1["starts_per_s"]}
+           "load_before": load0, "starts": len(rows), "in_process": bare, "speedup_rounds": rounds}
+    # the line's verdict: the interleaved rounds at explore's own split (the batch sweep below
+    # times one run per batch size, fixed-size tasks as --batch gives them)
+    rec["defaults"] = {"batch_one": rounds["w1"]["largest_batch"], "batch_two": rounds["w2"]["largest_batch"],
+                       "tasks_one": rounds["w1"]["tasks"], "tasks_two": rounds["w2"]["tasks"],
+                       "one_starts_per_s": rounds["w1"]["starts_per_s"],
+                       "two_starts_per_s": rounds["w2"]["starts_per_s"], "speedup": rounds["speedup_median"],
+                       "from": "speedup_rounds: median of the rounds' ratios"}
+    if not a.speedup_only:
+        lm = [lm_pool(model, box, rows, k, 16) for k in (1, 2)]
+        one = dask_rates(model, box, rows, 1, batches)
+        two = dask_rates(model, box, rows, 2, batches)
+        one["starts"] = two["starts"] = len(rows)
+        rec.update({"lm_pool": lm, "dask_one": one, "dask_two": two, "fit": fit_overhead(one, bare)})
+        rec.update(_legacy(rec, batches))
+        r1, r2 = one["by_batch"][defaults[1]], two["by_batch"][defaults[2]]
+        rec["batch_sweep_at_default_sizes"] = {"batch_one": defaults[1], "batch_two": defaults[2],
+                                               "speedup": r2["starts_per_s"] / r1["starts_per_s"]}
+    rec["load_after"] = os.getloadavg()
     _print(rec, batches)
     if a.json:
         Path(a.json).write_text(json.dumps(rec, indent=2, default=float) + "\n")
@@ -261,6 +328,19 @@ def _print(rec: dict, batches: list[int]) -> None:
     for k, v in rec["in_process"].items():
         print(f"  in process {k:<14} {v['wall_s'] * 1e3:6.2f} ms/start wall ({1 / v['wall_s']:6.1f} starts/s), "
               f"{v['cpu_s'] * 1e3:6.2f} ms CPU ({1 / v['cpu_s']:6.1f} starts/s per core)")
+    sr = rec["speedup_rounds"]
+    for name in ("w1", "w2", "w2_fixed"):
+        w = sr[name]
+        print(f"  rounds, {name:<8} {w['tasks']:>2} tasks of <= {w['largest_batch']}: median "
+              f"{w['starts_per_s']:6.1f} starts/s; CPU per start: workers {w['worker_cpu_ms_per_start']:.2f} ms, "
+              f"client + schedulers {w['client_cpu_ms_per_start']:.2f} ms; load "
+              f"{min(x['load_1min'] for x in w['runs']):.2f}-{max(x['load_1min'] for x in w['runs']):.2f}")
+    print(f"  speed-up 2 vs 1 workers at explore's own split, {sr['rounds']} interleaved rounds: median "
+          f"{sr['speedup_median']:.2f}x (rounds: {', '.join(f'{r:.2f}' for r in sr['ratios'])}; "
+          f"aim >= 1.7x on an idle machine); with the fixed-size split before it: "
+          f"{sr['speedup_median_fixed_split']:.2f}x")
+    if "dask_one" not in rec:
+        return
     for r in rec["lm_pool"]:
         print(f"  ProcessPool {r['procs']} + scipy lm: {r['starts_per_s']:6.1f} starts/s, solved {r['solved']}")
     for d in (rec["dask_one"], rec["dask_two"]):
@@ -273,10 +353,7 @@ def _print(rec: dict, batches: list[int]) -> None:
                   f"exact {r['exact']}")
     for b in batches:
         s = rec["dask_two"]["by_batch"][b]["starts_per_s"] / rec["dask_one"]["by_batch"][b]["starts_per_s"]
-        print(f"  speed-up 2 vs 1 workers at batch {b}: {s:.2f}x (aim >= 1.7x on an idle machine)")
-    d = rec["defaults"]
-    print(f"  at explore's default batches (1 worker {d['batch_one']}, 2 workers {d['batch_two']}): "
-          f"{d['one_starts_per_s']:.1f} and {d['two_starts_per_s']:.1f} starts/s, speed-up {d['speedup']:.2f}x")
+        print(f"  batch sweep (one run each, fixed-size tasks): speed-up at batch {b}: {s:.2f}x")
     o, fit = rec["dask_one"], rec["fit"]
     ship = ", ".join(f"{k} {v:.2f}" for k, v in o["shipping_ms"].items())
     print(f"  Dask per task: empty {o['empty_task_ms']:.2f} ms; model, box and 64 rows as {ship} ms; "

@@ -198,6 +198,30 @@ def test_default_batch_keeps_the_task_overhead_small_and_every_worker_busy():
             assert ex.TASK_OVERHEAD_S / (b * ex.START_S) <= ex.OVERHEAD_SHARE or b == share, (n, w, b)
 
 
+def test_task_bounds_split_the_starts_evenly_over_the_workers():
+    """Without --batch: every start once, in order, sizes within one of each other, and a task
+    count that is a multiple of the workers (no worker left with the one last task), at most
+    workers - 1 tasks more than default_batch's size makes; with --batch: exactly that size."""
+    import math
+
+    from natsynth.explore import explore as ex
+
+    for n in (1, 3, 8, 30, 100, 256, 500, 2000, 100_000):
+        for w in (1, 2, 3, 8):
+            b = ex.task_bounds(n, w)
+            assert b[0][0] == 0 and b[-1][1] == n and all(p[1] == q[0] for p, q in zip(b, b[1:])), (n, w)
+            sizes = [j - i for i, j in b]
+            assert min(sizes) >= 1 and max(sizes) - min(sizes) <= 1, (n, w, sizes)
+            made = math.ceil(n / ex.default_batch(n, w))
+            assert len(b) % w == 0 or len(b) == n, (n, w, len(b))
+            assert made <= len(b) <= made + w - 1, (n, w, len(b), made)
+    # the case of benchmarks/explore_kernel.json: 13 tasks of 20 were 7 against 6 on 2 workers
+    assert sorted(j - i for i, j in ex.task_bounds(256, 2)) == [18] * 10 + [19] * 4   # 14 tasks: 7 a worker
+    assert [j - i for i, j in ex.task_bounds(256, 1)] == [32] * 8
+    assert ex.task_bounds(50, 2, batch=20) == [(0, 20), (20, 40), (40, 50)]
+    assert ex.task_bounds(0, 2) == []
+
+
 # -- the Dask runs ------------------------------------------------------------------------------
 def _explore(model, out, **kw):
     from natsynth.explore.explore import explore

@@ -53,6 +53,25 @@ def default_batch(n: int, workers: int) -> int:
     return max(1, balanced, min(least, math.ceil(n / w)))
 
 
+def task_bounds(n: int, workers: int, batch: int | None = None) -> list[tuple[int, int]]:
+    """``(first, stop)`` of every task's starts, in start order. ``batch`` given (``--batch``):
+    tasks of exactly that many (the last holds the rest). Else :func:`default_batch` sets the
+    size and the starts are split evenly (sizes differ by at most one) over a number of tasks that
+    is a multiple of ``workers``: 256 starts in batches of 20 over 2 workers were 13 tasks, 7
+    against 6 on the two workers, the last task alone capping the speed-up at 13/7 = 1.86 before
+    any overhead; 14 tasks of 18-19 give each worker 7. At most ``workers`` − 1 tasks more than
+    the default size makes: there, batches of 13/14 of it, the task overhead 8 % above
+    OVERHEAD_SHARE's, where the lone last task cost a whole batch of the run's time."""
+    if n <= 0:
+        return []
+    if batch:
+        return [(i, min(i + batch, n)) for i in range(0, n, batch)]
+    w = max(workers, 1)
+    tasks = math.ceil(n / default_batch(n, w))
+    tasks = min(n, w * math.ceil(tasks / w))
+    return [(n * k // tasks, n * (k + 1) // tasks) for k in range(tasks)]
+
+
 def run_kernel(kernel: str | None = None) -> str:
     """The Gauss-Newton kernel every start of this run uses, decided once, here, by the one rule
     (synth.solvers.compiled.wanted): ``kernel``, else ``NATSYNTH_KERNEL``, else ``auto`` —
@@ -82,8 +101,9 @@ def explore(model: Model, spec: str, out: str, starts: int, seed: int = 0, worke
     with cluster.client(workers, scheduler) as c:
         n_workers = len(c.scheduler_info()["workers"])
         t_up = time.perf_counter() - t0  # the kernel's load here and the cluster's start
-        b = batch or default_batch(starts, n_workers)
-        chunks = [(rows[i:i + b], i) for i in range(0, starts, b)]
+        bounds = task_bounds(starts, n_workers, batch)
+        b = max((j - i for i, j in bounds), default=0)      # the largest task's starts
+        chunks = [(rows[i:j], i) for i, j in bounds]
         # the baseline: the spec solved from its own start, alongside the multi-start tasks
         base_fut = c.submit(solve, model, _identity_box(), np.zeros((1, 0)), -1, pure=False)
         res = cluster.run_tasks(c, solve, chunks, "explore: starts", [len(ch[0]) for ch in chunks],
