@@ -78,9 +78,18 @@ def write_gif(path: Path, paths: Mapping[str, np.ndarray], bodies: Sequence[Sequ
             dr.ellipse((x - 3, y - 3, x + 3, y + 3), outline=black, fill=white)
         dr.text((8, 6), captions[k], fill=black, font=font)
         frames.append(im)
+    atomic_write_bytes(path, gif_bytes(frames))
+    return len(frames)
+
+
+def gif_bytes(frames: Sequence) -> bytes:
+    """``frames`` (Pillow images) as one looping GIF, 80 ms a frame. Saved by the name's extension
+    rather than ``format="GIF"``: a format by name makes Pillow load every common plugin first
+    (BMP, JPEG, PPM, PNG and the decimal module under it: 10-40 ms of this process), the extension
+    only the GIF plugin; the bytes are the same (tests/test_main_job_imports.py)."""
     import io
 
     buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=80, loop=0, optimize=False)
-    atomic_write_bytes(path, buf.getvalue())
-    return len(frames)
+    buf.name = "motion.gif"           # Pillow reads the format from it (and only the GIF plugin)
+    frames[0].save(buf, save_all=True, append_images=list(frames[1:]), duration=80, loop=0, optimize=False)
+    return buf.getvalue()

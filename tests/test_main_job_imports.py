@@ -28,7 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: the run's process must not load these (the worker may: matplotlib imports what it likes)
 NOT_IN_THE_RUN = ("glfw", "mujoco.glfw", "xml.sax.saxutils", "urllib.request", "http.client", "ssl", "numpy.ma",
-                  "matplotlib", "multiprocessing", "natsynth.validate.regression")
+                  "matplotlib", "multiprocessing", "natsynth.validate.regression",
+                  # Pillow's other file formats: the GIF is saved by its extension (natsynth.animation.gif_bytes)
+                  "PIL.PngImagePlugin", "PIL.JpegImagePlugin", "PIL.BmpImagePlugin", "PIL.PpmImagePlugin")
 
 PROBE = """
 import json, sys
@@ -67,6 +69,30 @@ def test_the_main_job_process_loads_none_of_them(tmp_path):
     assert d["code"] == 0
     assert sorted(m for m in NOT_IN_THE_RUN if m in set(d["modules"])) == []
     assert (tmp_path / "o" / "motion.gif").exists() and (tmp_path / "o" / "suspension_curves.png").exists()
+
+
+def test_the_gif_saved_by_its_extension_is_the_gif_pillow_writes_by_format_name():
+    """gif_bytes (the format from the name's extension: Pillow loads only its GIF plugin) against
+    Pillow's save with format="GIF" (the reference: every common plugin loaded first), byte for
+    byte, on paletted frames that differ, repeat and stand alone."""
+    import io
+
+    from PIL import Image, ImageDraw
+
+    from natsynth.animation import gif_bytes
+
+    rng = random.Random(36)
+    for count in (1, 2, 7):
+        frames = []
+        for k in range(count):
+            im = Image.new("P", (64, 48), 0)
+            im.putpalette([255, 255, 255, 0, 0, 0, 31, 119, 180])
+            ImageDraw.Draw(im).line([(rng.randint(0, 63), rng.randint(0, 47)) for _ in range(3)], fill=2, width=3)
+            frames.append(im if k != 3 else frames[-1].copy())
+        ref = io.BytesIO()
+        frames[0].save(ref, format="GIF", save_all=True, append_images=frames[1:], duration=80, loop=0,
+                       optimize=False)
+        assert gif_bytes(frames) == ref.getvalue(), count
 
 
 def test_a_users_mujoco_gl_is_kept():
