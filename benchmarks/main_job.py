@@ -1,16 +1,22 @@
 """The main job's wall time: ``natsynth run examples/five_link_motion.toml`` (issue 28, item 3).
 
-    python3 benchmarks/main_job.py [--runs 7] [--trace N] [--fresh] [--json PATH]
+    python3 benchmarks/main_job.py [--runs 7] [--kernels unset,auto] [--inline] [--wait-quiet S]
+                                   [--trace N] [--fresh] [--json PATH]
 
-* warm rows: ``runs`` interleaved pairs of fresh subprocesses, the figures drawn in the forked
-  worker (the default) and in process (``NATSYNTH_FIGURES=inline``), after one warm-up each.
-  Bytecode is cached the way an installed package has it (``PYTHONDONTWRITEBYTECODE`` removed,
-  bytecode in a temporary ``PYTHONPYCACHEPREFIX``, so the checkout is left alone). Per run: wall
-  (monotonic, start to reaped), CPU of the whole process tree (``os.wait4``), and the CPU of the
-  command's own process alone (the critical path's work when the worker runs beside it, written
-  by the runner at exit). The runner ends as the console script does (``natsynth.cli.exit_now``,
-  since this round: the interpreter's teardown, 0.07-0.15 s, is no longer in the wall time).
-  Medians; the load average before and after every pair.
+* warm rows: ``runs`` rounds of fresh subprocesses, one run of every variant a round (the order
+  reversed every other round), after one untimed round: the figures in the forked worker (the
+  default) under each NATSYNTH_KERNEL of ``--kernels`` (``unset``: the command as a user types it,
+  numpy in a one-shot run; ``auto``: numba and the kernels loaded because their cache is warm),
+  and with ``--inline`` the figures in process (``NATSYNTH_FIGURES=inline``). ``worker`` in the
+  record is the invoking shell's NATSYNTH_KERNEL's row. Bytecode is cached the way an installed
+  package has it (``PYTHONDONTWRITEBYTECODE`` removed, bytecode in a temporary
+  ``PYTHONPYCACHEPREFIX``, so the checkout is left alone); the environment (font cache, kernel
+  cache, the shell's NATSYNTH_KERNEL) is stated. Per run: wall (monotonic, start to reaped), CPU
+  of the whole process tree (``os.wait4``), the CPU of the command's own process alone (the
+  critical path's work when the worker runs beside it, written by the runner at exit) and the
+  load before it; the load before and after the block. The runner ends as the console script
+  does (``natsynth.cli.exit_now``: the interpreter's teardown is not in the wall time).
+  ``--wait-quiet S`` first waits up to S seconds for the load to fall below 1. Medians.
 * ``--trace N``: on a loaded machine the pairs' wall times say little about the overlap; these
   runs time the worker's events in CPU seconds of each process and estimate what an idle 2-core
   machine would take (the worker starts at the fork, warms up, draws each figure when it is
@@ -123,34 +129,82 @@ def _timed(argv: list[str], env: dict[str, str], cwd: Path | None = None) -> dic
     return {"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime, "exit": p.returncode}
 
 
-def warm(runs: int, python: str = sys.executable) -> dict:
-    """Interleaved worker/inline pairs of the main job, bytecode cached."""
+#: the kernel settings the warm rows time, interleaved: ``unset`` is the command as a user types it
+#: (one-shot: numpy, synth.solvers.compiled), ``auto`` the kernel loaded because its cache is warm
+KERNELS = ("unset", "auto")
+
+
+def _kernel_env(env: dict[str, str], kernel: str) -> dict[str, str]:
+    e = {k: v for k, v in env.items() if k != "NATSYNTH_KERNEL"}
+    return e if kernel == "unset" else {**e, "NATSYNTH_KERNEL": kernel}
+
+
+def environment(python: str = sys.executable) -> dict:
+    """What the warm rows run with, stated in the record: bytecode, matplotlib's font cache, numba's
+    kernel cache (its warm marker, synth.solvers.compiled.warm) and the invoking NATSYNTH_KERNEL."""
+    probe = subprocess.run([python, "-c", "from natsynth.synth.solvers import compiled; print(compiled.warm())"],
+                           env={**os.environ, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True)
+    return {"bytecode": "cached (a temporary PYTHONPYCACHEPREFIX, written by the untimed first round)",
+            "MPLCONFIGDIR": os.environ.get("MPLCONFIGDIR", "unset: matplotlib's default, its font cache warm"),
+            "kernel_cache_warm": probe.stdout.strip() == "True",
+            "NATSYNTH_KERNEL_of_the_invoking_shell": os.environ.get("NATSYNTH_KERNEL", "unset"),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "unset (natsynth.cli sets 1)")}
+
+
+def wait_quiet(limit_s: float, below: float = 1.0) -> dict:
+    """Wait up to ``limit_s`` for the 1-minute load to fall below ``below`` (the line is judged at
+    load < 1); the record says how long it waited and the load it started at."""
+    t0, first = time.monotonic(), _load()
+    while limit_s > 0 and time.monotonic() - t0 < limit_s and _load() and _load()[0] >= below:
+        time.sleep(5)
+    return {"waited_s": round(time.monotonic() - t0, 1), "load_when_asked": first, "load_at_start": _load()}
+
+
+def warm(runs: int, python: str = sys.executable, kernels: tuple[str, ...] = KERNELS, inline: bool = False) -> dict:
+    """``runs`` rounds of the main job, one run of every variant a round (the figure worker under
+    each of ``kernels``; with ``inline`` also the figures in process, the environment's kernel),
+    the order reversed every other round so a drift of the load falls on every variant alike,
+    after one untimed round (bytecode, file cache). The load before the block and before every run."""
     with tempfile.TemporaryDirectory(prefix="natsynth-mainjob-") as tmp:
         env = {k: v for k, v in os.environ.items() if k not in ("PYTHONDONTWRITEBYTECODE", "NATSYNTH_FIGURES")}
         env.update(PYTHONPATH=str(ROOT), PYTHONPYCACHEPREFIX=str(Path(tmp) / "pycache"), MPLBACKEND="Agg")
-        rows: dict[str, list[dict]] = {"worker": [], "inline": []}
-        loads = []
-        for k in range(runs + 1):                      # k = 0: the warm-up pair (bytecode, file cache)
-            loads.append(_load())
-            for mode in ("worker", "inline"):
-                self_file = Path(tmp) / f"self-{mode}"
-                e = {**env, "NATSYNTH_FIGURES": mode, "NATSYNTH_BENCH_SELF": str(self_file)}
-                r = _timed([python, "-c", RUNNER, "run", str(SPEC), "--out", str(Path(tmp) / f"out-{mode}")], e)
+        variants = {f"worker_kernel_{k}": _kernel_env({**env, "NATSYNTH_FIGURES": "worker"}, k) for k in kernels}
+        if inline:
+            variants["inline"] = {**env, "NATSYNTH_FIGURES": "inline"}
+        rows: dict[str, list[dict]] = {name: [] for name in variants}
+        load_block = _load()
+        for k in range(runs + 1):                      # k = 0: the untimed round (bytecode, file cache)
+            for name in (list(variants) if k % 2 else list(variants)[::-1]):
+                self_file = Path(tmp) / f"self-{name}"
+                load = _load()
+                r = _timed([python, "-c", RUNNER, "run", str(SPEC), "--out", str(Path(tmp) / f"out-{name}")],
+                           {**variants[name], "NATSYNTH_BENCH_SELF": str(self_file)})
                 r["own_cpu_s"] = float(self_file.read_text())
+                r["load_1min_before"] = load[0] if load else None
                 if k:
-                    rows[mode].append(r)
-        loads.append(_load())
+                    rows[name].append(r)
+        load_end = _load()
 
-    def med(mode: str, key: str) -> float:
-        return round(statistics.median(r[key] for r in rows[mode]), 3)
+    def summary(name: str) -> dict:
+        rs = rows[name]
+        out = {key: round(statistics.median(r[key] for r in rs), 3) for key in ("wall_s", "cpu_s", "own_cpu_s")}
+        out["wall_s_min_max"] = [round(min(r["wall_s"] for r in rs), 3), round(max(r["wall_s"] for r in rs), 3)]
+        out["load_1min_before_runs"] = [min(r["load_1min_before"] for r in rs), max(r["load_1min_before"] for r in rs)]
+        out["NATSYNTH_KERNEL"] = variants[name].get("NATSYNTH_KERNEL", "unset")
+        out["runs"] = [{k: round(v, 3) for k, v in r.items()} for r in rs]
+        return out
 
-    out = {"runs": runs, "load_before_after_each_pair": loads}
-    for mode in rows:
-        out[mode] = {key: med(mode, key) for key in ("wall_s", "cpu_s", "own_cpu_s")}
-        out[mode]["wall_s_min_max"] = [round(min(r["wall_s"] for r in rows[mode]), 3),
-                                       round(max(r["wall_s"] for r in rows[mode]), 3)]
-    out["wall_worker_over_inline_median_of_pairs"] = round(statistics.median(
-        w["wall_s"] / i["wall_s"] for w, i in zip(rows["worker"], rows["inline"])), 3)
+    out: dict = {"runs": runs, "load_before_block": load_block, "load_after_block": load_end,
+                 # the key benchmarks/docs.py reads: the load before every round (and after the last)
+                 "load_before_after_each_pair": [[r["load_1min_before"]] for r in rows[next(iter(rows))]] + [load_end],
+                 "by_variant": {name: summary(name) for name in rows}}
+    # "worker": the command under the invoking shell's NATSYNTH_KERNEL (the line's row in the docs)
+    mine = f"worker_kernel_{os.environ.get('NATSYNTH_KERNEL', 'unset')}"
+    out["worker"] = out["by_variant"].get(mine) or out["by_variant"][next(iter(rows))]
+    if len(kernels) > 1 and "worker_kernel_unset" in rows and "worker_kernel_auto" in rows:
+        pairs = list(zip(rows["worker_kernel_unset"], rows["worker_kernel_auto"]))
+        out["auto_minus_unset_median_of_rounds"] = {key: round(statistics.median(b[key] - a[key] for a, b in pairs), 3)
+                                                    for key in ("wall_s", "cpu_s", "own_cpu_s")}
     return out
 
 
@@ -195,15 +249,26 @@ def fresh(python: str = sys.executable) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--kernels", default=",".join(KERNELS),
+                    help="NATSYNTH_KERNEL settings timed, interleaved (unset: the command as a user types it)")
+    ap.add_argument("--inline", action="store_true", help="also the figures in process (the worker's A/B)")
+    ap.add_argument("--wait-quiet", type=float, default=0.0, metavar="S",
+                    help="wait up to S seconds for the 1-minute load to fall below 1 before the warm rows")
     ap.add_argument("--fresh", action="store_true", help="also time the first-ever run in a new venv")
     ap.add_argument("--no-warm", action="store_true", help="skip the warm pairs")
     ap.add_argument("--trace", type=int, default=0, metavar="N",
                     help="N runs with the worker's events timed: an idle 2-core estimate from CPU seconds")
     ap.add_argument("--json", help="write the results here (committed only as the lead's final word)")
     a = ap.parse_args(argv)
+    bad = sorted(set(k.strip() for k in a.kernels.split(",")) - {"unset", "numpy", "auto", "compiled", ""})
+    if bad:
+        ap.error(f"--kernels: {', '.join(bad)}: expected unset, numpy, auto or compiled")
     res: dict = {"command": f"natsynth run {SPEC.relative_to(ROOT)} --out DIR", "cores": os.cpu_count()}
     if not a.no_warm:
-        res["warm"] = warm(a.runs)
+        res["environment"] = environment()
+        res["quiet"] = wait_quiet(a.wait_quiet)
+        res["warm"] = warm(a.runs, kernels=tuple(k.strip() for k in a.kernels.split(",") if k.strip()),
+                           inline=a.inline)
     if a.trace:
         res["trace"] = trace(a.trace)
     if a.fresh:
