@@ -137,9 +137,9 @@ def _start_cluster(workers: int):
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
-    from natsynth.explore.cluster import no_worker_profiler
+    from natsynth.explore.cluster import lean_cluster
 
-    with no_worker_profiler():  # as explore starts its cluster
+    with lean_cluster():  # as explore starts its cluster
         cl = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                           silence_logs=50, env={v: "1" for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")})
     c = Client(cl)

@@ -286,14 +286,38 @@ def _profile_enabled() -> bool:
     return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
+def _lean_settings() -> list:
+    import dask
+    import distributed  # noqa: F401 - its defaults join dask's configuration on import
+
+    return [dask.config.get(k) for k in ("distributed.worker.profile.enabled", "distributed.admin.tick.interval",
+                                         "distributed.admin.system-monitor.interval")]
+
+
+def _periods(dask_scheduler) -> list:
+    return [dask_scheduler.periodic_callbacks[k].callback_time for k in ("tick", "monitor")]
+
+
+def test_the_lean_cluster_settings_hold_inside_only():
+    from natsynth.explore import cluster
+
+    before = _lean_settings()
+    with cluster.lean_cluster():
+        assert _lean_settings() == [False, "1s", "5s"] == list(cluster.LEAN.values())
+    assert _lean_settings() == before and before[0] is True
+
+
 @pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_explore_workers_take_no_statistical_profile():
     """cluster.client's LocalCluster workers run without Dask's 10 ms stack sampler (10-20 % of a
-    start's CPU); the setting does not leak into this process."""
+    start's CPU), with the 1 s tick and the 5 s system monitor, and the scheduler made with them;
+    the settings do not leak into this process."""
     from natsynth.explore import cluster
 
     with cluster.client(workers=1) as c:
         assert list(c.run(_profile_enabled).values()) == [False]
+        assert list(c.run(_lean_settings).values()) == [[False, "1s", "5s"]]
+        assert c.run_on_scheduler(_periods) == [1000, 5000]   # ms, the scheduler's own callbacks
     assert _profile_enabled()
 
 

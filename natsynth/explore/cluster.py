@@ -55,7 +55,7 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
         return
     n = workers or default_workers()
     env = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    with no_worker_profiler():
+    with lean_cluster():
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=50, env=env)
     c = Client(cluster)
@@ -66,15 +66,25 @@ def client(workers: int | None = None, scheduler: str | None = None) -> Iterator
         cluster.close()
 
 
+#: Dask's own periodic work in the processes of a LocalCluster, eased (every worker, its nanny
+#: and the scheduler; they share the cores with the solves): no statistical profile (Dask samples
+#: every worker's stack every 10 ms for its dashboard, which explore does not show: 1-2 ms of CPU
+#: per start of Example 1 on the worker, 10-20 %, measured at load 12, one worker, batches of 32);
+#: the event loop's tick at 1 s, not 20 ms (a diagnostic of a blocked loop: it still warns past
+#: its 3 s limit); the system monitor's psutil samples (the dashboard's) every 5 s, not 0.5 s.
+#: The last two: an idle 2-worker cluster took 7.4 % of one core, with them 2.8 %.
+LEAN = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+        "distributed.admin.system-monitor.interval": "5s"}
+
+
 @contextmanager
-def no_worker_profiler() -> Iterator[None]:
-    """Workers started inside take no statistical profile (Dask samples every worker's stack every
-    10 ms for its dashboard, which explore does not show): 1-2 ms of CPU per start of Example 1 on
-    the worker, 10-20 % (measured at load 12, one worker, batches of 32). The spawned worker
-    receives the configuration at its start."""
+def lean_cluster() -> Iterator[None]:
+    """A cluster started inside runs with :data:`LEAN`: the spawned workers receive the
+    configuration at their start, the scheduler and the nannies read it as they are made; this
+    process's own configuration is as it was afterwards."""
     import dask
 
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    with dask.config.set(LEAN):
         yield
 
 
