@@ -133,13 +133,22 @@ def lm_pool(model, box, rows, procs: int, batch: int) -> dict:
             "solved": sum(sum(p) for p in parts)}
 
 
+#: --dask-defaults: clusters with Dask's own tick and system monitor (the A/B of cluster.LEAN)
+_DASK_DEFAULTS = False
+
+
 def _start_cluster(workers: int):
     from distributed import Client, LocalCluster
 
     t0 = time.perf_counter()
-    from natsynth.explore.cluster import lean_cluster
+    import dask
 
-    with lean_cluster():  # as explore starts its cluster
+    from natsynth.explore.cluster import LEAN
+
+    # as explore starts its cluster (cluster.LEAN); --dask-defaults: Dask's own periodic work but
+    # the profiler (explore's settings before LEAN), the A/B of LEAN
+    lean = {k: v for k, v in LEAN.items() if not _DASK_DEFAULTS or k == "distributed.worker.profile.enabled"}
+    with dask.config.set(lean):
         cl = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
                           silence_logs=50, env={v: "1" for v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")})
     c = Client(cl)
@@ -267,8 +276,12 @@ def main() -> int:
     ap.add_argument("--speedup-rounds", type=int, default=5, metavar="R",
                     help="interleaved 1-/2-worker rounds at explore's own split: the line's judgement")
     ap.add_argument("--speedup-only", action="store_true", help="only those rounds (and the in-process rows)")
+    ap.add_argument("--dask-defaults", action="store_true",
+                    help="clusters with Dask's own tick and system monitor, the profiler still off (LEAN's A/B)")
     ap.add_argument("--json")
     a = ap.parse_args()
+    global _DASK_DEFAULTS
+    _DASK_DEFAULTS = a.dask_defaults
     model, box = setup()
     rows = sobol_starts(box, a.starts, 0)
     # the batch `natsynth explore --workers K` picks for this many starts is always measured: the
@@ -284,7 +297,8 @@ def main() -> int:
     bare = in_process(model, box, rows[:64], a.rounds)
     rounds = speedup_rounds(model, box, rows, a.speedup_rounds)
     rec = {"date_utc": date, "command": " ".join(["benchmarks/explore.py", *sys.argv[1:]]), "cores": os.cpu_count(),
-           "load_before": load0, "starts": len(rows), "in_process": bare, "speedup_rounds": rounds}
+           "load_before": load0, "starts": len(rows), "in_process": bare, "speedup_rounds": rounds,
+           "dask_settings": "Dask's tick and system monitor (profiler off)" if a.dask_defaults else "cluster.LEAN"}
     # the line's verdict: the interleaved rounds at explore's own split (the batch sweep below
     # times one run per batch size, fixed-size tasks as --batch gives them)
     rec["defaults"] = {"batch_one": rounds["w1"]["largest_batch"], "batch_two": rounds["w2"]["largest_batch"],
