@@ -110,7 +110,8 @@ def trace(runs: int, python: str = sys.executable) -> dict:
                          "parent_waits_from": round(ev["wait"], 3), "worker_done_at": round(t, 3),
                          "idle_estimate_s": round(max(ev["wait"], t) + after, 3),
                          "waited_wall_s_at_this_load": round(ev["waited_wall"], 3)})
-    return {"runs": rows, "idle_estimate_median_s": round(statistics.median(r["idle_estimate_s"] for r in rows), 3)}
+    return {"runs": rows, "idle_estimate_median_s": round(statistics.median(r["idle_estimate_s"] for r in rows), 3),
+            "NATSYNTH_KERNEL": os.environ.get("NATSYNTH_KERNEL", "unset")}
 
 
 def _load() -> list[float]:
@@ -228,7 +229,7 @@ def fresh(python: str = sys.executable) -> dict:
         shutil.copy(SPEC, t / "run" / SPEC.name)
         env = {k: v for k, v in os.environ.items()
                if k not in ("PYTHONDONTWRITEBYTECODE", "PYTHONPATH", "PYTHONPYCACHEPREFIX", "NATSYNTH_FIGURES")}
-        res: dict = {"load_before": _load()}
+        res: dict = {"load_before": _load(), "NATSYNTH_KERNEL": os.environ.get("NATSYNTH_KERNEL", "unset")}
 
         def once(out: str, mpl: str) -> dict:
             own = t / f"self-{out}"
