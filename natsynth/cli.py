@@ -78,9 +78,8 @@ def _fork_figure_worker() -> None:
     (the worker's warm-up is on the run's critical path: benchmarks/main_job.py --trace); the run
     takes it, and main() ends it if the command stops before."""
     from .plots_worker import start_early
-    from .provenance import installed_versions
 
-    start_early(prefetch=installed_versions)
+    start_early()
 
 
 def _provenance(spec):

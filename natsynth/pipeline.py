@@ -32,7 +32,7 @@ from .context import RunContext
 from .jitter import Jitter, add_jitter_option, jitter_design, jitter_poses, jitter_starts
 from .jitter import parse as parse_jitter
 from .progress import Stage
-from .provenance import installed_versions, provenance, use_installed_versions
+from .provenance import provenance
 from .sweeps import mujoco_sweep, reference_pp, size_of, solver_sweep, sweep_values, with_precision_points
 
 __all__ = ["register", "run", "with_precision_points"]
@@ -62,9 +62,8 @@ def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str,
     if workers is not None:  # forked first, before any thread: it imports matplotlib while we load and synthesise
         from .plots_worker import FigureWorker, take_early
 
-        # natsynth.cli's, forked at start-up, if any; it first of all reads the libraries' installed
-        # versions for the provenance below
-        workers.append(take_early() or FigureWorker(prefetch=installed_versions))
+        # natsynth.cli's, forked at start-up, if any
+        workers.append(take_early() or FigureWorker())
     # an unusable --out fails now, not after a minute of synthesis and sweeps
     outdir = check_out(out, inputs=[spec])
     model = load_spec(spec)
@@ -86,20 +85,24 @@ def _run(spec: str, out: str, method: str | None, steps: int, perturb: dict[str,
     # design and coordinates in the spec's length unit, with "units" saying so (synth.spec.units)
     res_d = result_to_spec_units(original, copy.deepcopy(result.to_dict()))
     res_d["spec"] = str(Path(spec).resolve())
-    if workers:
-        use_installed_versions(workers[0].prefetched())
+    # a held design that assembles is verified in MuJoCo even when it misses a target's tolerance:
+    # the checks then say by how much, in the target's unit (a synthesis would stop here); the held
+    # design must close every joint at every precision point (a least-squares compromise that
+    # leaves one open is no configuration of it); then MuJoCo measures the rest
+    stop = not (result.assessment.hard_ok if hold else result.accepted)
+    if not stop:
+        # MuJoCo, which the run sweeps in, loaded before the provenance: its version is then the
+        # loaded module's, and the metadata reader it imports itself (importlib.metadata, for its
+        # plugins' entry points) reads the other two here in ~10 ms; the figure worker spent
+        # 55-70 ms of CPU importing that reader and reading all three before its warm-up, the
+        # longer of the run's two paths (measured at load 2-4)
+        import natsynth.validate  # noqa: F401
     res_d["provenance"] = provenance(spec)
     res_d["command"] = "check" if hold else "run"
     res_d["held"] = [n for n, v in original.design.items() if v.fixed]   # check: every one
     if jitter is not None:  # a jittered run says so in every file that could be mistaken for a real one
         res_d["jitter"] = jitter.record()
-    # a held design that assembles is verified in MuJoCo even when it misses a target's tolerance:
-    # the checks then say by how much, in the target's unit (a synthesis would stop here)
-    stop = not result.accepted
     if hold:
-        # the held design must close every joint at every precision point (a least-squares
-        # compromise that leaves one open is no configuration of it); then MuJoCo measures the rest
-        stop = not result.assessment.hard_ok
         if stop:
             print(f"natsynth check: {unassembled(model, result)}")
         elif not result.accepted:

@@ -4,8 +4,7 @@
 (the GIF). A worker forked when the run starts imports matplotlib while the synthesis runs, then
 draws each matplotlib figure as soon as its inputs exist while the parent goes on with the checks,
 the CSV files, ``motion.gif`` (Pillow alone: cheap to import, and the worker is busy with the
-figures all that time) and the verdict. Its first job, before its warm-up, can be a value the
-parent needs soon (``prefetch``: the provenance's installed versions). The parent waits for
+figures all that time) and the verdict. The parent waits for
 every figure before it writes ``report.html`` (which embeds them) and before the output set is
 committed, so the command returns only when every file is written; the worker writes into the
 run's own staging folder through natsynth's one atomic writer, so nothing is mixed between runs.
@@ -59,7 +58,7 @@ def _warm() -> None:
     Image.preinit()
 
 
-def _serve(conn, warm: bool, prefetch: Callable[[], Any] | None = None) -> None:
+def _serve(conn, warm: bool) -> None:
     # both arrive blocked (FigureWorker.__init__): one sent before these lines waited, not taken by
     # the parent's own handlers (a SIGTERM the parent's error path swallowed left a worker that
     # stop() then waited for forever); a pending SIGINT is discarded by SIG_IGN
@@ -85,12 +84,6 @@ def _serve(conn, warm: bool, prefetch: Callable[[], Any] | None = None) -> None:
     # file, and a worker killed there would leave the lock that makes every later import wait
     threading.Thread(target=read, name="natsynth figures: jobs", daemon=True).start()
     try:
-        if prefetch is not None:                    # the parent's look-up, first: it is waited for
-            try:
-                value = prefetch()
-            except Exception:  # noqa: BLE001 - the parent then looks it up itself
-                value = None
-            conn.send((_PREFETCH, value))
         if warm:
             with contextlib.suppress(Exception):    # a failed warm-up shows in the first job instead
                 _warm()
@@ -107,10 +100,6 @@ def _serve(conn, warm: bool, prefetch: Callable[[], Any] | None = None) -> None:
         except BaseException as e:  # noqa: BLE001 - every failure goes back to the parent as a line
             conn.send((name, f"{type(e).__name__}: {e}"))
     conn.close()
-
-
-#: the name of the worker's first message when it computes a value for the parent (:meth:`FigureWorker.prefetched`)
-_PREFETCH = "(prefetch)"
 
 
 class _Conn:
@@ -181,7 +170,7 @@ class _Child:
             os.kill(self.pid, signal.SIGTERM)
 
 
-def _fork(warm: bool, prefetch: Callable[[], Any] | None) -> tuple[_Child, _Conn]:
+def _fork(warm: bool) -> tuple[_Child, _Conn]:
     jobs_r, jobs_w = os.pipe()
     answers_r, answers_w = os.pipe()
     for f in (sys.stdout, sys.stderr):  # nothing buffered here is written twice
@@ -193,7 +182,7 @@ def _fork(warm: bool, prefetch: Callable[[], Any] | None) -> tuple[_Child, _Conn
         try:
             os.close(jobs_w)
             os.close(answers_r)
-            _serve(_Conn(jobs_r, answers_w), warm, prefetch)
+            _serve(_Conn(jobs_r, answers_w), warm)
             code = 0
         finally:
             os._exit(code)
@@ -206,35 +195,16 @@ class FigureWorker:
     """One forked process drawing figures in submission order (:meth:`submit`), waited for by
     :meth:`finish`; :meth:`stop` ends it whatever state it is in (idempotent)."""
 
-    def __init__(self, warm: bool = True, prefetch: Callable[[], Any] | None = None) -> None:
-        """``warm``: import matplotlib and Pillow at once, before the first figure is asked for.
-        ``prefetch`` (any function: the worker is forked, nothing is pickled): called in the worker
-        first, before its warm-up, while this process goes on; its value is :meth:`prefetched`
-        (work the parent needs soon and the worker has time for: it waits for its first figure)."""
+    def __init__(self, warm: bool = True) -> None:
+        """``warm``: import matplotlib and Pillow at once, before the first figure is asked for."""
         # forked with SIGINT and SIGTERM blocked (the child unblocks them once its own handlers are
         # set, _serve); here they wait the fork's few microseconds and then reach our handlers
         held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
-            self._proc, self._conn = _fork(warm, prefetch)
+            self._proc, self._conn = _fork(warm)
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
         self._pending: list[str] = []
-        self._prefetch = prefetch is not None       # its message not yet received
-
-    def prefetched(self) -> Any:
-        """``prefetch()`` as the worker computed it, or None if it is not ready yet (never waited
-        for: the caller then computes it itself), failed, or there was none."""
-        if not self._prefetch or not self._conn.poll(0):
-            return None
-        return self._take_prefetch()
-
-    def _take_prefetch(self) -> Any:
-        self._prefetch = False
-        try:
-            name, value = self._conn.recv()
-        except (EOFError, OSError):                 # died: finish() says so, naming a figure
-            return None
-        return value if name == _PREFETCH else None
 
     def submit(self, name: str, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
         """Draw ``fn(*args, **kwargs)`` in the worker (``fn`` a module-level function, its
@@ -252,8 +222,6 @@ class FigureWorker:
     def finish(self) -> None:
         """Wait for every submitted figure; the first failure is raised (its file named)."""
         failed = None
-        if self._prefetch:
-            self._take_prefetch()                   # the first message, if prefetched() did not take it
         while self._pending:
             name = self._pending[0]
             try:
@@ -305,7 +273,7 @@ def draw(worker: FigureWorker | None, name: str, fn: Callable[..., Any], *args: 
 _early: list[FigureWorker] = []
 
 
-def start_early(prefetch: Callable[[], Any] | None = None) -> None:
+def start_early() -> None:
     """Fork the run's figure worker now, if this run draws in one (:func:`wanted`; a bad
     ``NATSYNTH_FIGURES`` is left for the command itself to report): right after numpy loads,
     before the rest of natsynth and the spec, so its matplotlib import starts ~0.1 s earlier (on
@@ -315,7 +283,7 @@ def start_early(prefetch: Callable[[], Any] | None = None) -> None:
             return
     except Exception:  # noqa: BLE001 - the CLIError comes again, in its place, from the run
         return
-    _early.append(FigureWorker(prefetch=prefetch))
+    _early.append(FigureWorker())
 
 
 def take_early() -> FigureWorker | None:

@@ -33,35 +33,12 @@ from .base import files
 LIBRARIES = ("numpy", "scipy", "mujoco", "matplotlib")
 
 
-#: installed versions another process of this command read from the metadata (the figure worker,
-#: natsynth.plots_worker, while this one synthesises: ~40-90 ms of importlib.metadata off the
-#: run's critical path), by library name
-_READ_ELSEWHERE: dict[str, str | None] = {}
-
-
 def library_version(name: str) -> str | None:
     """The version of ``name`` as loaded, else as installed; None when it is not installed."""
     v = getattr(sys.modules.get(name), "__version__", None)
     if isinstance(v, str):
         return v
-    if name in _READ_ELSEWHERE:
-        return _READ_ELSEWHERE[name]
     return _installed_version(name)
-
-
-def installed_versions() -> dict[str, str | None]:
-    """The installed version of each of LIBRARIES that this process has not imported: what
-    :func:`library_version` reads from the metadata (a forked process computes it for its parent,
-    which hands it to :func:`use_installed_versions`)."""
-    return {n: _installed_version(n) for n in LIBRARIES
-            if not isinstance(getattr(sys.modules.get(n), "__version__", None), str)}
-
-
-def use_installed_versions(versions: dict[str, str | None] | None) -> None:
-    """Take :func:`installed_versions` as computed by a process forked from this one (None: not
-    ready, look them up here); a library imported here since still reports its own ``__version__``."""
-    if isinstance(versions, dict):
-        _READ_ELSEWHERE.update(versions)
 
 
 @functools.cache

@@ -5,8 +5,8 @@ and that the cheaper ways give the very same bytes (benchmarks/main_job.py measu
   GLFW context, whose library search starts a Python subprocess per candidate;
 * keyframe names quoted without ``xml.sax.saxutils`` (which imports urllib.request, http.client, ssl);
 * sweep stations and GIF frames de-duplicated without ``np.unique`` (which imports numpy.ma);
-* the provenance's installed versions read by the figure worker (importlib.metadata) while the
-  parent synthesises;
+* the provenance's versions read once MuJoCo (which the run sweeps in) is loaded: it imports the
+  metadata reader itself, so the figure worker no longer imports and reads it first;
 * the worker forked by os.fork, not multiprocessing (socket, its reducers: ~25 ms before the fork),
   and validate's golden-file comparison (validate.regression) loaded only when used.
 """
@@ -130,62 +130,22 @@ def test_sweep_stations_are_what_np_unique_gives():
         assert np.array_equal(sorted_unique(k), np.unique(k))
 
 
-@pytest.mark.parametrize("when", ["taken", "not taken"])
-def test_the_worker_prefetches_the_installed_versions_the_parent_would_read(when):
-    """installed_versions() in the forked worker is what this process reads itself; finish() works
-    whether the parent took the prefetched value or not (it is the worker's first message)."""
-    import time
+def test_the_runs_provenance_is_read_in_its_own_process_once_mujoco_is_loaded(tmp_path):
+    """The provenance is read in the run's own process after MuJoCo (which it sweeps in) is
+    loaded, nothing by the worker: every version is the reference's (this process's numpy, the
+    installed metadata of the others), in result.json and validation.json alike, and the run
+    process had MuJoCo loaded and its metadata reader with it."""
+    from importlib.metadata import version
 
-    from natsynth.plots_worker import FigureWorker
-    from natsynth.provenance import installed_versions
-
-    here = installed_versions()
-    w = FigureWorker(warm=False, prefetch=installed_versions)
-    try:
-        if when == "taken":
-            got = None
-            for _ in range(3000):
-                got = w.prefetched()
-                if got is not None:
-                    break
-                time.sleep(0.01)
-            assert got == here and w.prefetched() is None  # once
-        w.submit("x.txt", str)  # a job after it: its answer is not mistaken for the prefetch
-        w.finish()
-    finally:
-        w.stop()
-
-
-def _raises():
-    raise RuntimeError("no metadata")
-
-
-def test_a_prefetch_that_fails_is_none_and_the_parent_looks_it_up_itself():
-    import time
-
-    from natsynth.plots_worker import FigureWorker
-
-    w = FigureWorker(warm=False, prefetch=_raises)
-    try:
-        for _ in range(3000):
-            if w._conn.poll(0):
-                break
-            time.sleep(0.01)
-        assert w.prefetched() is None
-        w.finish()
-    finally:
-        w.stop()
-
-
-def test_provenance_takes_the_prefetched_versions_but_a_loaded_library_reports_its_own(monkeypatch):
-    from natsynth import provenance as pv
-
-    monkeypatch.setattr(pv, "_READ_ELSEWHERE", {})
-    pv.use_installed_versions({"scipy": "9.9.9", "numpy": "0.0.1"})
-    assert pv.library_version("scipy") == ("9.9.9" if "scipy" not in sys.modules else sys.modules["scipy"].__version__)
-    assert pv.library_version("numpy") == np.__version__  # imported here: what actually ran
-    pv.use_installed_versions(None)  # not ready: nothing changes
-    assert pv._READ_ELSEWHERE == {"scipy": "9.9.9", "numpy": "0.0.1"}
+    out = tmp_path / "o"
+    d = _probe(["run", str(ROOT / "examples" / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"],
+               NATSYNTH_FIGURES="worker")
+    assert d["code"] == 0 and {"mujoco", "importlib.metadata"} <= set(d["modules"])
+    prov = json.loads((out / "result.json").read_text())["provenance"]
+    assert prov["numpy"] == np.__version__
+    others = ("scipy", "mujoco", "matplotlib")
+    assert [prov[n] for n in others] == [version(n) for n in others]
+    assert json.loads((out / "validation.json").read_text())["provenance"] == prov
 
 
 EXIT_PROBE = """

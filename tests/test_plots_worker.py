@@ -243,7 +243,7 @@ import signal
 signal.signal(signal.SIGTERM, lambda *a: None)   # a parent handler that does not end the process
 from natsynth.plots_worker import FigureWorker
 for _ in range(20):
-    w = FigureWorker(warm=False, prefetch=str)
+    w = FigureWorker(warm=False)
     w.stop()                                    # at once: before the worker set its own handlers
     assert w._proc.exitcode == -signal.SIGTERM, w._proc.exitcode
 print("ok")
