@@ -198,6 +198,30 @@ def test_default_batch_keeps_the_task_overhead_small_and_every_worker_busy():
             assert ex.TASK_OVERHEAD_S / (b * ex.START_S) <= ex.OVERHEAD_SHARE or b == share, (n, w, b)
 
 
+def test_task_bounds_split_the_starts_evenly_over_the_workers():
+    """Without --batch: every start once, in order, sizes within one of each other, and a task
+    count that is a multiple of the workers (no worker left with the one last task), at most
+    workers - 1 tasks more than default_batch's size makes; with --batch: exactly that size."""
+    import math
+
+    from natsynth.explore import explore as ex
+
+    for n in (1, 3, 8, 30, 100, 256, 500, 2000, 100_000):
+        for w in (1, 2, 3, 8):
+            b = ex.task_bounds(n, w)
+            assert b[0][0] == 0 and b[-1][1] == n and all(p[1] == q[0] for p, q in zip(b, b[1:])), (n, w)
+            sizes = [j - i for i, j in b]
+            assert min(sizes) >= 1 and max(sizes) - min(sizes) <= 1, (n, w, sizes)
+            made = math.ceil(n / ex.default_batch(n, w))
+            assert len(b) % w == 0 or len(b) == n, (n, w, len(b))
+            assert made <= len(b) <= made + w - 1, (n, w, len(b), made)
+    # the case of benchmarks/explore_kernel.json: 13 tasks of 20 were 7 against 6 on 2 workers
+    assert sorted(j - i for i, j in ex.task_bounds(256, 2)) == [18] * 10 + [19] * 4   # 14 tasks: 7 a worker
+    assert [j - i for i, j in ex.task_bounds(256, 1)] == [32] * 8
+    assert ex.task_bounds(50, 2, batch=20) == [(0, 20), (20, 40), (40, 50)]
+    assert ex.task_bounds(0, 2) == []
+
+
 # -- the Dask runs ------------------------------------------------------------------------------
 def _explore(model, out, **kw):
     from natsynth.explore.explore import explore
@@ -262,14 +286,38 @@ def _profile_enabled() -> bool:
     return bool(dask.config.get("distributed.worker.profile.enabled"))
 
 
+def _lean_settings() -> list:
+    import dask
+    import distributed  # noqa: F401 - its defaults join dask's configuration on import
+
+    return [dask.config.get(k) for k in ("distributed.worker.profile.enabled", "distributed.admin.tick.interval",
+                                         "distributed.admin.system-monitor.interval")]
+
+
+def _periods(dask_scheduler) -> list:
+    return [dask_scheduler.periodic_callbacks[k].callback_time for k in ("tick", "monitor")]
+
+
+def test_the_lean_cluster_settings_hold_inside_only():
+    from natsynth.explore import cluster
+
+    before = _lean_settings()
+    with cluster.lean_cluster():
+        assert _lean_settings() == [False, "1s", "5s"] == list(cluster.LEAN.values())
+    assert _lean_settings() == before and before[0] is True
+
+
 @pytest.mark.slow  # a fast test of the same path stays in the default set
 def test_explore_workers_take_no_statistical_profile():
     """cluster.client's LocalCluster workers run without Dask's 10 ms stack sampler (10-20 % of a
-    start's CPU); the setting does not leak into this process."""
+    start's CPU), with the 1 s tick and the 5 s system monitor, and the scheduler made with them;
+    the settings do not leak into this process."""
     from natsynth.explore import cluster
 
     with cluster.client(workers=1) as c:
         assert list(c.run(_profile_enabled).values()) == [False]
+        assert list(c.run(_lean_settings).values()) == [[False, "1s", "5s"]]
+        assert c.run_on_scheduler(_periods) == [1000, 5000]   # ms, the scheduler's own callbacks
     assert _profile_enabled()
 
 
