@@ -1364,6 +1364,12 @@ def _verdict(ok: bool) -> str:
     return "PASS" if ok else "MISS"
 
 
+def _auto_row(warm: dict) -> str:
+    """The same command under ``NATSYNTH_KERNEL=auto`` when the record has it (numba loaded)."""
+    auto = warm.get("by_variant", {}).get("worker_kernel_auto")
+    return f" as typed; under auto {fx(auto['wall_s'], 2)} s, numba loaded" if auto else ""
+
+
 @generator("speed28", "committed")
 def gen_speed28(ctx: Context) -> dict[str, str]:
     """README's table of issue 28's acceptance (the optional compiled kernel), line by line, from
@@ -1407,7 +1413,8 @@ def gen_speed28(ctx: Context) -> dict[str, str]:
     warm, first = job["warm"]["worker"], job["fresh"]["first_ever"]
     loads = [x for pair in job["warm"]["load_before_after_each_pair"] for x in pair[:1]]
     lines.append(f"| `natsynth run examples/five_link_motion.toml` ≤ 1.3 s median (caches warm, load < 1) "
-                 f"| {fx(warm['wall_s'], 2)} s (median of {job['warm']['runs']}, load {_load_range(*loads)}) "
+                 f"| {fx(warm['wall_s'], 2)} s (median of {job['warm']['runs']}, `NATSYNTH_KERNEL` "
+                 f"{warm.get('NATSYNTH_KERNEL', 'not recorded')}{_auto_row(job['warm'])}, load {_load_range(*loads)}) "
                  f"| `main_job.json` | {_verdict(warm['wall_s'] <= 1.3)} |")
     pip = job["fresh"]["fresh_font_cache_only"]
     lines.append(f"| first-ever run after install ≤ 3.5 s | {fx(first['wall_s'], 2)} s with no bytecode "
