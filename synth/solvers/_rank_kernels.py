@@ -5,13 +5,21 @@ point plus the rank of the design columns projected off the Qᵢ's ranges, singu
 points and without numpy's per-block SVD of every block (:func:`rank_parts`), nor ARPACK
 (:func:`largest_singular`). J's values come in the block order of
 :meth:`~synth.core.blockarrow.BlockArrow.row_entries` (``ptr``, ``ecol``: as in
-:mod:`synth.solvers._block_kernels`). ``cache=True``: compiled once per machine.
+:mod:`synth.solvers._block_kernels`). Before either, :func:`certify` tries the cheap answer: full
+column rank certified from one unregularised block Cholesky elimination (the loop's own
+``eliminate``) with rounding-aware lower bounds of the blocks' and the Schur complement's
+smallest eigenvalues against the threshold taken at ‖J‖_F ≥ σ_max (stricter); when it cannot
+certify, the QR/SVD above decide. ``cache=True``: compiled once per machine.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from ._block_kernels import _cholesky, eliminate
+from ._block_loop import jacobian_into
+from ._kernels import _factors_into
 
 
 @njit(cache=True)
@@ -178,3 +186,110 @@ def largest_singular(vals, N, nb, mb, ptr, ecol, nx, steps):
         prev = v
         v = w / beta
     return np.sqrt(max(lam, 0.0))
+
+
+#: the unit roundoff of float64, and γₙ = n·u/(1 − n·u) (Higham's bound of a sum of n products)
+U = 2.0 ** -53
+
+
+@njit(cache=True)
+def _gamma(n):
+    return n * U / (1.0 - n * U)
+
+
+@njit(cache=True)
+def _inv_fro2(L, n):
+    """‖L⁻¹‖_F² of the lower triangle L[:n, :n] (L⁻¹'s columns by forward substitution)."""
+    x = np.empty(n)
+    s = 0.0
+    for j in range(n):
+        for i in range(j, n):
+            t = 1.0 if i == j else 0.0
+            for k in range(j, i):
+                t -= L[i, k] * x[k]
+            x[i] = t / L[i, i]
+            s += x[i] * x[i]
+    return s
+
+
+@njit(cache=True)
+def _lambda_lower(L, n, formed):
+    """A lower bound of λ_min(A) from the computed Cholesky factor L of the computed A: λ_min(LLᵀ)
+    ≥ 1/‖L⁻¹‖_F², less the factorisation's backward error γ_{n+1}·tr(LLᵀ) and ``formed`` (the
+    error in forming A); the inverse's own rounding (relative ≤ n·u·κ_F(L)) by a factor 1 + 1e-6,
+    refused (−inf) when that bound exceeds 1e-7. Returns (the bound, ‖L⁻¹‖_F²)."""
+    x2 = _inv_fro2(L, n)
+    l2 = 0.0
+    for i in range(n):
+        for k in range(i + 1):
+            l2 += L[i, k] * L[i, k]
+    kappa2 = x2 * l2
+    if not np.isfinite(kappa2) or n * U * np.sqrt(kappa2) > 1e-7:
+        return -np.inf, np.inf
+    return 1.0 / (x2 * (1.0 + 1e-6)) - _gamma(n + 1) * l2 - formed, x2
+
+
+@njit(cache=True)
+def certify(vals, dcol, rv, N, nb, nd, mb, ptr, qend, ecol, B, rtol):
+    """Whether every singular value of J (values in block order, ``dcol`` diag(JᵀJ)) is certified
+    above ``2·rtol·‖J‖_F`` — an upper bound of ``rtol`` × σ_max — from one unregularised block
+    elimination (``_block_kernels.eliminate`` into B's arrays, as the loop's step): then
+    :meth:`synth.core.blockarrow.BlockArrow.rank` counts full rank, since rank J = Σ rank Qᵢ +
+    rank (I − Pᵢ)Bᵢ and σ_min((I − Pᵢ)B)² = λ_min(S) with S = C − Σ GᵢᵀHᵢ⁻¹Gᵢ the Schur
+    complement. The bounds are first-order rounding analyses (Higham):
+
+    * per block: λ_min(Hᵢ) ≥ :func:`_lambda_lower` of its Cholesky factor, forming Hᵢ = QᵢᵀQᵢ
+      off by γ_mb·tr Hᵢ;
+    * the design part: λ_min(S) ≥ the same bound of S's factor, forming S off by
+      8·γ_{mb+nb+2}·max κ(Hᵢ)·tr C (Hᵢ's, Gᵢ's and the forward substitution's errors through
+      GᵀH⁻¹G ≤ C), γ_{N·mb}·tr C (C's sum) and γ_{N·nb}·tr ΣWᵢᵀWᵢ (the Schur sum).
+
+    Returns (certified, the blocks' bound, the design part's bound, the threshold²); a False
+    means nothing (the caller computes the rank by SVD)."""
+    S, g, Ls, H, Wc, P, t = B[0], B[1], B[2], B[3], B[4], B[5], B[6]
+    n_q = N * nb
+    fro2 = 0.0
+    for i in range(dcol.size):
+        fro2 += dcol[i]
+    tol2 = 4.0 * rtol * rtol * fro2
+    reg = np.zeros(n_q + nd)
+    if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, S, g, Ls, H, Wc, P, t):
+        return False, -np.inf, -np.inf, tol2
+    lam_q, kmax = np.inf, 0.0
+    for i in range(N):
+        tr = 0.0
+        for k in range(i * nb, (i + 1) * nb):
+            tr += dcol[k]
+        lam, x2 = _lambda_lower(Ls[i], nb, _gamma(mb) * tr)
+        lam_q = min(lam_q, lam)
+        kmax = max(kmax, tr * x2)  # ≥ κ(Hᵢ) = λ_max/λ_min
+        if not lam_q > tol2:
+            return False, lam_q, -np.inf, tol2
+    if nd == 0:
+        return True, lam_q, np.inf, tol2
+    trC, trP, trS = 0.0, 0.0, 0.0
+    for a in range(nd):
+        trC += dcol[n_q + a]
+        trP += P[a, a]
+        trS += S[a, a]
+    formed = (8.0 * _gamma(mb + nb + 2) * kmax + _gamma(N * mb + ptr.size)) * trC + _gamma(n_q) * trP
+    if not _cholesky(S, nd):
+        return False, lam_q, -np.inf, tol2
+    lam_b, _ = _lambda_lower(S, nd, formed + _gamma(nd + 1) * trS)
+    return lam_b > tol2, lam_q, lam_b, tol2
+
+
+@njit(cache=True)
+def certify_at(x, K, W, Z, B, rtol, N, nb, nd, mb):
+    """:func:`certify` at ``x``: J's values from the factor values at x (``_block_loop``'s
+    :func:`~synth.solvers._block_loop.jacobian_into`, the loop's work arrays W, B and structure Z:
+    one iteration's elimination, no residual)."""
+    ptr, qend, ecol, rsrc, sptr, cj, fj, uj = Z
+    vals, dcol = B[10], B[11]
+    z, y, v, d = W[0], W[1], W[2], W[3]
+    z[:x.size] = x
+    _factors_into(z, K, y, v, d, False)
+    jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol)
+    rv = B[7]
+    rv[:] = 0.0
+    return certify(vals, dcol, rv, N, nb, nd, mb, ptr, qend, ecol, B, rtol)

@@ -65,6 +65,11 @@ def _warm(k, rk, lk) -> None:
     lk.entry_order(np.arange(n), K[10], K[11], K[6], K[7], np.empty(n + 1, np.int64), np.empty(n),
                    np.empty(n, np.int64), np.empty(n))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
+    # one pose row and one design-only row (qend: no design entry in the first, no pose one in
+    # the second), every array of the size certify_at reads
+    zs = (ptr, np.array([1, 1]), two, two, ptr, one, two, one)
+    b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
+    rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
 
 
 def _tiny_kernel():
@@ -188,13 +193,26 @@ class CompiledView:
         self._K = compiled.arrays(fk)
         self._consts = np.ascontiguousarray(problem.consts, float)
         s = problem.block_structure
-        entries = s.entries_of(s.dest[problem._kernel_slot])
-        at = np.empty(entries[3].size, np.int64)  # each kernel entry's place in block order
-        at[entries[3]] = np.arange(at.size)
-        self._slot = np.ascontiguousarray(at[fk.e_entry])
+        # the order is the structure's and the kernel's alone: kept on the structure (which holds
+        # no reference to the problem) for the next view of the same problem, e.g. the rank
+        # report's after the solve or a repeated solve
+        kept = getattr(s, "_compiled_order", None)
+        if kept is None or kept[0] is not fk:
+            entries = s.entries_of(s.dest[problem._kernel_slot])
+            at = np.empty(entries[3].size, np.int64)  # each kernel entry's place in block order
+            at[entries[3]] = np.arange(at.size)
+            kept = s._compiled_order = [fk, np.ascontiguousarray(at[fk.e_entry]), entries, None]
+        self._kept = kept
+        self._slot, entries = kept[1], kept[2]
         self._nval = entries[2].size
         self.block_structure = OrderedStructure(s, block_kernels, entries)
-        self._loop = None  # the whole loop's arrays (_loop_arrays), built on first run_gn
+
+    @property
+    def _loop(self) -> tuple:
+        """The whole loop's structure (:meth:`_loop_arrays`), built on first use and kept."""
+        if self._kept[3] is None:
+            self._kept[3] = self._loop_arrays()
+        return self._kept[3]
 
     def __getattr__(self, name: str):
         return getattr(self._p, name)
@@ -243,17 +261,34 @@ class CompiledView:
                xtol: float, cap: float) -> tuple:
         """:func:`synth.solvers._block_loop.gn_blocks` from ``x`` with work arrays for this solve
         (numpy's, so tracemalloc counts them): its raw return."""
-        if self._loop is None:
-            self._loop = self._loop_arrays()
+        s, K, m = self._p.block_structure, self._K, self._p.m
+        nf, e = K[3].size, np.empty
+        W, B = self._work(x)
+        A = (e(nf), e(m), e(m), e(m), e(ts.size))
+        return _state["loop"].gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
+                                        cost_tol, max_iter, ftol, xtol, cap, 1e-12, s.N, s.nb, s.nd, s.mb)
+
+    def _work(self, x: np.ndarray) -> tuple[tuple, tuple]:
+        """gn_blocks' work arrays W and B for a solve from ``x`` (numpy's, so tracemalloc counts them)."""
         s, K, nx, m = self._p.block_structure, self._K, self._p.nx, self._p.m
-        N, nb, nd, mb = s.N, s.nb, s.nd, s.mb
+        N, nb, nd = s.N, s.nb, s.nd
         nf, nv, e = K[3].size, K[3].size + K[5].size, np.empty
         W = (self._z(x), e(nf), e(nv), np.ones(nv), e(m), e(m), e(nx))
-        A = (e(nf), e(m), e(m), e(m), e(ts.size))
         B = (e((nd, nd)), e(nx), e((N, nb, nb)), e((nb, nb)), e((self._bk.CHUNK * nb, nd + 1)), e((nd + 1, nd + 1)),
              e(nd), e(self._loop[0].size - 1), e(nx), e(nb), e(self._nval), e(nx), e(nx))
-        return _state["loop"].gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
-                                        cost_tol, max_iter, ftol, xtol, cap, 1e-12, N, nb, nd, mb)
+        return W, B
+
+    def certified_rank(self, x: np.ndarray, rtol: float = 1e-9) -> bool:
+        """Whether J(x) is certified of full column rank at the rank report's threshold (every
+        singular value above ``rtol`` × the largest) by one block elimination at ``x``
+        (:func:`synth.solvers._rank_kernels.certify_at`: the verdict at the cost of one iteration);
+        False: not certified (the rank is then computed by SVD), or terms of other than two factors."""
+        if self._K[6].shape[0] != 2 or _state["rank"] is None:
+            return False
+        s = self._p.block_structure
+        W, B = self._work(x)
+        return bool(_state["rank"].certify_at(np.ascontiguousarray(x, float), self._K, W, self._loop, B,
+                                              float(rtol), s.N, s.nb, s.nd, s.mb)[0])
 
 
 def run_gn(loop, x: np.ndarray, *, max_iter: int, line_search_points: int, cost_tol: float,

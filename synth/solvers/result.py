@@ -386,6 +386,8 @@ def _compiled_rank(problem):
 def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
     m, n = problem.m, problem.nx
     fast = _compiled_rank(problem)
+    if fast is not None and _certified(problem, x):
+        return RankReport(m, n, n, m - n, 0, [], note=_CERTIFIED)
     if fast is not None:  # per-block QR/SVD compiled, smax by Lanczos (svds' tolerance), both
         structure = fast  # from the CSR values alone (no sparse matrix: its index copies)
         data = problem.jacobian_values(x) if hasattr(problem, "jacobian_values") else problem.jacobian(x).data
@@ -403,6 +405,20 @@ def _rank_block(problem, x: np.ndarray, structure) -> RankReport:
     return RankReport(m, n, rank, m - rank, n - rank, und,
                       note="singular values below 1e-9 × largest count as zero (block SVD "
                            "per precision point + design Schur part)")
+
+
+_CERTIFIED = ("singular values below 1e-9 × largest count as zero (certified above 2e-9 × ‖J‖_F ≥ that "
+              "threshold from one block Cholesky elimination: full column rank)")
+
+
+def _certified(problem, x: np.ndarray) -> bool:
+    """Whether the compiled view of ``problem`` certifies J(x) of full column rank at the
+    threshold (:meth:`synth.solvers.blocks.CompiledView.certified_rank`); False when it cannot
+    say (no such view, or not certified: then the SVDs decide)."""
+    from . import blocks
+
+    v = blocks.view(problem)
+    return isinstance(v, blocks.CompiledView) and v.certified_rank(x)
 
 
 def _smax(J) -> float:
