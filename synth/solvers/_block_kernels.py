@@ -163,20 +163,17 @@ def _mirror(P):
 
 
 @njit(cache=True)
-def _back_ordered(vals, rv, db, L, R0, R1, nb, ptr, ecol, y):
-    """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1."""
+def _back_ordered(vals, rv, db, L, R0, R1, nb, ptr, qend, ecol, y):
+    """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1 (a row's
+    entries on b are those from ``qend``, in entry order)."""
     y[:] = 0.0
     for R in range(R0, R1):
         u = rv[R]
-        a, b = ptr[R], ptr[R + 1]
-        for e in range(a, b):
-            c = ecol[e]
-            if c >= nb:
-                u += vals[e] * db[c - nb]
-        for e in range(a, b):
-            c = ecol[e]
-            if c < nb:
-                y[c] += vals[e] * u
+        a, m, b = ptr[R], qend[R], ptr[R + 1]
+        for e in range(m, b):
+            u += vals[e] * db[ecol[e] - nb]
+        for e in range(a, m):
+            y[ecol[e]] += vals[e] * u
     _cho_solve(L, y, nb)
     for k in range(nb):
         y[k] = -y[k]
@@ -257,7 +254,7 @@ def step_ordered(vals, r, damping, floor, N, nb, nd, mb, ptr, qend, ecol, rsrc):
     _cho_solve(S, t, nd)
     y = np.empty(nb)
     for i in range(N):
-        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
+        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, qend, ecol, y)
         dx[i * nb:(i + 1) * nb] = y
     dx[n_q:] = t
     return dx, g

@@ -119,12 +119,13 @@ def _floor(dcol, reg, floor):
 
 
 @njit(cache=True)
-def _row_dot(vals, a, b, nb, ecol, dq, db):
-    """(JΔx)_R of a row with entries a..b: its pose entries on ``dq``, its design ones on ``db``."""
+def _row_dot(vals, a, m, b, nb, ecol, dq, db):
+    """(JΔx)_R of a row with entries a..b: its pose entries (a..m) on ``dq``, its design ones on ``db``."""
     u = 0.0
-    for e in range(a, b):
-        c = ecol[e]
-        u += vals[e] * (dq[c] if c < nb else db[c - nb])
+    for e in range(a, m):
+        u += vals[e] * dq[ecol[e]]
+    for e in range(m, b):
+        u += vals[e] * db[ecol[e] - nb]
     return u
 
 
@@ -147,14 +148,14 @@ def step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B):
     _cho_solve(S, t, nd)
     s = 0.0
     for i in range(N):
-        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
+        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, qend, ecol, y)
         dx[i * nb:(i + 1) * nb] = y
         for R in range(i * mb, (i + 1) * mb):
-            u = _row_dot(vals, ptr[R], ptr[R + 1], nb, ecol, y, t)
+            u = _row_dot(vals, ptr[R], qend[R], ptr[R + 1], nb, ecol, y, t)
             s += u * u
     dx[n_q:] = t
     for R in range(N * mb, nrow):
-        u = _row_dot(vals, ptr[R], ptr[R + 1], nb, ecol, dx, t)
+        u = _row_dot(vals, ptr[R], qend[R], ptr[R + 1], nb, ecol, dx, t)
         s += u * u
     gd = 0.0
     for i in range(g.size):

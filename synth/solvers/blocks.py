@@ -48,7 +48,7 @@ def _warm(k, rk, lk) -> None:
     then a design-only row): numba compiles them or loads them from its cache, here, not inside
     a timed solve."""
     two, one = np.array([0, 1], np.int64), np.ones(2)
-    ptr, qend = np.arange(3), np.array([1, 2])
+    ptr, qend = np.arange(3), np.array([1, 1])  # row 0 on the pose, row 1 (design-only) on b
     k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)
     k.predicted(one, one, one, 1, 1, 1, ptr, two)
     rk.rank_parts(one, 1, 1, 1, 1, ptr, two, 1e-9)
@@ -65,9 +65,8 @@ def _warm(k, rk, lk) -> None:
     lk.entry_order(np.arange(n), K[10], K[11], K[6], K[7], np.empty(n + 1, np.int64), np.empty(n),
                    np.empty(n, np.int64), np.empty(n))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
-    # one pose row and one design-only row (qend: no design entry in the first, no pose one in
-    # the second), every array of the size certify_at reads
-    zs = (ptr, np.array([1, 1]), two, two, ptr, one, two, one)
+    # every array of the size certify_at reads
+    zs = (ptr, qend, two, two, ptr, one, two, one)
     b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
     rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
 
