@@ -191,3 +191,21 @@ def test_every_stop_as_newton_words_it(opts, monkeypatch):
     assert np.abs(a.x - b.x).max() <= 1e-9 * np.abs(b.x).max()
     assert a.stop_reason == {"max_iter": "max_iter", "xtol": "small_step", "cost_tol": "solved",
                              "step_fraction": a.stop_reason}[next(iter(opts))]
+
+
+@pytest.mark.parametrize("which", ["kernel", "all"])
+def test_entries_of_compiled_equals_numpy(which):
+    """The view's block order by the compiled counting sort: BlockArrow.entries_of's five arrays
+    (numpy's stable argsort of the (row, column) keys) exactly, for the kernel's entries and for
+    all of J's, and each kernel entry's slot their inverse at its CSR entry."""
+    from natsynth.synth.solvers import _block_loop as lk
+
+    p = scaled_problem(40)
+    s = p.block_structure
+    dest = s.dest[p._kernel_slot] if which == "kernel" else s.dest
+    ref = s.entries_of(dest)
+    got = lk.entries_of(dest, s.rdest, s.N, s.nb, s.nd, s.mb, s.m0)
+    assert len(got) == len(ref) and all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(got, ref))
+    e_entry = np.ascontiguousarray(p.kernel.e_entry, np.int64) if which == "kernel" else np.arange(dest.size)
+    slot = lk.slots(got[3], e_entry)
+    assert np.array_equal(got[3][slot], e_entry)

@@ -43,7 +43,8 @@ from ._kernels import (
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
-           "SOLVED", "STATIONARY", "entry_order", "gn_blocks", "jacobian_into", "search", "step_into"]
+           "SOLVED", "STATIONARY", "entries_of", "entry_order", "gn_blocks", "jacobian_into", "search", "slots",
+           "step_into"]
 
 
 @njit(cache=True)
@@ -104,6 +105,63 @@ def entry_order(slot, e_q, e_u, F, coef, sptr, cj, fj, uj):
         k = e_q[e] // T
         i = e_q[e] - k * T
         cj[j], fj[j], uj[j] = coef[i], F[1 - k, i], e_u[e]
+
+
+@njit(cache=True)
+def entries_of(dest, rdest, N, nb, nd, mb, m0):
+    """:meth:`synth.core.blockarrow.BlockArrow.entries_of` (numpy: a stable argsort of each
+    entry's (row, column) key) by a stable counting sort of the rows and an insertion sort of each
+    row's few entries by column: the same five arrays (tests/test_block_loop.py)."""
+    w, nrow, n = nb + nd + 1, N * mb + m0, dest.size
+    a = N * mb * w
+    row, col = np.empty(n, np.int64), np.empty(n, np.int64)
+    ptr = np.zeros(nrow + 1, np.int64)
+    for e in range(n):
+        d = np.int64(dest[e])
+        if d < a:
+            row[e], col[e] = d // w, d % w
+        else:
+            row[e], col[e] = N * mb + (d - a) // (nd + 1), nb + (d - a) % (nd + 1)
+        ptr[row[e] + 1] += 1
+    for R in range(nrow):
+        ptr[R + 1] += ptr[R]
+    pos = ptr[:-1].copy()
+    order = np.empty(n, np.int64)
+    for e in range(n):
+        order[pos[row[e]]] = e
+        pos[row[e]] += 1
+    ecol, qend = np.empty(n, np.int64), np.empty(nrow, np.int64)
+    for R in range(nrow):
+        lo, hi = ptr[R], ptr[R + 1]
+        for k in range(lo + 1, hi):  # stable: an entry moves only past larger columns
+            e, j = order[k], k - 1
+            while j >= lo and col[order[j]] > col[e]:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = e
+        q = lo
+        for k in range(lo, hi):
+            ecol[k] = col[order[k]]
+            if ecol[k] < nb:
+                q += 1
+        qend[R] = q
+    rsrc = np.full(nrow, -1, np.int64)
+    for i in range(rdest.size):
+        d = np.int64(rdest[i])
+        rsrc[d // w if d < a else N * mb + (d - a) // (nd + 1)] = i
+    return ptr, qend, ecol, order, rsrc
+
+
+@njit(cache=True)
+def slots(order, e_entry):
+    """Each kernel entry's place in block order: the inverse of ``order`` at its CSR entry."""
+    at = np.empty(order.size, np.int64)
+    for k in range(order.size):
+        at[order[k]] = k
+    out = np.empty(e_entry.size, np.int64)
+    for e in range(e_entry.size):
+        out[e] = at[e_entry[e]]
+    return out
 
 
 @njit(cache=True)

@@ -65,6 +65,7 @@ def _warm(k, rk, lk) -> None:
     lk.entry_order(np.arange(n), K[10], K[11], K[6], K[7], np.empty(n + 1, np.int64), np.empty(n),
                    np.empty(n, np.int64), np.empty(n))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
+    lk.slots(lk.entries_of(np.array([0, 3], np.int32), np.array([2, 4]), 1, 1, 1, 1, 1)[3], two)
     # every array of the size certify_at reads
     zs = (ptr, qend, two, two, ptr, one, two, one)
     b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
@@ -168,6 +169,10 @@ class OrderedStructure(KernelStructure):
         return self._k.step_ordered(data, r, damping, floor, s.N, s.nb, s.nd, s.mb, ptr, qend, ecol, rsrc)
 
 
+def _i64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, np.int64)
+
+
 def structure_for(problem, kernel_choice: str | None = None):
     """``problem``'s block-arrow structure (None: it has none), its normal equations by the
     kernel when ``kernel_choice`` (else ``NATSYNTH_KERNEL``) selects it and it is loaded."""
@@ -196,11 +201,10 @@ class CompiledView:
         # no reference to the problem) for the next view of the same problem, e.g. the rank
         # report's after the solve or a repeated solve
         kept = getattr(s, "_compiled_order", None)
-        if kept is None or kept[0] is not fk:
-            entries = s.entries_of(s.dest[problem._kernel_slot])
-            at = np.empty(entries[3].size, np.int64)  # each kernel entry's place in block order
-            at[entries[3]] = np.arange(at.size)
-            kept = s._compiled_order = [fk, np.ascontiguousarray(at[fk.e_entry]), entries, None]
+        if kept is None or kept[0] is not fk:  # BlockArrow.entries_of's arrays, compiled (linear)
+            lk = _state["loop"]
+            entries = lk.entries_of(s.dest[problem._kernel_slot], s.rdest, s.N, s.nb, s.nd, s.mb, s.m0)
+            kept = s._compiled_order = [fk, lk.slots(entries[3], _i64(fk.e_entry)), entries, None]
         self._kept = kept
         self._slot, entries = kept[1], kept[2]
         self._nval = entries[2].size
