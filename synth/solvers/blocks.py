@@ -45,30 +45,30 @@ def load() -> bool:
 
 def _warm(k, rk, lk) -> None:
     """Every entry point once on one block of one pose and one design unknown (a row on both,
-    then a design-only row): numba compiles them or loads them from its cache, here, not inside
-    a timed solve."""
+    then a design-only row), with the index types it meets: numba compiles them or loads them
+    from its cache, here, not inside a timed solve."""
     two, one = np.array([0, 1], np.int64), np.ones(2)
     ptr, qend = np.arange(3), np.array([1, 1])  # row 0 on the pose, row 1 (design-only) on b
-    k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)
-    k.predicted(one, one, one, 1, 1, 1, ptr, two)
+    k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)  # BlockArrow's int64
     rk.rank_parts(one, 1, 1, 1, 1, ptr, two, 1e-9)
     rk.largest_singular(one, 1, 1, 1, ptr, two, 2, 5)
+    lk.slots(lk.entries_of(np.array([0, 3], np.int32), np.array([2, 4]), 1, 1, 1, 1, 1)[3], two)
     K = compiled.arrays(_tiny_kernel())
     z = np.ones(K[0].max() + 1)
     k.along(z, np.ones(z.size), K, np.ones(1))
-    k.jacobian_values(z, K, K[13].size, np.arange(K[10].size))
+    # the compiled view's int32 indices (_index_type), every array of the size its kernels read
+    i32, n = np.int32, K[10].size
+    ptr, qend, two = ptr.astype(i32), qend.astype(i32), two.astype(i32)
+    k.jacobian_values(z, K, K[13].size, np.arange(n, dtype=i32))
+    k.step_ordered(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two)
+    k.predicted(one, one, one, 1, 1, 1, ptr, two)
     f1, m1 = np.ones(1), np.ones((1, 1))
     w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
-    b = (m1, f1, np.ones((1, 1, 1)), m1, np.ones((1, 2)), np.ones((2, 2)), f1, f1, f1, f1, f1, f1, f1)
-    zs = (ptr, qend, two, two, ptr, one, two, one)
-    n = K[10].size
-    lk.entry_order(np.arange(n), K[10], K[11], K[6], K[7], np.empty(n + 1, np.int64), np.empty(n),
-                   np.empty(n, np.int64), np.empty(n))
-    lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
-    lk.slots(lk.entries_of(np.array([0, 3], np.int32), np.array([2, 4]), 1, 1, 1, 1, 1)[3], two)
-    # every array of the size certify_at reads
     zs = (ptr, qend, two, two, ptr, one, two, one)
     b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
+    lk.entry_order(np.arange(n, dtype=i32), K[10], K[11], K[6], K[7], np.empty(n + 1, i32), np.empty(n),
+                   np.empty(n, i32), np.empty(n))
+    lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
     rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
 
 
@@ -173,6 +173,11 @@ def _i64(a) -> np.ndarray:
     return np.ascontiguousarray(a, np.int64)
 
 
+def _index_type(n: int) -> type:
+    """int32 for indices below ``n`` when they fit (the compiled view's), else int64."""
+    return np.int32 if n < 2**31 - 1 else np.int64
+
+
 def structure_for(problem, kernel_choice: str | None = None):
     """``problem``'s block-arrow structure (None: it has none), its normal equations by the
     kernel when ``kernel_choice`` (else ``NATSYNTH_KERNEL``) selects it and it is loaded."""
@@ -204,7 +209,11 @@ class CompiledView:
         if kept is None or kept[0] is not fk:  # BlockArrow.entries_of's arrays, compiled (linear)
             lk = _state["loop"]
             entries = lk.entries_of(s.dest[problem._kernel_slot], s.rdest, s.N, s.nb, s.nd, s.mb, s.m0)
-            kept = s._compiled_order = [fk, lk.slots(entries[3], _i64(fk.e_entry)), entries, None]
+            slot = lk.slots(entries[3], _i64(fk.e_entry))
+            # int32 indices (half the bytes every pass of the loop reads) when they fit
+            it = _index_type(max(fk.e_entry.size, entries[0][-1] + 1, entries[0].size))
+            entries = tuple(np.ascontiguousarray(a, it) for a in entries)
+            kept = s._compiled_order = [fk, np.ascontiguousarray(slot, it), entries, None]
         self._kept = kept
         self._slot, entries = kept[1], kept[2]
         self._nval = entries[2].size
@@ -254,9 +263,9 @@ class CompiledView:
         """The structure of :func:`~synth.solvers._block_loop.gn_blocks`: the rows' (ptr, qend,
         ecol, rsrc), then each block-order entry's kernel entries (in entry order), the coefficient
         of their term, the value index of the term's other factor, the form's entry."""
-        K, n = self._K, self._slot.size
+        K, n, it = self._K, self._slot.size, self._slot.dtype
         ptr, qend, ecol, _, rsrc = self.block_structure._e
-        order = (np.empty(self._nval + 1, np.int64), np.empty(n), np.empty(n, np.int64), np.empty(n))
+        order = (np.empty(self._nval + 1, it), np.empty(n), np.empty(n, it), np.empty(n))
         _state["loop"].entry_order(self._slot, K[10], K[11], K[6], K[7], *order)
         return (ptr, qend, ecol, rsrc) + order
 
