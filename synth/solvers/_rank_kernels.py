@@ -199,7 +199,8 @@ def _gamma(n):
 
 @njit(cache=True)
 def _inv_fro2(L, n):
-    """‖L⁻¹‖_F² of the lower triangle L[:n, :n] (L⁻¹'s columns by forward substitution)."""
+    """‖L⁻¹‖_F² of the lower triangle L[:n, :n] (L⁻¹'s columns by forward substitution); inf
+    for a zero pivot."""
     x = np.empty(n)
     s = 0.0
     for j in range(n):
@@ -207,6 +208,8 @@ def _inv_fro2(L, n):
             t = 1.0 if i == j else 0.0
             for k in range(j, i):
                 t -= L[i, k] * x[k]
+            if L[i, i] == 0.0:
+                return np.inf
             x[i] = t / L[i, i]
             s += x[i] * x[i]
     return s
@@ -230,6 +233,26 @@ def _lambda_lower(L, n, formed):
 
 
 @njit(cache=True)
+def _lambda_small(L, n):
+    """A lower bound of λ_min(LLᵀ) for the lower triangle L[:n, :n] of a small factor (the design
+    part's): LAPACK's eigenvalues of M = LLᵀ as computed, less M's rounding (γₙ·tr M) and the
+    eigensolver's backward error (taken as 4n·u·tr M ≥ its p(n)·u·‖M‖₂)."""
+    M = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            t = 0.0
+            for k in range(j + 1):
+                t += L[i, k] * L[j, k]
+            M[i, j] = M[j, i] = t
+    tr = 0.0
+    for i in range(n):
+        tr += M[i, i]
+    if not np.isfinite(tr):
+        return -np.inf
+    return np.linalg.eigvalsh(M)[0] - (_gamma(n) + 4.0 * n * U) * tr
+
+
+@njit(cache=True)
 def certify(vals, dcol, rv, N, nb, nd, mb, ptr, qend, ecol, B, rtol):
     """Whether every singular value of J (values in block order, ``dcol`` diag(JᵀJ)) is certified
     above ``2·rtol·‖J‖_F`` — an upper bound of ``rtol`` × σ_max — from one unregularised block
@@ -240,43 +263,71 @@ def certify(vals, dcol, rv, N, nb, nd, mb, ptr, qend, ecol, B, rtol):
 
     * per block: λ_min(Hᵢ) ≥ :func:`_lambda_lower` of its Cholesky factor, forming Hᵢ = QᵢᵀQᵢ
       off by γ_mb·tr Hᵢ;
-    * the design part: λ_min(S) ≥ the same bound of S's factor, forming S off by
+    * the design part: λ_min(S) ≥ the eigenvalues of its factor's LLᵀ (:func:`_lambda_small`), less
+      its Cholesky backward error γ_{nd+1}·tr S and forming S off by
       8·γ_{mb+nb+2}·max κ(Hᵢ)·tr C (Hᵢ's, Gᵢ's and the forward substitution's errors through
       GᵀH⁻¹G ≤ C), γ_{N·mb}·tr C (C's sum) and γ_{N·nb}·tr ΣWᵢᵀWᵢ (the Schur sum).
 
     Returns (certified, the blocks' bound, the design part's bound, the threshold²); a False
     means nothing (the caller computes the rank by SVD)."""
     S, g, Ls, H, Wc, P, t = B[0], B[1], B[2], B[3], B[4], B[5], B[6]
+    reg = np.zeros(N * nb + nd)
+    if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, S, g, Ls, H, Wc, P, t):
+        return False, -np.inf, -np.inf, 0.0
+    trS = 0.0
+    for a in range(nd):
+        trS += S[a, a]
+    if nd and not _cholesky(S, nd):  # the blocks' bound still (0 design columns), none for S
+        _, lam_q, _, tol2 = _bounds(Ls, S, P, dcol, 0.0, trS, N, nb, 0, mb, ptr.size, rtol)
+        return False, lam_q, -np.inf, tol2
+    return _bounds(Ls, S, P, dcol, 0.0, trS, N, nb, nd, mb, ptr.size, rtol)
+
+
+@njit(cache=True)
+def _bounds(Ls, LS, P, dcol, eps, trS, N, nb, nd, mb, nrow, rtol):
+    """:func:`certify`'s test from the factors of an elimination: ``Ls`` the blocks' Cholesky
+    factors of Hᵢ + εI, ``LS`` the Schur complement's (of trace ``trS``), ``P`` ΣWᵢᵀWᵢ, ε the
+    floor added to every diagonal (0: unregularised). With ε: λ_min(Hᵢ) ≥ λ_min(Hᵢ + εI) − ε and,
+    as H⁻¹ − (H + εI)⁻¹ ≼ (ε/λ_min(H))·(H + εI)⁻¹, λ_min(S) ≥ λ_min(S_ε) − ε − ε·tr P/λ_min(H)."""
     n_q = N * nb
     fro2 = 0.0
     for i in range(dcol.size):
         fro2 += dcol[i]
     tol2 = 4.0 * rtol * rtol * fro2
-    reg = np.zeros(n_q + nd)
-    if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, S, g, Ls, H, Wc, P, t):
-        return False, -np.inf, -np.inf, tol2
     lam_q, kmax = np.inf, 0.0
     for i in range(N):
         tr = 0.0
         for k in range(i * nb, (i + 1) * nb):
             tr += dcol[k]
-        lam, x2 = _lambda_lower(Ls[i], nb, _gamma(mb) * tr)
-        lam_q = min(lam_q, lam)
-        kmax = max(kmax, tr * x2)  # ≥ κ(Hᵢ) = λ_max/λ_min
+        lam, x2 = _lambda_lower(Ls[i], nb, _gamma(mb) * (tr + nb * eps))
+        lam_q = min(lam_q, lam - eps)
+        kmax = max(kmax, (tr + nb * eps) * x2)  # ≥ κ(Hᵢ + εI) = λ_max/λ_min
         if not lam_q > tol2:
             return False, lam_q, -np.inf, tol2
     if nd == 0:
         return True, lam_q, np.inf, tol2
-    trC, trP, trS = 0.0, 0.0, 0.0
+    trC, trP = 0.0, 0.0
     for a in range(nd):
         trC += dcol[n_q + a]
         trP += P[a, a]
-        trS += S[a, a]
-    formed = (8.0 * _gamma(mb + nb + 2) * kmax + _gamma(N * mb + ptr.size)) * trC + _gamma(n_q) * trP
-    if not _cholesky(S, nd):
-        return False, lam_q, -np.inf, tol2
-    lam_b, _ = _lambda_lower(S, nd, formed + _gamma(nd + 1) * trS)
+    formed = (8.0 * _gamma(mb + nb + 2) * kmax + _gamma(N * mb + nrow)) * (trC + nd * eps) + _gamma(n_q) * trP
+    lam_b = _lambda_small(LS, nd) - formed - _gamma(nd + 1) * trS
+    lam_b -= eps + eps * trP * (1.0 + 1e-6) / lam_q  # lam_q > tol2 ≥ 0 here
     return lam_b > tol2, lam_q, lam_b, tol2
+
+
+@njit(cache=True)
+def certify_factors(B, N, nb, nd, mb, nrow, rtol):
+    """:func:`certify` from the factors the loop's last step left in its work arrays B
+    (``_block_loop.step_into``: Hᵢ + εI's in B[2], the Schur complement's in B[0], ΣWᵢᵀWᵢ in
+    B[5], diag(JᵀJ) in B[11], the floor ε in B[12]) when that step was taken at the returned x
+    (a stationary stop): the verdict without another elimination."""
+    LS = B[0]
+    trS = 0.0
+    for a in range(nd):
+        for b in range(a + 1):
+            trS += LS[a, b] * LS[a, b]
+    return _bounds(B[2], LS, B[5], B[11], B[12][0] if B[12].size else 0.0, trS, N, nb, nd, mb, nrow, rtol)
 
 
 @njit(cache=True)
