@@ -120,29 +120,9 @@ def test_a_vanishing_design_column_is_not_certified(scale):
     assert col.any() and lam_q > tol2 and not ok and not lam_b > tol2
 
 
-def test_the_loops_last_factors_certify_below_the_svd():
-    """At a stationary stop the last step was computed at the returned x: certify_factors' bounds
-    from that step's regularised factors (the floor's ε taken off) lie below the SVD's there."""
-    from natsynth.synth.solvers import _block_loop as lk
-    from natsynth.synth.solvers import _rank_kernels as rk
-
-    p = Problem.from_model(_model(30))
-    v = blocks.view(p, "compiled")
-    s = p.block_structure
-    W, B = v._work(p.x0)
-    A = tuple(np.empty(n) for n in (v._K[3].size, p.m, p.m, p.m, 10))
-    out = lk.gn_blocks(p.x0.copy(), v._K, W, A, B, v._loop, np.arange(1, 11) / 10, 1e-24, 200, 1e-12, 1e-12,
-                       0.1 * np.linalg.norm(p.x0), 1e-12, s.N, s.nb, s.nd, s.mb)
-    assert out[4] == lk.STATIONARY
-    ok, lam_q, lam_b, tol2 = rk.certify_factors(B, s.N, s.nb, s.nd, s.mb, v._loop[0].size, 1e-9)
-    ref_q, ref_b, fro = _svd_reference(p, out[0])
-    assert ok and 0 < lam_q <= ref_q and 0 < lam_b <= ref_b
-    assert tol2 == pytest.approx((2e-9 * fro) ** 2, rel=1e-12)
-
-
-def test_a_solve_hands_its_certificate_to_the_rank_report(monkeypatch):
-    """solve(): the loop's certificate (kept with its x and constants) answers the rank report,
-    read once; the report is numpy's."""
+def test_a_solve_s_rank_report_is_the_certificate(monkeypatch):
+    """solve(): the rank report of the stationary design comes from one elimination at it
+    (certify_at, once) and is numpy's."""
     from natsynth.synth.solvers import _rank_kernels as rk
     from natsynth.synth.solvers.front import solve
 
@@ -154,7 +134,6 @@ def test_a_solve_hands_its_certificate_to_the_rank_report(monkeypatch):
     at = rk.certify_at
     monkeypatch.setattr(rk, "certify_at", lambda *args: calls.append(1) or at(*args))
     b = solve(p, method="gn")
-    assert b.kernel == "compiled" and b.stop_reason == "stationary" and not calls
-    assert b.rank.note == _CERTIFIED and p.block_structure._compiled_order[4] is None
+    assert b.kernel == "compiled" and b.stop_reason == "stationary" and calls == [1]
+    assert b.rank.note == _CERTIFIED
     assert (b.rank.rank, b.rank.undetermined_design) == (a.rank.rank, a.rank.undetermined_design) == (p.nx, [])
-    assert _rank_block(p, b.x, p.block_structure).note == _CERTIFIED and calls == [1]  # now by elimination

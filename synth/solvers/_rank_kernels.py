@@ -278,17 +278,15 @@ def certify(vals, dcol, rv, N, nb, nd, mb, ptr, qend, ecol, B, rtol):
     for a in range(nd):
         trS += S[a, a]
     if nd and not _cholesky(S, nd):  # the blocks' bound still (0 design columns), none for S
-        _, lam_q, _, tol2 = _bounds(Ls, S, P, dcol, 0.0, trS, N, nb, 0, mb, ptr.size, rtol)
+        _, lam_q, _, tol2 = _bounds(Ls, S, P, dcol, trS, N, nb, 0, mb, ptr.size, rtol)
         return False, lam_q, -np.inf, tol2
-    return _bounds(Ls, S, P, dcol, 0.0, trS, N, nb, nd, mb, ptr.size, rtol)
+    return _bounds(Ls, S, P, dcol, trS, N, nb, nd, mb, ptr.size, rtol)
 
 
 @njit(cache=True)
-def _bounds(Ls, LS, P, dcol, eps, trS, N, nb, nd, mb, nrow, rtol):
-    """:func:`certify`'s test from the factors of an elimination: ``Ls`` the blocks' Cholesky
-    factors of Hᵢ + εI, ``LS`` the Schur complement's (of trace ``trS``), ``P`` ΣWᵢᵀWᵢ, ε the
-    floor added to every diagonal (0: unregularised). With ε: λ_min(Hᵢ) ≥ λ_min(Hᵢ + εI) − ε and,
-    as H⁻¹ − (H + εI)⁻¹ ≼ (ε/λ_min(H))·(H + εI)⁻¹, λ_min(S) ≥ λ_min(S_ε) − ε − ε·tr P/λ_min(H)."""
+def _bounds(Ls, LS, P, dcol, trS, N, nb, nd, mb, nrow, rtol):
+    """:func:`certify`'s test from the factors of its elimination: ``Ls`` the blocks' Cholesky
+    factors, ``LS`` the Schur complement's (of trace ``trS``), ``P`` ΣWᵢᵀWᵢ."""
     n_q = N * nb
     fro2 = 0.0
     for i in range(dcol.size):
@@ -299,9 +297,9 @@ def _bounds(Ls, LS, P, dcol, eps, trS, N, nb, nd, mb, nrow, rtol):
         tr = 0.0
         for k in range(i * nb, (i + 1) * nb):
             tr += dcol[k]
-        lam, x2 = _lambda_lower(Ls[i], nb, _gamma(mb) * (tr + nb * eps))
-        lam_q = min(lam_q, lam - eps)
-        kmax = max(kmax, (tr + nb * eps) * x2)  # ≥ κ(Hᵢ + εI) = λ_max/λ_min
+        lam, x2 = _lambda_lower(Ls[i], nb, _gamma(mb) * tr)
+        lam_q = min(lam_q, lam)
+        kmax = max(kmax, tr * x2)  # ≥ κ(Hᵢ) = λ_max/λ_min
         if not lam_q > tol2:
             return False, lam_q, -np.inf, tol2
     if nd == 0:
@@ -310,24 +308,9 @@ def _bounds(Ls, LS, P, dcol, eps, trS, N, nb, nd, mb, nrow, rtol):
     for a in range(nd):
         trC += dcol[n_q + a]
         trP += P[a, a]
-    formed = (8.0 * _gamma(mb + nb + 2) * kmax + _gamma(N * mb + nrow)) * (trC + nd * eps) + _gamma(n_q) * trP
+    formed = (8.0 * _gamma(mb + nb + 2) * kmax + _gamma(N * mb + nrow)) * trC + _gamma(n_q) * trP
     lam_b = _lambda_small(LS, nd) - formed - _gamma(nd + 1) * trS
-    lam_b -= eps + eps * trP * (1.0 + 1e-6) / lam_q  # lam_q > tol2 ≥ 0 here
     return lam_b > tol2, lam_q, lam_b, tol2
-
-
-@njit(cache=True)
-def certify_factors(B, N, nb, nd, mb, nrow, rtol):
-    """:func:`certify` from the factors the loop's last step left in its work arrays B
-    (``_block_loop.step_into``: Hᵢ + εI's in B[2], the Schur complement's in B[0], ΣWᵢᵀWᵢ in
-    B[5], diag(JᵀJ) in B[11], the floor ε in B[12]) when that step was taken at the returned x
-    (a stationary stop): the verdict without another elimination."""
-    LS = B[0]
-    trS = 0.0
-    for a in range(nd):
-        for b in range(a + 1):
-            trS += LS[a, b] * LS[a, b]
-    return _bounds(B[2], LS, B[5], B[11], B[12][0] if B[12].size else 0.0, trS, N, nb, nd, mb, nrow, rtol)
 
 
 @njit(cache=True)

@@ -70,7 +70,6 @@ def _warm(k, rk, lk) -> None:
                    np.empty(n, i32), np.empty(n))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
     rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
-    rk.certify_factors(b, 1, 1, 1, 1, 2, 1e-9)
 
 
 def _tiny_kernel():
@@ -214,7 +213,7 @@ class CompiledView:
             # int32 indices (half the bytes every pass of the loop reads) when they fit
             it = _index_type(max(fk.e_entry.size, entries[0][-1] + 1, entries[0].size))
             entries = tuple(np.ascontiguousarray(a, it) for a in entries)
-            kept = s._compiled_order = [fk, np.ascontiguousarray(slot, it), entries, None, None]
+            kept = s._compiled_order = [fk, np.ascontiguousarray(slot, it), entries, None]
         self._kept = kept
         self._slot, entries = kept[1], kept[2]
         self._nval = entries[2].size
@@ -278,14 +277,8 @@ class CompiledView:
         nf, e = K[3].size, np.empty
         W, B = self._work(x)
         A = (e(nf), e(m), e(m), e(m), e(ts.size))
-        lk = _state["loop"]
-        out = lk.gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
-                           cost_tol, max_iter, ftol, xtol, cap, 1e-12, s.N, s.nb, s.nd, s.mb)
-        self._kept[4] = None
-        if out[4] in (lk.STATIONARY, lk.LS_FAILED):  # the last step's factors are at the returned x
-            ok = _state["rank"].certify_factors(B, s.N, s.nb, s.nd, s.mb, self._loop[0].size, 1e-9)[0]
-            self._kept[4] = (out[0].copy(), self._consts, bool(ok))
-        return out
+        return _state["loop"].gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
+                                        cost_tol, max_iter, ftol, xtol, cap, 1e-12, s.N, s.nb, s.nd, s.mb)
 
     def _work(self, x: np.ndarray) -> tuple[tuple, tuple]:
         """gn_blocks' work arrays W and B for a solve from ``x`` (numpy's, so tracemalloc counts them)."""
@@ -300,17 +293,12 @@ class CompiledView:
     def certified_rank(self, x: np.ndarray, rtol: float = 1e-9) -> bool:
         """Whether J(x) is certified of full column rank at the rank report's threshold (every
         singular value above ``rtol`` × the largest) by one block elimination at ``x``
-        (:func:`synth.solvers._rank_kernels.certify_at`: the verdict at the cost of one iteration),
-        or, right after a solve that stopped where its last step was computed (stationary), from
-        that step's factors (``certify_factors``, kept by :meth:`run_gn` with the x and constants
-        they belong to). False: not certified (the rank is then computed by SVD), or terms of
-        other than two factors."""
+        (:func:`synth.solvers._rank_kernels.certify_at`: the verdict at the cost of one iteration;
+        not from the loop's last factors: their floor ε = 1e-12·max diag(JᵀJ) grows with N, and
+        its bound on S, ε·tr ΣWᵀW/λ_min(H), exceeds λ_min(S) at N = 1000). False: not certified
+        (the rank is then computed by SVD), or terms of other than two factors."""
         if self._K[6].shape[0] != 2 or _state["rank"] is None:
             return False
-        last, self._kept[4] = self._kept[4], None  # the loop's own certificate, read once
-        if last is not None and last[2] and rtol == 1e-9 and np.array_equal(last[0], x) \
-                and np.array_equal(last[1], self._consts):
-            return True
         s = self._p.block_structure
         W, B = self._work(x)
         return bool(_state["rank"].certify_at(np.ascontiguousarray(x, float), self._K, W, self._loop, B,
