@@ -43,7 +43,8 @@ from ._kernels import (
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
-           "SOLVED", "STATIONARY", "entry_order", "gn_blocks", "jacobian_into", "search", "step_into"]
+           "SOLVED", "STATIONARY", "entries_of", "entry_order", "gn_blocks", "jacobian_into", "search", "slots",
+           "step_into"]
 
 
 @njit(cache=True)
@@ -107,6 +108,63 @@ def entry_order(slot, e_q, e_u, F, coef, sptr, cj, fj, uj):
 
 
 @njit(cache=True)
+def entries_of(dest, rdest, N, nb, nd, mb, m0):
+    """:meth:`synth.core.blockarrow.BlockArrow.entries_of` (numpy: a stable argsort of each
+    entry's (row, column) key) by a stable counting sort of the rows and an insertion sort of each
+    row's few entries by column: the same five arrays (tests/test_block_loop.py)."""
+    w, nrow, n = nb + nd + 1, N * mb + m0, dest.size
+    a = N * mb * w
+    row, col = np.empty(n, np.int64), np.empty(n, np.int64)
+    ptr = np.zeros(nrow + 1, np.int64)
+    for e in range(n):
+        d = np.int64(dest[e])
+        if d < a:
+            row[e], col[e] = d // w, d % w
+        else:
+            row[e], col[e] = N * mb + (d - a) // (nd + 1), nb + (d - a) % (nd + 1)
+        ptr[row[e] + 1] += 1
+    for R in range(nrow):
+        ptr[R + 1] += ptr[R]
+    pos = ptr[:-1].copy()
+    order = np.empty(n, np.int64)
+    for e in range(n):
+        order[pos[row[e]]] = e
+        pos[row[e]] += 1
+    ecol, qend = np.empty(n, np.int64), np.empty(nrow, np.int64)
+    for R in range(nrow):
+        lo, hi = ptr[R], ptr[R + 1]
+        for k in range(lo + 1, hi):  # stable: an entry moves only past larger columns
+            e, j = order[k], k - 1
+            while j >= lo and col[order[j]] > col[e]:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = e
+        q = lo
+        for k in range(lo, hi):
+            ecol[k] = col[order[k]]
+            if ecol[k] < nb:
+                q += 1
+        qend[R] = q
+    rsrc = np.full(nrow, -1, np.int64)
+    for i in range(rdest.size):
+        d = np.int64(rdest[i])
+        rsrc[d // w if d < a else N * mb + (d - a) // (nd + 1)] = i
+    return ptr, qend, ecol, order, rsrc
+
+
+@njit(cache=True)
+def slots(order, e_entry):
+    """Each kernel entry's place in block order: the inverse of ``order`` at its CSR entry."""
+    at = np.empty(order.size, np.int64)
+    for k in range(order.size):
+        at[order[k]] = k
+    out = np.empty(e_entry.size, np.int64)
+    for e in range(e_entry.size):
+        out[e] = at[e_entry[e]]
+    return out
+
+
+@njit(cache=True)
 def _floor(dcol, reg, floor):
     """reg ← μ·max(dᵢ, ε) + ε with μ = 0 (Gauss-Newton), ε = floor × max d (_regularisation's)."""
     top = 0.0
@@ -119,12 +177,13 @@ def _floor(dcol, reg, floor):
 
 
 @njit(cache=True)
-def _row_dot(vals, a, b, nb, ecol, dq, db):
-    """(JΔx)_R of a row with entries a..b: its pose entries on ``dq``, its design ones on ``db``."""
+def _row_dot(vals, a, m, b, nb, ecol, dq, db):
+    """(JΔx)_R of a row with entries a..b: its pose entries (a..m) on ``dq``, its design ones on ``db``."""
     u = 0.0
-    for e in range(a, b):
-        c = ecol[e]
-        u += vals[e] * (dq[c] if c < nb else db[c - nb])
+    for e in range(a, m):
+        u += vals[e] * dq[ecol[e]]
+    for e in range(m, b):
+        u += vals[e] * db[ecol[e] - nb]
     return u
 
 
@@ -147,14 +206,14 @@ def step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B):
     _cho_solve(S, t, nd)
     s = 0.0
     for i in range(N):
-        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, ecol, y)
+        _back_ordered(vals, rv, t, Ls[i], i * mb, (i + 1) * mb, nb, ptr, qend, ecol, y)
         dx[i * nb:(i + 1) * nb] = y
         for R in range(i * mb, (i + 1) * mb):
-            u = _row_dot(vals, ptr[R], ptr[R + 1], nb, ecol, y, t)
+            u = _row_dot(vals, ptr[R], qend[R], ptr[R + 1], nb, ecol, y, t)
             s += u * u
     dx[n_q:] = t
     for R in range(N * mb, nrow):
-        u = _row_dot(vals, ptr[R], ptr[R + 1], nb, ecol, dx, t)
+        u = _row_dot(vals, ptr[R], qend[R], ptr[R + 1], nb, ecol, dx, t)
         s += u * u
     gd = 0.0
     for i in range(g.size):

@@ -45,26 +45,31 @@ def load() -> bool:
 
 def _warm(k, rk, lk) -> None:
     """Every entry point once on one block of one pose and one design unknown (a row on both,
-    then a design-only row): numba compiles them or loads them from its cache, here, not inside
-    a timed solve."""
+    then a design-only row), with the index types it meets: numba compiles them or loads them
+    from its cache, here, not inside a timed solve."""
     two, one = np.array([0, 1], np.int64), np.ones(2)
-    ptr, qend = np.arange(3), np.array([1, 2])
-    k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)
-    k.predicted(one, one, one, 1, 1, 1, ptr, two)
+    ptr, qend = np.arange(3), np.array([1, 1])  # row 0 on the pose, row 1 (design-only) on b
+    k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)  # BlockArrow's int64
     rk.rank_parts(one, 1, 1, 1, 1, ptr, two, 1e-9)
     rk.largest_singular(one, 1, 1, 1, ptr, two, 2, 5)
+    lk.slots(lk.entries_of(np.array([0, 3], np.int32), np.array([2, 4]), 1, 1, 1, 1, 1)[3], two)
     K = compiled.arrays(_tiny_kernel())
     z = np.ones(K[0].max() + 1)
     k.along(z, np.ones(z.size), K, np.ones(1))
-    k.jacobian_values(z, K, K[13].size, np.arange(K[10].size))
+    # the compiled view's int32 indices (_index_type), every array of the size its kernels read
+    i32, n = np.int32, K[10].size
+    ptr, qend, two = ptr.astype(i32), qend.astype(i32), two.astype(i32)
+    k.jacobian_values(z, K, K[13].size, np.arange(n, dtype=i32))
+    k.step_ordered(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two)
+    k.predicted(one, one, one, 1, 1, 1, ptr, two)
     f1, m1 = np.ones(1), np.ones((1, 1))
     w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
-    b = (m1, f1, np.ones((1, 1, 1)), m1, np.ones((1, 2)), np.ones((2, 2)), f1, f1, f1, f1, f1, f1, f1)
     zs = (ptr, qend, two, two, ptr, one, two, one)
-    n = K[10].size
-    lk.entry_order(np.arange(n), K[10], K[11], K[6], K[7], np.empty(n + 1, np.int64), np.empty(n),
-                   np.empty(n, np.int64), np.empty(n))
+    b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
+    lk.entry_order(np.arange(n, dtype=i32), K[10], K[11], K[6], K[7], np.empty(n + 1, i32), np.empty(n),
+                   np.empty(n, i32), np.empty(n))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
+    rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
 
 
 def _tiny_kernel():
@@ -164,6 +169,15 @@ class OrderedStructure(KernelStructure):
         return self._k.step_ordered(data, r, damping, floor, s.N, s.nb, s.nd, s.mb, ptr, qend, ecol, rsrc)
 
 
+def _i64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, np.int64)
+
+
+def _index_type(n: int) -> type:
+    """int32 for indices below ``n`` when they fit (the compiled view's), else int64."""
+    return np.int32 if n < 2**31 - 1 else np.int64
+
+
 def structure_for(problem, kernel_choice: str | None = None):
     """``problem``'s block-arrow structure (None: it has none), its normal equations by the
     kernel when ``kernel_choice`` (else ``NATSYNTH_KERNEL``) selects it and it is loaded."""
@@ -188,13 +202,29 @@ class CompiledView:
         self._K = compiled.arrays(fk)
         self._consts = np.ascontiguousarray(problem.consts, float)
         s = problem.block_structure
-        entries = s.entries_of(s.dest[problem._kernel_slot])
-        at = np.empty(entries[3].size, np.int64)  # each kernel entry's place in block order
-        at[entries[3]] = np.arange(at.size)
-        self._slot = np.ascontiguousarray(at[fk.e_entry])
+        # the order is the structure's and the kernel's alone: kept on the structure (which holds
+        # no reference to the problem) for the next view of the same problem, e.g. the rank
+        # report's after the solve or a repeated solve
+        kept = getattr(s, "_compiled_order", None)
+        if kept is None or kept[0] is not fk:  # BlockArrow.entries_of's arrays, compiled (linear)
+            lk = _state["loop"]
+            entries = lk.entries_of(s.dest[problem._kernel_slot], s.rdest, s.N, s.nb, s.nd, s.mb, s.m0)
+            slot = lk.slots(entries[3], _i64(fk.e_entry))
+            # int32 indices (half the bytes every pass of the loop reads) when they fit
+            it = _index_type(max(fk.e_entry.size, entries[0][-1] + 1, entries[0].size))
+            entries = tuple(np.ascontiguousarray(a, it) for a in entries)
+            kept = s._compiled_order = [fk, np.ascontiguousarray(slot, it), entries, None]
+        self._kept = kept
+        self._slot, entries = kept[1], kept[2]
         self._nval = entries[2].size
         self.block_structure = OrderedStructure(s, block_kernels, entries)
-        self._loop = None  # the whole loop's arrays (_loop_arrays), built on first run_gn
+
+    @property
+    def _loop(self) -> tuple:
+        """The whole loop's structure (:meth:`_loop_arrays`), built on first use and kept."""
+        if self._kept[3] is None:
+            self._kept[3] = self._loop_arrays()
+        return self._kept[3]
 
     def __getattr__(self, name: str):
         return getattr(self._p, name)
@@ -233,9 +263,9 @@ class CompiledView:
         """The structure of :func:`~synth.solvers._block_loop.gn_blocks`: the rows' (ptr, qend,
         ecol, rsrc), then each block-order entry's kernel entries (in entry order), the coefficient
         of their term, the value index of the term's other factor, the form's entry."""
-        K, n = self._K, self._slot.size
+        K, n, it = self._K, self._slot.size, self._slot.dtype
         ptr, qend, ecol, _, rsrc = self.block_structure._e
-        order = (np.empty(self._nval + 1, np.int64), np.empty(n), np.empty(n, np.int64), np.empty(n))
+        order = (np.empty(self._nval + 1, it), np.empty(n), np.empty(n, it), np.empty(n))
         _state["loop"].entry_order(self._slot, K[10], K[11], K[6], K[7], *order)
         return (ptr, qend, ecol, rsrc) + order
 
@@ -243,17 +273,36 @@ class CompiledView:
                xtol: float, cap: float) -> tuple:
         """:func:`synth.solvers._block_loop.gn_blocks` from ``x`` with work arrays for this solve
         (numpy's, so tracemalloc counts them): its raw return."""
-        if self._loop is None:
-            self._loop = self._loop_arrays()
+        s, K, m = self._p.block_structure, self._K, self._p.m
+        nf, e = K[3].size, np.empty
+        W, B = self._work(x)
+        A = (e(nf), e(m), e(m), e(m), e(ts.size))
+        return _state["loop"].gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
+                                        cost_tol, max_iter, ftol, xtol, cap, 1e-12, s.N, s.nb, s.nd, s.mb)
+
+    def _work(self, x: np.ndarray) -> tuple[tuple, tuple]:
+        """gn_blocks' work arrays W and B for a solve from ``x`` (numpy's, so tracemalloc counts them)."""
         s, K, nx, m = self._p.block_structure, self._K, self._p.nx, self._p.m
-        N, nb, nd, mb = s.N, s.nb, s.nd, s.mb
+        N, nb, nd = s.N, s.nb, s.nd
         nf, nv, e = K[3].size, K[3].size + K[5].size, np.empty
         W = (self._z(x), e(nf), e(nv), np.ones(nv), e(m), e(m), e(nx))
-        A = (e(nf), e(m), e(m), e(m), e(ts.size))
         B = (e((nd, nd)), e(nx), e((N, nb, nb)), e((nb, nb)), e((self._bk.CHUNK * nb, nd + 1)), e((nd + 1, nd + 1)),
              e(nd), e(self._loop[0].size - 1), e(nx), e(nb), e(self._nval), e(nx), e(nx))
-        return _state["loop"].gn_blocks(np.ascontiguousarray(x, float), K, W, A, B, self._loop, ts,
-                                        cost_tol, max_iter, ftol, xtol, cap, 1e-12, N, nb, nd, mb)
+        return W, B
+
+    def certified_rank(self, x: np.ndarray, rtol: float = 1e-9) -> bool:
+        """Whether J(x) is certified of full column rank at the rank report's threshold (every
+        singular value above ``rtol`` × the largest) by one block elimination at ``x``
+        (:func:`synth.solvers._rank_kernels.certify_at`: the verdict at the cost of one iteration;
+        not from the loop's last factors: their floor ε = 1e-12·max diag(JᵀJ) grows with N, and
+        its bound on S, ε·tr ΣWᵀW/λ_min(H), exceeds λ_min(S) at N = 1000). False: not certified
+        (the rank is then computed by SVD), or terms of other than two factors."""
+        if self._K[6].shape[0] != 2 or _state["rank"] is None:
+            return False
+        s = self._p.block_structure
+        W, B = self._work(x)
+        return bool(_state["rank"].certify_at(np.ascontiguousarray(x, float), self._K, W, self._loop, B,
+                                              float(rtol), s.N, s.nb, s.nd, s.mb)[0])
 
 
 def run_gn(loop, x: np.ndarray, *, max_iter: int, line_search_points: int, cost_tol: float,
