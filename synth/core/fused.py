@@ -66,6 +66,7 @@ class FusedKernel:
         self._layout_forms(b)
         self._layout_terms(b, nrows)
         self._layout_jacobian(b)
+        del self._rank  # each term's place in row order: read only by the layout
         self._offsets: dict[tuple[int, int], np.ndarray] = {}
         self._moving: tuple[np.ndarray, ...] | None = None
 
@@ -101,7 +102,12 @@ class FusedKernel:
         self._rank[order] = np.arange(order.size)
         self.rows, self.term_row = _runs(trow[order])
         self.all_rows = bool(self.rows.size == nrows and np.array_equal(self.rows, np.arange(nrows)))
-        self.F = [F[:, k][order] for k in range(used)]  # only the used slots, each contiguous
+        # only the used slots, each a contiguous row of one array (the compiled kernel reads the
+        # stack itself: synth.solvers.compiled.arrays)
+        self.F_stack = np.empty((used, order.size), F.dtype)
+        for k in range(used):
+            np.take(F[:, k], order, out=self.F_stack[k])
+        self.F = list(self.F_stack)
         self.coef = coef[order]
         self.nterms = b.nterms
 

@@ -191,11 +191,12 @@ class Problem(BatchEvaluation, Reporting):
         self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
         self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
         del rows
-        self._slot = slot
+        self._slot = slot.astype(idx_dtype, copy=False)  # (a slot < nnz: CSR's own index type)
+        del slot
         self._build_scatter()
         self._block_structure: BlockArrow | None | bool = False  # not built yet
         if self.kernel is not None:  # the kernel's (row, unknown) entries, as CSR slots
-            self._kernel_slot = np.searchsorted(uniq, self.kernel.jac_key)
+            self._kernel_slot = np.searchsorted(uniq, self.kernel.jac_key).astype(idx_dtype, copy=False)
             assert np.array_equal(uniq[self._kernel_slot], self.kernel.jac_key)
         self._rest_duplicates: bool | None = None  # known after the scatter is built
 

@@ -53,7 +53,9 @@ _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py"
 _SOURCES = tuple(os.path.join(os.path.dirname(_SOURCE), f) for f in ("_kernels.py", "_block_kernels.py",
                                                                      "_block_loop.py", "_rank_kernels.py",
                                                                      "_sweep_kernels.py", "_sweep_linalg.py",
-                                                                     "_verdict_kernels.py"))
+                                                                     "_verdict_kernels.py",
+                                                                     # (INDEX: the types its arrays pass)
+                                                                     "compiled.py"))
 _MARKER = "natsynth-kernel.warm"
 
 
@@ -89,8 +91,8 @@ def _load() -> None:
 
 def _tiny() -> tuple:
     """The arrays of Φ(x) = x² − 2 (one form, one term of two factors) in :func:`arrays`' types."""
-    i, f = (lambda *a: np.array(a, np.int64)), (lambda *a: np.array(a, float))
-    return (i(0), f(1.0), i(0), f(0.0), i(), i(), np.zeros((2, 1), np.int64), f(1.0), i(0), 1,
+    i, f = (lambda *a: np.array(a, INDEX)), (lambda *a: np.array(a, float))
+    return (i(0), f(1.0), _i64([0]), f(0.0), i(), i(), np.zeros((2, 1), INDEX), f(1.0), _i64([0]), 1,
             i(0, 1), f(1.0, 1.0), i(), i(0, 0), True, i(0), i(0), f(1.0))
 
 
@@ -257,6 +259,16 @@ def eligible(problem) -> bool:
             and not hasattr(problem, "predicted_reduction") and hasattr(problem, "residuals"))
 
 
+#: the index type of the kernel arrays (:func:`arrays`, :func:`_tiny`) but form_id and term_row
+#: (int64, as the fused kernel keeps them for numpy's bincount): one compiled specialisation, the
+#: one ``python -m natsynth.build_kernel`` builds. int32: the fused kernel's own index arrays are
+#: int32 (synth.core.fused), so K holds views of them, not int64 copies (62 MiB at 10,000 precision
+#: points); a problem whose indices do not fit gets int64 (numba then compiles that specialisation
+#: at its first use, once per machine)
+INDEX = np.int32
+_INDEX_LIMIT = 2**31 - 1
+
+
 def _i64(a) -> np.ndarray:
     return np.ascontiguousarray(a, np.int64)
 
@@ -265,20 +277,38 @@ def _f64(a) -> np.ndarray:
     return np.ascontiguousarray(a, float)
 
 
+def _index_type(fk) -> type:
+    """:data:`INDEX` when every index of ``fk``'s arrays (and of the dense J's positions, kept when
+    a dense kernel may take the problem) fits it, else int64."""
+    tops = [fk.nz, fk.nforms + sum(src.size for _, src in fk.special), fk.e_q.size, fk.rows.size,
+            len(fk.F) * fk.nterms]
+    if fk.nx <= DENSE_LIMIT and fk.jac_key.size:
+        tops.append(int(fk.jac_key[-1]))
+    return INDEX if max(tops) < _INDEX_LIMIT else np.int64
+
+
 def arrays(fk) -> tuple:
-    """The flat arrays of a FusedKernel, int64 and contiguous (one compiled specialisation),
-    kept on the kernel."""
+    """The flat arrays of a FusedKernel, contiguous, kept on the kernel: float, the form and term
+    rows int64, every other index :data:`INDEX`; views of the kernel's own arrays where their type
+    is that already (all but the three arrays of the forms' entries on unknowns). The dense J's positions
+    (K[13]) only when ``fk.nx`` ≤ DENSE_LIMIT: every compiled path that forms a dense J takes only
+    such problems (:func:`eligible`); a larger one gets an empty array (at 10,000 precision points
+    they were 9.5 MiB of int64 that nothing read)."""
     K = getattr(fk, "_compiled_arrays", None)
     if K is None:
-        sp_func = np.concatenate([np.full(src.size, f, np.int64) for f, src in fk.special]) \
-            if fk.special else np.zeros(0, np.int64)
-        sp_src = np.concatenate([src for _, src in fk.special]) if fk.special else np.zeros(0, np.int64)
-        e_fac = np.zeros(0, np.int64) if fk.e_factor is None else fk.e_factor
+        idx = _index_type(fk)
+        ix = lambda a: np.ascontiguousarray(a, idx)  # noqa: E731
+        sp_func = np.concatenate([np.full(src.size, f, idx) for f, src in fk.special]) \
+            if fk.special else np.zeros(0, idx)
+        sp_src = np.concatenate([src for _, src in fk.special]) if fk.special else np.zeros(0, idx)
+        e_fac = np.zeros(0, idx) if fk.e_factor is None else fk.e_factor
+        e_dense = fk.jac_key[fk.e_entry] if fk.nx <= DENSE_LIMIT else np.zeros(0, idx)
+        F = getattr(fk, "F_stack", None)
         moving = fk.form_cols < fk.nx
-        K = (_i64(fk.form_cols), _f64(fk.form_vals), _i64(fk.form_id), _f64(fk.form_const), _i64(sp_func),
-             _i64(sp_src), _i64(np.stack(fk.F)), _f64(fk.coef), _i64(fk.term_row), int(fk.rows.size),
-             _i64(fk.e_q), _f64(fk.e_u), _i64(e_fac), _i64(fk.jac_key[fk.e_entry]), bool(fk.polynomial),
-             _i64(fk.form_id[moving]), _i64(fk.form_cols[moving]), _f64(fk.form_vals[moving]))
+        K = (ix(fk.form_cols), _f64(fk.form_vals), _i64(fk.form_id), _f64(fk.form_const), ix(sp_func),
+             ix(sp_src), ix(np.stack(fk.F) if F is None else F), _f64(fk.coef), _i64(fk.term_row), int(fk.rows.size),
+             ix(fk.e_q), _f64(fk.e_u), ix(e_fac), ix(e_dense), bool(fk.polynomial),
+             ix(fk.form_id[moving]), ix(fk.form_cols[moving]), _f64(fk.form_vals[moving]))
         fk._compiled_arrays = K
     return K
 
