@@ -10,6 +10,7 @@ import numpy as np
 
 from ..core.problem import Problem
 from . import METHODS, compiled
+from . import history as _history
 from .constrained import MERIT, TRF_MERIT, Constrained, split_rows
 from .outcome import DEFAULT_TOL, GOALS, _plan, assess
 from .result import STOP_OF_STATUS, Deferred, RankReport, RawResult, SynthesisResult, rank_of_dense, rank_report
@@ -31,11 +32,14 @@ def solve(problem: Problem, x0: np.ndarray | None = None, method: str = "gn",
     tol
         Relative tolerance of a hard row (see :mod:`synth.solvers.outcome`).
     options
-        Passed to the method (e.g. ``step_fraction``, ``line_search_points``, ``max_iter``).
+        Passed to the method (e.g. ``step_fraction``, ``line_search_points``, ``max_iter``), but
+        ``keep_history`` (:mod:`synth.solvers.history`: ``"auto"``, every iterate while they fit
+        the budget; ``"full"``, every iterate at any size).
     """
     check_method(method, goal)
+    keep = _history.check_keep(options.pop("keep_history", "auto"))
     x0 = problem.x0 if x0 is None else np.asarray(x0, float)
-    return finish(problem, x0, run(problem, x0, method, options, goal), goal, tol)
+    return finish(problem, x0, run(problem, x0, method, options, goal), goal, tol, keep_history=keep)
 
 
 def check_method(method: str, goal: str) -> None:
@@ -87,9 +91,11 @@ def _polish(view: Constrained, raw: RawResult) -> RawResult:
 
 
 def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: float,
-           rank: RankReport | None = None) -> SynthesisResult:
+           rank: RankReport | None = None, keep_history: str = "auto") -> SynthesisResult:
     """The :class:`SynthesisResult` of ``raw`` (an iterate of ``problem``) judged on ``problem``;
-    ``rank``: computed here unless given (:mod:`synth.solvers.scaling` gives the scaled problem's)."""
+    ``rank``: computed here unless given (:mod:`synth.solvers.scaling` gives the scaled problem's);
+    ``keep_history``: :func:`synth.solvers.history.kept`'s."""
+    history = _history.kept(problem, raw.trace.x, keep_history)
     f0 = _initial_cost(problem, x0)
     x = _canonical_signs(problem, raw.x)
     n_inst = len(problem.instances)
@@ -106,7 +112,7 @@ def finish(problem: Problem, x0: np.ndarray, raw: RawResult, goal: str, tol: flo
         design_initial=problem.design_values(x0), design=problem.design_values(x),
         coordinates=_coordinates(problem, x),
         constraints=report[:n_inst], checks=report[n_inst:],
-        rank=rank, history=raw.trace.x, cost_history=raw.trace.cost,
+        rank=rank, history=history, cost_history=raw.trace.cost,
         stop_reason=stop, goal=goal, assessment=assess(problem, x, stop, goal, tol, rank),
         kernel=getattr(raw, "kernel", "numpy"))
 
@@ -121,7 +127,7 @@ def _coordinates(problem: Problem, x: np.ndarray):
 
 
 def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f: np.ndarray, goal: str,
-                    tol: float) -> SynthesisResult | None:
+                    tol: float, keep_history: str = "auto") -> SynthesisResult | None:
     """:func:`finish` of a compiled Gauss-Newton solve of ``ps`` (``po``'s model in characteristic
     units, ``f`` the factor back, ``xs`` the iterate with canonical signs): the numbers of the
     verdict from one compiled pass (:mod:`synth.solvers._verdict_kernels`: J for the rank report,
@@ -136,7 +142,8 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
     stop = raw.stop_reason or STOP_OF_STATUS.get(raw.status, "failed")
     return compiled_result(vk, po, ps, _plan(po), compiled.arrays(ps.kernel),
                            (raw.status, raw.message, raw.method, raw.iterations, stop), stack, xs,
-                           _canonical_signs(po, xs * f), f, (_consts(ps), _consts(po)), goal, tol)
+                           _canonical_signs(po, xs * f), f, (_consts(ps), _consts(po)), goal, tol,
+                           keep_history)
 
 
 def takes_compiled(po: Problem, ps: Problem) -> bool:
@@ -148,7 +155,7 @@ def takes_compiled(po: Problem, ps: Problem) -> bool:
 
 def compiled_result(vk, po: Problem, ps: Problem, plan, K: tuple, head: tuple, stack: np.ndarray,
                     xs: np.ndarray, x: np.ndarray, f: np.ndarray, consts: tuple, goal: str,
-                    tol: float) -> SynthesisResult | None:
+                    tol: float, keep_history: str = "auto") -> SynthesisResult | None:
     """:func:`finish_compiled` once it is known to take the problem (:func:`takes_compiled`):
     ``vk`` the verdict pass, ``plan`` ``po``'s, ``K`` ``ps``'s kernel arrays, ``head`` (status,
     message, method, iterations, stop reason), ``stack`` the iterates of ``ps``, ``xs`` the last
@@ -186,7 +193,9 @@ def compiled_result(vk, po: Problem, ps: Problem, plan, K: tuple, head: tuple, s
         objective_initial=f0, objective_final=final, design_initial=d0, design=po.design_values(x, z),
         coordinates=Deferred(lambda: po.coordinates_of(z)),
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
-        rank=rank, history=list(X), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
+        rank=rank, history=list(X) if keep_history == "auto" and X.size * 8 <= _history.BUDGET  # (its calls
+        # are the lean path's: tests/test_lean.py counts them)
+        else _history.kept(po, X, keep_history), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
         kernel="compiled")
 
 

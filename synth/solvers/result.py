@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from . import compiled
+from .history import what_kept
 from .outcome import Assessment, Deferred, _OnFirstRead, assess_from_report
 
 __all__ = ["Deferred", "RankReport", "RawResult", "SynthesisResult", "rank_of_dense", "rank_report"]
@@ -79,6 +80,7 @@ class SynthesisResult:
     constraints: list[dict[str, Any]] = _OnFirstRead()
     checks: list[dict[str, Any]] = _OnFirstRead()
     rank: RankReport
+    #: every iterate (a list), or beyond the history budget a PartialHistory (:attr:`history_kept`)
     history: list[np.ndarray]
     cost_history: list[float]
     stop_reason: str = ""
@@ -127,6 +129,13 @@ class SynthesisResult:
         return self.assessment.warnings
 
     @property
+    def history_kept(self) -> str:
+        """What :attr:`history` holds: ``"full"`` (every iterate) or ``"ends"`` (beyond the budget
+        of :mod:`synth.solvers.history`: the first and last iterates in full, the design variables of
+        each, ΦᵀΦ in :attr:`cost_history`; ``keep_history="full"`` keeps them all)."""
+        return what_kept(self.history)
+
+    @property
     def status_name(self) -> str:
         return STATUS.get(self.status, str(self.status))
 
@@ -162,6 +171,7 @@ class SynthesisResult:
                 "undetermined_design": r.undetermined_design, "note": r.note,
             },
             "objective_history": self.cost_history,
+            "history_kept": self.history_kept,
             "strategy": None if self.strategy is None else self.strategy.to_dict(),
         }
 

@@ -80,7 +80,7 @@ from ..core.model import Model
 from ..core.problem import Problem
 from ..core.reuse import compile_model
 from ..spec.units import Scaler, converted_last
-from . import compiled
+from . import compiled, history
 from .common import project
 from .front import (
     _canonical_signs,
@@ -233,40 +233,67 @@ def solve_model(model: Model, method: str = "gn", goal: str = "exact", tol: floa
     if sc is None:
         return solve(problem or compile_model(model), method=method, goal=goal, tol=tol, **options)
     check_method(method, goal)
+    keep = history.check_keep(options.pop("keep_history", "auto"))
     raw = run(ps, ps.x0, method, options, goal)
     f = sc.x_factor(ps)
     xs = _canonical_signs(ps, raw.x)
     po = problem or compile_model(model)
     if raw.kernel == "compiled":  # the verdict's numbers from one compiled pass, when it takes po
-        res = finish_compiled(po, ps, raw, xs, f, goal, tol)
+        res = finish_compiled(po, ps, raw, xs, f, goal, tol, keep)
         if res is not None:
             if keep_lean is not None and problem is not None:  # built on the second such call:
                 # a problem solved once (explore's starts) does not pay for it
-                keep_lean[-1] = False if keep_lean[-1] is None else Lean.of(problem, ps, f, method, goal, tol, options)
+                keep_lean[-1] = False if keep_lean[-1] is None else Lean.of(problem, ps, f, method, goal, tol,
+                                                                            options, keep)
             return res
-    return finish_numpy(po, ps, raw, xs, f, goal, tol)
+    return finish_numpy(po, ps, raw, xs, f, goal, tol, keep)
 
 
 def finish_numpy(po: Problem, ps: Problem, raw: Any, xs: np.ndarray, f: np.ndarray, goal: str,
-                 tol: float) -> SynthesisResult:
+                 tol: float, keep_history: str = "auto") -> SynthesisResult:
     """The result of ``raw`` (a solve of ``ps``, ``po``'s model in characteristic units; ``xs``
     its iterate with canonical signs, ``f`` the factor back) on ``po``, by numpy: the rank report
     on ``ps``, the history and everything else on the model as written. ``raw`` is changed (its
-    iterates into the model's units)."""
+    iterates into the model's units, and beyond the history's budget only the ones kept)."""
+    n = len(raw.trace.x)
+    if history.drops(po, n, keep_history):
+        _history_by_row(po, raw, f)  # no stack of every iterate, nor of their residuals
+    else:
+        # the history in the model's units: one product of the stacked iterates (the numbers of
+        # x_t * f, each a row of its own array)
+        X = np.array(raw.trace.x, float).reshape(n, f.size) * f
+        raw.trace.x = list(X)
+        # ΦᵀΦ of the model as written along the history, once: one batched evaluation (row t is
+        # residual(x_t) bit for bit), each summed as cost() does
+        costs = compiled.history_costs(po, raw.trace.x) if getattr(raw, "kernel", "") == "compiled" else None
+        if costs is None:
+            R = po.residuals(X) if raw.trace.x else np.zeros((0, po.m))
+            costs = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
+        raw.trace.cost = costs
+        del X
     rank = rank_report(ps, xs)
     raw.x = xs * f
-    # the history in the model's units: one product of the stacked iterates (the numbers of
-    # x_t * f, each a row of its own array)
-    X = np.array(raw.trace.x, float).reshape(len(raw.trace.x), f.size) * f
-    raw.trace.x = list(X)
-    # ΦᵀΦ of the model as written along the history, once: one batched evaluation (row t is
-    # residual(x_t) bit for bit), each summed as cost() does
-    costs = compiled.history_costs(po, raw.trace.x) if getattr(raw, "kernel", "") == "compiled" else None
-    if costs is None:
-        R = po.residuals(X) if raw.trace.x else np.zeros((0, po.m))
-        costs = [float(c @ c) for c in map(np.copy, R)]  # a fresh row: the same dot as cost()
+    return finish(po, po.x0, raw, goal, tol, rank, keep_history)
+
+
+def _history_by_row(po: Problem, raw: Any, f: np.ndarray) -> None:
+    """:func:`finish_numpy`'s history beyond its budget, one iterate at a time: x_t * f (the
+    numbers of the stacked product), its ΦᵀΦ on the model as written (``residual(x_t)``: the row
+    the batched evaluation gives, summed as cost() does), the design of each, the first and last
+    whole (:class:`synth.solvers.history.PartialHistory`); each iterate is dropped once read."""
+    xs, costs, design, ends = raw.trace.x, [], [], []
+    n = len(xs)
+    for t in range(n):
+        x = np.asarray(xs[t], float) * f
+        xs[t] = None
+        r = po.residual(x)
+        costs.append(float(r @ r))
+        design.append(po.design_values(x))
+        if t in (0, n - 1):
+            ends.append(x)
+    raw.trace.x = history.PartialHistory(ends[0], ends[-1], design, n * po.nx * 8, history.BUDGET)
+    raw.trace.stack = None
     raw.trace.cost = costs
-    return finish(po, po.x0, raw, goal, tol, rank)
 
 
 class Lean:
@@ -282,11 +309,11 @@ class Lean:
     solving the same problem share it (the loop allocates its work arrays per call)."""
 
     __slots__ = ("problem", "ps", "po", "f", "K", "ts", "vk", "plan", "kernel", "step_fraction", "max_iter",
-                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args")
+                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args", "keep")
 
     @classmethod
     def of(cls, problem: Problem, ps: Problem, f: np.ndarray, method: str, goal: str, tol: float,
-           options: dict[str, Any]) -> Lean | None:
+           options: dict[str, Any], keep_history: str = "auto") -> Lean | None:
         """The lean path of a call that the full path just solved with the compiled loop and
         finished with the compiled verdict pass, or None when such a call may take another road
         (another method; a least-squares goal, which may split the rows; the kernel not loaded)."""
@@ -304,7 +331,7 @@ class Lean:
         self.ts = compiled.trial_fractions(kw["line_search_points"])
         self.kernel, self.step_fraction, self.max_iter = kw["kernel"], kw["step_fraction"], kw["max_iter"]
         self.cost_tol, self.ftol, self.xtol = kw["cost_tol"], kw["ftol"], kw["xtol"]
-        self.goal, self.tol, self.start = goal, tol, None
+        self.goal, self.tol, self.start, self.keep = goal, tol, None, keep_history
         # the design variables _canonical_signs may flip, of each problem (structure)
         self.signs = (_squared_only(ps), _squared_only(problem))
         return self
@@ -340,7 +367,7 @@ class Lean:
         if so:
             _flipped(x, so, po, copy=False)
         return compiled_result(self.vk, po, ps, self.plan, self.K, (status, text, "gn", it, reason), X[:nt], xs, x,
-                               self.f, (start[5][1], _consts(po)), self.goal, self.tol)
+                               self.f, (start[5][1], _consts(po)), self.goal, self.tol, self.keep)
 
     def _selected(self) -> bool:
         """Whether this call's kernel choice is the compiled loop (compiled.wanted(selected(...))
