@@ -140,8 +140,9 @@ def test_kernel_layout_and_pattern_equal_the_old_ones(make, monkeypatch):
     indices, indptr, slot, uniq = old_csr(rows[keep], cols[keep], p.m, p.nx)
     _same(p._csr_indices, indices, "csr indices")
     _same(p._csr_indptr, indptr, "csr indptr")
-    _same(p._slot, slot, "slot")
-    _same(p._kernel_slot, np.searchsorted(uniq, p.kernel.jac_key), "kernel slot")
+    # the slots in CSR's own index type (int32 when it fits: 6 + 4 MiB at 10,000 precision points)
+    _same(p._slot, slot.astype(p._csr_indices.dtype), "slot")
+    _same(p._kernel_slot, np.searchsorted(uniq, p.kernel.jac_key).astype(p._csr_indices.dtype), "kernel slot")
 
 
 def _old_pattern(p: Problem) -> tuple[np.ndarray, np.ndarray]:
