@@ -142,6 +142,12 @@ class Problem(BatchEvaluation, Reporting):
             # the arguments as views of the one gather (the same values): a second copy of every
             # group's index arrays was a tenth of a 10,000-point problem's memory
             index = [ixcat[:, c] for c in cuts]
+            r0 = 0
+            for inst in insts:  # and each instance's arguments as views of it too (the same
+                # values; its own copies were another tenth)
+                r1 = r0 + inst.n_rows
+                inst.index = [ix[r0:r1] for ix in index]
+                r0 = r1
             self._groups.append((kind, index, w[:, None, None]))
             self._fused.append((ixcat, cuts, None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
