@@ -248,7 +248,10 @@ class CompiledView:
         s, K, nx, m = self._p.block_structure, self._K, self._p.nx, self._p.m
         N, nb, nd, mb = s.N, s.nb, s.nd, s.mb
         nf, nv, e = K[3].size, K[3].size + K[5].size, np.empty
-        W = (self._z(x), e(nf), e(nv), np.ones(nv), e(m), e(m), e(nx))
+        # the factor values are the forms when there is no special factor (one array for both,
+        # the same numbers); f′ is never read by this loop (its residuals take no derivative)
+        y = e(nf)
+        W = (self._z(x), y, y if nv == nf else e(nv), np.ones(0), e(m), e(m), e(nx))
         A = (e(nf), e(m), e(m), e(m), e(ts.size))
         B = (e((nd, nd)), e(nx), e((N, nb, nb)), e((nb, nb)), e((self._bk.CHUNK * nb, nd + 1)), e((nd + 1, nd + 1)),
              e(nd), e(self._loop[0].size - 1), e(nx), e(nb), e(self._nval), e(nx), e(nx))
