@@ -153,18 +153,16 @@ def load_sweep() -> bool:
         return _sweep["module"] is not None
     try:
         from . import _sweep_kernels as k
-        from .compiled import INDEX
 
-        i, f = (lambda *a: np.array(a, INDEX)), (lambda *a: np.array(a, float))
+        i, f = (lambda *a: np.array(a, np.int64)), (lambda *a: np.array(a, float))
         # forms y0 = x, y1 = c, y2 = 1; terms 1·y0·y0 and −1·y1·y2 into row 0; ∂/∂x: both y0 factors
-        K = (i(0, 1), f(1.0, 1.0), np.array([0, 1], np.int64), f(0.0, 0.0, 1.0), i(), i(),
-             np.array([[0, 1], [0, 2]], INDEX), f(1.0, -1.0), np.array([0, 0], np.int64), 1, i(0, 2),
-             f(1.0, 1.0), i(), i(0, 0), True, i(0), i(0), f(1.0))
+        K = (i(0, 1), f(1.0, 1.0), i(0, 1), f(0.0, 0.0, 1.0), i(), i(), np.array([[0, 1], [0, 2]], np.int64),
+             f(1.0, -1.0), i(0, 0), 1, i(0, 2), f(1.0, 1.0), i(), i(0, 0), True, i(0), i(0), f(1.0))
         c, q = f(2.0), f(2.0**0.5)
         k.solve(f(1.5), np.concatenate([q, c]), K, 1, 1e-24, 30)
         k.follow(f(2.0, 2.1), q, 2.0, c.copy(), K, 0, 1e-24, 2.0, 0.3, 1e-9)
         vals = np.linspace(2.05, 2.8, 16)
-        idx = np.array([7, 15], np.int64)  # (the sweep's own index type, not the kernel arrays')
+        idx = i(7, 15)
         k.correct(vals, q, 2.0, idx, np.sqrt(vals[idx])[:, None].copy(), c.copy(), K, 0, 1e-24, 2.0, 0.3, 1e8)
         _sweep["module"] = k
     except Exception as e:  # numba absent or broken: numpy

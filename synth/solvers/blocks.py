@@ -53,7 +53,7 @@ def _warm(k, rk, lk) -> None:
     k.predicted(one, one, one, 1, 1, 1, ptr, two)
     rk.rank_parts(one, 1, 1, 1, 1, ptr, two, 1e-9)
     rk.largest_singular(one, 1, 1, 1, ptr, two, 2, 5)
-    K = compiled.arrays(_tiny_kernel())
+    K = compiled.arrays(_tiny_kernel(), index=compiled.INDEX)  # (a large problem's index type)
     z = np.ones(K[0].max() + 1)
     k.along(z, np.ones(z.size), K, np.ones(1))
     k.jacobian_values(z, K, K[13].size, np.arange(K[10].size))

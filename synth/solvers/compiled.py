@@ -91,8 +91,8 @@ def _load() -> None:
 
 def _tiny() -> tuple:
     """The arrays of Φ(x) = x² − 2 (one form, one term of two factors) in :func:`arrays`' types."""
-    i, f = (lambda *a: np.array(a, INDEX)), (lambda *a: np.array(a, float))
-    return (i(0), f(1.0), _i64([0]), f(0.0), i(), i(), np.zeros((2, 1), INDEX), f(1.0), _i64([0]), 1,
+    i, f = (lambda *a: np.array(a, np.int64)), (lambda *a: np.array(a, float))
+    return (i(0), f(1.0), i(0), f(0.0), i(), i(), np.zeros((2, 1), np.int64), f(1.0), i(0), 1,
             i(0, 1), f(1.0, 1.0), i(), i(0, 0), True, i(0), i(0), f(1.0))
 
 
@@ -259,12 +259,15 @@ def eligible(problem) -> bool:
             and not hasattr(problem, "predicted_reduction") and hasattr(problem, "residuals"))
 
 
-#: the index type of the kernel arrays (:func:`arrays`, :func:`_tiny`) but form_id and term_row
-#: (int64, as the fused kernel keeps them for numpy's bincount): one compiled specialisation, the
-#: one ``python -m natsynth.build_kernel`` builds. int32: the fused kernel's own index arrays are
-#: int32 (synth.core.fused), so K holds views of them, not int64 copies (62 MiB at 10,000 precision
-#: points); a problem whose indices do not fit gets int64 (numba then compiles that specialisation
-#: at its first use, once per machine)
+#: the index type of a large problem's kernel arrays (nx > DENSE_LIMIT: the block-arrow kernels'
+#: problems) but form_id and term_row (int64, as the fused kernel keeps them for numpy's bincount):
+#: the fused kernel's own index arrays are int32 (synth.core.fused), so K holds views of them, not
+#: int64 copies (62 MiB at 10,000 precision points). A problem the dense kernels take keeps int64
+#: throughout, their one specialisation (int32 measured 1.5-4 % slower on the wipers' loop); a
+#: large problem whose indices overflow int32 gets int64 too (numba compiles that specialisation
+#: of the block kernels at its first use, once per machine). ``python -m natsynth.build_kernel``
+#: builds both: the dense kernels' warm-up passes int64 arrays (:func:`_tiny`), the block kernels'
+#: INDEX ones (``blocks._warm``).
 INDEX = np.int32
 _INDEX_LIMIT = 2**31 - 1
 
@@ -278,25 +281,25 @@ def _f64(a) -> np.ndarray:
 
 
 def _index_type(fk) -> type:
-    """:data:`INDEX` when every index of ``fk``'s arrays (and of the dense J's positions, kept when
-    a dense kernel may take the problem) fits it, else int64."""
+    """int64 for a problem the dense kernels may take (``nx`` ≤ DENSE_LIMIT), else :data:`INDEX`
+    when every index of ``fk``'s arrays fits it, else int64."""
+    if fk.nx <= DENSE_LIMIT:
+        return np.int64
     tops = [fk.nz, fk.nforms + sum(src.size for _, src in fk.special), fk.e_q.size, fk.rows.size,
             len(fk.F) * fk.nterms]
-    if fk.nx <= DENSE_LIMIT and fk.jac_key.size:
-        tops.append(int(fk.jac_key[-1]))
     return INDEX if max(tops) < _INDEX_LIMIT else np.int64
 
 
-def arrays(fk) -> tuple:
-    """The flat arrays of a FusedKernel, contiguous, kept on the kernel: float, the form and term
-    rows int64, every other index :data:`INDEX`; views of the kernel's own arrays where their type
-    is that already (all but the three arrays of the forms' entries on unknowns). The dense J's positions
-    (K[13]) only when ``fk.nx`` ≤ DENSE_LIMIT: every compiled path that forms a dense J takes only
-    such problems (:func:`eligible`); a larger one gets an empty array (at 10,000 precision points
-    they were 9.5 MiB of int64 that nothing read)."""
-    K = getattr(fk, "_compiled_arrays", None)
+def arrays(fk, index: type | None = None) -> tuple:
+    """The flat arrays of a FusedKernel, contiguous: float, the form and term rows int64, every
+    other index in ``index`` (default :func:`_index_type`'s, and then kept on the kernel); views
+    of the kernel's own arrays where their type is that already. The dense J's positions (K[13])
+    only when ``fk.nx`` ≤ DENSE_LIMIT: every compiled path that forms a dense J takes only such
+    problems (:func:`eligible`); a larger one gets an empty array (at 10,000 precision points they
+    were 9.5 MiB that nothing read)."""
+    K = getattr(fk, "_compiled_arrays", None) if index is None else None
     if K is None:
-        idx = _index_type(fk)
+        idx = _index_type(fk) if index is None else index
         ix = lambda a: np.ascontiguousarray(a, idx)  # noqa: E731
         sp_func = np.concatenate([np.full(src.size, f, idx) for f, src in fk.special]) \
             if fk.special else np.zeros(0, idx)
@@ -309,7 +312,8 @@ def arrays(fk) -> tuple:
              ix(sp_src), ix(np.stack(fk.F) if F is None else F), _f64(fk.coef), _i64(fk.term_row), int(fk.rows.size),
              ix(fk.e_q), _f64(fk.e_u), ix(e_fac), ix(e_dense), bool(fk.polynomial),
              ix(fk.form_id[moving]), ix(fk.form_cols[moving]), _f64(fk.form_vals[moving]))
-        fk._compiled_arrays = K
+        if index is None:
+            fk._compiled_arrays = K
     return K
 
 
