@@ -101,3 +101,34 @@ def test_whole_job_rss_of_a_small_job():
     assert "error" not in got, got
     assert 0 < got["rss_peak_bytes"] < got["baseline_bytes"]
     assert got["peak_bytes"] == got["baseline_bytes"] + got["rss_peak_bytes"]
+
+
+def test_instance_arguments_are_views_of_their_groups_gather():
+    p = scaled_problem(6)
+    ref = Problem.from_model(p.model)  # the same build; its gathers compared against each instance
+    for inst in p.instances:
+        assert any(np.shares_memory(inst.index[0], ixcat) for ixcat, _, _ in p._fused)
+    for a, b in zip(p.instances, ref.instances):
+        assert all(np.array_equal(u, v) for u, v in zip(a.index, b.index))
+    np.testing.assert_array_equal(p.residual(p.x0), ref.residual(ref.x0))
+
+
+def test_large_problems_kernel_arrays_are_views_not_int64_copies():
+    """A problem only the block kernels take (nx > DENSE_LIMIT) gets its kernel arrays as views of
+    the fused kernel's int32 ones (compiled.INDEX), no dense-J positions; a small one keeps the
+    dense kernels' one specialisation, int64 throughout, with the same values."""
+    from natsynth.synth.solvers import compiled
+    from natsynth.synth.solvers.common import DENSE_LIMIT
+
+    big = scaled_problem(20)
+    assert big.nx > DENSE_LIMIT
+    fk, K = big.kernel, compiled.arrays(big.kernel)
+    for i, own in ((0, fk.form_cols), (2, fk.form_id), (6, fk.F_stack), (8, fk.term_row), (10, fk.e_q)):
+        assert np.shares_memory(K[i], own), i
+    assert K[0].dtype == K[6].dtype == K[10].dtype == compiled.INDEX and K[13].size == 0
+    small = scaled_problem(3)
+    assert small.nx <= DENSE_LIMIT
+    Ks = compiled.arrays(small.kernel)
+    assert all(a.dtype in (np.int64, np.float64) for a in Ks if isinstance(a, np.ndarray))
+    np.testing.assert_array_equal(Ks[13], small.kernel.jac_key[small.kernel.e_entry])
+    np.testing.assert_array_equal(Ks[6], np.stack(small.kernel.F))
