@@ -136,12 +136,16 @@ def test_kernel_layout_and_pattern_equal_the_old_ones(make, monkeypatch):
     rows, cols = _old_pattern(p)
     keep = cols < p.nx
     _same(seen["key"], rows[keep].astype(np.int64) * max(p.nx, 1) + cols[keep], "pattern keys")
-    _same(p._gkeep, keep, "pattern kept")
+    if p._rest:  # (every row fused: no scatter, so neither is kept)
+        _same(p._gkeep, keep, "pattern kept")
+    else:
+        assert p._gkeep is None and p._slot is None
     indices, indptr, slot, uniq = old_csr(rows[keep], cols[keep], p.m, p.nx)
     _same(p._csr_indices, indices, "csr indices")
     _same(p._csr_indptr, indptr, "csr indptr")
     # the slots in CSR's own index type (int32 when it fits: 6 + 4 MiB at 10,000 precision points)
-    _same(p._slot, slot.astype(p._csr_indices.dtype), "slot")
+    if p._rest:
+        _same(p._slot, slot.astype(p._csr_indices.dtype), "slot")
     _same(p._kernel_slot, np.searchsorted(uniq, p.kernel.jac_key).astype(p._csr_indices.dtype), "kernel slot")
 
 

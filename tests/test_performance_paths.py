@@ -73,7 +73,8 @@ def test_cached_csr_jacobian_equals_coo_assembly(name, p):
 def test_duplicate_entries_are_summed():
     p = Problem.from_model(_spatial_model())
     # the lincomb names W and P in two basis operands: more Jacobian values than CSR slots
-    assert p._slot.size > p._csr_indices.size
+    # (every row fused: the kernel's own values, summed into its entries; else the scatter's)
+    assert (p.kernel.e_q.size if p._slot is None else p._slot.size) > p._csr_indices.size
     x = p.x0 + RNG.normal(scale=0.05, size=p.nx)
     np.testing.assert_allclose(p.jacobian(x).toarray(), p.jacobian_coo(x).toarray(), rtol=1e-15)
 

@@ -197,7 +197,11 @@ class Problem(BatchEvaluation, Reporting):
         self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
         self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
         del rows
-        self._slot = slot.astype(idx_dtype, copy=False)  # (a slot < nnz: CSR's own index type)
+        # each kept value's CSR slot (< nnz: CSR's own index type), read only by the unfused rows'
+        # scatter; with every row fused there is none to build (the kernel has its own slots)
+        self._slot = slot.astype(idx_dtype, copy=False) if self._rest else None
+        if not self._rest:
+            self._gkeep = None
         del slot
         self._build_scatter()
         self._block_structure: BlockArrow | None | bool = False  # not built yet
@@ -220,6 +224,8 @@ class Problem(BatchEvaluation, Reporting):
         self._scatter: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     def _scatter_indices(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        if self._scatter is None and not self._rest:
+            self._scatter = []  # every value is the kernel's: no block is scattered
         if self._scatter is None:
             nnz, mn = self._csr_indices.size, self.m * self.nx
             total = int(sum(R * m * k for R, m, k in self._block_shapes))
