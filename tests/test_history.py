@@ -109,6 +109,7 @@ def test_block_arrow_solve_beyond_the_budget(monkeypatch):
     assert part.cost_history == full.cost_history
 
 
+@pytest.mark.slow  # ~5 s (both kernels on four problems); the numpy side is in the default set above
 def test_numpy_and_kernel_keep_the_same(monkeypatch):
     pytest.importorskip("numba")
     from natsynth.synth.solvers import compiled
