@@ -142,6 +142,12 @@ class Problem(BatchEvaluation, Reporting):
             # the arguments as views of the one gather (the same values): a second copy of every
             # group's index arrays was a tenth of a 10,000-point problem's memory
             index = [ixcat[:, c] for c in cuts]
+            r0 = 0
+            for inst in insts:  # and each instance's arguments as views of it too (the same
+                # values; its own copies were another tenth)
+                r1 = r0 + inst.n_rows
+                inst.index = [ix[r0:r1] for ix in index]
+                r0 = r1
             self._groups.append((kind, index, w[:, None, None]))
             self._fused.append((ixcat, cuts, None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
@@ -191,11 +197,16 @@ class Problem(BatchEvaluation, Reporting):
         self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
         self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
         del rows
-        self._slot = slot
+        # each kept value's CSR slot (< nnz: CSR's own index type), read only by the unfused rows'
+        # scatter; with every row fused there is none to build (the kernel has its own slots)
+        self._slot = slot.astype(idx_dtype, copy=False) if self._rest else None
+        if not self._rest:
+            self._gkeep = None
+        del slot
         self._build_scatter()
         self._block_structure: BlockArrow | None | bool = False  # not built yet
         if self.kernel is not None:  # the kernel's (row, unknown) entries, as CSR slots
-            self._kernel_slot = np.searchsorted(uniq, self.kernel.jac_key)
+            self._kernel_slot = np.searchsorted(uniq, self.kernel.jac_key).astype(idx_dtype, copy=False)
             assert np.array_equal(uniq[self._kernel_slot], self.kernel.jac_key)
         self._rest_duplicates: bool | None = None  # known after the scatter is built
 
@@ -213,6 +224,8 @@ class Problem(BatchEvaluation, Reporting):
         self._scatter: list[tuple[np.ndarray, np.ndarray]] | None = None
 
     def _scatter_indices(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        if self._scatter is None and not self._rest:
+            self._scatter = []  # every value is the kernel's: no block is scattered
         if self._scatter is None:
             nnz, mn = self._csr_indices.size, self.m * self.nx
             total = int(sum(R * m * k for R, m, k in self._block_shapes))

@@ -52,8 +52,8 @@ def _warm(k, rk, lk) -> None:
     k.normal_step(one, one, 0.0, 1e-12, 1, 1, 1, 1, ptr, qend, two, two, two)  # BlockArrow's int64
     rk.rank_parts(one, 1, 1, 1, 1, ptr, two, 1e-9)
     rk.largest_singular(one, 1, 1, 1, ptr, two, 2, 5)
+    K = compiled.arrays(_tiny_kernel(), index=compiled.INDEX)  # (a large problem's index type)
     lk.slots(lk.entries_of(np.array([0, 3], np.int32), np.array([2, 4]), 1, 1, 1, 1, 1)[3], two)
-    K = compiled.arrays(_tiny_kernel())
     z = np.ones(K[0].max() + 1)
     k.along(z, np.ones(z.size), K, np.ones(1))
     # the compiled view's int32 indices (_index_type), every array of the size its kernels read
@@ -285,7 +285,10 @@ class CompiledView:
         s, K, nx, m = self._p.block_structure, self._K, self._p.nx, self._p.m
         N, nb, nd = s.N, s.nb, s.nd
         nf, nv, e = K[3].size, K[3].size + K[5].size, np.empty
-        W = (self._z(x), e(nf), e(nv), np.ones(nv), e(m), e(m), e(nx))
+        # the factor values are the forms when there is no special factor (one array for both,
+        # the same numbers); f′ is never read by this loop (its residuals take no derivative)
+        y = e(nf)
+        W = (self._z(x), y, y if nv == nf else e(nv), np.ones(0), e(m), e(m), e(nx))
         B = (e((nd, nd)), e(nx), e((N, nb, nb)), e((nb, nb)), e((self._bk.CHUNK * nb, nd + 1)), e((nd + 1, nd + 1)),
              e(nd), e(self._loop[0].size - 1), e(nx), e(nb), e(self._nval), e(nx), e(nx))
         return W, B

@@ -53,7 +53,9 @@ _SOURCE = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_kernels.py"
 _SOURCES = tuple(os.path.join(os.path.dirname(_SOURCE), f) for f in ("_kernels.py", "_block_kernels.py",
                                                                      "_block_loop.py", "_rank_kernels.py",
                                                                      "_sweep_kernels.py", "_sweep_linalg.py",
-                                                                     "_verdict_kernels.py"))
+                                                                     "_verdict_kernels.py",
+                                                                     # (INDEX: the types its arrays pass)
+                                                                     "compiled.py"))
 _MARKER = "natsynth-kernel.warm"
 
 
@@ -257,6 +259,19 @@ def eligible(problem) -> bool:
             and not hasattr(problem, "predicted_reduction") and hasattr(problem, "residuals"))
 
 
+#: the index type of a large problem's kernel arrays (nx > DENSE_LIMIT: the block-arrow kernels'
+#: problems) but form_id and term_row (int64, as the fused kernel keeps them for numpy's bincount):
+#: the fused kernel's own index arrays are int32 (synth.core.fused), so K holds views of them, not
+#: int64 copies (62 MiB at 10,000 precision points). A problem the dense kernels take keeps int64
+#: throughout, their one specialisation (int32 measured 1.5-4 % slower on the wipers' loop); a
+#: large problem whose indices overflow int32 gets int64 too (numba compiles that specialisation
+#: of the block kernels at its first use, once per machine). ``python -m natsynth.build_kernel``
+#: builds both: the dense kernels' warm-up passes int64 arrays (:func:`_tiny`), the block kernels'
+#: INDEX ones (``blocks._warm``).
+INDEX = np.int32
+_INDEX_LIMIT = 2**31 - 1
+
+
 def _i64(a) -> np.ndarray:
     return np.ascontiguousarray(a, np.int64)
 
@@ -265,21 +280,40 @@ def _f64(a) -> np.ndarray:
     return np.ascontiguousarray(a, float)
 
 
-def arrays(fk) -> tuple:
-    """The flat arrays of a FusedKernel, int64 and contiguous (one compiled specialisation),
-    kept on the kernel."""
-    K = getattr(fk, "_compiled_arrays", None)
+def _index_type(fk) -> type:
+    """int64 for a problem the dense kernels may take (``nx`` ≤ DENSE_LIMIT), else :data:`INDEX`
+    when every index of ``fk``'s arrays fits it, else int64."""
+    if fk.nx <= DENSE_LIMIT:
+        return np.int64
+    tops = [fk.nz, fk.nforms + sum(src.size for _, src in fk.special), fk.e_q.size, fk.rows.size,
+            len(fk.F) * fk.nterms]
+    return INDEX if max(tops) < _INDEX_LIMIT else np.int64
+
+
+def arrays(fk, index: type | None = None) -> tuple:
+    """The flat arrays of a FusedKernel, contiguous: float, the form and term rows int64, every
+    other index in ``index`` (default :func:`_index_type`'s, and then kept on the kernel); views
+    of the kernel's own arrays where their type is that already. The dense J's positions (K[13])
+    only when ``fk.nx`` ≤ DENSE_LIMIT: every compiled path that forms a dense J takes only such
+    problems (:func:`eligible`); a larger one gets an empty array (at 10,000 precision points they
+    were 9.5 MiB that nothing read)."""
+    K = getattr(fk, "_compiled_arrays", None) if index is None else None
     if K is None:
-        sp_func = np.concatenate([np.full(src.size, f, np.int64) for f, src in fk.special]) \
-            if fk.special else np.zeros(0, np.int64)
-        sp_src = np.concatenate([src for _, src in fk.special]) if fk.special else np.zeros(0, np.int64)
-        e_fac = np.zeros(0, np.int64) if fk.e_factor is None else fk.e_factor
+        idx = _index_type(fk) if index is None else index
+        ix = lambda a: np.ascontiguousarray(a, idx)  # noqa: E731
+        sp_func = np.concatenate([np.full(src.size, f, idx) for f, src in fk.special]) \
+            if fk.special else np.zeros(0, idx)
+        sp_src = np.concatenate([src for _, src in fk.special]) if fk.special else np.zeros(0, idx)
+        e_fac = np.zeros(0, idx) if fk.e_factor is None else fk.e_factor
+        e_dense = fk.jac_key[fk.e_entry] if fk.nx <= DENSE_LIMIT else np.zeros(0, idx)
+        F = getattr(fk, "F_stack", None)
         moving = fk.form_cols < fk.nx
-        K = (_i64(fk.form_cols), _f64(fk.form_vals), _i64(fk.form_id), _f64(fk.form_const), _i64(sp_func),
-             _i64(sp_src), _i64(np.stack(fk.F)), _f64(fk.coef), _i64(fk.term_row), int(fk.rows.size),
-             _i64(fk.e_q), _f64(fk.e_u), _i64(e_fac), _i64(fk.jac_key[fk.e_entry]), bool(fk.polynomial),
-             _i64(fk.form_id[moving]), _i64(fk.form_cols[moving]), _f64(fk.form_vals[moving]))
-        fk._compiled_arrays = K
+        K = (ix(fk.form_cols), _f64(fk.form_vals), _i64(fk.form_id), _f64(fk.form_const), ix(sp_func),
+             ix(sp_src), ix(np.stack(fk.F) if F is None else F), _f64(fk.coef), _i64(fk.term_row), int(fk.rows.size),
+             ix(fk.e_q), _f64(fk.e_u), ix(e_fac), ix(e_dense), bool(fk.polynomial),
+             ix(fk.form_id[moving]), ix(fk.form_cols[moving]), _f64(fk.form_vals[moving]))
+        if index is None:
+            fk._compiled_arrays = K
     return K
 
 
