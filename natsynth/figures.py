@@ -165,7 +165,9 @@ def _evolution(model, result, drive, point, problem) -> list[tuple[str, np.ndarr
     hist = result.history
     if not hist or len(hist[0]) != problem.nx:
         return []  # another strategy's iterates (another layout): no Fig. 9 to draw
-    picks = sorted({0, len(hist) // 4, len(hist) // 2, len(hist) - 1})
+    # beyond the history budget only the first and last iterates are kept in full (history_kept)
+    full = getattr(result, "history_kept", "full") == "full"
+    picks = sorted({0, len(hist) // 4, len(hist) // 2, len(hist) - 1} if full else {0, len(hist) - 1})
     out = []
     for i in picks:
         x = hist[i]

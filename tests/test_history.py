@@ -132,3 +132,21 @@ def test_numpy_and_kernel_keep_the_same(monkeypatch):
             np.testing.assert_allclose(v, u, rtol=1e-12, atol=1e-12 * np.abs(u).max())
         assert [d.keys() for d in a.history.design] == [d.keys() for d in b.history.design]
     assert os.environ["NATSYNTH_KERNEL"] == "compiled"
+
+
+def test_fig9_beyond_the_budget_draws_the_kept_iterates(monkeypatch):
+    """Paper Fig. 9 (natsynth.figures._evolution) reads iterates: beyond the budget it draws the
+    first and last (the ones kept), the same curves as from the full history, and never raises."""
+    from natsynth.synth.core.drive import Drive
+
+    from natsynth.figures import _evolution
+
+    model = load_spec(ROOT / "examples" / "fourbar_path.toml")
+    problem, drive = Problem.from_model(model), Drive.from_meta(model.meta["drive"])
+    point = next(n for n, e in model.entities.items() if e.kind == "prescribed" and not e.vector)
+    full = _evolution(model, synthesize(model), drive, point, problem)
+    monkeypatch.setattr(history, "BUDGET", 0)
+    part = _evolution(model, synthesize(model), drive, point, problem)
+    assert len(full) == 4 and len(part) == 2
+    for (la, ca), (lb, cb) in zip(part, (full[0], full[-1])):
+        assert la == lb and np.array_equal(ca, cb)
