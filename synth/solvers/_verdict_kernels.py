@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from ._block_kernels import _cholesky
-from ._kernels import _dot, _ints, jacobian, residual
+from ._kernels import _dot, _ints, gn_loop, jacobian, residual
 
 
 @njit(cache=True)
@@ -107,20 +107,37 @@ def full_rank_proven(J):
 
 
 @njit(cache=True)
-def post(xs, K, cs, X, x, co, e, pix, powers, power_of, hard, joint, tol):
+def post(xs, K, cs, X, x, co, e, pix, powers, power_of, hard, joint, tol, t_el, t_ptr):
     """(J of the scaled problem at ``xs``, its full column rank proven, ΦᵀΦ at every row of ``X``
-    and at ``x`` (the model's problem), size, the scaled errors, the limit per distinct power, the
-    worst hard element (−1: none), hard rows hold, joint rows hold). See the module docstring.
-    ``K``: the kernel arrays of both problems (scaling changes constants only: ``cs`` the scaled
-    problem's, ``co`` the model's; the caller checks that the arrays are equal)."""
+    and at ``x`` (the model's problem), size, then :func:`judge`'s numbers). See the module
+    docstring. ``K``: the kernel arrays of both problems (scaling changes constants only: ``cs``
+    the scaled problem's, ``co`` the model's; the caller checks that the arrays are equal)."""
+    J, proven, costs, size = _head(xs, K, cs, X, x, co, pix)
+    scaled, lim, k, hard_ok, joints_ok, held, offs = judge(e, size, powers, power_of, hard, joint, tol, t_el, t_ptr)
+    return J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok, held, offs
+
+
+@njit(cache=True)
+def _head(xs, K, cs, X, x, co, pix):
+    """:func:`post`'s numbers that need no error vector: J at ``xs``, proven, the costs, size."""
     J = jacobian(np.concatenate((xs, cs)), K, xs.size)
     proven = full_rank_proven(J)
     ints = _ints()
     costs = np.empty(X.shape[0] + 1)
     _costs_into(X, K, co, costs, ints)
-    r = residual(np.concatenate((x, co)), K)
+    zo = np.concatenate((x, co))
+    r = residual(zo, K)
     costs[X.shape[0]] = _dot(r, r, ints)
-    size = _size(np.concatenate((x, co)), pix, ints)
+    return J, proven, costs, _size(zo, pix, ints)
+
+
+@njit(cache=True)
+def judge(e, size, powers, power_of, hard, joint, tol, t_el, t_ptr):
+    """The scaled errors |e| / (tol · size^k), the limit per distinct power, the worst hard
+    element (−1: none), hard rows hold, joint rows hold (:meth:`synth.solvers.verdict.Plan.judge`),
+    and per target row (its elements ``t_el[t_ptr[j]:t_ptr[j + 1]]``) whether it holds as a hard
+    row and its largest |error| (NaN when one is: ``np.maximum.reduce``'s), as
+    :meth:`synth.solvers.verdict.Plan.target_numbers` reads them."""
     lim = np.empty(powers.size)
     for i in range(powers.size):
         lim[i] = tol * size ** powers[i]
@@ -137,4 +154,48 @@ def post(xs, K, cs, X, x, co, e, pix, powers, power_of, hard, joint, tol):
     for j in range(joint.size):
         if not scaled[joint[j]] <= 1.0:
             joints_ok = False
-    return J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok
+    n = t_ptr.size - 1
+    held = np.empty(n, np.bool_)
+    offs = np.empty(n)
+    for j in range(n):
+        big = 0.0  # the scaled errors are never NaN (not finite: inf)
+        off = 0.0
+        for q in range(t_ptr[j], t_ptr[j + 1]):
+            g = t_el[q]
+            if q == t_ptr[j] or scaled[g] > big:
+                big = scaled[g]
+            a = np.abs(e[g])
+            if q == t_ptr[j] or np.isnan(a) or a > off:
+                off = a if not np.isnan(off) else off
+        held[j] = big <= 1.0
+        offs[j] = off
+    return scaled, lim, k, hard_ok, joints_ok, held, offs
+
+
+@njit(cache=True)
+def _flip(x, ix, lo, hi):
+    """:func:`synth.solvers.front._canonical_signs` in place, its flippable variables ``ix``."""
+    for i in ix:
+        if x[i] < 0 and lo[i] <= -x[i] <= hi[i]:
+            x[i] = -x[i]
+
+
+@njit(cache=True)
+def solve_post(x0, K, cs, lower, upper, ts, use_along, cost_tol, max_iter, ftol, xtol, cap, floor,
+               flip_s, flip_o, lo_o, hi_o, f, co, pix):
+    """The lean path's one compiled call (issue 28): :func:`synth.solvers._kernels.gn_loop` from
+    ``x0`` (its arguments as ``compiled.loop_args`` gives them), the canonical signs on the
+    scaled problem (``flip_s``, its bounds ``lower``/``upper``) and, after the factor ``f`` back,
+    on the model's (``flip_o``, ``lo_o``/``hi_o``), the history in the model's units, and
+    :func:`_head` at the result. Returns (iterations, stop code, ratio or step, ΦᵀΦ, xs, x, the
+    history, J, proven, the costs, size); the error vector's part (:func:`judge`) follows once
+    Python has the errors."""
+    xf, _, fc, it, code, val, X, _, nt = gn_loop(x0, K, cs, lower, upper, ts, use_along, cost_tol, max_iter,
+                                                 ftol, xtol, cap, floor)
+    xs = xf.copy()
+    _flip(xs, flip_s, lower, upper)
+    x = xs * f
+    _flip(x, flip_o, lo_o, hi_o)
+    Xo = X[:nt] * f
+    J, proven, costs, size = _head(xs, K, cs, Xo, x, co, pix)
+    return it, code, val, fc, xs, x, Xo, J, proven, costs, size

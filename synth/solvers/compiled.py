@@ -42,7 +42,7 @@ from .common import DENSE_LIMIT, Trace
 from .newton import MESSAGES, STATUS, stop_text
 
 __all__ = ["arrays", "build_in_background", "built", "bulk", "dense_jacobian", "eligible", "history_costs", "loop",
-           "ready", "run_gn", "stop_of", "trial_fractions", "selected", "wanted", "warm"]
+           "ready", "run_gn", "stop_head", "stop_message", "stop_of", "trial_fractions", "selected", "wanted", "warm"]
 
 _lock = threading.Lock()
 _state: dict = {"thread": None, "module": None, "error": None, "auto": None}
@@ -330,16 +330,26 @@ def loop_args(problem, K: tuple, ts: np.ndarray, *, max_iter: int, cost_tol: flo
 
 def stop_of(code: int, it: int, max_iter: int, f: float, val: float) -> tuple[int, str, str]:
     """(status, message, stop reason) of the loop's stop ``code`` (newton()'s words)."""
+    reason = _STOPS[code]
+    return STATUS.get(reason, -1), stop_message(code, it, max_iter, f, val), reason
+
+
+def stop_head(code: int) -> tuple[int, str]:
+    """(status, stop reason) of the loop's stop ``code``: :func:`stop_of` without its sentence."""
+    reason = _STOPS[code]
+    return STATUS.get(reason, -1), reason
+
+
+def stop_message(code: int, it: int, max_iter: int, f: float, val: float) -> str:
+    """The sentence of the loop's stop ``code`` (newton()'s words): :func:`stop_of`'s message."""
     k = _state["module"]
     reason = _STOPS[code]
     if code == k.STATIONARY:
-        text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", ratio=val)
-    elif code == k.SMALL_STEP:
-        text = stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", step=val)
-    else:
-        text = stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
-                         else None, detail=_DETAIL.get(code, ""))
-    return STATUS.get(reason, -1), text, reason
+        return stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", ratio=val)
+    if code == k.SMALL_STEP:
+        return stop_text(MESSAGES, reason, it, max_iter, f, None, detail="", step=val)
+    return stop_text(MESSAGES, reason, it, max_iter, f, MESSAGES["start"] if code == k.DIVERGED_START
+                     else None, detail=_DETAIL.get(code, ""))
 
 
 def history_costs(problem, X: list) -> list[float] | None:

@@ -156,27 +156,39 @@ def compiled_result(vk, po: Problem, ps: Problem, plan, K: tuple, head: tuple, s
     (``ps``'s, ``po``'s) as :func:`_consts` gives them. None when the pass refuses its arguments
     (the numpy finish then)."""
     X = stack * f
-    e, errors, check_errors = flat_errors(po, x)
+    errs = flat_errors(po, x)
     try:
-        J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
-            xs, K, consts[0], X, x, consts[1], e, plan.point_ix, plan.powers, plan.power_of, plan.hard,
-            plan.joint, float(tol))
+        numbers = vk.post(xs, K, consts[0], X, x, consts[1], errs[0], plan.point_ix, plan.powers, plan.power_of,
+                          plan.hard, plan.joint, float(tol), plan.t_el, plan.t_ptr)
     except refused():  # numba did not type / compile the pass for these arguments, or met a
         # float division by zero (its Python error model; numpy answers inf): the numpy finish,
         # which reads the same numbers. Anything else is a fault and raises.
         return None
+    return result_of(po, ps, plan, head, X, x, errs, numbers, goal, tol)
+
+
+def result_of(po: Problem, ps: Problem, plan, head: tuple, X: np.ndarray, x: np.ndarray, errs: tuple,
+              numbers: tuple, goal: str, tol: float) -> SynthesisResult:
+    """The result of a compiled solve from the compiled pass's ``numbers`` (J of ``ps``, its rank
+    proven, ΦᵀΦ along the history ``X`` and at ``x``, size, the scaled errors, limits, the worst
+    hard element, hard and joint rows hold, per target row held and its largest |error|) and
+    ``errs`` (:func:`flat_errors` of ``po`` at ``x``): the records in Python, the presentation
+    (coordinates, per-constraint reports) on first read. ``head``: (status, message or a
+    Deferred of it, method, iterations, stop reason)."""
+    J, proven, costs, size, *judged = numbers
+    e, errors, check_errors = errs
     rank = rank_of_dense(ps, J, proven)
-    v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)
+    v = plan.judged(e, *judged)
     status, message, method, iterations, stop = head
     z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
     a = assess(po, x, stop, goal, tol, rank, judged=(size, v, errors, check_errors, z))
     n_inst = len(po.instances)
-    errs = [*errors, *check_errors]
+    every = [*errors, *check_errors]
     kept: list = []
 
     def report() -> list[dict]:
         if not kept:
-            kept.append(po.report_of(errs, e))
+            kept.append(po.report_of(every, e))
         return kept[0]
     history = costs.tolist()
     final = history.pop()

@@ -215,7 +215,7 @@ def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: f
              "max_abs": float(np.abs(errors[i]).max()) if errors[i].size else 0.0} for i in plan.soft]
     # whether the targets are met: one measure and one comparison per kind; their records (and
     # the warnings' sentences) are built on first read, from these numbers
-    numbers, met, tol_met = plan.target_numbers(z, v["e"], v["scaled"])
+    numbers, met, tol_met = plan.target_numbers(z, v["e"], v["scaled"], v.get("rows"))
     hard_ok, worst = v["hard_ok"], v["worst"]
     solved = hard_ok and met
     a = Assessment(solved, goal, outcome_of(solved, goal, stop_reason), stop_reason, tol, size,

@@ -66,7 +66,9 @@ class SynthesisResult:
 
     x: np.ndarray
     status: int
-    message: str
+    #: the stop's sentence; may be given as a :class:`Deferred` (the compiled lean path: built on
+    #: first read, from the stop's numbers)
+    message: str = _OnFirstRead()
     method: str
     iterations: int
     objective_initial: float
@@ -99,7 +101,7 @@ class SynthesisResult:
     def __getstate__(self) -> dict[str, Any]:
         """The state with every deferred value computed (a pickle, a copy, a worker's answer
         carries numbers, not the closure that makes them)."""
-        for name in ("coordinates", "constraints", "checks"):
+        for name in ("message", "coordinates", "constraints", "checks"):
             getattr(self, name)
         return dict(self.__dict__)
 

@@ -89,16 +89,17 @@ from .front import (
     _plan,
     _squared_only,
     check_method,
-    compiled_result,
     finish,
     finish_compiled,
     kernels,
+    result_of,
     run,
     solve,
 )
 from .newton import norm2
 from .outcome import DEFAULT_TOL
-from .result import SynthesisResult, rank_report
+from .result import Deferred, SynthesisResult, rank_report
+from .verdict import flat_errors
 
 #: False: solve every model as written (the behaviour before this module)
 ENABLED = True
@@ -275,14 +276,16 @@ class Lean:
     Python around its two compiled calls): the options resolved into the loop's arguments, the
     kernel arrays, the trial fractions, the scaled problem and its factor back, the verdict's plan
     and its compiled pass, the eligibility of both problems decided. A call is then the loop's
-    compiled call, the canonical signs, the verdict's compiled pass and the result
-    (:func:`synth.solvers.front.compiled_result`, its presentation deferred): the same numbers as
+    compiled call, which also makes the canonical signs and the verdict's numbers that need no
+    error vector (:func:`synth.solvers._verdict_kernels.solve_post`), the errors, their judge
+    (:func:`synth.solvers._verdict_kernels.judge`) and the result
+    (:func:`synth.solvers.front.result_of`, its presentation and its stop's sentence deferred): the same numbers as
     the full path (tests/test_lean.py), which it leaves to whenever the kernel is not selected for
     the call (``NATSYNTH_KERNEL`` read each call) or the loop raises. Read-only once built: threads
     solving the same problem share it (the loop allocates its work arrays per call)."""
 
     __slots__ = ("problem", "ps", "po", "f", "K", "ts", "vk", "plan", "kernel", "step_fraction", "max_iter",
-                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args")
+                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args", "pix", "judge")
 
     @classmethod
     def of(cls, problem: Problem, ps: Problem, f: np.ndarray, method: str, goal: str, tol: float,
@@ -306,7 +309,10 @@ class Lean:
         self.cost_tol, self.ftol, self.xtol = kw["cost_tol"], kw["ftol"], kw["xtol"]
         self.goal, self.tol, self.start = goal, tol, None
         # the design variables _canonical_signs may flip, of each problem (structure)
-        self.signs = (_squared_only(ps), _squared_only(problem))
+        self.signs = tuple(np.array(_squared_only(q), np.int64) for q in (ps, problem))
+        plan = self.plan
+        self.pix = plan.point_ix
+        self.judge = (plan.powers, plan.power_of, plan.hard, plan.joint, float(tol), plan.t_el, plan.t_ptr)
         return self
 
     def _start(self, ps: Problem) -> tuple:
@@ -329,18 +335,21 @@ class Lean:
         if problem is not self.problem or kept is None or kept[2] is not ps or not self._selected():
             return None
         start = self._start(ps)
-        try:  # compiled.loop's call, its arguments prepared once
-            xf, _, fc, it, code, val, X, _, nt = compiled._state["module"].gn_loop(start[4], *start[5])
-        except Exception:
+        co = _consts(po)
+        vk = self.vk
+        try:  # one compiled call: the loop (its arguments prepared once), the signs, J, the costs, size
+            it, code, val, fc, xs, x, X, J, proven, costs, size = vk.solve_post(
+                start[4], *start[5], *self.signs, np.asarray(po.lower, float), np.asarray(po.upper, float),
+                self.f, co, self.pix)
+            errs = flat_errors(po, x)
+            numbers = (J, proven, costs, size, *vk.judge(errs[0], size, *self.judge))
+        except Exception:  # the full path, which says what it was (or answers by numpy)
             return None
-        status, text, reason = compiled.stop_of(code, it, self.max_iter, fc, val)
-        sp, so = self.signs
-        xs = _flipped(xf, sp, ps) if sp else xf  # a fresh array from the loop either way
-        x = xs * self.f
-        if so:
-            _flipped(x, so, po, copy=False)
-        return compiled_result(self.vk, po, ps, self.plan, self.K, (status, text, "gn", it, reason), X[:nt], xs, x,
-                               self.f, (start[5][1], _consts(po)), self.goal, self.tol)
+        status, reason = compiled.stop_head(code)
+        max_iter = self.max_iter
+        message = Deferred(lambda: compiled.stop_message(code, it, max_iter, fc, val))
+        return result_of(po, ps, self.plan, (status, message, "gn", it, reason), X, x, errs, numbers,
+                         self.goal, self.tol)
 
     def _selected(self) -> bool:
         """Whether this call's kernel choice is the compiled loop (compiled.wanted(selected(...))
@@ -350,17 +359,6 @@ class Lean:
         if choice is None:
             choice = os.environ.get("NATSYNTH_KERNEL", "numpy")
         return choice == "compiled" or (choice == "auto" and compiled._state["auto"] is True)
-
-
-def _flipped(x: np.ndarray, ix: list[int], problem: Problem, copy: bool = True) -> np.ndarray:
-    """:func:`synth.solvers.front._canonical_signs` with the problem's flippable variables ``ix``."""
-    if copy:
-        x = x.copy()
-    lo, hi = problem.lower, problem.upper
-    for i in ix:
-        if x[i] < 0 and lo[i] <= -x[i] <= hi[i]:
-            x[i] = -x[i]
-    return x
 
 
 _GN_PARAMETERS: dict = {}

@@ -65,6 +65,11 @@ class Plan:
                      math.radians(tol) if tol is not None else 0.0)
                     for i in members for inst, _, _, tol in (roles[i],) for row in inst.rows]
             self.target_groups.append((first[0].kind, index, el.reshape(-1, n_eq), meta))
+        #: every target row's elements, the groups' in order, as the compiled judge reads them
+        #: (``t_el[t_ptr[j]:t_ptr[j + 1]]``: row j's)
+        rows = [r for _, _, el, _ in self.target_groups for r in el]
+        self.t_el = np.concatenate(rows).astype(np.int64) if rows else np.zeros(0, np.int64)
+        self.t_ptr = np.cumsum([0, *(r.size for r in rows)]).astype(np.int64)
         self.point_ix = _point_index(problem)
         lay = problem.layout
         names = [(n, i) for n, i in lay.design_index.items() if i < problem.nx]
@@ -101,15 +106,16 @@ class Plan:
         return {"hard_ok": hard_ok, "joints_ok": joints_ok, "worst": worst, "scaled": scaled, "e": e}
 
     def judged(self, e: np.ndarray, scaled: np.ndarray, lim: np.ndarray, k: int, hard_ok: bool,
-               joints_ok: bool) -> dict[str, Any]:
+               joints_ok: bool, held: np.ndarray | None = None, offs: np.ndarray | None = None) -> dict[str, Any]:
         """:meth:`judge`'s answer from the compiled pass's numbers (:mod:`._verdict_kernels`:
-        the scaled errors, the limit per distinct power, the worst hard element ``k``)."""
+        the scaled errors, the limit per distinct power, the worst hard element ``k``; per target
+        row whether it holds as a hard row and its largest |error|, for :meth:`target_numbers`)."""
         worst = None
         if k >= 0:
             g = int(self.hard[k])
             worst = self._worst(g, float(e[g]), float(lim[self.power_of[g]]), float(scaled[g]))
         return {"hard_ok": bool(hard_ok), "joints_ok": bool(joints_ok), "worst": worst, "scaled": scaled,
-                "e": e}
+                "e": e, "rows": None if held is None else (held.tolist(), offs.tolist())}
 
     def _worst(self, g: int, residual: float, limit: float, scaled: float) -> dict[str, Any]:
         i = int(self.el_inst[g])
@@ -124,22 +130,33 @@ class Plan:
         the flat error vector, ``scaled`` its scaled errors)."""
         return self.target_records(self.target_numbers(z, e, scaled)[0], size)
 
-    def target_numbers(self, z: np.ndarray, e: np.ndarray, scaled: np.ndarray) -> tuple[list, bool, bool]:
+    def target_numbers(self, z: np.ndarray, e: np.ndarray, scaled: np.ndarray,
+                       rows: tuple | None = None) -> tuple[list, bool, bool]:
         """(per target group: its measure's unit (None: the kind has none), each row's off, radius
         off (None: not radial) and met; every target met; every target with a tolerance met): one
         measure per kind key, the rows compared in Python (a handful: cheaper than a dozen array
         operations). A row is met within its tolerance (angle2d: the radius within the same arc),
-        or, without one, when its rows hold as hard rows; never when its off is not finite."""
+        or, without one, when its rows hold as hard rows; never when its off is not finite.
+        ``rows``: (held, largest |error|) of every target row, the groups' in order, from the
+        compiled judge (:func:`synth.solvers._verdict_kernels.judge`; the same numbers)."""
         out = []
         met_all = tol_met = True
+        at = 0
         for kind, index, el, meta in self.target_groups:
             m = kind.measure([z[ix] for ix in index])
             # whether each row holds as a hard row, and a measure-less row's largest |error|: one
             # reduction for the group's rows
-            held = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
+            if rows is not None:
+                n = len(el)
+                held, offs = rows[0][at:at + n], rows[1][at:at + n]
+                at += n
+            else:
+                held = (np.maximum.reduce(scaled[el], axis=1) <= 1.0).tolist() if el.size else []
+                offs = None
             r_off = None
             if m is None:
-                offs = np.maximum.reduce(np.abs(e[el]), axis=1).tolist() if el.size else []
+                if offs is None:
+                    offs = np.maximum.reduce(np.abs(e[el]), axis=1).tolist() if el.size else []
             else:
                 offs = m["off"].tolist()
                 if "radius_off" in m:
@@ -252,7 +269,13 @@ def kernels():
             K = compiled._tiny()
             i = np.zeros(1, np.int64)
             vk.post(np.ones(1), K, np.zeros(0), np.ones((1, 1)), np.ones(1), np.zeros(0), np.zeros(1),
-                    np.zeros((1, 1), np.int64), np.ones(1), i, i, i, 1e-8)
+                    np.zeros((1, 1), np.int64), np.ones(1), i, i, i, 1e-8, i, np.array([0, 1]))
+            f = np.ones(1)
+            f.flags.writeable = False  # as Scaled.x_factor keeps it: one specialisation, in the cache
+            vk.solve_post(np.array([1.0]), K, np.zeros(0), np.full(1, -np.inf), np.full(1, np.inf),
+                          np.arange(1, 11) / 10.0, True, 1e-24, 3, 1e-12, 1e-12, 1.0, 1e-12, i[:0], i[:0],
+                          np.full(1, -np.inf), np.full(1, np.inf), f, np.zeros(0), np.zeros((1, 1), np.int64))
+            vk.judge(np.zeros(1), 1.0, np.ones(1), i, i, i, 1e-8, i, np.array([0, 1]))
             _VK["module"] = vk
         except Exception as e:  # numba broken for this module: the numpy verdict, and say why
             _VK["error"] = f"{type(e).__name__}: {e}"
