@@ -356,3 +356,34 @@ def test_qr_r_is_numpys_to_the_bit():
     A = rng.standard_normal((6, 4))
     A[2, 1] = np.nan
     assert np.isnan(result._qr_r(A)).any() == np.isnan(np.linalg.qr(A, mode="r")).any()
+
+
+@pytest.mark.parametrize("name", ["wiper_linkage1.toml", "wiper_linkage2.toml"])
+def test_compiled_judge_is_the_numpy_judge_with_nan_and_inf(vk, name):
+    """The compiled judge (the lean path's second call) gives Plan.judge's scaled errors and
+    verdict flags, and per target row the numpy reductions target_numbers makes (held as a hard
+    row; the largest |error|, NaN when one is, as np.maximum.reduce propagates it), bit for bit,
+    also for errors that are NaN or infinite (an iterate that left the reals)."""
+    from natsynth.synth.solvers.outcome import _plan
+
+    p = Problem.from_model(load_spec(ROOT / "examples" / name))
+    plan = _plan(p)
+    base = p.error_vector(p.x0).copy()
+    rows = [r for _, _, el, _ in plan.target_groups for r in el]
+    assert rows and plan.t_ptr.size == len(rows) + 1
+    for bad in (None, np.nan, np.inf, -np.inf):
+        e = base.copy()
+        if bad is not None:
+            e[rows[0][-1]] = bad  # the last element of the first target row
+            e[plan.hard[0]] = bad
+        want = plan.judge(e, 0.7, 1e-8)
+        scaled, lim, k, hard_ok, joints_ok, held, offs = vk.judge(e, 0.7, plan.powers, plan.power_of, plan.hard,
+                                                                  plan.joint, 1e-8, plan.t_el, plan.t_ptr)
+        got = plan.judged(e, scaled, lim, k, hard_ok, joints_ok, held, offs)
+        assert repr(got["scaled"].tolist()) == repr(want["scaled"].tolist())
+        assert (got["hard_ok"], got["joints_ok"], repr(got["worst"])) == (want["hard_ok"], want["joints_ok"],
+                                                                          repr(want["worst"]))
+        assert held.tolist() == [bool(np.maximum.reduce(want["scaled"][r]) <= 1.0) for r in rows]
+        assert repr(offs.tolist()) == repr([float(np.maximum.reduce(np.abs(e[r]))) for r in rows])
+        if bad is not None:
+            assert not held[0] and (np.isnan(offs[0]) if bad != bad else offs[0] == np.inf)

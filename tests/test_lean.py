@@ -179,3 +179,18 @@ def test_threads_share_the_lean_path():
     for t in ts:
         t.join()
     assert len(out) == 80 and set(out) == {ref}
+
+
+def test_a_lean_result_defers_its_message_and_pickles():
+    """The lean path builds the stop's sentence on first read: it is the full path's, and a pickle
+    (a worker's answer) carries the sentence, not the closure."""
+    import pickle
+
+    p, opts = _problem("wiper_linkage2.toml")
+    full = synthesize(p, kernel="compiled", **opts)
+    synthesize(p, kernel="compiled", **opts)
+    lean = synthesize(p, kernel="compiled", **opts)
+    assert type(lean.__dict__["_message_value"]).__name__ == "Deferred"
+    back = pickle.loads(pickle.dumps(lean))
+    assert back.message == lean.message == full.message and "_message_value" in back.__dict__
+    assert type(back.__dict__["_message_value"]) is str
