@@ -317,13 +317,20 @@ def _dtrtri():
 
 def _call_dtrtri(f, A: np.ndarray, n: int) -> int:
     """``f`` (Fortran dtrtri, ILP64) on the upper triangle of the Fortran-ordered ``A``, in place;
-    LAPACK's info (0: inverted; > 0: a zero pivot)."""
+    LAPACK's info (0: inverted; > 0: a zero pivot). The constant arguments are made once."""
     import ctypes
 
+    const = _DTRTRI_ARGS
+    if not const:
+        const.extend((ctypes.c_char_p(b"U"), ctypes.c_char_p(b"N"), ctypes.c_size_t(1)))
     size, info = ctypes.c_int64(n), ctypes.c_int64(0)
-    f(ctypes.c_char_p(b"U"), ctypes.c_char_p(b"N"), ctypes.byref(size), A.ctypes.data_as(ctypes.c_void_p),
-      ctypes.byref(size), ctypes.byref(info), ctypes.c_size_t(1), ctypes.c_size_t(1))
+    f(const[0], const[1], ctypes.byref(size), ctypes.c_void_p(A.ctypes.data), ctypes.byref(size),
+      ctypes.byref(info), const[2], const[2])
     return int(info.value)
+
+
+#: dtrtri's constant arguments (uplo, diag, the two hidden string lengths), made on first use
+_DTRTRI_ARGS: list = []
 
 
 def _rank(s: np.ndarray) -> int:
