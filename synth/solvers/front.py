@@ -192,10 +192,11 @@ def result_of(po: Problem, ps: Problem, plan, head: tuple, X: np.ndarray, x: np.
         return kept[0]
     history = costs.tolist()
     final = history.pop()
-    f0, d0 = _initial(po)
+    f0, d0 = _initial(po, copy=False)
     return SynthesisResult(
         x=x, status=status, message=message, method=method, iterations=iterations,
-        objective_initial=f0, objective_final=final, design_initial=d0, design=po.design_values(x, z),
+        objective_initial=f0, objective_final=final, design_initial=Deferred(lambda: dict(d0)),
+        design=Deferred(lambda: po.design_values(x, z)),
         coordinates=Deferred(lambda: po.coordinates_of(z)),
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
         rank=rank, history=list(X), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
@@ -219,13 +220,14 @@ def _consts(problem: Problem) -> np.ndarray:
     return c if c.dtype == np.float64 and c.flags.c_contiguous else np.ascontiguousarray(c, float)
 
 
-def _initial(problem: Problem) -> tuple[float, dict[str, float]]:
-    """(ΦᵀΦ, the design) at the problem's own start, kept with :func:`_initial_cost`'s key."""
+def _initial(problem: Problem, copy: bool = True) -> tuple[float, dict[str, float]]:
+    """(ΦᵀΦ, the design) at the problem's own start, kept with :func:`_initial_cost`'s key (the
+    design a copy unless ``copy`` is False: the kept dictionary, for a caller that copies it)."""
     f0 = _initial_cost(problem, problem.x0)
     kept = getattr(problem, "_initial_design", None)
     if kept is None or kept[0] is not problem._initial_cost:
         kept = problem._initial_design = (problem._initial_cost, problem.design_values(problem.x0))
-    return f0, dict(kept[1])
+    return f0, dict(kept[1]) if copy else kept[1]
 
 
 def _initial_cost(problem: Problem, x0: np.ndarray) -> float:

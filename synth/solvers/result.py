@@ -73,8 +73,9 @@ class SynthesisResult:
     iterations: int
     objective_initial: float
     objective_final: float
-    design_initial: dict[str, float]
-    design: dict[str, float]
+    #: the designs may be given as a :class:`Deferred` (the compiled path: built on first read)
+    design_initial: dict[str, float] = _OnFirstRead()
+    design: dict[str, float] = _OnFirstRead()
     #: the presentation below (coordinates, per-constraint reports) may be given as a
     #: :class:`Deferred`: computed on first read, from numbers fixed when the result was made
     coordinates: dict[str, dict[str, list[float]]] = _OnFirstRead()
@@ -101,7 +102,7 @@ class SynthesisResult:
     def __getstate__(self) -> dict[str, Any]:
         """The state with every deferred value computed (a pickle, a copy, a worker's answer
         carries numbers, not the closure that makes them)."""
-        for name in ("message", "coordinates", "constraints", "checks"):
+        for name in ("message", "design_initial", "design", "coordinates", "constraints", "checks"):
             getattr(self, name)
         return dict(self.__dict__)
 
