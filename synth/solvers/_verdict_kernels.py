@@ -16,7 +16,13 @@ numbers, reading the flat arrays of :func:`synth.solvers.compiled.arrays` with t
   element, on the flat error vector the numpy code computed (each kind's own ``compute_error``:
   the verdict reads the same errors either way).
 
-Python then only builds the records (:func:`synth.solvers.verdict.compiled_judge`).
+and per target row whether it holds as a hard row and its largest |error| (what
+:meth:`synth.solvers.verdict.Plan.target_numbers` reduces per target group). The lean path of a
+repeated solve calls the loop and the numbers that need no error vector as one
+(:func:`solve_post`: the loop, the canonical signs, the history in the model's units, J, the
+proof, the costs, the size) and :func:`judge` once Python has the errors.
+
+Python then only builds the records (:func:`synth.solvers.front.result_of`).
 tests/test_fast_verdict.py compares the verdict of this pass with the numpy one on every
 example, to the last bit.
 """

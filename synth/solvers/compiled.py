@@ -26,7 +26,11 @@ process has the kernel. A process that solves a lot (explore, tune, sweeps, benc
 After a compiled solve the verdict's numbers (J for the rank report, ΦᵀΦ along the history, the
 size, the scaled errors, the worst hard row) come from one more compiled call
 (:mod:`synth.solvers._verdict_kernels`, through :func:`synth.solvers.front.finish_compiled`): the
-same result as the numpy finish, to the last bit (tests/test_compiled_verdict.py).
+same result as the numpy finish, to the last bit (tests/test_compiled_verdict.py). A repeated
+solve of one compiled problem (the lean path, :class:`synth.solvers.scaling.Lean`) makes one
+compiled call for the loop and every number of that pass that needs no error vector
+(:func:`synth.solvers._verdict_kernels.solve_post`), then a small one that judges the errors
+(:func:`synth.solvers._verdict_kernels.judge`): the same numbers (tests/test_lean.py).
 """
 
 from __future__ import annotations
