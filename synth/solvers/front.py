@@ -163,34 +163,47 @@ def compiled_result(vk, po: Problem, ps: Problem, plan, K: tuple, head: tuple, s
     (``ps``'s, ``po``'s) as :func:`_consts` gives them. None when the pass refuses its arguments
     (the numpy finish then)."""
     X = stack * f
-    e, errors, check_errors = flat_errors(po, x)
+    errs = flat_errors(po, x)
     try:
-        J, proven, costs, size, scaled, lim, k, hard_ok, joints_ok = vk.post(
-            xs, K, consts[0], X, x, consts[1], e, plan.point_ix, plan.powers, plan.power_of, plan.hard,
-            plan.joint, float(tol))
+        numbers = vk.post(xs, K, consts[0], X, x, consts[1], errs[0], plan.point_ix, plan.powers, plan.power_of,
+                          plan.hard, plan.joint, float(tol), plan.t_el, plan.t_ptr)
     except refused():  # numba did not type / compile the pass for these arguments, or met a
         # float division by zero (its Python error model; numpy answers inf): the numpy finish,
         # which reads the same numbers. Anything else is a fault and raises.
         return None
+    return result_of(po, ps, plan, head, X, x, errs, numbers, goal, tol, keep_history)
+
+
+def result_of(po: Problem, ps: Problem, plan, head: tuple, X: np.ndarray, x: np.ndarray, errs: tuple,
+              numbers: tuple, goal: str, tol: float, keep_history: str = "auto") -> SynthesisResult:
+    """The result of a compiled solve from the compiled pass's ``numbers`` (J of ``ps``, its rank
+    proven, ΦᵀΦ along the history ``X`` and at ``x``, size, the scaled errors, limits, the worst
+    hard element, hard and joint rows hold, per target row held and its largest |error|) and
+    ``errs`` (:func:`flat_errors` of ``po`` at ``x``): the records in Python, the presentation
+    (coordinates, per-constraint reports) on first read. ``head``: (status, message or a
+    Deferred of it, method, iterations, stop reason); ``keep_history``: :func:`synth.solvers.history.kept`'s."""
+    J, proven, costs, size, *judged = numbers
+    e, errors, check_errors = errs
     rank = rank_of_dense(ps, J, proven)
-    v = plan.judged(e, scaled, lim, k, hard_ok, joints_ok)
+    v = plan.judged(e, *judged)
     status, message, method, iterations, stop = head
     z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
     a = assess(po, x, stop, goal, tol, rank, judged=(size, v, errors, check_errors, z))
     n_inst = len(po.instances)
-    errs = [*errors, *check_errors]
+    every = [*errors, *check_errors]
     kept: list = []
 
     def report() -> list[dict]:
         if not kept:
-            kept.append(po.report_of(errs, e))
+            kept.append(po.report_of(every, e))
         return kept[0]
     history = costs.tolist()
     final = history.pop()
-    f0, d0 = _initial(po)
+    f0, d0 = _initial(po, copy=False)
     return SynthesisResult(
         x=x, status=status, message=message, method=method, iterations=iterations,
-        objective_initial=f0, objective_final=final, design_initial=d0, design=po.design_values(x, z),
+        objective_initial=f0, objective_final=final, design_initial=Deferred(lambda: dict(d0)),
+        design=Deferred(lambda: po.design_values(x, z)),
         coordinates=Deferred(lambda: po.coordinates_of(z)),
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
         rank=rank, history=list(X) if keep_history == "auto" and X.size * 8 <= _history.BUDGET  # (its calls
@@ -216,13 +229,14 @@ def _consts(problem: Problem) -> np.ndarray:
     return c if c.dtype == np.float64 and c.flags.c_contiguous else np.ascontiguousarray(c, float)
 
 
-def _initial(problem: Problem) -> tuple[float, dict[str, float]]:
-    """(ΦᵀΦ, the design) at the problem's own start, kept with :func:`_initial_cost`'s key."""
+def _initial(problem: Problem, copy: bool = True) -> tuple[float, dict[str, float]]:
+    """(ΦᵀΦ, the design) at the problem's own start, kept with :func:`_initial_cost`'s key (the
+    design a copy unless ``copy`` is False: the kept dictionary, for a caller that copies it)."""
     f0 = _initial_cost(problem, problem.x0)
     kept = getattr(problem, "_initial_design", None)
     if kept is None or kept[0] is not problem._initial_cost:
         kept = problem._initial_design = (problem._initial_cost, problem.design_values(problem.x0))
-    return f0, dict(kept[1])
+    return f0, dict(kept[1]) if copy else kept[1]
 
 
 def _initial_cost(problem: Problem, x0: np.ndarray) -> float:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from . import compiled
+from ._lapack import _qr_r, _singular_values, _triangular_inverse
 from .history import what_kept
 from .outcome import Assessment, Deferred, _OnFirstRead, assess_from_report
 
@@ -67,13 +67,16 @@ class SynthesisResult:
 
     x: np.ndarray
     status: int
-    message: str
+    #: the stop's sentence; may be given as a :class:`Deferred` (the compiled lean path: built on
+    #: first read, from the stop's numbers)
+    message: str = _OnFirstRead()
     method: str
     iterations: int
     objective_initial: float
     objective_final: float
-    design_initial: dict[str, float]
-    design: dict[str, float]
+    #: the designs may be given as a :class:`Deferred` (the compiled path: built on first read)
+    design_initial: dict[str, float] = _OnFirstRead()
+    design: dict[str, float] = _OnFirstRead()
     #: the presentation below (coordinates, per-constraint reports) may be given as a
     #: :class:`Deferred`: computed on first read, from numbers fixed when the result was made
     coordinates: dict[str, dict[str, list[float]]] = _OnFirstRead()
@@ -101,7 +104,7 @@ class SynthesisResult:
     def __getstate__(self) -> dict[str, Any]:
         """The state with every deferred value computed (a pickle, a copy, a worker's answer
         carries numbers, not the closure that makes them)."""
-        for name in ("coordinates", "constraints", "checks"):
+        for name in ("message", "design_initial", "design", "coordinates", "constraints", "checks"):
             getattr(self, name)
         return dict(self.__dict__)
 
@@ -242,96 +245,6 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
                       note="singular values below 1e-9 × largest count as zero")
 
 
-try:  # numpy's LAPACK gufunc of np.linalg.qr(a, mode="r"), without its wrapper
-    from numpy.linalg._umath_linalg import qr_r_raw as _qr_r_raw
-except ImportError:  # a numpy that moved it: the public function, the same LAPACK dgeqrf
-    _qr_r_raw = None
-
-
-def _qr_r(A: np.ndarray) -> np.ndarray:
-    """``np.linalg.qr(A, mode="r")`` of a real (m, n) A, m ≥ n: the gufunc it calls (LAPACK dgeqrf
-    on a copy) and its upper triangle as ``np.triu`` takes it (``where`` of a mask, kept per
-    shape), without the wrapper's checks and error state (a fifth of the call at 64 × 57); the
-    public function for anything else (a NaN, a numpy without the gufunc)."""
-    m, n = A.shape
-    if _qr_r_raw is None or A.dtype != np.float64 or m < n or not np.isfinite(A).all():
-        return np.linalg.qr(A, mode="r")
-    a = np.array(A, float)  # C order, as np.linalg.qr's astype(copy=True) gives it
-    _qr_r_raw(a, signature="d->d")
-    mask = _UPPER.get(n)
-    if mask is None:
-        mask = _UPPER[n] = np.tri(n, n, -1, bool).T.copy() | np.eye(n, dtype=bool)
-    return np.where(mask, a[:n], np.zeros(1, a.dtype))
-
-
-#: np.triu's masks per size (upper triangle and diagonal True)
-_UPPER: dict[int, np.ndarray] = {}
-
-
-try:  # numpy's LAPACK gufunc, without np.linalg.svd's wrapper (a fifth of a wiper's rank report)
-    from numpy.linalg._umath_linalg import svd as _svd_values
-except ImportError:  # a numpy that moved it: the public function, the same LAPACK call
-    _svd_values = None
-
-
-def _singular_values(J: np.ndarray) -> np.ndarray:
-    """``np.linalg.svd(J, compute_uv=False)``: the gufunc np.linalg calls (same LAPACK gesdd) for a
-    finite J; the public function otherwise (its LinAlgError on NaN, or on no convergence)."""
-    if _svd_values is not None and J.dtype == np.float64 and np.isfinite(J).all():
-        s = _svd_values(J, signature="d->d")
-        if np.isfinite(s).all():
-            return s
-    return np.linalg.svd(J, compute_uv=False)
-
-
-def _triangular_inverse(R: np.ndarray) -> np.ndarray | None:
-    """R⁻¹ of an upper-triangular R, None when singular (or not finite): always LAPACK's dtrtri
-    (n³/3; numpy's general inverse, an LU, costs four times as much at n = 57), whatever else the
-    process has imported, so the proof and the undetermined variables' 1e-6 threshold read the
-    same R⁻¹ in a one-shot run and in a process that loaded the compiled kernels. The routine is
-    numpy's own OpenBLAS's (the wheel's scipy-openblas64, by ctypes: no scipy.linalg import),
-    else scipy's (``scipy.linalg.lapack``, a dependency) on a numpy built without it."""
-    n = R.shape[0]
-    if n == 0 or not np.isfinite(R).all():
-        return None
-    call = _dtrtri()
-    if call is None:
-        from scipy.linalg import lapack
-
-        Ri, info = lapack.dtrtri(R, lower=0)
-        return Ri if info == 0 else None
-    A = np.array(R, float, order="F")  # upper triangle read in Fortran order, as scipy's wrapper
-    return A if call(A, n) == 0 else None
-
-
-@functools.cache
-def _dtrtri():
-    """numpy's bundled OpenBLAS's ILP64 dtrtri as ``call(A, n) -> info`` (``A`` Fortran-ordered,
-    inverted in place), or None when numpy has no such library (then scipy's is used)."""
-    import ctypes
-    import glob
-    import os
-
-    here = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so*")
-    for path in sorted(glob.glob(here)):
-        try:
-            f = ctypes.CDLL(path).scipy_dtrtri_64_
-        except (OSError, AttributeError):
-            continue
-        f.restype = None
-        return functools.partial(_call_dtrtri, f)
-    return None
-
-
-def _call_dtrtri(f, A: np.ndarray, n: int) -> int:
-    """``f`` (Fortran dtrtri, ILP64) on the upper triangle of the Fortran-ordered ``A``, in place;
-    LAPACK's info (0: inverted; > 0: a zero pivot)."""
-    import ctypes
-
-    size, info = ctypes.c_int64(n), ctypes.c_int64(0)
-    f(ctypes.c_char_p(b"U"), ctypes.c_char_p(b"N"), ctypes.byref(size), A.ctypes.data_as(ctypes.c_void_p),
-      ctypes.byref(size), ctypes.byref(info), ctypes.c_size_t(1), ctypes.c_size_t(1))
-    return int(info.value)
 
 
 def _rank(s: np.ndarray) -> int:
