@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core.batch import sorted_unique
 from ..core.problem import Problem
 from . import METHODS, compiled
 from . import history as _history
@@ -272,13 +273,15 @@ def _squared_only(problem: Problem) -> list[int]:
         return cached
     from ..core.constraints import Distance
 
+    lo, hi = problem.layout.n_q, problem.nx
     uses: dict[int, bool] = {}
     for inst in problem.instances + problem.checks:
         for a, ix in enumerate(inst.index):
-            for i in sorted(set(ix[ix < problem.nx].tolist())):  # not np.unique: it imports numpy.ma
-                if i >= problem.layout.n_q:
-                    ok = isinstance(inst.kind, Distance) and a == 2
-                    uses[int(i)] = uses.get(int(i), True) and ok
+            ok = isinstance(inst.kind, Distance) and a == 2
+            # the design variables it reads, by one sort (the set of every row's index was
+            # 0.2 s of the finish at 10,000 precision points)
+            for i in sorted_unique(ix[(ix >= lo) & (ix < hi)]).tolist():
+                uses[i] = uses.get(i, True) and ok
     out = [i for i, only_sq in uses.items() if only_sq]
     problem._squared_only = out
     return out

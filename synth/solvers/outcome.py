@@ -185,7 +185,9 @@ def mechanism_size(problem, x: np.ndarray) -> float:
 def _diagonal(a: np.ndarray) -> float:
     if not a.size:
         return 1.0
-    d = float(np.linalg.norm(a.max(axis=0) - a.min(axis=0)))
+    t = np.ascontiguousarray(a.T)  # (the reductions along contiguous rows: over axis 0 of a
+    # (points, dimension) array numpy walks rows of three values, 9 ms at 10,000 precision points)
+    d = float(np.linalg.norm(t.max(axis=1) - t.min(axis=1)))
     return d if d > 0 and math.isfinite(d) else 1.0
 
 
@@ -289,7 +291,9 @@ def instance_roles(problem) -> list[tuple[Any, str, np.ndarray, float | None]]:
         tolerance = getattr(decls.get(inst.label), "tolerance", None)
         if not inst.kind.hard:
             role = "soft"
-        elif inst.kind.role == "functional" or tolerance is not None or any("&" in r for r in inst.rows):
+        elif inst.kind.role == "functional" or tolerance is not None or "&" in "".join(inst.rows):
+            # (a row of several precision points names them with "&"; one join, not a Python
+            # test per row: 130,000 of them were 0.1 s of the verdict at 10,000 points)
             role = "target"
         else:
             role = "hard"
