@@ -151,7 +151,7 @@ class Problem(BatchEvaluation, Reporting):
             self._groups.append((kind, index, w[:, None, None]))
             self._fused.append((ixcat, cuts, None if np.all(w == 1.0) else w[:, None, None]))
             R = index[0].shape[0]
-            base = rowpos.reshape(R, m)
+            base = rowpos.reshape(R, m).astype(np.int64)[:, :, None] * nx  # (once per group, not per argument)
             widths = [ix.shape[1] for ix in index]
             tp = template(kind, widths, key) if self.fuse else None
             if tp is not None:
@@ -167,11 +167,11 @@ class Problem(BatchEvaluation, Reporting):
                 sel = on_x[0]
                 if (on_x == sel).all():  # the same columns on unknowns in every row: keys of those only
                     kept.append(np.broadcast_to(sel, (R, m, k)).ravel())
-                    keys.append((base.astype(np.int64)[:, :, None] * nx + ix[:, None, sel]).ravel())
+                    keys.append((base + ix[:, None, sel]).ravel())
                 else:
                     on_x = np.broadcast_to(on_x[:, None, :], (R, m, k)).ravel()
                     kept.append(on_x)
-                    keys.append((base.astype(np.int64)[:, :, None] * nx + ix[:, None, :]).ravel()[on_x])
+                    keys.append((base + ix[:, None, :]).ravel()[on_x])
             pos.append(rowpos)
         self._gpos = np.concatenate(pos) if pos else np.zeros(0, np.int64)
         self._ginv = np.argsort(self._gpos, kind="stable")  # (distinct rows: any sort's order)
@@ -195,7 +195,10 @@ class Problem(BatchEvaluation, Reporting):
         idx_dtype = np.int32 if max(self.m, self.nx, uniq.size) < 2**31 - 1 else np.int64
         rows = uniq // nx
         self._csr_indices = (uniq - rows * nx).astype(idx_dtype)
-        self._csr_indptr = np.searchsorted(rows, np.arange(self.m + 1)).astype(idx_dtype)
+        # the rows' starts by one count (rows is sorted: searchsorted's answer, without a binary
+        # search per row)
+        self._csr_indptr = np.zeros(self.m + 1, idx_dtype)
+        np.cumsum(np.bincount(rows, minlength=self.m), out=self._csr_indptr[1:])
         del rows
         # each kept value's CSR slot (< nnz: CSR's own index type), read only by the unfused rows'
         # scatter; with every row fused there is none to build (the kernel has its own slots)
