@@ -71,20 +71,21 @@ def test_passes_equal_the_per_call_kernels():
     v = _view(p)
     x = p.x0 + 1e-3 * np.cos(np.arange(p.nx))
     Z, W, A, B = _work(v, x)
-    ptr, qend, ecol, rsrc, sptr, cj, fj, uj = Z
+    ptr, qend, ecol, rsrc, sptr, ci, fj, ui = Z
     # the counting sort against numpy's stable argsort of the slots (an independent construction)
     K, slot = v._K, v._slot
     order = np.argsort(slot, kind="stable")
     k, i = np.divmod(K[10][order], K[6].shape[1])
     assert np.array_equal(sptr, np.searchsorted(slot[order], np.arange(v._nval + 1)))
-    assert np.array_equal(cj, K[7][i]) and np.array_equal(fj, K[6][1 - k, i])
-    assert np.array_equal(uj, K[11][order])
+    assert np.array_equal(ci, i) and np.array_equal(fj, K[6][1 - k, i])
+    assert np.array_equal(ui, order)
+    assert ci.dtype == fj.dtype == ui.dtype == sptr.dtype == slot.dtype  # indices, not float copies
     s = p.block_structure
     r = W[4]
     lk._residual_at(x, W, v._K, r)
     assert np.array_equal(r, v.residual(x))
     J = v.jacobian(x)
-    lk.jacobian_into(W[2], cj, fj, uj, sptr, B[10], B[11], s.N, s.nb, s.mb, ptr, ecol)
+    lk.jacobian_into(W[2], K[7], K[11], ci, fj, ui, sptr, B[10], B[11], s.N, s.nb, s.mb, ptr, ecol)
     assert np.array_equal(B[10], J.data)
     lk._floor(B[11], B[12], 1e-12)
     ok, pred = lk.step_into(B[10], r, B[12], s.N, s.nb, s.nd, s.mb, ptr, qend, ecol, rsrc, B)

@@ -66,11 +66,12 @@ def _sumsq(a):
 
 
 @njit(cache=True)
-def jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
+def jacobian_into(v, coef, e_u, ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ecol):
     """J's values in block order into ``vals``: entry e is the sum, in kernel-entry order, of its
-    kernel entries j (``sptr``) ``cj[j]·v[fj[j]]·uj[j]`` — the term's coefficient, its other
-    factor's value, the form's entry (``products_into``'s c·Π_{l≠k} v_l for two factors, times
-    e_u, as ``jacobian_values`` adds them). ``dcol``: diag(JᵀJ), row by row."""
+    kernel entries j (``sptr``) ``coef[ci[j]]·v[fj[j]]·e_u[ui[j]]`` — the term's coefficient, its
+    other factor's value, the form's entry (``products_into``'s c·Π_{l≠k} v_l for two factors,
+    times e_u, as ``jacobian_values`` adds them; indices into the kernel's own ``coef`` and
+    ``e_u``, not copies: a third of the bytes). ``dcol``: diag(JᵀJ), row by row."""
     n_q = N * nb
     dcol[:] = 0.0
     for R in range(ptr.size - 1):
@@ -78,7 +79,7 @@ def jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
         for e in range(ptr[R], ptr[R + 1]):
             s = 0.0
             for j in range(sptr[e], sptr[e + 1]):
-                s += cj[j] * v[fj[j]] * uj[j]
+                s += coef[ci[j]] * v[fj[j]] * e_u[ui[j]]
             vals[e] = s
             c = ecol[e]
             if c < nb:
@@ -88,11 +89,12 @@ def jacobian_into(v, cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
 
 
 @njit(cache=True)
-def entry_order(slot, e_q, e_u, F, coef, sptr, cj, fj, uj):
-    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot into (sptr, cj,
-    fj, uj) (the caller's: numpy counts them), each slot's entries in kernel-entry order (a
-    stable counting sort, linear in the entries)."""
-    T, nval = F.shape[1], sptr.size - 1
+def entry_order(slot, e_q, F, T, sptr, ci, fj, ui):
+    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot into (sptr, ci,
+    fj, ui) (the caller's: numpy counts them; ``T`` the kernel's terms), each slot's entries in
+    kernel-entry order (a stable counting sort, linear in the entries): ``ci`` the term (its
+    coefficient's index), ``fj`` its other factor, ``ui`` the kernel entry (its form's entry)."""
+    nval = sptr.size - 1
     sptr[:] = 0
     for e in range(slot.size):
         sptr[slot[e] + 1] += 1
@@ -104,7 +106,7 @@ def entry_order(slot, e_q, e_u, F, coef, sptr, cj, fj, uj):
         pos[slot[e]] += 1
         k = e_q[e] // T
         i = e_q[e] - k * T
-        cj[j], fj[j], uj[j] = coef[i], F[1 - k, i], e_u[e]
+        ci[j], fj[j], ui[j] = i, F[1 - k, i], e
 
 
 @njit(cache=True)
@@ -285,10 +287,10 @@ def gn_blocks(x, K, W, A, B, Z, ts, tol, max_iter, ftol, xtol, cap, floor, N, nb
     (min_iter 0, no stall test, xref None), every array preallocated by the caller: ``W`` (z, forms,
     factor values, f′, r, r at the trial, x at the trial), ``A`` (:func:`search`'s), ``B``
     (:func:`step_into`'s, then J's values, diag(JᵀJ), the floor per unknown), ``Z`` the structure
-    (ptr, qend, ecol, rsrc, then :func:`jacobian_into`'s sptr, cj, fj, uj). ``x``: the start, its
+    (ptr, qend, ecol, rsrc, then :func:`jacobian_into`'s sptr, ci, fj, ui). ``x``: the start, its
     residual is evaluated here. Returns (x, r, f, iterations, stop code, ratio or step size,
     the accepted iterates (the start first), their ΦᵀΦ)."""
-    ptr, qend, ecol, rsrc, sptr, cj, fj, uj = Z
+    ptr, qend, ecol, rsrc, sptr, ci, fj, ui = Z
     r, rn, xn = W[4], W[5], W[6]
     dx, vals, dcol, reg = B[8], B[10], B[11], B[12]
     x = x.copy()
@@ -302,7 +304,7 @@ def gn_blocks(x, K, W, A, B, Z, ts, tol, max_iter, ftol, xtol, cap, floor, N, nb
             return x, r, f, it - 1, SOLVED, 0.0, xs, fs
         if it > max_iter:
             break
-        jacobian_into(W[2], cj, fj, uj, sptr, vals, dcol, N, nb, mb, ptr, ecol)  # v: r's at x
+        jacobian_into(W[2], K[7], K[11], ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ecol)  # v: r's at x
         _floor(dcol, reg, floor)
         ok, pred = step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B)
         if not ok or not np.all(np.isfinite(dx)):  # KernelStructure.normal_step's LinAlgError

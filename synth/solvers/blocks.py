@@ -64,10 +64,10 @@ def _warm(k, rk, lk) -> None:
     k.predicted(one, one, one, 1, 1, 1, ptr, two)
     f1, m1 = np.ones(1), np.ones((1, 1))
     w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
-    zs = (ptr, qend, two, two, ptr, one, two, one)
+    zs = (ptr, qend, two, two, ptr, two, two, two)
     b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
-    lk.entry_order(np.arange(n, dtype=i32), K[10], K[11], K[6], K[7], np.empty(n + 1, i32), np.empty(n),
-                   np.empty(n, i32), np.empty(n))
+    lk.entry_order(np.arange(n, dtype=i32), K[10], K[6], K[6].shape[1], np.empty(n + 1, i32), np.empty(n, i32),
+                   np.empty(n, i32), np.empty(n, i32))
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
     rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
 
@@ -261,12 +261,13 @@ class CompiledView:
 
     def _loop_arrays(self) -> tuple:
         """The structure of :func:`~synth.solvers._block_loop.gn_blocks`: the rows' (ptr, qend,
-        ecol, rsrc), then each block-order entry's kernel entries (in entry order), the coefficient
-        of their term, the value index of the term's other factor, the form's entry."""
+        ecol, rsrc), then each block-order entry's kernel entries (in entry order): the index of
+        their term (its coefficient), the value index of the term's other factor, the kernel entry
+        (its form's entry) — indices of the view's type, not float copies."""
         K, n, it = self._K, self._slot.size, self._slot.dtype
         ptr, qend, ecol, _, rsrc = self.block_structure._e
-        order = (np.empty(self._nval + 1, it), np.empty(n), np.empty(n, it), np.empty(n))
-        _state["loop"].entry_order(self._slot, K[10], K[11], K[6], K[7], *order)
+        order = (np.empty(self._nval + 1, it), np.empty(n, it), np.empty(n, it), np.empty(n, it))
+        _state["loop"].entry_order(self._slot, K[10], K[6], K[6].shape[1], *order)
         return (ptr, qend, ecol, rsrc) + order
 
     def run_gn(self, x: np.ndarray, ts: np.ndarray, cost_tol: float, max_iter: int, ftol: float,
