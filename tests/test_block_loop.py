@@ -53,7 +53,7 @@ def _work(v, x):
 
     p, K, s = v._p, v._K, v._p.block_structure
     e, nf, nv = np.empty, K[3].size, K[3].size + K[5].size
-    Z = v._loop_arrays()
+    Z = v._loop  # (built and kept: the slots then freed)
     W = (v._z(x), e(nf), e(nv), np.ones(nv), e(p.m), e(p.m), e(p.nx))
     A = (e(nf), e(p.m), e(p.m), e(p.m), e(10))
     B = (e((s.nd, s.nd)), e(p.nx), e((s.N, s.nb, s.nb)), e((s.nb, s.nb)), e((bk.CHUNK * s.nb, s.nd + 1)),
@@ -80,6 +80,9 @@ def test_passes_equal_the_per_call_kernels():
     assert np.array_equal(ci, i) and np.array_equal(fj, K[6][1 - k, i])
     assert np.array_equal(ui, order)
     assert ci.dtype == fj.dtype == ui.dtype == sptr.dtype == slot.dtype  # indices, not float copies
+    s = p.block_structure
+    assert v._kept[1] is None and np.array_equal(slot, lk.slots(  # freed, and rebuilt from the loop's
+        lk.entries_of(s.dest[p._kernel_slot], s.rdest, s.N, s.nb, s.nd, s.mb, s.m0)[3], p.kernel.e_entry))
     s = p.block_structure
     r = W[4]
     lk._residual_at(x, W, v._K, r)

@@ -213,17 +213,33 @@ class CompiledView:
             # int32 indices (half the bytes every pass of the loop reads) when they fit
             it = _index_type(max(fk.e_entry.size, entries[0][-1] + 1, entries[0].size))
             entries = tuple(np.ascontiguousarray(a, it) for a in entries)
+            # (the CSR entry of each block-order entry, ``order``, served only ``slot``: not kept)
+            entries = tuple(None if a is entries[3] else np.ascontiguousarray(a, it) for a in entries)
             kept = s._compiled_order = [fk, np.ascontiguousarray(slot, it), entries, None]
         self._kept = kept
-        self._slot, entries = kept[1], kept[2]
+        entries = kept[2]
         self._nval = entries[2].size
         self.block_structure = OrderedStructure(s, block_kernels, entries)
 
     @property
+    def _slot(self) -> np.ndarray:
+        """Each kernel entry's place in block order (:func:`~synth.solvers._block_loop.slots`);
+        once the whole loop's structure is built it holds the same numbers (entry ``ui[j]`` is in
+        slot e for sptr[e] ≤ j < sptr[e+1]) and the array is rebuilt from it on demand."""
+        if self._kept[1] is None:
+            _, _, _, _, sptr, _, _, ui = self._kept[3]
+            slot = np.empty(ui.size, ui.dtype)
+            slot[ui] = np.repeat(np.arange(sptr.size - 1, dtype=ui.dtype), np.diff(sptr))
+            return slot
+        return self._kept[1]
+
+    @property
     def _loop(self) -> tuple:
-        """The whole loop's structure (:meth:`_loop_arrays`), built on first use and kept."""
+        """The whole loop's structure (:meth:`_loop_arrays`), built on first use and kept (the
+        slots then freed: :attr:`_slot` rebuilds them from it)."""
         if self._kept[3] is None:
             self._kept[3] = self._loop_arrays()
+            self._kept[1] = None
         return self._kept[3]
 
     def __getattr__(self, name: str):
