@@ -196,8 +196,8 @@ def test_compiled_view_equals_the_problem():
     np.testing.assert_allclose(r1, r0, rtol=0, atol=8 * EPS * np.abs(r0).max())
     J0, J1 = p.jacobian(x), v.jacobian(x)
     # J1: the kernel's entries in block order; every other CSR slot is a structural zero
-    order = np.empty(v._nval, np.int64)  # each block-order entry's CSR entry (entries_of's order)
-    order[v._slot] = p.kernel.e_entry
+    order = np.empty(v._nval, np.int64)  # each block-order entry's CSR entry (entries_of's order:
+    order[v._slot] = p.kernel.e_entry      # not kept)
     slots = p._kernel_slot[order]
     np.testing.assert_allclose(J1.data, J0.data[slots], rtol=0, atol=8 * EPS * np.abs(J0.data).max())
     rest = np.ones(J0.nnz, bool)

@@ -53,7 +53,7 @@ def _work(v, x):
 
     p, K, s = v._p, v._K, v._p.block_structure
     e, nf, nv = np.empty, K[3].size, K[3].size + K[5].size
-    Z = v._loop  # (built and kept: the slots then freed)
+    Z = v._loop_arrays()
     W = (v._z(x), e(nf), e(nv), np.ones(nv), e(p.m), e(p.m), e(p.nx))
     A = (e(nf), e(p.m), e(p.m), e(p.m), e(10))
     B = (e((s.nd, s.nd)), e(p.nx), e((s.N, s.nb, s.nb)), e((s.nb, s.nb)), e((bk.CHUNK * s.nb, s.nd + 1)),
@@ -71,24 +71,28 @@ def test_passes_equal_the_per_call_kernels():
     v = _view(p)
     x = p.x0 + 1e-3 * np.cos(np.arange(p.nx))
     Z, W, A, B = _work(v, x)
-    ptr, qend, ecol, rsrc, sptr, ci, fj, ui = Z
+    ptr, qend, ecol, rsrc, sptr, pj, fj, tab = Z
     # the counting sort against numpy's stable argsort of the slots (an independent construction)
     K, slot = v._K, v._slot
     order = np.argsort(slot, kind="stable")
     k, i = np.divmod(K[10][order], K[6].shape[1])
     assert np.array_equal(sptr, np.searchsorted(slot[order], np.arange(v._nval + 1)))
-    assert np.array_equal(ci, i) and np.array_equal(fj, K[6][1 - k, i])
-    assert np.array_equal(ui, order)
-    assert ci.dtype == fj.dtype == ui.dtype == sptr.dtype == slot.dtype  # indices, not float copies
-    s = p.block_structure
-    assert v._kept[1] is None and np.array_equal(slot, lk.slots(  # freed, and rebuilt from the loop's
-        lk.entries_of(s.dest[p._kernel_slot], s.rdest, s.N, s.nb, s.nd, s.mb, s.m0)[3], p.kernel.e_entry))
+    assert np.array_equal(fj, K[6][1 - k, i])
+    # each entry's pair is its coefficient and form entry, bit for bit, from a table of a few
+    assert tab.shape[1] <= blocks.PAIRS and pj.dtype == fj.dtype == sptr.dtype == slot.dtype
+    assert np.array_equal(tab[0, pj].view(np.int64), K[7][i].view(np.int64))
+    assert np.array_equal(tab[1, pj].view(np.int64), K[11][order].view(np.int64))
+    # more pairs than the table takes: one pair per entry, the same numbers
+    sp2, pj2, fj2 = np.empty_like(sptr), np.empty_like(pj), np.empty_like(fj)
+    tab2 = lk.entry_order(slot, K[10], K[6], K[7], K[11], sp2, pj2, fj2, tab.shape[1] - 1)
+    assert np.array_equal(pj2, np.arange(pj.size)) and np.array_equal(sp2, sptr) and np.array_equal(fj2, fj)
+    assert np.array_equal(tab2, tab[:, pj])
     s = p.block_structure
     r = W[4]
     lk._residual_at(x, W, v._K, r)
     assert np.array_equal(r, v.residual(x))
     J = v.jacobian(x)
-    lk.jacobian_into(W[2], K[7], K[11], ci, fj, ui, sptr, B[10], B[11], s.N, s.nb, s.mb, ptr, ecol)
+    lk.jacobian_into(W[2], tab, pj, fj, sptr, B[10], B[11], s.N, s.nb, s.mb, ptr, ecol)
     assert np.array_equal(B[10], J.data)
     lk._floor(B[11], B[12], 1e-12)
     ok, pred = lk.step_into(B[10], r, B[12], s.N, s.nb, s.nd, s.mb, ptr, qend, ecol, rsrc, B)

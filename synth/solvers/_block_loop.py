@@ -25,6 +25,8 @@ tests/test_block_loop.py. ``cache=True``: compiled once per machine.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -66,12 +68,13 @@ def _sumsq(a):
 
 
 @njit(cache=True)
-def jacobian_into(v, coef, e_u, ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ecol):
+def jacobian_into(v, tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
     """J's values in block order into ``vals``: entry e is the sum, in kernel-entry order, of its
-    kernel entries j (``sptr``) ``coef[ci[j]]·v[fj[j]]·e_u[ui[j]]`` — the term's coefficient, its
-    other factor's value, the form's entry (``products_into``'s c·Π_{l≠k} v_l for two factors,
-    times e_u, as ``jacobian_values`` adds them; indices into the kernel's own ``coef`` and
-    ``e_u``, not copies: a third of the bytes). ``dcol``: diag(JᵀJ), row by row."""
+    kernel entries j (``sptr``) ``c·v[fj[j]]·u`` with (c, u) = ``tab[:, pj[j]]`` — the term's
+    coefficient and the form's entry (``products_into``'s c·Π_{l≠k} v_l for two factors, times
+    e_u, as ``jacobian_values`` adds them), read from :func:`entry_order`'s table of the distinct
+    pairs (a few: the five-link's are 4) instead of two float copies per entry (16 B) or two
+    indices into coef and e_u (scattered reads: twice the time). ``dcol``: diag(JᵀJ), row by row."""
     n_q = N * nb
     dcol[:] = 0.0
     for R in range(ptr.size - 1):
@@ -79,7 +82,8 @@ def jacobian_into(v, coef, e_u, ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ec
         for e in range(ptr[R], ptr[R + 1]):
             s = 0.0
             for j in range(sptr[e], sptr[e + 1]):
-                s += coef[ci[j]] * v[fj[j]] * e_u[ui[j]]
+                q = pj[j]
+                s += tab[0, q] * v[fj[j]] * tab[1, q]
             vals[e] = s
             c = ecol[e]
             if c < nb:
@@ -89,24 +93,57 @@ def jacobian_into(v, coef, e_u, ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ec
 
 
 @njit(cache=True)
-def entry_order(slot, e_q, F, T, sptr, ci, fj, ui):
-    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot into (sptr, ci,
-    fj, ui) (the caller's: numpy counts them; ``T`` the kernel's terms), each slot's entries in
-    kernel-entry order (a stable counting sort, linear in the entries): ``ci`` the term (its
-    coefficient's index), ``fj`` its other factor, ``ui`` the kernel entry (its form's entry)."""
-    nval = sptr.size - 1
+def _same(a, b):
+    """a and b the same float64, to the bit (not ``==``: −0.0 is not 0.0; NaN is never the same)."""
+    return a == b and math.copysign(1.0, a) == math.copysign(1.0, b)
+
+
+@njit(cache=True)
+def entry_order(slot, e_q, F, coef, e_u, sptr, pj, fj, most):
+    """:func:`jacobian_into`'s structure from each kernel entry's block-order slot into (sptr, pj,
+    fj) (the caller's: numpy counts them), each slot's entries in kernel-entry order (a stable
+    counting sort, linear in the entries); returns the table of pairs (coefficient of the entry's
+    term, the form's entry) that ``pj`` indexes: the distinct pairs in kernel-entry order when
+    there are at most ``most``, else one pair per entry (``pj[j] = j``: any problem, more bytes)."""
+    T, nval = F.shape[1], sptr.size - 1
+    tab = np.empty((2, most))
+    k = 0
+    for e in range(slot.size):  # the distinct pairs (bit patterns), in entry order
+        i = e_q[e] % T
+        c, u = coef[i], e_u[e]
+        q = 0
+        while q < k and not (_same(tab[0, q], c) and _same(tab[1, q], u)):
+            q += 1
+        if q == k:
+            if k == most:
+                k = -1
+                break
+            tab[0, k], tab[1, k] = c, u
+            k += 1
     sptr[:] = 0
     for e in range(slot.size):
         sptr[slot[e] + 1] += 1
     for j in range(nval):
         sptr[j + 1] += sptr[j]
     pos = sptr[:-1].copy()
+    if k < 0:
+        tab = np.empty((2, slot.size))
     for e in range(slot.size):
         j = pos[slot[e]]
         pos[slot[e]] += 1
-        k = e_q[e] // T
-        i = e_q[e] - k * T
-        ci[j], fj[j], ui[j] = i, F[1 - k, i], e
+        kk = e_q[e] // T
+        i = e_q[e] - kk * T
+        c, u = coef[i], e_u[e]
+        fj[j] = F[1 - kk, i]
+        if k < 0:
+            tab[0, j], tab[1, j] = c, u
+            pj[j] = j
+        else:
+            q = 0
+            while not (_same(tab[0, q], c) and _same(tab[1, q], u)):
+                q += 1
+            pj[j] = q
+    return tab[:, :k].copy() if k >= 0 else tab
 
 
 @njit(cache=True)
@@ -287,10 +324,10 @@ def gn_blocks(x, K, W, A, B, Z, ts, tol, max_iter, ftol, xtol, cap, floor, N, nb
     (min_iter 0, no stall test, xref None), every array preallocated by the caller: ``W`` (z, forms,
     factor values, f′, r, r at the trial, x at the trial), ``A`` (:func:`search`'s), ``B``
     (:func:`step_into`'s, then J's values, diag(JᵀJ), the floor per unknown), ``Z`` the structure
-    (ptr, qend, ecol, rsrc, then :func:`jacobian_into`'s sptr, ci, fj, ui). ``x``: the start, its
+    (ptr, qend, ecol, rsrc, then :func:`jacobian_into`'s sptr, pj, fj, tab). ``x``: the start, its
     residual is evaluated here. Returns (x, r, f, iterations, stop code, ratio or step size,
     the accepted iterates (the start first), their ΦᵀΦ)."""
-    ptr, qend, ecol, rsrc, sptr, ci, fj, ui = Z
+    ptr, qend, ecol, rsrc, sptr, pj, fj, tab = Z
     r, rn, xn = W[4], W[5], W[6]
     dx, vals, dcol, reg = B[8], B[10], B[11], B[12]
     x = x.copy()
@@ -304,7 +341,7 @@ def gn_blocks(x, K, W, A, B, Z, ts, tol, max_iter, ftol, xtol, cap, floor, N, nb
             return x, r, f, it - 1, SOLVED, 0.0, xs, fs
         if it > max_iter:
             break
-        jacobian_into(W[2], K[7], K[11], ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ecol)  # v: r's at x
+        jacobian_into(W[2], tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol)  # v: r's at x
         _floor(dcol, reg, floor)
         ok, pred = step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B)
         if not ok or not np.all(np.isfinite(dx)):  # KernelStructure.normal_step's LinAlgError

@@ -318,12 +318,12 @@ def certify_at(x, K, W, Z, B, rtol, N, nb, nd, mb):
     """:func:`certify` at ``x``: J's values from the factor values at x (``_block_loop``'s
     :func:`~synth.solvers._block_loop.jacobian_into`, the loop's work arrays W, B and structure Z:
     one iteration's elimination, no residual)."""
-    ptr, qend, ecol, rsrc, sptr, ci, fj, ui = Z
+    ptr, qend, ecol, rsrc, sptr, pj, fj, tab = Z
     vals, dcol = B[10], B[11]
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
     _factors_into(z, K, y, v, d, False)
-    jacobian_into(v, K[7], K[11], ci, fj, ui, sptr, vals, dcol, N, nb, mb, ptr, ecol)
+    jacobian_into(v, tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol)
     rv = B[7]
     rv[:] = 0.0
     return certify(vals, dcol, rv, N, nb, nd, mb, ptr, qend, ecol, B, rtol)

@@ -26,6 +26,10 @@ _state: dict = {"module": None, "rank": None, "loop": None, "error": None}
 #: benchmarks compare it with)
 WHOLE_LOOP = True
 
+#: the most distinct (coefficient, form entry) pairs the whole loop's Jacobian reads from a table
+#: (:func:`synth.solvers._block_loop.entry_order`; more: one pair per entry)
+PAIRS = 64
+
 
 def load() -> bool:
     """Import (compile, or load from numba's cache) the kernels and run each entry point once on a
@@ -64,10 +68,11 @@ def _warm(k, rk, lk) -> None:
     k.predicted(one, one, one, 1, 1, 1, ptr, two)
     f1, m1 = np.ones(1), np.ones((1, 1))
     w = (z, np.ones(K[3].size), np.ones(K[3].size + K[5].size), f1, np.ones(K[9]), np.ones(K[9]), f1)
-    zs = (ptr, qend, two, two, ptr, two, two, two)
+    zs = (ptr, qend, two, two, ptr, two, two, np.ones((2, 2)))
     b = (m1, one, np.ones((1, 1, 1)), m1, np.ones((k.CHUNK, 2)), np.ones((2, 2)), f1, one, one, f1, one, one, one)
-    lk.entry_order(np.arange(n, dtype=i32), K[10], K[6], K[6].shape[1], np.empty(n + 1, i32), np.empty(n, i32),
-                   np.empty(n, i32), np.empty(n, i32))
+    for most in (PAIRS, 0):  # (its table of distinct pairs, and one pair per entry)
+        lk.entry_order(np.arange(n, dtype=i32), K[10], K[6], K[7], K[11], np.empty(n + 1, i32), np.empty(n, i32),
+                       np.empty(n, i32), most)
     lk.gn_blocks(z[:1].copy(), K, w, (f1, f1, f1, f1, f1), b, zs, one, 0.0, 0, 0.0, 0.0, 1.0, 1e-12, 1, 1, 1, 1)
     rk.certify_at(z[:1].copy(), K, w, zs, b, 1e-9, 1, 1, 1, 1)
 
@@ -212,34 +217,19 @@ class CompiledView:
             slot = lk.slots(entries[3], _i64(fk.e_entry))
             # int32 indices (half the bytes every pass of the loop reads) when they fit
             it = _index_type(max(fk.e_entry.size, entries[0][-1] + 1, entries[0].size))
-            entries = tuple(np.ascontiguousarray(a, it) for a in entries)
             # (the CSR entry of each block-order entry, ``order``, served only ``slot``: not kept)
             entries = tuple(None if a is entries[3] else np.ascontiguousarray(a, it) for a in entries)
             kept = s._compiled_order = [fk, np.ascontiguousarray(slot, it), entries, None]
         self._kept = kept
-        entries = kept[2]
+        self._slot, entries = kept[1], kept[2]
         self._nval = entries[2].size
         self.block_structure = OrderedStructure(s, block_kernels, entries)
 
     @property
-    def _slot(self) -> np.ndarray:
-        """Each kernel entry's place in block order (:func:`~synth.solvers._block_loop.slots`);
-        once the whole loop's structure is built it holds the same numbers (entry ``ui[j]`` is in
-        slot e for sptr[e] ≤ j < sptr[e+1]) and the array is rebuilt from it on demand."""
-        if self._kept[1] is None:
-            _, _, _, _, sptr, _, _, ui = self._kept[3]
-            slot = np.empty(ui.size, ui.dtype)
-            slot[ui] = np.repeat(np.arange(sptr.size - 1, dtype=ui.dtype), np.diff(sptr))
-            return slot
-        return self._kept[1]
-
-    @property
     def _loop(self) -> tuple:
-        """The whole loop's structure (:meth:`_loop_arrays`), built on first use and kept (the
-        slots then freed: :attr:`_slot` rebuilds them from it)."""
+        """The whole loop's structure (:meth:`_loop_arrays`), built on first use and kept."""
         if self._kept[3] is None:
             self._kept[3] = self._loop_arrays()
-            self._kept[1] = None
         return self._kept[3]
 
     def __getattr__(self, name: str):
@@ -277,14 +267,14 @@ class CompiledView:
 
     def _loop_arrays(self) -> tuple:
         """The structure of :func:`~synth.solvers._block_loop.gn_blocks`: the rows' (ptr, qend,
-        ecol, rsrc), then each block-order entry's kernel entries (in entry order): the index of
-        their term (its coefficient), the value index of the term's other factor, the kernel entry
-        (its form's entry) — indices of the view's type, not float copies."""
+        ecol, rsrc), then each block-order entry's kernel entries (in entry order): sptr, the
+        index of their (coefficient, form entry) pair in the table (the last array), the value
+        index of the term's other factor — indices of the view's type, no float per entry."""
         K, n, it = self._K, self._slot.size, self._slot.dtype
         ptr, qend, ecol, _, rsrc = self.block_structure._e
-        order = (np.empty(self._nval + 1, it), np.empty(n, it), np.empty(n, it), np.empty(n, it))
-        _state["loop"].entry_order(self._slot, K[10], K[6], K[6].shape[1], *order)
-        return (ptr, qend, ecol, rsrc) + order
+        sptr, pj, fj = np.empty(self._nval + 1, it), np.empty(n, it), np.empty(n, it)
+        tab = _state["loop"].entry_order(self._slot, K[10], K[6], K[7], K[11], sptr, pj, fj, PAIRS)
+        return (ptr, qend, ecol, rsrc, sptr, pj, fj, tab)
 
     def run_gn(self, x: np.ndarray, ts: np.ndarray, cost_tol: float, max_iter: int, ftol: float,
                xtol: float, cap: float) -> tuple:
