@@ -369,7 +369,7 @@ def test_compiled_judge_is_the_numpy_judge_with_nan_and_inf(vk, name):
     p = Problem.from_model(load_spec(ROOT / "examples" / name))
     plan = _plan(p)
     base = p.error_vector(p.x0).copy()
-    rows = [r for _, _, el, _ in plan.target_groups for r in el]
+    rows = [r for _, _, el, *_ in plan.target_groups for r in el]
     assert rows and plan.t_ptr.size == len(rows) + 1
     for bad in (None, np.nan, np.inf, -np.inf):
         e = base.copy()

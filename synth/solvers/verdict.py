@@ -47,7 +47,8 @@ class Plan:
         self.soft = [i for i, r in enumerate(roles) if r[1] == "soft"]
         self.roles = roles
         #: targets of one kind key measured in one call (the kinds' measures are row-wise):
-        #: (kind, members, stacked argument indices, first row of each member in the stack)
+        #: (kind, stacked argument indices, its elements a row per target row, the rows' records,
+        #: a kind's own gathering of them (``measure_index``) for its ``measure_gathered``, else None)
         groups: dict[str, list[int]] = {}
         for i in self.targets:
             groups.setdefault(roles[i][0].kind.key(), []).append(i)
@@ -64,10 +65,13 @@ class Plan:
                      f"length^{int(inst.kind.length_power)}" if inst.kind.length_power else "1",
                      math.radians(tol) if tol is not None else 0.0)
                     for i in members for inst, _, _, tol in (roles[i],) for row in inst.rows]
-            self.target_groups.append((first[0].kind, index, el.reshape(-1, n_eq), meta))
+            # a kind that measures its arguments gathered in one array gets one fancy index
+            gathered = (first[0].kind.measure_index(index) if hasattr(first[0].kind, "measure_gathered")
+                        and all(ix.ndim == 2 for ix in index) else None)
+            self.target_groups.append((first[0].kind, index, el.reshape(-1, n_eq), meta, gathered))
         #: every target row's elements, the groups' in order, as the compiled judge reads them
         #: (``t_el[t_ptr[j]:t_ptr[j + 1]]``: row j's)
-        rows = [r for _, _, el, _ in self.target_groups for r in el]
+        rows = [r for _, _, el, *_ in self.target_groups for r in el]
         self.t_el = np.concatenate(rows).astype(np.int64) if rows else np.zeros(0, np.int64)
         self.t_ptr = np.cumsum([0, *(r.size for r in rows)]).astype(np.int64)
         self.point_ix = _point_index(problem)
@@ -142,8 +146,8 @@ class Plan:
         out = []
         met_all = tol_met = True
         at = 0
-        for kind, index, el, meta in self.target_groups:
-            m = kind.measure([z[ix] for ix in index])
+        for kind, index, el, meta, gathered in self.target_groups:
+            m = kind.measure([z[ix] for ix in index]) if gathered is None else kind.measure_gathered(z, gathered)
             # whether each row holds as a hard row, and a measure-less row's largest |error|: one
             # reduction for the group's rows
             if rows is not None:
@@ -157,10 +161,10 @@ class Plan:
             if m is None:
                 if offs is None:
                     offs = np.maximum.reduce(np.abs(e[el]), axis=1).tolist() if el.size else []
-            else:
-                offs = m["off"].tolist()
+            else:  # arrays, or lists (a kind's measure_gathered)
+                offs = _listed(m["off"])
                 if "radius_off" in m:
-                    r_off, radius = m["radius_off"].tolist(), m["radius"].tolist()
+                    r_off, radius = _listed(m["radius_off"]), _listed(m["radius"])
             mets = []
             for j, (_, _, _, _, tol, _, arc) in enumerate(meta):
                 off = offs[j]
@@ -183,7 +187,7 @@ class Plan:
     def target_records(self, numbers: list, size: float) -> list[dict[str, Any]]:
         """The records of :meth:`target_numbers`' rows, in instance order."""
         rows: dict[int, list[dict[str, Any]]] = {}
-        for (_, _, _, meta), (unit, offs, r_off, mets) in zip(self.target_groups, numbers):
+        for (_, _, _, meta, _), (unit, offs, r_off, mets) in zip(self.target_groups, numbers):
             for j, (i, label, name, row, tol, unit_r, _) in enumerate(meta):
                 off = offs[j]
                 u = unit_r if unit is None else unit
@@ -317,6 +321,11 @@ def _point_index(problem) -> np.ndarray | None:
     if not parts or len({ix.shape[-1] for ix in parts}) != 1:
         return None
     return np.concatenate(parts)
+
+
+def _listed(v) -> list:
+    """``v`` as a list (a measure's field: an array, or already a list)."""
+    return v if type(v) is list else v.tolist()
 
 
 def flat_errors(problem, x: np.ndarray) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
