@@ -90,18 +90,54 @@ def _dtrtri():
     return None
 
 
-def _call_dtrtri(f, A: np.ndarray, n: int) -> int:
-    """``f`` (Fortran dtrtri, ILP64) on the upper triangle of the Fortran-ordered ``A``, in place;
-    LAPACK's info (0: inverted; > 0: a zero pivot). The constant arguments are made once."""
+def _call_dtrtri(f, A: np.ndarray, n: int, lda: int | None = None) -> int:
+    """``f`` (Fortran dtrtri, ILP64) on the upper n × n triangle of the Fortran-ordered ``A``
+    (leading dimension ``lda``, n unless given), in place; LAPACK's info (0: inverted; > 0: a
+    zero pivot). The constant arguments are made once."""
     import ctypes
 
     const = _DTRTRI_ARGS
     if not const:
         const.extend((ctypes.c_char_p(b"U"), ctypes.c_char_p(b"N"), ctypes.c_size_t(1)))
     size, info = ctypes.c_int64(n), ctypes.c_int64(0)
-    f(const[0], const[1], ctypes.byref(size), ctypes.c_void_p(A.ctypes.data), ctypes.byref(size),
+    ld = size if lda is None else ctypes.c_int64(lda)
+    f(const[0], const[1], ctypes.byref(size), ctypes.c_void_p(A.ctypes.data), ctypes.byref(ld),
       ctypes.byref(info), const[2], const[2])
     return int(info.value)
+
+
+def _wide_inverse(J: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """(R⁻¹, ‖R‖_F²) of Jᵀ = QR for a finite (m, n) J, m < n — the numbers of
+    ``_triangular_inverse(_qr_r(J.T))`` from one copy: dgeqrf (numpy's gufunc) leaves R in the
+    upper triangle of its Fortran-ordered copy of Jᵀ, and dtrtri (the same routine, the same
+    triangle: the leading dimension n instead of m moves no rounding) inverts it there; the
+    reflectors under it are zeroed. ‖R‖_F = ‖J‖_F (Q is orthogonal; the two sums differ by
+    rounding, ~m·n·ε relative, where the proof they enter asks for a factor 1000). None when the
+    fast routines are missing, J is not finite or R is singular: the caller takes the public
+    route then."""
+    m, n = J.shape
+    call = _dtrtri()
+    if _qr_r_raw is None or call is None or J.dtype != np.float64 or not m < n or m == 0:
+        return None
+    fro = float(np.add.reduce((J * J).ravel()))  # NaN or inf unless every element is finite
+    if not np.isfinite(fro):
+        return None
+    a = np.array(J.T, float)  # Fortran order (n, m), as np.linalg.qr's astype(copy=True) gives it
+    if not a.flags.f_contiguous:
+        return None
+    _qr_r_raw(a, signature="d->d")
+    if call(a, m, n) != 0:
+        return None
+    Ri = a[:m]
+    lower = _LOWER.get(m)
+    if lower is None:
+        lower = _LOWER[m] = np.tri(m, m, -1, bool)
+    Ri[lower] = 0.0
+    return Ri, fro
+
+
+#: the strict lower triangle's mask per size (the reflectors _wide_inverse zeroes)
+_LOWER: dict[int, np.ndarray] = {}
 
 
 #: dtrtri's constant arguments (uplo, diag, the two hidden string lengths), made on first use

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from . import compiled
-from ._lapack import _qr_r, _singular_values, _triangular_inverse
+from ._lapack import _qr_r, _singular_values, _triangular_inverse, _wide_inverse
 from .history import what_kept
 from .outcome import Assessment, Deferred, _OnFirstRead, assess_from_report
 
@@ -229,9 +229,8 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
     if proven and m >= n:
         return RankReport(m, n, n, m - n, 0, [], note="singular values below 1e-9 × largest count as zero")
     if m < n:
-        R = _qr_r(J.T)
-        Ri = _triangular_inverse(R)
-        if Ri is not None and float(np.sqrt((R * R).sum() * (Ri * Ri).sum())) <= 1e6:  # NaN: not proven
+        Ri, fro = _wide_inverse(J) or _public_inverse(J)
+        if Ri is not None and float(np.sqrt(fro * (Ri * Ri).sum())) <= 1e6:  # NaN: not proven
             return RankReport(m, n, m, 0, n - m, _undetermined(problem, J, m, Ri),
                               note="singular values below 1e-9 × largest count as zero")
         # not proven full: the SVD with its vectors, once (rank < n certainly: the null space too)
@@ -245,6 +244,13 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
                       note="singular values below 1e-9 × largest count as zero")
 
 
+
+
+def _public_inverse(J: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """(R⁻¹ or None, ‖R‖_F²) of Jᵀ = QR by the public routes (what :func:`_wide_inverse` does
+    not take: a J that is not finite, a numpy without the gufunc or the bundled dtrtri)."""
+    R = _qr_r(J.T)
+    return _triangular_inverse(R), float((R * R).sum())
 
 
 def _rank(s: np.ndarray) -> int:
