@@ -221,7 +221,8 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
     rank when it proves it full: sᵢ(J) = sᵢ(R), s_max ≤ ‖R‖_F and s_min ≥ 1/‖R⁻¹‖_F, so
     ‖R‖_F·‖R⁻¹‖_F ≤ 1e6 means s_min > 1e-6 s_max — a thousand times above the threshold, far
     beyond QR's rounding (≈ 1e-15 s_max) — and the rank is m, as the SVD would count it. One
-    factorisation then, no SVD; otherwise (not proven) the SVD decides as before.
+    factorisation then, no SVD (:func:`synth.solvers._lapack._wide_inverse`: one copy of Jᵀ, R
+    inverted where dgeqrf left it); otherwise (not proven) the SVD decides as before.
 
     ``proven``: the caller proved full column rank (m ≥ n; the compiled verdict pass,
     :func:`synth.solvers._verdict_kernels.full_rank_proven`): rank n, as the SVD would count it."""
