@@ -1393,11 +1393,13 @@ def gen_speed28(ctx: Context) -> dict[str, str]:
     lines.append(f"| five-link sweep ≥ 200,000 points/s (1001 values) | {_measured(sweep)} "
                  f"(load {_load_range(mach['load_average'][0], mach['load_average_end'][0])}) "
                  f"| `{SPEED.name}` | {sweep['verdict']} |")
+    # both explore lines are judged by the interleaved rounds at explore's own split (medians); the
+    # batch sweep's one run per size is shown beside it
     best1 = max(v["starts_per_s"] for v in expl["dask_one"]["by_batch"].values())
     d = expl["defaults"]
-    lines.append(f"| explore, Example 1: ≥ 150 starts/s on one worker | {fx(best1, 1)} starts/s (best batch; "
-                 f"{fx(d['one_starts_per_s'], 1)} at the default {d['batch_one']}) | `explore_kernel.json` "
-                 f"| {_verdict(best1 >= 150)} |")
+    lines.append(f"| explore, Example 1: ≥ 150 starts/s on one worker | {fx(d['one_starts_per_s'], 1)} starts/s "
+                 f"(median of the rounds at explore's own batch {d['batch_one']}; best single run of the batch "
+                 f"sweep {fx(best1, 1)}) | `explore_kernel.json` | {_verdict(d['one_starts_per_s'] >= 150)} |")
     lines.append(f"| explore: 2 workers ≥ 1.7× one (idle machine) | ×{fx(d['speedup'], 2)} at explore's default "
                  f"batches ({d['batch_one']} and {d['batch_two']}); load "
                  f"{_load_range(expl['load_before'][0], expl['load_after'][0])} | `explore_kernel.json` "
