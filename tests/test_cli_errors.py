@@ -205,10 +205,14 @@ def import_time() -> float:
 @pytest.mark.parametrize("sig, frac", [(signal.SIGINT, 0.0), (signal.SIGINT, 0.05), (signal.SIGINT, 0.1),
                                        (signal.SIGINT, 0.3), (signal.SIGTERM, 0.05)])
 def test_a_signal_while_the_imports_run_is_one_line(sig, frac, import_time):
-    p, _ = _start_synthesize()
-    time.sleep(frac * import_time)  # numpy/scipy are loading: the signal lands inside them
-    p.send_signal(sig)
-    out, err = p.communicate(timeout=60)
+    for _ in range(4):  # a run that ended before the signal tested nothing: again, sooner
+        p, _ = _start_synthesize()
+        time.sleep(frac * import_time)  # numpy/scipy are loading: the signal lands inside them
+        p.send_signal(sig)
+        out, err = p.communicate(timeout=60)
+        if p.returncode != 0:
+            break
+        frac /= 2  # this run was faster than the one that set import_time (the machine's load)
     assert p.returncode == 128 + sig, (p.returncode, err)
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     assert err.startswith(f"natsynth: error: interrupted by {signal.Signals(sig).name}")
