@@ -194,3 +194,25 @@ def test_a_lean_result_defers_its_message_and_pickles():
     back = pickle.loads(pickle.dumps(lean))
     assert back.message == lean.message == full.message and "_message_value" in back.__dict__
     assert type(back.__dict__["_message_value"]) is str
+
+
+def test_a_lean_result_defers_its_rank_report_and_pickles():
+    """The five-link's wide rank report (a QR of its 57 × 64 J, a fifth of the call) is made on
+    first read, from the J the compiled pass returned: the numpy path's report (an independent
+    route: its own J and SVD-or-QR), the warning that names the undetermined variables reads the
+    same object, and a pickle carries the report, not the closure."""
+    import pickle
+
+    p, opts = _problem("five_link.toml")
+    eager = synthesize(p, kernel="numpy", **opts)
+    synthesize(p, kernel="compiled", **opts)
+    synthesize(p, kernel="compiled", **opts)
+    lean = synthesize(p, kernel="compiled", **opts)
+    assert type(lean.__dict__["_rank_value"]).__name__ == "Deferred"
+    back = pickle.loads(pickle.dumps(lean))
+    assert type(back.__dict__["_rank_value"]).__name__ == "RankReport"
+    assert back.rank == lean.rank == eager.rank and lean.rank.rank == 57 < lean.rank.n_unknowns == 64
+    assert any("rank deficient" in w for w in lean.warnings) and lean.warnings == eager.warnings
+    warned = synthesize(p, kernel="compiled", **opts)
+    assert warned.warnings == eager.warnings  # the warnings first: they make the report the result then reads
+    assert type(warned.__dict__["_rank_value"]).__name__ == "Deferred" and warned.rank == eager.rank

@@ -14,7 +14,7 @@ from . import METHODS, compiled
 from . import history as _history
 from .constrained import MERIT, TRF_MERIT, Constrained, split_rows
 from .outcome import DEFAULT_TOL, GOALS, _plan, assess
-from .result import STOP_OF_STATUS, Deferred, RankReport, RawResult, SynthesisResult, rank_of_dense, rank_report
+from .result import STOP_OF_STATUS, Deferred, RankOnRead, RankReport, RawResult, SynthesisResult, rank_report
 from .verdict import flat_errors, kernels, refused
 
 
@@ -176,16 +176,23 @@ def compiled_result(vk, po: Problem, ps: Problem, plan, K: tuple, head: tuple, s
 
 
 def result_of(po: Problem, ps: Problem, plan, head: tuple, X: np.ndarray, x: np.ndarray, errs: tuple,
-              numbers: tuple, goal: str, tol: float, keep_history: str = "auto") -> SynthesisResult:
+              numbers: tuple, goal: str, tol: float, keep_history: str = "auto",
+              full: int | None = None) -> SynthesisResult:
     """The result of a compiled solve from the compiled pass's ``numbers`` (J of ``ps``, its rank
     proven, ΦᵀΦ along the history ``X`` and at ``x``, size, the scaled errors, limits, the worst
     hard element, hard and joint rows hold, per target row held and its largest |error|) and
     ``errs`` (:func:`flat_errors` of ``po`` at ``x``): the records in Python, the presentation
-    (coordinates, per-constraint reports) on first read. ``head``: (status, message or a
-    Deferred of it, method, iterations, stop reason); ``keep_history``: :func:`synth.solvers.history.kept`'s."""
+    (coordinates, per-constraint reports) and the rank report of J (the warnings' only reader) on
+    first read. ``head``: (status, message or a Deferred of it, method, iterations, stop reason);
+    ``keep_history``: :func:`synth.solvers.history.kept`'s, ``full`` its
+    :func:`synth.solvers.history.full_rows` for ``po`` (the lean path keeps it: no call; None:
+    computed here). Up to that many iterates the history is ``list(X)``, as kept() gives it."""
+    if full is None:
+        full = _history.full_rows(po.nx, keep_history)
     J, proven, costs, size, *judged = numbers
     e, errors, check_errors = errs
-    rank = rank_of_dense(ps, J, proven)
+    rank = RankOnRead()
+    rank.args = (ps, J, proven)
     v = plan.judged(e, *judged)
     status, message, method, iterations, stop = head
     z = po.z(x)  # a fresh array: the coordinates are of this point whatever later happens to x
@@ -207,10 +214,8 @@ def result_of(po: Problem, ps: Problem, plan, head: tuple, X: np.ndarray, x: np.
         design=Deferred(lambda: po.design_values(x, z)),
         coordinates=Deferred(lambda: po.coordinates_of(z)),
         constraints=Deferred(lambda: report()[:n_inst]), checks=Deferred(lambda: report()[n_inst:]),
-        rank=rank, history=list(X) if keep_history == "auto" and X.size * 8 <= _history.BUDGET  # (its calls
-        # are the lean path's: tests/test_lean.py counts them)
-        else _history.kept(po, X, keep_history), cost_history=history, stop_reason=stop, goal=goal, assessment=a,
-        kernel="compiled")
+        rank=Deferred(rank.value), history=list(X) if X.shape[0] <= full else _history.kept(po, X, keep_history),
+        cost_history=history, stop_reason=stop, goal=goal, assessment=a, kernel="compiled")
 
 
 def _same_arrays(ps: Problem, po: Problem, K: tuple) -> bool:

@@ -16,7 +16,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["BUDGET", "KEEP", "IterateDropped", "PartialHistory", "check_keep", "drops", "kept", "what_kept"]
+__all__ = ["BUDGET", "KEEP", "IterateDropped", "PartialHistory", "check_keep", "drops", "full_rows", "kept",
+           "what_kept"]
 
 #: the bytes of full iterates a result keeps before it keeps only the first and the last
 BUDGET = 16 * 2**20
@@ -73,11 +74,19 @@ def drops(problem, n: int, keep: str = "auto") -> bool:
     return check_keep(keep) == "auto" and n >= 3 and n * int(problem.nx) * 8 > BUDGET
 
 
+def full_rows(nx: int, keep: str = "auto") -> int:
+    """The most iterates of ``nx`` unknowns that :func:`kept` keeps as a plain list without asking
+    :func:`drops` (n · nx · 8 ≤ :data:`BUDGET` ⇔ n ≤ BUDGET // (8 nx)); -1 for ``keep="full"``
+    (then :func:`kept` decides). One number per problem: the compiled lean path reads it
+    without a call (synth.solvers.front.result_of), :func:`kept` computes it."""
+    return BUDGET // (8 * max(int(nx), 1)) if keep == "auto" else -1
+
+
 def kept(problem, X, keep: str = "auto"):
     """``result.history`` of the iterates ``X`` (rows in the problem's layout: a list or a stack;
     or a :class:`PartialHistory` already, returned as it is) of ``problem``: ``X`` itself as a
     list (unchanged) unless :func:`drops`, else a :class:`PartialHistory`."""
-    if keep == "auto" and len(X) * problem.nx * 8 <= BUDGET:  # every example's: no more calls
+    if len(X) <= full_rows(problem.nx, keep):  # every example's: no more calls
         return X if X.__class__ is list else list(X)
     if isinstance(X, PartialHistory):
         return X

@@ -12,7 +12,7 @@ from ._lapack import _qr_r, _singular_values, _triangular_inverse, _wide_inverse
 from .history import what_kept
 from .outcome import Assessment, Deferred, _OnFirstRead, assess_from_report
 
-__all__ = ["Deferred", "RankReport", "RawResult", "SynthesisResult", "rank_of_dense", "rank_report"]
+__all__ = ["Deferred", "RankOnRead", "RankReport", "RawResult", "SynthesisResult", "rank_of_dense", "rank_report"]
 
 STATUS = {
     -1: "failed",
@@ -82,7 +82,9 @@ class SynthesisResult:
     coordinates: dict[str, dict[str, list[float]]] = _OnFirstRead()
     constraints: list[dict[str, Any]] = _OnFirstRead()
     checks: list[dict[str, Any]] = _OnFirstRead()
-    rank: RankReport
+    #: may be given as a :class:`Deferred` (the compiled path: the report of the J it kept, made on
+    #: first read; nothing of the verdict but a warning reads it)
+    rank: RankReport = _OnFirstRead()
     #: every iterate (a list), or beyond the history budget a PartialHistory (:attr:`history_kept`)
     history: list[np.ndarray]
     cost_history: list[float]
@@ -104,7 +106,7 @@ class SynthesisResult:
     def __getstate__(self) -> dict[str, Any]:
         """The state with every deferred value computed (a pickle, a copy, a worker's answer
         carries numbers, not the closure that makes them)."""
-        for name in ("message", "design_initial", "design", "coordinates", "constraints", "checks"):
+        for name in ("message", "design_initial", "design", "coordinates", "constraints", "checks", "rank"):
             getattr(self, name)
         return dict(self.__dict__)
 
@@ -245,6 +247,28 @@ def rank_of_dense(problem, J: np.ndarray, proven: bool = False) -> RankReport:
                       note="singular values below 1e-9 × largest count as zero")
 
 
+
+
+class RankOnRead:
+    """:func:`rank_of_dense` of a kept J (``args``: the problem, J, proven), made on first read and
+    kept (the compiled path: a result's ``rank`` is ``Deferred(r.value)``, and the assessment's
+    deferred warnings read the same report through its attributes). No ``__init__`` (one Python
+    call less per compiled result, tests/test_lean.py counts them): ``r = RankOnRead();
+    r.args = (problem, J, proven)``."""
+
+    __slots__ = ("args", "_value")
+
+    def value(self) -> RankReport:
+        try:
+            return self._value
+        except AttributeError:
+            self._value = rank_of_dense(*self.args)
+            return self._value
+
+    def __getattr__(self, name: str):
+        if name in ("args", "_value"):  # an unset slot (a copy): no report to forward to
+            raise AttributeError(name)
+        return getattr(self.value(), name)
 
 
 def _public_inverse(J: np.ndarray) -> tuple[np.ndarray | None, float]:

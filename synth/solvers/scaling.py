@@ -312,7 +312,7 @@ class Lean:
     solving the same problem share it (the loop allocates its work arrays per call)."""
 
     __slots__ = ("problem", "ps", "po", "f", "K", "ts", "vk", "plan", "kernel", "step_fraction", "max_iter",
-                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args", "pix", "judge", "keep")
+                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args", "pix", "judge", "keep", "full")
 
     @classmethod
     def of(cls, problem: Problem, ps: Problem, f: np.ndarray, method: str, goal: str, tol: float,
@@ -335,6 +335,7 @@ class Lean:
         self.kernel, self.step_fraction, self.max_iter = kw["kernel"], kw["step_fraction"], kw["max_iter"]
         self.cost_tol, self.ftol, self.xtol = kw["cost_tol"], kw["ftol"], kw["xtol"]
         self.goal, self.tol, self.start, self.keep = goal, tol, None, keep_history
+        self.full = history.full_rows(problem.nx, keep_history)  # the history kept as a list up to this length
         # the design variables _canonical_signs may flip, of each problem (structure)
         self.signs = tuple(np.array(_squared_only(q), np.int64) for q in (ps, problem))
         plan = self.plan
@@ -376,7 +377,7 @@ class Lean:
         max_iter = self.max_iter
         message = Deferred(lambda: compiled.stop_message(code, it, max_iter, fc, val))
         return result_of(po, ps, self.plan, (status, message, "gn", it, reason), X, x, errs, numbers,
-                         self.goal, self.tol, self.keep)
+                         self.goal, self.tol, self.keep, self.full)
 
     def _selected(self) -> bool:
         """Whether this call's kernel choice is the compiled loop (compiled.wanted(selected(...))
