@@ -21,7 +21,8 @@ round so that every ratio compares neighbouring calls on this shared machine:
 Two regimes, medians, both in the same run: *cold*, ``--reps`` round-robin rounds of one call per
 entry (each call comes after every other entry's, as a single solve among other work), and
 *warm*, rounds of calls in a row per entry (a loop of solves: explore, an atlas's
-classification), the rounds interleaving the entries. The acceptance needs both. The load
+classification), the rounds interleaving the entries and spread among the cold rounds (both
+regimes in the same minutes of the machine's load). The acceptance needs both. The load
 average (os.getloadavg) before and after is recorded.
 Start-up (in subprocesses): numba's import (``python -X importtime``), the kernels' first-ever
 compile (an empty ``NUMBA_CACHE_DIR``) and their load from that cache.
@@ -128,6 +129,8 @@ def _case(label: str, fname: str, reps: int) -> dict:
             slow.add(name)
     times: dict[str, list[float]] = {name: [] for name in runs}
     load0 = os.getloadavg()
+    n_warm, warm = max(3, reps // 3), {name: [] for name in runs if name not in slow}
+    done = 0
     for i in range(reps):  # round-robin: every entry of a round runs at the same load
         for name, fn in runs.items():
             if name in slow and i >= SLOW_REPS:
@@ -135,7 +138,16 @@ def _case(label: str, fname: str, reps: int) -> dict:
             t = time.perf_counter()
             fn()
             times[name].append(time.perf_counter() - t)
-    warm = _warm_times(runs, slow, max(3, reps // 3))
+        # the warm rounds spread among the cold ones, so both regimes share the same minutes' load
+        # (measured after them, the warm phase met another minute: the five-link's warm median was
+        # above its cold one, while interleaved it is below)
+        while done < n_warm * (i + 1) // reps:
+            for name, ts in _warm_times(runs, slow, 1).items():
+                warm[name] += ts
+            done += 1
+    for _ in range(done, n_warm):  # fewer cold rounds than warm ones
+        for name, ts in _warm_times(runs, slow, 1).items():
+            warm[name] += ts
     load1 = os.getloadavg()
     ref = first["natsynth compiled"]
     design = ref.x[nq:]
@@ -338,7 +350,8 @@ def readme_table(data: dict) -> str:
         lines += ["", _startup_text(s)]
     lines.append(f"\n{data['machine']}; cold: medians of {data['cases'][0]['reps']} round-robin calls (a "
                  f"baseline slower than {SLOW_S} s a call: {SLOW_REPS}); warm: medians of calls {BLOCK - 1} in "
-                 "a row after an untimed one, rounds interleaved (slow baselines left out); the verdict needs "
+                 "a row after an untimed one, rounds interleaved and spread among the cold ones (slow baselines left "
+                 "out); the verdict needs "
                  "the median ratio (and the five-link's median time) in both; '× of the fastest calls' is "
                  "the cold ratio of the minimum "
                  "times, what an unloaded machine would come nearer to, not the acceptance. "

@@ -133,7 +133,8 @@ def finish_compiled(po: Problem, ps: Problem, raw: RawResult, xs: np.ndarray, f:
     units, ``f`` the factor back, ``xs`` the iterate with canonical signs): the numbers of the
     verdict from one compiled pass (:mod:`synth.solvers._verdict_kernels`: J for the rank report,
     ΦᵀΦ along the history and at the result, size, scaled errors, worst hard row), the records
-    in Python, the presentation (coordinates, per-constraint reports) on first read. The same
+    in Python, the presentation (coordinates, per-constraint reports) and the rank report of that J
+    on first read. The same
     result as the numpy finish, :func:`synth.solvers.scaling.finish_numpy` (tests/test_compiled_verdict.py);
     None (nothing changed) when the pass does not take the problem."""
     vk = kernels()

@@ -306,7 +306,8 @@ class Lean:
     compiled call, which also makes the canonical signs and the verdict's numbers that need no
     error vector (:func:`synth.solvers._verdict_kernels.solve_post`), the errors, their judge
     (:func:`synth.solvers._verdict_kernels.judge`) and the result
-    (:func:`synth.solvers.front.result_of`, its presentation and its stop's sentence deferred): the same numbers as
+    (:func:`synth.solvers.front.result_of`, its presentation, its rank report and its stop's
+    sentence deferred): the same numbers as
     the full path (tests/test_lean.py), which it leaves to whenever the kernel is not selected for
     the call (``NATSYNTH_KERNEL`` read each call) or the loop raises. Read-only once built: threads
     solving the same problem share it (the loop allocates its work arrays per call)."""
