@@ -306,13 +306,14 @@ class Lean:
     compiled call, which also makes the canonical signs and the verdict's numbers that need no
     error vector (:func:`synth.solvers._verdict_kernels.solve_post`), the errors, their judge
     (:func:`synth.solvers._verdict_kernels.judge`) and the result
-    (:func:`synth.solvers.front.result_of`, its presentation and its stop's sentence deferred): the same numbers as
+    (:func:`synth.solvers.front.result_of`, its presentation, its rank report and its stop's
+    sentence deferred): the same numbers as
     the full path (tests/test_lean.py), which it leaves to whenever the kernel is not selected for
     the call (``NATSYNTH_KERNEL`` read each call) or the loop raises. Read-only once built: threads
     solving the same problem share it (the loop allocates its work arrays per call)."""
 
     __slots__ = ("problem", "ps", "po", "f", "K", "ts", "vk", "plan", "kernel", "step_fraction", "max_iter",
-                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args", "pix", "judge", "keep")
+                 "cost_tol", "ftol", "xtol", "goal", "tol", "start", "signs", "args", "pix", "judge", "keep", "full")
 
     @classmethod
     def of(cls, problem: Problem, ps: Problem, f: np.ndarray, method: str, goal: str, tol: float,
@@ -335,6 +336,7 @@ class Lean:
         self.kernel, self.step_fraction, self.max_iter = kw["kernel"], kw["step_fraction"], kw["max_iter"]
         self.cost_tol, self.ftol, self.xtol = kw["cost_tol"], kw["ftol"], kw["xtol"]
         self.goal, self.tol, self.start, self.keep = goal, tol, None, keep_history
+        self.full = history.full_rows(problem.nx, keep_history)  # the history kept as a list up to this length
         # the design variables _canonical_signs may flip, of each problem (structure)
         self.signs = tuple(np.array(_squared_only(q), np.int64) for q in (ps, problem))
         plan = self.plan
@@ -376,7 +378,7 @@ class Lean:
         max_iter = self.max_iter
         message = Deferred(lambda: compiled.stop_message(code, it, max_iter, fc, val))
         return result_of(po, ps, self.plan, (status, message, "gn", it, reason), X, x, errs, numbers,
-                         self.goal, self.tol, self.keep)
+                         self.goal, self.tol, self.keep, self.full)
 
     def _selected(self) -> bool:
         """Whether this call's kernel choice is the compiled loop (compiled.wanted(selected(...))
