@@ -24,7 +24,9 @@ poses, seed 0). Rows, all in one run, each timed as wall and CPU (``time.process
   explore's own split (``task_bounds``: the task count a multiple of the workers), the 2-worker
   run also with the fixed-size tasks of before (the A/B of the split); per run the workers' CPU
   and the client's and schedulers' own CPU per start and the load; the median of the rounds'
-  ratios. ``--speedup-only``: these rounds and the in-process rows alone.
+  ratios; each round also every start once in this process (no Dask, the same rows, the
+  thread's CPU), what a worker's CPU per start is measured against. ``--speedup-only``: these
+  rounds and the in-process rows alone.
 
 The machine load (``os.getloadavg``) is recorded before and after: on a shared 2-core machine a
 2-worker speed-up below 2 says as much about the neighbours as about Dask; CPU time does not.
@@ -201,6 +203,7 @@ def speedup_rounds(model, box, rows, rounds: int) -> dict:
     blob = cloudpickle.dumps([model, box], protocol=5)      # as explore ships them (cluster.run_tasks)
     solve = functools.partial(work.solve_batch, kernel="compiled")
     per: dict[str, list[dict]] = {name: [] for name in runs}
+    bare: list[float] = []
     try:
         for _, c, _ in clusters.values():
             c.run(_warm, model, box, rows[:2])
@@ -220,6 +223,10 @@ def speedup_rounds(model, box, rows, rounds: int) -> dict:
                                       "worker_cpu_ms_per_start": cpu / n * 1e3,
                                       "client_cpu_ms_per_start": own / n * 1e3,
                                       "exact": sum(x["exact"] for p in res for x in p)})
+            if r:  # the same starts in this process, no Dask: what a worker's CPU per start is against
+                c0 = time.thread_time()
+                solve(model, box, rows, 0)
+                bare.append((time.thread_time() - c0) / n * 1e3)
     finally:
         for cl, c, _ in clusters.values():
             c.close()
@@ -229,6 +236,8 @@ def speedup_rounds(model, box, rows, rounds: int) -> dict:
     out = {"rounds": rounds, "ratios": ratio("w1", "w2"), "ratios_fixed_split": ratio("w1", "w2_fixed")}
     out["speedup_median"] = statistics.median(out["ratios"])
     out["speedup_median_fixed_split"] = statistics.median(out["ratios_fixed_split"])
+    out["in_process_cpu_ms_per_start"] = statistics.median(bare)
+    out["in_process_runs"] = bare
     for name, (k, bounds) in runs.items():
         out[name] = {"workers": k, "tasks": len(bounds), "largest_batch": max(j - i for i, j in bounds),
                      **{key: med(name, key) for key in per[name][0] if key != "exact"}, "runs": per[name]}
@@ -353,6 +362,10 @@ def _print(rec: dict, batches: list[int]) -> None:
           f"{sr['speedup_median']:.2f}x (rounds: {', '.join(f'{r:.2f}' for r in sr['ratios'])}; "
           f"aim >= 1.7x on an idle machine); with the fixed-size split before it: "
           f"{sr['speedup_median_fixed_split']:.2f}x")
+    bare = sr["in_process_cpu_ms_per_start"]
+    print(f"  the same starts in this process (no Dask), once a round: {bare:.2f} ms CPU per start; a worker's "
+          f"CPU per start over it: 1 worker x{sr['w1']['worker_cpu_ms_per_start'] / bare:.2f}, "
+          f"2 workers x{sr['w2']['worker_cpu_ms_per_start'] / bare:.2f}")
     if "dask_one" not in rec:
         return
     for r in rec["lm_pool"]:

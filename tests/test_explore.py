@@ -280,6 +280,29 @@ def test_two_worker_run_writes_a_complete_atlas(two_workers):
         [os.path.basename(os.readlink(out))]
 
 
+def _frozen() -> int:
+    import gc
+
+    return gc.get_freeze_count()
+
+
+def test_a_worker_freezes_its_heap_at_its_first_task_and_nothing_else_does(cluster2):
+    """cluster._call: in a worker the objects alive at its first task leave the collector's view
+    (gc.freeze, once); called in this process (not a worker) it changes nothing."""
+    import gc
+
+    from distributed import Client
+
+    from natsynth.explore import cluster
+
+    before = gc.get_freeze_count()
+    assert cluster._call(_frozen, None) == before and not cluster._FROZEN
+    with Client(cluster2) as c:
+        for w in c.scheduler_info()["workers"]:
+            assert c.submit(cluster._call, _frozen, None, workers=[w], pure=False).result() > 1000, w
+    assert gc.get_freeze_count() == before
+
+
 def _profile_enabled() -> bool:
     import dask
 

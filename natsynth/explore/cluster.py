@@ -170,7 +170,35 @@ def run_tasks(c: Any, fn: Callable, args: Sequence[tuple], label: str, weights: 
 
 def _call(fn: Callable, blob: bytes | None, *a: Any) -> Any:
     """On a worker: ``fn(*shared, *a)`` with the shared values unpickled for this task alone (a
-    task never sees another's objects, as when they travelled as objects)."""
+    task never sees another's objects, as when they travelled as objects). The worker's first
+    task freezes its heap as it is then (:func:`_freeze_heap`)."""
     import pickle
 
+    if not _FROZEN:
+        _freeze_heap()
     return fn(*(pickle.loads(blob) if blob is not None else ()), *a)
+
+
+#: whether this process has frozen its heap (:func:`_freeze_heap`)
+_FROZEN: list[bool] = []
+
+
+def _freeze_heap() -> None:
+    """In a Dask worker: move every object alive now (the imports: numpy, numba, scipy, Dask's
+    own; ~180,000 objects) out of the cyclic garbage collector's view (``gc.freeze``), once. The
+    starts leave cyclic garbage (~150 objects a start of Example 1), so the collector runs, and
+    each full collection walked that whole heap: ~190 ms, about once every 500 starts, and the
+    middle generation's too, ~0.1-0.5 ms a start in all (benchmarks/explore.py's per-start
+    profile, ``gc``). Garbage already dead at that moment stays, once, bounded
+    (no collection first: that is the 190 ms walk). Outside a worker (a test calling ``_call`` in
+    its own process) nothing is changed."""
+    import gc
+
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return
+    gc.freeze()
+    _FROZEN.append(True)

@@ -21,7 +21,7 @@ Moving unit vectors start at a random direction (normalised box sample).
 
 from __future__ import annotations
 
-import copy
+import functools
 import math
 from dataclasses import dataclass
 
@@ -143,15 +143,13 @@ def start_model(model: Model, box: StartBox, row: np.ndarray, share: bool = Fals
     m = _shallow(model) if share else model.copy()
     by_entity: dict[str, np.ndarray] = {}
     turn: dict[str, float] = {}
-    for name, v in zip(box.names, row):
-        tag, _, rest = name.partition(":")
+    for (tag, rest, k), v in zip(_columns(tuple(box.names)), row):
         if tag == "design":
             m.design[rest].value = float(v)
         elif tag == "rotation":
             turn[rest] = float(v)
         else:
-            ent, _, k = rest.rpartition(":")
-            by_entity.setdefault(ent, np.zeros(model.dim))[int(k)] = v
+            by_entity.setdefault(rest, np.zeros(model.dim))[k] = v
     for key, c in by_entity.items():
         ent, _, pp_only = key.partition("@")
         e = m.entities[ent]
@@ -162,15 +160,38 @@ def start_model(model: Model, box: StartBox, row: np.ndarray, share: bool = Fals
     return m
 
 
+@functools.lru_cache(maxsize=8)
+def _columns(names: tuple[str, ...]) -> list[tuple[str, str, int]]:
+    """What each column of a box's rows sets: (tag, the design variable / pose / entity key,
+    coordinate), the names read once per box rather than once per start."""
+    out = []
+    for name in names:
+        tag, _, rest = name.partition(":")
+        if tag in ("design", "rotation"):
+            out.append((tag, rest, 0))
+        else:
+            ent, _, k = rest.rpartition(":")
+            out.append((tag, ent, int(k)))
+    return out
+
+
 def _shallow(model: Model) -> Model:
-    m = copy.copy(model)
-    m.design = {k: copy.copy(v) for k, v in model.design.items()}
+    m = _copy(model)
+    m.design = {k: _copy(v) for k, v in model.design.items()}
     m.entities = {k: _own_initial(e) if e.kind == "moving" else e for k, e in model.entities.items()}
     return m
 
 
+def _copy(o):
+    """``copy.copy`` of a plain record (a model, entity or design variable: attributes in its
+    ``__dict__``, no copy protocol of its own), without the reduce protocol's detour (5 µs)."""
+    c = object.__new__(type(o))
+    c.__dict__.update(o.__dict__)
+    return c
+
+
 def _own_initial(e):
-    c = copy.copy(e)
+    c = _copy(e)
     c.initial = dict(e.initial)
     return c
 
