@@ -12,7 +12,8 @@ each stage (``time.thread_time``; a wrapper per call, ~1 µs each):
 * ``finish``: the verdict, rank report and result on the model as written (finish_compiled);
 * ``synthesize_rest``: the rest of ``synthesize`` (option checks, the run's set-up);
 * ``explore_own``: solve_batch outside ``synthesize`` (the start's model and problem, the record);
-* ``gc``: the cyclic garbage collector's passes (gc.callbacks), by generation, inside the above.
+* ``gc``: the cyclic garbage collector's passes (gc.callbacks), by generation, inside the above;
+  ``--freeze``: with the heap frozen first, as a worker freezes it (cluster._freeze_heap).
 
 And the starts by stop (solved, stationary, the iteration cap): how many, their mean CPU. The
 Dask rows of benchmarks/explore.py add the task's own cost on top of these. Nothing asserts.
@@ -52,7 +53,7 @@ def _timed(acc: dict, mod, name: str, label: str) -> None:
     setattr(mod, name, g)
 
 
-def profile(starts: int, rounds: int) -> dict:
+def profile(starts: int, rounds: int, freeze: bool = False) -> dict:
     import natsynth.synth.solvers.scaling as scaling
     import natsynth.synth.synthesis as synthesis
     from natsynth.synth.solvers import compiled
@@ -92,6 +93,8 @@ def profile(starts: int, rounds: int) -> dict:
             gcs["collected"] += info["collected"]
 
     gc.callbacks.append(on_gc)
+    if freeze:  # as a worker's first task does (natsynth.explore.cluster._freeze_heap)
+        gc.freeze()
     totals, recs = [], []
     try:
         for _ in range(rounds):
@@ -100,6 +103,7 @@ def profile(starts: int, rounds: int) -> dict:
             totals.append(time.thread_time() - c0)
     finally:
         gc.callbacks.remove(on_gc)
+        gc.unfreeze()
         compiled._state["module"] = kernels
     n = starts * rounds
     ms = {k: v / n * 1e3 for k, v in acc.items()}
@@ -121,12 +125,15 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--starts", type=int, default=256)
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--freeze", action="store_true", help="gc.freeze() first, as explore's workers do")
     ap.add_argument("--json")
     a = ap.parse_args()
     load0 = os.getloadavg()
-    rec = profile(a.starts, a.rounds)
+    rec = profile(a.starts, a.rounds, a.freeze)
+    rec["frozen"] = a.freeze
     rec["load_before"] = load0
-    print(f"Example 1, {a.starts} starts x {a.rounds} rounds, load before {load0[0]:.2f}: "
+    print(f"Example 1, {a.starts} starts x {a.rounds} rounds{', heap frozen' if a.freeze else ''}, "
+          f"load before {load0[0]:.2f}: "
           f"{rec['cpu_ms_per_start']:.2f} ms CPU per start")
     for k, v in rec["split_ms_per_start"].items():
         print(f"  {k:<16} {v:6.3f} ms  {100 * v / rec['cpu_ms_per_start']:5.1f} %")
