@@ -33,6 +33,10 @@ from numba import njit
 from ._kernels import _dsyrk, _values, forms, products_into
 from ._kernels import along as _along
 
+#: the unsigned index type of the row loops: numba tests every signed index for a negative
+#: (wrap-around) value, which indices read from the structure arrays never are
+U = np.uint64
+
 
 @njit(cache=True)
 def _cholesky(A, n):
@@ -97,23 +101,26 @@ def _regularisation(vals, damping, floor, N, nb, nd, mb, ptr, ecol):
 def _products(vals, rv, R0, R1, nb, nd, ptr, qend, ecol, H, W, S, gb):
     """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB (upper triangle),
     gb += Bᵀr, from J's values ``vals`` and r ``rv`` in row order. A row's entries on q come
-    first (``qend``: where its b entries begin)."""
+    first (``qend``: where its b entries begin). Indices read from arrays are taken unsigned
+    (:data:`U`): they are never negative, and a signed one costs a wrap-around test per access
+    (a third of this loop's time)."""
+    u_nb, u_nd = U(nb), U(nd)
     for R in range(R0, R1):
         r = rv[R]
-        a, m, b = ptr[R], qend[R], ptr[R + 1]
+        a, m, b = U(ptr[R]), U(qend[R]), U(ptr[R + 1])
         for e in range(a, m):
-            c = ecol[e]
+            c = U(ecol[e])
             ve = vals[e]
             for f in range(a, m):
-                H[c, ecol[f]] += ve * vals[f]
+                H[c, U(ecol[f])] += ve * vals[f]
             for f in range(m, b):
-                W[c, ecol[f] - nb] += ve * vals[f]
-            W[c, nd] += ve * r
+                W[c, U(ecol[f]) - u_nb] += ve * vals[f]
+            W[c, u_nd] += ve * r
         for e in range(m, b):
-            c = ecol[e] - nb
+            c = U(ecol[e]) - u_nb
             ve = vals[e]
             for f in range(e, b):
-                S[c, ecol[f] - nb] += ve * vals[f]
+                S[c, U(ecol[f]) - u_nb] += ve * vals[f]
             gb[c] += ve * r
 
 
@@ -165,15 +172,16 @@ def _mirror(P):
 @njit(cache=True)
 def _back_ordered(vals, rv, db, L, R0, R1, nb, ptr, qend, ecol, y):
     """y = −Hᵢ⁻¹ Qᵢᵀ(Bᵢ db + rᵢ) = −Hᵢ⁻¹(Gᵢ db + gᵢ) over the block's rows R0..R1 (a row's
-    entries on b are those from ``qend``, in entry order)."""
+    entries on b are those from ``qend``, in entry order; unsigned indices as in :func:`_products`)."""
     y[:] = 0.0
+    u_nb = U(nb)
     for R in range(R0, R1):
         u = rv[R]
-        a, m, b = ptr[R], qend[R], ptr[R + 1]
+        a, m, b = U(ptr[R]), U(qend[R]), U(ptr[R + 1])
         for e in range(m, b):
-            u += vals[e] * db[ecol[e] - nb]
+            u += vals[e] * db[U(ecol[e]) - u_nb]
         for e in range(a, m):
-            y[ecol[e]] += vals[e] * u
+            y[U(ecol[e])] += vals[e] * u
     _cho_solve(L, y, nb)
     for k in range(nb):
         y[k] = -y[k]

@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._block_kernels import _back_ordered, _cho_solve, _cholesky, eliminate
+from ._block_kernels import U, _back_ordered, _cho_solve, _cholesky, eliminate
 from ._kernels import (
     DIVERGED_R,
     DIVERGED_START,
@@ -79,17 +79,17 @@ def jacobian_into(v, tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
     dcol[:] = 0.0
     for R in range(ptr.size - 1):
         base = (R // mb) * nb if R < N * mb else 0
-        for e in range(ptr[R], ptr[R + 1]):
+        for e in range(U(ptr[R]), U(ptr[R + 1])):  # (unsigned: see _block_kernels.U)
             s = 0.0
-            for j in range(sptr[e], sptr[e + 1]):
-                q = pj[j]
-                s += tab[0, q] * v[fj[j]] * tab[1, q]
+            for j in range(U(sptr[e]), U(sptr[e + 1])):
+                q = U(pj[j])
+                s += tab[0, q] * v[U(fj[j])] * tab[1, q]
             vals[e] = s
             c = ecol[e]
             if c < nb:
-                dcol[base + c] += s * s
+                dcol[U(base + c)] += s * s
             else:
-                dcol[n_q + c - nb] += s * s
+                dcol[U(n_q + c - nb)] += s * s
 
 
 @njit(cache=True)
@@ -218,11 +218,11 @@ def _floor(dcol, reg, floor):
 @njit(cache=True)
 def _row_dot(vals, a, m, b, nb, ecol, dq, db):
     """(JΔx)_R of a row with entries a..b: its pose entries (a..m) on ``dq``, its design ones on ``db``."""
-    u = 0.0
-    for e in range(a, m):
-        u += vals[e] * dq[ecol[e]]
-    for e in range(m, b):
-        u += vals[e] * db[ecol[e] - nb]
+    u, u_nb = 0.0, U(nb)
+    for e in range(U(a), U(m)):  # (unsigned: see _block_kernels.U)
+        u += vals[e] * dq[U(ecol[e])]
+    for e in range(U(m), U(b)):
+        u += vals[e] * db[U(ecol[e]) - u_nb]
     return u
 
 
@@ -268,15 +268,15 @@ def _expand(dx, K, y, A):
     mfid, mcols, mvals = K[15:18]
     dy, c0, c1, c2 = A[0], A[1], A[2], A[3]
     dy[:] = 0.0
-    for i in range(mfid.size):
-        dy[mfid[i]] += dx[mcols[i]] * mvals[i]
+    for i in range(mfid.size):  # (unsigned indices: see _block_kernels.U)
+        dy[U(mfid[i])] += dx[U(mcols[i])] * mvals[i]
     c0[:] = 0.0
     c1[:] = 0.0
     c2[:] = 0.0
     for i in range(coef.size):
-        a, b = F[0, i], F[1, i]
+        a, b = U(F[0, i]), U(F[1, i])
         pa, qa = coef[i] * y[a], coef[i] * dy[a]
-        r = trow[i]
+        r = U(trow[i])
         c0[r] += pa * y[b]
         c1[r] += pa * dy[b] + qa * y[b]
         c2[r] += qa * dy[b]
