@@ -40,23 +40,45 @@ from ._kernels import (
     SMALL_STEP,
     SOLVED,
     STATIONARY,
-    _factors_into,
-    _terms_into,
+    _special_into,
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
-           "SOLVED", "STATIONARY", "entries_of", "entry_order", "gn_blocks", "jacobian_into", "search", "slots",
-           "step_into"]
+           "SOLVED", "STATIONARY", "entries_of", "entry_order", "factors_at", "gn_blocks", "jacobian_into",
+           "search", "slots", "step_into"]
+
+
+@njit(cache=True)
+def factors_at(z, K, y, v, d):
+    """``_kernels._factors_into`` (without f′) with unsigned indices (see ``_block_kernels.U``):
+    the forms ``y`` and the factor values ``v`` at ``z``, the same sums in the same order."""
+    fcols, fvals, fid, fconst = K[:4]
+    y[:] = 0.0
+    for i in range(fcols.size):
+        y[U(fid[i])] += z[U(fcols[i])] * fvals[i]
+    for i in range(fconst.size):
+        y[i] += fconst[i]
+        v[i] = y[i]
+    for j in range(K[5].size):
+        _special_into(j, K, y, v, d, False)
 
 
 @njit(cache=True)
 def _residual_at(x, W, K, out):
     """Φ at ``x`` into ``out`` with every factor recomputed: the dense loop's ``_kernels._residual_at``
-    redoes only the live ones and reads the list from its own work tuple, which this loop's W is not."""
+    redoes only the live ones and reads the list from its own work tuple, which this loop's W is
+    not; each term c·Πv summed into its row in term order (``_kernels._terms_into``'s products,
+    unsigned indices)."""
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
-    _factors_into(z, K, y, v, d, False)
-    _terms_into(K, v, out)
+    factors_at(z, K, y, v, d)
+    F, coef, trow = K[6], K[7], K[8]
+    out[:] = 0.0
+    for i in range(coef.size):
+        t = coef[i] * v[U(F[0, i])]
+        for k in range(1, F.shape[0]):
+            t *= v[U(F[k, i])]
+        out[U(trow[i])] += t
 
 
 @njit(cache=True)
