@@ -59,15 +59,16 @@ def _cholesky(A, n):
 
 @njit(cache=True)
 def _cho_solve(L, y, n):
-    """In place: y ← (L Lᵀ)⁻¹ y."""
-    for i in range(n):
+    """In place: y ← (L Lᵀ)⁻¹ y (unsigned indices: see :data:`U`)."""
+    for i in range(U(n)):
         s = y[i]
         for k in range(i):
             s -= L[i, k] * y[k]
         y[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):
+    for j in range(U(n)):
+        i = U(n) - U(1) - j
         s = y[i]
-        for k in range(i + 1, n):
+        for k in range(i + U(1), U(n)):
             s -= L[k, i] * y[k]
         y[i] = s / L[i, i]
 

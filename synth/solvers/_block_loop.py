@@ -256,7 +256,8 @@ def step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B):
     g, Ls, t, rv, dx, y = B[1], B[2], B[6], B[7], B[8], B[9]
     n_q, nrow = N * nb, ptr.size - 1
     for R in range(nrow):
-        rv[R] = r[rsrc[R]] if rsrc[R] >= 0 else 0.0
+        k = rsrc[R]
+        rv[R] = r[U(k)] if k >= 0 else 0.0
     if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B[0], B[1], B[2], B[3], B[4], B[5], B[6]):
         dx[:] = np.nan
         return False, 0.0
