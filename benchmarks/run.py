@@ -358,8 +358,13 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
     for N in sizes:
         poses = fivelink.travel_poses(np.linspace(-0.1, 0.1, N))  # the targets' data, not timed
         load0 = os.getloadavg()[0]
-        _, problem, build_s, compile_s, build_cpu, compile_cpu = _scaled_problem(N, poses)
         n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
+        # build and compile as the solve is timed: the median of n_rep fresh ones (the first in
+        # the process also pays once-per-process costs — the kinds' traced templates, first
+        # calls — which a single timing charged to whichever N ran first; it is kept in the row)
+        _, problem, *first = _scaled_problem(N, poses)
+        bc = [first] + [_scaled_problem(N, poses)[2:] for _ in range(n_rep - 1)]
+        build_s, compile_s, build_cpu, compile_cpu = (sorted(col)[len(col) // 2] for col in zip(*bc))
         for k in kernels:  # warm-up (numba's cache load, the structure's one-time set-up)
             if N <= 1000:
                 _scaled_solve(problem, k)
@@ -387,6 +392,7 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
                     peak_memory_bytes=mem, traced_job_peak_bytes=mem_traced, rss_job=rss,
                     time_per_N_s=total / N, rank=rank.rank,
                     rank_in_solve=r.rank.rank is not None, build_s=build_s, compile_s=compile_s,
+                    build_first_s=first[0], compile_first_s=first[1], build_repeats=len(bc),
                     solve_s=med, total_s=total, build_cpu_s=build_cpu, compile_cpu_s=compile_cpu,
                     solve_cpu_s=cpu, total_cpu_s=total_cpu, load=[load0, os.getloadavg()[0]],
                     extra=f"build {_t(build_s)}, compile {_t(compile_s)}, total {_t(total)} (CPU "
