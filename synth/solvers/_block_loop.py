@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._block_kernels import _back_ordered, _cho_solve, _cholesky, eliminate
+from ._block_kernels import U, _back_ordered, _cho_solve, _cholesky, eliminate
 from ._kernels import (
     DIVERGED_R,
     DIVERGED_START,
@@ -40,23 +40,45 @@ from ._kernels import (
     SMALL_STEP,
     SOLVED,
     STATIONARY,
-    _factors_into,
-    _terms_into,
+    _special_into,
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
-           "SOLVED", "STATIONARY", "entries_of", "entry_order", "gn_blocks", "jacobian_into", "search", "slots",
-           "step_into"]
+           "SOLVED", "STATIONARY", "entries_of", "entry_order", "factors_at", "gn_blocks", "jacobian_into",
+           "search", "slots", "step_into"]
+
+
+@njit(cache=True)
+def factors_at(z, K, y, v, d):
+    """``_kernels._factors_into`` (without f′) with unsigned indices (see ``_block_kernels.U``):
+    the forms ``y`` and the factor values ``v`` at ``z``, the same sums in the same order."""
+    fcols, fvals, fid, fconst = K[:4]
+    y[:] = 0.0
+    for i in range(fcols.size):
+        y[U(fid[i])] += z[U(fcols[i])] * fvals[i]
+    for i in range(fconst.size):
+        y[i] += fconst[i]
+        v[i] = y[i]
+    for j in range(K[5].size):
+        _special_into(j, K, y, v, d, False)
 
 
 @njit(cache=True)
 def _residual_at(x, W, K, out):
     """Φ at ``x`` into ``out`` with every factor recomputed: the dense loop's ``_kernels._residual_at``
-    redoes only the live ones and reads the list from its own work tuple, which this loop's W is not."""
+    redoes only the live ones and reads the list from its own work tuple, which this loop's W is
+    not; each term c·Πv summed into its row in term order (``_kernels._terms_into``'s products,
+    unsigned indices)."""
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
-    _factors_into(z, K, y, v, d, False)
-    _terms_into(K, v, out)
+    factors_at(z, K, y, v, d)
+    F, coef, trow = K[6], K[7], K[8]
+    out[:] = 0.0
+    for i in range(coef.size):
+        t = coef[i] * v[U(F[0, i])]
+        for k in range(1, F.shape[0]):
+            t *= v[U(F[k, i])]
+        out[U(trow[i])] += t
 
 
 @njit(cache=True)
@@ -79,17 +101,17 @@ def jacobian_into(v, tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
     dcol[:] = 0.0
     for R in range(ptr.size - 1):
         base = (R // mb) * nb if R < N * mb else 0
-        for e in range(ptr[R], ptr[R + 1]):
+        for e in range(U(ptr[R]), U(ptr[R + 1])):  # (unsigned: see _block_kernels.U)
             s = 0.0
-            for j in range(sptr[e], sptr[e + 1]):
-                q = pj[j]
-                s += tab[0, q] * v[fj[j]] * tab[1, q]
+            for j in range(U(sptr[e]), U(sptr[e + 1])):
+                q = U(pj[j])
+                s += tab[0, q] * v[U(fj[j])] * tab[1, q]
             vals[e] = s
             c = ecol[e]
             if c < nb:
-                dcol[base + c] += s * s
+                dcol[U(base + c)] += s * s
             else:
-                dcol[n_q + c - nb] += s * s
+                dcol[U(n_q + c - nb)] += s * s
 
 
 @njit(cache=True)
@@ -218,11 +240,11 @@ def _floor(dcol, reg, floor):
 @njit(cache=True)
 def _row_dot(vals, a, m, b, nb, ecol, dq, db):
     """(JΔx)_R of a row with entries a..b: its pose entries (a..m) on ``dq``, its design ones on ``db``."""
-    u = 0.0
-    for e in range(a, m):
-        u += vals[e] * dq[ecol[e]]
-    for e in range(m, b):
-        u += vals[e] * db[ecol[e] - nb]
+    u, u_nb = 0.0, U(nb)
+    for e in range(U(a), U(m)):  # (unsigned: see _block_kernels.U)
+        u += vals[e] * dq[U(ecol[e])]
+    for e in range(U(m), U(b)):
+        u += vals[e] * db[U(ecol[e]) - u_nb]
     return u
 
 
@@ -234,7 +256,8 @@ def step_into(vals, r, reg, N, nb, nd, mb, ptr, qend, ecol, rsrc, B):
     g, Ls, t, rv, dx, y = B[1], B[2], B[6], B[7], B[8], B[9]
     n_q, nrow = N * nb, ptr.size - 1
     for R in range(nrow):
-        rv[R] = r[rsrc[R]] if rsrc[R] >= 0 else 0.0
+        k = rsrc[R]
+        rv[R] = r[U(k)] if k >= 0 else 0.0
     if not eliminate(vals, rv, reg, N, nb, nd, mb, ptr, qend, ecol, B[0], B[1], B[2], B[3], B[4], B[5], B[6]):
         dx[:] = np.nan
         return False, 0.0
@@ -268,15 +291,15 @@ def _expand(dx, K, y, A):
     mfid, mcols, mvals = K[15:18]
     dy, c0, c1, c2 = A[0], A[1], A[2], A[3]
     dy[:] = 0.0
-    for i in range(mfid.size):
-        dy[mfid[i]] += dx[mcols[i]] * mvals[i]
+    for i in range(mfid.size):  # (unsigned indices: see _block_kernels.U)
+        dy[U(mfid[i])] += dx[U(mcols[i])] * mvals[i]
     c0[:] = 0.0
     c1[:] = 0.0
     c2[:] = 0.0
     for i in range(coef.size):
-        a, b = F[0, i], F[1, i]
+        a, b = U(F[0, i]), U(F[1, i])
         pa, qa = coef[i] * y[a], coef[i] * dy[a]
-        r = trow[i]
+        r = U(trow[i])
         c0[r] += pa * y[b]
         c1[r] += pa * dy[b] + qa * y[b]
         c2[r] += qa * dy[b]
