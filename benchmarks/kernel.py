@@ -144,10 +144,7 @@ def _case(label: str, fname: str, reps: int) -> dict:
         while done < n_warm * (i + 1) // reps:
             for name, ts in _warm_times(runs, slow, 1).items():
                 warm[name] += ts
-            done += 1
-    for _ in range(done, n_warm):  # fewer cold rounds than warm ones
-        for name, ts in _warm_times(runs, slow, 1).items():
-            warm[name] += ts
+            done += 1  # (the last cold round brings done to n_warm)
     load1 = os.getloadavg()
     ref = first["natsynth compiled"]
     design = ref.x[nq:]

@@ -30,12 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._kernels import _dsyrk, _values, forms, products_into
+from ._kernels import U, _dsyrk, _values, forms, products_into
 from ._kernels import along as _along
-
-#: the unsigned index type of the row loops: numba tests every signed index for a negative
-#: (wrap-around) value, which indices read from the structure arrays never are
-U = np.uint64
 
 
 @njit(cache=True)
@@ -59,7 +55,7 @@ def _cholesky(A, n):
 
 @njit(cache=True)
 def _cho_solve(L, y, n):
-    """In place: y ← (L Lᵀ)⁻¹ y (unsigned indices: see :data:`U`)."""
+    """In place: y ← (L Lᵀ)⁻¹ y (unsigned indices: see ``_kernels.U``)."""
     for i in range(U(n)):
         s = y[i]
         for k in range(i):
@@ -103,7 +99,7 @@ def _products(vals, rv, R0, R1, nb, nd, ptr, qend, ecol, H, W, S, gb):
     """Rows R0..R1: H += QᵀQ, W[:, :nd] += QᵀB, W[:, nd] += Qᵀr, S += BᵀB (upper triangle),
     gb += Bᵀr, from J's values ``vals`` and r ``rv`` in row order. A row's entries on q come
     first (``qend``: where its b entries begin). Indices read from arrays are taken unsigned
-    (:data:`U`): they are never negative, and a signed one costs a wrap-around test per access
+    (``_kernels.U``): they are never negative, and a signed one costs a wrap-around test per access
     (a third of this loop's time)."""
     u_nb, u_nd = U(nb), U(nd)
     for R in range(R0, R1):

@@ -40,45 +40,23 @@ from ._kernels import (
     SMALL_STEP,
     SOLVED,
     STATIONARY,
-    _special_into,
+    _factors_into,
+    _terms_into,
 )
 
 __all__ = ["DIVERGED_R", "DIVERGED_START", "LS_FAILED", "MAX_ITER", "SINGULAR", "SMALL_STEP",
-           "SOLVED", "STATIONARY", "entries_of", "entry_order", "factors_at", "gn_blocks", "jacobian_into",
+           "SOLVED", "STATIONARY", "entries_of", "entry_order", "gn_blocks", "jacobian_into",
            "search", "slots", "step_into"]
-
-
-@njit(cache=True)
-def factors_at(z, K, y, v, d):
-    """``_kernels._factors_into`` (without f′) with unsigned indices (see ``_block_kernels.U``):
-    the forms ``y`` and the factor values ``v`` at ``z``, the same sums in the same order."""
-    fcols, fvals, fid, fconst = K[:4]
-    y[:] = 0.0
-    for i in range(fcols.size):
-        y[U(fid[i])] += z[U(fcols[i])] * fvals[i]
-    for i in range(fconst.size):
-        y[i] += fconst[i]
-        v[i] = y[i]
-    for j in range(K[5].size):
-        _special_into(j, K, y, v, d, False)
 
 
 @njit(cache=True)
 def _residual_at(x, W, K, out):
     """Φ at ``x`` into ``out`` with every factor recomputed: the dense loop's ``_kernels._residual_at``
-    redoes only the live ones and reads the list from its own work tuple, which this loop's W is
-    not; each term c·Πv summed into its row in term order (``_kernels._terms_into``'s products,
-    unsigned indices)."""
+    redoes only the live ones and reads the list from its own work tuple, which this loop's W is not."""
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
-    factors_at(z, K, y, v, d)
-    F, coef, trow = K[6], K[7], K[8]
-    out[:] = 0.0
-    for i in range(coef.size):
-        t = coef[i] * v[U(F[0, i])]
-        for k in range(1, F.shape[0]):
-            t *= v[U(F[k, i])]
-        out[U(trow[i])] += t
+    _factors_into(z, K, y, v, d, False)
+    _terms_into(K, v, out)
 
 
 @njit(cache=True)
@@ -101,7 +79,7 @@ def jacobian_into(v, tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol):
     dcol[:] = 0.0
     for R in range(ptr.size - 1):
         base = (R // mb) * nb if R < N * mb else 0
-        for e in range(U(ptr[R]), U(ptr[R + 1])):  # (unsigned: see _block_kernels.U)
+        for e in range(U(ptr[R]), U(ptr[R + 1])):  # (unsigned: see _kernels.U)
             s = 0.0
             for j in range(U(sptr[e]), U(sptr[e + 1])):
                 q = U(pj[j])
@@ -241,7 +219,7 @@ def _floor(dcol, reg, floor):
 def _row_dot(vals, a, m, b, nb, ecol, dq, db):
     """(JΔx)_R of a row with entries a..b: its pose entries (a..m) on ``dq``, its design ones on ``db``."""
     u, u_nb = 0.0, U(nb)
-    for e in range(U(a), U(m)):  # (unsigned: see _block_kernels.U)
+    for e in range(U(a), U(m)):  # (unsigned: see _kernels.U)
         u += vals[e] * dq[U(ecol[e])]
     for e in range(U(m), U(b)):
         u += vals[e] * db[U(ecol[e]) - u_nb]
@@ -291,7 +269,7 @@ def _expand(dx, K, y, A):
     mfid, mcols, mvals = K[15:18]
     dy, c0, c1, c2 = A[0], A[1], A[2], A[3]
     dy[:] = 0.0
-    for i in range(mfid.size):  # (unsigned indices: see _block_kernels.U)
+    for i in range(mfid.size):  # (unsigned indices: see _kernels.U)
         dy[U(mfid[i])] += dx[U(mcols[i])] * mvals[i]
     c0[:] = 0.0
     c1[:] = 0.0

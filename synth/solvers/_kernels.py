@@ -27,6 +27,8 @@ import llvmlite.binding as _ll  # numba's own dependency, declared in the extra 
 import numpy as np
 from numba import njit, types
 
+U = np.uint64  # indices into the structure arrays: numba tests each signed one for wrap-around; never negative
+
 
 def _blas() -> dict[str, int]:
     """The addresses of BLAS dsyrk, dgemv, ddot and LAPACK dgesv (Fortran interface: every argument
@@ -134,8 +136,8 @@ def _factors_into(z, K, y, v, d, with_d):
 def _forms_into(z, K, y, v):
     fcols, fvals, fid, fconst = K[:4]
     y[:] = 0.0
-    for i in range(fcols.size):
-        y[fid[i]] += z[fcols[i]] * fvals[i]
+    for i in range(fcols.size):  # (unsigned: see U)
+        y[U(fid[i])] += z[U(fcols[i])] * fvals[i]
     for i in range(fconst.size):
         y[i] += fconst[i]
         v[i] = y[i]
@@ -175,12 +177,11 @@ def _terms_into(K, v, out):
     """Φ from the factor values: each term c·Πv summed into its row, in term order."""
     F, coef, trow = K[6], K[7], K[8]
     out[:] = 0.0
-    D = F.shape[0]
-    for i in range(coef.size):
-        t = coef[i] * v[F[0, i]]
-        for k in range(1, D):
-            t *= v[F[k, i]]
-        out[trow[i]] += t
+    for i in range(coef.size):  # (unsigned: see U)
+        t = coef[i] * v[U(F[0, i])]
+        for k in range(1, F.shape[0]):
+            t *= v[U(F[k, i])]
+        out[U(trow[i])] += t
 
 
 @njit(cache=True)

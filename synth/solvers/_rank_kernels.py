@@ -18,7 +18,8 @@ import numpy as np
 from numba import njit
 
 from ._block_kernels import _cholesky, eliminate
-from ._block_loop import factors_at, jacobian_into
+from ._block_loop import jacobian_into
+from ._kernels import _factors_into
 
 
 @njit(cache=True)
@@ -321,7 +322,7 @@ def certify_at(x, K, W, Z, B, rtol, N, nb, nd, mb):
     vals, dcol = B[10], B[11]
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
-    factors_at(z, K, y, v, d)
+    _factors_into(z, K, y, v, d, False)
     jacobian_into(v, tab, pj, fj, sptr, vals, dcol, N, nb, mb, ptr, ecol)
     rv = B[7]
     rv[:] = 0.0
