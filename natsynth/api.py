@@ -98,7 +98,7 @@ def run(spec: str | Path, out: str | Path | None = None, *, steps: int = 0, meth
     """Run ``natsynth run`` (``check=True``: ``natsynth check``) on ``spec``; ``out`` defaults to
     a new temporary folder (kept: the result points into it). Bad input raises the CLI's error
     (:class:`natsynth.errors.CLIError`, the message one line naming file, field and problem)."""
-    from . import pipeline
+    from . import outputset, pipeline
     from .errors import CLIError
 
     for name, value in (("spec", spec), ("out", out)):
@@ -108,8 +108,11 @@ def run(spec: str | Path, out: str | Path | None = None, *, steps: int = 0, meth
 
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="natsynth-run-")) / "out"
     buf = io.StringIO()
-    with contextlib.nullcontext() if echo else contextlib.redirect_stdout(buf):
-        code = pipeline.run(str(spec), str(folder), method=method, steps=steps, hold=check)
+    try:
+        with contextlib.nullcontext() if echo else contextlib.redirect_stdout(buf):
+            code = pipeline.run(str(spec), str(folder), method=method, steps=steps, hold=check)
+    finally:  # a Ctrl-C at the first instruction of an output set's __exit__ skips its cleanup
+        outputset.discard_open()
     # a synthesis that was not accepted publishes result.failed.json beside the previous set's
     # files (natsynth.outputset carry_previous): those are an earlier run's, not this one's
     failed = (folder / "result.failed.json").is_file()

@@ -237,6 +237,9 @@ def main(argv: list[str] | None = None, extra=None, provenance=None) -> int:
     except BaseException as e:  # noqa: BLE001 — this IS the one place that turns errors into lines
         return errorpath.report(e, debug=debug, primary=errorpath.primary_input(args))
     finally:
+        outputset = sys.modules.get("natsynth.outputset")  # loaded only by a command that writes a set
+        if outputset is not None:
+            outputset.discard_open()
         if in_process:  # main([...]) from Python (tests) leaves the caller's handlers as they were
             errorpath.restore_signal_handlers(old_handlers)
 

@@ -120,15 +120,17 @@ def setup(command: str, d: Path) -> tuple[list[list[str]], list[Path]]:
     raise SystemExit(f"unknown command {command}")
 
 
-def child(argv: list[str], err_path: str) -> None:
+def child(argv: list[str], err_path: str, mask) -> None:
     fd = os.open(err_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
     os.dup2(fd, 2)
     null = os.open(os.devnull, os.O_WRONLY)
     os.dup2(null, 1)
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a signal held since the fork lands now, in err_path
     try:
         from natsynth.cli import main
 
-        rc = main(argv)
+        sys.argv = ["natsynth", *argv]
+        rc = main()  # as the console script calls it: a signal after the command is ignored, not the caller's
     except BaseException:  # noqa: BLE001 — a traceback is a finding: exit 99 says so
         import traceback
 
@@ -140,9 +142,13 @@ def child(argv: list[str], err_path: str) -> None:
 
 
 def run_child(argv: list[str], err_path: str, hit_after: float | None = None, sig: int | None = None):
+    # forked with SIGINT/SIGTERM held: one that comes before the child's stderr is the trial's file
+    # would print its line into this driver's stderr
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     pid = os.fork()
     if pid == 0:
-        child(argv, err_path)
+        child(argv, err_path, mask)
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     if hit_after is not None:
         time.sleep(hit_after)
         try:
@@ -195,6 +201,14 @@ def main() -> None:
                     raise SystemExit(f"{v}: did not run cleanly")
         finally:
             sys.stdout = so
+    # the children inherit natsynth's first handler across the fork, as a process started by
+    # ``python -m natsynth.cli`` has it from its first line: without it, the few instructions between
+    # the fork and main() installing it are this driver's window (a SIGTERM there killed a child
+    # silently, exit -15), not natsynth's
+    from natsynth.cli import _early
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, _early)
     t = time.monotonic()
     run_child(variants[0], err)
     duration = time.monotonic() - t

@@ -212,3 +212,42 @@ def test_a_kill_while_adopting_an_old_real_folder_recovers_the_new_set(tmp_path)
     with pytest.raises(RuntimeError), OutputSet(out):
         raise RuntimeError
     assert current_set(out).name == new and json.loads((out / "result.json").read_text()) == {"new": 1}
+
+
+def _interrupt_at_exit_entry(frame, event, arg):
+    """A trace function that does what the signal handler does when Python runs it on entering
+    OutputSet.__exit__ (entering a function is one of the places pending signals are handled)."""
+    if event == "call" and frame.f_code is OutputSet.__exit__.__code__:
+        sys.settrace(None)
+        from natsynth.base.signals import Interrupted
+
+        raise Interrupted(signal.SIGTERM)
+
+
+def test_a_signal_at_the_first_instruction_of_exit_leaves_no_staging(tmp_path, capsys):
+    # before __exit__'s try runs, neither the commit nor the discard does: the command's last step
+    # removes what this process still has open (CI once found the folder left, 1 trial in ~100)
+    out = tmp_path / "out"
+    sys.settrace(_interrupt_at_exit_entry)
+    try:
+        code = main(["analyze", str(EX / "suspensions" / "double_wishbone.toml"), "--travel", "-20", "20",
+                     "--steps", "3", "--out", str(out)])
+    finally:
+        sys.settrace(None)
+    assert code == 143
+    assert capsys.readouterr().err.startswith("natsynth: error: interrupted by SIGTERM")
+    assert sorted(os.listdir(store_of(out))) == [".lock", ".natsynth-output-sets"]
+    assert not os.path.lexists(out)
+
+
+def test_api_run_interrupted_at_exit_entry_leaves_no_staging(tmp_path):
+    import natsynth
+
+    out = tmp_path / "out"
+    sys.settrace(_interrupt_at_exit_entry)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            natsynth.run(EX / "wiper_linkage1.toml", out)
+    finally:
+        sys.settrace(None)
+    assert sorted(os.listdir(store_of(out))) == [".lock", ".natsynth-output-sets"]
