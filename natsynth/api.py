@@ -112,7 +112,7 @@ def run(spec: str | Path, out: str | Path | None = None, *, steps: int = 0, meth
         with contextlib.nullcontext() if echo else contextlib.redirect_stdout(buf):
             code = pipeline.run(str(spec), str(folder), method=method, steps=steps, hold=check)
     finally:  # a Ctrl-C at the first instruction of an output set's __exit__ skips its cleanup
-        outputset.discard_open()
+        outputset.discard_unfinished()
     # a synthesis that was not accepted publishes result.failed.json beside the previous set's
     # files (natsynth.outputset carry_previous): those are an earlier run's, not this one's
     failed = (folder / "result.failed.json").is_file()

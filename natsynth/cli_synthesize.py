@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None, extra=None, provenance=None) -> int:
     finally:
         outputset = sys.modules.get("natsynth.outputset")  # loaded only by a command that writes a set
         if outputset is not None:
-            outputset.discard_open()
+            outputset.discard_unfinished()
         if in_process:  # main([...]) from Python (tests) leaves the caller's handlers as they were
             errorpath.restore_signal_handlers(old_handlers)
 

@@ -75,7 +75,7 @@ _SET_NAME = re.compile(r"^\d{8}T\d{6}Z-\d+-[0-9a-f]+(-adopted)?$")
 _OPEN: dict[Path, int] = {}
 
 
-def discard_open() -> list[Path]:
+def discard_unfinished() -> list[Path]:
     """Remove every staging folder this process still has open; returns them. The entry points call
     it last (cli_synthesize.main, api.run): a signal whose handler runs at the first instruction of
     ``OutputSet.__exit__``, before its ``try``, skips both the commit and the cleanup (Python checks

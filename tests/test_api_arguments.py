@@ -7,6 +7,8 @@ inside. Numpy arrays and scalars of the right shape are accepted where a list or
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from natsynth.mjcf_export import export_mjcf
@@ -105,7 +107,7 @@ def test_numpy_arrays_and_scalars_of_the_right_shape_are_accepted():
 def solved():
     from natsynth.synth import load_spec
 
-    m = load_spec("examples/fourbar_path.toml")
+    m = load_spec(Path(__file__).resolve().parent.parent / "examples" / "fourbar_path.toml")
     r = synthesize(m)
     return m, r.design, r.coordinates["1"]
 

@@ -123,7 +123,9 @@ def test_spec_matches_and_maps_one_to_one():
     pr = Problem.from_model(model)
     P = nm.precision_points(model)
     y, P_built = _fourbar()
-    np.testing.assert_array_equal(P, P_built)    # the spec's points are the four-bar's, exactly
+    # the spec holds the four-bar's points as one machine printed them (repr, exact there); another
+    # machine's sin/cos may differ in the last bit, so: the same points to a few ulps of the largest
+    np.testing.assert_allclose(P, P_built, rtol=0, atol=8 * np.finfo(float).eps * np.abs(P_built).max())
     orb = nine.orbit(y[None])[0]
     xs = [nm.to_model_x(pr, P, z) for z in orb]
     for z, x in zip(orb, xs):
@@ -156,7 +158,8 @@ def test_the_registry_finds_the_family_and_maps_like_the_model_module():
     assert isinstance(fam, NinePoint) and FAMILIES[fam.key] is fam and fam.solves_itself
     assert family_of(load_spec(SPEC.parent / "fourbar_path.toml")) is not fam
     pr = Problem.from_model(model)
-    y, P = _fourbar()
+    y, _ = _fourbar()
+    P = nm.precision_points(model)   # the spec's own points, the family's input (not a rebuilt copy)
     np.testing.assert_array_equal(fam.to_model_x(pr, y), nm.to_model_x(pr, P, y))
     np.testing.assert_array_equal(fam.parameters(model), nine.params_of(P))
     p = fam.random_instance(np.random.default_rng(0))
