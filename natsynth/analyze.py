@@ -61,10 +61,14 @@ def _write_csv(path: Path, cols: dict, prov: dict, about: str) -> None:
     write_table(path, {k: np.asarray(v, float) for k, v in cols.items()}, provenance=prov, about=about)
 
 
-IC_NOTE = ("instant-centre columns (fvic_*, svic_*, fvsa_length_mm, svsa_length_mm) are compared at a 1 m "
+IC_NOTE = ("instant-centre columns (fvic_*, svic_*, fvsa_length_mm, svsa_length_mm; the roll centre, d its "
+           "height above the ground point) are compared at a 1 m "
            "lever: the difference divided "
            "by max(1, d/1 m)^2, d = the centre's distance from the wheel centre in that view (an IC d away "
-           "moves by d^2 x the angular-velocity difference; a near-parallel arm pair puts it km away)")
+           "moves by d^2 x the angular-velocity difference; a near-parallel arm pair puts it km away); "
+           "they and the *_deg_per_m gradients are central differences over the difference stations, so "
+           "each is compared as that times half the stations' span / 1 m: the position or angle difference "
+           "that would produce it (two values within tol, differenced over a span s, are within 2 tol / s)")
 IC_COLS = {"fvic_y_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
            "fvic_z_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
            "svic_x_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm"),
@@ -74,8 +78,10 @@ IC_COLS = {"fvic_y_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
            "svsa_length_mm": ("svic_x_mm", "svic_z_mm", "wheel_centre_x_mm")}
 
 
-def agreement(sol: dict, mj: dict) -> dict[str, float]:
-    """Largest solver - MuJoCo difference per column (deg, mm; instant centres: see IC_NOTE)."""
+def agreement(sol: dict, mj: dict, half_span_m=None) -> dict[str, float]:
+    """Largest solver - MuJoCo difference per column (deg, mm; instant centres and gradients: see
+    IC_NOTE). ``half_span_m``: half the difference stations' span per station, (dm + dp) / 2 in m
+    (None: the differences themselves, as before the span rule)."""
     import numpy as np
 
     out = {}
@@ -86,8 +92,21 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
             lever = np.hypot(np.asarray(sol[a]) - np.asarray(sol[w]),
                              np.asarray(sol[b]) - np.asarray(sol["wheel_centre_z_mm"]))
             d = d / np.maximum(1.0, lever / 1000.0) ** 2
-        out[c] = float(np.max(d))
+        elif c == "roll_centre_z_mm":  # on the centreline: its distance from the ground point (the axle's lever)
+            d = d / np.maximum(1.0, np.abs(np.asarray(sol[c])) / 1000.0) ** 2
+        out[c] = float(np.max(by_span(c, d, half_span_m)))
     return out
+
+
+def by_span(column: str, d, half_span_m):
+    """``d`` of a velocity column (an instant or roll centre after its lever, a ``*_deg_per_m`` gradient) times
+    half its difference span / 1 m: the difference in the positions and angles that would produce it.
+    Without it a centre 3 m away read MuJoCo's 1e-12 rad settling noise as 1.2e-6 mm and failed a
+    1e-6 tolerance on one machine and not on another. Other columns: ``d`` as it is."""
+    base = column.removeprefix("left_").removeprefix("right_")  # an axle's corner columns
+    if half_span_m is None or not (base in IC_COLS or base.endswith("_deg_per_m") or base.startswith("roll_centre_")):
+        return d
+    return d * half_span_m
 
 
 @dataclass
@@ -193,7 +212,7 @@ def _mujoco(folder: Path, r: _Run, sol: dict, design: dict, pose, offsets) -> tu
                                      steer_xml=str(steer_xml) if steer_xml else None, offsets=offsets)
     _write_csv(folder / "curves_mujoco.csv", mj, r.prov, f"natsynth analyze of {r.h.name}: curves mujoco")
     raw = {c: float(np.max(np.abs(np.asarray(mj[c]) - np.asarray(sol[c])))) for c in sol}
-    diff = agreement(sol, mj)
+    diff = agreement(sol, mj, (offsets[0] + offsets[1]) / 2)
     worst = {c: d for c, d in diff.items() if not d <= r.tol}
     r.report.update({"agreement_max_abs": raw, "agreement_compared": diff, "agreement_note": IC_NOTE,
                      "mujoco_problems": problems, "agree": not worst and not problems, "mujoco": "ran"})

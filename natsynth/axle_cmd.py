@@ -76,7 +76,8 @@ def _mujoco(folder: Path, ax, sol: dict, prov: dict, name: str, tol: float) -> t
         if msg:
             problems.append(f"{stem}: {msg}")
         _write_csv(folder / f"{stem}_mujoco.csv", cols, prov, f"natsynth axle of {name}: {stem} mujoco")
-    diff = {stem: am.agreement(sol[stem], mj[stem]) for stem in mj}
+    # heave and roll difference wheel travel over ± DELTA (their velocity columns go by that span)
+    diff = {stem: am.agreement(sol[stem], mj[stem], DELTA if stem != "steer" else None) for stem in mj}
     missing = {stem: [c for c in sol[stem] if c not in mj[stem]] for stem in mj}
     bad = [f"{stem}.{c} {d:.3g}" for stem, dd in diff.items() for c, d in dd.items() if not d <= tol]
     agree = not bad and not problems and not any(missing.values())

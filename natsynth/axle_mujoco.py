@@ -275,10 +275,11 @@ def _steering_figures(ax, out: dict) -> None:
         out["steering_ratio"] = np.gradient(sw, rk) / np.gradient(mean, rk)
 
 
-def agreement(sol: dict, mj: dict) -> dict[str, float]:
+def agreement(sol: dict, mj: dict, half_span_m: float | None = None) -> dict[str, float]:
     """Largest |solver - MuJoCo| per column (NaN in both: agreement); instant-centre columns of
-    each side and the axle's roll centre at a 1 m lever, as natsynth analyze (its IC_NOTE)."""
-    from .analyze import IC_COLS
+    each side and the axle's roll centre at a 1 m lever and, with ``half_span_m`` (the difference
+    step, m), the velocity columns by their span, as natsynth analyze (its IC_NOTE)."""
+    from .analyze import IC_COLS, by_span
 
     out = {}
     for c in sol:
@@ -297,5 +298,6 @@ def agreement(sol: dict, mj: dict) -> dict[str, float]:
             # point it moves as an instant centre does (d^2 x the lines' angle error): 1 m lever too
             lever = np.hypot(np.asarray(sol["roll_centre_y_mm"]), np.asarray(sol["roll_centre_z_mm"]))
             d = d / np.maximum(1.0, lever / 1000.0) ** 2
+        d = by_span(c, d, half_span_m)
         out[c] = float(np.max(d)) if not np.isnan(d).any() else float("inf")
     return out
