@@ -6,11 +6,14 @@ is finished both ways — :func:`synth.solvers.front.finish_compiled` and
 :func:`synth.solvers.scaling.finish_numpy` — at the result and at the result perturbed by 1e-12
 and 1e-9 relative, with both goals and two stop reasons: the whole result dictionary
 (``to_dict``: the assessment, warnings, rank, per-constraint reports, objective and its history,
-design, coordinates) is compared by ``repr``, so every float to its last bit. That holds because
-the pass reads the same errors (each kind's own ``compute_error``, in numpy) and does the judge's
-arithmetic element by element (|e| / (tol · size^k), the same pow, the norm by the same BLAS ddot),
-and its Φ is the kernel's, whose sums are the numpy kernel's in the same order (tests/test_kernel.py).
-Skipped when numba is absent.
+design, coordinates) is compared entry by entry: every verdict, flag, count and text exactly, every
+float to 1e-13 relative. The pass reads the same errors (each kind's own ``compute_error``, in
+numpy) and does the judge's arithmetic element by element (|e| / (tol · size^k), the norm by the
+same BLAS ddot), and its Φ is the kernel's, whose sums are the numpy kernel's in the same order
+(tests/test_kernel.py) — but LLVM compiles for the machine's CPU and its own pow: on one machine
+every float agreed to the last bit, on a fresh one two examples' scaled errors differed by 1–2
+ulps (3e-16 relative). 1e-13 is a few hundred ulps: room for a last-bit difference in each of the
+few operations behind a number, none for a different sum. Skipped when numba is absent.
 """
 
 from __future__ import annotations
@@ -72,6 +75,24 @@ def _both(po, ps, f, raw, xs, goal, tol, stop=None) -> tuple[SynthesisResult, Sy
     return a, b
 
 
+def _same(a, b, where, path: str = "") -> None:
+    """``a`` and ``b`` (a result's to_dict) alike: floats to 1e-13 relative (the module docstring
+    says why), everything else exactly, the same keys in the same order."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and list(a) == list(b), (where, path, list(a), list(b))
+        for k in a:
+            _same(a[k], b[k], where, f"{path}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert type(a) is type(b) and len(a) == len(b), (where, path)
+        for i, (x, y) in enumerate(zip(a, b)):
+            _same(x, y, where, f"{path}[{i}]")
+    elif isinstance(a, float) and not isinstance(a, bool):
+        assert isinstance(b, float) and (a == b or abs(a - b) <= 1e-13 * max(abs(a), abs(b))
+                                         or a != a and b != b), (where, path, a, b)  # NaN in both
+    else:
+        assert type(a) is type(b) and a == b, (where, path, a, b)
+
+
 def _check(spec: Path, vk) -> None:
     got = _loop(spec)
     if got is None:
@@ -89,7 +110,7 @@ def _check(spec: Path, vk) -> None:
         for g in ("exact", "least_squares"):
             for stop in (None, "stationary"):
                 a, b = _both(po, ps, f, raw, xs, g, tol, stop)
-                assert repr(a.to_dict()) == repr(b.to_dict()), (spec.name, rel, g, stop)
+                _same(a.to_dict(), b.to_dict(), (spec.name, rel, g, stop))
                 assert repr(a.history) == repr(b.history) and np.array_equal(a.x, b.x)
                 assert (a.solved, a.accepted, a.warnings) == (b.solved, b.accepted, b.warnings)
 
