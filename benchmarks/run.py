@@ -343,6 +343,16 @@ def _job_memory(N: int, poses, kernel: str, quick: bool) -> tuple[int, dict]:
     return traced, jobmem.rss_peak(N, kernel, SRC)
 
 
+def scaling_repeats(N: int, reps: int) -> int:
+    """How many times group_scaling times size N: ``reps`` up to 300 points, fewer above, 3 at the
+    largest (fewer only when ``--repeats`` asks for fewer) — the acceptance reads medians, and a single
+    N = 10,000 run on this shared VM read 1.93 s and 2.65 s in two records ten minutes apart (the
+    same code, load 0.7-1.0)."""
+    if N <= 300:
+        return reps
+    return max(min(reps, 3), reps // 2) if N <= 1000 else min(reps, 3)
+
+
 def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
     """The five-link with N precision points: build + compile + solve (+ the rank report at the
     sizes where solve() skips it), numpy and the compiled block kernel interleaved, wall and CPU
@@ -358,7 +368,7 @@ def group_scaling(tab: Table, reps: int, quick: bool, sizes: list[int]) -> None:
     for N in sizes:
         poses = fivelink.travel_poses(np.linspace(-0.1, 0.1, N))  # the targets' data, not timed
         load0 = os.getloadavg()[0]
-        n_rep = reps if N <= 300 else (max(3, reps // 2) if N <= 1000 else 1)
+        n_rep = scaling_repeats(N, reps)
         # build and compile as the solve is timed: the median of n_rep fresh ones (the first in
         # the process also pays once-per-process costs — the kinds' traced templates, first
         # calls — which a single timing charged to whichever N ran first; it is kept in the row)

@@ -32,3 +32,9 @@ def test_build_and_compile_are_the_median_of_the_repeats(monkeypatch):
     assert (row["build_s"], row["compile_s"]) == (0.2, 0.3)  # each column's median of three
     assert (row["build_first_s"], row["compile_first_s"]) == (0.9, 0.8)
     assert row["total_s"] == 0.2 + 0.3 + row["solve_s"]
+
+
+def test_every_size_is_a_median_of_at_least_three():
+    # N = 10,000 was one run: a noisy minute decided the acceptance line alone
+    assert [run.scaling_repeats(N, 7) for N in (3, 300, 1000, 10000)] == [7, 7, 3, 3]
+    assert [run.scaling_repeats(N, 1) for N in (3, 1000, 10000)] == [1, 1, 1]  # --repeats 1 asks for one
