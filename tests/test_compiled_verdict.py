@@ -10,10 +10,14 @@ design, coordinates) is compared entry by entry: every verdict, flag, count and 
 float to 1e-13 relative. The pass reads the same errors (each kind's own ``compute_error``, in
 numpy) and does the judge's arithmetic element by element (|e| / (tol · size^k), the norm by the
 same BLAS ddot), and its Φ is the kernel's, whose sums are the numpy kernel's in the same order
-(tests/test_kernel.py) — but LLVM compiles for the machine's CPU and its own pow: on one machine
-every float agreed to the last bit, on a fresh one two examples' scaled errors differed by 1–2
-ulps (3e-16 relative). 1e-13 is a few hundred ulps: room for a last-bit difference in each of the
-few operations behind a number, none for a different sum. Skipped when numba is absent.
+(tests/test_kernel.py). But the limits tol · size^k are not one pow on every machine: numpy's
+array power has its own SIMD pow on AVX-512 CPUs, the compiled pass calls the C library's, and on
+such a machine two examples' scaled errors differed by 1–2 ulps (3e-16 relative; with the numpy
+limits taken by the C library's pow they agreed to the last bit again, but the numpy verdict is
+held to the implementation it replaced, tests/test_fast_verdict.py, by numpy's pow). The norm's
+ddot is numpy's BLAS on one side and scipy's (numba's np.dot) on the other, another build. So:
+1e-13, a few hundred ulps, room for a last-bit difference in each of the few operations behind
+a number, none for a different sum. Skipped when numba is absent.
 """
 
 from __future__ import annotations
