@@ -9,6 +9,8 @@ import multiprocessing
 import os
 import re
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -19,7 +21,8 @@ import pytest
 from natsynth.cli import main
 from natsynth.plots_worker import FigureWorker, FigureWorkerError
 
-EX = Path(__file__).resolve().parents[1] / "examples"
+ROOT = Path(__file__).resolve().parents[1]
+EX = ROOT / "examples"
 
 
 def _fails(path, *args, **kwargs):
@@ -126,19 +129,33 @@ def test_no_worker_is_forked_beside_another_thread(monkeypatch):
 
 
 @pytest.fixture
-def needs_worker():
-    """The whole-run tests below need the worker path, which a thread left running by an earlier
-    test turns off (checked when the test starts, not when it is collected)."""
-    if threading.active_count() > 1:
-        pytest.skip(f"{threading.active_count() - 1} other thread(s) run in this process: no worker is forked")
+def needs_worker(request) -> bool:
+    """The whole-run tests below need the worker path, which any other thread in the process turns
+    off. Threads that earlier test files leave stay for the process's life (Dask's offload pool,
+    their test servers), so which tests ran before in this pytest worker decided whether these ran
+    at all: they skipped in some CI runs and not in others. With another thread here, the test runs
+    again alone in a fresh process; True when it passed there (the test then returns)."""
+    if threading.active_count() == 1:
+        return False
+    others = [t.name for t in threading.enumerate() if t is not threading.main_thread()]
+    if os.environ.get("NATSYNTH_TEST_ALONE"):
+        pytest.fail(f"other threads even in a fresh process: {others}")
+    r = subprocess.run([sys.executable, "-m", "pytest", "-o", "addopts=", "-q", "-p", "no:cacheprovider",
+                        request.node.nodeid], cwd=ROOT,
+                       env={**os.environ, "NATSYNTH_TEST_ALONE": "1"}, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0 and "1 passed" in r.stdout, \
+        f"alone in a fresh process (here: {others}):\n{r.stdout[-3000:]}"
+    return True
 
 
 def _files(out: Path) -> dict:
     return json.loads((out / "manifest.json").read_text())["files"]  # each file's bytes and sha256
 
 
-@pytest.mark.usefixtures("needs_worker")
-def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set(tmp_path, monkeypatch, capsys):
+def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set(needs_worker, tmp_path, monkeypatch,
+                                                                                   capsys):
+    if needs_worker:  # it ran alone in a fresh process, and passed
+        return
     from natsynth import plots
 
     out = tmp_path / "w"
@@ -155,8 +172,9 @@ def test_a_figure_failing_in_the_worker_fails_the_run_and_keeps_the_previous_set
     assert [p.name for p in (tmp_path / "w.sets").iterdir() if p.name.startswith(".stage-")] == []
 
 
-@pytest.mark.usefixtures("needs_worker")
-def test_an_interrupt_while_the_worker_draws_ends_the_run_and_the_worker(tmp_path, monkeypatch, capsys):
+def test_an_interrupt_while_the_worker_draws_ends_the_run_and_the_worker(needs_worker, tmp_path, monkeypatch, capsys):
+    if needs_worker:  # it ran alone in a fresh process, and passed
+        return
     from natsynth import plots
 
     pid = tmp_path / "pid"
@@ -207,8 +225,9 @@ def _same_but_timings(obj):
 
 
 @pytest.mark.slow  # two whole runs of the main job
-@pytest.mark.usefixtures("needs_worker")
-def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path, monkeypatch):
+def test_the_main_job_writes_the_same_files_with_and_without_the_worker(needs_worker, tmp_path, monkeypatch):
+    if needs_worker:  # it ran alone in a fresh process, and passed
+        return
     runs = {}
     for mode in ("inline", "worker"):
         monkeypatch.setenv("NATSYNTH_FIGURES", mode)
@@ -226,8 +245,9 @@ def test_the_main_job_writes_the_same_files_with_and_without_the_worker(tmp_path
 
 
 @pytest.mark.slow  # two whole runs; by default the figures' bytes are compared above, in a worker and here
-@pytest.mark.usefixtures("needs_worker")
-def test_the_worker_path_writes_the_same_files_as_the_sequential_one(tmp_path, monkeypatch):
+def test_the_worker_path_writes_the_same_files_as_the_sequential_one(needs_worker, tmp_path, monkeypatch):
+    if needs_worker:  # it ran alone in a fresh process, and passed
+        return
     runs = {}
     for mode in ("inline", "worker"):
         monkeypatch.setenv("NATSYNTH_FIGURES", mode)
@@ -319,12 +339,13 @@ def started(monkeypatch) -> list:
     return made
 
 
-@pytest.mark.usefixtures("needs_worker")
 @pytest.mark.parametrize("argv", [["run", str(EX / "wiper_linkage1.toml")],               # usage: no --out
                                   ["run", str(EX / "no_such_spec.toml"), "--out", "OUT"],  # refused input
                                   ["check", str(EX / "wiper_linkage1.toml"), "--out", "OUT", "--steps", "1"]])
-def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_early(argv, tmp_path, started,
-                                                                                     capsys):
+def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_early(needs_worker, argv, tmp_path,
+                                                                                     started, capsys):
+    if needs_worker:  # it ran alone in a fresh process, and passed
+        return
     from natsynth import plots_worker
 
     assert main([a.replace("OUT", str(tmp_path / "o")) for a in argv]) == 2
@@ -333,8 +354,9 @@ def test_the_worker_the_cli_forks_at_start_up_is_ended_when_the_command_stops_ea
     capsys.readouterr()
 
 
-@pytest.mark.usefixtures("needs_worker")
-def test_a_run_takes_the_worker_the_cli_forked(tmp_path, started):
+def test_a_run_takes_the_worker_the_cli_forked(needs_worker, tmp_path, started):
+    if needs_worker:  # it ran alone in a fresh process, and passed
+        return
     out = tmp_path / "w"
     assert main(["run", str(EX / "wiper_linkage1.toml"), "--out", str(out), "--steps", "37"]) == 0
     assert len(started) == 1 and started[0]._proc.exitcode is not None   # one worker, reaped
