@@ -70,23 +70,24 @@ _OURS = re.compile(r"^(result(\.\w+)?\.json|model(_\w+)?\.xml|validation\.json|m
                    r"\.natsynth-run-\w+|\..+\.tmp)$")
 # the names natsynth itself makes in a set store; nothing else there is ever removed
 _SET_NAME = re.compile(r"^\d{8}T\d{6}Z-\d+-[0-9a-f]+(-adopted)?$")
-# the staging folders this process opened and has neither committed nor discarded, with the pid
-# that opened them (a forked child inherits the dict, and must never remove its parent's folder)
-_OPEN: dict[Path, int] = {}
+# the sets whose staging folder this process opened and has neither committed nor discarded, with
+# the pid that opened it (a forked child inherits the dict, and must never remove its parent's folder)
+_OPEN: dict[OutputSet, int] = {}
 
 
 def discard_unfinished() -> list[Path]:
-    """Remove every staging folder this process still has open; returns them. The entry points call
-    it last (cli_synthesize.main, api.run): a signal whose handler runs at the first instruction of
-    ``OutputSet.__exit__``, before its ``try``, skips both the commit and the cleanup (Python checks
-    for pending signals on entering any function), and the folder would stay until the next run."""
+    """Discard every set this process still has open; returns their staging folders. The entry
+    points call it last (cli_synthesize.main, api.run): a signal whose handler runs at the first
+    instruction of ``OutputSet.__exit__``, before its ``try``, skips both the commit and the cleanup
+    (Python checks for pending signals on entering any function), and the folder would stay until
+    the next run."""
     removed = []
     with signals_deferred():
-        for path, pid in list(_OPEN.items()):
-            if pid == os.getpid():
-                shutil.rmtree(path, ignore_errors=True)
-                removed.append(path)
-            del _OPEN[path]
+        for oset, pid in list(_OPEN.items()):
+            if pid == os.getpid() and oset.path is not None:
+                removed.append(oset.path)
+                oset.discard()  # removes it from _OPEN
+            _OPEN.pop(oset, None)
     return removed
 
 
@@ -337,7 +338,7 @@ class OutputSet:
             with self._locked(), signals_deferred():
                 self.sweep()
                 self.path = self.store / f".stage-{os.getpid()}-{secrets.token_hex(4)}"
-                _OPEN[self.path] = os.getpid()
+                _OPEN[self] = os.getpid()
                 self.path.mkdir()
             if self.carry_previous:
                 self._carry()
@@ -375,7 +376,7 @@ class OutputSet:
         with self._locked(), signals_deferred():
             legacy = self._adoptable()
             os.rename(self.path, final)
-            _OPEN.pop(self.path, None)
+            _OPEN.pop(self, None)
             self.path = None
             if legacy:  # a real folder from an older natsynth: becomes an ordinary old set first
                 os.rename(self.out, self.store / f"{set_id}-adopted")
@@ -393,7 +394,7 @@ class OutputSet:
         if self.path is not None:
             with signals_deferred():
                 shutil.rmtree(self.path, ignore_errors=True)
-                _OPEN.pop(self.path, None)
+                _OPEN.pop(self, None)
                 self.path = None
 
     def __exit__(self, exc_type, _exc, _tb) -> None:
