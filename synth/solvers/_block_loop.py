@@ -30,7 +30,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._block_kernels import U, _back_ordered, _cho_solve, _cholesky, eliminate
+from ._block_kernels import _back_ordered, _cho_solve, _cholesky, eliminate
 from ._kernels import (
     DIVERGED_R,
     DIVERGED_START,
@@ -40,6 +40,7 @@ from ._kernels import (
     SMALL_STEP,
     SOLVED,
     STATIONARY,
+    U,
     _factors_into,
     _terms_into,
 )
