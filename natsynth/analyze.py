@@ -101,8 +101,9 @@ def agreement(sol: dict, mj: dict, half_span_m=None) -> dict[str, float]:
 def by_span(column: str, d, half_span_m):
     """``d`` of a velocity column (an instant or roll centre after its lever, a ``*_deg_per_m`` gradient) times
     half its difference span / 1 m: the difference in the positions and angles that would produce it.
-    Without it a centre 3 m away read MuJoCo's 1e-12 rad settling noise as 1.2e-6 mm and failed a
-    1e-6 tolerance on one machine and not on another. Other columns: ``d`` as it is."""
+    Without it a centre 2.15 m from the wheel centre read MuJoCo's ~2e-12 rad settling noise as
+    1.2e-6 mm and failed a 1e-6 tolerance on one machine and not on another (macpherson_camber_gain's
+    tune). Other columns: ``d`` as it is."""
     base = column.removeprefix("left_").removeprefix("right_")  # an axle's corner columns
     if half_span_m is None or not (base in IC_COLS or base.endswith("_deg_per_m") or base.startswith("roll_centre_")):
         return d
