@@ -113,7 +113,7 @@ def along(z, dx, K, ts):
     FusedKernel.along and BatchEvaluation.residuals_along): (T, m)."""
     D, nrows = K[6].shape[0], K[9]
     C = np.empty((D + 1, nrows))
-    _coefficients(z, dx, K, C, np.empty(K[3].size), np.empty(D + 1), np.empty(D + 1))
+    _coefficients(z, dx, K, C, np.empty(K[3].size), np.empty(K[3].size), np.empty(D + 1))
     out = np.zeros((ts.size, nrows))
     for t in range(ts.size):
         for j in range(D + 1):
@@ -167,7 +167,7 @@ def _residual_at(x, W, K, out):
     z, y, v, d = W[0], W[1], W[2], W[3]
     z[:x.size] = x
     _forms_into(z, K, y, v)
-    for j in W[23]:  # the live special factors only: the constant ones keep _work's values
+    for j in W[22]:  # the live special factors only: the constant ones keep _work's values
         _special_into(j, K, y, v, d, False)
     _terms_into(K, v, out)
 
@@ -225,11 +225,12 @@ def products_into(K, v, Q, g, pre):
 
 
 @njit(cache=True)
-def _coefficients(z, dx, K, C, dy, p, q):
-    """The expansion of a polynomial kernel's Φ(x + t·Δx) in t (:func:`along`'s C) into ``C``."""
-    fcols, fvals, fid, fconst, _, _, F, coef, trow, _ = K[:10]
-    mfid, mcols, mvals = K[15:18]
-    y = forms(z, fcols, fvals, fid, fconst)
+def _coefficients(z, dx, K, C, y, dy, p):
+    """The expansion of a polynomial kernel's Φ(x + t·Δx) in t (:func:`along`'s C) into ``C``
+    (work arrays: ``y``, ``dy`` of the forms' size, ``p`` of D + 1). Each c·Π(y_k + t·dy_k) is
+    multiplied out in place (no slice copied per factor: 4 of Example 1's 5 µs), same sums."""
+    F, coef, trow, (mfid, mcols, mvals) = K[6], K[7], K[8], K[15:18]
+    _forms_into(z, K, y, y)  # forms() into the work array (its v: y itself, the same values)
     dy[:] = 0.0
     for i in range(mfid.size):
         dy[mfid[i]] += dx[mcols[i]] * mvals[i]
@@ -237,15 +238,14 @@ def _coefficients(z, dx, K, C, dy, p, q):
     C[:, :] = 0.0
     for i in range(T):
         p[0] = coef[i]
-        n = 1
+        n = 1  # p holds the n coefficients of the product of the factors so far
         for k in range(D):
             gk, hk = y[F[k, i]], dy[F[k, i]]
-            q[0] = p[0] * gk
-            for j in range(1, n):
-                q[j] = p[j] * gk + p[j - 1] * hk
-            q[n] = p[n - 1] * hk
+            p[n] = p[n - 1] * hk
+            for j in range(n - 1, 0, -1):  # downwards: p[j - 1] is still the old one
+                p[j] = p[j] * gk + p[j - 1] * hk
+            p[0] = p[0] * gk
             n += 1
-            p[:n] = q[:n]
         for j in range(D + 1):
             C[j, trow[i]] += p[j]
 
@@ -276,7 +276,7 @@ def _work(x, K, consts, ts):
     return (z, y, v, d, np.empty((D, T)),
             np.empty(D), np.empty(D), np.empty(m * nx), np.empty((nx, nx)), np.empty(nx), np.empty(nx),
             np.empty(m), np.empty((n, nx)), np.empty((n, m)), np.empty(n), np.empty((D + 1, m)),
-            np.empty(nf), np.empty(D + 1), np.empty(D + 1), np.zeros(nx, np.int64), _ints(), chars, scal,
+            np.empty(nf), np.empty(D + 1), np.zeros(nx, np.int64), _ints(), chars, scal,
             np.flatnonzero(moving[K[5]]))
 
 
@@ -294,12 +294,12 @@ def step(x, r, W, K, floor):
     diag; JᵀJ by BLAS dsyrk and its mirror as numpy's J.T @ J, the solve by LAPACK dgesv as
     numpy's): (0 or LAPACK's info, the linear model's predicted decrease −(2 gᵀΔx + ‖JΔx‖²))."""
     z, y, v, d, Q, gk, pre, Jf, A, g, dx, Jd = W[:12]
-    ipiv, ints, chars, scal = W[19:23]
+    ipiv, ints, chars, scal = W[18:22]
     nx = x.size
     m = r.size
     z[:nx] = x
     _forms_into(z, K, y, v)
-    for j in W[23]:
+    for j in W[22]:
         _special_into(j, K, y, v, d, not K[14])
     _jacobian_into(K, v, d, Q, gk, pre, Jf)
     ints[0] = nx
@@ -355,7 +355,7 @@ def _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded):
                     if xt[i] > upper[i]:
                         xt[i] = upper[i]
             _residual_at(xt, W, K, rt)
-        ft = _dot(rt, rt, W[20])
+        ft = _dot(rt, rt, W[19])
         FT[t] = ft if np.isfinite(ft) else np.inf
         if k < 0 or FT[t] < FT[k]:
             k = t
@@ -369,7 +369,7 @@ def _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn):
     if use_along:
         z = W[0]
         z[:x.size] = x
-        _coefficients(z, dx, K, W[15], W[16], W[17], W[18])
+        _coefficients(z, dx, K, W[15], W[1], W[16], W[17])
     span = 1.0
     for _ in range(4):
         k = _trials(x, dx, span, W, K, lower, upper, ts, use_along, bounded)
@@ -379,7 +379,7 @@ def _search(x, f, dx, W, K, lower, upper, ts, use_along, bounded, xn, rn):
                 rn[:] = W[13][k]
                 return True, W[14][k]
             _residual_at(xn, W, K, rn)
-            return True, _dot(rn, rn, W[20])
+            return True, _dot(rn, rn, W[19])
         span /= ts.size
     return False, f
 
@@ -400,7 +400,7 @@ def gn_loop(x, K, consts, lower, upper, ts, use_along, tol, max_iter, ftol, xtol
     Fs = np.empty(max_iter + 1)
     x, xn, r, rn = x.copy(), np.empty(nx), np.empty(m), np.empty(m)
     _residual_at(x, W, K, r)
-    ints = W[20]
+    ints = W[19]
     f = _dot(r, r, ints)
     X[0] = x
     Fs[0] = f
