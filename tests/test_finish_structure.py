@@ -65,9 +65,39 @@ def test_squared_only_is_the_per_row_loop(problems):
     flips = 0
     for name, p in problems:
         expected = _squared_only_reference(p)
-        assert front._squared_only(p) == expected, name
+        assert list(front._squared_only(p)) == expected, name
         flips += len(expected)
     assert flips  # some example has a length read only squared (the test can fail)
+
+
+def test_squared_only_is_found_once_per_set_up(monkeypatch):
+    """A problem compiled from a kept set-up (synth.core.reuse), or an explore start's problem,
+    takes the squared-only variables its set-up already found; a fresh compile finds its own."""
+    from natsynth.synth.core.reuse import compile_model
+
+    from natsynth.explore.work import base_problem, start_problem
+
+    model = load_spec(ROOT / "examples/fourbar_path.toml")
+    first = compile_model(model)
+    expected = _squared_only_reference(first)
+    assert expected and list(front._squared_only(first)) == expected
+    base = base_problem(model)
+    start = start_problem(base, model.copy())
+    assert list(front._squared_only(start)) == expected
+    found = front._squared_only_of
+
+    def refuse(*a):
+        raise AssertionError("found again")
+
+    monkeypatch.setattr(front, "_squared_only_of", refuse)
+    again, start2 = compile_model(model.copy()), start_problem(base, model.copy())
+    assert again.by_structure is first.by_structure and start2.by_structure is start.by_structure
+    assert list(front._squared_only(again)) == list(front._squared_only(start2)) == expected
+    fresh = Problem.from_model(model)
+    with pytest.raises(AssertionError, match="found again"):
+        front._squared_only(fresh)
+    monkeypatch.setattr(front, "_squared_only_of", found)
+    assert list(front._squared_only(fresh)) == expected
 
 
 def test_instance_roles_are_the_per_row_loop(problems):

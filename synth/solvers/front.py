@@ -271,15 +271,27 @@ def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:
     return x
 
 
-def _squared_only(problem: Problem) -> list[int]:
-    """Free design variables that appear only as a squared length: structure only, computed
-    once per compiled problem."""
+def _squared_only(problem: Problem) -> tuple[int, ...]:
+    """Free design variables that appear only as a squared length: structure only (the kinds,
+    their argument indices and the split of x), computed once per set-up (each explore start
+    and its scaled problem, compiled from a kept set-up, paid 0.2 ms for it)."""
     cached = getattr(problem, "_squared_only", None)
     if cached is not None:
         return cached
+    lo, hi = problem.layout.n_q, problem.nx
+    shared = getattr(problem, "by_structure", None)
+    out = shared.get(("squared_only", lo)) if shared is not None else None
+    if out is None:
+        out = _squared_only_of(problem, lo, hi)
+        if shared is not None:
+            shared[("squared_only", lo)] = out
+    problem._squared_only = out
+    return out
+
+
+def _squared_only_of(problem: Problem, lo: int, hi: int) -> tuple[int, ...]:
     from ..core.constraints import Distance
 
-    lo, hi = problem.layout.n_q, problem.nx
     uses: dict[int, bool] = {}
     for inst in problem.instances + problem.checks:
         for a, ix in enumerate(inst.index):
@@ -288,9 +300,7 @@ def _squared_only(problem: Problem) -> list[int]:
             # 0.2 s of the finish at 10,000 precision points)
             for i in sorted_unique(ix[(ix >= lo) & (ix < hi)]).tolist():
                 uses[i] = uses.get(i, True) and ok
-    out = [i for i, only_sq in uses.items() if only_sq]
-    problem._squared_only = out
-    return out
+    return tuple(i for i, only_sq in uses.items() if only_sq)
 
 
 def _options_for(method: str, options: dict[str, Any]) -> dict[str, Any]:
