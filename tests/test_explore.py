@@ -125,6 +125,23 @@ def test_reused_problem_gives_the_records_of_a_fresh_compile(model):
     assert sum(r["exact"] for r in fresh) >= 1 and {r["kernel"] for r in reused} == {"numpy"}
 
 
+def test_starts_take_the_model_verdict_structure(model):
+    """A start's problem takes the roles and plan its base built (outcome.prepare_verdict) and
+    judges exactly as a fresh compile of the start does: the whole assessment, warnings included."""
+    from natsynth.synth.core.problem import Problem
+    from natsynth.synth.synthesis import synthesize
+
+    base = work.base_problem(model)
+    box = start_box(model, 1.0, "rigid")
+    for row in sobol_starts(box, 4, 5):
+        m = start_model(model, box, row)
+        p = work.start_problem(base, m)
+        assert p._verdict_plan is base[0]._verdict_plan and p._instance_roles is base[0]._instance_roles
+        a, b = synthesize(p, kernel="numpy"), synthesize(Problem.from_model(m), kernel="numpy")
+        assert repr(a.assessment.to_dict()) == repr(b.assessment.to_dict())
+        assert a.warnings == b.warnings
+
+
 def test_a_start_dependent_constant_compiles_every_start():
     """An anchor without a reference takes its constant from the start values: no shared problem
     (base_problem None), every start compiled on its own, as before."""

@@ -108,6 +108,7 @@ def base_problem(model: Model) -> tuple[Any, dict[str, Any], bool] | None:
     import pickle
 
     from natsynth.synth.core.problem import Problem
+    from natsynth.synth.solvers.outcome import prepare_verdict
 
     key = hashlib.blake2b(pickle.dumps(model, protocol=5), digest_size=20).digest()
     if key in _BASES:
@@ -122,6 +123,7 @@ def base_problem(model: Model) -> tuple[Any, dict[str, Any], bool] | None:
                 and not np.array_equal(q.x0, p.x0):
             # start_vector is Layout's x0 (checked on both models; else Layout itself, per start)
             own = all(np.array_equal(start_vector(a), b.x0) for a, b in ((model, p), (other, q)))
+            prepare_verdict(p)  # its plan reads the constraints a start leaves as they are
             kept = (p, {k: v for k, v in p.__dict__.items() if k not in Problem.OWN}, own)
     except Exception:  # the spec does not compile: every start says so on its own
         kept = None

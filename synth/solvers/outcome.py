@@ -195,6 +195,14 @@ def _plan(problem) -> Plan:
     return plan_of(problem, instance_roles(problem), _length_fields)
 
 
+def prepare_verdict(problem) -> None:
+    """Build the structure :func:`assess` reads of ``problem`` now (its roles and plan, kept on
+    it), so that problems made from its set-up and its bound constraints, with other start values
+    only (explore's starts: ``natsynth.explore.work.start_problem``), take it instead of building
+    their own (0.2 ms a start)."""
+    _plan(problem)
+
+
 def assess(problem, x: np.ndarray, stop_reason: str, goal: str = "exact", tol: float = DEFAULT_TOL,
            rank=None, judged: tuple | None = None) -> Assessment:
     """Judge ``x`` against every row of ``problem`` (see the module docstring for the rule): one
