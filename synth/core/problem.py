@@ -41,9 +41,6 @@ class Problem(BatchEvaluation, Reporting):
         #: ``NATSYNTH_FUSE=0`` keeps every kind on its own code, for comparison)
         self.fuse = fuse_default(fuse)
         self.nx = layout.nx
-        #: what is computed on first use from the structure alone, shared with every problem that
-        #: takes this set-up (synth.core.reuse, explore's starts), keyed by whatever else it reads
-        self.by_structure: dict = {}
         self._bind(layout, instances, checks)
         self._build_pattern()
 
@@ -87,6 +84,9 @@ class Problem(BatchEvaluation, Reporting):
 
     # -- structure ----------------------------------------------------------------------------
     def _build_pattern(self) -> None:
+        #: what is computed on first use from the structure alone, shared with every problem that
+        #: takes this set-up (synth.core.reuse, explore's starts), keyed by whatever else it reads
+        self.by_structure: dict = {}
         self.slices = []
         offset = 0
         for inst in self.instances:
