@@ -273,8 +273,8 @@ def _canonical_signs(problem: Problem, x: np.ndarray) -> np.ndarray:
 
 def _squared_only(problem: Problem) -> tuple[int, ...]:
     """Free design variables that appear only as a squared length: structure only (the kinds,
-    their argument indices and the split of x), computed once per set-up (each explore start
-    and its scaled problem, compiled from a kept set-up, paid 0.2 ms for it)."""
+    their argument indices and the split of x), computed once per set-up (an explore start's two
+    problems, its own and its scaled one, both take kept set-ups: 0.5 ms a start on Example 1)."""
     cached = getattr(problem, "_squared_only", None)
     if cached is not None:
         return cached

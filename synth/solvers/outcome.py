@@ -199,7 +199,7 @@ def prepare_verdict(problem) -> None:
     """Build the structure :func:`assess` reads of ``problem`` now (its roles and plan, kept on
     it), so that problems made from its set-up and its bound constraints, with other start values
     only (explore's starts: ``natsynth.explore.work.start_problem``), take it instead of building
-    their own (0.2 ms a start)."""
+    their own (measured in process on Example 1: 0.1 ms a start)."""
     _plan(problem)
 
 
