@@ -81,7 +81,7 @@ IC_COLS = {"fvic_y_mm": ("fvic_y_mm", "fvic_z_mm", "wheel_centre_y_mm"),
 def agreement(sol: dict, mj: dict, half_span_m=None) -> dict[str, float]:
     """Largest solver - MuJoCo difference per column (deg, mm; instant centres and gradients: see
     IC_NOTE). ``half_span_m``: half the difference stations' span per station, (dm + dp) / 2 in m
-    (None: the differences themselves, as before the span rule)."""
+    (None: the differences themselves)."""
     import numpy as np
 
     out = {}

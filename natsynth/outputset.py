@@ -75,20 +75,17 @@ _SET_NAME = re.compile(r"^\d{8}T\d{6}Z-\d+-[0-9a-f]+(-adopted)?$")
 _OPEN: dict[OutputSet, int] = {}
 
 
-def discard_unfinished() -> list[Path]:
-    """Discard every set this process still has open; returns their staging folders. The entry
+def discard_unfinished() -> None:
+    """Discard every set this process still has open. The entry
     points call it last (cli_synthesize.main, api.run): a signal whose handler runs at the first
     instruction of ``OutputSet.__exit__``, before its ``try``, skips both the commit and the cleanup
     (Python checks for pending signals on entering any function), and the folder would stay until
     the next run."""
-    removed = []
     with signals_deferred():
         for oset, pid in list(_OPEN.items()):
-            if pid == os.getpid() and oset.path is not None:
-                removed.append(oset.path)
+            if pid == os.getpid():
                 oset.discard()  # removes it from _OPEN
             _OPEN.pop(oset, None)
-    return removed
 
 
 def store_of(out: str | os.PathLike) -> Path:

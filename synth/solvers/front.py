@@ -279,12 +279,10 @@ def _squared_only(problem: Problem) -> tuple[int, ...]:
     if cached is not None:
         return cached
     lo, hi = problem.layout.n_q, problem.nx
-    shared = getattr(problem, "by_structure", None)
-    out = shared.get(("squared_only", lo)) if shared is not None else None
+    shared = getattr(problem, "by_structure", {})  # (a problem-like object without a set-up: its own)
+    out = shared.get(("squared_only", lo))
     if out is None:
-        out = _squared_only_of(problem, lo, hi)
-        if shared is not None:
-            shared[("squared_only", lo)] = out
+        out = shared[("squared_only", lo)] = _squared_only_of(problem, lo, hi)
     problem._squared_only = out
     return out
 
