@@ -86,7 +86,9 @@ def _numba_gn():
     return gn
 
 
-def _case(label: str, fname: str, reps: int) -> dict:
+def entries(fname: str) -> tuple[dict, object, dict]:
+    """(the timed entries of a case in the round-robin's order, name → a call of no arguments;
+    the compiled problem; the spec's solver options but its method), the numba GN compiled."""
     from natsynth.synth import load_spec, synthesize
     from natsynth.synth.core.problem import Problem
     from natsynth.synth.solvers import compiled
@@ -95,13 +97,12 @@ def _case(label: str, fname: str, reps: int) -> dict:
     from natsynth.synth.spec.load import solver_options
     from scipy.optimize import least_squares
 
-    from benchmarks.baselines import CONVERGED_COST, SAME_DESIGN, TOL, variants
+    from benchmarks.baselines import TOL, variants
 
     model = load_spec(ROOT / "examples" / fname)
     opts = {k: v for k, v in solver_options(model).items() if k != "method"}
     p = Problem.from_model(model)
     ps = _scaled_problem(model, p)[1] or p
-    nq = p.layout.n_q
     runs = {
         "natsynth compiled": lambda: synthesize(p, kernel="compiled", **opts),
         "natsynth numpy": lambda: synthesize(p, kernel="numpy", **opts),
@@ -115,7 +116,27 @@ def _case(label: str, fname: str, reps: int) -> dict:
     gn, K = _numba_gn(), compiled.arrays(p.kernel)
     consts = np.ascontiguousarray(p.consts, float)
     runs["numba GN (user)"] = lambda: gn(p.x0.copy(), K, consts, p.nx, 1e-24, 200)
-    runs["numba GN (user)"]()  # its compile, before the warm-up below sorts out the slow entries
+    runs["numba GN (user)"]()  # its compile, before a warm-up sorts out the slow entries
+    return runs, p, opts
+
+
+def baseline_numbers(p, x: np.ndarray, design: np.ndarray) -> dict:
+    """A baseline's ΦᵀΦ at its answer ``x``, its largest |Δ design| from natsynth's ``design``
+    (lengths as |L|) and whether it converged by :mod:`benchmarks.baselines`' rule."""
+    from benchmarks.baselines import CONVERGED_COST, SAME_DESIGN
+
+    r = p.residual(x)
+    cost = float(r @ r)
+    nq = p.layout.n_q
+    dd = float(np.max(np.abs(np.abs(x[nq:]) - np.abs(design)))) if design.size else 0.0
+    return {"objective": cost, "design_max_abs_diff": dd,
+            "converged": bool(np.isfinite(cost) and cost <= CONVERGED_COST and (p.m < p.nx or dd <= SAME_DESIGN))}
+
+
+def slow_entries(runs: dict) -> tuple[dict, set]:
+    """(each entry's first answer, the entries slower than SLOW_S a call): one warm-up call each
+    (and its compile), then one timed call; a slow first call is timed again in case it was the
+    compile."""
     first, slow = {}, set()
     for name, fn in runs.items():  # warm-up (and compile), then one timed call to sort out the slow
         t = time.perf_counter()
@@ -127,6 +148,13 @@ def _case(label: str, fname: str, reps: int) -> dict:
             took = time.perf_counter() - t
         if took > SLOW_S:
             slow.add(name)
+    return first, slow
+
+
+def _case(label: str, fname: str, reps: int) -> dict:
+    runs, p, _ = entries(fname)
+    first, slow = slow_entries(runs)
+    nq = p.layout.n_q
     times: dict[str, list[float]] = {name: [] for name in runs}
     load0 = os.getloadavg()
     n_warm, warm = max(3, reps // 3), {name: [] for name in runs if name not in slow}
@@ -148,7 +176,6 @@ def _case(label: str, fname: str, reps: int) -> dict:
     load1 = os.getloadavg()
     ref = first["natsynth compiled"]
     design = ref.x[nq:]
-    determined = p.m >= p.nx
     out = {"case": label, "spec": fname, "m": p.m, "nx": p.nx, "load_before": load0, "load_after": load1,
            "reps": reps, "iterations": ref.iterations, "kernel": ref.kernel, "rows": {}}
     for name, ts in times.items():
@@ -158,13 +185,7 @@ def _case(label: str, fname: str, reps: int) -> dict:
             row.update(warm_median_s=float(np.median(warm[name])), warm_reps=len(warm[name]))
         res = first[name]
         if name.startswith("scipy") or name.startswith("numba"):
-            x = res.x if name.startswith("scipy") else res[0]
-            r = p.residual(x)
-            cost = float(r @ r)
-            dd = float(np.max(np.abs(np.abs(x[nq:]) - np.abs(design)))) if design.size else 0.0
-            row.update(objective=cost, design_max_abs_diff=dd,
-                       converged=bool(np.isfinite(cost) and cost <= CONVERGED_COST
-                                      and (not determined or dd <= SAME_DESIGN)))
+            row.update(baseline_numbers(p, res.x if name.startswith("scipy") else res[0], design))
             row["nfev" if name.startswith("scipy") else "iterations"] = \
                 int(res.nfev) if name.startswith("scipy") else int(res[1])
         else:
