@@ -1427,6 +1427,22 @@ def gen_speed28(ctx: Context) -> dict[str, str]:
             "misses": str(sum(" MISS" in ln for ln in lines[2:])), "lines": str(len(lines) - 2)}
 
 
+@generator("coldfloor", "committed")
+def gen_coldfloor(ctx: Context) -> dict[str, str]:
+    """The cold floor of the lean path (benchmarks/cold_floor.json): its table, and the range over
+    the cases of the best scipy method's cold ratio over the least Python and over the compiled
+    call alone."""
+    from benchmarks import cold_floor
+
+    rec = json.loads(cold_floor.JSON.read_text())
+
+    def span(head: str) -> str:
+        r = [c["ratio_vs_best_scipy"][head] for c in rec["cases"] if c["best_scipy"]]
+        return f"×{fx(min(r), 2)}–{fx(max(r), 2)}"
+    return {"table": cold_floor.table(rec), "least": span("least Python"), "alone": span("compiled call alone"),
+            "synthesize": span("synthesize"), "reps": str(rec["cases"][0]["reps"])}
+
+
 @generator("atlas", "committed")
 def gen_atlas(ctx: Context) -> dict[str, str]:
     """The multi-start atlases of Example 1, ``benchmarks/homotopy_atlas*/summary.json``."""
