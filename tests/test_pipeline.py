@@ -138,6 +138,12 @@ def test_motion_valid_suspension_runs_green(tmp_path):
     checks = _checks(out)
     for name, c in checks.items():
         assert c["ok"], name
+    # the equilibrium pose's drive is zero to rounding: its lines read 0 in metres, the record keeps it
+    pose = "MuJoCo sweep passes through the precision pose (max |Δ| / size)"
+    assert [checks[f"P{k}: {pose}"]["detail"] for k in (1, 2, 3)] == ["drive -0.1 m", "drive 0 m", "drive 0.1 m"]
+    (p2,) = [r for r in json.loads((out / "validation.json").read_text())["precision_points_mujoco"]
+             if r["precision_point"] == "2"]
+    assert abs(p2["drive"]) < 1e-12
     wm = json.loads((out / "validation.json").read_text())["wheel_mujoco"]
     assert abs(wm["camber_deg"][0]) < 0.05 and abs(wm["camber_deg"][-1]) < 0.05
     assert abs(wm["lateral_mm"][0] + 10) < 0.5 and abs(wm["lateral_mm"][-1] + 10) < 0.5

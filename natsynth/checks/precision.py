@@ -33,6 +33,14 @@ def target_line(ctx: RunContext, group: str, pp: str, t: Target, coords: dict[st
     return {"label": t.label, "error": e, "tolerance": tol, "unit": u}
 
 
+def drive_text(ctx: RunContext, v: float, lo: float, hi: float) -> str:
+    """A precision point's drive value as a line's detail reads it, in the model's length unit: a
+    value within 1e-12 × the sweep's span of zero is shown as 0 (a solved equilibrium pose's drive
+    is zero only to rounding; validation.json keeps the number)."""
+    shown = 0.0 if abs(v) <= 1e-12 * (hi - lo) else v
+    return f"drive {shown:.6g} {ctx.unit or 'length units'}"
+
+
 def check(ctx: RunContext) -> None:
     for label in unchecked(ctx.model, ctx.problem):  # PASS means every requirement was measured
         ctx.report.add("targets", f"{label}: a requirement the run cannot measure", math.inf, 0.0,
@@ -64,9 +72,10 @@ def _on_sweep(ctx: RunContext, sweep: dict, who: str, solver_coords: list | None
         # (natsynth.sweeps.in_range): the match allows that edge_of the range too
         near = 1e-9 * max(1.0, abs(v)) + edge_of(lo, hi)
         exact = bool(in_range(v, lo, hi) and abs(sweep["drive"][k] - v) <= near)
+        shown = drive_text(ctx, v, lo, hi)
         if not exact:
             ctx.report.add(group, f"P{pp}: on the {who} sweep", math.inf, 0.0,
-                           detail=f"drive {v:.6g} is not a station of the sweep [{lo:.6g}, {hi:.6g}]: "
+                           detail=f"{shown} is not a station of the sweep [{lo:.6g}, {hi:.6g}]: "
                                   "its pose and targets are not checked")
             rows.append({"precision_point": pp, "drive": v, "checked": False})
             continue
@@ -74,7 +83,7 @@ def _on_sweep(ctx: RunContext, sweep: dict, who: str, solver_coords: list | None
                   for n in names)
         row = {"precision_point": pp, "drive": v, "pose_error": err, "checked": True, "targets": []}
         ctx.report.add(group, f"P{pp}: {who} sweep passes through the precision pose (max |Δ| / size)",
-                       err / ctx.size, ctx.vopt["position_tol_rel"], "rel", detail=f"drive {v:.6g}")
+                       err / ctx.size, ctx.vopt["position_tol_rel"], "rel", detail=shown)
         sites = {n: sweep["sites"][n][k][: model.dim] for n in sweep["sites"]}
         for t in targets[pp]:
             src, coords = who, sites
@@ -83,7 +92,7 @@ def _on_sweep(ctx: RunContext, sweep: dict, who: str, solver_coords: list | None
                     continue  # measured on the solver's sweep, where vectors exist
                 src, coords = "solver", {n: np.asarray(x, float) for n, x in solver_coords[k].items()}
             note = "" if src == who else " (solver sweep: MuJoCo has no site for a vector)"
-            line = target_line(ctx, group, pp, t, coords, note, detail=f"drive {v:.6g}", source=src)
+            line = target_line(ctx, group, pp, t, coords, note, detail=shown, source=src)
             row["targets"].append({**line, "source": src})
         rows.append(row)
     ctx.report.data[f"precision_points_{who.lower()}"] = rows
