@@ -174,6 +174,8 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         ctx.pose = what_if.apply(model, result, ctx.drive, pose, perturb, ctx.report, outdir, spec)
     if jitter is not None:
         ctx.pose = _jitter_design(ctx, jitter, None if perturb else reference_pp(model))
+    if motion is not None and (perturb or jitter is not None):
+        ctx.motion = _motion_of_changed(model, original, result)
     # with the drive held the analysis model must be rigid: a missing constraint would make every
     # sweep below wander in its free directions (bogus limits, a false circuit defect)
     with Stage("mobility and branch analysis"):
@@ -247,6 +249,19 @@ def precision_keyframes(xml_text: str, model, result, report) -> str:
         return xml_text
     report.data["keyframes"] = {k: err for k, _, err in keys}
     return with_keyframes(xml_text, [(k, q) for k, q, _ in keys])
+
+
+def _motion_of_changed(model, original, result):
+    """The motion check of the design this run verifies, once --perturb or --jitter changed it
+    after synthesis (``result.design`` changed in place): the synthesis checked the synthesised
+    design, and its line and figures must not stand for another one. The same check as the
+    motion strategy's, against the synthesised (or jittered) precision poses and the model as
+    loaded."""
+    from natsynth.synth.analysis.assembly import analysis_config
+    from natsynth.synth.synthesis import motion_check
+
+    step = float(analysis_config(model).get("sweep_step", 0.005))
+    return motion_check(model, result, baseline=original, step=step)
 
 
 def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, list[float]]:

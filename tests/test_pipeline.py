@@ -65,6 +65,27 @@ def test_perturbed_design_fails_naming_the_target(tmp_path, capsys):
     assert "RESULT: FAIL" in text
 
 
+@pytest.mark.slow  # a whole run: kept out of the default suite's 150 s budget
+def test_a_what_if_on_the_motion_strategy_judges_the_changed_design(tmp_path):
+    """--perturb after a motion-strategy synthesis: the motion check's line and figures are the
+    changed design's (they were the synthesised design's: an ok line in a run of another design)."""
+    from natsynth.synth.synthesis import load_spec
+
+    out = tmp_path / "what_if"
+    assert main(["run", str(EX / "five_link_motion.toml"), "--out", str(out), "--perturb", "L1_6=0.01"]) == 1
+    line = _checks(out)["motion check: the continuous sweep from equilibrium passes through every precision "
+                        "pose and meets the targets"]
+    assert not line["ok"] and "the reference pose is" in line["detail"]
+    v = json.loads((out / "validation.json").read_text())
+    mc = v["motion_check_solver"]
+    synthesised = json.loads((out / "result.json").read_text())["design"]["L1_6"]   # m, as the spec
+    loaded = load_spec(str(EX / "five_link_motion.toml")).design["L1_6"].value      # the rod as loaded
+    assert mc["rod_length_ratio"]["rod_1_6"] == pytest.approx((synthesised + 0.01) / loaded, rel=1e-12)
+    # the solver's sweep of the changed design and MuJoCo's agree on its camber (worst at +100 mm
+    # here; the motion check's 5 mm stations and MuJoCo's 201 share both ends of the travel)
+    assert mc["worst_camber_error_deg"] == pytest.approx(max(map(abs, v["wheel_mujoco"]["camber_deg"])), abs=1e-6)
+
+
 def test_failed_synthesis_keeps_an_existing_result(tmp_path):
     out = tmp_path / "x"
     out.mkdir()
