@@ -91,13 +91,14 @@ class RunReport:
                             default=None)
                 print(f"  {g}: {len(lines)} precision-point lines — {sum(c.ok for c in req)} of {len(req)} "
                       f"requirements met, {len(lines) - len(req)} residuals reported"
-                      + (f"; worst: {worst.name} {worst.value:.3g} (tol {worst.tolerance:.3g} {worst.unit})"
+                      + (f"; worst: {worst.name} {worst.value:.3g}{_unit(worst)} (tol {worst.tolerance:.3g})"
                          if worst else "") + "; every line is in validation.json")
         self._print_figures()
         print(f"  RESULT: {'PASS' if self.ok else 'FAIL'}")
         for c in self.checks:
             if not c.ok:
-                print(f"  failed: {c.group}: {c.name}: {c.value:.6g} > {c.tolerance:.3g} {c.unit} {c.detail}")
+                print(f"  failed: {c.group}: {c.name}: {c.value:.6g} > {c.tolerance:.3g}{_unit(c)}"
+                      + (f" {c.detail}" if c.detail else ""))
 
     def _print_figures(self) -> None:
         d = self.data
@@ -128,7 +129,13 @@ class RunReport:
 
 
 def _line(c: Check, w: int) -> str:
+    """A check's line: the value in its unit (the tolerance is in the same unit), then the tolerance."""
     mark = "info" if c.info else ("ok  " if c.ok else "FAIL")
     tol = "residual, no tolerance" if c.info else f"tol {c.tolerance:.3g}"
-    return (f"[{mark}] {c.group:<9} {c.name:<{w}}  {c.value:.3g} ({tol} {c.unit})"
+    return (f"[{mark}] {c.group:<9} {c.name:<{w}}  {c.value:.3g}{_unit(c)} ({tol})"
             + (f"  — {c.detail}" if c.detail and (not c.ok or c.group in ('targets', 'branches')) else ""))
+
+
+def _unit(c: Check) -> str:
+    """`` unit`` after a number, or nothing for a count (a check without a unit)."""
+    return f" {c.unit}" if c.unit else ""
