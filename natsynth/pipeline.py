@@ -226,8 +226,11 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
             worker.finish()
     from . import report_html
 
+    checked = None
+    if perturb or jitter is not None:  # the design every check judged, beside result.json's
+        checked = result_to_spec_units(original, {"design": dict(result.design)})["design"]
     report_html.write_run(outdir, model.name, ctx.report.to_dict(ctx.provenance), res_d,
-                          res_d["command"])
+                          res_d["command"], checked)
     ctx.report.print_table(model.name, res_d["command"])
     return 0 if ctx.report.ok else 1
 

@@ -130,17 +130,23 @@ RUN_FIGURES = [("coupler_path.png", "coupler point over the whole circuit: solve
 
 
 def write_run(folder: Path, name: str, validation: dict[str, Any], result: dict[str, Any],
-              command: str = "run") -> Path:
+              command: str = "run", checked: dict[str, float] | None = None) -> Path:
     """``report.html`` of ``natsynth run`` / ``check``: ``validation`` as in validation.json,
-    ``result`` as in result.json (design in the spec's units)."""
+    ``result`` as in result.json (design in the spec's units); ``checked``: the design the checks
+    judged when a what-if (``--perturb``) or ``--jitter`` changed it after synthesis (spec units),
+    shown beside the synthesised one."""
     units = (result.get("units") or {}).get("design", {})
     held = set(result.get("held", []))
     design = [(k, float(v), units.get(k, ""), float(result.get("design_initial", {}).get(k, v)),
                "held" if k in held else "") for k, v in result.get("design", {}).items()]
+    header: tuple[str, ...] = ("design variable", "value", "unit", "initial", "")
+    if checked is not None:
+        design = [(k, float(checked[k]), *row) for k, *row in design]
+        header = ("design variable", "checked", "synthesised (result.json)", "unit", "initial", "")
     synthesis = (f"<p>{_e(result.get('outcome', ''))}: {_e(result.get('message', ''))} "
                  f"({_e(result.get('method', ''))}, {_e(result.get('iterations', ''))} iterations)</p>")
-    sections = [("Design", key_value_table(design, ("design variable", "value", "unit", "initial", ""))),
-                ("Synthesis", synthesis)]
+    title = "Design" if checked is None else "Design (changed after synthesis: every check judges the 'checked' column)"
+    sections = [(title, key_value_table(design, header)), ("Synthesis", synthesis)]
     notes = validation.get("notes") or []
     if notes:
         sections.append(("Notes", "<ul>" + "".join(f"<li>{_e(n)}</li>" for n in notes) + "</ul>"))

@@ -96,6 +96,25 @@ def test_spec_text_is_escaped(tmp_path):
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in text and "&quot;quoted&quot; &lt;i&gt;" in text
 
 
+def test_a_changed_design_is_shown_as_checked_beside_the_synthesised(tmp_path):
+    """A what-if (--perturb) or --jitter run: the checks judged another design than result.json's;
+    the design table shows both, the checked one first, in the spec's units."""
+    result = {"design": {"a": 420.0, "b": 100.0}, "design_initial": {"a": 400.0, "b": 90.0},
+              "units": {"design": {"a": "mm", "b": "mm"}}, "held": ["b"]}
+    validation = {"checks": [{"group": "g", "name": "n", "value": 0.0, "tolerance": 0.0, "unit": "", "ok": True}]}
+    report_html.write_run(tmp_path, "m", validation, result, checked={"a": 421.0, "b": 100.0})
+    text = (tmp_path / "report.html").read_text()
+    assert "<h2>Design (changed after synthesis: every check judges the &#x27;checked&#x27; column)</h2>" in text
+    rows = re.findall(r"<tr>(.*?)</tr>", text)
+    cells = [re.findall(r"<t[dh][^>]*>(.*?)</t[dh]>", r) for r in rows]
+    assert ["design variable", "checked", "synthesised (result.json)", "unit", "initial", ""] in cells
+    assert ["a", "421", "420", "mm", "400", ""] in cells and ["b", "100", "100", "mm", "90", "held"] in cells
+    report_html.write_run(tmp_path, "m", validation, result)              # a plain run: one value column
+    text = (tmp_path / "report.html").read_text()
+    assert "<h2>Design</h2>" in text and ["a", "420", "mm", "400", ""] in [
+        re.findall(r"<t[dh][^>]*>(.*?)</t[dh]>", r) for r in re.findall(r"<tr>(.*?)</tr>", text)]
+
+
 def test_verdict_sentence():
     ok = [{"group": "a", "name": "x", "ok": True}, {"group": "t", "name": "r", "ok": True, "requirement": False}]
     assert report_html.verdict_sentence(ok) == "Every requirement was checked and met (1 checks)."
