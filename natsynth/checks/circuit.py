@@ -145,7 +145,7 @@ def _compare_branches(ctx: RunContext, trace, rows: list[dict], limits_deg: list
                       f"{_runs([r.get('branch') for r in rows])}")
     if sb["defects"]:
         report.add("branches", "precision points on one branch, in order (circuit/branch/order defect)",
-                   1.0, 0.0, detail=_defect_text(sb))
+                   1.0, 0.0, detail=_defect_text(sb, ctx.unit or "length units"))
     if not sb.get("circuit_count_ok", True):  # more circuits traced than the four-bar has: a trace fault
         report.add("branches", "circuits holding precision points ≤ the Grashof type's count",
                    float(sb["circuits_found"]), float(sb["circuits_grashof"]),
@@ -167,14 +167,16 @@ def _runs(labels: list) -> str:
     return "[" + ", ".join(out) + "]"
 
 
-def _defect_text(sb: dict) -> str:
+def _defect_text(sb: dict, unit: str) -> str:
+    """The defect line's detail; ``unit``: a coordinate drive's (a crank's limits are in deg)."""
     parts = [f"{', '.join(sb['defects'])} defect"]
     passes = []
     for b in sb["between"]:
-        key = "limit_positions_deg" if "limit_positions_deg" in b else "limit_positions"
-        if b[key]:
+        rotary = "limit_positions_deg" in b
+        at = b["limit_positions_deg" if rotary else "limit_positions"]
+        if at:
             passes.append(f"P{b['from']}→P{b['to']} passes limit position(s) at "
-                          f"{', '.join(f'{v:.4f}' for v in b[key])}")
+                          f"{', '.join(f'{v:.4f}' for v in at)} {'deg' if rotary else unit}")
     parts += passes[:5] + ([f"and {len(passes) - 5} more"] if len(passes) > 5 else [])
     missing = [str(p["precision_point"]) for p in sb["precision_points"] if not p["reached"]]
     if missing:
