@@ -32,6 +32,10 @@ class RunContext:
     vopt: dict[str, Any]                 # [validate], typed (synth.spec.load.validate_options)
     report: RunReport = field(default_factory=RunReport)
     motion: Any = None                   # the motion strategy's motion check, if it ran
+    #: what the checked design is: "synthesised", or "perturbed" / "jittered" when --perturb /
+    #: --jitter changed it after synthesis (its curves and golden file are named so, never as
+    #: the synthesised design's)
+    design_label: str = "synthesised"
     values: np.ndarray | None = None     # drive values of the sweeps
     xml: Path | None = None
     points: list[str] = field(default_factory=list)

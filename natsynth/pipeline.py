@@ -174,8 +174,10 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
         ctx.pose = what_if.apply(model, result, ctx.drive, pose, perturb, ctx.report, outdir, spec)
     if jitter is not None:
         ctx.pose = _jitter_design(ctx, jitter, None if perturb else reference_pp(model))
-    if motion is not None and (perturb or jitter is not None):
-        ctx.motion = _motion_of_changed(model, original, result)
+    if perturb or jitter is not None:
+        ctx.design_label = "perturbed" if perturb else "jittered"
+        if motion is not None:
+            ctx.motion = _motion_of_changed(model, original, result)
     # with the drive held the analysis model must be rigid: a missing constraint would make every
     # sweep below wander in its free directions (bogus limits, a false circuit defect)
     with Stage("mobility and branch analysis"):

@@ -179,8 +179,9 @@ _begun: dict[str, tuple] = {}
 
 
 def _wheel_series(axes, travel_mm: np.ndarray, series: dict[str, dict[str, np.ndarray]]) -> None:
-    """Each series on each panel: labels with "MuJoCo" as markers, others as lines (dotted when
-    "original" is in the label)."""
+    """Each series on each panel: labels with "MuJoCo" as markers, others as lines; the original
+    design's (its label has "original") grey and dotted, the checked design's (synthesised, or a
+    what-if's) in colour."""
     for ax, (q, _) in zip(axes, _WHEEL_PANELS):
         for label, s in series.items():
             if q not in s:
@@ -189,7 +190,7 @@ def _wheel_series(axes, travel_mm: np.ndarray, series: dict[str, dict[str, np.nd
             if "MuJoCo" in label:
                 step = max(len(x) // 40, 1)
                 ax.plot(x[::step], s[q][::step], "o", ms=4, mfc="none", label=label,
-                        color="tab:red" if "synth" in label else "tab:gray")
+                        color="tab:gray" if "original" in label else "tab:red")
             else:
                 ax.plot(x, s[q], ":" if "original" in label else "-", lw=2, label=label,
                         color="tab:gray" if "original" in label else "tab:blue")

@@ -37,9 +37,10 @@ def compare(ctx: RunContext) -> dict | None:
     meas = ctx.mj["measurement"]
     series = {}
     sc = solver_curves(ctx)
+    label = ctx.design_label  # a what-if's curves are never labelled as the synthesised design's
     if sc is not None:
-        series["synthesised: solver"] = {"travel_mm": travel, **sc}
-    series["synthesised: MuJoCo"] = {"travel_mm": travel, **meas.curves(to_mm)}
+        series[f"{label}: solver"] = {"travel_mm": travel, **sc}
+    series[f"{label}: MuJoCo"] = {"travel_mm": travel, **meas.curves(to_mm)}
     # the panels and these curves drawn now (by a worker: while the original design is swept here)
     figure = ctx.outdir / "suspension_curves.png"
     draw(ctx.figures, figure.name, plots.suspension_begin, figure, travel, dict(series))
@@ -72,7 +73,8 @@ def compare(ctx: RunContext) -> dict | None:
 
 
 def write(ctx: RunContext, compared: dict | None) -> None:
-    """The golden curve files of both designs (``compared``: :func:`compare`'s, after the checks)."""
+    """The golden curve files of both designs (``compared``: :func:`compare`'s, after the checks):
+    ``golden_original.csv`` and ``golden_<design_label>.csv`` (synthesised, or a what-if's)."""
     if compared is None:
         return
     to_mm = length_label(ctx.model)[0]
@@ -84,5 +86,5 @@ def write(ctx: RunContext, compared: dict | None) -> None:
                       provenance=ctx.provenance)
         except Exception as e:  # noqa: BLE001 - as above: the comparison is context, never fatal
             ctx.report.notes.append(f"original design not swept: {type(e).__name__}: {e}")
-    ctx.mj["measurement"].to_csv(ctx.outdir / "golden_synthesised.csv", length_scale=to_mm,
+    ctx.mj["measurement"].to_csv(ctx.outdir / f"golden_{ctx.design_label}.csv", length_scale=to_mm,
                                  columns=GOLDEN_COLUMNS, provenance=ctx.provenance)

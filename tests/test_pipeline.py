@@ -84,6 +84,8 @@ def test_a_what_if_on_the_motion_strategy_judges_the_changed_design(tmp_path):
     # the solver's sweep of the changed design and MuJoCo's agree on its camber (worst at +100 mm
     # here; the motion check's 5 mm stations and MuJoCo's 201 share both ends of the travel)
     assert mc["worst_camber_error_deg"] == pytest.approx(max(map(abs, v["wheel_mujoco"]["camber_deg"])), abs=1e-6)
+    # its curves are named as the what-if's, never as the synthesised design's
+    assert (out / "golden_perturbed.csv").is_file() and not (out / "golden_synthesised.csv").exists()
     html = (out / "report.html").read_text()       # the design table: the checked one beside result.json's
     assert f'<td>L1_6</td><td class="num">{synthesised + 0.01:.6g}</td><td class="num">{synthesised:.6g}</td>' in html
 
