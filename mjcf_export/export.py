@@ -174,7 +174,8 @@ def _on_line(model: Model, label: str, fixed: set[str]) -> str | None:
 def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[float]], *,
                 drive_range: tuple[float, float] | None = None, check_pose: bool = True,
                 pose_correction: float | None = None, integrator: str = "discrete", rods: str = "auto",
-                strict: bool = True, provenance: dict[str, str | None] | None = None) -> str:
+                strict: bool = True, provenance: dict[str, str | None] | None = None,
+                design_note: str | None = None) -> str:
     """MJCF text of ``model`` at design ``design``, written in the configuration ``pose``.
 
     Parameters
@@ -213,6 +214,9 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
         What made the file (the app's ``natsynth.provenance.provenance()``: versions and the spec's
         SHA-256), written as the JSON text field ``natsynth:provenance``. The exporter takes it as
         an argument: a library does not import the app that calls it.
+    design_note
+        What the design is when it is not a synthesis result (a what-if's change), written as the
+        text field ``natsynth:design_note``; None (a synthesised or given design): left out.
 
     Returns
     -------
@@ -230,7 +234,7 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
                           f"spec), got {type(model).__name__}")
     try:
         return _export(model, design, pose, drive_range, check_pose, pose_correction, integrator, rods, strict,
-                       provenance)
+                       provenance, design_note)
     except ExportError:
         raise
     except (ValueError, KeyError, IndexError, TypeError, ArithmeticError, AssertionError, RecursionError) as e:
@@ -242,7 +246,10 @@ def export_mjcf(model: Model, design: dict[str, float], pose: dict[str, list[flo
 
 def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]],
             drive_range: tuple[float, float] | None, check_pose: bool, pose_correction: float | None,
-            integrator: str, rods: str, strict: bool, provenance: dict[str, str | None] | None = None) -> str:
+            integrator: str, rods: str, strict: bool, provenance: dict[str, str | None] | None = None,
+            design_note: str | None = None) -> str:
+    if design_note is not None and not isinstance(design_note, str):
+        raise ExportError(f"design_note must be text, got {type(design_note).__name__}")
     if integrator not in INTEGRATORS:
         raise ExportError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {quote(integrator)}")
     if rods not in ("auto", "body"):
@@ -291,7 +298,7 @@ def _export(model: Model, design: dict[str, float], pose: dict[str, list[float]]
         elif "range" in drive:
             drive_range = tuple(float(x) for x in drive["range"])
     return Writer(model, coords, fixed, pl, integrator, drive_range, (pose_correction, residual), lost,
-                  provenance).xml()
+                  provenance, design_note).xml()
 
 
 def write_mjcf(path: str | os.PathLike, xml: str) -> None:

@@ -90,9 +90,9 @@ class Writer:
     def __init__(self, model: Model, coords: dict[str, np.ndarray], fixed: set[str], pl: Plan,
                  integrator: str, drive_range: tuple[float, float] | None,
                  assembly: tuple[float | None, float | None], lost: list[str],
-                 provenance: dict[str, str | None] | None = None) -> None:
+                 provenance: dict[str, str | None] | None = None, design_note: str | None = None) -> None:
         self.model, self.coords, self.fixed, self.plan = model, coords, fixed, pl
-        self.provenance = provenance
+        self.provenance, self.design_note = provenance, design_note
         self.lost = lost
         self.integrator, self.drive_range = integrator, drive_range
         self.correction, self.residual = assembly
@@ -185,6 +185,8 @@ class Writer:
             # it reversible; ElementTree quotes the double quotes)
             _sub(c, "text", name="natsynth:provenance",
                  data=escape_text(json.dumps(self.provenance, separators=(",", ":"))))
+        if self.design_note is not None:
+            _sub(c, "text", name="natsynth:design_note", data=escape_text(self.design_note))
         # the unit of every length in this file (validate reads it and never assumes metres);
         # a unitless spec states none
         unit = str(meta.get("units", "") or "")

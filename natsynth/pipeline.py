@@ -191,7 +191,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     ctx.values = sweep_values(model, ctx.drive, result, ctx.branches, steps or ctx.vopt["steps"])
     xml_text = export_assembled(model, result.design, ctx.pose,
                                 drive_range=(float(ctx.values[0]), float(ctx.values[-1])),
-                                provenance=ctx.provenance)
+                                provenance=ctx.provenance, design_note=_what_if_note(perturb, jitter))
     write_json(outdir / "result.json", res_d)
     ctx.xml = outdir / "model.xml"
     atomic_write_text(ctx.xml, xml_text)
@@ -254,6 +254,15 @@ def precision_keyframes(xml_text: str, model, result, report) -> str:
         return xml_text
     report.data["keyframes"] = {k: err for k, _, err in keys}
     return with_keyframes(xml_text, [(k, q) for k, q, _ in keys])
+
+
+def _what_if_note(perturb: dict[str, float] | None, jitter: Jitter | None) -> str | None:
+    """model.xml's ``natsynth:design_note`` of a run whose design changed after synthesis (the
+    options as typed, in the spec's units), else None."""
+    said = [f"--perturb {k}={v:+g}" for k, v in (perturb or {}).items()]
+    if jitter is not None:
+        said.append(f"--jitter {jitter.relative:g}:{jitter.seed}")
+    return f"not the synthesised design (result.json): {' '.join(said)} after synthesis" if said else None
 
 
 def _motion_of_changed(model, original, result):

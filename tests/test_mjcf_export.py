@@ -171,6 +171,17 @@ def test_metadata_is_discoverable_without_synth(name, tmp_path):
         assert sites == ([out["point"]] if out["kind"] == "point" else out["segment"])
 
 
+def test_a_design_note_is_written_only_when_given(tmp_path):
+    """``design_note`` (a what-if's: natsynth run --perturb) is a text field MuJoCo loads; a
+    synthesised design's file has none; a note that is not text is refused in one line."""
+    m, design, pose = rssr()
+    note = 'not the synthesised design: --perturb L12=+0.01 <&"> after synthesis'
+    assert text(load(export_mjcf(m, design, pose, design_note=note), tmp_path), "natsynth:design_note") == note
+    assert text(load(export_mjcf(m, design, pose), tmp_path), "natsynth:design_note") is None
+    with pytest.raises(ExportError, match="design_note must be text, got int"):
+        export_mjcf(m, design, pose, design_note=3)
+
+
 @pytest.mark.parametrize("name, span", [("fourbar_path", 0.5), ("wiper_linkage1", 2 * math.pi)])
 def test_crank_sweep_matches_synth_analysis(name, span, tmp_path):
     """41 quasi-static MuJoCo points against synth's Newton sweep of the same design."""

@@ -1,6 +1,7 @@
 """The synthesize → export → MuJoCo → compare job, end to end, on the paper's planar examples."""
 
 import json
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +87,8 @@ def test_a_what_if_on_the_motion_strategy_judges_the_changed_design(tmp_path):
     assert mc["worst_camber_error_deg"] == pytest.approx(max(map(abs, v["wheel_mujoco"]["camber_deg"])), abs=1e-6)
     # its curves are named as the what-if's, never as the synthesised design's
     assert (out / "golden_perturbed.csv").is_file() and not (out / "golden_synthesised.csv").exists()
+    note = ET.parse(out / "model.xml").getroot().find(".//custom/text[@name='natsynth:design_note']")
+    assert note.get("data") == "not the synthesised design (result.json): --perturb L1_6=+0.01 after synthesis"
     html = (out / "report.html").read_text()       # the design table: the checked one beside result.json's
     assert f'<td>L1_6</td><td class="num">{synthesised + 0.01:.6g}</td><td class="num">{synthesised:.6g}</td>' in html
 
