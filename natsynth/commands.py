@@ -207,7 +207,11 @@ def cmd_regress(args) -> int:
     print(rep.text())
     _warn_notices(rep.notices, args.model)
     if not rep.ok:
-        first = rep.problems[0] if rep.problems else f"{len(rep.failed())} quantity(ies) over tolerance"
+        failed = rep.failed()
+        uncompared = [f"{q.name} {q.problem}" for q in failed if q.problem]  # no column to compare
+        first = rep.problems[0] if rep.problems else "; ".join(
+            ([f"{len(failed) - len(uncompared)} quantity(ies) over tolerance"] if len(failed) > len(uncompared)
+             else []) + uncompared)
         print(f"natsynth: {args.golden}: regression FAILED: {first}", file=sys.stderr)
         return 1
     return 0

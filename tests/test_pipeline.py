@@ -120,6 +120,24 @@ def test_export_validate_regress_commands(tmp_path, capsys):
     assert len(err) == 1 and "missing.xml: file not found" in err[0]
 
 
+def test_a_failed_regression_says_what_failed(tmp_path, capsys):
+    """regress's last line names a column it could not compare apart from the ones over tolerance
+    (it counted both as "over tolerance")."""
+    res, xml, csv_ = tmp_path / "r.json", tmp_path / "m.xml", tmp_path / "c.csv"
+    assert main(["synthesize", str(EX / "wiper_linkage1.toml"), "-o", str(res)]) == 0
+    assert main(["export", str(res), "-o", str(xml)]) == 0
+    assert main(["validate", str(xml), "--csv", str(csv_)]) == 0
+    head, *rows = csv_.read_text().splitlines()
+    names = head.split(",")
+    renamed = [n.replace("_deg", "_rad", 1) if i == 1 else n for i, n in enumerate(names)]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join([",".join(renamed), *rows]) + "\n")
+    capsys.readouterr()
+    assert main(["regress", str(xml), str(bad)]) == 1
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last == f"natsynth: {bad}: regression FAILED: {renamed[1]} not measured", last
+
+
 def test_a_run_that_crashes_half_way_leaves_the_previous_outputs(tmp_path, monkeypatch):
     import natsynth.pipeline as pl
 
