@@ -208,10 +208,10 @@ def cmd_regress(args) -> int:
     _warn_notices(rep.notices, args.model)
     if not rep.ok:
         failed = rep.failed()
-        uncompared = [f"{q.name} {q.problem}" for q in failed if q.problem]  # no column to compare
+        said = [f"{q.name} {q.problem}" for q in failed if q.problem]  # a column with nothing to compare
+        over = len(failed) - len(said)
         first = rep.problems[0] if rep.problems else "; ".join(
-            ([f"{len(failed) - len(uncompared)} quantity(ies) over tolerance"] if len(failed) > len(uncompared)
-             else []) + uncompared)
+            ([f"{over} quantity(ies) over tolerance"] if over else []) + said)
         print(f"natsynth: {args.golden}: regression FAILED: {first}", file=sys.stderr)
         return 1
     return 0

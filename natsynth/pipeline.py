@@ -206,7 +206,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     # the keyframes once a wheel's figure is asked for (the worker draws it meanwhile): no sweep reads
     # them, and model.xml holds them before any check reads it; a what-if design does not pass
     # through the synthesised poses
-    if not perturb and jitter is None:
+    if ctx.design_label == "synthesised":
         atomic_write_text(ctx.xml, precision_keyframes(xml_text, model, result, ctx.report))
     crank = ctx.drive.rotary
     ctx.report.data["mujoco_sweep"] = {"points": int(len(ctx.mj["drive"])),
@@ -229,7 +229,7 @@ def _verify(spec, model, original, result, res_d, motion, outdir: Path, steps: i
     from . import report_html
 
     checked = None
-    if perturb or jitter is not None:  # the design every check judged, beside result.json's
+    if ctx.design_label != "synthesised":  # the design every check judged, beside result.json's
         checked = result_to_spec_units(original, {"design": dict(result.design)})["design"]
     report_html.write_run(outdir, model.name, ctx.report.to_dict(ctx.provenance), res_d,
                           res_d["command"], checked)
