@@ -271,11 +271,9 @@ def _motion_of_changed(model, original, result):
     design, and its line and figures must not stand for another one. The same check as the
     motion strategy's, against the synthesised (or jittered) precision poses and the model as
     loaded."""
-    from natsynth.synth.analysis.assembly import analysis_config
     from natsynth.synth.synthesis import motion_check
 
-    step = float(analysis_config(model).get("sweep_step", 0.005))
-    return motion_check(model, result, baseline=original, step=step)
+    return motion_check(model, result, baseline=original)  # its step: the spec's [analysis] sweep_step
 
 
 def _jitter_design(ctx: RunContext, j: Jitter, ref: str | None) -> dict[str, list[float]]:
